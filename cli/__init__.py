@@ -1,0 +1,1 @@
+"""The hexmap command line (installed as ``hexmap.cli``)."""

@@ -1,0 +1,23 @@
+"""hexmap: birational rational-trilinear maps on hexahedral meshes with planar faces.
+
+Read a hex mesh, check its faces and cells against the conditions of González-Mazón & Busé
+(2023), assign birational weights per cell (Theorem 2), and use the closed-form inverse
+for exact point location and field transfer.
+"""
+
+__version__ = "0.1.0"
+
+from .errors import (HexmapError, InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
+                     MeshFormatError, MissingDependencyError, NotBirationalError,
+                     OutputExistsError)
+from .tolerances import TOL, Tolerances
+from .mesh import Mesh
+from .geometry import classify_cells, face_planes, planarity_residuals
+
+__all__ = [
+    "__version__",
+    "HexmapError", "InvalidArgumentError", "InvalidMeshError", "MeshFileNotFoundError",
+    "MeshFormatError", "MissingDependencyError", "NotBirationalError", "OutputExistsError",
+    "TOL", "Tolerances", "Mesh",
+    "classify_cells", "face_planes", "planarity_residuals",
+]

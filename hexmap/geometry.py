@@ -1,0 +1,242 @@
+"""Pure per-cell geometry on ``(n, 8, 3)`` corners: face planes, planarity, Configuration 1.
+
+Every function here is vectorised over cells, never mutates its inputs, and reports
+degenerate rows through masks rather than exceptions.  Corners are in VTK_HEXAHEDRON order
+(see :mod:`hexmap.reference`).
+
+Best-fit plane of a quadrilateral face
+--------------------------------------
+For a face with corners ``q0, q1, q2, q3`` (cyclic), hexmap uses the plane through the
+centroid ``c = (q0 + q1 + q2 + q3) / 4`` normal to the cross product of the diagonals,
+``m = (q2 - q0) x (q3 - q1)``.  Because ``m`` is orthogonal to both diagonals, the four
+corners are at the *same* distance ``h`` from this plane, alternately above and below it:
+it is the plane midway between the two diagonal lines, and ``h`` (half the distance between
+the diagonal lines) is the smallest possible largest distance of the corners from a plane
+separating the diagonals.  ``h`` is the face's absolute *warp*; ``h / L`` with ``L`` the
+longer diagonal is its relative warp.  For a planar face ``h = 0`` and the plane is exact.
+"""
+
+import numpy as np
+
+from . import reference as ref
+from .tolerances import TOL
+
+#: Cell classification codes returned by :func:`classify_cells`.
+CONFIG1 = 0        #: planar faces, strictly convex: Theorem 2 applies
+NONPLANAR = 1      #: some face is not planar within tolerance
+NONCONVEX = 2      #: planar, but some vertex is not strictly inside a face plane
+INVERTED = 3       #: negative orientation (mirror image of a valid cell)
+DEGENERATE = 4     #: a face or the cell has (near) zero size
+
+STATUS_NAMES = {CONFIG1: "config1", NONPLANAR: "nonplanar", NONCONVEX: "nonconvex",
+                INVERTED: "inverted", DEGENERATE: "degenerate"}
+
+
+def face_corners(corners):
+    """``(n, 8, 3) float`` corners -> ``(n, 6, 4, 3) float`` corners of each face."""
+    return corners[:, ref.FACES, :]
+
+
+def cell_sizes(corners):
+    """``(n, 8, 3) float`` -> ``(n,) float``: the longest of the 4 main diagonals.
+
+    This is the length scale every relative cell tolerance refers to.
+    """
+    diag = corners[:, [6, 7, 4, 5], :] - corners[:, [0, 1, 2, 3], :]
+    return np.sqrt(np.max(np.einsum("nij,nij->ni", diag, diag), axis=1))
+
+
+def face_planes(corners, tol=TOL):
+    """Inward-oriented best-fit planes of the six faces.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+        Cell corners in VTK order.
+
+    Returns
+    -------
+    planes : (n, 6, 4) float
+        ``a = (a0, a1, a2, a3)`` per face in :data:`reference.FACE_NAMES` order with
+        ``a(x) = a0 + a1 x + a2 y + a3 z`` the signed distance to the face's best-fit plane,
+        positive on the inner side of a positively oriented cell (the outward normal of the
+        VTK face ordering, negated).  Unit normals ``(a1, a2, a3)``.
+    valid : (n, 6) bool
+        False where a face is degenerate (its diagonals are parallel or of zero length);
+        its plane is then NaN.
+    """
+    q = face_corners(np.asarray(corners, dtype=np.float64))
+    centroid = q.mean(axis=2)
+    m = np.cross(q[:, :, 2] - q[:, :, 0], q[:, :, 3] - q[:, :, 1])
+    norm = np.linalg.norm(m, axis=-1)
+    d02 = np.linalg.norm(q[:, :, 2] - q[:, :, 0], axis=-1)
+    d13 = np.linalg.norm(q[:, :, 3] - q[:, :, 1], axis=-1)
+    valid = norm > tol.degenerate * np.maximum(d02 * d13, np.finfo(float).tiny)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normal = -m / norm[..., None]
+    normal[~valid] = np.nan
+    a0 = -np.einsum("nfi,nfi->nf", normal, centroid)
+    return np.concatenate([a0[..., None], normal], axis=-1), valid
+
+
+def evaluate_planes(planes, points):
+    """``(..., 4)`` planes at ``(..., 3)`` points (broadcast) -> ``(...)`` values ``a(x)``."""
+    return planes[..., 0] + np.einsum("...i,...i->...", planes[..., 1:], points)
+
+
+def planarity_residuals(corners):
+    """Warp of every face.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+
+    Returns
+    -------
+    absolute : (n, 6) float
+        ``h``: distance of each face corner from the face's best-fit plane (module docstring).
+    relative : (n, 6) float
+        ``h / L``, ``L`` the face's longer diagonal (NaN for zero-size faces).
+    """
+    q = face_corners(np.asarray(corners, dtype=np.float64))
+    return quad_warps(q)
+
+
+def quad_warps(q):
+    """``(..., 4, 3)`` quadrilaterals -> (absolute, relative) warps ``(...)`` (see module doc)."""
+    e02 = q[..., 2, :] - q[..., 0, :]
+    e13 = q[..., 3, :] - q[..., 1, :]
+    m = np.cross(e02, e13)
+    norm = np.linalg.norm(m, axis=-1)
+    length = np.maximum(np.linalg.norm(e02, axis=-1), np.linalg.norm(e13, axis=-1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # The corners are at +-h; h = |m . (q1 - q0)| / (2 |m|).
+        h = np.abs(np.einsum("...i,...i->...", m, q[..., 1, :] - q[..., 0, :])) / (2 * norm)
+        h = np.where(norm > 0, h, np.nan)
+        rel = h / length
+    return h, rel
+
+
+def vertex_plane_distances(corners, planes):
+    """Signed distance of each corner from the three face planes that do not contain it.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+    planes : (n, 6, 4) float, from :func:`face_planes`
+
+    Returns
+    -------
+    (n, 8, 3) float
+        Entry ``[c, v, a]`` is ``plane(x_v)`` for the face ``FACES_NOT_CONTAINING[v, a]``
+        (the face at the opposite side of corner ``v`` along axis ``a``).
+    """
+    pl = planes[:, ref.FACES_NOT_CONTAINING, :]          # (n, 8, 3, 4)
+    return evaluate_planes(pl, corners[:, :, None, :])
+
+
+def signed_volumes(corners):
+    """``(n, 8, 3)`` -> ``(n,)``: volume of each cell as 6 tetrahedra (negative if inverted)."""
+    c = np.asarray(corners, dtype=np.float64)
+    # Split along the 0-6 diagonal into 6 tets, each positively oriented for a unit cube.
+    tets = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6],
+                     [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]])
+    a = c[:, tets[:, 1]] - c[:, tets[:, 0]]
+    b = c[:, tets[:, 2]] - c[:, tets[:, 0]]
+    d = c[:, tets[:, 3]] - c[:, tets[:, 0]]
+    return np.einsum("nti,nti->n", np.cross(a, b), d) / 6.0
+
+
+class CellClassification:
+    """Result of :func:`classify_cells`: arrays per cell, face and vertex.
+
+    Attributes
+    ----------
+    status : (n,) int8
+        :data:`CONFIG1`, :data:`NONPLANAR`, :data:`NONCONVEX`, :data:`INVERTED` or
+        :data:`DEGENERATE` (the first failing test in the order degenerate, inverted,
+        nonplanar, nonconvex).
+    warp_abs, warp_rel : (n, 6) float
+        Face warps (:func:`planarity_residuals`).
+    planar : (n, 6) bool
+    margins : (n, 8, 3) float
+        :func:`vertex_plane_distances` divided by the cell size (relative).
+    min_margin : (n,) float
+        The smallest relative margin; Configuration 1 needs it above ``tol.convexity``.
+    worst_vertex, worst_face : (n,) int
+        Corner (VTK index) and face (index into FACE_NAMES) where ``min_margin`` occurs.
+    volume : (n,) float
+        Signed volume.
+    size : (n,) float
+        Longest main diagonal (:func:`cell_sizes`).
+    """
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+    @property
+    def config1(self):
+        """(n,) bool: cells where Theorem 2 applies."""
+        return self.status == CONFIG1
+
+    def reason(self, cell):
+        """One line saying why cell ``cell`` is or is not in Configuration 1."""
+        s = int(self.status[cell])
+        if s == CONFIG1:
+            return "configuration 1 (planar, strictly convex)"
+        if s == DEGENERATE:
+            return "degenerate (zero-size face or zero volume)"
+        if s == INVERTED:
+            return f"inverted (signed volume {self.volume[cell]:.3g} < 0)"
+        if s == NONPLANAR:
+            f = int(np.nanargmax(self.warp_rel[cell]))
+            return (f"face {ref.FACE_NAMES[f]} is not planar (relative warp "
+                    f"{self.warp_rel[cell, f]:.3g})")
+        v, f = int(self.worst_vertex[cell]), int(self.worst_face[cell])
+        return (f"vertex {v} is not strictly inside the plane of face {ref.FACE_NAMES[f]} "
+                f"(relative distance {self.min_margin[cell]:.3g})")
+
+
+def classify_cells(corners, tol=TOL):
+    """Classify cells against Configuration 1 of the paper (Theorem 2).
+
+    Configuration 1: all six faces planar (relative warp <= ``tol.planarity``) and every
+    corner strictly on the inner side of the three face planes that do not contain it
+    (relative distance > ``tol.convexity``).  Equivalently: a strictly convex hexahedron
+    with planar quadrilateral faces.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+
+    Returns
+    -------
+    CellClassification
+    """
+    corners = np.asarray(corners, dtype=np.float64)
+    n = corners.shape[0]
+    # Work relative to each cell's first corner: results do not depend on position.
+    local = corners - corners[:, :1, :]
+    size = cell_sizes(local)
+    planes, face_ok = face_planes(local, tol=tol)
+    warp_abs, warp_rel = planarity_residuals(local)
+    planar = np.nan_to_num(warp_rel, nan=np.inf) <= tol.planarity
+    volume = signed_volumes(local)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        margins = vertex_plane_distances(local, planes) / size[:, None, None]
+    flat = np.nan_to_num(margins, nan=-np.inf).reshape(n, 24)
+    worst = np.argmin(flat, axis=1) if n else np.zeros(0, dtype=np.int64)
+    min_margin = flat[np.arange(n), worst]
+    worst_vertex = worst // 3
+    worst_face = ref.FACES_NOT_CONTAINING[worst_vertex, worst % 3]
+
+    degenerate = ~face_ok.all(axis=1) | ~(np.abs(volume) > tol.degenerate * size ** 3)
+    status = np.full(n, NONCONVEX, dtype=np.int8)
+    status[min_margin > tol.convexity] = CONFIG1
+    status[~planar.all(axis=1)] = NONPLANAR
+    status[volume < 0] = INVERTED
+    status[degenerate] = DEGENERATE
+    return CellClassification(status=status, warp_abs=warp_abs, warp_rel=warp_rel,
+                              planar=planar, margins=margins, min_margin=min_margin,
+                              worst_vertex=worst_vertex, worst_face=worst_face,
+                              volume=volume, size=size)

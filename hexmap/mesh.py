@@ -1,0 +1,118 @@
+"""The mesh object: hexahedra in VTK order, named point and cell data, other cells kept aside.
+
+A :class:`Mesh` validates its arrays once, at construction, and caches derived arrays
+(``corners``, the classification).  Its methods delegate to the pure modules.
+"""
+
+import numpy as np
+
+from .errors import InvalidMeshError
+
+
+class Mesh:
+    """A hexahedral mesh.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+        Point coordinates (converted to float64; must be finite).
+    cells : (n, 8) int
+        Hexahedra as point indices in VTK_HEXAHEDRON order (converted to int64).
+    point_data : dict of str -> (p, ...) array, optional
+    cell_data : dict of str -> (n, ...) array, optional
+        Arrays for the hexahedra only.
+    other_cells : list of (str, (m, k) int array), optional
+        Non-hexahedral cells as (meshio cell type name, connectivity), kept so that they
+        can be written back or reported; never used by the hexahedral algorithms.
+    structured_shape : tuple of 3 int, optional
+        ``(NI, NJ, NK)`` cells when the mesh is a structured grid; then cell
+        ``i + NI * (j + NJ * k)`` spans grid points ``(i..i+1, j..j+1, k..k+1)`` and points
+        are numbered ``i + (NI + 1) * (j + (NJ + 1) * k)``.  Kept on a round trip.
+    source : str, optional
+        The file the mesh was read from (used in messages).
+    """
+
+    def __init__(self, points, cells, point_data=None, cell_data=None, other_cells=None,
+                 structured_shape=None, source=None):
+        where = f"{source}: " if source else ""
+        points = np.asarray(points)
+        cells = np.asarray(cells)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise InvalidMeshError(f"{where}`points` must have shape (p, 3); got {points.shape}.")
+        if cells.ndim != 2 or cells.shape[1] != 8:
+            raise InvalidMeshError(f"{where}`cells` must have shape (n, 8); got {cells.shape}.")
+        if cells.shape[0] == 0:
+            raise InvalidMeshError(f"{where}the mesh has no hexahedra; hexmap needs at least one "
+                                   "hexahedral cell (VTK type 12 or voxel 11).")
+        if not np.issubdtype(cells.dtype, np.integer):
+            raise InvalidMeshError(f"{where}`cells` must hold integer point indices; got dtype "
+                                   f"{cells.dtype}.")
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self.cells = np.ascontiguousarray(cells, dtype=np.int64)
+        bad = ~np.isfinite(self.points).all(axis=1)
+        if bad.any():
+            ids = np.flatnonzero(bad)
+            raise InvalidMeshError(f"{where}{ids.size} point(s) have NaN or infinite coordinates "
+                                   f"(first ids: {ids[:10].tolist()}); fix or remove them.")
+        out = (self.cells < 0) | (self.cells >= len(self.points))
+        if out.any():
+            ids = np.flatnonzero(out.any(axis=1))
+            raise InvalidMeshError(f"{where}{ids.size} cell(s) reference point indices outside "
+                                   f"0..{len(self.points) - 1} (first cell ids: "
+                                   f"{ids[:10].tolist()}); the connectivity is corrupt.")
+        self.point_data = {k: np.asarray(v) for k, v in (point_data or {}).items()}
+        self.cell_data = {k: np.asarray(v) for k, v in (cell_data or {}).items()}
+        for name, arr in self.point_data.items():
+            if len(arr) != self.n_points:
+                raise InvalidMeshError(f"{where}point data {name!r} has {len(arr)} rows; the mesh "
+                                       f"has {self.n_points} points.")
+        for name, arr in self.cell_data.items():
+            if len(arr) != self.n_cells:
+                raise InvalidMeshError(f"{where}cell data {name!r} has {len(arr)} rows; the mesh "
+                                       f"has {self.n_cells} hexahedra.")
+        self.other_cells = [(str(t), np.asarray(c, dtype=np.int64)) for t, c in (other_cells or [])]
+        if structured_shape is not None:
+            structured_shape = tuple(int(x) for x in structured_shape)
+            if len(structured_shape) != 3 or np.prod(structured_shape) != self.n_cells:
+                raise InvalidMeshError(f"{where}structured_shape {structured_shape} does not match "
+                                       f"{self.n_cells} cells.")
+        self.structured_shape = structured_shape
+        self.source = source
+        self._corners = None
+
+    @property
+    def n_points(self):
+        return self.points.shape[0]
+
+    @property
+    def n_cells(self):
+        """Number of hexahedra."""
+        return self.cells.shape[0]
+
+    @property
+    def corners(self):
+        """(n, 8, 3) float: the corners of every cell (cached)."""
+        if self._corners is None:
+            self._corners = self.points[self.cells]
+        return self._corners
+
+    @property
+    def other_cell_counts(self):
+        """dict: number of non-hexahedral cells per meshio type name."""
+        counts = {}
+        for t, c in self.other_cells:
+            counts[t] = counts.get(t, 0) + len(c)
+        return counts
+
+    def copy(self, points=None, point_data=None, cell_data=None):
+        """A new mesh with the same cells; optionally new points or data (others kept)."""
+        return Mesh(self.points if points is None else points, self.cells,
+                    point_data=dict(self.point_data) if point_data is None else point_data,
+                    cell_data=dict(self.cell_data) if cell_data is None else cell_data,
+                    other_cells=self.other_cells, structured_shape=self.structured_shape,
+                    source=self.source)
+
+    def __repr__(self):
+        other = f", other cells {self.other_cell_counts}" if self.other_cells else ""
+        grid = f", structured {self.structured_shape}" if self.structured_shape else ""
+        return f"Mesh({self.n_points} points, {self.n_cells} hexahedra{other}{grid})"
