@@ -1,0 +1,97 @@
+"""Helpers shared by the subcommands: progress on stderr, JSON output, input/output guards."""
+
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+from hexmap.errors import InvalidArgumentError, OutputExistsError
+
+
+def add_common(parser, json_flag=True):
+    """Flags every subcommand has: ``-q`` and (optionally) ``--json``."""
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="print nothing on stderr (no progress, no summary)")
+    if json_flag:
+        parser.add_argument("--json", action="store_true",
+                            help="print a machine-readable JSON report on stdout")
+
+
+class Progress:
+    """A progress bar on stderr, shown only when stderr is a terminal and not ``quiet``.
+
+    ``Progress(total, label)(done)`` redraws at most 10 times a second; ``close()`` ends it.
+    Pass an instance as the ``progress`` callback of library functions that take one.
+    """
+
+    def __init__(self, total, label, quiet=False, stream=None):
+        self.stream = stream or sys.stderr
+        self.enabled = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.total, self.label = max(int(total), 1), label
+        self.start = self.last = time.perf_counter()
+
+    def __call__(self, done):
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.1 and done < self.total:
+            return
+        self.last = now
+        frac = min(done / self.total, 1.0)
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% {now - self.start:6.1f}s")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def info(args, message):
+    """A diagnostic line on stderr unless ``-q``."""
+    if not getattr(args, "quiet", False):
+        print(message, file=sys.stderr)
+
+
+def _jsonable(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def dump_json(report, stream=None):
+    """Print ``report`` (dict with numpy values allowed) as JSON; NaN/inf become null."""
+    def clean(x):
+        if isinstance(x, dict):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, np.ndarray):
+            return clean(x.tolist())
+        if isinstance(x, np.generic):
+            x = x.item()
+        if isinstance(x, float) and not np.isfinite(x):
+            return None
+        return x
+    json.dump(clean(report), stream or sys.stdout, indent=2, default=_jsonable)
+    (stream or sys.stdout).write("\n")
+
+
+def guard_output(output, *inputs, what="-o"):
+    """Refuse an output path that is one of the inputs (never overwrite an input)."""
+    if output is None:
+        return
+    out = os.path.realpath(output)
+    for path in inputs:
+        if path is not None and os.path.exists(path) and os.path.realpath(path) == out:
+            raise OutputExistsError(f"{what} {output} is the input file; choose another output "
+                                    "path (hexmap never overwrites its input).")
+    parent = os.path.dirname(out) or "."
+    if not os.path.isdir(parent):
+        raise InvalidArgumentError(f"{what} {output}: folder {parent} does not exist; create it "
+                                   "first.")
