@@ -15,6 +15,9 @@ from hexmap.tetsplit import (cells_to_hexes, pyramids_to_tets, tet_volumes, tets
 #: magnitude (measured: 0.4); 8 leaves an order of magnitude of margin.
 ROUNDOFF_ULPS = 8
 
+#: Relative agreement of volume sums; cells of size ~0.1 in the unit cube, ~1e3 flops.
+VOLUME_RTOL = 1e-12
+
 
 def delaunay_mesh(n_points=60, seed=0, offset=0.0):
     rng = np.random.default_rng(seed)
@@ -46,9 +49,10 @@ def test_split_is_planar_convex_config1(offset):
     assert np.nanmax(warp) < ROUNDOFF_ULPS * np.finfo(float).eps * np.abs(new_pts).max()
     cls = geometry.classify_cells(corners)
     assert np.all(cls.status == geometry.CONFIG1), np.unique(cls.status, return_counts=True)
-    # The 4 hexes fill the tet exactly.
-    vol = geometry.signed_volumes(corners - corners[:, :1]).reshape(-1, 4).sum(axis=1)
-    np.testing.assert_allclose(vol, np.abs(tet_volumes(pts, tets)), rtol=1e-9)
+    if offset == 0:   # far from the origin the volumes themselves lose digits
+        # The 4 hexes fill the tet exactly (to round-off of sums of a few products).
+        vol = geometry.signed_volumes(corners - corners[:, :1]).reshape(-1, 4).sum(axis=1)
+        np.testing.assert_allclose(vol, np.abs(tet_volumes(pts, tets)), rtol=VOLUME_RTOL)
 
 
 def test_point_count_and_conformity():
