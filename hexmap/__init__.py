@@ -13,6 +13,7 @@ from .errors import (HexmapError, InvalidArgumentError, InvalidMeshError, MeshFi
 from .tolerances import TOL, Tolerances
 from .mesh import Mesh
 from .geometry import classify_cells, face_planes, planarity_residuals
+from .io import read, write
 
 __all__ = [
     "__version__",
@@ -20,4 +21,5 @@ __all__ = [
     "MeshFormatError", "MissingDependencyError", "NotBirationalError", "OutputExistsError",
     "TOL", "Tolerances", "Mesh",
     "classify_cells", "face_planes", "planarity_residuals",
+    "read", "write",
 ]

@@ -1,0 +1,141 @@
+"""Mesh and point-cloud files: the only place hexmap touches VTK readers, meshio or pyvista
+for I/O, and the only place node orders are permuted (``reference.VOXEL_TO_HEX``).
+
+Entry points
+------------
+``read(path) -> Mesh`` and ``write(path, mesh)`` pick the format from the extension:
+
+- VTK, through VTK's own readers/writers: ``.vtu`` (read, write), legacy ``.vtk``
+  (unstructured or structured grid; read, write), ``.vts`` (structured; read, write, the
+  (I, J, K) grid survives), ``.vti`` / ``.vtr`` (read as structured hexahedra).
+- meshio: Gmsh ``.msh``, Exodus ``.e/.exo/.ex2``, XDMF ``.xdmf/.xmf``, Abaqus ``.inp``,
+  MED ``.med`` (see ``hexmap/io/_meshio.py`` for what each keeps; Exodus needs netCDF4,
+  XDMF and MED need h5py).
+
+Hexahedra (VTK_HEXAHEDRON, and VTK_VOXEL reordered) become ``Mesh.cells``; other cells
+go to ``Mesh.other_cells`` with meshio type names, without their cell data.  Point data
+and the hexahedra's cell data are kept (bool arrays come back as uint8, arrays with more
+than 2 dimensions as ``(n, -1)``).  Writes are atomic and never replace ``mesh.source``.
+"""
+
+from pathlib import Path
+
+from ..errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
+from ._atomic import atomic_output
+from ._points import read_points, write_points
+
+__all__ = ["read", "write", "atomic_output", "to_pyvista", "from_pyvista", "read_points",
+           "write_points", "READ_FORMATS", "WRITE_FORMATS"]
+
+_VTK_READ = (".vtu", ".vtk", ".vts", ".vti", ".vtr")
+_VTK_WRITE = (".vtu", ".vtk", ".vts")
+_MESHIO = (".msh", ".e", ".exo", ".ex2", ".xdmf", ".xmf", ".inp", ".med")
+#: Extensions :func:`read` accepts.
+READ_FORMATS = _VTK_READ + _MESHIO
+#: Extensions :func:`write` accepts.
+WRITE_FORMATS = _VTK_WRITE + _MESHIO
+
+
+def _existing(path, what="mesh"):
+    path = Path(path)
+    if not path.exists():
+        raise MeshFileNotFoundError(f"{path}: {what} file not found; check the path and the "
+                                    "current folder.")
+    if path.is_dir():
+        raise MeshFormatError(f"{path}: is a folder, not a {what} file.")
+    return path
+
+
+def read(path, *, keep_other=True):
+    """Read a hexahedral mesh file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file with one of :data:`READ_FORMATS` (by extension, case-insensitive).
+    keep_other : bool
+        Keep non-hexahedral cells in ``Mesh.other_cells`` (default) or drop them.
+
+    Returns
+    -------
+    Mesh
+        ``points (p, 3) float64``, ``cells (n, 8) int64`` in VTK_HEXAHEDRON order, named
+        point and cell data, ``structured_shape`` for structured grids, ``source=str(path)``.
+
+    Raises
+    ------
+    MeshFileNotFoundError, MeshFormatError (unknown extension, corrupt file),
+    InvalidMeshError (no hexahedra, bad indices, NaN/inf points, empty structured grid),
+    MissingDependencyError (a format whose optional package is not installed).
+    """
+    path = _existing(path)
+    suffix = path.suffix.lower()
+    if suffix in _VTK_READ:
+        from ._vtk import dataset_to_mesh, read_dataset
+        return dataset_to_mesh(read_dataset(path), source=str(path), keep_other=keep_other)
+    if suffix in _MESHIO:
+        from ._meshio import read_meshio
+        return read_meshio(path, keep_other=keep_other)
+    raise MeshFormatError(f"{path}: unknown mesh format {suffix or '(no extension)'!r}; "
+                          f"hexmap reads {', '.join(READ_FORMATS)}.")
+
+
+def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True):
+    """Write ``mesh`` atomically (temporary file in the same folder, then rename).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file with one of :data:`WRITE_FORMATS`.  ``.vts`` needs a structured mesh.
+    mesh : Mesh
+    other_cells : {"keep", "drop"}
+        Write ``mesh.other_cells`` after the hexahedra, or omit them.
+    binary : bool
+        Binary data (default) or ASCII where the format has both (.vtu, .vts, .vtk, .msh).
+    overwrite_protect : bool or iterable of paths
+        ``True``: refuse to replace ``mesh.source`` (the file it was read from).  An iterable
+        adds those paths (e.g. every input of a command).  ``False``: no check.
+
+    Raises
+    ------
+    OutputExistsError, InvalidArgumentError, MeshFormatError, MissingDependencyError.
+    """
+    from ..mesh import Mesh
+    if not isinstance(mesh, Mesh):
+        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
+    if other_cells not in ("keep", "drop"):
+        raise InvalidArgumentError(f"`other_cells` must be 'keep' or 'drop'; got {other_cells!r}.")
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in WRITE_FORMATS:
+        raise MeshFormatError(f"{path}: unknown output format {suffix or '(no extension)'!r}; "
+                              f"hexmap writes {', '.join(WRITE_FORMATS)}.")
+    if overwrite_protect is False:
+        protect = []
+    else:
+        protect = [] if overwrite_protect is True else list(overwrite_protect)
+        protect.append(mesh.source)
+    if suffix == ".vts" and mesh.other_cells and other_cells == "keep":
+        raise MeshFormatError(f"{path}: a .vts file cannot hold the mesh's "
+                              f"{sum(mesh.other_cell_counts.values())} non-hexahedral cells; "
+                              "pass other_cells='drop' or write .vtu.")
+    if suffix in _VTK_WRITE:
+        from ._vtk import write_vtk as writer
+    else:
+        from ._meshio import write_meshio as writer
+    with atomic_output(path, protect=protect) as tmp:
+        writer(tmp, mesh, suffix, other_cells=other_cells, binary=binary, path=path)
+
+
+def to_pyvista(mesh, other_cells="keep"):
+    """``pyvista.UnstructuredGrid`` of ``mesh``: hexahedra are cells ``0..n-1`` (VTK type
+    12), then the other cells if ``other_cells="keep"``; point and cell data attached."""
+    from ._vtk import mesh_to_ugrid
+    return mesh_to_ugrid(mesh, other_cells)
+
+
+def from_pyvista(dataset, source=None, keep_other=True):
+    """A :class:`~hexmap.mesh.Mesh` from a pyvista or VTK dataset (structured grids keep
+    their ``structured_shape``; voxels are reordered)."""
+    from ._vtk import dataset_to_mesh
+    return dataset_to_mesh(dataset, source=source, keep_other=keep_other)

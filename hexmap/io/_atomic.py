@@ -1,0 +1,67 @@
+"""Atomic output files that never overwrite an input."""
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+from ..errors import InvalidArgumentError, OutputExistsError
+
+
+def _same_file(a, b):
+    try:
+        return os.path.realpath(a) == os.path.realpath(b) or (
+            os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_output_path(path, protect=()):
+    """Raise unless ``path`` can be written: its folder exists, it is not a folder, and it is
+    none of the ``protect`` paths (the inputs)."""
+    path = Path(path)
+    for p in protect:
+        if p is not None and _same_file(path, p):
+            raise OutputExistsError(f"{path}: this is an input file; choose another output path "
+                                    "(hexmap never overwrites its input).")
+    if path.is_dir():
+        raise InvalidArgumentError(f"{path}: is a folder; give a file name to write.")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise InvalidArgumentError(f"{path}: folder {parent} does not exist; create it first.")
+
+
+@contextlib.contextmanager
+def atomic_output(path, protect=()):
+    """Write a file atomically: ``with atomic_output("out.csv") as tmp: write(tmp)``.
+
+    Yields a temporary path in the same folder with the same suffix (so writers that pick
+    a format from the extension still work).  When the block ends normally the temporary
+    file replaces ``path`` in one ``os.replace``; on an exception it is removed and
+    ``path`` is untouched.
+
+    Parameters
+    ----------
+    path : str or Path
+        The final output file.
+    protect : iterable of paths
+        Input files ``path`` must not be (raises :class:`~hexmap.errors.OutputExistsError`).
+    """
+    path = Path(path)
+    check_output_path(path, protect)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
+                               dir=path.parent if str(path.parent) else ".")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; give the usual mode
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -1,0 +1,145 @@
+"""Non-VTK mesh formats through meshio: Gmsh, Exodus, XDMF, Abaqus, MED.
+
+meshio is wrapped so that it can never end the process (it calls ``sys.exit`` on some
+inputs) nor print (it warns through ``rich`` on stderr): every call runs under
+:func:`_guarded`, which turns any exception or ``SystemExit`` into
+:class:`~hexmap.errors.MeshFormatError` naming the file.
+
+What survives a write-read round trip here (meshio 5.3.5, tested in tests/test_io.py):
+
+=========  ==================  ======  ==========  =========  ==========================
+format     extensions          points  point data  cell data  needs
+=========  ==================  ======  ==========  =========  ==========================
+gmsh       .msh (v4.1, v2.2)   yes     yes         yes        -
+exodus     .e .exo .ex2        yes     yes         no         netCDF4
+xdmf       .xdmf .xmf          yes     yes         yes        h5py
+abaqus     .inp                yes     no          no         -
+med        .med                yes     yes         yes        h5py
+=========  ==================  ======  ==========  =========  ==========================
+
+Gmsh ASCII files written by meshio 5.3.5 under numpy 2 hold ``np.float64(...)`` text in
+their data sections; :func:`write_meshio` repairs that text before the file is published.
+"""
+
+import contextlib
+import io as _io
+import re
+
+import numpy as np
+
+from ..errors import InvalidMeshError, MeshFormatError, MissingDependencyError
+from ..mesh import Mesh
+
+#: extension -> (meshio format name, optional module it needs)
+FORMATS = {
+    ".msh": ("gmsh", None),
+    ".e": ("exodus", "netCDF4"), ".exo": ("exodus", "netCDF4"), ".ex2": ("exodus", "netCDF4"),
+    ".xdmf": ("xdmf", "h5py"), ".xmf": ("xdmf", "h5py"),
+    ".inp": ("abaqus", None),
+    ".med": ("med", "h5py"),
+}
+_NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
+
+
+def _require(path, module):
+    if module is None:
+        return
+    try:
+        __import__(module)
+    except ImportError:
+        raise MissingDependencyError(
+            f"{path}: this format needs the Python package {module}; install it with "
+            f"`pip install {module}` (or `pip install 'hexmap[io]'`).") from None
+
+
+@contextlib.contextmanager
+def _guarded(path, action):
+    sink = _io.StringIO()
+    try:
+        with contextlib.redirect_stderr(sink), contextlib.redirect_stdout(sink):
+            yield
+    except (MissingDependencyError, MeshFormatError):
+        raise
+    except ModuleNotFoundError as exc:
+        raise MissingDependencyError(
+            f"{path}: meshio needs the Python package {exc.name} for this format; install it "
+            f"with `pip install {exc.name}`.") from None
+    except (Exception, SystemExit) as exc:
+        detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        hint = ("the file is corrupt, truncated or not in the format its extension says"
+                if action == "read" else "check the mesh's data arrays and the folder")
+        raise MeshFormatError(f"{path}: meshio could not {action} it ({detail}); {hint}.") from None
+
+
+def read_meshio(path, keep_other=True):
+    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
+    import meshio
+    fmt, module = FORMATS[path.suffix.lower()]
+    _require(path, module)
+    with _guarded(path, "read"):
+        m = meshio.read(str(path), file_format=fmt)
+    points = np.asarray(m.points, dtype=np.float64)
+    if points.ndim == 2 and points.shape[1] == 2:
+        points = np.hstack([points, np.zeros((len(points), 1))])
+    hex_blocks = [i for i, c in enumerate(m.cells) if c.type == "hexahedron" and len(c.data)]
+    if not hex_blocks:
+        counts = {}
+        for c in m.cells:
+            counts[c.type] = counts.get(c.type, 0) + len(c.data)
+        found = ", ".join(f"{n} {t}" for t, n in counts.items()) or "none"
+        raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
+                               "hexahedral cells.")
+    cells = np.concatenate([m.cells[i].data for i in hex_blocks]).astype(np.int64)
+    other = [(c.type, np.asarray(c.data, dtype=np.int64)) for i, c in enumerate(m.cells)
+             if i not in hex_blocks and len(c.data)] if keep_other else []
+    for name, block in other:
+        if block.size and (block.min() < 0 or block.max() >= len(points)):
+            raise InvalidMeshError(f"{path}: {name} cells reference point indices outside "
+                                   f"0..{len(points) - 1}; the connectivity is corrupt.")
+    cell_data = {}
+    for name, blocks in m.cell_data.items():
+        arrays = [np.asarray(blocks[i]) for i in hex_blocks]
+        if arrays and all(a.dtype.kind in "biuf" for a in arrays):
+            cell_data[name] = np.concatenate(arrays)
+    point_data = {k: np.asarray(v) for k, v in m.point_data.items()
+                  if np.asarray(v).dtype.kind in "biuf"}
+    return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
+                source=str(path))
+
+
+def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
+    """Write ``mesh`` to ``tmp`` in the meshio format of ``suffix`` (hexahedra first).
+
+    Cell-data rows of kept other cells are NaN (floats) or 0.  Gmsh is written as MSH 4.1,
+    binary unless ``binary=False``; XDMF with its data inline (XML), as one file.
+    """
+    import meshio
+    path = path or tmp
+    fmt, module = FORMATS[suffix]
+    _require(path, module)
+    blocks = [("hexahedron", mesh.cells)]
+    if other_cells == "keep":
+        blocks += [(t, c) for t, c in mesh.other_cells if len(c)]
+    cell_data = {}
+    for name, arr in mesh.cell_data.items():
+        arr = np.asarray(arr)
+        fill = np.nan if arr.dtype.kind == "f" else 0
+        cell_data[name] = [arr] + [np.full((len(c),) + arr.shape[1:], fill, dtype=arr.dtype)
+                                   for _, c in blocks[1:]]
+    point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
+                      else np.asarray(v)) for k, v in mesh.point_data.items()}
+    m = meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
+    kwargs = {}
+    if fmt == "gmsh":
+        kwargs["binary"] = bool(binary)
+    elif fmt == "xdmf":
+        kwargs["data_format"] = "XML"    # one self-contained file (HDF would add a .h5 beside it)
+    with _guarded(path, "write"):
+        meshio.write(str(tmp), m, file_format=fmt, **kwargs)
+    if fmt == "gmsh" and not binary:
+        with open(tmp, "rb") as fh:
+            text = fh.read()
+        fixed = _NUMPY_REPR.sub(rb"\1", text)
+        if fixed != text:
+            with open(tmp, "wb") as fh:
+                fh.write(fixed)
