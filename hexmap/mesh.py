@@ -104,6 +104,41 @@ class Mesh:
             counts[t] = counts.get(t, 0) + len(c)
         return counts
 
+    def duplicate_points(self, distance=0.0):
+        """Groups of points at the same place (reading never rejects them; ``check`` reports).
+
+        Parameters
+        ----------
+        distance : float
+            Points closer than or as close as this (absolute, in mesh units) are grouped,
+            transitively; ``0.0`` (default) groups exactly equal coordinates only.
+
+        Returns
+        -------
+        list of (m,) int64 arrays
+            One array per group of ``m >= 2`` point ids, ascending, groups ordered by their
+            first id; ``[]`` when every point is distinct.
+        """
+        if self.n_points < 2:
+            return []
+        if distance > 0:
+            from scipy.sparse import coo_matrix
+            from scipy.sparse.csgraph import connected_components
+            from scipy.spatial import cKDTree
+            pairs = cKDTree(self.points).query_pairs(distance, output_type="ndarray")
+            if len(pairs) == 0:
+                return []
+            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                               shape=(self.n_points, self.n_points))
+            _, labels = connected_components(graph, directed=False)
+        else:
+            _, labels = np.unique(self.points, axis=0, return_inverse=True)
+            labels = labels.ravel()
+        order = np.argsort(labels, kind="stable")
+        bounds = np.flatnonzero(np.diff(labels[order])) + 1
+        groups = [g for g in np.split(order, bounds) if len(g) > 1]
+        return sorted((np.sort(g).astype(np.int64) for g in groups), key=lambda g: g[0])
+
     def copy(self, points=None, point_data=None, cell_data=None):
         """A new mesh with the same cells; optionally new points or data (others kept)."""
         return Mesh(self.points if points is None else points, self.cells,

@@ -1,0 +1,70 @@
+"""Tests of the Mesh object: validation at construction, cached arrays, duplicate points."""
+
+import numpy as np
+import pytest
+
+from hexmap.errors import InvalidMeshError
+from hexmap.mesh import Mesh
+from hexmap.samples import box_grid, grid_cells, grid_points
+
+
+def _box():
+    return grid_points((2, 1, 1)), grid_cells((2, 1, 1))
+
+
+def test_basic_properties():
+    pts, cells = _box()
+    m = Mesh(pts, cells, point_data={"f": np.arange(12.0)}, cell_data={"c": [1, 2]},
+             other_cells=[("quad", [[0, 1, 4, 3]]), ("quad", [[1, 2, 5, 4]]),
+                          ("line", [[0, 1]])], structured_shape=(2, 1, 1), source="a.vtu")
+    assert (m.n_points, m.n_cells) == (12, 2)
+    assert m.points.dtype == np.float64 and m.cells.dtype == np.int64
+    assert m.corners.shape == (2, 8, 3)
+    np.testing.assert_array_equal(m.corners[1, 0], pts[cells[1, 0]])
+    assert m.other_cell_counts == {"quad": 2, "line": 1}
+    assert "structured (2, 1, 1)" in repr(m) and "quad" in repr(m)
+    c = m.copy(points=pts + 1.0)
+    np.testing.assert_array_equal(c.points, pts + 1.0)
+    assert c.structured_shape == (2, 1, 1) and c.source == "a.vtu"
+    assert c.cell_data.keys() == {"c"}
+
+
+@pytest.mark.parametrize("points, cells, kw, match", [
+    (np.zeros((12, 2)), None, {}, r"`points` must have shape \(p, 3\); got \(12, 2\)"),
+    (None, np.zeros((2, 4), int), {}, r"`cells` must have shape \(n, 8\); got \(2, 4\)"),
+    (None, np.zeros((0, 8), int), {}, "no hexahedra"),
+    (None, np.zeros((2, 8)), {}, "integer point indices"),
+    (None, np.full((2, 8), 12), {}, r"outside 0\.\.11"),
+    (None, np.full((2, 8), -1), {}, "outside"),
+    (None, None, {"point_data": {"f": np.zeros(3)}}, "point data 'f' has 3 rows"),
+    (None, None, {"cell_data": {"c": np.zeros(3)}}, "cell data 'c' has 3 rows"),
+    (None, None, {"structured_shape": (3, 1, 1)}, "does not match 2 cells"),
+])
+def test_validation(points, cells, kw, match):
+    pts, cl = _box()
+    with pytest.raises(InvalidMeshError, match=match):
+        Mesh(pts if points is None else points, cl if cells is None else cells, **kw)
+
+
+def test_nan_points_name_the_source():
+    pts, cells = _box()
+    pts[3, 1] = np.nan
+    pts[5, 0] = np.inf
+    with pytest.raises(InvalidMeshError, match=r"^bad\.vtu: 2 point\(s\) have NaN or infinite.*"
+                                                r"\[3, 5\]"):
+        Mesh(pts, cells, source="bad.vtu")
+
+
+def test_duplicate_points_none():
+    assert box_grid((2, 2, 2)).duplicate_points() == []
+
+
+def test_duplicate_points_exact_and_distance():
+    m = box_grid((2, 1, 1))
+    pts = np.vstack([m.points, m.points[[4, 0, 4]], m.points[7] + 1e-9])   # ids 12, 13, 14, 15
+    dup = Mesh(pts, m.cells)
+    groups = dup.duplicate_points()
+    assert [g.tolist() for g in groups] == [[0, 13], [4, 12, 14]]
+    near = dup.duplicate_points(distance=1e-6)
+    assert [g.tolist() for g in near] == [[0, 13], [4, 12, 14], [7, 15]]
+    assert all(g.dtype == np.int64 for g in near)
