@@ -1,0 +1,148 @@
+"""``hexmap mesh INPUT -o OUT.vtu``: a birational hex mesh from a closed surface or a tet mesh.
+
+A surface (STL, PLY, OBJ, VTP, OFF) is tetrahedralized with fTetWild and every tetrahedron
+split into 4 hexahedra; a volume mesh (``.vtu``, ``.vtk``, ``.msh``, ...) with tetrahedra,
+wedges, pyramids and hexahedra is split directly.  The output has cell data ``weights``
+(8 per cell, VTK order, Theorem 2), ``scaled_jacobian`` and ``source_cell``.
+Exit codes: 0 every cell is in Configuration 1, 1 some are not (their weights are NaN),
+2 could not run.
+"""
+
+import time
+
+import numpy as np
+
+from . import _common
+
+#: Percentiles of the scaled Jacobian reported.
+PERCENTILES = (1, 5, 25, 50)
+
+
+def add_arguments(parser):
+    parser.add_argument("input", metavar="INPUT",
+                        help="closed triangle surface (STL/PLY/OBJ/VTP/OFF) or volume mesh "
+                             "(.vtu/.vtk/.msh: tets, wedges, pyramids, hexes)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT",
+                        help="output hex mesh (.vtu recommended)")
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--edge-length", type=float, metavar="L",
+                      help="target tet edge length, absolute (surface input)")
+    size.add_argument("--edge-length-rel", type=float, metavar="R",
+                      help="target tet edge length relative to the bounding-box diagonal "
+                           "(default 0.05)")
+    parser.add_argument("--epsilon", type=float, default=1e-3, metavar="E",
+                        help="fTetWild envelope, relative to the bounding-box diagonal "
+                             "(default 1e-3)")
+    parser.add_argument("--no-optimize", action="store_true",
+                        help="skip fTetWild's quality optimisation (much faster, worse tets)")
+    parser.add_argument("--threads", type=int, default=0, metavar="N",
+                        help="fTetWild threads (default 0: all cores)")
+    parser.add_argument("--open", choices=("error", "warn"), default="error",
+                        help="open or non-manifold surface: refuse (default) or warn and let "
+                             "fTetWild guess the inside")
+    parser.add_argument("--weights", choices=("closest", "unit", "conforming"),
+                        default="closest", help="free-weight strategy (default closest)")
+    parser.add_argument("--tets-out", metavar="TETS.vtu",
+                        help="also write the tetrahedra (fTetWild output is not deterministic: "
+                             "keep them to reproduce a run)")
+    _common.add_common(parser)
+
+
+def _quality_summary(sj):
+    return {"min": float(sj.min()), "max": float(sj.max()), "mean": float(sj.mean()),
+            **{f"p{q}": float(np.percentile(sj, q)) for q in PERCENTILES}}
+
+
+def _write_tets(path, points, tets):
+    import pyvista as pv
+    from hexmap.io import atomic_output
+    grid = pv.UnstructuredGrid({pv.CellType.TETRA: tets}, points)
+    with atomic_output(path) as tmp:
+        grid.save(tmp)
+
+
+def compute_weights(mesh, strategy):
+    """``(n, 8)`` weights, ``(n,)`` valid, and the conforming face mismatch (or None)."""
+    from hexmap import weights as hw
+    if strategy == "conforming":
+        from hexmap.weights import conforming_weights
+        res = conforming_weights(mesh.points, mesh.cells)
+        return res.weights, res.valid, res.face_mismatch
+    res = hw.hexahedral_weights(mesh.corners, strategy=strategy)
+    return res.weights, res.valid, None
+
+
+def run(args):
+    from hexmap import geometry, tetmesh
+    from hexmap.io import write
+
+    _common.guard_output(args.output, args.input)
+    _common.guard_output(args.tets_out, args.input, what="--tets-out")
+    t_start = time.perf_counter()
+    if tetmesh.is_surface_file(args.input):
+        _common.info(args, f"meshing {args.input} with fTetWild ...")
+        res = tetmesh.surface_to_hexes(args.input, edge_length=args.edge_length,
+                                       edge_length_rel=args.edge_length_rel,
+                                       epsilon=args.epsilon, optimize=not args.no_optimize,
+                                       threads=args.threads, open_surface=args.open)
+    else:
+        if args.edge_length is not None or args.edge_length_rel is not None:
+            _common.info(args, "note: --edge-length applies to surface input only; ignored")
+        res = tetmesh.volume_to_hexes(args.input)
+    mesh, timings = res.mesh, dict(res.timings)
+
+    t0 = time.perf_counter()
+    weights, valid, mismatch = compute_weights(mesh, args.weights)
+    timings["weights"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cls = geometry.classify_cells(mesh.corners)
+    sj = tetmesh.scaled_jacobians(mesh.points, mesh.cells)
+    timings["quality"] = time.perf_counter() - t0
+    mesh.cell_data["weights"] = weights
+    mesh.cell_data["scaled_jacobian"] = sj
+    mesh.cell_data["config1"] = cls.config1.astype(np.int8)
+
+    t0 = time.perf_counter()
+    write(args.output, mesh)
+    if args.tets_out:
+        _write_tets(args.tets_out, res.tet_points, res.tet_cells)
+    timings["write"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+
+    n_bad = int((~valid).sum())
+    report = {
+        "input": args.input, "output": args.output,
+        "n_tets": int(len(res.tet_cells)), "n_cells": mesh.n_cells, "n_points": mesh.n_points,
+        "n_kept_hexes": int(np.sum(mesh.cell_data["source_cell"] < 0)),
+        "n_nonconforming_faces": res.n_nonconforming,
+        "n_config1_cells": int(cls.config1.sum()), "n_invalid_cells": n_bad,
+        "max_warp": float(np.nanmax(cls.warp_rel)),
+        "scaled_jacobian": _quality_summary(sj),
+        "weights": args.weights,
+        "max_face_mismatch": None if mismatch is None or not len(mismatch)
+        else float(np.max(mismatch)),
+        "timings_s": timings,
+    }
+    if res.surface is not None:
+        report["surface"] = res.surface._asdict()
+        report["surface"]["closed"] = res.surface.closed
+    if args.json:
+        _common.dump_json(report)
+    q = report["scaled_jacobian"]
+    _common.info(args, f"{report['n_tets']} tets -> {mesh.n_cells} hexahedra, "
+                       f"{mesh.n_points} points; Configuration 1: {report['n_config1_cells']}/"
+                       f"{mesh.n_cells}; max relative warp {report['max_warp']:.2e}")
+    _common.info(args, f"scaled Jacobian: min {q['min']:.3f}, p1 {q['p1']:.3f}, "
+                       f"p5 {q['p5']:.3f}, median {q['p50']:.3f}")
+    if res.n_nonconforming:
+        _common.info(args, f"warning: {res.n_nonconforming} hexahedron face(s) meet a split "
+                           "wedge/pyramid and are not conforming")
+    if report["max_face_mismatch"] is not None:
+        _common.info(args, f"conforming weights: max face mismatch "
+                           f"{report['max_face_mismatch']:.2e} (log)")
+    _common.info(args, "time: " + ", ".join(f"{k} {v:.2f}s" for k, v in timings.items()))
+    if n_bad:
+        _common.info(args, f"{n_bad} cell(s) are not in Configuration 1 (weights NaN): "
+                           f"first ids {np.flatnonzero(~valid)[:10].tolist()}")
+    _common.info(args, f"wrote {args.output}")
+    return 1 if n_bad else 0

@@ -1,0 +1,387 @@
+"""Hex meshes that are birational by construction: surface -> tets (fTetWild) -> hexahedra.
+
+Pipeline: read and check a closed triangle surface, tetrahedralize it with fTetWild
+(through ``pytetwild``), split every tetrahedron into 4 hexahedra
+(:func:`hexmap.tetsplit.tets_to_hexes`).  Every output cell has exactly planar faces and is
+convex, i.e. in Configuration 1, so Theorem 2 weights exist for all of them.
+
+An existing volume mesh (``.vtu``, ``.vtk``, ``.msh``, anything ``pyvista.read`` opens) can
+be used instead of a surface: tetrahedra are split into 4 hexahedra, wedges into 3 tets and
+pyramids into 2 first (minimal-vertex-index rule, conforming), hexahedra are kept as they
+are (:func:`hexmap.tetsplit.cells_to_hexes`).  Other cell types are refused.
+
+Determinism
+-----------
+fTetWild's output is **not deterministic**: two runs on the same input, even with one
+thread, give different meshes (different point and cell counts).  ``pytetwild`` exposes no
+seed.  To reproduce a result, keep the tet mesh (``tets_out=``) or the hex mesh written
+the first time; meshing an existing tet mesh is deterministic.
+
+fTetWild writes ``__tracked_surface.stl`` into the current working directory; this module
+runs it inside a temporary directory and restores the working directory afterwards.
+"""
+
+import contextlib
+import os
+import tempfile
+import time
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError, \
+    MeshFormatError, MissingDependencyError
+from .mesh import Mesh
+from .tetsplit import cells_to_hexes, tet_volumes, tets_to_hexes
+
+#: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
+SURFACE_SUFFIXES = (".stl", ".ply", ".obj", ".vtp", ".off", ".g", ".byu")
+
+#: VTK cell type ids this module reads from volume meshes.
+_VTK_TETRA, _VTK_HEXAHEDRON, _VTK_WEDGE, _VTK_PYRAMID = 10, 12, 13, 14
+_VTK_VOXEL = 11
+
+
+class SurfaceWarning(UserWarning):
+    """The input surface is open or non-manifold; fTetWild meshes it anyway (best effort)."""
+
+
+class SurfaceReport(NamedTuple):
+    """What :func:`check_surface` found.
+
+    ``n_open_edges``: edges used by one triangle; ``n_nonmanifold_edges``: edges used by
+    three or more; ``n_degenerate_faces``: triangles of (relative) zero area.
+    """
+
+    n_points: int
+    n_faces: int
+    n_open_edges: int
+    n_nonmanifold_edges: int
+    n_degenerate_faces: int
+    diagonal: float
+
+    @property
+    def closed(self):
+        return self.n_open_edges == 0 and self.n_nonmanifold_edges == 0
+
+
+class MeshingResult(NamedTuple):
+    """Result of :func:`surface_to_hexes` / :func:`volume_to_hexes`.
+
+    ``mesh``: the hexahedral :class:`~hexmap.Mesh` (cell data ``source_cell``: the tet or
+    input cell each hexahedron comes from); ``tet_points``, ``tet_cells``: the tetrahedra
+    that were split; ``timings``: seconds per stage; ``surface``: the
+    :class:`SurfaceReport` (None for volume input); ``n_nonconforming``: quad faces of kept
+    hexahedra that face a split wedge or pyramid.
+    """
+
+    mesh: Mesh
+    tet_points: np.ndarray
+    tet_cells: np.ndarray
+    timings: dict
+    surface: object
+    n_nonconforming: int
+
+
+def _pyvista():
+    try:
+        import pyvista
+    except ImportError as exc:
+        raise MissingDependencyError("reading surfaces needs pyvista: pip install pyvista") from exc
+    return pyvista
+
+
+def _check_path(path):
+    if not os.path.exists(path):
+        raise MeshFileNotFoundError(f"{path}: no such file; check the path.")
+
+
+def read_surface(path):
+    """Read a triangle surface (STL, PLY, OBJ, VTP, ...) with pyvista.
+
+    Polygons are triangulated; duplicate points are merged.
+
+    Returns
+    -------
+    points : (p, 3) float
+    faces : (f, 3) int
+    """
+    pv = _pyvista()
+    _check_path(path)
+    try:
+        data = pv.read(path)
+    except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content
+        raise MeshFormatError(f"{path}: could not read it as a surface ({exc}).") from exc
+    if not isinstance(data, pv.PolyData):
+        data = data.extract_surface()
+    data = data.triangulate().clean()
+    if data.n_cells == 0 or data.n_points == 0:
+        raise InvalidMeshError(f"{path}: the surface has no triangles; hexmap mesh needs a "
+                               "closed triangle surface.")
+    faces = data.regular_faces if data.is_all_triangles else None
+    if faces is None:
+        raise InvalidMeshError(f"{path}: the surface has lines or points besides triangles; "
+                               "remove them or give a pure triangle surface.")
+    return np.asarray(data.points, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+
+
+def check_surface(points, faces, tol=None):
+    """Count open, non-manifold and degenerate pieces of a triangle surface.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    faces : (f, 3) int
+
+    Returns
+    -------
+    SurfaceReport
+    """
+    from .tolerances import TOL
+    tol = tol or TOL
+    points = np.asarray(points, dtype=np.float64)
+    faces = np.asarray(faces)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) == 0:
+        raise InvalidArgumentError(f"`points` must have shape (p, 3) with p > 0; got "
+                                   f"{points.shape}.")
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise InvalidArgumentError(f"`faces` must have shape (f, 3) with f > 0 (triangles); got "
+                                   f"{faces.shape}.")
+    if not np.isfinite(points).all():
+        raise InvalidMeshError("the surface has NaN or infinite coordinates; fix them first.")
+    if faces.min() < 0 or faces.max() >= len(points):
+        raise InvalidArgumentError(f"`faces` has point ids outside 0..{len(points) - 1}.")
+    used = points[np.unique(faces)]
+    diagonal = float(np.linalg.norm(used.max(axis=0) - used.min(axis=0)))
+    edges = np.sort(faces[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2), axis=1)
+    _, mult = np.unique(edges, axis=0, return_counts=True)
+    x = points[faces]
+    area2 = np.linalg.norm(np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]), axis=1)
+    degenerate = area2 <= tol.degenerate * max(diagonal, np.finfo(float).tiny) ** 2
+    return SurfaceReport(len(points), len(faces), int(np.sum(mult == 1)),
+                         int(np.sum(mult > 2)), int(degenerate.sum()), diagonal)
+
+
+@contextlib.contextmanager
+def _in_tempdir():
+    """Run the body with the cwd in a fresh temporary directory; restore and delete it."""
+    old = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="hexmap-ftetwild-") as tmp:
+        os.chdir(tmp)
+        try:
+            yield tmp
+        finally:
+            os.chdir(old)
+
+
+def tetrahedralize(points, faces, edge_length=None, edge_length_rel=None, epsilon=1e-3,
+                   optimize=True, threads=0, open_surface="error"):
+    """Tetrahedralize the inside of a closed triangle surface with fTetWild.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    faces : (f, 3) int
+    edge_length : float, optional
+        Target tet edge length, absolute (same units as ``points``).
+    edge_length_rel : float, optional
+        Target edge length relative to the bounding-box diagonal, in ``(0, 1]``; default
+        0.05 (fTetWild's default) when neither is given.  Give at most one of the two.
+    epsilon : float
+        fTetWild envelope: the largest distance of the output boundary from the input
+        surface, relative to the bounding-box diagonal.
+    optimize : bool
+        Run fTetWild's quality optimisation (slower, better tets).
+    threads : int
+        Number of threads; 0 uses all cores.
+    open_surface : {"error", "warn"}
+        Policy for surfaces with open or non-manifold edges: raise
+        :class:`~hexmap.InvalidMeshError`, or warn (:class:`SurfaceWarning`) and let
+        fTetWild fill what its winding number calls the inside.
+
+    Returns
+    -------
+    tet_points : (q, 3) float
+    tets : (m, 4) int
+        Positively oriented tetrahedra.  Not deterministic (module docstring).
+    report : SurfaceReport
+    """
+    report = check_surface(points, faces)
+    if open_surface not in ("error", "warn"):
+        raise InvalidArgumentError(f"`open_surface` must be 'error' or 'warn'; got "
+                                   f"{open_surface!r}.")
+    if edge_length is not None and edge_length_rel is not None:
+        raise InvalidArgumentError("give `edge_length` or `edge_length_rel`, not both.")
+    if edge_length is not None and not (np.isfinite(edge_length) and edge_length > 0):
+        raise InvalidArgumentError(f"`edge_length` must be a positive length; got {edge_length}.")
+    if edge_length_rel is None:
+        edge_length_rel = 0.05
+    if not 0 < edge_length_rel <= 1:
+        raise InvalidArgumentError(f"`edge_length_rel` must be in (0, 1] (fraction of the "
+                                   f"bounding-box diagonal); got {edge_length_rel}.")
+    if not (np.isfinite(epsilon) and epsilon > 0):
+        raise InvalidArgumentError(f"`epsilon` must be positive; got {epsilon}.")
+    if int(threads) < 0:
+        raise InvalidArgumentError(f"`threads` must be >= 0 (0: all cores); got {threads}.")
+    if report.diagonal == 0 or report.n_degenerate_faces == report.n_faces:
+        raise InvalidMeshError("the surface is degenerate (all triangles have zero area); "
+                               "nothing to mesh.")
+    if not report.closed:
+        what = (f"the surface is not closed: {report.n_open_edges} open edge(s), "
+                f"{report.n_nonmanifold_edges} non-manifold edge(s)")
+        if open_surface == "error":
+            raise InvalidMeshError(f"{what}; repair it (e.g. close holes) or allow it "
+                                   "(open_surface='warn', CLI --open warn) to let fTetWild "
+                                   "guess the inside by winding number.")
+        warnings.warn(f"{what}; fTetWild fills what its winding number calls the inside.",
+                      SurfaceWarning, stacklevel=2)
+    try:
+        import pytetwild
+    except ImportError as exc:
+        raise MissingDependencyError("meshing surfaces needs pytetwild (fTetWild): "
+                                     "pip install pytetwild") from exc
+    vertices = np.ascontiguousarray(points, dtype=np.float64)
+    tris = np.ascontiguousarray(faces, dtype=np.int32)
+    with _in_tempdir():
+        tet_points, tets = pytetwild.tetrahedralize(
+            vertices, tris, edge_length_fac=float(edge_length_rel),
+            edge_length_abs=None if edge_length is None else float(edge_length),
+            optimize=bool(optimize), epsilon=float(epsilon), num_threads=int(threads),
+            quiet=True, vtk_ordering=True)
+    tet_points = np.asarray(tet_points, dtype=np.float64)
+    tets = np.asarray(tets, dtype=np.int64)
+    if len(tets) == 0:
+        raise InvalidMeshError("fTetWild produced no tetrahedra: the surface encloses no "
+                               "volume (flat, open, or inside-out?).")
+    flip = tet_volumes(tet_points, tets) < 0
+    tets[flip, 2], tets[flip, 3] = tets[flip, 3], tets[flip, 2].copy()
+    return tet_points, tets, report
+
+
+def _hex_mesh(points, cells, source_cell, source):
+    return Mesh(points, cells, cell_data={"source_cell": source_cell}, source=source)
+
+
+def surface_to_hexes(surface, edge_length=None, edge_length_rel=None, epsilon=1e-3,
+                     optimize=True, threads=0, open_surface="error"):
+    """Closed surface -> birational hex mesh (fTetWild, then 4 hexahedra per tet).
+
+    Parameters
+    ----------
+    surface : str or (points (p, 3), faces (f, 3))
+        A surface file (read with :func:`read_surface`) or its arrays.
+    edge_length, edge_length_rel, epsilon, optimize, threads, open_surface
+        As in :func:`tetrahedralize`.
+
+    Returns
+    -------
+    MeshingResult
+        Timings ``read``, ``tetrahedralize``, ``split`` in seconds.
+    """
+    timings = {}
+    t0 = time.perf_counter()
+    source = surface if isinstance(surface, (str, os.PathLike)) else None
+    points, faces = read_surface(os.fspath(surface)) if source else surface
+    timings["read"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tet_points, tets, report = tetrahedralize(points, faces, edge_length, edge_length_rel,
+                                              epsilon, optimize, threads, open_surface)
+    timings["tetrahedralize"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    hex_points, cells = tets_to_hexes(tet_points, tets)
+    timings["split"] = time.perf_counter() - t0
+    mesh = _hex_mesh(hex_points, cells, np.repeat(np.arange(len(tets)), 4),
+                     os.fspath(source) if source else None)
+    return MeshingResult(mesh, tet_points, tets, timings, report, 0)
+
+
+def read_volume(path):
+    """Read a volume mesh with pyvista and sort its cells by type.
+
+    Returns
+    -------
+    points : (p, 3) float
+    blocks : dict
+        ``"tets" (m, 4)``, ``"wedges" (m, 6)``, ``"pyramids" (m, 5)``, ``"hexes" (m, 8)``
+        (VTK point order; voxels reordered to hexahedra), only the types present.
+    """
+    pv = _pyvista()
+    _check_path(path)
+    try:
+        data = pv.read(path)
+    except Exception as exc:
+        raise MeshFormatError(f"{path}: could not read it as a volume mesh ({exc}).") from exc
+    if isinstance(data, pv.MultiBlock):
+        data = data.combine()
+    if not isinstance(data, pv.UnstructuredGrid):
+        data = data.cast_to_unstructured_grid()
+    cells = data.cells_dict
+    names = {_VTK_TETRA: "tets", _VTK_WEDGE: "wedges", _VTK_PYRAMID: "pyramids",
+             _VTK_HEXAHEDRON: "hexes"}
+    volume_types = set(names) | {_VTK_VOXEL}
+    blocks = {names[t]: np.asarray(c, dtype=np.int64) for t, c in cells.items() if t in names}
+    if _VTK_VOXEL in cells:
+        from .reference import VOXEL_TO_HEX
+        vox = np.asarray(cells[_VTK_VOXEL], dtype=np.int64)[:, VOXEL_TO_HEX]
+        blocks["hexes"] = np.concatenate([blocks.get("hexes", np.zeros((0, 8), int)), vox])
+    unsupported = {int(t): len(c) for t, c in cells.items()
+                   if t not in volume_types and t not in (1, 3, 5, 9)}  # vertices/lines/faces ok
+    if unsupported:
+        raise InvalidMeshError(f"{path}: cell types {unsupported} (VTK type: count) are not "
+                               "supported; hexmap mesh splits tetrahedra, wedges and pyramids "
+                               "and keeps hexahedra (linear cells only).")
+    if not blocks:
+        raise InvalidMeshError(f"{path}: no volume cells (tetrahedra, wedges, pyramids, "
+                               "hexahedra); give a surface file instead to mesh its inside.")
+    return np.asarray(data.points, dtype=np.float64), blocks
+
+
+def volume_to_hexes(volume):
+    """Tet (or mixed tet/wedge/pyramid/hex) mesh -> birational hex mesh.
+
+    Parameters
+    ----------
+    volume : str or (points (p, 3), blocks dict)
+        A volume mesh file (read with :func:`read_volume`) or its arrays.
+
+    Returns
+    -------
+    MeshingResult
+        ``source_cell`` is ``-1`` for kept hexahedra and the index of the split tet
+        otherwise (``tet_cells`` lists them: input tets, then tets of wedges, of pyramids).
+    """
+    timings = {}
+    t0 = time.perf_counter()
+    source = volume if isinstance(volume, (str, os.PathLike)) else None
+    points, blocks = read_volume(os.fspath(volume)) if source else volume
+    timings["read"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    hex_points, cells, nonconf = cells_to_hexes(points, **blocks)
+    timings["split"] = time.perf_counter() - t0
+    from .tetsplit import pyramids_to_tets, wedges_to_tets
+    tets = [np.zeros((0, 4), dtype=np.int64), blocks.get("tets", np.zeros((0, 4), int))]
+    if "wedges" in blocks:
+        tets.append(wedges_to_tets(blocks["wedges"]))
+    if "pyramids" in blocks:
+        tets.append(pyramids_to_tets(blocks["pyramids"]))
+    tets = np.concatenate(tets).astype(np.int64)
+    n_kept = len(blocks.get("hexes", ()))
+    source_cell = np.concatenate([np.full(n_kept, -1), np.repeat(np.arange(len(tets)), 4)])
+    mesh = _hex_mesh(hex_points, cells, source_cell, os.fspath(source) if source else None)
+    return MeshingResult(mesh, points, tets, timings, None, nonconf)
+
+
+def is_surface_file(path):
+    """True when ``path``'s suffix is one of :data:`SURFACE_SUFFIXES`."""
+    return os.fspath(path).lower().endswith(SURFACE_SUFFIXES)
+
+
+def scaled_jacobians(points, cells):
+    """``(n,) float`` VTK scaled Jacobian of every hexahedron ``(n, 8)`` over ``(p, 3)`` points.
+
+    Uses VTK's mesh-quality filter (Verdict) through pyvista, not a re-implementation.
+    """
+    pv = _pyvista()
+    grid = pv.UnstructuredGrid({pv.CellType.HEXAHEDRON: np.asarray(cells)}, np.asarray(points))
+    return np.asarray(grid.cell_quality("scaled_jacobian")["scaled_jacobian"], dtype=np.float64)
