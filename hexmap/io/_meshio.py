@@ -10,7 +10,8 @@ What survives a write-read round trip here (meshio 5.3.5, tested in tests/test_i
 =========  ==================  ======  ==========  =========  ==========================
 format     extensions          points  point data  cell data  needs
 =========  ==================  ======  ==========  =========  ==========================
-gmsh       .msh (v4.1, v2.2)   yes     yes         yes        -
+gmsh       .msh (read 4.1/2.2;
+           write 2.2)          yes     yes         yes        -
 exodus     .e .exo .ex2        yes     yes         no         netCDF4
 xdmf       .xdmf .xmf          yes     yes         yes        h5py
 abaqus     .inp                yes     no          no         -
@@ -39,6 +40,34 @@ FORMATS = {
     ".med": ("med", "h5py"),
 }
 _NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
+#: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
+_UNWRITABLE = {"xdmf": {"vertex"}}
+
+
+def _writable_types(fmt):
+    """Set of cell types the meshio writer of ``fmt`` accepts (None: no known limit)."""
+    if fmt == "abaqus":
+        from meshio.abaqus._abaqus import meshio_to_abaqus_type
+        return set(meshio_to_abaqus_type)
+    return None
+
+
+@contextlib.contextmanager
+def _gmsh22_cell_data_fix():
+    """meshio 5.3.5's MSH 2.2 reader splits ElementData by ``len((type, data)) == 2``
+    instead of each block's length, so mixed meshes with cell data fail; patch it while
+    reading."""
+    from meshio.gmsh import _gmsh22
+    original = _gmsh22.cell_data_from_raw
+
+    def fixed(cells, cell_data_raw):
+        cuts = np.cumsum([len(c[1]) for c in cells])[:-1]
+        return {name: np.split(d, cuts) for name, d in cell_data_raw.items()}
+    _gmsh22.cell_data_from_raw = fixed
+    try:
+        yield
+    finally:
+        _gmsh22.cell_data_from_raw = original
 
 
 def _require(path, module):
@@ -76,7 +105,8 @@ def read_meshio(path, keep_other=True):
     import meshio
     fmt, module = FORMATS[path.suffix.lower()]
     _require(path, module)
-    with _guarded(path, "read"):
+    fix = _gmsh22_cell_data_fix() if fmt == "gmsh" else contextlib.nullcontext()
+    with _guarded(path, "read"), fix:
         m = meshio.read(str(path), file_format=fmt)
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
@@ -110,7 +140,7 @@ def read_meshio(path, keep_other=True):
 def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     """Write ``mesh`` to ``tmp`` in the meshio format of ``suffix`` (hexahedra first).
 
-    Cell-data rows of kept other cells are NaN (floats) or 0.  Gmsh is written as MSH 4.1,
+    Cell-data rows of kept other cells are NaN (floats) or 0.  Gmsh is written as MSH 2.2,
     binary unless ``binary=False``; XDMF with its data inline (XML), as one file.
     """
     import meshio
@@ -120,6 +150,12 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     blocks = [("hexahedron", mesh.cells)]
     if other_cells == "keep":
         blocks += [(t, c) for t, c in mesh.other_cells if len(c)]
+        allowed = _writable_types(fmt)
+        bad = sorted({t for t, _ in blocks[1:] if (allowed is not None and t not in allowed)
+                      or t in _UNWRITABLE.get(fmt, ())})
+        if bad:
+            raise MeshFormatError(f"{path}: the {fmt} writer (meshio) cannot store {', '.join(bad)} "
+                                  "cells; pass other_cells='drop' or write .vtu.")
     cell_data = {}
     for name, arr in mesh.cell_data.items():
         arr = np.asarray(arr)
@@ -131,12 +167,15 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     m = meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
     kwargs = {}
     if fmt == "gmsh":
-        kwargs["binary"] = bool(binary)
+        # MSH 2.2: meshio 5.3.5 writes MSH 4.1 with several cell types only given Gmsh
+        # entity data (gmsh:dim_tags); 2.2 needs none and every Gmsh version reads it.
+        fmt, kwargs["binary"] = "gmsh22", bool(binary)
+        m.point_data.pop("gmsh:dim_tags", None)
     elif fmt == "xdmf":
         kwargs["data_format"] = "XML"    # one self-contained file (HDF would add a .h5 beside it)
     with _guarded(path, "write"):
         meshio.write(str(tmp), m, file_format=fmt, **kwargs)
-    if fmt == "gmsh" and not binary:
+    if fmt == "gmsh22" and not binary:
         with open(tmp, "rb") as fh:
             text = fh.read()
         fixed = _NUMPY_REPR.sub(rb"\1", text)

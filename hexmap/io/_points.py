@@ -26,11 +26,11 @@ def _read_csv(path):
         return np.zeros((0, 3))
     delim = "," if "," in lines[0] else None
     first = [f.strip() for f in lines[0].split(delim)]
-    columns = [0, 1, 2]
+    columns, named = [0, 1, 2], False
     if not all(_is_number(f) for f in first):       # a header line
         names = [f.lower().strip('"\'') for f in first]
         if all(c in names for c in "xyz"):
-            columns = [names.index(c) for c in "xyz"]
+            columns, named = [names.index(c) for c in "xyz"], True
         elif len(names) != 3:
             raise MeshFormatError(f"{path}: the CSV header {first} has no x, y, z columns; "
                                   "name them x,y,z or give exactly 3 columns.")
@@ -42,7 +42,7 @@ def _read_csv(path):
         raise MeshFormatError(f"{path}: a CSV row is not numeric or has a different number of "
                               f"columns ({exc}); fix the file.") from None
     if table.ndim != 2 or (table.size and table.shape[1] < 3) or (
-            table.size and table.shape[1] != 3 and columns == [0, 1, 2]):
+            table.size and table.shape[1] != 3 and not named):
         width = table.shape[1] if table.ndim == 2 else 0
         raise MeshFormatError(f"{path}: expected 3 columns x, y, z; got {width}. Give 3 "
                               "columns or a header naming x, y, z.")
