@@ -8,9 +8,14 @@ Entry points
 - VTK, through VTK's own readers/writers: ``.vtu`` (read, write), legacy ``.vtk``
   (unstructured or structured grid; read, write), ``.vts`` (structured; read, write, the
   (I, J, K) grid survives), ``.vti`` / ``.vtr`` (read as structured hexahedra).
-- meshio: Gmsh ``.msh``, Exodus ``.e/.exo/.ex2``, XDMF ``.xdmf/.xmf``, Abaqus ``.inp``,
-  MED ``.med`` (see ``hexmap/io/_meshio.py`` for what each keeps; Exodus needs netCDF4,
-  XDMF and MED need h5py).
+- meshio: Gmsh ``.msh`` (reads MSH 4.1 and 2.2, writes 2.2), Exodus ``.e/.exo/.ex2``,
+  XDMF ``.xdmf/.xmf``, Abaqus ``.inp``, MED ``.med`` (see ``hexmap/io/_meshio.py`` for
+  what each keeps: Exodus drops cell data, Abaqus all data; Exodus needs netCDF4, XDMF and
+  MED need h5py).
+
+Binary files are exact.  ASCII legacy ``.vtk`` keeps about 11 significant digits (VTK's
+legacy writer); ASCII ``.vtu``/``.vts``/``.msh`` are exact.  ``.vtu``/``.vtk`` record a
+structured mesh's ``structured_shape`` in field data, so it survives those files too.
 
 Hexahedra (VTK_HEXAHEDRON, and VTK_VOXEL reordered) become ``Mesh.cells``; other cells
 go to ``Mesh.other_cells`` with meshio type names, without their cell data.  Point data

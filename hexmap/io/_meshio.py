@@ -7,19 +7,23 @@ inputs) nor print (it warns through ``rich`` on stderr): every call runs under
 
 What survives a write-read round trip here (meshio 5.3.5, tested in tests/test_io.py):
 
-=========  ==================  ======  ==========  =========  ==========================
-format     extensions          points  point data  cell data  needs
-=========  ==================  ======  ==========  =========  ==========================
-gmsh       .msh (read 4.1/2.2;
-           write 2.2)          yes     yes         yes        -
-exodus     .e .exo .ex2        yes     yes         no         netCDF4
-xdmf       .xdmf .xmf          yes     yes         yes        h5py
-abaqus     .inp                yes     no          no         -
-med        .med                yes     yes         yes        h5py
-=========  ==================  ======  ==========  =========  ==========================
+=========  ==============  ======  ==========  =========  =========  =======================
+format     extensions      points  point data  cell data  needs      other cells it refuses
+=========  ==============  ======  ==========  =========  =========  =======================
+gmsh       .msh            yes     yes         yes        -          -
+exodus     .e .exo .ex2    yes     yes         no         netCDF4    -
+xdmf       .xdmf .xmf      yes     yes         yes        h5py       vertex
+abaqus     .inp            yes     no          no         -          pyramid, vertex, ...
+med        .med            yes     yes         yes        h5py       -
+=========  ==============  ======  ==========  =========  =========  =======================
 
-Gmsh ASCII files written by meshio 5.3.5 under numpy 2 hold ``np.float64(...)`` text in
-their data sections; :func:`write_meshio` repairs that text before the file is published.
+Gmsh: MSH 4.1 and 2.2 are read; MSH 2.2 is written (meshio writes 4.1 with several cell
+types only given Gmsh entity data), binary by default.  meshio 5.3.5 writes ASCII Gmsh data
+sections as ``np.float64(...)`` text under numpy 2, which :func:`write_meshio` repairs
+before the file is published, and its MSH 2.2 reader splits cell data of mixed meshes at
+the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading.  Reading adds
+``gmsh:physical`` / ``gmsh:geometrical`` cell data (and ``gmsh:dim_tags`` point data for 4.1).
+XDMF is written with its data inline (XML), as one file.
 """
 
 import contextlib
@@ -78,7 +82,7 @@ def _require(path, module):
     except ImportError:
         raise MissingDependencyError(
             f"{path}: this format needs the Python package {module}; install it with "
-            f"`pip install {module}` (or `pip install 'hexmap[io]'`).") from None
+            f"`pip install {module}`.") from None
 
 
 @contextlib.contextmanager
