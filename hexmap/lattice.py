@@ -315,6 +315,9 @@ class PlaneLattice:
         if tilt.shape != (3,) or not np.isfinite(tilt).all() or not np.isfinite(offset):
             raise InvalidArgumentError(f"`tilt` must be 3 finite numbers and `offset` finite; "
                                        f"got tilt {tilt.tolist()}, offset {offset}.")
+        if not -len(self.planes[f]) <= index < len(self.planes[f]):
+            raise InvalidArgumentError(f"plane index {index} is out of range for family "
+                                       f"{FAMILIES[f]!r} (0..{len(self.planes[f]) - 1}).")
         plane = self.planes[f][index]
         anchor = self.points[self.ijk[:, f] == (index % len(self.planes[f]))].mean(axis=0)
         n = plane[1:] + tilt

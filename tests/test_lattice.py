@@ -1,0 +1,199 @@
+"""Tests for hexmap.lattice: plane lattices, edits, refit, shared birational weights."""
+
+import numpy as np
+import pytest
+
+from hexmap import geometry, samples
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
+from hexmap.lattice import PlaneLattice, intersect_planes, lattice_structure, refit
+
+#: Round-off for coordinates of size ~1 after a 3x3 solve and a few products.
+ROUNDOFF = 1e-12
+
+#: Face mismatch (in log weight) that counts as round-off: logs of O(1) numbers.
+MISMATCH_ROUNDOFF = 1e-12
+
+
+def random_plane_lattice(seed, shape=(3, 4, 2), tilt=0.08, offset=0.03):
+    """A box lattice with every plane independently offset and tilted: no family is a
+    pencil (checked in the test)."""
+    rng = np.random.default_rng(seed)
+    lat = PlaneLattice.box(shape, [0, 0, 0], [1, 1, 1])
+    for f in range(3):
+        for i in range(shape[f] + 1):
+            lat = lat.move_plane(f, i, offset=rng.uniform(-offset, offset),
+                                 tilt=rng.uniform(-tilt, tilt, 3))
+    return lat
+
+
+def test_box_is_the_grid():
+    lat = PlaneLattice.box((3, 4, 2), [0, 0, 0], [1, 1, 1])
+    np.testing.assert_allclose(lat.points, samples.grid_points((3, 4, 2)), atol=ROUNDOFF)
+    np.testing.assert_array_equal(lat.cells, samples.grid_cells((3, 4, 2)))
+    mesh = lat.to_mesh()
+    assert mesh.structured_shape == (3, 4, 2)
+    np.testing.assert_allclose(mesh.point_data["weights"], 1.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_plane_lattice_has_shared_birational_weights(seed):
+    lat = random_plane_lattice(seed)
+    # Not pencils: the planes of a family span more than a 2-d space of R^4.
+    for fam in lat.planes:
+        assert np.linalg.matrix_rank(fam, tol=1e-6) > 2
+    cls = lat.check()
+    assert np.nanmax(cls.warp_rel) < ROUNDOFF
+    mesh = lat.to_mesh()
+    weights = mesh.cell_data["weights"]
+    # One weight per point (shared by construction), and Theorem 2 form per cell.
+    np.testing.assert_array_equal(weights, mesh.point_data["weights"][mesh.cells])
+    hw = pytest.importorskip("hexmap.weights")
+    assert np.all(hw.is_birational(mesh.corners, weights))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_conforming_solver_reaches_zero_mismatch_on_plane_lattices(seed):
+    conf = pytest.importorskip("hexmap.conforming")
+    lat = random_plane_lattice(seed, shape=(4, 3, 3), tilt=0.06)
+    lat.check()
+    mesh = lat.to_mesh()
+    res = conf.conforming_weights(mesh.points, mesh.cells)
+    assert np.all(res.valid)
+    assert res.face_mismatch.max() < MISMATCH_ROUNDOFF
+    _, mismatch = conf.face_mismatches(mesh.cells, mesh.cell_data["weights"])
+    assert mismatch.max() < MISMATCH_ROUNDOFF
+
+
+def test_shared_weights_give_one_map_across_faces():
+    mapping = pytest.importorskip("hexmap.mapping")
+    lat = random_plane_lattice(7, shape=(2, 1, 1))
+    mesh = lat.to_mesh()
+    w = mesh.cell_data["weights"]
+    rng = np.random.default_rng(0)
+    tu = rng.uniform(size=(50, 2))
+    # Cell 0 at s = 1 and cell 1 at s = 0 parametrize the shared face.
+    a = mapping.forward(mesh.corners[[0] * 50], w[[0] * 50],
+                        np.column_stack([np.ones(50), tu]))
+    b = mapping.forward(mesh.corners[[1] * 50], w[[1] * 50],
+                        np.column_stack([np.zeros(50), tu]))
+    np.testing.assert_allclose(a, b, atol=ROUNDOFF)
+
+
+def test_projective_grid_is_a_plane_lattice():
+    mesh, _ = samples.projective_grid((3, 3, 3), seed=3)
+    lat, moved, rms = refit(mesh.points, mesh.structured_shape)
+    assert moved.max() < ROUNDOFF
+    assert max(r.max() for r in rms) < ROUNDOFF
+
+
+def test_refit_moved_points():
+    lat = random_plane_lattice(1)
+    rng = np.random.default_rng(5)
+    noise = 0.01
+    moved_pts = lat.points + rng.uniform(-noise, noise, lat.points.shape)
+    fitted, moved, _ = refit(moved_pts, lat.shape)
+    fitted.check()
+    # Every vertex is the intersection of its planes again; it moved by about the noise.
+    assert moved.max() < 5 * np.sqrt(3) * noise
+    np.testing.assert_allclose(moved, np.linalg.norm(fitted.points - moved_pts, axis=1))
+    # Refitting a plane lattice moves nothing (idempotent).
+    _, again, _ = refit(fitted.points, lat.shape)
+    assert again.max() < ROUNDOFF
+
+
+def test_offset_and_tilt():
+    lat = PlaneLattice.box((4, 2, 2), [0, 0, 0], [1, 1, 1])
+    moved = lat.move_plane("i", 2, offset=0.1)
+    on_plane = lat.ijk[:, 0] == 2
+    np.testing.assert_allclose(moved.points[on_plane, 0], 0.6, atol=ROUNDOFF)
+    np.testing.assert_allclose(moved.points[~on_plane], lat.points[~on_plane], atol=ROUNDOFF)
+    tilted = lat.move_plane("i", 2, tilt=[0.0, 0.2, 0.0])
+    x = tilted.points[on_plane]
+    n = tilted.planes[0][2]
+    np.testing.assert_allclose(n[0] + x @ n[1:], 0, atol=ROUNDOFF)
+    assert np.ptp(x[:, 0]) > 0.1          # really tilted
+    np.testing.assert_allclose(x.mean(axis=0)[0], 0.5, atol=ROUNDOFF)   # about its anchor
+    same = lat.apply_edits([{"family": "i", "index": 2, "offset": 0.1}])
+    np.testing.assert_allclose(same.points, moved.points)
+
+
+def test_around_padding_and_rotation():
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(500, 3)) * [3.0, 1.0, 0.3]
+    lat = PlaneLattice.around(pts, (2, 2, 2), padding=0.1)
+    lo, hi = lat.points.min(axis=0), lat.points.max(axis=0)
+    ext = pts.max(axis=0) - pts.min(axis=0)
+    np.testing.assert_allclose(lo, pts.min(axis=0) - 0.1 * ext, atol=ROUNDOFF * 10)
+    np.testing.assert_allclose(hi, pts.max(axis=0) + 0.1 * ext, atol=ROUNDOFF * 10)
+    # PCA: rotate the object; the lattice's first axis follows its long axis.
+    from scipy.spatial.transform import Rotation
+    rot = Rotation.from_euler("xyz", [30, 20, 10], degrees=True).as_matrix()
+    turned = pts @ rot.T
+    plat = PlaneLattice.around(turned, (2, 2, 2), padding=0.0, rotate="pca")
+    assert abs(plat.planes[0][0, 1:] @ rot[:, 0]) > 0.99
+    local = plat.points @ plat.planes[0][0, 1:]
+    assert np.ptp(local) > 0.95 * np.ptp(turned @ rot[:, 0])
+    elat = PlaneLattice.around(pts, (1, 1, 1), rotate=[0, 0, 90])
+    assert elat.check() is not None
+    flat = PlaneLattice.around(np.array([[0, 0, 0], [1, 1, 0.0]]), (1, 1, 1), padding=0.0)
+    assert np.ptp(flat.points[:, 2]) > 0      # flat axis padded
+
+
+def test_lattice_structure_from_ijk_permuted():
+    lat = random_plane_lattice(4)
+    mesh = lat.to_mesh()
+    perm = np.random.default_rng(0).permutation(mesh.n_points)
+    inv = np.argsort(perm)
+    from hexmap.mesh import Mesh
+    shuffled = Mesh(mesh.points[perm], inv[mesh.cells],
+                    point_data={"ijk": mesh.point_data["ijk"][perm]})
+    shape, grid = lattice_structure(shuffled)
+    assert shape == lat.shape
+    np.testing.assert_array_equal(grid, lat.points)
+    with pytest.raises(InvalidMeshError, match="not a structured lattice"):
+        lattice_structure(Mesh(mesh.points, mesh.cells))
+
+
+def test_intersect_parallel_planes_is_nan():
+    p = np.array([0.0, 1, 0, 0])
+    out = intersect_planes(p, p + [1, 0, 0, 0], np.array([0.0, 0, 0, 1]))
+    assert np.isnan(out).all()
+
+
+def test_validation_errors():
+    lat = PlaneLattice.box((2, 2, 2), [0, 0, 0], [1, 1, 1])
+    with pytest.raises(InvalidArgumentError, match="`family` must be one of"):
+        lat.move_plane("x", 0)
+    with pytest.raises(InvalidArgumentError, match="out of range for family 'j'"):
+        lat.move_plane("j", 5)
+    with pytest.raises(InvalidArgumentError, match="`shape` must be 3 positive"):
+        PlaneLattice.box((2, 0, 2), [0, 0, 0], [1, 1, 1])
+    with pytest.raises(InvalidArgumentError, match="lower < upper"):
+        PlaneLattice.box((2, 2, 2), [0, 0, 0], [1, 0, 1])
+    with pytest.raises(InvalidArgumentError, match="unknown key"):
+        lat.apply_edits([{"family": "i", "index": 0, "shift": 1}])
+    with pytest.raises(InvalidArgumentError, match="must be an object with 'family'"):
+        lat.apply_edits([{"index": 0}])
+    with pytest.raises(InvalidArgumentError, match="`tilt` must be 3 finite"):
+        lat.move_plane("i", 0, tilt=[1, 2])
+    with pytest.raises(InvalidArgumentError, match="`rotate` must be None, 'pca'"):
+        PlaneLattice.around(np.eye(3), (1, 1, 1), rotate="spin")
+    with pytest.raises(InvalidArgumentError, match="single point"):
+        PlaneLattice.around(np.zeros((4, 3)), (1, 1, 1))
+    with pytest.raises(InvalidArgumentError, match="`padding` must be >= 0"):
+        PlaneLattice.around(np.eye(3), (1, 1, 1), padding=-1)
+    with pytest.raises(InvalidArgumentError, match=r"must have shape \(27, 3\)"):
+        PlaneLattice.fit(np.zeros((5, 3)), (2, 2, 2))
+    with pytest.raises(InvalidArgumentError, match="non-zero"):
+        PlaneLattice([np.zeros((2, 4))] * 3)
+    folded = lat.move_plane("i", 1, offset=0.7)      # crosses plane i = 2
+    with pytest.raises(InvalidMeshError, match="fold the lattice"):
+        folded.check()
+    with pytest.raises(InvalidMeshError, match="at infinity"):
+        lat.with_plane("i", 1, [0.0, 0, 1, 0]).check()
+
+
+def test_classification_of_lattice_cells_matches_geometry():
+    lat = random_plane_lattice(9)
+    cls = geometry.classify_cells(lat.points[lat.cells])
+    assert np.all(cls.config1)
