@@ -372,13 +372,25 @@ def test_write_argument_errors(tmp_path):
         hexmap.write(tmp_path / "a.vtu", Mesh(*_points_cells(), other_cells=[("banana", [[0]])]))
 
 
-def test_missing_dependency(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "netCDF4", None)      # makes `import netCDF4` fail
-    with pytest.raises(MissingDependencyError, match=r"m\.e: .*pip install netCDF4"):
-        hexmap.write(tmp_path / "m.e", sample())
-    (tmp_path / "m.exo").write_text("x")
-    with pytest.raises(MissingDependencyError, match=r"m\.exo: .*pip install netCDF4"):
-        hexmap.read(tmp_path / "m.exo")
+@pytest.mark.parametrize("ext, module", [(".e", "netCDF4"), (".exo", "netCDF4"),
+                                         (".med", "h5py"), (".xdmf", "h5py")])
+def test_missing_dependency(tmp_path, monkeypatch, ext, module):
+    monkeypatch.setitem(sys.modules, module, None)       # makes `import <module>` fail
+    with pytest.raises(MissingDependencyError, match=rf"m\{ext}: .*pip install {module}"):
+        hexmap.write(tmp_path / f"m{ext}", sample())
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / f"m{ext}").write_text("x")
+    with pytest.raises(MissingDependencyError, match=rf"m\{ext}: .*pip install {module}"):
+        hexmap.read(tmp_path / f"m{ext}")
+
+
+@pytest.mark.parametrize("ext", [".vtu", ".vtk", ".msh"])
+def test_errors_print_nothing(tmp_path, capfd, ext):
+    (tmp_path / f"bad{ext}").write_text("garbage")
+    with pytest.raises(MeshFormatError):
+        hexmap.read(tmp_path / f"bad{ext}")
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
 
 
 # ----------------------------------------------------------------------------- atomic output
