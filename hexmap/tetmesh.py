@@ -114,7 +114,10 @@ def read_surface(path):
     except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content
         raise MeshFormatError(f"{path}: could not read it as a surface ({exc}).") from exc
     if not isinstance(data, pv.PolyData):
-        data = data.extract_surface()
+        try:
+            data = data.extract_surface(algorithm="dataset_surface")
+        except TypeError:        # pyvista < 0.47 has no `algorithm`
+            data = data.extract_surface()
     data = data.triangulate().clean()
     if data.n_cells == 0 or data.n_points == 0:
         raise InvalidMeshError(f"{path}: the surface has no triangles; hexmap mesh needs a "

@@ -1,0 +1,137 @@
+"""In-process tests of ``hexmap mesh`` and ``hexmap lattice``: exit codes, files, reports."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+pv = pytest.importorskip("pyvista")
+
+import hexmap  # noqa: E402
+from hexmap.cli.main import main  # noqa: E402
+
+#: Same meaning as in test_lattice: round-off for O(1) coordinates and log weights.
+ROUNDOFF = 1e-12
+
+
+@pytest.fixture
+def sphere_stl(tmp_path):
+    path = tmp_path / "sphere.stl"
+    pv.Sphere(theta_resolution=8, phi_resolution=8).save(path)
+    return path
+
+
+def test_mesh_surface(tmp_path, sphere_stl, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out, tets = tmp_path / "hex.vtu", tmp_path / "tets.vtu"
+    rc = main(["mesh", str(sphere_stl), "-o", str(out), "--edge-length-rel", "0.3",
+               "--no-optimize", "--threads", "1", "--tets-out", str(tets), "--json"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_cells"] == 4 * report["n_tets"] == report["n_config1_cells"]
+    assert report["max_warp"] < ROUNDOFF
+    assert report["surface"]["closed"]
+    assert set(report["timings_s"]) >= {"tetrahedralize", "split", "weights", "quality"}
+    assert 0 < report["scaled_jacobian"]["min"] <= report["scaled_jacobian"]["p50"]
+    assert sorted(os.listdir(tmp_path)) == ["hex.vtu", "sphere.stl", "tets.vtu"]
+    mesh = hexmap.read(out)
+    assert mesh.n_cells == report["n_cells"]
+    assert mesh.cell_data["weights"].reshape(-1, 8).shape == (mesh.n_cells, 8)
+    hw = pytest.importorskip("hexmap.weights")
+    assert np.all(hw.is_birational(mesh.corners, mesh.cell_data["weights"].reshape(-1, 8)))
+    # The tets written are the ones split: meshing them again gives the same cell count.
+    out2 = tmp_path / "hex2.vtu"
+    assert main(["mesh", str(tets), "-o", str(out2), "-q"]) == 0
+    assert hexmap.read(out2).n_cells == mesh.n_cells
+
+
+def test_mesh_errors(tmp_path, sphere_stl, capsys):
+    assert main(["mesh", str(sphere_stl), "-o", str(sphere_stl)]) == 2
+    assert "never overwrites" in capsys.readouterr().err
+    assert main(["mesh", str(tmp_path / "nope.stl"), "-o", str(tmp_path / "x.vtu")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    opened = tmp_path / "open.vtp"
+    s = pv.Sphere(theta_resolution=8, phi_resolution=8)
+    s.remove_cells([0]).save(opened)
+    assert main(["mesh", str(opened), "-o", str(tmp_path / "x.vtu"), "--no-optimize"]) == 2
+    assert "not closed" in capsys.readouterr().err
+    assert main(["mesh", str(sphere_stl), "-o", str(tmp_path / "x.vtu"), "--edge-length", "1",
+                 "--edge-length-rel", "0.1"]) == 2
+    assert not (tmp_path / "x.vtu").exists()
+
+
+def write_edits(path, edits):
+    path.write_text(json.dumps({"edits": edits}))
+    return path
+
+
+def test_lattice_around_edit_refit(tmp_path, sphere_stl, capsys):
+    edits = write_edits(tmp_path / "edits.json",
+                        [{"family": "i", "index": 1, "offset": 0.05, "tilt": [0.05, 0.1, 0]}])
+    out = tmp_path / "lat.vtu"
+    rc = main(["lattice", "--around", str(sphere_stl), "--shape", "3", "2", "2",
+               "--padding", "0.2", "--rotate", "pca", "--edits", str(edits), "-o", str(out),
+               "--json", "-q"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["n_cells"] == 12 and rep["n_config1_cells"] == 12
+    assert rep["max_face_mismatch"] is None or rep["max_face_mismatch"] < ROUNDOFF
+    lat = hexmap.read(out)
+    # Move points freely, save, refit.
+    rng = np.random.default_rng(0)
+    moved = lat.copy(points=lat.points + rng.uniform(-0.01, 0.01, lat.points.shape))
+    moved_path = tmp_path / "moved.vtu"
+    hexmap.write(moved_path, moved)
+    out2 = tmp_path / "refit.vtu"
+    assert main(["lattice", "--refit", str(moved_path), "-o", str(out2), "--json", "-q"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert 0 < rep["refit"]["max_displacement"] < 0.1
+    refit = hexmap.read(out2)
+    disp = refit.point_data["refit_displacement"]
+    assert disp.max() == pytest.approx(rep["refit"]["max_displacement"])
+
+
+def test_lattice_rotate_angles_and_bezier(tmp_path, sphere_stl):
+    out = tmp_path / "lat.vtu"
+    args = ["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2",
+            "--rotate", "10", "20", "30", "-o", str(out), "-q"]
+    try:
+        import hexmap.io.bezier  # noqa: F401
+        args += ["--bezier", str(tmp_path / "lat_bezier.vtu")]
+    except ImportError:
+        pass
+    assert main(args) == 0
+    assert out.exists()
+    if "--bezier" in args:
+        import vtk
+        reader = vtk.vtkXMLUnstructuredGridReader()
+        reader.SetFileName(str(tmp_path / "lat_bezier.vtu"))
+        reader.Update()
+        grid = reader.GetOutput()
+        assert grid.GetNumberOfCells() == 8
+        assert grid.GetCellType(0) == 79
+        assert grid.GetNumberOfPoints() == 27        # shared points: weights agree
+
+
+def test_lattice_errors(tmp_path, sphere_stl, capsys):
+    out = str(tmp_path / "lat.vtu")
+    assert main(["lattice", "--around", str(sphere_stl), "-o", out]) == 2
+    assert "--shape" in capsys.readouterr().err
+    fold = write_edits(tmp_path / "fold.json", [{"family": "j", "index": 1, "offset": 5.0}])
+    assert main(["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2",
+                 "--edits", str(fold), "-o", out]) == 2
+    assert "fold the lattice" in capsys.readouterr().err
+    assert main(["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2",
+                 "--rotate", "pca", "7", "-o", out]) == 2
+    assert "--rotate takes" in capsys.readouterr().err
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2",
+                 "--edits", str(bad), "-o", out]) == 2
+    assert "not valid JSON" in capsys.readouterr().err
+    hexes = tmp_path / "plain.vtu"
+    hexmap.write(hexes, hexmap.Mesh(np.eye(8, 3), np.arange(8)[None]))
+    assert main(["lattice", "--refit", str(hexes), "-o", out]) == 2
+    assert "not a structured lattice" in capsys.readouterr().err
+    assert not os.path.exists(out)
