@@ -4,7 +4,6 @@ meshes, every error path, atomic output, point clouds."""
 import importlib.util
 import os
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +20,6 @@ from hexmap.samples import box_grid, grid_cells, projective_grid
 pv = pytest.importorskip("pyvista")
 vtk = pytest.importorskip("vtk")
 
-HERE = Path(__file__).resolve().parent
 #: Legacy ASCII .vtk stores about 11 significant digits; every other format is exact.
 ASCII_VTK_RTOL = 1e-9
 
