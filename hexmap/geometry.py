@@ -169,6 +169,13 @@ class CellClassification:
         Signed volume.
     size : (n,) float
         Longest main diagonal (:func:`cell_sizes`).
+    min_edge : (n,) float
+        The shortest edge divided by ``size``; at most ``tol.degenerate`` makes the cell
+        degenerate (collapsed edge).
+    shortest_edge : (n,) int
+        Index into :data:`reference.EDGES` of the shortest edge.
+    collapsed : (n,) bool
+        ``min_edge <= tol.degenerate``.
     """
 
     def __init__(self, **arrays):
@@ -185,6 +192,10 @@ class CellClassification:
         if s == CONFIG1:
             return "configuration 1 (planar, strictly convex)"
         if s == DEGENERATE:
+            if self.collapsed[cell]:
+                a, b = ref.EDGES[int(self.shortest_edge[cell])]
+                return (f"degenerate (edge {a}-{b} has relative length "
+                        f"{self.min_edge[cell]:.3g})")
             return "degenerate (zero-size face or zero volume)"
         if s == INVERTED:
             return f"inverted (signed volume {self.volume[cell]:.3g} < 0)"
@@ -230,7 +241,15 @@ def classify_cells(corners, tol=TOL):
     worst_vertex = worst // 3
     worst_face = ref.FACES_NOT_CONTAINING[worst_vertex, worst % 3]
 
-    degenerate = ~face_ok.all(axis=1) | ~(np.abs(volume) > tol.degenerate * size ** 3)
+    # A collapsed edge (two coincident corners) makes the cell degenerate even when its
+    # faces keep non-parallel diagonals and its volume stays positive.
+    edges = local[:, ref.EDGES[:, 1]] - local[:, ref.EDGES[:, 0]]
+    edge_len = np.sqrt(np.einsum("nei,nei->ne", edges, edges))
+    shortest_edge = np.argmin(edge_len, axis=1) if n else np.zeros(0, dtype=np.int64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        min_edge = edge_len[np.arange(n), shortest_edge] / size
+    collapsed = ~(min_edge > tol.degenerate)
+    degenerate = ~face_ok.all(axis=1) | ~(np.abs(volume) > tol.degenerate * size ** 3) | collapsed
     status = np.full(n, NONCONVEX, dtype=np.int8)
     status[min_margin > tol.convexity] = CONFIG1
     status[~planar.all(axis=1)] = NONPLANAR
@@ -239,4 +258,5 @@ def classify_cells(corners, tol=TOL):
     return CellClassification(status=status, warp_abs=warp_abs, warp_rel=warp_rel,
                               planar=planar, margins=margins, min_margin=min_margin,
                               worst_vertex=worst_vertex, worst_face=worst_face,
-                              volume=volume, size=size)
+                              volume=volume, size=size, min_edge=min_edge,
+                              shortest_edge=shortest_edge, collapsed=collapsed)

@@ -1,0 +1,570 @@
+"""The mesh check of ``hexmap check``: planarity of every face, Configuration 1 of every cell.
+
+:func:`check_mesh` runs, over a whole :class:`~hexmap.mesh.Mesh`:
+
+1. the face topology (:func:`hexmap.topology.unique_faces`): every face once, non-manifold
+   faces, interior faces whose two cells disagree on orientation;
+2. the per-cell classification (:func:`hexmap.geometry.classify_cells`) in blocks of cells
+   (bounded memory; blocks run on a few threads, numpy releases the GIL): status, reason,
+   face warps, worst vertex-plane margin, signed volume;
+3. per unique face, its absolute and relative warp (:func:`hexmap.geometry.quad_warps`, as
+   computed for the cells that contain it; the larger of the two cells' values, which agree
+   to round-off), so a face is flagged non-planar exactly when a cell containing it is;
+4. optionally VTK's scaled Jacobian and volume (:func:`hexmap.quality.cell_quality`);
+5. duplicate points (within ``tol.degenerate`` times the bounding-box diagonal, by
+   :meth:`hexmap.mesh.Mesh.duplicate_points`).
+
+The result, :class:`CheckReport`, holds the arrays and turns them into a JSON-ready dict
+(:meth:`CheckReport.to_dict`).  The mesh *passes* (``report.ok``) when every hexahedron is in
+Configuration 1 and the topology is sound (no non-manifold or inconsistently oriented faces,
+no duplicate points).
+"""
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict
+
+import numpy as np
+
+try:
+    from numba import njit, prange
+except ImportError:          # numba is a dependency; engine="numpy" works without it
+    njit = None
+    prange = range
+
+from . import geometry
+from . import reference as ref
+from .geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, STATUS_NAMES
+from .errors import InvalidArgumentError, MissingDependencyError
+from .tolerances import TOL
+from .topology import unique_faces
+
+__all__ = ["CheckReport", "check_mesh", "classify_blocks", "classify_compiled",
+           "FACE_PLANAR", "FACE_NONPLANAR", "FACE_DEGENERATE", "WARP_BINS"]
+
+#: Face status codes of :attr:`CheckReport.face_status`.
+FACE_PLANAR = 0          #: relative warp <= tol.planarity
+FACE_NONPLANAR = 1       #: relative warp > tol.planarity
+FACE_DEGENERATE = 2      #: zero-size face (its warp is NaN)
+
+#: Bin edges of the relative-warp histogram (the last bin also holds warps above 1).
+WARP_BINS = (0.0, 1e-15, 1e-12, 1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+
+#: Cells per block of the classification.
+CHUNK = 20_000
+
+
+class CheckReport:
+    """Result of :func:`check_mesh`.
+
+    Attributes
+    ----------
+    tol : Tolerances
+    source : str or None
+    n_points, n_cells : int
+    other_cell_counts : dict of str -> int
+        Non-hexahedral cells by meshio type name (not checked).
+    faces : topology.Faces
+    face_warp_abs, face_warp : (f,) float
+        Absolute and relative warp of every unique face (NaN for zero-size faces).
+    face_status : (f,) int8
+        :data:`FACE_PLANAR`, :data:`FACE_NONPLANAR` or :data:`FACE_DEGENERATE`.
+    classification : geometry.CellClassification
+        Per-cell results (status, warps, min_margin, ...), see
+        :func:`geometry.classify_cells`; its ``margins`` may be None (not kept).
+    quality : dict of str -> (n,) float, or None
+        ``scaled_jacobian`` and ``volume`` from VTK, None when ``quality=False``.
+    duplicate_ids, duplicate_of : (k,) int64
+        Points that repeat an earlier point, and the point each repeats.
+    elapsed : float
+        Seconds the check took.
+    """
+
+    def __init__(self, **fields):
+        self.__dict__.update(fields)
+
+    # ---- per-cell views -------------------------------------------------------------
+    @property
+    def status(self):
+        """(n,) int8: cell status codes (:data:`geometry.STATUS_NAMES`)."""
+        return self.classification.status
+
+    @property
+    def config1(self):
+        """(n,) bool: cells where Theorem 2 applies."""
+        return self.classification.config1
+
+    @property
+    def cell_max_warp(self):
+        """(n,) float: the largest relative warp of each cell's six faces."""
+        return np.fmax.reduce(self.classification.warp_rel, axis=1)
+
+    @property
+    def min_margin(self):
+        """(n,) float: the smallest relative vertex-plane margin of each cell."""
+        return self.classification.min_margin
+
+    def reason(self, cell):
+        """One line saying why ``cell`` is (not) in Configuration 1."""
+        return self.classification.reason(cell)
+
+    def count(self, status):
+        return int(np.count_nonzero(self.status == status))
+
+    # ---- verdict --------------------------------------------------------------------
+    @property
+    def problems(self):
+        """List of one-line problem descriptions (empty when the mesh passes)."""
+        out = []
+        bad = self.n_cells - self.count(CONFIG1)
+        if bad:
+            parts = [f"{self.count(s)} {STATUS_NAMES[s]}" for s in
+                     (NONPLANAR, NONCONVEX, INVERTED, DEGENERATE) if self.count(s)]
+            out.append(f"{bad} of {self.n_cells} cells are not in Configuration 1 "
+                       f"({', '.join(parts)})")
+        k = self.faces.nonmanifold.size
+        if k:
+            out.append(f"{k} faces are shared by more than two cells (non-manifold)")
+        k = int(self.faces.same_direction.sum())
+        if k:
+            out.append(f"{k} interior faces are traversed in the same direction by both cells "
+                       "(inconsistent orientation)")
+        if self.duplicate_ids.size:
+            out.append(f"{self.duplicate_ids.size} points duplicate other points (cells that "
+                       "touch there are not connected)")
+        return out
+
+    @property
+    def ok(self):
+        """True when every cell is in Configuration 1 and the topology is sound."""
+        return not self.problems
+
+    # ---- arrays for output files ----------------------------------------------------
+    def cell_arrays(self):
+        """dict of per-cell arrays (n,) for writing: status, config1, max_warp, min_margin,
+        worst_vertex, worst_face, signed_volume, and VTK's scaled_jacobian, volume."""
+        c = self.classification
+        out = {"status": c.status.astype(np.int32),
+               "config1": c.config1.astype(np.int32),
+               "max_warp": self.cell_max_warp,
+               "min_margin": c.min_margin,
+               "worst_vertex": c.worst_vertex.astype(np.int32),
+               "worst_face": c.worst_face.astype(np.int32),
+               "signed_volume": c.volume}
+        if self.quality is not None:
+            out.update(self.quality)
+        return out
+
+    def face_arrays(self):
+        """dict of per-face arrays (f,): warp, warp_abs, planar, face_status, n_cells,
+        cell0, cell1."""
+        return {"warp": self.face_warp, "warp_abs": self.face_warp_abs,
+                "planar": (self.face_status == FACE_PLANAR).astype(np.int32),
+                "face_status": self.face_status.astype(np.int32),
+                "n_cells": self.faces.n_face_cells.astype(np.int32),
+                "cell0": self.faces.face_cells[:, 0], "cell1": self.faces.face_cells[:, 1]}
+
+    # ---- JSON -----------------------------------------------------------------------
+    def warp_histogram(self):
+        """dict: ``edges`` (:data:`WARP_BINS`), ``counts`` of faces per bin, ``n_degenerate``."""
+        w = self.face_warp[np.isfinite(self.face_warp)]
+        counts, _ = np.histogram(np.clip(w, 0.0, 1.0), bins=np.asarray(WARP_BINS))
+        return {"edges": list(WARP_BINS), "counts": counts.tolist(),
+                "n_degenerate": int(self.face_warp.size - w.size)}
+
+    def _listing(self, ids, max_listed):
+        shown = ids[:max_listed]
+        return {"count": int(ids.size), "ids": shown.tolist(),
+                "reasons": [self.reason(int(i)) for i in shown]}
+
+    def _worst(self, values, n_worst, largest):
+        v = np.asarray(values, dtype=np.float64)
+        finite = np.flatnonzero(np.isfinite(v))
+        if finite.size == 0:
+            return []
+        key = -v[finite] if largest else v[finite]
+        k = min(n_worst, finite.size)
+        part = np.argpartition(key, k - 1)[:k]
+        part = part[np.argsort(key[part], kind="stable")]
+        ids = finite[part]
+        return [{"cell": int(i), "value": float(v[i]), "status": STATUS_NAMES[int(self.status[i])],
+                 "reason": self.reason(int(i))} for i in ids]
+
+    def to_dict(self, max_listed=100, n_worst=10):
+        """The report as a JSON-ready dict (numpy scalars allowed; NaN means not available).
+
+        Lists of offending cells are capped at ``max_listed`` ids each (their ``count`` is
+        the full number); ``worst_cells`` holds the ``n_worst`` cells with the largest face
+        warp, the smallest vertex-plane margin and the smallest scaled Jacobian.
+        """
+        from . import __version__
+        fw = self.face_warp
+        finite = np.isfinite(fw)
+        if finite.any():
+            fmax = int(np.flatnonzero(finite)[np.argmax(fw[finite])])
+            max_warp, max_warp_abs = float(fw[fmax]), float(np.nanmax(self.face_warp_abs))
+            max_face = {"face": fmax, "points": self.faces.faces[fmax].tolist(),
+                        "cells": [int(c) for c in self.faces.face_cells[fmax] if c >= 0],
+                        "warp": max_warp, "warp_abs": float(self.face_warp_abs[fmax])}
+        else:
+            max_warp = max_warp_abs = float("nan")
+            max_face = None
+        offending = {}
+        for s in (NONPLANAR, NONCONVEX, INVERTED, DEGENERATE):
+            ids = np.flatnonzero(self.status == s)
+            offending[STATUS_NAMES[s]] = self._listing(ids, max_listed)
+        nonplanar_faces = np.flatnonzero(self.face_status == FACE_NONPLANAR)
+        top = nonplanar_faces[np.argsort(-fw[nonplanar_faces], kind="stable")][:max_listed]
+        worst = {"warp": self._worst(self.cell_max_warp, n_worst, largest=True),
+                 "margin": self._worst(self.min_margin, n_worst, largest=False)}
+        q = None
+        if self.quality is not None:
+            from .quality import summarize
+            q = {name: summarize(v) for name, v in self.quality.items()}
+            q["volume"]["total"] = float(np.nansum(self.quality["volume"]))
+            worst["scaled_jacobian"] = self._worst(self.quality["scaled_jacobian"], n_worst,
+                                                   largest=False)
+        return {
+            "hexmap_version": __version__,
+            "source": self.source,
+            "ok": self.ok,
+            "problems": self.problems,
+            "n_points": self.n_points,
+            "n_cells": self.n_cells,
+            "n_other_cells": dict(self.other_cell_counts),
+            "n_faces": self.faces.n_faces,
+            "n_boundary_faces": int(self.faces.boundary.sum()),
+            "n_interior_faces": int(self.faces.interior.sum()),
+            "n_nonmanifold_faces": int(self.faces.nonmanifold.size),
+            "n_inconsistent_faces": int(self.faces.same_direction.sum()),
+            "max_warp": max_warp,
+            "max_warp_abs": max_warp_abs,
+            "max_warp_face": max_face,
+            "n_nonplanar_faces": int(nonplanar_faces.size),
+            "n_degenerate_faces": int(np.count_nonzero(self.face_status == FACE_DEGENERATE)),
+            "n_config1_cells": self.count(CONFIG1),
+            "n_nonplanar_cells": self.count(NONPLANAR),
+            "n_nonconvex_cells": self.count(NONCONVEX),
+            "n_inverted_cells": self.count(INVERTED),
+            "n_degenerate_cells": self.count(DEGENERATE),
+            "n_duplicate_points": int(self.duplicate_ids.size),
+            "duplicate_points": {"ids": self.duplicate_ids[:max_listed].tolist(),
+                                 "of": self.duplicate_of[:max_listed].tolist()},
+            "tolerances": asdict(self.tol),
+            "min_margin": float(np.nanmin(self.min_margin)) if self.n_cells else None,
+            "warp_histogram": self.warp_histogram(),
+            "quality": q,
+            "status_codes": {str(k): v for k, v in STATUS_NAMES.items()},
+            "offending_cells": offending,
+            "nonplanar_faces": {"count": int(nonplanar_faces.size), "ids": top.tolist(),
+                                "warps": fw[top].tolist(),
+                                "cells": self.faces.face_cells[top].tolist()},
+            "nonmanifold_faces": self.faces.nonmanifold[:max_listed].tolist(),
+            "worst_cells": worst,
+            "max_listed": max_listed,
+            "elapsed_s": self.elapsed,
+        }
+
+
+def _merge(parts):
+    """Concatenate CellClassification blocks along the cell axis (None stays None)."""
+    return geometry.CellClassification(
+        **{k: None if v is None else np.concatenate([vars(p)[k] for p in parts])
+           for k, v in vars(parts[0]).items()})
+
+
+def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=None,
+                    engine="auto", margins=True):
+    """:func:`geometry.classify_cells` over ``cells`` in blocks (bounded memory, threads).
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    cells : (n, 8) int
+    progress : callable(done_cells) or None
+    engine : {"auto", "numba", "numpy"}
+        ``numba``: :func:`classify_compiled` per block; ``numpy``: ``classify_cells`` per
+        block on ``workers`` threads; ``auto``: numba when it is installed.
+    margins : bool
+        Keep the ``(n, 8, 3)`` margins; with ``False`` the numba engine leaves them out
+        (``None``) to save memory and time.
+
+    Returns
+    -------
+    geometry.CellClassification, identical to ``classify_cells(points[cells], tol)``.
+    """
+    n = cells.shape[0]
+    blocks = [slice(s, min(s + chunk, n)) for s in range(0, n, chunk)] or [slice(0, 0)]
+    workers = workers or min(4, os.cpu_count() or 1)
+
+    if engine not in ("auto", "numba", "numpy"):
+        raise InvalidArgumentError(f"`engine` must be 'auto', 'numba' or 'numpy'; got "
+                                   f"{engine!r}.")
+    if engine == "auto":
+        engine = "numba" if njit is not None else "numpy"
+    if engine == "numba":
+        chunk, workers = max(chunk, 250_000), 1   # the kernel is parallel itself
+
+    def one(sl):
+        if engine == "numba":
+            return classify_compiled(points, cells[sl], tol=tol, margins=margins)
+        return geometry.classify_cells(points[cells[sl]], tol=tol)
+
+    if workers == 1 or len(blocks) == 1:
+        parts = []
+        for sl in blocks:
+            parts.append(one(sl))
+            if progress:
+                progress(sl.stop)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            parts = []
+            for sl, part in zip(blocks, pool.map(one, blocks)):
+                parts.append(part)
+                if progress:
+                    progress(sl.stop)
+    return parts[0] if len(parts) == 1 else _merge(parts)
+
+
+def _duplicates(mesh, tol):
+    """Points within ``tol.degenerate`` times the bounding-box diagonal of a lower-numbered
+    point (:meth:`Mesh.duplicate_points`) -> (ids, the smallest id of each one's group)."""
+    diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) if mesh.n_points else 0.0
+    groups = mesh.duplicate_points(distance=tol.degenerate * diag)
+    if not groups:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    dup = np.concatenate([g[1:] for g in groups])
+    of = np.concatenate([np.full(len(g) - 1, g[0]) for g in groups])
+    order = np.argsort(dup, kind="stable")
+    return dup[order].astype(np.int64), of[order].astype(np.int64)
+
+
+def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=None,
+               engine="auto"):
+    """Check every face for planarity and every cell for Configuration 1.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    tol : Tolerances
+        ``tol.planarity`` (relative face warp), ``tol.convexity`` (relative vertex-plane
+        margin) and ``tol.degenerate`` (zero size; duplicate points) are used.
+    quality : bool
+        Also compute VTK's scaled Jacobian and volume per cell.
+    progress : callable(percent) or None
+        Called with the percentage of the whole check done, 0..100 (e.g. a
+        ``cli._common.Progress(100, ...)``).
+    chunk, workers : int
+        Cells per classification block, and threads (default ``min(4, cpu_count)``).
+    engine : {"auto", "numba", "numpy"}
+        How cells are classified (:func:`classify_blocks`); the results are the same.
+
+    Returns
+    -------
+    CheckReport
+    """
+    start = time.perf_counter()
+    report = progress or (lambda pct: None)
+    n = mesh.n_cells
+    report(0)
+    faces = unique_faces(mesh.cells)
+    report(15)
+    cls = classify_blocks(mesh.points, mesh.cells, tol=tol, chunk=chunk, workers=workers,
+                          engine=engine, margins=False, progress=lambda done: report(15 + int(65 * done / max(n, 1))))
+
+    # Per-face warps from the cells containing the face (the larger side's value).
+    fc, fl = faces.face_cells, faces.face_local
+    warp_abs = cls.warp_abs[fc[:, 0], fl[:, 0]]
+    warp_rel = cls.warp_rel[fc[:, 0], fl[:, 0]]
+    two = fc[:, 1] >= 0
+    if two.any():
+        other_abs = cls.warp_abs[fc[two, 1], fl[two, 1]]
+        other_rel = cls.warp_rel[fc[two, 1], fl[two, 1]]
+        # np.maximum propagates NaN: a face degenerate from either side is degenerate.
+        warp_abs[two] = np.maximum(warp_abs[two], other_abs)
+        warp_rel[two] = np.maximum(warp_rel[two], other_rel)
+    face_status = np.full(faces.n_faces, FACE_NONPLANAR, dtype=np.int8)
+    face_status[warp_rel <= tol.planarity] = FACE_PLANAR
+    face_status[np.isnan(warp_rel)] = FACE_DEGENERATE
+    report(82)
+
+    q = None
+    if quality:
+        from .quality import cell_quality
+        q = cell_quality(mesh)
+    report(95)
+    dup, dup_of = _duplicates(mesh, tol)
+    report(100)
+    return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
+                       other_cell_counts=mesh.other_cell_counts, faces=faces,
+                       face_warp_abs=warp_abs, face_warp=warp_rel, face_status=face_status,
+                       classification=cls, quality=q, duplicate_ids=dup, duplicate_of=dup_of,
+                       elapsed=time.perf_counter() - start)
+
+
+
+# ---- compiled classification -----------------------------------------------------------
+# The same formulas as geometry.classify_cells (face planes through the centroid normal to
+# the diagonal cross product, warps h and h / L, margins of each corner against the three
+# faces not containing it divided by the longest main diagonal, signed volume as six
+# tetrahedra around the 0-6 diagonal, shortest edge), one cell per loop iteration, with no
+# (n, 8, 3, 4) temporaries.  tests/test_check.py compares it with classify_cells.
+
+_FACES = ref.FACES.copy()
+_NOT_CONTAINING = ref.FACES_NOT_CONTAINING.copy()
+_EDGES = ref.EDGES.copy()
+_TETS = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6],        # geometry.signed_volumes
+                  [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]], dtype=np.int64)
+_DIAG = np.array([[0, 6], [1, 7], [2, 4], [3, 5]], dtype=np.int64)   # geometry.cell_sizes
+_BIG = np.finfo(np.float64).max
+_TINY = np.finfo(np.float64).tiny
+
+
+def _classify_kernel(points, cells, planarity, convexity, degenerate, keep_margins, status,
+                     warp_abs, warp_rel, planar, margins, min_margin, worst_vertex, worst_face,
+                     volume, size, min_edge, shortest_edge, collapsed):
+    """Cell ``c`` of ``cells (n, 8)`` into row ``c`` of each output (see classify_compiled)."""
+    faces_, not_containing, edges_, tets, diag = _FACES, _NOT_CONTAINING, _EDGES, _TETS, _DIAG
+    big, tiny = _BIG, _TINY
+    n = cells.shape[0]
+    for c in prange(n):
+        x = np.empty((8, 3))
+        for v in range(8):
+            for i in range(3):
+                x[v, i] = points[cells[c, v], i] - points[cells[c, 0], i]
+        sz2 = 0.0
+        for d in range(4):
+            a, b = diag[d, 0], diag[d, 1]
+            s2 = 0.0
+            for i in range(3):
+                s2 += (x[b, i] - x[a, i]) ** 2
+            sz2 = max(sz2, s2)
+        sz = np.sqrt(sz2)
+        size[c] = sz
+        planes = np.empty((6, 4))
+        face_ok = True
+        all_planar = True
+        for f in range(6):
+            q0, q1, q2, q3 = faces_[f, 0], faces_[f, 1], faces_[f, 2], faces_[f, 3]
+            ax, ay, az = x[q2, 0] - x[q0, 0], x[q2, 1] - x[q0, 1], x[q2, 2] - x[q0, 2]
+            bx, by, bz = x[q3, 0] - x[q1, 0], x[q3, 1] - x[q1, 1], x[q3, 2] - x[q1, 2]
+            m0 = ay * bz - az * by
+            m1 = az * bx - ax * bz
+            m2 = ax * by - ay * bx
+            norm = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+            d02 = np.sqrt(ax * ax + ay * ay + az * az)
+            d13 = np.sqrt(bx * bx + by * by + bz * bz)
+            ok = norm > degenerate * max(d02 * d13, tiny)
+            face_ok = face_ok and ok
+            if ok:
+                n0, n1, n2 = -m0 / norm, -m1 / norm, -m2 / norm
+                cx = (x[q0, 0] + x[q1, 0] + x[q2, 0] + x[q3, 0]) / 4
+                cy = (x[q0, 1] + x[q1, 1] + x[q2, 1] + x[q3, 1]) / 4
+                cz = (x[q0, 2] + x[q1, 2] + x[q2, 2] + x[q3, 2]) / 4
+                planes[f, 0] = -(n0 * cx + n1 * cy + n2 * cz)
+                planes[f, 1], planes[f, 2], planes[f, 3] = n0, n1, n2
+            else:
+                planes[f, :] = np.nan
+            if norm > 0:
+                h = abs(m0 * (x[q1, 0] - x[q0, 0]) + m1 * (x[q1, 1] - x[q0, 1])
+                        + m2 * (x[q1, 2] - x[q0, 2])) / (2 * norm)
+            else:
+                h = np.nan
+            warp_abs[c, f] = h
+            rel = h / max(d02, d13)
+            warp_rel[c, f] = rel
+            planar[c, f] = rel <= planarity
+            all_planar = all_planar and rel <= planarity
+        vol = 0.0
+        for t in range(6):
+            o, i1, i2, i3 = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
+            ax, ay, az = x[i1, 0] - x[o, 0], x[i1, 1] - x[o, 1], x[i1, 2] - x[o, 2]
+            bx, by, bz = x[i2, 0] - x[o, 0], x[i2, 1] - x[o, 1], x[i2, 2] - x[o, 2]
+            dx, dy, dz = x[i3, 0] - x[o, 0], x[i3, 1] - x[o, 1], x[i3, 2] - x[o, 2]
+            vol += ((ay * bz - az * by) * dx + (az * bx - ax * bz) * dy
+                    + (ax * by - ay * bx) * dz)
+        vol /= 6.0
+        volume[c] = vol
+        best = np.inf
+        best_k = 0
+        for v in range(8):
+            for k in range(3):
+                pf = not_containing[v, k]
+                mg = (planes[pf, 0] + planes[pf, 1] * x[v, 0] + planes[pf, 2] * x[v, 1]
+                      + planes[pf, 3] * x[v, 2]) / sz
+                if keep_margins:
+                    margins[c, v, k] = mg
+                # as np.nan_to_num(margins, nan=-inf): NaN first, +-inf clipped
+                if np.isnan(mg):
+                    key = -np.inf
+                elif mg == np.inf:
+                    key = big
+                elif mg == -np.inf:
+                    key = -big
+                else:
+                    key = mg
+                if (v == 0 and k == 0) or key < best:
+                    best = key
+                    best_k = 3 * v + k
+        min_margin[c] = best
+        worst_vertex[c] = best_k // 3
+        worst_face[c] = not_containing[best_k // 3, best_k % 3]
+        emin = np.inf
+        e_k = 0
+        for e in range(12):
+            a0, b0 = edges_[e, 0], edges_[e, 1]
+            ln = np.sqrt((x[b0, 0] - x[a0, 0]) ** 2 + (x[b0, 1] - x[a0, 1]) ** 2
+                         + (x[b0, 2] - x[a0, 2]) ** 2)
+            if ln < emin:
+                emin = ln
+                e_k = e
+        me = emin / sz
+        min_edge[c] = me
+        shortest_edge[c] = e_k
+        col = not (me > degenerate)
+        collapsed[c] = col
+        st = NONCONVEX
+        if best > convexity:
+            st = CONFIG1
+        if not all_planar:
+            st = NONPLANAR
+        if vol < 0:
+            st = INVERTED
+        if (not face_ok) or (not (abs(vol) > degenerate * sz ** 3)) or col:
+            st = DEGENERATE
+        status[c] = st
+
+
+
+if njit is not None:
+    _classify_kernel = njit(parallel=True, cache=True, error_model="numpy")(_classify_kernel)
+
+
+def classify_compiled(points, cells, tol=TOL, margins=True):
+    """:func:`geometry.classify_cells` of ``points[cells]`` by a compiled (numba) kernel.
+
+    Same arrays and the same :class:`geometry.CellClassification` as the numpy function
+    (equal up to round-off in the last bits), 20-50x faster and without large temporaries.
+    ``margins=False`` leaves out the ``(n, 8, 3)`` margins (``None``), the largest array.
+    """
+    if njit is None:
+        raise MissingDependencyError("the compiled check needs numba: pip install numba "
+                                     "(or pass engine='numpy').")
+    keep = bool(margins)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    n = cells.shape[0]
+    out = dict(status=np.empty(n, np.int8), warp_abs=np.empty((n, 6)),
+               warp_rel=np.empty((n, 6)), planar=np.empty((n, 6), bool),
+               margins=np.empty((n if keep else 0, 8, 3)), min_margin=np.empty(n),
+               worst_vertex=np.empty(n, np.int64), worst_face=np.empty(n, np.int64),
+               volume=np.empty(n), size=np.empty(n), min_edge=np.empty(n),
+               shortest_edge=np.empty(n, np.int64), collapsed=np.empty(n, bool))
+    _classify_kernel(points, cells, float(tol.planarity), float(tol.convexity),
+                     float(tol.degenerate), keep, out["status"], out["warp_abs"], out["warp_rel"], out["planar"], out["margins"],
+                     out["min_margin"], out["worst_vertex"], out["worst_face"], out["volume"],
+                     out["size"], out["min_edge"], out["shortest_edge"], out["collapsed"])
+    if not keep:
+        out["margins"] = None
+    return geometry.CellClassification(**out)

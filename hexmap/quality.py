@@ -1,0 +1,86 @@
+"""The usual cell-quality figures (scaled Jacobian, volume), computed by VTK's filter.
+
+hexmap does not re-implement mesh quality: :func:`cell_quality` hands the hexahedra to
+``vtkMeshQuality`` (the Verdict library behind ParaView's "Mesh Quality" filter), so the
+numbers are the ones users see in ParaView.  The VTK grid is built by
+:func:`hexmap.io.to_pyvista`, the one place that converts to VTK.
+
+``vtkMeshQuality`` measures (Verdict definitions):
+
+- ``scaled_jacobian``: the smallest, over the 8 corners and the centre, of the Jacobian
+  determinant divided by the product of the three edge lengths there; 1 for a cube, <= 0
+  for a cell folded or inverted at some corner.
+- ``volume``: the volume of the hexahedron (negative for an inverted cell).
+"""
+
+import numpy as np
+
+from .errors import InvalidArgumentError, MissingDependencyError
+
+#: quality name -> vtkMeshQuality setter for hexahedra.
+MEASURES = {
+    "scaled_jacobian": "SetHexQualityMeasureToScaledJacobian",
+    "volume": "SetHexQualityMeasureToVolume",
+    "jacobian": "SetHexQualityMeasureToJacobian",
+    "skew": "SetHexQualityMeasureToSkew",
+}
+
+#: Percentiles reported by :func:`summarize`.
+PERCENTILES = (1, 5, 50, 95, 99)
+
+
+def cell_quality(mesh, measures=("scaled_jacobian", "volume")):
+    """Per-hexahedron quality figures from VTK's mesh-quality filter.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Only its hexahedra are measured (other cells are left out).
+    measures : sequence of str
+        Names from :data:`MEASURES`.
+
+    Returns
+    -------
+    dict of str -> (n,) float
+        One array per measure, in cell order.
+    """
+    bad = [m for m in measures if m not in MEASURES]
+    if bad:
+        raise InvalidArgumentError(f"`measures` must be among {sorted(MEASURES)}; got {bad}.")
+    try:
+        from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+    except ImportError as exc:  # pragma: no cover - vtk is a dependency
+        raise MissingDependencyError("cell quality needs VTK: pip install vtk") from exc
+    from .io import to_pyvista
+
+    grid = to_pyvista(mesh, other_cells="drop")
+    if grid.n_cells != mesh.n_cells:
+        raise InvalidArgumentError(f"the VTK grid of the mesh has {grid.n_cells} cells; "
+                                   f"expected {mesh.n_cells} hexahedra.")
+    out = {}
+    for name in measures:
+        filt = vtkMeshQuality()
+        filt.SetInputData(grid)
+        getattr(filt, MEASURES[name])()
+        filt.SaveCellQualityOn()
+        filt.Update()
+        arr = filt.GetOutput().GetCellData().GetArray("Quality")
+        out[name] = np.array(vtk_to_numpy(arr), dtype=np.float64)
+    return out
+
+
+def summarize(values, percentiles=PERCENTILES):
+    """``(n,) float`` -> dict with ``min``, ``max``, ``mean`` and ``p<q>`` percentiles.
+
+    NaN values are ignored; an empty or all-NaN input gives NaN everywhere.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    v = v[np.isfinite(v)]
+    keys = ["min", "max", "mean"] + [f"p{q}" for q in percentiles]
+    if v.size == 0:
+        return {k: float("nan") for k in keys}
+    pct = np.percentile(v, percentiles)
+    out = {"min": float(v.min()), "max": float(v.max()), "mean": float(v.mean())}
+    out.update({f"p{q}": float(x) for q, x in zip(percentiles, pct)})
+    return out

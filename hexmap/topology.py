@@ -1,0 +1,170 @@
+"""Face topology of a hexahedral mesh: every quadrilateral face once, and who shares it.
+
+:func:`unique_faces` matches the ``6 n`` faces of ``n`` cells by their sets of 4 point ids
+(vectorised: sort the 4 ids of each face, then one ``lexsort`` on two int64 keys), so a
+million cells take about a second.  Faces are matched by point *ids*: two cells whose faces
+coincide geometrically but use duplicate points are not connected (see
+:meth:`hexmap.mesh.Mesh.duplicate_points`).
+
+A face shared by two cells is an interior face; by one cell, a boundary face; by more than
+two, a *non-manifold* face (the mesh is broken there; :attr:`Faces.nonmanifold` lists them).
+In a consistently oriented mesh the two cells of an interior face run through its corners
+in opposite cyclic directions; :attr:`Faces.same_direction` flags the faces where they do
+not (one of the two cells is inverted or the connectivity is mis-ordered).
+"""
+
+import numpy as np
+
+from . import reference as ref
+from .errors import InvalidArgumentError
+
+
+class Faces:
+    """The unique faces of a hexahedral mesh (result of :func:`unique_faces`).
+
+    Attributes
+    ----------
+    faces : (f, 4) int64
+        Point ids of each face, in the cyclic order of :data:`reference.FACES` as seen from
+        its first cell ``face_cells[:, 0]`` (counter-clockwise seen from outside that cell).
+    face_cells : (f, 2) int64
+        The cells that share each face, smallest cell id first; the second is ``-1`` on the
+        boundary.  For non-manifold faces these are the two smallest of the cell ids.
+    face_local : (f, 2) int64
+        Local face index 0..5 (:data:`reference.FACE_NAMES` order) of the face in each of
+        ``face_cells``; ``-1`` where there is no cell.
+    cell_faces : (n, 6) int64
+        Face id of each of the six faces of each cell.
+    n_face_cells : (f,) int64
+        How many cell faces map to each face: 1 boundary, 2 interior, > 2 non-manifold.
+    same_direction : (f,) bool
+        True on interior faces whose two cells traverse the 4 corners in the same cyclic
+        direction (inconsistent orientation); False elsewhere.
+    """
+
+    def __init__(self, faces, face_cells, face_local, cell_faces, n_face_cells,
+                 same_direction):
+        self.faces = faces
+        self.face_cells = face_cells
+        self.face_local = face_local
+        self.cell_faces = cell_faces
+        self.n_face_cells = n_face_cells
+        self.same_direction = same_direction
+
+    @property
+    def n_faces(self):
+        return self.faces.shape[0]
+
+    @property
+    def boundary(self):
+        """(f,) bool: faces of exactly one cell."""
+        return self.n_face_cells == 1
+
+    @property
+    def interior(self):
+        """(f,) bool: faces shared by exactly two cells."""
+        return self.n_face_cells == 2
+
+    @property
+    def nonmanifold(self):
+        """(k,) int64: ids of faces shared by more than two cells."""
+        return np.flatnonzero(self.n_face_cells > 2)
+
+    def cells_of_face(self, face):
+        """All cell ids that share face ``face`` (also for non-manifold faces), ascending."""
+        return np.unique(np.flatnonzero((self.cell_faces == face).any(axis=1)))
+
+    def __repr__(self):
+        return (f"Faces({self.n_faces} faces: {int(self.boundary.sum())} boundary, "
+                f"{int(self.interior.sum())} interior, {self.nonmanifold.size} non-manifold)")
+
+
+def _sorted_keys(quads, base):
+    """``(k, 4) int`` quads -> two int64 keys of their sorted ids and the traversal
+    direction (True when, after rotating the smallest id first, the next id is smaller
+    than the previous one: independent of the starting corner, flipped by reversal)."""
+    a, b, c, d = quads.T
+    lo1, hi1 = np.minimum(a, b), np.maximum(a, b)
+    lo2, hi2 = np.minimum(c, d), np.maximum(c, d)
+    mid1, mid2 = np.maximum(lo1, lo2), np.minimum(hi1, hi2)
+    s0, s3 = np.minimum(lo1, lo2), np.maximum(hi1, hi2)
+    s1, s2 = np.minimum(mid1, mid2), np.maximum(mid1, mid2)
+    k_hi = s0.astype(np.int64) * base + s1
+    k_lo = s2.astype(np.int64) * base + s3
+    first = np.argmin(quads, axis=1)
+    rows = np.arange(quads.shape[0])
+    direction = quads[rows, (first + 1) % 4] < quads[rows, (first + 3) % 4]
+    return k_hi, k_lo, direction
+
+
+def unique_faces(cells, chunk=200_000):
+    """Every quadrilateral face of a hexahedral mesh once, with the cells that share it.
+
+    Parameters
+    ----------
+    cells : (n, 8) int
+        Hexahedra in VTK_HEXAHEDRON order.
+    chunk : int
+        Cells per block when building the sort keys (bounds temporary memory).
+
+    Returns
+    -------
+    Faces
+        See :class:`Faces`.  Face ids are ordered by the sorted point ids of the face.
+    """
+    cells = np.asarray(cells)
+    if cells.ndim != 2 or cells.shape[1] != 8:
+        raise InvalidArgumentError(f"`cells` must have shape (n, 8); got {cells.shape}.")
+    if not np.issubdtype(cells.dtype, np.integer):
+        raise InvalidArgumentError(f"`cells` must hold integer point ids; got {cells.dtype}.")
+    n = cells.shape[0]
+    m = 6 * n
+    if n == 0:
+        empty = np.zeros((0, 2), dtype=np.int64)
+        return Faces(np.zeros((0, 4), np.int64), empty, empty.copy(),
+                     np.zeros((0, 6), np.int64), np.zeros(0, np.int64), np.zeros(0, bool))
+    base = int(cells.max()) + 1
+    if base >= 3_000_000_000:
+        raise InvalidArgumentError(f"`cells` point ids must be below 3e9; got {base - 1}.")
+    if base < 2 ** 31:
+        cells = cells.astype(np.int32, copy=False)
+    # Row r = 6 c + l is face l of cell c; keys built block by block.
+    k_hi = np.empty(m, dtype=np.int64)
+    k_lo = np.empty(m, dtype=np.int64)
+    direction = np.empty(m, dtype=bool)
+    for s in range(0, n, chunk):
+        quads = cells[s:s + chunk][:, ref.FACES].reshape(-1, 4)
+        r = slice(6 * s, 6 * s + quads.shape[0])
+        k_hi[r], k_lo[r], direction[r] = _sorted_keys(quads, base)
+    order = np.lexsort((k_lo, k_hi))
+    ks = k_hi[order]
+    new = np.empty(m, dtype=bool)
+    new[0] = True
+    np.not_equal(ks[1:], ks[:-1], out=new[1:])
+    ks = k_lo[order]
+    new[1:] |= ks[1:] != ks[:-1]
+    del ks, k_hi, k_lo
+    starts = np.flatnonzero(new)
+    n_faces = starts.size
+    counts = np.diff(np.append(starts, m))
+    group = np.cumsum(new, dtype=np.int64)
+    group -= 1
+    cell_faces = np.empty(m, dtype=np.int64)
+    cell_faces[order] = group
+    cell_faces = cell_faces.reshape(n, 6)
+
+    # lexsort is stable, so within a group the rows (6 c + l) come in ascending order.
+    first = order[starts]
+    shared = np.flatnonzero(counts >= 2)
+    second = order[starts[shared] + 1]
+    face_cells = np.full((n_faces, 2), -1, dtype=np.int64)
+    face_local = np.full((n_faces, 2), -1, dtype=np.int64)
+    face_cells[:, 0], face_local[:, 0] = np.divmod(first, 6)
+    face_cells[shared, 1], face_local[shared, 1] = np.divmod(second, 6)
+    faces = cells[face_cells[:, 0, None], ref.FACES[face_local[:, 0]]].astype(np.int64)
+
+    same_direction = np.zeros(n_faces, dtype=bool)
+    two = counts[shared] == 2
+    same_direction[shared[two]] = direction[first[shared[two]]] == direction[second[two]]
+    return Faces(faces, face_cells, face_local, cell_faces, counts.astype(np.int64),
+                 same_direction)
