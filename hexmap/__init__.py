@@ -14,6 +14,8 @@ from .tolerances import TOL, Tolerances
 from .mesh import Mesh
 from .geometry import classify_cells, face_planes, planarity_residuals
 from .io import read, write
+from .tetsplit import tets_to_hexes
+from .lattice import PlaneLattice
 
 __all__ = [
     "__version__",
@@ -22,4 +24,5 @@ __all__ = [
     "TOL", "Tolerances", "Mesh",
     "classify_cells", "face_planes", "planarity_residuals",
     "read", "write",
+    "tets_to_hexes", "PlaneLattice",
 ]
