@@ -65,7 +65,10 @@ def compute_weights(mesh, strategy):
     """``(n, 8)`` weights, ``(n,)`` valid, and the conforming face mismatch (or None)."""
     from hexmap import weights as hw
     if strategy == "conforming":
-        from hexmap.weights import conforming_weights
+        try:
+            from hexmap.conforming import conforming_weights
+        except ImportError:
+            from hexmap.weights import conforming_weights
         res = conforming_weights(mesh.points, mesh.cells)
         return res.weights, res.valid, res.face_mismatch
     res = hw.hexahedral_weights(mesh.corners, strategy=strategy)

@@ -134,3 +134,28 @@ def test_validation_errors():
         tets_to_hexes(np.zeros((4, 2)), np.array([[0, 1, 2, 3]]))
     with pytest.raises(InvalidArgumentError, match="integer point ids"):
         tets_to_hexes(pts, np.array([[0.0, 1, 2, 3]]))
+
+
+def test_split_cells_are_perspective_boxes_and_weights_conform():
+    # The 4 edges of a split hexahedron along s meet at tet vertex b (t: c, u: d), so each
+    # cell is a perspective image of a cube; per-cell weights then already agree on faces.
+    pts, tets = delaunay_mesh(seed=3)
+    neg = tet_volumes(pts, tets) < 0
+    tets[neg] = tets[neg][:, [0, 1, 3, 2]]     # as tets_to_hexes orients them
+    new_pts, cells = tets_to_hexes(pts, tets)
+    x = new_pts[cells].reshape(-1, 4, 8, 3)
+    t = pts[tets]
+    b = np.repeat(t[:, None], 4, axis=1)[:, np.arange(4)[:, None], [[1, 2, 3], [2, 0, 3],
+                                                                    [0, 1, 3], [0, 2, 1]]]
+    for axis, (lo, hi) in enumerate([([0, 3, 4, 7], [1, 2, 5, 6]), ([0, 1, 4, 5], [3, 2, 7, 6]),
+                                     ([0, 1, 3, 2], [4, 5, 7, 6])]):
+        apex = b[:, :, axis][:, :, None]                 # (m, 4, 1, 3)
+        d1, d2 = x[:, :, hi] - x[:, :, lo], apex - x[:, :, lo]
+        cross = np.linalg.norm(np.cross(d1, d2), axis=-1)
+        scale = np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1)
+        assert np.max(cross / scale) < 1e-12
+    hw = pytest.importorskip("hexmap.weights")
+    conf = pytest.importorskip("hexmap.conforming")
+    w = hw.hexahedral_weights(new_pts[cells]).weights
+    _, mismatch = conf.face_mismatches(cells, w)
+    assert mismatch.max() < 1e-10          # log-weight round-off over ~1e3 cells
