@@ -1,0 +1,321 @@
+"""Numba kernels for point location (compiled on first use, cached on disk).
+
+Why numba: locating 1e6 points needs ~1e7 candidate face-plane tests; the numpy path in
+:mod:`hexmap.locate` (``engine="numpy"``) does the same work with (k, candidates, 6)
+temporaries and runs 10-40x slower (``bench/bench_locate.py`` prints both), which misses
+the issue-4 target of 10x VTK.  Every kernel here mirrors a documented numpy formula.
+
+Index layout (built by :func:`hexmap.locate.build_index`)
+--------------------------------------------------------
+Level ``L`` has bin size ``bin_size[L]``, grid origin ``grid_origin`` (shared), integer
+bin offset ``lo[L] (3,)`` and dims ``dims[L] (3,)``.  The bin with integer coordinates
+``(ix, iy, iz)`` (relative to ``lo[L]``) has key ``ix + dims0 * (iy + dims1 * iz)``.  Dense
+levels (``hashed[L] == 0``) use the key as bin number; hashed levels look it up in the
+sorted ``keys[key_off[L]:key_off[L + 1]]`` and use its position.  Bin ``b`` of level ``L``
+holds ``cells[start[bin_off[L] + b] : start[bin_off[L] + b + 1]]``, likeliest first.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def fill_bins(bin_of_entry, priority, n_bins, start_out, entry_out):
+    """Counting sort of entries by bin; within a bin, by decreasing ``priority``.
+
+    ``start_out (n_bins + 1,) int64`` and ``entry_out (m,) int64`` (entry indices) are
+    written in place.  Ties keep the entry order.
+    """
+    start_out[:] = 0
+    m = bin_of_entry.shape[0]
+    for e in range(m):
+        start_out[bin_of_entry[e] + 1] += 1
+    for b in range(n_bins):
+        start_out[b + 1] += start_out[b]
+    pos = start_out[:-1].copy()
+    for e in range(m):
+        b = bin_of_entry[e]
+        entry_out[pos[b]] = e
+        pos[b] += 1
+    for b in range(n_bins):                    # insertion sort: bins hold a few entries
+        for i in range(start_out[b] + 1, start_out[b + 1]):
+            e = entry_out[i]
+            j = i - 1
+            while j >= start_out[b] and priority[entry_out[j]] < priority[e]:
+                entry_out[j + 1] = entry_out[j]
+                j -= 1
+            entry_out[j + 1] = e
+
+
+@njit(cache=True, parallel=True)
+def entries_touching(cell, ix, iy, iz, grid_origin, h, lvl_lo, origin, planes, eps, keep,
+                     depth):
+    """Which (cell, bin) entries can hold a point of the cell's tolerance zone.
+
+    Entry ``e`` is dropped when the bin box (side ``h``, integer position ``(ix, iy, iz) +
+    lvl_lo``) lies entirely beyond one face plane: ``max over the box of S_f < -eps[c]``,
+    i.e. ``S_f(center) + (h / 2) |n_f|_1 < -eps[c]``.  A conservative test: entries whose box
+    meets the cell's zone are always kept.  ``depth[e]``: ``min_f S_f(center) / h``, how
+    deep the bin's center is inside the cell (the likelier cell for the bin's points).
+    """
+    m = cell.shape[0]
+    half = 0.5 * h
+    for e in prange(m):
+        c = cell[e]
+        cx = grid_origin[0] + (ix[e] + lvl_lo[0] + 0.5) * h - origin[c, 0]
+        cy = grid_origin[1] + (iy[e] + lvl_lo[1] + 0.5) * h - origin[c, 1]
+        cz = grid_origin[2] + (iz[e] + lvl_lo[2] + 0.5) * h - origin[c, 2]
+        ok = True
+        dmin = np.inf
+        for f in range(6):
+            v = planes[c, f, 0] + planes[c, f, 1] * cx + planes[c, f, 2] * cy \
+                + planes[c, f, 3] * cz
+            dmin = min(dmin, v)
+            reach = half * (abs(planes[c, f, 1]) + abs(planes[c, f, 2]) + abs(planes[c, f, 3]))
+            if v + reach * (1.0 + 1e-12) < -2.0 * eps[c]:
+                ok = False
+                break
+        keep[e] = ok
+        depth[e] = dmin / h
+
+
+@njit(cache=True, inline="always")
+def _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys):
+    h = bin_size[L]
+    ix = np.int64(np.floor((x - grid_origin[0]) / h)) - lo[L, 0]
+    iy = np.int64(np.floor((y - grid_origin[1]) / h)) - lo[L, 1]
+    iz = np.int64(np.floor((z - grid_origin[2]) / h)) - lo[L, 2]
+    if ix < 0 or iy < 0 or iz < 0 or ix >= dims[L, 0] or iy >= dims[L, 1] or iz >= dims[L, 2]:
+        return -1
+    key = ix + dims[L, 0] * (iy + dims[L, 1] * iz)
+    if hashed[L] == 0:
+        return key
+    a = key_off[L]
+    b = key_off[L + 1]
+    while a < b:                      # binary search in the level's sorted keys
+        mid = (a + b) // 2
+        if keys[mid] < key:
+            a = mid + 1
+        else:
+            b = mid
+    if a < key_off[L + 1] and keys[a] == key:
+        return a - key_off[L]
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _plane_test(rec, c, x, y, z):
+    """Six face distances of ``(x, y, z)`` from cell ``c``; ``ok`` False at the first one
+    below ``-eps``.  ``rec[c] = (origin (3), eps, planes (6 x 4), alpha, beta, gamma, 0)``:
+    32 float64, so a row is 4 aligned cache lines and a rejection usually reads one."""
+    r = rec[c]
+    xl = x - r[0]
+    yl = y - r[1]
+    zl = z - r[2]
+    lim = -r[3]
+    v0 = r[4] + r[5] * xl + r[6] * yl + r[7] * zl
+    v1 = v2 = v3 = v4 = v5 = 0.0
+    ok = v0 >= lim
+    if ok:
+        v1 = r[8] + r[9] * xl + r[10] * yl + r[11] * zl
+        ok = v1 >= lim
+    if ok:
+        v2 = r[12] + r[13] * xl + r[14] * yl + r[15] * zl
+        ok = v2 >= lim
+    if ok:
+        v3 = r[16] + r[17] * xl + r[18] * yl + r[19] * zl
+        ok = v3 >= lim
+    if ok:
+        v4 = r[20] + r[21] * xl + r[22] * yl + r[23] * zl
+        ok = v4 >= lim
+    if ok:
+        v5 = r[24] + r[25] * xl + r[26] * yl + r[27] * zl
+        ok = v5 >= lim
+    return ok, v0, v1, v2, v3, v4, v5
+
+
+#: Points per block of :func:`locate_points` (a block remembers its last cell).
+BLOCK = 256
+
+
+@njit(cache=True, parallel=True)
+def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
+                  start, cells, rec, strict, cell_out, stu_out, ncand_out):
+    """Exact inside test + closed-form inverse for every point (parallel over blocks).
+
+    For point ``x`` and candidate cell ``c`` the six distances are
+    ``S_f = planes[c, f, 0] + planes[c, f, 1:] . (x - origin[c])``; ``x`` is inside ``c``
+    iff ``S_f >= -eps[c]`` for all f (``rec`` packs origin, eps, planes, alpha, beta,
+    gamma per cell, :func:`_plane_test`).
+    Among all cells containing ``x`` the lowest id wins, except that a hit with every
+    ``S_f > strict`` ends the search at once: ``strict`` bounds how far any cell's
+    tolerance zone reaches outside it, so no other cell of a non-overlapping mesh can
+    contain the point (the result is that of the full scan).  Bins list the likeliest
+    cell first (:func:`fill_bins`); each block of points first tries the cell of its
+    previous point (accepted only as a strict hit).  Then
+    ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
+    Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
+    """
+    k = points.shape[0]
+    n_levels = bin_size.shape[0]
+    n_blocks = (k + BLOCK - 1) // BLOCK
+    for blk in prange(n_blocks):
+        last = -1
+        streak = True       # try the previous cell only while it keeps being the answer
+        for q in range(blk * BLOCK, min(k, (blk + 1) * BLOCK)):
+            p = q
+            x = points[p, 0]
+            y = points[p, 1]
+            z = points[p, 2]
+            best = -1
+            tested = 0
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+            done = not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z))
+            if not done and last >= 0 and streak:
+                tested += 1
+                ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, last, x, y, z)
+                if ok and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
+                    best = last
+                    s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
+                    done = True
+            if not done:
+                for L in range(n_levels):
+                    if done:
+                        break
+                    b = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
+                                  key_off, keys)
+                    if b < 0:
+                        continue
+                    g = bin_off[L] + b
+                    for e in range(start[g], start[g + 1]):
+                        c = cells[e]
+                        if best >= 0 and c >= best:
+                            continue
+                        tested += 1
+                        ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, c, x, y, z)
+                        if ok:
+                            best = c
+                            s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
+                            if min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
+                                done = True
+                                break
+            cell_out[p] = best
+            ncand_out[p] = tested
+            if best >= 0:
+                streak = best == last
+                last = best
+                stu_out[p, 0] = s0 / (s0 - rec[best, 28] * s1)
+                stu_out[p, 1] = s2 / (s2 - rec[best, 29] * s3)
+                stu_out[p, 2] = s4 / (s4 - rec[best, 30] * s5)
+            else:
+                stu_out[p, 0] = np.nan
+                stu_out[p, 1] = np.nan
+                stu_out[p, 2] = np.nan
+
+
+@njit(cache=True, inline="always")
+def _det3(a, b, c, d, e, f, g, h, i):
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+@njit(cache=True, parallel=True)
+def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, step_tol,
+                     stu_out, iters_out, conv_out):
+    """Newton for the trilinear map ``X(s,t,u) = sum_v B_v(s,t,u) p_v`` (all weights 1).
+
+    Solves ``X(stu) = x`` in cell ``cell_ids[p]`` from ``stu0[p]``, in coordinates
+    relative to ``origin[c]``: ``stu <- stu + J^{-1} (x - X(stu))`` with ``J = dX/dstu``
+    (analytic), until the step's max norm is ``<= step_tol`` and the residual is below
+    ``1e-13 size[c]`` (convergence), or ``max_iter`` steps (not converged).
+    """
+    k = points.shape[0]
+    for p in prange(k):
+        c = cell_ids[p]
+        if c < 0:
+            stu_out[p, 0] = np.nan
+            stu_out[p, 1] = np.nan
+            stu_out[p, 2] = np.nan
+            iters_out[p] = 0
+            conv_out[p] = False
+            continue
+        q = np.empty((8, 3))
+        for v in range(8):
+            for a in range(3):
+                q[v, a] = corners[c, v, a] - origin[c, a]
+        xl = np.empty(3)
+        for a in range(3):
+            xl[a] = points[p, a] - origin[c, a]
+        s = stu0[p, 0]
+        t = stu0[p, 1]
+        u = stu0[p, 2]
+        done = False
+        it = 0
+        res_tol = 1e-13 * size[c]
+        while it < max_iter:
+            # Trilinear with VTK corner order 0..7 = (000,100,110,010,001,101,111,011).
+            a0 = 1.0 - s
+            b0 = 1.0 - t
+            c0 = 1.0 - u
+            bw = (a0 * b0 * c0, s * b0 * c0, s * t * c0, a0 * t * c0,
+                  a0 * b0 * u, s * b0 * u, s * t * u, a0 * t * u)
+            ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
+            dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
+            du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
+            r0 = xl[0]
+            r1 = xl[1]
+            r2 = xl[2]
+            j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = j22 = 0.0
+            for v in range(8):
+                r0 -= bw[v] * q[v, 0]
+                r1 -= bw[v] * q[v, 1]
+                r2 -= bw[v] * q[v, 2]
+                j00 += ds[v] * q[v, 0]
+                j01 += dt[v] * q[v, 0]
+                j02 += du[v] * q[v, 0]
+                j10 += ds[v] * q[v, 1]
+                j11 += dt[v] * q[v, 1]
+                j12 += du[v] * q[v, 1]
+                j20 += ds[v] * q[v, 2]
+                j21 += dt[v] * q[v, 2]
+                j22 += du[v] * q[v, 2]
+            rn = max(abs(r0), abs(r1), abs(r2))
+            # Cramer's rule for J d = r.
+            det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
+            if det == 0.0 or not np.isfinite(det):
+                break
+            d0 = _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det
+            d1 = _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det
+            d2 = _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det
+            s += d0
+            t += d1
+            u += d2
+            it += 1
+            if max(abs(d0), abs(d1), abs(d2)) <= step_tol and rn <= res_tol:
+                done = True
+                break
+        stu_out[p, 0] = s
+        stu_out[p, 1] = t
+        stu_out[p, 2] = u
+        iters_out[p] = it
+        conv_out[p] = done
+
+
+@njit(cache=True, parallel=True)
+def interpolate(cell_ids, basis, cells, values, fill, out):
+    """``out[p] = sum_v basis[p, v] values[cells[c, v]]`` with ``c = cell_ids[p]``.
+
+    ``values (p_src, m) float``; rows with ``c < 0`` get ``fill``.
+    """
+    k = cell_ids.shape[0]
+    m = values.shape[1]
+    for p in prange(k):
+        c = cell_ids[p]
+        if c < 0:
+            for j in range(m):
+                out[p, j] = fill
+            continue
+        for j in range(m):
+            acc = 0.0
+            for v in range(8):
+                acc += basis[p, v] * values[cells[c, v], j]
+            out[p, j] = acc

@@ -1,0 +1,518 @@
+"""Exact point location: a multi-level bin index, the face-plane inside test, the closed form.
+
+A :class:`Locator` precomputes, once per mesh, the per-cell birational maps
+(:class:`hexmap.mapping.CellMaps`: inward unit face planes, alpha, beta, gamma) and a spatial
+index; :meth:`Locator.locate` then finds, for each point, the cell that contains it and its
+reference coordinates ``stu`` with no iteration.  :func:`locate` is the one-shot form.
+
+Inside test and tolerance
+-------------------------
+With ``S_f(x) = planes[c, f, 0] + planes[c, f, 1:] . (x - origin[c])`` the signed distance of
+``x`` from face ``f`` of cell ``c`` (positive inside), ``x`` is *inside* ``c`` iff
+``S_f(x) >= -tol.inside * size[c]`` for all six faces, ``size[c]`` the cell's longest main
+diagonal.  So points on faces, edges, vertices and the mesh boundary are inside, and so are
+points up to ``1e-10`` cell sizes (the default ``TOL.inside``) outside; the rule does not
+depend on where the mesh sits (coordinates are taken relative to each cell's corner 0).
+
+Tie-break rule
+--------------
+A point inside several cells (on a shared face, edge or vertex, or within the tolerance of
+one) gets the **lowest cell id** among all cells whose inside test passes.  The result does
+not depend on the index layout, the chunk size or the number of threads.
+
+Spatial index
+-------------
+Every cell's bounding box (grown by the largest displacement of its corners when its faces
+move out by the tolerance) goes into *one* level of a hierarchy of uniform bin grids: level
+``L`` has bins of size ``b_L = b_0 2^L`` and holds the cells with
+``b_L / 2 < bin_scale * extent <= b_L`` (``extent`` the box's longest side, ``b_0`` set by the
+smallest cell), so a cell touches at most ``(1 + ceil(1 / bin_scale))^3`` bins of its level and a
+bin holds a bounded number of cells however the cell sizes vary across the mesh.  A query
+visits one bin per non-empty level.  Dense levels are arrays over the level's bounding box;
+a level whose cells are sparse in that box is hashed (sorted keys, binary search).
+"""
+
+import numpy as np
+
+from .errors import InvalidArgumentError, NotBirationalError
+from .tolerances import TOL
+
+#: Points processed per chunk (bounds the temporaries of one call).
+CHUNK_SIZE = 1 << 17
+
+#: Newton (``coords="trilinear"``) stops when its step is below this in reference
+#: coordinates (and the residual below 1e-13 of the cell size): ~50 ulps of a unit value.
+NEWTON_STEP_TOL = 1e-14
+
+_COORDS = ("birational", "trilinear")
+_OUTSIDE = ("none", "nearest", "error")
+
+
+class LocateResult:
+    """Result of :meth:`Locator.locate`; unpacks as ``cell_ids, stu = result``.
+
+    Attributes
+    ----------
+    cell_ids : (k,) int64
+        The containing cell (tie-break: lowest id), ``-1`` outside (or the nearest cell
+        with ``outside="nearest"``; then ``inside`` is False).
+    stu : (k, 3) float
+        Reference coordinates in the requested system; NaN where ``cell_ids == -1``.
+    inside : (k,) bool
+        True where the exact inside test passed.
+    distance : (k,) float
+        0 inside; with ``outside="nearest"`` the distance from the point to the image of
+        the clamped coordinates; NaN otherwise.
+    iterations : (k,) int
+        Newton iterations for ``coords="trilinear"`` (0 for ``"birational"``).
+    converged : (k,) bool
+        Newton converged (always True where located with ``"birational"``).
+    finite : (k,) bool
+        False for points with a NaN or infinite coordinate (never located).
+    coords : str
+    """
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+    def __iter__(self):
+        return iter((self.cell_ids, self.stu))
+
+    @property
+    def n_points(self):
+        return len(self.cell_ids)
+
+    def summary(self):
+        """dict of counts: points, found (inside), nearest, outside, non-finite, unconverged."""
+        found = int(self.inside.sum())
+        assigned = int((self.cell_ids >= 0).sum())
+        return {"points": self.n_points, "found": found, "nearest": assigned - found,
+                "outside": self.n_points - assigned, "nonfinite": int((~self.finite).sum()),
+                "unconverged": int(((self.cell_ids >= 0) & ~self.converged).sum()),
+                "max_iterations": int(self.iterations.max(initial=0))}
+
+
+def _aligned_zeros(shape, align=64):
+    """Zeros whose data start on an ``align``-byte boundary (whole cache lines per row)."""
+    n = int(np.prod(shape))
+    raw = np.zeros(n + align // 8, dtype=np.float64)
+    off = (-raw.ctypes.data % align) // 8
+    return raw[off:off + n].reshape(shape)
+
+
+def _check_points(points):
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidArgumentError(f"`points` must have shape (k, 3); got {points.shape}.")
+    if not (np.issubdtype(points.dtype, np.floating) or np.issubdtype(points.dtype, np.integer)):
+        raise InvalidArgumentError(f"`points` must be numeric; got dtype {points.dtype}.")
+    return np.ascontiguousarray(points, dtype=np.float64)
+
+
+def _corners_of(mesh):
+    corners = getattr(mesh, "corners", mesh)
+    corners = np.asarray(corners, dtype=np.float64)
+    if corners.ndim != 3 or corners.shape[1:] != (8, 3) or len(corners) == 0:
+        raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners with "
+                                   f"n >= 1; got shape {corners.shape}.")
+    return corners
+
+
+def tolerance_margins(planes, eps):
+    """How far the corners of each cell move when its faces move out by ``eps``.
+
+    Parameters
+    ----------
+    planes : (n, 6, 4) float, unit normals
+    eps : (n,) float
+
+    Returns
+    -------
+    (n,) float
+        ``eps * max_v |N_v^{-1} (1, 1, 1)|_inf`` with ``N_v`` the 3x3 matrix of the normals
+        of the three faces at corner ``v``: ``N^{-1} 1 = (n2 x n3 + n3 x n1 + n1 x n2) / det N``.
+    """
+    from . import reference as ref
+
+    nrm = planes[..., 1:]
+    fc = ref.FACES_CONTAINING                       # (8, 3)
+    n1, n2, n3 = nrm[:, fc[:, 0]], nrm[:, fc[:, 1]], nrm[:, fc[:, 2]]
+    det = np.einsum("nvi,nvi->nv", n1, np.cross(n2, n3))
+    num = np.cross(n2, n3) + np.cross(n3, n1) + np.cross(n1, n2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        grow = np.abs(num / det[..., None]).max(axis=(1, 2))
+    grow = np.where(np.isfinite(grow), grow, 1e6)
+    return eps * grow
+
+
+class CellIndex:
+    """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
+
+    def __init__(self, lo_box, hi_box, bin_scale=0.5, single_level=False, origin=None,
+                 planes=None, eps=None):
+        n = len(lo_box)
+        extent = (hi_box - lo_box).max(axis=1)
+        extent = np.maximum(extent, np.finfo(float).tiny)
+        self.grid_origin = lo_box.min(axis=0)
+        if single_level:                # the plain uniform grid, for benchmarks only
+            level = np.zeros(n, dtype=np.int64)
+            base = float(np.median(extent)) * bin_scale
+        else:
+            # Levels are counted down from the largest cell, so that a mesh whose cell
+            # extents vary by less than 2x has one level.
+            top = float(extent.max()) * bin_scale
+            n_lev = int(np.ceil(np.log2(extent.max() / extent.min()))) if n else 0
+            base = top / 2.0 ** n_lev
+            level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
+            level = np.clip(level, 0, n_lev)
+        used, populations = np.unique(level, return_counts=True)
+        used = used[np.argsort(-populations, kind="stable")]    # most populous level first
+        sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
+        starts, cell_lists = [], []
+        from ._kernels import fill_bins
+        for L in used:
+            ids = np.flatnonzero(level == L)
+            h = base * 2.0 ** L
+            blo = np.floor((lo_box[ids] - self.grid_origin) / h).astype(np.int64)
+            bhi = np.floor((hi_box[ids] - self.grid_origin) / h).astype(np.int64)
+            lvl_lo = blo.min(axis=0)
+            blo -= lvl_lo
+            bhi -= lvl_lo
+            dim = bhi.max(axis=0) + 1
+            span = bhi - blo + 1
+            count = span.prod(axis=1)
+            cell = np.repeat(ids, count)
+            first = np.repeat(np.cumsum(count) - count, count)
+            r = np.arange(len(cell)) - first                       # rank within the cell
+            sx, sy = np.repeat(span[:, 0], count), np.repeat(span[:, 1], count)
+            ix = np.repeat(blo[:, 0], count) + r % sx
+            iy = np.repeat(blo[:, 1], count) + (r // sx) % sy
+            iz = np.repeat(blo[:, 2], count) + r // (sx * sy)
+            depth = np.zeros(len(cell))
+            if planes is not None:          # drop bins the cell's tolerance zone misses
+                from ._kernels import entries_touching
+                keep = np.empty(len(cell), dtype=np.bool_)
+                entries_touching(cell, ix, iy, iz, self.grid_origin, h, lvl_lo, origin,
+                                 planes, eps, keep, depth)
+                cell, ix, iy, iz, depth = cell[keep], ix[keep], iy[keep], iz[keep], depth[keep]
+            key = ix + dim[0] * (iy + dim[1] * iz)
+            n_dense = int(dim.prod())
+            if n_dense <= 4 * len(key) + 4096:
+                bins, n_bins, is_hashed = key, n_dense, 0
+            else:
+                ukeys, bins = np.unique(key, return_inverse=True)
+                n_bins, is_hashed = len(ukeys), 1
+                keys.append(ukeys)
+            start = np.empty(n_bins + 1, dtype=np.int64)
+            entry = np.empty(len(key), dtype=np.int64)
+            fill_bins(bins.astype(np.int64), depth, n_bins, start, entry)
+            cl = cell[entry].astype(np.int32)
+            start += sum(len(c) for c in cell_lists)
+            starts.append(start[:-1])
+            cell_lists.append(cl)
+            sizes.append(h)
+            los.append(lvl_lo)
+            dims.append(dim)
+            hashed.append(is_hashed)
+            key_off.append(key_off[-1] + (n_bins if is_hashed else 0))
+            bin_off.append(bin_off[-1] + n_bins)
+        total = sum(len(c) for c in cell_lists)
+        self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
+        self.cells = np.concatenate(cell_lists)
+        self.bin_size = np.array(sizes, dtype=np.float64)
+        self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
+        self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)
+        self.hashed = np.array(hashed, dtype=np.int64)
+        self.key_off = np.array(key_off, dtype=np.int64)
+        self.keys = np.concatenate(keys) if keys else np.zeros(1, dtype=np.int64)
+        self.bin_off = np.array(bin_off[:-1], dtype=np.int64)
+        self.levels = used
+
+    def kernel_args(self):
+        return (self.grid_origin, self.bin_size, self.lo, self.dims, self.hashed, self.key_off,
+                self.keys, self.bin_off, self.start, self.cells)
+
+    @property
+    def nbytes(self):
+        return sum(a.nbytes for a in self.kernel_args())
+
+    def stats(self, n_cells):
+        return {"levels": int(len(self.bin_size)), "entries": int(len(self.cells)),
+                "bins": int(len(self.start) - 1),
+                "entries_per_cell": len(self.cells) / n_cells,
+                "index_bytes_per_cell": self.nbytes / n_cells}
+
+
+class Locator:
+    """Precomputed exact point location on a hexahedral mesh (Configuration 1 cells).
+
+    Parameters
+    ----------
+    mesh : Mesh or (n, 8, 3) float corners
+    weights : (n, 8) float, optional
+        Birational weights per cell; by default
+        ``hexmap.weights.hexahedral_weights(corners).weights`` (strategy ``"closest"``).
+    tol : Tolerances
+        ``tol.inside`` sets the inside test (module docstring).
+    engine : {"numba", "numpy"}
+        ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
+    bin_scale : float
+        Bin size over cell extent at each level (0.35, the default: a cell touches at most
+        64 bins of its level, about 18 on average, and a query tests about 2 cells).
+
+    Attributes
+    ----------
+    weights : (n, 8) float
+    maps : hexmap.mapping.CellMaps
+    index : CellIndex
+    """
+
+    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
+                 _single_level=False):
+        from .mapping import CellMaps
+
+        if engine not in ("numba", "numpy"):
+            raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
+        corners = _corners_of(mesh)
+        if weights is None:
+            from .weights import hexahedral_weights
+            result = hexahedral_weights(corners)
+            if not np.all(result.valid):
+                bad = np.flatnonzero(~np.asarray(result.valid))
+                raise NotBirationalError(
+                    f"{bad.size} cell(s) are outside Configuration 1 (first ids: "
+                    f"{bad[:10].tolist()}); run `hexmap check` on the mesh to see why.")
+            weights = result.weights
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != (len(corners), 8):
+            raise InvalidArgumentError(f"`weights` must have shape ({len(corners)}, 8); got "
+                                       f"{weights.shape}.")
+        self.tol, self.engine = tol, engine
+        self.corners = corners
+        self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
+                                                  .reshape(-1, 8)), dtype=np.int64)
+        self.maps = CellMaps(corners, weights, tol=tol)
+        self.weights = self.maps.weights
+        self.origin = np.ascontiguousarray(self.maps.origin, dtype=np.float64)
+        self.planes = np.ascontiguousarray(self.maps.planes, dtype=np.float64)
+        self.abg = np.ascontiguousarray(self.maps.abg, dtype=np.float64)
+        self.size = np.ascontiguousarray(self.maps.size, dtype=np.float64)
+        self.eps = tol.inside * self.size
+        # One row per cell for the kernel: origin, eps, the 6 planes, alpha, beta, gamma
+        # (256 bytes, 4 cache lines; see _kernels._plane_test).
+        self.rec = _aligned_zeros((len(corners), 32))
+        self.rec[:, :3], self.rec[:, 3], self.rec[:, 4:28] = self.origin, self.eps, \
+            self.planes.reshape(-1, 24)
+        self.rec[:, 28:31] = self.abg
+        scale = np.abs(corners).max()
+        grow = tolerance_margins(self.planes, self.eps) + 16 * np.finfo(float).eps * scale
+        box_lo = corners.min(axis=1) - grow[:, None]
+        box_hi = corners.max(axis=1) + grow[:, None]
+        self.index = CellIndex(box_lo, box_hi, bin_scale=bin_scale,
+                               single_level=_single_level, origin=self.origin,
+                               planes=self.planes, eps=self.eps)
+        # Beyond this distance inside a cell no other cell's tolerance zone can reach
+        # (Euclidean bound of the corner displacement, see the kernel's docstring).
+        self.strict = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
+        self._tree = None
+
+    @property
+    def n_cells(self):
+        return len(self.corners)
+
+    def stats(self):
+        """dict: index layout and memory per cell (``index_bytes_per_cell``: the bin index;
+        ``total_bytes_per_cell``: every array the locator and its maps keep)."""
+        st = self.index.stats(self.n_cells)
+        arrays = {}
+        for obj in (self, self.maps, self.index):
+            for v in vars(obj).values():
+                if isinstance(v, np.ndarray):
+                    base = v
+                    while isinstance(base.base, np.ndarray):
+                        base = base.base
+                    arrays[id(base)] = base.nbytes
+        st["total_bytes_per_cell"] = sum(arrays.values()) / self.n_cells
+        return st
+
+    # -- the two kernels: found cells (exact) and nearest cells --------------------------
+    def _inside(self, pts):
+        k = len(pts)
+        cell = np.empty(k, dtype=np.int64)
+        stu = np.empty((k, 3))
+        if self.engine == "numba":
+            from ._kernels import locate_points
+            tested = np.empty(k, dtype=np.int64)
+            locate_points(pts, *self.index.kernel_args(), self.rec, self.strict,
+                          cell, stu, tested)
+            self.last_tests = tested
+            return cell, stu
+        return self._inside_numpy(pts)
+
+    def _inside_numpy(self, pts):
+        """Same result as the numba kernel, with numpy temporaries (k, candidates)."""
+        ix = self.index
+        k = len(pts)
+        best = np.full(k, np.iinfo(np.int64).max)
+        finite = np.isfinite(pts).all(axis=1)
+        for L in range(len(ix.bin_size)):
+            b = np.floor((pts - ix.grid_origin) / ix.bin_size[L]).astype(np.int64) - ix.lo[L]
+            ok = finite & (b >= 0).all(axis=1) & (b < ix.dims[L]).all(axis=1)
+            key = b[:, 0] + ix.dims[L, 0] * (b[:, 1] + ix.dims[L, 1] * b[:, 2])
+            if ix.hashed[L]:
+                kk = ix.keys[ix.key_off[L]:ix.key_off[L + 1]]
+                pos = np.minimum(np.searchsorted(kk, key), len(kk) - 1)
+                ok &= kk[pos] == key
+                key = pos
+            p = np.flatnonzero(ok)
+            g = ix.bin_off[L] + key[p]
+            lo, hi = ix.start[g], ix.start[g + 1]
+            cnt = hi - lo
+            pp = np.repeat(p, cnt)
+            e = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
+            c = ix.cells[e].astype(np.int64)
+            S = self._distances(pts[pp], c)
+            hit = (S >= -self.eps[c, None]).all(axis=1)
+            np.minimum.at(best, pp[hit], c[hit])
+        cell = np.where(best == np.iinfo(np.int64).max, -1, best)
+        stu = np.full((k, 3), np.nan)
+        f = cell >= 0
+        stu[f] = self._closed_form(pts[f], cell[f])
+        return cell, stu
+
+    def _distances(self, pts, c):
+        """``(m, 3)`` points, ``(m,)`` cells -> ``(m, 6)`` face distances ``S_f``."""
+        pl = self.planes[c]
+        return pl[..., 0] + np.einsum("mfi,mi->mf", pl[..., 1:], pts - self.origin[c])
+
+    def _closed_form(self, pts, c):
+        """(3.11): ``s = S0 / (S0 - alpha S1)`` and likewise for t, u."""
+        S = self._distances(pts, c)
+        a = self.abg[c]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.stack([S[:, 0] / (S[:, 0] - a[:, 0] * S[:, 1]),
+                             S[:, 2] / (S[:, 2] - a[:, 1] * S[:, 3]),
+                             S[:, 4] / (S[:, 4] - a[:, 2] * S[:, 5])], axis=1)
+
+    def _nearest(self, pts, k_near=8):
+        """Nearest cell among the ``k_near`` cells with the closest centroids.
+
+        Returns cell ids, clamped birational coordinates and the distance from each point
+        to the image of its clamped coordinates.
+        """
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+            self._tree = cKDTree(self.corners.mean(axis=1))
+        k_near = min(k_near, self.n_cells)
+        _, cand = self._tree.query(pts, k=k_near)
+        cand = np.asarray(cand).reshape(len(pts), k_near)
+        m = len(pts)
+        rep = np.repeat(pts, k_near, axis=0)
+        c = cand.ravel()
+        stu = np.clip(np.nan_to_num(self._closed_form(rep, c), nan=0.5), 0.0, 1.0)
+        img = self.maps.forward(stu, cell_ids=c)
+        dist = np.linalg.norm(img - rep, axis=1).reshape(m, k_near)
+        # Ties (equal distance) go to the lowest cell id.
+        key = np.where(np.isfinite(dist), dist, np.inf)
+        same = key == key.min(axis=1)[:, None]
+        pick = np.argmin(np.where(same, cand, np.iinfo(np.int64).max), axis=1)
+        rows = np.arange(m) * k_near + pick
+        return c[rows], stu[rows], dist[np.arange(m), pick]
+
+    # -- public --------------------------------------------------------------------------
+    def locate(self, points, coords="birational", outside="none", chunk_size=CHUNK_SIZE,
+               progress=None, max_iter=20):
+        """Find the cell containing each point and its reference coordinates.
+
+        Parameters
+        ----------
+        points : (k, 3) float
+        coords : {"birational", "trilinear"}
+            ``"birational"``: the closed-form inverse of the cell's rational map.
+            ``"trilinear"``: the ordinary trilinear coordinates (VTK cells, Q1 elements),
+            by Newton from the birational solution in the found cell.
+        outside : {"none", "nearest", "error"}
+            Points inside no cell: ``-1`` and NaN; or the nearest cell with clamped
+            coordinates (``inside`` False, ``distance`` set); or an
+            :class:`InvalidArgumentError` naming the first such point.  Points with NaN or
+            infinite coordinates are never located (``-1``, ``finite`` False), and raise
+            with ``"error"``.
+        chunk_size : int
+            Points per chunk (bounds temporary memory).
+        progress : callable, optional
+            Called as ``progress(points_done)`` after each chunk.
+        max_iter : int
+            Newton iteration limit for ``"trilinear"``.
+
+        Returns
+        -------
+        LocateResult
+            Unpacks as ``cell_ids (k,) int64, stu (k, 3) float``.
+        """
+        if coords not in _COORDS:
+            raise InvalidArgumentError(f"`coords` must be one of {_COORDS}; got {coords!r}.")
+        if outside not in _OUTSIDE:
+            raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
+        chunk_size = int(chunk_size)
+        if chunk_size < 1:
+            raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
+        pts_all = _check_points(points)
+        k = len(pts_all)
+        cell_ids = np.full(k, -1, dtype=np.int64)
+        stu = np.full((k, 3), np.nan)
+        inside = np.zeros(k, dtype=bool)
+        distance = np.full(k, np.nan)
+        iterations = np.zeros(k, dtype=np.int64)
+        converged = np.zeros(k, dtype=bool)
+        finite = np.isfinite(pts_all).all(axis=1)
+        for a in range(0, k, chunk_size):
+            sl = slice(a, min(a + chunk_size, k))
+            pts = pts_all[sl]
+            cid, s = self._inside(pts)
+            ins = cid >= 0
+            if outside == "error" and not ins.all():
+                first = a + int(np.flatnonzero(~ins)[0])
+                why = ("has a NaN or infinite coordinate" if not finite[first]
+                       else "is inside no cell (beyond the tolerance)")
+                raise InvalidArgumentError(
+                    f"point {first} {pts_all[first].tolist()} {why}; use outside='nearest' or "
+                    "'none' to accept such points.")
+            dist = np.where(ins, 0.0, np.nan)
+            target = pts
+            if outside == "nearest":
+                miss = np.flatnonzero(~ins & finite[sl])
+                if miss.size:
+                    cid[miss], s[miss], dist[miss] = self._nearest(pts[miss])
+                    if coords == "trilinear":
+                        target = pts.copy()
+                        target[miss] = self.maps.forward(s[miss], cell_ids=cid[miss])
+            it = np.zeros(len(pts), dtype=np.int64)
+            conv = cid >= 0
+            if coords == "trilinear":
+                s, it, conv = self._trilinear(target, cid, s, max_iter)
+                if outside == "nearest":
+                    nz = ~ins & (cid >= 0)
+                    s[nz] = np.clip(s[nz], 0.0, 1.0)
+            cell_ids[sl], stu[sl], inside[sl], distance[sl] = cid, s, ins, dist
+            iterations[sl], converged[sl] = it, conv
+            if progress is not None:
+                progress(sl.stop)
+        return LocateResult(cell_ids=cell_ids, stu=stu, inside=inside, distance=distance,
+                            iterations=iterations, converged=converged, finite=finite,
+                            coords=coords)
+
+    def _trilinear(self, pts, cid, stu0, max_iter):
+        from ._kernels import trilinear_newton
+        k = len(pts)
+        out = np.empty((k, 3))
+        it = np.empty(k, dtype=np.int64)
+        conv = np.empty(k, dtype=np.bool_)
+        trilinear_newton(np.ascontiguousarray(pts), cid, np.ascontiguousarray(stu0),
+                         self.corners, self.origin, self.size, int(max_iter),
+                         NEWTON_STEP_TOL, out, it, conv)
+        return out, it, conv
+
+
+def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
+    """One-shot :meth:`Locator.locate`: ``cell_ids, stu = hexmap.locate(mesh, points)``."""
+    return Locator(mesh, weights=weights, tol=tol).locate(points, coords=coords, outside=outside)

@@ -1,0 +1,135 @@
+"""Field transfer: evaluate a source mesh's point and cell data at target points.
+
+Built on :class:`hexmap.locate.Locator`: each target point is located exactly in the source
+mesh, then
+
+- **point data** are interpolated in the found cell, with the rational basis
+  ``R_v = w_v B_v / sum_u w_u B_u`` at the birational coordinates (``coords="birational"``,
+  the default) or with the trilinear basis ``B_v`` at the trilinear coordinates
+  (``coords="trilinear"``, what VTK and Q1 finite elements use).  Both reproduce affine
+  fields exactly (to round-off), because both maps reproduce the cell's geometry;
+- **cell data** are piecewise constant: the value of the found cell.
+
+Points inside no source cell get NaN (or the nearest cell's clamped values with
+``outside="nearest"``); the result always has a ``valid`` mask (1 where the point is inside
+the source mesh, as VTK's ``vtkValidPointMask``) and the source ``cell_id`` (-1 none).
+Fields are returned as float64 (integer fields are converted so that they can hold NaN).
+"""
+
+import numpy as np
+
+from .errors import InvalidArgumentError
+from .locate import CHUNK_SIZE, Locator, _check_points
+from .mesh import Mesh
+
+#: Names of the arrays :func:`sample` adds besides the fields.
+VALID_NAME, CELL_ID_NAME = "valid", "cell_id"
+
+
+def _select(available, names, what):
+    if names is None:
+        return list(available)
+    if isinstance(names, str):
+        names = [names]
+    missing = [n for n in names if n not in available]
+    if missing:
+        raise InvalidArgumentError(f"source has no {what} {missing}; available: "
+                                   f"{sorted(available)}.")
+    return list(names)
+
+
+def sample(source, target, point_data=None, cell_data=None, coords="birational",
+           outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None):
+    """Evaluate ``source``'s fields at ``target``'s points (the pyvista ``sample`` use case).
+
+    Parameters
+    ----------
+    source : Mesh
+        The mesh whose ``point_data`` and ``cell_data`` are sampled.
+    target : Mesh or (k, 3) float
+        Where to sample (a mesh's points, a point cloud, the points of a grid).
+    point_data, cell_data : list of str, optional
+        Names to transfer (default: all).  Pass ``[]`` to skip a kind.
+    coords : {"birational", "trilinear"}
+        Interpolation of point data (module docstring).
+    outside : {"none", "nearest", "error"}
+        See :meth:`Locator.locate`.
+    weights : (n, 8) float, optional
+        Birational weights of the source cells (default strategy when None).
+    locator : Locator, optional
+        A prebuilt locator of ``source`` (then ``weights`` is ignored).
+    chunk_size : int
+    progress : callable, optional
+        ``progress(points_done)`` after each chunk.
+
+    Returns
+    -------
+    Mesh or dict
+        For a Mesh target: a copy of it with the sampled arrays added to its point data.
+        For points: ``{name: (k, ...) float64}`` plus ``valid (k,) uint8`` and
+        ``cell_id (k,) int64``.
+    """
+    if not isinstance(source, Mesh):
+        raise InvalidArgumentError(f"`source` must be a hexmap.Mesh; got "
+                                   f"{type(source).__name__}.")
+    pts = target.points if isinstance(target, Mesh) else _check_points(target)
+    pnames = _select(source.point_data, point_data, "point data")
+    cnames = _select(source.cell_data, cell_data, "cell data")
+    loc = locator if locator is not None else Locator(source, weights=weights)
+    if loc.n_cells != source.n_cells:
+        raise InvalidArgumentError(f"`locator` has {loc.n_cells} cells; `source` has "
+                                   f"{source.n_cells}: build it from the same mesh.")
+    k = len(pts)
+    pvals = [np.asarray(source.point_data[n]) for n in pnames]
+    pmat = (np.ascontiguousarray(np.concatenate([v.reshape(len(v), -1) for v in pvals], axis=1),
+                                 dtype=np.float64) if pvals else np.zeros((source.n_points, 0)))
+    widths = [int(np.prod(v.shape[1:], dtype=np.int64)) for v in pvals]
+    pout = np.empty((k, pmat.shape[1]))
+    cout = {n: np.empty((k,) + np.asarray(source.cell_data[n]).shape[1:]) for n in cnames}
+    valid = np.zeros(k, dtype=np.uint8)
+    cell_id = np.full(k, -1, dtype=np.int64)
+    chunk_size = int(chunk_size)
+    if chunk_size < 1:
+        raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
+    from ._kernels import interpolate
+    from .mapping import bernstein
+    for a in range(0, k, chunk_size):
+        sl = slice(a, min(a + chunk_size, k))
+        res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
+        cid = res.cell_ids
+        found = cid >= 0
+        basis = np.zeros((len(cid), 8))
+        if found.any():
+            b = bernstein(res.stu[found])
+            if coords == "birational":
+                b = b * loc.weights[cid[found]]
+                b /= b.sum(axis=1, keepdims=True)
+            basis[found] = b
+        if pmat.shape[1]:
+            interpolate(cid, basis, loc.cells, pmat, np.nan, pout[sl])
+        for n in cnames:
+            vals = np.asarray(source.cell_data[n], dtype=np.float64)
+            out = np.full((len(cid),) + vals.shape[1:], np.nan)
+            out[found] = vals[cid[found]]
+            cout[n][sl] = out
+        valid[sl] = res.inside
+        cell_id[sl] = cid
+        if progress is not None:
+            progress(sl.stop)
+    result = {}
+    col = 0
+    for n, v, w in zip(pnames, pvals, widths):
+        result[n] = pout[:, col:col + w].reshape((k,) + v.shape[1:])
+        col += w
+    for n in cnames:
+        if n in result:
+            raise InvalidArgumentError(f"{n!r} is both point data and cell data of the source; "
+                                       "select one with `point_data=` / `cell_data=`.")
+        result[n] = cout[n]
+    result[VALID_NAME] = valid
+    result[CELL_ID_NAME] = cell_id
+    if isinstance(target, Mesh):
+        merged = dict(target.point_data)
+        merged.update(result)
+        return target.copy(point_data=merged)
+    return result
