@@ -16,6 +16,8 @@ from .geometry import classify_cells, face_planes, planarity_residuals
 from .io import read, write
 from .tetsplit import tets_to_hexes
 from .lattice import PlaneLattice
+from .locate import Locator, locate
+from .transfer import sample
 
 __all__ = [
     "__version__",
@@ -25,4 +27,5 @@ __all__ = [
     "classify_cells", "face_planes", "planarity_residuals",
     "read", "write",
     "tets_to_hexes", "PlaneLattice",
+    "Locator", "locate", "sample",
 ]

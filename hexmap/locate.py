@@ -355,8 +355,9 @@ class Locator:
         k = len(pts)
         best = np.full(k, np.iinfo(np.int64).max)
         finite = np.isfinite(pts).all(axis=1)
+        safe = np.where(finite[:, None], pts, ix.grid_origin)
         for L in range(len(ix.bin_size)):
-            b = np.floor((pts - ix.grid_origin) / ix.bin_size[L]).astype(np.int64) - ix.lo[L]
+            b = np.floor((safe - ix.grid_origin) / ix.bin_size[L]).astype(np.int64) - ix.lo[L]
             ok = finite & (b >= 0).all(axis=1) & (b < ix.dims[L]).all(axis=1)
             key = b[:, 0] + ix.dims[L, 0] * (b[:, 1] + ix.dims[L, 1] * b[:, 2])
             if ix.hashed[L]:

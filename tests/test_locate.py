@@ -1,0 +1,258 @@
+"""Tests for hexmap.locate: brute-force oracles, shared entities, outside/NaN/empty input."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial import Delaunay
+
+import hexmap
+from hexmap import TOL
+from hexmap.errors import InvalidArgumentError, NotBirationalError
+from hexmap.locate import Locator, locate
+from hexmap.mesh import Mesh
+from hexmap.reference import EDGES, FACES
+from hexmap.samples import (apply_homography, box_grid, grid_points, homography_denominators,
+                            projective_grid)
+from hexmap.tetsplit import tet_volumes, tets_to_hexes
+
+#: stu agreement between two evaluations of the same closed form (kernel vs numpy, or the
+#: exact projective oracle): ~10 flops on O(1) values, so a few ulps; 1e-12 is the issue's
+#: round-trip target and leaves a 1000x margin.
+STU_TOL = 1e-12
+
+#: stu agreement when the mesh sits at 1e6: coordinates carry 1e6 * 2.2e-16 = 2e-10 absolute
+#: error, cells are ~0.3 wide, so ~1e-9 relative; 1e-8 leaves a 10x margin.
+OFFSET_STU_TOL = 1e-8
+
+
+def brute_force(loc, points):
+    """Lowest id among all cells whose six face distances are >= -tol.inside * size."""
+    x = points[:, None, :] - loc.maps.origin[None]                       # (k, n, 3)
+    S = loc.maps.planes[None, :, :, 0] + np.einsum("nfi,kni->knf", loc.maps.planes[..., 1:], x)
+    inside = (S >= -TOL.inside * loc.maps.size[None, :, None]).all(axis=2)
+    found = inside.any(axis=1)
+    return np.where(found, np.argmax(inside, axis=1), -1)
+
+
+def tet_split_mesh(n_points=40, seed=0):
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(size=(n_points, 3))
+    tets = Delaunay(pts).simplices.astype(np.int64)
+    vol = np.abs(tet_volumes(pts, tets))
+    tets = tets[vol > 1e-3 * vol.max()]
+    p, c = tets_to_hexes(pts, tets)
+    return Mesh(p, c)
+
+
+def graded_grid():
+    # Cell sizes from 1e-3 to 0.3 along x: several index levels.
+    xs = np.concatenate([[0.0], np.cumsum(1e-3 * 1.6 ** np.arange(13))])
+    return box_grid((len(xs) - 1, 3, 2), spacing=[xs, np.linspace(0, 1, 4), np.linspace(0, 1, 3)])
+
+
+def sample_points(mesh, rng, k=400):
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pad = 0.05 * (hi - lo)
+    return rng.uniform(lo - pad, hi + pad, size=(k, 3))
+
+
+MESHES = {
+    "projective": lambda: projective_grid((4, 3, 5), seed=3)[0],
+    "tetsplit": lambda: tet_split_mesh(),
+    "graded": graded_grid,
+}
+
+
+@pytest.mark.parametrize("name", list(MESHES))
+def test_matches_brute_force(name):
+    mesh = MESHES[name]()
+    loc = Locator(mesh)
+    rng = np.random.default_rng(1)
+    pts = np.vstack([sample_points(mesh, rng), mesh.points,
+                     mesh.corners[:, FACES].mean(axis=2).reshape(-1, 3),
+                     mesh.corners[:, EDGES].mean(axis=2).reshape(-1, 3)])
+    res = loc.locate(pts)
+    want = brute_force(loc, pts)
+    np.testing.assert_array_equal(res.cell_ids, want)
+    f = want >= 0
+    stu = loc.maps.inverse(pts[f], cell_ids=want[f])
+    assert np.abs(res.stu[f] - stu).max() <= STU_TOL
+    assert np.isnan(res.stu[~f]).all()
+    # The numpy engine gives the same answer.
+    cid, stu2 = Locator(mesh, engine="numpy").locate(pts)
+    np.testing.assert_array_equal(cid, want)
+    assert np.nanmax(np.abs(stu2 - res.stu)) <= STU_TOL
+
+
+def test_projective_grid_exact_oracle():
+    shape = (5, 4, 3)
+    mesh, h = projective_grid(shape, seed=7)
+    weights = homography_denominators(h, grid_points(shape))[mesh.cells]
+    loc = Locator(mesh, weights=weights)
+    rng = np.random.default_rng(2)
+    y = rng.uniform(size=(2000, 3))
+    cid, stu = loc.locate(apply_homography(h, y))
+    ijk = np.floor(y * shape).astype(np.int64)
+    np.testing.assert_array_equal(cid, ijk[:, 0] + shape[0] * (ijk[:, 1] + shape[1] * ijk[:, 2]))
+    assert np.abs(stu - (y * shape - ijk)).max() <= STU_TOL
+
+
+def test_shared_vertices_edges_faces_lowest_id_and_boundary_inside():
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    loc = Locator(mesh)
+    # Every mesh vertex (interior ones are shared by up to 8 cells, boundary ones are on the
+    # mesh boundary) is inside, and gets the lowest id of the cells containing it.
+    cid, stu = loc.locate(mesh.points)
+    assert (cid >= 0).all()
+    owners = np.full(mesh.n_points, mesh.n_cells)
+    np.minimum.at(owners, mesh.cells.ravel(), np.repeat(np.arange(mesh.n_cells), 8))
+    np.testing.assert_array_equal(cid, owners)
+    # The reference coordinates of a vertex are a corner of the cube.
+    assert np.abs(stu - np.round(stu)).max() <= STU_TOL
+
+
+def test_tolerance_is_relative_to_cell_size():
+    mesh = box_grid((2, 1, 1), bounds=((0, 2), (0, 1), (0, 1)))
+    size = np.sqrt(3.0)
+    loc = Locator(mesh)
+    just_in = [[-0.5 * TOL.inside * size, 0.5, 0.5]]
+    out = [[-10 * TOL.inside * size, 0.5, 0.5]]
+    assert loc.locate(just_in).cell_ids[0] == 0
+    assert loc.locate(out).cell_ids[0] == -1
+    # Scaling everything by 1e-6 changes nothing.
+    small = Mesh(mesh.points * 1e-6, mesh.cells)
+    assert Locator(small).locate(np.array(just_in) * 1e-6).cell_ids[0] == 0
+    assert Locator(small).locate(np.array(out) * 1e-6).cell_ids[0] == -1
+
+
+def test_outside_policies():
+    mesh = box_grid((2, 2, 2))
+    loc = Locator(mesh)
+    pts = np.array([[0.3, 0.3, 0.3], [1.5, 0.25, 0.25], [-1.0, -1.0, -1.0]])
+    res = loc.locate(pts)
+    np.testing.assert_array_equal(res.cell_ids, [0, -1, -1])
+    assert np.isnan(res.stu[1:]).all() and np.isnan(res.distance[1:]).all()
+    assert res.distance[0] == 0 and res.summary()["outside"] == 2
+    near = loc.locate(pts, outside="nearest")
+    np.testing.assert_array_equal(near.cell_ids, [0, 1, 0])
+    np.testing.assert_array_equal(near.inside, [True, False, False])
+    np.testing.assert_allclose(near.stu[1], [1.0, 0.5, 0.5], atol=STU_TOL)
+    np.testing.assert_allclose(near.distance[1:], [0.5, np.sqrt(3)], rtol=1e-12)
+    assert near.summary()["nearest"] == 2
+    with pytest.raises(InvalidArgumentError, match="point 1 .* inside no cell"):
+        loc.locate(pts, outside="error")
+
+
+def test_empty_and_nan_points():
+    loc = Locator(box_grid((2, 2, 2)))
+    cid, stu = loc.locate(np.zeros((0, 3)))
+    assert cid.shape == (0,) and stu.shape == (0, 3)
+    pts = np.array([[0.2, 0.2, 0.2], [np.nan, 0.2, 0.2], [0.2, np.inf, 0.2]])
+    res = loc.locate(pts, outside="nearest")
+    np.testing.assert_array_equal(res.cell_ids, [0, -1, -1])
+    np.testing.assert_array_equal(res.finite, [True, False, False])
+    assert res.summary()["nonfinite"] == 2
+    with pytest.raises(InvalidArgumentError, match="point 1 .* NaN or infinite"):
+        loc.locate(pts, outside="error")
+    cid, _ = Locator(box_grid((2, 2, 2)), engine="numpy").locate(pts)
+    np.testing.assert_array_equal(cid, [0, -1, -1])
+
+
+def test_huge_offset():
+    mesh, h = projective_grid((3, 3, 3), seed=4)
+    rng = np.random.default_rng(5)
+    pts = apply_homography(h, rng.uniform(size=(500, 3)))
+    cid, stu = Locator(mesh).locate(pts)
+    shift = np.array([1e6, -2e6, 3e6])
+    cid2, stu2 = Locator(Mesh(mesh.points + shift, mesh.cells)).locate(pts + shift)
+    inner = np.abs(stu - 0.5).max(axis=1) < 0.5 - 1e-6        # away from shared faces
+    np.testing.assert_array_equal(cid[inner], cid2[inner])
+    assert np.abs(stu[inner] - stu2[inner]).max() <= OFFSET_STU_TOL
+
+
+def test_chunking_does_not_change_results():
+    mesh = tet_split_mesh(seed=3)
+    loc = Locator(mesh)
+    pts = sample_points(mesh, np.random.default_rng(6), k=300)
+    a = loc.locate(pts)
+    done = []
+    b = loc.locate(pts, chunk_size=7, progress=done.append)
+    np.testing.assert_array_equal(a.cell_ids, b.cell_ids)
+    np.testing.assert_array_equal(a.stu, b.stu)
+    assert done[-1] == 300 and len(done) == 43
+
+
+def test_trilinear_newton():
+    mesh, h = projective_grid((3, 3, 3), seed=2)
+    loc = Locator(mesh)
+    pts = apply_homography(h, np.random.default_rng(3).uniform(size=(500, 3)))
+    res = loc.locate(pts, coords="trilinear")
+    assert res.converged.all() and 1 <= res.iterations.max() <= 6
+    # The trilinear map at the returned coordinates gives the point back.
+    from hexmap.mapping import bernstein
+    back = np.einsum("kv,kvi->ki", bernstein(res.stu), mesh.corners[res.cell_ids])
+    assert np.abs(back - pts).max() <= 1e-13 * loc.size.max() * 10
+    # On parallelepipeds both coordinate systems coincide.
+    box = box_grid((2, 3, 2))
+    q = np.random.default_rng(4).uniform(size=(200, 3))
+    r1 = Locator(box).locate(q, coords="trilinear")
+    r2 = Locator(box).locate(q)
+    assert np.abs(r1.stu - r2.stu).max() <= STU_TOL
+    np.testing.assert_array_equal(r2.iterations, 0)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1))
+def test_invariant_under_affine_maps(seed):
+    rng = np.random.default_rng(seed)
+    mesh, h = projective_grid((2, 2, 2), seed=seed % 1000)
+    pts = apply_homography(h, rng.uniform(0.02, 0.98, size=(50, 3)))
+    a = np.eye(3) + 0.3 * rng.standard_normal((3, 3))
+    if np.linalg.det(a) < 0.2:
+        a[:, 0] *= -1 if np.linalg.det(a) < 0 else 1
+        if np.linalg.det(a) < 0.2:
+            return
+    b = rng.standard_normal(3) * 10
+    cid, stu = Locator(mesh).locate(pts)
+    cid2, stu2 = Locator(Mesh(mesh.points @ a.T + b, mesh.cells)).locate(pts @ a.T + b)
+    keep = np.abs(stu - 0.5).max(axis=1) < 0.5 - 1e-6
+    np.testing.assert_array_equal(cid[keep], cid2[keep])
+    assert np.abs(stu[keep] - stu2[keep]).max() <= 1e-9
+
+
+def test_one_shot_and_weights_attribute():
+    mesh = box_grid((2, 2, 2))
+    cid, stu = locate(mesh, [[0.75, 0.75, 0.75]])
+    assert cid[0] == 7 and np.allclose(stu, 0.5, atol=STU_TOL)
+    assert hexmap.Locator(mesh).weights.shape == (8, 8)
+    st_ = Locator(mesh).stats()
+    assert st_["index_bytes_per_cell"] > 0 and st_["total_bytes_per_cell"] > 0
+
+
+def test_validation():
+    mesh = box_grid((1, 1, 1))
+    loc = Locator(mesh)
+    with pytest.raises(InvalidArgumentError, match=r"`points` must have shape \(k, 3\)"):
+        loc.locate(np.zeros((3, 2)))
+    with pytest.raises(InvalidArgumentError, match="`points` must be numeric"):
+        loc.locate(np.array([["a", "b", "c"]]))
+    with pytest.raises(InvalidArgumentError, match="`coords` must be one of"):
+        loc.locate(np.zeros((1, 3)), coords="linear")
+    with pytest.raises(InvalidArgumentError, match="`outside` must be one of"):
+        loc.locate(np.zeros((1, 3)), outside="nan")
+    with pytest.raises(InvalidArgumentError, match="`chunk_size` must be >= 1"):
+        loc.locate(np.zeros((1, 3)), chunk_size=0)
+    with pytest.raises(InvalidArgumentError, match="`engine` must be"):
+        Locator(mesh, engine="gpu")
+    with pytest.raises(InvalidArgumentError, match=r"`weights` must have shape \(1, 8\)"):
+        Locator(mesh, weights=np.ones((1, 4)))
+    with pytest.raises(InvalidArgumentError, match="`mesh` must be a hexmap.Mesh"):
+        Locator(np.zeros((2, 3)))
+    w = np.ones((1, 8))
+    w[0, 6] = 5.0
+    with pytest.raises(NotBirationalError):
+        Locator(mesh, weights=w)
+    bent = mesh.points.copy()
+    bent[6] += [0.3, 0.0, 0.0]                    # face sigma1 no longer planar
+    with pytest.raises(NotBirationalError, match="outside Configuration 1"):
+        Locator(Mesh(bent, mesh.cells))
