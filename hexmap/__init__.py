@@ -18,6 +18,8 @@ from .tetsplit import tets_to_hexes
 from .lattice import PlaneLattice
 from .locate import Locator, locate
 from .transfer import sample
+from .topology import Faces, unique_faces
+from .check import CheckReport, check_mesh
 
 __all__ = [
     "__version__",
@@ -28,4 +30,5 @@ __all__ = [
     "read", "write",
     "tets_to_hexes", "PlaneLattice",
     "Locator", "locate", "sample",
+    "Faces", "unique_faces", "CheckReport", "check_mesh",
 ]

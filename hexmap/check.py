@@ -27,11 +27,9 @@ from dataclasses import asdict
 
 import numpy as np
 
-try:
-    from numba import njit, prange
-except ImportError:          # numba is a dependency; engine="numpy" works without it
-    njit = None
-    prange = range
+#: Loop of the kernel; becomes ``numba.prange`` when the kernel is compiled (numba is
+#: imported on first use only, so ``import hexmap`` stays light).
+prange = range
 
 from . import geometry
 from . import reference as ref
@@ -302,7 +300,7 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
         raise InvalidArgumentError(f"`engine` must be 'auto', 'numba' or 'numpy'; got "
                                    f"{engine!r}.")
     if engine == "auto":
-        engine = "numba" if njit is not None else "numpy"
+        engine = "numba" if _kernel() is not None else "numpy"
     if engine == "numba":
         chunk, workers = max(chunk, 250_000), 1   # the kernel is parallel itself
 
@@ -537,8 +535,20 @@ def _classify_kernel(points, cells, planarity, convexity, degenerate, keep_margi
 
 
 
-if njit is not None:
-    _classify_kernel = njit(parallel=True, cache=True, error_model="numpy")(_classify_kernel)
+_compiled = None
+
+
+def _kernel():
+    """The numba-compiled ``_classify_kernel`` (compiled once, cached on disk), or None."""
+    global _compiled, prange
+    if _compiled is None:
+        try:
+            import numba
+        except ImportError:
+            return None
+        prange = numba.prange
+        _compiled = numba.njit(parallel=True, cache=True, error_model="numpy")(_classify_kernel)
+    return _compiled
 
 
 def classify_compiled(points, cells, tol=TOL, margins=True):
@@ -548,7 +558,8 @@ def classify_compiled(points, cells, tol=TOL, margins=True):
     (equal up to round-off in the last bits), 20-50x faster and without large temporaries.
     ``margins=False`` leaves out the ``(n, 8, 3)`` margins (``None``), the largest array.
     """
-    if njit is None:
+    kernel = _kernel()
+    if kernel is None:
         raise MissingDependencyError("the compiled check needs numba: pip install numba "
                                      "(or pass engine='numpy').")
     keep = bool(margins)
@@ -561,10 +572,10 @@ def classify_compiled(points, cells, tol=TOL, margins=True):
                worst_vertex=np.empty(n, np.int64), worst_face=np.empty(n, np.int64),
                volume=np.empty(n), size=np.empty(n), min_edge=np.empty(n),
                shortest_edge=np.empty(n, np.int64), collapsed=np.empty(n, bool))
-    _classify_kernel(points, cells, float(tol.planarity), float(tol.convexity),
-                     float(tol.degenerate), keep, out["status"], out["warp_abs"], out["warp_rel"], out["planar"], out["margins"],
-                     out["min_margin"], out["worst_vertex"], out["worst_face"], out["volume"],
-                     out["size"], out["min_edge"], out["shortest_edge"], out["collapsed"])
+    kernel(points, cells, float(tol.planarity), float(tol.convexity),
+           float(tol.degenerate), keep, out["status"], out["warp_abs"], out["warp_rel"],
+           out["planar"], out["margins"], out["min_margin"], out["worst_vertex"], out["worst_face"], out["volume"],
+           out["size"], out["min_edge"], out["shortest_edge"], out["collapsed"])
     if not keep:
         out["margins"] = None
     return geometry.CellClassification(**out)
