@@ -369,7 +369,8 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     faces = unique_faces(mesh.cells)
     report(15)
     cls = classify_blocks(mesh.points, mesh.cells, tol=tol, chunk=chunk, workers=workers,
-                          engine=engine, margins=False, progress=lambda done: report(15 + int(65 * done / max(n, 1))))
+                          engine=engine, margins=False,
+                          progress=lambda done: report(15 + int(65 * done / max(n, 1))))
 
     # Per-face warps from the cells containing the face (the larger side's value).
     fc, fl = faces.face_cells, faces.face_local
@@ -574,7 +575,8 @@ def classify_compiled(points, cells, tol=TOL, margins=True):
                shortest_edge=np.empty(n, np.int64), collapsed=np.empty(n, bool))
     kernel(points, cells, float(tol.planarity), float(tol.convexity),
            float(tol.degenerate), keep, out["status"], out["warp_abs"], out["warp_rel"],
-           out["planar"], out["margins"], out["min_margin"], out["worst_vertex"], out["worst_face"], out["volume"],
+           out["planar"], out["margins"], out["min_margin"], out["worst_vertex"],
+           out["worst_face"], out["volume"],
            out["size"], out["min_edge"], out["shortest_edge"], out["collapsed"])
     if not keep:
         out["margins"] = None
