@@ -79,6 +79,63 @@ def entries_touching(cell, ix, iy, iz, grid_origin, h, lvl_lo, origin, planes, e
         depth[e] = dmin / h
 
 
+@njit(cache=True)
+def spatial_order(points, lo, inv_h, dims):
+    """A permutation grouping ``points (k, 3)`` by bucket of a coarse grid (counting sort).
+
+    Bucket ``floor((x - lo) * inv_h)`` clipped to ``dims``, row-major; points with a
+    non-finite coordinate go last.  Locating the points of one bucket together keeps the
+    few cells they touch in cache.
+    """
+    k = points.shape[0]
+    nb = dims[0] * dims[1] * dims[2]
+    key = np.empty(k, dtype=np.int64)
+    count = np.zeros(nb + 2, dtype=np.int64)
+    for p in range(k):
+        x = points[p, 0]
+        y = points[p, 1]
+        z = points[p, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            b = nb
+        else:
+            ix = min(max(np.int64((x - lo[0]) * inv_h), 0), dims[0] - 1)
+            iy = min(max(np.int64((y - lo[1]) * inv_h), 0), dims[1] - 1)
+            iz = min(max(np.int64((z - lo[2]) * inv_h), 0), dims[2] - 1)
+            b = ix + dims[0] * (iy + dims[1] * iz)
+        key[p] = b
+        count[b + 1] += 1
+    for b in range(nb + 1):
+        count[b + 1] += count[b]
+    order = np.empty(k, dtype=np.int64)
+    for p in range(k):
+        b = key[p]
+        order[count[b]] = p
+        count[b] += 1
+    return order
+
+
+@njit(cache=True, parallel=True)
+def gather_rows(points, order, out):
+    """``out[q] = points[order[q]]`` for ``(k, 3)`` points (parallel)."""
+    for q in prange(order.shape[0]):
+        p = order[q]
+        out[q, 0] = points[p, 0]
+        out[q, 1] = points[p, 1]
+        out[q, 2] = points[p, 2]
+
+
+@njit(cache=True, parallel=True)
+def scatter_results(order, cell_s, stu_s, n_s, cell, stu, n):
+    """``cell[order[q]] = cell_s[q]`` (and ``stu``, ``n``): undo :func:`gather_rows`."""
+    for q in prange(order.shape[0]):
+        p = order[q]
+        cell[p] = cell_s[q]
+        stu[p, 0] = stu_s[q, 0]
+        stu[p, 1] = stu_s[q, 1]
+        stu[p, 2] = stu_s[q, 2]
+        n[p] = n_s[q]
+
+
 @njit(cache=True, inline="always")
 def _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys):
     h = bin_size[L]
@@ -152,7 +209,8 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
     tolerance zone reaches outside it, so no other cell of a non-overlapping mesh can
     contain the point (the result is that of the full scan).  Bins list the likeliest
     cell first (:func:`fill_bins`); each block of points first tries the cell of its
-    previous point (accepted only as a strict hit).  Then
+    previous point (accepted only as a strict hit).  Callers pass points grouped in space
+    (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
     """

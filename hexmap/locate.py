@@ -37,8 +37,12 @@ import numpy as np
 from .errors import InvalidArgumentError, NotBirationalError
 from .tolerances import TOL
 
-#: Points processed per chunk (bounds the temporaries of one call).
-CHUNK_SIZE = 1 << 17
+#: Points processed per chunk: bounds the temporaries (~100 bytes per point of a chunk);
+#: large chunks group more points per cell, which is what makes locating fast.
+CHUNK_SIZE = 1 << 20
+
+#: Points per bucket when grouping a chunk's points in space before locating them.
+BUCKET_POINTS = 32
 
 #: Newton (``coords="trilinear"``) stops when its step is below this in reference
 #: coordinates (and the residual below 1e-13 of the cell size): ~50 ulps of a unit value.
@@ -308,6 +312,7 @@ class Locator:
         grow = tolerance_margins(self.planes, self.eps) + 16 * np.finfo(float).eps * scale
         box_lo = corners.min(axis=1) - grow[:, None]
         box_hi = corners.max(axis=1) + grow[:, None]
+        self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
         self.index = CellIndex(box_lo, box_hi, bin_scale=bin_scale,
                                single_level=_single_level, origin=self.origin,
                                planes=self.planes, eps=self.eps)
@@ -336,18 +341,31 @@ class Locator:
         return st
 
     # -- the two kernels: found cells (exact) and nearest cells --------------------------
-    def _inside(self, pts):
+    def _inside(self, pts, cell, stu, tested):
+        """Locate ``pts`` exactly; write ``cell (k,)``, ``stu (k, 3)``, ``tested (k,)``."""
         k = len(pts)
-        cell = np.empty(k, dtype=np.int64)
-        stu = np.empty((k, 3))
-        if self.engine == "numba":
-            from ._kernels import locate_points
-            tested = np.empty(k, dtype=np.int64)
-            locate_points(pts, *self.index.kernel_args(), self.rec, self.strict,
-                          cell, stu, tested)
-            self.last_tests = tested
-            return cell, stu
-        return self._inside_numpy(pts)
+        if self.engine == "numpy":
+            cell[:], stu[:] = self._inside_numpy(pts)
+            tested[:] = -1
+            return
+        from ._kernels import gather_rows, locate_points, scatter_results, spatial_order
+        # Group the points by bucket of a coarse grid (~BUCKET_POINTS points per bucket), then
+        # locate them contiguously: neighbours reuse cached bins and cells (2-3x faster on
+        # random points than the input order).
+        lo, hi = self.bbox
+        ext = np.maximum(hi - lo, np.finfo(float).tiny)
+        h = float(np.cbrt(np.prod(ext) * BUCKET_POINTS / max(k, 1)))
+        h = max(h, float(ext.max()) / 1024, np.finfo(float).tiny)
+        dims = np.clip(np.ceil(ext / h).astype(np.int64), 1, 1024)
+        order = spatial_order(pts, lo, 1.0 / h, dims)
+        sorted_pts = np.empty((k, 3))
+        gather_rows(pts, order, sorted_pts)
+        cell_s = np.empty(k, dtype=np.int64)
+        stu_s = np.empty((k, 3))
+        tested_s = np.empty(k, dtype=np.int64)
+        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.strict,
+                      cell_s, stu_s, tested_s)
+        scatter_results(order, cell_s, stu_s, tested_s, cell, stu, tested)
 
     def _inside_numpy(self, pts):
         """Same result as the numba kernel, with numpy temporaries (k, candidates)."""
@@ -459,18 +477,20 @@ class Locator:
             raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
         pts_all = _check_points(points)
         k = len(pts_all)
-        cell_ids = np.full(k, -1, dtype=np.int64)
-        stu = np.full((k, 3), np.nan)
-        inside = np.zeros(k, dtype=bool)
-        distance = np.full(k, np.nan)
+        cell_ids = np.empty(k, dtype=np.int64)
+        stu = np.empty((k, 3))
+        tests = np.empty(k, dtype=np.int64)
+        distance = np.empty(k)
         iterations = np.zeros(k, dtype=np.int64)
-        converged = np.zeros(k, dtype=bool)
+        converged = np.empty(k, dtype=bool)
+        inside = np.empty(k, dtype=bool)
         finite = np.isfinite(pts_all).all(axis=1)
         for a in range(0, k, chunk_size):
             sl = slice(a, min(a + chunk_size, k))
-            pts = pts_all[sl]
-            cid, s = self._inside(pts)
+            pts, cid, s = pts_all[sl], cell_ids[sl], stu[sl]
+            self._inside(pts, cid, s, tests[sl])
             ins = cid >= 0
+            inside[sl] = ins
             if outside == "error" and not ins.all():
                 first = a + int(np.flatnonzero(~ins)[0])
                 why = ("has a NaN or infinite coordinate" if not finite[first]
@@ -478,26 +498,25 @@ class Locator:
                 raise InvalidArgumentError(
                     f"point {first} {pts_all[first].tolist()} {why}; use outside='nearest' or "
                     "'none' to accept such points.")
-            dist = np.where(ins, 0.0, np.nan)
+            distance[sl] = np.where(ins, 0.0, np.nan)
             target = pts
             if outside == "nearest":
                 miss = np.flatnonzero(~ins & finite[sl])
                 if miss.size:
-                    cid[miss], s[miss], dist[miss] = self._nearest(pts[miss])
+                    cid[miss], s[miss], distance[a + miss] = self._nearest(pts[miss])
                     if coords == "trilinear":
                         target = pts.copy()
                         target[miss] = self.maps.forward(s[miss], cell_ids=cid[miss])
-            it = np.zeros(len(pts), dtype=np.int64)
-            conv = cid >= 0
             if coords == "trilinear":
-                s, it, conv = self._trilinear(target, cid, s, max_iter)
+                s[:], iterations[sl], converged[sl] = self._trilinear(target, cid, s, max_iter)
                 if outside == "nearest":
                     nz = ~ins & (cid >= 0)
                     s[nz] = np.clip(s[nz], 0.0, 1.0)
-            cell_ids[sl], stu[sl], inside[sl], distance[sl] = cid, s, ins, dist
-            iterations[sl], converged[sl] = it, conv
+            else:
+                converged[sl] = cid >= 0
             if progress is not None:
                 progress(sl.stop)
+        self.last_tests = tests
         return LocateResult(cell_ids=cell_ids, stu=stu, inside=inside, distance=distance,
                             iterations=iterations, converged=converged, finite=finite,
                             coords=coords)

@@ -1,0 +1,240 @@
+"""Benchmark: hexmap point location vs pyvista ``find_containing_cell`` (VTK), same run.
+
+Run by hand (not a test)::
+
+    python bench/bench_locate.py                 # full: 1e6 points, ~100k-cell meshes
+    python bench/bench_locate.py --points 200000 --repeats 3 --big 0   # quicker
+
+Cases (same mesh, same points for both tools):
+
+- ``projective``: a projective image of a 46^3 box grid (97,336 cells), points = images of
+  uniform points of the unit cube.  Oracle: the cell is the floor of the preimage (the
+  homography's exact inverse); with the exact weights (the projective denominators) the
+  preimage's fractional part is also the exact ``stu``.
+- ``sphere``: a unit ball tetrahedralized by fTetWild (pytetwild) and split into 4 hexes per
+  tet (``tets_to_hexes``), ~100k cells; points uniform in the bounding box (about half
+  outside).  fTetWild is not deterministic, so the tet mesh is cached in the temp folder.
+  Oracle: an independent brute force on a subset: every cell whose centroid lies within
+  the largest cell radius of the point is tested with the exact face-plane rule in numpy.
+- ``graded``: a box grid whose cell sizes vary 200x along each axis, to measure the
+  multi-level index against a single uniform bin grid (the plain approach).
+
+Printed: medians over ``--repeats`` runs, ratios, misplaced counts, round-trip errors, the
+numpy path's time (why numba), the 1e6-cell index build time and memory per cell.
+"""
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import hexmap
+from hexmap.io import to_pyvista
+from hexmap.locate import Locator
+from hexmap.mapping import CellMaps
+from hexmap.mesh import Mesh
+from hexmap.samples import (apply_homography, box_grid, grid_points, homography_denominators,
+                            projective_grid)
+from hexmap.tetsplit import tets_to_hexes
+from hexmap.weights import hexahedral_weights
+
+
+def timed(fn, repeats):
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), times, out
+
+
+def sphere_mesh(edge_length_rel=0.038):
+    path = os.path.join(tempfile.gettempdir(), f"hexmap_bench_sphere_{edge_length_rel}.npz")
+    if not os.path.exists(path):
+        import pyvista as pv
+        from hexmap.tetmesh import tetrahedralize
+        s = pv.Sphere(radius=1.0, theta_resolution=60, phi_resolution=60).triangulate()
+        pts, tets, _ = tetrahedralize(np.asarray(s.points), s.faces.reshape(-1, 4)[:, 1:],
+                                      edge_length_rel=edge_length_rel)
+        np.savez(path, points=pts, tets=tets)
+    data = np.load(path)
+    p, c = tets_to_hexes(data["points"], data["tets"])
+    return Mesh(p, c), path
+
+
+def brute_force_subset(loc, points, cell_ids, tol):
+    """Independent check: misplaced = reported cell differs from the lowest-id containing
+    cell among all cells whose centroid is within the largest cell radius."""
+    from scipy.spatial import cKDTree
+    cent = loc.corners.mean(axis=1)
+    radius = np.linalg.norm(loc.corners - cent[:, None], axis=2).max() * (1 + 1e-9)
+    tree = cKDTree(cent)
+    bad = 0
+    want = np.full(len(points), -1)
+    for a in range(0, len(points), 20000):
+        pts = points[a:a + 20000]
+        lists = tree.query_ball_point(pts, radius)
+        lens = np.array([len(x) for x in lists])
+        cand = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+        rows = np.repeat(np.arange(len(pts)), lens)
+        x = pts[rows] - loc.maps.origin[cand]
+        pl = loc.maps.planes[cand]
+        S = pl[..., 0] + np.einsum("mfi,mi->mf", pl[..., 1:], x)
+        ok = (S >= -tol * loc.maps.size[cand, None]).all(axis=1)
+        w = np.full(len(pts), np.iinfo(np.int64).max)
+        np.minimum.at(w, rows[ok], cand[ok])
+        want[a:a + 20000] = np.where(w == np.iinfo(np.int64).max, -1, w)
+    bad = int((want != cell_ids).sum())
+    return bad, want
+
+
+def vtk_counts(vtk_ids, oracle):
+    inside = oracle >= 0
+    return {"misplaced": int(((vtk_ids != oracle) & inside & (vtk_ids >= 0)).sum()),
+            "misses": int((inside & (vtk_ids < 0)).sum()),
+            "false_positives": int((~inside & (vtk_ids >= 0)).sum())}
+
+
+def roundtrip(loc, points, cid, stu):
+    f = cid >= 0
+    back = loc.maps.forward(stu[f], cell_ids=cid[f])
+    return float((np.linalg.norm(back - points[f], axis=1) / loc.maps.size[cid[f]]).max())
+
+
+def run_case(name, mesh, points, oracle, args, exact=None):
+    print(f"\n== {name}: {mesh.n_cells} cells, {len(points)} points ==")
+    tb, tbs, loc = timed(lambda: Locator(mesh), args.repeats)
+    st = loc.stats()
+    print(f"Locator build (weights + maps + index): median {tb:.3f} s  runs "
+          f"{[round(t, 3) for t in tbs]}")
+    print(f"  index: {st['levels']} level(s), {st['entries_per_cell']:.1f} entries/cell, "
+          f"{st['index_bytes_per_cell']:.0f} B/cell index, {st['total_bytes_per_cell']:.0f} "
+          "B/cell all arrays")
+    loc.locate(points[:1000])                                   # JIT warm-up (cached)
+    th, ths, res = timed(lambda: loc.locate(points), args.repeats)
+    cid, stu = res
+    tests = loc.last_tests.mean()
+    if oracle is None:
+        sub = np.random.default_rng(9).choice(len(points), min(len(points), args.oracle),
+                                              replace=False)
+        bad, want = brute_force_subset(loc, points[sub], cid[sub], loc.tol.inside)
+        where = f"brute force on {len(sub)} points"
+    else:
+        sub = slice(None)
+        want = oracle
+        bad = int((cid != oracle).sum())
+        where = "exact homography oracle, all points"
+    print(f"hexmap locate: median {th:.3f} s ({len(points) / th / 1e6:.2f} Mpts/s) runs "
+          f"{[round(t, 3) for t in ths]}; {tests:.2f} cells tested/point; found "
+          f"{int((cid >= 0).sum())}; misplaced {bad} ({where})")
+    print(f"  stu round trip max |phi(stu) - x| / size = {roundtrip(loc, points, cid, stu):.2e}")
+    if exact is not None:
+        weights, y_stu = exact
+        c2, s2 = Locator(mesh, weights=weights).locate(points)
+        print(f"  exact weights: max |stu - oracle stu| = {np.abs(s2 - y_stu).max():.2e}, "
+              f"misplaced {int((c2 != oracle).sum())}")
+    tt, _, rt = timed(lambda: loc.locate(points, coords="trilinear"), 1)
+    print(f"hexmap trilinear: {tt:.3f} s, Newton iterations max {rt.iterations.max()} mean "
+          f"{rt.iterations[rt.cell_ids >= 0].mean():.2f}, unconverged "
+          f"{int(((rt.cell_ids >= 0) & ~rt.converged).sum())}")
+    k_np = min(len(points), 100000)
+    lnp = Locator(mesh, engine="numpy")
+    tn, _, rn = timed(lambda: lnp.locate(points[:k_np]), 1)
+    tk, _, _ = timed(lambda: loc.locate(points[:k_np]), 3)
+    print(f"numpy path on {k_np} points: {tn:.3f} s vs numba {tk:.3f} s: numba "
+          f"{tn / tk:.1f}x faster (same cells: {bool((rn.cell_ids == cid[:k_np]).all())})")
+    if args.skip_vtk:
+        return
+    grid = to_pyvista(mesh)
+    tv, tvs, vid = timed(lambda: np.asarray(grid.find_containing_cell(points)), args.repeats)
+    counts = vtk_counts(vid[sub], want)
+    print(f"pyvista find_containing_cell: median {tv:.3f} s runs {[round(t, 3) for t in tvs]}; "
+          f"vs oracle: {counts}")
+    print(f"RATIO locate throughput hexmap / VTK = {tv / th:.1f}x "
+          f"(including hexmap's index build: {tv / (th + tb):.1f}x)")
+
+
+def graded_case(args):
+    n = 40
+    xs = np.concatenate([[0.0], np.cumsum(1.145 ** np.arange(n))])
+    xs /= xs[-1]
+    mesh = box_grid((n, n, n), spacing=[xs, xs, xs])
+    rng = np.random.default_rng(3)
+    k = min(args.points, 400000)
+    cells = rng.integers(0, mesh.n_cells, k)                   # uniform over cells: small too
+    stu = rng.uniform(size=(k, 3))
+    c = mesh.corners[cells]
+    pts = c[:, 0] + stu * (c[:, 6] - c[:, 0])
+    d = np.diff(xs)
+    print(f"\n== graded: {mesh.n_cells} cells, sizes {d.min():.2e}..{d.max():.2e} "
+          f"({d.max() / d.min():.0f}x), {k} points (one random cell each) ==")
+    for single in (False, True):
+        label = "single uniform grid" if single else "multi-level"
+        tb, _, loc = timed(lambda: Locator(mesh, _single_level=single), 1)
+        loc.locate(pts[:100])
+        th, ths, res = timed(lambda: loc.locate(pts), args.repeats)
+        st = loc.stats()
+        print(f"{label:>20}: build {tb:.3f} s, locate median {th:.3f} s, "
+              f"{loc.last_tests.mean():.1f} cells tested/point (max {loc.last_tests.max()}), "
+              f"{st['entries_per_cell']:.1f} entries/cell, {st['index_bytes_per_cell']:.0f} "
+              f"B/cell, misplaced {int((res.cell_ids != cells).sum())}")
+
+
+def build_1e6(args):
+    n = 100
+    mesh, _ = projective_grid((n, n, n), seed=1)
+    print(f"\n== index build, {mesh.n_cells} cells ==")
+    tw, _, wr = timed(lambda: hexahedral_weights(mesh.corners), 1)
+    tm, _, _ = timed(lambda: CellMaps(mesh.corners, wr.weights), 1)
+    tl, tls, loc = timed(lambda: Locator(mesh, weights=wr.weights), args.repeats)
+    st = loc.stats()
+    print(f"hexahedral_weights {tw:.2f} s; CellMaps {tm:.2f} s; Locator(weights given) median "
+          f"{tl:.2f} s runs {[round(t, 2) for t in tls]} => hexmap.locate's own part (planes "
+          f"packing, tolerance margins, bins) ~ {tl - tm:.2f} s")
+    print(f"memory: index {st['index_bytes_per_cell']:.0f} B/cell "
+          f"({st['entries_per_cell']:.1f} entries/cell), all locator arrays "
+          f"{st['total_bytes_per_cell']:.0f} B/cell")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=1_000_000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--oracle", type=int, default=200_000,
+                    help="points checked by brute force on the sphere")
+    ap.add_argument("--skip-vtk", action="store_true")
+    ap.add_argument("--big", type=int, default=1, help="run the 1e6-cell build (1/0)")
+    ap.add_argument("--cases", default="projective,sphere,graded")
+    args = ap.parse_args(argv)
+    import numba
+    print(f"{hexmap.__version__=}, numba threads {numba.get_num_threads()}, "
+          f"cpus {os.cpu_count()}, load {os.getloadavg()}")
+    rng = np.random.default_rng(0)
+    cases = args.cases.split(",")
+    if "projective" in cases:
+        shape = (46, 46, 46)
+        mesh, h = projective_grid(shape, seed=0)
+        y = rng.uniform(size=(args.points, 3))
+        ijk = np.minimum(np.floor(y * shape).astype(np.int64), np.array(shape) - 1)
+        oracle = ijk[:, 0] + shape[0] * (ijk[:, 1] + shape[1] * ijk[:, 2])
+        w = homography_denominators(h, grid_points(shape))[mesh.cells]
+        run_case("projective", mesh, apply_homography(h, y), oracle, args,
+                 exact=(w, y * shape - ijk))
+    if "sphere" in cases:
+        mesh, path = sphere_mesh()
+        print(f"(sphere tets cached in {path})")
+        pts = rng.uniform(-1.02, 1.02, size=(args.points, 3))
+        run_case("sphere (tet split)", mesh, pts, None, args)
+    if "graded" in cases:
+        graded_case(args)
+    if args.big:
+        build_1e6(args)
+    print(f"\nload at end {os.getloadavg()}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
