@@ -14,6 +14,9 @@ from .tolerances import TOL, Tolerances
 from .mesh import Mesh
 from .geometry import classify_cells, face_planes, planarity_residuals
 from .io import read, write
+from .weights import WeightResult, hexahedral_weights, is_birational
+from .conforming import ConformingResult, conforming_weights
+from .mapping import CellMaps, forward, inverse, jacobian
 from .tetsplit import tets_to_hexes
 from .lattice import PlaneLattice
 from .locate import Locator, locate
@@ -28,6 +31,8 @@ __all__ = [
     "TOL", "Tolerances", "Mesh",
     "classify_cells", "face_planes", "planarity_residuals",
     "read", "write",
+    "WeightResult", "hexahedral_weights", "is_birational", "ConformingResult",
+    "conforming_weights", "CellMaps", "forward", "inverse", "jacobian",
     "tets_to_hexes", "PlaneLattice",
     "Locator", "locate", "sample",
     "Faces", "unique_faces", "CheckReport", "check_mesh",

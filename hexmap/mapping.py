@@ -1,0 +1,216 @@
+"""The rational trilinear map of a cell, its closed-form inverse and its Jacobian.
+
+No search, no mesh object: every function takes per-row cells (one cell per point) or a
+precomputed :class:`CellMaps` plus ``cell_ids``.
+
+Forward map (B0(s) = 1 - s, B1(s) = s; corner v at reference (i, j, k) = IJK[v])::
+
+    phi(s,t,u) = sum_v w_v p_v B_i(s) B_j(t) B_k(u) / sum_v w_v B_i(s) B_j(t) B_k(u)
+
+Inverse (paper (3.11)), for birational weights (Theorem 2) with inward face planes
+``sigma0, sigma1, tau0, tau1, nu0, nu1`` and constants ``alpha, beta, gamma``::
+
+    s = sigma0(x) / (sigma0(x) - alpha sigma1(x))
+    t = tau0(x)   / (tau0(x)   - beta  tau1(x))
+    u = nu0(x)    / (nu0(x)    - gamma nu1(x))
+
+All evaluation happens in a per-cell local frame (``x - origin``, origin = corner 0), so
+results do not depend on how far the cell is from the coordinate origin.
+"""
+
+import numpy as np
+
+from . import reference as ref
+from .errors import InvalidArgumentError
+from .geometry import cell_sizes, face_planes
+from .tolerances import TOL
+from .weights import check_corners, constants_from_weights, determinants, require_birational
+
+
+def bernstein(stu):
+    """``(k, 3)`` reference points -> ``(k, 8)`` trilinear Bernstein basis at the VTK corners."""
+    s = np.stack([1.0 - stu, stu], axis=1)             # (k, 2, 3): B0, B1 per axis
+    i, j, k = ref.IJK[:, 0], ref.IJK[:, 1], ref.IJK[:, 2]
+    return s[:, i, 0] * s[:, j, 1] * s[:, k, 2]
+
+
+def bernstein_gradient(stu):
+    """``(k, 3)`` -> ``(k, 8, 3)``: derivatives of the basis with respect to (s, t, u)."""
+    b = np.stack([1.0 - stu, stu], axis=1)              # (k, 2, 3)
+    db = np.array([-1.0, 1.0])
+    i, j, k = ref.IJK[:, 0], ref.IJK[:, 1], ref.IJK[:, 2]
+    ds = db[i] * b[:, j, 1] * b[:, k, 2]
+    dt = b[:, i, 0] * db[j] * b[:, k, 2]
+    du = b[:, i, 0] * b[:, j, 1] * db[k]
+    return np.stack([ds, dt, du], axis=-1)
+
+
+def rational_basis(weights, stu):
+    """``(k, 8)`` weights, ``(k, 3)`` stu -> ``(k, 8)`` rational basis ``w B / sum(w B)``."""
+    wb = weights * bernstein(stu)
+    return wb / wb.sum(axis=1, keepdims=True)
+
+
+def _check_rows(name, a, k, width):
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != width or (k is not None and a.shape[0] != k):
+        want = f"({k}, {width})" if k is not None else f"(k, {width})"
+        raise InvalidArgumentError(f"`{name}` must have shape {want}, one row per cell; got "
+                                   f"{a.shape}.")
+    return a
+
+
+def _forward_local(local, weights, stu):
+    wb = weights * bernstein(stu)
+    return np.einsum("kv,kvi->ki", wb, local) / wb.sum(axis=1)[:, None]
+
+
+def _jacobian_local(local, weights, stu):
+    b = bernstein(stu)
+    db = bernstein_gradient(stu)                        # (k, 8, 3)
+    wb = weights * b
+    W = wb.sum(axis=1)                                  # (k,)
+    N = np.einsum("kv,kvi->ki", wb, local)              # (k, 3)
+    dW = np.einsum("kv,kva->ka", weights, db)           # (k, 3)
+    dN = np.einsum("kv,kvi,kva->kia", weights, local, db)   # (k, 3 coords, 3 params)
+    return (dN * W[:, None, None] - N[:, :, None] * dW[:, None, :]) / (W ** 2)[:, None, None]
+
+
+def forward(corners, weights, stu):
+    """The rational trilinear map, one cell per row.
+
+    Parameters
+    ----------
+    corners : (k, 8, 3) float
+    weights : (k, 8) float, positive
+    stu : (k, 3) float, reference coordinates
+
+    Returns
+    -------
+    (k, 3) float: physical points ``phi(stu)``.
+    """
+    corners = check_corners(corners)
+    k = corners.shape[0]
+    weights = _check_rows("weights", weights, k, 8)
+    stu = _check_rows("stu", stu, k, 3)
+    origin = corners[:, 0, :]
+    return _forward_local(corners - origin[:, None, :], weights, stu) + origin
+
+
+def jacobian(corners, weights, stu):
+    """Analytic Jacobian ``d phi / d(s, t, u)``, ``(k, 3, 3)`` (row = x, y, z; column = s, t, u).
+
+    ``phi = N / W`` with ``N = sum w p B``, ``W = sum w B``: ``dphi = (dN W - N dW) / W^2``.
+    """
+    corners = check_corners(corners)
+    k = corners.shape[0]
+    weights = _check_rows("weights", weights, k, 8)
+    stu = _check_rows("stu", stu, k, 3)
+    return _jacobian_local(corners - corners[:, :1, :], weights, stu)
+
+
+def inverse(corners, weights, points, tol=TOL):
+    """The closed-form inverse (3.11), one cell per row.
+
+    Refuses (:class:`NotBirationalError`, naming the cells) weights that are not birational
+    for their cell.  Points outside the cell get coordinates outside [0, 1] (or inf/NaN far
+    away, where a denominator vanishes).
+
+    Parameters
+    ----------
+    corners : (k, 8, 3) float
+    weights : (k, 8) float, birational for each cell (Theorem 2)
+    points : (k, 3) float
+
+    Returns
+    -------
+    (k, 3) float: ``stu``.
+    """
+    maps = CellMaps(corners, weights, tol=tol)
+    return maps.inverse(points)
+
+
+class CellMaps:
+    """Precomputed birational maps of many cells, for repeated forward/inverse evaluation.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+    weights : (n, 8) float
+        Birational weights (checked: :class:`NotBirationalError` names offending cells).
+
+    Attributes
+    ----------
+    origin : (n, 3) float
+        Local frame origin per cell (its corner 0).
+    planes : (n, 6, 4) float
+        Inward unit-normal face planes in the local frame (evaluate at ``x - origin``), in
+        FACE_NAMES order: ``sigma0, sigma1, tau0, tau1, nu0, nu1``.
+    abg : (n, 3) float
+        ``alpha, beta, gamma`` (negative in Configuration 1).
+    size : (n,) float
+        Longest main diagonal per cell (the length scale of relative tolerances).
+    corners, weights : as given (float64).
+    """
+
+    def __init__(self, corners, weights, tol=TOL):
+        corners = check_corners(corners)
+        n = corners.shape[0]
+        weights = _check_rows("weights", weights, n, 8)
+        require_birational(corners, weights, tol=tol)
+        self.corners = corners
+        self.weights = weights
+        self.origin = corners[:, 0, :].copy()
+        self._local = corners - self.origin[:, None, :]
+        self.planes, _ = face_planes(self._local, tol=tol)
+        d = determinants(self.planes)
+        self.abg = np.stack(constants_from_weights(d, weights), axis=1)
+        self.size = cell_sizes(self._local)
+        self.tol = tol
+
+    @property
+    def n_cells(self):
+        return self.origin.shape[0]
+
+    def _ids(self, cell_ids, k):
+        if cell_ids is None:
+            if k != self.n_cells:
+                raise InvalidArgumentError(f"without `cell_ids`, one row per cell is needed "
+                                           f"({self.n_cells}); got {k} rows.")
+            return slice(None)
+        cell_ids = np.asarray(cell_ids)
+        if cell_ids.shape != (k,) or not np.issubdtype(cell_ids.dtype, np.integer):
+            raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape ({k},); "
+                                       f"got {cell_ids.dtype} {cell_ids.shape}.")
+        if k and (cell_ids.min() < 0 or cell_ids.max() >= self.n_cells):
+            raise InvalidArgumentError(f"`cell_ids` must lie in 0..{self.n_cells - 1}; got "
+                                       f"{cell_ids.min()}..{cell_ids.max()}.")
+        return cell_ids
+
+    def plane_values(self, points, cell_ids=None):
+        """``(k, 6)``: signed distances of ``points (k, 3)`` to the six face planes of their
+        cells (positive inside)."""
+        points = _check_rows("points", points, None, 3)
+        ids = self._ids(cell_ids, points.shape[0])
+        x = points - self.origin[ids]
+        pl = self.planes[ids]
+        return pl[:, :, 0] + np.einsum("kfi,ki->kf", pl[:, :, 1:], x)
+
+    def inverse(self, points, cell_ids=None):
+        """``(k, 3)`` points -> ``(k, 3)`` stu by the closed form (3.11)."""
+        v = self.plane_values(points, cell_ids)
+        abg = self.abg[self._ids(cell_ids, v.shape[0])]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return v[:, 0::2] / (v[:, 0::2] - abg * v[:, 1::2])
+
+    def forward(self, stu, cell_ids=None):
+        """``(k, 3)`` stu -> ``(k, 3)`` points."""
+        stu = _check_rows("stu", stu, None, 3)
+        ids = self._ids(cell_ids, stu.shape[0])
+        return _forward_local(self._local[ids], self.weights[ids], stu) + self.origin[ids]
+
+    def jacobian(self, stu, cell_ids=None):
+        """``(k, 3)`` stu -> ``(k, 3, 3)`` analytic Jacobian."""
+        stu = _check_rows("stu", stu, None, 3)
+        ids = self._ids(cell_ids, stu.shape[0])
+        return _jacobian_local(self._local[ids], self.weights[ids], stu)

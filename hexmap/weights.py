@@ -1,0 +1,244 @@
+"""Birational weights per cell: Theorem 2 of González-Mazón & Busé (2023).
+
+For a cell in Configuration 1 with inward face planes ``sigma[i]`` (s = i), ``tau[j]``
+(t = j), ``nu[k]`` (u = k) and normals ``n(.)``, let
+
+    D[i,j,k] = det [ n(sigma[i]) ; n(tau[j]) ; n(nu[k]) ]
+
+Given four free weights ``w000, w100, w010, w001 > 0`` (VTK corners 0, 1, 3, 4) and
+``c = w000 / D[0,0,0]``::
+
+    alpha = (w100 / D[1,0,0]) / c,  beta = (w010 / D[0,1,0]) / c,  gamma = (w001 / D[0,0,1]) / c
+    w[i,j,k] = alpha^i beta^j gamma^k D[i,j,k] c
+
+and the rational trilinear map with these weights is birational; these are the only
+birational weights.  In logarithms, ``log w[i,j,k] = log|D[i,j,k]| + theta . (1, i, j, k)``
+with ``theta = (log c', log|alpha|, log|beta|, log|gamma|)``: the four free weights are the
+four numbers ``theta``, and every strategy below is a way of choosing them.
+
+Strategies
+----------
+``unit``
+    ``w000 = w100 = w010 = w001 = 1``.
+``closest`` (default)
+    ``theta`` minimising ``sum (log w)^2`` over the 8 corners: the weights as close to 1 as
+    possible in the log sense, so the map stays close to the ordinary trilinear one.  The
+    design matrix ``X = [1, i, j, k]`` (8 x 4) is the same for every cell, so this is one
+    ``(8, 4)`` pseudo-inverse applied to all cells: ``theta = -pinv(X) log|D|``.
+``conforming``
+    :func:`conforming_weights`: ``theta`` for all cells at once, so that cells sharing a
+    point give it the same weight as nearly as possible (sparse least squares).
+explicit
+    ``free`` given by the user, shape ``(4,)`` or ``(n, 4)``.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import reference as ref
+from .errors import InvalidArgumentError, NotBirationalError
+from .geometry import classify_cells, face_planes
+from .tolerances import TOL
+
+#: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
+DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
+_PINV = np.linalg.pinv(DESIGN)                       # (4, 8)
+#: (8, 8) float: projector onto the log-affine functions of (i, j, k).
+AFFINE_PROJECTOR = DESIGN @ _PINV
+
+STRATEGIES = ("closest", "unit", "conforming")
+
+
+class WeightResult(NamedTuple):
+    """Birational weights of a set of cells.
+
+    weights : (n, 8) float, VTK corner order; NaN where not ``valid``.
+    alpha, beta, gamma : (n,) float, the constants of the inverse map (negative in
+        Configuration 1); NaN where not ``valid``.
+    valid : (n,) bool, cells in Configuration 1 (Theorem 2 applies).
+    """
+
+    weights: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    gamma: np.ndarray
+    valid: np.ndarray
+
+
+def check_corners(corners, name="corners"):
+    """Validate ``corners`` as a finite ``(n, 8, 3)`` float array (public entry points)."""
+    corners = np.asarray(corners)
+    if corners.ndim != 3 or corners.shape[1:] != (8, 3):
+        raise InvalidArgumentError(f"`{name}` must have shape (n, 8, 3) (8 corners per cell in "
+                                   f"VTK_HEXAHEDRON order); got {corners.shape}.")
+    corners = corners.astype(np.float64, copy=False)
+    bad = ~np.isfinite(corners).all(axis=(1, 2))
+    if bad.any():
+        raise InvalidArgumentError(f"`{name}` has NaN or infinite coordinates in cells "
+                                   f"{np.flatnonzero(bad)[:10].tolist()}; fix those cells.")
+    return corners
+
+
+def determinants(planes):
+    """``(n, 6, 4)`` face planes -> ``(n, 8) float`` ``D[i,j,k]`` at the VTK corners.
+
+    ``D[i,j,k] = n(sigma[i]) . (n(tau[j]) x n(nu[k]))`` (a 3x3 determinant with rows).
+    """
+    ijk = ref.IJK
+    ns = planes[:, 0 + ijk[:, 0], 1:]
+    nt = planes[:, 2 + ijk[:, 1], 1:]
+    nu = planes[:, 4 + ijk[:, 2], 1:]
+    return np.einsum("nvi,nvi->nv", ns, np.cross(nt, nu))
+
+
+def _theta_to_weights(log_abs_d, theta):
+    """``log|D| (n, 8)`` and ``theta (n, 4)`` -> ``(n, 8)`` weights ``exp(log|D| + X theta)``."""
+    return np.exp(log_abs_d + theta @ DESIGN.T)
+
+
+def constants_from_weights(d, weights):
+    """``alpha, beta, gamma (n,)`` from ``D (n, 8)`` and birational ``weights (n, 8)``.
+
+    ``alpha = (w100 / D100) / (w000 / D000)`` and likewise with VTK corners 3 (010) and 4 (001).
+    """
+    c = weights[:, 0] / d[:, 0]
+    return (weights[:, 1] / d[:, 1] / c, weights[:, 3] / d[:, 3] / c,
+            weights[:, 4] / d[:, 4] / c)
+
+
+def _free_to_theta(free, n, log_abs_d):
+    free = np.asarray(free, dtype=np.float64)
+    if free.shape == (4,):
+        free = np.broadcast_to(free, (n, 4))
+    if free.shape != (n, 4):
+        raise InvalidArgumentError(f"`free` must have shape (4,) or (n, 4) = (4,) or ({n}, 4) "
+                                   f"(w000, w100, w010, w001 at VTK corners 0, 1, 3, 4); got "
+                                   f"{free.shape}.")
+    if not (np.isfinite(free).all() and (free > 0).all()):
+        raise InvalidArgumentError("`free` weights must be finite and > 0; got "
+                                   f"min {np.nanmin(free):.3g}.")
+    # log w_v = log|D_v| + theta0 + theta.(i,j,k) at v = 0 (000), 1 (100), 3 (010), 4 (001).
+    lf = np.log(free) - log_abs_d[:, [0, 1, 3, 4]]
+    return np.stack([lf[:, 0], lf[:, 1] - lf[:, 0], lf[:, 2] - lf[:, 0], lf[:, 3] - lf[:, 0]],
+                    axis=1)
+
+
+def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
+    """Birational weights of every cell (Theorem 2), vectorised.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+        Cell corners in VTK_HEXAHEDRON order.
+    free : (4,) or (n, 4) float, optional
+        Explicit free weights ``(w000, w100, w010, w001)`` (VTK corners 0, 1, 3, 4); when
+        given, ``strategy`` is ignored.
+    strategy : {"closest", "unit"}
+        How to choose the free weights when ``free`` is None (module docstring).  For
+        ``"conforming"`` use :func:`conforming_weights`, which needs the mesh connectivity.
+    tol : Tolerances
+
+    Returns
+    -------
+    WeightResult
+        ``(weights, alpha, beta, gamma, valid)``; cells outside Configuration 1 have
+        ``valid = False`` and NaN weights and constants (never silent garbage).
+    """
+    corners = check_corners(corners)
+    n = corners.shape[0]
+    valid = classify_cells(corners, tol=tol).config1
+    planes, _ = face_planes(corners - corners[:, :1, :], tol=tol)
+    d = determinants(planes)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        log_abs_d = np.log(np.abs(d))
+    log_abs_d[~valid] = 0.0
+    if free is not None:
+        theta = _free_to_theta(free, n, log_abs_d)
+    elif strategy == "closest":
+        theta = -log_abs_d @ _PINV.T
+    elif strategy == "unit":
+        theta = _free_to_theta(np.ones(4), n, log_abs_d)
+    elif strategy == "conforming":
+        raise InvalidArgumentError("strategy 'conforming' needs the mesh connectivity: call "
+                                   "hexmap.conforming_weights(points, cells) instead.")
+    else:
+        raise InvalidArgumentError(f"`strategy` must be one of {STRATEGIES}; got {strategy!r}.")
+    weights = _theta_to_weights(log_abs_d, theta)
+    weights[~valid] = np.nan
+    with np.errstate(invalid="ignore", divide="ignore"):
+        alpha, beta, gamma = constants_from_weights(d, weights)
+    return WeightResult(weights, alpha, beta, gamma, valid)
+
+
+def interaction_terms(corners, weights, tol=TOL):
+    """How far ``weights`` are from birational: the non-affine part of ``log w - log|D|``.
+
+    Returns ``(n,) float``: the largest absolute entry of ``(I - P)(log w - log|D|)`` with
+    ``P`` the projector onto log-affine functions of ``(i, j, k)``; 0 (round-off) exactly
+    when the rank conditions (3.13)-(3.15) hold.  ``inf`` where a weight is not positive or
+    the cell is not in Configuration 1.
+    """
+    corners = check_corners(corners)
+    weights = np.asarray(weights, dtype=np.float64)
+    valid = classify_cells(corners, tol=tol).config1
+    planes, _ = face_planes(corners - corners[:, :1, :], tol=tol)
+    d = determinants(planes)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = np.log(weights) - np.log(np.abs(d))
+    r = r - r @ AFFINE_PROJECTOR.T
+    out = np.max(np.abs(r), axis=1)
+    bad = ~valid | ~(weights > 0).all(axis=1) | ~np.isfinite(out)
+    out[bad] = np.inf
+    return out
+
+
+def is_birational(corners, weights, tol=TOL):
+    """``(n,) bool``: the 8 weights of each cell give a birational map (Theorem 2).
+
+    True iff the cell is in Configuration 1, all weights are positive and the rank
+    conditions (3.13)-(3.15) hold, tested in the equivalent form "``log w - log|D|`` is an
+    affine function of ``(i, j, k)``" to within ``tol.birational``.
+    """
+    return interaction_terms(corners, weights, tol=tol) <= tol.birational
+
+
+def rank_condition_matrices(corners, weights):
+    """The three ``2 x 4`` matrices (3.13), (3.14), (3.15) of the paper, ``(n, 3, 2, 4)``.
+
+    Row 1 pairs ``w`` at the ``+1`` side with ``D`` at the ``0`` side along each axis, row 2 the
+    reverse; the weights are birational iff each has rank 1.  ((3.15) with its misprint
+    repaired: the last entry of the second row is ``w110 D111``.)  Offered for checks.
+    """
+    corners = check_corners(corners)
+    planes, _ = face_planes(corners - corners[:, :1, :])
+    d = determinants(planes)
+    w = np.asarray(weights, dtype=np.float64)
+    v = ref.IJK_TO_VTK
+    out = np.empty((len(w), 3, 2, 4))
+    for axis in range(3):
+        others = [a for a in range(3) if a != axis]
+        cols = []
+        for b in (0, 1):
+            for a in (0, 1):
+                idx0 = [0, 0, 0]
+                idx0[others[0]], idx0[others[1]] = a, b
+                idx1 = list(idx0)
+                idx1[axis] = 1
+                cols.append((v[tuple(idx0)], v[tuple(idx1)]))
+        for col, (z, o) in enumerate(cols):
+            out[:, axis, 0, col] = w[:, o] * d[:, z]
+            out[:, axis, 1, col] = w[:, z] * d[:, o]
+    return out
+
+
+def require_birational(corners, weights, tol=TOL, what="weights"):
+    """Raise :class:`NotBirationalError` naming the cells whose weights are not birational."""
+    ok = is_birational(corners, weights, tol=tol)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        raise NotBirationalError(
+            f"{what} are not birational for {bad.size} cell(s) (first ids: {bad[:10].tolist()}): "
+            "either the cell is outside Configuration 1 (run `hexmap check`) or its weights are "
+            "not of the Theorem 2 form; compute them with hexmap.hexahedral_weights.")
+    return ok
