@@ -158,30 +158,54 @@ def run_case(name, mesh, points, oracle, args, exact=None):
           f"(including hexmap's index build: {tv / (th + tb):.1f}x)")
 
 
-def graded_case(args):
+def graded_meshes():
+    """Two meshes with cells of very different sizes.
+
+    ``graded tet split``: Delaunay tets of points whose density grows toward a corner (edge
+    lengths ~1e-3 .. 0.3), slivers dropped, split into hexes: near-isotropic cells, 300x
+    size range.  ``graded box grid``: geometric spacing along each axis (200x), so most cells
+    are anisotropic slabs and needles.
+    """
+    from scipy.spatial import Delaunay
+    from hexmap.tetsplit import tet_volumes
+    rng = np.random.default_rng(11)
+    r = np.exp(rng.uniform(np.log(2e-3), np.log(1.0), 5000))
+    d = rng.normal(size=(5000, 3))
+    pts = np.abs(d / np.linalg.norm(d, axis=1)[:, None]) * r[:, None]
+    pts = np.vstack([pts, np.eye(3), np.zeros((1, 3)), np.ones((1, 3)) / np.sqrt(3)])
+    tets = Delaunay(pts).simplices.astype(np.int64)
+    e = pts[tets[:, [1, 2, 3, 2, 3, 3]]] - pts[tets[:, [0, 0, 0, 1, 1, 2]]]
+    lmax = np.linalg.norm(e, axis=2).max(axis=1)
+    tets = tets[np.abs(tet_volumes(pts, tets)) > 0.02 * lmax ** 3]
+    p, c = tets_to_hexes(pts, tets)
+    tet_mesh = Mesh(p, c)
     n = 40
     xs = np.concatenate([[0.0], np.cumsum(1.145 ** np.arange(n))])
     xs /= xs[-1]
-    mesh = box_grid((n, n, n), spacing=[xs, xs, xs])
+    return {"graded tet split": tet_mesh, "graded box grid": box_grid((n, n, n),
+                                                                      spacing=[xs, xs, xs])}
+
+
+def graded_case(args):
     rng = np.random.default_rng(3)
-    k = min(args.points, 400000)
-    cells = rng.integers(0, mesh.n_cells, k)                   # uniform over cells: small too
-    stu = rng.uniform(size=(k, 3))
-    c = mesh.corners[cells]
-    pts = c[:, 0] + stu * (c[:, 6] - c[:, 0])
-    d = np.diff(xs)
-    print(f"\n== graded: {mesh.n_cells} cells, sizes {d.min():.2e}..{d.max():.2e} "
-          f"({d.max() / d.min():.0f}x), {k} points (one random cell each) ==")
-    for single in (False, True):
-        label = "single uniform grid" if single else "multi-level"
-        tb, _, loc = timed(lambda: Locator(mesh, _single_level=single), 1)
-        loc.locate(pts[:100])
-        th, ths, res = timed(lambda: loc.locate(pts), args.repeats)
-        st = loc.stats()
-        print(f"{label:>20}: build {tb:.3f} s, locate median {th:.3f} s, "
-              f"{loc.last_tests.mean():.1f} cells tested/point (max {loc.last_tests.max()}), "
-              f"{st['entries_per_cell']:.1f} entries/cell, {st['index_bytes_per_cell']:.0f} "
-              f"B/cell, misplaced {int((res.cell_ids != cells).sum())}")
+    for name, mesh in graded_meshes().items():
+        sizes = np.linalg.norm(mesh.corners[:, 6] - mesh.corners[:, 0], axis=1)
+        k = min(args.points, 400000)
+        cells = rng.integers(0, mesh.n_cells, k)             # uniform over cells: small ones too
+        stu = rng.uniform(0.001, 0.999, size=(k, 3))
+        print(f"\n== {name}: {mesh.n_cells} cells, diagonals {sizes.min():.1e}..{sizes.max():.1e}"
+              f" ({sizes.max() / sizes.min():.0f}x), {k} points (each in a random cell) ==")
+        for single in (False, True):
+            label = "single uniform grid" if single else "multi-level"
+            tb, _, loc = timed(lambda: Locator(mesh, _single_level=single), 1)
+            pts = loc.maps.forward(stu, cell_ids=cells)
+            loc.locate(pts[:100])
+            th, ths, res = timed(lambda: loc.locate(pts), args.repeats)
+            st = loc.stats()
+            print(f"{label:>20}: build {tb:.3f} s, locate median {th:.3f} s, "
+                  f"{loc.last_tests.mean():.1f} cells tested/point (max {loc.last_tests.max()}),"
+                  f" {st['entries_per_cell']:.1f} entries/cell, {st['index_bytes_per_cell']:.0f} "
+                  f"B/cell, misplaced {int((res.cell_ids != cells).sum())}")
 
 
 def build_1e6(args):
@@ -210,6 +234,9 @@ def main(argv=None):
     ap.add_argument("--big", type=int, default=1, help="run the 1e6-cell build (1/0)")
     ap.add_argument("--cases", default="projective,sphere,graded")
     args = ap.parse_args(argv)
+    import resource
+    # The machine is shared: never take more than 10 GB of address space.
+    resource.setrlimit(resource.RLIMIT_AS, (10 << 30, resource.getrlimit(resource.RLIMIT_AS)[1]))
     import numba
     print(f"{hexmap.__version__=}, numba threads {numba.get_num_threads()}, "
           f"cpus {os.cpu_count()}, load {os.getloadavg()}")

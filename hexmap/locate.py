@@ -149,6 +149,10 @@ def tolerance_margins(planes, eps):
     return eps * grow
 
 
+#: Memory cap (entries per cell) of the single-level grid used for comparison.
+SINGLE_LEVEL_ENTRIES = 32
+
+
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
 
@@ -159,8 +163,14 @@ class CellIndex:
         extent = np.maximum(extent, np.finfo(float).tiny)
         self.grid_origin = lo_box.min(axis=0)
         if single_level:                # the plain uniform grid, for benchmarks only
+            # Bins of the median cell's size, grown until the grid holds at most
+            # SINGLE_LEVEL_ENTRIES entries per cell (big cells would fill memory otherwise).
             level = np.zeros(n, dtype=np.int64)
             base = float(np.median(extent)) * bin_scale
+            span = hi_box - lo_box
+            while (np.prod(np.floor(span / base) + 2, axis=1).sum()
+                   > SINGLE_LEVEL_ENTRIES * n):
+                base *= 1.25
         else:
             # Levels are counted down from the largest cell, so that a mesh whose cell
             # extents vary by less than 2x has one level.
