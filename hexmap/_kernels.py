@@ -125,15 +125,15 @@ def gather_rows(points, order, out):
 
 
 @njit(cache=True, parallel=True)
-def scatter_results(order, cell_s, stu_s, n_s, cell, stu, n):
-    """``cell[order[q]] = cell_s[q]`` (and ``stu``, ``n``): undo :func:`gather_rows`."""
+def scatter_results(order, cell_s, stu_s, cell, stu):
+    """``cell[order[q]] = cell_s[q]`` and ``stu[order[q]] = stu_s[q]``: undo
+    :func:`gather_rows`."""
     for q in prange(order.shape[0]):
         p = order[q]
         cell[p] = cell_s[q]
         stu[p, 0] = stu_s[q, 0]
         stu[p, 1] = stu_s[q, 1]
         stu[p, 2] = stu_s[q, 2]
-        n[p] = n_s[q]
 
 
 @njit(cache=True, inline="always")

@@ -351,12 +351,15 @@ class Locator:
         return st
 
     # -- the two kernels: found cells (exact) and nearest cells --------------------------
-    def _inside(self, pts, cell, stu, tested):
-        """Locate ``pts`` exactly; write ``cell (k,)``, ``stu (k, 3)``, ``tested (k,)``."""
+    def _inside(self, pts, cell, stu):
+        """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)``.
+
+        ``self.last_tests`` keeps the number of cells tested per point of the last chunk
+        (in the kernel's point order; for diagnostics and benchmarks).
+        """
         k = len(pts)
         if self.engine == "numpy":
             cell[:], stu[:] = self._inside_numpy(pts)
-            tested[:] = -1
             return
         from ._kernels import gather_rows, locate_points, scatter_results, spatial_order
         # Group the points by bucket of a coarse grid (~BUCKET_POINTS points per bucket), then
@@ -375,7 +378,8 @@ class Locator:
         tested_s = np.empty(k, dtype=np.int64)
         locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.strict,
                       cell_s, stu_s, tested_s)
-        scatter_results(order, cell_s, stu_s, tested_s, cell, stu, tested)
+        scatter_results(order, cell_s, stu_s, cell, stu)
+        self.last_tests = tested_s
 
     def _inside_numpy(self, pts):
         """Same result as the numba kernel, with numpy temporaries (k, candidates)."""
@@ -489,18 +493,19 @@ class Locator:
         k = len(pts_all)
         cell_ids = np.empty(k, dtype=np.int64)
         stu = np.empty((k, 3))
-        tests = np.empty(k, dtype=np.int64)
         distance = np.empty(k)
         iterations = np.zeros(k, dtype=np.int64)
         converged = np.empty(k, dtype=bool)
         inside = np.empty(k, dtype=bool)
-        finite = np.isfinite(pts_all).all(axis=1)
+        finite = np.ones(k, dtype=bool)
         for a in range(0, k, chunk_size):
             sl = slice(a, min(a + chunk_size, k))
             pts, cid, s = pts_all[sl], cell_ids[sl], stu[sl]
-            self._inside(pts, cid, s, tests[sl])
+            self._inside(pts, cid, s)
             ins = cid >= 0
             inside[sl] = ins
+            miss = np.flatnonzero(~ins)
+            finite[a + miss] = np.isfinite(pts[miss]).all(axis=1)
             if outside == "error" and not ins.all():
                 first = a + int(np.flatnonzero(~ins)[0])
                 why = ("has a NaN or infinite coordinate" if not finite[first]
@@ -508,7 +513,8 @@ class Locator:
                 raise InvalidArgumentError(
                     f"point {first} {pts_all[first].tolist()} {why}; use outside='nearest' or "
                     "'none' to accept such points.")
-            distance[sl] = np.where(ins, 0.0, np.nan)
+            distance[sl] = 0.0
+            distance[a + miss] = np.nan
             target = pts
             if outside == "nearest":
                 miss = np.flatnonzero(~ins & finite[sl])
@@ -526,7 +532,6 @@ class Locator:
                 converged[sl] = cid >= 0
             if progress is not None:
                 progress(sl.stop)
-        self.last_tests = tests
         return LocateResult(cell_ids=cell_ids, stu=stu, inside=inside, distance=distance,
                             iterations=iterations, converged=converged, finite=finite,
                             coords=coords)
