@@ -24,12 +24,14 @@ Spatial index
 -------------
 Every cell's bounding box (grown by the largest displacement of its corners when its faces
 move out by the tolerance) goes into *one* level of a hierarchy of uniform bin grids: level
-``L`` has bins of size ``b_L = b_0 2^L`` and holds the cells with
-``b_L / 2 < bin_scale * extent <= b_L`` (``extent`` the box's longest side, ``b_0`` set by the
-smallest cell), so a cell touches at most ``(1 + ceil(1 / bin_scale))^3`` bins of its level and a
-bin holds a bounded number of cells however the cell sizes vary across the mesh.  A query
-visits one bin per non-empty level.  Dense levels are arrays over the level's bounding box;
-a level whose cells are sparse in that box is hashed (sorted keys, binary search).
+``L`` has bins of size ``b_L = b_top / 2^L`` (counted down from the largest cell) and holds
+the cells with ``b_L / 2 < bin_scale * extent <= b_L`` (``extent`` the box's longest side),
+so a cell touches at most ``(1 + ceil(1 / bin_scale))^3`` bins of its level and a bin holds a
+bounded number of cells however the cell sizes vary across the mesh.  Entries whose bin lies
+entirely beyond one of the cell's face planes are dropped, and each bin lists its likeliest
+cell first.  A query visits one bin per non-empty level.  Dense levels are arrays over the
+level's bounding box; a level whose cells are sparse in that box is hashed (sorted keys,
+binary search).  See ``docs/locate.md`` for measurements.
 """
 
 import numpy as np
