@@ -1,0 +1,289 @@
+"""Rational Bézier hexahedra of degree (1, 1, 1) in VTK XML (``.vtu``) files.
+
+A hexahedral cell with corners ``p_v`` and weights ``w_v`` (VTK_HEXAHEDRON order) is the
+rational trilinear map ``phi = sum w B p / sum w B`` (:mod:`hexmap.mapping`).  VTK draws
+exactly this map as a VTK_BEZIER_HEXAHEDRON (cell type 79) with 8 control points in the
+same order, provided the weights are the point data's *active* ``RationalWeights``
+attribute (``<PointData RationalWeights="...">`` in the file).  A merely named array is
+ignored by VTK, the legacy ``.vtk`` writer drops the attribute and meshio cannot write it,
+so only ``.vtu`` through ``vtkXMLUnstructuredGridWriter`` is offered.  The cell data
+``HigherOrderDegrees`` (``(n, 3)``, all 1) is written as the active attribute too: VTK
+would infer degree 1 from 8 points, ParaView and other readers need not.
+
+Weights are per *point* in VTK, per *cell corner* in hexmap.  :func:`write_bezier` gives
+cells their own copy of a mesh point wherever their weights on it differ (relative
+difference above ``share_tol``) and shares the point where they agree, so a mesh with
+conforming weights (:func:`hexmap.conforming_weights`, a plane lattice) becomes one
+connected rational volume, and per-cell weights that disagree are still drawn exactly.
+Point data ``hexmap_point_id`` records the mesh point each copy came from, which lets
+:func:`read_bezier` rebuild the original mesh.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidArgumentError, MeshFormatError
+from ..mesh import Mesh
+
+#: VTK cell type id of VTK_BEZIER_HEXAHEDRON.
+VTK_BEZIER_HEXAHEDRON = 79
+#: Names of the arrays this module adds (and :func:`read_bezier` removes again).
+WEIGHTS_NAME = "RationalWeights"
+DEGREES_NAME = "HigherOrderDegrees"
+POINT_ID_NAME = "hexmap_point_id"
+CELL_ID_NAME = "hexmap_cell_id"
+
+
+def _check_suffix(path, what):
+    if Path(path).suffix.lower() != ".vtu":
+        raise InvalidArgumentError(
+            f"{path}: rational Bézier cells can only be {what} as VTK XML .vtu (the legacy "
+            ".vtk writer drops the RationalWeights attribute and meshio cannot write it); "
+            "give a .vtu file name.")
+
+
+def share_points(cells, weights, share_tol=1e-12):
+    """Split mesh points whose cells give them different weights.
+
+    Parameters
+    ----------
+    cells : (n, 8) int
+        Point ids per cell.
+    weights : (n, 8) float, positive
+        Weights per cell corner.
+    share_tol : float
+        Corners of the same point whose weights, sorted, differ from the next by at most
+        ``share_tol`` relative share one copy (``0``: only exactly equal weights share).
+
+    Returns
+    -------
+    copy_cells : (n, 8) int
+        Cells as indices into the copies.
+    copy_point : (q,) int
+        The mesh point of every copy.
+    copy_weight : (q,) float
+        The weight of every copy (the mean of the corner weights it stands for).
+    """
+    ids = cells.ravel()
+    w = weights.ravel()
+    order = np.lexsort((w, ids))
+    si, sw = ids[order], w[order]
+    new = np.ones(len(si), dtype=bool)
+    if len(si) > 1:
+        same_point = si[1:] == si[:-1]
+        close = (sw[1:] - sw[:-1]) <= share_tol * np.maximum(sw[1:], sw[:-1])
+        new[1:] = ~(same_point & close)
+    group = np.cumsum(new) - 1                              # copy index of each sorted slot
+    q = int(group[-1]) + 1 if len(group) else 0
+    copy_cells = np.empty(len(ids), dtype=np.int64)
+    copy_cells[order] = group
+    copy_point = si[new]
+    total = np.bincount(group, weights=sw, minlength=q)
+    count = np.bincount(group, minlength=q)
+    return copy_cells.reshape(cells.shape), copy_point, total / count
+
+
+def _vtk_ready(arr):
+    arr = np.asarray(arr)
+    if arr.dtype == bool:
+        arr = arr.astype(np.uint8)
+    if arr.ndim > 2:
+        arr = arr.reshape(len(arr), -1)
+    return np.ascontiguousarray(arr)
+
+
+def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, protect=(),
+                 binary=True):
+    """Write ``mesh`` with ``weights`` as VTK rational Bézier hexahedra (type 79), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output ``.vtu`` file (other extensions are refused: see the module docstring).
+    mesh : Mesh
+        Its hexahedra are written (``other_cells`` are not); point data is copied to every
+        copy of a point, cell data is kept.
+    weights : (n, 8) float
+        Positive weights per cell corner, VTK order (e.g. ``hexahedral_weights(...).weights``).
+    share_tol : float
+        Relative tolerance under which corner weights of one point count as equal, so the
+        point is shared (:func:`share_points`).
+    skip_invalid : bool
+        Leave out cells whose weights are not all finite and positive (e.g. the NaN weights
+        of cells outside Configuration 1) instead of refusing; cell data
+        ``hexmap_cell_id`` then gives the mesh cell of every written cell.
+    protect : iterable of paths
+        Inputs that ``path`` must not be (``mesh.source`` is always protected).
+    binary : bool
+        Appended zlib-compressed binary data (default) or ASCII.
+
+    Returns
+    -------
+    dict
+        ``n_cells`` written, ``n_points`` (copies) written, ``n_mesh_points`` used,
+        ``n_duplicated`` mesh points that needed more than one copy, ``n_skipped`` cells.
+
+    Raises
+    ------
+    InvalidArgumentError (bad path, shapes, weights), OutputExistsError, MeshFormatError.
+    """
+    import vtk
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+
+    from . import atomic_output
+    from ._vtk import _vtk_errors
+
+    path = Path(path)
+    _check_suffix(path, "written")
+    if not isinstance(mesh, Mesh):
+        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (mesh.n_cells, 8):
+        raise InvalidArgumentError(f"`weights` must have shape (n, 8) = ({mesh.n_cells}, 8), one "
+                                   f"weight per cell corner in VTK order; got {weights.shape}.")
+    if not (np.isfinite(share_tol) and share_tol >= 0):
+        raise InvalidArgumentError(f"`share_tol` must be a finite number >= 0; got {share_tol}.")
+    good = (np.isfinite(weights) & (weights > 0)).all(axis=1)
+    keep = np.arange(mesh.n_cells)
+    if not good.all():
+        bad = np.flatnonzero(~good)
+        if not skip_invalid:
+            raise InvalidArgumentError(
+                f"`weights` must be finite and > 0; {bad.size} cell(s) are not (first ids: "
+                f"{bad[:10].tolist()}); fix them or pass skip_invalid=True to leave them out.")
+        keep = np.flatnonzero(good)
+        if keep.size == 0:
+            raise InvalidArgumentError("`weights`: no cell has finite positive weights; "
+                                       "nothing to write.")
+    cells = mesh.cells[keep]
+    copy_cells, copy_point, copy_weight = share_points(cells, weights[keep], share_tol)
+
+    ug = vtk.vtkUnstructuredGrid()
+    pts = vtk.vtkPoints()
+    pts.SetData(numpy_to_vtk(np.ascontiguousarray(mesh.points[copy_point]), deep=True))
+    ug.SetPoints(pts)
+    offsets = numpy_to_vtk(np.arange(0, 8 * len(cells) + 1, 8, dtype=np.int64), deep=True)
+    conn = numpy_to_vtk(np.ascontiguousarray(copy_cells.ravel()), deep=True)
+    cell_array = vtk.vtkCellArray()
+    cell_array.SetData(offsets, conn)
+    ug.SetCells(VTK_BEZIER_HEXAHEDRON, cell_array)
+
+    pd, cd = ug.GetPointData(), ug.GetCellData()
+    for name, arr in mesh.point_data.items():
+        if name in (WEIGHTS_NAME, POINT_ID_NAME):
+            continue
+        a = numpy_to_vtk(_vtk_ready(np.asarray(arr)[copy_point]), deep=True)
+        a.SetName(name)
+        pd.AddArray(a)
+    a = numpy_to_vtk(copy_point.astype(np.int64), deep=True)
+    a.SetName(POINT_ID_NAME)
+    pd.AddArray(a)
+    rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=True)
+    rw.SetName(WEIGHTS_NAME)
+    pd.SetRationalWeights(rw)            # the *active* attribute: the only one VTK honours
+    for name, arr in mesh.cell_data.items():
+        if name in (DEGREES_NAME, CELL_ID_NAME):
+            continue
+        a = numpy_to_vtk(_vtk_ready(np.asarray(arr)[keep]), deep=True)
+        a.SetName(name)
+        cd.AddArray(a)
+    if len(keep) != mesh.n_cells:
+        a = numpy_to_vtk(keep.astype(np.int64), deep=True)
+        a.SetName(CELL_ID_NAME)
+        cd.AddArray(a)
+    deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=True)
+    deg.SetName(DEGREES_NAME)
+    cd.SetHigherOrderDegrees(deg)
+
+    writer = vtk.vtkXMLUnstructuredGridWriter()
+    writer.SetHeaderTypeToUInt64()
+    if binary:
+        writer.SetDataModeToAppended()
+        writer.EncodeAppendedDataOff()
+        writer.SetCompressorTypeToZLib()
+    else:
+        writer.SetDataModeToAscii()
+    with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
+        with _vtk_errors(path, "write"):
+            writer.SetFileName(str(tmp))
+            writer.SetInputData(ug)
+            ok = writer.Write()
+        if not ok:
+            raise MeshFormatError(f"{path}: VTK could not write it; check the folder is "
+                                  "writable and has space.")
+    n_used = len(np.unique(cells))
+    return {"n_cells": int(len(cells)), "n_points": int(len(copy_point)),
+            "n_mesh_points": int(n_used), "n_duplicated": int(
+                np.count_nonzero(np.bincount(copy_point, minlength=mesh.n_points) > 1)),
+            "n_skipped": int(mesh.n_cells - len(keep))}
+
+
+def read_bezier(path):
+    """Read a ``.vtu`` of degree-(1,1,1) VTK_BEZIER_HEXAHEDRON cells back.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    mesh : Mesh
+        If the file has ``hexmap_point_id`` (written by :func:`write_bezier`), the copies of
+        each mesh point are merged back into one point and ``cells`` index the original
+        points; otherwise every file point is a mesh point.  Point and cell data are kept,
+        except the arrays this module adds (``RationalWeights``, ``HigherOrderDegrees``,
+        ``hexmap_point_id``; ``hexmap_cell_id`` stays, if present).
+    weights : (n, 8) float
+        The weights of each cell's corners, VTK order (1 where the file has no active
+        ``RationalWeights``: a polynomial Bézier cell).
+
+    Raises
+    ------
+    MeshFileNotFoundError, InvalidArgumentError (not .vtu), MeshFormatError (cells that are
+    not 8-point Bézier hexahedra, degrees other than 1).
+    """
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    from . import _existing
+    from ._vtk import _arrays, read_dataset
+
+    import pyvista as pv
+
+    _check_suffix(path, "read")
+    path = _existing(path)
+    ds = pv.wrap(read_dataset(path))
+    types = np.asarray(ds.celltypes)
+    vcells = ds.GetCells()
+    offsets = vtk_to_numpy(vcells.GetOffsetsArray()).astype(np.int64)
+    conn = vtk_to_numpy(vcells.GetConnectivityArray()).astype(np.int64)
+    if types.size == 0 or not ((types == VTK_BEZIER_HEXAHEDRON).all()
+                               and (np.diff(offsets) == 8).all()):
+        found = ", ".join(f"{c} of type {t}" for t, c in zip(*np.unique(types, return_counts=True)))
+        raise MeshFormatError(f"{path}: expected only 8-point Bézier hexahedra (VTK type 79, "
+                              f"degree 1); found cells: {found or 'none'}.")
+    cells = conn.reshape(-1, 8)
+    vdeg = ds.GetCellData().GetHigherOrderDegrees()
+    if vdeg is not None and not (vtk_to_numpy(vdeg) == 1).all():
+        raise MeshFormatError(f"{path}: HigherOrderDegrees is not 1 everywhere; hexmap reads "
+                              "degree (1, 1, 1) Bézier hexahedra only.")
+    vw = ds.GetPointData().GetRationalWeights()
+    w_points = np.ones(ds.n_points) if vw is None else vtk_to_numpy(vw).astype(np.float64)
+    weights = w_points[cells]
+    skip_p = {WEIGHTS_NAME, POINT_ID_NAME}
+    if vw is not None:
+        skip_p.add(vw.GetName())
+    point_data = {k: v for k, v in _arrays(ds.point_data).items() if k not in skip_p}
+    cell_data = {k: v for k, v in _arrays(ds.cell_data).items() if k != DEGREES_NAME}
+    points = np.array(ds.points, dtype=np.float64).reshape(-1, 3)
+    ids = ds.point_data.get(POINT_ID_NAME) if POINT_ID_NAME in ds.point_data.keys() else None
+    if ids is not None:
+        ids = np.asarray(ids, dtype=np.int64)
+        uniq, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+        # Merge only when copies of one id agree in position (a file we wrote).
+        if np.array_equal(points[first][inverse.ravel()], points):
+            points = points[first]
+            cells = inverse.ravel()[cells]
+            point_data = {k: v[first] for k, v in point_data.items()}
+    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, source=str(path))
+    return mesh, weights

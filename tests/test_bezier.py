@@ -1,0 +1,205 @@
+"""Tests of hexmap.io.bezier: VTK rational Bézier hexahedra, checked against VTK's own
+evaluation of the written cells, point sharing, data carried, refusals."""
+
+import os
+
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap.errors import InvalidArgumentError, MeshFormatError, OutputExistsError
+from hexmap.io.bezier import read_bezier, share_points, write_bezier
+from hexmap.mesh import Mesh
+from hexmap.samples import box_grid, projective_grid
+
+vtk = pytest.importorskip("vtk")
+
+#: VTK evaluates the rational map in global coordinates with its own operation order; on
+#: unit-sized meshes the two evaluations agree to a few ulps of the coordinates.
+EVAL_RTOL = 1e-12
+#: Explicit free weights far from 1: the rational map then differs from the trilinear one
+#: by about 10% of the cell size, ten orders of magnitude above EVAL_RTOL.
+FREE = np.array([1.0, 3.0, 0.4, 2.5])
+
+
+def read_vtk(path):
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    return reader.GetOutput()
+
+
+def vtk_evaluate(grid, stu):
+    """``(n, k, 3)`` VTK's ``EvaluateLocation`` of every cell at the ``(n, k, 3)`` ``stu``."""
+    out = np.empty(stu.shape)
+    x = [0.0, 0.0, 0.0]
+    basis = [0.0] * 8
+    sub = vtk.reference(0)
+    for c in range(grid.GetNumberOfCells()):
+        cell = grid.GetCell(c)
+        assert cell.GetClassName() == "vtkBezierHexahedron"
+        for k, p in enumerate(stu[c]):
+            cell.EvaluateLocation(sub, list(p), x, basis)
+            out[c, k] = x
+    return out
+
+
+def mesh_and_weights(kind, shape=(3, 2, 2), seed=1):
+    mesh, _ = projective_grid(shape, seed=seed, strength=0.5)
+    if kind == "conforming":
+        w = hexmap.conforming_weights(mesh.points, mesh.cells).weights
+    elif kind == "explicit":
+        w = hexmap.hexahedral_weights(mesh.corners, free=FREE).weights
+    else:
+        w = hexmap.hexahedral_weights(mesh.corners, strategy=kind).weights
+    return mesh, w
+
+
+@pytest.mark.parametrize("kind", ["closest", "conforming", "explicit"])
+def test_vtk_evaluation_matches_forward(tmp_path, kind):
+    mesh, w = mesh_and_weights(kind)
+    path = tmp_path / "b.vtu"
+    write_bezier(path, mesh, w)
+    grid = read_vtk(path)
+    assert grid.GetNumberOfCells() == mesh.n_cells
+    assert all(grid.GetCellType(i) == 79 for i in range(mesh.n_cells))
+    rng = np.random.default_rng(7)
+    k = 25
+    stu = rng.random((mesh.n_cells, k, 3))
+    stu[:, 0] = 0.0            # a corner
+    stu[:, 1] = [1.0, 0.5, 0.0]   # an edge midpoint
+    got = vtk_evaluate(grid, stu)
+    rows = np.repeat(np.arange(mesh.n_cells), k)
+    want = hexmap.forward(mesh.corners[rows], w[rows], stu.reshape(-1, 3)).reshape(got.shape)
+    scale = np.abs(mesh.points).max()
+    assert np.abs(got - want).max() <= EVAL_RTOL * scale
+    if kind == "explicit":
+        # VTK must be honouring the weights: ignoring them would be off by far more.
+        tri = hexmap.forward(mesh.corners[rows], np.ones((len(rows), 8)),
+                             stu.reshape(-1, 3)).reshape(got.shape)
+        assert np.abs(tri - want).max() > 1e6 * EVAL_RTOL * scale
+
+
+def test_file_has_active_rational_weights(tmp_path):
+    mesh, w = mesh_and_weights("explicit")
+    path = tmp_path / "b.vtu"
+    write_bezier(path, mesh, w)
+    head = path.read_bytes()[:4000].decode("latin1")
+    assert '<PointData RationalWeights="RationalWeights"' in head
+    assert 'HigherOrderDegrees="HigherOrderDegrees"' in head
+    grid = read_vtk(path)
+    assert grid.GetPointData().GetRationalWeights() is not None
+    degrees = grid.GetCellData().GetHigherOrderDegrees()
+    assert degrees is not None and degrees.GetNumberOfComponents() == 3
+
+
+def test_conforming_weights_share_every_point(tmp_path):
+    mesh, w = mesh_and_weights("conforming", shape=(3, 3, 2))
+    info = write_bezier(tmp_path / "b.vtu", mesh, w)
+    assert info["n_points"] == mesh.n_points and info["n_duplicated"] == 0
+    assert read_vtk(tmp_path / "b.vtu").GetNumberOfPoints() == mesh.n_points
+
+
+def brute_force_copies(cells, weights, tol):
+    """Number of point copies: per point, distinct weights (chained within ``tol``)."""
+    total = 0
+    for p in np.unique(cells):
+        ws = np.sort(weights[cells == p])
+        total += 1 + sum(b - a > tol * max(a, b) for a, b in zip(ws[:-1], ws[1:]))
+    return total
+
+
+@pytest.mark.parametrize("tol", [0.0, 1e-12, 1e-3, 1.0])
+def test_closest_weights_duplicate_where_they_disagree(tmp_path, tol):
+    mesh, w = mesh_and_weights("closest", shape=(3, 3, 2))
+    info = write_bezier(tmp_path / "b.vtu", mesh, w, share_tol=tol)
+    assert info["n_points"] == brute_force_copies(mesh.cells, w, tol)
+    if tol <= 1e-12:
+        assert info["n_points"] > mesh.n_points      # per-cell weights disagree on a grid
+    if tol == 1.0:
+        assert info["n_points"] == mesh.n_points     # relative difference is always < 1
+    assert read_vtk(tmp_path / "b.vtu").GetNumberOfPoints() == info["n_points"]
+
+
+def test_share_points_maps_back():
+    rng = np.random.default_rng(3)
+    cells = rng.integers(0, 10, (6, 8))
+    w = rng.choice([1.0, 2.0, 2.0 + 1e-15], size=(6, 8))
+    copy_cells, copy_point, copy_weight = share_points(cells, w, 1e-12)
+    assert np.array_equal(copy_point[copy_cells], cells)
+    np.testing.assert_allclose(copy_weight[copy_cells], w, rtol=1e-12)
+
+
+def test_round_trip_keeps_data(tmp_path):
+    mesh, w = mesh_and_weights("closest")
+    rng = np.random.default_rng(5)
+    pd = {"temperature": rng.random(mesh.n_points), "velocity": rng.random((mesh.n_points, 3))}
+    cd = {"material": np.arange(mesh.n_cells, dtype=np.int32), "flag": np.ones(mesh.n_cells, bool)}
+    mesh = Mesh(mesh.points, mesh.cells, point_data=pd, cell_data=cd)
+    path = tmp_path / "b.vtu"
+    write_bezier(path, mesh, w)
+    grid = read_vtk(path)
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    ids = vtk_to_numpy(grid.GetPointData().GetArray("hexmap_point_id"))
+    temp = vtk_to_numpy(grid.GetPointData().GetArray("temperature"))
+    assert np.array_equal(temp, pd["temperature"][ids])     # duplicated with the points
+    back, wb = read_bezier(path)
+    assert np.array_equal(back.cells, mesh.cells)
+    assert np.array_equal(back.points, mesh.points)
+    np.testing.assert_allclose(wb, w, rtol=1e-12)
+    assert np.array_equal(back.point_data["temperature"], pd["temperature"])
+    assert np.array_equal(back.point_data["velocity"], pd["velocity"])
+    assert np.array_equal(back.cell_data["material"], cd["material"])
+    assert np.array_equal(back.cell_data["flag"], cd["flag"].astype(np.uint8))
+    assert "RationalWeights" not in back.point_data and "HigherOrderDegrees" not in back.cell_data
+
+
+def test_skip_invalid_leaves_cells_out(tmp_path):
+    mesh, w = mesh_and_weights("closest")
+    w = w.copy()
+    w[[2, 5]] = np.nan
+    with pytest.raises(InvalidArgumentError, match=r"finite and > 0.*\[2, 5\].*skip_invalid"):
+        write_bezier(tmp_path / "b.vtu", mesh, w)
+    info = write_bezier(tmp_path / "b.vtu", mesh, w, skip_invalid=True)
+    assert info["n_cells"] == mesh.n_cells - 2 and info["n_skipped"] == 2
+    back, wb = read_bezier(tmp_path / "b.vtu")
+    kept = back.cell_data["hexmap_cell_id"]
+    assert np.array_equal(kept, np.setdiff1d(np.arange(mesh.n_cells), [2, 5]))
+    np.testing.assert_allclose(back.points[back.cells], mesh.corners[kept], rtol=0)
+    np.testing.assert_allclose(wb, w[kept], rtol=1e-12)
+
+
+def test_refusals(tmp_path):
+    mesh, w = mesh_and_weights("closest")
+    with pytest.raises(InvalidArgumentError, match=r"\.vtu"):
+        write_bezier(tmp_path / "b.vtk", mesh, w)
+    with pytest.raises(InvalidArgumentError, match=r"shape \(n, 8\) = \(12, 8\)"):
+        write_bezier(tmp_path / "b.vtu", mesh, w[:, :4])
+    with pytest.raises(InvalidArgumentError, match="share_tol"):
+        write_bezier(tmp_path / "b.vtu", mesh, w, share_tol=-1.0)
+    with pytest.raises(InvalidArgumentError, match="hexmap.Mesh"):
+        write_bezier(tmp_path / "b.vtu", mesh.points, w)
+    with pytest.raises(InvalidArgumentError, match="no cell"):
+        write_bezier(tmp_path / "b.vtu", mesh, np.full_like(w, np.nan), skip_invalid=True)
+    assert not any(tmp_path.iterdir())            # nothing written, no temporary left
+    src = tmp_path / "in.vtu"
+    hexmap.write(src, mesh)
+    read = hexmap.read(src)
+    before = src.read_bytes()
+    with pytest.raises(OutputExistsError, match="input"):
+        write_bezier(src, read, w)
+    assert src.read_bytes() == before
+    with pytest.raises(InvalidArgumentError, match=r"\.vtu"):
+        read_bezier(tmp_path / "in.vtk")
+    with pytest.raises(MeshFormatError, match="Bézier hexahedra"):
+        read_bezier(src)                           # ordinary hexahedra (type 12)
+    assert sorted(os.listdir(tmp_path)) == ["in.vtu"]
+
+
+def test_box_weights_one_and_ascii(tmp_path):
+    mesh = box_grid((2, 1, 1))
+    w = np.ones((mesh.n_cells, 8))
+    info = write_bezier(tmp_path / "b.vtu", mesh, w, binary=False)
+    assert info["n_points"] == mesh.n_points
+    back, wb = read_bezier(tmp_path / "b.vtu")
+    assert np.array_equal(wb, w) and np.array_equal(back.cells, mesh.cells)
