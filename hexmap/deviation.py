@@ -10,8 +10,8 @@ differ by
 :func:`trilinear_distances` reports ``max d / size`` over a fixed tensor grid of
 reference points (faces and edges included), with ``size`` the cell's longest main
 diagonal (:func:`hexmap.geometry.cell_sizes`).  It is an estimate from below of the true
-maximum; with 5 samples per axis it is within a few percent of it for the smooth,
-low-degree difference of two rational maps of degree (1,1,1).
+maximum; with 5 samples per axis it came within 6% of a 41-per-axis estimate on projective
+grids with free weights far from 1 (and within 0.2% for weights near 1).
 """
 
 import numpy as np

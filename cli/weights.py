@@ -1,0 +1,253 @@
+"""``hexmap weights MESH -o OUT``: birational weights per cell (Theorem 2), written as cell data.
+
+Cell data written (besides the input's own): ``weights`` (n, 8, VTK corner order),
+``alpha_beta_gamma`` (n, 3), ``config1`` (bool), ``status`` (the ``hexmap check`` code),
+``trilinear_distance`` (largest distance between the rational and the trilinear map,
+relative to the cell's diagonal, sampled on a 5x5x5 grid) and, for ``--strategy
+conforming``, ``face_mismatch`` (the largest mismatch over the cell's interior faces).
+``--bezier B.vtu`` also writes the cells as VTK rational Bézier hexahedra.
+
+Exit codes: 0 every cell got weights; 1 some cells are outside Configuration 1 and were
+marked (``--skip-invalid``: NaN weights, ``config1`` 0); 2 could not run (including cells
+outside Configuration 1 without ``--skip-invalid``).
+"""
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hexmap.cli._common import add_common, dump_json, guard_output, info
+
+STRATEGIES = ("closest", "unit", "conforming", "explicit")
+
+
+def add_arguments(parser):
+    parser.add_argument("mesh", metavar="MESH", help="mesh file (.vtu, .vts, .vtk, .msh, ...)")
+    parser.add_argument("-o", "--output", metavar="OUT.vtu", required=True,
+                        help="output mesh with cell data weights, alpha_beta_gamma, config1, "
+                             "status, trilinear_distance (and face_mismatch for conforming)")
+    parser.add_argument("--strategy", choices=STRATEGIES, default=None,
+                        help="how the 4 free weights per cell are chosen: closest (default: "
+                             "weights nearest 1 in the log sense), unit (w000 = w100 = w010 = "
+                             "w001 = 1), conforming (whole mesh, shared faces parametrized "
+                             "alike), explicit (--free or --free-array)")
+    parser.add_argument("--free", nargs=4, type=float, metavar=("W000", "W100", "W010", "W001"),
+                        help="explicit free weights at VTK corners 0, 1, 3, 4 for every cell "
+                             "(implies --strategy explicit)")
+    parser.add_argument("--free-array", metavar="NAME",
+                        help="explicit free weights per cell from the input's cell data NAME, "
+                             "shape (n, 4) (implies --strategy explicit)")
+    parser.add_argument("--skip-invalid", action="store_true",
+                        help="mark cells outside Configuration 1 (NaN weights, config1 0) and "
+                             "exit 1, instead of refusing")
+    parser.add_argument("--bezier", metavar="BEZ.vtu",
+                        help="also write the cells as VTK rational Bézier hexahedra (type 79) "
+                             "with RationalWeights, for ParaView (.vtu only)")
+    parser.add_argument("--share-tol", type=float, default=1e-12, metavar="X",
+                        help="--bezier: relative weight difference under which cells share a "
+                             "point (default 1e-12)")
+    parser.add_argument("--samples", type=int, default=5, metavar="K",
+                        help="reference points per axis for trilinear_distance (default 5)")
+    add_common(parser)
+
+
+def _strategy(args):
+    from hexmap.errors import InvalidArgumentError
+    explicit = args.free is not None or args.free_array is not None
+    if args.free is not None and args.free_array is not None:
+        raise InvalidArgumentError("give --free or --free-array, not both.")
+    strategy = args.strategy or ("explicit" if explicit else "closest")
+    if strategy == "explicit" and not explicit:
+        raise InvalidArgumentError("--strategy explicit needs --free W000 W100 W010 W001 or "
+                                   "--free-array NAME.")
+    if explicit and strategy != "explicit":
+        raise InvalidArgumentError(f"--free/--free-array choose the weights explicitly; they "
+                                   f"cannot be combined with --strategy {strategy}.")
+    if args.samples < 2:
+        raise InvalidArgumentError(f"--samples must be >= 2; got {args.samples}.")
+    if not (np.isfinite(args.share_tol) and args.share_tol >= 0):
+        raise InvalidArgumentError(f"--share-tol must be a finite number >= 0; got "
+                                   f"{args.share_tol}.")
+    return strategy
+
+
+def _free_weights(args, mesh, valid):
+    """The ``(n, 4)`` or ``(4,)`` explicit free weights, validated with a CLI message."""
+    from hexmap.errors import InvalidArgumentError
+    if args.free is not None:
+        free = np.asarray(args.free, dtype=np.float64)
+        if not (np.isfinite(free).all() and (free > 0).all()):
+            raise InvalidArgumentError(f"--free weights must be finite and > 0; got "
+                                       f"{args.free}.")
+        return free
+    name = args.free_array
+    if name not in mesh.cell_data:
+        have = ", ".join(sorted(mesh.cell_data)) or "none"
+        raise InvalidArgumentError(f"--free-array {name}: no such cell data in {args.mesh} "
+                                   f"(cell data: {have}).")
+    free = np.asarray(mesh.cell_data[name], dtype=np.float64).reshape(mesh.n_cells, -1)
+    if free.shape[1] != 4:
+        raise InvalidArgumentError(f"--free-array {name} must have 4 components per cell "
+                                   f"(w000, w100, w010, w001); got {free.shape[1]}.")
+    free = free.copy()
+    free[~valid] = 1.0                    # cells without weights: any positive placeholder
+    bad = ~(np.isfinite(free) & (free > 0)).all(axis=1)
+    if bad.any():
+        ids = np.flatnonzero(bad)
+        raise InvalidArgumentError(f"--free-array {name}: weights must be finite and > 0; "
+                                   f"{ids.size} cell(s) are not (first ids: "
+                                   f"{ids[:10].tolist()}).")
+    return free
+
+
+def _refusal(path, cls, bad):
+    from hexmap.errors import NotBirationalError
+    first = ", ".join(f"{c} ({cls.reason(c)})" for c in bad[:3])
+    more = f" and {bad.size - 3} more" if bad.size > 3 else ""
+    return NotBirationalError(
+        f"{path}: {bad.size} of {len(cls.status)} cells are outside Configuration 1 (Theorem "
+        f"2 gives them no birational weights): cells {first}{more}; run `hexmap check {path}` "
+        "for details, or pass --skip-invalid to mark them (NaN weights) and go on.")
+
+
+def _stats(x):
+    x = np.asarray(x, dtype=np.float64)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"count": 0, "min": None, "max": None, "mean": None, "p50": None, "p95": None}
+    p50, p95 = np.percentile(x, [50, 95])
+    return {"count": int(x.size), "min": float(x.min()), "max": float(x.max()),
+            "mean": float(x.mean()), "p50": float(p50), "p95": float(p95)}
+
+
+def cell_face_mismatch(n_cells, pairs, face_mismatch, valid):
+    """``(n,)``: per cell, the largest mismatch over its interior faces with valid
+    neighbours (0 for none), NaN for invalid cells."""
+    out = np.zeros(n_cells)
+    m = np.where(np.isfinite(face_mismatch), face_mismatch, 0.0)
+    if len(pairs):
+        np.maximum.at(out, pairs[:, 0], m)
+        np.maximum.at(out, pairs[:, 1], m)
+    out[~valid] = np.nan
+    return out
+
+
+def run(args):
+    import hexmap
+    from hexmap.deviation import trilinear_distances
+    from hexmap.geometry import STATUS_NAMES, classify_cells
+
+    t0 = time.perf_counter()
+    strategy = _strategy(args)
+    guard_output(args.output, args.mesh)
+    if args.bezier:
+        from hexmap.errors import InvalidArgumentError
+        from hexmap.io.bezier import _check_suffix
+        guard_output(args.bezier, args.mesh, what="--bezier")
+        _check_suffix(args.bezier, "written")
+        if Path(args.bezier).resolve() == Path(args.output).resolve():
+            raise InvalidArgumentError("--bezier and -o name the same file; give two paths.")
+    mesh = hexmap.read(args.mesh)
+    info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
+    t_read = time.perf_counter()
+
+    cls = classify_cells(mesh.corners)
+    valid = cls.config1
+    bad = np.flatnonzero(~valid)
+    if bad.size and not args.skip_invalid:
+        raise _refusal(args.mesh, cls, bad)
+
+    conf = None
+    if strategy == "conforming":
+        conf = hexmap.conforming_weights(mesh.points, mesh.cells)
+        res = conf
+    elif strategy == "explicit":
+        res = hexmap.hexahedral_weights(mesh.corners, free=_free_weights(args, mesh, valid))
+    else:
+        res = hexmap.hexahedral_weights(mesh.corners, strategy=strategy)
+    weights = res.weights
+    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
+    t_weights = time.perf_counter()
+    dist = trilinear_distances(mesh.corners, weights, samples=args.samples)
+    t_dist = time.perf_counter()
+
+    cell_data = dict(mesh.cell_data)
+    cell_data.update(weights=weights, alpha_beta_gamma=abg, config1=valid.copy(),
+                     status=cls.status.astype(np.int8), trilinear_distance=dist)
+    report = {"input": args.mesh, "output": args.output, "bezier": args.bezier,
+              "strategy": strategy, "n_cells": mesh.n_cells, "n_points": mesh.n_points,
+              "n_valid": int(valid.sum()), "n_invalid": int(bad.size),
+              "invalid_cells": {STATUS_NAMES[int(s)]: np.flatnonzero(cls.status == s)[:100]
+                                .tolist() for s in np.unique(cls.status[bad])},
+              "weights": _stats(weights), "alpha_beta_gamma": {
+                  k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
+              "trilinear_distance": _stats(dist), "samples_per_axis": args.samples}
+    if conf is not None:
+        cell_mm = cell_face_mismatch(mesh.n_cells, conf.faces, conf.face_mismatch, valid)
+        cell_data["face_mismatch"] = cell_mm
+        fm = conf.face_mismatch
+        order = np.argsort(-np.nan_to_num(fm, nan=-np.inf))[:10]
+        report["face_mismatch"] = dict(_stats(fm), n_interior_faces=int(len(fm)), worst=[
+            {"cells": conf.faces[f].tolist(), "value": float(fm[f])} for f in order
+            if np.isfinite(fm[f])])
+        report["point_mismatch"] = _stats(conf.point_mismatch)
+        report["solver_iterations"] = int(conf.iterations)
+    out = mesh.copy(cell_data=cell_data)
+    hexmap.write(args.output, out, overwrite_protect=[args.mesh])
+    info(args, f"wrote {args.output}")
+    if args.bezier:
+        from hexmap.io.bezier import write_bezier
+        report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
+                                             skip_invalid=True, protect=[args.mesh, args.output])
+        info(args, f"wrote {args.bezier}")
+    t_end = time.perf_counter()
+    report["time_s"] = {"read": t_read - t0, "weights": t_weights - t_read,
+                        "trilinear_distance": t_dist - t_weights,
+                        "write": t_end - t_dist, "total": t_end - t0}
+    if args.json:
+        dump_json(report)
+    elif not args.quiet:
+        sys.stdout.write(summary(report))
+    return 1 if bad.size else 0
+
+
+def _fmt(x):
+    return "n/a" if x is None else f"{x:.3g}"
+
+
+def _line(label, s):
+    if not s["count"]:
+        return f"  {label:<20} n/a"
+    return (f"  {label:<20} min {_fmt(s['min'])}, median {_fmt(s['p50'])}, p95 "
+            f"{_fmt(s['p95'])}, max {_fmt(s['max'])}")
+
+
+def summary(r):
+    """The human summary (what ``hexmap weights`` prints on stdout without ``--json``)."""
+    lines = [f"hexmap weights {r['input']} (strategy {r['strategy']})",
+             f"  cells               {r['n_cells']}: {r['n_valid']} Configuration 1 (weights), "
+             f"{r['n_invalid']} outside (NaN weights)"]
+    for kind, ids in r["invalid_cells"].items():
+        lines.append(f"    {kind}: cells {', '.join(map(str, ids[:10]))}"
+                     + (" ..." if len(ids) > 10 else ""))
+    lines.append(_line("weights", r["weights"]))
+    for k in ("alpha", "beta", "gamma"):
+        lines.append(_line(k, r["alpha_beta_gamma"][k]))
+    lines.append(_line("trilinear distance", r["trilinear_distance"])
+                 + f"   (relative to cell diagonal, {r['samples_per_axis']}^3 samples)")
+    if "face_mismatch" in r:
+        fm = r["face_mismatch"]
+        lines.append(_line("face mismatch", fm) + f"   ({fm['n_interior_faces']} interior "
+                     "faces, spread of log weight ratio)")
+    if "bezier_file" in r:
+        b = r["bezier_file"]
+        lines.append(f"  bezier              {b['n_cells']} cells, {b['n_points']} points for "
+                     f"{b['n_mesh_points']} mesh points ({b['n_duplicated']} split where cell "
+                     "weights differ)")
+    t = r["time_s"]
+    lines.append(f"  time                {t['total']:.3g} s (read {t['read']:.3g}, weights "
+                 f"{t['weights']:.3g}, distance {t['trilinear_distance']:.3g}, write "
+                 f"{t['write']:.3g})")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,189 @@
+"""Tests of ``hexmap weights`` (in process) and of hexmap.deviation.trilinear_distances."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap.cli.main import main
+from hexmap.deviation import trilinear_distances
+from hexmap.geometry import classify_cells
+from hexmap.io.bezier import read_bezier
+from hexmap.mesh import Mesh
+from hexmap.samples import projective_grid
+
+DATA = Path(__file__).parents[1] / "data"
+GRID = DATA / "projective_grid.vtu"
+WARPED = DATA / "warped.vtu"
+#: Conforming weights on a lattice of planes agree up to round-off of logs of O(1) numbers.
+MISMATCH_TOL = 1e-12
+#: Weights and constants read back from a binary .vtu are bit-exact.
+EXACT = 0.0
+
+
+def run(args, capsys):
+    code = main(["weights", *map(str, args)])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("strategy", ["closest", "unit", "conforming"])
+def test_strategies_write_arrays(tmp_path, capsys, strategy):
+    out = tmp_path / "w.vtu"
+    code, stdout, _ = run([GRID, "-o", out, "--strategy", strategy, "--json"], capsys)
+    assert code == 0
+    report = json.loads(stdout)
+    mesh = hexmap.read(out)
+    src = hexmap.read(GRID)
+    n = src.n_cells
+    cd = mesh.cell_data
+    assert cd["weights"].shape == (n, 8) and cd["alpha_beta_gamma"].shape == (n, 3)
+    assert cd["config1"].all() and (cd["status"] == 0).all()
+    assert hexmap.is_birational(src.corners, cd["weights"]).all()
+    if strategy == "conforming":
+        ref = hexmap.conforming_weights(src.points, src.cells)
+        assert np.nanmax(cd["face_mismatch"]) < MISMATCH_TOL
+        assert report["face_mismatch"]["max"] < MISMATCH_TOL
+        assert report["face_mismatch"]["n_interior_faces"] == len(ref.face_mismatch)
+    else:
+        ref = hexmap.hexahedral_weights(src.corners, strategy=strategy)
+        assert "face_mismatch" not in cd
+    np.testing.assert_allclose(cd["weights"], ref.weights, rtol=EXACT, atol=0)
+    np.testing.assert_allclose(cd["alpha_beta_gamma"],
+                               np.stack([ref.alpha, ref.beta, ref.gamma], axis=1), rtol=EXACT)
+    np.testing.assert_allclose(cd["trilinear_distance"],
+                               trilinear_distances(src.corners, ref.weights), rtol=EXACT)
+    assert report["n_valid"] == n and report["n_invalid"] == 0
+    assert report["strategy"] == strategy
+
+
+def test_summary_and_bezier(tmp_path, capsys):
+    out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
+    code, stdout, err = run([GRID, "-o", out, "--strategy", "conforming", "--bezier", bez],
+                            capsys)
+    assert code == 0
+    assert "120 Configuration 1" in stdout and "face mismatch" in stdout
+    assert "trilinear distance" in stdout and "time" in stdout
+    assert f"wrote {bez}" in err
+    back, w = read_bezier(bez)
+    written = hexmap.read(out)
+    np.testing.assert_allclose(w, written.cell_data["weights"], rtol=MISMATCH_TOL)
+    assert back.n_points == written.n_points           # conforming: every point shared
+    code, stdout, err = run([GRID, "-o", out, "-q"], capsys)
+    assert code == 0 and stdout == "" and err == ""
+
+
+def test_explicit_free_and_free_array(tmp_path, capsys):
+    out = tmp_path / "w.vtu"
+    assert run([GRID, "-o", out, "--free", 1, 2, 3, 4, "-q"], capsys)[0] == 0
+    w = hexmap.read(out).cell_data["weights"]
+    np.testing.assert_allclose(w[:, [0, 1, 3, 4]], np.broadcast_to([1, 2, 3, 4], (len(w), 4)),
+                               rtol=1e-12)
+    src = hexmap.read(GRID)
+    rng = np.random.default_rng(0)
+    free = rng.uniform(0.5, 2.0, (src.n_cells, 4))
+    inp = tmp_path / "in.vtu"
+    hexmap.write(inp, Mesh(src.points, src.cells, cell_data={"free": free}))
+    code, _, _ = run([inp, "-o", out, "--strategy", "explicit", "--free-array", "free", "-q"],
+                     capsys)
+    assert code == 0
+    w = hexmap.read(out).cell_data["weights"]
+    np.testing.assert_allclose(w[:, [0, 1, 3, 4]], free, rtol=1e-12)
+    assert hexmap.is_birational(src.corners, w).all()
+
+
+def test_refuses_cells_outside_configuration1(tmp_path, capsys):
+    out = tmp_path / "w.vtu"
+    code, stdout, err = run([WARPED, "-o", out], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 2 and lines[0].endswith("216 points")   # info line, then the error
+    bad = np.flatnonzero(~classify_cells(hexmap.read(WARPED).corners).config1)
+    assert "24 of 125 cells are outside Configuration 1" in lines[1]
+    assert f"cells {bad[0]} (" in lines[1]
+    assert "hexmap check" in lines[1] and "--skip-invalid" in lines[1]
+    assert not out.exists() and stdout == ""
+
+
+@pytest.mark.parametrize("strategy", ["closest", "conforming"])
+def test_skip_invalid_marks_cells(tmp_path, capsys, strategy):
+    out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
+    code, stdout, _ = run([WARPED, "-o", out, "--skip-invalid", "--strategy", strategy,
+                           "--bezier", bez, "--json"], capsys)
+    assert code == 1
+    report = json.loads(stdout)
+    src = hexmap.read(WARPED)
+    cls = classify_cells(src.corners)
+    cd = hexmap.read(out).cell_data
+    invalid = ~cls.config1
+    assert np.array_equal(cd["config1"].astype(bool), cls.config1)
+    assert np.array_equal(cd["status"], cls.status)
+    assert np.isnan(cd["weights"][invalid]).all() and np.isfinite(cd["weights"][~invalid]).all()
+    assert np.isnan(cd["trilinear_distance"][invalid]).all()
+    assert report["n_invalid"] == invalid.sum() == 24
+    assert report["invalid_cells"]["nonplanar"] == np.flatnonzero(invalid).tolist()
+    back, _ = read_bezier(bez)
+    assert back.n_cells == (~invalid).sum()
+    assert np.array_equal(back.cell_data["hexmap_cell_id"], np.flatnonzero(~invalid))
+
+
+def test_guards_and_argument_errors(tmp_path, capsys):
+    inp = tmp_path / "in.vtu"
+    inp.write_bytes(GRID.read_bytes())
+    before = inp.read_bytes()
+    code, _, err = run([inp, "-o", inp], capsys)
+    assert code == 2 and "input" in err and inp.read_bytes() == before
+    code, _, err = run([inp, "-o", tmp_path / "w.vtu", "--bezier", inp], capsys)
+    assert code == 2 and "input" in err and inp.read_bytes() == before
+    cases = [
+        (["--bezier", tmp_path / "b.vtk"], ".vtu"),
+        (["--bezier", tmp_path / "w.vtu"], "same file"),
+        (["--free", 1, 1, 1, 1, "--strategy", "unit"], "cannot be combined"),
+        (["--strategy", "explicit"], "needs --free"),
+        (["--free", 1, -1, 1, 1], "> 0"),
+        (["--free-array", "nope"], "no such cell data"),
+        (["--samples", 1], "--samples"),
+        (["--share-tol", -1], "--share-tol"),
+    ]
+    for extra, message in cases:
+        code, _, err = run([inp, "-o", tmp_path / "w.vtu", *extra], capsys)
+        assert code == 2, extra
+        assert message in err, (extra, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vtu"]   # nothing else written
+    code, _, err = run([tmp_path / "missing.vtu", "-o", tmp_path / "w.vtu"], capsys)
+    assert code == 2 and "not found" in err
+
+
+# ---- hexmap.deviation ------------------------------------------------------------------
+def test_trilinear_distances_brute_force():
+    mesh, _ = projective_grid((2, 2, 2), seed=4, strength=0.5)
+    w = hexmap.hexahedral_weights(mesh.corners, free=[1.0, 2.0, 0.5, 1.5]).weights
+    got = trilinear_distances(mesh.corners, w, samples=4)
+    x = np.linspace(0, 1, 4)
+    stu = np.stack(np.meshgrid(x, x, x, indexing="ij"), axis=-1).reshape(-1, 3)
+    want = []
+    for c in range(mesh.n_cells):
+        cc = np.repeat(mesh.corners[c:c + 1], len(stu), axis=0)
+        d = hexmap.forward(cc, np.repeat(w[c:c + 1], len(stu), 0), stu) - hexmap.forward(
+            cc, np.ones((len(stu), 8)), stu)
+        diag = mesh.corners[c, [6, 7, 4, 5]] - mesh.corners[c, [0, 1, 2, 3]]
+        want.append(np.linalg.norm(d, axis=1).max() / np.linalg.norm(diag, axis=1).max())
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    assert got.min() > 1e-3                       # far from trilinear: the check has teeth
+
+
+def test_trilinear_distances_invariants():
+    mesh, _ = projective_grid((2, 2, 1), seed=5)
+    w = hexmap.hexahedral_weights(mesh.corners, free=[1.0, 2.0, 0.5, 1.5]).weights
+    d = trilinear_distances(mesh.corners, w)
+    np.testing.assert_allclose(trilinear_distances(mesh.corners, 7.0 * w), d, rtol=1e-12)
+    np.testing.assert_allclose(trilinear_distances(3.0 * mesh.corners + 1e6, w), d, rtol=1e-8)
+    assert np.abs(trilinear_distances(mesh.corners, np.full_like(w, 2.0))).max() < 1e-15
+    w[1] = np.nan
+    assert np.isnan(trilinear_distances(mesh.corners, w)[1])
+    with pytest.raises(hexmap.InvalidArgumentError, match="samples"):
+        trilinear_distances(mesh.corners, w, samples=1)
+    with pytest.raises(hexmap.InvalidArgumentError, match=r"shape \(4, 8\)"):
+        trilinear_distances(mesh.corners, w[:, :3])
