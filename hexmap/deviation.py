@@ -20,8 +20,9 @@ from .geometry import cell_sizes
 from .mapping import bernstein
 from .weights import check_corners
 
-#: Cells evaluated per block (bounds the temporary ``(block, samples^3, 3)`` arrays).
-BLOCK = 16384
+#: Cells per block: keeps the ``(samples^3, block, 3)`` temporaries in cache (1024 was
+#: 4x faster than 16384 on 27k cells).
+BLOCK = 1024
 
 
 def sample_grid(samples=5):
@@ -67,11 +68,14 @@ def trilinear_distances(corners, weights, samples=5):
     out = np.empty(n)
     for lo in range(0, n, BLOCK):
         hi = min(lo + BLOCK, n)
-        loc = local[lo:hi]
-        tri = np.einsum("kv,nvi->nki", b, loc)                      # (m, k, 3)
-        wb = weights[lo:hi, None, :] * b[None]                      # (m, k, 8)
-        rat = np.einsum("nkv,nvi->nki", wb, loc) / wb.sum(axis=2)[:, :, None]
-        d = rat - tri
-        out[lo:hi] = np.sqrt(np.einsum("nki,nki->nk", d, d).max(axis=1))
+        loc = local[lo:hi]                                          # (m, 8, 3)
+        w = weights[lo:hi]
+        m = hi - lo
+        # Two plain (k, 8) x (8, 3m) products instead of m tiny ones.
+        tri = b @ loc.transpose(1, 0, 2).reshape(8, 3 * m)            # (k, 3m)
+        num = b @ (w[:, :, None] * loc).transpose(1, 0, 2).reshape(8, 3 * m)
+        den = b @ w.T                                               # (k, m)
+        d = (num.reshape(-1, m, 3) / den[:, :, None]) - tri.reshape(-1, m, 3)
+        out[lo:hi] = np.sqrt(np.einsum("kni,kni->kn", d, d).max(axis=0))
     with np.errstate(invalid="ignore", divide="ignore"):
         return out / size
