@@ -260,3 +260,33 @@ def classify_cells(corners, tol=TOL):
                               worst_vertex=worst_vertex, worst_face=worst_face,
                               volume=volume, size=size, min_edge=min_edge,
                               shortest_edge=shortest_edge, collapsed=collapsed)
+
+
+def cell_geometry(corners, tol=TOL, margins=False):
+    """Classification and face planes of every cell in one pass (the fast path).
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+    margins : bool
+        Keep the ``(n, 8, 3)`` margins in the classification (else ``None`` when compiled).
+
+    Returns
+    -------
+    classification : CellClassification, as :func:`classify_cells`.
+    planes : (n, 6, 4) float
+        :func:`face_planes` of each cell **in its local frame** (``x - corners[:, 0]``).
+
+    Uses the compiled kernel of :mod:`hexmap._cellkernel` when numba is installed (same
+    formulas, no large temporaries), else the numpy functions of this module.
+    """
+    corners = np.ascontiguousarray(corners, dtype=np.float64)
+    n = corners.shape[0]
+    from ._cellkernel import classify_compiled, compiled_kernel
+    if n and compiled_kernel() is not None:
+        cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        return classify_compiled(corners.reshape(8 * n, 3), cells, tol=tol, margins=margins,
+                                 planes=True)
+    local = corners - corners[:, :1, :]
+    planes, _ = face_planes(local, tol=tol)
+    return classify_cells(corners, tol=tol), planes

@@ -22,9 +22,12 @@ import numpy as np
 
 from . import reference as ref
 from .errors import InvalidArgumentError
-from .geometry import cell_sizes, face_planes
+from .geometry import cell_geometry
 from .tolerances import TOL
-from .weights import check_corners, constants_from_weights, determinants, require_birational
+from .errors import NotBirationalError
+from .weights import (check_corners, constants_from_weights, determinants,
+                      interaction_from_determinants, require_birational_rows,
+                      weights_from_determinants)
 
 
 def bernstein(stu):
@@ -136,8 +139,10 @@ class CellMaps:
     Parameters
     ----------
     corners : (n, 8, 3) float
-    weights : (n, 8) float
+    weights : (n, 8) float, optional
         Birational weights (checked: :class:`NotBirationalError` names offending cells).
+        When None, computed in the same pass with ``strategy`` / ``free`` as in
+        :func:`hexmap.hexahedral_weights` (cells outside Configuration 1 are refused).
 
     Attributes
     ----------
@@ -153,19 +158,29 @@ class CellMaps:
     corners, weights : as given (float64).
     """
 
-    def __init__(self, corners, weights, tol=TOL):
+    def __init__(self, corners, weights=None, tol=TOL, strategy="closest", free=None):
         corners = check_corners(corners)
         n = corners.shape[0]
+        cls, self.planes = cell_geometry(corners, tol=tol)
+        d = determinants(self.planes)
+        if weights is None:
+            # One pass: the weights from the same planes (hexmap.hexahedral_weights).
+            result = weights_from_determinants(d, cls.config1, free=free, strategy=strategy)
+            if not result.valid.all():
+                bad = np.flatnonzero(~result.valid)
+                raise NotBirationalError(
+                    f"{bad.size} cell(s) are outside Configuration 1 (first ids: "
+                    f"{bad[:10].tolist()}); Theorem 2 gives no birational weights there. "
+                    "Run `hexmap check` to see why.")
+            weights = result.weights
         weights = _check_rows("weights", weights, n, 8)
-        require_birational(corners, weights, tol=tol)
+        require_birational_rows(interaction_from_determinants(d, cls.config1, weights), tol)
         self.corners = corners
         self.weights = weights
         self.origin = corners[:, 0, :].copy()
         self._local = corners - self.origin[:, None, :]
-        self.planes, _ = face_planes(self._local, tol=tol)
-        d = determinants(self.planes)
         self.abg = np.stack(constants_from_weights(d, weights), axis=1)
-        self.size = cell_sizes(self._local)
+        self.size = cls.size
         self.tol = tol
 
     @property

@@ -38,7 +38,7 @@ import numpy as np
 
 from . import reference as ref
 from .errors import InvalidArgumentError, NotBirationalError
-from .geometry import classify_cells, face_planes
+from .geometry import cell_geometry
 from .tolerances import TOL
 
 #: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
@@ -48,6 +48,9 @@ _PINV = np.linalg.pinv(DESIGN)                       # (4, 8)
 AFFINE_PROJECTOR = DESIGN @ _PINV
 
 STRATEGIES = ("closest", "unit", "conforming")
+
+#: From this many cells on, :func:`determinants` uses the compiled kernel (same formula).
+COMPILED_MIN_CELLS = 20_000
 
 
 class WeightResult(NamedTuple):
@@ -83,13 +86,33 @@ def check_corners(corners, name="corners"):
 def determinants(planes):
     """``(n, 6, 4)`` face planes -> ``(n, 8) float`` ``D[i,j,k]`` at the VTK corners.
 
-    ``D[i,j,k] = n(sigma[i]) . (n(tau[j]) x n(nu[k]))`` (a 3x3 determinant with rows).
+    ``D[i,j,k] = n(sigma[i]) . (n(tau[j]) x n(nu[k]))`` (a 3x3 determinant with rows),
+    computed component-wise on ``(n,)`` columns (no ``(n, 8, 3)`` gathers).
     """
-    ijk = ref.IJK
-    ns = planes[:, 0 + ijk[:, 0], 1:]
-    nt = planes[:, 2 + ijk[:, 1], 1:]
-    nu = planes[:, 4 + ijk[:, 2], 1:]
-    return np.einsum("nvi,nvi->nv", ns, np.cross(nt, nu))
+    p = np.asarray(planes, dtype=np.float64)
+    if p.shape[0] >= COMPILED_MIN_CELLS:
+        from ._cellkernel import determinants_compiled
+        d = determinants_compiled(p)
+        if d is not None:
+            return d
+    d = np.empty((p.shape[0], 8))
+    for v, (i, j, k) in enumerate(ref.IJK):
+        s, t, u = p[:, i, 1:], p[:, 2 + j, 1:], p[:, 4 + k, 1:]
+        d[:, v] = (s[:, 0] * (t[:, 1] * u[:, 2] - t[:, 2] * u[:, 1])
+                   + s[:, 1] * (t[:, 2] * u[:, 0] - t[:, 0] * u[:, 2])
+                   + s[:, 2] * (t[:, 0] * u[:, 1] - t[:, 1] * u[:, 0]))
+    return d
+
+
+def cell_determinants(corners, tol=TOL, planes=False):
+    """``D (n, 8)`` of every cell and its Configuration 1 mask ``valid (n,)``, in one pass.
+
+    With ``planes=True`` also returns the ``(n, 6, 4)`` local-frame face planes:
+    ``(d, valid, planes)``.
+    """
+    cls, pl = cell_geometry(corners, tol=tol)
+    d = determinants(pl)
+    return (d, cls.config1, pl) if planes else (d, cls.config1)
 
 
 def _theta_to_weights(log_abs_d, theta):
@@ -146,10 +169,13 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
         ``valid = False`` and NaN weights and constants (never silent garbage).
     """
     corners = check_corners(corners)
-    n = corners.shape[0]
-    valid = classify_cells(corners, tol=tol).config1
-    planes, _ = face_planes(corners - corners[:, :1, :], tol=tol)
-    d = determinants(planes)
+    d, valid = cell_determinants(corners, tol=tol)
+    return weights_from_determinants(d, valid, free=free, strategy=strategy)
+
+
+def weights_from_determinants(d, valid, free=None, strategy="closest"):
+    """:func:`hexahedral_weights` from precomputed ``D (n, 8)`` and ``valid (n,)``."""
+    n = d.shape[0]
     with np.errstate(invalid="ignore", divide="ignore"):
         log_abs_d = np.log(np.abs(d))
     log_abs_d[~valid] = 0.0
@@ -180,13 +206,16 @@ def interaction_terms(corners, weights, tol=TOL):
     the cell is not in Configuration 1.
     """
     corners = check_corners(corners)
+    d, valid = cell_determinants(corners, tol=tol)
+    return interaction_from_determinants(d, valid, weights)
+
+
+def interaction_from_determinants(d, valid, weights):
+    """:func:`interaction_terms` from precomputed ``D (n, 8)`` and ``valid (n,)``."""
     weights = np.asarray(weights, dtype=np.float64)
-    valid = classify_cells(corners, tol=tol).config1
-    planes, _ = face_planes(corners - corners[:, :1, :], tol=tol)
-    d = determinants(planes)
     with np.errstate(invalid="ignore", divide="ignore"):
-        r = np.log(weights) - np.log(np.abs(d))
-    r = r - r @ AFFINE_PROJECTOR.T
+        r = np.log(weights / np.abs(d))
+    r -= r @ AFFINE_PROJECTOR.T
     out = np.max(np.abs(r), axis=1)
     bad = ~valid | ~(weights > 0).all(axis=1) | ~np.isfinite(out)
     out[bad] = np.inf
@@ -211,8 +240,7 @@ def rank_condition_matrices(corners, weights):
     repaired: the last entry of the second row is ``w110 D111``.)  Offered for checks.
     """
     corners = check_corners(corners)
-    planes, _ = face_planes(corners - corners[:, :1, :])
-    d = determinants(planes)
+    d, _ = cell_determinants(corners)
     w = np.asarray(weights, dtype=np.float64)
     v = ref.IJK_TO_VTK
     out = np.empty((len(w), 3, 2, 4))
@@ -234,7 +262,12 @@ def rank_condition_matrices(corners, weights):
 
 def require_birational(corners, weights, tol=TOL, what="weights"):
     """Raise :class:`NotBirationalError` naming the cells whose weights are not birational."""
-    ok = is_birational(corners, weights, tol=tol)
+    return require_birational_rows(interaction_terms(corners, weights, tol=tol), tol, what)
+
+
+def require_birational_rows(interaction, tol=TOL, what="weights"):
+    """Raise :class:`NotBirationalError` for rows whose ``interaction`` exceeds the tolerance."""
+    ok = interaction <= tol.birational
     if not ok.all():
         bad = np.flatnonzero(~ok)
         raise NotBirationalError(
