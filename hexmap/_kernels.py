@@ -47,36 +47,102 @@ def fill_bins(bin_of_entry, priority, n_bins, start_out, entry_out):
             entry_out[j + 1] = e
 
 
-@njit(cache=True, parallel=True)
-def entries_touching(cell, ix, iy, iz, grid_origin, h, lvl_lo, origin, planes, eps, keep,
-                     depth):
-    """Which (cell, bin) entries can hold a point of the cell's tolerance zone.
-
-    Entry ``e`` is dropped when the bin box (side ``h``, integer position ``(ix, iy, iz) +
-    lvl_lo``) lies entirely beyond one face plane: ``max over the box of S_f < -eps[c]``,
-    i.e. ``S_f(center) + (h / 2) |n_f|_1 < -eps[c]``.  A conservative test: entries whose box
-    meets the cell's zone are always kept.  ``depth[e]``: ``min_f S_f(center) / h``, how
-    deep the bin's center is inside the cell (the likelier cell for the bin's points).
-    """
-    m = cell.shape[0]
+@njit(cache=True, inline="always")
+def _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, origin, planes, eps):
+    """(keep, depth) of the entry of cell ``c`` in bin ``(ix, iy, iz)`` (see level_entries)."""
     half = 0.5 * h
-    for e in prange(m):
-        c = cell[e]
-        cx = grid_origin[0] + (ix[e] + lvl_lo[0] + 0.5) * h - origin[c, 0]
-        cy = grid_origin[1] + (iy[e] + lvl_lo[1] + 0.5) * h - origin[c, 1]
-        cz = grid_origin[2] + (iz[e] + lvl_lo[2] + 0.5) * h - origin[c, 2]
-        ok = True
-        dmin = np.inf
-        for f in range(6):
-            v = planes[c, f, 0] + planes[c, f, 1] * cx + planes[c, f, 2] * cy \
-                + planes[c, f, 3] * cz
-            dmin = min(dmin, v)
-            reach = half * (abs(planes[c, f, 1]) + abs(planes[c, f, 2]) + abs(planes[c, f, 3]))
-            if v + reach * (1.0 + 1e-12) < -2.0 * eps[c]:
-                ok = False
-                break
-        keep[e] = ok
-        depth[e] = dmin / h
+    cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - origin[c, 0]
+    cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - origin[c, 1]
+    cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - origin[c, 2]
+    dmin = np.inf
+    for f in range(6):
+        v = planes[c, f, 0] + planes[c, f, 1] * cx + planes[c, f, 2] * cy + planes[c, f, 3] * cz
+        dmin = min(dmin, v)
+        reach = half * (abs(planes[c, f, 1]) + abs(planes[c, f, 2]) + abs(planes[c, f, 3]))
+        if v + reach * (1.0 + 1e-12) < -2.0 * eps[c]:
+            return False, 0.0
+    return True, dmin / h
+
+
+@njit(cache=True, parallel=True)
+def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, origin, planes, eps):
+    """The (bin key, cell, depth) entries of one index level, in ascending cell order.
+
+    Cell ``ids[i]`` covers the bins ``blo[i] .. bhi[i]`` (inclusive, integer coordinates
+    relative to ``lvl_lo``); an entry is dropped when the bin box (side ``h``) lies entirely
+    beyond one face plane: ``S_f(center) + (h / 2) |n_f|_1 < -eps[c]`` (conservative: a bin
+    that meets the cell's tolerance zone is always kept).  ``depth = min_f S_f(center) / h``
+    ranks the cells of a bin (how deep the bin's centre is inside the cell).
+    """
+    m = ids.shape[0]
+    count = np.zeros(m + 1, dtype=np.int64)
+    for i in prange(m):
+        c = ids[i]
+        n = 0
+        for iz in range(blo[i, 2], bhi[i, 2] + 1):
+            for iy in range(blo[i, 1], bhi[i, 1] + 1):
+                for ix in range(blo[i, 0], bhi[i, 0] + 1):
+                    keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, origin,
+                                          planes, eps)
+                    if keep:
+                        n += 1
+        count[i + 1] = n
+    for i in range(m):
+        count[i + 1] += count[i]
+    total = count[m]
+    key = np.empty(total, dtype=np.int64)
+    cell = np.empty(total, dtype=np.int32)
+    depth = np.empty(total, dtype=np.float32)
+    for i in prange(m):
+        c = ids[i]
+        e = count[i]
+        for iz in range(blo[i, 2], bhi[i, 2] + 1):
+            for iy in range(blo[i, 1], bhi[i, 1] + 1):
+                for ix in range(blo[i, 0], bhi[i, 0] + 1):
+                    keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, origin,
+                                          planes, eps)
+                    if keep:
+                        key[e] = ix + dims[0] * (iy + dims[1] * iz)
+                        cell[e] = c
+                        depth[e] = d
+                        e += 1
+    return key, cell, depth
+
+
+@njit(cache=True, parallel=True)
+def corner_growth(planes, faces_containing):
+    """``(n,)``: ``max_v |N_v^{-1} (1, 1, 1)|_inf`` over the 8 corners of each cell.
+
+    ``N_v`` holds the unit normals of the three faces at corner ``v``
+    (``faces_containing[v]``); ``N^{-1} 1 = (n2 x n3 + n3 x n1 + n1 x n2) / det N`` is how far
+    the corner moves when the three faces move out by 1.  Non-finite results become 1e6.
+    """
+    n = planes.shape[0]
+    out = np.empty(n)
+    for c in prange(n):
+        g = 0.0
+        for v in range(8):
+            a = planes[c, faces_containing[v, 0]]
+            b = planes[c, faces_containing[v, 1]]
+            d = planes[c, faces_containing[v, 2]]
+            # rows n1 = a[1:], n2 = b[1:], n3 = d[1:]
+            x23 = b[2] * d[3] - b[3] * d[2]
+            y23 = b[3] * d[1] - b[1] * d[3]
+            z23 = b[1] * d[2] - b[2] * d[1]
+            x31 = d[2] * a[3] - d[3] * a[2]
+            y31 = d[3] * a[1] - d[1] * a[3]
+            z31 = d[1] * a[2] - d[2] * a[1]
+            x12 = a[2] * b[3] - a[3] * b[2]
+            y12 = a[3] * b[1] - a[1] * b[3]
+            z12 = a[1] * b[2] - a[2] * b[1]
+            det = a[1] * x23 + a[2] * y23 + a[3] * z23
+            m = max(abs(x23 + x31 + x12), max(abs(y23 + y31 + y12), abs(z23 + z31 + z12)))
+            m = m / abs(det)
+            if not np.isfinite(m):
+                m = 1e6
+            g = max(g, m)
+        out[c] = g
+    return out
 
 
 @njit(cache=True)

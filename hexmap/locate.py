@@ -136,19 +136,12 @@ def tolerance_margins(planes, eps):
     -------
     (n,) float
         ``eps * max_v |N_v^{-1} (1, 1, 1)|_inf`` with ``N_v`` the 3x3 matrix of the normals
-        of the three faces at corner ``v``: ``N^{-1} 1 = (n2 x n3 + n3 x n1 + n1 x n2) / det N``.
+        of the three faces at corner ``v`` (:func:`hexmap._kernels.corner_growth`).
     """
     from . import reference as ref
-
-    nrm = planes[..., 1:]
-    fc = ref.FACES_CONTAINING                       # (8, 3)
-    n1, n2, n3 = nrm[:, fc[:, 0]], nrm[:, fc[:, 1]], nrm[:, fc[:, 2]]
-    det = np.einsum("nvi,nvi->nv", n1, np.cross(n2, n3))
-    num = np.cross(n2, n3) + np.cross(n3, n1) + np.cross(n1, n2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        grow = np.abs(num / det[..., None]).max(axis=(1, 2))
-    grow = np.where(np.isfinite(grow), grow, 1e6)
-    return eps * grow
+    from ._kernels import corner_growth
+    return eps * corner_growth(np.ascontiguousarray(planes, dtype=np.float64),
+                               np.ascontiguousarray(ref.FACES_CONTAINING))
 
 
 #: Memory cap (entries per cell) of the single-level grid used for comparison.
@@ -158,8 +151,8 @@ SINGLE_LEVEL_ENTRIES = 32
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
 
-    def __init__(self, lo_box, hi_box, bin_scale=0.5, single_level=False, origin=None,
-                 planes=None, eps=None):
+    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
+                 single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -185,7 +178,7 @@ class CellIndex:
         used = used[np.argsort(-populations, kind="stable")]    # most populous level first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
         starts, cell_lists = [], []
-        from ._kernels import fill_bins
+        from ._kernels import fill_bins, level_entries
         for L in used:
             ids = np.flatnonzero(level == L)
             h = base * 2.0 ** L
@@ -195,23 +188,8 @@ class CellIndex:
             blo -= lvl_lo
             bhi -= lvl_lo
             dim = bhi.max(axis=0) + 1
-            span = bhi - blo + 1
-            count = span.prod(axis=1)
-            cell = np.repeat(ids, count)
-            first = np.repeat(np.cumsum(count) - count, count)
-            r = np.arange(len(cell)) - first                       # rank within the cell
-            sx, sy = np.repeat(span[:, 0], count), np.repeat(span[:, 1], count)
-            ix = np.repeat(blo[:, 0], count) + r % sx
-            iy = np.repeat(blo[:, 1], count) + (r // sx) % sy
-            iz = np.repeat(blo[:, 2], count) + r // (sx * sy)
-            depth = np.zeros(len(cell))
-            if planes is not None:          # drop bins the cell's tolerance zone misses
-                from ._kernels import entries_touching
-                keep = np.empty(len(cell), dtype=np.bool_)
-                entries_touching(cell, ix, iy, iz, self.grid_origin, h, lvl_lo, origin,
-                                 planes, eps, keep, depth)
-                cell, ix, iy, iz, depth = cell[keep], ix[keep], iy[keep], iz[keep], depth[keep]
-            key = ix + dim[0] * (iy + dim[1] * iz)
+            key, cell, depth = level_entries(ids, blo, bhi, dim, self.grid_origin, h, lvl_lo,
+                                             origin, planes, eps)
             n_dense = int(dim.prod())
             if n_dense <= 4 * len(key) + 4096:
                 bins, n_bins, is_hashed = key, n_dense, 0
@@ -222,7 +200,7 @@ class CellIndex:
             start = np.empty(n_bins + 1, dtype=np.int64)
             entry = np.empty(len(key), dtype=np.int64)
             fill_bins(bins.astype(np.int64), depth, n_bins, start, entry)
-            cl = cell[entry].astype(np.int32)
+            cl = cell[entry]
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
@@ -325,9 +303,8 @@ class Locator:
         box_lo = corners.min(axis=1) - grow[:, None]
         box_hi = corners.max(axis=1) + grow[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
-        self.index = CellIndex(box_lo, box_hi, bin_scale=bin_scale,
-                               single_level=_single_level, origin=self.origin,
-                               planes=self.planes, eps=self.eps)
+        self.index = CellIndex(box_lo, box_hi, self.origin, self.planes, self.eps,
+                               bin_scale=bin_scale, single_level=_single_level)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.strict = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
