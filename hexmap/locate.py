@@ -298,10 +298,11 @@ class Locator:
         self.rec[:, :3], self.rec[:, 3], self.rec[:, 4:28] = self.origin, self.eps, \
             self.planes.reshape(-1, 24)
         self.rec[:, 28:31] = self.abg
-        scale = np.abs(corners).max()
+        box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
+        scale = max(np.abs(box_lo).max(), np.abs(box_hi).max())
         grow = tolerance_margins(self.planes, self.eps) + 16 * np.finfo(float).eps * scale
-        box_lo = corners.min(axis=1) - grow[:, None]
-        box_hi = corners.max(axis=1) + grow[:, None]
+        box_lo -= grow[:, None]
+        box_hi += grow[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
         self.index = CellIndex(box_lo, box_hi, self.origin, self.planes, self.eps,
                                bin_scale=bin_scale, single_level=_single_level)
