@@ -144,9 +144,9 @@ def random_tets(rng, m, min_quality=0.1):
     return np.concatenate(out)[:m]
 
 
-def tetsplit_corners(rng, n):
+def tetsplit_corners(rng, n, min_quality=0.1):
     m = -(-n // 4)
-    x = random_tets(rng, m).reshape(-1, 3)
+    x = random_tets(rng, m, min_quality).reshape(-1, 3)
     pts, cells = tets_to_hexes(x, np.arange(4 * m).reshape(m, 4))
     return pts[cells][:n]
 

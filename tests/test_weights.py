@@ -233,15 +233,33 @@ def test_projective_box_weights_are_the_denominators(seed, ratio):
     boxes = cells.ProjectiveBoxes(np.random.default_rng(seed), 10, ratio=ratio)
     den = boxes.denominators()
     assert den.min(axis=1) == pytest.approx(1.0) and den.max() == pytest.approx(ratio)
+    _, _, planes = hw.cell_determinants(boxes.corners, planes=True)
+    # strong perspective makes flat cells, whose D's carry eps * condition of round-off
+    tol = np.maximum(INTERACTION_ROUNDOFF, DET_ULPS * EPS * cells.determinant_condition(planes))
     for strategy in ("unit", "closest"):
         w = hw.hexahedral_weights(boxes.corners, strategy=strategy).weights
         # up to the free-weight normalisation: log(w / den) is affine in (i, j, k)
         r = np.log(w / den)
-        assert np.abs(r - r @ hw.AFFINE_PROJECTOR.T).max() <= INTERACTION_ROUNDOFF
+        assert (np.abs(r - r @ hw.AFFINE_PROJECTOR.T).max(axis=1) <= tol).all()
     # with the denominators' own free weights, exactly the denominators
     w = hw.hexahedral_weights(boxes.corners, free=den[:, [0, 1, 3, 4]]).weights
     np.testing.assert_allclose(w, den, rtol=WEIGHT_RTOL)
     assert hexmap.is_birational(boxes.corners, den).all()
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "is_birational/inverse refuse the exact weights (projective denominators) of thin "
+    "Configuration 1 cells: TOL.birational = 1e-9 is absolute in log, but D of a flat cell "
+    "is a determinant of nearly coplanar unit normals with relative round-off ~eps * "
+    "cond(D) (1e-9..1e-6 here); the tolerance should scale with that condition (and D be "
+    "computed more accurately, e.g. from edge vectors: |D| = det(E)^2 / prod |e x e'|)"))
+@pytest.mark.parametrize("aspect", [1e-2, 1e-3])
+def test_exact_weights_of_thin_projective_boxes_are_birational(aspect):
+    rng = np.random.default_rng(0)
+    boxes = cells.ProjectiveBoxes(rng, 300, ratio=5.0)
+    corners = cells.squeeze(boxes.corners, rng, aspect)   # affine: same denominators
+    assert geometry.classify_cells(corners).config1.all()
+    assert hexmap.is_birational(corners, boxes.denominators()).all()
 
 
 # -- refusals -------------------------------------------------------------------------------
