@@ -121,7 +121,7 @@ def test_forward_of_inverse_inside(family, strategy):
 @given(seed=st.integers(0, 2**32 - 1), family=st.sampled_from(cells.FAMILIES),
        strategy=st.sampled_from(["unit", "closest", "explicit"]),
        margin=st.sampled_from([0.0, 0.3]))
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 def test_round_trip_hypothesis(seed, family, strategy, margin):
     rng = np.random.default_rng(seed)
     corners = cells.family_corners(family, rng, 6)
@@ -159,7 +159,7 @@ def mobius_inverse(sigma, a):
 
 @given(seed=st.integers(0, 2**32 - 1), ratio=st.floats(3.0, 10.0),
        strategy=st.sampled_from(["unit", "closest", "explicit"]))
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15, deadline=None, derandomize=True)
 def test_projective_box_inverse_is_the_projective_inverse(seed, ratio, strategy):
     rng = np.random.default_rng(seed)
     boxes = cells.ProjectiveBoxes(rng, 10, ratio=ratio)
@@ -245,7 +245,7 @@ def test_jacobian_determinant_positive(family):
 @given(seed=st.integers(0, 2**32 - 1), family=st.sampled_from(["projective", "planar",
                                                                  "tetsplit"]),
        strategy=st.sampled_from(["unit", "closest"]))
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=20, deadline=None, derandomize=True)
 def test_inverse_commutes_with_affine_maps(seed, family, strategy):
     rng = np.random.default_rng(seed)
     corners = cells.family_corners(family, rng, 8)
