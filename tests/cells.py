@@ -217,8 +217,8 @@ def pencil_chain(rng, n_cells=4, rotate=0.3):
     cell ``m + 1`` takes the planes ``tau_j + lambda S[m+1]`` and ``nu_k + mu S[m+1]`` of the
     pencils through the lines ``tau_j ∩ S[m+1]`` and ``nu_k ∩ S[m+1]``, so the shared face is
     the same quadrilateral for both cells, but the ``j`` and ``k`` grid surfaces bend at every
-    interface.  Exact conformity across such an interface needs ``log|D_a| - log|D_b|`` on
-    the face to be log-affine, which a random bend breaks.
+    interface.  (It is nevertheless exactly conformable: on a shared planar face, D is fixed
+    by the face up to one factor per ``j`` and per ``k``; see test_conforming.)
 
     Returns ``points (4 (n+1), 3)``, ``cells (n, 8)`` (VTK order), all in Configuration 1.
     """
