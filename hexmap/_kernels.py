@@ -425,10 +425,12 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
 
 
 @njit(cache=True, parallel=True)
-def interpolate(cell_ids, basis, cells, values, fill, out):
-    """``out[p] = sum_v basis[p, v] values[cells[c, v]]`` with ``c = cell_ids[p]``.
+def interpolate(cell_ids, stu, weights, rational, cells, values, fill, out):
+    """``out[p] = sum_v R_v(stu[p]) values[cells[c, v]]`` with ``c = cell_ids[p]``.
 
-    ``values (p_src, m) float``; rows with ``c < 0`` get ``fill``.
+    ``R_v = B_v`` (trilinear Bernstein basis at VTK corner v's (i, j, k)) or, when
+    ``rational``, ``w_v B_v / sum_u w_u B_u`` with ``w = weights[c]``.  ``values (p_src, m)``;
+    rows with ``c < 0`` get ``fill``.
     """
     k = cell_ids.shape[0]
     m = values.shape[1]
@@ -438,8 +440,33 @@ def interpolate(cell_ids, basis, cells, values, fill, out):
             for j in range(m):
                 out[p, j] = fill
             continue
+        s = stu[p, 0]
+        t = stu[p, 1]
+        u = stu[p, 2]
+        a0 = 1.0 - s
+        b0 = 1.0 - t
+        c0 = 1.0 - u
+        bw = (a0 * b0 * c0, s * b0 * c0, s * t * c0, a0 * t * c0,
+              a0 * b0 * u, s * b0 * u, s * t * u, a0 * t * u)
+        scale = 1.0
+        if rational:
+            tot = 0.0
+            for v in range(8):
+                tot += bw[v] * weights[c, v]
+            scale = 1.0 / tot
         for j in range(m):
             acc = 0.0
             for v in range(8):
-                acc += basis[p, v] * values[cells[c, v], j]
-            out[p, j] = acc
+                wv = weights[c, v] if rational else 1.0
+                acc += bw[v] * wv * values[cells[c, v], j]
+            out[p, j] = acc * scale
+
+
+@njit(cache=True, parallel=True)
+def gather_cells(cell_ids, values, fill, out):
+    """``out[p] = values[cell_ids[p]]`` (``fill`` where ``cell_ids[p] < 0``); 2-D values."""
+    m = values.shape[1]
+    for p in prange(cell_ids.shape[0]):
+        c = cell_ids[p]
+        for j in range(m):
+            out[p, j] = values[c, j] if c >= 0 else fill

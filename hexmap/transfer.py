@@ -85,33 +85,24 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
                                  dtype=np.float64) if pvals else np.zeros((source.n_points, 0)))
     widths = [int(np.prod(v.shape[1:], dtype=np.int64)) for v in pvals]
     pout = np.empty((k, pmat.shape[1]))
-    cout = {n: np.empty((k,) + np.asarray(source.cell_data[n]).shape[1:]) for n in cnames}
     valid = np.zeros(k, dtype=np.uint8)
     cell_id = np.full(k, -1, dtype=np.int64)
     chunk_size = int(chunk_size)
     if chunk_size < 1:
         raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
-    from ._kernels import interpolate
-    from .mapping import bernstein
+    from ._kernels import gather_cells, interpolate
+    cmats = {n: np.ascontiguousarray(np.asarray(source.cell_data[n], dtype=np.float64)
+                                     .reshape(source.n_cells, -1)) for n in cnames}
+    cout = {n: np.empty((k, v.shape[1])) for n, v in cmats.items()}
+    rational = coords == "birational"
     for a in range(0, k, chunk_size):
         sl = slice(a, min(a + chunk_size, k))
         res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
         cid = res.cell_ids
-        found = cid >= 0
-        basis = np.zeros((len(cid), 8))
-        if found.any():
-            b = bernstein(res.stu[found])
-            if coords == "birational":
-                b = b * loc.weights[cid[found]]
-                b /= b.sum(axis=1, keepdims=True)
-            basis[found] = b
         if pmat.shape[1]:
-            interpolate(cid, basis, loc.cells, pmat, np.nan, pout[sl])
+            interpolate(cid, res.stu, loc.weights, rational, loc.cells, pmat, np.nan, pout[sl])
         for n in cnames:
-            vals = np.asarray(source.cell_data[n], dtype=np.float64)
-            out = np.full((len(cid),) + vals.shape[1:], np.nan)
-            out[found] = vals[cid[found]]
-            cout[n][sl] = out
+            gather_cells(cid, cmats[n], np.nan, cout[n][sl])
         valid[sl] = res.inside
         cell_id[sl] = cid
         if progress is not None:
@@ -125,7 +116,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
         if n in result:
             raise InvalidArgumentError(f"{n!r} is both point data and cell data of the source; "
                                        "select one with `point_data=` / `cell_data=`.")
-        result[n] = cout[n]
+        result[n] = cout[n].reshape((k,) + np.asarray(source.cell_data[n]).shape[1:])
     result[VALID_NAME] = valid
     result[CELL_ID_NAME] = cell_id
     if isinstance(target, Mesh):
