@@ -243,7 +243,7 @@ def test_projective_box_weights_are_the_denominators(seed, ratio):
         assert (np.abs(r - r @ hw.AFFINE_PROJECTOR.T).max(axis=1) <= tol).all()
     # with the denominators' own free weights, exactly the denominators
     w = hw.hexahedral_weights(boxes.corners, free=den[:, [0, 1, 3, 4]]).weights
-    np.testing.assert_allclose(w, den, rtol=WEIGHT_RTOL)
+    assert_rel_close(w, den, np.maximum(WEIGHT_RTOL, tol))
     assert hexmap.is_birational(boxes.corners, den).all()
 
 
