@@ -256,3 +256,24 @@ def test_validation():
     bent[6] += [0.3, 0.0, 0.0]                    # face sigma1 no longer planar
     with pytest.raises(NotBirationalError, match="outside Configuration 1"):
         Locator(Mesh(bent, mesh.cells))
+
+
+def test_sparse_level_is_hashed_and_correct():
+    # Two clusters of small cells 100 apart plus one big cell: the small cells' level is
+    # sparse in its bounding box, so it is stored hashed.
+    parts = [box_grid((2, 2, 2), bounds=((o, o + 0.2),) * 3) for o in (0.0, 100.0)]
+    parts.append(box_grid((1, 1, 1), bounds=((45.0, 55.0),) * 3))
+    points, cells, off = [], [], 0
+    for m in parts:
+        points.append(m.points)
+        cells.append(m.cells + off)
+        off += m.n_points
+    mesh = Mesh(np.vstack(points), np.vstack(cells))
+    loc = Locator(mesh)
+    assert loc.index.hashed.any()
+    rng = np.random.default_rng(8)
+    pts = np.vstack([rng.uniform(-0.05, 0.25, (300, 3)), rng.uniform(99.95, 100.25, (300, 3)),
+                     rng.uniform(44, 56, (300, 3)), mesh.points])
+    want = brute_force(loc, pts)
+    np.testing.assert_array_equal(loc.locate(pts).cell_ids, want)
+    np.testing.assert_array_equal(Locator(mesh, engine="numpy").locate(pts).cell_ids, want)
