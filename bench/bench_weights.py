@@ -6,7 +6,8 @@ On the (n, n, n) projective grid of hexmap.samples (1e6 cells by default), times
 --repeat runs, after a small warm-up):
 
 - ``hexahedral_weights(corners)`` (closest) followed by ``CellMaps(corners, weights)``: the
-  issue-3 target is under 2 s for 1e6 cells; each part is also timed alone;
+  issue-3 target is under 2 s for 1e6 cells; each part is also timed alone, and
+  ``CellMaps(corners)`` (weights computed in the same pass) where the library offers it;
 - ``trilinear_distances(corners, weights)`` (what ``hexmap weights`` adds per cell);
 - the peer: pyvista's ``cell_quality("scaled_jacobian")`` (vtkCellQuality) on the same grid,
   the grid built once beforehand;
@@ -16,6 +17,7 @@ grids given by --conforming.
 """
 
 import argparse
+import inspect
 import statistics
 import time
 
@@ -60,7 +62,11 @@ def main(argv=None):
     med, ts, _ = timed(lambda: hexmap.hexahedral_weights(corners), args.repeat)
     rows.append(("  hexahedral_weights alone", med, ts))
     med, ts, _ = timed(lambda: hexmap.CellMaps(corners, w), args.repeat)
-    rows.append(("  CellMaps alone", med, ts))
+    rows.append(("  CellMaps(corners, weights) alone", med, ts))
+    if "weights" in inspect.signature(hexmap.CellMaps).parameters and \
+            inspect.signature(hexmap.CellMaps).parameters["weights"].default is None:
+        med, ts, _ = timed(lambda: hexmap.CellMaps(corners), args.repeat)
+        rows.append(("CellMaps(corners): weights in one pass", med, ts))
     med, ts, _ = timed(lambda: trilinear_distances(corners, w), args.repeat)
     rows.append(("trilinear_distances (5^3)", med, ts))
     grid = hexmap.io.to_pyvista(mesh, other_cells="drop")

@@ -16,25 +16,71 @@ grids with free weights far from 1 (and within 0.2% for weights near 1).
 
 import numpy as np
 
+from . import reference as ref
+from .errors import InvalidArgumentError
 from .geometry import cell_sizes
-from .mapping import bernstein
 from .weights import check_corners
 
-#: Cells per block: keeps the ``(samples^3, block, 3)`` temporaries in cache (1024 was
-#: 4x faster than 16384 on 27k cells).
+#: Cells per block: keeps the ``(block, samples^3, 7)`` temporaries in cache.
 BLOCK = 1024
 
 
-def sample_grid(samples=5):
-    """``(samples^3, 3) float``: the tensor grid ``linspace(0, 1, samples)^3`` of (s, t, u)."""
-    if int(samples) != samples or samples < 2:
-        raise ValueError(f"`samples` must be an integer >= 2; got {samples!r}.")
-    x = np.linspace(0.0, 1.0, int(samples))
-    s, t, u = np.meshgrid(x, x, x, indexing="ij")
-    return np.stack([s.ravel(), t.ravel(), u.ravel()], axis=1)
+def _numba_kernel():
+    """The compiled per-cell kernel (built on first use, cached on disk)."""
+    global _KERNEL
+    if _KERNEL is None:
+        from numba import njit, prange
+
+        @njit(cache=True, parallel=True)
+        def kernel(local, weights, lex, x, out):
+            n, S = local.shape[0], x.shape[0]
+            for c in prange(n):
+                h1 = np.empty((S, 2, 2, 7))              # interpolated along s
+                h2 = np.empty((S, S, 2, 7))              # then along t
+                for j in range(2):
+                    for k in range(2):
+                        v0, v1 = lex[0, j, k], lex[1, j, k]
+                        for ch in range(7):
+                            if ch < 3:
+                                a0 = weights[c, v0] * local[c, v0, ch]
+                                a1 = weights[c, v1] * local[c, v1, ch]
+                            elif ch == 3:
+                                a0, a1 = weights[c, v0], weights[c, v1]
+                            else:
+                                a0, a1 = local[c, v0, ch - 4], local[c, v1, ch - 4]
+                            for a in range(S):
+                                h1[a, j, k, ch] = a0 + x[a] * (a1 - a0)
+                for a in range(S):
+                    for b in range(S):
+                        for k in range(2):
+                            for ch in range(7):
+                                h2[a, b, k, ch] = h1[a, 0, k, ch] + x[b] * (
+                                    h1[a, 1, k, ch] - h1[a, 0, k, ch])
+                best = 0.0
+                for a in range(S):
+                    for b in range(S):
+                        for e in range(S):
+                            u = x[e]
+                            den = h2[a, b, 0, 3] + u * (h2[a, b, 1, 3] - h2[a, b, 0, 3])
+                            d2 = 0.0
+                            for i in range(3):
+                                num = h2[a, b, 0, i] + u * (h2[a, b, 1, i] - h2[a, b, 0, i])
+                                tri = h2[a, b, 0, 4 + i] + u * (h2[a, b, 1, 4 + i]
+                                                                - h2[a, b, 0, 4 + i])
+                                di = num / den - tri
+                                d2 += di * di
+                            if d2 > best or d2 != d2:    # NaN sticks
+                                best = d2
+                out[c] = np.sqrt(best)
+
+        _KERNEL = kernel
+    return _KERNEL
 
 
-def trilinear_distances(corners, weights, samples=5):
+_KERNEL = None
+
+
+def trilinear_distances(corners, weights, samples=5, engine="numba"):
     """Largest distance between the rational and the trilinear map, relative to cell size.
 
     Parameters
@@ -45,6 +91,9 @@ def trilinear_distances(corners, weights, samples=5):
         Positive weights; rows with NaN give NaN.
     samples : int
         Reference points per axis (``samples^3`` per cell, corners and faces included).
+    engine : {"numba", "numpy"}
+        A compiled kernel (default; one pass per cell, compiled on first use) or the same
+        interpolation with numpy arrays (reference; about 5x slower).
 
     Returns
     -------
@@ -52,30 +101,37 @@ def trilinear_distances(corners, weights, samples=5):
         ``max over the grid of |phi_w - phi_1| / size`` (formula in the module docstring);
         0 for weights proportional to 1 (up to round-off).
     """
-    from .errors import InvalidArgumentError
-
     corners = check_corners(corners)
     n = corners.shape[0]
     weights = np.asarray(weights, dtype=np.float64)
     if weights.shape != (n, 8):
         raise InvalidArgumentError(f"`weights` must have shape ({n}, 8); got {weights.shape}.")
-    try:
-        b = bernstein(sample_grid(samples))                 # (k, 8)
-    except ValueError as exc:
-        raise InvalidArgumentError(str(exc)) from None
+    if int(samples) != samples or samples < 2:
+        raise InvalidArgumentError(f"`samples` must be an integer >= 2; got {samples!r}.")
+    x = np.linspace(0.0, 1.0, int(samples))
     local = corners - corners[:, :1, :]
     size = cell_sizes(local)
+    # Channels (w p, w, p) at the corners as a (m, i, j, k, 7) array; both maps are
+    # trilinear interpolation of these (the rational one in homogeneous coordinates), done
+    # one axis at a time on the tensor grid: elementwise, no small matrix products.
+    lex = ref.IJK_TO_VTK                     # (i, j, k) -> VTK corner
     out = np.empty(n)
+    if engine == "numba":
+        _numba_kernel()(np.ascontiguousarray(local), np.ascontiguousarray(weights), lex, x, out)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return out / size
+    if engine != "numpy":
+        raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
     for lo in range(0, n, BLOCK):
         hi = min(lo + BLOCK, n)
-        loc = local[lo:hi]                                          # (m, 8, 3)
-        w = weights[lo:hi]
-        m = hi - lo
-        # Two plain (k, 8) x (8, 3m) products instead of m tiny ones.
-        tri = b @ loc.transpose(1, 0, 2).reshape(8, 3 * m)            # (k, 3m)
-        num = b @ (w[:, :, None] * loc).transpose(1, 0, 2).reshape(8, 3 * m)
-        den = b @ w.T                                               # (k, m)
-        d = (num.reshape(-1, m, 3) / den[:, :, None]) - tri.reshape(-1, m, 3)
-        out[lo:hi] = np.sqrt(np.einsum("kni,kni->kn", d, d).max(axis=0))
+        loc = local[lo:hi]
+        w = weights[lo:hi, :, None]
+        h = np.concatenate([w * loc, w, loc], axis=2)[:, lex]      # (m, 2, 2, 2, 7)
+        h = h[:, 0, None] + x[:, None, None, None] * (h[:, 1] - h[:, 0])[:, None]
+        h = h[:, :, 0, None] + x[:, None, None] * (h[:, :, 1] - h[:, :, 0])[:, :, None]
+        h = h[:, :, :, 0, None] + x[:, None] * (h[:, :, :, 1] - h[:, :, :, 0])[:, :, :, None]
+        d = h[..., 0:3] / h[..., 3:4] - h[..., 4:7]                 # (m, S, S, S, 3)
+        out[lo:hi] = np.sqrt(np.einsum("nabci,nabci->nabc", d, d).reshape(hi - lo, -1)
+                             .max(axis=1))
     with np.errstate(invalid="ignore", divide="ignore"):
         return out / size

@@ -18,7 +18,7 @@ vtk = pytest.importorskip("vtk")
 #: unit-sized meshes the two evaluations agree to a few ulps of the coordinates.
 EVAL_RTOL = 1e-12
 #: Explicit free weights far from 1: the rational map then differs from the trilinear one
-#: by about 10% of the cell size, ten orders of magnitude above EVAL_RTOL.
+#: by about 20% of the cell diagonal, ten orders of magnitude above EVAL_RTOL.
 FREE = np.array([1.0, 3.0, 0.4, 2.5])
 
 

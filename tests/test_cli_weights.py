@@ -157,10 +157,11 @@ def test_guards_and_argument_errors(tmp_path, capsys):
 
 
 # ---- hexmap.deviation ------------------------------------------------------------------
-def test_trilinear_distances_brute_force():
+@pytest.mark.parametrize("engine", ["numba", "numpy"])
+def test_trilinear_distances_brute_force(engine):
     mesh, _ = projective_grid((2, 2, 2), seed=4, strength=0.5)
     w = hexmap.hexahedral_weights(mesh.corners, free=[1.0, 2.0, 0.5, 1.5]).weights
-    got = trilinear_distances(mesh.corners, w, samples=4)
+    got = trilinear_distances(mesh.corners, w, samples=4, engine=engine)
     x = np.linspace(0, 1, 4)
     stu = np.stack(np.meshgrid(x, x, x, indexing="ij"), axis=-1).reshape(-1, 3)
     want = []
@@ -182,7 +183,11 @@ def test_trilinear_distances_invariants():
     np.testing.assert_allclose(trilinear_distances(3.0 * mesh.corners + 1e6, w), d, rtol=1e-8)
     assert np.abs(trilinear_distances(mesh.corners, np.full_like(w, 2.0))).max() < 1e-15
     w[1] = np.nan
-    assert np.isnan(trilinear_distances(mesh.corners, w)[1])
+    for engine in ("numba", "numpy"):
+        got = trilinear_distances(mesh.corners, w, engine=engine)
+        assert np.isnan(got[1]) and np.isfinite(np.delete(got, 1)).all()
+    with pytest.raises(hexmap.InvalidArgumentError, match="engine"):
+        trilinear_distances(mesh.corners, w, engine="cuda")
     with pytest.raises(hexmap.InvalidArgumentError, match="samples"):
         trilinear_distances(mesh.corners, w, samples=1)
     with pytest.raises(hexmap.InvalidArgumentError, match=r"shape \(4, 8\)"):
