@@ -17,6 +17,8 @@ from .io import read, write
 from .weights import WeightResult, hexahedral_weights, is_birational
 from .conforming import ConformingResult, conforming_weights
 from .mapping import CellMaps, forward, inverse, jacobian
+from .deviation import trilinear_distances
+from .io.bezier import read_bezier, write_bezier
 from .tetsplit import tets_to_hexes
 from .lattice import PlaneLattice
 from .locate import Locator, locate
@@ -33,6 +35,7 @@ __all__ = [
     "read", "write",
     "WeightResult", "hexahedral_weights", "is_birational", "ConformingResult",
     "conforming_weights", "CellMaps", "forward", "inverse", "jacobian",
+    "trilinear_distances", "write_bezier", "read_bezier",
     "tets_to_hexes", "PlaneLattice",
     "Locator", "locate", "sample",
     "Faces", "unique_faces", "CheckReport", "check_mesh",
