@@ -20,31 +20,28 @@ from numba import njit, prange
 
 
 @njit(cache=True)
-def fill_bins(bin_of_entry, priority, n_bins, start_out, entry_out):
-    """Counting sort of entries by bin; within a bin, by decreasing ``priority``.
-
-    ``start_out (n_bins + 1,) int64`` and ``entry_out (m,) int64`` (entry indices) are
-    written in place.  Ties keep the entry order.
-    """
-    start_out[:] = 0
-    m = bin_of_entry.shape[0]
-    for e in range(m):
-        start_out[bin_of_entry[e] + 1] += 1
-    for b in range(n_bins):
-        start_out[b + 1] += start_out[b]
-    pos = start_out[:-1].copy()
-    for e in range(m):
+def fill_bins(bin_of_entry, start, entry_out):
+    """Counting sort of entries by bin (stable): ``entry_out[start[b]:start[b + 1]]`` are
+    the entries of bin ``b`` in their original order (``start`` from a bincount)."""
+    pos = start[:-1].copy()
+    for e in range(bin_of_entry.shape[0]):
         b = bin_of_entry[e]
         entry_out[pos[b]] = e
         pos[b] += 1
-    for b in range(n_bins):                    # insertion sort: bins hold a few entries
-        for i in range(start_out[b] + 1, start_out[b + 1]):
-            e = entry_out[i]
+
+
+@njit(cache=True, parallel=True)
+def sort_bins(start, entry, priority):
+    """Within each bin, order the entries by decreasing ``priority`` (insertion sort: bins
+    hold a few entries; ties keep their order)."""
+    for b in prange(start.shape[0] - 1):
+        for i in range(start[b] + 1, start[b + 1]):
+            e = entry[i]
             j = i - 1
-            while j >= start_out[b] and priority[entry_out[j]] < priority[e]:
-                entry_out[j + 1] = entry_out[j]
+            while j >= start[b] and priority[entry[j]] < priority[e]:
+                entry[j + 1] = entry[j]
                 j -= 1
-            entry_out[j + 1] = e
+            entry[j + 1] = e
 
 
 @njit(cache=True, inline="always")

@@ -178,7 +178,7 @@ class CellIndex:
         used = used[np.argsort(-populations, kind="stable")]    # most populous level first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
         starts, cell_lists = [], []
-        from ._kernels import fill_bins, level_entries
+        from ._kernels import fill_bins, level_entries, sort_bins
         for L in used:
             ids = np.flatnonzero(level == L)
             h = base * 2.0 ** L
@@ -197,9 +197,12 @@ class CellIndex:
                 ukeys, bins = np.unique(key, return_inverse=True)
                 n_bins, is_hashed = len(ukeys), 1
                 keys.append(ukeys)
-            start = np.empty(n_bins + 1, dtype=np.int64)
+            bins = bins.astype(np.int64, copy=False)
+            start = np.zeros(n_bins + 1, dtype=np.int64)
+            np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
             entry = np.empty(len(key), dtype=np.int64)
-            fill_bins(bins.astype(np.int64), depth, n_bins, start, entry)
+            fill_bins(bins, start, entry)
+            sort_bins(start, entry, depth)
             cl = cell[entry]
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
