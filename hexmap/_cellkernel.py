@@ -198,35 +198,47 @@ def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
     return (cls, planes_out) if planes else cls
 
 
-_IJK = ref.IJK.copy()
+_NEIGHBOURS = np.stack([ref.IJK_TO_VTK[1 - ref.IJK[:, 0], ref.IJK[:, 1], ref.IJK[:, 2]],
+                        ref.IJK_TO_VTK[ref.IJK[:, 0], 1 - ref.IJK[:, 1], ref.IJK[:, 2]],
+                        ref.IJK_TO_VTK[ref.IJK[:, 0], ref.IJK[:, 1], 1 - ref.IJK[:, 2]]],
+                       axis=1)
+_SIGN = (1 - 2 * ((ref.IJK.sum(axis=1)) % 2)).astype(np.float64)
 
 
-def _determinants_kernel(planes, out):
-    """``out[c, v] = n(sigma[i]) . (n(tau[j]) x n(nu[k]))`` at VTK corner v = (i, j, k)."""
-    ijk = _IJK
-    for c in prange(planes.shape[0]):
+def _corner_determinants_kernel(points, cells, out):
+    """``weights.corner_determinants`` of ``points[cells]``, one cell per iteration."""
+    nb, sign = _NEIGHBOURS, _SIGN
+    for c in prange(cells.shape[0]):
         for v in range(8):
-            i, j, k = ijk[v, 0], 2 + ijk[v, 1], 4 + ijk[v, 2]
-            out[c, v] = (planes[c, i, 1] * (planes[c, j, 2] * planes[c, k, 3]
-                                            - planes[c, j, 3] * planes[c, k, 2])
-                         + planes[c, i, 2] * (planes[c, j, 3] * planes[c, k, 1]
-                                              - planes[c, j, 1] * planes[c, k, 3])
-                         + planes[c, i, 3] * (planes[c, j, 1] * planes[c, k, 2]
-                                              - planes[c, j, 2] * planes[c, k, 1]))
+            p = cells[c, v]
+            a, b, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
+            sx, sy, sz = points[a, 0] - points[p, 0], points[a, 1] - points[p, 1], points[a, 2] - points[p, 2]
+            tx, ty, tz = points[b, 0] - points[p, 0], points[b, 1] - points[p, 1], points[b, 2] - points[p, 2]
+            ux, uy, uz = points[q, 0] - points[p, 0], points[q, 1] - points[p, 1], points[q, 2] - points[p, 2]
+            tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
+            us0, us1, us2 = uy * sz - uz * sy, uz * sx - ux * sz, ux * sy - uy * sx
+            st0, st1, st2 = sy * tz - sz * ty, sz * tx - sx * tz, sx * ty - sy * tx
+            det = sx * tu0 + sy * tu1 + sz * tu2
+            den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
+                   * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
+                   * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
+            out[c, v] = sign[v] * det * det / den
 
 
-_compiled_det = None
+_compiled_cdet = None
 
 
-def determinants_compiled(planes):
-    """:func:`weights.determinants` by a compiled kernel, or None when numba is missing."""
-    global _compiled_det
-    if _compiled_det is None:
+def corner_determinants_compiled(points, cells):
+    """``weights.corner_determinants`` by a compiled kernel, or None when numba is missing."""
+    global _compiled_cdet
+    if _compiled_cdet is None:
         if compiled_kernel() is None:        # sets prange to numba.prange
             return None
         import numba
-        _compiled_det = numba.njit(parallel=True, cache=True)(_determinants_kernel)
-    planes = np.ascontiguousarray(planes, dtype=np.float64)
-    out = np.empty((planes.shape[0], 8))
-    _compiled_det(planes, out)
+        _compiled_cdet = numba.njit(parallel=True, cache=True, error_model="numpy")(
+            _corner_determinants_kernel)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    out = np.empty((cells.shape[0], 8))
+    _compiled_cdet(points, cells, out)
     return out

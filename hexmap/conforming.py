@@ -36,10 +36,9 @@ from scipy.sparse.linalg import splu
 
 from . import reference as ref
 from .errors import InvalidArgumentError
-from .geometry import classify_cells, face_planes
 from .tolerances import TOL
 from .weights import (AFFINE_PROJECTOR, DESIGN, _PINV, check_corners,
-                      constants_from_weights, determinants)
+                      cell_determinants, constants_from_weights)
 
 
 class ConformingResult(NamedTuple):
@@ -170,9 +169,7 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20):
                                    f"{cells.dtype} {cells.shape}.")
     corners = check_corners(points[cells])
     n, p = cells.shape[0], points.shape[0]
-    valid = classify_cells(corners, tol=tol).config1
-    planes, _ = face_planes(corners - corners[:, :1, :], tol=tol)
-    d = determinants(planes)
+    d, valid = cell_determinants(corners, tol=tol)
     with np.errstate(invalid="ignore", divide="ignore"):
         log_abs_d = np.log(np.abs(d))
     vc = np.flatnonzero(valid)

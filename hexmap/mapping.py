@@ -25,7 +25,7 @@ from .errors import InvalidArgumentError
 from .geometry import cell_geometry
 from .tolerances import TOL
 from .errors import NotBirationalError
-from .weights import (check_corners, constants_from_weights, determinants,
+from .weights import (check_corners, constants_from_weights, corner_determinants,
                       interaction_from_determinants, require_birational_rows,
                       weights_from_determinants)
 
@@ -162,7 +162,7 @@ class CellMaps:
         corners = check_corners(corners)
         n = corners.shape[0]
         cls, self.planes = cell_geometry(corners, tol=tol)
-        d = determinants(self.planes)
+        d = corner_determinants(corners)
         if weights is None:
             # One pass: the weights from the same planes (hexmap.hexahedral_weights).
             result = weights_from_determinants(d, cls.config1, free=free, strategy=strategy)

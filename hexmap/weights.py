@@ -49,7 +49,7 @@ AFFINE_PROJECTOR = DESIGN @ _PINV
 
 STRATEGIES = ("closest", "unit", "conforming")
 
-#: From this many cells on, :func:`determinants` uses the compiled kernel (same formula).
+#: From this many cells on, :func:`corner_determinants` uses the compiled kernel (same formula).
 COMPILED_MIN_CELLS = 20_000
 
 
@@ -90,11 +90,6 @@ def determinants(planes):
     computed component-wise on ``(n,)`` columns (no ``(n, 8, 3)`` gathers).
     """
     p = np.asarray(planes, dtype=np.float64)
-    if p.shape[0] >= COMPILED_MIN_CELLS:
-        from ._cellkernel import determinants_compiled
-        d = determinants_compiled(p)
-        if d is not None:
-            return d
     d = np.empty((p.shape[0], 8))
     for v, (i, j, k) in enumerate(ref.IJK):
         s, t, u = p[:, i, 1:], p[:, 2 + j, 1:], p[:, 4 + k, 1:]
@@ -104,14 +99,55 @@ def determinants(planes):
     return d
 
 
+#: (8, 3) int: the VTK corners next to corner v along s, t and u.
+NEIGHBOURS = np.stack([ref.IJK_TO_VTK[1 - ref.IJK[:, 0], ref.IJK[:, 1], ref.IJK[:, 2]],
+                       ref.IJK_TO_VTK[ref.IJK[:, 0], 1 - ref.IJK[:, 1], ref.IJK[:, 2]],
+                       ref.IJK_TO_VTK[ref.IJK[:, 0], ref.IJK[:, 1], 1 - ref.IJK[:, 2]]], axis=1)
+#: (8,) float: (-1)^(i + j + k), the sign of D at each corner in Configuration 1.
+CORNER_SIGN = (1 - 2 * (ref.IJK.sum(axis=1) % 2)).astype(np.float64)
+
+
+def corner_determinants(corners):
+    """``D (n, 8)`` from the edges at each corner: the accurate form of :func:`determinants`.
+
+    At corner ``v = (i, j, k)`` the faces ``sigma[i]``, ``tau[j]``, ``nu[k]`` contain the edge
+    vectors ``e_s, e_t, e_u`` from ``v`` to its neighbours, so for planar faces their unit
+    normals are ``e_t x e_u``, ``e_u x e_s``, ``e_s x e_t`` normalised, and (Cauchy-Binet)
+
+        |D[i,j,k]| = det(e_s, e_t, e_u)^2 / (|e_t x e_u| |e_u x e_s| |e_s x e_t|)
+
+    with sign ``(-1)^(i+j+k)`` (inward normals, positively oriented cell).  Equal to
+    :func:`determinants` of the face planes for Configuration 1 cells, but without the
+    cancellation of a determinant of nearly coplanar unit normals (thin cells: aspect 1e-3
+    loses ~1e-9 relative the other way, ~1e-12 this way).
+    """
+    corners = np.asarray(corners, dtype=np.float64)
+    n = corners.shape[0]
+    if n >= COMPILED_MIN_CELLS:
+        from ._cellkernel import corner_determinants_compiled
+        d = corner_determinants_compiled(corners.reshape(8 * n, 3),
+                                         np.arange(8 * n, dtype=np.int64).reshape(n, 8))
+        if d is not None:
+            return d
+    e = corners[:, NEIGHBOURS, :] - corners[:, :, None, :]          # (n, 8, 3 edges, 3)
+    es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
+    tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
+    det = np.einsum("nvi,nvi->nv", es, tu)
+    den = (np.linalg.norm(tu, axis=-1) * np.linalg.norm(us, axis=-1)
+           * np.linalg.norm(st, axis=-1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return CORNER_SIGN * det * det / den
+
+
 def cell_determinants(corners, tol=TOL, planes=False):
-    """``D (n, 8)`` of every cell and its Configuration 1 mask ``valid (n,)``, in one pass.
+    """``D (n, 8)`` of every cell (:func:`corner_determinants`) and its Configuration 1 mask
+    ``valid (n,)``.
 
     With ``planes=True`` also returns the ``(n, 6, 4)`` local-frame face planes:
     ``(d, valid, planes)``.
     """
     cls, pl = cell_geometry(corners, tol=tol)
-    d = determinants(pl)
+    d = corner_determinants(corners)
     return (d, cls.config1, pl) if planes else (d, cls.config1)
 
 
@@ -213,9 +249,9 @@ def interaction_terms(corners, weights, tol=TOL):
 def interaction_from_determinants(d, valid, weights):
     """:func:`interaction_terms` from precomputed ``D (n, 8)`` and ``valid (n,)``."""
     weights = np.asarray(weights, dtype=np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         r = np.log(weights / np.abs(d))
-    r -= r @ AFFINE_PROJECTOR.T
+        r -= r @ AFFINE_PROJECTOR.T
     out = np.max(np.abs(r), axis=1)
     bad = ~valid | ~(weights > 0).all(axis=1) | ~np.isfinite(out)
     out[bad] = np.inf

@@ -198,8 +198,13 @@ def test_weights_do_not_depend_on_plane_scaling(seed, family):
     # of nearly coplanar normals and amplifies that by its condition number.
     rtol = np.maximum(WEIGHT_RTOL, DET_ULPS * EPS * cells.determinant_condition(planes))
     assert_rel_close(theorem2(scaled, free), theorem2(d, free), rtol)
-    np.testing.assert_allclose(theorem2(d, free), hw.hexahedral_weights(corners, free=free)
-                               .weights, rtol=WEIGHT_RTOL)
+    # hexmap computes D from the edges at each corner (weights.corner_determinants): the
+    # same number for exactly planar faces; for faces planar only within tolerance (the
+    # 'far' family is rounded at 1e6) the two differ by O(warp).  The library follows its
+    # formula exactly:
+    np.testing.assert_allclose(hw.hexahedral_weights(corners, free=free).weights,
+                               theorem2(hw.corner_determinants(corners), free),
+                               rtol=WEIGHT_RTOL)
 
 
 @given(seed=st.integers(0, 2**32 - 1), family=st.sampled_from(WELL_SHAPED),
@@ -247,12 +252,8 @@ def test_projective_box_weights_are_the_denominators(seed, ratio):
     assert hexmap.is_birational(boxes.corners, den).all()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "is_birational/inverse refuse the exact weights (projective denominators) of thin "
-    "Configuration 1 cells: TOL.birational = 1e-9 is absolute in log, but D of a flat cell "
-    "is a determinant of nearly coplanar unit normals with relative round-off ~eps * "
-    "cond(D) (1e-9..1e-6 here); the tolerance should scale with that condition (and D be "
-    "computed more accurately, e.g. from edge vectors: |D| = det(E)^2 / prod |e x e'|)"))
+# Regression: D of flat cells was once a determinant of nearly coplanar unit normals, and
+# the exact weights of thin cells were refused; weights.corner_determinants fixed it.
 @pytest.mark.parametrize("aspect", [1e-3])
 def test_exact_weights_of_thin_projective_boxes_are_birational(aspect):
     rng = np.random.default_rng(0)
