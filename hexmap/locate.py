@@ -36,7 +36,7 @@ binary search).  See ``docs/locate.md`` for measurements.
 
 import numpy as np
 
-from .errors import InvalidArgumentError, NotBirationalError
+from .errors import InvalidArgumentError
 from .tolerances import TOL
 
 #: Points processed per chunk: bounds the temporaries (~100 bytes per point of a chunk);
@@ -271,19 +271,13 @@ class Locator:
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
         corners = _corners_of(mesh)
-        if weights is None:
-            from .weights import hexahedral_weights
-            result = hexahedral_weights(corners)
-            if not np.all(result.valid):
-                bad = np.flatnonzero(~np.asarray(result.valid))
-                raise NotBirationalError(
-                    f"{bad.size} cell(s) are outside Configuration 1 (first ids: "
-                    f"{bad[:10].tolist()}); run `hexmap check` on the mesh to see why.")
-            weights = result.weights
-        weights = np.asarray(weights, dtype=np.float64)
-        if weights.shape != (len(corners), 8):
-            raise InvalidArgumentError(f"`weights` must have shape ({len(corners)}, 8); got "
-                                       f"{weights.shape}.")
+        if weights is not None:
+            weights = np.asarray(weights, dtype=np.float64)
+            if weights.shape != (len(corners), 8):
+                raise InvalidArgumentError(f"`weights` must have shape ({len(corners)}, 8); "
+                                           f"got {weights.shape}.")
+        # weights=None: CellMaps computes them (strategy "closest") in its one geometry
+        # pass and refuses cells outside Configuration 1 (NotBirationalError).
         self.tol, self.engine = tol, engine
         self.corners = corners
         self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
