@@ -107,8 +107,9 @@ def _refusal(path, cls, bad):
     first = ", ".join(f"{c} ({cls.reason(c)})" for c in bad[:3])
     more = f" and {bad.size - 3} more" if bad.size > 3 else ""
     return NotBirationalError(
-        f"{path}: {bad.size} of {len(cls.status)} cells are outside Configuration 1 (Theorem "
-        f"2 gives them no birational weights): cells {first}{more}; run `hexmap check {path}` "
+        f"{path}: {bad.size} of {len(cls.status)} cells {'is' if bad.size == 1 else 'are'} "
+        f"outside Configuration 1 (Theorem 2 gives no birational weights there): "
+        f"cell{'s' if bad.size > 1 else ''} {first}{more}; run `hexmap check {path}` "
         "for details, or pass --skip-invalid to mark them (NaN weights) and go on.")
 
 
