@@ -33,8 +33,10 @@ def add_locate_options(parser):
     parser.add_argument("--inside-tol", type=float, metavar="X",
                         help="a point is inside a cell when every face-plane distance is at "
                              "least -X times the cell size (default 1e-10)")
-    parser.add_argument("--chunk-size", type=int, default=1 << 17, metavar="K",
-                        help="points processed per chunk (bounds memory; default 131072)")
+    from hexmap.locate import CHUNK_SIZE
+    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
+                        help="points processed per chunk (bounds the temporary memory to "
+                             f"~100 bytes per point of a chunk; default {CHUNK_SIZE})")
 
 
 def build_locator(args, mesh):
