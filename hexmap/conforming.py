@@ -37,7 +37,7 @@ from scipy.sparse.linalg import splu
 from . import reference as ref
 from .errors import InvalidArgumentError
 from .tolerances import TOL
-from .weights import (AFFINE_PROJECTOR, DESIGN, _PINV, check_corners,
+from .weights import (AFFINE_PROJECTOR, DESIGN, _PINV, check_corners, rows_times,
                       cell_determinants, constants_from_weights)
 
 
@@ -48,7 +48,8 @@ class ConformingResult(NamedTuple):
     alpha, beta, gamma : (n,) float.
     valid : (n,) bool, Configuration 1 cells.
     point_mismatch : (p,) float, spread of log weight per point (0 for unshared points).
-    face_mismatch : (f,) float, proportionality mismatch per interior face.
+    face_mismatch : (f,) float, proportionality mismatch per interior face (NaN next to a
+        cell outside Configuration 1, which has no weights).
     faces : (f, 2) int, the two cells of each interior face (rows of ``face_mismatch``).
     iterations : int, refinement steps used.
     """
@@ -99,6 +100,7 @@ def face_mismatches(cells, weights):
     lb_all = np.log(weights[pairs[:, 1, None], pb_local])
     lb = np.einsum("fij,fj->fi", match.astype(float), lb_all)
     diff = la - lb
+    # NaN where either cell has no weights (outside Configuration 1).
     return pairs, diff.max(axis=1) - diff.min(axis=1)
 
 
@@ -135,14 +137,14 @@ def _solve_point_logs(cells, g, p, atol, max_iter):
               options=dict(SymmetricMode=True))
     ell = np.zeros(p)
     it = 0
+    previous = np.inf
     for it in range(1, max_iter + 1):
         res = rhs - lap @ ell
-        if np.abs(res).max() <= atol * scale:
-            break
-        step = lu.solve(res)
-        ell += step
-        if np.abs(step).max() <= 1e-15 * max(1.0, np.abs(ell).max()):
-            break   # converged to round-off: further steps only shuffle the last bits
+        size = np.abs(res).max()
+        if size <= atol * scale or size > 0.5 * previous:
+            break   # converged, or stagnating at round-off: more steps only shuffle bits
+        previous = size
+        ell += lu.solve(res)
     return ell, it
 
 
@@ -177,9 +179,9 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20):
     iterations = 0
     if vc.size:
         ell, iterations = _solve_point_logs(cells[vc], log_abs_d[vc], p, atol, max_iter)
-        theta[vc] = (ell[cells[vc]] - log_abs_d[vc]) @ _PINV.T
+        theta[vc] = rows_times(ell[cells[vc]] - log_abs_d[vc], _PINV.T)
     log_abs_d[~valid] = 0.0
-    weights = np.exp(log_abs_d + theta @ DESIGN.T)
+    weights = np.exp(log_abs_d + rows_times(theta, DESIGN.T))
     weights[~valid] = np.nan
     with np.errstate(invalid="ignore", divide="ignore"):
         alpha, beta, gamma = constants_from_weights(d, weights)

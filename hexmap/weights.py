@@ -49,6 +49,15 @@ AFFINE_PROJECTOR = DESIGN @ _PINV
 
 STRATEGIES = ("closest", "unit", "conforming")
 
+
+def rows_times(a, b):
+    """``(n, k) @ (k, m)`` for tall ``a`` and a tiny ``b``, without BLAS.
+
+    einsum's plain loop is 5x faster here than a multi-threaded BLAS call, which spends its
+    time on thread hand-offs for such thin products (worse on a busy machine).
+    """
+    return np.einsum("nk,km->nm", a, b)
+
 #: From this many cells on, :func:`corner_determinants` uses the compiled kernel (same formula).
 COMPILED_MIN_CELLS = 20_000
 
@@ -153,7 +162,7 @@ def cell_determinants(corners, tol=TOL, planes=False):
 
 def _theta_to_weights(log_abs_d, theta):
     """``log|D| (n, 8)`` and ``theta (n, 4)`` -> ``(n, 8)`` weights ``exp(log|D| + X theta)``."""
-    return np.exp(log_abs_d + theta @ DESIGN.T)
+    return np.exp(log_abs_d + rows_times(theta, DESIGN.T))
 
 
 def constants_from_weights(d, weights):
@@ -166,7 +175,7 @@ def constants_from_weights(d, weights):
             weights[:, 4] / d[:, 4] / c)
 
 
-def _free_to_theta(free, n, log_abs_d):
+def _free_to_theta(free, n, log_abs_d, valid):
     free = np.asarray(free, dtype=np.float64)
     if free.shape == (4,):
         free = np.broadcast_to(free, (n, 4))
@@ -174,9 +183,14 @@ def _free_to_theta(free, n, log_abs_d):
         raise InvalidArgumentError(f"`free` must have shape (4,) or (n, 4) = (4,) or ({n}, 4) "
                                    f"(w000, w100, w010, w001 at VTK corners 0, 1, 3, 4); got "
                                    f"{free.shape}.")
-    if not (np.isfinite(free).all() and (free > 0).all()):
-        raise InvalidArgumentError("`free` weights must be finite and > 0; got "
-                                   f"min {np.nanmin(free):.3g}.")
+    # Rows of cells outside Configuration 1 are ignored (their weights come back NaN).
+    ok = np.isfinite(free) & (free > 0)
+    bad = valid & ~ok.all(axis=1)
+    if bad.any():
+        ids = np.flatnonzero(bad)
+        raise InvalidArgumentError(f"`free` weights must be finite and > 0; cells "
+                                   f"{ids[:10].tolist()} have {free[ids[0]].tolist()}.")
+    free = np.where(valid[:, None], free, 1.0)
     # log w_v = log|D_v| + theta0 + theta.(i,j,k) at v = 0 (000), 1 (100), 3 (010), 4 (001).
     lf = np.log(free) - log_abs_d[:, [0, 1, 3, 4]]
     return np.stack([lf[:, 0], lf[:, 1] - lf[:, 0], lf[:, 2] - lf[:, 0], lf[:, 3] - lf[:, 0]],
@@ -216,11 +230,11 @@ def weights_from_determinants(d, valid, free=None, strategy="closest"):
         log_abs_d = np.log(np.abs(d))
     log_abs_d[~valid] = 0.0
     if free is not None:
-        theta = _free_to_theta(free, n, log_abs_d)
+        theta = _free_to_theta(free, n, log_abs_d, valid)
     elif strategy == "closest":
-        theta = -log_abs_d @ _PINV.T
+        theta = -rows_times(log_abs_d, _PINV.T)
     elif strategy == "unit":
-        theta = _free_to_theta(np.ones(4), n, log_abs_d)
+        theta = _free_to_theta(np.ones(4), n, log_abs_d, valid)
     elif strategy == "conforming":
         raise InvalidArgumentError("strategy 'conforming' needs the mesh connectivity: call "
                                    "hexmap.conforming_weights(points, cells) instead.")
@@ -251,7 +265,7 @@ def interaction_from_determinants(d, valid, weights):
     weights = np.asarray(weights, dtype=np.float64)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         r = np.log(weights / np.abs(d))
-        r -= r @ AFFINE_PROJECTOR.T
+        r -= rows_times(r, AFFINE_PROJECTOR.T)
     out = np.max(np.abs(r), axis=1)
     bad = ~valid | ~(weights > 0).all(axis=1) | ~np.isfinite(out)
     out[bad] = np.inf
