@@ -17,3 +17,10 @@ def test_quickstart(tmp_path):
     assert result["misplaced"] == 0
     assert result["transfer_error"] <= ROUND_OFF
     assert (tmp_path / "grid.vtu").exists()
+
+
+def test_cli_reference_is_current():
+    # docs/cli.md is generated from the parser; regenerate with docs/make_cli_reference.py.
+    render = runpy.run_path(str(EXAMPLES.parent / "make_cli_reference.py"))["render"]
+    assert (EXAMPLES.parent / "cli.md").read_text() == render(), (
+        "docs/cli.md is out of date: run python docs/make_cli_reference.py")
