@@ -151,7 +151,7 @@ SINGLE_LEVEL_ENTRIES = 32
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
 
-    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
+    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.25,
                  single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
@@ -254,8 +254,9 @@ class Locator:
     engine : {"numba", "numpy"}
         ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
     bin_scale : float
-        Bin size over cell extent at each level (0.35, the default: a cell touches at most
-        64 bins of its level, about 18 on average, and a query tests about 2 cells).
+        Bin size over cell extent at each level (0.25, the default: a cell touches at most
+        125 bins of its level, 20-33 on ~100k-cell meshes after pruning, and a query tests
+        1.4-1.8 cells; 0.35 halves the index memory for ~1.3x slower queries).
 
     Attributes
     ----------
@@ -264,7 +265,7 @@ class Locator:
     index : CellIndex
     """
 
-    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
+    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.25,
                  _single_level=False):
         from .mapping import CellMaps
 
