@@ -25,6 +25,8 @@ from .locate import Locator, locate
 from .transfer import sample
 from .topology import Faces, unique_faces
 from .check import CheckReport, check_mesh
+from .quadric import (QuadricMaps, QuadricWeightResult, classify_config2, is_birational_112,
+                      quadric_inverse, quadric_weights)
 
 __all__ = [
     "__version__",
@@ -39,4 +41,6 @@ __all__ = [
     "tets_to_hexes", "PlaneLattice",
     "Locator", "locate", "sample",
     "Faces", "unique_faces", "CheckReport", "check_mesh",
+    "QuadricMaps", "QuadricWeightResult", "classify_config2", "is_birational_112",
+    "quadric_inverse", "quadric_weights",
 ]

@@ -56,8 +56,9 @@ KINDS = ("near", "below", "far", "infinity")
 def config2_cells(rng, n, kind="near", offset=1e3):
     """``(corners (n, 8, 3), V (n, 4))``: Configuration 2 cells (quadric pair along u).
 
-    Bottom corners ``b[i,j] = (i, j, +-0.15)`` (twisted: the u = 0 face is a genuine saddle)
-    plus noise; top corners ``b + L e`` with ``e`` the unit direction towards V (``near``:
+    Bottom corners ``b[i,j] = (i, j, 0.15 (-1)^(i+j))`` plus noise (twisted: the u = 0 face
+    is a genuine saddle); top corners ``b + L e``, ``L = 1 + 0.1 (-1)^(i+j)`` plus noise (the
+    u = 1 face twisted too), with ``e`` the unit direction towards V (``near``:
     V about 2.5 above, edges converge; ``below``: V 2.5 below, edges diverge; ``far``: V at
     1e6; ``infinity``: all ``e`` equal, V = (0, e)).  Then a random rotation and a shift.
     """
@@ -80,7 +81,8 @@ def config2_cells(rng, n, kind="near", offset=1e3):
                 e = V[:, 1:].copy()
             e /= np.linalg.norm(e, axis=1, keepdims=True)
             c[:, vtk[i, j, 0]] = b
-            c[:, vtk[i, j, 1]] = b + rng.uniform(0.8, 1.2, (n, 1)) * e
+            length = 1.0 + 0.1 * (-1) ** (i + j) + rng.uniform(-0.05, 0.05, (n, 1))
+            c[:, vtk[i, j, 1]] = b + length * e
     rot = cells.random_rotation(rng)
     shift = rng.uniform(-offset, offset, (n, 1, 3))
     corners = c @ rot.T + shift
@@ -378,3 +380,10 @@ def test_argument_validation():
         qd.quadric_inverse(corners, w[:, :4], corners[:, 0])
     with pytest.raises(InvalidArgumentError, match=r"`points` must have shape \(k, 3\)"):
         qd.quadric_inverse(corners, w, corners[:, 0, :2])
+
+
+def test_docs_example_runs():
+    """The example of docs/theorem3.md runs as written (its asserts are the checks)."""
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "theorem3.md").read_text()
+    code = text.split("## Example", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    exec(compile(code, "docs/theorem3.md", "exec"), {})
