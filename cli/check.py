@@ -122,6 +122,9 @@ def summary(report, name):
     counts = [f"{d['n_config1_cells']} Configuration 1"] + [
         f"{d[f'n_{k}_cells']} {k}" for k in ("nonplanar", "nonconvex", "inverted", "degenerate")]
     lines.append("cells: " + ", ".join(counts))
+    if d["n_config2_cells"]:
+        lines.append(f"  of the nonplanar cells, {d['n_config2_cells']} satisfy Configuration 2 "
+                     "(Theorem 3: birational with one pair of quadric faces)")
     lines.append(f"  smallest vertex-plane margin (relative): {_fmt(d['min_margin'])}")
     q = d["quality"]
     if q:

@@ -72,6 +72,10 @@ class CheckReport:
         ``scaled_jacobian`` and ``volume`` from VTK, None when ``quality=False``.
     duplicate_ids, duplicate_of : (k,) int64
         Points that repeat an earlier point, and the point each repeats.
+    config2_axis : (n,) int8
+        For nonplanar cells where Theorem 3 applies instead (Configuration 2,
+        :func:`hexmap.quadric.classify_config2`), the reference axis (0 = s, 1 = t, 2 = u) of
+        the quadric faces; -1 elsewhere.
     elapsed : float
         Seconds the check took.
     """
@@ -101,8 +105,14 @@ class CheckReport:
         return self.classification.min_margin
 
     def reason(self, cell):
-        """One line saying why ``cell`` is (not) in Configuration 1."""
-        return self.classification.reason(cell)
+        """One line saying why ``cell`` is (not) in Configuration 1 (and whether Theorem 3
+        applies instead)."""
+        text = self.classification.reason(cell)
+        axis = int(self.config2_axis[cell])
+        if axis >= 0:
+            text += (f"; Theorem 3 applies (Configuration 2: quadric faces at "
+                     f"{'stu'[axis]} = 0, 1)")
+        return text
 
     def count(self, status):
         return int(np.count_nonzero(self.status == status))
@@ -138,7 +148,8 @@ class CheckReport:
     # ---- arrays for output files ----------------------------------------------------
     def cell_arrays(self):
         """dict of per-cell arrays (n,) for writing: status, config1, max_warp, min_margin,
-        worst_vertex, worst_face, signed_volume, and VTK's scaled_jacobian, volume."""
+        worst_vertex, worst_face, signed_volume, config2_axis, and VTK's scaled_jacobian,
+        volume."""
         c = self.classification
         out = {"status": c.status.astype(np.int32),
                "config1": c.config1.astype(np.int32),
@@ -146,7 +157,8 @@ class CheckReport:
                "min_margin": c.min_margin,
                "worst_vertex": c.worst_vertex.astype(np.int32),
                "worst_face": c.worst_face.astype(np.int32),
-               "signed_volume": c.volume}
+               "signed_volume": c.volume,
+               "config2_axis": self.config2_axis.astype(np.int32)}
         if self.quality is not None:
             out.update(self.quality)
         return out
@@ -239,6 +251,11 @@ class CheckReport:
             "n_nonplanar_faces": int(nonplanar_faces.size),
             "n_degenerate_faces": int(np.count_nonzero(self.face_status == FACE_DEGENERATE)),
             "n_config1_cells": self.count(CONFIG1),
+            "n_config2_cells": int(np.count_nonzero(self.config2_axis >= 0)),
+            "config2_cells": {"ids": np.flatnonzero(self.config2_axis >= 0)[:max_listed]
+                              .tolist(),
+                              "axes": self.config2_axis[self.config2_axis >= 0][:max_listed]
+                              .tolist()},
             "n_nonplanar_cells": self.count(NONPLANAR),
             "n_nonconvex_cells": self.count(NONCONVEX),
             "n_inverted_cells": self.count(INVERTED),
@@ -391,9 +408,17 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
         q = cell_quality(mesh)
     report(95)
     dup, dup_of = _duplicates(mesh, tol)
+    # Theorem 3: cells with one pair of non-planar (doubly ruled quadric) faces whose other
+    # four face planes meet in one point still have a birational map, of type (1,1,2).
+    config2_axis = np.full(n, -1, dtype=np.int8)
+    candidates = np.flatnonzero(cls.status == NONPLANAR)
+    if candidates.size:
+        from .quadric import classify_config2
+        config2_axis[candidates] = classify_config2(mesh.points[mesh.cells[candidates]],
+                                                    tol=tol)[0]
     report(100)
     return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
                        other_cell_counts=mesh.other_cell_counts, faces=faces,
                        face_warp_abs=warp_abs, face_warp=warp_rel, face_status=face_status,
                        classification=cls, quality=q, duplicate_ids=dup, duplicate_of=dup_of,
-                       elapsed=time.perf_counter() - start)
+                       config2_axis=config2_axis, elapsed=time.perf_counter() - start)

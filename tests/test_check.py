@@ -215,3 +215,19 @@ def test_cli_errors_exit_2_with_one_line(files, capsys, argv, match):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and match in err[0] and "Traceback" not in err[0]
     assert (files / "good.vtu").read_bytes() == before
+
+
+def test_theorem3_cells_are_reported():
+    # Four edge lines through V = (0, 0, 10); top corners at different heights on them: the
+    # side faces are planar (two lines through V), the top face is a twisted quad.
+    from hexmap.mesh import Mesh
+    v = np.array([0.0, 0.0, 10.0])
+    base = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=float)
+    top = v + np.array([0.5, 0.6, 0.5, 0.6])[:, None] * (base - v)
+    mesh = Mesh(np.vstack([base, top]), np.arange(8)[None, :])
+    rep = check_mesh(mesh, quality=False)
+    d = rep.to_dict()
+    assert d["n_config1_cells"] == 0 and d["n_nonplanar_cells"] == 1
+    assert d["n_config2_cells"] == 1 and d["config2_cells"]["axes"] == [2]
+    assert "Theorem 3 applies" in rep.reason(0)
+    assert rep.cell_arrays()["config2_axis"].tolist() == [2]
