@@ -4,6 +4,7 @@ strategies, invariance under plane rescaling and affine maps, projective boxes, 
 import importlib.util
 import pathlib
 import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -91,7 +92,7 @@ def assert_rel_close(actual, desired, rtol):
 @pytest.mark.parametrize("family", cells.FAMILIES)
 @pytest.mark.parametrize("strategy", ["unit", "closest", "explicit"])
 def test_weights_positive_and_birational(family, strategy):
-    rng = np.random.default_rng(hash((family, strategy)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(repr((family, strategy)).encode()))
     corners = cells.family_corners(family, rng, N)
     assert geometry.classify_cells(corners).config1.all()
     r = weights_for(corners, strategy, rng)
