@@ -9,7 +9,7 @@ __version__ = "0.1.0"
 
 from .errors import (HexmapError, InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
                      MeshFormatError, MissingDependencyError, NotBirationalError,
-                     OutputExistsError)
+                     OutputExistsError, OutputWriteError)
 from .tolerances import TOL, Tolerances
 from .mesh import Mesh
 from .geometry import classify_cells, face_planes, planarity_residuals
@@ -32,6 +32,7 @@ __all__ = [
     "__version__",
     "HexmapError", "InvalidArgumentError", "InvalidMeshError", "MeshFileNotFoundError",
     "MeshFormatError", "MissingDependencyError", "NotBirationalError", "OutputExistsError",
+    "OutputWriteError",
     "TOL", "Tolerances", "Mesh",
     "classify_cells", "face_planes", "planarity_residuals",
     "read", "write",

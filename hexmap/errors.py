@@ -51,6 +51,12 @@ class OutputExistsError(HexmapError, FileExistsError):
     default = "refusing to overwrite an input file."
 
 
+class OutputWriteError(HexmapError, OSError):
+    """An output file could not be created or moved into place (permissions, full disk)."""
+
+    default = "the output file could not be written."
+
+
 class MissingDependencyError(HexmapError, ImportError):
     """An optional dependency needed for this operation is not installed."""
 

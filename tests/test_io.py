@@ -433,6 +433,31 @@ def test_atomic_output_cleans_up(tmp_path):
             pass
 
 
+def test_unwritable_output_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    """A folder the user may not write to (or a replace that fails) is an OutputWriteError
+    naming the file, and the CLI exits 2 with one line, not a traceback with exit 1."""
+    from hexmap.cli.main import main
+    from hexmap.errors import OutputWriteError
+    src = tmp_path / "in.vtu"
+    hexmap.write(src, sample())
+
+    def denied(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    with monkeypatch.context() as m:
+        m.setattr(hio._atomic.tempfile, "mkstemp", denied)
+        with pytest.raises(OutputWriteError, match=r"out\.vtu: cannot create a file in folder"):
+            hexmap.write(tmp_path / "out.vtu", sample())
+        assert main(["check", str(src), "-q", "-o", str(tmp_path / "out.vtu")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Permission denied" in err and "Traceback" not in err
+    with monkeypatch.context() as m:
+        m.setattr(hio._atomic.os, "replace", denied)
+        with pytest.raises(OutputWriteError, match=r"out\.vtu: cannot replace it"):
+            hexmap.write(tmp_path / "out.vtu", sample())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.vtu"]   # no temporary left
+
+
 def _umask():
     mask = os.umask(0)
     os.umask(mask)

@@ -5,7 +5,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..errors import InvalidArgumentError, OutputExistsError
+from ..errors import InvalidArgumentError, OutputExistsError, OutputWriteError
 
 
 def _same_file(a, b):
@@ -49,13 +49,22 @@ def atomic_output(path, protect=()):
     """
     path = Path(path)
     check_output_path(path, protect)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
-                               dir=path.parent if str(path.parent) else ".")
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}",
+                                   dir=folder)
+    except OSError as exc:
+        raise OutputWriteError(f"{path}: cannot create a file in folder {folder} "
+                               f"({exc.strerror or exc}); choose a writable folder.") from exc
     os.close(fd)
     try:
         yield Path(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; give the usual mode
-        os.replace(tmp, path)
+        try:
+            os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; give the usual mode
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise OutputWriteError(f"{path}: cannot replace it ({exc.strerror or exc}); check "
+                                   "its permissions or choose another output path.") from exc
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
