@@ -68,11 +68,17 @@ def run(args):
     from hexmap.check import check_mesh
 
     tol = _tolerances(args)
-    outputs = [p for p in (args.output, args.output and faces_path(args.output), args.plot) if p]
-    for path in outputs:
-        guard_output(path, args.mesh)
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io import WRITE_FORMATS
+    outputs = [(args.output, "-o"), (args.output and faces_path(args.output), "-o"),
+               (args.plot, "--plot")]
+    for path, flag in outputs:
+        if path:
+            guard_output(path, args.mesh, what=flag)
+    if args.output and os.path.splitext(args.output)[1].lower() not in WRITE_FORMATS:
+        raise InvalidArgumentError(f"-o {args.output}: unknown output format; give one of "
+                                   f"{', '.join(WRITE_FORMATS)} (.vtu for ParaView).")
     if args.plot and not args.plot.lower().endswith(".png"):
-        from hexmap.errors import InvalidArgumentError
         raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
     mesh = hexmap.read(args.mesh)
     info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")

@@ -205,6 +205,8 @@ def test_cli_plot(files, capsys):
     (["{good}", "--planarity-tol", "-1"], "planarity-tol"),
     (["{good}", "-o", "{good}"], "input"),
     (["{good}", "--plot", "{dir}/x.jpg"], "png"),
+    (["{good}", "--plot", "{dir}/nodir/x.png"], "--plot"),
+    (["{good}", "-o", "{dir}/x.txt"], "unknown output format"),
 ])
 def test_cli_errors_exit_2_with_one_line(files, capsys, argv, match):
     argv = [a.format(good=files / "good.vtu", dir=files) for a in argv]
