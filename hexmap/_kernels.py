@@ -20,28 +20,33 @@ from numba import njit, prange
 
 
 @njit(cache=True)
-def fill_bins(bin_of_entry, start, entry_out):
-    """Counting sort of entries by bin (stable): ``entry_out[start[b]:start[b + 1]]`` are
-    the entries of bin ``b`` in their original order (``start`` from a bincount)."""
+def fill_bins(bin_of_entry, cell, priority, start, cell_out, priority_out):
+    """Counting sort of entries by bin (stable): ``cell_out[start[b]:start[b + 1]]`` are the
+    cells of bin ``b`` in entry order, ``priority_out`` alongside (``start`` from a
+    bincount)."""
     pos = start[:-1].copy()
     for e in range(bin_of_entry.shape[0]):
         b = bin_of_entry[e]
-        entry_out[pos[b]] = e
+        cell_out[pos[b]] = cell[e]
+        priority_out[pos[b]] = priority[e]
         pos[b] += 1
 
 
 @njit(cache=True, parallel=True)
-def sort_bins(start, entry, priority):
-    """Within each bin, order the entries by decreasing ``priority`` (insertion sort: bins
-    hold a few entries; ties keep their order)."""
+def sort_bins(start, cell, priority):
+    """Within each bin, order the cells by decreasing ``priority`` (insertion sort: bins
+    hold a few cells; ties keep their order).  Both arrays are permuted in place."""
     for b in prange(start.shape[0] - 1):
         for i in range(start[b] + 1, start[b + 1]):
-            e = entry[i]
+            c = cell[i]
+            pr = priority[i]
             j = i - 1
-            while j >= start[b] and priority[entry[j]] < priority[e]:
-                entry[j + 1] = entry[j]
+            while j >= start[b] and priority[j] < pr:
+                cell[j + 1] = cell[j]
+                priority[j + 1] = priority[j]
                 j -= 1
-            entry[j + 1] = e
+            cell[j + 1] = c
+            priority[j + 1] = pr
 
 
 @njit(cache=True, inline="always")

@@ -151,7 +151,7 @@ SINGLE_LEVEL_ENTRIES = 32
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
 
-    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.25,
+    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
                  single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
@@ -200,10 +200,11 @@ class CellIndex:
             bins = bins.astype(np.int64, copy=False)
             start = np.zeros(n_bins + 1, dtype=np.int64)
             np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
-            entry = np.empty(len(key), dtype=np.int64)
-            fill_bins(bins, start, entry)
-            sort_bins(start, entry, depth)
-            cl = cell[entry]
+            cl = np.empty(len(key), dtype=np.int32)
+            prio = np.empty(len(key), dtype=np.float32)
+            fill_bins(bins, cell, depth, start, cl, prio)
+            sort_bins(start, cl, prio)
+            del prio
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
@@ -254,9 +255,10 @@ class Locator:
     engine : {"numba", "numpy"}
         ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
     bin_scale : float
-        Bin size over cell extent at each level (0.25, the default: a cell touches at most
-        125 bins of its level, 20-33 on ~100k-cell meshes after pruning, and a query tests
-        1.4-1.8 cells; 0.35 halves the index memory for ~1.3x slower queries).
+        Bin size over cell extent at each level.  0.35 (default): 12-23 entries per cell,
+        130-165 bytes of index per cell, 2.2-2.3 cells tested per query, 1e6 cells indexed
+        in 3-5 s.  0.25: about 1.3x faster queries on tet-split meshes (1.4 tests), twice
+        the index memory and build time.
 
     Attributes
     ----------
@@ -265,7 +267,7 @@ class Locator:
     index : CellIndex
     """
 
-    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.25,
+    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
                  _single_level=False):
         from .mapping import CellMaps
 
