@@ -204,6 +204,16 @@ def scatter_results(order, cell_s, stu_s, cell, stu):
         stu[p, 2] = stu_s[q, 2]
 
 
+@njit(cache=True, parallel=True)
+def scatter_rows(order, src, out):
+    """``out[order[q]] = src[q]`` for 2-D arrays (parallel)."""
+    m = src.shape[1]
+    for q in prange(order.shape[0]):
+        p = order[q]
+        for j in range(m):
+            out[p, j] = src[q, j]
+
+
 @njit(cache=True, inline="always")
 def _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys):
     h = bin_size[L]

@@ -331,20 +331,17 @@ class Locator:
         return st
 
     # -- the two kernels: found cells (exact) and nearest cells --------------------------
-    def _inside(self, pts, cell, stu):
-        """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)``.
+    def _sorted_inside(self, pts):
+        """Locate one chunk in the kernel's point order (numba engine).
 
-        ``self.last_tests`` keeps the number of cells tested per point of the last chunk
-        (in the kernel's point order; for diagnostics and benchmarks).
+        Returns ``order (k,)``, the points in that order ``(k, 3)``, and their cell ids and
+        birational ``stu``: row ``q`` is input point ``order[q]``.  The points are grouped
+        by bucket of a coarse grid (~BUCKET_POINTS points per bucket) so that neighbours
+        reuse cached bins and cells (2-3x faster on random points than the input order).
+        ``self.last_tests`` keeps the number of cells tested per point (diagnostics).
         """
+        from ._kernels import gather_rows, locate_points, spatial_order
         k = len(pts)
-        if self.engine == "numpy":
-            cell[:], stu[:] = self._inside_numpy(pts)
-            return
-        from ._kernels import gather_rows, locate_points, scatter_results, spatial_order
-        # Group the points by bucket of a coarse grid (~BUCKET_POINTS points per bucket), then
-        # locate them contiguously: neighbours reuse cached bins and cells (2-3x faster on
-        # random points than the input order).
         lo, hi = self.bbox
         ext = np.maximum(hi - lo, np.finfo(float).tiny)
         h = float(np.cbrt(np.prod(ext) * BUCKET_POINTS / max(k, 1)))
@@ -358,8 +355,17 @@ class Locator:
         tested_s = np.empty(k, dtype=np.int64)
         locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.strict,
                       cell_s, stu_s, tested_s)
-        scatter_results(order, cell_s, stu_s, cell, stu)
         self.last_tests = tested_s
+        return order, sorted_pts, cell_s, stu_s
+
+    def _inside(self, pts, cell, stu):
+        """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)`` in input order."""
+        if self.engine == "numpy":
+            cell[:], stu[:] = self._inside_numpy(pts)
+            return
+        from ._kernels import scatter_results
+        order, _, cell_s, stu_s = self._sorted_inside(pts)
+        scatter_results(order, cell_s, stu_s, cell, stu)
 
     def _inside_numpy(self, pts):
         """Same result as the numba kernel, with numpy temporaries (k, candidates)."""

@@ -90,21 +90,43 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
     chunk_size = int(chunk_size)
     if chunk_size < 1:
         raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
-    from ._kernels import gather_cells, interpolate
+    from ._kernels import gather_cells, interpolate, scatter_rows
     cmats = {n: np.ascontiguousarray(np.asarray(source.cell_data[n], dtype=np.float64)
                                      .reshape(source.n_cells, -1)) for n in cnames}
     cout = {n: np.empty((k, v.shape[1])) for n, v in cmats.items()}
     rational = coords == "birational"
+    # Fast path: interpolate in the locator's (spatially grouped) point order, then scatter.
+    fast = outside == "none" and loc.engine == "numba"
     for a in range(0, k, chunk_size):
         sl = slice(a, min(a + chunk_size, k))
-        res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
-        cid = res.cell_ids
+        if fast:
+            order, spts, cid, stu = loc._sorted_inside(pts[sl])
+            inside = cid >= 0
+            if not rational:
+                stu = loc._trilinear(spts, cid, stu, 20)[0]
+        else:
+            res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
+            order, cid, stu, inside = None, res.cell_ids, res.stu, res.inside
+
+        def put(values, out):
+            if order is None:
+                out[...] = values
+            else:
+                scatter_rows(order, values.reshape(len(order), -1), out.reshape(len(order), -1))
+
         if pmat.shape[1]:
-            interpolate(cid, res.stu, loc.weights, rational, loc.cells, pmat, np.nan, pout[sl])
+            buf = np.empty((len(cid), pmat.shape[1]))
+            interpolate(cid, stu, loc.weights, rational, loc.cells, pmat, np.nan, buf)
+            put(buf, pout[sl])
         for n in cnames:
-            gather_cells(cid, cmats[n], np.nan, cout[n][sl])
-        valid[sl] = res.inside
-        cell_id[sl] = cid
+            buf = np.empty((len(cid), cmats[n].shape[1]))
+            gather_cells(cid, cmats[n], np.nan, buf)
+            put(buf, cout[n][sl])
+        if order is None:
+            valid[sl], cell_id[sl] = inside, cid
+        else:
+            valid[a + order] = inside
+            cell_id[a + order] = cid
         if progress is not None:
             progress(sl.stop)
     result = {}
