@@ -11,6 +11,10 @@ numbers are the ones users see in ParaView.  The VTK grid is built by
   determinant divided by the product of the three edge lengths there; 1 for a cube, <= 0
   for a cell folded or inverted at some corner.
 - ``volume``: the volume of the hexahedron (negative for an inverted cell).
+
+Where Verdict cannot measure a cell (a degenerate one: a zero-length edge) it returns its
+sentinel ``VERDICT_DBL_MAX`` (+-1e30); :func:`cell_quality` reports NaN there instead, so
+summaries and ParaView colour maps are not swamped by a fake 1e30.
 """
 
 import numpy as np
@@ -24,6 +28,9 @@ MEASURES = {
     "jacobian": "SetHexQualityMeasureToJacobian",
     "skew": "SetHexQualityMeasureToSkew",
 }
+
+#: Verdict's "could not measure" value (``VERDICT_DBL_MAX``); values this large become NaN.
+VERDICT_DBL_MAX = 1e30
 
 #: Percentiles reported by :func:`summarize`.
 PERCENTILES = (1, 5, 50, 95, 99)
@@ -42,7 +49,8 @@ def cell_quality(mesh, measures=("scaled_jacobian", "volume")):
     Returns
     -------
     dict of str -> (n,) float
-        One array per measure, in cell order.
+        One array per measure, in cell order; NaN where VTK could not measure the cell
+        (Verdict's +-1e30 sentinel, e.g. a degenerate cell).
     """
     bad = [m for m in measures if m not in MEASURES]
     if bad:
@@ -66,7 +74,9 @@ def cell_quality(mesh, measures=("scaled_jacobian", "volume")):
         filt.SaveCellQualityOn()
         filt.Update()
         arr = filt.GetOutput().GetCellData().GetArray("Quality")
-        out[name] = np.array(vtk_to_numpy(arr), dtype=np.float64)
+        values = np.array(vtk_to_numpy(arr), dtype=np.float64)
+        values[np.abs(values) >= VERDICT_DBL_MAX] = np.nan
+        out[name] = values
     return out
 
 

@@ -233,3 +233,14 @@ def test_theorem3_cells_are_reported():
     assert d["n_config2_cells"] == 1 and d["config2_cells"]["axes"] == [2]
     assert "Theorem 3 applies" in rep.reason(0)
     assert rep.cell_arrays()["config2_axis"].tolist() == [2]
+
+
+def test_quality_of_a_degenerate_cell_is_nan_not_verdicts_sentinel():
+    """Verdict answers 1e30 for a cell with a zero-length edge; reported as NaN, so the
+    scaled Jacobian's max/mean/percentiles stay those of the measurable cells."""
+    corners = hand_built()[[0, 2]] + np.array([[[0.0, 0, 0]], [[3.0, 0, 0]]])
+    mesh = hexmap.Mesh(corners.reshape(-1, 3), np.arange(16).reshape(2, 8))
+    report = check_mesh(mesh)
+    sj = report.quality["scaled_jacobian"]
+    assert sj[0] == pytest.approx(1.0) and np.isnan(sj[1])
+    assert report.to_dict()["quality"]["scaled_jacobian"]["max"] == pytest.approx(1.0)
