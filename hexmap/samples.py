@@ -48,6 +48,9 @@ def random_homography(rng, strength=0.3):
 
     The affine part is a random well-conditioned matrix; the last row is ``(c, d)`` with
     ``|c|_1 <= strength`` and ``d = 1``, shifted so that the denominator is >= 1 - strength.
+    The map preserves orientation (``det h > 0``: its Jacobian determinant is
+    ``det h / (c . x + d)^4``), so cells of the image are not inverted; a random ``A`` with
+    ``det A < 0`` is mirrored by negating the first output coordinate.
     """
     a = np.eye(3) + 0.3 * rng.standard_normal((3, 3))
     b = rng.standard_normal(3)
@@ -56,6 +59,8 @@ def random_homography(rng, strength=0.3):
     d = 1.0 - np.minimum(c, 0).sum()     # minimum of c.x + d over the cube is 1
     h = np.zeros((4, 4))
     h[:3, :3], h[:3, 3], h[3, :3], h[3, 3] = a, b, c, d
+    if np.linalg.det(h) < 0:
+        h[0] *= -1          # mirror the image: same denominators, positive orientation
     return h
 
 

@@ -148,3 +148,13 @@ def test_tolerance_switches_planarity():
     c[6, 2] += 1e-7
     assert geometry.classify_cells(c[None]).status[0] == NONPLANAR
     assert geometry.classify_cells(c[None], tol=TOL.with_(planarity=1e-6)).status[0] == CONFIG1
+
+
+def test_projective_grid_samples_are_configuration1_for_every_seed():
+    """samples.projective_grid promises Configuration 1; seeds whose random affine part had
+    det < 0 (73, 125, 140, 165, ... of 0..999) used to give an inverted grid."""
+    from hexmap.samples import projective_grid
+    for seed in range(300):
+        mesh, h = projective_grid((2, 2, 2), seed=seed)
+        assert np.linalg.det(h) > 0
+        assert geometry.classify_cells(mesh.corners).config1.all(), seed
