@@ -97,6 +97,31 @@ def _check_path(path):
         raise MeshFileNotFoundError(f"{path}: no such file; check the path.")
 
 
+def _read_quietly(pv, path):
+    """``pv.read(path)`` without VTK's multi-line error dumps on stderr (pyvista logs them and
+    warns); returns the dataset and VTK's first error line ('' if none)."""
+    import logging
+    import warnings
+    import vtk
+    window = vtk.vtkStringOutputWindow()
+    previous = vtk.vtkOutputWindow.GetInstance()
+    vtk.vtkOutputWindow.SetInstance(window)
+    logging.disable(logging.ERROR)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            data = pv.read(path)
+    finally:
+        logging.disable(logging.NOTSET)
+        vtk.vtkOutputWindow.SetInstance(previous)
+    text = window.GetOutput() + "\n".join(str(w.message) for w in caught)
+    lines = [ln.strip() for ln in text.splitlines() if "error" in ln.lower()]
+    said = next((ln for ln in lines if not any(noise in ln for noise in (
+        "pyvista reader", "vtkInformation", "returned failure", "Aborting"))),
+        lines[0] if lines else "")
+    return data, said[:200]
+
+
 def read_surface(path):
     """Read a triangle surface (STL, PLY, OBJ, VTP, ...) with pyvista.
 
@@ -110,7 +135,7 @@ def read_surface(path):
     pv = _pyvista()
     _check_path(path)
     try:
-        data = pv.read(path)
+        data, vtk_said = _read_quietly(pv, path)
     except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content
         raise MeshFormatError(f"{path}: could not read it as a surface ({exc}).") from exc
     if not isinstance(data, pv.PolyData):
@@ -120,8 +145,9 @@ def read_surface(path):
             data = data.extract_surface()
     data = data.triangulate().clean()
     if data.n_cells == 0 or data.n_points == 0:
-        raise InvalidMeshError(f"{path}: the surface has no triangles; hexmap mesh needs a "
-                               "closed triangle surface.")
+        why = f" (VTK: {vtk_said})" if vtk_said else ""
+        raise InvalidMeshError(f"{path}: the surface has no triangles{why}; hexmap mesh needs "
+                               "a closed triangle surface.")
     faces = data.regular_faces if data.is_all_triangles else None
     if faces is None:
         raise InvalidMeshError(f"{path}: the surface has lines or points besides triangles; "

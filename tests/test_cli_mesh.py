@@ -61,6 +61,21 @@ def test_mesh_errors(tmp_path, sphere_stl, capsys):
     assert not (tmp_path / "x.vtu").exists()
 
 
+def test_mesh_empty_stl_is_one_line(tmp_path, capfd, caplog):
+    """An empty (0-byte) STL: VTK's reader error dump (pyvista logs it on the root logger
+    and warns: 24 lines on a terminal) stays hidden; one error line remains."""
+    import warnings
+    empty = tmp_path / "empty.stl"
+    empty.write_bytes(b"")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["mesh", str(empty), "-o", str(tmp_path / "x.vtu"), "-q"]) == 2
+    out, err = capfd.readouterr()
+    assert err.count("\n") == 1 and "no triangles" in err and "empty.stl" in err
+    assert "Traceback" not in err and "ERROR" not in err
+    assert caught == [] and [r for r in caplog.records if r.levelname == "ERROR"] == []
+
+
 def write_edits(path, edits):
     path.write_text(json.dumps({"edits": edits}))
     return path
