@@ -22,6 +22,9 @@ from hexmap import samples
 from hexmap.check import check_mesh
 from hexmap.quality import cell_quality
 
+#: The issue's target for 1e6 cells, seconds.
+TARGET_S = 10
+
 
 def timed(fn, repeat):
     times = []
@@ -57,8 +60,11 @@ def main(argv=None):
         print(f"{name:34} {med:9.2f} {med / vtk_time:13.1f}   "
               + " ".join(f"{t:.2f}" for t in ts))
     target = rows[0][1]
-    verdict = "meets" if target < 10 else "misses"
-    print(f"check_mesh median {target:.2f} s for {mesh.n_cells} cells ({verdict} the 10 s target)")
+    verdict = "meets" if target < TARGET_S else "misses"
+    verdict = f"{verdict} the {TARGET_S:g} s target"
+    if mesh.n_cells < 10 ** 6:       # the target is for 1e6 cells: no verdict on smaller grids
+        verdict = f"no verdict: the {TARGET_S:g} s target is for 1e6 cells, run with --n 100"
+    print(f"check_mesh median {target:.2f} s for {mesh.n_cells} cells ({verdict})")
 
 
 if __name__ == "__main__":

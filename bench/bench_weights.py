@@ -27,6 +27,9 @@ import hexmap
 from hexmap import samples
 from hexmap.deviation import trilinear_distances
 
+#: The issue's target for 1e6 cells, seconds.
+TARGET_S = 2
+
 
 def timed(fn, repeat):
     times, out = [], None
@@ -79,9 +82,12 @@ def main(argv=None):
     for name, m, t in rows:
         print(f"{name:40} {m:9.2f} {m / peer:13.2f}   " + " ".join(f"{x:.2f}" for x in t))
     target = rows[0][1]
-    verdict = "meets" if target < 2 else "misses"
+    verdict = "meets" if target < TARGET_S else "misses"
+    verdict = f"{verdict} the {TARGET_S:g} s target"
+    if mesh.n_cells < 10 ** 6:       # the target is for 1e6 cells: no verdict on smaller grids
+        verdict = f"no verdict: the {TARGET_S:g} s target is for 1e6 cells, run with --n 100"
     print(f"weights + precomputation median {target:.2f} s for {mesh.n_cells} cells "
-          f"({verdict} the 2 s target)")
+          f"({verdict})")
 
     if args.conforming:
         print(f"\n{'conforming_weights':18} {'cells':>8} {'points':>8} {'s':>8} "
