@@ -34,6 +34,8 @@ level's bounding box; a level whose cells are sparse in that box is hashed (sort
 binary search).  See ``docs/locate.md`` for measurements.
 """
 
+import threading
+
 import numpy as np
 
 from .errors import InvalidArgumentError
@@ -310,6 +312,8 @@ class Locator:
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.strict = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
         self._tree = None
+        self._work = None
+        self._lock = threading.RLock()
 
     @property
     def n_cells(self):
@@ -348,15 +352,22 @@ class Locator:
         h = max(h, float(ext.max()) / 1024, np.finfo(float).tiny)
         dims = np.clip(np.ceil(ext / h).astype(np.int64), 1, 1024)
         order = spatial_order(pts, lo, 1.0 / h, dims)
-        sorted_pts = np.empty((k, 3))
+        sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
-        cell_s = np.empty(k, dtype=np.int64)
-        stu_s = np.empty((k, 3))
-        tested_s = np.empty(k, dtype=np.int64)
         locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.strict,
                       cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
+
+    def _workspace(self, k):
+        """Per-locator temporaries for ``k`` points (sorted points, cell ids, stu, test
+        counts), reused across chunks and calls: fresh 100 MB allocations per call cost
+        more in page faults than the kernel itself.  Views; valid until the next call."""
+        w = self._work
+        if w is None or len(w[1]) < k:
+            w = self._work = (np.empty((k, 3)), np.empty(k, dtype=np.int64),
+                              np.empty((k, 3)), np.empty(k, dtype=np.int64))
+        return w[0][:k], w[1][:k], w[2][:k], w[3][:k]
 
     def _inside(self, pts, cell, stu):
         """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)`` in input order."""
@@ -468,6 +479,10 @@ class Locator:
         LocateResult
             Unpacks as ``cell_ids (k,) int64, stu (k, 3) float``.
         """
+        with self._lock:                # the workspace is shared: one call at a time
+            return self._locate(points, coords, outside, chunk_size, progress, max_iter)
+
+    def _locate(self, points, coords, outside, chunk_size, progress, max_iter):
         if coords not in _COORDS:
             raise InvalidArgumentError(f"`coords` must be one of {_COORDS}; got {coords!r}.")
         if outside not in _OUTSIDE:

@@ -97,38 +97,40 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
     rational = coords == "birational"
     # Fast path: interpolate in the locator's (spatially grouped) point order, then scatter.
     fast = outside == "none" and loc.engine == "numba"
-    for a in range(0, k, chunk_size):
-        sl = slice(a, min(a + chunk_size, k))
-        if fast:
-            order, spts, cid, stu = loc._sorted_inside(pts[sl])
-            inside = cid >= 0
-            if not rational:
-                stu = loc._trilinear(spts, cid, stu, 20)[0]
-        else:
-            res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
-            order, cid, stu, inside = None, res.cell_ids, res.stu, res.inside
-
-        def put(values, out):
-            if order is None:
-                out[...] = values
+    with loc._lock:                         # the locator's workspace: one call at a time
+        for a in range(0, k, chunk_size):
+            sl = slice(a, min(a + chunk_size, k))
+            if fast:
+                order, spts, cid, stu = loc._sorted_inside(pts[sl])
+                inside = cid >= 0
+                if not rational:
+                    stu = loc._trilinear(spts, cid, stu, 20)[0]
             else:
-                scatter_rows(order, values.reshape(len(order), -1), out.reshape(len(order), -1))
+                res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
+                order, cid, stu, inside = None, res.cell_ids, res.stu, res.inside
 
-        if pmat.shape[1]:
-            buf = np.empty((len(cid), pmat.shape[1]))
-            interpolate(cid, stu, loc.weights, rational, loc.cells, pmat, np.nan, buf)
-            put(buf, pout[sl])
-        for n in cnames:
-            buf = np.empty((len(cid), cmats[n].shape[1]))
-            gather_cells(cid, cmats[n], np.nan, buf)
-            put(buf, cout[n][sl])
-        if order is None:
-            valid[sl], cell_id[sl] = inside, cid
-        else:
-            valid[a + order] = inside
-            cell_id[a + order] = cid
-        if progress is not None:
-            progress(sl.stop)
+            def put(values, out):
+                if order is None:
+                    out[...] = values
+                else:
+                    scatter_rows(order, values.reshape(len(order), -1),
+                                 out.reshape(len(order), -1))
+
+            if pmat.shape[1]:
+                buf = np.empty((len(cid), pmat.shape[1]))
+                interpolate(cid, stu, loc.weights, rational, loc.cells, pmat, np.nan, buf)
+                put(buf, pout[sl])
+            for n in cnames:
+                buf = np.empty((len(cid), cmats[n].shape[1]))
+                gather_cells(cid, cmats[n], np.nan, buf)
+                put(buf, cout[n][sl])
+            if order is None:
+                valid[sl], cell_id[sl] = inside, cid
+            else:
+                valid[a + order] = inside
+                cell_id[a + order] = cid
+            if progress is not None:
+                progress(sl.stop)
     result = {}
     col = 0
     for n, v, w in zip(pnames, pvals, widths):
