@@ -208,7 +208,8 @@ def graded_case(args):
             else:
                 th, ths, res = timed(lambda: loc.locate(pts), args.repeats)
             st = loc.stats()
-            print(f"{label:>20}: build {tb:.3f} s, locate {th:.3f} s{' (from 50k)' if single else ''}, "
+            note = " (from 50k)" if single else ""
+            print(f"{label:>20}: build {tb:.3f} s, locate {th:.3f} s{note}, "
                   f"{loc.last_tests.mean():.1f} cells tested/point (max {loc.last_tests.max()}),"
                   f" {st['entries_per_cell']:.1f} entries/cell, {st['index_bytes_per_cell']:.0f} "
                   f"B/cell, misplaced {int((res.cell_ids != cells).sum())}")
