@@ -13,7 +13,8 @@ from hexmap.errors import InvalidArgumentError, OutputExistsError
 def add_common(parser, json_flag=True):
     """Flags every subcommand has: ``-q`` and (optionally) ``--json``."""
     parser.add_argument("-q", "--quiet", action="store_true",
-                        help="print nothing on stderr (no progress bar, no diagnostics); results and --json still go to stdout")
+                        help="print nothing on stderr (no progress bar, no diagnostics); "
+                             "results and --json still go to stdout")
     if json_flag:
         parser.add_argument("--json", action="store_true",
                             help="print a machine-readable JSON report on stdout")
