@@ -5,7 +5,8 @@ SOURCE is a hexahedral mesh with point and/or cell data.  TARGET is a mesh (its 
 interpolated (rational basis for ``--coords birational``, trilinear for ``trilinear``), cell
 data taken from the containing cell; OUT gets them as point data plus ``valid`` (1 inside the
 source) and ``cell_id`` (the source cell, -1 none).  A mesh TARGET is written as a mesh (OUT
-.vtu/.vts/.vtk/...) or, with a .csv/.npy/.vtp OUT, as its points.  Exit codes as for
+.vtu/.vts/.vtk/...) or, with a .csv/.npy/.vtp OUT, as its points; a .vti/.vtr TARGET with
+an OUT of the same extension is written as the same image / rectilinear grid.  Exit codes as for
 ``hexmap locate``.
 """
 
@@ -31,7 +32,8 @@ def add_arguments(parser):
     parser.add_argument("target", metavar="TARGET",
                         help="mesh or point cloud (.csv, .npy, .vtp) to sample at")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
-                        help="output: a mesh file for a mesh TARGET, or .csv/.npy/.vtp points")
+                        help="output: a mesh file for a mesh TARGET (a .vti/.vtr TARGET may be "
+                             "written as the same kind of grid), or .csv/.npy/.vtp points")
     parser.add_argument("--fields", metavar="A,B",
                         help="point data arrays to transfer (default: all; '' for none)")
     parser.add_argument("--cell-fields", metavar="A,B",
@@ -43,7 +45,7 @@ def add_arguments(parser):
 def run(args):
     import hexmap
     from hexmap.errors import InvalidArgumentError
-    from hexmap.io import read_points, write_points
+    from hexmap.io import read_points, write_like, write_points
     from hexmap.transfer import CELL_ID_NAME, VALID_NAME, sample
 
     guard_output(args.output, args.source, args.target)
@@ -74,8 +76,14 @@ def run(args):
         bar.close()
     t2 = time.perf_counter()
     protect = (args.source, args.target)
+    like = Path(args.target).suffix.lower() in (".vti", ".vtr")
     if out_points:
         write_points(args.output, pts, result, protect=protect)
+    elif like and Path(args.output).suffix.lower() == Path(args.target).suffix.lower():
+        # An image / rectilinear TARGET comes back as the same kind of grid.
+        merged = dict(target.point_data)
+        merged.update(result)
+        write_like(args.output, args.target, merged, protect=protect)
     else:
         merged = dict(target.point_data)
         merged.update(result)

@@ -77,3 +77,25 @@ def test_transfer_points_and_mesh(files, capsys):
     assert main(["transfer", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "t.vtu")]) == 2
     assert main(["transfer", str(d / "m.vtu"), str(d / "q.npy"), "-o", str(d / "t.csv"),
                  "-q"]) == 1
+
+
+def test_transfer_to_image_data_keeps_the_grid(tmp_path, capsys):
+    # The pyvista `sample` use case: a .vti target comes back as a .vti with the fields.
+    import pyvista as pv
+    mesh, _ = projective_grid((4, 4, 3), seed=5)
+    mesh.point_data["f"] = mesh.points @ [1.0, 2.0, -1.0] + 0.5
+    hexmap.write(tmp_path / "src.vtu", mesh)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    image = pv.ImageData(dimensions=(9, 8, 7), spacing=tuple((hi - lo) / [8, 7, 6]),
+                         origin=tuple(lo))
+    image.save(str(tmp_path / "target.vti"))
+    code = main(["transfer", str(tmp_path / "src.vtu"), str(tmp_path / "target.vti"),
+                 "-o", str(tmp_path / "out.vti"), "-q"])
+    assert code in (0, 1)
+    out = pv.read(str(tmp_path / "out.vti"))
+    assert isinstance(out, pv.ImageData) and out.dimensions == image.dimensions
+    valid = out.point_data["valid"].astype(bool)
+    assert valid.any() and not valid.all()
+    exact = out.points[valid] @ [1.0, 2.0, -1.0] + 0.5
+    assert np.abs(out.point_data["f"][valid] - exact).max() <= 1e-12   # affine: exact
+    assert (out.point_data["cell_id"][~valid] == -1).all()

@@ -30,7 +30,7 @@ from ._atomic import atomic_output
 from ._points import read_points, write_points
 
 __all__ = ["read", "write", "atomic_output", "to_pyvista", "from_pyvista", "read_points",
-           "write_points", "READ_FORMATS", "WRITE_FORMATS"]
+           "write_points", "write_like", "READ_FORMATS", "WRITE_FORMATS"]
 
 _VTK_READ = (".vtu", ".vtk", ".vts", ".vti", ".vtr")
 _VTK_WRITE = (".vtu", ".vtk", ".vts")
@@ -144,3 +144,38 @@ def from_pyvista(dataset, source=None, keep_other=True):
     their ``structured_shape``; voxels are reordered)."""
     from ._vtk import dataset_to_mesh
     return dataset_to_mesh(dataset, source=source, keep_other=keep_other)
+
+
+#: Extensions :func:`write_like` accepts (VTK XML datasets, written in their own type).
+LIKE_FORMATS = (".vti", ".vtr", ".vts", ".vtu", ".vtp")
+
+
+def write_like(path, template, point_arrays, protect=()):
+    """Write the VTK dataset ``template`` again with extra point data, keeping its type.
+
+    For targets hexmap does not model as a hex mesh, such as image data (``.vti``) and
+    rectilinear grids (``.vtr``): the output is the same kind of grid, so ParaView and VTK
+    users get back what they gave.  ``point_arrays`` maps names to ``(p, ...)`` arrays in the
+    template's point order (the order :func:`read` and :func:`read_points` use).  Atomic;
+    never over ``template`` or the paths in ``protect``.
+    """
+    import numpy as np
+    import pyvista as pv
+
+    template = _existing(template)
+    suffix = Path(path).suffix.lower()
+    if suffix not in LIKE_FORMATS or suffix != template.suffix.lower():
+        raise MeshFormatError(f"{path}: write_like keeps the template's format; give a "
+                              f"{template.suffix} file (supported: {', '.join(LIKE_FORMATS)}).")
+    try:
+        grid = pv.read(str(template))
+    except Exception as exc:    # VTK/pyvista raise many types; name the file instead
+        raise MeshFormatError(f"{template}: could not be read by VTK ({exc}).") from exc
+    for name, values in point_arrays.items():
+        values = np.asarray(values)
+        if len(values) != grid.n_points:
+            raise InvalidArgumentError(f"point array {name!r} has {len(values)} rows; "
+                                       f"{template} has {grid.n_points} points.")
+        grid.point_data[name] = values.astype(np.uint8) if values.dtype == bool else values
+    with atomic_output(path, protect=(template, *protect)) as tmp:
+        grid.save(str(tmp), binary=True)
