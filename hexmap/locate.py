@@ -69,8 +69,8 @@ class LocateResult:
     inside : (k,) bool
         True where the exact inside test passed.
     distance : (k,) float
-        0 inside; with ``outside="nearest"`` the distance from the point to the image of
-        the clamped coordinates; NaN otherwise.
+        0 inside; with ``outside="nearest"`` the Euclidean distance from the point to the
+        nearest cell (the point's distance to that convex cell); NaN otherwise.
     iterations : (k,) int
         Newton iterations for ``coords="trilinear"`` (0 for ``"birational"``).
     converged : (k,) bool
@@ -425,29 +425,45 @@ class Locator:
                              S[:, 4] / (S[:, 4] - a[:, 2] * S[:, 5])], axis=1)
 
     def _nearest(self, pts, k_near=8):
-        """Nearest cell among the ``k_near`` cells with the closest centroids.
+        """The cell nearest to each point (exact Euclidean distance), for points in none.
 
-        Returns cell ids, clamped birational coordinates and the distance from each point
-        to the image of its clamped coordinates.
+        Candidates: the ``k_near`` cells with the closest centroids give a first distance
+        ``d``; every cell whose centroid is within ``d + R`` (``R`` the largest
+        centroid-to-corner radius) could be nearer, and all of them are measured.  The
+        distance to a cell is the distance to the convex polytope bounded by its six face
+        planes (:func:`polytope_distances`); ties go to the lowest cell id.  Returns cell ids,
+        the birational coordinates of the nearest point of that cell, and the distance.
         """
         if self._tree is None:
             from scipy.spatial import cKDTree
-            self._tree = cKDTree(self.corners.mean(axis=1))
+            centroids = self.corners.mean(axis=1)
+            self._tree = cKDTree(centroids)
+            self._radius = float(np.sqrt(((self.corners - centroids[:, None, :]) ** 2)
+                                         .sum(axis=2)).max())
+        m = len(pts)
         k_near = min(k_near, self.n_cells)
         _, cand = self._tree.query(pts, k=k_near)
-        cand = np.asarray(cand).reshape(len(pts), k_near)
-        m = len(pts)
-        rep = np.repeat(pts, k_near, axis=0)
-        c = cand.ravel()
-        stu = np.clip(np.nan_to_num(self._closed_form(rep, c), nan=0.5), 0.0, 1.0)
-        img = self.maps.forward(stu, cell_ids=c)
-        dist = np.linalg.norm(img - rep, axis=1).reshape(m, k_near)
-        # Ties (equal distance) go to the lowest cell id.
-        key = np.where(np.isfinite(dist), dist, np.inf)
-        same = key == key.min(axis=1)[:, None]
-        pick = np.argmin(np.where(same, cand, np.iinfo(np.int64).max), axis=1)
-        rows = np.arange(m) * k_near + pick
-        return c[rows], stu[rows], dist[np.arange(m), pick]
+        cand = np.asarray(cand).reshape(m, k_near)
+        d0, _ = self._polytope(np.repeat(pts, k_near, axis=0), cand.ravel())
+        bound = d0.reshape(m, k_near).min(axis=1) + self._radius * (1 + 1e-12)
+        balls = self._tree.query_ball_point(pts, bound)
+        counts = np.array([len(b) for b in balls])
+        rows = np.repeat(np.arange(m), counts)
+        cells = np.concatenate([np.asarray(b, dtype=np.int64) for b in balls])
+        dist, foot = self._polytope(pts[rows], cells)
+        # per point: smallest distance, then lowest cell id
+        order = np.lexsort((cells, dist, rows))
+        first = order[np.r_[True, rows[order][1:] != rows[order][:-1]]]
+        best, y = cells[first], foot[first]
+        stu = np.clip(np.nan_to_num(self._closed_form(y, best), nan=0.5), 0.0, 1.0)
+        return best, stu, dist[first]
+
+    def _polytope(self, pts, c):
+        """Distances ``(m,)`` and nearest points ``(m, 3)`` of ``pts`` to cells ``c``."""
+        origin = self.origin[c]
+        dist, foot = polytope_distances(pts - origin, self.corners[c] - origin[:, None],
+                                        self.maps.planes[c], self.size[c] * self.tol.inside)
+        return dist, foot + origin
 
     # -- public --------------------------------------------------------------------------
     def locate(self, points, coords="birational", outside="none", chunk_size=CHUNK_SIZE,
@@ -552,3 +568,44 @@ class Locator:
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
     """One-shot :meth:`Locator.locate`: ``cell_ids, stu = hexmap.locate(mesh, points)``."""
     return Locator(mesh, weights=weights, tol=tol).locate(points, coords=coords, outside=outside)
+
+
+def polytope_distances(x, corners, planes, eps):
+    """Euclidean distance from points to convex hexahedra with planar faces, and the foot.
+
+    Parameters
+    ----------
+    x : (m, 3) float, points (in each cell's local frame)
+    corners : (m, 8, 3) float, the cell of each point (same frame)
+    planes : (m, 6, 4) float, its inward unit-normal face planes (same frame)
+    eps : (m,) float, inside tolerance (absolute)
+
+    The nearest point of a convex polytope to an outside point lies in a face, on an edge
+    or at a vertex: the projection onto a face plane counts when it satisfies the other
+    five plane inequalities; edges are clamped segments.  Inside points get distance 0 and
+    themselves as foot.  Returns ``(dist (m,), foot (m, 3))``.
+    """
+    from .reference import EDGES
+    m = x.shape[0]
+    S = planes[:, :, 0] + np.einsum("mfi,mi->mf", planes[:, :, 1:], x)        # (m, 6)
+    feet = [corners]                                                         # vertices
+    a, b = corners[:, EDGES[:, 0]], corners[:, EDGES[:, 1]]                  # (m, 12, 3)
+    ab = b - a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("mei,mei->me", x[:, None, :] - a, ab) / np.einsum("mei,mei->me", ab, ab)
+    feet.append(a + np.clip(np.nan_to_num(t), 0.0, 1.0)[..., None] * ab)
+    proj = x[:, None, :] - S[..., None] * planes[:, :, 1:]                   # (m, 6, 3)
+    Sp = planes[:, None, :, 0] + np.einsum("mgi,mfi->mfg", planes[:, :, 1:], proj)
+    Sp[:, np.arange(6), np.arange(6)] = 0.0
+    ok = Sp.min(axis=2) >= -eps[:, None]
+    feet.append(np.where(ok[..., None], proj, np.nan))
+    feet = np.concatenate(feet, axis=1)                                      # (m, 26, 3)
+    d = np.sqrt(((feet - x[:, None, :]) ** 2).sum(axis=2))
+    d = np.where(np.isfinite(d), d, np.inf)
+    k = np.argmin(d, axis=1)
+    dist = d[np.arange(m), k]
+    foot = feet[np.arange(m), k]
+    inside = S.min(axis=1) >= -eps
+    dist[inside] = 0.0
+    foot[inside] = x[inside]
+    return dist, foot + 0.0

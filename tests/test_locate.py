@@ -277,3 +277,35 @@ def test_sparse_level_is_hashed_and_correct():
     want = brute_force(loc, pts)
     np.testing.assert_array_equal(loc.locate(pts).cell_ids, want)
     np.testing.assert_array_equal(Locator(mesh, engine="numpy").locate(pts).cell_ids, want)
+
+
+def test_nearest_is_the_exact_nearest_cell():
+    # Oracle: a graded box grid moved rigidly; the distance from a point to an axis-aligned
+    # box is |max(lo - y, 0, y - hi)| in the box frame, and rigid motions keep distances.
+    from scipy.spatial.transform import Rotation
+    from hexmap import samples
+    rng = np.random.default_rng(11)
+    spacing = [np.cumsum(np.r_[0, rng.uniform(0.05, 1.0, n)]) for n in (5, 4, 3)]
+    grid = samples.box_grid((5, 4, 3), spacing=spacing)
+    rot = Rotation.random(random_state=3).as_matrix()
+    shift = np.array([10.0, -3.0, 7.0])
+    mesh = hexmap.Mesh(grid.points @ rot.T + shift, grid.cells)
+    lo, hi = grid.corners.min(axis=1), grid.corners.max(axis=1)          # (n, 3) boxes
+    span = grid.points.max(axis=0) - grid.points.min(axis=0)
+    y = grid.points.min(axis=0) - 0.5 * span + 2.0 * span * rng.random((400, 3))
+    gap = np.maximum(np.maximum(lo[None] - y[:, None], 0.0), y[:, None] - hi[None])
+    exact = np.sqrt((gap ** 2).sum(axis=2))                                # (k, n)
+    outside = exact.min(axis=1) > 1e-9
+    y = y[outside]
+    exact = exact[outside]
+    res = hexmap.Locator(mesh).locate(y @ rot.T + shift, outside="nearest")
+    assert not res.inside.any()
+    np.testing.assert_allclose(res.distance, exact.min(axis=1), rtol=1e-12, atol=1e-12)
+    best = exact.min(axis=1)
+    picked = exact[np.arange(len(y)), res.cell_ids]
+    np.testing.assert_allclose(picked, best, rtol=1e-12, atol=1e-12)   # a nearest cell
+    # the returned coordinates are the nearest point of that cell
+    foot = hexmap.forward(mesh.corners[res.cell_ids], hexmap.Locator(mesh).weights[res.cell_ids],
+                          res.stu)
+    np.testing.assert_allclose(np.linalg.norm(foot - (y @ rot.T + shift), axis=1), best,
+                               rtol=1e-9, atol=1e-9)
