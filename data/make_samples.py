@@ -19,6 +19,8 @@ SEED = 2023
 def projective():
     """6 x 5 x 4 cells: the unit-cube grid under a projective map (Configuration 1)."""
     mesh, h = samples.projective_grid((6, 5, 4), seed=SEED, strength=0.35)
+    # A point field to transfer: affine, so `hexmap transfer` reproduces it exactly.
+    mesh.point_data["temperature"] = 20.0 + mesh.points @ np.array([5.0, -3.0, 2.0])
     return mesh, h
 
 
