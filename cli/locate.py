@@ -4,7 +4,9 @@ Reads points from CSV, NPY or a VTK file (.vtp/.vtu/.vtk/.vts: its points), loca
 exactly (face-plane inside test, closed-form inverse; see ``docs/locate.md``) and writes
 ``cell_id, s, t, u`` (plus ``inside``, and ``distance`` / ``iterations`` / ``converged`` where
 they apply) as CSV, NPY or VTP.  Prints a summary (found / outside counts, time) on stderr,
-or a JSON report on stdout with ``--json``.  Exit code 0 when every point was located (or
+or a JSON report on stdout with ``--json``.  .npy/.csv points and output are streamed
+(``--chunk-size`` points at a time, bounded memory); VTK points are read whole and a .vtp
+output is written whole.  Exit code 0 when every point was located (or
 assigned its nearest cell), 1 when some are outside the mesh or Newton did not converge,
 2 when the command could not run.
 """
@@ -35,8 +37,9 @@ def add_locate_options(parser):
                              "least -X times the cell size (default 1e-10)")
     from hexmap.locate import CHUNK_SIZE
     parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
-                        help="points processed per chunk (bounds the temporary memory to "
-                             f"~100 bytes per point of a chunk; default {CHUNK_SIZE})")
+                        help="points read, processed and written per chunk: .npy/.csv points "
+                             "and .npy/.csv output stream, so memory is ~250 bytes per point "
+                             f"of a chunk whatever the number of points (default {CHUNK_SIZE})")
 
 
 def build_locator(args, mesh):
@@ -79,37 +82,118 @@ def add_arguments(parser):
     add_common(parser)
 
 
+def check_chunk_size(args):
+    from hexmap.errors import InvalidArgumentError
+    if args.chunk_size < 1:
+        raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
+
+
+def open_progress(args, n_points, path, label):
+    """A :class:`Progress` over ``n_points``; for a CSV (count unknown) over its line count,
+    counted only when the bar shows."""
+    bar = Progress(n_points or 1, label, quiet=args.quiet)
+    if n_points is None and bar.enabled:
+        with open(path, "rb") as fh:
+            bar.total = max(sum(block.count(b"\n") for block in iter(
+                lambda: fh.read(1 << 24), b"")), 1)
+    return bar
+
+
+def outside_error(first, point):
+    """The ``--outside error`` failure for point ``first`` (its row in the whole input)."""
+    from hexmap.errors import InvalidArgumentError
+    return InvalidArgumentError(f"point {first} {np.asarray(point).tolist()} is inside no cell "
+                                "(beyond the tolerance); use --outside nearest or none to "
+                                "accept such points.")
+
+
+class Timer:
+    """Seconds spent per named phase, summed over chunks: ``with timer("read"): ...``."""
+
+    def __init__(self):
+        self.seconds = {}
+
+    def __call__(self, phase):
+        import contextlib
+
+        @contextlib.contextmanager
+        def timed():
+            t = time.perf_counter()
+            try:
+                yield
+            finally:
+                self.seconds[phase] = self.seconds.get(phase, 0.0) + time.perf_counter() - t
+        return timed()
+
+    def chunks(self, iterator, phase="read"):
+        """``iterator``'s items, the time spent producing them counted as ``phase``."""
+        while True:
+            with self(phase):
+                item = next(iterator, None)
+            if item is None:
+                return
+            yield item
+
+
+def _add_summary(total, part):
+    if total is None:
+        return dict(part)
+    out = {k: total[k] + v for k, v in part.items() if k != "max_iterations"}
+    out["max_iterations"] = max(total["max_iterations"], part["max_iterations"])
+    return out
+
+
 def run(args):
+    """Stream the points: read a chunk, locate it, append its rows to OUT (.npy and .csv in
+    and out keep memory bounded by the chunk; VTK points are read whole, .vtp written whole).
+    """
     import hexmap
-    from hexmap.io import read_points, write_points
+    from hexmap.io import PointsWriter, iter_points
 
     guard_output(args.output, args.mesh, args.points)
-    t0 = time.perf_counter()
-    mesh = hexmap.read(args.mesh)
-    points = read_points(args.points)
-    info(args, f"{args.mesh}: {mesh.n_cells} hexahedra; {args.points}: {len(points)} points")
-    loc = build_locator(args, mesh)
-    t1 = time.perf_counter()
-    bar = Progress(len(points), "locate", quiet=args.quiet)
-    try:
-        res = loc.locate(points, coords=args.coords, outside=args.outside,
-                         chunk_size=args.chunk_size, progress=bar)
-    finally:
-        bar.close()
-    t2 = time.perf_counter()
-    arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
-              "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
-    if args.outside == "nearest":
-        arrays["distance"] = res.distance
-    if args.coords == "trilinear":
-        arrays["iterations"] = res.iterations
-        arrays["converged"] = res.converged.astype(np.uint8)
-    write_points(args.output, points, arrays, protect=(args.mesh, args.points))
-    t3 = time.perf_counter()
-    summary = res.summary()
+    check_chunk_size(args)
+    timer = Timer()
+    with timer("index"):
+        mesh = hexmap.read(args.mesh)
+        n_points, chunks = iter_points(args.points, args.chunk_size)
+        info(args, f"{args.mesh}: {mesh.n_cells} hexahedra; {args.points}: "
+                   + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
+        loc = build_locator(args, mesh)
+    policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
+    summary, done = None, 0
+    with PointsWriter(args.output, protect=(args.mesh, args.points)) as out:
+        bar = open_progress(args, n_points, args.points, "locate")
+        try:
+            for points in timer.chunks(chunks):
+                with timer("locate"):
+                    res = loc.locate(points, coords=args.coords, outside=policy,
+                                     chunk_size=args.chunk_size,
+                                     progress=lambda d, done=done: bar(done + d))
+                if args.outside == "error" and not res.inside.all():
+                    first = int(np.flatnonzero(~res.inside)[0])
+                    raise outside_error(done + first, points[first])
+                arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
+                          "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
+                if args.outside == "nearest":
+                    arrays["distance"] = res.distance
+                if args.coords == "trilinear":
+                    arrays["iterations"] = res.iterations
+                    arrays["converged"] = res.converged.astype(np.uint8)
+                with timer("write"):
+                    out.write(points, arrays)
+                summary = _add_summary(summary, res.summary())
+                done += len(points)
+        finally:
+            bar.close()
+        closing = time.perf_counter()
+    timer.seconds["write"] = timer.seconds.get("write", 0.0) + time.perf_counter() - closing
+    sec = timer.seconds
+    t_locate = sec.get("locate", 0.0)
+    t_index = sec.get("index", 0.0) + sec.get("read", 0.0)
     report = dict(summary, mesh=args.mesh, points_file=args.points, output=args.output,
                   coords=args.coords, outside_policy=args.outside,
-                  seconds={"read_and_index": t1 - t0, "locate": t2 - t1, "write": t3 - t2},
+                  seconds={"read_and_index": t_index, "locate": t_locate,
+                           "write": sec.get("write", 0.0)},
                   index=loc.stats())
     if args.json:
         dump_json(report)
@@ -118,5 +202,5 @@ def run(args):
                   else "")
                + f", {summary['outside']} outside"
                + (f", {summary['unconverged']} not converged" if summary["unconverged"] else "")
-               + f" in {t2 - t1:.3f} s (index and read {t1 - t0:.3f} s); wrote {args.output}")
+               + f" in {t_locate:.3f} s (index and read {t_index:.3f} s); wrote {args.output}")
     return 1 if summary["outside"] or summary["unconverged"] else 0

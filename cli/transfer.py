@@ -6,8 +6,9 @@ interpolated (rational basis for ``--coords birational``, trilinear for ``trilin
 data taken from the containing cell; OUT gets them as point data plus ``valid`` (1 inside the
 source) and ``cell_id`` (the source cell, -1 none).  A mesh TARGET is written as a mesh (OUT
 .vtu/.vts/.vtk/...) or, with a .csv/.npy/.vtp OUT, as its points; a .vti/.vtr TARGET with
-an OUT of the same extension is written as the same image / rectilinear grid.  Exit codes as for
-``hexmap locate``.
+an OUT of the same extension is written as the same image / rectilinear grid.  A .npy/.csv
+TARGET with a .npy/.csv OUT is streamed in bounded memory (as ``hexmap locate``).  Exit codes
+as for ``hexmap locate``.
 """
 
 import time
@@ -15,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hexmap.cli._common import Progress, add_common, dump_json, guard_output, info
-from hexmap.cli.locate import add_locate_options, build_locator
+from hexmap.cli._common import add_common, dump_json, guard_output, info
+from hexmap.cli.locate import (Timer, add_locate_options, build_locator, check_chunk_size,
+                               open_progress, outside_error)
 
 _POINT_FORMATS = (".csv", ".npy", ".vtp")
 
@@ -43,64 +45,99 @@ def add_arguments(parser):
 
 
 def run(args):
+    """A point-cloud TARGET (.npy, .csv) written as points (.npy, .csv) is streamed chunk by
+    chunk in bounded memory; a mesh TARGET written as points streams its output; a .vtp TARGET
+    is read whole and a .vtp OUT written whole; a mesh OUT is written at once."""
     import hexmap
     from hexmap.errors import InvalidArgumentError
-    from hexmap.io import read_points, write_like, write_points
+    from hexmap.io import PointsWriter, iter_points, write_like
     from hexmap.transfer import CELL_ID_NAME, VALID_NAME, sample
 
     guard_output(args.output, args.source, args.target)
-    t0 = time.perf_counter()
-    source = hexmap.read(args.source)
+    check_chunk_size(args)
     as_points = Path(args.target).suffix.lower() in _POINT_FORMATS
-    target = read_points(args.target) if as_points else hexmap.read(args.target)
-    pts = target if as_points else target.points
     out_points = Path(args.output).suffix.lower() in _POINT_FORMATS
     if as_points and not out_points:
         raise InvalidArgumentError(f"-o {args.output}: a point-cloud TARGET is written as "
                                    f"points; give a {', '.join(_POINT_FORMATS)} file.")
-    weights_field = args.weights
-    cell_fields = _names(args.cell_fields)
-    if cell_fields is None:
-        cell_fields = [n for n in source.cell_data if n != weights_field]
-    info(args, f"{args.source}: {source.n_cells} hexahedra, fields "
-               f"{sorted(source.point_data)} / cell {sorted(source.cell_data)}; "
-               f"{args.target}: {len(pts)} points")
-    loc = build_locator(args, source)
-    t1 = time.perf_counter()
-    bar = Progress(len(pts), "transfer", quiet=args.quiet)
+    timer = Timer()
+    with timer("index"):
+        source = hexmap.read(args.source)
+        if as_points:
+            target = None
+            n_points, chunks = iter_points(args.target, args.chunk_size)
+        else:
+            target = hexmap.read(args.target)
+            n_points, size = target.n_points, args.chunk_size
+            chunks = (target.points[a:a + size] for a in range(0, max(n_points, 1), size))
+        weights_field = args.weights
+        cell_fields = _names(args.cell_fields)
+        if cell_fields is None:
+            cell_fields = [n for n in source.cell_data if n != weights_field]
+        info(args, f"{args.source}: {source.n_cells} hexahedra, fields "
+                   f"{sorted(source.point_data)} / cell {sorted(source.cell_data)}; "
+                   f"{args.target}: "
+                   + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
+        loc = build_locator(args, source)
+    protect = (args.source, args.target)
+    policy = "none" if args.outside == "error" and out_points else args.outside
+    counts = {"points": 0, "found": 0, "assigned": 0}
+    fields = None
+    bar = open_progress(args, n_points, args.target, "transfer")
+
+    def transfer(points, done=0):
+        result = sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
+                        coords=args.coords, outside=policy, locator=loc,
+                        chunk_size=args.chunk_size, progress=lambda d: bar(done + d))
+        valid = result[VALID_NAME].astype(bool)
+        if policy != args.outside and not valid.all():
+            first = int(np.flatnonzero(~valid)[0])
+            raise outside_error(done + first, points[first])
+        counts["points"] += len(points)
+        counts["found"] += int(valid.sum())
+        counts["assigned"] += int((result[CELL_ID_NAME] >= 0).sum())
+        return result
+
     try:
-        result = sample(source, pts, point_data=_names(args.fields), cell_data=cell_fields,
-                        coords=args.coords, outside=args.outside, locator=loc,
-                        chunk_size=args.chunk_size, progress=bar)
+        if out_points:
+            with PointsWriter(args.output, protect=protect) as out:
+                for points in timer.chunks(chunks):
+                    with timer("transfer"):
+                        result = transfer(points, counts["points"])
+                    with timer("write"):
+                        out.write(points, result)
+                    fields = fields or list(result)
+                closing = time.perf_counter()
+            timer.seconds["write"] = timer.seconds.get("write", 0.0) + time.perf_counter() - closing
+        else:
+            with timer("transfer"):
+                result = transfer(target.points)
+            fields = list(result)
+            with timer("write"):
+                merged = dict(target.point_data)
+                merged.update(result)
+                like = Path(args.target).suffix.lower() in (".vti", ".vtr")
+                if like and Path(args.output).suffix.lower() == Path(args.target).suffix.lower():
+                    # An image / rectilinear TARGET comes back as the same kind of grid.
+                    write_like(args.output, args.target, merged, protect=protect)
+                else:
+                    hexmap.write(args.output, target.copy(point_data=merged),
+                                 overwrite_protect=protect)
     finally:
         bar.close()
-    t2 = time.perf_counter()
-    protect = (args.source, args.target)
-    like = Path(args.target).suffix.lower() in (".vti", ".vtr")
-    if out_points:
-        write_points(args.output, pts, result, protect=protect)
-    elif like and Path(args.output).suffix.lower() == Path(args.target).suffix.lower():
-        # An image / rectilinear TARGET comes back as the same kind of grid.
-        merged = dict(target.point_data)
-        merged.update(result)
-        write_like(args.output, args.target, merged, protect=protect)
-    else:
-        merged = dict(target.point_data)
-        merged.update(result)
-        hexmap.write(args.output, target.copy(point_data=merged), overwrite_protect=protect)
-    t3 = time.perf_counter()
-    valid = result[VALID_NAME].astype(bool)
-    assigned = int((result[CELL_ID_NAME] >= 0).sum())
-    report = {"points": len(pts), "found": int(valid.sum()), "nearest": assigned - int(valid.sum()),
-              "outside": len(pts) - assigned,
-              "fields": [n for n in result if n not in (VALID_NAME, CELL_ID_NAME)],
+    sec = timer.seconds
+    k = counts["points"]
+    report = {"points": k, "found": counts["found"],
+              "nearest": counts["assigned"] - counts["found"], "outside": k - counts["assigned"],
+              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
               "source": args.source, "target": args.target, "output": args.output,
               "coords": args.coords, "outside_policy": args.outside,
-              "seconds": {"read_and_index": t1 - t0, "transfer": t2 - t1, "write": t3 - t2}}
+              "seconds": {"read_and_index": sec.get("index", 0.0) + sec.get("read", 0.0),
+                          "transfer": sec.get("transfer", 0.0), "write": sec.get("write", 0.0)}}
     if args.json:
         dump_json(report)
-    info(args, f"sampled {len(report['fields'])} field(s) at {len(pts)} points: "
+    info(args, f"sampled {len(report['fields'])} field(s) at {k} points: "
                f"{report['found']} inside, {report['outside']} outside"
                + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
-               + f" in {t2 - t1:.3f} s; wrote {args.output}")
+               + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
     return 1 if report["outside"] else 0

@@ -99,3 +99,196 @@ def test_transfer_to_image_data_keeps_the_grid(tmp_path, capsys):
     exact = out.points[valid] @ [1.0, 2.0, -1.0] + 0.5
     assert np.abs(out.point_data["f"][valid] - exact).max() <= 1e-12   # affine: exact
     assert (out.point_data["cell_id"][~valid] == -1).all()
+
+
+# -- streaming: chunked reads and writes give the in-memory results in bounded memory --------
+
+LOCATE_FLAGS = [[], ["--outside", "nearest", "--coords", "trilinear"]]
+
+
+@pytest.mark.parametrize("flags", LOCATE_FLAGS)
+@pytest.mark.parametrize("src", ["p.csv", "q.npy"])
+@pytest.mark.parametrize("ext", [".csv", ".npy", ".vtp"])
+def test_locate_streams_the_in_memory_result(files, src, ext, flags):
+    # Chunks of 7 points (40 points: 6 chunks, the last short) write the bytes that
+    # write_points writes for the whole result at once (what `hexmap locate` wrote before it
+    # streamed).
+    from hexmap.io import write_points
+    d, mesh, _ = files
+    codes = [main(["locate", str(d / "m.vtu"), str(d / src), "-o", str(d / f"{name}{ext}"),
+                   "-q", "--chunk-size", size] + flags)
+             for name, size in (("small", "7"), ("big", "1048576"))]
+    assert codes[0] == codes[1] == (1 if src == "q.npy" and not flags else 0)
+    pts = read_points(d / src)
+    res = hexmap.Locator(mesh).locate(pts, coords="trilinear" if flags else "birational",
+                                      outside="nearest" if flags else "none")
+    arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
+              "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
+    if flags:
+        arrays.update(distance=res.distance, iterations=res.iterations,
+                      converged=res.converged.astype(np.uint8))
+    write_points(d / f"want{ext}", pts, arrays)
+    if ext == ".vtp":
+        import pyvista as pv
+        got, want = pv.read(d / f"small{ext}"), pv.read(d / f"want{ext}")
+        np.testing.assert_array_equal(got.points, want.points)
+        for name in arrays:
+            np.testing.assert_array_equal(got.point_data[name], want.point_data[name])
+    else:
+        want = (d / f"want{ext}").read_bytes()
+        assert (d / f"small{ext}").read_bytes() == want == (d / f"big{ext}").read_bytes()
+
+
+@pytest.mark.parametrize("target", ["p.npy", "p.csv", "m.vtu"])
+@pytest.mark.parametrize("ext", [".csv", ".npy"])
+def test_transfer_streams_the_in_memory_result(files, tmp_path, target, ext):
+    from hexmap.io import write_points
+    d, mesh, _ = files
+    vec = mesh.copy(point_data={"f": mesh.point_data["f"], "v": mesh.points * [1.0, -2.0, 3.0]})
+    hexmap.write(d / "mv.vtu", vec)
+    outs = []
+    for size in ("7", "1048576"):
+        out = d / f"t{size}{ext}"
+        assert main(["transfer", str(d / "mv.vtu"), str(d / target), "-o", str(out), "-q",
+                     "--chunk-size", size]) == 0
+        outs.append(out.read_bytes())
+    pts = hexmap.read(d / target).points if target == "m.vtu" else read_points(d / target)
+    write_points(d / f"want{ext}", pts, hexmap.sample(vec, pts))
+    assert outs[0] == outs[1] == (d / f"want{ext}").read_bytes()
+
+
+def test_streaming_errors_name_the_row_and_leave_no_file(files, capsys):
+    d, mesh, pts = files
+    far = pts.copy()
+    far[30] = [50.0, 50.0, 50.0]
+    np.save(d / "far.npy", far)
+    for verb in ("locate", "transfer"):
+        out = d / f"{verb}.npy"
+        assert main([verb, str(d / "m.vtu"), str(d / "far.npy"), "-o", str(out),
+                     "--outside", "error", "--chunk-size", "7"]) == 2
+        assert "point 30 [50.0, 50.0, 50.0] is inside no cell" in capsys.readouterr().err
+    bad = (d / "p.csv").read_text().splitlines()
+    bad[25] = "nan,0,0"                                 # data row 24 (line 1 is the header)
+    (d / "bad.csv").write_text("\n".join(bad) + "\n")
+    assert main(["locate", str(d / "m.vtu"), str(d / "bad.csv"), "-o", str(d / "x.csv"),
+                 "--chunk-size", "7"]) == 2
+    assert "1 point(s) have NaN or infinite coordinates (first rows: [24])" in \
+        capsys.readouterr().err
+    (d / "bad.csv").write_text("x,y,z\n" + "1,2,3\n" * 9 + "1,2\n")
+    assert main(["locate", str(d / "m.vtu"), str(d / "bad.csv"), "-o", str(d / "x.csv"),
+                 "--chunk-size", "4"]) == 2
+    assert "not numeric or has a different number of columns (in lines 10-11" in \
+        capsys.readouterr().err
+    assert main(["locate", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "x.txt")]) == 2
+    assert "unknown points output format '.txt'" in capsys.readouterr().err
+    left = [p.name for p in d.iterdir() if p.name.startswith(("x", "locate", "transfer", "."))]
+    assert left == []                                   # no output, no temporary file
+
+
+@pytest.mark.parametrize("ext", [".csv", ".npy"])
+def test_locate_empty_points(files, ext, capsys):
+    d, mesh, _ = files
+    src = d / f"empty{ext}"
+    if ext == ".csv":
+        src.write_text("# no points\nx,y,z\n")
+    else:
+        np.save(src, np.zeros((0, 3)))
+    assert main(["locate", str(d / "m.vtu"), str(src), "-o", str(d / "o.npy"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["points"] == 0
+    rec = np.load(d / "o.npy")
+    assert rec.shape == (0,) and rec.dtype.names == ("x", "y", "z", "cell_id", "s", "t", "u",
+                                                     "inside")
+
+
+@pytest.mark.parametrize("layout", ["plain", "fortran", "int32", "fields"])
+def test_iter_points_npy_layouts(tmp_path, layout):
+    from hexmap.io import iter_points
+    pts = np.random.default_rng(4).standard_normal((11, 3))
+    arr = {"plain": pts, "fortran": np.asfortranarray(pts),
+           "int32": (pts * 100).astype(np.int32)}.get(layout)
+    if layout == "fields":
+        arr = np.zeros(11, dtype=[("id", "i4"), ("z", "f4"), ("x", "f8"), ("y", "f8")])
+        arr["x"], arr["y"], arr["z"] = pts.T
+    np.save(tmp_path / "p.npy", arr)
+    n, chunks = iter_points(tmp_path / "p.npy", 4)
+    chunks = list(chunks)
+    assert n == 11 and [len(c) for c in chunks] == [4, 4, 3]
+    np.testing.assert_array_equal(np.concatenate(chunks), read_points(tmp_path / "p.npy"))
+
+
+@pytest.mark.parametrize("content, match", [
+    (np.zeros((4, 2)), r"\(k, 3\) numeric array; got shape \(4, 2\)"),
+    (np.zeros((4, 3), dtype="U3"), r"\(k, 3\) numeric array"),
+    ("truncated", "shorter than its header says: 9 rows of 24 bytes"),
+])
+def test_iter_points_npy_errors(tmp_path, content, match):
+    from hexmap.errors import MeshFormatError
+    from hexmap.io import iter_points
+    path = tmp_path / "p.npy"
+    if isinstance(content, str):
+        np.save(path, np.zeros((9, 3)))
+        path.write_bytes(path.read_bytes()[:-30])
+    else:
+        np.save(path, content)
+    with pytest.raises(MeshFormatError, match=rf"p\.npy: .*{match}"):
+        iter_points(path, 4)
+    with pytest.raises(hexmap.errors.InvalidArgumentError, match="`chunk_size` must be >= 1"):
+        iter_points(tmp_path / "p.npy", 0)
+
+
+def test_points_writer_fixes_the_columns_and_is_atomic(tmp_path):
+    from hexmap.errors import InvalidArgumentError, OutputExistsError
+    from hexmap.io import PointsWriter
+    path = tmp_path / "o.npy"
+    with pytest.raises(InvalidArgumentError, match="every chunk needs the same"):
+        with PointsWriter(path) as out:
+            out.write(np.zeros((2, 3)), {"a": np.zeros(2)})
+            out.write(np.zeros((2, 3)), {"a": np.zeros(2, dtype=np.int64)})
+    assert list(tmp_path.iterdir()) == []
+    np.save(path, np.ones((1, 3)))
+    with pytest.raises(OutputExistsError):
+        with PointsWriter(path, protect=[path]):
+            pass
+    with PointsWriter(path) as out:              # replaces an output, not an input
+        out.write(np.zeros((2, 3)))
+    np.testing.assert_array_equal(np.load(path), np.zeros((2, 3)))
+
+
+def test_locate_streaming_memory_is_bounded(tmp_path):
+    # 2e6 points in chunks of 1e5: the in-memory path would hold >= 250 MB (points,
+    # results, output records); streaming holds a few chunks.  Measured in a fresh process
+    # whose peak RSS (VmHWM) is reset after warming up (Linux clear_refs).
+    import subprocess
+    import sys
+    from pathlib import Path
+    if not Path("/proc/self/clear_refs").exists():
+        pytest.skip("needs Linux /proc/self/clear_refs to reset the peak RSS")
+    script = f"""
+import re, numpy as np, hexmap
+from hexmap.cli.main import main
+from hexmap.samples import apply_homography, projective_grid
+d = {str(tmp_path)!r}
+mesh, h = projective_grid((3, 3, 3), seed=2)
+hexmap.write(d + "/m.vtu", mesh)
+big = np.lib.format.open_memmap(d + "/big.npy", mode="w+", dtype=np.float64, shape=(2000000, 3))
+for a in range(0, 2000000, 100000):
+    big[a:a + 100000] = apply_homography(h, np.random.default_rng(a).uniform(size=(100000, 3)))
+big.flush(); del big
+np.save(d + "/warm.npy", apply_homography(h, np.random.default_rng(0).uniform(size=(1000, 3))))
+main(["locate", d + "/m.vtu", d + "/warm.npy", "-o", d + "/warm_out.npy", "-q"])   # JIT load
+def kb(key):
+    return int(re.search(key + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1))
+open("/proc/self/clear_refs", "w").write("5")
+base = kb("VmRSS")
+rc = main(["locate", d + "/m.vtu", d + "/big.npy", "-o", d + "/out.npy", "-q",
+           "--chunk-size", "100000"])
+print(rc, kb("VmHWM") - base)
+"""
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+    rc, grown_kb = map(int, run.stdout.split())
+    assert rc == 0
+    print(f"peak RSS grew by {grown_kb} kB")
+    assert grown_kb < 80_000, f"peak RSS grew by {grown_kb} kB"
+    assert np.load(tmp_path / "out.npy", mmap_mode="r").shape == (2000000,)

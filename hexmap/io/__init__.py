@@ -27,10 +27,11 @@ from pathlib import Path
 
 from ..errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
 from ._atomic import atomic_output
-from ._points import read_points, write_points
+from ._points import PointsWriter, iter_points, read_points, write_points
 
 __all__ = ["read", "write", "atomic_output", "to_pyvista", "from_pyvista", "read_points",
-           "write_points", "write_like", "READ_FORMATS", "WRITE_FORMATS"]
+           "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
+           "WRITE_FORMATS"]
 
 _VTK_READ = (".vtu", ".vtk", ".vts", ".vti", ".vtr")
 _VTK_WRITE = (".vtu", ".vtk", ".vts")

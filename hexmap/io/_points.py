@@ -1,14 +1,22 @@
 """Point clouds: CSV, NPY and VTK point sets in; CSV, NPY and VTP with named arrays out."""
 
+import contextlib
+import itertools
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError, MeshFormatError
-from ._atomic import atomic_output
+from ..errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
+                      MeshFormatError, OutputWriteError)
+from ._atomic import atomic_output, check_output_path
 
 POINT_READ_FORMATS = (".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts")
 POINT_WRITE_FORMATS = (".csv", ".npy", ".vtp")
+#: Formats :func:`iter_points` reads and :class:`PointsWriter` writes in bounded memory.
+STREAM_FORMATS = (".csv", ".npy")
+#: Points per chunk of :func:`iter_points` by default.
+STREAM_CHUNK = 1 << 20
 
 
 def _is_number(text):
@@ -19,34 +27,163 @@ def _is_number(text):
         return False
 
 
-def _read_csv(path):
-    with open(path, encoding="utf-8-sig") as fh:
-        lines = [ln for ln in fh.read().splitlines() if ln.strip() and not ln.startswith("#")]
-    if not lines:
-        return np.zeros((0, 3))
-    delim = "," if "," in lines[0] else None
-    first = [f.strip() for f in lines[0].split(delim)]
-    columns, named = [0, 1, 2], False
-    if not all(_is_number(f) for f in first):       # a header line
-        names = [f.lower().strip('"\'') for f in first]
-        if all(c in names for c in "xyz"):
-            columns, named = [names.index(c) for c in "xyz"], True
-        elif len(names) != 3:
-            raise MeshFormatError(f"{path}: the CSV header {first} has no x, y, z columns; "
-                                  "name them x,y,z or give exactly 3 columns.")
-        lines = lines[1:]
+def _data_lines(lines):
+    return [ln for ln in lines if ln.strip() and not ln.startswith("#")]
+
+
+def _csv_chunks(path, chunk_size):
+    """Open a CSV points file: ``(None, iterator of (m, 3) float64)`` (rules: read_points).
+
+    The layout (delimiter, header, which columns are x, y, z) comes from the first data line,
+    read now; rows are parsed in blocks of ``chunk_size`` lines with ``np.loadtxt`` (its
+    float parsing is correctly rounded, as ``float()``)."""
+    fh = open(path, encoding="utf-8-sig")
     try:
-        rows = [[float(f) for f in ln.split(delim)] for ln in lines]
-        table = np.array(rows, dtype=np.float64)
-    except ValueError as exc:
-        raise MeshFormatError(f"{path}: a CSV row is not numeric or has a different number of "
-                              f"columns ({exc}); fix the file.") from None
-    if table.ndim != 2 or (table.size and table.shape[1] < 3) or (
-            table.size and table.shape[1] != 3 and not named):
-        width = table.shape[1] if table.ndim == 2 else 0
-        raise MeshFormatError(f"{path}: expected 3 columns x, y, z; got {width}. Give 3 "
-                              "columns or a header naming x, y, z.")
-    return table[:, columns] if table.size else np.zeros((0, 3))
+        lineno, first = 0, None
+        for ln in fh:
+            lineno += 1
+            if ln.strip() and not ln.startswith("#"):
+                first = ln
+                break
+        if first is None:
+            fh.close()
+            return 0, iter([np.zeros((0, 3))])
+        delim = "," if "," in first else None
+        fields = [f.strip() for f in first.split(delim)]
+        columns, named, pending = [0, 1, 2], False, [first]
+        if not all(_is_number(f) for f in fields):       # a header line
+            names = [f.lower().strip('"\'') for f in fields]
+            if all(c in names for c in "xyz"):
+                columns, named = [names.index(c) for c in "xyz"], True
+            elif len(names) != 3:
+                raise MeshFormatError(f"{path}: the CSV header {fields} has no x, y, z columns; "
+                                      "name them x,y,z or give exactly 3 columns.")
+            pending = []
+    except BaseException:
+        fh.close()
+        raise
+
+    def parse(lines, line0):
+        try:
+            table = np.loadtxt(lines, delimiter=delim, comments=None, dtype=np.float64, ndmin=2)
+        except ValueError as exc:
+            raise MeshFormatError(f"{path}: a CSV row is not numeric or has a different number "
+                                  f"of columns (in lines {line0}-{line0 + len(lines) - 1}: "
+                                  f"{exc}); fix the file.") from None
+        width = table.shape[1]
+        if width < 3 or (width != 3 and not named) or width <= max(columns):
+            raise MeshFormatError(f"{path}: expected 3 columns x, y, z; got {width}. Give 3 "
+                                  "columns or a header naming x, y, z.")
+        return table[:, columns] if columns != [0, 1, 2] or width != 3 else table
+
+    def chunks(lineno=lineno, pending=pending):
+        line0 = lineno if pending else lineno + 1   # file line of the block's first line
+        with fh:
+            while True:
+                block = pending + list(itertools.islice(fh, chunk_size - len(pending)))
+                pending = []
+                if not block:
+                    return
+                lines = _data_lines(block)
+                if lines:
+                    yield parse(lines, line0)
+                line0 += len(block)
+
+    return None, chunks()
+
+
+def _npy_layout(path):
+    """``(shape, dtype, fortran_order, data offset)`` from a .npy header."""
+    from numpy.lib import format as npy_format
+    try:
+        with open(path, "rb") as fh:
+            version = npy_format.read_magic(fh)
+            reader = {1: npy_format.read_array_header_1_0,
+                      2: npy_format.read_array_header_2_0}.get(version[0])
+            if reader is None:                          # format 3.0 (utf-8 field names)
+                shape, fortran, dtype = npy_format._read_array_header(fh, version)
+            else:
+                shape, fortran, dtype = reader(fh)
+            return shape, dtype, fortran, fh.tell()
+    except (ValueError, OSError) as exc:
+        raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from None
+
+
+def _npy_chunks(path, chunk_size):
+    """``(k, iterator of (m, 3) float64)`` over a .npy file, read ``chunk_size`` rows at a
+    time (sequential reads, so neither the array nor a mapping of it stays in memory)."""
+    shape, dtype, fortran, offset = _npy_layout(path)
+    if dtype.hasobject:
+        raise MeshFormatError(f"{path}: not a readable .npy file (it holds Python objects).")
+    names = dtype.names
+    xyz = bool(names) and all(c in names for c in "xyz")
+    if xyz:
+        ok = len(shape) == 1 and all(dtype[c].kind in "biuf" and dtype[c].shape == ()
+                                     for c in "xyz")
+        shape = shape + (3,)
+    else:
+        ok = len(shape) == 2 and shape[1] == 3 and dtype.kind in "biuf"
+    if not ok:
+        raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "
+                              f"{shape} dtype {dtype}.")
+    k = shape[0]
+    row = dtype if xyz else np.dtype((dtype, (3,)))
+    if k * row.itemsize > Path(path).stat().st_size - offset:
+        raise MeshFormatError(f"{path}: not a readable .npy file (shorter than its header "
+                              f"says: {k} rows of {row.itemsize} bytes).")
+
+    def chunks():
+        mapped = np.load(path, mmap_mode="r") if fortran and k else None
+        with open(path, "rb") as fh:
+            fh.seek(offset)
+            for a in range(0, max(k, 1), chunk_size):
+                m = min(chunk_size, k - a)
+                if mapped is not None:                  # (k, 3) in Fortran order: columns
+                    part = mapped[a:a + m]
+                else:
+                    part = np.fromfile(fh, dtype=dtype, count=m * (1 if xyz else 3))
+                    if len(part) != m * (1 if xyz else 3):
+                        raise MeshFormatError(f"{path}: not a readable .npy file (it ends "
+                                              f"before row {a + m}).")
+                    part = part if xyz else part.reshape(m, 3)
+                if xyz:
+                    part = np.stack([part[c] for c in "xyz"], axis=-1)
+                yield np.ascontiguousarray(part, dtype=np.float64)
+
+    return k, chunks()
+
+
+def _raw_chunks(path, chunk_size):
+    path = Path(path)
+    if not path.exists():
+        raise MeshFileNotFoundError(f"{path}: points file not found; check the path.")
+    chunk_size = int(chunk_size)
+    if chunk_size < 1:
+        raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return _csv_chunks(path, chunk_size)
+    if suffix == ".npy":
+        return _npy_chunks(path, chunk_size)
+    if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
+        from ._vtk import read_dataset
+        import pyvista as pv
+        pts = np.asarray(pv.wrap(read_dataset(path)).points)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "biuf":
+            raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "
+                                  f"{pts.shape} dtype {pts.dtype}.")
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        return len(pts), (pts[a:a + chunk_size] for a in range(0, max(len(pts), 1), chunk_size))
+    raise MeshFormatError(f"{path}: unknown points format {suffix or '(no extension)'!r}; "
+                          f"hexmap reads points from {', '.join(POINT_READ_FORMATS)}.")
+
+
+def _check_finite(path, pts, first_row=0):
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        raise InvalidMeshError(f"{path}: {bad.sum()} point(s) have NaN or infinite coordinates "
+                               f"(first rows: {(first_row + np.flatnonzero(bad)[:10]).tolist()}"
+                               "); fix them.")
 
 
 def read_points(path):
@@ -57,38 +194,53 @@ def read_points(path):
     Returns
     -------
     points : (k, 3) float64, finite
+
+    See :func:`iter_points` for the same in chunks of bounded size.
     """
-    path = Path(path)
-    if not path.exists():
-        raise MeshFileNotFoundError(f"{path}: points file not found; check the path.")
-    suffix = path.suffix.lower()
-    if suffix == ".csv":
-        pts = _read_csv(path)
-    elif suffix == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from None
-        if arr.dtype.names and all(c in arr.dtype.names for c in "xyz"):
-            arr = np.stack([arr[c] for c in "xyz"], axis=-1)
-        pts = arr
-    elif suffix in (".vtp", ".vtu", ".vtk", ".vts"):
-        from ._vtk import read_dataset
-        import pyvista as pv
-        pts = np.asarray(pv.wrap(read_dataset(path)).points)
-    else:
-        raise MeshFormatError(f"{path}: unknown points format {suffix or '(no extension)'!r}; "
-                              f"hexmap reads points from {', '.join(POINT_READ_FORMATS)}.")
-    pts = np.asarray(pts)
-    if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "biuf":
-        raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "
-                              f"{pts.shape} dtype {pts.dtype}.")
-    pts = np.ascontiguousarray(pts, dtype=np.float64)
-    bad = ~np.isfinite(pts).all(axis=1)
-    if bad.any():
-        raise InvalidMeshError(f"{path}: {bad.sum()} point(s) have NaN or infinite coordinates "
-                               f"(first rows: {np.flatnonzero(bad)[:10].tolist()}); fix them.")
+    _, chunks = _raw_chunks(path, STREAM_CHUNK)
+    parts = list(chunks)
+    pts = parts[0] if len(parts) == 1 else np.concatenate(parts)
+    _check_finite(path, pts)
     return pts
+
+
+def iter_points(path, chunk_size=STREAM_CHUNK):
+    """Read a points file (formats and rules of :func:`read_points`) in chunks.
+
+    .npy files are memory-mapped and .csv files parsed ``chunk_size`` lines at a time, so
+    memory stays bounded by the chunk whatever the file size.  VTK files (.vtp, .vtu, .vtk,
+    .vts) are read whole (VTK's readers load the whole file) and then handed out in chunks.
+    The file's format and layout (NPY shape and dtype, CSV header) are checked now; a bad
+    row, or a NaN or infinite coordinate, raises when its chunk is read.
+
+    Parameters
+    ----------
+    path : str or Path
+    chunk_size : int
+        Points per chunk (a CSV chunk is ``chunk_size`` lines, so comment lines make it
+        shorter).
+
+    Returns
+    -------
+    n_points : int or None
+        The number of points, or None where it is not known before reading (CSV).
+    chunks : iterator of (m, 3) float64, finite
+        At least one chunk (an empty one for an empty file), in file order.
+    """
+    n, chunks = _raw_chunks(path, chunk_size)
+
+    def checked():
+        row, empty = 0, True
+        for pts in chunks:
+            _check_finite(path, pts, row)
+            row += len(pts)
+            if len(pts) or empty:
+                empty = False
+                yield pts
+        if empty:
+            yield np.zeros((0, 3))
+
+    return n, checked()
 
 
 def _columns(arrays, k):
@@ -99,7 +251,7 @@ def _columns(arrays, k):
         if len(arr) != k:
             raise InvalidArgumentError(f"array {name!r} has {len(arr)} rows; there are {k} "
                                        "points.")
-        arr = arr.reshape(k, -1)
+        arr = arr.reshape(k, int(np.prod(arr.shape[1:], dtype=np.int64)))   # k may be 0
         if arr.shape[1] == 1:
             cols.append((name, arr[:, 0]))
         else:
@@ -148,3 +300,127 @@ def write_points(path, points, arrays=None, protect=()):
                 arr = np.asarray(arr)
                 cloud.point_data[name] = arr.astype(np.uint8) if arr.dtype == bool else arr
             cloud.save(str(tmp), binary=True)
+
+
+class PointsWriter:
+    """Write points and named arrays chunk by chunk, in bounded memory where the format allows.
+
+    ``with PointsWriter("out.npy", protect=[input]) as out: out.write(points, arrays)`` for
+    each chunk, in order.  The file is the one :func:`write_points` writes for all the chunks
+    at once (the same bytes for .csv and .npy).  The columns (names, dtypes) are fixed by the
+    first :meth:`write`; later chunks must have the same.
+
+    - .csv: the header, then each chunk's rows appended.
+    - .npy: the header (its shape written when the file is closed: NumPy leaves room for
+      it), then each chunk's records appended.
+    - .vtp: the chunks are kept in memory and written when the writer closes (VTK writes
+      whole files).
+
+    Atomic: the data go to a temporary file in the output's folder, which replaces ``path``
+    when the ``with`` block ends normally and is removed when it raises.  ``protect`` lists
+    input files the output must not replace.
+    """
+
+    def __init__(self, path, protect=()):
+        self.path = Path(path)
+        self.suffix = self.path.suffix.lower()
+        if self.suffix not in POINT_WRITE_FORMATS:
+            raise MeshFormatError(f"{self.path}: unknown points output format "
+                                  f"{self.suffix or '(no extension)'!r}; hexmap writes "
+                                  f"{', '.join(POINT_WRITE_FORMATS)}.")
+        self.protect = tuple(protect)
+        self.n_points = 0
+        self._columns = None          # [(name, dtype)] fixed by the first write
+        self._parts = []              # .vtp: the chunks
+        self._stack = None
+
+    def __enter__(self):
+        check_output_path(self.path, self.protect)
+        if self.suffix in STREAM_FORMATS:
+            with contextlib.ExitStack() as stack:
+                tmp = stack.enter_context(atomic_output(self.path, protect=self.protect))
+                mode = dict(mode="w", encoding="utf-8", newline="") if self.suffix == ".csv" \
+                    else dict(mode="wb")
+                self._fh = stack.enter_context(open(tmp, **mode))
+                self._stack = stack.pop_all()
+        return self
+
+    def write(self, points, arrays=None):
+        """Append ``points (m, 3)`` and ``arrays`` (name -> ``(m,)`` or ``(m, c)``)."""
+        points = np.asarray(points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise InvalidArgumentError(f"`points` must have shape (k, 3); got {points.shape}.")
+        arrays = dict(arrays or {})
+        m = len(points)
+        if self.suffix == ".vtp":
+            self._parts.append((points, arrays))
+            self.n_points += m
+            return
+        cols = [("x", points[:, 0]), ("y", points[:, 1]), ("z", points[:, 2])] + \
+            _columns(arrays, m)
+        spec = [(n, c.dtype) for n, c in cols]
+        if self._columns is None:
+            self._start(spec, plain=not arrays)
+        elif spec != self._columns:
+            raise InvalidArgumentError(f"{self.path}: this chunk has columns {spec}; the first "
+                                       f"had {self._columns}: every chunk needs the same.")
+        if self.suffix == ".csv":
+            if m:
+                fmts = ["%d" if c.dtype.kind in "biu" else "%.17g" for _, c in cols]
+                np.savetxt(self._fh, np.column_stack([c for _, c in cols]), delimiter=",",
+                           fmt=fmts)
+        elif self._plain:
+            points.tofile(self._fh)
+        else:
+            rec = np.empty(m, dtype=spec)
+            for n, c in cols:
+                rec[n] = c
+            rec.tofile(self._fh)
+        self.n_points += m
+
+    def _start(self, spec, plain):
+        self._columns, self._plain = spec, plain
+        if self.suffix == ".csv":
+            self._fh.write(",".join(n for n, _ in spec) + "\n")
+        else:
+            self._header_end = self._npy_header(0)
+
+    def _npy_header(self, k):
+        from numpy.lib import format as npy_format
+        dtype = np.dtype(np.float64) if self._plain else np.dtype(self._columns)
+        head = npy_format.header_data_from_array_1_0(np.empty((0, 3) if self._plain else 0,
+                                                              dtype=dtype))
+        head["shape"] = (k, 3) if self._plain else (k,)
+        self._fh.seek(0)
+        npy_format.write_array_header_1_0(self._fh, head)
+        return self._fh.tell()
+
+    def _finish(self):
+        if self.suffix == ".vtp":
+            pts = np.concatenate([p for p, _ in self._parts]) if self._parts else np.zeros((0, 3))
+            names = self._parts[0][1] if self._parts else {}
+            arrays = {n: np.concatenate([a[n] for _, a in self._parts]) for n in names}
+            self._parts = []
+            write_points(self.path, pts, arrays, protect=self.protect)
+            return
+        if self._columns is None:
+            self._start([("x", np.dtype(np.float64)), ("y", np.dtype(np.float64)),
+                         ("z", np.dtype(np.float64))], plain=True)
+        if self.suffix == ".npy":
+            end = self._fh.tell()
+            if self._npy_header(self.n_points) != self._header_end:   # NumPy leaves room
+                raise OutputWriteError(f"{self.path}: the .npy header of {self.n_points} "
+                                       "points does not fit the space reserved for it.")
+            self._fh.seek(end)
+
+    def __exit__(self, exc_type, exc, tb):
+        stack, self._stack = self._stack, None
+        if exc_type is None:
+            try:
+                self._finish()
+            except BaseException:
+                if stack is None or not stack.__exit__(*sys.exc_info()):
+                    raise
+                return False
+        self._parts = []
+        return stack.__exit__(exc_type, exc, tb) if stack is not None else False
