@@ -284,8 +284,10 @@ rc = main(["locate", d + "/m.vtu", d + "/big.npy", "-o", d + "/out.npy", "-q",
            "--chunk-size", "100000"])
 print(rc, kb("VmHWM") - base)
 """
+    # cwd=tmp_path: `python -c` puts the cwd on sys.path, and from the repository root that
+    # would import the source folder hexmap/ (without hexmap.cli) instead of the install.
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         timeout=120)
+                         timeout=120, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     rc, grown_kb = map(int, run.stdout.split())
     assert rc == 0

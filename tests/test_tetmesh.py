@@ -15,10 +15,12 @@ from hexmap.errors import (InvalidArgumentError, InvalidMeshError,  # noqa: E402
 #: Coarse, unoptimised fTetWild settings: well under a second on the tiny spheres below.
 FAST = dict(edge_length_rel=0.3, optimize=False, threads=1)
 
-#: Face warp allowed, relative to the largest coordinate (see test_tetsplit.ROUNDOFF_ULPS);
-#: unoptimised fTetWild output has slivers whose thin faces amplify the rounding of the
-#: split points in the warp formula (measured up to 14 ulps; fTetWild is not deterministic).
-ROUNDOFF_ULPS = 64
+#: Relative face warp allowed (warp over the face's longer diagonal).  The split faces are
+#: planar in exact arithmetic; in floating point, unoptimised fTetWild output has slivers
+#: whose skinny faces amplify the rounding of the split points in the warp formula (absolute
+#: warps up to 1.2e-13 seen; fTetWild is not deterministic).  Far below hexmap's planarity
+#: tolerance (TOL.planarity = 1e-9), which is what Configuration 1 needs.
+RELATIVE_WARP = 1e-11
 
 
 def sphere(res=8):
@@ -28,8 +30,8 @@ def sphere(res=8):
 
 def assert_birational_mesh(mesh):
     corners = mesh.corners
-    warp, _ = geometry.planarity_residuals(corners - corners[:, :1])
-    assert np.nanmax(warp) < ROUNDOFF_ULPS * np.finfo(float).eps * np.abs(mesh.points).max()
+    _, warp = geometry.planarity_residuals(corners - corners[:, :1])
+    assert np.nanmax(warp) < RELATIVE_WARP
     assert np.all(geometry.classify_cells(corners).config1)
 
 
