@@ -39,6 +39,12 @@ def add_arguments(parser):
     parser.add_argument("--free-array", metavar="NAME",
                         help="explicit free weights per cell from the input's cell data NAME, "
                              "shape (n, 4) (implies --strategy explicit)")
+    parser.add_argument("--theorem", choices=("2", "auto"), default="2",
+                        help="2 (default): Theorem 2 only (planar convex cells); auto: also "
+                             "Theorem 3 for cells with one pair of quadric faces "
+                             "(Configuration 2; cell data theorem = 3, quadric_axis; with "
+                             "conforming they get closest weights); hexmap locate uses "
+                             "Theorem 2 cells only")
     parser.add_argument("--skip-invalid", action="store_true",
                         help="mark cells outside Configuration 1 (NaN weights, config1 0) and "
                              "exit 1, instead of refusing")
@@ -102,13 +108,17 @@ def _free_weights(args, mesh, valid):
     return free
 
 
-def _refusal(path, cls, bad):
+def _refusal(path, cls, bad, theorem3=False):
     from hexmap.errors import NotBirationalError
     first = ", ".join(f"{c} ({cls.reason(c)})" for c in bad[:3])
     more = f" and {bad.size - 3} more" if bad.size > 3 else ""
+    where = ("outside Configurations 1 and 2 (neither Theorem 2 nor Theorem 3 gives "
+             "birational weights there)" if theorem3 else
+             "outside Configuration 1 (Theorem 2 gives no birational weights there; "
+             "--theorem auto also tries Theorem 3)")
     return NotBirationalError(
         f"{path}: {bad.size} of {len(cls.status)} cells {'is' if bad.size == 1 else 'are'} "
-        f"outside Configuration 1 (Theorem 2 gives no birational weights there): "
+        f"{where}: "
         f"cell{'s' if bad.size > 1 else ''} {first}{more}; run `hexmap check {path}` "
         "for details, or pass --skip-invalid to mark them (NaN weights) and go on.")
 
@@ -156,9 +166,23 @@ def run(args):
 
     cls = classify_cells(mesh.corners)
     valid = cls.config1
+    quadric = None
+    if args.theorem == "auto" and not valid.all():
+        from hexmap.quadric import quadric_weights
+        others = np.flatnonzero(~valid)
+        if strategy == "explicit":
+            free = _free_weights(args, mesh, ~cls.config1)
+            free = free if np.ndim(free) == 1 else free[others]
+        else:
+            free = None
+        q = quadric_weights(mesh.corners[others], free=free,
+                            strategy="unit" if strategy == "unit" else "closest")
+        quadric = (others[q.valid], q)
+        valid = valid.copy()
+        valid[others[q.valid]] = True
     bad = np.flatnonzero(~valid)
     if bad.size and not args.skip_invalid:
-        raise _refusal(args.mesh, cls, bad)
+        raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto")
 
     conf = None
     if strategy == "conforming":
@@ -168,25 +192,39 @@ def run(args):
         res = hexmap.hexahedral_weights(mesh.corners, free=_free_weights(args, mesh, valid))
     else:
         res = hexmap.hexahedral_weights(mesh.corners, strategy=strategy)
-    weights = res.weights
+    weights = res.weights.copy()
     abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
+    theorem = np.where(cls.config1, 2, 0).astype(np.int8)
+    quadric_axis = np.full(mesh.n_cells, -1, dtype=np.int8)
+    if quadric is not None:
+        ids, q = quadric
+        sel = q.valid
+        weights[ids] = q.weights[sel]
+        abg[ids] = np.stack([q.alpha, q.beta, q.gamma], axis=1)[sel]
+        theorem[ids] = 3
+        quadric_axis[ids] = q.axis[sel]
     t_weights = time.perf_counter()
     dist = trilinear_distances(mesh.corners, weights, samples=args.samples)
     t_dist = time.perf_counter()
 
     cell_data = dict(mesh.cell_data)
-    cell_data.update(weights=weights, alpha_beta_gamma=abg, config1=valid.copy(),
-                     status=cls.status.astype(np.int8), trilinear_distance=dist)
+    cell_data.update(weights=weights, alpha_beta_gamma=abg, config1=cls.config1.copy(),
+                     status=cls.status.astype(np.int8), trilinear_distance=dist,
+                     theorem=theorem)
+    if args.theorem == "auto":
+        cell_data["quadric_axis"] = quadric_axis
     report = {"input": args.mesh, "output": args.output, "bezier": args.bezier,
               "strategy": strategy, "n_cells": mesh.n_cells, "n_points": mesh.n_points,
               "n_valid": int(valid.sum()), "n_invalid": int(bad.size),
+              "theorem": args.theorem, "n_theorem3": int(np.count_nonzero(theorem == 3)),
               "invalid_cells": {STATUS_NAMES[int(s)]: np.flatnonzero(cls.status == s)[:100]
                                 .tolist() for s in np.unique(cls.status[bad])},
               "weights": _stats(weights), "alpha_beta_gamma": {
                   k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
               "trilinear_distance": _stats(dist), "samples_per_axis": args.samples}
     if conf is not None:
-        cell_mm = cell_face_mismatch(mesh.n_cells, conf.faces, conf.face_mismatch, valid)
+        cell_mm = cell_face_mismatch(mesh.n_cells, conf.faces, conf.face_mismatch,
+                                     cls.config1)
         cell_data["face_mismatch"] = cell_mm
         fm = conf.face_mismatch
         order = np.argsort(-np.nan_to_num(fm, nan=-np.inf))[:10]
@@ -228,8 +266,11 @@ def _line(label, s):
 def summary(r):
     """The human summary (what ``hexmap weights`` prints on stdout without ``--json``)."""
     lines = [f"hexmap weights {r['input']} (strategy {r['strategy']})",
-             f"  cells               {r['n_cells']}: {r['n_valid']} Configuration 1 (weights), "
-             f"{r['n_invalid']} outside (NaN weights)"]
+             f"  cells               {r['n_cells']}: {r['n_valid'] - r['n_theorem3']} "
+             f"Configuration 1 (Theorem 2 weights), "
+             + (f"{r['n_theorem3']} Configuration 2 (Theorem 3 weights), "
+                if r["theorem"] == "auto" else "")
+             + f"{r['n_invalid']} without weights (NaN)"]
     for kind, ids in r["invalid_cells"].items():
         lines.append(f"    {kind}: cells {', '.join(map(str, ids[:10]))}"
                      + (" ..." if len(ids) > 10 else ""))

@@ -192,3 +192,37 @@ def test_trilinear_distances_invariants():
         trilinear_distances(mesh.corners, w, samples=1)
     with pytest.raises(hexmap.InvalidArgumentError, match=r"shape \(4, 8\)"):
         trilinear_distances(mesh.corners, w[:, :3])
+
+
+def _mesh_with_a_theorem3_cell(path):
+    # Two unit cubes (Configuration 1) and one cell whose four side faces pass through
+    # V = (5, 0, 10) and whose top face is a twisted quad (Configuration 2, axis u).
+    import hexmap
+    from hexmap import samples
+    g = samples.box_grid((2, 1, 1))
+    v = np.array([5.0, 0.0, 10.0])
+    base = np.array([[4, -1, 0], [6, -1, 0], [6, 1, 0], [4, 1, 0]], dtype=float)
+    top = v + np.array([0.5, 0.6, 0.5, 0.6])[:, None] * (base - v)
+    cells = np.vstack([g.cells, np.arange(8)[None] + len(g.points)])
+    hexmap.write(path, hexmap.Mesh(np.vstack([g.points, base, top]), cells))
+
+
+def test_theorem_auto_gives_theorem3_weights(tmp_path, capsys):
+    import hexmap
+    from hexmap.quadric import is_birational_112, quadric_inverse
+    src = tmp_path / "t3.vtu"
+    _mesh_with_a_theorem3_cell(src)
+    assert main(["weights", str(src), "-o", str(tmp_path / "a.vtu"), "-q"]) == 2
+    assert "--theorem auto" in capsys.readouterr().err
+    assert main(["weights", str(src), "-o", str(tmp_path / "b.vtu"), "--theorem", "auto",
+                 "-q"]) == 0
+    out = hexmap.read(tmp_path / "b.vtu")
+    assert out.cell_data["theorem"].tolist() == [2, 2, 3]
+    assert out.cell_data["quadric_axis"].tolist() == [-1, -1, 2]
+    w = out.cell_data["weights"]
+    assert hexmap.is_birational(out.corners[:2], w[:2]).all()
+    assert is_birational_112(out.corners[2:], w[2:]).all()
+    stu = np.random.default_rng(0).random((50, 3))
+    corners = np.repeat(out.corners[2:], 50, axis=0)
+    x = hexmap.forward(corners, np.repeat(w[2:], 50, axis=0), stu)
+    assert np.abs(quadric_inverse(corners, np.repeat(w[2:], 50, axis=0), x) - stu).max() <= 1e-12
