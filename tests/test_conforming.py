@@ -2,8 +2,6 @@
 (projective grids, plane lattices, glued projective grids, tet-split meshes), reduced
 mismatch where it does not (a bent pencil chain), birational weights always, refusals."""
 
-import importlib.util
-import pathlib
 import sys
 
 import numpy as np
@@ -16,19 +14,7 @@ from hexmap.errors import InvalidArgumentError
 from hexmap.lattice import PlaneLattice
 from hexmap.samples import projective_grid, random_homography
 
-
-def _load_cells():
-    name = "hexmap_tests_cells"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            name, pathlib.Path(__file__).with_name("cells.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-cells = _load_cells()
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 
 #: Mismatch (in log weight) that counts as zero: logs of O(1) weights solved to a relative
 #: residual of 1e-13 (the solver's atol) with a well-conditioned exact solution; measured

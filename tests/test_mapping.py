@@ -1,8 +1,6 @@
 """Property tests for hexmap.mapping: round trips, corners, projective oracles, Jacobian,
 affine and translation invariance, CellMaps, refusals."""
 
-import importlib.util
-import pathlib
 import sys
 import zlib
 
@@ -15,19 +13,7 @@ from hexmap import geometry, reference as ref, weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.mapping import CellMaps
 
-
-def _load_cells():
-    name = "hexmap_tests_cells"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            name, pathlib.Path(__file__).with_name("cells.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-cells = _load_cells()
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 EPS = np.finfo(np.float64).eps
 
 # Tolerances.  A point x is only known to about eps * max(|x|, size) (its representation);

@@ -5,7 +5,6 @@ through it, p[i,j,0] and p[i,j,1] on line (i,j) (V near, far, at infinity).  The
 these cells are twisted on purpose, so nothing here is Theorem 2 in disguise.
 """
 
-import importlib.util
 import pathlib
 import sys
 
@@ -18,19 +17,7 @@ from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.geometry import planarity_residuals
 from hexmap.mapping import forward, jacobian
 
-
-def _load_cells():
-    name = "hexmap_tests_cells"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            name, pathlib.Path(__file__).with_name("cells.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-cells = _load_cells()
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 
 #: Round trip in reference coordinates for unit-size cells placed up to 1e3 from the origin:
 #: the coordinates themselves carry 1e3 * 2.2e-16 ~ 2e-13 of round-off; measured <= 2e-13.

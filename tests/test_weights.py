@@ -1,8 +1,6 @@
 """Property tests for hexmap.weights (Theorem 2): positivity, rank conditions, the free-weight
 strategies, invariance under plane rescaling and affine maps, projective boxes, refusals."""
 
-import importlib.util
-import pathlib
 import sys
 import zlib
 
@@ -14,19 +12,7 @@ import hexmap
 from hexmap import geometry, reference as ref, weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 
-
-def _load_cells():
-    name = "hexmap_tests_cells"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            name, pathlib.Path(__file__).with_name("cells.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-cells = _load_cells()
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 
 #: Relative round-off of weights computed twice by different but equivalent routes (scaled
 #: planes, an affine image, explicit vs formula): a few dozen flops on O(1) numbers, each
