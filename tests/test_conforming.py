@@ -2,7 +2,6 @@
 (projective grids, plane lattices, glued projective grids, tet-split meshes), reduced
 mismatch where it does not (a bent pencil chain), birational weights always, refusals."""
 
-import sys
 
 import numpy as np
 import pytest

@@ -1,7 +1,6 @@
 """Property tests for hexmap.mapping: round trips, corners, projective oracles, Jacobian,
 affine and translation invariance, CellMaps, refusals."""
 
-import sys
 import zlib
 
 import numpy as np

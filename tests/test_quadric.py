@@ -6,7 +6,6 @@ these cells are twisted on purpose, so nothing here is Theorem 2 in disguise.
 """
 
 import pathlib
-import sys
 
 import numpy as np
 import pytest

@@ -1,7 +1,6 @@
 """Property tests for hexmap.weights (Theorem 2): positivity, rank conditions, the free-weight
 strategies, invariance under plane rescaling and affine maps, projective boxes, refusals."""
 
-import sys
 import zlib
 
 import numpy as np
