@@ -79,6 +79,27 @@ def _jacobian_local(local, weights, stu):
     return (dN * W[:, None, None] - N[:, :, None] * dW[:, None, :]) / (W ** 2)[:, None, None]
 
 
+def check_cell_ids(cell_ids, k, n_cells):
+    """Validate ``cell_ids`` for ``k`` rows of a set of ``n_cells`` precomputed cells.
+
+    Returns None when ``cell_ids`` is None and ``k == n_cells`` (one row per cell), else the
+    ``(k,)`` integer array; raises :class:`InvalidArgumentError` otherwise.
+    """
+    if cell_ids is None:
+        if k != n_cells:
+            raise InvalidArgumentError(f"without `cell_ids`, one row per cell is needed "
+                                       f"({n_cells}); got {k} rows.")
+        return None
+    cell_ids = np.asarray(cell_ids)
+    if cell_ids.shape != (k,) or not np.issubdtype(cell_ids.dtype, np.integer):
+        raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape ({k},); "
+                                   f"got {cell_ids.dtype} {cell_ids.shape}.")
+    if k and (cell_ids.min() < 0 or cell_ids.max() >= n_cells):
+        raise InvalidArgumentError(f"`cell_ids` must lie in 0..{n_cells - 1}; got "
+                                   f"{cell_ids.min()}..{cell_ids.max()}.")
+    return cell_ids
+
+
 def forward(corners, weights, stu):
     """The rational trilinear map, one cell per row.
 
@@ -188,19 +209,8 @@ class CellMaps:
         return self.origin.shape[0]
 
     def _ids(self, cell_ids, k):
-        if cell_ids is None:
-            if k != self.n_cells:
-                raise InvalidArgumentError(f"without `cell_ids`, one row per cell is needed "
-                                           f"({self.n_cells}); got {k} rows.")
-            return slice(None)
-        cell_ids = np.asarray(cell_ids)
-        if cell_ids.shape != (k,) or not np.issubdtype(cell_ids.dtype, np.integer):
-            raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape ({k},); "
-                                       f"got {cell_ids.dtype} {cell_ids.shape}.")
-        if k and (cell_ids.min() < 0 or cell_ids.max() >= self.n_cells):
-            raise InvalidArgumentError(f"`cell_ids` must lie in 0..{self.n_cells - 1}; got "
-                                       f"{cell_ids.min()}..{cell_ids.max()}.")
-        return cell_ids
+        ids = check_cell_ids(cell_ids, k, self.n_cells)
+        return slice(None) if ids is None else ids
 
     def plane_values(self, points, cell_ids=None):
         """``(k, 6)``: signed distances of ``points (k, 3)`` to the six face planes of their

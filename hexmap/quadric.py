@@ -44,7 +44,7 @@ import numpy as np
 from . import reference as ref
 from .errors import InvalidArgumentError, NotBirationalError
 from .geometry import cell_sizes, evaluate_planes, face_planes, quad_warps, signed_volumes
-from .mapping import _check_rows, forward
+from .mapping import _check_rows, check_cell_ids, forward
 from .tolerances import TOL
 from .weights import (check_corners, constants_from_weights,
                       interaction_from_determinants, weights_from_determinants)
@@ -471,19 +471,8 @@ class QuadricMaps:
         return self.origin.shape[0]
 
     def _ids(self, cell_ids, k):
-        if cell_ids is None:
-            if k != self.n_cells:
-                raise InvalidArgumentError(f"without `cell_ids`, one row per cell is needed "
-                                           f"({self.n_cells}); got {k} rows.")
-            return np.arange(k)
-        cell_ids = np.asarray(cell_ids)
-        if cell_ids.shape != (k,) or not np.issubdtype(cell_ids.dtype, np.integer):
-            raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape ({k},); "
-                                       f"got {cell_ids.dtype} {cell_ids.shape}.")
-        if k and (cell_ids.min() < 0 or cell_ids.max() >= self.n_cells):
-            raise InvalidArgumentError(f"`cell_ids` must lie in 0..{self.n_cells - 1}; got "
-                                       f"{cell_ids.min()}..{cell_ids.max()}.")
-        return cell_ids
+        ids = check_cell_ids(cell_ids, k, self.n_cells)
+        return np.arange(k) if ids is None else ids
 
     def inverse(self, points, cell_ids=None):
         """``(k, 3)`` points -> ``(k, 3)`` stu (caller's axis order), closed form of Theorem 3."""
