@@ -361,8 +361,14 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
 
     Solves ``X(stu) = x`` in cell ``cell_ids[p]`` from ``stu0[p]``, in coordinates
     relative to ``origin[c]``: ``stu <- stu + J^{-1} (x - X(stu))`` with ``J = dX/dstu``
-    (analytic), until the step's max norm is ``<= step_tol`` and the residual is below
-    ``1e-13 size[c]`` (convergence), or ``max_iter`` steps (not converged).
+    (analytic), until the residual is below ``1e-13 size[c]`` and the step's max norm is
+    ``<= step_tol`` or no longer shrinks (convergence), or ``max_iter`` steps (not converged).
+    A step that stops shrinking at a residual already below tolerance is round-off: with an
+    ill-conditioned ``J`` (thin cells, points on a face where ``det J`` is small) the step's
+    noise ``|J^-1| eps size`` can exceed ``step_tol``, so Newton would otherwise wander at
+    ``~1e-14`` for ``max_iter`` steps and report a solved point as unconverged; the iterate
+    whose residual passed is kept.  A singular ``J`` at a point whose residual passes is
+    converged too.
     """
     k = points.shape[0]
     for p in prange(k):
@@ -387,6 +393,7 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
         done = False
         it = 0
         res_tol = 1e-13 * size[c]
+        prev_step = np.inf
         while it < max_iter:
             # Trilinear with VTK corner order 0..7 = (000,100,110,010,001,101,111,011).
             a0 = 1.0 - s
@@ -418,17 +425,23 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
             # Cramer's rule for J d = r.
             det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
             if det == 0.0 or not np.isfinite(det):
+                done = rn <= res_tol
                 break
             d0 = _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det
             d1 = _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det
             d2 = _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det
+            step = max(abs(d0), abs(d1), abs(d2))
+            it += 1
+            if rn <= res_tol and step > step_tol and step >= 0.5 * prev_step:
+                done = True             # round-off floor: keep the iterate that passed
+                break
             s += d0
             t += d1
             u += d2
-            it += 1
-            if max(abs(d0), abs(d1), abs(d2)) <= step_tol and rn <= res_tol:
+            if step <= step_tol and rn <= res_tol:
                 done = True
                 break
+            prev_step = step
         stu_out[p, 0] = s
         stu_out[p, 1] = t
         stu_out[p, 2] = u

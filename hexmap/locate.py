@@ -50,6 +50,8 @@ BUCKET_POINTS = 32
 
 #: Newton (``coords="trilinear"``) stops when its step is below this in reference
 #: coordinates (and the residual below 1e-13 of the cell size): ~50 ulps of a unit value.
+#: With the residual below that, a step that stops shrinking (round-off of an
+#: ill-conditioned Jacobian) also counts as converged (``_kernels.trilinear_newton``).
 NEWTON_STEP_TOL = 1e-14
 
 _COORDS = ("birational", "trilinear")

@@ -201,6 +201,24 @@ def test_trilinear_newton():
     np.testing.assert_array_equal(r2.iterations, 0)
 
 
+def test_trilinear_newton_converges_on_ill_conditioned_faces():
+    # Face centres of a tet split with thin cells: there det J of the trilinear map is small
+    # (1e-6 of size^3 at the worst), and the step's round-off noise (~3e-14) exceeds
+    # NEWTON_STEP_TOL while the residual is 0.  Such points are solved and must be reported
+    # converged (they were reported as 20 iterations, unconverged).
+    from hexmap.mapping import bernstein
+    pts = np.random.default_rng(0).uniform(size=(200, 3))
+    p, c = tets_to_hexes(pts, Delaunay(pts).simplices.astype(np.int64))
+    mesh = Mesh(p, c)
+    loc = Locator(mesh)
+    q = mesh.corners[:, FACES].mean(axis=2).reshape(-1, 3)
+    res = loc.locate(q, coords="trilinear")
+    assert (res.cell_ids >= 0).all()
+    assert res.converged.all() and res.iterations.max() <= 8
+    back = np.einsum("kv,kvi->ki", bernstein(res.stu), mesh.corners[res.cell_ids])
+    assert (np.linalg.norm(back - q, axis=1) / loc.size[res.cell_ids]).max() <= 1e-13
+
+
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 2 ** 31 - 1))
 def test_invariant_under_affine_maps(seed):
