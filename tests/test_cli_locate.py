@@ -185,6 +185,17 @@ def test_streaming_errors_name_the_row_and_leave_no_file(files, capsys):
     assert left == []                                   # no output, no temporary file
 
 
+@pytest.mark.parametrize("text", ["x,y,z\n0.1,0.2,0.3,9\n1,2,3,4\n", "id,x,y,z\n7,0,1,2,3\n"])
+def test_csv_rows_must_match_the_header(files, text, capsys):
+    # Rows wider than the header were read by the header's positions: x, y, z taken from
+    # the wrong fields, a silently wrong answer.
+    d, _, _ = files
+    (d / "h.csv").write_text(text)
+    assert main(["locate", str(d / "m.vtu"), str(d / "h.csv"), "-o", str(d / "o.csv")]) == 2
+    assert "the header names" in capsys.readouterr().err
+    assert not (d / "o.csv").exists()
+
+
 @pytest.mark.parametrize("ext", [".csv", ".npy"])
 def test_locate_empty_points(files, ext, capsys):
     d, mesh, _ = files

@@ -50,9 +50,10 @@ def _csv_chunks(path, chunk_size):
             return 0, iter([np.zeros((0, 3))])
         delim = "," if "," in first else None
         fields = [f.strip() for f in first.split(delim)]
-        columns, named, pending = [0, 1, 2], False, [first]
+        columns, named, pending, n_names = [0, 1, 2], False, [first], None
         if not all(_is_number(f) for f in fields):       # a header line
             names = [f.lower().strip('"\'') for f in fields]
+            n_names = len(names)
             if all(c in names for c in "xyz"):
                 columns, named = [names.index(c) for c in "xyz"], True
             elif len(names) != 3:
@@ -71,6 +72,10 @@ def _csv_chunks(path, chunk_size):
                                   f"of columns (in lines {line0}-{line0 + len(lines) - 1}: "
                                   f"{exc}); fix the file.") from None
         width = table.shape[1]
+        if n_names is not None and width != n_names:
+            raise MeshFormatError(f"{path}: the header names {n_names} columns but rows in lines "
+                                  f"{line0}-{line0 + len(lines) - 1} have {width}; make every "
+                                  "row match the header.")
         if width < 3 or (width != 3 and not named) or width <= max(columns):
             raise MeshFormatError(f"{path}: expected 3 columns x, y, z; got {width}. Give 3 "
                                   "columns or a header naming x, y, z.")
