@@ -81,14 +81,17 @@ def run(args):
         loc = build_locator(args, source)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
-    counts = {"points": 0, "found": 0, "assigned": 0}
+    counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0}
     fields = None
     bar = open_progress(args, n_points, args.target, "transfer")
 
     def transfer(points, done=0):
+        newton = {}
         result = sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                         coords=args.coords, outside=policy, locator=loc,
-                        chunk_size=args.chunk_size, progress=lambda d: bar(done + d))
+                        chunk_size=args.chunk_size, progress=lambda d: bar(done + d),
+                        report=newton)
+        counts["unconverged"] += newton["unconverged"]
         valid = result[VALID_NAME].astype(bool)
         if policy != args.outside and not valid.all():
             first = int(np.flatnonzero(~valid)[0])
@@ -129,6 +132,7 @@ def run(args):
     k = counts["points"]
     report = {"points": k, "found": counts["found"],
               "nearest": counts["assigned"] - counts["found"], "outside": k - counts["assigned"],
+              "unconverged": counts["unconverged"],
               "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
               "source": args.source, "target": args.target, "output": args.output,
               "coords": args.coords, "outside_policy": args.outside,
@@ -139,5 +143,7 @@ def run(args):
     info(args, f"sampled {len(report['fields'])} field(s) at {k} points: "
                f"{report['found']} inside, {report['outside']} outside"
                + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
+               + (f", {report['unconverged']} where Newton did not converge"
+                  if report["unconverged"] else "")
                + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
-    return 1 if report["outside"] else 0
+    return 1 if report["outside"] or report["unconverged"] else 0

@@ -39,7 +39,8 @@ def _select(available, names, what):
 
 
 def sample(source, target, point_data=None, cell_data=None, coords="birational",
-           outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None):
+           outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None,
+           report=None):
     """Evaluate ``source``'s fields at ``target``'s points (the pyvista ``sample`` use case).
 
     Parameters
@@ -61,6 +62,10 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
     chunk_size : int
     progress : callable, optional
         ``progress(points_done)`` after each chunk.
+    report : dict, optional
+        Filled with ``{"unconverged": int}``: the points located in a cell whose trilinear
+        Newton (``coords="trilinear"``) did not converge, so their values are not
+        trustworthy (always 0 for ``"birational"``).
 
     Returns
     -------
@@ -95,6 +100,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
                                      .reshape(source.n_cells, -1)) for n in cnames}
     cout = {n: np.empty((k, v.shape[1])) for n, v in cmats.items()}
     rational = coords == "birational"
+    unconverged = 0
     # Fast path: interpolate in the locator's (spatially grouped) point order, then scatter.
     fast = outside == "none" and loc.engine == "numba"
     with loc._lock:                         # the locator's workspace: one call at a time
@@ -104,10 +110,12 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
                 order, spts, cid, stu = loc._sorted_inside(pts[sl])
                 inside = cid >= 0
                 if not rational:
-                    stu = loc._trilinear(spts, cid, stu, 20)[0]
+                    stu, _, conv = loc._trilinear(spts, cid, stu, 20)
+                    unconverged += int((inside & ~conv).sum())
             else:
                 res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
                 order, cid, stu, inside = None, res.cell_ids, res.stu, res.inside
+                unconverged += int(((cid >= 0) & ~res.converged).sum())
 
             def put(values, out):
                 if order is None:
@@ -141,6 +149,8 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
             raise InvalidArgumentError(f"{n!r} is both point data and cell data of the source; "
                                        "select one with `point_data=` / `cell_data=`.")
         result[n] = cout[n].reshape((k,) + np.asarray(source.cell_data[n]).shape[1:])
+    if report is not None:
+        report["unconverged"] = unconverged
     result[VALID_NAME] = valid
     result[CELL_ID_NAME] = cell_id
     if isinstance(target, Mesh):

@@ -79,6 +79,26 @@ def test_transfer_points_and_mesh(files, capsys):
                  "-q"]) == 1
 
 
+def test_transfer_exit_code_reports_unconverged_newton(files, monkeypatch, capsys):
+    d, _, _ = files
+    real = hexmap.Locator._trilinear
+
+    def failing(self, *args):
+        out, it, conv = real(self, *args)
+        conv[0] = False
+        return out, it, conv
+
+    args = ["transfer", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "t.npy"),
+            "--coords", "trilinear", "--json"]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out)["unconverged"] == 0
+    monkeypatch.setattr(hexmap.Locator, "_trilinear", failing)
+    assert main(args) == 1
+    out = capsys.readouterr()
+    assert json.loads(out.out)["unconverged"] == 1
+    assert "1 where Newton did not converge" in out.err
+
+
 def test_transfer_to_image_data_keeps_the_grid(tmp_path, capsys):
     # The pyvista `sample` use case: a .vti target comes back as a .vti with the fields.
     import pyvista as pv

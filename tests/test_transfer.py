@@ -94,3 +94,26 @@ def test_validation():
         sample(both, np.zeros((1, 3)))
     with pytest.raises(InvalidArgumentError, match=r"`points` must have shape"):
         sample(src, np.zeros(3))
+
+
+@pytest.mark.parametrize("outside", ["none", "nearest"])
+def test_report_counts_unconverged_newton(monkeypatch, outside):
+    # Newton failures must not vanish in a transfer (the values there are not trustworthy):
+    # simulate one by marking the first located point of each Newton call unconverged.
+    src = with_fields(projective_grid((2, 2, 2), seed=1)[0])
+    pts = src.corners.mean(axis=1)
+    report = {}
+    sample(src, pts, coords="trilinear", outside=outside, report=report)
+    assert report == {"unconverged": 0}
+    real = Locator._trilinear
+
+    def failing(self, *args):
+        out, it, conv = real(self, *args)
+        conv[0] = False
+        return out, it, conv
+
+    monkeypatch.setattr(Locator, "_trilinear", failing)
+    sample(src, pts, coords="trilinear", outside=outside, report=report, chunk_size=3)
+    assert report == {"unconverged": 3}               # chunks of 3, 3, 2 points
+    sample(src, pts, report=report)
+    assert report == {"unconverged": 0}               # birational: no Newton
