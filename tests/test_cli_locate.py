@@ -36,10 +36,17 @@ def test_locate_formats(files, ext, capsys):
     want, stu = hexmap.locate(mesh, pts)
     if ext == ".npy":
         rec = np.load(d / "o.npy")
-        np.testing.assert_array_equal(rec["cell_id"], want)
-        np.testing.assert_allclose(np.stack([rec["s"], rec["t"], rec["u"]], 1), stu, atol=1e-15)
+    elif ext == ".csv":
+        rec = np.genfromtxt(d / "o.csv", delimiter=",", names=True)
     else:
-        np.testing.assert_allclose(read_points(d / f"o{ext}"), pts, atol=1e-15)
+        import pyvista as pv
+        rec = pv.read(d / "o.vtp").point_data
+    # Every format carries the located cells and coordinates, not just the points (the
+    # .csv and .vtp outputs were only checked for their points).
+    np.testing.assert_array_equal(rec["cell_id"], want)
+    np.testing.assert_allclose(np.stack([rec["s"], rec["t"], rec["u"]], 1), stu, atol=1e-15)
+    np.testing.assert_array_equal(rec["inside"], 1)
+    np.testing.assert_allclose(read_points(d / f"o{ext}"), pts, atol=1e-15)
 
 
 def test_locate_outside_trilinear_and_exit_codes(files, capsys):
