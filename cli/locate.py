@@ -42,10 +42,11 @@ def add_locate_options(parser):
                              f"of a chunk whatever the number of points (default {CHUNK_SIZE})")
 
 
-def build_locator(args, mesh):
-    """A :class:`hexmap.locate.Locator` from the shared options."""
+def build_locator(args, mesh, path=None):
+    """A :class:`hexmap.locate.Locator` from the shared options; errors about the mesh's
+    cells or weights name ``path`` (the mesh file)."""
     from hexmap import TOL
-    from hexmap.errors import InvalidArgumentError
+    from hexmap.errors import InvalidArgumentError, NotBirationalError
     from hexmap.locate import Locator
 
     tol = TOL
@@ -65,7 +66,13 @@ def build_locator(args, mesh):
         if weights.shape != (mesh.n_cells, 8):
             raise InvalidArgumentError(f"--weights {args.weights}: expected shape "
                                        f"({mesh.n_cells}, 8); got {weights.shape}.")
-    return Locator(mesh, weights=weights, tol=tol)
+    try:
+        return Locator(mesh, weights=weights, tol=tol)
+    except NotBirationalError as exc:
+        if path is None:
+            raise
+        where = f" (--weights {args.weights})" if args.weights is not None else ""
+        raise NotBirationalError(f"{path}{where}: {exc}") from None
 
 
 def add_arguments(parser):
@@ -158,7 +165,7 @@ def run(args):
         n_points, chunks = iter_points(args.points, args.chunk_size)
         info(args, f"{args.mesh}: {mesh.n_cells} hexahedra; {args.points}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
-        loc = build_locator(args, mesh)
+        loc = build_locator(args, mesh, args.mesh)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
     summary, done = None, 0
     with PointsWriter(args.output, protect=(args.mesh, args.points)) as out:

@@ -67,6 +67,19 @@ def test_locate_outside_trilinear_and_exit_codes(files, capsys):
     assert main(args + ["-o", str(d / "o.csv"), "--chunk-size", "0"]) == 2
 
 
+@pytest.mark.parametrize("verb", ["locate", "transfer"])
+def test_non_configuration_1_mesh_is_refused_naming_the_file(files, verb, capsys):
+    # data/warped.vtu: 24 nonplanar cells.  The one-line refusal names the mesh file (a
+    # transfer reads two meshes), the cells and what to run.
+    from pathlib import Path
+    d, _, pts = files
+    warped = Path(__file__).resolve().parents[1] / "data" / "warped.vtu"
+    assert main([verb, str(warped), str(d / "p.npy"), "-o", str(d / "w.npy")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"{warped}: 24 cell(s) are outside Configuration 1 (first ids: [0, 1, 5" in err
+    assert "hexmap check" in err and not (d / "w.npy").exists()
+
+
 def test_transfer_points_and_mesh(files, capsys):
     d, mesh, pts = files
     rc = main(["transfer", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "t.npy"), "-q"])
