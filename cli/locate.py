@@ -42,6 +42,16 @@ def add_locate_options(parser):
                              f"of a chunk whatever the number of points (default {CHUNK_SIZE})")
 
 
+def ignored_cells(mesh):
+    """`` (ignored: 16 tetra, ...)`` when the mesh has non-hexahedral cells, else ``""``:
+    points inside those cells are reported outside."""
+    counts = mesh.other_cell_counts
+    if not counts:
+        return ""
+    return (" (ignored, points there count as outside: "
+            + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
+
+
 def build_locator(args, mesh, path=None):
     """A :class:`hexmap.locate.Locator` from the shared options; errors about the mesh's
     cells or weights name ``path`` (the mesh file)."""
@@ -163,7 +173,8 @@ def run(args):
     with timer("index"):
         mesh = hexmap.read(args.mesh)
         n_points, chunks = iter_points(args.points, args.chunk_size)
-        info(args, f"{args.mesh}: {mesh.n_cells} hexahedra; {args.points}: "
+        info(args, f"{args.mesh}: {mesh.n_cells} hexahedra{ignored_cells(mesh)}; "
+                   f"{args.points}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
         loc = build_locator(args, mesh, args.mesh)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered

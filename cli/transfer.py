@@ -18,7 +18,7 @@ import numpy as np
 
 from hexmap.cli._common import add_common, dump_json, guard_output, info
 from hexmap.cli.locate import (Timer, add_locate_options, build_locator, check_chunk_size,
-                               open_progress, outside_error)
+                               ignored_cells, open_progress, outside_error)
 
 _POINT_FORMATS = (".csv", ".npy", ".vtp")
 
@@ -74,7 +74,7 @@ def run(args):
         cell_fields = _names(args.cell_fields)
         if cell_fields is None:
             cell_fields = [n for n in source.cell_data if n != weights_field]
-        info(args, f"{args.source}: {source.n_cells} hexahedra, fields "
+        info(args, f"{args.source}: {source.n_cells} hexahedra{ignored_cells(source)}, fields "
                    f"{sorted(source.point_data)} / cell {sorted(source.cell_data)}; "
                    f"{args.target}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))

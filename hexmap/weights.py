@@ -323,5 +323,6 @@ def require_birational_rows(interaction, tol=TOL, what="weights"):
         raise NotBirationalError(
             f"{what} are not birational for {bad.size} cell(s) (first ids: {bad[:10].tolist()}): "
             "either the cell is outside Configuration 1 (run `hexmap check`) or its weights are "
-            "not of the Theorem 2 form; compute them with hexmap.hexahedral_weights.")
+            "not of the Theorem 2 form; compute them with `hexmap weights` (CLI) or "
+            "hexmap.hexahedral_weights (library).")
     return ok

@@ -345,3 +345,14 @@ print(rc, kb("VmHWM") - base)
     print(f"peak RSS grew by {grown_kb} kB")
     assert grown_kb < 80_000, f"peak RSS grew by {grown_kb} kB"
     assert np.load(tmp_path / "out.npy", mmap_mode="r").shape == (2000000,)
+
+
+def test_locate_says_which_cells_it_ignores(tmp_path, capsys):
+    from pathlib import Path
+    # A mixed mesh: points in its tets/wedges/pyramids are outside; the summary says why.
+    data = Path(__file__).resolve().parents[1] / "data"
+    code = main(["locate", str(data / "mixed.vtu"), str(data / "points.csv"),
+                 "-o", str(tmp_path / "out.csv")])
+    assert code in (0, 1)
+    err = capsys.readouterr().err
+    assert "ignored, points there count as outside: 16 tetra, 32 wedge, 16 pyramid" in err
