@@ -234,8 +234,12 @@ def plot(path, mesh, report, window_size=(1200, 900)):
         surface = grid.extract_surface(algorithm="dataset_surface")
     except TypeError:                              # pyvista without the keyword
         surface = grid.extract_surface()
-    pl.add_mesh(surface, color="lightsteelblue", opacity=0.18, show_edges=True,
-                edge_color="gray", line_width=0.5)
+    clean = not np.any(status != 0)
+    # A clean mesh is drawn solid (nothing to see through to); otherwise translucent, so
+    # the problem cells inside show.
+    pl.add_mesh(surface, color="lightsteelblue", opacity=0.85 if clean else 0.18,
+                show_edges=True, edge_color="dimgray" if clean else "gray",
+                line_width=1.0 if clean else 0.5)
     legend = [[f"mesh surface ({report.n_cells} cells)", "steelblue"]]
     colors = {1: "darkorange", 2: "purple", 3: "red", 4: "black"}
     for code, color in colors.items():
