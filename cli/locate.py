@@ -35,6 +35,11 @@ def add_locate_options(parser):
     parser.add_argument("--inside-tol", type=float, metavar="X",
                         help="a point is inside a cell when every face-plane distance is at "
                              "least -X times the cell size (default 1e-10)")
+    parser.add_argument("--planarity-tol", type=float, metavar="X",
+                        help="relative face warp up to which a face counts as planar, for the "
+                             "Configuration 1 test of the mesh's cells (default 1e-9; relax "
+                             "it for meshes whose coordinates were rounded, e.g. far from the "
+                             "origin)")
     from hexmap.locate import CHUNK_SIZE
     parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
                         help="points read, processed and written per chunk: .npy/.csv points "
@@ -64,7 +69,12 @@ def build_locator(args, mesh, path=None):
         if not (math.isfinite(args.inside_tol) and args.inside_tol >= 0):
             raise InvalidArgumentError(f"--inside-tol must be a finite number >= 0; got "
                                        f"{args.inside_tol}.")
-        tol = TOL.with_(inside=args.inside_tol)
+        tol = tol.with_(inside=args.inside_tol)
+    if args.planarity_tol is not None:
+        if not (math.isfinite(args.planarity_tol) and args.planarity_tol >= 0):
+            raise InvalidArgumentError(f"--planarity-tol must be a finite number >= 0; got "
+                                       f"{args.planarity_tol}.")
+        tol = tol.with_(planarity=args.planarity_tol)
     if args.chunk_size < 1:
         raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
     weights = None
@@ -82,7 +92,10 @@ def build_locator(args, mesh, path=None):
         if path is None:
             raise
         where = f" (--weights {args.weights})" if args.weights is not None else ""
-        raise NotBirationalError(f"{path}{where}: {exc}") from None
+        hint = ("" if args.weights is not None else
+                " If their faces are planar up to rounding (e.g. coordinates far from the "
+                "origin), relax --planarity-tol (default 1e-9).")
+        raise NotBirationalError(f"{path}{where}: {exc}{hint}") from None
 
 
 def add_arguments(parser):

@@ -356,3 +356,20 @@ def test_locate_says_which_cells_it_ignores(tmp_path, capsys):
     assert code in (0, 1)
     err = capsys.readouterr().err
     assert "ignored, points there count as outside: 16 tetra, 32 wedge, 16 pyramid" in err
+
+
+def test_planarity_tol_for_meshes_far_from_the_origin(tmp_path, capsys):
+    # A Delaunay tet split moved to 1e6: rounding the coordinates there warps sliver faces
+    # beyond the default 1e-9 (relative); --planarity-tol lets the user accept them.
+    from scipy.spatial import Delaunay
+    rng = np.random.default_rng(0)
+    p = rng.random((200, 3))
+    pts, cells = hexmap.tets_to_hexes(p, Delaunay(p).simplices)
+    hexmap.write(tmp_path / "far.vtu", hexmap.Mesh(pts + 1e6, cells))
+    np.save(tmp_path / "q.npy", p[:50] * 0.9 + 0.05 + 1e6)
+    args = ["locate", str(tmp_path / "far.vtu"), str(tmp_path / "q.npy"),
+            "-o", str(tmp_path / "out.npy"), "-q"]
+    assert main(args) == 2
+    assert "--planarity-tol" in capsys.readouterr().err
+    assert main(args + ["--planarity-tol", "1e-6"]) == 0
+    assert main(args + ["--planarity-tol", "-1"]) == 2
