@@ -45,6 +45,9 @@ def add_arguments(parser):
                              "(Configuration 2; cell data theorem = 3, quadric_axis; with "
                              "conforming they get closest weights); hexmap locate uses "
                              "Theorem 2 cells only")
+    parser.add_argument("--planarity-tol", type=float, default=None, metavar="X",
+                        help="relative face warp accepted as planar in the Configuration 1 "
+                             "test (default 1e-9; as hexmap check --planarity-tol)")
     parser.add_argument("--skip-invalid", action="store_true",
                         help="mark cells outside Configuration 1 (NaN weights, config1 0) and "
                              "exit 1, instead of refusing")
@@ -152,6 +155,13 @@ def run(args):
 
     t0 = time.perf_counter()
     strategy = _strategy(args)
+    tol = hexmap.TOL
+    if args.planarity_tol is not None:
+        from hexmap.errors import InvalidArgumentError
+        if not (np.isfinite(args.planarity_tol) and args.planarity_tol >= 0):
+            raise InvalidArgumentError(f"--planarity-tol must be a finite number >= 0; got "
+                                       f"{args.planarity_tol}.")
+        tol = tol.with_(planarity=args.planarity_tol)
     guard_output(args.output, args.mesh)
     if args.bezier:
         from hexmap.errors import InvalidArgumentError
@@ -164,7 +174,7 @@ def run(args):
     info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()
 
-    cls = classify_cells(mesh.corners)
+    cls = classify_cells(mesh.corners, tol=tol)
     valid = cls.config1
     quadric = None
     if args.theorem == "auto" and not valid.all():
@@ -175,7 +185,7 @@ def run(args):
             free = free if np.ndim(free) == 1 else free[others]
         else:
             free = None
-        q = quadric_weights(mesh.corners[others], free=free,
+        q = quadric_weights(mesh.corners[others], free=free, tol=tol,
                             strategy="unit" if strategy == "unit" else "closest")
         quadric = (others[q.valid], q)
         valid = valid.copy()
@@ -186,12 +196,13 @@ def run(args):
 
     conf = None
     if strategy == "conforming":
-        conf = hexmap.conforming_weights(mesh.points, mesh.cells)
+        conf = hexmap.conforming_weights(mesh.points, mesh.cells, tol=tol)
         res = conf
     elif strategy == "explicit":
-        res = hexmap.hexahedral_weights(mesh.corners, free=_free_weights(args, mesh, valid))
+        res = hexmap.hexahedral_weights(mesh.corners, free=_free_weights(args, mesh, valid),
+                                        tol=tol)
     else:
-        res = hexmap.hexahedral_weights(mesh.corners, strategy=strategy)
+        res = hexmap.hexahedral_weights(mesh.corners, strategy=strategy, tol=tol)
     weights = res.weights.copy()
     abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
     theorem = np.where(cls.config1, 2, 0).astype(np.int8)

@@ -226,3 +226,17 @@ def test_theorem_auto_gives_theorem3_weights(tmp_path, capsys):
     corners = np.repeat(out.corners[2:], 50, axis=0)
     x = hexmap.forward(corners, np.repeat(w[2:], 50, axis=0), stu)
     assert np.abs(quadric_inverse(corners, np.repeat(w[2:], 50, axis=0), x) - stu).max() <= 1e-12
+
+
+def test_planarity_tol(tmp_path, capsys):
+    # Faces warped by 1e-7 (relative): refused by default (1e-9), accepted with 1e-6.
+    from hexmap import samples
+    g = samples.box_grid((2, 2, 2))
+    pts = g.points.copy()
+    pts[13] += [0.0, 0.0, 1e-7]            # the centre point: every cell has a warped face
+    hexmap.write(tmp_path / "w.vtu", Mesh(pts, g.cells))
+    args = ["weights", str(tmp_path / "w.vtu"), "-o", str(tmp_path / "o.vtu"), "-q"]
+    assert main(args) == 2
+    assert main(args + ["--planarity-tol", "1e-6"]) == 0
+    assert main(args + ["--planarity-tol", "nan"]) == 2
+    assert "--planarity-tol must be" in capsys.readouterr().err
