@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import InvalidArgumentError, MeshFormatError
 from ..mesh import Mesh
+from ._vtk import _vtk_array_ready as _vtk_ready
 
 #: VTK cell type id of VTK_BEZIER_HEXAHEDRON.
 VTK_BEZIER_HEXAHEDRON = 79
@@ -82,15 +83,6 @@ def share_points(cells, weights, share_tol=1e-12):
     total = np.bincount(group, weights=sw, minlength=q)
     count = np.bincount(group, minlength=q)
     return copy_cells.reshape(cells.shape), copy_point, total / count
-
-
-def _vtk_ready(arr):
-    arr = np.asarray(arr)
-    if arr.dtype == bool:
-        arr = arr.astype(np.uint8)
-    if arr.ndim > 2:
-        arr = arr.reshape(len(arr), -1)
-    return np.ascontiguousarray(arr)
 
 
 def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, protect=(),
