@@ -16,14 +16,13 @@ positives / misses of both tools against the oracle, largest value error where f
 import argparse
 import os
 import resource
-import statistics
 import sys
 import time
 
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bench_locate import brute_force_subset, sphere_mesh  # noqa: E402
+from bench_locate import brute_force_subset, sphere_mesh, timed  # noqa: E402
 
 from hexmap import sample  # noqa: E402
 from hexmap.io import to_pyvista  # noqa: E402
@@ -32,15 +31,6 @@ from hexmap.samples import apply_homography, projective_grid  # noqa: E402
 
 A = np.array([[1.0, -2.0, 3.0], [0.5, 4.0, -1.0]])
 B = np.array([2.0, -7.0])
-
-
-def timed(fn, repeats):
-    times, out = [], None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), times, out
 
 
 def counts(found, oracle_inside):

@@ -193,6 +193,17 @@ def _is_structured(mesh, shape):
     return bool(np.array_equal(grid_cells(tuple(int(x) for x in shape)), mesh.cells))
 
 
+def configure_xml_writer(writer, binary):
+    """64-bit headers; binary: appended raw zlib-compressed data, else ASCII."""
+    writer.SetHeaderTypeToUInt64()
+    if binary:
+        writer.SetDataModeToAppended()
+        writer.EncodeAppendedDataOff()
+        writer.SetCompressorTypeToZLib()
+    else:
+        writer.SetDataModeToAscii()
+
+
 def _vtk_array_ready(arr):
     arr = np.asarray(arr)
     if arr.dtype == bool:
@@ -272,13 +283,7 @@ def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
         writer = (vtk.vtkXMLUnstructuredGridWriter() if suffix == ".vtu"
                   else vtk.vtkUnstructuredGridWriter())
     if suffix in (".vtu", ".vts"):
-        writer.SetHeaderTypeToUInt64()
-        if binary:
-            writer.SetDataModeToAppended()
-            writer.EncodeAppendedDataOff()
-            writer.SetCompressorTypeToZLib()
-        else:
-            writer.SetDataModeToAscii()
+        configure_xml_writer(writer, binary)
     else:
         writer.SetFileVersion(42)
         if binary:

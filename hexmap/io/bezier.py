@@ -25,7 +25,7 @@ import numpy as np
 
 from ..errors import InvalidArgumentError, MeshFormatError
 from ..mesh import Mesh
-from ._vtk import _vtk_array_ready as _vtk_ready
+from ._vtk import _vtk_array_ready as _vtk_ready, configure_xml_writer
 
 #: VTK cell type id of VTK_BEZIER_HEXAHEDRON.
 VTK_BEZIER_HEXAHEDRON = 79
@@ -83,6 +83,17 @@ def share_points(cells, weights, share_tol=1e-12):
     total = np.bincount(group, weights=sw, minlength=q)
     count = np.bincount(group, minlength=q)
     return copy_cells.reshape(cells.shape), copy_point, total / count
+
+
+def _add_arrays(target, arrays, rows, skip):
+    """Add ``arrays[name][rows]`` to a vtkPointData/vtkCellData, except the ``skip`` names."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    for name, arr in arrays.items():
+        if name in skip:
+            continue
+        a = numpy_to_vtk(_vtk_ready(np.asarray(arr)[rows]), deep=True)
+        a.SetName(name)
+        target.AddArray(a)
 
 
 def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, protect=(),
@@ -162,24 +173,14 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     ug.SetCells(VTK_BEZIER_HEXAHEDRON, cell_array)
 
     pd, cd = ug.GetPointData(), ug.GetCellData()
-    for name, arr in mesh.point_data.items():
-        if name in (WEIGHTS_NAME, POINT_ID_NAME):
-            continue
-        a = numpy_to_vtk(_vtk_ready(np.asarray(arr)[copy_point]), deep=True)
-        a.SetName(name)
-        pd.AddArray(a)
+    _add_arrays(pd, mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
     a = numpy_to_vtk(copy_point.astype(np.int64), deep=True)
     a.SetName(POINT_ID_NAME)
     pd.AddArray(a)
     rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=True)
     rw.SetName(WEIGHTS_NAME)
     pd.SetRationalWeights(rw)            # the *active* attribute: the only one VTK honours
-    for name, arr in mesh.cell_data.items():
-        if name in (DEGREES_NAME, CELL_ID_NAME):
-            continue
-        a = numpy_to_vtk(_vtk_ready(np.asarray(arr)[keep]), deep=True)
-        a.SetName(name)
-        cd.AddArray(a)
+    _add_arrays(cd, mesh.cell_data, keep, skip=(DEGREES_NAME, CELL_ID_NAME))
     if len(keep) != mesh.n_cells:
         a = numpy_to_vtk(keep.astype(np.int64), deep=True)
         a.SetName(CELL_ID_NAME)
@@ -189,13 +190,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     cd.SetHigherOrderDegrees(deg)
 
     writer = vtk.vtkXMLUnstructuredGridWriter()
-    writer.SetHeaderTypeToUInt64()
-    if binary:
-        writer.SetDataModeToAppended()
-        writer.EncodeAppendedDataOff()
-        writer.SetCompressorTypeToZLib()
-    else:
-        writer.SetDataModeToAscii()
+    configure_xml_writer(writer, binary)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
         with _vtk_errors(path, "write"):
             writer.SetFileName(str(tmp))
