@@ -2,7 +2,7 @@
 
     python bench/bench_check.py [--n 100] [--repeat 3]
 
-Builds the (n, n, n) projective grid with hexmap.samples, then times (median of --repeat
+Builds the (n, n, n) projective grid with hexmap.meshing.samples, then times (median of --repeat
 runs, after one warm-up that also compiles the numba kernel):
 
 - ``check_mesh`` (faces, Configuration 1, VTK quality, duplicate points): the issue-2 target
@@ -18,9 +18,9 @@ import argparse
 import statistics
 import time
 
-from hexmap import samples
-from hexmap.check import check_mesh
-from hexmap.quality import cell_quality
+from hexmap.meshing import samples
+from hexmap.mesh.check import check_mesh
+from hexmap.mesh.quality import cell_quality
 
 #: The issue's target for 1e6 cells, seconds.
 TARGET_S = 10

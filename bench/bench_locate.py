@@ -34,13 +34,13 @@ import numpy as np
 
 import hexmap
 from hexmap.io import to_pyvista
-from hexmap.locate import Locator
-from hexmap.mapping import CellMaps
+from hexmap.query.locator import Locator
+from hexmap.cell.mapping import CellMaps
 from hexmap.mesh import Mesh
-from hexmap.samples import (apply_homography, box_grid, grid_points, homography_denominators,
-                            projective_grid)
-from hexmap.tetsplit import tets_to_hexes
-from hexmap.weights import hexahedral_weights
+from hexmap.mesh.grid import grid_points
+from hexmap.meshing.samples import apply_homography, box_grid, homography_denominators, projective_grid
+from hexmap.meshing.tetsplit import tets_to_hexes
+from hexmap.cell.weights import hexahedral_weights
 
 
 def timed(fn, repeats):
@@ -56,7 +56,7 @@ def sphere_mesh(edge_length_rel=0.038):
     path = os.path.join(tempfile.gettempdir(), f"hexmap_bench_sphere_{edge_length_rel}.npz")
     if not os.path.exists(path):
         import pyvista as pv
-        from hexmap.tetmesh import tetrahedralize
+        from hexmap.meshing.tetmesh import tetrahedralize
         s = pv.Sphere(radius=1.0, theta_resolution=60, phi_resolution=60).triangulate()
         pts, tets, _ = tetrahedralize(np.asarray(s.points), s.faces.reshape(-1, 4)[:, 1:],
                                       edge_length_rel=edge_length_rel)
@@ -167,7 +167,7 @@ def graded_meshes():
     are anisotropic slabs and needles.
     """
     from scipy.spatial import Delaunay
-    from hexmap.tetsplit import tet_volumes
+    from hexmap.meshing.tetsplit import tet_volumes
     rng = np.random.default_rng(11)
     r = np.exp(rng.uniform(np.log(2e-3), np.log(1.0), 5000))
     d = rng.normal(size=(5000, 3))

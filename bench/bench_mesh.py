@@ -3,7 +3,7 @@
 For 3 closed surfaces of 1k-10k triangles at two target edge lengths, tetrahedralize once
 with fTetWild, then split the *same* tet mesh into hexahedra twice:
 
-- hexmap: :func:`hexmap.tetsplit.tets_to_hexes` (4 hexahedra per tet, shared points);
+- hexmap: :func:`hexmap.meshing.tetsplit.tets_to_hexes` (4 hexahedra per tet, shared points);
 - gmsh: the tet mesh loaded as a discrete volume, ``Mesh.SubdivisionAlgorithm = 2`` and
   ``gmsh.model.mesh.refine()`` (gmsh's own tet -> hex subdivision).
 
@@ -41,7 +41,8 @@ def surfaces(quick=False):
 
 
 def metrics(points, cells):
-    from hexmap import geometry, tetmesh
+    from hexmap.cell import geometry
+    from hexmap.meshing import tetmesh
     corners = points[cells]
     cls = geometry.classify_cells(corners)
     sj = tetmesh.scaled_jacobians(points, cells)
@@ -84,7 +85,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=0)
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
-    from hexmap import tetmesh, tetsplit
+    from hexmap.meshing import tetmesh, tetsplit
     try:
         import gmsh  # noqa: F401
         have_gmsh = True

@@ -25,7 +25,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "docs", "exampl
 from skfem_poisson import SKFEM_TO_VTK, solve_poisson  # noqa: E402
 
 import hexmap  # noqa: E402
-from hexmap.samples import apply_homography, random_homography  # noqa: E402
+from hexmap.meshing.samples import apply_homography, random_homography  # noqa: E402
 
 
 def main(argv=None):

@@ -2,7 +2,7 @@
 
     python bench/bench_weights.py [--n 100] [--repeat 3] [--conforming 10 20 30]
 
-On the (n, n, n) projective grid of hexmap.samples (1e6 cells by default), times (median of
+On the (n, n, n) projective grid of hexmap.meshing.samples (1e6 cells by default), times (median of
 --repeat runs, after a small warm-up):
 
 - ``hexahedral_weights(corners)`` (closest) followed by ``CellMaps(corners, weights)``: the
@@ -24,8 +24,8 @@ import time
 import numpy as np
 
 import hexmap
-from hexmap import samples
-from hexmap.deviation import trilinear_distances
+from hexmap.meshing import samples
+from hexmap.cell.deviation import trilinear_distances
 
 #: The issue's target for 1e6 cells, seconds.
 TARGET_S = 2

@@ -1,6 +1,6 @@
 """Regenerate the sample meshes in this folder: ``python data/make_samples.py``.
 
-Every file is made from a formula (hexmap.samples) with a fixed seed, so running this again
+Every file is made from a formula (hexmap.meshing.samples) with a fixed seed, so running this again
 gives the same files.  See README.md for what each is and what ``hexmap check`` says.
 """
 
@@ -9,7 +9,7 @@ import os
 import numpy as np
 
 import hexmap
-from hexmap import samples
+from hexmap.meshing import samples
 from hexmap.io import write_points
 
 HERE = os.path.dirname(os.path.abspath(__file__))

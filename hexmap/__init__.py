@@ -11,21 +11,21 @@ from .errors import (HexmapError, InvalidArgumentError, InvalidMeshError, MeshFi
                      MeshFormatError, MissingDependencyError, NotBirationalError,
                      OutputExistsError, OutputWriteError)
 from .tolerances import TOL, Tolerances
-from .mesh import Mesh
-from .geometry import classify_cells, face_planes, planarity_residuals
+from hexmap.mesh.mesh import Mesh
+from hexmap.cell.geometry import classify_cells, face_planes, planarity_residuals
 from .io import read, write
-from .weights import WeightResult, hexahedral_weights, is_birational
-from .conforming import ConformingResult, conforming_weights
-from .mapping import CellMaps, forward, inverse, jacobian
-from .deviation import trilinear_distances
-from .io.bezier import read_bezier, write_bezier
-from .tetsplit import tets_to_hexes
-from .lattice import PlaneLattice
-from .locate import Locator, locate
-from .transfer import sample
-from .topology import Faces, unique_faces
-from .check import CheckReport, check_mesh
-from .quadric import (QuadricMaps, QuadricWeightResult, classify_config2, is_birational_112,
+from hexmap.cell.weights import WeightResult, hexahedral_weights, is_birational
+from hexmap.mesh.conforming import ConformingResult, conforming_weights
+from hexmap.cell.mapping import CellMaps, forward, inverse, jacobian
+from hexmap.cell.deviation import trilinear_distances
+from hexmap.io.bezier import read_bezier, write_bezier
+from hexmap.meshing.tetsplit import tets_to_hexes
+from hexmap.meshing.lattice import PlaneLattice
+from hexmap.query.locator import Locator, locate
+from hexmap.query.transfer import sample
+from hexmap.mesh.topology import Faces, unique_faces
+from hexmap.mesh.check import CheckReport, check_mesh
+from hexmap.cell.quadric import (QuadricMaps, QuadricWeightResult, classify_config2, is_birational_112,
                       quadric_inverse, quadric_weights)
 
 __all__ = [

@@ -21,10 +21,10 @@ Every generator takes a seeded ``numpy.random.Generator`` and returns corners
 
 import numpy as np
 
-from hexmap import reference as ref
-from hexmap.geometry import classify_cells
-from hexmap.samples import grid_cells, grid_points
-from hexmap.tetsplit import tets_to_hexes
+from hexmap.cell import reference as ref
+from hexmap.cell.geometry import classify_cells
+from hexmap.mesh.grid import grid_cells, grid_points
+from hexmap.meshing.tetsplit import tets_to_hexes
 
 FAMILIES = ("projective", "planar", "tetsplit", "thin", "stretched", "far")
 

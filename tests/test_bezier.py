@@ -10,7 +10,7 @@ import hexmap
 from hexmap.errors import InvalidArgumentError, MeshFormatError, OutputExistsError
 from hexmap.io.bezier import read_bezier, share_points, write_bezier
 from hexmap.mesh import Mesh
-from hexmap.samples import box_grid, projective_grid
+from hexmap.meshing.samples import box_grid, projective_grid
 
 vtk = pytest.importorskip("vtk")
 

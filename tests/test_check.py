@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 import hexmap
-from hexmap import TOL, geometry, reference as ref, samples
-from hexmap.check import FACE_NONPLANAR, check_mesh, classify_blocks, classify_compiled
+from hexmap import TOL
+from hexmap.cell import geometry, reference as ref
+from hexmap.meshing import samples
+from hexmap.mesh.check import FACE_NONPLANAR, check_mesh, classify_blocks, classify_compiled
 from hexmap.cli.main import main
 
 #: The compiled kernel does the numpy formulas in another summation order: last-bit

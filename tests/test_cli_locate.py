@@ -8,7 +8,7 @@ import pytest
 import hexmap
 from hexmap.cli.main import main
 from hexmap.io import read_points
-from hexmap.samples import apply_homography, projective_grid
+from hexmap.meshing.samples import apply_homography, projective_grid
 
 
 @pytest.fixture()
@@ -317,7 +317,7 @@ def test_locate_streaming_memory_is_bounded(tmp_path):
     script = f"""
 import re, numpy as np, hexmap
 from hexmap.cli.main import main
-from hexmap.samples import apply_homography, projective_grid
+from hexmap.meshing.samples import apply_homography, projective_grid
 d = {str(tmp_path)!r}
 mesh, h = projective_grid((3, 3, 3), seed=2)
 hexmap.write(d + "/m.vtu", mesh)
@@ -335,10 +335,8 @@ rc = main(["locate", d + "/m.vtu", d + "/big.npy", "-o", d + "/out.npy", "-q",
            "--chunk-size", "100000"])
 print(rc, kb("VmHWM") - base)
 """
-    # cwd=tmp_path: `python -c` puts the cwd on sys.path, and from the repository root that
-    # would import the source folder hexmap/ (without hexmap.cli) instead of the install.
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         timeout=120, cwd=tmp_path)
+                         timeout=120)
     assert run.returncode == 0, run.stderr
     rc, grown_kb = map(int, run.stdout.split())
     assert rc == 0

@@ -38,7 +38,7 @@ def test_mesh_surface(tmp_path, sphere_stl, capsys, monkeypatch):
     mesh = hexmap.read(out)
     assert mesh.n_cells == report["n_cells"]
     assert mesh.cell_data["weights"].reshape(-1, 8).shape == (mesh.n_cells, 8)
-    hw = pytest.importorskip("hexmap.weights")
+    hw = pytest.importorskip("hexmap.cell.weights")
     assert np.all(hw.is_birational(mesh.corners, mesh.cell_data["weights"].reshape(-1, 8)))
     # The tets written are the ones split: meshing them again gives the same cell count.
     out2 = tmp_path / "hex2.vtu"

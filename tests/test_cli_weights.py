@@ -1,4 +1,4 @@
-"""Tests of ``hexmap weights`` (in process) and of hexmap.deviation.trilinear_distances."""
+"""Tests of ``hexmap weights`` (in process) and of hexmap.cell.deviation.trilinear_distances."""
 
 import json
 from pathlib import Path
@@ -8,11 +8,11 @@ import pytest
 
 import hexmap
 from hexmap.cli.main import main
-from hexmap.deviation import trilinear_distances
-from hexmap.geometry import classify_cells
+from hexmap.cell.deviation import trilinear_distances
+from hexmap.cell.geometry import classify_cells
 from hexmap.io.bezier import read_bezier
 from hexmap.mesh import Mesh
-from hexmap.samples import projective_grid
+from hexmap.meshing.samples import projective_grid
 
 DATA = Path(__file__).parents[1] / "data"
 GRID = DATA / "projective_grid.vtu"
@@ -156,7 +156,7 @@ def test_guards_and_argument_errors(tmp_path, capsys):
     assert code == 2 and "not found" in err
 
 
-# ---- hexmap.deviation ------------------------------------------------------------------
+# ---- hexmap.cell.deviation ------------------------------------------------------------------
 @pytest.mark.parametrize("engine", ["numba", "numpy"])
 def test_trilinear_distances_brute_force(engine):
     mesh, _ = projective_grid((2, 2, 2), seed=4, strength=0.5)
@@ -198,7 +198,7 @@ def _mesh_with_a_theorem3_cell(path):
     # Two unit cubes (Configuration 1) and one cell whose four side faces pass through
     # V = (5, 0, 10) and whose top face is a twisted quad (Configuration 2, axis u).
     import hexmap
-    from hexmap import samples
+    from hexmap.meshing import samples
     g = samples.box_grid((2, 1, 1))
     v = np.array([5.0, 0.0, 10.0])
     base = np.array([[4, -1, 0], [6, -1, 0], [6, 1, 0], [4, 1, 0]], dtype=float)
@@ -209,7 +209,7 @@ def _mesh_with_a_theorem3_cell(path):
 
 def test_theorem_auto_gives_theorem3_weights(tmp_path, capsys):
     import hexmap
-    from hexmap.quadric import is_birational_112, quadric_inverse
+    from hexmap.cell.quadric import is_birational_112, quadric_inverse
     src = tmp_path / "t3.vtu"
     _mesh_with_a_theorem3_cell(src)
     assert main(["weights", str(src), "-o", str(tmp_path / "a.vtu"), "-q"]) == 2
@@ -230,7 +230,7 @@ def test_theorem_auto_gives_theorem3_weights(tmp_path, capsys):
 
 def test_planarity_tol(tmp_path, capsys):
     # Faces warped by 1e-7 (relative): refused by default (1e-9), accepted with 1e-6.
-    from hexmap import samples
+    from hexmap.meshing import samples
     g = samples.box_grid((2, 2, 2))
     pts = g.points.copy()
     pts[13] += [0.0, 0.0, 1e-7]            # the centre point: every cell has a warped face

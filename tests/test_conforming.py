@@ -1,4 +1,4 @@
-"""Property tests for hexmap.conforming: zero mismatch where an exact solution exists
+"""Property tests for hexmap.mesh.conforming: zero mismatch where an exact solution exists
 (projective grids, plane lattices, glued projective grids, tet-split meshes), reduced
 mismatch where it does not (a bent pencil chain), birational weights always, refusals."""
 
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import hexmap
-from hexmap import weights as hw
-from hexmap.conforming import face_mismatches
+from hexmap.cell import weights as hw
+from hexmap.mesh.conforming import face_mismatches
 from hexmap.errors import InvalidArgumentError
-from hexmap.lattice import PlaneLattice
-from hexmap.samples import projective_grid, random_homography
+from hexmap.meshing.lattice import PlaneLattice
+from hexmap.meshing.samples import projective_grid, random_homography
 
 import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 
@@ -123,7 +123,7 @@ def test_tet_split_mesh_conforms_with_closest_already():
     pts = rng.uniform(size=(30, 3))
     from scipy.spatial import Delaunay
     tets = Delaunay(pts).simplices
-    keep = np.abs(hexmap.tetsplit.tet_volumes(pts, tets)) > 1e-6
+    keep = np.abs(hexmap.meshing.tetsplit.tet_volumes(pts, tets)) > 1e-6
     points, cells_ = hexmap.tets_to_hexes(pts, tets[keep])
     closest = hw.hexahedral_weights(points[cells_]).weights
     _, mm = face_mismatches(cells_, closest)

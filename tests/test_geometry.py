@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
-from hexmap import TOL, geometry, reference as ref
-from hexmap.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR
+from hexmap import TOL
+
+from hexmap.cell import geometry, reference as ref
+from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR
 
 #: Round-off allowed on unit-size cells built from exact coordinates.
 EXACT = 1e-12
@@ -153,7 +155,7 @@ def test_tolerance_switches_planarity():
 def test_projective_grid_samples_are_configuration1_for_every_seed():
     """samples.projective_grid promises Configuration 1; seeds whose random affine part had
     det < 0 (73, 125, 140, 165, ... of 0..999) used to give an inverted grid."""
-    from hexmap.samples import projective_grid
+    from hexmap.meshing.samples import projective_grid
     for seed in range(300):
         mesh, h = projective_grid((2, 2, 2), seed=seed)
         assert np.linalg.det(h) > 0

@@ -14,9 +14,9 @@ from hexmap.io import _vtk as hvtk
 from hexmap.errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
                            MeshFormatError, MissingDependencyError, OutputExistsError)
 from hexmap.mesh import Mesh
-from hexmap.reference import IJK
-from hexmap.samples import box_grid, grid_cells, projective_grid
-
+from hexmap.cell.reference import IJK
+from hexmap.mesh.grid import grid_cells
+from hexmap.meshing.samples import box_grid, projective_grid
 pv = pytest.importorskip("pyvista")
 vtk = pytest.importorskip("vtk")
 

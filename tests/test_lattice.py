@@ -1,11 +1,13 @@
-"""Tests for hexmap.lattice: plane lattices, edits, refit, shared birational weights."""
+"""Tests for hexmap.meshing.lattice: plane lattices, edits, refit, shared birational weights."""
 
 import numpy as np
 import pytest
 
-from hexmap import geometry, samples
+from hexmap.cell import geometry
+
+from hexmap.meshing import samples
 from hexmap.errors import InvalidArgumentError, InvalidMeshError
-from hexmap.lattice import PlaneLattice, intersect_planes, lattice_structure, refit
+from hexmap.meshing.lattice import PlaneLattice, intersect_planes, lattice_structure, refit
 
 #: Round-off for coordinates of size ~1 after a 3x3 solve and a few products.
 ROUNDOFF = 1e-12
@@ -47,13 +49,13 @@ def test_random_plane_lattice_has_shared_birational_weights(seed):
     weights = mesh.cell_data["weights"]
     # One weight per point (shared by construction), and Theorem 2 form per cell.
     np.testing.assert_array_equal(weights, mesh.point_data["weights"][mesh.cells])
-    hw = pytest.importorskip("hexmap.weights")
+    hw = pytest.importorskip("hexmap.cell.weights")
     assert np.all(hw.is_birational(mesh.corners, weights))
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_conforming_solver_reaches_zero_mismatch_on_plane_lattices(seed):
-    conf = pytest.importorskip("hexmap.conforming")
+    conf = pytest.importorskip("hexmap.mesh.conforming")
     lat = random_plane_lattice(seed, shape=(4, 3, 3), tilt=0.06)
     lat.check()
     mesh = lat.to_mesh()
@@ -65,7 +67,7 @@ def test_conforming_solver_reaches_zero_mismatch_on_plane_lattices(seed):
 
 
 def test_shared_weights_give_one_map_across_faces():
-    mapping = pytest.importorskip("hexmap.mapping")
+    mapping = pytest.importorskip("hexmap.cell.mapping")
     lat = random_plane_lattice(7, shape=(2, 1, 1))
     mesh = lat.to_mesh()
     w = mesh.cell_data["weights"]

@@ -1,4 +1,4 @@
-"""Tests for hexmap.locate: brute-force oracles, shared entities, outside/NaN/empty input."""
+"""Tests for hexmap.query.locator: brute-force oracles, shared entities, outside/NaN/empty input."""
 
 import numpy as np
 import pytest
@@ -8,12 +8,12 @@ from scipy.spatial import Delaunay
 import hexmap
 from hexmap import TOL
 from hexmap.errors import InvalidArgumentError, NotBirationalError
-from hexmap.locate import Locator, locate
+from hexmap.query.locator import Locator, locate
 from hexmap.mesh import Mesh
-from hexmap.reference import EDGES, FACES
-from hexmap.samples import (apply_homography, box_grid, grid_points, homography_denominators,
-                            projective_grid)
-from hexmap.tetsplit import tet_volumes, tets_to_hexes
+from hexmap.cell.reference import EDGES, FACES
+from hexmap.mesh.grid import grid_points
+from hexmap.meshing.samples import apply_homography, box_grid, homography_denominators, projective_grid
+from hexmap.meshing.tetsplit import tet_volumes, tets_to_hexes
 
 #: stu agreement between two evaluations of the same closed form (kernel vs numpy, or the
 #: exact projective oracle): ~10 flops on O(1) values, so a few ulps; 1e-12 is the issue's
@@ -189,7 +189,7 @@ def test_trilinear_newton():
     res = loc.locate(pts, coords="trilinear")
     assert res.converged.all() and 1 <= res.iterations.max() <= 6
     # The trilinear map at the returned coordinates gives the point back.
-    from hexmap.mapping import bernstein
+    from hexmap.cell.mapping import bernstein
     back = np.einsum("kv,kvi->ki", bernstein(res.stu), mesh.corners[res.cell_ids])
     assert np.abs(back - pts).max() <= 1e-13 * loc.size.max() * 10
     # On parallelepipeds both coordinate systems coincide.
@@ -206,7 +206,7 @@ def test_trilinear_newton_converges_on_ill_conditioned_faces():
     # (1e-6 of size^3 at the worst), and the step's round-off noise (~3e-14) exceeds
     # NEWTON_STEP_TOL while the residual is 0.  Such points are solved and must be reported
     # converged (they were reported as 20 iterations, unconverged).
-    from hexmap.mapping import bernstein
+    from hexmap.cell.mapping import bernstein
     pts = np.random.default_rng(0).uniform(size=(200, 3))
     p, c = tets_to_hexes(pts, Delaunay(pts).simplices.astype(np.int64))
     mesh = Mesh(p, c)
@@ -301,7 +301,7 @@ def test_nearest_is_the_exact_nearest_cell():
     # Oracle: a graded box grid moved rigidly; the distance from a point to an axis-aligned
     # box is |max(lo - y, 0, y - hi)| in the box frame, and rigid motions keep distances.
     from scipy.spatial.transform import Rotation
-    from hexmap import samples
+    from hexmap.meshing import samples
     rng = np.random.default_rng(11)
     spacing = [np.cumsum(np.r_[0, rng.uniform(0.05, 1.0, n)]) for n in (5, 4, 3)]
     grid = samples.box_grid((5, 4, 3), spacing=spacing)

@@ -1,4 +1,4 @@
-"""Property tests for hexmap.mapping: round trips, corners, projective oracles, Jacobian,
+"""Property tests for hexmap.cell.mapping: round trips, corners, projective oracles, Jacobian,
 affine and translation invariance, CellMaps, refusals."""
 
 import zlib
@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import hexmap
-from hexmap import geometry, reference as ref, weights as hw
+from hexmap.cell import geometry, reference as ref, weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
-from hexmap.mapping import CellMaps
+from hexmap.cell.mapping import CellMaps
 
 import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 EPS = np.finfo(np.float64).eps

@@ -1,4 +1,4 @@
-"""Property tests for hexmap.quadric (Theorem 3, cells of type (1,1,2) and permutations).
+"""Property tests for hexmap.cell.quadric (Theorem 3, cells of type (1,1,2) and permutations).
 
 Configuration 2 cells are drawn as the paper's Discussion says: a point V and four lines
 through it, p[i,j,0] and p[i,j,1] on line (i,j) (V near, far, at infinity).  The u-faces of
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import hexmap
-from hexmap import quadric as qd, reference as ref, weights as hw
+from hexmap.cell import quadric as qd, reference as ref, weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
-from hexmap.geometry import planarity_residuals
-from hexmap.mapping import forward, jacobian
+from hexmap.cell.geometry import planarity_residuals
+from hexmap.cell.mapping import forward, jacobian
 
 import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 

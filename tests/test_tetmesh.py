@@ -1,4 +1,4 @@
-"""Tests for hexmap.tetmesh: fTetWild wrapper, surface checks, volume-mesh splitting."""
+"""Tests for hexmap.meshing.tetmesh: fTetWild wrapper, surface checks, volume-mesh splitting."""
 
 import os
 
@@ -8,7 +8,9 @@ import pytest
 pv = pytest.importorskip("pyvista")
 pytest.importorskip("pytetwild")
 
-from hexmap import geometry, tetmesh  # noqa: E402
+from hexmap.cell import geometry  # noqa: E402
+
+from hexmap.meshing import tetmesh
 from hexmap.errors import (InvalidArgumentError, InvalidMeshError,  # noqa: E402
                            MeshFileNotFoundError)
 

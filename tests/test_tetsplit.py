@@ -1,13 +1,13 @@
-"""Tests for hexmap.tetsplit: planar convex hexahedra, conforming, correct counts."""
+"""Tests for hexmap.meshing.tetsplit: planar convex hexahedra, conforming, correct counts."""
 
 import numpy as np
 import pytest
 from scipy.spatial import Delaunay
 
-from hexmap import geometry
+from hexmap.cell import geometry
 from hexmap.errors import InvalidArgumentError
-from hexmap.reference import FACES
-from hexmap.tetsplit import (cells_to_hexes, pyramids_to_tets, tet_volumes, tets_to_hexes,
+from hexmap.cell.reference import FACES
+from hexmap.meshing.tetsplit import (cells_to_hexes, pyramids_to_tets, tet_volumes, tets_to_hexes,
                              wedges_to_tets)
 
 #: Face warp that counts as round-off, in units of ``eps * max |coordinate|``: the new
@@ -154,8 +154,8 @@ def test_split_cells_are_perspective_boxes_and_weights_conform():
         cross = np.linalg.norm(np.cross(d1, d2), axis=-1)
         scale = np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1)
         assert np.max(cross / scale) < 1e-12
-    hw = pytest.importorskip("hexmap.weights")
-    conf = pytest.importorskip("hexmap.conforming")
+    hw = pytest.importorskip("hexmap.cell.weights")
+    conf = pytest.importorskip("hexmap.mesh.conforming")
     w = hw.hexahedral_weights(new_pts[cells]).weights
     _, mismatch = conf.face_mismatches(cells, w)
     assert mismatch.max() < 1e-10          # log-weight round-off over ~1e3 cells

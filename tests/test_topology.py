@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
-from hexmap import reference as ref, samples
+from hexmap.cell import reference as ref
+
+from hexmap.meshing import samples
 from hexmap.errors import InvalidArgumentError
-from hexmap.topology import unique_faces
+from hexmap.mesh.topology import unique_faces
 
 
 def expected_faces(ni, nj, nk):

@@ -1,4 +1,4 @@
-"""Property tests for hexmap.weights (Theorem 2): positivity, rank conditions, the free-weight
+"""Property tests for hexmap.cell.weights (Theorem 2): positivity, rank conditions, the free-weight
 strategies, invariance under plane rescaling and affine maps, projective boxes, refusals."""
 
 import zlib
@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import hexmap
-from hexmap import geometry, reference as ref, weights as hw
+from hexmap.cell import geometry, reference as ref, weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 
 import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 import hexmap
-from hexmap import samples
+from hexmap.meshing import samples
 
 
 def main(out_dir=None):

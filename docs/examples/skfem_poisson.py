@@ -18,7 +18,7 @@ import skfem
 from skfem.models.poisson import laplace, unit_load
 
 import hexmap
-from hexmap.samples import apply_homography, random_homography
+from hexmap.meshing.samples import apply_homography, random_homography
 
 #: scikit-fem's MeshHex local node k sits at this VTK_HEXAHEDRON corner position:
 #: skfem orders the unit cube's corners (0,0,0), (0,0,1), (0,1,0), (1,0,0), (0,1,1),

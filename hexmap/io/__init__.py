@@ -25,7 +25,7 @@ than 2 dimensions as ``(n, -1)``).  Writes are atomic and never replace ``mesh.s
 
 from pathlib import Path
 
-from ..errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
+from hexmap.errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
 from ._atomic import atomic_output
 from ._points import PointsWriter, iter_points, read_points, write_points
 
@@ -106,7 +106,7 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
     ------
     OutputExistsError, InvalidArgumentError, MeshFormatError, MissingDependencyError.
     """
-    from ..mesh import Mesh
+    from hexmap.mesh.mesh import Mesh
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     if other_cells not in ("keep", "drop"):
@@ -141,7 +141,7 @@ def to_pyvista(mesh, other_cells="keep"):
 
 
 def from_pyvista(dataset, source=None, keep_other=True):
-    """A :class:`~hexmap.mesh.Mesh` from a pyvista or VTK dataset (structured grids keep
+    """A :class:`~hexmap.Mesh` from a pyvista or VTK dataset (structured grids keep
     their ``structured_shape``; voxels are reordered)."""
     from ._vtk import dataset_to_mesh
     return dataset_to_mesh(dataset, source=source, keep_other=keep_other)

@@ -5,7 +5,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from ..errors import InvalidArgumentError, OutputExistsError, OutputWriteError
+from hexmap.errors import InvalidArgumentError, OutputExistsError, OutputWriteError
 
 
 def _same_file(a, b):

@@ -32,8 +32,8 @@ import re
 
 import numpy as np
 
-from ..errors import InvalidMeshError, MeshFormatError, MissingDependencyError
-from ..mesh import Mesh
+from hexmap.errors import InvalidMeshError, MeshFormatError, MissingDependencyError
+from hexmap.mesh.mesh import Mesh
 
 #: extension -> (meshio format name, optional module it needs)
 FORMATS = {

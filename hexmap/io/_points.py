@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
+from hexmap.errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
                       MeshFormatError, OutputWriteError)
 from ._atomic import atomic_output, check_output_path
 

@@ -1,11 +1,11 @@
-"""VTK files and VTK/pyvista datasets <-> :class:`~hexmap.mesh.Mesh`.
+"""VTK files and VTK/pyvista datasets <-> :class:`~hexmap.Mesh`.
 
 Reading uses VTK's own readers (never meshio: meshio 5.3.5 calls ``sys.exit`` on some VTU
 versions).  VTK reports errors through its output window, not exceptions, so every read
 and write runs inside :func:`_vtk_errors`, which captures that text and raises
 :class:`~hexmap.errors.MeshFormatError` naming the file.
 
-Cell order conventions (the only place they are applied, with ``hexmap.reference``):
+Cell order conventions (the only place they are applied, with ``hexmap.cell.reference``):
 VTK_HEXAHEDRON (12) is hexmap's order; VTK_VOXEL (11) is reordered with
 ``reference.VOXEL_TO_HEX``; VTK_PIXEL (8) becomes a ``quad``.
 """
@@ -14,10 +14,10 @@ import contextlib
 
 import numpy as np
 
-from ..errors import InvalidMeshError, MeshFormatError
-from ..mesh import Mesh
-from ..reference import VOXEL_TO_HEX
-from ..samples import grid_cells
+from hexmap.errors import InvalidMeshError, MeshFormatError
+from hexmap.mesh.mesh import Mesh
+from hexmap.cell.reference import VOXEL_TO_HEX
+from hexmap.mesh.grid import grid_cells
 
 #: VTK cell type id -> meshio cell type name (the names used in ``Mesh.other_cells``).
 VTK_TO_NAME = {

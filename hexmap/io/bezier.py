@@ -1,7 +1,7 @@
 """Rational Bézier hexahedra of degree (1, 1, 1) in VTK XML (``.vtu``) files.
 
 A hexahedral cell with corners ``p_v`` and weights ``w_v`` (VTK_HEXAHEDRON order) is the
-rational trilinear map ``phi = sum w B p / sum w B`` (:mod:`hexmap.mapping`).  VTK draws
+rational trilinear map ``phi = sum w B p / sum w B`` (:mod:`hexmap.cell.mapping`).  VTK draws
 exactly this map as a VTK_BEZIER_HEXAHEDRON (cell type 79) with 8 control points in the
 same order, provided the weights are the point data's *active* ``RationalWeights``
 attribute (``<PointData RationalWeights="...">`` in the file).  A merely named array is
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidArgumentError, MeshFormatError
-from ..mesh import Mesh
+from hexmap.errors import InvalidArgumentError, MeshFormatError
+from hexmap.mesh.mesh import Mesh
 from ._vtk import _vtk_array_ready as _vtk_ready, configure_xml_writer
 
 #: VTK cell type id of VTK_BEZIER_HEXAHEDRON.

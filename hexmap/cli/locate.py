@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from hexmap.cli._common import Progress, add_common, dump_json, guard_output, info
+from ._common import Progress, add_common, dump_json, guard_output, info
 
 
 def add_locate_options(parser):
@@ -40,7 +40,7 @@ def add_locate_options(parser):
                              "Configuration 1 test of the mesh's cells (default 1e-9; relax "
                              "it for meshes whose coordinates were rounded, e.g. far from the "
                              "origin)")
-    from hexmap.locate import CHUNK_SIZE
+    from hexmap.query.locator import CHUNK_SIZE
     parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
                         help="points read, processed and written per chunk: .npy/.csv points "
                              "and .npy/.csv output stream, so memory is ~250 bytes per point "
@@ -58,11 +58,11 @@ def ignored_cells(mesh):
 
 
 def build_locator(args, mesh, path=None):
-    """A :class:`hexmap.locate.Locator` from the shared options; errors about the mesh's
+    """A :class:`hexmap.Locator` from the shared options; errors about the mesh's
     cells or weights name ``path`` (the mesh file)."""
     from hexmap import TOL
     from hexmap.errors import InvalidArgumentError, NotBirationalError
-    from hexmap.locate import Locator
+    from hexmap.query.locator import Locator
 
     tol = TOL
     if args.inside_tol is not None:

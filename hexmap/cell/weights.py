@@ -37,9 +37,9 @@ from typing import NamedTuple
 import numpy as np
 
 from . import reference as ref
-from .errors import InvalidArgumentError, NotBirationalError
+from hexmap.errors import InvalidArgumentError, NotBirationalError
 from .geometry import cell_geometry
-from .tolerances import TOL
+from hexmap.tolerances import TOL
 
 #: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
 DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
@@ -133,7 +133,7 @@ def corner_determinants(corners):
     corners = np.asarray(corners, dtype=np.float64)
     n = corners.shape[0]
     if n >= COMPILED_MIN_CELLS:
-        from ._cellkernel import corner_determinants_compiled
+        from ._kernels import corner_determinants_compiled
         d = corner_determinants_compiled(corners.reshape(8 * n, 3),
                                          np.arange(8 * n, dtype=np.int64).reshape(n, 8))
         if d is not None:

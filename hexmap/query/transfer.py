@@ -1,6 +1,6 @@
 """Field transfer: evaluate a source mesh's point and cell data at target points.
 
-Built on :class:`hexmap.locate.Locator`: each target point is located exactly in the source
+Built on :class:`hexmap.Locator`: each target point is located exactly in the source
 mesh, then
 
 - **point data** are interpolated in the found cell, with the rational basis
@@ -18,9 +18,9 @@ Fields are returned as float64 (integer fields are converted so that they can ho
 
 import numpy as np
 
-from .errors import InvalidArgumentError
-from .locate import CHUNK_SIZE, Locator, _check_points
-from .mesh import Mesh
+from hexmap.errors import InvalidArgumentError
+from .locator import CHUNK_SIZE, Locator, _check_points
+from hexmap.mesh.mesh import Mesh
 
 #: Names of the arrays :func:`sample` adds besides the fields.
 VALID_NAME, CELL_ID_NAME = "valid", "cell_id"

@@ -1,7 +1,7 @@
 """Exact point location: a multi-level bin index, the face-plane inside test, the closed form.
 
 A :class:`Locator` precomputes, once per mesh, the per-cell birational maps
-(:class:`hexmap.mapping.CellMaps`: inward unit face planes, alpha, beta, gamma) and a spatial
+(:class:`hexmap.cell.mapping.CellMaps`: inward unit face planes, alpha, beta, gamma) and a spatial
 index; :meth:`Locator.locate` then finds, for each point, the cell that contains it and its
 reference coordinates ``stu`` with no iteration.  :func:`locate` is the one-shot form.
 
@@ -38,8 +38,8 @@ import threading
 
 import numpy as np
 
-from .errors import InvalidArgumentError
-from .tolerances import TOL
+from hexmap.errors import InvalidArgumentError
+from hexmap.tolerances import TOL
 
 #: Points processed per chunk: bounds the temporaries (~100 bytes per point of a chunk);
 #: large chunks group more points per cell, which is what makes locating fast.
@@ -140,9 +140,9 @@ def tolerance_margins(planes, eps):
     -------
     (n,) float
         ``eps * max_v |N_v^{-1} (1, 1, 1)|_inf`` with ``N_v`` the 3x3 matrix of the normals
-        of the three faces at corner ``v`` (:func:`hexmap._kernels.corner_growth`).
+        of the three faces at corner ``v`` (:func:`hexmap.query._kernels.corner_growth`).
     """
-    from . import reference as ref
+    from hexmap.cell import reference as ref
     from ._kernels import corner_growth
     return eps * corner_growth(np.ascontiguousarray(planes, dtype=np.float64),
                                np.ascontiguousarray(ref.FACES_CONTAINING))
@@ -253,7 +253,7 @@ class Locator:
     mesh : Mesh or (n, 8, 3) float corners
     weights : (n, 8) float, optional
         Birational weights per cell; by default
-        ``hexmap.weights.hexahedral_weights(corners).weights`` (strategy ``"closest"``).
+        ``hexmap.cell.weights.hexahedral_weights(corners).weights`` (strategy ``"closest"``).
     tol : Tolerances
         ``tol.inside`` sets the inside test (module docstring).
     engine : {"numba", "numpy"}
@@ -267,13 +267,13 @@ class Locator:
     Attributes
     ----------
     weights : (n, 8) float
-    maps : hexmap.mapping.CellMaps
+    maps : hexmap.cell.mapping.CellMaps
     index : CellIndex
     """
 
     def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
                  _single_level=False):
-        from .mapping import CellMaps
+        from hexmap.cell.mapping import CellMaps
 
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
@@ -587,7 +587,7 @@ def polytope_distances(x, corners, planes, eps):
     five plane inequalities; edges are clamped segments.  Inside points get distance 0 and
     themselves as foot.  Returns ``(dist (m,), foot (m, 3))``.
     """
-    from .reference import EDGES
+    from hexmap.cell.reference import EDGES
     m = x.shape[0]
     S = planes[:, :, 0] + np.einsum("mfi,mi->mf", planes[:, :, 1:], x)        # (m, 6)
     feet = [corners]                                                         # vertices

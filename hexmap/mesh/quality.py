@@ -19,7 +19,7 @@ summaries and ParaView colour maps are not swamped by a fake 1e30.
 
 import numpy as np
 
-from .errors import InvalidArgumentError, MissingDependencyError
+from hexmap.errors import InvalidArgumentError, MissingDependencyError
 
 #: quality name -> vtkMeshQuality setter for hexahedra.
 MEASURES = {
@@ -60,7 +60,7 @@ def cell_quality(mesh, measures=("scaled_jacobian", "volume")):
         from vtkmodules.util.numpy_support import vtk_to_numpy
     except ImportError as exc:  # pragma: no cover - vtk is a dependency
         raise MissingDependencyError("cell quality needs VTK: pip install vtk") from exc
-    from .io import to_pyvista
+    from hexmap.io import to_pyvista
 
     grid = to_pyvista(mesh, other_cells="drop")
     if grid.n_cells != mesh.n_cells:

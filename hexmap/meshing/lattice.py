@@ -18,7 +18,7 @@ holds for any three families of planes (the planes of a family need not form a p
 :meth:`PlaneLattice.vertex_weights` returns them.
 
 Points are numbered ``i + (NI + 1) * (j + (NJ + 1) * k)`` and cells as in
-:func:`hexmap.samples.grid_cells`, so a lattice is a structured :class:`~hexmap.Mesh`.
+:func:`hexmap.meshing.samples.grid_cells`, so a lattice is a structured :class:`~hexmap.Mesh`.
 
 Plane ``a = (a0, a1, a2, a3)`` means ``a(x) = a0 + a1 x + a2 y + a3 z = 0``; lattice planes
 are kept with unit normals pointing towards increasing index.
@@ -26,10 +26,10 @@ are kept with unit normals pointing towards increasing index.
 
 import numpy as np
 
-from .errors import InvalidArgumentError, InvalidMeshError
-from .geometry import classify_cells
-from .mesh import Mesh
-from .samples import grid_cells
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
+from hexmap.cell.geometry import classify_cells
+from hexmap.mesh.mesh import Mesh
+from hexmap.mesh.grid import grid_cells
 
 FAMILIES = ("i", "j", "k")
 
@@ -254,7 +254,7 @@ class PlaneLattice:
 
     @property
     def cells(self):
-        """``(n, 8) int``: hexahedra in VTK order (:func:`hexmap.samples.grid_cells`)."""
+        """``(n, 8) int``: hexahedra in VTK order (:func:`hexmap.meshing.samples.grid_cells`)."""
         return grid_cells(self.shape)
 
     def vertex_weights(self):
@@ -278,9 +278,9 @@ class PlaneLattice:
     def check(self, tol=None):
         """Raise :class:`~hexmap.InvalidMeshError` unless every cell is in Configuration 1.
 
-        Returns the :class:`~hexmap.geometry.CellClassification` when all pass.
+        Returns the :class:`~hexmap.cell.geometry.CellClassification` when all pass.
         """
-        from .tolerances import TOL
+        from hexmap.tolerances import TOL
         if not np.isfinite(self.points).all():
             raise InvalidMeshError("some lattice vertices are at infinity: three of its planes "
                                    "are (nearly) parallel; undo the last plane edit.")

@@ -10,9 +10,9 @@ machine; the kernel takes well under a second (``bench/bench_check.py``,
 import numpy as np
 
 from . import reference as ref
-from .errors import MissingDependencyError
+from hexmap.errors import MissingDependencyError
 from .geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, CellClassification
-from .tolerances import TOL
+from hexmap.tolerances import TOL
 
 #: Loop of the kernel; becomes ``numba.prange`` when the kernel is compiled.
 prange = range

@@ -98,7 +98,7 @@ def _read_edits(path):
 
 
 def run(args):
-    from hexmap import lattice as hl
+    from hexmap.meshing import lattice as hl
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import read, write
 
@@ -164,7 +164,7 @@ def run(args):
 def _conforming_mismatch(mesh):
     """Max face mismatch of ``hexmap``'s conforming solver, or None if it is unavailable."""
     try:
-        from hexmap.conforming import face_mismatches
+        from hexmap.mesh.conforming import face_mismatches
     except ImportError:
         return None
     _, mismatch = face_mismatches(mesh.cells, mesh.cell_data["weights"])

@@ -1,7 +1,7 @@
 """Weights chosen over the whole mesh so that neighbouring cells agree (``conforming``).
 
 Each cell's birational weights are ``log w[c, v] = log|D[c, v]| + X[v] . theta[c]`` with
-four free numbers ``theta[c]`` (:mod:`hexmap.weights`).  Cells sharing a point generally
+four free numbers ``theta[c]`` (:mod:`hexmap.cell.weights`).  Cells sharing a point generally
 give it different weights, and then parametrize their shared face differently (a field
 interpolated with the rational basis jumps slightly across it).  This module chooses all
 ``theta`` at once, with an unknown log weight ``l[p]`` per mesh point, by the sparse linear
@@ -34,10 +34,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from . import reference as ref
-from .errors import InvalidArgumentError
-from .tolerances import TOL
-from .weights import (AFFINE_PROJECTOR, DESIGN, _PINV, check_corners, rows_times,
+from hexmap.cell import reference as ref
+from hexmap.errors import InvalidArgumentError
+from hexmap.tolerances import TOL
+from hexmap.cell.weights import (AFFINE_PROJECTOR, DESIGN, _PINV, check_corners, rows_times,
                       cell_determinants, constants_from_weights)
 
 

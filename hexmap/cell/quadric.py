@@ -42,10 +42,10 @@ from typing import NamedTuple
 import numpy as np
 
 from . import reference as ref
-from .errors import InvalidArgumentError, NotBirationalError
+from hexmap.errors import InvalidArgumentError, NotBirationalError
 from .geometry import cell_sizes, evaluate_planes, face_planes, quad_warps, signed_volumes
 from .mapping import _check_rows, check_cell_ids, forward
-from .tolerances import TOL
+from hexmap.tolerances import TOL
 from .weights import (check_corners, constants_from_weights,
                       interaction_from_determinants, weights_from_determinants)
 

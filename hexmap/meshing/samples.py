@@ -9,32 +9,8 @@ against exact answers instead of copied numbers.
 
 import numpy as np
 
-from .mesh import Mesh
-
-
-def grid_points(shape, bounds=((0.0, 1.0), (0.0, 1.0), (0.0, 1.0)), spacing=None):
-    """Points of a structured grid of ``shape = (NI, NJ, NK)`` cells, i fastest.
-
-    ``spacing`` may give explicit 1-D coordinate arrays (for graded grids) instead.
-    Returns ``(p, 3) float`` with ``p = (NI+1)(NJ+1)(NK+1)``.
-    """
-    if spacing is None:
-        spacing = [np.linspace(lo, hi, n + 1) for (lo, hi), n in zip(bounds, shape)]
-    z, y, x = np.meshgrid(spacing[2], spacing[1], spacing[0], indexing="ij")
-    return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
-
-
-def grid_cells(shape):
-    """``(NI*NJ*NK, 8) int`` hexahedra of a structured grid, VTK order, cell id i fastest."""
-    ni, nj, nk = shape
-    i, j, k = np.meshgrid(np.arange(ni), np.arange(nj), np.arange(nk), indexing="ij")
-    i, j, k = (a.transpose(2, 1, 0).ravel() for a in (i, j, k))   # i fastest
-
-    def pid(di, dj, dk):
-        return (i + di) + (ni + 1) * ((j + dj) + (nj + 1) * (k + dk))
-
-    return np.stack([pid(0, 0, 0), pid(1, 0, 0), pid(1, 1, 0), pid(0, 1, 0),
-                     pid(0, 0, 1), pid(1, 0, 1), pid(1, 1, 1), pid(0, 1, 1)], axis=1)
+from hexmap.mesh.grid import grid_cells, grid_points
+from hexmap.mesh.mesh import Mesh
 
 
 def box_grid(shape, bounds=((0.0, 1.0), (0.0, 1.0), (0.0, 1.0)), spacing=None):

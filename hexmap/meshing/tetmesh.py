@@ -2,13 +2,13 @@
 
 Pipeline: read and check a closed triangle surface, tetrahedralize it with fTetWild
 (through ``pytetwild``), split every tetrahedron into 4 hexahedra
-(:func:`hexmap.tetsplit.tets_to_hexes`).  Every output cell has exactly planar faces and is
+(:func:`hexmap.meshing.tetsplit.tets_to_hexes`).  Every output cell has exactly planar faces and is
 convex, i.e. in Configuration 1, so Theorem 2 weights exist for all of them.
 
 An existing volume mesh (``.vtu``, ``.vtk``, ``.msh``, anything ``pyvista.read`` opens) can
 be used instead of a surface: tetrahedra are split into 4 hexahedra, wedges into 3 tets and
 pyramids into 2 first (minimal-vertex-index rule, conforming), hexahedra are kept as they
-are (:func:`hexmap.tetsplit.cells_to_hexes`).  Other cell types are refused.
+are (:func:`hexmap.meshing.tetsplit.cells_to_hexes`).  Other cell types are refused.
 
 Determinism
 -----------
@@ -30,9 +30,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError, \
+from hexmap.errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError, \
     MeshFormatError, MissingDependencyError
-from .mesh import Mesh
+from hexmap.mesh.mesh import Mesh
 from .tetsplit import cells_to_hexes, tet_volumes, tets_to_hexes
 
 #: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
@@ -167,7 +167,7 @@ def check_surface(points, faces, tol=None):
     -------
     SurfaceReport
     """
-    from .tolerances import TOL
+    from hexmap.tolerances import TOL
     tol = tol or TOL
     points = np.asarray(points, dtype=np.float64)
     faces = np.asarray(faces)
@@ -351,7 +351,7 @@ def read_volume(path):
     volume_types = set(names) | {_VTK_VOXEL}
     blocks = {names[t]: np.asarray(c, dtype=np.int64) for t, c in cells.items() if t in names}
     if _VTK_VOXEL in cells:
-        from .reference import VOXEL_TO_HEX
+        from hexmap.cell.reference import VOXEL_TO_HEX
         vox = np.asarray(cells[_VTK_VOXEL], dtype=np.int64)[:, VOXEL_TO_HEX]
         blocks["hexes"] = np.concatenate([blocks.get("hexes", np.zeros((0, 8), int)), vox])
     unsupported = {int(t): len(c) for t, c in cells.items()

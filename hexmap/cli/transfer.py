@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hexmap.cli._common import add_common, dump_json, guard_output, info
-from hexmap.cli.locate import (Timer, add_locate_options, build_locator, check_chunk_size,
+from ._common import add_common, dump_json, guard_output, info
+from .locate import (Timer, add_locate_options, build_locator, check_chunk_size,
                                ignored_cells, open_progress, outside_error)
 
 _POINT_FORMATS = (".csv", ".npy", ".vtp")
@@ -51,7 +51,7 @@ def run(args):
     import hexmap
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import PointsWriter, iter_points, write_like
-    from hexmap.transfer import CELL_ID_NAME, VALID_NAME, sample
+    from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME, sample
 
     guard_output(args.output, args.source, args.target)
     check_chunk_size(args)

@@ -21,10 +21,10 @@ results do not depend on how far the cell is from the coordinate origin.
 import numpy as np
 
 from . import reference as ref
-from .errors import InvalidArgumentError
+from hexmap.errors import InvalidArgumentError
 from .geometry import cell_geometry
-from .tolerances import TOL
-from .errors import NotBirationalError
+from hexmap.tolerances import TOL
+from hexmap.errors import NotBirationalError
 from .weights import (check_corners, constants_from_weights, corner_determinants,
                       interaction_from_determinants, require_birational_rows,
                       weights_from_determinants)

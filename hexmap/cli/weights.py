@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexmap.cli._common import add_common, dump_json, guard_output, info
+from ._common import add_common, dump_json, guard_output, info
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
 
@@ -150,8 +150,8 @@ def cell_face_mismatch(n_cells, pairs, face_mismatch, valid):
 
 def run(args):
     import hexmap
-    from hexmap.deviation import trilinear_distances
-    from hexmap.geometry import STATUS_NAMES, classify_cells
+    from hexmap.cell.deviation import trilinear_distances
+    from hexmap.cell.geometry import STATUS_NAMES, classify_cells
 
     t0 = time.perf_counter()
     strategy = _strategy(args)
@@ -178,7 +178,7 @@ def run(args):
     valid = cls.config1
     quadric = None
     if args.theorem == "auto" and not valid.all():
-        from hexmap.quadric import quadric_weights
+        from hexmap.cell.quadric import quadric_weights
         others = np.flatnonzero(~valid)
         if strategy == "explicit":
             free = _free_weights(args, mesh, ~cls.config1)

@@ -6,7 +6,7 @@ A :class:`Mesh` validates its arrays once, at construction, and caches derived a
 
 import numpy as np
 
-from .errors import InvalidMeshError
+from hexmap.errors import InvalidMeshError
 
 
 class Mesh:

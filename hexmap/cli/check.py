@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 
-from hexmap.cli._common import Progress, add_common, dump_json, guard_output, info
+from ._common import Progress, add_common, dump_json, guard_output, info
 
 #: Human names of the status codes in the summary.
 _LABELS = {0: "Configuration 1", 1: "nonplanar", 2: "nonconvex", 3: "inverted", 4: "degenerate"}
@@ -65,7 +65,7 @@ def faces_path(output):
 
 def run(args):
     import hexmap
-    from hexmap.check import check_mesh
+    from hexmap.mesh.check import check_mesh
 
     tol = _tolerances(args)
     from hexmap.errors import InvalidArgumentError
@@ -197,7 +197,7 @@ def write_outputs(output, mesh, report, protect=()):
 
     import hexmap
     from hexmap.io import atomic_output
-    from hexmap.mesh import Mesh
+    from hexmap.mesh.mesh import Mesh
 
     cell_data = dict(mesh.cell_data)
     cell_data.update(report.cell_arrays())

@@ -47,14 +47,7 @@ def build_parser():
     for verb, help_ in VERBS.items():
         p = sub.add_parser(verb, help=help_, description=help_)
         p.set_defaults(_verb=verb)
-        try:
-            module = importlib.import_module(f"hexmap.cli.{verb}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"hexmap.cli.{verb}":
-                raise
-            p.set_defaults(_missing=True)
-            continue
-        module.add_arguments(p)
+        importlib.import_module(f"hexmap.cli.{verb}").add_arguments(p)
     return parser
 
 
@@ -72,9 +65,6 @@ def main(argv=None):
         return 0
     if not getattr(args, "_verb", None):
         parser.print_help(sys.stderr)
-        return 2
-    if getattr(args, "_missing", False):
-        print(f"hexmap {args._verb}: not available in this version", file=sys.stderr)
         return 2
     module = importlib.import_module(f"hexmap.cli.{args._verb}")
     try:

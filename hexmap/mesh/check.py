@@ -1,18 +1,18 @@
 """The mesh check of ``hexmap check``: planarity of every face, Configuration 1 of every cell.
 
-:func:`check_mesh` runs, over a whole :class:`~hexmap.mesh.Mesh`:
+:func:`check_mesh` runs, over a whole :class:`~hexmap.Mesh`:
 
-1. the face topology (:func:`hexmap.topology.unique_faces`): every face once, non-manifold
+1. the face topology (:func:`hexmap.mesh.topology.unique_faces`): every face once, non-manifold
    faces, interior faces whose two cells disagree on orientation;
-2. the per-cell classification (:func:`hexmap.geometry.classify_cells`) in blocks of cells
+2. the per-cell classification (:func:`hexmap.cell.geometry.classify_cells`) in blocks of cells
    (bounded memory; blocks run on a few threads, numpy releases the GIL): status, reason,
    face warps, worst vertex-plane margin, signed volume;
-3. per unique face, its absolute and relative warp (:func:`hexmap.geometry.quad_warps`, as
+3. per unique face, its absolute and relative warp (:func:`hexmap.cell.geometry.quad_warps`, as
    computed for the cells that contain it; the larger of the two cells' values, which agree
    to round-off), so a face is flagged non-planar exactly when a cell containing it is;
-4. optionally VTK's scaled Jacobian and volume (:func:`hexmap.quality.cell_quality`);
+4. optionally VTK's scaled Jacobian and volume (:func:`hexmap.mesh.quality.cell_quality`);
 5. duplicate points (within ``tol.degenerate`` times the bounding-box diagonal, by
-   :meth:`hexmap.mesh.Mesh.duplicate_points`).
+   :meth:`hexmap.Mesh.duplicate_points`).
 
 The result, :class:`CheckReport`, holds the arrays and turns them into a JSON-ready dict
 (:meth:`CheckReport.to_dict`).  The mesh *passes* (``report.ok``) when every hexahedron is in
@@ -27,13 +27,13 @@ from dataclasses import asdict
 
 import numpy as np
 
-from . import geometry
-from . import reference as ref
-from .geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, STATUS_NAMES
-from .errors import InvalidArgumentError, MissingDependencyError
-from .tolerances import TOL
+from hexmap.cell import geometry
+from hexmap.cell import reference as ref
+from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, STATUS_NAMES
+from hexmap.errors import InvalidArgumentError, MissingDependencyError
+from hexmap.tolerances import TOL
 from .topology import unique_faces
-from ._cellkernel import classify_compiled, compiled_kernel as _kernel
+from hexmap.cell._kernels import classify_compiled, compiled_kernel as _kernel
 
 __all__ = ["CheckReport", "check_mesh", "classify_blocks", "classify_compiled",
            "FACE_PLANAR", "FACE_NONPLANAR", "FACE_DEGENERATE", "WARP_BINS"]
@@ -74,7 +74,7 @@ class CheckReport:
         Points that repeat an earlier point, and the point each repeats.
     config2_axis : (n,) int8
         For nonplanar cells where Theorem 3 applies instead (Configuration 2,
-        :func:`hexmap.quadric.classify_config2`), the reference axis (0 = s, 1 = t, 2 = u) of
+        :func:`hexmap.cell.quadric.classify_config2`), the reference axis (0 = s, 1 = t, 2 = u) of
         the quadric faces; -1 elsewhere.
     elapsed : float
         Seconds the check took.
@@ -205,7 +205,7 @@ class CheckReport:
         the full number); ``worst_cells`` holds the ``n_worst`` cells with the largest face
         warp, the smallest vertex-plane margin and the smallest scaled Jacobian.
         """
-        from . import __version__
+        from hexmap import __version__
         fw = self.face_warp
         finite = np.isfinite(fw)
         if finite.any():
@@ -413,7 +413,7 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     config2_axis = np.full(n, -1, dtype=np.int8)
     candidates = np.flatnonzero(cls.status == NONPLANAR)
     if candidates.size:
-        from .quadric import classify_config2
+        from hexmap.cell.quadric import classify_config2
         config2_axis[candidates] = classify_config2(mesh.points[mesh.cells[candidates]],
                                                     tol=tol)[0]
     report(100)

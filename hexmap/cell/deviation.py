@@ -9,7 +9,7 @@ differ by
 
 :func:`trilinear_distances` reports ``max d / size`` over a fixed tensor grid of
 reference points (faces and edges included), with ``size`` the cell's longest main
-diagonal (:func:`hexmap.geometry.cell_sizes`).  It is an estimate from below of the true
+diagonal (:func:`hexmap.cell.geometry.cell_sizes`).  It is an estimate from below of the true
 maximum; with 5 samples per axis it came within 6% of a 41-per-axis estimate on projective
 grids with free weights far from 1 (and within 0.2% for weights near 1).
 """
@@ -17,7 +17,7 @@ grids with free weights far from 1 (and within 0.2% for weights near 1).
 import numpy as np
 
 from . import reference as ref
-from .errors import InvalidArgumentError
+from hexmap.errors import InvalidArgumentError
 from .geometry import cell_sizes
 from .weights import check_corners
 

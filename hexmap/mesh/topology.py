@@ -4,7 +4,7 @@
 (vectorised: sort the 4 ids of each face, then one ``lexsort`` on two int64 keys), so a
 million cells take about a second.  Faces are matched by point *ids*: two cells whose faces
 coincide geometrically but use duplicate points are not connected (see
-:meth:`hexmap.mesh.Mesh.duplicate_points`).
+:meth:`hexmap.Mesh.duplicate_points`).
 
 A face shared by two cells is an interior face; by one cell, a boundary face; by more than
 two, a *non-manifold* face (the mesh is broken there; :attr:`Faces.nonmanifold` lists them).
@@ -15,8 +15,8 @@ not (one of the two cells is inverted or the connectivity is mis-ordered).
 
 import numpy as np
 
-from . import reference as ref
-from .errors import InvalidArgumentError
+from hexmap.cell import reference as ref
+from hexmap.errors import InvalidArgumentError
 
 
 class Faces:

@@ -27,7 +27,7 @@ stays conforming; then every tetrahedron is split as above.
 
 import numpy as np
 
-from .errors import InvalidArgumentError
+from hexmap.errors import InvalidArgumentError
 
 #: (4, 4) int: for each tet vertex, the tet re-listed from it in an even permutation.
 _CORNER_ORDER = np.array([[0, 1, 2, 3], [1, 2, 0, 3], [2, 0, 1, 3], [3, 0, 2, 1]])
@@ -202,7 +202,7 @@ def cells_to_hexes(points, tets=None, wedges=None, pyramids=None, hexes=None):
     if hexes is None or not len(hexes):
         return new_points, split, 0
     hexes = _validate(points, hexes, 8, "hexes")[1]
-    from .reference import FACES
+    from hexmap.cell.reference import FACES
     hex_quads = np.sort(hexes[:, FACES].reshape(-1, 4), axis=1)
     others = [np.zeros((0, 4), dtype=np.int64)]
     if wedges is not None and len(wedges):

@@ -2,7 +2,7 @@
 
 Every function here is vectorised over cells, never mutates its inputs, and reports
 degenerate rows through masks rather than exceptions.  Corners are in VTK_HEXAHEDRON order
-(see :mod:`hexmap.reference`).
+(see :mod:`hexmap.cell.reference`).
 
 Best-fit plane of a quadrilateral face
 --------------------------------------
@@ -19,7 +19,7 @@ longer diagonal is its relative warp.  For a planar face ``h = 0`` and the plane
 import numpy as np
 
 from . import reference as ref
-from .tolerances import TOL
+from hexmap.tolerances import TOL
 
 #: Cell classification codes returned by :func:`classify_cells`.
 CONFIG1 = 0        #: planar faces, strictly convex: Theorem 2 applies
@@ -277,12 +277,12 @@ def cell_geometry(corners, tol=TOL, margins=False):
     planes : (n, 6, 4) float
         :func:`face_planes` of each cell **in its local frame** (``x - corners[:, 0]``).
 
-    Uses the compiled kernel of :mod:`hexmap._cellkernel` when numba is installed (same
+    Uses the compiled kernel of :mod:`hexmap.cell._kernels` when numba is installed (same
     formulas, no large temporaries), else the numpy functions of this module.
     """
     corners = np.ascontiguousarray(corners, dtype=np.float64)
     n = corners.shape[0]
-    from ._cellkernel import classify_compiled, compiled_kernel
+    from ._kernels import classify_compiled, compiled_kernel
     if n and compiled_kernel() is not None:
         cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
         return classify_compiled(corners.reshape(8 * n, 3), cells, tol=tol, margins=margins,

@@ -1,11 +1,11 @@
 """Numba kernels for point location (compiled on first use, cached on disk).
 
 Why numba: locating 1e6 points needs ~1e7 candidate face-plane tests; the numpy path in
-:mod:`hexmap.locate` (``engine="numpy"``) does the same work with (k, candidates, 6)
+:mod:`hexmap.query.locator` (``engine="numpy"``) does the same work with (k, candidates, 6)
 temporaries and runs 10-40x slower (``bench/bench_locate.py`` prints both), which misses
 the issue-4 target of 10x VTK.  Every kernel here mirrors a documented numpy formula.
 
-Index layout (built by :func:`hexmap.locate.build_index`)
+Index layout (built by :class:`hexmap.query.locator.CellIndex`)
 --------------------------------------------------------
 Level ``L`` has bin size ``bin_size[L]``, grid origin ``grid_origin`` (shared), integer
 bin offset ``lo[L] (3,)`` and dims ``dims[L] (3,)``.  The bin with integer coordinates

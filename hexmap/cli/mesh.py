@@ -63,12 +63,12 @@ def _write_tets(path, points, tets):
 
 def compute_weights(mesh, strategy):
     """``(n, 8)`` weights, ``(n,)`` valid, and the conforming face mismatch (or None)."""
-    from hexmap import weights as hw
+    from hexmap.cell import weights as hw
     if strategy == "conforming":
         try:
-            from hexmap.conforming import conforming_weights
+            from hexmap.mesh.conforming import conforming_weights
         except ImportError:
-            from hexmap.weights import conforming_weights
+            from hexmap.cell.weights import conforming_weights
         res = conforming_weights(mesh.points, mesh.cells)
         return res.weights, res.valid, res.face_mismatch
     res = hw.hexahedral_weights(mesh.corners, strategy=strategy)
@@ -76,7 +76,8 @@ def compute_weights(mesh, strategy):
 
 
 def run(args):
-    from hexmap import geometry, tetmesh
+    from hexmap.cell import geometry
+    from hexmap.meshing import tetmesh
     from hexmap.io import write
 
     _common.guard_output(args.output, args.input)

@@ -1,0 +1,3 @@
+"""Building hex meshes: ``tetsplit`` (4 hexahedra per tetrahedron), ``tetmesh`` (surface
+or volume file -> tetrahedra -> hexahedra), ``lattice`` (plane lattices for free-form
+deformation) and ``samples`` (meshes from formulas, for examples and tests)."""
