@@ -299,3 +299,15 @@ def determinant_condition(planes):
     d = np.abs(np.einsum("nvi,nvi->nv", ns, np.cross(nt, nu)))
     grad = sum(np.linalg.norm(np.cross(a, b), axis=-1) for a, b in ((nt, nu), (nu, ns), (ns, nt)))
     return (grad / d).max(axis=1)
+
+
+def plane_determinants(planes):
+    """The definition of Theorem 2's D, as an oracle: ``(n, 6, 4)`` face planes ->
+    ``(n, 8)`` ``D[i,j,k] = n(sigma[i]) . (n(tau[j]) x n(nu[k]))`` at the VTK corners
+    (the library computes D from the corner edges, ``weights.corner_determinants``)."""
+    p = np.asarray(planes, dtype=np.float64)
+    d = np.empty((p.shape[0], 8))
+    for v, (i, j, k) in enumerate(ref.IJK):
+        d[:, v] = np.linalg.det(np.stack([p[:, i, 1:], p[:, 2 + j, 1:], p[:, 4 + k, 1:]],
+                                         axis=1))
+    return d

@@ -11,7 +11,8 @@ import hexmap
 from hexmap import TOL
 from hexmap.cell import geometry, reference as ref
 from hexmap.meshing import samples
-from hexmap.mesh.check import FACE_NONPLANAR, check_mesh, classify_blocks, classify_compiled
+from hexmap.cell.geometry import classify_compiled
+from hexmap.mesh.check import FACE_NONPLANAR, check_mesh, classify_blocks
 from hexmap.cli.main import main
 
 #: The compiled kernel does the numpy formulas in another summation order: last-bit

@@ -177,8 +177,8 @@ def test_weights_do_not_depend_on_plane_scaling(seed, family):
     corners = cells.family_corners(family, rng, 8)
     _, _, planes = hw.cell_determinants(corners, planes=True)
     lam = np.exp(rng.uniform(-3, 3, (8, 6))) * rng.choice([-1.0, 1.0], (8, 6))
-    scaled = hw.determinants(planes * lam[:, :, None])
-    d = hw.determinants(planes)
+    scaled = cells.plane_determinants(planes * lam[:, :, None])
+    d = cells.plane_determinants(planes)
     free = cells.random_free(rng, 8)
     # Rounding the scaled normals perturbs them by ~eps; D of a flat cell is a determinant
     # of nearly coplanar normals and amplifies that by its condition number.

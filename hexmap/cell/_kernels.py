@@ -1,37 +1,42 @@
-"""Compiled (numba) per-cell geometry: the formulas of :func:`geometry.classify_cells` and
-:func:`geometry.face_planes` in one pass, one cell per loop iteration, no large temporaries.
+"""Compiled twins of the per-cell formulas: one cell per loop iteration, no temporaries.
 
-numba is imported on first use only, so ``import hexmap`` stays light.  Why a kernel: the
-numpy path builds ``(n, 8, 3, 4)`` temporaries and takes 5-15 s for 1e6 cells on a 2-core
-machine; the kernel takes well under a second (``bench/bench_check.py``,
-``bench/bench_weights.py``).  ``tests/test_check.py`` compares both paths array by array.
+Every kernel here is a plain loop over the formula of a documented numpy function, which
+stays the reference (``tests/test_kernels.py`` runs each against its twin at sizes that
+reach every branch):
+
+- :func:`classify_kernel`: :func:`hexmap.cell.geometry.classify_cells` and
+  :func:`hexmap.cell.geometry.face_planes` in one pass;
+- :func:`corner_determinants_kernel`: :func:`hexmap.cell.weights.corner_determinants`;
+- :func:`deviation_kernel`: :func:`hexmap.cell.deviation.trilinear_distances`.
+
+The kernel pattern of hexmap (here and in :mod:`hexmap.query._kernels`): a module that
+imports numba at the top and holds only ``@njit`` functions of arrays and the constants of
+:mod:`hexmap.cell.reference`; the public function that needs it imports the module inside
+its body, so ``import hexmap`` never loads numba.  Why kernels: the numpy path builds
+``(n, 8, 3, 4)`` temporaries and takes 5-15 s for 1e6 cells on a 2-core machine; the kernels
+take well under a second (``bench/bench_check.py``, ``bench/bench_weights.py``).
 """
 
 import numpy as np
+from numba import njit, prange
 
-from . import reference as ref
-from hexmap.errors import MissingDependencyError
-from .geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, CellClassification
-from hexmap.tolerances import TOL
+from hexmap.cell import reference as ref
 
-#: Loop of the kernel; becomes ``numba.prange`` when the kernel is compiled.
-prange = range
+#: Compilation options shared by the kernels of this module (cached on disk).
+_OPTIONS = dict(parallel=True, cache=True, error_model="numpy")
 
-_FACES = ref.FACES.copy()
-_NOT_CONTAINING = ref.FACES_NOT_CONTAINING.copy()
-_EDGES = ref.EDGES.copy()
-_TETS = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6],        # geometry.signed_volumes
-                  [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]], dtype=np.int64)
-_DIAG = np.array([[0, 6], [1, 7], [2, 4], [3, 5]], dtype=np.int64)   # geometry.cell_sizes
 _BIG = np.finfo(np.float64).max
 _TINY = np.finfo(np.float64).tiny
 
 
-def _classify_kernel(points, cells, planarity, convexity, degenerate, keep_margins, status,
+@njit(**_OPTIONS)
+def classify_kernel(points, cells, planarity, convexity, degenerate, keep_margins, status,
                      warp_abs, warp_rel, planar, margins, min_margin, worst_vertex, worst_face,
                      volume, size, min_edge, shortest_edge, collapsed, keep_planes, planes_out):
-    """Cell ``c`` of ``cells (n, 8)`` into row ``c`` of each output (see classify_compiled)."""
-    faces_, not_containing, edges_, tets, diag = _FACES, _NOT_CONTAINING, _EDGES, _TETS, _DIAG
+    """``geometry.classify_cells`` of cell ``c`` of ``cells (n, 8)`` into row ``c`` of each
+    output (see ``geometry.classify_compiled``), one cell per loop iteration."""
+    faces_, not_containing, edges_ = ref.FACES, ref.FACES_NOT_CONTAINING, ref.EDGES
+    tets, diag = ref.DIAGONAL_TETS, ref.MAIN_DIAGONALS
     big, tiny = _BIG, _TINY
     n = cells.shape[0]
     for c in prange(n):
@@ -133,81 +138,23 @@ def _classify_kernel(points, cells, planarity, convexity, degenerate, keep_margi
         shortest_edge[c] = e_k
         col = not (me > degenerate)
         collapsed[c] = col
-        st = NONCONVEX
+        st = ref.NONCONVEX
         if best > convexity:
-            st = CONFIG1
+            st = ref.CONFIG1
         if not all_planar:
-            st = NONPLANAR
+            st = ref.NONPLANAR
         if vol < 0:
-            st = INVERTED
+            st = ref.INVERTED
         if (not face_ok) or (not (abs(vol) > degenerate * sz ** 3)) or col:
-            st = DEGENERATE
+            st = ref.DEGENERATE
         status[c] = st
 
 
-
-_compiled = None
-
-
-def compiled_kernel():
-    """The numba-compiled ``_classify_kernel`` (compiled once, cached on disk), or None."""
-    global _compiled, prange
-    if _compiled is None:
-        try:
-            import numba
-        except ImportError:
-            return None
-        prange = numba.prange
-        _compiled = numba.njit(parallel=True, cache=True, error_model="numpy")(_classify_kernel)
-    return _compiled
-
-
-def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
-    """:func:`geometry.classify_cells` of ``points[cells]`` by a compiled (numba) kernel.
-
-    Same arrays and the same :class:`geometry.CellClassification` as the numpy function
-    (equal up to round-off in the last bits), 20-50x faster and without large temporaries.
-    ``margins=False`` leaves out the ``(n, 8, 3)`` margins (``None``), the largest array.
-    With ``planes=True`` returns ``(classification, planes)``: the ``(n, 6, 4)`` inward face
-    planes of :func:`geometry.face_planes`, in each cell's local frame (origin = corner 0).
-    """
-    kernel = compiled_kernel()
-    if kernel is None:
-        raise MissingDependencyError("the compiled check needs numba: pip install numba "
-                                     "(or pass engine='numpy').")
-    keep = bool(margins)
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    cells = np.ascontiguousarray(cells, dtype=np.int64)
-    n = cells.shape[0]
-    planes_out = np.empty((n if planes else 0, 6, 4))
-    out = dict(status=np.empty(n, np.int8), warp_abs=np.empty((n, 6)),
-               warp_rel=np.empty((n, 6)), planar=np.empty((n, 6), bool),
-               margins=np.empty((n if keep else 0, 8, 3)), min_margin=np.empty(n),
-               worst_vertex=np.empty(n, np.int64), worst_face=np.empty(n, np.int64),
-               volume=np.empty(n), size=np.empty(n), min_edge=np.empty(n),
-               shortest_edge=np.empty(n, np.int64), collapsed=np.empty(n, bool))
-    kernel(points, cells, float(tol.planarity), float(tol.convexity),
-           float(tol.degenerate), keep, out["status"], out["warp_abs"], out["warp_rel"],
-           out["planar"], out["margins"], out["min_margin"], out["worst_vertex"],
-           out["worst_face"], out["volume"],
-           out["size"], out["min_edge"], out["shortest_edge"], out["collapsed"],
-           bool(planes), planes_out)
-    if not keep:
-        out["margins"] = None
-    cls = CellClassification(**out)
-    return (cls, planes_out) if planes else cls
-
-
-_NEIGHBOURS = np.stack([ref.IJK_TO_VTK[1 - ref.IJK[:, 0], ref.IJK[:, 1], ref.IJK[:, 2]],
-                        ref.IJK_TO_VTK[ref.IJK[:, 0], 1 - ref.IJK[:, 1], ref.IJK[:, 2]],
-                        ref.IJK_TO_VTK[ref.IJK[:, 0], ref.IJK[:, 1], 1 - ref.IJK[:, 2]]],
-                       axis=1)
-_SIGN = (1 - 2 * ((ref.IJK.sum(axis=1)) % 2)).astype(np.float64)
-
-
-def _corner_determinants_kernel(points, cells, out):
-    """``weights.corner_determinants`` of ``points[cells]``, one cell per iteration."""
-    nb, sign = _NEIGHBOURS, _SIGN
+@njit(**_OPTIONS)
+def corner_determinants_kernel(points, cells, out):
+    """``weights.corner_determinants`` of ``points[cells]`` into ``out (n, 8)``, one cell
+    per iteration."""
+    nb, sign = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS
     for c in prange(cells.shape[0]):
         for v in range(8):
             p = cells[c, v]
@@ -225,20 +172,46 @@ def _corner_determinants_kernel(points, cells, out):
             out[c, v] = sign[v] * det * det / den
 
 
-_compiled_cdet = None
-
-
-def corner_determinants_compiled(points, cells):
-    """``weights.corner_determinants`` by a compiled kernel, or None when numba is missing."""
-    global _compiled_cdet
-    if _compiled_cdet is None:
-        if compiled_kernel() is None:        # sets prange to numba.prange
-            return None
-        import numba
-        _compiled_cdet = numba.njit(parallel=True, cache=True, error_model="numpy")(
-            _corner_determinants_kernel)
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    cells = np.ascontiguousarray(cells, dtype=np.int64)
-    out = np.empty((cells.shape[0], 8))
-    _compiled_cdet(points, cells, out)
-    return out
+@njit(**_OPTIONS)
+def deviation_kernel(local, weights, lex, x, out):
+    """``deviation.trilinear_distances`` before the division by the cell size: row ``c`` of
+    ``out`` is ``max |phi_w - phi_1|`` over the tensor grid ``x`` (NaN sticks)."""
+    n, S = local.shape[0], x.shape[0]
+    for c in prange(n):
+        h1 = np.empty((S, 2, 2, 7))              # interpolated along s
+        h2 = np.empty((S, S, 2, 7))              # then along t
+        for j in range(2):
+            for k in range(2):
+                v0, v1 = lex[0, j, k], lex[1, j, k]
+                for ch in range(7):
+                    if ch < 3:
+                        a0 = weights[c, v0] * local[c, v0, ch]
+                        a1 = weights[c, v1] * local[c, v1, ch]
+                    elif ch == 3:
+                        a0, a1 = weights[c, v0], weights[c, v1]
+                    else:
+                        a0, a1 = local[c, v0, ch - 4], local[c, v1, ch - 4]
+                    for a in range(S):
+                        h1[a, j, k, ch] = a0 + x[a] * (a1 - a0)
+        for a in range(S):
+            for b in range(S):
+                for k in range(2):
+                    for ch in range(7):
+                        h2[a, b, k, ch] = h1[a, 0, k, ch] + x[b] * (
+                            h1[a, 1, k, ch] - h1[a, 0, k, ch])
+        best = 0.0
+        for a in range(S):
+            for b in range(S):
+                for e in range(S):
+                    u = x[e]
+                    den = h2[a, b, 0, 3] + u * (h2[a, b, 1, 3] - h2[a, b, 0, 3])
+                    d2 = 0.0
+                    for i in range(3):
+                        num = h2[a, b, 0, i] + u * (h2[a, b, 1, i] - h2[a, b, 0, i])
+                        tri = h2[a, b, 0, 4 + i] + u * (h2[a, b, 1, 4 + i]
+                                                        - h2[a, b, 0, 4 + i])
+                        di = num / den - tri
+                        d2 += di * di
+                    if d2 > best or d2 != d2:    # NaN sticks
+                        best = d2
+        out[c] = np.sqrt(best)

@@ -25,61 +25,6 @@ from .weights import check_corners
 BLOCK = 1024
 
 
-def _numba_kernel():
-    """The compiled per-cell kernel (built on first use, cached on disk)."""
-    global _KERNEL
-    if _KERNEL is None:
-        from numba import njit, prange
-
-        @njit(cache=True, parallel=True)
-        def kernel(local, weights, lex, x, out):
-            n, S = local.shape[0], x.shape[0]
-            for c in prange(n):
-                h1 = np.empty((S, 2, 2, 7))              # interpolated along s
-                h2 = np.empty((S, S, 2, 7))              # then along t
-                for j in range(2):
-                    for k in range(2):
-                        v0, v1 = lex[0, j, k], lex[1, j, k]
-                        for ch in range(7):
-                            if ch < 3:
-                                a0 = weights[c, v0] * local[c, v0, ch]
-                                a1 = weights[c, v1] * local[c, v1, ch]
-                            elif ch == 3:
-                                a0, a1 = weights[c, v0], weights[c, v1]
-                            else:
-                                a0, a1 = local[c, v0, ch - 4], local[c, v1, ch - 4]
-                            for a in range(S):
-                                h1[a, j, k, ch] = a0 + x[a] * (a1 - a0)
-                for a in range(S):
-                    for b in range(S):
-                        for k in range(2):
-                            for ch in range(7):
-                                h2[a, b, k, ch] = h1[a, 0, k, ch] + x[b] * (
-                                    h1[a, 1, k, ch] - h1[a, 0, k, ch])
-                best = 0.0
-                for a in range(S):
-                    for b in range(S):
-                        for e in range(S):
-                            u = x[e]
-                            den = h2[a, b, 0, 3] + u * (h2[a, b, 1, 3] - h2[a, b, 0, 3])
-                            d2 = 0.0
-                            for i in range(3):
-                                num = h2[a, b, 0, i] + u * (h2[a, b, 1, i] - h2[a, b, 0, i])
-                                tri = h2[a, b, 0, 4 + i] + u * (h2[a, b, 1, 4 + i]
-                                                                - h2[a, b, 0, 4 + i])
-                                di = num / den - tri
-                                d2 += di * di
-                            if d2 > best or d2 != d2:    # NaN sticks
-                                best = d2
-                out[c] = np.sqrt(best)
-
-        _KERNEL = kernel
-    return _KERNEL
-
-
-_KERNEL = None
-
-
 def trilinear_distances(corners, weights, samples=5, engine="numba"):
     """Largest distance between the rational and the trilinear map, relative to cell size.
 
@@ -117,7 +62,8 @@ def trilinear_distances(corners, weights, samples=5, engine="numba"):
     lex = ref.IJK_TO_VTK                     # (i, j, k) -> VTK corner
     out = np.empty(n)
     if engine == "numba":
-        _numba_kernel()(np.ascontiguousarray(local), np.ascontiguousarray(weights), lex, x, out)
+        from ._kernels import deviation_kernel
+        deviation_kernel(np.ascontiguousarray(local), np.ascontiguousarray(weights), lex, x, out)
         with np.errstate(invalid="ignore", divide="ignore"):
             return out / size
     if engine != "numpy":

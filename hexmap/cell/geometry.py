@@ -21,12 +21,9 @@ import numpy as np
 from . import reference as ref
 from hexmap.tolerances import TOL
 
-#: Cell classification codes returned by :func:`classify_cells`.
-CONFIG1 = 0        #: planar faces, strictly convex: Theorem 2 applies
-NONPLANAR = 1      #: some face is not planar within tolerance
-NONCONVEX = 2      #: planar, but some vertex is not strictly inside a face plane
-INVERTED = 3       #: negative orientation (mirror image of a valid cell)
-DEGENERATE = 4     #: a face or the cell has (near) zero size
+#: Cell classification codes returned by :func:`classify_cells` (defined in ``reference``).
+CONFIG1, NONPLANAR, NONCONVEX, INVERTED, DEGENERATE = (
+    ref.CONFIG1, ref.NONPLANAR, ref.NONCONVEX, ref.INVERTED, ref.DEGENERATE)
 
 STATUS_NAMES = {CONFIG1: "config1", NONPLANAR: "nonplanar", NONCONVEX: "nonconvex",
                 INVERTED: "inverted", DEGENERATE: "degenerate"}
@@ -42,7 +39,7 @@ def cell_sizes(corners):
 
     This is the length scale every relative cell tolerance refers to.
     """
-    diag = corners[:, [6, 7, 4, 5], :] - corners[:, [0, 1, 2, 3], :]
+    diag = corners[:, ref.MAIN_DIAGONALS[:, 1], :] - corners[:, ref.MAIN_DIAGONALS[:, 0], :]
     return np.sqrt(np.max(np.einsum("nij,nij->ni", diag, diag), axis=1))
 
 
@@ -138,9 +135,7 @@ def vertex_plane_distances(corners, planes):
 def signed_volumes(corners):
     """``(n, 8, 3)`` -> ``(n,)``: volume of each cell as 6 tetrahedra (negative if inverted)."""
     c = np.asarray(corners, dtype=np.float64)
-    # Split along the 0-6 diagonal into 6 tets, each positively oriented for a unit cube.
-    tets = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6],
-                     [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]])
+    tets = ref.DIAGONAL_TETS
     a = c[:, tets[:, 1]] - c[:, tets[:, 0]]
     b = c[:, tets[:, 2]] - c[:, tets[:, 0]]
     d = c[:, tets[:, 3]] - c[:, tets[:, 0]]
@@ -262,6 +257,47 @@ def classify_cells(corners, tol=TOL):
                               shortest_edge=shortest_edge, collapsed=collapsed)
 
 
+def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
+    """:func:`classify_cells` of ``points[cells]`` by the compiled kernel.
+
+    Same arrays and the same :class:`CellClassification` as the numpy function (equal up to
+    round-off in the last bits), 20-50x faster and without large temporaries.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    cells : (n, 8) int
+        VTK_HEXAHEDRON order.
+    margins : bool
+        ``False`` leaves out the ``(n, 8, 3)`` margins (``None``), the largest array.
+    planes : bool
+        Also return the ``(n, 6, 4)`` inward face planes of :func:`face_planes`, in each
+        cell's local frame (origin = corner 0): ``(classification, planes)``.
+    """
+    from ._kernels import classify_kernel
+    keep = bool(margins)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    n = cells.shape[0]
+    planes_out = np.empty((n if planes else 0, 6, 4))
+    out = dict(status=np.empty(n, np.int8), warp_abs=np.empty((n, 6)),
+               warp_rel=np.empty((n, 6)), planar=np.empty((n, 6), bool),
+               margins=np.empty((n if keep else 0, 8, 3)), min_margin=np.empty(n),
+               worst_vertex=np.empty(n, np.int64), worst_face=np.empty(n, np.int64),
+               volume=np.empty(n), size=np.empty(n), min_edge=np.empty(n),
+               shortest_edge=np.empty(n, np.int64), collapsed=np.empty(n, bool))
+    classify_kernel(points, cells, float(tol.planarity), float(tol.convexity),
+                    float(tol.degenerate), keep, out["status"], out["warp_abs"],
+                    out["warp_rel"], out["planar"], out["margins"], out["min_margin"],
+                    out["worst_vertex"], out["worst_face"], out["volume"], out["size"],
+                    out["min_edge"], out["shortest_edge"], out["collapsed"], bool(planes),
+                    planes_out)
+    if not keep:
+        out["margins"] = None
+    cls = CellClassification(**out)
+    return (cls, planes_out) if planes else cls
+
+
 def cell_geometry(corners, tol=TOL, margins=False):
     """Classification and face planes of every cell in one pass (the fast path).
 
@@ -269,7 +305,7 @@ def cell_geometry(corners, tol=TOL, margins=False):
     ----------
     corners : (n, 8, 3) float
     margins : bool
-        Keep the ``(n, 8, 3)`` margins in the classification (else ``None`` when compiled).
+        Keep the ``(n, 8, 3)`` margins in the classification (else ``None``).
 
     Returns
     -------
@@ -277,16 +313,51 @@ def cell_geometry(corners, tol=TOL, margins=False):
     planes : (n, 6, 4) float
         :func:`face_planes` of each cell **in its local frame** (``x - corners[:, 0]``).
 
-    Uses the compiled kernel of :mod:`hexmap.cell._kernels` when numba is installed (same
-    formulas, no large temporaries), else the numpy functions of this module.
+    The compiled kernel (:func:`classify_compiled`): the formulas of :func:`classify_cells`
+    and :func:`face_planes` without their large temporaries.
     """
     corners = np.ascontiguousarray(corners, dtype=np.float64)
     n = corners.shape[0]
-    from ._kernels import classify_compiled, compiled_kernel
-    if n and compiled_kernel() is not None:
-        cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
-        return classify_compiled(corners.reshape(8 * n, 3), cells, tol=tol, margins=margins,
-                                 planes=True)
-    local = corners - corners[:, :1, :]
-    planes, _ = face_planes(local, tol=tol)
-    return classify_cells(corners, tol=tol), planes
+    cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+    return classify_compiled(corners.reshape(8 * n, 3), cells, tol=tol, margins=margins,
+                             planes=True)
+
+
+def polytope_distances(x, corners, planes, eps):
+    """Euclidean distance from points to convex hexahedra with planar faces, and the foot.
+
+    Parameters
+    ----------
+    x : (m, 3) float, points (in each cell's local frame)
+    corners : (m, 8, 3) float, the cell of each point (same frame)
+    planes : (m, 6, 4) float, its inward unit-normal face planes (same frame)
+    eps : (m,) float, inside tolerance (absolute)
+
+    The nearest point of a convex polytope to an outside point lies in a face, on an edge
+    or at a vertex: the projection onto a face plane counts when it satisfies the other
+    five plane inequalities; edges are clamped segments.  Inside points get distance 0 and
+    themselves as foot.  Returns ``(dist (m,), foot (m, 3))``.
+    """
+    m = x.shape[0]
+    S = planes[:, :, 0] + np.einsum("mfi,mi->mf", planes[:, :, 1:], x)        # (m, 6)
+    feet = [corners]                                                         # vertices
+    a, b = corners[:, ref.EDGES[:, 0]], corners[:, ref.EDGES[:, 1]]                  # (m, 12, 3)
+    ab = b - a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("mei,mei->me", x[:, None, :] - a, ab) / np.einsum("mei,mei->me", ab, ab)
+    feet.append(a + np.clip(np.nan_to_num(t), 0.0, 1.0)[..., None] * ab)
+    proj = x[:, None, :] - S[..., None] * planes[:, :, 1:]                   # (m, 6, 3)
+    Sp = planes[:, None, :, 0] + np.einsum("mgi,mfi->mfg", planes[:, :, 1:], proj)
+    Sp[:, np.arange(6), np.arange(6)] = 0.0
+    ok = Sp.min(axis=2) >= -eps[:, None]
+    feet.append(np.where(ok[..., None], proj, np.nan))
+    feet = np.concatenate(feet, axis=1)                                      # (m, 26, 3)
+    d = np.sqrt(((feet - x[:, None, :]) ** 2).sum(axis=2))
+    d = np.where(np.isfinite(d), d, np.inf)
+    k = np.argmin(d, axis=1)
+    dist = d[np.arange(m), k]
+    foot = feet[np.arange(m), k]
+    inside = S.min(axis=1) >= -eps
+    dist[inside] = 0.0
+    foot[inside] = x[inside]
+    return dist, foot + 0.0

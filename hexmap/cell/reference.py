@@ -19,7 +19,9 @@ VTK convention), so the right-hand normal of a positively oriented cell points o
 
 VTK_VOXEL (cell type 11) orders its corners lexicographically with ``i`` fastest;
 ``VOXEL_TO_HEX`` reorders a voxel's connectivity into hexahedron order.  This module is
-the only definition of these orders: ``io.py`` is the only place that applies them.
+the only definition of these orders, and ``hexmap.io`` the only package that applies
+them to files.  The numpy functions and their compiled twins (``_kernels``) read the same
+arrays from here, so the two paths cannot drift apart.
 """
 
 import numpy as np
@@ -72,6 +74,31 @@ FACES_NOT_CONTAINING = np.stack(
 #: (8, 3) int: for corner v, the three faces that contain it (sigma, tau, nu).
 FACES_CONTAINING = np.stack(
     [2 * 0 + IJK[:, 0], 2 * 1 + IJK[:, 1], 2 * 2 + IJK[:, 2]], axis=1)
+
+#: (8, 3) int: the VTK corners next to corner v along s, t and u.
+CORNER_NEIGHBOURS = np.stack([IJK_TO_VTK[1 - IJK[:, 0], IJK[:, 1], IJK[:, 2]],
+                              IJK_TO_VTK[IJK[:, 0], 1 - IJK[:, 1], IJK[:, 2]],
+                              IJK_TO_VTK[IJK[:, 0], IJK[:, 1], 1 - IJK[:, 2]]], axis=1)
+
+#: (8,) float: (-1)^(i + j + k), the sign of the determinant D at corner v in
+#: Configuration 1.
+CORNER_SIGNS = (1 - 2 * (IJK.sum(axis=1) % 2)).astype(np.float64)
+
+#: (4, 2) int: the main diagonals (corner v to its opposite); the longest is the cell size
+#: every relative tolerance refers to.
+MAIN_DIAGONALS = np.array([[0, 6], [1, 7], [2, 4], [3, 5]], dtype=np.int64)
+
+#: (6, 4) int: the cell split along the 0-6 diagonal into 6 tetrahedra, each positively
+#: oriented for the unit cube (signed volumes).
+DIAGONAL_TETS = np.array([[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6],
+                          [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]], dtype=np.int64)
+
+#: Cell classification codes (``geometry.classify_cells`` and its compiled twin).
+CONFIG1 = 0        #: planar faces, strictly convex: Theorem 2 applies
+NONPLANAR = 1      #: some face is not planar within tolerance
+NONCONVEX = 2      #: planar, but some vertex is not strictly inside a face plane
+INVERTED = 3       #: negative orientation (mirror image of a valid cell)
+DEGENERATE = 4     #: a face or the cell has (near) zero size
 
 
 def _check():

@@ -58,7 +58,9 @@ def rows_times(a, b):
     """
     return np.einsum("nk,km->nm", a, b)
 
-#: From this many cells on, :func:`corner_determinants` uses the compiled kernel (same formula).
+
+#: From this many cells on, :func:`corner_determinants` uses its compiled twin (same
+#: formula, no ``(n, 8, 3, 3)`` temporaries); below, numpy is faster than a kernel call.
 COMPILED_MIN_CELLS = 20_000
 
 
@@ -92,32 +94,8 @@ def check_corners(corners, name="corners"):
     return corners
 
 
-def determinants(planes):
-    """``(n, 6, 4)`` face planes -> ``(n, 8) float`` ``D[i,j,k]`` at the VTK corners.
-
-    ``D[i,j,k] = n(sigma[i]) . (n(tau[j]) x n(nu[k]))`` (a 3x3 determinant with rows),
-    computed component-wise on ``(n,)`` columns (no ``(n, 8, 3)`` gathers).
-    """
-    p = np.asarray(planes, dtype=np.float64)
-    d = np.empty((p.shape[0], 8))
-    for v, (i, j, k) in enumerate(ref.IJK):
-        s, t, u = p[:, i, 1:], p[:, 2 + j, 1:], p[:, 4 + k, 1:]
-        d[:, v] = (s[:, 0] * (t[:, 1] * u[:, 2] - t[:, 2] * u[:, 1])
-                   + s[:, 1] * (t[:, 2] * u[:, 0] - t[:, 0] * u[:, 2])
-                   + s[:, 2] * (t[:, 0] * u[:, 1] - t[:, 1] * u[:, 0]))
-    return d
-
-
-#: (8, 3) int: the VTK corners next to corner v along s, t and u.
-NEIGHBOURS = np.stack([ref.IJK_TO_VTK[1 - ref.IJK[:, 0], ref.IJK[:, 1], ref.IJK[:, 2]],
-                       ref.IJK_TO_VTK[ref.IJK[:, 0], 1 - ref.IJK[:, 1], ref.IJK[:, 2]],
-                       ref.IJK_TO_VTK[ref.IJK[:, 0], ref.IJK[:, 1], 1 - ref.IJK[:, 2]]], axis=1)
-#: (8,) float: (-1)^(i + j + k), the sign of D at each corner in Configuration 1.
-CORNER_SIGN = (1 - 2 * (ref.IJK.sum(axis=1) % 2)).astype(np.float64)
-
-
 def corner_determinants(corners):
-    """``D (n, 8)`` from the edges at each corner: the accurate form of :func:`determinants`.
+    """``D (n, 8)``, the determinant of the unit normals of the three faces at each corner.
 
     At corner ``v = (i, j, k)`` the faces ``sigma[i]``, ``tau[j]``, ``nu[k]`` contain the edge
     vectors ``e_s, e_t, e_u`` from ``v`` to its neighbours, so for planar faces their unit
@@ -125,27 +103,28 @@ def corner_determinants(corners):
 
         |D[i,j,k]| = det(e_s, e_t, e_u)^2 / (|e_t x e_u| |e_u x e_s| |e_s x e_t|)
 
-    with sign ``(-1)^(i+j+k)`` (inward normals, positively oriented cell).  Equal to
-    :func:`determinants` of the face planes for Configuration 1 cells, but without the
+    with sign ``(-1)^(i+j+k)`` (inward normals, positively oriented cell).  Equal to the
+    determinant of the face planes' unit normals for Configuration 1 cells, but without the
     cancellation of a determinant of nearly coplanar unit normals (thin cells: aspect 1e-3
-    loses ~1e-9 relative the other way, ~1e-12 this way).
+    loses ~1e-9 relative that way, ~1e-12 this way).  From :data:`COMPILED_MIN_CELLS` cells
+    on, the same formula runs compiled (:mod:`hexmap.cell._kernels`).
     """
     corners = np.asarray(corners, dtype=np.float64)
     n = corners.shape[0]
     if n >= COMPILED_MIN_CELLS:
-        from ._kernels import corner_determinants_compiled
-        d = corner_determinants_compiled(corners.reshape(8 * n, 3),
-                                         np.arange(8 * n, dtype=np.int64).reshape(n, 8))
-        if d is not None:
-            return d
-    e = corners[:, NEIGHBOURS, :] - corners[:, :, None, :]          # (n, 8, 3 edges, 3)
+        from ._kernels import corner_determinants_kernel
+        out = np.empty((n, 8))
+        corner_determinants_kernel(np.ascontiguousarray(corners.reshape(8 * n, 3)),
+                                   np.arange(8 * n, dtype=np.int64).reshape(n, 8), out)
+        return out
+    e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]    # (n, 8, 3 edges, 3)
     es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
     tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
     det = np.einsum("nvi,nvi->nv", es, tu)
     den = (np.linalg.norm(tu, axis=-1) * np.linalg.norm(us, axis=-1)
            * np.linalg.norm(st, axis=-1))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return CORNER_SIGN * det * det / den
+        return ref.CORNER_SIGNS * det * det / den
 
 
 def cell_determinants(corners, tol=TOL, planes=False):

@@ -33,9 +33,8 @@ from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPL
 from hexmap.errors import InvalidArgumentError, MissingDependencyError
 from hexmap.tolerances import TOL
 from .topology import unique_faces
-from hexmap.cell._kernels import classify_compiled, compiled_kernel as _kernel
 
-__all__ = ["CheckReport", "check_mesh", "classify_blocks", "classify_compiled",
+__all__ = ["CheckReport", "check_mesh", "classify_blocks",
            "FACE_PLANAR", "FACE_NONPLANAR", "FACE_DEGENERATE", "WARP_BINS"]
 
 #: Face status codes of :attr:`CheckReport.face_status`.
@@ -297,7 +296,7 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
     progress : callable(done_cells) or None
     engine : {"auto", "numba", "numpy"}
         ``numba``: :func:`classify_compiled` per block; ``numpy``: ``classify_cells`` per
-        block on ``workers`` threads; ``auto``: numba when it is installed.
+        block on ``workers`` threads (the reference path); ``auto``: numba.
     margins : bool
         Keep the ``(n, 8, 3)`` margins; with ``False`` the numba engine leaves them out
         (``None``) to save memory and time.
@@ -306,21 +305,19 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
     -------
     geometry.CellClassification, identical to ``classify_cells(points[cells], tol)``.
     """
-    n = cells.shape[0]
-    blocks = [slice(s, min(s + chunk, n)) for s in range(0, n, chunk)] or [slice(0, 0)]
-    workers = workers or min(4, os.cpu_count() or 1)
-
     if engine not in ("auto", "numba", "numpy"):
         raise InvalidArgumentError(f"`engine` must be 'auto', 'numba' or 'numpy'; got "
                                    f"{engine!r}.")
-    if engine == "auto":
-        engine = "numba" if _kernel() is not None else "numpy"
-    if engine == "numba":
+    n = cells.shape[0]
+    workers = workers or min(4, os.cpu_count() or 1)
+    if engine in ("auto", "numba"):
+        engine = "numba"
         chunk, workers = max(chunk, 250_000), 1   # the kernel is parallel itself
+    blocks = [slice(s, min(s + chunk, n)) for s in range(0, n, chunk)] or [slice(0, 0)]
 
     def one(sl):
         if engine == "numba":
-            return classify_compiled(points, cells[sl], tol=tol, margins=margins)
+            return geometry.classify_compiled(points, cells[sl], tol=tol, margins=margins)
         return geometry.classify_cells(points[cells[sl]], tol=tol)
 
     if workers == 1 or len(blocks) == 1:

@@ -2,10 +2,11 @@
 
 Why numba: locating 1e6 points needs ~1e7 candidate face-plane tests; the numpy path in
 :mod:`hexmap.query.locator` (``engine="numpy"``) does the same work with (k, candidates, 6)
-temporaries and runs 10-40x slower (``bench/bench_locate.py`` prints both), which misses
-the issue-4 target of 10x VTK.  Every kernel here mirrors a documented numpy formula.
+temporaries and runs 10-40x slower (``bench/bench_locate.py`` prints both), too slow to
+beat VTK's locators by 10x.  Every kernel here mirrors a documented numpy formula, its twin
+in ``tests/test_kernels.py``; the pattern is that of :mod:`hexmap.cell._kernels`.
 
-Index layout (built by :class:`hexmap.query.locator.CellIndex`)
+Index layout (built by :class:`hexmap.query.index.CellIndex`)
 --------------------------------------------------------
 Level ``L`` has bin size ``bin_size[L]``, grid origin ``grid_origin`` (shared), integer
 bin offset ``lo[L] (3,)`` and dims ``dims[L] (3,)``.  The bin with integer coordinates
@@ -350,6 +351,18 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
 
 
 @njit(cache=True, inline="always")
+def _trilinear_basis(s, t, u):
+    """The 8 trilinear Bernstein polynomials at ``(s, t, u)`` in VTK corner order
+    (``reference.IJK``: 000, 100, 110, 010, 001, 101, 111, 011), as
+    ``hexmap.cell.mapping.bernstein``."""
+    a0 = 1.0 - s
+    b0 = 1.0 - t
+    c0 = 1.0 - u
+    return (a0 * b0 * c0, s * b0 * c0, s * t * c0, a0 * t * c0,
+            a0 * b0 * u, s * b0 * u, s * t * u, a0 * t * u)
+
+
+@njit(cache=True, inline="always")
 def _det3(a, b, c, d, e, f, g, h, i):
     return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
@@ -395,12 +408,10 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
         res_tol = 1e-13 * size[c]
         prev_step = np.inf
         while it < max_iter:
-            # Trilinear with VTK corner order 0..7 = (000,100,110,010,001,101,111,011).
             a0 = 1.0 - s
             b0 = 1.0 - t
             c0 = 1.0 - u
-            bw = (a0 * b0 * c0, s * b0 * c0, s * t * c0, a0 * t * c0,
-                  a0 * b0 * u, s * b0 * u, s * t * u, a0 * t * u)
+            bw = _trilinear_basis(s, t, u)
             ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
             dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
             du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
@@ -465,14 +476,7 @@ def interpolate(cell_ids, stu, weights, rational, cells, values, fill, out):
             for j in range(m):
                 out[p, j] = fill
             continue
-        s = stu[p, 0]
-        t = stu[p, 1]
-        u = stu[p, 2]
-        a0 = 1.0 - s
-        b0 = 1.0 - t
-        c0 = 1.0 - u
-        bw = (a0 * b0 * c0, s * b0 * c0, s * t * c0, a0 * t * c0,
-              a0 * b0 * u, s * b0 * u, s * t * u, a0 * t * u)
+        bw = _trilinear_basis(stu[p, 0], stu[p, 1], stu[p, 2])
         scale = 1.0
         if rational:
             tot = 0.0

@@ -22,24 +22,19 @@ not depend on the index layout, the chunk size or the number of threads.
 
 Spatial index
 -------------
-Every cell's bounding box (grown by the largest displacement of its corners when its faces
-move out by the tolerance) goes into *one* level of a hierarchy of uniform bin grids: level
-``L`` has bins of size ``b_L = b_top / 2^L`` (counted down from the largest cell) and holds
-the cells with ``b_L / 2 < bin_scale * extent <= b_L`` (``extent`` the box's longest side),
-so a cell touches at most ``(1 + ceil(1 / bin_scale))^3`` bins of its level and a bin holds a
-bounded number of cells however the cell sizes vary across the mesh.  Entries whose bin lies
-entirely beyond one of the cell's face planes are dropped, and each bin lists its likeliest
-cell first.  A query visits one bin per non-empty level.  Dense levels are arrays over the
-level's bounding box; a level whose cells are sparse in that box is hashed (sorted keys,
-binary search).  See ``docs/locate.md`` for measurements.
+See :mod:`hexmap.query.index` (the bins) and ``docs/locate.md`` (measurements).
 """
 
 import threading
+from typing import NamedTuple, Optional
 
 import numpy as np
 
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
+from hexmap.cell.geometry import polytope_distances
+from hexmap.cell.mapping import CellMaps
+from .index import CellIndex, tolerance_margins
 
 #: Points processed per chunk: bounds the temporaries (~100 bytes per point of a chunk);
 #: large chunks group more points per cell, which is what makes locating fast.
@@ -53,6 +48,10 @@ BUCKET_POINTS = 32
 #: With the residual below that, a step that stops shrinking (round-off of an
 #: ill-conditioned Jacobian) also counts as converged (``_kernels.trilinear_newton``).
 NEWTON_STEP_TOL = 1e-14
+
+#: Newton iteration limit for ``coords="trilinear"`` (quadratic convergence from the
+#: birational solution takes 3-6 steps; the limit only stops points that cannot converge).
+NEWTON_MAX_ITER = 20
 
 _COORDS = ("birational", "trilinear")
 _OUTSIDE = ("none", "nearest", "error")
@@ -102,6 +101,41 @@ class LocateResult:
                 "max_iterations": int(self.iterations.max(initial=0))}
 
 
+class LocatedChunk(NamedTuple):
+    """One chunk of :meth:`Locator.iter_chunks`.
+
+    Attributes
+    ----------
+    rows : slice
+        The chunk's points in the caller's array.
+    order : (m,) int64 or None
+        Row ``q`` of the arrays below is point ``rows.start + order[q]``; None: input order.
+    cell_ids : (m,) int64
+    stu : (m, 3) float
+    inside : (m,) bool
+    converged : (m,) bool
+        As in :class:`LocateResult`.
+    """
+
+    rows: slice
+    order: Optional[np.ndarray]
+    cell_ids: np.ndarray
+    stu: np.ndarray
+    inside: np.ndarray
+    converged: np.ndarray
+
+
+def _check_options(coords, outside, chunk_size):
+    if coords not in _COORDS:
+        raise InvalidArgumentError(f"`coords` must be one of {_COORDS}; got {coords!r}.")
+    if outside not in _OUTSIDE:
+        raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
+    chunk_size = int(chunk_size)
+    if chunk_size < 1:
+        raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
+    return coords, outside, chunk_size
+
+
 def _aligned_zeros(shape, align=64):
     """Zeros whose data start on an ``align``-byte boundary (whole cache lines per row)."""
     n = int(np.prod(shape))
@@ -126,123 +160,6 @@ def _corners_of(mesh):
         raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners with "
                                    f"n >= 1; got shape {corners.shape}.")
     return corners
-
-
-def tolerance_margins(planes, eps):
-    """How far the corners of each cell move when its faces move out by ``eps``.
-
-    Parameters
-    ----------
-    planes : (n, 6, 4) float, unit normals
-    eps : (n,) float
-
-    Returns
-    -------
-    (n,) float
-        ``eps * max_v |N_v^{-1} (1, 1, 1)|_inf`` with ``N_v`` the 3x3 matrix of the normals
-        of the three faces at corner ``v`` (:func:`hexmap.query._kernels.corner_growth`).
-    """
-    from hexmap.cell import reference as ref
-    from ._kernels import corner_growth
-    return eps * corner_growth(np.ascontiguousarray(planes, dtype=np.float64),
-                               np.ascontiguousarray(ref.FACES_CONTAINING))
-
-
-#: Memory cap (entries per cell) of the single-level grid used for comparison.
-SINGLE_LEVEL_ENTRIES = 32
-
-
-class CellIndex:
-    """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
-
-    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
-                 single_level=False):
-        n = len(lo_box)
-        extent = (hi_box - lo_box).max(axis=1)
-        extent = np.maximum(extent, np.finfo(float).tiny)
-        self.grid_origin = lo_box.min(axis=0)
-        if single_level:                # the plain uniform grid, for benchmarks only
-            # Bins of the median cell's size, grown until the grid holds at most
-            # SINGLE_LEVEL_ENTRIES entries per cell (big cells would fill memory otherwise).
-            level = np.zeros(n, dtype=np.int64)
-            base = float(np.median(extent)) * bin_scale
-            span = hi_box - lo_box
-            while (np.prod(np.floor(span / base) + 2, axis=1).sum()
-                   > SINGLE_LEVEL_ENTRIES * n):
-                base *= 1.25
-        else:
-            # Levels are counted down from the largest cell, so that a mesh whose cell
-            # extents vary by less than 2x has one level.
-            top = float(extent.max()) * bin_scale
-            n_lev = int(np.ceil(np.log2(extent.max() / extent.min()))) if n else 0
-            base = top / 2.0 ** n_lev
-            level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
-            level = np.clip(level, 0, n_lev)
-        used, populations = np.unique(level, return_counts=True)
-        used = used[np.argsort(-populations, kind="stable")]    # most populous level first
-        sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
-        starts, cell_lists = [], []
-        from ._kernels import fill_bins, level_entries, sort_bins
-        for L in used:
-            ids = np.flatnonzero(level == L)
-            h = base * 2.0 ** L
-            blo = np.floor((lo_box[ids] - self.grid_origin) / h).astype(np.int64)
-            bhi = np.floor((hi_box[ids] - self.grid_origin) / h).astype(np.int64)
-            lvl_lo = blo.min(axis=0)
-            blo -= lvl_lo
-            bhi -= lvl_lo
-            dim = bhi.max(axis=0) + 1
-            key, cell, depth = level_entries(ids, blo, bhi, dim, self.grid_origin, h, lvl_lo,
-                                             origin, planes, eps)
-            n_dense = int(dim.prod())
-            if n_dense <= 4 * len(key) + 4096:
-                bins, n_bins, is_hashed = key, n_dense, 0
-            else:
-                ukeys, bins = np.unique(key, return_inverse=True)
-                n_bins, is_hashed = len(ukeys), 1
-                keys.append(ukeys)
-            bins = bins.astype(np.int64, copy=False)
-            start = np.zeros(n_bins + 1, dtype=np.int64)
-            np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
-            cl = np.empty(len(key), dtype=np.int32)
-            prio = np.empty(len(key), dtype=np.float32)
-            fill_bins(bins, cell, depth, start, cl, prio)
-            sort_bins(start, cl, prio)
-            del prio
-            start += sum(len(c) for c in cell_lists)
-            starts.append(start[:-1])
-            cell_lists.append(cl)
-            sizes.append(h)
-            los.append(lvl_lo)
-            dims.append(dim)
-            hashed.append(is_hashed)
-            key_off.append(key_off[-1] + (n_bins if is_hashed else 0))
-            bin_off.append(bin_off[-1] + n_bins)
-        total = sum(len(c) for c in cell_lists)
-        self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
-        self.cells = np.concatenate(cell_lists)
-        self.bin_size = np.array(sizes, dtype=np.float64)
-        self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
-        self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)
-        self.hashed = np.array(hashed, dtype=np.int64)
-        self.key_off = np.array(key_off, dtype=np.int64)
-        self.keys = np.concatenate(keys) if keys else np.zeros(1, dtype=np.int64)
-        self.bin_off = np.array(bin_off[:-1], dtype=np.int64)
-        self.levels = used
-
-    def kernel_args(self):
-        return (self.grid_origin, self.bin_size, self.lo, self.dims, self.hashed, self.key_off,
-                self.keys, self.bin_off, self.start, self.cells)
-
-    @property
-    def nbytes(self):
-        return sum(a.nbytes for a in self.kernel_args())
-
-    def stats(self, n_cells):
-        return {"levels": int(len(self.bin_size)), "entries": int(len(self.cells)),
-                "bins": int(len(self.start) - 1),
-                "entries_per_cell": len(self.cells) / n_cells,
-                "index_bytes_per_cell": self.nbytes / n_cells}
 
 
 class Locator:
@@ -273,8 +190,6 @@ class Locator:
 
     def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
                  _single_level=False):
-        from hexmap.cell.mapping import CellMaps
-
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
         corners = _corners_of(mesh)
@@ -469,7 +384,7 @@ class Locator:
 
     # -- public --------------------------------------------------------------------------
     def locate(self, points, coords="birational", outside="none", chunk_size=CHUNK_SIZE,
-               progress=None, max_iter=20):
+               progress=None, max_iter=NEWTON_MAX_ITER):
         """Find the cell containing each point and its reference coordinates.
 
         Parameters
@@ -500,14 +415,38 @@ class Locator:
         with self._lock:                # the workspace is shared: one call at a time
             return self._locate(points, coords, outside, chunk_size, progress, max_iter)
 
+    def iter_chunks(self, points, coords="birational", outside="none", chunk_size=CHUNK_SIZE,
+                    max_iter=NEWTON_MAX_ITER):
+        """Locate ``points`` chunk by chunk, for consumers that can use any row order.
+
+        Yields one :class:`LocatedChunk` per chunk of ``chunk_size`` points.  With
+        ``outside="none"`` and the numba engine its rows come in the locator's spatial order
+        (row ``q`` is point ``chunk.start + chunk.order[q]``), which is what makes gathering
+        per-cell data afterwards fast; otherwise ``order`` is None and rows are in input
+        order.  The arguments mean what they mean in :meth:`locate`.  The locator is locked
+        while the iteration runs (its workspace is shared), so finish or close the iterator
+        before another call.
+        """
+        coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
+        pts_all = _check_points(points)
+        grouped = outside == "none" and self.engine == "numba"
+        with self._lock:
+            for a in range(0, len(pts_all), chunk_size):
+                sl = slice(a, min(a + chunk_size, len(pts_all)))
+                if grouped:
+                    order, spts, cid, stu = self._sorted_inside(pts_all[sl])
+                    inside = cid >= 0
+                    converged = inside
+                    if coords == "trilinear":
+                        stu, _, converged = self._trilinear(spts, cid, stu, max_iter)
+                    yield LocatedChunk(sl, order, cid, stu, inside, converged)
+                else:
+                    res = self._locate(pts_all[sl], coords, outside, chunk_size, None, max_iter)
+                    yield LocatedChunk(sl, None, res.cell_ids, res.stu, res.inside,
+                                       res.converged)
+
     def _locate(self, points, coords, outside, chunk_size, progress, max_iter):
-        if coords not in _COORDS:
-            raise InvalidArgumentError(f"`coords` must be one of {_COORDS}; got {coords!r}.")
-        if outside not in _OUTSIDE:
-            raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
-        chunk_size = int(chunk_size)
-        if chunk_size < 1:
-            raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
+        coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
         pts_all = _check_points(points)
         k = len(pts_all)
         cell_ids = np.empty(k, dtype=np.int64)
@@ -570,44 +509,3 @@ class Locator:
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
     """One-shot :meth:`Locator.locate`: ``cell_ids, stu = hexmap.locate(mesh, points)``."""
     return Locator(mesh, weights=weights, tol=tol).locate(points, coords=coords, outside=outside)
-
-
-def polytope_distances(x, corners, planes, eps):
-    """Euclidean distance from points to convex hexahedra with planar faces, and the foot.
-
-    Parameters
-    ----------
-    x : (m, 3) float, points (in each cell's local frame)
-    corners : (m, 8, 3) float, the cell of each point (same frame)
-    planes : (m, 6, 4) float, its inward unit-normal face planes (same frame)
-    eps : (m,) float, inside tolerance (absolute)
-
-    The nearest point of a convex polytope to an outside point lies in a face, on an edge
-    or at a vertex: the projection onto a face plane counts when it satisfies the other
-    five plane inequalities; edges are clamped segments.  Inside points get distance 0 and
-    themselves as foot.  Returns ``(dist (m,), foot (m, 3))``.
-    """
-    from hexmap.cell.reference import EDGES
-    m = x.shape[0]
-    S = planes[:, :, 0] + np.einsum("mfi,mi->mf", planes[:, :, 1:], x)        # (m, 6)
-    feet = [corners]                                                         # vertices
-    a, b = corners[:, EDGES[:, 0]], corners[:, EDGES[:, 1]]                  # (m, 12, 3)
-    ab = b - a
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.einsum("mei,mei->me", x[:, None, :] - a, ab) / np.einsum("mei,mei->me", ab, ab)
-    feet.append(a + np.clip(np.nan_to_num(t), 0.0, 1.0)[..., None] * ab)
-    proj = x[:, None, :] - S[..., None] * planes[:, :, 1:]                   # (m, 6, 3)
-    Sp = planes[:, None, :, 0] + np.einsum("mgi,mfi->mfg", planes[:, :, 1:], proj)
-    Sp[:, np.arange(6), np.arange(6)] = 0.0
-    ok = Sp.min(axis=2) >= -eps[:, None]
-    feet.append(np.where(ok[..., None], proj, np.nan))
-    feet = np.concatenate(feet, axis=1)                                      # (m, 26, 3)
-    d = np.sqrt(((feet - x[:, None, :]) ** 2).sum(axis=2))
-    d = np.where(np.isfinite(d), d, np.inf)
-    k = np.argmin(d, axis=1)
-    dist = d[np.arange(m), k]
-    foot = feet[np.arange(m), k]
-    inside = S.min(axis=1) >= -eps
-    dist[inside] = 0.0
-    foot[inside] = x[inside]
-    return dist, foot + 0.0

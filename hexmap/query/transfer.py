@@ -19,7 +19,7 @@ Fields are returned as float64 (integer fields are converted so that they can ho
 import numpy as np
 
 from hexmap.errors import InvalidArgumentError
-from .locator import CHUNK_SIZE, Locator, _check_points
+from .locator import CHUNK_SIZE, NEWTON_MAX_ITER, Locator, _check_points
 from hexmap.mesh.mesh import Mesh
 
 #: Names of the arrays :func:`sample` adds besides the fields.
@@ -40,7 +40,7 @@ def _select(available, names, what):
 
 def sample(source, target, point_data=None, cell_data=None, coords="birational",
            outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None,
-           report=None):
+           report=None, max_iter=NEWTON_MAX_ITER):
     """Evaluate ``source``'s fields at ``target``'s points (the pyvista ``sample`` use case).
 
     Parameters
@@ -66,6 +66,8 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
         Filled with ``{"unconverged": int}``: the points located in a cell whose trilinear
         Newton (``coords="trilinear"``) did not converge, so their values are not
         trustworthy (always 0 for ``"birational"``).
+    max_iter : int
+        Newton iteration limit for ``coords="trilinear"`` (as :meth:`Locator.locate`).
 
     Returns
     -------
@@ -92,53 +94,39 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
     pout = np.empty((k, pmat.shape[1]))
     valid = np.zeros(k, dtype=np.uint8)
     cell_id = np.full(k, -1, dtype=np.int64)
-    chunk_size = int(chunk_size)
-    if chunk_size < 1:
-        raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
     from ._kernels import gather_cells, interpolate, scatter_rows
     cmats = {n: np.ascontiguousarray(np.asarray(source.cell_data[n], dtype=np.float64)
                                      .reshape(source.n_cells, -1)) for n in cnames}
     cout = {n: np.empty((k, v.shape[1])) for n, v in cmats.items()}
     rational = coords == "birational"
     unconverged = 0
-    # Fast path: interpolate in the locator's (spatially grouped) point order, then scatter.
-    fast = outside == "none" and loc.engine == "numba"
-    with loc._lock:                         # the locator's workspace: one call at a time
-        for a in range(0, k, chunk_size):
-            sl = slice(a, min(a + chunk_size, k))
-            if fast:
-                order, spts, cid, stu = loc._sorted_inside(pts[sl])
-                inside = cid >= 0
-                if not rational:
-                    stu, _, conv = loc._trilinear(spts, cid, stu, 20)
-                    unconverged += int((inside & ~conv).sum())
-            else:
-                res = loc.locate(pts[sl], coords=coords, outside=outside, chunk_size=chunk_size)
-                order, cid, stu, inside = None, res.cell_ids, res.stu, res.inside
-                unconverged += int(((cid >= 0) & ~res.converged).sum())
+    # Rows come in the locator's spatial order where it can (fast gathers), then scatter.
+    for sl, order, cid, stu, inside, conv in loc.iter_chunks(pts, coords, outside,
+                                                             chunk_size, max_iter):
+        unconverged += int(((cid >= 0) & ~conv).sum())
 
-            def put(values, out):
-                if order is None:
-                    out[...] = values
-                else:
-                    scatter_rows(order, values.reshape(len(order), -1),
-                                 out.reshape(len(order), -1))
-
-            if pmat.shape[1]:
-                buf = np.empty((len(cid), pmat.shape[1]))
-                interpolate(cid, stu, loc.weights, rational, loc.cells, pmat, np.nan, buf)
-                put(buf, pout[sl])
-            for n in cnames:
-                buf = np.empty((len(cid), cmats[n].shape[1]))
-                gather_cells(cid, cmats[n], np.nan, buf)
-                put(buf, cout[n][sl])
+        def put(values, out):
             if order is None:
-                valid[sl], cell_id[sl] = inside, cid
+                out[...] = values
             else:
-                valid[a + order] = inside
-                cell_id[a + order] = cid
-            if progress is not None:
-                progress(sl.stop)
+                scatter_rows(order, values.reshape(len(order), -1),
+                             out.reshape(len(order), -1))
+
+        if pmat.shape[1]:
+            buf = np.empty((len(cid), pmat.shape[1]))
+            interpolate(cid, stu, loc.weights, rational, loc.cells, pmat, np.nan, buf)
+            put(buf, pout[sl])
+        for n in cnames:
+            buf = np.empty((len(cid), cmats[n].shape[1]))
+            gather_cells(cid, cmats[n], np.nan, buf)
+            put(buf, cout[n][sl])
+        if order is None:
+            valid[sl], cell_id[sl] = inside, cid
+        else:
+            valid[sl.start + order] = inside
+            cell_id[sl.start + order] = cid
+        if progress is not None:
+            progress(sl.stop)
     result = {}
     col = 0
     for n, v, w in zip(pnames, pvals, widths):

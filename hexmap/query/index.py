@@ -1,0 +1,133 @@
+"""The multi-level bin index of :class:`hexmap.Locator`: which cells to test for a point.
+
+Every cell's bounding box (grown by the largest displacement of its corners when its faces
+move out by the tolerance) goes into *one* level of a hierarchy of uniform bin grids: level
+``L`` has bins of size ``b_L = b_top / 2^L`` (counted down from the largest cell) and holds
+the cells with ``b_L / 2 < bin_scale * extent <= b_L`` (``extent`` the box's longest side),
+so a cell touches at most ``(1 + ceil(1 / bin_scale))^3`` bins of its level and a bin holds a
+bounded number of cells however the cell sizes vary across the mesh.  Entries whose bin lies
+entirely beyond one of the cell's face planes are dropped, and each bin lists its likeliest
+cell first.  A query visits one bin per non-empty level.  Dense levels are arrays over the
+level's bounding box; a level whose cells are sparse in that box is hashed (sorted keys,
+binary search).  See ``docs/locate.md`` for measurements.
+"""
+
+import numpy as np
+
+from hexmap.cell import reference as ref
+
+
+def tolerance_margins(planes, eps):
+    """How far the corners of each cell move when its faces move out by ``eps``.
+
+    Parameters
+    ----------
+    planes : (n, 6, 4) float, unit normals
+    eps : (n,) float
+
+    Returns
+    -------
+    (n,) float
+        ``eps * max_v |N_v^{-1} (1, 1, 1)|_inf`` with ``N_v`` the 3x3 matrix of the normals
+        of the three faces at corner ``v`` (:func:`hexmap.query._kernels.corner_growth`).
+    """
+    from ._kernels import corner_growth
+    return eps * corner_growth(np.ascontiguousarray(planes, dtype=np.float64),
+                               np.ascontiguousarray(ref.FACES_CONTAINING))
+
+
+#: Memory cap (entries per cell) of the single-level grid used for comparison.
+SINGLE_LEVEL_ENTRIES = 32
+
+
+class CellIndex:
+    """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
+
+    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
+                 single_level=False):
+        n = len(lo_box)
+        extent = (hi_box - lo_box).max(axis=1)
+        extent = np.maximum(extent, np.finfo(float).tiny)
+        self.grid_origin = lo_box.min(axis=0)
+        if single_level:                # the plain uniform grid, for benchmarks only
+            # Bins of the median cell's size, grown until the grid holds at most
+            # SINGLE_LEVEL_ENTRIES entries per cell (big cells would fill memory otherwise).
+            level = np.zeros(n, dtype=np.int64)
+            base = float(np.median(extent)) * bin_scale
+            span = hi_box - lo_box
+            while (np.prod(np.floor(span / base) + 2, axis=1).sum()
+                   > SINGLE_LEVEL_ENTRIES * n):
+                base *= 1.25
+        else:
+            # Levels are counted down from the largest cell, so that a mesh whose cell
+            # extents vary by less than 2x has one level.
+            top = float(extent.max()) * bin_scale
+            n_lev = int(np.ceil(np.log2(extent.max() / extent.min()))) if n else 0
+            base = top / 2.0 ** n_lev
+            level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
+            level = np.clip(level, 0, n_lev)
+        used, populations = np.unique(level, return_counts=True)
+        used = used[np.argsort(-populations, kind="stable")]    # most populous level first
+        sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
+        starts, cell_lists = [], []
+        from ._kernels import fill_bins, level_entries, sort_bins
+        for L in used:
+            ids = np.flatnonzero(level == L)
+            h = base * 2.0 ** L
+            blo = np.floor((lo_box[ids] - self.grid_origin) / h).astype(np.int64)
+            bhi = np.floor((hi_box[ids] - self.grid_origin) / h).astype(np.int64)
+            lvl_lo = blo.min(axis=0)
+            blo -= lvl_lo
+            bhi -= lvl_lo
+            dim = bhi.max(axis=0) + 1
+            key, cell, depth = level_entries(ids, blo, bhi, dim, self.grid_origin, h, lvl_lo,
+                                             origin, planes, eps)
+            n_dense = int(dim.prod())
+            if n_dense <= 4 * len(key) + 4096:
+                bins, n_bins, is_hashed = key, n_dense, 0
+            else:
+                ukeys, bins = np.unique(key, return_inverse=True)
+                n_bins, is_hashed = len(ukeys), 1
+                keys.append(ukeys)
+            bins = bins.astype(np.int64, copy=False)
+            start = np.zeros(n_bins + 1, dtype=np.int64)
+            np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
+            cl = np.empty(len(key), dtype=np.int32)
+            prio = np.empty(len(key), dtype=np.float32)
+            fill_bins(bins, cell, depth, start, cl, prio)
+            sort_bins(start, cl, prio)
+            del prio
+            start += sum(len(c) for c in cell_lists)
+            starts.append(start[:-1])
+            cell_lists.append(cl)
+            sizes.append(h)
+            los.append(lvl_lo)
+            dims.append(dim)
+            hashed.append(is_hashed)
+            key_off.append(key_off[-1] + (n_bins if is_hashed else 0))
+            bin_off.append(bin_off[-1] + n_bins)
+        total = sum(len(c) for c in cell_lists)
+        self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
+        self.cells = np.concatenate(cell_lists)
+        self.bin_size = np.array(sizes, dtype=np.float64)
+        self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
+        self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)
+        self.hashed = np.array(hashed, dtype=np.int64)
+        self.key_off = np.array(key_off, dtype=np.int64)
+        self.keys = np.concatenate(keys) if keys else np.zeros(1, dtype=np.int64)
+        self.bin_off = np.array(bin_off[:-1], dtype=np.int64)
+        self.levels = used
+
+    def kernel_args(self):
+        return (self.grid_origin, self.bin_size, self.lo, self.dims, self.hashed, self.key_off,
+                self.keys, self.bin_off, self.start, self.cells)
+
+    @property
+    def nbytes(self):
+        return sum(a.nbytes for a in self.kernel_args())
+
+    def stats(self, n_cells):
+        return {"levels": int(len(self.bin_size)), "entries": int(len(self.cells)),
+                "bins": int(len(self.start) - 1),
+                "entries_per_cell": len(self.cells) / n_cells,
+                "index_bytes_per_cell": self.nbytes / n_cells}
