@@ -18,9 +18,9 @@ import argparse
 import statistics
 import time
 
-from hexmap.meshing import samples
 from hexmap.mesh.check import check_mesh
 from hexmap.mesh.quality import cell_quality
+from hexmap.meshing import samples
 
 #: The issue's target for 1e6 cells, seconds.
 TARGET_S = 10

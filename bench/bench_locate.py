@@ -33,14 +33,19 @@ import time
 import numpy as np
 
 import hexmap
-from hexmap.io import to_pyvista
-from hexmap.query.locator import Locator
 from hexmap.cell.mapping import CellMaps
+from hexmap.cell.weights import hexahedral_weights
+from hexmap.io import to_pyvista
 from hexmap.mesh import Mesh
 from hexmap.mesh.grid import grid_points
-from hexmap.meshing.samples import apply_homography, box_grid, homography_denominators, projective_grid
+from hexmap.meshing.samples import (
+    apply_homography,
+    box_grid,
+    homography_denominators,
+    projective_grid,
+)
 from hexmap.meshing.tetsplit import tets_to_hexes
-from hexmap.cell.weights import hexahedral_weights
+from hexmap.query.locator import Locator
 
 
 def timed(fn, repeats):
@@ -56,6 +61,7 @@ def sphere_mesh(edge_length_rel=0.038):
     path = os.path.join(tempfile.gettempdir(), f"hexmap_bench_sphere_{edge_length_rel}.npz")
     if not os.path.exists(path):
         import pyvista as pv
+
         from hexmap.meshing.tetmesh import tetrahedralize
         s = pv.Sphere(radius=1.0, theta_resolution=60, phi_resolution=60).triangulate()
         pts, tets, _ = tetrahedralize(np.asarray(s.points), s.faces.reshape(-1, 4)[:, 1:],
@@ -167,6 +173,7 @@ def graded_meshes():
     are anisotropic slabs and needles.
     """
     from scipy.spatial import Delaunay
+
     from hexmap.meshing.tetsplit import tet_volumes
     rng = np.random.default_rng(11)
     r = np.exp(rng.uniform(np.log(2e-3), np.log(1.0), 5000))

@@ -17,7 +17,6 @@ import argparse
 import os
 import resource
 import sys
-import time
 
 import numpy as np
 
@@ -26,8 +25,8 @@ from bench_locate import brute_force_subset, sphere_mesh, timed  # noqa: E402
 
 from hexmap import sample  # noqa: E402
 from hexmap.io import to_pyvista  # noqa: E402
-from hexmap.query.locator import Locator  # noqa: E402
 from hexmap.meshing.samples import apply_homography, projective_grid  # noqa: E402
+from hexmap.query.locator import Locator  # noqa: E402
 
 A = np.array([[1.0, -2.0, 3.0], [0.5, 4.0, -1.0]])
 B = np.array([2.0, -7.0])

@@ -24,8 +24,8 @@ import time
 import numpy as np
 
 import hexmap
-from hexmap.meshing import samples
 from hexmap.cell.deviation import trilinear_distances
+from hexmap.meshing import samples
 
 #: The issue's target for 1e6 cells, seconds.
 TARGET_S = 2

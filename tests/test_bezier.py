@@ -173,7 +173,7 @@ def test_refusals(tmp_path):
     mesh, w = mesh_and_weights("closest")
     with pytest.raises(InvalidArgumentError, match=r"\.vtu"):
         write_bezier(tmp_path / "b.vtk", mesh, w)
-    with pytest.raises(InvalidArgumentError, match=r"shape \(n, 8\) = \(12, 8\)"):
+    with pytest.raises(InvalidArgumentError, match=r"shape \(12, 8\)"):
         write_bezier(tmp_path / "b.vtu", mesh, w[:, :4])
     with pytest.raises(InvalidArgumentError, match="share_tol"):
         write_bezier(tmp_path / "b.vtu", mesh, w, share_tol=-1.0)

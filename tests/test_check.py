@@ -9,11 +9,12 @@ import pytest
 
 import hexmap
 from hexmap import TOL
-from hexmap.cell import geometry, reference as ref
-from hexmap.meshing import samples
+from hexmap.cell import geometry
+from hexmap.cell import reference as ref
 from hexmap.cell.geometry import classify_compiled
-from hexmap.mesh.check import FACE_NONPLANAR, check_mesh, classify_blocks
 from hexmap.cli.main import main
+from hexmap.mesh.check import FACE_NONPLANAR, check_mesh, classify_blocks
+from hexmap.meshing import samples
 
 #: The compiled kernel does the numpy formulas in another summation order: last-bit
 #: differences, well below any tolerance hexmap uses.

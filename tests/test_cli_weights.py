@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import hexmap
-from hexmap.cli.main import main
 from hexmap.cell.deviation import trilinear_distances
 from hexmap.cell.geometry import classify_cells
+from hexmap.cli.main import main
 from hexmap.io.bezier import read_bezier
 from hexmap.mesh import Mesh
 from hexmap.meshing.samples import projective_grid

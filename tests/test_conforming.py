@@ -3,17 +3,16 @@
 mismatch where it does not (a bent pencil chain), birational weights always, refusals."""
 
 
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 import numpy as np
 import pytest
 
 import hexmap
 from hexmap.cell import weights as hw
-from hexmap.mesh.conforming import face_mismatches
 from hexmap.errors import InvalidArgumentError
+from hexmap.mesh.conforming import face_mismatches
 from hexmap.meshing.lattice import PlaneLattice
 from hexmap.meshing.samples import projective_grid, random_homography
-
-import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 
 #: Mismatch (in log weight) that counts as zero: logs of O(1) weights solved to a relative
 #: residual of 1e-13 (the solver's atol) with a well-conditioned exact solution; measured

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from hexmap import TOL
-
-from hexmap.cell import geometry, reference as ref
+from hexmap.cell import geometry
+from hexmap.cell import reference as ref
 from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR
 
 #: Round-off allowed on unit-size cells built from exact coordinates.

@@ -10,13 +10,20 @@ import pytest
 
 import hexmap
 from hexmap import io as hio
-from hexmap.io import _vtk as hvtk
-from hexmap.errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
-                           MeshFormatError, MissingDependencyError, OutputExistsError)
-from hexmap.mesh import Mesh
 from hexmap.cell.reference import IJK
+from hexmap.errors import (
+    InvalidArgumentError,
+    InvalidMeshError,
+    MeshFileNotFoundError,
+    MeshFormatError,
+    MissingDependencyError,
+    OutputExistsError,
+)
+from hexmap.io import _vtk as hvtk
+from hexmap.mesh import Mesh
 from hexmap.mesh.grid import grid_cells
 from hexmap.meshing.samples import box_grid, projective_grid
+
 pv = pytest.importorskip("pyvista")
 vtk = pytest.importorskip("vtk")
 

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from hexmap.cell import geometry
-
-from hexmap.meshing import samples
 from hexmap.errors import InvalidArgumentError, InvalidMeshError
+from hexmap.meshing import samples
 from hexmap.meshing.lattice import PlaneLattice, intersect_planes, lattice_structure, refit
 
 #: Round-off for coordinates of size ~1 after a 3x3 solve and a few products.

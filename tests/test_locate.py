@@ -2,18 +2,24 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial import Delaunay
 
 import hexmap
 from hexmap import TOL
-from hexmap.errors import InvalidArgumentError, NotBirationalError
-from hexmap.query.locator import Locator, locate
-from hexmap.mesh import Mesh
 from hexmap.cell.reference import EDGES, FACES
+from hexmap.errors import InvalidArgumentError, NotBirationalError
+from hexmap.mesh import Mesh
 from hexmap.mesh.grid import grid_points
-from hexmap.meshing.samples import apply_homography, box_grid, homography_denominators, projective_grid
+from hexmap.meshing.samples import (
+    apply_homography,
+    box_grid,
+    homography_denominators,
+    projective_grid,
+)
 from hexmap.meshing.tetsplit import tet_volumes, tets_to_hexes
+from hexmap.query.locator import Locator, locate
 
 #: stu agreement between two evaluations of the same closed form (kernel vs numpy, or the
 #: exact projective oracle): ~10 flops on O(1) values, so a few ulps; 1e-12 is the issue's
@@ -301,6 +307,7 @@ def test_nearest_is_the_exact_nearest_cell():
     # Oracle: a graded box grid moved rigidly; the distance from a point to an axis-aligned
     # box is |max(lo - y, 0, y - hi)| in the box frame, and rigid motions keep distances.
     from scipy.spatial.transform import Rotation
+
     from hexmap.meshing import samples
     rng = np.random.default_rng(11)
     spacing = [np.cumsum(np.r_[0, rng.uniform(0.05, 1.0, n)]) for n in (5, 4, 3)]

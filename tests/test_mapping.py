@@ -3,16 +3,19 @@ affine and translation invariance, CellMaps, refusals."""
 
 import zlib
 
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hexmap
-from hexmap.cell import geometry, reference as ref, weights as hw
-from hexmap.errors import InvalidArgumentError, NotBirationalError
+from hexmap.cell import geometry
+from hexmap.cell import reference as ref
+from hexmap.cell import weights as hw
 from hexmap.cell.mapping import CellMaps
+from hexmap.errors import InvalidArgumentError, NotBirationalError
 
-import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 EPS = np.finfo(np.float64).eps
 
 # Tolerances.  A point x is only known to about eps * max(|x|, size) (its representation);

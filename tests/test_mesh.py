@@ -7,6 +7,8 @@ from hexmap.errors import InvalidMeshError
 from hexmap.mesh import Mesh
 from hexmap.mesh.grid import grid_cells, grid_points
 from hexmap.meshing.samples import box_grid
+
+
 def _box():
     return grid_points((2, 1, 1)), grid_cells((2, 1, 1))
 

@@ -7,16 +7,17 @@ these cells are twisted on purpose, so nothing here is Theorem 2 in disguise.
 
 import pathlib
 
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 import numpy as np
 import pytest
 
 import hexmap
-from hexmap.cell import quadric as qd, reference as ref, weights as hw
-from hexmap.errors import InvalidArgumentError, NotBirationalError
+from hexmap.cell import quadric as qd
+from hexmap.cell import reference as ref
+from hexmap.cell import weights as hw
 from hexmap.cell.geometry import planarity_residuals
 from hexmap.cell.mapping import forward, jacobian
-
-import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
+from hexmap.errors import InvalidArgumentError, NotBirationalError
 
 #: Round trip in reference coordinates for unit-size cells placed up to 1e3 from the origin:
 #: the coordinates themselves carry 1e3 * 2.2e-16 ~ 2e-13 of round-off; measured <= 2e-13.

@@ -9,10 +9,8 @@ pv = pytest.importorskip("pyvista")
 pytest.importorskip("pytetwild")
 
 from hexmap.cell import geometry  # noqa: E402
-
+from hexmap.errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError  # noqa: E402
 from hexmap.meshing import tetmesh
-from hexmap.errors import (InvalidArgumentError, InvalidMeshError,  # noqa: E402
-                           MeshFileNotFoundError)
 
 #: Coarse, unoptimised fTetWild settings: well under a second on the tiny spheres below.
 FAST = dict(edge_length_rel=0.3, optimize=False, threads=1)

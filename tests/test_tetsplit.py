@@ -5,10 +5,15 @@ import pytest
 from scipy.spatial import Delaunay
 
 from hexmap.cell import geometry
-from hexmap.errors import InvalidArgumentError
 from hexmap.cell.reference import FACES
-from hexmap.meshing.tetsplit import (cells_to_hexes, pyramids_to_tets, tet_volumes, tets_to_hexes,
-                             wedges_to_tets)
+from hexmap.errors import InvalidArgumentError
+from hexmap.meshing.tetsplit import (
+    cells_to_hexes,
+    pyramids_to_tets,
+    tet_volumes,
+    tets_to_hexes,
+    wedges_to_tets,
+)
 
 #: Face warp that counts as round-off, in units of ``eps * max |coordinate|``: the new
 #: corners are averages of 2-4 points, so each carries about one ulp of the coordinates'

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from hexmap.cell import reference as ref
-
-from hexmap.meshing import samples
 from hexmap.errors import InvalidArgumentError
 from hexmap.mesh.topology import unique_faces
+from hexmap.meshing import samples
 
 
 def expected_faces(ni, nj, nk):

@@ -5,10 +5,10 @@ import pytest
 
 from hexmap import sample
 from hexmap.errors import InvalidArgumentError
-from hexmap.query.locator import Locator
 from hexmap.mesh import Mesh
 from hexmap.meshing.samples import apply_homography, box_grid, projective_grid
 from hexmap.meshing.tetsplit import tets_to_hexes
+from hexmap.query.locator import Locator
 
 #: Affine fields are reproduced by both bases up to round-off: values O(10), a sum of 8
 #: products, so ~1e-14; 1e-12 leaves a 100x margin.

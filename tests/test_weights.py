@@ -3,15 +3,17 @@ strategies, invariance under plane rescaling and affine maps, projective boxes, 
 
 import zlib
 
+import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hexmap
-from hexmap.cell import geometry, reference as ref, weights as hw
+from hexmap.cell import geometry
+from hexmap.cell import reference as ref
+from hexmap.cell import weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
-
-import cells  # noqa: E402  (tests/cells.py; tests/conftest.py puts tests/ on sys.path)
 
 #: Relative round-off of weights computed twice by different but equivalent routes (scaled
 #: planes, an affine image, explicit vs formula): a few dozen flops on O(1) numbers, each

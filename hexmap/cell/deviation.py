@@ -16,10 +16,11 @@ grids with free weights far from 1 (and within 0.2% for weights near 1).
 
 import numpy as np
 
-from . import reference as ref
+from hexmap._validation import check_corners, check_weights
 from hexmap.errors import InvalidArgumentError
+
+from . import reference as ref
 from .geometry import cell_sizes
-from .weights import check_corners
 
 #: Cells per block: keeps the ``(block, samples^3, 7)`` temporaries in cache.
 BLOCK = 1024
@@ -48,9 +49,7 @@ def trilinear_distances(corners, weights, samples=5, engine="numba"):
     """
     corners = check_corners(corners)
     n = corners.shape[0]
-    weights = np.asarray(weights, dtype=np.float64)
-    if weights.shape != (n, 8):
-        raise InvalidArgumentError(f"`weights` must have shape ({n}, 8); got {weights.shape}.")
+    weights = check_weights(weights, n)
     if int(samples) != samples or samples < 2:
         raise InvalidArgumentError(f"`samples` must be an integer >= 2; got {samples!r}.")
     x = np.linspace(0.0, 1.0, int(samples))

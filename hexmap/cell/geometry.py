@@ -18,8 +18,9 @@ longer diagonal is its relative warp.  For a planar face ``h = 0`` and the plane
 
 import numpy as np
 
-from . import reference as ref
 from hexmap.tolerances import TOL
+
+from . import reference as ref
 
 #: Cell classification codes returned by :func:`classify_cells` (defined in ``reference``).
 CONFIG1, NONPLANAR, NONCONVEX, INVERTED, DEGENERATE = (

@@ -20,14 +20,19 @@ results do not depend on how far the cell is from the coordinate origin.
 
 import numpy as np
 
-from . import reference as ref
-from hexmap.errors import InvalidArgumentError
-from .geometry import cell_geometry
-from hexmap.tolerances import TOL
+from hexmap._validation import check_cell_ids, check_corners, check_rows
 from hexmap.errors import NotBirationalError
-from .weights import (check_corners, constants_from_weights, corner_determinants,
-                      interaction_from_determinants, require_birational_rows,
-                      weights_from_determinants)
+from hexmap.tolerances import TOL
+
+from . import reference as ref
+from .geometry import cell_geometry
+from .weights import (
+    constants_from_weights,
+    corner_determinants,
+    interaction_from_determinants,
+    require_birational_rows,
+    weights_from_determinants,
+)
 
 
 def bernstein(stu):
@@ -54,14 +59,6 @@ def rational_basis(weights, stu):
     return wb / wb.sum(axis=1, keepdims=True)
 
 
-def _check_rows(name, a, k, width):
-    a = np.asarray(a, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != width or (k is not None and a.shape[0] != k):
-        want = f"({k}, {width})" if k is not None else f"(k, {width})"
-        raise InvalidArgumentError(f"`{name}` must have shape {want}, one row per cell; got "
-                                   f"{a.shape}.")
-    return a
-
 
 def _forward_local(local, weights, stu):
     wb = weights * bernstein(stu)
@@ -79,26 +76,6 @@ def _jacobian_local(local, weights, stu):
     return (dN * W[:, None, None] - N[:, :, None] * dW[:, None, :]) / (W ** 2)[:, None, None]
 
 
-def check_cell_ids(cell_ids, k, n_cells):
-    """Validate ``cell_ids`` for ``k`` rows of a set of ``n_cells`` precomputed cells.
-
-    Returns None when ``cell_ids`` is None and ``k == n_cells`` (one row per cell), else the
-    ``(k,)`` integer array; raises :class:`InvalidArgumentError` otherwise.
-    """
-    if cell_ids is None:
-        if k != n_cells:
-            raise InvalidArgumentError(f"without `cell_ids`, one row per cell is needed "
-                                       f"({n_cells}); got {k} rows.")
-        return None
-    cell_ids = np.asarray(cell_ids)
-    if cell_ids.shape != (k,) or not np.issubdtype(cell_ids.dtype, np.integer):
-        raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape ({k},); "
-                                   f"got {cell_ids.dtype} {cell_ids.shape}.")
-    if k and (cell_ids.min() < 0 or cell_ids.max() >= n_cells):
-        raise InvalidArgumentError(f"`cell_ids` must lie in 0..{n_cells - 1}; got "
-                                   f"{cell_ids.min()}..{cell_ids.max()}.")
-    return cell_ids
-
 
 def forward(corners, weights, stu):
     """The rational trilinear map, one cell per row.
@@ -115,8 +92,8 @@ def forward(corners, weights, stu):
     """
     corners = check_corners(corners)
     k = corners.shape[0]
-    weights = _check_rows("weights", weights, k, 8)
-    stu = _check_rows("stu", stu, k, 3)
+    weights = check_rows("weights", weights, k, 8)
+    stu = check_rows("stu", stu, k, 3)
     origin = corners[:, 0, :]
     return _forward_local(corners - origin[:, None, :], weights, stu) + origin
 
@@ -128,8 +105,8 @@ def jacobian(corners, weights, stu):
     """
     corners = check_corners(corners)
     k = corners.shape[0]
-    weights = _check_rows("weights", weights, k, 8)
-    stu = _check_rows("stu", stu, k, 3)
+    weights = check_rows("weights", weights, k, 8)
+    stu = check_rows("stu", stu, k, 3)
     return _jacobian_local(corners - corners[:, :1, :], weights, stu)
 
 
@@ -194,7 +171,7 @@ class CellMaps:
                     f"{bad[:10].tolist()}); Theorem 2 gives no birational weights there. "
                     "Run `hexmap check` to see why.")
             weights = result.weights
-        weights = _check_rows("weights", weights, n, 8)
+        weights = check_rows("weights", weights, n, 8)
         require_birational_rows(interaction_from_determinants(d, cls.config1, weights), tol)
         self.corners = corners
         self.weights = weights
@@ -215,7 +192,7 @@ class CellMaps:
     def plane_values(self, points, cell_ids=None):
         """``(k, 6)``: signed distances of ``points (k, 3)`` to the six face planes of their
         cells (positive inside)."""
-        points = _check_rows("points", points, None, 3)
+        points = check_rows("points", points, None, 3)
         ids = self._ids(cell_ids, points.shape[0])
         x = points - self.origin[ids]
         pl = self.planes[ids]
@@ -230,12 +207,12 @@ class CellMaps:
 
     def forward(self, stu, cell_ids=None):
         """``(k, 3)`` stu -> ``(k, 3)`` points."""
-        stu = _check_rows("stu", stu, None, 3)
+        stu = check_rows("stu", stu, None, 3)
         ids = self._ids(cell_ids, stu.shape[0])
         return _forward_local(self._local[ids], self.weights[ids], stu) + self.origin[ids]
 
     def jacobian(self, stu, cell_ids=None):
         """``(k, 3)`` stu -> ``(k, 3, 3)`` analytic Jacobian."""
-        stu = _check_rows("stu", stu, None, 3)
+        stu = check_rows("stu", stu, None, 3)
         ids = self._ids(cell_ids, stu.shape[0])
         return _jacobian_local(self._local[ids], self.weights[ids], stu)

@@ -41,13 +41,18 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import reference as ref
+from hexmap._validation import check_cell_ids, check_corners, check_rows
 from hexmap.errors import InvalidArgumentError, NotBirationalError
-from .geometry import cell_sizes, evaluate_planes, face_planes, quad_warps, signed_volumes
-from .mapping import _check_rows, check_cell_ids, forward
 from hexmap.tolerances import TOL
-from .weights import (check_corners, constants_from_weights,
-                      interaction_from_determinants, weights_from_determinants)
+
+from . import reference as ref
+from .geometry import cell_sizes, evaluate_planes, face_planes, quad_warps, signed_volumes
+from .mapping import forward
+from .weights import (
+    constants_from_weights,
+    interaction_from_determinants,
+    weights_from_determinants,
+)
 
 #: (3, 3) int: ``AXIS_ORDER[axis][m]`` is the caller's reference axis that plays the paper's
 #: axis ``m`` (s, t, u) when the quadric pair lies along ``axis``; cyclic, so orientation is kept.
@@ -373,7 +378,7 @@ def quadric_interaction_terms(corners, weights, axis=None, tol=TOL):
     """``(n,) float``: the non-affine part of ``log w - log|G|`` (largest entry); ``inf`` outside
     Configuration 2 or for non-positive weights.  0 (round-off) iff (4.5) and (4.6) hold."""
     corners = check_corners(corners)
-    weights = _check_rows("weights", weights, corners.shape[0], 8)
+    weights = check_rows("weights", weights, corners.shape[0], 8)
     axes = _resolve_axis(corners, axis, tol)
     G, valid, _ = _grouped(corners, axes, tol, DEFAULT_Q)
     return interaction_from_determinants(G, valid, weights)
@@ -398,7 +403,7 @@ def quadric_rank_matrices(corners, weights, axis):
     """
     corners = check_corners(corners)
     n = corners.shape[0]
-    w = _check_rows("weights", weights, n, 8)[:, CORNER_PERM[axis]]
+    w = check_rows("weights", weights, n, 8)[:, CORNER_PERM[axis]]
     g = _axis_geometry(corners, axis, TOL)
     d, dl = g["Delta"], g["delta"]
     v = ref.IJK_TO_VTK
@@ -444,7 +449,7 @@ class QuadricMaps:
                     f"{bad[:10].tolist()}); Theorem 3 gives no birational weights there. "
                     "See hexmap.classify_config2 for the failing test.")
             weights = weights_from_determinants(G, valid, free=free, strategy=strategy).weights
-        weights = _check_rows("weights", weights, n, 8)
+        weights = check_rows("weights", weights, n, 8)
         ok = interaction_from_determinants(G, valid, weights) <= tol.birational
         if not ok.all():
             bad = np.flatnonzero(~ok)
@@ -476,7 +481,7 @@ class QuadricMaps:
 
     def inverse(self, points, cell_ids=None):
         """``(k, 3)`` points -> ``(k, 3)`` stu (caller's axis order), closed form of Theorem 3."""
-        points = _check_rows("points", points, None, 3)
+        points = check_rows("points", points, None, 3)
         ids = self._ids(cell_ids, points.shape[0])
         x = (points - self.origin[ids]) / self.size[ids, None]
         X = np.concatenate([np.ones((len(x), 1)), x], axis=1)
@@ -496,7 +501,7 @@ class QuadricMaps:
 
     def forward(self, stu, cell_ids=None):
         """``(k, 3)`` stu -> ``(k, 3)`` points (:func:`hexmap.forward`)."""
-        stu = _check_rows("stu", stu, None, 3)
+        stu = check_rows("stu", stu, None, 3)
         ids = self._ids(cell_ids, stu.shape[0])
         return forward(self.corners[ids], self.weights[ids], stu)
 

@@ -36,10 +36,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import reference as ref
+from hexmap._validation import check_corners
 from hexmap.errors import InvalidArgumentError, NotBirationalError
-from .geometry import cell_geometry
 from hexmap.tolerances import TOL
+
+from . import reference as ref
+from .geometry import cell_geometry
 
 #: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
 DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
@@ -79,19 +81,6 @@ class WeightResult(NamedTuple):
     gamma: np.ndarray
     valid: np.ndarray
 
-
-def check_corners(corners, name="corners"):
-    """Validate ``corners`` as a finite ``(n, 8, 3)`` float array (public entry points)."""
-    corners = np.asarray(corners)
-    if corners.ndim != 3 or corners.shape[1:] != (8, 3):
-        raise InvalidArgumentError(f"`{name}` must have shape (n, 8, 3) (8 corners per cell in "
-                                   f"VTK_HEXAHEDRON order); got {corners.shape}.")
-    corners = corners.astype(np.float64, copy=False)
-    bad = ~np.isfinite(corners).all(axis=(1, 2))
-    if bad.any():
-        raise InvalidArgumentError(f"`{name}` has NaN or infinite coordinates in cells "
-                                   f"{np.flatnonzero(bad)[:10].tolist()}; fix those cells.")
-    return corners
 
 
 def corner_determinants(corners):

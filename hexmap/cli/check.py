@@ -217,10 +217,9 @@ def plot(path, mesh, report, window_size=(1200, 900)):
     """Render ``mesh`` off-screen to ``path``: translucent grey outer surface, problem
     cells in red (colour per status), nonplanar faces coloured by log10 relative warp."""
     import pyvista as pv
+    from vtkmodules.vtkCommonCore import vtkLogger
 
     from hexmap.io import atomic_output, to_pyvista
-
-    from vtkmodules.vtkCommonCore import vtkLogger
 
     pv.OFF_SCREEN = True
     vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)   # no "bad X server" warning

@@ -98,9 +98,9 @@ def _read_edits(path):
 
 
 def run(args):
-    from hexmap.meshing import lattice as hl
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import read, write
+    from hexmap.meshing import lattice as hl
 
     inputs = [args.around, args.refit, args.edits]
     _common.guard_output(args.output, *inputs)
@@ -162,10 +162,7 @@ def run(args):
 
 
 def _conforming_mismatch(mesh):
-    """Max face mismatch of ``hexmap``'s conforming solver, or None if it is unavailable."""
-    try:
-        from hexmap.mesh.conforming import face_mismatches
-    except ImportError:
-        return None
-    _, mismatch = face_mismatches(mesh.cells, mesh.cell_data["weights"])
+    """Max face mismatch of the lattice's weights over its interior faces."""
+    from hexmap.mesh.conforming import face_mismatches
+    _, mismatch = face_mismatches(mesh.cells, mesh.cell_data["weights"], faces=mesh.faces)
     return float(mismatch.max()) if len(mismatch) else 0.0

@@ -23,6 +23,7 @@ VERBS = {
 def _versions():
     import numpy
     import scipy
+
     from hexmap import __version__
     parts = [f"hexmap {__version__}", f"numpy {numpy.__version__}", f"scipy {scipy.__version__}"]
     for mod in ("meshio", "vtk", "pyvista", "numba"):

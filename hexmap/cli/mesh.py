@@ -55,6 +55,7 @@ def _quality_summary(sj):
 
 def _write_tets(path, points, tets):
     import pyvista as pv
+
     from hexmap.io import atomic_output
     grid = pv.UnstructuredGrid({pv.CellType.TETRA: tets}, points)
     with atomic_output(path) as tmp:
@@ -77,8 +78,8 @@ def compute_weights(mesh, strategy):
 
 def run(args):
     from hexmap.cell import geometry
-    from hexmap.meshing import tetmesh
     from hexmap.io import write
+    from hexmap.meshing import tetmesh
 
     _common.guard_output(args.output, args.input)
     _common.guard_output(args.tets_out, args.input, what="--tets-out")

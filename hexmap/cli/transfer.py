@@ -17,8 +17,15 @@ from pathlib import Path
 import numpy as np
 
 from ._common import add_common, dump_json, guard_output, info
-from .locate import (Timer, add_locate_options, build_locator, check_chunk_size,
-                               ignored_cells, open_progress, outside_error)
+from .locate import (
+    Timer,
+    add_locate_options,
+    build_locator,
+    check_chunk_size,
+    ignored_cells,
+    open_progress,
+    outside_error,
+)
 
 _POINT_FORMATS = (".csv", ".npy", ".vtp")
 

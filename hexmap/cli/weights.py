@@ -82,8 +82,8 @@ def _strategy(args):
     return strategy
 
 
-def _free_weights(args, mesh, valid):
-    """The ``(n, 4)`` or ``(4,)`` explicit free weights, validated with a CLI message."""
+def _free_weights(args, mesh):
+    """The ``(4,)`` or ``(n, 4)`` explicit free weights of --free / --free-array, or None."""
     from hexmap.errors import InvalidArgumentError
     if args.free is not None:
         free = np.asarray(args.free, dtype=np.float64)
@@ -91,6 +91,8 @@ def _free_weights(args, mesh, valid):
             raise InvalidArgumentError(f"--free weights must be finite and > 0; got "
                                        f"{args.free}.")
         return free
+    if args.free_array is None:
+        return None
     name = args.free_array
     if name not in mesh.cell_data:
         have = ", ".join(sorted(mesh.cell_data)) or "none"
@@ -100,14 +102,6 @@ def _free_weights(args, mesh, valid):
     if free.shape[1] != 4:
         raise InvalidArgumentError(f"--free-array {name} must have 4 components per cell "
                                    f"(w000, w100, w010, w001); got {free.shape[1]}.")
-    free = free.copy()
-    free[~valid] = 1.0                    # cells without weights: any positive placeholder
-    bad = ~(np.isfinite(free) & (free > 0)).all(axis=1)
-    if bad.any():
-        ids = np.flatnonzero(bad)
-        raise InvalidArgumentError(f"--free-array {name}: weights must be finite and > 0; "
-                                   f"{ids.size} cell(s) are not (first ids: "
-                                   f"{ids[:10].tolist()}).")
     return free
 
 
@@ -136,22 +130,11 @@ def _stats(x):
             "mean": float(x.mean()), "p50": float(p50), "p95": float(p95)}
 
 
-def cell_face_mismatch(n_cells, pairs, face_mismatch, valid):
-    """``(n,)``: per cell, the largest mismatch over its interior faces with valid
-    neighbours (0 for none), NaN for invalid cells."""
-    out = np.zeros(n_cells)
-    m = np.where(np.isfinite(face_mismatch), face_mismatch, 0.0)
-    if len(pairs):
-        np.maximum.at(out, pairs[:, 0], m)
-        np.maximum.at(out, pairs[:, 1], m)
-    out[~valid] = np.nan
-    return out
-
-
 def run(args):
     import hexmap
     from hexmap.cell.deviation import trilinear_distances
-    from hexmap.cell.geometry import STATUS_NAMES, classify_cells
+    from hexmap.cell.geometry import STATUS_NAMES
+    from hexmap.errors import InvalidArgumentError
 
     t0 = time.perf_counter()
     strategy = _strategy(args)
@@ -174,46 +157,20 @@ def run(args):
     info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()
 
-    cls = classify_cells(mesh.corners, tol=tol)
-    valid = cls.config1
-    quadric = None
-    if args.theorem == "auto" and not valid.all():
-        from hexmap.cell.quadric import quadric_weights
-        others = np.flatnonzero(~valid)
-        if strategy == "explicit":
-            free = _free_weights(args, mesh, ~cls.config1)
-            free = free if np.ndim(free) == 1 else free[others]
-        else:
-            free = None
-        q = quadric_weights(mesh.corners[others], free=free, tol=tol,
-                            strategy="unit" if strategy == "unit" else "closest")
-        quadric = (others[q.valid], q)
-        valid = valid.copy()
-        valid[others[q.valid]] = True
+    free = _free_weights(args, mesh)
+    try:
+        res = hexmap.assign_weights(mesh, theorem=args.theorem, strategy=strategy, free=free,
+                                    tol=tol)
+    except InvalidArgumentError as exc:
+        if free is None:
+            raise
+        flag = "--free" if args.free is not None else f"--free-array {args.free_array}"
+        raise InvalidArgumentError(f"{flag}: {exc}") from None
+    cls, valid = res.classification, res.valid
     bad = np.flatnonzero(~valid)
     if bad.size and not args.skip_invalid:
         raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto")
-
-    conf = None
-    if strategy == "conforming":
-        conf = hexmap.conforming_weights(mesh.points, mesh.cells, tol=tol)
-        res = conf
-    elif strategy == "explicit":
-        res = hexmap.hexahedral_weights(mesh.corners, free=_free_weights(args, mesh, valid),
-                                        tol=tol)
-    else:
-        res = hexmap.hexahedral_weights(mesh.corners, strategy=strategy, tol=tol)
-    weights = res.weights.copy()
-    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
-    theorem = np.where(cls.config1, 2, 0).astype(np.int8)
-    quadric_axis = np.full(mesh.n_cells, -1, dtype=np.int8)
-    if quadric is not None:
-        ids, q = quadric
-        sel = q.valid
-        weights[ids] = q.weights[sel]
-        abg[ids] = np.stack([q.alpha, q.beta, q.gamma], axis=1)[sel]
-        theorem[ids] = 3
-        quadric_axis[ids] = q.axis[sel]
+    weights, abg, theorem = res.weights, res.alpha_beta_gamma, res.theorem
     t_weights = time.perf_counter()
     dist = trilinear_distances(mesh.corners, weights, samples=args.samples)
     t_dist = time.perf_counter()
@@ -223,7 +180,7 @@ def run(args):
                      status=cls.status.astype(np.int8), trilinear_distance=dist,
                      theorem=theorem)
     if args.theorem == "auto":
-        cell_data["quadric_axis"] = quadric_axis
+        cell_data["quadric_axis"] = res.quadric_axis
     report = {"input": args.mesh, "output": args.output, "bezier": args.bezier,
               "strategy": strategy, "n_cells": mesh.n_cells, "n_points": mesh.n_points,
               "n_valid": int(valid.sum()), "n_invalid": int(bad.size),
@@ -233,10 +190,9 @@ def run(args):
               "weights": _stats(weights), "alpha_beta_gamma": {
                   k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
               "trilinear_distance": _stats(dist), "samples_per_axis": args.samples}
+    conf = res.conforming
     if conf is not None:
-        cell_mm = cell_face_mismatch(mesh.n_cells, conf.faces, conf.face_mismatch,
-                                     cls.config1)
-        cell_data["face_mismatch"] = cell_mm
+        cell_data["face_mismatch"] = res.cell_face_mismatch
         fm = conf.face_mismatch
         order = np.argsort(-np.nan_to_num(fm, nan=-np.inf))[:10]
         report["face_mismatch"] = dict(_stats(fm), n_interior_faces=int(len(fm)), worst=[

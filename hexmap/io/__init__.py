@@ -26,6 +26,7 @@ than 2 dimensions as ``(n, -1)``).  Writes are atomic and never replace ``mesh.s
 from pathlib import Path
 
 from hexmap.errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
+
 from ._atomic import atomic_output
 from ._points import PointsWriter, iter_points, read_points, write_points
 

@@ -7,8 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hexmap.errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
-                      MeshFormatError, OutputWriteError)
+from hexmap.errors import (
+    InvalidArgumentError,
+    InvalidMeshError,
+    MeshFileNotFoundError,
+    MeshFormatError,
+    OutputWriteError,
+)
+
 from ._atomic import atomic_output, check_output_path
 
 POINT_READ_FORMATS = (".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts")
@@ -171,8 +177,9 @@ def _raw_chunks(path, chunk_size):
     if suffix == ".npy":
         return _npy_chunks(path, chunk_size)
     if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
-        from ._vtk import read_dataset
         import pyvista as pv
+
+        from ._vtk import read_dataset
         pts = np.asarray(pv.wrap(read_dataset(path)).points)
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "biuf":
             raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "

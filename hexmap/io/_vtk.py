@@ -14,10 +14,10 @@ import contextlib
 
 import numpy as np
 
-from hexmap.errors import InvalidMeshError, MeshFormatError
-from hexmap.mesh.mesh import Mesh
 from hexmap.cell.reference import VOXEL_TO_HEX
+from hexmap.errors import InvalidMeshError, MeshFormatError
 from hexmap.mesh.grid import grid_cells
+from hexmap.mesh.mesh import Mesh
 
 #: VTK cell type id -> meshio cell type name (the names used in ``Mesh.other_cells``).
 VTK_TO_NAME = {

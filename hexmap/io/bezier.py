@@ -23,9 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hexmap._validation import check_weights
 from hexmap.errors import InvalidArgumentError, MeshFormatError
 from hexmap.mesh.mesh import Mesh
-from ._vtk import _vtk_array_ready as _vtk_ready, configure_xml_writer
+
+from ._vtk import _vtk_array_ready as _vtk_ready
+from ._vtk import configure_xml_writer
 
 #: VTK cell type id of VTK_BEZIER_HEXAHEDRON.
 VTK_BEZIER_HEXAHEDRON = 79
@@ -141,10 +144,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     _check_suffix(path, "written")
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
-    weights = np.asarray(weights, dtype=np.float64)
-    if weights.shape != (mesh.n_cells, 8):
-        raise InvalidArgumentError(f"`weights` must have shape (n, 8) = ({mesh.n_cells}, 8), one "
-                                   f"weight per cell corner in VTK order; got {weights.shape}.")
+    weights = check_weights(weights, mesh.n_cells)
     if not (np.isfinite(share_tol) and share_tol >= 0):
         raise InvalidArgumentError(f"`share_tol` must be a finite number >= 0; got {share_tol}.")
     good = (np.isfinite(weights) & (weights > 0)).all(axis=1)
@@ -230,12 +230,11 @@ def read_bezier(path):
     MeshFileNotFoundError, InvalidArgumentError (not .vtu), MeshFormatError (cells that are
     not 8-point Bézier hexahedra, degrees other than 1).
     """
+    import pyvista as pv
     from vtkmodules.util.numpy_support import vtk_to_numpy
 
     from . import _existing
     from ._vtk import _arrays, read_dataset
-
-    import pyvista as pv
 
     _check_suffix(path, "read")
     path = _existing(path)

@@ -28,11 +28,9 @@ from dataclasses import asdict
 import numpy as np
 
 from hexmap.cell import geometry
-from hexmap.cell import reference as ref
 from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, STATUS_NAMES
-from hexmap.errors import InvalidArgumentError, MissingDependencyError
+from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
-from .topology import unique_faces
 
 __all__ = ["CheckReport", "check_mesh", "classify_blocks",
            "FACE_PLANAR", "FACE_NONPLANAR", "FACE_DEGENERATE", "WARP_BINS"]
@@ -377,7 +375,7 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     report = progress or (lambda pct: None)
     n = mesh.n_cells
     report(0)
-    faces = unique_faces(mesh.cells)
+    faces = mesh.faces
     report(15)
     cls = classify_blocks(mesh.points, mesh.cells, tol=tol, chunk=chunk, workers=workers,
                           engine=engine, margins=False,

@@ -34,11 +34,19 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
+from hexmap._validation import check_corners
 from hexmap.cell import reference as ref
+from hexmap.cell.weights import (
+    _PINV,
+    AFFINE_PROJECTOR,
+    DESIGN,
+    cell_determinants,
+    constants_from_weights,
+    rows_times,
+)
 from hexmap.errors import InvalidArgumentError
+from hexmap.mesh.topology import unique_faces
 from hexmap.tolerances import TOL
-from hexmap.cell.weights import (AFFINE_PROJECTOR, DESIGN, _PINV, check_corners, rows_times,
-                      cell_determinants, constants_from_weights)
 
 
 class ConformingResult(NamedTuple):
@@ -65,32 +73,25 @@ class ConformingResult(NamedTuple):
     iterations: int
 
 
-def _interior_faces(cells):
-    """``(f, 2)`` cell pairs and ``(f, 2)`` local face indices of faces shared by two cells."""
-    n = cells.shape[0]
-    keys = np.sort(cells[:, ref.FACES], axis=2).reshape(n * 6, 4)
-    order = np.lexsort(keys.T[::-1])
-    k = keys[order]
-    same = np.all(k[1:] == k[:-1], axis=1)
-    first = order[:-1][same]
-    second = order[1:][same]
-    return np.stack([first // 6, second // 6], axis=1), np.stack([first % 6, second % 6], axis=1)
-
-
-def face_mismatches(cells, weights):
+def face_mismatches(cells, weights, faces=None):
     """Proportionality mismatch of the weights on every interior face.
 
     Parameters
     ----------
     cells : (n, 8) int
     weights : (n, 8) float
+    faces : Faces, optional
+        :func:`~hexmap.mesh.topology.unique_faces` of ``cells`` when already known
+        (:attr:`hexmap.Mesh.faces` caches it).
 
     Returns
     -------
     pairs : (f, 2) int, the two cells of each interior face.
     mismatch : (f,) float, ``max - min`` over the face's 4 points of ``log w_a - log w_b``.
     """
-    pairs, local = _interior_faces(cells)
+    faces = unique_faces(cells) if faces is None else faces
+    interior = faces.interior
+    pairs, local = faces.face_cells[interior], faces.face_local[interior]
     pa = cells[pairs[:, 0, None], ref.FACES[local[:, 0]]]         # (f, 4) point ids
     la = np.log(weights[pairs[:, 0, None], ref.FACES[local[:, 0]]])
     # the matching corners of cell b: look up each point id among b's face corners

@@ -1,7 +1,7 @@
 """The mesh object: hexahedra in VTK order, named point and cell data, other cells kept aside.
 
 A :class:`Mesh` validates its arrays once, at construction, and caches derived arrays
-(``corners``, the classification).  Its methods delegate to the pure modules.
+(``corners``, the face topology ``faces``).  Its methods delegate to the pure modules.
 """
 
 import numpy as np
@@ -79,6 +79,7 @@ class Mesh:
         self.structured_shape = structured_shape
         self.source = source
         self._corners = None
+        self._faces = None
 
     @property
     def n_points(self):
@@ -95,6 +96,15 @@ class Mesh:
         if self._corners is None:
             self._corners = self.points[self.cells]
         return self._corners
+
+    @property
+    def faces(self):
+        """:class:`~hexmap.mesh.topology.Faces`: every quadrilateral face once, with the cells
+        that share it (:func:`~hexmap.mesh.topology.unique_faces`; computed once, cached)."""
+        if self._faces is None:
+            from .topology import unique_faces
+            self._faces = unique_faces(self.cells)
+        return self._faces
 
     @property
     def other_cell_counts(self):
@@ -140,12 +150,16 @@ class Mesh:
         return sorted((np.sort(g).astype(np.int64) for g in groups), key=lambda g: g[0])
 
     def copy(self, points=None, point_data=None, cell_data=None):
-        """A new mesh with the same cells; optionally new points or data (others kept)."""
-        return Mesh(self.points if points is None else points, self.cells,
+        """A new mesh with the same cells; optionally new points or data (others kept).
+
+        The cached topology (:attr:`faces`) is shared: it depends on the cells only."""
+        mesh = Mesh(self.points if points is None else points, self.cells,
                     point_data=dict(self.point_data) if point_data is None else point_data,
                     cell_data=dict(self.cell_data) if cell_data is None else cell_data,
                     other_cells=self.other_cells, structured_shape=self.structured_shape,
                     source=self.source)
+        mesh._faces = self._faces
+        return mesh
 
     def __repr__(self):
         other = f", other cells {self.other_cell_counts}" if self.other_cells else ""

@@ -56,8 +56,8 @@ def cell_quality(mesh, measures=("scaled_jacobian", "volume")):
     if bad:
         raise InvalidArgumentError(f"`measures` must be among {sorted(MEASURES)}; got {bad}.")
     try:
-        from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
         from vtkmodules.util.numpy_support import vtk_to_numpy
+        from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
     except ImportError as exc:  # pragma: no cover - vtk is a dependency
         raise MissingDependencyError("cell quality needs VTK: pip install vtk") from exc
     from hexmap.io import to_pyvista

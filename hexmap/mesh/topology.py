@@ -79,6 +79,26 @@ class Faces:
                 f"{int(self.interior.sum())} interior, {self.nonmanifold.size} non-manifold)")
 
 
+def unique_rows(keys):
+    """``(k, r) int`` rows -> (unique rows ``(u, r)`` in lexicographic order, inverse ``(k,)``).
+
+    One ``lexsort``; rows are compared as given, so sort each row first to match sets of ids
+    (edges, triangles).  Quadrilateral faces of hexahedra have their own, faster keys:
+    :func:`unique_faces`.
+    """
+    keys = np.asarray(keys)
+    if len(keys) == 0:
+        return keys.reshape(0, keys.shape[1]), np.zeros(0, dtype=np.int64)
+    order = np.lexsort(keys.T[::-1])
+    s = keys[order]
+    new = np.ones(len(s), dtype=bool)
+    new[1:] = np.any(s[1:] != s[:-1], axis=1)
+    group = np.cumsum(new) - 1
+    inverse = np.empty(len(keys), dtype=np.int64)
+    inverse[order] = group
+    return s[new], inverse
+
+
 def _sorted_keys(quads, base):
     """``(k, 4) int`` quads -> two int64 keys of their sorted ids and the traversal
     direction (True when, after rotating the smallest id first, the next id is smaller

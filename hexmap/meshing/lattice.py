@@ -26,10 +26,10 @@ are kept with unit normals pointing towards increasing index.
 
 import numpy as np
 
-from hexmap.errors import InvalidArgumentError, InvalidMeshError
 from hexmap.cell.geometry import classify_cells
-from hexmap.mesh.mesh import Mesh
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
 from hexmap.mesh.grid import grid_cells
+from hexmap.mesh.mesh import Mesh
 
 FAMILIES = ("i", "j", "k")
 

@@ -30,9 +30,15 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap.errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError, \
-    MeshFormatError, MissingDependencyError
+from hexmap.errors import (
+    InvalidArgumentError,
+    InvalidMeshError,
+    MeshFileNotFoundError,
+    MeshFormatError,
+    MissingDependencyError,
+)
 from hexmap.mesh.mesh import Mesh
+
 from .tetsplit import cells_to_hexes, tet_volumes, tets_to_hexes
 
 #: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
@@ -102,6 +108,7 @@ def _read_quietly(pv, path):
     warns); returns the dataset and VTK's first error line ('' if none)."""
     import logging
     import warnings
+
     import vtk
     window = vtk.vtkStringOutputWindow()
     previous = vtk.vtkOutputWindow.GetInstance()

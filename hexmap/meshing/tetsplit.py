@@ -27,7 +27,8 @@ stays conforming; then every tetrahedron is split as above.
 
 import numpy as np
 
-from hexmap.errors import InvalidArgumentError
+from hexmap._validation import check_connectivity
+from hexmap.mesh.topology import unique_rows
 
 #: (4, 4) int: for each tet vertex, the tet re-listed from it in an even permutation.
 _CORNER_ORDER = np.array([[0, 1, 2, 3], [1, 2, 0, 3], [2, 0, 1, 3], [3, 0, 2, 1]])
@@ -39,41 +40,12 @@ _TET_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]])
 _TET_FACES = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
 
 
-def _unique_rows(keys):
-    """``(k, r) int`` rows -> (unique ``(u, r)``, inverse ``(k,)``), via one lexsort."""
-    if len(keys) == 0:
-        return keys.reshape(0, keys.shape[1]), np.zeros(0, dtype=np.int64)
-    order = np.lexsort(keys.T[::-1])
-    s = keys[order]
-    new = np.ones(len(s), dtype=bool)
-    new[1:] = np.any(s[1:] != s[:-1], axis=1)
-    group = np.cumsum(new) - 1
-    inverse = np.empty(len(keys), dtype=np.int64)
-    inverse[order] = group
-    return s[new], inverse
-
-
 def tet_volumes(points, tets):
     """``(p, 3)`` points, ``(m, 4)`` tets -> ``(m,)`` signed volumes ``det(b-a, c-a, d-a) / 6``."""
     x = points[tets]
     return np.einsum("mi,mi->m", np.cross(x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]),
                      x[:, 3] - x[:, 0]) / 6.0
 
-
-def _validate(points, cells, k, name):
-    points = np.asarray(points, dtype=np.float64)
-    cells = np.asarray(cells)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InvalidArgumentError(f"`points` must have shape (p, 3); got {points.shape}.")
-    if cells.ndim != 2 or cells.shape[1] != k:
-        raise InvalidArgumentError(f"`{name}` must have shape (m, {k}); got {cells.shape}.")
-    if not np.issubdtype(cells.dtype, np.integer):
-        raise InvalidArgumentError(f"`{name}` must hold integer point ids; got {cells.dtype}.")
-    cells = cells.astype(np.int64)
-    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
-        raise InvalidArgumentError(f"`{name}` has point ids outside 0..{len(points) - 1}; "
-                                   "the connectivity does not match `points`.")
-    return points, cells
 
 
 def tets_to_hexes(points, tets):
@@ -95,14 +67,14 @@ def tets_to_hexes(points, tets):
         Hexahedra in VTK_HEXAHEDRON order, positively oriented; cells ``4 t .. 4 t + 3``
         come from tet ``t`` (its vertices 0..3 in that order).
     """
-    points, tets = _validate(points, tets, 4, "tets")
+    points, tets = check_connectivity(points, tets, 4, "tets")
     p, m = len(points), len(tets)
     tets = tets.copy()
     flip = tet_volumes(points, tets) < 0
     tets[flip, 2], tets[flip, 3] = tets[flip, 3], tets[flip, 2].copy()
 
-    edges, edge_of = _unique_rows(np.sort(tets[:, _TET_EDGES], axis=2).reshape(-1, 2))
-    faces, face_of = _unique_rows(np.sort(tets[:, _TET_FACES], axis=2).reshape(-1, 3))
+    edges, edge_of = unique_rows(np.sort(tets[:, _TET_EDGES], axis=2).reshape(-1, 2))
+    faces, face_of = unique_rows(np.sort(tets[:, _TET_FACES], axis=2).reshape(-1, 3))
     n_e, n_f = len(edges), len(faces)
     new_points = np.concatenate([
         points,
@@ -193,15 +165,15 @@ def cells_to_hexes(points, tets=None, wedges=None, pyramids=None, hexes=None):
     """
     blocks = [np.zeros((0, 4), dtype=np.int64)]
     if tets is not None and len(tets):
-        blocks.append(_validate(points, tets, 4, "tets")[1])
+        blocks.append(check_connectivity(points, tets, 4, "tets")[1])
     if wedges is not None and len(wedges):
-        blocks.append(wedges_to_tets(_validate(points, wedges, 6, "wedges")[1]))
+        blocks.append(wedges_to_tets(check_connectivity(points, wedges, 6, "wedges")[1]))
     if pyramids is not None and len(pyramids):
-        blocks.append(pyramids_to_tets(_validate(points, pyramids, 5, "pyramids")[1]))
+        blocks.append(pyramids_to_tets(check_connectivity(points, pyramids, 5, "pyramids")[1]))
     new_points, split = tets_to_hexes(points, np.concatenate(blocks))
     if hexes is None or not len(hexes):
         return new_points, split, 0
-    hexes = _validate(points, hexes, 8, "hexes")[1]
+    hexes = check_connectivity(points, hexes, 8, "hexes")[1]
     from hexmap.cell.reference import FACES
     hex_quads = np.sort(hexes[:, FACES].reshape(-1, 4), axis=1)
     others = [np.zeros((0, 4), dtype=np.int64)]
@@ -211,7 +183,7 @@ def cells_to_hexes(points, tets=None, wedges=None, pyramids=None, hexes=None):
     if pyramids is not None and len(pyramids):
         others.append(np.sort(np.asarray(pyramids)[:, :4], axis=1))
     others = np.concatenate(others)
-    _, inv = _unique_rows(np.concatenate([hex_quads, others]))
+    _, inv = unique_rows(np.concatenate([hex_quads, others]))
     in_hex = np.zeros(inv.max() + 1, dtype=bool)
     in_hex[inv[:len(hex_quads)]] = True
     n_nonconforming = int(np.unique(inv[len(hex_quads):][in_hex[inv[len(hex_quads):]]]).size)

@@ -30,10 +30,12 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from hexmap.errors import InvalidArgumentError
-from hexmap.tolerances import TOL
+from hexmap._validation import check_points, check_weights, corners_of
 from hexmap.cell.geometry import polytope_distances
 from hexmap.cell.mapping import CellMaps
+from hexmap.errors import InvalidArgumentError
+from hexmap.tolerances import TOL
+
 from .index import CellIndex, tolerance_margins
 
 #: Points processed per chunk: bounds the temporaries (~100 bytes per point of a chunk);
@@ -144,24 +146,6 @@ def _aligned_zeros(shape, align=64):
     return raw[off:off + n].reshape(shape)
 
 
-def _check_points(points):
-    points = np.asarray(points)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InvalidArgumentError(f"`points` must have shape (k, 3); got {points.shape}.")
-    if not (np.issubdtype(points.dtype, np.floating) or np.issubdtype(points.dtype, np.integer)):
-        raise InvalidArgumentError(f"`points` must be numeric; got dtype {points.dtype}.")
-    return np.ascontiguousarray(points, dtype=np.float64)
-
-
-def _corners_of(mesh):
-    corners = getattr(mesh, "corners", mesh)
-    corners = np.asarray(corners, dtype=np.float64)
-    if corners.ndim != 3 or corners.shape[1:] != (8, 3) or len(corners) == 0:
-        raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners with "
-                                   f"n >= 1; got shape {corners.shape}.")
-    return corners
-
-
 class Locator:
     """Precomputed exact point location on a hexahedral mesh (Configuration 1 cells).
 
@@ -192,12 +176,9 @@ class Locator:
                  _single_level=False):
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
-        corners = _corners_of(mesh)
+        corners = corners_of(mesh)
         if weights is not None:
-            weights = np.asarray(weights, dtype=np.float64)
-            if weights.shape != (len(corners), 8):
-                raise InvalidArgumentError(f"`weights` must have shape ({len(corners)}, 8); "
-                                           f"got {weights.shape}.")
+            weights = check_weights(weights, len(corners))
         # weights=None: CellMaps computes them (strategy "closest") in its one geometry
         # pass and refuses cells outside Configuration 1 (NotBirationalError).
         self.tol, self.engine = tol, engine
@@ -428,7 +409,7 @@ class Locator:
         before another call.
         """
         coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
-        pts_all = _check_points(points)
+        pts_all = check_points(points)
         grouped = outside == "none" and self.engine == "numba"
         with self._lock:
             for a in range(0, len(pts_all), chunk_size):
@@ -447,7 +428,7 @@ class Locator:
 
     def _locate(self, points, coords, outside, chunk_size, progress, max_iter):
         coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
-        pts_all = _check_points(points)
+        pts_all = check_points(points)
         k = len(pts_all)
         cell_ids = np.empty(k, dtype=np.int64)
         stu = np.empty((k, 3))

@@ -18,9 +18,11 @@ Fields are returned as float64 (integer fields are converted so that they can ho
 
 import numpy as np
 
+from hexmap._validation import check_points
 from hexmap.errors import InvalidArgumentError
-from .locator import CHUNK_SIZE, NEWTON_MAX_ITER, Locator, _check_points
 from hexmap.mesh.mesh import Mesh
+
+from .locator import CHUNK_SIZE, NEWTON_MAX_ITER, Locator
 
 #: Names of the arrays :func:`sample` adds besides the fields.
 VALID_NAME, CELL_ID_NAME = "valid", "cell_id"
@@ -79,7 +81,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
     if not isinstance(source, Mesh):
         raise InvalidArgumentError(f"`source` must be a hexmap.Mesh; got "
                                    f"{type(source).__name__}.")
-    pts = target.points if isinstance(target, Mesh) else _check_points(target)
+    pts = target.points if isinstance(target, Mesh) else check_points(target)
     pnames = _select(source.point_data, point_data, "point data")
     cnames = _select(source.cell_data, cell_data, "cell data")
     loc = locator if locator is not None else Locator(source, weights=weights)

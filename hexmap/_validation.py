@@ -1,0 +1,103 @@
+"""Validators of the public entry points: one home for the checks and their messages.
+
+Each returns the validated array in the dtype and layout the algorithms use, or raises
+:class:`~hexmap.errors.InvalidArgumentError` with a message that names the argument, what
+was expected, what was found, and the fix.  Validation happens once, where a public
+function receives its input; internal calls pass arrays already checked.
+"""
+
+import numpy as np
+
+from hexmap.errors import InvalidArgumentError
+
+
+def check_corners(corners, name="corners"):
+    """Validate ``corners`` as a finite ``(n, 8, 3)`` float array (public entry points)."""
+    corners = np.asarray(corners)
+    if corners.ndim != 3 or corners.shape[1:] != (8, 3):
+        raise InvalidArgumentError(f"`{name}` must have shape (n, 8, 3) (8 corners per cell in "
+                                   f"VTK_HEXAHEDRON order); got {corners.shape}.")
+    corners = corners.astype(np.float64, copy=False)
+    bad = ~np.isfinite(corners).all(axis=(1, 2))
+    if bad.any():
+        raise InvalidArgumentError(f"`{name}` has NaN or infinite coordinates in cells "
+                                   f"{np.flatnonzero(bad)[:10].tolist()}; fix those cells.")
+    return corners
+
+
+def check_rows(name, a, k, width):
+    """``a`` as a float ``(k, width)`` array, one row per cell (``k=None``: any number)."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != width or (k is not None and a.shape[0] != k):
+        want = f"({k}, {width})" if k is not None else f"(k, {width})"
+        raise InvalidArgumentError(f"`{name}` must have shape {want}, one row per cell; got "
+                                   f"{a.shape}.")
+    return a
+
+
+def check_cell_ids(cell_ids, k, n_cells):
+    """Validate ``cell_ids`` for ``k`` rows of a set of ``n_cells`` precomputed cells.
+
+    Returns None when ``cell_ids`` is None and ``k == n_cells`` (one row per cell), else the
+    ``(k,)`` integer array; raises :class:`InvalidArgumentError` otherwise.
+    """
+    if cell_ids is None:
+        if k != n_cells:
+            raise InvalidArgumentError(f"without `cell_ids`, one row per cell is needed "
+                                       f"({n_cells}); got {k} rows.")
+        return None
+    cell_ids = np.asarray(cell_ids)
+    if cell_ids.shape != (k,) or not np.issubdtype(cell_ids.dtype, np.integer):
+        raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape ({k},); "
+                                   f"got {cell_ids.dtype} {cell_ids.shape}.")
+    if k and (cell_ids.min() < 0 or cell_ids.max() >= n_cells):
+        raise InvalidArgumentError(f"`cell_ids` must lie in 0..{n_cells - 1}; got "
+                                   f"{cell_ids.min()}..{cell_ids.max()}.")
+    return cell_ids
+
+
+def check_points(points):
+    """``points`` as a C-contiguous float64 ``(k, 3)`` array (integers accepted)."""
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidArgumentError(f"`points` must have shape (k, 3); got {points.shape}.")
+    if not (np.issubdtype(points.dtype, np.floating) or np.issubdtype(points.dtype, np.integer)):
+        raise InvalidArgumentError(f"`points` must be numeric; got dtype {points.dtype}.")
+    return np.ascontiguousarray(points, dtype=np.float64)
+
+
+def corners_of(mesh):
+    """The ``(n, 8, 3)`` float corners of a :class:`hexmap.Mesh` or of corners, n >= 1."""
+    corners = getattr(mesh, "corners", mesh)
+    corners = np.asarray(corners, dtype=np.float64)
+    if corners.ndim != 3 or corners.shape[1:] != (8, 3) or len(corners) == 0:
+        raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners with "
+                                   f"n >= 1; got shape {corners.shape}.")
+    return corners
+
+
+def check_connectivity(points, cells, k, name):
+    """``(points (p, 3) float, cells (m, k) int64)`` with every id in ``0..p-1``; ``name``
+    is the argument the message names."""
+    points = np.asarray(points, dtype=np.float64)
+    cells = np.asarray(cells)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidArgumentError(f"`points` must have shape (p, 3); got {points.shape}.")
+    if cells.ndim != 2 or cells.shape[1] != k:
+        raise InvalidArgumentError(f"`{name}` must have shape (m, {k}); got {cells.shape}.")
+    if not np.issubdtype(cells.dtype, np.integer):
+        raise InvalidArgumentError(f"`{name}` must hold integer point ids; got {cells.dtype}.")
+    cells = cells.astype(np.int64)
+    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):
+        raise InvalidArgumentError(f"`{name}` has point ids outside 0..{len(points) - 1}; "
+                                   "the connectivity does not match `points`.")
+    return points, cells
+
+
+def check_weights(weights, n_cells, name="weights"):
+    """``weights`` as a float ``(n_cells, 8)`` array (values are checked by the theorems)."""
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (n_cells, 8):
+        raise InvalidArgumentError(f"`{name}` must have shape ({n_cells}, 8), one row of 8 "
+                                   f"weights per cell in VTK corner order; got {weights.shape}.")
+    return weights

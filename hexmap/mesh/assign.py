@@ -1,0 +1,170 @@
+"""Birational weights for every cell of a mesh, by the theorem that applies to the cell.
+
+:func:`assign_weights` is the one entry point behind ``hexmap weights``:
+
+- cells in **Configuration 1** (planar faces, strictly convex) get Theorem 2's weights
+  (:func:`hexmap.hexahedral_weights`, or :func:`hexmap.conforming_weights` for weights that
+  agree across shared faces);
+- with ``theorem="auto"``, the other cells that are in **Configuration 2** (one pair of
+  opposite faces doubly ruled quadrics, :func:`hexmap.classify_config2`) get Theorem 3's
+  weights with their quadric axis (:func:`hexmap.quadric_weights`);
+- every other cell gets NaN weights and ``theorem == 0``; :attr:`MeshWeights.valid` says
+  which cells have weights, and the classification says why the others do not.
+"""
+
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+from hexmap.cell.geometry import CellClassification, classify_compiled
+from hexmap.cell.weights import hexahedral_weights
+from hexmap.errors import InvalidArgumentError
+from hexmap.tolerances import TOL
+
+#: The weight strategies of :func:`assign_weights`.
+STRATEGIES = ("closest", "unit", "conforming", "explicit")
+
+#: The theorem choices of :func:`assign_weights`.
+THEOREMS = ("2", "auto")
+
+
+class MeshWeights(NamedTuple):
+    """Result of :func:`assign_weights`.
+
+    Attributes
+    ----------
+    weights : (n, 8) float
+        Birational weights in VTK corner order; NaN where not ``valid``.
+    alpha_beta_gamma : (n, 3) float
+        The constants of each cell's closed-form inverse; NaN where not ``valid``.
+    theorem : (n,) int8
+        2 (Theorem 2), 3 (Theorem 3) or 0 (no birational weights).
+    quadric_axis : (n,) int8
+        The reference axis (0 = s, 1 = t, 2 = u) of the quadric pair of Theorem 3 cells;
+        -1 for the others.
+    valid : (n,) bool
+        Cells with weights (``theorem > 0``).
+    classification : CellClassification
+        The Configuration 1 classification of every cell (``reason(c)`` says why a cell
+        is not in Configuration 1).
+    conforming : ConformingResult or None
+        With ``strategy="conforming"``: the solver's result (interior faces, face and point
+        mismatches, iterations).
+    cell_face_mismatch : (n,) float or None
+        With ``strategy="conforming"``: per cell, the largest mismatch over its interior
+        faces with Configuration 1 neighbours (0 for none); NaN outside Configuration 1.
+    """
+
+    weights: np.ndarray
+    alpha_beta_gamma: np.ndarray
+    theorem: np.ndarray
+    quadric_axis: np.ndarray
+    valid: np.ndarray
+    classification: CellClassification
+    conforming: Optional[object]
+    cell_face_mismatch: Optional[np.ndarray]
+
+
+def _points_cells(mesh):
+    if hasattr(mesh, "points") and hasattr(mesh, "cells"):
+        return mesh.points, mesh.cells
+    corners = np.asarray(mesh, dtype=np.float64)
+    if corners.ndim != 3 or corners.shape[1:] != (8, 3):
+        raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners; got "
+                                   f"shape {corners.shape}.")
+    n = len(corners)
+    return corners.reshape(8 * n, 3), np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+
+
+def cell_face_mismatches(n_cells, pairs, face_mismatch, valid):
+    """``(n,)``: per cell, the largest of ``face_mismatch`` over its interior faces (``pairs
+    (f, 2)``, the two cells of each face), 0 for a cell without any, NaN where not
+    ``valid``."""
+    out = np.zeros(n_cells)
+    m = np.where(np.isfinite(face_mismatch), face_mismatch, 0.0)
+    if len(pairs):
+        np.maximum.at(out, pairs[:, 0], m)
+        np.maximum.at(out, pairs[:, 1], m)
+    out[~valid] = np.nan
+    return out
+
+
+def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL):
+    """Birational weights per cell, by the theorem that applies to each cell.
+
+    Parameters
+    ----------
+    mesh : Mesh or (n, 8, 3) float corners
+    theorem : {"auto", "2"}
+        ``"2"``: Theorem 2 only (Configuration 1 cells); ``"auto"``: also Theorem 3 for
+        Configuration 2 cells.
+    strategy : {"closest", "unit", "conforming", "explicit"}
+        How the four free weights of each cell are chosen (:func:`hexmap.hexahedral_weights`;
+        ``"conforming"``: :func:`hexmap.conforming_weights`, for Configuration 1 cells;
+        Theorem 3 cells then use ``"closest"``).  ``"explicit"`` needs ``free``.
+    free : (4,) or (n, 4) float, optional
+        ``(w000, w100, w010, w001)`` per cell, finite and > 0, for ``strategy="explicit"``
+        (rows of cells that get no weights are ignored).
+    tol : Tolerances
+
+    Returns
+    -------
+    MeshWeights
+
+    Examples
+    --------
+    >>> import hexmap
+    >>> from hexmap.meshing.samples import projective_grid
+    >>> mesh, _ = projective_grid((2, 2, 2))
+    >>> res = hexmap.assign_weights(mesh, strategy="conforming")
+    >>> bool(res.valid.all()), sorted(set(res.theorem.tolist()))
+    (True, [2])
+    >>> bool(res.conforming.face_mismatch.max() < 1e-12)
+    True
+    """
+    if theorem not in THEOREMS:
+        raise InvalidArgumentError(f"`theorem` must be one of {THEOREMS}; got {theorem!r}.")
+    if strategy not in STRATEGIES:
+        raise InvalidArgumentError(f"`strategy` must be one of {STRATEGIES}; got {strategy!r}.")
+    if (strategy == "explicit") != (free is not None):
+        raise InvalidArgumentError("`free` weights go with strategy='explicit' (and it needs "
+                                   "them); got strategy={strategy!r} and free="
+                                   f"{'given' if free is not None else 'None'}.")
+    points, cells = _points_cells(mesh)
+    n = len(cells)
+    corners = getattr(mesh, "corners", None)
+    corners = points[cells] if corners is None else corners
+    cls = classify_compiled(points, cells, tol=tol, margins=False)
+    config1 = cls.config1
+    if free is not None:
+        free = np.array(free, dtype=np.float64)
+        if free.shape not in ((4,), (n, 4)):
+            raise InvalidArgumentError(f"`free` must have shape (4,) or ({n}, 4); got "
+                                       f"{free.shape}.")
+    conf = None
+    if strategy == "conforming":
+        from .conforming import conforming_weights
+        conf = res = conforming_weights(points, cells, tol=tol)
+    else:
+        res = hexahedral_weights(corners, free=free,
+                                 strategy="closest" if strategy == "explicit" else strategy,
+                                 tol=tol)
+    weights = res.weights.copy()
+    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
+    kind = np.where(config1, 2, 0).astype(np.int8)
+    axis = np.full(n, -1, dtype=np.int8)
+    if theorem == "auto" and not config1.all():
+        from hexmap.cell.quadric import quadric_weights
+        others = np.flatnonzero(~config1)
+        sub_free = free if free is None or free.ndim == 1 else free[others]
+        q = quadric_weights(corners[others], free=sub_free, tol=tol,
+                            strategy="unit" if strategy == "unit" else "closest")
+        ids = others[q.valid]
+        weights[ids] = q.weights[q.valid]
+        abg[ids] = np.stack([q.alpha, q.beta, q.gamma], axis=1)[q.valid]
+        kind[ids] = 3
+        axis[ids] = q.axis[q.valid]
+    cell_mm = None
+    if conf is not None:
+        cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, config1)
+    return MeshWeights(weights, abg, kind, axis, kind > 0, cls, conf, cell_mm)
