@@ -42,10 +42,11 @@ def surfaces(quick=False):
 
 def metrics(points, cells):
     from hexmap.cell import geometry
-    from hexmap.meshing import tetmesh
+    from hexmap import Mesh
+    from hexmap.mesh.quality import cell_quality
     corners = points[cells]
     cls = geometry.classify_cells(corners)
-    sj = tetmesh.scaled_jacobians(points, cells)
+    sj = cell_quality(Mesh(points, cells), ("scaled_jacobian",))["scaled_jacobian"]
     return {"cells": len(cells), "points": len(points),
             "max_warp": float(np.nanmax(cls.warp_rel)),
             "config1": int(cls.config1.sum()),

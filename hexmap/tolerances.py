@@ -21,7 +21,10 @@ name                   default  meaning
 =====================  =======  ==========================================================
 """
 
-from dataclasses import dataclass, replace
+import math
+from dataclasses import dataclass, fields, replace
+
+from hexmap.errors import InvalidArgumentError
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,17 @@ class Tolerances:
     degenerate: float = 1e-12
     birational: float = 1e-9
     inside: float = 1e-10
+
+    def __post_init__(self):
+        # Each is a fraction of a cell or face size (or, for ``birational``, of 1 in log):
+        # 1 or more would accept anything (every point inside, every face planar).
+        for f in fields(self):
+            value = getattr(self, f.name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (ok and math.isfinite(value) and 0 <= value < 1):
+                raise InvalidArgumentError(
+                    f"tolerance `{f.name}` must be a finite number in [0, 1) (it is relative "
+                    f"to the cell or face size; default {f.default}); got {value!r}.")
 
     def with_(self, **changes):
         """Return a copy with some tolerances changed, e.g. ``TOL.with_(planarity=1e-6)``."""

@@ -239,4 +239,4 @@ def test_planarity_tol(tmp_path, capsys):
     assert main(args) == 2
     assert main(args + ["--planarity-tol", "1e-6"]) == 0
     assert main(args + ["--planarity-tol", "nan"]) == 2
-    assert "--planarity-tol must be" in capsys.readouterr().err
+    assert "--planarity-tol nan: tolerance `planarity` must be a finite number" in capsys.readouterr().err

@@ -11,6 +11,7 @@ pytest.importorskip("pytetwild")
 from hexmap.cell import geometry  # noqa: E402
 from hexmap.errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError  # noqa: E402
 from hexmap.meshing import tetmesh
+from hexmap.meshing.tetsplit import tet_volumes
 
 #: Coarse, unoptimised fTetWild settings: well under a second on the tiny spheres below.
 FAST = dict(edge_length_rel=0.3, optimize=False, threads=1)
@@ -52,7 +53,7 @@ def test_optimised_run_and_absolute_edge_length(tmp_path, monkeypatch):
     pts, faces = sphere()
     tet_points, tets, _ = tetmesh.tetrahedralize(pts, faces, edge_length=0.5, threads=1)
     assert len(tets) > 0
-    assert np.all(tetmesh.tet_volumes(tet_points, tets) > 0)
+    assert np.all(tet_volumes(tet_points, tets) > 0)
     assert os.listdir(tmp_path) == []
 
 
@@ -164,8 +165,3 @@ def test_volume_unsupported_types(tmp_path):
         tetmesh.volume_to_hexes(str(surf))
 
 
-def test_scaled_jacobians_unit_cube():
-    pts = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
-                    [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
-    sj = tetmesh.scaled_jacobians(pts, np.arange(8)[None])
-    np.testing.assert_allclose(sj, [1.0], rtol=1e-12)

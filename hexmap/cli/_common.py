@@ -1,13 +1,11 @@
 """Helpers shared by the subcommands: progress on stderr, JSON output, input/output guards."""
 
 import json
-import os
 import sys
 import time
 
 import numpy as np
 
-from hexmap.errors import InvalidArgumentError, OutputExistsError
 
 
 def add_common(parser, json_flag=True):
@@ -83,16 +81,31 @@ def dump_json(report, stream=None):
     (stream or sys.stdout).write("\n")
 
 
+#: CLI flag -> the :class:`hexmap.Tolerances` field it sets.
+TOLERANCE_FLAGS = {"planarity_tol": "planarity", "convexity_tol": "convexity",
+                   "inside_tol": "inside"}
+
+
+def tolerances(args):
+    """:data:`hexmap.TOL` with the verb's ``--*-tol`` flags applied (those it has); a bad
+    value names its flag."""
+    from hexmap import TOL
+    from hexmap.errors import InvalidArgumentError
+    tol = TOL
+    for flag, name in TOLERANCE_FLAGS.items():
+        value = getattr(args, flag, None)
+        if value is None:
+            continue
+        try:
+            tol = tol.with_(**{name: value})
+        except InvalidArgumentError as exc:
+            raise InvalidArgumentError(f"--{flag.replace('_', '-')} {value}: {exc}") from None
+    return tol
+
+
 def guard_output(output, *inputs, what="-o"):
-    """Refuse an output path that is one of the inputs (never overwrite an input)."""
-    if output is None:
-        return
-    out = os.path.realpath(output)
-    for path in inputs:
-        if path is not None and os.path.exists(path) and os.path.realpath(path) == out:
-            raise OutputExistsError(f"{what} {output} is the input file; choose another output "
-                                    "path (hexmap never overwrites its input).")
-    parent = os.path.dirname(out) or "."
-    if not os.path.isdir(parent):
-        raise InvalidArgumentError(f"{what} {output}: folder {parent} does not exist; create it "
-                                   "first.")
+    """Refuse an output path that cannot be written or is one of the inputs, before any work
+    (:func:`hexmap.io.check_output_path`); ``None`` (no such output) passes."""
+    if output is not None:
+        from hexmap.io import check_output_path
+        check_output_path(output, inputs, what=what)

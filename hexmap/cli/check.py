@@ -7,13 +7,12 @@ renders a picture.  Exit code 0 when every cell passes, 1 when problems were fou
 the check could not run.
 """
 
-import math
 import os
 import sys
 
 import numpy as np
 
-from ._common import Progress, add_common, dump_json, guard_output, info
+from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
 
 #: Human names of the status codes in the summary.
 _LABELS = {0: "Configuration 1", 1: "nonplanar", 2: "nonconvex", 3: "inverted", 4: "degenerate"}
@@ -43,19 +42,10 @@ def add_arguments(parser):
 
 
 def _tolerances(args):
-    from hexmap import TOL
     from hexmap.errors import InvalidArgumentError
-    changes = {}
-    for flag, name in (("planarity_tol", "planarity"), ("convexity_tol", "convexity")):
-        value = getattr(args, flag)
-        if value is None:
-            continue
-        if not (math.isfinite(value) and value >= 0):
-            raise InvalidArgumentError(f"--{name}-tol must be a finite number >= 0; got {value}.")
-        changes[name] = value
     if args.max_listed < 0:
         raise InvalidArgumentError(f"--max-listed must be >= 0; got {args.max_listed}.")
-    return TOL.with_(**changes)
+    return tolerances(args)
 
 
 def faces_path(output):

@@ -11,12 +11,11 @@ assigned its nearest cell), 1 when some are outside the mesh or Newton did not c
 2 when the command could not run.
 """
 
-import math
 import time
 
 import numpy as np
 
-from ._common import Progress, add_common, dump_json, guard_output, info
+from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
 
 
 def add_locate_options(parser):
@@ -60,21 +59,10 @@ def ignored_cells(mesh):
 def build_locator(args, mesh, path=None):
     """A :class:`hexmap.Locator` from the shared options; errors about the mesh's
     cells or weights name ``path`` (the mesh file)."""
-    from hexmap import TOL
     from hexmap.errors import InvalidArgumentError, NotBirationalError
     from hexmap.query.locator import Locator
 
-    tol = TOL
-    if args.inside_tol is not None:
-        if not (math.isfinite(args.inside_tol) and args.inside_tol >= 0):
-            raise InvalidArgumentError(f"--inside-tol must be a finite number >= 0; got "
-                                       f"{args.inside_tol}.")
-        tol = tol.with_(inside=args.inside_tol)
-    if args.planarity_tol is not None:
-        if not (math.isfinite(args.planarity_tol) and args.planarity_tol >= 0):
-            raise InvalidArgumentError(f"--planarity-tol must be a finite number >= 0; got "
-                                       f"{args.planarity_tol}.")
-        tol = tol.with_(planarity=args.planarity_tol)
+    tol = tolerances(args)
     if args.chunk_size < 1:
         raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
     weights = None

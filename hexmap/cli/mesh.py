@@ -62,23 +62,10 @@ def _write_tets(path, points, tets):
         grid.save(tmp)
 
 
-def compute_weights(mesh, strategy):
-    """``(n, 8)`` weights, ``(n,)`` valid, and the conforming face mismatch (or None)."""
-    from hexmap.cell import weights as hw
-    if strategy == "conforming":
-        try:
-            from hexmap.mesh.conforming import conforming_weights
-        except ImportError:
-            from hexmap.cell.weights import conforming_weights
-        res = conforming_weights(mesh.points, mesh.cells)
-        return res.weights, res.valid, res.face_mismatch
-    res = hw.hexahedral_weights(mesh.corners, strategy=strategy)
-    return res.weights, res.valid, None
-
-
 def run(args):
-    from hexmap.cell import geometry
     from hexmap.io import write
+    from hexmap.mesh.assign import assign_weights
+    from hexmap.mesh.quality import cell_quality
     from hexmap.meshing import tetmesh
 
     _common.guard_output(args.output, args.input)
@@ -97,11 +84,12 @@ def run(args):
     mesh, timings = res.mesh, dict(res.timings)
 
     t0 = time.perf_counter()
-    weights, valid, mismatch = compute_weights(mesh, args.weights)
+    assigned = assign_weights(mesh, theorem="2", strategy=args.weights)
+    weights, valid, cls = assigned.weights, assigned.valid, assigned.classification
+    mismatch = None if assigned.conforming is None else assigned.conforming.face_mismatch
     timings["weights"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    cls = geometry.classify_cells(mesh.corners)
-    sj = tetmesh.scaled_jacobians(mesh.points, mesh.cells)
+    sj = cell_quality(mesh, ("scaled_jacobian",))["scaled_jacobian"]
     timings["quality"] = time.perf_counter() - t0
     mesh.cell_data["weights"] = weights
     mesh.cell_data["scaled_jacobian"] = sj

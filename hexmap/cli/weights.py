@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_common, dump_json, guard_output, info, tolerances
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
 
@@ -138,16 +138,9 @@ def run(args):
 
     t0 = time.perf_counter()
     strategy = _strategy(args)
-    tol = hexmap.TOL
-    if args.planarity_tol is not None:
-        from hexmap.errors import InvalidArgumentError
-        if not (np.isfinite(args.planarity_tol) and args.planarity_tol >= 0):
-            raise InvalidArgumentError(f"--planarity-tol must be a finite number >= 0; got "
-                                       f"{args.planarity_tol}.")
-        tol = tol.with_(planarity=args.planarity_tol)
+    tol = tolerances(args)
     guard_output(args.output, args.mesh)
     if args.bezier:
-        from hexmap.errors import InvalidArgumentError
         from hexmap.io.bezier import _check_suffix
         guard_output(args.bezier, args.mesh, what="--bezier")
         _check_suffix(args.bezier, "written")

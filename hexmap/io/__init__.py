@@ -25,12 +25,15 @@ than 2 dimensions as ``(n, -1)``).  Writes are atomic and never replace ``mesh.s
 
 from pathlib import Path
 
-from hexmap.errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
+import numpy as np
 
-from ._atomic import atomic_output
+from hexmap.errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
+                           MeshFormatError)
+
+from ._atomic import atomic_output, check_output_path
 from ._points import PointsWriter, iter_points, read_points, write_points
 
-__all__ = ["read", "write", "atomic_output", "to_pyvista", "from_pyvista", "read_points",
+__all__ = ["read", "read_cells", "write", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista", "read_points",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]
 
@@ -85,6 +88,55 @@ def read(path, *, keep_other=True):
         return read_meshio(path, keep_other=keep_other)
     raise MeshFormatError(f"{path}: unknown mesh format {suffix or '(no extension)'!r}; "
                           f"hexmap reads {', '.join(READ_FORMATS)}.")
+
+
+def read_cells(path):
+    """Every cell of a mesh file, by type, hexahedra or not (what meshing needs).
+
+    Parameters
+    ----------
+    path : str or Path
+        A file with one of :data:`READ_FORMATS`.
+
+    Returns
+    -------
+    points : (p, 3) float64
+    blocks : dict of str -> (m, k) int64
+        Connectivity per meshio cell type name (``"tetra"``, ``"wedge"``, ``"pyramid"``,
+        ``"hexahedron"`` (voxels reordered into it), ``"triangle"``, ...), VTK point order,
+        every id checked against ``points``.  A structured grid gives its hexahedra.
+    """
+    path = _existing(path)
+    suffix = path.suffix.lower()
+    if suffix in _VTK_READ:
+        import pyvista as pv
+
+        from ._vtk import cell_blocks, dataset_to_mesh, read_dataset
+        ds = pv.wrap(read_dataset(path))
+        if isinstance(ds, (pv.StructuredGrid, pv.ImageData, pv.RectilinearGrid)):
+            mesh = dataset_to_mesh(ds, source=str(path))
+            return mesh.points, {"hexahedron": mesh.cells}
+        if not isinstance(ds, pv.UnstructuredGrid):
+            ds = ds.cast_to_unstructured_grid()
+        _, hexes, other = cell_blocks(ds, f"{path}: ")
+        points, found = np.asarray(ds.points, dtype=np.float64).reshape(-1, 3), other
+        if len(hexes):
+            found = [("hexahedron", hexes)] + other
+    elif suffix in _MESHIO:
+        from ._meshio import read_meshio_cells
+        points, found = read_meshio_cells(path)
+    else:
+        raise MeshFormatError(f"{path}: unknown mesh format {suffix or '(no extension)'!r}; "
+                              f"hexmap reads {', '.join(READ_FORMATS)}.")
+    blocks = {}
+    for name, block in found:
+        if block.size and (block.min() < 0 or block.max() >= len(points)):
+            raise InvalidMeshError(f"{path}: {name} cells reference point indices outside "
+                                   f"0..{len(points) - 1}; the connectivity is corrupt.")
+        blocks[name] = np.concatenate([blocks[name], block]) if name in blocks else block
+    if not blocks:
+        raise InvalidMeshError(f"{path}: the file holds no cells.")
+    return points, blocks
 
 
 def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True):
@@ -161,7 +213,6 @@ def write_like(path, template, point_arrays, protect=()):
     template's point order (the order :func:`read` and :func:`read_points` use).  Atomic;
     never over ``template`` or the paths in ``protect``.
     """
-    import numpy as np
     import pyvista as pv
 
     template = _existing(template)

@@ -16,19 +16,21 @@ def _same_file(a, b):
         return False
 
 
-def check_output_path(path, protect=()):
+def check_output_path(path, protect=(), what=None):
     """Raise unless ``path`` can be written: its folder exists, it is not a folder, and it is
-    none of the ``protect`` paths (the inputs)."""
+    none of the ``protect`` paths (the inputs).  ``what`` (e.g. the CLI flag ``"-o"``)
+    starts the message."""
     path = Path(path)
+    name = f"{what} {path}" if what else str(path)
     for p in protect:
         if p is not None and _same_file(path, p):
-            raise OutputExistsError(f"{path}: this is an input file; choose another output path "
-                                    "(hexmap never overwrites its input).")
+            raise OutputExistsError(f"{name}: this is an input file; choose another output "
+                                    "path (hexmap never overwrites its input).")
     if path.is_dir():
-        raise InvalidArgumentError(f"{path}: is a folder; give a file name to write.")
+        raise InvalidArgumentError(f"{name}: is a folder; give a file name to write.")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
-        raise InvalidArgumentError(f"{path}: folder {parent} does not exist; create it first.")
+        raise InvalidArgumentError(f"{name}: folder {parent} does not exist; create it first.")
 
 
 @contextlib.contextmanager

@@ -104,8 +104,8 @@ def _guarded(path, action):
         raise MeshFormatError(f"{path}: meshio could not {action} it ({detail}); {hint}.") from None
 
 
-def read_meshio(path, keep_other=True):
-    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
+def _read_raw(path):
+    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
     import meshio
     fmt, module = FORMATS[path.suffix.lower()]
     _require(path, module)
@@ -115,6 +115,20 @@ def read_meshio(path, keep_other=True):
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
         points = np.hstack([points, np.zeros((len(points), 1))])
+    return m, points
+
+
+def read_meshio_cells(path):
+    """``(points (p, 3), [(meshio type name, (m, k) int64), ...])`` of a meshio-format file,
+    every non-empty cell block (meshio's node order is VTK's for linear cells)."""
+    m, points = _read_raw(path)
+    blocks = [(c.type, np.asarray(c.data, dtype=np.int64)) for c in m.cells if len(c.data)]
+    return points, blocks
+
+
+def read_meshio(path, keep_other=True):
+    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
+    m, points = _read_raw(path)
     hex_blocks = [i for i, c in enumerate(m.cells) if c.type == "hexahedron" and len(c.data)]
     if not hex_blocks:
         counts = {}

@@ -115,6 +115,48 @@ def _arrays(attributes):
     return out
 
 
+def cell_blocks(ds, where="", keep_other=True):
+    """The cells of an unstructured pyvista grid, by type.
+
+    Returns ``hex_ids (n,)`` (the dataset's ids of its hexahedra and voxels), ``cells (n, 8)``
+    (their connectivity in VTK_HEXAHEDRON order, voxels reordered) and ``other``, a list of
+    ``(meshio type name, (m, k) int64)`` blocks of the other cells (pixels as quads;
+    polyhedra skipped), empty unless ``keep_other``.
+    """
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    types = np.asarray(ds.celltypes, dtype=np.int64)
+    if types.size == 0:
+        raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
+                               "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+    vcells = ds.GetCells()
+    offsets = vtk_to_numpy(vcells.GetOffsetsArray()).astype(np.int64)
+    conn = vtk_to_numpy(vcells.GetConnectivityArray()).astype(np.int64)
+    sizes = np.diff(offsets)
+    is_hex = ((types == 12) | (types == 11)) & (sizes == 8)
+    hex_ids = np.flatnonzero(is_hex)
+    cells = conn[offsets[hex_ids][:, None] + np.arange(8)]
+    voxel = types[hex_ids] == 11
+    cells[voxel] = cells[voxel][:, VOXEL_TO_HEX]
+    other = []
+    if keep_other:
+        rest = np.flatnonzero(~is_hex)
+        keys = np.stack([types[rest], sizes[rest]], axis=1)
+        for t, k in (np.unique(keys, axis=0) if rest.size else []):
+            if t == 42:      # polyhedra: connectivity is a face stream; not representable
+                continue
+            ids = rest[(keys[:, 0] == t) & (keys[:, 1] == k)]
+            block = conn[offsets[ids][:, None] + np.arange(k)]
+            if t == 8:
+                block, t = block[:, PIXEL_TO_QUAD], 9
+            other.append((type_name(t), block))
+        n_pts = ds.n_points
+        for name, block in other:
+            if block.size and (block.min() < 0 or block.max() >= n_pts):
+                raise InvalidMeshError(f"{where}{name} cells reference point indices outside "
+                                       f"0..{n_pts - 1}; the connectivity is corrupt.")
+    return hex_ids, cells, other
+
+
 def dataset_to_mesh(dataset, source=None, keep_other=True):
     """A :class:`Mesh` from any VTK or pyvista dataset.
 
@@ -138,41 +180,12 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
                     structured_shape=shape, source=source)
     if not isinstance(ds, pv.UnstructuredGrid):
         ds = ds.cast_to_unstructured_grid()
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-    types = np.asarray(ds.celltypes, dtype=np.int64)
-    if types.size == 0:
-        raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
-                               "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
-    vcells = ds.GetCells()
-    offsets = vtk_to_numpy(vcells.GetOffsetsArray()).astype(np.int64)
-    conn = vtk_to_numpy(vcells.GetConnectivityArray()).astype(np.int64)
-    sizes = np.diff(offsets)
-    is_hex = ((types == 12) | (types == 11)) & (sizes == 8)
-    hex_ids = np.flatnonzero(is_hex)
+    hex_ids, cells, other = cell_blocks(ds, where, keep_other=keep_other)
     if hex_ids.size == 0:
+        types = np.asarray(ds.celltypes, dtype=np.int64)
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
-    cells = conn[offsets[hex_ids][:, None] + np.arange(8)]
-    voxel = types[hex_ids] == 11
-    cells[voxel] = cells[voxel][:, VOXEL_TO_HEX]
-    other = []
-    if keep_other:
-        rest = np.flatnonzero(~is_hex)
-        keys = np.stack([types[rest], sizes[rest]], axis=1)
-        for t, k in (np.unique(keys, axis=0) if rest.size else []):
-            if t == 42:      # polyhedra: connectivity is a face stream; not representable
-                continue
-            ids = rest[(keys[:, 0] == t) & (keys[:, 1] == k)]
-            block = conn[offsets[ids][:, None] + np.arange(k)]
-            if t == 8:
-                block, t = block[:, PIXEL_TO_QUAD], 9
-            other.append((type_name(t), block))
-        n_pts = ds.n_points
-        for name, block in other:
-            if block.size and (block.min() < 0 or block.max() >= n_pts):
-                raise InvalidMeshError(f"{where}{name} cells reference point indices outside "
-                                       f"0..{n_pts - 1}; the connectivity is corrupt.")
     cell_data = {k: v[hex_ids] for k, v in _arrays(ds.cell_data).items()}
     mesh = Mesh(np.array(ds.points, dtype=np.float64).reshape(-1, 3), cells,
                 point_data=_arrays(ds.point_data), cell_data=cell_data, other_cells=other,

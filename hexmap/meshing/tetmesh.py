@@ -39,14 +39,10 @@ from hexmap.errors import (
 )
 from hexmap.mesh.mesh import Mesh
 
-from .tetsplit import cells_to_hexes, tet_volumes, tets_to_hexes
+from .tetsplit import cells_to_hexes, positively_oriented, tets_to_hexes
 
 #: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
 SURFACE_SUFFIXES = (".stl", ".ply", ".obj", ".vtp", ".off", ".g", ".byu")
-
-#: VTK cell type ids this module reads from volume meshes.
-_VTK_TETRA, _VTK_HEXAHEDRON, _VTK_WEDGE, _VTK_PYRAMID = 10, 12, 13, 14
-_VTK_VOXEL = 11
 
 
 class SurfaceWarning(UserWarning):
@@ -290,9 +286,7 @@ def tetrahedralize(points, faces, edge_length=None, edge_length_rel=None, epsilo
     if len(tets) == 0:
         raise InvalidMeshError("fTetWild produced no tetrahedra: the surface encloses no "
                                "volume (flat, open, or inside-out?).")
-    flip = tet_volumes(tet_points, tets) < 0
-    tets[flip, 2], tets[flip, 3] = tets[flip, 3], tets[flip, 2].copy()
-    return tet_points, tets, report
+    return tet_points, positively_oriented(tet_points, tets), report
 
 
 def _hex_mesh(points, cells, source_cell, source):
@@ -332,8 +326,16 @@ def surface_to_hexes(surface, edge_length=None, edge_length_rel=None, epsilon=1e
     return MeshingResult(mesh, tet_points, tets, timings, report, 0)
 
 
+#: meshio cell type -> the argument of :func:`hexmap.meshing.tetsplit.cells_to_hexes`.
+_VOLUME_BLOCKS = {"tetra": "tets", "wedge": "wedges", "pyramid": "pyramids",
+                  "hexahedron": "hexes"}
+
+#: Lower-dimensional cells a volume file may carry besides its volume cells (ignored).
+_IGNORED_TYPES = ("vertex", "line", "triangle", "quad", "polygon")
+
+
 def read_volume(path):
-    """Read a volume mesh with pyvista and sort its cells by type.
+    """Read a volume mesh (any format :func:`hexmap.io.read_cells` reads), by cell type.
 
     Returns
     -------
@@ -342,35 +344,19 @@ def read_volume(path):
         ``"tets" (m, 4)``, ``"wedges" (m, 6)``, ``"pyramids" (m, 5)``, ``"hexes" (m, 8)``
         (VTK point order; voxels reordered to hexahedra), only the types present.
     """
-    pv = _pyvista()
-    _check_path(path)
-    try:
-        data = pv.read(path)
-    except Exception as exc:
-        raise MeshFormatError(f"{path}: could not read it as a volume mesh ({exc}).") from exc
-    if isinstance(data, pv.MultiBlock):
-        data = data.combine()
-    if not isinstance(data, pv.UnstructuredGrid):
-        data = data.cast_to_unstructured_grid()
-    cells = data.cells_dict
-    names = {_VTK_TETRA: "tets", _VTK_WEDGE: "wedges", _VTK_PYRAMID: "pyramids",
-             _VTK_HEXAHEDRON: "hexes"}
-    volume_types = set(names) | {_VTK_VOXEL}
-    blocks = {names[t]: np.asarray(c, dtype=np.int64) for t, c in cells.items() if t in names}
-    if _VTK_VOXEL in cells:
-        from hexmap.cell.reference import VOXEL_TO_HEX
-        vox = np.asarray(cells[_VTK_VOXEL], dtype=np.int64)[:, VOXEL_TO_HEX]
-        blocks["hexes"] = np.concatenate([blocks.get("hexes", np.zeros((0, 8), int)), vox])
-    unsupported = {int(t): len(c) for t, c in cells.items()
-                   if t not in volume_types and t not in (1, 3, 5, 9)}  # vertices/lines/faces ok
+    from hexmap.io import read_cells
+    points, cells = read_cells(path)
+    unsupported = {t: len(c) for t, c in cells.items()
+                   if t not in _VOLUME_BLOCKS and t not in _IGNORED_TYPES}
     if unsupported:
-        raise InvalidMeshError(f"{path}: cell types {unsupported} (VTK type: count) are not "
+        raise InvalidMeshError(f"{path}: cell types {unsupported} (type: count) are not "
                                "supported; hexmap mesh splits tetrahedra, wedges and pyramids "
                                "and keeps hexahedra (linear cells only).")
+    blocks = {_VOLUME_BLOCKS[t]: c for t, c in cells.items() if t in _VOLUME_BLOCKS}
     if not blocks:
         raise InvalidMeshError(f"{path}: no volume cells (tetrahedra, wedges, pyramids, "
                                "hexahedra); give a surface file instead to mesh its inside.")
-    return np.asarray(data.points, dtype=np.float64), blocks
+    return points, blocks
 
 
 def volume_to_hexes(volume):
@@ -411,13 +397,3 @@ def volume_to_hexes(volume):
 def is_surface_file(path):
     """True when ``path``'s suffix is one of :data:`SURFACE_SUFFIXES`."""
     return os.fspath(path).lower().endswith(SURFACE_SUFFIXES)
-
-
-def scaled_jacobians(points, cells):
-    """``(n,) float`` VTK scaled Jacobian of every hexahedron ``(n, 8)`` over ``(p, 3)`` points.
-
-    Uses VTK's mesh-quality filter (Verdict) through pyvista, not a re-implementation.
-    """
-    pv = _pyvista()
-    grid = pv.UnstructuredGrid({pv.CellType.HEXAHEDRON: np.asarray(cells)}, np.asarray(points))
-    return np.asarray(grid.cell_quality("scaled_jacobian")["scaled_jacobian"], dtype=np.float64)

@@ -48,6 +48,15 @@ def tet_volumes(points, tets):
 
 
 
+def positively_oriented(points, tets):
+    """A copy of ``tets (m, 4)`` with vertices 2 and 3 swapped where the signed volume
+    (:func:`tet_volumes`) over ``points (p, 3)`` is negative."""
+    tets = np.array(tets, dtype=np.int64)
+    flip = tet_volumes(points, tets) < 0
+    tets[flip, 2], tets[flip, 3] = tets[flip, 3], tets[flip, 2].copy()
+    return tets
+
+
 def tets_to_hexes(points, tets):
     """Split every tetrahedron into 4 hexahedra (module docstring), conforming.
 
@@ -69,9 +78,7 @@ def tets_to_hexes(points, tets):
     """
     points, tets = check_connectivity(points, tets, 4, "tets")
     p, m = len(points), len(tets)
-    tets = tets.copy()
-    flip = tet_volumes(points, tets) < 0
-    tets[flip, 2], tets[flip, 3] = tets[flip, 3], tets[flip, 2].copy()
+    tets = positively_oriented(points, tets)
 
     edges, edge_of = unique_rows(np.sort(tets[:, _TET_EDGES], axis=2).reshape(-1, 2))
     faces, face_of = unique_rows(np.sort(tets[:, _TET_FACES], axis=2).reshape(-1, 3))
