@@ -41,8 +41,8 @@ def surfaces(quick=False):
 
 
 def metrics(points, cells):
-    from hexmap.cell import geometry
     from hexmap import Mesh
+    from hexmap.cell import geometry
     from hexmap.mesh.quality import cell_quality
     corners = points[cells]
     cls = geometry.classify_cells(corners)

@@ -12,9 +12,17 @@ costs only what the caller touches; ``docs/architecture.md`` draws the modules.
 
 import importlib
 
-from .errors import (HexmapError, InvalidArgumentError, InvalidMeshError,
-                     MeshFileNotFoundError, MeshFormatError, MissingDependencyError,
-                     NotBirationalError, OutputExistsError, OutputWriteError)
+from .errors import (
+    HexmapError,
+    InvalidArgumentError,
+    InvalidMeshError,
+    MeshFileNotFoundError,
+    MeshFormatError,
+    MissingDependencyError,
+    NotBirationalError,
+    OutputExistsError,
+    OutputWriteError,
+)
 from .tolerances import TOL, Tolerances
 
 __version__ = "0.1.0"

@@ -5,14 +5,13 @@ import os
 
 import numpy as np
 import pytest
+import vtk
 
 import hexmap
 from hexmap.errors import InvalidArgumentError, MeshFormatError, OutputExistsError
 from hexmap.io.bezier import read_bezier, share_points, write_bezier
 from hexmap.mesh import Mesh
 from hexmap.meshing.samples import box_grid, projective_grid
-
-vtk = pytest.importorskip("vtk")
 
 #: VTK evaluates the rational map in global coordinates with its own operation order; on
 #: unit-sized meshes the two evaluations agree to a few ulps of the coordinates.

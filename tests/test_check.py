@@ -179,7 +179,7 @@ def test_cli_json(files, capsys):
 
 
 def test_cli_output_files(files, capsys):
-    vtk = pytest.importorskip("vtk")
+    import vtk
     out = files / "checked.vtu"
     assert main(["check", str(files / "bad.vtu"), "-o", str(out), "-q"]) == 1
     reader = vtk.vtkXMLUnstructuredGridReader()

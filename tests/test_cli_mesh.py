@@ -5,8 +5,7 @@ import os
 
 import numpy as np
 import pytest
-
-pv = pytest.importorskip("pyvista")
+import pyvista as pv
 
 import hexmap  # noqa: E402
 from hexmap.cli.main import main  # noqa: E402
@@ -38,7 +37,7 @@ def test_mesh_surface(tmp_path, sphere_stl, capsys, monkeypatch):
     mesh = hexmap.read(out)
     assert mesh.n_cells == report["n_cells"]
     assert mesh.cell_data["weights"].reshape(-1, 8).shape == (mesh.n_cells, 8)
-    hw = pytest.importorskip("hexmap.cell.weights")
+    import hexmap.cell.weights as hw
     assert np.all(hw.is_birational(mesh.corners, mesh.cell_data["weights"].reshape(-1, 8)))
     # The tets written are the ones split: meshing them again gives the same cell count.
     out2 = tmp_path / "hex2.vtu"
@@ -50,7 +49,7 @@ def test_mesh_errors(tmp_path, sphere_stl, capsys):
     assert main(["mesh", str(sphere_stl), "-o", str(sphere_stl)]) == 2
     assert "never overwrites" in capsys.readouterr().err
     assert main(["mesh", str(tmp_path / "nope.stl"), "-o", str(tmp_path / "x.vtu")]) == 2
-    assert "no such file" in capsys.readouterr().err
+    assert "surface file not found" in capsys.readouterr().err
     opened = tmp_path / "open.vtp"
     s = pv.Sphere(theta_resolution=8, phi_resolution=8)
     s.remove_cells([0]).save(opened)

@@ -3,8 +3,6 @@
 import runpy
 from pathlib import Path
 
-import pytest
-
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 
 #: hexmap (trilinear Newton to ~1e-15 in stu) vs scikit-fem's probes (its own Newton):
@@ -13,7 +11,7 @@ SKFEM_AGREEMENT = 1e-10
 
 
 def test_skfem_poisson():
-    pytest.importorskip("skfem")
+    import skfem  # noqa: F401
     example = runpy.run_path(str(EXAMPLES / "skfem_poisson.py"))
     result = example["main"](n=4, n_points=2000, n_check=100)
     assert result["cells"] == 64

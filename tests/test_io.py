@@ -1,12 +1,13 @@
 """Tests of hexmap.io: write-read round trips for every claimed format, node orders, mixed
 meshes, every error path, atomic output, point clouds."""
 
-import importlib.util
 import os
 import sys
 
 import numpy as np
 import pytest
+import pyvista as pv
+import vtk
 
 import hexmap
 from hexmap import io as hio
@@ -24,19 +25,12 @@ from hexmap.mesh import Mesh
 from hexmap.mesh.grid import grid_cells
 from hexmap.meshing.samples import box_grid, projective_grid
 
-pv = pytest.importorskip("pyvista")
-vtk = pytest.importorskip("vtk")
-
 #: Legacy ASCII .vtk stores about 11 significant digits; every other format is exact.
 ASCII_VTK_RTOL = 1e-9
 
 OTHER = [("tetra", [[0, 1, 3, 12]]), ("wedge", [[0, 1, 3, 12, 13, 15]]),
          ("pyramid", [[0, 1, 4, 3, 12]]), ("quad", [[0, 1, 4, 3], [1, 2, 5, 4]]),
          ("triangle", [[0, 1, 3]]), ("line", [[0, 1], [1, 2]]), ("vertex", [[5]])]
-
-
-def _has(module):
-    return importlib.util.find_spec(module) is not None
 
 
 def sample(shape=(3, 2, 2), other=False):
@@ -88,8 +82,6 @@ def assert_same(got, want, rtol=0.0, point_data=True, cell_data=True):
 @pytest.mark.parametrize("fmt", FORMATS, ids=_ids)
 def test_round_trip(tmp_path, fmt):
     ext, kw, pdata, cdata, structured, module = fmt
-    if module and not _has(module):
-        pytest.skip(f"{module} not installed")
     mesh = sample()
     path = tmp_path / f"mesh{ext}"
     hexmap.write(path, mesh, **kw)
@@ -109,8 +101,6 @@ UNSUPPORTED_OTHER = {".inp": "pyramid, vertex", ".xdmf": "vertex"}
 @pytest.mark.parametrize("fmt", [f for f in FORMATS if f[0] not in (".vts",)], ids=_ids)
 def test_mixed_round_trip_keep(tmp_path, fmt):
     ext, kw, pdata, cdata, _, module = fmt
-    if module and not _has(module):
-        pytest.skip(f"{module} not installed")
     mesh = sample(other=True)
     path = tmp_path / f"mixed{ext}"
     unsupported = UNSUPPORTED_OTHER.get(ext)

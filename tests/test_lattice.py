@@ -48,13 +48,13 @@ def test_random_plane_lattice_has_shared_birational_weights(seed):
     weights = mesh.cell_data["weights"]
     # One weight per point (shared by construction), and Theorem 2 form per cell.
     np.testing.assert_array_equal(weights, mesh.point_data["weights"][mesh.cells])
-    hw = pytest.importorskip("hexmap.cell.weights")
+    import hexmap.cell.weights as hw
     assert np.all(hw.is_birational(mesh.corners, weights))
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_conforming_solver_reaches_zero_mismatch_on_plane_lattices(seed):
-    conf = pytest.importorskip("hexmap.mesh.conforming")
+    import hexmap.mesh.conforming as conf
     lat = random_plane_lattice(seed, shape=(4, 3, 3), tilt=0.06)
     lat.check()
     mesh = lat.to_mesh()
@@ -66,7 +66,7 @@ def test_conforming_solver_reaches_zero_mismatch_on_plane_lattices(seed):
 
 
 def test_shared_weights_give_one_map_across_faces():
-    mapping = pytest.importorskip("hexmap.cell.mapping")
+    import hexmap.cell.mapping as mapping
     lat = random_plane_lattice(7, shape=(2, 1, 1))
     mesh = lat.to_mesh()
     w = mesh.cell_data["weights"]

@@ -4,12 +4,12 @@ import os
 
 import numpy as np
 import pytest
-
-pv = pytest.importorskip("pyvista")
-pytest.importorskip("pytetwild")
+import pytetwild  # noqa: F401
+import pyvista as pv
 
 from hexmap.cell import geometry  # noqa: E402
 from hexmap.errors import InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError  # noqa: E402
+from hexmap.io import read_surface
 from hexmap.meshing import tetmesh
 from hexmap.meshing.tetsplit import tet_volumes
 
@@ -61,7 +61,7 @@ def test_optimised_run_and_absolute_edge_length(tmp_path, monkeypatch):
 def test_read_surface_formats(tmp_path, suffix):
     path = tmp_path / f"box{suffix}"
     pv.Cube().save(path) if suffix != ".obj" else pv.Cube().triangulate().save(path)
-    points, faces = tetmesh.read_surface(str(path))
+    points, faces = read_surface(str(path))
     assert faces.shape == (12, 3)
     rep = tetmesh.check_surface(points, faces)
     assert rep.closed and rep.n_degenerate_faces == 0
@@ -107,12 +107,12 @@ def test_bad_input_errors(tmp_path):
         tetmesh.tetrahedralize(pts, faces, open_surface="ignore")
     with pytest.raises(InvalidMeshError, match="NaN"):
         tetmesh.check_surface(np.full((3, 3), np.nan), np.array([[0, 1, 2]]))
-    with pytest.raises(MeshFileNotFoundError, match="no such file"):
-        tetmesh.read_surface(str(tmp_path / "missing.stl"))
+    with pytest.raises(MeshFileNotFoundError, match="surface file not found"):
+        read_surface(str(tmp_path / "missing.stl"))
     empty = tmp_path / "empty.vtp"
     pv.PolyData().save(empty)
     with pytest.raises(InvalidMeshError, match="no triangles"):
-        tetmesh.read_surface(str(empty))
+        read_surface(str(empty))
 
 
 def tet_grid():

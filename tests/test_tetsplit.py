@@ -159,8 +159,8 @@ def test_split_cells_are_perspective_boxes_and_weights_conform():
         cross = np.linalg.norm(np.cross(d1, d2), axis=-1)
         scale = np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1)
         assert np.max(cross / scale) < 1e-12
-    hw = pytest.importorskip("hexmap.cell.weights")
-    conf = pytest.importorskip("hexmap.mesh.conforming")
+    import hexmap.cell.weights as hw
+    import hexmap.mesh.conforming as conf
     w = hw.hexahedral_weights(new_pts[cells]).weights
     _, mismatch = conf.face_mismatches(cells, w)
     assert mismatch.max() < 1e-10          # log-weight round-off over ~1e3 cells

@@ -53,13 +53,6 @@ def bernstein_gradient(stu):
     return np.stack([ds, dt, du], axis=-1)
 
 
-def rational_basis(weights, stu):
-    """``(k, 8)`` weights, ``(k, 3)`` stu -> ``(k, 8)`` rational basis ``w B / sum(w B)``."""
-    wb = weights * bernstein(stu)
-    return wb / wb.sum(axis=1, keepdims=True)
-
-
-
 def _forward_local(local, weights, stu):
     wb = weights * bernstein(stu)
     return np.einsum("kv,kvi->ki", wb, local) / wb.sum(axis=1)[:, None]

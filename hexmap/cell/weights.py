@@ -278,11 +278,6 @@ def rank_condition_matrices(corners, weights):
     return out
 
 
-def require_birational(corners, weights, tol=TOL, what="weights"):
-    """Raise :class:`NotBirationalError` naming the cells whose weights are not birational."""
-    return require_birational_rows(interaction_terms(corners, weights, tol=tol), tol, what)
-
-
 def require_birational_rows(interaction, tol=TOL, what="weights"):
     """Raise :class:`NotBirationalError` for rows whose ``interaction`` exceeds the tolerance."""
     ok = interaction <= tol.birational

@@ -7,7 +7,6 @@ import time
 import numpy as np
 
 
-
 def add_common(parser, json_flag=True):
     """Flags every subcommand has: ``-q`` and (optionally) ``--json``."""
     parser.add_argument("-q", "--quiet", action="store_true",

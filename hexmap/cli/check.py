@@ -15,7 +15,6 @@ import numpy as np
 from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
 
 #: Human names of the status codes in the summary.
-_LABELS = {0: "Configuration 1", 1: "nonplanar", 2: "nonconvex", 3: "inverted", 4: "degenerate"}
 
 
 def add_arguments(parser):
@@ -48,13 +47,9 @@ def _tolerances(args):
     return tolerances(args)
 
 
-def faces_path(output):
-    """The faces file written beside ``-o OUT``: ``OUT`` without extension + ``_faces.vtp``."""
-    return os.path.splitext(output)[0] + "_faces.vtp"
-
-
 def run(args):
     import hexmap
+    from hexmap.io.report import faces_path, plot_check, write_check
     from hexmap.mesh.check import check_mesh
 
     tol = _tolerances(args)
@@ -82,10 +77,10 @@ def run(args):
     else:
         sys.stdout.write(summary(report, args.mesh))
     if args.output:
-        write_outputs(args.output, mesh, report, protect=[args.mesh])
+        write_check(args.output, mesh, report, protect=[args.mesh])
         info(args, f"wrote {args.output} (cells) and {faces_path(args.output)} (faces)")
     if args.plot:
-        plot(args.plot, mesh, report)
+        plot_check(args.plot, mesh, report)
         info(args, f"wrote {args.plot}")
     return 0 if report.ok else 1
 
@@ -177,86 +172,3 @@ def _histogram(h, planarity, width=40):
     if h["n_degenerate"]:
         out.append(f"  {'degenerate':<16} {h['n_degenerate']:>10}")
     return out
-
-
-# ---- files -----------------------------------------------------------------------------
-def write_outputs(output, mesh, report, protect=()):
-    """``output``: the hexahedra with :meth:`CheckReport.cell_arrays`; ``faces_path(output)``:
-    the unique faces as quads with :meth:`CheckReport.face_arrays` (both atomic)."""
-    import pyvista as pv
-
-    import hexmap
-    from hexmap.io import atomic_output
-    from hexmap.mesh.mesh import Mesh
-
-    cell_data = dict(mesh.cell_data)
-    cell_data.update(report.cell_arrays())
-    out = Mesh(mesh.points, mesh.cells, point_data=mesh.point_data, cell_data=cell_data,
-               structured_shape=mesh.structured_shape, source=mesh.source)
-    hexmap.write(output, out, other_cells="drop", overwrite_protect=list(protect))
-    faces = report.faces.faces
-    quads = np.hstack([np.full((len(faces), 1), 4), faces]).ravel()
-    poly = pv.PolyData(mesh.points, faces=quads)
-    for name, arr in report.face_arrays().items():
-        poly.cell_data[name] = np.asarray(arr)
-    with atomic_output(faces_path(output), protect=list(protect)) as tmp:
-        poly.save(str(tmp))
-
-
-def plot(path, mesh, report, window_size=(1200, 900)):
-    """Render ``mesh`` off-screen to ``path``: translucent grey outer surface, problem
-    cells in red (colour per status), nonplanar faces coloured by log10 relative warp."""
-    import pyvista as pv
-    from vtkmodules.vtkCommonCore import vtkLogger
-
-    from hexmap.io import atomic_output, to_pyvista
-
-    pv.OFF_SCREEN = True
-    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)   # no "bad X server" warning
-    grid = to_pyvista(mesh, other_cells="drop")
-    grid.cell_data.clear()
-    grid.point_data.clear()
-    status = np.asarray(report.status)
-    pl = pv.Plotter(off_screen=True, window_size=list(window_size))
-    pl.set_background("white")
-    try:
-        surface = grid.extract_surface(algorithm="dataset_surface")
-    except TypeError:                              # pyvista without the keyword
-        surface = grid.extract_surface()
-    clean = not np.any(status != 0)
-    # A clean mesh is drawn solid (nothing to see through to); otherwise translucent, so
-    # the problem cells inside show.
-    pl.add_mesh(surface, color="lightsteelblue", opacity=0.85 if clean else 0.18,
-                show_edges=True, edge_color="dimgray" if clean else "gray",
-                line_width=1.0 if clean else 0.5)
-    legend = [[f"mesh surface ({report.n_cells} cells)", "steelblue"]]
-    colors = {1: "darkorange", 2: "purple", 3: "red", 4: "black"}
-    for code, color in colors.items():
-        ids = np.flatnonzero(status == code)
-        if ids.size:
-            pl.add_mesh(grid.extract_cells(ids), color=color, opacity=0.55, show_edges=True,
-                        edge_color="black")
-            legend.append([f"{_LABELS[code]} cells ({ids.size})", color])
-    bad_faces = np.flatnonzero(report.face_status == 1)
-    if bad_faces.size:
-        faces = report.faces.faces[bad_faces]
-        poly = pv.PolyData(mesh.points, faces=np.hstack([np.full((len(faces), 1), 4),
-                                                         faces]).ravel())
-        poly.cell_data["log10 relative warp"] = np.log10(report.face_warp[bad_faces])
-        pl.add_mesh(poly, scalars="log10 relative warp", cmap="plasma", show_edges=True,
-                    scalar_bar_args={"title": "log10 relative warp", "color": "black",
-                                     "vertical": True, "position_x": 0.86,
-                                     "position_y": 0.25})
-        legend.append([f"nonplanar faces ({bad_faces.size}), by warp", "mediumvioletred"])
-    n_ok = int(np.count_nonzero(status == 0))
-    verdict = "OK" if report.ok else "problems found"
-    title = (f"{os.path.basename(str(mesh.source or ''))}: {n_ok}/{report.n_cells} cells in "
-             f"Configuration 1, {bad_faces.size} nonplanar faces ({verdict})")
-    pl.add_text(title, position="upper_left", font_size=12, color="black")
-    pl.add_legend(labels=legend, bcolor="white", border=True,
-                  size=(0.34, 0.045 * len(legend)), loc="lower left", face="rectangle")
-    pl.view_isometric()
-    pl.camera.zoom(0.9)
-    with atomic_output(path) as tmp:
-        pl.screenshot(str(tmp))
-    pl.close()

@@ -53,17 +53,8 @@ def _quality_summary(sj):
             **{f"p{q}": float(np.percentile(sj, q)) for q in PERCENTILES}}
 
 
-def _write_tets(path, points, tets):
-    import pyvista as pv
-
-    from hexmap.io import atomic_output
-    grid = pv.UnstructuredGrid({pv.CellType.TETRA: tets}, points)
-    with atomic_output(path) as tmp:
-        grid.save(tmp)
-
-
 def run(args):
-    from hexmap.io import write
+    from hexmap.io import is_surface_file, write, write_tets
     from hexmap.mesh.assign import assign_weights
     from hexmap.mesh.quality import cell_quality
     from hexmap.meshing import tetmesh
@@ -71,7 +62,7 @@ def run(args):
     _common.guard_output(args.output, args.input)
     _common.guard_output(args.tets_out, args.input, what="--tets-out")
     t_start = time.perf_counter()
-    if tetmesh.is_surface_file(args.input):
+    if is_surface_file(args.input):
         _common.info(args, f"meshing {args.input} with fTetWild ...")
         res = tetmesh.surface_to_hexes(args.input, edge_length=args.edge_length,
                                        edge_length_rel=args.edge_length_rel,
@@ -98,7 +89,7 @@ def run(args):
     t0 = time.perf_counter()
     write(args.output, mesh)
     if args.tets_out:
-        _write_tets(args.tets_out, res.tet_points, res.tet_cells)
+        write_tets(args.tets_out, res.tet_points, res.tet_cells, protect=[args.input])
     timings["write"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 

@@ -27,13 +27,19 @@ from pathlib import Path
 
 import numpy as np
 
-from hexmap.errors import (InvalidArgumentError, InvalidMeshError, MeshFileNotFoundError,
-                           MeshFormatError)
+from hexmap.errors import (
+    InvalidArgumentError,
+    InvalidMeshError,
+    MeshFormatError,
+)
 
-from ._atomic import atomic_output, check_output_path
+from ._atomic import atomic_output
+from ._paths import _existing, check_output_path
 from ._points import PointsWriter, iter_points, read_points, write_points
+from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 
-__all__ = ["read", "read_cells", "write", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista", "read_points",
+__all__ = ["read", "read_cells", "read_surface", "write", "write_tets", "is_surface_file",
+           "SURFACE_SUFFIXES", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista", "read_points",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]
 
@@ -44,16 +50,6 @@ _MESHIO = (".msh", ".e", ".exo", ".ex2", ".xdmf", ".xmf", ".inp", ".med")
 READ_FORMATS = _VTK_READ + _MESHIO
 #: Extensions :func:`write` accepts.
 WRITE_FORMATS = _VTK_WRITE + _MESHIO
-
-
-def _existing(path, what="mesh"):
-    path = Path(path)
-    if not path.exists():
-        raise MeshFileNotFoundError(f"{path}: {what} file not found; check the path and the "
-                                    "current folder.")
-    if path.is_dir():
-        raise MeshFormatError(f"{path}: is a folder, not a {what} file.")
-    return path
 
 
 def read(path, *, keep_other=True):

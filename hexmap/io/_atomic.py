@@ -5,32 +5,9 @@ import os
 import tempfile
 from pathlib import Path
 
-from hexmap.errors import InvalidArgumentError, OutputExistsError, OutputWriteError
+from hexmap.errors import OutputWriteError
 
-
-def _same_file(a, b):
-    try:
-        return os.path.realpath(a) == os.path.realpath(b) or (
-            os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b))
-    except OSError:
-        return False
-
-
-def check_output_path(path, protect=(), what=None):
-    """Raise unless ``path`` can be written: its folder exists, it is not a folder, and it is
-    none of the ``protect`` paths (the inputs).  ``what`` (e.g. the CLI flag ``"-o"``)
-    starts the message."""
-    path = Path(path)
-    name = f"{what} {path}" if what else str(path)
-    for p in protect:
-        if p is not None and _same_file(path, p):
-            raise OutputExistsError(f"{name}: this is an input file; choose another output "
-                                    "path (hexmap never overwrites its input).")
-    if path.is_dir():
-        raise InvalidArgumentError(f"{name}: is a folder; give a file name to write.")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise InvalidArgumentError(f"{name}: folder {parent} does not exist; create it first.")
+from ._paths import check_output_path
 
 
 @contextlib.contextmanager

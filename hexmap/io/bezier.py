@@ -233,7 +233,7 @@ def read_bezier(path):
     import pyvista as pv
     from vtkmodules.util.numpy_support import vtk_to_numpy
 
-    from . import _existing
+    from ._paths import _existing
     from ._vtk import _arrays, read_dataset
 
     _check_suffix(path, "read")

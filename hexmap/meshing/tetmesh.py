@@ -30,19 +30,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hexmap import io
 from hexmap.errors import (
     InvalidArgumentError,
     InvalidMeshError,
-    MeshFileNotFoundError,
-    MeshFormatError,
     MissingDependencyError,
 )
 from hexmap.mesh.mesh import Mesh
 
 from .tetsplit import cells_to_hexes, positively_oriented, tets_to_hexes
-
-#: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
-SURFACE_SUFFIXES = (".stl", ".ply", ".obj", ".vtp", ".off", ".g", ".byu")
 
 
 class SurfaceWarning(UserWarning):
@@ -84,78 +80,6 @@ class MeshingResult(NamedTuple):
     timings: dict
     surface: object
     n_nonconforming: int
-
-
-def _pyvista():
-    try:
-        import pyvista
-    except ImportError as exc:
-        raise MissingDependencyError("reading surfaces needs pyvista: pip install pyvista") from exc
-    return pyvista
-
-
-def _check_path(path):
-    if not os.path.exists(path):
-        raise MeshFileNotFoundError(f"{path}: no such file; check the path.")
-
-
-def _read_quietly(pv, path):
-    """``pv.read(path)`` without VTK's multi-line error dumps on stderr (pyvista logs them and
-    warns); returns the dataset and VTK's first error line ('' if none)."""
-    import logging
-    import warnings
-
-    import vtk
-    window = vtk.vtkStringOutputWindow()
-    previous = vtk.vtkOutputWindow.GetInstance()
-    vtk.vtkOutputWindow.SetInstance(window)
-    logging.disable(logging.ERROR)
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            data = pv.read(path)
-    finally:
-        logging.disable(logging.NOTSET)
-        vtk.vtkOutputWindow.SetInstance(previous)
-    text = window.GetOutput() + "\n".join(str(w.message) for w in caught)
-    lines = [ln.strip() for ln in text.splitlines() if "error" in ln.lower()]
-    said = next((ln for ln in lines if not any(noise in ln for noise in (
-        "pyvista reader", "vtkInformation", "returned failure", "Aborting"))),
-        lines[0] if lines else "")
-    return data, said[:200]
-
-
-def read_surface(path):
-    """Read a triangle surface (STL, PLY, OBJ, VTP, ...) with pyvista.
-
-    Polygons are triangulated; duplicate points are merged.
-
-    Returns
-    -------
-    points : (p, 3) float
-    faces : (f, 3) int
-    """
-    pv = _pyvista()
-    _check_path(path)
-    try:
-        data, vtk_said = _read_quietly(pv, path)
-    except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content
-        raise MeshFormatError(f"{path}: could not read it as a surface ({exc}).") from exc
-    if not isinstance(data, pv.PolyData):
-        try:
-            data = data.extract_surface(algorithm="dataset_surface")
-        except TypeError:        # pyvista < 0.47 has no `algorithm`
-            data = data.extract_surface()
-    data = data.triangulate().clean()
-    if data.n_cells == 0 or data.n_points == 0:
-        why = f" (VTK: {vtk_said})" if vtk_said else ""
-        raise InvalidMeshError(f"{path}: the surface has no triangles{why}; hexmap mesh needs "
-                               "a closed triangle surface.")
-    faces = data.regular_faces if data.is_all_triangles else None
-    if faces is None:
-        raise InvalidMeshError(f"{path}: the surface has lines or points besides triangles; "
-                               "remove them or give a pure triangle surface.")
-    return np.asarray(data.points, dtype=np.float64), np.asarray(faces, dtype=np.int64)
 
 
 def check_surface(points, faces, tol=None):
@@ -300,7 +224,7 @@ def surface_to_hexes(surface, edge_length=None, edge_length_rel=None, epsilon=1e
     Parameters
     ----------
     surface : str or (points (p, 3), faces (f, 3))
-        A surface file (read with :func:`read_surface`) or its arrays.
+        A surface file (read with :func:`hexmap.io.read_surface`) or its arrays.
     edge_length, edge_length_rel, epsilon, optimize, threads, open_surface
         As in :func:`tetrahedralize`.
 
@@ -312,7 +236,7 @@ def surface_to_hexes(surface, edge_length=None, edge_length_rel=None, epsilon=1e
     timings = {}
     t0 = time.perf_counter()
     source = surface if isinstance(surface, (str, os.PathLike)) else None
-    points, faces = read_surface(os.fspath(surface)) if source else surface
+    points, faces = io.read_surface(os.fspath(surface)) if source else surface
     timings["read"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     tet_points, tets, report = tetrahedralize(points, faces, edge_length, edge_length_rel,
@@ -344,8 +268,7 @@ def read_volume(path):
         ``"tets" (m, 4)``, ``"wedges" (m, 6)``, ``"pyramids" (m, 5)``, ``"hexes" (m, 8)``
         (VTK point order; voxels reordered to hexahedra), only the types present.
     """
-    from hexmap.io import read_cells
-    points, cells = read_cells(path)
+    points, cells = io.read_cells(path)
     unsupported = {t: len(c) for t, c in cells.items()
                    if t not in _VOLUME_BLOCKS and t not in _IGNORED_TYPES}
     if unsupported:
@@ -392,8 +315,3 @@ def volume_to_hexes(volume):
     source_cell = np.concatenate([np.full(n_kept, -1), np.repeat(np.arange(len(tets)), 4)])
     mesh = _hex_mesh(hex_points, cells, source_cell, os.fspath(source) if source else None)
     return MeshingResult(mesh, points, tets, timings, None, nonconf)
-
-
-def is_surface_file(path):
-    """True when ``path``'s suffix is one of :data:`SURFACE_SUFFIXES`."""
-    return os.fspath(path).lower().endswith(SURFACE_SUFFIXES)

@@ -1,0 +1,47 @@
+"""Paths in and out: an input must exist and be a file; an output must be writable and
+never one of the inputs."""
+
+import os
+from pathlib import Path
+
+from hexmap.errors import (
+    InvalidArgumentError,
+    MeshFileNotFoundError,
+    MeshFormatError,
+    OutputExistsError,
+)
+
+
+def _existing(path, what="mesh"):
+    path = Path(path)
+    if not path.exists():
+        raise MeshFileNotFoundError(f"{path}: {what} file not found; check the path and the "
+                                    "current folder.")
+    if path.is_dir():
+        raise MeshFormatError(f"{path}: is a folder, not a {what} file.")
+    return path
+
+
+def _same_file(a, b):
+    try:
+        return os.path.realpath(a) == os.path.realpath(b) or (
+            os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_output_path(path, protect=(), what=None):
+    """Raise unless ``path`` can be written: its folder exists, it is not a folder, and it is
+    none of the ``protect`` paths (the inputs).  ``what`` (e.g. the CLI flag ``"-o"``)
+    starts the message."""
+    path = Path(path)
+    name = f"{what} {path}" if what else str(path)
+    for p in protect:
+        if p is not None and _same_file(path, p):
+            raise OutputExistsError(f"{name}: this is an input file; choose another output "
+                                    "path (hexmap never overwrites its input).")
+    if path.is_dir():
+        raise InvalidArgumentError(f"{name}: is a folder; give a file name to write.")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise InvalidArgumentError(f"{name}: folder {parent} does not exist; create it first.")

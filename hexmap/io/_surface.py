@@ -1,0 +1,86 @@
+"""Triangle surfaces and tetrahedral meshes (what ``hexmap mesh`` reads and writes besides
+hexahedral meshes), through pyvista/VTK."""
+
+import os
+
+import numpy as np
+
+from hexmap.errors import InvalidMeshError, MeshFormatError
+
+from ._atomic import atomic_output
+from ._paths import _existing
+
+#: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
+SURFACE_SUFFIXES = (".stl", ".ply", ".obj", ".vtp", ".off", ".g", ".byu")
+
+
+def is_surface_file(path):
+    """True when ``path``'s suffix is one of :data:`SURFACE_SUFFIXES`."""
+    return os.fspath(path).lower().endswith(SURFACE_SUFFIXES)
+
+
+def _read_quietly(pv, path):
+    """``pv.read(path)`` without VTK's multi-line error dumps on stderr (pyvista logs them and
+    warns); returns the dataset and VTK's first error line ('' if none)."""
+    import logging
+    import warnings
+
+    import vtk
+    window = vtk.vtkStringOutputWindow()
+    previous = vtk.vtkOutputWindow.GetInstance()
+    vtk.vtkOutputWindow.SetInstance(window)
+    logging.disable(logging.ERROR)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            data = pv.read(path)
+    finally:
+        logging.disable(logging.NOTSET)
+        vtk.vtkOutputWindow.SetInstance(previous)
+    text = window.GetOutput() + "\n".join(str(w.message) for w in caught)
+    lines = [ln.strip() for ln in text.splitlines() if "error" in ln.lower()]
+    said = next((ln for ln in lines if not any(noise in ln for noise in (
+        "pyvista reader", "vtkInformation", "returned failure", "Aborting"))),
+        lines[0] if lines else "")
+    return data, said[:200]
+
+
+def read_surface(path):
+    """Read a triangle surface (STL, PLY, OBJ, VTP, ...) with pyvista.
+
+    Polygons are triangulated; duplicate points are merged.
+
+    Returns
+    -------
+    points : (p, 3) float
+    faces : (f, 3) int
+    """
+    import pyvista as pv
+    path = _existing(path, "surface")
+    try:
+        data, vtk_said = _read_quietly(pv, path)
+    except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content
+        raise MeshFormatError(f"{path}: could not read it as a surface ({exc}).") from exc
+    if not isinstance(data, pv.PolyData):
+        try:
+            data = data.extract_surface(algorithm="dataset_surface")
+        except TypeError:        # pyvista < 0.47 has no `algorithm`
+            data = data.extract_surface()
+    data = data.triangulate().clean()
+    if data.n_cells == 0 or data.n_points == 0:
+        why = f" (VTK: {vtk_said})" if vtk_said else ""
+        raise InvalidMeshError(f"{path}: the surface has no triangles{why}; hexmap mesh needs "
+                               "a closed triangle surface.")
+    faces = data.regular_faces if data.is_all_triangles else None
+    if faces is None:
+        raise InvalidMeshError(f"{path}: the surface has lines or points besides triangles; "
+                               "remove them or give a pure triangle surface.")
+    return np.asarray(data.points, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+
+
+def write_tets(path, points, tets, protect=()):
+    """Write a tetrahedral mesh ``tets (m, 4)`` over ``points (p, 3)`` as VTK (atomic)."""
+    import pyvista as pv
+    grid = pv.UnstructuredGrid({pv.CellType.TETRA: np.asarray(tets)}, np.asarray(points))
+    with atomic_output(path, protect=protect) as tmp:
+        grid.save(str(tmp))

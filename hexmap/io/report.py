@@ -1,0 +1,102 @@
+"""The files of a :class:`hexmap.CheckReport` (what ``hexmap check -o/--plot`` writes).
+
+- :func:`write_check`: the hexahedra with the report's per-cell arrays (status, warp,
+  margins, quality, ...) and, beside them, the unique faces as quads with the per-face
+  arrays (:func:`faces_path`), for ParaView;
+- :func:`plot_check`: an off-screen picture, problem cells and nonplanar faces highlighted.
+"""
+
+import os
+
+import numpy as np
+
+#: Legend label of each status code (``hexmap.cell.reference`` codes).
+STATUS_LABELS = {0: "Configuration 1", 1: "nonplanar", 2: "nonconvex", 3: "inverted",
+                 4: "degenerate"}
+
+
+def faces_path(output):
+    """The faces file written beside ``-o OUT``: ``OUT`` without extension + ``_faces.vtp``."""
+    return os.path.splitext(output)[0] + "_faces.vtp"
+
+
+def write_check(output, mesh, report, protect=()):
+    """``output``: the hexahedra with :meth:`CheckReport.cell_arrays`; ``faces_path(output)``:
+    the unique faces as quads with :meth:`CheckReport.face_arrays` (both atomic)."""
+    import pyvista as pv
+
+    from hexmap.mesh.mesh import Mesh
+
+    from . import atomic_output, write
+
+    cell_data = dict(mesh.cell_data)
+    cell_data.update(report.cell_arrays())
+    out = Mesh(mesh.points, mesh.cells, point_data=mesh.point_data, cell_data=cell_data,
+               structured_shape=mesh.structured_shape, source=mesh.source)
+    write(output, out, other_cells="drop", overwrite_protect=list(protect))
+    faces = report.faces.faces
+    quads = np.hstack([np.full((len(faces), 1), 4), faces]).ravel()
+    poly = pv.PolyData(mesh.points, faces=quads)
+    for name, arr in report.face_arrays().items():
+        poly.cell_data[name] = np.asarray(arr)
+    with atomic_output(faces_path(output), protect=list(protect)) as tmp:
+        poly.save(str(tmp))
+
+
+def plot_check(path, mesh, report, window_size=(1200, 900)):
+    """Render ``mesh`` off-screen to ``path``: translucent grey outer surface, problem
+    cells in red (colour per status), nonplanar faces coloured by log10 relative warp."""
+    import pyvista as pv
+    from vtkmodules.vtkCommonCore import vtkLogger
+
+    from . import atomic_output, to_pyvista
+
+    pv.OFF_SCREEN = True
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)   # no "bad X server" warning
+    grid = to_pyvista(mesh, other_cells="drop")
+    grid.cell_data.clear()
+    grid.point_data.clear()
+    status = np.asarray(report.status)
+    pl = pv.Plotter(off_screen=True, window_size=list(window_size))
+    pl.set_background("white")
+    try:
+        surface = grid.extract_surface(algorithm="dataset_surface")
+    except TypeError:                              # pyvista without the keyword
+        surface = grid.extract_surface()
+    clean = not np.any(status != 0)
+    # A clean mesh is drawn solid (nothing to see through to); otherwise translucent, so
+    # the problem cells inside show.
+    pl.add_mesh(surface, color="lightsteelblue", opacity=0.85 if clean else 0.18,
+                show_edges=True, edge_color="dimgray" if clean else "gray",
+                line_width=1.0 if clean else 0.5)
+    legend = [[f"mesh surface ({report.n_cells} cells)", "steelblue"]]
+    colors = {1: "darkorange", 2: "purple", 3: "red", 4: "black"}
+    for code, color in colors.items():
+        ids = np.flatnonzero(status == code)
+        if ids.size:
+            pl.add_mesh(grid.extract_cells(ids), color=color, opacity=0.55, show_edges=True,
+                        edge_color="black")
+            legend.append([f"{STATUS_LABELS[code]} cells ({ids.size})", color])
+    bad_faces = np.flatnonzero(report.face_status == 1)
+    if bad_faces.size:
+        faces = report.faces.faces[bad_faces]
+        poly = pv.PolyData(mesh.points, faces=np.hstack([np.full((len(faces), 1), 4),
+                                                         faces]).ravel())
+        poly.cell_data["log10 relative warp"] = np.log10(report.face_warp[bad_faces])
+        pl.add_mesh(poly, scalars="log10 relative warp", cmap="plasma", show_edges=True,
+                    scalar_bar_args={"title": "log10 relative warp", "color": "black",
+                                     "vertical": True, "position_x": 0.86,
+                                     "position_y": 0.25})
+        legend.append([f"nonplanar faces ({bad_faces.size}), by warp", "mediumvioletred"])
+    n_ok = int(np.count_nonzero(status == 0))
+    verdict = "OK" if report.ok else "problems found"
+    title = (f"{os.path.basename(str(mesh.source or ''))}: {n_ok}/{report.n_cells} cells in "
+             f"Configuration 1, {bad_faces.size} nonplanar faces ({verdict})")
+    pl.add_text(title, position="upper_left", font_size=12, color="black")
+    pl.add_legend(labels=legend, bcolor="white", border=True,
+                  size=(0.34, 0.045 * len(legend)), loc="lower left", face="rectangle")
+    pl.view_isometric()
+    pl.camera.zoom(0.9)
+    with atomic_output(path) as tmp:
+        pl.screenshot(str(tmp))
+    pl.close()
