@@ -5,7 +5,7 @@
 Builds the (n, n, n) projective grid with hexmap.meshing.samples, then times (median of --repeat
 runs, after one warm-up that also compiles the numba kernel):
 
-- ``check_mesh`` (faces, Configuration 1, VTK quality, duplicate points): the issue-2 target
+- ``check_mesh`` (faces, Configuration 1, VTK quality, duplicate points): the target
   is under 10 s for 1e6 cells;
 - ``check_mesh(engine="numpy")``, the same without the compiled kernel;
 - the peer: VTK's ``vtkMeshQuality`` alone (scaled Jacobian and volume, the two measures
@@ -22,7 +22,7 @@ from hexmap.mesh.check import check_mesh
 from hexmap.mesh.quality import cell_quality
 from hexmap.meshing import samples
 
-#: The issue's target for 1e6 cells, seconds.
+#: The target for 1e6 cells, seconds.
 TARGET_S = 10
 
 

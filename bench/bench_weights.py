@@ -6,7 +6,7 @@ On the (n, n, n) projective grid of hexmap.meshing.samples (1e6 cells by default
 --repeat runs, after a small warm-up):
 
 - ``hexahedral_weights(corners)`` (closest) followed by ``CellMaps(corners, weights)``: the
-  issue-3 target is under 2 s for 1e6 cells; each part is also timed alone, and
+  target is under 2 s for 1e6 cells; each part is also timed alone, and
   ``CellMaps(corners)`` (weights computed in the same pass) where the library offers it;
 - ``trilinear_distances(corners, weights)`` (what ``hexmap weights`` adds per cell);
 - the peer: pyvista's ``cell_quality("scaled_jacobian")`` (vtkCellQuality) on the same grid,
@@ -27,7 +27,7 @@ import hexmap
 from hexmap.cell.deviation import trilinear_distances
 from hexmap.meshing import samples
 
-#: The issue's target for 1e6 cells, seconds.
+#: The target for 1e6 cells, seconds (docs/weights.md).
 TARGET_S = 2
 
 

@@ -1,10 +1,7 @@
 """Random Configuration 1 cells and planar meshes for the weight / mapping / conforming tests.
 
-Not a test module (pytest collects only ``test_*.py``).  pytest runs with
-``--import-mode=importlib``, so test files load this one with :func:`load` below::
-
-    import importlib.util, pathlib, sys
-    ...
+Not a test module (pytest collects only ``test_*.py``); ``conftest.py`` puts this folder on
+``sys.path``, so test files ``import cells``.
 
 Every generator takes a seeded ``numpy.random.Generator`` and returns corners
 ``(n, 8, 3)`` in VTK_HEXAHEDRON order.  Families (``family_corners``):

@@ -6,7 +6,7 @@ from pathlib import Path
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 
 #: hexmap (trilinear Newton to ~1e-15 in stu) vs scikit-fem's probes (its own Newton):
-#: the issue's agreement target.
+#: the agreement hexmap promises (docs/locate.md).
 SKFEM_AGREEMENT = 1e-10
 
 

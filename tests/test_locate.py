@@ -22,7 +22,7 @@ from hexmap.meshing.tetsplit import tet_volumes, tets_to_hexes
 from hexmap.query.locator import Locator, locate
 
 #: stu agreement between two evaluations of the same closed form (kernel vs numpy, or the
-#: exact projective oracle): ~10 flops on O(1) values, so a few ulps; 1e-12 is the issue's
+#: exact projective oracle): ~10 flops on O(1) values, so a few ulps; 1e-12 is the documented
 #: round-trip target and leaves a 1000x margin.
 STU_TOL = 1e-12
 

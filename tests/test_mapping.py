@@ -28,7 +28,7 @@ EPS = np.finfo(np.float64).eps
 #: (thin/stretched flat cells included: their D's are nearly singular determinants).
 ROUNDTRIP_ULPS = 1024
 
-#: The issue's absolute target: round trips exact to 1e-12 wherever the cell is not
+#: The project's absolute target: round trips exact to 1e-12 wherever the cell is not
 #: ill-conditioned (kappa <= KAPPA_WELL) and near the origin; measured <= 8.2e-13 over 200
 #: seeds (planar family).  At kappa ~1e3 the error is eps * kappa * ~280 ~ 4e-12 (stretched
 #: cells, measured 3.6e-12), so the absolute target is only asserted up to kappa 1e2.
@@ -182,7 +182,7 @@ def test_projective_box_inverse_is_the_projective_inverse(seed, ratio, strategy)
 
 @pytest.mark.parametrize("family", ["projective", "planar", "tetsplit"])
 def test_level_sets_are_planes(family):
-    # s = const is a plane of the pencil sigma0, sigma1 (MATH.md): points with one fixed
+    # s = const is a plane of the pencil sigma0, sigma1 (docs/theory.md): points with one fixed
     # reference coordinate are coplanar, although the map is not affine.
     rng = np.random.default_rng(13)
     corners = cells.family_corners(family, rng, 10)

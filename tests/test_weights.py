@@ -57,7 +57,7 @@ def weights_for(corners, strategy, rng):
 
 
 def theorem2(d, free):
-    """Theorem 2 written out from MATH.md, independently of the library: ``D (n, 8)`` and
+    """Theorem 2 written out from docs/theory.md, independently of the library: ``D (n, 8)`` and
     ``free (n, 4)`` (w000, w100, w010, w001) -> ``(n, 8)`` weights."""
     c = free[:, 0] / d[:, 0]
     alpha = free[:, 1] / d[:, 1] / c
@@ -97,7 +97,7 @@ def test_weights_positive_and_birational(family, strategy):
 
 
 def test_projective_images_of_boxes_are_config1():
-    # MATH.md: a bounded convex projective image of a box satisfies Configuration 1, even with
+    # docs/theory.md: a bounded convex projective image of a box satisfies Configuration 1, even with
     # denominators varying by a factor 10 over the box.
     boxes = cells.ProjectiveBoxes(np.random.default_rng(1), 200, ratio=10.0)
     cls = geometry.classify_cells(boxes.corners)

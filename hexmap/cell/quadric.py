@@ -7,7 +7,7 @@ point ``V`` (homogeneous, ``V in R^4``; ``V[0] = 0`` when the edges are parallel
 4-vectors ``a`` with ``a(X) = a . X`` for homogeneous ``X = (1, x, y, z)``; normals
 ``n(a) = a[1:]``; ``sigma``, ``tau`` are oriented inward.
 
-Formulas as implemented (paper section 4, MATH.md "Theorem 3")
+Formulas as implemented (paper section 4; ``docs/theory.md``, "Theorem 3")
 -------------------------------------------------------------
 * ``V``, ``W``: an orthonormal basis of the line ``tau0 ∩ tau1`` (the null space of
   ``[tau0; tau1]``) with ``V`` the point of it closest to ``sigma0 ∩ sigma1``.
@@ -21,8 +21,9 @@ Formulas as implemented (paper section 4, MATH.md "Theorem 3")
 * ``G[i,j,k] = Delta[i,j,k] / delta[i,k]``.  (4.3) reads ``w[i,j,k] = alpha^i beta^j gamma^k
   G[i,j,k] w000 / G[0,0,0]`` with ``alpha = (w100 / G100) / (w000 / G000)`` and likewise
   ``beta``, ``gamma``: Theorem 2's formula with ``D`` replaced by ``G``; in Configuration 2,
-  ``G`` alternates in sign along each axis ((4.4), (4.7), (4.8)), so ``alpha, beta, gamma < 0``
-  and all weights are positive.  ``G`` does not depend on ``Q``, nor on how any plane is scaled.
+  ``G`` alternates in sign along the two planar axes ((4.4), (4.7)) but not along the
+  quadric axis (4.8), so ``alpha, beta < 0`` and ``gamma > 0`` (for the quadric axis u; the
+  constant of the quadric axis is the positive one) and all weights are positive.  ``G`` does not depend on ``Q``, nor on how any plane is scaled.
 * Inverse: ``s = sigma0 / (sigma0 - alpha sigma1)``, ``t = tau0 / (tau0 - beta tau1)``,
   ``u = D0 / (D0 - gamma D1)`` with
   ``Dk(x) = sigma1(x) v[0,k](x) / delta[0,k] - eps sigma0(x) v[1,k](x) / delta[1,k]``.

@@ -219,7 +219,8 @@ def read_points(path):
 def iter_points(path, chunk_size=STREAM_CHUNK):
     """Read a points file (formats and rules of :func:`read_points`) in chunks.
 
-    .npy files are memory-mapped and .csv files parsed ``chunk_size`` lines at a time, so
+    .npy files are read ``chunk_size`` rows at a time from the file (Fortran-ordered ones
+    through a read-only memory map) and .csv files parsed ``chunk_size`` lines at a time, so
     memory stays bounded by the chunk whatever the file size.  VTK files (.vtp, .vtu, .vtk,
     .vts) are read whole (VTK's readers load the whole file) and then handed out in chunks.
     The file's format and layout (NPY shape and dtype, CSV header) are checked now; a bad

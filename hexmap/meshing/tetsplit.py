@@ -5,7 +5,7 @@ spanned by ``a``, the midpoints of its three edges, the centroids of its three f
 the tetrahedron's centroid.  In barycentric coordinates ``lambda`` the hexahedron of ``a``
 is ``{lambda_a >= lambda_b, lambda_a >= lambda_c, lambda_a >= lambda_d}``: the tetrahedron
 cut by three half-spaces, so its faces are exactly planar and it is convex -- every cell is
-in Configuration 1 (MATH.md, "Meshes").  Its corners in VTK_HEXAHEDRON order are::
+in Configuration 1 (``docs/theory.md``, "Meshes").  Its corners in VTK_HEXAHEDRON order are::
 
     0: a          1: m_ab       3: m_ac       4: m_ad          (i, j, k) axes along ab, ac, ad
     2: f_abc      5: f_abd      7: f_acd      6: centroid
