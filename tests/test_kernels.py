@@ -1,0 +1,277 @@
+"""Every compiled kernel against its numpy twin, at sizes that reach every branch.
+
+The kernels of ``hexmap.cell._kernels`` and ``hexmap.query._kernels`` are loops over
+documented numpy formulas.  Each case below builds inputs, runs the kernel and the numpy
+formula written independently here (or the library's numpy path), and compares.  A test
+(``test_every_kernel_has_a_twin``) fails when a kernel is added without a case.
+"""
+
+import inspect
+
+import numpy as np
+import pytest
+
+from hexmap.cell import _kernels as ck
+from hexmap.cell import geometry
+from hexmap.cell import reference as ref
+from hexmap.cell import weights as hw
+from hexmap.cell.deviation import trilinear_distances
+from hexmap.cell.mapping import bernstein, bernstein_gradient
+from hexmap.meshing.samples import projective_grid
+from hexmap.query import _kernels as qk
+from hexmap.query.locator import NEWTON_STEP_TOL, Locator
+
+#: Kernel and numpy twin evaluate the same formula in another order: a few ulps of O(1)
+#: values, amplified at most by the conditioning of thin cells in these inputs.
+RTOL = 1e-11
+
+import cells  # noqa: E402  (tests/cells.py, via conftest)
+
+
+def _corners(n, seed=0):
+    rng = np.random.default_rng(seed)
+    fams = ("projective", "planar", "thin", "tetsplit")
+    parts = [cells.family_corners(f, rng, max(1, n // len(fams))) for f in fams]
+    c = np.concatenate(parts)[:n]
+    # One warped, one inverted and one collapsed cell: the classify branches.
+    c[0, 6] += 0.05 * (c[0, 6] - c[0, 0])
+    c[1] = c[1][[4, 5, 6, 7, 0, 1, 2, 3]]
+    c[2, 1] = c[2, 0]
+    return c
+
+
+def case_classify():
+    corners = _corners(64)
+    n = len(corners)
+    fast, planes = geometry.classify_compiled(corners.reshape(-1, 3),
+                                              np.arange(8 * n).reshape(n, 8), planes=True)
+    slow = geometry.classify_cells(corners)
+    assert set(fast.status.tolist()) >= {0, 1, 3, 4}
+    np.testing.assert_array_equal(fast.status, slow.status)
+    for name in ("warp_rel", "volume", "size", "min_margin", "min_edge"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=RTOL,
+                                   atol=1e-14, err_msg=name)
+    local = corners - corners[:, :1]
+    want, ok = geometry.face_planes(local)
+    np.testing.assert_allclose(planes[ok], want[ok], rtol=RTOL, atol=1e-14)
+
+
+def case_corner_determinants(monkeypatch):
+    corners = _corners(hw.COMPILED_MIN_CELLS + 5)
+    monkeypatch.setattr(hw, "COMPILED_MIN_CELLS", 10 ** 12)
+    numpy_path = hw.corner_determinants(corners)
+    monkeypatch.setattr(hw, "COMPILED_MIN_CELLS", 1)
+    compiled = hw.corner_determinants(corners)
+    np.testing.assert_allclose(compiled, numpy_path, rtol=RTOL, atol=1e-15, equal_nan=True)
+
+
+def case_deviation():
+    mesh, _ = projective_grid((3, 2, 2), seed=3)
+    corners = mesh.corners
+    w = hw.hexahedral_weights(corners).weights
+    weights = w * np.exp(np.random.default_rng(1).uniform(-1, 1, w.shape))
+    np.testing.assert_allclose(trilinear_distances(corners, weights, engine="numba"),
+                               trilinear_distances(corners, weights, engine="numpy"),
+                               rtol=RTOL, atol=1e-15)
+
+
+def case_corner_growth():
+    corners = _corners(32)[3:]
+    planes, ok = geometry.face_planes(corners - corners[:, :1])
+    planes = planes[ok.all(axis=1)]
+    got = qk.corner_growth(np.ascontiguousarray(planes), ref.FACES_CONTAINING)
+    normals = planes[:, ref.FACES_CONTAINING, 1:]                        # (n, 8, 3, 3)
+    want = np.abs(np.linalg.solve(normals, np.ones(normals.shape[:3])[..., None])).max(axis=(1, 2, 3))
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def _locator_inputs(seed=0, k=3000):
+    mesh, _ = projective_grid((6, 5, 4), seed=seed)
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = rng.uniform(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo), (k, 3))
+    pts[:50] = mesh.points[rng.integers(0, mesh.n_points, 50)]     # shared vertices: ties
+    pts[50, 1] = np.nan
+    return mesh, pts
+
+
+def case_locate_points():
+    # locate_points, spatial_order, gather_rows, scatter_results: the numba engine against
+    # the numpy engine of the same Locator (same index, numpy candidate tests).
+    mesh, pts = _locator_inputs()
+    fast = Locator(mesh).locate(pts)
+    slow = Locator(mesh, engine="numpy").locate(pts)
+    np.testing.assert_array_equal(fast.cell_ids, slow.cell_ids)
+    assert (fast.cell_ids >= 0).sum() > 400 and (fast.cell_ids < 0).sum() > 100
+    np.testing.assert_allclose(fast.stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
+
+
+def case_spatial_order():
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-1, 2, (500, 3))
+    pts[7, 2] = np.inf
+    lo, inv_h, dims = np.zeros(3), 4.0, np.array([4, 3, 5])
+    order = qk.spatial_order(pts, lo, inv_h, dims)
+    idx = np.clip(np.floor((np.nan_to_num(pts, posinf=0) - lo) * inv_h).astype(int), 0, dims - 1)
+    key = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
+    key[~np.isfinite(pts).all(axis=1)] = dims.prod()
+    np.testing.assert_array_equal(order, np.argsort(key, kind="stable"))
+    out = np.empty_like(pts)
+    qk.gather_rows(pts, order, out)
+    np.testing.assert_array_equal(out, pts[order])
+    cell_s, stu_s = np.arange(500) * 3, out * 2
+    cell, stu = np.empty(500, np.int64), np.empty_like(pts)
+    qk.scatter_results(order, cell_s, stu_s, cell, stu)
+    np.testing.assert_array_equal(cell[order], cell_s)
+    np.testing.assert_array_equal(stu[order], stu_s)
+    rows = np.empty((500, 2))
+    qk.scatter_rows(order, stu_s[:, :2].copy(), rows)
+    np.testing.assert_array_equal(rows[order], stu_s[:, :2])
+
+
+def case_index_build():
+    # fill_bins + sort_bins: a counting sort by bin, then by decreasing priority, ties in
+    # entry order -- numpy's stable lexsort of (bin, -priority).
+    rng = np.random.default_rng(5)
+    m, n_bins = 400, 37
+    bins = rng.integers(0, n_bins, m)
+    cell = rng.integers(0, 1000, m).astype(np.int32)
+    prio = rng.integers(0, 5, m).astype(np.float32)         # many ties
+    start = np.zeros(n_bins + 1, np.int64)
+    np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
+    cl, pr = np.empty(m, np.int32), np.empty(m, np.float32)
+    qk.fill_bins(bins, cell, prio, start, cl, pr)
+    qk.sort_bins(start, cl, pr)
+    order = np.lexsort((-prio, bins))
+    np.testing.assert_array_equal(cl, cell[order])
+    np.testing.assert_array_equal(pr, prio[order])
+
+
+def case_level_entries():
+    # level_entries against its definition: keep bin (ix, iy, iz) of cell c unless the bin
+    # box lies beyond a face plane by more than 2 eps; depth = min_f S_f(centre) / h.
+    mesh, _ = projective_grid((3, 3, 2), seed=2)
+    loc = Locator(mesh)
+    h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
+    go = mesh.points.min(axis=0) - 0.1
+    lo_box, hi_box = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+    blo = np.floor((lo_box - go) / h).astype(np.int64)
+    bhi = np.floor((hi_box - go) / h).astype(np.int64)
+    lvl_lo = blo.min(axis=0)
+    blo, bhi = blo - lvl_lo, bhi - lvl_lo
+    dims = bhi.max(axis=0) + 1
+    ids = np.arange(mesh.n_cells)
+    key, cell, depth = qk.level_entries(ids, blo, bhi, dims, go, h, lvl_lo, loc.origin,
+                                        loc.planes, loc.eps)
+    want = []
+    for c in ids:
+        for iz in range(blo[c, 2], bhi[c, 2] + 1):
+            for iy in range(blo[c, 1], bhi[c, 1] + 1):
+                for ix in range(blo[c, 0], bhi[c, 0] + 1):
+                    centre = go + (np.array([ix, iy, iz]) + lvl_lo + 0.5) * h - loc.origin[c]
+                    S = loc.planes[c, :, 0] + loc.planes[c, :, 1:] @ centre
+                    reach = 0.5 * h * np.abs(loc.planes[c, :, 1:]).sum(axis=1)
+                    if np.all(S + reach * (1 + 1e-12) >= -2 * loc.eps[c]):
+                        want.append((ix + dims[0] * (iy + dims[1] * iz), c, S.min() / h))
+    want = np.array(want)
+    assert len(want) < (np.prod(bhi - blo + 1, axis=1)).sum()       # some were dropped
+    np.testing.assert_array_equal(key, want[:, 0].astype(np.int64))
+    np.testing.assert_array_equal(cell, want[:, 1].astype(np.int32))
+    np.testing.assert_allclose(depth, want[:, 2], rtol=1e-6, atol=1e-7)
+
+
+def case_trilinear_newton():
+    # Newton on the trilinear map against Newton written with mapping's numpy basis and
+    # gradient (unit weights), from the same starting points, same stopping rule.
+    mesh, _ = projective_grid((2, 2, 2), seed=6)
+    rng = np.random.default_rng(6)
+    k = 200
+    cid = rng.integers(0, mesh.n_cells, k)
+    cid[0] = -1
+    target_stu = rng.uniform(0, 1, (k, 3))
+    corners = mesh.corners
+    x = np.einsum("kv,kvi->ki", bernstein(target_stu), corners[cid])
+    stu0 = np.clip(target_stu + rng.uniform(-0.2, 0.2, (k, 3)), 0, 1)
+    size = geometry.cell_sizes(corners)
+    out, it, conv = np.empty((k, 3)), np.empty(k, np.int64), np.empty(k, bool)
+    origin = np.ascontiguousarray(corners[:, 0])
+    qk.trilinear_newton(x, cid, stu0, np.ascontiguousarray(corners), origin, size, 20,
+                        NEWTON_STEP_TOL, out, it, conv)
+    assert np.isnan(out[0]).all() and not conv[0]
+    s = stu0[1:].copy()
+    for _ in range(20):
+        q = corners[cid[1:]] - origin[cid[1:], None]
+        r = (x[1:] - origin[cid[1:]]) - np.einsum("kv,kvi->ki", bernstein(s), q)
+        J = np.einsum("kvi,kva->kia", q, bernstein_gradient(s))
+        s = s + np.linalg.solve(J, r[..., None])[..., 0]
+    assert conv[1:].all()
+    np.testing.assert_allclose(out[1:], s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(out[1:], target_stu[1:], rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("rational", [False, True])
+def case_interpolate(rational):
+    mesh, _ = projective_grid((3, 2, 2), seed=7)
+    w = hw.hexahedral_weights(mesh.corners).weights
+    rng = np.random.default_rng(7)
+    k = 300
+    cid = rng.integers(-1, mesh.n_cells, k)
+    stu = rng.uniform(0, 1, (k, 3))
+    values = rng.standard_normal((mesh.n_points, 2))
+    out = np.empty((k, 2))
+    qk.interpolate(cid, stu, w, rational, mesh.cells, values, np.nan, out)
+    ok = cid >= 0
+    b = bernstein(stu[ok]) * (w[cid[ok]] if rational else 1.0)
+    want = np.einsum("kv,kvj->kj", b / b.sum(axis=1, keepdims=True), values[mesh.cells[cid[ok]]])
+    np.testing.assert_allclose(out[ok], want, rtol=RTOL, atol=1e-14)
+    assert np.isnan(out[~ok]).all()
+    cvals = rng.standard_normal((mesh.n_cells, 3))
+    got = np.empty((k, 3))
+    qk.gather_cells(cid, cvals, np.nan, got)
+    np.testing.assert_array_equal(got[ok], cvals[cid[ok]])
+    assert np.isnan(got[~ok]).all()
+
+
+#: kernel -> the case that checks it.
+TWINS = {
+    ck.classify_kernel: case_classify,
+    ck.corner_determinants_kernel: case_corner_determinants,
+    ck.deviation_kernel: case_deviation,
+    qk.corner_growth: case_corner_growth,
+    qk.locate_points: case_locate_points,
+    qk.spatial_order: case_spatial_order,
+    qk.gather_rows: case_spatial_order,
+    qk.scatter_results: case_spatial_order,
+    qk.scatter_rows: case_spatial_order,
+    qk.fill_bins: case_index_build,
+    qk.sort_bins: case_index_build,
+    qk.level_entries: case_level_entries,
+    qk.trilinear_newton: case_trilinear_newton,
+    qk.interpolate: case_interpolate,
+    qk.gather_cells: case_interpolate,
+}
+
+
+def _public_kernels(module):
+    return [f for name, f in vars(module).items()
+            if hasattr(f, "py_func") and not name.startswith("_")]
+
+
+def test_every_kernel_has_a_twin():
+    kernels = _public_kernels(ck) + _public_kernels(qk)
+    missing = [k.__name__ for k in kernels if k not in TWINS]
+    assert not missing, f"kernels without a numpy twin in this file: {missing}"
+
+
+@pytest.mark.parametrize("case", sorted(set(TWINS.values()), key=lambda f: f.__name__),
+                         ids=lambda f: f.__name__[5:])
+def test_kernel_matches_numpy_twin(case, monkeypatch):
+    marks = getattr(case, "pytestmark", [])
+    params = [{}]
+    if marks:
+        (mark,) = marks
+        params = [{mark.args[0]: v} for v in mark.args[1]]
+    for kw in params:
+        if "monkeypatch" in inspect.signature(case).parameters:
+            kw = dict(kw, monkeypatch=monkeypatch)
+        case(**kw)
