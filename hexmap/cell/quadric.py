@@ -83,11 +83,18 @@ DEFAULT_Q = (-1.0, 1.0)
 class QuadricWeightResult(NamedTuple):
     """Birational weights of type (1,1,2) (and permutations) of a set of cells.
 
-    weights : (n, 8) float, VTK corner order; NaN where not ``valid``.
-    alpha, beta, gamma : (n,) float, the constants of the caller's axes s, t, u (the one of
-        the quadric axis is the paper's gamma); negative; NaN where not ``valid``.
-    valid : (n,) bool, cells in Configuration 2 for ``axis``.
-    axis : (n,) int, the axis of the quadric face pair (0 = s, 1 = t, 2 = u); -1 if invalid.
+    Attributes
+    ----------
+    weights : (n, 8) float
+        VTK corner order; NaN where not ``valid``.
+    alpha, beta, gamma : (n,) float
+        The constants of the caller's axes s, t, u (the one of the quadric axis is the
+        paper's gamma): negative for the two planar axes, positive for the quadric axis;
+        NaN where not ``valid``.
+    valid : (n,) bool
+        Cells in Configuration 2 for ``axis``.
+    axis : (n,) int
+        The axis of the quadric face pair (0 = s, 1 = t, 2 = u); -1 if invalid.
     """
 
     weights: np.ndarray

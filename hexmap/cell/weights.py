@@ -67,12 +67,17 @@ COMPILED_MIN_CELLS = 20_000
 
 
 class WeightResult(NamedTuple):
-    """Birational weights of a set of cells.
+    """Birational weights of a set of cells (Theorem 2).
 
-    weights : (n, 8) float, VTK corner order; NaN where not ``valid``.
-    alpha, beta, gamma : (n,) float, the constants of the inverse map (negative in
-        Configuration 1); NaN where not ``valid``.
-    valid : (n,) bool, cells in Configuration 1 (Theorem 2 applies).
+    Attributes
+    ----------
+    weights : (n, 8) float
+        VTK corner order; NaN where not ``valid``.
+    alpha, beta, gamma : (n,) float
+        The constants of the inverse map (negative in Configuration 1); NaN where not
+        ``valid``.
+    valid : (n,) bool
+        Cells in Configuration 1 (Theorem 2 applies).
     """
 
     weights: np.ndarray
@@ -185,6 +190,22 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     WeightResult
         ``(weights, alpha, beta, gamma, valid)``; cells outside Configuration 1 have
         ``valid = False`` and NaN weights and constants (never silent garbage).
+
+    Examples
+    --------
+    A projective image of a box: the weights make the rational map invert exactly.
+
+    >>> import numpy as np
+    >>> import hexmap
+    >>> from hexmap.meshing.samples import projective_grid
+    >>> mesh, _ = projective_grid((2, 2, 2), seed=1)
+    >>> res = hexmap.hexahedral_weights(mesh.corners)
+    >>> bool(res.valid.all()), bool((res.weights > 0).all())
+    (True, True)
+    >>> stu = np.full((mesh.n_cells, 3), 0.3)
+    >>> x = hexmap.forward(mesh.corners, res.weights, stu)
+    >>> bool(np.abs(hexmap.inverse(mesh.corners, res.weights, x) - stu).max() < 1e-12)
+    True
     """
     corners = check_corners(corners)
     d, valid = cell_determinants(corners, tol=tol)

@@ -73,6 +73,17 @@ def read(path, *, keep_other=True):
     MeshFileNotFoundError, MeshFormatError (unknown extension, corrupt file),
     InvalidMeshError (no hexahedra, bad indices, NaN/inf points, empty structured grid),
     MissingDependencyError (a format whose optional package is not installed).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import hexmap
+    >>> from hexmap.meshing.samples import box_grid
+    >>> path = os.path.join(tempfile.mkdtemp(), "box.vtu")
+    >>> hexmap.write(path, box_grid((2, 3, 4)))
+    >>> mesh = hexmap.read(path)
+    >>> mesh.n_cells, mesh.n_points, mesh.structured_shape
+    (24, 60, (2, 3, 4))
     """
     path = _existing(path)
     suffix = path.suffix.lower()

@@ -370,6 +370,15 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     Returns
     -------
     CheckReport
+
+    Examples
+    --------
+    >>> import hexmap
+    >>> from hexmap.meshing.samples import projective_grid
+    >>> mesh, _ = projective_grid((3, 3, 3))
+    >>> report = hexmap.check_mesh(mesh, quality=False)
+    >>> report.ok, report.to_dict()["n_config1_cells"]
+    (True, 27)
     """
     start = time.perf_counter()
     report = progress or (lambda pct: None)

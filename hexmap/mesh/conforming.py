@@ -52,14 +52,23 @@ from hexmap.tolerances import TOL
 class ConformingResult(NamedTuple):
     """Result of :func:`conforming_weights`.
 
-    weights : (n, 8) float, birational per cell (NaN where not valid).
-    alpha, beta, gamma : (n,) float.
-    valid : (n,) bool, Configuration 1 cells.
-    point_mismatch : (p,) float, spread of log weight per point (0 for unshared points).
-    face_mismatch : (f,) float, proportionality mismatch per interior face (NaN next to a
-        cell outside Configuration 1, which has no weights).
-    faces : (f, 2) int, the two cells of each interior face (rows of ``face_mismatch``).
-    iterations : int, refinement steps used.
+    Attributes
+    ----------
+    weights : (n, 8) float
+        Birational per cell (NaN where not valid).
+    alpha, beta, gamma : (n,) float
+        The constants of each cell's inverse (negative; NaN where not valid).
+    valid : (n,) bool
+        Configuration 1 cells.
+    point_mismatch : (p,) float
+        Spread of log weight per point (0 for unshared points).
+    face_mismatch : (f,) float
+        Proportionality mismatch per interior face (NaN next to a cell outside
+        Configuration 1, which has no weights).
+    faces : (f, 2) int
+        The two cells of each interior face (rows of ``face_mismatch``).
+    iterations : int
+        Refinement steps used.
     """
 
     weights: np.ndarray

@@ -48,8 +48,18 @@ class SurfaceWarning(UserWarning):
 class SurfaceReport(NamedTuple):
     """What :func:`check_surface` found.
 
-    ``n_open_edges``: edges used by one triangle; ``n_nonmanifold_edges``: edges used by
-    three or more; ``n_degenerate_faces``: triangles of (relative) zero area.
+    Attributes
+    ----------
+    n_points, n_faces : int
+        Size of the surface.
+    n_open_edges : int
+        Edges used by one triangle.
+    n_nonmanifold_edges : int
+        Edges used by three or more.
+    n_degenerate_faces : int
+        Triangles of (relative) zero area.
+    diagonal : float
+        The bounding-box diagonal (the length the relative tests refer to).
     """
 
     n_points: int
@@ -67,11 +77,20 @@ class SurfaceReport(NamedTuple):
 class MeshingResult(NamedTuple):
     """Result of :func:`surface_to_hexes` / :func:`volume_to_hexes`.
 
-    ``mesh``: the hexahedral :class:`~hexmap.Mesh` (cell data ``source_cell``: the tet or
-    input cell each hexahedron comes from); ``tet_points``, ``tet_cells``: the tetrahedra
-    that were split; ``timings``: seconds per stage; ``surface``: the
-    :class:`SurfaceReport` (None for volume input); ``n_nonconforming``: quad faces of kept
-    hexahedra that face a split wedge or pyramid.
+    Attributes
+    ----------
+    mesh : Mesh
+        The hexahedral mesh (cell data ``source_cell``: the tet or input cell each
+        hexahedron comes from).
+    tet_points : (p, 3) float
+    tet_cells : (m, 4) int
+        The tetrahedra that were split.
+    timings : dict
+        Seconds per stage.
+    surface : SurfaceReport or None
+        The input surface's report (None for volume input).
+    n_nonconforming : int
+        Quad faces of kept hexahedra that face a split wedge or pyramid.
     """
 
     mesh: Mesh

@@ -392,6 +392,18 @@ class Locator:
         -------
         LocateResult
             Unpacks as ``cell_ids (k,) int64, stu (k, 3) float``.
+
+        Examples
+        --------
+        >>> import hexmap
+        >>> from hexmap.meshing.samples import box_grid
+        >>> loc = hexmap.Locator(box_grid((2, 2, 2)))
+        >>> cell_ids, stu = loc.locate([[0.25, 0.25, 0.75], [2.0, 0.5, 0.5]])
+        >>> cell_ids.tolist(), stu[0].round(12).tolist()
+        ([4, -1], [0.5, 0.5, 0.5])
+        >>> res = loc.locate([[2.0, 0.5, 0.5]], outside="nearest")
+        >>> int(res.cell_ids[0]), bool(res.inside[0]), float(res.distance[0])
+        (1, False, 1.0)
         """
         with self._lock:                # the workspace is shared: one call at a time
             return self._locate(points, coords, outside, chunk_size, progress, max_iter)

@@ -77,6 +77,18 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
         For a Mesh target: a copy of it with the sampled arrays added to its point data.
         For points: ``{name: (k, ...) float64}`` plus ``valid (k,) uint8`` and
         ``cell_id (k,) int64``.
+
+    Examples
+    --------
+    An affine field is interpolated exactly:
+
+    >>> import hexmap
+    >>> from hexmap.meshing.samples import box_grid
+    >>> mesh = box_grid((2, 2, 2))
+    >>> mesh.point_data["f"] = 1 + 2 * mesh.points[:, 0] - mesh.points[:, 2]
+    >>> out = hexmap.sample(mesh, [[0.3, 0.6, 0.2], [5.0, 0.0, 0.0]])
+    >>> out["f"].round(12).tolist(), out["valid"].tolist(), out["cell_id"].tolist()
+    ([1.4, nan], [1, 0], [2, -1])
     """
     if not isinstance(source, Mesh):
         raise InvalidArgumentError(f"`source` must be a hexmap.Mesh; got "
