@@ -303,6 +303,12 @@ def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
             writer.SetFileTypeToBinary()
         else:
             writer.SetFileTypeToASCII()
+    run_writer(writer, data, tmp, path)
+
+
+def run_writer(writer, data, tmp, path):
+    """Write ``data`` with the VTK ``writer`` to the temporary ``tmp``; VTK's errors and a
+    failed write become a :class:`MeshFormatError` naming the final ``path``."""
     with _vtk_errors(path, "write"):
         writer.SetFileName(str(tmp))
         writer.SetInputData(data)

@@ -28,7 +28,7 @@ from hexmap.errors import InvalidArgumentError, MeshFormatError
 from hexmap.mesh.mesh import Mesh
 
 from ._vtk import _vtk_array_ready as _vtk_ready
-from ._vtk import configure_xml_writer
+from ._vtk import configure_xml_writer, run_writer
 
 #: VTK cell type id of VTK_BEZIER_HEXAHEDRON.
 VTK_BEZIER_HEXAHEDRON = 79
@@ -138,7 +138,6 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     from vtkmodules.util.numpy_support import numpy_to_vtk
 
     from . import atomic_output
-    from ._vtk import _vtk_errors
 
     path = Path(path)
     _check_suffix(path, "written")
@@ -192,13 +191,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     writer = vtk.vtkXMLUnstructuredGridWriter()
     configure_xml_writer(writer, binary)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
-        with _vtk_errors(path, "write"):
-            writer.SetFileName(str(tmp))
-            writer.SetInputData(ug)
-            ok = writer.Write()
-        if not ok:
-            raise MeshFormatError(f"{path}: VTK could not write it; check the folder is "
-                                  "writable and has space.")
+        run_writer(writer, ug, tmp, path)
     n_used = len(np.unique(cells))
     return {"n_cells": int(len(cells)), "n_points": int(len(copy_point)),
             "n_mesh_points": int(n_used), "n_duplicated": int(
