@@ -45,9 +45,10 @@ from .geometry import cell_geometry
 
 #: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
 DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
-_PINV = np.linalg.pinv(DESIGN)                       # (4, 8)
+#: (4, 8) float: its pseudo-inverse (least-squares fit of (theta0, theta) to 8 log values).
+DESIGN_PINV = np.linalg.pinv(DESIGN)
 #: (8, 8) float: projector onto the log-affine functions of (i, j, k).
-AFFINE_PROJECTOR = DESIGN @ _PINV
+AFFINE_PROJECTOR = DESIGN @ DESIGN_PINV
 
 STRATEGIES = ("closest", "unit", "conforming")
 
@@ -221,7 +222,7 @@ def weights_from_determinants(d, valid, free=None, strategy="closest"):
     if free is not None:
         theta = _free_to_theta(free, n, log_abs_d, valid)
     elif strategy == "closest":
-        theta = -rows_times(log_abs_d, _PINV.T)
+        theta = -rows_times(log_abs_d, DESIGN_PINV.T)
     elif strategy == "unit":
         theta = _free_to_theta(np.ones(4), n, log_abs_d, valid)
     elif strategy == "conforming":

@@ -141,9 +141,9 @@ def run(args):
     tol = tolerances(args)
     guard_output(args.output, args.mesh)
     if args.bezier:
-        from hexmap.io.bezier import _check_suffix
+        from hexmap.io.bezier import check_bezier_path
         guard_output(args.bezier, args.mesh, what="--bezier")
-        _check_suffix(args.bezier, "written")
+        check_bezier_path(args.bezier, "written")
         if Path(args.bezier).resolve() == Path(args.output).resolve():
             raise InvalidArgumentError("--bezier and -o name the same file; give two paths.")
     mesh = hexmap.read(args.mesh)

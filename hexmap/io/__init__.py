@@ -34,7 +34,7 @@ from hexmap.errors import (
 )
 
 from ._atomic import atomic_output
-from ._paths import _existing, check_output_path
+from ._paths import existing_file, check_output_path
 from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 
@@ -85,7 +85,7 @@ def read(path, *, keep_other=True):
     >>> mesh.n_cells, mesh.n_points, mesh.structured_shape
     (24, 60, (2, 3, 4))
     """
-    path = _existing(path)
+    path = existing_file(path)
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
         from ._vtk import dataset_to_mesh, read_dataset
@@ -113,7 +113,7 @@ def read_cells(path):
         ``"hexahedron"`` (voxels reordered into it), ``"triangle"``, ...), VTK point order,
         every id checked against ``points``.  A structured grid gives its hexahedra.
     """
-    path = _existing(path)
+    path = existing_file(path)
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
         import pyvista as pv
@@ -222,7 +222,7 @@ def write_like(path, template, point_arrays, protect=()):
     """
     import pyvista as pv
 
-    template = _existing(template)
+    template = existing_file(template)
     suffix = Path(path).suffix.lower()
     if suffix not in LIKE_FORMATS or suffix != template.suffix.lower():
         raise MeshFormatError(f"{path}: write_like keeps the template's format; give a "

@@ -12,7 +12,9 @@ from hexmap.errors import (
 )
 
 
-def _existing(path, what="mesh"):
+def existing_file(path, what="mesh"):
+    """``path`` as a Path, or a :class:`MeshFileNotFoundError` / :class:`MeshFormatError`
+    naming it when it does not exist or is a folder (``what``: the kind of file expected)."""
     path = Path(path)
     if not path.exists():
         raise MeshFileNotFoundError(f"{path}: {what} file not found; check the path and the "

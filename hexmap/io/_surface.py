@@ -8,7 +8,7 @@ import numpy as np
 from hexmap.errors import InvalidMeshError, MeshFormatError
 
 from ._atomic import atomic_output
-from ._paths import _existing
+from ._paths import existing_file
 
 #: File suffixes read as triangle surfaces; everything else is read as a volume mesh.
 SURFACE_SUFFIXES = (".stl", ".ply", ".obj", ".vtp", ".off", ".g", ".byu")
@@ -56,7 +56,7 @@ def read_surface(path):
     faces : (f, 3) int
     """
     import pyvista as pv
-    path = _existing(path, "surface")
+    path = existing_file(path, "surface")
     try:
         data, vtk_said = _read_quietly(pv, path)
     except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content

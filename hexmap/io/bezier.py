@@ -39,7 +39,8 @@ POINT_ID_NAME = "hexmap_point_id"
 CELL_ID_NAME = "hexmap_cell_id"
 
 
-def _check_suffix(path, what):
+def check_bezier_path(path, what):
+    """Refuse a Bézier file name that is not ``.vtu`` (``what``: "read" or "written")."""
     if Path(path).suffix.lower() != ".vtu":
         raise InvalidArgumentError(
             f"{path}: rational Bézier cells can only be {what} as VTK XML .vtu (the legacy "
@@ -140,7 +141,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     from . import atomic_output
 
     path = Path(path)
-    _check_suffix(path, "written")
+    check_bezier_path(path, "written")
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     weights = check_weights(weights, mesh.n_cells)
@@ -226,11 +227,11 @@ def read_bezier(path):
     import pyvista as pv
     from vtkmodules.util.numpy_support import vtk_to_numpy
 
-    from ._paths import _existing
+    from ._paths import existing_file
     from ._vtk import _arrays, read_dataset
 
-    _check_suffix(path, "read")
-    path = _existing(path)
+    check_bezier_path(path, "read")
+    path = existing_file(path)
     ds = pv.wrap(read_dataset(path))
     types = np.asarray(ds.celltypes)
     vcells = ds.GetCells()

@@ -37,7 +37,7 @@ from scipy.sparse.linalg import splu
 from hexmap._validation import check_corners
 from hexmap.cell import reference as ref
 from hexmap.cell.weights import (
-    _PINV,
+    DESIGN_PINV,
     AFFINE_PROJECTOR,
     DESIGN,
     cell_determinants,
@@ -189,7 +189,7 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20):
     iterations = 0
     if vc.size:
         ell, iterations = _solve_point_logs(cells[vc], log_abs_d[vc], p, atol, max_iter)
-        theta[vc] = rows_times(ell[cells[vc]] - log_abs_d[vc], _PINV.T)
+        theta[vc] = rows_times(ell[cells[vc]] - log_abs_d[vc], DESIGN_PINV.T)
     log_abs_d[~valid] = 0.0
     weights = np.exp(log_abs_d + rows_times(theta, DESIGN.T))
     weights[~valid] = np.nan
