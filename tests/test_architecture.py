@@ -77,7 +77,7 @@ def layer(module):
 def test_graph_is_read():
     graph = import_graph()
     assert "hexmap.query.locator" in graph
-    assert "hexmap.cell.mapping" in graph["hexmap.query.locator"]
+    assert "hexmap.cell.maps" in graph["hexmap.query.locator"]
     assert len(graph) > 30
 
 

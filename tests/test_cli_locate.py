@@ -76,7 +76,8 @@ def test_non_configuration_1_mesh_is_refused_naming_the_file(files, verb, capsys
     warped = Path(__file__).resolve().parents[1] / "data" / "warped.vtu"
     assert main([verb, str(warped), str(d / "p.npy"), "-o", str(d / "w.npy")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert f"{warped}: 24 cell(s) are outside Configuration 1 (first ids: [0, 1, 5" in err
+    assert f"{warped}: 24 of 125 cell(s) are not usable: outside Configurations 1 and 2" in err
+    assert "cells 0 (face" in err
     assert "hexmap check" in err and not (d / "w.npy").exists()
 
 
@@ -358,7 +359,9 @@ def test_locate_says_which_cells_it_ignores(tmp_path, capsys):
 
 def test_planarity_tol_for_meshes_far_from_the_origin(tmp_path, capsys):
     # A Delaunay tet split moved to 1e6: rounding the coordinates there warps sliver faces
-    # beyond the default 1e-9 (relative); --planarity-tol lets the user accept them.
+    # beyond the default 1e-9 (relative).  Such a cell with one warped pair is in
+    # Configuration 2, so Theorem 3 locates it; --planarity-tol accepts it as Theorem 2,
+    # and both give the same cells.
     from scipy.spatial import Delaunay
     rng = np.random.default_rng(0)
     p = rng.random((200, 3))
@@ -367,7 +370,11 @@ def test_planarity_tol_for_meshes_far_from_the_origin(tmp_path, capsys):
     np.save(tmp_path / "q.npy", p[:50] * 0.9 + 0.05 + 1e6)
     args = ["locate", str(tmp_path / "far.vtu"), str(tmp_path / "q.npy"),
             "-o", str(tmp_path / "out.npy"), "-q"]
-    assert main(args) == 2
-    assert "--planarity-tol" in capsys.readouterr().err
+    assert main(args) == 0
+    theorem3 = np.load(tmp_path / "out.npy")
     assert main(args + ["--planarity-tol", "1e-6"]) == 0
+    relaxed = np.load(tmp_path / "out.npy")
+    np.testing.assert_array_equal(theorem3["cell_id"], relaxed["cell_id"])
+    for c in "stu":
+        np.testing.assert_allclose(theorem3[c], relaxed[c], rtol=0, atol=1e-6)
     assert main(args + ["--planarity-tol", "-1"]) == 2

@@ -277,9 +277,14 @@ def test_validation():
     with pytest.raises(NotBirationalError):
         Locator(mesh, weights=w)
     bent = mesh.points.copy()
-    bent[6] += [0.3, 0.0, 0.0]                    # face sigma1 no longer planar
-    with pytest.raises(NotBirationalError, match="outside Configuration 1"):
+    bent[6] += [0.3, 0.2, 0.1]                    # three faces no longer planar
+    with pytest.raises(NotBirationalError, match="outside Configurations 1 and 2"):
         Locator(Mesh(bent, mesh.cells))
+    # One warped face (sigma1) and parallel edges along s: Configuration 2, so Theorem 3.
+    bent = mesh.points.copy()
+    bent[6] += [0.3, 0.0, 0.0]
+    loc = Locator(Mesh(bent, mesh.cells))
+    assert loc.maps.theorem.tolist() == [3] and loc.maps.axis.tolist() == [0]
 
 
 def test_sparse_level_is_hashed_and_correct():

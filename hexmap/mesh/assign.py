@@ -17,7 +17,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from hexmap.cell.geometry import CellClassification, classify_compiled
-from hexmap.cell.weights import hexahedral_weights
+from hexmap.cell.maps import theorem_weights
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
@@ -128,7 +128,7 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
         raise InvalidArgumentError(f"`strategy` must be one of {STRATEGIES}; got {strategy!r}.")
     if (strategy == "explicit") != (free is not None):
         raise InvalidArgumentError("`free` weights go with strategy='explicit' (and it needs "
-                                   "them); got strategy={strategy!r} and free="
+                                   f"them); got strategy={strategy!r} and free="
                                    f"{'given' if free is not None else 'None'}.")
     points, cells = _points_cells(mesh)
     n = len(cells)
@@ -144,26 +144,13 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
     conf = None
     if strategy == "conforming":
         from .conforming import conforming_weights
-        conf = res = conforming_weights(points, cells, tol=tol)
-    else:
-        res = hexahedral_weights(corners, free=free,
-                                 strategy="closest" if strategy == "explicit" else strategy,
-                                 tol=tol)
-    weights = res.weights.copy()
-    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
-    kind = np.where(config1, 2, 0).astype(np.int8)
-    axis = np.full(n, -1, dtype=np.int8)
-    if theorem == "auto" and not config1.all():
-        from hexmap.cell.quadric import quadric_weights
-        others = np.flatnonzero(~config1)
-        sub_free = free if free is None or free.ndim == 1 else free[others]
-        q = quadric_weights(corners[others], free=sub_free, tol=tol,
-                            strategy="unit" if strategy == "unit" else "closest")
-        ids = others[q.valid]
-        weights[ids] = q.weights[q.valid]
-        abg[ids] = np.stack([q.alpha, q.beta, q.gamma], axis=1)[q.valid]
-        kind[ids] = 3
-        axis[ids] = q.axis[q.valid]
+        conf = conforming_weights(points, cells, tol=tol)
+    weights, abg, kind, axis = theorem_weights(
+        corners, theorem=theorem, free=free, tol=tol,
+        strategy="unit" if strategy == "unit" else "closest")
+    if conf is not None:
+        weights[config1] = conf.weights[config1]
+        abg[config1] = np.stack([conf.alpha, conf.beta, conf.gamma], axis=1)[config1]
     cell_mm = None
     if conf is not None:
         cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, config1)

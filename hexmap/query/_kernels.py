@@ -270,19 +270,93 @@ def _plane_test(rec, c, x, y, z):
     return ok, v0, v1, v2, v3, v4, v5
 
 
+@njit(cache=True, inline="always")
+def _quadric_test(rec, qrec, c, x, y, z):
+    """The face values of a Theorem 3 cell (``hexmap.cell.maps``): the four planar faces
+    from ``rec[c]``, the quadric pair ``f D_0, -f D_1`` from ``qrec[rec[c, 31]]``; ``ok``
+    when every planar value is ``>= -eps`` and every quadric value ``>= -tol |grad|`` (its
+    first-order distance, in the frame scaled by the cell size)."""
+    r = rec[c]
+    q = qrec[np.int64(r[31])]
+    a = np.int64(q[27])
+    xl = x - r[0]
+    yl = y - r[1]
+    zl = z - r[2]
+    lim = -r[3]
+    v0 = r[4] + r[5] * xl + r[6] * yl + r[7] * zl
+    v1 = r[8] + r[9] * xl + r[10] * yl + r[11] * zl
+    v2 = r[12] + r[13] * xl + r[14] * yl + r[15] * zl
+    v3 = r[16] + r[17] * xl + r[18] * yl + r[19] * zl
+    v4 = r[20] + r[21] * xl + r[22] * yl + r[23] * zl
+    v5 = r[24] + r[25] * xl + r[26] * yl + r[27] * zl
+    if a == 0:
+        ok = min(min(v2, v3), min(v4, v5)) >= lim
+    elif a == 1:
+        ok = min(min(v0, v1), min(v4, v5)) >= lim
+    else:
+        ok = min(min(v0, v1), min(v2, v3)) >= lim
+    if not ok:
+        return False, v0, v1, v2, v3, v4, v5
+    inv = q[26]
+    X = xl * inv
+    Y = yl * inv
+    Z = zl * inv
+    s0 = q[0] + q[1] * X + q[2] * Y + q[3] * Z
+    s1 = q[4] + q[5] * X + q[6] * Y + q[7] * Z
+    e = q[24]
+    f = q[25]
+    tol = r[3] * inv
+    d0, g0 = _quadric_value(q, 8, 16, X, Y, Z, s0, s1, e, f)
+    d1, g1 = _quadric_value(q, 12, 20, X, Y, Z, s0, s1, e, -f)
+    ok = d0 >= -tol * g0 and d1 >= -tol * g1
+    if a == 0:
+        v0, v1 = d0, d1
+    elif a == 1:
+        v2, v3 = d0, d1
+    else:
+        v4, v5 = d0, d1
+    return ok, v0, v1, v2, v3, v4, v5
+
+
+@njit(cache=True, inline="always")
+def _quadric_value(q, o, p, X, Y, Z, s0, s1, e, f):
+    """``f D_k`` and ``|grad D_k|`` at local ``(X, Y, Z)``, ``D_k = s1 a - e s0 b`` with the
+    planes ``a = q[o:o+4]`` (``v[0,k] / delta[0,k]``) and ``b = q[p:p+4]``."""
+    av = q[o] + q[o + 1] * X + q[o + 2] * Y + q[o + 3] * Z
+    bv = q[p] + q[p + 1] * X + q[p + 2] * Y + q[p + 3] * Z
+    g2 = 0.0
+    for i in range(1, 4):
+        g = s1 * q[o + i] + av * q[4 + i] - e * (s0 * q[p + i] + bv * q[i])
+        g2 += g * g
+    return f * (s1 * av - e * s0 * bv), np.sqrt(g2)
+
+
+@njit(cache=True, inline="always")
+def _cell_test(rec, qrec, c, x, y, z):
+    """``(ok, deep_ok, six face values)`` of point ``(x, y, z)`` in cell ``c``: the plane test
+    of a Theorem 2 cell, or :func:`_quadric_test` when ``rec[c, 31] >= 0``.  ``deep_ok``:
+    the values are distances, so a point deep inside may end the search (Theorem 2 only)."""
+    if rec[c, 31] < 0:
+        ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, c, x, y, z)
+        return ok, True, v0, v1, v2, v3, v4, v5
+    ok, v0, v1, v2, v3, v4, v5 = _quadric_test(rec, qrec, c, x, y, z)
+    return ok, False, v0, v1, v2, v3, v4, v5
+
+
 #: Points per block of :func:`locate_points` (a block remembers its last cell).
 BLOCK = 256
 
 
 @njit(cache=True, parallel=True)
 def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, rec, strict, cell_out, stu_out, ncand_out):
+                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
     ``S_f = planes[c, f, 0] + planes[c, f, 1:] . (x - origin[c])``; ``x`` is inside ``c``
     iff ``S_f >= -eps[c]`` for all f (``rec`` packs origin, eps, planes, alpha, beta,
-    gamma per cell, :func:`_plane_test`).
+    gamma per cell, :func:`_plane_test`); a Theorem 3 cell (``rec[c, 31] >= 0``) replaces its
+    quadric pair by the values of :func:`_quadric_test` (``qrec``).
     Among all cells containing ``x`` the lowest id wins, except that a hit with every
     ``S_f > strict`` ends the search at once: ``strict`` bounds how far any cell's
     tolerance zone reaches outside it, so no other cell of a non-overlapping mesh can
@@ -310,8 +384,8 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
             done = not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z))
             if not done and last >= 0 and streak:
                 tested += 1
-                ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, last, x, y, z)
-                if ok and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
+                ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, last, x, y, z)
+                if ok and deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
                     best = last
                     s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
                     done = True
@@ -329,11 +403,11 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                         if best >= 0 and c >= best:
                             continue
                         tested += 1
-                        ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, c, x, y, z)
+                        ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y, z)
                         if ok:
                             best = c
                             s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
-                            if min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
+                            if deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
                                 done = True
                                 break
             cell_out[p] = best

@@ -1,8 +1,8 @@
 """Exact point location: a multi-level bin index, the face-plane inside test, the closed form.
 
 A :class:`Locator` precomputes, once per mesh, the per-cell birational maps
-(:class:`hexmap.cell.mapping.CellMaps`: inward unit face planes, alpha, beta, gamma) and a spatial
-index; :meth:`Locator.locate` then finds, for each point, the cell that contains it and its
+(:class:`hexmap.cell.maps.BirationalMaps`: face planes, the quadric terms of Theorem 3
+cells, the constants of the closed forms) and a spatial index; :meth:`Locator.locate` then finds, for each point, the cell that contains it and its
 reference coordinates ``stu`` with no iteration.  :func:`locate` is the one-shot form.
 
 Inside test and tolerance
@@ -13,6 +13,16 @@ With ``S_f(x) = planes[c, f, 0] + planes[c, f, 1:] . (x - origin[c])`` the signe
 diagonal.  So points on faces, edges, vertices and the mesh boundary are inside, and so are
 points up to ``1e-10`` cell sizes (the default ``TOL.inside``) outside; the rule does not
 depend on where the mesh sits (coordinates are taken relative to each cell's corner 0).
+
+A Theorem 3 cell (Configuration 2: one pair of opposite faces are doubly ruled quadrics)
+uses the same rule on its four planar faces; on each curved face ``D_k(x) = 0`` the value
+``D_k`` must be at least ``-tol.inside * size * |grad D_k|`` — its first-order distance to
+the curved face, so points on a curved face are inside and the tolerance means what it
+means on a planar face.  Where two cells' weights disagree on a shared curved face their
+images leave a gap (points there are in no cell: ``-1``, or ``outside="nearest"``) or
+overlap (the lowest id wins); ``hexmap weights --strategy conforming`` reports the face
+mismatch.  The nearest-cell search measures the distance to the polytope that bounds a
+Theorem 3 cell from outside (its curved faces replaced by planes), a lower bound there.
 
 Tie-break rule
 --------------
@@ -32,7 +42,7 @@ import numpy as np
 
 from hexmap._validation import check_points, check_weights, corners_of
 from hexmap.cell.geometry import polytope_distances
-from hexmap.cell.mapping import CellMaps
+from hexmap.cell.maps import BirationalMaps
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
@@ -147,14 +157,15 @@ def _aligned_zeros(shape, align=64):
 
 
 class Locator:
-    """Precomputed exact point location on a hexahedral mesh (Configuration 1 cells).
+    """Precomputed exact point location on a hexahedral mesh (Theorem 2 and 3 cells).
 
     Parameters
     ----------
     mesh : Mesh or (n, 8, 3) float corners
     weights : (n, 8) float, optional
-        Birational weights per cell; by default
-        ``hexmap.cell.weights.hexahedral_weights(corners).weights`` (strategy ``"closest"``).
+        Birational weights per cell, of Theorem 2 (Configuration 1) or Theorem 3
+        (Configuration 2) — each cell is tested; by default computed by the theorem that
+        applies, strategy ``"closest"`` (:class:`hexmap.cell.maps.BirationalMaps`).
     tol : Tolerances
         ``tol.inside`` sets the inside test (module docstring).
     engine : {"numba", "numpy"}
@@ -168,7 +179,7 @@ class Locator:
     Attributes
     ----------
     weights : (n, 8) float
-    maps : hexmap.cell.mapping.CellMaps
+    maps : hexmap.cell.maps.BirationalMaps
     index : CellIndex
     """
 
@@ -179,25 +190,27 @@ class Locator:
         corners = corners_of(mesh)
         if weights is not None:
             weights = check_weights(weights, len(corners))
-        # weights=None: CellMaps computes them (strategy "closest") in its one geometry
-        # pass and refuses cells outside Configuration 1 (NotBirationalError).
+        # weights=None: BirationalMaps computes them (strategy "closest", Theorem 2 or 3 by
+        # cell) and refuses cells of neither theorem (NotBirationalError).
         self.tol, self.engine = tol, engine
         self.corners = corners
         self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
                                                   .reshape(-1, 8)), dtype=np.int64)
-        self.maps = CellMaps(corners, weights, tol=tol)
+        self.maps = BirationalMaps(corners, weights, tol=tol)
         self.weights = self.maps.weights
         self.origin = np.ascontiguousarray(self.maps.origin, dtype=np.float64)
         self.planes = np.ascontiguousarray(self.maps.planes, dtype=np.float64)
         self.abg = np.ascontiguousarray(self.maps.abg, dtype=np.float64)
         self.size = np.ascontiguousarray(self.maps.size, dtype=np.float64)
         self.eps = tol.inside * self.size
-        # One row per cell for the kernel: origin, eps, the 6 planes, alpha, beta, gamma
-        # (256 bytes, 4 cache lines; see _kernels._plane_test).
+        # One row per cell for the kernel: origin, eps, the 6 planes, alpha, beta, gamma,
+        # the Theorem 3 row (256 bytes, 4 cache lines; see _kernels._plane_test).
         self.rec = _aligned_zeros((len(corners), 32))
         self.rec[:, :3], self.rec[:, 3], self.rec[:, 4:28] = self.origin, self.eps, \
             self.planes.reshape(-1, 24)
         self.rec[:, 28:31] = self.abg
+        self.rec[:, 31] = self.maps.qrow                  # -1: Theorem 2; else a qrec row
+        self.qrec = np.ascontiguousarray(self.maps.qrec)
         box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
         scale = max(np.abs(box_lo).max(), np.abs(box_hi).max())
         grow = tolerance_margins(self.planes, self.eps) + 16 * np.finfo(float).eps * scale
@@ -252,7 +265,7 @@ class Locator:
         order = spatial_order(pts, lo, 1.0 / h, dims)
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
-        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.strict,
+        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.strict,
                       cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
@@ -299,7 +312,7 @@ class Locator:
             pp = np.repeat(p, cnt)
             e = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
             c = ix.cells[e].astype(np.int64)
-            S = self._distances(pts[pp], c)
+            _, S = self.maps.face_values(pts[pp], c)
             hit = (S >= -self.eps[c, None]).all(axis=1)
             np.minimum.at(best, pp[hit], c[hit])
         cell = np.where(best == np.iinfo(np.int64).max, -1, best)
@@ -308,19 +321,9 @@ class Locator:
         stu[f] = self._closed_form(pts[f], cell[f])
         return cell, stu
 
-    def _distances(self, pts, c):
-        """``(m, 3)`` points, ``(m,)`` cells -> ``(m, 6)`` face distances ``S_f``."""
-        pl = self.planes[c]
-        return pl[..., 0] + np.einsum("mfi,mi->mf", pl[..., 1:], pts - self.origin[c])
-
     def _closed_form(self, pts, c):
-        """(3.11): ``s = S0 / (S0 - alpha S1)`` and likewise for t, u."""
-        S = self._distances(pts, c)
-        a = self.abg[c]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.stack([S[:, 0] / (S[:, 0] - a[:, 0] * S[:, 1]),
-                             S[:, 2] / (S[:, 2] - a[:, 1] * S[:, 3]),
-                             S[:, 4] / (S[:, 4] - a[:, 2] * S[:, 5])], axis=1)
+        """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form."""
+        return self.maps.inverse(pts, c)
 
     def _nearest(self, pts, k_near=8):
         """The cell nearest to each point (exact Euclidean distance), for points in none.

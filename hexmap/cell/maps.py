@@ -1,0 +1,281 @@
+"""Birational maps of cells of either theorem, in the one form the locator's kernels read.
+
+:class:`BirationalMaps` holds, for ``n`` cells each birational by Theorem 2 (Configuration
+1) or by Theorem 3 (Configuration 2, one pair of opposite quadric faces along an axis
+``a``), six *face values* per point whose signs decide the inside test and whose ratios
+give the closed-form inverse:
+
+- a planar face ``f``: ``S_f(x) = planes[c, f, 0] + planes[c, f, 1:] . (x - origin[c])``,
+  the signed distance (inward unit normal);
+- the quadric pair of a Theorem 3 cell (faces ``2a, 2a+1``): ``S_2a = f D_0(x)`` and
+  ``S_2a+1 = -f D_1(x)`` with ``D_k = sigma1 v[0,k] / delta[0,k] - eps sigma0 v[1,k] /
+  delta[1,k]`` (quadratic in ``x``; ``docs/theory.md``, Theorem 3) and ``f = +-1`` chosen so
+  that both are positive inside.
+
+Then for every cell and axis ``m``: ``stu[m] = S_2m / (S_2m - c_m S_2m+1)`` with ``c = abg``
+(the constants ``alpha, beta, gamma`` of Theorem 2; for Theorem 3 the paper's ``alpha,
+beta`` on the planar axes and ``-gamma`` on the quadric axis).  All ``c_m < 0``, so ``x`` is
+in the cell exactly when all six values are ``>= 0``.
+
+Inside test with tolerance: a planar value counts when ``S_f >= -tol.inside * size``; a
+quadric value when ``S >= -tol.inside * size * |grad S|`` (in the cell's frame scaled by
+its size), i.e. its first-order distance from the curved face is at least minus the
+tolerance.  Points on a curved face (``D_k = 0``) are inside, like points on a planar face.
+
+For the bin index and the nearest-cell search each quadric face is replaced by the plane
+that bounds it from outside: its best-fit plane moved out by its warp (the bilinear patch
+lies within the warp of that plane), so :attr:`planes` always describes a convex polytope
+that contains the cell.
+"""
+
+import numpy as np
+
+from hexmap._validation import check_cell_ids, check_rows, check_weights, corners_of
+from hexmap.errors import NotBirationalError
+from hexmap.tolerances import TOL
+
+from .geometry import cell_geometry
+from .mapping import forward
+from .quadric import (AXIS_ORDER, QuadricMaps, classify_config2, is_birational_112,
+                      quadric_weights)
+from .weights import (constants_from_weights, corner_determinants, hexahedral_weights,
+                      interaction_from_determinants, weights_from_determinants)
+
+#: Width of a row of :attr:`BirationalMaps.qrec` (a Theorem 3 cell's curved-face terms).
+QREC_WIDTH = 32
+
+
+def theorem_weights(corners, theorem="auto", strategy="closest", free=None, config1=None,
+                    tol=TOL):
+    """Birational weights per cell by the theorem that applies: Theorem 2 in Configuration
+    1, and with ``theorem="auto"`` Theorem 3 (with its quadric axis) in Configuration 2.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float
+    theorem : {"auto", "2"}
+    strategy : {"closest", "unit"}
+        The free weights of each cell (:func:`hexmap.hexahedral_weights`); ``free``
+        overrides it.
+    free : (4,) or (n, 4) float, optional
+    config1 : (n,) bool, optional
+        The Configuration 1 mask when already known (else classified here).
+
+    Returns
+    -------
+    weights : (n, 8) float
+        NaN for cells of neither theorem.
+    abg : (n, 3) float
+        The constants of each theorem's closed form (paper axis order, Theorem 3's gamma
+        positive), NaN for cells of neither.
+    theorem : (n,) int8
+        2, 3 or 0.
+    axis : (n,) int8
+        The quadric axis of Theorem 3 cells, else -1.
+    """
+    res = hexahedral_weights(corners, free=free, strategy=strategy, tol=tol)
+    n = len(res.weights)
+    weights = res.weights.copy()
+    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
+    kind = np.where(res.valid, 2, 0).astype(np.int8)
+    axis = np.full(n, -1, dtype=np.int8)
+    if theorem == "auto" and not res.valid.all():
+        others = np.flatnonzero(~res.valid)
+        sub_free = free if free is None or np.ndim(free) == 1 else np.asarray(free)[others]
+        q = quadric_weights(corners[others], free=sub_free, tol=tol,
+                            strategy="unit" if strategy == "unit" else "closest")
+        ids = others[q.valid]
+        weights[ids] = q.weights[q.valid]
+        abg[ids] = np.stack([q.alpha, q.beta, q.gamma], axis=1)[q.valid]
+        kind[ids] = 3
+        axis[ids] = q.axis[q.valid]
+    return weights, abg, kind, axis
+
+
+class BirationalMaps:
+    """Precomputed birational maps of cells of Theorem 2 or Theorem 3.
+
+    Parameters
+    ----------
+    corners : (n, 8, 3) float or Mesh
+    weights : (n, 8) float, optional
+        Birational weights per cell, of either theorem (each cell is tested: Theorem 2's
+        rank conditions, else Theorem 3's with the cell's quadric axis).  When None:
+        :func:`hexmap.assign_weights` with ``theorem="auto"`` (strategy ``"closest"``).
+    tol : Tolerances
+
+    Attributes
+    ----------
+    corners, weights : (n, 8, 3), (n, 8) float
+    theorem : (n,) int8
+        2 or 3 per cell.
+    axis : (n,) int8
+        The quadric axis of Theorem 3 cells, -1 for Theorem 2 cells.
+    origin : (n, 3) float
+        Corner 0 of each cell (the frame of ``planes``).
+    planes : (n, 6, 4) float
+        Inward unit-normal planes of the planar faces; for a quadric face, the plane that
+        bounds it from outside (module docstring).
+    abg : (n, 3) float
+        The constants ``c`` of the closed form, all negative.
+    size : (n,) float
+        Longest main diagonal per cell.
+    qrow : (n,) int64
+        Row of :attr:`qrec` of a Theorem 3 cell, -1 for Theorem 2 cells.
+    qrec : (m, QREC_WIDTH) float
+        Per Theorem 3 cell: ``sigma0, sigma1`` (8), ``v[i,k] / delta[i,k]`` for ``(i, k) =
+        (0,0), (0,1), (1,0), (1,1)`` (16), all in the frame ``(x - origin) / size``, then
+        ``eps``, ``f``, ``1 / size``, the axis.
+    """
+
+    def __init__(self, corners, weights=None, tol=TOL):
+        corners = corners_of(corners)
+        n = len(corners)
+        weights_given = weights is not None
+        # One geometry pass and one determinant pass, as CellMaps: Theorem 2 cells cost
+        # what they cost before Theorem 3 cells were accepted.
+        cls, planes = cell_geometry(corners, tol=tol)
+        d = corner_determinants(corners)
+        if weights is None:
+            weights = weights_from_determinants(d, cls.config1).weights.copy()
+        else:
+            weights = check_weights(weights, n)
+        theorem = np.where(interaction_from_determinants(d, cls.config1, weights)
+                           <= tol.birational, 2, 0).astype(np.int8)
+        axis = np.full(n, -1, dtype=np.int8)
+        rest = np.flatnonzero(theorem == 0)
+        if rest.size:
+            kind, _, _ = classify_config2(corners[rest], tol=tol)
+            cand, kind = rest[kind >= 0], kind[kind >= 0]
+            if cand.size and not weights_given:
+                weights = weights.copy()
+                weights[cand] = quadric_weights(corners[cand], axis=kind, tol=tol).weights
+            ok = (is_birational_112(corners[cand], weights[cand], axis=kind, tol=tol)
+                  if cand.size else np.zeros(0, bool))
+            theorem[cand[ok]] = 3
+            axis[cand[ok]] = kind[ok]
+        _refuse(theorem == 0, cls, weights_given)
+        self.corners, self.weights, self.tol = corners, weights, tol
+        self.theorem, self.axis = theorem, axis
+        self.origin = np.ascontiguousarray(corners[:, 0, :])
+        self.size = cls.size
+        self.abg = np.empty((n, 3))
+        t2 = np.flatnonzero(theorem == 2)
+        self.abg[t2] = np.stack(constants_from_weights(d[t2], weights[t2]), axis=1)
+        t3 = np.flatnonzero(theorem == 3)
+        self.qrow = np.full(n, -1, dtype=np.int64)
+        self.qrow[t3] = np.arange(t3.size)
+        self.qrec = np.zeros((t3.size, QREC_WIDTH))
+        if t3.size:
+            self._quadric_terms(t3, cls, planes)
+        self.planes = np.ascontiguousarray(planes)
+
+    def _quadric_terms(self, t3, cls, planes):
+        q = QuadricMaps(self.corners[t3], self.weights[t3], axis=self.axis[t3], tol=self.tol)
+        a = self.axis[t3].astype(np.int64)
+        rows = np.arange(t3.size)
+        order = AXIS_ORDER[a]                                   # (m, 3) caller axis of paper m
+        abg = np.empty((t3.size, 3))
+        abg[rows[:, None], order] = q.abg * np.array([1.0, 1.0, -1.0])
+        self.abg[t3] = abg
+        rec = self.qrec
+        rec[:, 0:8] = q.sigma.reshape(-1, 8)
+        a_ik = q.v / q.delta[..., None]                         # (m, 2, 2, 4) [i, k]
+        rec[:, 8:24] = a_ik.reshape(-1, 16)
+        rec[:, 24] = q.eps
+        rec[:, 25] = 1.0
+        rec[:, 26] = 1.0 / q.size
+        rec[:, 27] = a
+        # f: the sign that makes D_0 positive at the cell's centre.
+        centre = q.forward(np.full((t3.size, 3), 0.5))
+        d0 = _quadric_values(rec, (centre - self.origin[t3]) * rec[:, 26:27])[0]
+        rec[:, 25] = np.where(d0 < 0, -1.0, 1.0)
+        # Quadric faces in the index: the best-fit plane moved out by the face's warp.
+        for k in (0, 1):
+            f = 2 * a + k
+            h = cls.warp_abs[t3, f]
+            planes[t3, f, 0] += h * (1 + 1e-9) + 1e-15 * self.size[t3]
+
+    @property
+    def n_cells(self):
+        return len(self.corners)
+
+    def _ids(self, cell_ids, k):
+        ids = check_cell_ids(cell_ids, k, self.n_cells)
+        return np.arange(k) if ids is None else ids
+
+    def face_values(self, points, cell_ids=None):
+        """``(raw, distance)``, both ``(k, 6)``: the face values of ``points (k, 3)`` in
+        their cells (module docstring) and their first-order distances (equal to ``raw``
+        on planar faces), positive inside."""
+        points = check_rows("points", points, None, 3)
+        ids = self._ids(cell_ids, points.shape[0])
+        x = points - self.origin[ids]
+        pl = self.planes[ids]
+        raw = pl[:, :, 0] + np.einsum("kfi,ki->kf", pl[:, :, 1:], x)
+        dist = raw.copy()
+        quad = np.flatnonzero(self.qrow[ids] >= 0)
+        if quad.size:
+            c = ids[quad]
+            rec = self.qrec[self.qrow[c]]
+            d0, d1, g0, g1 = _quadric_values(rec, x[quad] * rec[:, 26:27])
+            f = 2 * self.axis[c].astype(np.int64)
+            raw[quad, f], raw[quad, f + 1] = d0, d1
+            with np.errstate(invalid="ignore", divide="ignore"):
+                dist[quad, f] = d0 / g0 * self.size[c]
+                dist[quad, f + 1] = d1 / g1 * self.size[c]
+        return raw, dist
+
+    def inverse(self, points, cell_ids=None):
+        """``(k, 3)`` points -> ``(k, 3)`` stu, the closed form of each cell's theorem."""
+        raw, _ = self.face_values(points, cell_ids)
+        abg = self.abg[self._ids(cell_ids, raw.shape[0])]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
+
+    def forward(self, stu, cell_ids=None):
+        """``(k, 3)`` stu -> ``(k, 3)`` points (:func:`hexmap.forward`)."""
+        stu = check_rows("stu", stu, None, 3)
+        ids = self._ids(cell_ids, stu.shape[0])
+        return forward(self.corners[ids], self.weights[ids], stu)
+
+
+def _quadric_values(rec, x):
+    """``(D0, D1, |grad D0|, |grad D1|)`` of local points ``x (k, 3)`` (frame ``(x - origin)
+    / size``) for rows ``rec (k, QREC_WIDTH)``, oriented: ``D0 = f D_0`` and ``D1 = -f D_1``
+    (the face values of the quadric pair)."""
+    def plane(off):
+        p = rec[:, off:off + 4]
+        return p[:, 0] + np.einsum("ki,ki->k", p[:, 1:], x), p[:, 1:]
+
+    s0, n_s0 = plane(0)
+    s1, n_s1 = plane(4)
+    eps, f = rec[:, 24], rec[:, 25]
+    out = []
+    for k, sign in ((0, 1.0), (1, -1.0)):
+        a, n_a = plane(8 + 4 * k)               # v[0,k] / delta[0,k]
+        b, n_b = plane(16 + 4 * k)              # v[1,k] / delta[1,k]
+        d = s1 * a - eps * s0 * b
+        grad = (s1[:, None] * n_a + a[:, None] * n_s1
+                - eps[:, None] * (s0[:, None] * n_b + b[:, None] * n_s0))
+        out.append((sign * f * d, np.linalg.norm(grad, axis=1)))
+    (d0, g0), (d1, g1) = out
+    return d0, d1, g0, g1
+
+
+def _refuse(bad, cls, weights_given):
+    """NotBirationalError naming the first cells of mask ``bad`` and why, unless none."""
+    ids = np.flatnonzero(bad)
+    if ids.size == 0:
+        return
+    first = ", ".join(f"{c} ({cls.reason(c)})" for c in ids[:3])
+    more = f" and {ids.size - 3} more" if ids.size > 3 else ""
+    if weights_given:
+        why = ("the weights are not birational there: the cell is outside Configurations 1 "
+               "and 2, or its weights are of neither theorem's form; compute them with "
+               "`hexmap weights --theorem auto` (CLI) or hexmap.assign_weights (library)")
+    else:
+        why = ("outside Configurations 1 and 2 (neither Theorem 2 nor Theorem 3 gives "
+               "birational weights there)")
+    raise NotBirationalError(f"{ids.size} of {len(bad)} cell(s) are not usable: {why}; "
+                             f"cells {first}{more}. Run `hexmap check` to see why.")
