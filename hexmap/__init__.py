@@ -23,6 +23,8 @@ from .tetsplit import tets_to_hexes
 from .lattice import PlaneLattice
 from .locate import Locator, locate
 from .transfer import sample
+from .parametric import ParametricSpace, RegularGrid, to_parametric, to_physical
+from .deform import Deformation, deform
 from .topology import Faces, unique_faces
 from .check import CheckReport, check_mesh
 from .quadric import (QuadricMaps, QuadricWeightResult, classify_config2, is_birational_112,
@@ -41,6 +43,7 @@ __all__ = [
     "trilinear_distances", "write_bezier", "read_bezier",
     "tets_to_hexes", "PlaneLattice",
     "Locator", "locate", "sample",
+    "ParametricSpace", "RegularGrid", "to_parametric", "to_physical", "Deformation", "deform",
     "Faces", "unique_faces", "CheckReport", "check_mesh",
     "QuadricMaps", "QuadricWeightResult", "classify_config2", "is_birational_112",
     "quadric_inverse", "quadric_weights",

@@ -1,0 +1,312 @@
+"""Free-form deformation (FFD) through two lattices, with an exact inverse.
+
+A *source* lattice and a *target* lattice (the source after editing) have the same cells.
+Deforming a point ``x``:
+
+1. locate ``x`` in the source lattice: cell ``c`` and the closed-form birational ``stu``
+   (:class:`hexmap.Locator`, no Newton);
+2. evaluate the target lattice's rational map of cell ``c`` at ``stu``.
+
+The inverse swaps the roles: locate in the target lattice (its closed-form inverse), map
+through the source.  Both steps are exact bijections of each cell, so ``inverse(forward(x))
+== x`` to round-off, the identity lattice pair is the identity, and deformations compose:
+``A -> B`` then ``B -> C`` equals ``A -> C``.
+
+Continuity.  Two cells sharing a face parametrise it alike when their four weights on the
+face are proportional.  With such weights on both lattices the deformation is continuous
+across lattice faces, edges and corners: a point on a shared face gets the same image from
+either cell.  ``weights="auto"`` takes a lattice's 8-component cell data ``weights`` (what
+``hexmap lattice`` writes: one weight per vertex, exact for plane lattices) or else solves
+:func:`hexmap.conforming_weights`; the largest remaining face mismatch is reported
+(:attr:`Deformation.face_mismatch`).
+
+Outside points follow an explicit policy: ``"keep"`` (they stay where they are; continuous
+only where the lattice boundary does not move) or ``"error"``.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from .errors import InvalidArgumentError, InvalidMeshError, NotBirationalError
+from .locate import CHUNK_SIZE, Locator, _check_points
+from .mesh import Mesh
+from .tolerances import TOL
+
+_OUTSIDE = ("keep", "error")
+
+
+def _as_mesh(lattice, name):
+    from .lattice import PlaneLattice
+    if isinstance(lattice, PlaneLattice):
+        return lattice.to_mesh()
+    if not isinstance(lattice, Mesh):
+        raise InvalidArgumentError(f"`{name}` must be a hexmap.Mesh or PlaneLattice; got "
+                                   f"{type(lattice).__name__}.")
+    return lattice
+
+
+def _failing_cells(mesh, name, tol):
+    """Raise :class:`NotBirationalError` naming the cells outside Configuration 1."""
+    from .geometry import classify_cells
+    cls = classify_cells(mesh.corners, tol=tol)
+    bad = np.flatnonzero(~cls.config1)
+    if bad.size:
+        where = mesh.source or f"the {name} lattice"
+        listed = "; ".join(f"cell {c}: {cls.reason(c)}" for c in bad[:5])
+        raise NotBirationalError(
+            f"{where}: {bad.size} of {mesh.n_cells} cell(s) are outside Configuration 1, so "
+            f"their map is not birational ({listed}{'; ...' if bad.size > 5 else ''}). Edit "
+            "lattice planes instead of single points (`hexmap lattice --edits`), or bring "
+            "freely moved points back to planes with `hexmap lattice --refit`.")
+
+
+def _weights(mesh, weights, name, tol):
+    """Birational weights of a lattice and the largest face mismatch (log)."""
+    from .conforming import conforming_weights, face_mismatches
+    if isinstance(weights, str):
+        if weights != "auto":
+            raise InvalidArgumentError(f"`{name}_weights` must be 'auto' or an (n, 8) array; "
+                                       f"got {weights!r}.")
+        w = mesh.cell_data.get("weights")
+        if w is not None and np.shape(w) == (mesh.n_cells, 8):
+            weights = np.asarray(w, dtype=np.float64)
+        else:
+            weights = conforming_weights(mesh.points, mesh.cells, tol=tol).weights
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (mesh.n_cells, 8):
+        raise InvalidArgumentError(f"`{name}_weights` must have shape ({mesh.n_cells}, 8); got "
+                                   f"{weights.shape}.")
+    _, mismatch = face_mismatches(mesh.cells, weights)
+    return weights, float(mismatch.max()) if len(mismatch) else 0.0
+
+
+class Deformation:
+    """A free-form deformation from ``source`` to ``target`` (module docstring).
+
+    Parameters
+    ----------
+    source, target : Mesh or PlaneLattice
+        The lattice before and after editing: same cells (point ids), every cell in
+        Configuration 1 in both.
+    source_weights, target_weights : "auto" or (n, 8) float
+        Birational weights (module docstring for ``"auto"``).
+    tol : Tolerances
+
+    Attributes
+    ----------
+    source, target : Mesh
+    face_mismatch : dict
+        ``{"source": float, "target": float}``: the largest spread of ``log w_a - log w_b``
+        over a shared face (0 for plane lattices): how far the deformation is from
+        continuous across lattice faces.
+    """
+
+    def __init__(self, source, target, source_weights="auto", target_weights="auto", tol=TOL):
+        src, dst = _as_mesh(source, "source"), _as_mesh(target, "target")
+        if src.n_points != dst.n_points or not np.array_equal(src.cells, dst.cells):
+            raise InvalidMeshError(
+                f"the lattices differ in topology: source {src.source or ''} has "
+                f"{src.n_points} points / {src.n_cells} cells, target {dst.source or ''} "
+                f"{dst.n_points} / {dst.n_cells}"
+                + ("" if src.n_cells != dst.n_cells or src.n_points != dst.n_points else
+                   ", with different connectivity")
+                + "; the target must be the source lattice with moved points (same cells).")
+        _failing_cells(src, "source", tol)
+        _failing_cells(dst, "target", tol)
+        self.source, self.target, self.tol = src, dst, tol
+        ws, ms = _weights(src, source_weights, "source", tol)
+        wt, mt = _weights(dst, target_weights, "target", tol)
+        self.face_mismatch = {"source": ms, "target": mt}
+        self.source_locator = Locator(src, weights=ws, tol=tol)
+        self._target_weights = wt
+        self._target_locator = None
+
+    @property
+    def target_locator(self):
+        """The target lattice's :class:`Locator` (built on first use: the inverse)."""
+        if self._target_locator is None:
+            self._target_locator = Locator(self.target, weights=self._target_weights,
+                                           tol=self.tol)
+        return self._target_locator
+
+    @property
+    def n_cells(self):
+        return self.source.n_cells
+
+    def _map(self, points, find, through, outside, report):
+        if outside not in _OUTSIDE:
+            raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
+        pts = _check_points(points)
+        if not np.isfinite(pts).all():
+            row = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
+            raise InvalidArgumentError(f"point {row} has a NaN or infinite coordinate; fix the "
+                                       "object's points.")
+        out = np.empty_like(pts)
+        cell_ids = np.empty(len(pts), dtype=np.int64)
+        with find._lock:            # the locator's workspace: one call at a time
+            for a in range(0, len(pts), CHUNK_SIZE):
+                sl = slice(a, min(a + CHUNK_SIZE, len(pts)))
+                # Locate in the kernel's spatially grouped order, map and scatter back.
+                order, spts, cid, stu = find._sorted_inside(pts[sl])
+                _map_sorted(order, spts, cid, stu, through._local, through.origin,
+                            through.weights, out[sl], cell_ids[sl])
+        inside = cell_ids >= 0
+        if outside == "error" and not inside.all():
+            row = int(np.flatnonzero(~inside)[0])
+            raise InvalidArgumentError(
+                f"point {row} {pts[row].tolist()} is outside the "
+                f"{'source' if find is self.source_locator else 'target'} lattice; use "
+                "outside='keep' to leave such points where they are, or a larger lattice.")
+        if report is not None:
+            report["points"] = len(pts)
+            report["outside"] = int((~inside).sum())
+            report["cell_ids"] = cell_ids
+        return out
+
+    def forward(self, points, outside="keep", report=None):
+        """Deform ``(k, 3)`` points; returns ``(k, 3)``.
+
+        ``outside``: ``"keep"`` leaves points outside the source lattice unchanged;
+        ``"error"`` raises :class:`InvalidArgumentError` naming the first.  ``report``, a
+        dict, gets ``points``, ``outside`` (count) and ``cell_ids``.
+        """
+        return self._map(points, self.source_locator, self.target_locator.maps, outside,
+                         report)
+
+    def inverse(self, points, outside="keep", report=None):
+        """Map deformed ``(k, 3)`` points back exactly (target lattice's closed-form inverse,
+        then the source map); same options as :meth:`forward`."""
+        return self._map(points, self.target_locator, self.source_locator.maps, outside,
+                         report)
+
+    def __repr__(self):
+        return f"Deformation({self.n_cells} lattice cells)"
+
+
+def deform(obj, source, target, inverse=False, outside="keep", report=None, **kwargs):
+    """Deform an object through the lattice pair ``source -> target`` (one-shot).
+
+    Parameters
+    ----------
+    obj : (k, 3) float or Mesh
+        Points, or a mesh (its point and cell data carried along).
+    source, target : Mesh or PlaneLattice
+    inverse : bool
+        Map a deformed object back (target -> source) exactly.
+    outside : {"keep", "error"}
+    report : dict, optional
+        Filled as by :meth:`Deformation.forward`, plus ``inverted_cells`` for a Mesh.
+    **kwargs
+        ``source_weights``, ``target_weights``, ``tol`` of :class:`Deformation`.
+
+    Returns
+    -------
+    (k, 3) float or Mesh (a copy with moved points).
+    """
+    deformation = Deformation(source, target, **kwargs)
+    step = deformation.inverse if inverse else deformation.forward
+    if isinstance(obj, Mesh):
+        moved = step(obj.points, outside=outside, report=report)
+        out = obj.copy(points=moved)
+        if report is not None:
+            blocks = [("hexahedron", obj.cells)] + list(obj.other_cells)
+            report["inverted_cells"] = {k: v for k, v in
+                                        inverted_cells(obj.points, moved, blocks).items()
+                                        if len(v)}
+        return out
+    return step(obj, outside=outside, report=report)
+
+
+@njit(cache=True, parallel=True)
+def _map_sorted(order, pts, cell, stu, local, origin, weights, out, cell_out):
+    """``out[order[q]] = phi_c(stu[q])`` with the rational map of cell ``c = cell[q]``
+    (corners ``local[c] + origin[c]``, weights ``weights[c]``); points in no cell (``c < 0``)
+    are copied.  ``cell_out[order[q]] = c``."""
+    for q in prange(order.shape[0]):
+        p = order[q]
+        c = cell[q]
+        cell_out[p] = c
+        if c < 0:
+            for a in range(3):
+                out[p, a] = pts[q, a]
+            continue
+        s, t, u = stu[q, 0], stu[q, 1], stu[q, 2]
+        bs = (1.0 - s, s)
+        bt = (1.0 - t, t)
+        bu = (1.0 - u, u)
+        den = 0.0
+        x = 0.0
+        y = 0.0
+        z = 0.0
+        for v in range(8):
+            i = (v & 1) ^ ((v >> 1) & 1)          # VTK corner v -> (i, j, k)
+            j = (v >> 1) & 1
+            k = (v >> 2) & 1
+            wb = weights[c, v] * bs[i] * bt[j] * bu[k]
+            den += wb
+            x += wb * local[c, v, 0]
+            y += wb * local[c, v, 1]
+            z += wb * local[c, v, 2]
+        out[p, 0] = x / den + origin[c, 0]
+        out[p, 1] = y / den + origin[c, 1]
+        out[p, 2] = z / den + origin[c, 2]
+
+
+#: Cell types :func:`inverted_cells` measures (meshio names).
+CHECKED_TYPES = ("tetra", "hexahedron", "wedge", "pyramid")
+
+# Corners and their three edge neighbours, ordered so that the triple product is the
+# positive corner Jacobian of a positively oriented cell (VTK orders).
+_CORNER_FRAMES = {
+    "tetra": [(0, 1, 2, 3)],
+    "hexahedron": [(0, 1, 3, 4), (1, 2, 0, 5), (2, 3, 1, 6), (3, 0, 2, 7),
+                   (4, 7, 5, 0), (5, 4, 6, 1), (6, 5, 7, 2), (7, 6, 4, 3)],
+    "wedge": [(0, 1, 2, 3), (1, 2, 0, 4), (2, 0, 1, 5), (3, 5, 4, 0), (4, 3, 5, 1),
+              (5, 4, 3, 2)],
+    "pyramid": [(0, 1, 3, 4), (1, 2, 0, 4), (2, 3, 1, 4), (3, 0, 2, 4)],
+}
+
+
+def corner_jacobians(points, cells, cell_type):
+    """``(m, c)`` triple products of the edges at each corner of volume cells.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    cells : (m, k) int, in VTK order for ``cell_type`` (one of :data:`CHECKED_TYPES`)
+
+    ``det[e1, e2, e3]`` with ``e_i = x[n_i] - x[corner]`` for the corner's three edge
+    neighbours, ordered so that it is positive for a valid, positively oriented cell.
+    """
+    frames = np.array(_CORNER_FRAMES[cell_type])
+    x = points[np.asarray(cells)]
+    c, a, b, d = (x[:, frames[:, i]] for i in range(4))
+    return np.einsum("mci,mci->mc", np.cross(a - c, b - c), d - c)
+
+
+def inverted_cells(before, after, cell_blocks):
+    """Volume cells whose orientation a deformation broke.
+
+    Parameters
+    ----------
+    before, after : (p, 3) float, the object's points before and after
+    cell_blocks : list of (meshio type name, (m, k) int)
+        Types other than :data:`CHECKED_TYPES` (surfaces, lines) are skipped.
+
+    Returns
+    -------
+    dict of type name -> (r,) int64
+        Per checked type, the cells with a corner whose Jacobian changed sign or vanished
+        (sign taken from the cell before the deformation, so left-handed input meshes work).
+    """
+    out = {}
+    for name, cells in cell_blocks:
+        if name not in CHECKED_TYPES or len(cells) == 0:
+            continue
+        j0 = corner_jacobians(np.asarray(before, float), cells, name)
+        j1 = corner_jacobians(np.asarray(after, float), cells, name)
+        sign = np.sign(np.where(np.abs(j0).max(axis=1, keepdims=True) > 0,
+                                j0.sum(axis=1, keepdims=True), 1.0))
+        bad = ((j1 * sign) <= 0).any(axis=1) & ~((j0 * sign) <= 0).any(axis=1)
+        out[name] = np.flatnonzero(bad).astype(np.int64)
+    return out

@@ -1,0 +1,592 @@
+"""Parametric space of a hex mesh: per-cell ``(cell_id, s, t, u)`` and grid index coordinates.
+
+Every point of a mesh of Configuration 1 cells has *cell coordinates* ``(cell_id, stu)``:
+the cell that contains it (lowest id on shared faces, :mod:`hexmap.locate`) and the
+closed-form birational inverse of that cell's map.  For a structured mesh (``.vts``, a
+:class:`~hexmap.PlaneLattice`, a mesh with grid point data ``ijk``, or an unstructured mesh
+whose connectivity is recognised as a grid by :func:`grid_coordinates`) it also has *index
+coordinates* ``X = (I + s, J + t, K + u)`` in ``[0, NI] x [0, NJ] x [0, NK]`` (the
+"computational space" of CFD).  A cell whose corners are numbered in another order than
+the grid's keeps its own ``stu``; ``X = G0 + M stu`` with ``G0`` the grid index of its
+corner 0 and ``M`` the signed permutation from its local axes to the grid's.
+
+Moving fields between the two spaces:
+
+- :meth:`ParametricSpace.pull` samples a *physical* field (a mesh's point/cell data, a
+  :class:`~hexmap.RegularGrid` image such as a CT volume, or a callable of points) at the
+  images of a regular grid in parametric space: a :class:`RegularGrid` over index space
+  (``m`` samples per cell edge, the "straightened" volume) or per-cell reference samples
+  ``(n, m, m, m, ...)`` at ``stu = (a/(m-1), b/(m-1), c/(m-1))``.
+- :meth:`ParametricSpace.push` evaluates a *parametric* field (a RegularGrid over index
+  space, per-cell samples, or a callable of index coordinates) at physical points.
+
+Interpolation in parametric space is **trilinear** on the sample grid (index grid or
+per-cell grid).  It reproduces fields affine in the parameters exactly, so pull then push
+of such a field is exact (to round-off), and a smooth field converges as ``h^2`` in the
+sample spacing.  Physical images (RegularGrid fields) are interpolated trilinearly too.
+"""
+
+import numpy as np
+
+from . import reference as ref
+from .errors import InvalidArgumentError, InvalidMeshError
+from .locate import Locator, _check_points
+from .mesh import Mesh
+from .tolerances import TOL
+
+_OUTSIDE = ("none", "error")
+
+
+class RegularGrid:
+    """Point samples on a regular axis-aligned grid (a VTK image, ``.vti``).
+
+    Parameters
+    ----------
+    origin : (3,) float
+    spacing : (3,) float, positive
+    dims : (3,) int
+        Points per axis, each >= 2.
+    point_data : dict of str -> (p, ...) array
+        Arrays in VTK point order (``x`` fastest), ``p = prod(dims)``.
+
+    Over index space (``origin = 0``, ``spacing = 1 / m``) it holds a parametric field;
+    in physical space, an image.
+    """
+
+    def __init__(self, origin, spacing, dims, point_data=None):
+        self.origin = np.asarray(origin, dtype=np.float64).reshape(3)
+        self.spacing = np.asarray(spacing, dtype=np.float64).reshape(3)
+        self.dims = tuple(int(d) for d in np.asarray(dims).reshape(3))
+        if min(self.dims) < 2 or not (self.spacing > 0).all() or \
+                not np.isfinite(np.r_[self.origin, self.spacing]).all():
+            raise InvalidArgumentError(f"a RegularGrid needs dims >= 2 and finite spacing > 0 "
+                                       f"on every axis; got dims {self.dims}, spacing "
+                                       f"{self.spacing.tolist()}.")
+        self.point_data = {}
+        for name, arr in (point_data or {}).items():
+            arr = np.asarray(arr)
+            if len(arr) != self.n_points:
+                raise InvalidArgumentError(f"point data {name!r} has {len(arr)} rows; the grid "
+                                           f"{self.dims} has {self.n_points} points.")
+            self.point_data[name] = arr
+
+    @property
+    def n_points(self):
+        return int(np.prod(self.dims))
+
+    @property
+    def points(self):
+        """``(p, 3) float`` grid points, ``x`` fastest."""
+        axes = [self.origin[a] + self.spacing[a] * np.arange(self.dims[a]) for a in range(3)]
+        z, y, x = np.meshgrid(axes[2], axes[1], axes[0], indexing="ij")
+        return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+
+    def copy(self, point_data=None):
+        return RegularGrid(self.origin, self.spacing, self.dims,
+                           dict(self.point_data) if point_data is None else point_data)
+
+    def interpolate(self, points, names=None, outside=np.nan):
+        """Trilinear interpolation of point data at ``(k, 3)`` points.
+
+        Points beyond the grid (more than 1e-9 spacings) get ``outside``.  Returns
+        ``{name: (k, ...) float64}``.
+        """
+        points = _check_points(points)
+        names = list(self.point_data) if names is None else list(names)
+        g = (points - self.origin) / self.spacing
+        dims = np.array(self.dims)
+        ok = np.isfinite(g).all(axis=1) & (g >= -1e-9).all(axis=1) & \
+            (g <= dims - 1 + 1e-9).all(axis=1)
+        g = np.clip(np.nan_to_num(g), 0, dims - 1)
+        base = np.minimum(np.floor(g).astype(np.int64), dims - 2)
+        f = g - base
+        out = {}
+        for name in names:
+            if name not in self.point_data:
+                raise InvalidArgumentError(f"the grid has no point data {name!r}; it has "
+                                           f"{sorted(self.point_data)}.")
+            arr = np.asarray(self.point_data[name], dtype=np.float64)
+            vals = arr.reshape(self.dims[2], self.dims[1], self.dims[0], -1)
+            res = np.zeros((len(points), vals.shape[-1]))
+            for v in range(8):
+                i, j, k = ref.IJK[v]
+                w = (f[:, 0] if i else 1 - f[:, 0]) * (f[:, 1] if j else 1 - f[:, 1]) * \
+                    (f[:, 2] if k else 1 - f[:, 2])
+                res += w[:, None] * vals[base[:, 2] + k, base[:, 1] + j, base[:, 0] + i]
+            res[~ok] = outside
+            out[name] = res.reshape((len(points),) + arr.shape[1:])
+        return out
+
+    def __repr__(self):
+        return (f"RegularGrid(dims={self.dims}, origin={self.origin.tolist()}, "
+                f"spacing={self.spacing.tolist()}, fields={sorted(self.point_data)})")
+
+
+def _face_pairs(cells):
+    """Interior faces as ``(cell_a, face_a, cell_b, face_b)`` rows (face ids 0..5)."""
+    n = len(cells)
+    quads = cells[:, ref.FACES]                                     # (n, 6, 4)
+    keys = np.sort(quads, axis=2).reshape(-1, 4)
+    order = np.lexsort(keys.T[::-1])
+    sk = keys[order]
+    same = (sk[1:] == sk[:-1]).all(axis=1)
+    a, b = order[:-1][same], order[1:][same]
+    return np.stack([a // 6, a % 6, b // 6, b % 6], axis=1) if n else np.zeros((0, 4), int)
+
+
+def grid_coordinates(cells, n_points):
+    """Recognise a hex mesh's connectivity as a structured grid.
+
+    Walks face neighbours from cell 0, giving each point integer grid coordinates so that
+    every cell is a unit cube of the grid (its local axes a signed permutation of the
+    grid's).  Pure topology: the geometry is not looked at.
+
+    Parameters
+    ----------
+    cells : (n, 8) int, VTK order
+    n_points : int
+
+    Returns
+    -------
+    (p, 3) int64 or None
+        Grid coordinates ``(I, J, K)`` of every point (``-1`` rows for points in no cell),
+        minimum 0 on each axis; None when the mesh is not one ``NI x NJ x NK`` grid
+        (disconnected, a face shared by more than 2 cells, a point at two grid places,
+        cells missing, ...).
+    """
+    cells = np.asarray(cells, dtype=np.int64)
+    n = len(cells)
+    pairs = _face_pairs(cells)
+    nbr = np.full((n, 6, 2), -1, dtype=np.int64)        # neighbour cell and its face
+    for ca, fa, cb, fb in ((0, 1, 2, 3), (2, 3, 0, 1)):
+        nbr[pairs[:, ca], pairs[:, fa]] = pairs[:, [cb, fb]]
+    if len(pairs) and np.bincount(np.r_[pairs[:, 0] * 6 + pairs[:, 1],
+                                        pairs[:, 2] * 6 + pairs[:, 3]]).max() > 1:
+        return None                                       # non-manifold face
+    G = np.full((n_points, 3), np.iinfo(np.int64).min, dtype=np.int64)
+    cell_done = np.zeros(n, dtype=bool)
+    G[cells[0]] = ref.IJK
+    cell_done[0] = True
+    stack = [0]
+    partner = np.empty((6, 4), dtype=np.int64)            # corner across the cell from a face
+    for f in range(6):
+        flip = np.zeros(3, dtype=np.int64)
+        flip[ref.FACE_AXIS[f]] = 1
+        partner[f] = ref.IJK_TO_VTK[tuple((ref.IJK[ref.FACES[f]] ^ flip).T)]
+    while stack:
+        c = stack.pop()
+        gc = G[cells[c]]
+        lo, hi = gc.min(axis=0), gc.max(axis=0)
+        for f in range(6):
+            d, fb = nbr[c, f]
+            if d < 0 or cell_done[d]:
+                continue
+            face_pts = cells[c, ref.FACES[f]]
+            gf = G[face_pts]
+            axis = int(np.flatnonzero((gf == gf[0]).all(axis=0))[0]) if \
+                ((gf == gf[0]).all(axis=0)).sum() == 1 else -1
+            if axis < 0:
+                return None
+            step = 1 if gf[0, axis] == hi[axis] else -1
+            own = cells[d, ref.FACES[fb]]                  # the same 4 points, d's order
+            far = cells[d, partner[fb]]
+            gnew = G[own].copy()
+            gnew[:, axis] += step
+            known = G[far, 0] != np.iinfo(np.int64).min
+            if (G[far][known] != gnew[known]).any():
+                return None
+            G[far] = gnew
+            cell_done[d] = True
+            stack.append(d)
+        del lo
+    if not cell_done.all():
+        return None
+    used = np.zeros(n_points, dtype=bool)
+    used[cells.ravel()] = True
+    G[~used] = 0
+    G -= G[used].min(axis=0)
+    shape = G[used].max(axis=0)
+    if int(np.prod(shape)) != n or int(np.prod(shape + 1)) != int(used.sum()):
+        return None
+    if len(np.unique(G[used], axis=0)) != used.sum():
+        return None
+    M = _axis_maps(G[cells])
+    if M is None:
+        return None
+    G[~used] = -1
+    return G
+
+
+def _axis_maps(gc):
+    """``(n, 8, 3)`` grid coordinates of cell corners -> ``(n, 3, 3)`` signed permutations
+    ``M`` with ``gc[:, v] = gc[:, 0] + M @ IJK[v]``, or None if some cell is not a unit cube."""
+    M = np.stack([gc[:, 1] - gc[:, 0], gc[:, 3] - gc[:, 0], gc[:, 4] - gc[:, 0]], axis=2)
+    if not (np.abs(M).sum(axis=1) == 1).all() or not (np.abs(M).sum(axis=2) == 1).all():
+        return None
+    pred = gc[:, :1] + np.einsum("nab,vb->nva", M, ref.IJK)
+    return M if np.array_equal(pred, gc) else None
+
+
+def mesh_grid(mesh):
+    """Grid coordinates ``(p, 3) int`` of a mesh's points, or None when it is not a grid.
+
+    Tried in order: ``mesh.structured_shape`` (``.vts``, PlaneLattice meshes, files hexmap
+    wrote), point data ``ijk`` (written by ``hexmap lattice``), the connectivity
+    (:func:`grid_coordinates`).
+    """
+    shape = mesh.structured_shape
+    if shape is not None and np.prod(np.add(shape, 1)) == mesh.n_points:
+        ni, nj, nk = shape
+        k, j, i = np.meshgrid(np.arange(nk + 1), np.arange(nj + 1), np.arange(ni + 1),
+                              indexing="ij")
+        G = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1)
+        if _axis_maps(G[mesh.cells]) is not None:
+            return G
+    if "ijk" in mesh.point_data:
+        G = np.asarray(mesh.point_data["ijk"])
+        if G.shape == (mesh.n_points, 3) and np.issubdtype(G.dtype, np.number) and \
+                np.array_equal(G, np.round(G)):
+            G = G.astype(np.int64)
+            if _axis_maps(G[mesh.cells]) is not None and G.min() == 0 and \
+                    int(np.prod(G.max(axis=0))) == mesh.n_cells:
+                return G
+    return grid_coordinates(mesh.cells, mesh.n_points)
+
+
+class ParametricResult:
+    """Result of :meth:`ParametricSpace.to_parametric`.
+
+    Attributes
+    ----------
+    cell_ids : (k,) int64, -1 outside
+    stu : (k, 3) float, NaN outside
+    index : (k, 3) float or None
+        ``(I + s, J + t, K + u)`` for a structured mesh (NaN outside), else None.
+    inside : (k,) bool
+    """
+
+    def __init__(self, cell_ids, stu, index, inside):
+        self.cell_ids, self.stu, self.index, self.inside = cell_ids, stu, index, inside
+
+    def __iter__(self):
+        return iter((self.cell_ids, self.stu))
+
+
+class ParametricSpace:
+    """The parametric space of a hex mesh (module docstring): locate once, move fields.
+
+    Parameters
+    ----------
+    mesh : Mesh or PlaneLattice
+        Every cell in Configuration 1.
+    weights : (n, 8) float or "auto", optional
+        Birational weights.  ``"auto"`` (default): the mesh's 8-component cell data
+        ``weights`` when it has one (e.g. written by ``hexmap lattice`` or ``hexmap
+        weights``), else Theorem 2's ``closest`` weights per cell.  Weights that agree
+        across shared faces (a lattice's, or ``hexmap.conforming_weights``) make the
+        parametrisation continuous across faces.
+    tol : Tolerances
+    grid : bool or None
+        None: detect the grid structure (:func:`mesh_grid`); False: per-cell only.
+
+    Attributes
+    ----------
+    mesh, locator, maps
+    shape : (NI, NJ, NK) or None
+    grid : (p, 3) int or None, grid coordinates of the points
+    """
+
+    def __init__(self, mesh, weights="auto", tol=TOL, grid=None):
+        from .lattice import PlaneLattice
+        if isinstance(mesh, PlaneLattice):
+            mesh = mesh.to_mesh()
+        if not isinstance(mesh, Mesh):
+            raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh or PlaneLattice; got "
+                                       f"{type(mesh).__name__}.")
+        if isinstance(weights, str):
+            if weights != "auto":
+                raise InvalidArgumentError(f"`weights` must be 'auto' or an (n, 8) array; got "
+                                           f"{weights!r}.")
+            w = mesh.cell_data.get("weights")
+            weights = np.asarray(w, dtype=np.float64) if w is not None and \
+                np.shape(w) == (mesh.n_cells, 8) else None
+        self.mesh = mesh
+        self.locator = Locator(mesh, weights=weights, tol=tol)
+        self.maps = self.locator.maps
+        self.grid = mesh_grid(mesh) if grid is None or grid else None
+        if grid and self.grid is None:
+            raise InvalidMeshError(f"{mesh.source or 'mesh'}: not a structured grid (no "
+                                   "structured shape, no 'ijk' point data, connectivity not a "
+                                   "grid); use cell coordinates (cell_id, s, t, u).")
+        self.shape = None
+        if self.grid is not None:
+            gc = self.grid[mesh.cells]
+            self.shape = tuple(int(x) for x in self.grid.max(axis=0))
+            self._g0 = gc[:, 0].astype(np.float64)
+            self._M = _axis_maps(gc).astype(np.float64)
+            lo = gc.min(axis=1)
+            self._cell_at = np.full(self.shape[::-1], -1, dtype=np.int64)
+            self._cell_at[lo[:, 2], lo[:, 1], lo[:, 0]] = np.arange(mesh.n_cells)
+
+    @property
+    def n_cells(self):
+        return self.mesh.n_cells
+
+    def _need_grid(self, what):
+        if self.shape is None:
+            raise InvalidArgumentError(f"{what} needs index coordinates, and "
+                                       f"{self.mesh.source or 'this mesh'} is not a structured "
+                                       "grid; use cell coordinates (cell_ids, stu) instead.")
+
+    # -- points -----------------------------------------------------------------------------
+    def stu_to_index(self, cell_ids, stu):
+        """``(k,)`` cells, ``(k, 3)`` stu -> ``(k, 3)`` index coordinates ``G0 + M stu``."""
+        self._need_grid("stu_to_index")
+        out = np.full((len(cell_ids), 3), np.nan)
+        ok = cell_ids >= 0
+        c = cell_ids[ok]
+        out[ok] = self._g0[c] + np.einsum("kab,kb->ka", self._M[c], stu[ok])
+        return out
+
+    def index_to_stu(self, index):
+        """``(k, 3)`` index coordinates -> ``cell_ids (k,)`` (-1 outside the index box) and
+        ``stu (k, 3)``.  On a shared face the lower cell along each axis is used, except at
+        the upper bound ``N``."""
+        self._need_grid("index_to_stu")
+        index = _check_points(index)
+        N = np.array(self.shape)
+        ok = np.isfinite(index).all(axis=1) & (index >= 0).all(axis=1) & (index <= N).all(axis=1)
+        base = np.clip(np.floor(np.nan_to_num(index)).astype(np.int64), 0, N - 1)
+        cell = np.where(ok, self._cell_at[base[:, 2], base[:, 1], base[:, 0]], -1)
+        stu = np.full(index.shape, np.nan)
+        c = cell[ok]
+        stu[ok] = np.einsum("kba,kb->ka", self._M[c], index[ok] - self._g0[c])
+        return cell, stu
+
+    def to_parametric(self, points, outside="none"):
+        """Physical ``(k, 3)`` points -> :class:`ParametricResult` (closed-form inverse).
+
+        ``outside``: ``"none"`` (-1 / NaN) or ``"error"`` (:class:`InvalidArgumentError`
+        naming the first point in no cell).
+        """
+        if outside not in _OUTSIDE:
+            raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
+        res = self.locator.locate(points, outside=outside)
+        index = self.stu_to_index(res.cell_ids, res.stu) if self.shape else None
+        return ParametricResult(res.cell_ids, res.stu, index, res.inside)
+
+    def to_physical(self, params, cell_ids=None):
+        """Parametric points -> physical ``(k, 3)`` points (the forward rational map).
+
+        ``params``: ``(k, 3)`` stu with ``cell_ids (k,)``, or index coordinates when
+        ``cell_ids`` is None (structured meshes).  Rows with ``cell_ids == -1`` or index
+        coordinates beyond ``[0, N]`` give NaN.
+        """
+        params = _check_points(params)
+        if cell_ids is None:
+            cell_ids, params = self.index_to_stu(params)
+        else:
+            cell_ids = np.asarray(cell_ids)
+            if cell_ids.shape != (len(params),) or not np.issubdtype(cell_ids.dtype, np.integer):
+                raise InvalidArgumentError(f"`cell_ids` must be an integer array of shape "
+                                           f"({len(params)},); got {cell_ids.dtype} "
+                                           f"{cell_ids.shape}.")
+            if len(cell_ids) and cell_ids.max() >= self.n_cells:
+                raise InvalidArgumentError(f"`cell_ids` must lie in -1..{self.n_cells - 1}; got "
+                                           f"up to {cell_ids.max()}.")
+        out = np.full(params.shape, np.nan)
+        ok = (cell_ids >= 0) & np.isfinite(params).all(axis=1)
+        if ok.any():
+            out[ok] = self.maps.forward(params[ok], cell_ids=cell_ids[ok])
+        return out
+
+    # -- sample grids in parametric space ---------------------------------------------------
+    def index_grid(self, samples_per_cell=1):
+        """The :class:`RegularGrid` over index space with ``m`` intervals per cell edge."""
+        self._need_grid("an index-space grid")
+        m = _positive_int(samples_per_cell, "samples_per_cell")
+        return RegularGrid(np.zeros(3), np.full(3, 1.0 / m), np.array(self.shape) * m + 1)
+
+    @staticmethod
+    def cell_samples_stu(m):
+        """``(m**3, 3)`` reference points of per-cell samples, ``s`` slowest (C order of
+        ``(m, m, m)``): ``stu = (a, b, c) / (m - 1)``."""
+        m = _positive_int(m, "m", minimum=2)
+        a = np.linspace(0.0, 1.0, m)
+        s, t, u = np.meshgrid(a, a, a, indexing="ij")
+        return np.stack([s.ravel(), t.ravel(), u.ravel()], axis=1)
+
+    # -- fields -----------------------------------------------------------------------------
+    def pull(self, field, to="index", samples_per_cell=2, names=None):
+        """Sample a physical field at the images of a regular grid in parametric space.
+
+        Parameters
+        ----------
+        field : Mesh, RegularGrid or callable
+            A mesh with point/cell data (interpolated by :func:`hexmap.sample`), an image
+            (trilinear), or ``f(points (k, 3)) -> (k, ...)`` (one field named ``"field"``).
+        to : {"index", "cells"}
+            ``"index"``: a :class:`RegularGrid` over index space with ``samples_per_cell``
+            intervals per cell edge (structured meshes).  ``"cells"``: per-cell samples,
+            ``{name: (n, m, m, m, ...)}`` with ``m = samples_per_cell`` points per edge.
+        names : list of str, optional
+            Fields to pull (default: all).
+
+        Returns
+        -------
+        RegularGrid (``to="index"``) or dict (``to="cells"``); points whose image is
+        outside ``field`` get NaN.
+        """
+        if to == "index":
+            grid = self.index_grid(samples_per_cell)
+            values = _evaluate_physical(field, self.to_physical(grid.points), names)
+            return grid.copy(point_data=values)
+        if to == "cells":
+            m = _positive_int(samples_per_cell, "samples_per_cell", minimum=2)
+            stu = self.cell_samples_stu(m)
+            n = self.n_cells
+            cells = np.repeat(np.arange(n), len(stu))
+            pts = self.to_physical(np.tile(stu, (n, 1)), cell_ids=cells)
+            values = _evaluate_physical(field, pts, names)
+            return {k: v.reshape((n, m, m, m) + v.shape[1:]) for k, v in values.items()}
+        raise InvalidArgumentError(f"`to` must be 'index' or 'cells'; got {to!r}.")
+
+    def push(self, field, target, names=None, outside="none"):
+        """Evaluate a parametric field at physical points (exact inverse, then trilinear).
+
+        Parameters
+        ----------
+        field : RegularGrid, dict or callable
+            A RegularGrid over index space; per-cell samples ``{name: (n, m, m, m, ...)}``
+            (as :meth:`pull` with ``to="cells"`` returns); or a callable of index
+            coordinates ``f(X (k, 3)) -> (k, ...)`` (structured meshes; one field named
+            ``"field"``).
+        target : (k, 3) float, Mesh or RegularGrid
+            Where to evaluate: points, a mesh's points, a physical image's points.
+        outside : {"none", "error"}
+            Points in no cell get NaN, or raise.
+
+        Returns
+        -------
+        For points: ``{name: (k, ...)}`` plus ``valid (k,) uint8`` and ``cell_id (k,)``; for a
+        Mesh or RegularGrid target: a copy with those arrays added to its point data.
+        """
+        if isinstance(target, (Mesh, RegularGrid)):
+            pts = target.points
+        else:
+            pts = _check_points(target)
+        res = self.to_parametric(pts, outside=outside)
+        ok = res.cell_ids >= 0
+        if isinstance(field, RegularGrid):
+            self._need_grid("a RegularGrid parametric field")
+            values = field.interpolate(res.index[ok], names)
+        elif isinstance(field, dict):
+            values = self._interpolate_cells(field, res.cell_ids[ok], res.stu[ok], names)
+        elif callable(field):
+            self._need_grid("a callable of index coordinates")
+            values = {"field": np.asarray(field(res.index[ok]), dtype=np.float64)}
+        else:
+            raise InvalidArgumentError(f"`field` must be a RegularGrid, a dict of per-cell "
+                                       f"samples or a callable; got {type(field).__name__}.")
+        out = {}
+        for name, v in values.items():
+            v = np.asarray(v, dtype=np.float64)
+            if len(v) != ok.sum():
+                raise InvalidArgumentError(f"field {name!r} returned {len(v)} rows for "
+                                           f"{ok.sum()} points.")
+            full = np.full((len(pts),) + v.shape[1:], np.nan)
+            full[ok] = v
+            out[name] = full
+        out["valid"] = ok.astype(np.uint8)
+        out["cell_id"] = res.cell_ids
+        if isinstance(target, (Mesh, RegularGrid)):
+            merged = dict(target.point_data)
+            merged.update(out)
+            return target.copy(point_data=merged)
+        return out
+
+    def _interpolate_cells(self, samples, cell_ids, stu, names):
+        names = list(samples) if names is None else list(names)
+        out = {}
+        for name in names:
+            if name not in samples:
+                raise InvalidArgumentError(f"per-cell samples have no field {name!r}; they have "
+                                           f"{sorted(samples)}.")
+            arr = np.asarray(samples[name], dtype=np.float64)
+            if arr.ndim < 4 or arr.shape[0] != self.n_cells or \
+                    not (arr.shape[1] == arr.shape[2] == arr.shape[3] >= 2):
+                raise InvalidArgumentError(f"per-cell samples {name!r} must have shape "
+                                           f"({self.n_cells}, m, m, m, ...) with m >= 2; got "
+                                           f"{arr.shape}.")
+            m = arr.shape[1]
+            g = np.clip(stu, 0.0, 1.0) * (m - 1)
+            base = np.minimum(np.floor(g).astype(np.int64), m - 2)
+            f = g - base
+            flat = arr.reshape(arr.shape[:4] + (-1,))
+            res = np.zeros((len(cell_ids), flat.shape[-1]))
+            for v in range(8):
+                i, j, k = ref.IJK[v]
+                w = (f[:, 0] if i else 1 - f[:, 0]) * (f[:, 1] if j else 1 - f[:, 1]) * \
+                    (f[:, 2] if k else 1 - f[:, 2])
+                res += w[:, None] * flat[cell_ids, base[:, 0] + i, base[:, 1] + j,
+                                         base[:, 2] + k]
+            out[name] = res.reshape((len(cell_ids),) + arr.shape[4:])
+        return out
+
+    def __repr__(self):
+        grid = f", index space {self.shape}" if self.shape else ", per-cell only"
+        return f"ParametricSpace({self.n_cells} cells{grid})"
+
+
+def _positive_int(value, name, minimum=1):
+    try:
+        v = int(value)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v != value or v < minimum:
+        raise InvalidArgumentError(f"`{name}` must be an integer >= {minimum}; got {value!r}.")
+    return v
+
+
+def _evaluate_physical(field, points, names):
+    """``{name: (k, ...)}`` of a physical field at ``points`` (NaN rows stay NaN)."""
+    from .transfer import sample
+    ok = np.isfinite(points).all(axis=1)
+    if isinstance(field, Mesh):
+        if names is None:
+            res = sample(field, points[ok])
+        else:
+            res = sample(field, points[ok],
+                         point_data=[n for n in names if n in field.point_data],
+                         cell_data=[n for n in names if n in field.cell_data])
+            missing = [n for n in names if n not in field.point_data and n not in field.cell_data]
+            if missing:
+                raise InvalidArgumentError(f"the field mesh has no array {missing}; it has "
+                                           f"{sorted(field.point_data) + sorted(field.cell_data)}.")
+        res.pop("valid")
+        res.pop("cell_id")
+    elif isinstance(field, RegularGrid):
+        res = field.interpolate(points[ok], names)
+    elif callable(field):
+        res = {"field": np.asarray(field(points[ok]), dtype=np.float64)}
+    else:
+        raise InvalidArgumentError(f"`field` must be a Mesh, a RegularGrid or a callable; got "
+                                   f"{type(field).__name__}.")
+    out = {}
+    for name, v in res.items():
+        v = np.asarray(v, dtype=np.float64)
+        full = np.full((len(points),) + v.shape[1:], np.nan)
+        full[ok] = v
+        out[name] = full
+    return out
+
+
+def to_parametric(mesh, points, weights="auto", outside="none"):
+    """One-shot :meth:`ParametricSpace.to_parametric`: ``res = hexmap.to_parametric(mesh, x)``;
+    ``res.cell_ids, res.stu, res.index``."""
+    return ParametricSpace(mesh, weights=weights).to_parametric(points, outside=outside)
+
+
+def to_physical(mesh, params, cell_ids=None, weights="auto"):
+    """One-shot :meth:`ParametricSpace.to_physical`."""
+    return ParametricSpace(mesh, weights=weights).to_physical(params, cell_ids=cell_ids)
