@@ -17,6 +17,11 @@ VERBS = {
     "transfer": "transfer point and cell fields from a source mesh to target points",
     "mesh": "build a birational hex mesh from a closed surface or a tet mesh",
     "lattice": "build, deform and refit plane lattices for free-form deformation",
+    "deform": "free-form deformation of an object through a lattice pair, exact inverse",
+    "parametric": "parametric coordinates (cell_id, s, t, u and grid index I+s, J+t, K+u)",
+    "physical": "physical points of parametric coordinates (the forward map)",
+    "pull": "sample a physical field on a regular grid in parametric space",
+    "push": "evaluate a parametric-space field at physical points",
 }
 
 

@@ -15,8 +15,9 @@ through the source.  Both steps are exact bijections of each cell, so ``inverse(
 Continuity.  Two cells sharing a face parametrise it alike when their four weights on the
 face are proportional.  With such weights on both lattices the deformation is continuous
 across lattice faces, edges and corners: a point on a shared face gets the same image from
-either cell.  ``weights="auto"`` takes a lattice's 8-component cell data ``weights`` (what
-``hexmap lattice`` writes: one weight per vertex, exact for plane lattices) or else solves
+either cell.  ``weights="auto"`` takes a lattice's 8-component cell data ``weights`` when they are
+birational for its cells (what ``hexmap lattice`` writes: one weight per vertex, exact for
+plane lattices; stale weights of a lattice whose points were moved are not) or else solves
 :func:`hexmap.conforming_weights`; the largest remaining face mismatch is reported
 (:attr:`Deformation.face_mismatch`).
 
@@ -67,10 +68,12 @@ def _weights(mesh, weights, name, tol):
         if weights != "auto":
             raise InvalidArgumentError(f"`{name}_weights` must be 'auto' or an (n, 8) array; "
                                        f"got {weights!r}.")
+        from .weights import is_birational
         w = mesh.cell_data.get("weights")
-        if w is not None and np.shape(w) == (mesh.n_cells, 8):
+        if w is not None and np.shape(w) == (mesh.n_cells, 8) and \
+                is_birational(mesh.corners, np.asarray(w, dtype=np.float64), tol=tol).all():
             weights = np.asarray(w, dtype=np.float64)
-        else:
+        else:       # no weights, or stale ones (points moved after they were computed)
             weights = conforming_weights(mesh.points, mesh.cells, tol=tol).weights
     weights = np.asarray(weights, dtype=np.float64)
     if weights.shape != (mesh.n_cells, 8):
