@@ -1,0 +1,168 @@
+"""``hexmap parametric MESH POINTS -o OUT``: parametric coordinates of physical points.
+
+For each point: ``cell_id, s, t, u`` (the containing cell and the closed-form birational
+inverse) and, for a structured mesh (``.vts``, a lattice written by ``hexmap lattice``, or
+a mesh whose connectivity is a grid), the index coordinates ``I_s, J_t, K_u`` =
+``(I + s, J + t, K + u)``.  Points are read and written as by ``hexmap locate`` (.csv/.npy
+streamed in ``--chunk-size`` chunks, VTK files whole); OUT also has ``inside``.
+``hexmap physical`` reads OUT back.  Exit codes: 0 every point located, 1 some outside the
+mesh, 2 could not run.
+"""
+
+import numpy as np
+
+from hexmap.cli._common import add_common, dump_json, guard_output, info
+
+#: Column names of the index coordinates in files.
+INDEX_COLUMNS = ("I_s", "J_t", "K_u")
+
+
+def add_space_options(parser):
+    """Options shared by parametric, physical, pull and push."""
+    parser.add_argument("--weights", metavar="NAME",
+                        help="the mesh's 8-component cell array NAME as birational weights; "
+                             "default: its cell array 'weights' if it has one (as hexmap "
+                             "lattice and hexmap weights write), else Theorem 2 'closest' "
+                             "weights")
+    parser.add_argument("--no-grid", action="store_true",
+                        help="cell coordinates only: do not look for a grid structure")
+
+
+def build_space(args, path):
+    """A :class:`hexmap.ParametricSpace` of the mesh file ``path`` from the shared options;
+    errors name the file."""
+    import hexmap
+    from hexmap.errors import InvalidArgumentError, NotBirationalError
+
+    mesh = hexmap.read(path)
+    weights = "auto"
+    if args.weights is not None:
+        if args.weights not in mesh.cell_data:
+            raise InvalidArgumentError(f"--weights {args.weights}: {path} has no such cell "
+                                       f"array; it has {sorted(mesh.cell_data)}.")
+        weights = np.asarray(mesh.cell_data[args.weights], dtype=np.float64)
+        if weights.shape != (mesh.n_cells, 8):
+            raise InvalidArgumentError(f"--weights {args.weights}: expected shape "
+                                       f"({mesh.n_cells}, 8); got {weights.shape}.")
+    try:
+        return hexmap.ParametricSpace(mesh, weights=weights,
+                                      grid=False if args.no_grid else None)
+    except NotBirationalError as exc:
+        raise NotBirationalError(f"{path}: {exc}") from None
+
+
+def add_arguments(parser):
+    from hexmap.locate import CHUNK_SIZE
+    parser.add_argument("mesh", metavar="MESH", help="hexahedral mesh file")
+    parser.add_argument("points", metavar="POINTS",
+                        help="points: .csv, .npy, or the points of a .vtp/.vtu/.vtk/.vts file")
+    parser.add_argument("-o", "--output", metavar="OUT", required=True,
+                        help="output .csv, .npy or .vtp with cell_id, s, t, u, inside (and "
+                             "I_s, J_t, K_u for a structured mesh)")
+    parser.add_argument("--outside", choices=("none", "error"), default="none",
+                        help="points inside no cell: cell_id -1 and NaN (none, default) or fail")
+    add_space_options(parser)
+    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
+                        help=f"points per chunk for .npy/.csv (default {CHUNK_SIZE})")
+    add_common(parser)
+
+
+def run(args):
+    from hexmap.cli.locate import check_chunk_size, outside_error
+    from hexmap.io import PointsWriter, iter_points
+
+    guard_output(args.output, args.mesh, args.points)
+    check_chunk_size(args)
+    space = build_space(args, args.mesh)
+    _, chunks = iter_points(args.points, args.chunk_size)
+    done = outside = 0
+    with PointsWriter(args.output, protect=(args.mesh, args.points)) as out:
+        for pts in chunks:
+            res = space.to_parametric(pts)
+            if args.outside == "error" and not res.inside.all():
+                first = int(np.flatnonzero(~res.inside)[0])
+                raise outside_error(done + first, pts[first])
+            arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
+                      "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
+            if res.index is not None:
+                arrays.update(zip(INDEX_COLUMNS, res.index.T))
+            out.write(pts, arrays)
+            done += len(pts)
+            outside += int((~res.inside).sum())
+    report = {"mesh": args.mesh, "points_file": args.points, "output": args.output,
+              "points": done, "found": done - outside, "outside": outside,
+              "index_shape": list(space.shape) if space.shape else None}
+    if args.json:
+        dump_json(report)
+    grid = f"index space {space.shape}" if space.shape else "cell coordinates only (no grid)"
+    info(args, f"{args.mesh}: {space.n_cells} cells, {grid}; located {done - outside} of "
+               f"{done} points, {outside} outside; wrote {args.output}")
+    return 1 if outside else 0
+
+
+def read_params(path):
+    """Parametric points from a file: ``(cell_ids or None, params (k, 3))``.
+
+    Columns ``cell_id, s, t, u`` (cell coordinates) or ``I_s, J_t, K_u`` (index
+    coordinates), by name in a .csv header, .npy structured array (what ``hexmap
+    parametric`` writes) or .vtp point data; a plain ``(k, 3)`` .npy or 3-column .csv holds
+    index coordinates, a ``(k, 4)`` one ``cell_id, s, t, u``.
+    """
+    from pathlib import Path
+
+    from hexmap.errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
+    p = Path(path)
+    if not p.exists():
+        raise MeshFileNotFoundError(f"{path}: parameters file not found; check the path.")
+    suffix = p.suffix.lower()
+    cols = None
+    if suffix == ".npy":
+        try:
+            arr = np.load(p, mmap_mode="r", allow_pickle=False)
+        except ValueError as exc:
+            raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from exc
+        if arr.dtype.names:
+            cols = {n: np.asarray(arr[n]) for n in arr.dtype.names}
+        elif arr.ndim == 2 and arr.shape[1] in (3, 4):
+            arr = np.asarray(arr, dtype=np.float64)
+            cols = dict(zip(INDEX_COLUMNS, arr.T)) if arr.shape[1] == 3 else \
+                dict(zip(("cell_id", "s", "t", "u"), arr.T))
+        else:
+            raise MeshFormatError(f"{path}: expected a structured array or a (k, 3) / (k, 4) "
+                                  f"array; got {arr.dtype} {arr.shape}.")
+    elif suffix == ".csv":
+        with open(p, encoding="utf-8") as fh:
+            head = fh.readline().strip()
+        names = [h.strip() for h in head.lstrip("#").split(",")]
+        has_header = any(n in names for n in ("cell_id", *INDEX_COLUMNS))
+        try:
+            table = np.loadtxt(p, delimiter=",", skiprows=1 if has_header else 0, ndmin=2)
+        except ValueError as exc:
+            raise MeshFormatError(f"{path}: a row is not numbers ({exc}).") from None
+        if has_header:
+            if table.shape[1] != len(names):
+                raise MeshFormatError(f"{path}: the header has {len(names)} columns, the rows "
+                                      f"{table.shape[1]}.")
+            cols = dict(zip(names, table.T))
+        elif table.shape[1] in (3, 4):
+            cols = dict(zip(INDEX_COLUMNS if table.shape[1] == 3 else
+                            ("cell_id", "s", "t", "u"), table.T))
+        else:
+            raise MeshFormatError(f"{path}: expected 3 (I_s, J_t, K_u) or 4 (cell_id, s, t, u) "
+                                  f"columns without a header; got {table.shape[1]}.")
+    elif suffix == ".vtp":
+        import pyvista as pv
+        data = pv.read(str(p))
+        cols = {k: np.asarray(data.point_data[k]) for k in data.point_data.keys()}
+    else:
+        raise MeshFormatError(f"{path}: parameters are read from .csv, .npy or .vtp; got "
+                              f"{suffix or 'no extension'}.")
+    if all(n in cols for n in ("cell_id", "s", "t", "u")):
+        cid = np.asarray(cols["cell_id"])
+        if not np.array_equal(cid, np.round(cid)):
+            raise InvalidArgumentError(f"{path}: column cell_id must hold integers.")
+        return cid.astype(np.int64), np.column_stack([cols[n] for n in "stu"]).astype(float)
+    if all(n in cols for n in INDEX_COLUMNS):
+        return None, np.column_stack([cols[n] for n in INDEX_COLUMNS]).astype(float)
+    raise MeshFormatError(f"{path}: found columns {sorted(cols)}; expected cell_id, s, t, u or "
+                          f"{', '.join(INDEX_COLUMNS)}.")
