@@ -21,9 +21,9 @@ def add_space_options(parser):
     """Options shared by parametric, physical, pull and push."""
     parser.add_argument("--weights", metavar="NAME",
                         help="the mesh's 8-component cell array NAME as birational weights; "
-                             "default: its cell array 'weights' if it has one (as hexmap "
-                             "lattice and hexmap weights write), else Theorem 2 'closest' "
-                             "weights")
+                             "default: its cell array 'weights' if birational (as hexmap "
+                             "lattice and hexmap weights write), else conforming weights "
+                             "(cells agree on shared faces)")
     parser.add_argument("--no-grid", action="store_true",
                         help="cell coordinates only: do not look for a grid structure")
 

@@ -63,24 +63,11 @@ def _failing_cells(mesh, name, tol):
 
 def _weights(mesh, weights, name, tol):
     """Birational weights of a lattice and the largest face mismatch (log)."""
-    from .conforming import conforming_weights, face_mismatches
-    if isinstance(weights, str):
-        if weights != "auto":
-            raise InvalidArgumentError(f"`{name}_weights` must be 'auto' or an (n, 8) array; "
-                                       f"got {weights!r}.")
-        from .weights import is_birational
-        w = mesh.cell_data.get("weights")
-        if w is not None and np.shape(w) == (mesh.n_cells, 8) and \
-                is_birational(mesh.corners, np.asarray(w, dtype=np.float64), tol=tol).all():
-            weights = np.asarray(w, dtype=np.float64)
-        else:       # no weights, or stale ones (points moved after they were computed)
-            weights = conforming_weights(mesh.points, mesh.cells, tol=tol).weights
-    weights = np.asarray(weights, dtype=np.float64)
-    if weights.shape != (mesh.n_cells, 8):
-        raise InvalidArgumentError(f"`{name}_weights` must have shape ({mesh.n_cells}, 8); got "
-                                   f"{weights.shape}.")
-    _, mismatch = face_mismatches(mesh.cells, weights)
-    return weights, float(mismatch.max()) if len(mismatch) else 0.0
+    from .parametric import shared_weights
+    try:
+        return shared_weights(mesh, weights, tol=tol)
+    except InvalidArgumentError as exc:
+        raise InvalidArgumentError(f"`{name}_weights`: {exc}") from None
 
 
 class Deformation:

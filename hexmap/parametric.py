@@ -122,6 +122,46 @@ class RegularGrid:
                 f"spacing={self.spacing.tolist()}, fields={sorted(self.point_data)})")
 
 
+def shared_weights(mesh, weights="auto", tol=TOL):
+    """Birational weights for a mesh whose cells should agree on shared faces.
+
+    ``weights="auto"``: the mesh's 8-component cell data ``weights`` when they are
+    birational for its cells (what ``hexmap lattice`` and ``hexmap weights`` write; stale
+    weights of a mesh whose points moved are not), else :func:`hexmap.conforming_weights`
+    (exact on plane lattices and projective grids).  An ``(n, 8)`` array is taken as is.
+
+    Returns ``(weights (n, 8), face_mismatch)``, the largest spread of ``log w_a - log w_b``
+    over a shared face.
+    """
+    from .conforming import conforming_weights, face_mismatches
+    from .weights import is_birational
+    if isinstance(weights, str):
+        if weights != "auto":
+            raise InvalidArgumentError(f"`weights` must be 'auto' or an (n, 8) array; got "
+                                       f"{weights!r}.")
+        w = mesh.cell_data.get("weights")
+        if w is not None and np.shape(w) == (mesh.n_cells, 8) and \
+                is_birational(mesh.corners, np.asarray(w, dtype=np.float64), tol=tol).all():
+            weights = np.asarray(w, dtype=np.float64)
+        else:
+            from .geometry import classify_cells
+            cls = classify_cells(mesh.corners, tol=tol)
+            if not cls.config1.all():
+                bad = np.flatnonzero(~cls.config1)
+                from .errors import NotBirationalError
+                raise NotBirationalError(
+                    f"{mesh.source or 'the mesh'}: {bad.size} of {mesh.n_cells} cell(s) are "
+                    f"outside Configuration 1 (first: cell {bad[0]}: {cls.reason(bad[0])}); "
+                    "Theorem 2 gives no birational weights there. Run `hexmap check`.")
+            weights = conforming_weights(mesh.points, mesh.cells, tol=tol).weights
+    weights = np.asarray(weights, dtype=np.float64)
+    if weights.shape != (mesh.n_cells, 8):
+        raise InvalidArgumentError(f"`weights` must have shape ({mesh.n_cells}, 8); got "
+                                   f"{weights.shape}.")
+    _, mismatch = face_mismatches(mesh.cells, weights)
+    return weights, float(mismatch.max()) if len(mismatch) else 0.0
+
+
 def _face_pairs(cells):
     """Interior faces as ``(cell_a, face_a, cell_b, face_b)`` rows (face ids 0..5)."""
     n = len(cells)
@@ -280,11 +320,9 @@ class ParametricSpace:
     mesh : Mesh or PlaneLattice
         Every cell in Configuration 1.
     weights : (n, 8) float or "auto", optional
-        Birational weights.  ``"auto"`` (default): the mesh's 8-component cell data
-        ``weights`` when it has one (e.g. written by ``hexmap lattice`` or ``hexmap
-        weights``), else Theorem 2's ``closest`` weights per cell.  Weights that agree
-        across shared faces (a lattice's, or ``hexmap.conforming_weights``) make the
-        parametrisation continuous across faces.
+        Birational weights (:func:`shared_weights`).  Weights that agree across shared
+        faces make the parametrisation continuous across faces: with per-cell weights a
+        point on a shared face has two slightly different parameters.
     tol : Tolerances
     grid : bool or None
         None: detect the grid structure (:func:`mesh_grid`); False: per-cell only.
@@ -292,6 +330,8 @@ class ParametricSpace:
     Attributes
     ----------
     mesh, locator, maps
+    face_mismatch : float
+        Largest spread of ``log w_a - log w_b`` over a shared face (0: continuous).
     shape : (NI, NJ, NK) or None
     grid : (p, 3) int or None, grid coordinates of the points
     """
@@ -303,13 +343,7 @@ class ParametricSpace:
         if not isinstance(mesh, Mesh):
             raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh or PlaneLattice; got "
                                        f"{type(mesh).__name__}.")
-        if isinstance(weights, str):
-            if weights != "auto":
-                raise InvalidArgumentError(f"`weights` must be 'auto' or an (n, 8) array; got "
-                                           f"{weights!r}.")
-            w = mesh.cell_data.get("weights")
-            weights = np.asarray(w, dtype=np.float64) if w is not None and \
-                np.shape(w) == (mesh.n_cells, 8) else None
+        weights, self.face_mismatch = shared_weights(mesh, weights, tol=tol)
         self.mesh = mesh
         self.locator = Locator(mesh, weights=weights, tol=tol)
         self.maps = self.locator.maps
