@@ -1,0 +1,178 @@
+"""Tests for hexmap.deform: free-form deformation through a lattice pair, exact inverse."""
+
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap import PlaneLattice
+from hexmap.deform import Deformation, corner_jacobians, deform, inverted_cells
+from hexmap.errors import InvalidArgumentError, InvalidMeshError, NotBirationalError
+
+#: Round trips and identities hold to this fraction of the object size: a few closed-form
+#: inverses and forward maps of O(1) coordinates (the issue's target is 1e-12).
+ROUND_TRIP = 1e-12
+
+
+def box(shape=(4, 4, 4)):
+    return PlaneLattice.box(shape, [0, 0, 0], [1, 1, 1])
+
+
+def edited(lattice, seed, offset=0.04, tilt=0.08):
+    """``lattice`` with random offsets and tilts of its interior planes (boundary fixed)."""
+    rng = np.random.default_rng(seed)
+    for f in range(3):
+        for i in range(1, lattice.shape[f]):
+            lattice = lattice.move_plane(f, i, offset=rng.uniform(-offset, offset),
+                                         tilt=rng.uniform(-tilt, tilt, 3))
+    lattice.check()
+    return lattice
+
+
+def sample_points(k, seed, lo=0.0, hi=1.0):
+    return np.random.default_rng(seed).uniform(lo, hi, (k, 3))
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("shape", [(4, 4, 4), (2, 3, 5)])
+def test_forward_then_inverse_is_the_identity(seed, shape):
+    src = box(shape)
+    dst = edited(src, seed)
+    d = Deformation(src, dst)
+    x = sample_points(2000, seed)
+    y = d.forward(x)
+    assert np.abs(y - x).max() > 1e-3                     # it does deform
+    np.testing.assert_allclose(d.inverse(y), x, atol=ROUND_TRIP)
+    assert d.face_mismatch == {"source": pytest.approx(0, abs=1e-12),
+                               "target": pytest.approx(0, abs=1e-12)}
+
+
+def test_identity_lattice_pair_is_the_identity():
+    lat = edited(box(), 5)
+    x = sample_points(2000, 1)
+    np.testing.assert_allclose(deform(x, lat, lat), x, atol=ROUND_TRIP)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_deformations_compose(seed):
+    a = box((3, 3, 3))
+    b = edited(a, seed)
+    c = edited(a, seed + 10)
+    x = sample_points(1500, seed)
+    two_steps = deform(deform(x, a, b), b, c)
+    np.testing.assert_allclose(two_steps, deform(x, a, c), atol=ROUND_TRIP)
+    # and back: C -> A by the inverse equals the inverse steps
+    y = deform(x, a, c)
+    np.testing.assert_allclose(deform(deform(y, b, c, inverse=True), a, b, inverse=True), x,
+                               atol=ROUND_TRIP)
+
+
+def test_points_on_faces_edges_and_corners_deform_like_their_neighbours():
+    src = box((3, 3, 3))
+    dst = edited(src, 2, offset=0.06, tilt=0.12)
+    d = Deformation(src, dst)
+    rng = np.random.default_rng(3)
+    third = np.array([1 / 3, 2 / 3])
+    on = [np.c_[np.full(50, third[0]), rng.uniform(0, 1, (50, 2))],            # faces
+          np.c_[np.full(50, third[1]), np.full(50, third[0]), rng.uniform(0, 1, 50)],  # edges
+          np.array([[third[0], third[1], third[0]], [third[1]] * 3])]            # vertices
+    x = np.concatenate(on)
+    y = d.forward(x)
+    # Images computed through every cell that contains the point agree.
+    loc = d.source_locator
+    for c in range(d.n_cells):
+        stu = loc.maps.inverse(x, cell_ids=np.full(len(x), c))
+        inside = np.all((stu > -1e-12) & (stu < 1 + 1e-12), axis=1)
+        if inside.any():
+            yc = d.target_locator.maps.forward(stu[inside], cell_ids=np.full(inside.sum(), c))
+            np.testing.assert_allclose(yc, y[inside], atol=ROUND_TRIP)
+    # Neighbours a hair away on either side land a hair away.
+    for eps in (1e-7, -1e-7):
+        near = d.forward(x + eps)
+        assert np.abs(near - y).max() < 1e-5
+
+
+def test_boundary_points_move_with_the_boundary_plane():
+    src = box((2, 2, 2))
+    dst = src.move_plane("k", 2, offset=0.2, tilt=(0.1, 0.0, 0.0))
+    x = np.c_[sample_points(100, 4)[:, :2], np.ones(100)]      # on the top face z = 1
+    y = deform(x, src, dst)
+    top = dst.planes[2][-1]
+    np.testing.assert_allclose(top[0] + y @ top[1:], 0.0, atol=ROUND_TRIP)
+    assert np.abs(y - x).max() > 0.1
+
+
+def test_outside_points_keep_or_error():
+    src = box((2, 2, 2))
+    dst = edited(src, 0)
+    x = np.r_[sample_points(10, 0), [[2.0, 0.5, 0.5], [-0.5, 0.5, 0.5]]]
+    report = {}
+    y = deform(x, src, dst, report=report)
+    np.testing.assert_array_equal(y[-2:], x[-2:])
+    assert report["outside"] == 2 and report["points"] == 12
+    assert (report["cell_ids"][-2:] == -1).all()
+    with pytest.raises(InvalidArgumentError, match=r"point 10 \[2.0, 0.5, 0.5\] is outside the "
+                                                   "source lattice"):
+        deform(x, src, dst, outside="error")
+    with pytest.raises(InvalidArgumentError, match="`outside` must be"):
+        deform(x, src, dst, outside="nearest")
+    with pytest.raises(InvalidArgumentError, match="NaN or infinite"):
+        deform(np.array([[np.nan, 0, 0]]), src, dst)
+
+
+def test_mesh_object_keeps_its_data_and_reports_inversions():
+    src = box((2, 2, 2))
+    dst = edited(src, 1)
+    obj = hexmap.samples.box_grid((3, 3, 3), bounds=((0.1, 0.9),) * 3)
+    obj = obj.copy(point_data={"f": obj.points[:, 0]}, cell_data={"c": np.arange(27.0)})
+    report = {}
+    out = deform(obj, src, dst, report=report)
+    assert isinstance(out, hexmap.Mesh)
+    np.testing.assert_array_equal(out.point_data["f"], obj.points[:, 0])
+    np.testing.assert_array_equal(out.cells, obj.cells)
+    assert report["inverted_cells"] == {}
+    back = deform(out, src, dst, inverse=True)
+    np.testing.assert_allclose(back.points, obj.points, atol=ROUND_TRIP)
+
+
+def test_inverted_cells_finds_flipped_corners():
+    tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    hexes = hexmap.samples.box_grid((1, 1, 1))
+    assert (corner_jacobians(tet, [[0, 1, 2, 3]], "tetra") > 0).all()
+    assert (corner_jacobians(hexes.points, hexes.cells, "hexahedron") > 0).all()
+    flipped = tet.copy()
+    flipped[3, 2] = -0.1                           # apex through the base
+    bad = inverted_cells(tet, flipped, [("tetra", np.array([[0, 1, 2, 3]])),
+                                        ("triangle", np.array([[0, 1, 2]]))])
+    assert bad == {"tetra": [0]}
+    dent = hexes.points.copy()
+    dent[6] = [0.2, 0.2, 0.2]                      # corner (1,1,1) pushed past the centre
+    assert inverted_cells(hexes.points, dent, [("hexahedron", hexes.cells)])["hexahedron"] == [0]
+    # a left-handed input cell that stays left-handed is not reported
+    mirror = tet * [-1, 1, 1]
+    assert len(inverted_cells(mirror, mirror * 1.5, [("tetra", np.array([[0, 1, 2, 3]]))])
+               ["tetra"]) == 0
+
+
+def test_lattices_must_match_and_be_birational():
+    src = box((2, 2, 2))
+    with pytest.raises(InvalidMeshError, match="differ in topology"):
+        Deformation(src, box((2, 2, 3)))
+    moved = src.to_mesh()
+    pts = moved.points.copy()
+    pts[13] += [0.2, 0.1, 0.0]                     # the centre point moved alone: faces warp
+    with pytest.raises(NotBirationalError, match=r"8 of 8 cell\(s\) are outside Configuration "
+                                                 r"1.*hexmap lattice --refit"):
+        Deformation(src, moved.copy(points=pts))
+    with pytest.raises(InvalidArgumentError, match="`source` must be"):
+        Deformation(np.zeros((8, 3)), src)
+    with pytest.raises(InvalidArgumentError, match="`target_weights`"):
+        Deformation(src, src, target_weights="unit")
+
+
+def test_stale_lattice_weights_are_replaced():
+    src = box((2, 2, 2)).to_mesh()                 # cell data weights: all 1
+    dst = edited(box((2, 2, 2)), 3).to_mesh()
+    dst.cell_data["weights"] = src.cell_data["weights"]   # stale: not birational for dst
+    d = Deformation(src, dst)
+    x = sample_points(500, 2)
+    np.testing.assert_allclose(d.inverse(d.forward(x)), x, atol=ROUND_TRIP)
