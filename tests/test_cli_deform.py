@@ -1,0 +1,233 @@
+"""In-process tests of ``hexmap deform``, ``parametric``, ``physical``, ``pull`` and ``push``."""
+
+import json
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import hexmap
+from hexmap.cli.main import main
+from hexmap.io import read_points
+from hexmap.samples import apply_homography, projective_grid
+
+#: Round trips through files: binary formats are exact, CSV keeps 17 digits.
+ROUND_TRIP = 1e-12
+
+
+@pytest.fixture()
+def ffd(tmp_path):
+    sphere = pv.Sphere(radius=0.4, theta_resolution=24, phi_resolution=24)
+    sphere.point_data["h"] = np.asarray(sphere.points[:, 2])
+    sphere.save(tmp_path / "obj.vtp")
+    edits = {"edits": [{"family": "k", "index": 3, "offset": 0.1, "tilt": [0.1, 0, 0]},
+                       {"family": "i", "index": 1, "offset": -0.05}]}
+    (tmp_path / "e.json").write_text(json.dumps(edits))
+    assert main(["lattice", "--around", str(tmp_path / "obj.vtp"), "--shape", "4", "4", "4",
+                 "-o", str(tmp_path / "src.vtu"), "-q"]) == 0
+    assert main(["lattice", "--around", str(tmp_path / "obj.vtp"), "--shape", "4", "4", "4",
+                 "--edits", str(tmp_path / "e.json"), "-o", str(tmp_path / "dst.vtu"),
+                 "-q"]) == 0
+    return tmp_path, sphere
+
+
+def run(tmp, *args):
+    return main(["deform", *args, "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "dst.vtu"), "-q"])
+
+
+def test_deform_surface_and_back(ffd):
+    tmp, sphere = ffd
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    out = pv.read(tmp / "def.vtp")
+    assert np.abs(out.points - sphere.points).max() > 0.02
+    np.testing.assert_array_equal(out.point_data["h"], sphere.point_data["h"])
+    assert out.n_cells == sphere.n_cells
+    assert run(tmp, str(tmp / "def.vtp"), "-o", str(tmp / "back.vtp"), "--inverse") == 0
+    back = pv.read(tmp / "back.vtp")
+    np.testing.assert_allclose(back.points, sphere.points, atol=ROUND_TRIP)
+
+
+@pytest.mark.parametrize("ext", [".npy", ".csv"])
+def test_deform_points_streamed(ffd, ext):
+    tmp, sphere = ffd
+    pts = np.asarray(sphere.points, dtype=np.float64)
+    src = tmp / f"p{ext}"
+    if ext == ".npy":
+        np.save(src, pts)
+    else:
+        np.savetxt(src, pts, delimiter=",", header="x,y,z", comments="")
+    assert run(tmp, str(src), "-o", str(tmp / f"d{ext}"), "--chunk-size", "100") == 0
+    assert run(tmp, str(tmp / f"d{ext}"), "-o", str(tmp / f"b{ext}"), "--inverse") == 0
+    np.testing.assert_allclose(read_points(tmp / f"b{ext}"), pts, atol=ROUND_TRIP)
+    whole = pv.read(tmp / "obj.vtp")
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "d.vtp")) == 0
+    np.testing.assert_allclose(read_points(tmp / f"d{ext}"), pv.read(tmp / "d.vtp").points,
+                               atol=ROUND_TRIP)
+    assert whole.n_points == len(pts)
+
+
+def test_deform_outside_policy_and_json(ffd, capsys):
+    tmp, sphere = ffd
+    pts = np.r_[np.asarray(sphere.points), [[5.0, 5.0, 5.0]]]
+    np.save(tmp / "p.npy", pts)
+    capsys.readouterr()
+    assert main(["deform", str(tmp / "p.npy"), "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "dst.vtu"), "-o", str(tmp / "d.npy"), "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["outside"] == 1 and report["points"] == len(pts)
+    np.testing.assert_array_equal(read_points(tmp / "d.npy")[-1], [5.0, 5.0, 5.0])
+    assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "e.npy"), "--outside", "error") == 2
+    assert "point %d" % (len(pts) - 1) in capsys.readouterr().err
+    assert not (tmp / "e.npy").exists()
+
+
+def test_deform_volume_mesh_strict_and_plot(ffd, capsys):
+    tmp, _ = ffd
+    vol = pv.ImageData(dimensions=(6, 6, 6), spacing=(0.12,) * 3, origin=(-0.3,) * 3)
+    vol = vol.cast_to_unstructured_grid()
+    vol.cell_data["id"] = np.arange(vol.n_cells)
+    vol.save(tmp / "vol.vtu")
+    assert run(tmp, str(tmp / "vol.vtu"), "-o", str(tmp / "vdef.vtu"), "--strict", "--plot",
+               str(tmp / "ba.png")) == 0
+    out = pv.read(tmp / "vdef.vtu")
+    np.testing.assert_array_equal(out.cell_data["id"], np.arange(vol.n_cells))
+    assert (tmp / "ba.png").stat().st_size > 10_000
+    # A sliver tetrahedron whose apex sits 1e-3 off its base's centroid, on the side to
+    # which the deformed base plane bends (the map is not affine): it turns inside out.
+    base = np.array([[-0.4, -0.4, 0.0], [0.4, -0.4, 0.2], [0.0, 0.4, 0.2]])
+    normal = np.cross(base[1] - base[0], base[2] - base[0])
+    apex = base.mean(axis=0) - 1e-3 * normal / np.linalg.norm(normal)
+    tet = pv.UnstructuredGrid({pv.CellType.TETRA: np.array([[0, 1, 2, 3]])},
+                              np.r_[base, [apex]])
+    tet.save(tmp / "tet.vtu")
+    capsys.readouterr()
+    assert main(["deform", str(tmp / "tet.vtu"), "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "dst.vtu"), "-o", str(tmp / "tdef.vtu"), "--strict"]) == 1
+    assert "1 tetra cell(s) inverted" in capsys.readouterr().err
+    assert not (tmp / "tdef.vtu").exists()
+    assert run(tmp, str(tmp / "tet.vtu"), "-o", str(tmp / "tdef.vtu")) == 1
+    assert (tmp / "tdef.vtu").exists()
+    # the same apex on the other side of the base stays valid
+    tet.points[3] = base.mean(axis=0) + 1e-3 * normal / np.linalg.norm(normal)
+    tet.save(tmp / "tet2.vtu")
+    assert run(tmp, str(tmp / "tet2.vtu"), "-o", str(tmp / "t2def.vtu"), "--strict") == 0
+
+
+def test_deform_refuses_bad_input(ffd, capsys):
+    tmp, _ = ffd
+    obj = str(tmp / "obj.vtp")
+    assert run(tmp, obj, "-o", obj) == 2
+    assert "input file" in capsys.readouterr().err
+    assert run(tmp, str(tmp / "missing.vtp"), "-o", str(tmp / "x.vtp")) == 2
+    assert "not found" in capsys.readouterr().err
+    assert run(tmp, obj, "-o", str(tmp / "x.vtp"), "--plot", str(tmp / "x.jpg")) == 2
+    assert ".png" in capsys.readouterr().err
+    np.save(tmp / "p.npy", np.zeros((3, 3)))
+    assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "x.vtu")) == 2
+    assert "written as points" in capsys.readouterr().err
+    other = hexmap.samples.box_grid((2, 2, 2))
+    hexmap.write(tmp / "other.vtu", other)
+    assert main(["deform", obj, "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "other.vtu"), "-o", str(tmp / "x.vtp"), "-q"]) == 2
+    assert "differ in topology" in capsys.readouterr().err
+    moved = hexmap.read(tmp / "dst.vtu")
+    pts = moved.points.copy()
+    pts[62] += 0.05                                  # one interior point moved alone
+    hexmap.write(tmp / "warped.vtu", moved.copy(points=pts))
+    assert main(["deform", obj, "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "warped.vtu"), "-o", str(tmp / "x.vtp"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "outside Configuration 1" in err and "--refit" in err
+
+
+@pytest.fixture()
+def grid_files(tmp_path):
+    mesh, h = projective_grid((3, 3, 2), seed=2)
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    x = apply_homography(h, np.random.default_rng(0).uniform(0.01, 0.99, (300, 3)))
+    np.save(tmp_path / "x.npy", x)
+    return tmp_path, mesh, h, x
+
+
+@pytest.mark.parametrize("ext", [".npy", ".csv", ".vtp"])
+def test_parametric_physical_round_trip(grid_files, ext):
+    tmp, mesh, h, x = grid_files
+    assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "x.npy"), "-o",
+                 str(tmp / f"par{ext}"), "-q"]) == 0
+    assert main(["physical", str(tmp / "m.vtu"), str(tmp / f"par{ext}"), "-o",
+                 str(tmp / f"phys{ext}"), "-q"]) == 0
+    np.testing.assert_allclose(read_points(tmp / f"phys{ext}"), x, atol=ROUND_TRIP)
+
+
+def test_parametric_index_columns_and_outside(grid_files, capsys):
+    tmp, mesh, h, x = grid_files
+    index = np.random.default_rng(1).uniform(0, 1, (50, 3)) * [3, 3, 2]
+    np.save(tmp / "idx.npy", index)
+    assert main(["physical", str(tmp / "m.vtu"), str(tmp / "idx.npy"), "-o",
+                 str(tmp / "p.npy"), "-q"]) == 0
+    assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "p.npy"), "-o",
+                 str(tmp / "back.npy"), "-q"]) == 0
+    back = np.load(tmp / "back.npy")
+    np.testing.assert_allclose(np.c_[back["I_s"], back["J_t"], back["K_u"]], index,
+                               atol=ROUND_TRIP)
+    np.save(tmp / "far.npy", np.r_[x[:3], [[99.0, 99.0, 99.0]]])
+    assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "far.npy"), "-o",
+                 str(tmp / "f.csv"), "-q"]) == 1
+    capsys.readouterr()
+    assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "far.npy"), "-o",
+                 str(tmp / "h.csv"), "--outside", "error"]) == 2
+    assert "point 3" in capsys.readouterr().err
+    assert main(["physical", str(tmp / "m.vtu"), str(tmp / "f.csv"), "-o",
+                 str(tmp / "q.csv"), "-q"]) == 1           # the outside row is NaN
+
+
+def test_pull_and_push_through_files(grid_files):
+    tmp, mesh, h, x = grid_files
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    img = pv.ImageData(dimensions=(12, 12, 12), spacing=(hi - lo) / 11, origin=lo)
+    img.point_data["ct"] = np.asarray(img.points) @ np.array([1.0, 2.0, 3.0])
+    img.save(tmp / "ct.vti")
+    assert main(["pull", str(tmp / "m.vtu"), str(tmp / "ct.vti"), "-o",
+                 str(tmp / "straight.vti"), "--samples-per-cell", "3", "-q"]) == 0
+    straight = pv.read(tmp / "straight.vti")
+    assert tuple(straight.dimensions) == (10, 10, 7)
+    np.testing.assert_allclose(straight.spacing, 1 / 3)
+    space = hexmap.ParametricSpace(mesh)
+    np.testing.assert_allclose(straight.point_data["ct"],
+                               space.to_physical(np.asarray(straight.points)) @ [1.0, 2.0, 3.0],
+                               atol=1e-9)
+    assert main(["push", str(tmp / "m.vtu"), str(tmp / "straight.vti"), str(tmp / "x.npy"),
+                 "-o", str(tmp / "back.npy"), "-q"]) == 0
+    back = np.load(tmp / "back.npy")
+    assert back["valid"].all()
+    assert main(["pull", str(tmp / "m.vtu"), str(tmp / "ct.vti"), "-o",
+                 str(tmp / "cells.npz"), "--samples-per-cell", "2", "-q"]) == 0
+    with np.load(tmp / "cells.npz") as z:
+        assert z["ct"].shape == (mesh.n_cells, 2, 2, 2)
+    assert main(["push", str(tmp / "m.vtu"), str(tmp / "cells.npz"), str(tmp / "ct.vti"),
+                 "-o", str(tmp / "pushed.vti"), "-q"]) == 1    # image corners outside the mesh
+    pushed = pv.read(tmp / "pushed.vti")
+    ok = pushed.point_data["valid"] == 1
+    assert ok.sum() > 0
+    # pushed-back values are the trilinear interpolation of exact samples of a smooth field
+    assert np.nanmax(np.abs(pushed.point_data["ct"][ok] - img.point_data["ct"][ok])) < 0.2
+    assert main(["push", str(tmp / "m.vtu"), str(tmp / "cells.npz"), str(tmp / "m.vtu"),
+                 "-o", str(tmp / "pm.vtu"), "-q"]) == 0
+    assert "ct" in hexmap.read(tmp / "pm.vtu").point_data
+
+
+def test_pull_push_refuse_bad_input(grid_files, capsys):
+    tmp, mesh, h, x = grid_files
+    m = str(tmp / "m.vtu")
+    assert main(["pull", m, m, "-o", str(tmp / "x.png")]) == 2
+    assert ".vti" in capsys.readouterr().err
+    assert main(["pull", m, m, "-o", str(tmp / "c.npz"), "--samples-per-cell", "1"]) == 2
+    assert "samples_per_cell" in capsys.readouterr().err
+    assert main(["push", m, m, str(tmp / "x.npy"), "-o", str(tmp / "y.npy")]) == 2
+    assert ".vti (index space) or .npz" in capsys.readouterr().err
+    assert main(["physical", m, str(tmp / "nope.npy"), "-o", str(tmp / "y.npy")]) == 2
+    assert "not found" in capsys.readouterr().err
+    np.save(tmp / "bad.npy", np.zeros((4, 5)))
+    assert main(["physical", m, str(tmp / "bad.npy"), "-o", str(tmp / "y.npy")]) == 2
+    assert "(k, 3) / (k, 4)" in capsys.readouterr().err
