@@ -274,7 +274,9 @@ def plot(path, before, after, src, dst, inverse=False, protect=(), window_size=(
         else:
             if not isinstance(shown, pv.PolyData):
                 shown = shown.extract_surface(algorithm="dataset_surface")
-            pl.add_mesh(shown, color="orange", smooth_shading=True, show_edges=False)
+            coarse = ds.n_cells < 20_000
+            pl.add_mesh(shown, color="orange", smooth_shading=not coarse, show_edges=coarse,
+                        edge_color="saddlebrown", line_width=0.5)
         pl.add_text(title, position="upper_left", font_size=12, color="black")
         pl.view_isometric()
 
