@@ -225,20 +225,20 @@ def _report_inverted(args, inverted):
 
 def _stream_points(args, step, inputs):
     """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside)."""
+    from hexmap.errors import InvalidArgumentError
     from hexmap.io import PointsWriter, iter_points
     _, chunks = iter_points(args.object, args.chunk_size)
     total = outside = 0
     with PointsWriter(args.output, protect=inputs) as out:
         for pts in chunks:
             part = {}
-            try:
-                moved = step(pts, outside=args.outside, report=part)
-            except Exception as exc:
-                from hexmap.errors import InvalidArgumentError
-                if isinstance(exc, InvalidArgumentError) and total:
-                    raise InvalidArgumentError(f"{exc} (row numbers counted from row {total})") \
-                        from None
-                raise
+            moved = step(pts, outside="keep", report=part)
+            if args.outside == "error" and part["outside"]:
+                first = int(np.flatnonzero(part["cell_ids"] < 0)[0])
+                raise InvalidArgumentError(
+                    f"point {total + first} {pts[first].tolist()} is outside the lattice; use "
+                    "--outside keep to leave such points where they are, or a larger lattice "
+                    "(hexmap lattice --padding).")
             out.write(moved)
             total += part["points"]
             outside += part["outside"]

@@ -26,7 +26,6 @@ only where the lattice boundary does not move) or ``"error"``.
 """
 
 import numpy as np
-from numba import njit, prange
 
 from .errors import InvalidArgumentError, InvalidMeshError, NotBirationalError
 from .locate import CHUNK_SIZE, Locator, _check_points
@@ -131,6 +130,7 @@ class Deformation:
             row = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
             raise InvalidArgumentError(f"point {row} has a NaN or infinite coordinate; fix the "
                                        "object's points.")
+        from ._deformkernel import map_sorted
         out = np.empty_like(pts)
         cell_ids = np.empty(len(pts), dtype=np.int64)
         with find._lock:            # the locator's workspace: one call at a time
@@ -138,7 +138,7 @@ class Deformation:
                 sl = slice(a, min(a + CHUNK_SIZE, len(pts)))
                 # Locate in the kernel's spatially grouped order, map and scatter back.
                 order, spts, cid, stu = find._sorted_inside(pts[sl])
-                _map_sorted(order, spts, cid, stu, through._local, through.origin,
+                map_sorted(order, spts, cid, stu, through._local, through.origin,
                             through.weights, out[sl], cell_ids[sl])
         inside = cell_ids >= 0
         if outside == "error" and not inside.all():
@@ -205,41 +205,6 @@ def deform(obj, source, target, inverse=False, outside="keep", report=None, **kw
                                         if len(v)}
         return out
     return step(obj, outside=outside, report=report)
-
-
-@njit(cache=True, parallel=True)
-def _map_sorted(order, pts, cell, stu, local, origin, weights, out, cell_out):
-    """``out[order[q]] = phi_c(stu[q])`` with the rational map of cell ``c = cell[q]``
-    (corners ``local[c] + origin[c]``, weights ``weights[c]``); points in no cell (``c < 0``)
-    are copied.  ``cell_out[order[q]] = c``."""
-    for q in prange(order.shape[0]):
-        p = order[q]
-        c = cell[q]
-        cell_out[p] = c
-        if c < 0:
-            for a in range(3):
-                out[p, a] = pts[q, a]
-            continue
-        s, t, u = stu[q, 0], stu[q, 1], stu[q, 2]
-        bs = (1.0 - s, s)
-        bt = (1.0 - t, t)
-        bu = (1.0 - u, u)
-        den = 0.0
-        x = 0.0
-        y = 0.0
-        z = 0.0
-        for v in range(8):
-            i = (v & 1) ^ ((v >> 1) & 1)          # VTK corner v -> (i, j, k)
-            j = (v >> 1) & 1
-            k = (v >> 2) & 1
-            wb = weights[c, v] * bs[i] * bt[j] * bu[k]
-            den += wb
-            x += wb * local[c, v, 0]
-            y += wb * local[c, v, 1]
-            z += wb * local[c, v, 2]
-        out[p, 0] = x / den + origin[c, 0]
-        out[p, 1] = y / den + origin[c, 1]
-        out[p, 2] = z / den + origin[c, 2]
 
 
 #: Cell types :func:`inverted_cells` measures (meshio names).

@@ -77,7 +77,8 @@ def test_deform_outside_policy_and_json(ffd, capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["outside"] == 1 and report["points"] == len(pts)
     np.testing.assert_array_equal(read_points(tmp / "d.npy")[-1], [5.0, 5.0, 5.0])
-    assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "e.npy"), "--outside", "error") == 2
+    assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "e.npy"), "--outside", "error",
+               "--chunk-size", "100") == 2              # row counted over all chunks
     assert "point %d" % (len(pts) - 1) in capsys.readouterr().err
     assert not (tmp / "e.npy").exists()
 
