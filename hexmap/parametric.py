@@ -177,9 +177,12 @@ def _face_pairs(cells):
 def grid_coordinates(cells, n_points):
     """Recognise a hex mesh's connectivity as a structured grid.
 
-    Walks face neighbours from cell 0, giving each point integer grid coordinates so that
-    every cell is a unit cube of the grid (its local axes a signed permutation of the
-    grid's).  Pure topology: the geometry is not looked at.
+    Walks face neighbours from cell 0, a whole front of cells at a time, giving each
+    point integer grid coordinates: crossing face ``f`` of a placed cell, the neighbour's
+    four far corners are its face corners shifted by one along the grid axis normal to the
+    face.  Then every cell must be a unit cube of the grid (its local axes a signed
+    permutation of the grid's), the points distinct and ``NI x NJ x NK`` cells on
+    ``(NI+1)(NJ+1)(NK+1)`` points.  Pure topology: the geometry is not looked at.
 
     Parameters
     ----------
@@ -190,69 +193,68 @@ def grid_coordinates(cells, n_points):
     -------
     (p, 3) int64 or None
         Grid coordinates ``(I, J, K)`` of every point (``-1`` rows for points in no cell),
-        minimum 0 on each axis; None when the mesh is not one ``NI x NJ x NK`` grid
-        (disconnected, a face shared by more than 2 cells, a point at two grid places,
-        cells missing, ...).
+        minimum 0 on each axis; None when the mesh is not one grid (disconnected, a face
+        shared by more than 2 cells, a point at two grid places, cells missing, ...).
     """
     cells = np.asarray(cells, dtype=np.int64)
     n = len(cells)
     pairs = _face_pairs(cells)
-    nbr = np.full((n, 6, 2), -1, dtype=np.int64)        # neighbour cell and its face
-    for ca, fa, cb, fb in ((0, 1, 2, 3), (2, 3, 0, 1)):
-        nbr[pairs[:, ca], pairs[:, fa]] = pairs[:, [cb, fb]]
-    if len(pairs) and np.bincount(np.r_[pairs[:, 0] * 6 + pairs[:, 1],
-                                        pairs[:, 2] * 6 + pairs[:, 3]]).max() > 1:
+    slots = np.r_[pairs[:, 0] * 6 + pairs[:, 1], pairs[:, 2] * 6 + pairs[:, 3]]
+    if len(pairs) and np.bincount(slots).max() > 1:
         return None                                       # non-manifold face
-    G = np.full((n_points, 3), np.iinfo(np.int64).min, dtype=np.int64)
-    cell_done = np.zeros(n, dtype=bool)
-    G[cells[0]] = ref.IJK
-    cell_done[0] = True
-    stack = [0]
+    nbr = np.full((n, 6), -1, dtype=np.int64)             # neighbour across each face
+    nbr_face = np.full((n, 6), -1, dtype=np.int64)        # and the face's index in it
+    nbr[pairs[:, 0], pairs[:, 1]], nbr_face[pairs[:, 0], pairs[:, 1]] = pairs[:, 2], pairs[:, 3]
+    nbr[pairs[:, 2], pairs[:, 3]], nbr_face[pairs[:, 2], pairs[:, 3]] = pairs[:, 0], pairs[:, 1]
     partner = np.empty((6, 4), dtype=np.int64)            # corner across the cell from a face
     for f in range(6):
         flip = np.zeros(3, dtype=np.int64)
         flip[ref.FACE_AXIS[f]] = 1
         partner[f] = ref.IJK_TO_VTK[tuple((ref.IJK[ref.FACES[f]] ^ flip).T)]
-    while stack:
-        c = stack.pop()
+    G = np.zeros((n_points, 3), dtype=np.int64)
+    G[cells[0]] = ref.IJK
+    done = np.zeros(n, dtype=bool)
+    done[0] = True
+    front = np.array([0])
+    while front.size:
+        c = np.repeat(front, 6)
+        f = np.tile(np.arange(6), len(front))
+        d = nbr[c, f]
+        keep = d >= 0
+        keep[keep] = ~done[d[keep]]
+        c, f, d = c[keep], f[keep], d[keep]
+        d, first = np.unique(d, return_index=True)        # each new cell reached once
+        c, f = c[first], f[first]
+        if not d.size:
+            break
+        gf = G[cells[c[:, None], ref.FACES[f]]]           # (m, 4, 3) face corners
+        flat = (gf == gf[:, :1]).all(axis=1)              # (m, 3) axes constant on the face
+        if not (flat.sum(axis=1) == 1).all():
+            return None
+        axis = np.argmax(flat, axis=1)
         gc = G[cells[c]]
-        lo, hi = gc.min(axis=0), gc.max(axis=0)
-        for f in range(6):
-            d, fb = nbr[c, f]
-            if d < 0 or cell_done[d]:
-                continue
-            face_pts = cells[c, ref.FACES[f]]
-            gf = G[face_pts]
-            axis = int(np.flatnonzero((gf == gf[0]).all(axis=0))[0]) if \
-                ((gf == gf[0]).all(axis=0)).sum() == 1 else -1
-            if axis < 0:
-                return None
-            step = 1 if gf[0, axis] == hi[axis] else -1
-            own = cells[d, ref.FACES[fb]]                  # the same 4 points, d's order
-            far = cells[d, partner[fb]]
-            gnew = G[own].copy()
-            gnew[:, axis] += step
-            known = G[far, 0] != np.iinfo(np.int64).min
-            if (G[far][known] != gnew[known]).any():
-                return None
-            G[far] = gnew
-            cell_done[d] = True
-            stack.append(d)
-        del lo
-    if not cell_done.all():
+        rows = np.arange(len(c))
+        step = np.where(gf[rows, 0, axis] == gc[rows, :, axis].max(axis=1), 1, -1)
+        fb = nbr_face[c, f]
+        own = cells[d[:, None], ref.FACES[fb]]            # the same 4 points, d's order
+        far = cells[d[:, None], partner[fb]]
+        gnew = G[own]
+        gnew[rows, :, axis] += step[:, None]
+        G[far] = gnew
+        done[d] = True
+        front = d
+    if not done.all():
         return None
     used = np.zeros(n_points, dtype=bool)
     used[cells.ravel()] = True
-    G[~used] = 0
     G -= G[used].min(axis=0)
     shape = G[used].max(axis=0)
     if int(np.prod(shape)) != n or int(np.prod(shape + 1)) != int(used.sum()):
         return None
-    if len(np.unique(G[used], axis=0)) != used.sum():
-        return None
-    M = _axis_maps(G[cells])
-    if M is None:
-        return None
+    gu = G[used]
+    key = gu[:, 0] + (shape[0] + 1) * (gu[:, 1] + (shape[1] + 1) * gu[:, 2])
+    if np.bincount(key).max() > 1 or _axis_maps(G[cells]) is None:
+        return None                                       # two points at one grid place
     G[~used] = -1
     return G
 
