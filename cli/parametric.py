@@ -100,69 +100,102 @@ def run(args):
     return 1 if outside else 0
 
 
-def read_params(path):
-    """Parametric points from a file: ``(cell_ids or None, params (k, 3))``.
+def iter_params(path, chunk_size=1 << 20):
+    """Parametric points from a file, in chunks: ``(kind, chunks)``.
 
-    Columns ``cell_id, s, t, u`` (cell coordinates) or ``I_s, J_t, K_u`` (index
-    coordinates), by name in a .csv header, .npy structured array (what ``hexmap
-    parametric`` writes) or .vtp point data; a plain ``(k, 3)`` .npy or 3-column .csv holds
-    index coordinates, a ``(k, 4)`` one ``cell_id, s, t, u``.
+    Columns ``cell_id, s, t, u`` (``kind == "cell"``) or ``I_s, J_t, K_u`` (``"index"``), by
+    name in a .csv header, .npy structured array (what ``hexmap parametric`` writes) or .vtp
+    point data; a plain ``(k, 3)`` .npy or 3-column .csv holds index coordinates, a
+    ``(k, 4)`` one ``cell_id, s, t, u``.  ``chunks`` yields ``(cell_ids or None, params
+    (m, 3))``; .npy files are memory-mapped and .csv files parsed ``chunk_size`` lines at a
+    time (bounded memory), .vtp files read whole.
     """
+    import itertools
     from pathlib import Path
 
-    from hexmap.errors import InvalidArgumentError, MeshFileNotFoundError, MeshFormatError
+    from hexmap.errors import MeshFileNotFoundError, MeshFormatError
     p = Path(path)
     if not p.exists():
         raise MeshFileNotFoundError(f"{path}: parameters file not found; check the path.")
     suffix = p.suffix.lower()
-    cols = None
+    cell_names, index_names = ("cell_id", "s", "t", "u"), INDEX_COLUMNS
+
+    def kind_of(names):
+        if all(n in names for n in cell_names):
+            return "cell", cell_names
+        if all(n in names for n in index_names):
+            return "index", index_names
+        raise MeshFormatError(f"{path}: found columns {sorted(names)}; expected cell_id, s, "
+                              f"t, u or {', '.join(index_names)}.")
+
     if suffix == ".npy":
         try:
             arr = np.load(p, mmap_mode="r", allow_pickle=False)
         except ValueError as exc:
             raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from exc
         if arr.dtype.names:
-            cols = {n: np.asarray(arr[n]) for n in arr.dtype.names}
+            kind, names = kind_of(arr.dtype.names)
+            table = lambda a, b: np.column_stack([arr[n][a:b] for n in names])  # noqa: E731
         elif arr.ndim == 2 and arr.shape[1] in (3, 4):
-            arr = np.asarray(arr, dtype=np.float64)
-            cols = dict(zip(INDEX_COLUMNS, arr.T)) if arr.shape[1] == 3 else \
-                dict(zip(("cell_id", "s", "t", "u"), arr.T))
+            kind = "index" if arr.shape[1] == 3 else "cell"
+            table = lambda a, b: np.asarray(arr[a:b], dtype=np.float64)          # noqa: E731
         else:
             raise MeshFormatError(f"{path}: expected a structured array or a (k, 3) / (k, 4) "
                                   f"array; got {arr.dtype} {arr.shape}.")
+        n = len(arr)
+        tables = (table(a, min(a + chunk_size, n)) for a in range(0, max(n, 1), chunk_size))
     elif suffix == ".csv":
         with open(p, encoding="utf-8") as fh:
             head = fh.readline().strip()
         names = [h.strip() for h in head.lstrip("#").split(",")]
-        has_header = any(n in names for n in ("cell_id", *INDEX_COLUMNS))
-        try:
-            table = np.loadtxt(p, delimiter=",", skiprows=1 if has_header else 0, ndmin=2)
-        except ValueError as exc:
-            raise MeshFormatError(f"{path}: a row is not numbers ({exc}).") from None
+        has_header = any(n in names for n in ("cell_id", *index_names))
         if has_header:
-            if table.shape[1] != len(names):
-                raise MeshFormatError(f"{path}: the header has {len(names)} columns, the rows "
-                                      f"{table.shape[1]}.")
-            cols = dict(zip(names, table.T))
-        elif table.shape[1] in (3, 4):
-            cols = dict(zip(INDEX_COLUMNS if table.shape[1] == 3 else
-                            ("cell_id", "s", "t", "u"), table.T))
+            kind, wanted = kind_of(names)
+            cols = [names.index(n) for n in wanted]
         else:
-            raise MeshFormatError(f"{path}: expected 3 (I_s, J_t, K_u) or 4 (cell_id, s, t, u) "
-                                  f"columns without a header; got {table.shape[1]}.")
+            width = len(head.split(","))
+            if width not in (3, 4):
+                raise MeshFormatError(f"{path}: expected 3 (I_s, J_t, K_u) or 4 (cell_id, s, t, "
+                                      f"u) columns without a header; got {width}.")
+            kind, cols = ("index" if width == 3 else "cell"), list(range(width))
+
+        def csv_tables():
+            with open(p, encoding="utf-8") as fh:
+                if has_header:
+                    fh.readline()
+                row = 1 if has_header else 0
+                while True:
+                    lines = list(itertools.islice(fh, chunk_size))
+                    if not lines:
+                        return
+                    try:
+                        t = np.loadtxt(lines, delimiter=",", ndmin=2)
+                    except ValueError as exc:
+                        raise MeshFormatError(f"{path}: a row after line {row} is not numbers "
+                                              f"({exc}).") from None
+                    row += len(lines)
+                    if t.size:
+                        yield t[:, cols]
+        tables = csv_tables()
     elif suffix == ".vtp":
         import pyvista as pv
         data = pv.read(str(p))
-        cols = {k: np.asarray(data.point_data[k]) for k in data.point_data.keys()}
+        kind, names = kind_of(list(data.point_data.keys()))
+        tables = iter([np.column_stack([np.asarray(data.point_data[n]) for n in names])])
     else:
         raise MeshFormatError(f"{path}: parameters are read from .csv, .npy or .vtp; got "
                               f"{suffix or 'no extension'}.")
-    if all(n in cols for n in ("cell_id", "s", "t", "u")):
-        cid = np.asarray(cols["cell_id"])
-        if not np.array_equal(cid, np.round(cid)):
-            raise InvalidArgumentError(f"{path}: column cell_id must hold integers.")
-        return cid.astype(np.int64), np.column_stack([cols[n] for n in "stu"]).astype(float)
-    if all(n in cols for n in INDEX_COLUMNS):
-        return None, np.column_stack([cols[n] for n in INDEX_COLUMNS]).astype(float)
-    raise MeshFormatError(f"{path}: found columns {sorted(cols)}; expected cell_id, s, t, u or "
-                          f"{', '.join(INDEX_COLUMNS)}.")
+
+    def chunks():
+        for t in tables:
+            t = np.asarray(t, dtype=np.float64).reshape(-1, 4 if kind == "cell" else 3)
+            if kind == "index":
+                yield None, t
+                continue
+            cid = t[:, 0]
+            ok = np.isfinite(cid)
+            if not np.array_equal(cid[ok], np.round(cid[ok])) or not ok.all():
+                raise MeshFormatError(f"{path}: column cell_id must hold integers (-1 for "
+                                      "none).")
+            yield cid.astype(np.int64), np.ascontiguousarray(t[:, 1:])
+    return kind, chunks()

@@ -2,7 +2,7 @@
 
 PARAMS holds ``cell_id, s, t, u`` or index coordinates ``I_s, J_t, K_u`` (structured
 meshes), as ``hexmap parametric`` writes them (.csv, .npy, .vtp; see
-:func:`hexmap.cli.parametric.read_params`).  Each row goes through its cell's rational
+:func:`hexmap.cli.parametric.iter_params`); .npy/.csv are streamed (``--chunk-size``).  Each row goes through its cell's rational
 trilinear map.  OUT (.csv/.npy/.vtp) has the points, the parameters and ``valid`` (0 where
 the cell is -1 or the index coordinates are beyond ``[0, N]``: those points are NaN).
 Exit codes: 0 every row mapped, 1 some invalid, 2 could not run.
@@ -11,7 +11,7 @@ Exit codes: 0 every row mapped, 1 some invalid, 2 could not run.
 import numpy as np
 
 from hexmap.cli._common import add_common, dump_json, guard_output, info
-from hexmap.cli.parametric import INDEX_COLUMNS, add_space_options, build_space, read_params
+from hexmap.cli.parametric import INDEX_COLUMNS, add_space_options, build_space, iter_params
 
 
 def add_arguments(parser):
@@ -21,35 +21,46 @@ def add_arguments(parser):
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
                         help="output points .csv, .npy or .vtp")
     add_space_options(parser)
+    from hexmap.locate import CHUNK_SIZE
+    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
+                        help=f"rows per chunk for .npy/.csv (default {CHUNK_SIZE})")
     add_common(parser)
 
 
 def run(args):
+    """Streams .npy/.csv parameters to .npy/.csv output in bounded memory."""
     from hexmap.errors import InvalidArgumentError
-    from hexmap.io import write_points
+    from hexmap.io import PointsWriter
 
     guard_output(args.output, args.mesh, args.params)
-    cell_ids, params = read_params(args.params)
+    if args.chunk_size < 1:
+        raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
+    kind, chunks = iter_params(args.params, args.chunk_size)
     space = build_space(args, args.mesh)
-    if cell_ids is None and space.shape is None:
+    if kind == "index" and space.shape is None:
         raise InvalidArgumentError(f"{args.params} holds index coordinates, but {args.mesh} is "
                                    "not a structured grid; give cell_id, s, t, u instead.")
-    if cell_ids is not None and len(cell_ids) and (cell_ids.max() >= space.n_cells or
-                                                   cell_ids.min() < -1):
-        raise InvalidArgumentError(f"{args.params}: cell_id must lie in -1..{space.n_cells - 1}"
-                                   f"; got {cell_ids.min()}..{cell_ids.max()}.")
-    points = space.to_physical(params, cell_ids=cell_ids)
-    valid = np.isfinite(points).all(axis=1)
-    names = ("s", "t", "u") if cell_ids is not None else INDEX_COLUMNS
-    arrays = dict(zip(names, params.T))
-    if cell_ids is not None:
-        arrays = {"cell_id": cell_ids, **arrays}
-    arrays["valid"] = valid.astype(np.uint8)
-    write_points(args.output, points, arrays, protect=(args.mesh, args.params))
-    bad = int((~valid).sum())
+    total = bad = 0
+    with PointsWriter(args.output, protect=(args.mesh, args.params)) as out:
+        for cell_ids, params in chunks:
+            if cell_ids is not None and len(cell_ids) and (cell_ids.max() >= space.n_cells or
+                                                           cell_ids.min() < -1):
+                raise InvalidArgumentError(
+                    f"{args.params}: cell_id must lie in -1..{space.n_cells - 1}; got "
+                    f"{cell_ids.min()}..{cell_ids.max()}.")
+            points = space.to_physical(params, cell_ids=cell_ids)
+            valid = np.isfinite(points).all(axis=1)
+            names = ("s", "t", "u") if cell_ids is not None else INDEX_COLUMNS
+            arrays = dict(zip(names, params.T))
+            if cell_ids is not None:
+                arrays = {"cell_id": cell_ids, **arrays}
+            arrays["valid"] = valid.astype(np.uint8)
+            out.write(points, arrays)
+            total += len(points)
+            bad += int((~valid).sum())
     if args.json:
         dump_json({"mesh": args.mesh, "params_file": args.params, "output": args.output,
-                   "points": len(points), "invalid": bad})
-    info(args, f"mapped {len(points) - bad} of {len(points)} parametric points"
+                   "points": total, "invalid": bad})
+    info(args, f"mapped {total - bad} of {total} parametric points"
                + (f", {bad} invalid (NaN)" if bad else "") + f"; wrote {args.output}")
     return 1 if bad else 0

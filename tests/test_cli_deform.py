@@ -157,7 +157,7 @@ def test_parametric_physical_round_trip(grid_files, ext):
     assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "x.npy"), "-o",
                  str(tmp / f"par{ext}"), "-q"]) == 0
     assert main(["physical", str(tmp / "m.vtu"), str(tmp / f"par{ext}"), "-o",
-                 str(tmp / f"phys{ext}"), "-q"]) == 0
+                 str(tmp / f"phys{ext}"), "--chunk-size", "7", "-q"]) == 0
     np.testing.assert_allclose(read_points(tmp / f"phys{ext}"), x, atol=ROUND_TRIP)
 
 
@@ -229,6 +229,9 @@ def test_pull_push_refuse_bad_input(grid_files, capsys):
     assert ".vti (index space) or .npz" in capsys.readouterr().err
     assert main(["physical", m, str(tmp / "nope.npy"), "-o", str(tmp / "y.npy")]) == 2
     assert "not found" in capsys.readouterr().err
+    np.save(tmp / "cells.npy", np.array([[0, 0.5, 0.5, 0.5], [99, 0.5, 0.5, 0.5]]))
+    assert main(["physical", m, str(tmp / "cells.npy"), "-o", str(tmp / "y.npy")]) == 2
+    assert "cell_id must lie in -1..17" in capsys.readouterr().err
     np.save(tmp / "bad.npy", np.zeros((4, 5)))
     assert main(["physical", m, str(tmp / "bad.npy"), "-o", str(tmp / "y.npy")]) == 2
     assert "(k, 3) / (k, 4)" in capsys.readouterr().err
