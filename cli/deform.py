@@ -95,9 +95,10 @@ def write_object(path, ds, protect):
                 ds.save(str(tmp), binary=True)
             else:
                 pv.save_meshio(str(tmp), ds)
-        except (ValueError, KeyError, TypeError) as exc:
-            raise MeshFormatError(f"{path}: could not write this format ({exc}); use .vtu, "
-                                  ".vtk or .vtp.") from exc
+        except Exception as exc:     # pyvista/meshio raise assorted types for formats
+            raise MeshFormatError(f"{path}: could not write a {type(ds).__name__} in this "
+                                  f"format ({type(exc).__name__}: {exc}); use .vtu, .vtk "
+                                  "(any object) or .vtp (surfaces).") from None
 
 
 def volume_blocks(ds):
@@ -148,6 +149,9 @@ def run(args):
     if in_suffix in _POINT_IN and out_suffix not in _POINT_OUT:
         raise InvalidArgumentError(f"-o {args.output}: points ({in_suffix}) are written as "
                                    f"points: give a {', '.join(_POINT_OUT)} output.")
+    if out_suffix in (".vti", ".vtr"):
+        raise InvalidArgumentError(f"-o {args.output}: a deformed grid is no longer regular; "
+                                   "write it as .vts (structured grid) or .vtu.")
     t0 = time.perf_counter()
     src, dst = _lattice(args.lattice), _lattice(args.to)
     deformation = hexmap.Deformation(src, dst)

@@ -124,6 +124,11 @@ def test_deform_refuses_bad_input(ffd, capsys):
     assert "not found" in capsys.readouterr().err
     assert run(tmp, obj, "-o", str(tmp / "x.vtp"), "--plot", str(tmp / "x.jpg")) == 2
     assert ".png" in capsys.readouterr().err
+    assert run(tmp, obj, "-o", str(tmp / "x.vti")) == 2
+    assert "no longer regular" in capsys.readouterr().err
+    assert run(tmp, obj, "-o", str(tmp / "x.xyz")) == 2
+    assert "x.xyz: could not write a PolyData" in capsys.readouterr().err
+    assert not (tmp / "x.xyz").exists()
     np.save(tmp / "p.npy", np.zeros((3, 3)))
     assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "x.vtu")) == 2
     assert "written as points" in capsys.readouterr().err
@@ -235,3 +240,17 @@ def test_pull_push_refuse_bad_input(grid_files, capsys):
     np.save(tmp / "bad.npy", np.zeros((4, 5)))
     assert main(["physical", m, str(tmp / "bad.npy"), "-o", str(tmp / "y.npy")]) == 2
     assert "(k, 3) / (k, 4)" in capsys.readouterr().err
+
+
+def test_deform_image_object_becomes_structured_grid(ffd):
+    tmp, _ = ffd
+    img = pv.ImageData(dimensions=(5, 4, 3), spacing=(0.1,) * 3, origin=(-0.2, -0.2, -0.1))
+    img.point_data["v"] = np.arange(img.n_points, dtype=float)
+    img.save(tmp / "img.vti")
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vts")) == 0
+    out = pv.read(tmp / "img.vts")
+    assert tuple(out.dimensions) == (5, 4, 3)
+    np.testing.assert_array_equal(out.point_data["v"], img.point_data["v"])
+    expect = hexmap.deform(np.asarray(img.points, dtype=float), hexmap.read(tmp / "src.vtu"),
+                           hexmap.read(tmp / "dst.vtu"))
+    np.testing.assert_allclose(out.points, expect, atol=ROUND_TRIP)
