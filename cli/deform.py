@@ -278,7 +278,7 @@ def plot(path, before, after, src, dst, inverse=False, protect=(), window_size=(
         else:
             if not isinstance(shown, pv.PolyData):
                 shown = shown.extract_surface(algorithm="dataset_surface")
-            coarse = ds.n_cells < 20_000
+            coarse = not isinstance(ds, pv.PolyData) and ds.n_cells < 20_000  # volume cells
             pl.add_mesh(shown, color="orange", smooth_shading=not coarse, show_edges=coarse,
                         edge_color="saddlebrown", line_width=0.5)
         pl.add_text(title, position="upper_left", font_size=12, color="black")
