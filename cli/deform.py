@@ -23,7 +23,10 @@ _POINT_IN = (".csv", ".npy")
 _POINT_OUT = (".csv", ".npy", ".vtp")
 #: Object formats pyvista writes itself; other extensions go through meshio.
 _PYVISTA_WRITE = (".vtu", ".vtk", ".vtp", ".vts", ".stl", ".ply", ".obj", ".vtm")
-#: VTK cell type -> (meshio name, reorder) for the inverted-cell check.
+#: Face mismatch (log weight) above which the deformation's jumps across lattice faces are
+#: worth a note: beyond round-off of logs of O(1) weights.
+MISMATCH_NOTE = 1e-9
+#: VTK cell type -> meshio name for the inverted-cell check (voxels are reordered).
 _VOLUME_TYPES = {10: "tetra", 12: "hexahedron", 13: "wedge", 14: "pyramid", 11: "hexahedron"}
 
 
@@ -214,6 +217,11 @@ def run(args):
         dump_json(report)
     if inverted:
         _report_inverted(args, inverted)
+    jump = max(deformation.face_mismatch.values())
+    if jump > MISMATCH_NOTE:
+        info(args, f"note: the lattices' weights disagree across shared faces by up to {jump:.1e} "
+                   "(log): the deformation jumps slightly across lattice faces; plane "
+                   "lattices (hexmap lattice) have none")
     info(args, f"deformed {n_points - n_outside} of {n_points} points ({direction})"
                + (f"; {n_outside} outside the lattice, kept in place" if n_outside else "")
                + f" in {t_map:.3f} s (lattices {t_setup:.3f} s); wrote {args.output}"

@@ -91,7 +91,8 @@ def run(args):
             outside += int((~res.inside).sum())
     report = {"mesh": args.mesh, "points_file": args.points, "output": args.output,
               "points": done, "found": done - outside, "outside": outside,
-              "index_shape": list(space.shape) if space.shape else None}
+              "index_shape": list(space.shape) if space.shape else None,
+              "max_face_mismatch": space.face_mismatch}
     if args.json:
         dump_json(report)
     grid = f"index space {space.shape}" if space.shape else "cell coordinates only (no grid)"

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hexmap
 from hexmap import PlaneLattice
@@ -176,3 +178,27 @@ def test_stale_lattice_weights_are_replaced():
     d = Deformation(src, dst)
     x = sample_points(500, 2)
     np.testing.assert_allclose(d.inverse(d.forward(x)), x, atol=ROUND_TRIP)
+
+
+@settings(max_examples=12)
+@given(st.lists(st.tuples(st.sampled_from("ijk"), st.integers(0, 3),
+                          st.floats(-0.06, 0.06), st.floats(-0.1, 0.1), st.floats(-0.1, 0.1)),
+                min_size=1, max_size=4),
+       st.integers(0, 2 ** 16))
+def test_any_plane_edit_round_trips(edits, seed):
+    src = box((3, 3, 3))
+    dst = src
+    for family, index, offset, tx, ty in edits:
+        dst = dst.move_plane(family, index, offset=offset, tilt=(tx, ty, 0.0))
+    try:
+        dst.check()
+    except InvalidMeshError:
+        return                                     # the edit folds the lattice: refused
+    x = sample_points(300, seed, lo=-0.2, hi=1.2)   # some points outside: kept in place
+    d = Deformation(src, dst)
+    report = {}
+    y = d.forward(x, report=report)
+    outside = report["cell_ids"] < 0
+    np.testing.assert_array_equal(y[outside], x[outside])
+    back = d.inverse(y[~outside])
+    np.testing.assert_allclose(back, x[~outside], atol=ROUND_TRIP)
