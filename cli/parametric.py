@@ -48,6 +48,8 @@ def build_space(args, path):
         return hexmap.ParametricSpace(mesh, weights=weights,
                                       grid=False if args.no_grid else None)
     except NotBirationalError as exc:
+        if str(exc).startswith(str(path)):
+            raise
         raise NotBirationalError(f"{path}: {exc}") from None
 
 

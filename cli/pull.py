@@ -62,6 +62,10 @@ def run(args):
                                    "(per-cell samples).")
     names = [n for n in args.fields.split(",") if n] if args.fields else None
     space = build_space(args, args.mesh)
+    if suffix == ".vti" and space.shape is None:
+        raise InvalidArgumentError(f"-o {args.output}: {args.mesh} is not a structured grid, so "
+                                   "it has no index space; write per-cell samples instead "
+                                   "(-o OUT.npz).")
     field = read_field(args.field)
     protect = (args.mesh, args.field)
     if suffix == ".vti":

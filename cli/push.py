@@ -61,6 +61,10 @@ def run(args):
     names = [n for n in args.fields.split(",") if n] if args.fields else None
     space = build_space(args, args.mesh)
     field = read_parametric_field(args.field)
+    if isinstance(field, hexmap.RegularGrid) and space.shape is None:
+        raise InvalidArgumentError(f"{args.field}: an index-space image needs a structured "
+                                   f"mesh, and {args.mesh} is not one; pull per-cell samples "
+                                   "(hexmap pull ... -o OUT.npz) and push those.")
     if isinstance(field, dict) and "valid" in (names or []):
         names.remove("valid")
     if isinstance(field, hexmap.RegularGrid) and names is None:

@@ -254,3 +254,33 @@ def test_deform_image_object_becomes_structured_grid(ffd):
     expect = hexmap.deform(np.asarray(img.points, dtype=float), hexmap.read(tmp / "src.vtu"),
                            hexmap.read(tmp / "dst.vtu"))
     np.testing.assert_allclose(out.points, expect, atol=ROUND_TRIP)
+
+
+def test_pull_push_need_a_grid_for_index_space(tmp_path, capsys):
+    tet_pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    pts, cells = hexmap.tets_to_hexes(tet_pts, np.array([[0, 1, 2, 3]]))
+    mesh = hexmap.Mesh(pts, cells, point_data={"f": pts[:, 0]})
+    hexmap.write(tmp_path / "t.vtu", mesh)
+    m = str(tmp_path / "t.vtu")
+    assert main(["pull", m, m, "-o", str(tmp_path / "a.vti")]) == 2
+    assert "not a structured grid" in capsys.readouterr().err
+    assert main(["pull", m, m, "-o", str(tmp_path / "a.npz"), "--samples-per-cell", "2",
+                 "-q"]) == 0
+    grid = hexmap.RegularGrid([0, 0, 0], [1, 1, 1], (2, 2, 2), {"g": np.zeros(8)})
+    from hexmap.io.image import write_image
+    write_image(tmp_path / "g.vti", grid)
+    np.save(tmp_path / "x.npy", np.array([[0.1, 0.1, 0.1]]))
+    assert main(["push", m, str(tmp_path / "g.vti"), str(tmp_path / "x.npy"), "-o",
+                 str(tmp_path / "y.npy")]) == 2
+    assert "needs a structured mesh" in capsys.readouterr().err
+    assert main(["push", m, str(tmp_path / "a.npz"), str(tmp_path / "x.npy"), "-o",
+                 str(tmp_path / "y.npy"), "-q"]) == 0
+    # f = x sampled at the corners and pushed back trilinearly in stu: close to 0.1, not
+    # exact, since the cell's map is rational, not trilinear, in stu
+    np.testing.assert_allclose(np.load(tmp_path / "y.npy")["f"], 0.1, atol=1e-2)
+    pts[0] += [0.0, 0.0, 0.3]                      # fold a cell: not Configuration 1
+    hexmap.write(tmp_path / "bad.vtu", hexmap.Mesh(pts, cells))
+    assert main(["parametric", str(tmp_path / "bad.vtu"), str(tmp_path / "x.npy"), "-o",
+                 str(tmp_path / "z.npy")]) == 2
+    err = capsys.readouterr().err
+    assert "outside Configuration 1" in err and err.count("bad.vtu") == 1
