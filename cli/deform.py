@@ -5,7 +5,9 @@ Every point of OBJECT (a surface or volume mesh in any format pyvista reads — 
 lattice SRC (cell and closed-form ``stu``) and mapped through the same cell of the deformed
 lattice DST (same cells, points moved; typically both written by ``hexmap lattice``).
 ``--inverse`` maps a deformed object back exactly through DST's closed-form inverse.  The
-object's cells and point/cell data are kept; a volume mesh is checked for cells the
+object's cells and point/cell data are kept (surface normals — the active normals, arrays
+named ``Normals`` — are transformed by the inverse transpose of the deformation's
+Jacobian, so they stay normal); a volume mesh is checked for cells the
 deformation inverted (``--strict`` refuses to write them).  .csv/.npy objects are streamed
 (``--chunk-size`` points at a time).  Exit codes: 0 done, 1 points outside the lattice
 (kept in place) or inverted cells, 2 could not run (including lattices with cells outside
@@ -185,6 +187,12 @@ def run(args):
                 inverted[name] = ids[bad]
         out = ds.copy()
         out.points = moved
+        normals = _normals_names(ds)
+        for name in normals:
+            out.point_data[name] = deformation.transform_normals(
+                before, np.asarray(ds.point_data[name], dtype=np.float64),
+                inverse=args.inverse).astype(np.asarray(ds.point_data[name]).dtype)
+        report["normals_transformed"] = normals
         if args.strict and inverted:
             _report_inverted(args, inverted)
             info(args, f"--strict: not written ({args.output})")
@@ -227,6 +235,17 @@ def run(args):
                + f" in {t_map:.3f} s (lattices {t_setup:.3f} s); wrote {args.output}"
                + (f" and {args.plot}" if args.plot else ""))
     return 1 if n_outside or inverted else 0
+
+
+def _normals_names(ds):
+    """Point arrays holding surface normals: the active normals and arrays named
+    ``Normals``/``normals`` with 3 components.  They are transformed by ``J^-T``, not
+    copied (a copied normal would be wrong on the deformed surface)."""
+    names = {ds.point_data.active_normals_name} if getattr(
+        ds.point_data, "active_normals_name", None) else set()
+    names |= {n for n in ds.point_data.keys() if n.lower() == "normals"}
+    return sorted(n for n in names if n in ds.point_data.keys() and
+                  np.asarray(ds.point_data[n]).shape == (ds.n_points, 3))
 
 
 def _report_inverted(args, inverted):

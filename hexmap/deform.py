@@ -169,6 +169,42 @@ class Deformation:
         return self._map(points, self.target_locator, self.source_locator.maps, outside,
                          report)
 
+    def jacobian(self, points, inverse=False):
+        """``(k, 3, 3)`` derivative of the deformation at ``(k, 3)`` points.
+
+        ``J = J_target(stu) J_source(stu)^-1`` with ``J_lattice = d phi / d(s, t, u)`` of the
+        cell containing the point (analytic, :func:`hexmap.jacobian`); the identity for
+        points outside the lattice.  ``inverse=True``: of the inverse map, at deformed
+        points.  Normals transform by ``J^-T`` (:meth:`transform_normals`).
+        """
+        find = self.target_locator if inverse else self.source_locator
+        there = self.source_locator.maps if inverse else self.target_locator.maps
+        pts = _check_points(points)
+        res = find.locate(pts)
+        jac = np.broadcast_to(np.eye(3), (len(pts), 3, 3)).copy()
+        ok = res.cell_ids >= 0
+        if ok.any():
+            c, stu = res.cell_ids[ok], res.stu[ok]
+            j_here = find.maps.jacobian(stu, cell_ids=c)
+            j_there = there.jacobian(stu, cell_ids=c)
+            jac[ok] = j_there @ np.linalg.inv(j_here)
+        return jac
+
+    def transform_normals(self, points, normals, inverse=False):
+        """Unit normals of a surface after the deformation: ``J^-T n``, normalised.
+
+        ``points (k, 3)`` before the deformation (after it with ``inverse=True``),
+        ``normals (k, 3)``.  Zero normals stay zero.
+        """
+        normals = np.asarray(normals, dtype=np.float64)
+        if normals.shape != (len(points), 3):
+            raise InvalidArgumentError(f"`normals` must have shape ({len(points)}, 3); got "
+                                       f"{normals.shape}.")
+        jac = self.jacobian(points, inverse=inverse)
+        out = np.linalg.solve(np.swapaxes(jac, 1, 2), normals[..., None])[..., 0]
+        norm = np.linalg.norm(out, axis=1, keepdims=True)
+        return np.divide(out, norm, out=np.zeros_like(out), where=norm > 0)
+
     def __repr__(self):
         return f"Deformation({self.n_cells} lattice cells)"
 

@@ -43,6 +43,11 @@ def test_deform_surface_and_back(ffd):
     assert np.abs(out.points - sphere.points).max() > 0.02
     np.testing.assert_array_equal(out.point_data["h"], sphere.point_data["h"])
     assert out.n_cells == sphere.n_cells
+    # normals are transformed, not copied: they agree with the deformed surface's own
+    fresh = out.compute_normals(point_normals=True, cell_normals=False, auto_orient_normals=False)
+    cos = (out.point_data["Normals"] * fresh.point_data["Normals"]).sum(axis=1)
+    assert cos.min() > 0.98
+    assert (sphere.point_data["Normals"] * fresh.point_data["Normals"]).sum(axis=1).min() < 0.98
     assert run(tmp, str(tmp / "def.vtp"), "-o", str(tmp / "back.vtp"), "--inverse") == 0
     back = pv.read(tmp / "back.vtp")
     np.testing.assert_allclose(back.points, sphere.points, atol=ROUND_TRIP)

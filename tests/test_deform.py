@@ -202,3 +202,33 @@ def test_any_plane_edit_round_trips(edits, seed):
     np.testing.assert_array_equal(y[outside], x[outside])
     back = d.inverse(y[~outside])
     np.testing.assert_allclose(back, x[~outside], atol=ROUND_TRIP)
+
+
+def test_jacobian_matches_finite_differences_and_affine_maps():
+    src = box((3, 3, 3))
+    dst = edited(src, 4, offset=0.05, tilt=0.1)
+    d = Deformation(src, dst)
+    x = sample_points(50, 6, lo=0.05, hi=0.95)
+    jac = d.jacobian(x)
+    h = 1e-6
+    fd = np.stack([(d.forward(x + h * e) - d.forward(x - h * e)) / (2 * h) for e in np.eye(3)],
+                  axis=2)
+    np.testing.assert_allclose(jac, fd, atol=1e-6)        # central differences: O(h^2) + 1e-10/h
+    inv = d.jacobian(d.forward(x), inverse=True)
+    np.testing.assert_allclose(inv @ jac, np.broadcast_to(np.eye(3), jac.shape), atol=1e-10)
+    # An affine lattice pair: the Jacobian is the matrix, normals go by its inverse transpose.
+    A = np.array([[1.2, 0.3, 0.0], [0.0, 0.9, 0.2], [0.1, 0.0, 1.1]])
+    mesh = src.to_mesh()
+    moved = mesh.copy(points=mesh.points @ A.T + [0.5, -0.2, 0.1])
+    moved.cell_data.clear()
+    d = Deformation(mesh, moved)
+    np.testing.assert_allclose(d.jacobian(x), np.broadcast_to(A, (50, 3, 3)), atol=1e-12)
+    n = np.random.default_rng(0).normal(size=(50, 3))
+    got = d.transform_normals(x, n)
+    want = np.linalg.solve(A.T, n.T).T
+    np.testing.assert_allclose(got, want / np.linalg.norm(want, axis=1, keepdims=True),
+                               atol=1e-12)
+    far = np.array([[5.0, 5.0, 5.0]])
+    np.testing.assert_array_equal(d.jacobian(far)[0], np.eye(3))
+    with pytest.raises(InvalidArgumentError, match=r"`normals` must have shape \(50, 3\)"):
+        d.transform_normals(x, n[:3])
