@@ -15,19 +15,30 @@ from hexmap.samples import apply_homography, projective_grid
 ROUND_TRIP = 1e-12
 
 
-@pytest.fixture()
-def ffd(tmp_path):
+@pytest.fixture(scope="module")
+def lattice_files(tmp_path_factory):
+    """A sphere and two lattices around it (the second with two plane edits), made once."""
+    tmp = tmp_path_factory.mktemp("ffd")
     sphere = pv.Sphere(radius=0.4, theta_resolution=24, phi_resolution=24)
     sphere.point_data["h"] = np.asarray(sphere.points[:, 2])
-    sphere.save(tmp_path / "obj.vtp")
+    sphere.save(tmp / "obj.vtp")
     edits = {"edits": [{"family": "k", "index": 3, "offset": 0.1, "tilt": [0.1, 0, 0]},
                        {"family": "i", "index": 1, "offset": -0.05}]}
-    (tmp_path / "e.json").write_text(json.dumps(edits))
-    assert main(["lattice", "--around", str(tmp_path / "obj.vtp"), "--shape", "4", "4", "4",
-                 "-o", str(tmp_path / "src.vtu"), "-q"]) == 0
-    assert main(["lattice", "--around", str(tmp_path / "obj.vtp"), "--shape", "4", "4", "4",
-                 "--edits", str(tmp_path / "e.json"), "-o", str(tmp_path / "dst.vtu"),
-                 "-q"]) == 0
+    (tmp / "e.json").write_text(json.dumps(edits))
+    assert main(["lattice", "--around", str(tmp / "obj.vtp"), "--shape", "4", "4", "4",
+                 "-o", str(tmp / "src.vtu"), "-q"]) == 0
+    assert main(["lattice", "--around", str(tmp / "obj.vtp"), "--shape", "4", "4", "4",
+                 "--edits", str(tmp / "e.json"), "-o", str(tmp / "dst.vtu"), "-q"]) == 0
+    return tmp, sphere
+
+
+@pytest.fixture()
+def ffd(lattice_files, tmp_path):
+    """The lattice files copied into the test's own folder."""
+    import shutil
+    src, sphere = lattice_files
+    for name in ("obj.vtp", "src.vtu", "dst.vtu"):
+        shutil.copy(src / name, tmp_path / name)
     return tmp_path, sphere
 
 
