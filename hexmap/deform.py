@@ -93,9 +93,10 @@ class Deformation:
     def __init__(self, source, target, source_weights="auto", target_weights="auto", tol=TOL):
         src, dst = _as_mesh(source, "source"), _as_mesh(target, "target")
         if src.n_points != dst.n_points or not np.array_equal(src.cells, dst.cells):
+            names = [f" ({m.source})" if m.source else "" for m in (src, dst)]
             raise InvalidMeshError(
-                f"the lattices differ in topology: source {src.source or ''} has "
-                f"{src.n_points} points / {src.n_cells} cells, target {dst.source or ''} "
+                f"the lattices differ in topology: the source{names[0]} has "
+                f"{src.n_points} points / {src.n_cells} cells, the target{names[1]} "
                 f"{dst.n_points} / {dst.n_cells}"
                 + ("" if src.n_cells != dst.n_cells or src.n_points != dst.n_points else
                    ", with different connectivity")
@@ -112,7 +113,8 @@ class Deformation:
 
     @property
     def target_locator(self):
-        """The target lattice's :class:`Locator` (built on first use: the inverse)."""
+        """The target lattice's :class:`Locator` (built on first use; its maps serve the
+        forward deformation, its index the inverse)."""
         if self._target_locator is None:
             self._target_locator = Locator(self.target, weights=self._target_weights,
                                            tol=self.tol)
