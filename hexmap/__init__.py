@@ -23,7 +23,8 @@ from .tetsplit import tets_to_hexes
 from .lattice import PlaneLattice
 from .locate import Locator, locate
 from .transfer import sample
-from .parametric import ParametricSpace, RegularGrid, to_parametric, to_physical
+from .structured import RegularGrid
+from .parametric import ParametricSpace, to_parametric, to_physical
 from .deform import Deformation, deform
 from .topology import Faces, unique_faces
 from .check import CheckReport, check_mesh

@@ -5,7 +5,8 @@ import pytest
 
 import hexmap
 from hexmap.errors import InvalidArgumentError, InvalidMeshError
-from hexmap.parametric import ParametricSpace, RegularGrid, grid_coordinates, mesh_grid
+from hexmap.parametric import ParametricSpace
+from hexmap.structured import RegularGrid, grid_coordinates, mesh_grid
 from hexmap.samples import apply_homography, projective_grid
 from hexmap.tetsplit import tets_to_hexes
 

@@ -17,7 +17,7 @@ def read_image(path):
     """
     import pyvista as pv
 
-    from ..parametric import RegularGrid
+    from ..structured import RegularGrid
     path = Path(path)
     if not path.exists():
         raise MeshFileNotFoundError(f"{path}: image file not found; check the path.")
