@@ -24,10 +24,8 @@ def read_image(path):
     if path.suffix.lower() != ".vti":
         raise MeshFormatError(f"{path}: an image must be a .vti file (VTK image data); got "
                               f"{path.suffix or 'no extension'}.")
-    try:
-        img = pv.read(str(path))
-    except Exception as exc:     # VTK raises assorted builtins on corrupt files
-        raise MeshFormatError(f"{path}: could not be read by VTK ({exc}).") from exc
+    from ._vtk import read_dataset
+    img = pv.wrap(read_dataset(path))       # VTK's reader, its errors as MeshFormatError
     if not isinstance(img, pv.ImageData):
         raise MeshFormatError(f"{path}: holds a {type(img).__name__}, not image data.")
     direction = np.asarray(getattr(img, "direction_matrix", np.eye(3)))
