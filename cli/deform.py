@@ -25,6 +25,8 @@ _POINT_IN = (".csv", ".npy")
 _POINT_OUT = (".csv", ".npy", ".vtp")
 #: Object formats pyvista writes itself; other extensions go through meshio.
 _PYVISTA_WRITE = (".vtu", ".vtk", ".vtp", ".vts", ".stl", ".ply", ".obj", ".vtm")
+#: Largest number of cloud points drawn by --plot (every k-th point beyond it).
+PLOT_POINTS = 200_000
 #: Face mismatch (log weight) above which the deformation's jumps across lattice faces are
 #: worth a note: beyond round-off of logs of O(1) weights.
 MISMATCH_NOTE = 1e-9
@@ -301,7 +303,9 @@ def plot(path, before, after, src, dst, inverse=False, protect=(), window_size=(
         shown.point_data.clear()
         shown.cell_data.clear()
         if ds.n_cells == 0 or isinstance(ds, pv.PolyData) and ds.faces.size == 0:
-            pl.add_mesh(pv.PolyData(np.asarray(ds.points)), color="darkorange", point_size=3)
+            pts = np.asarray(ds.points)
+            step = max(1, len(pts) // PLOT_POINTS)        # the same subset before and after
+            pl.add_mesh(pv.PolyData(pts[::step]), color="darkorange", point_size=3)
         else:
             if not isinstance(shown, pv.PolyData):
                 shown = shown.extract_surface(algorithm="dataset_surface")
