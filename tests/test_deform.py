@@ -11,7 +11,7 @@ from hexmap.deform import Deformation, corner_jacobians, deform, inverted_cells
 from hexmap.errors import InvalidArgumentError, InvalidMeshError, NotBirationalError
 
 #: Round trips and identities hold to this fraction of the object size: a few closed-form
-#: inverses and forward maps of O(1) coordinates (the issue's target is 1e-12).
+#: inverses and forward maps of O(1) coordinates.
 ROUND_TRIP = 1e-12
 
 
