@@ -48,6 +48,9 @@ _HOMES = {
     "MeshWeights": "hexmap.mesh.assign", "assign_weights": "hexmap.mesh.assign",
     "Locator": "hexmap.query.locator", "locate": "hexmap.query.locator",
     "sample": "hexmap.query.transfer",
+    "ParametricSpace": "hexmap.query.parametric", "to_parametric": "hexmap.query.parametric",
+    "to_physical": "hexmap.query.parametric", "RegularGrid": "hexmap.mesh.structured",
+    "Deformation": "hexmap.query.deform", "deform": "hexmap.query.deform",
     "tets_to_hexes": "hexmap.meshing.tetsplit", "PlaneLattice": "hexmap.meshing.lattice",
 }
 

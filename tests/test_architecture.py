@@ -19,7 +19,7 @@ ALLOWED = {
     "base": set(),
     "cell": {"base"},
     "mesh": {"base", "cell", "io", "root"},
-    "query": {"base", "cell", "mesh"},
+    "query": {"base", "cell", "mesh", "meshing"},
     "meshing": {"base", "cell", "mesh", "io"},
     "io": {"base", "cell", "mesh"},
     "cli": {"base", "cell", "mesh", "query", "meshing", "io", "root"},

@@ -35,11 +35,15 @@ from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
 from .geometry import cell_geometry
-from .mapping import forward
-from .quadric import (AXIS_ORDER, QuadricMaps, classify_config2, is_birational_112,
-                      quadric_weights)
-from .weights import (constants_from_weights, corner_determinants, hexahedral_weights,
-                      interaction_from_determinants, weights_from_determinants)
+from .mapping import forward, jacobian
+from .quadric import AXIS_ORDER, QuadricMaps, classify_config2, is_birational_112, quadric_weights
+from .weights import (
+    constants_from_weights,
+    corner_determinants,
+    hexahedral_weights,
+    interaction_from_determinants,
+    weights_from_determinants,
+)
 
 #: Width of a row of :attr:`BirationalMaps.qrec` (a Theorem 3 cell's curved-face terms).
 QREC_WIDTH = 32
@@ -238,6 +242,12 @@ class BirationalMaps:
         stu = check_rows("stu", stu, None, 3)
         ids = self._ids(cell_ids, stu.shape[0])
         return forward(self.corners[ids], self.weights[ids], stu)
+
+    def jacobian(self, stu, cell_ids=None):
+        """``(k, 3)`` stu -> ``(k, 3, 3)`` analytic Jacobian (:func:`hexmap.jacobian`)."""
+        stu = check_rows("stu", stu, None, 3)
+        ids = self._ids(cell_ids, stu.shape[0])
+        return jacobian(self.corners[ids], self.weights[ids], stu)
 
 
 def _quadric_values(rec, x):

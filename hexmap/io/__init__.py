@@ -34,7 +34,7 @@ from hexmap.errors import (
 )
 
 from ._atomic import atomic_output
-from ._paths import existing_file, check_output_path
+from ._paths import check_output_path, existing_file
 from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 
@@ -239,3 +239,15 @@ def write_like(path, template, point_arrays, protect=()):
         grid.point_data[name] = values.astype(np.uint8) if values.dtype == bool else values
     with atomic_output(path, protect=(template, *protect)) as tmp:
         grid.save(str(tmp), binary=True)
+
+
+def __getattr__(name):
+    # Submodules on attribute access (``hexmap.meshing.samples.box_grid`` after ``import
+    # hexmap``), loaded when first used.
+    import importlib
+    try:
+        return importlib.import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None

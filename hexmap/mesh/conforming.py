@@ -37,9 +37,9 @@ from scipy.sparse.linalg import splu
 from hexmap._validation import check_corners
 from hexmap.cell import reference as ref
 from hexmap.cell.weights import (
-    DESIGN_PINV,
     AFFINE_PROJECTOR,
     DESIGN,
+    DESIGN_PINV,
     cell_determinants,
     constants_from_weights,
     rows_times,

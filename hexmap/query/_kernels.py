@@ -573,3 +573,32 @@ def gather_cells(cell_ids, values, fill, out):
         c = cell_ids[p]
         for j in range(m):
             out[p, j] = values[c, j] if c >= 0 else fill
+
+
+@njit(cache=True, parallel=True)
+def map_sorted(order, pts, cell, stu, corners, origin, weights, out, cell_out):
+    """``out[order[q]] = phi_c(stu[q])`` with the rational map of cell ``c = cell[q]``
+    (``corners[c]``, ``weights[c]``, evaluated relative to ``origin[c]``), as
+    ``hexmap.forward``; points in no cell (``c < 0``) are copied.  ``cell_out[order[q]] = c``."""
+    for q in prange(order.shape[0]):
+        p = order[q]
+        c = cell[q]
+        cell_out[p] = c
+        if c < 0:
+            for a in range(3):
+                out[p, a] = pts[q, a]
+            continue
+        bw = _trilinear_basis(stu[q, 0], stu[q, 1], stu[q, 2])
+        den = 0.0
+        x = 0.0
+        y = 0.0
+        z = 0.0
+        for v in range(8):
+            wb = weights[c, v] * bw[v]
+            den += wb
+            x += wb * (corners[c, v, 0] - origin[c, 0])
+            y += wb * (corners[c, v, 1] - origin[c, 1])
+            z += wb * (corners[c, v, 2] - origin[c, 2])
+        out[p, 0] = x / den + origin[c, 0]
+        out[p, 1] = y / den + origin[c, 1]
+        out[p, 2] = z / den + origin[c, 2]
