@@ -69,7 +69,7 @@ def layer(module):
     parts = module.split(".")
     if len(parts) == 1:
         return "root"
-    if parts[1] in ("errors", "tolerances", "_validation"):
+    if parts[1] in ("errors", "tolerances", "_validation", "_lazy"):
         return "base"
     return parts[1]
 

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexmap._lazy import submodules
 from hexmap.errors import (
     InvalidArgumentError,
     InvalidMeshError,
@@ -241,13 +242,4 @@ def write_like(path, template, point_arrays, protect=()):
         grid.save(str(tmp), binary=True)
 
 
-def __getattr__(name):
-    # Submodules on attribute access (``hexmap.meshing.samples.box_grid`` after ``import
-    # hexmap``), loaded when first used.
-    import importlib
-    try:
-        return importlib.import_module(f"{__name__}.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"{__name__}.{name}":
-            raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+__getattr__ = submodules(__name__)   # hexmap.io.<module> on first use

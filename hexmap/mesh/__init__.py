@@ -3,18 +3,10 @@
 ``hexmap check``), ``quality`` (VTK's cell quality), ``conforming`` (weights that agree
 across shared faces)."""
 
+from hexmap._lazy import submodules
 from hexmap.mesh.mesh import Mesh
 
 __all__ = ["Mesh"]
 
 
-def __getattr__(name):
-    # Submodules on attribute access (``hexmap.meshing.samples.box_grid`` after ``import
-    # hexmap``), loaded when first used.
-    import importlib
-    try:
-        return importlib.import_module(f"{__name__}.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"{__name__}.{name}":
-            raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+__getattr__ = submodules(__name__)   # hexmap.mesh.<module> on first use

@@ -2,14 +2,6 @@
 or volume file -> tetrahedra -> hexahedra), ``lattice`` (plane lattices for free-form
 deformation) and ``samples`` (meshes from formulas, for examples and tests)."""
 
+from hexmap._lazy import submodules
 
-def __getattr__(name):
-    # Submodules on attribute access (``hexmap.meshing.samples.box_grid`` after ``import
-    # hexmap``), loaded when first used.
-    import importlib
-    try:
-        return importlib.import_module(f"{__name__}.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"{__name__}.{name}":
-            raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+__getattr__ = submodules(__name__)   # hexmap.meshing.<module> on first use

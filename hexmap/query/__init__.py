@@ -2,14 +2,6 @@
 index), ``transfer`` (fields sampled at located points) and ``_kernels`` (their compiled
 loops)."""
 
+from hexmap._lazy import submodules
 
-def __getattr__(name):
-    # Submodules on attribute access (``hexmap.meshing.samples.box_grid`` after ``import
-    # hexmap``), loaded when first used.
-    import importlib
-    try:
-        return importlib.import_module(f"{__name__}.{name}")
-    except ModuleNotFoundError as exc:
-        if exc.name != f"{__name__}.{name}":
-            raise
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+__getattr__ = submodules(__name__)   # hexmap.query.<module> on first use
