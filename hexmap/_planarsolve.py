@@ -1,0 +1,282 @@
+"""The numerical core of :func:`hexmap.planarize`: constraints, vertex frames, solvers.
+
+Unknowns
+--------
+Every point moves as ``x = x0 + B y``: ``B (3 p, k)`` is sparse with three columns per
+point that may move (none for pinned points, unused points and points of non-hexahedral
+cells).  On the boundary the columns are scaled (:func:`reduction`) so that the norm of
+``y`` charges motion off the input boundary surface ``normal_weight`` times more than
+motion along it (sliding in the tangent plane, along feature edges): the solver's
+closest-point steps keep boundary points on the surface where the planarity constraints
+allow and leave it, by a reported distance, where they do not.
+
+Planarity constraint of a face
+------------------------------
+With corners ``q0..q3`` (cyclic), ``a = q2 - q0``, ``b = q3 - q1``, ``c = q1 - q0``,
+``m = a x b`` and ``L`` the longer diagonal::
+
+    g = T / (2 |m| L),   T = (a x b) . c = det(a, b, c)
+
+is the signed relative warp of :func:`hexmap.geometry.quad_warps` (``|g| = h / L``).  Its
+gradient is taken with ``2 |m| L`` frozen at the current iterate (the root set is the same):
+``dT/da = b x c``, ``dT/db = c x a``, ``dT/dc = a x b``.
+
+Solvers
+-------
+``local_global``: Shape-Up with a closeness term -- project each face's corners on its
+best-fit plane, then solve ``min |C x - r|^2 + w |x - x0|^2`` (``C`` centres the corners of
+every face); the matrix is constant and factored once.
+
+``gauss_newton_step``: the least-norm Levenberg-Marquardt step on ``g(x0 + B y) = 0``,
+``d = -J^T (J J^T + mu I)^{-1} g`` with ``J = dg/dy (f, k)`` (equal to
+``-(J^T J + mu I)^{-1} J^T g``; the face-sized system is the smaller and sparser one);
+``mu`` is relative to the mean of ``diag(J J^T)``.  The step is the smallest motion, in the
+metric of ``B``, that cancels the linearised warps.  (The closest-point variant, which
+linearises ``min |y|^2 s.t. g = 0`` and so pulls every step back towards the input, was
+tried and diverged on twisted blocks: it is not used.)
+"""
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+#: Vertex kinds of :func:`vertex_frames`.
+FREE, SURFACE, EDGE, FIXED = 0, 1, 2, 3
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n, n[..., 0]
+
+
+def face_constraints(points, faces):
+    """``(p, 3)`` points, ``(f, 4)`` faces -> ``g (f,)`` signed relative warps and the
+    ``(f, 12)`` gradient (corner-major, xyz minor) of the module docstring."""
+    q = points[faces]
+    a, b, c = q[:, 2] - q[:, 0], q[:, 3] - q[:, 1], q[:, 1] - q[:, 0]
+    m = np.cross(a, b)
+    scale = 2 * np.linalg.norm(m, axis=1) * np.maximum(np.linalg.norm(a, axis=1),
+                                                       np.linalg.norm(b, axis=1))
+    scale = np.where(scale > 0, scale, np.inf)
+    g = np.einsum("fi,fi->f", m, c) / scale
+    da, db, dc = np.cross(b, c), np.cross(c, a), m
+    grad = np.stack([-da - dc, -db + dc, da, db], axis=1) / scale[:, None, None]
+    return g, grad.reshape(-1, 12)
+
+
+def jacobian(points, faces, B):
+    """``(g (f,), J (f, k) csr)``: constraints and their gradient in the reduced unknowns."""
+    g, grad = face_constraints(points, faces)
+    f = faces.shape[0]
+    cols = (3 * faces[:, :, None] + np.arange(3)).reshape(f, 12)
+    rows = np.repeat(np.arange(f), 12)
+    J = sp.csr_matrix((grad.ravel(), (rows, cols.ravel())), shape=(f, B.shape[0]))
+    return g, (J @ B).tocsr()
+
+
+def vertex_frames(points, faces, boundary, feature_angle, fixed):
+    """Kind and tangent frame of every point.
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    faces : (f, 4) int, every unique face; ``boundary (f,) bool`` marks those of one cell.
+    feature_angle : float
+        Degrees; a boundary edge whose two faces' normals differ by more is a feature edge.
+    fixed : (p,) bool
+        Points that must not move (pinned, unused, shared with other cells).
+
+    Returns
+    -------
+    kind : (p,) int8, :data:`FREE`, :data:`SURFACE`, :data:`EDGE` or :data:`FIXED`.
+    normal : (p, 3) float, boundary normal (NaN off the boundary).
+    tangent : (p, 3) float, feature-edge direction (NaN off feature edges).
+    n_feature_edges : int
+    """
+    p = points.shape[0]
+    kind = np.full(p, FREE, dtype=np.int8)
+    normal = np.full((p, 3), np.nan)
+    tangent = np.full((p, 3), np.nan)
+    bf = faces[boundary]
+    n_feature = 0
+    if len(bf):
+        q = points[bf]
+        m = np.cross(q[:, 2] - q[:, 0], q[:, 3] - q[:, 1])     # outward, ~2x area
+        acc = np.zeros((p, 3))
+        for i in range(4):
+            np.add.at(acc, bf[:, i], m)
+        on = np.zeros(p, dtype=bool)
+        on[bf.ravel()] = True
+        un, length = _unit(acc[on])
+        normal[on] = un
+        kind[on] = SURFACE
+        kind[np.flatnonzero(on)[~(length > 0)]] = FIXED
+        # Boundary edges and the dihedral angle between their (two) faces.
+        e = np.stack([bf, np.roll(bf, -1, axis=1)], axis=2).reshape(-1, 2)
+        face_of = np.repeat(np.arange(len(bf)), 4)
+        key = np.sort(e, axis=1)
+        uniq, inv, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+        inv = inv.ravel()
+        order = np.argsort(inv, kind="stable")
+        start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        fn, _ = _unit(m)
+        feature = counts != 2
+        two = np.flatnonzero(counts == 2)
+        f1, f2 = face_of[order[start[two]]], face_of[order[start[two] + 1]]
+        cosang = np.einsum("ei,ei->e", fn[f1], fn[f2])
+        feature[two] = ~(cosang >= np.cos(np.radians(feature_angle)))
+        fe = uniq[feature]
+        n_feature = int(len(fe))
+        deg = np.bincount(fe.ravel(), minlength=p)
+        # Direction of a point on a feature line: from one feature neighbour to the other.
+        vert = np.concatenate([fe[:, 0], fe[:, 1]])
+        nbr = np.concatenate([fe[:, 1], fe[:, 0]])
+        order = np.argsort(vert, kind="stable")
+        vert, nbr = vert[order], nbr[order]
+        dirs = np.zeros((p, 3))
+        if len(vert):
+            first = np.flatnonzero(np.r_[True, vert[1:] != vert[:-1]])
+            two = first[deg[vert[first]] == 2]
+            dirs[vert[two]] = points[nbr[two + 1]] - points[nbr[two]]
+        edge_v = deg == 2
+        tv, tl = _unit(dirs[edge_v])
+        tangent[edge_v] = tv
+        kind[edge_v & on] = EDGE
+        kind[np.flatnonzero(edge_v)[~(tl > 0)]] = FIXED
+        kind[(deg == 1) | (deg > 2)] = FIXED
+    kind[fixed] = FIXED
+    return kind, normal, tangent, n_feature
+
+
+def reduction(kind, normal, tangent, fixed, normal_weight):
+    """``B (3 p, k) csr``: 3 columns per point that may move, none for ``fixed`` points.
+
+    The columns of an interior point are the unit vectors.  On the boundary they are
+    scaled so that ``|y|^2`` costs ``normal_weight`` times more per unit of motion off the
+    input surface (along the normal; across the feature line on feature edges; in every
+    direction at feature corners) than along it: ``M = s I + (1 - s) P`` with
+    ``s = normal_weight ** -0.5`` and ``P`` the projector on the allowed directions.
+    """
+    p = kind.shape[0]
+    s = 1.0 / np.sqrt(normal_weight)
+    M = np.broadcast_to(np.eye(3), (p, 3, 3)).copy()
+    surf = kind == SURFACE
+    n = np.nan_to_num(normal[surf])
+    M[surf] = s * np.eye(3) + (1 - s) * (np.eye(3) - n[:, :, None] * n[:, None, :])
+    edge = kind == EDGE
+    t = np.nan_to_num(tangent[edge])
+    M[edge] = s * np.eye(3) + (1 - s) * t[:, :, None] * t[:, None, :]
+    M[kind == FIXED] = s * np.eye(3)
+    moving = np.flatnonzero(~fixed)
+    rows = (3 * moving[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
+    cols = (3 * np.arange(moving.size)[:, None, None] + np.arange(3)[None, None, :])
+    cols = np.broadcast_to(cols, rows.shape)
+    return sp.csr_matrix((M[moving].ravel(), (rows.ravel(), cols.ravel())),
+                         shape=(3 * p, 3 * moving.size))
+
+
+class LocalGlobal:
+    """Prefactored Shape-Up iterations with closeness weight ``w`` (module docstring)."""
+
+    def __init__(self, x0, faces, B, w=1e-3):
+        f = faces.shape[0]
+        p3 = x0.size
+        # C: (12 f, 3 p), row (4 f' + i) * 3 + j = x[faces[f', i], j] - mean_i x[faces[f', :], j]
+        rows = np.repeat(np.arange(12 * f), 4)
+        corner_rows = (np.arange(f)[:, None, None] * 4 + np.arange(4)[None, :, None])
+        r = (corner_rows * 3)[..., None] + np.arange(3)           # (f, 4, 1, 3)
+        r = np.broadcast_to(r, (f, 4, 1, 3))
+        cols = 3 * faces[:, None, :, None] + np.arange(3)           # (f, 1, 4, 3)
+        vals = np.where(np.eye(4)[None, :, :, None] > 0, 0.75, -0.25)
+        rows = np.broadcast_to(r, (f, 4, 4, 3)).transpose(0, 1, 3, 2).ravel()
+        cols = np.broadcast_to(cols, (f, 4, 4, 3)).transpose(0, 1, 3, 2).ravel()
+        vals = np.broadcast_to(vals, (f, 4, 4, 3)).transpose(0, 1, 3, 2).ravel()
+        self.C = sp.csr_matrix((vals, (rows, cols)), shape=(12 * f, p3))
+        self.B, self.faces, self.x0, self.w = B, faces, x0.ravel(), w
+        CB = (self.C @ B).tocsc()
+        M = (CB.T @ CB + w * sp.identity(B.shape[1])).tocsc()
+        self.CB = CB
+        self.lu = splu(M) if B.shape[1] else None
+
+    def step(self, y):
+        """One local (plane projection) + global (prefactored solve) step from ``y``."""
+        if self.lu is None:
+            return y
+        x = (self.x0 + self.B @ y).reshape(-1, 3)
+        q = x[self.faces]
+        c = q.mean(axis=1, keepdims=True)
+        n, _ = _unit(np.cross(q[:, 2] - q[:, 0], q[:, 3] - q[:, 1]))
+        n = np.nan_to_num(n)[:, None, :]
+        rel = q - c
+        target = rel - np.einsum("fvi,fvi->fv", rel, n)[..., None] * n
+        rhs = self.CB.T @ (target.ravel() - self.C @ self.x0)
+        return self.lu.solve(rhs)
+
+
+def gauss_newton_step(points, faces, B, mu_rel, active=None):
+    """The damped Gauss-Newton step (module docstring) -> ``(d (k,), g (f,))``.
+
+    ``active (k,) bool``: unknowns allowed to move in this step (the others stay).
+    """
+    g, J = jacobian(points, faces, B)
+    if active is not None and not active.all():
+        J = (J @ sp.diags(active.astype(np.float64))).tocsr()
+    A = (J @ J.T).tocsc()
+    diag = A.diagonal()
+    scale = float(diag[diag > 0].mean()) if np.any(diag > 0) else 1.0
+    A = A + (mu_rel * scale) * sp.identity(A.shape[0], format="csc")
+    # J J^T + mu I is symmetric positive definite: symmetric ordering, no pivoting.
+    lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+              options={"SymmetricMode": True})
+    return -(J.T @ lu.solve(g)), g
+
+
+def point_triangle_distances(x, a, b, c):
+    """``(m, 3)`` points and triangles ``a, b, c (m, 3)`` -> ``(m,)`` Euclidean distances
+    (closest point by region, Ericson, *Real-Time Collision Detection* 5.1.5)."""
+    ab, ac, ap = b - a, c - a, x - a
+    dot = lambda u, v: np.einsum("mi,mi->m", u, v)   # noqa: E731
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp, cp = x - b, x - c
+    d3, d4, d5, d6 = dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        denom = va + vb + vc
+        v, w = vb / denom, vc / denom
+        closest = a + v[:, None] * ab + w[:, None] * ac               # interior
+        # Edges, then vertices, overwrite in order of precedence.
+        t = d1 / (d1 - d3)
+        sel = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        closest[sel] = (a + t[:, None] * ab)[sel]
+        t = d2 / (d2 - d6)
+        sel = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        closest[sel] = (a + t[:, None] * ac)[sel]
+        t = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        sel = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        closest[sel] = (b + t[:, None] * (c - b))[sel]
+    closest[(d1 <= 0) & (d2 <= 0)] = a[(d1 <= 0) & (d2 <= 0)]
+    closest[(d3 >= 0) & (d4 <= d3)] = b[(d3 >= 0) & (d4 <= d3)]
+    closest[(d6 >= 0) & (d5 <= d6)] = c[(d6 >= 0) & (d5 <= d6)]
+    return np.linalg.norm(x - closest, axis=1)
+
+
+def boundary_drift(points0, points, boundary_faces):
+    """``(p,) float``: distance of each boundary point from the input boundary surface near
+    it (the triangles of its incident input faces, both diagonal splits); NaN elsewhere."""
+    p = points0.shape[0]
+    drift = np.full(p, np.nan)
+    if not len(boundary_faces):
+        return drift
+    tris = np.concatenate([boundary_faces[:, [0, 1, 2]], boundary_faces[:, [0, 2, 3]],
+                           boundary_faces[:, [0, 1, 3]], boundary_faces[:, [1, 2, 3]]])
+    owner = np.tile(np.arange(len(boundary_faces)), 4)
+    v = boundary_faces[owner]                                     # (t, 4) vertex of each tri
+    verts = v.ravel()
+    tri = np.repeat(np.arange(len(tris)), 4)
+    t = tris[tri]
+    dist = point_triangle_distances(points[verts], points0[t[:, 0]], points0[t[:, 1]],
+                                    points0[t[:, 2]])
+    drift[np.unique(verts)] = np.inf
+    np.minimum.at(drift, verts, dist)
+    return drift

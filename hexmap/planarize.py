@@ -1,0 +1,403 @@
+"""Move the points of a hex mesh so that every face is planar and every cell Configuration 1.
+
+:func:`planarize` solves, for the point coordinates ``x``, the planarity constraints of every
+unique quadrilateral face (interior and boundary) -- the signed relative warp ``g_f(x) = 0``
+of :mod:`hexmap._planarsolve` -- staying close to the input ``x0``:
+
+1. *frames*: each point gets its degrees of freedom: 3 inside; 2 on the boundary (it slides
+   in the tangent plane of the input boundary surface); 1 on a feature edge (boundary edges
+   whose faces meet at more than ``feature_angle`` degrees; it slides along the edge); 0 for
+   feature corners, pinned points, points of non-hexahedral cells and unused points;
+2. optional *local/global* iterations (Shape-Up with closeness, one factorisation);
+3. *Gauss-Newton* on the constraints (the closest-point form, Levenberg-Marquardt damped,
+   a sparse direct solve per iteration): quadratic convergence to round-off.
+
+Every accepted step is checked on every cell that was valid in the input: its signed
+volume stays positive and its smallest vertex-plane margin stays above a floor (a quarter of
+its input margin, at most ``1e-3``, never below twice ``tol.convexity``).  A step that breaks
+a cell is halved up to 3 times; if that does not help, the points of the offending cells are
+held where they are (``held_points``) and the step is recomputed: the guarantee is never
+traded for planarity.  Cells inverted or degenerate in the input are reported
+(``inverted_input``) and left out of the guarantee, not repaired.
+
+Point data keeps its rows (each value moves with its point); cell data is kept unchanged.
+"""
+
+import time
+
+import numpy as np
+
+from . import _planarsolve as ps
+from . import reference as ref
+from .errors import InvalidArgumentError
+from .geometry import CONFIG1, DEGENERATE, INVERTED, STATUS_NAMES, classify_cells, quad_warps
+from .mesh import Mesh
+from .tolerances import TOL
+from .topology import unique_faces
+
+__all__ = ["PlanarizeResult", "planarize", "DEFAULT_TARGET"]
+
+#: Default target relative warp: round-off level (``check`` calls a face planar far above).
+DEFAULT_TARGET = 1e-12
+
+#: Bin edges of the warp histograms in :meth:`PlanarizeResult.to_dict`.
+WARP_BINS = (0.0, 1e-15, 1e-12, 1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, np.inf)
+
+
+def _classify(points, cells, tol):
+    from ._cellkernel import classify_compiled, compiled_kernel
+    if compiled_kernel() is not None:
+        return classify_compiled(points, cells, tol=tol, margins=False)
+    return classify_cells(points[cells], tol=tol)
+
+
+def _histogram(warps):
+    finite = warps[np.isfinite(warps)]
+    counts, _ = np.histogram(np.minimum(finite, 1e300), bins=np.array(WARP_BINS))
+    return {"edges": [float(e) for e in WARP_BINS], "counts": counts.tolist(),
+            "n_degenerate": int((~np.isfinite(warps)).sum())}
+
+
+class PlanarizeResult:
+    """Result of :func:`planarize`.
+
+    Attributes
+    ----------
+    mesh : Mesh
+        The moved mesh (same cells, point and cell data, other cells).  Point data
+        ``displacement (p, 3)`` is added; cell data ``max_face_warp (n,)`` and
+        ``status (n,)`` (:data:`hexmap.geometry.STATUS_NAMES`) after planarizing.
+    ok : bool
+        Every face at most ``target`` and every hexahedron in Configuration 1.
+    faces : Faces
+        The unique faces (:func:`hexmap.unique_faces`).
+    warp_before, warp_after : (f,) float
+        Relative warp of every face before and after.
+    status_before, status_after : (n,) int8
+        Cell classification (:func:`hexmap.classify_cells`) before and after.
+    displacement : (p,) float
+        How far each point moved (absolute); ``diagonal``: bounding-box diagonal.
+    boundary_drift : (p,) float
+        Distance of each boundary point from the input boundary surface (NaN elsewhere).
+    kind : (p,) int8
+        0 interior, 1 boundary surface, 2 feature edge, 3 feature corner or fixed.
+    fixed : (p,) bool
+        Points that did not move by construction (pinned, unused, of other cells).
+    held_points : (h,) int64
+        Points held in place to keep a cell convex (back-offs), ascending.
+    inverted_input : (k,) int64
+        Cells inverted or degenerate in the input (reported, not repaired).
+    failed_faces : list of dict
+        ``{"face", "points", "cells", "warp", "why"}`` for every face above ``target``.
+    failed_cells : list of dict
+        ``{"cell", "status", "why"}`` for every hexahedron not in Configuration 1.
+    history : list of dict
+        One entry per iteration: phase, iteration, max warp, step length.
+    timings : dict
+        Seconds per phase.
+    """
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+    def conforming_mismatch(self):
+        """Largest face mismatch of :func:`hexmap.conforming_weights` on the result (log),
+        or ``None`` when the mesh has no interior face with weights on both sides."""
+        from .conforming import conforming_weights
+        res = conforming_weights(self.mesh.points, self.mesh.cells, tol=self.tol)
+        m = res.face_mismatch[np.isfinite(res.face_mismatch)]
+        return float(m.max()) if m.size else None
+
+    def to_dict(self, max_listed=20):
+        """A JSON-ready summary (lists capped at ``max_listed`` entries)."""
+        d = self.diagonal if self.diagonal > 0 else 1.0
+        moved = self.displacement
+        drift = self.boundary_drift[np.isfinite(self.boundary_drift)]
+        counts = lambda s: {STATUS_NAMES[k]: int((s == k).sum()) for k in STATUS_NAMES}  # noqa
+        return {
+            "ok": bool(self.ok), "method": self.method, "target": self.target,
+            "n_points": int(self.mesh.n_points), "n_cells": int(self.mesh.n_cells),
+            "n_faces": int(self.faces.n_faces),
+            "other_cells": self.mesh.other_cell_counts,
+            "max_warp_before": float(np.nanmax(self.warp_before, initial=0.0)),
+            "max_warp_after": float(np.nanmax(self.warp_after, initial=0.0)),
+            "warp_histogram_before": _histogram(self.warp_before),
+            "warp_histogram_after": _histogram(self.warp_after),
+            "cells_before": counts(self.status_before), "cells_after": counts(self.status_after),
+            "max_displacement_rel": float(moved.max(initial=0.0) / d),
+            "mean_displacement_rel": float(moved.mean() / d) if moved.size else 0.0,
+            "max_boundary_drift_rel": float(drift.max(initial=0.0) / d),
+            "points": {**{name: int(((self.kind == k) & ~self.fixed).sum()) for k, name in
+                          enumerate(("interior", "surface", "feature_edge", "corner"))},
+                       "fixed": int(self.fixed.sum())},
+            "n_feature_edges": int(self.n_feature_edges),
+            "n_held_points": int(self.held_points.size),
+            "inverted_input": self.inverted_input[:max_listed].tolist(),
+            "n_inverted_input": int(self.inverted_input.size),
+            "n_failed_faces": len(self.failed_faces),
+            "failed_faces": self.failed_faces[:max_listed],
+            "n_failed_cells": len(self.failed_cells),
+            "failed_cells": self.failed_cells[:max_listed],
+            "iterations": len(self.history), "history": self.history,
+            "timings_s": self.timings,
+        }
+
+
+def _fixed_points(mesh, faces, pin, pin_mask, pin_boundary):
+    p = mesh.n_points
+    fixed = np.ones(p, dtype=bool)
+    fixed[mesh.cells.ravel()] = False                       # unused points stay fixed
+    for _, conn in mesh.other_cells:                         # shared with other cells
+        fixed[conn.ravel()] = True
+    if pin is not None:
+        ids = np.asarray(pin).ravel()
+        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.min() < 0
+                         or ids.max() >= p):
+            raise InvalidArgumentError(f"`pin` must hold point ids in 0..{p - 1}; got "
+                                       f"{ids[:5].tolist()}... ; check the id list.")
+        fixed[ids.astype(np.int64)] = True
+    if pin_mask is not None:
+        if isinstance(pin_mask, str):
+            if pin_mask not in mesh.point_data:
+                raise InvalidArgumentError(
+                    f"`pin_mask` {pin_mask!r} is not a point data array of "
+                    f"{mesh.source or 'the mesh'}; it has {sorted(mesh.point_data)}.")
+            pin_mask = mesh.point_data[pin_mask]
+        mask = np.asarray(pin_mask)
+        if mask.shape[0] != p or mask.ndim != 1:
+            raise InvalidArgumentError(f"`pin_mask` must have shape ({p},); got {mask.shape}.")
+        fixed |= mask != 0
+    if pin_boundary:
+        fixed[faces.faces[faces.boundary].ravel()] = True
+    return fixed
+
+
+def _floors(cls, tol):
+    """Per-cell margin floor of the module docstring, and the guarded cells."""
+    m0 = cls.min_margin
+    guarded = ~((cls.status == INVERTED) | (cls.status == DEGENERATE))
+    floor = np.maximum(np.minimum(0.25 * m0, 1e-3), 2 * tol.convexity)
+    # A cell already at or below that floor may not get worse than it is.
+    floor = np.where(m0 > floor, floor, m0 - 1e-3 * np.abs(m0))
+    return floor, guarded
+
+
+def _bad_cells(points, cells, guarded_ids, floor, tol):
+    c = _classify(points, cells[guarded_ids], tol)
+    bad = ~(c.volume > 0) | ~(c.min_margin >= floor[guarded_ids])
+    return guarded_ids[bad]
+
+
+def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=None,
+              pin_boundary=False, pin_features=False, feature_angle=30.0, method="newton",
+              local_global=0, normal_weight=10.0, tol=TOL, progress=None):
+    """Make every quadrilateral face planar and every hexahedron Configuration 1.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    target : float
+        Relative face warp (distance from the best-fit plane over the longer diagonal) to
+        reach on every face; default :data:`DEFAULT_TARGET`.
+    max_iter : int
+        Gauss-Newton iterations at most.
+    pin : (m,) int, optional
+        Point ids that must not move.
+    pin_mask : str or (p,) array, optional
+        Points to pin: a point data name or an array, nonzero = pinned.
+    pin_boundary : bool
+        Pin every boundary point (then only interior points move).
+    pin_features : bool
+        Pin the points of feature edges and feature corners.
+    feature_angle : float
+        Degrees between boundary face normals above which an edge is a feature edge.
+    method : {"newton", "lattice"}
+        ``lattice``: refit a structured grid to a plane lattice
+        (:class:`hexmap.PlaneLattice`); needs ``mesh.structured_shape`` or ``ijk`` point data.
+    local_global : int
+        Local/global iterations before Gauss-Newton (0: none).
+    normal_weight : float
+        How much more motion off the input boundary surface costs than motion along it
+        (tangent plane; along feature edges); larger keeps the boundary closer.
+    tol : Tolerances
+        ``convexity`` and ``planarity`` of the cell classification.
+    progress : callable(iteration, max_warp) or None
+
+    Returns
+    -------
+    PlanarizeResult
+    """
+    if not isinstance(mesh, Mesh):
+        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
+    if not (np.isfinite(target) and 0 < target < 1):
+        raise InvalidArgumentError(f"`target` must be a relative warp in (0, 1); got {target}.")
+    if method not in ("newton", "lattice"):
+        raise InvalidArgumentError(f"`method` must be 'newton' or 'lattice'; got {method!r}.")
+    if int(max_iter) < 0 or int(local_global) < 0:
+        raise InvalidArgumentError("`max_iter` and `local_global` must be >= 0; got "
+                                   f"{max_iter} and {local_global}.")
+    report = progress or (lambda it, warp: None)
+    timings, history = {}, []
+    t0 = time.perf_counter()
+    x0 = mesh.points
+    cells = mesh.cells
+    faces = unique_faces(cells)
+    fq = faces.faces
+    fixed = _fixed_points(mesh, faces, pin, pin_mask, pin_boundary)
+    kind, normal, tangent, n_feat = ps.vertex_frames(x0, fq, faces.boundary, feature_angle,
+                                                     fixed)
+    if pin_features:
+        fixed = fixed | (kind == ps.EDGE) | (kind == ps.FIXED)
+    B = ps.reduction(kind, normal, tangent, fixed, normal_weight)
+    col_point = np.repeat(np.flatnonzero(~fixed), 3)
+    cls0 = _classify(x0, cells, tol)
+    floor, guarded = _floors(cls0, tol)
+    guarded_ids = np.flatnonzero(guarded)
+    warp0 = quad_warps(x0[fq])[1]
+    timings["setup"] = time.perf_counter() - t0
+
+    x = x0
+    active = np.ones(B.shape[1], dtype=bool)
+    held = np.zeros(mesh.n_points, dtype=bool)
+    max0 = float(np.nanmax(warp0, initial=0.0))
+    report(0, max0)
+    if method == "lattice":
+        t = time.perf_counter()
+        x = _lattice_points(mesh)          # checked like any result, in _finish
+        timings["lattice"] = time.perf_counter() - t
+        history.append({"phase": "lattice", "iteration": 1,
+                        "max_warp": float(np.nanmax(quad_warps(x[fq])[1], initial=0.0)),
+                        "step": 1.0})
+    elif max0 > target and B.shape[1]:
+        y = np.zeros(B.shape[1])
+        if local_global:
+            t = time.perf_counter()
+            lg = ps.LocalGlobal(x0.ravel(), fq, B)
+            for it in range(int(local_global)):
+                y_new = lg.step(y)
+                x_new = x0 + (B @ y_new).reshape(-1, 3)
+                if _bad_cells(x_new, cells, guarded_ids, floor, tol).size:
+                    break                              # back off: keep the last good iterate
+                y, x = y_new, x_new
+                w = float(np.nanmax(quad_warps(x[fq])[1], initial=0.0))
+                history.append({"phase": "local_global", "iteration": it + 1,
+                                "max_warp": w, "step": 1.0})
+                report(it + 1, w)
+            timings["local_global"] = time.perf_counter() - t
+        t = time.perf_counter()
+        y, x = _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target,
+                             int(max_iter), active, col_point, held, history, report)
+        timings["gauss_newton"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    result = _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target,
+                     tol, method, history, timings)
+    timings["check"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    return result
+
+
+def _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target, max_iter, active,
+                  col_point, held, history, report):
+    """Levenberg-Marquardt on the Gauss-Newton step (``_planarsolve``): a step is accepted when it lowers the sum of squared warps and breaks no cell; else the
+    damping grows; at the largest damping the offending cells' points are held."""
+    mu, mu_min, mu_max = 1e-6, 1e-16, 1e-1
+    g = ps.face_constraints(x, fq)[0]
+    it = 0
+    while it < max_iter and np.nanmax(np.abs(g), initial=0.0) > target:
+        it += 1
+        d, g = ps.gauss_newton_step(x, fq, B, mu, active)
+        y_new = y + d
+        x_new = x0 + (B @ y_new).reshape(-1, 3)
+        bad = _bad_cells(x_new, cells, guarded_ids, floor, tol)
+        g_new = ps.face_constraints(x_new, fq)[0]
+        if not bad.size and np.dot(g_new, g_new) < np.dot(g, g):
+            y, x, g = y_new, x_new, g_new
+            mu = max(mu / 10, mu_min)
+            w = float(np.nanmax(np.abs(g), initial=0.0))
+            history.append({"phase": "gauss_newton", "iteration": it, "max_warp": w,
+                            "damping": mu})
+            report(it, w)
+        elif mu < mu_max:
+            mu *= 10
+        elif bad.size:
+            # Back off: hold the points of the cells this step would break.
+            held[np.unique(cells[bad].ravel())] = True
+            active &= ~held[col_point]
+            mu = 1e-6
+            history.append({"phase": "gauss_newton", "iteration": it,
+                            "max_warp": float(np.nanmax(np.abs(g), initial=0.0)),
+                            "damping": mu, "held_cells": bad[:20].tolist()})
+        else:
+            break                                   # no descent at the largest damping
+    return y, x
+
+
+def _lattice_points(mesh):
+    from .lattice import lattice_structure, refit
+    shape, grid_points = lattice_structure(mesh)
+    lat, _, _ = refit(grid_points, shape)
+    if "ijk" in mesh.point_data:
+        ijk = np.asarray(mesh.point_data["ijk"]).astype(np.int64).reshape(mesh.n_points, -1)
+        ni, nj = shape[0] + 1, shape[1] + 1
+        return lat.points[ijk[:, 0] + ni * (ijk[:, 1] + nj * ijk[:, 2])]
+    return lat.points
+
+
+def _why_face(fid, faces, fixed, held, inverted):
+    pts = faces.faces[fid]
+    cs = [int(c) for c in faces.face_cells[fid] if c >= 0]
+    if np.all(fixed[pts]):
+        return ("all four corners are fixed (pinned, or shared with non-hexahedral cells): "
+                "unpin some of them, or use --split")
+    bad = [c for c in cs if inverted[c]]
+    if bad:
+        return f"it belongs to cell {bad[0]}, inverted or degenerate in the input"
+    if np.any(held[pts]):
+        return ("corners held in place so that a neighbouring cell stays strictly convex; "
+                "use --split")
+    return ("the solver stalled: the planarity constraints around this face and the boundary "
+            "constraints are inconsistent here (try --feature-angle, fewer pins, or --split)")
+
+
+def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target, tol,
+            method, history, timings):
+    fq = faces.faces
+    cls1 = _classify(x, mesh.cells, tol)
+    warp1 = quad_warps(x[fq])[1]
+    inverted = ~guarded
+    failed_faces = []
+    for fid in np.flatnonzero(~(warp1 <= target)):
+        failed_faces.append({"face": int(fid), "points": fq[fid].tolist(),
+                             "cells": [int(c) for c in faces.face_cells[fid] if c >= 0],
+                             "warp": float(warp1[fid]),
+                             "why": _why_face(fid, faces, fixed, held, inverted)})
+    failed_cells = []
+    for c in np.flatnonzero(cls1.status != CONFIG1):
+        why = STATUS_NAMES[int(cls1.status[c])]
+        if inverted[c]:
+            why += " (inverted or degenerate in the input; not repaired)"
+        elif cls1.status[c] == 1:
+            f = int(np.nanargmax(cls1.warp_rel[c]))
+            why += f" (face {ref.FACE_NAMES[f]} relative warp {cls1.warp_rel[c, f]:.3g})"
+        failed_cells.append({"cell": int(c), "status": STATUS_NAMES[int(cls1.status[c])],
+                             "why": why})
+    moved = np.linalg.norm(x - mesh.points, axis=1)
+    point_data = dict(mesh.point_data)
+    point_data["displacement"] = x - mesh.points
+    cell_data = dict(mesh.cell_data)
+    cell_data["max_face_warp"] = np.nanmax(cls1.warp_rel, axis=1)
+    cell_data["status"] = cls1.status.astype(np.int8)
+    out = Mesh(x, mesh.cells, point_data=point_data, cell_data=cell_data,
+               other_cells=mesh.other_cells, structured_shape=mesh.structured_shape,
+               source=mesh.source)
+    diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) if mesh.n_points else 0.0
+    return PlanarizeResult(
+        mesh=out, ok=not failed_faces and not failed_cells, faces=faces,
+        warp_before=warp0, warp_after=warp1, status_before=cls0.status,
+        status_after=cls1.status, displacement=moved, diagonal=diag,
+        boundary_drift=ps.boundary_drift(mesh.points, x, fq[faces.boundary]), kind=kind,
+        n_feature_edges=n_feat, fixed=fixed, held_points=np.flatnonzero(held),
+        inverted_input=np.flatnonzero(inverted), failed_faces=failed_faces,
+        failed_cells=failed_cells, history=history, timings=timings, target=float(target),
+        method=method, tol=tol)
