@@ -25,6 +25,8 @@ from .locate import Locator, locate
 from .transfer import sample
 from .topology import Faces, unique_faces
 from .check import CheckReport, check_mesh
+from .planarize import PlanarizeResult, planarize
+from .planarsplit import SplitResult, split_to_planar
 from .quadric import (QuadricMaps, QuadricWeightResult, classify_config2, is_birational_112,
                       quadric_inverse, quadric_weights)
 
@@ -42,6 +44,7 @@ __all__ = [
     "tets_to_hexes", "PlaneLattice",
     "Locator", "locate", "sample",
     "Faces", "unique_faces", "CheckReport", "check_mesh",
+    "PlanarizeResult", "planarize", "SplitResult", "split_to_planar",
     "QuadricMaps", "QuadricWeightResult", "classify_config2", "is_birational_112",
     "quadric_inverse", "quadric_weights",
 ]

@@ -91,6 +91,8 @@ class PlanarizeResult:
         ``{"face", "points", "cells", "warp", "why"}`` for every face above ``target``.
     failed_cells : list of dict
         ``{"cell", "status", "why"}`` for every hexahedron not in Configuration 1.
+    stop_reason : str
+        Why the iterations ended ("converged", "iteration limit (N) reached", ...).
     history : list of dict
         One entry per iteration: phase, iteration, max warp, step length.
     timings : dict
@@ -116,6 +118,7 @@ class PlanarizeResult:
         counts = lambda s: {STATUS_NAMES[k]: int((s == k).sum()) for k in STATUS_NAMES}  # noqa
         return {
             "ok": bool(self.ok), "method": self.method, "target": self.target,
+            "stop_reason": self.stop_reason,
             "n_points": int(self.mesh.n_points), "n_cells": int(self.mesh.n_cells),
             "n_faces": int(self.faces.n_faces),
             "other_cells": self.mesh.other_cell_counts,
@@ -257,6 +260,7 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     timings["setup"] = time.perf_counter() - t0
 
     x = x0
+    stop = "converged"
     active = np.ones(B.shape[1], dtype=bool)
     held = np.zeros(mesh.n_points, dtype=bool)
     max0 = float(np.nanmax(warp0, initial=0.0))
@@ -285,13 +289,13 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
                 report(it + 1, w)
             timings["local_global"] = time.perf_counter() - t
         t = time.perf_counter()
-        y, x = _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target,
+        y, x, stop = _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target,
                              int(max_iter), active, col_point, held, history, report)
         timings["gauss_newton"] = time.perf_counter() - t
 
     t = time.perf_counter()
     result = _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target,
-                     tol, method, history, timings)
+                     tol, method, history, timings, stop)
     timings["check"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return result
@@ -329,8 +333,9 @@ def _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target, max_i
                             "max_warp": float(np.nanmax(np.abs(g), initial=0.0)),
                             "damping": mu, "held_cells": bad[:20].tolist()})
         else:
-            break                                   # no descent at the largest damping
-    return y, x
+            return y, x, "no descent at the largest damping"
+    converged = np.nanmax(np.abs(g), initial=0.0) <= target
+    return y, x, "converged" if converged else f"iteration limit ({max_iter}) reached"
 
 
 def _lattice_points(mesh):
@@ -344,7 +349,7 @@ def _lattice_points(mesh):
     return lat.points
 
 
-def _why_face(fid, faces, fixed, held, inverted):
+def _why_face(fid, faces, fixed, held, inverted, stop):
     pts = faces.faces[fid]
     cs = [int(c) for c in faces.face_cells[fid] if c >= 0]
     if np.all(fixed[pts]):
@@ -356,22 +361,25 @@ def _why_face(fid, faces, fixed, held, inverted):
     if np.any(held[pts]):
         return ("corners held in place so that a neighbouring cell stays strictly convex; "
                 "use --split")
-    return ("the solver stalled: the planarity constraints around this face and the boundary "
-            "constraints are inconsistent here (try --feature-angle, fewer pins, or --split)")
+    return (f"{stop}: the planarity constraints around this face, the boundary and the "
+            "convexity guard leave no descent (try more iterations, a larger feature angle, "
+            "fewer pins, or --split)")
 
 
 def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target, tol,
-            method, history, timings):
+            method, history, timings, stop):
     fq = faces.faces
     cls1 = _classify(x, mesh.cells, tol)
     warp1 = quad_warps(x[fq])[1]
     inverted = ~guarded
     failed_faces = []
-    for fid in np.flatnonzero(~(warp1 <= target)):
+    over = np.flatnonzero(~(warp1 <= target))
+    for fid in over[np.argsort(-np.nan_to_num(warp1[over], nan=np.inf), kind="stable")]:
         failed_faces.append({"face": int(fid), "points": fq[fid].tolist(),
                              "cells": [int(c) for c in faces.face_cells[fid] if c >= 0],
                              "warp": float(warp1[fid]),
-                             "why": _why_face(fid, faces, fixed, held, inverted)})
+                             "why": _why_face(fid, faces, fixed, held, inverted,
+                                             stop)})
     failed_cells = []
     for c in np.flatnonzero(cls1.status != CONFIG1):
         why = STATUS_NAMES[int(cls1.status[c])]
@@ -400,4 +408,4 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
         n_feature_edges=n_feat, fixed=fixed, held_points=np.flatnonzero(held),
         inverted_input=np.flatnonzero(inverted), failed_faces=failed_faces,
         failed_cells=failed_cells, history=history, timings=timings, target=float(target),
-        method=method, tol=tol)
+        method=method, tol=tol, stop_reason=stop)
