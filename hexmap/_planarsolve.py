@@ -278,5 +278,5 @@ def boundary_drift(points0, points, boundary_faces):
     dist = point_triangle_distances(points[verts], points0[t[:, 0]], points0[t[:, 1]],
                                     points0[t[:, 2]])
     drift[np.unique(verts)] = np.inf
-    np.minimum.at(drift, verts, dist)
+    np.fmin.at(drift, verts, dist)
     return drift
