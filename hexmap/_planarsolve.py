@@ -149,7 +149,7 @@ def vertex_frames(points, faces, boundary, feature_angle, fixed):
     return kind, normal, tangent, n_feature
 
 
-def reduction(kind, normal, tangent, fixed, normal_weight):
+def reduction(kind, normal, tangent, fixed, normal_weight, inverse=False):
     """``B (3 p, k) csr``: 3 columns per point that may move, none for ``fixed`` points.
 
     The columns of an interior point are the unit vectors.  On the boundary they are
@@ -172,8 +172,16 @@ def reduction(kind, normal, tangent, fixed, normal_weight):
     rows = (3 * moving[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
     cols = (3 * np.arange(moving.size)[:, None, None] + np.arange(3)[None, None, :])
     cols = np.broadcast_to(cols, rows.shape)
-    return sp.csr_matrix((M[moving].ravel(), (rows.ravel(), cols.ravel())),
-                         shape=(3 * p, 3 * moving.size))
+    B = sp.csr_matrix((M[moving].ravel(), (rows.ravel(), cols.ravel())),
+                      shape=(3 * p, 3 * moving.size))
+    if not inverse:
+        return B
+    # (s I + (1 - s) P)^-1 = I / s + (1 - 1 / s) P for a projector P.
+    Minv = (M[moving] - s * np.eye(3)) / (1 - s) * (1 - 1 / s) + np.eye(3) / s \
+        if s != 1 else M[moving]
+    Binv = sp.csr_matrix((Minv.ravel(), (cols.ravel(), rows.ravel())),
+                         shape=(3 * moving.size, 3 * p))
+    return B, Binv
 
 
 class LocalGlobal:
@@ -280,3 +288,89 @@ def boundary_drift(points0, points, boundary_faces):
     drift[np.unique(verts)] = np.inf
     np.fmin.at(drift, verts, dist)
     return drift
+
+
+def levenberg_marquardt(x0, x, faces, B, bad_cells, target, max_iter, active, col_point, held,
+                        cells, history, report):
+    """Gauss-Newton steps (:func:`gauss_newton_step`) under Levenberg-Marquardt damping.
+
+    A step is accepted when it lowers the sum of squared warps and ``bad_cells(points)``
+    returns no cell; else the damping grows; at the largest damping the points of the
+    offending cells are held (``held``, ``active`` updated in place).  Returns
+    ``(points, stop_reason)``.
+    """
+    mu, mu_min, mu_max = 1e-6, 1e-16, 1e-1
+    g = face_constraints(x, faces)[0]
+    it = 0
+    while it < max_iter and np.nanmax(np.abs(g), initial=0.0) > target:
+        it += 1
+        d, g = gauss_newton_step(x, faces, B, mu, active)
+        x_new = x + (B @ d).reshape(-1, 3)
+        bad = bad_cells(x_new)
+        g_new = face_constraints(x_new, faces)[0]
+        if not bad.size and np.dot(g_new, g_new) < np.dot(g, g):
+            x, g = x_new, g_new
+            mu = max(mu / 10, mu_min)
+            w = float(np.nanmax(np.abs(g), initial=0.0))
+            history.append({"phase": "gauss_newton", "iteration": it, "max_warp": w,
+                            "damping": mu})
+            report(it, w)
+        elif mu < mu_max:
+            mu *= 10
+        elif bad.size:
+            held[np.unique(cells[bad].ravel())] = True
+            active &= ~held[col_point]
+            mu = 1e-6
+            history.append({"phase": "gauss_newton", "iteration": it,
+                            "max_warp": float(np.nanmax(np.abs(g), initial=0.0)),
+                            "damping": mu, "held_cells": bad[:20].tolist()})
+        else:
+            return x, "no descent at the largest damping"
+    converged = np.nanmax(np.abs(g), initial=0.0) <= target
+    return x, "converged" if converged else f"iteration limit ({max_iter}) reached"
+
+
+def relax(x0, x, faces, B, Binv, B1, bad_cells, target, n_iter, active, history,
+          corrections=4):
+    """Move a converged ``x`` towards ``x0`` in the metric of ``B`` staying planar.
+
+    Each iteration: the closest-point step ``y' = -J^T (J J^T + mu I)^{-1} (g - J y)``
+    (``y = Binv (x - x0)``: the point of the linearised constraint set nearest to ``x0``),
+    then up to ``corrections`` Gauss-Newton steps in the metric of ``B1`` back to
+    ``target``; kept only when it lowers ``|y|`` by 0.1 % or more and breaks no cell.
+    """
+    mask = active.astype(np.float64)
+    u = (x - x0).ravel()
+    y = Binv @ u
+    cost = float(y @ y)
+    for it in range(n_iter):
+        g, J = jacobian(x, faces, B)
+        J = (J @ sp.diags(mask)).tocsr()
+        A = (J @ J.T).tocsc()
+        diag = A.diagonal()
+        scale = float(diag[diag > 0].mean()) if np.any(diag > 0) else 1.0
+        A = A + 1e-12 * scale * sp.identity(A.shape[0], format="csc")
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        y_cp = np.where(active, -(J.T @ lu.solve(g - J @ (y * mask))), y)
+        for alpha in (1.0, 0.5, 0.25, 0.125):
+            x_new = x0 + (B @ (y + alpha * (y_cp - y))).reshape(-1, 3)
+            for _ in range(corrections):
+                g_new = face_constraints(x_new, faces)[0]
+                if np.nanmax(np.abs(g_new), initial=0.0) <= target:
+                    break
+                d, _ = gauss_newton_step(x_new, faces, B1, 1e-12, active)
+                x_new = x_new + (B1 @ d).reshape(-1, 3)
+            g_new = face_constraints(x_new, faces)[0]
+            y_new = Binv @ (x_new - x0).ravel()
+            new_cost = float(y_new @ y_new)
+            if (np.nanmax(np.abs(g_new), initial=0.0) <= target
+                    and new_cost < (1 - 1e-3) * cost and not bad_cells(x_new).size):
+                break
+        else:
+            break
+        x, y, cost = x_new, y_new, new_cost
+        history.append({"phase": "relax", "iteration": it + 1,
+                        "max_warp": float(np.nanmax(np.abs(g_new), initial=0.0)),
+                        "weighted_displacement": float(np.sqrt(cost))})
+    return x

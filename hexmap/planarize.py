@@ -193,7 +193,7 @@ def _bad_cells(points, cells, guarded_ids, floor, tol):
 
 def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=None,
               pin_boundary=False, pin_features=False, feature_angle=30.0, method="newton",
-              local_global=0, normal_weight=10.0, tol=TOL, progress=None):
+              local_global=0, normal_weight=10.0, relax=10, tol=TOL, progress=None):
     """Make every quadrilateral face planar and every hexahedron Configuration 1.
 
     Parameters
@@ -220,8 +220,13 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     local_global : int
         Local/global iterations before Gauss-Newton (0: none).
     normal_weight : float
-        How much more motion off the input boundary surface costs than motion along it
-        (tangent plane; along feature edges); larger keeps the boundary closer.
+        In the relaxation phase, how much more motion off the input boundary surface costs
+        than motion along it (tangent plane; along feature edges); larger keeps the
+        boundary closer.
+    relax : int
+        Relaxation iterations after convergence (0: none): closest-point steps in that
+        metric, each followed by Gauss-Newton corrections back to ``target``; a step is
+        kept only if it lowers the weighted displacement and breaks no cell.
     tol : Tolerances
         ``convexity`` and ``planarity`` of the cell classification.
     progress : callable(iteration, max_warp) or None
@@ -251,7 +256,7 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
                                                      fixed)
     if pin_features:
         fixed = fixed | (kind == ps.EDGE) | (kind == ps.FIXED)
-    B = ps.reduction(kind, normal, tangent, fixed, normal_weight)
+    B = ps.reduction(kind, normal, tangent, fixed, 1.0)     # isotropic: to converge
     col_point = np.repeat(np.flatnonzero(~fixed), 3)
     cls0 = _classify(x0, cells, tol)
     floor, guarded = _floors(cls0, tol)
@@ -289,9 +294,18 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
                 report(it + 1, w)
             timings["local_global"] = time.perf_counter() - t
         t = time.perf_counter()
-        y, x, stop = _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target,
-                             int(max_iter), active, col_point, held, history, report)
+
+        def bad(points):
+            return _bad_cells(points, cells, guarded_ids, floor, tol)
+
+        x, stop = ps.levenberg_marquardt(x0, x, fq, B, bad, target, int(max_iter), active,
+                                         col_point, held, cells, history, report)
         timings["gauss_newton"] = time.perf_counter() - t
+        if stop == "converged" and relax and normal_weight != 1:
+            t = time.perf_counter()
+            B2, B2inv = ps.reduction(kind, normal, tangent, fixed, normal_weight, inverse=True)
+            x = ps.relax(x0, x, fq, B2, B2inv, B, bad, target, int(relax), active, history)
+            timings["relax"] = time.perf_counter() - t
 
     t = time.perf_counter()
     result = _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target,
@@ -299,43 +313,6 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     timings["check"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return result
-
-
-def _gauss_newton(x0, x, y, fq, B, cells, guarded_ids, floor, tol, target, max_iter, active,
-                  col_point, held, history, report):
-    """Levenberg-Marquardt on the Gauss-Newton step (``_planarsolve``): a step is accepted when it lowers the sum of squared warps and breaks no cell; else the
-    damping grows; at the largest damping the offending cells' points are held."""
-    mu, mu_min, mu_max = 1e-6, 1e-16, 1e-1
-    g = ps.face_constraints(x, fq)[0]
-    it = 0
-    while it < max_iter and np.nanmax(np.abs(g), initial=0.0) > target:
-        it += 1
-        d, g = ps.gauss_newton_step(x, fq, B, mu, active)
-        y_new = y + d
-        x_new = x0 + (B @ y_new).reshape(-1, 3)
-        bad = _bad_cells(x_new, cells, guarded_ids, floor, tol)
-        g_new = ps.face_constraints(x_new, fq)[0]
-        if not bad.size and np.dot(g_new, g_new) < np.dot(g, g):
-            y, x, g = y_new, x_new, g_new
-            mu = max(mu / 10, mu_min)
-            w = float(np.nanmax(np.abs(g), initial=0.0))
-            history.append({"phase": "gauss_newton", "iteration": it, "max_warp": w,
-                            "damping": mu})
-            report(it, w)
-        elif mu < mu_max:
-            mu *= 10
-        elif bad.size:
-            # Back off: hold the points of the cells this step would break.
-            held[np.unique(cells[bad].ravel())] = True
-            active &= ~held[col_point]
-            mu = 1e-6
-            history.append({"phase": "gauss_newton", "iteration": it,
-                            "max_warp": float(np.nanmax(np.abs(g), initial=0.0)),
-                            "damping": mu, "held_cells": bad[:20].tolist()})
-        else:
-            return y, x, "no descent at the largest damping"
-    converged = np.nanmax(np.abs(g), initial=0.0) <= target
-    return y, x, "converged" if converged else f"iteration limit ({max_iter}) reached"
 
 
 def _lattice_points(mesh):

@@ -101,7 +101,9 @@ def test_pin_features_and_boundary():
     np.testing.assert_array_equal(res.mesh.points[b], mesh.points[b])
     # Boundary faces with 4 pinned, warped corners cannot be fixed: reported, with why.
     assert not res.ok
-    assert res.failed_faces and all("fixed" in f["why"] for f in res.failed_faces)
+    on_boundary = [f for f in res.failed_faces if res.faces.boundary[f["face"]]]
+    assert on_boundary and all("fixed" in f["why"] for f in on_boundary)
+    assert all(f["warp"] > TARGET and f["why"] for f in res.failed_faces)
     worst = res.failed_faces[0]
     assert worst["warp"] == pytest.approx(float(np.nanmax(res.warp_after)))
 
@@ -112,12 +114,17 @@ def test_no_inversion_on_thin_cells_next_to_warped_face():
     pts = grid_points((3, 1, 1), spacing=[np.array([0, 1, 1.01, 2.0]), np.array([0, 1.0]),
                                           np.array([0, 1.0])])
     mesh = hexmap.Mesh(pts, grid_cells((3, 1, 1)))
-    # Warp the face between cells 1 (thin) and 2 strongly: move one of its corners along x.
+    # Warp the face between cells 1 (thin) and 2: move one of its corners 80 % of the way
+    # through the thin cell, and the opposite corner of cell 2 across, so cell 1 is barely
+    # convex and the planar solution nearby would push through it.
     corner = int(np.flatnonzero((pts[:, 0] == 1.01) & (pts[:, 1] == 1) & (pts[:, 2] == 1))[0])
+    far = int(np.flatnonzero((pts[:, 0] == 2.0) & (pts[:, 1] == 0) & (pts[:, 2] == 0))[0])
     p = mesh.points.copy()
-    p[corner, 0] += 0.3
+    p[corner, 0] -= 0.008
+    p[far] += [0.3, -0.2, 0.25]
     mesh = mesh.copy(points=p)
-    assert classify_cells(mesh.corners).volume.min() > 0
+    before = classify_cells(mesh.corners)
+    assert before.min_margin.min() > 0 and max_face_warp(mesh) > 1e-3
     res = hexmap.planarize(mesh, pin_boundary=False)
     after = classify_cells(res.mesh.corners)
     assert (after.volume > 0).all()
