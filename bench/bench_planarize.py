@@ -137,10 +137,10 @@ def make_meshes(size=8, seed=0):
         c3 = geo.addLine(p[3], p[0])
         s = geo.addPlaneSurface([geo.addCurveLoop([c0, c1, c2, c3])])
         for c in (c0, c1, c2, c3):
-            geo.mesh.setTransfiniteCurve(c, size + 1)
+            geo.mesh.setTransfiniteCurve(c, size // 2 + 1)
         geo.mesh.setTransfiniteSurface(s)
         geo.mesh.setRecombine(2, s)
-        geo.extrude([(2, s)], 0, 0, 1.0, numElements=[size], recombine=True)
+        geo.extrude([(2, s)], 0, 0, 1.0, numElements=[size // 2], recombine=True)
         geo.synchronize()
         gmsh.model.mesh.generate(3)
         m = _hexes_from_gmsh(gmsh)

@@ -1,0 +1,98 @@
+"""In-process tests of ``hexmap planarize``: exit codes, files, reports."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyvista")
+
+import hexmap  # noqa: E402
+from hexmap.cli.main import main  # noqa: E402
+from hexmap.geometry import quad_warps  # noqa: E402
+from hexmap.samples import grid_cells, grid_points  # noqa: E402
+
+#: Default target of planarize (relative warp at round-off level).
+TARGET = 1e-12
+
+
+@pytest.fixture
+def warped(tmp_path):
+    rng = np.random.default_rng(11)
+    pts = grid_points((3, 3, 2))
+    pts = pts + 0.01 * rng.standard_normal(pts.shape)
+    mesh = hexmap.Mesh(pts, grid_cells((3, 3, 2)), point_data={"f": pts @ [1.0, 2.0, -1.0]},
+                       cell_data={"id": np.arange(18)})
+    path = tmp_path / "warped.vtu"
+    hexmap.write(path, mesh)
+    return path
+
+
+def test_planarize_writes_planar_mesh(tmp_path, warped, capsys):
+    out = tmp_path / "flat.vtu"
+    rc = main(["planarize", str(warped), "-o", str(out), "--json"])
+    assert rc == 0
+    cap = capsys.readouterr()
+    report = json.loads(cap.out)
+    assert report["ok"] and report["max_warp_after"] <= TARGET < report["max_warp_before"]
+    assert report["cells_after"]["config1"] == 18
+    assert report["max_conforming_face_mismatch"] is not None
+    assert set(report["timings_s"]) >= {"setup", "gauss_newton", "check", "quality"}
+    assert "result: OK" in cap.err and "relative warp of faces" in cap.err
+    assert sorted(os.listdir(tmp_path)) == ["flat.vtu", "flat_faces.vtp", "warped.vtu"]
+    mesh = hexmap.read(out)
+    faces = hexmap.unique_faces(mesh.cells).faces
+    assert np.nanmax(quad_warps(mesh.points[faces])[1]) <= TARGET
+    np.testing.assert_array_equal(mesh.cell_data["id"], np.arange(18))
+    src = hexmap.read(warped)
+    np.testing.assert_array_equal(mesh.point_data["f"], src.point_data["f"])   # moves with
+    np.testing.assert_allclose(mesh.point_data["displacement"], mesh.points - src.points,
+                               rtol=0, atol=1e-15)
+    assert rc == 0 and main(["check", str(out), "-q"]) == 0
+
+
+def test_planarize_failure_lists_faces_and_writes_nothing(tmp_path, warped, capsys):
+    out, partial = tmp_path / "flat.vtu", tmp_path / "partial.vtu"
+    rc = main(["planarize", str(warped), "-o", str(out), "--pin-boundary", "--json", "-q",
+               "--partial", str(partial)])
+    assert rc == 1
+    report = json.loads(capsys.readouterr().out)
+    assert not report["ok"] and report["n_failed_faces"] > 0 and report["output"] is None
+    assert all(f["why"] for f in report["failed_faces"])
+    assert not out.exists() and partial.exists()
+
+
+def test_planarize_split(tmp_path, warped, capsys):
+    out = tmp_path / "split.vtu"
+    rc = main(["planarize", str(warped), "-o", str(out), "--split", "--json", "-q"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_cells_after"] == 48 * 18 == report["n_config1_cells"]
+    mesh = hexmap.read(out)
+    np.testing.assert_allclose(mesh.point_data["f"], mesh.points @ [1.0, 2.0, -1.0], rtol=0,
+                               atol=1e-12)
+
+
+def test_planarize_pins_from_cli(tmp_path, warped, capsys):
+    out = tmp_path / "flat.vtu"
+    assert main(["planarize", str(warped), "-o", str(out), "--pin", "0,7,20", "-q"]) == 0
+    np.testing.assert_array_equal(hexmap.read(out).points[[0, 7, 20]],
+                                  hexmap.read(warped).points[[0, 7, 20]])
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--pin", "a,b"], "comma-separated point ids"),
+    (["--target", "2"], "relative warp in"),
+    (["--pin-mask", "nope"], "not a point data array"),
+    (["--split", "--method", "lattice"], "exclude each other"),
+])
+def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):
+    rc = main(["planarize", str(warped), "-o", str(tmp_path / "o.vtu")] + argv)
+    assert rc == 2
+    assert match in capsys.readouterr().err
+
+
+def test_planarize_never_overwrites_input(warped, capsys):
+    assert main(["planarize", str(warped), "-o", str(warped)]) == 2
+    assert "is the input file" in capsys.readouterr().err
