@@ -122,7 +122,7 @@ def make_meshes(size=8, seed=0):
         gmsh.model.occ.addSphere(0, 0, 0, 1)
         gmsh.model.occ.synchronize()
         gmsh.option.setNumber("Mesh.SubdivisionAlgorithm", 2)
-        gmsh.option.setNumber("Mesh.MeshSizeMax", 2.4 / size * 2)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 6.4 / size)
         gmsh.model.mesh.generate(3)
         out["sphere"] = _hexes_from_gmsh(gmsh)
 

@@ -38,6 +38,9 @@ def add_arguments(parser):
     parser.add_argument("--local-global", type=int, default=0, metavar="N",
                         help="local/global (Shape-Up) iterations before Gauss-Newton "
                              "(default 0)")
+    parser.add_argument("--relax", type=int, default=0, metavar="N",
+                        help="after convergence, N closest-point relaxation steps towards the "
+                             "input in the --normal-weight metric (default 0)")
     parser.add_argument("--pin", metavar="IDS",
                         help="comma-separated point ids that must not move")
     parser.add_argument("--pin-mask", metavar="NAME",
@@ -52,7 +55,7 @@ def add_arguments(parser):
                              "are feature edges: their points slide along them (default 30)")
     parser.add_argument("--normal-weight", type=float, default=10.0, metavar="W",
                         help="cost of leaving the input boundary surface relative to sliding "
-                             "along it (default 10; larger keeps the boundary closer)")
+                             "along it (default 10)")
     parser.add_argument("--partial", metavar="PARTIAL.vtu",
                         help="when not every face or cell gets there, write the unfinished "
                              "mesh here (never to -o)")
@@ -81,8 +84,8 @@ def _check_args(args):
     if args.target is not None and not 0 < args.target < 1:
         raise InvalidArgumentError(f"--target {args.target}: expected a relative warp in (0, 1), "
                                    "e.g. 1e-12.")
-    if args.max_iter < 0 or args.local_global < 0:
-        raise InvalidArgumentError("--max-iter and --local-global must be >= 0.")
+    if args.max_iter < 0 or args.local_global < 0 or args.relax < 0:
+        raise InvalidArgumentError("--max-iter, --local-global and --relax must be >= 0.")
     if args.normal_weight <= 0:
         raise InvalidArgumentError(f"--normal-weight {args.normal_weight}: must be > 0.")
     if args.split and args.method == "lattice":
@@ -156,7 +159,7 @@ def run(args):
                     pin=pin, pin_mask=args.pin_mask, pin_boundary=args.pin_boundary,
                     pin_features=args.pin_features, feature_angle=args.feature_angle,
                     method=args.method, local_global=args.local_global,
-                    normal_weight=args.normal_weight,
+                    normal_weight=args.normal_weight, relax=args.relax,
                     progress=lambda it, warp: bar(it))
     bar.close()
     report = res.to_dict()

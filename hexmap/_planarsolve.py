@@ -331,7 +331,7 @@ def levenberg_marquardt(x0, x, faces, B, bad_cells, target, max_iter, active, co
 
 
 def relax(x0, x, faces, B, Binv, B1, bad_cells, target, n_iter, active, history,
-          corrections=4):
+          corrections=3):
     """Move a converged ``x`` towards ``x0`` in the metric of ``B`` staying planar.
 
     Each iteration: the closest-point step ``y' = -J^T (J J^T + mu I)^{-1} (g - J y)``
@@ -353,7 +353,7 @@ def relax(x0, x, faces, B, Binv, B1, bad_cells, target, n_iter, active, history,
         lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                   options={"SymmetricMode": True})
         y_cp = np.where(active, -(J.T @ lu.solve(g - J @ (y * mask))), y)
-        for alpha in (1.0, 0.5, 0.25, 0.125):
+        for alpha in (1.0, 0.5, 0.25):
             x_new = x0 + (B @ (y + alpha * (y_cp - y))).reshape(-1, 3)
             for _ in range(corrections):
                 g_new = face_constraints(x_new, faces)[0]

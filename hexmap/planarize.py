@@ -4,21 +4,24 @@
 unique quadrilateral face (interior and boundary) -- the signed relative warp ``g_f(x) = 0``
 of :mod:`hexmap._planarsolve` -- staying close to the input ``x0``:
 
-1. *frames*: each point gets its degrees of freedom: 3 inside; 2 on the boundary (it slides
-   in the tangent plane of the input boundary surface); 1 on a feature edge (boundary edges
-   whose faces meet at more than ``feature_angle`` degrees; it slides along the edge); 0 for
-   feature corners, pinned points, points of non-hexahedral cells and unused points;
+1. *frames*: every point that may move gets 3 unknowns; on the boundary they are scaled so
+   that leaving the input boundary surface costs ``normal_weight`` times more than sliding
+   in its tangent plane (or along a feature edge: boundary edges whose faces meet at more
+   than ``feature_angle`` degrees; at feature corners every direction costs).  Pinned
+   points, points of non-hexahedral cells and unused points get none;
 2. optional *local/global* iterations (Shape-Up with closeness, one factorisation);
-3. *Gauss-Newton* on the constraints (the closest-point form, Levenberg-Marquardt damped,
-   a sparse direct solve per iteration): quadratic convergence to round-off.
+3. *Gauss-Newton* on the constraints (least-norm steps, Levenberg-Marquardt damped, one
+   sparse direct solve per iteration): quadratic convergence to round-off.  If it stalls
+   in the boundary metric, it restarts from the input with isotropic steps;
+4. optional *relaxation* towards the input (closest-point steps, :func:`_planarsolve.relax`).
 
-Every accepted step is checked on every cell that was valid in the input: its signed
-volume stays positive and its smallest vertex-plane margin stays above a floor (a quarter of
-its input margin, at most ``1e-3``, never below twice ``tol.convexity``).  A step that breaks
-a cell is halved up to 3 times; if that does not help, the points of the offending cells are
-held where they are (``held_points``) and the step is recomputed: the guarantee is never
-traded for planarity.  Cells inverted or degenerate in the input are reported
-(``inverted_input``) and left out of the guarantee, not repaired.
+Every step is checked on every cell that was valid in the input before it is accepted: its
+signed volume stays positive and its smallest vertex-plane margin stays above a floor (a
+quarter of its input margin, at most ``1e-3``, never below twice ``tol.convexity``).  A step
+that breaks a cell is rejected and the damping grows; at the largest damping the points of
+the offending cells are held where they are (``held_points``) and the step is recomputed:
+the guarantee is never traded for planarity.  Cells inverted or degenerate in the input are
+reported (``inverted_input``) and left out of the guarantee, not repaired.
 
 Point data keeps its rows (each value moves with its point); cell data is kept unchanged.
 """
@@ -193,7 +196,7 @@ def _bad_cells(points, cells, guarded_ids, floor, tol):
 
 def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=None,
               pin_boundary=False, pin_features=False, feature_angle=30.0, method="newton",
-              local_global=0, normal_weight=10.0, relax=10, tol=TOL, progress=None):
+              local_global=0, normal_weight=10.0, relax=0, tol=TOL, progress=None):
     """Make every quadrilateral face planar and every hexahedron Configuration 1.
 
     Parameters
@@ -220,13 +223,15 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     local_global : int
         Local/global iterations before Gauss-Newton (0: none).
     normal_weight : float
-        In the relaxation phase, how much more motion off the input boundary surface costs
-        than motion along it (tangent plane; along feature edges); larger keeps the
-        boundary closer.
+        How much more motion off the input boundary surface costs than motion along it
+        (tangent plane; along feature edges).  Gauss-Newton runs in this metric first; if
+        it stalls within 12 iterations it restarts from the input with isotropic steps.
     relax : int
-        Relaxation iterations after convergence (0: none): closest-point steps in that
-        metric, each followed by Gauss-Newton corrections back to ``target``; a step is
-        kept only if it lowers the weighted displacement and breaks no cell.
+        Relaxation iterations after convergence (default 0: none): closest-point steps in
+        that metric, each followed by Gauss-Newton corrections back to ``target``; a step is
+        kept only if it lowers the weighted displacement (a sum over all points) and breaks
+        no cell.  It lowers that sum but measured, it can raise the largest displacement
+        and boundary drift, hence off by default.
     tol : Tolerances
         ``convexity`` and ``planarity`` of the cell classification.
     progress : callable(iteration, max_warp) or None
@@ -298,13 +303,22 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         def bad(points):
             return _bad_cells(points, cells, guarded_ids, floor, tol)
 
-        x, stop = ps.levenberg_marquardt(x0, x, fq, B, bad, target, int(max_iter), active,
-                                         col_point, held, cells, history, report)
+        # First in the boundary metric (keeps the boundary close); if that stalls, again
+        # from the start with isotropic steps (converges where the metric makes it stiff).
+        Bw, Bwinv = ps.reduction(kind, normal, tangent, fixed, normal_weight, inverse=True)
+        x_start = x
+        x, stop = ps.levenberg_marquardt(x0, x, fq, Bw, bad, target, min(int(max_iter), 12),
+                                         active, col_point, held, cells, history, report)
+        if stop != "converged" and int(max_iter) > 12:
+            held[:] = False
+            active[:] = True
+            x, stop = ps.levenberg_marquardt(x0, x_start, fq, B, bad, target,
+                                             int(max_iter) - 12, active, col_point, held,
+                                             cells, history, report)
         timings["gauss_newton"] = time.perf_counter() - t
         if stop == "converged" and relax and normal_weight != 1:
             t = time.perf_counter()
-            B2, B2inv = ps.reduction(kind, normal, tangent, fixed, normal_weight, inverse=True)
-            x = ps.relax(x0, x, fq, B2, B2inv, B, bad, target, int(relax), active, history)
+            x = ps.relax(x0, x, fq, Bw, Bwinv, B, bad, target, int(relax), active, history)
             timings["relax"] = time.perf_counter() - t
 
     t = time.perf_counter()
