@@ -215,3 +215,23 @@ def test_split_is_planar_convex_and_exact_on_affine_data():
     # Conforming: the refined boundary is the input boundary cut in 2 triangles x 3 quads.
     in_faces = hexmap.unique_faces(mesh.cells)
     assert int(faces.boundary.sum()) == 6 * int(in_faces.boundary.sum())
+
+
+def test_local_global_warm_start_and_progress():
+    mesh = warped_grid((3, 3, 3), amp=0.05, seed=10)
+    seen = []
+    res = hexmap.planarize(mesh, local_global=5, progress=lambda it, w: seen.append(w))
+    assert res.ok
+    phases = [h["phase"] for h in res.history]
+    assert phases[0] == "local_global" and "gauss_newton" in phases
+    lg = [h["max_warp"] for h in res.history if h["phase"] == "local_global"]
+    assert lg[-1] < float(np.nanmax(res.warp_before))       # the warm start helps
+    assert seen[0] == pytest.approx(float(np.nanmax(res.warp_before)))
+    assert seen[-1] <= TARGET
+
+
+def test_conforming_mismatch_after_planarize_is_reported():
+    mesh = warped_grid((2, 2, 2), amp=0.03, seed=12)
+    res = hexmap.planarize(mesh)
+    mismatch = res.conforming_mismatch()
+    assert mismatch is not None and np.isfinite(mismatch) and mismatch >= 0
