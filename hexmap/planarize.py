@@ -246,9 +246,12 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         raise InvalidArgumentError(f"`target` must be a relative warp in (0, 1); got {target}.")
     if method not in ("newton", "lattice"):
         raise InvalidArgumentError(f"`method` must be 'newton' or 'lattice'; got {method!r}.")
-    if int(max_iter) < 0 or int(local_global) < 0:
-        raise InvalidArgumentError("`max_iter` and `local_global` must be >= 0; got "
-                                   f"{max_iter} and {local_global}.")
+    if int(max_iter) < 0 or int(local_global) < 0 or int(relax) < 0:
+        raise InvalidArgumentError("`max_iter`, `local_global` and `relax` must be >= 0; got "
+                                   f"{max_iter}, {local_global} and {relax}.")
+    if not (np.isfinite(normal_weight) and normal_weight > 0):
+        raise InvalidArgumentError(f"`normal_weight` must be a positive number; got "
+                                   f"{normal_weight}.")
     report = progress or (lambda it, warp: None)
     timings, history = {}, []
     t0 = time.perf_counter()

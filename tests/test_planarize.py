@@ -191,6 +191,10 @@ def test_validation():
         hexmap.planarize(mesh, pin_mask=np.ones(3))
     with pytest.raises(hexmap.InvalidArgumentError, match="`max_iter`"):
         hexmap.planarize(mesh, max_iter=-1)
+    with pytest.raises(hexmap.InvalidArgumentError, match="`normal_weight` must be"):
+        hexmap.planarize(mesh, normal_weight=0)
+    with pytest.raises(hexmap.InvalidArgumentError, match="`mesh` must be a hexmap.Mesh"):
+        hexmap.split_to_planar(mesh.points)
 
 
 def test_split_is_planar_convex_and_exact_on_affine_data():
@@ -228,6 +232,14 @@ def test_local_global_warm_start_and_progress():
     assert lg[-1] < float(np.nanmax(res.warp_before))       # the warm start helps
     assert seen[0] == pytest.approx(float(np.nanmax(res.warp_before)))
     assert seen[-1] <= TARGET
+
+
+def test_relax_keeps_planarity_and_lowers_weighted_displacement():
+    mesh = warped_grid((3, 3, 3), amp=0.05, twist=0.3, seed=13)
+    res = hexmap.planarize(mesh, relax=5)
+    assert res.ok
+    relaxed = [h["weighted_displacement"] for h in res.history if h["phase"] == "relax"]
+    assert relaxed == sorted(relaxed, reverse=True)
 
 
 def test_conforming_mismatch_after_planarize_is_reported():
