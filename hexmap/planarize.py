@@ -285,7 +285,9 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         history.append({"phase": "lattice", "iteration": 1,
                         "max_warp": float(np.nanmax(quad_warps(x[fq])[1], initial=0.0)),
                         "step": 1.0})
-    elif max0 > target and B.shape[1]:
+    elif max0 > target and not B.shape[1]:
+        stop = "nothing can move (every point is fixed)"
+    elif max0 > target:
         y = np.zeros(B.shape[1])
         if local_global:
             t = time.perf_counter()

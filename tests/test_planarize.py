@@ -247,3 +247,36 @@ def test_conforming_mismatch_after_planarize_is_reported():
     res = hexmap.planarize(mesh)
     mismatch = res.conforming_mismatch()
     assert mismatch is not None and np.isfinite(mismatch) and mismatch >= 0
+
+
+def test_back_off_holds_the_points_of_cells_a_step_would_break():
+    """The solver never accepts a step that ``bad_cells`` rejects: with a guard refusing any
+    motion of cell 0, its points end held and unmoved, and the rest still converges."""
+    from hexmap import _planarsolve as ps
+    mesh = warped_grid((3, 1, 1), amp=0.05, seed=14)
+    faces = hexmap.unique_faces(mesh.cells)
+    fixed = np.zeros(mesh.n_points, dtype=bool)
+    kind, normal, tangent, _ = ps.vertex_frames(mesh.points, faces.faces, faces.boundary, 30.0,
+                                                fixed)
+    B = ps.reduction(kind, normal, tangent, fixed, 1.0)
+    x0 = mesh.points
+    guarded = mesh.cells[0]
+
+    def bad(points):
+        moved = np.abs(points[guarded] - x0[guarded]).max() > 0
+        return np.array([0]) if moved else np.zeros(0, np.int64)
+
+    active = np.ones(B.shape[1], dtype=bool)
+    held = np.zeros(mesh.n_points, dtype=bool)
+    history = []
+    x, stop = ps.levenberg_marquardt(x0, x0, faces.faces, B, bad, TARGET, 50, active,
+                                     np.repeat(np.arange(mesh.n_points), 3), held, mesh.cells,
+                                     history, lambda it, w: None)
+    assert held[guarded].all()
+    np.testing.assert_array_equal(x[guarded], x0[guarded])
+    assert any("held_cells" in h for h in history)
+    # Faces away from the held cell reach the target; those touching it cannot all.
+    warp = quad_warps(x[faces.faces])[1]
+    touch = np.isin(faces.faces, guarded).any(axis=1)
+    assert warp[~touch].max() <= TARGET
+    assert stop != "converged" and warp[touch].max() > TARGET
