@@ -22,6 +22,7 @@ VERBS = {
     "physical": "physical points of parametric coordinates (the forward map)",
     "pull": "sample a physical field on a regular grid in parametric space",
     "push": "evaluate a parametric-space field at physical points",
+    "planarize": "move points until every face is planar and every cell Configuration 1",
 }
 
 

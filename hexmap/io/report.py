@@ -1,5 +1,6 @@
 """The files of a :class:`hexmap.CheckReport` (what ``hexmap check -o/--plot`` writes).
 
+- :func:`write_faces`: unique faces with per-face arrays (``.vtp``);
 - :func:`write_check`: the hexahedra with the report's per-cell arrays (status, warp,
   margins, quality, ...) and, beside them, the unique faces as quads with the per-face
   arrays (:func:`faces_path`), for ParaView;
@@ -23,23 +24,31 @@ def faces_path(output):
 def write_check(output, mesh, report, protect=()):
     """``output``: the hexahedra with :meth:`CheckReport.cell_arrays`; ``faces_path(output)``:
     the unique faces as quads with :meth:`CheckReport.face_arrays` (both atomic)."""
-    import pyvista as pv
-
     from hexmap.mesh.mesh import Mesh
 
-    from . import atomic_output, write
+    from . import write
 
     cell_data = dict(mesh.cell_data)
     cell_data.update(report.cell_arrays())
     out = Mesh(mesh.points, mesh.cells, point_data=mesh.point_data, cell_data=cell_data,
                structured_shape=mesh.structured_shape, source=mesh.source)
     write(output, out, other_cells="drop", overwrite_protect=list(protect))
-    faces = report.faces.faces
+    write_faces(faces_path(output), mesh.points, report.faces.faces, report.face_arrays(),
+                protect=protect)
+
+
+def write_faces(path, points, faces, face_arrays, protect=()):
+    """Quadrilateral ``faces (f, 4)`` over ``points (p, 3)`` as a ``.vtp`` with one cell
+    array per entry of ``face_arrays`` (atomic; never over ``protect``)."""
+    import pyvista as pv
+
+    from . import atomic_output
+
     quads = np.hstack([np.full((len(faces), 1), 4), faces]).ravel()
-    poly = pv.PolyData(mesh.points, faces=quads)
-    for name, arr in report.face_arrays().items():
+    poly = pv.PolyData(points, faces=quads)
+    for name, arr in face_arrays.items():
         poly.cell_data[name] = np.asarray(arr)
-    with atomic_output(faces_path(output), protect=list(protect)) as tmp:
+    with atomic_output(path, protect=list(protect)) as tmp:
         poly.save(str(tmp))
 
 
