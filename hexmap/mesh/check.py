@@ -119,12 +119,14 @@ class CheckReport:
     def problems(self):
         """List of one-line problem descriptions (empty when the mesh passes)."""
         out = []
-        bad = self.n_cells - self.count(CONFIG1)
+        unusable = self.theorem == 0
+        bad = int(unusable.sum())
         if bad:
-            parts = [f"{self.count(s)} {STATUS_NAMES[s]}" for s in
-                     (NONPLANAR, NONCONVEX, INVERTED, DEGENERATE) if self.count(s)]
-            out.append(f"{bad} of {self.n_cells} cells are not in Configuration 1 "
-                       f"({', '.join(parts)})")
+            status = self.status[unusable]
+            parts = [f"{int(np.count_nonzero(status == s))} {STATUS_NAMES[s]}" for s in
+                     (NONPLANAR, NONCONVEX, INVERTED, DEGENERATE) if (status == s).any()]
+            out.append(f"{bad} of {self.n_cells} cells are in neither Configuration 1 nor 2 "
+                       f"(no birational weights: {', '.join(parts)})")
         k = self.faces.nonmanifold.size
         if k:
             out.append(f"{k} faces are shared by more than two cells (non-manifold)")
@@ -139,13 +141,21 @@ class CheckReport:
 
     @property
     def ok(self):
-        """True when every cell is in Configuration 1 and the topology is sound."""
+        """True when every cell is in Configuration 1 or 2 (Theorem 2 or 3 gives it
+        birational weights) and the topology is sound."""
         return not self.problems
+
+    @property
+    def theorem(self):
+        """(n,) int8: 2 (Configuration 1), 3 (Configuration 2) or 0 (neither)."""
+        return np.where(self.status == CONFIG1, 2,
+                        np.where(self.config2_axis >= 0, 3, 0)).astype(np.int8)
 
     # ---- arrays for output files ----------------------------------------------------
     def cell_arrays(self):
         """dict of per-cell arrays (n,) for writing: status, config1, max_warp, min_margin,
-        worst_vertex, worst_face, signed_volume, config2_axis, and VTK's scaled_jacobian,
+        worst_vertex, worst_face, signed_volume, config2_axis, theorem, and VTK's
+        scaled_jacobian,
         volume."""
         c = self.classification
         out = {"status": c.status.astype(np.int32),
@@ -155,7 +165,8 @@ class CheckReport:
                "worst_vertex": c.worst_vertex.astype(np.int32),
                "worst_face": c.worst_face.astype(np.int32),
                "signed_volume": c.volume,
-               "config2_axis": self.config2_axis.astype(np.int32)}
+               "config2_axis": self.config2_axis.astype(np.int32),
+               "theorem": self.theorem.astype(np.int32)}
         if self.quality is not None:
             out.update(self.quality)
         return out
