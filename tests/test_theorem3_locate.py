@@ -203,3 +203,26 @@ def test_cli_weights_locate_transfer_on_a_shell(tmp_path, capsys):
         cell.EvaluateLocation(vtk.reference(0), stu.tolist(), x, weights)
         want_x = hexmap.forward(back.corners[c:c + 1], wb[c:c + 1], stu[None])[0]
         np.testing.assert_allclose(x, want_x, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("projection", ["equiangular", "gnomonic"])
+def test_conforming_weights_close_the_curved_faces_of_a_shell(projection):
+    # One solve over Theorem 3's G: neighbouring cells agree on their shared spherical and
+    # planar faces to round-off (per-cell "closest" weights leave gaps of 1e-2 in log).
+    mesh = cubed_sphere(4, 2, projection=projection)
+    res = hexmap.assign_weights(mesh, theorem="auto", strategy="conforming")
+    assert res.valid.all() and (res.theorem == 3).all()
+    assert np.nanmax(res.conforming.face_mismatch) < 1e-12
+    assert np.nanmax(res.cell_face_mismatch) < 1e-12
+    closest = hexmap.assign_weights(mesh, theorem="auto")
+    _, mismatch = hexmap.mesh.conforming.face_mismatches(mesh.cells, closest.weights)
+    assert np.nanmax(mismatch) > 1e-3
+    assert hexmap.is_birational_112(mesh.corners, res.weights, axis=2).all()
+    # A point on a shared curved face maps from both cells to the same place.
+    loc = hexmap.Locator(mesh, weights=res.weights)
+    inner = np.flatnonzero(mesh.cell_data["layer"] == 1)[:10]
+    stu = np.column_stack([np.full(10, 0.3), np.full(10, 0.7), np.zeros(10)])
+    below = inner - 16                  # cells run panel by panel, layer by layer: n^2 = 16
+    x = loc.maps.forward(stu, inner)
+    y = loc.maps.forward(stu + [0, 0, 1], below)
+    np.testing.assert_allclose(x, y, rtol=0, atol=1e-13)

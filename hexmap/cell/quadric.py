@@ -382,6 +382,20 @@ def quadric_weights(corners, free=None, strategy="closest", axis=None, tol=TOL, 
                                np.where(valid, axes, -1))
 
 
+def quadric_determinants(corners, axis=None, tol=TOL, q=DEFAULT_Q):
+    """Theorem 3's ``G (n, 8)`` in the caller's corner order, the Configuration 2 mask
+    ``valid (n,)`` and the quadric ``axis (n,)`` (-1 where not valid).
+
+    ``G`` plays the role of Theorem 2's ``D``: the birational weights are exactly those with
+    ``log w - log|G|`` affine in ``(i, j, k)``, so mesh-wide solvers written for ``D``
+    (``hexmap.conforming_weights``) take ``G`` unchanged.  ``G`` is 1 where not valid.
+    """
+    corners = check_corners(corners)
+    axes = _resolve_axis(corners, axis, tol)
+    G, valid, _ = _grouped(corners, axes, tol, q)
+    return G, valid, np.where(valid, axes, -1)
+
+
 def quadric_interaction_terms(corners, weights, axis=None, tol=TOL):
     """``(n,) float``: the non-affine part of ``log w - log|G|`` (largest entry); ``inf`` outside
     Configuration 2 or for non-positive weights.  0 (round-off) iff (4.5) and (4.6) hold."""

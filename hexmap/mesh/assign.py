@@ -52,7 +52,7 @@ class MeshWeights(NamedTuple):
         mismatches, iterations).
     cell_face_mismatch : (n,) float or None
         With ``strategy="conforming"``: per cell, the largest mismatch over its interior
-        faces with Configuration 1 neighbours (0 for none); NaN outside Configuration 1.
+        faces with neighbours that have weights (0 for none); NaN for cells without.
     """
 
     weights: np.ndarray
@@ -100,8 +100,8 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
         Configuration 2 cells.
     strategy : {"closest", "unit", "conforming", "explicit"}
         How the four free weights of each cell are chosen (:func:`hexmap.hexahedral_weights`;
-        ``"conforming"``: :func:`hexmap.conforming_weights`, for Configuration 1 cells;
-        Theorem 3 cells then use ``"closest"``).  ``"explicit"`` needs ``free``.
+        ``"conforming"``: :func:`hexmap.conforming_weights` over the cells of both theorems).
+        ``"explicit"`` needs ``free``.
     free : (4,) or (n, 4) float, optional
         ``(w000, w100, w010, w001)`` per cell, finite and > 0, for ``strategy="explicit"``
         (rows of cells that get no weights are ignored).
@@ -142,16 +142,18 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
             raise InvalidArgumentError(f"`free` must have shape (4,) or ({n}, 4); got "
                                        f"{free.shape}.")
     conf = None
-    if strategy == "conforming":
-        from .conforming import conforming_weights
-        conf = conforming_weights(points, cells, tol=tol)
     weights, abg, kind, axis = theorem_weights(
         corners, theorem=theorem, free=free, tol=tol,
         strategy="unit" if strategy == "unit" else "closest")
-    if conf is not None:
-        weights[config1] = conf.weights[config1]
-        abg[config1] = np.stack([conf.alpha, conf.beta, conf.gamma], axis=1)[config1]
+    if strategy == "conforming":
+        # One mesh-wide solve over both theorems' cells: shared planar and curved faces agree
+        # where the geometry allows (face_mismatch says how well).
+        from .conforming import conforming_weights
+        conf = conforming_weights(points, cells, tol=tol, theorem=theorem)
+        same = conf.valid
+        weights[same] = conf.weights[same]
+        abg[same] = np.stack([conf.alpha, conf.beta, conf.gamma], axis=1)[same]
     cell_mm = None
     if conf is not None:
-        cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, config1)
+        cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, conf.valid)
     return MeshWeights(weights, abg, kind, axis, kind > 0, cls, conf, cell_mm)

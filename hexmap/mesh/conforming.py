@@ -59,7 +59,7 @@ class ConformingResult(NamedTuple):
     alpha, beta, gamma : (n,) float
         The constants of each cell's inverse (negative; NaN where not valid).
     valid : (n,) bool
-        Configuration 1 cells.
+        Cells with weights (Configuration 1; with ``theorem="auto"`` also Configuration 2).
     point_mismatch : (p,) float
         Spread of log weight per point (0 for unshared points).
     face_mismatch : (f,) float
@@ -69,6 +69,8 @@ class ConformingResult(NamedTuple):
         The two cells of each interior face (rows of ``face_mismatch``).
     iterations : int
         Refinement steps used.
+    theorem : (n,) int8
+        2 or 3: the theorem whose weights each valid cell got (0: none).
     """
 
     weights: np.ndarray
@@ -80,6 +82,7 @@ class ConformingResult(NamedTuple):
     face_mismatch: np.ndarray
     faces: np.ndarray
     iterations: int
+    theorem: np.ndarray
 
 
 def face_mismatches(cells, weights, faces=None):
@@ -158,13 +161,17 @@ def _solve_point_logs(cells, g, p, atol, max_iter):
     return ell, it
 
 
-def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20):
+def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20, theorem="2"):
     """Birational weights for all cells, agreeing across cells as nearly as possible.
 
     Parameters
     ----------
     points : (p, 3) float
     cells : (n, 8) int, VTK_HEXAHEDRON order
+    theorem : {"2", "auto"}
+        ``"2"``: Configuration 1 cells (Theorem 2's ``D``); ``"auto"``: also Configuration 2
+        cells, with Theorem 3's ``G`` in place of ``D`` (the same log-affine family, so one
+        solve makes planar and curved shared faces agree where the geometry allows).
     atol : float
         Stopping tolerance on the normal-equation residual, relative to the right-hand side.
     max_iter : int, optional
@@ -181,7 +188,18 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20):
                                    f"{cells.dtype} {cells.shape}.")
     corners = check_corners(points[cells])
     n, p = cells.shape[0], points.shape[0]
+    if theorem not in ("2", "auto"):
+        raise InvalidArgumentError(f"`theorem` must be '2' or 'auto'; got {theorem!r}.")
     d, valid = cell_determinants(corners, tol=tol)
+    kind = np.where(valid, 2, 0).astype(np.int8)
+    if theorem == "auto" and not valid.all():
+        from hexmap.cell.quadric import quadric_determinants
+        rest = np.flatnonzero(~valid)
+        G, ok, _ = quadric_determinants(corners[rest], tol=tol)
+        d[rest[ok]] = G[ok]
+        valid = valid.copy()
+        valid[rest[ok]] = True
+        kind[rest[ok]] = 3
     with np.errstate(invalid="ignore", divide="ignore"):
         log_abs_d = np.log(np.abs(d))
     vc = np.flatnonzero(valid)
@@ -204,4 +222,4 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20):
     point_mismatch = np.where(np.isfinite(hi), hi - lo, 0.0)
     pairs, face_mismatch = face_mismatches(cells, weights)
     return ConformingResult(weights, alpha, beta, gamma, valid, point_mismatch, face_mismatch,
-                            pairs, iterations)
+                            pairs, iterations, kind)
