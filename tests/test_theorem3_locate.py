@@ -226,3 +226,23 @@ def test_conforming_weights_close_the_curved_faces_of_a_shell(projection):
     x = loc.maps.forward(stu, inner)
     y = loc.maps.forward(stu + [0, 0, 1], below)
     np.testing.assert_allclose(x, y, rtol=0, atol=1e-13)
+
+
+def test_cli_mesh_shell(tmp_path, capsys):
+    out = tmp_path / "shell.vtu"
+    assert main(["mesh", "--shell", "4", "2", "0.5", "1", "-o", str(out), "--weights",
+                 "conforming", "--json", "-q"]) == 0
+    import json
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_theorem3_cells"] == report["n_cells"] == 192
+    assert report["max_face_mismatch"] < 1e-12
+    mesh = hexmap.read(out)
+    assert (mesh.cell_data["theorem"] == 3).all() and (mesh.cell_data["quadric_axis"] == 2).all()
+    loc = hexmap.Locator(mesh, weights=mesh.cell_data["weights"])
+    assert (loc.maps.theorem == 3).all()
+    assert main(["check", str(out), "-q"]) == 0
+    assert "or 2 (192, Theorem 3)" in capsys.readouterr().out
+    assert main(["mesh", "-o", str(tmp_path / "x.vtu")]) == 2
+    assert "give INPUT" in capsys.readouterr().err
+    assert main(["mesh", "--shell", "4", "x", "1", "2", "-o", str(tmp_path / "x.vtu")]) == 2
+    assert "two integers, two numbers" in capsys.readouterr().err

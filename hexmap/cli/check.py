@@ -127,7 +127,8 @@ def summary(report, name):
     bad = [(k, v) for k, v in d["offending_cells"].items() if v["count"]]
     if bad:
         lines.append("")
-        lines.append("cells not in Configuration 1 (first of each kind):")
+        lines.append("cells not in Configuration 1 (first of each kind; those where Theorem 3 "
+                     "applies are usable):")
         for kind, entry in bad:
             for cid, why in zip(entry["ids"][:5], entry["reasons"][:5]):
                 lines.append(f"  cell {cid:<8} {kind:<11} {why}")
@@ -144,7 +145,10 @@ def summary(report, name):
             ids = ", ".join(f"{e['cell']} ({_fmt(e['value'])})" for e in entries[:5])
             lines.append(f"  {label + ':':<26} {ids}")
     lines.append("")
-    if d["ok"]:
+    if d["ok"] and d["n_config2_cells"]:
+        lines.append(f"result: OK: every cell is in Configuration 1 ({d['n_config1_cells']}, "
+                     f"Theorem 2) or 2 ({d['n_config2_cells']}, Theorem 3)")
+    elif d["ok"]:
         lines.append("result: OK: every cell is in Configuration 1 (Theorem 2 applies)")
     else:
         lines.append("result: PROBLEMS FOUND")

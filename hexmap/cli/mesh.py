@@ -1,4 +1,5 @@
-"""``hexmap mesh INPUT -o OUT.vtu``: a birational hex mesh from a closed surface or a tet mesh.
+"""``hexmap mesh INPUT -o OUT.vtu``: a birational hex mesh from a closed surface or a tet mesh;
+``hexmap mesh --shell N LAYERS R_IN R_OUT -o OUT.vtu``: a cubed-sphere shell (Theorem 3).
 
 A surface (STL, PLY, OBJ, VTP, OFF) is tetrahedralized with fTetWild and every tetrahedron
 split into 4 hexahedra; a volume mesh (``.vtu``, ``.vtk``, ``.msh``, ...) with tetrahedra,
@@ -19,9 +20,19 @@ PERCENTILES = (1, 5, 25, 50)
 
 
 def add_arguments(parser):
-    parser.add_argument("input", metavar="INPUT",
+    parser.add_argument("input", metavar="INPUT", nargs="?",
                         help="closed triangle surface (STL/PLY/OBJ/VTP/OFF) or volume mesh "
-                             "(.vtu/.vtk/.msh: tets, wedges, pyramids, hexes)")
+                             "(.vtu/.vtk/.msh: tets, wedges, pyramids, hexes); not with --shell")
+    parser.add_argument("--shell", nargs=4, metavar=("N", "LAYERS", "R_IN", "R_OUT"),
+                        help="instead of INPUT: a cubed-sphere shell, N x N cells per cube "
+                             "face, LAYERS radial layers between radii R_IN and R_OUT; every "
+                             "cell in Configuration 2 (Theorem 3 weights, cell data theorem, "
+                             "quadric_axis)")
+    parser.add_argument("--projection", choices=("equiangular", "gnomonic"),
+                        default="equiangular", help="cube face -> sphere map of --shell "
+                                                    "(default equiangular)")
+    parser.add_argument("--radial", choices=("geometric", "linear"), default="geometric",
+                        help="spacing of the --shell radii (default geometric)")
     parser.add_argument("-o", "--output", required=True, metavar="OUT",
                         help="output hex mesh (.vtu recommended)")
     size = parser.add_mutually_exclusive_group()
@@ -53,12 +64,63 @@ def _quality_summary(sj):
             **{f"p{q}": float(np.percentile(sj, q)) for q in PERCENTILES}}
 
 
+def _shell_numbers(values):
+    from hexmap.errors import InvalidArgumentError
+    try:
+        n, layers, r_in, r_out = int(values[0]), int(values[1]), float(values[2]), float(values[3])
+    except ValueError:
+        raise InvalidArgumentError(f"--shell {' '.join(values)}: give N LAYERS R_IN R_OUT "
+                                   "(two integers, two numbers), e.g. --shell 8 4 0.55 1") from None
+    return n, layers, r_in, r_out
+
+
+def run_shell(args):
+    """``--shell``: cubed sphere, Theorem 3 weights (conforming if asked), written."""
+    from hexmap.io import write
+    from hexmap.mesh.assign import assign_weights
+    from hexmap.mesh.quality import cell_quality
+    from hexmap.meshing.shell import cubed_sphere
+
+    _common.guard_output(args.output)
+    n, layers, r_in, r_out = _shell_numbers(args.shell)
+    t0 = time.perf_counter()
+    mesh = cubed_sphere(n, layers, r_in, r_out, projection=args.projection, radial=args.radial)
+    assigned = assign_weights(mesh, theorem="auto", strategy=args.weights)
+    sj = cell_quality(mesh, ("scaled_jacobian",))["scaled_jacobian"]
+    mesh.cell_data.update(weights=assigned.weights, theorem=assigned.theorem,
+                          quadric_axis=assigned.quadric_axis, scaled_jacobian=sj)
+    write(args.output, mesh)
+    counts = np.bincount(assigned.theorem, minlength=4)
+    mismatch = None if assigned.conforming is None else float(
+        np.nanmax(assigned.conforming.face_mismatch, initial=0.0))
+    report = {"output": args.output, "shell": {"n": n, "layers": layers, "r_inner": r_in,
+                                               "r_outer": r_out, "projection": args.projection,
+                                               "radial": args.radial},
+              "n_cells": mesh.n_cells, "n_points": mesh.n_points,
+              "n_theorem2_cells": int(counts[2]), "n_theorem3_cells": int(counts[3]),
+              "n_invalid_cells": int(counts[0]), "weights": args.weights,
+              "max_face_mismatch": mismatch, "scaled_jacobian": _quality_summary(sj),
+              "time_s": time.perf_counter() - t0}
+    if args.json:
+        _common.dump_json(report)
+    _common.info(args, f"cubed-sphere shell: {mesh.n_cells} hexahedra, {mesh.n_points} points; "
+                       f"Theorem 3: {counts[3]}, Theorem 2: {counts[2]}, neither: {counts[0]}"
+                       + ("" if mismatch is None else f"; max face mismatch {mismatch:.2e}"))
+    return 0 if counts[0] == 0 else 1
+
+
 def run(args):
+    from hexmap.errors import InvalidArgumentError
     from hexmap.io import is_surface_file, write, write_tets
     from hexmap.mesh.assign import assign_weights
     from hexmap.mesh.quality import cell_quality
     from hexmap.meshing import tetmesh
 
+    if (args.input is None) == (args.shell is None):
+        raise InvalidArgumentError("give INPUT (a surface or volume mesh) or --shell N LAYERS "
+                                   "R_IN R_OUT, not both and not neither.")
+    if args.shell is not None:
+        return run_shell(args)
     _common.guard_output(args.output, args.input)
     _common.guard_output(args.tets_out, args.input, what="--tets-out")
     t_start = time.perf_counter()
