@@ -246,3 +246,21 @@ def test_cli_mesh_shell(tmp_path, capsys):
     assert "give INPUT" in capsys.readouterr().err
     assert main(["mesh", "--shell", "4", "x", "1", "2", "-o", str(tmp_path / "x.vtu")]) == 2
     assert "two integers, two numbers" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_quadric_pair_along_s_or_t(axis):
+    # The same shell with every cell relabelled (cyclically, orientation kept) so that the
+    # radial axis is s or t: the same cells are found, and stu is the relabelled one.
+    from hexmap.cell.quadric import AXIS_ORDER, CORNER_PERM
+    mesh = cubed_sphere(4, 1)
+    cells = np.empty_like(mesh.cells)
+    cells[:, CORNER_PERM[axis]] = mesh.cells
+    relabelled = hexmap.Mesh(mesh.points, cells)
+    loc = hexmap.Locator(relabelled)
+    assert (loc.maps.axis == axis).all() and (loc.maps.theorem == 3).all()
+    pts = np.random.default_rng(9).uniform(-1, 1, (2000, 3))
+    a, b = loc.locate(pts), hexmap.Locator(mesh).locate(pts)
+    np.testing.assert_array_equal(a.cell_ids, b.cell_ids)
+    ok = a.cell_ids >= 0
+    np.testing.assert_allclose(a.stu[ok][:, AXIS_ORDER[axis]], b.stu[ok], rtol=0, atol=1e-12)
