@@ -49,8 +49,7 @@ from .weights import (
 QREC_WIDTH = 32
 
 
-def theorem_weights(corners, theorem="auto", strategy="closest", free=None, config1=None,
-                    tol=TOL):
+def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=TOL):
     """Birational weights per cell by the theorem that applies: Theorem 2 in Configuration
     1, and with ``theorem="auto"`` Theorem 3 (with its quadric axis) in Configuration 2.
 
@@ -62,8 +61,6 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, conf
         The free weights of each cell (:func:`hexmap.hexahedral_weights`); ``free``
         overrides it.
     free : (4,) or (n, 4) float, optional
-    config1 : (n,) bool, optional
-        The Configuration 1 mask when already known (else classified here).
 
     Returns
     -------

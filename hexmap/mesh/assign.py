@@ -135,7 +135,6 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
     corners = getattr(mesh, "corners", None)
     corners = points[cells] if corners is None else corners
     cls = classify_compiled(points, cells, tol=tol, margins=False)
-    config1 = cls.config1
     if free is not None:
         free = np.array(free, dtype=np.float64)
         if free.shape not in ((4,), (n, 4)):

@@ -1,0 +1,133 @@
+"""Objects of any kind pyvista/meshio read (surfaces, volume meshes, images) for free-form
+deformation: read, write in the same format, their volume cells, and the before/after
+picture of ``hexmap deform --plot``."""
+
+from pathlib import Path
+
+import numpy as np
+
+#: Object formats pyvista writes itself; other extensions go through meshio.
+_PYVISTA_WRITE = (".vtu", ".vtk", ".vtp", ".vts", ".stl", ".ply", ".obj", ".vtm")
+#: Largest number of cloud points drawn by --plot (every k-th point beyond it).
+PLOT_POINTS = 200_000
+#: VTK cell type -> meshio name for the inverted-cell check (voxels are reordered).
+_VOLUME_TYPES = {10: "tetra", 12: "hexahedron", 13: "wedge", 14: "pyramid", 11: "hexahedron"}
+
+
+def read_object(path):
+    """A pyvista dataset of any object file (image and rectilinear grids as structured
+    grids, since their points will move)."""
+    import pyvista as pv
+
+    from hexmap.errors import MeshFileNotFoundError, MeshFormatError
+    if not Path(path).exists():
+        raise MeshFileNotFoundError(f"{path}: object file not found; check the path.")
+    try:
+        ds = pv.read(str(path))
+    except Exception as exc:    # pyvista/meshio raise assorted builtins on bad files
+        raise MeshFormatError(f"{path}: could not read it as a mesh or surface ({exc}).") \
+            from exc
+    if isinstance(ds, pv.MultiBlock):
+        raise MeshFormatError(f"{path}: holds {len(ds)} blocks; give one dataset (merge or "
+                              "extract the block first).")
+    if isinstance(ds, (pv.ImageData, pv.RectilinearGrid)):
+        ds = ds.cast_to_structured_grid()
+    if ds.n_points == 0:
+        raise MeshFormatError(f"{path}: has no points to deform.")
+    return ds
+
+
+def write_object(path, ds, protect):
+    """Write a pyvista dataset atomically in the format of ``path``'s extension."""
+    import pyvista as pv
+
+    from hexmap.errors import MeshFormatError
+
+    from . import atomic_output
+    suffix = Path(path).suffix.lower()
+    if suffix == ".vts" and not isinstance(ds, pv.StructuredGrid):
+        raise MeshFormatError(f"{path}: a .vts file holds structured grids only; the object is "
+                              f"a {type(ds).__name__}: write .vtu or .vtk.")
+    if suffix in (".stl", ".ply", ".obj", ".vtp") and not isinstance(ds, pv.PolyData):
+        raise MeshFormatError(f"{path}: {suffix} holds surfaces; the object is a "
+                              f"{type(ds).__name__}: write .vtu or .vtk.")
+    with atomic_output(path, protect=protect) as tmp:
+        try:
+            if suffix in _PYVISTA_WRITE:
+                ds.save(str(tmp), binary=True)
+            else:
+                pv.save_meshio(str(tmp), ds)
+        except Exception as exc:     # pyvista/meshio raise assorted types for formats
+            raise MeshFormatError(f"{path}: could not write a {type(ds).__name__} in this "
+                                  f"format ({type(exc).__name__}: {exc}); use .vtu, .vtk "
+                                  "(any object) or .vtp (surfaces).") from None
+
+
+def volume_blocks(ds):
+    """``[(meshio name, (m, k) int)]`` volume cells of a pyvista dataset, with their
+    positions among the dataset's cells (for reporting ids)."""
+    import pyvista as pv
+
+    from hexmap.cell.reference import VOXEL_TO_HEX
+    if isinstance(ds, pv.PolyData):
+        return []
+    grid = ds if isinstance(ds, pv.UnstructuredGrid) else ds.cast_to_unstructured_grid()
+    types = np.asarray(grid.celltypes)
+    blocks = []
+    for vtk_type, conn in grid.cells_dict.items():
+        name = _VOLUME_TYPES.get(int(vtk_type))
+        if name is None:
+            continue
+        conn = np.asarray(conn, dtype=np.int64)
+        if int(vtk_type) == 11:
+            conn = conn[:, VOXEL_TO_HEX]
+        blocks.append((name, conn, np.flatnonzero(types == vtk_type)))
+    return blocks
+
+
+def plot_deformation(path, before, after, src, dst, inverse=False, protect=(),
+                     window_size=(1600, 800)):
+    """Render the object and the lattice before (left) and after (right), off-screen."""
+    import pyvista as pv
+    from vtkmodules.vtkCommonCore import vtkLogger
+
+    from . import atomic_output, to_pyvista
+
+    pv.OFF_SCREEN = True
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+    if inverse:
+        src, dst = dst, src
+    pl = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(window_size))
+
+    def draw(ds, lattice, title):
+        pl.set_background("white")
+        grid = to_pyvista(lattice, other_cells="drop")
+        grid.point_data.clear()
+        grid.cell_data.clear()
+        pl.add_mesh(grid.extract_all_edges(), color="steelblue", line_width=1.5)
+        pl.add_mesh(pv.PolyData(grid.points), color="navy", point_size=7,
+                    render_points_as_spheres=True)
+        shown = ds.copy(deep=False)
+        shown.point_data.clear()
+        shown.cell_data.clear()
+        if ds.n_cells == 0 or isinstance(ds, pv.PolyData) and ds.faces.size == 0:
+            pts = np.asarray(ds.points)
+            step = max(1, len(pts) // PLOT_POINTS)        # the same subset before and after
+            pl.add_mesh(pv.PolyData(pts[::step]), color="darkorange", point_size=3)
+        else:
+            if not isinstance(shown, pv.PolyData):
+                shown = shown.extract_surface(algorithm="dataset_surface")
+            coarse = not isinstance(ds, pv.PolyData) and ds.n_cells < 20_000  # volume cells
+            pl.add_mesh(shown, color="orange", smooth_shading=not coarse, show_edges=coarse,
+                        edge_color="saddlebrown", line_width=0.5)
+        pl.add_text(title, position="upper_left", font_size=12, color="black")
+        pl.view_isometric()
+
+    pl.subplot(0, 0)
+    draw(before, src, "before")
+    pl.subplot(0, 1)
+    draw(after, dst, "after" + (" (inverse)" if inverse else ""))
+    pl.link_views()
+    with atomic_output(path, protect=protect) as tmp:
+        pl.screenshot(str(tmp))
+    pl.close()
