@@ -34,9 +34,9 @@ from hexmap._validation import check_cell_ids, check_rows, check_weights, corner
 from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
-from .geometry import cell_geometry
+from .geometry import cell_geometry, classify_compiled
 from .mapping import forward, jacobian
-from .quadric import AXIS_ORDER, QuadricMaps, classify_config2, is_birational_112, quadric_weights
+from .quadric import AXIS_ORDER, DEFAULT_Q, QuadricMaps, _grouped, quadric_weights
 from .weights import (
     constants_from_weights,
     corner_determinants,
@@ -47,6 +47,20 @@ from .weights import (
 
 #: Width of a row of :attr:`BirationalMaps.qrec` (a Theorem 3 cell's curved-face terms).
 QREC_WIDTH = 32
+
+
+def config2_candidates(warp_rel, mask, tol=TOL):
+    """``(n,)`` int: the only axis along which each cell of ``mask`` can be in Configuration
+    2 — its 4 side faces planar, its pair not (tests 1 and 5 of
+    :func:`hexmap.classify_config2`) — from the relative face warps ``(n, 6)``; -1 where
+    none.  The remaining tests need Theorem 3's geometry on that one axis only."""
+    planar = warp_rel <= tol.planarity
+    axis = np.full(len(warp_rel), -1, dtype=np.int64)
+    for a in (2, 1, 0):
+        side = np.delete(planar, [2 * a, 2 * a + 1], axis=1).all(axis=1)
+        pair = ~planar[:, [2 * a, 2 * a + 1]].all(axis=1)
+        axis[mask & side & pair] = a
+    return axis
 
 
 def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=TOL):
@@ -81,9 +95,12 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
     kind = np.where(res.valid, 2, 0).astype(np.int8)
     axis = np.full(n, -1, dtype=np.int8)
     if theorem == "auto" and not res.valid.all():
-        others = np.flatnonzero(~res.valid)
+        n8 = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        warps = classify_compiled(corners.reshape(-1, 3), n8, tol=tol, margins=False).warp_rel
+        cand = config2_candidates(warps, ~res.valid, tol)
+        others = np.flatnonzero(cand >= 0)
         sub_free = free if free is None or np.ndim(free) == 1 else np.asarray(free)[others]
-        q = quadric_weights(corners[others], free=sub_free, tol=tol,
+        q = quadric_weights(corners[others], free=sub_free, tol=tol, axis=cand[others],
                             strategy="unit" if strategy == "unit" else "closest")
         ids = others[q.valid]
         weights[ids] = q.weights[q.valid]
@@ -144,17 +161,27 @@ class BirationalMaps:
         theorem = np.where(interaction_from_determinants(d, cls.config1, weights)
                            <= tol.birational, 2, 0).astype(np.int8)
         axis = np.full(n, -1, dtype=np.int8)
-        rest = np.flatnonzero(theorem == 0)
-        if rest.size:
-            kind, _, _ = classify_config2(corners[rest], tol=tol)
-            cand, kind = rest[kind >= 0], kind[kind >= 0]
-            if cand.size and not weights_given:
+        # Configuration 2 candidates from the warps already measured: an axis is possible only
+        # where its 4 side faces are planar and its pair is not (tests 1 and 5 of
+        # classify_config2), so one pass of Theorem 3's geometry over those cells suffices.
+        cand_axis = config2_candidates(cls.warp_rel, theorem == 0, tol)
+        cand = np.flatnonzero(cand_axis >= 0)
+        self._quadric = None
+        if cand.size:
+            sub_axes = cand_axis[cand]
+            G, ok, groups = _grouped(corners[cand], sub_axes, tol, DEFAULT_Q)
+            if not weights_given:
                 weights = weights.copy()
-                weights[cand] = quadric_weights(corners[cand], axis=kind, tol=tol).weights
-            ok = (is_birational_112(corners[cand], weights[cand], axis=kind, tol=tol)
-                  if cand.size else np.zeros(0, bool))
-            theorem[cand[ok]] = 3
-            axis[cand[ok]] = kind[ok]
+                weights[cand] = weights_from_determinants(G, ok).weights
+            good = ok & (interaction_from_determinants(G, ok, weights[cand]) <= tol.birational)
+            theorem[cand[good]] = 3
+            axis[cand[good]] = sub_axes[good]
+            keep = np.flatnonzero(good)
+            if keep.size:
+                groups = _subset_groups(groups, keep)
+                self._quadric = QuadricMaps.from_geometry(
+                    corners[cand[keep]], weights[cand[keep]], sub_axes[keep], G[keep],
+                    ok[keep], groups, tol=tol)
         _refuse(theorem == 0, cls, weights_given)
         self.corners, self.weights, self.tol = corners, weights, tol
         self.theorem, self.axis = theorem, axis
@@ -172,7 +199,7 @@ class BirationalMaps:
         self.planes = np.ascontiguousarray(planes)
 
     def _quadric_terms(self, t3, cls, planes):
-        q = QuadricMaps(self.corners[t3], self.weights[t3], axis=self.axis[t3], tol=self.tol)
+        q = self._quadric
         a = self.axis[t3].astype(np.int64)
         rows = np.arange(t3.size)
         order = AXIS_ORDER[a]                                   # (m, 3) caller axis of paper m
@@ -268,6 +295,21 @@ def _quadric_values(rec, x):
         out.append((sign * f * d, np.linalg.norm(grad, axis=1)))
     (d0, g0), (d1, g1) = out
     return d0, d1, g0, g1
+
+
+def _subset_groups(groups, keep):
+    """``_grouped``'s ``(rows, axis, geometry)`` groups restricted to the rows ``keep``
+    (indices into the grouped cells), renumbered ``0..len(keep)-1``."""
+    where = np.full(max((r.max() + 1 for r, _, _ in groups), default=0), -1)
+    where[keep] = np.arange(len(keep))
+    out = []
+    for rows, a, g in groups:
+        sel = np.flatnonzero(where[rows] >= 0)
+        if sel.size:
+            sub = {k: (v[sel] if isinstance(v, np.ndarray) and len(v) == len(rows) else v)
+                   for k, v in g.items()}
+            out.append((where[rows[sel]], a, sub))
+    return out
 
 
 def _refuse(bad, cls, weights_given):

@@ -460,7 +460,6 @@ class QuadricMaps:
     def __init__(self, corners, weights=None, axis=None, tol=TOL, strategy="closest",
                  free=None, q=DEFAULT_Q):
         corners = check_corners(corners)
-        n = corners.shape[0]
         axes = _resolve_axis(corners, axis, tol)
         G, valid, groups = _grouped(corners, axes, tol, q)
         if weights is None:
@@ -471,6 +470,18 @@ class QuadricMaps:
                     f"{bad[:10].tolist()}); Theorem 3 gives no birational weights there. "
                     "See hexmap.classify_config2 for the failing test.")
             weights = weights_from_determinants(G, valid, free=free, strategy=strategy).weights
+        self._build(corners, weights, axes, G, valid, groups, tol)
+
+    @classmethod
+    def from_geometry(cls, corners, weights, axes, G, valid, groups, tol=TOL):
+        """The maps from geometry already computed by the caller (``_grouped``: one pass
+        over the cells instead of another), for checked ``corners`` and ``(n,)`` axes."""
+        self = cls.__new__(cls)
+        self._build(corners, weights, axes, G, valid, groups, tol)
+        return self
+
+    def _build(self, corners, weights, axes, G, valid, groups, tol):
+        n = corners.shape[0]
         weights = check_rows("weights", weights, n, 8)
         ok = interaction_from_determinants(G, valid, weights) <= tol.birational
         if not ok.all():
