@@ -78,16 +78,20 @@ def main():
     ap.add_argument("--layers", type=int, default=10)
     ap.add_argument("--points", type=int, default=1_000_000)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--weights", choices=("conforming", "closest"), default="conforming",
+                    help="Theorem 3 weights (conforming: shared curved faces agree)")
     args = ap.parse_args()
     n, layers = args.n, args.layers
     rng = np.random.default_rng(0)
     shell = cubed_sphere(n, layers, 0.5, 1.0)
     t = time.perf_counter()
-    res = hexmap.assign_weights(shell, theorem="auto", strategy="conforming")
+    res = hexmap.assign_weights(shell, theorem="auto", strategy=args.weights)
     t_w = time.perf_counter() - t
+    _, mismatch = hexmap.mesh.conforming.face_mismatches(shell.cells, res.weights,
+                                                         faces=shell.faces)
     print(f"shell: {shell.n_cells} cells (n={n}, layers={layers}); theorem 3: "
-          f"{int((res.theorem == 3).sum())}; conforming weights {t_w:.2f} s, max face mismatch "
-          f"{np.nanmax(res.conforming.face_mismatch):.1e}")
+          f"{int((res.theorem == 3).sum())}; {args.weights} weights {t_w:.2f} s, max face "
+          f"mismatch {np.nanmax(mismatch):.1e}")
     d = rng.standard_normal((args.points, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     pts = d * rng.uniform(0, 1, (args.points, 1)) ** (1 / 3)
