@@ -102,6 +102,23 @@ def tolerances(args):
     return tol
 
 
+def weights_option(name, mesh, path=None):
+    """The ``(n, 8)`` cell array ``name`` of ``mesh`` given as ``--weights NAME`` (None when
+    not given); a missing or misshaped array is refused naming the flag and the file."""
+    if name is None:
+        return None
+    from hexmap.errors import InvalidArgumentError
+    where = f"{path} has" if path else "the mesh has"
+    if name not in mesh.cell_data:
+        raise InvalidArgumentError(f"--weights {name}: {where} no such cell array; it has "
+                                   f"{sorted(mesh.cell_data)}.")
+    weights = np.asarray(mesh.cell_data[name], dtype=np.float64)
+    if weights.shape != (mesh.n_cells, 8):
+        raise InvalidArgumentError(f"--weights {name}: expected shape ({mesh.n_cells}, 8); got "
+                                   f"{weights.shape}.")
+    return weights
+
+
 def guard_output(output, *inputs, what="-o"):
     """Refuse an output path that cannot be written or is one of the inputs, before any work
     (:func:`hexmap.io.check_output_path`); ``None`` (no such output) passes."""

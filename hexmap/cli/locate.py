@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
+from ._common import Progress, add_common, dump_json, guard_output, info, tolerances, weights_option
 
 
 def add_locate_options(parser):
@@ -65,15 +65,7 @@ def build_locator(args, mesh, path=None):
     tol = tolerances(args)
     if args.chunk_size < 1:
         raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
-    weights = None
-    if args.weights is not None:
-        if args.weights not in mesh.cell_data:
-            raise InvalidArgumentError(f"--weights {args.weights}: the mesh has no such cell "
-                                       f"array; it has {sorted(mesh.cell_data)}.")
-        weights = np.asarray(mesh.cell_data[args.weights], dtype=np.float64)
-        if weights.shape != (mesh.n_cells, 8):
-            raise InvalidArgumentError(f"--weights {args.weights}: expected shape "
-                                       f"({mesh.n_cells}, 8); got {weights.shape}.")
+    weights = weights_option(args.weights, mesh)
     try:
         return Locator(mesh, weights=weights, tol=tol)
     except NotBirationalError as exc:

@@ -11,7 +11,7 @@ mesh, 2 could not run.
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_common, dump_json, guard_output, info, weights_option
 
 #: Column names of the index coordinates in files.
 INDEX_COLUMNS = ("I_s", "J_t", "K_u")
@@ -32,18 +32,11 @@ def build_space(args, path):
     """A :class:`hexmap.ParametricSpace` of the mesh file ``path`` from the shared options;
     errors name the file."""
     import hexmap
-    from hexmap.errors import InvalidArgumentError, NotBirationalError
+    from hexmap.errors import NotBirationalError
 
     mesh = hexmap.read(path)
-    weights = "auto"
-    if args.weights is not None:
-        if args.weights not in mesh.cell_data:
-            raise InvalidArgumentError(f"--weights {args.weights}: {path} has no such cell "
-                                       f"array; it has {sorted(mesh.cell_data)}.")
-        weights = np.asarray(mesh.cell_data[args.weights], dtype=np.float64)
-        if weights.shape != (mesh.n_cells, 8):
-            raise InvalidArgumentError(f"--weights {args.weights}: expected shape "
-                                       f"({mesh.n_cells}, 8); got {weights.shape}.")
+    weights = weights_option(args.weights, mesh, path)
+    weights = "auto" if weights is None else weights
     try:
         return hexmap.ParametricSpace(mesh, weights=weights,
                                       grid=False if args.no_grid else None)
