@@ -115,8 +115,31 @@ def _arrays(attributes):
     return out
 
 
+def cell_types(ds):
+    """``(n,) int64``: the VTK cell type of every cell of an unstructured grid.
+
+    The same on VTK 9.2 (ParaView 5.11) and VTK >= 9.6, where a grid of one cell type
+    keeps no per-cell type array and ``GetCellTypesArray`` (deprecated) returns None.
+    """
+    import warnings
+
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    n = ds.GetNumberOfCells()
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    distinct = ds.GetDistinctCellTypesArray()
+    if distinct is not None and distinct.GetNumberOfTuples() == 1:
+        return np.full(n, int(distinct.GetValue(0)), dtype=np.int64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        arr = ds.GetCellTypesArray()
+    if arr is not None:
+        return vtk_to_numpy(arr).astype(np.int64)
+    return np.array([ds.GetCellType(i) for i in range(n)], dtype=np.int64)
+
+
 def cell_blocks(ds, where="", keep_other=True):
-    """The cells of an unstructured pyvista grid, by type.
+    """The cells of an unstructured grid (VTK or pyvista), by type.
 
     Returns ``hex_ids (n,)`` (the dataset's ids of its hexahedra and voxels), ``cells (n, 8)``
     (their connectivity in VTK_HEXAHEDRON order, voxels reordered) and ``other``, a list of
@@ -124,7 +147,7 @@ def cell_blocks(ds, where="", keep_other=True):
     polyhedra skipped), empty unless ``keep_other``.
     """
     from vtkmodules.util.numpy_support import vtk_to_numpy
-    types = np.asarray(ds.celltypes, dtype=np.int64)
+    types = cell_types(ds)
     if types.size == 0:
         raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
                                "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
@@ -149,7 +172,7 @@ def cell_blocks(ds, where="", keep_other=True):
             if t == 8:
                 block, t = block[:, PIXEL_TO_QUAD], 9
             other.append((type_name(t), block))
-        n_pts = ds.n_points
+        n_pts = ds.GetNumberOfPoints()
         for name, block in other:
             if block.size and (block.min() < 0 or block.max() >= n_pts):
                 raise InvalidMeshError(f"{where}{name} cells reference point indices outside "
@@ -316,3 +339,100 @@ def run_writer(writer, data, tmp, path):
     if not ok:
         raise MeshFormatError(f"{path}: VTK could not write it; check the folder is writable "
                               "and has space.")
+
+
+# ---- plain VTK objects <-> numpy (vtkmodules only: no pyvista, no pip ``vtk``) ----------
+
+def vtk_arrays(attributes):
+    """Named numeric arrays of a ``vtkDataSetAttributes`` / ``vtkFieldData`` as numpy copies
+    (string and other non-numeric arrays are left out; unnamed arrays become ``array_<i>``)."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    out = {}
+    for i in range(attributes.GetNumberOfArrays()):
+        arr = attributes.GetArray(i)          # None for vtkStringArray and friends
+        if arr is None:
+            continue
+        values = np.array(vtk_to_numpy(arr))
+        if values.dtype.kind in "biuf":
+            out[arr.GetName() or f"array_{i}"] = values
+    return out
+
+
+def to_vtk_array(name, values):
+    """A named VTK data array holding a copy of ``values`` ((k,) or (k, m); bool as uint8)."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    arr = numpy_to_vtk(_vtk_array_ready(values), deep=True)
+    arr.SetName(name)
+    return arr
+
+
+def add_arrays(attributes, arrays):
+    """Add every ``name -> (k, ...) array`` of ``arrays`` to a vtkPointData / vtkCellData /
+    vtkFieldData, replacing arrays of the same name."""
+    for name, values in arrays.items():
+        attributes.AddArray(to_vtk_array(name, values))
+
+
+def as_unstructured(dataset):
+    """``dataset`` itself if it is a ``vtkUnstructuredGrid``, else a copy as one
+    (``vtkAppendFilter``: structured grids, image data (voxels), rectilinear grids, ...)."""
+    from vtkmodules.vtkCommonDataModel import vtkUnstructuredGrid
+    if isinstance(dataset, vtkUnstructuredGrid):
+        return dataset
+    from vtkmodules.vtkFiltersCore import vtkAppendFilter
+    app = vtkAppendFilter()
+    app.AddInputData(dataset)
+    app.Update()
+    out = vtkUnstructuredGrid()
+    out.ShallowCopy(app.GetOutput())
+    return out
+
+
+def dataset_points(dataset):
+    """``(k, 3) float64``: the points of any VTK dataset, in its point order."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPointSet, vtkRectilinearGrid
+    if isinstance(dataset, vtkPointSet):
+        pts = dataset.GetPoints()
+        if pts is None:
+            return np.zeros((0, 3))
+        return np.array(vtk_to_numpy(pts.GetData()), dtype=np.float64).reshape(-1, 3)
+    if isinstance(dataset, vtkRectilinearGrid):
+        xyz = [np.asarray(vtk_to_numpy(c), dtype=np.float64) for c in
+               (dataset.GetXCoordinates(), dataset.GetYCoordinates(), dataset.GetZCoordinates())]
+        z, y, x = np.meshgrid(xyz[2], xyz[1], xyz[0], indexing="ij")   # x fastest
+        return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    if isinstance(dataset, vtkImageData):
+        ext = dataset.GetExtent()
+        ijk = [np.arange(ext[2 * a], ext[2 * a + 1] + 1, dtype=np.float64) for a in range(3)]
+        k, j, i = np.meshgrid(ijk[2], ijk[1], ijk[0], indexing="ij")
+        index = np.stack([i.ravel(), j.ravel(), k.ravel()], axis=1)
+        spacing = np.asarray(dataset.GetSpacing(), dtype=np.float64)
+        direction = np.eye(3)
+        if hasattr(dataset, "GetDirectionMatrix"):
+            m = dataset.GetDirectionMatrix()
+            direction = np.array([[m.GetElement(r, c) for c in range(3)] for r in range(3)])
+        return np.asarray(dataset.GetOrigin(), dtype=np.float64) + (index * spacing) @ direction.T
+    n = dataset.GetNumberOfPoints()
+    return np.array([dataset.GetPoint(i) for i in range(n)], dtype=np.float64).reshape(-1, 3)
+
+
+def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None):
+    """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkUnstructuredGrid
+    cells = np.asarray(cells, dtype=np.int64)
+    ug = vtkUnstructuredGrid()
+    pts = vtkPoints()
+    pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=True))
+    ug.SetPoints(pts)
+    offsets = numpy_to_vtk(np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1],
+                                     dtype=np.int64), deep=True)
+    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)
+    cell_array = vtkCellArray()
+    cell_array.SetData(offsets, conn)
+    ug.SetCells(int(cell_type), cell_array)
+    add_arrays(ug.GetPointData(), point_data or {})
+    add_arrays(ug.GetCellData(), cell_data or {})
+    return ug

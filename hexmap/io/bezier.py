@@ -135,13 +135,36 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     ------
     InvalidArgumentError (bad path, shapes, weights), OutputExistsError, MeshFormatError.
     """
-    import vtk
-    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridWriter
 
     from . import atomic_output
 
     path = Path(path)
     check_bezier_path(path, "written")
+    ug, info = bezier_grid(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
+    writer = vtkXMLUnstructuredGridWriter()
+    configure_xml_writer(writer, binary)
+    with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
+        run_writer(writer, ug, tmp, path)
+    return info
+
+
+def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
+    """``mesh`` with ``weights`` as a ``vtkUnstructuredGrid`` of rational Bézier hexahedra.
+
+    What :func:`write_bezier` writes, in memory (``vtkmodules`` only, so it also runs in
+    ParaView's Python); the parameters are those of :func:`write_bezier`.
+
+    Returns
+    -------
+    grid : vtkUnstructuredGrid
+    info : dict
+        As :func:`write_bezier` returns.
+    """
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+
+    from ._vtk import add_arrays, cells_to_grid
+
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     weights = check_weights(weights, mesh.n_cells)
@@ -162,42 +185,24 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     cells = mesh.cells[keep]
     copy_cells, copy_point, copy_weight = share_points(cells, weights[keep], share_tol)
 
-    ug = vtk.vtkUnstructuredGrid()
-    pts = vtk.vtkPoints()
-    pts.SetData(numpy_to_vtk(np.ascontiguousarray(mesh.points[copy_point]), deep=True))
-    ug.SetPoints(pts)
-    offsets = numpy_to_vtk(np.arange(0, 8 * len(cells) + 1, 8, dtype=np.int64), deep=True)
-    conn = numpy_to_vtk(np.ascontiguousarray(copy_cells.ravel()), deep=True)
-    cell_array = vtk.vtkCellArray()
-    cell_array.SetData(offsets, conn)
-    ug.SetCells(VTK_BEZIER_HEXAHEDRON, cell_array)
-
+    ug = cells_to_grid(mesh.points[copy_point], copy_cells, VTK_BEZIER_HEXAHEDRON)
     pd, cd = ug.GetPointData(), ug.GetCellData()
     _add_arrays(pd, mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
-    a = numpy_to_vtk(copy_point.astype(np.int64), deep=True)
-    a.SetName(POINT_ID_NAME)
-    pd.AddArray(a)
+    add_arrays(pd, {POINT_ID_NAME: copy_point.astype(np.int64)})
     rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=True)
     rw.SetName(WEIGHTS_NAME)
     pd.SetRationalWeights(rw)            # the *active* attribute: the only one VTK honours
     _add_arrays(cd, mesh.cell_data, keep, skip=(DEGREES_NAME, CELL_ID_NAME))
     if len(keep) != mesh.n_cells:
-        a = numpy_to_vtk(keep.astype(np.int64), deep=True)
-        a.SetName(CELL_ID_NAME)
-        cd.AddArray(a)
+        add_arrays(cd, {CELL_ID_NAME: keep.astype(np.int64)})
     deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=True)
     deg.SetName(DEGREES_NAME)
     cd.SetHigherOrderDegrees(deg)
-
-    writer = vtk.vtkXMLUnstructuredGridWriter()
-    configure_xml_writer(writer, binary)
-    with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
-        run_writer(writer, ug, tmp, path)
     n_used = len(np.unique(cells))
-    return {"n_cells": int(len(cells)), "n_points": int(len(copy_point)),
-            "n_mesh_points": int(n_used), "n_duplicated": int(
-                np.count_nonzero(np.bincount(copy_point, minlength=mesh.n_points) > 1)),
-            "n_skipped": int(mesh.n_cells - len(keep))}
+    return ug, {"n_cells": int(len(cells)), "n_points": int(len(copy_point)),
+                "n_mesh_points": int(n_used), "n_duplicated": int(
+                    np.count_nonzero(np.bincount(copy_point, minlength=mesh.n_points) > 1)),
+                "n_skipped": int(mesh.n_cells - len(keep))}
 
 
 def read_bezier(path):
@@ -224,39 +229,61 @@ def read_bezier(path):
     MeshFileNotFoundError, InvalidArgumentError (not .vtu), MeshFormatError (cells that are
     not 8-point Bézier hexahedra, degrees other than 1).
     """
-    import pyvista as pv
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-
     from ._paths import existing_file
-    from ._vtk import _arrays, read_dataset
+    from ._vtk import read_dataset
 
     check_bezier_path(path, "read")
     path = existing_file(path)
-    ds = pv.wrap(read_dataset(path))
-    types = np.asarray(ds.celltypes)
+    return grid_to_bezier(read_dataset(path), str(path))
+
+
+def grid_to_bezier(dataset, source=None):
+    """:func:`read_bezier` of a ``vtkUnstructuredGrid`` in memory (``vtkmodules`` only).
+
+    Parameters
+    ----------
+    dataset : vtkUnstructuredGrid
+        Degree-1 VTK_BEZIER_HEXAHEDRON cells only.
+    source : str, optional
+        Named in messages (a file, a ParaView source).
+
+    Returns
+    -------
+    mesh, weights
+        As :func:`read_bezier`.
+    """
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    from ._vtk import cell_types, dataset_points, vtk_arrays
+
+    where = source or "the dataset"
+    ds = dataset
+    types = cell_types(ds)
     vcells = ds.GetCells()
     offsets = vtk_to_numpy(vcells.GetOffsetsArray()).astype(np.int64)
     conn = vtk_to_numpy(vcells.GetConnectivityArray()).astype(np.int64)
     if types.size == 0 or not ((types == VTK_BEZIER_HEXAHEDRON).all()
                                and (np.diff(offsets) == 8).all()):
         found = ", ".join(f"{c} of type {t}" for t, c in zip(*np.unique(types, return_counts=True)))
-        raise MeshFormatError(f"{path}: expected only 8-point Bézier hexahedra (VTK type 79, "
+        raise MeshFormatError(f"{where}: expected only 8-point Bézier hexahedra (VTK type 79, "
                               f"degree 1); found cells: {found or 'none'}.")
     cells = conn.reshape(-1, 8)
     vdeg = ds.GetCellData().GetHigherOrderDegrees()
     if vdeg is not None and not (vtk_to_numpy(vdeg) == 1).all():
-        raise MeshFormatError(f"{path}: HigherOrderDegrees is not 1 everywhere; hexmap reads "
+        raise MeshFormatError(f"{where}: HigherOrderDegrees is not 1 everywhere; hexmap reads "
                               "degree (1, 1, 1) Bézier hexahedra only.")
     vw = ds.GetPointData().GetRationalWeights()
-    w_points = np.ones(ds.n_points) if vw is None else vtk_to_numpy(vw).astype(np.float64)
+    n_points = ds.GetNumberOfPoints()
+    w_points = np.ones(n_points) if vw is None else vtk_to_numpy(vw).astype(np.float64)
     weights = w_points[cells]
     skip_p = {WEIGHTS_NAME, POINT_ID_NAME}
     if vw is not None:
         skip_p.add(vw.GetName())
-    point_data = {k: v for k, v in _arrays(ds.point_data).items() if k not in skip_p}
-    cell_data = {k: v for k, v in _arrays(ds.cell_data).items() if k != DEGREES_NAME}
-    points = np.array(ds.points, dtype=np.float64).reshape(-1, 3)
-    ids = ds.point_data.get(POINT_ID_NAME) if POINT_ID_NAME in ds.point_data.keys() else None
+    all_point_data = vtk_arrays(ds.GetPointData())
+    point_data = {k: v for k, v in all_point_data.items() if k not in skip_p}
+    cell_data = {k: v for k, v in vtk_arrays(ds.GetCellData()).items() if k != DEGREES_NAME}
+    points = dataset_points(ds)
+    ids = all_point_data.get(POINT_ID_NAME)
     if ids is not None:
         ids = np.asarray(ids, dtype=np.int64)
         uniq, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
@@ -265,5 +292,5 @@ def read_bezier(path):
             points = points[first]
             cells = inverse.ravel()[cells]
             point_data = {k: v[first] for k, v in point_data.items()}
-    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, source=str(path))
+    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, source=source)
     return mesh, weights

@@ -60,11 +60,11 @@ def cell_quality(mesh, measures=("scaled_jacobian", "volume")):
         from vtkmodules.vtkFiltersVerdict import vtkMeshQuality
     except ImportError as exc:  # pragma: no cover - vtk is a dependency
         raise MissingDependencyError("cell quality needs VTK: pip install vtk") from exc
-    from hexmap.io import to_pyvista
+    from hexmap.io.vtkgrid import mesh_to_grid
 
-    grid = to_pyvista(mesh, other_cells="drop")
-    if grid.n_cells != mesh.n_cells:
-        raise InvalidArgumentError(f"the VTK grid of the mesh has {grid.n_cells} cells; "
+    grid = mesh_to_grid(mesh)           # vtkmodules only: also runs in ParaView's Python
+    if grid.GetNumberOfCells() != mesh.n_cells:
+        raise InvalidArgumentError(f"the VTK grid of the mesh has {grid.GetNumberOfCells()} cells; "
                                    f"expected {mesh.n_cells} hexahedra.")
     out = {}
     for name in measures:
