@@ -22,7 +22,9 @@ ALLOWED = {
     "query": {"base", "cell", "mesh"},
     "meshing": {"base", "cell", "mesh", "io"},
     "io": {"base", "cell", "mesh"},
-    "cli": {"base", "cell", "mesh", "query", "meshing", "io", "root"},
+    "paraview": {"base", "cell", "mesh", "query", "io", "root"},
+    "pyvista_accessor": {"base", "cell", "mesh", "query", "io", "paraview"},
+    "cli": {"base", "cell", "mesh", "query", "meshing", "io", "paraview", "root"},
     "root": {"base"},
 }
 

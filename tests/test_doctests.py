@@ -8,7 +8,10 @@ import pytest
 
 import hexmap
 
-MODULES = sorted(m.name for m in pkgutil.walk_packages(hexmap.__path__, "hexmap."))
+#: Modules that run only inside ParaView's Python (tests/test_paraview.py runs them there).
+PARAVIEW_ONLY = {"hexmap.paraview.plugin", "hexmap.paraview.startup"}
+MODULES = sorted(m.name for m in pkgutil.walk_packages(hexmap.__path__, "hexmap.")
+                 if m.name not in PARAVIEW_ONLY)
 
 #: Entry points that must carry a runnable example.
 DOCUMENTED = ["read", "check_mesh", "hexahedral_weights", "assign_weights", "sample"]

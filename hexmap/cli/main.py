@@ -17,6 +17,7 @@ VERBS = {
     "transfer": "transfer point and cell fields from a source mesh to target points",
     "mesh": "build a birational hex mesh from a closed surface or a tet mesh",
     "lattice": "build, deform and refit plane lattices for free-form deformation",
+    "paraview": "print where the ParaView plugin is and how to load it",
 }
 
 

@@ -1,0 +1,173 @@
+"""hexmap.paraview.filters with this Python's VTK (no ParaView needed), ``hexmap paraview``,
+and the rule that the plugin's code path loads neither pyvista nor the pip ``vtk`` package."""
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPolyData
+from vtkmodules.vtkFiltersSources import vtkLineSource
+
+import hexmap
+from hexmap.cli.main import main
+from hexmap.io._vtk import read_dataset
+from hexmap.io.bezier import VTK_BEZIER_HEXAHEDRON, grid_to_bezier
+from hexmap.io.vtkgrid import dataset_points, grid_to_mesh, mesh_to_grid
+from hexmap.paraview import PLUGIN_PATH, filters
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+#: Same code on the same numbers: bitwise, up to summation order (O(1) values).
+ROUND_OFF = 1e-14
+
+
+def _point_arrays(data):
+    pd = data.GetPointData()
+    return {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)) for i in range(pd.GetNumberOfArrays())}
+
+
+def _cell_arrays(data):
+    cd = data.GetCellData()
+    return {cd.GetArrayName(i): vtk_to_numpy(cd.GetArray(i)) for i in range(cd.GetNumberOfArrays())}
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return read_dataset(DATA / "projective_grid.vtu")
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return hexmap.read(DATA / "projective_grid.vtu")
+
+
+def test_grid_to_mesh_matches_read(grid, mesh):
+    got, weights = grid_to_mesh(grid)
+    assert weights is None
+    assert np.array_equal(got.cells, mesh.cells)
+    assert np.array_equal(got.points, mesh.points)
+    assert set(got.point_data) == set(mesh.point_data)
+    back, _ = grid_to_mesh(mesh_to_grid(mesh))
+    assert np.array_equal(back.cells, mesh.cells)
+
+
+def test_grid_to_mesh_refuses_a_grid_without_hexahedra():
+    poly = vtkPolyData()
+    line = vtkLineSource()
+    line.Update()
+    poly.ShallowCopy(line.GetOutput())
+    with pytest.raises(hexmap.InvalidMeshError, match="no hexahedra found"):
+        grid_to_mesh(poly, source="line")
+
+
+def test_dataset_points_of_image_data_follow_vtk():
+    image = vtkImageData()
+    image.SetDimensions(3, 2, 4)
+    image.SetOrigin(1.0, -2.0, 0.5)
+    image.SetSpacing(0.5, 2.0, 0.25)
+    expected = np.array([image.GetPoint(i) for i in range(image.GetNumberOfPoints())])
+    assert np.array_equal(dataset_points(image), expected)
+
+
+def test_check_grid_matches_check_mesh(grid, mesh):
+    out = filters.check_grid(grid)
+    report = hexmap.check_mesh(mesh)
+    arrays = _cell_arrays(out)
+    for name, values in report.cell_arrays().items():
+        assert np.allclose(arrays[name], values, rtol=0, atol=ROUND_OFF, equal_nan=True), name
+    assert (arrays["theorem"] == 2).all() == report.config1.all()
+    fd = out.GetFieldData()
+    assert vtk_to_numpy(fd.GetArray("n_config1_cells"))[0] == report.count(0)
+    summary = json.loads(fd.GetAbstractArray(filters.REPORT_NAME).GetValue(0))
+    assert summary["ok"] == report.ok
+
+
+@pytest.mark.parametrize("strategy", filters.WEIGHT_STRATEGIES)
+def test_weights_grid_matches_assign_weights(grid, mesh, strategy):
+    res = hexmap.assign_weights(mesh, strategy=strategy)
+    arrays = _cell_arrays(filters.weights_grid(grid, strategy=strategy))
+    assert np.allclose(arrays["weights"], res.weights, rtol=0, atol=ROUND_OFF)
+    assert np.array_equal(arrays["theorem"], res.theorem)
+    bez = filters.weights_grid(grid, strategy=strategy, bezier=True)
+    assert bez.GetCellType(0) == VTK_BEZIER_HEXAHEDRON
+    back, weights = grid_to_bezier(bez)
+    assert np.allclose(weights, res.weights, rtol=0, atol=ROUND_OFF)
+    assert np.array_equal(back.points[back.cells], mesh.points[mesh.cells])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"strategy": "explicit"}, "strategy"), ({"theorem": "3"}, "theorem")])
+def test_weights_grid_refuses_bad_choices(grid, kwargs, match):
+    with pytest.raises(hexmap.InvalidArgumentError, match=match):
+        filters.weights_grid(grid, **kwargs)
+
+
+def _line(mesh, n):
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    src = vtkLineSource()
+    src.SetPoint1(*(lo - 0.02 * (hi - lo)))
+    src.SetPoint2(*hi)
+    src.SetResolution(n - 1)
+    src.Update()
+    return src.GetOutput()
+
+
+@pytest.mark.parametrize("bezier", [False, True])
+def test_probe_grid_matches_sample(grid, mesh, bezier):
+    source = filters.weights_grid(grid, strategy="conforming", bezier=True) if bezier else grid
+    line = _line(mesh, 41)
+    out = filters.probe_grid(source, line)
+    assert out.GetClassName() == line.GetClassName()
+    pts = dataset_points(line)
+    coords = "birational" if bezier else "trilinear"
+    src_mesh, weights = grid_to_mesh(source)
+    expected = hexmap.sample(src_mesh, pts, coords=coords, weights=weights)
+    _, stu = hexmap.Locator(src_mesh, weights=weights).locate(pts, coords=coords)
+    got = _point_arrays(out)
+    assert 0 < expected["valid"].sum() < len(pts)          # the line starts outside
+    for name in ("temperature", "valid", "cell_id"):
+        assert np.allclose(got[name], expected[name], rtol=0, atol=ROUND_OFF, equal_nan=True)
+    assert np.allclose(got[filters.STU_NAME], stu, rtol=0, atol=ROUND_OFF, equal_nan=True)
+
+
+def test_probe_grid_outside_error_names_the_point(grid, mesh):
+    with pytest.raises(hexmap.InvalidArgumentError, match="point"):
+        filters.probe_grid(grid, _line(mesh, 5), outside="error")
+
+
+def test_plugin_imports_no_pip_vtk_or_pyvista():
+    tree = ast.parse(PLUGIN_PATH.read_text())
+    names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import)
+             for a in n.names}
+    names |= {n.module.split(".")[0] for n in ast.walk(tree)
+              if isinstance(n, ast.ImportFrom) and n.module}
+    assert names <= {"sys", "pathlib", "paraview", "vtkmodules", "hexmap"}
+
+
+def test_filters_run_without_loading_pyvista_or_pip_vtk():
+    code = ("import sys; from pathlib import Path\n"
+            "from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader\n"
+            "from hexmap.paraview import filters\n"
+            "r = vtkXMLUnstructuredGridReader(); r.SetFileName(sys.argv[1]); r.Update()\n"
+            "g = r.GetOutput()\n"
+            "filters.check_grid(g); b = filters.weights_grid(g, bezier=True)\n"
+            "filters.probe_grid(b, g)\n"
+            "print(sorted(m for m in ('pyvista', 'vtk') if m in sys.modules))\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(DATA / "projective_grid.vtu")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_cli_paraview_prints_the_plugin(capsys):
+    assert main(["paraview", "--path"]) == 0
+    assert Path(capsys.readouterr().out.strip()) == PLUGIN_PATH
+    assert main(["paraview", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert Path(info["startup"]).exists() and "load_plugin" in info["pvpython"]
+    assert main(["paraview"]) == 0
+    assert str(PLUGIN_PATH) in capsys.readouterr().out

@@ -1,0 +1,121 @@
+"""``dataset.hexmap`` (pyvista accessor) against the library functions it wraps."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import hexmap
+import hexmap.pyvista_accessor  # noqa: F401  (registers; the entry point is tested below)
+from hexmap.io.bezier import read_bezier, write_bezier
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+#: Same code on the same numbers: agreement to round-off of O(1) values.
+ROUND_OFF = 1e-14
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return pv.read(DATA / "projective_grid.vtu")
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return hexmap.read(DATA / "projective_grid.vtu")
+
+
+@pytest.fixture(scope="module")
+def points(mesh):
+    rng = np.random.default_rng(7)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    return rng.uniform(lo - 0.05 * (hi - lo), hi, size=(200, 3))
+
+
+def test_check_matches_check_mesh(grid, mesh):
+    out = grid.hexmap.check()
+    assert isinstance(out, pv.UnstructuredGrid)
+    report = hexmap.check_mesh(mesh)
+    for name, values in report.cell_arrays().items():
+        assert np.allclose(out.cell_data[name], values, rtol=0, atol=ROUND_OFF,
+                           equal_nan=True), name
+    assert out.field_data["n_config1_cells"][0] == report.count(0)
+    assert "status" not in grid.cell_data                   # the input is left unchanged
+
+
+@pytest.mark.parametrize("strategy", ["closest", "unit", "conforming"])
+def test_weights_match_assign_weights(grid, mesh, strategy):
+    res = hexmap.assign_weights(mesh, strategy=strategy)
+    out = grid.hexmap.weights(strategy=strategy)
+    assert np.allclose(out.cell_data["weights"], res.weights, rtol=0, atol=ROUND_OFF)
+    assert np.array_equal(out.cell_data["theorem"], res.theorem)
+    bez = grid.hexmap.weights(strategy=strategy, bezier=True)
+    assert (bez.celltypes == 79).all()
+    _, weights = bez.hexmap.to_mesh()
+    assert np.allclose(weights, res.weights, rtol=0, atol=ROUND_OFF)
+
+
+def test_locate_matches_locator(grid, mesh, points):
+    out = grid.hexmap.locate(points)
+    cell_ids, stu = hexmap.Locator(mesh).locate(points, coords="trilinear")
+    assert isinstance(out, pv.PolyData) and out.n_points == len(points)
+    assert np.array_equal(out.point_data["cell_id"], cell_ids)
+    assert np.allclose(out.point_data["stu"], stu, rtol=0, atol=ROUND_OFF, equal_nan=True)
+    assert np.array_equal(out.point_data["valid"], cell_ids >= 0)
+    near = grid.hexmap.locate(points, outside="nearest")
+    assert (near.point_data["cell_id"] >= 0).all() and "distance" in near.point_data
+
+
+@pytest.mark.parametrize("target_kind", ["line", "array", "grid"])
+def test_sample_matches_sample(grid, mesh, points, target_kind):
+    if target_kind == "line":
+        target = pv.Line(mesh.points.min(axis=0), mesh.points.max(axis=0), resolution=30)
+    elif target_kind == "array":
+        target = points
+    else:
+        target = pv.ImageData(dimensions=(4, 3, 5), origin=mesh.points.min(axis=0),
+                              spacing=(mesh.points.max(axis=0) - mesh.points.min(axis=0)) / 4)
+    out = grid.hexmap.sample(target)
+    pts = np.asarray(out.points)
+    expected = hexmap.sample(mesh, pts, coords="trilinear")
+    if target_kind == "grid":
+        assert isinstance(out, pv.ImageData)
+    assert expected["valid"].any()
+    for name in ("temperature", "valid", "cell_id"):
+        assert np.allclose(out.point_data[name], expected[name], rtol=0, atol=ROUND_OFF,
+                           equal_nan=True), name
+
+
+def test_sample_of_a_bezier_file_is_rational(tmp_path, mesh, points):
+    weights = hexmap.assign_weights(mesh, strategy="explicit", free=(1.0, 2.0, 4.0, 8.0)).weights
+    write_bezier(tmp_path / "b.vtu", mesh, weights)
+    out = pv.read(tmp_path / "b.vtu").hexmap.sample(points)
+    src, w = read_bezier(tmp_path / "b.vtu")
+    expected = hexmap.sample(src, points, weights=w)
+    assert np.allclose(out.point_data["temperature"], expected["temperature"], rtol=0,
+                       atol=ROUND_OFF, equal_nan=True)
+
+
+def test_sample_refuses_bad_points(grid):
+    with pytest.raises(hexmap.InvalidArgumentError, match="target"):
+        grid.hexmap.sample(np.zeros((4, 2)))
+
+
+def test_entry_point_registers_without_importing_hexmap():
+    code = ("import sys, pyvista as pv\n"
+            "g = pv.read(sys.argv[1])\n"
+            "assert 'hexmap' not in sys.modules\n"
+            "print(g.hexmap.check().cell_data['status'].size)\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(DATA / "projective_grid.vtu")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert int(proc.stdout) == hexmap.read(DATA / "projective_grid.vtu").n_cells
+
+
+def test_import_hexmap_loads_no_pyvista():
+    proc = subprocess.run([sys.executable, "-c", "import sys, hexmap; "
+                           "print('pyvista' in sys.modules, 'vtkmodules' in sys.modules)"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.stdout.split() == ["False", "False"]
