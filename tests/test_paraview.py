@@ -203,3 +203,19 @@ def test_probe_bezier_matches_sample_where_paraview_probe_does_not(run, name):
           f"{inside.sum()} valid, max error {pv_error:.2e}; Probe Location: "
           f"{int(single_ok.sum())} of {int(single_inside.sum())} valid, max error "
           f"{single_error:.2e}", file=sys.stderr)
+
+
+def test_docs_example_runs_in_pvpython(pvpython, tmp_path):
+    example = ROOT / "docs" / "examples" / "paraview_probe.py"
+    proc = subprocess.run([pvpython, str(example), str(tmp_path)], env=_pv_env(),
+                          capture_output=True, text=True, timeout=PV_TIMEOUT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    result = json.loads((tmp_path / "paraview_probe.json").read_text())
+    mesh = hexmap.read(DATA / "projective_grid.vtu")
+    assert result["n_config1_cells"] == result["n_conforming_bezier_cells"] == mesh.n_cells
+    scale = np.abs(mesh.point_data["temperature"]).max()
+    assert 0 < result["hexmap_valid"] < result["n_line_points"]
+    assert result["hexmap_max_error"] <= AFFINE * scale
+    print(f"\ndocs example: hexmap Probe {result['hexmap_valid']} valid, max error "
+          f"{result['hexmap_max_error']:.1e}; Resample With Dataset {result['paraview_valid']} "
+          f"valid", file=sys.stderr)
