@@ -73,6 +73,44 @@ def test_dataset_points_of_image_data_follow_vtk():
     assert np.array_equal(dataset_points(image), expected)
 
 
+def test_dataset_points_of_a_rectilinear_grid_follow_vtk():
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonDataModel import vtkRectilinearGrid
+    rect = vtkRectilinearGrid()
+    rect.SetDimensions(3, 2, 2)
+    for setter, values in ((rect.SetXCoordinates, [0.0, 0.5, 2.0]),
+                           (rect.SetYCoordinates, [1.0, 3.0]), (rect.SetZCoordinates, [-1.0, 0.0])):
+        setter(numpy_to_vtk(np.array(values), deep=True))
+    expected = np.array([rect.GetPoint(i) for i in range(rect.GetNumberOfPoints())])
+    assert np.array_equal(dataset_points(rect), expected)
+
+
+def test_check_grid_keeps_other_cells_with_fill_values():
+    mixed = read_dataset(DATA / "mixed.vtu")
+    out = filters.check_grid(mixed, quality=False)
+    mesh = hexmap.read(DATA / "mixed.vtu")
+    ids = filters.hex_cell_ids(mixed)
+    status = vtk_to_numpy(out.GetCellData().GetArray("status"))
+    warp = vtk_to_numpy(out.GetCellData().GetArray("max_warp"))
+    assert out.GetNumberOfCells() == mixed.GetNumberOfCells() > len(ids) == mesh.n_cells
+    assert np.array_equal(status[ids], hexmap.check_mesh(mesh, quality=False).status)
+    others = np.setdiff1d(np.arange(mixed.GetNumberOfCells()), ids)
+    assert (status[others] == -1).all() and np.isnan(warp[others]).all()
+
+
+def test_patch_paraview_python_restores_getargspec(monkeypatch):
+    import inspect
+
+    from hexmap.paraview import patch_paraview_python
+    monkeypatch.delattr(inspect, "getargspec", raising=False)
+    patch_paraview_python()
+    assert inspect.getargspec(lambda self, a, b=1: None).args == ["self", "a", "b"]
+    sentinel = object()
+    monkeypatch.setattr(inspect, "getargspec", sentinel, raising=False)
+    patch_paraview_python()
+    assert inspect.getargspec is sentinel                   # an existing one is kept
+
+
 def test_check_grid_matches_check_mesh(grid, mesh):
     out = filters.check_grid(grid)
     report = hexmap.check_mesh(mesh)

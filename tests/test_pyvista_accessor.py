@@ -104,6 +104,11 @@ def test_sample_refuses_bad_points(grid):
 
 
 def test_entry_point_registers_without_importing_hexmap():
+    from importlib.metadata import entry_points
+    declared = {e.name: e.value for e in entry_points(group="pyvista.accessors")}
+    assert declared.get("hexmap") == "hexmap.pyvista_accessor", (
+        "hexmap's pyvista.accessors entry point is not installed: reinstall hexmap "
+        "(pip install -e .) after pulling pyproject.toml")
     code = ("import sys, pyvista as pv\n"
             "g = pv.read(sys.argv[1])\n"
             "assert 'hexmap' not in sys.modules\n"
