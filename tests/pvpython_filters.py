@@ -40,8 +40,9 @@ def field_strings(data, name):
 
 def main(folder):
     folder = Path(folder)
-    hexmap.paraview.load_plugin()        # the filters become paraview.simple functions
-    out = {}
+    ns = {}
+    hexmap.paraview.load_plugin(ns)      # the filters: paraview.simple functions, and in ns
+    out = {"loaded": np.array(sorted(ns))}
     linear = simple.XMLUnstructuredGridReader(FileName=[str(folder / "linear.vtu")])
     bezier = simple.XMLUnstructuredGridReader(FileName=[str(folder / "bezier.vtu")])
     bezier_far = simple.XMLUnstructuredGridReader(FileName=[str(folder / "bezier_far.vtu")])

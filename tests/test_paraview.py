@@ -20,6 +20,7 @@ import pytest
 from vtkmodules.util.numpy_support import vtk_to_numpy
 
 import hexmap
+import hexmap.paraview
 from hexmap.io.bezier import bezier_grid, read_bezier, write_bezier
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -119,6 +120,7 @@ def _close(a, b, tol):
 
 def test_runs_in_paraview_without_pip_vtk_or_pyvista(run):
     _, got = run
+    assert sorted(got["loaded"]) == sorted(hexmap.paraview.FILTERS)
     modules = json.loads(str(got["modules"]))
     assert modules["pyvista"] is False
     assert ".venv" not in modules["vtkmodules"] and "site-packages" not in modules["vtkmodules"]

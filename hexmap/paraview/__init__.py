@@ -11,6 +11,8 @@ from pathlib import Path
 
 #: The ParaView plugin file.
 PLUGIN_PATH = Path(__file__).resolve().parent / "plugin.py"
+#: The filters' ``paraview.simple`` function names (their menu labels: "hexmap Check", ...).
+FILTERS = ("hexmapCheck", "hexmapWeights", "hexmapProbe")
 
 
 def patch_paraview_python():
@@ -38,5 +40,7 @@ def load_plugin(ns=None):
         after ``from paraview.simple import *``; they are always ``paraview.simple``'s.
     """
     patch_paraview_python()
-    from paraview.simple import LoadPlugin
-    LoadPlugin(str(PLUGIN_PATH), ns=ns)
+    from paraview import simple
+    simple.LoadPlugin(str(PLUGIN_PATH))          # defines the functions in paraview.simple
+    if ns is not None:
+        ns.update({name: getattr(simple, name) for name in FILTERS})
