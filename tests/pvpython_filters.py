@@ -12,11 +12,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-import hexmap.paraview
 from paraview import servermanager as sm
 from paraview import simple
 from vtkmodules.util.numpy_support import vtk_to_numpy
+
+import hexmap.paraview
 
 #: Points probed one at a time with ParaView's Probe Location (it takes one point source).
 N_PROBE_LOCATION = 12

@@ -9,7 +9,7 @@ import pytest
 import pyvista as pv
 
 import hexmap
-import hexmap.pyvista_accessor  # noqa: F401  (registers; the entry point is tested below)
+import hexmap.pyvista_accessor
 from hexmap.io.bezier import read_bezier, write_bezier
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -120,7 +120,7 @@ def test_entry_point_registers_without_importing_hexmap():
 
 
 def test_import_hexmap_loads_no_pyvista():
-    proc = subprocess.run([sys.executable, "-c", "import sys, hexmap; "
-                           "print('pyvista' in sys.modules, 'vtkmodules' in sys.modules)"],
+    code = "import sys, hexmap; print('pyvista' in sys.modules, 'vtkmodules' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code],
                           capture_output=True, text=True, timeout=60)
     assert proc.stdout.split() == ["False", "False"]

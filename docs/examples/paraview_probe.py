@@ -17,14 +17,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+from paraview import servermanager as sm
+from paraview import simple
+from vtkmodules.util.numpy_support import vtk_to_numpy
 
 import hexmap.paraview
 from hexmap import assign_weights
 from hexmap.io.bezier import write_bezier
 from hexmap.io.vtkgrid import grid_to_mesh
-from paraview import servermanager as sm
-from paraview import simple
-from vtkmodules.util.numpy_support import vtk_to_numpy
 
 DATA = Path(__file__).resolve().parents[2] / "data"
 

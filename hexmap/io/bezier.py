@@ -286,7 +286,7 @@ def grid_to_bezier(dataset, source=None):
     ids = all_point_data.get(POINT_ID_NAME)
     if ids is not None:
         ids = np.asarray(ids, dtype=np.int64)
-        uniq, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+        _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
         # Merge only when copies of one id agree in position (a file we wrote).
         if np.array_equal(points[first][inverse.ravel()], points):
             points = points[first]

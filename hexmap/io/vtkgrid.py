@@ -20,11 +20,27 @@ import numpy as np
 
 from hexmap.errors import InvalidMeshError
 
-from ._vtk import (add_arrays, as_unstructured, cell_blocks, cell_types, cells_to_grid,
-                   dataset_points, type_name, vtk_arrays)
+from ._vtk import (
+    add_arrays,
+    as_unstructured,
+    cell_blocks,
+    cell_types,
+    cells_to_grid,
+    dataset_points,
+    type_name,
+    vtk_arrays,
+)
 
-__all__ = ["grid_to_mesh", "mesh_to_grid", "dataset_points", "vtk_arrays", "add_arrays",
-           "as_unstructured", "cells_to_grid", "cell_types"]
+__all__ = [
+    "add_arrays",
+    "as_unstructured",
+    "cell_types",
+    "cells_to_grid",
+    "dataset_points",
+    "grid_to_mesh",
+    "mesh_to_grid",
+    "vtk_arrays",
+]
 
 #: VTK cell type ids hexmap reads as hexahedra.
 VTK_HEXAHEDRON, VTK_VOXEL = 12, 11

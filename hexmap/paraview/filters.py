@@ -17,8 +17,15 @@ import numpy as np
 
 from hexmap.errors import InvalidArgumentError
 from hexmap.io.bezier import VTK_BEZIER_HEXAHEDRON, bezier_grid
-from hexmap.io.vtkgrid import (VTK_HEXAHEDRON, VTK_VOXEL, add_arrays, as_unstructured,
-                               cell_types, dataset_points, grid_to_mesh)
+from hexmap.io.vtkgrid import (
+    VTK_HEXAHEDRON,
+    VTK_VOXEL,
+    add_arrays,
+    as_unstructured,
+    cell_types,
+    dataset_points,
+    grid_to_mesh,
+)
 from hexmap.mesh.assign import STRATEGIES, THEOREMS, assign_weights
 from hexmap.mesh.check import check_mesh
 from hexmap.query.locator import Locator

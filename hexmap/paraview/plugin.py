@@ -16,7 +16,7 @@ from vtkmodules.vtkCommonCore import vtkOutputWindow
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSet, vtkUnstructuredGrid
 
 try:
-    import hexmap  # noqa: F401
+    import hexmap
 except ImportError:      # loaded from a source checkout that ParaView's Python does not see
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
