@@ -1,7 +1,8 @@
 """Run by tests/test_paraview.py in ParaView's own Python: ``pvpython pvpython_filters.py DIR``.
 
 Loads the hexmap plugin, runs each filter through ``paraview.simple`` on the files in DIR
-(written by the test: ``linear.vtu``, ``bezier.vtu``, ``bezier_far.vtu``, ``points.vtp``) and ParaView's own
+(written by the test: ``linear.vtu``, ``bezier.vtu``, ``bezier_far.vtu``, ``points.vtp``,
+``warped.vtu``) and ParaView's own
 probes (Resample With Dataset over all points, Probe Location at single points) on the
 same inputs, and saves every result array to ``DIR/paraview.npz`` for the test to compare
 with the library.  Records which modules were loaded (no pip vtk or pyvista allowed).
@@ -84,6 +85,12 @@ def main(folder):
             single.append([got["f"][0], got["vtkValidPointMask"][0]])
             simple.Delete(loc)
         out[f"probe_location_{name}"] = np.array(single, dtype=np.float64)
+
+    # A mesh with nonplanar cells: the Probe fails with hexmap's message, not a traceback.
+    warped = simple.XMLUnstructuredGridReader(FileName=[str(folder / "warped.vtu")])
+    failed = simple.hexmapProbe(Input=warped, Probe=points)
+    failed.UpdatePipeline()
+    out["failed_probe_points"] = np.array(sm.Fetch(failed).GetNumberOfPoints())
 
     loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("vtk", "pyvista", "vtkmodules"))
     out["modules"] = np.array(json.dumps({

@@ -101,12 +101,13 @@ def run(pvpython, tmp_path_factory):
     pad = 0.05 * (hi - lo)
     points = np.concatenate([inside, rng.uniform(lo - pad, hi + pad, size=(N_AROUND, 3))])
     pv.PolyData(points).save(folder / "points.vtp")
+    shutil.copy(DATA / "warped.vtu", folder / "warped.vtu")
     proc = subprocess.run([pvpython, str(SCRIPT), str(folder)], env=_pv_env(),
                           capture_output=True, text=True, timeout=PV_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
     with np.load(folder / "paraview.npz") as z:
         got = {k: z[k] for k in z.files}
-    return {"mesh": mesh, "points": points, "folder": folder}, got
+    return {"mesh": mesh, "points": points, "folder": folder, "stderr": proc.stderr}, got
 
 
 def _close(a, b, tol):
@@ -124,6 +125,14 @@ def test_runs_in_paraview_without_pip_vtk_or_pyvista(run):
     modules = json.loads(str(got["modules"]))
     assert modules["pyvista"] is False
     assert ".venv" not in modules["vtkmodules"] and "site-packages" not in modules["vtkmodules"]
+
+
+def test_probe_of_nonplanar_cells_fails_with_hexmap_message(run):
+    inputs, got = run
+    n_bad = int((~hexmap.check_mesh(hexmap.read(DATA / "warped.vtu"), quality=False).config1).sum())
+    assert f"hexmap Probe: {n_bad} cell(s) are outside Configuration 1" in inputs["stderr"]
+    assert "Traceback" not in inputs["stderr"]
+    assert int(got["failed_probe_points"]) == 0
 
 
 def test_check_filter_matches_check_mesh(run):

@@ -128,7 +128,7 @@ class HexmapWeights(VTKPythonAlgorithmBase):
 @smproperty.input(name="Probe", port_index=1)
 @smdomain.datatype(dataTypes=["vtkDataSet"], composite_data_supported=False)
 @smproperty.input(name="Input", port_index=0)
-@smdomain.datatype(dataTypes=["vtkUnstructuredGrid"], composite_data_supported=False)
+@smdomain.datatype(dataTypes=["vtkDataSet"], composite_data_supported=False)
 class HexmapProbe(VTKPythonAlgorithmBase):
     """Exact probe of a hex mesh (linear or rational Bézier) at the points of the Probe
     input: the source's fields by its own interpolation, valid, cell_id and stu."""
