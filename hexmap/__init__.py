@@ -48,7 +48,12 @@ _HOMES = {
     "MeshWeights": "hexmap.mesh.assign", "assign_weights": "hexmap.mesh.assign",
     "Locator": "hexmap.query.locator", "locate": "hexmap.query.locator",
     "sample": "hexmap.query.transfer",
+    "ParametricSpace": "hexmap.query.parametric", "to_parametric": "hexmap.query.parametric",
+    "to_physical": "hexmap.query.parametric", "RegularGrid": "hexmap.mesh.structured",
+    "Deformation": "hexmap.query.deform", "deform": "hexmap.query.deform",
     "tets_to_hexes": "hexmap.meshing.tetsplit", "PlaneLattice": "hexmap.meshing.lattice",
+    "PlanarizeResult": "hexmap.meshing.planarize", "planarize": "hexmap.meshing.planarize",
+    "SplitResult": "hexmap.meshing.planarsplit", "split_to_planar": "hexmap.meshing.planarsplit",
 }
 
 #: Subpackages reachable as attributes (``hexmap.io.read_points``) without an import.

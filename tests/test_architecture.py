@@ -19,7 +19,7 @@ ALLOWED = {
     "base": set(),
     "cell": {"base"},
     "mesh": {"base", "cell", "io", "root"},
-    "query": {"base", "cell", "mesh"},
+    "query": {"base", "cell", "mesh", "meshing"},
     "meshing": {"base", "cell", "mesh", "io"},
     "io": {"base", "cell", "mesh"},
     "paraview": {"base", "cell", "mesh", "query", "io", "root"},
@@ -71,7 +71,7 @@ def layer(module):
     parts = module.split(".")
     if len(parts) == 1:
         return "root"
-    if parts[1] in ("errors", "tolerances", "_validation"):
+    if parts[1] in ("errors", "tolerances", "_validation", "_lazy"):
         return "base"
     return parts[1]
 
@@ -79,7 +79,7 @@ def layer(module):
 def test_graph_is_read():
     graph = import_graph()
     assert "hexmap.query.locator" in graph
-    assert "hexmap.cell.mapping" in graph["hexmap.query.locator"]
+    assert "hexmap.cell.maps" in graph["hexmap.query.locator"]
     assert len(graph) > 30
 
 

@@ -11,6 +11,7 @@ import inspect
 import numpy as np
 import pytest
 
+import hexmap
 from hexmap.cell import _kernels as ck
 from hexmap.cell import geometry
 from hexmap.cell import reference as ref
@@ -232,6 +233,28 @@ def case_interpolate(rational):
     assert np.isnan(got[~ok]).all()
 
 
+def case_map_sorted():
+    # The deformation kernel: the rational map of each row's cell at its stu, scattered by
+    # order, against hexmap.forward; rows in no cell keep their point.
+    mesh, _ = projective_grid((3, 2, 2), seed=8)
+    w = hw.hexahedral_weights(mesh.corners).weights
+    rng = np.random.default_rng(8)
+    k = 200
+    cid = rng.integers(-1, mesh.n_cells, k)
+    stu = rng.uniform(0, 1, (k, 3))
+    pts = rng.standard_normal((k, 3))
+    order = rng.permutation(k)
+    out, cell_out = np.empty((k, 3)), np.empty(k, np.int64)
+    corners = np.ascontiguousarray(mesh.corners)
+    qk.map_sorted(order, pts, cid, stu, corners, np.ascontiguousarray(corners[:, 0]), w, out,
+                  cell_out)
+    ok = cid >= 0
+    want = pts.copy()
+    want[ok] = hexmap.forward(corners[cid[ok]], w[cid[ok]], stu[ok])
+    np.testing.assert_array_equal(cell_out[order], cid)
+    np.testing.assert_allclose(out[order], want, rtol=RTOL, atol=1e-14)
+
+
 #: kernel -> the case that checks it.
 TWINS = {
     ck.classify_kernel: case_classify,
@@ -249,6 +272,7 @@ TWINS = {
     qk.trilinear_newton: case_trilinear_newton,
     qk.interpolate: case_interpolate,
     qk.gather_cells: case_interpolate,
+    qk.map_sorted: case_map_sorted,
 }
 
 

@@ -129,8 +129,9 @@ def test_runs_in_paraview_without_pip_vtk_or_pyvista(run):
 
 def test_probe_of_nonplanar_cells_fails_with_hexmap_message(run):
     inputs, got = run
-    n_bad = int((~hexmap.check_mesh(hexmap.read(DATA / "warped.vtu"), quality=False).config1).sum())
-    assert f"hexmap Probe: {n_bad} cell(s) are outside Configuration 1" in inputs["stderr"]
+    with pytest.raises(hexmap.HexmapError) as info:     # what the library says of this mesh
+        hexmap.Locator(hexmap.read(DATA / "warped.vtu"))
+    assert f"hexmap Probe: {info.value}" in inputs["stderr"]
     assert "Traceback" not in inputs["stderr"]
     assert int(got["failed_probe_points"]) == 0
 

@@ -6,3 +6,7 @@ Configuration 1 classification), ``weights`` (Theorem 2), ``quadric`` (Theorem 3
 (how far a rational map is from the trilinear one) and ``_kernels`` (their compiled
 twins).
 """
+
+from hexmap._lazy import submodules
+
+__getattr__ = submodules(__name__)   # hexmap.cell.<module> on first use

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexmap._lazy import submodules
 from hexmap.errors import (
     InvalidArgumentError,
     InvalidMeshError,
@@ -34,7 +35,7 @@ from hexmap.errors import (
 )
 
 from ._atomic import atomic_output
-from ._paths import existing_file, check_output_path
+from ._paths import check_output_path, existing_file
 from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 
@@ -239,3 +240,6 @@ def write_like(path, template, point_arrays, protect=()):
         grid.point_data[name] = values.astype(np.uint8) if values.dtype == bool else values
     with atomic_output(path, protect=(template, *protect)) as tmp:
         grid.save(str(tmp), binary=True)
+
+
+__getattr__ = submodules(__name__)   # hexmap.io.<module> on first use

@@ -3,6 +3,10 @@
 ``hexmap check``), ``quality`` (VTK's cell quality), ``conforming`` (weights that agree
 across shared faces)."""
 
+from hexmap._lazy import submodules
 from hexmap.mesh.mesh import Mesh
 
 __all__ = ["Mesh"]
+
+
+__getattr__ = submodules(__name__)   # hexmap.mesh.<module> on first use

@@ -17,7 +17,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from hexmap.cell.geometry import CellClassification, classify_compiled
-from hexmap.cell.weights import hexahedral_weights
+from hexmap.cell.maps import theorem_weights
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
@@ -52,7 +52,7 @@ class MeshWeights(NamedTuple):
         mismatches, iterations).
     cell_face_mismatch : (n,) float or None
         With ``strategy="conforming"``: per cell, the largest mismatch over its interior
-        faces with Configuration 1 neighbours (0 for none); NaN outside Configuration 1.
+        faces with neighbours that have weights (0 for none); NaN for cells without.
     """
 
     weights: np.ndarray
@@ -100,8 +100,8 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
         Configuration 2 cells.
     strategy : {"closest", "unit", "conforming", "explicit"}
         How the four free weights of each cell are chosen (:func:`hexmap.hexahedral_weights`;
-        ``"conforming"``: :func:`hexmap.conforming_weights`, for Configuration 1 cells;
-        Theorem 3 cells then use ``"closest"``).  ``"explicit"`` needs ``free``.
+        ``"conforming"``: :func:`hexmap.conforming_weights` over the cells of both theorems).
+        ``"explicit"`` needs ``free``.
     free : (4,) or (n, 4) float, optional
         ``(w000, w100, w010, w001)`` per cell, finite and > 0, for ``strategy="explicit"``
         (rows of cells that get no weights are ignored).
@@ -128,7 +128,7 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
         raise InvalidArgumentError(f"`strategy` must be one of {STRATEGIES}; got {strategy!r}.")
     if (strategy == "explicit") != (free is not None):
         raise InvalidArgumentError("`free` weights go with strategy='explicit' (and it needs "
-                                   "them); got strategy={strategy!r} and free="
+                                   f"them); got strategy={strategy!r} and free="
                                    f"{'given' if free is not None else 'None'}.")
     points, cells = _points_cells(mesh)
     n = len(cells)
@@ -142,29 +142,18 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
             raise InvalidArgumentError(f"`free` must have shape (4,) or ({n}, 4); got "
                                        f"{free.shape}.")
     conf = None
+    weights, abg, kind, axis = theorem_weights(
+        corners, theorem=theorem, free=free, tol=tol,
+        strategy="unit" if strategy == "unit" else "closest")
     if strategy == "conforming":
+        # One mesh-wide solve over both theorems' cells: shared planar and curved faces agree
+        # where the geometry allows (face_mismatch says how well).
         from .conforming import conforming_weights
-        conf = res = conforming_weights(points, cells, tol=tol)
-    else:
-        res = hexahedral_weights(corners, free=free,
-                                 strategy="closest" if strategy == "explicit" else strategy,
-                                 tol=tol)
-    weights = res.weights.copy()
-    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
-    kind = np.where(config1, 2, 0).astype(np.int8)
-    axis = np.full(n, -1, dtype=np.int8)
-    if theorem == "auto" and not config1.all():
-        from hexmap.cell.quadric import quadric_weights
-        others = np.flatnonzero(~config1)
-        sub_free = free if free is None or free.ndim == 1 else free[others]
-        q = quadric_weights(corners[others], free=sub_free, tol=tol,
-                            strategy="unit" if strategy == "unit" else "closest")
-        ids = others[q.valid]
-        weights[ids] = q.weights[q.valid]
-        abg[ids] = np.stack([q.alpha, q.beta, q.gamma], axis=1)[q.valid]
-        kind[ids] = 3
-        axis[ids] = q.axis[q.valid]
+        conf = conforming_weights(points, cells, tol=tol, theorem=theorem)
+        same = conf.valid
+        weights[same] = conf.weights[same]
+        abg[same] = np.stack([conf.alpha, conf.beta, conf.gamma], axis=1)[same]
     cell_mm = None
     if conf is not None:
-        cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, config1)
+        cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, conf.valid)
     return MeshWeights(weights, abg, kind, axis, kind > 0, cls, conf, cell_mm)

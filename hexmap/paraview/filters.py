@@ -108,9 +108,7 @@ def check_grid(dataset, quality=True, source=None):
     grid = as_unstructured(dataset)
     mesh, _ = grid_to_mesh(grid, source)
     report = check_mesh(mesh, quality=quality)
-    arrays = report.cell_arrays()
-    arrays["theorem"] = np.where(report.config1, 2,
-                                 np.where(report.config2_axis >= 0, 3, 0)).astype(np.int32)
+    arrays = report.cell_arrays()           # theorem included: 2, 3 or 0 per cell
     ids = hex_cell_ids(grid)
     out = _copy(grid)
     add_arrays(out.GetCellData(), {k: _scatter(v, ids, grid.GetNumberOfCells())
