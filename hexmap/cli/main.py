@@ -23,6 +23,7 @@ VERBS = {
     "pull": "sample a physical field on a regular grid in parametric space",
     "push": "evaluate a parametric-space field at physical points",
     "planarize": "move points until every face is planar and every cell Configuration 1",
+    "paraview": "print where the ParaView plugin is and how to load it",
 }
 
 
