@@ -1,5 +1,6 @@
 """Helpers shared by the subcommands: progress on stderr, JSON output, input/output guards."""
 
+import argparse
 import json
 import sys
 import time
@@ -100,6 +101,29 @@ def tolerances(args):
         except InvalidArgumentError as exc:
             raise InvalidArgumentError(f"--{flag.replace('_', '-')} {value}: {exc}") from None
     return tol
+
+
+def _positive_int(flag):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{flag} must be an integer >= 1; got {text!r}")
+        return value
+    return parse
+
+
+def add_chunk_size(parser, what="points"):
+    """``--chunk-size K`` (an integer >= 1, checked when parsed): rows per chunk of the
+    streamed .npy/.csv inputs and outputs, so memory stays bounded by the chunk."""
+    from hexmap.query.locator import CHUNK_SIZE
+    parser.add_argument("--chunk-size", type=_positive_int("--chunk-size"), default=CHUNK_SIZE,
+                        metavar="K",
+                        help=f"{what} read, processed and written per chunk: .npy/.csv files "
+                             "stream, so memory is ~250 bytes per row of a chunk whatever "
+                             f"the file size (default {CHUNK_SIZE})")
 
 
 def weights_option(name, mesh, path=None):

@@ -22,7 +22,7 @@ import numpy as np
 from hexmap.io.objects import plot_deformation as plot
 from hexmap.io.objects import read_object, volume_blocks, write_object
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_chunk_size, add_common, dump_json, guard_output, info
 
 _POINT_IN = (".csv", ".npy")
 _POINT_OUT = (".csv", ".npy", ".vtp")
@@ -32,7 +32,6 @@ MISMATCH_NOTE = 1e-9
 
 
 def add_arguments(parser):
-    from hexmap.query.locator import CHUNK_SIZE
     parser.add_argument("object", metavar="OBJECT",
                         help="object to deform: a mesh or surface file, or points (.csv, .npy)")
     parser.add_argument("--lattice", required=True, metavar="SRC",
@@ -52,8 +51,7 @@ def add_arguments(parser):
                              "inverted (exit code 1)")
     parser.add_argument("--plot", metavar="OUT.png",
                         help="render the object and the lattice before and after (off-screen)")
-    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
-                        help=f"points per chunk for .csv/.npy objects (default {CHUNK_SIZE})")
+    add_chunk_size(parser)
     add_common(parser)
 
 
@@ -77,8 +75,6 @@ def run(args):
     guard_output(args.plot, *inputs, args.output, what="--plot")
     if args.plot and not args.plot.lower().endswith(".png"):
         raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
-    if args.chunk_size < 1:
-        raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
     in_suffix, out_suffix = Path(args.object).suffix.lower(), Path(args.output).suffix.lower()
     if in_suffix in _POINT_IN and out_suffix not in _POINT_OUT:
         raise InvalidArgumentError(f"-o {args.output}: points ({in_suffix}) are written as "

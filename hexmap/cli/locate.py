@@ -15,7 +15,16 @@ import time
 
 import numpy as np
 
-from ._common import Progress, add_common, dump_json, guard_output, info, tolerances, weights_option
+from ._common import (
+    Progress,
+    add_chunk_size,
+    add_common,
+    dump_json,
+    guard_output,
+    info,
+    tolerances,
+    weights_option,
+)
 
 
 def add_locate_options(parser):
@@ -39,11 +48,7 @@ def add_locate_options(parser):
                              "Configuration 1 test of the mesh's cells (default 1e-9; relax "
                              "it for meshes whose coordinates were rounded, e.g. far from the "
                              "origin)")
-    from hexmap.query.locator import CHUNK_SIZE
-    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
-                        help="points read, processed and written per chunk: .npy/.csv points "
-                             "and .npy/.csv output stream, so memory is ~250 bytes per point "
-                             f"of a chunk whatever the number of points (default {CHUNK_SIZE})")
+    add_chunk_size(parser)
 
 
 def ignored_cells(mesh):
@@ -59,12 +64,10 @@ def ignored_cells(mesh):
 def build_locator(args, mesh, path=None):
     """A :class:`hexmap.Locator` from the shared options; errors about the mesh's
     cells or weights name ``path`` (the mesh file)."""
-    from hexmap.errors import InvalidArgumentError, NotBirationalError
+    from hexmap.errors import NotBirationalError
     from hexmap.query.locator import Locator
 
     tol = tolerances(args)
-    if args.chunk_size < 1:
-        raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
     weights = weights_option(args.weights, mesh)
     try:
         return Locator(mesh, weights=weights, tol=tol)
@@ -91,11 +94,6 @@ def add_arguments(parser):
     add_locate_options(parser)
     add_common(parser)
 
-
-def check_chunk_size(args):
-    from hexmap.errors import InvalidArgumentError
-    if args.chunk_size < 1:
-        raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
 
 
 def open_progress(args, n_points, path, label):
@@ -161,7 +159,6 @@ def run(args):
     from hexmap.io import PointsWriter, iter_points
 
     guard_output(args.output, args.mesh, args.points)
-    check_chunk_size(args)
     timer = Timer()
     with timer("index"):
         mesh = hexmap.read(args.mesh)

@@ -11,7 +11,7 @@ mesh, 2 could not run.
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info, weights_option
+from ._common import add_chunk_size, add_common, dump_json, guard_output, info, weights_option
 
 #: Column names of the index coordinates in files.
 INDEX_COLUMNS = ("I_s", "J_t", "K_u")
@@ -47,7 +47,6 @@ def build_space(args, path):
 
 
 def add_arguments(parser):
-    from hexmap.query.locator import CHUNK_SIZE
     parser.add_argument("mesh", metavar="MESH", help="hexahedral mesh file")
     parser.add_argument("points", metavar="POINTS",
                         help="points: .csv, .npy, or the points of a .vtp/.vtu/.vtk/.vts file")
@@ -57,18 +56,16 @@ def add_arguments(parser):
     parser.add_argument("--outside", choices=("none", "error"), default="none",
                         help="points inside no cell: cell_id -1 and NaN (none, default) or fail")
     add_space_options(parser)
-    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
-                        help=f"points per chunk for .npy/.csv (default {CHUNK_SIZE})")
+    add_chunk_size(parser)
     add_common(parser)
 
 
 def run(args):
     from hexmap.io import PointsWriter, iter_points
 
-    from .locate import check_chunk_size, outside_error
+    from .locate import outside_error
 
     guard_output(args.output, args.mesh, args.points)
-    check_chunk_size(args)
     space = build_space(args, args.mesh)
     _, chunks = iter_points(args.points, args.chunk_size)
     done = outside = 0

@@ -10,7 +10,7 @@ Exit codes: 0 every row mapped, 1 some invalid, 2 could not run.
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_chunk_size, add_common, dump_json, guard_output, info
 from .parametric import INDEX_COLUMNS, add_space_options, build_space, iter_params
 
 
@@ -21,9 +21,7 @@ def add_arguments(parser):
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
                         help="output points .csv, .npy or .vtp")
     add_space_options(parser)
-    from hexmap.query.locator import CHUNK_SIZE
-    parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
-                        help=f"rows per chunk for .npy/.csv (default {CHUNK_SIZE})")
+    add_chunk_size(parser, "rows")
     add_common(parser)
 
 
@@ -33,8 +31,6 @@ def run(args):
     from hexmap.io import PointsWriter
 
     guard_output(args.output, args.mesh, args.params)
-    if args.chunk_size < 1:
-        raise InvalidArgumentError(f"--chunk-size must be >= 1; got {args.chunk_size}.")
     kind, chunks = iter_params(args.params, args.chunk_size)
     space = build_space(args, args.mesh)
     if kind == "index" and space.shape is None:

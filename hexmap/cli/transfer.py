@@ -21,7 +21,6 @@ from .locate import (
     Timer,
     add_locate_options,
     build_locator,
-    check_chunk_size,
     ignored_cells,
     open_progress,
     outside_error,
@@ -61,7 +60,6 @@ def run(args):
     from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME, sample
 
     guard_output(args.output, args.source, args.target)
-    check_chunk_size(args)
     as_points = Path(args.target).suffix.lower() in _POINT_FORMATS
     out_points = Path(args.output).suffix.lower() in _POINT_FORMATS
     if as_points and not out_points:
