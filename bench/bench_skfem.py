@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "docs", "examples"))
-from skfem_poisson import SKFEM_TO_VTK, solve_poisson  # noqa: E402
+from skfem_poisson import solve_poisson  # noqa: E402
 
 import hexmap  # noqa: E402
 from hexmap.meshing.samples import apply_homography, random_homography  # noqa: E402
@@ -40,8 +40,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     sk_mesh, basis, u = solve_poisson(args.n, h)
     print(f"skfem solve on {sk_mesh.t.shape[1]} hexes: {time.perf_counter() - t0:.2f} s")
-    mesh = hexmap.Mesh(sk_mesh.p.T, sk_mesh.t.T[:, SKFEM_TO_VTK],
-                       point_data={"u": u[basis.nodal_dofs[0]]})
+    mesh = hexmap.io.from_skfem(sk_mesh, point_data={"u": u[basis.nodal_dofs[0]]})
     points = apply_homography(h, rng.uniform(size=(args.points, 3)))
 
     hexmap.sample(mesh, points[:10], coords="trilinear")              # warm-up

@@ -20,12 +20,6 @@ from skfem.models.poisson import laplace, unit_load
 import hexmap
 from hexmap.meshing.samples import apply_homography, random_homography
 
-#: scikit-fem's MeshHex local node k sits at this VTK_HEXAHEDRON corner position:
-#: skfem orders the unit cube's corners (0,0,0), (0,0,1), (0,1,0), (1,0,0), (0,1,1),
-#: (1,0,1), (1,1,0), (1,1,1); VTK corner v is skfem node SKFEM_TO_VTK[v].
-SKFEM_TO_VTK = np.array([0, 3, 6, 2, 1, 5, 7, 4])
-
-
 def solve_poisson(n, homography):
     """Q1 solution on the image of an n^3 grid of the unit cube: (skfem mesh, basis, u)."""
     grid = skfem.MeshHex.init_tensor(*[np.linspace(0.0, 1.0, n + 1)] * 3)
@@ -42,9 +36,8 @@ def main(n=6, n_points=10_000, n_check=200, seed=0):
     h = random_homography(rng, strength=0.3)
     sk_mesh, basis, u = solve_poisson(n, h)
 
-    # The same mesh for hexmap: points, hexahedra in VTK order, the nodal values of u.
-    mesh = hexmap.Mesh(sk_mesh.p.T, sk_mesh.t.T[:, SKFEM_TO_VTK],
-                       point_data={"u": u[basis.nodal_dofs[0]]})
+    # The same mesh for hexmap (corners reordered to VTK's), with the nodal values of u.
+    mesh = hexmap.io.from_skfem(sk_mesh, point_data={"u": u[basis.nodal_dofs[0]]})
     points = apply_homography(h, rng.uniform(size=(n_points, 3)))
 
     t0 = time.perf_counter()

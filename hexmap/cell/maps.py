@@ -34,7 +34,7 @@ from hexmap._validation import check_cell_ids, check_rows, check_weights, corner
 from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
-from .geometry import cell_geometry, classify_compiled
+from .geometry import INVERTED, cell_geometry, classify_compiled
 from .mapping import forward, jacobian
 from .quadric import AXIS_ORDER, DEFAULT_Q, QuadricMaps, _grouped, quadric_weights
 from .weights import (
@@ -326,5 +326,10 @@ def _refuse(bad, cls, weights_given):
     else:
         why = ("outside Configurations 1 and 2 (neither Theorem 2 nor Theorem 3 gives "
                "birational weights there)")
+    hint = ""
+    if (cls.status[ids] == INVERTED).all() and ids.size == len(bad):
+        hint = (" Every cell is inverted: the corners are in a mirrored order (scikit-fem's "
+                "MeshHex numbers them differently from VTK: convert with "
+                "hexmap.io.from_skfem(mesh)).")
     raise NotBirationalError(f"{ids.size} of {len(bad)} cell(s) are not usable: {why}; "
-                             f"cells {first}{more}. Run `hexmap check` to see why.")
+                             f"cells {first}{more}. Run `hexmap check` to see why.{hint}")

@@ -38,8 +38,9 @@ from ._atomic import atomic_output
 from ._paths import check_output_path, existing_file
 from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
+from .adapters import from_meshio, from_skfem, to_meshio, to_skfem
 
-__all__ = ["read", "read_cells", "read_surface", "write", "write_tets", "is_surface_file",
+__all__ = ["from_skfem", "to_skfem", "from_meshio", "to_meshio", "read", "read_cells", "read_surface", "write", "write_tets", "is_surface_file",
            "SURFACE_SUFFIXES", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista", "read_points",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]

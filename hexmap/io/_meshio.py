@@ -129,6 +129,17 @@ def read_meshio_cells(path):
 def read_meshio(path, keep_other=True):
     """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
     m, points = _read_raw(path)
+    return mesh_from_meshio(m, points, source=str(path), keep_other=keep_other)
+
+
+def mesh_from_meshio(m, points=None, source=None, keep_other=True):
+    """A :class:`Mesh` of a ``meshio.Mesh`` (its hexahedron blocks are the cells; other
+    blocks go to ``other_cells``; numeric point and cell data are kept)."""
+    path = source or "meshio.Mesh"
+    if points is None:
+        points = np.asarray(m.points, dtype=np.float64)
+        if points.ndim == 2 and points.shape[1] == 2:
+            points = np.hstack([points, np.zeros((len(points), 1))])
     hex_blocks = [i for i, c in enumerate(m.cells) if c.type == "hexahedron" and len(c.data)]
     if not hex_blocks:
         counts = {}
@@ -152,7 +163,25 @@ def read_meshio(path, keep_other=True):
     point_data = {k: np.asarray(v) for k, v in m.point_data.items()
                   if np.asarray(v).dtype.kind in "biuf"}
     return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=str(path))
+                source=source)
+
+
+def mesh_to_meshio(mesh, other_cells="keep"):
+    """A ``meshio.Mesh`` of ``mesh``: hexahedra first, then its other cells (``"keep"``);
+    cell-data rows of other cells are NaN (floats) or 0; boolean point data as uint8."""
+    import meshio
+    blocks = [("hexahedron", mesh.cells)]
+    if other_cells == "keep":
+        blocks += [(t, c) for t, c in mesh.other_cells if len(c)]
+    cell_data = {}
+    for name, arr in mesh.cell_data.items():
+        arr = np.asarray(arr)
+        fill = np.nan if arr.dtype.kind == "f" else 0
+        cell_data[name] = [arr] + [np.full((len(c),) + arr.shape[1:], fill, dtype=arr.dtype)
+                                   for _, c in blocks[1:]]
+    point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
+                      else np.asarray(v)) for k, v in mesh.point_data.items()}
+    return meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
 
 
 def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
@@ -165,24 +194,14 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     path = path or tmp
     fmt, module = FORMATS[suffix]
     _require(path, module)
-    blocks = [("hexahedron", mesh.cells)]
     if other_cells == "keep":
-        blocks += [(t, c) for t, c in mesh.other_cells if len(c)]
         allowed = _writable_types(fmt)
-        bad = sorted({t for t, _ in blocks[1:] if (allowed is not None and t not in allowed)
-                      or t in _UNWRITABLE.get(fmt, ())})
+        bad = sorted({t for t, c in mesh.other_cells if len(c) and (
+            (allowed is not None and t not in allowed) or t in _UNWRITABLE.get(fmt, ()))})
         if bad:
             raise MeshFormatError(f"{path}: the {fmt} writer (meshio) cannot store {', '.join(bad)} "
                                   "cells; pass other_cells='drop' or write .vtu.")
-    cell_data = {}
-    for name, arr in mesh.cell_data.items():
-        arr = np.asarray(arr)
-        fill = np.nan if arr.dtype.kind == "f" else 0
-        cell_data[name] = [arr] + [np.full((len(c),) + arr.shape[1:], fill, dtype=arr.dtype)
-                                   for _, c in blocks[1:]]
-    point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
-                      else np.asarray(v)) for k, v in mesh.point_data.items()}
-    m = meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
+    m = mesh_to_meshio(mesh, other_cells)
     kwargs = {}
     if fmt == "gmsh":
         # MSH 2.2: meshio 5.3.5 writes MSH 4.1 with several cell types only given Gmsh

@@ -1,0 +1,71 @@
+"""In-memory adapters: hexmap meshes to and from scikit-fem and meshio objects.
+
+The node orders are the only thing that differs: hexmap keeps VTK_HEXAHEDRON order
+(:mod:`hexmap.cell.reference`); meshio's linear hexahedra are in VTK order too; scikit-fem's
+``MeshHex`` numbers the 8 corners of its reference cube differently, and ``SKFEM_TO_VTK``
+(from scikit-fem's own meshio conversion) maps between them: VTK corner ``v`` is
+scikit-fem's corner ``SKFEM_TO_VTK[v]``.
+"""
+
+import numpy as np
+
+from hexmap.errors import InvalidArgumentError, MissingDependencyError
+from hexmap.mesh.mesh import Mesh
+
+#: (8,) int: VTK corner ``v`` of a hexahedron is scikit-fem ``MeshHex`` corner
+#: ``SKFEM_TO_VTK[v]`` (``skfem.io.meshio.HEX_MAPPING[:8]``).
+SKFEM_TO_VTK = np.array([0, 3, 6, 2, 1, 5, 7, 4], dtype=np.int64)
+
+
+def from_skfem(mesh, point_data=None, cell_data=None):
+    """A :class:`hexmap.Mesh` of a scikit-fem ``MeshHex`` (linear hexahedra).
+
+    ``hexmap.Mesh(m.p.T, m.t.T)`` would take scikit-fem's corner order for VTK's and find
+    every cell inverted; this reorders the corners.
+
+    Examples
+    --------
+    >>> import skfem, hexmap
+    >>> m = skfem.MeshHex.init_tensor([0, 1, 2], [0, 1], [0, 0.5, 1])
+    >>> mesh = hexmap.io.from_skfem(m)
+    >>> bool(hexmap.check_mesh(mesh, quality=False).ok), mesh.n_cells
+    (True, 4)
+    """
+    p = getattr(mesh, "p", None)
+    t = getattr(mesh, "t", None)
+    if p is None or t is None or np.asarray(t).shape[0] != 8:
+        raise InvalidArgumentError(f"`mesh` must be a scikit-fem MeshHex (linear hexahedra, "
+                                   f"t of shape (8, n)); got {type(mesh).__name__}.")
+    return Mesh(np.asarray(p, dtype=np.float64).T, np.asarray(t).T[:, SKFEM_TO_VTK],
+                point_data=point_data, cell_data=cell_data)
+
+
+def to_skfem(mesh):
+    """A scikit-fem ``MeshHex1`` of a :class:`hexmap.Mesh` (its hexahedra only)."""
+    try:
+        import skfem
+    except ImportError as exc:
+        raise MissingDependencyError("to_skfem needs scikit-fem: pip install scikit-fem") from exc
+    t = np.empty_like(mesh.cells)
+    t[:, SKFEM_TO_VTK] = mesh.cells
+    return skfem.MeshHex(np.ascontiguousarray(mesh.points.T), np.ascontiguousarray(t.T))
+
+
+def from_meshio(m, keep_other=True):
+    """A :class:`hexmap.Mesh` of a ``meshio.Mesh``: its hexahedron blocks are the cells,
+    other blocks go to ``other_cells`` (``keep_other``), numeric data are kept."""
+    from ._meshio import mesh_from_meshio
+    if not hasattr(m, "cells") or not hasattr(m, "points"):
+        raise InvalidArgumentError(f"`m` must be a meshio.Mesh; got {type(m).__name__}.")
+    return mesh_from_meshio(m, keep_other=keep_other)
+
+
+def to_meshio(mesh, other_cells="keep"):
+    """A ``meshio.Mesh`` of a :class:`hexmap.Mesh` (hexahedra first, then its other cells
+    with ``other_cells="keep"``)."""
+    from ._meshio import mesh_to_meshio
+    if not isinstance(mesh, Mesh):
+        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
+    if other_cells not in ("keep", "drop"):
+        raise InvalidArgumentError(f"`other_cells` must be 'keep' or 'drop'; got {other_cells!r}.")
+    return mesh_to_meshio(mesh, other_cells)

@@ -1,0 +1,71 @@
+"""hexmap meshes to and from scikit-fem and meshio objects: node orders and data."""
+
+import meshio
+import numpy as np
+import pytest
+import skfem
+import skfem.io.meshio as skfem_meshio
+
+import hexmap
+from hexmap.meshing.samples import projective_grid
+
+
+def skfem_mesh():
+    m = skfem.MeshHex.init_tensor(np.linspace(0, 1, 4), np.linspace(0, 2, 3), [0, 0.4, 1.0])
+    return m
+
+
+def test_from_skfem_matches_scikit_fems_own_vtk_order():
+    m = skfem_mesh()
+    mesh = hexmap.io.from_skfem(m)
+    np.testing.assert_array_equal(mesh.cells, skfem_meshio.to_meshio(m).cells_dict["hexahedron"])
+    assert hexmap.check_mesh(mesh, quality=False).ok
+    back = hexmap.io.to_skfem(mesh)
+    np.testing.assert_array_equal(back.t, m.t)
+    np.testing.assert_array_equal(back.p, m.p)
+
+
+def test_skfem_order_taken_as_vtk_is_refused_with_the_fix():
+    m = skfem_mesh()
+    with pytest.raises(hexmap.NotBirationalError, match="hexmap.io.from_skfem"):
+        hexmap.Locator(hexmap.Mesh(m.p.T, m.t.T))
+
+
+def test_skfem_and_hexmap_interpolate_alike():
+    # A Q1 field: scikit-fem's own probes and hexmap's trilinear sample agree.
+    m = skfem_mesh()
+    basis = skfem.Basis(m, skfem.ElementHex1())
+    u = basis.project(lambda x: 1 + x[0] * x[1] - 2 * x[2] ** 2)
+    pts = np.random.default_rng(0).uniform([0, 0, 0], [1, 2, 1], (200, 3))
+    want = basis.probes(pts.T) @ u
+    mesh = hexmap.io.from_skfem(m, point_data={"u": u})
+    got = hexmap.sample(mesh, pts, coords="trilinear")["u"]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+
+
+def test_meshio_round_trip_keeps_data_and_other_cells():
+    grid, _ = projective_grid((2, 2, 1), seed=3)
+    mesh = hexmap.Mesh(grid.points, grid.cells, point_data={"t": grid.points[:, 0]},
+                       cell_data={"m": np.arange(grid.n_cells, dtype=np.int32)},
+                       other_cells=[("triangle", [[0, 1, 3]])])
+    m = hexmap.io.to_meshio(mesh)
+    assert isinstance(m, meshio.Mesh)
+    assert [c.type for c in m.cells] == ["hexahedron", "triangle"]
+    back = hexmap.io.from_meshio(m)
+    np.testing.assert_array_equal(back.cells, mesh.cells)
+    np.testing.assert_array_equal(back.point_data["t"], mesh.point_data["t"])
+    np.testing.assert_array_equal(back.cell_data["m"], mesh.cell_data["m"])
+    assert back.other_cell_counts == {"triangle": 1}
+    assert hexmap.io.to_meshio(mesh, other_cells="drop").cells[-1].type == "hexahedron"
+
+
+def test_adapter_validators():
+    with pytest.raises(hexmap.InvalidArgumentError, match="scikit-fem MeshHex"):
+        hexmap.io.from_skfem(skfem.MeshTet())
+    with pytest.raises(hexmap.InvalidArgumentError, match="must be a meshio.Mesh"):
+        hexmap.io.from_meshio(object())
+    with pytest.raises(hexmap.InvalidArgumentError, match="must be a hexmap.Mesh"):
+        hexmap.io.to_meshio(object())
+    grid, _ = projective_grid((1, 1, 1))
+    with pytest.raises(hexmap.InvalidArgumentError, match="`other_cells` must be"):
+        hexmap.io.to_meshio(grid, other_cells="all")
