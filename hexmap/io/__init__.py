@@ -47,11 +47,14 @@ __all__ = ["from_skfem", "to_skfem", "from_meshio", "to_meshio", "read", "read_c
 
 _VTK_READ = (".vtu", ".vtk", ".vts", ".vti", ".vtr")
 _VTK_WRITE = (".vtu", ".vtk", ".vts")
-_MESHIO = (".msh", ".e", ".exo", ".ex2", ".xdmf", ".xmf", ".inp", ".med")
+from ._meshio import FORMATS as _MESHIO_FORMATS
+from ._meshio import READ_ONLY as _MESHIO_READ_ONLY
+
+_MESHIO = tuple(_MESHIO_FORMATS)
 #: Extensions :func:`read` accepts.
 READ_FORMATS = _VTK_READ + _MESHIO
 #: Extensions :func:`write` accepts.
-WRITE_FORMATS = _VTK_WRITE + _MESHIO
+WRITE_FORMATS = _VTK_WRITE + tuple(e for e in _MESHIO if e not in _MESHIO_READ_ONLY)
 
 
 def read(path, *, keep_other=True):

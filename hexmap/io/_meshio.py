@@ -42,7 +42,17 @@ FORMATS = {
     ".xdmf": ("xdmf", "h5py"), ".xmf": ("xdmf", "h5py"),
     ".inp": ("abaqus", None),
     ".med": ("med", "h5py"),
+    ".mesh": ("medit", None), ".meshb": ("medit", None),
+    ".dat": ("tecplot", None), ".tec": ("tecplot", None),
+    ".su2": ("su2", None), ".vol": ("netgen", None), ".avs": ("avsucd", None),
+    ".f3grid": ("flac3d", None), ".mdpa": ("mdpa", None), ".post": ("permas", None),
+    ".dato": ("permas", None),
+    # read only: meshio 5.3.5's writers of these fail on hexahedra with data
+    ".bdf": ("nastran", None), ".nas": ("nastran", None), ".fem": ("nastran", None),
+    ".cgns": ("cgns", "h5py"), ".ugrid": ("ugrid", None), ".h5m": ("h5m", "h5py"),
 }
+#: Extensions read but not written (meshio's writer cannot round-trip hexahedra there).
+READ_ONLY = (".bdf", ".nas", ".fem", ".cgns", ".ugrid", ".h5m")
 _NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
 #: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
 _UNWRITABLE = {"xdmf": {"vertex"}}
@@ -99,6 +109,9 @@ def _guarded(path, action):
             f"with `pip install {exc.name}`.") from None
     except (Exception, SystemExit) as exc:
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        said = [ln.strip() for ln in sink.getvalue().splitlines() if ln.strip()]
+        if said and (isinstance(exc, SystemExit) or detail.isdigit()):
+            detail = said[-1][:200]          # meshio printed its reason, then exited
         hint = ("the file is corrupt, truncated or not in the format its extension says"
                 if action == "read" else "check the mesh's data arrays and the folder")
         raise MeshFormatError(f"{path}: meshio could not {action} it ({detail}); {hint}.") from None
@@ -110,8 +123,18 @@ def _read_raw(path):
     fmt, module = FORMATS[path.suffix.lower()]
     _require(path, module)
     fix = _gmsh22_cell_data_fix() if fmt == "gmsh" else contextlib.nullcontext()
-    with _guarded(path, "read"), fix:
-        m = meshio.read(str(path), file_format=fmt)
+    try:
+        with _guarded(path, "read"), fix:
+            m = meshio.read(str(path), file_format=fmt)
+    except MeshFormatError as gmsh_error:
+        if fmt != "gmsh":
+            raise
+        try:                                 # .msh is also ANSYS/Fluent's extension
+            with _guarded(path, "read"):
+                m = meshio.read(str(path), file_format="ansys")
+        except MeshFormatError as ansys_error:
+            why = str(ansys_error).split("(", 1)[-1].split(")", 1)[0]
+            raise MeshFormatError(f"{gmsh_error} (read as ANSYS/Fluent instead: {why})") from None
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
         points = np.hstack([points, np.zeros((len(points), 1))])

@@ -1,0 +1,55 @@
+"""Every meshio format that holds hexahedra: written and read back (where meshio writes it),
+read only where meshio's writer cannot, and the reader's own reason in the error."""
+
+import meshio
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap.meshing.samples import projective_grid
+
+#: Formats hexmap writes through meshio and reads back with the same points and cells.
+ROUND_TRIP = [".mesh", ".meshb", ".dat", ".tec", ".su2", ".vol", ".avs", ".f3grid", ".mdpa",
+              ".post"]
+
+
+def sample():
+    grid, _ = projective_grid((2, 2, 1), seed=1)
+    return hexmap.Mesh(grid.points, grid.cells)
+
+
+@pytest.mark.parametrize("ext", ROUND_TRIP)
+def test_round_trip(tmp_path, ext):
+    mesh = sample()
+    path = tmp_path / f"m{ext}"
+    hexmap.write(path, mesh)
+    back = hexmap.read(path)
+    np.testing.assert_array_equal(back.cells, mesh.cells)
+    np.testing.assert_allclose(back.points, mesh.points, rtol=1e-12, atol=1e-12)
+    assert hexmap.check_mesh(back, quality=False).ok
+
+
+@pytest.mark.parametrize("ext", [".bdf", ".cgns", ".ugrid", ".h5m"])
+def test_read_only_formats_are_refused_for_writing(tmp_path, ext):
+    assert ext in hexmap.io.READ_FORMATS and ext not in hexmap.io.WRITE_FORMATS
+    with pytest.raises(hexmap.MeshFormatError, match="unknown output format"):
+        hexmap.write(tmp_path / f"m{ext}", sample())
+
+
+def test_medit_file_from_meshio(tmp_path):
+    grid = sample()
+    meshio.write(tmp_path / "m.mesh", meshio.Mesh(grid.points, [("hexahedron", grid.cells)]))
+    mesh = hexmap.read(tmp_path / "m.mesh")
+    assert mesh.n_cells == grid.n_cells
+    assert hexmap.Locator(mesh).locate(grid.corners.mean(axis=1)).cell_ids.tolist() == list(
+        range(grid.n_cells))
+
+
+def test_unreadable_msh_names_both_readers(tmp_path):
+    path = tmp_path / "bad.msh"
+    path.write_text("(0 \"not a gmsh file\")\n(10 (0 1 8 0))\n")
+    with pytest.raises(hexmap.MeshFormatError) as err:
+        hexmap.read(path)
+    text = str(err.value)
+    assert str(path) in text and "ANSYS/Fluent" in text
+    assert "could not read it (1)" not in text          # meshio's own reason, not its exit code
