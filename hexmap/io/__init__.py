@@ -11,7 +11,11 @@ Entry points
 - meshio: Gmsh ``.msh`` (reads MSH 4.1 and 2.2, writes 2.2), Exodus ``.e/.exo/.ex2``,
   XDMF ``.xdmf/.xmf``, Abaqus ``.inp``, MED ``.med`` (see ``hexmap/io/_meshio.py`` for
   what each keeps: Exodus drops cell data, Abaqus all data; Exodus needs netCDF4, XDMF and
-  MED need h5py).
+  MED need h5py); medit ``.mesh/.meshb``, Tecplot ``.dat/.tec``, SU2 ``.su2``, Netgen
+  ``.vol``, AVS-UCD ``.avs``, FLAC3D ``.f3grid``, MDPA ``.mdpa``, PERMAS ``.post/.dato``
+  (read, write); Nastran ``.bdf/.nas/.fem``, CGNS ``.cgns``, UGRID ``.ugrid``, H5M ``.h5m``
+  (read only: meshio's writers fail on hexahedra there).  A ``.msh`` that is not Gmsh is
+  read as ANSYS/Fluent.
 
 Binary files are exact.  ASCII legacy ``.vtk`` keeps about 11 significant digits (VTK's
 legacy writer); ASCII ``.vtu``/``.vts``/``.msh`` are exact.  ``.vtu``/``.vtk`` record a
