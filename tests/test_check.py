@@ -248,3 +248,14 @@ def test_quality_of_a_degenerate_cell_is_nan_not_verdicts_sentinel():
     sj = report.quality["scaled_jacobian"]
     assert sj[0] == pytest.approx(1.0) and np.isnan(sj[1])
     assert report.to_dict()["quality"]["scaled_jacobian"]["max"] == pytest.approx(1.0)
+
+
+def test_unreferenced_points_are_reported_not_a_problem():
+    mesh = samples.box_grid((2, 1, 1))
+    pts = np.concatenate([mesh.points, [[5.0, 5.0, 5.0], [6.0, 6.0, 6.0]]])
+    report = check_mesh(hexmap.Mesh(pts, mesh.cells), quality=False)
+    d = report.to_dict()
+    assert d["n_unreferenced_points"] == 2 and d["unreferenced_points"] == [12, 13]
+    assert report.ok
+    used_by_other = hexmap.Mesh(pts, mesh.cells, other_cells=[("line", [[12, 13]])])
+    assert check_mesh(used_by_other, quality=False).to_dict()["n_unreferenced_points"] == 0

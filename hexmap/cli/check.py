@@ -96,7 +96,8 @@ def summary(report, name):
     lines = [f"hexmap check {name}"]
     other = ", ".join(f"{v} {k}" for k, v in d["n_other_cells"].items()) or "none"
     lines.append(f"  hexahedra   {d['n_cells']:>10}   other cells (not checked): {other}")
-    lines.append(f"  points      {d['n_points']:>10}   duplicate points: {d['n_duplicate_points']}")
+    lines.append(f"  points      {d['n_points']:>10}   duplicate points: {d['n_duplicate_points']}, "
+                 f"unreferenced: {d['n_unreferenced_points']}")
     lines.append(f"  faces       {d['n_faces']:>10}   boundary {d['n_boundary_faces']}, interior "
                  f"{d['n_interior_faces']}, non-manifold {d['n_nonmanifold_faces']}")
     t = d["tolerances"]

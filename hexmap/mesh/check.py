@@ -69,6 +69,9 @@ class CheckReport:
         ``scaled_jacobian`` and ``volume`` from VTK, None when ``quality=False``.
     duplicate_ids, duplicate_of : (k,) int64
         Points that repeat an earlier point, and the point each repeats.
+    unreferenced_ids : (k,) int64
+        Points no cell uses (hexahedra or other cells).  Harmless for hexmap, but they make
+        a finite element system singular (scikit-fem, ...): reported, not a problem.
     config2_axis : (n,) int8
         For nonplanar cells where Theorem 3 applies instead (Configuration 2,
         :func:`hexmap.cell.quadric.classify_config2`), the reference axis (0 = s, 1 = t, 2 = u) of
@@ -269,6 +272,8 @@ class CheckReport:
             "n_inverted_cells": self.count(INVERTED),
             "n_degenerate_cells": self.count(DEGENERATE),
             "n_duplicate_points": int(self.duplicate_ids.size),
+            "n_unreferenced_points": int(self.unreferenced_ids.size),
+            "unreferenced_points": self.unreferenced_ids[:max_listed].tolist(),
             "duplicate_points": {"ids": self.duplicate_ids[:max_listed].tolist(),
                                  "of": self.duplicate_of[:max_listed].tolist()},
             "tolerances": asdict(self.tol),
@@ -423,6 +428,10 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
         q = cell_quality(mesh)
     report(95)
     dup, dup_of = _duplicates(mesh, tol)
+    used = np.zeros(mesh.n_points, dtype=bool)
+    used[mesh.cells] = True
+    for _, block in mesh.other_cells:
+        used[block] = True
     # Theorem 3: cells with one pair of non-planar (doubly ruled quadric) faces whose other
     # four face planes meet in one point still have a birational map, of type (1,1,2).
     config2_axis = np.full(n, -1, dtype=np.int8)
@@ -436,4 +445,5 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
                        other_cell_counts=mesh.other_cell_counts, faces=faces,
                        face_warp_abs=warp_abs, face_warp=warp_rel, face_status=face_status,
                        classification=cls, quality=q, duplicate_ids=dup, duplicate_of=dup_of,
-                       config2_axis=config2_axis, elapsed=time.perf_counter() - start)
+                       config2_axis=config2_axis, unreferenced_ids=np.flatnonzero(~used),
+                       elapsed=time.perf_counter() - start)
