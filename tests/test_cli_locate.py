@@ -378,3 +378,15 @@ def test_planarity_tol_for_meshes_far_from_the_origin(tmp_path, capsys):
     for c in "stu":
         np.testing.assert_allclose(theorem3[c], relaxed[c], rtol=0, atol=1e-6)
     assert main(args + ["--planarity-tol", "-1"]) == 2
+
+
+def test_skip_invalid_weights_are_explained(tmp_path, capsys):
+    from pathlib import Path
+    warped = Path(__file__).resolve().parents[1] / "data" / "warped.vtu"
+    assert main(["weights", str(warped), "-o", str(tmp_path / "w.vtu"), "--skip-invalid",
+                 "-q"]) == 1
+    capsys.readouterr()
+    assert main(["locate", str(tmp_path / "w.vtu"), str(warped.parent / "points.csv"),
+                 "-o", str(tmp_path / "l.csv"), "--weights", "weights"]) == 2
+    err = capsys.readouterr().err
+    assert "--skip-invalid" in err and "hexmap planarize" in err

@@ -167,6 +167,10 @@ def test_validation_errors():
         lat.move_plane("x", 0)
     with pytest.raises(InvalidArgumentError, match="out of range for family 'j'"):
         lat.move_plane("j", 5)
+    with pytest.raises(InvalidArgumentError, match=r"numbered 0\.\.2 \(the last is 2\)"):
+        lat.apply_edits([{"family": "k", "index": -1, "offset": 0.1}])
+    with pytest.raises(InvalidArgumentError, match="must be an integer"):
+        lat.move_plane("i", 1.5)
     with pytest.raises(InvalidArgumentError, match="`shape` must be 3 positive"):
         PlaneLattice.box((2, 0, 2), [0, 0, 0], [1, 1, 1])
     with pytest.raises(InvalidArgumentError, match="lower < upper"):

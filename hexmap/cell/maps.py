@@ -182,7 +182,7 @@ class BirationalMaps:
                 self._quadric = QuadricMaps.from_geometry(
                     corners[cand[keep]], weights[cand[keep]], sub_axes[keep], G[keep],
                     ok[keep], groups, tol=tol)
-        _refuse(theorem == 0, cls, weights_given)
+        _refuse(theorem == 0, cls, weights_given, weights)
         self.corners, self.weights, self.tol = corners, weights, tol
         self.theorem, self.axis = theorem, axis
         self.origin = np.ascontiguousarray(corners[:, 0, :])
@@ -312,14 +312,18 @@ def _subset_groups(groups, keep):
     return out
 
 
-def _refuse(bad, cls, weights_given):
+def _refuse(bad, cls, weights_given, weights=None):
     """NotBirationalError naming the first cells of mask ``bad`` and why, unless none."""
     ids = np.flatnonzero(bad)
     if ids.size == 0:
         return
     first = ", ".join(f"{c} ({cls.reason(c)})" for c in ids[:3])
     more = f" and {ids.size - 3} more" if ids.size > 3 else ""
-    if weights_given:
+    if weights_given and np.isnan(weights[ids]).any(axis=1).all():
+        why = ("their weights are NaN, as `hexmap weights --skip-invalid` writes them for cells "
+               "that have none: those cells are outside Configurations 1 and 2; make them "
+               "planar (`hexmap planarize`) or remove them")
+    elif weights_given:
         why = ("the weights are not birational there: the cell is outside Configurations 1 "
                "and 2, or its weights are of neither theorem's form; compute them with "
                "`hexmap weights --theorem auto` (CLI) or hexmap.assign_weights (library)")

@@ -296,9 +296,7 @@ class PlaneLattice:
     def with_plane(self, family, index, plane):
         """A new lattice with plane ``index`` of ``family`` replaced by ``(4,)`` ``plane``."""
         f = _family(family)
-        if not -len(self.planes[f]) <= index < len(self.planes[f]):
-            raise InvalidArgumentError(f"plane index {index} is out of range for family "
-                                       f"{FAMILIES[f]!r} (0..{len(self.planes[f]) - 1}).")
+        index = _plane_index(index, len(self.planes[f]), FAMILIES[f])
         fams = [p.copy() for p in self.planes]
         fams[f][index] = plane
         return PlaneLattice(fams)
@@ -315,11 +313,9 @@ class PlaneLattice:
         if tilt.shape != (3,) or not np.isfinite(tilt).all() or not np.isfinite(offset):
             raise InvalidArgumentError(f"`tilt` must be 3 finite numbers and `offset` finite; "
                                        f"got tilt {tilt.tolist()}, offset {offset}.")
-        if not -len(self.planes[f]) <= index < len(self.planes[f]):
-            raise InvalidArgumentError(f"plane index {index} is out of range for family "
-                                       f"{FAMILIES[f]!r} (0..{len(self.planes[f]) - 1}).")
+        index = _plane_index(index, len(self.planes[f]), FAMILIES[f])
         plane = self.planes[f][index]
-        anchor = self.points[self.ijk[:, f] == (index % len(self.planes[f]))].mean(axis=0)
+        anchor = self.points[self.ijk[:, f] == index].mean(axis=0)
         n = plane[1:] + tilt
         norm = np.linalg.norm(n)
         if norm == 0:
@@ -344,6 +340,19 @@ class PlaneLattice:
 
     def __repr__(self):
         return f"PlaneLattice(shape={self.shape}, {self.n_points} points)"
+
+
+def _plane_index(index, count, family):
+    """``index`` as a plane number ``0..count-1``; negative numbers are refused (in an edits
+    file ``-1`` is more often a typo than "the last plane")."""
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise InvalidArgumentError(f"plane index must be an integer 0..{count - 1} for family "
+                                   f"{family!r}; got {index!r}.")
+    if not 0 <= index < count:
+        raise InvalidArgumentError(f"plane index {index} is out of range for family {family!r}: "
+                                   f"planes are numbered 0..{count - 1} (the last is "
+                                   f"{count - 1}).")
+    return int(index)
 
 
 def _check_shape(shape):
