@@ -68,14 +68,8 @@ def read_object(path):
     from hexmap.errors import MeshFileNotFoundError, MeshFormatError
     if not Path(path).exists():
         raise MeshFileNotFoundError(f"{path}: object file not found; check the path.")
-    try:
-        ds = pv.read(str(path))
-    except Exception as exc:    # pyvista/meshio raise assorted builtins on bad files
-        raise MeshFormatError(f"{path}: could not read it as a mesh or surface ({exc}).") \
-            from exc
-    if isinstance(ds, pv.MultiBlock):
-        raise MeshFormatError(f"{path}: holds {len(ds)} blocks; give one dataset (merge or "
-                              "extract the block first).")
+    from hexmap.io import read_vtk
+    ds = read_vtk(path)
     if isinstance(ds, (pv.ImageData, pv.RectilinearGrid)):
         ds = ds.cast_to_structured_grid()
     if ds.n_points == 0:

@@ -68,17 +68,14 @@ def _rotate_arg(values):
 
 
 def _object_points(path):
-    from hexmap.errors import MeshFileNotFoundError, MeshFormatError
+    from hexmap.errors import MeshFileNotFoundError
     from hexmap.io import read_points
     if not os.path.exists(path):
         raise MeshFileNotFoundError(f"{path}: object file not found; check the path.")
     if path.lower().endswith((".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts")):
         return read_points(path)
-    import pyvista as pv
-    try:
-        data = pv.read(path)
-    except Exception as exc:     # pyvista/meshio raise assorted builtins on bad files
-        raise MeshFormatError(f"{path}: could not read it ({exc}).") from exc
+    from hexmap.io import read_vtk
+    data = read_vtk(path)
     return np.asarray(data.points, dtype=np.float64)
 
 

@@ -2,12 +2,17 @@
 
 Each subcommand module ``hexmap.cli.<verb>`` defines ``add_arguments(parser)`` and
 ``run(args) -> int``.  Exit codes: 0 success / every cell passes, 1 problems found,
-2 could not run (bad arguments, unreadable or invalid input).
+2 could not run (bad arguments, unreadable or invalid input, and anything unexpected:
+one line on stderr, ``--debug`` adds the traceback), 130 interrupted, 143 terminated
+(SIGTERM; temporary outputs are removed, previous outputs left as they were).
 """
 
 import argparse
 import importlib
+import os
+import signal
 import sys
+import traceback
 
 #: verb -> one-line help.  Modules are imported only when their verb is used.
 VERBS = {
@@ -50,38 +55,113 @@ class _Parser(argparse.ArgumentParser):
 def build_parser():
     parser = _Parser(prog="hexmap", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="store_true", help="print versions and exit")
+    parser.add_argument("--debug", action="store_true",
+                        help="on an unexpected error, print its traceback after the one-line "
+                             "message (exit code 2 either way)")
     sub = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
     for verb, help_ in VERBS.items():
         p = sub.add_parser(verb, help=help_, description=help_)
         p.set_defaults(_verb=verb)
         importlib.import_module(f"hexmap.cli.{verb}").add_arguments(p)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="on an unexpected error, also print its traceback")
     return parser
 
 
-def main(argv=None):
-    """Run the command line; returns the exit code."""
-    from hexmap.errors import HexmapError
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``with`` block (temporary outputs
+    included) unwinds before the process exits."""
 
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def _input_sizes(args):
+    """``"a.vtu (12,345 bytes), ..."``: the existing files among the parsed arguments."""
+    found = []
+    for value in vars(args).values():
+        for v in value if isinstance(value, (list, tuple)) else [value]:
+            if isinstance(v, (str, os.PathLike)) and os.path.isfile(v):
+                found.append(f"{v} ({os.path.getsize(v):,} bytes)")
+    return ", ".join(dict.fromkeys(found)) or "no input files"
+
+
+def _memory_limit():
+    import resource
+    soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if soft != resource.RLIM_INFINITY:
+        return f"the address-space limit of {soft / 2**30:.1f} GiB"
+    try:
+        ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        return f"the machine's {ram / 2**30:.1f} GiB of memory"
+    except (ValueError, OSError):
+        return "the available memory"
+
+
+def main(argv=None):
+    """Run the command line; returns the exit code.
+
+    The contract, enforced here for every verb: 0 success, 1 problems found (a finding),
+    2 could not run — a :class:`~hexmap.errors.HexmapError`, a ``MemoryError`` (with the
+    inputs' sizes and the limit hit) or any other exception, each as one line on stderr
+    (``--debug`` adds the traceback) — 130 interrupted, 143 terminated by SIGTERM.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
-        return int(exc.code or 0)
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
     if args.version:
         print(_versions())
         return 0
     if not getattr(args, "_verb", None):
         parser.print_help(sys.stderr)
         return 2
-    module = importlib.import_module(f"hexmap.cli.{args._verb}")
+    previous = None
+    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        try:
+            previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        except ValueError:              # not the main thread: leave SIGTERM alone
+            previous = None
     try:
-        return int(module.run(args) or 0)
+        return _run(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args):
+    from hexmap.errors import HexmapError
+
+    verb = args._verb
+    try:
+        module = importlib.import_module(f"hexmap.cli.{verb}")
+        code = module.run(args)
+        return int(code or 0)
     except HexmapError as exc:
-        print(f"hexmap {args._verb}: error: {exc}", file=sys.stderr)
-        return 2
+        message = str(exc)
+    except MemoryError:
+        message = (f"out of memory (MemoryError) with inputs {_input_sizes(args)}: the work "
+                   f"needs more than {_memory_limit()}; use smaller inputs or chunks "
+                   "(--chunk-size where the verb has it), or a machine with more memory.")
     except KeyboardInterrupt:
-        print(f"hexmap {args._verb}: interrupted", file=sys.stderr)
+        print(f"hexmap {verb}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"hexmap {verb}: terminated (SIGTERM); no output was replaced", file=sys.stderr)
+        return 143
+    except BrokenPipeError:
+        return 2
+    except Exception as exc:            # noqa: BLE001 - the exit-code contract: 2, one line
+        text = " ".join(str(exc).split())[:300] or "(no message)"
+        message = (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an "
+                   "input it does not recognise as invalid — rerun with --debug for the "
+                   "traceback and report it.")
+    print(f"hexmap {verb}: error: {message}", file=sys.stderr)
+    if getattr(args, "debug", False):
+        traceback.print_exc(file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

@@ -182,8 +182,8 @@ def iter_params(path, chunk_size=1 << 20):
                         yield t[:, cols]
         tables = csv_tables()
     elif suffix == ".vtp":
-        import pyvista as pv
-        data = pv.read(str(p))
+        from hexmap.io import read_vtk
+        data = read_vtk(p)
         kind, names = kind_of(list(data.point_data.keys()))
         tables = iter([np.column_stack([np.asarray(data.point_data[n]) for n in names])])
     else:

@@ -40,7 +40,8 @@ from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 
 __all__ = ["read", "read_cells", "read_surface", "write", "write_tets", "is_surface_file",
-           "SURFACE_SUFFIXES", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista", "read_points",
+           "SURFACE_SUFFIXES", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista",
+           "read_points", "read_vtk",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]
 
@@ -194,6 +195,14 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
         writer(tmp, mesh, suffix, other_cells=other_cells, binary=binary, path=path)
 
 
+def read_vtk(path):
+    """A pyvista dataset of any file VTK or pyvista reads (``.vtu``, ``.vtp``, ``.stl``, ...),
+    read in an isolated child process: a file that crashes or warns VTK's reader raises
+    :class:`~hexmap.errors.MeshFormatError` instead of taking the process down."""
+    from ._vtk import read_vtk as _read
+    return _read(existing_file(path))
+
+
 def to_pyvista(mesh, other_cells="keep"):
     """``pyvista.UnstructuredGrid`` of ``mesh``: hexahedra are cells ``0..n-1`` (VTK type
     12), then the other cells if ``other_cells="keep"``; point and cell data attached."""
@@ -228,10 +237,8 @@ def write_like(path, template, point_arrays, protect=()):
     if suffix not in LIKE_FORMATS or suffix != template.suffix.lower():
         raise MeshFormatError(f"{path}: write_like keeps the template's format; give a "
                               f"{template.suffix} file (supported: {', '.join(LIKE_FORMATS)}).")
-    try:
-        grid = pv.read(str(template))
-    except Exception as exc:    # VTK/pyvista raise many types; name the file instead
-        raise MeshFormatError(f"{template}: could not be read by VTK ({exc}).") from exc
+    from ._vtk import read_vtk
+    grid = read_vtk(template)
     for name, values in point_arrays.items():
         values = np.asarray(values)
         if len(values) != grid.n_points:

@@ -57,7 +57,12 @@ def _csv_chunks(path, chunk_size):
         delim = "," if "," in first else None
         fields = [f.strip() for f in first.split(delim)]
         columns, named, pending, n_names = [0, 1, 2], False, [first], None
-        if not all(_is_number(f) for f in fields):       # a header line
+        numeric = [_is_number(f) for f in fields]
+        if any(numeric) and not all(numeric):
+            raise MeshFormatError(f"{path}: line {lineno} mixes numbers and text ({fields}); a "
+                                  "header names every column (x,y,z) and a data row is all "
+                                  "decimal numbers — fix that line.")
+        if not any(numeric):                            # a header line
             names = [f.lower().strip('"\'') for f in fields]
             n_names = len(names)
             if all(c in names for c in "xyz"):
@@ -168,12 +173,18 @@ def _raw_chunks(path, chunk_size):
     path = Path(path)
     if not path.exists():
         raise MeshFileNotFoundError(f"{path}: points file not found; check the path.")
+    if path.is_dir():
+        raise MeshFormatError(f"{path}: is a folder, not a points file.")
     chunk_size = int(chunk_size)
     if chunk_size < 1:
         raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        return _csv_chunks(path, chunk_size)
+        try:
+            k, chunks = _csv_chunks(path, chunk_size)
+        except UnicodeDecodeError as exc:
+            raise _not_utf8(path, exc) from None
+        return k, _utf8_guarded(path, chunks)
     if suffix == ".npy":
         return _npy_chunks(path, chunk_size)
     if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
@@ -188,6 +199,19 @@ def _raw_chunks(path, chunk_size):
         return len(pts), (pts[a:a + chunk_size] for a in range(0, max(len(pts), 1), chunk_size))
     raise MeshFormatError(f"{path}: unknown points format {suffix or '(no extension)'!r}; "
                           f"hexmap reads points from {', '.join(POINT_READ_FORMATS)}.")
+
+
+def _not_utf8(path, exc):
+    return MeshFormatError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                           f"offset {exc.start} of a block); a CSV points file must be UTF-8 "
+                           "or ASCII — re-export it as UTF-8.")
+
+
+def _utf8_guarded(path, chunks):
+    try:
+        yield from chunks
+    except UnicodeDecodeError as exc:
+        raise _not_utf8(path, exc) from None
 
 
 def _check_finite(path, pts, first_row=0):

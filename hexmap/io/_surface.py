@@ -55,8 +55,13 @@ def read_surface(path):
     points : (p, 3) float
     faces : (f, 3) int
     """
-    import pyvista as pv
+    from ._guard import isolated
     path = existing_file(path, "surface")
+    return isolated(_read_surface_here, path, path=path)
+
+
+def _read_surface_here(path):
+    import pyvista as pv
     try:
         data, vtk_said = _read_quietly(pv, path)
     except Exception as exc:   # pyvista raises bare ValueError/IOError on unknown content

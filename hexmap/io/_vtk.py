@@ -50,8 +50,9 @@ def type_id(name):
 
 
 @contextlib.contextmanager
-def _vtk_errors(path, action="read"):
-    """Capture VTK's error text while the block runs; raise MeshFormatError if any."""
+def _vtk_errors(path, action="read", warnings=False):
+    """Capture VTK's error text while the block runs; raise MeshFormatError if any (and on
+    any warning too with ``warnings=True``: a reader that warns has read garbage)."""
     import vtk
     window = vtk.vtkStringOutputWindow()
     previous = vtk.vtkOutputWindow.GetInstance()
@@ -64,8 +65,9 @@ def _vtk_errors(path, action="read"):
         vtk.vtkOutputWindow.SetInstance(previous)
         vtk.vtkLogger.SetStderrVerbosity(verbosity)
     text = window.GetOutput()
-    if "ERROR" in text:
-        lines = [ln.strip() for ln in text.splitlines() if ln.strip() and "ERROR" not in ln]
+    if "ERROR" in text or (warnings and "Warning" in text):
+        lines = [ln.strip() for ln in text.splitlines()
+                 if ln.strip() and "ERROR" not in ln and not ln.startswith("Warning")]
         detail = lines[0].split("): ", 1)[-1] if lines else "VTK reported an error"
         hint = ("the file is corrupt, truncated or not a VTK file of this kind" if action == "read"
                 else "check the folder is writable and has space")
@@ -83,14 +85,28 @@ _READERS = {
 
 
 def read_dataset(path):
-    """The VTK dataset in a ``.vtu/.vts/.vti/.vtr/.vtp/.vtk`` file (format by extension)."""
+    """The VTK dataset in a ``.vtu/.vts/.vti/.vtr/.vtp/.vtk`` file (format by extension).
+
+    The file is checked first (:func:`hexmap.io._guard.precheck_xml`) and read by VTK in an
+    isolated child process (:func:`hexmap.io._guard.isolated`): a file that crashes VTK's
+    C++ reader, or makes it warn (a reader that warns has read garbage), raises
+    :class:`MeshFormatError`.  The arrays come back and are assembled into a new dataset.
+    """
+    from ._guard import isolated, precheck_xml
+    suffix = path.suffix.lower()
+    if suffix != ".vtk":
+        precheck_xml(path)
+    return _from_parts(isolated(_read_parts, path, path=path))
+
+
+def _read_in_process(path):
     import vtk
     suffix = path.suffix.lower()
     reader = getattr(vtk, _READERS[suffix])()
     if suffix != ".vtk" and not reader.CanReadFile(str(path)):
         raise MeshFormatError(f"{path}: not a readable VTK XML {suffix} file (wrong content "
                               "for its extension, or corrupt); check how it was written.")
-    with _vtk_errors(path):
+    with _vtk_errors(path, warnings=True):
         reader.SetFileName(str(path))
         if suffix == ".vtk":
             reader.ReadAllScalarsOn()
@@ -103,6 +119,205 @@ def read_dataset(path):
         raise MeshFormatError(f"{path}: VTK found no dataset in it; the file is corrupt or "
                               "not a VTK file.")
     return data
+
+
+def _np(vtk_array):
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    return None if vtk_array is None else vtk_to_numpy(vtk_array)
+
+
+def _narrow(ids):
+    """int64 ids as int32 when they fit: half the bytes to send back from the child."""
+    if ids is not None and ids.dtype == np.int64 and len(ids) and \
+            -2**31 <= ids.min() and ids.max() < 2**31:
+        return ids.astype(np.int32)
+    return ids
+
+
+def _attribute_parts(attributes):
+    out = []
+    role = getattr(attributes, "IsArrayAnAttribute", lambda i: -1)
+    for i in range(attributes.GetNumberOfArrays()):
+        arr = attributes.GetArray(i)          # None for string / variant arrays: dropped
+        if arr is not None:
+            out.append((arr.GetName(), _np(arr), role(i)))
+    return out
+
+
+def read_vtk(path):
+    """A pyvista dataset of any file VTK or pyvista reads (by extension), read in isolation
+    like :func:`read_dataset`: for objects and templates that are not hex meshes."""
+    import pyvista as pv
+    if path.suffix.lower() in _READERS:
+        return pv.wrap(read_dataset(path))
+    from ._guard import isolated
+    return pv.wrap(_from_parts(isolated(_read_parts, path, True, path=path)))
+
+
+def _read_with_pyvista(path):
+    import pyvista as pv
+    try:
+        with _vtk_errors(path, warnings=True):
+            ds = pv.read(str(path))
+    except MeshFormatError:
+        raise
+    except Exception as exc:    # pyvista/meshio raise assorted builtins on bad files
+        raise MeshFormatError(f"{path}: could not read it ({type(exc).__name__}: "
+                              f"{' '.join(str(exc).split())[:200]}).") from None
+    if isinstance(ds, pv.MultiBlock):
+        raise MeshFormatError(f"{path}: holds {len(ds)} blocks; give one dataset (merge or "
+                              "extract the block first).")
+    return ds
+
+
+def _read_parts(path, any_format=False):
+    """Run in the isolated child: read ``path`` and take the dataset apart into arrays."""
+    ds = _read_with_pyvista(path) if any_format else _read_in_process(path)
+    kind = ds.GetClassName()
+    parts = {"kind": kind, "point_data": _attribute_parts(ds.GetPointData()),
+             "cell_data": _attribute_parts(ds.GetCellData()),
+             "field_data": _attribute_parts(ds.GetFieldData())}
+    if kind in ("vtkUnstructuredGrid", "vtkStructuredGrid", "vtkPolyData"):
+        pts = ds.GetPoints()
+        parts["points"] = (_np(pts.GetData()) if pts is not None
+                           else np.zeros((0, 3), np.float64))
+    if kind == "vtkUnstructuredGrid":
+        cells = ds.GetCells()
+        parts["types"] = _np(ds.GetCellTypesArray()) if ds.GetNumberOfCells() else \
+            np.zeros(0, np.uint8)
+        parts["offsets"] = _narrow(_np(cells.GetOffsetsArray()))
+        parts["connectivity"] = _narrow(_np(cells.GetConnectivityArray()))
+    elif kind == "vtkPolyData":
+        for name in ("Verts", "Lines", "Polys", "Strips"):
+            ca = getattr(ds, f"Get{name}")()
+            parts[name] = (_np(ca.GetOffsetsArray()), _np(ca.GetConnectivityArray()))
+    elif kind == "vtkStructuredGrid":
+        parts["extent"] = ds.GetExtent()
+    elif kind == "vtkImageData":
+        parts["extent"] = ds.GetExtent()
+        parts["origin"] = ds.GetOrigin()
+        parts["spacing"] = ds.GetSpacing()
+        m = ds.GetDirectionMatrix()
+        parts["direction"] = [m.GetElement(i, j) for i in range(3) for j in range(3)]
+    elif kind == "vtkRectilinearGrid":
+        parts["extent"] = ds.GetExtent()
+        parts["coordinates"] = [_np(ds.GetXCoordinates()), _np(ds.GetYCoordinates()),
+                                _np(ds.GetZCoordinates())]
+    else:
+        raise MeshFormatError(f"{path}: holds a {kind}, which hexmap does not read.")
+    if "extent" in parts:
+        e = parts["extent"]
+        parts["dimensions"] = tuple(max(e[2 * i + 1] - e[2 * i] + 1, 0) for i in range(3))
+    _check_declared(path, parts)
+    return parts
+
+
+def _check_declared(path, parts):
+    """What was read must agree with itself: array lengths against point and cell counts."""
+    n_pts = len(parts["points"]) if "points" in parts else None
+    if "dimensions" in parts:
+        n_grid = int(np.prod(parts["dimensions"]))
+        n_pts = n_grid if n_pts is None else n_pts
+        if n_pts != n_grid:
+            raise MeshFormatError(f"{path}: the grid declares {n_grid} points but holds "
+                                  f"{n_pts}; the file is corrupt.")
+    if "coordinates" in parts:
+        for axis, (c, d) in enumerate(zip(parts["coordinates"], parts["dimensions"])):
+            if c is None or len(c) != d:
+                raise MeshFormatError(f"{path}: the rectilinear grid declares {d} "
+                                      f"{'xyz'[axis]} coordinates but holds "
+                                      f"{0 if c is None else len(c)}; the file is corrupt.")
+            if c.dtype.kind == "f" and not np.isfinite(c).all():
+                raise MeshFormatError(f"{path}: {'xyz'[axis]} coordinates hold NaN or "
+                                      "infinity; the file is corrupt.")
+    if "spacing" in parts:
+        values = np.array([*parts["spacing"], *parts["origin"], *parts["direction"]])
+        if not np.isfinite(values).all() or min(parts["spacing"]) <= 0:
+            raise MeshFormatError(f"{path}: the image's origin {parts['origin']}, spacing "
+                                  f"{parts['spacing']} or direction is not finite and "
+                                  "positive; the file is corrupt.")
+    if "offsets" in parts:
+        off, conn, types = parts["offsets"], parts["connectivity"], parts["types"]
+        n_cells = len(types)
+        if n_cells and (off is None or len(off) != n_cells + 1 or off[0] != 0
+                        or np.any(np.diff(off) < 0) or off[-1] != len(conn)):
+            raise MeshFormatError(f"{path}: the cell offsets do not match the {n_cells} "
+                                  "cells and their connectivity; the file is corrupt.")
+    if n_pts is not None:
+        n_cells = _cell_count(parts)
+        for where, rows, arrays in (("point", n_pts, parts["point_data"]),
+                                    ("cell", n_cells, parts["cell_data"])):
+            for name, arr, _ in arrays:
+                if rows is not None and len(arr) != rows:
+                    raise MeshFormatError(f"{path}: {where} array {name!r} has {len(arr)} "
+                                          f"rows for {rows} {where}s; the file is corrupt.")
+
+
+def _cell_count(parts):
+    if "types" in parts:
+        return len(parts["types"])
+    if "dimensions" in parts:
+        return int(np.prod([max(d - 1, 1) for d in parts["dimensions"]]))
+    if "Verts" in parts:
+        return sum(max(len(parts[k][0]) - 1, 0) for k in ("Verts", "Lines", "Polys", "Strips")
+                   if parts[k][0] is not None)
+    return None
+
+
+def _cell_array(offsets, connectivity):
+    import vtk
+    from vtkmodules.util.numpy_support import numpy_to_vtkIdTypeArray
+    ca = vtk.vtkCellArray()
+    if offsets is None or len(offsets) == 0:
+        return ca
+    ca.SetData(numpy_to_vtkIdTypeArray(np.ascontiguousarray(offsets, dtype=np.int64), deep=0),
+               numpy_to_vtkIdTypeArray(np.ascontiguousarray(connectivity, dtype=np.int64),
+                                       deep=0))
+    return ca
+
+
+def _vtk_array(name, arr):
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    out = numpy_to_vtk(np.ascontiguousarray(arr), deep=0)
+    out.SetName(name)
+    return out
+
+
+def _from_parts(parts):
+    """The VTK dataset that :func:`_read_parts` took apart."""
+    import vtk
+    kind = parts["kind"]
+    ds = getattr(vtk, kind)()
+    if "points" in parts:
+        pts = vtk.vtkPoints()
+        pts.SetData(_vtk_array("Points", parts["points"].reshape(-1, 3)))
+        ds.SetPoints(pts)
+    if kind == "vtkUnstructuredGrid":
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        types = numpy_to_vtk(np.ascontiguousarray(parts["types"], dtype=np.uint8), deep=1,
+                             array_type=vtk.VTK_UNSIGNED_CHAR)
+        ds.SetCells(types, _cell_array(parts["offsets"], parts["connectivity"]))
+    elif kind == "vtkPolyData":
+        for name in ("Verts", "Lines", "Polys", "Strips"):
+            getattr(ds, f"Set{name}")(_cell_array(*parts[name]))
+    elif kind == "vtkStructuredGrid":
+        ds.SetExtent(*parts["extent"])
+    elif kind == "vtkImageData":
+        ds.SetExtent(*parts["extent"])
+        ds.SetOrigin(*parts["origin"])
+        ds.SetSpacing(*parts["spacing"])
+        ds.SetDirectionMatrix(*parts["direction"])
+    elif kind == "vtkRectilinearGrid":
+        ds.SetExtent(*parts["extent"])
+        for axis, c in zip("XYZ", parts["coordinates"]):
+            getattr(ds, f"Set{axis}Coordinates")(_vtk_array(axis, c))
+    for key, attributes in (("point_data", ds.GetPointData()), ("cell_data", ds.GetCellData()),
+                            ("field_data", ds.GetFieldData())):
+        for name, arr, role in parts[key]:
+            attributes.AddArray(_vtk_array(name, arr))
+            if role >= 0 and name:             # active scalars, rational weights, ...
+                attributes.SetActiveAttribute(name, role)
+    return ds
 
 
 def _arrays(attributes):

@@ -1,0 +1,293 @@
+"""Untrusted files never take the process down.
+
+VTK's C++ readers trust what a file declares: a corrupt legacy cell count is a SIGSEGV, a
+huge ``NumberOfPoints`` or zlib block header a ``std::bad_alloc`` abort, a wrong
+``header_type`` a SIGFPE, deep XML nesting a stack overflow.  Two layers stop that:
+
+1. :func:`precheck_xml` — cheap checks in this process before any C++ reader sees the file:
+   the XML prologue's nesting depth, ``header_type`` and ``compressor`` values, and the
+   declared ``NumberOfPoints`` / ``NumberOfCells`` against what the file's size can hold.
+2. :func:`isolated` — the read itself runs in a forked child under an address-space cap.
+   The child sends its result back through an anonymous in-memory file (``memfd``) (zero-copy ``mmap`` in
+   the parent); its death by a signal, or its exhausting the cap, becomes one
+   :class:`~hexmap.errors.MeshFormatError` naming the file, and whatever it printed on
+   stderr is kept out of the user's terminal (its last line goes into the message).
+
+The child is forked (no re-import), so the cost is one copy of the arrays read; measured
+in ``bench/bench_guard.py``.  ``HEXMAP_ISOLATE=0`` reads in-process (for benchmarks and
+debugging only: a hostile file can then crash the process).
+"""
+
+import mmap
+import os
+import pickle
+import re
+import resource
+import signal
+import struct
+import sys
+import tempfile
+
+from hexmap.errors import HexmapError, MeshFormatError
+
+#: Deepest XML element nesting accepted (VTK files use 5; XDMF about 8).
+MAX_XML_DEPTH = 64
+#: zlib cannot compress by more than about 1032:1; with slack for headers and base64.
+MAX_COMPRESSION = 1100
+#: Fraction of physical memory the child may map (its address-space cap).
+CHILD_MEMORY_FRACTION = 0.8
+_ALIGN = 64
+
+
+def _enabled():
+    return os.environ.get("HEXMAP_ISOLATE", "1") != "0" and hasattr(os, "fork")
+
+
+def _fork():
+    """``os.fork()`` with SIGTERM ignored across it: numba's GNU OpenMP pool, once used,
+    sends every forked child SIGTERM from its at-fork handler.  The child never runs numba,
+    so it restores the default disposition and goes on."""
+    previous = signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    pid = os.fork()
+    if pid == 0:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    else:
+        signal.signal(signal.SIGTERM, previous)
+    return pid
+
+
+def _physical_memory():
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 36
+
+
+def _scratch_file(name):
+    """An anonymous file in memory (``memfd``): no name, nothing to clean up."""
+    if hasattr(os, "memfd_create"):
+        return os.memfd_create(f"hexmap-{name}", 0)
+    fh = tempfile.TemporaryFile()
+    return os.dup(fh.fileno())
+
+
+def _signal_name(num):
+    try:
+        return signal.Signals(num).name
+    except ValueError:
+        return f"signal {num}"
+
+
+def _child(fn, args, out_fd, err_fd):
+    """Run ``fn(*args)`` and write ``(ok, value)`` pickled to ``out_fd``; never returns."""
+    code = 0
+    try:
+        os.dup2(err_fd, 2)                     # C++ abort messages go to the scratch file
+        _fresh_heap()
+        limit = int(_physical_memory() * CHILD_MEMORY_FRACTION)
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        if soft == resource.RLIM_INFINITY or soft > limit:
+            cap = limit if hard == resource.RLIM_INFINITY else min(limit, hard)
+            resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+        try:
+            result = (True, fn(*args))
+        except HexmapError as exc:
+            result = (False, exc)
+        except MemoryError:
+            result = (False, MemoryError())
+        except Exception as exc:            # an unexpected error: report it by type and text
+            result = (False, MeshFormatError(f"{type(exc).__name__}: {exc}"))
+        buffers = []
+        meta = pickle.dumps(result, protocol=5, buffer_callback=buffers.append)
+        _write_frames(out_fd, meta, buffers)
+    except BaseException as exc:               # noqa: BLE001 - the child must never return
+        code = 3
+        try:
+            os.write(2, f"{type(exc).__name__}: {exc}\n".encode())
+        except BaseException:                  # noqa: BLE001
+            pass
+    finally:
+        os._exit(code)
+
+
+def _fresh_heap():
+    """Large allocations from fresh pages: reusing the parent's freed heap would copy every
+    page on write (fork's copy-on-write), which costs more than the read's own work."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None)
+        libc.mallopt(-3, 1 << 20)             # M_MMAP_THRESHOLD: 1 MiB, fixed
+    except (OSError, AttributeError):
+        pass
+
+
+def _write_frames(fd, meta, buffers):
+    raws = [b.raw() for b in buffers]
+    head = struct.pack("<QQ", len(meta), len(raws)) + b"".join(
+        struct.pack("<Q", r.nbytes) for r in raws)
+    _write_all(fd, head + meta)
+    pos = len(head) + len(meta)
+    for r in raws:
+        pad = -pos % _ALIGN
+        _write_all(fd, b"\0" * pad)
+        _write_all(fd, r)
+        pos += pad + r.nbytes
+
+
+def _write_all(fd, data):
+    view = memoryview(data).cast("B")
+    while view.nbytes:
+        view = view[os.write(fd, view):]
+
+
+def _read_frames(fd):
+    size = os.fstat(fd).st_size
+    if size < 16:
+        raise EOFError
+    mm = mmap.mmap(fd, size, access=mmap.ACCESS_COPY)   # private: arrays come back writable
+    n_meta, n_buf = struct.unpack_from("<QQ", mm, 0)
+    sizes = struct.unpack_from(f"<{n_buf}Q", mm, 16)
+    pos = 16 + 8 * n_buf
+    meta = bytes(mm[pos:pos + n_meta])
+    pos += n_meta
+    view, buffers = memoryview(mm), []
+    for n in sizes:
+        pos += -pos % _ALIGN
+        buffers.append(view[pos:pos + n])
+        pos += n
+    return pickle.loads(meta, buffers=buffers)
+
+
+def isolated(fn, *args, path, action="read"):
+    """``fn(*args)`` run in a forked child; its result (picklable) is returned here.
+
+    A :class:`HexmapError` raised in the child is raised again here; the child's death (a
+    signal, the memory cap) becomes a :class:`MeshFormatError` naming ``path``.
+    ``HEXMAP_ISOLATE=0``: ``fn(*args)`` in this process.
+    """
+    if not _enabled():
+        return fn(*args)
+    out_fd, err_fd = _scratch_file("out"), _scratch_file("err")
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = _fork()
+        if pid == 0:
+            _child(fn, args, out_fd, err_fd)
+        try:
+            _, status = os.waitpid(pid, 0)
+        except BaseException:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise
+        if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
+            raise _death(path, action, status, err_fd)
+        try:
+            ok, value = _read_frames(out_fd)
+        except (EOFError, pickle.UnpicklingError, struct.error, ValueError) as exc:
+            raise MeshFormatError(f"{path}: the isolated reader returned no result ({exc}); "
+                                  "the file is corrupt.") from None
+    finally:
+        os.close(out_fd)
+        os.close(err_fd)
+    if ok:
+        return value
+    if isinstance(value, MemoryError):
+        raise MeshFormatError(
+            f"{path}: reading it needs more memory than the reader's cap "
+            f"({_physical_memory() * CHILD_MEMORY_FRACTION / 2**30:.1f} GiB, "
+            f"{CHILD_MEMORY_FRACTION:.0%} of RAM) for a file of {_size(path)}; its declared "
+            "sizes are corrupt, or it needs a bigger machine.")
+    raise value
+
+
+def _size(path):
+    try:
+        return f"{os.path.getsize(path):,} bytes"
+    except OSError:
+        return "unknown size"
+
+
+def _death(path, action, status, err_fd):
+    try:
+        os.lseek(err_fd, 0, os.SEEK_SET)
+        text = os.read(err_fd, 1 << 16).decode("utf-8", "replace")
+    except OSError:
+        text = ""
+    last = next((ln.strip() for ln in reversed(text.splitlines()) if ln.strip()), "")
+    last = f"; it said: {last[:200]}" if last else ""
+    how = (f"was killed by {_signal_name(os.WTERMSIG(status))}" if os.WIFSIGNALED(status)
+           else f"exited with status {os.WEXITSTATUS(status)}")
+    return MeshFormatError(f"{path}: the file reader crashed while trying to {action} it "
+                           f"(the isolated reader {how}{last}); the file ({_size(path)}) is "
+                           "corrupt or hostile — regenerate it from its source.")
+
+
+# --------------------------------------------------------------------------- XML pre-check
+
+def _markup(path, block=1 << 22):
+    """The bytes of ``path`` before ``<AppendedData`` (all of it when there is none)."""
+    parts = []
+    with open(path, "rb") as fh:
+        while True:
+            chunk = fh.read(block)
+            if not chunk:
+                break
+            parts.append(chunk)
+            tail = b"".join(parts[-2:])
+            at = tail.find(b"<AppendedData")
+            if at >= 0:
+                head = b"".join(parts[:-2]) + tail[:at]
+                return head
+    return b"".join(parts)
+
+
+_TAG = re.compile(rb"<(/?)([A-Za-z_][\w.:-]*)([^<>]*?)(/?)>")
+_ATTR = re.compile(rb'([A-Za-z_][\w.:-]*)\s*=\s*"([^"]*)"')
+_SIZES = {b"NumberOfPoints": 3, b"NumberOfCells": 1, b"NumberOfVerts": 1,
+          b"NumberOfLines": 1, b"NumberOfStrips": 1, b"NumberOfPolys": 1}
+_HEADER_TYPES = {b"UInt32", b"UInt64"}
+_COMPRESSORS = {b"vtkZLibDataCompressor", b"vtkLZ4DataCompressor", b"vtkLZMADataCompressor"}
+
+
+def precheck_xml(path, max_depth=MAX_XML_DEPTH):
+    """Refuse a VTK XML file whose markup a C++ reader would trust to its death.
+
+    Reads the markup before ``<AppendedData>`` (the arrays are not parsed): element nesting
+    deeper than ``max_depth``, an unknown ``header_type`` or ``compressor``, a non-integer
+    or negative ``NumberOf*`` attribute, or declared sizes the file is too small to hold
+    (at most :data:`MAX_COMPRESSION` values per byte) raise :class:`MeshFormatError`.
+    """
+    size = os.path.getsize(path)
+    markup = _markup(path)
+    depth, total = 0, 0
+    for m in _TAG.finditer(markup):
+        closing, name, attrs, empty = m.groups()
+        if name.startswith(b"?") or name.startswith(b"!"):
+            continue
+        if closing:
+            depth -= 1
+            continue
+        if not empty:
+            depth += 1
+            if depth > max_depth:
+                raise MeshFormatError(f"{path}: XML elements are nested more than {max_depth} "
+                                      "deep; a VTK file uses 5 levels, so this one is corrupt "
+                                      "or hostile.")
+        for key, value in _ATTR.findall(attrs):
+            if key == b"header_type" and value not in _HEADER_TYPES:
+                raise MeshFormatError(f"{path}: header_type={value.decode(errors='replace')!r}"
+                                      " is not UInt32 or UInt64; the file is corrupt.")
+            if key == b"compressor" and value not in _COMPRESSORS:
+                raise MeshFormatError(f"{path}: compressor={value.decode(errors='replace')!r} "
+                                      "is not a VTK compressor; the file is corrupt.")
+            if key in _SIZES:
+                if not value.strip().isdigit():
+                    raise MeshFormatError(f"{path}: {key.decode()}="
+                                          f"{value.decode(errors='replace')!r} is not a count "
+                                          "(a non-negative integer); the file is corrupt.")
+                total += int(value) * _SIZES[key]
+    if total > MAX_COMPRESSION * max(size, 1):
+        raise MeshFormatError(f"{path}: it declares {total:,} values but holds {size:,} bytes, "
+                              f"more than even zlib's best ratio ({MAX_COMPRESSION}:1) allows; "
+                              "its size fields are corrupt.")
