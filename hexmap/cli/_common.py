@@ -108,3 +108,21 @@ def guard_output(output, *inputs, what="-o"):
     if output is not None:
         from hexmap.io import check_output_path
         check_output_path(output, inputs, what=what)
+
+
+def distinct_outputs(*flag_paths):
+    """Refuse two outputs of one command on one file (the second would replace the first):
+    ``distinct_outputs(("-o", args.output), ("--bezier", args.bezier))``; ``None`` paths
+    (outputs not asked for) are skipped."""
+    import os
+
+    from hexmap.errors import InvalidArgumentError
+    seen = {}
+    for flag, path in flag_paths:
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen:
+            raise InvalidArgumentError(f"{seen[key]} and {flag} both name {path}; give each "
+                                       "output its own file.")
+        seen[key] = flag

@@ -102,6 +102,7 @@ def run(args):
     inputs = [args.around, args.refit, args.edits]
     _common.guard_output(args.output, *inputs)
     _common.guard_output(args.bezier, *inputs, what="--bezier")
+    _common.distinct_outputs(("-o", args.output), ("--bezier", args.bezier))
     t0 = time.perf_counter()
     report = {}
     moved = None

@@ -136,12 +136,15 @@ def _run(args):
 
     verb = args._verb
     try:
+        from hexmap.io import output_group
         module = importlib.import_module(f"hexmap.cli.{verb}")
-        code = module.run(args)
+        with output_group():            # every output of the command appears, or none
+            code = module.run(args)
         return int(code or 0)
     except HexmapError as exc:
-        message = str(exc)
-    except MemoryError:
+        error, message = exc, str(exc)
+    except MemoryError as exc:
+        error = exc
         message = (f"out of memory (MemoryError) with inputs {_input_sizes(args)}: the work "
                    f"needs more than {_memory_limit()}; use smaller inputs or chunks "
                    "(--chunk-size where the verb has it), or a machine with more memory.")
@@ -154,13 +157,14 @@ def _run(args):
     except BrokenPipeError:
         return 2
     except Exception as exc:            # noqa: BLE001 - the exit-code contract: 2, one line
+        error = exc
         text = " ".join(str(exc).split())[:300] or "(no message)"
         message = (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an "
                    "input it does not recognise as invalid — rerun with --debug for the "
                    "traceback and report it.")
     print(f"hexmap {verb}: error: {message}", file=sys.stderr)
     if getattr(args, "debug", False):
-        traceback.print_exc(file=sys.stderr)
+        traceback.print_exception(type(error), error, error.__traceback__, file=sys.stderr)
     return 2
 
 

@@ -61,6 +61,7 @@ def run(args):
 
     _common.guard_output(args.output, args.input)
     _common.guard_output(args.tets_out, args.input, what="--tets-out")
+    _common.distinct_outputs(("-o", args.output), ("--tets-out", args.tets_out))
     t_start = time.perf_counter()
     if is_surface_file(args.input):
         _common.info(args, f"meshing {args.input} with fTetWild ...")

@@ -139,6 +139,7 @@ def run(args):
     _check_args(args)
     _common.guard_output(args.output, args.mesh)
     _common.guard_output(args.partial, args.mesh, what="--partial")
+    _common.distinct_outputs(("-o", args.output), ("--partial", args.partial))
     mesh = hexmap.read(args.mesh)
     if mesh.other_cells:
         _common.info(args, f"note: {sum(mesh.other_cell_counts.values())} non-hexahedral "

@@ -18,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info, tolerances
+from ._common import add_common, distinct_outputs, dump_json, guard_output, info, tolerances
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
+#: Largest ratio between two --free weights accepted.
+MAX_FREE_SPREAD = 1e12
 
 
 def add_arguments(parser):
@@ -90,6 +92,13 @@ def _free_weights(args, mesh):
         if not (np.isfinite(free).all() and (free > 0).all()):
             raise InvalidArgumentError(f"--free weights must be finite and > 0; got "
                                        f"{args.free}.")
+        spread = 10.0 ** min(np.log10(free.max()) - np.log10(free.min()), 308.0)
+        if spread > MAX_FREE_SPREAD:
+            raise InvalidArgumentError(
+                f"--free {' '.join(map(str, args.free))}: the largest weight is {spread:.3g} "
+                f"times the smallest; at most {MAX_FREE_SPREAD:.0e} (weights count only up to a "
+                "common factor, and a wider spread makes the derived weights underflow to 0 "
+                "or overflow in double precision) — rescale them to lie near 1.")
         return free
     if args.free_array is None:
         return None
@@ -143,6 +152,7 @@ def run(args):
     if args.bezier:
         from hexmap.io.bezier import check_bezier_path
         guard_output(args.bezier, args.mesh, what="--bezier")
+        distinct_outputs(("-o", args.output), ("--bezier", args.bezier))
         check_bezier_path(args.bezier, "written")
         if Path(args.bezier).resolve() == Path(args.output).resolve():
             raise InvalidArgumentError("--bezier and -o name the same file; give two paths.")

@@ -34,14 +34,14 @@ from hexmap.errors import (
     MeshFormatError,
 )
 
-from ._atomic import atomic_output
+from ._atomic import atomic_output, output_group
 from ._paths import check_output_path, existing_file
 from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 
 __all__ = ["read", "read_cells", "read_surface", "write", "write_tets", "is_surface_file",
-           "SURFACE_SUFFIXES", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista",
-           "read_points", "read_vtk",
+           "SURFACE_SUFFIXES", "atomic_output", "output_group", "check_output_path",
+           "to_pyvista", "from_pyvista", "read_points", "read_vtk",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]
 

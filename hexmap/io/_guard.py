@@ -83,6 +83,8 @@ def _child(fn, args, out_fd, err_fd):
     code = 0
     try:
         os.dup2(err_fd, 2)                     # C++ abort messages go to the scratch file
+        import faulthandler
+        faulthandler.disable()                 # its dump would go to the parent's stderr
         _fresh_heap()
         limit = int(_physical_memory() * CHILD_MEMORY_FRACTION)
         soft, hard = resource.getrlimit(resource.RLIMIT_AS)
@@ -246,8 +248,26 @@ _TAG = re.compile(rb"<(/?)([A-Za-z_][\w.:-]*)([^<>]*?)(/?)>")
 _ATTR = re.compile(rb'([A-Za-z_][\w.:-]*)\s*=\s*"([^"]*)"')
 _SIZES = {b"NumberOfPoints": 3, b"NumberOfCells": 1, b"NumberOfVerts": 1,
           b"NumberOfLines": 1, b"NumberOfStrips": 1, b"NumberOfPolys": 1}
+_GEOMETRY = {b"Spacing", b"Origin", b"Direction"}
 _HEADER_TYPES = {b"UInt32", b"UInt64"}
 _COMPRESSORS = {b"vtkZLibDataCompressor", b"vtkLZ4DataCompressor", b"vtkLZMADataCompressor"}
+
+
+def _check_numbers(path, key, value):
+    """``Spacing="0.5 0.5 0.5"``: VTK reads a token that is not a number as 1 (or 0)."""
+    tokens = value.split()
+    try:
+        numbers = [float(t) for t in tokens]
+    except ValueError:
+        numbers = [float("nan")]
+    if not tokens or not all(map(_finite, numbers)):
+        raise MeshFormatError(f"{path}: {key.decode()}=\"{value.decode(errors='replace')}\" is "
+                              "not a list of finite numbers (VTK would read garbage there); "
+                              "the file is corrupt.")
+
+
+def _finite(x):
+    return x == x and abs(x) != float("inf")
 
 
 def precheck_xml(path, max_depth=MAX_XML_DEPTH):
@@ -281,6 +301,8 @@ def precheck_xml(path, max_depth=MAX_XML_DEPTH):
             if key == b"compressor" and value not in _COMPRESSORS:
                 raise MeshFormatError(f"{path}: compressor={value.decode(errors='replace')!r} "
                                       "is not a VTK compressor; the file is corrupt.")
+            if key in _GEOMETRY:
+                _check_numbers(path, key, value)
             if key in _SIZES:
                 if not value.strip().isdigit():
                     raise MeshFormatError(f"{path}: {key.decode()}="

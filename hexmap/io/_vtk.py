@@ -230,6 +230,13 @@ def _check_declared(path, parts):
             if c.dtype.kind == "f" and not np.isfinite(c).all():
                 raise MeshFormatError(f"{path}: {'xyz'[axis]} coordinates hold NaN or "
                                       "infinity; the file is corrupt.")
+            step = np.diff(np.asarray(c, dtype=np.float64))
+            if len(step) and not ((step > 0).all() or (step < 0).all()):
+                # VTK pads a short coordinate array silently; what it pads with repeats
+                raise MeshFormatError(f"{path}: the {'xyz'[axis]} coordinates {c[:8].tolist()}"
+                                      " are not strictly monotonic (too few values in the "
+                                      "file, or corrupt); a rectilinear grid needs one "
+                                      "increasing value per grid line.")
     if "spacing" in parts:
         values = np.array([*parts["spacing"], *parts["origin"], *parts["direction"]])
         if not np.isfinite(values).all() or min(parts["spacing"]) <= 0:

@@ -156,6 +156,22 @@ def _aligned_zeros(shape, align=64):
     return raw[off:off + n].reshape(shape)
 
 
+#: ``bin_scale`` range: below, a cell touches up to ``(1 + ceil(1 / bin_scale))**3`` bins
+#: (9,261 at 0.05), so the index outgrows the mesh; above, one bin holds most cells.
+BIN_SCALE_RANGE = (0.05, 100.0)
+
+
+def _check_bin_scale(bin_scale):
+    lo, hi = BIN_SCALE_RANGE
+    ok = isinstance(bin_scale, (int, float, np.floating, np.integer)) and \
+        not isinstance(bin_scale, bool)
+    if not (ok and np.isfinite(bin_scale) and lo <= bin_scale <= hi):
+        raise InvalidArgumentError(
+            f"`bin_scale` must be a number in [{lo}, {hi}] (bin size relative to a cell's "
+            f"extent: smaller makes each cell touch up to (1 + 1/bin_scale)^3 bins, larger puts "
+            f"most cells in one bin; default 0.35); got {bin_scale!r}.")
+
+
 class Locator:
     """Precomputed exact point location on a hexahedral mesh (Theorem 2 and 3 cells).
 
@@ -187,6 +203,7 @@ class Locator:
                  _single_level=False):
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
+        _check_bin_scale(bin_scale)
         corners = corners_of(mesh)
         if weights is not None:
             weights = check_weights(weights, len(corners))

@@ -1,0 +1,259 @@
+"""Hostile and broken input: every file below once crashed the process, read garbage or
+lost an output.  Each is built from a valid file here (seeded), and must now give one
+HexmapError naming the file, or exit 2 with one line."""
+
+import os
+import re
+import signal
+import zlib
+
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap.cli.main import main
+from hexmap.errors import InvalidArgumentError, MeshFormatError
+from hexmap.io._guard import isolated, precheck_xml
+from hexmap.meshing.samples import box_grid
+
+
+@pytest.fixture
+def mesh():
+    return box_grid((2, 2, 2))
+
+
+def _vtu(tmp_path, mesh, name="m.vtu", **kw):
+    path = tmp_path / name
+    hexmap.write(path, mesh, **kw)
+    return path
+
+
+def _patched(path, old, new, count=1):
+    data = path.read_bytes()
+    assert old in data
+    path.write_bytes(data.replace(old, new, count))
+    return path
+
+
+def _crash_segv():
+    os.kill(os.getpid(), signal.SIGSEGV)
+
+
+def _raise_format_error(path):
+    raise MeshFormatError(f"{path}: from the child")
+
+
+def test_isolated_child_death_is_one_error(tmp_path):
+    with pytest.raises(MeshFormatError, match=r"x\.vtu: the file reader crashed .*SIGSEGV"):
+        isolated(_crash_segv, path=tmp_path / "x.vtu")
+    with pytest.raises(MeshFormatError, match="from the child"):
+        isolated(_raise_format_error, "f.vtu", path="f.vtu")
+    assert isolated(np.arange, 5, path="none").tolist() == [0, 1, 2, 3, 4]
+
+
+def test_legacy_vtk_corrupt_cell_point_count(tmp_path, mesh):
+    path = tmp_path / "m.vtk"
+    hexmap.write(path, mesh)
+    data = bytearray(path.read_bytes())
+    at = data.index(b"CELLS 8 72\n") + len(b"CELLS 8 72\n")
+    data[at] ^= 0x40                           # one bit: the first cell's point count
+    path.write_bytes(bytes(data))
+    with pytest.raises(MeshFormatError, match=r"m\.vtk: "):
+        hexmap.read(path)
+
+
+def test_xml_huge_number_of_points(tmp_path, mesh):
+    path = _patched(_vtu(tmp_path, mesh), b'NumberOfPoints="27"', b'NumberOfPoints="4000000000"')
+    with pytest.raises(MeshFormatError, match=r"m\.vtu: it declares .* values but holds"):
+        hexmap.read(path)
+
+
+def test_zlib_block_header_of_2_to_the_40(tmp_path, mesh):
+    path = _vtu(tmp_path, mesh)
+    data = path.read_bytes()
+    start = data.index(b"_", data.index(b"<AppendedData")) + 1
+    huge = (1 << 40).to_bytes(8, "little")     # block size and last block size
+    data = data[:start + 8] + huge + huge + data[start + 24:]
+    path.write_bytes(data)
+    with pytest.raises(MeshFormatError, match=r"m\.vtu: "):
+        hexmap.read(path)
+
+
+@pytest.mark.parametrize("header", [b"UInt32", b"Int8"])
+def test_header_type_relabelled(tmp_path, mesh, header):
+    path = _patched(_vtu(tmp_path, mesh), b'header_type="UInt64"',
+                    b'header_type="' + header + b'"')
+    with pytest.raises(MeshFormatError, match=r"m\.vtu: "):
+        hexmap.read(path)
+
+
+def test_deep_xml_nesting(tmp_path, mesh):
+    path = _patched(_vtu(tmp_path, mesh), b"<UnstructuredGrid>",
+                    b"<UnstructuredGrid>" + b"<a>" * 200_000 + b"</a>" * 200_000)
+    with pytest.raises(MeshFormatError, match=r"nested more than 64 deep"):
+        hexmap.read(path)
+    with pytest.raises(MeshFormatError, match="nested more than 3 deep"):
+        precheck_xml(_vtu(tmp_path, mesh, "ok.vtu"), max_depth=3)
+
+
+def test_truncated_binary_legacy_vtk_is_refused(tmp_path, mesh):
+    path = tmp_path / "m.vtk"
+    mesh.point_data["f"] = np.arange(mesh.n_points, dtype=np.float64)
+    hexmap.write(path, mesh)
+    data = path.read_bytes()
+    path.write_bytes(data[:len(data) - 40])    # inside the point data
+    with pytest.raises(MeshFormatError, match=r"m\.vtk: VTK could not read it"):
+        hexmap.read(path)
+
+
+@pytest.mark.parametrize("first", ["0.5,0.o,0.5", "0x1p-1,0.5,0.5", "1e0x,0.5,0.5"])
+def test_csv_first_row_typo_is_not_a_header(tmp_path, first):
+    path = tmp_path / "p.csv"
+    path.write_text(f"{first}\n0.25,0.25,0.25\n")
+    with pytest.raises(MeshFormatError, match=r"p\.csv: line 1 mixes numbers and text"):
+        hexmap.io.read_points(path)
+
+
+def test_csv_not_utf8_and_folder(tmp_path):
+    path = tmp_path / "p.csv"
+    path.write_bytes(b"x,y,z\n0.5,0.5,\xff0.5\n")
+    with pytest.raises(MeshFormatError, match=r"p\.csv: not UTF-8 text \(byte 0xff"):
+        hexmap.io.read_points(path)
+    (tmp_path / "d.csv").mkdir()
+    with pytest.raises(MeshFormatError, match=r"d\.csv: is a folder"):
+        hexmap.io.read_points(tmp_path / "d.csv")
+
+
+def test_vti_nan_spacing(tmp_path):
+    import pyvista as pv
+    path = tmp_path / "i.vti"
+    pv.ImageData(dimensions=(3, 3, 3), spacing=(0.5, 0.5, 0.5)).save(path)
+    data = path.read_bytes()
+    spacing = re.search(rb'Spacing="[^"]*"', data).group(0)
+    path.write_bytes(data.replace(spacing, b'Spacing="nan 0.5 0.5"'))
+    with pytest.raises(MeshFormatError, match=r'i\.vti: Spacing="nan 0\.5 0\.5" is not a list of finite'
+):
+        hexmap.read(path)
+
+
+def test_vtr_too_few_coordinates(tmp_path):
+    import pyvista as pv
+    path = tmp_path / "r.vtr"
+    pv.RectilinearGrid(np.array([0, .4, 1.]), np.array([0, .5, 1.]),
+                       np.array([0, .6, 1.])).save(path, binary=False)
+    data = path.read_bytes()
+    assert b"0 0.4 1\n" in data
+    path.write_bytes(data.replace(b"0 0.4 1\n", b"0 0.4\n"))      # 2 x coordinates for 3
+    with pytest.raises(MeshFormatError, match=r"r\.vtr: "):
+        hexmap.read(path)
+
+
+def test_bin_scale_bounds(mesh):
+    for bad in (0, -1, float("nan"), 1e-9, 1e9):
+        with pytest.raises(InvalidArgumentError, match=r"`bin_scale` must be a number in"):
+            hexmap.Locator(mesh, bin_scale=bad)
+
+
+# ---------------------------------------------------------------------------- the CLI contract
+
+def _one_line(capsys, verb):
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"hexmap {verb}: error: ")
+    return lines[0]
+
+
+@pytest.mark.parametrize("exc, pattern", [
+    (RuntimeError("boom"), r"unexpected RuntimeError: boom; .*--debug"),
+    (MemoryError(), r"out of memory \(MemoryError\) with inputs .*m\.vtu \([\d,]+ bytes\)"),
+])
+def test_unexpected_errors_exit_2_with_one_line(tmp_path, mesh, monkeypatch, capsys, exc,
+                                                pattern):
+    import hexmap.cli.check as check
+    src = _vtu(tmp_path, mesh)
+
+    def boom(args):
+        raise exc
+    monkeypatch.setattr(check, "run", boom)
+    assert main(["check", str(src)]) == 2
+    assert re.search(pattern, _one_line(capsys, "check"))
+    assert main(["check", str(src), "--debug"]) == 2
+    assert "Traceback (most recent call last)" in capsys.readouterr().err
+
+
+def test_sigterm_removes_temporaries_and_keeps_previous_output(tmp_path, mesh, monkeypatch,
+                                                               capsys):
+    import hexmap.cli.check as check
+    src = _vtu(tmp_path, mesh)
+    out = tmp_path / "out.vtu"
+    out.write_bytes(b"previous")
+
+    def write_then_die(args):
+        with hexmap.io.atomic_output(out) as tmp:
+            tmp.write_bytes(b"partial")
+            os.kill(os.getpid(), signal.SIGTERM)
+    monkeypatch.setattr(check, "run", write_then_die)
+    assert main(["check", str(src), "-o", str(out)]) == 143
+    assert out.read_bytes() == b"previous"
+    assert [p.name for p in tmp_path.iterdir()] == sorted(["m.vtu", "out.vtu"]) or \
+        sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "out.vtu"]
+
+
+def test_outputs_of_a_command_appear_together(tmp_path, mesh):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("old a")
+    with pytest.raises(OSError):
+        with hexmap.io.output_group():
+            with hexmap.io.atomic_output(a) as tmp:
+                tmp.write_text("new a")
+            with hexmap.io.atomic_output(b) as tmp:
+                raise OSError("disk full")
+    assert a.read_text() == "old a" and not b.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]
+    with hexmap.io.output_group():
+        for p in (a, b):
+            with hexmap.io.atomic_output(p) as tmp:
+                tmp.write_text("new")
+    assert a.read_text() == b.read_text() == "new"
+
+
+def test_disk_full_keeps_previous_file(tmp_path, monkeypatch):
+    import hexmap.io._atomic as atomic
+    out = tmp_path / "o.vtp"
+    out.write_text("previous")
+
+    def full(fd):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(atomic.os, "fsync", full)
+    with pytest.raises(hexmap.errors.OutputWriteError, match=r"o\.vtp: .*No space left"):
+        with hexmap.io.atomic_output(out) as tmp:
+            tmp.write_text("truncated")
+    assert out.read_text() == "previous"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.vtp"]
+
+
+def test_249_character_output_name(tmp_path, mesh):
+    out = tmp_path / ("n" * 245 + ".vtu")
+    assert len(out.name) == 249
+    hexmap.write(out, mesh)
+    assert hexmap.read(out).n_cells == mesh.n_cells
+
+
+@pytest.mark.parametrize("argv", [
+    ["lattice", "--refit", "{src}", "-o", "{x}.vts", "--bezier", "{x}.vts"],
+    ["weights", "{src}", "-o", "{x}.vtu", "--bezier", "{x}.vtu"],
+])
+def test_two_outputs_on_one_path_refused(tmp_path, mesh, capsys, argv):
+    src = _vtu(tmp_path, mesh)
+    argv = [a.replace("{src}", str(src)).replace("{x}", str(tmp_path / "x")) for a in argv]
+    assert main(argv + ["-q"]) == 2
+    assert "both name" in _one_line(capsys, argv[0])
+
+
+def test_free_weight_spread_is_bounded(tmp_path, mesh, capsys):
+    src = _vtu(tmp_path, mesh)
+    assert main(["weights", str(src), "-o", str(tmp_path / "w.vtu"),
+                 "--free", "1e300", "1e-300", "1", "1", "-q"]) == 2
+    assert "times the smallest; at most 1e+12" in _one_line(capsys, "weights")
+    assert not (tmp_path / "w.vtu").exists()
