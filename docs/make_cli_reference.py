@@ -16,9 +16,19 @@ scipy, meshio, vtk, pyvista and numba. Every verb reads the formats of `hexmap.r
 (`.vtu .vtk .vts .vti .vtr .msh .e .exo .xdmf .inp .med`), never overwrites its input and
 writes its outputs atomically.
 
-**Exit codes** (all verbs): `0` success / every cell passes; `1` problems found (cells
-outside Configuration 1, points outside the mesh, ...); `2` could not run (bad arguments,
-unreadable or invalid input), with one line on stderr naming the file or argument and the fix.
+**Exit codes** (all verbs, enforced in `hexmap/cli/main.py`): `0` success / every cell
+passes; `1` problems found (cells outside Configuration 1, points outside the mesh, ...);
+`2` could not run — bad arguments, unreadable, corrupt or hostile input (VTK files are read
+in an isolated child process, so a file that crashes VTK's C++ reader is one error line),
+a `MemoryError` (reported with the inputs' sizes and the memory limit), or any unexpected
+exception — always one line on stderr naming the file or argument and the fix (`--debug`,
+before or after the verb, adds the traceback); `130` interrupted; `143` terminated by
+SIGTERM.
+
+**Outputs**: all outputs of one command are written to temporary files in their folders,
+`fsync`ed, and renamed together only when the command succeeds (exit 0 or 1); on an error,
+a full disk or SIGTERM the previous files stay as they were and the temporaries are
+removed. Two outputs on one path (`-o X --bezier X`) are refused.
 
 Guides with examples: [check](../data/README.md), [weights](weights.md),
 [locate and transfer](locate.md), [mesh and lattice](meshing.md),

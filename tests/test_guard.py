@@ -248,7 +248,7 @@ def test_two_outputs_on_one_path_refused(tmp_path, mesh, capsys, argv):
     src = _vtu(tmp_path, mesh)
     argv = [a.replace("{src}", str(src)).replace("{x}", str(tmp_path / "x")) for a in argv]
     assert main(argv + ["-q"]) == 2
-    assert "both name" in _one_line(capsys, argv[0])
+    assert "name the same file" in _one_line(capsys, argv[0])
 
 
 def test_free_weight_spread_is_bounded(tmp_path, mesh, capsys):
@@ -257,3 +257,83 @@ def test_free_weight_spread_is_bounded(tmp_path, mesh, capsys):
                  "--free", "1e300", "1e-300", "1", "1", "-q"]) == 2
     assert "times the smallest; at most 1e+12" in _one_line(capsys, "weights")
     assert not (tmp_path / "w.vtu").exists()
+
+
+def test_nearest_far_points_and_bounded_pairs(mesh, monkeypatch):
+    import hexmap.query.locator as locator
+    rng = np.random.default_rng(11)
+    near = rng.uniform(-1, 2, (300, 3))
+    far = np.array([[1e17, 0, 0], [1e300, 1e300, 0], [-1e17, 0.5, 0.5]])
+    pts = np.r_[near, far]
+    full = hexmap.Locator(mesh).locate(pts, outside="nearest")
+    assert (full.cell_ids >= 0).all() and np.isfinite(full.stu).all()
+    monkeypatch.setattr(locator, "NEAREST_PAIRS", 7)     # every block and slice path
+    small = hexmap.Locator(mesh).locate(pts, outside="nearest")
+    assert np.array_equal(small.cell_ids, full.cell_ids)
+    assert np.array_equal(small.stu, full.stu)
+    # against brute force: the distance to a box grid is the distance to its bounding box
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    expected = np.linalg.norm(near - np.clip(near, lo, hi), axis=1)
+    assert np.allclose(full.distance[:300], expected, rtol=1e-12, atol=1e-12)
+
+
+def test_duplicate_points_coincident_group_and_huge_coordinates():
+    from hexmap.mesh.mesh import Mesh
+    base = box_grid((1, 1, 1))
+    n_extra = 200_000                           # one place, many points: no pairs
+    points = np.r_[base.points, np.repeat(base.points[:1], n_extra, axis=0)]
+    mesh = Mesh(points, base.cells)
+    for distance in (0.0, 1e-12):
+        groups = mesh.duplicate_points(distance)
+        assert len(groups) == 1 and len(groups[0]) == n_extra + 1 and groups[0][0] == 0
+    big = Mesh(base.points * 1.7e308, base.cells)
+    assert big.duplicate_points(1e290) == []
+    near = Mesh(np.r_[base.points, base.points[:1] + 1e-13], base.cells)
+    assert [g.tolist() for g in near.duplicate_points(1e-12)] == [[0, 8]]
+    assert near.duplicate_points(0.0) == []
+
+
+def _npy_3_0(path, array):
+    """An NPY 3.0 file, written by hand (numpy writes 3.0 only for non-latin-1 names)."""
+    header = repr({"descr": np.lib.format.dtype_to_descr(array.dtype),
+                   "fortran_order": False, "shape": array.shape}).encode("utf-8")
+    header += b" " * (-(len(header) + 13) % 64) + b"\n"
+    path.write_bytes(b"\x93NUMPY\x03\x00" + len(header).to_bytes(4, "little") + header
+                     + array.tobytes())
+
+
+def test_npy_format_3_0(tmp_path):
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 1, (5, 3))
+    table = np.zeros(5, dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8")])
+    for i, c in enumerate("xyz"):
+        table[c] = pts[:, i]
+    _npy_3_0(tmp_path / "p.npy", table)
+    assert np.array_equal(hexmap.io.read_points(tmp_path / "p.npy"), pts)
+    _npy_3_0(tmp_path / "plain.npy", pts)
+    assert np.array_equal(hexmap.io.read_points(tmp_path / "plain.npy"), pts)
+    bad = tmp_path / "bad.npy"
+    bad.write_bytes(b"\x93NUMPY\x03\x00" + (40).to_bytes(4, "little") + b"{'descr': 1}" + b" " * 28)
+    with pytest.raises(MeshFormatError, match=r"bad\.npy: not a readable \.npy file"):
+        hexmap.io.read_points(bad)
+
+
+def test_abaqus_include_is_refused(tmp_path, mesh):
+    path = tmp_path / "m.inp"
+    hexmap.write(path, mesh)
+    _patched(path, b"*NODE", b"*INCLUDE, INPUT=/etc/passwd\n*NODE")
+    with pytest.raises(MeshFormatError, match=r"m\.inp: has an \*INCLUDE line"):
+        hexmap.read(path)
+
+
+@pytest.mark.parametrize("name, values, pattern", [
+    ("a<b", None, r"name 'a<b' holds one of"),
+    ("x&y", None, r"name 'x&y' holds one of"),
+    ("labels", np.array(["a"] * 8), r"cell data 'labels' has dtype <U1"),
+    ("objs", np.array([None] * 8, dtype=object), r"cell data 'objs' has dtype object"),
+])
+def test_write_refuses_arrays_it_cannot_store(tmp_path, mesh, name, values, pattern):
+    mesh.cell_data[name] = np.zeros(mesh.n_cells) if values is None else values
+    with pytest.raises(InvalidArgumentError, match=pattern):
+        hexmap.write(tmp_path / "m.vtu", mesh)
+    assert not (tmp_path / "m.vtu").exists()

@@ -123,6 +123,6 @@ def distinct_outputs(*flag_paths):
             continue
         key = os.path.realpath(path)
         if key in seen:
-            raise InvalidArgumentError(f"{seen[key]} and {flag} both name {path}; give each "
-                                       "output its own file.")
+            raise InvalidArgumentError(f"{seen[key]} and {flag} name the same file {path}; "
+                                       "give each output its own file.")
         seen[key] = flag

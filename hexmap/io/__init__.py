@@ -187,6 +187,7 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
         raise MeshFormatError(f"{path}: a .vts file cannot hold the mesh's "
                               f"{sum(mesh.other_cell_counts.values())} non-hexahedral cells; "
                               "pass other_cells='drop' or write .vtu.")
+    _check_arrays(path, mesh)
     if suffix in _VTK_WRITE:
         from ._vtk import write_vtk as writer
     else:
@@ -201,6 +202,22 @@ def read_vtk(path):
     :class:`~hexmap.errors.MeshFormatError` instead of taking the process down."""
     from ._vtk import read_vtk as _read
     return _read(existing_file(path))
+
+
+def _check_arrays(path, mesh):
+    """Every data array must be numeric and named in plain text: a str or object array would
+    be dropped silently, and ``<``, ``>``, ``&`` or ``"`` in a name make XML unreadable."""
+    for where, arrays in (("point", mesh.point_data), ("cell", mesh.cell_data)):
+        for name, arr in arrays.items():
+            kind = np.asarray(arr).dtype.kind
+            if kind not in "biuf":
+                raise InvalidArgumentError(
+                    f"{path}: {where} data {name!r} has dtype {np.asarray(arr).dtype}; only "
+                    "numeric (bool, int, float) arrays can be written — convert it or drop it.")
+            if not isinstance(name, str) or any(c in name for c in '<>&"\n\r\0'):
+                raise InvalidArgumentError(
+                    f"{path}: {where} data name {name!r} holds one of < > & \" or a line "
+                    "break, which VTK writes unescaped (an unreadable file); rename it.")
 
 
 def to_pyvista(mesh, other_cells="keep"):

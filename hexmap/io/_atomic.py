@@ -44,7 +44,7 @@ def _commit(tmp, path):
         os.chmod(tmp, 0o666 & ~_umask())   # mkstemp makes 0600; give the usual mode
         os.replace(tmp, path)
     except OSError as exc:
-        raise OutputWriteError(f"{path}: cannot write it ({exc.strerror or exc}); check the "
+        raise OutputWriteError(f"{path}: cannot replace it ({exc.strerror or exc}); check the "
                                "folder's permissions and free space (the previous file, if "
                                "any, is unchanged).") from exc
     with contextlib.suppress(OSError):

@@ -104,14 +104,34 @@ def _guarded(path, action):
         raise MeshFormatError(f"{path}: meshio could not {action} it ({detail}); {hint}.") from None
 
 
-def _read_raw(path):
-    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
+def _meshio_read(path, fmt):
+    """Run in the isolated child: ``meshio.read`` with its exits and errors contained."""
     import meshio
-    fmt, module = FORMATS[path.suffix.lower()]
-    _require(path, module)
     fix = _gmsh22_cell_data_fix() if fmt == "gmsh" else contextlib.nullcontext()
     with _guarded(path, "read"), fix:
-        m = meshio.read(str(path), file_format=fmt)
+        return meshio.read(str(path), file_format=fmt)
+
+
+_INCLUDE = re.compile(rb"^\s*\*\s*INCLUDE", re.IGNORECASE | re.MULTILINE)
+
+
+def _refuse_abaqus_include(path):
+    """Abaqus ``*INCLUDE, INPUT=...`` makes meshio open any path named in the file."""
+    with open(path, "rb") as fh:
+        if _INCLUDE.search(fh.read()):
+            raise MeshFormatError(f"{path}: has an *INCLUDE line; hexmap does not follow "
+                                  "includes (they can name any file) — inline the included "
+                                  "file's content.")
+
+
+def _read_raw(path):
+    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
+    from ._guard import isolated
+    fmt, module = FORMATS[path.suffix.lower()]
+    _require(path, module)
+    if fmt == "abaqus":
+        _refuse_abaqus_include(path)
+    m = isolated(_meshio_read, path, fmt, path=path)    # h5py / netCDF4 are C readers too
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
         points = np.hstack([points, np.zeros((len(points), 1))])

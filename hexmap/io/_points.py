@@ -2,6 +2,7 @@
 
 import contextlib
 import itertools
+import struct
 import sys
 from pathlib import Path
 
@@ -108,6 +109,27 @@ def _csv_chunks(path, chunk_size):
     return None, chunks()
 
 
+def _npy_header_3_0(fh, version):
+    """``(shape, fortran_order, dtype)`` of an NPY 3.0 header: as 2.0 (4-byte length) but
+    UTF-8 text; parsed here because numpy has no public reader for it."""
+    import ast
+
+    from numpy.lib import format as npy_format
+    if version != (3, 0):
+        raise ValueError(f"unknown .npy format version {version[0]}.{version[1]}")
+    (length,) = struct.unpack("<I", fh.read(4))
+    if length > 1 << 20:
+        raise ValueError(f"header of {length:,} bytes")
+    header = ast.literal_eval(fh.read(length).decode("utf-8"))
+    if not isinstance(header, dict) or set(header) != {"descr", "fortran_order", "shape"}:
+        raise ValueError(f"header {header!r} is not a .npy header")
+    shape, fortran = header["shape"], header["fortran_order"]
+    if not (isinstance(shape, tuple) and all(isinstance(x, int) and x >= 0 for x in shape)
+            and isinstance(fortran, bool)):
+        raise ValueError(f"header {header!r} has a bad shape or fortran_order")
+    return shape, fortran, npy_format.descr_to_dtype(header["descr"])
+
+
 def _npy_layout(path):
     """``(shape, dtype, fortran_order, data offset)`` from a .npy header."""
     from numpy.lib import format as npy_format
@@ -117,11 +139,11 @@ def _npy_layout(path):
             reader = {1: npy_format.read_array_header_1_0,
                       2: npy_format.read_array_header_2_0}.get(version[0])
             if reader is None:                          # format 3.0 (utf-8 field names)
-                shape, fortran, dtype = npy_format._read_array_header(fh, version)
+                shape, fortran, dtype = _npy_header_3_0(fh, version)
             else:
                 shape, fortran, dtype = reader(fh)
             return shape, dtype, fortran, fh.tell()
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, SyntaxError, TypeError, KeyError, struct.error) as exc:
         raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from None
 
 

@@ -131,19 +131,21 @@ class Mesh:
         """
         if self.n_points < 2:
             return []
-        if distance > 0:
+        # Equal points first (sorting: n log n time, n memory); the tree then sees each
+        # place once, so a group of coincident points costs no pairs.
+        unique, labels = np.unique(self.points, axis=0, return_inverse=True)
+        labels = labels.ravel()
+        if distance > 0 and len(unique) > 1:
             from scipy.sparse import coo_matrix
             from scipy.sparse.csgraph import connected_components
             from scipy.spatial import cKDTree
-            pairs = cKDTree(self.points).query_pairs(distance, output_type="ndarray")
-            if len(pairs) == 0:
-                return []
-            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
-                               shape=(self.n_points, self.n_points))
-            _, labels = connected_components(graph, directed=False)
-        else:
-            _, labels = np.unique(self.points, axis=0, return_inverse=True)
-            labels = labels.ravel()
+            scale = float(np.abs(unique).max()) or 1.0   # 1.7e308: squares would overflow
+            pairs = cKDTree(unique / scale).query_pairs(distance / scale, output_type="ndarray")
+            if len(pairs):
+                graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                                   shape=(len(unique), len(unique)))
+                _, merged = connected_components(graph, directed=False)
+                labels = merged[labels]
         order = np.argsort(labels, kind="stable")
         bounds = np.flatnonzero(np.diff(labels[order])) + 1
         groups = [g for g in np.split(order, bounds) if len(g) > 1]

@@ -156,6 +156,8 @@ def _aligned_zeros(shape, align=64):
     return raw[off:off + n].reshape(shape)
 
 
+#: Most (point, cell) pairs measured at once by the nearest search: its memory bound.
+NEAREST_PAIRS = 1 << 16
 #: ``bin_scale`` range: below, a cell touches up to ``(1 + ceil(1 / bin_scale))**3`` bins
 #: (9,261 at 0.05), so the index outgrows the mesh; above, one bin holds most cells.
 BIN_SCALE_RANGE = (0.05, 100.0)
@@ -362,19 +364,51 @@ class Locator:
         k_near = min(k_near, self.n_cells)
         _, cand = self._tree.query(pts, k=k_near)
         cand = np.asarray(cand).reshape(m, k_near)
-        d0, _ = self._polytope(np.repeat(pts, k_near, axis=0), cand.ravel())
-        bound = d0.reshape(m, k_near).min(axis=1) + self._radius * (1 + 1e-12)
-        balls = self._tree.query_ball_point(pts, bound)
-        counts = np.array([len(b) for b in balls])
-        rows = np.repeat(np.arange(m), counts)
-        cells = np.concatenate([np.asarray(b, dtype=np.int64) for b in balls])
-        dist, foot = self._polytope(pts[rows], cells)
-        # per point: smallest distance, then lowest cell id
-        order = np.lexsort((cells, dist, rows))
-        first = order[np.r_[True, rows[order][1:] != rows[order][:-1]]]
-        best, y = cells[first], foot[first]
-        stu = np.clip(np.nan_to_num(self._closed_form(y, best), nan=0.5), 0.0, 1.0)
-        return best, stu, dist[first]
+        cand = np.where(cand < self.n_cells, cand, 0)    # none found (overflow): cell 0
+        with np.errstate(over="ignore", invalid="ignore"):   # 1e300: inf, handled below
+            d0, _ = self._polytope(np.repeat(pts, k_near, axis=0), cand.ravel())
+        d0 = d0.reshape(m, k_near).min(axis=1)
+        best = cand[:, 0].astype(np.int64)
+        dist = np.full(m, np.inf)
+        foot = pts.copy()
+        finite = np.isfinite(d0)
+        # A point so far away that distances overflow: every cell is as far; keep the one
+        # with the nearest centroid.
+        if (~finite).any():
+            with np.errstate(over="ignore", invalid="ignore"):
+                _, f = self._polytope(pts[~finite], best[~finite])
+            foot[~finite] = f
+        bound = np.where(finite, d0 + self._radius * (1 + 1e-12), 0.0)
+        rows_all = np.flatnonzero(finite)
+        counts = self._tree.query_ball_point(pts[rows_all], bound[rows_all], return_length=True)
+        # Blocks of points whose candidate pairs stay under NEAREST_PAIRS: memory is bounded
+        # whatever the points (a far point's ball holds every cell).
+        start = 0
+        while start < len(rows_all):
+            stop = start + max(1, int(np.searchsorted(np.cumsum(counts[start:]),
+                                                      NEAREST_PAIRS, side="right")))
+            rows = rows_all[start:stop]
+            balls = self._tree.query_ball_point(pts[rows], bound[rows])
+            if stop - start == 1 and counts[start] > NEAREST_PAIRS:    # one far point
+                i, ball = rows[0], np.sort(np.asarray(balls[0], dtype=np.int64))
+                for a in range(0, len(ball), NEAREST_PAIRS):
+                    c = ball[a:a + NEAREST_PAIRS]
+                    dd, ff = self._polytope(np.repeat(pts[i:i + 1], len(c), axis=0), c)
+                    j = int(np.argmin(dd))          # first minimum: the lowest cell id
+                    if dd[j] < dist[i]:
+                        dist[i], best[i], foot[i] = dd[j], c[j], ff[j]
+            else:
+                n_ball = counts[start:stop]
+                r = np.repeat(rows, n_ball)
+                c = np.concatenate([np.asarray(b, dtype=np.int64) for b in balls])
+                dd, ff = self._polytope(pts[r], c)
+                # per point: smallest distance, then lowest cell id
+                order = np.lexsort((c, dd, r))
+                first = order[np.r_[True, r[order][1:] != r[order][:-1]]]
+                dist[r[first]], best[r[first]], foot[r[first]] = dd[first], c[first], ff[first]
+            start = stop
+        stu = np.clip(np.nan_to_num(self._closed_form(foot, best), nan=0.5), 0.0, 1.0)
+        return best, stu, dist
 
     def _polytope(self, pts, c):
         """Distances ``(m,)`` and nearest points ``(m, 3)`` of ``pts`` to cells ``c``."""

@@ -1,0 +1,77 @@
+"""Property tests of the library's entry points on hostile arrays: every dtype, shape,
+empty and non-contiguous input gives the right answer or an InvalidArgumentError, never
+another exception (Hypothesis, seeded, few examples)."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+import hexmap
+from hexmap.errors import HexmapError
+from hexmap.meshing.samples import box_grid
+
+MESH = box_grid((2, 2, 2))
+LOCATOR = hexmap.Locator(MESH)
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow])
+
+DTYPES = st.sampled_from([np.float64, np.float32, np.float16, np.int64, np.int32, np.uint8,
+                          np.bool_, np.complex128, np.object_, "U3"])
+
+
+@seed(15)
+@SETTINGS
+@given(data=st.data(), dtype=DTYPES,
+       shape=hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=5))
+def test_locate_any_array_is_answered_or_refused(data, dtype, shape):
+    if dtype in (np.object_, "U3"):
+        pts = np.full(shape, "a" if dtype == "U3" else None, dtype=dtype)
+    else:
+        pts = data.draw(hnp.arrays(dtype, shape))
+    try:
+        result = LOCATOR.locate(pts)
+    except HexmapError:
+        return
+    ids = np.asarray(result.cell_ids)
+    assert ids.shape == (len(pts),)
+    ref = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    finite = np.isfinite(ref).all(axis=1)
+    inside = finite & (ref >= 0).all(axis=1) & (ref <= 1).all(axis=1)
+    assert (ids[~finite] == -1).all()
+    assert (ids[inside] >= 0).all()
+
+
+@seed(16)
+@SETTINGS
+@given(k=st.integers(0, 40), step=st.integers(1, 3), order=st.sampled_from("CF"),
+       offset=st.floats(0.01, 0.98))
+def test_noncontiguous_points_locate_as_their_copy(k, step, order, offset):
+    rng = np.random.default_rng(k)
+    base = np.asarray(rng.uniform(0, 1, (k * step, 6)), order=order)
+    view = base[::step, ::2]                      # strided in both axes
+    copy = np.ascontiguousarray(view)
+    a, b = LOCATOR.locate(view), LOCATOR.locate(copy)
+    assert np.array_equal(a.cell_ids, b.cell_ids)
+    assert np.array_equal(a.stu, b.stu, equal_nan=True)
+
+
+@pytest.mark.parametrize("points", [np.zeros((0, 3)), np.zeros((0, 3), np.float32),
+                                    np.zeros((0, 3), np.int64)])
+def test_empty_points(points):
+    result = LOCATOR.locate(points)
+    assert len(result.cell_ids) == 0
+
+
+@seed(17)
+@SETTINGS
+@given(cells=hnp.arrays(np.int64, st.tuples(st.integers(0, 3), st.integers(0, 9)),
+                        elements=st.integers(-30, 30)))
+def test_mesh_of_any_cells_is_built_or_refused(cells):
+    try:
+        mesh = hexmap.Mesh(MESH.points, cells)
+    except HexmapError:
+        return
+    assert mesh.cells.shape[1] == 8
+    assert (mesh.cells >= 0).all() and (mesh.cells < MESH.n_points).all()
