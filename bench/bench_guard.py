@@ -3,13 +3,17 @@ the isolated child reader (default) against ``HEXMAP_ISOLATE=0`` (in-process VTK
 
     python bench/bench_guard.py [--cells 1000000] [--repeat 5]
 
-Runs alternate between the two modes in one process so machine load hits both alike;
-prints each mode's best and median time and the ratio of medians.
+Two settings, the runs of the two modes alternating so that machine load hits both alike:
+``warm`` reads repeatedly in this process (the library case), ``fresh`` reads once per new
+interpreter as the CLI does (imports not timed).  Prints each mode's best and median time
+and the ratio of medians.
 """
 
 import argparse
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,19 +33,43 @@ def main():
         mesh.structured_shape = None
         hexmap.write(path, mesh)
         print(f"{path.name}: {n ** 3:,} cells, {path.stat().st_size / 1e6:.1f} MB")
-        times = {"isolated": [], "in-process": []}
-        hexmap.read(path)                                   # warm caches and imports
-        for _ in range(args.repeat):
-            for mode, flag in (("isolated", "1"), ("in-process", "0")):
-                os.environ["HEXMAP_ISOLATE"] = flag
-                t = time.perf_counter()
-                hexmap.read(path)
-                times[mode].append(time.perf_counter() - t)
-        os.environ.pop("HEXMAP_ISOLATE")
-    for mode, ts in times.items():
-        print(f"{mode:>10}: best {min(ts):.3f} s, median {statistics.median(ts):.3f} s")
-    ratio = statistics.median(times["isolated"]) / statistics.median(times["in-process"])
-    print(f"isolated / in-process (medians): {ratio:.3f} ({100 * (ratio - 1):+.1f} %)")
+        results = {"warm": _warm(path, args.repeat), "fresh": _fresh(path, args.repeat)}
+    for setting, times in results.items():
+        for mode, ts in times.items():
+            print(f"{setting:>5} {mode:>10}: best {min(ts):.3f} s, median "
+                  f"{statistics.median(ts):.3f} s")
+        ratio = statistics.median(times["isolated"]) / statistics.median(times["in-process"])
+        print(f"{setting:>5} isolated / in-process (medians): {ratio:.3f} "
+              f"({100 * (ratio - 1):+.1f} %)")
+
+
+def _warm(path, repeat):
+    import hexmap
+    times = {"isolated": [], "in-process": []}
+    hexmap.read(path)                                   # warm caches and imports
+    for _ in range(repeat):
+        for mode, flag in (("isolated", "1"), ("in-process", "0")):
+            os.environ["HEXMAP_ISOLATE"] = flag
+            t = time.perf_counter()
+            hexmap.read(path)
+            times[mode].append(time.perf_counter() - t)
+    os.environ.pop("HEXMAP_ISOLATE")
+    return times
+
+
+_ONCE = ("import time, hexmap, vtk, pyvista, sys; t = time.perf_counter(); "
+         "hexmap.read(sys.argv[1]); print(time.perf_counter() - t)")
+
+
+def _fresh(path, repeat):
+    times = {"isolated": [], "in-process": []}
+    for _ in range(repeat):
+        for mode, flag in (("isolated", "1"), ("in-process", "0")):
+            out = subprocess.run([sys.executable, "-c", _ONCE, str(path)], check=True,
+                                 capture_output=True, text=True,
+                                 env={**os.environ, "HEXMAP_ISOLATE": flag})
+            times[mode].append(float(out.stdout.split()[-1]))
+    return times
 
 
 if __name__ == "__main__":
