@@ -337,3 +337,10 @@ def test_write_refuses_arrays_it_cannot_store(tmp_path, mesh, name, values, patt
     with pytest.raises(InvalidArgumentError, match=pattern):
         hexmap.write(tmp_path / "m.vtu", mesh)
     assert not (tmp_path / "m.vtu").exists()
+
+
+def test_huge_number_of_components_is_refused(tmp_path, mesh):
+    path = _patched(_vtu(tmp_path, mesh, binary=False), b'NumberOfComponents="3"',
+                    b'NumberOfComponents="1099511627776"')
+    with pytest.raises(MeshFormatError, match=r"NumberOfComponents='1099511627776' is not a"):
+        hexmap.read(path)

@@ -34,6 +34,8 @@ from hexmap.errors import HexmapError, MeshFormatError
 MAX_XML_DEPTH = 64
 #: zlib cannot compress by more than about 1032:1; with slack for headers and base64.
 MAX_COMPRESSION = 1100
+#: Most components per tuple accepted in an array (hexmap writes at most 24, weights 8).
+MAX_COMPONENTS = 4096
 #: Fraction of physical memory the child may map (its address-space cap).
 CHILD_MEMORY_FRACTION = 0.8
 _ALIGN = 64
@@ -303,6 +305,12 @@ def precheck_xml(path, max_depth=MAX_XML_DEPTH):
                                       "is not a VTK compressor; the file is corrupt.")
             if key in _GEOMETRY:
                 _check_numbers(path, key, value)
+            if key == b"NumberOfComponents" and (not value.strip().isdigit()
+                                                 or int(value) > MAX_COMPONENTS):
+                raise MeshFormatError(f"{path}: NumberOfComponents="
+                                      f"{value.decode(errors='replace')!r} is not a count up to "
+                                      f"{MAX_COMPONENTS} (VTK allocates that many values per "
+                                      "point or cell); the file is corrupt.")
             if key in _SIZES:
                 if not value.strip().isdigit():
                     raise MeshFormatError(f"{path}: {key.decode()}="

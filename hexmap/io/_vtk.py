@@ -397,7 +397,9 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
             raise InvalidMeshError(f"{where}the structured grid has {dims} points, so no "
                                    "hexahedral cells (it is 1-D or 2-D); hexmap needs a 3-D grid "
                                    "with at least 2 points along each axis.")
-        return Mesh(np.array(ds.points, dtype=np.float64), grid_cells(shape),
+        with np.errstate(invalid="ignore", over="ignore"):    # NaN/inf: Mesh refuses them
+            points = np.array(ds.points, dtype=np.float64)
+        return Mesh(points, grid_cells(shape),
                     point_data=_arrays(ds.point_data), cell_data=_arrays(ds.cell_data),
                     structured_shape=shape, source=source)
     if not isinstance(ds, pv.UnstructuredGrid):
@@ -409,7 +411,9 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
     cell_data = {k: v[hex_ids] for k, v in _arrays(ds.cell_data).items()}
-    mesh = Mesh(np.array(ds.points, dtype=np.float64).reshape(-1, 3), cells,
+    with np.errstate(invalid="ignore", over="ignore"):        # NaN/inf: Mesh refuses them
+        points = np.array(ds.points, dtype=np.float64).reshape(-1, 3)
+    mesh = Mesh(points, cells,
                 point_data=_arrays(ds.point_data), cell_data=cell_data, other_cells=other,
                 source=source)
     if SHAPE_FIELD in ds.field_data.keys():

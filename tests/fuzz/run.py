@@ -124,12 +124,12 @@ def _reads_as_prefix(case_path, seed_path):
             a, b = hexmap.io.read_points(case_path), hexmap.io.read_points(seed_path)
             k = max(len(a) - 1, 0)
             return len(a) <= len(b) and bool(np.array_equal(a[:k], b[:k]))
-        a, b = hexmap.read(case_path), hexmap.read(seed_path)
+        (pa, ca), (pb, cb) = hexmap.io.read_cells(case_path), hexmap.io.read_cells(seed_path)
     except HexmapError:
         return False
-    k = len(a.points)
-    return (k <= len(b.points) and bool(np.array_equal(a.points[:k - 1], b.points[:k - 1]))
-            and bool(np.isin(a.cells, np.arange(k)).all()))
+    k = len(pa)
+    return (k <= len(pb) and bool(np.array_equal(pa[:k - 1], pb[:k - 1]))
+            and set(ca) <= set(cb) and all(len(ca[t]) <= len(cb[t]) for t in ca))
 
 
 def classify(case, status, err, argv, out_path, work_dir, seed_path, case_path):
