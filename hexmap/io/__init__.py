@@ -38,14 +38,16 @@ from hexmap.errors import (
     MeshFormatError,
 )
 
-from ._atomic import atomic_output
+from ._atomic import atomic_output, output_group
 from ._paths import check_output_path, existing_file
 from ._points import PointsWriter, iter_points, read_points, write_points
 from ._surface import SURFACE_SUFFIXES, is_surface_file, read_surface, write_tets
 from .adapters import from_meshio, from_skfem, to_meshio, to_skfem
 
-__all__ = ["from_skfem", "to_skfem", "from_meshio", "to_meshio", "read", "read_cells", "read_surface", "write", "write_tets", "is_surface_file",
-           "SURFACE_SUFFIXES", "atomic_output", "check_output_path", "to_pyvista", "from_pyvista", "read_points",
+__all__ = ["from_skfem", "to_skfem", "from_meshio", "to_meshio", "read", "read_cells",
+           "read_surface", "write", "write_tets", "is_surface_file", "SURFACE_SUFFIXES",
+           "atomic_output", "output_group", "check_output_path", "to_pyvista", "from_pyvista",
+           "read_points", "read_vtk",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]
 
@@ -194,12 +196,37 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
         raise MeshFormatError(f"{path}: a .vts file cannot hold the mesh's "
                               f"{sum(mesh.other_cell_counts.values())} non-hexahedral cells; "
                               "pass other_cells='drop' or write .vtu.")
+    _check_arrays(path, mesh)
     if suffix in _VTK_WRITE:
         from ._vtk import write_vtk as writer
     else:
         from ._meshio import write_meshio as writer
     with atomic_output(path, protect=protect) as tmp:
         writer(tmp, mesh, suffix, other_cells=other_cells, binary=binary, path=path)
+
+
+def read_vtk(path):
+    """A pyvista dataset of any file VTK or pyvista reads (``.vtu``, ``.vtp``, ``.stl``, ...),
+    read in an isolated child process: a file that crashes or warns VTK's reader raises
+    :class:`~hexmap.errors.MeshFormatError` instead of taking the process down."""
+    from ._vtk import read_vtk as _read
+    return _read(existing_file(path))
+
+
+def _check_arrays(path, mesh):
+    """Every data array must be numeric and named in plain text: a str or object array would
+    be dropped silently, and ``<``, ``>``, ``&`` or ``"`` in a name make XML unreadable."""
+    for where, arrays in (("point", mesh.point_data), ("cell", mesh.cell_data)):
+        for name, arr in arrays.items():
+            kind = np.asarray(arr).dtype.kind
+            if kind not in "biuf":
+                raise InvalidArgumentError(
+                    f"{path}: {where} data {name!r} has dtype {np.asarray(arr).dtype}; only "
+                    "numeric (bool, int, float) arrays can be written — convert it or drop it.")
+            if not isinstance(name, str) or any(c in name for c in '<>&"\n\r\0'):
+                raise InvalidArgumentError(
+                    f"{path}: {where} data name {name!r} holds one of < > & \" or a line "
+                    "break, which VTK writes unescaped (an unreadable file); rename it.")
 
 
 def to_pyvista(mesh, other_cells="keep"):
@@ -229,17 +256,13 @@ def write_like(path, template, point_arrays, protect=()):
     template's point order (the order :func:`read` and :func:`read_points` use).  Atomic;
     never over ``template`` or the paths in ``protect``.
     """
-    import pyvista as pv
-
     template = existing_file(template)
     suffix = Path(path).suffix.lower()
     if suffix not in LIKE_FORMATS or suffix != template.suffix.lower():
         raise MeshFormatError(f"{path}: write_like keeps the template's format; give a "
                               f"{template.suffix} file (supported: {', '.join(LIKE_FORMATS)}).")
-    try:
-        grid = pv.read(str(template))
-    except Exception as exc:    # VTK/pyvista raise many types; name the file instead
-        raise MeshFormatError(f"{template}: could not be read by VTK ({exc}).") from exc
+    from ._vtk import read_vtk
+    grid = read_vtk(template)
     for name, values in point_arrays.items():
         values = np.asarray(values)
         if len(values) != grid.n_points:

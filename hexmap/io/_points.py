@@ -2,6 +2,7 @@
 
 import contextlib
 import itertools
+import struct
 import sys
 from pathlib import Path
 
@@ -57,7 +58,12 @@ def _csv_chunks(path, chunk_size):
         delim = "," if "," in first else None
         fields = [f.strip() for f in first.split(delim)]
         columns, named, pending, n_names = [0, 1, 2], False, [first], None
-        if not all(_is_number(f) for f in fields):       # a header line
+        numeric = [_is_number(f) for f in fields]
+        if any(numeric) and not all(numeric):
+            raise MeshFormatError(f"{path}: line {lineno} mixes numbers and text ({fields}); a "
+                                  "header names every column (x,y,z) and a data row is all "
+                                  "decimal numbers — fix that line.")
+        if not any(numeric):                            # a header line
             names = [f.lower().strip('"\'') for f in fields]
             n_names = len(names)
             if all(c in names for c in "xyz"):
@@ -103,6 +109,27 @@ def _csv_chunks(path, chunk_size):
     return None, chunks()
 
 
+def _npy_header_3_0(fh, version):
+    """``(shape, fortran_order, dtype)`` of an NPY 3.0 header: as 2.0 (4-byte length) but
+    UTF-8 text; parsed here because numpy has no public reader for it."""
+    import ast
+
+    from numpy.lib import format as npy_format
+    if version != (3, 0):
+        raise ValueError(f"unknown .npy format version {version[0]}.{version[1]}")
+    (length,) = struct.unpack("<I", fh.read(4))
+    if length > 1 << 20:
+        raise ValueError(f"header of {length:,} bytes")
+    header = ast.literal_eval(fh.read(length).decode("utf-8"))
+    if not isinstance(header, dict) or set(header) != {"descr", "fortran_order", "shape"}:
+        raise ValueError(f"header {header!r} is not a .npy header")
+    shape, fortran = header["shape"], header["fortran_order"]
+    if not (isinstance(shape, tuple) and all(isinstance(x, int) and x >= 0 for x in shape)
+            and isinstance(fortran, bool)):
+        raise ValueError(f"header {header!r} has a bad shape or fortran_order")
+    return shape, fortran, npy_format.descr_to_dtype(header["descr"])
+
+
 def _npy_layout(path):
     """``(shape, dtype, fortran_order, data offset)`` from a .npy header."""
     from numpy.lib import format as npy_format
@@ -112,11 +139,11 @@ def _npy_layout(path):
             reader = {1: npy_format.read_array_header_1_0,
                       2: npy_format.read_array_header_2_0}.get(version[0])
             if reader is None:                          # format 3.0 (utf-8 field names)
-                shape, fortran, dtype = npy_format._read_array_header(fh, version)
+                shape, fortran, dtype = _npy_header_3_0(fh, version)
             else:
                 shape, fortran, dtype = reader(fh)
             return shape, dtype, fortran, fh.tell()
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, SyntaxError, TypeError, KeyError, struct.error) as exc:
         raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from None
 
 
@@ -168,12 +195,18 @@ def _raw_chunks(path, chunk_size):
     path = Path(path)
     if not path.exists():
         raise MeshFileNotFoundError(f"{path}: points file not found; check the path.")
+    if path.is_dir():
+        raise MeshFormatError(f"{path}: is a folder, not a points file.")
     chunk_size = int(chunk_size)
     if chunk_size < 1:
         raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
     suffix = path.suffix.lower()
     if suffix == ".csv":
-        return _csv_chunks(path, chunk_size)
+        try:
+            k, chunks = _csv_chunks(path, chunk_size)
+        except UnicodeDecodeError as exc:
+            raise _not_utf8(path, exc) from None
+        return k, _utf8_guarded(path, chunks)
     if suffix == ".npy":
         return _npy_chunks(path, chunk_size)
     if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
@@ -188,6 +221,19 @@ def _raw_chunks(path, chunk_size):
         return len(pts), (pts[a:a + chunk_size] for a in range(0, max(len(pts), 1), chunk_size))
     raise MeshFormatError(f"{path}: unknown points format {suffix or '(no extension)'!r}; "
                           f"hexmap reads points from {', '.join(POINT_READ_FORMATS)}.")
+
+
+def _not_utf8(path, exc):
+    return MeshFormatError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                           f"offset {exc.start} of a block); a CSV points file must be UTF-8 "
+                           "or ASCII — re-export it as UTF-8.")
+
+
+def _utf8_guarded(path, chunks):
+    try:
+        yield from chunks
+    except UnicodeDecodeError as exc:
+        raise _not_utf8(path, exc) from None
 
 
 def _check_finite(path, pts, first_row=0):
