@@ -110,7 +110,7 @@ def run(args):
 
     try:
         if out_points:
-            with PointsWriter(args.output, protect=protect) as out:
+            with PointsWriter(args.output, protect=protect, compression=args.compression) as out:
                 for points in timer.chunks(chunks):
                     with timer("transfer"):
                         result = transfer(points, counts["points"])
@@ -132,7 +132,7 @@ def run(args):
                     write_like(args.output, args.target, merged, protect=protect)
                 else:
                     hexmap.write(args.output, target.copy(point_data=merged),
-                                 overwrite_protect=protect)
+                                 overwrite_protect=protect, compression=args.compression)
     finally:
         bar.close()
     sec = timer.seconds

@@ -147,7 +147,8 @@ def read_cells(path):
     return points, blocks
 
 
-def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True):
+def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True,
+          compression="zlib"):
     """Write ``mesh`` atomically (temporary file in the same folder, then rename).
 
     Parameters
@@ -162,6 +163,9 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
     overwrite_protect : bool or iterable of paths
         ``True``: refuse to replace ``mesh.source`` (the file it was read from).  An iterable
         adds those paths (e.g. every input of a command).  ``False``: no check.
+    compression : {"zlib", "lz4", "none"}
+        Compressor of a binary .vtu / .vts (other formats ignore it): zlib (default,
+        smallest), lz4 (~15x faster to write, a little larger), none (fastest).
 
     Raises
     ------
@@ -186,8 +190,13 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
         raise MeshFormatError(f"{path}: a .vts file cannot hold the mesh's "
                               f"{sum(mesh.other_cell_counts.values())} non-hexahedral cells; "
                               "pass other_cells='drop' or write .vtu.")
+    from ._points import _check_compression
+    _check_compression(compression)
     if suffix in _VTK_WRITE:
-        from ._vtk import write_vtk as writer
+        import functools
+
+        from ._vtk import write_vtk
+        writer = functools.partial(write_vtk, compression=compression)
     else:
         from ._meshio import write_meshio as writer
     with atomic_output(path, protect=protect) as tmp:

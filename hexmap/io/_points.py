@@ -177,10 +177,8 @@ def _raw_chunks(path, chunk_size):
     if suffix == ".npy":
         return _npy_chunks(path, chunk_size)
     if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
-        import pyvista as pv
-
-        from ._vtk import read_dataset
-        pts = np.asarray(pv.wrap(read_dataset(path)).points)
+        from ._vtk import dataset_points, read_dataset
+        pts = np.asarray(dataset_points(read_dataset(path)))
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "biuf":
             raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "
                                   f"{pts.shape} dtype {pts.dtype}.")
@@ -272,14 +270,25 @@ def _columns(arrays, k):
     return cols
 
 
-def write_points(path, points, arrays=None, protect=()):
+def _check_compression(compression):
+    from ._vtk import COMPRESSIONS
+    if compression not in COMPRESSIONS:
+        raise InvalidArgumentError(f"`compression` must be one of {COMPRESSIONS}; got "
+                                   f"{compression!r}.")
+    return compression
+
+
+def write_points(path, points, arrays=None, protect=(), compression="none"):
     """Write ``points (k, 3)`` and named ``arrays`` (each ``(k,)`` or ``(k, c)``) atomically.
 
     .csv: header ``x,y,z,<name>`` (multi-component arrays as ``<name>_0, <name>_1, ...``),
     full float precision.  .npy: a structured array with the same fields (plain ``(k, 3)``
-    float64 when there are no arrays).  .vtp: VTK poly data with vertex cells and point data.
+    float64 when there are no arrays).  .vtp: VTK poly data with vertex cells and point data,
+    appended binary data compressed with ``compression`` ("none", the default: fastest to
+    write and to read; "lz4"; "zlib": smallest, 20x slower to write).
     ``protect`` lists input files the output must not replace.
     """
+    _check_compression(compression)
     path = Path(path)
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
@@ -307,12 +316,8 @@ def write_points(path, points, arrays=None, protect=()):
                     rec[n] = c
                 np.save(tmp, rec)
         else:
-            import pyvista as pv
-            cloud = pv.PolyData(points)
-            for name, arr in arrays.items():
-                arr = np.asarray(arr)
-                cloud.point_data[name] = arr.astype(np.uint8) if arr.dtype == bool else arr
-            cloud.save(str(tmp), binary=True)
+            from ._vtk import write_point_cloud
+            write_point_cloud(tmp, points, arrays, compression, path=path)
 
 
 class PointsWriter:
@@ -327,15 +332,16 @@ class PointsWriter:
     - .npy: the header (its shape written when the file is closed: NumPy leaves room for
       it), then each chunk's records appended.
     - .vtp: the chunks are kept in memory and written when the writer closes (VTK writes
-      whole files).
+      whole files), compressed with ``compression`` as in :func:`write_points`.
 
     Atomic: the data go to a temporary file in the output's folder, which replaces ``path``
     when the ``with`` block ends normally and is removed when it raises.  ``protect`` lists
     input files the output must not replace.
     """
 
-    def __init__(self, path, protect=()):
+    def __init__(self, path, protect=(), compression="none"):
         self.path = Path(path)
+        self.compression = _check_compression(compression)
         self.suffix = self.path.suffix.lower()
         if self.suffix not in POINT_WRITE_FORMATS:
             raise MeshFormatError(f"{self.path}: unknown points output format "
@@ -414,7 +420,8 @@ class PointsWriter:
             names = self._parts[0][1] if self._parts else {}
             arrays = {n: np.concatenate([a[n] for _, a in self._parts]) for n in names}
             self._parts = []
-            write_points(self.path, pts, arrays, protect=self.protect)
+            write_points(self.path, pts, arrays, protect=self.protect,
+                         compression=self.compression)
             return
         if self._columns is None:
             self._start([("x", np.dtype(np.float64)), ("y", np.dtype(np.float64)),

@@ -49,20 +49,46 @@ def type_id(name):
                           "other_cells='drop' or use a meshio format.")
 
 
+#: VTK class -> the ``vtkmodules`` module that defines it.  ``import vtk`` loads every VTK
+#: module (1.5-2 s); these few load in ~0.2 s.
+_VTK_MODULES = {
+    "vtkStringOutputWindow": "vtkCommonCore", "vtkOutputWindow": "vtkCommonCore",
+    "vtkLogger": "vtkCommonCore", "vtkPoints": "vtkCommonCore",
+    "vtkPolyData": "vtkCommonDataModel", "vtkCellArray": "vtkCommonDataModel",
+    "vtkXMLUnstructuredGridReader": "vtkIOXML", "vtkXMLStructuredGridReader": "vtkIOXML",
+    "vtkXMLImageDataReader": "vtkIOXML", "vtkXMLRectilinearGridReader": "vtkIOXML",
+    "vtkXMLPolyDataReader": "vtkIOXML", "vtkXMLPolyDataWriter": "vtkIOXML",
+    "vtkXMLUnstructuredGridWriter": "vtkIOXML", "vtkXMLStructuredGridWriter": "vtkIOXML",
+    "vtkDataSetReader": "vtkIOLegacy", "vtkUnstructuredGridWriter": "vtkIOLegacy",
+}
+
+
+def vtk_class(name):
+    """The VTK class ``name``, imported from its own ``vtkmodules`` module only."""
+    import importlib
+    return getattr(importlib.import_module("vtkmodules." + _VTK_MODULES[name]), name)
+
+
+#: ``compression`` of the XML writers -> VTK's compressor.  Measured on 1e6 points with five
+#: arrays (``bench/bench_process.py``, docs/cli.md): none 0.20 s write / 0.15 s read, lz4
+#: 0.32 / 0.27 s (18% smaller), zlib 4.5 / 0.7 s (29% smaller).
+COMPRESSIONS = ("none", "lz4", "zlib")
+
+
 @contextlib.contextmanager
 def _vtk_errors(path, action="read"):
     """Capture VTK's error text while the block runs; raise MeshFormatError if any."""
-    import vtk
-    window = vtk.vtkStringOutputWindow()
-    previous = vtk.vtkOutputWindow.GetInstance()
-    vtk.vtkOutputWindow.SetInstance(window)
-    verbosity = vtk.vtkLogger.GetCurrentVerbosityCutoff()
-    vtk.vtkLogger.SetStderrVerbosity(vtk.vtkLogger.VERBOSITY_OFF)
+    window_cls, logger = vtk_class("vtkOutputWindow"), vtk_class("vtkLogger")
+    window = vtk_class("vtkStringOutputWindow")()
+    previous = window_cls.GetInstance()
+    window_cls.SetInstance(window)
+    verbosity = logger.GetCurrentVerbosityCutoff()
+    logger.SetStderrVerbosity(logger.VERBOSITY_OFF)
     try:
         yield
     finally:
-        vtk.vtkOutputWindow.SetInstance(previous)
-        vtk.vtkLogger.SetStderrVerbosity(verbosity)
+        window_cls.SetInstance(previous)
+        logger.SetStderrVerbosity(verbosity)
     text = window.GetOutput()
     if "ERROR" in text:
         lines = [ln.strip() for ln in text.splitlines() if ln.strip() and "ERROR" not in ln]
@@ -84,9 +110,8 @@ _READERS = {
 
 def read_dataset(path):
     """The VTK dataset in a ``.vtu/.vts/.vti/.vtr/.vtp/.vtk`` file (format by extension)."""
-    import vtk
     suffix = path.suffix.lower()
-    reader = getattr(vtk, _READERS[suffix])()
+    reader = vtk_class(_READERS[suffix])()
     if suffix != ".vtk" and not reader.CanReadFile(str(path)):
         raise MeshFormatError(f"{path}: not a readable VTK XML {suffix} file (wrong content "
                               "for its extension, or corrupt); check how it was written.")
@@ -123,8 +148,14 @@ def cell_blocks(ds, where="", keep_other=True):
     ``(meshio type name, (m, k) int64)`` blocks of the other cells (pixels as quads;
     polyhedra skipped), empty unless ``keep_other``.
     """
+    return _cell_blocks(ds, np.asarray(ds.celltypes, dtype=np.int64), ds.n_points, where,
+                        keep_other)
+
+
+def _cell_blocks(ds, types, n_pts, where, keep_other):
+    """:func:`cell_blocks` of the VTK grid ``ds`` with cell ``types (m,)`` and ``n_pts``
+    points."""
     from vtkmodules.util.numpy_support import vtk_to_numpy
-    types = np.asarray(ds.celltypes, dtype=np.int64)
     if types.size == 0:
         raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
                                "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
@@ -149,7 +180,6 @@ def cell_blocks(ds, where="", keep_other=True):
             if t == 8:
                 block, t = block[:, PIXEL_TO_QUAD], 9
             other.append((type_name(t), block))
-        n_pts = ds.n_points
         for name, block in other:
             if block.size and (block.min() < 0 or block.max() >= n_pts):
                 raise InvalidMeshError(f"{where}{name} cells reference point indices outside "
@@ -165,6 +195,8 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
     hexahedra (and voxels, reordered) are the cells and whose other cells go to
     ``other_cells`` (their cell data is dropped).
     """
+    if _is_plain_grid(dataset):
+        return _plain_to_mesh(dataset, source, keep_other)
     import pyvista as pv
     ds = dataset if isinstance(dataset, pv.DataSet) else pv.wrap(dataset)
     where = f"{source}: " if source else ""
@@ -197,6 +229,77 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
     return mesh
 
 
+def _is_plain_grid(dataset):
+    """A bare (not pyvista-wrapped) ``vtkUnstructuredGrid`` or ``vtkStructuredGrid``: read
+    with VTK's own arrays, without importing pyvista (~0.5-0.8 s)."""
+    return (type(dataset).__module__.startswith("vtkmodules")
+            and hasattr(dataset, "GetClassName")
+            and dataset.GetClassName() in ("vtkUnstructuredGrid", "vtkStructuredGrid"))
+
+
+def _plain_arrays(attributes):
+    """Named numeric arrays of VTK point / cell / field data, as numpy copies (the names
+    and shapes pyvista gives: ``(n,)`` for one component, ``(n, c)`` else)."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    out = {}
+    for i in range(attributes.GetNumberOfArrays()):
+        arr = attributes.GetArray(i)
+        if arr is None:                   # string / abstract arrays are skipped
+            continue
+        values = np.array(vtk_to_numpy(arr))
+        if values.dtype.kind in "biuf":
+            out[attributes.GetArrayName(i) or f"array_{i}"] = values
+    return out
+
+
+def _cell_types_array(ds):
+    """The cell-type array of a vtkUnstructuredGrid (``GetCellTypes()`` from VTK 9.6,
+    ``GetCellTypesArray()`` before)."""
+    try:
+        types = ds.GetCellTypes()
+        if hasattr(types, "GetNumberOfTuples"):
+            return types
+    except TypeError:
+        pass
+    return ds.GetCellTypesArray()
+
+
+def _plain_to_mesh(ds, source, keep_other):
+    """:func:`dataset_to_mesh` of a bare unstructured or structured VTK grid."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    where = f"{source}: " if source else ""
+    points = np.array(dataset_points(ds), dtype=np.float64).reshape(-1, 3)
+    point_data, cell_data = _plain_arrays(ds.GetPointData()), _plain_arrays(ds.GetCellData())
+    if ds.GetClassName() == "vtkStructuredGrid":
+        dims = [0, 0, 0]
+        ds.GetDimensions(dims)
+        dims = tuple(int(d) for d in dims)
+        shape = tuple(d - 1 for d in dims)
+        if min(shape) < 1:
+            raise InvalidMeshError(f"{where}the structured grid has {dims} points, so no "
+                                   "hexahedral cells (it is 1-D or 2-D); hexmap needs a 3-D grid "
+                                   "with at least 2 points along each axis.")
+        return Mesh(points, grid_cells(shape), point_data=point_data, cell_data=cell_data,
+                    structured_shape=shape, source=source)
+    types = _cell_types_array(ds)
+    types = (np.zeros(0, dtype=np.int64) if types is None
+             else vtk_to_numpy(types).astype(np.int64))
+    hex_ids, cells, other = _cell_blocks(ds, types, len(points), where, keep_other)
+    if hex_ids.size == 0:
+        found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
+        raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
+                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+    cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
+    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
+                source=source)
+    shape = ds.GetFieldData().GetArray(SHAPE_FIELD)
+    if shape is not None:
+        shape = vtk_to_numpy(shape).ravel()
+        if _is_structured(mesh, shape):
+            mesh.structured_shape = tuple(int(x) for x in shape)
+    return mesh
+
+
 def _is_structured(mesh, shape):
     """Whether ``mesh``'s hexahedra and points are numbered as the grid ``shape``."""
     if len(shape) != 3 or min(shape) < 1 or np.prod(shape) != mesh.n_cells:
@@ -206,13 +309,15 @@ def _is_structured(mesh, shape):
     return bool(np.array_equal(grid_cells(tuple(int(x) for x in shape)), mesh.cells))
 
 
-def configure_xml_writer(writer, binary):
-    """64-bit headers; binary: appended raw zlib-compressed data, else ASCII."""
+def configure_xml_writer(writer, binary, compression="zlib"):
+    """64-bit headers; binary: appended raw data compressed with ``compression`` (one of
+    :data:`COMPRESSIONS`), else ASCII."""
     writer.SetHeaderTypeToUInt64()
     if binary:
         writer.SetDataModeToAppended()
         writer.EncodeAppendedDataOff()
-        writer.SetCompressorTypeToZLib()
+        {"none": writer.SetCompressorTypeToNone, "lz4": writer.SetCompressorTypeToLZ4,
+         "zlib": writer.SetCompressorTypeToZLib}[compression]()
     else:
         writer.SetDataModeToAscii()
 
@@ -279,24 +384,25 @@ def mesh_to_sgrid(mesh, path=None):
     return grid
 
 
-def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
+def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None,
+              compression="zlib"):
     """Write ``mesh`` to ``tmp`` as ``suffix`` in ``{.vtu, .vtk, .vts}`` with VTK's writers.
 
-    .vtu: XML, appended raw binary data compressed with zlib (``binary=False``: ASCII).
+    .vtu: XML, appended raw binary data compressed with ``compression`` (``binary=False``:
+    ASCII).
     .vtk: legacy file version 4.2 (readable by VTK, ParaView and meshio), binary or ASCII.
     .vts: XML structured grid; only for structured meshes (``other_cells`` cannot be kept).
     """
-    import vtk
     path = path or tmp
     if suffix == ".vts":
         data = mesh_to_sgrid(mesh, path)
-        writer = vtk.vtkXMLStructuredGridWriter()
+        writer = vtk_class("vtkXMLStructuredGridWriter")()
     else:
         data = mesh_to_ugrid(mesh, other_cells)
-        writer = (vtk.vtkXMLUnstructuredGridWriter() if suffix == ".vtu"
-                  else vtk.vtkUnstructuredGridWriter())
+        writer = vtk_class("vtkXMLUnstructuredGridWriter" if suffix == ".vtu"
+                           else "vtkUnstructuredGridWriter")()
     if suffix in (".vtu", ".vts"):
-        configure_xml_writer(writer, binary)
+        configure_xml_writer(writer, binary, compression)
     else:
         writer.SetFileVersion(42)
         if binary:
@@ -316,3 +422,40 @@ def run_writer(writer, data, tmp, path):
     if not ok:
         raise MeshFormatError(f"{path}: VTK could not write it; check the folder is writable "
                               "and has space.")
+
+
+def dataset_points(data):
+    """The points of a VTK dataset as a ``(k, 3)`` array (no pyvista)."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    if hasattr(data, "GetPoints"):
+        pts = data.GetPoints()
+        if pts is None:
+            return np.zeros((0, 3))
+        return vtk_to_numpy(pts.GetData())
+    return np.array([data.GetPoint(i) for i in range(data.GetNumberOfPoints())])
+
+
+def write_point_cloud(tmp, points, arrays, compression="none", path=None):
+    """Write ``points (k, 3)`` with vertex cells and the point ``arrays`` (name ->
+    ``(k,)`` / ``(k, c)``) as a .vtp to ``tmp`` with VTK's XML writer, appended binary data
+    compressed with ``compression`` (:data:`COMPRESSIONS`).  The numpy buffers are shared
+    with VTK, not copied."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
+    k = len(points)
+    cloud = vtk_class("vtkPolyData")()
+    vpts = vtk_class("vtkPoints")()
+    keep = [np.ascontiguousarray(points, dtype=np.float64)]
+    vpts.SetData(numpy_to_vtk(keep[0]))
+    cloud.SetPoints(vpts)
+    verts = vtk_class("vtkCellArray")()
+    keep += [np.arange(k + 1, dtype=np.int64), np.arange(k, dtype=np.int64)]
+    verts.SetData(numpy_to_vtkIdTypeArray(keep[1]), numpy_to_vtkIdTypeArray(keep[2]))
+    cloud.SetVerts(verts)
+    for name, arr in arrays.items():
+        keep.append(_vtk_array_ready(arr))
+        varr = numpy_to_vtk(keep[-1])
+        varr.SetName(name)
+        cloud.GetPointData().AddArray(varr)
+    writer = vtk_class("vtkXMLPolyDataWriter")()
+    configure_xml_writer(writer, True, compression)
+    run_writer(writer, cloud, tmp, path or tmp)
