@@ -77,6 +77,9 @@ def main(argv=None):
     ap.add_argument("--verbs", default="transfer,locate")
     ap.add_argument("--formats", default=".vtp,.npy", help="output formats of the hexmap runs")
     ap.add_argument("--extra", default="", help="extra hexmap options, e.g. '--compression lz4'")
+    ap.add_argument("--old", metavar="CHECKOUT",
+                    help="also time the hexmap of another checkout (e.g. the main branch) "
+                         "on .vtp, with its default options: old vs new in the same run")
     args = ap.parse_args(argv)
     env = dict(os.environ)
     hexmap_exe = [sys.executable, "-m", "hexmap.cli.main"]
@@ -97,9 +100,15 @@ def main(argv=None):
                 cmds[f"hexmap {fmt}"] = hexmap_exe + [verb, mesh_path, inp, "-o",
                                                       os.path.join(tmp, "out" + fmt),
                                                       "--json", "-q"] + args.extra.split()
+            envs = {}
+            if args.old:
+                cmds["old hexmap .vtp"] = hexmap_exe + [verb, mesh_path, pts_vtp, "-o",
+                                                        os.path.join(tmp, "old.vtp"), "--json",
+                                                        "-q"]
+                envs["old hexmap .vtp"] = dict(env, PYTHONPATH=os.path.abspath(args.old))
             for _ in range(args.repeats):          # interleaved: same load for each tool
                 for name, cmd in cmds.items():
-                    wall, out = timed_run(cmd, env)
+                    wall, out = timed_run(cmd, envs.get(name, env))
                     runs.setdefault(name, []).append(wall)
                     if name != "pyvista":
                         runs.setdefault(name + " phases", []).append(json.loads(out)["seconds"])

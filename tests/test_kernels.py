@@ -255,6 +255,36 @@ def case_map_sorted():
     np.testing.assert_allclose(out[order], want, rtol=RTOL, atol=1e-14)
 
 
+def case_nearest_cells():
+    # The distance-bounded search over the index against the k-d tree reference
+    # (Locator(engine="numpy")._nearest): same cells (ties: lowest id), distances, feet.
+    mesh, _ = projective_grid((5, 4, 3), seed=4)
+    rng = np.random.default_rng(4)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    span = hi - lo
+    pts = rng.uniform(lo - span, hi + span, (400, 3))
+    pts = np.vstack([pts, mesh.points[:20] + 0.3 * span])       # near vertices
+    loc = Locator(mesh)
+    miss = pts[loc.locate(pts).cell_ids < 0]
+    assert len(miss) > 300
+    got = loc._nearest(miss)
+    want = Locator(mesh, engine="numpy")._nearest(miss)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_allclose(got[2], want[2], rtol=RTOL, atol=1e-14)
+    np.testing.assert_allclose(got[1], want[1], rtol=1e-9, atol=1e-12)
+    # the kernel on its own, with one run and with several: the same answer
+    from hexmap.cell import reference as ref
+    out = []
+    for runs in (1, 3):
+        cell, dist, foot = np.empty(len(miss), np.int64), np.empty(len(miss)), np.empty((len(miss), 3))
+        qk.nearest_cells(miss, *loc._near_index().kernel_args(), loc.corners, loc.origin,
+                         loc.planes, loc.eps, np.ascontiguousarray(ref.EDGES), runs, cell,
+                         dist, foot)
+        out.append(cell)
+    np.testing.assert_array_equal(out[0], want[0])
+    np.testing.assert_array_equal(out[1], want[0])
+
+
 #: kernel -> the case that checks it.
 TWINS = {
     ck.classify_kernel: case_classify,
@@ -273,6 +303,7 @@ TWINS = {
     qk.interpolate: case_interpolate,
     qk.gather_cells: case_interpolate,
     qk.map_sorted: case_map_sorted,
+    qk.nearest_cells: case_nearest_cells,
 }
 
 

@@ -602,3 +602,206 @@ def map_sorted(order, pts, cell, stu, corners, origin, weights, out, cell_out):
         out[p, 0] = x / den + origin[c, 0]
         out[p, 1] = y / den + origin[c, 1]
         out[p, 2] = z / den + origin[c, 2]
+
+
+@njit(cache=True, inline="always")
+def _bin_entries(L, ix, iy, iz, dims, hashed, key_off, keys, bin_off, start):
+    """``(first, end)`` entries of bin ``(ix, iy, iz)`` of level ``L`` (in its grid), or an
+    empty range where a hashed level has no such bin."""
+    key = ix + dims[L, 0] * (iy + dims[L, 1] * iz)
+    if hashed[L] != 0:
+        a = key_off[L]
+        b = key_off[L + 1]
+        while a < b:
+            mid = (a + b) // 2
+            if keys[mid] < key:
+                a = mid + 1
+            else:
+                b = mid
+        if a >= key_off[L + 1] or keys[a] != key:
+            return 0, 0
+        key = a - key_off[L]
+    g = bin_off[L] + key
+    return start[g], start[g + 1]
+
+
+@njit(cache=True, inline="always")
+def _box_gap2(x, y, z, c, corners):
+    """Squared distance from ``(x, y, z)`` to the bounding box of cell ``c``'s corners."""
+    lx = hx = corners[c, 0, 0]
+    ly = hy = corners[c, 0, 1]
+    lz = hz = corners[c, 0, 2]
+    for w in range(1, 8):
+        lx = min(lx, corners[c, w, 0])
+        hx = max(hx, corners[c, w, 0])
+        ly = min(ly, corners[c, w, 1])
+        hy = max(hy, corners[c, w, 1])
+        lz = min(lz, corners[c, w, 2])
+        hz = max(hz, corners[c, w, 2])
+    gx = max(max(lx - x, x - hx), 0.0)
+    gy = max(max(ly - y, y - hy), 0.0)
+    gz = max(max(lz - z, z - hz), 0.0)
+    return gx * gx + gy * gy + gz * gz
+
+
+@njit(cache=True)
+def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
+    """Distance from ``(x, y, z)`` to cell ``c``'s convex polytope, and its foot: the loop
+    form of :func:`hexmap.cell.geometry.polytope_distances` (vertices, clamped edges, face
+    projections that satisfy the other five planes within ``eps``; 0 inside)."""
+    ox = origin[c, 0]
+    oy = origin[c, 1]
+    oz = origin[c, 2]
+    px = x - ox
+    py = y - oy
+    pz = z - oz
+    e = eps[c]
+    inside = True
+    for f in range(6):
+        if planes[c, f, 0] + planes[c, f, 1] * px + planes[c, f, 2] * py \
+                + planes[c, f, 3] * pz < -e:
+            inside = False
+            break
+    if inside:
+        return 0.0, x, y, z
+    best = np.inf
+    fx = fy = fz = 0.0
+    for v in range(8):
+        ax = corners[c, v, 0] - ox
+        ay = corners[c, v, 1] - oy
+        az = corners[c, v, 2] - oz
+        d = np.sqrt((ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2)
+        if d < best:
+            best, fx, fy, fz = d, ax, ay, az
+    for k in range(edges.shape[0]):
+        a = edges[k, 0]
+        b = edges[k, 1]
+        ax = corners[c, a, 0] - ox
+        ay = corners[c, a, 1] - oy
+        az = corners[c, a, 2] - oz
+        ux = corners[c, b, 0] - ox - ax
+        uy = corners[c, b, 1] - oy - ay
+        uz = corners[c, b, 2] - oz - az
+        uu = ux * ux + uy * uy + uz * uz
+        t = ((px - ax) * ux + (py - ay) * uy + (pz - az) * uz) / uu if uu > 0 else 0.0
+        t = min(max(t, 0.0), 1.0)
+        qx = ax + t * ux
+        qy = ay + t * uy
+        qz = az + t * uz
+        d = np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
+        if d < best:
+            best, fx, fy, fz = d, qx, qy, qz
+    for f in range(6):
+        s = planes[c, f, 0] + planes[c, f, 1] * px + planes[c, f, 2] * py + planes[c, f, 3] * pz
+        qx = px - s * planes[c, f, 1]
+        qy = py - s * planes[c, f, 2]
+        qz = pz - s * planes[c, f, 3]
+        ok = True
+        for g in range(6):
+            if g != f and planes[c, g, 0] + planes[c, g, 1] * qx + planes[c, g, 2] * qy \
+                    + planes[c, g, 3] * qz < -e:
+                ok = False
+                break
+        if ok:
+            d = np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
+            if d < best:
+                best, fx, fy, fz = d, qx, qy, qz
+    return best, fx + ox, fy + oy, fz + oz
+
+
+@njit(cache=True, parallel=True)
+def nearest_cells(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
+                  start, cells, corners, origin, planes, eps, edges, n_runs, cell_out,
+                  dist_out, foot_out):
+    """The cell nearest to each point, by a distance-bounded search over the bin index.
+
+    Per point ``x`` and index level (bins of size ``h``): ``x'`` is ``x`` clamped to the
+    level's grid box (``D0 = |x - x'|``), and the bins at Chebyshev distance
+    ``r = 0, 1, ...`` from the bin of ``x'`` are visited until ``D0^2 + ((r - 1) h)^2``
+    exceeds the squared best distance (``x'`` is the projection of ``x`` onto the box, so
+    that bounds the distance to every bin of ring ``r`` and beyond); every bin lists the
+    cells that meet it, so the nearest point of a nearer cell would lie in a visited bin.
+    Bins and cells (their corners' bounding boxes) farther than the best distance are
+    skipped; the others are measured exactly (:func:`_polytope_distance`).  Ties go to the
+    lowest cell id.  Points are split in ``n_runs`` runs (one per thread), each with its own
+    visited-cell stamps; the first bound of a point is its distance to the previous point's
+    cell (so points grouped in space prune most of the search).  The numpy reference is ``Locator(engine="numpy")._nearest`` (ball
+    queries on a k-d tree of centroids).
+    """
+    k = points.shape[0]
+    n_cells = corners.shape[0]
+    n_levels = bin_size.shape[0]
+    n_runs = max(min(k, n_runs), 1)
+    for run in prange(n_runs):
+        stamp = np.full(n_cells, -1, dtype=np.int64)
+        for p in range(run * k // n_runs, (run + 1) * k // n_runs):
+            x = points[p, 0]
+            y = points[p, 1]
+            z = points[p, 2]
+            best = np.inf
+            best_c = -1
+            bx = by = bz = np.nan
+            if p > run * k // n_runs and cell_out[p - 1] >= 0:
+                # the previous point's cell (callers sort the points in space): a first
+                # bound that prunes most bins and cells
+                best_c = cell_out[p - 1]
+                stamp[best_c] = p
+                best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
+                                                      planes, eps, edges)
+            for L in range(n_levels):
+                h = bin_size[L]
+                nx = dims[L, 0]
+                ny = dims[L, 1]
+                nz = dims[L, 2]
+                # the box of the level's grid, the point clamped to it, and its bin
+                x0 = grid_origin[0] + lo[L, 0] * h
+                y0 = grid_origin[1] + lo[L, 1] * h
+                z0 = grid_origin[2] + lo[L, 2] * h
+                qx = min(max(x, x0), x0 + nx * h)
+                qy = min(max(y, y0), y0 + ny * h)
+                qz = min(max(z, z0), z0 + nz * h)
+                d0 = (x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2
+                cx = min(max(np.int64(np.floor((qx - x0) / h)), 0), nx - 1)
+                cy = min(max(np.int64(np.floor((qy - y0) / h)), 0), ny - 1)
+                cz = min(max(np.int64(np.floor((qz - z0) / h)), 0), nz - 1)
+                r_max = max(max(max(cx, nx - 1 - cx), max(cy, ny - 1 - cy)),
+                            max(cz, nz - 1 - cz))
+                for r in range(r_max + 1):
+                    reach = max(r - 1, 0) * h
+                    if d0 + reach * reach > best * best:
+                        break
+                    for ix in range(max(cx - r, 0), min(cx + r, nx - 1) + 1):
+                        gx = max(max(x0 + ix * h - x, x - x0 - (ix + 1) * h), 0.0)
+                        for iy in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
+                            gy = max(max(y0 + iy * h - y, y - y0 - (iy + 1) * h), 0.0)
+                            side = abs(ix - cx) == r or abs(iy - cy) == r
+                            iz = max(cz - r, 0)
+                            z_hi = min(cz + r, nz - 1)
+                            while iz <= z_hi:
+                                if not side and abs(iz - cz) != r:
+                                    iz = cz + r          # skip the ring's interior
+                                    continue
+                                gz = max(max(z0 + iz * h - z, z - z0 - (iz + 1) * h), 0.0)
+                                if gx * gx + gy * gy + gz * gz > best * best:
+                                    iz += 1
+                                    continue
+                                a, b = _bin_entries(L, ix, iy, iz, dims, hashed, key_off,
+                                                    keys, bin_off, start)
+                                for e in range(a, b):
+                                    c = cells[e]
+                                    if stamp[c] == p:
+                                        continue
+                                    stamp[c] = p
+                                    if _box_gap2(x, y, z, c, corners) > best * best:
+                                        continue
+                                    d, fx, fy, fz = _polytope_distance(x, y, z, c, corners,
+                                                                       origin, planes, eps,
+                                                                       edges)
+                                    if d < best or (d == best and c < best_c):
+                                        best, best_c, bx, by, bz = d, c, fx, fy, fz
+                                iz += 1
+            cell_out[p] = best_c
+            dist_out[p] = best
+            foot_out[p, 0] = bx
+            foot_out[p, 1] = by
+            foot_out[p, 2] = bz

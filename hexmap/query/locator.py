@@ -52,6 +52,10 @@ from .index import CellIndex, tolerance_margins
 #: large chunks group more points per cell, which is what makes locating fast.
 CHUNK_SIZE = 1 << 20
 
+#: Bin size of the nearest-cell search over the median cell extent
+#: (:meth:`Locator._near_index`).
+NEAR_BIN_SCALE = 2.0
+
 #: Points per bucket when grouping a chunk's points in space before locating them.
 BUCKET_POINTS = 32
 
@@ -223,6 +227,7 @@ class Locator:
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.strict = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
         self._tree = None
+        self._near = None
         self._work = None
         self._lock = threading.RLock()
 
@@ -325,8 +330,56 @@ class Locator:
         """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form."""
         return self.maps.inverse(pts, c)
 
-    def _nearest(self, pts, k_near=8):
+    def _nearest(self, pts):
         """The cell nearest to each point (exact Euclidean distance), for points in none.
+
+        The distance to a cell is the distance to the convex polytope bounded by its six
+        face planes (:func:`polytope_distances`); ties go to the lowest cell id.  Returns cell
+        ids, the birational coordinates of the nearest point of that cell, and the distance.
+        The numba engine searches the bin index outward from each point until no unvisited
+        bin can hold a nearer cell (:func:`hexmap.query._kernels.nearest_cells`, ~1-10 us a
+        point); the numpy engine is the reference, :meth:`_nearest_numpy`.
+        """
+        if self.engine == "numpy":
+            return self._nearest_numpy(pts)
+        from hexmap.cell import reference as ref
+
+        from numba import get_num_threads
+
+        from ._kernels import nearest_cells
+        from ._kernels import spatial_order
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        m = len(pts)
+        index = self._near_index()
+        lo = pts.min(axis=0) if m else np.zeros(3)
+        ext = (pts.max(axis=0) - lo) if m else np.zeros(3)
+        # buckets of a bin, or larger so that there are at most ~m / 8 of them
+        h = max(float(index.bin_size[0]), float(np.cbrt(np.prod(ext) * 8 / max(m, 1))))
+        dims = np.clip(np.ceil(ext / h).astype(np.int64) + 1, 1, 1024)
+        order = spatial_order(pts, lo, 1.0 / h, dims)       # neighbours one after another
+        best, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
+        nearest_cells(pts[order], *index.kernel_args(), self.corners, self.origin,
+                      self.planes, self.eps, np.ascontiguousarray(ref.EDGES),
+                      get_num_threads(), best, dist, foot)
+        out_c, out_d, out_f = np.empty_like(best), np.empty_like(dist), np.empty_like(foot)
+        out_c[order], out_d[order], out_f[order] = best, dist, foot
+        stu = np.clip(np.nan_to_num(self._closed_form(out_f, out_c), nan=0.5), 0.0, 1.0)
+        return out_c, stu, out_d
+
+    def _near_index(self):
+        """The index of the nearest-cell search, built on first use: one uniform level of
+        bins NEAR_BIN_SCALE times the median cell extent (the locate index's bins are
+        about half a cell, so a search ``r`` cells out would visit ~(2r)^3 of them)."""
+        if self._near is None:
+            lo, hi = self.corners.min(axis=1), self.corners.max(axis=1)
+            grow = tolerance_margins(self.planes, self.eps)
+            self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.origin,
+                                   self.planes, self.eps, bin_scale=NEAR_BIN_SCALE,
+                                   single_level=True)
+        return self._near
+
+    def _nearest_numpy(self, pts, k_near=8):
+        """:meth:`_nearest` with a k-d tree of centroids and numpy distances.
 
         Candidates: the ``k_near`` cells with the closest centroids give a first distance
         ``d``; every cell whose centroid is within ``d + R`` (``R`` the largest
