@@ -57,7 +57,7 @@ _HOMES = {
 }
 
 #: Subpackages reachable as attributes (``hexmap.io.read_points``) without an import.
-_SUBPACKAGES = ("cell", "cli", "io", "mesh", "meshing", "query")
+_SUBPACKAGES = ("cell", "cli", "dask", "io", "mesh", "meshing", "query")
 
 __all__ = [
     "__version__",

@@ -24,6 +24,7 @@ ALLOWED = {
     "io": {"base", "cell", "mesh"},
     "cli": {"base", "cell", "mesh", "query", "meshing", "io", "root"},
     "root": {"base"},
+    "dask": {"query"},               # hexmap.dask: the alias of hexmap.query.dask
 }
 
 

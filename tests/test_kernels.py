@@ -107,6 +107,22 @@ def case_locate_points():
     np.testing.assert_allclose(fast.stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
 
 
+def case_locate_points_serial():
+    # The serial twin (same source, no parallel region) used for small chunks: the numpy
+    # engine's answer, point by point in input order.
+    mesh, pts = _locator_inputs()
+    slow = Locator(mesh, engine="numpy").locate(pts)
+    loc = Locator(mesh)
+    k = len(pts)
+    cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
+    qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
+                            loc.qrec, loc.strict, cell, stu, tested)
+    np.testing.assert_array_equal(cell, slow.cell_ids)
+    np.testing.assert_allclose(stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
+    few = loc.locate(pts[:5])                   # the Locator's small-input path
+    np.testing.assert_array_equal(few.cell_ids, slow.cell_ids[:5])
+
+
 def case_spatial_order():
     rng = np.random.default_rng(4)
     pts = rng.uniform(-1, 2, (500, 3))
@@ -304,6 +320,7 @@ TWINS = {
     qk.gather_cells: case_interpolate,
     qk.map_sorted: case_map_sorted,
     qk.nearest_cells: case_nearest_cells,
+    qk.locate_points_serial: case_locate_points_serial,
 }
 
 

@@ -17,10 +17,20 @@ its body, so ``import hexmap`` never loads numba.  Why kernels: the numpy path b
 take well under a second (``bench/bench_check.py``, ``bench/bench_weights.py``).
 """
 
+import os
+
+import numba
 import numpy as np
 from numba import njit, prange
 
 from hexmap.cell import reference as ref
+
+# numba's threading layer, unless the user chose one (NUMBA_THREADING_LAYER): workqueue.
+# Measured on 2 busy cores: a parallel region costs ~0.3 ms to launch with workqueue and
+# 7-20 ms with omp (its threads spin), while 1e6-point locates run at the same speed
+# (0.37 s with either, bench notes in docs/locate.md).  Read at the first parallel launch.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 #: Compilation options shared by the kernels of this module (cached on disk).
 _OPTIONS = dict(parallel=True, cache=True, error_model="numpy")

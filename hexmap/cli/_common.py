@@ -108,3 +108,49 @@ def guard_output(output, *inputs, what="-o"):
     if output is not None:
         from hexmap.io import check_output_path
         check_output_path(output, inputs, what=what)
+
+
+#: The compiled kernels each verb runs (module, names): their on-disk cache decides whether
+#: the verb announces a compilation.  Names missing from a module are ignored.
+VERB_KERNELS = {
+    "locate": [("hexmap.cell._kernels", ("classify_kernel",)),
+               ("hexmap.query._kernels", ("corner_growth", "level_entries", "fill_bins",
+                                          "sort_bins", "spatial_order", "gather_rows",
+                                          "locate_points", "locate_points_serial",
+                                          "scatter_results"))],
+    "transfer": [("hexmap.query._kernels", ("interpolate", "gather_cells", "scatter_rows"))],
+    "nearest": [("hexmap.query._kernels", ("nearest_cells",))],
+    "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
+}
+
+
+def uncached_kernels(groups):
+    """Names of the kernels of ``groups`` (keys of :data:`VERB_KERNELS`) that numba has not
+    cached for the current source (first use after an install or an upgrade).  Importing the
+    kernel modules loads numba (needed next anyway); nothing is compiled here.  A numba
+    whose cache layout is not the one read here counts as cached (no false notice)."""
+    import importlib
+    cold = []
+    for group in groups:
+        for module, names in VERB_KERNELS[group]:
+            mod = importlib.import_module(module)
+            for name in names:
+                kernel = getattr(mod, name, None)
+                try:
+                    if not kernel._cache._cache_file._load_index():
+                        cold.append(name)
+                except Exception:          # noqa: BLE001 (numba internals vary by version)
+                    continue
+    return cold
+
+
+def compiling_notice(args, groups):
+    """One line on stderr (unless ``-q``) when the kernels the verb needs are not cached:
+    numba compiles them now, once, into its cache (docs/cli.md lists the cost per verb)."""
+    if getattr(args, "quiet", False):
+        return
+    cold = uncached_kernels(groups)
+    if cold:
+        info(args, f"hexmap: compiling {len(cold)} kernel(s) for first use ({', '.join(cold[:3])}"
+                   f"{', ...' if len(cold) > 3 else ''}); this happens once and takes "
+                   "10-60 s, later runs load them from numba's cache.")

@@ -15,7 +15,15 @@ import time
 
 import numpy as np
 
-from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
+from ._common import (
+    Progress,
+    add_common,
+    compiling_notice,
+    dump_json,
+    guard_output,
+    info,
+    tolerances,
+)
 
 
 def add_locate_options(parser):
@@ -61,11 +69,24 @@ def ignored_cells(mesh):
             + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
 
 
-def build_locator(args, mesh, path=None):
+def kernel_groups(args, verb):
+    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` uses."""
+    groups = ["locate"] + (["transfer"] if verb == "transfer" else [])
+    if args.outside == "nearest":
+        groups.append("nearest")
+    if args.coords == "trilinear":
+        groups.append("trilinear")
+    return groups
+
+
+def build_locator(args, mesh, path=None, verb="locate"):
     """A :class:`hexmap.Locator` from the shared options; errors about the mesh's
-    cells or weights name ``path`` (the mesh file)."""
+    cells or weights name ``path`` (the mesh file).  Says so first when the kernels the
+    run needs are not compiled yet."""
     from hexmap.errors import InvalidArgumentError, NotBirationalError
     from hexmap.query.locator import Locator
+
+    compiling_notice(args, kernel_groups(args, verb))
 
     tol = tolerances(args)
     if args.chunk_size < 1:

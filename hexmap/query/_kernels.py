@@ -16,8 +16,19 @@ sorted ``keys[key_off[L]:key_off[L + 1]]`` and use its position.  Bin ``b`` of l
 holds ``cells[start[bin_off[L] + b] : start[bin_off[L] + b + 1]]``, likeliest first.
 """
 
+import os
+
+import numba
 import numpy as np
 from numba import njit, prange
+
+# numba's threading layer, unless the user chose one (NUMBA_THREADING_LAYER): workqueue.
+# Measured on 2 busy cores: a parallel region costs ~0.3 ms to launch with workqueue and
+# 7-20 ms with omp (its threads spin), while 1e6-point locates run at the same speed
+# (0.37 s with either, bench notes in docs/locate.md).  Read at the first parallel launch.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
+
 
 
 @njit(cache=True)
@@ -805,3 +816,21 @@ def nearest_cells(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
             foot_out[p, 0] = bx
             foot_out[p, 1] = by
             foot_out[p, 2] = bz
+
+
+def _serial_twin(kernel, name):
+    """The same source as ``kernel`` compiled without ``parallel`` (``prange`` runs as
+    ``range``) under its own name, so that its on-disk cache entries are its own: small
+    inputs then pay no parallel-region launch (0.3 ms with workqueue, ~10 ms with omp on a
+    busy machine, per region)."""
+    import types
+
+    f = kernel.py_func
+    code = f.__code__.replace(co_name=name, co_qualname=name)
+    g = types.FunctionType(code, f.__globals__, name, f.__defaults__, f.__closure__)
+    g.__qualname__, g.__module__, g.__doc__ = name, f.__module__, f.__doc__
+    return njit(cache=True)(g)
+
+
+#: :func:`locate_points` run serially, for a few points (``Locator.SERIAL_POINTS``).
+locate_points_serial = _serial_twin(locate_points, "locate_points_serial")

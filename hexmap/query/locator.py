@@ -56,6 +56,10 @@ CHUNK_SIZE = 1 << 20
 #: (:meth:`Locator._near_index`).
 NEAR_BIN_SCALE = 2.0
 
+#: Up to this many points a chunk is located serially in input order (no grouping, no
+#: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
+SERIAL_POINTS = 512
+
 #: Points per bucket when grouping a chunk's points in space before locating them.
 BUCKET_POINTS = 32
 
@@ -255,13 +259,21 @@ class Locator:
         """Locate one chunk in the kernel's point order (numba engine).
 
         Returns ``order (k,)``, the points in that order ``(k, 3)``, and their cell ids and
-        birational ``stu``: row ``q`` is input point ``order[q]``.  The points are grouped
+        birational ``stu``: row ``q`` is input point ``order[q]`` (``order`` None: input
+        order, for up to SERIAL_POINTS points, located serially).  The points are grouped
         by bucket of a coarse grid (~BUCKET_POINTS points per bucket) so that neighbours
         reuse cached bins and cells (2-3x faster on random points than the input order).
         ``self.last_tests`` keeps the number of cells tested per point (diagnostics).
         """
-        from ._kernels import gather_rows, locate_points, spatial_order
+        from ._kernels import gather_rows, locate_points, locate_points_serial, spatial_order
         k = len(pts)
+        if k <= SERIAL_POINTS:              # too few to group or to share between threads
+            sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
+            _, cell_s, stu_s, tested_s = self._workspace(k)
+            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
+                                 self.strict, cell_s, stu_s, tested_s)
+            self.last_tests = tested_s
+            return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
         ext = np.maximum(hi - lo, np.finfo(float).tiny)
         h = float(np.cbrt(np.prod(ext) * BUCKET_POINTS / max(k, 1)))
@@ -292,7 +304,10 @@ class Locator:
             return
         from ._kernels import scatter_results
         order, _, cell_s, stu_s = self._sorted_inside(pts)
-        scatter_results(order, cell_s, stu_s, cell, stu)
+        if order is None:
+            cell[:], stu[:] = cell_s, stu_s
+        else:
+            scatter_results(order, cell_s, stu_s, cell, stu)
 
     def _inside_numpy(self, pts):
         """Same result as the numba kernel, with numpy temporaries (k, candidates)."""

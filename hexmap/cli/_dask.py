@@ -1,0 +1,101 @@
+"""``hexmap locate/transfer --dask [SCHEDULER]``: chunked .npy / Zarr points through Dask.
+
+POINTS is a ``(k, 3)`` .npy (memory-mapped, read chunk by chunk) or a Zarr array
+(``.zarr``); OUT is a .npy (the structured array ``hexmap locate`` writes, filled chunk by
+chunk through a memory map) or a ``.zarr`` group with one array per column.  SCHEDULER:
+``local`` (default: a ``distributed.LocalCluster`` on this machine), ``threads``,
+``processes`` or ``synchronous`` (Dask's own schedulers), or the address of a running
+``distributed`` scheduler (``tcp://host:8786``).
+"""
+
+import contextlib
+from pathlib import Path
+
+import numpy as np
+
+from hexmap.errors import InvalidArgumentError, MissingDependencyError
+
+FORMATS = (".npy", ".zarr")
+LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
+
+
+def check_paths(points, output):
+    for what, path in (("POINTS", points), ("-o", output)):
+        if Path(path).suffix.lower() not in FORMATS:
+            raise InvalidArgumentError(f"--dask: {what} {path} must be a .npy or .zarr file "
+                                       "(chunked formats); convert it or drop --dask.")
+
+
+def read_points(path, chunk_size):
+    """A dask array ``(k, 3)`` of the points in ``path``, ``chunk_size`` rows a chunk."""
+    import dask.array as da
+    if Path(path).suffix.lower() == ".npy":
+        pts = np.load(path, mmap_mode="r")
+        if pts.dtype.names:                 # a structured array with x, y, z fields
+            pts = np.stack([pts[c] for c in "xyz"], axis=1)
+        arr = da.from_array(pts, chunks=(chunk_size, 3))
+    else:
+        arr = da.from_zarr(str(path))
+        arr = arr.rechunk((chunk_size, 3))
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise InvalidArgumentError(f"{path}: points must be a (k, 3) array; got shape "
+                                   f"{arr.shape}.")
+    return arr.astype(np.float64)
+
+
+@contextlib.contextmanager
+def scheduler(spec):
+    """Dask configured for ``spec`` while the block runs (see module docstring)."""
+    try:
+        import dask
+    except ImportError:
+        raise MissingDependencyError("--dask needs Dask: pip install 'hexmap[dask]'.") from None
+    if spec in LOCAL_SCHEDULERS:
+        with dask.config.set(scheduler=spec):
+            yield spec
+        return
+    try:
+        import distributed
+    except ImportError:
+        raise MissingDependencyError(f"--dask {spec}: needs dask.distributed: pip install "
+                                     "'hexmap[dask]' (or use --dask threads).") from None
+    if spec == "local":
+        with distributed.LocalCluster(dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as client:
+            yield client
+    else:
+        with distributed.Client(spec) as client:
+            yield client
+
+
+def columns(points, arrays):
+    """``[(name, dask array (k,))]``: x, y, z and the arrays' columns (``name_i`` for a
+    multi-component array), as :class:`hexmap.io.PointsWriter` names them."""
+    cols = [("x", points[:, 0]), ("y", points[:, 1]), ("z", points[:, 2])]
+    for name, arr in arrays.items():
+        if arr.ndim == 1:
+            cols.append((name, arr))
+        else:
+            cols += [(f"{name}_{c}", arr[:, c]) for c in range(arr.shape[1])]
+    return cols
+
+
+def write(path, cols, protect=()):
+    """Compute and write the columns: .npy as one structured array (through a memory map of
+    a temporary file, renamed at the end), .zarr as a group of arrays."""
+    import dask.array as da
+
+    from hexmap.io import check_output_path
+    from hexmap.io._atomic import atomic_output
+    check_output_path(path, protect)
+    if Path(path).suffix.lower() == ".zarr":
+        da.compute(*[da.to_zarr(arr, str(path), component=name, overwrite=True,
+                                compute=False) for name, arr in cols])
+        return
+    k = len(cols[0][1])
+    dtype = np.dtype([(name, arr.dtype) for name, arr in cols])
+    with atomic_output(path, protect=protect) as tmp:
+        mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(k,))
+        da.store([arr for _, arr in cols], [mm[name] for name, _ in cols], lock=False)
+        mm.flush()
+        del mm

@@ -1,0 +1,157 @@
+"""Point location and field transfer on Dask arrays of points (the optional ``hexmap[dask]``).
+
+``hexmap.dask.locate(mesh, points)`` and ``hexmap.dask.sample(mesh, points)`` take a
+``dask.array`` of points ``(k, 3)`` (chunked along rows) and return lazy Dask arrays, one
+row per point, equal bit for bit to :meth:`hexmap.Locator.locate` / :func:`hexmap.sample`
+on the whole array: each chunk is located independently and a point's answer does not
+depend on its chunk (the locator's tie-break rule).
+
+The mesh enters the task graph once, as one key; each worker process builds the
+:class:`~hexmap.Locator` the first time one of its tasks needs it and keeps it for the
+graph's later chunks (a per-process cache keyed by the mesh's token), so a worker holds
+one locator plus the chunks it is working on.  Works with any scheduler (threads,
+processes, ``dask.distributed``).
+
+Dask is imported only here; ``import hexmap`` never loads it.
+"""
+
+import threading
+
+import numpy as np
+
+from hexmap.errors import InvalidArgumentError, MissingDependencyError
+from hexmap.tolerances import TOL
+
+_LOCATORS = {}                       # token -> Locator, per process
+_LOCK = threading.Lock()
+
+
+def _dask():
+    try:
+        import dask
+        import dask.array as da
+    except ImportError:
+        raise MissingDependencyError("hexmap.dask needs Dask: pip install 'hexmap[dask]' (or "
+                                     "pip install dask distributed).") from None
+    return dask, da
+
+
+class _Source:
+    """What a worker needs to build the locator: corners (or the mesh) and weights; pickled
+    into the graph once."""
+
+    def __init__(self, mesh, weights, tol, token):
+        self.mesh, self.weights, self.tol, self.token = mesh, weights, tol, token
+
+    def locator(self):
+        from .locator import Locator
+        with _LOCK:
+            loc = _LOCATORS.get(self.token)
+            if loc is None:
+                loc = _LOCATORS[self.token] = Locator(self.mesh, weights=self.weights,
+                                                      tol=self.tol)
+            return loc
+
+
+def _check_points(points):
+    dask, da = _dask()
+    if not isinstance(points, da.Array):
+        points = da.asarray(np.asarray(points, dtype=np.float64))
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InvalidArgumentError(f"`points` must be a dask array of shape (k, 3); got shape "
+                                   f"{points.shape}.")
+    if points.numblocks[1] != 1:
+        points = points.rechunk({1: 3})
+    return points.astype(np.float64)
+
+
+def _source(mesh, weights, tol):
+    dask, _ = _dask()
+    from dask.base import tokenize
+    token = tokenize(np.asarray(getattr(mesh, "points", mesh)),
+                     np.asarray(getattr(mesh, "cells", 0)), weights, repr(tol))
+    return dask.delayed(_Source(mesh, weights, tol, token), pure=True, traverse=False)
+
+
+def _locate_block(points, source, coords, outside, dtype):
+    res = source.locator().locate(points, coords=coords, outside=outside)
+    out = np.empty(len(points), dtype=dtype)
+    out["cell_id"], out["stu"], out["inside"] = res.cell_ids, res.stu, res.inside
+    out["distance"] = res.distance
+    return out
+
+
+def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
+    """Locate a Dask array of points: ``cell_ids, stu = hexmap.dask.locate(mesh, points)``.
+
+    Parameters
+    ----------
+    mesh : Mesh or (n, 8, 3) float corners
+    points : (k, 3) dask.array (or anything ``dask.array.asarray`` takes), chunked by rows
+    weights, coords, outside, tol
+        As in :class:`hexmap.Locator` / :meth:`~hexmap.Locator.locate`; ``outside="error"``
+        is refused (a lazy result cannot raise for a point; use ``"none"`` and test
+        ``inside``).
+
+    Returns
+    -------
+    dict of lazy dask arrays
+        ``cell_id (k,) int64``, ``stu (k, 3) float``, ``inside (k,) bool``,
+        ``distance (k,) float`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
+        as ``cell_ids, stu`` when iterated (``locate(...)["cell_id"]`` reads better).
+    """
+    if outside not in ("none", "nearest"):
+        raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
+                                   f"got {outside!r} (test `inside` instead of 'error').")
+    points = _check_points(points)
+    dtype = np.dtype([("cell_id", np.int64), ("stu", np.float64, (3,)), ("inside", np.bool_),
+                      ("distance", np.float64)])
+    rec = points.map_blocks(_locate_block, _source(mesh, weights, tol), coords, outside,
+                            dtype, dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
+    return _Fields({name: rec[name] for name in dtype.names})
+
+
+class _Fields(dict):
+    """A dict of dask arrays that unpacks as ``cell_id, stu``."""
+
+    def __iter__(self):
+        return iter((self["cell_id"], self["stu"]))
+
+
+def _sample_block(points, source, point_data, cell_data, coords, outside, dtype):
+    from .transfer import sample as sample_points
+    loc = source.locator()
+    res = sample_points(source.mesh, points, point_data=point_data, cell_data=cell_data,
+                        coords=coords, outside=outside, locator=loc)
+    out = np.empty(len(points), dtype=dtype)
+    for name in dtype.names:
+        out[name] = res[name]
+    return out
+
+
+def sample(mesh, points, point_data=None, cell_data=None, coords="birational", outside="none",
+           weights=None, tol=TOL):
+    """:func:`hexmap.sample` on a Dask array of points: ``{name: lazy dask array}`` with the
+    mesh's point fields (interpolated) and cell fields (of the containing cell), ``valid (k,)
+    uint8`` and ``cell_id (k,) int64``; the arguments mean what they mean there."""
+    from .transfer import CELL_ID_NAME, VALID_NAME
+    if outside not in ("none", "nearest"):
+        raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
+                                   f"got {outside!r}.")
+    points = _check_points(points)
+    pnames = list(mesh.point_data) if point_data is None else list(point_data)
+    cnames = list(mesh.cell_data) if cell_data is None else list(cell_data)
+    for names, data, what in ((pnames, mesh.point_data, "point_data"),
+                              (cnames, mesh.cell_data, "cell_data")):
+        missing = [n for n in names if n not in data]
+        if missing:
+            raise InvalidArgumentError(f"`{what}`: the mesh has no arrays {missing}; it has "
+                                       f"{sorted(data)}.")
+    fields = [(n, np.float64, np.asarray(mesh.point_data[n]).shape[1:]) for n in pnames]
+    fields += [(n, np.float64, np.asarray(mesh.cell_data[n]).shape[1:]) for n in cnames]
+    fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64)]
+    dtype = np.dtype(fields)
+    rec = points.map_blocks(_sample_block, _source(mesh, weights, tol), pnames, cnames, coords,
+                            outside, dtype, dtype=dtype, drop_axis=1,
+                            meta=np.empty(0, dtype=dtype))
+    return {name: rec[name] for name in dtype.names}

@@ -1,0 +1,56 @@
+"""hexmap.dask: Dask arrays of points give the in-memory answers bit for bit."""
+
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap.meshing.samples import projective_grid
+
+da = pytest.importorskip("dask.array")
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def case():
+    mesh, _ = projective_grid((4, 3, 3), seed=2)
+    mesh = mesh.copy(point_data={"f": mesh.points @ np.array([1.0, -2.0, 0.5])},
+                     cell_data={"c": np.arange(mesh.n_cells, dtype=np.float64)})
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = np.random.default_rng(5).uniform(lo - 0.1, hi + 0.1, (3000, 3))
+    return mesh, pts
+
+
+@pytest.fixture(scope="module")
+def client():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as cl:
+        yield cl
+
+
+def test_locate_and_sample_on_two_worker_processes(case, client):
+    mesh, pts = case
+    dpts = da.from_array(pts, chunks=(700, 3))                 # 5 chunks, uneven last
+    got = hexmap.dask.locate(mesh, dpts, outside="nearest")
+    cell_ids, stu = got
+    cell_ids, stu, inside = client.compute([cell_ids, stu, got["inside"]], sync=True)
+    want = hexmap.Locator(mesh).locate(pts, outside="nearest")
+    assert (~want.inside).sum() > 100
+    np.testing.assert_array_equal(cell_ids, want.cell_ids)
+    np.testing.assert_array_equal(stu, want.stu)
+    np.testing.assert_array_equal(inside, want.inside)
+    fields = client.compute(hexmap.dask.sample(mesh, dpts), sync=True)
+    ref = hexmap.sample(mesh, pts)
+    assert set(fields) == set(ref)
+    for name in ref:
+        np.testing.assert_array_equal(fields[name], ref[name], err_msg=name)
+
+
+def test_refuses_bad_arguments(case):
+    mesh, pts = case
+    with pytest.raises(hexmap.errors.InvalidArgumentError, match="`outside` must be"):
+        hexmap.dask.locate(mesh, pts, outside="error")
+    with pytest.raises(hexmap.errors.InvalidArgumentError, match=r"shape \(k, 3\)"):
+        hexmap.dask.locate(mesh, da.zeros((10, 2)))
+    with pytest.raises(hexmap.errors.InvalidArgumentError, match="no arrays"):
+        hexmap.dask.sample(mesh, pts, point_data=["nope"])
