@@ -54,3 +54,41 @@ def test_refuses_bad_arguments(case):
         hexmap.dask.locate(mesh, da.zeros((10, 2)))
     with pytest.raises(hexmap.errors.InvalidArgumentError, match="no arrays"):
         hexmap.dask.sample(mesh, pts, point_data=["nope"])
+
+
+@pytest.mark.parametrize("out_suffix", [".npy", ".zarr"])
+def test_cli_dask_matches_the_in_memory_run(case, tmp_path, out_suffix):
+    pytest.importorskip("zarr")
+    from hexmap.cli.main import main
+    mesh, pts = case
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    np.save(pts_path, pts)
+    for verb in ("locate", "transfer"):
+        plain, dasked = tmp_path / f"{verb}.npy", tmp_path / f"{verb}_dask{out_suffix}"
+        assert main([verb, str(mesh_path), str(pts_path), "-o", str(plain), "-q"]) == 1
+        assert main([verb, str(mesh_path), str(pts_path), "-o", str(dasked), "-q",
+                     "--dask", "threads", "--chunk-size", "700"]) == 1
+        want = np.load(plain)
+        if out_suffix == ".npy":
+            got = np.load(dasked)
+            assert got.dtype == want.dtype
+            for name in want.dtype.names:          # field by field: NaN equals NaN
+                np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+        else:
+            import zarr
+            group = zarr.open(str(dasked), mode="r")
+            for name in want.dtype.names:
+                np.testing.assert_array_equal(np.asarray(group[name]), want[name],
+                                              err_msg=name)
+
+
+def test_cli_dask_refuses_other_formats(case, tmp_path, capsys):
+    from hexmap.cli.main import main
+    mesh, pts = case
+    mesh_path = tmp_path / "m.vtu"
+    hexmap.write(mesh_path, mesh)
+    np.savetxt(tmp_path / "p.csv", pts, delimiter=",")
+    assert main(["locate", str(mesh_path), str(tmp_path / "p.csv"), "-o",
+                 str(tmp_path / "o.npy"), "--dask", "threads"]) == 2
+    assert "must be a .npy or .zarr" in capsys.readouterr().err

@@ -52,6 +52,12 @@ def add_locate_options(parser):
                              "binary, fastest to write and to read), lz4 (~1.6x the time of "
                              "none, ~20%% smaller on located points), zlib (smallest, ~20x "
                              "slower to write)")
+    parser.add_argument("--dask", nargs="?", const="local", metavar="SCHEDULER",
+                        help="run through Dask (pip install 'hexmap[dask]'): POINTS and OUT "
+                             ".npy or .zarr, read and written chunk by chunk (--chunk-size "
+                             "points a chunk), each worker building the locator once; "
+                             "SCHEDULER: local (default, a LocalCluster), threads, processes, "
+                             "synchronous or a scheduler address")
     from hexmap.query.locator import CHUNK_SIZE
     parser.add_argument("--chunk-size", type=int, default=CHUNK_SIZE, metavar="K",
                         help="points read, processed and written per chunk: .npy/.csv points "
@@ -196,6 +202,8 @@ def run(args):
 
     guard_output(args.output, args.mesh, args.points)
     check_chunk_size(args)
+    if args.dask is not None:
+        return run_dask(args)
     timer = Timer()
     with timer("index"):
         mesh = hexmap.read(args.mesh)
@@ -250,3 +258,65 @@ def run(args):
                + (f", {summary['unconverged']} not converged" if summary["unconverged"] else "")
                + f" in {t_locate:.3f} s (index and read {t_index:.3f} s); wrote {args.output}")
     return 1 if summary["outside"] or summary["unconverged"] else 0
+
+
+def _dask_outside(args):
+    from hexmap.errors import InvalidArgumentError
+    if args.outside == "error":
+        raise InvalidArgumentError("--dask: --outside error cannot stop a distributed run at "
+                                   "a point; use --outside none (then test `inside`) or "
+                                   "nearest.")
+
+
+def run_dask(args):
+    """``--dask``: the same columns as the in-memory path, computed by Dask chunk by chunk."""
+    import hexmap
+    from hexmap.query import dask as hdask
+
+    from . import _dask
+    _dask.check_paths(args.points, args.output)
+    _dask_outside(args)
+    t0 = time.perf_counter()
+    mesh = hexmap.read(args.mesh)
+    weights = build_locator_weights(args, mesh)
+    points = _dask.read_points(args.points, args.chunk_size)
+    res = hdask.locate(mesh, points, weights=weights, coords=args.coords, outside=args.outside,
+                       tol=tolerances(args))
+    arrays = {"cell_id": res["cell_id"], "s": res["stu"][:, 0], "t": res["stu"][:, 1],
+              "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8)}
+    if args.outside == "nearest":
+        arrays["distance"] = res["distance"]
+    with _dask.scheduler(args.dask):
+        _dask.write(args.output, _dask.columns(points, arrays), protect=(args.mesh, args.points))
+    seconds = time.perf_counter() - t0
+    out = np.load(args.output, mmap_mode="r") if args.output.lower().endswith(".npy") else None
+    inside = (np.asarray(out["inside"]).astype(bool) if out is not None else
+              _zarr_column(args.output, "inside").astype(bool))
+    cid = np.asarray(out["cell_id"]) if out is not None else _zarr_column(args.output, "cell_id")
+    k = len(cid)
+    found, assigned = int(inside.sum()), int((cid >= 0).sum())
+    report = {"points": k, "found": found, "nearest": assigned - found,
+              "outside": k - assigned, "mesh": args.mesh, "points_file": args.points,
+              "output": args.output, "coords": args.coords, "outside_policy": args.outside,
+              "dask": args.dask, "seconds": {"total": seconds}}
+    if args.json:
+        dump_json(report)
+    info(args, f"located {found} of {k} points with Dask ({args.dask}), {k - assigned} "
+               f"outside, in {seconds:.3f} s; wrote {args.output}")
+    return 1 if report["outside"] else 0
+
+
+def _zarr_column(path, name):
+    import zarr
+    return np.asarray(zarr.open(path, mode="r")[name])
+
+
+def build_locator_weights(args, mesh):
+    """The ``--weights`` cell array of ``mesh`` (checked), or None."""
+    from hexmap.errors import InvalidArgumentError
+    if args.weights is None:
+        return None
+    if args.weights not in mesh.cell_data:
+        raise InvalidArgumentError(f"--weights {args.weights}: the mesh has no such cell "
+                                   f"array; it has {sorted(mesh.cell_data)}.")
+    return np.asarray(mesh.cell_data[args.weights], dtype=np.float64)

@@ -62,6 +62,8 @@ def run(args):
 
     guard_output(args.output, args.source, args.target)
     check_chunk_size(args)
+    if args.dask is not None:
+        return run_dask(args)
     as_points = Path(args.target).suffix.lower() in _POINT_FORMATS
     out_points = Path(args.output).suffix.lower() in _POINT_FORMATS
     if as_points and not out_points:
@@ -154,3 +156,50 @@ def run(args):
                   if report["unconverged"] else "")
                + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
     return 1 if report["outside"] or report["unconverged"] else 0
+
+
+def run_dask(args):
+    """``--dask``: sample at .npy / .zarr points chunk by chunk, written as the in-memory
+    path writes a .npy (x, y, z, the fields, valid, cell_id) or as a Zarr group."""
+    import hexmap
+    from hexmap.query import dask as hdask
+    from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME
+
+    from . import _dask
+    from ._common import tolerances
+    from .locate import _dask_outside, _zarr_column, build_locator_weights
+    _dask.check_paths(args.target, args.output)
+    _dask_outside(args)
+    t0 = time.perf_counter()
+    source = hexmap.read(args.source)
+    weights = build_locator_weights(args, source)
+    cell_fields = _names(args.cell_fields)
+    if cell_fields is None:
+        cell_fields = [n for n in source.cell_data if n != args.weights]
+    points = _dask.read_points(args.target, args.chunk_size)
+    fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
+                          coords=args.coords, outside=args.outside, weights=weights,
+                          tol=tolerances(args))
+    with _dask.scheduler(args.dask):
+        _dask.write(args.output, _dask.columns(points, fields),
+                    protect=(args.source, args.target))
+    seconds = time.perf_counter() - t0
+    if args.output.lower().endswith(".npy"):
+        out = np.load(args.output, mmap_mode="r")
+        valid, cid = np.asarray(out[VALID_NAME]), np.asarray(out[CELL_ID_NAME])
+    else:
+        valid, cid = _zarr_column(args.output, VALID_NAME), _zarr_column(args.output,
+                                                                         CELL_ID_NAME)
+    k, found, assigned = len(cid), int(valid.astype(bool).sum()), int((cid >= 0).sum())
+    report = {"points": k, "found": found, "nearest": assigned - found,
+              "outside": k - assigned, "unconverged": 0,
+              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
+              "source": args.source, "target": args.target, "output": args.output,
+              "coords": args.coords, "outside_policy": args.outside, "dask": args.dask,
+              "seconds": {"total": seconds}}
+    if args.json:
+        dump_json(report)
+    info(args, f"sampled {len(report['fields'])} field(s) at {k} points with Dask "
+               f"({args.dask}): {found} inside, {k - assigned} outside in {seconds:.3f} s; "
+               f"wrote {args.output}")
+    return 1 if report["outside"] else 0
