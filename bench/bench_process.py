@@ -60,9 +60,10 @@ def make_inputs(folder, shape, n_points, seed=0):
     return mesh_path, mesh.n_cells
 
 
-def timed_run(cmd, env):
+def timed_run(cmd, env, cwd):
     t = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    # cwd: a folder with no hexmap in it (``python -m`` puts the cwd first on sys.path)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
     wall = time.perf_counter() - t
     if proc.returncode not in (0, 1):
         raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
@@ -108,7 +109,7 @@ def main(argv=None):
                 envs["old hexmap .vtp"] = dict(env, PYTHONPATH=os.path.abspath(args.old))
             for _ in range(args.repeats):          # interleaved: same load for each tool
                 for name, cmd in cmds.items():
-                    wall, out = timed_run(cmd, envs.get(name, env))
+                    wall, out = timed_run(cmd, envs.get(name, env), tmp)
                     runs.setdefault(name, []).append(wall)
                     if name != "pyvista":
                         runs.setdefault(name + " phases", []).append(json.loads(out)["seconds"])

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info, tolerances
+from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
 
@@ -146,9 +146,12 @@ def run(args):
         check_bezier_path(args.bezier, "written")
         if Path(args.bezier).resolve() == Path(args.output).resolve():
             raise InvalidArgumentError("--bezier and -o name the same file; give two paths.")
+    # A bar over the phases (read, weights, distances, write[, Bezier]), on a terminal only.
+    bar = Progress(5 if args.bezier else 4, "weights", quiet=args.quiet)
     mesh = hexmap.read(args.mesh)
     info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()
+    bar(1)
 
     free = _free_weights(args, mesh)
     try:
@@ -165,8 +168,10 @@ def run(args):
         raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto")
     weights, abg, theorem = res.weights, res.alpha_beta_gamma, res.theorem
     t_weights = time.perf_counter()
+    bar(2)
     dist = trilinear_distances(mesh.corners, weights, samples=args.samples)
     t_dist = time.perf_counter()
+    bar(3)
 
     cell_data = dict(mesh.cell_data)
     cell_data.update(weights=weights, alpha_beta_gamma=abg, config1=cls.config1.copy(),
@@ -195,11 +200,16 @@ def run(args):
         report["solver_iterations"] = int(conf.iterations)
     out = mesh.copy(cell_data=cell_data)
     hexmap.write(args.output, out, overwrite_protect=[args.mesh])
+    bar(4)
+    if not args.bezier:
+        bar.close()
     info(args, f"wrote {args.output}")
     if args.bezier:
         from hexmap.io.bezier import write_bezier
         report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
                                              skip_invalid=True, protect=[args.mesh, args.output])
+        bar(5)
+        bar.close()
         info(args, f"wrote {args.bezier}")
     t_end = time.perf_counter()
     report["time_s"] = {"read": t_read - t0, "weights": t_weights - t_read,
