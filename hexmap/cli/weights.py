@@ -57,6 +57,9 @@ def add_arguments(parser):
     parser.add_argument("--share-tol", type=float, default=1e-12, metavar="X",
                         help="--bezier: relative weight difference under which cells share a "
                              "point (default 1e-12)")
+    parser.add_argument("--compression", choices=("zlib", "lz4", "none"), default="zlib",
+                        help="compressor of OUT and --bezier (.vtu/.vts): zlib (default, "
+                             "smallest), lz4 (~15x faster to write), none (fastest)")
     parser.add_argument("--samples", type=int, default=5, metavar="K",
                         help="reference points per axis for trilinear_distance (default 5)")
     add_common(parser)
@@ -199,7 +202,7 @@ def run(args):
         report["point_mismatch"] = _stats(conf.point_mismatch)
         report["solver_iterations"] = int(conf.iterations)
     out = mesh.copy(cell_data=cell_data)
-    hexmap.write(args.output, out, overwrite_protect=[args.mesh])
+    hexmap.write(args.output, out, overwrite_protect=[args.mesh], compression=args.compression)
     bar(4)
     if not args.bezier:
         bar.close()
@@ -207,7 +210,8 @@ def run(args):
     if args.bezier:
         from hexmap.io.bezier import write_bezier
         report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
-                                             skip_invalid=True, protect=[args.mesh, args.output])
+                                             skip_invalid=True, protect=[args.mesh, args.output],
+                                             compression=args.compression)
         bar(5)
         bar.close()
         info(args, f"wrote {args.bezier}")

@@ -55,6 +55,7 @@ _VTK_MODULES = {
     "vtkStringOutputWindow": "vtkCommonCore", "vtkOutputWindow": "vtkCommonCore",
     "vtkLogger": "vtkCommonCore", "vtkPoints": "vtkCommonCore",
     "vtkPolyData": "vtkCommonDataModel", "vtkCellArray": "vtkCommonDataModel",
+    "vtkUnstructuredGrid": "vtkCommonDataModel",
     "vtkXMLUnstructuredGridReader": "vtkIOXML", "vtkXMLStructuredGridReader": "vtkIOXML",
     "vtkXMLImageDataReader": "vtkIOXML", "vtkXMLRectilinearGridReader": "vtkIOXML",
     "vtkXMLPolyDataReader": "vtkIOXML", "vtkXMLPolyDataWriter": "vtkIOXML",

@@ -101,7 +101,7 @@ def _add_arrays(target, arrays, rows, skip):
 
 
 def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, protect=(),
-                 binary=True):
+                 binary=True, compression="zlib"):
     """Write ``mesh`` with ``weights`` as VTK rational Bézier hexahedra (type 79), atomically.
 
     Parameters
@@ -123,7 +123,9 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     protect : iterable of paths
         Inputs that ``path`` must not be (``mesh.source`` is always protected).
     binary : bool
-        Appended zlib-compressed binary data (default) or ASCII.
+        Appended binary data (default) or ASCII.
+    compression : {"zlib", "lz4", "none"}
+        Compressor of the binary data (as :func:`hexmap.io.write`).
 
     Returns
     -------
@@ -135,7 +137,9 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     ------
     InvalidArgumentError (bad path, shapes, weights), OutputExistsError, MeshFormatError.
     """
-    import vtk
+    from ._points import _check_compression
+    from ._vtk import vtk_class
+    _check_compression(compression)
     from vtkmodules.util.numpy_support import numpy_to_vtk
 
     from . import atomic_output
@@ -162,13 +166,13 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     cells = mesh.cells[keep]
     copy_cells, copy_point, copy_weight = share_points(cells, weights[keep], share_tol)
 
-    ug = vtk.vtkUnstructuredGrid()
-    pts = vtk.vtkPoints()
+    ug = vtk_class("vtkUnstructuredGrid")()
+    pts = vtk_class("vtkPoints")()
     pts.SetData(numpy_to_vtk(np.ascontiguousarray(mesh.points[copy_point]), deep=True))
     ug.SetPoints(pts)
     offsets = numpy_to_vtk(np.arange(0, 8 * len(cells) + 1, 8, dtype=np.int64), deep=True)
     conn = numpy_to_vtk(np.ascontiguousarray(copy_cells.ravel()), deep=True)
-    cell_array = vtk.vtkCellArray()
+    cell_array = vtk_class("vtkCellArray")()
     cell_array.SetData(offsets, conn)
     ug.SetCells(VTK_BEZIER_HEXAHEDRON, cell_array)
 
@@ -189,8 +193,8 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     deg.SetName(DEGREES_NAME)
     cd.SetHigherOrderDegrees(deg)
 
-    writer = vtk.vtkXMLUnstructuredGridWriter()
-    configure_xml_writer(writer, binary)
+    writer = vtk_class("vtkXMLUnstructuredGridWriter")()
+    configure_xml_writer(writer, binary, compression)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
         run_writer(writer, ug, tmp, path)
     n_used = len(np.unique(cells))
