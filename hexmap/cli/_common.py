@@ -115,9 +115,10 @@ def guard_output(output, *inputs, what="-o"):
 VERB_KERNELS = {
     "locate": [("hexmap.cell._kernels", ("classify_kernel",)),
                ("hexmap.query._kernels", ("corner_growth", "level_entries", "fill_bins",
-                                          "sort_bins", "spatial_order", "gather_rows",
-                                          "locate_points", "locate_points_serial",
-                                          "scatter_results"))],
+                                          "sort_bins"))],
+    "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
+    "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
+                                               "locate_points", "scatter_results"))],
     "transfer": [("hexmap.query._kernels", ("interpolate", "gather_cells", "scatter_rows"))],
     "nearest": [("hexmap.query._kernels", ("nearest_cells",))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],

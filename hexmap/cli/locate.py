@@ -75,9 +75,14 @@ def ignored_cells(mesh):
             + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
 
 
-def kernel_groups(args, verb):
-    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` uses."""
-    groups = ["locate"] + (["transfer"] if verb == "transfer" else [])
+def kernel_groups(args, verb, n_points=None):
+    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
+    ``n_points`` points (None: unknown) uses: up to ``SERIAL_POINTS`` points are located by
+    the serial kernel only, so a small run neither compiles nor announces the others."""
+    from hexmap.query.locator import SERIAL_POINTS
+    few = n_points is not None and n_points <= SERIAL_POINTS
+    groups = ["locate", "locate_few" if few else "locate_many"]
+    groups += ["transfer"] if verb == "transfer" else []
     if args.outside == "nearest":
         groups.append("nearest")
     if args.coords == "trilinear":
@@ -85,14 +90,14 @@ def kernel_groups(args, verb):
     return groups
 
 
-def build_locator(args, mesh, path=None, verb="locate"):
+def build_locator(args, mesh, path=None, verb="locate", n_points=None):
     """A :class:`hexmap.Locator` from the shared options; errors about the mesh's
     cells or weights name ``path`` (the mesh file).  Says so first when the kernels the
     run needs are not compiled yet."""
     from hexmap.errors import InvalidArgumentError, NotBirationalError
     from hexmap.query.locator import Locator
 
-    compiling_notice(args, kernel_groups(args, verb))
+    compiling_notice(args, kernel_groups(args, verb, n_points))
 
     tol = tolerances(args)
     if args.chunk_size < 1:
@@ -211,7 +216,7 @@ def run(args):
         info(args, f"{args.mesh}: {mesh.n_cells} hexahedra{ignored_cells(mesh)}; "
                    f"{args.points}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
-        loc = build_locator(args, mesh, args.mesh)
+        loc = build_locator(args, mesh, args.mesh, n_points=n_points)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
     summary, done = None, 0
     with PointsWriter(args.output, protect=(args.mesh, args.points),

@@ -87,7 +87,7 @@ def run(args):
                    f"{sorted(source.point_data)} / cell {sorted(source.cell_data)}; "
                    f"{args.target}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
-        loc = build_locator(args, source, args.source, verb="transfer")
+        loc = build_locator(args, source, args.source, verb="transfer", n_points=n_points)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
     counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0}
