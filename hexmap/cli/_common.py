@@ -119,7 +119,9 @@ VERB_KERNELS = {
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
                                                "locate_points", "scatter_results"))],
-    "transfer": [("hexmap.query._kernels", ("interpolate", "gather_cells", "scatter_rows"))],
+    "point_fields": [("hexmap.query._kernels", ("interpolate",))],
+    "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
+    "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
     "nearest": [("hexmap.query._kernels", ("nearest_cells",))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
 }

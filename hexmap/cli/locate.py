@@ -82,7 +82,9 @@ def kernel_groups(args, verb, n_points=None):
     from hexmap.query.locator import SERIAL_POINTS
     few = n_points is not None and n_points <= SERIAL_POINTS
     groups = ["locate", "locate_few" if few else "locate_many"]
-    groups += ["transfer"] if verb == "transfer" else []
+    if verb == "transfer":
+        groups += [] if few else ["transfer_many"]
+        groups += [name for name in ("point_fields", "cell_fields") if getattr(args, name)]
     if args.outside == "nearest":
         groups.append("nearest")
     if args.coords == "trilinear":

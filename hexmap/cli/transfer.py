@@ -87,6 +87,9 @@ def run(args):
                    f"{sorted(source.point_data)} / cell {sorted(source.cell_data)}; "
                    f"{args.target}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
+        names = _names(args.fields)
+        args.point_fields = bool(source.point_data if names is None else names)
+        args.cell_fields = bool(cell_fields)            # which kernels the run will call
         loc = build_locator(args, source, args.source, verb="transfer", n_points=n_points)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
