@@ -57,9 +57,10 @@ def add_arguments(parser):
     parser.add_argument("--share-tol", type=float, default=1e-12, metavar="X",
                         help="--bezier: relative weight difference under which cells share a "
                              "point (default 1e-12)")
-    parser.add_argument("--compression", choices=("zlib", "lz4", "none"), default="zlib",
-                        help="compressor of OUT and --bezier (.vtu/.vts): zlib (default, "
-                             "smallest), lz4 (~15x faster to write), none (fastest)")
+    parser.add_argument("--compression", choices=("lz4", "zlib", "none"), default="lz4",
+                        help="compressor of OUT and --bezier (.vtu/.vts): lz4 (default; 1e6 "
+                             "cells written in 2.1 s against 10 s with zlib), zlib "
+                             "(smallest), none")
     parser.add_argument("--samples", type=int, default=5, metavar="K",
                         help="reference points per axis for trilinear_distance (default 5)")
     add_common(parser)
