@@ -26,6 +26,7 @@ ALLOWED = {
     "pyvista_accessor": {"base", "cell", "mesh", "query", "io", "paraview"},
     "cli": {"base", "cell", "mesh", "query", "meshing", "io", "paraview", "root"},
     "root": {"base"},
+    "dask": {"query"},               # hexmap.dask: the alias of hexmap.query.dask
 }
 
 

@@ -5,7 +5,6 @@ HexmapError naming the file, or exit 2 with one line."""
 import os
 import re
 import signal
-import zlib
 
 import numpy as np
 import pytest

@@ -19,6 +19,7 @@ from ._common import (
     Progress,
     add_chunk_size,
     add_common,
+    compiling_notice,
     dump_json,
     guard_output,
     info,
@@ -48,6 +49,17 @@ def add_locate_options(parser):
                              "Configuration 1 test of the mesh's cells (default 1e-9; relax "
                              "it for meshes whose coordinates were rounded, e.g. far from the "
                              "origin)")
+    parser.add_argument("--compression", choices=("none", "lz4", "zlib"), default="none",
+                        help="compressor of a .vtp/.vtu/.vts OUT: none (default: appended raw "
+                             "binary, fastest to write and to read), lz4 (~1.6x the time of "
+                             "none, ~20%% smaller on located points), zlib (smallest, ~20x "
+                             "slower to write)")
+    parser.add_argument("--dask", nargs="?", const="local", metavar="SCHEDULER",
+                        help="run through Dask (pip install 'hexmap[dask]'): POINTS and OUT "
+                             ".npy or .zarr, read and written chunk by chunk (--chunk-size "
+                             "points a chunk), each worker building the locator once; "
+                             "SCHEDULER: local (default, a LocalCluster), threads, processes, "
+                             "synchronous or a scheduler address")
     add_chunk_size(parser)
 
 
@@ -61,11 +73,31 @@ def ignored_cells(mesh):
             + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
 
 
-def build_locator(args, mesh, path=None):
+def kernel_groups(args, verb, n_points=None):
+    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
+    ``n_points`` points (None: unknown) uses: up to ``SERIAL_POINTS`` points are located by
+    the serial kernel only, so a small run neither compiles nor announces the others."""
+    from hexmap.query.locator import SERIAL_POINTS
+    few = n_points is not None and n_points <= SERIAL_POINTS
+    groups = ["locate", "locate_few" if few else "locate_many"]
+    if verb == "transfer":
+        groups += [] if few else ["transfer_many"]
+        groups += [name for name in ("point_fields", "cell_fields") if getattr(args, name)]
+    if args.outside == "nearest":
+        groups.append("nearest")
+    if args.coords == "trilinear":
+        groups.append("trilinear")
+    return groups
+
+
+def build_locator(args, mesh, path=None, verb="locate", n_points=None):
     """A :class:`hexmap.Locator` from the shared options; errors about the mesh's
-    cells or weights name ``path`` (the mesh file)."""
+    cells or weights name ``path`` (the mesh file).  Says so first when the kernels the
+    run needs are not compiled yet."""
     from hexmap.errors import NotBirationalError
     from hexmap.query.locator import Locator
+
+    compiling_notice(args, kernel_groups(args, verb, n_points))
 
     tol = tolerances(args)
     weights = weights_option(args.weights, mesh)
@@ -159,6 +191,8 @@ def run(args):
     from hexmap.io import PointsWriter, iter_points
 
     guard_output(args.output, args.mesh, args.points)
+    if args.dask is not None:
+        return run_dask(args)
     timer = Timer()
     with timer("index"):
         mesh = hexmap.read(args.mesh)
@@ -166,10 +200,11 @@ def run(args):
         info(args, f"{args.mesh}: {mesh.n_cells} hexahedra{ignored_cells(mesh)}; "
                    f"{args.points}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
-        loc = build_locator(args, mesh, args.mesh)
+        loc = build_locator(args, mesh, args.mesh, n_points=n_points)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
     summary, done = None, 0
-    with PointsWriter(args.output, protect=(args.mesh, args.points)) as out:
+    with PointsWriter(args.output, protect=(args.mesh, args.points),
+                      compression=args.compression) as out:
         bar = open_progress(args, n_points, args.points, "locate")
         try:
             for points in timer.chunks(chunks):
@@ -212,3 +247,56 @@ def run(args):
                + (f", {summary['unconverged']} not converged" if summary["unconverged"] else "")
                + f" in {t_locate:.3f} s (index and read {t_index:.3f} s); wrote {args.output}")
     return 1 if summary["outside"] or summary["unconverged"] else 0
+
+
+def _dask_outside(args):
+    from hexmap.errors import InvalidArgumentError
+    if args.outside == "error":
+        raise InvalidArgumentError("--dask: --outside error cannot stop a distributed run at "
+                                   "a point; use --outside none (then test `inside`) or "
+                                   "nearest.")
+
+
+def run_dask(args):
+    """``--dask``: the same columns as the in-memory path, computed by Dask chunk by chunk."""
+    import hexmap
+    from hexmap.query import dask as hdask
+
+    from . import _dask
+    _dask.check_paths(args.points, args.output)
+    _dask_outside(args)
+    t0 = time.perf_counter()
+    mesh = hexmap.read(args.mesh)
+    weights = weights_option(args.weights, mesh)
+    points = _dask.read_points(args.points, args.chunk_size)
+    res = hdask.locate(mesh, points, weights=weights, coords=args.coords, outside=args.outside,
+                       tol=tolerances(args))
+    arrays = {"cell_id": res["cell_id"], "s": res["stu"][:, 0], "t": res["stu"][:, 1],
+              "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8)}
+    if args.outside == "nearest":
+        arrays["distance"] = res["distance"]
+    with _dask.scheduler(args.dask):
+        _dask.write(args.output, _dask.columns(points, arrays), protect=(args.mesh, args.points))
+    seconds = time.perf_counter() - t0
+    out = np.load(args.output, mmap_mode="r") if args.output.lower().endswith(".npy") else None
+    inside = (np.asarray(out["inside"]).astype(bool) if out is not None else
+              _zarr_column(args.output, "inside").astype(bool))
+    cid = np.asarray(out["cell_id"]) if out is not None else _zarr_column(args.output, "cell_id")
+    k = len(cid)
+    found, assigned = int(inside.sum()), int((cid >= 0).sum())
+    report = {"points": k, "found": found, "nearest": assigned - found,
+              "outside": k - assigned, "mesh": args.mesh, "points_file": args.points,
+              "output": args.output, "coords": args.coords, "outside_policy": args.outside,
+              "dask": args.dask, "seconds": {"total": seconds}}
+    if args.json:
+        dump_json(report)
+    info(args, f"located {found} of {k} points with Dask ({args.dask}), {k - assigned} "
+               f"outside, in {seconds:.3f} s; wrote {args.output}")
+    return 1 if report["outside"] else 0
+
+
+def _zarr_column(path, name):
+    import zarr
+    return np.asarray(zarr.open(path, mode="r")[name])
+
+

@@ -101,7 +101,7 @@ def _add_arrays(target, arrays, rows, skip):
 
 
 def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, protect=(),
-                 binary=True):
+                 binary=True, compression="zlib"):
     """Write ``mesh`` with ``weights`` as VTK rational Bézier hexahedra (type 79), atomically.
 
     Parameters
@@ -123,7 +123,9 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     protect : iterable of paths
         Inputs that ``path`` must not be (``mesh.source`` is always protected).
     binary : bool
-        Appended zlib-compressed binary data (default) or ASCII.
+        Appended binary data (default) or ASCII.
+    compression : {"zlib", "lz4", "none"}
+        Compressor of the binary data (as :func:`hexmap.io.write`).
 
     Returns
     -------
@@ -137,13 +139,16 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     """
     from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridWriter
 
+    from ._points import _check_compression
+    _check_compression(compression)
+
     from . import atomic_output
 
     path = Path(path)
     check_bezier_path(path, "written")
     ug, info = bezier_grid(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
     writer = vtkXMLUnstructuredGridWriter()
-    configure_xml_writer(writer, binary)
+    configure_xml_writer(writer, binary, compression)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
         run_writer(writer, ug, tmp, path)
     return info
