@@ -82,20 +82,28 @@ def columns(points, arrays):
 
 def write(path, cols, protect=()):
     """Compute and write the columns: .npy as one structured array (through a memory map of
-    a temporary file, renamed at the end), .zarr as a group of arrays."""
+    a temporary file, renamed when the command's outputs commit), .zarr as a group of
+    arrays.  Returns ``{name: column}`` of ``summary`` columns (``inside``, ``cell_id``) as
+    written, for the report (the .npy is not in place until the command ends)."""
     import dask.array as da
 
     from hexmap.io import check_output_path
     from hexmap.io._atomic import atomic_output
     check_output_path(path, protect)
     if Path(path).suffix.lower() == ".zarr":
+        import zarr
         da.compute(*[da.to_zarr(arr, str(path), component=name, overwrite=True,
                                 compute=False) for name, arr in cols])
-        return
+        group = zarr.open(str(path), mode="r")
+        return {name: np.asarray(group[name]) for name in ("inside", "cell_id", "valid")
+                if name in dict(cols)}
     k = len(cols[0][1])
     dtype = np.dtype([(name, arr.dtype) for name, arr in cols])
     with atomic_output(path, protect=protect) as tmp:
         mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(k,))
         da.store([arr for _, arr in cols], [mm[name] for name, _ in cols], lock=False)
         mm.flush()
+        summary = {name: np.array(mm[name]) for name in ("inside", "cell_id", "valid")
+                   if name in dtype.names}
         del mm
+    return summary

@@ -276,12 +276,10 @@ def run_dask(args):
     if args.outside == "nearest":
         arrays["distance"] = res["distance"]
     with _dask.scheduler(args.dask):
-        _dask.write(args.output, _dask.columns(points, arrays), protect=(args.mesh, args.points))
+        written = _dask.write(args.output, _dask.columns(points, arrays),
+                              protect=(args.mesh, args.points))
     seconds = time.perf_counter() - t0
-    out = np.load(args.output, mmap_mode="r") if args.output.lower().endswith(".npy") else None
-    inside = (np.asarray(out["inside"]).astype(bool) if out is not None else
-              _zarr_column(args.output, "inside").astype(bool))
-    cid = np.asarray(out["cell_id"]) if out is not None else _zarr_column(args.output, "cell_id")
+    inside, cid = written["inside"].astype(bool), written["cell_id"]
     k = len(cid)
     found, assigned = int(inside.sum()), int((cid >= 0).sum())
     report = {"points": k, "found": found, "nearest": assigned - found,
@@ -293,10 +291,3 @@ def run_dask(args):
     info(args, f"located {found} of {k} points with Dask ({args.dask}), {k - assigned} "
                f"outside, in {seconds:.3f} s; wrote {args.output}")
     return 1 if report["outside"] else 0
-
-
-def _zarr_column(path, name):
-    import zarr
-    return np.asarray(zarr.open(path, mode="r")[name])
-
-

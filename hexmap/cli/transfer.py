@@ -168,7 +168,7 @@ def run_dask(args):
 
     from . import _dask
     from ._common import tolerances, weights_option
-    from .locate import _dask_outside, _zarr_column
+    from .locate import _dask_outside
     _dask.check_paths(args.target, args.output)
     _dask_outside(args)
     t0 = time.perf_counter()
@@ -182,15 +182,10 @@ def run_dask(args):
                           coords=args.coords, outside=args.outside, weights=weights,
                           tol=tolerances(args))
     with _dask.scheduler(args.dask):
-        _dask.write(args.output, _dask.columns(points, fields),
-                    protect=(args.source, args.target))
+        written = _dask.write(args.output, _dask.columns(points, fields),
+                              protect=(args.source, args.target))
     seconds = time.perf_counter() - t0
-    if args.output.lower().endswith(".npy"):
-        out = np.load(args.output, mmap_mode="r")
-        valid, cid = np.asarray(out[VALID_NAME]), np.asarray(out[CELL_ID_NAME])
-    else:
-        valid, cid = _zarr_column(args.output, VALID_NAME), _zarr_column(args.output,
-                                                                         CELL_ID_NAME)
+    valid, cid = written[VALID_NAME], written[CELL_ID_NAME]
     k, found, assigned = len(cid), int(valid.astype(bool).sum()), int((cid >= 0).sum())
     report = {"points": k, "found": found, "nearest": assigned - found,
               "outside": k - assigned, "unconverged": 0,
