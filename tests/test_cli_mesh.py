@@ -11,7 +11,6 @@ import hexmap  # noqa: E402
 from hexmap.cli.main import main  # noqa: E402
 
 #: Same meaning as in test_lattice: round-off for O(1) coordinates and log weights.
-ROUNDOFF = 1e-12
 #: fTetWild's tets are not deterministic; its slivers amplify the round-off of the split's
 #: midpoints and centroids (seen: 2.3e-12 relative warp), still 10x inside the planarity
 #: tolerance (1e-9) that makes a face planar.
