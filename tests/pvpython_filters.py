@@ -86,6 +86,12 @@ def main(folder):
             simple.Delete(loc)
         out[f"probe_location_{name}"] = np.array(single, dtype=np.float64)
 
+    # The lattice pair linear -> linear moved: the points move as hexmap.deform moves them.
+    moved = simple.XMLUnstructuredGridReader(FileName=[str(folder / "moved.vtu")])
+    deformed = sm.Fetch(simple.hexmapDeform(Input=points, Source=linear, Target=moved))
+    out["deform/points"] = np.array(vtk_to_numpy(deformed.GetPoints().GetData()))
+    out["deform/cell_id"] = arrays(deformed, "point")["hexmap_cell_id"]
+
     # A mesh with nonplanar cells: the Probe fails with hexmap's message, not a traceback.
     warped = simple.XMLUnstructuredGridReader(FileName=[str(folder / "warped.vtu")])
     failed = simple.hexmapProbe(Input=warped, Probe=points)

@@ -102,6 +102,11 @@ def run(pvpython, tmp_path_factory):
     points = np.concatenate([inside, rng.uniform(lo - pad, hi + pad, size=(N_AROUND, 3))])
     pv.PolyData(points).save(folder / "points.vtp")
     shutil.copy(DATA / "warped.vtu", folder / "warped.vtu")
+    # The same cells with the points moved by a projective map: a lattice pair for Deform.
+    from hexmap.meshing.samples import apply_homography, random_homography
+    h = random_homography(np.random.default_rng(15), strength=0.1)
+    moved = hexmap.Mesh(apply_homography(h, mesh.points), mesh.cells)
+    hexmap.write(folder / "moved.vtu", moved)
     proc = subprocess.run([pvpython, str(SCRIPT), str(folder)], env=_pv_env(),
                           capture_output=True, text=True, timeout=PV_TIMEOUT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
@@ -231,3 +236,13 @@ def test_docs_example_runs_in_pvpython(pvpython, tmp_path):
     print(f"\ndocs example: hexmap Probe {result['hexmap_valid']} valid, max error "
           f"{result['hexmap_max_error']:.1e}; Resample With Dataset {result['paraview_valid']} "
           f"valid", file=sys.stderr)
+
+
+def test_deform_filter_matches_hexmap_deform(run):
+    inputs, got = run
+    mesh = inputs["mesh"]
+    moved = hexmap.read(inputs["folder"] / "moved.vtu")
+    report = {}
+    want = hexmap.deform(inputs["points"], mesh, moved, report=report)
+    _close(got["deform/points"], want, 1e-12)
+    np.testing.assert_array_equal(got["deform/cell_id"], report["cell_ids"])

@@ -209,3 +209,32 @@ def test_cli_paraview_prints_the_plugin(capsys):
     assert Path(info["startup"]).exists() and "load_plugin" in info["pvpython"]
     assert main(["paraview"]) == 0
     assert str(PLUGIN_PATH) in capsys.readouterr().out
+
+
+def test_deform_grid_matches_the_library_and_inverts_exactly():
+    from hexmap import PlaneLattice
+    src = PlaneLattice.box((2, 2, 2), [-1, -1, -1], [1, 1, 1])
+    dst = src.move_plane("k", 1, offset=0.2, tilt=(0.1, 0.0, 0.0))
+    src_mesh, dst_mesh = src.to_mesh(), dst.to_mesh()
+    obj = vtkLineSource()
+    obj.SetPoint1(-0.8, -0.5, -0.7)
+    obj.SetPoint2(0.9, 0.6, 0.8)
+    obj.SetResolution(50)
+    obj.Update()
+    line = obj.GetOutput()
+    pts = dataset_points(line)
+    out = filters.deform_grid(line, mesh_to_grid(src_mesh), mesh_to_grid(dst_mesh))
+    want = hexmap.deform(pts, src_mesh, dst_mesh)
+    np.testing.assert_allclose(dataset_points(out), want, rtol=0, atol=1e-13)
+    assert isinstance(out, vtkPolyData) and out.GetNumberOfLines() == 1
+    assert (vtk_to_numpy(out.GetPointData().GetArray("hexmap_cell_id")) >= 0).all()
+    back = filters.deform_grid(out, mesh_to_grid(src_mesh), mesh_to_grid(dst_mesh),
+                               inverse=True)
+    np.testing.assert_allclose(dataset_points(back), pts, rtol=0, atol=1e-12)
+    with pytest.raises(hexmap.HexmapError, match="outside"):
+        far = vtkLineSource()
+        far.SetPoint1(5, 5, 5)
+        far.SetPoint2(6, 6, 6)
+        far.Update()
+        filters.deform_grid(far.GetOutput(), mesh_to_grid(src_mesh), mesh_to_grid(dst_mesh),
+                            outside="error")

@@ -12,7 +12,7 @@ from pathlib import Path
 #: The ParaView plugin file.
 PLUGIN_PATH = Path(__file__).resolve().parent / "plugin.py"
 #: The filters' ``paraview.simple`` function names (their menu labels: "hexmap Check", ...).
-FILTERS = ("hexmapCheck", "hexmapWeights", "hexmapProbe")
+FILTERS = ("hexmapCheck", "hexmapWeights", "hexmapProbe", "hexmapDeform")
 
 
 def patch_paraview_python():

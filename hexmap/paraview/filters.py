@@ -223,3 +223,50 @@ def probe_grid(source_data, probe, outside="none", source=None):
         arr.SetComponentName(i, name)
     pd.SetActiveScalars(next(iter(mesh.point_data), VALID_NAME))
     return out
+
+
+def deform_grid(obj, source_lattice, target_lattice, inverse=False, outside="keep",
+                source=None):
+    """Free-form deformation of ``obj``'s points through a lattice pair, exact inverse.
+
+    Parameters
+    ----------
+    obj : vtkDataSet
+        The object (a surface, a volume mesh, a point cloud); image data and rectilinear
+        grids come back as unstructured grids (their points move).
+    source_lattice, target_lattice : vtkDataSet
+        Hexahedral lattices with the same cells (the target is the source with moved
+        points), both with planar faces; their ``weights`` cell data is used when it is
+        birational (:class:`hexmap.Deformation`).
+    inverse : bool
+        Map a deformed object back, target -> source, exactly.
+    outside : {"keep", "error"}
+        Points outside the lattice stay where they are, or raise.
+    source : str, optional
+        Named in messages.
+
+    Returns
+    -------
+    vtkDataSet
+        A copy of ``obj`` with moved points and a point array ``hexmap_cell_id`` (the
+        lattice cell of each point, -1 outside); its arrays are kept.
+    """
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonDataModel import vtkPointSet
+
+    from hexmap.query.deform import Deformation
+    src, _ = grid_to_mesh(source_lattice, "the source lattice")
+    dst, _ = grid_to_mesh(target_lattice, "the target lattice")
+    ffd = Deformation(src, dst)
+    pts = dataset_points(obj)
+    report = {}
+    moved = (ffd.inverse if inverse else ffd.forward)(pts, outside=outside, report=report)
+    out = _copy(obj) if isinstance(obj, vtkPointSet) else as_unstructured(obj)
+    if out is obj:
+        out = _copy(obj)
+    vpts = vtkPoints()
+    vpts.SetData(numpy_to_vtk(np.ascontiguousarray(moved, dtype=np.float64), deep=True))
+    out.SetPoints(vpts)
+    add_arrays(out.GetPointData(), {"hexmap_cell_id": np.asarray(report["cell_ids"])})
+    return out

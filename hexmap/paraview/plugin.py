@@ -1,4 +1,4 @@
-"""ParaView plugin: the filters hexmap Check, hexmap Weights and hexmap Probe.
+"""ParaView plugin: the filters hexmap Check, hexmap Weights, hexmap Probe and hexmap Deform.
 
 Load it in ParaView with Tools > Manage Plugins > Load New (this file), or in pvpython with
 ``LoadPlugin(path, ns=globals())``; ``hexmap paraview`` prints the path.  The filters
@@ -167,4 +167,63 @@ class HexmapProbe(VTKPythonAlgorithmBase):
         return _run("hexmap Probe",
                     lambda: filters.probe_grid(source, probe, outside=self._outside,
                                                source="the Input"),
+                    vtkDataSet.GetData(out_info, 0))
+
+
+@smproxy.filter(name="hexmapDeform", label="hexmap Deform")
+@smhint.xml(_MENU)
+@smproperty.input(name="Target", port_index=2)
+@smdomain.datatype(dataTypes=["vtkDataSet"], composite_data_supported=False)
+@smproperty.input(name="Source", port_index=1)
+@smdomain.datatype(dataTypes=["vtkDataSet"], composite_data_supported=False)
+@smproperty.input(name="Input", port_index=0)
+@smdomain.datatype(dataTypes=["vtkDataSet"], composite_data_supported=False)
+class HexmapDeform(VTKPythonAlgorithmBase):
+    """Free-form deformation of the Input through the lattice pair Source -> Target (same
+    cells, moved points), with the exact inverse (Inverse: Target -> Source)."""
+
+    def __init__(self):
+        super().__init__(nInputPorts=3, nOutputPorts=1, outputType="vtkDataSet")
+        self._inverse = 0
+        self._outside = "keep"
+
+    @smproperty.intvector(name="Inverse", default_values=0)
+    @smdomain.xml('<BooleanDomain name="bool"/>')
+    @smhint.xml('<Documentation>Map a deformed Input back exactly (Target to Source).'
+                '</Documentation>')
+    def SetInverse(self, value):
+        if int(value) != self._inverse:
+            self._inverse = int(value)
+            self.Modified()
+
+    @smproperty.xml("""
+        <StringVectorProperty name="Outside" command="SetOutside" number_of_elements="1"
+                              default_values="keep">
+          <StringListDomain name="list"><String value="keep"/><String value="error"/>
+          </StringListDomain>
+          <Documentation>Points outside the lattice: left where they are, or an
+            error.</Documentation>
+        </StringVectorProperty>""")
+    def SetOutside(self, value):
+        if value != self._outside:
+            self._outside = value
+            self.Modified()
+
+    def RequestDataObject(self, request, in_info, out_info):
+        obj = vtkDataObject.GetData(in_info[0], 0)
+        if obj is None:
+            return 0
+        kind = obj if obj.IsA("vtkPointSet") else vtkUnstructuredGrid()
+        out = vtkDataObject.GetData(out_info, 0)
+        if out is None or out.GetClassName() != kind.GetClassName():
+            out_info.GetInformationObject(0).Set(vtkDataObject.DATA_OBJECT(), kind.NewInstance())
+        return 1
+
+    def RequestData(self, request, in_info, out_info):
+        obj = vtkDataSet.GetData(in_info[0], 0)
+        src = vtkDataSet.GetData(in_info[1], 0)
+        dst = vtkDataSet.GetData(in_info[2], 0)
+        return _run("hexmap Deform",
+                    lambda: filters.deform_grid(obj, src, dst, inverse=bool(self._inverse),
+                                                outside=self._outside),
                     vtkDataSet.GetData(out_info, 0))
