@@ -125,7 +125,41 @@ def read_dataset(path):
     suffix = path.suffix.lower()
     if suffix != ".vtk":
         precheck_xml(path)
+    if suffix == ".vtr":
+        _check_ascii_coordinates(path)
     return _from_parts(isolated(_read_parts, path, path=path))
+
+
+#: ASCII rectilinear grids up to this size have their coordinate counts checked as text.
+_ASCII_CHECK_BYTES = 64 << 20
+
+
+def _check_ascii_coordinates(path):
+    """An ASCII ``.vtr`` must list one value per grid line along each axis: VTK pads a short
+    coordinate array with whatever memory holds (so a check of what was read cannot be
+    sure to see it)."""
+    import re
+    if path.stat().st_size > _ASCII_CHECK_BYTES:
+        return
+    text = path.read_bytes()
+    extent = re.search(rb'WholeExtent="([^"]*)"', text)
+    block = re.search(rb"<Coordinates>(.*?)</Coordinates>", text, re.S)
+    if extent is None or block is None:
+        return
+    try:
+        lo_hi = [int(v) for v in extent.group(1).split()]
+    except ValueError:
+        return
+    arrays = re.findall(rb"<DataArray([^>]*)>(.*?)</DataArray>", block.group(1), re.S)
+    for axis, (attrs, body) in enumerate(arrays[:3]):
+        if b'format="ascii"' not in attrs or len(lo_hi) != 6:
+            continue
+        want = lo_hi[2 * axis + 1] - lo_hi[2 * axis] + 1
+        have = len(body.split())
+        if have != want:
+            raise MeshFormatError(f"{path}: the rectilinear grid declares {want} "
+                                  f"{'xyz'[axis]} coordinates but lists {have}; the file is "
+                                  "corrupt or truncated.")
 
 
 def _read_in_process(path):
