@@ -26,6 +26,13 @@ from hexmap.paraview import filters
 _MENU = '<ShowInMenu category="hexmap" />'
 
 
+def _set(algorithm, name, value):
+    """A property setter's body: store ``value`` and mark the filter modified if it changed."""
+    if getattr(algorithm, name) != value:
+        setattr(algorithm, name, value)
+        algorithm.Modified()
+
+
 def _run(label, compute, output):
     """Run ``compute()`` and shallow-copy its dataset into ``output``; a HexmapError goes to
     ParaView's Output Messages as one line (no traceback) and fails the update."""
@@ -55,9 +62,7 @@ class HexmapCheck(VTKPythonAlgorithmBase):
     @smhint.xml('<Documentation>Also VTK\'s scaled Jacobian and volume per cell.'
                 '</Documentation>')
     def SetQuality(self, value):
-        if int(value) != self._quality:
-            self._quality = int(value)
-            self.Modified()
+        _set(self, "_quality", int(value))
 
     def RequestData(self, request, in_info, out_info):
         data = vtkDataSet.GetData(in_info[0], 0)
@@ -89,9 +94,7 @@ class HexmapWeights(VTKPythonAlgorithmBase):
             unit, or conforming across shared faces.</Documentation>
         </StringVectorProperty>""")
     def SetStrategy(self, value):
-        if value != self._strategy:
-            self._strategy = value
-            self.Modified()
+        _set(self, "_strategy", value)
 
     @smproperty.xml("""
         <StringVectorProperty name="Theorem" command="SetTheorem" number_of_elements="1"
@@ -102,16 +105,12 @@ class HexmapWeights(VTKPythonAlgorithmBase):
             2: Theorem 2 only.</Documentation>
         </StringVectorProperty>""")
     def SetTheorem(self, value):
-        if value != self._theorem:
-            self._theorem = value
-            self.Modified()
+        _set(self, "_theorem", value)
 
     @smproperty.intvector(name="BezierOutput", label="Bezier Output", default_values=0)
     @smdomain.xml('<BooleanDomain name="bool"/>')
     def SetBezierOutput(self, value):
-        if int(value) != self._bezier:
-            self._bezier = int(value)
-            self.Modified()
+        _set(self, "_bezier", int(value))
 
     def RequestData(self, request, in_info, out_info):
         data = vtkDataSet.GetData(in_info[0], 0)
@@ -147,9 +146,7 @@ class HexmapProbe(VTKPythonAlgorithmBase):
             values, or an error.</Documentation>
         </StringVectorProperty>""")
     def SetOutside(self, value):
-        if value != self._outside:
-            self._outside = value
-            self.Modified()
+        _set(self, "_outside", value)
 
     def RequestDataObject(self, request, in_info, out_info):
         probe = vtkDataObject.GetData(in_info[1], 0)
@@ -192,9 +189,7 @@ class HexmapDeform(VTKPythonAlgorithmBase):
     @smhint.xml('<Documentation>Map a deformed Input back exactly (Target to Source).'
                 '</Documentation>')
     def SetInverse(self, value):
-        if int(value) != self._inverse:
-            self._inverse = int(value)
-            self.Modified()
+        _set(self, "_inverse", int(value))
 
     @smproperty.xml("""
         <StringVectorProperty name="Outside" command="SetOutside" number_of_elements="1"
@@ -205,9 +200,7 @@ class HexmapDeform(VTKPythonAlgorithmBase):
             error.</Documentation>
         </StringVectorProperty>""")
     def SetOutside(self, value):
-        if value != self._outside:
-            self._outside = value
-            self.Modified()
+        _set(self, "_outside", value)
 
     def RequestDataObject(self, request, in_info, out_info):
         obj = vtkDataObject.GetData(in_info[0], 0)
