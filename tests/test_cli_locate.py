@@ -88,6 +88,10 @@ def test_transfer_points_and_mesh(files, capsys):
     rec = np.load(d / "t.npy")
     np.testing.assert_allclose(rec["f"], 2 * pts[:, 0] + 1, atol=1e-12)
     assert rec["valid"].all()
+    assert "c" not in rec.dtype.names                   # cell arrays only when asked
+    rc = main(["transfer", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "t.npy"), "-q",
+               "--cell-fields", "all"])
+    rec = np.load(d / "t.npy")
     np.testing.assert_array_equal(rec["c"], rec["cell_id"])
     rc = main(["transfer", str(d / "m.vtu"), str(d / "m.vtu"), "-o", str(d / "t.vtu"),
                "--fields", "f", "--cell-fields", "", "--coords", "trilinear", "--json"])
@@ -95,7 +99,8 @@ def test_transfer_points_and_mesh(files, capsys):
     assert json.loads(capsys.readouterr().out)["fields"] == ["f"]
     got = hexmap.read(d / "t.vtu")
     np.testing.assert_allclose(got.point_data["f"], 2 * got.points[:, 0] + 1, atol=1e-12)
-    assert main(["transfer", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "t.vtu")]) == 2
+    # Points are written as points: a .vts cannot hold them (a .vtu can, as vertex cells).
+    assert main(["transfer", str(d / "m.vtu"), str(d / "p.npy"), "-o", str(d / "t.vts")]) == 2
     assert main(["transfer", str(d / "m.vtu"), str(d / "q.npy"), "-o", str(d / "t.csv"),
                  "-q"]) == 1
 
@@ -194,7 +199,7 @@ def test_transfer_streams_the_in_memory_result(files, tmp_path, target, ext):
                      "--chunk-size", size]) == 0
         outs.append(out.read_bytes())
     pts = hexmap.read(d / target).points if target == "m.vtu" else read_points(d / target)
-    write_points(d / f"want{ext}", pts, hexmap.sample(vec, pts))
+    write_points(d / f"want{ext}", pts, hexmap.sample(vec, pts, cell_data=[]))
     assert outs[0] == outs[1] == (d / f"want{ext}").read_bytes()
 
 

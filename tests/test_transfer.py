@@ -104,7 +104,7 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
     pts = src.corners.mean(axis=1)
     report = {}
     sample(src, pts, coords="trilinear", outside=outside, report=report)
-    assert report == {"unconverged": 0}
+    assert report == {"unconverged": 0, "coords": "trilinear", "renamed": {}}
     real = Locator._trilinear
 
     def failing(self, *args):
@@ -114,6 +114,8 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
 
     monkeypatch.setattr(Locator, "_trilinear", failing)
     sample(src, pts, coords="trilinear", outside=outside, report=report, chunk_size=3)
-    assert report == {"unconverged": 3}               # chunks of 3, 3, 2 points
-    sample(src, pts, report=report)
-    assert report == {"unconverged": 0}               # birational: no Newton
+    assert report["unconverged"] == 3                 # chunks of 3, 3, 2 points
+    sample(src, pts, report=report)                   # linear cells: trilinear by default
+    assert report["unconverged"] == 1 and report["coords"] == "trilinear"
+    sample(src, pts, coords="birational", report=report)
+    assert report["unconverged"] == 0                 # birational: no Newton

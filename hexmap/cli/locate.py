@@ -1,10 +1,11 @@
 """``hexmap locate MESH POINTS -o OUT``: the cell and reference coordinates of every point.
 
-Reads points from CSV, NPY or a VTK file (.vtp/.vtu/.vtk/.vts: its points), locates them
-exactly (face-plane inside test, closed-form inverse; see ``docs/locate.md``) and writes
-``cell_id, s, t, u`` (plus ``inside``, and ``distance`` / ``iterations`` / ``converged`` where
-they apply) as CSV, NPY or VTP.  Prints a summary (found / outside counts, time) on stderr,
-or a JSON report on stdout with ``--json``.  .npy/.csv points and output are streamed
+Reads points from CSV, NPY, a VTK file (.vtp/.vtu/.vtk/.vts: its points) or a surface
+(.stl/.ply/.obj: its vertices), locates them exactly (face-plane inside test, closed-form
+inverse; see ``docs/locate.md``) and writes ``cell_id, s, t, u`` (plus ``inside``, and
+``distance`` / ``iterations`` / ``converged`` where they apply) as CSV, NPY, VTP or VTU; a
+surface's polygons (.vtp/.stl/.ply/.obj POINTS) are kept in a .vtp/.vtu OUT.  Prints a
+summary (found / outside counts, time) on stderr, or a JSON report on stdout with ``--json``.  .npy/.csv points and output are streamed
 (``--chunk-size`` points at a time, bounded memory); VTK points are read whole and a .vtp
 output is written whole.  Exit code 0 when every point was located (or
 assigned its nearest cell), 1 when some are outside the mesh or Newton did not converge,
@@ -28,12 +29,24 @@ from ._common import (
 )
 
 
-def add_locate_options(parser):
-    """Options shared by ``locate`` and ``transfer``."""
-    parser.add_argument("--coords", choices=("birational", "trilinear"), default="birational",
-                        help="reference coordinates: the closed-form birational inverse "
-                             "(default) or the ordinary trilinear ones (Newton from the "
-                             "birational solution, as VTK cells and Q1 elements use)")
+def add_locate_options(parser, verb="locate"):
+    """Options shared by ``locate`` and ``transfer`` (``verb``: its --coords)."""
+    if verb == "transfer":
+        parser.add_argument("--coords", choices=("source", "birational", "trilinear"),
+                            default="source",
+                            help="interpolation of point data: the source's own (default: "
+                                 "trilinear for linear hexahedra, VTK type 12, as VTK, "
+                                 "ParaView and Q1 elements interpolate them; rational with "
+                                 "the file's weights for rational Bézier hexahedra, VTK type "
+                                 "79), or force the rational basis at the birational "
+                                 "coordinates (birational) or the trilinear basis "
+                                 "(trilinear); cells are located exactly either way")
+    else:
+        parser.add_argument("--coords", choices=("birational", "trilinear"),
+                            default="birational",
+                            help="reference coordinates: the closed-form birational inverse "
+                                 "(default) or the ordinary trilinear ones (Newton from the "
+                                 "birational solution, as VTK cells and Q1 elements use)")
     parser.add_argument("--outside", choices=("none", "nearest", "error"), default="none",
                         help="points inside no cell: cell_id -1 and NaN (none, default), the "
                              "nearest cell with clamped coordinates (nearest), or fail (error)")
@@ -73,6 +86,17 @@ def ignored_cells(mesh):
             + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
 
 
+def surface_note(polygons, output):
+    """What becomes of a surface input's polygons in ``output`` (for the summary line)."""
+    from hexmap.io._points import VTK_POINT_OUTPUTS
+    if polygons is None:
+        return ""
+    if str(output).lower().endswith(VTK_POINT_OUTPUTS):
+        return f" (a surface of {len(polygons)} polygons, kept in {output})"
+    return (f" (a surface of {len(polygons)} polygons; a {output.rsplit('.', 1)[-1]} file holds "
+            "points only: write .vtp or .vtu to keep them)")
+
+
 def kernel_groups(args, verb, n_points=None):
     """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
     ``n_points`` points (None: unknown) uses: up to ``SERIAL_POINTS`` points are located by
@@ -101,6 +125,8 @@ def build_locator(args, mesh, path=None, verb="locate", n_points=None):
 
     tol = tolerances(args)
     weights = weights_option(args.weights, mesh)
+    if weights is None:                 # rational Bézier cells: their own weights
+        weights = mesh.rational_weights
     try:
         return Locator(mesh, weights=weights, tol=tol)
     except NotBirationalError as exc:
@@ -117,12 +143,14 @@ def add_arguments(parser):
     parser.add_argument("mesh", metavar="MESH", help="hexahedral mesh file (.vtu, .vts, .vtk, "
                                                      ".msh, ...)")
     parser.add_argument("points", metavar="POINTS",
-                        help="points: .csv (x,y,z columns), .npy ((k, 3) array), or the points "
-                             "of a .vtp/.vtu/.vtk/.vts file")
+                        help="points: .csv (x,y,z columns), .npy ((k, 3) array), the points "
+                             "of a .vtp/.vtu/.vtk/.vts file or the vertices of a .stl/.ply/.obj "
+                             "surface")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
-                        help="output .csv, .npy or .vtp with cell_id, s, t, u, inside "
+                        help="output .csv, .npy, .vtp or .vtu with cell_id, s, t, u, inside "
                              "(+ distance with --outside nearest, iterations and converged "
-                             "with --coords trilinear)")
+                             "with --coords trilinear); a surface's polygons are kept in a "
+                             ".vtp/.vtu")
     add_locate_options(parser)
     add_common(parser)
 
@@ -188,7 +216,8 @@ def run(args):
     and out keep memory bounded by the chunk; VTK points are read whole, .vtp written whole).
     """
     import hexmap
-    from hexmap.io import PointsWriter, iter_points
+    from hexmap.io import PointsWriter
+    from hexmap.io._points import open_points
 
     guard_output(args.output, args.mesh, args.points)
     if args.dask is not None:
@@ -196,15 +225,16 @@ def run(args):
     timer = Timer()
     with timer("index"):
         mesh = hexmap.read(args.mesh)
-        n_points, chunks = iter_points(args.points, args.chunk_size)
+        n_points, chunks, polygons = open_points(args.points, args.chunk_size)
         info(args, f"{args.mesh}: {mesh.n_cells} hexahedra{ignored_cells(mesh)}; "
                    f"{args.points}: "
-                   + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
+                   + (f"{n_points} points" if n_points is not None else "points streamed from CSV")
+                   + surface_note(polygons, args.output))
         loc = build_locator(args, mesh, args.mesh, n_points=n_points)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
     summary, done = None, 0
     with PointsWriter(args.output, protect=(args.mesh, args.points),
-                      compression=args.compression) as out:
+                      compression=args.compression, polygons=polygons) as out:
         bar = open_progress(args, n_points, args.points, "locate")
         try:
             for points in timer.chunks(chunks):

@@ -1,12 +1,18 @@
 """``hexmap transfer SOURCE TARGET -o OUT``: sample a mesh's fields at another's points.
 
 SOURCE is a hexahedral mesh with point and/or cell data.  TARGET is a mesh (its points;
-.vtu/.vts/.vtk/.vti/.vtr/.msh/...) or a point cloud (.csv/.npy/.vtp).  Point data are
-interpolated (rational basis for ``--coords birational``, trilinear for ``trilinear``), cell
-data taken from the containing cell; OUT gets them as point data plus ``valid`` (1 inside the
-source) and ``cell_id`` (the source cell, -1 none).  A mesh TARGET is written as a mesh (OUT
-.vtu/.vts/.vtk/...) or, with a .csv/.npy/.vtp OUT, as its points; a .vti/.vtr TARGET with
-an OUT of the same extension is written as the same image / rectilinear grid.  A .npy/.csv
+.vtu/.vts/.vtk/.vti/.vtr/.msh/...), a point cloud (.csv/.npy/.vtp) or a surface
+(.vtp/.stl/.ply/.obj: its vertices).  Point data are interpolated the way the source's cells
+mean them (``--coords source``, the default: trilinear for linear hexahedra, rational for
+rational Bézier ones; ``birational`` / ``trilinear`` force one); cell data (``--cell-fields``,
+none unless asked) are taken from the containing cell.  OUT gets them as point data plus
+``valid`` (1 inside the source), ``cell_id`` (the source cell, -1 none) and, with
+``--outside nearest``, ``distance``.  A source field with one of those names (or x, y, z in a
+.csv/.npy OUT, or a TARGET cell array's name in a mesh OUT) is written as ``source_<name>``,
+a TARGET point array the output replaces as ``target_<name>``; stderr says so.  A mesh TARGET
+is written as a mesh (OUT .vtu/.vts/.vtk/...) or, with a .csv/.npy/.vtp OUT, as its points;
+a .vti/.vtr TARGET with an OUT of the same extension is written as the same image /
+rectilinear grid; a surface TARGET's polygons are kept in a .vtp/.vtu OUT.  A .npy/.csv
 TARGET with a .npy/.csv OUT is streamed in bounded memory (as ``hexmap locate``).  Exit codes
 as for ``hexmap locate``.
 """
@@ -24,9 +30,14 @@ from .locate import (
     ignored_cells,
     open_progress,
     outside_error,
+    surface_note,
 )
 
-_POINT_FORMATS = (".csv", ".npy", ".vtp")
+#: TARGET files read as points (not as a mesh), and the OUT files written as points.
+_POINT_FORMATS = (".csv", ".npy", ".vtp", ".stl", ".ply", ".obj")
+_POINT_OUTPUTS = (".csv", ".npy", ".vtp")
+#: Cell data of this name and 8 components (``hexmap weights``' output) is no field.
+_WEIGHTS_NAME = "weights"
 
 
 def _names(text):
@@ -35,19 +46,55 @@ def _names(text):
     return [n for n in text.split(",") if n] if text else []
 
 
+def _cell_names(text, source, weights_field):
+    """``--cell-fields``: none by default, ``all`` every cell array but the cells' weights
+    (the ``--weights`` array, an 8-component ``weights``): they describe the source's cells,
+    not a field to carry to points."""
+    if text is None:
+        return []
+    if text.strip().lower() == "all":
+        return [n for n, v in source.cell_data.items() if n != weights_field and not (
+            n == _WEIGHTS_NAME and np.asarray(v).reshape(len(v), -1).shape[1] == 8)]
+    return _names(text)
+
+
 def add_arguments(parser):
     parser.add_argument("source", metavar="SOURCE", help="hexahedral mesh with the fields")
     parser.add_argument("target", metavar="TARGET",
-                        help="mesh or point cloud (.csv, .npy, .vtp) to sample at")
+                        help="mesh, point cloud (.csv, .npy, .vtp) or surface (.vtp, .stl, "
+                             ".ply, .obj) to sample at")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
                         help="output: a mesh file for a mesh TARGET (a .vti/.vtr TARGET may be "
-                             "written as the same kind of grid), or .csv/.npy/.vtp points")
+                             "written as the same kind of grid), or .csv/.npy/.vtp points "
+                             "(.vtu too for a point or surface TARGET; a surface's polygons "
+                             "are kept in a .vtp/.vtu)")
     parser.add_argument("--fields", metavar="A,B",
                         help="point data arrays to transfer (default: all; '' for none)")
-    parser.add_argument("--cell-fields", metavar="A,B",
-                        help="cell data arrays to transfer (default: all; '' for none)")
-    add_locate_options(parser)
+    parser.add_argument("--cell-fields", metavar="A,B|all",
+                        help="cell data arrays to transfer, as point data from the containing "
+                             "cell (default: none; 'all': every one but the cells' weights); "
+                             "integer arrays stay integer (0 outside)")
+    add_locate_options(parser, verb="transfer")
     add_common(parser)
+
+
+def _say_renamed(args, renamed, target_renamed):
+    for old, new in renamed.items():
+        info(args, f"transfer: source field {old!r} written as {new!r} ({old!r} is a name the "
+                   "output uses)")
+    for old, new in target_renamed.items():
+        info(args, f"transfer: target point array {old!r} written as {new!r} (a sampled "
+                   f"field is named {old!r})")
+
+
+def _coords_note(args, source, point_fields):
+    """The interpolation the run uses, said once when point data are interpolated."""
+    if not point_fields:
+        return
+    why = {"source": f"the source's own ({source.cell_kind} hexahedra)",
+           "birational": "--coords birational", "trilinear": "--coords trilinear"}
+    basis = "trilinear" if args.coords == "trilinear" else "rational (birational coordinates)"
+    info(args, f"point data interpolated {basis}: {why[args.coords_option]}")
 
 
 def run(args):
@@ -56,43 +103,61 @@ def run(args):
     is read whole and a .vtp OUT written whole; a mesh OUT is written at once."""
     import hexmap
     from hexmap.errors import InvalidArgumentError
-    from hexmap.io import PointsWriter, iter_points, write_like
-    from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME, sample
+    from hexmap.io import PointsWriter, write_like
+    from hexmap.io._points import open_points
+    from hexmap.query.transfer import (
+        CELL_ID_NAME,
+        DISTANCE_NAME,
+        VALID_NAME,
+        merge_point_data,
+        resolve_coords,
+        sample,
+    )
 
     guard_output(args.output, args.source, args.target)
     if args.dask is not None:
         return run_dask(args)
     as_points = Path(args.target).suffix.lower() in _POINT_FORMATS
-    out_points = Path(args.output).suffix.lower() in _POINT_FORMATS
+    out_suffix = Path(args.output).suffix.lower()
+    out_points = out_suffix in _POINT_OUTPUTS or (as_points and out_suffix == ".vtu")
     if as_points and not out_points:
-        raise InvalidArgumentError(f"-o {args.output}: a point-cloud TARGET is written as "
-                                   f"points; give a {', '.join(_POINT_FORMATS)} file.")
+        raise InvalidArgumentError(f"-o {args.output}: a point-cloud or surface TARGET is "
+                                   f"written as points; give a {', '.join(_POINT_OUTPUTS)} or "
+                                   ".vtu file.")
     timer = Timer()
+    polygons = None
     with timer("index"):
         source = hexmap.read(args.source)
         if as_points:
             target = None
-            n_points, chunks = iter_points(args.target, args.chunk_size)
+            n_points, chunks, polygons = open_points(args.target, args.chunk_size)
         else:
             target = hexmap.read(args.target)
             n_points, size = target.n_points, args.chunk_size
             chunks = (target.points[a:a + size] for a in range(0, max(n_points, 1), size))
         weights_field = args.weights
-        cell_fields = _names(args.cell_fields)
-        if cell_fields is None:
-            cell_fields = [n for n in source.cell_data if n != weights_field]
-        info(args, f"{args.source}: {source.n_cells} hexahedra{ignored_cells(source)}, fields "
+        cell_fields = _cell_names(args.cell_fields, source, weights_field)
+        info(args, f"{args.source}: {source.n_cells} {source.cell_kind} hexahedra"
+                   f"{ignored_cells(source)}, fields "
                    f"{sorted(source.point_data)} / cell {sorted(source.cell_data)}; "
                    f"{args.target}: "
-                   + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
+                   + (f"{n_points} points" if n_points is not None else "points streamed from CSV")
+                   + surface_note(polygons, args.output))
         names = _names(args.fields)
+        args.coords_option = args.coords
+        args.coords = resolve_coords(source, args.coords)
         args.point_fields = bool(source.point_data if names is None else names)
+        _coords_note(args, source, args.point_fields)
         args.cell_fields = bool(cell_fields)            # which kernels the run will call
         loc = build_locator(args, source, args.source, verb="transfer", n_points=n_points)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
+    # Names the output uses besides the fields: a source field of such a name is renamed.
+    reserved = ("x", "y", "z") if out_suffix in (".csv", ".npy") else ()
+    if target is not None and not out_points:
+        reserved += tuple(target.cell_data)             # no point array named as a cell one
     counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0}
-    fields = None
+    fields, renamed, target_renamed = None, {}, {}
     bar = open_progress(args, n_points, args.target, "transfer")
 
     def transfer(points, done=0):
@@ -100,8 +165,9 @@ def run(args):
         result = sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                         coords=args.coords, outside=policy, locator=loc,
                         chunk_size=args.chunk_size, progress=lambda d: bar(done + d),
-                        report=newton)
+                        report=newton, reserved=reserved)
         counts["unconverged"] += newton["unconverged"]
+        renamed.update(newton["renamed"])
         valid = result[VALID_NAME].astype(bool)
         if policy != args.outside and not valid.all():
             first = int(np.flatnonzero(~valid)[0])
@@ -113,7 +179,8 @@ def run(args):
 
     try:
         if out_points:
-            with PointsWriter(args.output, protect=protect, compression=args.compression) as out:
+            with PointsWriter(args.output, protect=protect, compression=args.compression,
+                              polygons=polygons) as out:
                 for points in timer.chunks(chunks):
                     with timer("transfer"):
                         result = transfer(points, counts["points"])
@@ -127,10 +194,9 @@ def run(args):
                 result = transfer(target.points)
             fields = list(result)
             with timer("write"):
-                merged = dict(target.point_data)
-                merged.update(result)
+                merged, target_renamed = merge_point_data(target.point_data, result)
                 like = Path(args.target).suffix.lower() in (".vti", ".vtr")
-                if like and Path(args.output).suffix.lower() == Path(args.target).suffix.lower():
+                if like and out_suffix == Path(args.target).suffix.lower():
                     # An image / rectilinear TARGET comes back as the same kind of grid.
                     write_like(args.output, args.target, merged, protect=protect)
                 else:
@@ -138,14 +204,18 @@ def run(args):
                                  overwrite_protect=protect, compression=args.compression)
     finally:
         bar.close()
+    _say_renamed(args, renamed, target_renamed)
     sec = timer.seconds
     k = counts["points"]
+    added = (VALID_NAME, CELL_ID_NAME, DISTANCE_NAME)
     report = {"points": k, "found": counts["found"],
               "nearest": counts["assigned"] - counts["found"], "outside": k - counts["assigned"],
               "unconverged": counts["unconverged"],
-              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
+              "fields": [n for n in fields if n not in added],
+              "renamed": {"source": renamed, "target": target_renamed},
               "source": args.source, "target": args.target, "output": args.output,
-              "coords": args.coords, "outside_policy": args.outside,
+              "coords": args.coords, "coords_option": args.coords_option,
+              "source_cells": source.cell_kind, "outside_policy": args.outside,
               "seconds": {"read_and_index": sec.get("index", 0.0) + sec.get("read", 0.0),
                           "transfer": sec.get("transfer", 0.0), "write": sec.get("write", 0.0)}}
     if args.json:
@@ -164,7 +234,7 @@ def run_dask(args):
     path writes a .npy (x, y, z, the fields, valid, cell_id) or as a Zarr group."""
     import hexmap
     from hexmap.query import dask as hdask
-    from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME
+    from hexmap.query.transfer import CELL_ID_NAME, DISTANCE_NAME, VALID_NAME, resolve_coords
 
     from . import _dask
     from ._common import tolerances, weights_option
@@ -174,13 +244,13 @@ def run_dask(args):
     t0 = time.perf_counter()
     source = hexmap.read(args.source)
     weights = weights_option(args.weights, source)
-    cell_fields = _names(args.cell_fields)
-    if cell_fields is None:
-        cell_fields = [n for n in source.cell_data if n != args.weights]
+    cell_fields = _cell_names(args.cell_fields, source, args.weights)
+    coords = resolve_coords(source, args.coords)
     points = _dask.read_points(args.target, args.chunk_size)
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
-                          coords=args.coords, outside=args.outside, weights=weights,
+                          coords=coords, outside=args.outside, weights=weights,
                           tol=tolerances(args))
+    fields = {(f"source_{n}" if n in ("x", "y", "z") else n): v for n, v in fields.items()}
     with _dask.scheduler(args.dask):
         written = _dask.write(args.output, _dask.columns(points, fields),
                               protect=(args.source, args.target))
@@ -189,10 +259,12 @@ def run_dask(args):
     k, found, assigned = len(cid), int(valid.astype(bool).sum()), int((cid >= 0).sum())
     report = {"points": k, "found": found, "nearest": assigned - found,
               "outside": k - assigned, "unconverged": 0,
-              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
+              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME,
+                                                        DISTANCE_NAME)],
               "source": args.source, "target": args.target, "output": args.output,
-              "coords": args.coords, "outside_policy": args.outside, "dask": args.dask,
-              "seconds": {"total": seconds}}
+              "coords": coords, "coords_option": args.coords,
+              "source_cells": source.cell_kind, "outside_policy": args.outside,
+              "dask": args.dask, "seconds": {"total": seconds}}
     if args.json:
         dump_json(report)
     info(args, f"sampled {len(report['fields'])} field(s) at {k} points with Dask "

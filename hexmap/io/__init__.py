@@ -78,6 +78,10 @@ def read(path, *, keep_other=True):
     Mesh
         ``points (p, 3) float64``, ``cells (n, 8) int64`` in VTK_HEXAHEDRON order, named
         point and cell data, ``structured_shape`` for structured grids, ``source=str(path)``.
+        A .vtu/.vtk of degree-1 rational Bézier hexahedra (VTK type 79, ``hexmap weights
+        --bezier``) is read as :func:`hexmap.read_bezier` reads it: the mesh's
+        ``rational_weights`` are the file's (``cell_kind == "rational"``); every other file
+        gives linear hexahedra (``cell_kind == "linear"``).
 
     Raises
     ------
@@ -100,7 +104,11 @@ def read(path, *, keep_other=True):
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
         from ._vtk import dataset_to_mesh, read_dataset
-        return dataset_to_mesh(read_dataset(path), source=str(path), keep_other=keep_other)
+        dataset = read_dataset(path)
+        from .bezier import grid_to_bezier, is_bezier
+        if is_bezier(dataset):       # rational Bézier cells: the mesh carries their weights
+            return grid_to_bezier(dataset, str(path))[0]
+        return dataset_to_mesh(dataset, source=str(path), keep_other=keep_other)
     if suffix in _MESHIO:
         from ._meshio import read_meshio
         return read_meshio(path, keep_other=keep_other)

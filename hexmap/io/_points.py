@@ -1,4 +1,5 @@
-"""Point clouds: CSV, NPY and VTK point sets in; CSV, NPY and VTP with named arrays out."""
+"""Point clouds: CSV, NPY, VTK point sets and surfaces (.stl/.ply/.obj) in; CSV, NPY, VTP
+and VTU with named arrays out (a surface's polygons kept in a .vtp/.vtu)."""
 
 import contextlib
 import itertools
@@ -18,8 +19,10 @@ from hexmap.errors import (
 
 from ._atomic import atomic_output, check_output_path
 
-POINT_READ_FORMATS = (".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts")
-POINT_WRITE_FORMATS = (".csv", ".npy", ".vtp")
+POINT_READ_FORMATS = (".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts", ".stl", ".ply", ".obj")
+POINT_WRITE_FORMATS = (".csv", ".npy", ".vtp", ".vtu")
+#: Outputs that are VTK datasets, written whole (they can hold a surface's polygons).
+VTK_POINT_OUTPUTS = (".vtp", ".vtu")
 #: Formats :func:`iter_points` reads and :class:`PointsWriter` writes in bounded memory.
 STREAM_FORMATS = (".csv", ".npy")
 #: Points per chunk of :func:`iter_points` by default.
@@ -217,6 +220,10 @@ def _raw_chunks(path, chunk_size):
                                   f"{pts.shape} dtype {pts.dtype}.")
         pts = np.ascontiguousarray(pts, dtype=np.float64)
         return len(pts), (pts[a:a + chunk_size] for a in range(0, max(len(pts), 1), chunk_size))
+    if suffix in (".stl", ".ply", ".obj"):
+        from ._surface import read_polygons
+        pts = read_polygons(path)[0]
+        return len(pts), (pts[a:a + chunk_size] for a in range(0, max(len(pts), 1), chunk_size))
     raise MeshFormatError(f"{path}: unknown points format {suffix or '(no extension)'!r}; "
                           f"hexmap reads points from {', '.join(POINT_READ_FORMATS)}.")
 
@@ -244,8 +251,8 @@ def _check_finite(path, pts, first_row=0):
 
 def read_points(path):
     """Read points from CSV (3 columns or a header naming x, y, z; header optional), NPY
-    (a ``(k, 3)`` array or a structured array with fields x, y, z) or a VTK file (its
-    points: .vtp, .vtu, .vtk, .vts).
+    (a ``(k, 3)`` array or a structured array with fields x, y, z), a VTK file (its
+    points: .vtp, .vtu, .vtk, .vts) or a surface (its vertices: .stl, .ply, .obj).
 
     Returns
     -------
@@ -300,6 +307,23 @@ def iter_points(path, chunk_size=STREAM_CHUNK):
     return n, checked()
 
 
+def open_points(path, chunk_size=STREAM_CHUNK):
+    """:func:`iter_points` plus the polygons of a surface file: ``(n_points, chunks,
+    polygons)``, ``polygons`` a :class:`~hexmap.io._surface.Polygons` for a .vtp/.stl/.ply/
+    .obj with polygons (read once, whole), else None."""
+    from ._surface import POLYGON_SUFFIXES, read_polygons
+    if Path(path).suffix.lower() not in POLYGON_SUFFIXES or not Path(path).is_file():
+        n, chunks = iter_points(path, chunk_size)
+        return n, chunks, None
+    if int(chunk_size) < 1:
+        raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
+    pts, polygons = read_polygons(path)
+    pts = np.ascontiguousarray(pts, dtype=np.float64)
+    _check_finite(path, pts)
+    size = int(chunk_size)
+    return len(pts), (pts[a:a + size] for a in range(0, max(len(pts), 1), size)), polygons
+
+
 def _columns(arrays, k):
     """[(column name, (k,) array)] of named ``(k,)`` or ``(k, c)`` arrays."""
     cols = []
@@ -316,6 +340,18 @@ def _columns(arrays, k):
     return cols
 
 
+def _check_unique(path, names):
+    """A column name twice (an array named ``x``, or ``v_0`` beside a 3-component ``v``)
+    would make a file whose readers see one of them only: refuse."""
+    seen = set()
+    for n in names:
+        if n in seen:
+            raise InvalidArgumentError(f"{path}: two columns would be named {n!r} (the "
+                                       "coordinates are x, y, z; an array of c components "
+                                       "becomes <name>_0..<name>_{c-1}); rename one array.")
+        seen.add(n)
+
+
 def _check_compression(compression):
     from ._vtk import COMPRESSIONS
     if compression not in COMPRESSIONS:
@@ -324,14 +360,17 @@ def _check_compression(compression):
     return compression
 
 
-def write_points(path, points, arrays=None, protect=(), compression="none"):
+def write_points(path, points, arrays=None, protect=(), compression="none", polygons=None):
     """Write ``points (k, 3)`` and named ``arrays`` (each ``(k,)`` or ``(k, c)``) atomically.
 
     .csv: header ``x,y,z,<name>`` (multi-component arrays as ``<name>_0, <name>_1, ...``),
     full float precision.  .npy: a structured array with the same fields (plain ``(k, 3)``
-    float64 when there are no arrays).  .vtp: VTK poly data with vertex cells and point data,
-    appended binary data compressed with ``compression`` ("none", the default: fastest to
-    write and to read; "lz4"; "zlib": smallest, 20x slower to write).
+    float64 when there are no arrays).  .vtp: VTK poly data with vertex cells (or the
+    ``polygons``, a :class:`~hexmap.io._surface.Polygons` over the points, when given) and
+    point data, appended binary data compressed with ``compression`` ("none", the default:
+    fastest to write and to read; "lz4"; "zlib": smallest, 20x slower to write).  .vtu: the
+    same as an unstructured grid (vertex cells, or triangles / quads / polygons).  .csv and
+    .npy have no cells: ``polygons`` are not written there.  Column names must be distinct.
     ``protect`` lists input files the output must not replace.
     """
     _check_compression(compression)
@@ -347,6 +386,11 @@ def write_points(path, points, arrays=None, protect=(), compression="none"):
                               f"{suffix or '(no extension)'!r}; hexmap writes "
                               f"{', '.join(POINT_WRITE_FORMATS)}.")
     cols = [("x", points[:, 0]), ("y", points[:, 1]), ("z", points[:, 2])] + _columns(arrays, k)
+    if suffix in VTK_POINT_OUTPUTS:
+        _check_unique(path, list(arrays))
+    else:
+        _check_unique(path, [n for n, _ in cols])
+    _check_polygons(path, polygons, k)
     with atomic_output(path, protect=protect) as tmp:
         if suffix == ".csv":
             table = np.column_stack([c for _, c in cols]) if k else np.zeros((0, len(cols)))
@@ -363,7 +407,17 @@ def write_points(path, points, arrays=None, protect=(), compression="none"):
                 np.save(tmp, rec)
         else:
             from ._vtk import write_point_cloud
-            write_point_cloud(tmp, points, arrays, compression, path=path)
+            write_point_cloud(tmp, points, arrays, compression, path=path, polygons=polygons,
+                              grid=suffix == ".vtu")
+
+
+def _check_polygons(path, polygons, k):
+    if polygons is None or not len(polygons):
+        return
+    conn = polygons.connectivity
+    if conn.size and (conn.min() < 0 or conn.max() >= k):
+        raise InvalidArgumentError(f"{path}: the polygons reference points outside 0..{k - 1}; "
+                                   "write them with the points they were read with.")
 
 
 class PointsWriter:
@@ -377,15 +431,16 @@ class PointsWriter:
     - .csv: the header, then each chunk's rows appended.
     - .npy: the header (its shape written when the file is closed: NumPy leaves room for
       it), then each chunk's records appended.
-    - .vtp: the chunks are kept in memory and written when the writer closes (VTK writes
-      whole files), compressed with ``compression`` as in :func:`write_points`.
+    - .vtp / .vtu: the chunks are kept in memory and written when the writer closes (VTK
+      writes whole files), compressed with ``compression`` as in :func:`write_points`, with
+      ``polygons`` (a surface's, over all the points) as cells when given.
 
     Atomic: the data go to a temporary file in the output's folder, which replaces ``path``
     when the ``with`` block ends normally and is removed when it raises.  ``protect`` lists
     input files the output must not replace.
     """
 
-    def __init__(self, path, protect=(), compression="none"):
+    def __init__(self, path, protect=(), compression="none", polygons=None):
         self.path = Path(path)
         self.compression = _check_compression(compression)
         self.suffix = self.path.suffix.lower()
@@ -394,6 +449,7 @@ class PointsWriter:
                                   f"{self.suffix or '(no extension)'!r}; hexmap writes "
                                   f"{', '.join(POINT_WRITE_FORMATS)}.")
         self.protect = tuple(protect)
+        self.polygons = polygons
         self.n_points = 0
         self._columns = None          # [(name, dtype)] fixed by the first write
         self._parts = []              # .vtp: the chunks
@@ -417,7 +473,7 @@ class PointsWriter:
             raise InvalidArgumentError(f"`points` must have shape (k, 3); got {points.shape}.")
         arrays = dict(arrays or {})
         m = len(points)
-        if self.suffix == ".vtp":
+        if self.suffix in VTK_POINT_OUTPUTS:
             self._parts.append((points, arrays))
             self.n_points += m
             return
@@ -425,6 +481,7 @@ class PointsWriter:
             _columns(arrays, m)
         spec = [(n, c.dtype) for n, c in cols]
         if self._columns is None:
+            _check_unique(self.path, [n for n, _ in spec])
             self._start(spec, plain=not arrays)
         elif spec != self._columns:
             raise InvalidArgumentError(f"{self.path}: this chunk has columns {spec}; the first "
@@ -461,13 +518,13 @@ class PointsWriter:
         return self._fh.tell()
 
     def _finish(self):
-        if self.suffix == ".vtp":
+        if self.suffix in VTK_POINT_OUTPUTS:
             pts = np.concatenate([p for p, _ in self._parts]) if self._parts else np.zeros((0, 3))
             names = self._parts[0][1] if self._parts else {}
             arrays = {n: np.concatenate([a[n] for _, a in self._parts]) for n in names}
             self._parts = []
             write_points(self.path, pts, arrays, protect=self.protect,
-                         compression=self.compression)
+                         compression=self.compression, polygons=self.polygons)
             return
         if self._columns is None:
             self._start([("x", np.dtype(np.float64)), ("y", np.dtype(np.float64)),

@@ -1,7 +1,9 @@
 """Triangle surfaces and tetrahedral meshes (what ``hexmap mesh`` reads and writes besides
-hexahedral meshes), through pyvista/VTK."""
+hexahedral meshes), and polygon surfaces as point sets (what ``locate`` / ``transfer`` read
+and keep), through pyvista/VTK."""
 
 import os
+from typing import NamedTuple
 
 import numpy as np
 
@@ -81,6 +83,49 @@ def _read_surface_here(path):
         raise InvalidMeshError(f"{path}: the surface has lines or points besides triangles; "
                                "remove them or give a pure triangle surface.")
     return np.asarray(data.points, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+
+
+#: Surface files whose vertices ``locate`` / ``transfer`` read as points, polygons kept.
+POLYGON_SUFFIXES = (".vtp", ".stl", ".ply", ".obj")
+
+
+class Polygons(NamedTuple):
+    """Polygons over a point set in VTK's cell-array layout: polygon ``i`` is
+    ``connectivity[offsets[i]:offsets[i + 1]]`` (point ids)."""
+    offsets: np.ndarray
+    connectivity: np.ndarray
+
+    def __len__(self):
+        return len(self.offsets) - 1
+
+
+def read_polygons(path):
+    """Read a surface file (.vtp, .stl, .ply, .obj) as it is: its points in file order (VTK's
+    readers; STL's repeated corners merged, as ParaView shows them) and its polygons (lines
+    and vertex cells are not kept), in an isolated child (:func:`hexmap.io.read_vtk`).
+
+    Returns
+    -------
+    points : (p, 3) float64
+    polygons : Polygons or None
+        None when the file has no polygons (a point cloud).
+    """
+    import pyvista as pv
+
+    from ._vtk import read_vtk
+    path = existing_file(path, "points")
+    data = read_vtk(path)
+    if not isinstance(data, pv.PolyData):
+        raise MeshFormatError(f"{path}: holds a {type(data).__name__}, not a surface; give "
+                              "the points of a .vtp/.stl/.ply/.obj surface or a point file.")
+    points = np.asarray(data.points, dtype=np.float64).reshape(-1, 3)
+    polys = data.GetPolys()
+    if polys is None or polys.GetNumberOfCells() == 0:
+        return points, None
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    offsets = vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
+    conn = vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
+    return points, Polygons(offsets, conn)
 
 
 def write_tets(path, points, tets, protect=()):

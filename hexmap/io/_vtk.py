@@ -806,27 +806,43 @@ def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None):
     return ug
 
 
-def write_point_cloud(tmp, points, arrays, compression="none", path=None):
-    """Write ``points (k, 3)`` with vertex cells and the point ``arrays`` (name ->
-    ``(k,)`` / ``(k, c)``) as a .vtp to ``tmp`` with VTK's XML writer, appended binary data
-    compressed with ``compression`` (:data:`COMPRESSIONS`).  The numpy buffers are shared
-    with VTK, not copied."""
+def write_point_cloud(tmp, points, arrays, compression="none", path=None, polygons=None,
+                      grid=False):
+    """Write ``points (k, 3)`` with vertex cells (or ``polygons``: ``(offsets,
+    connectivity)`` in VTK's cell-array layout) and the point ``arrays`` (name -> ``(k,)`` /
+    ``(k, c)``) as a .vtp (``grid=True``: a .vtu, polygons as triangles, quads or polygons)
+    to ``tmp`` with VTK's XML writer, appended binary data compressed with ``compression``
+    (:data:`COMPRESSIONS`).  The numpy buffers are shared with VTK, not copied."""
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
     k = len(points)
-    cloud = vtk_class("vtkPolyData")()
+    cloud = vtk_class("vtkUnstructuredGrid" if grid else "vtkPolyData")()
     vpts = vtk_class("vtkPoints")()
     keep = [np.ascontiguousarray(points, dtype=np.float64)]
     vpts.SetData(numpy_to_vtk(keep[0]))
     cloud.SetPoints(vpts)
-    verts = vtk_class("vtkCellArray")()
-    keep += [np.arange(k + 1, dtype=np.int64), np.arange(k, dtype=np.int64)]
-    verts.SetData(numpy_to_vtkIdTypeArray(keep[1]), numpy_to_vtkIdTypeArray(keep[2]))
-    cloud.SetVerts(verts)
+    cells = vtk_class("vtkCellArray")()
+    if polygons is not None and len(polygons.offsets) > 1:
+        keep += [np.ascontiguousarray(polygons.offsets, dtype=np.int64),
+                 np.ascontiguousarray(polygons.connectivity, dtype=np.int64)]
+        sizes = np.diff(keep[1])
+        types = np.where(sizes == 3, 5, np.where(sizes == 4, 9, 7)).astype(np.uint8)
+    else:
+        keep += [np.arange(k + 1, dtype=np.int64), np.arange(k, dtype=np.int64)]
+        types = np.ones(k, dtype=np.uint8)                      # VTK_VERTEX
+        polygons = None
+    cells.SetData(numpy_to_vtkIdTypeArray(keep[1]), numpy_to_vtkIdTypeArray(keep[2]))
+    if grid:
+        keep.append(types)
+        cloud.SetCells(numpy_to_vtk(types), cells)              # uint8: vtkUnsignedCharArray
+    elif polygons is not None:
+        cloud.SetPolys(cells)
+    else:
+        cloud.SetVerts(cells)
     for name, arr in arrays.items():
         keep.append(_vtk_array_ready(arr))
         varr = numpy_to_vtk(keep[-1])
         varr.SetName(name)
         cloud.GetPointData().AddArray(varr)
-    writer = vtk_class("vtkXMLPolyDataWriter")()
+    writer = vtk_class("vtkXMLUnstructuredGridWriter" if grid else "vtkXMLPolyDataWriter")()
     configure_xml_writer(writer, True, compression)
     run_writer(writer, cloud, tmp, path or tmp)

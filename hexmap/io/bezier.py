@@ -220,6 +220,7 @@ def read_bezier(path):
     Returns
     -------
     mesh : Mesh
+        Its ``rational_weights`` are the weights below (``cell_kind == "rational"``).
         If the file has ``hexmap_point_id`` (written by :func:`write_bezier`), the copies of
         each mesh point are merged back into one point and ``cells`` index the original
         points; otherwise every file point is a mesh point.  Point and cell data are kept,
@@ -240,6 +241,15 @@ def read_bezier(path):
     check_bezier_path(path, "read")
     path = existing_file(path)
     return grid_to_bezier(read_dataset(path), str(path))
+
+
+def is_bezier(dataset):
+    """True when the VTK dataset has rational Bézier hexahedra (VTK type 79) among its
+    cells (then :func:`grid_to_bezier` reads it, or says why it cannot)."""
+    from ._vtk import cell_types
+    if not dataset.IsA("vtkUnstructuredGrid"):     # structured grids, images: never Bézier
+        return False
+    return bool((cell_types(dataset) == VTK_BEZIER_HEXAHEDRON).any())
 
 
 def grid_to_bezier(dataset, source=None):
@@ -297,5 +307,6 @@ def grid_to_bezier(dataset, source=None):
             points = points[first]
             cells = inverse.ravel()[cells]
             point_data = {k: v[first] for k, v in point_data.items()}
-    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, source=source)
+    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, source=source,
+                rational_weights=weights)
     return mesh, weights

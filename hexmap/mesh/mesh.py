@@ -30,10 +30,16 @@ class Mesh:
         are numbered ``i + (NI + 1) * (j + (NJ + 1) * k)``.  Kept on a round trip.
     source : str, optional
         The file the mesh was read from (used in messages).
+    rational_weights : (n, 8) float, optional
+        The cells' own corner weights when they are rational Bézier hexahedra (VTK type 79,
+        as :func:`hexmap.read` / :func:`hexmap.read_bezier` read them); None (default) for
+        ordinary linear hexahedra (VTK type 12, every other mesh file).  It decides what
+        the source's point data mean between the corners (:attr:`cell_kind`): what
+        :func:`hexmap.sample` interpolates by default.  Kept by :meth:`copy`.
     """
 
     def __init__(self, points, cells, point_data=None, cell_data=None, other_cells=None,
-                 structured_shape=None, source=None):
+                 structured_shape=None, source=None, rational_weights=None):
         where = f"{source}: " if source else ""
         points = np.asarray(points)
         cells = np.asarray(cells)
@@ -78,6 +84,12 @@ class Mesh:
                                        f"{self.n_cells} cells.")
         self.structured_shape = structured_shape
         self.source = source
+        if rational_weights is not None:
+            rational_weights = np.ascontiguousarray(rational_weights, dtype=np.float64)
+            if rational_weights.shape != (self.n_cells, 8):
+                raise InvalidMeshError(f"{where}`rational_weights` must have shape "
+                                       f"({self.n_cells}, 8); got {rational_weights.shape}.")
+        self.rational_weights = rational_weights
         self._corners = None
         self._faces = None
 
@@ -105,6 +117,13 @@ class Mesh:
             from .topology import unique_faces
             self._faces = unique_faces(self.cells)
         return self._faces
+
+    @property
+    def cell_kind(self):
+        """``"rational"`` (rational Bézier hexahedra: :attr:`rational_weights` is set) or
+        ``"linear"`` (trilinear hexahedra, as VTK, ParaView and Q1 finite elements
+        interpolate them)."""
+        return "linear" if self.rational_weights is None else "rational"
 
     @property
     def other_cell_counts(self):
@@ -159,11 +178,12 @@ class Mesh:
                     point_data=dict(self.point_data) if point_data is None else point_data,
                     cell_data=dict(self.cell_data) if cell_data is None else cell_data,
                     other_cells=self.other_cells, structured_shape=self.structured_shape,
-                    source=self.source)
+                    source=self.source, rational_weights=self.rational_weights)
         mesh._faces = self._faces
         return mesh
 
     def __repr__(self):
         other = f", other cells {self.other_cell_counts}" if self.other_cells else ""
         grid = f", structured {self.structured_shape}" if self.structured_shape else ""
-        return f"Mesh({self.n_points} points, {self.n_cells} hexahedra{other}{grid})"
+        kind = " (rational Bézier)" if self.rational_weights is not None else ""
+        return f"Mesh({self.n_points} points, {self.n_cells} hexahedra{kind}{other}{grid})"

@@ -129,15 +129,27 @@ def _sample_block(points, source, point_data, cell_data, coords, outside, dtype)
     return out
 
 
-def sample(mesh, points, point_data=None, cell_data=None, coords="birational", outside="none",
+def sample(mesh, points, point_data=None, cell_data=None, coords="source", outside="none",
            weights=None, tol=TOL):
     """:func:`hexmap.sample` on a Dask array of points: ``{name: lazy dask array}`` with the
     mesh's point fields (interpolated) and cell fields (of the containing cell), ``valid (k,)
-    uint8`` and ``cell_id (k,) int64``; the arguments mean what they mean there."""
-    from .transfer import CELL_ID_NAME, VALID_NAME
+    uint8`` and ``cell_id (k,) int64`` (and ``distance`` for ``outside="nearest"``), under
+    the names :func:`hexmap.sample` gives them; the arguments mean what they mean there."""
+    from .transfer import (
+        CELL_ID_NAME,
+        DISTANCE_NAME,
+        OUTPUT_NAMES,
+        SOURCE_PREFIX,
+        VALID_NAME,
+        free_names,
+        resolve_coords,
+    )
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
                                    f"got {outside!r}.")
+    coords = resolve_coords(mesh, coords)
+    if weights is None:
+        weights = mesh.rational_weights
     points = _check_points(points)
     pnames = list(mesh.point_data) if point_data is None else list(point_data)
     cnames = list(mesh.cell_data) if cell_data is None else list(cell_data)
@@ -147,9 +159,15 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="birational", o
         if missing:
             raise InvalidArgumentError(f"`{what}`: the mesh has no arrays {missing}; it has "
                                        f"{sorted(data)}.")
-    fields = [(n, np.float64, np.asarray(mesh.point_data[n]).shape[1:]) for n in pnames]
-    fields += [(n, np.float64, np.asarray(mesh.cell_data[n]).shape[1:]) for n in cnames]
+    out = free_names(pnames + cnames, OUTPUT_NAMES, SOURCE_PREFIX)
+    fields = [(out[n], np.float64, np.asarray(mesh.point_data[n]).shape[1:]) for n in pnames]
+    for n in cnames:
+        arr = np.asarray(mesh.cell_data[n])
+        kind = arr.dtype if arr.dtype.kind in "biu" else np.float64   # as hexmap.sample
+        fields.append((out[n], kind, arr.shape[1:]))
     fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64)]
+    if outside == "nearest":
+        fields.append((DISTANCE_NAME, np.float64))
     dtype = np.dtype(fields)
     rec = points.map_blocks(_sample_block, _source(mesh, weights, tol), pnames, cnames, coords,
                             outside, dtype, dtype=dtype, drop_axis=1,
