@@ -229,3 +229,24 @@ def test_surface_to_points_file_says_the_polygons_stay_behind(surfaces, capsys):
     assert "a csv file holds points only: write .vtp or .vtu to keep them" in \
         capsys.readouterr().err
     assert main(["transfer", str(d / "m.vtu"), str(d / "s.stl"), "-o", str(d / "t.vts")]) == 2
+
+
+def test_locate_on_a_bezier_file_uses_its_weights(projective):
+    # The file's cells are its rational maps: their birational coordinates are those of the
+    # file's weights, not of weights computed again.
+    d, mesh, weights, pts = projective
+    assert main(["locate", str(d / "bezier.vtu"), str(d / "p.npy"), "-o", str(d / "l.npy"),
+                 "-q"]) == 0
+    rec = np.load(d / "l.npy")
+    cid, stu = hexmap.Locator(mesh, weights=weights).locate(pts)
+    np.testing.assert_array_equal(rec["cell_id"], cid)
+    np.testing.assert_allclose(np.stack([rec["s"], rec["t"], rec["u"]], 1), stu, atol=1e-14)
+
+
+def test_mesh_rational_weights_are_checked():
+    mesh, _ = projective_grid((1, 1, 1))
+    with pytest.raises(hexmap.errors.InvalidMeshError, match=r"`rational_weights` must have"):
+        hexmap.Mesh(mesh.points, mesh.cells, rational_weights=np.ones((2, 8)))
+    assert hexmap.Mesh(mesh.points, mesh.cells).cell_kind == "linear"
+    assert "rational Bézier" in repr(mesh.copy().__class__(
+        mesh.points, mesh.cells, rational_weights=np.ones((1, 8))))

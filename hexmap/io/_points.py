@@ -273,7 +273,8 @@ def iter_points(path, chunk_size=STREAM_CHUNK):
     .npy files are read ``chunk_size`` rows at a time from the file (Fortran-ordered ones
     through a read-only memory map) and .csv files parsed ``chunk_size`` lines at a time, so
     memory stays bounded by the chunk whatever the file size.  VTK files (.vtp, .vtu, .vtk,
-    .vts) are read whole (VTK's readers load the whole file) and then handed out in chunks.
+    .vts) and surfaces (.stl, .ply, .obj) are read whole (VTK's readers load the whole file)
+    and then handed out in chunks (:func:`open_points` also gives a surface's polygons).
     The file's format and layout (NPY shape and dtype, CSV header) are checked now; a bad
     row, or a NaN or infinite coordinate, raises when its chunk is read.
 

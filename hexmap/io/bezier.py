@@ -142,7 +142,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     from ._points import _check_compression
     _check_compression(compression)
 
-    from . import atomic_output
+    from ._atomic import atomic_output
 
     path = Path(path)
     check_bezier_path(path, "written")
