@@ -57,7 +57,7 @@ def test_locate_outside_trilinear_and_exit_codes(files, capsys):
     assert main(args + ["-o", str(d / "o.csv"), "--outside", "nearest", "--coords", "trilinear",
                         "-q"]) == 0
     header = (d / "o.csv").read_text().splitlines()[0]
-    assert header == "x,y,z,cell_id,s,t,u,inside,distance,iterations,converged"
+    assert header == "x,y,z,cell_id,s,t,u,inside,exact,distance,iterations,converged"
     assert main(args + ["-o", str(d / "o.csv"), "--outside", "error"]) == 2
     assert "inside no cell" in capsys.readouterr().err
     assert main(args + ["-o", str(d / "q.npy")]) == 2            # never overwrite an input
@@ -74,11 +74,15 @@ def test_non_configuration_1_mesh_is_refused_naming_the_file(files, verb, capsys
     from pathlib import Path
     d, _, pts = files
     warped = Path(__file__).resolve().parents[1] / "data" / "warped.vtu"
-    assert main([verb, str(warped), str(d / "p.npy"), "-o", str(d / "w.npy")]) == 2
+    assert main([verb, str(warped), str(d / "p.npy"), "-o", str(d / "w.npy"), "--strict"]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert f"{warped}: 24 of 125 cell(s) are not usable: outside Configurations 1 and 2" in err
-    assert "cells 0 (face" in err
+    assert "cells 0 (face" in err and "Without --strict" in err
     assert "hexmap check" in err and not (d / "w.npy").exists()
+    # Without --strict the 24 cells take the trilinear map: an answer, flagged exact = 0.
+    assert main([verb, str(warped), str(d / "p.npy"), "-o", str(d / "w.npy"), "--json"]) in (0, 1)
+    report = json.loads(capsys.readouterr().out)
+    assert report["fallback_cells"] == 24 and "approximate" in report
 
 
 def test_transfer_points_and_mesh(files, capsys):
@@ -164,7 +168,8 @@ def test_locate_streams_the_in_memory_result(files, src, ext, flags):
     res = hexmap.Locator(mesh).locate(pts, coords="trilinear" if flags else "birational",
                                       outside="nearest" if flags else "none")
     arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
-              "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
+              "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8),
+              "exact": res.exact.astype(np.uint8)}
     if flags:
         arrays.update(distance=res.distance, iterations=res.iterations,
                       converged=res.converged.astype(np.uint8))
@@ -249,7 +254,7 @@ def test_locate_empty_points(files, ext, capsys):
     assert json.loads(capsys.readouterr().out)["points"] == 0
     rec = np.load(d / "o.npy")
     assert rec.shape == (0,) and rec.dtype.names == ("x", "y", "z", "cell_id", "s", "t", "u",
-                                                     "inside")
+                                                     "inside", "exact")
 
 
 @pytest.mark.parametrize("layout", ["plain", "fortran", "int32", "fields"])
@@ -387,6 +392,6 @@ def test_skip_invalid_weights_are_explained(tmp_path, capsys):
                  "-q"]) == 1
     capsys.readouterr()
     assert main(["locate", str(tmp_path / "w.vtu"), str(warped.parent / "points.csv"),
-                 "-o", str(tmp_path / "l.csv"), "--weights", "weights"]) == 2
+                 "-o", str(tmp_path / "l.csv"), "--weights", "weights", "--strict"]) == 2
     err = capsys.readouterr().err
     assert "--skip-invalid" in err and "hexmap planarize" in err

@@ -116,11 +116,37 @@ def case_locate_points_serial():
     k = len(pts)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
     qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
-                            loc.qrec, loc.strict, cell, stu, tested)
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     np.testing.assert_allclose(stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     few = loc.locate(pts[:5])                   # the Locator's small-input path
     np.testing.assert_array_equal(few.cell_ids, slow.cell_ids[:5])
+
+
+def case_locate_points_fallback():
+    # locate_points with trilinear-fallback cells (Newton inside the kernel): the numba
+    # engine, its serial twin and the numpy engine (Newton in numpy) agree.
+    from hexmap.meshing.samples import box_grid
+    m = box_grid((4, 4, 4))
+    pts = m.points.copy()
+    rng = np.random.default_rng(8)
+    inner = (pts > 1e-9).all(axis=1) & (pts < 1 - 1e-9).all(axis=1) & (pts[:, 1] < 0.6)
+    pts[inner] += rng.normal(scale=0.03, size=pts[inner].shape)
+    mesh = hexmap.Mesh(pts, m.cells)
+    q = rng.uniform(-0.1, 1.1, (3000, 3))
+    q[:40] = mesh.points[rng.integers(0, mesh.n_points, 40)]
+    loc = Locator(mesh)
+    assert 0 < (~loc.exact).sum() < mesh.n_cells
+    fast = loc.locate(q)
+    slow = Locator(mesh, engine="numpy").locate(q)
+    np.testing.assert_array_equal(fast.cell_ids, slow.cell_ids)
+    np.testing.assert_allclose(fast.stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
+    k = len(q)
+    cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
+    qk.locate_points_serial(np.ascontiguousarray(q), *loc.index.kernel_args(), loc.rec,
+                            loc.qrec, loc.deep, cell, stu, tested)
+    np.testing.assert_array_equal(cell, slow.cell_ids)
+    assert (~fast.exact & (fast.cell_ids >= 0)).sum() > 500
 
 
 def case_spatial_order():
@@ -347,3 +373,8 @@ def test_kernel_matches_numpy_twin(case, monkeypatch):
         if "monkeypatch" in inspect.signature(case).parameters:
             kw = dict(kw, monkeypatch=monkeypatch)
         case(**kw)
+
+
+def test_locate_points_with_fallback_cells():
+    # locate_points' third branch (trilinear-fallback cells), beside its TWINS case.
+    case_locate_points_fallback()

@@ -279,7 +279,8 @@ def test_validation():
     bent = mesh.points.copy()
     bent[6] += [0.3, 0.2, 0.1]                    # three faces no longer planar
     with pytest.raises(NotBirationalError, match="outside Configurations 1 and 2"):
-        Locator(Mesh(bent, mesh.cells))
+        Locator(Mesh(bent, mesh.cells), strict=True)
+    assert Locator(Mesh(bent, mesh.cells)).maps.theorem.tolist() == [1]     # trilinear
     # One warped face (sigma1) and parallel edges along s: Configuration 2, so Theorem 3.
     bent = mesh.points.copy()
     bent[6] += [0.3, 0.0, 0.0]

@@ -77,7 +77,7 @@ def test_mesh_target_and_prebuilt_locator():
     loc = Locator(src)
     got = sample(src, target, point_data=["f"], cell_data=[], locator=loc, chunk_size=5)
     assert isinstance(got, Mesh)
-    assert set(got.point_data) == {"f", "valid", "cell_id"}
+    assert set(got.point_data) == {"f", "valid", "cell_id", "exact"}
     assert np.abs(got.point_data["f"] - affine(target.points)).max() <= AFFINE_TOL
 
 
@@ -104,7 +104,7 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
     pts = src.corners.mean(axis=1)
     report = {}
     sample(src, pts, coords="trilinear", outside=outside, report=report)
-    assert report == {"unconverged": 0}
+    assert report == {"unconverged": 0, "approximate": 0}
     real = Locator._trilinear
 
     def failing(self, *args):
@@ -116,4 +116,4 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
     sample(src, pts, coords="trilinear", outside=outside, report=report, chunk_size=3)
     assert report == {"unconverged": 3}               # chunks of 3, 3, 2 points
     sample(src, pts, report=report)
-    assert report == {"unconverged": 0}               # birational: no Newton
+    assert report == {"unconverged": 0, "approximate": 0}               # birational: no Newton

@@ -103,6 +103,82 @@ def jacobian(corners, weights, stu):
     return _jacobian_local(corners - corners[:, :1, :], weights, stu)
 
 
+#: Seeds of :func:`trilinear_inverse` after the centre: the centres of the 8 octants.
+TRILINEAR_SEEDS = np.array([[0.5, 0.5, 0.5]] + [[0.25 + 0.5 * i, 0.25 + 0.5 * j, 0.25 + 0.5 * k]
+                                                for k in (0, 1) for j in (0, 1) for i in (0, 1)])
+
+
+def trilinear_inverse(corners, points, max_iter=30, residual_tol=1e-13):
+    """Newton's method for the trilinear map (all weights 1), one cell per row.
+
+    The inverse of a cell outside Configurations 1 and 2, where no closed form exists.
+    Newton runs in the cell's frame scaled by its size (longest main diagonal), from the centre and, for rows
+    that did not converge there, from the centres of the 8 octants in turn (the first
+    seed that converges wins).  Converged means: residual at most ``residual_tol`` of the
+    cell size, the last step at most ``1e-14`` (or no longer shrinking at a residual that
+    passed: round-off), and a positive Jacobian determinant at the solution (a fold of a
+    distorted cell is never accepted).
+
+    Parameters
+    ----------
+    corners : (k, 8, 3) float
+    points : (k, 3) float
+
+    Returns
+    -------
+    stu : (k, 3) float
+        NaN where no seed converged.
+    converged : (k,) bool
+    """
+    corners = check_corners(corners)
+    k = corners.shape[0]
+    points = check_rows("points", points, k, 3)
+    origin = corners[:, 0, :]
+    local = corners - origin[:, None, :]
+    diag = local[:, ref.MAIN_DIAGONALS[:, 1]] - local[:, ref.MAIN_DIAGONALS[:, 0]]
+    size = np.maximum(np.linalg.norm(diag, axis=2).max(axis=1), np.finfo(float).tiny)
+    local = local / size[:, None, None]
+    x = (points - origin) / size[:, None]
+    stu = np.full((k, 3), np.nan)
+    done = np.zeros(k, dtype=bool)
+    for seed in TRILINEAR_SEEDS:
+        rows = np.flatnonzero(~done & np.isfinite(x).all(axis=1))
+        if rows.size == 0:
+            break
+        s = np.tile(seed, (rows.size, 1))
+        ones = np.ones((rows.size, 8))
+        ok = np.zeros(rows.size, dtype=bool)
+        active = np.ones(rows.size, dtype=bool)
+        prev = np.full(rows.size, np.inf)
+        for _ in range(max_iter):
+            a = np.flatnonzero(active)
+            if a.size == 0:
+                break
+            r = x[rows[a]] - _forward_local(local[rows[a]], ones[a], s[a])
+            J = _jacobian_local(local[rows[a]], ones[a], s[a])
+            det = np.linalg.det(J)
+            good = np.isfinite(det) & (np.abs(det) > 0)
+            step = np.zeros((a.size, 3))
+            if good.any():
+                step[good] = np.linalg.solve(J[good], r[good][..., None])[..., 0]
+            rn = np.abs(r).max(axis=1)
+            sn = np.abs(step).max(axis=1)
+            passed = rn <= residual_tol
+            floor = passed & (sn > 1e-14) & (sn >= 0.5 * prev[a])
+            s[a[~floor]] += step[~floor]
+            finished = (passed & (sn <= 1e-14)) | floor | (~good & passed)
+            ok[a[finished]] = True
+            stop = finished | ~good | ~np.isfinite(sn)
+            active[a[stop]] = False
+            prev[a] = sn
+        if ok.any():
+            J = _jacobian_local(local[rows[ok]], ones[ok], s[ok])
+            ok[np.flatnonzero(ok)[np.linalg.det(J) <= 0]] = False
+        stu[rows[ok]] = s[ok]
+        done[rows[ok]] = True
+    return stu, done
+
+
 def inverse(corners, weights, points, tol=TOL):
     """The closed-form inverse (3.11), one cell per row.
 

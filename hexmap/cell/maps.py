@@ -26,6 +26,15 @@ For the bin index and the nearest-cell search each quadric face is replaced by t
 that bounds it from outside: its best-fit plane moved out by its warp (the bilinear patch
 lies within the warp of that plane), so :attr:`planes` always describes a convex polytope
 that contains the cell.
+
+Trilinear fallback (``fallback=True``): a cell of neither theorem whose corner Jacobians are
+all positive (warped or non-convex, not inverted or degenerate) gets the trilinear map
+(weights 1, :attr:`theorem` 1).  It has no closed-form inverse: its ``stu`` comes from
+Newton (:func:`hexmap.cell.mapping.trilinear_inverse`; in the locator's kernel the same
+iteration), and its face values are ``s, 1 - s, t, 1 - t, u, 1 - u`` with ``c = -1``, so
+that the closed-form expression above returns ``stu`` unchanged and the inside test reads
+``stu`` within ``[-tol.inside, 1 + tol.inside]``.  Its planes bound the convex hull of its
+corners (which contains the trilinear cell), moved out by the reach of that tolerance.
 """
 
 import numpy as np
@@ -34,8 +43,9 @@ from hexmap._validation import check_cell_ids, check_rows, check_weights, corner
 from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
-from .geometry import INVERTED, cell_geometry, classify_compiled
-from .mapping import forward, jacobian
+from . import reference as ref
+from .geometry import DEGENERATE, INVERTED, cell_geometry, classify_compiled
+from .mapping import forward, jacobian, trilinear_inverse
 from .quadric import AXIS_ORDER, DEFAULT_Q, QuadricMaps, _grouped, quadric_weights
 from .weights import (
     constants_from_weights,
@@ -47,6 +57,12 @@ from .weights import (
 
 #: Width of a row of :attr:`BirationalMaps.qrec` (a Theorem 3 cell's curved-face terms).
 QREC_WIDTH = 32
+
+#: ``qrec[:, 27]`` of a trilinear-fallback cell (Theorem 3 rows hold their axis, 0..2).
+TRILINEAR_ROW = 3.0
+
+#: :attr:`BirationalMaps.theorem` of a trilinear-fallback cell.
+TRILINEAR = 1
 
 
 def config2_candidates(warp_rel, mask, tol=TOL):
@@ -121,12 +137,19 @@ class BirationalMaps:
         rank conditions, else Theorem 3's with the cell's quadric axis).  When None:
         :func:`hexmap.assign_weights` with ``theorem="auto"`` (strategy ``"closest"``).
     tol : Tolerances
+    fallback : bool
+        Give cells of neither theorem the trilinear map instead of refusing them (module
+        docstring); cells that are inverted, degenerate or have a non-positive corner
+        Jacobian are refused all the same, and so are Configuration 1 or 2 cells whose
+        given weights are not birational.
 
     Attributes
     ----------
     corners, weights : (n, 8, 3), (n, 8) float
     theorem : (n,) int8
-        2 or 3 per cell.
+        2 or 3 per cell, 1 for a trilinear-fallback cell.
+    exact : (n,) bool
+        ``theorem >= 2``: the cell's inverse is closed-form (round-off exact).
     axis : (n,) int8
         The quadric axis of Theorem 3 cells, -1 for Theorem 2 cells.
     origin : (n, 3) float
@@ -143,10 +166,12 @@ class BirationalMaps:
     qrec : (m, QREC_WIDTH) float
         Per Theorem 3 cell: ``sigma0, sigma1`` (8), ``v[i,k] / delta[i,k]`` for ``(i, k) =
         (0,0), (0,1), (1,0), (1,1)`` (16), all in the frame ``(x - origin) / size``, then
-        ``eps``, ``f``, ``1 / size``, the axis.
+        ``eps``, ``f``, ``1 / size``, the axis.  Per trilinear-fallback cell (after them):
+        its 8 corners in that frame (24), then ``1 / size`` at 26 and
+        :data:`TRILINEAR_ROW` at 27.
     """
 
-    def __init__(self, corners, weights=None, tol=TOL):
+    def __init__(self, corners, weights=None, tol=TOL, fallback=False):
         corners = corners_of(corners)
         n = len(corners)
         weights_given = weights is not None
@@ -167,12 +192,14 @@ class BirationalMaps:
         cand_axis = config2_candidates(cls.warp_rel, theorem == 0, tol)
         cand = np.flatnonzero(cand_axis >= 0)
         self._quadric = None
+        config2 = np.zeros(n, dtype=bool)
         if cand.size:
             sub_axes = cand_axis[cand]
             G, ok, groups = _grouped(corners[cand], sub_axes, tol, DEFAULT_Q)
             if not weights_given:
                 weights = weights.copy()
                 weights[cand] = weights_from_determinants(G, ok).weights
+            config2[cand[ok]] = True
             good = ok & (interaction_from_determinants(G, ok, weights[cand]) <= tol.birational)
             theorem[cand[good]] = 3
             axis[cand[good]] = sub_axes[good]
@@ -182,6 +209,15 @@ class BirationalMaps:
                 self._quadric = QuadricMaps.from_geometry(
                     corners[cand[keep]], weights[cand[keep]], sub_axes[keep], G[keep],
                     ok[keep], groups, tol=tol)
+        tri = np.zeros(n, dtype=bool)
+        if fallback:
+            tri = (theorem == 0) & _trilinear_usable(cls, d)
+            if weights_given:       # given weights of a Configuration 1 or 2 cell must hold
+                tri &= ~cls.config1 & ~config2
+            if tri.any():
+                weights = weights.copy()
+                weights[tri] = 1.0
+                theorem[tri] = TRILINEAR
         _refuse(theorem == 0, cls, weights_given, weights)
         self.corners, self.weights, self.tol = corners, weights, tol
         self.theorem, self.axis = theorem, axis
@@ -191,13 +227,40 @@ class BirationalMaps:
         t2 = np.flatnonzero(theorem == 2)
         self.abg[t2] = np.stack(constants_from_weights(d[t2], weights[t2]), axis=1)
         t3 = np.flatnonzero(theorem == 3)
+        t1 = np.flatnonzero(tri)
         self.qrow = np.full(n, -1, dtype=np.int64)
         self.qrow[t3] = np.arange(t3.size)
-        self.qrec = np.zeros((t3.size, QREC_WIDTH))
+        self.qrow[t1] = t3.size + np.arange(t1.size)
+        self.qrec = np.zeros((t3.size + t1.size, QREC_WIDTH))
         if t3.size:
             self._quadric_terms(t3, cls, planes)
+        self.reach = np.zeros(n)         # reach of the inside tolerance of fallback cells
+        if t1.size:
+            self._trilinear_terms(t1, planes)
         self.planes = np.ascontiguousarray(planes)
+        self.exact = theorem >= 2
 
+    def _trilinear_terms(self, t1, planes):
+        """Rows of :attr:`qrec`, constants and bounding planes of trilinear-fallback cells."""
+        self.abg[t1] = -1.0
+        local = self.corners[t1] - self.origin[t1, None, :]
+        size = self.size[t1]
+        rec = self.qrec[self.qrow[t1]]
+        rec[:, :24] = (local / size[:, None, None]).reshape(-1, 24)
+        rec[:, 26] = 1.0 / size
+        rec[:, 27] = TRILINEAR_ROW
+        self.qrec[self.qrow[t1]] = rec
+        # The best-fit face planes moved out until the 8 corners (so the convex hull, which
+        # holds the trilinear cell) are inside, then by the reach of the inside tolerance
+        # in reference coordinates (tol * (|X_s| + |X_t| + |X_u|) <= 3 tol * longest edge).
+        pl = planes[t1]
+        vals = pl[:, :, :1] + np.einsum("cfi,cvi->cfv", pl[:, :, 1:], local)    # (m, 6, 8)
+        edges = np.linalg.norm(local[:, ref.EDGES[:, 1]] - local[:, ref.EDGES[:, 0]], axis=2)
+        eps = self.tol.inside * size
+        reach = 3.0 * self.tol.inside * edges.max(axis=1) * (1 + 1e-6)
+        shift = np.maximum(0.0, -vals.min(axis=2)) * (1 + 1e-9) + 1e-15 * size[:, None]
+        planes[t1, :, 0] += shift + np.maximum(reach - eps, 0.0)[:, None]
+        self.reach[t1] = np.maximum(reach, eps)
     def _quadric_terms(self, t3, cls, planes):
         q = self._quadric
         a = self.axis[t3].astype(np.int64)
@@ -235,14 +298,22 @@ class BirationalMaps:
     def face_values(self, points, cell_ids=None):
         """``(raw, distance)``, both ``(k, 6)``: the face values of ``points (k, 3)`` in
         their cells (module docstring) and their first-order distances (equal to ``raw``
-        on planar faces), positive inside."""
+        on planar faces), positive inside.  A trilinear-fallback cell's values are
+        ``s, 1 - s, ...`` by Newton, its "distances" those times the cell size (NaN where
+        Newton did not converge)."""
         points = check_rows("points", points, None, 3)
         ids = self._ids(cell_ids, points.shape[0])
         x = points - self.origin[ids]
         pl = self.planes[ids]
         raw = pl[:, :, 0] + np.einsum("kfi,ki->kf", pl[:, :, 1:], x)
         dist = raw.copy()
-        quad = np.flatnonzero(self.qrow[ids] >= 0)
+        tri = np.flatnonzero(self.theorem[ids] == TRILINEAR)
+        if tri.size:
+            c = ids[tri]
+            stu, _ = trilinear_inverse(self.corners[c], points[tri])
+            raw[tri, 0::2], raw[tri, 1::2] = stu, 1.0 - stu
+            dist[tri] = raw[tri] * self.size[c, None]
+        quad = np.flatnonzero((self.qrow[ids] >= 0) & (self.theorem[ids] == 3))
         if quad.size:
             c = ids[quad]
             rec = self.qrec[self.qrow[c]]
@@ -295,6 +366,14 @@ def _quadric_values(rec, x):
         out.append((sign * f * d, np.linalg.norm(grad, axis=1)))
     (d0, g0), (d1, g1) = out
     return d0, d1, g0, g1
+
+
+def _trilinear_usable(cls, d):
+    """Cells that can take the trilinear fallback: neither inverted nor degenerate, and a
+    positive Jacobian at each corner (``D`` of :func:`corner_determinants` with the
+    corner's sign), the usual validity test of a trilinear element."""
+    positive = (d * ref.CORNER_SIGNS > 0).all(axis=1)
+    return positive & (cls.status != INVERTED) & (cls.status != DEGENERATE)
 
 
 def _subset_groups(groups, keep):

@@ -46,9 +46,15 @@ def add_locate_options(parser):
                              "least -X times the cell size (default 1e-10)")
     parser.add_argument("--planarity-tol", type=float, metavar="X",
                         help="relative face warp up to which a face counts as planar, for the "
-                             "Configuration 1 test of the mesh's cells (default 1e-9; relax "
-                             "it for meshes whose coordinates were rounded, e.g. far from the "
-                             "origin)")
+                             "Configuration 1 test of the mesh's cells (default 1e-9). Cells "
+                             "beyond it need no relaxing: they use the trilinear map (exact = "
+                             "0); a relaxed value that accepts faces warped by more than the "
+                             "inside tolerance is warned about")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse a mesh with cells outside Configurations 1 and 2, so that "
+                             "every answer is exact; default: such cells (warped or non-convex, "
+                             "with positive corner Jacobians) use the trilinear map, located by "
+                             "Newton as VTK does, and their points get exact = 0")
     parser.add_argument("--compression", choices=("none", "lz4", "zlib"), default="none",
                         help="compressor of a .vtp/.vtu/.vts OUT: none (default: appended raw "
                              "binary, fastest to write and to read), lz4 (~1.6x the time of "
@@ -102,15 +108,54 @@ def build_locator(args, mesh, path=None, verb="locate", n_points=None):
     tol = tolerances(args)
     weights = weights_option(args.weights, mesh)
     try:
-        return Locator(mesh, weights=weights, tol=tol)
+        return Locator(mesh, weights=weights, tol=tol, strict=args.strict)
     except NotBirationalError as exc:
         if path is None:
             raise
         where = f" (--weights {args.weights})" if args.weights is not None else ""
-        hint = ("" if args.weights is not None else
-                " If their faces are planar up to rounding (e.g. coordinates far from the "
-                "origin), relax --planarity-tol (default 1e-9).")
+        hint = (" Without --strict, cells outside Configurations 1 and 2 use the trilinear "
+                "map (exact = 0)." if args.strict else "")
         raise NotBirationalError(f"{path}{where}: {exc}{hint}") from None
+
+
+def fallback_cells(loc):
+    """Number of cells of ``loc`` that use the trilinear map (no closed-form inverse)."""
+    return int((~loc.exact).sum())
+
+
+def approximate_note(approximate, n_cells):
+    """``, N in the M trilinear-fallback cells (exact = 0)`` for the summary line."""
+    if not n_cells:
+        return ""
+    return (f", {approximate} in the {n_cells} cell(s) outside Configurations 1 and 2 "
+            "(trilinear map by Newton, exact = 0)")
+
+
+def suspect_cells(args, loc):
+    """``(n,) bool``: exact cells accepted as planar only because ``--planarity-tol`` was
+    relaxed and whose faces warp by more than the inside tolerance (points near those
+    faces may land in the wrong cell), or None when there are none."""
+    from hexmap.cell.geometry import cell_geometry
+    from hexmap.tolerances import TOL
+    if args.planarity_tol is None or args.planarity_tol <= TOL.planarity:
+        return None
+    cls, _ = cell_geometry(loc.corners, tol=loc.tol)
+    warp = cls.warp_abs.max(axis=1) / cls.size
+    mask = loc.exact & (warp > loc.tol.inside)
+    return mask if mask.any() else None
+
+
+def relaxed_warning(args, suspect, n_points):
+    """Warn (stderr) when a relaxed ``--planarity-tol`` accepted faces warped by more than
+    the inside tolerance, with the number of points located in those cells."""
+    if suspect is None:
+        return
+    import sys
+    print(f"warning: --planarity-tol {args.planarity_tol:g} accepted {int(suspect.sum())} "
+          "cell(s) whose faces warp by more than the inside tolerance of the cell size; "
+          f"{n_points} point(s) lie in them and may be placed in the wrong cell or outside "
+          "near those faces. Without --planarity-tol those cells use the trilinear map "
+          "(exact = 0).", file=sys.stderr)
 
 
 def add_arguments(parser):
@@ -120,7 +165,7 @@ def add_arguments(parser):
                         help="points: .csv (x,y,z columns), .npy ((k, 3) array), or the points "
                              "of a .vtp/.vtu/.vtk/.vts file")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
-                        help="output .csv, .npy or .vtp with cell_id, s, t, u, inside "
+                        help="output .csv, .npy or .vtp with cell_id, s, t, u, inside, exact "
                              "(+ distance with --outside nearest, iterations and converged "
                              "with --coords trilinear)")
     add_locate_options(parser)
@@ -201,8 +246,9 @@ def run(args):
                    f"{args.points}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV"))
         loc = build_locator(args, mesh, args.mesh, n_points=n_points)
+        suspect = suspect_cells(args, loc)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
-    summary, done = None, 0
+    summary, done, n_suspect = None, 0, 0
     with PointsWriter(args.output, protect=(args.mesh, args.points),
                       compression=args.compression) as out:
         bar = open_progress(args, n_points, args.points, "locate")
@@ -216,7 +262,10 @@ def run(args):
                     first = int(np.flatnonzero(~res.inside)[0])
                     raise outside_error(done + first, points[first])
                 arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
-                          "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
+                          "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8),
+                          "exact": res.exact.astype(np.uint8)}
+                if suspect is not None:
+                    n_suspect += int(suspect[res.cell_ids[res.cell_ids >= 0]].sum())
                 if args.outside == "nearest":
                     arrays["distance"] = res.distance
                 if args.coords == "trilinear":
@@ -235,6 +284,7 @@ def run(args):
     t_index = sec.get("index", 0.0) + sec.get("read", 0.0)
     report = dict(summary, mesh=args.mesh, points_file=args.points, output=args.output,
                   coords=args.coords, outside_policy=args.outside,
+                  fallback_cells=fallback_cells(loc),
                   seconds={"read_and_index": t_index, "locate": t_locate,
                            "write": sec.get("write", 0.0)},
                   index=loc.stats())
@@ -245,7 +295,9 @@ def run(args):
                   else "")
                + f", {summary['outside']} outside"
                + (f", {summary['unconverged']} not converged" if summary["unconverged"] else "")
+               + approximate_note(summary["approximate"], report["fallback_cells"])
                + f" in {t_locate:.3f} s (index and read {t_index:.3f} s); wrote {args.output}")
+    relaxed_warning(args, suspect, n_suspect)
     return 1 if summary["outside"] or summary["unconverged"] else 0
 
 
@@ -270,9 +322,10 @@ def run_dask(args):
     weights = weights_option(args.weights, mesh)
     points = _dask.read_points(args.points, args.chunk_size)
     res = hdask.locate(mesh, points, weights=weights, coords=args.coords, outside=args.outside,
-                       tol=tolerances(args))
+                       tol=tolerances(args), strict=args.strict)
     arrays = {"cell_id": res["cell_id"], "s": res["stu"][:, 0], "t": res["stu"][:, 1],
-              "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8)}
+              "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8),
+              "exact": res["exact"].astype(np.uint8)}
     if args.outside == "nearest":
         arrays["distance"] = res["distance"]
     with _dask.scheduler(args.dask):

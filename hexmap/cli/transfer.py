@@ -21,8 +21,12 @@ from .locate import (
     Timer,
     add_locate_options,
     build_locator,
+    approximate_note,
+    fallback_cells,
     ignored_cells,
     open_progress,
+    relaxed_warning,
+    suspect_cells,
     outside_error,
 )
 
@@ -57,7 +61,7 @@ def run(args):
     import hexmap
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import PointsWriter, iter_points, write_like
-    from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME, sample
+    from hexmap.query.transfer import CELL_ID_NAME, EXACT_NAME, VALID_NAME, sample
 
     guard_output(args.output, args.source, args.target)
     if args.dask is not None:
@@ -89,9 +93,11 @@ def run(args):
         args.point_fields = bool(source.point_data if names is None else names)
         args.cell_fields = bool(cell_fields)            # which kernels the run will call
         loc = build_locator(args, source, args.source, verb="transfer", n_points=n_points)
+        suspect = suspect_cells(args, loc)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
-    counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0}
+    counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0, "approximate": 0,
+              "suspect": 0}
     fields = None
     bar = open_progress(args, n_points, args.target, "transfer")
 
@@ -102,13 +108,17 @@ def run(args):
                         chunk_size=args.chunk_size, progress=lambda d: bar(done + d),
                         report=newton)
         counts["unconverged"] += newton["unconverged"]
+        counts["approximate"] += newton["approximate"]
         valid = result[VALID_NAME].astype(bool)
         if policy != args.outside and not valid.all():
             first = int(np.flatnonzero(~valid)[0])
             raise outside_error(done + first, points[first])
         counts["points"] += len(points)
         counts["found"] += int(valid.sum())
-        counts["assigned"] += int((result[CELL_ID_NAME] >= 0).sum())
+        cid = result[CELL_ID_NAME]
+        counts["assigned"] += int((cid >= 0).sum())
+        if suspect is not None:
+            counts["suspect"] += int(suspect[cid[cid >= 0]].sum())
         return result
 
     try:
@@ -143,7 +153,9 @@ def run(args):
     report = {"points": k, "found": counts["found"],
               "nearest": counts["assigned"] - counts["found"], "outside": k - counts["assigned"],
               "unconverged": counts["unconverged"],
-              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
+              "exact": counts["assigned"] - counts["approximate"],
+              "approximate": counts["approximate"], "fallback_cells": fallback_cells(loc),
+              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME, EXACT_NAME)],
               "source": args.source, "target": args.target, "output": args.output,
               "coords": args.coords, "outside_policy": args.outside,
               "seconds": {"read_and_index": sec.get("index", 0.0) + sec.get("read", 0.0),
@@ -155,7 +167,9 @@ def run(args):
                + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
                + (f", {report['unconverged']} where Newton did not converge"
                   if report["unconverged"] else "")
+               + approximate_note(report["approximate"], report["fallback_cells"])
                + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
+    relaxed_warning(args, suspect, counts["suspect"])
     return 1 if report["outside"] or report["unconverged"] else 0
 
 
@@ -164,7 +178,7 @@ def run_dask(args):
     path writes a .npy (x, y, z, the fields, valid, cell_id) or as a Zarr group."""
     import hexmap
     from hexmap.query import dask as hdask
-    from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME
+    from hexmap.query.transfer import CELL_ID_NAME, EXACT_NAME, VALID_NAME
 
     from . import _dask
     from ._common import tolerances, weights_option
@@ -180,7 +194,7 @@ def run_dask(args):
     points = _dask.read_points(args.target, args.chunk_size)
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=args.coords, outside=args.outside, weights=weights,
-                          tol=tolerances(args))
+                          tol=tolerances(args), strict=args.strict)
     with _dask.scheduler(args.dask):
         written = _dask.write(args.output, _dask.columns(points, fields),
                               protect=(args.source, args.target))
@@ -189,7 +203,7 @@ def run_dask(args):
     k, found, assigned = len(cid), int(valid.astype(bool).sum()), int((cid >= 0).sum())
     report = {"points": k, "found": found, "nearest": assigned - found,
               "outside": k - assigned, "unconverged": 0,
-              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME)],
+              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME, EXACT_NAME)],
               "source": args.source, "target": args.target, "output": args.output,
               "coords": args.coords, "outside_policy": args.outside, "dask": args.dask,
               "seconds": {"total": seconds}}

@@ -342,14 +342,114 @@ def _quadric_value(q, o, p, X, Y, Z, s0, s1, e, f):
     return f * (s1 * av - e * s0 * bv), np.sqrt(g2)
 
 
+#: Newton limits of a trilinear-fallback cell's inside test (:func:`_trilinear_test`),
+#: those of :func:`hexmap.cell.mapping.trilinear_inverse`.
+TRI_MAX_ITER = 30
+TRI_RESIDUAL = 1e-13
+TRI_STEP = 1e-14
+
+
+@njit(cache=True)
+def _trilinear_solve(q, X, Y, Z, s, t, u):
+    """Newton for the trilinear map of corners ``q[0:24]`` (frame scaled by the cell size)
+    at ``(X, Y, Z)`` from ``(s, t, u)``; ``(converged, s, t, u)`` as
+    :func:`hexmap.cell.mapping.trilinear_inverse` (a positive Jacobian at the solution)."""
+    prev = np.inf
+    for _ in range(TRI_MAX_ITER):
+        a0 = 1.0 - s
+        b0 = 1.0 - t
+        c0 = 1.0 - u
+        bw = _trilinear_basis(s, t, u)
+        ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
+        dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
+        du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
+        r0 = X
+        r1 = Y
+        r2 = Z
+        j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = j22 = 0.0
+        for v in range(8):
+            px = q[3 * v]
+            py = q[3 * v + 1]
+            pz = q[3 * v + 2]
+            r0 -= bw[v] * px
+            r1 -= bw[v] * py
+            r2 -= bw[v] * pz
+            j00 += ds[v] * px
+            j01 += dt[v] * px
+            j02 += du[v] * px
+            j10 += ds[v] * py
+            j11 += dt[v] * py
+            j12 += du[v] * py
+            j20 += ds[v] * pz
+            j21 += dt[v] * pz
+            j22 += du[v] * pz
+        rn = max(abs(r0), abs(r1), abs(r2))
+        det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
+        passed = rn <= TRI_RESIDUAL
+        if det == 0.0 or not np.isfinite(det):
+            return passed and det > 0.0, s, t, u
+        d0 = _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det
+        d1 = _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det
+        d2 = _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det
+        step = max(abs(d0), abs(d1), abs(d2))
+        if not np.isfinite(step):
+            return False, s, t, u
+        if passed and step > TRI_STEP and step >= 0.5 * prev:
+            return det > 0.0, s, t, u           # round-off floor: the iterate that passed
+        s += d0
+        t += d1
+        u += d2
+        if passed and step <= TRI_STEP:
+            return det > 0.0, s, t, u
+        prev = step
+    return False, s, t, u
+
+
+@njit(cache=True)
+def _trilinear_test(rec, qrec, c, x, y, z):
+    """Inside test of a trilinear-fallback cell: its bounding planes first (they hold the
+    cell and the reach of the tolerance), then Newton from the centre and, failing that,
+    from the 8 octant centres; inside when ``stu`` is within ``[-tol, 1 + tol]``.  The values
+    returned are ``s, 1 - s, t, 1 - t, u, 1 - u`` (with ``rec``'s constants ``-1`` the closed
+    form gives back ``stu``)."""
+    ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, c, x, y, z)
+    if not ok:
+        return False, v0, v1, v2, v3, v4, v5
+    r = rec[c]
+    q = qrec[np.int64(r[31])]
+    inv = q[26]
+    X = (x - r[0]) * inv
+    Y = (y - r[1]) * inv
+    Z = (z - r[2]) * inv
+    tol = r[3] * inv
+    for seed in range(9):
+        if seed == 0:
+            s = t = u = 0.5
+        else:
+            s = 0.25 + 0.5 * ((seed - 1) & 1)
+            t = 0.25 + 0.5 * (((seed - 1) >> 1) & 1)
+            u = 0.25 + 0.5 * (((seed - 1) >> 2) & 1)
+        conv, s, t, u = _trilinear_solve(q, X, Y, Z, s, t, u)
+        if conv:
+            inside = (s >= -tol and s <= 1.0 + tol and t >= -tol and t <= 1.0 + tol
+                      and u >= -tol and u <= 1.0 + tol)
+            return inside, s, 1.0 - s, t, 1.0 - t, u, 1.0 - u
+    return False, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan
+
+
 @njit(cache=True, inline="always")
 def _cell_test(rec, qrec, c, x, y, z):
     """``(ok, deep_ok, six face values)`` of point ``(x, y, z)`` in cell ``c``: the plane test
-    of a Theorem 2 cell, or :func:`_quadric_test` when ``rec[c, 31] >= 0``.  ``deep_ok``:
-    the values are distances, so a point deep inside may end the search (Theorem 2 only)."""
+    of a Theorem 2 cell, :func:`_quadric_test` when ``rec[c, 31] >= 0`` (its ``qrec`` row
+    holds the axis), or :func:`_trilinear_test` for a fallback cell (``qrec`` row marked
+    ``3``).  ``deep_ok``: the values are distances, so a point deep inside may end the
+    search (Theorem 2 only)."""
     if rec[c, 31] < 0:
         ok, v0, v1, v2, v3, v4, v5 = _plane_test(rec, c, x, y, z)
         return ok, True, v0, v1, v2, v3, v4, v5
+    if qrec[np.int64(rec[c, 31]), 27] == 3.0:
+        ok, v0, v1, v2, v3, v4, v5 = _trilinear_test(rec, qrec, c, x, y, z)
+        return ok, False, v0, v1, v2, v3, v4, v5
     ok, v0, v1, v2, v3, v4, v5 = _quadric_test(rec, qrec, c, x, y, z)
     return ok, False, v0, v1, v2, v3, v4, v5
 

@@ -40,8 +40,9 @@ class _Source:
     """What a worker needs to build the locator: corners (or the mesh) and weights; pickled
     into the graph once."""
 
-    def __init__(self, mesh, weights, tol, token):
+    def __init__(self, mesh, weights, tol, token, strict=False):
         self.mesh, self.weights, self.tol, self.token = mesh, weights, tol, token
+        self.strict = strict
 
     def locator(self):
         from .locator import Locator
@@ -49,7 +50,7 @@ class _Source:
             loc = _LOCATORS.get(self.token)
             if loc is None:
                 loc = _LOCATORS[self.token] = Locator(self.mesh, weights=self.weights,
-                                                      tol=self.tol)
+                                                      tol=self.tol, strict=self.strict)
             return loc
 
 
@@ -65,30 +66,32 @@ def _check_points(points):
     return points.astype(np.float64)
 
 
-def _source(mesh, weights, tol):
+def _source(mesh, weights, tol, strict=False):
     dask, _ = _dask()
     from dask.base import tokenize
     token = tokenize(np.asarray(getattr(mesh, "points", mesh)),
-                     np.asarray(getattr(mesh, "cells", 0)), weights, repr(tol))
-    return dask.delayed(_Source(mesh, weights, tol, token), pure=True, traverse=False)
+                     np.asarray(getattr(mesh, "cells", 0)), weights, repr(tol), strict)
+    return dask.delayed(_Source(mesh, weights, tol, token, strict), pure=True,
+                        traverse=False)
 
 
 def _locate_block(points, source, coords, outside, dtype):
     res = source.locator().locate(points, coords=coords, outside=outside)
     out = np.empty(len(points), dtype=dtype)
     out["cell_id"], out["stu"], out["inside"] = res.cell_ids, res.stu, res.inside
-    out["distance"] = res.distance
+    out["distance"], out["exact"] = res.distance, res.exact
     return out
 
 
-def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
+def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
+           strict=False):
     """Locate a Dask array of points: ``cell_ids, stu = hexmap.dask.locate(mesh, points)``.
 
     Parameters
     ----------
     mesh : Mesh or (n, 8, 3) float corners
     points : (k, 3) dask.array (or anything ``dask.array.asarray`` takes), chunked by rows
-    weights, coords, outside, tol
+    weights, coords, outside, tol, strict
         As in :class:`hexmap.Locator` / :meth:`~hexmap.Locator.locate`; ``outside="error"``
         is refused (a lazy result cannot raise for a point; use ``"none"`` and test
         ``inside``).
@@ -97,7 +100,7 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
     -------
     dict of lazy dask arrays
         ``cell_id (k,) int64``, ``stu (k, 3) float``, ``inside (k,) bool``,
-        ``distance (k,) float`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
+        ``distance (k,) float``, ``exact (k,) bool`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
         as ``cell_ids, stu`` when iterated (``locate(...)["cell_id"]`` reads better).
     """
     if outside not in ("none", "nearest"):
@@ -105,8 +108,8 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
                                    f"got {outside!r} (test `inside` instead of 'error').")
     points = _check_points(points)
     dtype = np.dtype([("cell_id", np.int64), ("stu", np.float64, (3,)), ("inside", np.bool_),
-                      ("distance", np.float64)])
-    rec = points.map_blocks(_locate_block, _source(mesh, weights, tol), coords, outside,
+                      ("distance", np.float64), ("exact", np.bool_)])
+    rec = points.map_blocks(_locate_block, _source(mesh, weights, tol, strict), coords, outside,
                             dtype, dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
     return _Fields({name: rec[name] for name in dtype.names})
 
@@ -130,11 +133,11 @@ def _sample_block(points, source, point_data, cell_data, coords, outside, dtype)
 
 
 def sample(mesh, points, point_data=None, cell_data=None, coords="birational", outside="none",
-           weights=None, tol=TOL):
+           weights=None, tol=TOL, strict=False):
     """:func:`hexmap.sample` on a Dask array of points: ``{name: lazy dask array}`` with the
     mesh's point fields (interpolated) and cell fields (of the containing cell), ``valid (k,)
     uint8`` and ``cell_id (k,) int64``; the arguments mean what they mean there."""
-    from .transfer import CELL_ID_NAME, VALID_NAME
+    from .transfer import CELL_ID_NAME, EXACT_NAME, VALID_NAME
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
                                    f"got {outside!r}.")
@@ -149,9 +152,9 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="birational", o
                                        f"{sorted(data)}.")
     fields = [(n, np.float64, np.asarray(mesh.point_data[n]).shape[1:]) for n in pnames]
     fields += [(n, np.float64, np.asarray(mesh.cell_data[n]).shape[1:]) for n in cnames]
-    fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64)]
+    fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64), (EXACT_NAME, np.uint8)]
     dtype = np.dtype(fields)
-    rec = points.map_blocks(_sample_block, _source(mesh, weights, tol), pnames, cnames, coords,
-                            outside, dtype, dtype=dtype, drop_axis=1,
+    rec = points.map_blocks(_sample_block, _source(mesh, weights, tol, strict), pnames, cnames,
+                            coords, outside, dtype, dtype=dtype, drop_axis=1,
                             meta=np.empty(0, dtype=dtype))
     return {name: rec[name] for name in dtype.names}

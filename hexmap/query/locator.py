@@ -92,6 +92,10 @@ class LocateResult:
     distance : (k,) float
         0 inside; with ``outside="nearest"`` the Euclidean distance from the point to the
         nearest cell (the point's distance to that convex cell); NaN otherwise.
+    exact : (k,) bool
+        True where the point's cell has a closed-form inverse (Theorem 2 or 3): its inside
+        test and ``stu`` are round-off exact; False in a trilinear-fallback cell (Newton,
+        converged to ~1e-13 of the cell size) and where ``cell_ids == -1``.
     iterations : (k,) int
         Newton iterations for ``coords="trilinear"`` (0 for ``"birational"``).
     converged : (k,) bool
@@ -112,10 +116,13 @@ class LocateResult:
         return len(self.cell_ids)
 
     def summary(self):
-        """dict of counts: points, found (inside), nearest, outside, non-finite, unconverged."""
+        """dict of counts: points, found (inside), nearest, outside, non-finite, unconverged,
+        exact and approximate (assigned a trilinear-fallback cell)."""
         found = int(self.inside.sum())
         assigned = int((self.cell_ids >= 0).sum())
+        exact = int(self.exact.sum())
         return {"points": self.n_points, "found": found, "nearest": assigned - found,
+                "exact": exact, "approximate": assigned - exact,
                 "outside": self.n_points - assigned, "nonfinite": int((~self.finite).sum()),
                 "unconverged": int(((self.cell_ids >= 0) & ~self.converged).sum()),
                 "max_iterations": int(self.iterations.max(initial=0))}
@@ -194,6 +201,13 @@ class Locator:
         applies, strategy ``"closest"`` (:class:`hexmap.cell.maps.BirationalMaps`).
     tol : Tolerances
         ``tol.inside`` sets the inside test (module docstring).
+    strict : bool
+        False (default): cells of neither theorem (warped or non-convex faces, but with
+        positive corner Jacobians) take the trilinear map, located by Newton as VTK does
+        (seeded at the centre and the octant centres, converged to ~1e-13 of the cell
+        size, checked for a positive Jacobian); :attr:`LocateResult.exact` tells which
+        points got those cells.  True: refuse such a mesh (:class:`NotBirationalError`),
+        so that every answer is round-off exact.
     engine : {"numba", "numpy"}
         ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
     bin_scale : float
@@ -210,7 +224,7 @@ class Locator:
     """
 
     def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
-                 _single_level=False):
+                 strict=False, _single_level=False):
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
         _check_bin_scale(bin_scale)
@@ -223,7 +237,9 @@ class Locator:
         self.corners = corners
         self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
                                                   .reshape(-1, 8)), dtype=np.int64)
-        self.maps = BirationalMaps(corners, weights, tol=tol)
+        self.maps = BirationalMaps(corners, weights, tol=tol, fallback=not strict)
+        self.exact = self.maps.exact
+        self.strict = bool(strict)
         self.weights = self.maps.weights
         self.origin = np.ascontiguousarray(self.maps.origin, dtype=np.float64)
         self.planes = np.ascontiguousarray(self.maps.planes, dtype=np.float64)
@@ -240,7 +256,8 @@ class Locator:
         self.qrec = np.ascontiguousarray(self.maps.qrec)
         box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
         scale = max(np.abs(box_lo).max(), np.abs(box_hi).max())
-        grow = tolerance_margins(self.planes, self.eps) + 16 * np.finfo(float).eps * scale
+        grow = (np.maximum(tolerance_margins(self.planes, self.eps), self.maps.reach)
+                + 16 * np.finfo(float).eps * scale)
         box_lo -= grow[:, None]
         box_hi += grow[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
@@ -248,7 +265,7 @@ class Locator:
                                bin_scale=bin_scale, single_level=_single_level)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
-        self.strict = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
+        self.deep = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
         self._tree = None
         self._near = None
         self._work = None
@@ -290,7 +307,7 @@ class Locator:
             sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
             _, cell_s, stu_s, tested_s = self._workspace(k)
             locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
-                                 self.strict, cell_s, stu_s, tested_s)
+                                 self.deep, cell_s, stu_s, tested_s)
             self.last_tests = tested_s
             return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
@@ -301,7 +318,7 @@ class Locator:
         order = spatial_order(pts, lo, 1.0 / h, dims)
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
-        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.strict,
+        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.deep,
                       cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
@@ -604,9 +621,12 @@ class Locator:
                 converged[sl] = cid >= 0
             if progress is not None:
                 progress(sl.stop)
+        exact = np.zeros(k, dtype=bool)
+        assigned = cell_ids >= 0
+        exact[assigned] = self.exact[cell_ids[assigned]]
         return LocateResult(cell_ids=cell_ids, stu=stu, inside=inside, distance=distance,
                             iterations=iterations, converged=converged, finite=finite,
-                            coords=coords)
+                            exact=exact, coords=coords)
 
     def _trilinear(self, pts, cid, stu0, max_iter):
         from ._kernels import trilinear_newton
@@ -620,6 +640,8 @@ class Locator:
         return out, it, conv
 
 
-def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
+def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
+           strict=False):
     """One-shot :meth:`Locator.locate`: ``cell_ids, stu = hexmap.locate(mesh, points)``."""
-    return Locator(mesh, weights=weights, tol=tol).locate(points, coords=coords, outside=outside)
+    return Locator(mesh, weights=weights, tol=tol, strict=strict).locate(
+        points, coords=coords, outside=outside)

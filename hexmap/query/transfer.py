@@ -25,7 +25,7 @@ from hexmap.mesh.mesh import Mesh
 from .locator import CHUNK_SIZE, NEWTON_MAX_ITER, Locator
 
 #: Names of the arrays :func:`sample` adds besides the fields.
-VALID_NAME, CELL_ID_NAME = "valid", "cell_id"
+VALID_NAME, CELL_ID_NAME, EXACT_NAME = "valid", "cell_id", "exact"
 
 
 def _select(available, names, what):
@@ -42,7 +42,7 @@ def _select(available, names, what):
 
 def sample(source, target, point_data=None, cell_data=None, coords="birational",
            outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None,
-           report=None, max_iter=NEWTON_MAX_ITER):
+           report=None, max_iter=NEWTON_MAX_ITER, strict=False):
     """Evaluate ``source``'s fields at ``target``'s points (the pyvista ``sample`` use case).
 
     Parameters
@@ -70,13 +70,17 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
         trustworthy (always 0 for ``"birational"``).
     max_iter : int
         Newton iteration limit for ``coords="trilinear"`` (as :meth:`Locator.locate`).
+    strict : bool
+        As in :class:`Locator`: True refuses source cells outside Configurations 1 and 2;
+        False (default) gives them the trilinear map (``exact`` 0 at their points).
 
     Returns
     -------
     Mesh or dict
         For a Mesh target: a copy of it with the sampled arrays added to its point data.
-        For points: ``{name: (k, ...) float64}`` plus ``valid (k,) uint8`` and
-        ``cell_id (k,) int64``.
+        For points: ``{name: (k, ...) float64}`` plus ``valid (k,) uint8``,
+        ``cell_id (k,) int64`` and ``exact (k,) uint8`` (1 where the point's cell has a
+        closed-form inverse, :attr:`LocateResult.exact`).
 
     Examples
     --------
@@ -96,7 +100,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
     pts = target.points if isinstance(target, Mesh) else check_points(target)
     pnames = _select(source.point_data, point_data, "point data")
     cnames = _select(source.cell_data, cell_data, "cell data")
-    loc = locator if locator is not None else Locator(source, weights=weights)
+    loc = locator if locator is not None else Locator(source, weights=weights, strict=strict)
     if loc.n_cells != source.n_cells:
         raise InvalidArgumentError(f"`locator` has {loc.n_cells} cells; `source` has "
                                    f"{source.n_cells}: build it from the same mesh.")
@@ -155,6 +159,12 @@ def sample(source, target, point_data=None, cell_data=None, coords="birational",
         report["unconverged"] = unconverged
     result[VALID_NAME] = valid
     result[CELL_ID_NAME] = cell_id
+    exact = np.zeros(k, dtype=np.uint8)
+    assigned = cell_id >= 0
+    exact[assigned] = loc.exact[cell_id[assigned]]
+    result[EXACT_NAME] = exact
+    if report is not None:
+        report["approximate"] = int(assigned.sum() - exact.sum())
     if isinstance(target, Mesh):
         merged = dict(target.point_data)
         merged.update(result)
