@@ -114,6 +114,6 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
 
     monkeypatch.setattr(Locator, "_trilinear", failing)
     sample(src, pts, coords="trilinear", outside=outside, report=report, chunk_size=3)
-    assert report == {"unconverged": 3}               # chunks of 3, 3, 2 points
+    assert report == {"unconverged": 3, "approximate": 0}     # chunks of 3, 3, 2 points
     sample(src, pts, report=report)
     assert report == {"unconverged": 0, "approximate": 0}               # birational: no Newton
