@@ -295,8 +295,15 @@ def test_pull_push_need_a_grid_for_index_space(tmp_path, capsys):
     # exact, since the cell's map is rational, not trilinear, in stu
     np.testing.assert_allclose(np.load(tmp_path / "y.npy")["f"], 0.1, atol=1e-2)
     pts[0] += [0.0, 0.0, 0.3]                      # fold a cell: not Configuration 1
+    pts[4] += [0.05, -0.02, 0.04]                  # and warp faces: not Configuration 2
     hexmap.write(tmp_path / "bad.vtu", hexmap.Mesh(pts, cells))
     assert main(["parametric", str(tmp_path / "bad.vtu"), str(tmp_path / "x.npy"), "-o",
-                 str(tmp_path / "z.npy")]) == 2
+                 str(tmp_path / "z.npy"), "--strict"]) == 2
     err = capsys.readouterr().err
-    assert "outside Configuration 1" in err and err.count("bad.vtu") == 1
+    assert "outside Configurations 1 and 2" in err and err.count("bad.vtu") == 1
+    # without --strict the warped cell takes the trilinear map: an answer, exact = 0
+    np.save(tmp_path / "x2.npy", np.array([[0.18, 0.17, 0.22]]))
+    assert main(["parametric", str(tmp_path / "bad.vtu"), str(tmp_path / "x2.npy"), "-o",
+                 str(tmp_path / "z.npy"), "-q"]) == 0
+    rec = np.load(tmp_path / "z.npy")
+    assert rec["inside"][0] == 1 and rec["exact"][0] == 0

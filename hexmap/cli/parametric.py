@@ -26,6 +26,10 @@ def add_space_options(parser):
                              "(cells agree on shared faces)")
     parser.add_argument("--no-grid", action="store_true",
                         help="cell coordinates only: do not look for a grid structure")
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse a mesh with cells outside Configurations 1 and 2; "
+                             "default: those cells use the trilinear map (Newton), their "
+                             "points get exact = 0")
 
 
 def build_space(args, path):
@@ -39,7 +43,8 @@ def build_space(args, path):
     weights = "auto" if weights is None else weights
     try:
         return hexmap.ParametricSpace(mesh, weights=weights,
-                                      grid=False if args.no_grid else None)
+                                      grid=False if args.no_grid else None,
+                                      strict=args.strict)
     except NotBirationalError as exc:
         if str(exc).startswith(str(path)):
             raise
@@ -51,7 +56,7 @@ def add_arguments(parser):
     parser.add_argument("points", metavar="POINTS",
                         help="points: .csv, .npy, or the points of a .vtp/.vtu/.vtk/.vts file")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
-                        help="output .csv, .npy or .vtp with cell_id, s, t, u, inside (and "
+                        help="output .csv, .npy or .vtp with cell_id, s, t, u, inside, exact (and "
                              "I_s, J_t, K_u for a structured mesh)")
     parser.add_argument("--outside", choices=("none", "error"), default="none",
                         help="points inside no cell: cell_id -1 and NaN (none, default) or fail")
@@ -76,7 +81,8 @@ def run(args):
                 first = int(np.flatnonzero(~res.inside)[0])
                 raise outside_error(done + first, pts[first])
             arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
-                      "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
+                      "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8),
+                      "exact": res.exact.astype(np.uint8)}
             if res.index is not None:
                 arrays.update(zip(INDEX_COLUMNS, res.index.T))
             out.write(pts, arrays)

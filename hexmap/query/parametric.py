@@ -41,13 +41,16 @@ from .locator import Locator
 _OUTSIDE = ("none", "error")
 
 
-def shared_weights(mesh, weights="auto", tol=TOL):
+def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
     """Birational weights for a mesh whose cells should agree on shared faces.
 
     ``weights="auto"``: the mesh's 8-component cell data ``weights`` when they are
     birational for its cells (what ``hexmap lattice`` and ``hexmap weights`` write; stale
     weights of a mesh whose points moved are not), else :func:`hexmap.conforming_weights`
-    (exact on plane lattices and projective grids).  An ``(n, 8)`` array is taken as is.
+    (exact on plane lattices and projective grids; ``theorem="auto"``, so Configuration 2
+    cells get Theorem 3 weights).  Cells of neither configuration get weights 1, the
+    trilinear map of the locator's fallback (:class:`Locator`), unless ``strict``: then
+    they are refused.  An ``(n, 8)`` array is taken as is.
 
     Returns ``(weights (n, 8), face_mismatch)``, the largest spread of ``log w_a - log w_b``
     over a shared face.
@@ -65,14 +68,19 @@ def shared_weights(mesh, weights="auto", tol=TOL):
         else:
             from hexmap.cell.geometry import classify_cells
             cls = classify_cells(mesh.corners, tol=tol)
-            if not cls.config1.all():
-                bad = np.flatnonzero(~cls.config1)
+            theorem = "2" if cls.config1.all() else "auto"
+            weights = conforming_weights(mesh.points, mesh.cells, tol=tol,
+                                         theorem=theorem).weights.copy()
+            none = np.isnan(weights).any(axis=1)            # in neither configuration
+            if strict and none.any():
+                bad = np.flatnonzero(none)
                 from hexmap.errors import NotBirationalError
                 raise NotBirationalError(
                     f"{mesh.source or 'the mesh'}: {bad.size} of {mesh.n_cells} cell(s) are "
-                    f"outside Configuration 1 (first: cell {bad[0]}: {cls.reason(bad[0])}); "
-                    "Theorem 2 gives no birational weights there. Run `hexmap check`.")
-            weights = conforming_weights(mesh.points, mesh.cells, tol=tol).weights
+                    f"outside Configurations 1 and 2 (first: cell {bad[0]}: "
+                    f"{cls.reason(bad[0])}); neither Theorem 2 nor 3 gives birational weights "
+                    "there. Run `hexmap check`.")
+            weights[none] = 1.0                             # the trilinear fallback
     weights = np.asarray(weights, dtype=np.float64)
     if weights.shape != (mesh.n_cells, 8):
         raise InvalidArgumentError(f"`weights` must have shape ({mesh.n_cells}, 8); got "
@@ -91,10 +99,14 @@ class ParametricResult:
     index : (k, 3) float or None
         ``(I + s, J + t, K + u)`` for a structured mesh (NaN outside), else None.
     inside : (k,) bool
+    exact : (k,) bool
+        The point's cell has a closed-form inverse (False in a trilinear-fallback cell and
+        outside), as :attr:`hexmap.query.locator.LocateResult.exact`.
     """
 
-    def __init__(self, cell_ids, stu, index, inside):
+    def __init__(self, cell_ids, stu, index, inside, exact=None):
         self.cell_ids, self.stu, self.index, self.inside = cell_ids, stu, index, inside
+        self.exact = inside.copy() if exact is None else exact
 
     def __iter__(self):
         return iter((self.cell_ids, self.stu))
@@ -106,7 +118,8 @@ class ParametricSpace:
     Parameters
     ----------
     mesh : Mesh or PlaneLattice
-        Every cell in Configuration 1.
+        Cells of Configuration 1 or 2 are exact; any other cell takes the trilinear map
+        (:class:`Locator`'s fallback; its parameters come from Newton).
     weights : (n, 8) float or "auto", optional
         Birational weights (:func:`shared_weights`).  Weights that agree across shared
         faces make the parametrisation continuous across faces: with per-cell weights a
@@ -114,6 +127,8 @@ class ParametricSpace:
     tol : Tolerances
     grid : bool or None
         None: detect the grid structure (:func:`mesh_grid`); False: per-cell only.
+    strict : bool
+        Refuse cells outside Configurations 1 and 2 (:class:`NotBirationalError`).
 
     Attributes
     ----------
@@ -124,16 +139,16 @@ class ParametricSpace:
     grid : (p, 3) int or None, grid coordinates of the points
     """
 
-    def __init__(self, mesh, weights="auto", tol=TOL, grid=None):
+    def __init__(self, mesh, weights="auto", tol=TOL, grid=None, strict=False):
         from hexmap.meshing.lattice import PlaneLattice
         if isinstance(mesh, PlaneLattice):
             mesh = mesh.to_mesh()
         if not isinstance(mesh, Mesh):
             raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh or PlaneLattice; got "
                                        f"{type(mesh).__name__}.")
-        weights, self.face_mismatch = shared_weights(mesh, weights, tol=tol)
+        weights, self.face_mismatch = shared_weights(mesh, weights, tol=tol, strict=strict)
         self.mesh = mesh
-        self.locator = Locator(mesh, weights=weights, tol=tol)
+        self.locator = Locator(mesh, weights=weights, tol=tol, strict=strict)
         self.maps = self.locator.maps
         self.grid = mesh_grid(mesh) if grid is None or grid else None
         if grid and self.grid is None:
@@ -195,7 +210,7 @@ class ParametricSpace:
             raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
         res = self.locator.locate(points, outside=outside)
         index = self.stu_to_index(res.cell_ids, res.stu) if self.shape else None
-        return ParametricResult(res.cell_ids, res.stu, index, res.inside)
+        return ParametricResult(res.cell_ids, res.stu, index, res.inside, res.exact)
 
     def to_physical(self, params, cell_ids=None):
         """Parametric points -> physical ``(k, 3)`` points (the forward rational map).
