@@ -20,14 +20,14 @@ from ._common import add_common, dump_json, guard_output, info
 from .locate import (
     Timer,
     add_locate_options,
-    build_locator,
     approximate_note,
+    build_locator,
     fallback_cells,
     ignored_cells,
     open_progress,
+    outside_error,
     relaxed_warning,
     suspect_cells,
-    outside_error,
 )
 
 _POINT_FORMATS = (".csv", ".npy", ".vtp")
