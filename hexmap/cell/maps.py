@@ -79,7 +79,8 @@ def config2_candidates(warp_rel, mask, tol=TOL):
     return axis
 
 
-def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=TOL):
+def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=TOL,
+                    classification=None):
     """Birational weights per cell by the theorem that applies: Theorem 2 in Configuration
     1, and with ``theorem="auto"`` Theorem 3 (with its quadric axis) in Configuration 2.
 
@@ -91,6 +92,9 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
         The free weights of each cell (:func:`hexmap.hexahedral_weights`); ``free``
         overrides it.
     free : (4,) or (n, 4) float, optional
+    classification : CellClassification, optional
+        The cells' classification (:func:`classify_compiled`) when the caller has it: the
+        geometry pass is then not repeated (it is most of the time on large meshes).
 
     Returns
     -------
@@ -104,15 +108,23 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
     axis : (n,) int8
         The quadric axis of Theorem 3 cells, else -1.
     """
-    res = hexahedral_weights(corners, free=free, strategy=strategy, tol=tol)
+    if classification is None:
+        res = hexahedral_weights(corners, free=free, strategy=strategy, tol=tol)
+    else:
+        res = weights_from_determinants(corner_determinants(corners), classification.config1,
+                                        free=free, strategy=strategy)
     n = len(res.weights)
     weights = res.weights.copy()
     abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
     kind = np.where(res.valid, 2, 0).astype(np.int8)
     axis = np.full(n, -1, dtype=np.int8)
     if theorem == "auto" and not res.valid.all():
-        n8 = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
-        warps = classify_compiled(corners.reshape(-1, 3), n8, tol=tol, margins=False).warp_rel
+        if classification is not None:
+            warps = classification.warp_rel
+        else:
+            n8 = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+            warps = classify_compiled(corners.reshape(-1, 3), n8, tol=tol,
+                                      margins=False).warp_rel
         cand = config2_candidates(warps, ~res.valid, tol)
         others = np.flatnonzero(cand >= 0)
         sub_free = free if free is None or np.ndim(free) == 1 else np.asarray(free)[others]

@@ -143,7 +143,7 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
     conf = None
     weights, abg, kind, axis = theorem_weights(
         corners, theorem=theorem, free=free, tol=tol,
-        strategy="unit" if strategy == "unit" else "closest")
+        strategy="unit" if strategy == "unit" else "closest", classification=cls)
     if strategy == "conforming":
         # One mesh-wide solve over both theorems' cells: shared planar and curved faces agree
         # where the geometry allows (face_mismatch says how well).
