@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 import hexmap
-from hexmap.cell.geometry import DEGENERATE, INVERTED, NONCONVEX, quad_warps
+from hexmap.cell.geometry import DEGENERATE, INVERTED, NONCONVEX, quad_warps, signed_volumes
 from hexmap.meshing import _planarsolve as ps
 
 
@@ -52,7 +52,7 @@ def _hexes_from_gmsh(gmsh):
     remap = np.full(len(points), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     points, cells = points[used], remap[cells]
-    vol = hexmap.geometry.signed_volumes(points[cells])
+    vol = signed_volumes(points[cells])
     cells[vol < 0] = cells[vol < 0][:, [4, 5, 6, 7, 0, 1, 2, 3]]   # mirror-ordered input
     return hexmap.Mesh(points, cells)
 
