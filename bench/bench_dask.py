@@ -2,12 +2,15 @@
 
     python bench/bench_dask.py                      # 43k hexes, 4e6 points, chunks of 5e5
     python bench/bench_dask.py --points 20000000 --chunk 1000000
+    python bench/bench_dask.py --shape 60 --points 2000000 --blocks 8   # partitioned mesh
 
 Prints, per number of workers: seconds for the whole compute (medians of ``--repeats``;
 the first run, which builds each worker's Locator, is reported apart), points per second,
 and each worker's peak resident memory (``ru_maxrss``) against the chunk and Locator sizes.
 The in-memory ``Locator.locate`` on the same points in this process is the reference, and
-the results are checked equal bit for bit.
+the results are checked equal bit for bit.  With ``--blocks K`` each setting runs twice: the
+whole mesh per worker, then the mesh partitioned into K spatial blocks with halos
+(``hexmap.dask.locate(..., blocks=K)``), whose workers hold at most two blocks' locators.
 """
 
 import argparse
@@ -28,6 +31,7 @@ def main(argv=None):
     ap.add_argument("--points", type=int, default=4_000_000)
     ap.add_argument("--chunk", type=int, default=500_000)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--blocks", type=int, default=None)
     args = ap.parse_args(argv)
     import dask.array as da
     import distributed
@@ -49,14 +53,18 @@ def main(argv=None):
           f"({args.chunk * 24 / 1e6:.0f} MB of points a chunk); Locator "
           f"{st['total_bytes_per_cell'] * mesh.n_cells / 1e6:.0f} MB; in-memory locate "
           f"{t_mem:.2f} s ({args.points / t_mem / 1e6:.2f} M points/s, this process)")
-    for workers in (1, 2):
+    if args.blocks:
+        from hexmap.query.partition import MeshPartition
+        print("partition:", MeshPartition(mesh, args.blocks).stats())
+    settings = [(w, b) for w in (1, 2) for b in ((None, args.blocks) if args.blocks else (None,))]
+    for workers, blocks in settings:
         with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                       dashboard_address=None) as cluster, \
                 distributed.Client(cluster) as client:
             dpts = da.from_array(pts, chunks=(args.chunk, 3))
             times = []
             for _ in range(args.repeats + 1):
-                cell_ids, stu = hexmap.dask.locate(mesh, dpts)
+                cell_ids, stu = hexmap.dask.locate(mesh, dpts, blocks=blocks)
                 t = time.perf_counter()
                 got_c, got_s = client.compute([cell_ids, stu], sync=True)
                 times.append(time.perf_counter() - t)
@@ -64,7 +72,8 @@ def main(argv=None):
                         and np.array_equal(got_s, want.stu, equal_nan=True))
             peaks = client.run(_peak_mb)
             med = statistics.median(times[1:])
-            print(f"{workers} worker(s): first run {times[0]:.2f} s (builds the Locator), then "
+            label = f"{blocks} blocks" if blocks else "whole mesh"
+            print(f"{workers} worker(s), {label}: first run {times[0]:.2f} s (builds the Locator), then "
                   f"{med:.2f} s ({args.points / med / 1e6:.2f} M points/s); peak memory per "
                   f"worker {', '.join(f'{v:.0f} MB' for v in peaks.values())}; equal to "
                   f"in-memory: {same}")

@@ -46,6 +46,39 @@ def test_locate_and_sample_on_two_worker_processes(case, client):
         np.testing.assert_array_equal(fields[name], ref[name], err_msg=name)
 
 
+@pytest.mark.parametrize("blocks", [4, (2, 2, 2)])
+def test_partitioned_mesh_gives_the_whole_mesh_answers(blocks, client):
+    # A mesh split into >= 4 spatial blocks with halos: each task holds one block's
+    # locator, and every point (shared vertices and faces included) gets the answer of the
+    # whole mesh, bit for bit, on two worker processes and on the threaded scheduler.
+    from hexmap.query.partition import MeshPartition
+    mesh, _ = projective_grid((10, 8, 6), seed=3)
+    rng = np.random.default_rng(2)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = rng.uniform(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo), (6000, 3))
+    pts[:300] = mesh.points[rng.integers(0, mesh.n_points, 300)]       # ties on vertices
+    part = MeshPartition(mesh, blocks)
+    st = part.stats()
+    assert st["blocks"] >= 4 and st["max_cells_per_block"] < mesh.n_cells
+    assert 0 < st["halo_fraction"] < 1
+    want = hexmap.Locator(mesh).locate(pts)
+    dpts = da.from_array(pts, chunks=(1500, 3))
+    got = hexmap.dask.locate(mesh, dpts, blocks=blocks)
+    keys = ["cell_id", "stu", "inside", "exact"]
+    for vals in (client.compute([got[k] for k in keys], sync=True),
+                 da.compute(*[got[k] for k in keys], scheduler="threads")):
+        np.testing.assert_array_equal(vals[0], want.cell_ids)
+        np.testing.assert_array_equal(vals[1], want.stu)
+        np.testing.assert_array_equal(vals[2], want.inside)
+        np.testing.assert_array_equal(vals[3], want.exact)
+    # every point's block holds every cell that contains it
+    blk = part.block_of(pts)
+    f = want.cell_ids >= 0
+    assert all(c in set(part.cells[b]) for b, c in zip(blk[f][:500], want.cell_ids[f][:500]))
+    with pytest.raises(hexmap.errors.InvalidArgumentError, match="outside='none' is"):
+        hexmap.dask.locate(mesh, dpts, blocks=blocks, outside="nearest")
+
+
 def test_refuses_bad_arguments(case):
     mesh, pts = case
     with pytest.raises(hexmap.errors.InvalidArgumentError, match="`outside` must be"):
@@ -81,6 +114,23 @@ def test_cli_dask_matches_the_in_memory_run(case, tmp_path, out_suffix):
             for name in want.dtype.names:
                 np.testing.assert_array_equal(np.asarray(group[name]), want[name],
                                               err_msg=name)
+
+
+def test_cli_dask_blocks(case, tmp_path, capsys):
+    from hexmap.cli.main import main
+    mesh, pts = case
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    np.save(tmp_path / "p.npy", pts)
+    args = ["locate", str(tmp_path / "m.vtu"), str(tmp_path / "p.npy"), "-q"]
+    assert main(args + ["-o", str(tmp_path / "a.npy")]) == 1
+    assert main(args + ["-o", str(tmp_path / "b.npy"), "--dask", "threads", "--blocks", "4",
+                        "--chunk-size", "700"]) == 1
+    want, got = np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy")
+    for name in want.dtype.names:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    capsys.readouterr()
+    assert main(args + ["-o", str(tmp_path / "c.npy"), "--blocks", "4"]) == 2
+    assert "add --dask" in capsys.readouterr().err
 
 
 def test_cli_dask_refuses_other_formats(case, tmp_path, capsys):

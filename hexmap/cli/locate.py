@@ -169,6 +169,10 @@ def add_arguments(parser):
                              "(+ distance with --outside nearest, iterations and converged "
                              "with --coords trilinear)")
     add_locate_options(parser)
+    parser.add_argument("--blocks", type=int, metavar="K",
+                        help="with --dask: partition the mesh into K spatial blocks with halos "
+                             "and route each chunk's points to their blocks, so that no worker "
+                             "holds the whole mesh (same answers; --outside none only)")
     add_common(parser)
 
 
@@ -236,6 +240,10 @@ def run(args):
     from hexmap.io import PointsWriter, iter_points
 
     guard_output(args.output, args.mesh, args.points)
+    if args.blocks is not None and args.dask is None:
+        from hexmap.errors import InvalidArgumentError
+        raise InvalidArgumentError("--blocks partitions the mesh for Dask workers; add --dask "
+                                   "(or drop --blocks).")
     if args.dask is not None:
         return run_dask(args)
     timer = Timer()
@@ -322,7 +330,7 @@ def run_dask(args):
     weights = weights_option(args.weights, mesh)
     points = _dask.read_points(args.points, args.chunk_size)
     res = hdask.locate(mesh, points, weights=weights, coords=args.coords, outside=args.outside,
-                       tol=tolerances(args), strict=args.strict)
+                       tol=tolerances(args), strict=args.strict, blocks=args.blocks)
     arrays = {"cell_id": res["cell_id"], "s": res["stu"][:, 0], "t": res["stu"][:, 1],
               "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8),
               "exact": res["exact"].astype(np.uint8)}
@@ -338,7 +346,7 @@ def run_dask(args):
     report = {"points": k, "found": found, "nearest": assigned - found,
               "outside": k - assigned, "mesh": args.mesh, "points_file": args.points,
               "output": args.output, "coords": args.coords, "outside_policy": args.outside,
-              "dask": args.dask, "seconds": {"total": seconds}}
+              "dask": args.dask, "blocks": args.blocks, "seconds": {"total": seconds}}
     if args.json:
         dump_json(report)
     info(args, f"located {found} of {k} points with Dask ({args.dask}), {k - assigned} "

@@ -12,6 +12,13 @@ graph's later chunks (a per-process cache keyed by the mesh's token), so a worke
 one locator plus the chunks it is working on.  Works with any scheduler (threads,
 processes, ``dask.distributed``).
 
+Any scheduler: threads of one process take turns in the compiled kernels (numba's parallel
+regions must not be entered from two threads at once; each uses every core), processes and
+``dask.distributed`` workers run side by side.
+
+Meshes too large for one worker: ``locate(..., blocks=K)`` partitions the mesh spatially
+(:mod:`hexmap.query.partition`) and routes each chunk's points to their blocks.
+
 Dask is imported only here; ``import hexmap`` never loads it.
 """
 
@@ -24,6 +31,10 @@ from hexmap.tolerances import TOL
 
 _LOCATORS = {}                       # token -> Locator, per process
 _LOCK = threading.Lock()
+#: Held while a task runs hexmap's compiled kernels: numba's parallel regions (the
+#: ``workqueue`` layer in particular) must not be entered from two threads at once, which a
+#: threaded scheduler or a multi-threaded worker would do; each region uses every core.
+_KERNEL_LOCK = threading.Lock()
 
 
 def _dask():
@@ -76,21 +87,109 @@ def _source(mesh, weights, tol, strict=False):
 
 
 def _locate_block(points, source, coords, outside, dtype):
-    res = source.locator().locate(points, coords=coords, outside=outside)
+    with _KERNEL_LOCK:
+        res = source.locator().locate(points, coords=coords, outside=outside)
     out = np.empty(len(points), dtype=dtype)
     out["cell_id"], out["stu"], out["inside"] = res.cell_ids, res.stu, res.inside
     out["distance"], out["exact"] = res.distance, res.exact
     return out
 
 
+class _BlockSource:
+    """One block of a :class:`~hexmap.query.partition.MeshPartition`: its cells' corners,
+    weights and global ids; pickled into the graph once per block."""
+
+    def __init__(self, corners, weights, ids, tol, strict, token):
+        self.corners, self.weights, self.ids = corners, weights, ids
+        self.tol, self.strict, self.token = tol, strict, token
+
+    def locator(self):
+        from .locator import Locator
+        with _LOCK:
+            loc = _BLOCK_LOCATORS.pop(self.token, None)
+            if loc is None:
+                loc = Locator(self.corners, weights=self.weights, tol=self.tol,
+                              strict=self.strict)
+            _BLOCK_LOCATORS[self.token] = loc          # most recently used last
+            while len(_BLOCK_LOCATORS) > BLOCK_CACHE:
+                _BLOCK_LOCATORS.pop(next(iter(_BLOCK_LOCATORS)))
+            return loc
+
+
+#: Block locators a worker process keeps (least recently used dropped first): a worker
+#: holds at most this many blocks of a partitioned mesh, whatever the mesh's size.
+BLOCK_CACHE = 2
+
+_BLOCK_LOCATORS = {}                 # token -> Locator of one block, per process (LRU)
+
+
+def _block_part(points, source, block, partition, coords):
+    """The rows of chunk ``points`` that fall in ``block`` and their answers there."""
+    rows = np.flatnonzero(partition.block_of(points) == block)
+    if not rows.size or not len(source.ids):
+        return rows, None
+    with _KERNEL_LOCK:
+        res = source.locator().locate(points[rows], coords=coords, outside="none")
+    cid = np.where(res.cell_ids >= 0, source.ids[np.maximum(res.cell_ids, 0)], -1)
+    return rows, (cid, res.stu, res.inside, res.distance, res.exact)
+
+
+def _merge_parts(points, dtype, *parts):
+    out = np.empty(len(points), dtype=dtype)
+    out["cell_id"], out["stu"], out["inside"] = -1, np.nan, False
+    out["distance"], out["exact"] = np.nan, False
+    for rows, vals in parts:
+        if vals is not None:
+            for name, v in zip(("cell_id", "stu", "inside", "distance", "exact"), vals):
+                out[name][rows] = v
+    return out
+
+
+def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blocks, dtype):
+    dask, da = _dask()
+    from dask.base import tokenize
+
+    from hexmap._validation import check_weights, corners_of
+
+    from .partition import MeshPartition
+    if outside != "none":
+        raise InvalidArgumentError("`blocks`: only outside='none' is supported on a "
+                                   "partitioned mesh (a point's nearest cell may lie in "
+                                   "another block); test `inside`, or drop `blocks`.")
+    corners = corners_of(mesh)
+    if weights is not None:
+        weights = check_weights(weights, len(corners))
+    part = MeshPartition(corners, blocks, tol=tol)
+    base = tokenize(corners, weights, repr(tol), strict, part.shape)
+    sources = [dask.delayed(_BlockSource(corners[ids], None if weights is None else weights[ids],
+                                         ids, tol, strict, f"{base}-{b}"),
+                            pure=True, traverse=False)
+               for b, ids in enumerate(part.cells)]
+    part_d = dask.delayed(part, pure=True, traverse=False)
+    chunks = points.to_delayed().ravel()
+    pieces = []
+    for chunk, n in zip(chunks, points.chunks[0]):
+        parts = [dask.delayed(_block_part, pure=True)(chunk, src, b, part_d, coords)
+                 for b, src in enumerate(sources)]
+        merged = dask.delayed(_merge_parts, pure=True)(chunk, dtype, *parts)
+        pieces.append(da.from_delayed(merged, shape=(n,), dtype=dtype))
+    return da.concatenate(pieces) if pieces else da.empty((0,), dtype=dtype)
+
+
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
-           strict=False):
+           strict=False, blocks=None):
     """Locate a Dask array of points: ``cell_ids, stu = hexmap.dask.locate(mesh, points)``.
 
     Parameters
     ----------
     mesh : Mesh or (n, 8, 3) float corners
     points : (k, 3) dask.array (or anything ``dask.array.asarray`` takes), chunked by rows
+    blocks : int or (3,) int, optional
+        Partition the mesh into this many spatial blocks (or ``(bx, by, bz)``) with halos
+        (:class:`hexmap.query.partition.MeshPartition`): each task locates one chunk's points
+        of one block with that block's locator, so a worker holds at most
+        :data:`BLOCK_CACHE` blocks, never the whole mesh.  Same answers as without
+        (tested); ``outside="none"`` only.
     weights, coords, outside, tol, strict
         As in :class:`hexmap.Locator` / :meth:`~hexmap.Locator.locate`; ``outside="error"``
         is refused (a lazy result cannot raise for a point; use ``"none"`` and test
@@ -109,6 +208,10 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
     points = _check_points(points)
     dtype = np.dtype([("cell_id", np.int64), ("stu", np.float64, (3,)), ("inside", np.bool_),
                       ("distance", np.float64), ("exact", np.bool_)])
+    if blocks is not None:
+        rec = _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blocks,
+                                  dtype)
+        return _Fields({name: rec[name] for name in dtype.names})
     rec = points.map_blocks(_locate_block, _source(mesh, weights, tol, strict), coords, outside,
                             dtype, dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
     return _Fields({name: rec[name] for name in dtype.names})
@@ -123,9 +226,10 @@ class _Fields(dict):
 
 def _sample_block(points, source, point_data, cell_data, coords, outside, dtype):
     from .transfer import sample as sample_points
-    loc = source.locator()
-    res = sample_points(source.mesh, points, point_data=point_data, cell_data=cell_data,
-                        coords=coords, outside=outside, locator=loc)
+    with _KERNEL_LOCK:
+        loc = source.locator()
+        res = sample_points(source.mesh, points, point_data=point_data, cell_data=cell_data,
+                            coords=coords, outside=outside, locator=loc)
     out = np.empty(len(points), dtype=dtype)
     for name in dtype.names:
         out[name] = res[name]
