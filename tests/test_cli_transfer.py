@@ -124,7 +124,8 @@ def test_reserved_names_never_replace_a_field(fields, capsys):
     assert json.loads(out.out)["renamed"]["source"] == {"valid": "source_valid",
                                                         "x": "source_x"}
     header = (d / "t.csv").read_text().splitlines()[0].split(",")
-    assert header == ["x", "y", "z", "source_valid", "source_x", "g", "valid", "cell_id"]
+    assert header == ["x", "y", "z", "source_valid", "source_x", "g", "valid", "cell_id",
+                      "exact"]
     rec = np.genfromtxt(d / "t.csv", delimiter=",", names=True)
     np.testing.assert_array_equal(rec["x"], pts[:, 0])
     np.testing.assert_array_equal(rec["valid"], [0] + [1] * 19)

@@ -77,7 +77,7 @@ def test_mesh_target_and_prebuilt_locator():
     loc = Locator(src)
     got = sample(src, target, point_data=["f"], cell_data=[], locator=loc, chunk_size=5)
     assert isinstance(got, Mesh)
-    assert set(got.point_data) == {"f", "valid", "cell_id"}
+    assert set(got.point_data) == {"f", "valid", "cell_id", "exact"}
     assert np.abs(got.point_data["f"] - affine(target.points)).max() <= AFFINE_TOL
 
 
@@ -104,7 +104,8 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
     pts = src.corners.mean(axis=1)
     report = {}
     sample(src, pts, coords="trilinear", outside=outside, report=report)
-    assert report == {"unconverged": 0, "coords": "trilinear", "renamed": {}}
+    assert report == {"unconverged": 0, "coords": "trilinear", "renamed": {},
+                      "approximate": 0}
     real = Locator._trilinear
 
     def failing(self, *args):
@@ -115,6 +116,7 @@ def test_report_counts_unconverged_newton(monkeypatch, outside):
     monkeypatch.setattr(Locator, "_trilinear", failing)
     sample(src, pts, coords="trilinear", outside=outside, report=report, chunk_size=3)
     assert report["unconverged"] == 3                 # chunks of 3, 3, 2 points
+    assert report["approximate"] == 0
     sample(src, pts, report=report)                   # linear cells: trilinear by default
     assert report["unconverged"] == 1 and report["coords"] == "trilinear"
     sample(src, pts, coords="birational", report=report)

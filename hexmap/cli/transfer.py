@@ -6,8 +6,8 @@ SOURCE is a hexahedral mesh with point and/or cell data.  TARGET is a mesh (its 
 mean them (``--coords source``, the default: trilinear for linear hexahedra, rational for
 rational Bézier ones; ``birational`` / ``trilinear`` force one); cell data (``--cell-fields``,
 none unless asked) are taken from the containing cell.  OUT gets them as point data plus
-``valid`` (1 inside the source), ``cell_id`` (the source cell, -1 none) and, with
-``--outside nearest``, ``distance``.  A source field with one of those names (or x, y, z in a
+``valid`` (1 inside the source), ``cell_id`` (the source cell, -1 none), ``exact`` (1 where
+that cell has a closed-form inverse) and, with ``--outside nearest``, ``distance``.  A source field with one of those names (or x, y, z in a
 .csv/.npy OUT, or a TARGET cell array's name in a mesh OUT) is written as ``source_<name>``,
 a TARGET point array the output replaces as ``target_<name>``; stderr says so.  A mesh TARGET
 is written as a mesh (OUT .vtu/.vts/.vtk/...) or, with a .csv/.npy/.vtp OUT, as its points;
@@ -26,11 +26,15 @@ from ._common import add_common, dump_json, guard_output, info
 from .locate import (
     Timer,
     add_locate_options,
+    approximate_note,
     build_locator,
+    fallback_cells,
     ignored_cells,
     open_progress,
     outside_error,
+    relaxed_warning,
     surface_note,
+    suspect_cells,
 )
 
 #: TARGET files read as points (not as a mesh), and the OUT files written as points.
@@ -108,6 +112,7 @@ def run(args):
     from hexmap.query.transfer import (
         CELL_ID_NAME,
         DISTANCE_NAME,
+        EXACT_NAME,
         VALID_NAME,
         merge_point_data,
         resolve_coords,
@@ -150,13 +155,15 @@ def run(args):
         _coords_note(args, source, args.point_fields)
         args.cell_fields = bool(cell_fields)            # which kernels the run will call
         loc = build_locator(args, source, args.source, verb="transfer", n_points=n_points)
+        suspect = suspect_cells(args, loc)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
     # Names the output uses besides the fields: a source field of such a name is renamed.
     reserved = ("x", "y", "z") if out_suffix in (".csv", ".npy") else ()
     if target is not None and not out_points:
         reserved += tuple(target.cell_data)             # no point array named as a cell one
-    counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0}
+    counts = {"points": 0, "found": 0, "assigned": 0, "unconverged": 0, "approximate": 0,
+              "suspect": 0}
     fields, renamed, target_renamed = None, {}, {}
     bar = open_progress(args, n_points, args.target, "transfer")
 
@@ -167,6 +174,7 @@ def run(args):
                         chunk_size=args.chunk_size, progress=lambda d: bar(done + d),
                         report=newton, reserved=reserved)
         counts["unconverged"] += newton["unconverged"]
+        counts["approximate"] += newton["approximate"]
         renamed.update(newton["renamed"])
         valid = result[VALID_NAME].astype(bool)
         if policy != args.outside and not valid.all():
@@ -174,7 +182,10 @@ def run(args):
             raise outside_error(done + first, points[first])
         counts["points"] += len(points)
         counts["found"] += int(valid.sum())
-        counts["assigned"] += int((result[CELL_ID_NAME] >= 0).sum())
+        cid = result[CELL_ID_NAME]
+        counts["assigned"] += int((cid >= 0).sum())
+        if suspect is not None:
+            counts["suspect"] += int(suspect[cid[cid >= 0]].sum())
         return result
 
     try:
@@ -207,10 +218,12 @@ def run(args):
     _say_renamed(args, renamed, target_renamed)
     sec = timer.seconds
     k = counts["points"]
-    added = (VALID_NAME, CELL_ID_NAME, DISTANCE_NAME)
+    added = (VALID_NAME, CELL_ID_NAME, EXACT_NAME, DISTANCE_NAME)
     report = {"points": k, "found": counts["found"],
               "nearest": counts["assigned"] - counts["found"], "outside": k - counts["assigned"],
               "unconverged": counts["unconverged"],
+              "exact": counts["assigned"] - counts["approximate"],
+              "approximate": counts["approximate"], "fallback_cells": fallback_cells(loc),
               "fields": [n for n in fields if n not in added],
               "renamed": {"source": renamed, "target": target_renamed},
               "source": args.source, "target": args.target, "output": args.output,
@@ -225,7 +238,9 @@ def run(args):
                + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
                + (f", {report['unconverged']} where Newton did not converge"
                   if report["unconverged"] else "")
+               + approximate_note(report["approximate"], report["fallback_cells"])
                + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
+    relaxed_warning(args, suspect, counts["suspect"])
     return 1 if report["outside"] or report["unconverged"] else 0
 
 
@@ -234,7 +249,13 @@ def run_dask(args):
     path writes a .npy (x, y, z, the fields, valid, cell_id) or as a Zarr group."""
     import hexmap
     from hexmap.query import dask as hdask
-    from hexmap.query.transfer import CELL_ID_NAME, DISTANCE_NAME, VALID_NAME, resolve_coords
+    from hexmap.query.transfer import (
+        CELL_ID_NAME,
+        DISTANCE_NAME,
+        EXACT_NAME,
+        VALID_NAME,
+        resolve_coords,
+    )
 
     from . import _dask
     from ._common import tolerances, weights_option
@@ -249,7 +270,7 @@ def run_dask(args):
     points = _dask.read_points(args.target, args.chunk_size)
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=coords, outside=args.outside, weights=weights,
-                          tol=tolerances(args))
+                          tol=tolerances(args), strict=args.strict)
     fields = {(f"source_{n}" if n in ("x", "y", "z") else n): v for n, v in fields.items()}
     with _dask.scheduler(args.dask):
         written = _dask.write(args.output, _dask.columns(points, fields),
@@ -259,7 +280,7 @@ def run_dask(args):
     k, found, assigned = len(cid), int(valid.astype(bool).sum()), int((cid >= 0).sum())
     report = {"points": k, "found": found, "nearest": assigned - found,
               "outside": k - assigned, "unconverged": 0,
-              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME,
+              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME, EXACT_NAME,
                                                         DISTANCE_NAME)],
               "source": args.source, "target": args.target, "output": args.output,
               "coords": coords, "coords_option": args.coords,

@@ -12,6 +12,13 @@ graph's later chunks (a per-process cache keyed by the mesh's token), so a worke
 one locator plus the chunks it is working on.  Works with any scheduler (threads,
 processes, ``dask.distributed``).
 
+Any scheduler: threads of one process take turns in the compiled kernels (numba's parallel
+regions must not be entered from two threads at once; each uses every core), processes and
+``dask.distributed`` workers run side by side.
+
+Meshes too large for one worker: ``locate(..., blocks=K)`` partitions the mesh spatially
+(:mod:`hexmap.query.partition`) and routes each chunk's points to their blocks.
+
 Dask is imported only here; ``import hexmap`` never loads it.
 """
 
@@ -24,6 +31,10 @@ from hexmap.tolerances import TOL
 
 _LOCATORS = {}                       # token -> Locator, per process
 _LOCK = threading.Lock()
+#: Held while a task runs hexmap's compiled kernels: numba's parallel regions (the
+#: ``workqueue`` layer in particular) must not be entered from two threads at once, which a
+#: threaded scheduler or a multi-threaded worker would do; each region uses every core.
+_KERNEL_LOCK = threading.Lock()
 
 
 def _dask():
@@ -40,8 +51,9 @@ class _Source:
     """What a worker needs to build the locator: corners (or the mesh) and weights; pickled
     into the graph once."""
 
-    def __init__(self, mesh, weights, tol, token):
+    def __init__(self, mesh, weights, tol, token, strict=False):
         self.mesh, self.weights, self.tol, self.token = mesh, weights, tol, token
+        self.strict = strict
 
     def locator(self):
         from .locator import Locator
@@ -49,7 +61,7 @@ class _Source:
             loc = _LOCATORS.get(self.token)
             if loc is None:
                 loc = _LOCATORS[self.token] = Locator(self.mesh, weights=self.weights,
-                                                      tol=self.tol)
+                                                      tol=self.tol, strict=self.strict)
             return loc
 
 
@@ -65,30 +77,120 @@ def _check_points(points):
     return points.astype(np.float64)
 
 
-def _source(mesh, weights, tol):
+def _source(mesh, weights, tol, strict=False):
     dask, _ = _dask()
     from dask.base import tokenize
     token = tokenize(np.asarray(getattr(mesh, "points", mesh)),
-                     np.asarray(getattr(mesh, "cells", 0)), weights, repr(tol))
-    return dask.delayed(_Source(mesh, weights, tol, token), pure=True, traverse=False)
+                     np.asarray(getattr(mesh, "cells", 0)), weights, repr(tol), strict)
+    return dask.delayed(_Source(mesh, weights, tol, token, strict), pure=True,
+                        traverse=False)
 
 
 def _locate_block(points, source, coords, outside, dtype):
-    res = source.locator().locate(points, coords=coords, outside=outside)
+    with _KERNEL_LOCK:
+        res = source.locator().locate(points, coords=coords, outside=outside)
     out = np.empty(len(points), dtype=dtype)
     out["cell_id"], out["stu"], out["inside"] = res.cell_ids, res.stu, res.inside
-    out["distance"] = res.distance
+    out["distance"], out["exact"] = res.distance, res.exact
     return out
 
 
-def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL):
+class _BlockSource:
+    """One block of a :class:`~hexmap.query.partition.MeshPartition`: its cells' corners,
+    weights and global ids; pickled into the graph once per block."""
+
+    def __init__(self, corners, weights, ids, tol, strict, token):
+        self.corners, self.weights, self.ids = corners, weights, ids
+        self.tol, self.strict, self.token = tol, strict, token
+
+    def locator(self):
+        from .locator import Locator
+        with _LOCK:
+            loc = _BLOCK_LOCATORS.pop(self.token, None)
+            if loc is None:
+                loc = Locator(self.corners, weights=self.weights, tol=self.tol,
+                              strict=self.strict)
+            _BLOCK_LOCATORS[self.token] = loc          # most recently used last
+            while len(_BLOCK_LOCATORS) > BLOCK_CACHE:
+                _BLOCK_LOCATORS.pop(next(iter(_BLOCK_LOCATORS)))
+            return loc
+
+
+#: Block locators a worker process keeps (least recently used dropped first): a worker
+#: holds at most this many blocks of a partitioned mesh, whatever the mesh's size.
+BLOCK_CACHE = 2
+
+_BLOCK_LOCATORS = {}                 # token -> Locator of one block, per process (LRU)
+
+
+def _block_part(points, source, block, partition, coords):
+    """The rows of chunk ``points`` that fall in ``block`` and their answers there."""
+    rows = np.flatnonzero(partition.block_of(points) == block)
+    if not rows.size or not len(source.ids):
+        return rows, None
+    with _KERNEL_LOCK:
+        res = source.locator().locate(points[rows], coords=coords, outside="none")
+    cid = np.where(res.cell_ids >= 0, source.ids[np.maximum(res.cell_ids, 0)], -1)
+    return rows, (cid, res.stu, res.inside, res.distance, res.exact)
+
+
+def _merge_parts(points, dtype, *parts):
+    out = np.empty(len(points), dtype=dtype)
+    out["cell_id"], out["stu"], out["inside"] = -1, np.nan, False
+    out["distance"], out["exact"] = np.nan, False
+    for rows, vals in parts:
+        if vals is not None:
+            for name, v in zip(("cell_id", "stu", "inside", "distance", "exact"), vals):
+                out[name][rows] = v
+    return out
+
+
+def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blocks, dtype):
+    dask, da = _dask()
+    from dask.base import tokenize
+
+    from hexmap._validation import check_weights, corners_of
+
+    from .partition import MeshPartition
+    if outside != "none":
+        raise InvalidArgumentError("`blocks`: only outside='none' is supported on a "
+                                   "partitioned mesh (a point's nearest cell may lie in "
+                                   "another block); test `inside`, or drop `blocks`.")
+    corners = corners_of(mesh)
+    if weights is not None:
+        weights = check_weights(weights, len(corners))
+    part = MeshPartition(corners, blocks, tol=tol)
+    base = tokenize(corners, weights, repr(tol), strict, part.shape)
+    sources = [dask.delayed(_BlockSource(corners[ids], None if weights is None else weights[ids],
+                                         ids, tol, strict, f"{base}-{b}"),
+                            pure=True, traverse=False)
+               for b, ids in enumerate(part.cells)]
+    part_d = dask.delayed(part, pure=True, traverse=False)
+    chunks = points.to_delayed().ravel()
+    pieces = []
+    for chunk, n in zip(chunks, points.chunks[0]):
+        parts = [dask.delayed(_block_part, pure=True)(chunk, src, b, part_d, coords)
+                 for b, src in enumerate(sources)]
+        merged = dask.delayed(_merge_parts, pure=True)(chunk, dtype, *parts)
+        pieces.append(da.from_delayed(merged, shape=(n,), dtype=dtype))
+    return da.concatenate(pieces) if pieces else da.empty((0,), dtype=dtype)
+
+
+def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
+           strict=False, blocks=None):
     """Locate a Dask array of points: ``cell_ids, stu = hexmap.dask.locate(mesh, points)``.
 
     Parameters
     ----------
     mesh : Mesh or (n, 8, 3) float corners
     points : (k, 3) dask.array (or anything ``dask.array.asarray`` takes), chunked by rows
-    weights, coords, outside, tol
+    blocks : int or (3,) int, optional
+        Partition the mesh into this many spatial blocks (or ``(bx, by, bz)``) with halos
+        (:class:`hexmap.query.partition.MeshPartition`): each task locates one chunk's points
+        of one block with that block's locator, so a worker holds at most
+        :data:`BLOCK_CACHE` blocks, never the whole mesh.  Same answers as without
+        (tested); ``outside="none"`` only.
+    weights, coords, outside, tol, strict
         As in :class:`hexmap.Locator` / :meth:`~hexmap.Locator.locate`; ``outside="error"``
         is refused (a lazy result cannot raise for a point; use ``"none"`` and test
         ``inside``).
@@ -97,7 +199,7 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
     -------
     dict of lazy dask arrays
         ``cell_id (k,) int64``, ``stu (k, 3) float``, ``inside (k,) bool``,
-        ``distance (k,) float`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
+        ``distance (k,) float``, ``exact (k,) bool`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
         as ``cell_ids, stu`` when iterated (``locate(...)["cell_id"]`` reads better).
     """
     if outside not in ("none", "nearest"):
@@ -105,8 +207,12 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
                                    f"got {outside!r} (test `inside` instead of 'error').")
     points = _check_points(points)
     dtype = np.dtype([("cell_id", np.int64), ("stu", np.float64, (3,)), ("inside", np.bool_),
-                      ("distance", np.float64)])
-    rec = points.map_blocks(_locate_block, _source(mesh, weights, tol), coords, outside,
+                      ("distance", np.float64), ("exact", np.bool_)])
+    if blocks is not None:
+        rec = _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blocks,
+                                  dtype)
+        return _Fields({name: rec[name] for name in dtype.names})
+    rec = points.map_blocks(_locate_block, _source(mesh, weights, tol, strict), coords, outside,
                             dtype, dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
     return _Fields({name: rec[name] for name in dtype.names})
 
@@ -120,9 +226,10 @@ class _Fields(dict):
 
 def _sample_block(points, source, point_data, cell_data, coords, outside, dtype):
     from .transfer import sample as sample_points
-    loc = source.locator()
-    res = sample_points(source.mesh, points, point_data=point_data, cell_data=cell_data,
-                        coords=coords, outside=outside, locator=loc)
+    with _KERNEL_LOCK:
+        loc = source.locator()
+        res = sample_points(source.mesh, points, point_data=point_data, cell_data=cell_data,
+                            coords=coords, outside=outside, locator=loc)
     out = np.empty(len(points), dtype=dtype)
     for name in dtype.names:
         out[name] = res[name]
@@ -130,14 +237,16 @@ def _sample_block(points, source, point_data, cell_data, coords, outside, dtype)
 
 
 def sample(mesh, points, point_data=None, cell_data=None, coords="source", outside="none",
-           weights=None, tol=TOL):
+           weights=None, tol=TOL, strict=False):
     """:func:`hexmap.sample` on a Dask array of points: ``{name: lazy dask array}`` with the
     mesh's point fields (interpolated) and cell fields (of the containing cell), ``valid (k,)
-    uint8`` and ``cell_id (k,) int64`` (and ``distance`` for ``outside="nearest"``), under
-    the names :func:`hexmap.sample` gives them; the arguments mean what they mean there."""
+    uint8``, ``cell_id (k,) int64`` and ``exact (k,) uint8`` (and ``distance`` for
+    ``outside="nearest"``), under the names :func:`hexmap.sample` gives them; the arguments
+    mean what they mean there."""
     from .transfer import (
         CELL_ID_NAME,
         DISTANCE_NAME,
+        EXACT_NAME,
         OUTPUT_NAMES,
         SOURCE_PREFIX,
         VALID_NAME,
@@ -165,11 +274,11 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
         arr = np.asarray(mesh.cell_data[n])
         kind = arr.dtype if arr.dtype.kind in "biu" else np.float64   # as hexmap.sample
         fields.append((out[n], kind, arr.shape[1:]))
-    fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64)]
+    fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64), (EXACT_NAME, np.uint8)]
     if outside == "nearest":
         fields.append((DISTANCE_NAME, np.float64))
     dtype = np.dtype(fields)
-    rec = points.map_blocks(_sample_block, _source(mesh, weights, tol), pnames, cnames, coords,
-                            outside, dtype, dtype=dtype, drop_axis=1,
+    rec = points.map_blocks(_sample_block, _source(mesh, weights, tol, strict), pnames, cnames,
+                            coords, outside, dtype, dtype=dtype, drop_axis=1,
                             meta=np.empty(0, dtype=dtype))
     return {name: rec[name] for name in dtype.names}

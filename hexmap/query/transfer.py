@@ -19,7 +19,8 @@ mesh (face-plane inside test, closed-form birational inverse), then
 Points inside no source cell get NaN (or the nearest cell's clamped values with
 ``outside="nearest"``, and then their ``distance`` to it); the result always has a
 ``valid`` mask (1 where the point is inside the source mesh, as VTK's
-``vtkValidPointMask``) and the source ``cell_id`` (-1 none).  Point data are returned as
+``vtkValidPointMask``), the source ``cell_id`` (-1 none) and ``exact`` (1 where that cell
+has a closed-form inverse).  Point data are returned as
 float64 (integer fields are interpolated, so they become float).  A source field whose
 name is one of the names :func:`sample` adds (:data:`OUTPUT_NAMES`) is returned as
 ``source_<name>``; ``report["renamed"]`` lists such renames.
@@ -34,10 +35,11 @@ from hexmap.mesh.mesh import Mesh
 from .locator import CHUNK_SIZE, NEWTON_MAX_ITER, Locator
 
 #: Names of the arrays :func:`sample` adds besides the fields.
-VALID_NAME, CELL_ID_NAME, DISTANCE_NAME = "valid", "cell_id", "distance"
+VALID_NAME, CELL_ID_NAME, EXACT_NAME = "valid", "cell_id", "exact"
+DISTANCE_NAME = "distance"
 #: Every name :func:`sample` may add (``distance`` with ``outside="nearest"`` only):
 #: source fields of these names are renamed ``source_<name>``.
-OUTPUT_NAMES = (VALID_NAME, CELL_ID_NAME, DISTANCE_NAME)
+OUTPUT_NAMES = (VALID_NAME, CELL_ID_NAME, EXACT_NAME, DISTANCE_NAME)
 #: Accepted ``coords`` of :func:`sample`.
 COORDS = ("source", "birational", "trilinear")
 SOURCE_PREFIX, TARGET_PREFIX = "source_", "target_"
@@ -97,7 +99,7 @@ def _select(available, names, what):
 
 def sample(source, target, point_data=None, cell_data=None, coords="source",
            outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None,
-           report=None, max_iter=NEWTON_MAX_ITER, reserved=()):
+           report=None, max_iter=NEWTON_MAX_ITER, strict=False, reserved=()):
     """Evaluate ``source``'s fields at ``target``'s points (the pyvista ``sample`` use case).
 
     Parameters
@@ -123,12 +125,16 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
     progress : callable, optional
         ``progress(points_done)`` after each chunk.
     report : dict, optional
-        Filled with ``{"unconverged": int, "coords": str, "renamed": dict}``: the points
-        located in a cell whose trilinear Newton did not converge, so their values are not
-        trustworthy (always 0 for ``"birational"``); the interpolation used; and the source
-        fields returned under another name (``{"valid": "source_valid"}``).
+        Filled with ``{"unconverged": int, "coords": str, "renamed": dict, "approximate":
+        int}``: the points located in a cell whose trilinear Newton did not converge, so
+        their values are not trustworthy (always 0 for ``"birational"``); the interpolation
+        used; the source fields returned under another name (``{"valid": "source_valid"}``);
+        the points in cells without a closed-form inverse (``exact`` 0).
     max_iter : int
         Newton iteration limit for trilinear coordinates (as :meth:`Locator.locate`).
+    strict : bool
+        As in :class:`Locator`: True refuses source cells outside Configurations 1 and 2;
+        False (default) gives them the trilinear map (``exact`` 0 at their points).
     reserved : iterable of str
         More names the caller's output uses (the CLI passes ``x, y, z`` for point files):
         source fields named so are renamed ``source_<name>`` too.  For a Mesh target its
@@ -139,8 +145,10 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
     Mesh or dict
         For a Mesh target: a copy of it with the sampled arrays added to its point data
         (its own point arrays of the same names renamed ``target_<name>``).
-        For points: ``{name: (k, ...) array}`` plus ``valid (k,) uint8`` and
-        ``cell_id (k,) int64`` (and ``distance (k,) float64`` for ``outside="nearest"``).
+        For points: ``{name: (k, ...) array}`` plus ``valid (k,) uint8``,
+        ``cell_id (k,) int64``, ``exact (k,) uint8`` (1 where the point's cell has a
+        closed-form inverse, :attr:`LocateResult.exact`) and, for ``outside="nearest"``,
+        ``distance (k,) float64``.
 
     Examples
     --------
@@ -174,7 +182,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
     out_name = free_names(pnames + cnames, taken, SOURCE_PREFIX)
     if locator is None and weights is None:
         weights = source.rational_weights
-    loc = locator if locator is not None else Locator(source, weights=weights)
+    loc = locator if locator is not None else Locator(source, weights=weights, strict=strict)
     if loc.n_cells != source.n_cells:
         raise InvalidArgumentError(f"`locator` has {loc.n_cells} cells; `source` has "
                                    f"{source.n_cells}: build it from the same mesh.")
@@ -246,6 +254,12 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
         report["renamed"] = {a: b for a, b in out_name.items() if a != b}
     result[VALID_NAME] = valid
     result[CELL_ID_NAME] = cell_id
+    exact = np.zeros(k, dtype=np.uint8)
+    assigned = cell_id >= 0
+    exact[assigned] = loc.exact[cell_id[assigned]]
+    result[EXACT_NAME] = exact
+    if report is not None:
+        report["approximate"] = int(assigned.sum() - exact.sum())
     if distance is not None:
         result[DISTANCE_NAME] = distance
     if isinstance(target, Mesh):
