@@ -205,8 +205,10 @@ def probe_grid(source_data, probe, outside="none", source=None):
     -------
     vtkDataSet
         A copy of ``probe`` (same type) with point data: every point and cell array of the
-        source (float64, NaN outside), ``valid`` (uint8, 1 inside), ``cell_id`` (int64, -1
-        outside) and ``stu`` (3 components: the reference coordinates in the cell).
+        source (float64, NaN outside; integer cell arrays keep their type, 0 outside;
+        one named as an added array comes as ``source_<name>``), ``valid`` (uint8, 1
+        inside), ``cell_id`` (int64, -1 outside) and ``stu`` (3 components: the reference
+        coordinates in the cell).
     """
     mesh, weights = grid_to_mesh(source_data, source)
     coords = "trilinear" if weights is None else "birational"
