@@ -79,6 +79,21 @@ def test_partitioned_mesh_gives_the_whole_mesh_answers(blocks, client):
         hexmap.dask.locate(mesh, dpts, blocks=blocks, outside="nearest")
 
 
+def test_block_cache_budget(case, monkeypatch):
+    # A budget of 0 MB keeps one block locator per process: answers unchanged.
+    from hexmap.query import dask as hd
+    mesh, pts = case
+    monkeypatch.setenv("HEXMAP_DASK_BLOCK_CACHE_MB", "0")
+    hd._BLOCK_LOCATORS.clear()
+    got = hexmap.dask.locate(mesh, da.from_array(pts, chunks=(1000, 3)), blocks=(2, 2, 1))
+    cell_ids = da.compute(got["cell_id"], scheduler="synchronous")[0]
+    np.testing.assert_array_equal(cell_ids, hexmap.Locator(mesh).locate(pts).cell_ids)
+    assert len(hd._BLOCK_LOCATORS) == 1
+    monkeypatch.setenv("HEXMAP_DASK_BLOCK_CACHE_MB", "lots")
+    with pytest.raises(hexmap.errors.InvalidArgumentError, match="HEXMAP_DASK_BLOCK_CACHE_MB"):
+        hd.block_cache_bytes()
+
+
 def test_refuses_bad_arguments(case):
     mesh, pts = case
     with pytest.raises(hexmap.errors.InvalidArgumentError, match="`outside` must be"):

@@ -106,21 +106,38 @@ class _BlockSource:
     def locator(self):
         from .locator import Locator
         with _LOCK:
-            loc = _BLOCK_LOCATORS.pop(self.token, None)
-            if loc is None:
+            entry = _BLOCK_LOCATORS.pop(self.token, None)
+            if entry is None:
                 loc = Locator(self.corners, weights=self.weights, tol=self.tol,
                               strict=self.strict)
-            _BLOCK_LOCATORS[self.token] = loc          # most recently used last
-            while len(_BLOCK_LOCATORS) > BLOCK_CACHE:
+                entry = (loc, int(loc.stats()["total_bytes_per_cell"] * loc.n_cells))
+            _BLOCK_LOCATORS[self.token] = entry        # most recently used last
+            budget = block_cache_bytes()
+            while len(_BLOCK_LOCATORS) > 1 and \
+                    sum(size for _, size in _BLOCK_LOCATORS.values()) > budget:
                 _BLOCK_LOCATORS.pop(next(iter(_BLOCK_LOCATORS)))
-            return loc
+            return entry[0]
 
 
-#: Block locators a worker process keeps (least recently used dropped first): a worker
-#: holds at most this many blocks of a partitioned mesh, whatever the mesh's size.
-BLOCK_CACHE = 2
+#: Memory a worker process gives to block locators of a partitioned mesh (least recently
+#: used dropped first; one block is always kept): ``HEXMAP_DASK_BLOCK_CACHE_MB``, default
+#: 2048.  A mesh whose blocks fit is built once per block and worker; a larger one never
+#: takes more than this (plus the block in use), at the price of rebuilding blocks.
+BLOCK_CACHE_MB = 2048
 
-_BLOCK_LOCATORS = {}                 # token -> Locator of one block, per process (LRU)
+_BLOCK_LOCATORS = {}                 # token -> (Locator of one block, bytes), per process
+
+
+def block_cache_bytes():
+    """The block-locator budget of this process in bytes (:data:`BLOCK_CACHE_MB`)."""
+    import os
+    value = os.environ.get("HEXMAP_DASK_BLOCK_CACHE_MB", BLOCK_CACHE_MB)
+    try:
+        mb = float(value)
+    except ValueError:
+        raise InvalidArgumentError(f"HEXMAP_DASK_BLOCK_CACHE_MB must be a number of MB; got "
+                                   f"{value!r}.") from None
+    return mb * 2 ** 20
 
 
 def _block_part(points, source, block, partition, coords):
@@ -168,9 +185,11 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     part_d = dask.delayed(part, pure=True, traverse=False)
     chunks = points.to_delayed().ravel()
     pieces = []
-    for chunk, n in zip(chunks, points.chunks[0]):
-        parts = [dask.delayed(_block_part, pure=True)(chunk, src, b, part_d, coords)
-                 for b, src in enumerate(sources)]
+    for i, (chunk, n) in enumerate(zip(chunks, points.chunks[0])):
+        # snake order: consecutive chunks meet at the same block, the most recently cached
+        order = range(len(sources)) if i % 2 == 0 else range(len(sources) - 1, -1, -1)
+        parts = [dask.delayed(_block_part, pure=True)(chunk, sources[b], b, part_d, coords)
+                 for b in order]
         merged = dask.delayed(_merge_parts, pure=True)(chunk, dtype, *parts)
         pieces.append(da.from_delayed(merged, shape=(n,), dtype=dtype))
     return da.concatenate(pieces) if pieces else da.empty((0,), dtype=dtype)
@@ -187,9 +206,9 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
     blocks : int or (3,) int, optional
         Partition the mesh into this many spatial blocks (or ``(bx, by, bz)``) with halos
         (:class:`hexmap.query.partition.MeshPartition`): each task locates one chunk's points
-        of one block with that block's locator, so a worker holds at most
-        :data:`BLOCK_CACHE` blocks, never the whole mesh.  Same answers as without
-        (tested); ``outside="none"`` only.
+        of one block with that block's locator, and a worker keeps block locators up to
+        :data:`BLOCK_CACHE_MB` (so a mesh too large for one worker never is held whole).
+        Same answers as without (tested); ``outside="none"`` only.
     weights, coords, outside, tol, strict
         As in :class:`hexmap.Locator` / :meth:`~hexmap.Locator.locate`; ``outside="error"``
         is refused (a lazy result cannot raise for a point; use ``"none"`` and test
