@@ -79,6 +79,21 @@ def test_partitioned_mesh_gives_the_whole_mesh_answers(blocks, client):
         hexmap.dask.locate(mesh, dpts, blocks=blocks, outside="nearest")
 
 
+def test_blocks_take_the_whole_mesh_determinant_path(monkeypatch):
+    # Below COMPILED_MIN_CELLS cells the corner determinants come from numpy, above from the
+    # compiled kernel (equal to round-off only): blocks smaller than the threshold of a mesh
+    # above it must still take the compiled path, or stu differs in the last bit.
+    from hexmap.cell import weights as hw
+    monkeypatch.setattr(hw, "COMPILED_MIN_CELLS", 300)
+    mesh, _ = projective_grid((10, 8, 6), seed=3)              # 480 cells, blocks < 300
+    pts = np.random.default_rng(4).uniform(mesh.points.min(axis=0), mesh.points.max(axis=0),
+                                           (4000, 3))
+    want = hexmap.Locator(mesh).locate(pts)
+    got = hexmap.dask.locate(mesh, da.from_array(pts, chunks=(1000, 3)), blocks=8)
+    stu = da.compute(got["stu"], scheduler="synchronous")[0]
+    np.testing.assert_array_equal(stu, want.stu)
+
+
 def test_block_cache_budget(case, monkeypatch):
     # A budget of 0 MB keeps one block locator per process: answers unchanged.
     from hexmap.query import dask as hd

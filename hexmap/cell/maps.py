@@ -183,14 +183,14 @@ class BirationalMaps:
         :data:`TRILINEAR_ROW` at 27.
     """
 
-    def __init__(self, corners, weights=None, tol=TOL, fallback=False):
+    def __init__(self, corners, weights=None, tol=TOL, fallback=False, _compiled=None):
         corners = corners_of(corners)
         n = len(corners)
         weights_given = weights is not None
         # One geometry pass and one determinant pass, as CellMaps: Theorem 2 cells cost
         # what they cost before Theorem 3 cells were accepted.
         cls, planes = cell_geometry(corners, tol=tol)
-        d = corner_determinants(corners)
+        d = corner_determinants(corners, compiled=_compiled)
         if weights is None:
             weights = weights_from_determinants(d, cls.config1).weights.copy()
         else:

@@ -89,7 +89,7 @@ class WeightResult(NamedTuple):
 
 
 
-def corner_determinants(corners):
+def corner_determinants(corners, compiled=None):
     """``D (n, 8)``, the determinant of the unit normals of the three faces at each corner.
 
     At corner ``v = (i, j, k)`` the faces ``sigma[i]``, ``tau[j]``, ``nu[k]`` contain the edge
@@ -102,11 +102,15 @@ def corner_determinants(corners):
     determinant of the face planes' unit normals for Configuration 1 cells, but without the
     cancellation of a determinant of nearly coplanar unit normals (thin cells: aspect 1e-3
     loses ~1e-9 relative that way, ~1e-12 this way).  From :data:`COMPILED_MIN_CELLS` cells
-    on, the same formula runs compiled (:mod:`hexmap.cell._kernels`).
+    on, the same formula runs compiled (:mod:`hexmap.cell._kernels`); ``compiled`` True or
+    False picks the path whatever the size (the two agree to round-off, not bit for bit: a
+    subset of a mesh must take the path of the whole to give its bits).
     """
     corners = np.asarray(corners, dtype=np.float64)
     n = corners.shape[0]
-    if n >= COMPILED_MIN_CELLS:
+    if compiled is None:
+        compiled = n >= COMPILED_MIN_CELLS
+    if compiled:
         from ._kernels import corner_determinants_kernel
         out = np.empty((n, 8))
         corner_determinants_kernel(np.ascontiguousarray(corners.reshape(8 * n, 3)),

@@ -99,9 +99,10 @@ class _BlockSource:
     """One block of a :class:`~hexmap.query.partition.MeshPartition`: its cells' corners,
     weights and global ids; pickled into the graph once per block."""
 
-    def __init__(self, corners, weights, ids, tol, strict, token):
+    def __init__(self, corners, weights, ids, tol, strict, token, compiled):
         self.corners, self.weights, self.ids = corners, weights, ids
         self.tol, self.strict, self.token = tol, strict, token
+        self.compiled = compiled        # the whole mesh's determinant path: the same bits
 
     def locator(self):
         from .locator import Locator
@@ -109,7 +110,7 @@ class _BlockSource:
             entry = _BLOCK_LOCATORS.pop(self.token, None)
             if entry is None:
                 loc = Locator(self.corners, weights=self.weights, tol=self.tol,
-                              strict=self.strict)
+                              strict=self.strict, _compiled=self.compiled)
                 entry = (loc, int(loc.stats()["total_bytes_per_cell"] * loc.n_cells))
             _BLOCK_LOCATORS[self.token] = entry        # most recently used last
             budget = block_cache_bytes()
@@ -168,6 +169,8 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
 
     from hexmap._validation import check_weights, corners_of
 
+    from hexmap.cell.weights import COMPILED_MIN_CELLS
+
     from .partition import MeshPartition
     if outside != "none":
         raise InvalidArgumentError("`blocks`: only outside='none' is supported on a "
@@ -179,7 +182,8 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     part = MeshPartition(corners, blocks, tol=tol)
     base = tokenize(corners, weights, repr(tol), strict, part.shape)
     sources = [dask.delayed(_BlockSource(corners[ids], None if weights is None else weights[ids],
-                                         ids, tol, strict, f"{base}-{b}"),
+                                         ids, tol, strict, f"{base}-{b}",
+                                         len(corners) >= COMPILED_MIN_CELLS),
                             pure=True, traverse=False)
                for b, ids in enumerate(part.cells)]
     part_d = dask.delayed(part, pure=True, traverse=False)

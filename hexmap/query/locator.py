@@ -224,7 +224,7 @@ class Locator:
     """
 
     def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
-                 strict=False, _single_level=False):
+                 strict=False, _single_level=False, _compiled=None):
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
         _check_bin_scale(bin_scale)
@@ -237,7 +237,8 @@ class Locator:
         self.corners = corners
         self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
                                                   .reshape(-1, 8)), dtype=np.int64)
-        self.maps = BirationalMaps(corners, weights, tol=tol, fallback=not strict)
+        self.maps = BirationalMaps(corners, weights, tol=tol, fallback=not strict,
+                                   _compiled=_compiled)
         self.exact = self.maps.exact
         self.strict = bool(strict)
         self.weights = self.maps.weights
