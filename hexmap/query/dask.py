@@ -141,9 +141,19 @@ def block_cache_bytes():
     return mb * 2 ** 20
 
 
-def _block_part(points, source, block, partition, coords):
+def _route(points, partition):
+    """``(order, bounds)``: the rows of chunk ``points`` grouped by block, block ``b``'s rows
+    ``order[bounds[b]:bounds[b + 1]]`` (points in no block: none)."""
+    blk = partition.block_of(points)
+    order = np.argsort(blk, kind="stable")
+    bounds = np.searchsorted(blk[order], np.arange(partition.n_blocks + 1))
+    return order, bounds
+
+
+def _block_part(points, route, source, block, coords):
     """The rows of chunk ``points`` that fall in ``block`` and their answers there."""
-    rows = np.flatnonzero(partition.block_of(points) == block)
+    order, bounds = route
+    rows = order[bounds[block]:bounds[block + 1]]
     if not rows.size or not len(source.ids):
         return rows, None
     with _KERNEL_LOCK:
@@ -192,7 +202,8 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     for i, (chunk, n) in enumerate(zip(chunks, points.chunks[0])):
         # snake order: consecutive chunks meet at the same block, the most recently cached
         order = range(len(sources)) if i % 2 == 0 else range(len(sources) - 1, -1, -1)
-        parts = [dask.delayed(_block_part, pure=True)(chunk, sources[b], b, part_d, coords)
+        route = dask.delayed(_route, pure=True)(chunk, part_d)
+        parts = [dask.delayed(_block_part, pure=True)(chunk, route, sources[b], b, coords)
                  for b in order]
         merged = dask.delayed(_merge_parts, pure=True)(chunk, dtype, *parts)
         pieces.append(da.from_delayed(merged, shape=(n,), dtype=dtype))
