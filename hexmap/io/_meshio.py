@@ -192,8 +192,14 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells.")
     cells = np.concatenate([m.cells[i].data for i in hex_blocks]).astype(np.int64)
-    other = [(c.type, np.asarray(c.data, dtype=np.int64)) for i, c in enumerate(m.cells)
-             if i not in hex_blocks and len(c.data)] if keep_other else []
+    # the file's cell ids: positions in the concatenation of every block, in file order
+    # (what ParaView shows after reading through meshio or VTK)
+    starts = np.concatenate([[0], np.cumsum([len(c.data) for c in m.cells])])
+    file_ids = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in hex_blocks])
+    kept = [i for i, c in enumerate(m.cells) if i not in hex_blocks and len(c.data)] \
+        if keep_other else []
+    other = [(m.cells[i].type, np.asarray(m.cells[i].data, dtype=np.int64)) for i in kept]
+    other_ids = [np.arange(starts[i], starts[i + 1]) for i in kept]
     for name, block in other:
         if block.size and (block.min() < 0 or block.max() >= len(points)):
             raise InvalidMeshError(f"{path}: {name} cells reference point indices outside "
@@ -206,22 +212,20 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
     point_data = {k: np.asarray(v) for k, v in m.point_data.items()
                   if np.asarray(v).dtype.kind in "biuf"}
     return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source)
+                source=source, file_ids=file_ids, other_file_ids=other_ids)
 
 
 def mesh_to_meshio(mesh, other_cells="keep"):
-    """A ``meshio.Mesh`` of ``mesh``: hexahedra first, then its other cells (``"keep"``);
-    cell-data rows of other cells are NaN (floats) or 0; boolean point data as uint8."""
+    """A ``meshio.Mesh`` of ``mesh``: its hexahedra and (``"keep"``) other cells in the file's
+    order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
+    consecutive cells of one type; cell-data rows of other cells are NaN (floats) or 0;
+    boolean point data as uint8."""
     import meshio
-    blocks = [("hexahedron", mesh.cells)]
-    if other_cells == "keep":
-        blocks += [(t, c) for t, c in mesh.other_cells if len(c)]
-    cell_data = {}
-    for name, arr in mesh.cell_data.items():
-        arr = np.asarray(arr)
-        fill = np.nan if arr.dtype.kind == "f" else 0
-        cell_data[name] = [arr] + [np.full((len(c),) + arr.shape[1:], fill, dtype=arr.dtype)
-                                   for _, c in blocks[1:]]
+
+    from ._order import block_cell_data, written_blocks
+    written = written_blocks(mesh, other_cells)
+    blocks = [(t, c) for t, c, _ in written]
+    cell_data = {name: block_cell_data(arr, written) for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
                       else np.asarray(v)) for k, v in mesh.point_data.items()}
     return meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)

@@ -421,20 +421,22 @@ def cell_types(ds):
     return np.array([ds.GetCellType(i) for i in range(n)], dtype=np.int64)
 
 
-def cell_blocks(ds, where="", keep_other=True):
+def cell_blocks(ds, where="", keep_other=True, ids=False):
     """The cells of an unstructured grid (VTK or pyvista), by type.
 
     Returns ``hex_ids (n,)`` (the dataset's ids of its hexahedra and voxels), ``cells (n, 8)``
     (their connectivity in VTK_HEXAHEDRON order, voxels reordered) and ``other``, a list of
     ``(meshio type name, (m, k) int64)`` blocks of the other cells (pixels as quads;
-    polyhedra skipped), empty unless ``keep_other``.
+    polyhedra skipped), empty unless ``keep_other``.  With ``ids=True`` a fourth item, the
+    dataset's cell ids of each ``other`` block, follows.
     """
-    return _cell_blocks(ds, cell_types(ds), ds.GetNumberOfPoints(), where, keep_other)
+    out = _cell_blocks(ds, cell_types(ds), ds.GetNumberOfPoints(), where, keep_other)
+    return out if ids else out[:3]
 
 
 def _cell_blocks(ds, types, n_pts, where, keep_other):
     """:func:`cell_blocks` of the VTK grid ``ds`` with cell ``types (m,)`` and ``n_pts``
-    points."""
+    points, with the ids of the other blocks."""
     from vtkmodules.util.numpy_support import vtk_to_numpy
     if types.size == 0:
         raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
@@ -448,7 +450,7 @@ def _cell_blocks(ds, types, n_pts, where, keep_other):
     cells = conn[offsets[hex_ids][:, None] + np.arange(8)]
     voxel = types[hex_ids] == 11
     cells[voxel] = cells[voxel][:, VOXEL_TO_HEX]
-    other = []
+    other, other_ids = [], []
     if keep_other:
         rest = np.flatnonzero(~is_hex)
         keys = np.stack([types[rest], sizes[rest]], axis=1)
@@ -460,12 +462,13 @@ def _cell_blocks(ds, types, n_pts, where, keep_other):
             if t == 8:
                 block, t = block[:, PIXEL_TO_QUAD], 9
             other.append((type_name(t), block))
+            other_ids.append(ids)
         n_pts = ds.GetNumberOfPoints()
         for name, block in other:
             if block.size and (block.min() < 0 or block.max() >= n_pts):
                 raise InvalidMeshError(f"{where}{name} cells reference point indices outside "
                                        f"0..{n_pts - 1}; the connectivity is corrupt.")
-    return hex_ids, cells, other
+    return hex_ids, cells, other, other_ids
 
 
 def dataset_to_mesh(dataset, source=None, keep_other=True):
@@ -495,7 +498,7 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
                     structured_shape=shape, source=source)
     if not isinstance(ds, pv.UnstructuredGrid):
         ds = ds.cast_to_unstructured_grid()
-    hex_ids, cells, other = cell_blocks(ds, where, keep_other=keep_other)
+    hex_ids, cells, other, other_ids = cell_blocks(ds, where, keep_other=keep_other, ids=True)
     if hex_ids.size == 0:
         types = np.asarray(ds.celltypes, dtype=np.int64)
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
@@ -506,7 +509,7 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
         points = np.array(ds.points, dtype=np.float64).reshape(-1, 3)
     mesh = Mesh(points, cells,
                 point_data=_arrays(ds.point_data), cell_data=cell_data, other_cells=other,
-                source=source)
+                source=source, file_ids=hex_ids, other_file_ids=other_ids)
     if SHAPE_FIELD in ds.field_data.keys():
         shape = np.asarray(ds.field_data[SHAPE_FIELD]).ravel()
         if _is_structured(mesh, shape):
@@ -569,14 +572,14 @@ def _plain_to_mesh(ds, source, keep_other):
     types = _cell_types_array(ds)
     types = (np.zeros(0, dtype=np.int64) if types is None
              else vtk_to_numpy(types).astype(np.int64))
-    hex_ids, cells, other = _cell_blocks(ds, types, len(points), where, keep_other)
+    hex_ids, cells, other, other_ids = _cell_blocks(ds, types, len(points), where, keep_other)
     if hex_ids.size == 0:
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
     cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
     mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source)
+                source=source, file_ids=hex_ids, other_file_ids=other_ids)
     shape = ds.GetFieldData().GetArray(SHAPE_FIELD)
     if shape is not None:
         shape = vtk_to_numpy(shape).ravel()
@@ -616,34 +619,26 @@ def _vtk_array_ready(arr):
     return np.ascontiguousarray(arr)
 
 
-def _padded(arr, n_extra):
-    """``arr`` (n, ...) followed by ``n_extra`` fill rows (NaN for floats, 0 otherwise)."""
-    if n_extra == 0:
-        return arr
-    fill = np.full((n_extra,) + arr.shape[1:], np.nan if arr.dtype.kind == "f" else 0,
-                   dtype=arr.dtype)
-    return np.concatenate([arr, fill])
-
-
 def mesh_to_ugrid(mesh, other_cells="keep"):
-    """A ``pyvista.UnstructuredGrid`` of ``mesh``: hexahedra first (ids 0..n-1), then the
-    other cells (``other_cells="keep"``) whose cell-data rows are NaN (floats) or 0.
+    """A ``pyvista.UnstructuredGrid`` of ``mesh``: its hexahedra and (``other_cells="keep"``)
+    other cells in the file's order (``Mesh.file_ids``; hexahedra first for a mesh hexmap
+    made), other cells' cell-data rows NaN (floats) or 0.
 
     A structured mesh records its ``structured_shape`` in field data ``hexmap_structured_shape``.
     """
     import pyvista as pv
-    blocks = [(12, mesh.cells)]
-    if other_cells == "keep":
-        blocks += [(type_id(name), conn) for name, conn in mesh.other_cells if len(conn)]
+
+    from ._order import block_cell_data, written_blocks
+    blocks = written_blocks(mesh, other_cells)
     flat = np.concatenate([np.hstack([np.full((len(c), 1), c.shape[1], np.int64), c]).ravel()
-                           for _, c in blocks])
-    types = np.concatenate([np.full(len(c), t, np.uint8) for t, c in blocks])
+                           for _, c, _ in blocks])
+    types = np.concatenate([np.full(len(c), 12 if rows is not None else type_id(t), np.uint8)
+                            for t, c, rows in blocks])
     grid = pv.UnstructuredGrid(flat, types, mesh.points)
-    n_extra = len(types) - mesh.n_cells
     for name, arr in mesh.point_data.items():
         grid.point_data[name] = _vtk_array_ready(arr)
     for name, arr in mesh.cell_data.items():
-        grid.cell_data[name] = _padded(_vtk_array_ready(arr), n_extra)
+        grid.cell_data[name] = np.concatenate(block_cell_data(_vtk_array_ready(arr), blocks))
     if mesh.structured_shape is not None:
         grid.field_data[SHAPE_FIELD] = np.asarray(mesh.structured_shape, dtype=np.int64)
     return grid

@@ -76,7 +76,7 @@ def grid_to_mesh(dataset, source=None):
     ds = as_unstructured(dataset)
     if (cell_types(ds) == VTK_BEZIER_HEXAHEDRON).any():
         return grid_to_bezier(ds, source)
-    hex_ids, cells, other = cell_blocks(ds, where)
+    hex_ids, cells, other, other_ids = cell_blocks(ds, where, ids=True)
     if hex_ids.size == 0:
         types = cell_types(ds)
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types,
@@ -87,7 +87,8 @@ def grid_to_mesh(dataset, source=None):
     from hexmap.mesh.mesh import Mesh
     cell_data = {k: v[hex_ids] for k, v in vtk_arrays(ds.GetCellData()).items()}
     mesh = Mesh(dataset_points(ds), cells, point_data=vtk_arrays(ds.GetPointData()),
-                cell_data=cell_data, other_cells=other, source=source)
+                cell_data=cell_data, other_cells=other, source=source, file_ids=hex_ids,
+                other_file_ids=other_ids)
     return mesh, None
 
 

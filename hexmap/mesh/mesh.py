@@ -30,10 +30,21 @@ class Mesh:
         are numbered ``i + (NI + 1) * (j + (NJ + 1) * k)``.  Kept on a round trip.
     source : str, optional
         The file the mesh was read from (used in messages).
+    file_ids : (n,) int, optional
+        The id of each hexahedron in the file's own cell numbering (VTK's cell index over
+        all cells, hexahedra or not, in file order; for meshio formats the position in the
+        concatenation of the file's cell blocks): what ParaView shows as the cell id.
+        Default ``0..n-1``.  Every cell number the command line prints or writes is
+        translated with it (:meth:`file_cell_ids`); library results (``LocateResult.cell_ids``,
+        ``CheckReport`` arrays, weights) index ``cells`` (``0..n-1``).
+    other_file_ids : list of (m,) int, optional
+        The file's ids of the cells of each ``other_cells`` block (default: numbered after
+        the hexahedra, ``n, n+1, ...``).  Writers put every cell back in this order, so a
+        read-write round trip keeps the file's cell ids.
     """
 
     def __init__(self, points, cells, point_data=None, cell_data=None, other_cells=None,
-                 structured_shape=None, source=None):
+                 structured_shape=None, source=None, file_ids=None, other_file_ids=None):
         where = f"{source}: " if source else ""
         points = np.asarray(points)
         cells = np.asarray(cells)
@@ -78,8 +89,69 @@ class Mesh:
                                        f"{self.n_cells} cells.")
         self.structured_shape = structured_shape
         self.source = source
+        self._set_file_ids(file_ids, other_file_ids, where)
         self._corners = None
         self._faces = None
+
+    def _set_file_ids(self, file_ids, other_file_ids, where=""):
+        n = self.n_cells
+        if file_ids is None:
+            file_ids = np.arange(n, dtype=np.int64)
+        file_ids = np.ascontiguousarray(file_ids, dtype=np.int64).ravel()
+        if len(file_ids) != n:
+            raise InvalidMeshError(f"{where}`file_ids` has {len(file_ids)} entries; the mesh has "
+                                   f"{n} hexahedra.")
+        if other_file_ids is None:
+            start, other_file_ids = int(file_ids.max()) + 1 if n else 0, []
+            for _, block in self.other_cells:
+                other_file_ids.append(np.arange(start, start + len(block), dtype=np.int64))
+                start += len(block)
+        other_file_ids = [np.ascontiguousarray(i, dtype=np.int64).ravel() for i in other_file_ids]
+        if len(other_file_ids) != len(self.other_cells) or any(
+                len(i) != len(c) for i, (_, c) in zip(other_file_ids, self.other_cells)):
+            raise InvalidMeshError(f"{where}`other_file_ids` must hold one id per cell of each "
+                                   "`other_cells` block.")
+        every = np.concatenate([file_ids, *other_file_ids])
+        if every.size and (every.min() < 0 or np.unique(every).size != every.size):
+            raise InvalidMeshError(f"{where}cell file ids must be distinct and >= 0; got "
+                                   f"{every.size - np.unique(every).size} repeated or negative "
+                                   "ones.")
+        self.file_ids = file_ids
+        self.other_file_ids = other_file_ids
+
+    @property
+    def renumbered(self):
+        """True when the file's cell ids differ from the hexahedra's indices ``0..n-1`` (a
+        mixed mesh whose other cells come first or in between)."""
+        return not np.array_equal(self.file_ids, np.arange(self.n_cells))
+
+    def file_cell_ids(self, ids):
+        """The file's cell ids of hexahedron indices ``ids`` (any shape; negative entries,
+        "no cell", stay -1).
+
+        >>> import numpy as np, hexmap
+        >>> m = hexmap.Mesh(np.eye(8, 3), [list(range(8))], file_ids=[5])
+        >>> m.file_cell_ids(np.array([0, -1])).tolist()
+        [5, -1]
+        """
+        ids = np.asarray(ids)
+        if not self.renumbered:
+            return np.where(ids < 0, -1, ids).astype(np.int64) if ids.size else \
+                ids.astype(np.int64)
+        return np.where(ids < 0, -1, self.file_ids[np.clip(ids, 0, None)]).astype(np.int64)
+
+    def hex_index(self, file_ids):
+        """Hexahedron indices (rows of ``cells``) of the file's cell ids ``file_ids``; -1
+        where an id is negative, -2 where it is not a hexahedron of this mesh."""
+        file_ids = np.asarray(file_ids, dtype=np.int64)
+        if not self.renumbered:
+            return np.where(file_ids < 0, -1,
+                            np.where(file_ids < self.n_cells, file_ids, -2)).astype(np.int64)
+        order = np.argsort(self.file_ids)
+        sorted_ids = self.file_ids[order]
+        pos = np.clip(np.searchsorted(sorted_ids, file_ids), 0, self.n_cells - 1)
+        found = sorted_ids[pos] == file_ids
+        return np.where(file_ids < 0, -1, np.where(found, order[pos], -2)).astype(np.int64)
 
     @property
     def n_points(self):
@@ -159,7 +231,8 @@ class Mesh:
                     point_data=dict(self.point_data) if point_data is None else point_data,
                     cell_data=dict(self.cell_data) if cell_data is None else cell_data,
                     other_cells=self.other_cells, structured_shape=self.structured_shape,
-                    source=self.source)
+                    source=self.source, file_ids=self.file_ids,
+                    other_file_ids=self.other_file_ids)
         mesh._faces = self._faces
         return mesh
 
