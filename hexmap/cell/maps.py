@@ -121,6 +121,9 @@ class BirationalMaps:
         rank conditions, else Theorem 3's with the cell's quadric axis).  When None:
         :func:`hexmap.assign_weights` with ``theorem="auto"`` (strategy ``"closest"``).
     tol : Tolerances
+    cell_ids : (n,) int, optional
+        How the refusal message names cells (``Mesh.file_ids``: the file's ids); default
+        ``0..n-1``.
 
     Attributes
     ----------
@@ -146,7 +149,7 @@ class BirationalMaps:
         ``eps``, ``f``, ``1 / size``, the axis.
     """
 
-    def __init__(self, corners, weights=None, tol=TOL):
+    def __init__(self, corners, weights=None, tol=TOL, cell_ids=None):
         corners = corners_of(corners)
         n = len(corners)
         weights_given = weights is not None
@@ -182,7 +185,7 @@ class BirationalMaps:
                 self._quadric = QuadricMaps.from_geometry(
                     corners[cand[keep]], weights[cand[keep]], sub_axes[keep], G[keep],
                     ok[keep], groups, tol=tol)
-        _refuse(theorem == 0, cls, weights_given, weights)
+        _refuse(theorem == 0, cls, weights_given, weights, cell_ids)
         self.corners, self.weights, self.tol = corners, weights, tol
         self.theorem, self.axis = theorem, axis
         self.origin = np.ascontiguousarray(corners[:, 0, :])
@@ -312,12 +315,14 @@ def _subset_groups(groups, keep):
     return out
 
 
-def _refuse(bad, cls, weights_given, weights=None):
-    """NotBirationalError naming the first cells of mask ``bad`` and why, unless none."""
+def _refuse(bad, cls, weights_given, weights=None, cell_ids=None):
+    """NotBirationalError naming the first cells of mask ``bad`` and why, unless none; cells
+    are named by ``cell_ids[c]`` (the file's ids, ``Mesh.file_ids``) when given."""
     ids = np.flatnonzero(bad)
     if ids.size == 0:
         return
-    first = ", ".join(f"{c} ({cls.reason(c)})" for c in ids[:3])
+    name = (lambda c: c) if cell_ids is None else (lambda c: int(cell_ids[c]))
+    first = ", ".join(f"{name(c)} ({cls.reason(c)})" for c in ids[:3])
     more = f" and {ids.size - 3} more" if ids.size > 3 else ""
     if weights_given and np.isnan(weights[ids]).any(axis=1).all():
         why = ("their weights are NaN, as `hexmap weights --skip-invalid` writes them for cells "

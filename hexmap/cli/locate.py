@@ -215,7 +215,8 @@ def run(args):
                 if args.outside == "error" and not res.inside.all():
                     first = int(np.flatnonzero(~res.inside)[0])
                     raise outside_error(done + first, points[first])
-                arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
+                arrays = {"cell_id": mesh.file_cell_ids(res.cell_ids),   # the file's ids
+                          "s": res.stu[:, 0], "t": res.stu[:, 1],
                           "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
                 if args.outside == "nearest":
                     arrays["distance"] = res.distance
@@ -257,6 +258,13 @@ def _dask_outside(args):
                                    "nearest.")
 
 
+def file_cell_ids(mesh, cell_ids):
+    """The lazy (dask) ``cell_ids`` as the file's ids of ``mesh``'s hexahedra."""
+    if not mesh.renumbered:
+        return cell_ids
+    return cell_ids.map_blocks(mesh.file_cell_ids, dtype=np.int64)
+
+
 def run_dask(args):
     """``--dask``: the same columns as the in-memory path, computed by Dask chunk by chunk."""
     import hexmap
@@ -271,7 +279,8 @@ def run_dask(args):
     points = _dask.read_points(args.points, args.chunk_size)
     res = hdask.locate(mesh, points, weights=weights, coords=args.coords, outside=args.outside,
                        tol=tolerances(args))
-    arrays = {"cell_id": res["cell_id"], "s": res["stu"][:, 0], "t": res["stu"][:, 1],
+    arrays = {"cell_id": file_cell_ids(mesh, res["cell_id"]), "s": res["stu"][:, 0],
+              "t": res["stu"][:, 1],
               "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8)}
     if args.outside == "nearest":
         arrays["distance"] = res["distance"]

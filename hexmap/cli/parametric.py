@@ -75,7 +75,8 @@ def run(args):
             if args.outside == "error" and not res.inside.all():
                 first = int(np.flatnonzero(~res.inside)[0])
                 raise outside_error(done + first, pts[first])
-            arrays = {"cell_id": res.cell_ids, "s": res.stu[:, 0], "t": res.stu[:, 1],
+            arrays = {"cell_id": space.mesh.file_cell_ids(res.cell_ids),   # the file's ids
+                      "s": res.stu[:, 0], "t": res.stu[:, 1],
                       "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8)}
             if res.index is not None:
                 arrays.update(zip(INDEX_COLUMNS, res.index.T))

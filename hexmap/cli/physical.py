@@ -25,6 +25,12 @@ def add_arguments(parser):
     add_common(parser)
 
 
+def _id_range(mesh):
+    ids = mesh.file_ids
+    return f"0..{mesh.n_cells - 1}" if not mesh.renumbered else \
+        f"{ids.min()}..{ids.max()}, not every one"
+
+
 def run(args):
     """Streams .npy/.csv parameters to .npy/.csv output in bounded memory."""
     from hexmap.errors import InvalidArgumentError
@@ -39,12 +45,18 @@ def run(args):
     total = bad = 0
     with PointsWriter(args.output, protect=(args.mesh, args.params)) as out:
         for cell_ids, params in chunks:
-            if cell_ids is not None and len(cell_ids) and (cell_ids.max() >= space.n_cells or
-                                                           cell_ids.min() < -1):
-                raise InvalidArgumentError(
-                    f"{args.params}: cell_id must lie in -1..{space.n_cells - 1}; got "
-                    f"{cell_ids.min()}..{cell_ids.max()}.")
-            points = space.to_physical(params, cell_ids=cell_ids)
+            rows = None
+            if cell_ids is not None and len(cell_ids):
+                rows = space.mesh.hex_index(cell_ids)      # cell_id: the file's ids
+                if (rows < -1).any() or cell_ids.min() < -1:
+                    first = int(cell_ids[np.flatnonzero((rows < -1) | (cell_ids < -1))[0]])
+                    raise InvalidArgumentError(
+                        f"{args.params}: cell_id {first} is not a hexahedron of {args.mesh} "
+                        f"(its hexahedra have file cell ids {_id_range(space.mesh)}, -1 for "
+                        "none); give the ids `hexmap parametric` wrote.")
+            elif cell_ids is not None:
+                rows = cell_ids
+            points = space.to_physical(params, cell_ids=rows)
             valid = np.isfinite(points).all(axis=1)
             names = ("s", "t", "u") if cell_ids is not None else INDEX_COLUMNS
             arrays = dict(zip(names, params.T))

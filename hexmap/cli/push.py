@@ -51,6 +51,14 @@ def read_parametric_field(path):
                           "(per-cell samples) file.")
 
 
+def _pushed(space, field, pts, names):
+    """``space.push`` with ``cell_id`` as the file's cell ids (``Mesh.file_ids``)."""
+    res = space.push(field, pts, names=names)
+    if "cell_id" in res:
+        res["cell_id"] = space.mesh.file_cell_ids(res["cell_id"])
+    return res
+
+
 def run(args):
     import hexmap
     from hexmap.errors import InvalidArgumentError
@@ -75,18 +83,18 @@ def run(args):
             raise InvalidArgumentError(f"-o {args.output}: points are written as .csv, .npy or "
                                        ".vtp.")
         pts = read_points(args.target)
-        res = space.push(field, pts, names=names)
+        res = _pushed(space, field, pts, names)
         write_points(args.output, pts, res, protect=inputs)
     elif t_suffix == ".vti" and o_suffix == ".vti":
         from hexmap.io.image import read_image
         img = read_image(args.target)
         pts = img.points
-        res = space.push(field, pts, names=names)
+        res = _pushed(space, field, pts, names)
         write_like(args.output, args.target, res, protect=inputs)
     else:
         mesh = hexmap.read(args.target)
         pts = mesh.points
-        res = space.push(field, pts, names=names)
+        res = _pushed(space, field, pts, names)
         if o_suffix in _POINTS:
             write_points(args.output, pts, res, protect=inputs)
         else:

@@ -101,6 +101,7 @@ def run(args):
                         coords=args.coords, outside=policy, locator=loc,
                         chunk_size=args.chunk_size, progress=lambda d: bar(done + d),
                         report=newton)
+        result[CELL_ID_NAME] = source.file_cell_ids(result[CELL_ID_NAME])    # the file's ids
         counts["unconverged"] += newton["unconverged"]
         valid = result[VALID_NAME].astype(bool)
         if policy != args.outside and not valid.all():
@@ -168,7 +169,7 @@ def run_dask(args):
 
     from . import _dask
     from ._common import tolerances, weights_option
-    from .locate import _dask_outside
+    from .locate import _dask_outside, file_cell_ids
     _dask.check_paths(args.target, args.output)
     _dask_outside(args)
     t0 = time.perf_counter()
@@ -181,6 +182,7 @@ def run_dask(args):
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=args.coords, outside=args.outside, weights=weights,
                           tol=tolerances(args))
+    fields[CELL_ID_NAME] = file_cell_ids(source, fields[CELL_ID_NAME])
     with _dask.scheduler(args.dask):
         written = _dask.write(args.output, _dask.columns(points, fields),
                               protect=(args.source, args.target))

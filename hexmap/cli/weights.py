@@ -126,9 +126,10 @@ def _free_weights(args, mesh):
     return free
 
 
-def _refusal(path, cls, bad, theorem3=False):
+def _refusal(path, cls, bad, theorem3=False, file_ids=None):
     from hexmap.errors import NotBirationalError
-    first = ", ".join(f"{c} ({cls.reason(c)})" for c in bad[:3])
+    name = (lambda c: c) if file_ids is None else (lambda c: int(file_ids[c]))   # file's ids
+    first = ", ".join(f"{name(c)} ({cls.reason(c)})" for c in bad[:3])
     more = f" and {bad.size - 3} more" if bad.size > 3 else ""
     where = ("outside Configurations 1 and 2 (neither Theorem 2 nor Theorem 3 gives "
              "birational weights there)" if theorem3 else
@@ -187,7 +188,8 @@ def run(args):
     cls, valid = res.classification, res.valid
     bad = np.flatnonzero(~valid)
     if bad.size and not args.skip_invalid:
-        raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto")
+        raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto",
+                       file_ids=mesh.file_ids)
     weights, abg, theorem = res.weights, res.alpha_beta_gamma, res.theorem
     t_weights = time.perf_counter()
     bar(2)
@@ -205,8 +207,9 @@ def run(args):
               "strategy": strategy, "n_cells": mesh.n_cells, "n_points": mesh.n_points,
               "n_valid": int(valid.sum()), "n_invalid": int(bad.size),
               "theorem": args.theorem, "n_theorem3": int(np.count_nonzero(theorem == 3)),
-              "invalid_cells": {STATUS_NAMES[int(s)]: np.flatnonzero(cls.status == s)[:100]
-                                .tolist() for s in np.unique(cls.status[bad])},
+              "invalid_cells": {STATUS_NAMES[int(s)]: mesh.file_cell_ids(
+                  np.flatnonzero(cls.status == s)[:100]).tolist()
+                  for s in np.unique(cls.status[bad])},
               "weights": _stats(weights), "alpha_beta_gamma": {
                   k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
               "trilinear_distance": _stats(dist), "samples_per_axis": args.samples}
@@ -216,7 +219,8 @@ def run(args):
         fm = conf.face_mismatch
         order = np.argsort(-np.nan_to_num(fm, nan=-np.inf))[:10]
         report["face_mismatch"] = dict(_stats(fm), n_interior_faces=int(len(fm)), worst=[
-            {"cells": conf.faces[f].tolist(), "value": float(fm[f])} for f in order
+            {"cells": mesh.file_cell_ids(conf.faces[f]).tolist(), "value": float(fm[f])}
+            for f in order
             if np.isfinite(fm[f])])
         report["point_mismatch"] = _stats(conf.point_mismatch)
         report["solver_iterations"] = int(conf.iterations)

@@ -22,7 +22,8 @@ def faces_path(output):
 
 
 def write_check(output, mesh, report, protect=()):
-    """``output``: the hexahedra with :meth:`CheckReport.cell_arrays`; ``faces_path(output)``:
+    """``output``: the hexahedra with :meth:`CheckReport.cell_arrays` and ``file_cell_id``
+    (each one's id in the input file); ``faces_path(output)``:
     the unique faces as quads with :meth:`CheckReport.face_arrays` (both atomic)."""
     from hexmap.mesh.mesh import Mesh
 
@@ -30,6 +31,9 @@ def write_check(output, mesh, report, protect=()):
 
     cell_data = dict(mesh.cell_data)
     cell_data.update(report.cell_arrays())
+    # the hexahedra are written alone: each one's id in the input file (what cell0/cell1 of
+    # the faces and the printed report name), as ParaView shows it there
+    cell_data["file_cell_id"] = mesh.file_ids
     out = Mesh(mesh.points, mesh.cells, point_data=mesh.point_data, cell_data=cell_data,
                structured_shape=mesh.structured_shape, source=mesh.source)
     write(output, out, other_cells="drop", overwrite_protect=list(protect))

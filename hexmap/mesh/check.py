@@ -78,10 +78,21 @@ class CheckReport:
         the quadric faces; -1 elsewhere.
     elapsed : float
         Seconds the check took.
+    file_ids : (n,) int64
+        The file's id of each hexahedron (``Mesh.file_ids``).  The arrays above index the
+        hexahedra ``0..n-1``; :meth:`to_dict` and :meth:`face_arrays` (what ``hexmap check``
+        prints and writes) name cells by their file ids, as ParaView does.
     """
 
     def __init__(self, **fields):
         self.__dict__.update(fields)
+        if getattr(self, "file_ids", None) is None:
+            self.file_ids = np.arange(self.n_cells, dtype=np.int64)
+
+    def file_cell_ids(self, ids):
+        """The file's ids of hexahedron indices ``ids`` (negative entries stay -1)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        return np.where(ids < 0, -1, self.file_ids[np.clip(ids, 0, None)]) if ids.size else ids
 
     # ---- per-cell views -------------------------------------------------------------
     @property
@@ -176,12 +187,13 @@ class CheckReport:
 
     def face_arrays(self):
         """dict of per-face arrays (f,): warp, warp_abs, planar, face_status, n_cells,
-        cell0, cell1."""
+        cell0, cell1 (the file's ids of the face's cells, -1 none)."""
         return {"warp": self.face_warp, "warp_abs": self.face_warp_abs,
                 "planar": (self.face_status == FACE_PLANAR).astype(np.int32),
                 "face_status": self.face_status.astype(np.int32),
                 "n_cells": self.faces.n_face_cells.astype(np.int32),
-                "cell0": self.faces.face_cells[:, 0], "cell1": self.faces.face_cells[:, 1]}
+                "cell0": self.file_cell_ids(self.faces.face_cells[:, 0]),
+                "cell1": self.file_cell_ids(self.faces.face_cells[:, 1])}
 
     # ---- JSON -----------------------------------------------------------------------
     def warp_histogram(self):
@@ -193,7 +205,7 @@ class CheckReport:
 
     def _listing(self, ids, max_listed):
         shown = ids[:max_listed]
-        return {"count": int(ids.size), "ids": shown.tolist(),
+        return {"count": int(ids.size), "ids": self.file_cell_ids(shown).tolist(),
                 "reasons": [self.reason(int(i)) for i in shown]}
 
     def _worst(self, values, n_worst, largest):
@@ -206,12 +218,14 @@ class CheckReport:
         part = np.argpartition(key, k - 1)[:k]
         part = part[np.argsort(key[part], kind="stable")]
         ids = finite[part]
-        return [{"cell": int(i), "value": float(v[i]), "status": STATUS_NAMES[int(self.status[i])],
+        return [{"cell": int(self.file_ids[i]), "value": float(v[i]), "status": STATUS_NAMES[int(self.status[i])],
                  "reason": self.reason(int(i))} for i in ids]
 
     def to_dict(self, max_listed=100, n_worst=10):
         """The report as a JSON-ready dict (numpy scalars allowed; NaN means not available).
 
+        Cells are named by their ids in the file (:attr:`file_ids`, what ParaView shows),
+        faces and points by hexmap's face numbering and the file's point ids.
         Lists of offending cells are capped at ``max_listed`` ids each (their ``count`` is
         the full number); ``worst_cells`` holds the ``n_worst`` cells with the largest face
         warp, the smallest vertex-plane margin and the smallest scaled Jacobian.
@@ -223,7 +237,8 @@ class CheckReport:
             fmax = int(np.flatnonzero(finite)[np.argmax(fw[finite])])
             max_warp, max_warp_abs = float(fw[fmax]), float(np.nanmax(self.face_warp_abs))
             max_face = {"face": fmax, "points": self.faces.faces[fmax].tolist(),
-                        "cells": [int(c) for c in self.faces.face_cells[fmax] if c >= 0],
+                        "cells": [int(self.file_ids[c]) for c in self.faces.face_cells[fmax]
+                                  if c >= 0],
                         "warp": max_warp, "warp_abs": float(self.face_warp_abs[fmax])}
         else:
             max_warp = max_warp_abs = float("nan")
@@ -263,8 +278,8 @@ class CheckReport:
             "n_degenerate_faces": int(np.count_nonzero(self.face_status == FACE_DEGENERATE)),
             "n_config1_cells": self.count(CONFIG1),
             "n_config2_cells": int(np.count_nonzero(self.config2_axis >= 0)),
-            "config2_cells": {"ids": np.flatnonzero(self.config2_axis >= 0)[:max_listed]
-                              .tolist(),
+            "config2_cells": {"ids": self.file_cell_ids(
+                np.flatnonzero(self.config2_axis >= 0)[:max_listed]).tolist(),
                               "axes": self.config2_axis[self.config2_axis >= 0][:max_listed]
                               .tolist()},
             "n_nonplanar_cells": self.count(NONPLANAR),
@@ -284,7 +299,7 @@ class CheckReport:
             "offending_cells": offending,
             "nonplanar_faces": {"count": int(nonplanar_faces.size), "ids": top.tolist(),
                                 "warps": fw[top].tolist(),
-                                "cells": self.faces.face_cells[top].tolist()},
+                                "cells": self.file_cell_ids(self.faces.face_cells[top]).tolist()},
             "nonmanifold_faces": self.faces.nonmanifold[:max_listed].tolist(),
             "worst_cells": worst,
             "max_listed": max_listed,
@@ -446,4 +461,5 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
                        face_warp_abs=warp_abs, face_warp=warp_rel, face_status=face_status,
                        classification=cls, quality=q, duplicate_ids=dup, duplicate_of=dup_of,
                        config2_axis=config2_axis, unreferenced_ids=np.flatnonzero(~used),
+                       file_ids=mesh.file_ids,
                        elapsed=time.perf_counter() - start)

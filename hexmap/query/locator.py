@@ -223,7 +223,8 @@ class Locator:
         self.corners = corners
         self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
                                                   .reshape(-1, 8)), dtype=np.int64)
-        self.maps = BirationalMaps(corners, weights, tol=tol)
+        self.maps = BirationalMaps(corners, weights, tol=tol,
+                                   cell_ids=getattr(mesh, "file_ids", None))
         self.weights = self.maps.weights
         self.origin = np.ascontiguousarray(self.maps.origin, dtype=np.float64)
         self.planes = np.ascontiguousarray(self.maps.planes, dtype=np.float64)

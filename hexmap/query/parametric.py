@@ -70,7 +70,8 @@ def shared_weights(mesh, weights="auto", tol=TOL):
                 from hexmap.errors import NotBirationalError
                 raise NotBirationalError(
                     f"{mesh.source or 'the mesh'}: {bad.size} of {mesh.n_cells} cell(s) are "
-                    f"outside Configuration 1 (first: cell {bad[0]}: {cls.reason(bad[0])}); "
+                    f"outside Configuration 1 (first: cell {mesh.file_ids[bad[0]]}: "
+                    f"{cls.reason(bad[0])}); "
                     "Theorem 2 gives no birational weights there. Run `hexmap check`.")
             weights = conforming_weights(mesh.points, mesh.cells, tol=tol).weights
     weights = np.asarray(weights, dtype=np.float64)
