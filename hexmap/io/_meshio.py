@@ -55,7 +55,10 @@ FORMATS = {
 READ_ONLY = (".bdf", ".nas", ".fem", ".cgns", ".ugrid", ".h5m")
 _NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
 #: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
-_UNWRITABLE = {"xdmf": {"vertex"}}
+_UNWRITABLE = {"xdmf": {"vertex"}, "mdpa": {"pyramid"}}
+#: formats that store cells by type: one block per type (two blocks of one type fail or
+#: come back corrupt), so the written file's cell ids follow that grouping.
+_BY_TYPE = {"med", "su2", "avsucd", "mdpa"}
 
 
 def _writable_types(fmt):
@@ -63,6 +66,8 @@ def _writable_types(fmt):
     if fmt == "abaqus":
         from meshio.abaqus._abaqus import meshio_to_abaqus_type
         return set(meshio_to_abaqus_type)
+    if fmt == "tecplot":     # one zone type per file: meshio would write tetrahedra, wedges,
+        return set()         # ... as degenerate bricks, read back as hexahedra
     return None
 
 
@@ -215,7 +220,7 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
                 source=source, file_ids=file_ids, other_file_ids=other_ids)
 
 
-def mesh_to_meshio(mesh, other_cells="keep"):
+def mesh_to_meshio(mesh, other_cells="keep", by_type=False):
     """A ``meshio.Mesh`` of ``mesh``: its hexahedra and (``"keep"``) other cells in the file's
     order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
     consecutive cells of one type; cell-data rows of other cells are NaN (floats) or 0;
@@ -223,7 +228,7 @@ def mesh_to_meshio(mesh, other_cells="keep"):
     import meshio
 
     from ._order import block_cell_data, written_blocks
-    written = written_blocks(mesh, other_cells)
+    written = written_blocks(mesh, other_cells, by_type=by_type)
     blocks = [(t, c) for t, c, _ in written]
     cell_data = {name: block_cell_data(arr, written) for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
@@ -248,7 +253,7 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
         if bad:
             raise MeshFormatError(f"{path}: the {fmt} writer (meshio) cannot store {', '.join(bad)} "
                                   "cells; pass other_cells='drop' or write .vtu.")
-    m = mesh_to_meshio(mesh, other_cells)
+    m = mesh_to_meshio(mesh, other_cells, by_type=fmt in _BY_TYPE)
     kwargs = {}
     if fmt == "gmsh":
         # MSH 2.2: meshio 5.3.5 writes MSH 4.1 with several cell types only given Gmsh

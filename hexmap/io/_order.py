@@ -4,13 +4,16 @@
 import numpy as np
 
 
-def written_blocks(mesh, other_cells="keep"):
+def written_blocks(mesh, other_cells="keep", by_type=False):
     """``[(meshio type name, (m, k) int64 connectivity, rows), ...]``: the cells of ``mesh``
     in ascending file id, consecutive cells of one block grouped; ``rows`` are the
     hexahedra's rows of ``mesh.cells`` (for their cell data), None for other cells.
 
     With ``other_cells="drop"`` only the hexahedra are written, in file order.  A mesh
     numbered as hexmap numbers new meshes (hexahedra first) gives the blocks as they are.
+    ``by_type=True``: one block per cell type (in the order types first appear, each in
+    ascending file id), for formats that store cells by type (MED, SU2, AVS-UCD, MDPA): the
+    file ids of the written file then follow that grouping.
     """
     blocks = [("hexahedron", mesh.cells, mesh.file_ids, True)]
     if other_cells == "keep":
@@ -28,6 +31,18 @@ def written_blocks(mesh, other_cells="keep"):
         t, conn, _, is_hex = blocks[which[start]]
         rows = row[start:stop]
         out.append((t, conn[rows], rows if is_hex else None))
+    return _grouped(out) if by_type else out
+
+
+def _grouped(blocks):
+    """``blocks`` merged into one per type (first appearance order)."""
+    names = list(dict.fromkeys(t for t, _, _ in blocks))
+    out = []
+    for name in names:
+        mine = [b for b in blocks if b[0] == name]
+        conn = np.concatenate([c for _, c, _ in mine])
+        rows = None if mine[0][2] is None else np.concatenate([r for _, _, r in mine])
+        out.append((name, conn, rows))
     return out
 
 
