@@ -46,6 +46,7 @@ _HOMES = {
     "CheckReport": "hexmap.mesh.check", "check_mesh": "hexmap.mesh.check",
     "ConformingResult": "hexmap.mesh.conforming", "conforming_weights": "hexmap.mesh.conforming",
     "MeshWeights": "hexmap.mesh.assign", "assign_weights": "hexmap.mesh.assign",
+    "FixReport": "hexmap.mesh.repair", "fix_mesh": "hexmap.mesh.repair",
     "Locator": "hexmap.query.locator", "locate": "hexmap.query.locator",
     "sample": "hexmap.query.transfer",
     "ParametricSpace": "hexmap.query.parametric", "to_parametric": "hexmap.query.parametric",

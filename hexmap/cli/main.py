@@ -17,6 +17,7 @@ import traceback
 #: verb -> one-line help.  Modules are imported only when their verb is used.
 VERBS = {
     "check": "check faces for planarity and cells for Configuration 1 (Theorem 2)",
+    "fix": "remove unreferenced points, reorder mirrored cells, merge duplicate points",
     "weights": "assign birational weights per cell and write them",
     "locate": "exact point location: cell id and (s, t, u) for each point",
     "transfer": "transfer point and cell fields from a source mesh to target points",
