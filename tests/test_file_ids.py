@@ -34,7 +34,7 @@ def _write_source(path, points, blocks, cell_data=None):
     m = to_meshio(points, blocks, {k: [v[a:b] for a, b in _bounds(blocks)]
                                    for k, v in (cell_data or {}).items()})
     if path.suffix == ".msh":
-        meshio.write(str(path), m, file_format="gmsh22", binary=False)
+        meshio.write(str(path), m, file_format="gmsh22", binary=True)
     else:
         pytest.importorskip("h5py")
         meshio.write(str(path), m)

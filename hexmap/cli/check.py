@@ -154,6 +154,15 @@ def summary(report, name):
     else:
         lines.append("result: PROBLEMS FOUND")
         lines += [f"  - {p}" for p in d["problems"]]
+    repairs = [f"removes the {d['n_unreferenced_points']} unreferenced points"
+               if d["n_unreferenced_points"] else "",
+               f"reorders the {d['n_inverted_cells']} mirrored (inverted) cells"
+               if d["n_inverted_cells"] else "",
+               f"with --merge-duplicates merges the {d['n_duplicate_points']} duplicate points"
+               if d["n_duplicate_points"] else ""]
+    repairs = [r for r in repairs if r]
+    if repairs:
+        lines.append(f"repair: `hexmap fix {name} -o OUT` " + ", ".join(repairs))
     return "\n".join(lines) + "\n"
 
 

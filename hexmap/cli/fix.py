@@ -26,7 +26,8 @@ def add_arguments(parser):
                              "point data)")
     parser.add_argument("--mirrored", action="store_true",
                         help="reorder mirrored (inverted: signed volume < 0) hexahedra into "
-                             "VTK's order by swapping their quads 0123 and 4567")
+                             "VTK's order: quads 0123 and 4567 swapped, or read in scikit-fem's "
+                             "MeshHex order, whichever makes the cell Configuration 1")
     parser.add_argument("--merge-duplicates", action="store_true",
                         help="merge points at the same place (the duplicates of hexmap check) "
                              "into the lowest id; connects cells that touch there")
@@ -85,6 +86,11 @@ def summary(d):
                       r["unreferenced"], "--unreferenced", d["unreferenced_ids"], "removed"))
     lines.append(line("mirrored cells", d["n_mirrored"], d["reordered_mirrored"],
                       r["mirrored"], "--mirrored", d["mirrored_cells"], "reordered"))
+    if d["reordered_mirrored"]:
+        how = ", ".join(f"{n} as {k}" for k, n in d["reorderings"].items() if n)
+        lines.append(f"  {'':<22} corner orders read: {how}"
+                     + (f"; {d['n_mirrored_left_unusable']} still outside Configuration 1 "
+                        "(hexmap check says why)" if d["n_mirrored_left_unusable"] else ""))
     if d["n_duplicates"] and not r["merge_duplicates"] and not d["n_duplicates_left"]:
         lines.append(f"  {'duplicate points':<22} {d['n_duplicates']} found, all unreferenced "
                      "(removed with them)")

@@ -6,11 +6,14 @@ chosen by its flag; whatever is found but not repaired is counted in the report 
 
 - **unreferenced points** (no hexahedron or other cell uses them; they make a finite element
   system singular): removed, the other points renumbered in order, point data with them.
-- **mirrored hexahedra** (status inverted, ``signed_volume < 0``: the corners are a mirror
-  image of VTK's order, as scikit-fem's ``MeshHex`` numbers them): the two quadrilaterals
-  ``0123`` and ``4567`` are swapped (corner ``v`` takes corner ``MIRROR[v]``), which is VTK's
-  order for the same solid.  Cell arrays of 8 components per cell (``weights``) are
-  per-corner and permuted with the corners; every other cell array stays as it is.
+- **mirrored hexahedra** (status inverted, ``signed_volume < 0``): the corners are put in
+  VTK's order by the first of :data:`REORDERINGS` that makes the cell Configuration 1 —
+  ``"mirrored"`` swaps the quadrilaterals ``0123`` and ``4567`` (a mirror image of VTK's
+  order, as some exporters write), ``"scikit-fem"`` reads the corners in scikit-fem's
+  ``MeshHex`` order (``hexmap.Mesh(m.p.T, m.t.T)`` without
+  :func:`hexmap.io.from_skfem`); when neither gives Configuration 1, the mirror (which
+  always makes the volume positive).  Cell arrays of 8 components per cell (``weights``)
+  are per-corner and permuted with the corners; every other cell array stays as it is.
 - **duplicate points** (within ``tol.degenerate`` of the bounding-box diagonal, the test of
   ``check``, :meth:`Mesh.duplicate_points`): every group is merged into its lowest id (its
   coordinates and point data kept), cells renumbered; the merged-away points are removed.
@@ -26,10 +29,15 @@ import numpy as np
 
 from hexmap.tolerances import TOL
 
-__all__ = ["FixReport", "fix_mesh", "MIRROR"]
+__all__ = ["FixReport", "fix_mesh", "MIRROR", "REORDERINGS"]
 
 #: Corner ``v`` of a mirrored hexahedron's VTK order is its corner ``MIRROR[v]``.
 MIRROR = np.array([4, 5, 6, 7, 0, 1, 2, 3])
+#: (name, permutation): the corner orders an inverted cell is tried in, first to last
+#: (VTK corner ``v`` is the cell's corner ``perm[v]``; scikit-fem's from
+#: ``hexmap.io.adapters.SKFEM_TO_VTK``).
+REORDERINGS = (("mirrored", MIRROR),
+               ("scikit-fem", np.array([0, 3, 6, 2, 1, 5, 7, 4])))
 
 
 @dataclass
@@ -45,6 +53,10 @@ class FixReport:
         lower-numbered point.
     removed_unreferenced, reordered_mirrored, merged_duplicates : int
         Changed (0 where the repair was not asked for).
+    reorderings : dict of str -> int
+        How many mirrored cells each of :data:`REORDERINGS` fixed.
+    n_mirrored_left_unusable : int
+        Reordered cells that are still outside Configuration 1 (nonplanar, nonconvex, ...).
     n_collapsed_cells : int
         Cells that use one point twice after merging duplicates (degenerate).
     n_duplicates_left : int
@@ -66,6 +78,8 @@ class FixReport:
     merged_duplicates: int = 0
     n_collapsed_cells: int = 0
     n_duplicates_left: int = 0
+    reorderings: dict = field(default_factory=dict)
+    n_mirrored_left_unusable: int = 0
     unreferenced_ids: list = field(default_factory=list)
     mirrored_cells: list = field(default_factory=list)
     duplicate_ids: list = field(default_factory=list)
@@ -131,12 +145,19 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
                        duplicate_ids=dup[:max_listed].tolist())
     shape = mesh.structured_shape
     if mirrored and inverted.size:
-        cells[inverted] = cells[inverted][:, MIRROR]
-        for name, arr in cell_data.items():
-            if arr.ndim == 2 and arr.shape[1] == 8:       # per corner (weights)
-                arr = arr.copy()
-                arr[inverted] = arr[inverted][:, MIRROR]
-                cell_data[name] = arr
+        perms = _reorderings(points, cells[inverted], tol)
+        per_corner = [k for k, v in cell_data.items() if v.ndim == 2 and v.shape[1] == 8]
+        for name in per_corner:                          # per corner (weights)
+            cell_data[name] = cell_data[name].copy()
+        for k, (name, perm) in enumerate(REORDERINGS):
+            rows = inverted[perms == k]
+            report.reorderings[name] = int(rows.size)
+            cells[rows] = cells[rows][:, perm]
+            for array in per_corner:
+                cell_data[array][rows] = cell_data[array][rows][:, perm]
+        from hexmap.cell.geometry import CONFIG1
+        after = classify_blocks(points, cells[inverted], tol=tol, margins=False).status
+        report.n_mirrored_left_unusable = int(np.count_nonzero(after != CONFIG1))
         report.reordered_mirrored = int(inverted.size)
         shape = None                                     # no longer numbered as a grid
 
@@ -176,6 +197,23 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
                  structured_shape=shape, source=mesh.source, file_ids=mesh.file_ids,
                  other_file_ids=mesh.other_file_ids)
     return fixed, report
+
+
+def _reorderings(points, cells, tol):
+    """Per cell of ``cells`` (all inverted), the index into :data:`REORDERINGS` of the first
+    order that makes it Configuration 1, else 0 (the mirror)."""
+    from hexmap.cell.geometry import CONFIG1
+
+    from .check import classify_blocks
+    choice = np.full(len(cells), -1)
+    for k, (_, perm) in enumerate(REORDERINGS):
+        todo = np.flatnonzero(choice < 0)
+        if not todo.size:
+            break
+        status = classify_blocks(points, cells[todo][:, perm], tol=tol, margins=False).status
+        choice[todo[status == CONFIG1]] = k
+    choice[choice < 0] = 0
+    return choice
 
 
 def _left_duplicates(dup, dup_of, keep):

@@ -1,0 +1,164 @@
+"""``hexmap fix`` and ``hexmap.fix_mesh`` (issue 10): what ``check`` reports (unreferenced and
+duplicate points, mirrored cells) and how it is repaired, point and cell data following."""
+
+import json
+
+import meshio
+import numpy as np
+import pytest
+from mixed import mixed_blocks, to_pyvista
+
+import hexmap
+from hexmap.cli.main import main
+from hexmap.meshing.samples import box_grid, projective_grid
+
+
+def _gmsh_like(path, n_extra=24):
+    """A Gmsh export as it happens: geometry points no volume cell uses (24 of them) listed
+    with the mesh nodes; point data f = x + 2y + 3z."""
+    mesh, _ = projective_grid((3, 2, 2), seed=1)
+    rng = np.random.default_rng(3)
+    extra = rng.uniform(-1, 2, size=(n_extra, 3))
+    # interleave the extra points with the mesh nodes, as Gmsh's numbering does
+    order = rng.permutation(mesh.n_points + n_extra)
+    points = np.vstack([mesh.points, extra])[order]
+    new_id = np.empty(len(order), dtype=np.int64)
+    new_id[order] = np.arange(len(order))
+    cells = new_id[mesh.cells]
+    f = points @ [1.0, 2.0, 3.0]
+    meshio.write(str(path), meshio.Mesh(points, [("hexahedron", cells)], point_data={"f": f},
+                                        cell_data={"c": [np.arange(len(cells)) * 1.0]}),
+                 file_format="gmsh22", binary=True)    # meshio 5.3.5 ASCII + numpy 2: unreadable
+    return mesh
+
+
+def test_check_reports_unreferenced_and_duplicate_points(tmp_path, capsys):
+    """Regression: a Gmsh file with 24 unreferenced points made a scikit-fem solve singular
+    and check said nothing; duplicates are listed alongside."""
+    _gmsh_like(tmp_path / "g.msh")
+    main(["check", str(tmp_path / "g.msh"), "--json", "--no-quality"])
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_unreferenced_points"] == 24 and len(d["unreferenced_points"]) == 24
+    assert d["n_duplicate_points"] == 0
+    box = box_grid((2, 1, 1))
+    pts = np.vstack([box.points, box.points[[1, 4, 0]]])     # coincident copies
+    cells = box.cells.copy()
+    cells[1][cells[1] == 1] = 12                             # cell 1 uses the copies of
+    cells[1][cells[1] == 4] = 13                             # two points it shares
+    hexmap.write(tmp_path / "d.vtu", hexmap.Mesh(pts, cells))
+    main(["check", str(tmp_path / "d.vtu"), "--json", "--no-quality"])
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_duplicate_points"] == 3 and not d["ok"]
+    assert d["duplicate_points"] == {"ids": [12, 13, 14], "of": [1, 4, 0]}
+    assert d["unreferenced_points"] == [14]                  # the copy of point 0
+    main(["check", str(tmp_path / "d.vtu"), "--no-quality"])
+    text = capsys.readouterr().out
+    assert "duplicate points: 3, unreferenced: 1" in text
+    assert "removes the 1 unreferenced points" in text and "merges the 3 duplicate" in text
+
+
+def test_fix_removes_unreferenced_points(tmp_path, capsys):
+    original = _gmsh_like(tmp_path / "g.msh")
+    assert main(["fix", str(tmp_path / "g.msh"), "-o", str(tmp_path / "f.msh"), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_unreferenced"] == 24 and d["removed_unreferenced"] == 24
+    assert d["n_points_after"] == original.n_points and d["n_mirrored"] == 0
+    main(["check", str(tmp_path / "f.msh"), "--json", "--no-quality"])
+    c = json.loads(capsys.readouterr().out)
+    assert c["n_unreferenced_points"] == 0 and c["ok"]
+    fixed = hexmap.read(tmp_path / "f.msh")
+    np.testing.assert_allclose(fixed.point_data["f"], fixed.points @ [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(fixed.cell_data["c"], np.arange(fixed.n_cells))
+    np.testing.assert_allclose(fixed.corners, original.corners)   # same cells, same order
+
+
+def test_fix_reorders_scikit_fem_order(tmp_path, capsys):
+    """Regression: ``hexmap.Mesh(m.p.T, m.t.T)`` of a scikit-fem mesh is inverted; fix puts
+    it in VTK order, point data following, and check then passes Configuration 1."""
+    skfem = pytest.importorskip("skfem")
+    m = skfem.MeshHex.init_tensor(np.linspace(0, 1, 3), np.linspace(0, 2, 3), [0, 0.5, 1.0])
+    u = m.p[0] ** 2 + m.p[2]                                  # a nodal solution
+    raw = hexmap.Mesh(m.p.T, m.t.T, point_data={"u": u},
+                      cell_data={"k": np.arange(m.t.shape[1])})
+    hexmap.write(tmp_path / "s.vtu", raw)
+    assert main(["check", str(tmp_path / "s.vtu"), "--no-quality", "--quiet"]) == 1
+    capsys.readouterr()
+    assert main(["fix", str(tmp_path / "s.vtu"), "-o", str(tmp_path / "f.vtu")]) == 0
+    text = capsys.readouterr().out
+    assert f"mirrored cells         {raw.n_cells} found, {raw.n_cells} reordered" in text
+    assert main(["check", str(tmp_path / "f.vtu"), "--json", "--no-quality"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_config1_cells"] == raw.n_cells and d["n_inverted_cells"] == 0
+    fixed = hexmap.read(tmp_path / "f.vtu")
+    np.testing.assert_array_equal(fixed.cells, hexmap.io.from_skfem(m).cells)
+    np.testing.assert_allclose(fixed.point_data["u"], u)
+    np.testing.assert_array_equal(fixed.cell_data["k"], np.arange(raw.n_cells))
+
+
+def test_fix_mirrors_cells_and_their_corner_arrays():
+    box = box_grid((2, 2, 1))
+    cells = box.cells.copy()
+    cells[[1, 2]] = cells[[1, 2]][:, [4, 5, 6, 7, 0, 1, 2, 3]]
+    w = np.tile(np.arange(8.0), (4, 1))
+    mesh = hexmap.Mesh(box.points, cells, cell_data={"weights": w, "c": np.arange(4.0)})
+    fixed, report = hexmap.fix_mesh(mesh)
+    assert report.reordered_mirrored == 2 and report.reorderings["mirrored"] == 2
+    np.testing.assert_array_equal(fixed.cells, box.cells)
+    np.testing.assert_array_equal(fixed.cell_data["weights"][1], [4, 5, 6, 7, 0, 1, 2, 3])
+    np.testing.assert_array_equal(fixed.cell_data["weights"][0], np.arange(8))
+    np.testing.assert_array_equal(fixed.cell_data["c"], np.arange(4.0))
+    assert hexmap.check_mesh(fixed, quality=False).ok
+    kept, report = hexmap.fix_mesh(mesh, mirrored=False)
+    assert report.n_mirrored == 2 and report.reordered_mirrored == 0
+    np.testing.assert_array_equal(kept.cells, cells)
+
+
+def test_fix_merges_duplicates_only_when_asked(tmp_path, capsys):
+    box = box_grid((2, 1, 1))
+    n = box.n_points
+    pts = np.vstack([box.points, box.points[[1, 4]]])        # copies of two shared points
+    cells = box.cells.copy()
+    cells[1][cells[1] == 1] = n                              # cell 1 uses the copies:
+    cells[1][cells[1] == 4] = n + 1                          # the two cells are not connected
+    f = pts[:, 0] * 10
+    hexmap.write(tmp_path / "d.vtu", hexmap.Mesh(pts, cells, point_data={"f": f}))
+    main(["fix", str(tmp_path / "d.vtu"), "-o", str(tmp_path / "a.vtu"), "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert d["n_duplicates"] == 2 and d["merged_duplicates"] == 0 and d["n_duplicates_left"] == 2
+    assert not d["changed"] and hexmap.read(tmp_path / "a.vtu").n_points == n + 2
+    main(["fix", str(tmp_path / "d.vtu"), "-o", str(tmp_path / "b.vtu"), "--merge-duplicates"])
+    assert "2 found, 2 merged" in capsys.readouterr().out
+    merged = hexmap.read(tmp_path / "b.vtu")
+    assert merged.n_points == n
+    np.testing.assert_array_equal(merged.cells, box.cells)
+    np.testing.assert_allclose(merged.point_data["f"], merged.points[:, 0] * 10)
+    main(["check", str(tmp_path / "b.vtu"), "--json", "--no-quality"])
+    c = json.loads(capsys.readouterr().out)
+    assert c["n_duplicate_points"] == 0 and c["n_interior_faces"] == 1
+
+
+def test_fix_keeps_other_cells_and_file_ids(tmp_path, capsys):
+    points, blocks = mixed_blocks()
+    points = np.vstack([points, [[9.0, 9.0, 9.0]]])          # one unreferenced point
+    n = sum(len(c) for _, c in blocks)
+    grid = to_pyvista(points, blocks, {"tag": np.arange(n)})
+    grid.point_data["f"] = points[:, 2]
+    grid.save(str(tmp_path / "m.vtu"))
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.vtu"), "-q"]) == 0
+    import pyvista as pv
+    out = pv.read(str(tmp_path / "f.vtu"))
+    np.testing.assert_array_equal(out.celltypes, grid.celltypes)
+    np.testing.assert_array_equal(out.cell_data["tag"][out.celltypes == 12],
+                                  np.flatnonzero(grid.celltypes == 12))
+    assert out.n_points == grid.n_points - 1
+    np.testing.assert_allclose(out.point_data["f"], out.points[:, 2])
+    for i in range(n):                                       # same cells, corner for corner
+        np.testing.assert_allclose(out.get_cell(i).points, grid.get_cell(i).points)
+
+
+def test_fix_refuses_its_input_and_unknown_formats(tmp_path, capsys):
+    hexmap.write(tmp_path / "m.vtu", box_grid((1, 1, 1)))
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "m.vtu")]) == 2
+    assert "input" in capsys.readouterr().err
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "m.xyz")]) == 2
+    assert "unknown output format" in capsys.readouterr().err
