@@ -193,3 +193,26 @@ def test_translation_helpers():
         hexmap.Mesh(mesh.points, mesh.cells, file_ids=[2, 2])
     plain = hexmap.Mesh(mesh.points, mesh.cells)
     assert not plain.renumbered and plain.file_cell_ids([1, -1]).tolist() == [1, -1]
+
+
+def test_writers_that_cannot_keep_mixed_cells(tmp_path):
+    """Regressions found with the corpus: meshio's Tecplot writer stored tetrahedra and wedges
+    as degenerate bricks (read back as hexahedra, silently), MED refused interleaved cell
+    types, and meshio's AVS-UCD reader failed on mixed files with cell data."""
+    points, blocks = mixed_blocks()
+    n = sum(len(c) for _, c in blocks)
+    to_pyvista(points, blocks, {"tag": np.arange(n) * 1.0}).save(str(tmp_path / "m.vtu"))
+    mesh = hexmap.read(tmp_path / "m.vtu")
+    with pytest.raises(hexmap.errors.MeshFormatError, match="tecplot writer .* cannot store"):
+        hexmap.write(tmp_path / "m.dat", mesh)
+    hexmap.write(tmp_path / "m.dat", mesh, other_cells="drop")
+    assert hexmap.read(tmp_path / "m.dat").n_cells == mesh.n_cells
+    hexmap.write(tmp_path / "m.avs", mesh)
+    back = hexmap.read(tmp_path / "m.avs")
+    np.testing.assert_array_equal(back.file_ids, mesh.file_ids)
+    np.testing.assert_array_equal(back.cell_data["tag"], mesh.file_ids)
+    pytest.importorskip("h5py")
+    hexmap.write(tmp_path / "m.med", mesh)                 # one block per type
+    back = hexmap.read(tmp_path / "m.med")
+    assert back.other_cell_counts == mesh.other_cell_counts
+    np.testing.assert_allclose(np.sort(back.cell_data["tag"]), np.sort(mesh.cell_data["tag"]))

@@ -21,7 +21,11 @@ Gmsh: MSH 4.1 and 2.2 are read; MSH 2.2 is written (meshio writes 4.1 with sever
 types only given Gmsh entity data), binary by default.  meshio 5.3.5 writes ASCII Gmsh data
 sections as ``np.float64(...)`` text under numpy 2, which :func:`write_meshio` repairs
 before the file is published, and its MSH 2.2 reader splits cell data of mixed meshes at
-the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading.  Reading adds
+the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading (as
+:func:`_avsucd_cell_data_fix` does for AVS-UCD, whose reader fails on them).
+
+Cells are written in the file's order (``Mesh.file_ids``), so a round trip keeps every
+cell's id, except in MED, SU2 and MDPA, which store one block per cell type.  Reading adds
 ``gmsh:physical`` / ``gmsh:geometrical`` cell data (and ``gmsh:dim_tags`` point data for 4.1).
 XDMF is written with its data inline (XML), as one file.
 """
@@ -58,7 +62,7 @@ _NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
 _UNWRITABLE = {"xdmf": {"vertex"}, "mdpa": {"pyramid"}}
 #: formats that store cells by type: one block per type (two blocks of one type fail or
 #: come back corrupt), so the written file's cell ids follow that grouping.
-_BY_TYPE = {"med", "su2", "avsucd", "mdpa"}
+_BY_TYPE = {"med", "su2", "mdpa"}
 
 
 def _writable_types(fmt):
@@ -87,6 +91,33 @@ def _gmsh22_cell_data_fix():
         yield
     finally:
         _gmsh22.cell_data_from_raw = original
+
+
+@contextlib.contextmanager
+def _avsucd_cell_data_fix():
+    """meshio 5.3.5's AVS-UCD reader splits cell data with ``len(c[1])`` of a ``CellBlock``
+    (a TypeError once a file has two cell blocks and cell data); read with the blocks'
+    lengths instead."""
+    from meshio import Mesh as MeshioMesh
+    from meshio.avsucd import _avsucd
+    original = _avsucd.read_buffer
+
+    def fixed(f):
+        num_nodes, num_cells, num_node_data, num_cell_data, _ = np.genfromtxt(
+            f, max_rows=1, dtype=int, comments="#")
+        point_ids, points = _avsucd._read_nodes(f, num_nodes)
+        cell_ids, cells, cell_data = _avsucd._read_cells(f, num_cells, point_ids)
+        point_data = _avsucd._read_data(f, num_nodes, point_ids) if num_node_data else {}
+        if num_cell_data:
+            cuts = np.cumsum([len(c.data) for c in cells[:-1]])
+            for k, v in _avsucd._read_data(f, num_cells, cell_ids).items():
+                cell_data[k] = np.split(v, cuts)
+        return MeshioMesh(points, cells, point_data=point_data, cell_data=cell_data)
+    _avsucd.read_buffer = fixed
+    try:
+        yield
+    finally:
+        _avsucd.read_buffer = original
 
 
 def _require(path, module):
@@ -125,7 +156,8 @@ def _guarded(path, action):
 def _meshio_read(path, fmt):
     """Run in the isolated child: ``meshio.read`` with its exits and errors contained."""
     import meshio
-    fix = _gmsh22_cell_data_fix() if fmt == "gmsh" else contextlib.nullcontext()
+    fix = {"gmsh": _gmsh22_cell_data_fix, "avsucd": _avsucd_cell_data_fix}.get(
+        fmt, contextlib.nullcontext)()
     try:
         with _guarded(path, "read"), fix:
             return meshio.read(str(path), file_format=fmt)

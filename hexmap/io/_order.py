@@ -12,7 +12,7 @@ def written_blocks(mesh, other_cells="keep", by_type=False):
     With ``other_cells="drop"`` only the hexahedra are written, in file order.  A mesh
     numbered as hexmap numbers new meshes (hexahedra first) gives the blocks as they are.
     ``by_type=True``: one block per cell type (in the order types first appear, each in
-    ascending file id), for formats that store cells by type (MED, SU2, AVS-UCD, MDPA): the
+    ascending file id), for formats that store cells by type (MED, SU2, MDPA): the
     file ids of the written file then follow that grouping.
     """
     blocks = [("hexahedron", mesh.cells, mesh.file_ids, True)]
