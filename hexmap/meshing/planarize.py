@@ -99,6 +99,7 @@ class PlanarizeResult:
         ``{"face", "points", "cells", "warp", "why"}`` for every face above ``target``.
     failed_cells : list of dict
         ``{"cell", "status", "why"}`` for every hexahedron not in Configuration 1.
+        In both, cells are named by the file's ids (``mesh.file_ids``), as ParaView does.
     stop_reason : str
         Why the iterations ended ("converged", "iteration limit (N) reached", ...).
     history : list of dict
@@ -350,7 +351,7 @@ def _lattice_points(mesh):
     return lat.points
 
 
-def _why_face(fid, faces, fixed, held, inverted, stop):
+def _why_face(fid, faces, fixed, held, inverted, stop, file_ids):
     pts = faces.faces[fid]
     cs = [int(c) for c in faces.face_cells[fid] if c >= 0]
     if np.all(fixed[pts]):
@@ -358,7 +359,7 @@ def _why_face(fid, faces, fixed, held, inverted, stop):
                 "unpin some of them, or use --split")
     bad = [c for c in cs if inverted[c]]
     if bad:
-        return f"it belongs to cell {bad[0]}, inverted or degenerate in the input"
+        return f"it belongs to cell {file_ids[bad[0]]}, inverted or degenerate in the input"
     if np.any(held[pts]):
         return ("corners held in place so that a neighbouring cell stays strictly convex; "
                 "use --split")
@@ -377,10 +378,11 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
     over = np.flatnonzero(~(warp1 <= target))
     for fid in over[np.argsort(-np.nan_to_num(warp1[over], nan=np.inf), kind="stable")]:
         failed_faces.append({"face": int(fid), "points": fq[fid].tolist(),
-                             "cells": [int(c) for c in faces.face_cells[fid] if c >= 0],
+                             "cells": [int(mesh.file_ids[c]) for c in faces.face_cells[fid]
+                                       if c >= 0],
                              "warp": float(warp1[fid]),
                              "why": _why_face(fid, faces, fixed, held, inverted,
-                                             stop)})
+                                             stop, mesh.file_ids)})
     failed_cells = []
     for c in np.flatnonzero(cls1.status != CONFIG1):
         why = STATUS_NAMES[int(cls1.status[c])]
@@ -389,7 +391,7 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
         elif cls1.status[c] == 1:
             f = int(np.nanargmax(cls1.warp_rel[c]))
             why += f" (face {ref.FACE_NAMES[f]} relative warp {cls1.warp_rel[c, f]:.3g})"
-        failed_cells.append({"cell": int(c), "status": STATUS_NAMES[int(cls1.status[c])],
+        failed_cells.append({"cell": int(mesh.file_ids[c]), "status": STATUS_NAMES[int(cls1.status[c])],
                              "why": why})
     moved = np.linalg.norm(x - mesh.points, axis=1)
     point_data = dict(mesh.point_data)
