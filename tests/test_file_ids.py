@@ -216,3 +216,20 @@ def test_writers_that_cannot_keep_mixed_cells(tmp_path):
     back = hexmap.read(tmp_path / "m.med")
     assert back.other_cell_counts == mesh.other_cell_counts
     np.testing.assert_allclose(np.sort(back.cell_data["tag"]), np.sort(mesh.cell_data["tag"]))
+
+
+def test_dask_runs_write_file_ids(tmp_path):
+    pytest.importorskip("dask")
+    points, blocks = mixed_blocks()
+    path = tmp_path / "m.vtu"
+    grid = to_pyvista(points, blocks)
+    grid.point_data["f"] = points[:, 0]
+    grid.save(str(path))
+    pts = hex_centroids(hexmap.read(path))
+    np.save(tmp_path / "p.npy", pts)
+    want = vtk_containing_cells(grid, pts)
+    for verb in ("locate", "transfer"):
+        out = tmp_path / f"{verb}.npy"
+        assert main([verb, str(path), str(tmp_path / "p.npy"), "-o", str(out), "-q",
+                     "--dask", "threads", "--chunk-size", "5"]) == 0
+        np.testing.assert_array_equal(np.load(out)["cell_id"], want, err_msg=verb)
