@@ -218,7 +218,8 @@ class CheckReport:
         part = np.argpartition(key, k - 1)[:k]
         part = part[np.argsort(key[part], kind="stable")]
         ids = finite[part]
-        return [{"cell": int(self.file_ids[i]), "value": float(v[i]), "status": STATUS_NAMES[int(self.status[i])],
+        return [{"cell": int(self.file_ids[i]), "value": float(v[i]),
+                 "status": STATUS_NAMES[int(self.status[i])],
                  "reason": self.reason(int(i))} for i in ids]
 
     def to_dict(self, max_listed=100, n_worst=10):

@@ -391,7 +391,8 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
         elif cls1.status[c] == 1:
             f = int(np.nanargmax(cls1.warp_rel[c]))
             why += f" (face {ref.FACE_NAMES[f]} relative warp {cls1.warp_rel[c, f]:.3g})"
-        failed_cells.append({"cell": int(mesh.file_ids[c]), "status": STATUS_NAMES[int(cls1.status[c])],
+        failed_cells.append({"cell": int(mesh.file_ids[c]),
+                             "status": STATUS_NAMES[int(cls1.status[c])],
                              "why": why})
     moved = np.linalg.norm(x - mesh.points, axis=1)
     point_data = dict(mesh.point_data)
