@@ -26,9 +26,7 @@ def add_arguments(parser):
 
 
 def _id_range(mesh):
-    ids = mesh.file_ids
-    return f"0..{mesh.n_cells - 1}" if not mesh.renumbered else \
-        f"{ids.min()}..{ids.max()}, not every one"
+    return f"{mesh.file_ids.min()}..{mesh.file_ids.max()}, not every one"
 
 
 def run(args):
@@ -48,6 +46,10 @@ def run(args):
             rows = None
             if cell_ids is not None and len(cell_ids):
                 rows = space.mesh.hex_index(cell_ids)      # cell_id: the file's ids
+                if ((rows < -1).any() or cell_ids.min() < -1) and not space.mesh.renumbered:
+                    raise InvalidArgumentError(
+                        f"{args.params}: cell_id must lie in -1..{space.n_cells - 1}; got "
+                        f"{cell_ids.min()}..{cell_ids.max()}.")
                 if (rows < -1).any() or cell_ids.min() < -1:
                     first = int(cell_ids[np.flatnonzero((rows < -1) | (cell_ids < -1))[0]])
                     raise InvalidArgumentError(
