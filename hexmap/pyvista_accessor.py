@@ -81,7 +81,8 @@ class HexmapAccessor:
 
     def locate(self, points, outside="none"):
         """Exact point location: a ``pyvista.PolyData`` of ``points`` ((k, 3) or a dataset)
-        with point data ``cell_id`` (-1 outside), ``stu`` (the cell's own coordinates:
+        with point data ``cell_id`` (the dataset's cell id, as ``find_containing_cell``
+        gives it; -1 outside), ``stu`` (the cell's own coordinates:
         trilinear for linear cells, birational for Bézier cells) and ``valid`` (1 inside);
         ``distance`` too with ``outside="nearest"``."""
         pv = _pyvista()
@@ -91,7 +92,8 @@ class HexmapAccessor:
         coords = "trilinear" if weights is None else "birational"
         res = Locator(mesh, weights=weights).locate(pts, coords=coords, outside=outside)
         out = pv.PolyData(pts)
-        arrays = {"cell_id": res.cell_ids, filters.STU_NAME: res.stu,
+        arrays = {"cell_id": mesh.file_cell_ids(res.cell_ids),    # the dataset's cell ids
+                  filters.STU_NAME: res.stu,
                   "valid": np.asarray(res.inside, dtype=np.uint8)}
         if outside == "nearest":
             arrays["distance"] = res.distance

@@ -233,3 +233,19 @@ def test_dask_runs_write_file_ids(tmp_path):
         assert main([verb, str(path), str(tmp_path / "p.npy"), "-o", str(out), "-q",
                      "--dask", "threads", "--chunk-size", "5"]) == 0
         np.testing.assert_array_equal(np.load(out)["cell_id"], want, err_msg=verb)
+
+
+def test_pyvista_accessor_and_probe_give_dataset_cell_ids():
+    pytest.importorskip("pyvista")
+    import hexmap.pyvista_accessor  # noqa: F401  (registers dataset.hexmap)
+    from hexmap.paraview import filters
+    points, blocks = mixed_blocks()
+    grid = to_pyvista(points, blocks)
+    grid.point_data["f"] = points[:, 1]
+    mesh = hexmap.io.from_pyvista(grid)
+    pts = hex_centroids(mesh)
+    want = vtk_containing_cells(grid, pts)
+    import pyvista as pv
+    probed = filters.probe_grid(grid, pv.PolyData(pts))
+    np.testing.assert_array_equal(pv.wrap(probed).point_data["cell_id"], want)
+    np.testing.assert_array_equal(grid.hexmap.locate(pts).point_data["cell_id"], want)

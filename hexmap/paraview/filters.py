@@ -29,7 +29,7 @@ from hexmap.io.vtkgrid import (
 from hexmap.mesh.assign import STRATEGIES, THEOREMS, assign_weights
 from hexmap.mesh.check import check_mesh
 from hexmap.query.locator import Locator
-from hexmap.query.transfer import VALID_NAME, sample
+from hexmap.query.transfer import CELL_ID_NAME, VALID_NAME, sample
 
 #: The per-point array of reference coordinates the probe adds (3 components s, t, u).
 STU_NAME = "stu"
@@ -205,14 +205,15 @@ def probe_grid(source_data, probe, outside="none", source=None):
     -------
     vtkDataSet
         A copy of ``probe`` (same type) with point data: every point and cell array of the
-        source (float64, NaN outside), ``valid`` (uint8, 1 inside), ``cell_id`` (int64, -1
-        outside) and ``stu`` (3 components: the reference coordinates in the cell).
+        source (float64, NaN outside), ``valid`` (uint8, 1 inside), ``cell_id`` (int64, the
+        source's cell id, other cells counted, as ParaView numbers them; -1 outside) and ``stu`` (3 components: the reference coordinates in the cell).
     """
     mesh, weights = grid_to_mesh(source_data, source)
     coords = "trilinear" if weights is None else "birational"
     pts = dataset_points(probe)
     loc = Locator(mesh, weights=weights)
     result = sample(mesh, pts, coords=coords, outside=outside, locator=loc)
+    result[CELL_ID_NAME] = mesh.file_cell_ids(result[CELL_ID_NAME])   # the source's own ids
     _, stu = loc.locate(pts, coords=coords, outside=outside)
     out = _copy(probe)
     pd = out.GetPointData()
