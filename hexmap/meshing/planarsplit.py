@@ -15,7 +15,7 @@ split and is reported in ``skipped_cells`` (its tetrahedra would overlap their n
 Point data: every new point is an average of input points (face diagonals need none), and
 its data is the same average, so affine fields are reproduced exactly; arrays come back as
 float64.  Cell data: each output cell carries its input cell's values; ``source_cell`` says
-which one.  Non-hexahedral cells are kept unchanged (their points keep their ids).
+which one (its id in the input file, ``Mesh.file_ids``, as ParaView numbers it).  Non-hexahedral cells are kept unchanged (their points keep their ids).
 """
 
 from typing import NamedTuple
@@ -106,7 +106,7 @@ def split_to_planar(mesh):
                               for j in range(0, cols.shape[1], 3)], axis=1)[:, :k]
         point_data[name] = out.reshape((len(new_points),) + a.shape[1:])
     cell_data = {name: np.asarray(arr)[parent] for name, arr in mesh.cell_data.items()}
-    cell_data["source_cell"] = parent.astype(np.int64)
+    cell_data["source_cell"] = mesh.file_ids[parent].astype(np.int64)   # the input file's id
     out = Mesh(new_points, hexes, point_data=point_data, cell_data=cell_data,
                other_cells=mesh.other_cells, source=mesh.source)
     return SplitResult(out, n, int(hexes.shape[0]), np.flatnonzero(~ok))
