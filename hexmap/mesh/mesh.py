@@ -112,10 +112,12 @@ class Mesh:
             raise InvalidMeshError(f"{where}`other_file_ids` must hold one id per cell of each "
                                    "`other_cells` block.")
         every = np.concatenate([file_ids, *other_file_ids])
-        if every.size and (every.min() < 0 or np.unique(every).size != every.size):
+        # increasing (hexmap's own numbering, or hexahedra only): distinct without a sort
+        if every.size and (every.min() < 0 or not (np.diff(every) > 0).all()
+                           and np.unique(every).size != every.size):
             raise InvalidMeshError(f"{where}cell file ids must be distinct and >= 0; got "
-                                   f"{every.size - np.unique(every).size} repeated or negative "
-                                   "ones.")
+                                   f"{every.size - np.unique(every).size} repeated or "
+                                   f"{int((every < 0).sum())} negative ones.")
         self.file_ids = file_ids
         self.other_file_ids = other_file_ids
 
