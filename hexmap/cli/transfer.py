@@ -119,6 +119,7 @@ def run(args):
         counts["assigned"] += int((cid >= 0).sum())
         if suspect is not None:
             counts["suspect"] += int(suspect[cid[cid >= 0]].sum())
+        result[CELL_ID_NAME] = source.file_cell_ids(cid)    # written: the file's cell ids
         return result
 
     try:
@@ -182,7 +183,7 @@ def run_dask(args):
 
     from . import _dask
     from ._common import tolerances, weights_option
-    from .locate import _dask_outside
+    from .locate import _dask_outside, file_cell_ids
     _dask.check_paths(args.target, args.output)
     _dask_outside(args)
     t0 = time.perf_counter()
@@ -195,6 +196,7 @@ def run_dask(args):
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=args.coords, outside=args.outside, weights=weights,
                           tol=tolerances(args), strict=args.strict)
+    fields[CELL_ID_NAME] = file_cell_ids(source, fields[CELL_ID_NAME])
     with _dask.scheduler(args.dask):
         written = _dask.write(args.output, _dask.columns(points, fields),
                               protect=(args.source, args.target))

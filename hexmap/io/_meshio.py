@@ -21,7 +21,11 @@ Gmsh: MSH 4.1 and 2.2 are read; MSH 2.2 is written (meshio writes 4.1 with sever
 types only given Gmsh entity data), binary by default.  meshio 5.3.5 writes ASCII Gmsh data
 sections as ``np.float64(...)`` text under numpy 2, which :func:`write_meshio` repairs
 before the file is published, and its MSH 2.2 reader splits cell data of mixed meshes at
-the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading.  Reading adds
+the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading (as
+:func:`_avsucd_cell_data_fix` does for AVS-UCD, whose reader fails on them).
+
+Cells are written in the file's order (``Mesh.file_ids``), so a round trip keeps every
+cell's id, except in MED, SU2 and MDPA, which store one block per cell type.  Reading adds
 ``gmsh:physical`` / ``gmsh:geometrical`` cell data (and ``gmsh:dim_tags`` point data for 4.1).
 XDMF is written with its data inline (XML), as one file.
 """
@@ -55,7 +59,10 @@ FORMATS = {
 READ_ONLY = (".bdf", ".nas", ".fem", ".cgns", ".ugrid", ".h5m")
 _NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
 #: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
-_UNWRITABLE = {"xdmf": {"vertex"}}
+_UNWRITABLE = {"xdmf": {"vertex"}, "mdpa": {"pyramid"}}
+#: formats that store cells by type: one block per type (two blocks of one type fail or
+#: come back corrupt), so the written file's cell ids follow that grouping.
+_BY_TYPE = {"med", "su2", "mdpa"}
 
 
 def _writable_types(fmt):
@@ -63,6 +70,8 @@ def _writable_types(fmt):
     if fmt == "abaqus":
         from meshio.abaqus._abaqus import meshio_to_abaqus_type
         return set(meshio_to_abaqus_type)
+    if fmt == "tecplot":     # one zone type per file: meshio would write tetrahedra, wedges,
+        return set()         # ... as degenerate bricks, read back as hexahedra
     return None
 
 
@@ -82,6 +91,33 @@ def _gmsh22_cell_data_fix():
         yield
     finally:
         _gmsh22.cell_data_from_raw = original
+
+
+@contextlib.contextmanager
+def _avsucd_cell_data_fix():
+    """meshio 5.3.5's AVS-UCD reader splits cell data with ``len(c[1])`` of a ``CellBlock``
+    (a TypeError once a file has two cell blocks and cell data); read with the blocks'
+    lengths instead."""
+    from meshio import Mesh as MeshioMesh
+    from meshio.avsucd import _avsucd
+    original = _avsucd.read_buffer
+
+    def fixed(f):
+        num_nodes, num_cells, num_node_data, num_cell_data, _ = np.genfromtxt(
+            f, max_rows=1, dtype=int, comments="#")
+        point_ids, points = _avsucd._read_nodes(f, num_nodes)
+        cell_ids, cells, cell_data = _avsucd._read_cells(f, num_cells, point_ids)
+        point_data = _avsucd._read_data(f, num_nodes, point_ids) if num_node_data else {}
+        if num_cell_data:
+            cuts = np.cumsum([len(c.data) for c in cells[:-1]])
+            for k, v in _avsucd._read_data(f, num_cells, cell_ids).items():
+                cell_data[k] = np.split(v, cuts)
+        return MeshioMesh(points, cells, point_data=point_data, cell_data=cell_data)
+    _avsucd.read_buffer = fixed
+    try:
+        yield
+    finally:
+        _avsucd.read_buffer = original
 
 
 def _require(path, module):
@@ -120,7 +156,8 @@ def _guarded(path, action):
 def _meshio_read(path, fmt):
     """Run in the isolated child: ``meshio.read`` with its exits and errors contained."""
     import meshio
-    fix = _gmsh22_cell_data_fix() if fmt == "gmsh" else contextlib.nullcontext()
+    fix = {"gmsh": _gmsh22_cell_data_fix, "avsucd": _avsucd_cell_data_fix}.get(
+        fmt, contextlib.nullcontext)()
     try:
         with _guarded(path, "read"), fix:
             return meshio.read(str(path), file_format=fmt)
@@ -192,8 +229,14 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells.")
     cells = np.concatenate([m.cells[i].data for i in hex_blocks]).astype(np.int64)
-    other = [(c.type, np.asarray(c.data, dtype=np.int64)) for i, c in enumerate(m.cells)
-             if i not in hex_blocks and len(c.data)] if keep_other else []
+    # the file's cell ids: positions in the concatenation of every block, in file order
+    # (what ParaView shows after reading through meshio or VTK)
+    starts = np.concatenate([[0], np.cumsum([len(c.data) for c in m.cells])])
+    file_ids = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in hex_blocks])
+    kept = [i for i, c in enumerate(m.cells) if i not in hex_blocks and len(c.data)] \
+        if keep_other else []
+    other = [(m.cells[i].type, np.asarray(m.cells[i].data, dtype=np.int64)) for i in kept]
+    other_ids = [np.arange(starts[i], starts[i + 1]) for i in kept]
     for name, block in other:
         if block.size and (block.min() < 0 or block.max() >= len(points)):
             raise InvalidMeshError(f"{path}: {name} cells reference point indices outside "
@@ -206,22 +249,20 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
     point_data = {k: np.asarray(v) for k, v in m.point_data.items()
                   if np.asarray(v).dtype.kind in "biuf"}
     return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source)
+                source=source, file_ids=file_ids, other_file_ids=other_ids)
 
 
-def mesh_to_meshio(mesh, other_cells="keep"):
-    """A ``meshio.Mesh`` of ``mesh``: hexahedra first, then its other cells (``"keep"``);
-    cell-data rows of other cells are NaN (floats) or 0; boolean point data as uint8."""
+def mesh_to_meshio(mesh, other_cells="keep", by_type=False):
+    """A ``meshio.Mesh`` of ``mesh``: its hexahedra and (``"keep"``) other cells in the file's
+    order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
+    consecutive cells of one type; cell-data rows of other cells are NaN (floats) or 0;
+    boolean point data as uint8."""
     import meshio
-    blocks = [("hexahedron", mesh.cells)]
-    if other_cells == "keep":
-        blocks += [(t, c) for t, c in mesh.other_cells if len(c)]
-    cell_data = {}
-    for name, arr in mesh.cell_data.items():
-        arr = np.asarray(arr)
-        fill = np.nan if arr.dtype.kind == "f" else 0
-        cell_data[name] = [arr] + [np.full((len(c),) + arr.shape[1:], fill, dtype=arr.dtype)
-                                   for _, c in blocks[1:]]
+
+    from ._order import block_cell_data, written_blocks
+    written = written_blocks(mesh, other_cells, by_type=by_type)
+    blocks = [(t, c) for t, c, _ in written]
+    cell_data = {name: block_cell_data(arr, written) for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
                       else np.asarray(v)) for k, v in mesh.point_data.items()}
     return meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
@@ -244,7 +285,7 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
         if bad:
             raise MeshFormatError(f"{path}: the {fmt} writer (meshio) cannot store {', '.join(bad)} "
                                   "cells; pass other_cells='drop' or write .vtu.")
-    m = mesh_to_meshio(mesh, other_cells)
+    m = mesh_to_meshio(mesh, other_cells, by_type=fmt in _BY_TYPE)
     kwargs = {}
     if fmt == "gmsh":
         # MSH 2.2: meshio 5.3.5 writes MSH 4.1 with several cell types only given Gmsh

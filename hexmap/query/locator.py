@@ -238,6 +238,7 @@ class Locator:
         self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
                                                   .reshape(-1, 8)), dtype=np.int64)
         self.maps = BirationalMaps(corners, weights, tol=tol, fallback=not strict,
+                                   cell_ids=getattr(mesh, "file_ids", None),
                                    _compiled=_compiled)
         self.exact = self.maps.exact
         self.strict = bool(strict)

@@ -77,7 +77,7 @@ def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
                 from hexmap.errors import NotBirationalError
                 raise NotBirationalError(
                     f"{mesh.source or 'the mesh'}: {bad.size} of {mesh.n_cells} cell(s) are "
-                    f"outside Configurations 1 and 2 (first: cell {bad[0]}: "
+                    f"outside Configurations 1 and 2 (first: cell {mesh.file_ids[bad[0]]}: "
                     f"{cls.reason(bad[0])}); neither Theorem 2 nor 3 gives birational weights "
                     "there. Run `hexmap check`.")
             weights[none] = 1.0                             # the trilinear fallback
