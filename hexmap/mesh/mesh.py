@@ -41,10 +41,17 @@ class Mesh:
         The file's ids of the cells of each ``other_cells`` block (default: numbered after
         the hexahedra, ``n, n+1, ...``).  Writers put every cell back in this order, so a
         read-write round trip keeps the file's cell ids.
+    rational_weights : (n, 8) float, optional
+        The cells' own corner weights when they are rational Bézier hexahedra (VTK type 79,
+        as :func:`hexmap.read` / :func:`hexmap.read_bezier` read them); None (default) for
+        ordinary linear hexahedra (VTK type 12, every other mesh file).  It decides what
+        the source's point data mean between the corners (:attr:`cell_kind`): what
+        :func:`hexmap.sample` interpolates by default.  Kept by :meth:`copy`.
     """
 
     def __init__(self, points, cells, point_data=None, cell_data=None, other_cells=None,
-                 structured_shape=None, source=None, file_ids=None, other_file_ids=None):
+                 structured_shape=None, source=None, file_ids=None, other_file_ids=None,
+                 rational_weights=None):
         where = f"{source}: " if source else ""
         points = np.asarray(points)
         cells = np.asarray(cells)
@@ -90,6 +97,12 @@ class Mesh:
         self.structured_shape = structured_shape
         self.source = source
         self._set_file_ids(file_ids, other_file_ids, where)
+        if rational_weights is not None:
+            rational_weights = np.ascontiguousarray(rational_weights, dtype=np.float64)
+            if rational_weights.shape != (self.n_cells, 8):
+                raise InvalidMeshError(f"{where}`rational_weights` must have shape "
+                                       f"({self.n_cells}, 8); got {rational_weights.shape}.")
+        self.rational_weights = rational_weights
         self._corners = None
         self._faces = None
 
@@ -181,6 +194,13 @@ class Mesh:
         return self._faces
 
     @property
+    def cell_kind(self):
+        """``"rational"`` (rational Bézier hexahedra: :attr:`rational_weights` is set) or
+        ``"linear"`` (trilinear hexahedra, as VTK, ParaView and Q1 finite elements
+        interpolate them)."""
+        return "linear" if self.rational_weights is None else "rational"
+
+    @property
     def other_cell_counts(self):
         """dict: number of non-hexahedral cells per meshio type name."""
         counts = {}
@@ -234,11 +254,13 @@ class Mesh:
                     cell_data=dict(self.cell_data) if cell_data is None else cell_data,
                     other_cells=self.other_cells, structured_shape=self.structured_shape,
                     source=self.source, file_ids=self.file_ids,
-                    other_file_ids=self.other_file_ids)
+                    other_file_ids=self.other_file_ids,
+                    rational_weights=self.rational_weights)
         mesh._faces = self._faces
         return mesh
 
     def __repr__(self):
         other = f", other cells {self.other_cell_counts}" if self.other_cells else ""
         grid = f", structured {self.structured_shape}" if self.structured_shape else ""
-        return f"Mesh({self.n_points} points, {self.n_cells} hexahedra{other}{grid})"
+        kind = " (rational Bézier)" if self.rational_weights is not None else ""
+        return f"Mesh({self.n_points} points, {self.n_cells} hexahedra{kind}{other}{grid})"
