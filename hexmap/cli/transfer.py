@@ -272,8 +272,8 @@ def run_dask(args):
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=coords, outside=args.outside, weights=weights,
                           tol=tolerances(args), strict=args.strict)
-    fields[CELL_ID_NAME] = file_cell_ids(source, fields[CELL_ID_NAME])
     fields = {(f"source_{n}" if n in ("x", "y", "z") else n): v for n, v in fields.items()}
+    fields[CELL_ID_NAME] = file_cell_ids(source, fields[CELL_ID_NAME])
     with _dask.scheduler(args.dask):
         written = _dask.write(args.output, _dask.columns(points, fields),
                               protect=(args.source, args.target))

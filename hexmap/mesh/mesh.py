@@ -254,7 +254,8 @@ class Mesh:
                     cell_data=dict(self.cell_data) if cell_data is None else cell_data,
                     other_cells=self.other_cells, structured_shape=self.structured_shape,
                     source=self.source, file_ids=self.file_ids,
-                    other_file_ids=self.other_file_ids, rational_weights=self.rational_weights)
+                    other_file_ids=self.other_file_ids,
+                    rational_weights=self.rational_weights)
         mesh._faces = self._faces
         return mesh
 

@@ -178,7 +178,6 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     from dask.base import tokenize
 
     from hexmap._validation import check_weights, corners_of
-
     from hexmap.cell.weights import COMPILED_MIN_CELLS
 
     from .partition import MeshPartition
