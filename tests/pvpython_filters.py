@@ -92,9 +92,16 @@ def main(folder):
     out["deform/points"] = np.array(vtk_to_numpy(deformed.GetPoints().GetData()))
     out["deform/cell_id"] = arrays(deformed, "point")["hexmap_cell_id"]
 
-    # A mesh with nonplanar cells: the Probe fails with hexmap's message, not a traceback.
+    # A mesh with nonplanar cells: probed (those cells take the trilinear map).
     warped = simple.XMLUnstructuredGridReader(FileName=[str(folder / "warped.vtu")])
-    failed = simple.hexmapProbe(Input=warped, Probe=points)
+    probed = sm.Fetch(simple.hexmapProbe(Input=warped, Probe=points))
+    out["warped_probe_points"] = np.array(probed.GetNumberOfPoints())
+    got = arrays(probed, "point")
+    out["warped_probe/valid"] = got["valid"]
+    out["warped_probe/exact"] = got["exact"]
+    # A mesh with an inverted cell: the Probe fails with hexmap's message, not a traceback.
+    inverted = simple.XMLUnstructuredGridReader(FileName=[str(folder / "inverted.vtu")])
+    failed = simple.hexmapProbe(Input=inverted, Probe=points)
     failed.UpdatePipeline()
     out["failed_probe_points"] = np.array(sm.Fetch(failed).GetNumberOfPoints())
 

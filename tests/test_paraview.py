@@ -102,6 +102,7 @@ def run(pvpython, tmp_path_factory):
     points = np.concatenate([inside, rng.uniform(lo - pad, hi + pad, size=(N_AROUND, 3))])
     pv.PolyData(points).save(folder / "points.vtp")
     shutil.copy(DATA / "warped.vtu", folder / "warped.vtu")
+    shutil.copy(DATA / "inverted.vtu", folder / "inverted.vtu")
     # The same cells with the points moved by a projective map: a lattice pair for Deform.
     from hexmap.meshing.samples import apply_homography, random_homography
     h = random_homography(np.random.default_rng(15), strength=0.1)
@@ -132,10 +133,21 @@ def test_runs_in_paraview_without_pip_vtk_or_pyvista(run):
     assert ".venv" not in modules["vtkmodules"] and "site-packages" not in modules["vtkmodules"]
 
 
-def test_probe_of_nonplanar_cells_fails_with_hexmap_message(run):
+def test_probe_of_nonplanar_cells_uses_the_trilinear_fallback(run):
+    # warped.vtu: 24 cells outside Configurations 1 and 2 take the trilinear map; the Probe
+    # answers as hexmap.sample does, exact 0 at the points in those cells.
+    inputs, got = run
+    pts = np.asarray(inputs["points"], dtype=float)
+    want = hexmap.sample(hexmap.read(DATA / "warped.vtu"), pts)
+    assert int(got["warped_probe_points"]) == len(pts)
+    np.testing.assert_array_equal(got["warped_probe/valid"], want["valid"])
+    np.testing.assert_array_equal(got["warped_probe/exact"], want["exact"])
+
+
+def test_probe_of_an_inverted_cell_fails_with_hexmap_message(run):
     inputs, got = run
     with pytest.raises(hexmap.HexmapError) as info:     # what the library says of this mesh
-        hexmap.Locator(hexmap.read(DATA / "warped.vtu"))
+        hexmap.Locator(hexmap.read(DATA / "inverted.vtu"))
     assert f"hexmap Probe: {info.value}" in inputs["stderr"]
     assert "Traceback" not in inputs["stderr"]
     assert int(got["failed_probe_points"]) == 0

@@ -192,7 +192,8 @@ def probe_grid(source_data, probe, outside="none", source=None):
     Parameters
     ----------
     source_data : vtkDataSet
-        Hexahedra with planar faces (Configuration 1), linear or rational Bézier.
+        Hexahedra, linear or rational Bézier: exact in Configurations 1 and 2, the
+        trilinear fallback elsewhere (``exact`` 0 there, :class:`hexmap.Locator`).
     probe : vtkDataSet
         Any dataset; its points are probed (a line, a plane, a point cloud, a mesh).
     outside : {"none", "nearest", "error"}
