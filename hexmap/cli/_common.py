@@ -151,6 +151,20 @@ def guard_output(output, *inputs, what="-o"):
         check_output_path(output, inputs, what=what)
 
 
+def keeps_cell_data(output, what="-o", product="the cell data"):
+    """Refuse, before any work, an output format that would drop cell data without a word
+    (Abaqus, Exodus, medit, ...: :func:`hexmap.io.keeps_data`) when cell data is what the
+    verb writes; ``None`` passes."""
+    if output is None:
+        return
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io import keeps_data
+    if not keeps_data(output)[1]:
+        raise InvalidArgumentError(
+            f"{what} {output}: this format cannot hold cell data, so {product} would be lost; "
+            "write .vtu (ParaView), .msh, .xdmf or .med.")
+
+
 def distinct_outputs(*flag_paths):
     """Refuse two outputs of one command on one file (the second would replace the first):
     ``distinct_outputs(("-o", args.output), ("--bezier", args.bezier))``; ``None`` paths

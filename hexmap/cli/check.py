@@ -12,7 +12,15 @@ import sys
 
 import numpy as np
 
-from ._common import Progress, add_common, dump_json, guard_output, info, tolerances
+from ._common import (
+    Progress,
+    add_common,
+    dump_json,
+    guard_output,
+    info,
+    keeps_cell_data,
+    tolerances,
+)
 
 #: Human names of the status codes in the summary.
 
@@ -63,6 +71,7 @@ def run(args):
     if args.output and os.path.splitext(args.output)[1].lower() not in WRITE_FORMATS:
         raise InvalidArgumentError(f"-o {args.output}: unknown output format; give one of "
                                    f"{', '.join(WRITE_FORMATS)} (.vtu for ParaView).")
+    keeps_cell_data(args.output, product="the per-cell results")
     if args.plot and not args.plot.lower().endswith(".png"):
         raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
     mesh = hexmap.read(args.mesh)

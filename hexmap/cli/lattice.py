@@ -101,6 +101,7 @@ def run(args):
 
     inputs = [args.around, args.refit, args.edits]
     _common.guard_output(args.output, *inputs)
+    _common.keeps_cell_data(args.output, product="the conforming weights")
     _common.guard_output(args.bezier, *inputs, what="--bezier")
     _common.distinct_outputs(("-o", args.output), ("--bezier", args.bezier))
     t0 = time.perf_counter()

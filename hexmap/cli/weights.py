@@ -25,6 +25,7 @@ from ._common import (
     dump_json,
     guard_output,
     info,
+    keeps_cell_data,
     tolerances,
 )
 
@@ -161,6 +162,7 @@ def run(args):
     strategy = _strategy(args)
     tol = tolerances(args)
     guard_output(args.output, args.mesh)
+    keeps_cell_data(args.output, product="the weights")
     if args.bezier:
         from hexmap.io.bezier import check_bezier_path
         guard_output(args.bezier, args.mesh, what="--bezier")

@@ -24,7 +24,10 @@ structured mesh's ``structured_shape`` in field data, so it survives those files
 Hexahedra (VTK_HEXAHEDRON, and VTK_VOXEL reordered) become ``Mesh.cells``; other cells
 go to ``Mesh.other_cells`` with meshio type names, without their cell data.  Point data
 and the hexahedra's cell data are kept (bool arrays come back as uint8, arrays with more
-than 2 dimensions as ``(n, -1)``).  Writes are atomic and never replace ``mesh.source``.
+than 2 dimensions as ``(n, -1)``).  Gmsh, XDMF and Tecplot hold arrays of a few component
+counts only; others are written as ``NAME_0`` .. ``NAME_{k-1}`` and joined back on read
+(docs/meshio.md); :func:`keeps_data` says which formats drop point or cell data.  Writes
+are atomic and never replace ``mesh.source``.
 """
 
 from pathlib import Path
@@ -47,7 +50,7 @@ from .adapters import from_meshio, from_skfem, to_meshio, to_skfem
 __all__ = ["from_skfem", "to_skfem", "from_meshio", "to_meshio", "read", "read_cells",
            "read_surface", "write", "write_tets", "is_surface_file", "SURFACE_SUFFIXES",
            "atomic_output", "output_group", "check_output_path", "to_pyvista", "from_pyvista",
-           "read_points", "read_vtk",
+           "read_points", "read_vtk", "keeps_data",
            "iter_points", "write_points", "PointsWriter", "write_like", "READ_FORMATS",
            "WRITE_FORMATS"]
 
@@ -212,6 +215,21 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
         from ._meshio import write_meshio as writer
     with atomic_output(path, protect=protect) as tmp:
         writer(tmp, mesh, suffix, other_cells=other_cells, binary=binary, path=path)
+
+
+def keeps_data(path):
+    """``(point data, cell data)``: whether :func:`write` keeps them in the format of
+    ``path`` (by extension).  VTK and Gmsh, XDMF, MED, Tecplot, AVS-UCD keep both; Exodus
+    drops cell data; Abaqus, medit, SU2, Netgen, FLAC3D, MDPA and PERMAS drop all data
+    (meshio's writers, without a warning)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in WRITE_FORMATS:
+        raise MeshFormatError(f"{path}: unknown output format {suffix or '(no extension)'!r}; "
+                              f"hexmap writes {', '.join(WRITE_FORMATS)}.")
+    if suffix in _VTK_WRITE:
+        return True, True
+    from ._meshio import keeps_data as _keeps
+    return _keeps(suffix)
 
 
 def read_vtk(path):

@@ -24,6 +24,12 @@ before the file is published, and its MSH 2.2 reader splits cell data of mixed m
 the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading.  Reading adds
 ``gmsh:physical`` / ``gmsh:geometrical`` cell data (and ``gmsh:dim_tags`` point data for 4.1).
 XDMF is written with its data inline (XML), as one file.
+
+Arrays with a component count a format has no field type for (:data:`SPLIT_COMPONENTS`:
+Gmsh 1, 3, 9; XDMF 1, 2, 3, 6, 9; Tecplot 1) are written as scalar fields ``NAME_0`` ..
+``NAME_{k-1}`` and joined back into ``(n, k)`` by :func:`read_meshio` in those formats;
+more than 2 dimensions become ``(n, -1)``, bool uint8.  What the other writers drop
+without a word is in :data:`KEEPS_DATA` (the table above lists the five main formats).
 """
 
 import contextlib
@@ -54,6 +60,17 @@ FORMATS = {
 #: Extensions read but not written (meshio's writer cannot round-trip hexahedra there).
 READ_ONLY = (".bdf", ".nas", ".fem", ".cgns", ".ugrid", ".h5m")
 _NUMPY_REPR = re.compile(rb"np\.[a-z]+[0-9]*\(([^()]*)\)")
+#: Components per data array each format stores as one field (Gmsh: scalars, vectors and
+#: 3x3 tensors; XDMF: its Scalar, Vector, Tensor6 and Tensor types; meshio's Tecplot writer
+#: splits every array itself).  An array with another count, e.g. the 8 ``weights`` of a
+#: cell, is written as scalar fields ``NAME_0`` .. ``NAME_{k-1}`` and joined back into one
+#: ``(n, k)`` array ``NAME`` when such a file is read.
+SPLIT_COMPONENTS = {"gmsh": (1, 3, 9), "xdmf": (1, 2, 3, 6, 9), "tecplot": (1,)}
+_PART = re.compile(r"^(.+)_(0|[1-9][0-9]*)$")
+#: What each meshio writer keeps: format -> (point data, cell data).  The others drop it
+#: without a word, so :func:`lost_data` lets callers refuse such an output up front.
+KEEPS_DATA = {"gmsh": (True, True), "xdmf": (True, True), "med": (True, True),
+              "tecplot": (True, True), "avsucd": (True, True), "exodus": (True, False)}
 #: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
 _UNWRITABLE = {"xdmf": {"vertex"}}
 
@@ -172,6 +189,9 @@ def read_meshio_cells(path):
 def read_meshio(path, keep_other=True):
     """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
     m, points = _read_raw(path)
+    if FORMATS[path.suffix.lower()][0] in SPLIT_COMPONENTS:
+        m.point_data = _join(m.point_data)
+        m.cell_data = _join(m.cell_data)
     return mesh_from_meshio(m, points, source=str(path), keep_other=keep_other)
 
 
@@ -227,6 +247,89 @@ def mesh_to_meshio(mesh, other_cells="keep"):
     return meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
 
 
+def _split(arrays, fmt, path, where):
+    """``arrays`` (name -> array, or name -> list of per-block arrays for cell data) as the
+    writer of ``fmt`` can hold them: more than 2 dimensions flattened to ``(n, -1)``, bool as
+    uint8, and for :data:`SPLIT_COMPONENTS` formats every array with a component count the
+    format has no field type for split into ``NAME_0`` .. ``NAME_{k-1}``."""
+    def flat(a):
+        a = np.asarray(a)
+        a = a.astype(np.uint8) if a.dtype == bool else a
+        if fmt == "avsucd" and where == "cell" and a.dtype.kind in "iu":
+            a = a.astype(np.float64)     # else the first int array becomes avsucd:material
+        return a.reshape(len(a), -1) if a.ndim > 2 else a
+    allowed = SPLIT_COMPONENTS.get(fmt)
+    out = {}
+    for name, value in arrays.items():
+        blocks = [flat(b) for b in value] if isinstance(value, list) else flat(value)
+        first = blocks[0] if isinstance(blocks, list) else blocks
+        k = 1 if first.ndim == 1 else first.shape[1]
+        if allowed is None or k in allowed:
+            out[name] = blocks
+            continue
+        for i in range(k):
+            part = f"{name}_{i}"
+            if part in arrays:
+                raise MeshFormatError(
+                    f"{path}: {where} data {name!r} has {k} components, which {fmt} stores as "
+                    f"{name}_0 .. {name}_{k - 1}, but {part!r} is also an array; rename one.")
+            out[part] = ([np.ascontiguousarray(b[:, i]) for b in blocks]
+                         if isinstance(blocks, list) else np.ascontiguousarray(blocks[:, i]))
+    return out
+
+
+def _join(arrays):
+    """The inverse of :func:`_split` on what a reader returned: scalar arrays ``NAME_0`` ..
+    ``NAME_{k-1}`` (k >= 2, every index from 0, same dtype, no array ``NAME``) become one
+    ``(n, k)`` array ``NAME``; values are name -> array or name -> list of block arrays."""
+    groups = {}
+    for name in arrays:
+        m = _PART.match(name)
+        if m:
+            groups.setdefault(m[1], {})[int(m[2])] = name
+    out = dict(arrays)
+    for base, parts in groups.items():
+        k = len(parts)
+        if k < 2 or base in arrays or sorted(parts) != list(range(k)):
+            continue
+        cols = [arrays[parts[i]] for i in range(k)]
+        as_blocks = [c if isinstance(c, list) else [c] for c in cols]
+        n_blocks = {len(b) for b in as_blocks}
+        flat = [np.asarray(a) for b in as_blocks for a in b]
+        if len(n_blocks) != 1 or any(a.ndim != 1 for a in flat) or len(
+                {a.dtype for a in flat}) != 1:
+            continue
+        joined = [np.stack([np.asarray(b[j]) for b in as_blocks], axis=1)
+                  for j in range(n_blocks.pop())]
+        for i in range(k):
+            del out[parts[i]]
+        out[base] = joined if isinstance(cols[0], list) else joined[0]
+    return out
+
+
+@contextlib.contextmanager
+def _xdmf_small_ints():
+    """meshio 5.3.5's XDMF XML writer has text formats for 32/64-bit numbers only (uint8
+    fails with a KeyError); its reader knows every XDMF integer type, so add the rest while
+    writing."""
+    from meshio.xdmf import common
+    added = {k: "%d" for k in ("int8", "int16", "uint8", "uint16")
+             if k not in common.dtype_to_format_string}
+    common.dtype_to_format_string.update(added)
+    try:
+        yield
+    finally:
+        for k in added:
+            common.dtype_to_format_string.pop(k, None)
+
+
+def keeps_data(suffix):
+    """``(point data, cell data)``: whether the meshio writer of ``suffix`` keeps them
+    (exodus keeps no cell data; abaqus, medit, su2, netgen, flac3d, mdpa and permas keep no
+    data at all, without a word: meshio 5.3.5, see :data:`KEEPS_DATA`)."""
+    return KEEPS_DATA.get(FORMATS[suffix][0], (False, False))
+
+
 def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     """Write ``mesh`` to ``tmp`` in the meshio format of ``suffix`` (hexahedra first).
 
@@ -245,7 +348,10 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
             raise MeshFormatError(f"{path}: the {fmt} writer (meshio) cannot store {', '.join(bad)} "
                                   "cells; pass other_cells='drop' or write .vtu.")
     m = mesh_to_meshio(mesh, other_cells)
+    m.point_data = _split(m.point_data, fmt, path, "point")
+    m.cell_data = _split(m.cell_data, fmt, path, "cell")
     kwargs = {}
+    patch = contextlib.nullcontext()
     if fmt == "gmsh":
         # MSH 2.2: meshio 5.3.5 writes MSH 4.1 with several cell types only given Gmsh
         # entity data (gmsh:dim_tags); 2.2 needs none and every Gmsh version reads it.
@@ -253,7 +359,8 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
         m.point_data.pop("gmsh:dim_tags", None)
     elif fmt == "xdmf":
         kwargs["data_format"] = "XML"    # one self-contained file (HDF would add a .h5 beside it)
-    with _guarded(path, "write"):
+        patch = _xdmf_small_ints()
+    with _guarded(path, "write"), patch:
         meshio.write(str(tmp), m, file_format=fmt, **kwargs)
     if fmt == "gmsh22" and not binary:
         with open(tmp, "rb") as fh:

@@ -1,0 +1,151 @@
+"""Every mesh output format holds what it is documented to hold, through every verb that
+writes meshes: arrays whose component count a format has no field type for (the 8
+``weights`` of a cell in Gmsh and XDMF) are split into ``NAME_0`` .. ``NAME_{k-1}`` and
+joined back on read; formats that drop data are refused where the data is the product."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+
+import hexmap
+from hexmap.cli.main import main
+from hexmap.errors import MeshFormatError
+from hexmap.mesh import Mesh
+from hexmap.meshing.samples import box_grid
+
+DATA = Path(__file__).parents[1] / "data"
+GRID = DATA / "projective_grid.vtu"
+#: Gmsh and VTK binary files, XDMF/Tecplot text with 17 digits: exact.
+EXACT = 0.0
+#: meshio's AVS-UCD writer prints data with 15 significant digits (seen: 2.3e-15 relative).
+AVS_DIGITS = 1e-14
+#: Formats that need an optional package.
+NEEDS = {".e": "netCDF4", ".exo": "netCDF4", ".ex2": "netCDF4", ".xdmf": "h5py",
+         ".xmf": "h5py", ".med": "h5py"}
+
+
+def arrays_mesh():
+    """A structured box with point and cell data of every shape and dtype the CLI writes."""
+    grid = box_grid((2, 2, 1))
+    rng = np.random.default_rng(3)
+    n, p = grid.n_cells, grid.n_points
+    cd = {"scalar": rng.random(n), "pair": rng.random((n, 2)), "vec": rng.random((n, 3)),
+          "weights": rng.random((n, 8)), "tensor": rng.random((n, 3, 3)),
+          "ids": np.arange(n, dtype=np.int64), "flag": np.arange(n) % 2 == 0,
+          "code": np.arange(n, dtype=np.uint8)}
+    pd = {"t": rng.random(p), "uv": rng.random((p, 2)), "w8": rng.random((p, 8)),
+          "mask": np.arange(p) % 3 == 0}
+    return Mesh(grid.points, grid.cells, point_data=pd, cell_data=cd,
+                structured_shape=grid.structured_shape)
+
+
+@pytest.mark.parametrize("ext", hexmap.io.WRITE_FORMATS)
+def test_every_write_format_round_trips_its_data(tmp_path, ext):
+    if ext in NEEDS:
+        pytest.importorskip(NEEDS[ext])
+    mesh = arrays_mesh()
+    path = tmp_path / f"m{ext}"
+    hexmap.write(path, mesh)
+    back = hexmap.read(path)
+    np.testing.assert_array_equal(back.cells, mesh.cells)
+    keep_points, keep_cells = hexmap.io.keeps_data(path)
+    for kind, keep in (("point_data", keep_points), ("cell_data", keep_cells)):
+        got, want = getattr(back, kind), getattr(mesh, kind)
+        for name, arr in want.items():
+            if not keep:
+                assert name not in got
+                continue
+            assert name in got, f"{ext}: {kind} {name!r} lost; got {sorted(got)}"
+            arr = np.asarray(arr).reshape(len(arr), -1).squeeze(-1) if np.ndim(arr) > 1 and \
+                np.prod(np.shape(arr)[1:]) == 1 else np.asarray(arr)
+            want_shape = (len(arr),) if arr.ndim == 1 else (len(arr), int(np.prod(arr.shape[1:])))
+            assert got[name].shape == want_shape, f"{ext}: {kind} {name!r}"
+            np.testing.assert_allclose(np.asarray(got[name], float),
+                                       arr.reshape(want_shape).astype(float),
+                                       rtol=AVS_DIGITS if ext == ".avs" else EXACT)
+
+
+def test_split_names_must_not_collide(tmp_path):
+    grid = box_grid((1, 1, 1))
+    mesh = Mesh(grid.points, grid.cells, cell_data={"w": np.ones((1, 8)), "w_3": np.ones(1)})
+    with pytest.raises(MeshFormatError, match=r"'w' has 8 components.*w_0 \.\. w_7.*'w_3'"):
+        hexmap.write(tmp_path / "m.msh", mesh)
+    assert not (tmp_path / "m.msh").exists()
+
+
+def test_join_leaves_unrelated_names_alone(tmp_path):
+    grid = box_grid((1, 1, 2))
+    cd = {"a_0": np.ones(2), "a_2": np.ones(2), "b_1": np.ones(2), "c": np.ones(2),
+          "c_0": np.ones(2), "c_1": np.ones(2)}
+    hexmap.write(tmp_path / "m.msh", Mesh(grid.points, grid.cells, cell_data=cd))
+    back = hexmap.read(tmp_path / "m.msh")
+    assert set(cd) <= set(back.cell_data)
+
+
+@pytest.fixture
+def tets(tmp_path):
+    """A tetrahedral mesh of a cube (the input ``hexmap mesh`` splits)."""
+    path = tmp_path / "tets.vtu"
+    pv.ImageData(dimensions=(3, 3, 3)).triangulate().save(path)
+    return path
+
+
+def verb_runs(tmp_path, tets):
+    """(verb, argv writing OUT) for every verb that writes a mesh file."""
+    obj = tmp_path / "obj.vtp"
+    pv.Sphere(theta_resolution=8, phi_resolution=8).save(obj)
+    return {
+        "weights": ["weights", str(GRID)],
+        "lattice": ["lattice", "--around", str(obj), "--shape", "2", "2", "2"],
+        "mesh": ["mesh", str(tets)],
+        "planarize": ["planarize", str(DATA / "warped.vtu")],
+        "check": ["check", str(GRID), "--no-quality"],
+    }
+
+
+@pytest.mark.parametrize("ext", [".msh", ".xdmf"])
+def test_every_mesh_verb_writes_msh_and_xdmf(tmp_path, tets, ext, capsys):
+    if ext in NEEDS:
+        pytest.importorskip(NEEDS[ext])
+    for verb, argv in verb_runs(tmp_path, tets).items():
+        ref, out = tmp_path / f"{verb}.vtu", tmp_path / f"{verb}{ext}"
+        assert main([*argv, "-o", str(ref), "-q"]) in (0, 1), verb
+        rc = main([*argv, "-o", str(out), "-q"])
+        err = capsys.readouterr().err
+        assert rc in (0, 1) and "error" not in err, (verb, err)
+        want, got = hexmap.read(ref), hexmap.read(out)
+        np.testing.assert_array_equal(got.cells, want.cells)
+        np.testing.assert_array_equal(got.points, want.points)
+        for name, arr in want.cell_data.items():
+            assert name in got.cell_data, (verb, name, sorted(got.cell_data))
+            np.testing.assert_array_equal(
+                np.asarray(got.cell_data[name], float).reshape(np.shape(arr)),
+                np.asarray(arr, float), err_msg=f"{verb} {name}")
+        if "weights" in want.cell_data:
+            assert got.cell_data["weights"].shape == (want.n_cells, 8)
+
+
+@pytest.mark.parametrize("ext", [".msh", ".xdmf"])
+def test_locate_through_msh_and_xdmf_weights_matches_vtu(tmp_path, ext):
+    if ext in NEEDS:
+        pytest.importorskip(NEEDS[ext])
+    results = {}
+    for suffix in (".vtu", ext):
+        mesh = tmp_path / f"w{suffix}"
+        assert main(["weights", str(GRID), "-o", str(mesh), "-q"]) == 0
+        out = tmp_path / f"l{suffix}.csv"
+        assert main(["locate", str(mesh), str(DATA / "points.csv"), "-o", str(out),
+                     "--weights", "weights", "-q"]) in (0, 1)
+        results[suffix] = out.read_bytes()
+    assert results[ext] == results[".vtu"]
+
+
+@pytest.mark.parametrize("verb", ["weights", "lattice", "check"])
+def test_formats_that_drop_cell_data_are_refused_up_front(tmp_path, tets, verb, capsys):
+    out = tmp_path / "out.inp"
+    assert main([*verb_runs(tmp_path, tets)[verb], "-o", str(out), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot hold cell data" in err and str(out) in err
+    assert not out.exists()
