@@ -53,3 +53,37 @@ def test_unreadable_msh_names_both_readers(tmp_path):
     text = str(err.value)
     assert str(path) in text and "ANSYS/Fluent" in text
     assert "could not read it (1)" not in text          # meshio's own reason, not its exit code
+
+
+def _short_hexes(tmp_path, version, every):
+    """An ASCII Gmsh file (meshio's ``version`` writer) whose hexahedra keep only their first
+    4 node tags: the first element, or ``every`` one (9 x 5 numbers are 5 rows of 9, which
+    meshio's 4.1 reader took for 5 hexahedra)."""
+    grid = hexmap.meshing.samples.box_grid((3, 3, 1))
+    path = tmp_path / f"{version}.msh"
+    meshio.write(path, meshio.Mesh(grid.points, [("hexahedron", grid.cells)]),
+                 file_format=version, binary=False)
+    lines = path.read_text().splitlines()
+    start = lines.index("$Elements")
+    width = 3 + 2 + 8 if version == "gmsh22" else 1 + 8     # number, type, tags; or tag
+    rows = [i for i in range(start, lines.index("$EndElements"))
+            if len(lines[i].split()) == width]
+    for i in rows if every else rows[:1]:
+        lines[i] = " ".join(lines[i].split()[:width - 4])
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("version", ["gmsh22", "gmsh"])
+@pytest.mark.parametrize("every", [False, True])
+def test_gmsh_hexahedron_with_4_node_tags_is_refused(tmp_path, version, every, capsys):
+    from hexmap.cli.main import main
+    path = _short_hexes(tmp_path, version, every)
+    capsys.readouterr()                      # meshio's writer warns about missing tags
+    with pytest.raises(hexmap.MeshFormatError,
+                       match=r"Gmsh element 1 is of type 5 \(hexahedron\) with 4 node tags; "
+                             "that type has 8"):
+        hexmap.read(path)
+    assert main(["check", str(path), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and str(path) in err and "element 1" in err

@@ -134,9 +134,79 @@ def _guarded(path, action):
         raise MeshFormatError(f"{path}: meshio could not {action} it ({detail}); {hint}.") from None
 
 
+def _gmsh_nodes_per_type():
+    from meshio._common import num_nodes_per_cell
+    from meshio.gmsh.common import _gmsh_to_meshio_type
+    return {t: (name, num_nodes_per_cell[name]) for t, name in _gmsh_to_meshio_type.items()
+            if name in num_nodes_per_cell}
+
+
+def _bad_element(path, tag, gmsh_type, name, got, want):
+    return MeshFormatError(
+        f"{path}: Gmsh element {tag} is of type {gmsh_type} ({name}) with {got} node tag"
+        f"{'' if got == 1 else 's'}; that type has {want} — the file is corrupt (meshio would "
+        "read other numbers as its nodes); re-export the mesh.")
+
+
+def check_gmsh_elements(path):
+    """Refuse an ASCII Gmsh file whose element has fewer or more node tags than its type:
+    meshio's MSH 2.2 reader takes the last ``n`` numbers of the line (tags included) as the
+    nodes and its 4.1 reader reads ``n`` numbers across line ends, so a hexahedron (type 5)
+    with 4 node tags becomes garbage geometry.  Binary files (fixed-size records) and
+    sections meshio cannot parse at all are left to meshio."""
+    nodes = None
+    with open(path, "rb") as fh:
+        version = None
+        for line in fh:
+            if line.startswith(b"$MeshFormat"):
+                fields = fh.readline().split()
+                if len(fields) < 2 or fields[1] != b"0":
+                    return                      # binary, or a header meshio refuses
+                version = fields[0]
+            elif line.startswith(b"$Elements") and version is not None:
+                nodes = _gmsh_nodes_per_type()
+                check = (_check_gmsh22_elements if version.startswith(b"2") else
+                         _check_gmsh41_elements if version.startswith(b"4") else None)
+                try:
+                    bad = check and check(fh, path, nodes)
+                except (ValueError, IndexError):
+                    return                      # not numbers where they belong: meshio says
+                if bad:
+                    raise _bad_element(path, *bad)
+                return
+
+
+def _check_gmsh22_elements(fh, path, nodes):
+    for _ in range(int(fh.readline())):
+        data = fh.readline().split()
+        if not data or data[0].startswith(b"$"):
+            return
+        gmsh_type, n_tags = int(data[1]), int(data[2])
+        if gmsh_type in nodes:
+            name, want = nodes[gmsh_type]
+            got = len(data) - 3 - n_tags
+            if got != want:
+                return data[0].decode(), gmsh_type, name, max(got, 0), want
+
+
+def _check_gmsh41_elements(fh, path, nodes):
+    n_blocks = int(fh.readline().split()[0])
+    for _ in range(n_blocks):
+        _, _, gmsh_type, n_elements = (int(v) for v in fh.readline().split()[:4])
+        name, want = nodes.get(gmsh_type, (None, None))
+        for _ in range(n_elements):
+            data = fh.readline().split()
+            if not data or data[0].startswith(b"$"):
+                return
+            if want is not None and len(data) - 1 != want:
+                return data[0].decode(), gmsh_type, name, len(data) - 1, want
+
+
 def _meshio_read(path, fmt):
     """Run in the isolated child: ``meshio.read`` with its exits and errors contained."""
     import meshio
+    if fmt == "gmsh":
+        check_gmsh_elements(path)
     fix = _gmsh22_cell_data_fix() if fmt == "gmsh" else contextlib.nullcontext()
     try:
         with _guarded(path, "read"), fix:
