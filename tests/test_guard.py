@@ -292,6 +292,50 @@ def test_duplicate_points_coincident_group_and_huge_coordinates():
     assert near.duplicate_points(0.0) == []
 
 
+def test_duplicate_points_near_equal_group_lists_no_pairs():
+    """3,000 points within the distance but not bit-identical (round-off): a k-d tree's pair
+    query lists 4.5e6 pairs (72 MB; 10,000 points: 2.8 GB, bench/bench_memory.py)."""
+    import tracemalloc
+
+    from hexmap.mesh.mesh import Mesh
+    base = box_grid((1, 1, 1))
+    rng = np.random.default_rng(5)
+    n_extra = 3000
+    cloud = base.points[6] + rng.uniform(-1e-14, 1e-14, (n_extra, 3))
+    mesh = Mesh(np.r_[base.points, cloud], base.cells)
+    mesh.duplicate_points(1e-12)                                    # imports, compiles
+    tracemalloc.start()
+    try:
+        groups = mesh.duplicate_points(1e-12)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert [g.tolist() for g in groups] == [[6, *range(8, 8 + n_extra)]]
+    assert peak < 1000 * n_extra                    # linear (measured ~0.3 kB a point)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_duplicate_points_match_all_pairs(seed):
+    """Transitive groups within the distance, against every pair (clumps a few distances
+    wide, loners, a chain of steps 0.1 % under the distance with one link 0.1 % over)."""
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial.distance import cdist
+
+    from hexmap.mesh.duplicates import close_groups
+    rng = np.random.default_rng(seed)
+    d = 10.0 ** rng.uniform(-9, -1)
+    centres = rng.uniform(-1, 1, (30, 3))
+    pts = np.concatenate([c + rng.uniform(-1.5, 1.5, (rng.integers(1, 12), 3)) * d
+                          for c in centres] + [rng.uniform(-1, 1, (50, 3))])
+    step = np.array([0.999, 0.999, 0.999, 1.001, 0.999]) * d / np.sqrt(3)
+    chain = 0.3 + np.cumsum(np.repeat(step[:, None], 3, axis=1), axis=0)  # one link broken
+    pts = np.unique(np.concatenate([pts, chain]), axis=0)
+    labels = close_groups(pts, d)
+    _, want = connected_components(cdist(pts, pts) <= d, directed=False)
+    same, same_want = labels[:, None] == labels[None, :], want[:, None] == want[None, :]
+    assert np.array_equal(same, same_want)
+
+
 def _npy_3_0(path, array):
     """An NPY 3.0 file, written by hand (numpy writes 3.0 only for non-latin-1 names)."""
     header = repr({"descr": np.lib.format.dtype_to_descr(array.dtype),

@@ -131,21 +131,14 @@ class Mesh:
         """
         if self.n_points < 2:
             return []
-        # Equal points first (sorting: n log n time, n memory); the tree then sees each
-        # place once, so a group of coincident points costs no pairs.
+        # Equal points first (sorting: n log n time, n memory); the grid of
+        # hexmap.mesh.duplicates then sees each place once and lists no pairs.
         unique, labels = np.unique(self.points, axis=0, return_inverse=True)
         labels = labels.ravel()
         if distance > 0 and len(unique) > 1:
-            from scipy.sparse import coo_matrix
-            from scipy.sparse.csgraph import connected_components
-            from scipy.spatial import cKDTree
-            scale = float(np.abs(unique).max()) or 1.0   # 1.7e308: squares would overflow
-            pairs = cKDTree(unique / scale).query_pairs(distance / scale, output_type="ndarray")
-            if len(pairs):
-                graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
-                                   shape=(len(unique), len(unique)))
-                _, merged = connected_components(graph, directed=False)
-                labels = merged[labels]
+            # Near-equal points (round-off) in bounded memory: no list of pairs.
+            from .duplicates import close_groups
+            labels = close_groups(unique, distance)[labels]
         order = np.argsort(labels, kind="stable")
         bounds = np.flatnonzero(np.diff(labels[order])) + 1
         groups = [g for g in np.split(order, bounds) if len(g) > 1]
