@@ -1,16 +1,20 @@
 """Cost of reading untrusted files safely: ``hexmap.read`` of a large valid ``.vtu`` with
-the isolated child reader (default) against ``HEXMAP_ISOLATE=0`` (in-process VTK).
+the isolated child reader (default) against ``HEXMAP_ISOLATE=0`` (in-process VTK) and,
+warm, against ``raw``: VTK's XML reader and ``from_pyvista`` with no protection at all
+(no pre-check, no warning trap, no checks of what was read).
 
     python bench/bench_guard.py [--cells 1000000] [--repeat 5]
 
 Two settings, the runs of the two modes alternating so that machine load hits both alike:
 ``warm`` reads repeatedly in this process (the library case), ``fresh`` reads once per new
 interpreter as the CLI does (imports not timed).  Prints each mode's best and median time
-and the ratio of medians.
+and the ratio of medians; ``warm cpu`` is the CPU time of this process and the reader
+child together, which other load on the machine disturbs less than the wall time.
 """
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -23,6 +27,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=int, default=1_000_000)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--warm-only", action="store_true", help="skip the fresh-process runs")
     args = ap.parse_args()
     import hexmap
     from hexmap.meshing.samples import box_grid
@@ -33,28 +38,56 @@ def main():
         mesh.structured_shape = None
         hexmap.write(path, mesh)
         print(f"{path.name}: {n ** 3:,} cells, {path.stat().st_size / 1e6:.1f} MB")
-        results = {"warm": _warm(path, args.repeat), "fresh": _fresh(path, args.repeat)}
+        results = {}
+        results["warm"], results["warm cpu"] = _warm(path, args.repeat)
+        if not args.warm_only:
+            results["fresh"] = _fresh(path, args.repeat)
     for setting, times in results.items():
         for mode, ts in times.items():
-            print(f"{setting:>5} {mode:>10}: best {min(ts):.3f} s, median "
+            print(f"{setting:>8} {mode:>10}: best {min(ts):.3f} s, median "
                   f"{statistics.median(ts):.3f} s")
-        ratio = statistics.median(times["isolated"]) / statistics.median(times["in-process"])
-        print(f"{setting:>5} isolated / in-process (medians): {ratio:.3f} "
-              f"({100 * (ratio - 1):+.1f} %)")
+        for base in ("in-process", "raw"):
+            if base not in times:
+                continue
+            ratio = statistics.median(times["isolated"]) / statistics.median(times[base])
+            print(f"{setting:>8} isolated / {base} (medians): {ratio:.3f} "
+                  f"({100 * (ratio - 1):+.1f} %)")
+
+
+def _raw(path):
+    """The unprotected read: VTK's reader in this process, its output made a Mesh."""
+    import vtk
+
+    import hexmap
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    return hexmap.io.from_pyvista(reader.GetOutput(), source=str(path))
+
+
+def _cpu():
+    """CPU seconds of this process and its reaped children (the isolated readers)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _warm(path, repeat):
     import hexmap
-    times = {"isolated": [], "in-process": []}
+    times = {"isolated": [], "in-process": [], "raw": []}
+    cpu = {mode: [] for mode in times}
     hexmap.read(path)                                   # warm caches and imports
+    _raw(path)
     for _ in range(repeat):
-        for mode, flag in (("isolated", "1"), ("in-process", "0")):
-            os.environ["HEXMAP_ISOLATE"] = flag
-            t = time.perf_counter()
-            hexmap.read(path)
+        for mode, flag in (("isolated", "1"), ("in-process", "0"), ("raw", None)):
+            if flag is not None:
+                os.environ["HEXMAP_ISOLATE"] = flag
+            c, t = _cpu(), time.perf_counter()
+            _raw(path) if flag is None else hexmap.read(path)
             times[mode].append(time.perf_counter() - t)
+            cpu[mode].append(_cpu() - c)
     os.environ.pop("HEXMAP_ISOLATE")
-    return times
+    return times, cpu
 
 
 _ONCE = ("import time, hexmap, vtk, pyvista, sys; t = time.perf_counter(); "

@@ -102,8 +102,8 @@ def read(path, *, keep_other=True):
     path = existing_file(path)
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
-        from ._vtk import dataset_to_mesh, read_dataset
-        return dataset_to_mesh(read_dataset(path), source=str(path), keep_other=keep_other)
+        from ._vtk import read_mesh
+        return read_mesh(path, keep_other=keep_other)
     if suffix in _MESHIO:
         from ._meshio import read_meshio
         return read_meshio(path, keep_other=keep_other)

@@ -121,13 +121,28 @@ def read_dataset(path):
     C++ reader, or makes it warn (a reader that warns has read garbage), raises
     :class:`MeshFormatError`.  The arrays come back and are assembled into a new dataset.
     """
+    return _from_parts(_guarded_parts(path))
+
+
+def read_mesh(path, keep_other=True):
+    """:func:`dataset_to_mesh` of :func:`read_dataset`, for unstructured and structured
+    grids straight from the arrays the isolated reader sent back (no VTK dataset is rebuilt
+    only to be taken apart again: ~50 ms and a copy of every array for 1e6 cells)."""
+    parts = _guarded_parts(path)
+    if parts["kind"] in ("vtkUnstructuredGrid", "vtkStructuredGrid"):
+        return _parts_to_mesh(parts, str(path), keep_other)
+    return dataset_to_mesh(_from_parts(parts), source=str(path), keep_other=keep_other)
+
+
+def _guarded_parts(path):
+    """:func:`_read_parts` of ``path`` after the pre-checks, in the isolated child."""
     from ._guard import isolated, precheck_xml
     suffix = path.suffix.lower()
     if suffix != ".vtk":
         precheck_xml(path)
     if suffix == ".vtr":
         _check_ascii_coordinates(path)
-    return _from_parts(isolated(_read_parts, path, path=path))
+    return isolated(_read_parts, path, path=path)
 
 
 #: ASCII rectilinear grids up to this size have their coordinate counts checked as text.
@@ -440,10 +455,28 @@ def _cell_blocks(ds, types, n_pts, where, keep_other):
         raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
                                "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
     vcells = ds.GetCells()
-    offsets = vtk_to_numpy(vcells.GetOffsetsArray()).astype(np.int64)
-    conn = vtk_to_numpy(vcells.GetConnectivityArray()).astype(np.int64)
+    return _blocks(types, vtk_to_numpy(vcells.GetOffsetsArray()),
+                   vtk_to_numpy(vcells.GetConnectivityArray()), n_pts, where, keep_other)
+
+
+def _blocks(types, offsets, conn, n_pts, where, keep_other):
+    """:func:`_cell_blocks` of the arrays ``types (m,)``, ``offsets (m + 1,)`` and ``conn``."""
+    if types.size == 0:
+        raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
+                               "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+    offsets = np.asarray(offsets).astype(np.int64)
     sizes = np.diff(offsets)
     is_hex = ((types == 12) | (types == 11)) & (sizes == 8)
+    if is_hex.all() and offsets[0] == 0 and len(conn) == 8 * len(types):
+        # only hexahedra (sizes 8 from offset 0): the connectivity is the (n, 8) table
+        # itself, no gather through an (n, 8) index array (~0.15 s for 1e6 cells)
+        hex_ids = np.arange(len(types))
+        cells = np.asarray(conn).astype(np.int64).reshape(-1, 8)
+        voxel = types == 11
+        if voxel.any():
+            cells[voxel] = cells[voxel][:, VOXEL_TO_HEX]
+        return hex_ids, cells, []
+    conn = np.asarray(conn).astype(np.int64)
     hex_ids = np.flatnonzero(is_hex)
     cells = conn[offsets[hex_ids][:, None] + np.arange(8)]
     voxel = types[hex_ids] == 11
@@ -460,7 +493,6 @@ def _cell_blocks(ds, types, n_pts, where, keep_other):
             if t == 8:
                 block, t = block[:, PIXEL_TO_QUAD], 9
             other.append((type_name(t), block))
-        n_pts = ds.GetNumberOfPoints()
         for name, block in other:
             if block.size and (block.min() < 0 or block.max() >= n_pts):
                 raise InvalidMeshError(f"{where}{name} cells reference point indices outside "
@@ -582,6 +614,43 @@ def _plain_to_mesh(ds, source, keep_other):
         shape = vtk_to_numpy(shape).ravel()
         if _is_structured(mesh, shape):
             mesh.structured_shape = tuple(int(x) for x in shape)
+    return mesh
+
+
+def _parts_to_mesh(parts, source, keep_other):
+    """:func:`_plain_to_mesh` of the arrays of an unstructured or structured grid that
+    :func:`_read_parts` sent back.  What the mesh keeps is copied once: the arrays are views
+    of the child's whole reply, which would stay in memory as long as any of them."""
+    where = f"{source}: " if source else ""
+
+    def arrays(items):
+        return {name or f"array_{i}": np.array(arr) for i, (name, arr, _) in enumerate(items)
+                if arr.dtype.kind in "biuf"}
+    points = np.array(parts["points"], dtype=np.float64).reshape(-1, 3)
+    point_data, cell_data = arrays(parts["point_data"]), arrays(parts["cell_data"])
+    if parts["kind"] == "vtkStructuredGrid":
+        dims = tuple(int(d) for d in parts["dimensions"])
+        shape = tuple(d - 1 for d in dims)
+        if min(shape) < 1:
+            raise InvalidMeshError(f"{where}the structured grid has {dims} points, so no "
+                                   "hexahedral cells (it is 1-D or 2-D); hexmap needs a 3-D grid "
+                                   "with at least 2 points along each axis.")
+        return Mesh(points, grid_cells(shape), point_data=point_data, cell_data=cell_data,
+                    structured_shape=shape, source=source)
+    types = np.asarray(parts["types"]).astype(np.int64)
+    hex_ids, cells, other = _blocks(types, parts["offsets"], parts["connectivity"],
+                                    len(points), where, keep_other)
+    if hex_ids.size == 0:
+        found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
+        raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
+                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+    if hex_ids.size < len(types):
+        cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
+    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
+                source=source)
+    shape = next((arr for name, arr, _ in parts["field_data"] if name == SHAPE_FIELD), None)
+    if shape is not None and _is_structured(mesh, np.asarray(shape).ravel()):
+        mesh.structured_shape = tuple(int(x) for x in np.asarray(shape).ravel())
     return mesh
 
 
