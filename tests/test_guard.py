@@ -50,6 +50,37 @@ def test_isolated_child_death_is_one_error(tmp_path):
     assert isolated(np.arange, 5, path="none").tolist() == [0, 1, 2, 3, 4]
 
 
+def _hang():
+    import time
+    time.sleep(3600)                          # a reader that never returns
+
+
+def test_isolated_reader_that_hangs_is_stopped(tmp_path, monkeypatch):
+    path = tmp_path / "hang.vtu"
+    path.write_bytes(b"x" * 1000)
+    monkeypatch.setenv("HEXMAP_READ_TIMEOUT", "0.5")
+    with pytest.raises(MeshFormatError, match=r"hang\.vtu: the file reader did not finish "
+                                              r"within 0\.5 s \(1,000 bytes.*HEXMAP_READ_TIMEOUT"):
+        isolated(_hang, path=path)
+    assert isolated(np.arange, 3, path=path).tolist() == [0, 1, 2]     # fast reads pass
+
+
+def test_read_timeout_grows_with_the_file(tmp_path, monkeypatch):
+    from hexmap.io import _guard
+    monkeypatch.delenv("HEXMAP_READ_TIMEOUT", raising=False)
+    small, big = tmp_path / "s.vtu", tmp_path / "b.vtu"
+    small.write_bytes(b"x")
+    with open(big, "wb") as fh:
+        fh.truncate(100 * _guard.READ_TIMEOUT_RATE)                    # sparse: no disk used
+    assert _guard.read_timeout(small) >= _guard.READ_TIMEOUT_FLOOR
+    assert _guard.read_timeout(big) == pytest.approx(_guard.READ_TIMEOUT_FLOOR + 100)
+    monkeypatch.setenv("HEXMAP_READ_TIMEOUT", "0")
+    assert _guard.read_timeout(big) is None
+    monkeypatch.setenv("HEXMAP_READ_TIMEOUT", "soon")
+    with pytest.raises(MeshFormatError, match="HEXMAP_READ_TIMEOUT='soon' is not a number"):
+        _guard.read_timeout(big)
+
+
 def test_legacy_vtk_corrupt_cell_point_count(tmp_path, mesh):
     path = tmp_path / "m.vtk"
     hexmap.write(path, mesh)

@@ -13,6 +13,9 @@ huge ``NumberOfPoints`` or zlib block header a ``std::bad_alloc`` abort, a wrong
    :class:`~hexmap.errors.MeshFormatError` naming the file, and whatever it printed on
    stderr is kept out of the user's terminal (its last line goes into the message).
 
+A child that runs longer than :func:`read_timeout` (5 minutes plus a second per MiB of the
+file, or ``HEXMAP_READ_TIMEOUT``) is killed and that is the error.
+
 The child is forked (no re-import), so the cost is one copy of the arrays read; measured
 in ``bench/bench_guard.py``.  ``HEXMAP_ISOLATE=0`` reads in-process (for benchmarks and
 debugging only: a hostile file can then crash the process).
@@ -38,6 +41,12 @@ MAX_COMPRESSION = 1100
 MAX_COMPONENTS = 4096
 #: Fraction of physical memory the child may map (its address-space cap).
 CHILD_MEMORY_FRACTION = 0.8
+#: The isolated reader is killed after READ_TIMEOUT_FLOOR seconds plus one second per
+#: READ_TIMEOUT_RATE bytes of the file (VTK reads ~30 MB/s, meshio's ASCII readers a few
+#: MB/s, so a valid file finishes far inside it); ``HEXMAP_READ_TIMEOUT`` (seconds, 0 for
+#: none) overrides it.
+READ_TIMEOUT_FLOOR = 300.0
+READ_TIMEOUT_RATE = 1 << 20
 _ALIGN = 64
 
 
@@ -178,12 +187,20 @@ def isolated(fn, *args, path, action="read"):
         pid = _fork()
         if pid == 0:
             _child(fn, args, out_fd, err_fd)
+        limit = read_timeout(path)
         try:
-            _, status = os.waitpid(pid, 0)
+            status = _wait(pid, limit)
         except BaseException:
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
             raise
+        if status is None:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise MeshFormatError(
+                f"{path}: the file reader did not finish within {limit:g} s ({_size(path)}; "
+                f"it was stopped); the file is hostile or corrupt — or, if it is valid and "
+                f"huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no limit).")
         if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
             raise _death(path, action, status, err_fd)
         try:
@@ -203,6 +220,54 @@ def isolated(fn, *args, path, action="read"):
             f"{CHILD_MEMORY_FRACTION:.0%} of RAM) for a file of {_size(path)}; its declared "
             "sizes are corrupt, or it needs a bigger machine.")
     raise value
+
+
+def read_timeout(path):
+    """Seconds the isolated reader of ``path`` may run (None: no limit): the floor plus a
+    second per :data:`READ_TIMEOUT_RATE` bytes, or ``HEXMAP_READ_TIMEOUT``."""
+    given = os.environ.get("HEXMAP_READ_TIMEOUT")
+    if given is not None:
+        try:
+            value = float(given)
+        except ValueError:
+            value = float("nan")
+        if not (value >= 0 and value != float("inf")):
+            raise MeshFormatError(f"HEXMAP_READ_TIMEOUT={given!r} is not a number of seconds "
+                                  "(>= 0; 0 for no limit); fix or unset it.")
+        return value or None
+    try:
+        size = os.path.getsize(path)
+    except OSError:
+        size = 0
+    return READ_TIMEOUT_FLOOR + size / READ_TIMEOUT_RATE
+
+
+def _wait(pid, limit):
+    """``waitpid`` status of ``pid``, or None when it runs longer than ``limit`` seconds."""
+    if limit is None:
+        return os.waitpid(pid, 0)[1]
+    import select
+    import time
+    deadline = time.monotonic() + limit
+    try:
+        fd = os.pidfd_open(pid)
+    except (AttributeError, OSError):
+        fd = None
+    try:
+        while True:
+            done, status = os.waitpid(pid, os.WNOHANG)
+            if done:
+                return status
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            if fd is not None:
+                select.select([fd], [], [], left)       # readable when the child exits
+            else:
+                time.sleep(min(left, 0.005))
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def _size(path):
