@@ -78,8 +78,11 @@ def _warm(path, repeat):
     cpu = {mode: [] for mode in times}
     hexmap.read(path)                                   # warm caches and imports
     _raw(path)
-    for _ in range(repeat):
-        for mode, flag in (("isolated", "1"), ("in-process", "0"), ("raw", None)):
+    modes = [("isolated", "1"), ("in-process", "0"), ("raw", None)]
+    for r in range(repeat):
+        # each mode in each position in turn: a read after another one finds the heap that
+        # one freed, which moves the times by tens of percent
+        for mode, flag in modes[r % 3:] + modes[:r % 3]:
             if flag is not None:
                 os.environ["HEXMAP_ISOLATE"] = flag
             c, t = _cpu(), time.perf_counter()
