@@ -50,6 +50,37 @@ def test_isolated_child_death_is_one_error(tmp_path):
     assert isolated(np.arange, 5, path="none").tolist() == [0, 1, 2, 3, 4]
 
 
+def _hang():
+    import time
+    time.sleep(3600)                          # a reader that never returns
+
+
+def test_isolated_reader_that_hangs_is_stopped(tmp_path, monkeypatch):
+    path = tmp_path / "hang.vtu"
+    path.write_bytes(b"x" * 1000)
+    monkeypatch.setenv("HEXMAP_READ_TIMEOUT", "0.5")
+    with pytest.raises(MeshFormatError, match=r"hang\.vtu: the file reader did not finish "
+                                              r"within 0\.5 s \(1,000 bytes.*HEXMAP_READ_TIMEOUT"):
+        isolated(_hang, path=path)
+    assert isolated(np.arange, 3, path=path).tolist() == [0, 1, 2]     # fast reads pass
+
+
+def test_read_timeout_grows_with_the_file(tmp_path, monkeypatch):
+    from hexmap.io import _guard
+    monkeypatch.delenv("HEXMAP_READ_TIMEOUT", raising=False)
+    small, big = tmp_path / "s.vtu", tmp_path / "b.vtu"
+    small.write_bytes(b"x")
+    with open(big, "wb") as fh:
+        fh.truncate(100 * _guard.READ_TIMEOUT_RATE)                    # sparse: no disk used
+    assert _guard.read_timeout(small) >= _guard.READ_TIMEOUT_FLOOR
+    assert _guard.read_timeout(big) == pytest.approx(_guard.READ_TIMEOUT_FLOOR + 100)
+    monkeypatch.setenv("HEXMAP_READ_TIMEOUT", "0")
+    assert _guard.read_timeout(big) is None
+    monkeypatch.setenv("HEXMAP_READ_TIMEOUT", "soon")
+    with pytest.raises(MeshFormatError, match="HEXMAP_READ_TIMEOUT='soon' is not a number"):
+        _guard.read_timeout(big)
+
+
 def test_legacy_vtk_corrupt_cell_point_count(tmp_path, mesh):
     path = tmp_path / "m.vtk"
     hexmap.write(path, mesh)
@@ -290,6 +321,50 @@ def test_duplicate_points_coincident_group_and_huge_coordinates():
     near = Mesh(np.r_[base.points, base.points[:1] + 1e-13], base.cells)
     assert [g.tolist() for g in near.duplicate_points(1e-12)] == [[0, 8]]
     assert near.duplicate_points(0.0) == []
+
+
+def test_duplicate_points_near_equal_group_lists_no_pairs():
+    """3,000 points within the distance but not bit-identical (round-off): a k-d tree's pair
+    query lists 4.5e6 pairs (72 MB; 10,000 points: 2.8 GB, bench/bench_memory.py)."""
+    import tracemalloc
+
+    from hexmap.mesh.mesh import Mesh
+    base = box_grid((1, 1, 1))
+    rng = np.random.default_rng(5)
+    n_extra = 3000
+    cloud = base.points[6] + rng.uniform(-1e-14, 1e-14, (n_extra, 3))
+    mesh = Mesh(np.r_[base.points, cloud], base.cells)
+    mesh.duplicate_points(1e-12)                                    # imports, compiles
+    tracemalloc.start()
+    try:
+        groups = mesh.duplicate_points(1e-12)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert [g.tolist() for g in groups] == [[6, *range(8, 8 + n_extra)]]
+    assert peak < 1000 * n_extra                    # linear (measured ~0.3 kB a point)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_duplicate_points_match_all_pairs(seed):
+    """Transitive groups within the distance, against every pair (clumps a few distances
+    wide, loners, a chain of steps 0.1 % under the distance with one link 0.1 % over)."""
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial.distance import cdist
+
+    from hexmap.mesh.duplicates import close_groups
+    rng = np.random.default_rng(seed)
+    d = 10.0 ** rng.uniform(-9, -1)
+    centres = rng.uniform(-1, 1, (30, 3))
+    pts = np.concatenate([c + rng.uniform(-1.5, 1.5, (rng.integers(1, 12), 3)) * d
+                          for c in centres] + [rng.uniform(-1, 1, (50, 3))])
+    step = np.array([0.999, 0.999, 0.999, 1.001, 0.999]) * d / np.sqrt(3)
+    chain = 0.3 + np.cumsum(np.repeat(step[:, None], 3, axis=1), axis=0)  # one link broken
+    pts = np.unique(np.concatenate([pts, chain]), axis=0)
+    labels = close_groups(pts, d)
+    _, want = connected_components(cdist(pts, pts) <= d, directed=False)
+    same, same_want = labels[:, None] == labels[None, :], want[:, None] == want[None, :]
+    assert np.array_equal(same, same_want)
 
 
 def _npy_3_0(path, array):
