@@ -202,3 +202,22 @@ def test_box_weights_one_and_ascii(tmp_path):
     assert info["n_points"] == mesh.n_points
     back, wb = read_bezier(tmp_path / "b.vtu")
     assert np.array_equal(wb, w) and np.array_equal(back.cells, mesh.cells)
+
+
+def test_write_keeps_rational_cells(tmp_path):
+    # A mesh read from a Bézier file written back: its weights are kept in a .vtu and never
+    # dropped silently in a format that cannot hold them.
+    mesh, _ = projective_grid((3, 2, 2), seed=4)
+    w = hexmap.hexahedral_weights(mesh.corners).weights
+    write_bezier(tmp_path / "b.vtu", mesh, w)
+    rat = hexmap.read(tmp_path / "b.vtu")
+    assert rat.cell_kind == "rational"
+    hexmap.write(tmp_path / "again.vtu", rat)
+    back = hexmap.read(tmp_path / "again.vtu")
+    assert back.cell_kind == "rational"
+    np.testing.assert_array_equal(back.rational_weights, rat.rational_weights)
+    with pytest.raises(MeshFormatError, match="only .vtu keeps them"):
+        hexmap.write(tmp_path / "b.msh", rat)
+    assert not (tmp_path / "b.msh").exists()
+    hexmap.write(tmp_path / "b.msh", rat, rational="drop")
+    assert hexmap.read(tmp_path / "b.msh").cell_kind == "linear"

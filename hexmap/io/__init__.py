@@ -107,7 +107,12 @@ def read(path, *, keep_other=True):
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
         from ._vtk import read_mesh
-        return read_mesh(path, keep_other=keep_other)
+        out = read_mesh(path, keep_other=keep_other)
+        from hexmap.mesh.mesh import Mesh
+        if not isinstance(out, Mesh):       # a dataset of rational Bézier cells
+            from .bezier import grid_to_bezier
+            return grid_to_bezier(out, str(path))[0]
+        return out
     if suffix in _MESHIO:
         from ._meshio import read_meshio
         return read_meshio(path, keep_other=keep_other)
@@ -165,7 +170,7 @@ def read_cells(path):
 
 
 def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True,
-          compression="zlib"):
+          compression="zlib", rational="keep"):
     """Write ``mesh`` atomically (temporary file in the same folder, then rename).
 
     Parameters
@@ -183,6 +188,11 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
     compression : {"zlib", "lz4", "none"}
         Compressor of a binary .vtu / .vts (other formats ignore it): zlib (default,
         smallest), lz4 (~15x faster to write, a little larger), none (fastest).
+    rational : {"keep", "drop"}
+        A mesh of rational Bézier cells (``mesh.rational_weights``, as read from a
+        ``hexmap weights --bezier`` file): ``"keep"`` writes them as such to a ``.vtu``
+        (:func:`hexmap.io.bezier.write_bezier`) and refuses other formats, which would lose
+        the weights; ``"drop"`` writes linear hexahedra.
 
     Raises
     ------
@@ -210,6 +220,21 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
     _check_arrays(path, mesh)
     from ._points import _check_compression
     _check_compression(compression)
+    if rational not in ("keep", "drop"):
+        raise InvalidArgumentError(f"`rational` must be 'keep' or 'drop'; got {rational!r}.")
+    if rational == "keep" and getattr(mesh, "rational_weights", None) is not None:
+        if suffix != ".vtu":
+            raise MeshFormatError(f"{path}: the mesh's cells are rational Bézier hexahedra "
+                                  "(weights in mesh.rational_weights) and only .vtu keeps them; "
+                                  "write a .vtu, or pass rational='drop' for linear cells.")
+        if mesh.other_cells and other_cells == "keep":
+            raise MeshFormatError(f"{path}: a rational Bézier file holds hexahedra only; pass "
+                                  "other_cells='drop' to leave out the mesh's "
+                                  f"{sum(mesh.other_cell_counts.values())} other cells.")
+        from .bezier import write_bezier
+        write_bezier(path, mesh, mesh.rational_weights, protect=protect, binary=binary,
+                     compression=compression)
+        return
     if suffix in _VTK_WRITE:
         import functools
 

@@ -128,15 +128,21 @@ def read_dataset(path):
 VTK_BEZIER_HEXAHEDRON = 79
 
 
+def has_bezier(parts):
+    """Whether the arrays :func:`_read_parts` sent back hold rational Bézier hexahedra."""
+    return parts["kind"] == "vtkUnstructuredGrid" and \
+        bool((np.asarray(parts["types"]) == VTK_BEZIER_HEXAHEDRON).any())
+
+
 def read_mesh(path, keep_other=True):
     """:func:`dataset_to_mesh` of :func:`read_dataset`, for unstructured and structured
     grids straight from the arrays the isolated reader sent back (no VTK dataset is rebuilt
-    only to be taken apart again: ~50 ms and a copy of every array for 1e6 cells)."""
+    only to be taken apart again: ~50 ms and a copy of every array for 1e6 cells).  A file
+    with rational Bézier hexahedra comes back as its VTK dataset, for
+    :func:`hexmap.io.bezier.grid_to_bezier` (which imports this module, not the reverse)."""
     parts = _guarded_parts(path)
-    if parts["kind"] == "vtkUnstructuredGrid" and \
-            (np.asarray(parts["types"]) == VTK_BEZIER_HEXAHEDRON).any():
-        from .bezier import grid_to_bezier      # rational cells: the mesh carries the weights
-        return grid_to_bezier(_from_parts(parts), str(path))[0]
+    if has_bezier(parts):
+        return _from_parts(parts)               # the caller reads it as Bézier cells
     if parts["kind"] in ("vtkUnstructuredGrid", "vtkStructuredGrid"):
         return _parts_to_mesh(parts, str(path), keep_other)
     return dataset_to_mesh(_from_parts(parts), source=str(path), keep_other=keep_other)
