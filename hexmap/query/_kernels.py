@@ -349,48 +349,55 @@ TRI_RESIDUAL = 1e-13
 TRI_STEP = 1e-14
 
 
+@njit(cache=True, inline="always")
+def _newton_step(q, X, Y, Z, s, t, u):
+    """One Newton step of the trilinear map of corners ``q (8, 3)`` at ``(X, Y, Z)`` from
+    ``(s, t, u)``: ``(|residual|_inf, det J, step (3))``, the step by Cramer's rule
+    (meaningless where ``det J`` is 0 or not finite)."""
+    a0 = 1.0 - s
+    b0 = 1.0 - t
+    c0 = 1.0 - u
+    bw = _trilinear_basis(s, t, u)
+    ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
+    dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
+    du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
+    r0 = X
+    r1 = Y
+    r2 = Z
+    j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = j22 = 0.0
+    for v in range(8):
+        r0 -= bw[v] * q[v, 0]
+        r1 -= bw[v] * q[v, 1]
+        r2 -= bw[v] * q[v, 2]
+        j00 += ds[v] * q[v, 0]
+        j01 += dt[v] * q[v, 0]
+        j02 += du[v] * q[v, 0]
+        j10 += ds[v] * q[v, 1]
+        j11 += dt[v] * q[v, 1]
+        j12 += du[v] * q[v, 1]
+        j20 += ds[v] * q[v, 2]
+        j21 += dt[v] * q[v, 2]
+        j22 += du[v] * q[v, 2]
+    rn = max(abs(r0), abs(r1), abs(r2))
+    det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
+    if det == 0.0 or not np.isfinite(det):
+        return rn, det, 0.0, 0.0, 0.0
+    return (rn, det, _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det,
+            _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det,
+            _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det)
+
+
 @njit(cache=True)
 def _trilinear_solve(q, X, Y, Z, s, t, u):
-    """Newton for the trilinear map of corners ``q[0:24]`` (frame scaled by the cell size)
+    """Newton for the trilinear map of corners ``q (8, 3)`` (frame scaled by the cell size)
     at ``(X, Y, Z)`` from ``(s, t, u)``; ``(converged, s, t, u)`` as
     :func:`hexmap.cell.mapping.trilinear_inverse` (a positive Jacobian at the solution)."""
     prev = np.inf
     for _ in range(TRI_MAX_ITER):
-        a0 = 1.0 - s
-        b0 = 1.0 - t
-        c0 = 1.0 - u
-        bw = _trilinear_basis(s, t, u)
-        ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
-        dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
-        du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
-        r0 = X
-        r1 = Y
-        r2 = Z
-        j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = j22 = 0.0
-        for v in range(8):
-            px = q[3 * v]
-            py = q[3 * v + 1]
-            pz = q[3 * v + 2]
-            r0 -= bw[v] * px
-            r1 -= bw[v] * py
-            r2 -= bw[v] * pz
-            j00 += ds[v] * px
-            j01 += dt[v] * px
-            j02 += du[v] * px
-            j10 += ds[v] * py
-            j11 += dt[v] * py
-            j12 += du[v] * py
-            j20 += ds[v] * pz
-            j21 += dt[v] * pz
-            j22 += du[v] * pz
-        rn = max(abs(r0), abs(r1), abs(r2))
-        det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
+        rn, det, d0, d1, d2 = _newton_step(q, X, Y, Z, s, t, u)
         passed = rn <= TRI_RESIDUAL
         if det == 0.0 or not np.isfinite(det):
             return passed and det > 0.0, s, t, u
-        d0 = _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det
-        d1 = _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det
-        d2 = _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det
         step = max(abs(d0), abs(d1), abs(d2))
         if not np.isfinite(step):
             return False, s, t, u
@@ -416,8 +423,9 @@ def _trilinear_test(rec, qrec, c, x, y, z):
     if not ok:
         return False, v0, v1, v2, v3, v4, v5
     r = rec[c]
-    q = qrec[np.int64(r[31])]
-    inv = q[26]
+    row = qrec[np.int64(r[31])]
+    q = row[:24].reshape((8, 3))
+    inv = row[26]
     X = (x - r[0]) * inv
     Y = (y - r[1]) * inv
     Z = (z - r[2]) * inv
@@ -593,39 +601,10 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
         res_tol = 1e-13 * size[c]
         prev_step = np.inf
         while it < max_iter:
-            a0 = 1.0 - s
-            b0 = 1.0 - t
-            c0 = 1.0 - u
-            bw = _trilinear_basis(s, t, u)
-            ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
-            dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
-            du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
-            r0 = xl[0]
-            r1 = xl[1]
-            r2 = xl[2]
-            j00 = j01 = j02 = j10 = j11 = j12 = j20 = j21 = j22 = 0.0
-            for v in range(8):
-                r0 -= bw[v] * q[v, 0]
-                r1 -= bw[v] * q[v, 1]
-                r2 -= bw[v] * q[v, 2]
-                j00 += ds[v] * q[v, 0]
-                j01 += dt[v] * q[v, 0]
-                j02 += du[v] * q[v, 0]
-                j10 += ds[v] * q[v, 1]
-                j11 += dt[v] * q[v, 1]
-                j12 += du[v] * q[v, 1]
-                j20 += ds[v] * q[v, 2]
-                j21 += dt[v] * q[v, 2]
-                j22 += du[v] * q[v, 2]
-            rn = max(abs(r0), abs(r1), abs(r2))
-            # Cramer's rule for J d = r.
-            det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
+            rn, det, d0, d1, d2 = _newton_step(q, xl[0], xl[1], xl[2], s, t, u)
             if det == 0.0 or not np.isfinite(det):
                 done = rn <= res_tol
                 break
-            d0 = _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det
-            d1 = _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det
-            d2 = _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det
             step = max(abs(d0), abs(d1), abs(d2))
             it += 1
             if rn <= res_tol and step > step_tol and step >= 0.5 * prev_step:
