@@ -607,28 +607,44 @@ def _plain_to_mesh(ds, source, keep_other):
     if ds.GetClassName() == "vtkStructuredGrid":
         dims = [0, 0, 0]
         ds.GetDimensions(dims)
-        dims = tuple(int(d) for d in dims)
-        shape = tuple(d - 1 for d in dims)
-        if min(shape) < 1:
-            raise InvalidMeshError(f"{where}the structured grid has {dims} points, so no "
-                                   "hexahedral cells (it is 1-D or 2-D); hexmap needs a 3-D grid "
-                                   "with at least 2 points along each axis.")
-        return Mesh(points, grid_cells(shape), point_data=point_data, cell_data=cell_data,
-                    structured_shape=shape, source=source)
+        return _grid_mesh(points, dims, point_data, cell_data, source)
     types = _cell_types_array(ds)
     types = (np.zeros(0, dtype=np.int64) if types is None
              else vtk_to_numpy(types).astype(np.int64))
-    hex_ids, cells, other, other_ids = _cell_blocks(ds, types, len(points), where, keep_other)
+    blocks = _cell_blocks(ds, types, len(points), where, keep_other)
+    shape = ds.GetFieldData().GetArray(SHAPE_FIELD)
+    shape = None if shape is None else vtk_to_numpy(shape)
+    return _cells_mesh(points, types, blocks, point_data, cell_data, shape, source)
+
+
+def _grid_mesh(points, dims, point_data, cell_data, source):
+    """The Mesh of a structured grid of ``dims`` points (refused unless 3-D)."""
+    dims = tuple(int(d) for d in dims)
+    shape = tuple(d - 1 for d in dims)
+    if min(shape) < 1:
+        where = f"{source}: " if source else ""
+        raise InvalidMeshError(f"{where}the structured grid has {dims} points, so no "
+                               "hexahedral cells (it is 1-D or 2-D); hexmap needs a 3-D grid "
+                               "with at least 2 points along each axis.")
+    return Mesh(points, grid_cells(shape), point_data=point_data, cell_data=cell_data,
+                structured_shape=shape, source=source)
+
+
+def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
+    """The Mesh of an unstructured grid's cells ``blocks`` (:func:`_blocks`) of ``types``;
+    ``shape`` the grid shape hexmap recorded in the file, kept when the cells match it."""
+    hex_ids, cells, other, other_ids = blocks
     if hex_ids.size == 0:
+        where = f"{source}: " if source else ""
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
-    cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
+    if hex_ids.size < len(types):
+        cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
     mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                 source=source, file_ids=hex_ids, other_file_ids=other_ids)
-    shape = ds.GetFieldData().GetArray(SHAPE_FIELD)
     if shape is not None:
-        shape = vtk_to_numpy(shape).ravel()
+        shape = np.asarray(shape).ravel()
         if _is_structured(mesh, shape):
             mesh.structured_shape = tuple(int(x) for x in shape)
     return mesh
@@ -646,29 +662,12 @@ def _parts_to_mesh(parts, source, keep_other):
     points = np.array(parts["points"], dtype=np.float64).reshape(-1, 3)
     point_data, cell_data = arrays(parts["point_data"]), arrays(parts["cell_data"])
     if parts["kind"] == "vtkStructuredGrid":
-        dims = tuple(int(d) for d in parts["dimensions"])
-        shape = tuple(d - 1 for d in dims)
-        if min(shape) < 1:
-            raise InvalidMeshError(f"{where}the structured grid has {dims} points, so no "
-                                   "hexahedral cells (it is 1-D or 2-D); hexmap needs a 3-D grid "
-                                   "with at least 2 points along each axis.")
-        return Mesh(points, grid_cells(shape), point_data=point_data, cell_data=cell_data,
-                    structured_shape=shape, source=source)
+        return _grid_mesh(points, parts["dimensions"], point_data, cell_data, source)
     types = np.asarray(parts["types"]).astype(np.int64)
-    hex_ids, cells, other, other_ids = _blocks(types, parts["offsets"], parts["connectivity"],
-                                               len(points), where, keep_other)
-    if hex_ids.size == 0:
-        found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
-        raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
-    if hex_ids.size < len(types):
-        cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
-    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source, file_ids=hex_ids, other_file_ids=other_ids)
+    blocks = _blocks(types, parts["offsets"], parts["connectivity"], len(points), where,
+                     keep_other)
     shape = next((arr for name, arr, _ in parts["field_data"] if name == SHAPE_FIELD), None)
-    if shape is not None and _is_structured(mesh, np.asarray(shape).ravel()):
-        mesh.structured_shape = tuple(int(x) for x in np.asarray(shape).ravel())
-    return mesh
+    return _cells_mesh(points, types, blocks, point_data, cell_data, shape, source)
 
 
 def _is_structured(mesh, shape):
