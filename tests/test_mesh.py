@@ -69,3 +69,16 @@ def test_duplicate_points_exact_and_distance():
     near = dup.duplicate_points(distance=1e-6)
     assert [g.tolist() for g in near] == [[0, 13], [4, 12, 14], [7, 15]]
     assert all(g.dtype == np.int64 for g in near)
+
+
+def test_finite_check_survives_overflowing_sums():
+    """The one-pass finiteness check sums the coordinates: a sum that overflows must not
+    reject finite points, and one bad value among huge ones is still named."""
+    base = box_grid((1, 1, 1))
+    huge = base.points * 1.7e308 / 2 + 1.7e308 / 2
+    mesh = Mesh(huge, base.cells)
+    assert np.isfinite(mesh.points).all()
+    huge[5, 1] = np.inf
+    with pytest.raises(InvalidMeshError, match=r"1 point\(s\) have NaN or infinite "
+                       r"coordinates \(first ids: \[5\]\)"):
+        Mesh(huge, base.cells)

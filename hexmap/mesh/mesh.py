@@ -67,13 +67,18 @@ class Mesh:
                                    f"{cells.dtype}.")
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.cells = np.ascontiguousarray(cells, dtype=np.int64)
-        bad = ~np.isfinite(self.points).all(axis=1)
-        if bad.any():
-            ids = np.flatnonzero(bad)
-            raise InvalidMeshError(f"{where}{ids.size} point(s) have NaN or infinite coordinates "
-                                   f"(first ids: {ids[:10].tolist()}); fix or remove them.")
-        out = (self.cells < 0) | (self.cells >= len(self.points))
-        if out.any():
+        # one pass, no temporaries: a sum is finite only when every term is (a sum that
+        # overflows to inf is checked element by element)
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = np.add.reduce(self.points, axis=None)
+        if not np.isfinite(total):
+            ids = np.flatnonzero(~np.isfinite(self.points).all(axis=1))
+            if ids.size:
+                raise InvalidMeshError(f"{where}{ids.size} point(s) have NaN or infinite "
+                                       f"coordinates (first ids: {ids[:10].tolist()}); fix or "
+                                       "remove them.")
+        if self.cells.min() < 0 or self.cells.max() >= len(self.points):
+            out = (self.cells < 0) | (self.cells >= len(self.points))
             ids = np.flatnonzero(out.any(axis=1))
             raise InvalidMeshError(f"{where}{ids.size} cell(s) reference point indices outside "
                                    f"0..{len(self.points) - 1} (first cell ids: "
