@@ -7,7 +7,7 @@ warm, against ``raw``: VTK's XML reader and ``from_pyvista`` with no protection 
 
 Two settings, the runs of the two modes alternating so that machine load hits both alike:
 ``warm`` reads repeatedly in this process (the library case), ``fresh`` reads once per new
-interpreter as the CLI does (imports not timed).  Prints each mode's best and median time
+interpreter as the CLI does (imports not timed), raw included.  Prints each mode's best and median time
 and the ratio of medians; ``warm cpu`` is the CPU time of this process and the reader
 child together, which other load on the machine disturbs less than the wall time.
 """
@@ -93,17 +93,25 @@ def _warm(path, repeat):
     return times, cpu
 
 
-_ONCE = ("import time, hexmap, vtk, pyvista, sys; t = time.perf_counter(); "
+# imports before the clock (also hexmap's own modules: with PYTHONDONTWRITEBYTECODE set, as
+# on some machines, each process compiles them again)
+_IMPORTS = "import time, sys, hexmap, vtk, pyvista, hexmap.io._vtk, hexmap.io._guard; "
+_ONCE = (_IMPORTS + "t = time.perf_counter(); "
          "hexmap.read(sys.argv[1]); print(time.perf_counter() - t)")
+_ONCE_RAW = (_IMPORTS + "sys.path.insert(0, sys.argv[2]); "
+             "from bench_guard import _raw; t = time.perf_counter(); "
+             "_raw(sys.argv[1]); print(time.perf_counter() - t)")
 
 
 def _fresh(path, repeat):
-    times = {"isolated": [], "in-process": []}
+    times = {"isolated": [], "in-process": [], "raw": []}
+    here = str(Path(__file__).resolve().parent)
     for _ in range(repeat):
-        for mode, flag in (("isolated", "1"), ("in-process", "0")):
-            out = subprocess.run([sys.executable, "-c", _ONCE, str(path)], check=True,
+        for mode, flag in (("isolated", "1"), ("in-process", "0"), ("raw", None)):
+            code = _ONCE if flag else _ONCE_RAW
+            out = subprocess.run([sys.executable, "-c", code, str(path), here], check=True,
                                  capture_output=True, text=True,
-                                 env={**os.environ, "HEXMAP_ISOLATE": flag})
+                                 env={**os.environ, "HEXMAP_ISOLATE": flag or "0"})
             times[mode].append(float(out.stdout.split()[-1]))
     return times
 

@@ -8,9 +8,10 @@ huge ``NumberOfPoints`` or zlib block header a ``std::bad_alloc`` abort, a wrong
    the XML prologue's nesting depth, ``header_type`` and ``compressor`` values, and the
    declared ``NumberOfPoints`` / ``NumberOfCells`` against what the file's size can hold.
 2. :func:`isolated` — the read itself runs in a forked child under an address-space cap.
-   The child sends its result back through an anonymous in-memory file (``memfd``) (zero-copy ``mmap`` in
-   the parent); its death by a signal, or its exhausting the cap, becomes one
-   :class:`~hexmap.errors.MeshFormatError` naming the file, and whatever it printed on
+   The child sends its result back through an anonymous in-memory file (``memfd``),
+   mapped, not copied, in the parent: the arrays come back as views of one mapping, which
+   lives as long as any of them.  Its death by a signal, or its exhausting the cap, becomes
+   one :class:`~hexmap.errors.MeshFormatError` naming the file, and whatever it printed on
    stderr is kept out of the user's terminal (its last line goes into the message).
 
 A child that runs longer than :func:`read_timeout` (5 minutes plus a second per MiB of the
@@ -50,7 +51,9 @@ READ_TIMEOUT_RATE = 1 << 20
 _ALIGN = 64
 
 
-def _enabled():
+def enabled():
+    """Whether :func:`isolated` forks (``HEXMAP_ISOLATE`` is not ``0`` and the platform
+    has ``fork``)."""
     return os.environ.get("HEXMAP_ISOLATE", "1") != "0" and hasattr(os, "fork")
 
 
@@ -96,7 +99,6 @@ def _child(fn, args, out_fd, err_fd):
         os.dup2(err_fd, 2)                     # C++ abort messages go to the scratch file
         import faulthandler
         faulthandler.disable()                 # its dump would go to the parent's stderr
-        _fresh_heap()
         limit = int(_physical_memory() * CHILD_MEMORY_FRACTION)
         soft, hard = resource.getrlimit(resource.RLIMIT_AS)
         if soft == resource.RLIM_INFINITY or soft > limit:
@@ -121,17 +123,6 @@ def _child(fn, args, out_fd, err_fd):
             pass
     finally:
         os._exit(code)
-
-
-def _fresh_heap():
-    """Large allocations from fresh pages: reusing the parent's freed heap would copy every
-    page on write (fork's copy-on-write), which costs more than the read's own work."""
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None)
-        libc.mallopt(-3, 1 << 20)             # M_MMAP_THRESHOLD: 1 MiB, fixed
-    except (OSError, AttributeError):
-        pass
 
 
 def _write_frames(fd, meta, buffers):
@@ -178,7 +169,7 @@ def isolated(fn, *args, path, action="read"):
     signal, the memory cap) becomes a :class:`MeshFormatError` naming ``path``.
     ``HEXMAP_ISOLATE=0``: ``fn(*args)`` in this process.
     """
-    if not _enabled():
+    if not enabled():
         return fn(*args)
     out_fd, err_fd = _scratch_file("out"), _scratch_file("err")
     try:

@@ -140,23 +140,24 @@ def read_mesh(path, keep_other=True):
     only to be taken apart again: ~50 ms and a copy of every array for 1e6 cells).  A file
     with rational Bézier hexahedra comes back as its VTK dataset, for
     :func:`hexmap.io.bezier.grid_to_bezier` (which imports this module, not the reverse)."""
+    from ._guard import enabled
     parts = _guarded_parts(path)
     if has_bezier(parts):
         return _from_parts(parts)               # the caller reads it as Bézier cells
     if parts["kind"] in ("vtkUnstructuredGrid", "vtkStructuredGrid"):
-        return _parts_to_mesh(parts, str(path), keep_other)
+        return _parts_to_mesh(parts, str(path), keep_other, views=enabled())
     return dataset_to_mesh(_from_parts(parts), source=str(path), keep_other=keep_other)
 
 
 def _guarded_parts(path):
     """:func:`_read_parts` of ``path`` after the pre-checks, in the isolated child."""
-    from ._guard import isolated, precheck_xml
+    from ._guard import enabled, isolated, precheck_xml
     suffix = path.suffix.lower()
     if suffix != ".vtk":
         precheck_xml(path)
     if suffix == ".vtr":
         _check_ascii_coordinates(path)
-    return isolated(_read_parts, path, path=path)
+    return isolated(_read_parts, path, False, enabled(), path=path)
 
 
 #: ASCII rectilinear grids up to this size have their coordinate counts checked as text.
@@ -261,8 +262,10 @@ def _read_with_pyvista(path):
     return ds
 
 
-def _read_parts(path, any_format=False):
-    """Run in the isolated child: read ``path`` and take the dataset apart into arrays."""
+def _read_parts(path, any_format=False, narrow=False):
+    """Run in the isolated child: read ``path`` and take the dataset apart into arrays;
+    ``narrow``: int64 ids that fit sent as int32 (half the bytes to copy out of the child;
+    in-process it would only add two conversions)."""
     ds = _read_with_pyvista(path) if any_format else _read_in_process(path)
     kind = ds.GetClassName()
     parts = {"kind": kind, "point_data": _attribute_parts(ds.GetPointData()),
@@ -276,8 +279,11 @@ def _read_parts(path, any_format=False):
         cells = ds.GetCells()
         parts["types"] = _np(ds.GetCellTypesArray()) if ds.GetNumberOfCells() else \
             np.zeros(0, np.uint8)
-        parts["offsets"] = _narrow(_np(cells.GetOffsetsArray()))
-        parts["connectivity"] = _narrow(_np(cells.GetConnectivityArray()))
+        parts["offsets"] = _np(cells.GetOffsetsArray())
+        parts["connectivity"] = _np(cells.GetConnectivityArray())
+        if narrow:
+            parts["offsets"], parts["connectivity"] = map(
+                _narrow, (parts["offsets"], parts["connectivity"]))
     elif kind == "vtkPolyData":
         for name in ("Verts", "Lines", "Polys", "Strips"):
             ca = getattr(ds, f"Get{name}")()
@@ -475,8 +481,10 @@ def _cell_blocks(ds, types, n_pts, where, keep_other):
                    vtk_to_numpy(vcells.GetConnectivityArray()), n_pts, where, keep_other)
 
 
-def _blocks(types, offsets, conn, n_pts, where, keep_other):
-    """:func:`_cell_blocks` of the arrays ``types (m,)``, ``offsets (m + 1,)`` and ``conn``."""
+def _blocks(types, offsets, conn, n_pts, where, keep_other, owned=False):
+    """:func:`_cell_blocks` of the arrays ``types (m,)``, ``offsets (m + 1,)`` and ``conn``;
+    ``owned``: ``conn`` is the caller's to keep (no copy when it is int64 already; never
+    for a user's dataset, whose connectivity the voxel reordering would change)."""
     if types.size == 0:
         raise InvalidMeshError(f"{where}the file holds no cells; hexmap needs hexahedral cells "
                                "(VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
@@ -487,7 +495,7 @@ def _blocks(types, offsets, conn, n_pts, where, keep_other):
         # only hexahedra (sizes 8 from offset 0): the connectivity is the (n, 8) table
         # itself, no gather through an (n, 8) index array (~0.15 s for 1e6 cells)
         hex_ids = np.arange(len(types))
-        cells = np.asarray(conn).astype(np.int64).reshape(-1, 8)
+        cells = np.asarray(conn).astype(np.int64, copy=not owned).reshape(-1, 8)
         voxel = types == 11
         if voxel.any():
             cells[voxel] = cells[voxel][:, VOXEL_TO_HEX]
@@ -650,22 +658,24 @@ def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
     return mesh
 
 
-def _parts_to_mesh(parts, source, keep_other):
+def _parts_to_mesh(parts, source, keep_other, views=True):
     """:func:`_plain_to_mesh` of the arrays of an unstructured or structured grid that
-    :func:`_read_parts` sent back.  What the mesh keeps is copied once: the arrays are views
-    of the child's whole reply, which would stay in memory as long as any of them."""
+    :func:`_read_parts` sent back.  ``views``: the arrays are views of the isolated child's
+    whole reply, which would stay in memory as long as any of them, so what the mesh keeps
+    is copied once; otherwise (read in-process) they are kept as they are."""
     where = f"{source}: " if source else ""
+    keep = np.array if views else np.asarray
 
     def arrays(items):
-        return {name or f"array_{i}": np.array(arr) for i, (name, arr, _) in enumerate(items)
+        return {name or f"array_{i}": keep(arr) for i, (name, arr, _) in enumerate(items)
                 if arr.dtype.kind in "biuf"}
-    points = np.array(parts["points"], dtype=np.float64).reshape(-1, 3)
+    points = keep(parts["points"], dtype=np.float64).reshape(-1, 3)
     point_data, cell_data = arrays(parts["point_data"]), arrays(parts["cell_data"])
     if parts["kind"] == "vtkStructuredGrid":
         return _grid_mesh(points, parts["dimensions"], point_data, cell_data, source)
     types = np.asarray(parts["types"]).astype(np.int64)
     blocks = _blocks(types, parts["offsets"], parts["connectivity"], len(points), where,
-                     keep_other)
+                     keep_other, owned=not views)
     shape = next((arr for name, arr, _ in parts["field_data"] if name == SHAPE_FIELD), None)
     return _cells_mesh(points, types, blocks, point_data, cell_data, shape, source)
 
