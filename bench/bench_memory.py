@@ -57,12 +57,14 @@ def one(kind, n, cells):
         import hexmap
         from hexmap.meshing.samples import box_grid
         m = round(cells ** (1 / 3))
-        mesh = box_grid((m, m, m))
-        mesh = mesh.copy(points=mesh.points / m)
+        mesh = box_grid((m, m, m))                 # the unit cube
         loc = hexmap.Locator(mesh)
         pts = _points(kind, n, rng)
         loc.locate(_points("outside", 1000, rng), outside="nearest")     # compile, index
         peak, sec = _measure(lambda: loc.locate(pts, outside="nearest"))
+        found = int((loc.locate(pts).cell_ids >= 0).sum())
+        if found != (n if kind == "inside" else 0):      # the measurement would be void
+            raise SystemExit(f"{kind}: {found} of {n} points found in a cell")
     else:
         from hexmap.mesh import Mesh
         from hexmap.meshing.samples import box_grid
@@ -85,7 +87,6 @@ def cli(n, cells, tmp):
     from hexmap.meshing.samples import box_grid
     m = round(cells ** (1 / 3))
     mesh = box_grid((m, m, m))
-    mesh = mesh.copy(points=mesh.points / m)
     hexmap.write(os.path.join(tmp, "mesh.vtu"), mesh, overwrite_protect=False)
     peaks = []
     for kind in ("inside", "outside"):
