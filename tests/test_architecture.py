@@ -72,7 +72,7 @@ def layer(module):
     parts = module.split(".")
     if len(parts) == 1:
         return "root"
-    if parts[1] in ("errors", "tolerances", "_validation", "_lazy"):
+    if parts[1] in ("errors", "tolerances", "_validation", "_lazy", "_numba"):
         return "base"
     return parts[1]
 
@@ -114,6 +114,20 @@ def test_layers(module):
 
 
 def test_kernel_modules_import_only_reference():
+    """Kernel modules hold compiled loops only: numba (set up once in hexmap._numba) and
+    the reference cube's constants."""
     graph = import_graph()
-    for kernels in ("hexmap.cell._kernels", "hexmap.query._kernels"):
-        assert graph[kernels] <= {"hexmap.cell.reference"}, graph[kernels]
+    for kernels in ("hexmap.cell._kernels", "hexmap.query._kernels", "hexmap.mesh.duplicates"):
+        assert graph[kernels] <= {"hexmap.cell.reference", "hexmap._numba"}, graph[kernels]
+
+
+def test_numba_is_imported_in_one_place():
+    """Only hexmap._numba imports numba at module level (threading layer and the light BLAS
+    check are set there once); other modules import it inside functions if at all."""
+    for path in PACKAGE.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        top = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))]
+        names = {a.name for n in top if isinstance(n, ast.Import) for a in n.names} | {
+            n.module for n in top if isinstance(n, ast.ImportFrom) and n.module}
+        if any(name == "numba" or name.startswith("numba.") for name in names):
+            assert path.name == "_numba.py", f"{path} imports numba at module level"

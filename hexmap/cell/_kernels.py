@@ -10,27 +10,17 @@ reach every branch):
 - :func:`deviation_kernel`: :func:`hexmap.cell.deviation.trilinear_distances`.
 
 The kernel pattern of hexmap (here and in :mod:`hexmap.query._kernels`): a module that
-imports numba at the top and holds only ``@njit`` functions of arrays and the constants of
-:mod:`hexmap.cell.reference`; the public function that needs it imports the module inside
-its body, so ``import hexmap`` never loads numba.  Why kernels: the numpy path builds
+imports numba (through :mod:`hexmap._numba`) at the top and holds only ``@njit`` functions
+of arrays and the constants of :mod:`hexmap.cell.reference`; the public function that
+needs it imports the module inside its body, so ``import hexmap`` never loads numba.  Why kernels: the numpy path builds
 ``(n, 8, 3, 4)`` temporaries and takes 5-15 s for 1e6 cells on a 2-core machine; the kernels
 take well under a second (``bench/bench_check.py``, ``bench/bench_weights.py``).
 """
 
-import os
-
-import numba
 import numpy as np
-from numba import njit, prange
 
+from hexmap._numba import njit, prange
 from hexmap.cell import reference as ref
-
-# numba's threading layer, unless the user chose one (NUMBA_THREADING_LAYER): workqueue.
-# Measured on 2 busy cores: a parallel region costs ~0.3 ms to launch with workqueue and
-# 7-20 ms with omp (its threads spin), while 1e6-point locates run at the same speed
-# (0.37 s with either, bench notes in docs/locate.md).  Read at the first parallel launch.
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
 
 #: Compilation options shared by the kernels of this module (cached on disk).
 _OPTIONS = dict(parallel=True, cache=True, error_model="numpy")

@@ -19,7 +19,8 @@ distances apart), memory stays linear.
 """
 
 import numpy as np
-from numba import njit
+
+from hexmap._numba import njit
 
 #: Cells per axis beyond which keys would lose integer precision (then the k-d tree's
 #: pair query is used: only a distance below the coordinates' own round-off gets there).

@@ -16,19 +16,9 @@ sorted ``keys[key_off[L]:key_off[L + 1]]`` and use its position.  Bin ``b`` of l
 holds ``cells[start[bin_off[L] + b] : start[bin_off[L] + b + 1]]``, likeliest first.
 """
 
-import os
-
-import numba
 import numpy as np
-from numba import njit, prange
 
-# numba's threading layer, unless the user chose one (NUMBA_THREADING_LAYER): workqueue.
-# Measured on 2 busy cores: a parallel region costs ~0.3 ms to launch with workqueue and
-# 7-20 ms with omp (its threads spin), while 1e6-point locates run at the same speed
-# (0.37 s with either, bench notes in docs/locate.md).  Read at the first parallel launch.
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = "workqueue"
-
+from hexmap._numba import njit, prange
 
 
 @njit(cache=True)
