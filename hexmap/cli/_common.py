@@ -220,6 +220,71 @@ def uncached_kernels(groups):
     return cold
 
 
+def load_kernels(groups):
+    """Load the kernels of ``groups`` from numba's on-disk cache now, as their first call
+    would (numba's registries, ~1 s per process, come with the first one), and compile
+    nothing: a kernel without a cache entry for this source and machine is left for its
+    first call.  Run while the input files are read ahead (:func:`read_ahead`), the load
+    overlaps with the reading."""
+    import importlib
+    for group in groups:
+        for module, names in VERB_KERNELS[group]:
+            mod = importlib.import_module(module)
+            for name in names:
+                kernel = getattr(mod, name, None)
+                try:
+                    cache = kernel._cache
+                    codegen = kernel.targetctx.codegen()
+                    for key in cache._cache_file._load_index():
+                        if key == cache._index_key(key[0], codegen):   # this source, CPU
+                            kernel.compile(key[0])                    # a cache hit
+                except Exception:          # noqa: BLE001 (numba internals vary by version)
+                    continue
+
+
+def known_points(path):
+    """The number of points of a ``.npy`` points file from its header (None: not known
+    without reading it), so that a small run loads only the kernels it calls."""
+    from hexmap.errors import HexmapError
+    from hexmap.io._points import _npy_layout
+    if not str(path).lower().endswith(".npy"):
+        return None
+    try:
+        shape = _npy_layout(path)[0]
+    except HexmapError:                 # the points reader reports a bad file itself
+        return None
+    return int(shape[0]) if len(shape) == 2 else None
+
+
+def read_ahead(args, verb, paths, n_points=None):
+    """Start reading ``paths`` (the mesh, a VTK or surface points file) in their isolated
+    children, then load the kernels the run will need while they read: on two cores the
+    fixed cost of loading numba's kernels no longer adds to the reading.  The reads are
+    taken by the verb's own :func:`hexmap.read` / points reader calls."""
+    from hexmap.io._vtk import prefetch
+    for path in paths:
+        prefetch(path)
+    load_kernels(kernel_groups(args, verb, n_points))
+
+
+def kernel_groups(args, verb, n_points=None):
+    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
+    ``n_points`` points (None: unknown) uses: up to ``SERIAL_POINTS`` points are located by
+    the serial kernel only, so a small run neither compiles nor announces the others."""
+    from hexmap.query.locator import SERIAL_POINTS
+    few = n_points is not None and n_points <= SERIAL_POINTS
+    groups = ["locate", "locate_few" if few else "locate_many"]
+    if verb == "transfer":
+        groups += [] if few else ["transfer_many"]
+        # not yet known (read ahead, before the source is read): both, to be safe
+        groups += [name for name in ("point_fields", "cell_fields") if getattr(args, name, True)]
+    if args.outside == "nearest":
+        groups.append("nearest")
+    if args.coords == "trilinear":
+        groups.append("trilinear")
+    return groups
+
+
 def compiling_notice(args, groups):
     """One line on stderr (unless ``-q``) when the kernels the verb needs are not cached:
     numba compiles them now, once, into its cache (docs/cli.md lists the cost per verb)."""

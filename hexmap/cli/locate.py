@@ -24,6 +24,9 @@ from ._common import (
     dump_json,
     guard_output,
     info,
+    kernel_groups,
+    known_points,
+    read_ahead,
     tolerances,
     weights_option,
 )
@@ -101,23 +104,6 @@ def surface_note(polygons, output):
         return f" (a surface of {len(polygons)} polygons, kept in {output})"
     return (f" (a surface of {len(polygons)} polygons; a {output.rsplit('.', 1)[-1]} file holds "
             "points only: write .vtp or .vtu to keep them)")
-
-
-def kernel_groups(args, verb, n_points=None):
-    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
-    ``n_points`` points (None: unknown) uses: up to ``SERIAL_POINTS`` points are located by
-    the serial kernel only, so a small run neither compiles nor announces the others."""
-    from hexmap.query.locator import SERIAL_POINTS
-    few = n_points is not None and n_points <= SERIAL_POINTS
-    groups = ["locate", "locate_few" if few else "locate_many"]
-    if verb == "transfer":
-        groups += [] if few else ["transfer_many"]
-        groups += [name for name in ("point_fields", "cell_fields") if getattr(args, name)]
-    if args.outside == "nearest":
-        groups.append("nearest")
-    if args.coords == "trilinear":
-        groups.append("trilinear")
-    return groups
 
 
 def build_locator(args, mesh, path=None, verb="locate", n_points=None):
@@ -278,6 +264,7 @@ def run(args):
         return run_dask(args)
     timer = Timer()
     with timer("index"):
+        read_ahead(args, "locate", (args.mesh, args.points), known_points(args.points))
         mesh = hexmap.read(args.mesh)
         n_points, chunks, polygons = open_points(args.points, args.chunk_size)
         info(args, f"{args.mesh}: {mesh.n_cells} hexahedra{ignored_cells(mesh)}; "

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_common, dump_json, guard_output, info, known_points, read_ahead
 from .locate import (
     Timer,
     add_locate_options,
@@ -132,6 +132,8 @@ def run(args):
     timer = Timer()
     polygons = None
     with timer("index"):
+        read_ahead(args, "transfer", (args.source, args.target),
+                   known_points(args.target) if as_points else None)
         source = hexmap.read(args.source)
         if as_points:
             target = None

@@ -22,6 +22,7 @@ in ``bench/bench_guard.py``.  ``HEXMAP_ISOLATE=0`` reads in-process (for benchma
 debugging only: a hostile file can then crash the process).
 """
 
+import contextlib
 import mmap
 import os
 import pickle
@@ -31,6 +32,7 @@ import signal
 import struct
 import sys
 import tempfile
+import time
 
 from hexmap.errors import HexmapError, MeshFormatError
 
@@ -169,48 +171,107 @@ def isolated(fn, *args, path, action="read"):
     signal, the memory cap) becomes a :class:`MeshFormatError` naming ``path``.
     ``HEXMAP_ISOLATE=0``: ``fn(*args)`` in this process.
     """
-    if not enabled():
-        return fn(*args)
-    out_fd, err_fd = _scratch_file("out"), _scratch_file("err")
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = _fork()
-        if pid == 0:
-            _child(fn, args, out_fd, err_fd)
-        limit = read_timeout(path)
+    return start(fn, *args, path=path, action=action).result()
+
+
+def start(fn, *args, path, action="read"):
+    """:func:`isolated` started now and collected later: the child runs while this process
+    does other work; :meth:`Pending.result` waits for it (its time limit counts from now)."""
+    return Pending(fn, args, path, action)
+
+
+class Pending:
+    """An isolated call in flight (:func:`start`).  :meth:`result` returns its value or
+    raises what :func:`isolated` would; :meth:`cancel` stops it.  In-process
+    (``HEXMAP_ISOLATE=0``) the call runs in :meth:`result`."""
+
+    def __init__(self, fn, args, path, action):
+        self.path, self.action = path, action
+        self._call, self._pid = (fn, args), None
+        if not enabled():
+            return
+        self._out, self._err = _scratch_file("out"), _scratch_file("err")
         try:
-            status = _wait(pid, limit)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            pid = _fork()
         except BaseException:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
+            self._close()
             raise
-        if status is None:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-            raise MeshFormatError(
-                f"{path}: the file reader did not finish within {limit:g} s ({_size(path)}; "
-                f"it was stopped); the file is hostile or corrupt — or, if it is valid and "
-                f"huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no limit).")
-        if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
-            raise _death(path, action, status, err_fd)
+        if pid == 0:
+            _child(fn, args, self._out, self._err)
+        self._pid, self._limit, self._t0 = pid, read_timeout(path), time.monotonic()
+
+    def result(self):
+        if self._call is None:
+            raise RuntimeError("the result of an isolated call is taken once")
+        fn, args = self._call
+        self._call = None
+        if self._pid is None:
+            return fn(*args)
+        path, pid = self.path, self._pid
         try:
-            ok, value = _read_frames(out_fd)
-        except (EOFError, pickle.UnpicklingError, struct.error, ValueError) as exc:
-            raise MeshFormatError(f"{path}: the isolated reader returned no result ({exc}); "
-                                  "the file is corrupt.") from None
-    finally:
-        os.close(out_fd)
-        os.close(err_fd)
-    if ok:
-        return value
-    if isinstance(value, MemoryError):
-        raise MeshFormatError(
-            f"{path}: reading it needs more memory than the reader's cap "
-            f"({_physical_memory() * CHILD_MEMORY_FRACTION / 2**30:.1f} GiB, "
-            f"{CHILD_MEMORY_FRACTION:.0%} of RAM) for a file of {_size(path)}; its declared "
-            "sizes are corrupt, or it needs a bigger machine.")
-    raise value
+            limit = self._limit
+            left = None if limit is None else max(limit - (time.monotonic() - self._t0), 0.0)
+            try:
+                status = _wait(pid, left)
+            except BaseException:
+                self._kill()
+                raise
+            if status is None:
+                self._kill()
+                raise MeshFormatError(
+                    f"{path}: the file reader did not finish within {limit:g} s "
+                    f"({_size(path)}; it was stopped); the file is hostile or corrupt — or, if "
+                    "it is valid and huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no "
+                    "limit).")
+            self._pid = None
+            if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
+                raise _death(path, self.action, status, self._err)
+            try:
+                ok, value = _read_frames(self._out)
+            except (EOFError, pickle.UnpicklingError, struct.error, ValueError) as exc:
+                raise MeshFormatError(f"{path}: the isolated reader returned no result "
+                                      f"({exc}); the file is corrupt.") from None
+        finally:
+            self._close()
+        if ok:
+            return value
+        if isinstance(value, MemoryError):
+            raise MeshFormatError(
+                f"{path}: reading it needs more memory than the reader's cap "
+                f"({_physical_memory() * CHILD_MEMORY_FRACTION / 2**30:.1f} GiB, "
+                f"{CHILD_MEMORY_FRACTION:.0%} of RAM) for a file of {_size(path)}; its "
+                "declared sizes are corrupt, or it needs a bigger machine.")
+        raise value
+
+    def cancel(self):
+        """Stop the child (if running) and free what it holds; the result is dropped."""
+        self._call = None
+        self._kill()
+        self._close()
+
+    def _kill(self):
+        if self._pid is not None:
+            try:
+                os.kill(self._pid, signal.SIGKILL)
+                os.waitpid(self._pid, 0)
+            except (ProcessLookupError, ChildProcessError):
+                pass
+            self._pid = None
+
+    def _close(self):
+        for name in ("_out", "_err"):
+            fd = getattr(self, name, None)
+            if fd is not None:
+                os.close(fd)
+                setattr(self, name, None)
+
+    def __del__(self):
+        try:
+            self.cancel()
+        except Exception:       # noqa: BLE001 - at interpreter exit os may be half gone
+            pass
 
 
 def read_timeout(path):
@@ -238,7 +299,6 @@ def _wait(pid, limit):
     if limit is None:
         return os.waitpid(pid, 0)[1]
     import select
-    import time
     deadline = time.monotonic() + limit
     try:
         fd = os.pidfd_open(pid)
@@ -285,21 +345,18 @@ def _death(path, action, status, err_fd):
 
 # --------------------------------------------------------------------------- XML pre-check
 
-def _markup(path, block=1 << 22):
-    """The bytes of ``path`` before ``<AppendedData`` (all of it when there is none)."""
-    parts = []
+@contextlib.contextmanager
+def _markup(path):
+    """``(buffer, end)``: the file mapped, and where its markup ends (``<AppendedData``, or
+    the end of the file).  Searched in place, never copied: ~0.16 s for 35 MB of inline
+    base64, where reading and joining the bytes took 0.8 s."""
     with open(path, "rb") as fh:
-        while True:
-            chunk = fh.read(block)
-            if not chunk:
-                break
-            parts.append(chunk)
-            tail = b"".join(parts[-2:])
-            at = tail.find(b"<AppendedData")
-            if at >= 0:
-                head = b"".join(parts[:-2]) + tail[:at]
-                return head
-    return b"".join(parts)
+        if os.fstat(fh.fileno()).st_size == 0:
+            yield b"", 0
+            return
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            at = mm.find(b"<AppendedData")
+            yield mm, (at if at >= 0 else len(mm))
 
 
 _TAG = re.compile(rb"<(/?)([A-Za-z_][\w.:-]*)([^<>]*?)(/?)>")
@@ -328,18 +385,11 @@ def _finite(x):
     return x == x and abs(x) != float("inf")
 
 
-def precheck_xml(path, max_depth=MAX_XML_DEPTH):
-    """Refuse a VTK XML file whose markup a C++ reader would trust to its death.
-
-    Reads the markup before ``<AppendedData>`` (the arrays are not parsed): element nesting
-    deeper than ``max_depth``, an unknown ``header_type`` or ``compressor``, a non-integer
-    or negative ``NumberOf*`` attribute, or declared sizes the file is too small to hold
-    (at most :data:`MAX_COMPRESSION` values per byte) raise :class:`MeshFormatError`.
-    """
-    size = os.path.getsize(path)
-    markup = _markup(path)
+def _check_tags(path, markup, end, max_depth):
+    """:func:`precheck_xml`'s checks of the tags in ``markup[:end]``; returns the number of
+    values the size attributes declare."""
     depth, total = 0, 0
-    for m in _TAG.finditer(markup):
+    for m in _TAG.finditer(markup, 0, end):
         closing, name, attrs, empty = m.groups()
         if name.startswith(b"?") or name.startswith(b"!"):
             continue
@@ -373,6 +423,20 @@ def precheck_xml(path, max_depth=MAX_XML_DEPTH):
                                           f"{value.decode(errors='replace')!r} is not a count "
                                           "(a non-negative integer); the file is corrupt.")
                 total += int(value) * _SIZES[key]
+    return total
+
+
+def precheck_xml(path, max_depth=MAX_XML_DEPTH):
+    """Refuse a VTK XML file whose markup a C++ reader would trust to its death.
+
+    Reads the markup before ``<AppendedData>`` (the arrays are not parsed): element nesting
+    deeper than ``max_depth``, an unknown ``header_type`` or ``compressor``, a non-integer
+    or negative ``NumberOf*`` attribute, or declared sizes the file is too small to hold
+    (at most :data:`MAX_COMPRESSION` values per byte) raise :class:`MeshFormatError`.
+    """
+    size = os.path.getsize(path)
+    with _markup(path) as (markup, end):
+        total = _check_tags(path, markup, end, max_depth)
     if total > MAX_COMPRESSION * max(size, 1):
         raise MeshFormatError(f"{path}: it declares {total:,} values but holds {size:,} bytes, "
                               f"more than even zlib's best ratio ({MAX_COMPRESSION}:1) allows; "

@@ -110,22 +110,18 @@ def read_polygons(path):
     polygons : Polygons or None
         None when the file has no polygons (a point cloud).
     """
-    import pyvista as pv
-
-    from ._vtk import read_vtk
+    from ._vtk import read_parts
     path = existing_file(path, "points")
-    data = read_vtk(path)
-    if not isinstance(data, pv.PolyData):
-        raise MeshFormatError(f"{path}: holds a {type(data).__name__}, not a surface; give "
+    parts = read_parts(path)
+    if parts["kind"] != "vtkPolyData":
+        kind = parts["kind"].replace("vtk", "", 1)
+        raise MeshFormatError(f"{path}: holds a {kind}, not a surface; give "
                               "the points of a .vtp/.stl/.ply/.obj surface or a point file.")
-    points = np.asarray(data.points, dtype=np.float64).reshape(-1, 3)
-    polys = data.GetPolys()
-    if polys is None or polys.GetNumberOfCells() == 0:
+    points = np.array(parts["points"], dtype=np.float64).reshape(-1, 3)
+    offsets, conn = parts["Polys"]
+    if offsets is None or len(offsets) < 2:
         return points, None
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-    offsets = vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
-    conn = vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
-    return points, Polygons(offsets, conn)
+    return points, Polygons(np.array(offsets, dtype=np.int64), np.array(conn, dtype=np.int64))
 
 
 def write_tets(path, points, tets, protect=()):

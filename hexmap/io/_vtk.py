@@ -11,11 +11,13 @@ VTK_HEXAHEDRON (12) is hexmap's order; VTK_VOXEL (11) is reordered with
 """
 
 import contextlib
+import os
+from pathlib import Path
 
 import numpy as np
 
 from hexmap.cell.reference import VOXEL_TO_HEX
-from hexmap.errors import InvalidMeshError, MeshFormatError
+from hexmap.errors import HexmapError, InvalidMeshError, MeshFormatError
 from hexmap.mesh.grid import grid_cells
 from hexmap.mesh.mesh import Mesh
 
@@ -150,14 +152,84 @@ def read_mesh(path, keep_other=True):
 
 
 def _guarded_parts(path):
-    """:func:`_read_parts` of ``path`` after the pre-checks, in the isolated child."""
-    from ._guard import enabled, isolated, precheck_xml
+    """:func:`_read_parts` of ``path`` after the pre-checks, in the isolated child (or what
+    :func:`prefetch` started for it)."""
+    return _take(path) or _start_parts(path).result()
+
+
+def _start_parts(path, any_format=False):
+    """The pre-checks of ``path``, then its isolated :func:`_read_parts` started."""
+    from ._guard import enabled, precheck_xml, start
     suffix = path.suffix.lower()
-    if suffix != ".vtk":
-        precheck_xml(path)
-    if suffix == ".vtr":
-        _check_ascii_coordinates(path)
-    return isolated(_read_parts, path, False, enabled(), path=path)
+    if not any_format:
+        if suffix != ".vtk":
+            precheck_xml(path)
+        if suffix == ".vtr":
+            _check_ascii_coordinates(path)
+    return start(_read_parts, path, any_format, enabled(), path=path)
+
+
+#: Reads started ahead by :func:`prefetch`: resolved path -> (file identity, Pending or
+#: the error its pre-check raised).
+_AHEAD = {}
+
+
+def _identity(path):
+    """What says a file is still the one a prefetch started on (None: cannot be read)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def prefetch(path):
+    """Start reading ``path`` now, in its isolated child, when hexmap reads its format with
+    VTK (:data:`_READERS`, and the surfaces .stl/.ply/.obj); the later :func:`hexmap.read` or
+    surface read of the same unchanged file takes the result, so the read runs while this
+    process does other work (loading compiled kernels).  Anything else: nothing is done.
+    Reads not taken are stopped at exit (:func:`cancel_prefetched`)."""
+    from ._guard import enabled
+    from ._surface import POLYGON_SUFFIXES
+    path = Path(path)
+    suffix = path.suffix.lower()
+    any_format = suffix in POLYGON_SUFFIXES and suffix not in _READERS
+    key = _identity(path)
+    if not enabled() or key is None or not (suffix in _READERS or any_format) or \
+            key[0] in _AHEAD:
+        return
+    if not _AHEAD:
+        import atexit
+        atexit.register(cancel_prefetched)
+    try:
+        _AHEAD[key[0]] = (key, _start_parts(path, any_format))
+    except HexmapError as exc:                 # the pre-check's verdict, raised when read
+        _AHEAD[key[0]] = (key, exc)
+
+
+def _take(path):
+    """The parts :func:`prefetch` read for ``path`` (None: none, or the file changed)."""
+    if not _AHEAD:
+        return None
+    key = _identity(path)
+    if key is None or key[0] not in _AHEAD:
+        return None
+    started, pending = _AHEAD.pop(key[0])
+    if started != key:
+        if not isinstance(pending, Exception):
+            pending.cancel()
+        return None
+    if isinstance(pending, Exception):
+        raise pending
+    return pending.result()
+
+
+def cancel_prefetched():
+    """Stop every read :func:`prefetch` started and nobody took."""
+    while _AHEAD:
+        _, pending = _AHEAD.popitem()[1]
+        if not isinstance(pending, Exception):
+            pending.cancel()
 
 
 #: ASCII rectilinear grids up to this size have their coordinate counts checked as text.
@@ -240,10 +312,17 @@ def read_vtk(path):
     """A pyvista dataset of any file VTK or pyvista reads (by extension), read in isolation
     like :func:`read_dataset`: for objects and templates that are not hex meshes."""
     import pyvista as pv
+    return pv.wrap(_from_parts(read_parts(path)))
+
+
+def read_parts(path):
+    """The arrays of any file VTK or pyvista reads (:func:`_read_parts`: ``kind``,
+    ``points``, the cell arrays, ``point_data`` ...), read in isolation, with no VTK dataset
+    rebuilt and no pyvista in this process (for callers that want numpy arrays).  They are
+    views of the isolated child's reply: copy what is kept."""
     if path.suffix.lower() in _READERS:
-        return pv.wrap(read_dataset(path))
-    from ._guard import isolated
-    return pv.wrap(_from_parts(isolated(_read_parts, path, True, path=path)))
+        return _guarded_parts(path)
+    return _take(path) or _start_parts(path, any_format=True).result()
 
 
 def _read_with_pyvista(path):
