@@ -7,7 +7,9 @@ warm, against ``raw``: VTK's XML reader and ``from_pyvista`` with no protection 
 
 Two settings, the runs of the two modes alternating so that machine load hits both alike:
 ``warm`` reads repeatedly in this process (the library case), ``fresh`` reads once per new
-interpreter as the CLI does (imports not timed), raw included.  Prints each mode's best and median time
+interpreter as the CLI does (imports not timed), raw included; ``cli`` runs ``hexmap locate``
+as a whole process (imports, read, index, 1000 points), where the isolated read overlaps
+the loading of numba's kernels.  Prints each mode's best and median time
 and the ratio of medians; ``warm cpu`` is the CPU time of this process and the reader
 child together, which other load on the machine disturbs less than the wall time.
 """
@@ -42,6 +44,7 @@ def main():
         results["warm"], results["warm cpu"] = _warm(path, args.repeat)
         if not args.warm_only:
             results["fresh"] = _fresh(path, args.repeat)
+            results["cli"] = _cli(path, args.repeat)
     for setting, times in results.items():
         for mode, ts in times.items():
             print(f"{setting:>8} {mode:>10}: best {min(ts):.3f} s, median "
@@ -113,6 +116,26 @@ def _fresh(path, repeat):
                                  capture_output=True, text=True,
                                  env={**os.environ, "HEXMAP_ISOLATE": flag or "0"})
             times[mode].append(float(out.stdout.split()[-1]))
+    return times
+
+
+def _cli(path, repeat):
+    """``hexmap locate big.vtu points.npy -o out.npy`` as a whole process (1000 points),
+    isolated against ``HEXMAP_ISOLATE=0``: with isolation the mesh is read in a child while
+    this process loads numba's kernels (the CLI's read-ahead), so the protection can cost
+    less than nothing here."""
+    import numpy as np
+    pts = path.parent / "points.npy"
+    np.save(pts, np.random.default_rng(0).uniform(0, 1, (1000, 3)))
+    times = {"isolated": [], "in-process": []}
+    for r in range(repeat):
+        for mode, flag in (("isolated", "1"), ("in-process", "0"))[::1 if r % 2 else -1]:
+            out = path.parent / f"out_{mode}_{r}.npy"
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "hexmap.cli.main", "locate", str(path),
+                            str(pts), "-o", str(out), "-q"], check=True,
+                           env={**os.environ, "HEXMAP_ISOLATE": flag})
+            times[mode].append(time.perf_counter() - t)
     return times
 
 

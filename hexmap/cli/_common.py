@@ -200,23 +200,31 @@ VERB_KERNELS = {
 }
 
 
-def uncached_kernels(groups):
-    """Names of the kernels of ``groups`` (keys of :data:`VERB_KERNELS`) that numba has not
-    cached for the current source (first use after an install or an upgrade).  Importing the
-    kernel modules loads numba (needed next anyway); nothing is compiled here.  A numba
-    whose cache layout is not the one read here counts as cached (no false notice)."""
+def _kernels(groups):
+    """``(name, dispatcher)`` of every kernel of ``groups`` (keys of :data:`VERB_KERNELS`);
+    importing the kernel modules loads numba (needed next anyway)."""
     import importlib
-    cold = []
     for group in groups:
         for module, names in VERB_KERNELS[group]:
             mod = importlib.import_module(module)
             for name in names:
                 kernel = getattr(mod, name, None)
-                try:
-                    if not kernel._cache._cache_file._load_index():
-                        cold.append(name)
-                except Exception:          # noqa: BLE001 (numba internals vary by version)
-                    continue
+                if kernel is not None:
+                    yield name, kernel
+
+
+def uncached_kernels(groups):
+    """Names of the kernels of ``groups`` (keys of :data:`VERB_KERNELS`) that numba has not
+    cached for the current source (first use after an install or an upgrade); nothing is
+    compiled here.  A numba whose cache layout is not the one read here counts as cached
+    (no false notice)."""
+    cold = []
+    for name, kernel in _kernels(groups):
+        try:
+            if not kernel._cache._cache_file._load_index():
+                cold.append(name)
+        except Exception:          # noqa: BLE001 (numba internals vary by version)
+            continue
     return cold
 
 
@@ -226,20 +234,14 @@ def load_kernels(groups):
     nothing: a kernel without a cache entry for this source and machine is left for its
     first call.  Run while the input files are read ahead (:func:`read_ahead`), the load
     overlaps with the reading."""
-    import importlib
-    for group in groups:
-        for module, names in VERB_KERNELS[group]:
-            mod = importlib.import_module(module)
-            for name in names:
-                kernel = getattr(mod, name, None)
-                try:
-                    cache = kernel._cache
-                    codegen = kernel.targetctx.codegen()
-                    for key in cache._cache_file._load_index():
-                        if key == cache._index_key(key[0], codegen):   # this source, CPU
-                            kernel.compile(key[0])                    # a cache hit
-                except Exception:          # noqa: BLE001 (numba internals vary by version)
-                    continue
+    for _, kernel in _kernels(groups):
+        try:
+            cache, codegen = kernel._cache, kernel.targetctx.codegen()
+            for key in cache._cache_file._load_index():
+                if key == cache._index_key(key[0], codegen):       # this source and CPU
+                    kernel.compile(key[0])                        # so: a cache hit
+        except Exception:              # noqa: BLE001 (numba internals vary by version)
+            continue
 
 
 def known_points(path):
