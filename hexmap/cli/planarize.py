@@ -9,14 +9,12 @@ be brought there are listed (``--partial`` writes the unfinished mesh elsewhere,
 Exit code 0 all planar and Configuration 1, 1 some faces or cells failed, 2 could not run.
 """
 
+import os
 import time
 
 import numpy as np
 
 from . import _common
-
-#: Percentiles of the scaled Jacobian reported.
-PERCENTILES = (1, 5, 50)
 
 
 def add_arguments(parser):
@@ -41,6 +39,24 @@ def add_arguments(parser):
     parser.add_argument("--relax", type=int, default=0, metavar="N",
                         help="after convergence, N closest-point relaxation steps towards the "
                              "input in the --normal-weight metric (default 0)")
+    parser.add_argument("--drift", type=int, default=30, metavar="N",
+                        help="after convergence, at most N iterations that slide the points "
+                             "along the planarity constraints to bring the boundary back to "
+                             "the input surface (default 30; 0: none)")
+    parser.add_argument("--drift-metric", choices=("surface", "features"), default="surface",
+                        help="what that phase measures: surface (default): distance of every "
+                             "boundary point from the input boundary surface; features: "
+                             "feature-edge points from their input feature lines and corners "
+                             "from their input position, the others from the surface")
+    parser.add_argument("--min-quality", default="auto", metavar="Q",
+                        help="scaled Jacobian floor: 'auto' (default): no cell below 0.7 of "
+                             "its input value; a number: no cell below it (cells already "
+                             "below stay at least as good); 'off': no floor. Where planarity "
+                             "needs it, the floor gives way on the cells it blocked; they "
+                             "are listed")
+    parser.add_argument("--plot", metavar="OUT.png",
+                        help="picture of the boundary before and after (faces by log10 "
+                             "relative warp) and of the boundary drift")
     parser.add_argument("--pin", metavar="IDS",
                         help="comma-separated point ids that must not move")
     parser.add_argument("--pin-mask", metavar="NAME",
@@ -73,11 +89,20 @@ def _ids(text):
                                    "'0,5,17'.") from None
 
 
-def _sj(points, cells):
-    from hexmap.mesh.mesh import Mesh
-    from hexmap.mesh.quality import cell_quality
-    sj = cell_quality(Mesh(points, cells), ("scaled_jacobian",))["scaled_jacobian"]
-    return {"min": float(sj.min()), **{f"p{q}": float(np.percentile(sj, q)) for q in PERCENTILES}}
+def _min_quality(text):
+    from hexmap.errors import InvalidArgumentError
+    if text in ("auto", "off"):
+        return None if text == "off" else "auto"
+    try:
+        value = float(text)
+    except ValueError:
+        value = np.nan
+    if not -1 <= value <= 1:
+        raise InvalidArgumentError(f"--min-quality {text!r}: expected 'auto', 'off' or a "
+                                   "scaled Jacobian in [-1, 1], e.g. 0.3.")
+    return value
+
+
 
 
 def _check_args(args):
@@ -85,8 +110,12 @@ def _check_args(args):
     if args.target is not None and not 0 < args.target < 1:
         raise InvalidArgumentError(f"--target {args.target}: expected a relative warp in (0, 1), "
                                    "e.g. 1e-12.")
-    if args.max_iter < 0 or args.local_global < 0 or args.relax < 0:
-        raise InvalidArgumentError("--max-iter, --local-global and --relax must be >= 0.")
+    if min(args.max_iter, args.local_global, args.relax, args.drift) < 0:
+        raise InvalidArgumentError("--max-iter, --local-global, --relax and --drift must be "
+                                   ">= 0.")
+    if args.plot and not args.plot.lower().endswith(".png"):
+        raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
+    args.min_quality = _min_quality(args.min_quality)
     if args.normal_weight <= 0:
         raise InvalidArgumentError(f"--normal-weight {args.normal_weight}: must be > 0.")
     if args.split and args.method == "lattice":
@@ -139,7 +168,9 @@ def run(args):
     _check_args(args)
     _common.guard_output(args.output, args.mesh)
     _common.guard_output(args.partial, args.mesh, what="--partial")
-    _common.distinct_outputs(("-o", args.output), ("--partial", args.partial))
+    _common.guard_output(args.plot, args.mesh, what="--plot")
+    _common.distinct_outputs(("-o", args.output), ("--partial", args.partial),
+                             ("--plot", args.plot))
     mesh = hexmap.read(args.mesh)
     if mesh.other_cells:
         _common.info(args, f"note: {sum(mesh.other_cell_counts.values())} non-hexahedral "
@@ -153,15 +184,12 @@ def run(args):
                     pin=pin, pin_mask=args.pin_mask, pin_boundary=args.pin_boundary,
                     pin_features=args.pin_features, feature_angle=args.feature_angle,
                     method=args.method, local_global=args.local_global,
-                    normal_weight=args.normal_weight, relax=args.relax,
+                    normal_weight=args.normal_weight, relax=args.relax, drift=args.drift,
+                    drift_metric=args.drift_metric, min_quality=args.min_quality,
                     progress=lambda it, warp: bar(it))
     bar.close()
     report = res.to_dict()
     timings = report["timings_s"]
-    t = time.perf_counter()
-    report["scaled_jacobian_before"] = _sj(mesh.points, mesh.cells)
-    report["scaled_jacobian_after"] = _sj(res.mesh.points, res.mesh.cells)
-    timings["quality"] = time.perf_counter() - t
     report["max_conforming_face_mismatch"] = None
     if res.ok and not args.no_mismatch:
         t = time.perf_counter()
@@ -176,6 +204,15 @@ def run(args):
         _write(args.partial, res.mesh, res.faces.faces, face_arrays, protect=[args.mesh])
         report["partial"] = args.partial
     timings["write"] = time.perf_counter() - t
+    if args.plot:
+        from hexmap.io.report import plot_planarize
+        t = time.perf_counter()
+        d = res.diagonal if res.diagonal > 0 else 1.0
+        plot_planarize(args.plot, mesh.points, res.mesh.points, res.faces.faces,
+                       res.faces.boundary, res.warp_before, res.warp_after,
+                       res.boundary_drift / d, name=os.path.basename(args.mesh))
+        report["plot"] = args.plot
+        timings["plot"] = time.perf_counter() - t
     timings["wall"] = time.perf_counter() - t0
     if args.json:
         _common.dump_json(report)
@@ -183,6 +220,15 @@ def run(args):
         import sys
         sys.stderr.write(format_summary(report))
     return 0 if res.ok else 1
+
+
+def _floor_text(q):
+    from hexmap.meshing.planarize import QUALITY_FRACTION
+    if q is None:
+        return " (no floor)"
+    if isinstance(q, str):
+        return f" (floor: {QUALITY_FRACTION:g} of each cell's input value)"
+    return f" (floor {q:g})"
 
 
 def _bins(h):
@@ -212,10 +258,14 @@ def format_summary(d):
     if sb and sa:
         lines.append(f"  scaled Jacobian min {sb['min']:.3f} -> {sa['min']:.3f}, p5 "
                      f"{sb['p5']:.3f} -> {sa['p5']:.3f}, median {sb['p50']:.3f} -> "
-                     f"{sa['p50']:.3f}")
+                     f"{sa['p50']:.3f}" + _floor_text(d.get("min_quality")))
     lines.append(f"displacement / bbox diagonal: max {d['max_displacement_rel']:.2e}, mean "
                  f"{d['mean_displacement_rel']:.2e}; boundary drift max "
                  f"{d['max_boundary_drift_rel']:.2e}")
+    if d.get("n_quality_failed_cells"):
+        cells = [c["cell"] for c in d["quality_failed_cells"][:10]]
+        lines.append(f"  {d['n_quality_failed_cells']} cell(s) below their scaled-Jacobian "
+                     f"floor (planarity needed it): {cells}")
     if d["n_held_points"]:
         lines.append(f"  {d['n_held_points']} point(s) held in place to keep cells convex")
     if d["n_inverted_input"]:

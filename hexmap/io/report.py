@@ -113,3 +113,65 @@ def plot_check(path, mesh, report, window_size=(1200, 900)):
     with atomic_output(path) as tmp:
         pl.screenshot(str(tmp))
     pl.close()
+
+
+def plot_planarize(path, points_before, points_after, faces, boundary, warp_before, warp_after,
+                   drift_rel, name="", window_size=(1800, 680)):
+    """Render a planarize result off-screen to ``path``: three views of the boundary, the
+    input's faces and the result's coloured by log10 relative warp (one colour scale), and
+    the result coloured by each boundary point's drift from the input boundary surface
+    (relative to the bounding-box diagonal), the input's outline drawn over it."""
+    import pyvista as pv
+    from vtkmodules.vtkCommonCore import vtkLogger
+
+    from . import atomic_output
+
+    pv.OFF_SCREEN = True
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+    bf = np.asarray(faces)[np.asarray(boundary)]
+    quads = np.hstack([np.full((len(bf), 1), 4), bf]).ravel()
+    floor = 1e-16
+    lw = [np.log10(np.maximum(np.nan_to_num(np.asarray(w)[np.asarray(boundary)], nan=1.0),
+                              floor)) for w in (warp_before, warp_after)]
+    hi = float(np.ceil(max(lw[0].max(initial=-15), lw[1].max(initial=-15))))
+    clim = (np.log10(floor), max(hi, -1.0))
+    pl = pv.Plotter(off_screen=True, shape=(1, 3), window_size=list(window_size), border=False)
+    bar = {"color": "black", "vertical": False, "position_x": 0.15, "position_y": 0.04,
+           "width": 0.7, "height": 0.07, "title_font_size": 16, "label_font_size": 14,
+           "n_labels": 5, "fmt": "%.0f"}
+    titles = [f"{name + ': ' if name else ''}input, max warp "
+              f"{np.nanmax(warp_before, initial=0):.1e}",
+              f"planarized, max warp {np.nanmax(warp_after, initial=0):.1e}"]
+    for col, (pts, w, title) in enumerate(zip((points_before, points_after), lw, titles)):
+        pl.subplot(0, col)
+        pl.set_background("white")
+        poly = pv.PolyData(np.asarray(pts, dtype=np.float64), faces=quads)
+        poly.cell_data["log10 relative warp (boundary faces)"] = w
+        pl.add_mesh(poly, scalars="log10 relative warp (boundary faces)", cmap="plasma",
+                    clim=clim, show_edges=True, edge_color="black", line_width=0.6,
+                    scalar_bar_args=dict(bar))
+        pl.add_text(title, position="upper_left", font_size=11, color="black")
+        pl.view_isometric()
+        pl.camera.zoom(0.85)
+    pl.subplot(0, 2)
+    pl.set_background("white")
+    poly = pv.PolyData(np.asarray(points_after, dtype=np.float64), faces=quads)
+    drift = np.nan_to_num(np.asarray(drift_rel, dtype=np.float64), nan=0.0)
+    poly.point_data["boundary drift / bbox diagonal"] = drift
+    top = float(drift.max(initial=0.0))
+    pl.add_mesh(poly, scalars="boundary drift / bbox diagonal", cmap="viridis",
+                clim=(0.0, top if top > 0 else 1.0), show_edges=True, edge_color="black",
+                line_width=0.6, scalar_bar_args={**bar, "fmt": "%.1e"})
+    outline = pv.PolyData(np.asarray(points_before, dtype=np.float64), faces=quads)
+    pl.add_mesh(outline.extract_feature_edges(boundary_edges=True, feature_edges=True,
+                                              manifold_edges=False, non_manifold_edges=False,
+                                              feature_angle=30),
+                color="red", line_width=2.0, label="input feature edges")
+    pl.add_text(f"planarized: boundary drift, max {top:.1e} of the diagonal\n(red: the input's "
+                "feature edges)", position="upper_left", font_size=11, color="black")
+    pl.view_isometric()
+    pl.camera.zoom(0.85)
+    pl.link_views()
+    with atomic_output(path) as tmp:
+        pl.screenshot(str(tmp))
+    pl.close()

@@ -75,7 +75,7 @@ def jacobian(points, faces, B):
     return g, (J @ B).tocsr()
 
 
-def vertex_frames(points, faces, boundary, feature_angle, fixed):
+def vertex_frames(points, faces, boundary, feature_angle, fixed, return_edges=False):
     """Kind and tangent frame of every point.
 
     Parameters
@@ -93,6 +93,7 @@ def vertex_frames(points, faces, boundary, feature_angle, fixed):
     normal : (p, 3) float, boundary normal (NaN off the boundary).
     tangent : (p, 3) float, feature-edge direction (NaN off feature edges).
     n_feature_edges : int
+    feature_edges : (e, 2) int, only with ``return_edges``: the feature edges' point pairs.
     """
     p = points.shape[0]
     kind = np.full(p, FREE, dtype=np.int8)
@@ -100,6 +101,7 @@ def vertex_frames(points, faces, boundary, feature_angle, fixed):
     tangent = np.full((p, 3), np.nan)
     bf = faces[boundary]
     n_feature = 0
+    fe = np.zeros((0, 2), dtype=np.int64)
     if len(bf):
         q = points[bf]
         m = np.cross(q[:, 2] - q[:, 0], q[:, 3] - q[:, 1])     # outward, ~2x area
@@ -146,6 +148,8 @@ def vertex_frames(points, faces, boundary, feature_angle, fixed):
         kind[np.flatnonzero(edge_v)[~(tl > 0)]] = FIXED
         kind[(deg == 1) | (deg > 2)] = FIXED
     kind[fixed] = FIXED
+    if return_edges:
+        return kind, normal, tangent, n_feature, fe
     return kind, normal, tangent, n_feature
 
 
@@ -240,9 +244,9 @@ def gauss_newton_step(points, faces, B, mu_rel, active=None):
     return -(J.T @ lu.solve(g)), g
 
 
-def point_triangle_distances(x, a, b, c):
-    """``(m, 3)`` points and triangles ``a, b, c (m, 3)`` -> ``(m,)`` Euclidean distances
-    (closest point by region, Ericson, *Real-Time Collision Detection* 5.1.5)."""
+def point_triangle_closest(x, a, b, c):
+    """``(m, 3)`` points and triangles ``a, b, c (m, 3)`` -> ``(m, 3)`` closest points of the
+    triangles (by region, Ericson, *Real-Time Collision Detection* 5.1.5)."""
     ab, ac, ap = b - a, c - a, x - a
     dot = lambda u, v: np.einsum("mi,mi->m", u, v)   # noqa: E731
     d1, d2 = dot(ab, ap), dot(ac, ap)
@@ -266,7 +270,21 @@ def point_triangle_distances(x, a, b, c):
     closest[(d1 <= 0) & (d2 <= 0)] = a[(d1 <= 0) & (d2 <= 0)]
     closest[(d3 >= 0) & (d4 <= d3)] = b[(d3 >= 0) & (d4 <= d3)]
     closest[(d6 >= 0) & (d5 <= d6)] = c[(d6 >= 0) & (d5 <= d6)]
-    return np.linalg.norm(x - closest, axis=1)
+    return closest
+
+
+def point_triangle_distances(x, a, b, c):
+    """``(m, 3)`` points and triangles ``a, b, c (m, 3)`` -> ``(m,)`` Euclidean distances."""
+    return np.linalg.norm(x - point_triangle_closest(x, a, b, c), axis=1)
+
+
+def point_segment_closest(x, a, b):
+    """``(m, 3)`` points and segments ``a, b (m, 3)`` -> ``(m, 3)`` closest points."""
+    ab = b - a
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.einsum("mi,mi->m", x - a, ab) / np.einsum("mi,mi->m", ab, ab)
+    t = np.clip(np.nan_to_num(t), 0.0, 1.0)
+    return a + t[:, None] * ab
 
 
 def boundary_drift(points0, points, boundary_faces):
@@ -373,4 +391,190 @@ def relax(x0, x, faces, B, Binv, B1, bad_cells, target, n_iter, active, history,
         history.append({"phase": "relax", "iteration": it + 1,
                         "max_warp": float(np.nanmax(np.abs(g_new), initial=0.0)),
                         "weighted_displacement": float(np.sqrt(cost))})
+    return x
+
+
+class BoundarySurface:
+    """The input boundary near each moving boundary point, and the point's distance to it.
+
+    A point on a boundary surface is measured against the triangles of its incident input
+    faces (both diagonal splits of each quadrilateral: what :func:`boundary_drift`
+    reports); with ``features`` a point of a feature edge against its incident input
+    feature segments and a feature corner against its input position, so that sliding
+    keeps feature lines and corners where they were.
+    """
+
+    def __init__(self, x0, boundary_faces, kind, fixed, feature_edges, features=True):
+        p = x0.shape[0]
+        self.x0 = x0
+        on = np.zeros(p, dtype=bool)
+        on[boundary_faces.ravel()] = True
+        on &= ~fixed
+        surf = on.copy()
+        edge = np.zeros(p, dtype=bool)
+        corner = np.zeros(p, dtype=bool)
+        if features:
+            edge = on & (kind == EDGE)
+            corner = on & (kind == FIXED)
+            surf = on & ~edge & ~corner
+        self.points = np.flatnonzero(on)
+        # (vertex, triangle) pairs: the 4 triangles of every incident face.
+        tris = np.concatenate([boundary_faces[:, [0, 1, 2]], boundary_faces[:, [0, 2, 3]],
+                               boundary_faces[:, [0, 1, 3]], boundary_faces[:, [1, 2, 3]]])
+        owner = np.tile(np.arange(len(boundary_faces)), 4)
+        verts = boundary_faces[owner].ravel()
+        tri = np.repeat(np.arange(len(tris)), 4)
+        keep = surf[verts]
+        self.t_vert, self.t_tri = verts[keep], tris[tri[keep]]
+        fe = np.asarray(feature_edges, dtype=np.int64).reshape(-1, 2)
+        sv = np.concatenate([fe[:, 0], fe[:, 1]])
+        seg = np.concatenate([fe, fe])
+        keep = edge[sv]
+        self.s_vert, self.s_seg = sv[keep], seg[keep]
+        self.corners = np.flatnonzero(corner)
+
+    @staticmethod
+    def _nearest(vert, dist, p):
+        """Index (into the pairs) of each vertex's nearest candidate."""
+        order = np.lexsort((dist, vert))
+        v = vert[order]
+        first = np.r_[True, v[1:] != v[:-1]] if v.size else np.zeros(0, bool)
+        return order[first]
+
+    def residuals(self, x):
+        """``(e (p, 3), P (p, 3, 3))``: each point's vector from its nearest input boundary
+        point and the projector on the directions it is charged in (zero elsewhere)."""
+        p = x.shape[0]
+        e = np.zeros((p, 3))
+        P = np.zeros((p, 3, 3))
+        if self.t_vert.size:
+            a, b, c = (self.x0[self.t_tri[:, i]] for i in range(3))
+            cp = point_triangle_closest(x[self.t_vert], a, b, c)
+            dv = x[self.t_vert] - cp
+            k = self._nearest(self.t_vert, np.einsum("mi,mi->m", dv, dv), p)
+            v = self.t_vert[k]
+            e[v] = dv[k]
+            n, length = _unit(dv[k])
+            tn, _ = _unit(np.cross(b[k] - a[k], c[k] - a[k]))
+            small = ~(length > 1e-12 * np.linalg.norm(b[k] - a[k], axis=1))
+            n[small] = tn[small]
+            n = np.nan_to_num(n)
+            P[v] = n[:, :, None] * n[:, None, :]
+        if self.s_vert.size:
+            a, b = self.x0[self.s_seg[:, 0]], self.x0[self.s_seg[:, 1]]
+            cp = point_segment_closest(x[self.s_vert], a, b)
+            dv = x[self.s_vert] - cp
+            k = self._nearest(self.s_vert, np.einsum("mi,mi->m", dv, dv), p)
+            v = self.s_vert[k]
+            e[v] = dv[k]
+            t, _ = _unit(b[k] - a[k])
+            t = np.nan_to_num(t)
+            P[v] = np.eye(3) - t[:, :, None] * t[:, None, :]
+        if self.corners.size:
+            e[self.corners] = x[self.corners] - self.x0[self.corners]
+            P[self.corners] = np.eye(3)
+        return e, P
+
+
+def _metric(P, w, eps, moving):
+    """``B (3 p, 3 m)`` with ``B B^T = H^-1``, ``H = eps I + w P`` per moving point."""
+    p = P.shape[0]
+    M = P / np.sqrt(eps + w)[:, None, None] + (np.eye(3) - P) / np.sqrt(eps)
+    rows = (3 * moving[:, None, None] + np.arange(3)[None, :, None]).repeat(3, axis=2)
+    cols = (3 * np.arange(moving.size)[:, None, None] + np.arange(3)[None, None, :])
+    cols = np.broadcast_to(cols, rows.shape)
+    return sp.csr_matrix((M[moving].ravel(), (rows.ravel(), cols.ravel())),
+                         shape=(3 * p, 3 * moving.size))
+
+
+def reduce_drift(x, faces, surface, fixed, bad_cells, cells, target, n_iter, history,
+                 p_norm=2.0, corrections=8, report=None):
+    """Move a planar ``x`` along the planarity constraints so that boundary points come
+    closer to the input boundary surface (:class:`BoundarySurface`).
+
+    Sequential quadratic programming on ``min sum_v |e_v|^p`` (``e_v``: vector from the
+    nearest input boundary point, ``p = p_norm``: large ``p`` aims at the largest drift)
+    subject to ``g(x) = 0``: each iteration linearises the constraints and takes the
+    Gauss-Newton model ``sum_v w_v |e_v + P_v d_v|^2 + eps |d|^2`` with the reweighting
+    ``w_v = (|e_v| / max |e|)^(p - 2)``; its minimiser on ``g + J d = 0`` is one solve of
+    the face-by-face system ``J H^-1 J^T`` (as in :func:`gauss_newton_step`).  Interior
+    points and sliding cost only ``eps``, the trust parameter (Levenberg-Marquardt: it
+    falls after an accepted step, grows after a rejected one).  After the step, chord
+    corrections (the same factorisation), then Gauss-Newton steps, bring the warps back to
+    ``target``; the step is kept only when it lowers the ``p``-norm of the drift and
+    ``bad_cells`` finds no cell it breaks; when it does, the points of those cells are
+    frozen for the rest of the phase and the step is recomputed.
+    """
+    frozen = fixed.copy()
+    if not (~frozen).any() or not surface.points.size:
+        return x
+
+    def merit(e):
+        r = np.linalg.norm(e[surface.points], axis=1)
+        top = r.max(initial=0.0)
+        return top * (np.mean((r / top) ** p_norm) ** (1 / p_norm)) if top > 0 else 0.0, r
+
+    e, P = surface.residuals(x)
+    cost, r = merit(e)
+    eps = 1.0
+    it = 0
+    tops = [r.max(initial=0.0)]
+    while it < n_iter and cost > 0 and eps < 1e6:
+        # Stop when the largest drift fell by less than 1 % over the last 3 iterations.
+        if len(tops) > 3 and tops[-1] > 0.99 * tops[-4]:
+            break
+        it += 1
+        moving = np.flatnonzero(~frozen)
+        top = r.max()
+        w = np.zeros(x.shape[0])
+        w[surface.points] = np.maximum((r / top) ** (p_norm - 2), 1e-6)
+        B = _metric(P, w, eps, moving)
+        grad = (w[:, None] * e).ravel()          # P e = e (e lies in the range of P)
+        b = B.T @ grad
+        g, Jr = jacobian(x, faces, B)
+        A = (Jr @ Jr.T).tocsc()
+        diag = A.diagonal()
+        scale = float(diag[diag > 0].mean()) if np.any(diag > 0) else 1.0
+        A = A + 1e-12 * scale * sp.identity(A.shape[0], format="csc")
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+        x_new = x + (B @ (-b - Jr.T @ lu.solve(g - Jr @ b))).reshape(-1, 3)
+        # Back to the target: chord steps (this factorisation) while they converge fast,
+        # else Gauss-Newton steps in the same metric (refactored).
+        prev, chord = np.inf, True
+        for _ in range(corrections):
+            now = np.nanmax(np.abs(face_constraints(x_new, faces)[0]), initial=0.0)
+            if now <= target:
+                break
+            if chord and now > 0.05 * prev:
+                chord = False
+            elif not chord and not now < 0.5 * prev:
+                break
+            prev = now
+            if chord:
+                x_new = x_new - (B @ (Jr.T @ lu.solve(face_constraints(x_new, faces)[0]))
+                                 ).reshape(-1, 3)
+            else:
+                x_new = x_new + (B @ gauss_newton_step(x_new, faces, B, 1e-12)[0]).reshape(-1, 3)
+        g_new = face_constraints(x_new, faces)[0]
+        warp = np.nanmax(np.abs(g_new), initial=0.0)
+        e_new, P_new = surface.residuals(x_new)
+        cost_new, r_new = merit(e_new)
+        broken = bad_cells(x_new) if warp <= target and cost_new < cost else None
+        if broken is not None and not broken.size:
+            improved = cost - cost_new
+            x, e, P, cost, r = x_new, e_new, P_new, cost_new, r_new
+            eps = max(eps / 4, 1e-6)
+            history.append({"phase": "drift", "iteration": it, "max_warp": float(warp),
+                            "max_drift": float(r.max(initial=0.0)), "damping": eps})
+            if report is not None:
+                report(it, float(r.max(initial=0.0)))
+            if improved < 1e-4 * cost:
+                break
+        elif broken is not None and eps >= 64 and not frozen[cells[broken].ravel()].all():
+            frozen[cells[broken].ravel()] = True      # at their floor: they stay
+            eps = 1.0
+        else:
+            eps *= 4
+        tops.append(r.max(initial=0.0))
     return x

@@ -51,6 +51,9 @@ __all__ = ["PlanarizeResult", "planarize", "DEFAULT_TARGET"]
 #: Default target relative warp: round-off level (``check`` calls a face planar far above).
 DEFAULT_TARGET = 1e-12
 
+#: ``min_quality="auto"``: the floor is this fraction of the input's smallest scaled Jacobian.
+QUALITY_FRACTION = 0.7
+
 #: Bin edges of the warp histograms in :meth:`PlanarizeResult.to_dict`.
 WARP_BINS = (0.0, 1e-15, 1e-12, 1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, np.inf)
 
@@ -144,6 +147,11 @@ class PlanarizeResult:
                        "fixed": int(self.fixed.sum())},
             "n_feature_edges": int(self.n_feature_edges),
             "n_held_points": int(self.held_points.size),
+            "min_quality": self.min_quality,
+            "scaled_jacobian_before": _quality_summary(self.scaled_jacobian_before),
+            "scaled_jacobian_after": _quality_summary(self.scaled_jacobian_after),
+            "n_quality_failed_cells": len(self.quality_failed_cells),
+            "quality_failed_cells": self.quality_failed_cells[:max_listed],
             "inverted_input": self.inverted_input[:max_listed].tolist(),
             "n_inverted_input": int(self.inverted_input.size),
             "n_failed_faces": len(self.failed_faces),
@@ -153,6 +161,14 @@ class PlanarizeResult:
             "iterations": len(self.history), "history": self.history,
             "timings_s": self.timings,
         }
+
+
+def _quality_summary(sj):
+    sj = sj[np.isfinite(sj)]
+    if not sj.size:
+        return None
+    return {"min": float(sj.min()),
+            **{f"p{q}": float(np.percentile(sj, q)) for q in (1, 5, 50)}}
 
 
 def _fixed_points(mesh, faces, pin, pin_mask, pin_boundary):
@@ -194,15 +210,71 @@ def _floors(cls, tol):
     return floor, guarded
 
 
-def _bad_cells(points, cells, guarded_ids, floor, tol):
-    c = _classify(points, cells[guarded_ids], tol)
-    bad = ~(c.volume > 0) | ~(c.min_margin >= floor[guarded_ids])
-    return guarded_ids[bad]
+def _scaled_jacobian(points, cells):
+    from hexmap.mesh.quality import cell_quality
+    return cell_quality(Mesh(points, cells), ("scaled_jacobian",))["scaled_jacobian"]
+
+
+class _Guard:
+    """``guard(points) -> (k,) int``: the guarded cells a candidate step would break.
+
+    A cell breaks when its signed volume is not positive, its smallest vertex-plane margin
+    falls below its floor (:func:`_floors`) or, with a quality floor, its scaled Jacobian
+    (VTK's) falls below ``qfloor``.  Cells rejected for quality are remembered
+    (``quality_blocked``) for the report.
+    """
+
+    def __init__(self, cells, guarded_ids, floor, tol, qfloor=None):
+        self.cells, self.ids, self.floor, self.tol = cells, guarded_ids, floor, tol
+        self.qfloor = None if qfloor is None else qfloor[guarded_ids]
+        self.quality_blocked = set()
+        self.released = np.zeros(0, dtype=np.int64)
+
+    def release(self, cell_ids):
+        """No quality floor on these cells any more."""
+        if self.qfloor is None:
+            return
+        self.released = np.union1d(self.released, cell_ids).astype(np.int64)
+        self.qfloor[np.isin(self.ids, self.released)] = -np.inf
+
+    def tighten(self, points):
+        """Floor of the cells below theirs at ``points`` := their quality there."""
+        if self.qfloor is None or not self.ids.size:
+            return
+        sj = _scaled_jacobian(points, self.cells[self.ids])
+        low = sj < self.qfloor
+        below = np.isin(self.ids, self.released) | low
+        self.qfloor[below] = np.nan_to_num(sj[below], nan=-np.inf) - 1e-9
+
+    def __call__(self, points):
+        cells = self.cells[self.ids]
+        c = _classify(points, cells, self.tol)
+        bad = ~(c.volume > 0) | ~(c.min_margin >= self.floor[self.ids])
+        if self.qfloor is not None and not bad.all():
+            sj = _scaled_jacobian(points, cells)
+            low = ~(sj >= self.qfloor)
+            self.quality_blocked.update(self.ids[low & ~bad].tolist())
+            bad |= low
+        return self.ids[bad]
+
+
+def _quality_floor(min_quality, sj0):
+    """Per-cell scaled-Jacobian floor (``min_quality`` of :func:`planarize`): "auto" keeps
+    every cell at or above :data:`QUALITY_FRACTION` of its own input value; a number is one
+    floor for all cells, lowered for cells already below it to their input value (less a
+    little slack: they may not get worse)."""
+    slack = 1e-6 * np.maximum(np.abs(sj0), 1e-3)
+    if isinstance(min_quality, str):
+        value = np.where(sj0 > 0, QUALITY_FRACTION * sj0, -np.inf)
+    else:
+        value = np.full(sj0.shape, float(min_quality))
+    return np.where(sj0 - slack > value, value, sj0 - slack)
 
 
 def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=None,
               pin_boundary=False, pin_features=False, feature_angle=30.0, method="newton",
-              local_global=0, normal_weight=10.0, relax=0, tol=TOL, progress=None):
+              local_global=0, normal_weight=10.0, relax=0, drift=30, drift_metric="surface",
+              min_quality="auto", tol=TOL, progress=None):
     """Make every quadrilateral face planar and every hexahedron Configuration 1.
 
     Parameters
@@ -266,8 +338,8 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     faces = unique_faces(cells)
     fq = faces.faces
     fixed = _fixed_points(mesh, faces, pin, pin_mask, pin_boundary)
-    kind, normal, tangent, n_feat = ps.vertex_frames(x0, fq, faces.boundary, feature_angle,
-                                                     fixed)
+    kind, normal, tangent, n_feat, fedges = ps.vertex_frames(
+        x0, fq, faces.boundary, feature_angle, fixed, return_edges=True)
     if pin_features:
         fixed = fixed | (kind == ps.EDGE) | (kind == ps.FIXED)
     B = ps.reduction(kind, normal, tangent, fixed, 1.0)     # isotropic: to converge
@@ -275,6 +347,9 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     cls0 = _classify(x0, cells, tol)
     floor, guarded = _floors(cls0, tol)
     guarded_ids = np.flatnonzero(guarded)
+    sj0 = _scaled_jacobian(x0, cells) if cells.shape[0] else np.zeros(0)
+    qfloor = None if min_quality is None else _quality_floor(min_quality, sj0)
+    bad = _Guard(cells, guarded_ids, floor, tol, qfloor)
     warp0 = quad_warps(x0[fq])[1]
     timings["setup"] = time.perf_counter() - t0
 
@@ -301,7 +376,7 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
             for it in range(int(local_global)):
                 y_new = lg.step(y)
                 x_new = x0 + (B @ y_new).reshape(-1, 3)
-                if _bad_cells(x_new, cells, guarded_ids, floor, tol).size:
+                if bad(x_new).size:
                     break                              # back off: keep the last good iterate
                 y, x = y_new, x_new
                 w = float(np.nanmax(quad_warps(x[fq])[1], initial=0.0))
@@ -310,10 +385,6 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
                 report(it + 1, w)
             timings["local_global"] = time.perf_counter() - t
         t = time.perf_counter()
-
-        def bad(points):
-            return _bad_cells(points, cells, guarded_ids, floor, tol)
-
         # First in the boundary metric (keeps the boundary close); if that stalls, again
         # from the start with isotropic steps (converges where the metric makes it stiff).
         Bw, Bwinv = ps.reduction(kind, normal, tangent, fixed, normal_weight, inverse=True)
@@ -326,15 +397,34 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
             x, stop = ps.levenberg_marquardt(x0, x_start, fq, B, bad, target,
                                              int(max_iter) - 12, active, col_point, held,
                                              cells, history, report)
+        if stop != "converged" and bad.quality_blocked and int(max_iter) > 12:
+            # The quality floor is the one guard that may give way to planarity: once more,
+            # without it on the cells it blocked (reported in quality_failed_cells).
+            bad.release(sorted(bad.quality_blocked))
+            history.append({"phase": "gauss_newton", "iteration": 0,
+                            "max_warp": float(np.nanmax(quad_warps(x[fq])[1], initial=0.0)),
+                            "quality_floor_released": len(bad.released)})
+            held[:] = False
+            active[:] = True
+            x, stop = ps.levenberg_marquardt(x0, x_start, fq, B, bad, target,
+                                             int(max_iter) - 12, active, col_point, held,
+                                             cells, history, report)
         timings["gauss_newton"] = time.perf_counter() - t
         if stop == "converged" and relax and normal_weight != 1:
             t = time.perf_counter()
             x = ps.relax(x0, x, fq, Bw, Bwinv, B, bad, target, int(relax), active, history)
             timings["relax"] = time.perf_counter() - t
+        if stop == "converged" and drift:
+            t = time.perf_counter()
+            bad.tighten(x)          # a cell already below its quality floor gets no worse
+            surface = ps.BoundarySurface(x0, fq[faces.boundary], kind, fixed, fedges,
+                                         features=drift_metric == "features")
+            x = ps.reduce_drift(x, fq, surface, fixed, bad, cells, target, int(drift), history)
+            timings["drift"] = time.perf_counter() - t
 
     t = time.perf_counter()
     result = _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target,
-                     tol, method, history, timings, stop)
+                     tol, method, history, timings, stop, sj0, qfloor, min_quality)
     timings["check"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return result
@@ -369,8 +459,15 @@ def _why_face(fid, faces, fixed, held, inverted, stop, file_ids):
 
 
 def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, target, tol,
-            method, history, timings, stop):
+            method, history, timings, stop, sj0, qfloor, min_quality):
     fq = faces.faces
+    sj1 = _scaled_jacobian(x, mesh.cells) if mesh.n_cells else np.zeros(0)
+    quality_failed = []
+    if qfloor is not None:
+        for c in np.flatnonzero(guarded & ~(sj1 >= qfloor)):
+            quality_failed.append({"cell": int(mesh.file_ids[c]), "scaled_jacobian_before":
+                                   float(sj0[c]), "scaled_jacobian": float(sj1[c]),
+                                   "floor": float(qfloor[c])})
     cls1 = _classify(x, mesh.cells, tol)
     warp1 = quad_warps(x[fq])[1]
     inverted = ~guarded
@@ -412,4 +509,6 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
         n_feature_edges=n_feat, fixed=fixed, held_points=np.flatnonzero(held),
         inverted_input=np.flatnonzero(inverted), failed_faces=failed_faces,
         failed_cells=failed_cells, history=history, timings=timings, target=float(target),
+        scaled_jacobian_before=sj0, scaled_jacobian_after=sj1, quality_floor=qfloor,
+        quality_failed_cells=quality_failed, min_quality=min_quality,
         method=method, tol=tol, stop_reason=stop)
