@@ -12,10 +12,18 @@ For each, the same unique quadrilateral faces go to libigl (100 iterations, thre
 all of them run) and the whole mesh to :func:`hexmap.planarize` in the same run.  Printed
 per mesh and method: largest relative face warp after, cells inverted / not convex after
 (:func:`hexmap.classify_cells`; libigl's output is classified the same way), largest
-boundary drift from the input boundary surface and largest displacement (both relative to
-the bounding-box diagonal), wall time; then the ratios hexmap / libigl.
+boundary drift from the input boundary surface (each boundary point against the triangles
+of its own input faces, both diagonal splits, :func:`_planarsolve.boundary_drift`) and
+largest displacement (both relative to the bounding-box diagonal), wall time; then the
+ratios hexmap / libigl.
 
-    python bench/bench_planarize.py [--size N] [--json OUT.json]
+    python bench/bench_planarize.py [--size N] [--json OUT.json] [--matched] [--no-libigl]
+
+Also printed: ``f-drift``, the largest distance of a feature-edge point from its input
+feature line and of a feature corner from its input position (sliding along the surface
+can round a feature and still count as no drift), and VTK's smallest scaled Jacobian.
+``--matched`` adds hexmap stopped at libigl's own warp (its ``target``), to compare the
+drift of the two at the same planarity.
 """
 
 import argparse
@@ -28,6 +36,7 @@ import numpy as np
 
 import hexmap
 from hexmap.cell.geometry import DEGENERATE, INVERTED, NONCONVEX, quad_warps, signed_volumes
+from hexmap.mesh.quality import cell_quality
 from hexmap.meshing import _planarsolve as ps
 
 
@@ -154,35 +163,64 @@ def make_meshes(size=8, seed=0):
     return out
 
 
-def metrics(mesh, points, faces, diag, seconds):
+def _feature_surface(mesh, faces):
+    """The input's boundary with feature lines (30 degrees) and corners, to measure how far
+    feature-edge points left their feature lines and corners their input position."""
+    fixed = np.zeros(mesh.n_points, dtype=bool)
+    kind, _, _, _, fe = ps.vertex_frames(mesh.points, faces.faces, faces.boundary, 30.0, fixed,
+                                        return_edges=True)
+    return ps.BoundarySurface(mesh.points, faces.faces[faces.boundary], kind, fixed, fe,
+                              features=True)
+
+
+def metrics(mesh, points, faces, diag, seconds, features):
+    """``drift``: largest distance of a boundary point from the input boundary surface (the
+    triangles of the point's own input faces, both diagonal splits), ``feature_drift``: the
+    same with feature-edge points measured from their input feature lines and corners from
+    their input position; both over the bounding-box diagonal, the same for both methods."""
     warp = quad_warps(points[faces.faces])[1]
     cls = hexmap.classify_cells(points[mesh.cells])
     drift = ps.boundary_drift(mesh.points, points, faces.faces[faces.boundary])
+    e, _ = features.residuals(points)
+    sj = cell_quality(hexmap.Mesh(points, mesh.cells), ("scaled_jacobian",))["scaled_jacobian"]
     return {"max_warp": float(np.nanmax(warp)), "faces_above_1e-10": int((~(warp <= 1e-10)).sum()),
             "inverted": int(((cls.status == INVERTED) | (cls.status == DEGENERATE)).sum()),
             "nonconvex": int(((cls.status == NONCONVEX) | (cls.min_margin <= 0)).sum()),
             "drift": float(np.nanmax(drift) / diag),
+            "mean_drift": float(np.nanmean(drift) / diag),
+            "feature_drift": float(np.linalg.norm(e[features.points], axis=1).max(initial=0)
+                                   / diag),
             "displacement": float(np.linalg.norm(points - mesh.points, axis=1).max() / diag),
-            "seconds": seconds}
+            "min_scaled_jacobian": float(np.nanmin(sj)), "seconds": seconds}
 
 
-def bench(name, mesh, iters=100):
-    import igl
+def bench(name, mesh, iters=100, libigl=True, matched=False, **kw):
     faces = hexmap.unique_faces(mesh.cells)
     diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0)))
-    t = time.perf_counter()
-    v = igl.planarize_quad_mesh(mesh.points, faces.faces.astype(np.int64), iters, 0.0)
-    t_igl = time.perf_counter() - t
-    t = time.perf_counter()
-    res = hexmap.planarize(mesh)
-    t_hex = time.perf_counter() - t
+    features = _feature_surface(mesh, faces)
+    sj0 = cell_quality(mesh, ("scaled_jacobian",))["scaled_jacobian"]
     before = float(np.nanmax(quad_warps(mesh.points[faces.faces])[1]))
     row = {"mesh": name, "n_cells": mesh.n_cells, "n_faces": faces.n_faces,
-           "max_warp_before": before,
-           "libigl": metrics(mesh, np.asarray(v), faces, diag, t_igl),
-           "hexmap": metrics(mesh, res.mesh.points, faces, diag, t_hex)}
-    row["hexmap"].update(ok=bool(res.ok), iterations=len(res.history),
-                         held_points=int(res.held_points.size), stop=res.stop_reason)
+           "max_warp_before": before, "min_scaled_jacobian_before": float(np.nanmin(sj0))}
+    if libigl:
+        import igl
+        t = time.perf_counter()
+        v = igl.planarize_quad_mesh(mesh.points, faces.faces.astype(np.int64), iters, 0.0)
+        row["libigl"] = metrics(mesh, np.asarray(v), faces, diag, time.perf_counter() - t,
+                                features)
+    runs = [("hexmap", kw)]
+    if matched and libigl:
+        # Stopped at libigl's warp: the drift that partial planarity costs, compared alike.
+        runs.append(("hexmap@libigl", {**kw, "target": max(row["libigl"]["max_warp"], 1e-12)}))
+    for label, args in runs:
+        t = time.perf_counter()
+        res = hexmap.planarize(mesh, **args)
+        row[label] = metrics(mesh, res.mesh.points, faces, diag, time.perf_counter() - t,
+                             features)
+        row[label].update(ok=bool(res.ok), iterations=len(res.history),
+                          held_points=int(res.held_points.size), stop=res.stop_reason,
+                          timings=res.timings,
+                          quality_failed_cells=len(res.quality_failed_cells))
     return row
 
 
@@ -191,29 +229,55 @@ def main(argv=None):
     parser.add_argument("--size", type=int, default=8, help="cells per block edge (default 8)")
     parser.add_argument("--json", metavar="OUT.json")
     parser.add_argument("--only", nargs="*", help="mesh names to run")
+    parser.add_argument("--no-libigl", action="store_true",
+                        help="hexmap only (large meshes: libigl takes minutes)")
+    parser.add_argument("--matched", action="store_true",
+                        help="also run hexmap stopped at libigl's warp (target = libigl's)")
+    parser.add_argument("--drift", type=int, default=None,
+                        help="hexmap's drift iterations (default: the library's)")
+    parser.add_argument("--drift-metric", default=None, choices=("surface", "features"))
+    parser.add_argument("--min-quality", default=None,
+                        help="hexmap's min_quality: auto (default), off or a number")
     args = parser.parse_args(argv)
+    kw = {}
+    if args.drift is not None:
+        kw["drift"] = args.drift
+    if args.drift_metric:
+        kw["drift_metric"] = args.drift_metric
+    if args.min_quality:
+        kw["min_quality"] = {"auto": "auto", "off": None}.get(args.min_quality) \
+            if args.min_quality in ("auto", "off") else float(args.min_quality)
     hexmap.planarize(hexmap.Mesh(np.eye(8, 3), np.arange(8)[None]), max_iter=1)   # JIT warm-up
     meshes = make_meshes(args.size)
     rows = []
-    head = (f"{'mesh':<18} {'cells':>6} {'warp in':>8} | {'method':<7} {'warp out':>9} "
-            f"{'>1e-10':>6} {'inv':>4} {'ncvx':>4} {'drift':>8} {'moved':>8} {'time s':>7}")
+    head = (f"{'mesh':<18} {'cells':>6} {'warp in':>8} {'sj in':>6} | {'method':<13} "
+            f"{'warp out':>9} {'>1e-10':>6} {'inv':>4} {'ncvx':>4} {'drift':>8} {'f-drift':>8} "
+            f"{'moved':>8} {'sj out':>6} {'time s':>7}")
     print(head)
     print("-" * len(head))
     for name, mesh in meshes.items():
         if args.only and name not in args.only:
             continue
-        row = bench(name, mesh)
+        row = bench(name, mesh, libigl=not args.no_libigl, matched=args.matched, **kw)
         rows.append(row)
-        for method in ("libigl", "hexmap"):
+        methods = [m for m in ("libigl", "hexmap", "hexmap@libigl") if m in row]
+        for i, method in enumerate(methods):
             r = row[method]
-            first = f"{name:<18} {row['n_cells']:>6} {row['max_warp_before']:>8.1e}" \
-                if method == "libigl" else " " * 34
-            print(f"{first} | {method:<7} {r['max_warp']:>9.1e} {r['faces_above_1e-10']:>6} "
+            first = (f"{name:<18} {row['n_cells']:>6} {row['max_warp_before']:>8.1e} "
+                     f"{row['min_scaled_jacobian_before']:>6.3f}") if i == 0 else " " * 41
+            print(f"{first} | {method:<13} {r['max_warp']:>9.1e} {r['faces_above_1e-10']:>6} "
                   f"{r['inverted']:>4} {r['nonconvex']:>4} {r['drift']:>8.1e} "
-                  f"{r['displacement']:>8.1e} {r['seconds']:>7.2f}")
-        h, g = row["hexmap"], row["libigl"]
-        print(f"{'':<34} | ratios hexmap/libigl: time {h['seconds'] / g['seconds']:.2f}, "
-              f"drift {h['drift'] / max(g['drift'], 1e-300):.2f}; hexmap stop: {h['stop']}")
+                  f"{r['feature_drift']:>8.1e} {r['displacement']:>8.1e} "
+                  f"{r['min_scaled_jacobian']:>6.3f} {r['seconds']:>7.2f}")
+        h = row["hexmap"]
+        line = f"{'':<41} | hexmap stop: {h['stop']}; phases " + ", ".join(
+            f"{k} {v:.2f}s" for k, v in h["timings"].items() if k != "total")
+        if "libigl" in row:
+            g = row["libigl"]
+            line += (f"; hexmap/libigl: time {h['seconds'] / g['seconds']:.2f}, drift "
+                     f"{h['drift'] / max(g['drift'], 1e-300):.2f}, feature drift "
+                     f"{h['feature_drift'] / max(g['feature_drift'], 1e-300):.2f}")
+        print(line, flush=True)
     n_ok = sum(r["hexmap"]["max_warp"] <= 1e-10 for r in rows)
     print(f"\nhexmap reached relative warp <= 1e-10 on every face of {n_ok}/{len(rows)} meshes")
     if args.json:

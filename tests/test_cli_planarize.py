@@ -38,7 +38,8 @@ def test_planarize_writes_planar_mesh(tmp_path, warped, capsys):
     assert report["ok"] and report["max_warp_after"] <= TARGET < report["max_warp_before"]
     assert report["cells_after"]["config1"] == 18
     assert report["max_conforming_face_mismatch"] is not None
-    assert set(report["timings_s"]) >= {"setup", "gauss_newton", "check", "quality"}
+    assert set(report["timings_s"]) >= {"setup", "gauss_newton", "drift", "check"}
+    assert report["scaled_jacobian_after"]["min"] > 0 and report["n_quality_failed_cells"] == 0
     assert "result: OK" in cap.err and "relative warp of faces" in cap.err
     assert sorted(os.listdir(tmp_path)) == ["flat.vtu", "flat_faces.vtp", "warped.vtu"]
     mesh = hexmap.read(out)
@@ -96,3 +97,17 @@ def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):
 def test_planarize_never_overwrites_input(warped, capsys):
     assert main(["planarize", str(warped), "-o", str(warped)]) == 2
     assert "this is an input file" in capsys.readouterr().err
+
+
+def test_planarize_plot_and_quality_options(tmp_path, warped, capsys):
+    out, png = tmp_path / "flat.vtu", tmp_path / "flat.png"
+    rc = main(["planarize", str(warped), "-o", str(out), "--plot", str(png), "--min-quality",
+               "0.5", "--drift", "5", "-q", "--json"])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["plot"] == str(png) and report["min_quality"] == 0.5
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    assert main(["planarize", str(warped), "-o", str(out), "--min-quality", "high"]) == 2
+    assert main(["planarize", str(warped), "-o", str(out), "--plot", "x.jpg"]) == 2
+    assert "--min-quality 'high'" in capsys.readouterr().err

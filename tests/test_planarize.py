@@ -281,3 +281,64 @@ def test_back_off_holds_the_points_of_cells_a_step_would_break():
     touch = np.isin(faces.faces, guarded).any(axis=1)
     assert warp[~touch].max() <= TARGET
     assert stop != "converged" and warp[touch].max() > TARGET
+
+
+def bent_grid(shape=(4, 3, 3), radius=1.5, taper=0.4):
+    """A unit box grid bent about an axis and tapered: curved boundary, warped faces."""
+    pts = grid_points(shape)
+    x, y, z = pts.T
+    bent = np.stack([(radius + x) * np.cos(z / radius) - radius, y * (1 - taper * z),
+                     (radius + x) * np.sin(z / radius)], axis=1)
+    return hexmap.Mesh(bent, grid_cells(shape))
+
+
+def test_drift_phase_brings_the_boundary_back_to_the_input_surface():
+    """The drift phase (default) lowers the boundary drift of Gauss-Newton alone (what
+    planarize gave before it) on a curved mesh, and keeps every face planar."""
+    mesh = bent_grid()
+    plain = hexmap.planarize(mesh, drift=0)
+    res = hexmap.planarize(mesh)
+    assert plain.ok and res.ok
+    assert max_face_warp(res.mesh) <= TARGET and all_config1(res.mesh)
+    before = plain.to_dict()["max_boundary_drift_rel"]
+    after = res.to_dict()["max_boundary_drift_rel"]
+    assert after < 0.1 * before
+    assert any(h["phase"] == "drift" for h in res.history) and "drift" in res.timings
+    # Measured against the features (lines and corners) the drift is not worse either.
+    features = hexmap.planarize(mesh, drift_metric="features")
+    assert features.ok
+    assert features.to_dict()["max_boundary_drift_rel"] <= before
+
+
+def test_quality_floor_keeps_the_scaled_jacobian():
+    from hexmap.meshing.planarize import QUALITY_FRACTION
+    mesh = warped_grid((4, 4, 4), amp=0.05, twist=0.6, seed=0)
+    res = hexmap.planarize(mesh)
+    free = hexmap.planarize(mesh, min_quality=None)
+    assert res.ok and free.ok
+    floor = QUALITY_FRACTION * res.scaled_jacobian_before
+    # Without the floor some cell falls below it; with it (the default) none does.
+    assert (free.scaled_jacobian_after < floor).any()
+    assert (res.scaled_jacobian_after >= floor).all() and not res.quality_failed_cells
+    d = res.to_dict()
+    assert d["scaled_jacobian_after"]["min"] == pytest.approx(res.scaled_jacobian_after.min())
+    assert d["min_quality"] == "auto" and free.to_dict()["min_quality"] is None
+    # One number: every cell above it, or at least as good as it was.
+    fixed = hexmap.planarize(mesh, min_quality=0.6)
+    assert fixed.ok
+    assert (fixed.scaled_jacobian_after >= np.minimum(0.6, fixed.scaled_jacobian_before)
+            - 1e-6).all()
+
+
+def test_quality_floor_gives_way_to_planarity_and_says_where():
+    """A floor no planar mesh can keep (0.99) blocks Gauss-Newton; it is released on the
+    cells it blocked, the mesh is planarized, and those cells are listed."""
+    mesh = warped_grid((4, 4, 4), amp=0.05, twist=0.6, seed=0)
+    res = hexmap.planarize(mesh, min_quality=0.99)
+    assert res.ok and max_face_warp(res.mesh) <= TARGET
+    assert any("quality_floor_released" in h for h in res.history)
+    failed = res.quality_failed_cells
+    assert failed and res.to_dict()["n_quality_failed_cells"] == len(failed)
+    for f in failed:
+        assert f["scaled_jacobian"] < f["floor"]
+        assert f["scaled_jacobian"] == pytest.approx(res.scaled_jacobian_after[f["cell"]])

@@ -520,8 +520,8 @@ def reduce_drift(x, faces, surface, fixed, bad_cells, cells, target, n_iter, his
     it = 0
     tops = [r.max(initial=0.0)]
     while it < n_iter and cost > 0 and eps < 1e6:
-        # Stop when the largest drift fell by less than 1 % over the last 3 iterations.
-        if len(tops) > 3 and tops[-1] > 0.99 * tops[-4]:
+        # Stop when the largest drift fell by less than 1 % over the last 5 iterations.
+        if len(tops) > 5 and tops[-1] > 0.99 * tops[-6]:
             break
         it += 1
         moving = np.flatnonzero(~frozen)
@@ -571,7 +571,7 @@ def reduce_drift(x, faces, surface, fixed, bad_cells, cells, target, n_iter, his
                 report(it, float(r.max(initial=0.0)))
             if improved < 1e-4 * cost:
                 break
-        elif broken is not None and eps >= 64 and not frozen[cells[broken].ravel()].all():
+        elif broken is not None and eps >= 4 and not frozen[cells[broken].ravel()].all():
             frozen[cells[broken].ravel()] = True      # at their floor: they stay
             eps = 1.0
         else:

@@ -13,7 +13,9 @@ of :mod:`hexmap.meshing._planarsolve` -- staying close to the input ``x0``:
 3. *Gauss-Newton* on the constraints (least-norm steps, Levenberg-Marquardt damped, one
    sparse direct solve per iteration): quadratic convergence to round-off.  If it stalls
    in the boundary metric, it restarts from the input with isotropic steps;
-4. optional *relaxation* towards the input (closest-point steps, :func:`_planarsolve.relax`).
+4. optional *relaxation* towards the input (closest-point steps, :func:`_planarsolve.relax`);
+5. the *drift phase* (default): SQP along the planarity constraints that brings boundary
+   points back towards the input boundary surface (:func:`_planarsolve.reduce_drift`).
 
 Every step is checked on every cell that was valid in the input before it is accepted: its
 signed volume stays positive and its smallest vertex-plane margin stays above a floor (a
@@ -21,7 +23,9 @@ quarter of its input margin, at most ``1e-3``, never below twice ``tol.convexity
 that breaks a cell is rejected and the damping grows; at the largest damping the points of
 the offending cells are held where they are (``held_points``) and the step is recomputed:
 the guarantee is never traded for planarity.  Cells inverted or degenerate in the input are
-reported (``inverted_input``) and left out of the guarantee, not repaired.
+reported (``inverted_input``) and left out of the guarantee, not repaired.  VTK's scaled
+Jacobian is guarded the same way against a floor (``min_quality``), except that this guard
+gives way, on the cells it blocked and reported, where planarity needs it.
 
 Point data keeps its rows (each value moves with its point); cell data is kept unchanged.
 """
@@ -94,6 +98,13 @@ class PlanarizeResult:
         0 interior, 1 boundary surface, 2 feature edge, 3 feature corner or fixed.
     fixed : (p,) bool
         Points that did not move by construction (pinned, unused, of other cells).
+    scaled_jacobian_before, scaled_jacobian_after : (n,) float
+        VTK's scaled Jacobian of every hexahedron before and after.
+    quality_floor : (n,) float or None
+        Each cell's scaled-Jacobian floor (``min_quality``).
+    quality_failed_cells : list of dict
+        ``{"cell", "scaled_jacobian_before", "scaled_jacobian", "floor"}`` for every cell
+        that ended below its floor (the floor was released there for planarity).
     held_points : (h,) int64
         Points held in place to keep a cell convex (back-offs), ascending.
     inverted_input : (k,) int64
@@ -310,6 +321,27 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         kept only if it lowers the weighted displacement (a sum over all points) and breaks
         no cell.  It lowers that sum but measured, it can raise the largest displacement
         and boundary drift, hence off by default.
+    drift : int
+        Iterations of the drift phase after convergence (default 30; 0: none): points slide
+        along the planarity constraints so that boundary points come back towards the input
+        boundary surface (:func:`_planarsolve.reduce_drift`: SQP on the sum of squared
+        distances, interior points free to absorb the motion, every step checked like the
+        others).  Stops early when the largest drift falls by less than 1 % in 5 iterations.
+    drift_metric : {"surface", "features"}
+        What the drift phase brings back: ``surface`` (default) the distance of every
+        boundary point from the input boundary surface (the triangles of its own input
+        faces, what ``boundary_drift`` reports; a feature-edge point may slide off its
+        feature line onto a neighbouring face); ``features``: feature-edge points from their
+        input feature lines and feature corners from their input position, the others from
+        the surface.
+    min_quality : "auto", float or None
+        Floor of VTK's scaled Jacobian, guarded at every step like convexity: "auto"
+        (default) keeps every cell at or above :data:`QUALITY_FRACTION` (0.7) of its own
+        input value; a number keeps every cell at or above it (cells already below it may
+        not get worse); None: no floor.  Where the floor blocks Gauss-Newton from reaching
+        ``target`` it is released on the cells it blocked and the run goes on: those cells
+        are listed in ``quality_failed_cells`` (planarity and convexity are never traded,
+        quality is).
     tol : Tolerances
         ``convexity`` and ``planarity`` of the cell classification.
     progress : callable(iteration, max_warp) or None
@@ -327,6 +359,15 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
     if int(max_iter) < 0 or int(local_global) < 0 or int(relax) < 0:
         raise InvalidArgumentError("`max_iter`, `local_global` and `relax` must be >= 0; got "
                                    f"{max_iter}, {local_global} and {relax}.")
+    if int(drift) < 0:
+        raise InvalidArgumentError(f"`drift` must be >= 0; got {drift}.")
+    if drift_metric not in ("surface", "features"):
+        raise InvalidArgumentError(f"`drift_metric` must be 'surface' or 'features'; got "
+                                   f"{drift_metric!r}.")
+    if not (min_quality is None or min_quality == "auto" or (
+            isinstance(min_quality, (int, float)) and -1 <= min_quality <= 1)):
+        raise InvalidArgumentError(f"`min_quality` must be 'auto', None or a scaled Jacobian "
+                                   f"in [-1, 1]; got {min_quality!r}.")
     if not (np.isfinite(normal_weight) and normal_weight > 0):
         raise InvalidArgumentError(f"`normal_weight` must be a positive number; got "
                                    f"{normal_weight}.")
