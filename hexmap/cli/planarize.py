@@ -39,10 +39,10 @@ def add_arguments(parser):
     parser.add_argument("--relax", type=int, default=0, metavar="N",
                         help="after convergence, N closest-point relaxation steps towards the "
                              "input in the --normal-weight metric (default 0)")
-    parser.add_argument("--drift", type=int, default=30, metavar="N",
+    parser.add_argument("--drift", type=int, default=20, metavar="N",
                         help="after convergence, at most N iterations that slide the points "
                              "along the planarity constraints to bring the boundary back to "
-                             "the input surface (default 30; 0: none)")
+                             "the input surface (default 20; 0: none)")
     parser.add_argument("--drift-metric", choices=("surface", "features"), default="surface",
                         help="what that phase measures: surface (default): distance of every "
                              "boundary point from the input boundary surface; features: "

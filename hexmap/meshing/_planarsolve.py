@@ -520,8 +520,9 @@ def reduce_drift(x, faces, surface, fixed, bad_cells, cells, target, n_iter, his
     it = 0
     tops = [r.max(initial=0.0)]
     while it < n_iter and cost > 0 and eps < 1e6:
-        # Stop when the largest drift fell by less than 1 % over the last 5 iterations.
-        if len(tops) > 5 and tops[-1] > 0.99 * tops[-6]:
+        # Stop when the largest drift fell by less than 3 % over the last 4 iterations: most
+        # of the gain comes in the first few (measured on the benchmark meshes).
+        if len(tops) > 4 and tops[-1] > 0.97 * tops[-5]:
             break
         it += 1
         moving = np.flatnonzero(~frozen)

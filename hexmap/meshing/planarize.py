@@ -284,7 +284,7 @@ def _quality_floor(min_quality, sj0):
 
 def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=None,
               pin_boundary=False, pin_features=False, feature_angle=30.0, method="newton",
-              local_global=0, normal_weight=10.0, relax=0, drift=30, drift_metric="surface",
+              local_global=0, normal_weight=10.0, relax=0, drift=20, drift_metric="surface",
               min_quality="auto", tol=TOL, progress=None):
     """Make every quadrilateral face planar and every hexahedron Configuration 1.
 
@@ -322,11 +322,11 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         no cell.  It lowers that sum but measured, it can raise the largest displacement
         and boundary drift, hence off by default.
     drift : int
-        Iterations of the drift phase after convergence (default 30; 0: none): points slide
+        Iterations of the drift phase after convergence (default 20; 0: none): points slide
         along the planarity constraints so that boundary points come back towards the input
         boundary surface (:func:`_planarsolve.reduce_drift`: SQP on the sum of squared
         distances, interior points free to absorb the motion, every step checked like the
-        others).  Stops early when the largest drift falls by less than 1 % in 5 iterations.
+        others).  Stops early when the largest drift falls by less than 3 % in 4 iterations.
     drift_metric : {"surface", "features"}
         What the drift phase brings back: ``surface`` (default) the distance of every
         boundary point from the input boundary surface (the triangles of its own input
