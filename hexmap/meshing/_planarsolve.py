@@ -520,9 +520,9 @@ def reduce_drift(x, faces, surface, fixed, bad_cells, cells, target, n_iter, his
     it = 0
     tops = [r.max(initial=0.0)]
     while it < n_iter and cost > 0 and eps < 1e6:
-        # Stop when the largest drift fell by less than 3 % over the last 4 iterations: most
-        # of the gain comes in the first few (measured on the benchmark meshes).
-        if len(tops) > 4 and tops[-1] > 0.97 * tops[-5]:
+        # Stop when the largest drift fell by less than 1 % over the last 5 iterations (3 %
+        # in 4 stopped the twisted block on a plateau at 3.0e-2 instead of 1.2e-2).
+        if len(tops) > 5 and tops[-1] > 0.99 * tops[-6]:
             break
         it += 1
         moving = np.flatnonzero(~frozen)

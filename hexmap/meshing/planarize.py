@@ -326,7 +326,7 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         along the planarity constraints so that boundary points come back towards the input
         boundary surface (:func:`_planarsolve.reduce_drift`: SQP on the sum of squared
         distances, interior points free to absorb the motion, every step checked like the
-        others).  Stops early when the largest drift falls by less than 3 % in 4 iterations.
+        others).  Stops early when the largest drift falls by less than 1 % in 5 iterations.
     drift_metric : {"surface", "features"}
         What the drift phase brings back: ``surface`` (default) the distance of every
         boundary point from the input boundary surface (the triangles of its own input
