@@ -169,6 +169,9 @@ def _start_parts(path, any_format=False):
     return start(_read_parts, path, any_format, enabled(), path=path)
 
 
+#: Surface formats read through pyvista in the isolated child (``.vtp`` is in _READERS).
+_SURFACE_READS = (".stl", ".ply", ".obj")
+
 #: Reads started ahead by :func:`prefetch`: resolved path -> (file identity, Pending or
 #: the error its pre-check raised).
 _AHEAD = {}
@@ -190,10 +193,9 @@ def prefetch(path):
     process does other work (loading compiled kernels).  Anything else: nothing is done.
     Reads not taken are stopped at exit (:func:`cancel_prefetched`)."""
     from ._guard import enabled
-    from ._surface import POLYGON_SUFFIXES
     path = Path(path)
     suffix = path.suffix.lower()
-    any_format = suffix in POLYGON_SUFFIXES and suffix not in _READERS
+    any_format = suffix in _SURFACE_READS
     key = _identity(path)
     if not enabled() or key is None or not (suffix in _READERS or any_format) or \
             key[0] in _AHEAD:
