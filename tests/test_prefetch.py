@@ -119,3 +119,33 @@ def test_load_kernels_compiles_nothing_on_a_cold_cache(tmp_path):
                           timeout=300)
     assert warm.returncode == 0, warm.stderr[-2000:]
     assert int(warm.stdout) >= 1              # every cached signature (tests may add some)
+
+
+def _owner(arr):
+    """The object that owns an array's memory (through views and memoryviews)."""
+    base = arr
+    while isinstance(base, np.ndarray) and base.base is not None:
+        base = base.base
+    return base.obj if isinstance(base, memoryview) else base
+
+
+def _arrays(n_big, big=(1 << 20) // 8 + 1):
+    return [np.arange(big, dtype=np.float64) * (i + 1) for i in range(n_big)] + [np.arange(5)]
+
+
+def test_large_arrays_come_back_in_files_of_their_own(tmp_path, monkeypatch):
+    """Each array of at least 1 MiB is the mapping of its own file (no copy, and keeping
+    one keeps no other alive); writable; beyond the descriptor limit they come inline."""
+    import mmap
+    if not _guard.own_files():
+        pytest.skip("no memfd / descriptor passing here")
+    out = _guard.isolated(_arrays, 3, path=tmp_path / "x")
+    assert [np.array_equal(a, b) for a, b in zip(out, _arrays(3))] == [True] * 4
+    bases = [_owner(a) for a in out[:3]]
+    assert all(isinstance(b, mmap.mmap) for b in bases)
+    assert len({id(b) for b in bases}) == 3
+    out[0][0] = 42.0                              # private mapping: writable, ours alone
+    monkeypatch.setattr(_guard, "_MAX_OWN_FILES", 1)
+    out = _guard.isolated(_arrays, 3, path=tmp_path / "x")
+    assert [np.array_equal(a, b) for a, b in zip(out, _arrays(3))] == [True] * 4
+    assert len({id(_owner(a)) for a in out[:3]}) == 2     # one own file, then inline

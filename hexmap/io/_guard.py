@@ -94,8 +94,9 @@ def _signal_name(num):
         return f"signal {num}"
 
 
-def _child(fn, args, out_fd, err_fd):
-    """Run ``fn(*args)`` and write ``(ok, value)`` pickled to ``out_fd``; never returns."""
+def _child(fn, args, out_fd, err_fd, sock=None):
+    """Run ``fn(*args)`` and write ``(ok, value)`` pickled to ``out_fd`` (large arrays in
+    files of their own, passed on ``sock``: :func:`_write_frames`); never returns."""
     code = 0
     try:
         os.dup2(err_fd, 2)                     # C++ abort messages go to the scratch file
@@ -116,7 +117,7 @@ def _child(fn, args, out_fd, err_fd):
             result = (False, MeshFormatError(f"{type(exc).__name__}: {exc}"))
         buffers = []
         meta = pickle.dumps(result, protocol=5, buffer_callback=buffers.append)
-        _write_frames(out_fd, meta, buffers)
+        _write_frames(out_fd, meta, buffers, sock)
     except BaseException as exc:               # noqa: BLE001 - the child must never return
         code = 3
         try:
@@ -127,17 +128,48 @@ def _child(fn, args, out_fd, err_fd):
         os._exit(code)
 
 
-def _write_frames(fd, meta, buffers):
+#: Arrays of at least this many bytes come back in an anonymous file of their own, mapped
+#: by the parent: its arrays are then views that need no copy and keep no other array
+#: alive.  At most _MAX_OWN_FILES of them (one message of passed descriptors).
+_OWN_FILE_BYTES = 1 << 20
+_MAX_OWN_FILES = 200
+
+
+def own_files():
+    """Whether large arrays come back from the child in files of their own (Linux: memfd
+    and descriptor passing), so the caller can keep them without copying."""
+    import socket
+    return hasattr(os, "memfd_create") and hasattr(socket, "send_fds") and enabled()
+
+
+def _write_frames(fd, meta, buffers, sock=None):
+    """Header ``(len(meta), n)``, then per buffer ``(nbytes, slot)``, the pickle's meta and
+    the buffers with ``slot`` -1 (aligned); a buffer with ``slot`` k >= 0 is in the k-th
+    file descriptor sent on ``sock`` (one message, always sent when ``sock`` is given)."""
     raws = [b.raw() for b in buffers]
+    slots, files = [], []
+    for r in raws:
+        if sock is not None and r.nbytes >= _OWN_FILE_BYTES and len(files) < _MAX_OWN_FILES:
+            own = os.memfd_create("hexmap-array", 0)
+            _write_all(own, r)
+            slots.append(len(files))
+            files.append(own)
+        else:
+            slots.append(-1)
     head = struct.pack("<QQ", len(meta), len(raws)) + b"".join(
-        struct.pack("<Q", r.nbytes) for r in raws)
+        struct.pack("<Qq", r.nbytes, k) for r, k in zip(raws, slots))
     _write_all(fd, head + meta)
     pos = len(head) + len(meta)
-    for r in raws:
+    for r, k in zip(raws, slots):
+        if k >= 0:
+            continue
         pad = -pos % _ALIGN
         _write_all(fd, b"\0" * pad)
         _write_all(fd, r)
         pos += pad + r.nbytes
+    if sock is not None:
+        import socket
+        socket.send_fds(sock, [b"F"], files)
 
 
 def _write_all(fd, data):
@@ -146,19 +178,28 @@ def _write_all(fd, data):
         view = view[os.write(fd, view):]
 
 
-def _read_frames(fd):
+def _read_frames(fd, files=()):
+    """The ``(ok, value)`` of :func:`_write_frames`: buffers are views of the mapped reply
+    (private mappings: writable) or, with ``slot`` >= 0, each the mapping of its own file."""
     size = os.fstat(fd).st_size
     if size < 16:
         raise EOFError
     mm = mmap.mmap(fd, size, access=mmap.ACCESS_COPY)   # private: arrays come back writable
     n_meta, n_buf = struct.unpack_from("<QQ", mm, 0)
-    sizes = struct.unpack_from(f"<{n_buf}Q", mm, 16)
-    pos = 16 + 8 * n_buf
+    entries = struct.unpack_from(f"<{2 * n_buf}q", mm, 16)
+    pos = 16 + 16 * n_buf
     meta = bytes(mm[pos:pos + n_meta])
     pos += n_meta
     view, buffers = memoryview(mm), []
-    for n in sizes:
+    for n, slot in zip(entries[0::2], entries[1::2]):
+        if slot >= 0:
+            if slot >= len(files) or n <= 0 or os.fstat(files[slot]).st_size < n:
+                raise EOFError
+            buffers.append(mmap.mmap(files[slot], n, access=mmap.ACCESS_COPY))
+            continue
         pos += -pos % _ALIGN
+        if n < 0 or pos + n > size:
+            raise EOFError
         buffers.append(view[pos:pos + n])
         pos += n
     return pickle.loads(meta, buffers=buffers)
@@ -191,15 +232,25 @@ class Pending:
         if not enabled():
             return
         self._out, self._err = _scratch_file("out"), _scratch_file("err")
+        self._sock = child_sock = None
         try:
+            if own_files():
+                import socket
+                self._sock, child_sock = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
             sys.stdout.flush()
             sys.stderr.flush()
             pid = _fork()
         except BaseException:
             self._close()
+            if child_sock is not None:
+                child_sock.close()
             raise
         if pid == 0:
-            _child(fn, args, self._out, self._err)
+            if self._sock is not None:
+                self._sock.close()
+            _child(fn, args, self._out, self._err, child_sock)
+        if child_sock is not None:
+            child_sock.close()
         self._pid, self._limit, self._t0 = pid, read_timeout(path), time.monotonic()
 
     def result(self):
@@ -229,8 +280,8 @@ class Pending:
             if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
                 raise _death(path, self.action, status, self._err)
             try:
-                ok, value = _read_frames(self._out)
-            except (EOFError, pickle.UnpicklingError, struct.error, ValueError) as exc:
+                ok, value = _read_frames(self._out, self._files())
+            except (EOFError, pickle.UnpicklingError, struct.error, ValueError, OSError) as exc:
                 raise MeshFormatError(f"{path}: the isolated reader returned no result "
                                       f"({exc}); the file is corrupt.") from None
         finally:
@@ -260,12 +311,33 @@ class Pending:
                 pass
             self._pid = None
 
+    def _files(self):
+        """The descriptors of the child's own-file arrays (its one message on the socket;
+        sent before it exited, so it is waiting there)."""
+        if self._sock is None:
+            return []
+        import socket
+        self._sock.settimeout(10.0)
+        try:
+            _, fds, _, _ = socket.recv_fds(self._sock, 1, _MAX_OWN_FILES)
+        except (OSError, socket.timeout) as exc:
+            raise EOFError(f"no array files ({exc})") from None
+        self._received = fds
+        return fds
+
     def _close(self):
         for name in ("_out", "_err"):
             fd = getattr(self, name, None)
             if fd is not None:
                 os.close(fd)
                 setattr(self, name, None)
+        for fd in getattr(self, "_received", ()):
+            os.close(fd)                        # their mappings keep what they need
+        self._received = ()
+        sock = getattr(self, "_sock", None)
+        if sock is not None:
+            sock.close()
+            self._sock = None
 
     def __del__(self):
         try:

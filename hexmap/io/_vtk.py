@@ -142,12 +142,13 @@ def read_mesh(path, keep_other=True):
     only to be taken apart again: ~50 ms and a copy of every array for 1e6 cells).  A file
     with rational Bézier hexahedra comes back as its VTK dataset, for
     :func:`hexmap.io.bezier.grid_to_bezier` (which imports this module, not the reverse)."""
-    from ._guard import enabled
+    from ._guard import enabled, own_files
     parts = _guarded_parts(path)
     if has_bezier(parts):
         return _from_parts(parts)               # the caller reads it as Bézier cells
     if parts["kind"] in ("vtkUnstructuredGrid", "vtkStructuredGrid"):
-        return _parts_to_mesh(parts, str(path), keep_other, views=enabled())
+        return _parts_to_mesh(parts, str(path), keep_other,
+                              views=enabled() and not own_files())
     return dataset_to_mesh(_from_parts(parts), source=str(path), keep_other=keep_other)
 
 
@@ -159,14 +160,16 @@ def _guarded_parts(path):
 
 def _start_parts(path, any_format=False):
     """The pre-checks of ``path``, then its isolated :func:`_read_parts` started."""
-    from ._guard import enabled, precheck_xml, start
+    from ._guard import enabled, own_files, precheck_xml, start
     suffix = path.suffix.lower()
     if not any_format:
         if suffix != ".vtk":
             precheck_xml(path)
         if suffix == ".vtr":
             _check_ascii_coordinates(path)
-    return start(_read_parts, path, any_format, enabled(), path=path)
+    # ids narrowed to int32 only when the reply is copied (one shared file): with arrays in
+    # files of their own the parent keeps them as they come, int64 as the Mesh holds them
+    return start(_read_parts, path, any_format, enabled() and not own_files(), path=path)
 
 
 #: Surface formats read through pyvista in the isolated child (``.vtp`` is in _READERS).
@@ -345,8 +348,8 @@ def _read_with_pyvista(path):
 
 def _read_parts(path, any_format=False, narrow=False):
     """Run in the isolated child: read ``path`` and take the dataset apart into arrays;
-    ``narrow``: int64 ids that fit sent as int32 (half the bytes to copy out of the child;
-    in-process it would only add two conversions)."""
+    ``narrow``: int64 ids that fit sent as int32 (half the bytes to copy out of the child
+    when the parent copies them again; otherwise it would only add two conversions)."""
     ds = _read_with_pyvista(path) if any_format else _read_in_process(path)
     kind = ds.GetClassName()
     parts = {"kind": kind, "point_data": _attribute_parts(ds.GetPointData()),
@@ -743,7 +746,8 @@ def _parts_to_mesh(parts, source, keep_other, views=True):
     """:func:`_plain_to_mesh` of the arrays of an unstructured or structured grid that
     :func:`_read_parts` sent back.  ``views``: the arrays are views of the isolated child's
     whole reply, which would stay in memory as long as any of them, so what the mesh keeps
-    is copied once; otherwise (read in-process) they are kept as they are."""
+    is copied once; otherwise (read in-process, or large arrays each in a file of its own:
+    :func:`hexmap.io._guard.own_files`) they are kept as they are."""
     where = f"{source}: " if source else ""
     keep = np.array if views else np.asarray
 
