@@ -187,7 +187,7 @@ class BirationalMaps:
     """
 
     def __init__(self, corners, weights=None, tol=TOL, fallback=False, cell_ids=None,
-                 _compiled=None):
+                 _compiled=None, _n_total=None):
         corners = corners_of(corners)
         n = len(corners)
         weights_given = weights is not None
@@ -234,7 +234,7 @@ class BirationalMaps:
                 weights = weights.copy()
                 weights[tri] = 1.0
                 theorem[tri] = TRILINEAR
-        _refuse(theorem == 0, cls, weights_given, weights, cell_ids)
+        _refuse(theorem == 0, cls, weights_given, weights, cell_ids, _n_total)
         self.corners, self.weights, self.tol = corners, weights, tol
         self.theorem, self.axis = theorem, axis
         self.origin = np.ascontiguousarray(corners[:, 0, :])
@@ -407,10 +407,12 @@ def _subset_groups(groups, keep):
     return out
 
 
-def _refuse(bad, cls, weights_given, weights=None, cell_ids=None):
+def _refuse(bad, cls, weights_given, weights=None, cell_ids=None, n_total=None):
     """NotBirationalError naming the first cells of mask ``bad`` and why, unless none; cells
-    are named by ``cell_ids[c]`` (the file's ids, ``Mesh.file_ids``) when given."""
+    are named by ``cell_ids[c]`` (the file's ids, ``Mesh.file_ids``) when given.  ``n_total``:
+    the cells of the whole mesh when these are some of them (the message counts those)."""
     ids = np.flatnonzero(bad)
+    n_total = len(bad) if n_total is None else int(n_total)
     if ids.size == 0:
         return
     name = (lambda c: c) if cell_ids is None else (lambda c: int(cell_ids[c]))
@@ -428,9 +430,9 @@ def _refuse(bad, cls, weights_given, weights=None, cell_ids=None):
         why = ("outside Configurations 1 and 2 (neither Theorem 2 nor Theorem 3 gives "
                "birational weights there)")
     hint = ""
-    if (cls.status[ids] == INVERTED).all() and ids.size == len(bad):
+    if (cls.status[ids] == INVERTED).all() and ids.size == n_total:
         hint = (" Every cell is inverted: the corners are in a mirrored order (scikit-fem's "
                 "MeshHex numbers them differently from VTK: convert with "
                 "hexmap.io.from_skfem(mesh)).")
-    raise NotBirationalError(f"{ids.size} of {len(bad)} cell(s) are not usable: {why}; "
+    raise NotBirationalError(f"{ids.size} of {n_total} cell(s) are not usable: {why}; "
                              f"cells {first}{more}. Run `hexmap check` to see why.{hint}")

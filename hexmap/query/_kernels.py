@@ -22,6 +22,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from hexmap.cell import reference as ref
+
 # numba's threading layer, unless the user chose one (NUMBA_THREADING_LAYER): workqueue.
 # Measured on 2 busy cores: a parallel region costs ~0.3 ms to launch with workqueue and
 # 7-20 ms with omp (its threads spin), while 1e6-point locates run at the same speed
@@ -62,31 +64,34 @@ def sort_bins(start, cell, priority):
 
 
 @njit(cache=True, inline="always")
-def _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, origin, planes, eps):
+def _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec):
     """(keep, depth) of the entry of cell ``c`` in bin ``(ix, iy, iz)`` (see level_entries)."""
     half = 0.5 * h
-    cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - origin[c, 0]
-    cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - origin[c, 1]
-    cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - origin[c, 2]
+    cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - rec[c, 0]
+    cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - rec[c, 1]
+    cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - rec[c, 2]
     dmin = np.inf
     for f in range(6):
-        v = planes[c, f, 0] + planes[c, f, 1] * cx + planes[c, f, 2] * cy + planes[c, f, 3] * cz
+        o = 4 + 4 * f
+        v = rec[c, o] + rec[c, o + 1] * cx + rec[c, o + 2] * cy + rec[c, o + 3] * cz
         dmin = min(dmin, v)
-        reach = half * (abs(planes[c, f, 1]) + abs(planes[c, f, 2]) + abs(planes[c, f, 3]))
-        if v + reach * (1.0 + 1e-12) < -2.0 * eps[c]:
+        reach = half * (abs(rec[c, o + 1]) + abs(rec[c, o + 2]) + abs(rec[c, o + 3]))
+        if v + reach * (1.0 + 1e-12) < -2.0 * rec[c, 3]:
             return False, 0.0
     return True, dmin / h
 
 
 @njit(cache=True, parallel=True)
-def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, origin, planes, eps):
+def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, rec):
     """The (bin key, cell, depth) entries of one index level, in ascending cell order.
 
     Cell ``ids[i]`` covers the bins ``blo[i] .. bhi[i]`` (inclusive, integer coordinates
     relative to ``lvl_lo``); an entry is dropped when the bin box (side ``h``) lies entirely
     beyond one face plane: ``S_f(center) + (h / 2) |n_f|_1 < -eps[c]`` (conservative: a bin
     that meets the cell's tolerance zone is always kept).  ``depth = min_f S_f(center) / h``
-    ranks the cells of a bin (how deep the bin's centre is inside the cell).
+    ranks the cells of a bin (how deep the bin's centre is inside the cell).  ``rec`` is
+    the locator's row per cell (origin ``0:3``, eps ``3``, planes ``4:28``, as
+    :func:`cell_records` writes it).
     """
     m = ids.shape[0]
     count = np.zeros(m + 1, dtype=np.int64)
@@ -96,8 +101,7 @@ def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, origin, planes, e
         for iz in range(blo[i, 2], bhi[i, 2] + 1):
             for iy in range(blo[i, 1], bhi[i, 1] + 1):
                 for ix in range(blo[i, 0], bhi[i, 0] + 1):
-                    keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, origin,
-                                          planes, eps)
+                    keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
                     if keep:
                         n += 1
         count[i + 1] = n
@@ -113,8 +117,7 @@ def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, origin, planes, e
         for iz in range(blo[i, 2], bhi[i, 2] + 1):
             for iy in range(blo[i, 1], bhi[i, 1] + 1):
                 for ix in range(blo[i, 0], bhi[i, 0] + 1):
-                    keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, origin,
-                                          planes, eps)
+                    keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
                     if keep:
                         key[e] = ix + dims[0] * (iy + dims[1] * iz)
                         cell[e] = c
@@ -224,6 +227,167 @@ def scatter_rows(order, src, out):
         p = order[q]
         for j in range(m):
             out[p, j] = src[q, j]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d, rec, status,
+                 box, growth, d):
+    """The per-cell rows of :class:`hexmap.Locator` in one pass over ``points[cells]``.
+
+    Row ``c`` of ``rec (n, 32)`` gets corner 0 (``0:3``), ``eps = inside * size`` (3) and the
+    inward face planes in the frame of corner 0 (``4:28``), as
+    :func:`hexmap.cell.geometry.classify_compiled` computes them (the same formulas in the
+    same order, so the same bits); ``status (n,)`` the classification code of
+    :func:`hexmap.cell.geometry.classify_cells`; ``box (n, 6)`` the corners' min and max;
+    ``growth (n,)`` :func:`corner_growth` of the planes; with ``want_d`` also ``d (n, 8)``,
+    :func:`hexmap.cell.weights.corner_determinants` (the formula of
+    ``corner_determinants_kernel``).  Nothing of size ``(n, 8, 3)`` is built.
+    """
+    faces_, not_containing, edges_ = ref.FACES, ref.FACES_NOT_CONTAINING, ref.EDGES
+    tets, diag = ref.DIAGONAL_TETS, ref.MAIN_DIAGONALS
+    nb, sign, fc = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS, ref.FACES_CONTAINING
+    big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
+    n = cells.shape[0]
+    for c in prange(n):
+        x = np.empty((8, 3))
+        p0 = cells[c, 0]
+        for i in range(3):
+            rec[c, i] = points[p0, i]
+            box[c, i] = points[p0, i]
+            box[c, 3 + i] = points[p0, i]
+        for v in range(8):
+            pv = cells[c, v]
+            for i in range(3):
+                xv = points[pv, i]
+                x[v, i] = xv - points[p0, i]
+                box[c, i] = min(box[c, i], xv)
+                box[c, 3 + i] = max(box[c, 3 + i], xv)
+        sz2 = 0.0
+        for k in range(4):
+            a, b = diag[k, 0], diag[k, 1]
+            s2 = 0.0
+            for i in range(3):
+                s2 += (x[b, i] - x[a, i]) ** 2
+            sz2 = max(sz2, s2)
+        sz = np.sqrt(sz2)
+        rec[c, 3] = inside * sz
+        planes = np.empty((6, 4))
+        face_ok = True
+        all_planar = True
+        for f in range(6):
+            q0, q1, q2, q3 = faces_[f, 0], faces_[f, 1], faces_[f, 2], faces_[f, 3]
+            ax, ay, az = x[q2, 0] - x[q0, 0], x[q2, 1] - x[q0, 1], x[q2, 2] - x[q0, 2]
+            bx, by, bz = x[q3, 0] - x[q1, 0], x[q3, 1] - x[q1, 1], x[q3, 2] - x[q1, 2]
+            m0 = ay * bz - az * by
+            m1 = az * bx - ax * bz
+            m2 = ax * by - ay * bx
+            norm = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+            d02 = np.sqrt(ax * ax + ay * ay + az * az)
+            d13 = np.sqrt(bx * bx + by * by + bz * bz)
+            ok = norm > degenerate * max(d02 * d13, tiny)
+            face_ok = face_ok and ok
+            if ok:
+                n0, n1, n2 = -m0 / norm, -m1 / norm, -m2 / norm
+                cx = (x[q0, 0] + x[q1, 0] + x[q2, 0] + x[q3, 0]) / 4
+                cy = (x[q0, 1] + x[q1, 1] + x[q2, 1] + x[q3, 1]) / 4
+                cz = (x[q0, 2] + x[q1, 2] + x[q2, 2] + x[q3, 2]) / 4
+                planes[f, 0] = -(n0 * cx + n1 * cy + n2 * cz)
+                planes[f, 1], planes[f, 2], planes[f, 3] = n0, n1, n2
+            else:
+                planes[f, :] = np.nan
+            for i in range(4):
+                rec[c, 4 + 4 * f + i] = planes[f, i]
+            if norm > 0:
+                h = abs(m0 * (x[q1, 0] - x[q0, 0]) + m1 * (x[q1, 1] - x[q0, 1])
+                        + m2 * (x[q1, 2] - x[q0, 2])) / (2 * norm)
+            else:
+                h = np.nan
+            rel = h / max(d02, d13)
+            all_planar = all_planar and rel <= planarity
+        vol = 0.0
+        for t in range(6):
+            o, i1, i2, i3 = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
+            ax, ay, az = x[i1, 0] - x[o, 0], x[i1, 1] - x[o, 1], x[i1, 2] - x[o, 2]
+            bx, by, bz = x[i2, 0] - x[o, 0], x[i2, 1] - x[o, 1], x[i2, 2] - x[o, 2]
+            dx, dy, dz = x[i3, 0] - x[o, 0], x[i3, 1] - x[o, 1], x[i3, 2] - x[o, 2]
+            vol += ((ay * bz - az * by) * dx + (az * bx - ax * bz) * dy
+                    + (ax * by - ay * bx) * dz)
+        vol /= 6.0
+        best = np.inf
+        for v in range(8):
+            for k in range(3):
+                pf = not_containing[v, k]
+                mg = (planes[pf, 0] + planes[pf, 1] * x[v, 0] + planes[pf, 2] * x[v, 1]
+                      + planes[pf, 3] * x[v, 2]) / sz
+                if np.isnan(mg):
+                    key = -np.inf
+                elif mg == np.inf:
+                    key = big
+                elif mg == -np.inf:
+                    key = -big
+                else:
+                    key = mg
+                if (v == 0 and k == 0) or key < best:
+                    best = key
+        emin = np.inf
+        for e in range(12):
+            a0, b0 = edges_[e, 0], edges_[e, 1]
+            ln = np.sqrt((x[b0, 0] - x[a0, 0]) ** 2 + (x[b0, 1] - x[a0, 1]) ** 2
+                         + (x[b0, 2] - x[a0, 2]) ** 2)
+            if ln < emin:
+                emin = ln
+        me = emin / sz
+        col = not (me > degenerate)
+        st = ref.NONCONVEX
+        if best > convexity:
+            st = ref.CONFIG1
+        if not all_planar:
+            st = ref.NONPLANAR
+        if vol < 0:
+            st = ref.INVERTED
+        if (not face_ok) or (not (abs(vol) > degenerate * sz ** 3)) or col:
+            st = ref.DEGENERATE
+        status[c] = st
+        # corner_growth of the planes (same formula, same order)
+        g = 0.0
+        for v in range(8):
+            a = planes[fc[v, 0]]
+            b = planes[fc[v, 1]]
+            e3 = planes[fc[v, 2]]
+            x23 = b[2] * e3[3] - b[3] * e3[2]
+            y23 = b[3] * e3[1] - b[1] * e3[3]
+            z23 = b[1] * e3[2] - b[2] * e3[1]
+            x31 = e3[2] * a[3] - e3[3] * a[2]
+            y31 = e3[3] * a[1] - e3[1] * a[3]
+            z31 = e3[1] * a[2] - e3[2] * a[1]
+            x12 = a[2] * b[3] - a[3] * b[2]
+            y12 = a[3] * b[1] - a[1] * b[3]
+            z12 = a[1] * b[2] - a[2] * b[1]
+            det = a[1] * x23 + a[2] * y23 + a[3] * z23
+            m = max(abs(x23 + x31 + x12), max(abs(y23 + y31 + y12), abs(z23 + z31 + z12)))
+            m = m / abs(det)
+            if not np.isfinite(m):
+                m = 1e6
+            g = max(g, m)
+        growth[c] = g
+        if want_d:
+            for v in range(8):
+                p = cells[c, v]
+                a1, b1, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
+                sx, sy, sz_ = (points[a1, 0] - points[p, 0], points[a1, 1] - points[p, 1],
+                               points[a1, 2] - points[p, 2])
+                tx, ty, tz = (points[b1, 0] - points[p, 0], points[b1, 1] - points[p, 1],
+                              points[b1, 2] - points[p, 2])
+                ux, uy, uz = (points[q, 0] - points[p, 0], points[q, 1] - points[p, 1],
+                              points[q, 2] - points[p, 2])
+                tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
+                us0, us1, us2 = uy * sz_ - uz * sy, uz * sx - ux * sz_, ux * sy - uy * sx
+                st0, st1, st2 = sy * tz - sz_ * ty, sz_ * tx - sx * tz, sx * ty - sy * tx
+                det = sx * tu0 + sy * tu1 + sz_ * tu2
+                den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
+                       * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
+                       * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
+                d[c, v] = sign[v] * det * det / den
 
 
 @njit(cache=True, inline="always")

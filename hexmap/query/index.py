@@ -41,10 +41,15 @@ SINGLE_LEVEL_ENTRIES = 32
 
 
 class CellIndex:
-    """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
+    """The multi-level bin index (see module docstring); arrays consumed by the kernels.
 
-    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
-                 single_level=False):
+    ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes; ``rec``: the locator's row
+    per cell (origin, eps and face planes, :func:`hexmap.query._kernels.cell_records`), which
+    prunes bins beyond a face.  ``start`` (the first entry of each bin) is int32 when the
+    entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
+    """
+
+    def __init__(self, lo_box, hi_box, rec, bin_scale=0.35, single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -81,7 +86,7 @@ class CellIndex:
             bhi -= lvl_lo
             dim = bhi.max(axis=0) + 1
             key, cell, depth = level_entries(ids, blo, bhi, dim, self.grid_origin, h, lvl_lo,
-                                             origin, planes, eps)
+                                             rec)
             n_dense = int(dim.prod())
             if n_dense <= 4 * len(key) + 4096:
                 bins, n_bins, is_hashed = key, n_dense, 0
@@ -108,6 +113,8 @@ class CellIndex:
             bin_off.append(bin_off[-1] + n_bins)
         total = sum(len(c) for c in cell_lists)
         self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
+        if total < np.iinfo(np.int32).max:
+            self.start = self.start.astype(np.int32)
         self.cells = np.concatenate(cell_lists)
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)

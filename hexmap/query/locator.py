@@ -41,8 +41,16 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from hexmap._validation import check_points, check_weights, corners_of
+from hexmap.cell import reference as ref
 from hexmap.cell.geometry import polytope_distances
-from hexmap.cell.maps import BirationalMaps
+from hexmap.cell.maps import QREC_WIDTH, BirationalMaps
+from hexmap.cell.weights import (
+    COMPILED_MIN_CELLS,
+    constants_from_weights,
+    corner_determinants,
+    interaction_from_determinants,
+    weights_from_determinants,
+)
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
@@ -178,6 +186,21 @@ NEAREST_PAIRS = 1 << 16
 BIN_SCALE_RANGE = (0.05, 100.0)
 
 
+def _points_cells(mesh):
+    """``(points (p, 3) float64, cells (n, 8) int64)`` of a mesh (its own arrays, no copy
+    when they have those types) or of ``(n, 8, 3)`` corners (``cells`` numbering them)."""
+    if hasattr(mesh, "points") and hasattr(mesh, "cells") and not isinstance(mesh, np.ndarray):
+        points = np.ascontiguousarray(mesh.points, dtype=np.float64)
+        cells = np.ascontiguousarray(mesh.cells, dtype=np.int64)
+        if cells.ndim == 2 and cells.shape[1] == 8 and len(cells) and points.ndim == 2 \
+                and points.shape[1] == 3:
+            return points, cells
+    corners = corners_of(mesh)
+    n = len(corners)
+    return (np.ascontiguousarray(corners.reshape(8 * n, 3)),
+            np.arange(8 * n, dtype=np.int64).reshape(n, 8))
+
+
 def _check_bin_scale(bin_scale):
     lo, hi = BIN_SCALE_RANGE
     ok = isinstance(bin_scale, (int, float, np.floating, np.integer)) and \
@@ -228,68 +251,196 @@ class Locator:
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
         _check_bin_scale(bin_scale)
-        corners = corners_of(mesh)
-        if weights is not None:
-            weights = check_weights(weights, len(corners))
-        # weights=None: BirationalMaps computes them (strategy "closest", Theorem 2 or 3 by
-        # cell) and refuses cells of neither theorem (NotBirationalError).
-        self.tol, self.engine = tol, engine
-        self.corners = corners
-        self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
-                                                  .reshape(-1, 8)), dtype=np.int64)
-        self.maps = BirationalMaps(corners, weights, tol=tol, fallback=not strict,
-                                   cell_ids=getattr(mesh, "file_ids", None),
-                                   _compiled=_compiled)
-        self.exact = self.maps.exact
-        self.strict = bool(strict)
-        self.weights = self.maps.weights
-        self.origin = np.ascontiguousarray(self.maps.origin, dtype=np.float64)
-        self.planes = np.ascontiguousarray(self.maps.planes, dtype=np.float64)
-        self.abg = np.ascontiguousarray(self.maps.abg, dtype=np.float64)
-        self.size = np.ascontiguousarray(self.maps.size, dtype=np.float64)
-        self.eps = tol.inside * self.size
-        # One row per cell for the kernel: origin, eps, the 6 planes, alpha, beta, gamma,
-        # the Theorem 3 row (256 bytes, 4 cache lines; see _kernels._plane_test).
-        self.rec = _aligned_zeros((len(corners), 32))
-        self.rec[:, :3], self.rec[:, 3], self.rec[:, 4:28] = self.origin, self.eps, \
-            self.planes.reshape(-1, 24)
-        self.rec[:, 28:31] = self.abg
-        self.rec[:, 31] = self.maps.qrow                  # -1: Theorem 2; else a qrec row
-        self.qrec = np.ascontiguousarray(self.maps.qrec)
-        box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
+        points, cells = _points_cells(mesh)
+        n = len(cells)
+        weights_given = weights is not None
+        if weights_given:
+            weights = check_weights(weights, n)
+        self.tol, self.engine, self.strict = tol, engine, bool(strict)
+        self.points, self.cells = points, cells
+        self._cell_ids = getattr(mesh, "file_ids", None)
+        self._compiled = _compiled
+        self._weights_given = weights if weights_given else None
+        self._maps = self._corners = self._weights = self._size = None
+        # One compiled pass over points[cells]: the kernel's row per cell (origin, eps, face
+        # planes), the classification, the bounding boxes and the tolerance growth; no
+        # (n, 8, 3) corners (hexmap.cell.maps.BirationalMaps's arrays, the same bits).
+        self.rec, status, box, growth, d = self._records()
+        config1 = status == ref.CONFIG1
+        # Theorem 2 cells: the weights, their rank test and alpha, beta, gamma (numpy, as
+        # BirationalMaps: the same formulas on the same D give the same bits).
+        w = weights if weights_given else weights_from_determinants(d, config1).weights
+        t2 = interaction_from_determinants(d, config1, w) <= tol.birational
+        idx = np.flatnonzero(t2)
+        self.rec[idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]), axis=1)
+        self.rec[:, 31] = -1.0                         # -1: Theorem 2; else a qrec row
+        del d, w, idx
+        self.exact = t2
+        # Every other cell (Theorem 3, the trilinear fallback, or refused): BirationalMaps
+        # of those cells alone, which gives each row what it gives in the whole mesh.
+        others = np.flatnonzero(~t2)
+        self._others, self._sub = others, None
+        self.qrec = np.zeros((0, QREC_WIDTH))
+        if others.size:
+            names = others if self._cell_ids is None else np.asarray(self._cell_ids)[others]
+            sub = BirationalMaps(points[cells[others]],
+                                 weights[others] if weights_given else None, tol=tol,
+                                 fallback=not strict, cell_ids=names,
+                                 _compiled=self._d_compiled(), _n_total=n)
+            self._sub = sub
+            self.exact[others] = sub.exact
+            self.rec[others, 4:28] = sub.planes.reshape(-1, 24)
+            self.rec[others, 28:31] = sub.abg
+            self.rec[others, 31] = sub.qrow
+            self.qrec = np.ascontiguousarray(sub.qrec)
+            growth_o = np.maximum(tolerance_margins(sub.planes, self.rec[others, 3]),
+                                  sub.reach)
+        margin = self.rec[:, 3] * growth               # tolerance_margins of the planes
+        del growth
+        if others.size:
+            margin[others] = growth_o
+        box_lo, box_hi = box[:, :3], box[:, 3:]
         scale = max(np.abs(box_lo).max(), np.abs(box_hi).max())
-        grow = (np.maximum(tolerance_margins(self.planes, self.eps), self.maps.reach)
-                + 16 * np.finfo(float).eps * scale)
-        box_lo -= grow[:, None]
-        box_hi += grow[:, None]
+        margin += 16 * np.finfo(float).eps * scale
+        box_lo -= margin[:, None]
+        box_hi += margin[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
-        self.index = CellIndex(box_lo, box_hi, self.origin, self.planes, self.eps,
-                               bin_scale=bin_scale, single_level=_single_level)
+        self.index = CellIndex(box_lo, box_hi, self.rec, bin_scale=bin_scale,
+                               single_level=_single_level)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
-        self.deep = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
+        self.deep = float(np.sqrt(3.0) * margin.max() * (1 + 1e-6))
+        del box, box_lo, box_hi, margin
         self._tree = None
         self._near = None
         self._work = None
         self._lock = threading.RLock()
 
+    def _d_compiled(self):
+        """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for
+        the whole mesh, so that a subset gets the bits it has in the whole)."""
+        if self._compiled is not None:
+            return bool(self._compiled)
+        return len(self.cells) >= COMPILED_MIN_CELLS
+
+    def _records(self, want_d=True):
+        """``rec, status, box, growth, d`` of :func:`hexmap.query._kernels.cell_records`
+        (``d`` by numpy below ``COMPILED_MIN_CELLS`` cells, as ``corner_determinants``)."""
+        from ._kernels import cell_records
+        n = len(self.cells)
+        compiled_d = want_d and self._d_compiled()
+        rec = _aligned_zeros((n, 32))
+        status = np.empty(n, dtype=np.int8)
+        box = np.empty((n, 6))
+        growth = np.empty(n)
+        d = np.empty((n if compiled_d else 0, 8))
+        t = self.tol
+        cell_records(self.points, self.cells, float(t.planarity), float(t.convexity),
+                     float(t.degenerate), float(t.inside), compiled_d, rec, status, box,
+                     growth, d)
+        if want_d and not compiled_d:
+            d = corner_determinants(self.points[self.cells], compiled=False)
+        return rec, status, box, growth, d
+
+    # -- what the kernels do not read: derived on first use ------------------------------
     @property
     def n_cells(self):
-        return len(self.corners)
+        return len(self.cells)
+
+    @property
+    def origin(self):
+        """(n, 3) float: corner 0 of each cell, the frame of :attr:`planes` (a view of
+        :attr:`rec`)."""
+        return self.rec[:, 0:3]
+
+    @property
+    def eps(self):
+        """(n,) float: the absolute inside tolerance ``tol.inside * size`` (a view)."""
+        return self.rec[:, 3]
+
+    @property
+    def planes(self):
+        """(n, 6, 4) float: the face planes in the frame of corner 0, the quadric faces of
+        Theorem 3 cells and the faces of fallback cells by their bounding planes
+        (:class:`hexmap.cell.maps.BirationalMaps`; a view of :attr:`rec`)."""
+        return self.rec[:, 4:28].reshape(-1, 6, 4)
+
+    @property
+    def abg(self):
+        """(n, 3) float: the constants of each cell's closed form (a view)."""
+        return self.rec[:, 28:31]
+
+    @property
+    def corners(self):
+        """(n, 8, 3) float: ``points[cells]``, built on first use (192 bytes per cell: the
+        nearest-cell search and the trilinear Newton read it)."""
+        if self._corners is None:
+            self._corners = self.points[self.cells]
+        return self._corners
+
+    @property
+    def size(self):
+        """(n,) float: each cell's longest main diagonal (recomputed on first use)."""
+        if self._size is None:
+            from hexmap.cell.geometry import cell_geometry
+            self._size = cell_geometry(self.corners, tol=self.tol)[0].size
+        return self._size
+
+    @property
+    def weights(self):
+        """(n, 8) float: the birational weights of each cell (1 in fallback cells); computed
+        again on first use (``D`` and the Theorem 2 weights), not kept by the build."""
+        if self._weights is None:
+            if self._weights_given is not None:
+                w = self._weights_given.copy()
+            else:
+                d = corner_determinants(self.points[self.cells], compiled=self._d_compiled())
+                w = weights_from_determinants(d, self.exact).weights
+            if self._sub is not None:
+                w[self._others] = self._sub.weights
+            self._weights = w
+        return self._weights
+
+    @property
+    def maps(self):
+        """:class:`hexmap.cell.maps.BirationalMaps` of the whole mesh, built on first use
+        (the same arrays the locator's rows come from)."""
+        if self._maps is None:
+            self._maps = BirationalMaps(self.corners, self._weights_given, tol=self.tol,
+                                        fallback=not self.strict, cell_ids=self._cell_ids,
+                                        _compiled=self._compiled)
+        return self._maps
+
+    def memory(self):
+        """dict: bytes held per array, beyond the mesh's own ``points`` and ``cells``
+        (shared views counted once; the lazy arrays only once built)."""
+        out = {"rec": self.rec.base.nbytes if self.rec.base is not None else self.rec.nbytes,
+               "qrec": self.qrec.nbytes, "exact": self.exact.nbytes}
+        for name, arr in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
+                              "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
+            out["index." + name] = arr.nbytes
+        if self._sub is not None:
+            out["others"] = self._others.nbytes
+            out["sub_maps"] = sum(v.nbytes for v in vars(self._sub).values()
+                                  if isinstance(v, np.ndarray))
+        for name in ("_corners", "_weights", "_size"):
+            if getattr(self, name) is not None:
+                out[name[1:]] = getattr(self, name).nbytes
+        if self._maps is not None:
+            out["maps"] = sum(v.nbytes for v in vars(self._maps).values()
+                              if isinstance(v, np.ndarray))
+        if self._near is not None:
+            out["near_index"] = self._near.nbytes
+        if self._work is not None:
+            out["workspace"] = sum(a.nbytes for a in self._work)
+        return out
 
     def stats(self):
         """dict: index layout and memory per cell (``index_bytes_per_cell``: the bin index;
-        ``total_bytes_per_cell``: every array the locator and its maps keep)."""
+        ``total_bytes_per_cell``: every array the locator keeps beyond the mesh's points and
+        cells, :meth:`memory`)."""
         st = self.index.stats(self.n_cells)
-        arrays = {}
-        for obj in (self, self.maps, self.index):
-            for v in vars(obj).values():
-                if isinstance(v, np.ndarray):
-                    base = v
-                    while isinstance(base.base, np.ndarray):
-                        base = base.base
-                    arrays[id(base)] = base.nbytes
-        st["total_bytes_per_cell"] = sum(arrays.values()) / self.n_cells
+        st["total_bytes_per_cell"] = sum(self.memory().values()) / self.n_cells
         return st
 
     # -- the two kernels: found cells (exact) and nearest cells --------------------------
@@ -424,10 +575,9 @@ class Locator:
         about half a cell, so a search ``r`` cells out would visit ~(2r)^3 of them)."""
         if self._near is None:
             lo, hi = self.corners.min(axis=1), self.corners.max(axis=1)
-            grow = tolerance_margins(self.planes, self.eps)
-            self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.origin,
-                                   self.planes, self.eps, bin_scale=NEAR_BIN_SCALE,
-                                   single_level=True)
+            grow = tolerance_margins(np.ascontiguousarray(self.planes), self.eps)
+            self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.rec,
+                                   bin_scale=NEAR_BIN_SCALE, single_level=True)
         return self._near
 
     def _nearest_numpy(self, pts, k_near=8):
