@@ -626,13 +626,90 @@ def _cell_test(rec, qrec, c, x, y, z):
     return ok, False, v0, v1, v2, v3, v4, v5
 
 
+#: ``hint`` value of a sub-bin without a hint (scan its bin from the start).
+NO_HINT = 255
+
+
+@njit(cache=True, inline="always")
+def _find_bin_sub(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys):
+    """``(bin, sub-bin)`` of a point at level ``L`` (bin -1: none): the bin of
+    :func:`_find_bin` (``floor(2 v) >> 1 == floor(v)``, and halving ``h`` is exact) and which
+    of its 2 x 2 x 2 halves holds the point (``sx + 2 sy + 4 sz``)."""
+    h = 0.5 * bin_size[L]
+    jx = np.int64(np.floor((x - grid_origin[0]) / h))
+    jy = np.int64(np.floor((y - grid_origin[1]) / h))
+    jz = np.int64(np.floor((z - grid_origin[2]) / h))
+    sub = (jx & 1) + 2 * (jy & 1) + 4 * (jz & 1)
+    ix = (jx >> 1) - lo[L, 0]
+    iy = (jy >> 1) - lo[L, 1]
+    iz = (jz >> 1) - lo[L, 2]
+    if ix < 0 or iy < 0 or iz < 0 or ix >= dims[L, 0] or iy >= dims[L, 1] or iz >= dims[L, 2]:
+        return -1, 0
+    key = ix + dims[L, 0] * (iy + dims[L, 1] * iz)
+    if hashed[L] == 0:
+        return key, sub
+    a = key_off[L]
+    b = key_off[L + 1]
+    while a < b:                      # binary search in the level's sorted keys
+        mid = (a + b) // 2
+        if keys[mid] < key:
+            a = mid + 1
+        else:
+            b = mid
+    if a < key_off[L + 1] and keys[a] == key:
+        return a - key_off[L], sub
+    return -1, 0
+
+
+@njit(cache=True, parallel=True)
+def bin_hints(start, cells, keys, dims, grid_origin, h, lvl_lo, rec, hint):
+    """For each bin of one level and each of its 8 half-size sub-bins, the position in the
+    bin's list of the cell deepest at the sub-bin's centre (largest ``min_f S_f``, the first
+    such), or :data:`NO_HINT` past position 254: the cell :func:`locate_points` tests first.
+
+    Bin ``b`` holds ``cells[start[b]:start[b + 1]]``; its key is ``keys[b]`` (a hashed
+    level) or ``b`` (``keys`` empty); ``hint (n_bins, 8)`` uint8.  ``S_f`` at a sub-bin
+    centre is ``S_f`` at the bin centre plus ``n_f . delta`` (``delta = +-h / 4`` per axis).
+    """
+    n_bins = start.shape[0] - 1
+    d0, d1 = dims[0], dims[1]
+    for b in prange(n_bins):
+        key = keys[b] if keys.shape[0] else b
+        ix = key % d0
+        iy = (key // d0) % d1
+        iz = key // (d0 * d1)
+        best = np.full(8, -np.inf)
+        pos = np.full(8, NO_HINT)
+        q = 0.25 * h
+        for e in range(start[b], min(start[b + 1], start[b] + NO_HINT)):
+            c = cells[e]
+            cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - rec[c, 0]
+            cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - rec[c, 1]
+            cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - rec[c, 2]
+            dmin = np.full(8, np.inf)
+            for f in range(6):
+                o = 4 + 4 * f
+                v = rec[c, o] + rec[c, o + 1] * cx + rec[c, o + 2] * cy + rec[c, o + 3] * cz
+                ax, ay, az = rec[c, o + 1] * q, rec[c, o + 2] * q, rec[c, o + 3] * q
+                for sub in range(8):
+                    w = v + (ax if sub & 1 else -ax) + (ay if sub & 2 else -ay) + \
+                        (az if sub & 4 else -az)
+                    dmin[sub] = min(dmin[sub], w)
+            for sub in range(8):
+                if dmin[sub] > best[sub]:
+                    best[sub] = dmin[sub]
+                    pos[sub] = e - start[b]
+        for sub in range(8):
+            hint[b, sub] = pos[sub]
+
+
 #: Points per block of :func:`locate_points` (a block remembers its last cell).
 BLOCK = 256
 
 
 @njit(cache=True, parallel=True)
 def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
+                  start, cells, hint, rec, qrec, strict, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
@@ -644,8 +721,9 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
     ``S_f > strict`` ends the search at once: ``strict`` bounds how far any cell's
     tolerance zone reaches outside it, so no other cell of a non-overlapping mesh can
     contain the point (the result is that of the full scan).  Bins list the likeliest
-    cell first (:func:`fill_bins`); each block of points first tries the cell of its
-    previous point (accepted only as a strict hit).  Callers pass points grouped in space
+    cell first (:func:`fill_bins`), and ``hint[bin, sub]`` (:func:`bin_hints`) names the
+    cell to test first for points in each half of a bin; each block of points first tries
+    the cell of its previous point (accepted only as a strict hit).  Callers pass points grouped in space
     (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
@@ -676,14 +754,29 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                 for L in range(n_levels):
                     if done:
                         break
-                    b = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
-                                  key_off, keys)
+                    b, sub = _find_bin_sub(x, y, z, L, grid_origin, bin_size, lo, dims,
+                                           hashed, key_off, keys)
                     if b < 0:
                         continue
                     g = bin_off[L] + b
+                    first = -1
+                    if hint.shape[0] and hint[g, sub] != NO_HINT:
+                        first = start[g] + np.int64(hint[g, sub])
+                        c = cells[first]
+                        if best < 0 or c < best:
+                            tested += 1
+                            ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y,
+                                                                          z)
+                            if ok:
+                                best = c
+                                s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
+                                if deep and min(min(v0, v1),
+                                                min(min(v2, v3), min(v4, v5))) > strict:
+                                    done = True
+                                    break
                     for e in range(start[g], start[g + 1]):
                         c = cells[e]
-                        if best >= 0 and c >= best:
+                        if e == first or (best >= 0 and c >= best):
                             continue
                         tested += 1
                         ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y, z)

@@ -49,7 +49,7 @@ class CellIndex:
     entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=0.35, single_level=False):
+    def __init__(self, lo_box, hi_box, rec, bin_scale=0.35, single_level=False, hints=True):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -74,8 +74,8 @@ class CellIndex:
         used, populations = np.unique(level, return_counts=True)
         used = used[np.argsort(-populations, kind="stable")]    # most populous level first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
-        starts, cell_lists = [], []
-        from ._kernels import fill_bins, level_entries, sort_bins
+        starts, cell_lists, hint_lists = [], [], []
+        from ._kernels import bin_hints, fill_bins, level_entries, sort_bins
         for L in used:
             ids = np.flatnonzero(level == L)
             h = base * 2.0 ** L
@@ -102,6 +102,11 @@ class CellIndex:
             fill_bins(bins, cell, depth, start, cl, prio)
             sort_bins(start, cl, prio)
             del prio
+            if hints:
+                hint = np.empty((n_bins, 8), dtype=np.uint8)
+                bin_hints(start, cl, keys[-1] if is_hashed else np.zeros(0, np.int64), dim,
+                          self.grid_origin, h, lvl_lo, rec, hint)
+                hint_lists.append(hint)
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
@@ -116,6 +121,10 @@ class CellIndex:
         if total < np.iinfo(np.int32).max:
             self.start = self.start.astype(np.int32)
         self.cells = np.concatenate(cell_lists)
+        #: (bins, 8) uint8: the list position to test first in each half of a bin
+        #: (:func:`hexmap.query._kernels.bin_hints`); (0, 8) without hints.
+        self.hint = (np.concatenate(hint_lists) if hints and hint_lists
+                     else np.zeros((0, 8), dtype=np.uint8))
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
         self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)
@@ -131,7 +140,7 @@ class CellIndex:
 
     @property
     def nbytes(self):
-        return sum(a.nbytes for a in self.kernel_args())
+        return sum(a.nbytes for a in self.kernel_args()) + self.hint.nbytes
 
     def stats(self, n_cells):
         return {"levels": int(len(self.bin_size)), "entries": int(len(self.cells)),

@@ -68,6 +68,10 @@ NEAR_BIN_SCALE = 2.0
 #: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
 SERIAL_POINTS = 512
 
+#: Cells per block of the Locator's build (its temporaries, ~600 bytes a cell, stay in
+#: cache; one parallel region per block).
+BUILD_BLOCK = 1 << 16
+
 #: Points per bucket when grouping a chunk's points in space before locating them.
 BUCKET_POINTS = 32
 
@@ -262,19 +266,27 @@ class Locator:
         self._compiled = _compiled
         self._weights_given = weights if weights_given else None
         self._maps = self._corners = self._weights = self._size = None
-        # One compiled pass over points[cells]: the kernel's row per cell (origin, eps, face
-        # planes), the classification, the bounding boxes and the tolerance growth; no
-        # (n, 8, 3) corners (hexmap.cell.maps.BirationalMaps's arrays, the same bits).
-        self.rec, status, box, growth, d = self._records()
-        config1 = status == ref.CONFIG1
-        # Theorem 2 cells: the weights, their rank test and alpha, beta, gamma (numpy, as
-        # BirationalMaps: the same formulas on the same D give the same bits).
-        w = weights if weights_given else weights_from_determinants(d, config1).weights
-        t2 = interaction_from_determinants(d, config1, w) <= tol.birational
-        idx = np.flatnonzero(t2)
-        self.rec[idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]), axis=1)
+        # One compiled pass over points[cells] per block of BUILD_BLOCK cells: the kernel's
+        # row per cell (origin, eps, face planes), the classification, the bounding boxes,
+        # the tolerance growth and D; no (n, 8, 3) corners.  Then, in numpy on the block
+        # (as BirationalMaps: the same formulas on the same D give the same bits), the
+        # Theorem 2 weights, their rank test and alpha, beta, gamma.  Blocks keep the
+        # temporaries in cache and the peak memory at the rows and the boxes.
+        n = len(cells)
+        self.rec = _aligned_zeros((n, 32))
         self.rec[:, 31] = -1.0                         # -1: Theorem 2; else a qrec row
-        del d, w, idx
+        box, growth = np.empty((n, 6)), np.empty(n)
+        t2 = np.empty(n, dtype=bool)
+        for a in range(0, n, BUILD_BLOCK):
+            sl = slice(a, min(n, a + BUILD_BLOCK))
+            status, d = self._records(sl, box[sl], growth[sl])
+            config1 = status == ref.CONFIG1
+            w = weights[sl] if weights_given else weights_from_determinants(d, config1).weights
+            ok = interaction_from_determinants(d, config1, w) <= tol.birational
+            t2[sl] = ok
+            idx = np.flatnonzero(ok)
+            self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]), axis=1)
+        del d, w, idx, ok, status, config1
         self.exact = t2
         # Every other cell (Theorem 3, the trilinear fallback, or refused): BirationalMaps
         # of those cells alone, which gives each row what it gives in the whole mesh.
@@ -323,24 +335,24 @@ class Locator:
             return bool(self._compiled)
         return len(self.cells) >= COMPILED_MIN_CELLS
 
-    def _records(self, want_d=True):
-        """``rec, status, box, growth, d`` of :func:`hexmap.query._kernels.cell_records`
-        (``d`` by numpy below ``COMPILED_MIN_CELLS`` cells, as ``corner_determinants``)."""
+    def _records(self, sl, box, growth):
+        """Rows ``sl`` of :attr:`rec` (origin, eps, planes), and ``status, d`` of those cells,
+        ``box`` and ``growth`` filled (:func:`hexmap.query._kernels.cell_records`; ``d`` by
+        numpy when the mesh is below ``COMPILED_MIN_CELLS`` cells, as
+        ``corner_determinants`` chooses for the whole mesh)."""
         from ._kernels import cell_records
-        n = len(self.cells)
-        compiled_d = want_d and self._d_compiled()
-        rec = _aligned_zeros((n, 32))
-        status = np.empty(n, dtype=np.int8)
-        box = np.empty((n, 6))
-        growth = np.empty(n)
-        d = np.empty((n if compiled_d else 0, 8))
+        cells = self.cells[sl]
+        m = len(cells)
+        compiled_d = self._d_compiled()
+        status = np.empty(m, dtype=np.int8)
+        d = np.empty((m if compiled_d else 0, 8))
         t = self.tol
-        cell_records(self.points, self.cells, float(t.planarity), float(t.convexity),
-                     float(t.degenerate), float(t.inside), compiled_d, rec, status, box,
-                     growth, d)
-        if want_d and not compiled_d:
-            d = corner_determinants(self.points[self.cells], compiled=False)
-        return rec, status, box, growth, d
+        cell_records(self.points, cells, float(t.planarity), float(t.convexity),
+                     float(t.degenerate), float(t.inside), compiled_d, self.rec[sl], status,
+                     box, growth, d)
+        if not compiled_d:
+            d = corner_determinants(self.points[cells], compiled=False)
+        return status, d
 
     # -- what the kernels do not read: derived on first use ------------------------------
     @property
@@ -419,6 +431,7 @@ class Locator:
         for name, arr in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
                               "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
             out["index." + name] = arr.nbytes
+        out["index.hint"] = self.index.hint.nbytes
         if self._sub is not None:
             out["others"] = self._others.nbytes
             out["sub_maps"] = sum(v.nbytes for v in vars(self._sub).values()
@@ -459,8 +472,8 @@ class Locator:
         if k <= SERIAL_POINTS:              # too few to group or to share between threads
             sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
             _, cell_s, stu_s, tested_s = self._workspace(k)
-            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
-                                 self.deep, cell_s, stu_s, tested_s)
+            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.index.hint,
+                                 self.rec, self.qrec, self.deep, cell_s, stu_s, tested_s)
             self.last_tests = tested_s
             return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
@@ -471,8 +484,8 @@ class Locator:
         order = spatial_order(pts, lo, 1.0 / h, dims)
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
-        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.deep,
-                      cell_s, stu_s, tested_s)
+        locate_points(sorted_pts, *self.index.kernel_args(), self.index.hint, self.rec,
+                      self.qrec, self.deep, cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
 
@@ -577,7 +590,7 @@ class Locator:
             lo, hi = self.corners.min(axis=1), self.corners.max(axis=1)
             grow = tolerance_margins(np.ascontiguousarray(self.planes), self.eps)
             self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.rec,
-                                   bin_scale=NEAR_BIN_SCALE, single_level=True)
+                                   bin_scale=NEAR_BIN_SCALE, single_level=True, hints=False)
         return self._near
 
     def _nearest_numpy(self, pts, k_near=8):
