@@ -115,8 +115,8 @@ def case_locate_points_serial():
     loc = Locator(mesh)
     k = len(pts)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
-    qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.index.hint,
-                            loc.rec, loc.qrec, loc.deep, cell, stu, tested)
+    qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     np.testing.assert_allclose(stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     few = loc.locate(pts[:5])                   # the Locator's small-input path
@@ -143,8 +143,8 @@ def case_locate_points_fallback():
     np.testing.assert_allclose(fast.stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     k = len(q)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
-    qk.locate_points_serial(np.ascontiguousarray(q), *loc.index.kernel_args(), loc.index.hint,
-                            loc.rec, loc.qrec, loc.deep, cell, stu, tested)
+    qk.locate_points_serial(np.ascontiguousarray(q), *loc.index.kernel_args(), loc.rec,
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     assert (~fast.exact & (fast.cell_ids >= 0)).sum() > 500
 
@@ -244,47 +244,16 @@ def case_cell_records():
     assert np.isnan(got[~ok]).all()
     np.testing.assert_array_equal(box[:, :3], corners.min(axis=1))
     np.testing.assert_array_equal(box[:, 3:], corners.max(axis=1))
-    good = ok.all(axis=1) & (slow.status != geometry.DEGENERATE)
-    normals = planes[good][:, ref.FACES_CONTAINING, 1:]
+    # growth: corner_growth of the same planes (itself checked against a solve above)
+    good = ok.all(axis=1)
+    np.testing.assert_array_equal(growth[good], qk.corner_growth(
+        np.ascontiguousarray(got[good]), np.ascontiguousarray(ref.FACES_CONTAINING)))
+    normals = planes[3:][good[3:]][:, ref.FACES_CONTAINING, 1:]
     want = np.abs(np.linalg.solve(normals, np.ones(normals.shape[:3])[..., None])).max(
         axis=(1, 2, 3))
-    np.testing.assert_allclose(growth[good], want, rtol=1e-9)
+    np.testing.assert_allclose(growth[3:][good[3:]], want, rtol=1e-6)   # thin cells: ~1e5
     np.testing.assert_allclose(d, hw.corner_determinants(corners, compiled=False), rtol=RTOL,
                                atol=1e-15, equal_nan=True)
-
-
-def case_bin_hints():
-    # bin_hints against its definition: per bin and half-size sub-bin, the first list
-    # position whose cell leaves the sub-bin's centre deepest (largest min_f S_f), on a
-    # dense level and on a hashed one (keys), with lists longer than NO_HINT allows.
-    mesh, _ = projective_grid((4, 3, 3), seed=3)
-    loc = Locator(mesh)
-    rng = np.random.default_rng(9)
-    h = 0.7 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
-    go, lvl_lo, dims = mesh.points.min(axis=0), np.array([0, 1, 0]), np.array([3, 2, 4])
-    for keys in (np.zeros(0, np.int64), np.sort(rng.choice(24, 9, replace=False))):
-        n_bins = len(keys) if len(keys) else int(dims.prod())
-        counts = rng.integers(0, 6, n_bins)
-        counts[1] = qk.NO_HINT + 3
-        start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
-        cl = rng.integers(0, mesh.n_cells, start[-1]).astype(np.int32)
-        hint = np.empty((n_bins, 8), np.uint8)
-        qk.bin_hints(start, cl, keys, dims, go, h, lvl_lo, loc.rec, hint)
-        for b in range(n_bins):
-            key = keys[b] if len(keys) else b
-            ijk = np.array([key % dims[0], key // dims[0] % dims[1], key // (dims[0] * dims[1])])
-            for sub in range(8):
-                off = np.array([sub & 1, (sub >> 1) & 1, (sub >> 2) & 1]) * 0.5 + 0.25
-                x = go + (ijk + lvl_lo + off) * h
-                c = cl[start[b]:min(start[b + 1], start[b] + qk.NO_HINT)]
-                if len(c) == 0:
-                    assert hint[b, sub] == qk.NO_HINT
-                    continue
-                S = loc.planes[c, :, 0] + np.einsum("cfi,ci->cf", loc.planes[c, :, 1:],
-                                                    x - loc.origin[c])
-                depth = S.min(axis=1)
-                assert hint[b, sub] < len(c)
-                assert depth[hint[b, sub]] >= depth.max() - 1e-12 * h
 
 
 def case_trilinear_newton():
@@ -406,7 +375,6 @@ TWINS = {
     qk.sort_bins: case_index_build,
     qk.level_entries: case_level_entries,
     qk.cell_records: case_cell_records,
-    qk.bin_hints: case_bin_hints,
     qk.trilinear_newton: case_trilinear_newton,
     qk.interpolate: case_interpolate,
     qk.gather_cells: case_interpolate,

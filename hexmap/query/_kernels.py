@@ -31,6 +31,10 @@ from hexmap.cell import reference as ref
 if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
+#: Cells or bins per iteration of the build kernels' parallel loops (their scratch arrays
+#: are allocated once per chunk).
+BUILD_CHUNK = 1024
+
 
 
 @njit(cache=True)
@@ -234,8 +238,8 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
                  box, growth, d):
     """The per-cell rows of :class:`hexmap.Locator` in one pass over ``points[cells]``.
 
-    Row ``c`` of ``rec (n, 32)`` gets corner 0 (``0:3``), ``eps = inside * size`` (3) and the
-    inward face planes in the frame of corner 0 (``4:28``), as
+    Row ``c`` of ``rec (n, 32)`` gets corner 0 (``0:3``), ``eps = inside * size`` (3), the
+    inward face planes in the frame of corner 0 (``4:28``), zeros (28:31) and -1 (31), as
     :func:`hexmap.cell.geometry.classify_compiled` computes them (the same formulas in the
     same order, so the same bits); ``status (n,)`` the classification code of
     :func:`hexmap.cell.geometry.classify_cells`; ``box (n, 6)`` the corners' min and max;
@@ -248,146 +252,150 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
     nb, sign, fc = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS, ref.FACES_CONTAINING
     big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
     n = cells.shape[0]
-    for c in prange(n):
-        x = np.empty((8, 3))
-        p0 = cells[c, 0]
-        for i in range(3):
-            rec[c, i] = points[p0, i]
-            box[c, i] = points[p0, i]
-            box[c, 3 + i] = points[p0, i]
-        for v in range(8):
-            pv = cells[c, v]
-            for i in range(3):
-                xv = points[pv, i]
-                x[v, i] = xv - points[p0, i]
-                box[c, i] = min(box[c, i], xv)
-                box[c, 3 + i] = max(box[c, 3 + i], xv)
-        sz2 = 0.0
-        for k in range(4):
-            a, b = diag[k, 0], diag[k, 1]
-            s2 = 0.0
-            for i in range(3):
-                s2 += (x[b, i] - x[a, i]) ** 2
-            sz2 = max(sz2, s2)
-        sz = np.sqrt(sz2)
-        rec[c, 3] = inside * sz
+    n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
+    for chunk in prange(n_chunks):
+        x = np.empty((8, 3))              # one allocation per chunk of cells, not per cell
         planes = np.empty((6, 4))
-        face_ok = True
-        all_planar = True
-        for f in range(6):
-            q0, q1, q2, q3 = faces_[f, 0], faces_[f, 1], faces_[f, 2], faces_[f, 3]
-            ax, ay, az = x[q2, 0] - x[q0, 0], x[q2, 1] - x[q0, 1], x[q2, 2] - x[q0, 2]
-            bx, by, bz = x[q3, 0] - x[q1, 0], x[q3, 1] - x[q1, 1], x[q3, 2] - x[q1, 2]
-            m0 = ay * bz - az * by
-            m1 = az * bx - ax * bz
-            m2 = ax * by - ay * bx
-            norm = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
-            d02 = np.sqrt(ax * ax + ay * ay + az * az)
-            d13 = np.sqrt(bx * bx + by * by + bz * bz)
-            ok = norm > degenerate * max(d02 * d13, tiny)
-            face_ok = face_ok and ok
-            if ok:
-                n0, n1, n2 = -m0 / norm, -m1 / norm, -m2 / norm
-                cx = (x[q0, 0] + x[q1, 0] + x[q2, 0] + x[q3, 0]) / 4
-                cy = (x[q0, 1] + x[q1, 1] + x[q2, 1] + x[q3, 1]) / 4
-                cz = (x[q0, 2] + x[q1, 2] + x[q2, 2] + x[q3, 2]) / 4
-                planes[f, 0] = -(n0 * cx + n1 * cy + n2 * cz)
-                planes[f, 1], planes[f, 2], planes[f, 3] = n0, n1, n2
-            else:
-                planes[f, :] = np.nan
-            for i in range(4):
-                rec[c, 4 + 4 * f + i] = planes[f, i]
-            if norm > 0:
-                h = abs(m0 * (x[q1, 0] - x[q0, 0]) + m1 * (x[q1, 1] - x[q0, 1])
-                        + m2 * (x[q1, 2] - x[q0, 2])) / (2 * norm)
-            else:
-                h = np.nan
-            rel = h / max(d02, d13)
-            all_planar = all_planar and rel <= planarity
-        vol = 0.0
-        for t in range(6):
-            o, i1, i2, i3 = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
-            ax, ay, az = x[i1, 0] - x[o, 0], x[i1, 1] - x[o, 1], x[i1, 2] - x[o, 2]
-            bx, by, bz = x[i2, 0] - x[o, 0], x[i2, 1] - x[o, 1], x[i2, 2] - x[o, 2]
-            dx, dy, dz = x[i3, 0] - x[o, 0], x[i3, 1] - x[o, 1], x[i3, 2] - x[o, 2]
-            vol += ((ay * bz - az * by) * dx + (az * bx - ax * bz) * dy
-                    + (ax * by - ay * bx) * dz)
-        vol /= 6.0
-        best = np.inf
-        for v in range(8):
-            for k in range(3):
-                pf = not_containing[v, k]
-                mg = (planes[pf, 0] + planes[pf, 1] * x[v, 0] + planes[pf, 2] * x[v, 1]
-                      + planes[pf, 3] * x[v, 2]) / sz
-                if np.isnan(mg):
-                    key = -np.inf
-                elif mg == np.inf:
-                    key = big
-                elif mg == -np.inf:
-                    key = -big
-                else:
-                    key = mg
-                if (v == 0 and k == 0) or key < best:
-                    best = key
-        emin = np.inf
-        for e in range(12):
-            a0, b0 = edges_[e, 0], edges_[e, 1]
-            ln = np.sqrt((x[b0, 0] - x[a0, 0]) ** 2 + (x[b0, 1] - x[a0, 1]) ** 2
-                         + (x[b0, 2] - x[a0, 2]) ** 2)
-            if ln < emin:
-                emin = ln
-        me = emin / sz
-        col = not (me > degenerate)
-        st = ref.NONCONVEX
-        if best > convexity:
-            st = ref.CONFIG1
-        if not all_planar:
-            st = ref.NONPLANAR
-        if vol < 0:
-            st = ref.INVERTED
-        if (not face_ok) or (not (abs(vol) > degenerate * sz ** 3)) or col:
-            st = ref.DEGENERATE
-        status[c] = st
-        # corner_growth of the planes (same formula, same order)
-        g = 0.0
-        for v in range(8):
-            a = planes[fc[v, 0]]
-            b = planes[fc[v, 1]]
-            e3 = planes[fc[v, 2]]
-            x23 = b[2] * e3[3] - b[3] * e3[2]
-            y23 = b[3] * e3[1] - b[1] * e3[3]
-            z23 = b[1] * e3[2] - b[2] * e3[1]
-            x31 = e3[2] * a[3] - e3[3] * a[2]
-            y31 = e3[3] * a[1] - e3[1] * a[3]
-            z31 = e3[1] * a[2] - e3[2] * a[1]
-            x12 = a[2] * b[3] - a[3] * b[2]
-            y12 = a[3] * b[1] - a[1] * b[3]
-            z12 = a[1] * b[2] - a[2] * b[1]
-            det = a[1] * x23 + a[2] * y23 + a[3] * z23
-            m = max(abs(x23 + x31 + x12), max(abs(y23 + y31 + y12), abs(z23 + z31 + z12)))
-            m = m / abs(det)
-            if not np.isfinite(m):
-                m = 1e6
-            g = max(g, m)
-        growth[c] = g
-        if want_d:
+        for c in range(chunk * BUILD_CHUNK, min(n, (chunk + 1) * BUILD_CHUNK)):
+            p0 = cells[c, 0]
+            for i in range(3):
+                rec[c, i] = points[p0, i]
+                box[c, i] = points[p0, i]
+                box[c, 3 + i] = points[p0, i]
             for v in range(8):
-                p = cells[c, v]
-                a1, b1, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
-                sx, sy, sz_ = (points[a1, 0] - points[p, 0], points[a1, 1] - points[p, 1],
-                               points[a1, 2] - points[p, 2])
-                tx, ty, tz = (points[b1, 0] - points[p, 0], points[b1, 1] - points[p, 1],
-                              points[b1, 2] - points[p, 2])
-                ux, uy, uz = (points[q, 0] - points[p, 0], points[q, 1] - points[p, 1],
-                              points[q, 2] - points[p, 2])
-                tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
-                us0, us1, us2 = uy * sz_ - uz * sy, uz * sx - ux * sz_, ux * sy - uy * sx
-                st0, st1, st2 = sy * tz - sz_ * ty, sz_ * tx - sx * tz, sx * ty - sy * tx
-                det = sx * tu0 + sy * tu1 + sz_ * tu2
-                den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
-                       * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
-                       * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
-                d[c, v] = sign[v] * det * det / den
+                pv = cells[c, v]
+                for i in range(3):
+                    xv = points[pv, i]
+                    x[v, i] = xv - points[p0, i]
+                    box[c, i] = min(box[c, i], xv)
+                    box[c, 3 + i] = max(box[c, 3 + i], xv)
+            sz2 = 0.0
+            for k in range(4):
+                a, b = diag[k, 0], diag[k, 1]
+                s2 = 0.0
+                for i in range(3):
+                    s2 += (x[b, i] - x[a, i]) ** 2
+                sz2 = max(sz2, s2)
+            sz = np.sqrt(sz2)
+            rec[c, 3] = inside * sz
+            rec[c, 28] = rec[c, 29] = rec[c, 30] = 0.0      # alpha, beta, gamma: the caller
+            rec[c, 31] = -1.0                               # a Theorem 2 row until told
+            face_ok = True
+            all_planar = True
+            for f in range(6):
+                q0, q1, q2, q3 = faces_[f, 0], faces_[f, 1], faces_[f, 2], faces_[f, 3]
+                ax, ay, az = x[q2, 0] - x[q0, 0], x[q2, 1] - x[q0, 1], x[q2, 2] - x[q0, 2]
+                bx, by, bz = x[q3, 0] - x[q1, 0], x[q3, 1] - x[q1, 1], x[q3, 2] - x[q1, 2]
+                m0 = ay * bz - az * by
+                m1 = az * bx - ax * bz
+                m2 = ax * by - ay * bx
+                norm = np.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+                d02 = np.sqrt(ax * ax + ay * ay + az * az)
+                d13 = np.sqrt(bx * bx + by * by + bz * bz)
+                ok = norm > degenerate * max(d02 * d13, tiny)
+                face_ok = face_ok and ok
+                if ok:
+                    n0, n1, n2 = -m0 / norm, -m1 / norm, -m2 / norm
+                    cx = (x[q0, 0] + x[q1, 0] + x[q2, 0] + x[q3, 0]) / 4
+                    cy = (x[q0, 1] + x[q1, 1] + x[q2, 1] + x[q3, 1]) / 4
+                    cz = (x[q0, 2] + x[q1, 2] + x[q2, 2] + x[q3, 2]) / 4
+                    planes[f, 0] = -(n0 * cx + n1 * cy + n2 * cz)
+                    planes[f, 1], planes[f, 2], planes[f, 3] = n0, n1, n2
+                else:
+                    planes[f, :] = np.nan
+                for i in range(4):
+                    rec[c, 4 + 4 * f + i] = planes[f, i]
+                if norm > 0:
+                    h = abs(m0 * (x[q1, 0] - x[q0, 0]) + m1 * (x[q1, 1] - x[q0, 1])
+                            + m2 * (x[q1, 2] - x[q0, 2])) / (2 * norm)
+                else:
+                    h = np.nan
+                rel = h / max(d02, d13)
+                all_planar = all_planar and rel <= planarity
+            vol = 0.0
+            for t in range(6):
+                o, i1, i2, i3 = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
+                ax, ay, az = x[i1, 0] - x[o, 0], x[i1, 1] - x[o, 1], x[i1, 2] - x[o, 2]
+                bx, by, bz = x[i2, 0] - x[o, 0], x[i2, 1] - x[o, 1], x[i2, 2] - x[o, 2]
+                dx, dy, dz = x[i3, 0] - x[o, 0], x[i3, 1] - x[o, 1], x[i3, 2] - x[o, 2]
+                vol += ((ay * bz - az * by) * dx + (az * bx - ax * bz) * dy
+                        + (ax * by - ay * bx) * dz)
+            vol /= 6.0
+            best = np.inf
+            for v in range(8):
+                for k in range(3):
+                    pf = not_containing[v, k]
+                    mg = (planes[pf, 0] + planes[pf, 1] * x[v, 0] + planes[pf, 2] * x[v, 1]
+                          + planes[pf, 3] * x[v, 2]) / sz
+                    if np.isnan(mg):
+                        key = -np.inf
+                    elif mg == np.inf:
+                        key = big
+                    elif mg == -np.inf:
+                        key = -big
+                    else:
+                        key = mg
+                    if (v == 0 and k == 0) or key < best:
+                        best = key
+            emin = np.inf
+            for e in range(12):
+                a0, b0 = edges_[e, 0], edges_[e, 1]
+                ln = np.sqrt((x[b0, 0] - x[a0, 0]) ** 2 + (x[b0, 1] - x[a0, 1]) ** 2
+                             + (x[b0, 2] - x[a0, 2]) ** 2)
+                if ln < emin:
+                    emin = ln
+            me = emin / sz
+            col = not (me > degenerate)
+            st = ref.NONCONVEX
+            if best > convexity:
+                st = ref.CONFIG1
+            if not all_planar:
+                st = ref.NONPLANAR
+            if vol < 0:
+                st = ref.INVERTED
+            if (not face_ok) or (not (abs(vol) > degenerate * sz ** 3)) or col:
+                st = ref.DEGENERATE
+            status[c] = st
+            # corner_growth of the planes (same formula, same order)
+            g = 0.0
+            for v in range(8):
+                a = planes[fc[v, 0]]
+                b = planes[fc[v, 1]]
+                e3 = planes[fc[v, 2]]
+                x23 = b[2] * e3[3] - b[3] * e3[2]
+                y23 = b[3] * e3[1] - b[1] * e3[3]
+                z23 = b[1] * e3[2] - b[2] * e3[1]
+                x31 = e3[2] * a[3] - e3[3] * a[2]
+                y31 = e3[3] * a[1] - e3[1] * a[3]
+                z31 = e3[1] * a[2] - e3[2] * a[1]
+                x12 = a[2] * b[3] - a[3] * b[2]
+                y12 = a[3] * b[1] - a[1] * b[3]
+                z12 = a[1] * b[2] - a[2] * b[1]
+                det = a[1] * x23 + a[2] * y23 + a[3] * z23
+                m = max(abs(x23 + x31 + x12), max(abs(y23 + y31 + y12), abs(z23 + z31 + z12)))
+                m = m / abs(det)
+                if not np.isfinite(m):
+                    m = 1e6
+                g = max(g, m)
+            growth[c] = g
+            if want_d:
+                for v in range(8):
+                    p = cells[c, v]
+                    a1, b1, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
+                    sx, sy, sz_ = (points[a1, 0] - points[p, 0], points[a1, 1] - points[p, 1],
+                                   points[a1, 2] - points[p, 2])
+                    tx, ty, tz = (points[b1, 0] - points[p, 0], points[b1, 1] - points[p, 1],
+                                  points[b1, 2] - points[p, 2])
+                    ux, uy, uz = (points[q, 0] - points[p, 0], points[q, 1] - points[p, 1],
+                                  points[q, 2] - points[p, 2])
+                    tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
+                    us0, us1, us2 = uy * sz_ - uz * sy, uz * sx - ux * sz_, ux * sy - uy * sx
+                    st0, st1, st2 = sy * tz - sz_ * ty, sz_ * tx - sx * tz, sx * ty - sy * tx
+                    det = sx * tu0 + sy * tu1 + sz_ * tu2
+                    den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
+                           * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
+                           * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
+                    d[c, v] = sign[v] * det * det / den
 
 
 @njit(cache=True, inline="always")
@@ -626,90 +634,13 @@ def _cell_test(rec, qrec, c, x, y, z):
     return ok, False, v0, v1, v2, v3, v4, v5
 
 
-#: ``hint`` value of a sub-bin without a hint (scan its bin from the start).
-NO_HINT = 255
-
-
-@njit(cache=True, inline="always")
-def _find_bin_sub(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys):
-    """``(bin, sub-bin)`` of a point at level ``L`` (bin -1: none): the bin of
-    :func:`_find_bin` (``floor(2 v) >> 1 == floor(v)``, and halving ``h`` is exact) and which
-    of its 2 x 2 x 2 halves holds the point (``sx + 2 sy + 4 sz``)."""
-    h = 0.5 * bin_size[L]
-    jx = np.int64(np.floor((x - grid_origin[0]) / h))
-    jy = np.int64(np.floor((y - grid_origin[1]) / h))
-    jz = np.int64(np.floor((z - grid_origin[2]) / h))
-    sub = (jx & 1) + 2 * (jy & 1) + 4 * (jz & 1)
-    ix = (jx >> 1) - lo[L, 0]
-    iy = (jy >> 1) - lo[L, 1]
-    iz = (jz >> 1) - lo[L, 2]
-    if ix < 0 or iy < 0 or iz < 0 or ix >= dims[L, 0] or iy >= dims[L, 1] or iz >= dims[L, 2]:
-        return -1, 0
-    key = ix + dims[L, 0] * (iy + dims[L, 1] * iz)
-    if hashed[L] == 0:
-        return key, sub
-    a = key_off[L]
-    b = key_off[L + 1]
-    while a < b:                      # binary search in the level's sorted keys
-        mid = (a + b) // 2
-        if keys[mid] < key:
-            a = mid + 1
-        else:
-            b = mid
-    if a < key_off[L + 1] and keys[a] == key:
-        return a - key_off[L], sub
-    return -1, 0
-
-
-@njit(cache=True, parallel=True)
-def bin_hints(start, cells, keys, dims, grid_origin, h, lvl_lo, rec, hint):
-    """For each bin of one level and each of its 8 half-size sub-bins, the position in the
-    bin's list of the cell deepest at the sub-bin's centre (largest ``min_f S_f``, the first
-    such), or :data:`NO_HINT` past position 254: the cell :func:`locate_points` tests first.
-
-    Bin ``b`` holds ``cells[start[b]:start[b + 1]]``; its key is ``keys[b]`` (a hashed
-    level) or ``b`` (``keys`` empty); ``hint (n_bins, 8)`` uint8.  ``S_f`` at a sub-bin
-    centre is ``S_f`` at the bin centre plus ``n_f . delta`` (``delta = +-h / 4`` per axis).
-    """
-    n_bins = start.shape[0] - 1
-    d0, d1 = dims[0], dims[1]
-    for b in prange(n_bins):
-        key = keys[b] if keys.shape[0] else b
-        ix = key % d0
-        iy = (key // d0) % d1
-        iz = key // (d0 * d1)
-        best = np.full(8, -np.inf)
-        pos = np.full(8, NO_HINT)
-        q = 0.25 * h
-        for e in range(start[b], min(start[b + 1], start[b] + NO_HINT)):
-            c = cells[e]
-            cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - rec[c, 0]
-            cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - rec[c, 1]
-            cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - rec[c, 2]
-            dmin = np.full(8, np.inf)
-            for f in range(6):
-                o = 4 + 4 * f
-                v = rec[c, o] + rec[c, o + 1] * cx + rec[c, o + 2] * cy + rec[c, o + 3] * cz
-                ax, ay, az = rec[c, o + 1] * q, rec[c, o + 2] * q, rec[c, o + 3] * q
-                for sub in range(8):
-                    w = v + (ax if sub & 1 else -ax) + (ay if sub & 2 else -ay) + \
-                        (az if sub & 4 else -az)
-                    dmin[sub] = min(dmin[sub], w)
-            for sub in range(8):
-                if dmin[sub] > best[sub]:
-                    best[sub] = dmin[sub]
-                    pos[sub] = e - start[b]
-        for sub in range(8):
-            hint[b, sub] = pos[sub]
-
-
 #: Points per block of :func:`locate_points` (a block remembers its last cell).
 BLOCK = 256
 
 
 @njit(cache=True, parallel=True)
 def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, hint, rec, qrec, strict, cell_out, stu_out, ncand_out):
+                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
@@ -721,9 +652,8 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
     ``S_f > strict`` ends the search at once: ``strict`` bounds how far any cell's
     tolerance zone reaches outside it, so no other cell of a non-overlapping mesh can
     contain the point (the result is that of the full scan).  Bins list the likeliest
-    cell first (:func:`fill_bins`), and ``hint[bin, sub]`` (:func:`bin_hints`) names the
-    cell to test first for points in each half of a bin; each block of points first tries
-    the cell of its previous point (accepted only as a strict hit).  Callers pass points grouped in space
+    cell first (:func:`fill_bins`); each block of points first tries the cell of its
+    previous point (accepted only as a strict hit).  Callers pass points grouped in space
     (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
@@ -754,29 +684,14 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                 for L in range(n_levels):
                     if done:
                         break
-                    b, sub = _find_bin_sub(x, y, z, L, grid_origin, bin_size, lo, dims,
-                                           hashed, key_off, keys)
+                    b = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
+                                  key_off, keys)
                     if b < 0:
                         continue
                     g = bin_off[L] + b
-                    first = -1
-                    if hint.shape[0] and hint[g, sub] != NO_HINT:
-                        first = start[g] + np.int64(hint[g, sub])
-                        c = cells[first]
-                        if best < 0 or c < best:
-                            tested += 1
-                            ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y,
-                                                                          z)
-                            if ok:
-                                best = c
-                                s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
-                                if deep and min(min(v0, v1),
-                                                min(min(v2, v3), min(v4, v5))) > strict:
-                                    done = True
-                                    break
                     for e in range(start[g], start[g + 1]):
                         c = cells[e]
-                        if e == first or (best >= 0 and c >= best):
+                        if best >= 0 and c >= best:
                             continue
                         tested += 1
                         ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y, z)

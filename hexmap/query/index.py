@@ -49,7 +49,7 @@ class CellIndex:
     entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=0.35, single_level=False, hints=True):
+    def __init__(self, lo_box, hi_box, rec, bin_scale=0.35, single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -71,16 +71,23 @@ class CellIndex:
             base = top / 2.0 ** n_lev
             level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
             level = np.clip(level, 0, n_lev)
-        used, populations = np.unique(level, return_counts=True)
-        used = used[np.argsort(-populations, kind="stable")]    # most populous level first
+        populations = np.bincount(level)
+        used = np.flatnonzero(populations)
+        used = used[np.argsort(-populations[used], kind="stable")]  # most populous first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
-        starts, cell_lists, hint_lists = [], [], []
-        from ._kernels import bin_hints, fill_bins, level_entries, sort_bins
+        starts, cell_lists = [], []
+        from ._kernels import fill_bins, level_entries, sort_bins
         for L in used:
-            ids = np.flatnonzero(level == L)
             h = base * 2.0 ** L
-            blo = np.floor((lo_box[ids] - self.grid_origin) / h).astype(np.int64)
-            bhi = np.floor((hi_box[ids] - self.grid_origin) / h).astype(np.int64)
+            if len(used) == 1:              # one level: every cell, no gathered copies
+                ids = np.arange(n, dtype=np.int64)
+                lo_l, hi_l = lo_box, hi_box
+            else:
+                ids = np.flatnonzero(level == L)
+                lo_l, hi_l = lo_box[ids], hi_box[ids]
+            blo = np.floor((lo_l - self.grid_origin) / h).astype(np.int64)
+            bhi = np.floor((hi_l - self.grid_origin) / h).astype(np.int64)
+            del lo_l, hi_l
             lvl_lo = blo.min(axis=0)
             blo -= lvl_lo
             bhi -= lvl_lo
@@ -102,11 +109,6 @@ class CellIndex:
             fill_bins(bins, cell, depth, start, cl, prio)
             sort_bins(start, cl, prio)
             del prio
-            if hints:
-                hint = np.empty((n_bins, 8), dtype=np.uint8)
-                bin_hints(start, cl, keys[-1] if is_hashed else np.zeros(0, np.int64), dim,
-                          self.grid_origin, h, lvl_lo, rec, hint)
-                hint_lists.append(hint)
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
@@ -121,10 +123,6 @@ class CellIndex:
         if total < np.iinfo(np.int32).max:
             self.start = self.start.astype(np.int32)
         self.cells = np.concatenate(cell_lists)
-        #: (bins, 8) uint8: the list position to test first in each half of a bin
-        #: (:func:`hexmap.query._kernels.bin_hints`); (0, 8) without hints.
-        self.hint = (np.concatenate(hint_lists) if hints and hint_lists
-                     else np.zeros((0, 8), dtype=np.uint8))
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
         self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)
@@ -140,7 +138,7 @@ class CellIndex:
 
     @property
     def nbytes(self):
-        return sum(a.nbytes for a in self.kernel_args()) + self.hint.nbytes
+        return sum(a.nbytes for a in self.kernel_args())
 
     def stats(self, n_cells):
         return {"levels": int(len(self.bin_size)), "entries": int(len(self.cells)),

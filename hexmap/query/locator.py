@@ -175,10 +175,11 @@ def _check_options(coords, outside, chunk_size):
     return coords, outside, chunk_size
 
 
-def _aligned_zeros(shape, align=64):
-    """Zeros whose data start on an ``align``-byte boundary (whole cache lines per row)."""
+def _aligned_empty(shape, align=64):
+    """Float64 array whose data start on an ``align``-byte boundary (whole cache lines per
+    row), uninitialised."""
     n = int(np.prod(shape))
-    raw = np.zeros(n + align // 8, dtype=np.float64)
+    raw = np.empty(n + align // 8, dtype=np.float64)
     off = (-raw.ctypes.data % align) // 8
     return raw[off:off + n].reshape(shape)
 
@@ -273,8 +274,7 @@ class Locator:
         # Theorem 2 weights, their rank test and alpha, beta, gamma.  Blocks keep the
         # temporaries in cache and the peak memory at the rows and the boxes.
         n = len(cells)
-        self.rec = _aligned_zeros((n, 32))
-        self.rec[:, 31] = -1.0                         # -1: Theorem 2; else a qrec row
+        self.rec = _aligned_empty((n, 32))        # every entry written by cell_records
         box, growth = np.empty((n, 6)), np.empty(n)
         t2 = np.empty(n, dtype=bool)
         for a in range(0, n, BUILD_BLOCK):
@@ -311,9 +311,9 @@ class Locator:
         del growth
         if others.size:
             margin[others] = growth_o
-        box_lo, box_hi = box[:, :3], box[:, 3:]
-        scale = max(np.abs(box_lo).max(), np.abs(box_hi).max())
+        scale = max(-box.min(), box.max())            # the largest |coordinate|
         margin += 16 * np.finfo(float).eps * scale
+        box_lo, box_hi = box[:, :3], box[:, 3:]
         box_lo -= margin[:, None]
         box_hi += margin[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
@@ -431,7 +431,6 @@ class Locator:
         for name, arr in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
                               "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
             out["index." + name] = arr.nbytes
-        out["index.hint"] = self.index.hint.nbytes
         if self._sub is not None:
             out["others"] = self._others.nbytes
             out["sub_maps"] = sum(v.nbytes for v in vars(self._sub).values()
@@ -472,8 +471,8 @@ class Locator:
         if k <= SERIAL_POINTS:              # too few to group or to share between threads
             sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
             _, cell_s, stu_s, tested_s = self._workspace(k)
-            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.index.hint,
-                                 self.rec, self.qrec, self.deep, cell_s, stu_s, tested_s)
+            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
+                                 self.deep, cell_s, stu_s, tested_s)
             self.last_tests = tested_s
             return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
@@ -484,8 +483,8 @@ class Locator:
         order = spatial_order(pts, lo, 1.0 / h, dims)
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
-        locate_points(sorted_pts, *self.index.kernel_args(), self.index.hint, self.rec,
-                      self.qrec, self.deep, cell_s, stu_s, tested_s)
+        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.deep,
+                      cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
 
@@ -590,7 +589,7 @@ class Locator:
             lo, hi = self.corners.min(axis=1), self.corners.max(axis=1)
             grow = tolerance_margins(np.ascontiguousarray(self.planes), self.eps)
             self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.rec,
-                                   bin_scale=NEAR_BIN_SCALE, single_level=True, hints=False)
+                                   bin_scale=NEAR_BIN_SCALE, single_level=True)
         return self._near
 
     def _nearest_numpy(self, pts, k_near=8):
