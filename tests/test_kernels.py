@@ -204,7 +204,7 @@ def case_level_entries():
     blo, bhi = blo - lvl_lo, bhi - lvl_lo
     dims = bhi.max(axis=0) + 1
     ids = np.arange(mesh.n_cells)
-    key, cell, depth = qk.level_entries(ids, blo, bhi, dims, go, h, lvl_lo, loc.rec)
+    key, cell, depth = qk.level_entries(ids, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec)
     want = []
     for c in ids:
         for iz in range(blo[c, 2], bhi[c, 2] + 1):

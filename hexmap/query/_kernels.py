@@ -85,12 +85,24 @@ def _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec):
     return True, dmin / h
 
 
+@njit(cache=True, inline="always")
+def _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo):
+    """Integer bin range (relative to ``lvl_lo``) covered by the box of cell ``c``."""
+    x0 = np.int64(np.floor((lo_box[c, 0] - grid_origin[0]) / h)) - lvl_lo[0]
+    y0 = np.int64(np.floor((lo_box[c, 1] - grid_origin[1]) / h)) - lvl_lo[1]
+    z0 = np.int64(np.floor((lo_box[c, 2] - grid_origin[2]) / h)) - lvl_lo[2]
+    x1 = np.int64(np.floor((hi_box[c, 0] - grid_origin[0]) / h)) - lvl_lo[0]
+    y1 = np.int64(np.floor((hi_box[c, 1] - grid_origin[1]) / h)) - lvl_lo[1]
+    z1 = np.int64(np.floor((hi_box[c, 2] - grid_origin[2]) / h)) - lvl_lo[2]
+    return x0, y0, z0, x1, y1, z1
+
+
 @njit(cache=True, parallel=True)
-def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, rec):
+def level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
     """The (bin key, cell, depth) entries of one index level, in ascending cell order.
 
-    Cell ``ids[i]`` covers the bins ``blo[i] .. bhi[i]`` (inclusive, integer coordinates
-    relative to ``lvl_lo``); an entry is dropped when the bin box (side ``h``) lies entirely
+    Cell ``c = ids[i]`` covers the bins ``floor((lo_box[c] - grid_origin) / h) - lvl_lo ..
+    floor((hi_box[c] - grid_origin) / h) - lvl_lo`` (inclusive); an entry is dropped when the bin box (side ``h``) lies entirely
     beyond one face plane: ``S_f(center) + (h / 2) |n_f|_1 < -eps[c]`` (conservative: a bin
     that meets the cell's tolerance zone is always kept).  ``depth = min_f S_f(center) / h``
     ranks the cells of a bin (how deep the bin's centre is inside the cell).  ``rec`` is
@@ -102,9 +114,10 @@ def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, rec):
     for i in prange(m):
         c = ids[i]
         n = 0
-        for iz in range(blo[i, 2], bhi[i, 2] + 1):
-            for iy in range(blo[i, 1], bhi[i, 1] + 1):
-                for ix in range(blo[i, 0], bhi[i, 0] + 1):
+        x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
+        for iz in range(z0, z1 + 1):
+            for iy in range(y0, y1 + 1):
+                for ix in range(x0, x1 + 1):
                     keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
                     if keep:
                         n += 1
@@ -118,9 +131,10 @@ def level_entries(ids, blo, bhi, dims, grid_origin, h, lvl_lo, rec):
     for i in prange(m):
         c = ids[i]
         e = count[i]
-        for iz in range(blo[i, 2], bhi[i, 2] + 1):
-            for iy in range(blo[i, 1], bhi[i, 1] + 1):
-                for ix in range(blo[i, 0], bhi[i, 0] + 1):
+        x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
+        for iz in range(z0, z1 + 1):
+            for iy in range(y0, y1 + 1):
+                for ix in range(x0, x1 + 1):
                     keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
                     if keep:
                         key[e] = ix + dims[0] * (iy + dims[1] * iz)

@@ -49,7 +49,7 @@ class CellIndex:
     entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=0.35, single_level=False):
+    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -79,21 +79,18 @@ class CellIndex:
         from ._kernels import fill_bins, level_entries, sort_bins
         for L in used:
             h = base * 2.0 ** L
-            if len(used) == 1:              # one level: every cell, no gathered copies
+            # The level's bin range from its boxes' extremes (floor is monotonic): the
+            # kernel computes each cell's range itself, no (m, 3) copies.
+            if len(used) == 1:
                 ids = np.arange(n, dtype=np.int64)
-                lo_l, hi_l = lo_box, hi_box
+                lo_min, hi_max = self.grid_origin, hi_box.max(axis=0)
             else:
                 ids = np.flatnonzero(level == L)
-                lo_l, hi_l = lo_box[ids], hi_box[ids]
-            blo = np.floor((lo_l - self.grid_origin) / h).astype(np.int64)
-            bhi = np.floor((hi_l - self.grid_origin) / h).astype(np.int64)
-            del lo_l, hi_l
-            lvl_lo = blo.min(axis=0)
-            blo -= lvl_lo
-            bhi -= lvl_lo
-            dim = bhi.max(axis=0) + 1
-            key, cell, depth = level_entries(ids, blo, bhi, dim, self.grid_origin, h, lvl_lo,
-                                             rec)
+                lo_min, hi_max = lo_box[ids].min(axis=0), hi_box[ids].max(axis=0)
+            lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
+            dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
+            key, cell, depth = level_entries(ids, lo_box, hi_box, dim, self.grid_origin, h,
+                                             lvl_lo, rec)
             n_dense = int(dim.prod())
             if n_dense <= 4 * len(key) + 4096:
                 bins, n_bins, is_hashed = key, n_dense, 0

@@ -214,7 +214,7 @@ def _check_bin_scale(bin_scale):
         raise InvalidArgumentError(
             f"`bin_scale` must be a number in [{lo}, {hi}] (bin size relative to a cell's "
             f"extent: smaller makes each cell touch up to (1 + 1/bin_scale)^3 bins, larger puts "
-            f"most cells in one bin; default 0.35); got {bin_scale!r}.")
+            f"most cells in one bin; default 1.0); got {bin_scale!r}.")
 
 
 class Locator:
@@ -239,19 +239,29 @@ class Locator:
     engine : {"numba", "numpy"}
         ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
     bin_scale : float
-        Bin size over cell extent at each level.  0.35 (default): 12-23 entries per cell,
-        130-165 bytes of index per cell, 2.2-2.3 cells tested per query, 1e6 cells indexed
-        in 3-5 s.  0.25: about 1.3x faster queries on tet-split meshes (1.4 tests), twice
-        the index memory and build time.
+        Bin size over cell extent at each level.  1.0 (default): at most ~8 entries per
+        cell (a box grid's cells fill their boxes, the worst case: 8 entries and one bin of
+        4 bytes each, 36 bytes of index per cell; 20 on a projective grid), the build's
+        cheapest index.  0.35: 18-57 entries per cell (130-510 bytes), 3-6x the index build
+        time, 2-6x fewer cells tested per point; 0.25 fewer still.
 
     Attributes
     ----------
-    weights : (n, 8) float
-    maps : hexmap.cell.maps.BirationalMaps
+    rec : (n, 32) float
+        What the kernel reads per cell, 256 bytes: corner 0 (3), ``eps`` (1), the six face
+        planes (24), ``alpha, beta, gamma`` (3), the :attr:`qrec` row of a Theorem 3 or
+        fallback cell (-1 for Theorem 2).  :attr:`origin`, :attr:`eps`, :attr:`planes` and
+        :attr:`abg` are views of it.
+    qrec : (m, 32) float
+        One row per Theorem 3 or fallback cell (:class:`hexmap.cell.maps.BirationalMaps`).
+    exact : (n,) bool
     index : CellIndex
+    points, cells : the mesh's own arrays (referenced, not copied)
+    weights, corners, size, maps
+        Derived on first use (not kept by the build): :meth:`memory` says what is held.
     """
 
-    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
+    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=1.0,
                  strict=False, _single_level=False, _compiled=None):
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
