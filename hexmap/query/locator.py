@@ -43,6 +43,7 @@ import numpy as np
 from hexmap._validation import check_points, check_weights, corners_of
 from hexmap.cell import reference as ref
 from hexmap.cell.geometry import polytope_distances
+from hexmap.cell.mapping import forward
 from hexmap.cell.maps import QREC_WIDTH, BirationalMaps
 from hexmap.cell.weights import (
     COMPILED_MIN_CELLS,
@@ -553,8 +554,25 @@ class Locator:
         return cell, stu
 
     def _closed_form(self, pts, c):
-        """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form."""
-        return self.maps.inverse(pts, c)
+        """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form
+        (:meth:`BirationalMaps.inverse`, the same numpy formulas on the rows of :attr:`rec`,
+        so the whole mesh's maps are not built for it)."""
+        if self._maps is not None or self.engine == "numpy":
+            return self.maps.inverse(pts, c)
+        pts = np.asarray(pts, dtype=np.float64)
+        c = np.asarray(c, dtype=np.int64)
+        rec = self.rec[c]
+        x = pts - rec[:, 0:3]
+        pl = np.ascontiguousarray(rec[:, 4:28]).reshape(-1, 6, 4)
+        raw = pl[:, :, 0] + np.einsum("kfi,ki->kf", pl[:, :, 1:], x)
+        abg = np.ascontiguousarray(rec[:, 28:31])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
+        special = np.flatnonzero(rec[:, 31] >= 0)
+        if special.size:
+            rows = np.searchsorted(self._others, c[special])
+            out[special] = self._sub.inverse(pts[special], rows)
+        return out
 
     def _nearest(self, pts):
         """The cell nearest to each point (exact Euclidean distance), for points in none.
@@ -785,7 +803,8 @@ class Locator:
                     cid[miss], s[miss], distance[a + miss] = self._nearest(pts[miss])
                     if coords == "trilinear":
                         target = pts.copy()
-                        target[miss] = self.maps.forward(s[miss], cell_ids=cid[miss])
+                        c = cid[miss]
+                        target[miss] = forward(self.corners[c], self.weights[c], s[miss])
             if coords == "trilinear":
                 s[:], iterations[sl], converged[sl] = self._trilinear(target, cid, s, max_iter)
                 if outside == "nearest":
