@@ -42,11 +42,11 @@ import numpy as np
 
 from hexmap._validation import check_points, check_weights, corners_of
 from hexmap.cell import reference as ref
+from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import polytope_distances
 from hexmap.cell.mapping import forward
 from hexmap.cell.maps import QREC_WIDTH, BirationalMaps
 from hexmap.cell.weights import (
-    COMPILED_MIN_CELLS,
     constants_from_weights,
     corner_determinants,
     interaction_from_determinants,
@@ -344,7 +344,7 @@ class Locator:
         the whole mesh, so that a subset gets the bits it has in the whole)."""
         if self._compiled is not None:
             return bool(self._compiled)
-        return len(self.cells) >= COMPILED_MIN_CELLS
+        return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
 
     def _records(self, sl, box, growth):
         """Rows ``sl`` of :attr:`rec` (origin, eps, planes), and ``status, d`` of those cells,
