@@ -204,8 +204,7 @@ def case_level_entries():
     blo, bhi = blo - lvl_lo, bhi - lvl_lo
     dims = bhi.max(axis=0) + 1
     ids = np.arange(mesh.n_cells)
-    key, cell, depth = qk.level_entries(ids, blo, bhi, dims, go, h, lvl_lo, loc.origin,
-                                        loc.planes, loc.eps)
+    key, cell, depth = qk.level_entries(ids, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec)
     want = []
     for c in ids:
         for iz in range(blo[c, 2], bhi[c, 2] + 1):
@@ -221,6 +220,40 @@ def case_level_entries():
     np.testing.assert_array_equal(key, want[:, 0].astype(np.int64))
     np.testing.assert_array_equal(cell, want[:, 1].astype(np.int32))
     np.testing.assert_allclose(depth, want[:, 2], rtol=1e-6, atol=1e-7)
+
+
+def case_cell_records():
+    # The Locator's build pass against the numpy formulas: corner 0, eps, the local face
+    # planes (face_planes), the classification (classify_cells), the boxes, corner_growth
+    # of the planes (tolerance_margins' factor) and D (corner_determinants, numpy path).
+    corners = _corners(64)
+    n = len(corners)
+    points, cells_ = corners.reshape(-1, 3), np.arange(8 * n).reshape(n, 8)
+    rec, status = np.zeros((n, 32)), np.empty(n, np.int8)
+    box, growth, d = np.empty((n, 6)), np.empty(n), np.empty((n, 8))
+    tol = hexmap.TOL
+    qk.cell_records(points, cells_, tol.planarity, tol.convexity, tol.degenerate, tol.inside,
+                    True, rec, status, box, growth, d)
+    slow = geometry.classify_cells(corners)
+    np.testing.assert_array_equal(status, slow.status)
+    np.testing.assert_array_equal(rec[:, :3], corners[:, 0])
+    np.testing.assert_allclose(rec[:, 3], tol.inside * slow.size, rtol=RTOL)
+    planes, ok = geometry.face_planes(corners - corners[:, :1])
+    got = rec[:, 4:28].reshape(n, 6, 4)
+    np.testing.assert_allclose(got[ok], planes[ok], rtol=RTOL, atol=1e-14)
+    assert np.isnan(got[~ok]).all()
+    np.testing.assert_array_equal(box[:, :3], corners.min(axis=1))
+    np.testing.assert_array_equal(box[:, 3:], corners.max(axis=1))
+    # growth: corner_growth of the same planes (itself checked against a solve above)
+    good = ok.all(axis=1)
+    np.testing.assert_array_equal(growth[good], qk.corner_growth(
+        np.ascontiguousarray(got[good]), np.ascontiguousarray(ref.FACES_CONTAINING)))
+    normals = planes[3:][good[3:]][:, ref.FACES_CONTAINING, 1:]
+    want = np.abs(np.linalg.solve(normals, np.ones(normals.shape[:3])[..., None])).max(
+        axis=(1, 2, 3))
+    np.testing.assert_allclose(growth[3:][good[3:]], want, rtol=1e-6)   # thin cells: ~1e5
+    np.testing.assert_allclose(d, hw.corner_determinants(corners, compiled=False), rtol=RTOL,
+                               atol=1e-15, equal_nan=True)
 
 
 def case_trilinear_newton():
@@ -341,6 +374,7 @@ TWINS = {
     qk.fill_bins: case_index_build,
     qk.sort_bins: case_index_build,
     qk.level_entries: case_level_entries,
+    qk.cell_records: case_cell_records,
     qk.trilinear_newton: case_trilinear_newton,
     qk.interpolate: case_interpolate,
     qk.gather_cells: case_interpolate,

@@ -41,10 +41,15 @@ SINGLE_LEVEL_ENTRIES = 32
 
 
 class CellIndex:
-    """The multi-level bin index (see module docstring); arrays consumed by the kernels."""
+    """The multi-level bin index (see module docstring); arrays consumed by the kernels.
 
-    def __init__(self, lo_box, hi_box, origin, planes, eps, bin_scale=0.35,
-                 single_level=False):
+    ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes; ``rec``: the locator's row
+    per cell (origin, eps and face planes, :func:`hexmap.query._kernels.cell_records`), which
+    prunes bins beyond a face.  ``start`` (the first entry of each bin) is int32 when the
+    entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
+    """
+
+    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -66,22 +71,26 @@ class CellIndex:
             base = top / 2.0 ** n_lev
             level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
             level = np.clip(level, 0, n_lev)
-        used, populations = np.unique(level, return_counts=True)
-        used = used[np.argsort(-populations, kind="stable")]    # most populous level first
+        populations = np.bincount(level)
+        used = np.flatnonzero(populations)
+        used = used[np.argsort(-populations[used], kind="stable")]  # most populous first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
         starts, cell_lists = [], []
         from ._kernels import fill_bins, level_entries, sort_bins
         for L in used:
-            ids = np.flatnonzero(level == L)
             h = base * 2.0 ** L
-            blo = np.floor((lo_box[ids] - self.grid_origin) / h).astype(np.int64)
-            bhi = np.floor((hi_box[ids] - self.grid_origin) / h).astype(np.int64)
-            lvl_lo = blo.min(axis=0)
-            blo -= lvl_lo
-            bhi -= lvl_lo
-            dim = bhi.max(axis=0) + 1
-            key, cell, depth = level_entries(ids, blo, bhi, dim, self.grid_origin, h, lvl_lo,
-                                             origin, planes, eps)
+            # The level's bin range from its boxes' extremes (floor is monotonic): the
+            # kernel computes each cell's range itself, no (m, 3) copies.
+            if len(used) == 1:
+                ids = np.arange(n, dtype=np.int64)
+                lo_min, hi_max = self.grid_origin, hi_box.max(axis=0)
+            else:
+                ids = np.flatnonzero(level == L)
+                lo_min, hi_max = lo_box[ids].min(axis=0), hi_box[ids].max(axis=0)
+            lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
+            dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
+            key, cell, depth = level_entries(ids, lo_box, hi_box, dim, self.grid_origin, h,
+                                             lvl_lo, rec)
             n_dense = int(dim.prod())
             if n_dense <= 4 * len(key) + 4096:
                 bins, n_bins, is_hashed = key, n_dense, 0
@@ -108,6 +117,8 @@ class CellIndex:
             bin_off.append(bin_off[-1] + n_bins)
         total = sum(len(c) for c in cell_lists)
         self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
+        if total < np.iinfo(np.int32).max:
+            self.start = self.start.astype(np.int32)
         self.cells = np.concatenate(cell_lists)
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)

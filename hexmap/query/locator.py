@@ -41,8 +41,17 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from hexmap._validation import check_points, check_weights, corners_of
+from hexmap.cell import reference as ref
+from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import polytope_distances
-from hexmap.cell.maps import BirationalMaps
+from hexmap.cell.mapping import forward
+from hexmap.cell.maps import QREC_WIDTH, BirationalMaps
+from hexmap.cell.weights import (
+    constants_from_weights,
+    corner_determinants,
+    interaction_from_determinants,
+    weights_from_determinants,
+)
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
@@ -59,6 +68,10 @@ NEAR_BIN_SCALE = 2.0
 #: Up to this many points a chunk is located serially in input order (no grouping, no
 #: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
 SERIAL_POINTS = 512
+
+#: Cells per block of the Locator's build (its temporaries, ~600 bytes a cell, stay in
+#: cache; one parallel region per block).
+BUILD_BLOCK = 1 << 16
 
 #: Points per bucket when grouping a chunk's points in space before locating them.
 BUCKET_POINTS = 32
@@ -163,10 +176,11 @@ def _check_options(coords, outside, chunk_size):
     return coords, outside, chunk_size
 
 
-def _aligned_zeros(shape, align=64):
-    """Zeros whose data start on an ``align``-byte boundary (whole cache lines per row)."""
+def _aligned_empty(shape, align=64):
+    """Float64 array whose data start on an ``align``-byte boundary (whole cache lines per
+    row), uninitialised."""
     n = int(np.prod(shape))
-    raw = np.zeros(n + align // 8, dtype=np.float64)
+    raw = np.empty(n + align // 8, dtype=np.float64)
     off = (-raw.ctypes.data % align) // 8
     return raw[off:off + n].reshape(shape)
 
@@ -178,6 +192,21 @@ NEAREST_PAIRS = 1 << 16
 BIN_SCALE_RANGE = (0.05, 100.0)
 
 
+def _points_cells(mesh):
+    """``(points (p, 3) float64, cells (n, 8) int64)`` of a mesh (its own arrays, no copy
+    when they have those types) or of ``(n, 8, 3)`` corners (``cells`` numbering them)."""
+    if hasattr(mesh, "points") and hasattr(mesh, "cells") and not isinstance(mesh, np.ndarray):
+        points = np.ascontiguousarray(mesh.points, dtype=np.float64)
+        cells = np.ascontiguousarray(mesh.cells, dtype=np.int64)
+        if cells.ndim == 2 and cells.shape[1] == 8 and len(cells) and points.ndim == 2 \
+                and points.shape[1] == 3:
+            return points, cells
+    corners = corners_of(mesh)
+    n = len(corners)
+    return (np.ascontiguousarray(corners.reshape(8 * n, 3)),
+            np.arange(8 * n, dtype=np.int64).reshape(n, 8))
+
+
 def _check_bin_scale(bin_scale):
     lo, hi = BIN_SCALE_RANGE
     ok = isinstance(bin_scale, (int, float, np.floating, np.integer)) and \
@@ -186,7 +215,7 @@ def _check_bin_scale(bin_scale):
         raise InvalidArgumentError(
             f"`bin_scale` must be a number in [{lo}, {hi}] (bin size relative to a cell's "
             f"extent: smaller makes each cell touch up to (1 + 1/bin_scale)^3 bins, larger puts "
-            f"most cells in one bin; default 0.35); got {bin_scale!r}.")
+            f"most cells in one bin; default 1.0); got {bin_scale!r}.")
 
 
 class Locator:
@@ -211,85 +240,230 @@ class Locator:
     engine : {"numba", "numpy"}
         ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
     bin_scale : float
-        Bin size over cell extent at each level.  0.35 (default): 12-23 entries per cell,
-        130-165 bytes of index per cell, 2.2-2.3 cells tested per query, 1e6 cells indexed
-        in 3-5 s.  0.25: about 1.3x faster queries on tet-split meshes (1.4 tests), twice
-        the index memory and build time.
+        Bin size over cell extent at each level.  1.0 (default): at most ~8 entries per
+        cell (a box grid's cells fill their boxes, the worst case: 8 entries and one bin of
+        4 bytes each, 36 bytes of index per cell; 20 on a projective grid), the build's
+        cheapest index.  0.35: 18-57 entries per cell (130-510 bytes), 3-6x the index build
+        time, 2-6x fewer cells tested per point; 0.25 fewer still.
 
     Attributes
     ----------
-    weights : (n, 8) float
-    maps : hexmap.cell.maps.BirationalMaps
+    rec : (n, 32) float
+        What the kernel reads per cell, 256 bytes: corner 0 (3), ``eps`` (1), the six face
+        planes (24), ``alpha, beta, gamma`` (3), the :attr:`qrec` row of a Theorem 3 or
+        fallback cell (-1 for Theorem 2).  :attr:`origin`, :attr:`eps`, :attr:`planes` and
+        :attr:`abg` are views of it.
+    qrec : (m, 32) float
+        One row per Theorem 3 or fallback cell (:class:`hexmap.cell.maps.BirationalMaps`).
+    exact : (n,) bool
     index : CellIndex
+    points, cells : the mesh's own arrays (referenced, not copied)
+    weights, corners, size, maps
+        Derived on first use (not kept by the build): :meth:`memory` says what is held.
     """
 
-    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=0.35,
+    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=1.0,
                  strict=False, _single_level=False, _compiled=None):
         if engine not in ("numba", "numpy"):
             raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
         _check_bin_scale(bin_scale)
-        corners = corners_of(mesh)
-        if weights is not None:
-            weights = check_weights(weights, len(corners))
-        # weights=None: BirationalMaps computes them (strategy "closest", Theorem 2 or 3 by
-        # cell) and refuses cells of neither theorem (NotBirationalError).
-        self.tol, self.engine = tol, engine
-        self.corners = corners
-        self.cells = np.ascontiguousarray(getattr(mesh, "cells", np.arange(8 * len(corners))
-                                                  .reshape(-1, 8)), dtype=np.int64)
-        self.maps = BirationalMaps(corners, weights, tol=tol, fallback=not strict,
-                                   cell_ids=getattr(mesh, "file_ids", None),
-                                   _compiled=_compiled)
-        self.exact = self.maps.exact
-        self.strict = bool(strict)
-        self.weights = self.maps.weights
-        self.origin = np.ascontiguousarray(self.maps.origin, dtype=np.float64)
-        self.planes = np.ascontiguousarray(self.maps.planes, dtype=np.float64)
-        self.abg = np.ascontiguousarray(self.maps.abg, dtype=np.float64)
-        self.size = np.ascontiguousarray(self.maps.size, dtype=np.float64)
-        self.eps = tol.inside * self.size
-        # One row per cell for the kernel: origin, eps, the 6 planes, alpha, beta, gamma,
-        # the Theorem 3 row (256 bytes, 4 cache lines; see _kernels._plane_test).
-        self.rec = _aligned_zeros((len(corners), 32))
-        self.rec[:, :3], self.rec[:, 3], self.rec[:, 4:28] = self.origin, self.eps, \
-            self.planes.reshape(-1, 24)
-        self.rec[:, 28:31] = self.abg
-        self.rec[:, 31] = self.maps.qrow                  # -1: Theorem 2; else a qrec row
-        self.qrec = np.ascontiguousarray(self.maps.qrec)
-        box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)
-        scale = max(np.abs(box_lo).max(), np.abs(box_hi).max())
-        grow = (np.maximum(tolerance_margins(self.planes, self.eps), self.maps.reach)
-                + 16 * np.finfo(float).eps * scale)
-        box_lo -= grow[:, None]
-        box_hi += grow[:, None]
+        points, cells = _points_cells(mesh)
+        n = len(cells)
+        weights_given = weights is not None
+        if weights_given:
+            weights = check_weights(weights, n)
+        self.tol, self.engine, self.strict = tol, engine, bool(strict)
+        self.points, self.cells = points, cells
+        self._cell_ids = getattr(mesh, "file_ids", None)
+        self._compiled = _compiled
+        self._weights_given = weights if weights_given else None
+        self._maps = self._corners = self._weights = self._size = None
+        # One compiled pass over points[cells] per block of BUILD_BLOCK cells: the kernel's
+        # row per cell (origin, eps, face planes), the classification, the bounding boxes,
+        # the tolerance growth and D; no (n, 8, 3) corners.  Then, in numpy on the block
+        # (as BirationalMaps: the same formulas on the same D give the same bits), the
+        # Theorem 2 weights, their rank test and alpha, beta, gamma.  Blocks keep the
+        # temporaries in cache and the peak memory at the rows and the boxes.
+        n = len(cells)
+        self.rec = _aligned_empty((n, 32))        # every entry written by cell_records
+        box, growth = np.empty((n, 6)), np.empty(n)
+        t2 = np.empty(n, dtype=bool)
+        for a in range(0, n, BUILD_BLOCK):
+            sl = slice(a, min(n, a + BUILD_BLOCK))
+            status, d = self._records(sl, box[sl], growth[sl])
+            config1 = status == ref.CONFIG1
+            w = weights[sl] if weights_given else weights_from_determinants(d, config1).weights
+            ok = interaction_from_determinants(d, config1, w) <= tol.birational
+            t2[sl] = ok
+            idx = np.flatnonzero(ok)
+            self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]), axis=1)
+        del d, w, idx, ok, status, config1
+        self.exact = t2
+        # Every other cell (Theorem 3, the trilinear fallback, or refused): BirationalMaps
+        # of those cells alone, which gives each row what it gives in the whole mesh.
+        others = np.flatnonzero(~t2)
+        self._others, self._sub = others, None
+        self.qrec = np.zeros((0, QREC_WIDTH))
+        if others.size:
+            names = others if self._cell_ids is None else np.asarray(self._cell_ids)[others]
+            sub = BirationalMaps(points[cells[others]],
+                                 weights[others] if weights_given else None, tol=tol,
+                                 fallback=not strict, cell_ids=names,
+                                 _compiled=self._d_compiled(), _n_total=n)
+            self._sub = sub
+            self.exact[others] = sub.exact
+            self.rec[others, 4:28] = sub.planes.reshape(-1, 24)
+            self.rec[others, 28:31] = sub.abg
+            self.rec[others, 31] = sub.qrow
+            self.qrec = np.ascontiguousarray(sub.qrec)
+            growth_o = np.maximum(tolerance_margins(sub.planes, self.rec[others, 3]),
+                                  sub.reach)
+        margin = self.rec[:, 3] * growth               # tolerance_margins of the planes
+        del growth
+        if others.size:
+            margin[others] = growth_o
+        scale = max(-box.min(), box.max())            # the largest |coordinate|
+        margin += 16 * np.finfo(float).eps * scale
+        box_lo, box_hi = box[:, :3], box[:, 3:]
+        box_lo -= margin[:, None]
+        box_hi += margin[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
-        self.index = CellIndex(box_lo, box_hi, self.origin, self.planes, self.eps,
-                               bin_scale=bin_scale, single_level=_single_level)
+        self.index = CellIndex(box_lo, box_hi, self.rec, bin_scale=bin_scale,
+                               single_level=_single_level)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
-        self.deep = float(np.sqrt(3.0) * grow.max() * (1 + 1e-6))
+        self.deep = float(np.sqrt(3.0) * margin.max() * (1 + 1e-6))
+        del box, box_lo, box_hi, margin
         self._tree = None
         self._near = None
         self._work = None
         self._lock = threading.RLock()
 
+    def _d_compiled(self):
+        """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for
+        the whole mesh, so that a subset gets the bits it has in the whole)."""
+        if self._compiled is not None:
+            return bool(self._compiled)
+        return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
+
+    def _records(self, sl, box, growth):
+        """Rows ``sl`` of :attr:`rec` (origin, eps, planes), and ``status, d`` of those cells,
+        ``box`` and ``growth`` filled (:func:`hexmap.query._kernels.cell_records`; ``d`` by
+        numpy when the mesh is below ``COMPILED_MIN_CELLS`` cells, as
+        ``corner_determinants`` chooses for the whole mesh)."""
+        from ._kernels import cell_records
+        cells = self.cells[sl]
+        m = len(cells)
+        compiled_d = self._d_compiled()
+        status = np.empty(m, dtype=np.int8)
+        d = np.empty((m if compiled_d else 0, 8))
+        t = self.tol
+        cell_records(self.points, cells, float(t.planarity), float(t.convexity),
+                     float(t.degenerate), float(t.inside), compiled_d, self.rec[sl], status,
+                     box, growth, d)
+        if not compiled_d:
+            d = corner_determinants(self.points[cells], compiled=False)
+        return status, d
+
+    # -- what the kernels do not read: derived on first use ------------------------------
     @property
     def n_cells(self):
-        return len(self.corners)
+        return len(self.cells)
+
+    @property
+    def origin(self):
+        """(n, 3) float: corner 0 of each cell, the frame of :attr:`planes` (a view of
+        :attr:`rec`)."""
+        return self.rec[:, 0:3]
+
+    @property
+    def eps(self):
+        """(n,) float: the absolute inside tolerance ``tol.inside * size`` (a view)."""
+        return self.rec[:, 3]
+
+    @property
+    def planes(self):
+        """(n, 6, 4) float: the face planes in the frame of corner 0, the quadric faces of
+        Theorem 3 cells and the faces of fallback cells by their bounding planes
+        (:class:`hexmap.cell.maps.BirationalMaps`; a view of :attr:`rec`)."""
+        return self.rec[:, 4:28].reshape(-1, 6, 4)
+
+    @property
+    def abg(self):
+        """(n, 3) float: the constants of each cell's closed form (a view)."""
+        return self.rec[:, 28:31]
+
+    @property
+    def corners(self):
+        """(n, 8, 3) float: ``points[cells]``, built on first use (192 bytes per cell: the
+        nearest-cell search and the trilinear Newton read it)."""
+        if self._corners is None:
+            self._corners = self.points[self.cells]
+        return self._corners
+
+    @property
+    def size(self):
+        """(n,) float: each cell's longest main diagonal (recomputed on first use)."""
+        if self._size is None:
+            from hexmap.cell.geometry import cell_geometry
+            self._size = cell_geometry(self.corners, tol=self.tol)[0].size
+        return self._size
+
+    @property
+    def weights(self):
+        """(n, 8) float: the birational weights of each cell (1 in fallback cells); computed
+        again on first use (``D`` and the Theorem 2 weights), not kept by the build."""
+        if self._weights is None:
+            if self._weights_given is not None:
+                w = self._weights_given.copy()
+            else:
+                d = corner_determinants(self.points[self.cells], compiled=self._d_compiled())
+                w = weights_from_determinants(d, self.exact).weights
+            if self._sub is not None:
+                w[self._others] = self._sub.weights
+            self._weights = w
+        return self._weights
+
+    @property
+    def maps(self):
+        """:class:`hexmap.cell.maps.BirationalMaps` of the whole mesh, built on first use
+        (the same arrays the locator's rows come from)."""
+        if self._maps is None:
+            self._maps = BirationalMaps(self.corners, self._weights_given, tol=self.tol,
+                                        fallback=not self.strict, cell_ids=self._cell_ids,
+                                        _compiled=self._compiled)
+        return self._maps
+
+    def memory(self):
+        """dict: bytes held per array, beyond the mesh's own ``points`` and ``cells``
+        (shared views counted once; the lazy arrays only once built)."""
+        out = {"rec": self.rec.base.nbytes if self.rec.base is not None else self.rec.nbytes,
+               "qrec": self.qrec.nbytes, "exact": self.exact.nbytes}
+        for name, arr in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
+                              "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
+            out["index." + name] = arr.nbytes
+        if self._sub is not None:
+            out["others"] = self._others.nbytes
+            out["sub_maps"] = sum(v.nbytes for v in vars(self._sub).values()
+                                  if isinstance(v, np.ndarray))
+        for name in ("_corners", "_weights", "_size"):
+            if getattr(self, name) is not None:
+                out[name[1:]] = getattr(self, name).nbytes
+        if self._maps is not None:
+            out["maps"] = sum(v.nbytes for v in vars(self._maps).values()
+                              if isinstance(v, np.ndarray))
+        if self._near is not None:
+            out["near_index"] = self._near.nbytes
+        if self._work is not None:
+            out["workspace"] = sum(a.nbytes for a in self._work)
+        return out
 
     def stats(self):
         """dict: index layout and memory per cell (``index_bytes_per_cell``: the bin index;
-        ``total_bytes_per_cell``: every array the locator and its maps keep)."""
+        ``total_bytes_per_cell``: every array the locator keeps beyond the mesh's points and
+        cells, :meth:`memory`)."""
         st = self.index.stats(self.n_cells)
-        arrays = {}
-        for obj in (self, self.maps, self.index):
-            for v in vars(obj).values():
-                if isinstance(v, np.ndarray):
-                    base = v
-                    while isinstance(base.base, np.ndarray):
-                        base = base.base
-                    arrays[id(base)] = base.nbytes
-        st["total_bytes_per_cell"] = sum(arrays.values()) / self.n_cells
+        st["total_bytes_per_cell"] = sum(self.memory().values()) / self.n_cells
         return st
 
     # -- the two kernels: found cells (exact) and nearest cells --------------------------
@@ -380,8 +554,25 @@ class Locator:
         return cell, stu
 
     def _closed_form(self, pts, c):
-        """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form."""
-        return self.maps.inverse(pts, c)
+        """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form
+        (:meth:`BirationalMaps.inverse`, the same numpy formulas on the rows of :attr:`rec`,
+        so the whole mesh's maps are not built for it)."""
+        if self._maps is not None or self.engine == "numpy":
+            return self.maps.inverse(pts, c)
+        pts = np.asarray(pts, dtype=np.float64)
+        c = np.asarray(c, dtype=np.int64)
+        rec = self.rec[c]
+        x = pts - rec[:, 0:3]
+        pl = np.ascontiguousarray(rec[:, 4:28]).reshape(-1, 6, 4)
+        raw = pl[:, :, 0] + np.einsum("kfi,ki->kf", pl[:, :, 1:], x)
+        abg = np.ascontiguousarray(rec[:, 28:31])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
+        special = np.flatnonzero(rec[:, 31] >= 0)
+        if special.size:
+            rows = np.searchsorted(self._others, c[special])
+            out[special] = self._sub.inverse(pts[special], rows)
+        return out
 
     def _nearest(self, pts):
         """The cell nearest to each point (exact Euclidean distance), for points in none.
@@ -424,10 +615,9 @@ class Locator:
         about half a cell, so a search ``r`` cells out would visit ~(2r)^3 of them)."""
         if self._near is None:
             lo, hi = self.corners.min(axis=1), self.corners.max(axis=1)
-            grow = tolerance_margins(self.planes, self.eps)
-            self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.origin,
-                                   self.planes, self.eps, bin_scale=NEAR_BIN_SCALE,
-                                   single_level=True)
+            grow = tolerance_margins(np.ascontiguousarray(self.planes), self.eps)
+            self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.rec,
+                                   bin_scale=NEAR_BIN_SCALE, single_level=True)
         return self._near
 
     def _nearest_numpy(self, pts, k_near=8):
@@ -613,7 +803,8 @@ class Locator:
                     cid[miss], s[miss], distance[a + miss] = self._nearest(pts[miss])
                     if coords == "trilinear":
                         target = pts.copy()
-                        target[miss] = self.maps.forward(s[miss], cell_ids=cid[miss])
+                        c = cid[miss]
+                        target[miss] = forward(self.corners[c], self.weights[c], s[miss])
             if coords == "trilinear":
                 s[:], iterations[sl], converged[sl] = self._trilinear(target, cid, s, max_iter)
                 if outside == "nearest":
