@@ -297,8 +297,8 @@ def case_map_sorted():
     np.testing.assert_allclose(out[order], want, rtol=RTOL, atol=1e-14)
 
 
-def case_nearest_cells():
-    # The distance-bounded search over the index against the k-d tree reference
+def case_nearest_tree():
+    # The box-tree search against the k-d tree reference
     # (Locator(engine="numpy")._nearest): same cells (ties: lowest id), distances, feet.
     mesh, _ = projective_grid((5, 4, 3), seed=4)
     rng = np.random.default_rng(4)
@@ -316,12 +316,13 @@ def case_nearest_cells():
     np.testing.assert_allclose(got[1], want[1], rtol=1e-9, atol=1e-12)
     # the kernel on its own, with one run and with several: the same answer
     from hexmap.cell import reference as ref
+    tree = loc._near_tree()
     out = []
     for runs in (1, 3):
         cell, dist, foot = np.empty(len(miss), np.int64), np.empty(len(miss)), np.empty((len(miss), 3))
-        qk.nearest_cells(miss, *loc._near_index().kernel_args(), loc.corners, loc.origin,
-                         loc.planes, loc.eps, np.ascontiguousarray(ref.EDGES), runs, cell,
-                         dist, foot)
+        qk.nearest_tree(miss, tree.node_box, tree.leaf_size, tree.cells, tree.cell_box,
+                        tree.slack, tree.cell_extent, loc.corners, loc.origin, loc.planes,
+                        loc.eps, np.ascontiguousarray(ref.EDGES), runs, cell, dist, foot)
         out.append(cell)
     np.testing.assert_array_equal(out[0], want[0])
     np.testing.assert_array_equal(out[1], want[0])
@@ -345,7 +346,7 @@ TWINS = {
     qk.interpolate: case_interpolate,
     qk.gather_cells: case_interpolate,
     qk.map_sorted: case_map_sorted,
-    qk.nearest_cells: case_nearest_cells,
+    qk.nearest_tree: case_nearest_tree,
     qk.locate_points_serial: case_locate_points_serial,
 }
 

@@ -340,3 +340,59 @@ def test_nearest_is_the_exact_nearest_cell():
                           res.stu)
     np.testing.assert_allclose(np.linalg.norm(foot - (y @ rot.T + shift), axis=1), best,
                                rtol=1e-9, atol=1e-9)
+
+
+def _nearest_meshes():
+    from hexmap.meshing.shell import cubed_sphere
+    rng = np.random.default_rng(5)
+    warped = box_grid((5, 4, 3))
+    pts = warped.points + rng.normal(scale=0.03, size=warped.points.shape)   # faces warped
+    yield "projective", projective_grid((5, 4, 3), seed=2)[0]
+    yield "theorem3", cubed_sphere(3, 2)
+    yield "fallback", Mesh(pts, warped.cells)
+
+
+@pytest.mark.parametrize("name,mesh", list(_nearest_meshes()), ids=lambda v: v if
+                         isinstance(v, str) else "")
+def test_nearest_equals_brute_force(name, mesh):
+    # Oracle: every cell measured (numpy polytope distances, all point-cell pairs), the
+    # smallest distance, ties to the lowest id; near, far (1e3 mesh sizes) and grouped
+    # points (clusters that share candidate lists), and points in the Theorem 3 gaps.
+    loc = Locator(mesh)
+    if name == "fallback":
+        assert not loc.exact.all()
+    rng = np.random.default_rng(7)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    span = hi - lo
+    clusters = mesh.points[rng.integers(0, mesh.n_points, 30)][:, None] \
+        + 0.05 * span * rng.normal(size=(30, 20, 3))
+    pts = np.vstack([rng.uniform(lo - span, hi + span, (400, 3)),
+                     rng.uniform(lo - 1e3 * span, hi + 1e3 * span, (40, 3)),
+                     clusters.reshape(-1, 3)])
+    res = loc.locate(pts, outside="nearest")
+    out = ~res.inside
+    assert out.sum() > 300
+    y = pts[out]
+    k, n = len(y), loc.n_cells
+    d, _ = loc._polytope(np.repeat(y, n, axis=0), np.tile(np.arange(n), k))
+    d = d.reshape(k, n)
+    best = d.min(axis=1)
+    got = res.cell_ids[out]
+    np.testing.assert_allclose(res.distance[out], best, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(d[np.arange(k), got], best, rtol=1e-11, atol=1e-13)
+    # where the nearest cell is unique beyond round-off it is the one returned (Theorem 3
+    # cells' bounding polytopes overlap their neighbours': ties within round-off abound)
+    second = np.partition(d, 1, axis=1)[:, 1]
+    unique = second > best * (1 + 1e-9) + 1e-12
+    assert unique.mean() > 0.25
+    np.testing.assert_array_equal(got[unique], d.argmin(axis=1)[unique])
+    # the k-d tree reference (numpy engine) agrees (ties within round-off aside)
+    ref = Locator(mesh, engine="numpy").locate(y[unique], outside="nearest")
+    np.testing.assert_array_equal(ref.cell_ids, got[unique])
+    np.testing.assert_allclose(ref.stu, res.stu[out][unique], rtol=1e-9, atol=1e-12)
+    # points so far that distances lose every digit or overflow: a result, no error
+    huge = np.array([[1e17, 0.0, 0.0], [-1e17, 1e17, 0.5], [1e160, 0.0, 0.0],
+                     [1e300, -1e300, 1e300]])
+    r = loc.locate(huge, outside="nearest")
+    assert (r.cell_ids >= 0).all() and np.isfinite(r.stu).all()
+    assert np.isfinite(r.distance[:2]).all()

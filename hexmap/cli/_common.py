@@ -195,7 +195,7 @@ VERB_KERNELS = {
     "point_fields": [("hexmap.query._kernels", ("interpolate",))],
     "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
     "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
-    "nearest": [("hexmap.query._kernels", ("nearest_cells",))],
+    "nearest": [("hexmap.query._kernels", ("spatial_order", "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
 }
 

@@ -694,46 +694,6 @@ def map_sorted(order, pts, cell, stu, corners, origin, weights, out, cell_out):
         out[p, 2] = z / den + origin[c, 2]
 
 
-@njit(cache=True, inline="always")
-def _bin_entries(L, ix, iy, iz, dims, hashed, key_off, keys, bin_off, start):
-    """``(first, end)`` entries of bin ``(ix, iy, iz)`` of level ``L`` (in its grid), or an
-    empty range where a hashed level has no such bin."""
-    key = ix + dims[L, 0] * (iy + dims[L, 1] * iz)
-    if hashed[L] != 0:
-        a = key_off[L]
-        b = key_off[L + 1]
-        while a < b:
-            mid = (a + b) // 2
-            if keys[mid] < key:
-                a = mid + 1
-            else:
-                b = mid
-        if a >= key_off[L + 1] or keys[a] != key:
-            return 0, 0
-        key = a - key_off[L]
-    g = bin_off[L] + key
-    return start[g], start[g + 1]
-
-
-@njit(cache=True, inline="always")
-def _box_gap2(x, y, z, c, corners):
-    """Squared distance from ``(x, y, z)`` to the bounding box of cell ``c``'s corners."""
-    lx = hx = corners[c, 0, 0]
-    ly = hy = corners[c, 0, 1]
-    lz = hz = corners[c, 0, 2]
-    for w in range(1, 8):
-        lx = min(lx, corners[c, w, 0])
-        hx = max(hx, corners[c, w, 0])
-        ly = min(ly, corners[c, w, 1])
-        hy = max(hy, corners[c, w, 1])
-        lz = min(lz, corners[c, w, 2])
-        hz = max(hz, corners[c, w, 2])
-    gx = max(max(lx - x, x - hx), 0.0)
-    gy = max(max(ly - y, y - hy), 0.0)
-    gz = max(max(lz - z, z - hz), 0.0)
-    return gx * gx + gy * gy + gz * gz
-
-
 @njit(cache=True)
 def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
     """Distance from ``(x, y, z)`` to cell ``c``'s convex polytope, and its foot: the loop
@@ -799,104 +759,6 @@ def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
     return best, fx + ox, fy + oy, fz + oz
 
 
-@njit(cache=True, parallel=True)
-def nearest_cells(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, corners, origin, planes, eps, edges, n_runs, cell_out,
-                  dist_out, foot_out):
-    """The cell nearest to each point, by a distance-bounded search over the bin index.
-
-    Per point ``x`` and index level (bins of size ``h``): ``x'`` is ``x`` clamped to the
-    level's grid box (``D0 = |x - x'|``), and the bins at Chebyshev distance
-    ``r = 0, 1, ...`` from the bin of ``x'`` are visited until ``D0^2 + ((r - 1) h)^2``
-    exceeds the squared best distance (``x'`` is the projection of ``x`` onto the box, so
-    that bounds the distance to every bin of ring ``r`` and beyond); every bin lists the
-    cells that meet it, so the nearest point of a nearer cell would lie in a visited bin.
-    Bins and cells (their corners' bounding boxes) farther than the best distance are
-    skipped; the others are measured exactly (:func:`_polytope_distance`).  Ties go to the
-    lowest cell id.  Points are split in ``n_runs`` runs (one per thread), each with its own
-    visited-cell stamps; the first bound of a point is its distance to the previous point's
-    cell (so points grouped in space prune most of the search).  The numpy reference is ``Locator(engine="numpy")._nearest`` (ball
-    queries on a k-d tree of centroids).
-    """
-    k = points.shape[0]
-    n_cells = corners.shape[0]
-    n_levels = bin_size.shape[0]
-    n_runs = max(min(k, n_runs), 1)
-    for run in prange(n_runs):
-        stamp = np.full(n_cells, -1, dtype=np.int64)
-        for p in range(run * k // n_runs, (run + 1) * k // n_runs):
-            x = points[p, 0]
-            y = points[p, 1]
-            z = points[p, 2]
-            best = np.inf
-            best_c = -1
-            bx = by = bz = np.nan
-            if p > run * k // n_runs and cell_out[p - 1] >= 0:
-                # the previous point's cell (callers sort the points in space): a first
-                # bound that prunes most bins and cells
-                best_c = cell_out[p - 1]
-                stamp[best_c] = p
-                best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
-                                                      planes, eps, edges)
-            for L in range(n_levels):
-                h = bin_size[L]
-                nx = dims[L, 0]
-                ny = dims[L, 1]
-                nz = dims[L, 2]
-                # the box of the level's grid, the point clamped to it, and its bin
-                x0 = grid_origin[0] + lo[L, 0] * h
-                y0 = grid_origin[1] + lo[L, 1] * h
-                z0 = grid_origin[2] + lo[L, 2] * h
-                qx = min(max(x, x0), x0 + nx * h)
-                qy = min(max(y, y0), y0 + ny * h)
-                qz = min(max(z, z0), z0 + nz * h)
-                d0 = (x - qx) ** 2 + (y - qy) ** 2 + (z - qz) ** 2
-                cx = min(max(np.int64(np.floor((qx - x0) / h)), 0), nx - 1)
-                cy = min(max(np.int64(np.floor((qy - y0) / h)), 0), ny - 1)
-                cz = min(max(np.int64(np.floor((qz - z0) / h)), 0), nz - 1)
-                r_max = max(max(max(cx, nx - 1 - cx), max(cy, ny - 1 - cy)),
-                            max(cz, nz - 1 - cz))
-                for r in range(r_max + 1):
-                    reach = max(r - 1, 0) * h
-                    if d0 + reach * reach > best * best:
-                        break
-                    for ix in range(max(cx - r, 0), min(cx + r, nx - 1) + 1):
-                        gx = max(max(x0 + ix * h - x, x - x0 - (ix + 1) * h), 0.0)
-                        for iy in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
-                            gy = max(max(y0 + iy * h - y, y - y0 - (iy + 1) * h), 0.0)
-                            side = abs(ix - cx) == r or abs(iy - cy) == r
-                            iz = max(cz - r, 0)
-                            z_hi = min(cz + r, nz - 1)
-                            while iz <= z_hi:
-                                if not side and abs(iz - cz) != r:
-                                    iz = cz + r          # skip the ring's interior
-                                    continue
-                                gz = max(max(z0 + iz * h - z, z - z0 - (iz + 1) * h), 0.0)
-                                if gx * gx + gy * gy + gz * gz > best * best:
-                                    iz += 1
-                                    continue
-                                a, b = _bin_entries(L, ix, iy, iz, dims, hashed, key_off,
-                                                    keys, bin_off, start)
-                                for e in range(a, b):
-                                    c = cells[e]
-                                    if stamp[c] == p:
-                                        continue
-                                    stamp[c] = p
-                                    if _box_gap2(x, y, z, c, corners) > best * best:
-                                        continue
-                                    d, fx, fy, fz = _polytope_distance(x, y, z, c, corners,
-                                                                       origin, planes, eps,
-                                                                       edges)
-                                    if d < best or (d == best and c < best_c):
-                                        best, best_c, bx, by, bz = d, c, fx, fy, fz
-                                iz += 1
-            cell_out[p] = best_c
-            dist_out[p] = best
-            foot_out[p, 0] = bx
-            foot_out[p, 1] = by
-            foot_out[p, 2] = bz
-
-
 def _serial_twin(kernel, name):
     """The same source as ``kernel`` compiled without ``parallel`` (``prange`` runs as
     ``range``) under its own name, so that its on-disk cache entries are its own: small
@@ -913,3 +775,303 @@ def _serial_twin(kernel, name):
 
 #: :func:`locate_points` run serially, for a few points (``Locator.SERIAL_POINTS``).
 locate_points_serial = _serial_twin(locate_points, "locate_points_serial")
+
+
+@njit(cache=True, inline="always")
+def _gap2(x, y, z, box, i):
+    """Squared distance from ``(x, y, z)`` to the box ``box[i] = (lx, ly, lz, hx, hy, hz)``:
+    an empty box (lo > hi) is infinitely far."""
+    gx = max(max(box[i, 0] - x, x - box[i, 3]), 0.0)
+    gy = max(max(box[i, 1] - y, y - box[i, 4]), 0.0)
+    gz = max(max(box[i, 2] - z, z - box[i, 5]), 0.0)
+    return gx * gx + gy * gy + gz * gz
+
+
+@njit(cache=True, inline="always")
+def _plane_bound(x, y, z, c, origin, planes, slack):
+    """A lower bound of the distance from ``(x, y, z)`` to every point that
+    :func:`_polytope_distance` may return for cell ``c``: those satisfy ``S_f >= -slack``
+    for all six faces, so each lies in the wedge of any two of these half-spaces.  The
+    bound is the largest distance to such a wedge over the pairs ``(a, g)`` with ``a``
+    violated; the distance to a wedge is the smallest of: the distance to the edge line,
+    and the distance to either plane where the projection onto it satisfies the other (a
+    pair of near parallel planes counts as its more violated plane); 0 inside."""
+    px = x - origin[c, 0]
+    py = y - origin[c, 1]
+    pz = z - origin[c, 2]
+    v = np.empty(6)
+    best = 0.0
+    for f in range(6):
+        v[f] = planes[c, f, 0] + planes[c, f, 1] * px + planes[c, f, 2] * py \
+            + planes[c, f, 3] * pz + slack
+        if v[f] < 0.0:
+            best = max(best, v[f] * v[f])
+    if best == 0.0:
+        return 0.0
+    for a in range(6):
+        sa = v[a]
+        if sa >= 0.0:
+            continue
+        for g in range(6):
+            if g == a or (v[g] < 0.0 and g < a):    # violated pairs once
+                continue
+            sg = v[g]
+            cs = planes[c, a, 1] * planes[c, g, 1] + planes[c, a, 2] * planes[c, g, 2] \
+                + planes[c, a, 3] * planes[c, g, 3]
+            sn = 1.0 - cs * cs
+            if sn < 1e-6:
+                continue
+            d2 = (sa * sa + sg * sg - 2.0 * sa * sg * cs) / sn        # the edge line
+            if sg - sa * cs >= 0.0:                 # the projection onto a is in g
+                d2 = min(d2, sa * sa)
+            if sg < 0.0 and sa - sg * cs >= 0.0:    # the projection onto g is in a
+                d2 = min(d2, sg * sg)
+            best = max(best, d2)
+    return np.sqrt(best)
+
+
+@njit(cache=True, inline="always")
+def _try_cell(x, y, z, q, best, best_c, bx, by, bz, tree_cells, cell_box, slack, corners,
+              origin, planes, eps, edges):
+    """Measure the cell at tree position ``q`` unless a bound puts it beyond ``best``
+    (box, then :func:`_plane_bound`); returns the updated ``(best, best_c, foot)``, ties
+    to the lower cell id."""
+    if _gap2(x, y, z, cell_box, q) > best * best:
+        return best, best_c, bx, by, bz
+    c = tree_cells[q]
+    if c == best_c or _plane_bound(x, y, z, c, origin, planes, slack[c]) > best * (1.0 + 1e-8):
+        return best, best_c, bx, by, bz
+    d, fx, fy, fz = _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges)
+    if d < best or (d == best and c < best_c):
+        return d, c, fx, fy, fz
+    return best, best_c, bx, by, bz
+
+
+@njit(cache=True, inline="always")
+def _tree_search(x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box, leaf_size,
+                 tree_cells, cell_box, slack, corners, origin, planes, eps, edges):
+    """Depth-first search of the box tree from the bound ``best`` (nearer child first)."""
+    n_cells = tree_cells.shape[0]
+    n_leaf = (node_box.shape[0] + 1) // 2
+    top = 0
+    stack[0] = 0
+    stack_gap[0] = 0.0
+    while top >= 0:
+        node = stack[top]
+        g = stack_gap[top]
+        top -= 1
+        if g > best * best:
+            continue
+        if node >= n_leaf - 1:
+            j = node - (n_leaf - 1)
+            for q in range(j * leaf_size, min((j + 1) * leaf_size, n_cells)):
+                best, best_c, bx, by, bz = _try_cell(x, y, z, q, best, best_c, bx, by, bz,
+                                                     tree_cells, cell_box, slack, corners,
+                                                     origin, planes, eps, edges)
+        else:
+            a = 2 * node + 1
+            ga = _gap2(x, y, z, node_box, a)
+            gb = _gap2(x, y, z, node_box, a + 1)
+            if ga <= gb:                # the nearer child on top of the stack
+                near, g_near, far, g_far = a, ga, a + 1, gb
+            else:
+                near, g_near, far, g_far = a + 1, gb, a, ga
+            if g_far <= best * best:
+                top += 1
+                stack[top] = far
+                stack_gap[top] = g_far
+            if g_near <= best * best:
+                top += 1
+                stack[top] = near
+                stack_gap[top] = g_near
+    return best, best_c, bx, by, bz
+
+
+@njit(cache=True, inline="always")
+def _box_box_gap2(box, i, lx, ly, lz, hx, hy, hz):
+    """Squared distance between the box ``box[i]`` and the box ``(lx, ly, lz)-(hx, hy, hz)``."""
+    gx = max(max(box[i, 0] - hx, lx - box[i, 3]), 0.0)
+    gy = max(max(box[i, 1] - hy, ly - box[i, 4]), 0.0)
+    gz = max(max(box[i, 2] - hz, lz - box[i, 5]), 0.0)
+    return gx * gx + gy * gy + gz * gz
+
+
+@njit(cache=True)
+def _tree_collect(lx, ly, lz, hx, hy, hz, reach2, stack, node_box, leaf_size, cell_box, out,
+                  out_gap):
+    """Tree positions of the cells whose box lies within ``sqrt(reach2)`` of the box
+    ``(lx, ly, lz)-(hx, hy, hz)``, in ``out``, and their squared gaps in ``out_gap``, nearest
+    first; returns their count, or -1 where they would not fit."""
+    n_cells = cell_box.shape[0]
+    n_leaf = (node_box.shape[0] + 1) // 2
+    n = 0
+    top = 0
+    stack[0] = 0
+    while top >= 0:
+        node = stack[top]
+        top -= 1
+        if _box_box_gap2(node_box, node, lx, ly, lz, hx, hy, hz) > reach2:
+            continue
+        if node >= n_leaf - 1:
+            j = node - (n_leaf - 1)
+            for q in range(j * leaf_size, min((j + 1) * leaf_size, n_cells)):
+                g = _box_box_gap2(cell_box, q, lx, ly, lz, hx, hy, hz)
+                if g <= reach2:
+                    if n == out.shape[0]:
+                        return -1
+                    out[n] = q
+                    out_gap[n] = g
+                    n += 1
+        else:
+            top += 1
+            stack[top] = 2 * node + 2
+            top += 1
+            stack[top] = 2 * node + 1
+    if n > 1:
+        o = np.argsort(out_gap[:n])
+        q_sorted = out[:n][o]
+        g_sorted = out_gap[:n][o]
+        out[:n] = q_sorted
+        out_gap[:n] = g_sorted
+    return n
+
+
+#: nearest_tree: most points that share one candidate list, and its longest length.
+NEAR_GROUP = 64
+NEAR_CANDIDATES = 512
+
+
+@njit(cache=True, parallel=True)
+def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_extent,
+                 corners, origin, planes, eps, edges, n_runs, cell_out, dist_out, foot_out):
+    """The cell nearest to each point, by a search of a box tree.
+
+    The tree (:class:`hexmap.query.locator.NearTree`) is complete and in heap order: node
+    ``k`` has children ``2k+1`` and ``2k+2``; its ``P`` leaves (``P`` a power of two) are
+    nodes ``P-1 .. 2P-2``, leaf ``j`` holding the cells
+    ``tree_cells[j*leaf_size : (j+1)*leaf_size]`` (clipped to the cell count; padding leaves
+    are empty boxes).  ``node_box (2P-1, 6)`` bounds the corners of its cells,
+    ``cell_box (n, 6)`` is each cell's corners' box in tree order.
+
+    A cell is measured exactly (:func:`_polytope_distance`) unless a lower bound of its
+    distance exceeds the best distance so far: its box (squared, strictly: ties are
+    measured), or :func:`_plane_bound` by more than round-off (``1e-8`` relative).  Ties go
+    to the lowest cell id, so the answer does not depend on the order cells are measured in.
+    The first point ``x0`` of a group is searched depth first (nearer child first) from the
+    bound of the previous point's cell (callers sort the points in space), finding ``d0``;
+    the points that follow it within ``rho = max(cell_extent, d0 / 4)`` (at most
+    NEAR_GROUP) are each nearer than ``d0 + rho`` to that cell, so they measure only the
+    cells whose box is within ``d0 + rho`` of the group's box, collected once, nearest
+    first, so that a point stops at the first beyond its best distance (at most
+    NEAR_CANDIDATES, else each point searches the tree); a point whose best distance ends
+    beyond ``d0 + rho`` searches the tree too, so the list is only a shortcut.  Where every distance overflows (a
+    point beyond ~1e154), cell 0 at an infinite distance, as the numpy reference keeps.
+    Points are split in ``n_runs`` runs (one per thread).  The numpy reference is
+    ``Locator(engine="numpy")._nearest`` (ball queries on a k-d tree of centroids).
+    """
+    k = points.shape[0]
+    n_runs = max(min(k, n_runs), 1)
+    for run in prange(n_runs):
+        stack = np.empty(128, dtype=np.int64)
+        stack_gap = np.empty(128)
+        cand = np.empty(NEAR_CANDIDATES, dtype=np.int64)
+        cand_gap = np.empty(NEAR_CANDIDATES)
+        end = (run + 1) * k // n_runs
+        p = run * k // n_runs
+        first = p
+        while p < end:
+            x = points[p, 0]
+            y = points[p, 1]
+            z = points[p, 2]
+            best = np.inf
+            best_c = -1
+            bx = by = bz = np.nan
+            if p > first and cell_out[p - 1] >= 0:
+                best_c = cell_out[p - 1]
+                best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
+                                                      planes, eps, edges)
+                if not best < np.inf:
+                    best_c = -1
+                    best = np.inf
+            best, best_c, bx, by, bz = _tree_search(x, y, z, best, best_c, bx, by, bz, stack,
+                                                    stack_gap, node_box, leaf_size, tree_cells,
+                                                    cell_box, slack, corners, origin, planes,
+                                                    eps, edges)
+            if best_c < 0:          # every distance overflowed
+                best_c = 0
+                best, bx, by, bz = _polytope_distance(x, y, z, 0, corners, origin, planes,
+                                                      eps, edges)
+            cell_out[p] = best_c
+            dist_out[p] = best
+            foot_out[p, 0] = bx
+            foot_out[p, 1] = by
+            foot_out[p, 2] = bz
+            # the group of the points that follow within rho of this one
+            rho = max(cell_extent, 0.25 * best)
+            e = p + 1
+            lx = hx = x
+            ly = hy = y
+            lz = hz = z
+            while e < end and e - p < NEAR_GROUP and best < np.inf:
+                u = points[e, 0]
+                v = points[e, 1]
+                w = points[e, 2]
+                if not (u - x) ** 2 + (v - y) ** 2 + (w - z) ** 2 <= rho * rho:
+                    break
+                lx = min(lx, u)
+                hx = max(hx, u)
+                ly = min(ly, v)
+                hy = max(hy, v)
+                lz = min(lz, w)
+                hz = max(hz, w)
+                e += 1
+            n_cand = -1
+            if e > p + 1:
+                reach = (best + rho) * (1.0 + 1e-8)
+                n_cand = _tree_collect(lx, ly, lz, hx, hy, hz, reach * reach, stack, node_box,
+                                       leaf_size, cell_box, cand, cand_gap)
+            if n_cand < 0:          # too many: each point searches the tree
+                for i in range(p + 1, e):
+                    x = points[i, 0]
+                    y = points[i, 1]
+                    z = points[i, 2]
+                    best_c = cell_out[i - 1]
+                    best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
+                                                          planes, eps, edges)
+                    best, best_c, bx, by, bz = _tree_search(
+                        x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box,
+                        leaf_size, tree_cells, cell_box, slack, corners, origin, planes, eps,
+                        edges)
+                    cell_out[i] = best_c
+                    dist_out[i] = best
+                    foot_out[i, 0] = bx
+                    foot_out[i, 1] = by
+                    foot_out[i, 2] = bz
+                p = e
+                continue
+            for i in range(p + 1, e):
+                x = points[i, 0]
+                y = points[i, 1]
+                z = points[i, 2]
+                best_c = cell_out[i - 1]
+                best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
+                                                      planes, eps, edges)
+                for m in range(n_cand):
+                    if cand_gap[m] > best * best:       # and so are the rest
+                        break
+                    best, best_c, bx, by, bz = _try_cell(x, y, z, cand[m], best, best_c, bx,
+                                                         by, bz, tree_cells, cell_box, slack,
+                                                         corners, origin, planes, eps, edges)
+                if not best * best <= reach * reach:
+                    # farther than the list reaches (a cell's measured distance need not
+                    # be 1-Lipschitz where its faces are warped): search the whole tree
+                    best, best_c, bx, by, bz = _tree_search(
+                        x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box,
+                        leaf_size, tree_cells, cell_box, slack, corners, origin, planes, eps,
+                        edges)
+                cell_out[i] = best_c
+                dist_out[i] = best
+                foot_out[i, 0] = bx
+                foot_out[i, 1] = by
+                foot_out[i, 2] = bz
+            p = e

@@ -52,9 +52,8 @@ from .index import CellIndex, tolerance_margins
 #: large chunks group more points per cell, which is what makes locating fast.
 CHUNK_SIZE = 1 << 20
 
-#: Bin size of the nearest-cell search over the median cell extent
-#: (:meth:`Locator._near_index`).
-NEAR_BIN_SCALE = 2.0
+#: Cells per leaf of the nearest-cell search's box tree (:class:`NearTree`).
+NEAR_LEAF_SIZE = 4
 
 #: Up to this many points a chunk is located serially in input order (no grouping, no
 #: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
@@ -187,6 +186,117 @@ def _check_bin_scale(bin_scale):
             f"`bin_scale` must be a number in [{lo}, {hi}] (bin size relative to a cell's "
             f"extent: smaller makes each cell touch up to (1 + 1/bin_scale)^3 bins, larger puts "
             f"most cells in one bin; default 0.35); got {bin_scale!r}.")
+
+
+def _morton(x):
+    """Morton (Z-order) keys of points ``x (n, 3)``: 21 bits per axis over their box."""
+    lo = x.min(axis=0) if len(x) else np.zeros(3)
+    span = np.maximum((x.max(axis=0) - lo) if len(x) else np.ones(3), np.finfo(float).tiny)
+    q = np.clip((x - lo) / span * (1 << 21), 0, (1 << 21) - 1).astype(np.uint64)
+    key = np.zeros(len(x), dtype=np.uint64)
+    for a in range(3):
+        v = q[:, a]
+        v = (v | (v << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+        v = (v | (v << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+        v = (v | (v << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+        v = (v | (v << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+        v = (v | (v << np.uint64(2))) & np.uint64(0x1249249249249249)
+        key |= v << np.uint64(a)
+    return key
+
+
+def _plane_polytope_boxes(planes, eps):
+    """Boxes ``(m, 3)`` lo and hi (in each cell's frame) of the polytopes
+    ``S_f >= -eps`` of ``planes (m, 6, 4)``: the box of their vertices, the feasible
+    intersections of three planes; infinite where a pair of opposite faces is not opposed
+    (the polytope may be unbounded) or no vertex is found."""
+    import itertools
+    m = len(planes)
+    lo, hi = np.full((m, 3), np.inf), np.full((m, 3), -np.inf)
+    sh = planes.copy()
+    sh[:, :, 0] += eps[:, None]
+    for a, b, c in itertools.combinations(range(6), 3):
+        A = sh[:, [a, b, c], 1:]
+        rhs = -sh[:, [a, b, c], 0]
+        det = np.linalg.det(A)
+        ok = np.abs(det) > 1e-12
+        v = np.full((m, 3), np.nan)
+        if ok.any():
+            v[ok] = np.linalg.solve(A[ok], rhs[ok][:, :, None])[:, :, 0]
+        with np.errstate(invalid="ignore"):
+            s = sh[:, :, 0] + np.einsum("mfi,mi->mf", sh[:, :, 1:], v)
+            feas = ok & (s >= -1e-9 * (1 + np.abs(v).max(axis=1))[:, None]).all(axis=1)
+        lo[feas] = np.minimum(lo[feas], v[feas])
+        hi[feas] = np.maximum(hi[feas], v[feas])
+    opposed = (np.einsum("mfi,mfi->mf", planes[:, 0::2, 1:], planes[:, 1::2, 1:]) < -0.5)
+    bad = ~opposed.all(axis=1) | ~np.isfinite(lo).all(axis=1) | ~np.isfinite(hi).all(axis=1)
+    lo[bad], hi[bad] = -np.inf, np.inf
+    return lo, hi
+
+
+class NearTree:
+    """The box tree of the nearest-cell search (:func:`hexmap.query._kernels.nearest_tree`).
+
+    Cells sorted along a Z-order curve of their box centres, ``leaf_size`` per leaf, the
+    leaves padded to a power of two ``P`` and the tree complete in heap order (node ``k``
+    has children ``2k+1`` and ``2k+2``), each node the box of its cells.  A cell's box holds
+    every point :func:`hexmap.query._kernels._polytope_distance` may return for it: its
+    corners' box, with the vertices of its face planes' polytope where those planes are not
+    through the corners (``curved``: trilinear-fallback and Theorem 3 cells), grown by the
+    tolerance margin.  ``slack``
+    is, per cell, how far its corners may lie beyond its own face planes (warped and
+    Theorem 3 cells), at least the inside tolerance ``eps``, plus a round-off margin; where
+    a cell's planes are not finite unit normals it is infinite (no plane bound).  About
+    110 bytes per cell: boxes of the cells (48) and of the nodes (<= 48), ids and slack.
+    """
+
+    def __init__(self, corners, origin, planes, eps, size, curved=None,
+                 leaf_size=NEAR_LEAF_SIZE):
+        n = len(corners)
+        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        grow = tolerance_margins(planes, eps) + 1e-9 * size
+        if curved is not None and curved.any():
+            # warped (fallback) and Theorem 3 cells: their face planes are not through the
+            # corners, so a face projection may lie beyond the corners' box
+            plo, phi = _plane_polytope_boxes(planes[curved], eps[curved])
+            lo[curved] = np.minimum(lo[curved], plo + origin[curved])
+            hi[curved] = np.maximum(hi[curved], phi + origin[curved])
+        lo -= grow[:, None]
+        hi += grow[:, None]
+        order = np.argsort(_morton(0.5 * (lo + hi)), kind="stable")
+        self.cells = order.astype(np.int64)
+        self.cell_box = np.ascontiguousarray(np.hstack([lo, hi])[order])
+        self.leaf_size = int(leaf_size)
+        n_leaf = max(1, -(-n // self.leaf_size))
+        p = 1 << int(np.ceil(np.log2(n_leaf)))
+        node = np.empty((2 * p - 1, 6))
+        node[:, :3], node[:, 3:] = np.inf, -np.inf             # empty: infinitely far
+        if n:
+            cuts = np.arange(0, n, self.leaf_size)
+            node[p - 1:p - 1 + len(cuts), :3] = np.minimum.reduceat(self.cell_box[:, :3], cuts)
+            node[p - 1:p - 1 + len(cuts), 3:] = np.maximum.reduceat(self.cell_box[:, 3:], cuts)
+        first = p - 1
+        while first > 0:                    # parents of nodes first .. 2 first
+            par = np.arange((first - 1) // 2, first)
+            node[par, :3] = np.minimum(node[2 * par + 1, :3], node[2 * par + 2, :3])
+            node[par, 3:] = np.maximum(node[2 * par + 1, 3:], node[2 * par + 2, 3:])
+            first = (first - 1) // 2
+        self.node_box = node
+        # S_f at the corners: how far they lie beyond the cell's own face planes
+        local = corners - origin[:, None, :]
+        with np.errstate(invalid="ignore", over="ignore"):
+            s = planes[:, None, :, 0] + np.einsum("cfi,cvi->cvf", planes[:, :, 1:], local)
+            beyond = np.maximum(-s.min(axis=(1, 2)), 0.0)
+            norm = np.sqrt((planes[:, :, 1:] ** 2).sum(axis=2)).max(axis=1)
+        slack = np.maximum(beyond, eps) + 1e-9 * size
+        ok = np.isfinite(slack) & np.isfinite(planes).all(axis=(1, 2)) & (norm <= 1 + 1e-9)
+        self.slack = np.ascontiguousarray(np.where(ok, slack, np.inf))
+        ext = (hi - lo).max(axis=1)
+        self.cell_extent = float(np.median(ext)) if n else 1.0
+
+    @property
+    def nbytes(self):
+        return sum(a.nbytes for a in (self.cells, self.cell_box, self.node_box, self.slack))
 
 
 class Locator:
@@ -389,9 +499,11 @@ class Locator:
         The distance to a cell is the distance to the convex polytope bounded by its six
         face planes (:func:`polytope_distances`); ties go to the lowest cell id.  Returns cell
         ids, the birational coordinates of the nearest point of that cell, and the distance.
-        The numba engine searches the bin index outward from each point until no unvisited
-        bin can hold a nearer cell (:func:`hexmap.query._kernels.nearest_cells`, ~1-10 us a
-        point); the numpy engine is the reference, :meth:`_nearest_numpy`.
+        The numba engine searches a box tree of the cells (:class:`NearTree`), measuring
+        only the cells that a box or face-plane bound does not put beyond the best distance
+        so far (:func:`hexmap.query._kernels.nearest_tree`); points are sorted in space and
+        handled in blocks of one chunk, so memory is bounded by the chunk.  The numpy
+        engine is the reference, :meth:`_nearest_numpy`.
         """
         if self.engine == "numpy":
             return self._nearest_numpy(pts)
@@ -399,35 +511,31 @@ class Locator:
 
         from hexmap.cell import reference as ref
 
-        from ._kernels import nearest_cells, spatial_order
+        from ._kernels import nearest_tree, spatial_order
         pts = np.ascontiguousarray(pts, dtype=np.float64)
         m = len(pts)
-        index = self._near_index()
+        tree = self._near_tree()
         lo = pts.min(axis=0) if m else np.zeros(3)
         ext = (pts.max(axis=0) - lo) if m else np.zeros(3)
-        # buckets of a bin, or larger so that there are at most ~m / 8 of them
-        h = max(float(index.bin_size[0]), float(np.cbrt(np.prod(ext) * 8 / max(m, 1))))
+        # buckets of about a cell, or larger so that there are at most ~m / 8 of them
+        h = max(tree.cell_extent, float(np.cbrt(np.prod(ext) * 8 / max(m, 1))))
         dims = np.clip(np.ceil(ext / h).astype(np.int64) + 1, 1, 1024)
         order = spatial_order(pts, lo, 1.0 / h, dims)       # neighbours one after another
         best, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
-        nearest_cells(pts[order], *index.kernel_args(), self.corners, self.origin,
-                      self.planes, self.eps, np.ascontiguousarray(ref.EDGES),
-                      get_num_threads(), best, dist, foot)
+        nearest_tree(pts[order], tree.node_box, tree.leaf_size, tree.cells, tree.cell_box,
+                     tree.slack, tree.cell_extent, self.corners, self.origin, self.planes, self.eps,
+                     np.ascontiguousarray(ref.EDGES), get_num_threads(), best, dist, foot)
         out_c, out_d, out_f = np.empty_like(best), np.empty_like(dist), np.empty_like(foot)
         out_c[order], out_d[order], out_f[order] = best, dist, foot
         stu = np.clip(np.nan_to_num(self._closed_form(out_f, out_c), nan=0.5), 0.0, 1.0)
         return out_c, stu, out_d
 
-    def _near_index(self):
-        """The index of the nearest-cell search, built on first use: one uniform level of
-        bins NEAR_BIN_SCALE times the median cell extent (the locate index's bins are
-        about half a cell, so a search ``r`` cells out would visit ~(2r)^3 of them)."""
+    def _near_tree(self):
+        """The box tree of the nearest-cell search (:class:`NearTree`), built on first use."""
         if self._near is None:
-            lo, hi = self.corners.min(axis=1), self.corners.max(axis=1)
-            grow = tolerance_margins(self.planes, self.eps)
-            self._near = CellIndex(lo - grow[:, None], hi + grow[:, None], self.origin,
-                                   self.planes, self.eps, bin_scale=NEAR_BIN_SCALE,
-                                   single_level=True)
+            curved = ~self.exact | (self.maps.qrow >= 0)
+            self._near = NearTree(self.corners, self.origin, self.planes, self.eps,
+                                  self.size, curved=curved)
         return self._near
 
     def _nearest_numpy(self, pts, k_near=8):
