@@ -671,6 +671,15 @@ class Locator:
             return self.maps.inverse(pts, c)
         pts = np.asarray(pts, dtype=np.float64)
         c = np.asarray(c, dtype=np.int64)
+        if len(c) <= _ROWS_BLOCK:
+            return self._closed_form_rows(pts, c)
+        out = np.empty((len(c), 3))
+        for a in range(0, len(c), _ROWS_BLOCK):      # the gathered rows: 256 B a point
+            out[a:a + _ROWS_BLOCK] = self._closed_form_rows(pts[a:a + _ROWS_BLOCK],
+                                                            c[a:a + _ROWS_BLOCK])
+        return out
+
+    def _closed_form_rows(self, pts, c):
         rec = self.rec[c]
         x = pts - rec[:, 0:3]
         pl = np.ascontiguousarray(rec[:, 4:28]).reshape(-1, 6, 4)
@@ -941,6 +950,10 @@ class Locator:
                          self.corners, self.origin, self.size, int(max_iter),
                          NEWTON_STEP_TOL, out, it, conv)
         return out, it, conv
+
+
+#: Points per block of :meth:`Locator._closed_form` (its temporaries: ~570 B a point).
+_ROWS_BLOCK = 1 << 16
 
 
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
