@@ -3,7 +3,8 @@
     python bench/bench_calls.py                 # nearest cell, 1-point locate, both layers
 
 - ``--outside nearest``: seconds per outside point of ``Locator._nearest`` (the box-tree
-  search) in this checkout ("after") and in ``--before`` (default /work/main's checkout),
+  search) in this checkout ("after") and, given ``--before CHECKOUT`` (another source tree,
+  e.g. a clone of an older commit), in that one too,
   each in a subprocess on the same points, alternately, and the k-d tree search
   (``_nearest_numpy``, the original method, kept as the reference) on ``--reference`` of
   them; points uniform in the mesh's box (``near``), in a box twice its size (``far``) and
@@ -34,6 +35,8 @@ span = hi - lo
 pts = rng.uniform(lo - float(far) * span, hi + float(far) * span, (int(n_pts), 3))
 miss = pts[loc.locate(pts).cell_ids < 0]
 loc._nearest(miss[:10])                                        # compiled / loaded
+if int(n_ref):
+    loc._nearest_numpy(miss[:10])          # its k-d tree and the lazy arrays, not timed
 new, old = [], []
 sub = miss[:int(n_ref)]
 for _ in range(int(repeats)):
@@ -132,8 +135,9 @@ def main(argv=None):
     ap.add_argument("--reference", type=int, default=500,
                     help="outside points timed with the k-d tree reference")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--before", default="/work/main",
-                    help="checkout timed as 'before' (PYTHONPATH of its subprocess; '' for none)")
+    ap.add_argument("--before", default="",
+                    help="another checkout timed as 'before' (the PYTHONPATH of its subprocess; "
+                         "default: none)")
     ap.add_argument("--only", choices=("nearest", "small"), default=None)
     args = ap.parse_args(argv)
     if args.only != "small":
