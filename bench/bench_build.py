@@ -25,33 +25,18 @@ import gc
 import time
 
 import numpy as np
-
-
-def _status(field):
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) * 1024
-    raise RuntimeError(field)
-
-
-def _reset_peak():
-    try:
-        with open("/proc/self/clear_refs", "w") as fh:
-            fh.write("5")
-    except OSError:
-        pass
+from _procmem import reset_peak, status
 
 
 def measured(fn):
     """``(seconds, result, retained bytes, peak bytes)`` of ``fn()`` (resident sizes)."""
     gc.collect()
-    _reset_peak()
-    before = _status("VmRSS")
+    reset_peak()
+    before = status("VmRSS")
     t0 = time.perf_counter()
     out = fn()
     seconds = time.perf_counter() - t0
-    return seconds, out, _status("VmRSS") - before, _status("VmHWM") - before
+    return seconds, out, status("VmRSS") - before, status("VmHWM") - before
 
 
 def meshes(kinds, cells):

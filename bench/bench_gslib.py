@@ -75,6 +75,7 @@ import sys
 import time
 
 import numpy as np
+from _procmem import reset_peak, status
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "peers"))
@@ -93,14 +94,6 @@ def make_mesh(kind, cells):
 
 
 # -- memory, in a fresh interpreter ------------------------------------------------------
-def _status(field):
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) * 1024
-    raise RuntimeError(field)
-
-
 def _memory_child(tool, kind, cells):
     mesh = make_mesh(kind, cells)
     small = make_mesh(kind, 27)
@@ -129,13 +122,12 @@ def _memory_child(tool, kind, cells):
             return loc
     corners = mesh.corners          # materialize what every tool reads before the baseline
     del corners
-    with open("/proc/self/clear_refs", "w") as fh:
-        fh.write("5")
-    before = _status("VmRSS")
+    reset_peak()
+    before = status("VmRSS")
     t0 = time.perf_counter()
     obj = build()
     seconds = time.perf_counter() - t0
-    peak, after = _status("VmHWM") - before, _status("VmRSS") - before
+    peak, after = status("VmHWM") - before, status("VmRSS") - before
     n = mesh.n_cells
     extra = {}
     if tool == "hexmap":                # what its arrays hold, mesh.corners included

@@ -19,28 +19,16 @@ import sys
 import time
 
 import numpy as np
-
-
-def _status(field):
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(field + ":"):
-                return int(line.split()[1]) * 1024
-    raise RuntimeError(field)
-
-
-def _reset_peak():
-    with open("/proc/self/clear_refs", "w") as fh:
-        fh.write("5")
+from _procmem import reset_peak, status
 
 
 def _measure(fn):
-    _reset_peak()
-    before = _status("VmRSS")
+    reset_peak()
+    before = status("VmRSS")
     t0 = time.perf_counter()
     fn()
     seconds = time.perf_counter() - t0
-    return _status("VmHWM") - before, seconds
+    return status("VmHWM") - before, seconds
 
 
 def _points(kind, n, rng):
