@@ -86,13 +86,19 @@ def test_locate_cell_id_is_vtk_cell_id(mixed_file, tmp_path):
     assert (got != np.arange(mesh.n_cells)).any() or path.suffix == ".med"
 
 
-def test_transfer_cell_id_is_vtk_cell_id(tmp_path):
+def _mixed_file(tmp_path):
+    """A mixed .vtu (hexahedra among other cells) with a point field ``f``: its path, the
+    pyvista grid, and the hexahedra's centroids."""
     points, blocks = mixed_blocks()
     path = tmp_path / "m.vtu"
     grid = to_pyvista(points, blocks)
     grid.point_data["f"] = points[:, 0]
     grid.save(str(path))
-    pts = hex_centroids(hexmap.read(path))
+    return path, grid, hex_centroids(hexmap.read(path))
+
+
+def test_transfer_cell_id_is_vtk_cell_id(tmp_path):
+    path, grid, pts = _mixed_file(tmp_path)
     np.save(tmp_path / "p.npy", np.vstack([pts, [[50.0, 50.0, 50.0]]]))
     main(["transfer", str(path), str(tmp_path / "p.npy"), "-o", str(tmp_path / "o.npy"),
           "--quiet"])
@@ -220,12 +226,7 @@ def test_writers_that_cannot_keep_mixed_cells(tmp_path):
 
 def test_dask_runs_write_file_ids(tmp_path):
     pytest.importorskip("dask")
-    points, blocks = mixed_blocks()
-    path = tmp_path / "m.vtu"
-    grid = to_pyvista(points, blocks)
-    grid.point_data["f"] = points[:, 0]
-    grid.save(str(path))
-    pts = hex_centroids(hexmap.read(path))
+    path, grid, pts = _mixed_file(tmp_path)
     np.save(tmp_path / "p.npy", pts)
     want = vtk_containing_cells(grid, pts)
     for verb in ("locate", "transfer"):
