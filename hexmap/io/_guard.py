@@ -142,6 +142,13 @@ def own_files():
     return hasattr(os, "memfd_create") and hasattr(socket, "send_fds") and enabled()
 
 
+def shared_reply():
+    """Whether an isolated call's large arrays come back as views of one shared reply, which
+    stays in memory as long as any of them (so a caller copies what it keeps, and the child
+    narrows ids to halve that copy): isolation on, arrays not in files of their own."""
+    return enabled() and not own_files()
+
+
 def _write_frames(fd, meta, buffers, sock=None):
     """Header ``(len(meta), n)``, then per buffer ``(nbytes, slot)``, the pickle's meta and
     the buffers with ``slot`` -1 (aligned); a buffer with ``slot`` k >= 0 is in the k-th

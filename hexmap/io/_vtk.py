@@ -142,13 +142,13 @@ def read_mesh(path, keep_other=True):
     only to be taken apart again: ~50 ms and a copy of every array for 1e6 cells).  A file
     with rational Bézier hexahedra comes back as its VTK dataset, for
     :func:`hexmap.io.bezier.grid_to_bezier` (which imports this module, not the reverse)."""
-    from ._guard import enabled, own_files
+    from ._guard import shared_reply
     parts = _guarded_parts(path)
     if has_bezier(parts):
         return _from_parts(parts)               # the caller reads it as Bézier cells
     if parts["kind"] in ("vtkUnstructuredGrid", "vtkStructuredGrid"):
         return _parts_to_mesh(parts, str(path), keep_other,
-                              views=enabled() and not own_files())
+                              views=shared_reply())
     return dataset_to_mesh(_from_parts(parts), source=str(path), keep_other=keep_other)
 
 
@@ -160,7 +160,7 @@ def _guarded_parts(path):
 
 def _start_parts(path, any_format=False):
     """The pre-checks of ``path``, then its isolated :func:`_read_parts` started."""
-    from ._guard import enabled, own_files, precheck_xml, start
+    from ._guard import precheck_xml, shared_reply, start
     suffix = path.suffix.lower()
     if not any_format:
         if suffix != ".vtk":
@@ -169,7 +169,7 @@ def _start_parts(path, any_format=False):
             _check_ascii_coordinates(path)
     # ids narrowed to int32 only when the reply is copied (one shared file): with arrays in
     # files of their own the parent keeps them as they come, int64 as the Mesh holds them
-    return start(_read_parts, path, any_format, enabled() and not own_files(), path=path)
+    return start(_read_parts, path, any_format, shared_reply(), path=path)
 
 
 #: Surface formats read through pyvista in the isolated child (``.vtp`` is in _READERS).
