@@ -142,6 +142,11 @@ def plot_planarize(path, points_before, points_after, faces, boundary, warp_befo
     titles = [f"{name + ': ' if name else ''}input, max warp "
               f"{np.nanmax(warp_before, initial=0):.1e}",
               f"planarized, max warp {np.nanmax(warp_after, initial=0):.1e}"]
+    for k, w in enumerate((warp_before, warp_after)):
+        inner = np.nanmax(np.asarray(w)[~np.asarray(boundary)], initial=0)
+        # a warp worth seeing (beyond round-off) that this boundary view cannot show
+        if inner > max(np.nanmax(np.asarray(w)[np.asarray(boundary)], initial=0), 1e-12):
+            titles[k] += "\n(on an interior face, not drawn; boundary faces shown)"
     for col, (pts, w, title) in enumerate(zip((points_before, points_after), lw, titles)):
         pl.subplot(0, col)
         pl.set_background("white")
