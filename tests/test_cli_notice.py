@@ -41,3 +41,24 @@ def test_no_notice_once_cached(tmp_path, capsys):
     assert _common.uncached_kernels(["locate", "locate_few", "nearest"]) == []
     assert main(["locate", mesh, pts, "-o", out, "--outside", "nearest"]) == 0
     assert "compiling" not in capsys.readouterr().err
+
+
+def test_verb_kernels_name_the_kernels_the_calls_run():
+    """Every kernel VERB_KERNELS lists exists and is one the calls of its group run (a
+    stale name would announce, or load ahead, a kernel the verb never calls)."""
+    import importlib
+
+    import numpy as np
+
+    import hexmap
+    from hexmap.cli._common import VERB_KERNELS, _kernels
+    from hexmap.meshing.samples import box_grid
+    for group, entries in VERB_KERNELS.items():
+        for module, names in entries:
+            mod = importlib.import_module(module)
+            assert all(hasattr(mod, name) for name in names), (group, names)
+    loc = hexmap.Locator(box_grid((3, 3, 3)))
+    pts = np.random.default_rng(0).uniform(-0.5, 1.5, (2000, 3))
+    loc.locate(pts, outside="nearest")
+    for name, kernel in _kernels(["locate", "locate_many", "nearest"]):
+        assert kernel.overloads, f"{name} is listed but was not run"

@@ -107,9 +107,9 @@ def test_load_kernels_compiles_nothing_on_a_cold_cache(tmp_path):
     import subprocess
     import sys
     script = ("from hexmap.cli._common import load_kernels\n"
-              "from hexmap.cell import _kernels as k\n"
+              "from hexmap.query import _kernels as k\n"
               "load_kernels(['locate'])\n"
-              "print(len(k.classify_kernel.overloads))\n")
+              "print(len(k.cell_records.overloads))\n")
     cold = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, timeout=300)
     assert cold.returncode == 0, cold.stderr[-2000:]

@@ -186,8 +186,7 @@ def distinct_outputs(*flag_paths):
 #: The compiled kernels each verb runs (module, names): their on-disk cache decides whether
 #: the verb announces a compilation.  Names missing from a module are ignored.
 VERB_KERNELS = {
-    "locate": [("hexmap.cell._kernels", ("classify_kernel",)),
-               ("hexmap.query._kernels", ("corner_growth", "level_entries", "fill_bins",
+    "locate": [("hexmap.query._kernels", ("cell_records", "level_entries", "fill_bins",
                                           "sort_bins"))],
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
@@ -195,7 +194,7 @@ VERB_KERNELS = {
     "point_fields": [("hexmap.query._kernels", ("interpolate",))],
     "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
     "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
-    "nearest": [("hexmap.query._kernels", ("spatial_order", "nearest_tree"))],
+    "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth", "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
 }
 
