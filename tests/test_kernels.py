@@ -18,7 +18,8 @@ from hexmap.cell import reference as ref
 from hexmap.cell import weights as hw
 from hexmap.cell.deviation import trilinear_distances
 from hexmap.cell.mapping import bernstein, bernstein_gradient
-from hexmap.meshing.samples import projective_grid
+from hexmap.meshing.samples import box_grid, projective_grid
+from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
 from hexmap.query.locator import NEWTON_STEP_TOL, Locator
 
@@ -100,7 +101,7 @@ def case_locate_points():
     # locate_points, spatial_order, gather_rows, scatter_results: the numba engine against
     # the numpy engine of the same Locator (same index, numpy candidate tests).
     mesh, pts = _locator_inputs()
-    fast = Locator(mesh).locate(pts)
+    fast = Locator(mesh, engine="numba").locate(pts)
     slow = Locator(mesh, engine="numpy").locate(pts)
     np.testing.assert_array_equal(fast.cell_ids, slow.cell_ids)
     assert (fast.cell_ids >= 0).sum() > 400 and (fast.cell_ids < 0).sum() > 100
@@ -112,7 +113,7 @@ def case_locate_points_serial():
     # engine's answer, point by point in input order.
     mesh, pts = _locator_inputs()
     slow = Locator(mesh, engine="numpy").locate(pts)
-    loc = Locator(mesh)
+    loc = Locator(mesh, engine="numba")
     k = len(pts)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
     qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
@@ -126,7 +127,6 @@ def case_locate_points_serial():
 def case_locate_points_fallback():
     # locate_points with trilinear-fallback cells (Newton inside the kernel): the numba
     # engine, its serial twin and the numpy engine (Newton in numpy) agree.
-    from hexmap.meshing.samples import box_grid
     m = box_grid((4, 4, 4))
     pts = m.points.copy()
     rng = np.random.default_rng(8)
@@ -135,7 +135,7 @@ def case_locate_points_fallback():
     mesh = hexmap.Mesh(pts, m.cells)
     q = rng.uniform(-0.1, 1.1, (3000, 3))
     q[:40] = mesh.points[rng.integers(0, mesh.n_points, 40)]
-    loc = Locator(mesh)
+    loc = Locator(mesh, engine="numba")
     assert 0 < (~loc.exact).sum() < mesh.n_cells
     fast = loc.locate(q)
     slow = Locator(mesh, engine="numpy").locate(q)
@@ -339,7 +339,7 @@ def case_nearest_tree():
     span = hi - lo
     pts = rng.uniform(lo - span, hi + span, (400, 3))
     pts = np.vstack([pts, mesh.points[:20] + 0.3 * span])       # near vertices
-    loc = Locator(mesh)
+    loc = Locator(mesh, engine="numba")
     miss = pts[loc.locate(pts).cell_ids < 0]
     assert len(miss) > 300
     got = loc._nearest(miss)
@@ -413,3 +413,80 @@ def test_kernel_matches_numpy_twin(case, monkeypatch):
 def test_locate_points_with_fallback_cells():
     # locate_points' third branch (trilinear-fallback cells), beside its TWINS case.
     case_locate_points_fallback()
+
+
+@pytest.mark.parametrize("kind", ["projective", "fallback", "theorem3"])
+def test_numpy_build_equals_compiled_build(kind):
+    # hexmap.query._numpy_build (the build of engine="numpy", and of "auto" on small meshes)
+    # against the kernels: the same classification and index, bit for bit, and the same
+    # rows to round-off; so a small mesh indexed in numpy is then located by the kernels
+    # (more points than SMALL_POINTS) exactly as if the kernels had built it.
+    from hexmap.query import _numpy_build as nb
+    if kind == "projective":
+        mesh, _ = projective_grid((6, 5, 4), seed=3)
+    elif kind == "fallback":
+        m = box_grid((4, 4, 4))
+        pts = m.points.copy()
+        inner = (pts > 1e-9).all(axis=1) & (pts < 1 - 1e-9).all(axis=1) & (pts[:, 1] < 0.6)
+        pts[inner] += np.random.default_rng(8).normal(scale=0.03, size=pts[inner].shape)
+        mesh = hexmap.Mesh(pts, m.cells)
+    else:
+        mesh = cubed_sphere(3, 2, r_inner=0.5, r_outer=1.0)
+    fast, slow = Locator(mesh, engine="numba"), Locator(mesh, engine="numpy")
+    assert slow._numpy_build and not fast._numpy_build
+    np.testing.assert_array_equal(fast.exact, slow.exact)
+    for name, a, b in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
+                           "keys", "bin_off", "start", "cells"),
+                          fast.index.kernel_args(), slow.index.kernel_args()):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    np.testing.assert_allclose(fast.rec, slow.rec, rtol=RTOL, atol=1e-14, equal_nan=True)
+    n = mesh.n_cells
+    box, growth = np.empty((n, 6)), np.empty(n)
+    rec = np.empty((n, 32))
+    status = nb.cell_records(mesh.points, mesh.cells, hexmap.TOL, rec, box, growth)
+    np.testing.assert_array_equal(status, geometry.classify_cells(mesh.corners).status)
+    good = np.isfinite(rec[:, 4:28]).all(axis=1)
+    np.testing.assert_allclose(growth[good], qk.corner_growth(
+        np.ascontiguousarray(rec[good, 4:28].reshape(-1, 6, 4)),
+        np.ascontiguousarray(ref.FACES_CONTAINING)), rtol=RTOL)
+    # entries and bins: the same keys, cells and order as level_entries/fill/sort_bins
+    h = 0.7 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
+    go = mesh.points.min(axis=0) - 0.05
+    lvl_lo = np.zeros(3, np.int64)
+    dims = np.floor((mesh.points.max(axis=0) - go) / h).astype(np.int64) + 1
+    ids = np.arange(n)
+    args = (ids, box[:, :3], box[:, 3:], dims, go, h, lvl_lo, fast.rec)
+    k1, c1, d1 = qk.level_entries(*args)
+    k2, c2, d2 = nb.level_entries(*args)
+    np.testing.assert_array_equal(k1, k2)
+    np.testing.assert_array_equal(c1, c2)
+    np.testing.assert_array_equal(d1, d2)
+    start = np.zeros(int(dims.prod()) + 1, np.int64)
+    np.cumsum(np.bincount(k1, minlength=int(dims.prod())), out=start[1:])
+    cl, pr = np.empty(len(k1), np.int32), np.empty(len(k1), np.float32)
+    qk.fill_bins(k1, c1, d1, start, cl, pr)
+    qk.sort_bins(start, cl, pr)
+    np.testing.assert_array_equal(cl, nb.sorted_bins(k1, c1, d1))
+
+
+def test_auto_engine_small_mesh_many_points(monkeypatch):
+    # engine="auto" on a small mesh: numpy up to SMALL_POINTS points (in a process that has
+    # not loaded the kernels, until SMALL_SECONDS are spent), the kernels beyond, on the
+    # same numpy-built index; every path gives the compiled engine's answer.
+    from hexmap.query import locator as lm
+    mesh, pts = _locator_inputs()
+    assert mesh.n_cells <= lm.SMALL_CELLS
+    pts = np.vstack([pts] * (lm.SMALL_POINTS // len(pts) + 1))
+    want = Locator(mesh, engine="numba").locate(pts)
+    auto = Locator(mesh)
+    monkeypatch.setattr(lm, "_kernels_loaded", lambda: False)     # as in a fresh process
+    monkeypatch.setattr(lm, "_numpy_spent", [0.0])
+    assert auto._numpy_for(lm.SMALL_POINTS) and not auto._numpy_for(lm.SMALL_POINTS + 1)
+    for q in (pts[:lm.SMALL_POINTS], pts):
+        got = auto.locate(q)
+        np.testing.assert_array_equal(got.cell_ids, want.cell_ids[:len(q)])
+        np.testing.assert_allclose(got.stu, want.stu[:len(q)], rtol=0, atol=1e-12,
+                                   equal_nan=True)
+    assert lm._numpy_spent[0] > 0                    # the first call took the numpy path
+    lm._numpy_spent[0] = lm.SMALL_SECONDS              # the budget spent: kernels from now
+    assert not auto._numpy_for(1)

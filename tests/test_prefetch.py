@@ -114,7 +114,7 @@ def test_load_kernels_compiles_nothing_on_a_cold_cache(tmp_path):
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, timeout=300)
     assert cold.returncode == 0, cold.stderr[-2000:]
     assert cold.stdout.split() == ["0"]
-    hexmap.Locator(box_grid((1, 1, 1)))          # fills the normal cache if needed
+    hexmap.Locator(box_grid((1, 1, 1)), engine="numba")   # fills the normal cache if needed
     warm = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=300)
     assert warm.returncode == 0, warm.stderr[-2000:]

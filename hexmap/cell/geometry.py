@@ -22,6 +22,10 @@ from hexmap.tolerances import TOL
 
 from . import reference as ref
 
+#: From this many cells on :func:`cell_geometry` runs its compiled kernel; below, numpy
+#: costs less than numba's import and first cache load (~1-1.5 s a process).
+COMPILED_MIN_CELLS = 20_000
+
 #: Cell classification codes returned by :func:`classify_cells` (defined in ``reference``).
 CONFIG1, NONPLANAR, NONCONVEX, INVERTED, DEGENERATE = (
     ref.CONFIG1, ref.NONPLANAR, ref.NONCONVEX, ref.INVERTED, ref.DEGENERATE)
@@ -220,6 +224,11 @@ def classify_cells(corners, tol=TOL):
     -------
     CellClassification
     """
+    return _classify(corners, tol)[0]
+
+
+def _classify(corners, tol):
+    """:func:`classify_cells` and the face planes it computed on the way (local frame)."""
     corners = np.asarray(corners, dtype=np.float64)
     n = corners.shape[0]
     # Work relative to each cell's first corner: results do not depend on position.
@@ -251,11 +260,12 @@ def classify_cells(corners, tol=TOL):
     status[~planar.all(axis=1)] = NONPLANAR
     status[volume < 0] = INVERTED
     status[degenerate] = DEGENERATE
-    return CellClassification(status=status, warp_abs=warp_abs, warp_rel=warp_rel,
-                              planar=planar, margins=margins, min_margin=min_margin,
-                              worst_vertex=worst_vertex, worst_face=worst_face,
-                              volume=volume, size=size, min_edge=min_edge,
-                              shortest_edge=shortest_edge, collapsed=collapsed)
+    cls = CellClassification(status=status, warp_abs=warp_abs, warp_rel=warp_rel,
+                             planar=planar, margins=margins, min_margin=min_margin,
+                             worst_vertex=worst_vertex, worst_face=worst_face,
+                             volume=volume, size=size, min_edge=min_edge,
+                             shortest_edge=shortest_edge, collapsed=collapsed)
+    return cls, planes
 
 
 def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
@@ -299,7 +309,7 @@ def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
     return (cls, planes_out) if planes else cls
 
 
-def cell_geometry(corners, tol=TOL, margins=False):
+def cell_geometry(corners, tol=TOL, margins=False, compiled=None):
     """Classification and face planes of every cell in one pass (the fast path).
 
     Parameters
@@ -307,6 +317,11 @@ def cell_geometry(corners, tol=TOL, margins=False):
     corners : (n, 8, 3) float
     margins : bool
         Keep the ``(n, 8, 3)`` margins in the classification (else ``None``).
+    compiled : bool, optional
+        The compiled kernel (True) or :func:`classify_cells` and :func:`face_planes` in
+        numpy (False, equal up to round-off in the last bits).  Default: compiled from
+        :data:`COMPILED_MIN_CELLS` cells on, as :func:`hexmap.cell.weights.corner_determinants`
+        chooses, so that a small job does not import numba.
 
     Returns
     -------
@@ -319,6 +334,13 @@ def cell_geometry(corners, tol=TOL, margins=False):
     """
     corners = np.ascontiguousarray(corners, dtype=np.float64)
     n = corners.shape[0]
+    if compiled is None:
+        compiled = n >= COMPILED_MIN_CELLS
+    if not compiled:
+        cls, planes = _classify(corners, tol)
+        if not margins:
+            cls.margins = None
+        return cls, planes
     cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
     return classify_compiled(corners.reshape(8 * n, 3), cells, tol=tol, margins=margins,
                              planes=True)

@@ -193,7 +193,7 @@ class BirationalMaps:
         weights_given = weights is not None
         # One geometry pass and one determinant pass, as CellMaps: Theorem 2 cells cost
         # what they cost before Theorem 3 cells were accepted.
-        cls, planes = cell_geometry(corners, tol=tol)
+        cls, planes = cell_geometry(corners, tol=tol, compiled=_compiled)
         d = corner_determinants(corners, compiled=_compiled)
         if weights is None:
             weights = weights_from_determinants(d, cls.config1).weights.copy()

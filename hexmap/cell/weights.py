@@ -41,6 +41,7 @@ from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
 from . import reference as ref
+from .geometry import COMPILED_MIN_CELLS as _GEOMETRY_COMPILED_MIN_CELLS
 from .geometry import cell_geometry
 
 #: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
@@ -63,8 +64,9 @@ def rows_times(a, b):
 
 
 #: From this many cells on, :func:`corner_determinants` uses its compiled twin (same
-#: formula, no ``(n, 8, 3, 3)`` temporaries); below, numpy is faster than a kernel call.
-COMPILED_MIN_CELLS = 20_000
+#: formula, no ``(n, 8, 3, 3)`` temporaries); below, numpy is faster than a kernel call
+#: (and than numba's import).  The threshold of ``cell_geometry`` too, defined there.
+COMPILED_MIN_CELLS = _GEOMETRY_COMPILED_MIN_CELLS
 
 
 class WeightResult(NamedTuple):

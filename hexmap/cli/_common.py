@@ -268,13 +268,16 @@ def read_ahead(args, verb, paths, n_points=None):
     load_kernels(kernel_groups(args, verb, n_points))
 
 
-def kernel_groups(args, verb, n_points=None):
+def kernel_groups(args, verb, n_points=None, n_cells=None):
     """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
-    ``n_points`` points (None: unknown) uses: up to ``SERIAL_POINTS`` points are located by
-    the serial kernel only, so a small run neither compiles nor announces the others."""
-    from hexmap.query.locator import SERIAL_POINTS
+    ``n_points`` points and a mesh of ``n_cells`` cells (None: unknown) uses: up to
+    ``SERIAL_POINTS`` points are located by the serial kernel only, and a mesh of up to
+    ``SMALL_CELLS`` cells is indexed in numpy, so a small run neither compiles nor announces
+    the others."""
+    from hexmap.query.locator import SERIAL_POINTS, SMALL_CELLS
     few = n_points is not None and n_points <= SERIAL_POINTS
-    groups = ["locate", "locate_few" if few else "locate_many"]
+    small = n_cells is not None and n_cells <= SMALL_CELLS
+    groups = ([] if small else ["locate"]) + ["locate_few" if few else "locate_many"]
     if verb == "transfer":
         groups += [] if few else ["transfer_many"]
         # not yet known (read ahead, before the source is read): both, to be safe

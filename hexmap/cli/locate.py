@@ -113,7 +113,7 @@ def build_locator(args, mesh, path=None, verb="locate", n_points=None):
     from hexmap.errors import NotBirationalError
     from hexmap.query.locator import Locator
 
-    compiling_notice(args, kernel_groups(args, verb, n_points))
+    compiling_notice(args, kernel_groups(args, verb, n_points, mesh.n_cells))
 
     tol = tolerances(args)
     weights = weights_option(args.weights, mesh)

@@ -46,10 +46,12 @@ class CellIndex:
     ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes; ``rec``: the locator's row
     per cell (origin, eps and face planes, :func:`hexmap.query._kernels.cell_records`), which
     prunes bins beyond a face.  ``start`` (the first entry of each bin) is int32 when the
-    entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
+    entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).  ``compiled``
+    False builds the same arrays with the numpy twins of the kernels
+    (:mod:`hexmap.query._numpy_build`), for small meshes.
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False):
+    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False, compiled=True):
         n = len(lo_box)
         extent = (hi_box - lo_box).max(axis=1)
         extent = np.maximum(extent, np.finfo(float).tiny)
@@ -76,7 +78,10 @@ class CellIndex:
         used = used[np.argsort(-populations[used], kind="stable")]  # most populous first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
         starts, cell_lists = [], []
-        from ._kernels import fill_bins, level_entries, sort_bins
+        if compiled:
+            from ._kernels import fill_bins, level_entries, sort_bins
+        else:                            # a small mesh: numba's import would cost more
+            from ._numpy_build import level_entries, sorted_bins
         for L in used:
             h = base * 2.0 ** L
             # The level's bin range from its boxes' extremes (floor is monotonic): the
@@ -101,11 +106,14 @@ class CellIndex:
             bins = bins.astype(np.int64, copy=False)
             start = np.zeros(n_bins + 1, dtype=np.int64)
             np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
-            cl = np.empty(len(key), dtype=np.int32)
-            prio = np.empty(len(key), dtype=np.float32)
-            fill_bins(bins, cell, depth, start, cl, prio)
-            sort_bins(start, cl, prio)
-            del prio
+            if compiled:
+                cl = np.empty(len(key), dtype=np.int32)
+                prio = np.empty(len(key), dtype=np.float32)
+                fill_bins(bins, cell, depth, start, cl, prio)
+                sort_bins(start, cl, prio)
+                del prio
+            else:
+                cl = sorted_bins(bins, cell, depth)
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)

@@ -35,7 +35,9 @@ Spatial index
 See :mod:`hexmap.query.index` (the bins) and ``docs/locate.md`` (measurements).
 """
 
+import sys
 import threading
+import time
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -67,6 +69,25 @@ NEAR_LEAF_SIZE = 4
 #: Up to this many points a chunk is located serially in input order (no grouping, no
 #: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
 SERIAL_POINTS = 512
+
+#: ``engine="auto"`` (the default): a mesh of up to this many cells is indexed in numpy
+#: (:mod:`hexmap.query._numpy_build`), and chunks of up to :data:`SMALL_POINTS` points on it
+#: are located in numpy, so that a small job never imports numba (~0.3-0.5 s) nor loads its
+#: kernels (~0.5-1 s more per process; ``bench/bench_cold.py``).  Larger inputs, or the same
+#: mesh with more points, take the compiled kernels.
+SMALL_CELLS = 4096
+SMALL_POINTS = 4096
+
+#: ... until the numpy path has spent this many seconds in the process: then the kernels,
+#: whose import and load (~1-1.5 s) the time saved pays for (so many small calls cost at
+#: most ~2x what the better choice in hindsight would have).
+SMALL_SECONDS = 0.5
+_numpy_spent = [0.0]
+
+
+def _kernels_loaded():
+    """Whether this process has imported the location kernels (and so numba)."""
+    return "hexmap.query._kernels" in sys.modules
 
 #: Cells per block of the Locator's build (its temporaries, ~600 bytes a cell, stay in
 #: cache; one parallel region per block).
@@ -347,8 +368,14 @@ class Locator:
         size, checked for a positive Jacobian); :attr:`LocateResult.exact` tells which
         points got those cells.  True: refuse such a mesh (:class:`NotBirationalError`),
         so that every answer is round-off exact.
-    engine : {"numba", "numpy"}
-        ``"numpy"`` is the slower reference path (kept for benchmarks and checks).
+    engine : {"auto", "numba", "numpy"}
+        ``"numba"``: the compiled kernels.  ``"numpy"``: the reference path, in numpy
+        throughout (slower; kept for benchmarks and checks).  ``"auto"`` (default): numpy
+        for a mesh of up to :data:`SMALL_CELLS` cells and its chunks of up to
+        :data:`SMALL_POINTS` points, where importing and loading numba would cost more than
+        the work (until the process has loaded the kernels anyway, or spent
+        :data:`SMALL_SECONDS` in that numpy path); the kernels otherwise.  The engines give the same cells, and ``stu`` equal
+        to round-off.
     bin_scale : float
         Bin size over cell extent at each level.  1.0 (default): at most ~8 entries per
         cell (a box grid's cells fill their boxes, the worst case: 8 entries and one bin of
@@ -372,10 +399,11 @@ class Locator:
         Derived on first use (not kept by the build): :meth:`memory` says what is held.
     """
 
-    def __init__(self, mesh, weights=None, tol=TOL, engine="numba", bin_scale=1.0,
+    def __init__(self, mesh, weights=None, tol=TOL, engine="auto", bin_scale=1.0,
                  strict=False, _single_level=False, _compiled=None):
-        if engine not in ("numba", "numpy"):
-            raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
+        if engine not in ("auto", "numba", "numpy"):
+            raise InvalidArgumentError(
+                f"`engine` must be 'auto', 'numba' or 'numpy'; got {engine!r}.")
         _check_bin_scale(bin_scale)
         points, cells = _points_cells(mesh)
         n = len(cells)
@@ -383,6 +411,8 @@ class Locator:
         if weights_given:
             weights = check_weights(weights, n)
         self.tol, self.engine, self.strict = tol, engine, bool(strict)
+        # numpy build: the reference engine, or a mesh too small for numba to pay
+        self._numpy_build = engine == "numpy" or (engine == "auto" and n <= SMALL_CELLS)
         self.points, self.cells = points, cells
         self._cell_ids = getattr(mesh, "file_ids", None)
         self._compiled = _compiled
@@ -439,7 +469,7 @@ class Locator:
         box_hi += margin[:, None]
         self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
         self.index = CellIndex(box_lo, box_hi, self.rec, bin_scale=bin_scale,
-                               single_level=_single_level)
+                               single_level=_single_level, compiled=not self._numpy_build)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.deep = float(np.sqrt(3.0) * margin.max() * (1 + 1e-6))
@@ -461,10 +491,15 @@ class Locator:
         ``box`` and ``growth`` filled (:func:`hexmap.query._kernels.cell_records`; ``d`` by
         numpy when the mesh is below ``COMPILED_MIN_CELLS`` cells, as
         ``corner_determinants`` chooses for the whole mesh)."""
-        from ._kernels import cell_records
         cells = self.cells[sl]
         m = len(cells)
         compiled_d = self._d_compiled()
+        if self._numpy_build:
+            from . import _numpy_build
+            status = _numpy_build.cell_records(self.points, cells, self.tol, self.rec[sl],
+                                               box, growth)
+            return status, corner_determinants(self.points[cells], compiled=compiled_d)
+        from ._kernels import cell_records
         status = np.empty(m, dtype=np.int8)
         d = np.empty((m if compiled_d else 0, 8))
         t = self.tol
@@ -619,10 +654,21 @@ class Locator:
                               np.empty((k, 3)), np.empty(k, dtype=np.int64))
         return w[0][:k], w[1][:k], w[2][:k], w[3][:k]
 
+    def _numpy_for(self, k):
+        """Whether ``k`` points are located (inside and nearest) in numpy, not by kernels:
+        the numpy engine, or ``"auto"`` on a small mesh while this process has not loaded
+        the kernels (once it has, they are faster at any size)."""
+        if self.engine != "auto":
+            return self.engine == "numpy"
+        return (self._numpy_build and k <= SMALL_POINTS and _numpy_spent[0] < SMALL_SECONDS
+                and not _kernels_loaded())
+
     def _inside(self, pts, cell, stu):
         """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)`` in input order."""
-        if self.engine == "numpy":
+        if self._numpy_for(len(pts)):
+            t = time.perf_counter()
             cell[:], stu[:] = self._inside_numpy(pts)
+            _numpy_spent[0] += time.perf_counter() - t
             return
         from ._kernels import scatter_results
         order, _, cell_s, stu_s = self._sorted_inside(pts)
@@ -639,8 +685,10 @@ class Locator:
         finite = np.isfinite(pts).all(axis=1)
         safe = np.where(finite[:, None], pts, ix.grid_origin)
         for L in range(len(ix.bin_size)):
-            b = np.floor((safe - ix.grid_origin) / ix.bin_size[L]).astype(np.int64) - ix.lo[L]
-            ok = finite & (b >= 0).all(axis=1) & (b < ix.dims[L]).all(axis=1)
+            # bounds in floats first: a far point's bin does not fit an int64
+            bf = np.floor((safe - ix.grid_origin) / ix.bin_size[L]) - ix.lo[L]
+            ok = finite & (bf >= 0).all(axis=1) & (bf < ix.dims[L]).all(axis=1)
+            b = np.where(ok[:, None], bf, 0).astype(np.int64)
             key = b[:, 0] + ix.dims[L, 0] * (b[:, 1] + ix.dims[L, 1] * b[:, 2])
             if ix.hashed[L]:
                 kk = ix.keys[ix.key_off[L]:ix.key_off[L + 1]]
@@ -654,7 +702,7 @@ class Locator:
             pp = np.repeat(p, cnt)
             e = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
             c = ix.cells[e].astype(np.int64)
-            _, S = self.maps.face_values(pts[pp], c)
+            S = self._face_distances(pts[pp], c)
             hit = (S >= -self.eps[c, None]).all(axis=1)
             np.minimum.at(best, pp[hit], c[hit])
         cell = np.where(best == np.iinfo(np.int64).max, -1, best)
@@ -662,6 +710,20 @@ class Locator:
         f = cell >= 0
         stu[f] = self._closed_form(pts[f], cell[f])
         return cell, stu
+
+    def _face_distances(self, pts, c):
+        """``(m, 6)``: the face distances of ``pts (m, 3)`` in cells ``c (m,)``, as the kernel
+        tests them (:meth:`BirationalMaps.face_values`; the numpy engine asks the whole
+        mesh's maps, ``"auto"`` the rows of :attr:`rec` and the maps of the other cells)."""
+        if self.engine == "numpy":
+            return self.maps.face_values(pts, c)[1]
+        rec = np.take(self.rec, c, axis=0)       # rows at a time (fancy indexing: per entry)
+        dist = _plane_values(rec, pts)
+        special = np.flatnonzero(rec[:, 31] >= 0)
+        if special.size:
+            rows = np.searchsorted(self._others, c[special])
+            dist[special] = self._sub.face_values(pts[special], rows)[1]
+        return dist
 
     def _closed_form(self, pts, c):
         """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form
@@ -680,11 +742,9 @@ class Locator:
         return out
 
     def _closed_form_rows(self, pts, c):
-        rec = self.rec[c]
-        x = pts - rec[:, 0:3]
-        pl = np.ascontiguousarray(rec[:, 4:28]).reshape(-1, 6, 4)
-        raw = pl[:, :, 0] + np.einsum("kfi,ki->kf", pl[:, :, 1:], x)
-        abg = np.ascontiguousarray(rec[:, 28:31])
+        rec = np.take(self.rec, c, axis=0)
+        raw = _plane_values(rec, pts)
+        abg = rec[:, 28:31]
         with np.errstate(invalid="ignore", divide="ignore"):
             out = raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
         special = np.flatnonzero(rec[:, 31] >= 0)
@@ -862,7 +922,7 @@ class Locator:
         """Locate ``points`` chunk by chunk, for consumers that can use any row order.
 
         Yields one :class:`LocatedChunk` per chunk of ``chunk_size`` points.  With
-        ``outside="none"`` and the numba engine its rows come in the locator's spatial order
+        ``outside="none"`` and the kernels its rows come in the locator's spatial order
         (row ``q`` is point ``chunk.start + chunk.order[q]``), which is what makes gathering
         per-cell data afterwards fast; otherwise ``order`` is None and rows are in input
         order.  The arguments mean what they mean in :meth:`locate`.  The locator is locked
@@ -871,11 +931,11 @@ class Locator:
         """
         coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
         pts_all = check_points(points)
-        grouped = outside == "none" and self.engine == "numba"
+        grouped = outside == "none"
         with self._lock:
             for a in range(0, len(pts_all), chunk_size):
                 sl = slice(a, min(a + chunk_size, len(pts_all)))
-                if grouped:
+                if grouped and not self._numpy_for(sl.stop - sl.start):
                     order, spts, cid, stu = self._sorted_inside(pts_all[sl])
                     inside = cid >= 0
                     converged = inside
@@ -950,6 +1010,16 @@ class Locator:
                          self.corners, self.origin, self.size, int(max_iter),
                          NEWTON_STEP_TOL, out, it, conv)
         return out, it, conv
+
+
+def _plane_values(rec, pts):
+    """``(m, 6)``: the six face-plane values of ``pts (m, 3)`` in the cells of the rows
+    ``rec (m, 32)``, each ``a0 + a1 x + a2 y + a3 z`` in the frame of corner 0, summed in the
+    kernel's order (``_kernels._plane_test``), so a Theorem 2 cell's ``stu`` comes out with
+    the kernel's bits."""
+    x = pts - rec[:, 0:3]
+    return (rec[:, 4:28:4] + rec[:, 5:28:4] * x[:, 0:1] + rec[:, 6:28:4] * x[:, 1:2]
+            + rec[:, 7:28:4] * x[:, 2:3])
 
 
 #: Points per block of :meth:`Locator._closed_form` (its temporaries: ~570 B a point).
