@@ -396,3 +396,34 @@ def test_nearest_equals_brute_force(name, mesh):
     r = loc.locate(huge, outside="nearest")
     assert (r.cell_ids >= 0).all() and np.isfinite(r.stu).all()
     assert np.isfinite(r.distance[:2]).all()
+
+
+def test_small_job_never_imports_numba():
+    # Issue 13's warm first call: Locator + locate of a small mesh in a new process takes
+    # the numpy path (engine="auto"), so numba's import and cache load (1-1.5 s) are not
+    # paid; the answer is the kernels' (checked here, in a process that has them).
+    import subprocess
+    import sys
+    script = ("import sys, numpy as np, hexmap\n"
+              "from hexmap.meshing.samples import projective_grid\n"
+              "mesh, _ = projective_grid((10, 10, 10))\n"
+              "lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)\n"
+              "pts = np.random.default_rng(0).uniform(lo, hi, (200, 3))\n"
+              "res = hexmap.Locator(mesh).locate(pts)\n"
+              "np.save(sys.argv[1], np.column_stack([res.cell_ids, res.stu]))\n"
+              "print(sorted(m for m in ('numba', 'scipy', 'vtk', 'pyvista') if m in sys.modules))\n")
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        out = f"{tmp}/r.npy"
+        run = subprocess.run([sys.executable, "-c", script, out], capture_output=True,
+                             text=True, timeout=300)
+        assert run.returncode == 0, run.stderr[-2000:]
+        assert run.stdout.split() == ["[]"]
+        got = np.load(out)
+    mesh, _ = projective_grid((10, 10, 10))
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = np.random.default_rng(0).uniform(lo, hi, (200, 3))
+    want = Locator(mesh).locate(pts)                 # this process: the kernels, same index
+    assert (want.cell_ids >= 0).sum() > 40 and (want.cell_ids < 0).sum() > 40
+    np.testing.assert_array_equal(got[:, 0], want.cell_ids)
+    np.testing.assert_allclose(got[:, 1:], want.stu, rtol=0, atol=1e-13, equal_nan=True)
