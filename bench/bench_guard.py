@@ -49,7 +49,7 @@ def main():
         for mode, ts in times.items():
             print(f"{setting:>8} {mode:>10}: best {min(ts):.3f} s, median "
                   f"{statistics.median(ts):.3f} s")
-        for base in ("in-process", "raw"):
+        for base in ("forked", "in-process", "raw"):
             if base not in times:
                 continue
             ratio = statistics.median(times["isolated"]) / statistics.median(times[base])
@@ -69,31 +69,62 @@ def _raw(path):
 
 
 def _cpu():
-    """CPU seconds of this process and its reaped children (the isolated readers)."""
+    """CPU seconds of this process, its reaped children (readers it forked) and the reader
+    process with the children it reaped (the readers it forked for this process)."""
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
         resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    total = own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    from hexmap.io import _zygote
+    server = _zygote._CLIENT
+    if server is not None:
+        try:
+            with open(f"/proc/{server.proc.pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            total += sum(int(f) for f in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+        except OSError:
+            pass
+    return total
+
+
+#: Seconds after each warm read before its CPU time is taken: a reader child that sent its
+#: arrays may still be exiting, and its time counts once it is reaped.
+_SETTLE = 0.3
 
 
 def _warm(path, repeat):
     import hexmap
-    times = {"isolated": [], "in-process": [], "raw": []}
+    modes = [("isolated", "1"), ("forked", "fork"), ("in-process", "0"), ("raw", None)]
+    times = {mode: [] for mode, _ in modes}
     cpu = {mode: [] for mode in times}
     hexmap.read(path)                                   # warm caches and imports
+    hexmap.read(path)                                   # starts the reader process
     _raw(path)
-    modes = [("isolated", "1"), ("in-process", "0"), ("raw", None)]
+    _wait_for_reader(path)
     for r in range(repeat):
         # each mode in each position in turn: a read after another one finds the heap that
         # one freed, which moves the times by tens of percent
-        for mode, flag in modes[r % 3:] + modes[:r % 3]:
+        for mode, flag in modes[r % 4:] + modes[:r % 4]:
             if flag is not None:
                 os.environ["HEXMAP_ISOLATE"] = flag
             c, t = _cpu(), time.perf_counter()
             _raw(path) if flag is None else hexmap.read(path)
             times[mode].append(time.perf_counter() - t)
+            time.sleep(_SETTLE)
             cpu[mode].append(_cpu() - c)
     os.environ.pop("HEXMAP_ISOLATE")
     return times, cpu
+
+
+def _wait_for_reader(path):
+    """Read until the reader process is up (the warm setting is the reads after it)."""
+    import hexmap
+    from hexmap.io import _zygote
+    for _ in range(100):
+        if _zygote._CLIENT is not None and _zygote._CLIENT.ready:
+            return
+        time.sleep(0.1)
+        hexmap.read(path)
+    print("warning: the reader process did not start; 'isolated' forks each read")
 
 
 # imports before the clock (also hexmap's own modules: with PYTHONDONTWRITEBYTECODE set, as

@@ -126,8 +126,10 @@ def main(argv=None):
             previous = signal.signal(signal.SIGTERM, _on_sigterm)
         except ValueError:              # not the main thread: leave SIGTERM alone
             previous = None
+    from hexmap.io._zygote import held
     try:
-        return _run(args)
+        with held():                    # one read per file: no reader process to start
+            return _run(args)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -36,6 +36,8 @@ import time
 
 from hexmap.errors import HexmapError, MeshFormatError
 
+from . import _zygote
+
 #: Deepest XML element nesting accepted (VTK files use 5; XDMF about 8).
 MAX_XML_DEPTH = 64
 #: zlib cannot compress by more than about 1032:1; with slack for headers and base64.
@@ -239,7 +241,14 @@ class Pending:
         if not enabled():
             return
         self._out, self._err = _scratch_file("out"), _scratch_file("err")
-        self._sock = child_sock = None
+        self._sock = child_sock = self._pidfd = None
+        if own_files() and _zygote.served(fn):
+            client = _zygote.client()
+            started = client and client.submit(fn, args, self._out, self._err)
+            if started:
+                self._sock, self._pid, self._pidfd = started
+                self._limit, self._t0 = read_timeout(path), time.monotonic()
+                return
         try:
             if own_files():
                 import socket
@@ -267,6 +276,8 @@ class Pending:
         self._call = None
         if self._pid is None:
             return fn(*args)
+        if self._pidfd is not None:
+            return self._served_result()
         path, pid = self.path, self._pid
         try:
             limit = self._limit
@@ -278,11 +289,7 @@ class Pending:
                 raise
             if status is None:
                 self._kill()
-                raise MeshFormatError(
-                    f"{path}: the file reader did not finish within {limit:g} s "
-                    f"({_size(path)}; it was stopped); the file is hostile or corrupt — or, if "
-                    "it is valid and huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no "
-                    "limit).")
+                raise _timeout(path, limit)
             self._pid = None
             if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
                 raise _death(path, self.action, status, self._err)
@@ -293,6 +300,60 @@ class Pending:
                                       f"({exc}); the file is corrupt.") from None
         finally:
             self._close()
+        return self._value(ok, value)
+
+    def _served_result(self):
+        """:meth:`result` of a read forked by the reader process (:mod:`._zygote`): done
+        when the child's ``F`` message arrives (its reply is complete: no wait for its exit),
+        failed on the server's ``S`` (the child's wait status) or on end of file (the
+        server died with the child)."""
+        import socket
+        path, sock = self.path, self._sock
+        try:
+            while True:
+                left = None if self._limit is None else \
+                    max(self._limit - (time.monotonic() - self._t0), 0.0)
+                try:
+                    msg, fds, _, _ = _recv(sock, left)
+                except BaseException:
+                    self._kill()
+                    raise
+                if msg is None:
+                    self._kill()
+                    raise _timeout(path, self._limit)
+                if msg == b"F":
+                    self._pid = None
+                    self._received = fds
+                    try:
+                        ok, value = _read_frames(self._out, fds)
+                    except (EOFError, pickle.UnpicklingError, struct.error, ValueError,
+                            OSError) as exc:
+                        raise MeshFormatError(f"{path}: the isolated reader returned no result "
+                                              f"({exc}); the file is corrupt.") from None
+                    break
+                for fd in fds:
+                    os.close(fd)
+                if msg[:1] == b"S" and len(msg) == 9:
+                    self._pid = None
+                    status = struct.unpack("<q", msg[1:])[0]
+                    if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
+                        raise _death(path, self.action, status, self._err)
+                    raise MeshFormatError(f"{path}: the isolated reader returned no result; "
+                                          "the file is corrupt.")
+                if not msg:                        # the server died, and then the child
+                    self._pid = None
+                    raise MeshFormatError(f"{path}: the isolated reader was stopped from "
+                                          f"outside while trying to {self.action} it; read "
+                                          "it again.")
+        except socket.error as exc:
+            raise MeshFormatError(f"{path}: the isolated reader returned no result ({exc}); "
+                                  "read it again.") from None
+        finally:
+            self._close()
+        return self._value(ok, value)
+
+    def _value(self, ok, value):
+        path = self.path
         if ok:
             return value
         if isinstance(value, MemoryError):
@@ -310,6 +371,9 @@ class Pending:
         self._close()
 
     def _kill(self):
+        if self._pid is not None and getattr(self, "_pidfd", None) is not None:
+            _zygote.kill(self._pidfd)              # the server reaps it
+            self._pid = None
         if self._pid is not None:
             try:
                 os.kill(self._pid, signal.SIGKILL)
@@ -341,6 +405,9 @@ class Pending:
         for fd in getattr(self, "_received", ()):
             os.close(fd)                        # their mappings keep what they need
         self._received = ()
+        if getattr(self, "_pidfd", None) is not None:
+            os.close(self._pidfd)
+            self._pidfd = None
         sock = getattr(self, "_sock", None)
         if sock is not None:
             sock.close()
@@ -351,6 +418,24 @@ class Pending:
             self.cancel()
         except Exception:       # noqa: BLE001 - at interpreter exit os may be half gone
             pass
+
+
+def _recv(sock, timeout):
+    """One message on the reply socket and its descriptors; ``(None, [], 0, None)`` after
+    ``timeout`` seconds (None: wait)."""
+    import select
+    import socket
+    if timeout is not None and not select.select([sock], [], [], timeout)[0]:
+        return None, [], 0, None
+    return socket.recv_fds(sock, 64, _MAX_OWN_FILES)
+
+
+def _timeout(path, limit):
+    return MeshFormatError(
+        f"{path}: the file reader did not finish within {limit:g} s "
+        f"({_size(path)}; it was stopped); the file is hostile or corrupt — or, if "
+        "it is valid and huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no "
+        "limit).")
 
 
 def read_timeout(path):
