@@ -132,8 +132,11 @@ VTK_BEZIER_HEXAHEDRON = 79
 
 def has_bezier(parts):
     """Whether the arrays :func:`_read_parts` sent back hold rational Bézier hexahedra."""
-    return parts["kind"] == "vtkUnstructuredGrid" and \
-        bool((np.asarray(parts["types"]) == VTK_BEZIER_HEXAHEDRON).any())
+    if parts["kind"] != "vtkUnstructuredGrid":
+        return False
+    if parts.get("types") is None and parts.get("uniform"):
+        return parts["uniform"][0] == VTK_BEZIER_HEXAHEDRON
+    return bool((np.asarray(parts["types"]) == VTK_BEZIER_HEXAHEDRON).any())
 
 
 def read_mesh(path, keep_other=True):
@@ -143,19 +146,21 @@ def read_mesh(path, keep_other=True):
     with rational Bézier hexahedra comes back as its VTK dataset, for
     :func:`hexmap.io.bezier.grid_to_bezier` (which imports this module, not the reverse)."""
     from ._guard import shared_reply
-    parts = _guarded_parts(path)
+    parts = _guarded_parts(path, compact=True)
     if has_bezier(parts):
-        return _from_parts(parts)               # the caller reads it as Bézier cells
+        return _from_parts(expand_uniform(parts))   # the caller reads it as Bézier cells
     if parts["kind"] in ("vtkUnstructuredGrid", "vtkStructuredGrid"):
         return _parts_to_mesh(parts, str(path), keep_other,
                               views=shared_reply())
     return dataset_to_mesh(_from_parts(parts), source=str(path), keep_other=keep_other)
 
 
-def _guarded_parts(path):
+def _guarded_parts(path, compact=False):
     """:func:`_read_parts` of ``path`` after the pre-checks, in the isolated child (or what
-    :func:`prefetch` started for it)."""
-    return _take(path) or _start_parts(path).result()
+    :func:`prefetch` started for it); ``compact``: the cell types and offsets of a grid of
+    one cell type and size left out (:func:`expand_uniform`)."""
+    parts = _take(path) or _start_parts(path).result()
+    return parts if compact else expand_uniform(parts)
 
 
 def _start_parts(path, any_format=False):
@@ -327,7 +332,7 @@ def read_parts(path):
     views of the isolated child's reply: copy what is kept."""
     if path.suffix.lower() in _READERS:
         return _guarded_parts(path)
-    return _take(path) or _start_parts(path, any_format=True).result()
+    return expand_uniform(_take(path) or _start_parts(path, any_format=True).result())
 
 
 def _read_with_pyvista(path):
@@ -361,8 +366,10 @@ def _read_parts(path, any_format=False, narrow=False):
                            else np.zeros((0, 3), np.float64))
     if kind == "vtkUnstructuredGrid":
         cells = ds.GetCells()
-        parts["types"] = _np(ds.GetCellTypesArray()) if ds.GetNumberOfCells() else \
-            np.zeros(0, np.uint8)
+        parts["uniform"] = _uniform(ds, cells)
+        # one cell type: no per-cell types (VTK >= 9.6 would build the array only for us)
+        parts["types"] = None if parts["uniform"] else _np(ds.GetCellTypesArray()) \
+            if ds.GetNumberOfCells() else np.zeros(0, np.uint8)
         parts["offsets"] = _np(cells.GetOffsetsArray())
         parts["connectivity"] = _np(cells.GetConnectivityArray())
         if narrow:
@@ -390,6 +397,32 @@ def _read_parts(path, any_format=False, narrow=False):
         e = parts["extent"]
         parts["dimensions"] = tuple(max(e[2 * i + 1] - e[2 * i] + 1, 0) for i in range(3))
     _check_declared(path, parts)
+    if parts.get("uniform"):
+        parts["offsets"] = None                    # rebuilt by expand_uniform if needed
+    return parts
+
+
+def _uniform(ds, cells):
+    """``(type, size, n)`` when all ``n`` cells of the grid ``ds`` have one type and one
+    number of points (VTK's own loops say so), else None: its type and offset arrays are then
+    not sent back from the isolated child (9 MB of 98 for 1e6 hexahedra) nor taken apart."""
+    n = ds.GetNumberOfCells()
+    if not n or not hasattr(cells, "IsHomogeneous"):
+        return None
+    size = cells.IsHomogeneous()
+    distinct = ds.GetDistinctCellTypesArray()
+    if size <= 0 or distinct is None or distinct.GetNumberOfTuples() != 1:
+        return None
+    return int(distinct.GetValue(0)), int(size), int(n)
+
+
+def expand_uniform(parts):
+    """``parts`` with the ``types`` and ``offsets`` arrays that :func:`_read_parts` left out
+    of a grid of one cell type and size (:func:`_uniform`) rebuilt (in place)."""
+    if parts.get("uniform") and parts.get("types") is None:
+        t, size, n = parts["uniform"]
+        parts["types"] = np.full(n, t, dtype=np.uint8)
+        parts["offsets"] = np.arange(0, size * n + 1, size, dtype=np.int64)
     return parts
 
 
@@ -425,10 +458,12 @@ def _check_declared(path, parts):
                                   f"{parts['spacing']} or direction is not finite and "
                                   "positive; the file is corrupt.")
     if "offsets" in parts:
-        off, conn, types = parts["offsets"], parts["connectivity"], parts["types"]
-        n_cells = len(types)
+        off, conn = parts["offsets"], parts["connectivity"]
+        n_cells = _cell_count(parts)
+        # one cell size (VTK checked every cell: _uniform) means increasing offsets
         if n_cells and (off is None or len(off) != n_cells + 1 or off[0] != 0
-                        or np.any(np.diff(off) < 0) or off[-1] != len(conn)):
+                        or off[-1] != len(conn)
+                        or not parts.get("uniform") and np.any(np.diff(off) < 0)):
             raise MeshFormatError(f"{path}: the cell offsets do not match the {n_cells} "
                                   "cells and their connectivity; the file is corrupt.")
     if n_pts is not None:
@@ -442,6 +477,8 @@ def _check_declared(path, parts):
 
 
 def _cell_count(parts):
+    if parts.get("uniform"):
+        return parts["uniform"][2]
     if "types" in parts:
         return len(parts["types"])
     if "dimensions" in parts:
@@ -726,12 +763,12 @@ def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
     """The Mesh of an unstructured grid's cells ``blocks`` (:func:`_blocks`) of ``types``;
     ``shape`` the grid shape hexmap recorded in the file, kept when the cells match it."""
     hex_ids, cells, other, other_ids = blocks
-    if hex_ids.size == 0:
+    if hex_ids.size == 0:                       # (``types`` is None only when all are hexahedra)
         where = f"{source}: " if source else ""
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
-    if hex_ids.size < len(types):
+    if types is not None and hex_ids.size < len(types):
         cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
     mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                 source=source, file_ids=hex_ids, other_file_ids=other_ids)
@@ -758,10 +795,20 @@ def _parts_to_mesh(parts, source, keep_other, views=True):
     point_data, cell_data = arrays(parts["point_data"]), arrays(parts["cell_data"])
     if parts["kind"] == "vtkStructuredGrid":
         return _grid_mesh(points, parts["dimensions"], point_data, cell_data, source)
+    shape = next((arr for name, arr, _ in parts["field_data"] if name == SHAPE_FIELD), None)
+    uniform = parts.get("uniform")
+    if uniform and uniform[:2] in ((12, 8), (11, 8)) and parts.get("types") is None:
+        # hexahedra (or voxels) only: the connectivity is the (n, 8) table, as in _blocks
+        cells = np.asarray(parts["connectivity"]).astype(np.int64, copy=views).reshape(-1, 8)
+        if uniform[0] == 11:
+            cells = cells[:, VOXEL_TO_HEX]
+        n = uniform[2]
+        blocks = np.arange(n), cells, [], []
+        return _cells_mesh(points, None, blocks, point_data, cell_data, shape, source)
+    expand_uniform(parts)
     types = np.asarray(parts["types"]).astype(np.int64)
     blocks = _blocks(types, parts["offsets"], parts["connectivity"], len(points), where,
                      keep_other, owned=not views)
-    shape = next((arr for name, arr, _ in parts["field_data"] if name == SHAPE_FIELD), None)
     return _cells_mesh(points, types, blocks, point_data, cell_data, shape, source)
 
 
