@@ -18,8 +18,12 @@ A child that runs longer than :func:`read_timeout` (5 minutes plus a second per 
 file, or ``HEXMAP_READ_TIMEOUT``) is killed and that is the error.
 
 The child is forked (no re-import), so the cost is one copy of the arrays read; measured
-in ``bench/bench_guard.py``.  ``HEXMAP_ISOLATE=0`` reads in-process (for benchmarks and
-debugging only: a hostile file can then crash the process).
+in ``bench/bench_guard.py``.  A process's first read forks the caller itself; later VTK
+reads (:data:`hexmap.io._zygote.SERVED`) are forked from a small reader process started
+after that first read (:mod:`hexmap.io._zygote`: the same fresh child per read, without the
+cost of forking a big caller); the CLI, which reads each file once, never starts one.
+``HEXMAP_ISOLATE=fork`` forks the caller for every read; ``HEXMAP_ISOLATE=0`` reads
+in-process (for benchmarks and debugging only: a hostile file can then crash the process).
 """
 
 import contextlib
@@ -56,8 +60,8 @@ _ALIGN = 64
 
 
 def enabled():
-    """Whether :func:`isolated` forks (``HEXMAP_ISOLATE`` is not ``0`` and the platform
-    has ``fork``)."""
+    """Whether :func:`isolated` reads in a child (``HEXMAP_ISOLATE`` is not ``0`` and the
+    platform has ``fork``)."""
     return os.environ.get("HEXMAP_ISOLATE", "1") != "0" and hasattr(os, "fork")
 
 
