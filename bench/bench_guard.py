@@ -5,13 +5,17 @@ warm, against ``raw``: VTK's XML reader and ``from_pyvista`` with no protection 
 
     python bench/bench_guard.py [--cells 1000000] [--repeat 5]
 
-Two settings, the runs of the two modes alternating so that machine load hits both alike:
-``warm`` reads repeatedly in this process (the library case), ``fresh`` reads once per new
-interpreter as the CLI does (imports not timed), raw included; ``cli`` runs ``hexmap locate``
-as a whole process (imports, read, index, 1000 points), where the isolated read overlaps
-the loading of numba's kernels.  Prints each mode's best and median time
-and the ratio of medians; ``warm cpu`` is the CPU time of this process and the reader
-child together, which other load on the machine disturbs less than the wall time.
+Settings, the runs of the modes alternating so that machine load hits them alike:
+``warm`` reads repeatedly in this process (the library case): ``isolated`` is the default,
+each read forked from the reader process (``hexmap.io._zygote``, up before the timed reads),
+``forked`` each read forked from this process (``HEXMAP_ISOLATE=fork``, as a process's first
+read is); ``fresh`` reads once per new interpreter as the CLI does (imports not timed), raw
+included; ``cli`` runs ``hexmap locate`` as a whole process (imports, read, index, 1000
+points), where the isolated read overlaps the loading of numba's kernels.  Prints each
+mode's best and median time and the ratios of medians; ``warm cpu`` is the CPU time of this
+process, the readers it forked, and the reader process with the readers it forked (taken
+0.3 s after each read, once they have exited), which other load on the machine disturbs
+less than the wall time.
 """
 
 import argparse

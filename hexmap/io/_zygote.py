@@ -171,8 +171,13 @@ _STARTED = []
 
 
 def _possible():
+    """Linux's memfd, descriptor passing and pidfds, and an interpreter to start: inside
+    ParaView (``sys.executable`` is ``paraview`` or ``pvpython``) or an embedded Python,
+    every read forks the caller."""
+    import re
     return (hasattr(os, "memfd_create") and hasattr(socket, "send_fds")
-            and hasattr(os, "pidfd_open") and hasattr(socket, "SOCK_SEQPACKET"))
+            and hasattr(os, "pidfd_open") and hasattr(socket, "SOCK_SEQPACKET")
+            and bool(re.fullmatch(r"python[\d.]*", os.path.basename(sys.executable or ""))))
 
 
 def _forget(c):
