@@ -248,7 +248,7 @@ class Pending:
         self._sock = child_sock = self._pidfd = None
         if own_files() and _zygote.served(fn):
             client = _zygote.client()
-            started = client and client.submit(fn, args, self._out, self._err)
+            started = client and client.submit(_child, fn, args, self._out, self._err)
             if started:
                 self._sock, self._pid, self._pidfd = started
                 self._limit, self._t0 = read_timeout(path), time.monotonic()

@@ -9,12 +9,13 @@ reads are forked from it instead: the same fresh child per read, under the same 
 sending its arrays straight to the caller (:func:`hexmap.io._guard._child`), so a hostile
 file still meets a process of its own and nothing it does outlives its read.
 
-Protocol, on a ``SOCK_SEQPACKET`` pair per read (the caller's end ``P``, the child's ``C``):
-the caller sends ``(fn, args, cwd, environ)`` pickled with the descriptors ``C``, the reply
-file and the stderr file on the control socket; the server forks the child, which runs in
-``cwd`` with ``environ``, and answers ``b"P"`` + pid with a pidfd on ``C``; the child sends
-``b"F"`` with its array files when its reply is complete (:func:`~hexmap.io._guard._write_frames`);
-when the child has exited the server sends ``b"S"`` + its wait status and closes ``C``.
+Protocol, on a ``SOCK_SEQPACKET`` pair per read (the caller's end ``P``, the child's
+``C``): the caller sends ``(run, fn, args, cwd, environ)`` pickled, with the descriptors
+``C``, the reply file and the stderr file, on the control socket; the server forks the
+child, answers ``b"P"`` + pid with a pidfd on ``C``, and the child runs ``run`` (the
+caller's :func:`~hexmap.io._guard._child`) in ``cwd`` with ``environ``: it sends ``b"F"``
+with its array files when its reply is complete (:func:`~hexmap.io._guard._write_frames`).
+When the child has exited the server sends ``b"S"`` + its wait status and closes ``C``.
 ``b"E"``: the request could not be unpickled here (the caller forks itself instead).
 
 The server exits when the control socket closes (its caller exited or died, however), and
@@ -83,10 +84,11 @@ class Client:
                 return "dead"
         return "ready"
 
-    def submit(self, fn, args, out_fd, err_fd):
-        """Start ``fn(*args)`` in a child of the server: ``(socket P, pid, pidfd)``, or
-        None when this server cannot take it (the caller forks instead)."""
-        request = pickle.dumps((fn, args, os.getcwd(), dict(os.environ)))
+    def submit(self, run, fn, args, out_fd, err_fd):
+        """Start ``run(fn, args, out_fd, err_fd, C)`` (:func:`hexmap.io._guard._child`) in a
+        child of the server: ``(socket P, pid, pidfd)``, or None when this server cannot
+        take it (the caller forks instead)."""
+        request = pickle.dumps((run, fn, args, os.getcwd(), dict(os.environ)))
         if len(request) > _MAX_REQUEST:
             return None
         mine, childs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
@@ -250,7 +252,6 @@ def serve(fd):
     try:
         for name in _PRELOAD:
             importlib.import_module(name)
-        from hexmap.io._guard import _child
         ctl.send(b"R")
     except BaseException:                          # noqa: BLE001 - unready: the caller sees EOF
         os._exit(1)
@@ -262,7 +263,7 @@ def serve(fd):
             continue
         for fd in ready:
             if fd is ctl:
-                if not _take(ctl, children, _child):
+                if not _take(ctl, children):
                     for pidfd, (pid, c) in children.items():
                         kill(pidfd)
                     os._exit(0)
@@ -277,7 +278,7 @@ def serve(fd):
                 os.close(fd)
 
 
-def _take(ctl, children, run):
+def _take(ctl, children):
     """One request from ``ctl``: fork its child (False: the caller has gone)."""
     try:
         msg, fds, _, _ = socket.recv_fds(ctl, _MAX_REQUEST, 3)
@@ -291,7 +292,7 @@ def _take(ctl, children, run):
         return True
     c = socket.socket(fileno=fds[0])
     try:
-        fn, args, cwd, environ = pickle.loads(msg)
+        run, fn, args, cwd, environ = pickle.loads(msg)
     except Exception:                              # noqa: BLE001 - not importable here
         c.send(b"E", socket.MSG_NOSIGNAL)
         c.close()
