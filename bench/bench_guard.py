@@ -5,13 +5,17 @@ warm, against ``raw``: VTK's XML reader and ``from_pyvista`` with no protection 
 
     python bench/bench_guard.py [--cells 1000000] [--repeat 5]
 
-Two settings, the runs of the two modes alternating so that machine load hits both alike:
-``warm`` reads repeatedly in this process (the library case), ``fresh`` reads once per new
-interpreter as the CLI does (imports not timed), raw included; ``cli`` runs ``hexmap locate``
-as a whole process (imports, read, index, 1000 points), where the isolated read overlaps
-the loading of numba's kernels.  Prints each mode's best and median time
-and the ratio of medians; ``warm cpu`` is the CPU time of this process and the reader
-child together, which other load on the machine disturbs less than the wall time.
+Settings, the runs of the modes alternating so that machine load hits them alike:
+``warm`` reads repeatedly in this process (the library case): ``isolated`` is the default,
+each read forked from the reader process (``hexmap.io._zygote``, up before the timed reads),
+``forked`` each read forked from this process (``HEXMAP_ISOLATE=fork``, as a process's first
+read is); ``fresh`` reads once per new interpreter as the CLI does (imports not timed), raw
+included; ``cli`` runs ``hexmap locate`` as a whole process (imports, read, index, 1000
+points), where the isolated read overlaps the loading of numba's kernels.  Prints each
+mode's best and median time and the ratios of medians; ``warm cpu`` is the CPU time of this
+process, the readers it forked, and the reader process with the readers it forked (taken
+0.3 s after each read, once they have exited), which other load on the machine disturbs
+less than the wall time.
 """
 
 import argparse
@@ -49,7 +53,7 @@ def main():
         for mode, ts in times.items():
             print(f"{setting:>8} {mode:>10}: best {min(ts):.3f} s, median "
                   f"{statistics.median(ts):.3f} s")
-        for base in ("in-process", "raw"):
+        for base in ("forked", "in-process", "raw"):
             if base not in times:
                 continue
             ratio = statistics.median(times["isolated"]) / statistics.median(times[base])
@@ -69,31 +73,62 @@ def _raw(path):
 
 
 def _cpu():
-    """CPU seconds of this process and its reaped children (the isolated readers)."""
+    """CPU seconds of this process, its reaped children (readers it forked) and the reader
+    process with the children it reaped (the readers it forked for this process)."""
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
         resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    total = own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+    from hexmap.io import _zygote
+    server = _zygote._CLIENT
+    if server is not None:
+        try:
+            with open(f"/proc/{server.proc.pid}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            total += sum(int(f) for f in fields[11:15]) / os.sysconf("SC_CLK_TCK")
+        except OSError:
+            pass
+    return total
+
+
+#: Seconds after each warm read before its CPU time is taken: a reader child that sent its
+#: arrays may still be exiting, and its time counts once it is reaped.
+_SETTLE = 0.3
 
 
 def _warm(path, repeat):
     import hexmap
-    times = {"isolated": [], "in-process": [], "raw": []}
+    modes = [("isolated", "1"), ("forked", "fork"), ("in-process", "0"), ("raw", None)]
+    times = {mode: [] for mode, _ in modes}
     cpu = {mode: [] for mode in times}
     hexmap.read(path)                                   # warm caches and imports
+    hexmap.read(path)                                   # starts the reader process
     _raw(path)
-    modes = [("isolated", "1"), ("in-process", "0"), ("raw", None)]
+    _wait_for_reader(path)
     for r in range(repeat):
         # each mode in each position in turn: a read after another one finds the heap that
         # one freed, which moves the times by tens of percent
-        for mode, flag in modes[r % 3:] + modes[:r % 3]:
+        for mode, flag in modes[r % 4:] + modes[:r % 4]:
             if flag is not None:
                 os.environ["HEXMAP_ISOLATE"] = flag
             c, t = _cpu(), time.perf_counter()
             _raw(path) if flag is None else hexmap.read(path)
             times[mode].append(time.perf_counter() - t)
+            time.sleep(_SETTLE)
             cpu[mode].append(_cpu() - c)
     os.environ.pop("HEXMAP_ISOLATE")
     return times, cpu
+
+
+def _wait_for_reader(path):
+    """Read until the reader process is up (the warm setting is the reads after it)."""
+    import hexmap
+    from hexmap.io import _zygote
+    for _ in range(100):
+        if _zygote._CLIENT is not None and _zygote._CLIENT.ready:
+            return
+        time.sleep(0.1)
+        hexmap.read(path)
+    print("warning: the reader process did not start; 'isolated' forks each read")
 
 
 # imports before the clock (also hexmap's own modules: with PYTHONDONTWRITEBYTECODE set, as

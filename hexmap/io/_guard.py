@@ -18,8 +18,12 @@ A child that runs longer than :func:`read_timeout` (5 minutes plus a second per 
 file, or ``HEXMAP_READ_TIMEOUT``) is killed and that is the error.
 
 The child is forked (no re-import), so the cost is one copy of the arrays read; measured
-in ``bench/bench_guard.py``.  ``HEXMAP_ISOLATE=0`` reads in-process (for benchmarks and
-debugging only: a hostile file can then crash the process).
+in ``bench/bench_guard.py``.  A process's first read forks the caller itself; later VTK
+reads (:data:`hexmap.io._zygote.SERVED`) are forked from a small reader process started
+after that first read (:mod:`hexmap.io._zygote`: the same fresh child per read, without the
+cost of forking a big caller); the CLI, which reads each file once, never starts one.
+``HEXMAP_ISOLATE=fork`` forks the caller for every read; ``HEXMAP_ISOLATE=0`` reads
+in-process (for benchmarks and debugging only: a hostile file can then crash the process).
 """
 
 import contextlib
@@ -35,6 +39,8 @@ import tempfile
 import time
 
 from hexmap.errors import HexmapError, MeshFormatError
+
+from . import _zygote
 
 #: Deepest XML element nesting accepted (VTK files use 5; XDMF about 8).
 MAX_XML_DEPTH = 64
@@ -54,8 +60,8 @@ _ALIGN = 64
 
 
 def enabled():
-    """Whether :func:`isolated` forks (``HEXMAP_ISOLATE`` is not ``0`` and the platform
-    has ``fork``)."""
+    """Whether :func:`isolated` reads in a child (``HEXMAP_ISOLATE`` is not ``0`` and the
+    platform has ``fork``)."""
     return os.environ.get("HEXMAP_ISOLATE", "1") != "0" and hasattr(os, "fork")
 
 
@@ -239,7 +245,14 @@ class Pending:
         if not enabled():
             return
         self._out, self._err = _scratch_file("out"), _scratch_file("err")
-        self._sock = child_sock = None
+        self._sock = child_sock = self._pidfd = None
+        if own_files() and _zygote.served(fn):
+            client = _zygote.client()
+            started = client and client.submit(_child, fn, args, self._out, self._err)
+            if started:
+                self._sock, self._pid, self._pidfd = started
+                self._limit, self._t0 = read_timeout(path), time.monotonic()
+                return
         try:
             if own_files():
                 import socket
@@ -267,6 +280,8 @@ class Pending:
         self._call = None
         if self._pid is None:
             return fn(*args)
+        if self._pidfd is not None:
+            return self._served_result()
         path, pid = self.path, self._pid
         try:
             limit = self._limit
@@ -278,11 +293,7 @@ class Pending:
                 raise
             if status is None:
                 self._kill()
-                raise MeshFormatError(
-                    f"{path}: the file reader did not finish within {limit:g} s "
-                    f"({_size(path)}; it was stopped); the file is hostile or corrupt — or, if "
-                    "it is valid and huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no "
-                    "limit).")
+                raise _timeout(path, limit)
             self._pid = None
             if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
                 raise _death(path, self.action, status, self._err)
@@ -293,6 +304,60 @@ class Pending:
                                       f"({exc}); the file is corrupt.") from None
         finally:
             self._close()
+        return self._value(ok, value)
+
+    def _served_result(self):
+        """:meth:`result` of a read forked by the reader process (:mod:`._zygote`): done
+        when the child's ``F`` message arrives (its reply is complete: no wait for its exit),
+        failed on the server's ``S`` (the child's wait status) or on end of file (the
+        server died with the child)."""
+        import socket
+        path, sock = self.path, self._sock
+        try:
+            while True:
+                left = None if self._limit is None else \
+                    max(self._limit - (time.monotonic() - self._t0), 0.0)
+                try:
+                    msg, fds, _, _ = _recv(sock, left)
+                except BaseException:
+                    self._kill()
+                    raise
+                if msg is None:
+                    self._kill()
+                    raise _timeout(path, self._limit)
+                if msg == b"F":
+                    self._pid = None
+                    self._received = fds
+                    try:
+                        ok, value = _read_frames(self._out, fds)
+                    except (EOFError, pickle.UnpicklingError, struct.error, ValueError,
+                            OSError) as exc:
+                        raise MeshFormatError(f"{path}: the isolated reader returned no result "
+                                              f"({exc}); the file is corrupt.") from None
+                    break
+                for fd in fds:
+                    os.close(fd)
+                if msg[:1] == b"S" and len(msg) == 9:
+                    self._pid = None
+                    status = struct.unpack("<q", msg[1:])[0]
+                    if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
+                        raise _death(path, self.action, status, self._err)
+                    raise MeshFormatError(f"{path}: the isolated reader returned no result; "
+                                          "the file is corrupt.")
+                if not msg:                        # the server died, and then the child
+                    self._pid = None
+                    raise MeshFormatError(f"{path}: the isolated reader was stopped from "
+                                          f"outside while trying to {self.action} it; read "
+                                          "it again.")
+        except socket.error as exc:
+            raise MeshFormatError(f"{path}: the isolated reader returned no result ({exc}); "
+                                  "read it again.") from None
+        finally:
+            self._close()
+        return self._value(ok, value)
+
+    def _value(self, ok, value):
+        path = self.path
         if ok:
             return value
         if isinstance(value, MemoryError):
@@ -310,6 +375,9 @@ class Pending:
         self._close()
 
     def _kill(self):
+        if self._pid is not None and getattr(self, "_pidfd", None) is not None:
+            _zygote.kill(self._pidfd)              # the server reaps it
+            self._pid = None
         if self._pid is not None:
             try:
                 os.kill(self._pid, signal.SIGKILL)
@@ -341,6 +409,9 @@ class Pending:
         for fd in getattr(self, "_received", ()):
             os.close(fd)                        # their mappings keep what they need
         self._received = ()
+        if getattr(self, "_pidfd", None) is not None:
+            os.close(self._pidfd)
+            self._pidfd = None
         sock = getattr(self, "_sock", None)
         if sock is not None:
             sock.close()
@@ -351,6 +422,24 @@ class Pending:
             self.cancel()
         except Exception:       # noqa: BLE001 - at interpreter exit os may be half gone
             pass
+
+
+def _recv(sock, timeout):
+    """One message on the reply socket and its descriptors; ``(None, [], 0, None)`` after
+    ``timeout`` seconds (None: wait)."""
+    import select
+    import socket
+    if timeout is not None and not select.select([sock], [], [], timeout)[0]:
+        return None, [], 0, None
+    return socket.recv_fds(sock, 64, _MAX_OWN_FILES)
+
+
+def _timeout(path, limit):
+    return MeshFormatError(
+        f"{path}: the file reader did not finish within {limit:g} s "
+        f"({_size(path)}; it was stopped); the file is hostile or corrupt — or, if "
+        "it is valid and huge, allow more with HEXMAP_READ_TIMEOUT=SECONDS (0: no "
+        "limit).")
 
 
 def read_timeout(path):
