@@ -173,11 +173,25 @@ def corner_determinants_kernel(points, cells, out):
 
 
 @njit(**_OPTIONS)
-def deviation_kernel(local, weights, lex, x, out):
-    """``deviation.trilinear_distances`` before the division by the cell size: row ``c`` of
-    ``out`` is ``max |phi_w - phi_1|`` over the tensor grid ``x`` (NaN sticks)."""
-    n, S = local.shape[0], x.shape[0]
+def deviation_kernel(points, cells, weights, lex, x, out):
+    """``deviation.trilinear_distances`` of cell ``c`` of ``cells (n, 8)`` into ``out[c]``:
+    ``max |phi_w - phi_1|`` over the tensor grid ``x`` (NaN sticks), divided by the cell's
+    longest main diagonal (``size`` of :func:`classify_kernel`, the same bits), in the
+    cell's local frame (corner 0 at the origin)."""
+    diag = ref.MAIN_DIAGONALS
+    n, S = cells.shape[0], x.shape[0]
     for c in prange(n):
+        local = np.empty((8, 3))
+        for v in range(8):
+            for i in range(3):
+                local[v, i] = points[cells[c, v], i] - points[cells[c, 0], i]
+        sz2 = 0.0
+        for d in range(4):
+            a, b = diag[d, 0], diag[d, 1]
+            s2 = 0.0
+            for i in range(3):
+                s2 += (local[b, i] - local[a, i]) ** 2
+            sz2 = max(sz2, s2)
         h1 = np.empty((S, 2, 2, 7))              # interpolated along s
         h2 = np.empty((S, S, 2, 7))              # then along t
         for j in range(2):
@@ -185,12 +199,12 @@ def deviation_kernel(local, weights, lex, x, out):
                 v0, v1 = lex[0, j, k], lex[1, j, k]
                 for ch in range(7):
                     if ch < 3:
-                        a0 = weights[c, v0] * local[c, v0, ch]
-                        a1 = weights[c, v1] * local[c, v1, ch]
+                        a0 = weights[c, v0] * local[v0, ch]
+                        a1 = weights[c, v1] * local[v1, ch]
                     elif ch == 3:
                         a0, a1 = weights[c, v0], weights[c, v1]
                     else:
-                        a0, a1 = local[c, v0, ch - 4], local[c, v1, ch - 4]
+                        a0, a1 = local[v0, ch - 4], local[v1, ch - 4]
                     for a in range(S):
                         h1[a, j, k, ch] = a0 + x[a] * (a1 - a0)
         for a in range(S):
@@ -214,4 +228,4 @@ def deviation_kernel(local, weights, lex, x, out):
                         d2 += di * di
                     if d2 > best or d2 != d2:    # NaN sticks
                         best = d2
-        out[c] = np.sqrt(best)
+        out[c] = np.sqrt(best) / np.sqrt(sz2)

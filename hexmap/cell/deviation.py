@@ -26,20 +26,24 @@ from .geometry import cell_sizes
 BLOCK = 1024
 
 
-def trilinear_distances(corners, weights, samples=5, engine="numba"):
+def trilinear_distances(corners, weights, samples=5, engine="numba", progress=None):
     """Largest distance between the rational and the trilinear map, relative to cell size.
 
     Parameters
     ----------
-    corners : (n, 8, 3) float
-        VTK_HEXAHEDRON order.
+    corners : (n, 8, 3) float or Mesh
+        VTK_HEXAHEDRON order; a :class:`hexmap.Mesh` is read through its points and cells
+        (no ``(n, 8, 3)`` copy with the compiled engine).
     weights : (n, 8) float
         Positive weights; rows with NaN give NaN.
     samples : int
         Reference points per axis (``samples^3`` per cell, corners and faces included).
     engine : {"numba", "numpy"}
         A compiled kernel (default; one pass per cell, compiled on first use) or the same
-        interpolation with numpy arrays (reference; about 5x slower).
+        interpolation with numpy arrays (reference; about 5x slower; sizes from
+        :func:`cell_sizes`, equal to the kernel's up to the last bit).
+    progress : callable(fraction) or None
+        Called with the fraction of cells done, after each block of cells.
 
     Returns
     -------
@@ -47,26 +51,41 @@ def trilinear_distances(corners, weights, samples=5, engine="numba"):
         ``max over the grid of |phi_w - phi_1| / size`` (formula in the module docstring);
         0 for weights proportional to 1 (up to round-off).
     """
-    corners = check_corners(corners)
-    n = corners.shape[0]
-    weights = check_weights(weights, n)
     if int(samples) != samples or samples < 2:
         raise InvalidArgumentError(f"`samples` must be an integer >= 2; got {samples!r}.")
+    if engine not in ("numba", "numpy"):
+        raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
     x = np.linspace(0.0, 1.0, int(samples))
+    lex = ref.IJK_TO_VTK                     # (i, j, k) -> VTK corner
+    if engine == "numba":
+        if hasattr(corners, "points") and hasattr(corners, "cells"):
+            points = np.ascontiguousarray(corners.points, dtype=np.float64)
+            cells = np.ascontiguousarray(corners.cells, dtype=np.int64)
+            n = len(cells)
+        else:
+            corners = check_corners(corners)
+            n = corners.shape[0]
+            points = np.ascontiguousarray(corners.reshape(8 * n, 3))
+            cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        weights = check_weights(weights, n)
+        from ._kernels import deviation_kernel
+        from .geometry import blocks_of
+        out = np.empty(n)
+        weights = np.ascontiguousarray(weights, dtype=np.float64)
+        for sl in blocks_of(n, progress):
+            deviation_kernel(points, cells[sl], weights[sl], lex, x, out[sl])
+            if progress is not None:
+                progress(sl.stop / max(n, 1))
+        return out
+    corners = check_corners(getattr(corners, "corners", corners))
+    n = corners.shape[0]
+    weights = check_weights(weights, n)
     local = corners - corners[:, :1, :]
     size = cell_sizes(local)
     # Channels (w p, w, p) at the corners as a (m, i, j, k, 7) array; both maps are
     # trilinear interpolation of these (the rational one in homogeneous coordinates), done
     # one axis at a time on the tensor grid: elementwise, no small matrix products.
-    lex = ref.IJK_TO_VTK                     # (i, j, k) -> VTK corner
     out = np.empty(n)
-    if engine == "numba":
-        from ._kernels import deviation_kernel
-        deviation_kernel(np.ascontiguousarray(local), np.ascontiguousarray(weights), lex, x, out)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return out / size
-    if engine != "numpy":
-        raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
     for lo in range(0, n, BLOCK):
         hi = min(lo + BLOCK, n)
         loc = local[lo:hi]
@@ -78,5 +97,7 @@ def trilinear_distances(corners, weights, samples=5, engine="numba"):
         d = h[..., 0:3] / h[..., 3:4] - h[..., 4:7]                 # (m, S, S, S, 3)
         out[lo:hi] = np.sqrt(np.einsum("nabci,nabci->nabc", d, d).reshape(hi - lo, -1)
                              .max(axis=1))
+        if progress is not None:
+            progress(hi / n)
     with np.errstate(invalid="ignore", divide="ignore"):
         return out / size

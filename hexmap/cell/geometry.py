@@ -258,7 +258,20 @@ def classify_cells(corners, tol=TOL):
                               shortest_edge=shortest_edge, collapsed=collapsed)
 
 
-def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
+#: Cells per kernel call when a ``progress`` callback is given (a parallel launch costs
+#: ~0.3 ms; 16 calls for 1e6 cells).
+PROGRESS_BLOCK = 1 << 16
+
+
+def blocks_of(n, progress):
+    """Row slices covering ``0..n``: one without ``progress``, else of
+    :data:`PROGRESS_BLOCK` rows (the kernels fill rows of preallocated outputs, so a block
+    is a slice of each: the same bits as one call)."""
+    step = n if progress is None else PROGRESS_BLOCK
+    return [slice(lo, min(lo + step, n)) for lo in range(0, n, max(step, 1))] or [slice(0, 0)]
+
+
+def classify_compiled(points, cells, tol=TOL, margins=True, planes=False, progress=None):
     """:func:`classify_cells` of ``points[cells]`` by the compiled kernel.
 
     Same arrays and the same :class:`CellClassification` as the numpy function (equal up to
@@ -274,6 +287,9 @@ def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
     planes : bool
         Also return the ``(n, 6, 4)`` inward face planes of :func:`face_planes`, in each
         cell's local frame (origin = corner 0): ``(classification, planes)``.
+    progress : callable(fraction) or None
+        Called with the fraction of cells done after each block of
+        :data:`PROGRESS_BLOCK` cells.
     """
     from ._kernels import classify_kernel
     keep = bool(margins)
@@ -287,12 +303,16 @@ def classify_compiled(points, cells, tol=TOL, margins=True, planes=False):
                worst_vertex=np.empty(n, np.int64), worst_face=np.empty(n, np.int64),
                volume=np.empty(n), size=np.empty(n), min_edge=np.empty(n),
                shortest_edge=np.empty(n, np.int64), collapsed=np.empty(n, bool))
-    classify_kernel(points, cells, float(tol.planarity), float(tol.convexity),
-                    float(tol.degenerate), keep, out["status"], out["warp_abs"],
-                    out["warp_rel"], out["planar"], out["margins"], out["min_margin"],
-                    out["worst_vertex"], out["worst_face"], out["volume"], out["size"],
-                    out["min_edge"], out["shortest_edge"], out["collapsed"], bool(planes),
-                    planes_out)
+    names = ("status", "warp_abs", "warp_rel", "planar", "margins", "min_margin",
+             "worst_vertex", "worst_face", "volume", "size", "min_edge", "shortest_edge",
+             "collapsed")
+    for sl in blocks_of(n, progress):
+        rows = {k: out[k][sl] if len(out[k]) else out[k] for k in names}
+        classify_kernel(points, cells[sl], float(tol.planarity), float(tol.convexity),
+                        float(tol.degenerate), keep, *(rows[k] for k in names), bool(planes),
+                        planes_out[sl] if planes else planes_out)
+        if progress is not None:
+            progress(sl.stop / max(n, 1))
     if not keep:
         out["margins"] = None
     cls = CellClassification(**out)

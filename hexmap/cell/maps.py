@@ -80,13 +80,15 @@ def config2_candidates(warp_rel, mask, tol=TOL):
 
 
 def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=TOL,
-                    classification=None):
+                    classification=None, progress=None):
     """Birational weights per cell by the theorem that applies: Theorem 2 in Configuration
     1, and with ``theorem="auto"`` Theorem 3 (with its quadric axis) in Configuration 2.
 
     Parameters
     ----------
-    corners : (n, 8, 3) float
+    corners : (n, 8, 3) float or Mesh
+        A :class:`hexmap.Mesh` is read through its points and cells (no ``(n, 8, 3)``
+        corners are built when ``classification`` is given).
     theorem : {"auto", "2"}
     strategy : {"closest", "unit"}
         The free weights of each cell (:func:`hexmap.hexahedral_weights`); ``free``
@@ -95,6 +97,8 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
     classification : CellClassification, optional
         The cells' classification (:func:`classify_compiled`) when the caller has it: the
         geometry pass is then not repeated (it is most of the time on large meshes).
+    progress : callable(fraction) or None
+        With ``classification``: called with the fraction of the corner determinants done.
 
     Returns
     -------
@@ -108,10 +112,13 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
     axis : (n,) int8
         The quadric axis of Theorem 3 cells, else -1.
     """
+    mesh = corners if hasattr(corners, "points") and hasattr(corners, "cells") else None
     if classification is None:
-        res = hexahedral_weights(corners, free=free, strategy=strategy, tol=tol)
+        res = hexahedral_weights(corners if mesh is None else mesh.corners, free=free,
+                                 strategy=strategy, tol=tol)
     else:
-        res = weights_from_determinants(corner_determinants(corners), classification.config1,
+        res = weights_from_determinants(corner_determinants(corners, progress=progress),
+                                        classification.config1,
                                         free=free, strategy=strategy)
     n = len(res.weights)
     weights = res.weights.copy()
@@ -122,13 +129,16 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
         if classification is not None:
             warps = classification.warp_rel
         else:
-            n8 = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
-            warps = classify_compiled(corners.reshape(-1, 3), n8, tol=tol,
-                                      margins=False).warp_rel
+            if mesh is None:
+                pts, cl = corners.reshape(-1, 3), np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+            else:
+                pts, cl = mesh.points, mesh.cells
+            warps = classify_compiled(pts, cl, tol=tol, margins=False).warp_rel
         cand = config2_candidates(warps, ~res.valid, tol)
         others = np.flatnonzero(cand >= 0)
         sub_free = free if free is None or np.ndim(free) == 1 else np.asarray(free)[others]
-        q = quadric_weights(corners[others], free=sub_free, tol=tol, axis=cand[others],
+        sub = corners[others] if mesh is None else mesh.points[mesh.cells[others]]
+        q = quadric_weights(sub, free=sub_free, tol=tol, axis=cand[others],
                             strategy="unit" if strategy == "unit" else "closest")
         ids = others[q.valid]
         weights[ids] = q.weights[q.valid]

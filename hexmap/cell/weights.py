@@ -89,7 +89,7 @@ class WeightResult(NamedTuple):
 
 
 
-def corner_determinants(corners, compiled=None):
+def corner_determinants(corners, compiled=None, progress=None):
     """``D (n, 8)``, the determinant of the unit normals of the three faces at each corner.
 
     At corner ``v = (i, j, k)`` the faces ``sigma[i]``, ``tau[j]``, ``nu[k]`` contain the edge
@@ -104,18 +104,33 @@ def corner_determinants(corners, compiled=None):
     loses ~1e-9 relative that way, ~1e-12 this way).  From :data:`COMPILED_MIN_CELLS` cells
     on, the same formula runs compiled (:mod:`hexmap.cell._kernels`); ``compiled`` True or
     False picks the path whatever the size (the two agree to round-off, not bit for bit: a
-    subset of a mesh must take the path of the whole to give its bits).
+    subset of a mesh must take the path of the whole to give its bits).  ``corners`` may be
+    a :class:`hexmap.Mesh` (or anything with ``points`` and ``cells``): the compiled path
+    then reads them without building the ``(n, 8, 3)`` corners.  ``progress``: called
+    with the fraction of cells done, after each block (compiled path).
     """
-    corners = np.asarray(corners, dtype=np.float64)
-    n = corners.shape[0]
+    mesh = corners if hasattr(corners, "points") and hasattr(corners, "cells") else None
+    n = len(mesh.cells) if mesh is not None else len(corners)
     if compiled is None:
         compiled = n >= COMPILED_MIN_CELLS
     if compiled:
         from ._kernels import corner_determinants_kernel
         out = np.empty((n, 8))
-        corner_determinants_kernel(np.ascontiguousarray(corners.reshape(8 * n, 3)),
-                                   np.arange(8 * n, dtype=np.int64).reshape(n, 8), out)
+        if mesh is not None:            # the same bits, without the (n, 8, 3) gather
+            points = np.ascontiguousarray(mesh.points, dtype=np.float64)
+            cells = np.ascontiguousarray(mesh.cells, dtype=np.int64)
+        else:
+            corners = np.asarray(corners, dtype=np.float64)
+            points = np.ascontiguousarray(corners.reshape(8 * n, 3))
+            cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        from .geometry import blocks_of
+        for sl in blocks_of(n, progress):
+            corner_determinants_kernel(points, cells[sl], out[sl])
+            if progress is not None:
+                progress(sl.stop / max(n, 1))
         return out
+    corners = np.asarray(mesh.points[mesh.cells] if mesh is not None else corners,
+                         dtype=np.float64)
     e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]    # (n, 8, 3 edges, 3)
     es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
     tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)

@@ -22,31 +22,110 @@ class Progress:
     """A progress bar on stderr, shown only when stderr is a terminal and not ``quiet``.
 
     ``Progress(total, label)(done)`` redraws at most 10 times a second; ``close()`` ends it.
-    Pass an instance as the ``progress`` callback of library functions that take one.
+    ``note`` (a phase name) is printed after the bar.  Pass an instance as the ``progress``
+    callback of library functions that take one.  Thread-safe (:class:`PhaseProgress`
+    redraws the clock from a second thread).
     """
 
     def __init__(self, total, label, quiet=False, stream=None):
+        import threading
         self.stream = stream or sys.stderr
         self.enabled = not quiet and hasattr(self.stream, "isatty") and self.stream.isatty()
         self.total, self.label = max(int(total), 1), label
         self.start = self.last = time.perf_counter()
+        self.done, self.note, self._width = 0, "", 0
+        self._lock = threading.Lock()
 
-    def __call__(self, done):
+    def __call__(self, done, note=None, force=False):
         if not self.enabled:
             return
-        now = time.perf_counter()
-        if now - self.last < 0.1 and done < self.total:
+        with self._lock:
+            now = time.perf_counter()
+            self.done = done
+            if note is not None and note != self.note:
+                self.note, force = note, True
+            if not force and now - self.last < 0.1 and done < self.total:
+                return
+            self.last = now
+            frac = min(done / self.total, 1.0)
+            bar = "#" * int(30 * frac)
+            text = (f"{self.label} [{bar:<30}] {100 * frac:5.1f}% {now - self.start:6.1f}s"
+                    + (f" {self.note}" if self.note else ""))
+            self.stream.write("\r" + text.ljust(self._width))
+            self._width = len(text)
+            self.stream.flush()
+
+    def tick(self):
+        """Redraw the clock (and the bar where it stands)."""
+        self(self.done)
+
+    def say(self, message):
+        """``message`` on a line of its own above the bar (on stderr; the bar is redrawn)."""
+        if not self.enabled:
+            print(message, file=sys.stderr)
             return
-        self.last = now
-        frac = min(done / self.total, 1.0)
-        bar = "#" * int(30 * frac)
-        self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}% {now - self.start:6.1f}s")
-        self.stream.flush()
+        with self._lock:
+            self.stream.write("\r" + message.ljust(self._width) + "\n")
+            self._width = 0
+        self(self.done, force=True)
 
     def close(self):
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
+
+
+class PhaseProgress:
+    """One :class:`Progress` over named phases, each its share of the bar.
+
+    ``phases``: ``{name: cost}`` (relative costs, e.g. seconds measured on a large input).
+    ``start(name)`` enters a phase, ``part(fraction)`` (or the ``callback`` passed as
+    ``progress=`` to library functions, which report the fraction of their cells done) moves
+    within it, and the next ``start`` or ``close`` completes it.  On a terminal a thread
+    redraws the clock twice a second whenever the main thread lets it run (reads wait on a
+    child process, VTK writes), so a long phase without callbacks still shows it is alive;
+    the bar itself only moves for work done.
+    """
+
+    STEPS = 1000
+
+    def __init__(self, phases, label, quiet=False, stream=None):
+        self.bar = Progress(self.STEPS, label, quiet=quiet, stream=stream)
+        total = float(sum(phases.values())) or 1.0
+        self.share = {k: v / total for k, v in phases.items()}
+        self.base, self.current = 0.0, None
+        self._stop = None
+        if self.bar.enabled:
+            import threading
+            self._stop = threading.Event()
+            threading.Thread(target=self._clock, daemon=True).start()
+
+    def _clock(self):
+        while not self._stop.wait(0.5):
+            self.bar.tick()
+
+    def start(self, name):
+        if self.current is not None:
+            self.base += self.share[self.current]
+        self.current = name
+        self.bar(self.base * self.STEPS, note=name)
+
+    def part(self, fraction):
+        w = self.share.get(self.current, 0.0)
+        self.bar((self.base + min(max(fraction, 0.0), 1.0) * w) * self.STEPS)
+
+    callback = part
+
+    def say(self, args, message):
+        """:func:`info` (nothing with ``-q``) without breaking the bar's line."""
+        if not getattr(args, "quiet", False):
+            self.bar.say(message)
+
+    def close(self):
+        if self._stop is not None:
+            self._stop.set()
+        self.bar(self.STEPS, note="done", force=True)
+        self.bar.close()
 
 
 def info(args, message):

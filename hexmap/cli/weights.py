@@ -19,17 +19,19 @@ from pathlib import Path
 import numpy as np
 
 from ._common import (
-    Progress,
+    PhaseProgress,
     add_common,
     distinct_outputs,
     dump_json,
     guard_output,
-    info,
     keeps_cell_data,
     tolerances,
 )
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
+#: Seconds of each phase of the progress bar on 1e6 cells (bench/bench_weights.py): the
+#: bar's shares.
+PHASE_COST = {"read": 1.5, "weights": 2.5, "distances": 1.2, "write": 1.8, "bezier": 2.5}
 #: Largest ratio between two --free weights accepted.
 MAX_FREE_SPREAD = 1e12
 
@@ -171,17 +173,20 @@ def run(args):
         check_bezier_path(args.bezier, "written")
         if Path(args.bezier).resolve() == Path(args.output).resolve():
             raise InvalidArgumentError("--bezier and -o name the same file; give two paths.")
-    # A bar over the phases (read, weights, distances, write[, Bezier]), on a terminal only.
-    bar = Progress(5 if args.bezier else 4, "weights", quiet=args.quiet)
+    # A bar over the phases, on a terminal only, each its share of the time measured on 1e6
+    # cells (PHASE_COST); it moves within the compiled phases, block by block.
+    phases = {k: v for k, v in PHASE_COST.items() if args.bezier or k != "bezier"}
+    bar = PhaseProgress(phases, "weights", quiet=args.quiet)
+    bar.start("read")
     mesh = hexmap.read(args.mesh)
-    info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
+    bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()
-    bar(1)
+    bar.start("weights")
 
     free = _free_weights(args, mesh)
     try:
         res = hexmap.assign_weights(mesh, theorem=args.theorem, strategy=strategy, free=free,
-                                    tol=tol)
+                                    tol=tol, progress=bar.part)
     except InvalidArgumentError as exc:
         if free is None:
             raise
@@ -194,10 +199,10 @@ def run(args):
                        file_ids=mesh.file_ids)
     weights, abg, theorem = res.weights, res.alpha_beta_gamma, res.theorem
     t_weights = time.perf_counter()
-    bar(2)
-    dist = trilinear_distances(mesh.corners, weights, samples=args.samples)
+    bar.start("distances")
+    dist = trilinear_distances(mesh, weights, samples=args.samples, progress=bar.part)
     t_dist = time.perf_counter()
-    bar(3)
+    bar.start("write")
 
     cell_data = dict(mesh.cell_data)
     cell_data.update(weights=weights, alpha_beta_gamma=abg, config1=cls.config1.copy(),
@@ -228,18 +233,18 @@ def run(args):
         report["solver_iterations"] = int(conf.iterations)
     out = mesh.copy(cell_data=cell_data)
     hexmap.write(args.output, out, overwrite_protect=[args.mesh], compression=args.compression)
-    bar(4)
-    if not args.bezier:
+    bar.say(args, f"wrote {args.output}")
+    if args.bezier:
+        bar.start("bezier")
+    else:
         bar.close()
-    info(args, f"wrote {args.output}")
     if args.bezier:
         from hexmap.io.bezier import write_bezier
         report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
                                              skip_invalid=True, protect=[args.mesh, args.output],
                                              compression=args.compression)
-        bar(5)
+        bar.say(args, f"wrote {args.bezier}")
         bar.close()
-        info(args, f"wrote {args.bezier}")
     t_end = time.perf_counter()
     report["time_s"] = {"read": t_read - t0, "weights": t_weights - t_read,
                         "trilinear_distance": t_dist - t_weights,

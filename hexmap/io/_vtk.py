@@ -957,19 +957,24 @@ def dataset_points(dataset):
     return np.array([dataset.GetPoint(i) for i in range(n)], dtype=np.float64).reshape(-1, 3)
 
 
-def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None):
-    """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``."""
+def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, share=False):
+    """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``.
+
+    ``share=True``: VTK uses the numpy buffers of ``points`` and ``cells`` (when already
+    float64 / int64 and contiguous) instead of copies; for arrays the caller made for the
+    grid and does not change afterwards (numpy_to_vtk keeps them alive)."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkUnstructuredGrid
     cells = np.asarray(cells, dtype=np.int64)
+    deep = not share
     ug = vtkUnstructuredGrid()
     pts = vtkPoints()
-    pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=True))
+    pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=deep))
     ug.SetPoints(pts)
     offsets = numpy_to_vtk(np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1],
-                                     dtype=np.int64), deep=True)
-    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)
+                                     dtype=np.int64), deep=deep)
+    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=deep)
     cell_array = vtkCellArray()
     cell_array.SetData(offsets, conn)
     ug.SetCells(int(cell_type), cell_array)

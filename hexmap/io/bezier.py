@@ -70,9 +70,9 @@ def share_points(cells, weights, share_tol=1e-12):
     copy_weight : (q,) float
         The weight of every copy (the mean of the corner weights it stands for).
     """
-    ids = cells.ravel()
-    w = weights.ravel()
-    order = np.lexsort((w, ids))
+    ids = np.ascontiguousarray(cells, dtype=np.int64).ravel()
+    w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
+    order = point_weight_order(ids, w)
     si, sw = ids[order], w[order]
     new = np.ones(len(si), dtype=bool)
     if len(si) > 1:
@@ -89,13 +89,58 @@ def share_points(cells, weights, share_tol=1e-12):
     return copy_cells.reshape(cells.shape), copy_point, total / count
 
 
+#: Points with at most this many corners have them sorted by weight in one (points, k)
+#: array; the few with more (poles of shells, fans) go through np.lexsort.
+SMALL_VALENCE = 8
+
+
+def point_weight_order(ids, w):
+    """The order of ``np.lexsort((w, ids))`` up to ties of equal ``(id, w)`` (which share
+    one copy in :func:`share_points` whatever their order), about 10x faster on 8e6 corners.
+
+    A stable sort by point id (whose groups hold a few corners each), then each group's
+    weights sorted in one ``(points, k)`` array padded with +inf; groups of more than
+    :data:`SMALL_VALENCE` corners are sorted by ``np.lexsort`` on their own.  numpy only
+    (``bezier_grid`` also runs in ParaView's Python).
+    """
+    m = len(ids)
+    if m == 0:
+        return np.zeros(0, dtype=np.int64)
+    n_pts = int(ids.max()) + 1
+    counts = np.bincount(ids, minlength=n_pts)
+    by_point = np.argsort(ids, kind="stable")
+    start = np.zeros(n_pts + 1, dtype=np.int64)
+    np.cumsum(counts, out=start[1:])
+    k = min(int(counts.max()), SMALL_VALENCE)
+    small = counts <= k
+    # Row p of ``pad`` holds the weights of point p's corners in by_point's order (a boolean
+    # mask fills row-major, the order of by_point), then +inf.
+    slots = (np.arange(k) < counts[:, None]) & small[:, None]
+    pad = np.full((n_pts, k), np.inf)
+    in_small = None if small.all() else np.repeat(small, counts)
+    pad[slots] = w[by_point] if in_small is None else w[by_point[in_small]]
+    ranked = np.argsort(pad, axis=1)                            # +inf padding last
+    ranked += start[:-1, None]
+    order_small = by_point[ranked[slots]]
+    if in_small is None:
+        return order_small
+    order = np.empty(m, dtype=np.int64)
+    order[in_small] = order_small
+    big = by_point[~in_small]
+    order[~in_small] = big[np.lexsort((w[big], ids[big]))]
+    return order
+
+
 def _add_arrays(target, arrays, rows, skip):
-    """Add ``arrays[name][rows]`` to a vtkPointData/vtkCellData, except the ``skip`` names."""
+    """Add ``arrays[name][rows]`` (``rows`` None: every row) to a vtkPointData/vtkCellData,
+    except the ``skip`` names.  No copies: VTK keeps the gathered rows, or shares the
+    array itself (``rows`` None), through numpy_to_vtk's reference."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     for name, arr in arrays.items():
         if name in skip:
             continue
-        a = numpy_to_vtk(_vtk_ready(np.asarray(arr)[rows]), deep=True)
+        arr = np.asarray(arr)
+        a = numpy_to_vtk(_vtk_ready(arr if rows is None else arr[rows]), deep=False)
         a.SetName(name)
         target.AddArray(a)
 
@@ -158,7 +203,9 @@ def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
     """``mesh`` with ``weights`` as a ``vtkUnstructuredGrid`` of rational Bézier hexahedra.
 
     What :func:`write_bezier` writes, in memory (``vtkmodules`` only, so it also runs in
-    ParaView's Python); the parameters are those of :func:`write_bezier`.
+    ParaView's Python); the parameters are those of :func:`write_bezier`.  The grid's
+    cell data shares the buffers of ``mesh.cell_data`` when every cell is written (no
+    copies): change those arrays and the grid changes with them.
 
     Returns
     -------
@@ -190,20 +237,26 @@ def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
     cells = mesh.cells[keep]
     copy_cells, copy_point, copy_weight = share_points(cells, weights[keep], share_tol)
 
-    ug = cells_to_grid(mesh.points[copy_point], copy_cells, VTK_BEZIER_HEXAHEDRON)
+    # Every array below is made here for the grid: VTK keeps the numpy buffers (no copies).
+    ug = cells_to_grid(mesh.points[copy_point], copy_cells, VTK_BEZIER_HEXAHEDRON, share=True)
     pd, cd = ug.GetPointData(), ug.GetCellData()
     _add_arrays(pd, mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
-    add_arrays(pd, {POINT_ID_NAME: copy_point.astype(np.int64)})
-    rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=True)
+    # int32 ids while they fit (read_bezier widens them): a quarter less to write
+    id_type = np.int32 if mesh.n_points < 2 ** 31 else np.int64
+    ids = numpy_to_vtk(copy_point.astype(id_type), deep=False)
+    ids.SetName(POINT_ID_NAME)
+    pd.AddArray(ids)
+    rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=False)
     rw.SetName(WEIGHTS_NAME)
     pd.SetRationalWeights(rw)            # the *active* attribute: the only one VTK honours
-    _add_arrays(cd, mesh.cell_data, keep, skip=(DEGREES_NAME, CELL_ID_NAME))
+    _add_arrays(cd, mesh.cell_data, None if len(keep) == mesh.n_cells else keep,
+                skip=(DEGREES_NAME, CELL_ID_NAME))
     if len(keep) != mesh.n_cells:
         add_arrays(cd, {CELL_ID_NAME: keep.astype(np.int64)})
-    deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=True)
+    deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=False)
     deg.SetName(DEGREES_NAME)
     cd.SetHigherOrderDegrees(deg)
-    n_used = len(np.unique(cells))
+    n_used = int(np.count_nonzero(np.bincount(cells.ravel(), minlength=mesh.n_points)))
     return ug, {"n_cells": int(len(cells)), "n_points": int(len(copy_point)),
                 "n_mesh_points": int(n_used), "n_duplicated": int(
                     np.count_nonzero(np.bincount(copy_point, minlength=mesh.n_points) > 1)),

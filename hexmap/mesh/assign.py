@@ -89,7 +89,8 @@ def cell_face_mismatches(n_cells, pairs, face_mismatch, valid):
     return out
 
 
-def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL):
+def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL,
+                   progress=None):
     """Birational weights per cell, by the theorem that applies to each cell.
 
     Parameters
@@ -106,6 +107,9 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
         ``(w000, w100, w010, w001)`` per cell, finite and > 0, for ``strategy="explicit"``
         (rows of cells that get no weights are ignored).
     tol : Tolerances
+    progress : callable(fraction) or None
+        Called with the fraction done (0..1) during the classification and the corner
+        determinants (blocks of cells), e.g. ``cli._common.PhaseProgress.part``.
 
     Returns
     -------
@@ -132,9 +136,13 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
                                    f"{'given' if free is not None else 'None'}.")
     points, cells = _points_cells(mesh)
     n = len(cells)
-    corners = getattr(mesh, "corners", None)
-    corners = points[cells] if corners is None else corners
-    cls = classify_compiled(points, cells, tol=tol, margins=False)
+    # A Mesh goes to theorem_weights as it is: its points and cells, no (n, 8, 3) corners.
+    corners = mesh if hasattr(mesh, "points") and hasattr(mesh, "cells") else \
+        points.reshape(n, 8, 3)
+    # Shares of the time on 1e6 cells: classification 0-0.5, determinants 0.5-0.8, the rest.
+    part = (lambda lo, hi: None) if progress is None else (
+        lambda lo, hi: (lambda f: progress(lo + f * (hi - lo))))
+    cls = classify_compiled(points, cells, tol=tol, margins=False, progress=part(0.0, 0.5))
     if free is not None:
         free = np.array(free, dtype=np.float64)
         if free.shape not in ((4,), (n, 4)):
@@ -143,7 +151,8 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
     conf = None
     weights, abg, kind, axis = theorem_weights(
         corners, theorem=theorem, free=free, tol=tol,
-        strategy="unit" if strategy == "unit" else "closest", classification=cls)
+        strategy="unit" if strategy == "unit" else "closest", classification=cls,
+        progress=part(0.5, 0.8))
     if strategy == "conforming":
         # One mesh-wide solve over both theorems' cells: shared planar and curved faces agree
         # where the geometry allows (face_mismatch says how well).
@@ -152,6 +161,8 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL)
         same = conf.valid
         weights[same] = conf.weights[same]
         abg[same] = np.stack([conf.alpha, conf.beta, conf.gamma], axis=1)[same]
+    if progress is not None:
+        progress(1.0)
     cell_mm = None
     if conf is not None:
         cell_mm = cell_face_mismatches(n, conf.faces, conf.face_mismatch, conf.valid)
