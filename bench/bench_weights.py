@@ -14,12 +14,26 @@ On the (n, n, n) projective grid of hexmap.meshing.samples (1e6 cells by default
 
 and prints the ratios to the peer.  Then times ``conforming_weights`` (one run each) on the
 grids given by --conforming.
+
+``--process`` times instead the whole ``hexmap weights`` process (a fresh interpreter per run:
+imports, kernel cache loads, read, weights, distances, write) on the same grid written once
+to a temporary .vtu, without and with ``--bezier``, beside the library call
+(``assign_weights`` + ``trilinear_distances`` in this process, warm) and the two writers on
+the output mesh in this process: ``hexmap.write`` (the peer) and ``write_bezier``; it prints
+the ratio Bézier write / plain write and the whole-process verdict against the 5 s target:
+
+    python bench/bench_weights.py --process [--n 100] [--repeat 3]
 """
 
 import argparse
 import inspect
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +43,8 @@ from hexmap.meshing import samples
 
 #: The target for 1e6 cells, seconds (docs/weights.md).
 TARGET_S = 2
+#: The whole ``hexmap weights`` process on 1e6 cells without --bezier, seconds (issue 13).
+PROCESS_TARGET_S = 5
 
 
 def timed(fn, repeat):
@@ -45,13 +61,73 @@ def weights_and_maps(corners):
     return hexmap.CellMaps(corners, res.weights)
 
 
+def _cli(args):
+    """Wall seconds of ``hexmap weights ARGS`` in a fresh interpreter (fails loudly)."""
+    cmd = [sys.executable, "-m", "hexmap.cli.main", "weights", *args, "-q"]
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, env=dict(os.environ))
+    return time.perf_counter() - t
+
+
+def process(n, repeat):
+    """The ``--process`` table (module docstring)."""
+    from hexmap.io.bezier import write_bezier
+    from hexmap.mesh.assign import assign_weights
+    mesh, _ = samples.projective_grid((n,) * 3, seed=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        src, out, bez, again = (str(Path(tmp) / f) for f in ("in.vtu", "out.vtu", "bez.vtu",
+                                                             "again.vtu"))
+        hexmap.write(src, mesh)
+        print(f"projective grid {n}^3: {mesh.n_cells} cells, {mesh.n_points} points "
+              f"({Path(src).stat().st_size / 1e6:.0f} MB .vtu)")
+        _cli([src, "-o", out])                      # warm: kernel caches, page cache
+        rows = []
+        med, ts, _ = timed(lambda: _cli([src, "-o", out]), repeat)
+        rows.append(("hexmap weights (process)", med, ts))
+        med, ts, _ = timed(lambda: _cli([src, "-o", out, "--bezier", bez]), repeat)
+        rows.append(("hexmap weights --bezier (process)", med, ts))
+        m = hexmap.read(src)
+
+        def library():
+            res = assign_weights(m, theorem="2")
+            return res, trilinear_distances(m, res.weights)
+        library()
+        med, ts, (res, _) = timed(library, repeat)
+        rows.append(("assign_weights + distances (library)", med, ts))
+        result = hexmap.read(out)
+        w = result.cell_data["weights"].reshape(-1, 8)
+        med, ts, _ = timed(lambda: hexmap.write(again, result, compression="lz4"), repeat)
+        rows.append(("hexmap.write of OUT, lz4 (peer)", med, ts))
+        plain = med
+        med, ts, _ = timed(lambda: write_bezier(bez, result, w, skip_invalid=True,
+                                                compression="lz4"), repeat)
+        rows.append(("write_bezier of OUT, lz4", med, ts))
+        sizes = {k: Path(p).stat().st_size / 1e6 for k, p in (("out", again), ("bez", bez))}
+    print(f"{'':40} {'median s':>9} {'ratio to write':>15}   runs")
+    for name, t, r in rows:
+        print(f"{name:40} {t:9.2f} {t / plain:15.2f}   " + " ".join(f"{x:.2f}" for x in r))
+    ratio = rows[-1][1] / plain
+    print(f"Bézier write / plain write: {ratio:.2f} (files {sizes['bez']:.0f} MB / "
+          f"{sizes['out']:.0f} MB: {ratio * sizes['out'] / sizes['bez']:.2f} in time per MB)")
+    whole = rows[0][1]
+    verdict = "meets" if whole <= PROCESS_TARGET_S else "misses"
+    if mesh.n_cells < 10 ** 6:
+        verdict = "no verdict (the target is for 1e6 cells)"
+    print(f"hexmap weights whole process median {whole:.2f} s for {mesh.n_cells} cells "
+          f"({verdict} the {PROCESS_TARGET_S} s target)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=100, help="cells per axis (default 100: 1e6)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--conforming", type=int, nargs="*", default=[10, 20, 30],
                     metavar="N", help="grid sizes N (N^3 cells) for conforming_weights")
+    ap.add_argument("--process", action="store_true",
+                    help="time the whole hexmap weights process instead (module docstring)")
     args = ap.parse_args(argv)
+    if args.process:
+        return process(args.n, args.repeat)
 
     small = samples.projective_grid((2, 2, 2))[0]
     weights_and_maps(small.corners)                                 # warm-up / compile

@@ -79,14 +79,16 @@ def share_points(cells, weights, share_tol=1e-12):
         same_point = si[1:] == si[:-1]
         close = (sw[1:] - sw[:-1]) <= share_tol * np.maximum(sw[1:], sw[:-1])
         new[1:] = ~(same_point & close)
-    group = np.cumsum(new) - 1                              # copy index of each sorted slot
-    q = int(group[-1]) + 1 if len(group) else 0
     copy_cells = np.empty(len(ids), dtype=np.int64)
+    if new.all():                   # no corner shares a copy (per-cell weights): no groups
+        copy_cells[order] = np.arange(len(ids))
+        return copy_cells.reshape(cells.shape), si, sw
+    group = np.cumsum(new) - 1                              # copy index of each sorted slot
     copy_cells[order] = group
-    copy_point = si[new]
-    total = np.bincount(group, weights=sw, minlength=q)
-    count = np.bincount(group, minlength=q)
-    return copy_cells.reshape(cells.shape), copy_point, total / count
+    first = np.flatnonzero(new)
+    total = np.bincount(group, weights=sw, minlength=len(first))   # left to right, exact
+    count = np.diff(np.append(first, len(sw)))                      # (not reduceat: pairwise)
+    return copy_cells.reshape(cells.shape), si[first], total / count
 
 
 #: Points with at most this many corners have them sorted by weight in one (points, k)
