@@ -221,3 +221,59 @@ def test_write_keeps_rational_cells(tmp_path):
     assert not (tmp_path / "b.msh").exists()
     hexmap.write(tmp_path / "b.msh", rat, rational="drop")
     assert hexmap.read(tmp_path / "b.msh").cell_kind == "linear"
+
+
+def _lexsort_share(cells, weights, share_tol):
+    """share_points as it was written before point_weight_order: np.lexsort, bincounts."""
+    ids, w = cells.ravel(), weights.ravel()
+    order = np.lexsort((w, ids))
+    si, sw = ids[order], w[order]
+    new = np.ones(len(si), dtype=bool)
+    new[1:] = ~((si[1:] == si[:-1])
+                & ((sw[1:] - sw[:-1]) <= share_tol * np.maximum(sw[1:], sw[:-1])))
+    group = np.cumsum(new) - 1
+    copy_cells = np.empty(len(ids), dtype=np.int64)
+    copy_cells[order] = group
+    q = int(group[-1]) + 1
+    return (copy_cells.reshape(cells.shape), si[new],
+            np.bincount(group, weights=sw, minlength=q) / np.bincount(group, minlength=q))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_share_points_equals_lexsort_reference(seed):
+    # Points of 1..8 corners and, for odd seeds, one point in every cell (the np.lexsort
+    # branch of point_weight_order); repeated, near-equal and distinct weights; the result
+    # must be the reference's to the bit (copies, their points and mean weights).
+    from hexmap.io.bezier import point_weight_order
+    rng = np.random.default_rng(seed)
+    n, p = int(rng.integers(20, 200)), int(rng.integers(30, 300))
+    cells = rng.integers(0, p, (n, 8))
+    if seed % 2:
+        cells[:, 0] = 7
+    w = rng.choice([1.0, 1.0 + 1e-13, 1.5, 2.0, 0.75], (n, 8))
+    w = w * (1 + (seed % 3) * rng.uniform(0, 1e-9, (n, 8)))
+    ids, flat = cells.ravel(), w.ravel()
+    order = point_weight_order(ids, flat)
+    ref = np.lexsort((flat, ids))
+    assert np.array_equal(ids[order], ids[ref]) and np.array_equal(flat[order], flat[ref])
+    for tol in (0.0, 1e-12, 1e-8, 1.0):
+        got, want = share_points(cells, w, tol), _lexsort_share(cells, w, tol)
+        for g, x in zip(got, want):
+            assert np.array_equal(g, x)
+
+
+def test_cli_bezier_reads_back_as_the_plain_output(tmp_path):
+    # hexmap weights --bezier: the Bézier file read back has the plain output's points,
+    # cells and weights, bit for bit, and its cell data.
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((5, 4, 3), seed=2)
+    src, out, bez = tmp_path / "in.vtu", tmp_path / "w.vtu", tmp_path / "b.vtu"
+    hexmap.write(src, mesh)
+    assert main(["weights", str(src), "-o", str(out), "--bezier", str(bez), "-q"]) == 0
+    plain = hexmap.read(out)
+    back, w = read_bezier(bez)
+    assert np.array_equal(back.points, plain.points)
+    assert np.array_equal(back.cells, plain.cells)
+    assert np.array_equal(w, plain.cell_data["weights"].reshape(-1, 8))
+    for name in ("alpha_beta_gamma", "trilinear_distance", "status"):
+        assert np.array_equal(back.cell_data[name], plain.cell_data[name])

@@ -240,3 +240,68 @@ def test_planarity_tol(tmp_path, capsys):
     assert main(args + ["--planarity-tol", "1e-6"]) == 0
     assert main(args + ["--planarity-tol", "nan"]) == 2
     assert "--planarity-tol nan: tolerance `planarity` must be a finite number" in capsys.readouterr().err
+
+
+def test_trilinear_distances_of_a_mesh_and_by_blocks(monkeypatch):
+    # A Mesh (read through points and cells) and its (n, 8, 3) corners give the same bits;
+    # so do blocks (the progress path), whose callback rises to 1.
+    import hexmap.cell.geometry as geometry
+    mesh, _ = projective_grid((6, 5, 4), seed=4)
+    w = hexmap.hexahedral_weights(mesh.corners).weights
+    w = w * np.exp(np.random.default_rng(4).uniform(-1, 1, w.shape))
+    whole = trilinear_distances(mesh.corners, w)
+    assert np.array_equal(trilinear_distances(mesh, w), whole)
+    monkeypatch.setattr(geometry, "PROGRESS_BLOCK", 7)
+    seen = []
+    assert np.array_equal(trilinear_distances(mesh, w, progress=seen.append), whole)
+    assert len(seen) == -(-mesh.n_cells // 7) and seen == sorted(seen) and seen[-1] == 1.0
+    res = hexmap.assign_weights(mesh, theorem="2")
+    fractions = []
+    by_blocks = hexmap.assign_weights(mesh, theorem="2", progress=fractions.append)
+    assert np.array_equal(by_blocks.weights, res.weights)
+    assert np.array_equal(by_blocks.classification.size, res.classification.size)
+    assert len(fractions) > mesh.n_cells // 7            # one per classified block at least
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+
+
+def _weights_on_a_tty(args):
+    """stderr of ``hexmap weights ARGS`` run with stderr on a pseudo-terminal."""
+    import os
+    import pty
+    import subprocess
+    import sys
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "hexmap.cli.main", "weights", *map(str, args)],
+                            stdout=subprocess.DEVNULL, stderr=follower)
+    os.close(follower)
+    data = b""
+    while True:
+        try:
+            chunk = os.read(leader, 1 << 16)
+        except OSError:             # the child closed the terminal
+            break
+        if not chunk:
+            break
+        data += chunk
+    os.close(leader)
+    assert proc.wait(timeout=300) == 0
+    return data.decode()
+
+
+def test_progress_bar_on_a_terminal_only(tmp_path, capsys):
+    out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
+    err = _weights_on_a_tty([GRID, "-o", out, "--bezier", bez])
+    frames = [f for f in err.replace("\r\n", "\n").split("\r") if f.startswith("weights [")]
+    phases = [f.split("s ")[-1].strip() for f in frames]
+    for phase in ("read", "weights", "distances", "write", "bezier", "done"):
+        assert phase in phases
+    percent = [float(f.split("]")[1].split("%")[0]) for f in frames]
+    assert percent == sorted(percent) and percent[-1] == 100.0
+    # the messages keep lines of their own (not glued to a frame of the bar)
+    lines = err.replace("\r\n", "\n").split("\n")
+    assert any(line.endswith(f"wrote {out}") or line.strip() == f"wrote {out}"
+               for line in (x.split("\r")[-1] for x in lines))
+    # -q: no bar even on a terminal; not a terminal: messages but no bar
+    assert "weights [" not in _weights_on_a_tty([GRID, "-o", out, "-q"])
+    code, _, err = run([GRID, "-o", out], capsys)
+    assert code == 0 and "\r" not in err and f"wrote {out}" in err

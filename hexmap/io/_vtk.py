@@ -821,6 +821,35 @@ def mesh_to_ugrid(mesh, other_cells="keep"):
     return grid
 
 
+def hexahedra_grid(mesh):
+    """The ``vtkUnstructuredGrid`` that :func:`mesh_to_ugrid` gives for a mesh of hexahedra
+    only, in file order, or None for any other mesh; built from ``vtkmodules`` alone (no
+    pyvista import, ~0.5 s of a process) and without copies: VTK reads the mesh's own
+    arrays (for writing them at once).  The first point and cell array are the active
+    scalars, as pyvista makes them, so the file is byte for byte the same."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+
+    from ._order import written_blocks
+    blocks = written_blocks(mesh, "drop")
+    if mesh.other_cells and any(len(c) for _, c in mesh.other_cells):
+        return None
+    if len(blocks) != 1 or not np.array_equal(blocks[0][2], np.arange(mesh.n_cells)):
+        return None
+    ug = cells_to_grid(mesh.points, mesh.cells, 12, share=True)
+    for attributes, arrays in ((ug.GetPointData(), mesh.point_data),
+                               (ug.GetCellData(), mesh.cell_data)):
+        for i, (name, arr) in enumerate(arrays.items()):
+            a = numpy_to_vtk(_vtk_array_ready(arr), deep=False)
+            a.SetName(name)
+            attributes.AddArray(a)
+            if i == 0:
+                attributes.SetActiveScalars(name)
+    if mesh.structured_shape is not None:
+        ug.GetFieldData().AddArray(to_vtk_array(
+            SHAPE_FIELD, np.asarray(mesh.structured_shape, dtype=np.int64)))
+    return ug
+
+
 def mesh_to_sgrid(mesh, path=None):
     """A ``pyvista.StructuredGrid`` of a structured ``mesh`` (raises if it is not one)."""
     import pyvista as pv
@@ -855,7 +884,9 @@ def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None,
         data = mesh_to_sgrid(mesh, path)
         writer = vtk_class("vtkXMLStructuredGridWriter")()
     else:
-        data = mesh_to_ugrid(mesh, other_cells)
+        data = hexahedra_grid(mesh) if suffix == ".vtu" else None
+        if data is None:
+            data = mesh_to_ugrid(mesh, other_cells)
         writer = vtk_class("vtkXMLUnstructuredGridWriter" if suffix == ".vtu"
                            else "vtkUnstructuredGridWriter")()
     if suffix in (".vtu", ".vts"):
