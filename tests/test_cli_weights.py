@@ -264,7 +264,7 @@ def test_trilinear_distances_of_a_mesh_and_by_blocks(monkeypatch):
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
 
 
-def _weights_on_a_tty(args):
+def _weights_on_a_tty(args, code=0):
     """stderr of ``hexmap weights ARGS`` run with stderr on a pseudo-terminal."""
     import os
     import pty
@@ -284,7 +284,7 @@ def _weights_on_a_tty(args):
             break
         data += chunk
     os.close(leader)
-    assert proc.wait(timeout=300) == 0
+    assert proc.wait(timeout=300) == code
     return data.decode()
 
 
@@ -305,3 +305,8 @@ def test_progress_bar_on_a_terminal_only(tmp_path, capsys):
     assert "weights [" not in _weights_on_a_tty([GRID, "-o", out, "-q"])
     code, _, err = run([GRID, "-o", out], capsys)
     assert code == 0 and "\r" not in err and f"wrote {out}" in err
+    # a refusal (warped cells): the bar ends where it stands, the error has its own line
+    err = _weights_on_a_tty([WARPED, "-o", out], code=2)
+    lines = err.replace("\r\n", "\n").split("\n")
+    (message,) = [line for line in lines if "Configuration 1" in line]
+    assert "weights [" not in message and "100.0%" not in err

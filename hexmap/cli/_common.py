@@ -94,7 +94,7 @@ class PhaseProgress:
         total = float(sum(phases.values())) or 1.0
         self.share = {k: v / total for k, v in phases.items()}
         self.base, self.current = 0.0, None
-        self._stop = None
+        self._stop, self._closed = None, False
         if self.bar.enabled:
             import threading
             self._stop = threading.Event()
@@ -122,9 +122,23 @@ class PhaseProgress:
             self.bar.say(message)
 
     def close(self):
+        """Complete the bar (100%, "done") and end its line."""
+        if self._closed:
+            return
+        self._closed = True
         if self._stop is not None:
             self._stop.set()
         self.bar(self.STEPS, note="done", force=True)
+        self.bar.close()
+
+    def stop(self):
+        """End the bar where it stands (a run that failed): the clock stops, the line ends,
+        so an error message starts on a line of its own.  Nothing after :meth:`close`."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._stop is not None:
+            self._stop.set()
         self.bar.close()
 
 

@@ -156,6 +156,15 @@ def _stats(x):
 
 
 def run(args):
+    bars = []
+    try:
+        return _run(args, bars)
+    finally:                    # an error: the bar ends where it stands, the clock stops
+        for bar in bars:
+            bar.stop()
+
+
+def _run(args, bars):
     import hexmap
     from hexmap.cell.deviation import trilinear_distances
     from hexmap.cell.geometry import STATUS_NAMES
@@ -177,6 +186,7 @@ def run(args):
     # cells (PHASE_COST); it moves within the compiled phases, block by block.
     phases = {k: v for k, v in PHASE_COST.items() if args.bezier or k != "bezier"}
     bar = PhaseProgress(phases, "weights", quiet=args.quiet)
+    bars.append(bar)
     bar.start("read")
     mesh = hexmap.read(args.mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
