@@ -98,7 +98,7 @@ SMALL_VALENCE = 8
 
 def point_weight_order(ids, w):
     """The order of ``np.lexsort((w, ids))`` up to ties of equal ``(id, w)`` (which share
-    one copy in :func:`share_points` whatever their order), about 10x faster on 8e6 corners.
+    one copy in :func:`share_points` whatever their order), ~3.5x faster on 8e6 corners.
 
     A stable sort by point id (whose groups hold a few corners each), then each group's
     weights sorted in one ``(points, k)`` array padded with +inf; groups of more than
