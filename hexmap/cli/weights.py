@@ -29,9 +29,9 @@ from ._common import (
 )
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
-#: Seconds of each phase of the progress bar on 1e6 cells (bench/bench_weights.py): the
-#: bar's shares.
-PHASE_COST = {"read": 1.5, "weights": 2.5, "distances": 1.2, "write": 1.8, "bezier": 2.5}
+#: Seconds of each phase on 1e6 cells (bench/bench_weights.py --process and a warm
+#: process, 2-core machine at load ~4; only the ratios matter): the bar's shares.
+PHASE_COST = {"read": 2.0, "weights": 3.5, "distances": 3.5, "write": 1.7, "bezier": 7.0}
 #: Largest ratio between two --free weights accepted.
 MAX_FREE_SPREAD = 1e12
 
