@@ -868,6 +868,35 @@ def mesh_to_ugrid(mesh, other_cells="keep"):
     return grid
 
 
+def hexahedra_grid(mesh):
+    """The ``vtkUnstructuredGrid`` that :func:`mesh_to_ugrid` gives for a mesh of hexahedra
+    only, in file order, or None for any other mesh; built from ``vtkmodules`` alone (no
+    pyvista import, ~0.5 s of a process) and without copies: VTK reads the mesh's own
+    arrays (for writing them at once).  The first point and cell array are the active
+    scalars, as pyvista makes them, so the file is byte for byte the same."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+
+    from ._order import written_blocks
+    blocks = written_blocks(mesh, "drop")
+    if mesh.other_cells and any(len(c) for _, c in mesh.other_cells):
+        return None
+    if len(blocks) != 1 or not np.array_equal(blocks[0][2], np.arange(mesh.n_cells)):
+        return None
+    ug = cells_to_grid(mesh.points, mesh.cells, 12, share=True)
+    for attributes, arrays in ((ug.GetPointData(), mesh.point_data),
+                               (ug.GetCellData(), mesh.cell_data)):
+        for i, (name, arr) in enumerate(arrays.items()):
+            a = numpy_to_vtk(_vtk_array_ready(arr), deep=False)
+            a.SetName(name)
+            attributes.AddArray(a)
+            if i == 0:
+                attributes.SetActiveScalars(name)
+    if mesh.structured_shape is not None:
+        ug.GetFieldData().AddArray(to_vtk_array(
+            SHAPE_FIELD, np.asarray(mesh.structured_shape, dtype=np.int64)))
+    return ug
+
+
 def mesh_to_sgrid(mesh, path=None):
     """A ``pyvista.StructuredGrid`` of a structured ``mesh`` (raises if it is not one)."""
     import pyvista as pv
@@ -902,7 +931,9 @@ def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None,
         data = mesh_to_sgrid(mesh, path)
         writer = vtk_class("vtkXMLStructuredGridWriter")()
     else:
-        data = mesh_to_ugrid(mesh, other_cells)
+        data = hexahedra_grid(mesh) if suffix == ".vtu" else None
+        if data is None:
+            data = mesh_to_ugrid(mesh, other_cells)
         writer = vtk_class("vtkXMLUnstructuredGridWriter" if suffix == ".vtu"
                            else "vtkUnstructuredGridWriter")()
     if suffix in (".vtu", ".vts"):
@@ -1004,19 +1035,24 @@ def dataset_points(dataset):
     return np.array([dataset.GetPoint(i) for i in range(n)], dtype=np.float64).reshape(-1, 3)
 
 
-def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None):
-    """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``."""
+def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, share=False):
+    """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``.
+
+    ``share=True``: VTK uses the numpy buffers of ``points`` and ``cells`` (when already
+    float64 / int64 and contiguous) instead of copies; for arrays the caller made for the
+    grid and does not change afterwards (numpy_to_vtk keeps them alive)."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkUnstructuredGrid
     cells = np.asarray(cells, dtype=np.int64)
+    deep = not share
     ug = vtkUnstructuredGrid()
     pts = vtkPoints()
-    pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=True))
+    pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=deep))
     ug.SetPoints(pts)
     offsets = numpy_to_vtk(np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1],
-                                     dtype=np.int64), deep=True)
-    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)
+                                     dtype=np.int64), deep=deep)
+    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=deep)
     cell_array = vtkCellArray()
     cell_array.SetData(offsets, conn)
     ug.SetCells(int(cell_type), cell_array)
