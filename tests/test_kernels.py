@@ -361,6 +361,37 @@ def case_nearest_tree():
     np.testing.assert_array_equal(out[1], want[0])
 
 
+def case_near_cell_bounds():
+    # NearTree's cell rows against their numpy formulas: corner boxes, the lowest face
+    # value at the corners, the largest normal; warped cells (bounding planes, not through
+    # their corners) and a plane that is not finite (NaN, so that the tree drops its plane bound)
+    from hexmap.meshing.samples import box_grid
+    rng = np.random.default_rng(6)
+    grid = box_grid((4, 3, 2))
+    mesh = hexmap.Mesh(grid.points + rng.normal(scale=0.03, size=grid.points.shape),
+                       grid.cells)
+    loc = Locator(mesh)
+    rec = loc.rec.copy()
+    rec[5, 4 + 2 * 4 + 3] = np.inf                  # face 2's a3 of cell 5
+    # views of the rows, as the Locator passes them (one compiled signature)
+    corners, origin, planes = loc.corners, rec[:, 0:3], rec[:, 4:28].reshape(-1, 6, 4)
+    n = len(corners)
+    lo, hi, lowest, norm2 = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    qk.near_cell_bounds(corners, origin, planes, lo, hi, lowest, norm2)
+    np.testing.assert_array_equal(lo, corners.min(axis=1))
+    np.testing.assert_array_equal(hi, corners.max(axis=1))
+    with np.errstate(invalid="ignore"):
+        s = planes[:, None, :, 0] + np.einsum("cfi,cvi->cvf", planes[:, :, 1:],
+                                              corners - origin[:, None, :])
+    want = s.min(axis=(1, 2))
+    assert np.isnan(lowest[5]) and np.isnan(norm2[5])
+    ok = np.arange(n) != 5
+    assert not loc.exact.all()                      # warped: fallback cells' planes
+    np.testing.assert_allclose(lowest[ok], want[ok], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(norm2[ok], (planes[ok, :, 1:] ** 2).sum(axis=2).max(axis=1),
+                               rtol=1e-14)
+
+
 #: kernel -> the case that checks it.
 TWINS = {
     ck.classify_kernel: case_classify,
@@ -381,6 +412,7 @@ TWINS = {
     qk.gather_cells: case_interpolate,
     qk.map_sorted: case_map_sorted,
     qk.nearest_tree: case_nearest_tree,
+    qk.near_cell_bounds: case_near_cell_bounds,
     qk.locate_points_serial: case_locate_points_serial,
 }
 

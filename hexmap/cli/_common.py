@@ -194,7 +194,8 @@ VERB_KERNELS = {
     "point_fields": [("hexmap.query._kernels", ("interpolate",))],
     "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
     "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
-    "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth", "nearest_tree"))],
+    "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth",
+                                           "near_cell_bounds", "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
 }
 

@@ -1111,6 +1111,50 @@ def _tree_collect(lx, ly, lz, hx, hy, hz, reach2, stack, node_box, leaf_size, ce
     return n
 
 
+@njit(cache=True, parallel=True)
+def near_cell_bounds(corners, origin, planes, lo, hi, lowest, norm2):
+    """Per cell, in one pass (:class:`hexmap.query.locator.NearTree`'s cell rows): ``lo, hi
+    (n, 3)`` the box of its 8 corners; ``lowest (n,)`` the smallest face value
+    ``S_f = a0 + a1 x + a2 y + a3 z`` (in the frame of ``origin``) of its corners, how far
+    they lie beyond its own face planes; ``norm2 (n,)`` the largest squared length of its
+    face normals.  A NaN corner, or a plane coefficient that is not finite, gives NaN."""
+    n = corners.shape[0]
+    for c in prange(n):
+        bad = False
+        for a in range(3):
+            l = corners[c, 0, a]
+            h = l
+            for v in range(1, 8):
+                x = corners[c, v, a]
+                l = min(l, x)
+                h = max(h, x)
+                bad |= x != x
+            lo[c, a] = l
+            hi[c, a] = h
+        if bad:
+            lo[c, :] = np.nan
+            hi[c, :] = np.nan
+        low = np.inf
+        nn = 0.0
+        for f in range(6):
+            p0 = planes[c, f, 0]
+            p1 = planes[c, f, 1]
+            p2 = planes[c, f, 2]
+            p3 = planes[c, f, 3]
+            if not (np.isfinite(p0) and np.isfinite(p1) and np.isfinite(p2)
+                    and np.isfinite(p3)):
+                bad = True
+            nn = max(nn, p1 * p1 + p2 * p2 + p3 * p3)
+            for v in range(8):
+                s = p0 + p1 * (corners[c, v, 0] - origin[c, 0]) \
+                    + p2 * (corners[c, v, 1] - origin[c, 1]) \
+                    + p3 * (corners[c, v, 2] - origin[c, 2])
+                low = min(low, s)
+                bad |= s != s
+        lowest[c] = np.nan if bad else low
+        norm2[c] = np.nan if bad else nn
+
+
 #: nearest_tree: most points that share one candidate list, and its longest length.
 NEAR_GROUP = 64
 NEAR_CANDIDATES = 512

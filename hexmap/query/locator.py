@@ -281,8 +281,13 @@ class NearTree:
 
     def __init__(self, corners, origin, planes, eps, size, curved=None,
                  leaf_size=NEAR_LEAF_SIZE):
+        from ._kernels import near_cell_bounds
         n = len(corners)
-        lo, hi = corners.min(axis=1), corners.max(axis=1)
+        # the corners' boxes and how far they lie beyond the face planes, in one compiled
+        # pass (numpy's reductions over the corners and einsum took ~0.4-0.7 s at 27,000
+        # cells, more than 2,500 outside points' search)
+        lo, hi, lowest, norm2 = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+        near_cell_bounds(corners, origin, planes, lo, hi, lowest, norm2)
         grow = tolerance_margins(planes, eps) + 1e-9 * size
         if curved is not None and curved.any():
             # warped (fallback) and Theorem 3 cells: their face planes are not through the
@@ -311,14 +316,12 @@ class NearTree:
             node[par, 3:] = np.maximum(node[2 * par + 1, 3:], node[2 * par + 2, 3:])
             first = (first - 1) // 2
         self.node_box = node
-        # S_f at the corners: how far they lie beyond the cell's own face planes
-        local = corners - origin[:, None, :]
+        # S_f at the corners (lowest): how far they lie beyond the cell's own face planes
         with np.errstate(invalid="ignore", over="ignore"):
-            s = planes[:, None, :, 0] + np.einsum("cfi,cvi->cvf", planes[:, :, 1:], local)
-            beyond = np.maximum(-s.min(axis=(1, 2)), 0.0)
-            norm = np.sqrt((planes[:, :, 1:] ** 2).sum(axis=2)).max(axis=1)
-        slack = np.maximum(beyond, eps) + 1e-9 * size
-        ok = np.isfinite(slack) & np.isfinite(planes).all(axis=(1, 2)) & (norm <= 1 + 1e-9)
+            beyond = np.maximum(-lowest, 0.0)
+            slack = np.maximum(beyond, eps) + 1e-9 * size
+            # NaN where a plane is not finite
+            ok = np.isfinite(slack) & (np.sqrt(norm2) <= 1 + 1e-9)
         self.slack = np.ascontiguousarray(np.where(ok, slack, np.inf))
         ext = (hi - lo).max(axis=1)
         self.cell_extent = float(np.median(ext)) if n else 1.0
