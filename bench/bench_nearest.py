@@ -16,8 +16,10 @@ each ``--repeats`` times, alternately, in two ways: the library call in a proces
 read the mesh and built the Locator (``kernel``: ``Locator.locate(points,
 outside="nearest")``, after one untimed call that builds the search's lazy structures
 and loads the compiled kernels), and the whole ``hexmap locate MESH POINTS -o OUT.npy
---outside nearest`` process (``cli``: wall time, start-up, read, index and write
-included).  The point sets: ``inside`` (only points inside the mesh), ``near`` (the same
+--outside nearest`` process (``cli wall``: wall time, start-up, read, index and write
+included; ``cli locate phase``: the ``seconds.locate`` of its ``--json`` report, the same
+run without start-up, read, index and write, whose noise of a second or so hides a few
+hundred milliseconds of search).  The point sets: ``inside`` (only points inside the mesh), ``near`` (the same
 plus points just outside, like the issue's mix) and ``far`` (the same inside points plus
 points up to ``1e3`` mesh spans away).  Cost per outside point = (median time of a set -
 median time of ``inside``) / its outside count; ratios against ``current`` printed.
@@ -26,6 +28,7 @@ The cell ids (and the CLI's output files) of every variant are checked against
 """
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -205,6 +208,7 @@ def main(argv=None):
 
         if args.only != "kernel":
             times = {w: {s: [] for s in sets} for w in who}
+            phase = {w: {s: [] for s in sets} for w in who}
             for w, (root, kd) in who.items():      # one untimed run each: numba caches
                 subprocess.run([sys.executable, "-c", CLI, kd, "locate", mesh_path,
                                 paths[0] + ".npy", "-o", os.path.join(tmp, "warm.npy"),
@@ -220,9 +224,11 @@ def main(argv=None):
                         t = time.perf_counter()
                         run = subprocess.run([sys.executable, "-c", CLI, kd, "locate",
                                               mesh_path, p + ".npy", "-o", out, "--outside",
-                                              "nearest", "-q"], env=env(root),
+                                              "nearest", "-q", "--json"], env=env(root),
                                              capture_output=True, text=True, cwd=tmp)
                         times[w][s].append(time.perf_counter() - t)
+                        if not run.returncode:
+                            phase[w][s].append(json.loads(run.stdout)["seconds"]["locate"])
                         if run.returncode:
                             sys.exit(f"{w}: hexmap locate failed ({run.returncode}):\n"
                                      f"{run.stderr}")
@@ -237,7 +243,8 @@ def main(argv=None):
                     ok, n = agree(a["cell_id"], a["distance"], b["cell_id"], b["distance"])
                     res = [res[0] and ok, res[1] + n]
                 answers[w] = tuple(res)
-            report("cli", times, answers)
+            report("cli wall", times, answers)
+            report("cli locate phase", phase, {})
 
 
 if __name__ == "__main__":

@@ -275,11 +275,13 @@ class NearTree:
     tolerance margin.  ``slack``
     is, per cell, how far its corners may lie beyond its own face planes (warped and
     Theorem 3 cells), at least the inside tolerance ``eps``, plus a round-off margin; where
-    a cell's planes are not finite unit normals it is infinite (no plane bound).  About
+    a cell's planes are not finite unit normals it is infinite (no plane bound).  The
+    round-off margins are ``1e-9 size``, ``size`` each cell's corner-box diagonal unless
+    given (at least its longest main diagonal).  About
     110 bytes per cell: boxes of the cells (48) and of the nodes (<= 48), ids and slack.
     """
 
-    def __init__(self, corners, origin, planes, eps, size, curved=None,
+    def __init__(self, corners, origin, planes, eps, size=None, curved=None,
                  leaf_size=NEAR_LEAF_SIZE):
         from ._kernels import near_cell_bounds
         n = len(corners)
@@ -288,6 +290,11 @@ class NearTree:
         # cells, more than 2,500 outside points' search)
         lo, hi, lowest, norm2 = np.empty((n, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
         near_cell_bounds(corners, origin, planes, lo, hi, lowest, norm2)
+        if size is None:
+            # the scale of the round-off margins: the corner box's diagonal, at least the
+            # longest main diagonal (Locator.size, whose first computation costs ~50 ms at
+            # 27,000 cells), so the margins are at least as wide
+            size = np.sqrt(((hi - lo) ** 2).sum(axis=1))
         grow = tolerance_margins(planes, eps) + 1e-9 * size
         if curved is not None and curved.any():
             # warped (fallback) and Theorem 3 cells: their face planes are not through the
@@ -739,7 +746,7 @@ class Locator:
             # the face planes of fallback and Theorem 3 cells reach beyond their corners
             curved = ~self.exact | (self.rec[:, 31] >= 0)
             self._near = NearTree(self.corners, self.origin, self.planes, self.eps,
-                                  self.size, curved=curved)
+                                  curved=curved)
         return self._near
 
     def _nearest_numpy(self, pts, k_near=8):
