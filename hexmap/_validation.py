@@ -101,3 +101,17 @@ def check_weights(weights, n_cells, name="weights"):
         raise InvalidArgumentError(f"`{name}` must have shape ({n_cells}, 8), one row of 8 "
                                    f"weights per cell in VTK corner order; got {weights.shape}.")
     return weights
+
+
+def kernel_array(a, dtype):
+    """``a`` as a C-contiguous ``dtype`` array, read-only (a view when it is writable).
+
+    numba compiles one signature per argument type, and a read-only array (a mesh read from
+    a file comes back in read-only maps) is another type than a writable one: passing every
+    input array of a kernel read-only compiles each kernel once, not twice (a cold compile
+    of ``classify_kernel`` or ``cell_records`` costs 10-17 s)."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a

@@ -270,7 +270,8 @@ def case_trilinear_newton():
     stu0 = np.clip(target_stu + rng.uniform(-0.2, 0.2, (k, 3)), 0, 1)
     size = geometry.cell_sizes(corners)
     out, it, conv = np.empty((k, 3)), np.empty(k, np.int64), np.empty(k, bool)
-    origin = np.ascontiguousarray(corners[:, 0])
+    # a strided view, as the Locator passes its rows' origin: one compiled signature
+    origin = np.ascontiguousarray(corners)[:, 0]
     qk.trilinear_newton(x, cid, stu0, np.ascontiguousarray(corners), origin, size, 20,
                         NEWTON_STEP_TOL, out, it, conv)
     assert np.isnan(out[0]).all() and not conv[0]

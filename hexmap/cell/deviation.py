@@ -16,7 +16,7 @@ grids with free weights far from 1 (and within 0.2% for weights near 1).
 
 import numpy as np
 
-from hexmap._validation import check_corners, check_weights
+from hexmap._validation import check_corners, check_weights, kernel_array
 from hexmap.errors import InvalidArgumentError
 
 from . import reference as ref
@@ -72,6 +72,7 @@ def trilinear_distances(corners, weights, samples=5, engine="numba", progress=No
         from .geometry import blocks_of
         out = np.empty(n)
         weights = np.ascontiguousarray(weights, dtype=np.float64)
+        points, cells = kernel_array(points, np.float64), kernel_array(cells, np.int64)
         for sl in blocks_of(n, progress):
             deviation_kernel(points, cells[sl], weights[sl], lex, x, out[sl])
             if progress is not None:

@@ -301,10 +301,12 @@ def classify_compiled(points, cells, tol=TOL, margins=True, planes=False, progre
         Called with the fraction of cells done after each block of
         :data:`PROGRESS_BLOCK` cells.
     """
+    from hexmap._validation import kernel_array
+
     from ._kernels import classify_kernel
     keep = bool(margins)
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    cells = np.ascontiguousarray(cells, dtype=np.int64)
+    points = kernel_array(points, np.float64)
+    cells = kernel_array(cells, np.int64)
     n = cells.shape[0]
     planes_out = np.empty((n if planes else 0, 6, 4))
     out = dict(status=np.empty(n, np.int8), warp_abs=np.empty((n, 6)),

@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap._validation import check_corners
+from hexmap._validation import check_corners, kernel_array
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -119,12 +119,12 @@ def corner_determinants(corners, compiled=None, progress=None):
         from ._kernels import corner_determinants_kernel
         out = np.empty((n, 8))
         if mesh is not None:            # the same bits, without the (n, 8, 3) gather
-            points = np.ascontiguousarray(mesh.points, dtype=np.float64)
-            cells = np.ascontiguousarray(mesh.cells, dtype=np.int64)
+            points, cells = mesh.points, mesh.cells
         else:
             corners = np.asarray(corners, dtype=np.float64)
-            points = np.ascontiguousarray(corners.reshape(8 * n, 3))
+            points = corners.reshape(8 * n, 3)
             cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        points, cells = kernel_array(points, np.float64), kernel_array(cells, np.int64)
         from .geometry import blocks_of
         for sl in blocks_of(n, progress):
             corner_determinants_kernel(points, cells[sl], out[sl])
