@@ -20,6 +20,7 @@ import numpy as np
 
 from hexmap._numba import njit, prange
 from hexmap.cell import reference as ref
+from hexmap.cell import weights as _w
 
 #: Cells or bins per iteration of the build kernels' parallel loops (their scratch arrays
 #: are allocated once per chunk).
@@ -39,16 +40,31 @@ def fill_bins(bin_of_entry, cell, priority, start, cell_out, priority_out):
         pos[b] += 1
 
 
+#: Bins with more cells than this are sorted by a merge sort, the others by insertion.
+SORT_INSERTION_MAX = 16
+
+
 @njit(cache=True, parallel=True)
 def sort_bins(start, cell, priority):
-    """Within each bin, order the cells by decreasing ``priority`` (insertion sort: bins
-    hold a few cells; ties keep their order).  Both arrays are permuted in place."""
+    """Within each bin, order the cells by decreasing ``priority`` (ties keep their order).
+    Both arrays are permuted in place.  Most bins hold a few cells (insertion sort); a
+    bin of more than SORT_INSERTION_MAX cells (small cells in a level's large bins) takes a
+    stable merge sort instead, which is what insertion sort is not at 50 cells."""
     for b in prange(start.shape[0] - 1):
-        for i in range(start[b] + 1, start[b + 1]):
+        lo, hi = start[b], start[b + 1]
+        if hi - lo > SORT_INSERTION_MAX:
+            order = np.argsort(-priority[lo:hi], kind="mergesort")
+            cs = cell[lo:hi].copy()
+            ps = priority[lo:hi].copy()
+            for i in range(hi - lo):
+                cell[lo + i] = cs[order[i]]
+                priority[lo + i] = ps[order[i]]
+            continue
+        for i in range(lo + 1, hi):
             c = cell[i]
             pr = priority[i]
             j = i - 1
-            while j >= start[b] and priority[j] < pr:
+            while j >= lo and priority[j] < pr:
                 cell[j + 1] = cell[j]
                 priority[j + 1] = priority[j]
                 j -= 1
@@ -131,6 +147,82 @@ def level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
                         depth[e] = d
                         e += 1
     return key, cell, depth
+
+
+@njit(cache=True, parallel=True)
+def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts):
+    """A dense index level in one go: :func:`level_entries` counting-sorted by bin, with no
+    list of entries in between.
+
+    Returns ``start (n_bins + 1,) int64``, ``cell (entries,) int32`` and ``priority
+    (entries,) float32``: bin ``b`` (key ``ix + dims0 * (iy + dims1 * iz)``, every bin of
+    the level's box) holds ``cell[start[b]:start[b + 1]]`` in ascending cell order and the
+    depth of each entry alongside, what :func:`fill_bins` makes of :func:`level_entries`'s
+    list (entries and their test are those of :func:`level_entries`; :func:`sort_bins`
+    then orders each bin).  Where the level is to be hashed (``n_bins > 4 * entries +
+    4096``, the rule of :class:`hexmap.query.index.CellIndex`) it returns empty arrays:
+    ``start`` of length 0.
+
+    The cells are cut into up to ``max_parts`` runs (fewer where each run's count row,
+    4 bytes a bin, would outweigh 8 bytes an entry); a pass in parallel counts each run's
+    entries per bin, the counts become each run's first slot in each bin, and a second
+    pass writes the entries, each run in its own slots: the order within a bin is the
+    cell order, whatever the number of threads.
+    """
+    m = ids.shape[0]
+    n_bins = dims[0] * dims[1] * dims[2]
+    bound = 0                               # entries before the face test: an upper bound
+    for i in prange(m):
+        x0, y0, z0, x1, y1, z1 = _bin_range(ids[i], lo_box, hi_box, grid_origin, h, lvl_lo)
+        bound += (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
+    if n_bins > 4 * bound + 4096:           # hashed, whatever the face test drops
+        return (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32),
+                np.zeros(0, dtype=np.float32))
+    parts = max(1, min(max_parts, (2 * bound) // max(n_bins, 1), m))
+    per = (m + parts - 1) // max(parts, 1)
+    slot = np.zeros((parts, n_bins), dtype=np.int32)
+    for p in prange(parts):
+        for i in range(p * per, min(m, (p + 1) * per)):
+            c = ids[i]
+            x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
+            for iz in range(z0, z1 + 1):
+                for iy in range(y0, y1 + 1):
+                    for ix in range(x0, x1 + 1):
+                        keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
+                        if keep:
+                            slot[p, ix + dims[0] * (iy + dims[1] * iz)] += 1
+    start = np.empty(n_bins + 1, dtype=np.int64)
+    start[0] = 0
+    for b in prange(n_bins):                # counts -> each run's offset within the bin
+        t = 0
+        for p in range(parts):
+            k = slot[p, b]
+            slot[p, b] = t
+            t += k
+        start[b + 1] = t
+    for b in range(n_bins):
+        start[b + 1] += start[b]
+    total = start[n_bins]
+    if n_bins > 4 * total + 4096:
+        return (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32),
+                np.zeros(0, dtype=np.float32))
+    cell = np.empty(total, dtype=np.int32)
+    priority = np.empty(total, dtype=np.float32)
+    for p in prange(parts):
+        for i in range(p * per, min(m, (p + 1) * per)):
+            c = ids[i]
+            x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
+            for iz in range(z0, z1 + 1):
+                for iy in range(y0, y1 + 1):
+                    for ix in range(x0, x1 + 1):
+                        keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
+                        if keep:
+                            kb = ix + dims[0] * (iy + dims[1] * iz)
+                            e = start[kb] + slot[p, kb]
+                            slot[p, kb] += 1
+                            cell[e] = c
+                            priority[e] = d
+    return start, cell, priority
 
 
 @njit(cache=True, parallel=True)
@@ -237,8 +329,8 @@ def scatter_rows(order, src, out):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d, rec, status,
-                 box, growth, d):
+def cell_records(points, cells, planarity, convexity, degenerate, inside, birational, want_d,
+                 want_w, rec, status, t2, box, growth, d):
     """The per-cell rows of :class:`hexmap.Locator` in one pass over ``points[cells]``.
 
     Row ``c`` of ``rec (n, 32)`` gets corner 0 (``0:3``), ``eps = inside * size`` (3), the
@@ -249,16 +341,32 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
     ``growth (n,)`` :func:`corner_growth` of the planes; with ``want_d`` also ``d (n, 8)``,
     :func:`hexmap.cell.weights.corner_determinants` (the formula of
     ``corner_determinants_kernel``).  Nothing of size ``(n, 8, 3)`` is built.
+
+    With ``want_w``, the Theorem 2 step too, per Configuration 1 cell and from its ``D``:
+    the ``closest`` weights (:func:`hexmap.cell.weights.weights_from_determinants`:
+    ``theta = -pinv(X) log|D|``, ``w = exp(log|D| + X theta)``), their rank test
+    (:func:`hexmap.cell.weights.interaction_from_determinants` ``<= birational``) into
+    ``t2 (n,)``, and where it passes ``alpha, beta, gamma``
+    (:func:`hexmap.cell.weights.constants_from_weights`) into ``rec[c, 28:31]``.  The same
+    formulas in the same order, but compiled ``log``/``exp`` and sums are not numpy's
+    (SIMD ``log``, einsum's summation order): they agree to round-off (a few ulps), not
+    bit for bit.  Without ``want_w``, ``t2`` is not written.
     """
     faces_, not_containing, edges_ = ref.FACES, ref.FACES_NOT_CONTAINING, ref.EDGES
     tets, diag = ref.DIAGONAL_TETS, ref.MAIN_DIAGONALS
     nb, sign, fc = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS, ref.FACES_CONTAINING
+    pinv, design, projector = _w.DESIGN_PINV, _w.DESIGN, _w.AFFINE_PROJECTOR
     big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
     n = cells.shape[0]
     n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
     for chunk in prange(n_chunks):
         x = np.empty((8, 3))              # one allocation per chunk of cells, not per cell
         planes = np.empty((6, 4))
+        dv = np.empty(8)
+        la = np.empty(8)
+        wv = np.empty(8)
+        rv = np.empty(8)
+        th = np.empty(4)
         for c in range(chunk * BUILD_CHUNK, min(n, (chunk + 1) * BUILD_CHUNK)):
             p0 = cells[c, 0]
             for i in range(3):
@@ -381,7 +489,7 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
                     m = 1e6
                 g = max(g, m)
             growth[c] = g
-            if want_d:
+            if want_d or want_w:
                 for v in range(8):
                     p = cells[c, v]
                     a1, b1, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
@@ -398,7 +506,43 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
                     den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
                            * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
                            * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
-                    d[c, v] = sign[v] * det * det / den
+                    dv[v] = sign[v] * det * det / den
+                if want_d:
+                    for v in range(8):
+                        d[c, v] = dv[v]
+            if want_w:
+                ok = False
+                if st == ref.CONFIG1:
+                    for v in range(8):
+                        la[v] = np.log(np.abs(dv[v]))
+                    for j in range(4):
+                        s = 0.0
+                        for v in range(8):
+                            s += la[v] * pinv[j, v]
+                        th[j] = -s
+                    for v in range(8):
+                        s = 0.0
+                        for j in range(4):
+                            s += th[j] * design[v, j]
+                        wv[v] = np.exp(la[v] + s)
+                        rv[v] = np.log(wv[v] / np.abs(dv[v]))
+                    ok = True
+                    inter = 0.0
+                    for v in range(8):
+                        s = 0.0
+                        for u in range(8):
+                            s += rv[u] * projector[v, u]
+                        r = rv[v] - s
+                        if not (np.isfinite(r) and wv[v] > 0):
+                            ok = False
+                        inter = max(inter, np.abs(r))
+                    ok = ok and inter <= birational
+                    if ok:
+                        cw = wv[0] / dv[0]
+                        rec[c, 28] = wv[1] / dv[1] / cw
+                        rec[c, 29] = wv[3] / dv[3] / cw
+                        rec[c, 30] = wv[4] / dv[4] / cw
+                t2[c] = ok
 
 
 @njit(cache=True, inline="always")

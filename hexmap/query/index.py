@@ -76,7 +76,10 @@ class CellIndex:
         used = used[np.argsort(-populations[used], kind="stable")]  # most populous first
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
         starts, cell_lists = [], []
-        from ._kernels import fill_bins, level_entries, sort_bins
+        from numba import get_num_threads
+
+        from ._kernels import fill_bins, level_bins, level_entries, sort_bins
+        max_parts = 2 * get_num_threads()     # runs of cells per counting pass
         for L in used:
             h = base * 2.0 ** L
             # The level's bin range from its boxes' extremes (floor is monotonic): the
@@ -89,21 +92,23 @@ class CellIndex:
                 lo_min, hi_max = lo_box[ids].min(axis=0), hi_box[ids].max(axis=0)
             lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
             dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
-            key, cell, depth = level_entries(ids, lo_box, hi_box, dim, self.grid_origin, h,
-                                             lvl_lo, rec)
-            n_dense = int(dim.prod())
-            if n_dense <= 4 * len(key) + 4096:
-                bins, n_bins, is_hashed = key, n_dense, 0
-            else:
+            start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin, h,
+                                         lvl_lo, rec, max_parts)
+            if len(start):                   # dense: counted and filled in one kernel
+                n_bins, is_hashed = int(dim.prod()), 0
+            else:                            # sparse: the entries, then a counting sort
+                key, cell, depth = level_entries(ids, lo_box, hi_box, dim, self.grid_origin,
+                                                 h, lvl_lo, rec)
                 ukeys, bins = np.unique(key, return_inverse=True)
                 n_bins, is_hashed = len(ukeys), 1
                 keys.append(ukeys)
-            bins = bins.astype(np.int64, copy=False)
-            start = np.zeros(n_bins + 1, dtype=np.int64)
-            np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
-            cl = np.empty(len(key), dtype=np.int32)
-            prio = np.empty(len(key), dtype=np.float32)
-            fill_bins(bins, cell, depth, start, cl, prio)
+                del key
+                start = np.zeros(n_bins + 1, dtype=np.int64)
+                np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
+                cl = np.empty(len(cell), dtype=np.int32)
+                prio = np.empty(len(cell), dtype=np.float32)
+                fill_bins(bins, cell, depth, start, cl, prio)
+                del bins, cell, depth
             sort_bins(start, cl, prio)
             del prio
             start += sum(len(c) for c in cell_lists)
@@ -116,10 +121,16 @@ class CellIndex:
             key_off.append(key_off[-1] + (n_bins if is_hashed else 0))
             bin_off.append(bin_off[-1] + n_bins)
         total = sum(len(c) for c in cell_lists)
-        self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
-        if total < np.iinfo(np.int32).max:
-            self.start = self.start.astype(np.int32)
-        self.cells = np.concatenate(cell_lists)
+        small = total < np.iinfo(np.int32).max      # int32 bins: 4 bytes each
+        self.start = np.empty(sum(len(st) for st in starts) + 1,
+                              dtype=np.int32 if small else np.int64)
+        a = 0
+        for st in starts:                   # each level's starts, in place: no int64 copy
+            self.start[a:a + len(st)] = st
+            a += len(st)
+        self.start[a] = total
+        self.cells = cell_lists[0] if len(cell_lists) == 1 else np.concatenate(
+            cell_lists or [np.zeros(0, dtype=np.int32)])
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
         self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)

@@ -388,26 +388,32 @@ class Locator:
         self._compiled = _compiled
         self._weights_given = weights if weights_given else None
         self._maps = self._corners = self._weights = self._size = None
-        # One compiled pass over points[cells] per block of BUILD_BLOCK cells: the kernel's
-        # row per cell (origin, eps, face planes), the classification, the bounding boxes,
-        # the tolerance growth and D; no (n, 8, 3) corners.  Then, in numpy on the block
-        # (as BirationalMaps: the same formulas on the same D give the same bits), the
-        # Theorem 2 weights, their rank test and alpha, beta, gamma.  Blocks keep the
-        # temporaries in cache and the peak memory at the rows and the boxes.
+        # One compiled pass over points[cells] (cell_records): the kernel's row per cell
+        # (origin, eps, face planes), the classification, the bounding boxes, the tolerance
+        # growth, D and, from D, the Theorem 2 weights, their rank test and alpha, beta,
+        # gamma; no (n, 8, 3) corners, no (n, 8) temporaries.  Given weights, or a mesh
+        # below COMPILED_MIN_CELLS cells (where D is numpy's, as corner_determinants
+        # chooses for the whole mesh), take the numpy formulas instead, per block of
+        # BUILD_BLOCK cells (the temporaries stay in cache).
         n = len(cells)
         self.rec = _aligned_empty((n, 32))        # every entry written by cell_records
         box, growth = np.empty((n, 6)), np.empty(n)
         t2 = np.empty(n, dtype=bool)
-        for a in range(0, n, BUILD_BLOCK):
-            sl = slice(a, min(n, a + BUILD_BLOCK))
-            status, d = self._records(sl, box[sl], growth[sl])
-            config1 = status == ref.CONFIG1
-            w = weights[sl] if weights_given else weights_from_determinants(d, config1).weights
-            ok = interaction_from_determinants(d, config1, w) <= tol.birational
-            t2[sl] = ok
-            idx = np.flatnonzero(ok)
-            self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]), axis=1)
-        del d, w, idx, ok, status, config1
+        if self._d_compiled() and not weights_given:
+            self._records(slice(0, n), box, growth, t2)
+        else:
+            for a in range(0, n, BUILD_BLOCK):
+                sl = slice(a, min(n, a + BUILD_BLOCK))
+                status, d = self._records(sl, box[sl], growth[sl])
+                config1 = status == ref.CONFIG1
+                w = (weights[sl] if weights_given
+                     else weights_from_determinants(d, config1).weights)
+                ok = interaction_from_determinants(d, config1, w) <= tol.birational
+                t2[sl] = ok
+                idx = np.flatnonzero(ok)
+                self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]),
+                                                    axis=1)
+                del d, w, idx, ok, status, config1
         self.exact = t2
         # Every other cell (Theorem 3, the trilinear fallback, or refused): BirationalMaps
         # of those cells alone, which gives each row what it gives in the whole mesh.
@@ -456,21 +462,27 @@ class Locator:
             return bool(self._compiled)
         return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
 
-    def _records(self, sl, box, growth):
-        """Rows ``sl`` of :attr:`rec` (origin, eps, planes), and ``status, d`` of those cells,
-        ``box`` and ``growth`` filled (:func:`hexmap.query._kernels.cell_records`; ``d`` by
-        numpy when the mesh is below ``COMPILED_MIN_CELLS`` cells, as
-        ``corner_determinants`` chooses for the whole mesh)."""
+    def _records(self, sl, box, growth, t2=None):
+        """Rows ``sl`` of :attr:`rec` (origin, eps, planes), ``box`` and ``growth`` filled
+        (:func:`hexmap.query._kernels.cell_records`).  With ``t2`` (compiled ``D``): the
+        Theorem 2 weights in the kernel, ``t2`` and ``rec[:, 28:31]`` filled, returns None.
+        Otherwise returns ``status, d`` of those cells (``d`` by numpy when the mesh is below
+        ``COMPILED_MIN_CELLS`` cells, as ``corner_determinants`` chooses for the whole
+        mesh)."""
         from ._kernels import cell_records
         cells = self.cells[sl]
         m = len(cells)
         compiled_d = self._d_compiled()
+        want_w = t2 is not None
         status = np.empty(m, dtype=np.int8)
-        d = np.empty((m if compiled_d else 0, 8))
+        d = np.empty((m if compiled_d and not want_w else 0, 8))
         t = self.tol
         cell_records(self.points, cells, float(t.planarity), float(t.convexity),
-                     float(t.degenerate), float(t.inside), compiled_d, self.rec[sl], status,
-                     box, growth, d)
+                     float(t.degenerate), float(t.inside), float(t.birational),
+                     compiled_d and not want_w, want_w, self.rec[sl], status,
+                     t2 if want_w else np.empty(0, dtype=np.bool_), box, growth, d)
+        if want_w:
+            return None
         if not compiled_d:
             d = corner_determinants(self.points[cells], compiled=False)
         return status, d
