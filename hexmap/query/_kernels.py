@@ -26,6 +26,17 @@ from hexmap.cell import weights as _w
 #: are allocated once per chunk).
 BUILD_CHUNK = 1024
 
+#: The rank test of the Theorem 2 weights in :func:`cell_records` is skipped (it passes)
+#: where every ``log|D|`` and every ``log w = log|D| + X theta`` is within +-RANK_SAFE_LOG
+#: and the tolerance is at least RANK_SAFE_TOL.  Then the weights are normal numbers
+#: (``exp(-708)`` is the smallest) and the test's value, the non-affine part of
+#: ``log(w / |D|)``, is round-off: ``X theta`` (with the computed ``theta``) is exactly
+#: affine in ``(i, j, k)``, and each ``log(w / |D|)`` is within ~4e-12 of it (the rounding
+#: of its four terms, each below 4 * 1400, then of the logs, the exp and the division);
+#: ``I - P`` (absolute row sums 1.5) keeps that below 6e-12, far below 1e-9.
+RANK_SAFE_LOG = 700.0
+RANK_SAFE_TOL = 1e-9
+
 
 @njit(cache=True)
 def fill_bins(bin_of_entry, cell, priority, start, cell_out, priority_out):
@@ -149,6 +160,45 @@ def level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
     return key, cell, depth
 
 
+@njit(cache=True, inline="always")
+def _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc, reach,
+               keys, depths):
+    """The kept entries of cell ``c`` over its bin range: ``keys[:k]``, ``depths[:k]``,
+    returns ``k``.  The test and depth of :func:`_entry_test` with the same bits: its
+    ``S_f(centre) = ((p0 + n0 cx) + n1 cy) + n2 cz`` summed in that order, the partial
+    sums kept across the inner loops (x outermost) instead of recomputed per bin."""
+    half = 0.5 * h
+    thr = -2.0 * rec[c, 3]
+    for f in range(6):
+        o = 4 + 4 * f
+        reach[f] = half * (abs(rec[c, o + 1]) + abs(rec[c, o + 2]) + abs(rec[c, o + 3])) \
+            * (1.0 + 1e-12)
+    k = 0
+    for ix in range(x0, x1 + 1):
+        cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - rec[c, 0]
+        for f in range(6):
+            acc[0, f] = rec[c, 4 + 4 * f] + rec[c, 5 + 4 * f] * cx
+        for iy in range(y0, y1 + 1):
+            cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - rec[c, 1]
+            for f in range(6):
+                acc[1, f] = acc[0, f] + rec[c, 6 + 4 * f] * cy
+            for iz in range(z0, z1 + 1):
+                cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - rec[c, 2]
+                dmin = np.inf
+                keep = True
+                for f in range(6):
+                    v = acc[1, f] + rec[c, 7 + 4 * f] * cz
+                    dmin = min(dmin, v)
+                    if v + reach[f] < thr:
+                        keep = False
+                        break
+                if keep:
+                    keys[k] = ix + dims[0] * (iy + dims[1] * iz)
+                    depths[k] = dmin / h
+                    k += 1
+    return k
+
+
 @njit(cache=True, parallel=True)
 def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts):
     """A dense index level in one go: :func:`level_entries` counting-sorted by bin, with no
@@ -171,10 +221,12 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
     """
     m = ids.shape[0]
     n_bins = dims[0] * dims[1] * dims[2]
-    bound = 0                               # entries before the face test: an upper bound
+    width = np.empty(m, dtype=np.int64)     # bins in each cell's range
     for i in prange(m):
         x0, y0, z0, x1, y1, z1 = _bin_range(ids[i], lo_box, hi_box, grid_origin, h, lvl_lo)
-        bound += (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
+        width[i] = (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
+    bound = width.sum()                     # entries before the face test: an upper bound
+    widest = width.max() if m else 0
     if n_bins > 4 * bound + 4096:           # hashed, whatever the face test drops
         return (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32),
                 np.zeros(0, dtype=np.float32))
@@ -182,15 +234,15 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
     per = (m + parts - 1) // max(parts, 1)
     slot = np.zeros((parts, n_bins), dtype=np.int32)
     for p in prange(parts):
+        acc, reach = np.empty((2, 6)), np.empty(6)
+        keys, depths = np.empty(widest, dtype=np.int64), np.empty(widest)
         for i in range(p * per, min(m, (p + 1) * per)):
             c = ids[i]
             x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
-            for iz in range(z0, z1 + 1):
-                for iy in range(y0, y1 + 1):
-                    for ix in range(x0, x1 + 1):
-                        keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
-                        if keep:
-                            slot[p, ix + dims[0] * (iy + dims[1] * iz)] += 1
+            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc,
+                           reach, keys, depths)
+            for j in range(k):
+                slot[p, keys[j]] += 1
     start = np.empty(n_bins + 1, dtype=np.int64)
     start[0] = 0
     for b in prange(n_bins):                # counts -> each run's offset within the bin
@@ -209,19 +261,19 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
     cell = np.empty(total, dtype=np.int32)
     priority = np.empty(total, dtype=np.float32)
     for p in prange(parts):
+        acc, reach = np.empty((2, 6)), np.empty(6)
+        keys, depths = np.empty(widest, dtype=np.int64), np.empty(widest)
         for i in range(p * per, min(m, (p + 1) * per)):
             c = ids[i]
             x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
-            for iz in range(z0, z1 + 1):
-                for iy in range(y0, y1 + 1):
-                    for ix in range(x0, x1 + 1):
-                        keep, d = _entry_test(c, ix, iy, iz, grid_origin, h, lvl_lo, rec)
-                        if keep:
-                            kb = ix + dims[0] * (iy + dims[1] * iz)
-                            e = start[kb] + slot[p, kb]
-                            slot[p, kb] += 1
-                            cell[e] = c
-                            priority[e] = d
+            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc,
+                           reach, keys, depths)
+            for j in range(k):
+                kb = keys[j]
+                e = start[kb] + slot[p, kb]
+                slot[p, kb] += 1
+                cell[e] = c
+                priority[e] = depths[j]
     return start, cell, priority
 
 
@@ -366,6 +418,7 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
         la = np.empty(8)
         wv = np.empty(8)
         rv = np.empty(8)
+        yv = np.empty(8)
         th = np.empty(4)
         for c in range(chunk * BUILD_CHUNK, min(n, (chunk + 1) * BUILD_CHUNK)):
             p0 = cells[c, 0]
@@ -513,8 +566,15 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
             if want_w:
                 ok = False
                 if st == ref.CONFIG1:
+                    # safe: every log|D| and log w within +-RANK_SAFE_LOG, so that the
+                    # weights are normal numbers and the rank test's value is round-off
+                    # (module constants): it passes, and only w at corners 0, 1, 3, 4
+                    # (the constants) need their exp.  Otherwise the whole test.
+                    safe = birational >= RANK_SAFE_TOL
                     for v in range(8):
                         la[v] = np.log(np.abs(dv[v]))
+                        if not (np.abs(la[v]) <= RANK_SAFE_LOG):
+                            safe = False
                     for j in range(4):
                         s = 0.0
                         for v in range(8):
@@ -524,19 +584,28 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
                         s = 0.0
                         for j in range(4):
                             s += th[j] * design[v, j]
-                        wv[v] = np.exp(la[v] + s)
-                        rv[v] = np.log(wv[v] / np.abs(dv[v]))
-                    ok = True
-                    inter = 0.0
-                    for v in range(8):
-                        s = 0.0
-                        for u in range(8):
-                            s += rv[u] * projector[v, u]
-                        r = rv[v] - s
-                        if not (np.isfinite(r) and wv[v] > 0):
-                            ok = False
-                        inter = max(inter, np.abs(r))
-                    ok = ok and inter <= birational
+                        yv[v] = la[v] + s
+                        if not (np.abs(yv[v]) <= RANK_SAFE_LOG):
+                            safe = False
+                    if safe:
+                        ok = True
+                        for v in (0, 1, 3, 4):
+                            wv[v] = np.exp(yv[v])
+                    else:
+                        for v in range(8):
+                            wv[v] = np.exp(yv[v])
+                            rv[v] = np.log(wv[v] / np.abs(dv[v]))
+                        ok = True
+                        inter = 0.0
+                        for v in range(8):
+                            s = 0.0
+                            for u in range(8):
+                                s += rv[u] * projector[v, u]
+                            r = rv[v] - s
+                            if not (np.isfinite(r) and wv[v] > 0):
+                                ok = False
+                            inter = max(inter, np.abs(r))
+                        ok = ok and inter <= birational
                     if ok:
                         cw = wv[0] / dv[0]
                         rec[c, 28] = wv[1] / dv[1] / cw
