@@ -277,6 +277,43 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
     return start, cell, priority
 
 
+@njit(cache=True, inline="always")
+def _min_nan(a, b):
+    """``min(a, b)`` that keeps a NaN, as ``np.min`` does."""
+    return b if (b < a or np.isnan(b)) else a
+
+
+@njit(cache=True, parallel=True)
+def grow_boxes(box, margin, extent, bounds):
+    """Grow each cell's box ``(n, 6)`` (lo, hi) by ``margin (n,)`` in place; write its
+    longest side into ``extent (n,)`` and the lo's minimum and hi's maximum over all cells
+    into ``bounds (6,)``.  numpy's ``lo -= margin[:, None]``, ``(hi - lo).max(axis=1)``,
+    ``lo.min(axis=0)`` and ``hi.max(axis=0)``, NaN kept as they keep it, in one pass (numpy
+    takes ~50 ns a row on these 3-wide views: 0.7 s of a 1e6-cell build)."""
+    n = box.shape[0]
+    n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
+    part = np.empty((max(n_chunks, 1), 6))
+    part[:, :3] = np.inf
+    part[:, 3:] = -np.inf
+    for k in prange(n_chunks):
+        for c in range(k * BUILD_CHUNK, min(n, (k + 1) * BUILD_CHUNK)):
+            e = -np.inf
+            for i in range(3):
+                box[c, i] -= margin[c]
+                box[c, 3 + i] += margin[c]
+                side = box[c, 3 + i] - box[c, i]
+                e = -_min_nan(-e, -side)
+                part[k, i] = _min_nan(part[k, i], box[c, i])
+                part[k, 3 + i] = -_min_nan(-part[k, 3 + i], -box[c, 3 + i])
+            extent[c] = e
+    for i in range(3):
+        bounds[i] = np.inf
+        bounds[3 + i] = -np.inf
+        for k in range(n_chunks):
+            bounds[i] = _min_nan(bounds[i], part[k, i])
+            bounds[3 + i] = -_min_nan(-bounds[3 + i], -part[k, 3 + i])
+
+
 @njit(cache=True, parallel=True)
 def corner_growth(planes, faces_containing):
     """``(n,)``: ``max_v |N_v^{-1} (1, 1, 1)|_inf`` over the 8 corners of each cell.

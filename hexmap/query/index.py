@@ -43,17 +43,23 @@ SINGLE_LEVEL_ENTRIES = 32
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels.
 
-    ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes; ``rec``: the locator's row
+    ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes (``extent (n,)``, their
+    longest sides, and ``bounds (6,)``, lo's minimum and hi's maximum, when the caller has
+    them: :func:`hexmap.query._kernels.grow_boxes`); ``rec``: the locator's row
     per cell (origin, eps and face planes, :func:`hexmap.query._kernels.cell_records`), which
     prunes bins beyond a face.  ``start`` (the first entry of each bin) is int32 when the
     entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False):
+    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False, extent=None,
+                 bounds=None):
         n = len(lo_box)
-        extent = (hi_box - lo_box).max(axis=1)
-        extent = np.maximum(extent, np.finfo(float).tiny)
-        self.grid_origin = lo_box.min(axis=0)
+        if extent is None:          # the longest side of each box, and the boxes' bounds
+            extent = (hi_box - lo_box).max(axis=1)
+        if bounds is None:
+            bounds = np.concatenate([lo_box.min(axis=0), hi_box.max(axis=0)])
+        extent = np.maximum(extent, np.finfo(float).tiny, out=extent)
+        self.grid_origin = bounds[:3].copy()
         if single_level:                # the plain uniform grid, for benchmarks only
             # Bins of the median cell's size, grown until the grid holds at most
             # SINGLE_LEVEL_ENTRIES entries per cell (big cells would fill memory otherwise).
@@ -86,7 +92,7 @@ class CellIndex:
             # kernel computes each cell's range itself, no (m, 3) copies.
             if len(used) == 1:
                 ids = np.arange(n, dtype=np.int64)
-                lo_min, hi_max = self.grid_origin, hi_box.max(axis=0)
+                lo_min, hi_max = self.grid_origin, bounds[3:]
             else:
                 ids = np.flatnonzero(level == L)
                 lo_min, hi_max = lo_box[ids].min(axis=0), hi_box[ids].max(axis=0)

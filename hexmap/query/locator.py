@@ -440,16 +440,17 @@ class Locator:
             margin[others] = growth_o
         scale = max(-box.min(), box.max())            # the largest |coordinate|
         margin += 16 * np.finfo(float).eps * scale
+        from ._kernels import grow_boxes
+        extent, bounds = np.empty(n), np.empty(6)
+        grow_boxes(box, margin, extent, bounds)
         box_lo, box_hi = box[:, :3], box[:, 3:]
-        box_lo -= margin[:, None]
-        box_hi += margin[:, None]
-        self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
+        self.bbox = (bounds[:3].copy(), bounds[3:].copy())
         self.index = CellIndex(box_lo, box_hi, self.rec, bin_scale=bin_scale,
-                               single_level=_single_level)
+                               single_level=_single_level, extent=extent, bounds=bounds)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.deep = float(np.sqrt(3.0) * margin.max() * (1 + 1e-6))
-        del box, box_lo, box_hi, margin
+        del box, box_lo, box_hi, margin, extent
         self._tree = None
         self._near = None
         self._work = None
