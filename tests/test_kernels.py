@@ -188,6 +188,73 @@ def case_index_build():
     order = np.lexsort((-prio, bins))
     np.testing.assert_array_equal(cl, cell[order])
     np.testing.assert_array_equal(pr, prio[order])
+    # bins beyond SORT_INSERTION_MAX cells take the merge sort: the same order
+    m, n_bins = 3000, 7
+    bins = np.sort(rng.integers(0, n_bins, m))
+    cell = rng.permutation(m).astype(np.int32)
+    prio = rng.integers(0, 9, m).astype(np.float32)
+    start = np.zeros(n_bins + 1, np.int64)
+    np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
+    assert np.diff(start).min() > qk.SORT_INSERTION_MAX
+    cl, pr = cell.copy(), prio.copy()
+    qk.sort_bins(start, cl, pr)
+    order = np.lexsort((-prio, bins))
+    np.testing.assert_array_equal(cl, cell[order])
+    np.testing.assert_array_equal(pr, prio[order])
+
+
+def case_level_bins():
+    # level_bins: level_entries counting-sorted by bin (fill_bins of its list), whatever
+    # the number of runs; empty where the level is to be hashed.
+    mesh, _ = projective_grid((6, 5, 4), seed=2)
+    loc = Locator(mesh)
+    h = 0.4 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
+    go = mesh.points.min(axis=0) - 0.1
+    lo_box, hi_box = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+    lvl_lo = np.floor((lo_box - go) / h).astype(np.int64).min(axis=0)
+    dims = np.floor((hi_box - go) / h).astype(np.int64).max(axis=0) - lvl_lo + 1
+    ids = np.arange(mesh.n_cells)
+    key, cell, depth = qk.level_entries(ids, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec)
+    n_bins = int(dims.prod())
+    want_start = np.zeros(n_bins + 1, np.int64)
+    np.cumsum(np.bincount(key, minlength=n_bins), out=want_start[1:])
+    order = np.argsort(key, kind="stable")
+    for parts in (1, 3, 64):
+        start, cl, pr = qk.level_bins(ids, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec, parts)
+        np.testing.assert_array_equal(start, want_start)
+        np.testing.assert_array_equal(cl, cell[order])
+        np.testing.assert_array_equal(pr, depth[order])
+    # a subset of the cells (ids), as a level of several holds
+    sub = ids[::3]
+    key, cell, depth = qk.level_entries(sub, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec)
+    start, cl, pr = qk.level_bins(sub, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec, 2)
+    np.testing.assert_array_equal(np.diff(start), np.bincount(key, minlength=n_bins))
+    np.testing.assert_array_equal(cl, cell[np.argsort(key, kind="stable")])
+    # a level box far larger than its entries: hashed, nothing filled
+    big = dims * 1000
+    start, cl, pr = qk.level_bins(ids, lo_box, hi_box, big, go, h, lvl_lo, loc.rec, 2)
+    assert len(start) == len(cl) == len(pr) == 0
+
+
+def case_grow_boxes():
+    # grow_boxes: numpy's lo -= margin, hi += margin, (hi - lo).max(axis=1), lo.min(axis=0)
+    # and hi.max(axis=0), bit for bit, NaN kept (over several chunks of cells).
+    rng = np.random.default_rng(3)
+    n = 3 * qk.BUILD_CHUNK + 17
+    lo = rng.normal(size=(n, 3))
+    box = np.hstack([lo, lo + rng.random((n, 3))])
+    margin = rng.random(n) * 1e-3
+    want = box.copy()
+    want[:, :3] -= margin[:, None]
+    want[:, 3:] += margin[:, None]
+    got, extent, bounds = box.copy(), np.empty(n), np.empty(6)
+    qk.grow_boxes(got, margin, extent, bounds)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(extent, (want[:, 3:] - want[:, :3]).max(axis=1))
+    np.testing.assert_array_equal(bounds, np.r_[want[:, :3].min(axis=0), want[:, 3:].max(axis=0)])
+    box[5, 4] = np.nan
+    qk.grow_boxes(box, margin, extent, bounds)
+    assert np.isnan(extent[5]) and np.isnan(bounds[4]) and not np.isnan(bounds[:4]).any()
 
 
 def case_level_entries():
@@ -231,9 +298,10 @@ def case_cell_records():
     points, cells_ = corners.reshape(-1, 3), np.arange(8 * n).reshape(n, 8)
     rec, status = np.zeros((n, 32)), np.empty(n, np.int8)
     box, growth, d = np.empty((n, 6)), np.empty(n), np.empty((n, 8))
+    t2 = np.empty(n, bool)
     tol = hexmap.TOL
     qk.cell_records(points, cells_, tol.planarity, tol.convexity, tol.degenerate, tol.inside,
-                    True, rec, status, box, growth, d)
+                    tol.birational, True, True, rec, status, t2, box, growth, d)
     slow = geometry.classify_cells(corners)
     np.testing.assert_array_equal(status, slow.status)
     np.testing.assert_array_equal(rec[:, :3], corners[:, 0])
@@ -254,6 +322,23 @@ def case_cell_records():
     np.testing.assert_allclose(growth[3:][good[3:]], want, rtol=1e-6)   # thin cells: ~1e5
     np.testing.assert_allclose(d, hw.corner_determinants(corners, compiled=False), rtol=RTOL,
                                atol=1e-15, equal_nan=True)
+    # want_w: the Theorem 2 weights from that D -- weights_from_determinants, their rank
+    # test (interaction_from_determinants <= birational) and constants_from_weights
+    config1 = status == ref.CONFIG1
+    res = hw.weights_from_determinants(d, config1)
+    ok = hw.interaction_from_determinants(d, config1, res.weights) <= tol.birational
+    assert ok.sum() > n // 2 and (~ok).sum() >= 3
+    np.testing.assert_array_equal(t2, ok)
+    abg = np.stack([res.alpha, res.beta, res.gamma], axis=1)
+    np.testing.assert_allclose(rec[ok, 28:31], abg[ok], rtol=1e-13)
+    assert (rec[~ok, 28:31] == 0).all() and (rec[:, 31] == -1).all()
+    # a tolerance below RANK_SAFE_TOL: the whole rank test in the kernel, the same answer
+    tb = qk.RANK_SAFE_TOL / 10
+    qk.cell_records(points, cells_, tol.planarity, tol.convexity, tol.degenerate, tol.inside,
+                    tb, False, True, rec, status, t2, box, growth, d[:0])
+    np.testing.assert_array_equal(
+        t2, hw.interaction_from_determinants(d, config1, res.weights) <= tb)
+    np.testing.assert_allclose(rec[t2, 28:31], abg[t2], rtol=1e-13)
 
 
 def case_trilinear_newton():
@@ -375,6 +460,8 @@ TWINS = {
     qk.fill_bins: case_index_build,
     qk.sort_bins: case_index_build,
     qk.level_entries: case_level_entries,
+    qk.level_bins: case_level_bins,
+    qk.grow_boxes: case_grow_boxes,
     qk.cell_records: case_cell_records,
     qk.trilinear_newton: case_trilinear_newton,
     qk.interpolate: case_interpolate,

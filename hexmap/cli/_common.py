@@ -186,7 +186,7 @@ def distinct_outputs(*flag_paths):
 #: The compiled kernels each verb runs (module, names): their on-disk cache decides whether
 #: the verb announces a compilation.  Names missing from a module are ignored.
 VERB_KERNELS = {
-    "locate": [("hexmap.query._kernels", ("cell_records", "level_entries", "fill_bins",
+    "locate": [("hexmap.query._kernels", ("cell_records", "grow_boxes", "level_bins",
                                           "sort_bins"))],
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
