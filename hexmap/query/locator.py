@@ -68,8 +68,9 @@ NEAR_LEAF_SIZE = 4
 #: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
 SERIAL_POINTS = 512
 
-#: Cells per block of the Locator's build (its temporaries, ~600 bytes a cell, stay in
-#: cache; one parallel region per block).
+#: Cells per block of the Locator's build where the Theorem 2 weights are numpy's (given
+#: weights, or meshes below ``COMPILED_MIN_CELLS``): its temporaries, ~600 bytes a cell,
+#: stay in cache.  Otherwise the build is one compiled pass, no blocks.
 BUILD_BLOCK = 1 << 16
 
 #: Points per bucket when grouping a chunk's points in space before locating them.
