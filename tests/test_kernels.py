@@ -322,6 +322,9 @@ def case_cell_records():
     np.testing.assert_allclose(growth[3:][good[3:]], want, rtol=1e-6)   # thin cells: ~1e5
     np.testing.assert_allclose(d, hw.corner_determinants(corners, compiled=False), rtol=RTOL,
                                atol=1e-15, equal_nan=True)
+    for mine, theirs in ((qk._DESIGN, hw.DESIGN), (qk._DESIGN_PINV, hw.DESIGN_PINV),
+                         (qk._AFFINE_PROJECTOR, hw.AFFINE_PROJECTOR)):
+        np.testing.assert_array_equal(mine, theirs)
     # want_w: the Theorem 2 weights from that D -- weights_from_determinants, their rank
     # test (interaction_from_determinants <= birational) and constants_from_weights
     config1 = status == ref.CONFIG1

@@ -20,7 +20,6 @@ import numpy as np
 
 from hexmap._numba import njit, prange
 from hexmap.cell import reference as ref
-from hexmap.cell import weights as _w
 
 #: Cells or bins per iteration of the build kernels' parallel loops (their scratch arrays
 #: are allocated once per chunk).
@@ -36,6 +35,13 @@ BUILD_CHUNK = 1024
 #: ``I - P`` (absolute row sums 1.5) keeps that below 6e-12, far below 1e-9.
 RANK_SAFE_LOG = 700.0
 RANK_SAFE_TOL = 1e-9
+
+#: :data:`hexmap.cell.weights.DESIGN`, ``DESIGN_PINV`` and ``AFFINE_PROJECTOR``, the same
+#: formulas on :data:`hexmap.cell.reference.IJK` (kernel modules import only ``reference``;
+#: ``tests/test_kernels.py`` checks they are equal).
+_DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
+_DESIGN_PINV = np.linalg.pinv(_DESIGN)
+_AFFINE_PROJECTOR = _DESIGN @ _DESIGN_PINV
 
 
 @njit(cache=True)
@@ -444,7 +450,7 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
     faces_, not_containing, edges_ = ref.FACES, ref.FACES_NOT_CONTAINING, ref.EDGES
     tets, diag = ref.DIAGONAL_TETS, ref.MAIN_DIAGONALS
     nb, sign, fc = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS, ref.FACES_CONTAINING
-    pinv, design, projector = _w.DESIGN_PINV, _w.DESIGN, _w.AFFINE_PROJECTOR
+    pinv, design, projector = _DESIGN_PINV, _DESIGN, _AFFINE_PROJECTOR
     big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
     n = cells.shape[0]
     n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
