@@ -25,6 +25,24 @@ from hexmap.cell import reference as ref
 #: are allocated once per chunk).
 BUILD_CHUNK = 1024
 
+#: The rank test of the Theorem 2 weights in :func:`cell_records` is skipped (it passes)
+#: where every ``log|D|`` and every ``log w = log|D| + X theta`` is within +-RANK_SAFE_LOG
+#: and the tolerance is at least RANK_SAFE_TOL.  Then the weights are normal numbers
+#: (``exp(-708)`` is the smallest) and the test's value, the non-affine part of
+#: ``log(w / |D|)``, is round-off: ``X theta`` (with the computed ``theta``) is exactly
+#: affine in ``(i, j, k)``, and each ``log(w / |D|)`` is within ~4e-12 of it (the rounding
+#: of its four terms, each below 4 * 1400, then of the logs, the exp and the division);
+#: ``I - P`` (absolute row sums 1.5) keeps that below 6e-12, far below 1e-9.
+RANK_SAFE_LOG = 700.0
+RANK_SAFE_TOL = 1e-9
+
+#: :data:`hexmap.cell.weights.DESIGN`, ``DESIGN_PINV`` and ``AFFINE_PROJECTOR``, the same
+#: formulas on :data:`hexmap.cell.reference.IJK` (kernel modules import only ``reference``;
+#: ``tests/test_kernels.py`` checks they are equal).
+_DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
+_DESIGN_PINV = np.linalg.pinv(_DESIGN)
+_AFFINE_PROJECTOR = _DESIGN @ _DESIGN_PINV
+
 
 @njit(cache=True)
 def fill_bins(bin_of_entry, cell, priority, start, cell_out, priority_out):
@@ -39,16 +57,31 @@ def fill_bins(bin_of_entry, cell, priority, start, cell_out, priority_out):
         pos[b] += 1
 
 
+#: Bins with more cells than this are sorted by a merge sort, the others by insertion.
+SORT_INSERTION_MAX = 16
+
+
 @njit(cache=True, parallel=True)
 def sort_bins(start, cell, priority):
-    """Within each bin, order the cells by decreasing ``priority`` (insertion sort: bins
-    hold a few cells; ties keep their order).  Both arrays are permuted in place."""
+    """Within each bin, order the cells by decreasing ``priority`` (ties keep their order).
+    Both arrays are permuted in place.  Most bins hold a few cells (insertion sort); a
+    bin of more than SORT_INSERTION_MAX cells (small cells in a level's large bins) takes a
+    stable merge sort instead, which is what insertion sort is not at 50 cells."""
     for b in prange(start.shape[0] - 1):
-        for i in range(start[b] + 1, start[b + 1]):
+        lo, hi = start[b], start[b + 1]
+        if hi - lo > SORT_INSERTION_MAX:
+            order = np.argsort(-priority[lo:hi], kind="mergesort")
+            cs = cell[lo:hi].copy()
+            ps = priority[lo:hi].copy()
+            for i in range(hi - lo):
+                cell[lo + i] = cs[order[i]]
+                priority[lo + i] = ps[order[i]]
+            continue
+        for i in range(lo + 1, hi):
             c = cell[i]
             pr = priority[i]
             j = i - 1
-            while j >= start[b] and priority[j] < pr:
+            while j >= lo and priority[j] < pr:
                 cell[j + 1] = cell[j]
                 priority[j + 1] = priority[j]
                 j -= 1
@@ -131,6 +164,160 @@ def level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
                         depth[e] = d
                         e += 1
     return key, cell, depth
+
+
+@njit(cache=True, inline="always")
+def _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc, reach,
+               keys, depths):
+    """The kept entries of cell ``c`` over its bin range: ``keys[:k]``, ``depths[:k]``,
+    returns ``k``.  The test and depth of :func:`_entry_test` with the same bits: its
+    ``S_f(centre) = ((p0 + n0 cx) + n1 cy) + n2 cz`` summed in that order, the partial
+    sums kept across the inner loops (x outermost) instead of recomputed per bin."""
+    half = 0.5 * h
+    thr = -2.0 * rec[c, 3]
+    for f in range(6):
+        o = 4 + 4 * f
+        reach[f] = half * (abs(rec[c, o + 1]) + abs(rec[c, o + 2]) + abs(rec[c, o + 3])) \
+            * (1.0 + 1e-12)
+    k = 0
+    for ix in range(x0, x1 + 1):
+        cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - rec[c, 0]
+        for f in range(6):
+            acc[0, f] = rec[c, 4 + 4 * f] + rec[c, 5 + 4 * f] * cx
+        for iy in range(y0, y1 + 1):
+            cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - rec[c, 1]
+            for f in range(6):
+                acc[1, f] = acc[0, f] + rec[c, 6 + 4 * f] * cy
+            for iz in range(z0, z1 + 1):
+                cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - rec[c, 2]
+                dmin = np.inf
+                keep = True
+                for f in range(6):
+                    v = acc[1, f] + rec[c, 7 + 4 * f] * cz
+                    dmin = min(dmin, v)
+                    if v + reach[f] < thr:
+                        keep = False
+                        break
+                if keep:
+                    keys[k] = ix + dims[0] * (iy + dims[1] * iz)
+                    depths[k] = dmin / h
+                    k += 1
+    return k
+
+
+@njit(cache=True, parallel=True)
+def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts):
+    """A dense index level in one go: :func:`level_entries` counting-sorted by bin, with no
+    list of entries in between.
+
+    Returns ``start (n_bins + 1,) int64``, ``cell (entries,) int32`` and ``priority
+    (entries,) float32``: bin ``b`` (key ``ix + dims0 * (iy + dims1 * iz)``, every bin of
+    the level's box) holds ``cell[start[b]:start[b + 1]]`` in ascending cell order and the
+    depth of each entry alongside, what :func:`fill_bins` makes of :func:`level_entries`'s
+    list (entries and their test are those of :func:`level_entries`; :func:`sort_bins`
+    then orders each bin).  Where the level is to be hashed (``n_bins > 4 * entries +
+    4096``, the rule of :class:`hexmap.query.index.CellIndex`) it returns empty arrays:
+    ``start`` of length 0.
+
+    The cells are cut into up to ``max_parts`` runs (fewer where each run's count row,
+    4 bytes a bin, would outweigh 8 bytes an entry); a pass in parallel counts each run's
+    entries per bin, the counts become each run's first slot in each bin, and a second
+    pass writes the entries, each run in its own slots: the order within a bin is the
+    cell order, whatever the number of threads.
+    """
+    m = ids.shape[0]
+    n_bins = dims[0] * dims[1] * dims[2]
+    width = np.empty(m, dtype=np.int64)     # bins in each cell's range
+    for i in prange(m):
+        x0, y0, z0, x1, y1, z1 = _bin_range(ids[i], lo_box, hi_box, grid_origin, h, lvl_lo)
+        width[i] = (x1 - x0 + 1) * (y1 - y0 + 1) * (z1 - z0 + 1)
+    bound = width.sum()                     # entries before the face test: an upper bound
+    widest = width.max() if m else 0
+    if n_bins > 4 * bound + 4096:           # hashed, whatever the face test drops
+        return (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32),
+                np.zeros(0, dtype=np.float32))
+    parts = max(1, min(max_parts, (2 * bound) // max(n_bins, 1), m))
+    per = (m + parts - 1) // max(parts, 1)
+    slot = np.zeros((parts, n_bins), dtype=np.int32)
+    for p in prange(parts):
+        acc, reach = np.empty((2, 6)), np.empty(6)
+        keys, depths = np.empty(widest, dtype=np.int64), np.empty(widest)
+        for i in range(p * per, min(m, (p + 1) * per)):
+            c = ids[i]
+            x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
+            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc,
+                           reach, keys, depths)
+            for j in range(k):
+                slot[p, keys[j]] += 1
+    start = np.empty(n_bins + 1, dtype=np.int64)
+    start[0] = 0
+    for b in prange(n_bins):                # counts -> each run's offset within the bin
+        t = 0
+        for p in range(parts):
+            k = slot[p, b]
+            slot[p, b] = t
+            t += k
+        start[b + 1] = t
+    for b in range(n_bins):
+        start[b + 1] += start[b]
+    total = start[n_bins]
+    if n_bins > 4 * total + 4096:
+        return (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32),
+                np.zeros(0, dtype=np.float32))
+    cell = np.empty(total, dtype=np.int32)
+    priority = np.empty(total, dtype=np.float32)
+    for p in prange(parts):
+        acc, reach = np.empty((2, 6)), np.empty(6)
+        keys, depths = np.empty(widest, dtype=np.int64), np.empty(widest)
+        for i in range(p * per, min(m, (p + 1) * per)):
+            c = ids[i]
+            x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
+            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc,
+                           reach, keys, depths)
+            for j in range(k):
+                kb = keys[j]
+                e = start[kb] + slot[p, kb]
+                slot[p, kb] += 1
+                cell[e] = c
+                priority[e] = depths[j]
+    return start, cell, priority
+
+
+@njit(cache=True, inline="always")
+def _min_nan(a, b):
+    """``min(a, b)`` that keeps a NaN, as ``np.min`` does."""
+    return b if (b < a or np.isnan(b)) else a
+
+
+@njit(cache=True, parallel=True)
+def grow_boxes(box, margin, extent, bounds):
+    """Grow each cell's box ``(n, 6)`` (lo, hi) by ``margin (n,)`` in place; write its
+    longest side into ``extent (n,)`` and the lo's minimum and hi's maximum over all cells
+    into ``bounds (6,)``.  numpy's ``lo -= margin[:, None]``, ``(hi - lo).max(axis=1)``,
+    ``lo.min(axis=0)`` and ``hi.max(axis=0)``, NaN kept as they keep it, in one pass (numpy
+    takes ~50 ns a row on these 3-wide views: 0.7 s of a 1e6-cell build)."""
+    n = box.shape[0]
+    n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
+    part = np.empty((max(n_chunks, 1), 6))
+    part[:, :3] = np.inf
+    part[:, 3:] = -np.inf
+    for k in prange(n_chunks):
+        for c in range(k * BUILD_CHUNK, min(n, (k + 1) * BUILD_CHUNK)):
+            e = -np.inf
+            for i in range(3):
+                box[c, i] -= margin[c]
+                box[c, 3 + i] += margin[c]
+                side = box[c, 3 + i] - box[c, i]
+                e = -_min_nan(-e, -side)
+                part[k, i] = _min_nan(part[k, i], box[c, i])
+                part[k, 3 + i] = -_min_nan(-part[k, 3 + i], -box[c, 3 + i])
+            extent[c] = e
+    for i in range(3):
+        bounds[i] = np.inf
+        bounds[3 + i] = -np.inf
+        for k in range(n_chunks):
+            bounds[i] = _min_nan(bounds[i], part[k, i])
+            bounds[3 + i] = -_min_nan(-bounds[3 + i], -part[k, 3 + i])
 
 
 @njit(cache=True, parallel=True)
@@ -237,8 +424,8 @@ def scatter_rows(order, src, out):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d, rec, status,
-                 box, growth, d):
+def cell_records(points, cells, planarity, convexity, degenerate, inside, birational, want_d,
+                 want_w, rec, status, t2, box, growth, d):
     """The per-cell rows of :class:`hexmap.Locator` in one pass over ``points[cells]``.
 
     Row ``c`` of ``rec (n, 32)`` gets corner 0 (``0:3``), ``eps = inside * size`` (3), the
@@ -249,16 +436,33 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
     ``growth (n,)`` :func:`corner_growth` of the planes; with ``want_d`` also ``d (n, 8)``,
     :func:`hexmap.cell.weights.corner_determinants` (the formula of
     ``corner_determinants_kernel``).  Nothing of size ``(n, 8, 3)`` is built.
+
+    With ``want_w``, the Theorem 2 step too, per Configuration 1 cell and from its ``D``:
+    the ``closest`` weights (:func:`hexmap.cell.weights.weights_from_determinants`:
+    ``theta = -pinv(X) log|D|``, ``w = exp(log|D| + X theta)``), their rank test
+    (:func:`hexmap.cell.weights.interaction_from_determinants` ``<= birational``) into
+    ``t2 (n,)``, and where it passes ``alpha, beta, gamma``
+    (:func:`hexmap.cell.weights.constants_from_weights`) into ``rec[c, 28:31]``.  The same
+    formulas in the same order, but compiled ``log``/``exp`` and sums are not numpy's
+    (SIMD ``log``, einsum's summation order): they agree to round-off (a few ulps), not
+    bit for bit.  Without ``want_w``, ``t2`` is not written.
     """
     faces_, not_containing, edges_ = ref.FACES, ref.FACES_NOT_CONTAINING, ref.EDGES
     tets, diag = ref.DIAGONAL_TETS, ref.MAIN_DIAGONALS
     nb, sign, fc = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS, ref.FACES_CONTAINING
+    pinv, design, projector = _DESIGN_PINV, _DESIGN, _AFFINE_PROJECTOR
     big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
     n = cells.shape[0]
     n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
     for chunk in prange(n_chunks):
         x = np.empty((8, 3))              # one allocation per chunk of cells, not per cell
         planes = np.empty((6, 4))
+        dv = np.empty(8)
+        la = np.empty(8)
+        wv = np.empty(8)
+        rv = np.empty(8)
+        yv = np.empty(8)
+        th = np.empty(4)
         for c in range(chunk * BUILD_CHUNK, min(n, (chunk + 1) * BUILD_CHUNK)):
             p0 = cells[c, 0]
             for i in range(3):
@@ -381,7 +585,7 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
                     m = 1e6
                 g = max(g, m)
             growth[c] = g
-            if want_d:
+            if want_d or want_w:
                 for v in range(8):
                     p = cells[c, v]
                     a1, b1, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
@@ -398,7 +602,59 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, want_d
                     den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
                            * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
                            * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
-                    d[c, v] = sign[v] * det * det / den
+                    dv[v] = sign[v] * det * det / den
+                if want_d:
+                    for v in range(8):
+                        d[c, v] = dv[v]
+            if want_w:
+                ok = False
+                if st == ref.CONFIG1:
+                    # safe: every log|D| and log w within +-RANK_SAFE_LOG, so that the
+                    # weights are normal numbers and the rank test's value is round-off
+                    # (module constants): it passes, and only w at corners 0, 1, 3, 4
+                    # (the constants) need their exp.  Otherwise the whole test.
+                    safe = birational >= RANK_SAFE_TOL
+                    for v in range(8):
+                        la[v] = np.log(np.abs(dv[v]))
+                        if not (np.abs(la[v]) <= RANK_SAFE_LOG):
+                            safe = False
+                    for j in range(4):
+                        s = 0.0
+                        for v in range(8):
+                            s += la[v] * pinv[j, v]
+                        th[j] = -s
+                    for v in range(8):
+                        s = 0.0
+                        for j in range(4):
+                            s += th[j] * design[v, j]
+                        yv[v] = la[v] + s
+                        if not (np.abs(yv[v]) <= RANK_SAFE_LOG):
+                            safe = False
+                    if safe:
+                        ok = True
+                        for v in (0, 1, 3, 4):
+                            wv[v] = np.exp(yv[v])
+                    else:
+                        for v in range(8):
+                            wv[v] = np.exp(yv[v])
+                            rv[v] = np.log(wv[v] / np.abs(dv[v]))
+                        ok = True
+                        inter = 0.0
+                        for v in range(8):
+                            s = 0.0
+                            for u in range(8):
+                                s += rv[u] * projector[v, u]
+                            r = rv[v] - s
+                            if not (np.isfinite(r) and wv[v] > 0):
+                                ok = False
+                            inter = max(inter, np.abs(r))
+                        ok = ok and inter <= birational
+                    if ok:
+                        cw = wv[0] / dv[0]
+                        rec[c, 28] = wv[1] / dv[1] / cw
+                        rec[c, 29] = wv[3] / dv[3] / cw
+                        rec[c, 30] = wv[4] / dv[4] / cw
+                t2[c] = ok
 
 
 @njit(cache=True, inline="always")

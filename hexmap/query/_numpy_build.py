@@ -83,3 +83,34 @@ def sorted_bins(bins, cell, priority):
     """Twin of ``fill_bins`` + ``sort_bins``: the entries' cells grouped by bin (ascending),
     by decreasing priority within a bin, ties in entry order."""
     return cell[np.lexsort((-priority, bins))]
+
+
+def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
+    """One index level as :class:`hexmap.query.index.CellIndex` builds it from the kernels
+    (``level_bins``, or for a hashed level ``level_entries`` and ``np.unique``, then
+    ``sort_bins``): ``start (n_bins + 1,)``, the bins' cells ``(entries,) int32`` and the
+    level's sorted keys (None for a dense level)."""
+    n_dense = int(np.prod(dims))
+    lo = np.floor((lo_box[ids] - grid_origin) / h).astype(np.int64)
+    hi = np.floor((hi_box[ids] - grid_origin) / h).astype(np.int64)
+    bound = int((hi - lo + 1).prod(axis=1).sum())      # entries before the face test
+    key, cell, depth = level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec)
+    ukeys = None
+    if n_dense > 4 * bound + 4096:                     # hashed: the keys that occur
+        ukeys, bins = np.unique(key, return_inverse=True)
+        n_bins = len(ukeys)
+    else:
+        bins, n_bins = key, n_dense
+    start = np.zeros(n_bins + 1, dtype=np.int64)
+    np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
+    return start, sorted_bins(bins, cell, depth), ukeys
+
+
+def grow_boxes(box, margin, extent, bounds):
+    """Twin of :func:`hexmap.query._kernels.grow_boxes`: ``box (n, 6)`` grown by ``margin``
+    in place, its longest sides into ``extent`` and the overall bounds into ``bounds``."""
+    box[:, :3] -= margin[:, None]
+    box[:, 3:] += margin[:, None]
+    extent[:] = (box[:, 3:] - box[:, :3]).max(axis=1) if len(box) else extent
+    bounds[:3] = box[:, :3].min(axis=0) if len(box) else np.inf
+    bounds[3:] = box[:, 3:].max(axis=0) if len(box) else -np.inf

@@ -43,7 +43,9 @@ SINGLE_LEVEL_ENTRIES = 32
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels.
 
-    ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes; ``rec``: the locator's row
+    ``lo_box, hi_box (n, 3)``: the cells' grown bounding boxes (``extent (n,)``, their
+    longest sides, and ``bounds (6,)``, lo's minimum and hi's maximum, when the caller has
+    them: :func:`hexmap.query._kernels.grow_boxes`); ``rec``: the locator's row
     per cell (origin, eps and face planes, :func:`hexmap.query._kernels.cell_records`), which
     prunes bins beyond a face.  ``start`` (the first entry of each bin) is int32 when the
     entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).  ``compiled``
@@ -51,11 +53,15 @@ class CellIndex:
     (:mod:`hexmap.query._numpy_build`), for small meshes.
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False, compiled=True):
+    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False, extent=None,
+                 bounds=None, compiled=True):
         n = len(lo_box)
-        extent = (hi_box - lo_box).max(axis=1)
-        extent = np.maximum(extent, np.finfo(float).tiny)
-        self.grid_origin = lo_box.min(axis=0)
+        if extent is None:          # the longest side of each box, and the boxes' bounds
+            extent = (hi_box - lo_box).max(axis=1)
+        if bounds is None:
+            bounds = np.concatenate([lo_box.min(axis=0), hi_box.max(axis=0)])
+        extent = np.maximum(extent, np.finfo(float).tiny, out=extent)
+        self.grid_origin = bounds[:3].copy()
         if single_level:                # the plain uniform grid, for benchmarks only
             # Bins of the median cell's size, grown until the grid holds at most
             # SINGLE_LEVEL_ENTRIES entries per cell (big cells would fill memory otherwise).
@@ -79,41 +85,50 @@ class CellIndex:
         sizes, los, dims, hashed, key_off, keys, bin_off = [], [], [], [], [0], [], [0]
         starts, cell_lists = [], []
         if compiled:
-            from ._kernels import fill_bins, level_entries, sort_bins
+            from numba import get_num_threads
+
+            from ._kernels import fill_bins, level_bins, level_entries, sort_bins
+            max_parts = 2 * get_num_threads()     # runs of cells per counting pass
         else:                            # a small mesh: numba's import would cost more
-            from ._numpy_build import level_entries, sorted_bins
+            from . import _numpy_build
         for L in used:
             h = base * 2.0 ** L
             # The level's bin range from its boxes' extremes (floor is monotonic): the
             # kernel computes each cell's range itself, no (m, 3) copies.
             if len(used) == 1:
                 ids = np.arange(n, dtype=np.int64)
-                lo_min, hi_max = self.grid_origin, hi_box.max(axis=0)
+                lo_min, hi_max = self.grid_origin, bounds[3:]
             else:
                 ids = np.flatnonzero(level == L)
                 lo_min, hi_max = lo_box[ids].min(axis=0), hi_box[ids].max(axis=0)
             lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
             dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
-            key, cell, depth = level_entries(ids, lo_box, hi_box, dim, self.grid_origin, h,
-                                             lvl_lo, rec)
-            n_dense = int(dim.prod())
-            if n_dense <= 4 * len(key) + 4096:
-                bins, n_bins, is_hashed = key, n_dense, 0
+            if not compiled:
+                start, cl, ukeys = _numpy_build.level_bins(ids, lo_box, hi_box, dim,
+                                                           self.grid_origin, h, lvl_lo, rec)
+                n_bins, is_hashed = len(start) - 1, int(ukeys is not None)
+                if is_hashed:
+                    keys.append(ukeys)
             else:
-                ukeys, bins = np.unique(key, return_inverse=True)
-                n_bins, is_hashed = len(ukeys), 1
-                keys.append(ukeys)
-            bins = bins.astype(np.int64, copy=False)
-            start = np.zeros(n_bins + 1, dtype=np.int64)
-            np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
-            if compiled:
-                cl = np.empty(len(key), dtype=np.int32)
-                prio = np.empty(len(key), dtype=np.float32)
-                fill_bins(bins, cell, depth, start, cl, prio)
+                start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin, h,
+                                             lvl_lo, rec, max_parts)
+                if len(start):               # dense: counted and filled in one kernel
+                    n_bins, is_hashed = int(dim.prod()), 0
+                else:                        # sparse: the entries, then a counting sort
+                    key, cell, depth = level_entries(ids, lo_box, hi_box, dim,
+                                                     self.grid_origin, h, lvl_lo, rec)
+                    ukeys, bins = np.unique(key, return_inverse=True)
+                    n_bins, is_hashed = len(ukeys), 1
+                    keys.append(ukeys)
+                    del key
+                    start = np.zeros(n_bins + 1, dtype=np.int64)
+                    np.cumsum(np.bincount(bins, minlength=n_bins), out=start[1:])
+                    cl = np.empty(len(cell), dtype=np.int32)
+                    prio = np.empty(len(cell), dtype=np.float32)
+                    fill_bins(bins, cell, depth, start, cl, prio)
+                    del bins, cell, depth
                 sort_bins(start, cl, prio)
                 del prio
-            else:
-                cl = sorted_bins(bins, cell, depth)
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
@@ -124,10 +139,16 @@ class CellIndex:
             key_off.append(key_off[-1] + (n_bins if is_hashed else 0))
             bin_off.append(bin_off[-1] + n_bins)
         total = sum(len(c) for c in cell_lists)
-        self.start = np.concatenate(starts + [np.array([total], dtype=np.int64)])
-        if total < np.iinfo(np.int32).max:
-            self.start = self.start.astype(np.int32)
-        self.cells = np.concatenate(cell_lists)
+        small = total < np.iinfo(np.int32).max      # int32 bins: 4 bytes each
+        self.start = np.empty(sum(len(st) for st in starts) + 1,
+                              dtype=np.int32 if small else np.int64)
+        a = 0
+        for st in starts:                   # each level's starts, in place: no int64 copy
+            self.start[a:a + len(st)] = st
+            a += len(st)
+        self.start[a] = total
+        self.cells = cell_lists[0] if len(cell_lists) == 1 else np.concatenate(
+            cell_lists or [np.zeros(0, dtype=np.int32)])
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
         self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)

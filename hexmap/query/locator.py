@@ -89,8 +89,10 @@ def _kernels_loaded():
     """Whether this process has imported the location kernels (and so numba)."""
     return "hexmap.query._kernels" in sys.modules
 
-#: Cells per block of the Locator's build (its temporaries, ~600 bytes a cell, stay in
-#: cache; one parallel region per block).
+
+#: Cells per block of the Locator's build where the Theorem 2 weights are numpy's (given
+#: weights, or meshes below ``COMPILED_MIN_CELLS``): its temporaries, ~600 bytes a cell,
+#: stay in cache.  Otherwise the build is one compiled pass, no blocks.
 BUILD_BLOCK = 1 << 16
 
 #: Points per bucket when grouping a chunk's points in space before locating them.
@@ -428,26 +430,32 @@ class Locator:
         self._compiled = _compiled
         self._weights_given = weights if weights_given else None
         self._maps = self._corners = self._weights = self._size = None
-        # One compiled pass over points[cells] per block of BUILD_BLOCK cells: the kernel's
-        # row per cell (origin, eps, face planes), the classification, the bounding boxes,
-        # the tolerance growth and D; no (n, 8, 3) corners.  Then, in numpy on the block
-        # (as BirationalMaps: the same formulas on the same D give the same bits), the
-        # Theorem 2 weights, their rank test and alpha, beta, gamma.  Blocks keep the
-        # temporaries in cache and the peak memory at the rows and the boxes.
+        # One compiled pass over points[cells] (cell_records): the kernel's row per cell
+        # (origin, eps, face planes), the classification, the bounding boxes, the tolerance
+        # growth, D and, from D, the Theorem 2 weights, their rank test and alpha, beta,
+        # gamma; no (n, 8, 3) corners, no (n, 8) temporaries.  Given weights, or a mesh
+        # below COMPILED_MIN_CELLS cells (where D is numpy's, as corner_determinants
+        # chooses for the whole mesh), take the numpy formulas instead, per block of
+        # BUILD_BLOCK cells (the temporaries stay in cache).
         n = len(cells)
         self.rec = _aligned_empty((n, 32))        # every entry written by cell_records
         box, growth = np.empty((n, 6)), np.empty(n)
         t2 = np.empty(n, dtype=bool)
-        for a in range(0, n, BUILD_BLOCK):
-            sl = slice(a, min(n, a + BUILD_BLOCK))
-            status, d = self._records(sl, box[sl], growth[sl])
-            config1 = status == ref.CONFIG1
-            w = weights[sl] if weights_given else weights_from_determinants(d, config1).weights
-            ok = interaction_from_determinants(d, config1, w) <= tol.birational
-            t2[sl] = ok
-            idx = np.flatnonzero(ok)
-            self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]), axis=1)
-        del d, w, idx, ok, status, config1
+        if self._d_compiled() and not weights_given and not self._numpy_build:
+            self._records(slice(0, n), box, growth, t2)
+        else:
+            for a in range(0, n, BUILD_BLOCK):
+                sl = slice(a, min(n, a + BUILD_BLOCK))
+                status, d = self._records(sl, box[sl], growth[sl])
+                config1 = status == ref.CONFIG1
+                w = (weights[sl] if weights_given
+                     else weights_from_determinants(d, config1).weights)
+                ok = interaction_from_determinants(d, config1, w) <= tol.birational
+                t2[sl] = ok
+                idx = np.flatnonzero(ok)
+                self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]),
+                                                    axis=1)
+                del d, w, idx, ok, status, config1
         self.exact = t2
         # Every other cell (Theorem 3, the trilinear fallback, or refused): BirationalMaps
         # of those cells alone, which gives each row what it gives in the whole mesh.
@@ -474,16 +482,21 @@ class Locator:
             margin[others] = growth_o
         scale = max(-box.min(), box.max())            # the largest |coordinate|
         margin += 16 * np.finfo(float).eps * scale
+        if self._numpy_build:
+            from ._numpy_build import grow_boxes
+        else:
+            from ._kernels import grow_boxes
+        extent, bounds = np.empty(n), np.empty(6)
+        grow_boxes(box, margin, extent, bounds)
         box_lo, box_hi = box[:, :3], box[:, 3:]
-        box_lo -= margin[:, None]
-        box_hi += margin[:, None]
-        self.bbox = (box_lo.min(axis=0), box_hi.max(axis=0))
+        self.bbox = (bounds[:3].copy(), bounds[3:].copy())
         self.index = CellIndex(box_lo, box_hi, self.rec, bin_scale=bin_scale,
-                               single_level=_single_level, compiled=not self._numpy_build)
+                               single_level=_single_level, extent=extent, bounds=bounds,
+                               compiled=not self._numpy_build)
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.deep = float(np.sqrt(3.0) * margin.max() * (1 + 1e-6))
-        del box, box_lo, box_hi, margin
+        del box, box_lo, box_hi, margin, extent
         self._tree = None
         self._near = None
         self._work = None
@@ -492,30 +505,38 @@ class Locator:
     def _d_compiled(self):
         """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for
         the whole mesh, so that a subset gets the bits it has in the whole)."""
+        if self.engine == "numpy":                  # the reference: numpy throughout
+            return False
         if self._compiled is not None:
             return bool(self._compiled)
         return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
 
-    def _records(self, sl, box, growth):
-        """Rows ``sl`` of :attr:`rec` (origin, eps, planes), and ``status, d`` of those cells,
-        ``box`` and ``growth`` filled (:func:`hexmap.query._kernels.cell_records`; ``d`` by
-        numpy when the mesh is below ``COMPILED_MIN_CELLS`` cells, as
-        ``corner_determinants`` chooses for the whole mesh)."""
+    def _records(self, sl, box, growth, t2=None):
+        """Rows ``sl`` of :attr:`rec` (origin, eps, planes), ``box`` and ``growth`` filled
+        (:func:`hexmap.query._kernels.cell_records`).  With ``t2`` (compiled ``D``): the
+        Theorem 2 weights in the kernel, ``t2`` and ``rec[:, 28:31]`` filled, returns None.
+        Otherwise returns ``status, d`` of those cells (``d`` by numpy when the mesh is below
+        ``COMPILED_MIN_CELLS`` cells, as ``corner_determinants`` chooses for the whole
+        mesh)."""
         cells = self.cells[sl]
         m = len(cells)
         compiled_d = self._d_compiled()
-        if self._numpy_build:
+        want_w = t2 is not None
+        if self._numpy_build and not want_w:
             from . import _numpy_build
             status = _numpy_build.cell_records(self.points, cells, self.tol, self.rec[sl],
                                                box, growth)
             return status, corner_determinants(self.points[cells], compiled=compiled_d)
         from ._kernels import cell_records
         status = np.empty(m, dtype=np.int8)
-        d = np.empty((m if compiled_d else 0, 8))
+        d = np.empty((m if compiled_d and not want_w else 0, 8))
         t = self.tol
         cell_records(self.points, cells, float(t.planarity), float(t.convexity),
-                     float(t.degenerate), float(t.inside), compiled_d, self.rec[sl], status,
-                     box, growth, d)
+                     float(t.degenerate), float(t.inside), float(t.birational),
+                     compiled_d and not want_w, want_w, self.rec[sl], status,
+                     t2 if want_w else np.empty(0, dtype=np.bool_), box, growth, d)
+        if want_w:
+            return None
         if not compiled_d:
             d = corner_determinants(self.points[cells], compiled=False)
         return status, d
@@ -586,7 +607,8 @@ class Locator:
         if self._maps is None:
             self._maps = BirationalMaps(self.corners, self._weights_given, tol=self.tol,
                                         fallback=not self.strict, cell_ids=self._cell_ids,
-                                        _compiled=self._compiled)
+                                        _compiled=False if self.engine == "numpy"
+                                        else self._compiled)
         return self._maps
 
     def memory(self):
