@@ -10,3 +10,32 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+# numba compiles each kernel at its first call, about 5 minutes of CPU for all of them (a
+# clean CI checkout pays it all).  When kernels are not cached yet, a second process
+# compiles them (`python -m hexmap.precompile`, heaviest first) beside the tests, on the
+# other core; a test that reaches a kernel first compiles it itself, as without this.
+_precompile = []
+
+
+def pytest_sessionstart(session):
+    import os
+    import subprocess
+    if os.environ.get("HEXMAP_TEST_PRECOMPILE", "1") == "0":
+        return
+    try:
+        from hexmap.cli._common import VERB_KERNELS, uncached_kernels
+        if not uncached_kernels(list(VERB_KERNELS)):
+            return
+    except Exception:                   # noqa: BLE001 - no precompile, nothing else lost
+        return
+    _precompile.append(subprocess.Popen([sys.executable, "-m", "hexmap.precompile", "-q"],
+                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+
+
+def pytest_sessionfinish(session, exitstatus):
+    for proc in _precompile:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()

@@ -31,3 +31,26 @@ def test_blas_check_without_scipy_linalg():
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "ok"
+
+
+def test_precompile_runs_every_step_and_reports_failures(monkeypatch, capsys):
+    # python -m hexmap.precompile: each step in its own try, a failure named on stderr and
+    # the exit code 1; the others still run.  (The steps themselves run in CI, where the
+    # suite starts them beside the tests: tests/conftest.py.)
+    from hexmap import precompile
+    names = [name for name, _ in precompile.steps()]
+    assert names[0] == "nearest" and {"locate", "transfer", "cells", "deform"} <= set(names)
+    ran = []
+
+    def boom():
+        raise RuntimeError("no compiler")
+
+    monkeypatch.setattr(precompile, "steps", lambda: [("a", lambda: ran.append("a")),
+                                                       ("b", boom),
+                                                       ("c", lambda: ran.append("c"))])
+    assert precompile.main([]) == 1
+    err = capsys.readouterr().err
+    assert ran == ["a", "c"] and "b failed: RuntimeError: no compiler" in err
+    assert "a kernels ready" in err and "done in" in err
+    monkeypatch.setattr(precompile, "steps", lambda: [("a", lambda: None)])
+    assert precompile.main(["-q"]) == 0 and capsys.readouterr().err == ""

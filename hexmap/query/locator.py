@@ -42,7 +42,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from hexmap._validation import check_points, check_weights, corners_of
+from hexmap._validation import check_points, check_weights, corners_of, kernel_array
 from hexmap.cell import reference as ref
 from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import polytope_distances
@@ -531,7 +531,7 @@ class Locator:
         status = np.empty(m, dtype=np.int8)
         d = np.empty((m if compiled_d and not want_w else 0, 8))
         t = self.tol
-        cell_records(self.points, cells, float(t.planarity), float(t.convexity),
+        cell_records(kernel_array(self.points, np.float64), kernel_array(cells, np.int64), float(t.planarity), float(t.convexity),
                      float(t.degenerate), float(t.inside), float(t.birational),
                      compiled_d and not want_w, want_w, self.rec[sl], status,
                      t2 if want_w else np.empty(0, dtype=np.bool_), box, growth, d)

@@ -28,7 +28,7 @@ name is one of the names :func:`sample` adds (:data:`OUTPUT_NAMES`) is returned 
 
 import numpy as np
 
-from hexmap._validation import check_points
+from hexmap._validation import check_points, kernel_array
 from hexmap.errors import InvalidArgumentError
 from hexmap.mesh.mesh import Mesh
 
@@ -222,7 +222,9 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
 
         if pmat.shape[1]:
             buf = np.empty((len(cid), pmat.shape[1]))
-            interpolate(cid, stu, loc.weights, rational, loc.cells, pmat, np.nan, buf)
+            interpolate(cid, stu, kernel_array(loc.weights, np.float64), rational,
+                        kernel_array(loc.cells, np.int64), kernel_array(pmat, np.float64),
+                        np.nan, buf)
             put(buf, pout[sl])
         for n in cnames:
             if exact_dtype[n]:
@@ -230,7 +232,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
                 buf[cid < 0] = 0
             else:
                 buf = np.empty((len(cid), cmats[n].shape[1]))
-                gather_cells(cid, cmats[n], np.nan, buf)
+                gather_cells(cid, kernel_array(cmats[n], np.float64), np.nan, buf)
             put(buf, cout[n][sl])
         if order is None:
             valid[sl], cell_id[sl] = inside, cid
