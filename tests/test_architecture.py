@@ -27,6 +27,8 @@ ALLOWED = {
     "cli": {"base", "cell", "mesh", "query", "meshing", "io", "paraview", "root"},
     "root": {"base"},
     "dask": {"query"},               # hexmap.dask: the alias of hexmap.query.dask
+    # python -m hexmap.precompile runs every verb's kernels, as the CLI does
+    "precompile": {"base", "cell", "mesh", "query", "meshing", "root"},
 }
 
 

@@ -1038,9 +1038,12 @@ def dataset_points(dataset):
 def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, share=False):
     """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``.
 
-    ``share=True``: VTK uses the numpy buffers of ``points`` and ``cells`` (when already
-    float64 / int64 and contiguous) instead of copies; for arrays the caller made for the
-    grid and does not change afterwards (numpy_to_vtk keeps them alive)."""
+    ``share=True``: VTK uses the numpy buffer of ``points`` (when already float64 and
+    contiguous) instead of a copy; for arrays the caller made for the grid and does not
+    change afterwards (numpy_to_vtk keeps them alive with the vtkPoints' array).  The cell
+    array is always copied: ``vtkCellArray.SetData`` may take the buffer into arrays of its
+    own, and the numpy reference dies with the array passed (ParaView 5.11's VTK then read
+    freed connectivity: indices like 9e13)."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkUnstructuredGrid
@@ -1051,8 +1054,8 @@ def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, sha
     pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=deep))
     ug.SetPoints(pts)
     offsets = numpy_to_vtk(np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1],
-                                     dtype=np.int64), deep=deep)
-    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=deep)
+                                     dtype=np.int64), deep=True)
+    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)
     cell_array = vtkCellArray()
     cell_array.SetData(offsets, conn)
     ug.SetCells(int(cell_type), cell_array)
