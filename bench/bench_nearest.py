@@ -193,18 +193,8 @@ def main(argv=None):
                     for item in line.stdout.split():
                         s, t = item.split("=")
                         times[w][os.path.basename(s)].append(float(t))
-            answers = {}
-            for w in who:
-                if w == "current":
-                    continue
-                res = [True, 0]
-                for s in sets[1:]:
-                    a = np.load(os.path.join(tmp, f"{w}_{s}.npz"))
-                    b = np.load(os.path.join(tmp, f"current_{s}.npz"))
-                    ok, n = agree(a["cell"], a["dist"], b["cell"], b["dist"])
-                    res = [res[0] and ok, res[1] + n]
-                answers[w] = tuple(res)
-            report("kernel", times, answers)
+            report("kernel", times, _answers(who, sets, os.path.join(tmp, "{w}_{s}.npz"),
+                                             "cell", "dist"))
 
         if args.only != "kernel":
             times = {w: {s: [] for s in sets} for w in who}
@@ -232,19 +222,26 @@ def main(argv=None):
                         if run.returncode:
                             sys.exit(f"{w}: hexmap locate failed ({run.returncode}):\n"
                                      f"{run.stderr}")
-            answers = {}
-            for w in who:
-                if w == "current":
-                    continue
-                res = [True, 0]
-                for s in sets[1:]:
-                    a = np.load(os.path.join(tmp, f"cli_{w}_{s}.npy"))
-                    b = np.load(os.path.join(tmp, f"cli_current_{s}.npy"))
-                    ok, n = agree(a["cell_id"], a["distance"], b["cell_id"], b["distance"])
-                    res = [res[0] and ok, res[1] + n]
-                answers[w] = tuple(res)
-            report("cli wall", times, answers)
+            report("cli wall", times, _answers(who, sets, os.path.join(tmp, "cli_{w}_{s}.npy"),
+                                               "cell_id", "distance"))
             report("cli locate phase", phase, {})
+
+
+def _answers(who, sets, pattern, cell, dist):
+    """Per variant other than ``current``: (all agree, ties) against ``current``'s answers,
+    over the point sets with outside points (files ``pattern.format(w=..., s=...)``)."""
+    answers = {}
+    for w in who:
+        if w == "current":
+            continue
+        res = [True, 0]
+        for s in sets[1:]:
+            a = np.load(pattern.format(w=w, s=s))
+            b = np.load(pattern.format(w="current", s=s))
+            ok, n = agree(a[cell], a[dist], b[cell], b[dist])
+            res = [res[0] and ok, res[1] + n]
+        answers[w] = tuple(res)
+    return answers
 
 
 if __name__ == "__main__":

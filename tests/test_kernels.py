@@ -538,7 +538,7 @@ def test_locate_points_with_fallback_cells():
     case_locate_points_fallback()
 
 
-@pytest.mark.parametrize("kind", ["projective", "fallback", "theorem3"])
+@pytest.mark.parametrize("kind", ["projective", "fallback", "theorem3", "hashed"])
 def test_numpy_build_equals_compiled_build(kind):
     # hexmap.query._numpy_build (the build of engine="numpy", and of "auto" on small meshes)
     # against the kernels: the same classification and index, bit for bit, and the same
@@ -553,9 +553,15 @@ def test_numpy_build_equals_compiled_build(kind):
         inner = (pts > 1e-9).all(axis=1) & (pts < 1 - 1e-9).all(axis=1) & (pts[:, 1] < 0.6)
         pts[inner] += np.random.default_rng(8).normal(scale=0.03, size=pts[inner].shape)
         mesh = hexmap.Mesh(pts, m.cells)
-    else:
+    elif kind == "theorem3":
         mesh = cubed_sphere(3, 2, r_inner=0.5, r_outer=1.0)
+    else:                                # two grids far apart: a hashed index level
+        g = box_grid((3, 3, 3))
+        mesh = hexmap.Mesh(np.concatenate([g.points, g.points + 1e3]),
+                           np.concatenate([g.cells, g.cells + g.n_points]))
     fast, slow = Locator(mesh, engine="numba"), Locator(mesh, engine="numpy")
+    if kind == "hashed":
+        assert fast.index.hashed.any()
     assert slow._numpy_build and not fast._numpy_build
     np.testing.assert_array_equal(fast.exact, slow.exact)
     for name, a, b in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",

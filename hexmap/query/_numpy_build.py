@@ -91,12 +91,9 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
     ``sort_bins``): ``start (n_bins + 1,)``, the bins' cells ``(entries,) int32`` and the
     level's sorted keys (None for a dense level)."""
     n_dense = int(np.prod(dims))
-    lo = np.floor((lo_box[ids] - grid_origin) / h).astype(np.int64)
-    hi = np.floor((hi_box[ids] - grid_origin) / h).astype(np.int64)
-    bound = int((hi - lo + 1).prod(axis=1).sum())      # entries before the face test
     key, cell, depth = level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec)
     ukeys = None
-    if n_dense > 4 * bound + 4096:                     # hashed: the keys that occur
+    if n_dense > 4 * len(key) + 4096:                  # hashed: the keys that occur
         ukeys, bins = np.unique(key, return_inverse=True)
         n_bins = len(ukeys)
     else:
