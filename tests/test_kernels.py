@@ -578,6 +578,8 @@ def test_numpy_build_equals_compiled_build(kind):
     np.testing.assert_allclose(growth[good], qk.corner_growth(
         np.ascontiguousarray(rec[good, 4:28].reshape(-1, 6, 4)),
         np.ascontiguousarray(ref.FACES_CONTAINING)), rtol=RTOL)
+    if kind == "hashed":                 # its index is compared above; no dense level here
+        return
     # entries and bins: the same keys, cells and order as level_entries/fill/sort_bins
     h = 0.7 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
     go = mesh.points.min(axis=0) - 0.05
