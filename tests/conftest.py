@@ -30,7 +30,18 @@ def pytest_sessionstart(session):
             return
     except Exception:                   # noqa: BLE001 - no precompile, nothing else lost
         return
+    # The hexmap the tests import (an installed copy, a checkout, a worktree): numba keys its
+    # cache by the source file's path, so another copy's compiles would not help.  Not run
+    # from the checkout's root either, where `-m` would import the source tree instead.
+    import tempfile
+
+    import hexmap
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        p for p in (str(Path(hexmap.__file__).resolve().parents[1]), env.get("PYTHONPATH"))
+        if p)
     _precompile.append(subprocess.Popen([sys.executable, "-m", "hexmap.precompile", "-q"],
+                                        cwd=tempfile.gettempdir(), env=env,
                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
 
 
