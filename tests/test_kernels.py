@@ -210,7 +210,8 @@ def case_level_bins():
     loc = Locator(mesh)
     h = 0.4 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
     go = mesh.points.min(axis=0) - 0.1
-    lo_box, hi_box = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+    box = np.concatenate([mesh.corners.min(axis=1), mesh.corners.max(axis=1)], axis=1)
+    lo_box, hi_box = box[:, :3], box[:, 3:]          # strided, as the Locator passes them
     lvl_lo = np.floor((lo_box - go) / h).astype(np.int64).min(axis=0)
     dims = np.floor((hi_box - go) / h).astype(np.int64).max(axis=0) - lvl_lo + 1
     ids = np.arange(mesh.n_cells)
@@ -264,7 +265,9 @@ def case_level_entries():
     loc = Locator(mesh)
     h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
     go = mesh.points.min(axis=0) - 0.1
-    lo_box, hi_box = mesh.corners.min(axis=1), mesh.corners.max(axis=1)
+    # strided views of one (n, 6) array, as the Locator passes its boxes: one signature
+    box = np.concatenate([mesh.corners.min(axis=1), mesh.corners.max(axis=1)], axis=1)
+    lo_box, hi_box = box[:, :3], box[:, 3:]
     blo = np.floor((lo_box - go) / h).astype(np.int64)
     bhi = np.floor((hi_box - go) / h).astype(np.int64)
     lvl_lo = blo.min(axis=0)
