@@ -6,8 +6,16 @@ settings.register_profile("hexmap", derandomize=True, deadline=None)
 settings.load_profile("hexmap")
 
 # tests/cells.py (shared generators of random Configuration 1 cells) is imported as `cells`.
+import os  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
+
+# Subprocesses (`python -c`, `python -m hexmap.cli.main`) started from the checkout's root
+# would import its source tree, not the installed hexmap the tests import: another copy of
+# every module, whose numba kernels compile again into a cache of their own (a clean CI
+# clone paid each compile twice).  PYTHONSAFEPATH (Python >= 3.11) keeps the working
+# directory off their sys.path.
+os.environ.setdefault("PYTHONSAFEPATH", "1")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -20,7 +28,6 @@ _precompile = []
 
 
 def pytest_sessionstart(session):
-    import os
     import subprocess
     if os.environ.get("HEXMAP_TEST_PRECOMPILE", "1") == "0":
         return

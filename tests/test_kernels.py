@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import hexmap
+from hexmap._validation import kernel_array  # read-only inputs, as the library passes
 from hexmap.cell import _kernels as ck
 from hexmap.cell import geometry
 from hexmap.cell import reference as ref
@@ -303,7 +304,8 @@ def case_cell_records():
     box, growth, d = np.empty((n, 6)), np.empty(n), np.empty((n, 8))
     t2 = np.empty(n, bool)
     tol = hexmap.TOL
-    qk.cell_records(points, cells_, tol.planarity, tol.convexity, tol.degenerate, tol.inside,
+    qk.cell_records(kernel_array(points, float), kernel_array(cells_, np.int64),
+                    tol.planarity, tol.convexity, tol.degenerate, tol.inside,
                     tol.birational, True, True, rec, status, t2, box, growth, d)
     slow = geometry.classify_cells(corners)
     np.testing.assert_array_equal(status, slow.status)
@@ -340,7 +342,8 @@ def case_cell_records():
     assert (rec[~ok, 28:31] == 0).all() and (rec[:, 31] == -1).all()
     # a tolerance below RANK_SAFE_TOL: the whole rank test in the kernel, the same answer
     tb = qk.RANK_SAFE_TOL / 10
-    qk.cell_records(points, cells_, tol.planarity, tol.convexity, tol.degenerate, tol.inside,
+    qk.cell_records(kernel_array(points, float), kernel_array(cells_, np.int64),
+                    tol.planarity, tol.convexity, tol.degenerate, tol.inside,
                     tb, False, True, rec, status, t2, box, growth, d[:0])
     np.testing.assert_array_equal(
         t2, hw.interaction_from_determinants(d, config1, res.weights) <= tb)
@@ -387,7 +390,8 @@ def case_interpolate(rational):
     stu = rng.uniform(0, 1, (k, 3))
     values = rng.standard_normal((mesh.n_points, 2))
     out = np.empty((k, 2))
-    qk.interpolate(cid, stu, w, rational, mesh.cells, values, np.nan, out)
+    qk.interpolate(cid, stu, kernel_array(w, float), rational,
+                   kernel_array(mesh.cells, np.int64), kernel_array(values, float), np.nan, out)
     ok = cid >= 0
     b = bernstein(stu[ok]) * (w[cid[ok]] if rational else 1.0)
     want = np.einsum("kv,kvj->kj", b / b.sum(axis=1, keepdims=True), values[mesh.cells[cid[ok]]])
@@ -395,7 +399,7 @@ def case_interpolate(rational):
     assert np.isnan(out[~ok]).all()
     cvals = rng.standard_normal((mesh.n_cells, 3))
     got = np.empty((k, 3))
-    qk.gather_cells(cid, cvals, np.nan, got)
+    qk.gather_cells(cid, kernel_array(cvals, float), np.nan, got)
     np.testing.assert_array_equal(got[ok], cvals[cid[ok]])
     assert np.isnan(got[~ok]).all()
 
