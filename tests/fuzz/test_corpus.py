@@ -24,8 +24,15 @@ def test_corpus_is_deterministic_and_covers_every_category(tmp_path):
 
 
 def test_corpus_run_has_no_crash_traceback_hang_wrong_data_or_lost_output():
+    # the runner's package from the checkout, hexmap from where the tests import it (an
+    # installed copy first: conftest keeps the working directory off sys.path)
+    import os
+
+    import hexmap
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(Path(hexmap.__file__).resolve().parents[1]), str(ROOT)]))
     proc = subprocess.run([sys.executable, "-m", "tests.fuzz.run", "--scale", "1",
-                           "--timeout", "60", "--memory-gib", "4"], cwd=ROOT,
+                           "--timeout", "60", "--memory-gib", "4"], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=900)
     table = proc.stdout
     total = re.search(r"^\| \*\*all\*\* \| (.*) \|$", table, re.M)
