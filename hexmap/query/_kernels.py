@@ -1505,25 +1505,6 @@ def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_
                 reach = (best + rho) * (1.0 + 1e-8)
                 n_cand = _tree_collect(lx, ly, lz, hx, hy, hz, reach * reach, stack, node_box,
                                        leaf_size, cell_box, cand, cand_gap)
-            if n_cand < 0:          # too many: each point searches the tree
-                for i in range(p + 1, e):
-                    x = points[i, 0]
-                    y = points[i, 1]
-                    z = points[i, 2]
-                    best_c = cell_out[i - 1]
-                    best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
-                                                          planes, eps, edges)
-                    best, best_c, bx, by, bz = _tree_search(
-                        x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box,
-                        leaf_size, tree_cells, cell_box, slack, corners, origin, planes, eps,
-                        edges)
-                    cell_out[i] = best_c
-                    dist_out[i] = best
-                    foot_out[i, 0] = bx
-                    foot_out[i, 1] = by
-                    foot_out[i, 2] = bz
-                p = e
-                continue
             for i in range(p + 1, e):
                 x = points[i, 0]
                 y = points[i, 1]
@@ -1531,15 +1512,15 @@ def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_
                 best_c = cell_out[i - 1]
                 best, bx, by, bz = _polytope_distance(x, y, z, best_c, corners, origin,
                                                       planes, eps, edges)
-                for m in range(n_cand):
+                for m in range(n_cand):     # n_cand < 0 (too many): no list, the tree
                     if cand_gap[m] > best * best:       # and so are the rest
                         break
                     best, best_c, bx, by, bz = _try_cell(x, y, z, cand[m], best, best_c, bx,
                                                          by, bz, tree_cells, cell_box, slack,
                                                          corners, origin, planes, eps, edges)
-                if not best * best <= reach * reach:
-                    # farther than the list reaches (a cell's measured distance need not
-                    # be 1-Lipschitz where its faces are warped): search the whole tree
+                if n_cand < 0 or not best * best <= reach * reach:
+                    # no list, or farther than it reaches (a cell's measured distance need
+                    # not be 1-Lipschitz where its faces are warped): search the whole tree
                     best, best_c, bx, by, bz = _tree_search(
                         x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box,
                         leaf_size, tree_cells, cell_box, slack, corners, origin, planes, eps,

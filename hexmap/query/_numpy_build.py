@@ -108,6 +108,6 @@ def grow_boxes(box, margin, extent, bounds):
     in place, its longest sides into ``extent`` and the overall bounds into ``bounds``."""
     box[:, :3] -= margin[:, None]
     box[:, 3:] += margin[:, None]
-    extent[:] = (box[:, 3:] - box[:, :3]).max(axis=1) if len(box) else extent
-    bounds[:3] = box[:, :3].min(axis=0) if len(box) else np.inf
-    bounds[3:] = box[:, 3:].max(axis=0) if len(box) else -np.inf
+    np.max(box[:, 3:] - box[:, :3], axis=1, out=extent)
+    bounds[:3] = box[:, :3].min(axis=0, initial=np.inf)
+    bounds[3:] = box[:, 3:].max(axis=0, initial=-np.inf)
