@@ -336,8 +336,10 @@ big = np.lib.format.open_memmap(d + "/big.npy", mode="w+", dtype=np.float64, sha
 for a in range(0, 2000000, 100000):
     big[a:a + 100000] = apply_homography(h, np.random.default_rng(a).uniform(size=(100000, 3)))
 big.flush(); del big
-np.save(d + "/warm.npy", apply_homography(h, np.random.default_rng(0).uniform(size=(1000, 3))))
-main(["locate", d + "/m.vtu", d + "/warm.npy", "-o", d + "/warm_out.npy", "-q"])   # JIT load
+# JIT load: more points than SMALL_POINTS, so that the warm-up loads the kernels (a smaller
+# job on this small mesh runs in numpy and numba's import would count in the peak below)
+np.save(d + "/warm.npy", apply_homography(h, np.random.default_rng(0).uniform(size=(5000, 3))))
+main(["locate", d + "/m.vtu", d + "/warm.npy", "-o", d + "/warm_out.npy", "-q"])
 def kb(key):
     return int(re.search(key + r":\\s+(\\d+)", open("/proc/self/status").read()).group(1))
 open("/proc/self/clear_refs", "w").write("5")

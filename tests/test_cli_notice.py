@@ -57,8 +57,55 @@ def test_verb_kernels_name_the_kernels_the_calls_run():
         for module, names in entries:
             mod = importlib.import_module(module)
             assert all(hasattr(mod, name) for name in names), (group, names)
-    loc = hexmap.Locator(box_grid((3, 3, 3)))
+    # the kernels' build ("auto" indexes a mesh this small in numpy)
+    loc = hexmap.Locator(box_grid((3, 3, 3)), engine="numba")
     pts = np.random.default_rng(0).uniform(-0.5, 1.5, (2000, 3))
     loc.locate(pts, outside="nearest")
     for name, kernel in _kernels(["locate", "locate_many", "nearest"]):
         assert kernel.overloads, f"{name} is listed but was not run"
+
+
+def test_small_cli_jobs_never_import_numba(tmp_path):
+    """A small `hexmap locate` / `transfer` (mesh size from the .vtu header, points from
+    the .csv) runs in numpy from end to end, trilinear Newton and field sampling included:
+    numba made unimportable, the outputs are those of a process with the kernels."""
+    import subprocess
+    import sys
+
+    import pyvista as pv
+
+    from hexmap.meshing.samples import projective_grid
+    mesh, _ = projective_grid((4, 3, 3), seed=3)
+    mesh = mesh.copy(point_data={"f": mesh.points @ [1.0, 2.0, -1.0]},
+                     cell_data={"c": np.arange(mesh.n_cells, dtype=float)})
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = np.random.default_rng(2).uniform(lo - 0.1, hi + 0.1, (300, 3))
+    np.savetxt(tmp_path / "p.csv", pts, delimiter=",", header="x,y,z", comments="")
+    # transfer interpolates trilinearly (the source's linear cells): Newton in numpy too
+    jobs = {"loc": ["locate", "m.vtu", "p.csv", "-o", "{}.csv"],
+            "tri": ["locate", "m.vtu", "p.csv", "-o", "{}.csv", "--coords", "trilinear"],
+            "tra": ["transfer", "m.vtu", "p.csv", "-o", "{}.vtp", "--cell-fields", "all"],
+            "near": ["locate", "m.vtu", "p.csv", "-o", "{}.csv", "--outside", "nearest"],
+            "tnear": ["transfer", "m.vtu", "p.csv", "-o", "{}.vtp", "--outside", "nearest"]}
+    block = "import sys; sys.modules['numba'] = None\n"
+    for name, argv in jobs.items():
+        codes = []
+        for tag, pre in (("np", block), ("nb", "import hexmap.query._kernels\n")):
+            args = [a.format(f"{name}_{tag}") for a in argv] + ["-q"]
+            code = pre + ("from hexmap.cli.main import main\n"
+                          f"sys.exit(main({args!r}))\n")
+            run = subprocess.run([sys.executable, "-c", "import sys\n" + code],
+                                 cwd=tmp_path, capture_output=True, text=True, timeout=300)
+            assert run.returncode in (0, 1), (name, tag, run.stderr[-2000:])
+            codes.append(run.returncode)
+        assert codes[0] == codes[1] == (0 if "near" in name else 1)    # 1: some outside
+        if argv[4].endswith(".csv"):
+            a = (tmp_path / f"{name}_np.csv").read_text()
+            assert a == (tmp_path / f"{name}_nb.csv").read_text() and a.count("\n") == 301
+        else:
+            a, b = pv.read(tmp_path / f"{name}_np.vtp"), pv.read(tmp_path / f"{name}_nb.vtp")
+            assert set(a.point_data.keys()) >= {"f", "valid", "cell_id"} | (
+                {"c"} if name == "tra" else {"distance"})
+            for key in a.point_data.keys():
+                np.testing.assert_array_equal(a.point_data[key], b.point_data[key])

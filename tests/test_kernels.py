@@ -22,6 +22,7 @@ from hexmap.cell.mapping import bernstein, bernstein_gradient
 from hexmap.meshing.samples import box_grid, projective_grid
 from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
+from hexmap.query import _numpy_points as npp
 from hexmap.query.locator import NEWTON_STEP_TOL, Locator
 
 #: Kernel and numpy twin evaluate the same formula in another order: a few ulps of O(1)
@@ -171,6 +172,9 @@ def case_spatial_order():
     rows = np.empty((500, 2))
     qk.scatter_rows(order, stu_s[:, :2].copy(), rows)
     np.testing.assert_array_equal(rows[order], stu_s[:, :2])
+    twin = np.empty((500, 2))
+    npp.scatter_rows(order, stu_s[:, :2].copy(), twin)
+    np.testing.assert_array_equal(twin, rows)
 
 
 def case_index_build():
@@ -378,6 +382,26 @@ def case_trilinear_newton():
     assert conv[1:].all()
     np.testing.assert_allclose(out[1:], s, rtol=0, atol=1e-12)
     np.testing.assert_allclose(out[1:], target_stu[1:], rtol=0, atol=1e-10)
+    # the numpy twin of small jobs (_numpy_points): the kernel's bits, iteration counts and
+    # verdicts, also when iterations run out, on a degenerate cell (det J = 0 on a collapsed
+    # corner's face) and from far starts
+    flat = corners.copy()
+    flat[1, 1] = flat[1, 0]                          # cell 1: corner 1 collapsed onto 0
+    cid[1:11] = 1
+    stu0[1:6] = 0.0                                  # at the collapsed corner: det J = 0
+    stu0[6:11] = rng.uniform(-3, 4, (5, 3))
+    verdicts = []
+    for corners_, max_iter in ((corners, 20), (flat, 20), (corners, 2), (flat, 1)):
+        c_ = np.ascontiguousarray(corners_)
+        got = [np.empty((k, 3)), np.empty(k, np.int64), np.empty(k, bool)]
+        want = [np.empty((k, 3)), np.empty(k, np.int64), np.empty(k, bool)]
+        qk.trilinear_newton(x, cid, stu0, c_, c_[:, 0], size, max_iter, NEWTON_STEP_TOL, *want)
+        npp.trilinear_newton(x, cid, stu0, c_, c_[:, 0], size, max_iter, NEWTON_STEP_TOL, *got)
+        for g, w_ in zip(got, want):
+            np.testing.assert_array_equal(g, w_)
+        verdicts.append(want[2][1:11])
+    verdicts = np.concatenate(verdicts)
+    assert not verdicts.all() and verdicts.any()     # both verdicts were compared
 
 
 @pytest.mark.parametrize("rational", [False, True])
@@ -397,11 +421,17 @@ def case_interpolate(rational):
     want = np.einsum("kv,kvj->kj", b / b.sum(axis=1, keepdims=True), values[mesh.cells[cid[ok]]])
     np.testing.assert_allclose(out[ok], want, rtol=RTOL, atol=1e-14)
     assert np.isnan(out[~ok]).all()
+    twin = np.empty((k, 2))                          # small jobs' numpy twin: the same bits
+    npp.interpolate(cid, stu, w, rational, mesh.cells, values, np.nan, twin)
+    np.testing.assert_array_equal(twin, out)
     cvals = rng.standard_normal((mesh.n_cells, 3))
     got = np.empty((k, 3))
     qk.gather_cells(cid, kernel_array(cvals, float), np.nan, got)
     np.testing.assert_array_equal(got[ok], cvals[cid[ok]])
     assert np.isnan(got[~ok]).all()
+    twin = np.empty((k, 3))
+    npp.gather_cells(cid, cvals, np.nan, twin)
+    np.testing.assert_array_equal(twin, got)
 
 
 def case_map_sorted():
@@ -455,6 +485,36 @@ def case_nearest_tree():
         out.append(cell)
     np.testing.assert_array_equal(out[0], want[0])
     np.testing.assert_array_equal(out[1], want[0])
+    _nearest_pairs_twin()
+
+
+def _nearest_pairs_twin():
+    # Small jobs' numpy nearest search (every pair measured, _numpy_points.nearest_cells):
+    # the box-tree kernel's cells, distances and stu bit for bit, ties on shared vertices
+    # and faces included; on planar cells, warped (fallback) cells and Theorem 3 shells.
+    from hexmap.meshing.samples import box_grid
+    rng = np.random.default_rng(9)
+    grid = box_grid((3, 3, 2))
+    warped = hexmap.Mesh(grid.points + rng.normal(scale=0.04, size=grid.points.shape),
+                         grid.cells)
+    meshes = [projective_grid((4, 3, 3), seed=5)[0], grid, warped,
+              cubed_sphere(3, 2, r_inner=0.5, r_outer=1.0)]
+    for mesh in meshes:
+        lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+        span = hi - lo
+        pts = np.vstack([rng.uniform(lo - span, hi + span, (150, 3)),
+                         mesh.points[:30] + [0.5 * span[0], 0, 0],      # beside vertices
+                         mesh.points[:30] * 1.7])
+        if mesh is grid:                             # equidistant from 2 and 4 cells
+            pts = np.vstack([pts, [[1.0, 1.0, 3.0], [1.5, 1.0, 2.5], [-1.0, 1.5, 1.0]]])
+        small = Locator(mesh)                        # "auto": the numpy build
+        assert small._numpy_build and not small._numpy_for(1)   # this process has kernels
+        miss = pts[small.locate(pts).cell_ids < 0]
+        assert len(miss) > 100
+        want = small._nearest(miss)                  # the box-tree kernel, on the same rows
+        got = small._nearest_pairs(miss)
+        for g, w_ in zip(got, want):
+            np.testing.assert_array_equal(g, w_)
 
 
 def case_near_cell_bounds():

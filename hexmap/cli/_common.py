@@ -338,12 +338,15 @@ def load_kernels(groups):
 
 
 def known_points(path):
-    """The number of points of a ``.npy`` points file from its header (None: not known
-    without reading it), so that a small run loads only the kernels it calls."""
+    """The number of points of a points file known without reading it: a ``.npy``'s header,
+    an XML VTK file's header, or an upper bound for a small ``.csv`` (its lines;
+    :func:`hexmap.io._peek.point_count`); None: not known.  A small run then loads only the
+    kernels it calls, or none."""
     from hexmap.errors import HexmapError
+    from hexmap.io._peek import point_count
     from hexmap.io._points import _npy_layout
     if not str(path).lower().endswith(".npy"):
-        return None
+        return point_count(path)
     try:
         shape = _npy_layout(path)[0]
     except HexmapError:                 # the points reader reports a bad file itself
@@ -352,25 +355,42 @@ def known_points(path):
 
 
 def read_ahead(args, verb, paths, n_points=None):
-    """Start reading ``paths`` (the mesh, a VTK or surface points file) in their isolated
-    children, then load the kernels the run will need while they read: on two cores the
-    fixed cost of loading numba's kernels no longer adds to the reading.  The reads are
-    taken by the verb's own :func:`hexmap.read` / points reader calls."""
+    """Start reading ``paths`` (the mesh first, then a VTK or surface points file) in their
+    isolated children, then load the kernels the run will need while they read: on two
+    cores the fixed cost of loading numba's kernels no longer adds to the reading.  The
+    mesh's cell count comes from its header where it can (:func:`hexmap.io._peek.cell_count`):
+    a small mesh with few points needs no kernel, and numba is then not even imported.  The
+    reads are taken by the verb's own :func:`hexmap.read` / points reader calls."""
+    from hexmap.io._peek import cell_count
     from hexmap.io._vtk import prefetch
     for path in paths:
         prefetch(path)
-    load_kernels(kernel_groups(args, verb, n_points))
+    groups = kernel_groups(args, verb, n_points, cell_count(paths[0]))
+    if groups:
+        load_kernels(groups)
 
 
 def kernel_groups(args, verb, n_points=None, n_cells=None):
     """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
     ``n_points`` points and a mesh of ``n_cells`` cells (None: unknown) uses: up to
     ``SERIAL_POINTS`` points are located by the serial kernel only, and a mesh of up to
-    ``SMALL_CELLS`` cells is indexed in numpy, so a small run neither compiles nor announces
+    ``SMALL_CELLS`` cells is indexed in numpy (and, with up to ``SMALL_POINTS`` points,
+    located, sampled, Newton-solved and, up to ``NEAREST_NUMPY_PAIRS`` (point, cell) pairs,
+    searched for nearest cells in numpy too), so a small run neither compiles nor announces
     the others."""
-    from hexmap.query.locator import SERIAL_POINTS, SMALL_CELLS
+    from hexmap.query.locator import (
+        NEAREST_NUMPY_PAIRS,
+        SERIAL_POINTS,
+        SMALL_CELLS,
+        SMALL_POINTS,
+        _kernels_loaded,
+    )
     few = n_points is not None and n_points <= SERIAL_POINTS
     small = n_cells is not None and n_cells <= SMALL_CELLS
+    if small and n_points is not None and n_points <= SMALL_POINTS and \
+            not _kernels_loaded() and (args.outside != "nearest" or
+                                       n_points * n_cells <= NEAREST_NUMPY_PAIRS):
+        return []                       # numpy throughout, as the Locator (engine "auto") does
     groups = ([] if small else ["locate"]) + ["locate_few" if few else "locate_many"]
     if verb == "transfer":
         groups += [] if few else ["transfer_many"]

@@ -54,7 +54,18 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"hexmap: error: {message}\n")
 
 
-def build_parser():
+def _verb_of(argv):
+    """The verb ``argv`` names (its first word that is not an option; the top-level options
+    take no value), or None."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in VERBS else None
+    return None
+
+
+def build_parser(only=None):
+    """The whole parser; with ``only`` (a verb), only that verb's module is imported and
+    its options added (the others keep their one-line help): ~0.2 s less per process."""
     parser = _Parser(prog="hexmap", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="store_true", help="print versions and exit")
     parser.add_argument("--debug", action="store_true",
@@ -64,6 +75,8 @@ def build_parser():
     for verb, help_ in VERBS.items():
         p = sub.add_parser(verb, help=help_, description=help_)
         p.set_defaults(_verb=verb)
+        if only is not None and verb != only:
+            continue
         importlib.import_module(f"hexmap.cli.{verb}").add_arguments(p)
         p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                        help="on an unexpected error, also print its traceback")
@@ -109,7 +122,8 @@ def main(argv=None):
     inputs' sizes and the limit hit) or any other exception, each as one line on stderr
     (``--debug`` adds the traceback) — 130 interrupted, 143 terminated by SIGTERM.
     """
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=_verb_of(argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:

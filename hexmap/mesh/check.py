@@ -326,7 +326,9 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
     progress : callable(done_cells) or None
     engine : {"auto", "numba", "numpy"}
         ``numba``: :func:`classify_compiled` per block; ``numpy``: ``classify_cells`` per
-        block on ``workers`` threads (the reference path); ``auto``: numba.
+        block on ``workers`` threads (the reference path); ``auto``: numpy below
+        :data:`hexmap.cell.geometry.COMPILED_MIN_CELLS` cells (no numba import and cache load,
+        ~1 s, for a small mesh), numba from there on.  The classification is the same.
     margins : bool
         Keep the ``(n, 8, 3)`` margins; with ``False`` the numba engine leaves them out
         (``None``) to save memory and time.
@@ -340,8 +342,9 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
                                    f"{engine!r}.")
     n = cells.shape[0]
     workers = workers or min(4, os.cpu_count() or 1)
-    if engine in ("auto", "numba"):
-        engine = "numba"
+    if engine == "auto":
+        engine = "numba" if n >= geometry.COMPILED_MIN_CELLS else "numpy"
+    if engine == "numba":
         chunk, workers = max(chunk, 250_000), 1   # the kernel is parallel itself
     blocks = [slice(s, min(s + chunk, n)) for s in range(0, n, chunk)] or [slice(0, 0)]
 

@@ -20,8 +20,6 @@ distances apart), memory stays linear.
 
 import numpy as np
 
-from hexmap._numba import njit
-
 #: Cells per axis beyond which keys would lose integer precision (then the k-d tree's
 #: pair query is used: only a distance below the coordinates' own round-off gets there).
 _MAX_KEY = float(2 ** 52)
@@ -57,8 +55,9 @@ def close_groups(points, distance):
     start = np.append(np.flatnonzero(new), len(keys)).astype(np.int64)
     cell_keys = np.ascontiguousarray(keys[start[:-1]])
     parent = np.arange(len(cell_keys), dtype=np.int64)
-    _join_cells(cell_keys, start, np.ascontiguousarray(q[order]), d, _REACH, parent)
-    roots = _roots(parent)
+    from ._kernels import join_cells, roots_of  # numba only when points are close
+    join_cells(cell_keys, start, np.ascontiguousarray(q[order]), d, _REACH, parent)
+    roots = roots_of(parent)
     cell_of = np.repeat(np.arange(len(cell_keys)), np.diff(start))
     labels[cand[order]] = m + roots[cell_of]
     return labels
@@ -74,67 +73,3 @@ def _tree_groups(p, d, labels):
                            shape=(len(p), len(p)))
         labels = connected_components(graph, directed=False)[1].astype(np.int64)
     return labels
-
-
-@njit(cache=True)
-def _find(parent, a):
-    while parent[a] != a:
-        parent[a] = parent[parent[a]]
-        a = parent[a]
-    return a
-
-
-@njit(cache=True)
-def _roots(parent):
-    out = np.empty_like(parent)
-    for a in range(len(parent)):
-        out[a] = _find(parent, a)
-    return out
-
-
-@njit(cache=True)
-def _lower_bound(keys, x, y, z):
-    """First row of the lexicographically sorted ``keys`` that is >= (x, y, z)."""
-    lo, hi = 0, keys.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        kx, ky, kz = keys[mid, 0], keys[mid, 1], keys[mid, 2]
-        if kx < x or (kx == x and (ky < y or (ky == y and kz < z))):
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@njit(cache=True)
-def _touch(pts, start, a, b, d):
-    """Whether a point of cell ``a`` and one of cell ``b`` are within ``d``."""
-    for i in range(start[a], start[a + 1]):
-        for j in range(start[b], start[b + 1]):
-            dx = pts[i, 0] - pts[j, 0]
-            dy = pts[i, 1] - pts[j, 1]
-            dz = pts[i, 2] - pts[j, 2]
-            if np.sqrt(dx * dx + dy * dy + dz * dz) <= d:
-                return True
-    return False
-
-
-@njit(cache=True)
-def _join_cells(keys, start, pts, d, reach, parent):
-    """Union-find over the grid cells: each cell against the cells after it in key order
-    within ``reach`` per axis (so each pair once)."""
-    n = keys.shape[0]
-    for c in range(n):
-        cx, cy, cz = keys[c, 0], keys[c, 1], keys[c, 2]
-        for dx in range(0, reach + 1):
-            for dy in range(-reach, reach + 1):
-                if dx == 0 and dy < 0:
-                    continue
-                z0 = cz + 1 if (dx == 0 and dy == 0) else cz - reach
-                j = _lower_bound(keys, cx + dx, cy + dy, z0)
-                while (j < n and keys[j, 0] == cx + dx and keys[j, 1] == cy + dy
-                       and keys[j, 2] <= cz + reach):
-                    ra, rb = _find(parent, c), _find(parent, j)
-                    if ra != rb and _touch(pts, start, c, j, d):
-                        parent[max(ra, rb)] = min(ra, rb)
-                    j += 1

@@ -82,6 +82,10 @@ SMALL_POINTS = 4096
 #: whose import and load (~1-1.5 s) the time saved pays for (so many small calls cost at
 #: most ~2x what the better choice in hindsight would have).
 SMALL_SECONDS = 0.5
+
+#: ... and the nearest cells of up to this many (outside point, cell) pairs are found in
+#: numpy by measuring every pair (:meth:`Locator._nearest_pairs`, ~1 us a pair).
+NEAREST_NUMPY_PAIRS = 1 << 18
 _numpy_spent = [0.0]
 
 
@@ -799,6 +803,8 @@ class Locator:
         """
         if self.engine == "numpy":
             return self._nearest_numpy(pts)
+        if self._numpy_for(len(pts)) and len(pts) * self.n_cells <= NEAREST_NUMPY_PAIRS:
+            return self._nearest_pairs(pts)
         from numba import get_num_threads
 
         from hexmap.cell import reference as ref
@@ -821,6 +827,21 @@ class Locator:
         out_c[order], out_d[order], out_f[order] = best, dist, foot
         stu = np.clip(np.nan_to_num(self._closed_form(out_f, out_c), nan=0.5), 0.0, 1.0)
         return out_c, stu, out_d
+
+    def _nearest_pairs(self, pts):
+        """:meth:`_nearest` of a small job in numpy: every (point, cell) pair measured with
+        the kernel's distance bits (:func:`hexmap.query._numpy_points.nearest_cells`), so
+        the same cells, distances and ``stu`` as the box-tree search."""
+        from hexmap.cell import reference as ref
+
+        from ._numpy_points import nearest_cells
+        t = time.perf_counter()
+        pts = np.ascontiguousarray(pts, dtype=np.float64)
+        cell, dist, foot = nearest_cells(pts, self.corners, self.origin, self.planes, self.eps,
+                                         np.asarray(ref.EDGES))
+        stu = np.clip(np.nan_to_num(self._closed_form(foot, cell), nan=0.5), 0.0, 1.0)
+        _numpy_spent[0] += time.perf_counter() - t
+        return cell, stu, dist
 
     def _near_tree(self):
         """The box tree of the nearest-cell search (:class:`NearTree`), built on first use."""
@@ -1033,8 +1054,11 @@ class Locator:
                             exact=exact, coords=coords)
 
     def _trilinear(self, pts, cid, stu0, max_iter):
-        from ._kernels import trilinear_newton
         k = len(pts)
+        if self._numpy_for(k):              # a small job: numpy, the kernel's bits
+            from ._numpy_points import trilinear_newton
+        else:
+            from ._kernels import trilinear_newton
         out = np.empty((k, 3))
         it = np.empty(k, dtype=np.int64)
         conv = np.empty(k, dtype=np.bool_)

@@ -195,7 +195,12 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
     valid = np.zeros(k, dtype=np.uint8)
     cell_id = np.full(k, -1, dtype=np.int64)
     distance = np.zeros(k) if outside == "nearest" else None
-    from ._kernels import gather_cells, interpolate, scatter_rows
+    # a small job on a small mesh (the locator's numpy path) samples in numpy too, with
+    # the kernels' bits: no numba import for it (Locator engine "auto")
+    if loc._numpy_for(k):
+        from ._numpy_points import gather_cells, interpolate, scatter_rows
+    else:
+        from ._kernels import gather_cells, interpolate, scatter_rows
     cvals = {n: np.asarray(source.cell_data[n]) for n in cnames}
     # Integer (and bool) cell arrays are gathered as they are (0 where no cell); the others
     # as float64 (NaN where no cell).

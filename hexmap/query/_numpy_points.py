@@ -1,0 +1,216 @@
+"""Per-point kernels in numpy, for small jobs: trilinear Newton and the field transfers.
+
+The companion of :mod:`hexmap.query._numpy_build`: a small mesh (up to
+:data:`hexmap.query.locator.SMALL_CELLS` cells) with up to
+:data:`hexmap.query.locator.SMALL_POINTS` points is located in numpy (``Locator(engine=
+"auto")``), and these functions finish the job the same way, so that ``hexmap locate
+--coords trilinear`` or ``hexmap transfer`` of a small job never imports numba (~1-1.5 s of
+fixed cost per process).  Each is the twin of the kernel of :mod:`hexmap.query._kernels` of
+the same name: same arguments, the same floating-point operations in the same order, so the
+same bits (``tests/test_kernels.py`` checks each pair); numba compiles without fast-math, so
+no operation is fused there either.
+"""
+
+import numpy as np
+
+#: (point, cell) pairs measured at once by :func:`nearest_cells` (~400 bytes each).
+PAIRS_BLOCK = 1 << 15
+
+
+def _basis(s, t, u):
+    """``_kernels._trilinear_basis`` on arrays (VTK corner order)."""
+    a0, b0, c0 = 1.0 - s, 1.0 - t, 1.0 - u
+    return (a0 * b0 * c0, s * b0 * c0, s * t * c0, a0 * t * c0,
+            a0 * b0 * u, s * b0 * u, s * t * u, a0 * t * u)
+
+
+def _det3(a, b, c, d, e, f, g, h, i):
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def _newton_step(q, X, Y, Z, s, t, u):
+    """``_kernels._newton_step`` for rows: ``q (m, 8, 3)``, the others ``(m,)``; the step is
+    computed everywhere (meaningless where ``det`` is 0 or not finite, as in the kernel)."""
+    a0, b0, c0 = 1.0 - s, 1.0 - t, 1.0 - u
+    bw = _basis(s, t, u)
+    ds = (-b0 * c0, b0 * c0, t * c0, -t * c0, -b0 * u, b0 * u, t * u, -t * u)
+    dt = (-a0 * c0, -s * c0, s * c0, a0 * c0, -a0 * u, -s * u, s * u, a0 * u)
+    du = (-a0 * b0, -s * b0, -s * t, -a0 * t, a0 * b0, s * b0, s * t, a0 * t)
+    r0, r1, r2 = X.copy(), Y.copy(), Z.copy()
+    zero = np.zeros_like(s)
+    j00, j01, j02, j10, j11, j12, j20, j21, j22 = (zero.copy() for _ in range(9))
+    for v in range(8):
+        qx, qy, qz = q[:, v, 0], q[:, v, 1], q[:, v, 2]
+        r0 -= bw[v] * qx
+        r1 -= bw[v] * qy
+        r2 -= bw[v] * qz
+        j00 += ds[v] * qx
+        j01 += dt[v] * qx
+        j02 += du[v] * qx
+        j10 += ds[v] * qy
+        j11 += dt[v] * qy
+        j12 += du[v] * qy
+        j20 += ds[v] * qz
+        j21 += dt[v] * qz
+        j22 += du[v] * qz
+    rn = np.maximum(np.maximum(np.abs(r0), np.abs(r1)), np.abs(r2))
+    det = _det3(j00, j01, j02, j10, j11, j12, j20, j21, j22)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d0 = _det3(r0, j01, j02, r1, j11, j12, r2, j21, j22) / det
+        d1 = _det3(j00, r0, j02, j10, r1, j12, j20, r2, j22) / det
+        d2 = _det3(j00, j01, r0, j10, j11, r1, j20, j21, r2) / det
+    return rn, det, d0, d1, d2
+
+
+def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, step_tol,
+                     stu_out, iters_out, conv_out):
+    """Twin of :func:`hexmap.query._kernels.trilinear_newton`: every point's Newton runs
+    the kernel's loop (same tests, same order), the points still iterating as one array."""
+    stu_out[...] = np.nan
+    iters_out[...] = 0
+    conv_out[...] = False
+    rows = np.flatnonzero(cell_ids >= 0)
+    c = cell_ids[rows]
+    q = corners[c] - origin[c][:, None, :]
+    xl = points[rows] - origin[c]
+    s, t, u = (stu0[rows, a].astype(np.float64) for a in range(3))
+    res_tol = 1e-13 * size[c]
+    prev = np.full(len(rows), np.inf)
+    it = np.zeros(len(rows), dtype=np.int64)
+    done = np.zeros(len(rows), dtype=bool)
+    live = np.ones(len(rows), dtype=bool)          # still in the kernel's while loop
+    for _ in range(int(max_iter)):
+        a = np.flatnonzero(live)
+        if a.size == 0:
+            break
+        rn, det, d0, d1, d2 = _newton_step(q[a], xl[a, 0], xl[a, 1], xl[a, 2],
+                                           s[a], t[a], u[a])
+        singular = (det == 0.0) | ~np.isfinite(det)
+        done[a[singular]] = rn[singular] <= res_tol[a[singular]]
+        live[a[singular]] = False
+        go = ~singular
+        a, rn, d0, d1, d2 = a[go], rn[go], d0[go], d1[go], d2[go]
+        step = np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2))
+        it[a] += 1
+        passed = rn <= res_tol[a]
+        floor = passed & (step > step_tol) & (step >= 0.5 * prev[a])
+        done[a[floor]] = True                       # round-off floor: keep that iterate
+        live[a[floor]] = False
+        move = ~floor
+        a, step, passed = a[move], step[move], passed[move]
+        s[a] += d0[move]
+        t[a] += d1[move]
+        u[a] += d2[move]
+        fin = (step <= step_tol) & passed
+        done[a[fin]] = True
+        live[a[fin]] = False
+        prev[a] = step
+    stu_out[rows, 0], stu_out[rows, 1], stu_out[rows, 2] = s, t, u
+    iters_out[rows] = it
+    conv_out[rows] = done
+
+
+def interpolate(cell_ids, stu, weights, rational, cells, values, fill, out):
+    """Twin of :func:`hexmap.query._kernels.interpolate`:
+    ``out[p] = sum_v R_v(stu[p]) values[cells[c, v]]``, ``fill`` where ``c < 0``."""
+    ok = cell_ids >= 0
+    c = cell_ids[ok]
+    bw = _basis(stu[ok, 0], stu[ok, 1], stu[ok, 2])
+    if rational:
+        w = weights[c]
+        tot = np.zeros(len(c))
+        for v in range(8):
+            tot += bw[v] * w[:, v]
+        scale = 1.0 / tot
+    acc = np.zeros((len(c), values.shape[1]))
+    for v in range(8):
+        b = bw[v] * w[:, v] if rational else bw[v] * 1.0
+        acc += b[:, None] * values[cells[c, v]]
+    out[ok] = acc * scale[:, None] if rational else acc * 1.0
+    out[~ok] = fill
+
+
+def gather_cells(cell_ids, values, fill, out):
+    """Twin of :func:`hexmap.query._kernels.gather_cells`: ``out[p] = values[cell_ids[p]]``,
+    ``fill`` where ``cell_ids[p] < 0``."""
+    out[...] = values[np.maximum(cell_ids, 0)]
+    out[cell_ids < 0] = fill
+
+
+def scatter_rows(order, src, out):
+    """Twin of :func:`hexmap.query._kernels.scatter_rows`: ``out[order] = src``."""
+    out[order] = src
+
+
+def polytope_distances(pts, cells, corners, origin, planes, eps, edges):
+    """:func:`hexmap.query._kernels._polytope_distance` of the pairs ``(pts[i], cells[i])``
+    (``pts (m, 3)``, ``cells (m,)``): the same candidates (vertices, clamped edges, face
+    projections within ``eps`` of the other planes) in the same order, the same operations,
+    so the same distance and foot bits.  Returns ``(distance (m,), foot (m, 3))``."""
+    o = origin[cells]
+    q = corners[cells] - o[:, None, :]                   # corner v of the pair's cell
+    pl = planes[cells]
+    e = eps[cells]
+    p = pts - o
+    px, py, pz = p[:, 0], p[:, 1], p[:, 2]
+
+    def plane(f, x, y, z):
+        return pl[:, f, 0] + pl[:, f, 1] * x + pl[:, f, 2] * y + pl[:, f, 3] * z
+
+    inside = np.ones(len(cells), dtype=bool)
+    for f in range(6):
+        inside &= ~(plane(f, px, py, pz) < -e)
+    best = np.full(len(cells), np.inf)
+    foot = np.zeros((len(cells), 3))
+
+    def offer(d, fx, fy, fz, ok=None):
+        better = d < best if ok is None else ok & (d < best)
+        best[better] = d[better]
+        foot[better, 0], foot[better, 1], foot[better, 2] = fx[better], fy[better], fz[better]
+
+    for v in range(8):
+        ax, ay, az = q[:, v, 0], q[:, v, 1], q[:, v, 2]
+        offer(np.sqrt((ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2), ax, ay, az)
+    for a, b in edges:
+        ax, ay, az = q[:, a, 0], q[:, a, 1], q[:, a, 2]
+        ux = (corners[cells, b, 0] - o[:, 0]) - ax
+        uy = (corners[cells, b, 1] - o[:, 1]) - ay
+        uz = (corners[cells, b, 2] - o[:, 2]) - az
+        uu = ux * ux + uy * uy + uz * uz
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(uu > 0, ((px - ax) * ux + (py - ay) * uy + (pz - az) * uz) / uu, 0.0)
+        t = np.minimum(np.maximum(t, 0.0), 1.0)
+        qx, qy, qz = ax + t * ux, ay + t * uy, az + t * uz
+        offer(np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2), qx, qy, qz)
+    for f in range(6):
+        s = plane(f, px, py, pz)
+        qx, qy, qz = px - s * pl[:, f, 1], py - s * pl[:, f, 2], pz - s * pl[:, f, 3]
+        ok = np.ones(len(cells), dtype=bool)
+        for g in range(6):
+            if g != f:
+                ok &= ~(plane(g, qx, qy, qz) < -e)
+        offer(np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2), qx, qy, qz, ok)
+    foot += o
+    best[inside] = 0.0
+    foot[inside] = pts[inside]
+    return best, foot
+
+
+def nearest_cells(pts, corners, origin, planes, eps, edges):
+    """The nearest cell of each point of ``pts (m, 3)`` over every cell, by
+    :func:`polytope_distances` of every (point, cell) pair: the least distance, ties to
+    the lowest cell id -- the nearest-cell search kernel's answer, bit for bit, for a job
+    small enough to measure every pair (``m * n`` pairs).  Returns ``(cell (m,),
+    distance (m,), foot (m, 3))``."""
+    m, n = len(pts), len(corners)
+    cell, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
+    step = max(1, PAIRS_BLOCK // max(n, 1))               # points per block of pairs
+    for a in range(0, m, step):
+        k = min(m, a + step) - a
+        rows = np.repeat(np.arange(a, a + k), n)
+        cols = np.tile(np.arange(n, dtype=np.int64), k)
+        d, f = polytope_distances(pts[rows], cols, corners, origin, planes, eps, edges)
+        best = np.argmin(d.reshape(k, n), axis=1)         # the first (lowest id) of the least
+        pick = np.arange(k) * n + best
+        cell[a:a + k], dist[a:a + k], foot[a:a + k] = best, d[pick], f[pick]
+    return cell, dist, foot
