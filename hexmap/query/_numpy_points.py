@@ -13,8 +13,8 @@ no operation is fused there either.
 
 import numpy as np
 
-#: (point, cell) pairs measured at once by :func:`nearest_cells` (~400 bytes each).
-PAIRS_BLOCK = 1 << 15
+#: (point, cell) pairs measured at once by :func:`nearest_cells` (~200 bytes each).
+PAIRS_BLOCK = 1 << 14
 
 
 def _basis(s, t, u):
@@ -142,40 +142,39 @@ def scatter_rows(order, src, out):
     out[order] = src
 
 
-def polytope_distances(pts, cells, corners, origin, planes, eps, edges):
-    """:func:`hexmap.query._kernels._polytope_distance` of the pairs ``(pts[i], cells[i])``
-    (``pts (m, 3)``, ``cells (m,)``): the same candidates (vertices, clamped edges, face
-    projections within ``eps`` of the other planes) in the same order, the same operations,
-    so the same distance and foot bits.  Returns ``(distance (m,), foot (m, 3))``."""
-    o = origin[cells]
-    q = corners[cells] - o[:, None, :]                   # corner v of the pair's cell
-    pl = planes[cells]
-    e = eps[cells]
-    p = pts - o
-    px, py, pz = p[:, 0], p[:, 1], p[:, 2]
+def polytope_distances(pts, corners, origin, planes, eps, edges):
+    """:func:`hexmap.query._kernels._polytope_distance` of every point of ``pts (m, 3)`` to
+    every cell (``corners (n, 8, 3)`` and the rows' ``origin``, ``planes``, ``eps``): the
+    same candidates (vertices, clamped edges, face projections within ``eps`` of the other
+    planes) in the same order, the same operations, so the same distance and foot bits.
+    Returns ``(distance (m, n), foot x, y, z (m, n) each)``."""
+    q = [[corners[:, v, i] - origin[:, i] for i in range(3)] for v in range(8)]   # (n,)
+    pl = [[planes[:, f, i] for i in range(4)] for f in range(6)]
+    e = eps
+    px, py, pz = (pts[:, None, i] - origin[None, :, i] for i in range(3))         # (m, n)
 
     def plane(f, x, y, z):
-        return pl[:, f, 0] + pl[:, f, 1] * x + pl[:, f, 2] * y + pl[:, f, 3] * z
+        a = pl[f]
+        return a[0] + a[1] * x + a[2] * y + a[3] * z
 
-    inside = np.ones(len(cells), dtype=bool)
+    inside = np.ones(px.shape, dtype=bool)
     for f in range(6):
         inside &= ~(plane(f, px, py, pz) < -e)
-    best = np.full(len(cells), np.inf)
-    foot = np.zeros((len(cells), 3))
+    best = np.full(px.shape, np.inf)
+    fx = fy = fz = np.zeros(px.shape)
 
-    def offer(d, fx, fy, fz, ok=None):
+    def offer(d, x, y, z, ok=None):
+        nonlocal best, fx, fy, fz
         better = d < best if ok is None else ok & (d < best)
-        best[better] = d[better]
-        foot[better, 0], foot[better, 1], foot[better, 2] = fx[better], fy[better], fz[better]
+        best = np.where(better, d, best)
+        fx, fy, fz = np.where(better, x, fx), np.where(better, y, fy), np.where(better, z, fz)
 
     for v in range(8):
-        ax, ay, az = q[:, v, 0], q[:, v, 1], q[:, v, 2]
+        ax, ay, az = q[v]
         offer(np.sqrt((ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2), ax, ay, az)
     for a, b in edges:
-        ax, ay, az = q[:, a, 0], q[:, a, 1], q[:, a, 2]
-        ux = (corners[cells, b, 0] - o[:, 0]) - ax
-        uy = (corners[cells, b, 1] - o[:, 1]) - ay
-        uz = (corners[cells, b, 2] - o[:, 2]) - az
+        ax, ay, az = q[a]
+        ux, uy, uz = q[b][0] - ax, q[b][1] - ay, q[b][2] - az
         uu = ux * ux + uy * uy + uz * uz
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.where(uu > 0, ((px - ax) * ux + (py - ay) * uy + (pz - az) * uz) / uu, 0.0)
@@ -184,16 +183,17 @@ def polytope_distances(pts, cells, corners, origin, planes, eps, edges):
         offer(np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2), qx, qy, qz)
     for f in range(6):
         s = plane(f, px, py, pz)
-        qx, qy, qz = px - s * pl[:, f, 1], py - s * pl[:, f, 2], pz - s * pl[:, f, 3]
-        ok = np.ones(len(cells), dtype=bool)
+        qx, qy, qz = px - s * pl[f][1], py - s * pl[f][2], pz - s * pl[f][3]
+        ok = np.ones(px.shape, dtype=bool)
         for g in range(6):
             if g != f:
                 ok &= ~(plane(g, qx, qy, qz) < -e)
         offer(np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2), qx, qy, qz, ok)
-    foot += o
-    best[inside] = 0.0
-    foot[inside] = pts[inside]
-    return best, foot
+    best = np.where(inside, 0.0, best)
+    fx = np.where(inside, pts[:, None, 0], fx + origin[None, :, 0])
+    fy = np.where(inside, pts[:, None, 1], fy + origin[None, :, 1])
+    fz = np.where(inside, pts[:, None, 2], fz + origin[None, :, 2])
+    return best, fx, fy, fz
 
 
 def nearest_cells(pts, corners, origin, planes, eps, edges):
@@ -206,11 +206,11 @@ def nearest_cells(pts, corners, origin, planes, eps, edges):
     cell, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
     step = max(1, PAIRS_BLOCK // max(n, 1))               # points per block of pairs
     for a in range(0, m, step):
-        k = min(m, a + step) - a
-        rows = np.repeat(np.arange(a, a + k), n)
-        cols = np.tile(np.arange(n, dtype=np.int64), k)
-        d, f = polytope_distances(pts[rows], cols, corners, origin, planes, eps, edges)
-        best = np.argmin(d.reshape(k, n), axis=1)         # the first (lowest id) of the least
-        pick = np.arange(k) * n + best
-        cell[a:a + k], dist[a:a + k], foot[a:a + k] = best, d[pick], f[pick]
+        b = min(m, a + step)
+        d, fx, fy, fz = polytope_distances(pts[a:b], corners, origin, planes, eps, edges)
+        best = np.argmin(d, axis=1)                       # the first (lowest id) of the least
+        rows = np.arange(b - a)
+        cell[a:b], dist[a:b] = best, d[rows, best]
+        foot[a:b, 0], foot[a:b, 1], foot[a:b, 2] = (fx[rows, best], fy[rows, best],
+                                                    fz[rows, best])
     return cell, dist, foot

@@ -84,8 +84,8 @@ SMALL_POINTS = 4096
 SMALL_SECONDS = 0.5
 
 #: ... and the nearest cells of up to this many (outside point, cell) pairs are found in
-#: numpy by measuring every pair (:meth:`Locator._nearest_pairs`, ~1 us a pair).
-NEAREST_NUMPY_PAIRS = 1 << 18
+#: numpy by measuring every pair (:meth:`Locator._nearest_pairs`, a few us a pair).
+NEAREST_NUMPY_PAIRS = 1 << 15
 _numpy_spent = [0.0]
 
 
