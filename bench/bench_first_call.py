@@ -11,6 +11,15 @@ and the cache load).  The peer, in the same run: VTK's ``vtkStaticCellLocator`` 
 ``FindCell`` of the same points, imports timed apart.  Meshes: a 64-cell box grid and a
 1000-cell projective grid.  Medians over ``--repeat`` runs, the runs of the engines
 alternating.  The goal (issue 13): Locator + locate <= 0.2 s.
+
+``--cli`` times whole ``hexmap locate`` processes instead (``/usr/bin/time``'s view: start,
+imports, reading the ``.vtu`` and ``.csv``, locating, writing the ``.csv``) on a
+1000-cell projective grid and ``--points`` points, without and with ``--outside nearest``,
+beside the same command in a process that has loaded the kernels first (what every run
+paid before small CLI jobs ran in numpy) and the peer, a pyvista script (``pv.read``,
+``find_containing_cell``, ``np.savetxt``); medians of ``--repeat``, wall and CPU:
+
+    python bench/bench_first_call.py --cli [--repeat 5] [--points 50]
 """
 
 import argparse
@@ -79,11 +88,89 @@ def _run(code, args):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+PV_SCRIPT = r"""
+import sys
+import numpy as np
+import pyvista as pv
+grid = pv.read(sys.argv[1])
+pts = np.loadtxt(sys.argv[2], delimiter=",", skiprows=1)
+np.savetxt(sys.argv[3], grid.find_containing_cell(pts), fmt="%d")
+"""
+
+CLI_KERNELS = ("import sys\nimport hexmap.query._kernels\nfrom hexmap.cli.main import main\n"
+               "sys.exit(main(sys.argv[1:]))\n")
+
+
+def _timed(cmd, cwd):
+    """``(wall, cpu)`` seconds of one process (its children's CPU included)."""
+    import os
+    import time
+    before = os.times()
+    t = time.perf_counter()
+    run = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    after = os.times()
+    if run.returncode not in (0, 1):
+        raise SystemExit(f"{cmd}: exit {run.returncode}\n{run.stderr[-2000:]}")
+    return wall, (after.children_user - before.children_user
+                  + after.children_system - before.children_system)
+
+
+def cli(args):
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+
+    import hexmap
+    from hexmap.meshing.samples import projective_grid
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        mesh, _ = projective_grid((10, 10, 10))
+        hexmap.write(tmp / "m.vtu", mesh)
+        lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+        span = hi - lo
+        pts = np.random.default_rng(0).uniform(lo - 0.05 * span, hi + 0.05 * span,
+                                               (args.points, 3))
+        np.savetxt(tmp / "p.csv", pts, delimiter=",", header="x,y,z", comments="")
+        exe = shutil.which("hexmap") or "hexmap"
+        base = ["m.vtu", "p.csv", "-o", "o.csv", "-q"]
+        cases = {
+            "hexmap locate": [exe, "locate", *base],
+            "  (kernels loaded)": [sys.executable, "-c", CLI_KERNELS, "locate", *base],
+            "hexmap locate --outside nearest": [exe, "locate", *base, "--outside", "nearest"],
+            "  (kernels loaded) ": [sys.executable, "-c", CLI_KERNELS, "locate", *base,
+                                    "--outside", "nearest"],
+            "pyvista script": [sys.executable, "-c", PV_SCRIPT, "m.vtu", "p.csv", "pv.csv"],
+        }
+        for cmd in cases.values():                   # caches warm (numba, the OS's files)
+            _timed(cmd, tmp)
+        times = {name: [] for name in cases}
+        for _ in range(args.repeat):
+            for name, cmd in cases.items():
+                times[name].append(_timed(cmd, tmp))
+        print(f"whole processes, 1000-cell projective grid (.vtu), {args.points} points "
+              f"(.csv), medians of {args.repeat}:")
+        med = {name: (statistics.median(w for w, _ in ts), statistics.median(c for _, c in ts))
+               for name, ts in times.items()}
+        for name, (w, c) in med.items():
+            print(f"  {name:>34}: wall {w:.3f} s, CPU {c:.3f} s")
+        pv_wall = med["pyvista script"][0]
+        for name in ("hexmap locate", "hexmap locate --outside nearest"):
+            print(f"  {name}: {pv_wall / med[name][0]:.2f}x the pyvista script's speed (wall)")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--points", type=int, default=50)
+    ap.add_argument("--cli", action="store_true", help="whole hexmap locate processes")
     args = ap.parse_args()
+    if args.cli:
+        return cli(args)
     k = str(args.points)
     for kind in ("box", "projective"):
         _run(CHILD, [kind, "numba", k])                 # the numba cache warm, as promised

@@ -13,8 +13,10 @@ no operation is fused there either.
 
 import numpy as np
 
-#: (point, cell) pairs measured at once by :func:`nearest_cells` (~200 bytes each).
-PAIRS_BLOCK = 1 << 14
+#: (point, cell) pairs bounded, or measured, at once by :func:`nearest_cells`: the
+#: temporaries (8 bytes a pair each) stay in cache, and below the allocator's threshold
+#: for fresh pages.
+PAIRS_BLOCK = 1 << 13
 
 
 def _basis(s, t, u):
@@ -142,26 +144,26 @@ def scatter_rows(order, src, out):
     out[order] = src
 
 
-def polytope_distances(pts, corners, origin, planes, eps, edges):
-    """:func:`hexmap.query._kernels._polytope_distance` of every point of ``pts (m, 3)`` to
-    every cell (``corners (n, 8, 3)`` and the rows' ``origin``, ``planes``, ``eps``): the
-    same candidates (vertices, clamped edges, face projections within ``eps`` of the other
-    planes) in the same order, the same operations, so the same distance and foot bits.
-    Returns ``(distance (m, n), foot x, y, z (m, n) each)``."""
-    q = [[corners[:, v, i] - origin[:, i] for i in range(3)] for v in range(8)]   # (n,)
-    pl = [[planes[:, f, i] for i in range(4)] for f in range(6)]
-    e = eps
-    px, py, pz = (pts[:, None, i] - origin[None, :, i] for i in range(3))         # (m, n)
+def polytope_distances(pts, cells, corners, origin, planes, eps, edges):
+    """:func:`hexmap.query._kernels._polytope_distance` of the pairs ``(pts[i], cells[i])``
+    (``pts (m, 3)``, ``cells (m,)``): the same candidates (vertices, clamped edges, face
+    projections within ``eps`` of the other planes) in the same order, the same operations,
+    so the same distance and foot bits.  Returns ``(distance (m,), foot (m, 3))``."""
+    o = origin[cells]
+    q = corners[cells] - o[:, None, :]                   # the kernel's corner - origin
+    pl = planes[cells]
+    e = eps[cells]
+    p = pts - o
+    px, py, pz = p[:, 0], p[:, 1], p[:, 2]
 
     def plane(f, x, y, z):
-        a = pl[f]
-        return a[0] + a[1] * x + a[2] * y + a[3] * z
+        return pl[:, f, 0] + pl[:, f, 1] * x + pl[:, f, 2] * y + pl[:, f, 3] * z
 
-    inside = np.ones(px.shape, dtype=bool)
+    inside = np.ones(len(cells), dtype=bool)
     for f in range(6):
         inside &= ~(plane(f, px, py, pz) < -e)
-    best = np.full(px.shape, np.inf)
-    fx = fy = fz = np.zeros(px.shape)
+    best = np.full(len(cells), np.inf)
+    fx = fy = fz = np.zeros(len(cells))
 
     def offer(d, x, y, z, ok=None):
         nonlocal best, fx, fy, fz
@@ -170,11 +172,11 @@ def polytope_distances(pts, corners, origin, planes, eps, edges):
         fx, fy, fz = np.where(better, x, fx), np.where(better, y, fy), np.where(better, z, fz)
 
     for v in range(8):
-        ax, ay, az = q[v]
+        ax, ay, az = q[:, v, 0], q[:, v, 1], q[:, v, 2]
         offer(np.sqrt((ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2), ax, ay, az)
     for a, b in edges:
-        ax, ay, az = q[a]
-        ux, uy, uz = q[b][0] - ax, q[b][1] - ay, q[b][2] - az
+        ax, ay, az = q[:, a, 0], q[:, a, 1], q[:, a, 2]
+        ux, uy, uz = q[:, b, 0] - ax, q[:, b, 1] - ay, q[:, b, 2] - az
         uu = ux * ux + uy * uy + uz * uz
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.where(uu > 0, ((px - ax) * ux + (py - ay) * uy + (pz - az) * uz) / uu, 0.0)
@@ -183,34 +185,118 @@ def polytope_distances(pts, corners, origin, planes, eps, edges):
         offer(np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2), qx, qy, qz)
     for f in range(6):
         s = plane(f, px, py, pz)
-        qx, qy, qz = px - s * pl[f][1], py - s * pl[f][2], pz - s * pl[f][3]
-        ok = np.ones(px.shape, dtype=bool)
+        qx, qy, qz = px - s * pl[:, f, 1], py - s * pl[:, f, 2], pz - s * pl[:, f, 3]
+        ok = np.ones(len(cells), dtype=bool)
         for g in range(6):
             if g != f:
                 ok &= ~(plane(g, qx, qy, qz) < -e)
         offer(np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2), qx, qy, qz, ok)
-    best = np.where(inside, 0.0, best)
-    fx = np.where(inside, pts[:, None, 0], fx + origin[None, :, 0])
-    fy = np.where(inside, pts[:, None, 1], fy + origin[None, :, 1])
-    fz = np.where(inside, pts[:, None, 2], fz + origin[None, :, 2])
-    return best, fx, fy, fz
+    foot = np.column_stack([fx + o[:, 0], fy + o[:, 1], fz + o[:, 2]])
+    best[inside] = 0.0
+    foot[inside] = pts[inside]
+    return best, foot
 
 
-def nearest_cells(pts, corners, origin, planes, eps, edges):
-    """The nearest cell of each point of ``pts (m, 3)`` over every cell, by
-    :func:`polytope_distances` of every (point, cell) pair: the least distance, ties to
-    the lowest cell id -- the nearest-cell search kernel's answer, bit for bit, for a job
-    small enough to measure every pair (``m * n`` pairs).  Returns ``(cell (m,),
-    distance (m,), foot (m, 3))``."""
+def plane_slack(corners, origin, planes, eps):
+    """``(n,)``: per cell, how far below 0 the face values ``S_f`` of every point that
+    :func:`polytope_distances` may return can go -- its corners' lowest face value, at
+    least ``eps``, plus ``1e-9`` of the corner box's diagonal for round-off; infinite where
+    a plane is not finite or its normal is longer than 1 (no bound).  The numpy form of
+    :class:`hexmap.query.locator.NearTree`'s ``slack``."""
+    rel = corners - origin[:, None, :]
+    with np.errstate(invalid="ignore", over="ignore"):
+        s = planes[:, None, :, 0] + (planes[:, None, :, 1] * rel[:, :, None, 0]
+                                     + planes[:, None, :, 2] * rel[:, :, None, 1]
+                                     + planes[:, None, :, 3] * rel[:, :, None, 2])
+        lowest = s.min(axis=(1, 2))
+        norm2 = (planes[:, :, 1:] ** 2).sum(axis=2).max(axis=1)
+        size = np.sqrt((np.ptp(corners, axis=1) ** 2).sum(axis=1))
+        slack = np.maximum(np.maximum(-lowest, 0.0), eps) + 1e-9 * size
+        ok = np.isfinite(slack) & np.isfinite(planes).all(axis=(1, 2)) & \
+            (np.sqrt(norm2) <= 1 + 1e-9)
+    return np.where(ok, slack, np.inf)
+
+
+def _measured(pts, cells, *rows):
+    """:func:`polytope_distances` of the pairs, ``PAIRS_BLOCK`` at a time."""
+    d, f = np.empty(len(cells)), np.empty((len(cells), 3))
+    for a in range(0, len(cells), PAIRS_BLOCK):
+        sl = slice(a, a + PAIRS_BLOCK)
+        d[sl], f[sl] = polytope_distances(pts[sl], cells[sl], *rows)
+    return d, f
+
+
+def near_boxes(corners, origin, planes, eps, curved):
+    """``(lo, hi)`` ``(n, 3)`` each: per cell a box holding every point
+    :func:`polytope_distances` may return for it -- :class:`hexmap.query.locator.NearTree`'s
+    cell boxes in numpy (the corners' box, with the vertices of the face planes' polytope for
+    ``curved`` cells, grown by the tolerance margin and ``1e-9`` of the box diagonal)."""
+    from ._numpy_build import corner_growth
+    lo, hi = corners.min(axis=1), corners.max(axis=1)
+    size = np.sqrt(((hi - lo) ** 2).sum(axis=1))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        grow = eps * corner_growth(planes) + 1e-9 * size
+    if curved.any():
+        from .locator import _plane_polytope_boxes
+        plo, phi = _plane_polytope_boxes(planes[curved], eps[curved])
+        lo[curved] = np.minimum(lo[curved], plo + origin[curved])
+        hi[curved] = np.maximum(hi[curved], phi + origin[curved])
+    return lo - grow[:, None], hi + grow[:, None]
+
+
+def nearest_cells(pts, corners, origin, planes, eps, edges, curved):
+    """The nearest cell of each point of ``pts (m, 3)``: the least
+    :func:`polytope_distances`, ties to the lowest cell id -- the nearest-cell search
+    kernel's answer, bit for bit, in numpy for small jobs.
+
+    Every (point, cell) pair gets two lower bounds of the distance: the gap to the cell's
+    box (:func:`near_boxes`) and the face-plane bound ``max_f -(S_f + slack)`` (a foot
+    ``q`` of the cell has ``S_f(q) >= -slack`` and unit normals, so ``|p - q| >= -(S_f(p) +
+    slack)``; :func:`plane_slack`).  The 4 cells with the nearest boxes give a distance
+    ``ub``, and every cell whose bound is not above ``ub`` is measured (equal distances
+    included, so the lowest id among them wins).  Returns ``(cell (m,), distance (m,),
+    foot (m, 3))``."""
     m, n = len(pts), len(corners)
-    cell, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
+    if m == 0:
+        return np.empty(0, dtype=np.int64), np.empty(0), np.empty((0, 3))
+    slack = plane_slack(corners, origin, planes, eps)
+    box_lo, box_hi = near_boxes(corners, origin, planes, eps, curved)
     step = max(1, PAIRS_BLOCK // max(n, 1))               # points per block of pairs
-    for a in range(0, m, step):
-        b = min(m, a + step)
-        d, fx, fy, fz = polytope_distances(pts[a:b], corners, origin, planes, eps, edges)
-        best = np.argmin(d, axis=1)                       # the first (lowest id) of the least
-        rows = np.arange(b - a)
-        cell[a:b], dist[a:b] = best, d[rows, best]
-        foot[a:b, 0], foot[a:b, 1], foot[a:b, 2] = (fx[rows, best], fy[rows, best],
-                                                    fz[rows, best])
-    return cell, dist, foot
+    blocks = [slice(a, min(m, a + step)) for a in range(0, m, step)]
+
+    def gaps(sl):                                         # (k, n) distances to the boxes
+        gap2 = np.zeros((sl.stop - sl.start, n))
+        for i in range(3):
+            x = pts[sl, None, i]
+            g = np.maximum(np.maximum(box_lo[:, i] - x, x - box_hi[:, i]), 0.0)
+            gap2 += g * g
+        return np.sqrt(gap2)
+
+    # pass 1: the 4 cells of nearest boxes give each point a distance ub (the distances of
+    # all points' pairs at once: numpy's cost per call, not per pair, dominates small calls)
+    k0 = min(n, 4)
+    seed = np.concatenate([np.argpartition(gaps(sl), k0 - 1, axis=1)[:, :k0] for sl in blocks])
+    d0, _ = _measured(np.repeat(pts, k0, axis=0), seed.ravel(), corners, origin, planes,
+                      eps, edges)
+    ub = d0.reshape(m, k0).min(axis=1)
+    # pass 2: the pairs whose box is not provably farther than ub ...
+    rs, cs = [], []
+    for sl in blocks:
+        r, c = np.nonzero(~(gaps(sl) > ub[sl, None]))
+        rs.append(r + sl.start)
+        cs.append(c)
+    r, c = np.concatenate(rs), np.concatenate(cs)
+    # ... nor their face planes, are measured
+    o, pl, x = origin[c], planes[c], pts[r]
+    lb = np.zeros(len(c))
+    with np.errstate(invalid="ignore"):
+        for f in range(6):
+            s = pl[:, f, 0] + pl[:, f, 1] * (x[:, 0] - o[:, 0]) \
+                + pl[:, f, 2] * (x[:, 1] - o[:, 1]) + pl[:, f, 3] * (x[:, 2] - o[:, 2])
+            lb = np.fmax(lb, -(s + slack[c]))                 # NaN: no bound from it
+    keep = ~(lb > ub[r])
+    r, c = r[keep], c[keep]
+    d, f = _measured(pts[r], c, corners, origin, planes, eps, edges)
+    order = np.lexsort((c, d, r))                         # per point: least d, then lowest id
+    first = order[np.flatnonzero(np.r_[True, np.diff(r[order]) != 0])]
+    return c[first], d[first], f[first]

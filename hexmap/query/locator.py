@@ -84,8 +84,9 @@ SMALL_POINTS = 4096
 SMALL_SECONDS = 0.5
 
 #: ... and the nearest cells of up to this many (outside point, cell) pairs are found in
-#: numpy by measuring every pair (:meth:`Locator._nearest_pairs`, a few us a pair).
-NEAREST_NUMPY_PAIRS = 1 << 15
+#: numpy, every pair bounded by its face planes, the pairs within the bound measured
+#: (:meth:`Locator._nearest_pairs`, ~0.1-0.3 us a pair).
+NEAREST_NUMPY_PAIRS = 1 << 20
 _numpy_spent = [0.0]
 
 
@@ -829,16 +830,19 @@ class Locator:
         return out_c, stu, out_d
 
     def _nearest_pairs(self, pts):
-        """:meth:`_nearest` of a small job in numpy: every (point, cell) pair measured with
-        the kernel's distance bits (:func:`hexmap.query._numpy_points.nearest_cells`), so
-        the same cells, distances and ``stu`` as the box-tree search."""
+        """:meth:`_nearest` of a small job in numpy: every (point, cell) pair bounded, the
+        pairs within the bound measured with the kernel's distance bits
+        (:func:`hexmap.query._numpy_points.nearest_cells`), so the same cells, distances
+        and ``stu`` as the box-tree search."""
         from hexmap.cell import reference as ref
 
         from ._numpy_points import nearest_cells
         t = time.perf_counter()
         pts = np.ascontiguousarray(pts, dtype=np.float64)
+        # the face planes of fallback and Theorem 3 cells reach beyond their corners
+        curved = ~self.exact | (self.rec[:, 31] >= 0)
         cell, dist, foot = nearest_cells(pts, self.corners, self.origin, self.planes, self.eps,
-                                         np.asarray(ref.EDGES))
+                                         np.asarray(ref.EDGES), curved)
         stu = np.clip(np.nan_to_num(self._closed_form(foot, cell), nan=0.5), 0.0, 1.0)
         _numpy_spent[0] += time.perf_counter() - t
         return cell, stu, dist
