@@ -226,31 +226,26 @@ def _measured(pts, cells, *rows):
     return d, f
 
 
-def near_boxes(corners, origin, planes, eps, curved):
-    """``(lo, hi)`` ``(n, 3)`` each: per cell a box holding every point
-    :func:`polytope_distances` may return for it -- :class:`hexmap.query.locator.NearTree`'s
-    cell boxes in numpy (the corners' box, with the vertices of the face planes' polytope for
-    ``curved`` cells, grown by the tolerance margin and ``1e-9`` of the box diagonal)."""
+def corner_boxes(corners, planes, eps):
+    """``(lo, hi, grow)``: per cell its corners' box ``(n, 3)`` each and the margin ``(n,)``
+    that :class:`hexmap.query.locator.NearTree` grows it by (the tolerance margin and
+    ``1e-9`` of the box's diagonal), in numpy."""
     from ._numpy_build import corner_growth
     lo, hi = corners.min(axis=1), corners.max(axis=1)
     size = np.sqrt(((hi - lo) ** 2).sum(axis=1))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         grow = eps * corner_growth(planes) + 1e-9 * size
-    if curved.any():
-        from .locator import _plane_polytope_boxes
-        plo, phi = _plane_polytope_boxes(planes[curved], eps[curved])
-        lo[curved] = np.minimum(lo[curved], plo + origin[curved])
-        hi[curved] = np.maximum(hi[curved], phi + origin[curved])
-    return lo - grow[:, None], hi + grow[:, None]
+    return lo, hi, grow
 
 
-def nearest_cells(pts, corners, origin, planes, eps, edges, curved):
+def nearest_cells(pts, corners, origin, planes, eps, edges, box_lo, box_hi):
     """The nearest cell of each point of ``pts (m, 3)``: the least
     :func:`polytope_distances`, ties to the lowest cell id -- the nearest-cell search
     kernel's answer, bit for bit, in numpy for small jobs.
 
     Every (point, cell) pair gets two lower bounds of the distance: the gap to the cell's
-    box (:func:`near_boxes`) and the face-plane bound ``max_f -(S_f + slack)`` (a foot
+    box ``box_lo, box_hi (n, 3)``, which holds every foot :func:`polytope_distances` may
+    return (:class:`hexmap.query.locator.NearTree`'s cell boxes) and the face-plane bound ``max_f -(S_f + slack)`` (a foot
     ``q`` of the cell has ``S_f(q) >= -slack`` and unit normals, so ``|p - q| >= -(S_f(p) +
     slack)``; :func:`plane_slack`).  The 4 cells with the nearest boxes give a distance
     ``ub``, and every cell whose bound is not above ``ub`` is measured (equal distances
@@ -260,7 +255,6 @@ def nearest_cells(pts, corners, origin, planes, eps, edges, curved):
     if m == 0:
         return np.empty(0, dtype=np.int64), np.empty(0), np.empty((0, 3))
     slack = plane_slack(corners, origin, planes, eps)
-    box_lo, box_hi = near_boxes(corners, origin, planes, eps, curved)
     step = max(1, PAIRS_BLOCK // max(n, 1))               # points per block of pairs
     blocks = [slice(a, min(m, a + step)) for a in range(0, m, step)]
 

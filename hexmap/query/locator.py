@@ -836,13 +836,20 @@ class Locator:
         and ``stu`` as the box-tree search."""
         from hexmap.cell import reference as ref
 
-        from ._numpy_points import nearest_cells
+        from ._numpy_points import corner_boxes, nearest_cells
         t = time.perf_counter()
         pts = np.ascontiguousarray(pts, dtype=np.float64)
-        # the face planes of fallback and Theorem 3 cells reach beyond their corners
+        # NearTree's cell boxes: the face planes of fallback and Theorem 3 cells reach
+        # beyond their corners
+        lo, hi, grow = corner_boxes(self.corners, self.planes, self.eps)
         curved = ~self.exact | (self.rec[:, 31] >= 0)
+        if curved.any():
+            plo, phi = _plane_polytope_boxes(self.planes[curved], self.eps[curved])
+            lo[curved] = np.minimum(lo[curved], plo + self.origin[curved])
+            hi[curved] = np.maximum(hi[curved], phi + self.origin[curved])
         cell, dist, foot = nearest_cells(pts, self.corners, self.origin, self.planes, self.eps,
-                                         np.asarray(ref.EDGES), curved)
+                                         np.asarray(ref.EDGES), lo - grow[:, None],
+                                         hi + grow[:, None])
         stu = np.clip(np.nan_to_num(self._closed_form(foot, cell), nan=0.5), 0.0, 1.0)
         _numpy_spent[0] += time.perf_counter() - t
         return cell, stu, dist
