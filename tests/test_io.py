@@ -175,6 +175,63 @@ def test_unstructured_vtu_without_grid_order_is_not_structured(tmp_path):
     assert hexmap.read(tmp_path / "u.vtu").structured_shape is None
 
 
+def _tagged_vtu(path, cells, points, shape):
+    """A .vtu of ``cells`` that carries hexmap's structured-shape field data ``shape``."""
+    grid = pv.UnstructuredGrid({pv.CellType.HEXAHEDRON: np.asarray(cells)}, points)
+    grid.field_data[hvtk.SHAPE_FIELD] = np.asarray(shape, dtype=np.int64)
+    grid.save(path)
+
+
+def _broken_grids(shape):
+    """The cells of ``grid_cells(shape)`` changed in ways that keep them hexahedra of the
+    same points: none is numbered as the grid (but "two cells swapped" of one cell)."""
+    g = grid_cells(shape)
+    out = {}
+    out["last corner of the last cell"] = g.copy()
+    out["last corner of the last cell"][-1, 7] = 0
+    swapped = g.copy()
+    swapped[[0, -1]] = swapped[[-1, 0]]
+    out["two cells swapped"] = swapped
+    turned = g.copy()
+    turned[len(g) // 2] = turned[len(g) // 2][[1, 2, 3, 0, 5, 6, 7, 4]]
+    out["one cell's corners turned"] = turned
+    out["every cell's corners turned"] = g[:, [1, 2, 3, 0, 5, 6, 7, 4]]
+    out["reversed"] = g[::-1]
+    return out
+
+
+@pytest.mark.parametrize("block", [None, 5])
+def test_structured_tag_is_checked_against_the_cells(tmp_path, monkeypatch, block):
+    # A .vtu tagged with a grid shape is structured only when its cells are numbered as
+    # that grid (checked block by block: ``block`` cells at a time as well).
+    if block is not None:
+        monkeypatch.setattr(hvtk, "STRUCTURE_BLOCK", block)
+    shape = (4, 3, 2)
+    mesh = sample(shape)
+    _tagged_vtu(tmp_path / "ok.vtu", mesh.cells, mesh.points, shape)
+    assert hexmap.read(tmp_path / "ok.vtu").structured_shape == shape
+    for name, cells in _broken_grids(shape).items():
+        _tagged_vtu(tmp_path / "bad.vtu", cells, mesh.points, shape)
+        got = hexmap.read(tmp_path / "bad.vtu")
+        np.testing.assert_array_equal(got.cells, cells)
+        assert got.structured_shape is None, name
+    for wrong in ((3, 4, 2), (2, 3, 4), (24, 1, 1), (4, 3), (4, 3, 0)):   # the cells, another tag
+        _tagged_vtu(tmp_path / "tag.vtu", mesh.cells, mesh.points, wrong)
+        assert hexmap.read(tmp_path / "tag.vtu").structured_shape is None, wrong
+
+
+@pytest.mark.parametrize("shape", [(4, 3, 2), (1, 1, 1), (1, 5, 1), (7, 1, 3)])
+def test_is_structured_is_the_comparison_with_grid_cells(monkeypatch, shape):
+    # The blockwise test gives the answer of comparing with the whole grid_cells(shape).
+    monkeypatch.setattr(hvtk, "STRUCTURE_BLOCK", 4)
+    points = np.random.default_rng(0).random((int(np.prod(np.add(shape, 1))), 3))
+    for cells in [grid_cells(shape), *_broken_grids(shape).values()]:
+        mesh = Mesh(points, cells)
+        for s in {shape, shape[::-1], (shape[0], shape[2], shape[1])}:
+            want = bool(np.array_equal(grid_cells(s), cells))
+            assert hvtk._is_structured(mesh, np.array(s)) == want, (cells, s)
+
+
 @pytest.mark.parametrize("kind", ["vti", "vtr"])
 def test_image_and_rectilinear(tmp_path, kind):
     if kind == "vti":

@@ -68,14 +68,59 @@ def case_corner_determinants(monkeypatch):
     np.testing.assert_allclose(compiled, numpy_path, rtol=RTOL, atol=1e-15, equal_nan=True)
 
 
+#: The one-pass weights kernel against numpy's log, einsum and exp of the same D bits: a few
+#: ulps of log|D| (up to ~25 in magnitude for the thin cells here) become a relative error
+#: of the weights of 25 * 2.2e-16 * a few; 1e-13 leaves a factor of ~5 over that.
+WEIGHTS_RTOL = 1e-13
+
+
+def case_theorem2_weights():
+    corners = _corners(64)
+    n = len(corners)
+    points, cells_ = corners.reshape(-1, 3), np.arange(8 * n).reshape(n, 8)
+    for mine, theirs in ((ck._DESIGN, hw.DESIGN), (ck._DESIGN_PINV, hw.DESIGN_PINV)):
+        np.testing.assert_array_equal(mine, theirs)
+    valid = geometry.classify_cells(corners).config1
+    assert valid.sum() > n // 2 and (~valid).sum() >= 3
+    for strategy in ("closest", "unit"):
+        got = hw.compiled_weights(points, cells_, valid, strategy=strategy)
+        # D of the determinants kernel (the same formula: the same bits), then numpy
+        d = hw.corner_determinants(corners, compiled=True)
+        want = hw.weights_from_determinants(d, valid, strategy=strategy)
+        np.testing.assert_array_equal(got.valid, valid)
+        assert np.isnan(got.weights[~valid]).all() and np.isnan(got.alpha[~valid]).all()
+        np.testing.assert_allclose(got.weights[valid], want.weights[valid], rtol=WEIGHTS_RTOL,
+                                   atol=0)
+        for name in ("alpha", "beta", "gamma"):
+            np.testing.assert_allclose(getattr(got, name)[valid], getattr(want, name)[valid],
+                                       rtol=WEIGHTS_RTOL, atol=0, err_msg=name)
+        # still Theorem 2 weights: the rank conditions hold to round-off
+        assert (hw.interaction_from_determinants(d, valid, got.weights)[valid]
+                <= hexmap.TOL.birational).all()
+        if strategy == "unit":
+            np.testing.assert_allclose(got.weights[valid][:, [0, 1, 3, 4]], 1.0,
+                                       rtol=WEIGHTS_RTOL)
+    # hexahedral_weights takes this path from COMPILED_MIN_CELLS cells on; a cell's bits do
+    # not depend on the cells around it
+    closest = hw.compiled_weights(points, cells_, valid)
+    big = np.concatenate([corners] * (hw.COMPILED_MIN_CELLS // n + 1))
+    res = hexmap.hexahedral_weights(big)
+    np.testing.assert_array_equal(res.valid, np.tile(valid, len(big) // n))
+    np.testing.assert_array_equal(res.weights, np.tile(closest.weights, (len(big) // n, 1)))
+    np.testing.assert_array_equal(res.gamma, np.tile(closest.gamma, len(big) // n))
+
+
 def case_deviation():
     mesh, _ = projective_grid((3, 2, 2), seed=3)
     corners = mesh.corners
     w = hw.hexahedral_weights(corners).weights
     weights = w * np.exp(np.random.default_rng(1).uniform(-1, 1, w.shape))
-    np.testing.assert_allclose(trilinear_distances(corners, weights, engine="numba"),
-                               trilinear_distances(corners, weights, engine="numpy"),
+    weights[0, 3] = np.nan                  # NaN sticks, whatever the other samples
+    weights[1, 6] = np.inf                  # inf w p: inf - inf and 0 * inf samples, NaN
+    fast = trilinear_distances(corners, weights, engine="numba")
+    np.testing.assert_allclose(fast, trilinear_distances(corners, weights, engine="numpy"),
                                rtol=RTOL, atol=1e-15)
+    assert np.isnan(fast[:2]).all() and np.isfinite(fast[2:]).all()
 
 
 def case_corner_growth():
@@ -493,6 +538,7 @@ TWINS = {
     ck.classify_kernel: case_classify,
     ck.corner_determinants_kernel: case_corner_determinants,
     ck.deviation_kernel: case_deviation,
+    ck.theorem2_weights_kernel: case_theorem2_weights,
     qk.corner_growth: case_corner_growth,
     qk.locate_points: case_locate_points,
     qk.spatial_order: case_spatial_order,

@@ -7,6 +7,8 @@ reach every branch):
 - :func:`classify_kernel`: :func:`hexmap.cell.geometry.classify_cells` and
   :func:`hexmap.cell.geometry.face_planes` in one pass;
 - :func:`corner_determinants_kernel`: :func:`hexmap.cell.weights.corner_determinants`;
+- :func:`theorem2_weights_kernel`: :func:`hexmap.cell.weights.weights_from_determinants`
+  of those determinants (strategies ``closest`` and ``unit``), in the same pass;
 - :func:`deviation_kernel`: :func:`hexmap.cell.deviation.trilinear_distances`.
 
 The kernel pattern of hexmap (here and in :mod:`hexmap.query._kernels`): a module that
@@ -27,6 +29,10 @@ _OPTIONS = dict(parallel=True, cache=True, error_model="numpy")
 
 _BIG = np.finfo(np.float64).max
 _TINY = np.finfo(np.float64).tiny
+#: The design matrix of :mod:`hexmap.cell.weights` and its pseudo-inverse (defined here as
+#: there, for the kernels: that module imports this one lazily).
+_DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
+_DESIGN_PINV = np.linalg.pinv(_DESIGN)
 
 
 @njit(**_OPTIONS)
@@ -172,60 +178,155 @@ def corner_determinants_kernel(points, cells, out):
             out[c, v] = sign[v] * det * det / den
 
 
+#: Cells per chunk of the parallel loop in :func:`theorem2_weights_kernel` and
+#: :func:`deviation_kernel`: their scratch arrays are allocated once per chunk, not per cell.
+CHUNK = 256
+
+
 @njit(**_OPTIONS)
+def theorem2_weights_kernel(points, cells, valid, unit, weights, abg):
+    """``weights_from_determinants(corner_determinants(points[cells]), valid)`` for the
+    ``closest`` strategy (``unit=False``) or ``unit`` (``unit=True``): row ``c`` of
+    ``weights (n, 8)`` and ``abg (n, 3)`` (alpha, beta, gamma), NaN where not ``valid[c]``.
+
+    One pass per cell: ``D`` by the formula of :func:`corner_determinants_kernel` (the same
+    bits), ``log|D|``, ``theta`` (closest: ``-pinv(X) log|D|``; unit: ``theta0 = -log|D_0|``,
+    ``theta_a = -log|D_a| - theta0`` at corners 1, 3, 4), ``w = exp(log|D| + X theta)``
+    and ``constants_from_weights``, in the order of
+    :func:`hexmap.query._kernels.cell_records`.  Compiled ``log``/``exp`` and sums are not
+    numpy's (SIMD ``log``, einsum's summation order): equal to the numpy path to round-off
+    (a few ulps), not bit for bit.
+    """
+    nb, sign = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS
+    pinv, design = _DESIGN_PINV, _DESIGN
+    n = cells.shape[0]
+    for chunk in prange((n + CHUNK - 1) // CHUNK):
+        dv = np.empty(8)
+        la = np.empty(8)
+        wv = np.empty(8)
+        th = np.empty(4)
+        for c in range(chunk * CHUNK, min(n, (chunk + 1) * CHUNK)):
+            if not valid[c]:
+                for v in range(8):
+                    weights[c, v] = np.nan
+                for i in range(3):
+                    abg[c, i] = np.nan
+                continue
+            for v in range(8):
+                p = cells[c, v]
+                a, b, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
+                sx, sy, sz = points[a, 0] - points[p, 0], points[a, 1] - points[p, 1], points[a, 2] - points[p, 2]
+                tx, ty, tz = points[b, 0] - points[p, 0], points[b, 1] - points[p, 1], points[b, 2] - points[p, 2]
+                ux, uy, uz = points[q, 0] - points[p, 0], points[q, 1] - points[p, 1], points[q, 2] - points[p, 2]
+                tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
+                us0, us1, us2 = uy * sz - uz * sy, uz * sx - ux * sz, ux * sy - uy * sx
+                st0, st1, st2 = sy * tz - sz * ty, sz * tx - sx * tz, sx * ty - sy * tx
+                det = sx * tu0 + sy * tu1 + sz * tu2
+                den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
+                       * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
+                       * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
+                dv[v] = sign[v] * det * det / den
+                la[v] = np.log(np.abs(dv[v]))
+            if unit:                    # _free_to_theta of free = 1: log 1 - log|D|
+                th[0] = 0.0 - la[0]
+                th[1] = (0.0 - la[1]) - th[0]
+                th[2] = (0.0 - la[3]) - th[0]
+                th[3] = (0.0 - la[4]) - th[0]
+            else:
+                for j in range(4):
+                    s = 0.0
+                    for v in range(8):
+                        s += la[v] * pinv[j, v]
+                    th[j] = -s
+            for v in range(8):
+                s = 0.0
+                for j in range(4):
+                    s += th[j] * design[v, j]
+                wv[v] = np.exp(la[v] + s)
+                weights[c, v] = wv[v]
+            c0 = wv[0] / dv[0]
+            abg[c, 0] = wv[1] / dv[1] / c0
+            abg[c, 1] = wv[3] / dv[3] / c0
+            abg[c, 2] = wv[4] / dv[4] / c0
+
+
+@njit(cache=True, error_model="numpy")
+def _size2(points, cells, c):
+    """Squared longest main diagonal of cell ``c``: ``size ** 2`` of :func:`classify_kernel`
+    (the same operations in the same order, and without the fused multiply-adds of
+    :func:`deviation_kernel`, so the same bits)."""
+    diag = ref.MAIN_DIAGONALS
+    p0 = cells[c, 0]
+    sz2 = 0.0
+    for d in range(4):
+        a, b = cells[c, diag[d, 0]], cells[c, diag[d, 1]]
+        s2 = 0.0
+        for i in range(3):
+            s2 += ((points[b, i] - points[p0, i]) - (points[a, i] - points[p0, i])) ** 2
+        sz2 = max(sz2, s2)
+    return sz2
+
+
+@njit(parallel=True, cache=True, error_model="numpy", fastmath={"contract"})
 def deviation_kernel(points, cells, weights, lex, x, out):
     """``deviation.trilinear_distances`` of cell ``c`` of ``cells (n, 8)`` into ``out[c]``:
     ``max |phi_w - phi_1|`` over the tensor grid ``x`` (NaN sticks), divided by the cell's
-    longest main diagonal (``size`` of :func:`classify_kernel`, the same bits), in the
-    cell's local frame (corner 0 at the origin)."""
-    diag = ref.MAIN_DIAGONALS
+    longest main diagonal (``size`` of :func:`classify_kernel`, the same bits:
+    :func:`_size2`), in the cell's local frame (corner 0 at the origin).
+
+    The channels ``(w p, w, p)`` (padded to 8) are interpolated along ``s``, then along
+    ``t`` for one ``(s, t)`` line at a time, whose ``u`` samples need one division each
+    (``phi_w = (w p) * (1 / w)``).  The sample loop keeps no branch: its largest value is
+    a select, and a sum of the values, NaN when any is, makes NaN stick.  Multiply-adds may
+    be fused (``fastmath={"contract"}``): equal to the numpy engine to round-off.
+    """
     n, S = cells.shape[0], x.shape[0]
-    for c in prange(n):
-        local = np.empty((8, 3))
-        for v in range(8):
-            for i in range(3):
-                local[v, i] = points[cells[c, v], i] - points[cells[c, 0], i]
-        sz2 = 0.0
-        for d in range(4):
-            a, b = diag[d, 0], diag[d, 1]
-            s2 = 0.0
-            for i in range(3):
-                s2 += (local[b, i] - local[a, i]) ** 2
-            sz2 = max(sz2, s2)
-        h1 = np.empty((S, 2, 2, 7))              # interpolated along s
-        h2 = np.empty((S, S, 2, 7))              # then along t
-        for j in range(2):
-            for k in range(2):
-                v0, v1 = lex[0, j, k], lex[1, j, k]
-                for ch in range(7):
-                    if ch < 3:
-                        a0 = weights[c, v0] * local[v0, ch]
-                        a1 = weights[c, v1] * local[v1, ch]
-                    elif ch == 3:
-                        a0, a1 = weights[c, v0], weights[c, v1]
-                    else:
-                        a0, a1 = local[v0, ch - 4], local[v1, ch - 4]
-                    for a in range(S):
-                        h1[a, j, k, ch] = a0 + x[a] * (a1 - a0)
-        for a in range(S):
-            for b in range(S):
+    for chunk in prange((n + CHUNK - 1) // CHUNK):
+        cv = np.empty((8, 8))                    # channels at the corners
+        h1 = np.empty((S, 2, 2, 8))              # interpolated along s
+        q = np.empty((2, 8))                     # then along t: one (s, t) line
+        d2s = np.empty(S)
+        for c in range(chunk * CHUNK, min(n, (chunk + 1) * CHUNK)):
+            p0 = cells[c, 0]
+            for v in range(8):
+                pv = cells[c, v]
+                wv = weights[c, v]
+                for i in range(3):
+                    li = points[pv, i] - points[p0, i]
+                    cv[v, i] = wv * li
+                    cv[v, 4 + i] = li
+                cv[v, 3] = wv
+                cv[v, 7] = 0.0
+            for j in range(2):
                 for k in range(2):
-                    for ch in range(7):
-                        h2[a, b, k, ch] = h1[a, 0, k, ch] + x[b] * (
-                            h1[a, 1, k, ch] - h1[a, 0, k, ch])
-        best = 0.0
-        for a in range(S):
-            for b in range(S):
-                for e in range(S):
-                    u = x[e]
-                    den = h2[a, b, 0, 3] + u * (h2[a, b, 1, 3] - h2[a, b, 0, 3])
-                    d2 = 0.0
-                    for i in range(3):
-                        num = h2[a, b, 0, i] + u * (h2[a, b, 1, i] - h2[a, b, 0, i])
-                        tri = h2[a, b, 0, 4 + i] + u * (h2[a, b, 1, 4 + i]
-                                                        - h2[a, b, 0, 4 + i])
-                        di = num / den - tri
-                        d2 += di * di
-                    if d2 > best or d2 != d2:    # NaN sticks
-                        best = d2
-        out[c] = np.sqrt(best) / np.sqrt(sz2)
+                    v0, v1 = lex[0, j, k], lex[1, j, k]
+                    for a in range(S):
+                        xa = x[a]
+                        for ch in range(8):
+                            h1[a, j, k, ch] = cv[v0, ch] + xa * (cv[v1, ch] - cv[v0, ch])
+            best = 0.0
+            acc = 0.0
+            for a in range(S):
+                for b in range(S):
+                    xb = x[b]
+                    for k in range(2):
+                        for ch in range(8):
+                            q[k, ch] = h1[a, 0, k, ch] + xb * (h1[a, 1, k, ch] - h1[a, 0, k, ch])
+                    nx, ny, nz, w = q[0, 0], q[0, 1], q[0, 2], q[0, 3]
+                    tx, ty, tz = q[0, 4], q[0, 5], q[0, 6]
+                    dnx, dny, dnz, dw = q[1, 0] - nx, q[1, 1] - ny, q[1, 2] - nz, q[1, 3] - w
+                    dtx, dty, dtz = q[1, 4] - tx, q[1, 5] - ty, q[1, 6] - tz
+                    for e in range(S):
+                        u = x[e]
+                        r = 1.0 / (w + u * dw)
+                        ex = (nx + u * dnx) * r - (tx + u * dtx)
+                        ey = (ny + u * dny) * r - (ty + u * dty)
+                        ez = (nz + u * dnz) * r - (tz + u * dtz)
+                        d2s[e] = ex * ex + ey * ey + ez * ez
+                    for e in range(S):
+                        d2 = d2s[e]
+                        best = d2 if d2 > best else best
+                        acc += d2
+            if acc != acc:                       # some sample was NaN: it sticks
+                best = np.nan
+            out[c] = np.sqrt(best) / np.sqrt(_size2(points, cells, c))

@@ -40,8 +40,9 @@ def trilinear_distances(corners, weights, samples=5, engine="numba", progress=No
         Reference points per axis (``samples^3`` per cell, corners and faces included).
     engine : {"numba", "numpy"}
         A compiled kernel (default; one pass per cell, compiled on first use) or the same
-        interpolation with numpy arrays (reference; about 5x slower; sizes from
-        :func:`cell_sizes`, equal to the kernel's up to the last bit).
+        interpolation with numpy arrays (reference; 5-10x slower; sizes from
+        :func:`cell_sizes`, equal to the kernel's up to the last bit).  The two agree to
+        round-off, not bit for bit (the kernel fuses multiply-adds).
     progress : callable(fraction) or None
         Called with the fraction of cells done, after each block of cells.
 
@@ -87,6 +88,15 @@ def trilinear_distances(corners, weights, samples=5, engine="numba", progress=No
     # trilinear interpolation of these (the rational one in homogeneous coordinates), done
     # one axis at a time on the tensor grid: elementwise, no small matrix products.
     out = np.empty(n)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):   # NaN rows: NaN
+        _numpy_blocks(local, weights, lex, x, out, progress)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return out / size
+
+
+def _numpy_blocks(local, weights, lex, x, out, progress):
+    """The numpy engine of :func:`trilinear_distances` into ``out``, block by block."""
+    n = len(local)
     for lo in range(0, n, BLOCK):
         hi = min(lo + BLOCK, n)
         loc = local[lo:hi]
@@ -95,10 +105,9 @@ def trilinear_distances(corners, weights, samples=5, engine="numba", progress=No
         h = h[:, 0, None] + x[:, None, None, None] * (h[:, 1] - h[:, 0])[:, None]
         h = h[:, :, 0, None] + x[:, None, None] * (h[:, :, 1] - h[:, :, 0])[:, :, None]
         h = h[:, :, :, 0, None] + x[:, None] * (h[:, :, :, 1] - h[:, :, :, 0])[:, :, :, None]
-        d = h[..., 0:3] / h[..., 3:4] - h[..., 4:7]                 # (m, S, S, S, 3)
+        # phi_w = (w p) * (1 / w): one division per sample, as the kernel does
+        d = h[..., 0:3] * (1.0 / h[..., 3:4]) - h[..., 4:7]         # (m, S, S, S, 3)
         out[lo:hi] = np.sqrt(np.einsum("nabci,nabci->nabc", d, d).reshape(hi - lo, -1)
                              .max(axis=1))
         if progress is not None:
             progress(hi / n)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return out / size

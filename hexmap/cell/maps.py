@@ -44,10 +44,13 @@ from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
 from . import reference as ref
+from . import weights as _weights
 from .geometry import DEGENERATE, INVERTED, cell_geometry, classify_compiled
 from .mapping import forward, jacobian, trilinear_inverse
 from .quadric import AXIS_ORDER, DEFAULT_Q, QuadricMaps, _grouped, quadric_weights
 from .weights import (
+    ONE_PASS_STRATEGIES,
+    compiled_weights,
     constants_from_weights,
     corner_determinants,
     hexahedral_weights,
@@ -116,6 +119,17 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
     if classification is None:
         res = hexahedral_weights(corners if mesh is None else mesh.corners, free=free,
                                  strategy=strategy, tol=tol)
+    elif free is None and strategy in ONE_PASS_STRATEGIES and \
+            len(classification.status) >= _weights.COMPILED_MIN_CELLS:
+        # D and the weights in one compiled pass, as hexahedral_weights takes from this size
+        if mesh is None:
+            m = len(corners)
+            pts = np.asarray(corners, dtype=np.float64).reshape(8 * m, 3)
+            cl = np.arange(8 * m, dtype=np.int64).reshape(m, 8)
+        else:
+            pts, cl = mesh.points, mesh.cells
+        res = compiled_weights(pts, cl, classification.config1, strategy=strategy,
+                               progress=progress)
     else:
         res = weights_from_determinants(corner_determinants(corners, progress=progress),
                                         classification.config1,

@@ -230,8 +230,62 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     True
     """
     corners = check_corners(corners)
+    n = len(corners)
+    if free is None and strategy in ONE_PASS_STRATEGIES and n >= COMPILED_MIN_CELLS:
+        from .geometry import classify_compiled
+        points = corners.reshape(8 * n, 3)
+        cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        valid = classify_compiled(points, cells, tol=tol, margins=False).config1
+        return compiled_weights(points, cells, valid, strategy=strategy)
     d, valid = cell_determinants(corners, tol=tol)
     return weights_from_determinants(d, valid, free=free, strategy=strategy)
+
+
+#: The strategies :func:`compiled_weights` computes in its one pass.
+ONE_PASS_STRATEGIES = ("closest", "unit")
+
+
+def compiled_weights(points, cells, valid, strategy="closest", progress=None):
+    """:func:`weights_from_determinants` of :func:`corner_determinants` of
+    ``points[cells]`` in one compiled pass (``strategy`` in :data:`ONE_PASS_STRATEGIES`).
+
+    Parameters
+    ----------
+    points : (p, 3) float
+    cells : (n, 8) int
+        VTK_HEXAHEDRON order.
+    valid : (n,) bool
+        Configuration 1 cells (the others get NaN weights and constants).
+    strategy : {"closest", "unit"}
+    progress : callable(fraction) or None
+        Called with the fraction of cells done, after each block of cells.
+
+    Returns
+    -------
+    WeightResult
+
+    The path of :func:`hexahedral_weights` (and of ``hexmap weights``) from
+    :data:`COMPILED_MIN_CELLS` cells on, 3x faster than the determinants kernel followed by
+    numpy's ``log``, einsum and ``exp`` over ``(n, 8)`` arrays.  The same formulas in the
+    same order (:func:`hexmap.cell._kernels.theorem2_weights_kernel`), but compiled
+    ``log``/``exp`` and sums are not numpy's: the weights agree with the numpy path to a
+    few ulps, not bit for bit, and pass the same rank test (:func:`is_birational`).
+    """
+    if strategy not in ONE_PASS_STRATEGIES:
+        raise InvalidArgumentError(f"`strategy` must be one of {ONE_PASS_STRATEGIES} here; "
+                                   f"got {strategy!r}.")
+    from ._kernels import theorem2_weights_kernel
+    from .geometry import blocks_of
+    points, cells = kernel_array(points, np.float64), kernel_array(cells, np.int64)
+    valid = kernel_array(valid, np.bool_)
+    n = len(cells)
+    weights, abg = np.empty((n, 8)), np.empty((n, 3))
+    for sl in blocks_of(n, progress):
+        theorem2_weights_kernel(points, cells[sl], valid[sl], strategy == "unit", weights[sl],
+                                abg[sl])
+        if progress is not None:
+            progress(sl.stop / max(n, 1))
+    return WeightResult(weights, abg[:, 0], abg[:, 1], abg[:, 2], np.array(valid))
 
 
 def weights_from_determinants(d, valid, free=None, strategy="closest"):

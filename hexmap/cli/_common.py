@@ -290,6 +290,8 @@ VERB_KERNELS = {
     "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth",
                                            "near_cell_bounds", "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
+    "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
+                                          "deviation_kernel"))],
 }
 
 
@@ -367,7 +369,9 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     ``n_points`` points and a mesh of ``n_cells`` cells (None: unknown) uses: up to
     ``SERIAL_POINTS`` points are located by the serial kernel only, and a mesh of up to
     ``SMALL_CELLS`` cells is indexed in numpy, so a small run neither compiles nor announces
-    the others."""
+    the others.  ``hexmap weights`` (verb "weights"): its cell kernels."""
+    if verb == "weights":
+        return ["weights"]
     from hexmap.query.locator import SERIAL_POINTS, SMALL_CELLS
     few = n_points is not None and n_points <= SERIAL_POINTS
     small = n_cells is not None and n_cells <= SMALL_CELLS

@@ -25,6 +25,7 @@ from ._common import (
     dump_json,
     guard_output,
     keeps_cell_data,
+    read_ahead,
     tolerances,
 )
 
@@ -188,6 +189,9 @@ def _run(args, bars):
     bar = PhaseProgress(phases, "weights", quiet=args.quiet)
     bars.append(bar)
     bar.start("read")
+    # The read runs in its isolated child while this process loads the compiled kernels
+    # the verb calls (numba and its cache: ~1 s that no longer adds to the read).
+    read_ahead(args, "weights", (args.mesh,))
     mesh = hexmap.read(args.mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()

@@ -812,13 +812,41 @@ def _parts_to_mesh(parts, source, keep_other, views=True):
     return _cells_mesh(points, types, blocks, point_data, cell_data, shape, source)
 
 
+#: Cells compared per step in :func:`_is_structured` (temporaries of a few MB).
+STRUCTURE_BLOCK = 1 << 16
+
+
 def _is_structured(mesh, shape):
-    """Whether ``mesh``'s hexahedra and points are numbered as the grid ``shape``."""
+    """Whether ``mesh``'s hexahedra and points are numbered as the grid ``shape``: whether
+    ``mesh.cells`` equals ``grid_cells(shape)``, tested without building it.
+
+    ``grid_cells`` gives cell ``c = i + NI (j + NJ k)`` the base point ``i + (NI+1) (j +
+    (NJ+1) k)`` as corner 0 and ``base + offset[v]`` as corner ``v`` (``offset`` the same for
+    every cell), so the cells match exactly when their corner 0 is the base and each corner
+    minus corner 0 is its offset; checked block by block, stopping at the first block that
+    differs."""
     if len(shape) != 3 or min(shape) < 1 or np.prod(shape) != mesh.n_cells:
         return False
     if np.prod(np.asarray(shape) + 1) != mesh.n_points:
         return False
-    return bool(np.array_equal(grid_cells(tuple(int(x) for x in shape)), mesh.cells))
+    ni, nj, nk = (int(x) for x in shape)
+    offset = grid_cells((1, 1, 1))[0]                       # of the unit grid ...
+    unit = np.array([offset % 2, offset // 2 % 2, offset // 4], dtype=np.int64)   # (i, j, k)
+    offset = unit[0] + (ni + 1) * (unit[1] + (nj + 1) * unit[2])                # ... here
+    cells = mesh.cells
+    n = len(cells)
+    for lo in range(0, n, STRUCTURE_BLOCK):
+        rows = cells[lo:lo + STRUCTURE_BLOCK]
+        c = np.arange(lo, lo + len(rows), dtype=np.int64)
+        base = c + c // ni + (ni + 1) * (c // (ni * nj))    # = i + (NI+1) (j + (NJ+1) k)
+        if not np.array_equal(rows[:, 0], base):
+            return False
+        # corner 0 is the base (exactly): corner v - corner 0 == offset[v] is corner v == its
+        # grid point, without overflow in int64 for any stored value
+        if not np.array_equal(np.subtract(rows[:, 1:], rows[:, :1], dtype=np.int64),
+                              np.broadcast_to(offset[1:], (len(rows), 7))):
+            return False
+    return True
 
 
 def configure_xml_writer(writer, binary, compression="zlib"):
