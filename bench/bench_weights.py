@@ -20,9 +20,11 @@ imports, kernel cache loads, read, weights, distances, write) on the same grid w
 to a temporary .vtu, without and with ``--bezier``, beside the library call
 (``assign_weights`` + ``trilinear_distances`` in this process, warm) and the two writers on
 the output mesh in this process: ``hexmap.write`` (the peer) and ``write_bezier``; it prints
-the ratio Bézier write / plain write and the whole-process verdict against the 5 s target:
+the ratio Bézier write / plain write and the whole-process verdict against the 5 s target.
+``--baseline CHECKOUT`` first times the process of another checkout's hexmap and this one's
+in turn, run by run, with the load average before each run (a shared machine):
 
-    python bench/bench_weights.py --process [--n 100] [--repeat 3]
+    python bench/bench_weights.py --process [--n 100] [--repeat 3] [--baseline ../base]
 """
 
 import argparse
@@ -61,15 +63,37 @@ def weights_and_maps(corners):
     return hexmap.CellMaps(corners, res.weights)
 
 
-def _cli(args):
-    """Wall seconds of ``hexmap weights ARGS`` in a fresh interpreter (fails loudly)."""
+def _cli(args, root=None):
+    """Wall seconds of ``hexmap weights ARGS`` in a fresh interpreter (fails loudly); with
+    ``root``, the hexmap of that checkout (PYTHONPATH)."""
     cmd = [sys.executable, "-m", "hexmap.cli.main", "weights", *args, "-q"]
+    env = dict(os.environ)
+    if root is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(root), *filter(None, [env.get("PYTHONPATH")])])
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, env=dict(os.environ))
+    subprocess.run(cmd, check=True, env=env, cwd=tempfile.gettempdir())
     return time.perf_counter() - t
 
 
-def process(n, repeat):
+def _load():
+    """The 1-minute load average (the machine is shared: quoted beside each figure)."""
+    return os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+
+
+def alternate(src, out, repeat, baseline, extra=()):
+    """``hexmap weights`` of this checkout and of ``baseline``, run by run in turn: the
+    medians and each run's wall seconds with the load average before it."""
+    runs = {"baseline": [], "this": []}
+    for _ in range(repeat):
+        for name, root in (("baseline", baseline), ("this", None)):
+            load = _load()
+            runs[name].append((_cli([src, "-o", out, *extra], root), load))
+    for name, r in runs.items():
+        print(f"  {name:9} median {statistics.median(t for t, _ in r):6.2f} s   runs "
+              + ", ".join(f"{t:.2f} (load {ld:.1f})" for t, ld in r))
+
+
+def process(n, repeat, baseline=None):
     """The ``--process`` table (module docstring)."""
     from hexmap.io.bezier import write_bezier
     from hexmap.mesh.assign import assign_weights
@@ -81,6 +105,12 @@ def process(n, repeat):
         print(f"projective grid {n}^3: {mesh.n_cells} cells, {mesh.n_points} points "
               f"({Path(src).stat().st_size / 1e6:.0f} MB .vtu)")
         _cli([src, "-o", out])                      # warm: kernel caches, page cache
+        if baseline is not None:
+            _cli([src, "-o", out], baseline)
+            for extra in ((), ("--bezier", bez)):
+                print(f"hexmap weights {' '.join(extra)}: {baseline} against this checkout, "
+                      "alternating")
+                alternate(src, out, repeat, baseline, extra)
         rows = []
         med, ts, _ = timed(lambda: _cli([src, "-o", out]), repeat)
         rows.append(("hexmap weights (process)", med, ts))
@@ -125,9 +155,12 @@ def main(argv=None):
                     metavar="N", help="grid sizes N (N^3 cells) for conforming_weights")
     ap.add_argument("--process", action="store_true",
                     help="time the whole hexmap weights process instead (module docstring)")
+    ap.add_argument("--baseline", metavar="CHECKOUT",
+                    help="--process: also run the hexmap of this checkout, alternating with "
+                         "this one run by run (the machine's load moves between runs)")
     args = ap.parse_args(argv)
     if args.process:
-        return process(args.n, args.repeat)
+        return process(args.n, args.repeat, args.baseline)
 
     small = samples.projective_grid((2, 2, 2))[0]
     weights_and_maps(small.corners)                                 # warm-up / compile

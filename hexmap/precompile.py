@@ -85,7 +85,13 @@ def steps():
         classify_compiled(mesh.points, mesh.cells, margins=False, planes=True)
         corner_determinants(mesh, compiled=True)
         w = hexmap.hexahedral_weights(mesh.corners).weights
+        from hexmap.cell.weights import compiled_weights
+        compiled_weights(mesh.points, mesh.cells,                # the path of >= 20000 cells
+                         classify_compiled(mesh.points, mesh.cells, margins=False).config1)
         trilinear_distances(mesh, w, engine="numba")
+        from hexmap.io import bezier
+        big = np.concatenate([mesh.cells] * (bezier.COMPILED_MIN_CORNERS // mesh.cells.size + 1))
+        bezier.share_points(big, np.ones(big.shape))          # the compiled twin's size
         close_groups(np.concatenate([mesh.points, mesh.points + 1e-13]), 1e-9)
 
     def deform():

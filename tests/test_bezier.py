@@ -239,12 +239,16 @@ def _lexsort_share(cells, weights, share_tol):
             np.bincount(group, weights=sw, minlength=q) / np.bincount(group, minlength=q))
 
 
+@pytest.mark.parametrize("compiled", [False, True])
 @pytest.mark.parametrize("seed", range(6))
-def test_share_points_equals_lexsort_reference(seed):
+def test_share_points_equals_lexsort_reference(seed, compiled, monkeypatch):
     # Points of 1..8 corners and, for odd seeds, one point in every cell (the np.lexsort
-    # branch of point_weight_order); repeated, near-equal and distinct weights; the result
-    # must be the reference's to the bit (copies, their points and mean weights).
+    # branch of point_weight_order, the argsort branch of the kernel); repeated, near-equal
+    # and distinct weights; the result must be the reference's to the bit (copies, their
+    # points and mean weights), by the numpy path and by the compiled one.
+    from hexmap.io import bezier
     from hexmap.io.bezier import point_weight_order
+    monkeypatch.setattr(bezier, "COMPILED_MIN_CORNERS", 0 if compiled else 10 ** 12)
     rng = np.random.default_rng(seed)
     n, p = int(rng.integers(20, 200)), int(rng.integers(30, 300))
     cells = rng.integers(0, p, (n, 8))

@@ -19,6 +19,8 @@ from hexmap.cell import reference as ref
 from hexmap.cell import weights as hw
 from hexmap.cell.deviation import trilinear_distances
 from hexmap.cell.mapping import bernstein, bernstein_gradient
+from hexmap.io import _kernels as ik
+from hexmap.io import bezier as hb
 from hexmap.meshing.samples import box_grid, projective_grid
 from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
@@ -108,6 +110,33 @@ def case_theorem2_weights():
     np.testing.assert_array_equal(res.valid, np.tile(valid, len(big) // n))
     np.testing.assert_array_equal(res.weights, np.tile(closest.weights, (len(big) // n, 1)))
     np.testing.assert_array_equal(res.gamma, np.tile(closest.gamma, len(big) // n))
+
+
+def case_share_points():
+    # Bezier point sharing: the kernel against numpy's share_points, the same arrays.  Cells
+    # of a grid whose weights agree on some points (conforming), differ on others (per-cell),
+    # tie exactly, or sit within share_tol; one point of high valence (a fan of 12 cells).
+    rng = np.random.default_rng(7)
+    grid = box_grid((4, 3, 3))
+    cells_ = np.concatenate([grid.cells, np.repeat(grid.cells[:1], 12, axis=0)])
+    cells_[-12:, 0] = grid.n_points - 1             # 13+ corners on one point
+    n = len(cells_)
+    per_point = rng.uniform(0.5, 2.0, grid.n_points)
+    w = per_point[cells_]                                           # shared everywhere
+    w[::3] *= rng.uniform(0.9, 1.1, (len(w[::3]), 8))               # split here
+    w[1::5, 2] = w[1::5, 2] * (1 + 1e-13)                           # within 1e-12
+    w[2::7] = np.round(w[2::7], 1)                                  # exact ties
+    for tol in (0.0, 1e-12, 1e-3):
+        want = hb._share_numpy(cells_, cells_.ravel(), w.ravel(), tol)
+        m = cells_.size
+        got = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m)
+        q = ik.share_points_kernel(kernel_array(cells_.ravel(), np.int64),
+                                   kernel_array(w.ravel(), np.float64), grid.n_points,
+                                   tol, hb.SMALL_VALENCE, *got)
+        assert grid.n_points < len(want[1]) < m          # some points split, some shared
+        np.testing.assert_array_equal(got[0].reshape(n, 8), want[0])
+        np.testing.assert_array_equal(got[1][:q], want[1])
+        np.testing.assert_array_equal(got[2][:q], want[2])
 
 
 def case_deviation():
@@ -539,6 +568,7 @@ TWINS = {
     ck.corner_determinants_kernel: case_corner_determinants,
     ck.deviation_kernel: case_deviation,
     ck.theorem2_weights_kernel: case_theorem2_weights,
+    ik.share_points_kernel: case_share_points,
     qk.corner_growth: case_corner_growth,
     qk.locate_points: case_locate_points,
     qk.spatial_order: case_spatial_order,
@@ -567,7 +597,7 @@ def _public_kernels(module):
 
 
 def test_every_kernel_has_a_twin():
-    kernels = _public_kernels(ck) + _public_kernels(qk)
+    kernels = _public_kernels(ck) + _public_kernels(qk) + _public_kernels(ik)
     missing = [k.__name__ for k in kernels if k not in TWINS]
     assert not missing, f"kernels without a numpy twin in this file: {missing}"
 

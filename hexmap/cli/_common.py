@@ -292,6 +292,7 @@ VERB_KERNELS = {
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
     "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
                                           "deviation_kernel"))],
+    "bezier": [("hexmap.io._kernels", ("share_points_kernel",))],
 }
 
 
@@ -369,9 +370,10 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     ``n_points`` points and a mesh of ``n_cells`` cells (None: unknown) uses: up to
     ``SERIAL_POINTS`` points are located by the serial kernel only, and a mesh of up to
     ``SMALL_CELLS`` cells is indexed in numpy, so a small run neither compiles nor announces
-    the others.  ``hexmap weights`` (verb "weights"): its cell kernels."""
+    the others.  ``hexmap weights`` (verb "weights"): its cell kernels (and with
+    ``--bezier`` the point sharing's)."""
     if verb == "weights":
-        return ["weights"]
+        return ["weights"] + (["bezier"] if getattr(args, "bezier", None) else [])
     from hexmap.query.locator import SERIAL_POINTS, SMALL_CELLS
     few = n_points is not None and n_points <= SERIAL_POINTS
     small = n_cells is not None and n_cells <= SMALL_CELLS

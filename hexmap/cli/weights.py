@@ -148,12 +148,60 @@ def _refusal(path, cls, bad, theorem3=False, file_ids=None):
 
 def _stats(x):
     x = np.asarray(x, dtype=np.float64)
-    x = x[np.isfinite(x)]
+    x = x[np.isfinite(x)]                   # a copy of its own: the percentiles reorder it
     if x.size == 0:
         return {"count": 0, "min": None, "max": None, "mean": None, "p50": None, "p95": None}
-    p50, p95 = np.percentile(x, [50, 95])
-    return {"count": int(x.size), "min": float(x.min()), "max": float(x.max()),
-            "mean": float(x.mean()), "p50": float(p50), "p95": float(p95)}
+    out = {"count": int(x.size), "min": float(x.min()), "max": float(x.max()),
+           "mean": float(x.mean())}
+    p50, p95 = np.percentile(x, [50, 95], overwrite_input=True)
+    return dict(out, p50=float(p50), p95=float(p95))
+
+
+class _Beside:
+    """``fn(*args)`` in a thread: :meth:`join` waits for it, :meth:`result` returns its
+    value or raises its exception."""
+
+    def __init__(self, fn, *args):
+        import threading
+        self._value = self._error = None
+
+        def target():
+            try:
+                self._value = fn(*args)
+            except BaseException as exc:       # noqa: BLE001 - raised in the caller's thread
+                self._error = exc
+        self._thread = threading.Thread(target=target, daemon=True)
+        self._thread.start()
+
+    def join(self):
+        self._thread.join()
+
+    def result(self):
+        self.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
+
+
+def _side_work(args, out, weights, abg, dist, conf):
+    """The report's statistics and (``--bezier``) the Bézier file's layout."""
+    stats = {"weights": _stats(weights), "alpha_beta_gamma": {
+        k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
+        "trilinear_distance": _stats(dist)}
+    if conf is not None:
+        fm = conf.face_mismatch
+        order = np.argsort(-np.nan_to_num(fm, nan=-np.inf))[:10]
+        stats["face_mismatch"] = dict(_stats(fm), n_interior_faces=int(len(fm)), worst=[
+            {"cells": out.file_cell_ids(conf.faces[f]).tolist(), "value": float(fm[f])}
+            for f in order
+            if np.isfinite(fm[f])])
+        stats["point_mismatch"] = _stats(conf.point_mismatch)
+        stats["solver_iterations"] = int(conf.iterations)
+    layout = None
+    if args.bezier:
+        from hexmap.io.bezier import bezier_layout
+        layout = bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True)
+    return stats, layout
 
 
 def run(args):
@@ -231,34 +279,32 @@ def _run(args, bars):
               "invalid_cells": {STATUS_NAMES[int(s)]: mesh.file_cell_ids(
                   np.flatnonzero(cls.status == s)[:100]).tolist()
                   for s in np.unique(cls.status[bad])},
-              "weights": _stats(weights), "alpha_beta_gamma": {
-                  k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
-              "trilinear_distance": _stats(dist), "samples_per_axis": args.samples}
+              "weights": None, "alpha_beta_gamma": None, "trilinear_distance": None,
+              "samples_per_axis": args.samples}
     conf = res.conforming
     if conf is not None:
         cell_data["face_mismatch"] = res.cell_face_mismatch
-        fm = conf.face_mismatch
-        order = np.argsort(-np.nan_to_num(fm, nan=-np.inf))[:10]
-        report["face_mismatch"] = dict(_stats(fm), n_interior_faces=int(len(fm)), worst=[
-            {"cells": mesh.file_cell_ids(conf.faces[f]).tolist(), "value": float(fm[f])}
-            for f in order
-            if np.isfinite(fm[f])])
-        report["point_mismatch"] = _stats(conf.point_mismatch)
-        report["solver_iterations"] = int(conf.iterations)
     out = mesh.copy(cell_data=cell_data)
-    hexmap.write(args.output, out, overwrite_protect=[args.mesh], compression=args.compression)
+    # The report's statistics (percentiles of 8e6 weights) and the Bézier file's point
+    # sharing are numpy work, done on the other core while VTK writes OUT (its writer
+    # releases the GIL); the main thread keeps the writes (their temporary files, SIGTERM).
+    side = _Beside(_side_work, args, out, weights, abg, dist, conf)
+    try:
+        hexmap.write(args.output, out, overwrite_protect=[args.mesh],
+                     compression=args.compression)
+    finally:
+        side.join()
+    stats, layout = side.result()
+    report.update(stats)
     bar.say(args, f"wrote {args.output}")
     if args.bezier:
         bar.start("bezier")
-    else:
-        bar.close()
-    if args.bezier:
         from hexmap.io.bezier import write_bezier
         report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
                                              skip_invalid=True, protect=[args.mesh, args.output],
-                                             compression=args.compression)
+                                             compression=args.compression, layout=layout)
         bar.say(args, f"wrote {args.bezier}")
-        bar.close()
+    bar.close()
     t_end = time.perf_counter()
     report["time_s"] = {"read": t_read - t0, "weights": t_weights - t_read,
                         "trilinear_distance": t_dist - t_weights,

@@ -20,6 +20,7 @@ Point data ``hexmap_point_id`` records the mesh point each copy came from, which
 """
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -69,9 +70,48 @@ def share_points(cells, weights, share_tol=1e-12):
         The mesh point of every copy.
     copy_weight : (q,) float
         The weight of every copy (the mean of the corner weights it stands for).
+
+    Copies are numbered by mesh point, then weight (``copy_point`` is sorted).  From
+    :data:`COMPILED_MIN_CORNERS` corners with finite weights on, a compiled kernel
+    computes the same arrays (where numba is installed).
     """
     ids = np.ascontiguousarray(cells, dtype=np.int64).ravel()
     w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
+    shared = _share_compiled(ids, w, share_tol)
+    if shared is not None:
+        copy_cells, copy_point, copy_weight = shared
+        return copy_cells.reshape(np.shape(cells)), copy_point, copy_weight
+    return _share_numpy(cells, ids, w, share_tol)
+
+
+#: From this many corners on :func:`share_points` runs its compiled twin
+#: (:mod:`hexmap.io._kernels`, ~20x faster on 8e6 corners) where numba is there.
+COMPILED_MIN_CORNERS = 1 << 16
+
+
+def _share_compiled(ids, w, share_tol):
+    """:func:`share_points` by the compiled kernel, or None: too few corners, weights that
+    are not all finite (numpy's order of NaN is the reference), or no numba."""
+    if len(ids) < COMPILED_MIN_CORNERS or ids.min() < 0 or not np.isfinite(w).all():
+        return None
+    try:
+        from ._kernels import share_points_kernel
+    except ImportError:                 # ParaView's Python without numba: numpy
+        return None
+    from hexmap._validation import kernel_array
+    m = len(ids)
+    copy_cells, copy_point, copy_weight = (np.empty(m, np.int64), np.empty(m, np.int64),
+                                           np.empty(m))
+    q = share_points_kernel(kernel_array(ids, np.int64), kernel_array(w, np.float64),
+                            int(ids.max()) + 1, float(share_tol), SMALL_VALENCE, copy_cells,
+                            copy_point, copy_weight)
+    if q < m:                           # (q == m: no corner shares, per-cell weights)
+        copy_point, copy_weight = copy_point[:q].copy(), copy_weight[:q].copy()
+    return copy_cells, copy_point, copy_weight
+
+
+def _share_numpy(cells, ids, w, share_tol):
+    """:func:`share_points` in numpy (the reference of the kernel)."""
     order = point_weight_order(ids, w)
     si, sw = ids[order], w[order]
     new = np.ones(len(si), dtype=bool)
@@ -103,7 +143,8 @@ def point_weight_order(ids, w):
     A stable sort by point id (whose groups hold a few corners each), then each group's
     weights sorted in one ``(points, k)`` array padded with +inf; groups of more than
     :data:`SMALL_VALENCE` corners are sorted by ``np.lexsort`` on their own.  numpy only
-    (``bezier_grid`` also runs in ParaView's Python).
+    (``bezier_grid`` also runs in ParaView's Python, where numba may be missing): the
+    order of :func:`share_points`' numpy path.
     """
     m = len(ids)
     if m == 0:
@@ -142,13 +183,14 @@ def _add_arrays(target, arrays, rows, skip):
         if name in skip:
             continue
         arr = np.asarray(arr)
-        a = numpy_to_vtk(_vtk_ready(arr if rows is None else arr[rows]), deep=False)
+        a = numpy_to_vtk(_vtk_ready(arr if rows is None else np.take(arr, rows, axis=0)),
+                         deep=False)
         a.SetName(name)
         target.AddArray(a)
 
 
 def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, protect=(),
-                 binary=True, compression="zlib"):
+                 binary=True, compression="zlib", layout=None):
     """Write ``mesh`` with ``weights`` as VTK rational Bézier hexahedra (type 79), atomically.
 
     Parameters
@@ -173,6 +215,10 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
         Appended binary data (default) or ASCII.
     compression : {"zlib", "lz4", "none"}
         Compressor of the binary data (as :func:`hexmap.io.write`).
+    layout : BezierLayout, optional
+        :func:`bezier_layout` of this ``mesh``, ``weights``, ``share_tol`` and
+        ``skip_invalid``, when the caller computed it already (``hexmap weights`` does,
+        while it writes its other output).
 
     Returns
     -------
@@ -193,7 +239,8 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
 
     path = Path(path)
     check_bezier_path(path, "written")
-    ug, info = bezier_grid(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
+    ug, info = bezier_grid(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid,
+                           layout=layout)
     writer = vtkXMLUnstructuredGridWriter()
     configure_xml_writer(writer, binary, compression)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
@@ -201,11 +248,58 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     return info
 
 
-def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
+class BezierLayout(NamedTuple):
+    """Which cells a Bézier file holds and how they share points (:func:`bezier_layout`).
+
+    Attributes
+    ----------
+    keep : (k,) int
+        The mesh cells written.
+    copy_cells, copy_point, copy_weight
+        :func:`share_points` of those cells.
+    """
+
+    keep: np.ndarray
+    copy_cells: np.ndarray
+    copy_point: np.ndarray
+    copy_weight: np.ndarray
+
+
+def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
+    """The cells :func:`write_bezier` writes and their point copies, as a
+    :class:`BezierLayout` (numpy and the sharing kernel: no VTK, so it can run beside
+    another file's writer); parameters and errors those of :func:`write_bezier`."""
+    if not isinstance(mesh, Mesh):
+        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
+    weights = check_weights(weights, mesh.n_cells)
+    if not (np.isfinite(share_tol) and share_tol >= 0):
+        raise InvalidArgumentError(f"`share_tol` must be a finite number >= 0; got {share_tol}.")
+    # every weight finite and > 0 (min and max see NaN): the one pass of the usual case
+    fine = weights.size > 0 and weights.min() > 0 and weights.max() < np.inf
+    good = None if fine else (np.isfinite(weights) & (weights > 0)).all(axis=1)
+    keep = np.arange(mesh.n_cells)
+    if good is not None and not good.all():
+        bad = np.flatnonzero(~good)
+        if not skip_invalid:
+            raise InvalidArgumentError(
+                f"`weights` must be finite and > 0; {bad.size} cell(s) are not (first ids: "
+                f"{bad[:10].tolist()}); fix them or pass skip_invalid=True to leave them out.")
+        keep = np.flatnonzero(good)
+        if keep.size == 0:
+            raise InvalidArgumentError("`weights`: no cell has finite positive weights; "
+                                       "nothing to write.")
+    every = len(keep) == mesh.n_cells
+    cells = mesh.cells if every else mesh.cells[keep]
+    return BezierLayout(keep, *share_points(cells, weights if every else weights[keep],
+                                            share_tol))
+
+
+def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False, layout=None):
     """``mesh`` with ``weights`` as a ``vtkUnstructuredGrid`` of rational Bézier hexahedra.
 
     What :func:`write_bezier` writes, in memory (``vtkmodules`` only, so it also runs in
-    ParaView's Python); the parameters are those of :func:`write_bezier`.  The grid's
+    ParaView's Python); the parameters are those of :func:`write_bezier` (``layout``
+    included).  The grid's
     cell data shares the buffers of ``mesh.cell_data`` when every cell is written (no
     copies): change those arrays and the grid changes with them.
 
@@ -219,28 +313,15 @@ def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
 
     from ._vtk import add_arrays, cells_to_grid
 
-    if not isinstance(mesh, Mesh):
-        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
-    weights = check_weights(weights, mesh.n_cells)
-    if not (np.isfinite(share_tol) and share_tol >= 0):
-        raise InvalidArgumentError(f"`share_tol` must be a finite number >= 0; got {share_tol}.")
-    good = (np.isfinite(weights) & (weights > 0)).all(axis=1)
-    keep = np.arange(mesh.n_cells)
-    if not good.all():
-        bad = np.flatnonzero(~good)
-        if not skip_invalid:
-            raise InvalidArgumentError(
-                f"`weights` must be finite and > 0; {bad.size} cell(s) are not (first ids: "
-                f"{bad[:10].tolist()}); fix them or pass skip_invalid=True to leave them out.")
-        keep = np.flatnonzero(good)
-        if keep.size == 0:
-            raise InvalidArgumentError("`weights`: no cell has finite positive weights; "
-                                       "nothing to write.")
-    cells = mesh.cells[keep]
-    copy_cells, copy_point, copy_weight = share_points(cells, weights[keep], share_tol)
+    if layout is None:
+        layout = bezier_layout(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
+    keep, copy_cells, copy_point, copy_weight = layout
+    cells = copy_cells
 
     # Every array below is made here for the grid: VTK keeps the numpy buffers (no copies).
-    ug = cells_to_grid(mesh.points[copy_point], copy_cells, VTK_BEZIER_HEXAHEDRON, share=True)
+    # np.take: the rows gathered 3x faster than by indexing
+    ug = cells_to_grid(np.take(mesh.points, copy_point, axis=0), copy_cells,
+                       VTK_BEZIER_HEXAHEDRON, share=True)
     pd, cd = ug.GetPointData(), ug.GetCellData()
     _add_arrays(pd, mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
     # int32 ids while they fit (read_bezier widens them): a quarter less to write
@@ -258,10 +339,14 @@ def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
     deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=False)
     deg.SetName(DEGREES_NAME)
     cd.SetHigherOrderDegrees(deg)
-    n_used = int(np.count_nonzero(np.bincount(cells.ravel(), minlength=mesh.n_points)))
+    # copy_point is sorted (copies of a point are consecutive): a new point starts where it
+    # changes, and a point is split where its first copy has a second
+    change = np.ones(len(copy_point) + 1, dtype=bool)
+    np.not_equal(copy_point[1:], copy_point[:-1], out=change[1:-1])
+    n_used = int(np.count_nonzero(change[:-1])) if len(copy_point) else 0
+    n_split = int(np.count_nonzero(change[:-2] & ~change[1:-1]))
     return ug, {"n_cells": int(len(cells)), "n_points": int(len(copy_point)),
-                "n_mesh_points": int(n_used), "n_duplicated": int(
-                    np.count_nonzero(np.bincount(copy_point, minlength=mesh.n_points) > 1)),
+                "n_mesh_points": n_used, "n_duplicated": n_split,
                 "n_skipped": int(mesh.n_cells - len(keep))}
 
 
