@@ -108,8 +108,8 @@ def process(n, repeat, baseline=None):
         if baseline is not None:
             _cli([src, "-o", out], baseline)
             for extra in ((), ("--bezier", bez)):
-                print(f"hexmap weights {' '.join(extra)}: {baseline} against this checkout, "
-                      "alternating")
+                print(f"hexmap weights{' --bezier' if extra else ''}: {baseline} against "
+                      "this checkout, alternating")
                 alternate(src, out, repeat, baseline, extra)
         rows = []
         med, ts, _ = timed(lambda: _cli([src, "-o", out]), repeat)

@@ -28,7 +28,7 @@ ALLOWED = {
     "root": {"base"},
     "dask": {"query"},               # hexmap.dask: the alias of hexmap.query.dask
     # python -m hexmap.precompile runs every verb's kernels, as the CLI does
-    "precompile": {"base", "cell", "mesh", "query", "meshing", "root"},
+    "precompile": {"base", "cell", "mesh", "query", "meshing", "io", "root"},   # io: Bézier sharing
 }
 
 

@@ -30,9 +30,10 @@ from ._common import (
 )
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
-#: Seconds of each phase on 1e6 cells (bench/bench_weights.py --process and a warm
-#: process, 2-core machine at load ~4; only the ratios matter): the bar's shares.
-PHASE_COST = {"read": 2.0, "weights": 3.5, "distances": 3.5, "write": 1.7, "bezier": 7.0}
+#: Seconds of each phase on 1e6 cells (``--json`` time_s of bench/bench_weights.py
+#: --process runs, 2-core machine at load ~4, halved; only the ratios matter): the bar's
+#: shares.  The read includes loading the kernels, while the file is read ahead.
+PHASE_COST = {"read": 2.0, "weights": 1.7, "distances": 1.3, "write": 1.4, "bezier": 2.3}
 #: Largest ratio between two --free weights accepted.
 MAX_FREE_SPREAD = 1e12
 
