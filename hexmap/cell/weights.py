@@ -211,7 +211,9 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     -------
     WeightResult
         ``(weights, alpha, beta, gamma, valid)``; cells outside Configuration 1 have
-        ``valid = False`` and NaN weights and constants (never silent garbage).
+        ``valid = False`` and NaN weights and constants (never silent garbage).  From
+        :data:`COMPILED_MIN_CELLS` cells on, ``closest`` and ``unit`` weights come from
+        :func:`compiled_weights` (one compiled pass; equal to the numpy path to a few ulps).
 
     Examples
     --------
