@@ -129,6 +129,48 @@ def test_skip_invalid_marks_cells(tmp_path, capsys, strategy):
     assert np.array_equal(back.cell_data["hexmap_cell_id"], np.flatnonzero(~invalid))
 
 
+def test_bezier_error_after_the_plain_output(tmp_path, capsys):
+    # No cell has weights: the Bézier layout -- computed in a thread beside OUT's writer --
+    # refuses, in the main thread, with its message; the command fails as a whole, so OUT
+    # (written to its temporary file) is not put in place either.
+    from hexmap.meshing import samples
+    g = samples.box_grid((1, 1, 1))
+    pts = g.points.copy()
+    pts[g.cells[0, 6]] += [0.0, 0.0, 0.3]               # the cell's top face warped
+    hexmap.write(tmp_path / "bad.vtu", Mesh(pts, g.cells))
+    out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
+    code, stdout, err = run([tmp_path / "bad.vtu", "-o", out, "--skip-invalid", "--bezier",
+                             bez, "-q"], capsys)
+    assert code == 2 and stdout == ""
+    assert "no cell has finite positive weights; nothing to write" in err
+    assert not out.exists() and not bez.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.vtu"]     # no temporaries
+
+
+def test_large_mesh_takes_the_library_compiled_path(tmp_path, capsys):
+    # From COMPILED_MIN_CELLS cells on the weights come from one compiled pass, in the
+    # verb and in hexmap.hexahedral_weights alike (the same bits); the report's statistics,
+    # computed beside the writer, are those of the written arrays.
+    from hexmap.cell.weights import COMPILED_MIN_CELLS
+    mesh, _ = projective_grid((28, 28, 26), seed=5)
+    assert mesh.n_cells >= COMPILED_MIN_CELLS
+    src, out = tmp_path / "big.vtu", tmp_path / "w.vtu"
+    hexmap.write(src, mesh)
+    code, stdout, _ = run([src, "-o", out, "--json", "-q"], capsys)
+    assert code == 0
+    report = json.loads(stdout)
+    cd = hexmap.read(out).cell_data
+    ref = hexmap.hexahedral_weights(mesh.corners)
+    np.testing.assert_array_equal(cd["weights"], ref.weights)
+    np.testing.assert_array_equal(cd["alpha_beta_gamma"][:, 2], ref.gamma)
+    np.testing.assert_array_equal(cd["trilinear_distance"],
+                                  trilinear_distances(mesh, ref.weights))
+    w = cd["weights"].ravel()
+    assert report["weights"]["p95"] == float(np.percentile(w, 95))
+    assert report["weights"]["mean"] == float(w.mean()) and report["weights"]["count"] == w.size
+    assert report["trilinear_distance"]["max"] == float(cd["trilinear_distance"].max())
+
+
 def test_guards_and_argument_errors(tmp_path, capsys):
     inp = tmp_path / "in.vtu"
     inp.write_bytes(GRID.read_bytes())
