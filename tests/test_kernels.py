@@ -19,6 +19,8 @@ from hexmap.cell import reference as ref
 from hexmap.cell import weights as hw
 from hexmap.cell.deviation import trilinear_distances
 from hexmap.cell.mapping import bernstein, bernstein_gradient
+from hexmap.io import _kernels as ik
+from hexmap.io import bezier as hb
 from hexmap.meshing.samples import box_grid, projective_grid
 from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
@@ -69,14 +71,86 @@ def case_corner_determinants(monkeypatch):
     np.testing.assert_allclose(compiled, numpy_path, rtol=RTOL, atol=1e-15, equal_nan=True)
 
 
+#: The one-pass weights kernel against numpy's log, einsum and exp of the same D bits: a few
+#: ulps of log|D| (up to ~25 in magnitude for the thin cells here) become a relative error
+#: of the weights of 25 * 2.2e-16 * a few; 1e-13 leaves a factor of ~5 over that.
+WEIGHTS_RTOL = 1e-13
+
+
+def case_theorem2_weights():
+    corners = _corners(64)
+    n = len(corners)
+    points, cells_ = corners.reshape(-1, 3), np.arange(8 * n).reshape(n, 8)
+    for mine, theirs in ((ck._DESIGN, hw.DESIGN), (ck._DESIGN_PINV, hw.DESIGN_PINV)):
+        np.testing.assert_array_equal(mine, theirs)
+    valid = geometry.classify_cells(corners).config1
+    assert valid.sum() > n // 2 and (~valid).sum() >= 3
+    for strategy in ("closest", "unit"):
+        got = hw.compiled_weights(points, cells_, valid, strategy=strategy)
+        # D of the determinants kernel (the same formula: the same bits), then numpy
+        d = hw.corner_determinants(corners, compiled=True)
+        want = hw.weights_from_determinants(d, valid, strategy=strategy)
+        np.testing.assert_array_equal(got.valid, valid)
+        assert np.isnan(got.weights[~valid]).all() and np.isnan(got.alpha[~valid]).all()
+        np.testing.assert_allclose(got.weights[valid], want.weights[valid], rtol=WEIGHTS_RTOL,
+                                   atol=0)
+        for name in ("alpha", "beta", "gamma"):
+            np.testing.assert_allclose(getattr(got, name)[valid], getattr(want, name)[valid],
+                                       rtol=WEIGHTS_RTOL, atol=0, err_msg=name)
+        # still Theorem 2 weights: the rank conditions hold to round-off
+        assert (hw.interaction_from_determinants(d, valid, got.weights)[valid]
+                <= hexmap.TOL.birational).all()
+        if strategy == "unit":
+            np.testing.assert_allclose(got.weights[valid][:, [0, 1, 3, 4]], 1.0,
+                                       rtol=WEIGHTS_RTOL)
+    # hexahedral_weights takes this path from COMPILED_MIN_CELLS cells on; a cell's bits do
+    # not depend on the cells around it
+    closest = hw.compiled_weights(points, cells_, valid)
+    big = np.concatenate([corners] * (hw.COMPILED_MIN_CELLS // n + 1))
+    res = hexmap.hexahedral_weights(big)
+    np.testing.assert_array_equal(res.valid, np.tile(valid, len(big) // n))
+    np.testing.assert_array_equal(res.weights, np.tile(closest.weights, (len(big) // n, 1)))
+    np.testing.assert_array_equal(res.gamma, np.tile(closest.gamma, len(big) // n))
+
+
+def case_share_points():
+    # Bezier point sharing: the kernel against numpy's share_points, the same arrays.  Cells
+    # of a grid whose weights agree on some points (conforming), differ on others (per-cell),
+    # tie exactly, or sit within share_tol; one point of high valence (a fan of 12 cells).
+    rng = np.random.default_rng(7)
+    grid = box_grid((4, 3, 3))
+    cells_ = np.concatenate([grid.cells, np.repeat(grid.cells[:1], 12, axis=0)])
+    cells_[-12:, 0] = grid.n_points - 1             # 13+ corners on one point
+    n = len(cells_)
+    per_point = rng.uniform(0.5, 2.0, grid.n_points)
+    w = per_point[cells_]                                           # shared everywhere
+    w[::3] *= rng.uniform(0.9, 1.1, (len(w[::3]), 8))               # split here
+    w[1::5, 2] = w[1::5, 2] * (1 + 1e-13)                           # within 1e-12
+    w[2::7] = np.round(w[2::7], 1)                                  # exact ties
+    for tol in (0.0, 1e-12, 1e-3):
+        want = hb._share_numpy(cells_, cells_.ravel(), w.ravel(), tol)
+        m = cells_.size
+        got = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m)
+        q = ik.share_points_kernel(kernel_array(cells_.ravel(), np.int64),
+                                   kernel_array(w.ravel(), np.float64), grid.n_points,
+                                   tol, hb.SMALL_VALENCE, *got)
+        assert grid.n_points < len(want[1]) < m          # some points split, some shared
+        np.testing.assert_array_equal(got[0].reshape(n, 8), want[0])
+        np.testing.assert_array_equal(got[1][:q], want[1])
+        np.testing.assert_array_equal(got[2][:q], want[2])
+
+
 def case_deviation():
     mesh, _ = projective_grid((3, 2, 2), seed=3)
     corners = mesh.corners
     w = hw.hexahedral_weights(corners).weights
     weights = w * np.exp(np.random.default_rng(1).uniform(-1, 1, w.shape))
-    np.testing.assert_allclose(trilinear_distances(corners, weights, engine="numba"),
-                               trilinear_distances(corners, weights, engine="numpy"),
+    weights[0, 3] = np.nan                  # NaN sticks, whatever the other samples
+    weights[1, 6] = np.inf                  # inf w p: inf - inf and 0 * inf samples, NaN
+    fast = trilinear_distances(corners, weights, engine="numba")
+    np.testing.assert_allclose(fast, trilinear_distances(corners, weights, engine="numpy"),
                                rtol=RTOL, atol=1e-15)
+    assert np.isnan(fast[:2]).all() and np.isfinite(fast[2:]).all()
 
 
 def case_corner_growth():
@@ -553,6 +627,8 @@ TWINS = {
     ck.classify_kernel: case_classify,
     ck.corner_determinants_kernel: case_corner_determinants,
     ck.deviation_kernel: case_deviation,
+    ck.theorem2_weights_kernel: case_theorem2_weights,
+    ik.share_points_kernel: case_share_points,
     qk.corner_growth: case_corner_growth,
     qk.locate_points: case_locate_points,
     qk.spatial_order: case_spatial_order,
@@ -581,7 +657,7 @@ def _public_kernels(module):
 
 
 def test_every_kernel_has_a_twin():
-    kernels = _public_kernels(ck) + _public_kernels(qk)
+    kernels = _public_kernels(ck) + _public_kernels(qk) + _public_kernels(ik)
     missing = [k.__name__ for k in kernels if k not in TWINS]
     assert not missing, f"kernels without a numpy twin in this file: {missing}"
 

@@ -290,6 +290,9 @@ VERB_KERNELS = {
     "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth",
                                            "near_cell_bounds", "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
+    "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
+                                          "deviation_kernel"))],
+    "bezier": [("hexmap.io._kernels", ("share_points_kernel",))],
 }
 
 
@@ -377,7 +380,13 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     ``SMALL_CELLS`` cells is indexed in numpy (and, with up to ``SMALL_POINTS`` points,
     located, sampled, Newton-solved and, up to ``NEAREST_NUMPY_PAIRS`` (point, cell) pairs,
     searched for nearest cells in numpy too), so a small run neither compiles nor announces
-    the others."""
+    the others.  ``hexmap weights`` (verb "weights"): its cell kernels (and with
+    ``--bezier`` the point sharing's) from ``COMPILED_MIN_CELLS`` cells on, none below."""
+    if verb == "weights":
+        from hexmap.cell.geometry import COMPILED_MIN_CELLS
+        if n_cells is not None and n_cells < COMPILED_MIN_CELLS:
+            return []
+        return ["weights"] + (["bezier"] if getattr(args, "bezier", None) else [])
     from hexmap.query.locator import (
         NEAREST_NUMPY_PAIRS,
         SERIAL_POINTS,
