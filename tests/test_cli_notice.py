@@ -66,9 +66,10 @@ def test_verb_kernels_name_the_kernels_the_calls_run():
 
 
 def test_small_cli_jobs_never_import_numba(tmp_path, monkeypatch):
-    """A small `hexmap locate` / `transfer` (mesh size from the .vtu header, points from
-    the .csv) runs in numpy from end to end, trilinear Newton and field sampling included:
-    numba made unimportable, the outputs are those of a process with the kernels."""
+    """A small `hexmap locate` / `transfer` / `weights` (mesh size from the .vtu header,
+    points from the .csv) runs in numpy from end to end, trilinear Newton, field sampling,
+    nearest cells and the Bezier file included: numba made unimportable, the outputs are
+    those of a process with the kernels."""
     import ast
     import importlib
     import subprocess
@@ -89,7 +90,8 @@ def test_small_cli_jobs_never_import_numba(tmp_path, monkeypatch):
             "tri": ["locate", "m.vtu", "p.csv", "-o", "{}.csv", "--coords", "trilinear"],
             "tra": ["transfer", "m.vtu", "p.csv", "-o", "{}.vtp", "--cell-fields", "all"],
             "near": ["locate", "m.vtu", "p.csv", "-o", "{}.csv", "--outside", "nearest"],
-            "tnear": ["transfer", "m.vtu", "p.csv", "-o", "{}.vtp", "--outside", "nearest"]}
+            "tnear": ["transfer", "m.vtu", "p.csv", "-o", "{}.vtp", "--outside", "nearest"],
+            "wts": ["weights", "m.vtu", "-o", "{}.vtu", "--bezier", "{}_bez.vtu"]}
     # one process without numba runs every job; this one (kernels loaded) gives the answers
     runs = [[a.format(f"{name}_np") for a in argv] + ["-q"] for name, argv in jobs.items()]
     # (the numpy path's time budget lifted: 5 jobs in one process, on a loaded machine)
@@ -101,12 +103,19 @@ def test_small_cli_jobs_never_import_numba(tmp_path, monkeypatch):
                          text=True, timeout=300)
     assert run.returncode == 0, run.stderr[-2000:]
     codes = ast.literal_eval(run.stdout.strip().splitlines()[-1])
-    assert codes == [0 if "near" in name else 1 for name in jobs], run.stderr[-2000:]
+    assert codes == [0 if "near" in name or name == "wts" else 1 for name in jobs], \
+        run.stderr[-2000:]
     monkeypatch.chdir(tmp_path)
     importlib.import_module("hexmap.query._kernels")     # the Locator takes the kernels here
     for name, argv in jobs.items():
         assert main([a.format(f"{name}_nb") for a in argv] + ["-q"]) in (0, 1)
-        if argv[4].endswith(".csv"):
+        if name == "wts":
+            a, b = pv.read(tmp_path / "wts_np.vtu"), pv.read(tmp_path / "wts_nb.vtu")
+            assert {"weights", "trilinear_distance"} <= set(a.cell_data.keys())
+            for key in a.cell_data.keys():
+                np.testing.assert_array_equal(a.cell_data[key], b.cell_data[key])
+            assert (tmp_path / "wts_np_bez.vtu").stat().st_size > 0
+        elif argv[4].endswith(".csv"):
             a = (tmp_path / f"{name}_np.csv").read_text()
             assert a == (tmp_path / f"{name}_nb.csv").read_text() and a.count("\n") == 301
         else:

@@ -286,8 +286,10 @@ def test_planarity_tol(tmp_path, capsys):
 
 def test_trilinear_distances_of_a_mesh_and_by_blocks(monkeypatch):
     # A Mesh (read through points and cells) and its (n, 8, 3) corners give the same bits;
-    # so do blocks (the progress path), whose callback rises to 1.
+    # so do blocks (the progress path), whose callback rises to 1.  The compiled paths,
+    # which small meshes ("auto") skip.
     import hexmap.cell.geometry as geometry
+    monkeypatch.setattr(geometry, "COMPILED_MIN_CELLS", 0)
     mesh, _ = projective_grid((6, 5, 4), seed=4)
     w = hexmap.hexahedral_weights(mesh.corners).weights
     w = w * np.exp(np.random.default_rng(4).uniform(-1, 1, w.shape))

@@ -26,7 +26,7 @@ from .geometry import cell_sizes
 BLOCK = 1024
 
 
-def trilinear_distances(corners, weights, samples=5, engine="numba", progress=None):
+def trilinear_distances(corners, weights, samples=5, engine="auto", progress=None):
     """Largest distance between the rational and the trilinear map, relative to cell size.
 
     Parameters
@@ -38,11 +38,13 @@ def trilinear_distances(corners, weights, samples=5, engine="numba", progress=No
         Positive weights; rows with NaN give NaN.
     samples : int
         Reference points per axis (``samples^3`` per cell, corners and faces included).
-    engine : {"numba", "numpy"}
-        A compiled kernel (default; one pass per cell, compiled on first use) or the same
+    engine : {"auto", "numba", "numpy"}
+        A compiled kernel (one pass per cell, compiled on first use) or the same
         interpolation with numpy arrays (reference; 5-10x slower; sizes from
         :func:`cell_sizes`, equal to the kernel's up to the last bit).  The two agree to
-        round-off, not bit for bit (the kernel fuses multiply-adds).
+        round-off, not bit for bit (the kernel fuses multiply-adds).  ``"auto"`` (default):
+        numpy below :data:`hexmap.cell.geometry.COMPILED_MIN_CELLS` cells (a small mesh
+        does not pay numba's import and cache load), the kernel from there on.
     progress : callable(fraction) or None
         Called with the fraction of cells done, after each block of cells.
 
@@ -54,8 +56,13 @@ def trilinear_distances(corners, weights, samples=5, engine="numba", progress=No
     """
     if int(samples) != samples or samples < 2:
         raise InvalidArgumentError(f"`samples` must be an integer >= 2; got {samples!r}.")
-    if engine not in ("numba", "numpy"):
-        raise InvalidArgumentError(f"`engine` must be 'numba' or 'numpy'; got {engine!r}.")
+    if engine not in ("auto", "numba", "numpy"):
+        raise InvalidArgumentError(
+            f"`engine` must be 'auto', 'numba' or 'numpy'; got {engine!r}.")
+    if engine == "auto":
+        from .geometry import COMPILED_MIN_CELLS
+        n_rows = len(corners.cells) if hasattr(corners, "cells") else len(corners)
+        engine = "numba" if n_rows >= COMPILED_MIN_CELLS else "numpy"
     x = np.linspace(0.0, 1.0, int(samples))
     lex = ref.IJK_TO_VTK                     # (i, j, k) -> VTK corner
     if engine == "numba":

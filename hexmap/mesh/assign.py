@@ -16,7 +16,8 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from hexmap.cell.geometry import CellClassification, classify_compiled
+from hexmap.cell import geometry
+from hexmap.cell.geometry import CellClassification, classify_cells, classify_compiled
 from hexmap.cell.maps import theorem_weights
 from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
@@ -142,7 +143,12 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL,
     # Shares of the time on 1e6 cells: classification 0-0.5, determinants 0.5-0.8, the rest.
     part = (lambda lo, hi: None) if progress is None else (
         lambda lo, hi: (lambda f: progress(lo + f * (hi - lo))))
-    cls = classify_compiled(points, cells, tol=tol, margins=False, progress=part(0.0, 0.5))
+    if n >= geometry.COMPILED_MIN_CELLS:             # read now: tests patch it
+        cls = classify_compiled(points, cells, tol=tol, margins=False, progress=part(0.0, 0.5))
+    else:                   # a small mesh: numpy, no numba import (the same classification)
+        cls = classify_cells(points[cells], tol=tol)
+        if progress is not None:
+            part(0.0, 0.5)(1.0)
     if free is not None:
         free = np.array(free, dtype=np.float64)
         if free.shape not in ((4,), (n, 4)):
