@@ -20,8 +20,10 @@ and loads the compiled kernels), and the whole ``hexmap locate MESH POINTS -o OU
 included; ``cli locate phase``: the ``seconds.locate`` of its ``--json`` report, the same
 run without start-up, read, index and write, whose noise of a second or so hides a few
 hundred milliseconds of search).  The point sets: ``inside`` (only points inside the mesh), ``near`` (the same
-plus points just outside, like the issue's mix) and ``far`` (the same inside points plus
-points up to ``1e3`` mesh spans away).  Cost per outside point = (median time of a set -
+plus points just outside, like the issue's mix: in the mesh's box grown by 8% of its span,
+a median ~5 cells from the mesh), ``far`` (the same inside points plus points up to ``1e3``
+mesh spans away) and ``surface`` (the same plus as many points as ``near`` within a third of
+a cell of the boundary: mesh vertices moved at random).  Cost per outside point = (median time of a set -
 median time of ``inside``) / its outside count; ratios against ``current`` printed.
 The cell ids (and the CLI's output files) of every variant are checked against
 ``current``'s: the same cell, or the same distance within 1e-12 relative (a tie).
@@ -108,13 +110,23 @@ def make_inputs(tmp, shape, n_in, n_out, n_far, seed):
         outside.append(p[~ok])
     inside = np.concatenate(inside)[:n_in]
     outside = np.concatenate(outside)[:n_out]
+    # points within ~a third of a cell of the boundary: mesh vertices moved at random,
+    # those that left the mesh
+    ext = np.median(np.ptp(mesh.corners, axis=1).max(axis=1))
+    surface = []
+    while sum(map(len, surface)) < n_out:
+        p = mesh.points[rng.integers(0, mesh.n_points, 4 * n_out)] \
+            + rng.uniform(-ext / 3, ext / 3, (4 * n_out, 3))
+        surface.append(p[loc.locate(p).cell_ids < 0])
+    surface = np.concatenate(surface)[:n_out]
     d = rng.normal(size=(n_far, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
     centre = 0.5 * (lo + hi)
     far = centre + d * np.linalg.norm(span) * rng.uniform(1.0, 1e3, (n_far, 1))
     sets = {"inside": inside,
             "near": rng.permutation(np.vstack([inside, outside])),
-            "far": rng.permutation(np.vstack([inside, far]))}
+            "far": rng.permutation(np.vstack([inside, far])),
+            "surface": rng.permutation(np.vstack([inside, surface]))}
     for name, p in sets.items():
         np.save(os.path.join(tmp, name + ".npy"), p)
     return mesh_path, mesh.n_cells, {k: len(v) - n_in for k, v in sets.items()}
@@ -156,9 +168,10 @@ def main(argv=None):
         mesh_path, n_cells, n_outside = make_inputs(tmp, args.shape, args.inside,
                                                     args.outside, args.far, args.seed)
         print(f"{n_cells} cells; {args.inside} inside points; near: +{n_outside['near']} "
-              f"just outside; far: +{n_outside['far']} up to 1e3 spans away; "
+              f"just outside; far: +{n_outside['far']} up to 1e3 spans away; surface: "
+              f"+{n_outside['surface']} within a third of a cell of the boundary; "
               f"{args.repeats} alternating runs, medians", flush=True)
-        sets = ("inside", "near", "far")
+        sets = ("inside", "near", "far", "surface")
         paths = [os.path.join(tmp, s) for s in sets]
 
         def env(root):

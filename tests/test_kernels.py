@@ -628,3 +628,128 @@ def test_auto_engine_small_mesh_many_points(monkeypatch):
     assert lm._numpy_spent[0] > 0                    # the first call took the numpy path
     lm._numpy_spent[0] = lm.SMALL_SECONDS              # the budget spent: kernels from now
     assert not auto._numpy_for(1)
+
+
+def _plane_bound_reference(x, c, origin, planes, slack):
+    """The face-plane bound of :func:`hexmap.query._kernels._plane_beyond`, whole: the largest
+    squared distance to the wedge of two planes ``S >= -slack``, one of them violated, over
+    every such pair (and the most violated plane alone), in plain floats."""
+    p = [x[i] - origin[c, i] for i in range(3)]
+    v = [planes[c, f, 0] + planes[c, f, 1] * p[0] + planes[c, f, 2] * p[1]
+         + planes[c, f, 3] * p[2] + slack for f in range(6)]
+    best = max([s * s for s in v if s < 0.0], default=0.0)
+    if best == 0.0:
+        return 0.0
+    for a in range(6):
+        for g in range(6):
+            if v[a] >= 0.0 or g == a or (v[g] < 0.0 and g < a):
+                continue
+            sa, sg = v[a], v[g]
+            cs = planes[c, a, 1] * planes[c, g, 1] + planes[c, a, 2] * planes[c, g, 2] \
+                + planes[c, a, 3] * planes[c, g, 3]
+            sn = 1.0 - cs * cs
+            if sn < 1e-6:
+                continue
+            d2 = (sa * sa + sg * sg - 2.0 * sa * sg * cs) / sn
+            if sg - sa * cs >= 0.0:
+                d2 = min(d2, sa * sa)
+            if sg < 0.0 and sa - sg * cs >= 0.0:
+                d2 = min(d2, sg * sg)
+            best = max(best, d2)
+    return float(np.sqrt(best))
+
+
+@pytest.mark.parametrize("warped", [False, True])
+def test_plane_beyond_decides_as_the_whole_bound(warped):
+    # The nearest search's face-plane test stops at the first wedge beyond the threshold:
+    # its decision must be that of the whole bound, at thresholds just below, at and above it
+    # (1, 2 and 3 planes violated: points all around the cells, far and near).
+    mesh, _ = projective_grid((3, 3, 2), seed=5)
+    if warped:
+        rng = np.random.default_rng(2)
+        mesh = hexmap.Mesh(mesh.points + rng.normal(scale=0.02, size=mesh.points.shape),
+                           mesh.cells)
+    loc = Locator(mesh, engine="numba")
+    origin, planes = loc.origin, loc.planes
+    rng = np.random.default_rng(9)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = rng.uniform(lo - (hi - lo), hi + (hi - lo), (120, 3))
+    v, vi = np.empty(6), np.empty(6, dtype=np.int64)
+    seen = 0
+    for x in pts:
+        for c in range(mesh.n_cells):
+            slack = float(rng.choice([0.0, 1e-3, 0.05]))
+            b = _plane_bound_reference(x, c, origin, planes, slack)
+            for thr in (np.nextafter(b, -np.inf), b, np.nextafter(b, np.inf), 0.5 * b, 2 * b):
+                if thr < 0:
+                    continue
+                got = qk._plane_beyond(x[0], x[1], x[2], c, origin, planes, slack, thr, v, vi)
+                assert got == (b > thr), (x, c, slack, b, thr)
+            seen += b > 0
+    assert seen > 1000
+
+
+def _polytope_every_sqrt(x, c, corners, origin, planes, eps):
+    """:func:`hexmap.query._kernels._polytope_distance` as it was, every candidate's square
+    root taken and compared (the first smallest wins), in plain floats: the same operations
+    in the same order, so the same bits."""
+    import math
+    o = origin[c]
+    p = [x[i] - o[i] for i in range(3)]
+    e = eps[c]
+
+    def s_of(f, q):
+        return planes[c, f, 0] + planes[c, f, 1] * q[0] + planes[c, f, 2] * q[1] \
+            + planes[c, f, 3] * q[2]
+    if all(not s_of(f, p) < -e for f in range(6)):
+        return 0.0, x[0], x[1], x[2]
+    best, foot = math.inf, (0.0, 0.0, 0.0)
+    cand = []
+    for k in range(8):
+        cand.append(tuple(corners[c, k, i] - o[i] for i in range(3)))
+    for a, b in ref.EDGES:
+        A = [corners[c, a, i] - o[i] for i in range(3)]
+        u = [corners[c, b, i] - o[i] - A[i] for i in range(3)]
+        uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+        t = ((p[0] - A[0]) * u[0] + (p[1] - A[1]) * u[1] + (p[2] - A[2]) * u[2]) / uu \
+            if uu > 0 else 0.0
+        t = min(max(t, 0.0), 1.0)
+        cand.append(tuple(A[i] + t * u[i] for i in range(3)))
+    for f in range(6):
+        s = s_of(f, p)
+        q = [p[i] - s * planes[c, f, 1 + i] for i in range(3)]
+        if all(g == f or not s_of(g, q) < -e for g in range(6)):
+            cand.append(tuple(q))
+        else:
+            cand.append(None)
+    for q in cand:
+        if q is None:
+            continue
+        dx, dy, dz = q[0] - p[0], q[1] - p[1], q[2] - p[2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if d < best:
+            best, foot = d, q
+    return best, foot[0] + o[0], foot[1] + o[1], foot[2] + o[2]
+
+
+def test_polytope_distance_bits():
+    # The distance kernel takes a candidate's square root only where its squared distance is
+    # below the best one's: the same distances and feet, bit for bit, as taking every one;
+    # ties included (points equidistant from two vertices or edges of a box cell).
+    grid = box_grid((2, 2, 1))
+    mesh, _ = projective_grid((2, 2, 2), seed=3)
+    rng = np.random.default_rng(4)
+    for m in (grid, mesh):
+        loc = Locator(m, engine="numba")
+        corners, origin, planes, eps = loc.corners, loc.origin, loc.planes, loc.eps
+        lo, hi = m.points.min(axis=0), m.points.max(axis=0)
+        pts = np.vstack([rng.uniform(lo - (hi - lo), hi + (hi - lo), (150, 3)),
+                         np.array([[0.5, -1.0, 0.5], [0.5, -1.0, -1.0], [1.0, 0.5, 2.0],
+                                   [-1.0, -1.0, 0.5], [1.0, 1.0, -3.0]])])
+        edges = np.ascontiguousarray(ref.EDGES)
+        for x in pts:
+            for c in range(m.n_cells):
+                got = qk._polytope_distance(x[0], x[1], x[2], c, corners, origin, planes, eps,
+                                            edges)
+                want = _polytope_every_sqrt(x, c, corners, origin, planes, eps)
+                assert got == want, (x, c, got, want)

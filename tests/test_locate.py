@@ -427,3 +427,34 @@ def test_small_job_never_imports_numba():
     assert (want.cell_ids >= 0).sum() > 40 and (want.cell_ids < 0).sum() > 40
     np.testing.assert_array_equal(got[:, 0], want.cell_ids)
     np.testing.assert_allclose(got[:, 1:], want.stu, rtol=0, atol=1e-13, equal_nan=True)
+
+
+@pytest.mark.parametrize("engine", ["numba", "numpy"])
+def test_nearest_ties_go_to_the_lowest_id(engine):
+    # Points below the shared vertices, edges and faces of a box grid's bottom cells are
+    # exactly as far from each cell that shares the feature (integer coordinates: no
+    # round-off): the lowest id must win, whichever tied cell the search met first (the
+    # previous point's cell seeds the next point's bound; a cluster shares one candidate
+    # list).  Scattered points around the grid, against every cell measured.
+    grid = box_grid((3, 3, 2), bounds=((0, 3), (0, 3), (0, 2)))     # unit cells
+    loc = Locator(grid, engine=engine)
+    rng = np.random.default_rng(12)
+    xs = np.arange(0.0, 3.5, 0.5)                  # vertices, edge midpoints, face centres
+    xy = np.array([(a, b) for a in xs for b in xs])
+    below = [np.column_stack([xy, np.full(len(xy), -depth)]) for depth in (0.25, 0.5, 2.0, 7.0)]
+    below = np.vstack(below)
+    clusters = np.repeat(below[:12], 30, axis=0) + rng.uniform(-1e-3, 1e-3, (360, 3))
+    scattered = rng.uniform(-3.0, 6.0, (400, 3))
+    pts = np.vstack([below, below[::-1], clusters, scattered])[rng.permutation(
+        2 * len(below) + len(clusters) + len(scattered))]
+    res = loc.locate(pts, outside="nearest")
+    out = ~res.inside
+    y = pts[out]
+    k, n = len(y), loc.n_cells
+    d, _ = loc._polytope(np.repeat(y, n, axis=0), np.tile(np.arange(n), k))
+    d = d.reshape(k, n)
+    want = d.argmin(axis=1)                        # the first smallest: the lowest id
+    ties = (d == d.min(axis=1)[:, None]).sum(axis=1)
+    assert (ties > 1).sum() >= 192                 # 2 or 4 cells share the nearest point
+    np.testing.assert_array_equal(res.cell_ids[out], want)
+    np.testing.assert_allclose(res.distance[out], d.min(axis=1), rtol=1e-12, atol=0)

@@ -1129,7 +1129,10 @@ def map_sorted(order, pts, cell, stu, corners, origin, weights, out, cell_out):
 def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
     """Distance from ``(x, y, z)`` to cell ``c``'s convex polytope, and its foot: the loop
     form of :func:`hexmap.cell.geometry.polytope_distances` (vertices, clamped edges, face
-    projections that satisfy the other five planes within ``eps``; 0 inside)."""
+    projections that satisfy the other five planes within ``eps``; 0 inside).  The first
+    candidate at the smallest distance gives the foot; a candidate's square root (and a face
+    projection's test of the other planes) is taken only where its squared distance is
+    below the best one's, which changes no value."""
     ox = origin[c, 0]
     oy = origin[c, 1]
     oz = origin[c, 2]
@@ -1146,14 +1149,17 @@ def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
     if inside:
         return 0.0, x, y, z
     best = np.inf
+    best2 = np.inf
     fx = fy = fz = 0.0
     for v in range(8):
         ax = corners[c, v, 0] - ox
         ay = corners[c, v, 1] - oy
         az = corners[c, v, 2] - oz
-        d = np.sqrt((ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2)
-        if d < best:
-            best, fx, fy, fz = d, ax, ay, az
+        d2 = (ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2
+        if d2 < best2:                  # sqrt is monotone: no nearer candidate is skipped
+            d = np.sqrt(d2)
+            if d < best:
+                best, best2, fx, fy, fz = d, d2, ax, ay, az
     for k in range(edges.shape[0]):
         a = edges[k, 0]
         b = edges[k, 1]
@@ -1169,14 +1175,19 @@ def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
         qx = ax + t * ux
         qy = ay + t * uy
         qz = az + t * uz
-        d = np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
-        if d < best:
-            best, fx, fy, fz = d, qx, qy, qz
+        d2 = (qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2
+        if d2 < best2:
+            d = np.sqrt(d2)
+            if d < best:
+                best, best2, fx, fy, fz = d, d2, qx, qy, qz
     for f in range(6):
         s = planes[c, f, 0] + planes[c, f, 1] * px + planes[c, f, 2] * py + planes[c, f, 3] * pz
         qx = px - s * planes[c, f, 1]
         qy = py - s * planes[c, f, 2]
         qz = pz - s * planes[c, f, 3]
+        d2 = (qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2
+        if not d2 < best2:
+            continue
         ok = True
         for g in range(6):
             if g != f and planes[c, g, 0] + planes[c, g, 1] * qx + planes[c, g, 2] * qy \
@@ -1184,9 +1195,9 @@ def _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges):
                 ok = False
                 break
         if ok:
-            d = np.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
+            d = np.sqrt(d2)
             if d < best:
-                best, fx, fy, fz = d, qx, qy, qz
+                best, best2, fx, fy, fz = d, d2, qx, qy, qz
     return best, fx + ox, fy + oy, fz + oz
 
 
@@ -1219,58 +1230,84 @@ def _gap2(x, y, z, box, i):
 
 
 @njit(cache=True, inline="always")
-def _plane_bound(x, y, z, c, origin, planes, slack):
-    """A lower bound of the distance from ``(x, y, z)`` to every point that
-    :func:`_polytope_distance` may return for cell ``c``: those satisfy ``S_f >= -slack``
-    for all six faces, so each lies in the wedge of any two of these half-spaces.  The
-    bound is the largest distance to such a wedge over the pairs ``(a, g)`` with ``a``
-    violated; the distance to a wedge is the smallest of: the distance to the edge line,
-    and the distance to either plane where the projection onto it satisfies the other (a
-    pair of near parallel planes counts as its more violated plane); 0 inside."""
+def _wedge2(sa, sg, a, g, c, planes):
+    """Squared distance from the point to the wedge ``S_a >= 0, S_g >= 0`` of cell ``c``'s
+    planes ``a`` (violated: ``sa < 0``) and ``g`` at values ``sa, sg``: the distance to the
+    edge line, or to either plane where the projection onto it satisfies the other; -1 for
+    near parallel planes (no bound)."""
+    cs = planes[c, a, 1] * planes[c, g, 1] + planes[c, a, 2] * planes[c, g, 2] \
+        + planes[c, a, 3] * planes[c, g, 3]
+    sn = 1.0 - cs * cs
+    if sn < 1e-6:
+        return -1.0
+    d2 = (sa * sa + sg * sg - 2.0 * sa * sg * cs) / sn        # the edge line
+    if sg - sa * cs >= 0.0:                 # the projection onto a is in g
+        d2 = min(d2, sa * sa)
+    if sg < 0.0 and sa - sg * cs >= 0.0:    # the projection onto g is in a
+        d2 = min(d2, sg * sg)
+    return d2
+
+
+@njit(cache=True, inline="always")
+def _plane_beyond(x, y, z, c, origin, planes, slack, thr, v, vi):
+    """Whether the plane bound of cell ``c`` exceeds ``thr``: a lower bound of the distance
+    from ``(x, y, z)`` to every point that :func:`_polytope_distance` may return for ``c``.
+    Those satisfy ``S_f >= -slack`` for all six faces, so each lies in the wedge of any two
+    of these half-spaces; the bound is the largest distance to such a wedge over the pairs
+    ``(a, g)`` with ``a`` violated (:func:`_wedge2`; at least the most violated plane's
+    value; 0 inside).  The pairs of violated planes are tried first and the test stops at
+    the first that exceeds ``thr``: the decision is that of the whole maximum.  ``v (6,)``,
+    ``vi (6,)``: scratch."""
     px = x - origin[c, 0]
     py = y - origin[c, 1]
     pz = z - origin[c, 2]
-    v = np.empty(6)
-    best = 0.0
+    nv = 0
+    lo = 0.0
     for f in range(6):
-        v[f] = planes[c, f, 0] + planes[c, f, 1] * px + planes[c, f, 2] * py \
+        s = planes[c, f, 0] + planes[c, f, 1] * px + planes[c, f, 2] * py \
             + planes[c, f, 3] * pz + slack
-        if v[f] < 0.0:
-            best = max(best, v[f] * v[f])
+        v[f] = s
+        if s < 0.0:
+            vi[nv] = f
+            nv += 1
+            lo = min(lo, s)
+    best = lo * lo
     if best == 0.0:
-        return 0.0
-    for a in range(6):
-        sa = v[a]
-        if sa >= 0.0:
-            continue
+        return False
+    if np.sqrt(best) > thr:
+        return True
+    for i in range(nv):                     # violated pairs (each once)
+        a = vi[i]
+        for j in range(i + 1, nv):
+            d2 = _wedge2(v[a], v[vi[j]], a, vi[j], c, planes)
+            if d2 > best:
+                best = d2
+                if np.sqrt(best) > thr:
+                    return True
+    for i in range(nv):                     # a violated plane and a satisfied one
+        a = vi[i]
         for g in range(6):
-            if g == a or (v[g] < 0.0 and g < a):    # violated pairs once
+            if v[g] < 0.0:
                 continue
-            sg = v[g]
-            cs = planes[c, a, 1] * planes[c, g, 1] + planes[c, a, 2] * planes[c, g, 2] \
-                + planes[c, a, 3] * planes[c, g, 3]
-            sn = 1.0 - cs * cs
-            if sn < 1e-6:
-                continue
-            d2 = (sa * sa + sg * sg - 2.0 * sa * sg * cs) / sn        # the edge line
-            if sg - sa * cs >= 0.0:                 # the projection onto a is in g
-                d2 = min(d2, sa * sa)
-            if sg < 0.0 and sa - sg * cs >= 0.0:    # the projection onto g is in a
-                d2 = min(d2, sg * sg)
-            best = max(best, d2)
-    return np.sqrt(best)
+            d2 = _wedge2(v[a], v[g], a, g, c, planes)
+            if d2 > best:
+                best = d2
+                if np.sqrt(best) > thr:
+                    return True
+    return False
 
 
 @njit(cache=True, inline="always")
 def _try_cell(x, y, z, q, best, best_c, bx, by, bz, tree_cells, cell_box, slack, corners,
-              origin, planes, eps, edges):
+              origin, planes, eps, edges, v, vi):
     """Measure the cell at tree position ``q`` unless a bound puts it beyond ``best``
-    (box, then :func:`_plane_bound`); returns the updated ``(best, best_c, foot)``, ties
-    to the lower cell id."""
+    (box, then :func:`_plane_beyond` by more than round-off, ``1e-8`` relative); returns the
+    updated ``(best, best_c, foot)``, ties to the lower cell id.  ``v``, ``vi``: scratch."""
     if _gap2(x, y, z, cell_box, q) > best * best:
         return best, best_c, bx, by, bz
     c = tree_cells[q]
-    if c == best_c or _plane_bound(x, y, z, c, origin, planes, slack[c]) > best * (1.0 + 1e-8):
+    if c == best_c or _plane_beyond(x, y, z, c, origin, planes, slack[c], best * (1.0 + 1e-8),
+                                    v, vi):
         return best, best_c, bx, by, bz
     d, fx, fy, fz = _polytope_distance(x, y, z, c, corners, origin, planes, eps, edges)
     if d < best or (d == best and c < best_c):
@@ -1280,7 +1317,7 @@ def _try_cell(x, y, z, q, best, best_c, bx, by, bz, tree_cells, cell_box, slack,
 
 @njit(cache=True, inline="always")
 def _tree_search(x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box, leaf_size,
-                 tree_cells, cell_box, slack, corners, origin, planes, eps, edges):
+                 tree_cells, cell_box, slack, corners, origin, planes, eps, edges, v, vi):
     """Depth-first search of the box tree from the bound ``best`` (nearer child first)."""
     n_cells = tree_cells.shape[0]
     n_leaf = (node_box.shape[0] + 1) // 2
@@ -1298,7 +1335,7 @@ def _tree_search(x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box, 
             for q in range(j * leaf_size, min((j + 1) * leaf_size, n_cells)):
                 best, best_c, bx, by, bz = _try_cell(x, y, z, q, best, best_c, bx, by, bz,
                                                      tree_cells, cell_box, slack, corners,
-                                                     origin, planes, eps, edges)
+                                                     origin, planes, eps, edges, v, vi)
         else:
             a = 2 * node + 1
             ga = _gap2(x, y, z, node_box, a)
@@ -1430,8 +1467,9 @@ def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_
 
     A cell is measured exactly (:func:`_polytope_distance`) unless a lower bound of its
     distance exceeds the best distance so far: its box (squared, strictly: ties are
-    measured), or :func:`_plane_bound` by more than round-off (``1e-8`` relative).  Ties go
-    to the lowest cell id, so the answer does not depend on the order cells are measured in.
+    measured), or its face-plane bound (:func:`_plane_beyond`) by more than round-off
+    (``1e-8`` relative).  Ties go to the lowest cell id, so the answer does not depend on
+    the order cells are measured in.
     The first point ``x0`` of a group is searched depth first (nearer child first) from the
     bound of the previous point's cell (callers sort the points in space), finding ``d0``;
     the points that follow it within ``rho = max(cell_extent, d0 / 4)`` (at most
@@ -1451,6 +1489,8 @@ def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_
         stack_gap = np.empty(128)
         cand = np.empty(NEAR_CANDIDATES, dtype=np.int64)
         cand_gap = np.empty(NEAR_CANDIDATES)
+        pv = np.empty(6)                # plane values, scratch of _plane_beyond
+        pvi = np.empty(6, dtype=np.int64)
         end = (run + 1) * k // n_runs
         p = run * k // n_runs
         first = p
@@ -1471,7 +1511,7 @@ def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_
             best, best_c, bx, by, bz = _tree_search(x, y, z, best, best_c, bx, by, bz, stack,
                                                     stack_gap, node_box, leaf_size, tree_cells,
                                                     cell_box, slack, corners, origin, planes,
-                                                    eps, edges)
+                                                    eps, edges, pv, pvi)
             if best_c < 0:          # every distance overflowed
                 best_c = 0
                 best, bx, by, bz = _polytope_distance(x, y, z, 0, corners, origin, planes,
@@ -1517,14 +1557,15 @@ def nearest_tree(points, node_box, leaf_size, tree_cells, cell_box, slack, cell_
                         break
                     best, best_c, bx, by, bz = _try_cell(x, y, z, cand[m], best, best_c, bx,
                                                          by, bz, tree_cells, cell_box, slack,
-                                                         corners, origin, planes, eps, edges)
+                                                         corners, origin, planes, eps, edges,
+                                                         pv, pvi)
                 if n_cand < 0 or not best * best <= reach * reach:
                     # no list, or farther than it reaches (a cell's measured distance need
                     # not be 1-Lipschitz where its faces are warped): search the whole tree
                     best, best_c, bx, by, bz = _tree_search(
                         x, y, z, best, best_c, bx, by, bz, stack, stack_gap, node_box,
                         leaf_size, tree_cells, cell_box, slack, corners, origin, planes, eps,
-                        edges)
+                        edges, pv, pvi)
                 cell_out[i] = best_c
                 dist_out[i] = best
                 foot_out[i, 0] = bx
