@@ -1,6 +1,7 @@
 """Benchmark: the cost per outside point of ``locate --outside nearest`` (run by hand).
 
     python bench/bench_nearest.py --baseline-checkout OLD     # OLD: a checkout of aa156c0
+    python bench/bench_nearest.py --baseline-checkout OLD --before-checkout PREV --no-kdtree
 
 Issue 13 measured ~2 ms per outside point (2465 outside points of a mesh of tens of
 thousands of hexes: 5.1-5.8 s, against 0.08 s for 33k inside points) on the code of commit
@@ -8,6 +9,7 @@ aa156c0.  This script times, in one run, on one mesh and the same points:
 
 - ``baseline``: the code of ``--baseline-checkout`` (its own ``hexmap``, run in
   subprocesses with ``PYTHONPATH`` set to that checkout; the issue's figure is of aa156c0),
+- ``before`` (with ``--before-checkout``): another checkout, e.g. the commit before a change,
 - ``current``: this checkout (the box-tree search, ``Locator._nearest``),
 - ``kdtree``: this checkout with ``Locator._nearest`` replaced by ``_nearest_numpy``, the
   k-d tree of centroids and numpy distances kept as the reference,
@@ -147,6 +149,11 @@ def main(argv=None):
     ap.add_argument("--baseline-checkout", default="", metavar="PATH",
                     help="a source tree timed as 'baseline' (e.g. `git worktree add OLD "
                          "aa156c0`); default: none")
+    ap.add_argument("--before-checkout", default="", metavar="PATH",
+                    help="another source tree timed as 'before' (e.g. the commit before a "
+                         "change); default: none")
+    ap.add_argument("--no-kdtree", action="store_true",
+                    help="leave out the k-d tree reference (~1 ms a point)")
     ap.add_argument("--shape", type=int, default=30, help="cells per axis (default 30: 27,000)")
     ap.add_argument("--inside", type=int, default=33_000)
     ap.add_argument("--outside", type=int, default=2_500, help="points just outside ('near')")
@@ -157,13 +164,16 @@ def main(argv=None):
     ap.add_argument("--only", choices=("kernel", "cli"), default=None)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    who = {"current": (HERE, "0"), "kdtree": (HERE, "1")}
-    if args.baseline_checkout:
-        root = os.path.abspath(args.baseline_checkout)
+    who = {"current": (HERE, "0")} if args.no_kdtree else \
+        {"current": (HERE, "0"), "kdtree": (HERE, "1")}
+    for name, path in (("before", args.before_checkout), ("baseline", args.baseline_checkout)):
+        if not path:
+            continue
+        root = os.path.abspath(path)
         if not os.path.isfile(os.path.join(root, "hexmap", "__init__.py")):
-            sys.exit(f"--baseline-checkout {args.baseline_checkout}: no hexmap/__init__.py "
-                     f"there; give a checkout of the repository (git worktree add PATH REV).")
-        who = {"baseline": (root, "0"), **who}
+            sys.exit(f"--{name}-checkout {path}: no hexmap/__init__.py there; give a checkout "
+                     f"of the repository (git worktree add PATH REV).")
+        who = {name: (root, "0"), **who}
     with tempfile.TemporaryDirectory() as tmp:
         mesh_path, n_cells, n_outside = make_inputs(tmp, args.shape, args.inside,
                                                     args.outside, args.far, args.seed)
