@@ -1,6 +1,7 @@
 """Benchmark: the cost per outside point of ``locate --outside nearest`` (run by hand).
 
     python bench/bench_nearest.py --baseline-checkout OLD     # OLD: a checkout of aa156c0
+    python bench/bench_nearest.py --baseline-checkout OLD --before-checkout PREV --no-kdtree
 
 Issue 13 measured ~2 ms per outside point (2465 outside points of a mesh of tens of
 thousands of hexes: 5.1-5.8 s, against 0.08 s for 33k inside points) on the code of commit
@@ -8,6 +9,7 @@ aa156c0.  This script times, in one run, on one mesh and the same points:
 
 - ``baseline``: the code of ``--baseline-checkout`` (its own ``hexmap``, run in
   subprocesses with ``PYTHONPATH`` set to that checkout; the issue's figure is of aa156c0),
+- ``before`` (with ``--before-checkout``): another checkout, e.g. the commit before a change,
 - ``current``: this checkout (the box-tree search, ``Locator._nearest``),
 - ``kdtree``: this checkout with ``Locator._nearest`` replaced by ``_nearest_numpy``, the
   k-d tree of centroids and numpy distances kept as the reference,
@@ -20,8 +22,10 @@ and loads the compiled kernels), and the whole ``hexmap locate MESH POINTS -o OU
 included; ``cli locate phase``: the ``seconds.locate`` of its ``--json`` report, the same
 run without start-up, read, index and write, whose noise of a second or so hides a few
 hundred milliseconds of search).  The point sets: ``inside`` (only points inside the mesh), ``near`` (the same
-plus points just outside, like the issue's mix) and ``far`` (the same inside points plus
-points up to ``1e3`` mesh spans away).  Cost per outside point = (median time of a set -
+plus points just outside, like the issue's mix: in the mesh's box grown by 8% of its span,
+a median ~5 cells from the mesh), ``far`` (the same inside points plus points up to ``1e3``
+mesh spans away) and ``surface`` (the same plus as many points as ``near`` within a third of
+a cell of the boundary: mesh vertices moved at random).  Cost per outside point = (median time of a set -
 median time of ``inside``) / its outside count; ratios against ``current`` printed.
 The cell ids (and the CLI's output files) of every variant are checked against
 ``current``'s: the same cell, or the same distance within 1e-12 relative (a tie).
@@ -108,13 +112,23 @@ def make_inputs(tmp, shape, n_in, n_out, n_far, seed):
         outside.append(p[~ok])
     inside = np.concatenate(inside)[:n_in]
     outside = np.concatenate(outside)[:n_out]
+    # points within ~a third of a cell of the boundary: mesh vertices moved at random,
+    # those that left the mesh
+    ext = np.median(np.ptp(mesh.corners, axis=1).max(axis=1))
+    surface = []
+    while sum(map(len, surface)) < n_out:
+        p = mesh.points[rng.integers(0, mesh.n_points, 4 * n_out)] \
+            + rng.uniform(-ext / 3, ext / 3, (4 * n_out, 3))
+        surface.append(p[loc.locate(p).cell_ids < 0])
+    surface = np.concatenate(surface)[:n_out]
     d = rng.normal(size=(n_far, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
     centre = 0.5 * (lo + hi)
     far = centre + d * np.linalg.norm(span) * rng.uniform(1.0, 1e3, (n_far, 1))
     sets = {"inside": inside,
             "near": rng.permutation(np.vstack([inside, outside])),
-            "far": rng.permutation(np.vstack([inside, far]))}
+            "far": rng.permutation(np.vstack([inside, far])),
+            "surface": rng.permutation(np.vstack([inside, surface]))}
     for name, p in sets.items():
         np.save(os.path.join(tmp, name + ".npy"), p)
     return mesh_path, mesh.n_cells, {k: len(v) - n_in for k, v in sets.items()}
@@ -135,6 +149,11 @@ def main(argv=None):
     ap.add_argument("--baseline-checkout", default="", metavar="PATH",
                     help="a source tree timed as 'baseline' (e.g. `git worktree add OLD "
                          "aa156c0`); default: none")
+    ap.add_argument("--before-checkout", default="", metavar="PATH",
+                    help="another source tree timed as 'before' (e.g. the commit before a "
+                         "change); default: none")
+    ap.add_argument("--no-kdtree", action="store_true",
+                    help="leave out the k-d tree reference (~1 ms a point)")
     ap.add_argument("--shape", type=int, default=30, help="cells per axis (default 30: 27,000)")
     ap.add_argument("--inside", type=int, default=33_000)
     ap.add_argument("--outside", type=int, default=2_500, help="points just outside ('near')")
@@ -145,20 +164,24 @@ def main(argv=None):
     ap.add_argument("--only", choices=("kernel", "cli"), default=None)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    who = {"current": (HERE, "0"), "kdtree": (HERE, "1")}
-    if args.baseline_checkout:
-        root = os.path.abspath(args.baseline_checkout)
+    who = {"current": (HERE, "0")} if args.no_kdtree else \
+        {"current": (HERE, "0"), "kdtree": (HERE, "1")}
+    for name, path in (("before", args.before_checkout), ("baseline", args.baseline_checkout)):
+        if not path:
+            continue
+        root = os.path.abspath(path)
         if not os.path.isfile(os.path.join(root, "hexmap", "__init__.py")):
-            sys.exit(f"--baseline-checkout {args.baseline_checkout}: no hexmap/__init__.py "
-                     f"there; give a checkout of the repository (git worktree add PATH REV).")
-        who = {"baseline": (root, "0"), **who}
+            sys.exit(f"--{name}-checkout {path}: no hexmap/__init__.py there; give a checkout "
+                     f"of the repository (git worktree add PATH REV).")
+        who = {name: (root, "0"), **who}
     with tempfile.TemporaryDirectory() as tmp:
         mesh_path, n_cells, n_outside = make_inputs(tmp, args.shape, args.inside,
                                                     args.outside, args.far, args.seed)
         print(f"{n_cells} cells; {args.inside} inside points; near: +{n_outside['near']} "
-              f"just outside; far: +{n_outside['far']} up to 1e3 spans away; "
+              f"just outside; far: +{n_outside['far']} up to 1e3 spans away; surface: "
+              f"+{n_outside['surface']} within a third of a cell of the boundary; "
               f"{args.repeats} alternating runs, medians", flush=True)
-        sets = ("inside", "near", "far")
+        sets = ("inside", "near", "far", "surface")
         paths = [os.path.join(tmp, s) for s in sets]
 
         def env(root):
