@@ -202,6 +202,21 @@ def case_index_build():
     order = np.lexsort((-prio, bins))
     np.testing.assert_array_equal(cl, cell[order])
     np.testing.assert_array_equal(pr, prio[order])
+    # bins of up to SORT_INSERTION_MAX cells (insertion, in place) with NaN priorities:
+    # the order of the stable sort of -priority, NaN last, as the merge sort gives it
+    sizes = np.r_[0, 1, 2, 17, 40, qk.SORT_INSERTION_MAX, qk.SORT_INSERTION_MAX + 1, 100]
+    bins = np.repeat(np.arange(len(sizes)), sizes)
+    m = len(bins)
+    cell = rng.permutation(m).astype(np.int32)
+    prio = rng.integers(0, 6, m).astype(np.float32)
+    prio[rng.random(m) < 0.15] = np.nan
+    start = np.zeros(len(sizes) + 1, np.int64)
+    np.cumsum(sizes, out=start[1:])
+    cl, pr = cell.copy(), prio.copy()
+    qk.sort_bins(start, cl, pr)
+    order = np.lexsort((-prio, bins))
+    np.testing.assert_array_equal(cl, cell[order])
+    np.testing.assert_array_equal(pr, prio[order])
 
 
 def case_level_bins():
@@ -297,7 +312,8 @@ def case_cell_records():
     # The Locator's build pass against the numpy formulas: corner 0, eps, the local face
     # planes (face_planes), the classification (classify_cells), the boxes, corner_growth
     # of the planes (tolerance_margins' factor) and D (corner_determinants, numpy path).
-    corners = _corners(64)
+    # Several chunks of RECORD_LANES cells and a partial one.
+    corners = _corners(3 * qk.RECORD_LANES + 7)
     n = len(corners)
     points, cells_ = corners.reshape(-1, 3), np.arange(8 * n).reshape(n, 8)
     rec, status = np.zeros((n, 32)), np.empty(n, np.int8)

@@ -58,16 +58,20 @@ def fill_bins(bin_of_entry, cell, priority, start, cell_out, priority_out):
 
 
 #: Bins with more cells than this are sorted by a merge sort, the others by insertion.
-SORT_INSERTION_MAX = 16
+SORT_INSERTION_MAX = 64
 
 
 @njit(cache=True, parallel=True)
 def sort_bins(start, cell, priority):
-    """Within each bin, order the cells by decreasing ``priority`` (ties keep their order).
-    Both arrays are permuted in place.  Most bins hold a few cells (insertion sort); a
-    bin of more than SORT_INSERTION_MAX cells (small cells in a level's large bins) takes a
-    stable merge sort instead, which is what insertion sort is not at 50 cells."""
-    for b in prange(start.shape[0] - 1):
+    """Within each bin, order the cells by decreasing ``priority`` (ties keep their order,
+    a NaN priority goes last: the order of a stable sort of ``-priority``).  Both arrays
+    are permuted in place.  A bin of up to SORT_INSERTION_MAX cells (nearly all: 8-12 on
+    average at ``bin_scale`` 1) takes an insertion sort in place; a larger one (small cells
+    in a level's large bins) a stable merge sort, whose temporaries cost more than an
+    insertion sort of a few dozen cells (they took most of the sort on a projective grid,
+    where bins of 17-64 cells are common)."""
+    n_bins = start.shape[0] - 1
+    for b in prange(n_bins):
         lo, hi = start[b], start[b + 1]
         if hi - lo > SORT_INSERTION_MAX:
             order = np.argsort(-priority[lo:hi], kind="mergesort")
@@ -80,8 +84,10 @@ def sort_bins(start, cell, priority):
         for i in range(lo + 1, hi):
             c = cell[i]
             pr = priority[i]
+            pr_nan = np.isnan(pr)
             j = i - 1
-            while j >= lo and priority[j] < pr:
+            # move past the cells whose -priority sorts after this one's (NaN last)
+            while j >= lo and (priority[j] < pr or (np.isnan(priority[j]) and not pr_nan)):
                 cell[j + 1] = cell[j]
                 priority[j + 1] = priority[j]
                 j -= 1
@@ -167,40 +173,56 @@ def level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
 
 
 @njit(cache=True, inline="always")
-def _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc, reach,
-               keys, depths):
-    """The kept entries of cell ``c`` over its bin range: ``keys[:k]``, ``depths[:k]``,
-    returns ``k``.  The test and depth of :func:`_entry_test` with the same bits: its
-    ``S_f(centre) = ((p0 + n0 cx) + n1 cy) + n2 cz`` summed in that order, the partial
-    sums kept across the inner loops (x outermost) instead of recomputed per bin."""
+def _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, keys, depths,
+               with_depth):
+    """The kept entries of cell ``c`` over its bin range: ``keys[:k]`` (and with
+    ``with_depth`` ``depths[:k]``), returns ``k``.  The test and depth of
+    :func:`_entry_test` with the same bits: ``S_f(centre) = ((p0 + n0 cx) + n1 cy) + n2 cz``
+    summed in that order, the partial sums kept across the inner loops (x outermost), the
+    six faces in scalars."""
     half = 0.5 * h
     thr = -2.0 * rec[c, 3]
-    for f in range(6):
-        o = 4 + 4 * f
-        reach[f] = half * (abs(rec[c, o + 1]) + abs(rec[c, o + 2]) + abs(rec[c, o + 3])) \
-            * (1.0 + 1e-12)
+    g = 1.0 + 1e-12
+    r = rec[c]
+    reach0 = half * (abs(r[5]) + abs(r[6]) + abs(r[7])) * g
+    reach1 = half * (abs(r[9]) + abs(r[10]) + abs(r[11])) * g
+    reach2 = half * (abs(r[13]) + abs(r[14]) + abs(r[15])) * g
+    reach3 = half * (abs(r[17]) + abs(r[18]) + abs(r[19])) * g
+    reach4 = half * (abs(r[21]) + abs(r[22]) + abs(r[23])) * g
+    reach5 = half * (abs(r[25]) + abs(r[26]) + abs(r[27])) * g
     k = 0
     for ix in range(x0, x1 + 1):
-        cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - rec[c, 0]
-        for f in range(6):
-            acc[0, f] = rec[c, 4 + 4 * f] + rec[c, 5 + 4 * f] * cx
+        cx = grid_origin[0] + (ix + lvl_lo[0] + 0.5) * h - r[0]
+        ax0 = r[4] + r[5] * cx
+        ax1 = r[8] + r[9] * cx
+        ax2 = r[12] + r[13] * cx
+        ax3 = r[16] + r[17] * cx
+        ax4 = r[20] + r[21] * cx
+        ax5 = r[24] + r[25] * cx
         for iy in range(y0, y1 + 1):
-            cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - rec[c, 1]
-            for f in range(6):
-                acc[1, f] = acc[0, f] + rec[c, 6 + 4 * f] * cy
+            cy = grid_origin[1] + (iy + lvl_lo[1] + 0.5) * h - r[1]
+            ay0 = ax0 + r[6] * cy
+            ay1 = ax1 + r[10] * cy
+            ay2 = ax2 + r[14] * cy
+            ay3 = ax3 + r[18] * cy
+            ay4 = ax4 + r[22] * cy
+            ay5 = ax5 + r[26] * cy
+            kb = ix + dims[0] * iy
             for iz in range(z0, z1 + 1):
-                cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - rec[c, 2]
-                dmin = np.inf
-                keep = True
-                for f in range(6):
-                    v = acc[1, f] + rec[c, 7 + 4 * f] * cz
-                    dmin = min(dmin, v)
-                    if v + reach[f] < thr:
-                        keep = False
-                        break
-                if keep:
-                    keys[k] = ix + dims[0] * (iy + dims[1] * iz)
-                    depths[k] = dmin / h
+                cz = grid_origin[2] + (iz + lvl_lo[2] + 0.5) * h - r[2]
+                v0 = ay0 + r[7] * cz
+                v1 = ay1 + r[11] * cz
+                v2 = ay2 + r[15] * cz
+                v3 = ay3 + r[19] * cz
+                v4 = ay4 + r[23] * cz
+                v5 = ay5 + r[27] * cz
+                drop = ((v0 + reach0 < thr) or (v1 + reach1 < thr) or (v2 + reach2 < thr)
+                        or (v3 + reach3 < thr) or (v4 + reach4 < thr) or (v5 + reach5 < thr))
+                if not drop:
+                    keys[k] = kb + dims[0] * (dims[1] * iz)
+                    if with_depth:
+                        dmin = min(min(min(min(min(min(np.inf, v0), v1), v2), v3), v4), v5)
+                        depths[k] = dmin / h
                     k += 1
     return k
 
@@ -240,13 +262,12 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
     per = (m + parts - 1) // max(parts, 1)
     slot = np.zeros((parts, n_bins), dtype=np.int32)
     for p in prange(parts):
-        acc, reach = np.empty((2, 6)), np.empty(6)
         keys, depths = np.empty(widest, dtype=np.int64), np.empty(widest)
         for i in range(p * per, min(m, (p + 1) * per)):
             c = ids[i]
             x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
-            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc,
-                           reach, keys, depths)
+            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, keys,
+                           depths, False)
             for j in range(k):
                 slot[p, keys[j]] += 1
     start = np.empty(n_bins + 1, dtype=np.int64)
@@ -267,13 +288,12 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
     cell = np.empty(total, dtype=np.int32)
     priority = np.empty(total, dtype=np.float32)
     for p in prange(parts):
-        acc, reach = np.empty((2, 6)), np.empty(6)
         keys, depths = np.empty(widest, dtype=np.int64), np.empty(widest)
         for i in range(p * per, min(m, (p + 1) * per)):
             c = ids[i]
             x0, y0, z0, x1, y1, z1 = _bin_range(c, lo_box, hi_box, grid_origin, h, lvl_lo)
-            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, acc,
-                           reach, keys, depths)
+            k = _cell_bins(c, rec, grid_origin, h, lvl_lo, x0, y0, z0, x1, y1, z1, dims, keys,
+                           depths, True)
             for j in range(k):
                 kb = keys[j]
                 e = start[kb] + slot[p, kb]
@@ -423,6 +443,36 @@ def scatter_rows(order, src, out):
             out[p, j] = src[q, j]
 
 
+#: Cells per chunk of :func:`cell_records`: each step is a loop over the chunk's cells on
+#: rows of one work array ``(_ROWS, RECORD_LANES)`` (structure of arrays), which the compiler
+#: vectorizes (4 cells per instruction); 64 keeps the ~48 KB array in L1/L2.
+RECORD_LANES = 64
+
+#: :func:`cell_records` takes ``alpha, beta, gamma`` of a Configuration 1 cell without logs
+#: where every ``|D_v| >= RECORD_FAST_D`` (and the tolerance is at least RANK_SAFE_TOL):
+#: then ``|log|D|| <= 162`` and ``|log w| <= 1.5 * 162``, inside RANK_SAFE_LOG, so the rank
+#: test passes, and the products of four ``|D|`` below neither overflow nor underflow.
+RECORD_FAST_D = 1e-70
+
+# rows of cell_records' work array (one column per cell of the chunk)
+_XA = 0        # the corners, 3 v + i (24 rows)
+_X = 24        # the corners minus corner 0 (24 rows)
+_PL = 48       # the face planes, 4 f + i (24 rows)
+_DV = 72       # D (8 rows)
+_SZ = 80       # the longest main diagonal
+_FOK = 81      # 1: every face is non-degenerate
+_PLN = 82      # 1: every face is planar
+_VOL = 83      # six times the volume
+_NUM = 84      # the smallest S_f at a corner not on face f (the convexity margin, times sz)
+_NAN = 85      # 1: one of those is NaN
+_EM = 86       # the shortest edge, squared
+_G = 87        # corner_growth
+_LO = 88       # the box (3 + 3 rows)
+_HI = 91
+_ROWS = 94
+
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def cell_records(points, cells, planarity, convexity, degenerate, inside, birational, want_d,
                  want_w, rec, status, t2, box, growth, d):
@@ -442,57 +492,94 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
     ``theta = -pinv(X) log|D|``, ``w = exp(log|D| + X theta)``), their rank test
     (:func:`hexmap.cell.weights.interaction_from_determinants` ``<= birational``) into
     ``t2 (n,)``, and where it passes ``alpha, beta, gamma``
-    (:func:`hexmap.cell.weights.constants_from_weights`) into ``rec[c, 28:31]``.  The same
-    formulas in the same order, but compiled ``log``/``exp`` and sums are not numpy's
-    (SIMD ``log``, einsum's summation order): they agree to round-off (a few ulps), not
-    bit for bit.  Without ``want_w``, ``t2`` is not written.
+    (:func:`hexmap.cell.weights.constants_from_weights`) into ``rec[c, 28:31]``.  Where
+    every ``|D_v| >= RECORD_FAST_D`` (and ``birational >= RANK_SAFE_TOL``) the test passes
+    and no log is taken: ``log(w_v / |D_v|) = -(P log|D|)_v``, ``P`` the affine fit over
+    the 2^3 corners, whose ``i`` slope is the mean of ``log|D|`` over the ``i = 1`` corners
+    minus that over ``i = 0``, so ``alpha = s_0 s_1 (|D_0 D_3 D_4 D_7| / |D_1 D_2 D_5
+    D_6|)^(1/4)`` (``s_v`` the signs of ``D``), ``beta`` and ``gamma`` the same along ``j``
+    and ``k``.  Elsewhere the logs, as ``weights_from_determinants``.  Either way they agree
+    with numpy's to round-off (a few ulps), not bit for bit.  Without ``want_w``, ``t2`` is
+    not written.
+
+    Layout: per chunk of :data:`RECORD_LANES` cells, the corners are gathered into the rows
+    of one work array (a column per cell) and each step is a loop over the chunk's cells,
+    branch-free, so that it compiles to SIMD instructions: the same operations in the same
+    order per cell, so the same bits as a cell at a time.  Two reductions are taken in a
+    cheaper form that gives the same classification: the convexity margin is the smallest
+    corner value divided once by the size (a correctly rounded division by a positive
+    number is monotonic: ``min(a_i / sz) == min(a_i) / sz``; where ``sz`` is not positive
+    and finite the cell is degenerate whatever the margin), and the shortest edge is the
+    root of the smallest squared length.
     """
     faces_, not_containing, edges_ = ref.FACES, ref.FACES_NOT_CONTAINING, ref.EDGES
     tets, diag = ref.DIAGONAL_TETS, ref.MAIN_DIAGONALS
     nb, sign, fc = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS, ref.FACES_CONTAINING
     pinv, design, projector = _DESIGN_PINV, _DESIGN, _AFFINE_PROJECTOR
-    big, tiny = np.finfo(np.float64).max, np.finfo(np.float64).tiny
+    tiny = np.finfo(np.float64).tiny
     n = cells.shape[0]
-    n_chunks = (n + BUILD_CHUNK - 1) // BUILD_CHUNK
+    B = RECORD_LANES
+    n_chunks = (n + B - 1) // B
     for chunk in prange(n_chunks):
-        x = np.empty((8, 3))              # one allocation per chunk of cells, not per cell
-        planes = np.empty((6, 4))
-        dv = np.empty(8)
+        c0 = chunk * B
+        m = min(n, c0 + B) - c0
+        w = np.empty((_ROWS, B))
         la = np.empty(8)
         wv = np.empty(8)
         rv = np.empty(8)
         yv = np.empty(8)
         th = np.empty(4)
-        for c in range(chunk * BUILD_CHUNK, min(n, (chunk + 1) * BUILD_CHUNK)):
+        # gather: corners (absolute and relative to corner 0), corner 0, box
+        for j in range(m):
+            c = c0 + j
             p0 = cells[c, 0]
             for i in range(3):
                 rec[c, i] = points[p0, i]
-                box[c, i] = points[p0, i]
-                box[c, 3 + i] = points[p0, i]
             for v in range(8):
                 pv = cells[c, v]
                 for i in range(3):
-                    xv = points[pv, i]
-                    x[v, i] = xv - points[p0, i]
-                    box[c, i] = min(box[c, i], xv)
-                    box[c, 3 + i] = max(box[c, 3 + i], xv)
-            sz2 = 0.0
-            for k in range(4):
-                a, b = diag[k, 0], diag[k, 1]
+                    w[_XA + 3 * v + i, j] = points[pv, i]
+        for i in range(3):
+            for j in range(m):
+                w[_LO + i, j] = w[_XA + i, j]
+                w[_HI + i, j] = w[_XA + i, j]
+            for v in range(8):
+                for j in range(m):
+                    xv = w[_XA + 3 * v + i, j]
+                    w[_LO + i, j] = min(w[_LO + i, j], xv)
+                    w[_HI + i, j] = max(w[_HI + i, j], xv)
+        for v in range(8):
+            for i in range(3):
+                for j in range(m):
+                    w[_X + 3 * v + i, j] = w[_XA + 3 * v + i, j] - w[_XA + i, j]
+        for j in range(m):
+            w[_SZ, j] = 0.0
+            w[_FOK, j] = 1.0
+            w[_PLN, j] = 1.0
+            w[_VOL, j] = 0.0
+            w[_NUM, j] = np.inf
+            w[_NAN, j] = 0.0
+            w[_EM, j] = np.inf
+            w[_G, j] = 0.0
+        for k in range(4):
+            a, b = diag[k, 0], diag[k, 1]
+            for j in range(m):
                 s2 = 0.0
                 for i in range(3):
-                    s2 += (x[b, i] - x[a, i]) ** 2
-                sz2 = max(sz2, s2)
-            sz = np.sqrt(sz2)
-            rec[c, 3] = inside * sz
-            rec[c, 28] = rec[c, 29] = rec[c, 30] = 0.0      # alpha, beta, gamma: the caller
-            rec[c, 31] = -1.0                               # a Theorem 2 row until told
-            face_ok = True
-            all_planar = True
-            for f in range(6):
-                q0, q1, q2, q3 = faces_[f, 0], faces_[f, 1], faces_[f, 2], faces_[f, 3]
-                ax, ay, az = x[q2, 0] - x[q0, 0], x[q2, 1] - x[q0, 1], x[q2, 2] - x[q0, 2]
-                bx, by, bz = x[q3, 0] - x[q1, 0], x[q3, 1] - x[q1, 1], x[q3, 2] - x[q1, 2]
+                    s2 += (w[_X + 3 * b + i, j] - w[_X + 3 * a + i, j]) ** 2
+                w[_SZ, j] = max(w[_SZ, j], s2)
+        for j in range(m):
+            w[_SZ, j] = np.sqrt(w[_SZ, j])
+        for f in range(6):
+            q0, q1, q2, q3 = 3 * faces_[f, 0], 3 * faces_[f, 1], 3 * faces_[f, 2], 3 * faces_[f, 3]
+            o = _PL + 4 * f
+            for j in range(m):
+                ax = w[_X + q2, j] - w[_X + q0, j]
+                ay = w[_X + q2 + 1, j] - w[_X + q0 + 1, j]
+                az = w[_X + q2 + 2, j] - w[_X + q0 + 2, j]
+                bx = w[_X + q3, j] - w[_X + q1, j]
+                by = w[_X + q3 + 1, j] - w[_X + q1 + 1, j]
+                bz = w[_X + q3 + 2, j] - w[_X + q1 + 2, j]
                 m0 = ay * bz - az * by
                 m1 = az * bx - ax * bz
                 m2 = ax * by - ay * bx
@@ -500,101 +587,86 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
                 d02 = np.sqrt(ax * ax + ay * ay + az * az)
                 d13 = np.sqrt(bx * bx + by * by + bz * bz)
                 ok = norm > degenerate * max(d02 * d13, tiny)
-                face_ok = face_ok and ok
-                if ok:
-                    n0, n1, n2 = -m0 / norm, -m1 / norm, -m2 / norm
-                    cx = (x[q0, 0] + x[q1, 0] + x[q2, 0] + x[q3, 0]) / 4
-                    cy = (x[q0, 1] + x[q1, 1] + x[q2, 1] + x[q3, 1]) / 4
-                    cz = (x[q0, 2] + x[q1, 2] + x[q2, 2] + x[q3, 2]) / 4
-                    planes[f, 0] = -(n0 * cx + n1 * cy + n2 * cz)
-                    planes[f, 1], planes[f, 2], planes[f, 3] = n0, n1, n2
-                else:
-                    planes[f, :] = np.nan
-                for i in range(4):
-                    rec[c, 4 + 4 * f + i] = planes[f, i]
-                if norm > 0:
-                    h = abs(m0 * (x[q1, 0] - x[q0, 0]) + m1 * (x[q1, 1] - x[q0, 1])
-                            + m2 * (x[q1, 2] - x[q0, 2])) / (2 * norm)
-                else:
-                    h = np.nan
-                rel = h / max(d02, d13)
-                all_planar = all_planar and rel <= planarity
-            vol = 0.0
-            for t in range(6):
-                o, i1, i2, i3 = tets[t, 0], tets[t, 1], tets[t, 2], tets[t, 3]
-                ax, ay, az = x[i1, 0] - x[o, 0], x[i1, 1] - x[o, 1], x[i1, 2] - x[o, 2]
-                bx, by, bz = x[i2, 0] - x[o, 0], x[i2, 1] - x[o, 1], x[i2, 2] - x[o, 2]
-                dx, dy, dz = x[i3, 0] - x[o, 0], x[i3, 1] - x[o, 1], x[i3, 2] - x[o, 2]
-                vol += ((ay * bz - az * by) * dx + (az * bx - ax * bz) * dy
-                        + (ax * by - ay * bx) * dz)
-            vol /= 6.0
-            best = np.inf
+                n0, n1, n2 = -m0 / norm, -m1 / norm, -m2 / norm
+                cx = (w[_X + q0, j] + w[_X + q1, j] + w[_X + q2, j] + w[_X + q3, j]) / 4
+                cy = (w[_X + q0 + 1, j] + w[_X + q1 + 1, j] + w[_X + q2 + 1, j]
+                      + w[_X + q3 + 1, j]) / 4
+                cz = (w[_X + q0 + 2, j] + w[_X + q1 + 2, j] + w[_X + q2 + 2, j]
+                      + w[_X + q3 + 2, j]) / 4
+                pc = -(n0 * cx + n1 * cy + n2 * cz)
+                w[o, j] = pc if ok else np.nan
+                w[o + 1, j] = n0 if ok else np.nan
+                w[o + 2, j] = n1 if ok else np.nan
+                w[o + 3, j] = n2 if ok else np.nan
+                hh = abs(m0 * (w[_X + q1, j] - w[_X + q0, j]) + m1 * (w[_X + q1 + 1, j] - w[_X + q0 + 1, j])
+                         + m2 * (w[_X + q1 + 2, j] - w[_X + q0 + 2, j])) / (2 * norm)
+                hh = hh if norm > 0 else np.nan
+                rel = hh / max(d02, d13)
+                w[_FOK, j] = w[_FOK, j] if ok else 0.0
+                w[_PLN, j] = w[_PLN, j] if rel <= planarity else 0.0
+        for t in range(6):
+            o, i1, i2, i3 = 3 * tets[t, 0], 3 * tets[t, 1], 3 * tets[t, 2], 3 * tets[t, 3]
+            for j in range(m):
+                ax = w[_X + i1, j] - w[_X + o, j]
+                ay = w[_X + i1 + 1, j] - w[_X + o + 1, j]
+                az = w[_X + i1 + 2, j] - w[_X + o + 2, j]
+                bx = w[_X + i2, j] - w[_X + o, j]
+                by = w[_X + i2 + 1, j] - w[_X + o + 1, j]
+                bz = w[_X + i2 + 2, j] - w[_X + o + 2, j]
+                dx = w[_X + i3, j] - w[_X + o, j]
+                dy = w[_X + i3 + 1, j] - w[_X + o + 1, j]
+                dz = w[_X + i3 + 2, j] - w[_X + o + 2, j]
+                w[_VOL, j] += ((ay * bz - az * by) * dx + (az * bx - ax * bz) * dy
+                               + (ax * by - ay * bx) * dz)
+        for v in range(8):
+            for k in range(3):
+                o = _PL + 4 * not_containing[v, k]
+                for j in range(m):
+                    a_ = (w[o, j] + w[o + 1, j] * w[_X + 3 * v, j] + w[o + 2, j] * w[_X + 3 * v + 1, j]
+                          + w[o + 3, j] * w[_X + 3 * v + 2, j])
+                    w[_NAN, j] = 1.0 if np.isnan(a_) else w[_NAN, j]
+                    w[_NUM, j] = min(w[_NUM, j], a_)
+        for e in range(12):
+            a0, b0 = 3 * edges_[e, 0], 3 * edges_[e, 1]
+            for j in range(m):
+                ln2 = ((w[_X + b0, j] - w[_X + a0, j]) ** 2 + (w[_X + b0 + 1, j] - w[_X + a0 + 1, j]) ** 2
+                       + (w[_X + b0 + 2, j] - w[_X + a0 + 2, j]) ** 2)
+                w[_EM, j] = ln2 if ln2 < w[_EM, j] else w[_EM, j]
+        for v in range(8):
+            oa, ob, oe = _PL + 4 * fc[v, 0], _PL + 4 * fc[v, 1], _PL + 4 * fc[v, 2]
+            for j in range(m):
+                a1, a2, a3 = w[oa + 1, j], w[oa + 2, j], w[oa + 3, j]
+                b1, b2, b3 = w[ob + 1, j], w[ob + 2, j], w[ob + 3, j]
+                e1, e2, e3 = w[oe + 1, j], w[oe + 2, j], w[oe + 3, j]
+                x23 = b2 * e3 - b3 * e2
+                y23 = b3 * e1 - b1 * e3
+                z23 = b1 * e2 - b2 * e1
+                x31 = e2 * a3 - e3 * a2
+                y31 = e3 * a1 - e1 * a3
+                z31 = e1 * a2 - e2 * a1
+                x12 = a2 * b3 - a3 * b2
+                y12 = a3 * b1 - a1 * b3
+                z12 = a1 * b2 - a2 * b1
+                det = a1 * x23 + a2 * y23 + a3 * z23
+                mm = max(abs(x23 + x31 + x12), max(abs(y23 + y31 + y12), abs(z23 + z31 + z12)))
+                mm = mm / abs(det)
+                if not np.isfinite(mm):
+                    mm = 1e6
+                w[_G, j] = max(w[_G, j], mm)
+        if want_d or want_w:
             for v in range(8):
-                for k in range(3):
-                    pf = not_containing[v, k]
-                    mg = (planes[pf, 0] + planes[pf, 1] * x[v, 0] + planes[pf, 2] * x[v, 1]
-                          + planes[pf, 3] * x[v, 2]) / sz
-                    if np.isnan(mg):
-                        key = -np.inf
-                    elif mg == np.inf:
-                        key = big
-                    elif mg == -np.inf:
-                        key = -big
-                    else:
-                        key = mg
-                    if (v == 0 and k == 0) or key < best:
-                        best = key
-            emin = np.inf
-            for e in range(12):
-                a0, b0 = edges_[e, 0], edges_[e, 1]
-                ln = np.sqrt((x[b0, 0] - x[a0, 0]) ** 2 + (x[b0, 1] - x[a0, 1]) ** 2
-                             + (x[b0, 2] - x[a0, 2]) ** 2)
-                if ln < emin:
-                    emin = ln
-            me = emin / sz
-            col = not (me > degenerate)
-            st = ref.NONCONVEX
-            if best > convexity:
-                st = ref.CONFIG1
-            if not all_planar:
-                st = ref.NONPLANAR
-            if vol < 0:
-                st = ref.INVERTED
-            if (not face_ok) or (not (abs(vol) > degenerate * sz ** 3)) or col:
-                st = ref.DEGENERATE
-            status[c] = st
-            # corner_growth of the planes (same formula, same order)
-            g = 0.0
-            for v in range(8):
-                a = planes[fc[v, 0]]
-                b = planes[fc[v, 1]]
-                e3 = planes[fc[v, 2]]
-                x23 = b[2] * e3[3] - b[3] * e3[2]
-                y23 = b[3] * e3[1] - b[1] * e3[3]
-                z23 = b[1] * e3[2] - b[2] * e3[1]
-                x31 = e3[2] * a[3] - e3[3] * a[2]
-                y31 = e3[3] * a[1] - e3[1] * a[3]
-                z31 = e3[1] * a[2] - e3[2] * a[1]
-                x12 = a[2] * b[3] - a[3] * b[2]
-                y12 = a[3] * b[1] - a[1] * b[3]
-                z12 = a[1] * b[2] - a[2] * b[1]
-                det = a[1] * x23 + a[2] * y23 + a[3] * z23
-                m = max(abs(x23 + x31 + x12), max(abs(y23 + y31 + y12), abs(z23 + z31 + z12)))
-                m = m / abs(det)
-                if not np.isfinite(m):
-                    m = 1e6
-                g = max(g, m)
-            growth[c] = g
-            if want_d or want_w:
-                for v in range(8):
-                    p = cells[c, v]
-                    a1, b1, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
-                    sx, sy, sz_ = (points[a1, 0] - points[p, 0], points[a1, 1] - points[p, 1],
-                                   points[a1, 2] - points[p, 2])
-                    tx, ty, tz = (points[b1, 0] - points[p, 0], points[b1, 1] - points[p, 1],
-                                  points[b1, 2] - points[p, 2])
-                    ux, uy, uz = (points[q, 0] - points[p, 0], points[q, 1] - points[p, 1],
-                                  points[q, 2] - points[p, 2])
+                p, a1, b1, q = 3 * v, 3 * nb[v, 0], 3 * nb[v, 1], 3 * nb[v, 2]
+                sg = sign[v]
+                for j in range(m):
+                    sx = w[_XA + a1, j] - w[_XA + p, j]
+                    sy = w[_XA + a1 + 1, j] - w[_XA + p + 1, j]
+                    sz_ = w[_XA + a1 + 2, j] - w[_XA + p + 2, j]
+                    tx = w[_XA + b1, j] - w[_XA + p, j]
+                    ty = w[_XA + b1 + 1, j] - w[_XA + p + 1, j]
+                    tz = w[_XA + b1 + 2, j] - w[_XA + p + 2, j]
+                    ux = w[_XA + q, j] - w[_XA + p, j]
+                    uy = w[_XA + q + 1, j] - w[_XA + p + 1, j]
+                    uz = w[_XA + q + 2, j] - w[_XA + p + 2, j]
                     tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
                     us0, us1, us2 = uy * sz_ - uz * sy, uz * sx - ux * sz_, ux * sy - uy * sx
                     st0, st1, st2 = sy * tz - sz_ * ty, sz_ * tx - sx * tz, sx * ty - sy * tx
@@ -602,59 +674,99 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
                     den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
                            * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
                            * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
-                    dv[v] = sign[v] * det * det / den
-                if want_d:
+                    w[_DV + v, j] = sg * det * det / den
+        for j in range(m):
+            c = c0 + j
+            sz = w[_SZ, j]
+            rec[c, 3] = inside * sz
+            for i in range(3):
+                box[c, i] = w[_LO + i, j]
+                box[c, 3 + i] = w[_HI + i, j]
+            for k in range(24):
+                rec[c, 4 + k] = w[_PL + k, j]
+            rec[c, 28] = rec[c, 29] = rec[c, 30] = 0.0
+            rec[c, 31] = -1.0
+            vol = w[_VOL, j] / 6.0
+            me = np.sqrt(w[_EM, j]) / sz
+            col = not (me > degenerate)
+            st = ref.NONCONVEX
+            if w[_NAN, j] == 0.0 and w[_NUM, j] / sz > convexity:
+                st = ref.CONFIG1
+            if w[_PLN, j] == 0.0:
+                st = ref.NONPLANAR
+            if vol < 0:
+                st = ref.INVERTED
+            if w[_FOK, j] == 0.0 or (not (abs(vol) > degenerate * sz ** 3)) or col:
+                st = ref.DEGENERATE
+            status[c] = st
+            growth[c] = w[_G, j]
+            if want_d:
+                for v in range(8):
+                    d[c, v] = w[_DV + v, j]
+            if not want_w:
+                continue
+            ok = False
+            if st == ref.CONFIG1:
+                fast = birational >= RANK_SAFE_TOL
+                for v in range(8):
+                    if not (np.abs(w[_DV + v, j]) >= RECORD_FAST_D):
+                        fast = False
+                if fast:
+                    a0_, a1_ = np.abs(w[_DV, j]), np.abs(w[_DV + 1, j])
+                    a2_, a3_ = np.abs(w[_DV + 2, j]), np.abs(w[_DV + 3, j])
+                    a4_, a5_ = np.abs(w[_DV + 4, j]), np.abs(w[_DV + 5, j])
+                    a6_, a7_ = np.abs(w[_DV + 6, j]), np.abs(w[_DV + 7, j])
+                    s0 = sign[0]
+                    rec[c, 28] = s0 * sign[1] * np.sqrt(np.sqrt(
+                        ((a0_ * a3_) * (a4_ * a7_)) / ((a1_ * a2_) * (a5_ * a6_))))
+                    rec[c, 29] = s0 * sign[3] * np.sqrt(np.sqrt(
+                        ((a0_ * a1_) * (a4_ * a5_)) / ((a2_ * a3_) * (a6_ * a7_))))
+                    rec[c, 30] = s0 * sign[4] * np.sqrt(np.sqrt(
+                        ((a0_ * a1_) * (a2_ * a3_)) / ((a4_ * a5_) * (a6_ * a7_))))
+                    t2[c] = True
+                    continue
+                safe = birational >= RANK_SAFE_TOL
+                for v in range(8):
+                    la[v] = np.log(np.abs(w[_DV + v, j]))
+                    if not (np.abs(la[v]) <= RANK_SAFE_LOG):
+                        safe = False
+                for jj in range(4):
+                    s = 0.0
                     for v in range(8):
-                        d[c, v] = dv[v]
-            if want_w:
-                ok = False
-                if st == ref.CONFIG1:
-                    # safe: every log|D| and log w within +-RANK_SAFE_LOG, so that the
-                    # weights are normal numbers and the rank test's value is round-off
-                    # (module constants): it passes, and only w at corners 0, 1, 3, 4
-                    # (the constants) need their exp.  Otherwise the whole test.
-                    safe = birational >= RANK_SAFE_TOL
+                        s += la[v] * pinv[jj, v]
+                    th[jj] = -s
+                for v in range(8):
+                    s = 0.0
+                    for jj in range(4):
+                        s += th[jj] * design[v, jj]
+                    yv[v] = la[v] + s
+                    if not (np.abs(yv[v]) <= RANK_SAFE_LOG):
+                        safe = False
+                if safe:
+                    ok = True
+                    for v in (0, 1, 3, 4):
+                        wv[v] = np.exp(yv[v])
+                else:
                     for v in range(8):
-                        la[v] = np.log(np.abs(dv[v]))
-                        if not (np.abs(la[v]) <= RANK_SAFE_LOG):
-                            safe = False
-                    for j in range(4):
+                        wv[v] = np.exp(yv[v])
+                        rv[v] = np.log(wv[v] / np.abs(w[_DV + v, j]))
+                    ok = True
+                    inter = 0.0
+                    for v in range(8):
                         s = 0.0
-                        for v in range(8):
-                            s += la[v] * pinv[j, v]
-                        th[j] = -s
-                    for v in range(8):
-                        s = 0.0
-                        for j in range(4):
-                            s += th[j] * design[v, j]
-                        yv[v] = la[v] + s
-                        if not (np.abs(yv[v]) <= RANK_SAFE_LOG):
-                            safe = False
-                    if safe:
-                        ok = True
-                        for v in (0, 1, 3, 4):
-                            wv[v] = np.exp(yv[v])
-                    else:
-                        for v in range(8):
-                            wv[v] = np.exp(yv[v])
-                            rv[v] = np.log(wv[v] / np.abs(dv[v]))
-                        ok = True
-                        inter = 0.0
-                        for v in range(8):
-                            s = 0.0
-                            for u in range(8):
-                                s += rv[u] * projector[v, u]
-                            r = rv[v] - s
-                            if not (np.isfinite(r) and wv[v] > 0):
-                                ok = False
-                            inter = max(inter, np.abs(r))
-                        ok = ok and inter <= birational
-                    if ok:
-                        cw = wv[0] / dv[0]
-                        rec[c, 28] = wv[1] / dv[1] / cw
-                        rec[c, 29] = wv[3] / dv[3] / cw
-                        rec[c, 30] = wv[4] / dv[4] / cw
-                t2[c] = ok
+                        for u in range(8):
+                            s += rv[u] * projector[v, u]
+                        r = rv[v] - s
+                        if not (np.isfinite(r) and wv[v] > 0):
+                            ok = False
+                        inter = max(inter, np.abs(r))
+                    ok = ok and inter <= birational
+                if ok:
+                    cw = wv[0] / w[_DV, j]
+                    rec[c, 28] = wv[1] / w[_DV + 1, j] / cw
+                    rec[c, 29] = wv[3] / w[_DV + 3, j] / cw
+                    rec[c, 30] = wv[4] / w[_DV + 4, j] / cw
+            t2[c] = ok
 
 
 @njit(cache=True, inline="always")
