@@ -18,6 +18,12 @@ Cases (same mesh, same points for both tools):
   the largest cell radius of the point is tested with the exact face-plane rule in numpy.
 - ``graded``: a box grid whose cell sizes vary 200x along each axis, to measure the
   multi-level index against a single uniform bin grid (the plain approach).
+- ``big``: issue 13's locate goal (>= 20x VTK, <= 100 ns per point on 1e6-cell meshes): a
+  projective grid of ``--big-n``^3 cells (100^3 = 1e6), located twice: points inside
+  (images of uniform points of the unit cube) and points uniform in its bounding box
+  (about half outside).  Oracle for both: the floor of the preimage under the exact
+  inverse homography, -1 where the preimage leaves the unit cube.  Prints ns per point and
+  the ratio against pyvista (VTK) in the same run, and the phases around the kernel.
 
 Printed: medians over ``--repeats`` runs, ratios, misplaced counts, round-trip errors, the
 numpy path's time (why numba), the 1e6-cell index build time and memory per cell.
@@ -111,7 +117,8 @@ def roundtrip(loc, points, cid, stu):
     return float((np.linalg.norm(back - points[f], axis=1) / loc.maps.size[cid[f]]).max())
 
 
-def run_case(name, mesh, points, oracle, args, exact=None):
+def run_case(name, mesh, points, oracle, args, exact=None, light=False):
+    """One mesh and point set; ``light`` skips the trilinear and numpy-path runs."""
     print(f"\n== {name}: {mesh.n_cells} cells, {len(points)} points ==")
     tb, tbs, loc = timed(lambda: Locator(mesh), args.repeats)
     st = loc.stats()
@@ -134,7 +141,8 @@ def run_case(name, mesh, points, oracle, args, exact=None):
         want = oracle
         bad = int((cid != oracle).sum())
         where = "exact homography oracle, all points"
-    print(f"hexmap locate: median {th:.3f} s ({len(points) / th / 1e6:.2f} Mpts/s) runs "
+    print(f"hexmap locate: median {th:.3f} s ({len(points) / th / 1e6:.2f} Mpts/s, "
+          f"{th / len(points) * 1e9:.0f} ns/point) runs "
           f"{[round(t, 3) for t in ths]}; {tests:.2f} cells tested/point; found "
           f"{int((cid >= 0).sum())}; misplaced {bad} ({where})")
     print(f"  stu round trip max |phi(stu) - x| / size = {roundtrip(loc, points, cid, stu):.2e}")
@@ -143,6 +151,8 @@ def run_case(name, mesh, points, oracle, args, exact=None):
         c2, s2 = Locator(mesh, weights=weights).locate(points)
         print(f"  exact weights: max |stu - oracle stu| = {np.abs(s2 - y_stu).max():.2e}, "
               f"misplaced {int((c2 != oracle).sum())}")
+    if light:
+        return _vtk_part(mesh, points, sub, want, th, tb, args)
     tt, _, rt = timed(lambda: loc.locate(points, coords="trilinear"), 1)
     print(f"hexmap trilinear: {tt:.3f} s, Newton iterations max {rt.iterations.max()} mean "
           f"{rt.iterations[rt.cell_ids >= 0].mean():.2f}, unconverged "
@@ -153,12 +163,17 @@ def run_case(name, mesh, points, oracle, args, exact=None):
     tk, _, _ = timed(lambda: loc.locate(points[:k_np]), 3)
     print(f"numpy path on {k_np} points: {tn:.3f} s vs numba {tk:.3f} s: numba "
           f"{tn / tk:.1f}x faster (same cells: {bool((rn.cell_ids == cid[:k_np]).all())})")
+    _vtk_part(mesh, points, sub, want, th, tb, args)
+
+
+def _vtk_part(mesh, points, sub, want, th, tb, args):
     if args.skip_vtk:
         return
     grid = to_pyvista(mesh)
     tv, tvs, vid = timed(lambda: np.asarray(grid.find_containing_cell(points)), args.repeats)
     counts = vtk_counts(vid[sub], want)
-    print(f"pyvista find_containing_cell: median {tv:.3f} s runs {[round(t, 3) for t in tvs]}; "
+    print(f"pyvista find_containing_cell: median {tv:.3f} s ({tv / len(points) * 1e9:.0f} "
+          f"ns/point) runs {[round(t, 3) for t in tvs]}; "
           f"vs oracle: {counts}")
     print(f"RATIO locate throughput hexmap / VTK = {tv / th:.1f}x "
           f"(including hexmap's index build: {tv / (th + tb):.1f}x)")
@@ -222,6 +237,56 @@ def graded_case(args):
                   f"B/cell, misplaced {int((res.cell_ids != cells).sum())}")
 
 
+def big_case(args, rng):
+    """Issue 13's goal case: 1e6 cells, inside-only and bounding-box points."""
+    from hexmap.query import _kernels
+    n = args.big_n
+    shape = (n, n, n)
+    mesh, h = projective_grid(shape, seed=1)
+    hinv = np.linalg.inv(h)
+
+    def oracle(x):
+        y = apply_homography(hinv, x)
+        ok = ((y >= 0) & (y <= 1)).all(axis=1)
+        ijk = np.minimum(np.floor(np.clip(y, 0, 1) * shape).astype(np.int64),
+                         np.array(shape) - 1)
+        return np.where(ok, ijk[:, 0] + n * (ijk[:, 1] + n * ijk[:, 2]), -1)
+
+    inside = apply_homography(h, rng.uniform(size=(args.points, 3)))
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    box_pts = rng.uniform(lo, hi, (args.points, 3))
+    for label, pts in (("inside points", inside), ("bounding-box points", box_pts)):
+        name = f"big {n}^3, {label}"
+        run_case(name, mesh, pts, oracle(pts), args, light=True)
+        # where a locate's time goes: the kernel and the passes around it
+        loc = Locator(mesh)
+        loc.locate(pts[:1000])
+        spent = {}
+        names = ("spatial_order", "gather_rows", "locate_points", "scatter_results")
+        saved = {k: getattr(_kernels, k) for k in names}
+
+        def wrap(k, f):
+            def g(*a):
+                t = time.perf_counter()
+                out = f(*a)
+                spent[k] = spent.get(k, 0.0) + time.perf_counter() - t
+                return out
+            return g
+        for k in names:
+            setattr(_kernels, k, wrap(k, saved[k]))
+        try:
+            t = time.perf_counter()
+            loc.locate(pts)
+            t = time.perf_counter() - t
+        finally:
+            for k in names:
+                setattr(_kernels, k, saved[k])
+        rest = t - sum(spent.values())
+        print(f"  phases of one locate ({t / len(pts) * 1e9:.0f} ns/point): " + ", ".join(
+            f"{k} {v / len(pts) * 1e9:.0f}" for k, v in spent.items())
+            + f", numpy glue {rest / len(pts) * 1e9:.0f} ns/point")
+
+
 def build_1e6(args):
     n = 100
     mesh, _ = projective_grid((n, n, n), seed=1)
@@ -246,7 +311,8 @@ def main(argv=None):
                     help="points checked by brute force on the sphere")
     ap.add_argument("--skip-vtk", action="store_true")
     ap.add_argument("--big", type=int, default=1, help="run the 1e6-cell build (1/0)")
-    ap.add_argument("--cases", default="projective,sphere,graded")
+    ap.add_argument("--cases", default="projective,sphere,graded,big")
+    ap.add_argument("--big-n", type=int, default=100, help="big case: n^3 cells (100: 1e6)")
     args = ap.parse_args(argv)
     import resource
     # The machine is shared: never take more than 10 GB of address space.
@@ -272,6 +338,8 @@ def main(argv=None):
         run_case("sphere (tet split)", mesh, pts, None, args)
     if "graded" in cases:
         graded_case(args)
+    if "big" in cases:
+        big_case(args, rng)
     if args.big:
         build_1e6(args)
     print(f"\nload at end {os.getloadavg()}")

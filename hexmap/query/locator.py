@@ -1025,9 +1025,11 @@ class Locator:
                 converged[sl] = cid >= 0
             if progress is not None:
                 progress(sl.stop)
-        exact = np.zeros(k, dtype=bool)
-        assigned = cell_ids >= 0
-        exact[assigned] = self.exact[cell_ids[assigned]]
+        # self.exact of each point's cell, False for -1 (a gather with no index arrays:
+        # the boolean-mask form took ~25 ms per 1e6 points)
+        exact = np.take(self.exact, cell_ids, mode="clip") if len(self.exact) \
+            else np.zeros(k, dtype=bool)
+        exact &= cell_ids >= 0
         return LocateResult(cell_ids=cell_ids, stu=stu, inside=inside, distance=distance,
                             iterations=iterations, converged=converged, finite=finite,
                             exact=exact, coords=coords)
