@@ -107,25 +107,6 @@ def case_locate_points():
     np.testing.assert_array_equal(fast.cell_ids, slow.cell_ids)
     assert (fast.cell_ids >= 0).sum() > 400 and (fast.cell_ids < 0).sum() > 100
     np.testing.assert_allclose(fast.stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
-    # the grouped pass in place (locate_points reading and writing through ``order``)
-    # against gather_rows, the same pass on the gathered copy, scatter_results: bit for bit
-    loc = Locator(mesh, engine="numba")
-    order = loc._point_order(pts)
-    k = len(pts)
-    cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
-    qk.locate_points(kernel_array(pts, float), order, *loc.index.kernel_args(), loc.rec,
-                     loc.qrec, loc.deep, cell, stu, tested)
-    sorted_pts = np.empty((k, 3))
-    qk.gather_rows(pts, order, sorted_pts)
-    cs, ss, ts = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
-    qk.locate_points(kernel_array(sorted_pts, float), np.zeros(0, np.int64),
-                     *loc.index.kernel_args(), loc.rec, loc.qrec, loc.deep, cs, ss, ts)
-    c2, s2 = np.empty(k, np.int64), np.empty((k, 3))
-    qk.scatter_results(order, cs, ss, c2, s2)
-    np.testing.assert_array_equal(cell, c2)
-    np.testing.assert_array_equal(stu, s2)
-    np.testing.assert_array_equal(tested[order], ts)
-    np.testing.assert_array_equal(cell, fast.cell_ids)
 
 
 def case_locate_points_serial():
@@ -136,9 +117,8 @@ def case_locate_points_serial():
     loc = Locator(mesh, engine="numba")
     k = len(pts)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
-    qk.locate_points_serial(kernel_array(pts, float), np.zeros(0, np.int64),
-                            *loc.index.kernel_args(), loc.rec, loc.qrec, loc.deep, cell, stu,
-                            tested)
+    qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     np.testing.assert_allclose(stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     few = loc.locate(pts[:5])                   # the Locator's small-input path
@@ -164,9 +144,8 @@ def case_locate_points_fallback():
     np.testing.assert_allclose(fast.stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     k = len(q)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
-    qk.locate_points_serial(kernel_array(q, float), np.zeros(0, np.int64),
-                            *loc.index.kernel_args(), loc.rec, loc.qrec, loc.deep, cell, stu,
-                            tested)
+    qk.locate_points_serial(np.ascontiguousarray(q), *loc.index.kernel_args(), loc.rec,
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     assert (~fast.exact & (fast.cell_ids >= 0)).sum() > 500
 

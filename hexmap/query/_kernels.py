@@ -1010,8 +1010,8 @@ BLOCK = 256
 
 
 @njit(cache=True, parallel=True)
-def locate_points(points, order, grid_origin, bin_size, lo, dims, hashed, key_off, keys,
-                  bin_off, start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
+def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
+                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
@@ -1028,22 +1028,15 @@ def locate_points(points, order, grid_origin, bin_size, lo, dims, hashed, key_of
     (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
-
-    ``order (k,) int64``: the pass takes the points in that order (:func:`spatial_order`),
-    reading point ``order[q]`` and writing its results at row ``order[q]``, so that the
-    caller's points and outputs need no gathered copy and no scatter afterwards (the same
-    answers as :func:`gather_rows`, this kernel in input order, :func:`scatter_results`).
-    Empty: the points in their own order.
     """
     k = points.shape[0]
-    direct = order.shape[0] > 0
     n_levels = bin_size.shape[0]
     n_blocks = (k + BLOCK - 1) // BLOCK
     for blk in prange(n_blocks):
         last = -1
         streak = True       # try the previous cell only while it keeps being the answer
         for q in range(blk * BLOCK, min(k, (blk + 1) * BLOCK)):
-            p = order[q] if direct else q
+            p = q
             x = points[p, 0]
             y = points[p, 1]
             z = points[p, 2]

@@ -98,9 +98,6 @@ BUILD_BLOCK = 1 << 16
 #: Points per bucket when grouping a chunk's points in space before locating them.
 BUCKET_POINTS = 32
 
-#: ``order`` of :func:`hexmap.query._kernels.locate_points` for points in their own order.
-_NO_ORDER = np.zeros(0, dtype=np.int64)
-
 #: Newton (``coords="trilinear"``) stops when its step is below this in reference
 #: coordinates (and the residual below 1e-13 of the cell size): ~50 ulps of a unit value.
 #: With the residual below that, a step that stops shrinking (round-off of an
@@ -657,35 +654,27 @@ class Locator:
         reuse cached bins and cells (2-3x faster on random points than the input order).
         ``self.last_tests`` keeps the number of cells tested per point (diagnostics).
         """
-        from ._kernels import gather_rows, locate_points, locate_points_serial
+        from ._kernels import gather_rows, locate_points, locate_points_serial, spatial_order
         k = len(pts)
         if k <= SERIAL_POINTS:              # too few to group or to share between threads
             sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
             _, cell_s, stu_s, tested_s = self._workspace(k)
-            locate_points_serial(kernel_array(sorted_pts, np.float64), _NO_ORDER,
-                                 *self.index.kernel_args(), self.rec, self.qrec, self.deep,
-                                 cell_s, stu_s, tested_s)
+            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
+                                 self.deep, cell_s, stu_s, tested_s)
             self.last_tests = tested_s
             return None, sorted_pts, cell_s, stu_s
-        order = self._point_order(pts)
-        sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
-        gather_rows(pts, order, sorted_pts)
-        locate_points(kernel_array(sorted_pts, np.float64), _NO_ORDER, *self.index.kernel_args(),
-                      self.rec, self.qrec, self.deep, cell_s, stu_s, tested_s)
-        self.last_tests = tested_s
-        return order, sorted_pts, cell_s, stu_s
-
-    def _point_order(self, pts):
-        """The kernel's order of ``pts``: grouped by bucket of a coarse grid (~BUCKET_POINTS
-        points per bucket) so that neighbours reuse cached bins and cells (2-3x faster on
-        random points than the input order; :func:`hexmap.query._kernels.spatial_order`)."""
-        from ._kernels import spatial_order
         lo, hi = self.bbox
         ext = np.maximum(hi - lo, np.finfo(float).tiny)
-        h = float(np.cbrt(np.prod(ext) * BUCKET_POINTS / max(len(pts), 1)))
+        h = float(np.cbrt(np.prod(ext) * BUCKET_POINTS / max(k, 1)))
         h = max(h, float(ext.max()) / 1024, np.finfo(float).tiny)
         dims = np.clip(np.ceil(ext / h).astype(np.int64), 1, 1024)
-        return spatial_order(pts, lo, 1.0 / h, dims)
+        order = spatial_order(pts, lo, 1.0 / h, dims)
+        sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
+        gather_rows(pts, order, sorted_pts)
+        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.deep,
+                      cell_s, stu_s, tested_s)
+        self.last_tests = tested_s
+        return order, sorted_pts, cell_s, stu_s
 
     def _workspace(self, k):
         """Per-locator temporaries for ``k`` points (sorted points, cell ids, stu, test
@@ -713,18 +702,12 @@ class Locator:
             cell[:], stu[:] = self._inside_numpy(pts)
             _numpy_spent[0] += time.perf_counter() - t
             return
-        if len(pts) <= SERIAL_POINTS:
-            _, _, cell_s, stu_s = self._sorted_inside(pts)
+        from ._kernels import scatter_results
+        order, _, cell_s, stu_s = self._sorted_inside(pts)
+        if order is None:
             cell[:], stu[:] = cell_s, stu_s
-            return
-        # In the grouped order, reading the points and writing the results in place: no
-        # gathered copy of the points and no scatter pass (~60-110 ns a point at 1e6 points).
-        from ._kernels import locate_points
-        order = self._point_order(pts)
-        tested = self._workspace(len(pts))[3]
-        locate_points(kernel_array(pts, np.float64), order, *self.index.kernel_args(), self.rec,
-                      self.qrec, self.deep, cell, stu, tested)
-        self.last_tests = tested
+        else:
+            scatter_results(order, cell_s, stu_s, cell, stu)
 
     def _inside_numpy(self, pts):
         """Same result as the numba kernel, with numpy temporaries (k, candidates)."""
