@@ -160,22 +160,29 @@ def classify_kernel(points, cells, planarity, convexity, degenerate, keep_margin
 def corner_determinants_kernel(points, cells, out):
     """``weights.corner_determinants`` of ``points[cells]`` into ``out (n, 8)``, one cell
     per iteration."""
-    nb, sign = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS
     for c in prange(cells.shape[0]):
         for v in range(8):
-            p = cells[c, v]
-            a, b, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
-            sx, sy, sz = points[a, 0] - points[p, 0], points[a, 1] - points[p, 1], points[a, 2] - points[p, 2]
-            tx, ty, tz = points[b, 0] - points[p, 0], points[b, 1] - points[p, 1], points[b, 2] - points[p, 2]
-            ux, uy, uz = points[q, 0] - points[p, 0], points[q, 1] - points[p, 1], points[q, 2] - points[p, 2]
-            tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
-            us0, us1, us2 = uy * sz - uz * sy, uz * sx - ux * sz, ux * sy - uy * sx
-            st0, st1, st2 = sy * tz - sz * ty, sz * tx - sx * tz, sx * ty - sy * tx
-            det = sx * tu0 + sy * tu1 + sz * tu2
-            den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
-                   * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
-                   * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
-            out[c, v] = sign[v] * det * det / den
+            out[c, v] = _corner_determinant(points, cells, c, v)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _corner_determinant(points, cells, c, v):
+    """``D_v`` of cell ``c`` (``weights.corner_determinants``): the signed, normalised
+    squared determinant of the three edges at corner ``v``."""
+    nb, sign = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS
+    p = cells[c, v]
+    a, b, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
+    sx, sy, sz = points[a, 0] - points[p, 0], points[a, 1] - points[p, 1], points[a, 2] - points[p, 2]
+    tx, ty, tz = points[b, 0] - points[p, 0], points[b, 1] - points[p, 1], points[b, 2] - points[p, 2]
+    ux, uy, uz = points[q, 0] - points[p, 0], points[q, 1] - points[p, 1], points[q, 2] - points[p, 2]
+    tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
+    us0, us1, us2 = uy * sz - uz * sy, uz * sx - ux * sz, ux * sy - uy * sx
+    st0, st1, st2 = sy * tz - sz * ty, sz * tx - sx * tz, sx * ty - sy * tx
+    det = sx * tu0 + sy * tu1 + sz * tu2
+    den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
+           * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
+           * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
+    return sign[v] * det * det / den
 
 
 #: Cells per chunk of the parallel loop in :func:`theorem2_weights_kernel` and
@@ -197,7 +204,6 @@ def theorem2_weights_kernel(points, cells, valid, unit, weights, abg):
     numpy's (SIMD ``log``, einsum's summation order): equal to the numpy path to round-off
     (a few ulps), not bit for bit.
     """
-    nb, sign = ref.CORNER_NEIGHBOURS, ref.CORNER_SIGNS
     pinv, design = _DESIGN_PINV, _DESIGN
     n = cells.shape[0]
     for chunk in prange((n + CHUNK - 1) // CHUNK):
@@ -213,19 +219,7 @@ def theorem2_weights_kernel(points, cells, valid, unit, weights, abg):
                     abg[c, i] = np.nan
                 continue
             for v in range(8):
-                p = cells[c, v]
-                a, b, q = cells[c, nb[v, 0]], cells[c, nb[v, 1]], cells[c, nb[v, 2]]
-                sx, sy, sz = points[a, 0] - points[p, 0], points[a, 1] - points[p, 1], points[a, 2] - points[p, 2]
-                tx, ty, tz = points[b, 0] - points[p, 0], points[b, 1] - points[p, 1], points[b, 2] - points[p, 2]
-                ux, uy, uz = points[q, 0] - points[p, 0], points[q, 1] - points[p, 1], points[q, 2] - points[p, 2]
-                tu0, tu1, tu2 = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux
-                us0, us1, us2 = uy * sz - uz * sy, uz * sx - ux * sz, ux * sy - uy * sx
-                st0, st1, st2 = sy * tz - sz * ty, sz * tx - sx * tz, sx * ty - sy * tx
-                det = sx * tu0 + sy * tu1 + sz * tu2
-                den = (np.sqrt(tu0 * tu0 + tu1 * tu1 + tu2 * tu2)
-                       * np.sqrt(us0 * us0 + us1 * us1 + us2 * us2)
-                       * np.sqrt(st0 * st0 + st1 * st1 + st2 * st2))
-                dv[v] = sign[v] * det * det / den
+                dv[v] = _corner_determinant(points, cells, c, v)
                 la[v] = np.log(np.abs(dv[v]))
             if unit:                    # _free_to_theta of free = 1: log 1 - log|D|
                 th[0] = 0.0 - la[0]
