@@ -670,7 +670,7 @@ class Locator:
             return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
         ext = np.maximum(hi - lo, np.finfo(float).tiny)
-        h = float(np.cbrt(np.prod(ext) * BUCKET_POINTS / max(k, 1)))
+        h = _bucket_side(ext, BUCKET_POINTS / max(k, 1))
         h = max(h, float(ext.max()) / 1024, np.finfo(float).tiny)
         dims = np.clip(np.ceil(ext / h).astype(np.int64), 1, 1024)
         order = spatial_order(pts, lo, 1.0 / h, dims)
@@ -815,9 +815,10 @@ class Locator:
         m = len(pts)
         tree = self._near_tree()
         lo = pts.min(axis=0) if m else np.zeros(3)
-        ext = (pts.max(axis=0) - lo) if m else np.zeros(3)
+        with np.errstate(over="ignore"):                    # points near +-1e308
+            ext = np.minimum(pts.max(axis=0) - lo, np.finfo(float).max) if m else np.zeros(3)
         # buckets of about a cell, or larger so that there are at most ~m / 8 of them
-        h = max(tree.cell_extent, float(np.cbrt(np.prod(ext) * 8 / max(m, 1))))
+        h = max(tree.cell_extent, _bucket_side(ext, 8 / max(m, 1)))
         dims = np.clip(np.ceil(ext / h).astype(np.int64) + 1, 1, 1024)
         order = spatial_order(pts, lo, 1.0 / h, dims)       # neighbours one after another
         best, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
@@ -1079,6 +1080,13 @@ class Locator:
                          self.corners, self.origin, self.size, int(max_iter),
                          NEWTON_STEP_TOL, out, it, conv)
         return out, it, conv
+
+
+def _bucket_side(ext, volume_share):
+    """``cbrt(prod(ext) * volume_share)``: the side of a cube holding ``volume_share`` of
+    the box of extents ``ext (3,)``, by factors so that extents near the float limit do not
+    overflow."""
+    return float(np.cbrt(ext[0]) * np.cbrt(ext[1]) * np.cbrt(ext[2]) * np.cbrt(volume_share))
 
 
 def _plane_values(rec, pts):
