@@ -819,7 +819,9 @@ class Locator:
             ext = np.minimum(pts.max(axis=0) - lo, np.finfo(float).max) if m else np.zeros(3)
         # buckets of about a cell, or larger so that there are at most ~m / 8 of them
         h = max(tree.cell_extent, _bucket_side(ext, 8 / max(m, 1)))
-        dims = np.clip(np.ceil(ext / h).astype(np.int64) + 1, 1, 1024)
+        with np.errstate(over="ignore"):
+            dims = np.ceil(np.minimum(ext / h, 1024.0)).astype(np.int64)
+        dims = np.clip(dims + 1, 1, 1024)
         order = spatial_order(pts, lo, 1.0 / h, dims)       # neighbours one after another
         best, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
         nearest_tree(pts[order], tree.node_box, tree.leaf_size, tree.cells, tree.cell_box,
