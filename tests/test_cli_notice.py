@@ -93,7 +93,8 @@ def test_small_cli_jobs_never_import_numba(tmp_path, monkeypatch):
             "tnear": ["transfer", "m.vtu", "p.csv", "-o", "{}.vtp", "--outside", "nearest"],
             "wts": ["weights", "m.vtu", "-o", "{}.vtu", "--bezier", "{}_bez.vtu"]}
     # one process without numba runs every job; this one (kernels loaded) gives the answers
-    runs = [[a.format(f"{name}_np") for a in argv] + ["-q"] for name, argv in jobs.items()]
+    # not quiet: the first-use notice's cache check must not load the kernels either
+    runs = [[a.format(f"{name}_np") for a in argv] for name, argv in jobs.items()]
     # (the numpy path's time budget lifted: 5 jobs in one process, on a loaded machine)
     code = ("import sys\nsys.modules['numba'] = None\n"
             "from hexmap.query import locator\nlocator.SMALL_SECONDS = float('inf')\n"

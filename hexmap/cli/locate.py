@@ -271,7 +271,10 @@ def run(args):
                    f"{args.points}: "
                    + (f"{n_points} points" if n_points is not None else "points streamed from CSV")
                    + surface_note(polygons, args.output))
-        loc = build_locator(args, mesh, args.mesh, n_points=n_points)
+        # a streamed CSV's count is not known yet: its lines bound it (the notice then asks
+        # only for the kernels the run calls, and a small run imports none)
+        loc = build_locator(args, mesh, args.mesh, n_points=n_points if n_points is not None
+                            else known_points(args.points))
         suspect = suspect_cells(args, loc)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
     summary, done, n_suspect = None, 0, 0

@@ -156,7 +156,10 @@ def run(args):
         args.point_fields = bool(source.point_data if names is None else names)
         _coords_note(args, source, args.point_fields)
         args.cell_fields = bool(cell_fields)            # which kernels the run will call
-        loc = build_locator(args, source, args.source, verb="transfer", n_points=n_points)
+        # a streamed CSV's count is not known yet: its lines bound it (the notice then asks
+        # only for the kernels the run calls, and a small run imports none)
+        bound = n_points if n_points is not None or not as_points else known_points(args.target)
+        loc = build_locator(args, source, args.source, verb="transfer", n_points=bound)
         suspect = suspect_cells(args, loc)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside
