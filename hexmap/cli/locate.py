@@ -264,7 +264,8 @@ def run(args):
         return run_dask(args)
     timer = Timer()
     with timer("index"):
-        read_ahead(args, "locate", (args.mesh, args.points), known_points(args.points))
+        bound = known_points(args.points)          # header count, or a CSV's line bound
+        read_ahead(args, "locate", (args.mesh, args.points), bound)
         mesh = hexmap.read(args.mesh)
         n_points, chunks, polygons = open_points(args.points, args.chunk_size)
         info(args, f"{args.mesh}: {mesh.n_cells} hexahedra{ignored_cells(mesh)}; "
@@ -273,8 +274,8 @@ def run(args):
                    + surface_note(polygons, args.output))
         # a streamed CSV's count is not known yet: its lines bound it (the notice then asks
         # only for the kernels the run calls, and a small run imports none)
-        loc = build_locator(args, mesh, args.mesh, n_points=n_points if n_points is not None
-                            else known_points(args.points))
+        loc = build_locator(args, mesh, args.mesh,
+                            n_points=n_points if n_points is not None else bound)
         suspect = suspect_cells(args, loc)
     policy = "none" if args.outside == "error" else args.outside   # raised here, row numbered
     summary, done, n_suspect = None, 0, 0

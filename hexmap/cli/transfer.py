@@ -132,8 +132,8 @@ def run(args):
     timer = Timer()
     polygons = None
     with timer("index"):
-        read_ahead(args, "transfer", (args.source, args.target),
-                   known_points(args.target) if as_points else None)
+        bound = known_points(args.target) if as_points else None   # or a CSV's line bound
+        read_ahead(args, "transfer", (args.source, args.target), bound)
         source = hexmap.read(args.source)
         if as_points:
             target = None
@@ -158,8 +158,8 @@ def run(args):
         args.cell_fields = bool(cell_fields)            # which kernels the run will call
         # a streamed CSV's count is not known yet: its lines bound it (the notice then asks
         # only for the kernels the run calls, and a small run imports none)
-        bound = n_points if n_points is not None or not as_points else known_points(args.target)
-        loc = build_locator(args, source, args.source, verb="transfer", n_points=bound)
+        loc = build_locator(args, source, args.source, verb="transfer",
+                            n_points=n_points if n_points is not None else bound)
         suspect = suspect_cells(args, loc)
     protect = (args.source, args.target)
     policy = "none" if args.outside == "error" and out_points else args.outside

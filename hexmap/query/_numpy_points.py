@@ -210,11 +210,20 @@ def plane_slack(corners, origin, planes, eps):
                                      + planes[:, None, :, 3] * rel[:, :, None, 2])
         lowest = s.min(axis=(1, 2))
         norm2 = (planes[:, :, 1:] ** 2).sum(axis=2).max(axis=1)
-        size = np.sqrt((np.ptp(corners, axis=1) ** 2).sum(axis=1))
+    size = np.sqrt((np.ptp(corners, axis=1) ** 2).sum(axis=1))
+    return np.where(np.isfinite(planes).all(axis=(1, 2)), near_slack(lowest, norm2, eps, size),
+                    np.inf)
+
+
+def near_slack(lowest, norm2, eps, size):
+    """The slack of :class:`hexmap.query.locator.NearTree` (and :func:`plane_slack`) from
+    each cell's lowest face value at its corners, its largest squared normal, ``eps`` and
+    its size: ``max(-lowest, 0, eps) + 1e-9 size``, infinite where that is not finite
+    (a NaN plane) or a normal is longer than 1 (no plane bound then)."""
+    with np.errstate(invalid="ignore", over="ignore"):
         slack = np.maximum(np.maximum(-lowest, 0.0), eps) + 1e-9 * size
-        ok = np.isfinite(slack) & np.isfinite(planes).all(axis=(1, 2)) & \
-            (np.sqrt(norm2) <= 1 + 1e-9)
-    return np.where(ok, slack, np.inf)
+        ok = np.isfinite(slack) & (np.sqrt(norm2) <= 1 + 1e-9)
+    return np.ascontiguousarray(np.where(ok, slack, np.inf))
 
 
 def _measured(pts, cells, *rows):

@@ -352,12 +352,8 @@ class NearTree:
             first = (first - 1) // 2
         self.node_box = node
         # S_f at the corners (lowest): how far they lie beyond the cell's own face planes
-        with np.errstate(invalid="ignore", over="ignore"):
-            beyond = np.maximum(-lowest, 0.0)
-            slack = np.maximum(beyond, eps) + 1e-9 * size
-            # NaN where a plane is not finite
-            ok = np.isfinite(slack) & (np.sqrt(norm2) <= 1 + 1e-9)
-        self.slack = np.ascontiguousarray(np.where(ok, slack, np.inf))
+        from ._numpy_points import near_slack
+        self.slack = near_slack(lowest, norm2, eps, size)
         ext = (hi - lo).max(axis=1)
         self.cell_extent = float(np.median(ext)) if n else 1.0
 
