@@ -11,7 +11,9 @@
   in one 2001 times its size (``1e3``, a tenth of the points).  Also whether the cells and
   distances equal the "before" ones.
 - 1-point / 10-point / 1e3-point ``locate``: median milliseconds per call, each in a
-  subprocess per numba threading layer (workqueue, the default hexmap sets, and omp).
+  subprocess per numba threading layer (workqueue, the default hexmap sets, and omp) with
+  the compiled kernels (``engine="numba"``), and with ``engine="auto"`` (what a user's
+  1000-cell mesh gets: numpy for few points).
 Medians of ``--repeats``; ratios printed in the same run.
 """
 
@@ -98,10 +100,12 @@ def nearest(args):
 
 
 SMALL = """
-import time, numpy as np, hexmap, numba
+import sys, time, numpy as np, hexmap, numba
 from hexmap.meshing.samples import projective_grid
 mesh, _ = projective_grid((10, 10, 10))
-loc = hexmap.Locator(mesh)
+# engine="numba": the kernels whose threading layer this compares (a 1000-cell mesh with
+# few points would otherwise stay in numpy, engine="auto", timed apart as "auto")
+loc = hexmap.Locator(mesh, engine=sys.argv[1])
 p = 0.5 * (mesh.points[:1] + mesh.points[500:501])
 for k in (1, 10, 1000):
     pts = np.repeat(p, k, axis=0)
@@ -109,23 +113,29 @@ for k in (1, 10, 1000):
     ts = []
     for _ in range(200):
         t = time.perf_counter(); loc.locate(pts); ts.append(time.perf_counter() - t)
-    print(k, np.median(ts) * 1e3, numba.threading_layer())
+    try:
+        layer = numba.threading_layer()
+    except ValueError:                  # no parallel region ran: serial kernels or numpy
+        layer = "none"
+    print(k, np.median(ts) * 1e3, layer)
 """
 
 
 def small(args):
-    for layer in ("workqueue", "omp"):
-        runs = {}
+    for engine, layer in (("numba", "workqueue"), ("numba", "omp"), ("auto", "workqueue")):
+        runs, used = {}, set()
         for _ in range(args.repeats):
             env = dict(os.environ, NUMBA_THREADING_LAYER=layer)
-            out = subprocess.run([sys.executable, "-c", SMALL], env=env, capture_output=True,
-                                 text=True, check=True).stdout
+            out = subprocess.run([sys.executable, "-c", SMALL, engine], env=env,
+                                 capture_output=True, text=True, check=True).stdout
             for line in out.split("\n"):
                 if line:
-                    k, ms, _ = line.split()
+                    k, ms, ran = line.split()
                     runs.setdefault(int(k), []).append(float(ms))
-        print(f"locate per call, {layer}: " + ", ".join(
-            f"{k} point(s) {statistics.median(v):.3f} ms" for k, v in runs.items()))
+                    used.add(ran)
+        print(f"locate per call, engine {engine}, {layer} (parallel regions ran on: "
+              f"{', '.join(sorted(used))}): " + ", ".join(
+                  f"{k} point(s) {statistics.median(v):.3f} ms" for k, v in runs.items()))
 
 
 def main(argv=None):

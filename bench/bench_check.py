@@ -3,7 +3,8 @@
     python bench/bench_check.py [--n 100] [--repeat 3]
 
 Builds the (n, n, n) projective grid with hexmap.meshing.samples, then times (median of --repeat
-runs, after one warm-up that also compiles the numba kernel):
+runs, each on a new ``Mesh`` of the same arrays so that none reuses the face topology an
+earlier run cached, after one warm-up that also compiles the numba kernel):
 
 - ``check_mesh`` (faces, Configuration 1, VTK quality, duplicate points): the target
   is under 10 s for 1e6 cells;
@@ -19,6 +20,7 @@ import statistics
 import time
 
 from hexmap.mesh.check import check_mesh
+from hexmap.mesh.mesh import Mesh
 from hexmap.mesh.quality import cell_quality
 from hexmap.meshing import samples
 
@@ -43,14 +45,22 @@ def main(argv=None):
     args = ap.parse_args(argv)
     mesh, _ = samples.projective_grid((args.n,) * 3, seed=0)
     print(f"projective grid {args.n}^3: {mesh.n_cells} cells, {mesh.n_points} points")
-    check_mesh(samples.projective_grid((2, 2, 2))[0])          # warm-up / compile
+    # engine="numba": an 8-cell mesh alone would stay in numpy (engine="auto" below 20000
+    # cells) and leave the kernel's compile or cache load to the first timed run
+    check_mesh(samples.projective_grid((2, 2, 2))[0], engine="numba")   # warm-up / compile
+
+    def fresh():
+        # a new Mesh per run: the face topology (unique_faces) is cached on a Mesh, and
+        # `hexmap check` always pays it
+        return Mesh(mesh.points, mesh.cells)
+
     rows = []
-    med, ts = timed(lambda: check_mesh(mesh), args.repeat)
+    med, ts = timed(lambda: check_mesh(fresh()), args.repeat)
     rows.append(("check_mesh (numba)", med, ts))
     if not args.skip_numpy:
-        med, ts = timed(lambda: check_mesh(mesh, engine="numpy"), args.repeat)
+        med, ts = timed(lambda: check_mesh(fresh(), engine="numpy"), args.repeat)
         rows.append(("check_mesh (numpy)", med, ts))
-    med, ts = timed(lambda: check_mesh(mesh, quality=False), args.repeat)
+    med, ts = timed(lambda: check_mesh(fresh(), quality=False), args.repeat)
     rows.append(("check_mesh --no-quality", med, ts))
     med, ts = timed(lambda: cell_quality(mesh), args.repeat)
     rows.append(("VTK vtkMeshQuality (SJ + volume)", med, ts))

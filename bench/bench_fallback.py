@@ -17,7 +17,9 @@ size (default 5 %), so almost every cell has warped faces.  The same points go t
 Printed: medians of the locate time, the ratio to VTK, and, against VTK's cell ids (the
 mesh's own trilinear cells), how many points change inside/outside or land in another
 cell, counting only points farther than 1e-6 (reference units) from every face of their
-cell so that tie-breaks on faces do not count; plus our residual ``|X(stu) - x|``.
+cell so that tie-breaks on faces do not count (a point hexmap finds in no cell counts when it
+lies farther than 1e-6 from the grid's boundary, inside or outside: the boundary is the unit
+box, so a miss inside it is a flip); plus our residual ``|X(stu) - x|``.
 """
 
 import argparse
@@ -63,6 +65,9 @@ def main():
     pts = np.random.default_rng(1).uniform(-0.02, 1.02, (args.points, 3))
     grid = pv.UnstructuredGrid({12: mesh.cells}, mesh.points)
 
+    # numba's import and cache load before the timed build (a small Locator alone would
+    # stay in numpy)
+    hexmap.Locator(warped(2, args.warp), engine="numba").locate(pts[:10])
     t = time.perf_counter()
     loc = hexmap.Locator(mesh)
     build = time.perf_counter() - t
@@ -76,8 +81,12 @@ def main():
     f = res.cell_ids >= 0
     margin = np.full(len(pts), np.inf)
     margin[f] = np.minimum(res.stu[f], 1 - res.stu[f]).min(axis=1)
-    outside_clear = ~f & (np.abs(pts - 0.5).max(axis=1) > 0.5 + 1e-6)
-    clear = (f & (margin > 1e-6)) | outside_clear
+    box_gap = np.abs(pts - 0.5).max(axis=1) - 0.5      # the grid's boundary is the unit box
+    outside_clear = ~f & (box_gap > 1e-6)
+    # a point hexmap finds in no cell but that lies inside the box by a margin is in some
+    # cell (the boundary points are not moved): it counts, so a miss shows as a flip
+    missed_clear = ~f & (box_gap < -1e-6)
+    clear = (f & (margin > 1e-6)) | outside_clear | missed_clear
     resid = np.abs(loc.maps.forward(res.stu[f], res.cell_ids[f]) - pts[f]).max()
 
     def disagreements(ids):

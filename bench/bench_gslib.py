@@ -105,7 +105,9 @@ def _memory_child(tool, kind, cells):
             return FindPts(mesh.corners)
     elif tool == "hexmap":
         from hexmap.query.locator import Locator
-        Locator(small).locate(np.full((4, 3), 0.5))
+        # engine="numba": a 27-cell Locator alone stays in numpy and would leave numba's
+        # import and cache load to the measured build
+        Locator(small, engine="numba").locate(np.full((4, 3), 0.5))
 
         def build():
             return Locator(mesh)
@@ -223,7 +225,7 @@ def run_case(kind, cells, args):
         from hexmap.io import to_pyvista
         grid = to_pyvista(mesh)
     small = make_mesh(kind, 27)
-    Locator(small).locate(points[:100])                        # kernels loaded (cached)
+    Locator(small, engine="numba").locate(points[:100])        # kernels loaded (cached)
     if grid is not None:
         vtk_build(to_pyvista(small))                           # VTK's first-call costs
         vtk_probe(to_pyvista(small), points[:100])

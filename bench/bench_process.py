@@ -9,7 +9,7 @@ Everything is a subprocess timed from start to exit (imports, reading, index bui
 kernel, writing): these are *whole-process* figures.  The peers are the equivalent pyvista
 scripts (``PEERS`` below): ``transfer`` = read both files, ``points.sample(mesh)`` (VTK's
 probe filter), save; ``locate`` = read both files, ``mesh.find_containing_cell(points)``
-(vtkCellLocator), save the ids.  Medians of ``--repeats`` runs, the ratio peer/hexmap printed
+(``vtkStaticCellLocator``), save the ids.  Medians of ``--repeats`` runs, the ratio peer/hexmap printed
 in the same run (>1: hexmap faster).  The hexmap runs also print their own phase times
 (``--json`` seconds), so the split between read+index, kernel and write is visible.
 """

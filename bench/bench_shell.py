@@ -15,8 +15,9 @@ same size and vs pyvista ``find_containing_cell``, same run.  Run by hand (not a
   trilinear map, which differs from the rational cells near the curved faces); counted:
   points it puts in a different cell from the exact answer.
 
-Printed: medians of --repeats, the Theorem 3 / Theorem 2 ratio (target: within 2x) and the
-hexmap / VTK ratio.
+Printed: medians of --repeats, the Theorem 3 / Theorem 2 ratio (target: within 2x) on
+points inside both meshes (the shell's points then uniform in the shell itself, not the
+ball), and the hexmap / VTK ratio on the ball's points.
 """
 
 import argparse
@@ -110,7 +111,15 @@ def main():
     t2, runs2, _ = timed(lambda: loc2.locate(q), args.repeats)
     print(f"hexmap Theorem 2 locate ({grid.n_cells} cells): median {t2:.3f} s runs "
           f"{[round(r, 3) for r in runs2]}")
-    print(f"RATIO Theorem 3 / Theorem 2 time = {t3 / t2:.2f} (target <= 2)")
+    # the ratio on points inside both meshes: the ball's points include the hole (1/8 of
+    # them), which cost a Locator less than points in cells, and the grid's are all inside
+    inner = (0.125 + 0.875 * rng.uniform(0, 1, (args.points, 1))) ** (1 / 3)
+    in_shell = d * inner
+    t3s, runs3s, _ = timed(lambda: loc.locate(in_shell), args.repeats)
+    print(f"hexmap Theorem 3 locate, points uniform in the shell itself: median {t3s:.3f} s "
+          f"runs {[round(r, 3) for r in runs3s]}")
+    print(f"RATIO Theorem 3 / Theorem 2 time = {t3s / t2:.2f} (target <= 2; inside points on "
+          f"both; {t3 / t2:.2f} with the ball's points)")
     k = min(args.points, 200_000)
     want, near = column_oracle(shell, loc, pts[:k], n, layers)
     score = ~near

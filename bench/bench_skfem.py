@@ -43,7 +43,9 @@ def main(argv=None):
     mesh = hexmap.io.from_skfem(sk_mesh, point_data={"u": u[basis.nodal_dofs[0]]})
     points = apply_homography(h, rng.uniform(size=(args.points, 3)))
 
-    hexmap.sample(mesh, points[:10], coords="trilinear")              # warm-up
+    # warm-up on all the points: 10 points on this mesh would stay in numpy (engine="auto")
+    # and leave numba's import and cache load to the first timed run
+    hexmap.sample(mesh, points, coords="trilinear")
     times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
