@@ -30,10 +30,14 @@ def test_locate_any_array_is_answered_or_refused(data, dtype, shape):
         pts = np.full(shape, "a" if dtype == "U3" else None, dtype=dtype)
     else:
         pts = data.draw(hnp.arrays(dtype, shape))
+    valid = (pts.ndim == 2 and pts.shape[1] == 3 and pts.dtype.kind in "fiu")
     try:
         result = LOCATOR.locate(pts)
     except HexmapError:
+        # refused: only an array that is not real numbers of shape (k, 3)
+        assert not valid, (dtype, shape)
         return
+    assert valid, (dtype, shape)                     # answered: a real (k, 3) array
     ids = np.asarray(result.cell_ids)
     assert ids.shape == (len(pts),)
     ref = np.asarray(pts, dtype=np.float64).reshape(-1, 3)

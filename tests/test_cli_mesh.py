@@ -93,7 +93,7 @@ def test_lattice_around_edit_refit(tmp_path, sphere_stl, capsys):
     assert rc == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["n_cells"] == 12 and rep["n_config1_cells"] == 12
-    assert rep["max_face_mismatch"] is None or rep["max_face_mismatch"] < SLIVER_ROUNDOFF
+    assert 0 <= rep["max_face_mismatch"] < SLIVER_ROUNDOFF
     lat = hexmap.read(out)
     # Move points freely, save, refit.
     rng = np.random.default_rng(0)
@@ -113,22 +113,17 @@ def test_lattice_rotate_angles_and_bezier(tmp_path, sphere_stl):
     out = tmp_path / "lat.vtu"
     args = ["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2",
             "--rotate", "10", "20", "30", "-o", str(out), "-q"]
-    try:
-        import hexmap.io.bezier  # noqa: F401
-        args += ["--bezier", str(tmp_path / "lat_bezier.vtu")]
-    except ImportError:
-        pass
+    args += ["--bezier", str(tmp_path / "lat_bezier.vtu")]
     assert main(args) == 0
     assert out.exists()
-    if "--bezier" in args:
-        import vtk
-        reader = vtk.vtkXMLUnstructuredGridReader()
-        reader.SetFileName(str(tmp_path / "lat_bezier.vtu"))
-        reader.Update()
-        grid = reader.GetOutput()
-        assert grid.GetNumberOfCells() == 8
-        assert grid.GetCellType(0) == 79
-        assert grid.GetNumberOfPoints() == 27        # shared points: weights agree
+    import vtk
+    reader = vtk.vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(tmp_path / "lat_bezier.vtu"))
+    reader.Update()
+    grid = reader.GetOutput()
+    assert grid.GetNumberOfCells() == 8
+    assert grid.GetCellType(0) == 79
+    assert grid.GetNumberOfPoints() == 27        # shared points: weights agree
 
 
 def test_lattice_errors(tmp_path, sphere_stl, capsys):

@@ -135,7 +135,11 @@ def test_around_padding_and_rotation():
     local = plat.points @ plat.planes[0][0, 1:]
     assert np.ptp(local) > 0.95 * np.ptp(turned @ rot[:, 0])
     elat = PlaneLattice.around(pts, (1, 1, 1), rotate=[0, 0, 90])
-    assert elat.check() is not None
+    # 90 degrees about z: the families' normals are y, -x and z, and the cell is valid
+    normals = np.array([plane[0, 1:] for plane in elat.planes])
+    np.testing.assert_allclose(np.abs(normals), np.abs([[0, 1, 0], [1, 0, 0], [0, 0, 1]]),
+                               atol=1e-12)
+    assert elat.check().config1.all()
     flat = PlaneLattice.around(np.array([[0, 0, 0], [1, 1, 0.0]]), (1, 1, 1), padding=0.0)
     assert np.ptp(flat.points[:, 2]) > 0      # flat axis padded
 

@@ -247,7 +247,9 @@ def test_conforming_mismatch_after_planarize_is_reported():
     mesh = warped_grid((2, 2, 2), amp=0.03, seed=12)
     res = hexmap.planarize(mesh)
     mismatch = res.conforming_mismatch()
-    assert mismatch is not None and np.isfinite(mismatch) and mismatch >= 0
+    # planar faces after planarize: the conforming weights agree across every interior
+    # face up to round-off (measured ~9e-16 here)
+    assert mismatch is not None and 0 <= mismatch < 1e-10
 
 
 def test_back_off_holds_the_points_of_cells_a_step_would_break():

@@ -414,7 +414,7 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
 
 def compiling_notice(args, groups):
     """One line on stderr (unless ``-q``) when the kernels the verb needs are not cached:
-    numba compiles them now, once, into its cache (docs/cli.md lists the cost per verb)."""
+    numba compiles them now, once, into its cache (docs/locate.md gives the cost per verb)."""
     if getattr(args, "quiet", False):
         return
     cold = uncached_kernels(groups)
