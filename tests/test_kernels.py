@@ -151,6 +151,19 @@ def case_deviation():
     np.testing.assert_allclose(fast, trilinear_distances(corners, weights, engine="numpy"),
                                rtol=RTOL, atol=1e-15)
     assert np.isnan(fast[:2]).all() and np.isfinite(fast[2:]).all()
+    # Cells side by side (LANES of them per vectorized loop): several chunks, a partial
+    # group of lanes at the end, NaN in single lanes (it sticks there and nowhere else).
+    mesh, _ = projective_grid((9, 7, 5), seed=4)
+    n = mesh.n_cells
+    assert n > ck.CHUNK + ck.LANES and n % ck.LANES and (n % ck.CHUNK) > ck.LANES
+    w = hw.hexahedral_weights(mesh.corners).weights
+    w = w * np.exp(np.random.default_rng(2).uniform(-1, 1, w.shape))
+    bad = [ck.LANES + 1, ck.CHUNK - 1, n - 1]
+    w[bad, 5] = np.nan
+    fast = trilinear_distances(mesh, w, engine="numba")
+    np.testing.assert_allclose(fast, trilinear_distances(mesh.corners, w, engine="numpy"),
+                               rtol=RTOL, atol=1e-15)
+    assert np.flatnonzero(np.isnan(fast)).tolist() == bad
 
 
 def case_corner_growth():
