@@ -354,3 +354,36 @@ def test_progress_bar_on_a_terminal_only(tmp_path, capsys):
     lines = err.replace("\r\n", "\n").split("\n")
     (message,) = [line for line in lines if "Configuration 1" in line]
     assert "weights [" not in message and "100.0%" not in err
+
+
+def test_own_process_ends_with_the_exit_code_and_complete_output(tmp_path):
+    """``python -m hexmap.cli.main`` (no argv: the process is the command's) ends the
+    process itself after the atexit handlers (cli.main._end_process): the same exit codes,
+    the whole JSON report on a pipe, the output in place and no temporary file left."""
+    import subprocess
+    import sys
+    out = tmp_path / "w.vtu"
+    run = subprocess.run([sys.executable, "-m", "hexmap.cli.main", "weights", str(GRID), "-o",
+                          str(out), "--json"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    assert report["n_cells"] == hexmap.read(out).n_cells == 120
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["w.vtu"]
+    for args, code in (([WARPED, "-o", tmp_path / "x.vtu", "--skip-invalid", "-q"], 1),
+                       ([WARPED, "-o", tmp_path / "y.vtu", "-q"], 2)):
+        run = subprocess.run([sys.executable, "-m", "hexmap.cli.main", "weights",
+                              *map(str, args)], capture_output=True, text=True, timeout=300)
+        assert run.returncode == code, run.stderr
+    assert (tmp_path / "x.vtu").exists() and not (tmp_path / "y.vtu").exists()
+    # atexit handlers registered before main() still run, after the command's output
+    flag = tmp_path / "atexit.txt"
+    script = ("import atexit, sys\n"
+              f"atexit.register(lambda: open({str(flag)!r}, 'w').write('ran'))\n"
+              "from hexmap.cli.main import main\n"
+              f"sys.argv = ['hexmap', 'weights', {str(GRID)!r}, '-o', {str(out)!r}, '-q']\n"
+              "main()\n"
+              "print('not reached')\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0 and run.stdout == "", run.stderr
+    assert flag.read_text() == "ran"

@@ -121,7 +121,44 @@ def main(argv=None):
     2 could not run — a :class:`~hexmap.errors.HexmapError`, a ``MemoryError`` (with the
     inputs' sizes and the limit hit) or any other exception, each as one line on stderr
     (``--debug`` adds the traceback) — 130 interrupted, 143 terminated by SIGTERM.
+
+    Without ``argv`` (the ``hexmap`` script, ``python -m hexmap.cli.main``) the process is
+    the command's own: it ends here (:func:`_end_process`) instead of returning.
     """
+    code = _main(argv)
+    if argv is None:
+        _end_process(code)
+    return code
+
+
+def _end_process(code):
+    """End the process with ``code`` once stdout and stderr are flushed, the other
+    non-daemon threads have ended and the ``atexit`` handlers have run (the reads still in
+    flight are stopped, the reader process is shut down, temporary files go), without the
+    interpreter's teardown: freeing every module and array of a large run took 0.3-0.4 s
+    after a 1e6-cell ``hexmap weights`` had written its outputs (all written, flushed and
+    closed by then).  If stdout cannot be flushed (a closed pipe) the interpreter's own
+    exit reports it as before."""
+    import atexit
+    import threading
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except Exception:                   # noqa: BLE001 - the interpreter's exit handles it
+        return
+    for thread in threading.enumerate():
+        if thread is not threading.current_thread() and not thread.daemon:
+            thread.join()
+    atexit._run_exitfuncs()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except Exception:                   # noqa: BLE001
+        return
+    os._exit(code)
+
+
+def _main(argv):
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=_verb_of(argv))
     try:
