@@ -611,3 +611,52 @@ def test_write_points_round_trip(tmp_path, ext):
         hio.write_points(path, PTS, {"bad": np.zeros(3)})
     with pytest.raises(OutputExistsError):
         hio.write_points(path, PTS, protect=[path])
+
+
+@pytest.mark.parametrize("compression", ["zlib", "none", "lz4"])
+def test_vtu_of_hexahedra_shares_cells_and_reads_back_everywhere(tmp_path, compression):
+    """The plain .vtu writer hands VTK the mesh's own cell and offset buffers (no copy:
+    io._vtk.hexahedra_grid, cells_to_grid(share_cells=True)); the file reads back the same
+    with VTK's reader, meshio (not lz4, which meshio does not read) and hexmap.read, after
+    the grid that held the buffers is gone, and the mesh's arrays are untouched."""
+    import gc
+
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
+
+    from hexmap.io import _vtk as hv
+    from hexmap.meshing.samples import projective_grid
+    mesh, _ = projective_grid((4, 3, 2), seed=5)
+    rng = np.random.default_rng(0)
+    mesh = mesh.copy(cell_data={"w": rng.uniform(size=(mesh.n_cells, 8)),
+                                "flag": np.arange(mesh.n_cells) % 2 == 0})
+    cells0 = mesh.cells.copy()
+    ug = hv.hexahedra_grid(mesh)
+    conn = ug.GetCells().GetConnectivityArray()
+    assert conn.GetNumberOfTuples() == mesh.cells.size
+    buffers = ug._hexmap_buffers
+    assert np.shares_memory(buffers[1], mesh.cells)             # not a copy
+    del ug, conn, buffers
+    gc.collect()
+    path = tmp_path / "m.vtu"
+    hexmap.write(path, mesh, compression=compression)
+    assert np.array_equal(mesh.cells, cells0)
+    back = hexmap.read(path)
+    assert np.array_equal(back.cells, mesh.cells) and np.array_equal(back.points, mesh.points)
+    assert np.array_equal(back.cell_data["w"], mesh.cell_data["w"])
+    assert np.array_equal(back.cell_data["flag"], mesh.cell_data["flag"].astype(np.uint8))
+    reader = vtkXMLUnstructuredGridReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    grid = reader.GetOutput()
+    assert np.array_equal(vtk_to_numpy(grid.GetCells().GetConnectivityArray()).reshape(-1, 8),
+                          mesh.cells)
+    assert np.array_equal(vtk_to_numpy(grid.GetCells().GetOffsetsArray()),
+                          np.arange(0, 8 * mesh.n_cells + 1, 8))
+    assert {grid.GetCellType(i) for i in range(grid.GetNumberOfCells())} == {12}
+    if compression != "lz4":
+        import meshio
+        m = meshio.read(path)
+        assert np.array_equal(m.cells_dict["hexahedron"], mesh.cells)
+        assert np.array_equal(m.points, mesh.points)
+        assert np.array_equal(m.cell_data_dict["w"]["hexahedron"], mesh.cell_data["w"])

@@ -357,20 +357,24 @@ def known_points(path):
     return int(shape[0]) if len(shape) == 2 else None
 
 
-def read_ahead(args, verb, paths, n_points=None):
+def read_ahead(args, verb, paths, n_points=None, outputs=()):
     """Start reading ``paths`` (the mesh first, then a VTK or surface points file) in their
     isolated children, then load the kernels the run will need while they read: on two
     cores the fixed cost of loading numba's kernels no longer adds to the reading.  The
     mesh's cell count comes from its header where it can (:func:`hexmap.io._peek.cell_count`):
     a small mesh with few points needs no kernel, and numba is then not even imported.  The
-    reads are taken by the verb's own :func:`hexmap.read` / points reader calls."""
+    reads are taken by the verb's own :func:`hexmap.read` / points reader calls.  A run
+    that loads kernels (a large one) then imports the VTK writers of ``outputs`` too
+    (:func:`hexmap.io._vtk.preload_writer`), in the time the read may still take."""
     from hexmap.io._peek import cell_count
-    from hexmap.io._vtk import prefetch
+    from hexmap.io._vtk import prefetch, preload_writer
     for path in paths:
         prefetch(path)
     groups = kernel_groups(args, verb, n_points, cell_count(paths[0]))
     if groups:
         load_kernels(groups)
+        for path in outputs:
+            preload_writer(path)
 
 
 def kernel_groups(args, verb, n_points=None, n_cells=None):

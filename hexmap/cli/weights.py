@@ -239,8 +239,9 @@ def _run(args, bars):
     bars.append(bar)
     bar.start("read")
     # The read runs in its isolated child while this process loads the compiled kernels
-    # the verb calls (numba and its cache: ~1 s that no longer adds to the read).
-    read_ahead(args, "weights", (args.mesh,))
+    # the verb calls (numba and its cache: ~1 s that no longer adds to the read), then
+    # the VTK writer of OUT (~0.3 s, otherwise paid at the write).
+    read_ahead(args, "weights", (args.mesh,), outputs=(args.output,))
     mesh = hexmap.read(args.mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()

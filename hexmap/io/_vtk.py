@@ -910,7 +910,7 @@ def hexahedra_grid(mesh):
         return None
     if len(blocks) != 1 or not np.array_equal(blocks[0][2], np.arange(mesh.n_cells)):
         return None
-    ug = cells_to_grid(mesh.points, mesh.cells, 12, share=True)
+    ug = cells_to_grid(mesh.points, mesh.cells, 12, share=True, share_cells=True)
     for attributes, arrays in ((ug.GetPointData(), mesh.point_data),
                                (ug.GetCellData(), mesh.cell_data)):
         for i, (name, arr) in enumerate(arrays.items()):
@@ -973,6 +973,20 @@ def write_vtk(tmp, mesh, suffix, other_cells="keep", binary=True, path=None,
         else:
             writer.SetFileTypeToASCII()
     run_writer(writer, data, tmp, path)
+
+
+def preload_writer(path):
+    """Import now the VTK modules :func:`write_vtk` will use for ``path`` (by extension;
+    nothing for other formats): ~0.3 s of a process that a caller with idle time (waiting
+    for a read ahead) takes off its write."""
+    import importlib
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".vtu", ".vts", ".vtk"):
+        return
+    for name in ("vtkmodules.util.numpy_support", "vtkmodules.vtkCommonCore",
+                 "vtkmodules.vtkCommonDataModel",
+                 "vtkmodules.vtkIOLegacy" if suffix == ".vtk" else "vtkmodules.vtkIOXML"):
+        importlib.import_module(name)
 
 
 def run_writer(writer, data, tmp, path):
@@ -1063,16 +1077,21 @@ def dataset_points(dataset):
     return np.array([dataset.GetPoint(i) for i in range(n)], dtype=np.float64).reshape(-1, 3)
 
 
-def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, share=False):
+def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, share=False,
+                  share_cells=False):
     """A ``vtkUnstructuredGrid`` of ``cells (n, k)`` of one ``cell_type`` over ``points``.
 
     ``share=True``: VTK uses the numpy buffer of ``points`` (when already float64 and
     contiguous) instead of a copy; for arrays the caller made for the grid and does not
     change afterwards (numpy_to_vtk keeps them alive with the vtkPoints' array).  The cell
-    array is always copied: ``vtkCellArray.SetData`` may take the buffer into arrays of its
+    array is copied: ``vtkCellArray.SetData`` may take the buffer into arrays of its
     own, and the numpy reference dies with the array passed (ParaView 5.11's VTK then read
-    freed connectivity: indices like 9e13)."""
-    from vtkmodules.util.numpy_support import numpy_to_vtk
+    freed connectivity: indices like 9e13).  ``share_cells=True`` (a grid written at once,
+    :func:`hexahedra_grid`): VTK uses the buffer of ``cells`` too (int64, contiguous) and
+    the offsets' (vtkIdType arrays, which the cell array takes as they are), both kept
+    alive by the returned grid's Python object (``_hexmap_buffers``), so nothing is
+    freed while the caller holds it: 72 MB not copied for 1e6 hexahedra (0.13 s)."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkUnstructuredGrid
     cells = np.asarray(cells, dtype=np.int64)
@@ -1081,9 +1100,14 @@ def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, sha
     pts = vtkPoints()
     pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=deep))
     ug.SetPoints(pts)
-    offsets = numpy_to_vtk(np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1],
-                                     dtype=np.int64), deep=True)
-    conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)
+    offsets = np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1], dtype=np.int64)
+    if share_cells:
+        buffers = (offsets, np.ascontiguousarray(cells).reshape(-1))
+        ug._hexmap_buffers = buffers
+        offsets, conn = (numpy_to_vtkIdTypeArray(b) for b in buffers)
+    else:
+        offsets = numpy_to_vtk(offsets, deep=True)
+        conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)
     cell_array = vtkCellArray()
     cell_array.SetData(offsets, conn)
     ug.SetCells(int(cell_type), cell_array)
