@@ -418,3 +418,41 @@ def test_huge_number_of_components_is_refused(tmp_path, mesh):
                     b'NumberOfComponents="1099511627776"')
     with pytest.raises(MeshFormatError, match=r"NumberOfComponents='1099511627776' is not a"):
         hexmap.read(path)
+
+
+def test_atomic_output_flushes_while_written_and_ignores_its_errors(tmp_path, monkeypatch):
+    """io._atomic._Flusher: the temporary file is fdatasync'ed while the block writes it
+    (the disk writes overlap with the writer), and a failing flush there changes nothing:
+    the output is committed by the final fsync as before."""
+    import time
+
+    from hexmap.io import _atomic
+    monkeypatch.setattr(_atomic, "FLUSH_PERIOD", 0.01)
+    real = getattr(os, "fdatasync", os.fsync)
+    seen = []
+
+    def record(fd):
+        seen.append(os.fstat(fd).st_size)
+        return real(fd)
+    monkeypatch.setattr(os, "fdatasync", record, raising=False)
+    out = tmp_path / "o.bin"
+    with hexmap.io.atomic_output(out) as tmp:
+        with open(tmp, "wb") as f:
+            for _ in range(20):
+                f.write(b"x" * 1000)
+                f.flush()
+                time.sleep(0.01)
+    assert out.read_bytes() == b"x" * 20000
+    assert seen and max(seen) > 0                        # flushed during the writes
+    n = len(seen)
+    time.sleep(0.05)
+    assert len(seen) == n                                # and stopped with the block
+
+    def fail(fd):
+        raise OSError(28, "No space left on device")
+    monkeypatch.setattr(os, "fdatasync", fail, raising=False)
+    with hexmap.io.atomic_output(out) as tmp:
+        tmp.write_bytes(b"y")
+        time.sleep(0.05)
+    assert out.read_bytes() == b"y"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.bin"]

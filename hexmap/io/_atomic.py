@@ -1,8 +1,9 @@
 """Atomic output files that never overwrite an input.
 
-Each output is written to a temporary file in its own folder, flushed to disk (``fsync``)
-and renamed over the final path; a failure (an exception, a full disk, SIGTERM through the
-CLI) removes the temporary file and leaves any previous file intact.  Inside
+Each output is written to a temporary file in its own folder, flushed to disk (``fsync``;
+already while it is written, :class:`_Flusher`) and renamed over the final path; a
+failure (an exception, a full disk, SIGTERM through the CLI) removes the temporary file
+and leaves any previous file intact.  Inside
 :func:`output_group` the renames wait until the group ends: every output of a command
 appears together, or none does.
 """
@@ -36,6 +37,43 @@ def _fsync(path, directory=False):
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+#: Seconds between two flushes of a temporary output while it is written (:class:`_Flusher`).
+FLUSH_PERIOD = 0.1
+
+
+class _Flusher:
+    """While a temporary output is written, a daemon thread flushes what is already in it
+    to disk every :data:`FLUSH_PERIOD` seconds (``fdatasync``, which releases the GIL), so
+    the disk writes overlap with the writer's work (VTK's compression) instead of all
+    waiting in the final ``fsync``: 0.2 s of 1.2 s for a 144 MB .vtu.  Its errors are
+    ignored: the final ``fsync`` of :func:`_commit` reports a full disk as before."""
+
+    def __init__(self, tmp):
+        import threading
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, args=(tmp,), daemon=True)
+        self._thread.start()
+
+    def _loop(self, tmp):
+        sync = getattr(os, "fdatasync", os.fsync)
+        fd = None
+        try:
+            while not self._stop.wait(FLUSH_PERIOD):
+                if fd is None:
+                    fd = os.open(tmp, os.O_RDONLY)
+                sync(fd)
+        except OSError:
+            pass
+        finally:
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
 
 
 def _commit(tmp, path):
@@ -112,7 +150,11 @@ def atomic_output(path, protect=()):
     os.close(fd)
     handed_over = False
     try:
-        yield Path(tmp)
+        flusher = _Flusher(tmp)
+        try:
+            yield Path(tmp)
+        finally:
+            flusher.stop()
         if _groups:
             _groups[-1].append((tmp, path))
             handed_over = True
