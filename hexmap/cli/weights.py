@@ -30,10 +30,11 @@ from ._common import (
 )
 
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
-#: Seconds of each phase on 1e6 cells (``--json`` time_s of bench/bench_weights.py
-#: --process runs, 2-core machine at load ~4, halved; only the ratios matter): the bar's
-#: shares.  The read includes loading the kernels, while the file is read ahead.
-PHASE_COST = {"read": 2.0, "weights": 1.7, "distances": 1.3, "write": 1.4, "bezier": 2.3}
+#: Seconds of each phase on 1e6 cells (``--json`` time_s of ``hexmap weights`` on the
+#: 100^3 grid of bench/bench_weights.py --process, 2-core machine at load 1.2-2; the
+#: Bézier file: its ``write_bezier`` row; only the ratios matter): the bar's shares.  The
+#: read includes loading the kernels and VTK's writer, while the file is read ahead.
+PHASE_COST = {"read": 1.9, "weights": 1.2, "distances": 0.6, "write": 0.9, "bezier": 2.6}
 #: Largest ratio between two --free weights accepted.
 MAX_FREE_SPREAD = 1e12
 
@@ -74,7 +75,7 @@ def add_arguments(parser):
                              "point (default 1e-12)")
     parser.add_argument("--compression", choices=("lz4", "zlib", "none"), default="lz4",
                         help="compressor of OUT and --bezier (.vtu/.vts): lz4 (default; 1e6 "
-                             "cells written in 2.1 s against 10 s with zlib), zlib "
+                             "cells written in 1.3 s against 10 s with zlib), zlib "
                              "(smallest), none")
     parser.add_argument("--samples", type=int, default=5, metavar="K",
                         help="reference points per axis for trilinear_distance (default 5)")
