@@ -119,7 +119,8 @@ def test_kernel_modules_import_only_reference():
     """Kernel modules hold compiled loops only: numba (set up once in hexmap._numba) and
     the reference cube's constants."""
     graph = import_graph()
-    for kernels in ("hexmap.cell._kernels", "hexmap.query._kernels", "hexmap.mesh._kernels"):
+    for kernels in ("hexmap.cell._kernels", "hexmap.query._kernels", "hexmap.query._pass_kernels",
+                    "hexmap.mesh._kernels"):
         assert graph[kernels] <= {"hexmap.cell.reference", "hexmap._numba"}, graph[kernels]
 
 

@@ -25,6 +25,7 @@ from hexmap.meshing.samples import box_grid, projective_grid
 from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
 from hexmap.query import _numpy_points as npp
+from hexmap.query import _pass_kernels as pk
 from hexmap.query.locator import NEWTON_STEP_TOL, Locator
 
 #: Kernel and numpy twin evaluate the same formula in another order: a few ulps of O(1)
@@ -249,6 +250,30 @@ def case_spatial_order():
     twin = np.empty((500, 2))
     npp.scatter_rows(order, stu_s[:, :2].copy(), twin)
     np.testing.assert_array_equal(twin, rows)
+
+
+def case_chunk_flags():
+    # chunk_flags: the flags _locate computed in numpy before, on inside, outside and
+    # non-finite points mixed (and a mesh of no cells: exact_cells of one False).
+    rng = np.random.default_rng(6)
+    k = 700
+    pts = rng.uniform(-1, 1, (k, 3))
+    pts[3, 0], pts[4, 1], pts[5, 2] = np.nan, np.inf, -np.inf
+    exact_cells = rng.uniform(size=50) < 0.7
+    cell = np.where(rng.uniform(size=k) < 0.5, rng.integers(0, 50, k), -1)
+    cell[3:6] = -1
+    for ex, c in ((exact_cells, cell), (np.zeros(1, dtype=bool), np.full(k, -1))):
+        inside, finite, conv, exact = (np.empty(k, dtype=bool) for _ in range(4))
+        distance = np.empty(k)
+        n = pk.chunk_flags(pts, c, ex, inside, finite, distance, conv, exact)
+        ins = c >= 0
+        assert n == ins.sum()
+        np.testing.assert_array_equal(inside, ins)
+        np.testing.assert_array_equal(conv, ins)
+        np.testing.assert_array_equal(finite, ins | np.isfinite(pts).all(axis=1))
+        np.testing.assert_array_equal(distance, np.where(ins, 0.0, np.nan))
+        np.testing.assert_array_equal(exact, ins & np.take(ex, c, mode="clip"))
+    assert not finite[3:6].any() and finite[6:].all()
 
 
 def case_index_build():
@@ -664,6 +689,7 @@ TWINS = {
     qk.nearest_tree: case_nearest_tree,
     qk.near_cell_bounds: case_near_cell_bounds,
     qk.locate_points_serial: case_locate_points_serial,
+    pk.chunk_flags: case_chunk_flags,
 }
 
 
@@ -673,7 +699,8 @@ def _public_kernels(module):
 
 
 def test_every_kernel_has_a_twin():
-    kernels = _public_kernels(ck) + _public_kernels(qk) + _public_kernels(ik)
+    kernels = (_public_kernels(ck) + _public_kernels(qk) + _public_kernels(pk)
+               + _public_kernels(ik))
     missing = [k.__name__ for k in kernels if k not in TWINS]
     assert not missing, f"kernels without a numpy twin in this file: {missing}"
 

@@ -697,18 +697,20 @@ class Locator:
                 and not _kernels_loaded())
 
     def _inside(self, pts, cell, stu):
-        """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)`` in input order."""
+        """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)`` in input order.
+        Returns whether that took the numpy path (:meth:`_numpy_for`)."""
         if self._numpy_for(len(pts)):
             t = time.perf_counter()
             cell[:], stu[:] = self._inside_numpy(pts)
             _numpy_spent[0] += time.perf_counter() - t
-            return
+            return True
         from ._kernels import scatter_results
         order, _, cell_s, stu_s = self._sorted_inside(pts)
         if order is None:
             cell[:], stu[:] = cell_s, stu_s
         else:
             scatter_results(order, cell_s, stu_s, cell, stu)
+        return False
 
     def _inside_numpy(self, pts):
         """Same result as the numba kernel, with numpy temporaries (k, candidates)."""
@@ -1021,28 +1023,40 @@ class Locator:
         converged = np.empty(k, dtype=bool)
         inside = np.empty(k, dtype=bool)
         finite = np.ones(k, dtype=bool)
+        exact = np.empty(k, dtype=bool)     # self.exact of each point's cell, False for -1
         for a in range(0, k, chunk_size):
             sl = slice(a, min(a + chunk_size, k))
             pts, cid, s = pts_all[sl], cell_ids[sl], stu[sl]
-            self._inside(pts, cid, s)
-            ins = cid >= 0
-            inside[sl] = ins
-            miss = np.flatnonzero(~ins)
-            finite[a + miss] = np.isfinite(pts[miss]).all(axis=1)
-            if outside == "error" and not ins.all():
+            numpy_path = self._inside(pts, cid, s)
+            ins = inside[sl]
+            if numpy_path or len(pts) <= SERIAL_POINTS:     # no parallel region for a few
+                np.greater_equal(cid, 0, out=ins)
+                n_in = int(ins.sum())
+                miss = np.flatnonzero(~ins)
+                finite[a + miss] = np.isfinite(pts[miss]).all(axis=1)
+                distance[sl] = 0.0
+                distance[a + miss] = np.nan
+                converged[sl] = ins
+                exact[sl] = np.take(self.exact, cid, mode="clip") if len(self.exact) else False
+                exact[sl] &= ins
+            else:                   # the same flags in one compiled pass
+                from ._pass_kernels import chunk_flags
+                n_in = chunk_flags(pts, cid, self.exact if len(self.exact) else np.zeros(1, bool),
+                                   ins, finite[sl], distance[sl], converged[sl], exact[sl])
+            if outside == "error" and n_in < len(pts):
                 first = a + int(np.flatnonzero(~ins)[0])
                 why = ("has a NaN or infinite coordinate" if not finite[first]
                        else "is inside no cell (beyond the tolerance)")
                 raise InvalidArgumentError(
                     f"point {first} {pts_all[first].tolist()} {why}; use outside='nearest' or "
                     "'none' to accept such points.")
-            distance[sl] = 0.0
-            distance[a + miss] = np.nan
             target = pts
-            if outside == "nearest":
+            if outside == "nearest" and n_in < len(pts):
                 miss = np.flatnonzero(~ins & finite[sl])
                 if miss.size:
                     cid[miss], s[miss], distance[a + miss] = self._nearest(pts[miss])
+                    exact[a + miss] = (np.take(self.exact, cid[miss], mode="clip")
+                                       & (cid[miss] >= 0)) if len(self.exact) else False
                     if coords == "trilinear":
                         target = pts.copy()
                         c = cid[miss]
@@ -1052,15 +1066,10 @@ class Locator:
                 if outside == "nearest":
                     nz = ~ins & (cid >= 0)
                     s[nz] = np.clip(s[nz], 0.0, 1.0)
-            else:
+            elif outside == "nearest":
                 converged[sl] = cid >= 0
             if progress is not None:
                 progress(sl.stop)
-        # self.exact of each point's cell, False for -1 (a gather with no index arrays:
-        # the boolean-mask form took ~25 ms per 1e6 points)
-        exact = np.take(self.exact, cell_ids, mode="clip") if len(self.exact) \
-            else np.zeros(k, dtype=bool)
-        exact &= cell_ids >= 0
         return LocateResult(cell_ids=cell_ids, stu=stu, inside=inside, distance=distance,
                             iterations=iterations, converged=converged, finite=finite,
                             exact=exact, coords=coords)
