@@ -239,7 +239,7 @@ def graded_case(args):
 
 def big_case(args, rng):
     """Issue 13's goal case: 1e6 cells, inside-only and bounding-box points."""
-    from hexmap.query import _kernels
+    from hexmap.query import _kernels, _pass_kernels
     n = args.big_n
     shape = (n, n, n)
     mesh, h = projective_grid(shape, seed=1)
@@ -262,8 +262,10 @@ def big_case(args, rng):
         loc = Locator(mesh)
         loc.locate(pts[:1000])
         spent = {}
-        names = ("spatial_order", "gather_rows", "locate_points", "scatter_results")
-        saved = {k: getattr(_kernels, k) for k in names}
+        names = ("spatial_order", "gather_rows", "locate_points", "scatter_results",
+                 "chunk_flags")
+        mods = {k: _pass_kernels if k == "chunk_flags" else _kernels for k in names}
+        saved = {k: getattr(mods[k], k) for k in names}
 
         def wrap(k, f):
             def g(*a):
@@ -273,14 +275,14 @@ def big_case(args, rng):
                 return out
             return g
         for k in names:
-            setattr(_kernels, k, wrap(k, saved[k]))
+            setattr(mods[k], k, wrap(k, saved[k]))
         try:
             t = time.perf_counter()
             loc.locate(pts)
             t = time.perf_counter() - t
         finally:
             for k in names:
-                setattr(_kernels, k, saved[k])
+                setattr(mods[k], k, saved[k])
         rest = t - sum(spent.values())
         print(f"  phases of one locate ({t / len(pts) * 1e9:.0f} ns/point): " + ", ".join(
             f"{k} {v / len(pts) * 1e9:.0f}" for k, v in spent.items())

@@ -458,3 +458,36 @@ def test_nearest_ties_go_to_the_lowest_id(engine):
     assert (ties > 1).sum() >= 192                 # 2 or 4 cells share the nearest point
     np.testing.assert_array_equal(res.cell_ids[out], want)
     np.testing.assert_allclose(res.distance[out], d.min(axis=1), rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("outside", ["none", "nearest"])
+def test_compiled_flags_equal_numpy_flags(outside):
+    # The flags of LocateResult come from one compiled pass (chunk_flags) for chunks of
+    # more than SERIAL_POINTS points, from numpy otherwise and on the numpy engine: the
+    # same arrays, on inside, outside and non-finite points, several chunks, warped
+    # (fallback) cells included.
+    from hexmap.query.locator import SERIAL_POINTS
+    m = box_grid((5, 5, 5))
+    pts = m.points.copy()
+    inner = (pts > 1e-9).all(axis=1) & (pts < 1 - 1e-9).all(axis=1) & (pts[:, 0] < 0.5)
+    pts[inner] += np.random.default_rng(3).normal(scale=0.02, size=pts[inner].shape)
+    mesh = Mesh(pts, m.cells)
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-0.2, 1.2, (3 * SERIAL_POINTS + 7, 3))
+    q[:30] = mesh.points[rng.integers(0, mesh.n_points, 30)]     # ties on shared vertices
+    q[40, 0], q[41, 1], q[1000, 2] = np.nan, np.inf, -np.inf
+    fast = Locator(mesh, engine="numba")
+    assert not fast.exact.all()
+    slow = Locator(mesh, engine="numpy")
+    for chunk in (len(q), SERIAL_POINTS + 3, SERIAL_POINTS // 2):
+        a = fast.locate(q, outside=outside, chunk_size=chunk)
+        b = slow.locate(q, outside=outside, chunk_size=chunk)
+        for name in ("cell_ids", "inside", "finite", "exact", "converged", "iterations"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        np.testing.assert_allclose(a.distance, b.distance, rtol=0, atol=1e-12, equal_nan=True)
+        assert not a.finite[[40, 41, 1000]].any() and a.finite.sum() == len(q) - 3
+        assert (a.distance[a.inside] == 0).all()
+        if outside == "none":
+            assert np.isnan(a.distance[~a.inside]).all()
+            assert not a.exact[~a.inside].any()
+        assert (a.exact == (a.cell_ids >= 0) & fast.exact[a.cell_ids]).all()
