@@ -78,7 +78,10 @@ def one_mesh(name, mesh, args):
     from hexmap.meshing.samples import box_grid
     n = mesh.n_cells
     kw = {} if args.bin_scale is None else {"bin_scale": args.bin_scale}
-    hexmap.Locator(box_grid((3, 3, 3)), **kw).locate(np.full((600, 3), 0.5))   # compiled
+    # engine="numba": a 27-cell Locator alone stays in numpy and would leave numba's import
+    # and cache load (~1.2 kB/cell of resident size at 1e5 cells) to the first measured build
+    hexmap.Locator(box_grid((3, 3, 3)), engine="numba", **kw).locate(
+        np.full((600, 3), 0.5))                                                  # compiled
     print(f"\n== {name}: {n} cells, {mesh.n_points} points "
           "(hexmap memory: beyond the mesh's own points and cells)")
     th, ths, kept, peak = median_runs(lambda: hexmap.Locator(mesh, **kw), args.repeats)
@@ -100,8 +103,9 @@ def one_mesh(name, mesh, args):
         tv, tvs, vkept, vpeak = median_runs(vtk_build(grid, cls), args.repeats)
         print(f"{pname} build: median {tv:.3f} s {tvs} = {tv / n * 1e6:.2f} s per 1e6 cells; "
               f"resident increase {vkept / n:.1f} B/cell, peak {vpeak / n:.1f} B/cell")
-        print(f"RATIO build hexmap / {pname} = {th / tv:.2f}x; memory hexmap held / "
-              f"{pname} resident = {total / max(vkept, 1):.2f}x")
+        print(f"RATIO build hexmap / {pname} = {th / tv:.2f}x; memory: hexmap resident / "
+              f"{pname} resident = {kept / max(vkept, 1):.2f}x (hexmap's arrays held / "
+              f"{pname} resident = {total / max(vkept, 1):.2f}x)")
     # one-shot: build + locate k points, against pyvista on a fresh grid
     k = args.points or n
     rng = np.random.default_rng(0)

@@ -120,6 +120,9 @@ def roundtrip(loc, points, cid, stu):
 def run_case(name, mesh, points, oracle, args, exact=None, light=False):
     """One mesh and point set; ``light`` skips the trilinear and numpy-path runs."""
     print(f"\n== {name}: {mesh.n_cells} cells, {len(points)} points ==")
+    # numba's import and cache load before the timed builds (a small Locator alone would
+    # stay in numpy)
+    Locator(box_grid((3, 3, 3)), engine="numba").locate(np.full((600, 3), 0.5))
     tb, tbs, loc = timed(lambda: Locator(mesh), args.repeats)
     st = loc.stats()
     print(f"Locator build (weights + maps + index): median {tb:.3f} s  runs "
@@ -169,14 +172,18 @@ def run_case(name, mesh, points, oracle, args, exact=None, light=False):
 def _vtk_part(mesh, points, sub, want, th, tb, args):
     if args.skip_vtk:
         return
+    # one-shot first: a fresh grid, so VTK builds its vtkStaticCellLocator inside the call
+    t1, _, _ = timed(lambda: to_pyvista(mesh).find_containing_cell(points), 1)
     grid = to_pyvista(mesh)
+    grid.find_containing_cell(points[:10])         # warm-up: pyvista caches the locator built
     tv, tvs, vid = timed(lambda: np.asarray(grid.find_containing_cell(points)), args.repeats)
     counts = vtk_counts(vid[sub], want)
     print(f"pyvista find_containing_cell: median {tv:.3f} s ({tv / len(points) * 1e9:.0f} "
-          f"ns/point) runs {[round(t, 3) for t in tvs]}; "
+          f"ns/point) runs {[round(t, 3) for t in tvs]}, locator built beforehand; one-shot "
+          f"on a fresh grid (its build included, grid conversion too) {t1:.3f} s; "
           f"vs oracle: {counts}")
     print(f"RATIO locate throughput hexmap / VTK = {tv / th:.1f}x "
-          f"(including hexmap's index build: {tv / (th + tb):.1f}x)")
+          f"(both builds included: {t1 / (th + tb):.1f}x)")
 
 
 def graded_meshes():
@@ -222,19 +229,19 @@ def graded_case(args):
             tb, _, loc = timed(lambda: Locator(mesh, _single_level=single), 1)
             pts = loc.maps.forward(stu, cell_ids=cells)
             loc.locate(pts[:100])
+            m = k
             if single:          # can be 100x slower: time a 50k-point subset once, scale up
                 m = min(k, 50000)
                 th, ths, res = timed(lambda: loc.locate(pts[:m]), 1)
-                th *= k / m
-                res.cell_ids = np.concatenate([res.cell_ids, cells[m:]])
+                th *= k / m     # extrapolated to the k points (printed as such)
             else:
                 th, ths, res = timed(lambda: loc.locate(pts), args.repeats)
             st = loc.stats()
-            note = " (from 50k)" if single else ""
+            note = f" (extrapolated from {m} points)" if m < k else ""
             print(f"{label:>20}: build {tb:.3f} s, locate {th:.3f} s{note}, "
                   f"{loc.last_tests.mean():.1f} cells tested/point (max {loc.last_tests.max()}),"
                   f" {st['entries_per_cell']:.1f} entries/cell, {st['index_bytes_per_cell']:.0f} "
-                  f"B/cell, misplaced {int((res.cell_ids != cells).sum())}")
+                  f"B/cell, misplaced {int((res.cell_ids != cells[:m]).sum())} of {m} points")
 
 
 def big_case(args, rng):
