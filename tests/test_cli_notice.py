@@ -61,8 +61,32 @@ def test_verb_kernels_name_the_kernels_the_calls_run():
     loc = hexmap.Locator(box_grid((3, 3, 3)), engine="numba")
     pts = np.random.default_rng(0).uniform(-0.5, 1.5, (2000, 3))
     loc.locate(pts, outside="nearest")
-    for name, kernel in _kernels(["locate", "locate_many", "nearest"]):
+    for name, kernel in _kernels(["locate", "locate_many", "locate_flags", "nearest"]):
         assert kernel.overloads, f"{name} is listed but was not run"
+
+
+def test_transfer_announces_only_the_kernels_it_runs(tmp_path, capsys, monkeypatch):
+    """`hexmap transfer` with --outside none samples the Locator's chunks in spatial order:
+    the notice leaves out the scatter to input order and the flags pass, which it never
+    runs (a warm second run said "compiling" for them); --outside nearest locates in input
+    order and asks for them."""
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    grid = box_grid((17, 17, 17))                   # above SMALL_CELLS: the kernels' path
+    hexmap.write(mesh_path, grid.copy(point_data={"f": grid.points[:, 0].copy()}))
+    np.save(pts_path, np.random.default_rng(1).uniform(-0.1, 1.1, (600, 3)))
+    asked = []
+
+    def cold(groups):
+        asked.append(list(groups))
+        return []
+
+    monkeypatch.setattr(_common, "uncached_kernels", cold)
+    for outside, flags, code in (("none", False, 1), ("nearest", True, 0)):
+        asked.clear()                               # (exit 1: some points outside)
+        assert main(["transfer", str(mesh_path), str(pts_path), "-o",
+                     str(tmp_path / "o.npy"), "--outside", outside]) == code
+        assert asked and all(("locate_flags" in g) == flags for g in asked), (outside, asked)
+        assert all("locate_many" in g for g in asked)
 
 
 def test_small_cli_jobs_never_import_numba(tmp_path, monkeypatch):

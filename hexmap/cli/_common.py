@@ -283,8 +283,10 @@ VERB_KERNELS = {
                                           "sort_bins"))],
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
-                                               "locate_points", "scatter_results")),
-                    ("hexmap.query._pass_kernels", ("chunk_flags",))],
+                                               "locate_points"))],
+    # Locator.locate's results in input order (not iter_chunks' spatial order)
+    "locate_flags": [("hexmap.query._kernels", ("scatter_results",)),
+                     ("hexmap.query._pass_kernels", ("chunk_flags",))],
     "point_fields": [("hexmap.query._kernels", ("interpolate",))],
     "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
     "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
@@ -406,6 +408,8 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
                                        n_points * n_cells <= NEAREST_NUMPY_PAIRS):
         return []                       # numpy throughout, as the Locator (engine "auto") does
     groups = ([] if small else ["locate"]) + ["locate_few" if few else "locate_many"]
+    if not few and not (verb == "transfer" and getattr(args, "spatial_chunks", False)):
+        groups.append("locate_flags")
     if verb == "transfer":
         groups += [] if few else ["transfer_many"]
         # not yet known (read ahead, before the source is read): both, to be safe

@@ -125,6 +125,11 @@ def run(args):
     as_points = Path(args.target).suffix.lower() in _POINT_FORMATS
     out_suffix = Path(args.output).suffix.lower()
     out_points = out_suffix in _POINT_OUTPUTS or (as_points and out_suffix == ".vtu")
+    # the policy sample() gets (points outside are reported per point in a point output)
+    policy = "none" if args.outside == "error" and out_points else args.outside
+    # with "none" sample() takes the Locator's chunks in spatial order (iter_chunks): no
+    # scatter back to input order, no per-point flags pass (the notice's kernels)
+    args.spatial_chunks = policy == "none"
     if as_points and not out_points:
         raise InvalidArgumentError(f"-o {args.output}: a point-cloud or surface TARGET is "
                                    f"written as points; give a {', '.join(_POINT_OUTPUTS)} or "
@@ -162,7 +167,6 @@ def run(args):
                             n_points=n_points if n_points is not None else bound)
         suspect = suspect_cells(args, loc)
     protect = (args.source, args.target)
-    policy = "none" if args.outside == "error" and out_points else args.outside
     # Names the output uses besides the fields: a source field of such a name is renamed.
     reserved = ("x", "y", "z") if out_suffix in (".csv", ".npy") else ()
     if target is not None and not out_points:
