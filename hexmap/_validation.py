@@ -76,6 +76,15 @@ def corners_of(mesh):
     return corners
 
 
+def corner_rows(corners):
+    """``(points (8n, 3), cells (n, 8))`` of ``corners (n, 8, 3)``: every cell its own 8
+    points, so a kernel of ``(points, cells)`` runs on bare corners (a view of ``corners``
+    where they are C-contiguous float64)."""
+    corners = np.ascontiguousarray(corners, dtype=np.float64)
+    n = len(corners)
+    return corners.reshape(8 * n, 3), np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+
+
 def check_connectivity(points, cells, k, name):
     """``(points (p, 3) float, cells (m, k) int64)`` with every id in ``0..p-1``; ``name``
     is the argument the message names."""

@@ -16,7 +16,7 @@ grids with free weights far from 1 (and within 0.2% for weights near 1).
 
 import numpy as np
 
-from hexmap._validation import check_corners, check_weights, kernel_array
+from hexmap._validation import check_corners, check_weights, corner_rows, kernel_array
 from hexmap.errors import InvalidArgumentError
 
 from . import reference as ref
@@ -73,8 +73,7 @@ def trilinear_distances(corners, weights, samples=5, engine="auto", progress=Non
         else:
             corners = check_corners(corners)
             n = corners.shape[0]
-            points = np.ascontiguousarray(corners.reshape(8 * n, 3))
-            cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+            points, cells = corner_rows(corners)
         weights = check_weights(weights, n)
         from ._kernels import deviation_kernel
         from .geometry import blocks_of

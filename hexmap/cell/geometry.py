@@ -18,6 +18,7 @@ longer diagonal is its relative warp.  For a planar face ``h = 0`` and the plane
 
 import numpy as np
 
+from hexmap._validation import corner_rows
 from hexmap.tolerances import TOL
 
 from . import reference as ref
@@ -363,9 +364,8 @@ def cell_geometry(corners, tol=TOL, margins=False, compiled=None):
         if not margins:
             cls.margins = None
         return cls, planes
-    cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
-    return classify_compiled(corners.reshape(8 * n, 3), cells, tol=tol, margins=margins,
-                             planes=True)
+    points, cells = corner_rows(corners)
+    return classify_compiled(points, cells, tol=tol, margins=margins, planes=True)
 
 
 def polytope_distances(x, corners, planes, eps):

@@ -39,7 +39,7 @@ corners (which contains the trilinear cell), moved out by the reach of that tole
 
 import numpy as np
 
-from hexmap._validation import check_cell_ids, check_rows, check_weights, corners_of
+from hexmap._validation import check_cell_ids, check_rows, check_weights, corner_rows, corners_of
 from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -122,12 +122,7 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
     elif free is None and strategy in ONE_PASS_STRATEGIES and \
             len(classification.status) >= _weights.COMPILED_MIN_CELLS:
         # D and the weights in one compiled pass, as hexahedral_weights takes from this size
-        if mesh is None:
-            m = len(corners)
-            pts = np.asarray(corners, dtype=np.float64).reshape(8 * m, 3)
-            cl = np.arange(8 * m, dtype=np.int64).reshape(m, 8)
-        else:
-            pts, cl = mesh.points, mesh.cells
+        pts, cl = corner_rows(corners) if mesh is None else (mesh.points, mesh.cells)
         res = compiled_weights(pts, cl, classification.config1, strategy=strategy,
                                progress=progress)
     else:
@@ -143,10 +138,7 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
         if classification is not None:
             warps = classification.warp_rel
         else:
-            if mesh is None:
-                pts, cl = corners.reshape(-1, 3), np.arange(8 * n, dtype=np.int64).reshape(n, 8)
-            else:
-                pts, cl = mesh.points, mesh.cells
+            pts, cl = corner_rows(corners) if mesh is None else (mesh.points, mesh.cells)
             warps = classify_compiled(pts, cl, tol=tol, margins=False).warp_rel
         cand = config2_candidates(warps, ~res.valid, tol)
         others = np.flatnonzero(cand >= 0)

@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap._validation import check_corners, kernel_array
+from hexmap._validation import check_corners, corner_rows, kernel_array
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -121,9 +121,7 @@ def corner_determinants(corners, compiled=None, progress=None):
         if mesh is not None:            # the same bits, without the (n, 8, 3) gather
             points, cells = mesh.points, mesh.cells
         else:
-            corners = np.asarray(corners, dtype=np.float64)
-            points = corners.reshape(8 * n, 3)
-            cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+            points, cells = corner_rows(corners)
         points, cells = kernel_array(points, np.float64), kernel_array(cells, np.int64)
         from .geometry import blocks_of
         for sl in blocks_of(n, progress):
@@ -235,8 +233,7 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     n = len(corners)
     if free is None and strategy in ONE_PASS_STRATEGIES and n >= COMPILED_MIN_CELLS:
         from .geometry import classify_compiled
-        points = corners.reshape(8 * n, 3)
-        cells = np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+        points, cells = corner_rows(corners)
         valid = classify_compiled(points, cells, tol=tol, margins=False).config1
         return compiled_weights(points, cells, valid, strategy=strategy)
     d, valid = cell_determinants(corners, tol=tol)

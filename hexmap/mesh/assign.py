@@ -16,6 +16,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
+from hexmap._validation import corner_rows
 from hexmap.cell import geometry
 from hexmap.cell.geometry import CellClassification, classify_cells, classify_compiled
 from hexmap.cell.maps import theorem_weights
@@ -73,8 +74,7 @@ def _points_cells(mesh):
     if corners.ndim != 3 or corners.shape[1:] != (8, 3):
         raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners; got "
                                    f"shape {corners.shape}.")
-    n = len(corners)
-    return corners.reshape(8 * n, 3), np.arange(8 * n, dtype=np.int64).reshape(n, 8)
+    return corner_rows(corners)
 
 
 def cell_face_mismatches(n_cells, pairs, face_mismatch, valid):

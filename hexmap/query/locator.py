@@ -42,7 +42,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from hexmap._validation import check_points, check_weights, corners_of, kernel_array
+from hexmap._validation import check_points, check_weights, corner_rows, corners_of, kernel_array
 from hexmap.cell import reference as ref
 from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import polytope_distances
@@ -228,10 +228,7 @@ def _points_cells(mesh):
         if cells.ndim == 2 and cells.shape[1] == 8 and len(cells) and points.ndim == 2 \
                 and points.shape[1] == 3:
             return points, cells
-    corners = corners_of(mesh)
-    n = len(corners)
-    return (np.ascontiguousarray(corners.reshape(8 * n, 3)),
-            np.arange(8 * n, dtype=np.int64).reshape(n, 8))
+    return corner_rows(corners_of(mesh))
 
 
 def _check_bin_scale(bin_scale):
