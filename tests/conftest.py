@@ -19,6 +19,13 @@ os.environ.setdefault("PYTHONSAFEPATH", "1")
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+# The Locator's engine "auto" takes numpy on first use, while the kernels are neither cached
+# nor compiled (hexmap._kernel_cache.ready): the cache fills while the suite runs (its
+# background precompile, each test's compiles), so every test would take a path of its own
+# timing.  The suite takes the kernels as ready (the compiled path, as after a precompile);
+# the tests of the first-use rule set this to "0", and one reads the real cache.
+os.environ.setdefault("_HEXMAP_KERNELS_READY", "1")
+
 
 # numba compiles each kernel at its first call, about 5 minutes of CPU for all of them (a
 # clean CI checkout pays it all).  When kernels are not cached yet, a second process

@@ -74,7 +74,7 @@ def layer(module):
     parts = module.split(".")
     if len(parts) == 1:
         return "root"
-    if parts[1] in ("errors", "tolerances", "_validation", "_lazy", "_numba"):
+    if parts[1] in ("errors", "tolerances", "_validation", "_lazy", "_numba", "_kernel_cache"):
         return "base"
     return parts[1]
 

@@ -7,6 +7,13 @@ import time
 
 import numpy as np
 
+# The compiled kernels each verb runs (VERB_KERNELS), their cache state and their loading
+# ahead: hexmap._kernel_cache, under the names the notice and the read-ahead use.
+from hexmap._kernel_cache import KERNEL_GROUPS as VERB_KERNELS  # noqa: F401
+from hexmap._kernel_cache import kernels as _kernels  # noqa: F401
+from hexmap._kernel_cache import load as load_kernels
+from hexmap._kernel_cache import uncached as uncached_kernels
+
 
 def add_common(parser, json_flag=True):
     """Flags every subcommand has: ``-q`` and (optionally) ``--json``."""
@@ -276,73 +283,6 @@ def distinct_outputs(*flag_paths):
         seen[key] = flag
 
 
-#: The compiled kernels each verb runs (module, names): their on-disk cache decides whether
-#: the verb announces a compilation.  Names missing from a module are ignored.
-VERB_KERNELS = {
-    "locate": [("hexmap.query._kernels", ("cell_records", "grow_boxes", "level_bins",
-                                          "sort_bins"))],
-    "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
-    "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
-                                               "locate_points"))],
-    # Locator.locate's results in input order (not iter_chunks' spatial order)
-    "locate_flags": [("hexmap.query._kernels", ("scatter_results",)),
-                     ("hexmap.query._pass_kernels", ("chunk_flags",))],
-    "point_fields": [("hexmap.query._kernels", ("interpolate",))],
-    "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
-    "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
-    "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth",
-                                           "near_cell_bounds", "nearest_tree"))],
-    "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
-    "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
-                                          "deviation_kernel"))],
-    "bezier": [("hexmap.io._kernels", ("share_points_kernel",))],
-}
-
-
-def _kernels(groups):
-    """``(name, dispatcher)`` of every kernel of ``groups`` (keys of :data:`VERB_KERNELS`);
-    importing the kernel modules loads numba (needed next anyway)."""
-    import importlib
-    for group in groups:
-        for module, names in VERB_KERNELS[group]:
-            mod = importlib.import_module(module)
-            for name in names:
-                kernel = getattr(mod, name, None)
-                if kernel is not None:
-                    yield name, kernel
-
-
-def uncached_kernels(groups):
-    """Names of the kernels of ``groups`` (keys of :data:`VERB_KERNELS`) that numba has not
-    cached for the current source (first use after an install or an upgrade); nothing is
-    compiled here.  A numba whose cache layout is not the one read here counts as cached
-    (no false notice)."""
-    cold = []
-    for name, kernel in _kernels(groups):
-        try:
-            if not kernel._cache._cache_file._load_index():
-                cold.append(name)
-        except Exception:          # noqa: BLE001 (numba internals vary by version)
-            continue
-    return cold
-
-
-def load_kernels(groups):
-    """Load the kernels of ``groups`` from numba's on-disk cache now, as their first call
-    would (numba's registries, ~1 s per process, come with the first one), and compile
-    nothing: a kernel without a cache entry for this source and machine is left for its
-    first call.  Run while the input files are read ahead (:func:`read_ahead`), the load
-    overlaps with the reading."""
-    for _, kernel in _kernels(groups):
-        try:
-            cache, codegen = kernel._cache, kernel.targetctx.codegen()
-            for key in cache._cache_file._load_index():
-                if key == cache._index_key(key[0], codegen):       # this source and CPU
-                    kernel.compile(key[0])                        # so: a cache hit
-        except Exception:              # noqa: BLE001 (numba internals vary by version)
-            continue
-
-
 def known_points(path):
     """The number of points of a points file known without reading it: a ``.npy``'s header,
     an XML VTK file's header, or an upper bound for a small ``.csv`` (its lines;
@@ -395,19 +335,34 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
             return []
         return ["weights"] + (["bezier"] if getattr(args, "bezier", None) else [])
     from hexmap.query.locator import (
+        COLD_CELLS,
+        COLD_NEAREST_PAIRS,
         NEAREST_NUMPY_PAIRS,
         SERIAL_POINTS,
         SMALL_CELLS,
         SMALL_POINTS,
         _kernels_loaded,
+        _point_kernels,
+        _ready,
     )
     few = n_points is not None and n_points <= SERIAL_POINTS
     small = n_cells is not None and n_cells <= SMALL_CELLS
-    if small and n_points is not None and n_points <= SMALL_POINTS and \
-            not _kernels_loaded() and (args.outside != "nearest" or
-                                       n_points * n_cells <= NEAREST_NUMPY_PAIRS):
-        return []                       # numpy throughout, as the Locator (engine "auto") does
-    groups = ([] if small else ["locate"]) + ["locate_few" if few else "locate_many"]
+    # as the Locator (engine "auto") decides: indexed in numpy (a small mesh, or first use
+    # on a moderate one), then located in numpy (few points, or their kernels not ready)
+    numpy_build = small or (n_cells is not None and n_cells <= COLD_CELLS and
+                            not _ready("locate"))
+    args.numpy_first_use = False
+    if numpy_build and n_points is not None:
+        pairs = n_points * n_cells
+        at_once = n_points <= SMALL_POINTS and not _kernels_loaded()
+        if at_once and (args.outside != "nearest" or pairs <= NEAREST_NUMPY_PAIRS):
+            return []                   # numpy throughout: numba not even imported
+        cold_near = args.outside != "nearest" or pairs <= NEAREST_NUMPY_PAIRS or (
+            pairs <= COLD_NEAREST_PAIRS and not _ready("nearest"))
+        if cold_near and (at_once or not _ready(*_point_kernels(n_points))):
+            args.numpy_first_use = True     # the kernels not compiled yet: numpy instead
+            return []
+    groups = ([] if numpy_build else ["locate"]) + ["locate_few" if few else "locate_many"]
     if not few and not (verb == "transfer" and getattr(args, "spatial_chunks", False)):
         groups.append("locate_flags")
     if verb == "transfer":
@@ -426,8 +381,13 @@ def compiling_notice(args, groups):
     numba compiles them now, once, into its cache (docs/locate.md gives the cost per verb)."""
     if getattr(args, "quiet", False):
         return
+    if getattr(args, "numpy_first_use", False):
+        info(args, "hexmap: first use: numba's kernels are not compiled yet, so this run "
+                   "takes the numpy path (seconds at this size); `python -m "
+                   "hexmap.precompile` compiles them once (~5 minutes), for full speed.")
+        return
     cold = uncached_kernels(groups)
     if cold:
         info(args, f"hexmap: compiling {len(cold)} kernel(s) for first use ({', '.join(cold[:3])}"
                    f"{', ...' if len(cold) > 3 else ''}); this happens once and takes "
-                   "10-60 s, later runs load them from numba's cache.")
+                   "1-3 minutes, later runs load them from numba's cache.")

@@ -87,12 +87,44 @@ SMALL_SECONDS = 0.5
 #: numpy, every pair bounded by its face planes, the pairs within the bound measured
 #: (:meth:`Locator._nearest_pairs`, ~0.1-0.3 us a pair).
 NEAREST_NUMPY_PAIRS = 1 << 20
+
+#: First use (``engine="auto"``): while numba has neither cached nor compiled the build
+#: kernels (after an install or an upgrade, :func:`hexmap._kernel_cache.ready`), a mesh of
+#: up to this many cells is indexed in numpy too (~35 us a cell: 3.6 s for 97,000 cells,
+#: where compiling the build takes ~70 s), and its points are located in numpy (~5-10 us a
+#: point) while the locate kernels are not ready either ...
+COLD_CELLS = 1 << 17
+
+#: ... until the numpy path has spent this many seconds in the process: a longer job then
+#: compiles the kernels (1-2.5 minutes once), which it pays for.
+COLD_SECONDS = 20.0
+
+#: ... and, while the nearest-cell kernels are not ready, up to this many (outside point,
+#: cell) pairs are searched in numpy (~5-20 ns a pair, in blocks; compiling the search
+#: takes 1.5-4 minutes).
+COLD_NEAREST_PAIRS = 1 << 27
+
+#: Points per block of the numpy path's location (:meth:`Locator._inside_numpy`): its
+#: temporaries are ~1 kB a point.
+NUMPY_POINTS_BLOCK = 1 << 15
 _numpy_spent = [0.0]
 
 
 def _kernels_loaded():
     """Whether this process has imported the location kernels (and so numba)."""
     return "hexmap.query._kernels" in sys.modules
+
+
+def _ready(*groups):
+    """Whether the kernels of ``groups`` (:data:`hexmap._kernel_cache.KERNEL_GROUPS`) run
+    without compiling (a name tests patch)."""
+    from hexmap._kernel_cache import ready
+    return ready(groups)
+
+
+def _point_kernels(k):
+    """The kernel groups that locate a chunk of ``k`` points."""
+    return ("locate_few",) if k <= SERIAL_POINTS else ("locate_many", "locate_flags")
 
 
 #: Cells per block of the Locator's build where the Theorem 2 weights are numpy's (given
@@ -384,8 +416,12 @@ class Locator:
         for a mesh of up to :data:`SMALL_CELLS` cells and its chunks of up to
         :data:`SMALL_POINTS` points, where importing and loading numba would cost more than
         the work (until the process has loaded the kernels anyway, or spent
-        :data:`SMALL_SECONDS` in that numpy path); the kernels otherwise.  The engines give the same cells, and ``stu`` equal
-        to round-off.
+        :data:`SMALL_SECONDS` in that numpy path); the kernels otherwise.  First use (the
+        kernels neither in numba's cache nor compiled yet, after an install or an upgrade):
+        numpy also for a mesh of up to :data:`COLD_CELLS` cells and its chunks of any size,
+        until :data:`COLD_SECONDS` of numpy time, instead of minutes of compiling.  The
+        engines give the same cells, and ``stu`` (and, from ``COMPILED_MIN_CELLS`` cells,
+        the Theorem 2 weights) equal to round-off.
     bin_scale : float
         Bin size over cell extent at each level.  1.0 (default): at most ~8 entries per
         cell (a box grid's cells fill their boxes, the worst case: 8 entries and one bin of
@@ -421,8 +457,12 @@ class Locator:
         if weights_given:
             weights = check_weights(weights, n)
         self.tol, self.engine, self.strict = tol, engine, bool(strict)
-        # numpy build: the reference engine, or a mesh too small for numba to pay
-        self._numpy_build = engine == "numpy" or (engine == "auto" and n <= SMALL_CELLS)
+        # numpy build: the reference engine, a mesh too small for numba to pay, or (first
+        # use) a moderate mesh while the build kernels are not compiled yet
+        self._cold = engine == "auto" and SMALL_CELLS < n <= COLD_CELLS and \
+            not _ready("locate")
+        self._numpy_build = engine == "numpy" or (engine == "auto" and n <= SMALL_CELLS) \
+            or self._cold
         self.points, self.cells = points, cells
         self._cell_ids = getattr(mesh, "file_ids", None)
         self._compiled = _compiled
@@ -503,8 +543,8 @@ class Locator:
     def _d_compiled(self):
         """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for
         the whole mesh, so that a subset gets the bits it has in the whole)."""
-        if self.engine == "numpy":                  # the reference: numpy throughout
-            return False
+        if self.engine == "numpy" or self._cold:    # numpy throughout (first use: no
+            return False                            # compiling of the weights kernels)
         if self._compiled is not None:
             return bool(self._compiled)
         return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
@@ -686,19 +726,26 @@ class Locator:
 
     def _numpy_for(self, k):
         """Whether ``k`` points are located (inside and nearest) in numpy, not by kernels:
-        the numpy engine, or ``"auto"`` on a small mesh while this process has not loaded
-        the kernels (once it has, they are faster at any size)."""
+        the numpy engine, or ``"auto"`` on a mesh indexed in numpy, either while this
+        process has not loaded the kernels (once it has, they are faster at any size) or,
+        first use, while the kernels that would locate them are not compiled (until
+        :data:`COLD_SECONDS` of numpy time)."""
         if self.engine != "auto":
             return self.engine == "numpy"
-        return (self._numpy_build and k <= SMALL_POINTS and _numpy_spent[0] < SMALL_SECONDS
-                and not _kernels_loaded())
+        if not self._numpy_build:
+            return False
+        if k <= SMALL_POINTS and _numpy_spent[0] < SMALL_SECONDS and not _kernels_loaded():
+            return True
+        return _numpy_spent[0] < COLD_SECONDS and not _ready(*_point_kernels(k))
 
     def _inside(self, pts, cell, stu):
         """Locate ``pts`` exactly; write ``cell (k,)`` and ``stu (k, 3)`` in input order.
         Returns whether that took the numpy path (:meth:`_numpy_for`)."""
         if self._numpy_for(len(pts)):
             t = time.perf_counter()
-            cell[:], stu[:] = self._inside_numpy(pts)
+            for a in range(0, len(pts), NUMPY_POINTS_BLOCK):
+                sl = slice(a, a + NUMPY_POINTS_BLOCK)
+                cell[sl], stu[sl] = self._inside_numpy(pts[sl])
             _numpy_spent[0] += time.perf_counter() - t
             return True
         from ._kernels import scatter_results
@@ -799,7 +846,9 @@ class Locator:
         """
         if self.engine == "numpy":
             return self._nearest_numpy(pts)
-        if self._numpy_for(len(pts)) and len(pts) * self.n_cells <= NEAREST_NUMPY_PAIRS:
+        pairs = len(pts) * self.n_cells
+        if self._numpy_for(len(pts)) and (pairs <= NEAREST_NUMPY_PAIRS or (
+                pairs <= COLD_NEAREST_PAIRS and not _ready("nearest"))):
             return self._nearest_pairs(pts)
         from numba import get_num_threads
 

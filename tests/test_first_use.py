@@ -1,0 +1,144 @@
+"""First use after an install: while numba has not compiled the kernels a job needs,
+``engine="auto"`` indexes and locates a moderate mesh in numpy (seconds) instead of
+compiling (minutes), with the compiled engine's answers; the CLI says so in one line.
+
+The suite takes every kernel as ready (``_HEXMAP_KERNELS_READY=1``, tests/conftest.py);
+these tests set it to "0" (nothing compiled), or remove it to read numba's real cache."""
+
+import ast
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import hexmap
+from hexmap import _kernel_cache
+from hexmap.cli import _common
+from hexmap.cli.main import main
+from hexmap.meshing.samples import projective_grid
+from hexmap.query import locator as lm
+
+
+def _mesh_points(k=3000, seed=4):
+    mesh, _ = projective_grid((18, 17, 16), seed=seed)          # 4896 > SMALL_CELLS cells
+    assert lm.SMALL_CELLS < mesh.n_cells <= lm.COLD_CELLS
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = np.random.default_rng(seed).uniform(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo),
+                                              (k, 3))
+    pts[:min(k, 40)] = mesh.points[:min(k, 40)]       # vertices: shared by cells
+    return mesh, pts
+
+
+@pytest.fixture
+def cold(monkeypatch):
+    monkeypatch.setenv(_kernel_cache.FORCE_ENV, "0")
+    monkeypatch.setattr(lm, "_numpy_spent", [0.0])
+
+
+def test_cold_locator_takes_numpy_with_the_kernels_answers(cold):
+    mesh, pts = _mesh_points()
+    want = hexmap.Locator(mesh, engine="numba")
+    loc = hexmap.Locator(mesh)
+    assert loc._cold and loc._numpy_build and loc._numpy_for(len(pts))
+    for kw in ({}, {"outside": "nearest"}, {"coords": "trilinear"}):
+        a, b = loc.locate(pts, **kw), want.locate(pts, **kw)
+        np.testing.assert_array_equal(a.cell_ids, b.cell_ids)
+        np.testing.assert_array_equal(a.inside, b.inside)
+        np.testing.assert_allclose(a.stu, b.stu, rtol=0, atol=1e-12, equal_nan=True)
+        if "outside" in kw:
+            assert (a.cell_ids >= 0).all()
+            np.testing.assert_allclose(a.distance, b.distance, rtol=1e-12, atol=1e-14)
+    spent = lm._numpy_spent[0]
+    assert spent > 0                                    # the calls above ran in numpy
+    field = mesh.points @ np.array([1.0, -2.0, 0.5])
+    src = mesh.copy(point_data={"f": field})
+    got = hexmap.sample(src, pts, locator=loc)
+    ref = hexmap.sample(src, pts, locator=want)
+    np.testing.assert_allclose(got["f"], ref["f"], rtol=0, atol=1e-12,
+                               equal_nan=True)
+    assert lm._numpy_spent[0] > spent
+    # the numpy time spent: a longer job compiles the kernels, on the same numpy index
+    lm._numpy_spent[0] = lm.COLD_SECONDS
+    assert not loc._numpy_for(len(pts)) and not loc._numpy_for(1)
+    np.testing.assert_array_equal(loc.locate(pts).cell_ids, want.locate(pts).cell_ids)
+
+
+def test_cold_rule_bounds(cold, monkeypatch):
+    mesh, pts = _mesh_points(k=10)
+    monkeypatch.setattr(lm, "COLD_CELLS", mesh.n_cells - 1)       # beyond: compile, as before
+    assert not hexmap.Locator(mesh)._numpy_build
+    monkeypatch.setattr(lm, "COLD_CELLS", mesh.n_cells)
+    assert hexmap.Locator(mesh)._cold
+    assert not hexmap.Locator(mesh, engine="numba")._numpy_build  # an engine asked for
+    monkeypatch.setenv(_kernel_cache.FORCE_ENV, "1")               # compiled: the kernels
+    loc = hexmap.Locator(mesh)
+    assert not loc._cold and not loc._numpy_build and not loc._numpy_for(len(pts))
+
+
+def test_cli_groups_follow_the_locator(cold, monkeypatch):
+    import argparse
+    args = argparse.Namespace(outside="none", coords="birational", point_fields=True,
+                              cell_fields=True)
+    assert _common.kernel_groups(args, "locate", 10**5, 5000) == [] and args.numpy_first_use
+    assert "locate" in _common.kernel_groups(args, "locate", 10**5, lm.COLD_CELLS + 1)
+    assert not args.numpy_first_use
+    args.outside = "nearest"              # more pairs than even the first use searches
+    groups = _common.kernel_groups(args, "locate", lm.COLD_NEAREST_PAIRS // 5000 + 1, 5000)
+    assert "nearest" in groups and "locate" not in groups      # the index still in numpy
+    monkeypatch.setenv(_kernel_cache.FORCE_ENV, "1")
+    assert "locate" in _common.kernel_groups(args, "locate", 10**5, 5000)
+
+
+def test_cold_cli_never_imports_numba(tmp_path, monkeypatch):
+    """A new user's first `hexmap locate` / `transfer` on a 4896-cell mesh: numba made
+    unimportable, the one-line notice, the outputs of a process with the kernels."""
+    mesh, pts = _mesh_points(k=6000)
+    mesh = mesh.copy(point_data={"f": mesh.points @ np.array([1.0, 2.0, -1.0])})
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    np.save(tmp_path / "p.npy", pts)
+    jobs = {"loc": ["locate", "m.vtu", "p.npy", "-o", "{}.csv", "--outside", "nearest"],
+            "tra": ["transfer", "m.vtu", "p.npy", "-o", "{}.npy"]}
+    runs = [[a.format(f"{name}_np") for a in argv] for name, argv in jobs.items()]
+    code = ("import sys\nsys.modules['numba'] = None\n"
+            "from hexmap.cli.main import main\n"
+            f"print([main(a) for a in {runs!r}])\n")
+    env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300, env=env)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert ast.literal_eval(run.stdout.strip().splitlines()[-1]) == [0, 1], run.stderr[-2000:]
+    assert run.stderr.count("first use: numba's kernels are not compiled yet") == 2
+    assert "compiling" not in run.stderr
+    monkeypatch.chdir(tmp_path)
+    for name, argv in jobs.items():
+        assert main([a.format(f"{name}_nb") for a in argv] + ["-q"]) in (0, 1)
+    a, b = (tmp_path / "loc_np.csv").read_text(), (tmp_path / "loc_nb.csv").read_text()
+    assert a.count("\n") == len(pts) + 1
+    rows_a = np.loadtxt(tmp_path / "loc_np.csv", delimiter=",", skiprows=1)
+    rows_b = np.loadtxt(tmp_path / "loc_nb.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(rows_a, rows_b, rtol=0, atol=1e-12)
+    a, b = np.load(tmp_path / "tra_np.npy"), np.load(tmp_path / "tra_nb.npy")
+    assert a.dtype.names == b.dtype.names and "f" in a.dtype.names and len(a) == len(pts)
+    for name in a.dtype.names:
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=1e-12, equal_nan=True)
+
+
+def test_ready_reads_numbas_cache(tmp_path):
+    """Without the suite's override, readiness is numba's cache: an empty cache holds
+    nothing; a kernel compiled in a process is ready there and in the next one."""
+    env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    first = ("import numpy as np\nfrom hexmap._kernel_cache import ready\n"
+             "from hexmap.io.bezier import share_points\n"
+             "print(ready(['bezier']), ready(['locate']))\n"
+             "share_points(np.arange(80000).reshape(-1, 8) % 5000, np.ones((10000, 8)))\n"
+             "print(ready(['bezier']))\n")
+    second = ("from hexmap._kernel_cache import ready, uncached\n"
+              "print(ready(['bezier']), ready(['bezier', 'locate']), uncached(['bezier']))\n")
+    out = [subprocess.run([sys.executable, "-c", c], capture_output=True, text=True, env=env,
+                          timeout=300, cwd=tmp_path) for c in (first, second)]
+    assert all(r.returncode == 0 for r in out), [r.stderr[-1500:] for r in out]
+    assert out[0].stdout.split() == ["False", "False", "True"]
+    assert out[1].stdout.split() == ["True", "False", "[]"]
