@@ -41,6 +41,12 @@ KERNEL_GROUPS = {
     "bezier": [("hexmap.io._kernels", ("share_points_kernel",))],
 }
 
+#: First use: while the kernels a job needs are neither cached nor compiled, a job on up to
+#: this many cells takes the numpy path instead (the Locator's index and location,
+#: ``hexmap weights``' classification, weights and distances: ~25-35 us a cell, ~4 s here,
+#: where compiling them takes 20-70 s); a larger one compiles them, which it pays for.
+COLD_CELLS = 1 << 17
+
 #: Tests only: "1" takes every kernel as ready (compiled or cached), "0" none, whatever
 #: numba's cache holds, so that a test's path does not depend on what an earlier test, or
 #: the suite's background precompile, has compiled.

@@ -23,7 +23,7 @@ from hexmap.query import locator as lm
 
 def _mesh_points(k=3000, seed=4):
     mesh, _ = projective_grid((18, 17, 16), seed=seed)          # 4896 > SMALL_CELLS cells
-    assert lm.SMALL_CELLS < mesh.n_cells <= lm.COLD_CELLS
+    assert lm.SMALL_CELLS < mesh.n_cells <= _kernel_cache.COLD_CELLS
     lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
     pts = np.random.default_rng(seed).uniform(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo),
                                               (k, 3))
@@ -67,9 +67,9 @@ def test_cold_locator_takes_numpy_with_the_kernels_answers(cold):
 
 def test_cold_rule_bounds(cold, monkeypatch):
     mesh, pts = _mesh_points(k=10)
-    monkeypatch.setattr(lm, "COLD_CELLS", mesh.n_cells - 1)       # beyond: compile, as before
+    monkeypatch.setattr(_kernel_cache, "COLD_CELLS", mesh.n_cells - 1)       # beyond: compile, as before
     assert not hexmap.Locator(mesh)._numpy_build
-    monkeypatch.setattr(lm, "COLD_CELLS", mesh.n_cells)
+    monkeypatch.setattr(_kernel_cache, "COLD_CELLS", mesh.n_cells)
     assert hexmap.Locator(mesh)._cold
     assert not hexmap.Locator(mesh, engine="numba")._numpy_build  # an engine asked for
     monkeypatch.setenv(_kernel_cache.FORCE_ENV, "1")               # compiled: the kernels
@@ -82,7 +82,7 @@ def test_cli_groups_follow_the_locator(cold, monkeypatch):
     args = argparse.Namespace(outside="none", coords="birational", point_fields=True,
                               cell_fields=True)
     assert _common.kernel_groups(args, "locate", 10**5, 5000) == [] and args.numpy_first_use
-    assert "locate" in _common.kernel_groups(args, "locate", 10**5, lm.COLD_CELLS + 1)
+    assert "locate" in _common.kernel_groups(args, "locate", 10**5, _kernel_cache.COLD_CELLS + 1)
     assert not args.numpy_first_use
     args.outside = "nearest"              # more pairs than even the first use searches
     groups = _common.kernel_groups(args, "locate", lm.COLD_NEAREST_PAIRS // 5000 + 1, 5000)
@@ -142,3 +142,27 @@ def test_ready_reads_numbas_cache(tmp_path):
     assert all(r.returncode == 0 for r in out), [r.stderr[-1500:] for r in out]
     assert out[0].stdout.split() == ["False", "False", "True"]
     assert out[1].stdout.split() == ["True", "False", "[]"]
+
+
+def test_cold_weights_take_numpy(cold, tmp_path, capsys, monkeypatch):
+    """`hexmap weights` on 20,412 cells (above COMPILED_MIN_CELLS) on first use: numpy,
+    said in one line, the compiled path's outputs to round-off; warm, the kernels."""
+    import pyvista as pv
+
+    from hexmap.cell.geometry import COMPILED_MIN_CELLS, compiled_for
+    mesh, _ = projective_grid((28, 27, 27), seed=2)
+    assert COMPILED_MIN_CELLS <= mesh.n_cells <= _kernel_cache.COLD_CELLS
+    assert not compiled_for(mesh.n_cells)
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    assert main(["weights", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "np.vtu")]) == 0
+    err = capsys.readouterr().err
+    assert err.count("first use: numba's kernels are not compiled yet") == 1, err
+    monkeypatch.setenv(_kernel_cache.FORCE_ENV, "1")
+    assert compiled_for(mesh.n_cells)
+    assert main(["weights", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "nb.vtu")]) == 0
+    assert "first use" not in capsys.readouterr().err
+    a, b = pv.read(tmp_path / "np.vtu"), pv.read(tmp_path / "nb.vtu")
+    assert {"weights", "trilinear_distance"} <= set(a.cell_data.keys())
+    for key in a.cell_data.keys():     # (a distance: a difference of points, round-off)
+        atol = 1e-13 if key == "trilinear_distance" else 0
+        np.testing.assert_allclose(a.cell_data[key], b.cell_data[key], rtol=1e-12, atol=atol)

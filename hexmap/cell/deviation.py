@@ -60,9 +60,9 @@ def trilinear_distances(corners, weights, samples=5, engine="auto", progress=Non
         raise InvalidArgumentError(
             f"`engine` must be 'auto', 'numba' or 'numpy'; got {engine!r}.")
     if engine == "auto":
-        from .geometry import COMPILED_MIN_CELLS
+        from .geometry import compiled_for
         n_rows = len(corners.cells) if hasattr(corners, "cells") else len(corners)
-        engine = "numba" if n_rows >= COMPILED_MIN_CELLS else "numpy"
+        engine = "numba" if compiled_for(n_rows) else "numpy"
     x = np.linspace(0.0, 1.0, int(samples))
     lex = ref.IJK_TO_VTK                     # (i, j, k) -> VTK corner
     if engine == "numba":

@@ -27,6 +27,19 @@ from . import reference as ref
 #: costs less than numba's import and first cache load (~1-1.5 s a process).
 COMPILED_MIN_CELLS = 20_000
 
+
+def compiled_for(n, min_cells=None):
+    """Whether a job on ``n`` cells takes the compiled cell kernels by default: from
+    ``min_cells`` (default :data:`COMPILED_MIN_CELLS`, read now) cells on, except on first use, where up to
+    :data:`hexmap._kernel_cache.COLD_CELLS` cells stay in numpy while the kernels of
+    ``hexmap weights`` are neither cached nor compiled (numpy ~2 s for 27,000 cells, the
+    compile ~20 s).  Every default below reads it, so a subset of a mesh takes the path of
+    the whole within a process."""
+    from hexmap import _kernel_cache
+    if n < (COMPILED_MIN_CELLS if min_cells is None else min_cells):
+        return False
+    return n > _kernel_cache.COLD_CELLS or _kernel_cache.ready(["weights"])
+
 #: Cell classification codes returned by :func:`classify_cells` (defined in ``reference``).
 CONFIG1, NONPLANAR, NONCONVEX, INVERTED, DEGENERATE = (
     ref.CONFIG1, ref.NONPLANAR, ref.NONCONVEX, ref.INVERTED, ref.DEGENERATE)
@@ -358,7 +371,7 @@ def cell_geometry(corners, tol=TOL, margins=False, compiled=None):
     corners = np.ascontiguousarray(corners, dtype=np.float64)
     n = corners.shape[0]
     if compiled is None:
-        compiled = n >= COMPILED_MIN_CELLS
+        compiled = compiled_for(n)
     if not compiled:
         cls, planes = _classify(corners, tol)
         if not margins:

@@ -45,7 +45,7 @@ from hexmap.tolerances import TOL
 
 from . import reference as ref
 from . import weights as _weights
-from .geometry import DEGENERATE, INVERTED, cell_geometry, classify_compiled
+from .geometry import DEGENERATE, INVERTED, cell_geometry, classify_compiled, compiled_for
 from .mapping import forward, jacobian, trilinear_inverse
 from .quadric import AXIS_ORDER, DEFAULT_Q, QuadricMaps, _grouped, quadric_weights
 from .weights import (
@@ -120,7 +120,7 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
         res = hexahedral_weights(corners if mesh is None else mesh.corners, free=free,
                                  strategy=strategy, tol=tol)
     elif free is None and strategy in ONE_PASS_STRATEGIES and \
-            len(classification.status) >= _weights.COMPILED_MIN_CELLS:
+            compiled_for(len(classification.status), _weights.COMPILED_MIN_CELLS):
         # D and the weights in one compiled pass, as hexahedral_weights takes from this size
         pts, cl = corner_rows(corners) if mesh is None else (mesh.points, mesh.cells)
         res = compiled_weights(pts, cl, classification.config1, strategy=strategy,

@@ -42,7 +42,7 @@ from hexmap.tolerances import TOL
 
 from . import reference as ref
 from .geometry import COMPILED_MIN_CELLS as _GEOMETRY_COMPILED_MIN_CELLS
-from .geometry import cell_geometry
+from .geometry import cell_geometry, compiled_for
 
 #: (8, 4) float: design matrix rows (1, i, j, k) for the VTK corners.
 DESIGN = np.concatenate([np.ones((8, 1)), ref.IJK.astype(np.float64)], axis=1)
@@ -114,7 +114,7 @@ def corner_determinants(corners, compiled=None, progress=None):
     mesh = corners if hasattr(corners, "points") and hasattr(corners, "cells") else None
     n = len(mesh.cells) if mesh is not None else len(corners)
     if compiled is None:
-        compiled = n >= COMPILED_MIN_CELLS
+        compiled = compiled_for(n, COMPILED_MIN_CELLS)
     if compiled:
         from ._kernels import corner_determinants_kernel
         out = np.empty((n, 8))
@@ -231,7 +231,7 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     """
     corners = check_corners(corners)
     n = len(corners)
-    if free is None and strategy in ONE_PASS_STRATEGIES and n >= COMPILED_MIN_CELLS:
+    if free is None and strategy in ONE_PASS_STRATEGIES and compiled_for(n, COMPILED_MIN_CELLS):
         from .geometry import classify_compiled
         points, cells = corner_rows(corners)
         valid = classify_compiled(points, cells, tol=tol, margins=False).config1

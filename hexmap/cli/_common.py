@@ -329,13 +329,16 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     searched for nearest cells in numpy too), so a small run neither compiles nor announces
     the others.  ``hexmap weights`` (verb "weights"): its cell kernels (and with
     ``--bezier`` the point sharing's) from ``COMPILED_MIN_CELLS`` cells on, none below."""
+    from hexmap import _kernel_cache
+    args.numpy_first_use = False
     if verb == "weights":
-        from hexmap.cell.geometry import COMPILED_MIN_CELLS
-        if n_cells is not None and n_cells < COMPILED_MIN_CELLS:
+        from hexmap.cell.geometry import COMPILED_MIN_CELLS, compiled_for
+        if n_cells is not None and not compiled_for(n_cells):
+            # first use (not compiled yet) on a moderate mesh: numpy too, and said so
+            args.numpy_first_use = n_cells >= COMPILED_MIN_CELLS
             return []
         return ["weights"] + (["bezier"] if getattr(args, "bezier", None) else [])
     from hexmap.query.locator import (
-        COLD_CELLS,
         COLD_NEAREST_PAIRS,
         NEAREST_NUMPY_PAIRS,
         SERIAL_POINTS,
@@ -349,9 +352,8 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     small = n_cells is not None and n_cells <= SMALL_CELLS
     # as the Locator (engine "auto") decides: indexed in numpy (a small mesh, or first use
     # on a moderate one), then located in numpy (few points, or their kernels not ready)
-    numpy_build = small or (n_cells is not None and n_cells <= COLD_CELLS and
-                            not _ready("locate"))
-    args.numpy_first_use = False
+    numpy_build = small or (n_cells is not None and n_cells <= _kernel_cache.COLD_CELLS
+                            and not _ready("locate"))
     if numpy_build and n_points is not None:
         pairs = n_points * n_cells
         at_once = n_points <= SMALL_POINTS and not _kernels_loaded()
@@ -376,18 +378,22 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     return groups
 
 
-def compiling_notice(args, groups):
+def compiling_notice(args, groups, say=None):
     """One line on stderr (unless ``-q``) when the kernels the verb needs are not cached:
-    numba compiles them now, once, into its cache (docs/locate.md gives the cost per verb)."""
+    numba compiles them now, once, into its cache (docs/locate.md gives the cost per verb);
+    or, on first use with a moderate mesh (``args.numpy_first_use``, set by
+    :func:`kernel_groups`), that the run takes the numpy path instead.  ``say(message)``:
+    how to print it (default :func:`info`)."""
     if getattr(args, "quiet", False):
         return
+    say = say or (lambda message: info(args, message))
     if getattr(args, "numpy_first_use", False):
-        info(args, "hexmap: first use: numba's kernels are not compiled yet, so this run "
-                   "takes the numpy path (seconds at this size); `python -m "
-                   "hexmap.precompile` compiles them once (~5 minutes), for full speed.")
+        say("hexmap: first use: numba's kernels are not compiled yet, so this run takes the "
+            "numpy path (seconds at this size); `python -m hexmap.precompile` compiles them "
+            "once (~5 minutes), for full speed.")
         return
     cold = uncached_kernels(groups)
     if cold:
-        info(args, f"hexmap: compiling {len(cold)} kernel(s) for first use ({', '.join(cold[:3])}"
-                   f"{', ...' if len(cold) > 3 else ''}); this happens once and takes "
-                   "1-3 minutes, later runs load them from numba's cache.")
+        say(f"hexmap: compiling {len(cold)} kernel(s) for first use ({', '.join(cold[:3])}"
+            f"{', ...' if len(cold) > 3 else ''}); this happens once and takes 1-3 minutes, "
+            "later runs load them from numba's cache.")

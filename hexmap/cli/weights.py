@@ -21,10 +21,12 @@ import numpy as np
 from ._common import (
     PhaseProgress,
     add_common,
+    compiling_notice,
     distinct_outputs,
     dump_json,
     guard_output,
     keeps_cell_data,
+    kernel_groups,
     read_ahead,
     tolerances,
 )
@@ -245,6 +247,8 @@ def _run(args, bars):
     read_ahead(args, "weights", (args.mesh,), outputs=(args.output,))
     mesh = hexmap.read(args.mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
+    compiling_notice(args, kernel_groups(args, "weights", n_cells=mesh.n_cells),
+                     say=lambda message: bar.say(args, message))
     t_read = time.perf_counter()
     bar.start("weights")
 

@@ -143,7 +143,7 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL,
     # Shares of the time on 1e6 cells: classification 0-0.5, determinants 0.5-0.8, the rest.
     part = (lambda lo, hi: None) if progress is None else (
         lambda lo, hi: (lambda f: progress(lo + f * (hi - lo))))
-    if n >= geometry.COMPILED_MIN_CELLS:             # read now: tests patch it
+    if geometry.compiled_for(n):             # (its threshold read now: tests patch it)
         cls = classify_compiled(points, cells, tol=tol, margins=False, progress=part(0.0, 0.5))
     else:                   # a small mesh: numpy, no numba import (the same classification)
         cls = classify_cells(points[cells], tol=tol)

@@ -343,7 +343,7 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
     n = cells.shape[0]
     workers = workers or min(4, os.cpu_count() or 1)
     if engine == "auto":
-        engine = "numba" if n >= geometry.COMPILED_MIN_CELLS else "numpy"
+        engine = "numba" if geometry.compiled_for(n) else "numpy"
     if engine == "numba":
         chunk, workers = max(chunk, 250_000), 1   # the kernel is parallel itself
     blocks = [slice(s, min(s + chunk, n)) for s in range(0, n, chunk)] or [slice(0, 0)]

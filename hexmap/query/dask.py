@@ -178,6 +178,7 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     from dask.base import tokenize
 
     from hexmap._validation import check_weights, corners_of
+    from hexmap.cell.geometry import compiled_for
     from hexmap.cell.weights import COMPILED_MIN_CELLS
 
     from .partition import MeshPartition
@@ -192,7 +193,7 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     base = tokenize(corners, weights, repr(tol), strict, part.shape)
     sources = [dask.delayed(_BlockSource(corners[ids], None if weights is None else weights[ids],
                                          ids, tol, strict, f"{base}-{b}",
-                                         len(corners) >= COMPILED_MIN_CELLS),
+                                         compiled_for(len(corners), COMPILED_MIN_CELLS)),
                             pure=True, traverse=False)
                for b, ids in enumerate(part.cells)]
     part_d = dask.delayed(part, pure=True, traverse=False)

@@ -42,10 +42,11 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
+from hexmap import _kernel_cache
 from hexmap._validation import check_points, check_weights, corner_rows, corners_of, kernel_array
 from hexmap.cell import reference as ref
 from hexmap.cell import weights as _weights
-from hexmap.cell.geometry import polytope_distances
+from hexmap.cell.geometry import compiled_for, polytope_distances
 from hexmap.cell.mapping import forward
 from hexmap.cell.maps import QREC_WIDTH, BirationalMaps
 from hexmap.cell.weights import (
@@ -90,12 +91,10 @@ NEAREST_NUMPY_PAIRS = 1 << 20
 
 #: First use (``engine="auto"``): while numba has neither cached nor compiled the build
 #: kernels (after an install or an upgrade, :func:`hexmap._kernel_cache.ready`), a mesh of
-#: up to this many cells is indexed in numpy too (~35 us a cell: 3.6 s for 97,000 cells,
-#: where compiling the build takes ~70 s), and its points are located in numpy (~5-10 us a
-#: point) while the locate kernels are not ready either ...
-COLD_CELLS = 1 << 17
-
-#: ... until the numpy path has spent this many seconds in the process: a longer job then
+#: up to :data:`hexmap._kernel_cache.COLD_CELLS` cells is indexed in numpy too (~35 us a
+#: cell: 3.6 s for 97,000 cells, where compiling the build takes ~70 s), and its points are
+#: located in numpy (~5-10 us a point) while the locate kernels are not ready either ...
+#: until the numpy path has spent this many seconds in the process: a longer job then
 #: compiles the kernels (1-2.5 minutes once), which it pays for.
 COLD_SECONDS = 20.0
 
@@ -117,9 +116,8 @@ def _kernels_loaded():
 
 def _ready(*groups):
     """Whether the kernels of ``groups`` (:data:`hexmap._kernel_cache.KERNEL_GROUPS`) run
-    without compiling (a name tests patch)."""
-    from hexmap._kernel_cache import ready
-    return ready(groups)
+    without compiling."""
+    return _kernel_cache.ready(groups)
 
 
 def _point_kernels(k):
@@ -418,7 +416,7 @@ class Locator:
         the work (until the process has loaded the kernels anyway, or spent
         :data:`SMALL_SECONDS` in that numpy path); the kernels otherwise.  First use (the
         kernels neither in numba's cache nor compiled yet, after an install or an upgrade):
-        numpy also for a mesh of up to :data:`COLD_CELLS` cells and its chunks of any size,
+        numpy also for a mesh of up to :data:`hexmap._kernel_cache.COLD_CELLS` cells and its chunks of any size,
         until :data:`COLD_SECONDS` of numpy time, instead of minutes of compiling.  The
         engines give the same cells, and ``stu`` (and, from ``COMPILED_MIN_CELLS`` cells,
         the Theorem 2 weights) equal to round-off.
@@ -459,7 +457,7 @@ class Locator:
         self.tol, self.engine, self.strict = tol, engine, bool(strict)
         # numpy build: the reference engine, a mesh too small for numba to pay, or (first
         # use) a moderate mesh while the build kernels are not compiled yet
-        self._cold = engine == "auto" and SMALL_CELLS < n <= COLD_CELLS and \
+        self._cold = engine == "auto" and SMALL_CELLS < n <= _kernel_cache.COLD_CELLS and \
             not _ready("locate")
         self._numpy_build = engine == "numpy" or (engine == "auto" and n <= SMALL_CELLS) \
             or self._cold
@@ -547,7 +545,7 @@ class Locator:
             return False                            # compiling of the weights kernels)
         if self._compiled is not None:
             return bool(self._compiled)
-        return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
+        return compiled_for(len(self.cells), _weights.COMPILED_MIN_CELLS)   # tests patch it
 
     def _records(self, sl, box, growth, t2=None):
         """Rows ``sl`` of :attr:`rec` (origin, eps, planes), ``box`` and ``growth`` filled
