@@ -465,7 +465,7 @@ class Locator:
         self._cell_ids = getattr(mesh, "file_ids", None)
         self._compiled = _compiled
         self._weights_given = weights if weights_given else None
-        self._maps = self._corners = self._weights = self._size = None
+        self._maps = self._corners = self._weights = self._size = self._rec_t = None
         # One compiled pass over points[cells] (cell_records): the kernel's row per cell
         # (origin, eps, face planes), the classification, the bounding boxes, the tolerance
         # growth, D and, from D, the Theorem 2 weights, their rank test and alpha, beta,
@@ -659,7 +659,7 @@ class Locator:
             out["others"] = self._others.nbytes
             out["sub_maps"] = sum(v.nbytes for v in vars(self._sub).values()
                                   if isinstance(v, np.ndarray))
-        for name in ("_corners", "_weights", "_size"):
+        for name in ("_corners", "_weights", "_size", "_rec_t"):
             if getattr(self, name) is not None:
                 out[name[1:]] = getattr(self, name).nbytes
         if self._maps is not None:
@@ -794,9 +794,8 @@ class Locator:
         mesh's maps, ``"auto"`` the rows of :attr:`rec` and the maps of the other cells)."""
         if self.engine == "numpy":
             return self.maps.face_values(pts, c)[1]
-        rec = np.take(self.rec, c, axis=0)       # rows at a time (fancy indexing: per entry)
-        dist = _plane_values(rec, pts)
-        special = np.flatnonzero(rec[:, 31] >= 0)
+        dist, qrow = self._plane_values_of(pts, c)
+        special = np.flatnonzero(qrow >= 0)
         if special.size:
             rows = np.searchsorted(self._others, c[special])
             dist[special] = self._sub.face_values(pts[special], rows)[1]
@@ -819,16 +818,33 @@ class Locator:
         return out
 
     def _closed_form_rows(self, pts, c):
-        rec = np.take(self.rec, c, axis=0)
-        raw = _plane_values(rec, pts)
-        abg = rec[:, 28:31]
+        raw, qrow = self._plane_values_of(pts, c)
+        abg = np.take(self.abg, c, axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
             out = raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
-        special = np.flatnonzero(rec[:, 31] >= 0)
+        special = np.flatnonzero(qrow >= 0)
         if special.size:
             rows = np.searchsorted(self._others, c[special])
             out[special] = self._sub.inverse(pts[special], rows)
         return out
+
+    def _plane_values_of(self, pts, c):
+        """``(m, 6)`` face-plane values of ``pts (m, 3)`` in cells ``c (m,)``, each ``a0 + a1 x
+        + a2 y + a3 z`` in the frame of corner 0, summed in the kernel's order
+        (``_kernels._plane_test``), so a Theorem 2 cell's ``stu`` comes out with the kernel's
+        bits; and the :attr:`qrec` row of each cell (-1: Theorem 2).  From the rows of :attr:`rec` by column (a (32, n) copy
+        kept once built, :meth:`memory`): 1-D gathers and whole-column arithmetic, 4-5x
+        faster in numpy than gathering 256-byte rows and working on (m, 6) strided views."""
+        if self._rec_t is None:
+            self._rec_t = np.ascontiguousarray(self.rec.T)
+        col = self._rec_t
+        x = [pts[:, i] - col[i][c] for i in range(3)]
+        out = np.empty((6, len(c)))
+        for f in range(6):
+            a = 4 + 4 * f
+            out[f] = col[a][c] + col[a + 1][c] * x[0] + col[a + 2][c] * x[1] \
+                + col[a + 3][c] * x[2]
+        return out.T, col[31][c]
 
     def _nearest(self, pts):
         """The cell nearest to each point (exact Euclidean distance), for points in none.
@@ -1138,16 +1154,6 @@ def _bucket_side(ext, volume_share):
     the box of extents ``ext (3,)``, by factors so that extents near the float limit do not
     overflow."""
     return float(np.cbrt(ext[0]) * np.cbrt(ext[1]) * np.cbrt(ext[2]) * np.cbrt(volume_share))
-
-
-def _plane_values(rec, pts):
-    """``(m, 6)``: the six face-plane values of ``pts (m, 3)`` in the cells of the rows
-    ``rec (m, 32)``, each ``a0 + a1 x + a2 y + a3 z`` in the frame of corner 0, summed in the
-    kernel's order (``_kernels._plane_test``), so a Theorem 2 cell's ``stu`` comes out with
-    the kernel's bits."""
-    x = pts - rec[:, 0:3]
-    return (rec[:, 4:28:4] + rec[:, 5:28:4] * x[:, 0:1] + rec[:, 6:28:4] * x[:, 1:2]
-            + rec[:, 7:28:4] * x[:, 2:3])
 
 
 #: Points per block of :meth:`Locator._closed_form` (its temporaries: ~570 B a point).
