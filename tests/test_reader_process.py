@@ -98,6 +98,24 @@ def test_served_child_killed_is_one_error_and_the_server_goes_on(tmp_path):
     assert _zygote._CLIENT is server and server.state() == "ready"
 
 
+def test_child_killed_at_once_leaves_the_server_up(tmp_path):
+    """A child killed as soon as its pid is known, before the server has released it to run
+    (the server's write to its start pipe then fails with EPIPE): the server took that
+    error for its own and exited, so the read failed as "stopped from outside" (4 in 200
+    here) and the next one waited for a new server."""
+    path, _ = _mesh_file(tmp_path)
+    server = _server(path)
+    for i in range(40):
+        fifo = tmp_path / f"slow{i}.vtu"
+        os.mkfifo(fifo)
+        pending = _served_start(fifo)
+        os.kill(pending._pid, signal.SIGKILL)
+        with pytest.raises(MeshFormatError, match=r"killed by SIGKILL"):
+            pending.result()
+    assert _zygote._CLIENT is server and server.state() == "ready"
+    assert hexmap.read(path).n_cells == 24
+
+
 def test_served_child_that_hangs_is_stopped(tmp_path, monkeypatch):
     path, _ = _mesh_file(tmp_path)
     _server(path)

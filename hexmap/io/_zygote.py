@@ -324,7 +324,10 @@ def _take(ctl, children):
         socket.send_fds(c, [b"P" + struct.pack("<q", pid)], [pidfd])
     except OSError:
         pass
-    os.write(go_w, b"g")
+    try:
+        os.write(go_w, b"g")
+    except OSError:         # the child is gone already (killed as soon as the caller had its
+        pass                # pid): its exit status still comes from its pidfd, below
     os.close(go_w)
     children[pidfd] = (pid, c)
     return True
