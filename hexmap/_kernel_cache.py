@@ -36,6 +36,7 @@ KERNEL_GROUPS = {
     "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth",
                                            "near_cell_bounds", "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
+    "margins": [("hexmap.query._kernels", ("corner_growth",))],
     "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
                                           "deviation_kernel"))],
     "bezier": [("hexmap.io._kernels", ("share_points_kernel",))],

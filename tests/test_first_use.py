@@ -131,9 +131,12 @@ def test_ready_reads_numbas_cache(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
     env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
     first = ("import numpy as np\nfrom hexmap._kernel_cache import ready\n"
-             "from hexmap.io.bezier import share_points\n"
+             "from hexmap.io.bezier import SMALL_VALENCE\n"
+             "from hexmap.io._kernels import share_points_kernel as k\n"
              "print(ready(['bezier']), ready(['locate']))\n"
-             "share_points(np.arange(80000).reshape(-1, 8) % 5000, np.ones((10000, 8)))\n"
+             "ids = np.arange(64) % 20\n"
+             "k(ids, np.ones(64), 20, 1e-12, SMALL_VALENCE, np.empty(64, np.int64), "
+             "np.empty(64, np.int64), np.empty(64))\n"
              "print(ready(['bezier']))\n")
     second = ("from hexmap._kernel_cache import ready, uncached\n"
               "print(ready(['bezier']), ready(['bezier', 'locate']), uncached(['bezier']))\n")
@@ -166,3 +169,32 @@ def test_cold_weights_take_numpy(cold, tmp_path, capsys, monkeypatch):
     for key in a.cell_data.keys():     # (a distance: a difference of points, round-off)
         atol = 1e-13 if key == "trilinear_distance" else 0
         np.testing.assert_allclose(a.cell_data[key], b.cell_data[key], rtol=1e-12, atol=atol)
+
+
+def test_small_meshes_compile_nothing_in_other_verbs(tmp_path):
+    """planarize (its classification ran the kernel at any size: 12 s of compiling on first
+    use for 125 cells) and a Theorem 3 shell's mesh, check and locate (its candidates' warps,
+    its cells' tolerance margins): numba unimportable, every verb still runs."""
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((5, 5, 5))
+    pts = grid.points.copy()
+    inner = ((pts > 1e-9) & (pts < 1 - 1e-9)).all(axis=1)
+    pts[inner] += np.random.default_rng(3).normal(scale=0.02, size=pts[inner].shape)
+    hexmap.write(tmp_path / "warped.vtu", hexmap.Mesh(pts, grid.cells))
+    np.save(tmp_path / "p.npy", np.random.default_rng(1).uniform(-0.9, 0.9, (300, 3)))
+    runs = [["planarize", "warped.vtu", "-o", "planar.vtu", "-q"],
+            ["mesh", "--shell", "8", "2", "0.55", "1.0", "-o", "shell.vtu", "-q"],
+            ["check", "shell.vtu", "-q"],
+            ["locate", "shell.vtu", "p.npy", "-o", "o.npy", "-q"]]
+    code = ("import sys\nsys.modules['numba'] = None\n"
+            "from hexmap.cli.main import main\n"
+            f"print([main(a) for a in {runs!r}])\n")
+    env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
+    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=300, env=env)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert ast.literal_eval(run.stdout.strip().splitlines()[-1]) == [0, 0, 0, 1], \
+        run.stderr[-2000:]
+    before = hexmap.check_mesh(hexmap.read(tmp_path / "warped.vtu")).to_dict()
+    after = hexmap.check_mesh(hexmap.read(tmp_path / "planar.vtu")).to_dict()
+    assert before["n_nonplanar_faces"] > 0 and after["n_nonplanar_faces"] == 0

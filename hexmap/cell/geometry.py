@@ -295,6 +295,15 @@ def blocks_of(n, progress):
     return [slice(lo, min(lo + step, n)) for lo in range(0, n, max(step, 1))] or [slice(0, 0)]
 
 
+def classify_rows(points, cells, tol=TOL):
+    """The classification of ``points[cells]`` by the path :func:`compiled_for` picks: the
+    kernel (:func:`classify_compiled`, no margins) or :func:`classify_cells` (whose margins
+    come along), so that a small mesh, or a moderate one on first use, compiles nothing."""
+    if compiled_for(len(cells)):
+        return classify_compiled(points, cells, tol=tol, margins=False)
+    return classify_cells(np.asarray(points, dtype=np.float64)[np.asarray(cells)], tol=tol)
+
+
 def classify_compiled(points, cells, tol=TOL, margins=True, planes=False, progress=None):
     """:func:`classify_cells` of ``points[cells]`` by the compiled kernel.
 

@@ -45,7 +45,7 @@ from hexmap.tolerances import TOL
 
 from . import reference as ref
 from . import weights as _weights
-from .geometry import DEGENERATE, INVERTED, cell_geometry, classify_compiled, compiled_for
+from .geometry import DEGENERATE, INVERTED, cell_geometry, classify_rows, compiled_for
 from .mapping import forward, jacobian, trilinear_inverse
 from .quadric import AXIS_ORDER, DEFAULT_Q, QuadricMaps, _grouped, quadric_weights
 from .weights import (
@@ -139,7 +139,7 @@ def theorem_weights(corners, theorem="auto", strategy="closest", free=None, tol=
             warps = classification.warp_rel
         else:
             pts, cl = corner_rows(corners) if mesh is None else (mesh.points, mesh.cells)
-            warps = classify_compiled(pts, cl, tol=tol, margins=False).warp_rel
+            warps = classify_rows(pts, cl, tol=tol).warp_rel
         cand = config2_candidates(warps, ~res.valid, tol)
         others = np.flatnonzero(cand >= 0)
         sub_free = free if free is None or np.ndim(free) == 1 else np.asarray(free)[others]

@@ -91,9 +91,13 @@ COMPILED_MIN_CORNERS = 1 << 16
 
 def _share_compiled(ids, w, share_tol):
     """:func:`share_points` by the compiled kernel, or None: too few corners, weights that
-    are not all finite (numpy's order of NaN is the reference), or no numba."""
+    are not all finite (numpy's order of NaN is the reference), no numba, or (first use)
+    the kernel not compiled yet and at most ``8 * COLD_CELLS`` corners."""
     if len(ids) < COMPILED_MIN_CORNERS or ids.min() < 0 or not np.isfinite(w).all():
         return None
+    from hexmap import _kernel_cache
+    if len(ids) <= 8 * _kernel_cache.COLD_CELLS and not _kernel_cache.ready(["bezier"]):
+        return None                     # first use, a moderate mesh: numpy, no compile
     try:
         from ._kernels import share_points_kernel
     except ImportError:                 # ParaView's Python without numba: numpy

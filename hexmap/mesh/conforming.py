@@ -193,10 +193,10 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20, theorem=
     d, valid = cell_determinants(corners, tol=tol)
     kind = np.where(valid, 2, 0).astype(np.int8)
     if theorem == "auto" and not valid.all():
-        from hexmap.cell.geometry import classify_compiled
+        from hexmap.cell.geometry import classify_rows
         from hexmap.cell.maps import config2_candidates
         from hexmap.cell.quadric import quadric_determinants
-        warps = classify_compiled(points, cells, tol=tol, margins=False).warp_rel
+        warps = classify_rows(points, cells, tol=tol).warp_rel
         axis = config2_candidates(warps, ~valid, tol)
         rest = np.flatnonzero(axis >= 0)
         G, ok, _ = quadric_determinants(corners[rest], axis=axis[rest], tol=tol)

@@ -40,7 +40,7 @@ from hexmap.cell.geometry import (
     DEGENERATE,
     INVERTED,
     STATUS_NAMES,
-    classify_compiled,
+    classify_rows,
     quad_warps,
 )
 from hexmap.errors import InvalidArgumentError
@@ -63,7 +63,7 @@ WARP_BINS = (0.0, 1e-15, 1e-12, 1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, np.inf
 
 
 def _classify(points, cells, tol):
-    return classify_compiled(points, cells, tol=tol, margins=False)
+    return classify_rows(points, cells, tol=tol)
 
 
 def _histogram(warps):

@@ -31,9 +31,14 @@ def tolerance_margins(planes, eps):
         ``eps * max_v |N_v^{-1} (1, 1, 1)|_inf`` with ``N_v`` the 3x3 matrix of the normals
         of the three faces at corner ``v`` (:func:`hexmap.query._kernels.corner_growth`).
     """
+    from hexmap import _kernel_cache
+    from hexmap.cell.geometry import COMPILED_MIN_CELLS
+    planes = np.ascontiguousarray(planes, dtype=np.float64)
+    if len(planes) < COMPILED_MIN_CELLS or not _kernel_cache.ready(["margins"]):
+        from ._numpy_build import corner_growth as numpy_growth  # no compile for it
+        return eps * numpy_growth(planes)
     from ._kernels import corner_growth
-    return eps * corner_growth(np.ascontiguousarray(planes, dtype=np.float64),
-                               np.ascontiguousarray(ref.FACES_CONTAINING))
+    return eps * corner_growth(planes, np.ascontiguousarray(ref.FACES_CONTAINING))
 
 
 #: Memory cap (entries per cell) of the single-level grid used for comparison.
