@@ -30,6 +30,12 @@ SIGTERM.
 a full disk or SIGTERM the previous files stay as they were and the temporaries are
 removed. Two outputs on one path (`-o X --bezier X`) are refused.
 
+**First use** (after an install or an upgrade, before numba has compiled hexmap's kernels):
+a verb on a mesh of up to 131,072 cells takes the numpy path and says so in one line on
+stderr (`hexmap: first use: ...`); a larger one compiles the kernels it needs (1-3
+minutes, once) and says that instead.  `python -m hexmap.precompile` compiles them all
+ahead; `-q` silences the line ([locate.md](locate.md), "First use").
+
 Guides with examples: [check](../data/README.md), [weights](weights.md),
 [locate and transfer](locate.md), [mesh and lattice](meshing.md),
 [deform and parametric space](deform.md), [planarize](planarize.md).

@@ -582,6 +582,12 @@ def case_map_sorted():
     want[ok] = hexmap.forward(corners[cid[ok]], w[cid[ok]], stu[ok])
     np.testing.assert_array_equal(cell_out[order], cid)
     np.testing.assert_allclose(out[order], want, rtol=RTOL, atol=1e-14)
+    # its numpy twin (small jobs, first use): the kernel's bits
+    twin, twin_cells = np.empty((k, 3)), np.empty(k, np.int64)
+    npp.map_sorted(order, pts, cid, stu, corners, np.ascontiguousarray(corners[:, 0]), w, twin,
+                   twin_cells)
+    np.testing.assert_array_equal(twin_cells, cell_out)
+    np.testing.assert_array_equal(twin, out)
 
 
 def case_nearest_tree():

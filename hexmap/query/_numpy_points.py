@@ -144,6 +144,28 @@ def scatter_rows(order, src, out):
     out[order] = src
 
 
+def map_sorted(order, pts, cell, stu, corners, origin, weights, out, cell_out):
+    """Twin of :func:`hexmap.query._kernels.map_sorted` (the deformation's forward map):
+    ``out[order[q]]`` is the rational map of cell ``cell[q]`` at ``stu[q]``, the same sums in
+    the same order; rows in no cell keep their point."""
+    cell_out[order] = cell
+    ok = cell >= 0
+    res = np.array(pts, dtype=np.float64, copy=True)
+    c = cell[ok]
+    if len(c):
+        bw = _basis(stu[ok, 0], stu[ok, 1], stu[ok, 2])
+        o = origin[c]
+        den = np.zeros(len(c))
+        acc = np.zeros((len(c), 3))
+        for v in range(8):
+            wb = weights[c, v] * bw[v]
+            den = den + wb
+            for a in range(3):
+                acc[:, a] = acc[:, a] + wb * (corners[c, v, a] - o[:, a])
+        res[ok] = acc / den[:, None] + o
+    out[order] = res
+
+
 def polytope_distances(pts, cells, corners, origin, planes, eps, edges):
     """:func:`hexmap.query._kernels._polytope_distance` of the pairs ``(pts[i], cells[i])``
     (``pts (m, 3)``, ``cells (m,)``): the same candidates (vertices, clamped edges, face

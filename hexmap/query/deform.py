@@ -134,7 +134,10 @@ class Deformation:
             row = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
             raise InvalidArgumentError(f"point {row} has a NaN or infinite coordinate; fix the "
                                        "object's points.")
-        from ._kernels import map_sorted
+        if find._numpy_for(len(pts)):   # a small job, or first use: no compile for it
+            from ._numpy_points import map_sorted
+        else:
+            from ._kernels import map_sorted
         out = np.empty_like(pts)
         cell_ids = np.empty(len(pts), dtype=np.int64)
         # Located in the locator's spatially grouped order; mapped and scattered back.
