@@ -328,7 +328,10 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     located, sampled, Newton-solved and, up to ``NEAREST_NUMPY_PAIRS`` (point, cell) pairs,
     searched for nearest cells in numpy too), so a small run neither compiles nor announces
     the others.  ``hexmap weights`` (verb "weights"): its cell kernels (and with
-    ``--bezier`` the point sharing's) from ``COMPILED_MIN_CELLS`` cells on, none below."""
+    ``--bezier`` the point sharing's) from ``COMPILED_MIN_CELLS`` cells on, none below.
+    First use (the kernels neither cached nor compiled): a mesh of up to ``COLD_CELLS``
+    cells runs in numpy as the Locator and ``compiled_for`` decide, no group is returned,
+    and ``args.numpy_first_use`` is set for :func:`compiling_notice`."""
     from hexmap import _kernel_cache
     args.numpy_first_use = False
     if verb == "weights":

@@ -415,9 +415,10 @@ class Locator:
         :data:`SMALL_POINTS` points, where importing and loading numba would cost more than
         the work (until the process has loaded the kernels anyway, or spent
         :data:`SMALL_SECONDS` in that numpy path); the kernels otherwise.  First use (the
-        kernels neither in numba's cache nor compiled yet, after an install or an upgrade):
-        numpy also for a mesh of up to :data:`hexmap._kernel_cache.COLD_CELLS` cells and its chunks of any size,
-        until :data:`COLD_SECONDS` of numpy time, instead of minutes of compiling.  The
+        kernels neither in numba's cache nor compiled yet, after an install or an
+        upgrade): numpy also for a mesh of up to :data:`hexmap._kernel_cache.COLD_CELLS`
+        cells and its chunks of any size, until :data:`COLD_SECONDS` of numpy time,
+        instead of minutes of compiling.  The
         engines give the same cells, and ``stu`` (and, from ``COMPILED_MIN_CELLS`` cells,
         the Theorem 2 weights) equal to round-off.
     bin_scale : float
