@@ -54,6 +54,7 @@ COLD_CELLS = 1 << 17
 FORCE_ENV = "_HEXMAP_KERNELS_READY"
 
 _on_disk = {}                   # kernel name -> whether numba's cache holds it (per process)
+_ready_groups = set()           # group tuples found ready (they stay so: a ~0.1 us answer)
 
 
 def kernels(groups):
@@ -111,6 +112,9 @@ def ready(groups):
     forced = os.environ.get(FORCE_ENV)
     if forced in ("0", "1"):
         return forced == "1"
+    groups = tuple(groups)
+    if groups in _ready_groups:
+        return True
     try:
         found = list(kernels(groups))
     except ImportError:                 # no numba here: nothing is ever ready
@@ -126,4 +130,5 @@ def ready(groups):
                 _on_disk[key] = True
         if not _on_disk[key]:
             return False
+    _ready_groups.add(groups)
     return True
