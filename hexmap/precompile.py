@@ -111,6 +111,23 @@ def steps():
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     quiet = "--quiet" in argv or "-q" in argv
+    # Every kernel taken as ready, so that the library's defaults choose the compiled path
+    # (on first use they would take numpy below COLD_CELLS cells and compile nothing).
+    import os
+
+    from hexmap._kernel_cache import FORCE_ENV
+    before = os.environ.get(FORCE_ENV)
+    os.environ[FORCE_ENV] = "1"
+    try:
+        return _run_steps(quiet)
+    finally:
+        if before is None:
+            os.environ.pop(FORCE_ENV, None)
+        else:
+            os.environ[FORCE_ENV] = before
+
+
+def _run_steps(quiet):
     failed = 0
     t_all = time.perf_counter()
     for name, fn in steps():
