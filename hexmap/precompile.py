@@ -57,8 +57,14 @@ def steps():
     def nearest():
         mesh, _, warped = _meshes()
         for m in (mesh, warped):
-            Locator(_readonly(m), engine="numba").locate(_points(m, 2000, 1.0),
-                                                         outside="nearest")
+            loc = Locator(_readonly(m), engine="numba")
+            loc.locate(_points(m, 2000, 1.0), outside="nearest")
+        # the tolerance margins' kernel, which runs from COMPILED_MIN_CELLS planes on (the
+        # nearest tree of a large mesh, its Theorem 3 and fallback cells)
+        from hexmap.cell.geometry import COMPILED_MIN_CELLS
+        from hexmap.query.index import tolerance_margins
+        reps = COMPILED_MIN_CELLS // loc.n_cells + 1
+        tolerance_margins(np.tile(loc.planes, (reps, 1, 1)), np.tile(loc.eps, reps))
 
     def locate():
         mesh, far, warped = _meshes()
