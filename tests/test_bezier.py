@@ -281,3 +281,93 @@ def test_cli_bezier_reads_back_as_the_plain_output(tmp_path):
     assert np.array_equal(w, plain.cell_data["weights"].reshape(-1, 8))
     for name in ("alpha_beta_gamma", "trilinear_distance", "status"):
         assert np.array_equal(back.cell_data[name], plain.cell_data[name])
+
+
+def _file_arrays_of(path):
+    """Connectivity, offsets (int64), points, weights, degrees and point ids as VTK reads
+    them from ``path``, and the XML type names of the cell and degree arrays."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy as v2n
+    grid = read_vtk(path)
+    cells = grid.GetCells()
+    got = {"conn": v2n(cells.GetConnectivityArray()).astype(np.int64),
+           "offsets": v2n(cells.GetOffsetsArray()).astype(np.int64),
+           "points": v2n(grid.GetPoints().GetData()),
+           "weights": v2n(grid.GetPointData().GetRationalWeights()),
+           "degrees": v2n(grid.GetCellData().GetHigherOrderDegrees()).astype(np.int64),
+           "ids": v2n(grid.GetPointData().GetArray("hexmap_point_id")).astype(np.int64)}
+    head = path.read_bytes()[:6000].decode("latin1")
+    types = {name: head.split(f'Name="{name}"')[0].rsplit('type="', 1)[1].split('"')[0]
+             for name in ("connectivity", "offsets", "HigherOrderDegrees", "hexmap_point_id")}
+    return got, types
+
+
+def test_compact_types_read_as_the_wide_ones(tmp_path, monkeypatch):
+    # The file's connectivity and offsets are Int32 while the counts fit and its degrees
+    # UInt8; VTK reads the same cells, points, weights and degrees as from the Int64 file
+    # written beyond 2^31 (INT32_MAX lowered here), and read_bezier the same mesh.
+    from hexmap.io import bezier
+    mesh, w = mesh_and_weights("closest", shape=(3, 3, 2))
+    small, wide = tmp_path / "small.vtu", tmp_path / "wide.vtu"
+    write_bezier(small, mesh, w)
+    monkeypatch.setattr(bezier, "INT32_MAX", 8 * mesh.n_cells - 1)
+    write_bezier(wide, mesh, w)
+    a, types_a = _file_arrays_of(small)
+    b, types_b = _file_arrays_of(wide)
+    assert types_a == {"connectivity": "Int32", "offsets": "Int32", "HigherOrderDegrees": "UInt8",
+                       "hexmap_point_id": "Int32"}
+    assert types_b["connectivity"] == types_b["offsets"] == "Int64"
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    assert (a["degrees"] == 1).all() and a["degrees"].shape == (mesh.n_cells, 3)
+    for path in (small, wide):
+        back, wb = read_bezier(path)
+        np.testing.assert_array_equal(back.cells, mesh.cells)
+        np.testing.assert_array_equal(back.points, mesh.points)
+        np.testing.assert_array_equal(wb, read_bezier(small)[1])
+
+
+def test_gathered_layout_writes_the_same_file(tmp_path):
+    # bezier_layout(gather=True) (hexmap weights, beside its other write) and write_bezier
+    # gathering the arrays itself give the same bytes; the in-memory grid (64-bit cells,
+    # copied) has the cells, points and weights of the file.
+    from vtkmodules.util.numpy_support import vtk_to_numpy as v2n
+
+    from hexmap.io.bezier import bezier_grid, bezier_layout
+    mesh, w = mesh_and_weights("closest", shape=(3, 3, 2))
+    mesh = mesh.copy(point_data={"t": np.arange(mesh.n_points, dtype=float)},
+                     cell_data={"c": np.arange(mesh.n_cells)})
+    w[2] = np.nan
+    layout = bezier_layout(mesh, w, skip_invalid=True, gather=True)
+    assert layout.arrays["cells"].dtype == np.int32
+    write_bezier(tmp_path / "a.vtu", mesh, w, skip_invalid=True, layout=layout)
+    write_bezier(tmp_path / "b.vtu", mesh, w, skip_invalid=True)
+    assert (tmp_path / "a.vtu").read_bytes() == (tmp_path / "b.vtu").read_bytes()
+    grid, info = bezier_grid(mesh, w, skip_invalid=True)
+    got, _ = _file_arrays_of(tmp_path / "a.vtu")
+    np.testing.assert_array_equal(v2n(grid.GetCells().GetConnectivityArray()), got["conn"])
+    np.testing.assert_array_equal(v2n(grid.GetPoints().GetData()), got["points"])
+    np.testing.assert_array_equal(v2n(grid.GetPointData().GetRationalWeights()), got["weights"])
+    back, _ = read_bezier(tmp_path / "a.vtu")
+    np.testing.assert_array_equal(back.cell_data["hexmap_cell_id"],
+                                  np.delete(np.arange(mesh.n_cells), 2))
+    used = np.unique(np.delete(mesh.cells, 2, axis=0))       # the points left in the file
+    np.testing.assert_array_equal(back.point_data["t"], mesh.point_data["t"][used])
+    assert info["n_skipped"] == 1
+
+
+def test_cli_preloads_the_bezier_writer(tmp_path, monkeypatch):
+    # hexmap weights --bezier on a large mesh imports the writers of both outputs while
+    # the read runs ahead (read_ahead's outputs), the --bezier one too (here: OUT is .vtk,
+    # whose legacy writer is another VTK module than the .vtu's).
+    from hexmap.cli import _common
+    from hexmap.cli.main import main
+    from hexmap.io import _vtk
+    seen = []
+    monkeypatch.setattr(_common, "kernel_groups", lambda *a, **k: ["weights"])
+    monkeypatch.setattr(_common, "load_kernels", lambda groups: None)
+    monkeypatch.setattr(_vtk, "preload_writer", seen.append)
+    mesh, _ = projective_grid((3, 2, 2), seed=2)
+    src, out, bez = tmp_path / "in.vtu", tmp_path / "w.vtk", tmp_path / "b.vtu"
+    hexmap.write(src, mesh)
+    assert main(["weights", str(src), "-o", str(out), "--bezier", str(bez), "-q"]) == 0
+    assert [str(p) for p in seen] == [str(out), str(bez)]

@@ -186,7 +186,7 @@ class _Beside:
 
 
 def _side_work(args, out, weights, abg, dist, conf):
-    """The report's statistics and (``--bezier``) the Bézier file's layout."""
+    """The report's statistics and (``--bezier``) the Bézier file's layout and arrays."""
     stats = {"weights": _stats(weights), "alpha_beta_gamma": {
         k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
         "trilinear_distance": _stats(dist)}
@@ -202,7 +202,8 @@ def _side_work(args, out, weights, abg, dist, conf):
     layout = None
     if args.bezier:
         from hexmap.io.bezier import bezier_layout
-        layout = bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True)
+        layout = bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True,
+                               gather=True)
     return stats, layout
 
 
@@ -242,7 +243,8 @@ def _run(args, bars):
     # The read runs in its isolated child while this process loads the compiled kernels
     # the verb calls (numba and its cache: ~1 s that no longer adds to the read), then
     # the VTK writer of OUT (~0.3 s, otherwise paid at the write).
-    read_ahead(args, "weights", (args.mesh,), outputs=(args.output,))
+    read_ahead(args, "weights", (args.mesh,),
+               outputs=(args.output,) + ((args.bezier,) if args.bezier else ()))
     mesh = hexmap.read(args.mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     t_read = time.perf_counter()
@@ -288,8 +290,9 @@ def _run(args, bars):
     if conf is not None:
         cell_data["face_mismatch"] = res.cell_face_mismatch
     out = mesh.copy(cell_data=cell_data)
-    # The report's statistics (percentiles of 8e6 weights) and the Bézier file's point
-    # sharing are numpy work, done on the other core while VTK writes OUT (its writer
+    # The report's statistics (percentiles of 8e6 weights), the Bézier file's point
+    # sharing and its gathered arrays (points, ids, ...) are numpy and compiled work, done
+    # on the other core while VTK writes OUT (its writer
     # releases the GIL); the main thread keeps the writes (their temporary files, SIGTERM).
     side = _Beside(_side_work, args, out, weights, abg, dist, conf)
     try:

@@ -1090,21 +1090,28 @@ def cells_to_grid(points, cells, cell_type, point_data=None, cell_data=None, sha
     :func:`hexahedra_grid`): VTK uses the buffer of ``cells`` too (int64, contiguous) and
     the offsets' (vtkIdType arrays, which the cell array takes as they are), both kept
     alive by the returned grid's Python object (``_hexmap_buffers``), so nothing is
-    freed while the caller holds it: 72 MB not copied for 1e6 hexahedra (0.13 s)."""
+    freed while the caller holds it: 72 MB not copied for 1e6 hexahedra (0.13 s).  With
+    ``share_cells``, int32 ``cells`` stay int32 (the offsets too: the caller checks that
+    ``k * n`` fits), a 32-bit cell array that VTK writes as Int32 arrays; any other
+    dtype becomes int64."""
     from vtkmodules.util.numpy_support import numpy_to_vtk, numpy_to_vtkIdTypeArray
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkUnstructuredGrid
-    cells = np.asarray(cells, dtype=np.int64)
+    cells = np.asarray(cells)
+    if not (share_cells and cells.dtype == np.int32):
+        cells = cells.astype(np.int64, copy=False)
     deep = not share
     ug = vtkUnstructuredGrid()
     pts = vtkPoints()
     pts.SetData(numpy_to_vtk(np.ascontiguousarray(points, dtype=np.float64), deep=deep))
     ug.SetPoints(pts)
-    offsets = np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1], dtype=np.int64)
+    offsets = np.arange(0, cells.shape[1] * len(cells) + 1, cells.shape[1], dtype=cells.dtype)
     if share_cells:
         buffers = (offsets, np.ascontiguousarray(cells).reshape(-1))
         ug._hexmap_buffers = buffers
-        offsets, conn = (numpy_to_vtkIdTypeArray(b) for b in buffers)
+        # int64: vtkIdType arrays; int32: vtkTypeInt32Array, which the cell array keeps
+        to_vtk = numpy_to_vtkIdTypeArray if cells.dtype == np.int64 else numpy_to_vtk
+        offsets, conn = (to_vtk(b) for b in buffers)
     else:
         offsets = numpy_to_vtk(offsets, deep=True)
         conn = numpy_to_vtk(np.ascontiguousarray(cells.ravel()), deep=True)

@@ -17,6 +17,10 @@ conforming weights (:func:`hexmap.conforming_weights`, a plane lattice) becomes 
 connected rational volume, and per-cell weights that disagree are still drawn exactly.
 Point data ``hexmap_point_id`` records the mesh point each copy came from, which lets
 :func:`read_bezier` rebuild the original mesh.
+
+What the file holds is written as compactly as VTK reads it alike: the connectivity,
+offsets and ``hexmap_point_id`` as Int32 while the counts fit (Int64 beyond), the degrees
+as UInt8 (VTK reads them as numbers, through ``GetTuple``).
 """
 
 from pathlib import Path
@@ -174,17 +178,19 @@ def point_weight_order(ids, w):
     return order
 
 
-def _add_arrays(target, arrays, rows, skip):
-    """Add ``arrays[name][rows]`` (``rows`` None: every row) to a vtkPointData/vtkCellData,
-    except the ``skip`` names.  No copies: VTK keeps the gathered rows, or shares the
-    array itself (``rows`` None), through numpy_to_vtk's reference."""
+def _gather(arrays, rows, skip):
+    """``arrays[name][rows]`` (``rows`` None: the array itself) ready for VTK, except the
+    ``skip`` names: new buffers that VTK then keeps without copies (numpy_to_vtk's
+    reference), or the array itself (``rows`` None)."""
+    return {name: _vtk_ready(arr if rows is None else np.take(np.asarray(arr), rows, axis=0))
+            for name, arr in arrays.items() if name not in skip}
+
+
+def _add_arrays(target, arrays):
+    """Add every ``name -> array`` of ``arrays`` to a vtkPointData/vtkCellData, no copies."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     for name, arr in arrays.items():
-        if name in skip:
-            continue
-        arr = np.asarray(arr)
-        a = numpy_to_vtk(_vtk_ready(arr if rows is None else np.take(arr, rows, axis=0)),
-                         deep=False)
+        a = numpy_to_vtk(arr, deep=False)
         a.SetName(name)
         target.AddArray(a)
 
@@ -218,7 +224,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     layout : BezierLayout, optional
         :func:`bezier_layout` of this ``mesh``, ``weights``, ``share_tol`` and
         ``skip_invalid``, when the caller computed it already (``hexmap weights`` does,
-        while it writes its other output).
+        while it writes its other output, with ``gather=True``: the file's arrays too).
 
     Returns
     -------
@@ -239,8 +245,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
 
     path = Path(path)
     check_bezier_path(path, "written")
-    ug, info = bezier_grid(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid,
-                           layout=layout)
+    ug, info = _grid(mesh, weights, share_tol, skip_invalid, layout, written=True)
     writer = vtkXMLUnstructuredGridWriter()
     configure_xml_writer(writer, binary, compression)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
@@ -257,18 +262,24 @@ class BezierLayout(NamedTuple):
         The mesh cells written.
     copy_cells, copy_point, copy_weight
         :func:`share_points` of those cells.
+    arrays : dict or None
+        With ``bezier_layout(..., gather=True)``: the arrays the file holds, gathered
+        (:func:`file_arrays`); None otherwise (:func:`write_bezier` gathers them).
     """
 
     keep: np.ndarray
     copy_cells: np.ndarray
     copy_point: np.ndarray
     copy_weight: np.ndarray
+    arrays: dict = None
 
 
-def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
+def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False, gather=False):
     """The cells :func:`write_bezier` writes and their point copies, as a
     :class:`BezierLayout` (numpy and the sharing kernel: no VTK, so it can run beside
-    another file's writer); parameters and errors those of :func:`write_bezier`."""
+    another file's writer); parameters and errors those of :func:`write_bezier`.
+    ``gather=True`` also gathers the file's arrays (:func:`file_arrays`, ~0.2 s for 8e6
+    point copies), which :func:`write_bezier` then hands VTK as they are."""
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     weights = check_weights(weights, mesh.n_cells)
@@ -290,8 +301,42 @@ def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
                                        "nothing to write.")
     every = len(keep) == mesh.n_cells
     cells = mesh.cells if every else mesh.cells[keep]
-    return BezierLayout(keep, *share_points(cells, weights if every else weights[keep],
-                                            share_tol))
+    layout = BezierLayout(keep, *share_points(cells, weights if every else weights[keep],
+                                              share_tol))
+    return layout._replace(arrays=file_arrays(mesh, layout)) if gather else layout
+
+
+#: Counts up to which the file's connectivity, offsets and ids are Int32 (VTK reads
+#: 32- and 64-bit cell arrays alike; ``read_bezier`` widens them).
+INT32_MAX = 2 ** 31 - 1
+
+
+def file_arrays(mesh, layout):
+    """The arrays of the Bézier file of ``mesh`` and its :class:`BezierLayout` (numpy only;
+    new buffers, but the mesh's cell data itself when every cell is written).
+
+    Returns a dict: ``points (q, 3)``, ``cells (k, 8)`` (copy ids; int32 while ``8 k``
+    and ``q`` fit, else int64), ``weights (q,)``, ``degrees (k, 3)`` uint8 ones,
+    ``point_data`` (the mesh's, copied to every copy, and ``hexmap_point_id``: int32
+    below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``
+    where cells were left out)."""
+    keep, copy_cells, copy_point, copy_weight = layout[:4]
+    k, q = len(copy_cells), len(copy_point)
+    small = 8 * k <= INT32_MAX and q <= INT32_MAX
+    every = len(keep) == mesh.n_cells
+    # np.take: the rows gathered 3x faster than by indexing
+    point_data = _gather(mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
+    point_data[POINT_ID_NAME] = copy_point.astype(
+        np.int32 if mesh.n_points <= INT32_MAX else np.int64)
+    cell_data = _gather(mesh.cell_data, None if every else keep,
+                        skip=(DEGREES_NAME, CELL_ID_NAME))
+    if not every:
+        cell_data[CELL_ID_NAME] = keep.astype(np.int64)
+    return {"points": np.take(np.asarray(mesh.points, dtype=np.float64), copy_point, axis=0),
+            "cells": copy_cells.astype(np.int32 if small else np.int64),
+            "weights": np.ascontiguousarray(copy_weight, dtype=np.float64),
+            "degrees": np.ones((k, 3), dtype=np.uint8),
+            "point_data": point_data, "cell_data": cell_data}
 
 
 def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False, layout=None):
@@ -309,34 +354,32 @@ def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False, layout=No
     info : dict
         As :func:`write_bezier` returns.
     """
+    return _grid(mesh, weights, share_tol, skip_invalid, layout, written=False)
+
+
+def _grid(mesh, weights, share_tol, skip_invalid, layout, written):
+    """:func:`bezier_grid`; ``written=True`` (a grid written at once and dropped, by
+    :func:`write_bezier`): VTK takes the cell buffers as they are, int32 included
+    (``cells_to_grid(share_cells=True)``), where a grid handed out gets a 64-bit copy."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
 
-    from ._vtk import add_arrays, cells_to_grid
+    from ._vtk import cells_to_grid
 
     if layout is None:
         layout = bezier_layout(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
-    keep, copy_cells, copy_point, copy_weight = layout
-    cells = copy_cells
-
-    # Every array below is made here for the grid: VTK keeps the numpy buffers (no copies).
-    # np.take: the rows gathered 3x faster than by indexing
-    ug = cells_to_grid(np.take(mesh.points, copy_point, axis=0), copy_cells,
-                       VTK_BEZIER_HEXAHEDRON, share=True)
+    arrays = layout.arrays if layout.arrays is not None else file_arrays(mesh, layout)
+    keep, copy_point = layout.keep, layout.copy_point
+    cells = arrays["cells"]
+    # Every array below is made for the grid: VTK keeps the numpy buffers (no copies).
+    ug = cells_to_grid(arrays["points"], cells, VTK_BEZIER_HEXAHEDRON, share=True,
+                       share_cells=written)
     pd, cd = ug.GetPointData(), ug.GetCellData()
-    _add_arrays(pd, mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
-    # int32 ids while they fit (read_bezier widens them): a quarter less to write
-    id_type = np.int32 if mesh.n_points < 2 ** 31 else np.int64
-    ids = numpy_to_vtk(copy_point.astype(id_type), deep=False)
-    ids.SetName(POINT_ID_NAME)
-    pd.AddArray(ids)
-    rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=False)
+    _add_arrays(pd, arrays["point_data"])
+    rw = numpy_to_vtk(arrays["weights"], deep=False)
     rw.SetName(WEIGHTS_NAME)
     pd.SetRationalWeights(rw)            # the *active* attribute: the only one VTK honours
-    _add_arrays(cd, mesh.cell_data, None if len(keep) == mesh.n_cells else keep,
-                skip=(DEGREES_NAME, CELL_ID_NAME))
-    if len(keep) != mesh.n_cells:
-        add_arrays(cd, {CELL_ID_NAME: keep.astype(np.int64)})
-    deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=False)
+    _add_arrays(cd, arrays["cell_data"])
+    deg = numpy_to_vtk(arrays["degrees"], deep=False)
     deg.SetName(DEGREES_NAME)
     cd.SetHigherOrderDegrees(deg)
     # copy_point is sorted (copies of a point are consecutive): a new point starts where it
