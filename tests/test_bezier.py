@@ -371,3 +371,19 @@ def test_cli_preloads_the_bezier_writer(tmp_path, monkeypatch):
     hexmap.write(src, mesh)
     assert main(["weights", str(src), "-o", str(out), "--bezier", str(bez), "-q"]) == 0
     assert [str(p) for p in seen] == [str(out), str(bez)]
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_layout_ids_are_int32_and_the_values_of_share_points(compiled, monkeypatch):
+    # bezier_layout's copy ids are int32 (the file's type), from the kernel or numpy, with
+    # the values of share_points (int64).
+    from hexmap.io import bezier
+    monkeypatch.setattr(bezier, "COMPILED_MIN_CORNERS", 0 if compiled else 10 ** 12)
+    mesh, w = mesh_and_weights("closest", shape=(4, 3, 3))
+    w[::4] = np.round(w[::4], 1)                                 # some points shared
+    layout = bezier.bezier_layout(mesh, w)
+    want = share_points(mesh.cells, w)
+    assert layout.copy_cells.dtype == layout.copy_point.dtype == np.int32
+    assert want[0].dtype == want[1].dtype == np.int64
+    for got, ref in zip(layout[1:4], want):
+        np.testing.assert_array_equal(got, ref)

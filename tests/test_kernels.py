@@ -139,6 +139,15 @@ def case_share_points():
         np.testing.assert_array_equal(got[0].reshape(n, 8), want[0])
         np.testing.assert_array_equal(got[1][:q], want[1])
         np.testing.assert_array_equal(got[2][:q], want[2])
+        # int32 copy ids and points (bezier_layout's, the file's types): the same values
+        got32 = np.empty(m, np.int32), np.empty(m, np.int32), np.empty(m)
+        q32 = ik.share_points_kernel(kernel_array(cells_.ravel(), np.int64),
+                                     kernel_array(w.ravel(), np.float64), grid.n_points,
+                                     tol, hb.SMALL_VALENCE, *got32)
+        assert q32 == q
+        np.testing.assert_array_equal(got32[0], got[0])
+        np.testing.assert_array_equal(got32[1][:q], got[1][:q])
+        np.testing.assert_array_equal(got32[2][:q], got[2][:q])
 
 
 def case_deviation():

@@ -26,6 +26,8 @@ def share_points_kernel(ids, w, n_pts, share_tol, small, copy_cells, copy_point,
     left to right, over their count -- numpy's arrays, bit for bit (corners of equal point
     and weight, the only ones whose order can differ, are one copy either way).  Without
     the GIL: ``hexmap weights`` runs it beside VTK's writer of its other output.
+    ``copy_cells`` and ``copy_point`` may be int32 (``m`` and the point ids below 2^31):
+    the Bézier file's own arrays, written by VTK as they are, and half the scratch.
     """
     m = ids.shape[0]
     start = np.zeros(n_pts + 1, np.int64)
@@ -34,7 +36,7 @@ def share_points_kernel(ids, w, n_pts, share_tol, small, copy_cells, copy_point,
     for p in range(n_pts):
         start[p + 1] += start[p]
     fill = start[:n_pts].copy()
-    order = np.empty(m, np.int64)
+    order = np.empty(m, copy_cells.dtype)       # corner ids fit where copy ids do
     for i in range(m):
         p = ids[i]
         order[fill[p]] = i

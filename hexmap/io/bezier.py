@@ -79,13 +79,21 @@ def share_points(cells, weights, share_tol=1e-12):
     :data:`COMPILED_MIN_CORNERS` corners with finite weights on, a compiled kernel
     computes the same arrays (where numba is installed).
     """
+    return _share(cells, weights, share_tol, np.int64, np.int64)
+
+
+def _share(cells, weights, share_tol, cell_type, point_type):
+    """:func:`share_points` with ``copy_cells`` of ``cell_type`` and ``copy_point`` of
+    ``point_type`` (int32 where the caller checked that the ids fit: the compiled kernel
+    then writes them so, with half the scratch; numpy's path converts)."""
     ids = np.ascontiguousarray(cells, dtype=np.int64).ravel()
     w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
-    shared = _share_compiled(ids, w, share_tol)
-    if shared is not None:
-        copy_cells, copy_point, copy_weight = shared
-        return copy_cells.reshape(np.shape(cells)), copy_point, copy_weight
-    return _share_numpy(cells, ids, w, share_tol)
+    shared = _share_compiled(ids, w, share_tol, cell_type, point_type)
+    if shared is None:
+        shared = _share_numpy(cells, ids, w, share_tol)
+    copy_cells, copy_point, copy_weight = shared
+    return (copy_cells.astype(cell_type, copy=False).reshape(np.shape(cells)),
+            copy_point.astype(point_type, copy=False), copy_weight)
 
 
 #: From this many corners on :func:`share_points` runs its compiled twin
@@ -93,7 +101,7 @@ def share_points(cells, weights, share_tol=1e-12):
 COMPILED_MIN_CORNERS = 1 << 16
 
 
-def _share_compiled(ids, w, share_tol):
+def _share_compiled(ids, w, share_tol, cell_type=np.int64, point_type=np.int64):
     """:func:`share_points` by the compiled kernel, or None: too few corners, weights that
     are not all finite (numpy's order of NaN is the reference), or no numba."""
     if len(ids) < COMPILED_MIN_CORNERS or ids.min() < 0 or not np.isfinite(w).all():
@@ -104,7 +112,7 @@ def _share_compiled(ids, w, share_tol):
         return None
     from hexmap._validation import kernel_array
     m = len(ids)
-    copy_cells, copy_point, copy_weight = (np.empty(m, np.int64), np.empty(m, np.int64),
+    copy_cells, copy_point, copy_weight = (np.empty(m, cell_type), np.empty(m, point_type),
                                            np.empty(m))
     q = share_points_kernel(kernel_array(ids, np.int64), kernel_array(w, np.float64),
                             int(ids.max()) + 1, float(share_tol), SMALL_VALENCE, copy_cells,
@@ -261,7 +269,8 @@ class BezierLayout(NamedTuple):
     keep : (k,) int
         The mesh cells written.
     copy_cells, copy_point, copy_weight
-        :func:`share_points` of those cells.
+        :func:`share_points` of those cells, the ids int32 where the file's are
+        (:func:`file_arrays`: ``8 k`` copy ids, mesh point ids below 2^31).
     arrays : dict or None
         With ``bezier_layout(..., gather=True)``: the arrays the file holds, gathered
         (:func:`file_arrays`); None otherwise (:func:`write_bezier` gathers them).
@@ -301,14 +310,22 @@ def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False, gather=
                                        "nothing to write.")
     every = len(keep) == mesh.n_cells
     cells = mesh.cells if every else mesh.cells[keep]
-    layout = BezierLayout(keep, *share_points(cells, weights if every else weights[keep],
-                                              share_tol))
+    # the file's index types (file_arrays): int32 while they fit
+    layout = BezierLayout(keep, *_share(cells, weights if every else weights[keep], share_tol,
+                                        *_index_types(len(keep), mesh.n_points)))
     return layout._replace(arrays=file_arrays(mesh, layout)) if gather else layout
 
 
 #: Counts up to which the file's connectivity, offsets and ids are Int32 (VTK reads
 #: 32- and 64-bit cell arrays alike; ``read_bezier`` widens them).
 INT32_MAX = 2 ** 31 - 1
+
+
+def _index_types(n_cells, n_points):
+    """``(cell_type, point_type)``: the dtypes of the file's connectivity and offsets (copy
+    ids, at most ``8 n_cells``) and of ``hexmap_point_id`` (mesh point ids)."""
+    return (np.int32 if 8 * n_cells <= INT32_MAX else np.int64,
+            np.int32 if n_points <= INT32_MAX else np.int64)
 
 
 def file_arrays(mesh, layout):
@@ -321,19 +338,19 @@ def file_arrays(mesh, layout):
     below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``
     where cells were left out)."""
     keep, copy_cells, copy_point, copy_weight = layout[:4]
-    k, q = len(copy_cells), len(copy_point)
-    small = 8 * k <= INT32_MAX and q <= INT32_MAX
+    k = len(copy_cells)
+    cell_type, point_type = _index_types(k, mesh.n_points)
     every = len(keep) == mesh.n_cells
     # np.take: the rows gathered 3x faster than by indexing
     point_data = _gather(mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
-    point_data[POINT_ID_NAME] = copy_point.astype(
-        np.int32 if mesh.n_points <= INT32_MAX else np.int64)
+    # (bezier_layout's arrays have these types already: no copies)
+    point_data[POINT_ID_NAME] = copy_point.astype(point_type, copy=False)
     cell_data = _gather(mesh.cell_data, None if every else keep,
                         skip=(DEGREES_NAME, CELL_ID_NAME))
     if not every:
         cell_data[CELL_ID_NAME] = keep.astype(np.int64)
     return {"points": np.take(np.asarray(mesh.points, dtype=np.float64), copy_point, axis=0),
-            "cells": copy_cells.astype(np.int32 if small else np.int64),
+            "cells": copy_cells.astype(cell_type, copy=False),
             "weights": np.ascontiguousarray(copy_weight, dtype=np.float64),
             "degrees": np.ones((k, 3), dtype=np.uint8),
             "point_data": point_data, "cell_data": cell_data}
