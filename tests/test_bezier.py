@@ -387,3 +387,8 @@ def test_layout_ids_are_int32_and_the_values_of_share_points(compiled, monkeypat
     assert want[0].dtype == want[1].dtype == np.int64
     for got, ref in zip(layout[1:4], want):
         np.testing.assert_array_equal(got, ref)
+    gathered = bezier.bezier_layout(mesh, w, gather=True)
+    for got, ref in zip(gathered[:4], layout):
+        np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(gathered.arrays["points"], mesh.points[want[1]])
+    assert gathered.arrays["points"].flags.c_contiguous

@@ -132,19 +132,25 @@ def case_share_points():
         want = hb._share_numpy(cells_, cells_.ravel(), w.ravel(), tol)
         m = cells_.size
         got = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m)
+        none = kernel_array(np.zeros((0, 3)), np.float64), np.empty((0, 3))
         q = ik.share_points_kernel(kernel_array(cells_.ravel(), np.int64),
                                    kernel_array(w.ravel(), np.float64), grid.n_points,
-                                   tol, hb.SMALL_VALENCE, *got)
+                                   tol, hb.SMALL_VALENCE, *got, *none)
         assert grid.n_points < len(want[1]) < m          # some points split, some shared
         np.testing.assert_array_equal(got[0].reshape(n, 8), want[0])
         np.testing.assert_array_equal(got[1][:q], want[1])
         np.testing.assert_array_equal(got[2][:q], want[2])
         # int32 copy ids and points (bezier_layout's, the file's types): the same values
+        # and the copies' coordinates gathered on the way: points[copy_point]
         got32 = np.empty(m, np.int32), np.empty(m, np.int32), np.empty(m)
+        xyz = np.full((m, 3), np.nan)
         q32 = ik.share_points_kernel(kernel_array(cells_.ravel(), np.int64),
                                      kernel_array(w.ravel(), np.float64), grid.n_points,
-                                     tol, hb.SMALL_VALENCE, *got32)
+                                     tol, hb.SMALL_VALENCE, *got32,
+                                     kernel_array(grid.points, np.float64), xyz)
         assert q32 == q
+        np.testing.assert_array_equal(xyz[:q], grid.points[want[1]])
+        assert np.isnan(xyz[q:]).all()
         np.testing.assert_array_equal(got32[0], got[0])
         np.testing.assert_array_equal(got32[1][:q], got[1][:q])
         np.testing.assert_array_equal(got32[2][:q], got[2][:q])

@@ -14,7 +14,7 @@ from hexmap._numba import njit
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def share_points_kernel(ids, w, n_pts, share_tol, small, copy_cells, copy_point,
-                        copy_weight):
+                        copy_weight, points, copy_xyz):
     """:func:`hexmap.io.bezier.share_points` of corners ``ids (m,)`` (point of each
     corner) with finite weights ``w (m,)``: ``copy_cells (m,)`` (copy of each corner),
     ``copy_point`` and ``copy_weight`` (of each copy, the first ``q`` rows); returns ``q``.
@@ -28,8 +28,12 @@ def share_points_kernel(ids, w, n_pts, share_tol, small, copy_cells, copy_point,
     the GIL: ``hexmap weights`` runs it beside VTK's writer of its other output.
     ``copy_cells`` and ``copy_point`` may be int32 (``m`` and the point ids below 2^31):
     the Bézier file's own arrays, written by VTK as they are, and half the scratch.
+    ``copy_xyz (m, 3)`` (``(0, 3)``: not asked for) gets the first ``q`` rows
+    ``points[copy_point]``, written as each copy starts (the point's row is at hand: a
+    separate ``np.take`` of 8e6 rows cost 0.2 s more under load).
     """
     m = ids.shape[0]
+    gather = copy_xyz.shape[0] > 0
     start = np.zeros(n_pts + 1, np.int64)
     for i in range(m):
         start[ids[i] + 1] += 1
@@ -71,6 +75,10 @@ def share_points_kernel(ids, w, n_pts, share_tol, small, copy_cells, copy_point,
                 copy_weight[q] = total / count
             q += 1
             copy_point[q] = p
+            if gather:
+                copy_xyz[q, 0] = points[p, 0]
+                copy_xyz[q, 1] = points[p, 1]
+                copy_xyz[q, 2] = points[p, 2]
             total = 0.0
             count = 0
         total += wi

@@ -79,21 +79,23 @@ def share_points(cells, weights, share_tol=1e-12):
     :data:`COMPILED_MIN_CORNERS` corners with finite weights on, a compiled kernel
     computes the same arrays (where numba is installed).
     """
-    return _share(cells, weights, share_tol, np.int64, np.int64)
+    return _share(cells, weights, share_tol, np.int64, np.int64)[:3]
 
 
-def _share(cells, weights, share_tol, cell_type, point_type):
+def _share(cells, weights, share_tol, cell_type, point_type, points=None):
     """:func:`share_points` with ``copy_cells`` of ``cell_type`` and ``copy_point`` of
     ``point_type`` (int32 where the caller checked that the ids fit: the compiled kernel
-    then writes them so, with half the scratch; numpy's path converts)."""
+    then writes them so, with half the scratch; numpy's path converts), and a fourth
+    array: ``points[copy_point]`` where ``points`` is given and the kernel ran (it gathers
+    them as it numbers the copies), else None."""
     ids = np.ascontiguousarray(cells, dtype=np.int64).ravel()
     w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
-    shared = _share_compiled(ids, w, share_tol, cell_type, point_type)
+    shared = _share_compiled(ids, w, share_tol, cell_type, point_type, points)
     if shared is None:
-        shared = _share_numpy(cells, ids, w, share_tol)
-    copy_cells, copy_point, copy_weight = shared
+        shared = (*_share_numpy(cells, ids, w, share_tol), None)
+    copy_cells, copy_point, copy_weight, xyz = shared
     return (copy_cells.astype(cell_type, copy=False).reshape(np.shape(cells)),
-            copy_point.astype(point_type, copy=False), copy_weight)
+            copy_point.astype(point_type, copy=False), copy_weight, xyz)
 
 
 #: From this many corners on :func:`share_points` runs its compiled twin
@@ -101,9 +103,10 @@ def _share(cells, weights, share_tol, cell_type, point_type):
 COMPILED_MIN_CORNERS = 1 << 16
 
 
-def _share_compiled(ids, w, share_tol, cell_type=np.int64, point_type=np.int64):
-    """:func:`share_points` by the compiled kernel, or None: too few corners, weights that
-    are not all finite (numpy's order of NaN is the reference), or no numba."""
+def _share_compiled(ids, w, share_tol, cell_type=np.int64, point_type=np.int64, points=None):
+    """:func:`share_points` by the compiled kernel and the gathered ``points`` (None when
+    not given), or None: too few corners, weights that are not all finite (numpy's order of
+    NaN is the reference), or no numba."""
     if len(ids) < COMPILED_MIN_CORNERS or ids.min() < 0 or not np.isfinite(w).all():
         return None
     try:
@@ -114,12 +117,15 @@ def _share_compiled(ids, w, share_tol, cell_type=np.int64, point_type=np.int64):
     m = len(ids)
     copy_cells, copy_point, copy_weight = (np.empty(m, cell_type), np.empty(m, point_type),
                                            np.empty(m))
+    gather = points is not None
+    points = kernel_array(points if gather else np.zeros((0, 3)), np.float64)
+    xyz = np.empty((m if gather else 0, 3))       # rows past q: never touched, no pages
     q = share_points_kernel(kernel_array(ids, np.int64), kernel_array(w, np.float64),
                             int(ids.max()) + 1, float(share_tol), SMALL_VALENCE, copy_cells,
-                            copy_point, copy_weight)
+                            copy_point, copy_weight, points, xyz)
     if q < m:                           # (q == m: no corner shares, per-cell weights)
         copy_point, copy_weight = copy_point[:q].copy(), copy_weight[:q].copy()
-    return copy_cells, copy_point, copy_weight
+    return copy_cells, copy_point, copy_weight, xyz[:q] if gather else None
 
 
 def _share_numpy(cells, ids, w, share_tol):
@@ -311,9 +317,11 @@ def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False, gather=
     every = len(keep) == mesh.n_cells
     cells = mesh.cells if every else mesh.cells[keep]
     # the file's index types (file_arrays): int32 while they fit
-    layout = BezierLayout(keep, *_share(cells, weights if every else weights[keep], share_tol,
-                                        *_index_types(len(keep), mesh.n_points)))
-    return layout._replace(arrays=file_arrays(mesh, layout)) if gather else layout
+    *shared, xyz = _share(cells, weights if every else weights[keep], share_tol,
+                          *_index_types(len(keep), mesh.n_points),
+                          points=mesh.points if gather else None)
+    layout = BezierLayout(keep, *shared)
+    return layout._replace(arrays=file_arrays(mesh, layout, points=xyz)) if gather else layout
 
 
 #: Counts up to which the file's connectivity, offsets and ids are Int32 (VTK reads
@@ -328,7 +336,7 @@ def _index_types(n_cells, n_points):
             np.int32 if n_points <= INT32_MAX else np.int64)
 
 
-def file_arrays(mesh, layout):
+def file_arrays(mesh, layout, *, points=None):
     """The arrays of the Bézier file of ``mesh`` and its :class:`BezierLayout` (numpy only;
     new buffers, but the mesh's cell data itself when every cell is written).
 
@@ -336,7 +344,8 @@ def file_arrays(mesh, layout):
     and ``q`` fit, else int64), ``weights (q,)``, ``degrees (k, 3)`` uint8 ones,
     ``point_data`` (the mesh's, copied to every copy, and ``hexmap_point_id``: int32
     below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``
-    where cells were left out)."""
+    where cells were left out).  ``points``: the copies' coordinates when the caller has
+    them already (the sharing kernel gathers them), else gathered here."""
     keep, copy_cells, copy_point, copy_weight = layout[:4]
     k = len(copy_cells)
     cell_type, point_type = _index_types(k, mesh.n_points)
@@ -349,7 +358,9 @@ def file_arrays(mesh, layout):
                         skip=(DEGREES_NAME, CELL_ID_NAME))
     if not every:
         cell_data[CELL_ID_NAME] = keep.astype(np.int64)
-    return {"points": np.take(np.asarray(mesh.points, dtype=np.float64), copy_point, axis=0),
+    if points is None:
+        points = np.take(np.asarray(mesh.points, dtype=np.float64), copy_point, axis=0)
+    return {"points": points,
             "cells": copy_cells.astype(cell_type, copy=False),
             "weights": np.ascontiguousarray(copy_weight, dtype=np.float64),
             "degrees": np.ones((k, 3), dtype=np.uint8),
@@ -383,7 +394,8 @@ def _grid(mesh, weights, share_tol, skip_invalid, layout, written):
     from ._vtk import cells_to_grid
 
     if layout is None:
-        layout = bezier_layout(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
+        layout = bezier_layout(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid,
+                               gather=True)
     arrays = layout.arrays if layout.arrays is not None else file_arrays(mesh, layout)
     keep, copy_point = layout.keep, layout.copy_point
     cells = arrays["cells"]
