@@ -387,3 +387,24 @@ def test_own_process_ends_with_the_exit_code_and_complete_output(tmp_path):
                          timeout=300)
     assert run.returncode == 0 and run.stdout == "", run.stderr
     assert flag.read_text() == "ran"
+
+
+def test_bezier_report_statistics_computed_beside_the_bezier_write(tmp_path, capsys):
+    # With --bezier the statistics are computed beside the Bézier file's writer (the layout
+    # beside OUT's): the report has them, from the written arrays, and the same keys in the
+    # same order as without --bezier, then bezier_file.
+    out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
+    args = [GRID, "-o", out, "--strategy", "conforming", "--json", "-q"]
+    code, stdout, _ = run(args, capsys)
+    assert code == 0
+    plain = json.loads(stdout)
+    code, stdout, _ = run([*args, "--bezier", bez], capsys)
+    assert code == 0
+    report = json.loads(stdout)
+    assert [k for k in report if k != "bezier_file"] == list(plain)
+    for key in ("weights", "alpha_beta_gamma", "trilinear_distance", "face_mismatch",
+                "point_mismatch", "solver_iterations"):
+        assert report[key] == plain[key]
+    w = hexmap.read(out).cell_data["weights"].ravel()
+    assert report["weights"]["p95"] == float(np.percentile(w, 95))
+    assert report["bezier_file"]["n_cells"] == len(w) // 8

@@ -186,7 +186,7 @@ class _Beside:
 
 
 def _side_work(args, out, weights, abg, dist, conf):
-    """The report's statistics and (``--bezier``) the Bézier file's layout and arrays."""
+    """The report's statistics."""
     stats = {"weights": _stats(weights), "alpha_beta_gamma": {
         k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
         "trilinear_distance": _stats(dist)}
@@ -199,12 +199,14 @@ def _side_work(args, out, weights, abg, dist, conf):
             if np.isfinite(fm[f])])
         stats["point_mismatch"] = _stats(conf.point_mismatch)
         stats["solver_iterations"] = int(conf.iterations)
-    layout = None
-    if args.bezier:
-        from hexmap.io.bezier import bezier_layout
-        layout = bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True,
-                               gather=True)
-    return stats, layout
+    return stats
+
+
+def _bezier_work(args, out, weights):
+    """(``--bezier``) the Bézier file's layout and arrays (:func:`bezier_layout`)."""
+    from hexmap.io.bezier import bezier_layout
+    return bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True,
+                         gather=True)
 
 
 def run(args):
@@ -290,26 +292,38 @@ def _run(args, bars):
     if conf is not None:
         cell_data["face_mismatch"] = res.cell_face_mismatch
     out = mesh.copy(cell_data=cell_data)
-    # The report's statistics (percentiles of 8e6 weights), the Bézier file's point
-    # sharing and its gathered arrays (points, ids, ...) are numpy and compiled work, done
-    # on the other core while VTK writes OUT (its writer
-    # releases the GIL); the main thread keeps the writes (their temporary files, SIGTERM).
-    side = _Beside(_side_work, args, out, weights, abg, dist, conf)
+    # The report's statistics (percentiles of 8e6 weights) and, with --bezier, the Bézier
+    # file's point sharing and gathered arrays (points, ids, ...) are numpy and compiled
+    # work, done on the other core while VTK writes (its writer releases the GIL): the
+    # Bézier layout beside OUT's write, the statistics beside the Bézier file's (one thread
+    # beside each writer: two cores); the main thread keeps the writes (their temporary
+    # files, SIGTERM).
+    work = (_bezier_work, args, out, weights) if args.bezier else \
+        (_side_work, args, out, weights, abg, dist, conf)
+    side = _Beside(*work)
     try:
         hexmap.write(args.output, out, overwrite_protect=[args.mesh],
                      compression=args.compression)
     finally:
         side.join()
-    stats, layout = side.result()
-    report.update(stats)
+    stats = first = side.result()       # the statistics, or (--bezier) the Bézier layout
     bar.say(args, f"wrote {args.output}")
+    bezier_file = None
     if args.bezier:
         bar.start("bezier")
+        side = _Beside(_side_work, args, out, weights, abg, dist, conf)
         from hexmap.io.bezier import write_bezier
-        report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
-                                             skip_invalid=True, protect=[args.mesh, args.output],
-                                             compression=args.compression, layout=layout)
+        try:
+            bezier_file = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
+                                       skip_invalid=True, protect=[args.mesh, args.output],
+                                       compression=args.compression, layout=first)
+        finally:
+            side.join()
+        stats = side.result()
         bar.say(args, f"wrote {args.bezier}")
+    report.update(stats)
+    if args.bezier:
+        report["bezier_file"] = bezier_file
     bar.close()
     t_end = time.perf_counter()
     report["time_s"] = {"read": t_read - t0, "weights": t_weights - t_read,

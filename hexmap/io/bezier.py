@@ -293,8 +293,9 @@ def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False, gather=
     """The cells :func:`write_bezier` writes and their point copies, as a
     :class:`BezierLayout` (numpy and the sharing kernel: no VTK, so it can run beside
     another file's writer); parameters and errors those of :func:`write_bezier`.
-    ``gather=True`` also gathers the file's arrays (:func:`file_arrays`, ~0.2 s for 8e6
-    point copies), which :func:`write_bezier` then hands VTK as they are."""
+    ``gather=True`` also gathers the file's arrays (:func:`file_arrays`; the sharing
+    kernel writes the copies' coordinates as it numbers them), which :func:`write_bezier`
+    then hands VTK as they are."""
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     weights = check_weights(weights, mesh.n_cells)
@@ -341,7 +342,7 @@ def file_arrays(mesh, layout, *, points=None):
     new buffers, but the mesh's cell data itself when every cell is written).
 
     Returns a dict: ``points (q, 3)``, ``cells (k, 8)`` (copy ids; int32 while ``8 k``
-    and ``q`` fit, else int64), ``weights (q,)``, ``degrees (k, 3)`` uint8 ones,
+    fits, which bounds ``q`` too, else int64), ``weights (q,)``, ``degrees (k, 3)`` uint8 ones,
     ``point_data`` (the mesh's, copied to every copy, and ``hexmap_point_id``: int32
     below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``
     where cells were left out).  ``points``: the copies' coordinates when the caller has
