@@ -25,6 +25,14 @@ the ratio Bézier write / plain write and the whole-process verdict against the 
 in turn, run by run, with the load average before each run (a shared machine):
 
     python bench/bench_weights.py --process [--n 100] [--repeat 3] [--baseline ../base]
+
+``--writers`` times only the two writers on OUT (``hexmap weights`` run once), each round
+a fresh interpreter per checkout (this one, and ``--baseline``'s first when given, in
+turn) that reads OUT and times ``hexmap.write`` then ``write_bezier`` (lz4) ``--repeat``
+times: medians of wall and CPU seconds (CPU is steadier on a shared machine), the ratio
+and the ratio per megabyte:
+
+    python bench/bench_weights.py --writers [--n 100] [--repeat 3] [--rounds 4] [--baseline ../base]
 """
 
 import argparse
@@ -93,6 +101,64 @@ def alternate(src, out, repeat, baseline, extra=()):
               + ", ".join(f"{t:.2f} (load {ld:.1f})" for t, ld in r))
 
 
+_WRITERS_CHILD = """
+import json, os, sys, time
+import hexmap
+from hexmap.io.bezier import bezier_layout, write_bezier
+src, d, repeat = sys.argv[1], sys.argv[2], int(sys.argv[3])
+m = hexmap.read(src)
+w = m.cell_data["weights"].reshape(-1, 8)
+bezier_layout(m, w, skip_invalid=True)                  # warm: the sharing kernel's load
+from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridWriter  # noqa: F401 (VTK's import)
+out = {"plain": [], "bezier": [], "cpu_plain": [], "cpu_bezier": []}
+for _ in range(repeat):
+    for key, fn in (("plain", lambda: hexmap.write(d + "/p.vtu", m, compression="lz4")),
+                    ("bezier", lambda: write_bezier(d + "/b.vtu", m, w, skip_invalid=True,
+                                                    compression="lz4"))):
+        t, c = time.perf_counter(), time.process_time()
+        fn()
+        out[key].append(time.perf_counter() - t)
+        out["cpu_" + key].append(time.process_time() - c)
+out["mb_plain"], out["mb_bezier"] = (os.path.getsize(d + f) / 1e6 for f in ("/p.vtu", "/b.vtu"))
+out["load"] = os.getloadavg()[0]
+out["hexmap"] = hexmap.__file__
+print(json.dumps(out))
+"""
+
+
+def writers(n, repeat, rounds, baseline=None):
+    """The ``--writers`` table (module docstring)."""
+    import json
+    mesh, _ = samples.projective_grid((n,) * 3, seed=0)
+    roots = ([("baseline", baseline)] if baseline else []) + [("this", None)]
+    runs = {name: [] for name, _ in roots}
+    with tempfile.TemporaryDirectory() as tmp:
+        src, out = str(Path(tmp) / "in.vtu"), str(Path(tmp) / "out.vtu")
+        hexmap.write(src, mesh)
+        _cli([src, "-o", out])
+        for _ in range(rounds):
+            for name, root in roots:
+                env = dict(os.environ)
+                if root is not None:
+                    env["PYTHONPATH"] = os.pathsep.join(
+                        [str(root), *filter(None, [env.get("PYTHONPATH")])])
+                res = subprocess.run([sys.executable, "-c", _WRITERS_CHILD, out, tmp,
+                                      str(repeat)], check=True, env=env, capture_output=True,
+                                     text=True, cwd=tmp)     # (not this checkout's hexmap)
+                runs[name].append(json.loads(res.stdout.splitlines()[-1]))
+    print(f"projective grid {n}^3, OUT's two writers, {rounds} rounds x {repeat} calls (lz4)")
+    for name, r in runs.items():
+        med = {k: statistics.median(x for one in r for x in one[k])
+               for k in ("plain", "bezier", "cpu_plain", "cpu_bezier")}
+        mb_p, mb_b = r[0]["mb_plain"], r[0]["mb_bezier"]
+        ratio = med["bezier"] / med["plain"]
+        print(f"  {name:9} hexmap.write {med['plain']:.2f} s ({med['cpu_plain']:.2f} CPU), "
+              f"write_bezier {med['bezier']:.2f} s ({med['cpu_bezier']:.2f} CPU); ratio "
+              f"{ratio:.2f}, per MB {ratio * mb_p / mb_b:.2f} (files {mb_b:.0f} / {mb_p:.0f} "
+              "MB); load " + ", ".join(f"{one['load']:.1f}" for one in r)
+              + f"; {Path(r[0]['hexmap']).parent.parent}")
+
+
 def process(n, repeat, baseline=None):
     """The ``--process`` table (module docstring)."""
     from hexmap.io.bezier import write_bezier
@@ -155,12 +221,18 @@ def main(argv=None):
                     metavar="N", help="grid sizes N (N^3 cells) for conforming_weights")
     ap.add_argument("--process", action="store_true",
                     help="time the whole hexmap weights process instead (module docstring)")
+    ap.add_argument("--writers", action="store_true",
+                    help="time only the two writers on OUT, a process per checkout and round")
+    ap.add_argument("--rounds", type=int, default=4, help="--writers: rounds (default 4)")
     ap.add_argument("--baseline", metavar="CHECKOUT",
-                    help="--process: also run the hexmap of this checkout, alternating with "
-                         "this one run by run (the machine's load moves between runs)")
+                    help="--process, --writers: also run the hexmap of this checkout, "
+                         "alternating with this one run by run (the machine's load moves "
+                         "between runs)")
     args = ap.parse_args(argv)
     if args.process:
         return process(args.n, args.repeat, args.baseline)
+    if args.writers:
+        return writers(args.n, args.repeat, args.rounds, args.baseline)
 
     small = samples.projective_grid((2, 2, 2))[0]
     weights_and_maps(small.corners)                                 # warm-up / compile

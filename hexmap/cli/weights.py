@@ -32,9 +32,10 @@ from ._common import (
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
 #: Seconds of each phase on 1e6 cells (``--json`` time_s of ``hexmap weights`` on the
 #: 100^3 grid of bench/bench_weights.py --process, 2-core machine at load 1.2-2; the
-#: Bézier file: its ``write_bezier`` row; only the ratios matter): the bar's shares.  The
+#: Bézier file: ``write_bezier`` after OUT in the command, its layout made beside OUT's
+#: write, 1.25x OUT's write at load ~3.5; only the ratios matter): the bar's shares.  The
 #: read includes loading the kernels and VTK's writer, while the file is read ahead.
-PHASE_COST = {"read": 1.9, "weights": 1.2, "distances": 0.6, "write": 0.9, "bezier": 2.6}
+PHASE_COST = {"read": 1.9, "weights": 1.2, "distances": 0.6, "write": 0.9, "bezier": 1.2}
 #: Largest ratio between two --free weights accepted.
 MAX_FREE_SPREAD = 1e12
 
