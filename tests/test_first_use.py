@@ -136,7 +136,7 @@ def test_ready_reads_numbas_cache(tmp_path):
              "print(ready(['bezier']), ready(['locate']))\n"
              "ids = np.arange(64) % 20\n"
              "k(ids, np.ones(64), 20, 1e-12, SMALL_VALENCE, np.empty(64, np.int64), "
-             "np.empty(64, np.int64), np.empty(64))\n"
+             "np.empty(64, np.int64), np.empty(64), np.zeros((0, 3)), np.empty((0, 3)))\n"
              "print(ready(['bezier']))\n")
     second = ("from hexmap._kernel_cache import ready, uncached\n"
               "print(ready(['bezier']), ready(['bezier', 'locate']), uncached(['bezier']))\n")

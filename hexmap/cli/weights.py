@@ -34,9 +34,10 @@ from ._common import (
 STRATEGIES = ("closest", "unit", "conforming", "explicit")
 #: Seconds of each phase on 1e6 cells (``--json`` time_s of ``hexmap weights`` on the
 #: 100^3 grid of bench/bench_weights.py --process, 2-core machine at load 1.2-2; the
-#: Bézier file: its ``write_bezier`` row; only the ratios matter): the bar's shares.  The
+#: Bézier file: ``write_bezier`` after OUT in the command, its layout made beside OUT's
+#: write, 1.25x OUT's write at load ~3.5; only the ratios matter): the bar's shares.  The
 #: read includes loading the kernels and VTK's writer, while the file is read ahead.
-PHASE_COST = {"read": 1.9, "weights": 1.2, "distances": 0.6, "write": 0.9, "bezier": 2.6}
+PHASE_COST = {"read": 1.9, "weights": 1.2, "distances": 0.6, "write": 0.9, "bezier": 1.2}
 #: Largest ratio between two --free weights accepted.
 MAX_FREE_SPREAD = 1e12
 
@@ -188,7 +189,7 @@ class _Beside:
 
 
 def _side_work(args, out, weights, abg, dist, conf):
-    """The report's statistics and (``--bezier``) the Bézier file's layout."""
+    """The report's statistics."""
     stats = {"weights": _stats(weights), "alpha_beta_gamma": {
         k: _stats(abg[:, i]) for i, k in enumerate(("alpha", "beta", "gamma"))},
         "trilinear_distance": _stats(dist)}
@@ -201,11 +202,14 @@ def _side_work(args, out, weights, abg, dist, conf):
             if np.isfinite(fm[f])])
         stats["point_mismatch"] = _stats(conf.point_mismatch)
         stats["solver_iterations"] = int(conf.iterations)
-    layout = None
-    if args.bezier:
-        from hexmap.io.bezier import bezier_layout
-        layout = bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True)
-    return stats, layout
+    return stats
+
+
+def _bezier_work(args, out, weights):
+    """(``--bezier``) the Bézier file's layout and arrays (:func:`bezier_layout`)."""
+    from hexmap.io.bezier import bezier_layout
+    return bezier_layout(out, weights, share_tol=args.share_tol, skip_invalid=True,
+                         gather=True)
 
 
 def run(args):
@@ -244,7 +248,8 @@ def _run(args, bars):
     # The read runs in its isolated child while this process loads the compiled kernels
     # the verb calls (numba and its cache: ~1 s that no longer adds to the read), then
     # the VTK writer of OUT (~0.3 s, otherwise paid at the write).
-    read_ahead(args, "weights", (args.mesh,), outputs=(args.output,))
+    read_ahead(args, "weights", (args.mesh,),
+               outputs=(args.output,) + ((args.bezier,) if args.bezier else ()))
     mesh = hexmap.read(args.mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     compiling_notice(args, kernel_groups(args, "weights", n_cells=mesh.n_cells),
@@ -292,25 +297,38 @@ def _run(args, bars):
     if conf is not None:
         cell_data["face_mismatch"] = res.cell_face_mismatch
     out = mesh.copy(cell_data=cell_data)
-    # The report's statistics (percentiles of 8e6 weights) and the Bézier file's point
-    # sharing are numpy work, done on the other core while VTK writes OUT (its writer
-    # releases the GIL); the main thread keeps the writes (their temporary files, SIGTERM).
-    side = _Beside(_side_work, args, out, weights, abg, dist, conf)
+    # The report's statistics (percentiles of 8e6 weights) and, with --bezier, the Bézier
+    # file's point sharing and gathered arrays (points, ids, ...) are numpy and compiled
+    # work, done on the other core while VTK writes (its writer releases the GIL): the
+    # Bézier layout beside OUT's write, the statistics beside the Bézier file's (one thread
+    # beside each writer: two cores); the main thread keeps the writes (their temporary
+    # files, SIGTERM).
+    work = (_bezier_work, args, out, weights) if args.bezier else \
+        (_side_work, args, out, weights, abg, dist, conf)
+    side = _Beside(*work)
     try:
         hexmap.write(args.output, out, overwrite_protect=[args.mesh],
                      compression=args.compression)
     finally:
         side.join()
-    stats, layout = side.result()
-    report.update(stats)
+    stats = first = side.result()       # the statistics, or (--bezier) the Bézier layout
     bar.say(args, f"wrote {args.output}")
+    bezier_file = None
     if args.bezier:
         bar.start("bezier")
+        side = _Beside(_side_work, args, out, weights, abg, dist, conf)
         from hexmap.io.bezier import write_bezier
-        report["bezier_file"] = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
-                                             skip_invalid=True, protect=[args.mesh, args.output],
-                                             compression=args.compression, layout=layout)
+        try:
+            bezier_file = write_bezier(args.bezier, out, weights, share_tol=args.share_tol,
+                                       skip_invalid=True, protect=[args.mesh, args.output],
+                                       compression=args.compression, layout=first)
+        finally:
+            side.join()
+        stats = side.result()
         bar.say(args, f"wrote {args.bezier}")
+    report.update(stats)
+    if args.bezier:
+        report["bezier_file"] = bezier_file
     bar.close()
     t_end = time.perf_counter()
     report["time_s"] = {"read": t_read - t0, "weights": t_weights - t_read,

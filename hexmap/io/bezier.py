@@ -17,6 +17,10 @@ conforming weights (:func:`hexmap.conforming_weights`, a plane lattice) becomes 
 connected rational volume, and per-cell weights that disagree are still drawn exactly.
 Point data ``hexmap_point_id`` records the mesh point each copy came from, which lets
 :func:`read_bezier` rebuild the original mesh.
+
+What the file holds is written as compactly as VTK reads it alike: the connectivity,
+offsets and ``hexmap_point_id`` as Int32 while the counts fit (Int64 beyond), the degrees
+as UInt8 (VTK reads them as numbers, through ``GetTuple``).
 """
 
 from pathlib import Path
@@ -75,13 +79,23 @@ def share_points(cells, weights, share_tol=1e-12):
     :data:`COMPILED_MIN_CORNERS` corners with finite weights on, a compiled kernel
     computes the same arrays (where numba is installed).
     """
+    return _share(cells, weights, share_tol, np.int64, np.int64)[:3]
+
+
+def _share(cells, weights, share_tol, cell_type, point_type, points=None):
+    """:func:`share_points` with ``copy_cells`` of ``cell_type`` and ``copy_point`` of
+    ``point_type`` (int32 where the caller checked that the ids fit: the compiled kernel
+    then writes them so, with half the scratch; numpy's path converts), and a fourth
+    array: ``points[copy_point]`` where ``points`` is given and the kernel ran (it gathers
+    them as it numbers the copies), else None."""
     ids = np.ascontiguousarray(cells, dtype=np.int64).ravel()
     w = np.ascontiguousarray(weights, dtype=np.float64).ravel()
-    shared = _share_compiled(ids, w, share_tol)
-    if shared is not None:
-        copy_cells, copy_point, copy_weight = shared
-        return copy_cells.reshape(np.shape(cells)), copy_point, copy_weight
-    return _share_numpy(cells, ids, w, share_tol)
+    shared = _share_compiled(ids, w, share_tol, cell_type, point_type, points)
+    if shared is None:
+        shared = (*_share_numpy(cells, ids, w, share_tol), None)
+    copy_cells, copy_point, copy_weight, xyz = shared
+    return (copy_cells.astype(cell_type, copy=False).reshape(np.shape(cells)),
+            copy_point.astype(point_type, copy=False), copy_weight, xyz)
 
 
 #: From this many corners on :func:`share_points` runs its compiled twin
@@ -89,10 +103,11 @@ def share_points(cells, weights, share_tol=1e-12):
 COMPILED_MIN_CORNERS = 1 << 16
 
 
-def _share_compiled(ids, w, share_tol):
-    """:func:`share_points` by the compiled kernel, or None: too few corners, weights that
-    are not all finite (numpy's order of NaN is the reference), no numba, or (first use)
-    the kernel not compiled yet and at most ``8 * COLD_CELLS`` corners."""
+def _share_compiled(ids, w, share_tol, cell_type=np.int64, point_type=np.int64, points=None):
+    """:func:`share_points` by the compiled kernel and the gathered ``points`` (None when
+    not given), or None: too few corners, weights that are not all finite (numpy's order of
+    NaN is the reference), no numba, or (first use) the kernel not compiled yet and at most
+    ``8 * COLD_CELLS`` corners."""
     if len(ids) < COMPILED_MIN_CORNERS or ids.min() < 0 or not np.isfinite(w).all():
         return None
     from hexmap import _kernel_cache
@@ -104,14 +119,17 @@ def _share_compiled(ids, w, share_tol):
         return None
     from hexmap._validation import kernel_array
     m = len(ids)
-    copy_cells, copy_point, copy_weight = (np.empty(m, np.int64), np.empty(m, np.int64),
+    copy_cells, copy_point, copy_weight = (np.empty(m, cell_type), np.empty(m, point_type),
                                            np.empty(m))
+    gather = points is not None
+    points = kernel_array(points if gather else np.zeros((0, 3)), np.float64)
+    xyz = np.empty((m if gather else 0, 3))       # rows past q: never touched, no pages
     q = share_points_kernel(kernel_array(ids, np.int64), kernel_array(w, np.float64),
                             int(ids.max()) + 1, float(share_tol), SMALL_VALENCE, copy_cells,
-                            copy_point, copy_weight)
+                            copy_point, copy_weight, points, xyz)
     if q < m:                           # (q == m: no corner shares, per-cell weights)
         copy_point, copy_weight = copy_point[:q].copy(), copy_weight[:q].copy()
-    return copy_cells, copy_point, copy_weight
+    return copy_cells, copy_point, copy_weight, xyz[:q] if gather else None
 
 
 def _share_numpy(cells, ids, w, share_tol):
@@ -178,17 +196,19 @@ def point_weight_order(ids, w):
     return order
 
 
-def _add_arrays(target, arrays, rows, skip):
-    """Add ``arrays[name][rows]`` (``rows`` None: every row) to a vtkPointData/vtkCellData,
-    except the ``skip`` names.  No copies: VTK keeps the gathered rows, or shares the
-    array itself (``rows`` None), through numpy_to_vtk's reference."""
+def _gather(arrays, rows, skip):
+    """``arrays[name][rows]`` (``rows`` None: the array itself) ready for VTK, except the
+    ``skip`` names: new buffers that VTK then keeps without copies (numpy_to_vtk's
+    reference), or the array itself (``rows`` None)."""
+    return {name: _vtk_ready(arr if rows is None else np.take(np.asarray(arr), rows, axis=0))
+            for name, arr in arrays.items() if name not in skip}
+
+
+def _add_arrays(target, arrays):
+    """Add every ``name -> array`` of ``arrays`` to a vtkPointData/vtkCellData, no copies."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
     for name, arr in arrays.items():
-        if name in skip:
-            continue
-        arr = np.asarray(arr)
-        a = numpy_to_vtk(_vtk_ready(arr if rows is None else np.take(arr, rows, axis=0)),
-                         deep=False)
+        a = numpy_to_vtk(arr, deep=False)
         a.SetName(name)
         target.AddArray(a)
 
@@ -222,7 +242,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     layout : BezierLayout, optional
         :func:`bezier_layout` of this ``mesh``, ``weights``, ``share_tol`` and
         ``skip_invalid``, when the caller computed it already (``hexmap weights`` does,
-        while it writes its other output).
+        while it writes its other output, with ``gather=True``: the file's arrays too).
 
     Returns
     -------
@@ -243,8 +263,7 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
 
     path = Path(path)
     check_bezier_path(path, "written")
-    ug, info = bezier_grid(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid,
-                           layout=layout)
+    ug, info = _grid(mesh, weights, share_tol, skip_invalid, layout, written=True)
     writer = vtkXMLUnstructuredGridWriter()
     configure_xml_writer(writer, binary, compression)
     with atomic_output(path, protect=[mesh.source, *protect]) as tmp:
@@ -260,19 +279,27 @@ class BezierLayout(NamedTuple):
     keep : (k,) int
         The mesh cells written.
     copy_cells, copy_point, copy_weight
-        :func:`share_points` of those cells.
+        :func:`share_points` of those cells, the ids int32 where the file's are
+        (:func:`file_arrays`: ``8 k`` copy ids, mesh point ids below 2^31).
+    arrays : dict or None
+        With ``bezier_layout(..., gather=True)``: the arrays the file holds, gathered
+        (:func:`file_arrays`); None otherwise (:func:`write_bezier` gathers them).
     """
 
     keep: np.ndarray
     copy_cells: np.ndarray
     copy_point: np.ndarray
     copy_weight: np.ndarray
+    arrays: dict = None
 
 
-def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
+def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False, gather=False):
     """The cells :func:`write_bezier` writes and their point copies, as a
     :class:`BezierLayout` (numpy and the sharing kernel: no VTK, so it can run beside
-    another file's writer); parameters and errors those of :func:`write_bezier`."""
+    another file's writer); parameters and errors those of :func:`write_bezier`.
+    ``gather=True`` also gathers the file's arrays (:func:`file_arrays`; the sharing
+    kernel writes the copies' coordinates as it numbers them), which :func:`write_bezier`
+    then hands VTK as they are."""
     if not isinstance(mesh, Mesh):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     weights = check_weights(weights, mesh.n_cells)
@@ -294,8 +321,55 @@ def bezier_layout(mesh, weights, *, share_tol=1e-12, skip_invalid=False):
                                        "nothing to write.")
     every = len(keep) == mesh.n_cells
     cells = mesh.cells if every else mesh.cells[keep]
-    return BezierLayout(keep, *share_points(cells, weights if every else weights[keep],
-                                            share_tol))
+    # the file's index types (file_arrays): int32 while they fit
+    *shared, xyz = _share(cells, weights if every else weights[keep], share_tol,
+                          *_index_types(len(keep), mesh.n_points),
+                          points=mesh.points if gather else None)
+    layout = BezierLayout(keep, *shared)
+    return layout._replace(arrays=file_arrays(mesh, layout, points=xyz)) if gather else layout
+
+
+#: Counts up to which the file's connectivity, offsets and ids are Int32 (VTK reads
+#: 32- and 64-bit cell arrays alike; ``read_bezier`` widens them).
+INT32_MAX = 2 ** 31 - 1
+
+
+def _index_types(n_cells, n_points):
+    """``(cell_type, point_type)``: the dtypes of the file's connectivity and offsets (copy
+    ids, at most ``8 n_cells``) and of ``hexmap_point_id`` (mesh point ids)."""
+    return (np.int32 if 8 * n_cells <= INT32_MAX else np.int64,
+            np.int32 if n_points <= INT32_MAX else np.int64)
+
+
+def file_arrays(mesh, layout, *, points=None):
+    """The arrays of the Bézier file of ``mesh`` and its :class:`BezierLayout` (numpy only;
+    new buffers, but the mesh's cell data itself when every cell is written).
+
+    Returns a dict: ``points (q, 3)``, ``cells (k, 8)`` (copy ids; int32 while ``8 k``
+    fits, which bounds ``q`` too, else int64), ``weights (q,)``, ``degrees (k, 3)`` uint8 ones,
+    ``point_data`` (the mesh's, copied to every copy, and ``hexmap_point_id``: int32
+    below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``
+    where cells were left out).  ``points``: the copies' coordinates when the caller has
+    them already (the sharing kernel gathers them), else gathered here."""
+    keep, copy_cells, copy_point, copy_weight = layout[:4]
+    k = len(copy_cells)
+    cell_type, point_type = _index_types(k, mesh.n_points)
+    every = len(keep) == mesh.n_cells
+    # np.take: the rows gathered 3x faster than by indexing
+    point_data = _gather(mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
+    # (bezier_layout's arrays have these types already: no copies)
+    point_data[POINT_ID_NAME] = copy_point.astype(point_type, copy=False)
+    cell_data = _gather(mesh.cell_data, None if every else keep,
+                        skip=(DEGREES_NAME, CELL_ID_NAME))
+    if not every:
+        cell_data[CELL_ID_NAME] = keep.astype(np.int64)
+    if points is None:
+        points = np.take(np.asarray(mesh.points, dtype=np.float64), copy_point, axis=0)
+    return {"points": points,
+            "cells": copy_cells.astype(cell_type, copy=False),
+            "weights": np.ascontiguousarray(copy_weight, dtype=np.float64),
+            "degrees": np.ones((k, 3), dtype=np.uint8),
+            "point_data": point_data, "cell_data": cell_data}
 
 
 def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False, layout=None):
@@ -313,34 +387,33 @@ def bezier_grid(mesh, weights, *, share_tol=1e-12, skip_invalid=False, layout=No
     info : dict
         As :func:`write_bezier` returns.
     """
+    return _grid(mesh, weights, share_tol, skip_invalid, layout, written=False)
+
+
+def _grid(mesh, weights, share_tol, skip_invalid, layout, written):
+    """:func:`bezier_grid`; ``written=True`` (a grid written at once and dropped, by
+    :func:`write_bezier`): VTK takes the cell buffers as they are, int32 included
+    (``cells_to_grid(share_cells=True)``), where a grid handed out gets a 64-bit copy."""
     from vtkmodules.util.numpy_support import numpy_to_vtk
 
-    from ._vtk import add_arrays, cells_to_grid
+    from ._vtk import cells_to_grid
 
     if layout is None:
-        layout = bezier_layout(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid)
-    keep, copy_cells, copy_point, copy_weight = layout
-    cells = copy_cells
-
-    # Every array below is made here for the grid: VTK keeps the numpy buffers (no copies).
-    # np.take: the rows gathered 3x faster than by indexing
-    ug = cells_to_grid(np.take(mesh.points, copy_point, axis=0), copy_cells,
-                       VTK_BEZIER_HEXAHEDRON, share=True)
+        layout = bezier_layout(mesh, weights, share_tol=share_tol, skip_invalid=skip_invalid,
+                               gather=True)
+    arrays = layout.arrays if layout.arrays is not None else file_arrays(mesh, layout)
+    keep, copy_point = layout.keep, layout.copy_point
+    cells = arrays["cells"]
+    # Every array below is made for the grid: VTK keeps the numpy buffers (no copies).
+    ug = cells_to_grid(arrays["points"], cells, VTK_BEZIER_HEXAHEDRON, share=True,
+                       share_cells=written)
     pd, cd = ug.GetPointData(), ug.GetCellData()
-    _add_arrays(pd, mesh.point_data, copy_point, skip=(WEIGHTS_NAME, POINT_ID_NAME))
-    # int32 ids while they fit (read_bezier widens them): a quarter less to write
-    id_type = np.int32 if mesh.n_points < 2 ** 31 else np.int64
-    ids = numpy_to_vtk(copy_point.astype(id_type), deep=False)
-    ids.SetName(POINT_ID_NAME)
-    pd.AddArray(ids)
-    rw = numpy_to_vtk(np.ascontiguousarray(copy_weight), deep=False)
+    _add_arrays(pd, arrays["point_data"])
+    rw = numpy_to_vtk(arrays["weights"], deep=False)
     rw.SetName(WEIGHTS_NAME)
     pd.SetRationalWeights(rw)            # the *active* attribute: the only one VTK honours
-    _add_arrays(cd, mesh.cell_data, None if len(keep) == mesh.n_cells else keep,
-                skip=(DEGREES_NAME, CELL_ID_NAME))
-    if len(keep) != mesh.n_cells:
-        add_arrays(cd, {CELL_ID_NAME: keep.astype(np.int64)})
-    deg = numpy_to_vtk(np.ones((len(cells), 3), dtype=np.int32), deep=False)
+    _add_arrays(cd, arrays["cell_data"])
+    deg = numpy_to_vtk(arrays["degrees"], deep=False)
     deg.SetName(DEGREES_NAME)
     cd.SetHigherOrderDegrees(deg)
     # copy_point is sorted (copies of a point are consecutive): a new point starts where it
