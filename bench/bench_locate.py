@@ -250,6 +250,11 @@ def big_case(args, rng):
     n = args.big_n
     shape = (n, n, n)
     mesh, h = projective_grid(shape, seed=1)
+    if args.big_grid == "box":          # the same topology, cells of the unit box's grid
+        mesh, h = box_grid(shape), np.eye(4)
+    if args.big_grid == "shuffled":     # the projective grid, its cells in a random order
+        order = np.random.default_rng(5).permutation(mesh.n_cells)
+        mesh = Mesh(mesh.points, mesh.cells[order])
     hinv = np.linalg.inv(h)
 
     def oracle(x):
@@ -257,11 +262,20 @@ def big_case(args, rng):
         ok = ((y >= 0) & (y <= 1)).all(axis=1)
         ijk = np.minimum(np.floor(np.clip(y, 0, 1) * shape).astype(np.int64),
                          np.array(shape) - 1)
-        return np.where(ok, ijk[:, 0] + n * (ijk[:, 1] + n * ijk[:, 2]), -1)
+        cid = np.where(ok, ijk[:, 0] + n * (ijk[:, 1] + n * ijk[:, 2]), -1)
+        if args.big_grid == "shuffled":
+            rank = np.empty_like(order)
+            rank[order] = np.arange(len(order))
+            cid = np.where(cid >= 0, rank[np.maximum(cid, 0)], -1)
+        return cid
 
     inside = apply_homography(h, rng.uniform(size=(args.points, 3)))
     lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
     box_pts = rng.uniform(lo, hi, (args.points, 3))
+    if args.order_compare:
+        order_compare(mesh, (("inside points", inside), ("bounding-box points", box_pts)),
+                      args)
+        return
     for label, pts in (("inside points", inside), ("bounding-box points", box_pts)):
         name = f"big {n}^3, {label}"
         run_case(name, mesh, pts, oracle(pts), args, light=True)
@@ -296,6 +310,47 @@ def big_case(args, rng):
             + f", numpy glue {rest / len(pts) * 1e9:.0f} ns/point")
 
 
+def order_compare(mesh, point_sets, args):
+    """The Locator with its cells in the mesh's order (``_order=False``) against the
+    Z-order it takes from ``ORDER_MIN_CELLS`` cells (``_order=True``), in one process,
+    builds and locates alternated, medians of ``--repeats``; the results must be equal."""
+    print(f"\n== cell order: {mesh.n_cells} cells, load {os.getloadavg()}; the default "
+          f"reorders them: {Locator(mesh)._perm is not None} ==")
+    Locator(box_grid((3, 3, 3)), engine="numba").locate(np.full((600, 3), 0.5))
+    Locator(box_grid((3, 3, 3)), engine="numba", _order=True)       # its kernels loaded
+    builds = {False: [], True: []}
+    locs = {}
+    for _ in range(args.repeats):
+        for order in (False, True):
+            locs.pop(order, None)
+            t = time.perf_counter()
+            locs[order] = Locator(mesh, engine="numba", _order=order)
+            builds[order].append(time.perf_counter() - t)
+    print("build: mesh order " + ", ".join(
+        f"{'Z-order' if o else 'mesh order'} {statistics.median(v):.3f} s "
+        f"{[round(t, 3) for t in v]}" for o, v in builds.items()))
+    print("memory: " + ", ".join(f"{'Z-order' if o else 'mesh order'} "
+                                 f"{sum(loc.memory().values()) / mesh.n_cells:.1f} B/cell"
+                                 for o, loc in locs.items()))
+    for label, pts in point_sets:
+        times = {False: [], True: []}
+        res = {}
+        for o in (False, True):
+            locs[o].locate(pts[:1000])
+        for _ in range(args.repeats):
+            for o in (False, True):
+                t = time.perf_counter()
+                res[o] = locs[o].locate(pts)
+                times[o].append(time.perf_counter() - t)
+        same = all(np.array_equal(getattr(res[False], f), getattr(res[True], f), equal_nan=True)
+                   for f in ("cell_ids", "stu", "inside", "distance", "exact"))
+        med = {o: statistics.median(v) / len(pts) * 1e9 for o, v in times.items()}
+        print(f"{label}: mesh order {med[False]:.0f} ns/point "
+              f"{[round(t / len(pts) * 1e9) for t in times[False]]}, Z-order {med[True]:.0f} "
+              f"ns/point {[round(t / len(pts) * 1e9) for t in times[True]]}: "
+              f"{med[False] / med[True]:.2f}x; same bits: {same}; load {os.getloadavg()}")
+
+
 def build_1e6(args):
     n = 100
     mesh, _ = projective_grid((n, n, n), seed=1)
@@ -322,6 +377,13 @@ def main(argv=None):
     ap.add_argument("--big", type=int, default=1, help="run the 1e6-cell build (1/0)")
     ap.add_argument("--cases", default="projective,sphere,graded,big")
     ap.add_argument("--big-n", type=int, default=100, help="big case: n^3 cells (100: 1e6)")
+    ap.add_argument("--big-grid", default="projective",
+                    choices=("projective", "box", "shuffled"),
+                    help="big case: a projective image of the box grid (default), the box "
+                         "grid itself, or the projective grid with its cells shuffled")
+    ap.add_argument("--order-compare", action="store_true",
+                    help="big case: only the Locator in the mesh's cell order against its "
+                         "internal Z-order (builds and locates, alternated)")
     args = ap.parse_args(argv)
     import resource
     # The machine is shared: never take more than 10 GB of address space.

@@ -67,6 +67,8 @@ def steps():
             loc.locate(_points(m, 4 * SERIAL_POINTS))
             loc.locate(_points(m, 5))
             loc.locate(_points(m, 4 * SERIAL_POINTS), coords="trilinear")
+        # the cells' internal order (meshes of ORDER_MIN_CELLS cells or more)
+        Locator(_readonly(mesh), engine="numba", _order=True)
 
     def transfer():
         mesh, _, _ = _meshes()

@@ -120,6 +120,7 @@ def test_kernel_modules_import_only_reference():
     the reference cube's constants."""
     graph = import_graph()
     for kernels in ("hexmap.cell._kernels", "hexmap.query._kernels", "hexmap.query._pass_kernels",
+                    "hexmap.query._order_kernels",
                     "hexmap.mesh._kernels"):
         assert graph[kernels] <= {"hexmap.cell.reference", "hexmap._numba"}, graph[kernels]
 

@@ -25,6 +25,7 @@ from hexmap.meshing.samples import box_grid, projective_grid
 from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
 from hexmap.query import _numpy_points as npp
+from hexmap.query import _order_kernels as qo
 from hexmap.query import _pass_kernels as pk
 from hexmap.query.locator import NEWTON_STEP_TOL, Locator
 
@@ -207,7 +208,7 @@ def case_locate_points_serial():
     k = len(pts)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
     qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
-                            loc.qrec, loc.deep, cell, stu, tested)
+                            loc.qrec, loc.deep, loc._public, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     np.testing.assert_allclose(stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     few = loc.locate(pts[:5])                   # the Locator's small-input path
@@ -234,7 +235,7 @@ def case_locate_points_fallback():
     k = len(q)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
     qk.locate_points_serial(np.ascontiguousarray(q), *loc.index.kernel_args(), loc.rec,
-                            loc.qrec, loc.deep, cell, stu, tested)
+                            loc.qrec, loc.deep, loc._public, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     assert (~fast.exact & (fast.cell_ids >= 0)).sum() > 500
 
@@ -287,6 +288,45 @@ def case_chunk_flags():
         np.testing.assert_array_equal(distance, np.where(ins, 0.0, np.nan))
         np.testing.assert_array_equal(exact, ins & np.take(ex, c, mode="clip"))
     assert not finite[3:6].any() and finite[6:].all()
+
+
+def _morton_numpy(q):
+    """Morton keys of integer coordinates ``q (n, 3)`` (< 2^21): bit ``b`` of axis ``a``
+    goes to bit ``3 b + a``."""
+    key = np.zeros(len(q), dtype=np.int64)
+    for b in range(21):
+        for a in range(3):
+            key |= ((q[:, a] >> b) & 1) << (3 * b + a)
+    return key
+
+
+def case_cell_order():
+    # cell_keys + cell_order: the Morton key of each cell's diagonal midpoint on the grid
+    # (clipped, NaN to 0), then numpy's stable argsort of the keys; many equal keys (a
+    # coarse grid), and keys of 21 bits per axis.
+    rng = np.random.default_rng(9)
+    mesh = projective_grid((9, 8, 7), seed=1)[0]
+    pts = mesh.points.copy()
+    pts[5, 0] = np.nan
+    cells = mesh.cells[rng.permutation(mesh.n_cells)]
+    lo = pts[~np.isnan(pts).any(axis=1)].min(axis=0) + 0.05
+    for inv_h, bits in ((3.0, 2), (17.0, 5), (2.0 ** 20, 21)):
+        keys = np.empty(len(cells), dtype=np.int64)
+        qo.cell_keys(pts, cells, lo, inv_h, bits, keys)
+        with np.errstate(invalid="ignore"):
+            x = (0.5 * (pts[cells[:, 0]] + pts[cells[:, 6]]) - lo) * inv_h
+        top = (1 << bits) - 1
+        q = np.where(x >= top, top, np.where(x > 0, np.nan_to_num(x), 0)).astype(np.int64)
+        np.testing.assert_array_equal(keys, _morton_numpy(q))
+        order = qo.cell_order(keys, 3 * bits)
+        np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
+        out = np.empty_like(cells)
+        qo.permute_cells(cells, order, out)
+        np.testing.assert_array_equal(out, cells[order])
+    bounds = np.empty(6)
+    qo.point_bounds(pts, bounds)
+    np.testing.assert_array_equal(bounds, np.concatenate([np.nanmin(pts, axis=0),
+                                                          np.nanmax(pts, axis=0)]))
 
 
 def case_index_build():
@@ -703,6 +743,10 @@ TWINS = {
     qk.near_cell_bounds: case_near_cell_bounds,
     qk.locate_points_serial: case_locate_points_serial,
     pk.chunk_flags: case_chunk_flags,
+    qo.cell_keys: case_cell_order,
+    qo.cell_order: case_cell_order,
+    qo.permute_cells: case_cell_order,
+    qo.point_bounds: case_cell_order,
 }
 
 
@@ -713,7 +757,7 @@ def _public_kernels(module):
 
 def test_every_kernel_has_a_twin():
     kernels = (_public_kernels(ck) + _public_kernels(qk) + _public_kernels(pk)
-               + _public_kernels(ik))
+               + _public_kernels(qo) + _public_kernels(ik))
     missing = [k.__name__ for k in kernels if k not in TWINS]
     assert not missing, f"kernels without a numpy twin in this file: {missing}"
 

@@ -281,6 +281,9 @@ def distinct_outputs(*flag_paths):
 VERB_KERNELS = {
     "locate": [("hexmap.query._kernels", ("cell_records", "grow_boxes", "level_bins",
                                           "sort_bins"))],
+    # meshes of ORDER_MIN_CELLS cells or more: the cells' internal order
+    "locate_order": [("hexmap.query._order_kernels", ("cell_keys", "cell_order", "point_bounds",
+                                                       "permute_cells"))],
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
                                                "locate_points"))],
@@ -387,7 +390,8 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     ``SMALL_CELLS`` cells is indexed in numpy (and, with up to ``SMALL_POINTS`` points,
     located, sampled, Newton-solved and, up to ``NEAREST_NUMPY_PAIRS`` (point, cell) pairs,
     searched for nearest cells in numpy too), so a small run neither compiles nor announces
-    the others.  ``hexmap weights`` (verb "weights"): its cell kernels (and with
+    the others; a mesh of ``ORDER_MIN_CELLS`` cells or more (or of unknown size) also
+    orders its cells (``locate_order``).  ``hexmap weights`` (verb "weights"): its cell kernels (and with
     ``--bezier`` the point sharing's) from ``COMPILED_MIN_CELLS`` cells on, none below."""
     if verb == "weights":
         from hexmap.cell.geometry import COMPILED_MIN_CELLS
@@ -396,6 +400,7 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
         return ["weights"] + (["bezier"] if getattr(args, "bezier", None) else [])
     from hexmap.query.locator import (
         NEAREST_NUMPY_PAIRS,
+        ORDER_MIN_CELLS,
         SERIAL_POINTS,
         SMALL_CELLS,
         SMALL_POINTS,
@@ -408,6 +413,8 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
                                        n_points * n_cells <= NEAREST_NUMPY_PAIRS):
         return []                       # numpy throughout, as the Locator (engine "auto") does
     groups = ([] if small else ["locate"]) + ["locate_few" if few else "locate_many"]
+    if n_cells is None or n_cells >= ORDER_MIN_CELLS:
+        groups.append("locate_order")
     if not few and not (verb == "transfer" and getattr(args, "spatial_chunks", False)):
         groups.append("locate_flags")
     if verb == "transfer":

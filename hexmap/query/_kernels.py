@@ -1011,7 +1011,7 @@ BLOCK = 256
 
 @njit(cache=True, parallel=True)
 def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
+                  start, cells, rec, qrec, strict, public, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
@@ -1028,10 +1028,17 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
     (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
+
+    Cell numbers: ``cells`` and the rows of ``rec`` are in the locator's internal order
+    (cells renumbered along a space-filling curve, so that neighbours' rows share cache);
+    ``public (n,)`` gives each internal cell's id in the caller's numbering, or is empty
+    (the identity).  The lowest-id rule compares public ids (read only once a cell has
+    been found) and ``cell_out`` gets the public id.
     """
     k = points.shape[0]
     n_levels = bin_size.shape[0]
     n_blocks = (k + BLOCK - 1) // BLOCK
+    ident = public.shape[0] == 0
     for blk in prange(n_blocks):
         last = -1
         streak = True       # try the previous cell only while it keeps being the answer
@@ -1041,6 +1048,7 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
             y = points[p, 1]
             z = points[p, 2]
             best = -1
+            best_id = np.int64(-1)      # best's public id
             tested = 0
             s0 = s1 = s2 = s3 = s4 = s5 = 0.0
             done = not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z))
@@ -1049,6 +1057,7 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                 ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, last, x, y, z)
                 if ok and deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
                     best = last
+                    best_id = np.int64(last) if ident else np.int64(public[last])
                     s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
                     done = True
             if not done:
@@ -1062,17 +1071,20 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                     g = bin_off[L] + b
                     for e in range(start[g], start[g + 1]):
                         c = cells[e]
-                        if best >= 0 and c >= best:
-                            continue
+                        if best >= 0:
+                            cid = np.int64(c) if ident else np.int64(public[c])
+                            if cid >= best_id:
+                                continue
                         tested += 1
                         ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y, z)
                         if ok:
                             best = c
+                            best_id = np.int64(c) if ident else np.int64(public[c])
                             s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
                             if deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
                                 done = True
                                 break
-            cell_out[p] = best
+            cell_out[p] = best_id
             ncand_out[p] = tested
             if best >= 0:
                 streak = best == last

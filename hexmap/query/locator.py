@@ -28,7 +28,10 @@ Tie-break rule
 --------------
 A point inside several cells (on a shared face, edge or vertex, or within the tolerance of
 one) gets the **lowest cell id** among all cells whose inside test passes.  The result does
-not depend on the index layout, the chunk size or the number of threads.
+not depend on the index layout, the chunk size, the number of threads or the order the
+Locator keeps its rows in (cells renumbered along a Z-order curve where the mesh's order is
+not local, :data:`ORDER_MIN_CELLS`: ids are the mesh's own everywhere but in the kernel's
+rows, and the kernel compares them).
 
 Spatial index
 -------------
@@ -102,6 +105,34 @@ BUILD_BLOCK = 1 << 16
 
 #: Points per bucket when grouping a chunk's points in space before locating them.
 BUCKET_POINTS = 32
+
+#: From this many cells the compiled build may renumber the cells internally along a
+#: Z-order curve of their centres (:meth:`Locator._cell_order`), so that the rows a bucket
+#: of points tests lie in few pages; below, the rows fit the caches anyway.  It does so
+#: where the mesh's own order is not local: where windows of ``ORDER_WINDOW`` consecutive
+#: cells spread (:func:`_order_spread`) over more than ``ORDER_SPREAD`` of what a random
+#: order's do (a shuffled 1e6-cell grid: 1.5x faster locating and a faster build; a grid
+#: in its own order: no faster, 0.2-0.3 s more build; docs/locate.md).
+ORDER_MIN_CELLS = 1 << 16
+ORDER_WINDOW = 64
+ORDER_SPREAD = 0.1
+#: Windows sampled by :func:`_order_spread` (evenly over the cells).
+ORDER_WINDOWS = 256
+
+
+def _order_spread(points, cells, lo, h, w, windows=ORDER_WINDOWS):
+    """How far a mesh's order is from local: the median, over ``windows`` windows of ``w``
+    consecutive cells, of the number of bins of side ``h`` in the box of their centres
+    (the midpoints of their corner 0 - corner 6 diagonals), over ``w``.  About 1 for a
+    structured grid in its own order or cells along a Z-order curve, ``n / w`` for a random
+    order of ``n`` cells (the whole box); NaN where a centre is not finite."""
+    n = len(cells)
+    starts = np.linspace(0, n - w, windows).astype(np.int64)
+    idx = (starts[:, None] + np.arange(w)).ravel()
+    c = 0.5 * (points[cells[idx, 0]] + points[cells[idx, 6]])
+    q = np.floor((c - lo) / h).reshape(windows, w, 3)
+    vol = np.prod(q.max(axis=1) - q.min(axis=1) + 1, axis=1)
+    return float(np.median(vol / w))
 
 #: Newton (``coords="trilinear"``) stops when its step is below this in reference
 #: coordinates (and the residual below 1e-13 of the cell size): ~50 ulps of a unit value.
@@ -399,7 +430,10 @@ class Locator:
         What the kernel reads per cell, 256 bytes: corner 0 (3), ``eps`` (1), the six face
         planes (24), ``alpha, beta, gamma`` (3), the :attr:`qrec` row of a Theorem 3 or
         fallback cell (-1 for Theorem 2).  :attr:`origin`, :attr:`eps`, :attr:`planes` and
-        :attr:`abg` are views of it.
+        :attr:`abg` are views of it (of a copy in the mesh's order, built on first use, where
+        the rows are reordered).  Its rows (and the index's entries) are in the
+        Locator's internal cell order: the mesh's, or where that is not local a Z-order
+        (``_perm[i]`` is the cell of row ``i``); every other array and every id is the mesh's.
     qrec : (m, 32) float
         One row per Theorem 3 or fallback cell (:class:`hexmap.cell.maps.BirationalMaps`).
     exact : (n,) bool
@@ -410,7 +444,7 @@ class Locator:
     """
 
     def __init__(self, mesh, weights=None, tol=TOL, engine="auto", bin_scale=1.0,
-                 strict=False, _single_level=False, _compiled=None):
+                 strict=False, _single_level=False, _compiled=None, _order=None):
         if engine not in ("auto", "numba", "numpy"):
             raise InvalidArgumentError(
                 f"`engine` must be 'auto', 'numba' or 'numpy'; got {engine!r}.")
@@ -428,6 +462,26 @@ class Locator:
         self._compiled = _compiled
         self._weights_given = weights if weights_given else None
         self._maps = self._corners = self._weights = self._size = None
+        # The kernel's rows in an internal order (cells along a Z-order curve, compiled
+        # build of ORDER_MIN_CELLS cells or more; _order True / False forces it on / off):
+        # _perm[i] (int32) is the public id of internal row i (None: the identity), _public
+        # the same array for the kernel (empty: the identity).  rec, qrec's pointers and the
+        # index are in that internal order; everything else the Locator holds or returns
+        # (exact, _others, corners, weights, maps, the nearest search, cell ids) is public.
+        perm = None
+        if not self._numpy_build and (_order if _order is not None else n >= ORDER_MIN_CELLS):
+            perm = self._cell_order(points, cells, forced=bool(_order))
+        if perm is not None:
+            perm = perm.astype(np.int32 if n < 2 ** 31 else np.int64)
+        self._perm, self._rank = perm, None
+        self._public = np.zeros(0, dtype=np.int32) if perm is None else perm
+        self._prows = self._origin_public = None
+        self._kcells = cells                                    # the build's cells
+        if perm is not None:
+            from ._order_kernels import permute_cells
+            self._kcells = np.empty_like(cells)
+            permute_cells(cells, perm, self._kcells)
+        kweights = weights if perm is None or not weights_given else weights[perm]
         # One compiled pass over points[cells] (cell_records): the kernel's row per cell
         # (origin, eps, face planes), the classification, the bounding boxes, the tolerance
         # growth, D and, from D, the Theorem 2 weights, their rank test and alpha, beta,
@@ -446,7 +500,7 @@ class Locator:
                 sl = slice(a, min(n, a + BUILD_BLOCK))
                 status, d = self._records(sl, box[sl], growth[sl])
                 config1 = status == ref.CONFIG1
-                w = (weights[sl] if weights_given
+                w = (kweights[sl] if weights_given
                      else weights_from_determinants(d, config1).weights)
                 ok = interaction_from_determinants(d, config1, w) <= tol.birational
                 t2[sl] = ok
@@ -454,10 +508,18 @@ class Locator:
                 self.rec[a + idx, 28:31] = np.stack(constants_from_weights(d[idx], w[idx]),
                                                     axis=1)
                 del d, w, idx, ok, status, config1
-        self.exact = t2
+        del kweights
+        self._kcells = None
+        if perm is None:
+            self.exact = t2
+        else:                       # t2 is in the rows' order, exact in the public one
+            self.exact = np.empty_like(t2)
+            self.exact[perm] = t2
+            del t2
         # Every other cell (Theorem 3, the trilinear fallback, or refused): BirationalMaps
         # of those cells alone, which gives each row what it gives in the whole mesh.
-        others = np.flatnonzero(~t2)
+        others = np.flatnonzero(~self.exact)           # public ids, increasing
+        rows = others if perm is None or not others.size else self._rows_of(others)
         self._others, self._sub = others, None
         self.qrec = np.zeros((0, QREC_WIDTH))
         if others.size:
@@ -468,16 +530,16 @@ class Locator:
                                  _compiled=self._d_compiled(), _n_total=n)
             self._sub = sub
             self.exact[others] = sub.exact
-            self.rec[others, 4:28] = sub.planes.reshape(-1, 24)
-            self.rec[others, 28:31] = sub.abg
-            self.rec[others, 31] = sub.qrow
+            self.rec[rows, 4:28] = sub.planes.reshape(-1, 24)
+            self.rec[rows, 28:31] = sub.abg
+            self.rec[rows, 31] = sub.qrow
             self.qrec = np.ascontiguousarray(sub.qrec)
-            growth_o = np.maximum(tolerance_margins(sub.planes, self.rec[others, 3]),
+            growth_o = np.maximum(tolerance_margins(sub.planes, self.rec[rows, 3]),
                                   sub.reach)
         margin = self.rec[:, 3] * growth               # tolerance_margins of the planes
         del growth
         if others.size:
-            margin[others] = growth_o
+            margin[rows] = growth_o
         scale = max(-box.min(), box.max())            # the largest |coordinate|
         margin += 16 * np.finfo(float).eps * scale
         if self._numpy_build:
@@ -494,7 +556,7 @@ class Locator:
         # Beyond this distance inside a cell no other cell's tolerance zone can reach
         # (Euclidean bound of the corner displacement, see the kernel's docstring).
         self.deep = float(np.sqrt(3.0) * margin.max() * (1 + 1e-6))
-        del box, box_lo, box_hi, margin, extent
+        del box, box_lo, box_hi, margin, extent, rows
         self._tree = None
         self._near = None
         self._work = None
@@ -509,6 +571,62 @@ class Locator:
             return bool(self._compiled)
         return len(self.cells) >= _weights.COMPILED_MIN_CELLS    # read now: tests patch it
 
+    def _cell_order(self, points, cells, forced=False):
+        """The internal order of the cells (``perm (n,) int64``, internal row -> public
+        id), or None to keep the mesh's order: the cells sorted by the Morton key of their
+        centres (the midpoints of their corner 0 - corner 6 diagonals;
+        :func:`hexmap.query._order_kernels.cell_keys`) on a grid of about one cell per bin
+        (the points' bounding box cut into ~n cubes), by a stable radix sort, so cells close
+        in space get close rows.  Unless ``forced``, only where the mesh's own order is not
+        local already (:func:`_order_spread` above ``ORDER_SPREAD`` of a random order's):
+        rows in a structured grid's order locate as fast (measured in docs/locate.md), and
+        the ordering costs ~0.2-0.3 s of build per 1e6 cells."""
+        from ._order_kernels import cell_keys, cell_order, point_bounds
+        n = len(cells)
+        if n < 2:
+            return None
+        pts = kernel_array(points, np.float64)
+        cl = kernel_array(cells, np.int64)
+        bounds = np.empty(6)
+        point_bounds(pts, bounds)
+        lo, ext = bounds[:3], np.maximum(bounds[3:] - bounds[:3], np.finfo(float).tiny)
+        h = _bucket_side(ext, 1.0 / n)
+        h = max(h, float(ext.max()) / (1 << 21), np.finfo(float).tiny)
+        if not (np.isfinite(h) and np.isfinite(lo).all() and np.isfinite(ext).all()):
+            return None
+        if not forced:
+            w = min(ORDER_WINDOW, n)
+            if not _order_spread(pts, cl, lo, h, w) > ORDER_SPREAD * (n / w):
+                return None
+        bits = int(np.clip(np.ceil(np.log2(max(float(ext.max()) / h, 1.0))), 1, 21))
+        keys = np.empty(n, dtype=np.int64)
+        cell_keys(pts, cl, lo, 1.0 / h, bits, keys)
+        perm = cell_order(keys, 3 * bits)
+        del keys
+        if (perm == np.arange(n)).all():
+            return None
+        return perm
+
+    def _rows_of(self, c):
+        """The rows of :attr:`rec` of public cell ids ``c`` (``c`` itself unless the cells
+        are reordered)."""
+        if self._perm is None:
+            return c
+        if self._rank is None:          # public id -> row, built on first use
+            rank = np.empty(len(self._perm), dtype=self._public.dtype)
+            rank[self._perm] = np.arange(len(self._perm), dtype=rank.dtype)
+            self._rank = rank
+        return self._rank[c]
+
+    def _public_rows(self):
+        """The rows of :attr:`rec` in the public order: :attr:`rec` itself, or (reordered
+        cells) a copy built on first use, 256 bytes a cell (the nearest-cell search)."""
+        if self._perm is None:
+            return self.rec
+        if self._prows is None:
+            self._prows = np.take(self.rec, self._rows_of(np.arange(self.n_cells)), axis=0)
+        return self._prows
+
     def _records(self, sl, box, growth, t2=None):
         """Rows ``sl`` of :attr:`rec` (origin, eps, planes), ``box`` and ``growth`` filled
         (:func:`hexmap.query._kernels.cell_records`).  With ``t2`` (compiled ``D``): the
@@ -516,7 +634,7 @@ class Locator:
         Otherwise returns ``status, d`` of those cells (``d`` by numpy when the mesh is below
         ``COMPILED_MIN_CELLS`` cells, as ``corner_determinants`` chooses for the whole
         mesh)."""
-        cells = self.cells[sl]
+        cells = self._kcells[sl]
         m = len(cells)
         compiled_d = self._d_compiled()
         want_w = t2 is not None
@@ -547,25 +665,40 @@ class Locator:
     @property
     def origin(self):
         """(n, 3) float: corner 0 of each cell, the frame of :attr:`planes` (a view of
-        :attr:`rec`)."""
-        return self.rec[:, 0:3]
+        :attr:`rec`, or of its public-order copy where the cells are reordered)."""
+        return self._public_rows()[:, 0:3]
 
     @property
     def eps(self):
         """(n,) float: the absolute inside tolerance ``tol.inside * size`` (a view)."""
-        return self.rec[:, 3]
+        return self._public_rows()[:, 3]
 
     @property
     def planes(self):
         """(n, 6, 4) float: the face planes in the frame of corner 0, the quadric faces of
         Theorem 3 cells and the faces of fallback cells by their bounding planes
         (:class:`hexmap.cell.maps.BirationalMaps`; a view of :attr:`rec`)."""
-        return self.rec[:, 4:28].reshape(-1, 6, 4)
+        return self._public_rows()[:, 4:28].reshape(-1, 6, 4)
 
     @property
     def abg(self):
         """(n, 3) float: the constants of each cell's closed form (a view)."""
-        return self.rec[:, 28:31]
+        return self._public_rows()[:, 28:31]
+
+    def _frame(self):
+        """:attr:`origin` without the public copy of the rows: corner 0 of each cell, from
+        :attr:`corners` (the same numbers; 24 bytes a cell) where the cells are
+        reordered."""
+        if self._perm is None:
+            return self.rec[:, 0:3]
+        if self._origin_public is None:
+            self._origin_public = np.ascontiguousarray(self.corners[:, 0])
+        return self._origin_public
+
+    def _curved(self):
+        """(n,) bool, public order: the cells whose face planes are not through their
+        corners (trilinear fallback and Theorem 3), whose rows point into :attr:`qrec`."""
+        return ~self.exact | (self.rec[self._rows_of(np.arange(self.n_cells)), 31] >= 0)
 
     @property
     def corners(self):
@@ -611,12 +744,20 @@ class Locator:
 
     def memory(self):
         """dict: bytes held per array, beyond the mesh's own ``points`` and ``cells``
-        (shared views counted once; the lazy arrays only once built)."""
+        (shared views counted once; the lazy arrays only once built).  Where the cells are
+        reordered (:data:`ORDER_MIN_CELLS`): ``order``, 4 bytes a cell, and once used
+        ``rank`` (4, its inverse), ``prows`` (256, the rows in the mesh's order: the
+        nearest-cell search) and ``origin_public`` (24: ``coords="trilinear"``)."""
         out = {"rec": self.rec.base.nbytes if self.rec.base is not None else self.rec.nbytes,
                "qrec": self.qrec.nbytes, "exact": self.exact.nbytes}
         for name, arr in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
                               "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
             out["index." + name] = arr.nbytes
+        if self._perm is not None:      # the cells' internal order (ORDER_MIN_CELLS)
+            out["order"] = self._public.nbytes
+            for name in ("_rank", "_prows", "_origin_public"):
+                if getattr(self, name) is not None:
+                    out[name.strip("_")] = getattr(self, name).nbytes
         if self._sub is not None:
             out["others"] = self._others.nbytes
             out["sub_maps"] = sum(v.nbytes for v in vars(self._sub).values()
@@ -658,7 +799,7 @@ class Locator:
             sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
             _, cell_s, stu_s, tested_s = self._workspace(k)
             locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
-                                 self.deep, cell_s, stu_s, tested_s)
+                                 self.deep, self._public, cell_s, stu_s, tested_s)
             self.last_tests = tested_s
             return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
@@ -670,7 +811,7 @@ class Locator:
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
         locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.deep,
-                      cell_s, stu_s, tested_s)
+                      self._public, cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
 
@@ -733,9 +874,10 @@ class Locator:
             cnt = hi - lo
             pp = np.repeat(p, cnt)
             e = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
-            c = ix.cells[e].astype(np.int64)
+            row = ix.cells[e].astype(np.int64)
+            c = row if self._perm is None else self._perm[row]      # public ids
             S = self._face_distances(pts[pp], c)
-            hit = (S >= -self.eps[c, None]).all(axis=1)
+            hit = (S >= -self.rec[row, 3, None]).all(axis=1)
             np.minimum.at(best, pp[hit], c[hit])
         cell = np.where(best == np.iinfo(np.int64).max, -1, best)
         stu = np.full((k, 3), np.nan)
@@ -749,7 +891,7 @@ class Locator:
         mesh's maps, ``"auto"`` the rows of :attr:`rec` and the maps of the other cells)."""
         if self.engine == "numpy":
             return self.maps.face_values(pts, c)[1]
-        rec = np.take(self.rec, c, axis=0)       # rows at a time (fancy indexing: per entry)
+        rec = np.take(self.rec, self._rows_of(c), axis=0)    # rows at a time, not per entry
         dist = _plane_values(rec, pts)
         special = np.flatnonzero(rec[:, 31] >= 0)
         if special.size:
@@ -774,7 +916,7 @@ class Locator:
         return out
 
     def _closed_form_rows(self, pts, c):
-        rec = np.take(self.rec, c, axis=0)
+        rec = np.take(self.rec, self._rows_of(c), axis=0)
         raw = _plane_values(rec, pts)
         abg = rec[:, 28:31]
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -840,7 +982,7 @@ class Locator:
         # NearTree's cell boxes: the face planes of fallback and Theorem 3 cells reach
         # beyond their corners
         lo, hi, grow = corner_boxes(self.corners, self.planes, self.eps)
-        curved = ~self.exact | (self.rec[:, 31] >= 0)
+        curved = self._curved()
         if curved.any():
             plo, phi = _plane_polytope_boxes(self.planes[curved], self.eps[curved])
             lo[curved] = np.minimum(lo[curved], plo + self.origin[curved])
@@ -856,7 +998,7 @@ class Locator:
         """The box tree of the nearest-cell search (:class:`NearTree`), built on first use."""
         if self._near is None:
             # the face planes of fallback and Theorem 3 cells reach beyond their corners
-            curved = ~self.exact | (self.rec[:, 31] >= 0)
+            curved = self._curved()
             self._near = NearTree(self.corners, self.origin, self.planes, self.eps,
                                   curved=curved)
         return self._near
@@ -1081,7 +1223,7 @@ class Locator:
         it = np.empty(k, dtype=np.int64)
         conv = np.empty(k, dtype=np.bool_)
         trilinear_newton(np.ascontiguousarray(pts), cid, np.ascontiguousarray(stu0),
-                         self.corners, self.origin, self.size, int(max_iter),
+                         self.corners, self._frame(), self.size, int(max_iter),
                          NEWTON_STEP_TOL, out, it, conv)
         return out, it, conv
 
