@@ -67,8 +67,10 @@ def steps():
             loc.locate(_points(m, 4 * SERIAL_POINTS))
             loc.locate(_points(m, 5))
             loc.locate(_points(m, 4 * SERIAL_POINTS), coords="trilinear")
-        # the cells' internal order (meshes of ORDER_MIN_CELLS cells or more)
-        Locator(_readonly(mesh), engine="numba", _order=True)
+        # the cells' internal order (meshes of ORDER_MIN_CELLS cells or more) and its kernel
+        loc = Locator(_readonly(mesh), engine="numba", _order=True)
+        loc.locate(_points(mesh, 4 * SERIAL_POINTS))
+        loc.locate(_points(mesh, 5))
 
     def transfer():
         mesh, _, _ = _meshes()

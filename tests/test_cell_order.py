@@ -89,7 +89,8 @@ def test_reordered_locator_gives_the_same_bits(name):
     _same(ordered.locate(few), plain.locate(few))
     # the shared entities are found in several cells: the lowest public id won
     res = plain.locate(pts)
-    numpy_ref = Locator(mesh, engine="numpy").locate(pts)
+    with np.errstate(divide="ignore", invalid="ignore"):    # the fallback cells' maps
+        numpy_ref = Locator(mesh, engine="numpy").locate(pts)
     np.testing.assert_array_equal(res.cell_ids, numpy_ref.cell_ids)
     assert (res.cell_ids >= 0).sum() > 1000
     assert not res.finite[:3].any()

@@ -208,11 +208,45 @@ def case_locate_points_serial():
     k = len(pts)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
     qk.locate_points_serial(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec,
-                            loc.qrec, loc.deep, loc._public, cell, stu, tested)
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     np.testing.assert_allclose(stu, slow.stu, rtol=0, atol=1e-12, equal_nan=True)
     few = loc.locate(pts[:5])                   # the Locator's small-input path
     np.testing.assert_array_equal(few.cell_ids, slow.cell_ids[:5])
+
+
+def case_locate_points_public():
+    # locate_points_public (and its serial twin): the kernel of rows in an internal order
+    # (Locator(_order=True)) gives what locate_points gives on the rows in the mesh's
+    # order (Locator(_order=False)), ties on shared vertices to the lowest public id;
+    # with trilinear-fallback and Theorem 3 cells.
+    for mesh in (box_grid((5, 4, 3)), cubed_sphere(2, 2), _warped_box()):
+        pts = np.concatenate([mesh.points, np.random.default_rng(3).uniform(
+            mesh.points.min(axis=0) - 0.1, mesh.points.max(axis=0) + 0.1, (1500, 3))])
+        plain = Locator(mesh, engine="numba", _order=False)
+        loc = Locator(mesh, engine="numba", _order=True)
+        assert loc._perm is not None
+        k = len(pts)
+        want = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
+        qk.locate_points(np.ascontiguousarray(pts), *plain.index.kernel_args(), plain.rec,
+                         plain.qrec, plain.deep, *want)
+        for kernel in (qk.locate_points_public, qk.locate_points_public_serial):
+            got = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
+            kernel(np.ascontiguousarray(pts), *loc.index.kernel_args(), loc.rec, loc.qrec,
+                   loc.deep, loc._perm, *got)
+            np.testing.assert_array_equal(got[0], want[0])
+            np.testing.assert_array_equal(got[1], want[1])
+        with np.errstate(divide="ignore", invalid="ignore"):   # the fallback cells' maps
+            slow = Locator(mesh, engine="numpy").locate(pts)
+        np.testing.assert_array_equal(want[0], slow.cell_ids)
+
+
+def _warped_box():
+    m = box_grid((4, 4, 4))
+    pts = m.points.copy()
+    inner = (pts > 1e-9).all(axis=1) & (pts < 1 - 1e-9).all(axis=1)
+    pts[inner] += np.random.default_rng(8).normal(scale=0.03, size=pts[inner].shape)
+    return hexmap.Mesh(pts, m.cells)
 
 
 def case_locate_points_fallback():
@@ -235,7 +269,7 @@ def case_locate_points_fallback():
     k = len(q)
     cell, stu, tested = np.empty(k, np.int64), np.empty((k, 3)), np.empty(k, np.int64)
     qk.locate_points_serial(np.ascontiguousarray(q), *loc.index.kernel_args(), loc.rec,
-                            loc.qrec, loc.deep, loc._public, cell, stu, tested)
+                            loc.qrec, loc.deep, cell, stu, tested)
     np.testing.assert_array_equal(cell, slow.cell_ids)
     assert (~fast.exact & (fast.cell_ids >= 0)).sum() > 500
 
@@ -742,6 +776,8 @@ TWINS = {
     qk.nearest_tree: case_nearest_tree,
     qk.near_cell_bounds: case_near_cell_bounds,
     qk.locate_points_serial: case_locate_points_serial,
+    qk.locate_points_public: case_locate_points_public,
+    qk.locate_points_public_serial: case_locate_points_public,
     pk.chunk_flags: case_chunk_flags,
     qo.cell_keys: case_cell_order,
     qo.cell_order: case_cell_order,

@@ -284,6 +284,9 @@ VERB_KERNELS = {
     # meshes of ORDER_MIN_CELLS cells or more: the cells' internal order
     "locate_order": [("hexmap.query._order_kernels", ("cell_keys", "cell_order", "point_bounds",
                                                        "permute_cells"))],
+    # ... and where it reorders them, the locate kernel of rows in that order
+    "locate_order_few": [("hexmap.query._kernels", ("locate_points_public_serial",))],
+    "locate_order_many": [("hexmap.query._kernels", ("locate_points_public",))],
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
                                                "locate_points"))],
@@ -415,6 +418,7 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     groups = ([] if small else ["locate"]) + ["locate_few" if few else "locate_many"]
     if n_cells is None or n_cells >= ORDER_MIN_CELLS:
         groups.append("locate_order")
+        groups.append("locate_order_few" if few else "locate_order_many")
     if not few and not (verb == "transfer" and getattr(args, "spatial_chunks", False)):
         groups.append("locate_flags")
     if verb == "transfer":

@@ -1011,7 +1011,7 @@ BLOCK = 256
 
 @njit(cache=True, parallel=True)
 def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, rec, qrec, strict, public, cell_out, stu_out, ncand_out):
+                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
@@ -1028,17 +1028,78 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
     (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
-
-    Cell numbers: ``cells`` and the rows of ``rec`` are in the locator's internal order
-    (cells renumbered along a space-filling curve, so that neighbours' rows share cache);
-    ``public (n,)`` gives each internal cell's id in the caller's numbering, or is empty
-    (the identity).  The lowest-id rule compares public ids (read only once a cell has
-    been found) and ``cell_out`` gets the public id.
     """
     k = points.shape[0]
     n_levels = bin_size.shape[0]
     n_blocks = (k + BLOCK - 1) // BLOCK
-    ident = public.shape[0] == 0
+    for blk in prange(n_blocks):
+        last = -1
+        streak = True       # try the previous cell only while it keeps being the answer
+        for q in range(blk * BLOCK, min(k, (blk + 1) * BLOCK)):
+            p = q
+            x = points[p, 0]
+            y = points[p, 1]
+            z = points[p, 2]
+            best = -1
+            tested = 0
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+            done = not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z))
+            if not done and last >= 0 and streak:
+                tested += 1
+                ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, last, x, y, z)
+                if ok and deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
+                    best = last
+                    s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
+                    done = True
+            if not done:
+                for L in range(n_levels):
+                    if done:
+                        break
+                    b = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
+                                  key_off, keys)
+                    if b < 0:
+                        continue
+                    g = bin_off[L] + b
+                    for e in range(start[g], start[g + 1]):
+                        c = cells[e]
+                        if best >= 0 and c >= best:
+                            continue
+                        tested += 1
+                        ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y, z)
+                        if ok:
+                            best = c
+                            s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
+                            if deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
+                                done = True
+                                break
+            cell_out[p] = best
+            ncand_out[p] = tested
+            if best >= 0:
+                streak = best == last
+                last = best
+                stu_out[p, 0] = s0 / (s0 - rec[best, 28] * s1)
+                stu_out[p, 1] = s2 / (s2 - rec[best, 29] * s3)
+                stu_out[p, 2] = s4 / (s4 - rec[best, 30] * s5)
+            else:
+                stu_out[p, 0] = np.nan
+                stu_out[p, 1] = np.nan
+                stu_out[p, 2] = np.nan
+
+
+@njit(cache=True, parallel=True)
+def locate_points_public(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys,
+                         bin_off, start, cells, rec, qrec, strict, public, cell_out, stu_out,
+                         ncand_out):
+    """:func:`locate_points` on rows in an internal order (the Locator's cells renumbered
+    along a Z-order curve): ``cells`` and the rows of ``rec`` are numbered internally and
+    ``public (n,)`` gives each row's id in the caller's numbering.  The lowest-id rule
+    compares those ids (read only once a cell has been found) and ``cell_out`` gets them;
+    the rest is :func:`locate_points`' (a kernel of its own, so that locate_points stays
+    the code it was: one kernel with a branch for the identity ran ~20% slower there).
+    """
+    k = points.shape[0]
+    n_levels = bin_size.shape[0]
+    n_blocks = (k + BLOCK - 1) // BLOCK
     for blk in prange(n_blocks):
         last = -1
         streak = True       # try the previous cell only while it keeps being the answer
@@ -1057,7 +1118,7 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                 ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, last, x, y, z)
                 if ok and deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
                     best = last
-                    best_id = np.int64(last) if ident else np.int64(public[last])
+                    best_id = np.int64(public[last])
                     s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
                     done = True
             if not done:
@@ -1072,14 +1133,14 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                     for e in range(start[g], start[g + 1]):
                         c = cells[e]
                         if best >= 0:
-                            cid = np.int64(c) if ident else np.int64(public[c])
+                            cid = np.int64(public[c])
                             if cid >= best_id:
                                 continue
                         tested += 1
                         ok, deep, v0, v1, v2, v3, v4, v5 = _cell_test(rec, qrec, c, x, y, z)
                         if ok:
                             best = c
-                            best_id = np.int64(c) if ident else np.int64(public[c])
+                            best_id = np.int64(public[c])
                             s0, s1, s2, s3, s4, s5 = v0, v1, v2, v3, v4, v5
                             if deep and min(min(v0, v1), min(min(v2, v3), min(v4, v5))) > strict:
                                 done = True
@@ -1341,6 +1402,8 @@ def _serial_twin(kernel, name):
 
 #: :func:`locate_points` run serially, for a few points (``Locator.SERIAL_POINTS``).
 locate_points_serial = _serial_twin(locate_points, "locate_points_serial")
+#: :func:`locate_points_public` run serially.
+locate_points_public_serial = _serial_twin(locate_points_public, "locate_points_public_serial")
 
 
 @njit(cache=True, inline="always")

@@ -464,8 +464,8 @@ class Locator:
         self._maps = self._corners = self._weights = self._size = None
         # The kernel's rows in an internal order (cells along a Z-order curve, compiled
         # build of ORDER_MIN_CELLS cells or more; _order True / False forces it on / off):
-        # _perm[i] (int32) is the public id of internal row i (None: the identity), _public
-        # the same array for the kernel (empty: the identity).  rec, qrec's pointers and the
+        # _perm[i] (int32) is the public id of internal row i (None: the identity); rows in
+        # an internal order take the kernel locate_points_public.  rec, qrec's pointers and the
         # index are in that internal order; everything else the Locator holds or returns
         # (exact, _others, corners, weights, maps, the nearest search, cell ids) is public.
         perm = None
@@ -474,7 +474,6 @@ class Locator:
         if perm is not None:
             perm = perm.astype(np.int32 if n < 2 ** 31 else np.int64)
         self._perm, self._rank = perm, None
-        self._public = np.zeros(0, dtype=np.int32) if perm is None else perm
         self._prows = self._origin_public = None
         self._kcells = cells                                    # the build's cells
         if perm is not None:
@@ -613,7 +612,7 @@ class Locator:
         if self._perm is None:
             return c
         if self._rank is None:          # public id -> row, built on first use
-            rank = np.empty(len(self._perm), dtype=self._public.dtype)
+            rank = np.empty(len(self._perm), dtype=self._perm.dtype)
             rank[self._perm] = np.arange(len(self._perm), dtype=rank.dtype)
             self._rank = rank
         return self._rank[c]
@@ -754,7 +753,7 @@ class Locator:
                               "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
             out["index." + name] = arr.nbytes
         if self._perm is not None:      # the cells' internal order (ORDER_MIN_CELLS)
-            out["order"] = self._public.nbytes
+            out["order"] = self._perm.nbytes
             for name in ("_rank", "_prows", "_origin_public"):
                 if getattr(self, name) is not None:
                     out[name.strip("_")] = getattr(self, name).nbytes
@@ -793,13 +792,14 @@ class Locator:
         reuse cached bins and cells (2-3x faster on random points than the input order).
         ``self.last_tests`` keeps the number of cells tested per point (diagnostics).
         """
-        from ._kernels import gather_rows, locate_points, locate_points_serial, spatial_order
+        from ._kernels import gather_rows, spatial_order
         k = len(pts)
         if k <= SERIAL_POINTS:              # too few to group or to share between threads
             sorted_pts = np.ascontiguousarray(pts, dtype=np.float64)
             _, cell_s, stu_s, tested_s = self._workspace(k)
-            locate_points_serial(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
-                                 self.deep, self._public, cell_s, stu_s, tested_s)
+            self._locate_kernel(True)(sorted_pts, *self.index.kernel_args(), self.rec,
+                                      self.qrec, self.deep, *self._kernel_ids(), cell_s, stu_s,
+                                      tested_s)
             self.last_tests = tested_s
             return None, sorted_pts, cell_s, stu_s
         lo, hi = self.bbox
@@ -810,10 +810,22 @@ class Locator:
         order = spatial_order(pts, lo, 1.0 / h, dims)
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
-        locate_points(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec, self.deep,
-                      self._public, cell_s, stu_s, tested_s)
+        self._locate_kernel(False)(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
+                                   self.deep, *self._kernel_ids(), cell_s, stu_s, tested_s)
         self.last_tests = tested_s
         return order, sorted_pts, cell_s, stu_s
+
+    def _locate_kernel(self, serial):
+        """The locate kernel for the rows' order: :func:`~hexmap.query._kernels.locate_points`
+        (or its serial twin) on rows in the mesh's order, ``locate_points_public`` on rows
+        in an internal order (it takes :meth:`_kernel_ids`' public ids)."""
+        from . import _kernels
+        name = "locate_points" + ("" if self._perm is None else "_public")
+        return getattr(_kernels, name + ("_serial" if serial else ""))
+
+    def _kernel_ids(self):
+        """The extra argument of :meth:`_locate_kernel`'s kernel: none, or the public ids."""
+        return () if self._perm is None else (self._perm,)
 
     def _workspace(self, k):
         """Per-locator temporaries for ``k`` points (sorted points, cell ids, stu, test
