@@ -24,6 +24,14 @@ import os
 KERNEL_GROUPS = {
     "locate": [("hexmap.query._kernels", ("cell_records", "grow_boxes", "level_bins",
                                           "sort_bins"))],
+    # a compiled build of ORDER_MIN_CELLS cells or more: the bounds its order decision reads
+    "locate_order": [("hexmap.query._order_kernels", ("point_bounds",))],
+    # ... and where the mesh's order is not local, the cells' internal order and the locate
+    # kernels of rows in that order (decided by the build: not announced nor loaded ahead)
+    "locate_reorder": [("hexmap.query._order_kernels", ("cell_keys", "cell_order",
+                                                         "permute_cells")),
+                       ("hexmap.query._kernels", ("locate_points_public_serial",
+                                                  "locate_points_public"))],
     "locate_few": [("hexmap.query._kernels", ("locate_points_serial",))],
     "locate_many": [("hexmap.query._kernels", ("spatial_order", "gather_rows",
                                                "locate_points"))],

@@ -327,8 +327,11 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     ``SMALL_CELLS`` cells is indexed in numpy (and, with up to ``SMALL_POINTS`` points,
     located, sampled, Newton-solved and, up to ``NEAREST_NUMPY_PAIRS`` (point, cell) pairs,
     searched for nearest cells in numpy too), so a small run neither compiles nor announces
-    the others.  ``hexmap weights`` (verb "weights"): its cell kernels (and with
-    ``--bezier`` the point sharing's) from ``COMPILED_MIN_CELLS`` cells on, none below.
+    the others; a compiled build of ``ORDER_MIN_CELLS`` cells or more (or of unknown size)
+    also reads its points' bounds (``locate_order``; where it reorders the cells, the
+    ``locate_reorder`` kernels are the build's own business).  ``hexmap weights`` (verb
+    "weights"): its cell kernels (and with ``--bezier`` the point sharing's) from
+    ``COMPILED_MIN_CELLS`` cells on, none below.
     First use (the kernels neither cached nor compiled): a mesh of up to ``COLD_CELLS``
     cells runs in numpy as the Locator and ``compiled_for`` decide, no group is returned,
     and ``args.numpy_first_use`` is set for :func:`compiling_notice`."""
@@ -344,6 +347,7 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     from hexmap.query.locator import (
         COLD_NEAREST_PAIRS,
         NEAREST_NUMPY_PAIRS,
+        ORDER_MIN_CELLS,
         SERIAL_POINTS,
         SMALL_CELLS,
         SMALL_POINTS,
@@ -368,6 +372,8 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
             args.numpy_first_use = True     # the kernels not compiled yet: numpy instead
             return []
     groups = ([] if numpy_build else ["locate"]) + ["locate_few" if few else "locate_many"]
+    if not numpy_build and (n_cells is None or n_cells >= ORDER_MIN_CELLS):
+        groups.append("locate_order")
     if not few and not (verb == "transfer" and getattr(args, "spatial_chunks", False)):
         groups.append("locate_flags")
     if verb == "transfer":
