@@ -31,6 +31,21 @@ def _mesh_points(k=3000, seed=4):
     return mesh, pts
 
 
+def _cli_without_numba(cwd, runs, codes):
+    """``hexmap.cli.main.main`` of each argv of ``runs`` in one fresh process where numba
+    cannot be imported and readiness is read, not forced (a new user's first runs); checks
+    the exit ``codes`` and returns the finished process."""
+    code = ("import sys\nsys.modules['numba'] = None\n"
+            "from hexmap.cli.main import main\n"
+            f"print([main(a) for a in {runs!r}])\n")
+    env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
+    run = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True,
+                         text=True, timeout=300, env=env)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert ast.literal_eval(run.stdout.strip().splitlines()[-1]) == codes, run.stderr[-2000:]
+    return run
+
+
 @pytest.fixture
 def cold(monkeypatch):
     monkeypatch.setenv(_kernel_cache.FORCE_ENV, "0")
@@ -101,14 +116,7 @@ def test_cold_cli_never_imports_numba(tmp_path, monkeypatch):
     jobs = {"loc": ["locate", "m.vtu", "p.npy", "-o", "{}.csv", "--outside", "nearest"],
             "tra": ["transfer", "m.vtu", "p.npy", "-o", "{}.npy"]}
     runs = [[a.format(f"{name}_np") for a in argv] for name, argv in jobs.items()]
-    code = ("import sys\nsys.modules['numba'] = None\n"
-            "from hexmap.cli.main import main\n"
-            f"print([main(a) for a in {runs!r}])\n")
-    env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
-    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=300, env=env)
-    assert run.returncode == 0, run.stderr[-2000:]
-    assert ast.literal_eval(run.stdout.strip().splitlines()[-1]) == [0, 1], run.stderr[-2000:]
+    run = _cli_without_numba(tmp_path, runs, [0, 1])
     assert run.stderr.count("first use: numba's kernels are not compiled yet") == 2
     assert "compiling" not in run.stderr
     monkeypatch.chdir(tmp_path)
@@ -186,15 +194,7 @@ def test_small_meshes_compile_nothing_in_other_verbs(tmp_path):
             ["mesh", "--shell", "8", "2", "0.55", "1.0", "-o", "shell.vtu", "-q"],
             ["check", "shell.vtu", "-q"],
             ["locate", "shell.vtu", "p.npy", "-o", "o.npy", "-q"]]
-    code = ("import sys\nsys.modules['numba'] = None\n"
-            "from hexmap.cli.main import main\n"
-            f"print([main(a) for a in {runs!r}])\n")
-    env = {k: v for k, v in os.environ.items() if k != _kernel_cache.FORCE_ENV}
-    run = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                         text=True, timeout=300, env=env)
-    assert run.returncode == 0, run.stderr[-2000:]
-    assert ast.literal_eval(run.stdout.strip().splitlines()[-1]) == [0, 0, 0, 1], \
-        run.stderr[-2000:]
+    _cli_without_numba(tmp_path, runs, [0, 0, 0, 1])
     before = hexmap.check_mesh(hexmap.read(tmp_path / "warped.vtu")).to_dict()
     after = hexmap.check_mesh(hexmap.read(tmp_path / "planar.vtu")).to_dict()
     assert before["n_nonplanar_faces"] > 0 and after["n_nonplanar_faces"] == 0
