@@ -949,7 +949,7 @@ class Locator:
         mesh's maps, ``"auto"`` the rows of :attr:`rec` and the maps of the other cells)."""
         if self.engine == "numpy":
             return self.maps.face_values(pts, c)[1]
-        dist, qrow = self._plane_values_of(pts, self._rows_of(c))
+        dist, qrow, _ = self._plane_values_of(pts, self._rows_of(c))
         special = np.flatnonzero(qrow >= 0)
         if special.size:
             rows = np.searchsorted(self._others, c[special])
@@ -973,9 +973,7 @@ class Locator:
         return out
 
     def _closed_form_rows(self, pts, c):
-        rows = self._rows_of(c)
-        raw, qrow = self._plane_values_of(pts, rows)
-        abg = np.take(self.rec[:, 28:31], rows, axis=0)          # internal rows
+        raw, qrow, abg = self._plane_values_of(pts, self._rows_of(c))
         with np.errstate(invalid="ignore", divide="ignore"):
             out = raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
         special = np.flatnonzero(qrow >= 0)
@@ -984,24 +982,36 @@ class Locator:
             out[special] = self._sub.inverse(pts[special], rows)
         return out
 
-    def _plane_values_of(self, pts, c):
-        """``(m, 6)`` face-plane values of ``pts (m, 3)`` in the cells of rows ``c (m,)`` of
-        :attr:`rec` (internal rows, :meth:`_rows_of`), each ``a0 + a1 x
-        + a2 y + a3 z`` in the frame of corner 0, summed in the kernel's order
-        (``_kernels._plane_test``), so a Theorem 2 cell's ``stu`` comes out with the kernel's
-        bits; and the :attr:`qrec` row of each cell (-1: Theorem 2).  From the rows of :attr:`rec` by column (a (32, n) copy
-        kept once built, :meth:`memory`): 1-D gathers and whole-column arithmetic, 4-5x
-        faster in numpy than gathering 256-byte rows and working on (m, 6) strided views."""
+    def _plane_values_of(self, pts, rows):
+        """The face-plane values ``(m, 6)`` of ``pts (m, 3)`` in the cells of ``rows (m,)``
+        of :attr:`rec` (internal rows, :meth:`_rows_of`), each ``a0 + a1 x + a2 y + a3 z``
+        in the frame of corner 0, summed in the kernel's order (``_kernels._plane_test``),
+        so a Theorem 2 cell's ``stu`` comes out with the kernel's bits; with each row's
+        :attr:`qrec` pointer ``(m,)`` (-1: Theorem 2) and ``alpha, beta, gamma`` ``(m, 3)``.
+        A mesh indexed in numpy (at most ``COLD_CELLS`` cells) reads :attr:`rec` by column
+        from a (32, n) copy kept once built (:meth:`memory`): 1-D gathers and whole-column
+        sums, 3-4x faster than (m, 6) strided views of gathered rows.  A larger one gathers
+        rows (here only for the closed form of located or nearest points), with no copy."""
+        if not self._numpy_build:
+            rec = np.take(self.rec, rows, axis=0)
+            return _plane_values(rec, pts), rec[:, 31], rec[:, 28:31]
         if self._rec_t is None:
             self._rec_t = np.ascontiguousarray(self.rec.T)
         col = self._rec_t
-        x = [pts[:, i] - col[i][c] for i in range(3)]
-        out = np.empty((6, len(c)))
+        x = [pts[:, i] - col[i][rows] for i in range(3)]
+        out = np.empty((6, len(rows)))
         for f in range(6):
             a = 4 + 4 * f
-            out[f] = col[a][c] + col[a + 1][c] * x[0] + col[a + 2][c] * x[1] \
-                + col[a + 3][c] * x[2]
-        return out.T, col[31][c]
+            out[f] = col[a][rows] + col[a + 1][rows] * x[0] + col[a + 2][rows] * x[1] \
+                + col[a + 3][rows] * x[2]
+        return out.T, col[31][rows], col[28:31][:, rows].T
+
+    def _exact_of(self, cid):
+        """:attr:`exact` of each cell id, False for -1 (a gather with no index arrays: the
+        boolean-mask form took ~25 ms per 1e6 points)."""
+        if not len(self.exact):
+            return np.zeros(len(cid), dtype=bool)
+        return np.take(self.exact, cid, mode="clip") & (cid >= 0)
 
     def _nearest(self, pts):
         """The cell nearest to each point (exact Euclidean distance), for points in none.
@@ -1254,8 +1264,7 @@ class Locator:
                 distance[sl] = 0.0
                 distance[a + miss] = np.nan
                 converged[sl] = ins
-                exact[sl] = np.take(self.exact, cid, mode="clip") if len(self.exact) else False
-                exact[sl] &= ins
+                exact[sl] = self._exact_of(cid)
             else:                   # the same flags in one compiled pass
                 from ._pass_kernels import chunk_flags
                 n_in = chunk_flags(pts, cid, self.exact if len(self.exact) else np.zeros(1, bool),
@@ -1272,8 +1281,7 @@ class Locator:
                 miss = np.flatnonzero(~ins & finite[sl])
                 if miss.size:
                     cid[miss], s[miss], distance[a + miss] = self._nearest(pts[miss])
-                    exact[a + miss] = (np.take(self.exact, cid[miss], mode="clip")
-                                       & (cid[miss] >= 0)) if len(self.exact) else False
+                    exact[a + miss] = self._exact_of(cid[miss])
                     if coords == "trilinear":
                         target = pts.copy()
                         c = cid[miss]
@@ -1311,6 +1319,14 @@ def _bucket_side(ext, volume_share):
     the box of extents ``ext (3,)``, by factors so that extents near the float limit do not
     overflow."""
     return float(np.cbrt(ext[0]) * np.cbrt(ext[1]) * np.cbrt(ext[2]) * np.cbrt(volume_share))
+
+
+def _plane_values(rec, pts):
+    """``(m, 6)``: the six face-plane values of ``pts (m, 3)`` in the cells of the rows
+    ``rec (m, 32)``, in the kernel's order (:meth:`Locator._plane_values_of`)."""
+    x = pts - rec[:, 0:3]
+    return (rec[:, 4:28:4] + rec[:, 5:28:4] * x[:, 0:1] + rec[:, 6:28:4] * x[:, 1:2]
+            + rec[:, 7:28:4] * x[:, 2:3])
 
 
 #: Points per block of :meth:`Locator._closed_form` (its temporaries: ~570 B a point).
