@@ -41,9 +41,10 @@ KERNEL_GROUPS = {
     "point_fields": [("hexmap.query._kernels", ("interpolate",))],
     "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
     "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
-    "nearest": [("hexmap.query._kernels", ("spatial_order", "corner_growth",
-                                           "near_cell_bounds", "nearest_tree"))],
+    "nearest": [("hexmap.query._kernels", ("spatial_order", "near_cell_bounds",
+                                           "nearest_tree"))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
+    # the tolerance margins of COMPILED_MIN_CELLS cells or more (numpy's twin below)
     "margins": [("hexmap.query._kernels", ("corner_growth",))],
     "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
                                           "deviation_kernel"))],

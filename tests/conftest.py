@@ -39,8 +39,8 @@ def pytest_sessionstart(session):
     if os.environ.get("HEXMAP_TEST_PRECOMPILE", "1") == "0":
         return
     try:
-        from hexmap.cli._common import VERB_KERNELS, uncached_kernels
-        if not uncached_kernels(list(VERB_KERNELS)):
+        from hexmap._kernel_cache import KERNEL_GROUPS, uncached
+        if not uncached(list(KERNEL_GROUPS)):
             return
     except Exception:                   # noqa: BLE001 - no precompile, nothing else lost
         return

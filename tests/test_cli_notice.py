@@ -51,7 +51,8 @@ def test_verb_kernels_name_the_kernels_the_calls_run():
     import numpy as np
 
     import hexmap
-    from hexmap.cli._common import VERB_KERNELS, _kernels
+    from hexmap._kernel_cache import KERNEL_GROUPS as VERB_KERNELS
+    from hexmap._kernel_cache import kernels as _kernels
     from hexmap.meshing.samples import box_grid
     for group, entries in VERB_KERNELS.items():
         for module, names in entries:

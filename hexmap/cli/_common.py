@@ -7,10 +7,8 @@ import time
 
 import numpy as np
 
-# The compiled kernels each verb runs (VERB_KERNELS), their cache state and their loading
-# ahead: hexmap._kernel_cache, under the names the notice and the read-ahead use.
-from hexmap._kernel_cache import KERNEL_GROUPS as VERB_KERNELS  # noqa: F401
-from hexmap._kernel_cache import kernels as _kernels  # noqa: F401
+# The compiled kernels each verb runs, their cache state and their loading ahead:
+# hexmap._kernel_cache, under the names the notice and the read-ahead use (tests patch them).
 from hexmap._kernel_cache import load as load_kernels
 from hexmap._kernel_cache import uncached as uncached_kernels
 
@@ -321,7 +319,7 @@ def read_ahead(args, verb, paths, n_points=None, outputs=()):
 
 
 def kernel_groups(args, verb, n_points=None, n_cells=None):
-    """The kernel groups (:data:`hexmap.cli._common.VERB_KERNELS`) a run with ``args`` on
+    """The kernel groups (:data:`hexmap._kernel_cache.KERNEL_GROUPS`) a run with ``args`` on
     ``n_points`` points and a mesh of ``n_cells`` cells (None: unknown) uses: up to
     ``SERIAL_POINTS`` points are located by the serial kernel only, and a mesh of up to
     ``SMALL_CELLS`` cells is indexed in numpy (and, with up to ``SMALL_POINTS`` points,
@@ -336,9 +334,9 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
     cells runs in numpy as the Locator and ``compiled_for`` decide, no group is returned,
     and ``args.numpy_first_use`` is set for :func:`compiling_notice`."""
     from hexmap import _kernel_cache
+    from hexmap.cell.geometry import COMPILED_MIN_CELLS, compiled_for
     args.numpy_first_use = False
     if verb == "weights":
-        from hexmap.cell.geometry import COMPILED_MIN_CELLS, compiled_for
         if n_cells is not None and not compiled_for(n_cells):
             # first use (not compiled yet) on a moderate mesh: numpy too, and said so
             args.numpy_first_use = n_cells >= COMPILED_MIN_CELLS
@@ -382,6 +380,8 @@ def kernel_groups(args, verb, n_points=None, n_cells=None):
         groups += [name for name in ("point_fields", "cell_fields") if getattr(args, name, True)]
     if args.outside == "nearest":
         groups.append("nearest")
+        if n_cells is None or n_cells >= COMPILED_MIN_CELLS:     # the nearest tree's margins
+            groups.append("margins")
     if args.coords == "trilinear":
         groups.append("trilinear")
     return groups
