@@ -311,9 +311,9 @@ def _run(args, bars):
                      compression=args.compression)
     finally:
         side.join()
-    stats = first = side.result()       # the statistics, or (--bezier) the Bézier layout
+    first = side.result()               # the statistics, or (--bezier) the Bézier layout
     bar.say(args, f"wrote {args.output}")
-    bezier_file = None
+    stats, bezier_file = first, None
     if args.bezier:
         bar.start("bezier")
         side = _Beside(_side_work, args, out, weights, abg, dist, conf)
