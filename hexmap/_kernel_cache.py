@@ -42,7 +42,11 @@ KERNEL_GROUPS = {
     "cell_fields": [("hexmap.query._kernels", ("gather_cells",))],
     "transfer_many": [("hexmap.query._kernels", ("scatter_rows",))],
     "nearest": [("hexmap.query._kernels", ("spatial_order", "near_cell_bounds",
-                                           "nearest_tree"))],
+                                           "nearest_tree")),
+                # NearTree's build, and the corners it reads
+                ("hexmap.query._near_kernels", ("gather_corners", "near_tree_keys",
+                                                "near_tree_boxes")),
+                ("hexmap.query._order_kernels", ("cell_order",))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
     # the tolerance margins of COMPILED_MIN_CELLS cells or more (numpy's twin below)
     "margins": [("hexmap.query._kernels", ("corner_growth",))],

@@ -24,6 +24,7 @@ from hexmap.io import bezier as hb
 from hexmap.meshing.samples import box_grid, projective_grid
 from hexmap.meshing.shell import cubed_sphere
 from hexmap.query import _kernels as qk
+from hexmap.query import _near_kernels as nk
 from hexmap.query import _numpy_points as npp
 from hexmap.query import _order_kernels as qo
 from hexmap.query import _pass_kernels as pk
@@ -771,6 +772,78 @@ def case_near_cell_bounds():
                                rtol=1e-14)
 
 
+def _morton_boxes_numpy(x):
+    """Morton keys of box centres ``x (n, 3)``: 21 bits per axis over their box (the numpy
+    form of :func:`hexmap.query._near_kernels.near_tree_keys`' keys)."""
+    lo = x.min(axis=0)
+    span = np.maximum(x.max(axis=0) - lo, np.finfo(float).tiny)
+    q = np.clip((x - lo) / span * (1 << 21), 0, (1 << 21) - 1).astype(np.int64)
+    return _morton_numpy(q)
+
+
+def _near_tree_numpy(lo, hi, grow, leaf_size):
+    """NearTree's order, cell boxes, node boxes and extent in numpy (its previous form)."""
+    lo, hi = lo - grow[:, None], hi + grow[:, None]
+    order = np.argsort(_morton_boxes_numpy(0.5 * (lo + hi)), kind="stable")
+    cell_box = np.hstack([lo, hi])[order]
+    n = len(lo)
+    p = 1 << int(np.ceil(np.log2(max(1, -(-n // leaf_size)))))
+    node = np.empty((2 * p - 1, 6))
+    node[:, :3], node[:, 3:] = np.inf, -np.inf
+    if n:
+        cuts = np.arange(0, n, leaf_size)
+        node[p - 1:p - 1 + len(cuts), :3] = np.minimum.reduceat(cell_box[:, :3], cuts)
+        node[p - 1:p - 1 + len(cuts), 3:] = np.maximum.reduceat(cell_box[:, 3:], cuts)
+    first = p - 1
+    while first > 0:
+        par = np.arange((first - 1) // 2, first)
+        node[par, :3] = np.minimum(node[2 * par + 1, :3], node[2 * par + 2, :3])
+        node[par, 3:] = np.maximum(node[2 * par + 1, 3:], node[2 * par + 2, 3:])
+        first = (first - 1) // 2
+    return order, cell_box, node, (hi - lo).max(axis=1)
+
+
+def case_near_tree():
+    # gather_corners, near_tree_keys + cell_order + near_tree_boxes (NearTree's build)
+    # against numpy: points[cells], the Morton order of the grown boxes' centres, the boxes
+    # in that order and every node's box, bit for bit; leaf sizes that leave a partial last
+    # leaf and padding leaves; one cell; a box with a NaN corner (sorted last, boxes NaN
+    # where numpy's minimum / maximum propagate it).
+    rng = np.random.default_rng(12)
+    mesh = projective_grid((7, 6, 5), seed=3)[0]
+    corners = np.empty((mesh.n_cells, 8, 3))
+    nk.gather_corners(kernel_array(mesh.points, np.float64), kernel_array(mesh.cells, np.int64),
+                      corners)
+    np.testing.assert_array_equal(corners, mesh.points[mesh.cells])
+    lo0, hi0 = corners.min(axis=1), corners.max(axis=1)
+    grow0 = rng.uniform(0, 1e-3, len(lo0))
+    for n, leaf in ((len(lo0), 4), (len(lo0), 3), (37, 5), (1, 4)):
+        lo, hi, grow = lo0[:n].copy(), hi0[:n].copy(), grow0[:n].copy()
+        keys, ext = np.empty(n, dtype=np.int64), np.empty(n)
+        nk.near_tree_keys(lo, hi, grow, keys, ext)
+        order = qo.cell_order(keys, 63)
+        p = 1 << int(np.ceil(np.log2(max(1, -(-n // leaf)))))
+        cell_box, node = np.empty((n, 6)), np.empty((2 * p - 1, 6))
+        nk.near_tree_boxes(lo, hi, order, leaf, cell_box, node)
+        want = _near_tree_numpy(lo0[:n], hi0[:n], grow0[:n], leaf)
+        for got, w in zip((order, cell_box, node, ext), want):
+            np.testing.assert_array_equal(got, w)
+    lo, hi, grow = lo0.copy(), hi0.copy(), grow0.copy()
+    lo[3, 1] = np.nan
+    keys, ext = np.empty(len(lo), dtype=np.int64), np.empty(len(lo))
+    nk.near_tree_keys(lo, hi, grow, keys, ext)
+    order = qo.cell_order(keys, 63)
+    assert order[-1] == 3 and np.isnan(ext[3]) and np.isfinite(np.delete(ext, 3)).all()
+    ok = np.arange(len(lo)) != 3
+    np.testing.assert_array_equal(order[:-1], np.flatnonzero(ok)[np.argsort(
+        _morton_boxes_numpy(0.5 * (lo[ok] + hi[ok])), kind="stable")])
+    p = 1 << int(np.ceil(np.log2(-(-len(lo) // 4))))
+    cell_box, node = np.empty((len(lo), 6)), np.empty((2 * p - 1, 6))
+    nk.near_tree_boxes(lo, hi, order, 4, cell_box, node)
+    assert np.isnan(node[0, 1]) and not np.isnan(node[0, [0, 2, 3, 4, 5]]).any()
+
+
+
 #: kernel -> the case that checks it.
 TWINS = {
     ck.classify_kernel: case_classify,
@@ -796,6 +869,9 @@ TWINS = {
     qk.map_sorted: case_map_sorted,
     qk.nearest_tree: case_nearest_tree,
     qk.near_cell_bounds: case_near_cell_bounds,
+    nk.gather_corners: case_near_tree,
+    nk.near_tree_keys: case_near_tree,
+    nk.near_tree_boxes: case_near_tree,
     qk.locate_points_serial: case_locate_points_serial,
     qk.locate_points_public: case_locate_points_public,
     qk.locate_points_public_serial: case_locate_points_public,
@@ -814,7 +890,7 @@ def _public_kernels(module):
 
 def test_every_kernel_has_a_twin():
     kernels = (_public_kernels(ck) + _public_kernels(qk) + _public_kernels(pk)
-               + _public_kernels(qo) + _public_kernels(ik))
+               + _public_kernels(qo) + _public_kernels(ik) + _public_kernels(nk))
     missing = [k.__name__ for k in kernels if k not in TWINS]
     assert not missing, f"kernels without a numpy twin in this file: {missing}"
 

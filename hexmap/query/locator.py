@@ -303,23 +303,6 @@ def _check_bin_scale(bin_scale):
             f"most cells in one bin; default 1.0); got {bin_scale!r}.")
 
 
-def _morton(x):
-    """Morton (Z-order) keys of points ``x (n, 3)``: 21 bits per axis over their box."""
-    lo = x.min(axis=0) if len(x) else np.zeros(3)
-    span = np.maximum((x.max(axis=0) - lo) if len(x) else np.ones(3), np.finfo(float).tiny)
-    q = np.clip((x - lo) / span * (1 << 21), 0, (1 << 21) - 1).astype(np.uint64)
-    key = np.zeros(len(x), dtype=np.uint64)
-    for a in range(3):
-        v = q[:, a]
-        v = (v | (v << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
-        v = (v | (v << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
-        v = (v | (v << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
-        v = (v | (v << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
-        v = (v | (v << np.uint64(2))) & np.uint64(0x1249249249249249)
-        key |= v << np.uint64(a)
-    return key
-
-
 def _plane_polytope_boxes(planes, eps):
     """Boxes ``(m, 3)`` lo and hi (in each cell's frame) of the polytopes
     ``S_f >= -eps`` of ``planes (m, 6, 4)``: the box of their vertices, the feasible
@@ -379,8 +362,11 @@ class NearTree:
         if size is None:
             # the scale of the round-off margins: the corner box's diagonal, at least the
             # longest main diagonal (Locator.size, whose first computation costs ~50 ms at
-            # 27,000 cells), so the margins are at least as wide
-            size = np.sqrt(((hi - lo) ** 2).sum(axis=1))
+            # 27,000 cells), so the margins are at least as wide; the sum in numpy's order
+            # of sum(axis=1), column by column (the axis-1 reduction of (n, 3) took 4x as long)
+            d = hi - lo
+            size = np.sqrt((d[:, 0] ** 2 + d[:, 1] ** 2) + d[:, 2] ** 2)
+            del d
         grow = tolerance_margins(planes, eps) + 1e-9 * size
         if curved is not None and curved.any():
             # warped (fallback) and Theorem 3 cells: their face planes are not through the
@@ -388,31 +374,23 @@ class NearTree:
             plo, phi = _plane_polytope_boxes(planes[curved], eps[curved])
             lo[curved] = np.minimum(lo[curved], plo + origin[curved])
             hi[curved] = np.maximum(hi[curved], phi + origin[curved])
-        lo -= grow[:, None]
-        hi += grow[:, None]
-        order = np.argsort(_morton(0.5 * (lo + hi)), kind="stable")
-        self.cells = order.astype(np.int64)
-        self.cell_box = np.ascontiguousarray(np.hstack([lo, hi])[order])
+        # grown boxes, their Morton keys, the stable order of the keys, the boxes in that
+        # order and the nodes' boxes: compiled (numpy's steps took ~1.5 s per 1e6 cells)
+        from ._near_kernels import MORTON_BITS, near_tree_boxes, near_tree_keys
+        from ._order_kernels import cell_order
+        keys, ext = np.empty(n, dtype=np.int64), np.empty(n)
+        near_tree_keys(lo, hi, np.ascontiguousarray(grow, dtype=np.float64), keys, ext)
+        order = cell_order(keys, 3 * MORTON_BITS)
+        del keys
+        self.cells = order
         self.leaf_size = int(leaf_size)
         n_leaf = max(1, -(-n // self.leaf_size))
         p = 1 << int(np.ceil(np.log2(n_leaf)))
-        node = np.empty((2 * p - 1, 6))
-        node[:, :3], node[:, 3:] = np.inf, -np.inf             # empty: infinitely far
-        if n:
-            cuts = np.arange(0, n, self.leaf_size)
-            node[p - 1:p - 1 + len(cuts), :3] = np.minimum.reduceat(self.cell_box[:, :3], cuts)
-            node[p - 1:p - 1 + len(cuts), 3:] = np.maximum.reduceat(self.cell_box[:, 3:], cuts)
-        first = p - 1
-        while first > 0:                    # parents of nodes first .. 2 first
-            par = np.arange((first - 1) // 2, first)
-            node[par, :3] = np.minimum(node[2 * par + 1, :3], node[2 * par + 2, :3])
-            node[par, 3:] = np.maximum(node[2 * par + 1, 3:], node[2 * par + 2, 3:])
-            first = (first - 1) // 2
-        self.node_box = node
+        self.cell_box, self.node_box = np.empty((n, 6)), np.empty((2 * p - 1, 6))
+        near_tree_boxes(lo, hi, order, self.leaf_size, self.cell_box, self.node_box)
         # S_f at the corners (lowest): how far they lie beyond the cell's own face planes
         from ._numpy_points import near_slack
         self.slack = near_slack(lowest, norm2, eps, size)
-        ext = (hi - lo).max(axis=1)
         self.cell_extent = float(np.median(ext)) if n else 1.0
 
     @property
@@ -743,7 +721,13 @@ class Locator:
         """(n, 8, 3) float: ``points[cells]``, built on first use (192 bytes per cell: the
         nearest-cell search and the trilinear Newton read it)."""
         if self._corners is None:
-            self._corners = self.points[self.cells]
+            if self._numpy_build or not _ready("nearest"):
+                self._corners = self.points[self.cells]
+            else:                       # numpy's fancy indexing: ~0.7 s per 1e6 cells
+                from ._near_kernels import gather_corners
+                self._corners = np.empty((self.n_cells, 8, 3))
+                gather_corners(kernel_array(self.points, np.float64),
+                               kernel_array(self.cells, np.int64), self._corners)
         return self._corners
 
     @property
