@@ -47,7 +47,8 @@ KERNEL_GROUPS = {
                 ("hexmap.query._near_kernels", ("gather_corners", "near_tree_keys",
                                                 "near_tree_boxes")),
                 ("hexmap.query._order_kernels", ("cell_order",))],
-    "trilinear": [("hexmap.query._kernels", ("trilinear_newton",))],
+    "trilinear": [("hexmap.query._kernels", ("trilinear_newton",)),
+                  ("hexmap.query._near_kernels", ("cell_sizes_local",))],
     # the tolerance margins of COMPILED_MIN_CELLS cells or more (numpy's twin below)
     "margins": [("hexmap.query._kernels", ("corner_growth",))],
     "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",

@@ -844,6 +844,26 @@ def case_near_tree():
 
 
 
+def case_cell_sizes_local():
+    # The Locator's sizes: the compiled classification's size bits (a longest main diagonal
+    # relative to corner 0, squares summed in order), NaN and infinite corners included;
+    # the numpy form Locator.size takes while the kernel is not ready gives the same bits.
+    mesh = projective_grid((9, 8, 7), seed=4)[0]
+    c = mesh.points[mesh.cells] * 7.3 + 1e3
+    c[5, 3, 1] = np.nan
+    c[9, 0, 0] = np.nan
+    c[11, :, 2] = np.inf
+    out = np.empty(len(c))
+    nk.cell_sizes_local(kernel_array(c, np.float64), out)
+    want = geometry.classify_compiled(c.reshape(-1, 3), np.arange(8 * len(c)).reshape(-1, 8))
+    np.testing.assert_array_equal(out, want.size)
+    with np.errstate(invalid="ignore"):
+        local = c - c[:, :1, :]
+        d = local[:, ref.MAIN_DIAGONALS[:, 1]] - local[:, ref.MAIN_DIAGONALS[:, 0]]
+        s2 = (d[..., 0] ** 2 + d[..., 1] ** 2) + d[..., 2] ** 2
+    np.testing.assert_array_equal(out, np.sqrt(np.where(np.isnan(s2), 0.0, s2).max(axis=1)))
+
+
 #: kernel -> the case that checks it.
 TWINS = {
     ck.classify_kernel: case_classify,
@@ -870,6 +890,7 @@ TWINS = {
     qk.nearest_tree: case_nearest_tree,
     qk.near_cell_bounds: case_near_cell_bounds,
     nk.gather_corners: case_near_tree,
+    nk.cell_sizes_local: case_cell_sizes_local,
     nk.near_tree_keys: case_near_tree,
     nk.near_tree_boxes: case_near_tree,
     qk.locate_points_serial: case_locate_points_serial,

@@ -1,19 +1,24 @@
-"""Numba kernels that build the nearest-cell search's box tree (:class:`NearTree
-<hexmap.query.locator.NearTree>`) and gather the cells' corners.
+"""Numba kernels of what the Locator derives from the cells' corners on first use: the
+corners themselves, the cells' sizes, and the nearest-cell search's box tree (:class:`NearTree
+<hexmap.query.locator.NearTree>`).
 
 Kept apart from :mod:`hexmap.query._kernels` so that changing them does not invalidate
 numba's cache of those kernels (one stamp per source file).  They replace numpy steps that
 cost more than the search itself on large meshes (1e6 cells, 2 cores: ``points[cells]``
 0.7 s, the tree's Morton keys, boxes and node reductions ~1.5 s; numpy's reductions over
-short middle axes are slow).  Their numpy twins are in ``tests/test_kernels.py``.
+short middle axes are slow; the sizes came from the whole classification).  Their numpy twins are in ``tests/test_kernels.py``.
 """
 
 import numpy as np
 
 from hexmap._numba import njit, prange
+from hexmap.cell import reference as ref
 
 #: Morton keys: bits per axis (63-bit keys).
 MORTON_BITS = 21
+
+#: :data:`hexmap.cell.reference.MAIN_DIAGONALS` (kernel modules import only ``reference``).
+_DIAGONALS = ref.MAIN_DIAGONALS.copy()
 
 
 @njit(cache=True, parallel=True)
@@ -25,6 +30,25 @@ def gather_corners(points, cells, out):
             out[c, v, 0] = points[p, 0]
             out[c, v, 1] = points[p, 1]
             out[c, v, 2] = points[p, 2]
+
+
+@njit(cache=True, parallel=True)
+def cell_sizes_local(corners, out):
+    """``out (n,)``: each cell's longest main diagonal, measured relative to its corner 0
+    with the squares summed in order, ``sqrt(max_d ((dx^2 + dy^2) + dz^2))`` (a NaN
+    diagonal skipped, as ``max`` does here): the bits of the compiled classification's
+    ``size`` (:func:`hexmap.cell.geometry.classify_compiled`), without the rest of it."""
+    for c in prange(corners.shape[0]):
+        sz2 = 0.0
+        for d in range(4):
+            a = _DIAGONALS[d, 0]
+            b = _DIAGONALS[d, 1]
+            s2 = 0.0
+            for i in range(3):
+                o = corners[c, 0, i]
+                s2 += ((corners[c, b, i] - o) - (corners[c, a, i] - o)) ** 2
+            sz2 = max(sz2, s2)
+        out[c] = np.sqrt(sz2)
 
 
 @njit(cache=True, inline="always")

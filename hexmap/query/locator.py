@@ -732,10 +732,25 @@ class Locator:
 
     @property
     def size(self):
-        """(n,) float: each cell's longest main diagonal (recomputed on first use)."""
+        """(n,) float: each cell's longest main diagonal (recomputed on first use), the bits
+        of ``cell_geometry(corners).size`` without the rest of the classification (which
+        took ~2 us a cell: 0.1 s of a 43k-cell ``transfer``)."""
         if self._size is None:
-            from hexmap.cell.geometry import cell_geometry
-            self._size = cell_geometry(self.corners, tol=self.tol)[0].size
+            n = self.n_cells
+            if not compiled_for(n, _weights.COMPILED_MIN_CELLS):    # numpy's classification
+                from hexmap.cell.geometry import cell_sizes
+                self._size = cell_sizes(self.corners - self.corners[:, :1, :])
+            elif not self._numpy_build and _ready("trilinear"):
+                from ._near_kernels import cell_sizes_local
+                self._size = np.empty(n)
+                cell_sizes_local(kernel_array(self.corners, np.float64), self._size)
+            else:                       # the compiled classification's sums, in numpy
+                with np.errstate(invalid="ignore", over="ignore"):
+                    local = self.corners - self.corners[:, :1, :]
+                    d = local[:, ref.MAIN_DIAGONALS[:, 1]] - local[:, ref.MAIN_DIAGONALS[:, 0]]
+                    del local
+                    s2 = (d[..., 0] ** 2 + d[..., 1] ** 2) + d[..., 2] ** 2
+                self._size = np.sqrt(np.where(np.isnan(s2), 0.0, s2).max(axis=1))
         return self._size
 
     @property

@@ -42,6 +42,10 @@ DISTANCE_NAME = "distance"
 OUTPUT_NAMES = (VALID_NAME, CELL_ID_NAME, EXACT_NAME, DISTANCE_NAME)
 #: Accepted ``coords`` of :func:`sample`.
 COORDS = ("source", "birational", "trilinear")
+
+#: What ``interpolate`` gets for weights where the basis is not rational (it reads none);
+#: read-only float64, the signature of the real weights.
+_NO_WEIGHTS = kernel_array(np.ones((1, 8)), np.float64)
 SOURCE_PREFIX, TARGET_PREFIX = "source_", "target_"
 
 
@@ -227,7 +231,10 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
 
         if pmat.shape[1]:
             buf = np.empty((len(cid), pmat.shape[1]))
-            interpolate(cid, stu, kernel_array(loc.weights, np.float64), rational,
+            # the weights only where the basis is rational (the Locator derives them on
+            # first use: ~2.5 us a cell, 0.1 s of a 43k-cell transfer)
+            w = kernel_array(loc.weights, np.float64) if rational else _NO_WEIGHTS
+            interpolate(cid, stu, w, rational,
                         kernel_array(loc.cells, np.int64), kernel_array(pmat, np.float64),
                         np.nan, buf)
             put(buf, pout[sl])
