@@ -232,16 +232,18 @@ class Mesh:
             return []
         # Equal points first (sorting: n log n time, n memory); the grid of
         # hexmap.mesh.duplicates then sees each place once and lists no pairs.
-        unique, labels = np.unique(self.points, axis=0, return_inverse=True)
-        labels = labels.ravel()
+        from .duplicates import close_groups, equal_rows
+        unique, labels = equal_rows(self.points)
         if distance > 0 and len(unique) > 1:
             # Near-equal points (round-off) in bounded memory: no list of pairs.
-            from .duplicates import close_groups
             labels = close_groups(unique, distance)[labels]
         order = np.argsort(labels, kind="stable")
-        bounds = np.flatnonzero(np.diff(labels[order])) + 1
-        groups = [g for g in np.split(order, bounds) if len(g) > 1]
-        return sorted((np.sort(g).astype(np.int64) for g in groups), key=lambda g: g[0])
+        sl = labels[order]
+        starts = np.flatnonzero(np.r_[True, sl[1:] != sl[:-1]])
+        ends = np.r_[starts[1:], len(sl)]
+        many = np.flatnonzero(ends - starts > 1)    # only those: not one array per point
+        groups = [np.sort(order[starts[i]:ends[i]]).astype(np.int64) for i in many]
+        return sorted(groups, key=lambda g: g[0])
 
     def copy(self, points=None, point_data=None, cell_data=None):
         """A new mesh with the same cells; optionally new points or data (others kept).
