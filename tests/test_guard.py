@@ -456,3 +456,36 @@ def test_atomic_output_flushes_while_written_and_ignores_its_errors(tmp_path, mo
         time.sleep(0.05)
     assert out.read_bytes() == b"y"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o.bin"]
+
+
+def test_close_groups_equal_brute_force():
+    """The groups of ``close_groups`` (projection prefilter, or the k-d tree where many
+    points project close) equal the connected components of every pair within the distance
+    (brute force): grid points, near-duplicate pairs, a cloud, chains, -0.0 and 0.0 rows."""
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial.distance import cdist
+
+    from hexmap.mesh import duplicates
+
+    def brute(p, d):
+        adj = cdist(p, p) <= d
+        return connected_components(adj, directed=False)[1]
+
+    def groups(labels):
+        return sorted(tuple(np.flatnonzero(labels == v)) for v in np.unique(labels)
+                      if (labels == v).sum() > 1)
+
+    rng = np.random.default_rng(4)
+    g = np.stack(np.meshgrid(*[np.arange(8.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    cases = [(g, 1.01), (g, 1e-9),
+             (np.vstack([g, g[:60] + rng.normal(scale=3e-10, size=(60, 3))]), 1e-9),
+             (np.vstack([g, 2.0 + rng.normal(scale=1e-12, size=(40, 3))]), 1e-9),   # cloud
+             (np.cumsum(np.full((300, 3), 0.9e-3), axis=0), 1e-3 * np.sqrt(3)),
+             (np.vstack([rng.uniform(size=(400, 3)), [[0.0, 0.5, 0.5], [-0.0, 0.5, 0.5]]]),
+              0.02)]
+    for p, d in cases:
+        u, labels = duplicates.equal_rows(p)
+        assert np.array_equal(u[labels], p)
+        _, inv = np.unique(p, axis=0, return_inverse=True)
+        assert groups(labels) == groups(inv.ravel())
+        assert groups(duplicates.close_groups(u, d)) == groups(brute(u, d))
