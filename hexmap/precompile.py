@@ -73,6 +73,11 @@ def steps():
             loc.locate(_points(m, 4 * SERIAL_POINTS))
             loc.locate(_points(m, 5))
             loc.locate(_points(m, 4 * SERIAL_POINTS), coords="trilinear")
+        # the sizes of trilinear coordinates on COMPILED_MIN_CELLS cells or more (numpy's
+        # classification below), with the signature Locator.size passes
+        from hexmap._validation import kernel_array
+        from hexmap.query._near_kernels import cell_sizes_local
+        cell_sizes_local(kernel_array(loc.corners, np.float64), np.empty(loc.n_cells))
         # the cells' internal order (meshes of ORDER_MIN_CELLS cells or more) and its kernel
         loc = Locator(_readonly(mesh), engine="numba", _order=True)
         loc.locate(_points(mesh, 4 * SERIAL_POINTS))
