@@ -52,7 +52,9 @@ KERNEL_GROUPS = {
     # the tolerance margins of COMPILED_MIN_CELLS cells or more (numpy's twin below)
     "margins": [("hexmap.query._kernels", ("corner_growth",))],
     "weights": [("hexmap.cell._kernels", ("classify_kernel", "theorem2_weights_kernel",
-                                          "deviation_kernel"))],
+                                          "deviation_kernel")),
+                # the face topology of COMPILED_MIN_CELLS cells or more (check, conforming)
+                ("hexmap.mesh._face_kernels", ("face_keys",))],
     "bezier": [("hexmap.io._kernels", ("share_points_kernel",))],
 }
 

@@ -108,6 +108,13 @@ def steps():
         big = np.concatenate([mesh.cells] * (bezier.COMPILED_MIN_CORNERS // mesh.cells.size + 1))
         bezier.share_points(big, np.ones(big.shape))          # the compiled twin's size
         close_groups(np.concatenate([mesh.points, mesh.points + 1e-13]), 1e-9)
+        # the face keys of unique_faces on COMPILED_MIN_CELLS cells or more
+        from hexmap._validation import kernel_array
+        from hexmap.mesh._face_kernels import face_keys
+        m = 6 * mesh.n_cells
+        face_keys(kernel_array(mesh.cells, np.int64), int(mesh.cells.max()) + 1,
+                  np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64),
+                  np.empty(m, dtype=bool))
 
     def deform():
         from hexmap.meshing.samples import box_grid

@@ -98,3 +98,35 @@ def test_ids_do_not_need_to_be_dense():
 def test_validation(bad, match):
     with pytest.raises(InvalidArgumentError, match=match):
         unique_faces(bad)
+
+
+def test_compiled_faces_equal_numpy(monkeypatch):
+    """From COMPILED_MIN_CELLS cells the keys come from a numba kernel (``face_keys``): the
+    same keys and directions, and so the same Faces bit for bit, on a grid, on cells in a random order with mirrored and
+    repeated cells (same-direction and non-manifold faces) and on ids up to ~3e9."""
+    from hexmap._validation import kernel_array
+    from hexmap.cell import geometry
+    from hexmap.mesh import _face_kernels as fk
+    from hexmap.mesh import topology
+
+    rng = np.random.default_rng(7)
+    grid = samples.grid_cells((6, 5, 4))
+    mixed = grid[rng.permutation(len(grid))]
+    mixed = np.vstack([mixed, mixed[:7][:, [4, 5, 6, 7, 0, 1, 2, 3]], mixed[7:10]])
+    big = mixed.astype(np.int64) * 14_000_000 + 17                 # ids near 2.9e9
+    for cells in (grid, mixed, big):
+        base = int(cells.max()) + 1
+        k_hi, k_lo = np.empty(6 * len(cells), np.int64), np.empty(6 * len(cells), np.int64)
+        direction = np.empty(6 * len(cells), bool)
+        fk.face_keys(kernel_array(cells, np.int64), base, k_hi, k_lo, direction)
+        want = topology._sorted_keys(cells[:, ref.FACES].reshape(-1, 4), base)
+        for got, w in zip((k_hi, k_lo, direction), want):
+            np.testing.assert_array_equal(got, w)
+        a = unique_faces(cells)                                       # numpy below the size
+        monkeypatch.setattr(geometry, "compiled_for", lambda n, min_cells=None: True)
+        b = unique_faces(cells)
+        monkeypatch.undo()
+        for name in ("faces", "face_cells", "face_local", "cell_faces", "n_face_cells",
+                     "same_direction"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert a.nonmanifold.size and a.same_direction.any()

@@ -1,9 +1,10 @@
 """Face topology of a hexahedral mesh: every quadrilateral face once, and who shares it.
 
 :func:`unique_faces` matches the ``6 n`` faces of ``n`` cells by their sets of 4 point ids
-(vectorised: sort the 4 ids of each face, then one ``lexsort`` on two int64 keys), so a
-million cells take about a second.  Faces are matched by point *ids*: two cells whose faces
-coincide geometrically but use duplicate points are not connected (see
+(vectorised: sort the 4 ids of each face, then one ``lexsort`` on two int64 keys; from
+:data:`hexmap.cell.geometry.COMPILED_MIN_CELLS` cells on, the same keys by the kernel of
+:mod:`hexmap.mesh._face_kernels`), so a million cells take a second or two.
+Faces are matched by point *ids*: two cells whose faces coincide geometrically but use duplicate points are not connected (see
 :meth:`hexmap.Mesh.duplicate_points`).
 
 A face shared by two cells is an interior face; by one cell, a boundary face; by more than
@@ -146,16 +147,24 @@ def unique_faces(cells, chunk=200_000):
     base = int(cells.max()) + 1
     if base >= 3_000_000_000:
         raise InvalidArgumentError(f"`cells` point ids must be below 3e9; got {base - 1}.")
-    if base < 2 ** 31:
-        cells = cells.astype(np.int32, copy=False)
-    # Row r = 6 c + l is face l of cell c; keys built block by block.
+    # Row r = 6 c + l is face l of cell c.
     k_hi = np.empty(m, dtype=np.int64)
     k_lo = np.empty(m, dtype=np.int64)
     direction = np.empty(m, dtype=bool)
-    for s in range(0, n, chunk):
-        quads = cells[s:s + chunk][:, ref.FACES].reshape(-1, 4)
-        r = slice(6 * s, 6 * s + quads.shape[0])
-        k_hi[r], k_lo[r], direction[r] = _sorted_keys(quads, base)
+    from hexmap.cell.geometry import compiled_for
+    if compiled_for(n) and int(cells.min()) >= 0:
+        # the same keys and directions compiled (numpy's took ~1.3 s per 1e6 cells)
+        from hexmap._validation import kernel_array
+
+        from ._face_kernels import face_keys
+        face_keys(kernel_array(cells, np.int64), base, k_hi, k_lo, direction)
+    else:
+        if base < 2 ** 31:
+            cells = cells.astype(np.int32, copy=False)
+        for s in range(0, n, chunk):          # keys built block by block
+            quads = cells[s:s + chunk][:, ref.FACES].reshape(-1, 4)
+            r = slice(6 * s, 6 * s + quads.shape[0])
+            k_hi[r], k_lo[r], direction[r] = _sorted_keys(quads, base)
     order = np.lexsort((k_lo, k_hi))
     ks = k_hi[order]
     new = np.empty(m, dtype=bool)
