@@ -176,6 +176,18 @@ def test_pull_of_a_mesh_field_and_of_an_image(grid_space):
 
 
 @pytest.mark.parametrize("to", ["index", "cells"])
+def test_pull_of_a_mesh_gives_its_fields_only(grid_space, to):
+    # sample()'s bookkeeping arrays (valid, cell_id, exact) are not fields: an 'exact'
+    # pulled along was counted as a field by hexmap pull and pushed back as a blend of 0/1
+    space, mesh, _ = grid_space
+    src = mesh.copy(point_data={"f": mesh.points[:, 0]})
+    for names in (None, ["f"]):
+        pulled = space.pull(src, to=to, samples_per_cell=2, names=names)
+        fields = pulled.point_data if to == "index" else pulled
+        assert sorted(fields) == ["f"]
+
+
+@pytest.mark.parametrize("to", ["index", "cells"])
 def test_pull_push_of_smooth_field_converges_at_second_order(grid_space, to):
     space, mesh, h = grid_space
     x, _ = inside_points(h, space.shape, 3000, 5)

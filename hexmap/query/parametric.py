@@ -400,8 +400,8 @@ def _evaluate_physical(field, points, names):
             if missing:
                 raise InvalidArgumentError(f"the field mesh has no array {missing}; it has "
                                            f"{sorted(field.point_data) + sorted(field.cell_data)}.")
-        res.pop("valid")
-        res.pop("cell_id")
+        for key in ("valid", "cell_id", "exact"):   # sample()'s bookkeeping, not fields
+            res.pop(key, None)
     elif isinstance(field, RegularGrid):
         res = field.interpolate(points[ok], names)
     elif callable(field):
