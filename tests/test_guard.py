@@ -230,6 +230,24 @@ def test_sigterm_removes_temporaries_and_keeps_previous_output(tmp_path, mesh, m
         sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "out.vtu"]
 
 
+def test_closed_stdout_is_one_error_and_writes_nothing(tmp_path, mesh, monkeypatch, capsys):
+    # `hexmap weights ... --json | head -1`: the JSON write fails with a broken pipe, the
+    # output group drops the outputs, yet stderr said "wrote OUT" and nothing else (exit 2)
+    import sys
+
+    class Closed:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+    src, out = _vtu(tmp_path, mesh), tmp_path / "w.vtu"
+    monkeypatch.setattr(sys, "stdout", Closed())
+    assert main(["weights", str(src), "-o", str(out), "--json", "-q"]) == 2
+    assert "broken pipe" in _one_line(capsys, "weights") and not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
+
+
 def test_outputs_of_a_command_appear_together(tmp_path, mesh):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     a.write_text("old a")

@@ -209,17 +209,23 @@ def _run(args):
     except Terminated:
         print(f"hexmap {verb}: terminated (SIGTERM); no output was replaced", file=sys.stderr)
         return 143
-    except BrokenPipeError:
-        return 2
+    except BrokenPipeError as exc:      # stdout closed early (`| head`): the outputs were
+        error = exc                     # discarded with the command, so say so on stderr
+        message = ("standard output was closed before the command finished (a broken pipe, "
+                   "e.g. `| head`); no output file was written or replaced: let the reader "
+                   "take the whole output, or redirect it to a file.")
     except Exception as exc:            # noqa: BLE001 - the exit-code contract: 2, one line
         error = exc
         text = " ".join(str(exc).split())[:300] or "(no message)"
         message = (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an "
                    "input it does not recognise as invalid — rerun with --debug for the "
                    "traceback and report it.")
-    print(f"hexmap {verb}: error: {message}", file=sys.stderr)
-    if getattr(args, "debug", False):
-        traceback.print_exception(type(error), error, error.__traceback__, file=sys.stderr)
+    try:
+        print(f"hexmap {verb}: error: {message}", file=sys.stderr)
+        if getattr(args, "debug", False):
+            traceback.print_exception(type(error), error, error.__traceback__, file=sys.stderr)
+    except OSError:                     # stderr closed too: the exit code is all there is
+        pass
     return 2
 
 
