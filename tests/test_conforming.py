@@ -197,3 +197,17 @@ def test_nan_points():
     points[3, 1] = np.nan
     with pytest.raises(InvalidArgumentError, match=r"NaN or infinite coordinates"):
         hexmap.conforming_weights(points, mesh.cells)
+
+
+@pytest.mark.parametrize("bad", [-1.0, 0.0])
+def test_face_mismatch_of_non_positive_weights_is_nan_without_warnings(bad):
+    # a user's --weights array with w <= 0 (hexmap parametric --weights NAME) printed numpy's
+    # "invalid value encountered in log" on stderr above the one error line
+    import warnings
+    mesh, _ = projective_grid((2, 1, 1), seed=0)
+    w = np.ones((2, 8))
+    w[0, :] = bad
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pairs, mismatch = face_mismatches(mesh.cells, w)
+    assert len(pairs) == 1 and np.isnan(mismatch).all()

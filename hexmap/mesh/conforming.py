@@ -105,16 +105,18 @@ def face_mismatches(cells, weights, faces=None):
     interior = faces.interior
     pairs, local = faces.face_cells[interior], faces.face_local[interior]
     pa = cells[pairs[:, 0, None], ref.FACES[local[:, 0]]]         # (f, 4) point ids
-    la = np.log(weights[pairs[:, 0, None], ref.FACES[local[:, 0]]])
+    with np.errstate(invalid="ignore", divide="ignore"):          # w <= 0: NaN, no weights
+        la = np.log(weights[pairs[:, 0, None], ref.FACES[local[:, 0]]])
+        lb_all = np.log(weights[pairs[:, 1, None], ref.FACES[local[:, 1]]])
     # the matching corners of cell b: look up each point id among b's face corners
     pb_local = ref.FACES[local[:, 1]]                              # (f, 4) corner indices
     pb = cells[pairs[:, 1, None], pb_local]
     match = pa[:, :, None] == pb[:, None, :]                       # (f, 4, 4)
-    lb_all = np.log(weights[pairs[:, 1, None], pb_local])
-    lb = np.einsum("fij,fj->fi", match.astype(float), lb_all)
-    diff = la - lb
-    # NaN where either cell has no weights (outside Configuration 1).
-    return pairs, diff.max(axis=1) - diff.min(axis=1)
+    # NaN where either cell has no weights (outside Configuration 1, or w <= 0: log -inf).
+    with np.errstate(invalid="ignore"):                          # inf - inf, 0 * inf
+        lb = np.einsum("fij,fj->fi", match.astype(float), lb_all)
+        diff = la - lb
+        return pairs, diff.max(axis=1) - diff.min(axis=1)
 
 
 #: ``eps`` of the factorised ``L + eps I`` (the refinement removes its effect).
