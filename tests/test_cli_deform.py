@@ -131,6 +131,29 @@ def test_deform_volume_mesh_strict_and_plot(ffd, capsys):
     assert run(tmp, str(tmp / "tet2.vtu"), "-o", str(tmp / "t2def.vtu"), "--strict") == 0
 
 
+def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
+    # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
+    # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it
+    tmp, _ = ffd
+    box = hexmap.meshing.samples.box_grid((3, 3, 3), bounds=((-0.3, 0.3),) * 3)
+    quads = box.faces.faces[box.faces.boundary]
+    grid = hexmap.io.to_pyvista(box)
+    ug = pv.UnstructuredGrid({pv.CellType.QUAD: quads, pv.CellType.HEXAHEDRON: box.cells,
+                              pv.CellType.LINE: np.array([[0, 1]])}, grid.points)
+    ug.point_data["h"] = np.asarray(ug.points[:, 2])
+    ug.save(tmp / "obj.vtu")
+    assert run(tmp, str(tmp / "obj.vtu"), "-o", str(tmp / "def.msh")) == 0, capsys.readouterr()
+    assert capsys.readouterr().err == ""
+    assert (tmp / "def.msh").read_bytes().startswith(b"$MeshFormat")
+    back = hexmap.read(tmp / "def.msh")
+    want = hexmap.read(tmp / "obj.vtu")
+    assert back.n_cells == box.n_cells and back.other_cell_counts == {"quad": len(quads),
+                                                                      "line": 1}
+    np.testing.assert_array_equal(back.file_ids, want.file_ids)
+    np.testing.assert_array_equal(back.point_data["h"], want.point_data["h"])
+    assert np.abs(back.points - want.points).max() > 0.01      # it was deformed
+
+
 def test_deform_refuses_bad_input(ffd, capsys):
     tmp, _ = ffd
     obj = str(tmp / "obj.vtp")

@@ -50,11 +50,29 @@ def write_object(path, ds, protect):
             if suffix in _PYVISTA_WRITE:
                 ds.save(str(tmp), binary=True)
             else:
-                pv.save_meshio(str(tmp), ds)
+                _save_meshio(tmp, ds, suffix)
         except Exception as exc:     # pyvista/meshio raise assorted types for formats
             raise MeshFormatError(f"{path}: could not write a {type(ds).__name__} in this "
                                   f"format ({type(exc).__name__}: {exc}); use .vtu, .vtk "
                                   "(any object) or .vtp (surfaces).") from None
+
+
+def _save_meshio(tmp, ds, suffix):
+    """``pyvista.save_meshio`` in the format hexmap gives ``suffix`` (``.msh`` is Gmsh
+    MSH 2.2, binary, as :func:`hexmap.write`: meshio alone takes ANSYS Fluent, its first
+    writer for ``.msh``), meshio's notes on stderr kept out of the command's output."""
+    import contextlib
+    import io
+
+    import pyvista as pv
+
+    from ._meshio import FORMATS
+    fmt = FORMATS.get(suffix, (None,))[0]
+    kwargs = {"file_format": "gmsh22", "binary": True} if fmt == "gmsh" else \
+        {"file_format": fmt} if fmt else {}
+    sink = io.StringIO()
+    with contextlib.redirect_stderr(sink), contextlib.redirect_stdout(sink):
+        pv.save_meshio(str(tmp), ds, **kwargs)
 
 
 def volume_blocks(ds):
