@@ -113,6 +113,30 @@ def test_fix_mirrors_cells_and_their_corner_arrays():
     np.testing.assert_array_equal(kept.cells, cells)
 
 
+def test_fix_keeps_rational_bezier_cells(tmp_path, capsys):
+    # hexmap fix of a `weights --bezier` file said "nothing to fix; OUT is a copy" and wrote
+    # linear hexahedra (type 12) without the RationalWeights: the cells' weights were lost
+    import pyvista as pv
+    box = box_grid((2, 2, 1))
+    cells = box.cells.copy()
+    cells[1] = cells[1][[4, 5, 6, 7, 0, 1, 2, 3]]
+    rw = np.tile(np.arange(1.0, 9.0), (4, 1))
+    fixed, _ = hexmap.fix_mesh(hexmap.Mesh(box.points, cells, rational_weights=rw))
+    assert fixed.cell_kind == "rational"
+    np.testing.assert_array_equal(fixed.rational_weights[1], [5, 6, 7, 8, 1, 2, 3, 4])
+    np.testing.assert_array_equal(fixed.rational_weights[0], np.arange(1.0, 9.0))
+    mesh, _ = projective_grid((2, 2, 2), seed=0)
+    src, bez, out = tmp_path / "m.vtu", tmp_path / "bez.vtu", tmp_path / "fixed.vtu"
+    hexmap.write(src, mesh)
+    assert main(["weights", str(src), "-o", str(tmp_path / "w.vtu"), "--bezier", str(bez),
+                 "-q"]) == 0
+    assert main(["fix", str(bez), "-o", str(out), "-q"]) == 0
+    before, after = pv.read(bez), pv.read(out)
+    assert set(after.celltypes) == {79}
+    np.testing.assert_array_equal(after.point_data["RationalWeights"],
+                                  before.point_data["RationalWeights"])
+
+
 def test_fix_merges_duplicates_only_when_asked(tmp_path, capsys):
     box = box_grid((2, 1, 1))
     n = box.n_points

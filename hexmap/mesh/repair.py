@@ -134,6 +134,7 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
     points, cells = mesh.points, mesh.cells.copy()
     other = [(t, c.copy()) for t, c in mesh.other_cells]
     point_data, cell_data = dict(mesh.point_data), dict(mesh.cell_data)
+    rational = mesh.rational_weights                     # Bézier cells stay Bézier cells
 
     status = classify_blocks(points, cells, tol=tol, margins=False).status
     inverted = np.flatnonzero(status == INVERTED)
@@ -155,6 +156,9 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
             cells[rows] = cells[rows][:, perm]
             for array in per_corner:
                 cell_data[array][rows] = cell_data[array][rows][:, perm]
+            if rational is not None and rows.size:
+                rational = rational.copy()
+                rational[rows] = rational[rows][:, perm]
         from hexmap.cell.geometry import CONFIG1
         after = classify_blocks(points, cells[inverted], tol=tol, margins=False).status
         report.n_mirrored_left_unusable = int(np.count_nonzero(after != CONFIG1))
@@ -195,7 +199,7 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
         report.duplicate_ids = left[:max_listed].tolist()
     fixed = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                  structured_shape=shape, source=mesh.source, file_ids=mesh.file_ids,
-                 other_file_ids=mesh.other_file_ids)
+                 other_file_ids=mesh.other_file_ids, rational_weights=rational)
     return fixed, report
 
 
