@@ -105,8 +105,8 @@ def test_mixed_round_trip_keep(tmp_path, fmt):
     path = tmp_path / f"mixed{ext}"
     unsupported = UNSUPPORTED_OTHER.get(ext)
     if unsupported:
-        with pytest.raises(MeshFormatError, match=rf"cannot store {unsupported} cells; pass "
-                                                  "other_cells='drop'"):
+        with pytest.raises(MeshFormatError, match=rf"cannot store {unsupported} cells; write "
+                                                  r"\.vtu \(from Python, other_cells='drop'"):
             hexmap.write(path, mesh, other_cells="keep", **kw)
         assert not path.exists()
         mesh = Mesh(mesh.points, mesh.cells, mesh.point_data, mesh.cell_data,
@@ -660,3 +660,16 @@ def test_vtu_of_hexahedra_shares_cells_and_reads_back_everywhere(tmp_path, compr
         assert np.array_equal(m.cells_dict["hexahedron"], mesh.cells)
         assert np.array_equal(m.points, mesh.points)
         assert np.array_equal(m.cell_data_dict["w"]["hexahedron"], mesh.cell_data["w"])
+
+
+@pytest.mark.parametrize("out", ["m.vts", "m.inp"])
+def test_cli_user_is_not_told_to_pass_a_library_argument(tmp_path, capsys, out):
+    # a CLI error said "pass other_cells='drop'": no verb has such an option; the fix a
+    # command-line user can apply (write .vtu) comes first, the library's argument as such
+    from hexmap.cli.main import main
+    src = tmp_path / "mixed.vtu"
+    hexmap.write(src, sample(other=True))
+    assert main(["fix", str(src), "-o", str(tmp_path / out), "-q"]) == 2
+    line = capsys.readouterr().err.strip()
+    assert "write .vtu (from Python, other_cells='drop'" in line and "pass other" not in line
+    assert not (tmp_path / out).exists()

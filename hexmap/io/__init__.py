@@ -216,7 +216,7 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
     if suffix == ".vts" and mesh.other_cells and other_cells == "keep":
         raise MeshFormatError(f"{path}: a .vts file cannot hold the mesh's "
                               f"{sum(mesh.other_cell_counts.values())} non-hexahedral cells; "
-                              "pass other_cells='drop' or write .vtu.")
+                              "write .vtu (from Python, other_cells='drop' leaves them out).")
     _check_arrays(path, mesh)
     from ._points import _check_compression
     _check_compression(compression)
@@ -228,9 +228,9 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
                                   "(weights in mesh.rational_weights) and only .vtu keeps them; "
                                   "write a .vtu, or pass rational='drop' for linear cells.")
         if mesh.other_cells and other_cells == "keep":
-            raise MeshFormatError(f"{path}: a rational Bézier file holds hexahedra only; pass "
-                                  "other_cells='drop' to leave out the mesh's "
-                                  f"{sum(mesh.other_cell_counts.values())} other cells.")
+            raise MeshFormatError(f"{path}: a rational Bézier file holds hexahedra only, not "
+                                  f"the mesh's {sum(mesh.other_cell_counts.values())} other "
+                                  "cells; from Python, other_cells='drop' leaves them out.")
         from .bezier import write_bezier
         write_bezier(path, mesh, mesh.rational_weights, protect=protect, binary=binary,
                      compression=compression)

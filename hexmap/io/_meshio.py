@@ -457,7 +457,8 @@ def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
             (allowed is not None and t not in allowed) or t in _UNWRITABLE.get(fmt, ()))})
         if bad:
             raise MeshFormatError(f"{path}: the {fmt} writer (meshio) cannot store {', '.join(bad)} "
-                                  "cells; pass other_cells='drop' or write .vtu.")
+                                  "cells; write .vtu (from Python, other_cells='drop' leaves "
+                                  "them out).")
     m = mesh_to_meshio(mesh, other_cells, by_type=fmt in _BY_TYPE)
     m.point_data = _split(m.point_data, fmt, path, "point")
     m.cell_data = _split(m.cell_data, fmt, path, "cell")

@@ -47,8 +47,8 @@ def type_id(name):
         return NAME_TO_VTK[name]
     if name.startswith("vtk_") and name[4:].isdigit():
         return int(name[4:])
-    raise MeshFormatError(f"cell type {name!r} has no VTK equivalent; write with "
-                          "other_cells='drop' or use a meshio format.")
+    raise MeshFormatError(f"cell type {name!r} has no VTK equivalent; use a meshio format "
+                          "(from Python, other_cells='drop' leaves such cells out).")
 
 
 #: VTK class -> the ``vtkmodules`` module that defines it.  ``import vtk`` loads every VTK
