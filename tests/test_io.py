@@ -420,6 +420,10 @@ def test_write_argument_errors(tmp_path):
         hexmap.write(tmp_path / "a.vtu", {})
     with pytest.raises(InvalidArgumentError, match="folder .*missing.* does not exist"):
         hexmap.write(tmp_path / "missing" / "a.vtu", sample())
+    # -o in.vtu/a.vtu said "folder in.vtu does not exist; create it first": it is a file
+    (tmp_path / "in.vtu").write_text("a file")
+    with pytest.raises(InvalidArgumentError, match=r"in\.vtu is a file, not a folder"):
+        hexmap.write(tmp_path / "in.vtu" / "a.vtu", sample())
     with pytest.raises(MeshFormatError, match=r"cell type 'banana' has no VTK equivalent"):
         hexmap.write(tmp_path / "a.vtu", Mesh(*_points_cells(), other_cells=[("banana", [[0]])]))
 

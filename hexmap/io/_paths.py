@@ -45,5 +45,8 @@ def check_output_path(path, protect=(), what=None):
     if path.is_dir():
         raise InvalidArgumentError(f"{name}: is a folder; give a file name to write.")
     parent = path.parent if str(path.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise InvalidArgumentError(f"{name}: {parent} is a file, not a folder; give a path in "
+                                   "a folder.")
     if not parent.is_dir():
         raise InvalidArgumentError(f"{name}: folder {parent} does not exist; create it first.")
