@@ -59,6 +59,22 @@ def test_strategies_write_arrays(tmp_path, capsys, strategy):
     assert report["strategy"] == strategy
 
 
+def test_rerun_on_its_own_output_drops_stale_arrays(tmp_path, capsys):
+    # weights --strategy unit on a file that an earlier `--strategy conforming --theorem
+    # auto` wrote kept that run's face_mismatch (~0: "these weights conform") and
+    # quadric_axis beside the new, non-conforming weights
+    first, second = tmp_path / "c.vtu", tmp_path / "u.vtu"
+    assert run([GRID, "-o", first, "--strategy", "conforming", "--theorem", "auto", "-q"],
+               capsys)[0] == 0
+    assert {"face_mismatch", "quadric_axis"} <= set(hexmap.read(first).cell_data)
+    assert run([first, "-o", second, "--strategy", "unit", "-q"], capsys)[0] == 0
+    cd = hexmap.read(second).cell_data
+    assert "face_mismatch" not in cd and "quadric_axis" not in cd
+    src = hexmap.read(GRID)
+    np.testing.assert_array_equal(cd["weights"],
+                                  hexmap.hexahedral_weights(src.corners, strategy="unit").weights)
+
+
 def test_summary_and_bezier(tmp_path, capsys):
     out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
     code, stdout, err = run([GRID, "-o", out, "--strategy", "conforming", "--bezier", bez],

@@ -279,6 +279,8 @@ def _run(args, bars):
     bar.start("write")
 
     cell_data = dict(mesh.cell_data)
+    for stale in ("face_mismatch", "quadric_axis"):    # an earlier run's, not these weights'
+        cell_data.pop(stale, None)
     cell_data.update(weights=weights, alpha_beta_gamma=abg, config1=cls.config1.copy(),
                      status=cls.status.astype(np.int8), trilinear_distance=dist,
                      theorem=theorem)
