@@ -227,6 +227,20 @@ def test_parametric_index_columns_and_outside(grid_files, capsys):
                  str(tmp / "q.csv"), "-q"]) == 1           # the outside row is NaN
 
 
+@pytest.mark.parametrize("header", ["s,t,u", "x,y,z", "id,s,t,u"])
+def test_physical_names_the_missing_columns_of_a_csv_header(grid_files, capsys, header):
+    # a header without cell_id or I_s was read as a data row: "a row after line 0 is not
+    # numbers (could not convert string 's' ...)" instead of naming the columns it needs
+    tmp, *_ = grid_files
+    (tmp / "p.csv").write_text(f"{header}\n" + ("0," if header.count(",") == 3 else "")
+                               + "0.5,0.5,0.5\n")
+    assert main(["physical", str(tmp / "m.vtu"), str(tmp / "p.csv"), "-o",
+                 str(tmp / "q.csv"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "expected cell_id, s, t, u or I_s, J_t, K_u" in err and err.count("\n") == 1
+    assert not (tmp / "q.csv").exists()
+
+
 def test_pull_and_push_through_files(grid_files):
     tmp, mesh, h, x = grid_files
     lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)

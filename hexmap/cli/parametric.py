@@ -101,6 +101,14 @@ def run(args):
     return 1 if outside else 0
 
 
+def _is_number(text):
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def iter_params(path, chunk_size=1 << 20):
     """Parametric points from a file, in chunks: ``(kind, chunks)``.
 
@@ -149,7 +157,8 @@ def iter_params(path, chunk_size=1 << 20):
         with open(p, encoding="utf-8") as fh:
             head = fh.readline().strip()
         names = [h.strip() for h in head.lstrip("#").split(",")]
-        has_header = any(n in names for n in ("cell_id", *index_names))
+        has_header = any(n in names for n in ("cell_id", *index_names)) or \
+            not all(_is_number(n) for n in names if n)   # a header, not one of ours
         if has_header:
             kind, wanted = kind_of(names)
             cols = [names.index(n) for n in wanted]
