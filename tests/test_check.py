@@ -259,3 +259,30 @@ def test_unreferenced_points_are_reported_not_a_problem():
     assert report.ok
     used_by_other = hexmap.Mesh(pts, mesh.cells, other_cells=[("line", [[12, 13]])])
     assert check_mesh(used_by_other, quality=False).to_dict()["n_unreferenced_points"] == 0
+
+
+def test_single_precision_points_are_explained(tmp_path, capsys):
+    """A mesh stored with Float32 points (ParaView's common default) has faces warped by
+    float32 rounding (~1e-7 > the 1e-9 tolerance): check says so, with the fix, and the fix
+    works; a really warped mesh stored in float32, or a float64 one, gets no such line."""
+    import pyvista as pv
+
+    from hexmap.io import to_pyvista
+    mesh = hexmap.read("data/projective_grid.vtu")
+    grid = to_pyvista(mesh)
+    grid.points = grid.points.astype(np.float32)
+    path = tmp_path / "single.vtu"
+    grid.save(path)
+    assert pv.read(path).points.dtype == np.float32
+    assert main(["check", str(path), "--json", "-q"]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert not d["ok"] and d["single_precision_points"]
+    assert any("single-precision (float32)" in p and "--planarity-tol 1e-6" in p
+               for p in d["problems"])
+    assert main(["check", str(path), "--planarity-tol", "1e-6", "--json", "-q"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["ok"] and not d["single_precision_points"]
+    assert not check_mesh(mesh).to_dict()["single_precision_points"]
+    warped = hexmap.read("data/warped.vtu")
+    w32 = warped.copy(points=warped.points.astype(np.float32).astype(np.float64))
+    assert not check_mesh(w32).to_dict()["single_precision_points"]

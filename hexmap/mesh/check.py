@@ -47,6 +47,13 @@ WARP_BINS = (0.0, 1e-15, 1e-12, 1e-9, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 CHUNK = 20_000
 
 
+#: Relative face warp that float32 coordinates can produce on their own (their rounding,
+#: 2^-24 of a coordinate, over a face; the faces of float32-rounded planar meshes reach
+#: ~1e-7): nonplanar faces all within it, on points that are all float32 values, get the
+#: single-precision explanation of :attr:`CheckReport.problems`.
+SINGLE_PRECISION_WARP = 1e-5
+
+
 class CheckReport:
     """Result of :func:`check_mesh`.
 
@@ -76,6 +83,10 @@ class CheckReport:
         For nonplanar cells where Theorem 3 applies instead (Configuration 2,
         :func:`hexmap.cell.quadric.classify_config2`), the reference axis (0 = s, 1 = t, 2 = u) of
         the quadric faces; -1 elsewhere.
+    single_precision : bool
+        Every point is a float32 value and the nonplanar faces are warped by no more than
+        float32 rounding does (:data:`SINGLE_PRECISION_WARP`): a file that stores single
+        precision; :attr:`problems` says so, with the fix.
     elapsed : float
         Seconds the check took.
     file_ids : (n,) int64
@@ -151,6 +162,11 @@ class CheckReport:
         if self.duplicate_ids.size:
             out.append(f"{self.duplicate_ids.size} points duplicate other points (cells that "
                        "touch there are not connected)")
+        if getattr(self, "single_precision", False):
+            out.append("every point is a single-precision (float32) value, whose rounding "
+                       "alone warps faces by ~1e-7 of their size, more than the planarity "
+                       f"tolerance {self.tol.planarity:g}: save the points as Float64, or accept "
+                       "that warp with a planarity tolerance of 1e-6 (`--planarity-tol 1e-6`)")
         return out
 
     @property
@@ -289,6 +305,7 @@ class CheckReport:
             "n_degenerate_cells": self.count(DEGENERATE),
             "n_duplicate_points": int(self.duplicate_ids.size),
             "n_unreferenced_points": int(self.unreferenced_ids.size),
+            "single_precision_points": bool(getattr(self, "single_precision", False)),
             "unreferenced_points": self.unreferenced_ids[:max_listed].tolist(),
             "duplicate_points": {"ids": self.duplicate_ids[:max_listed].tolist(),
                                  "of": self.duplicate_of[:max_listed].tolist()},
@@ -460,7 +477,15 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
         config2_axis[candidates] = classify_config2(mesh.points[mesh.cells[candidates]],
                                                     tol=tol)[0]
     report(100)
+    # Faces warped by single-precision round-off only: every point a float32 value (a file
+    # that stores Float32, ParaView's and VTK's common default) and no face warped beyond
+    # what float32 rounding does (~1e-7 of a face; SINGLE_PRECISION_WARP).
+    nonplanar = face_status == FACE_NONPLANAR
+    single = bool(nonplanar.any()) and \
+        float(np.nanmax(warp_rel[nonplanar])) <= SINGLE_PRECISION_WARP and \
+        np.array_equal(mesh.points, mesh.points.astype(np.float32).astype(np.float64))
     return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
+                       single_precision=single,
                        other_cell_counts=mesh.other_cell_counts, faces=faces,
                        face_warp_abs=warp_abs, face_warp=warp_rel, face_status=face_status,
                        classification=cls, quality=q, duplicate_ids=dup, duplicate_of=dup_of,
