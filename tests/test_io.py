@@ -559,6 +559,15 @@ def test_read_points_csv_named_columns_and_spaces(tmp_path):
     np.testing.assert_array_equal(hio.read_points(tmp_path / "s.csv"), PTS)
 
 
+def test_read_points_csv_of_paraview(tmp_path):
+    # ParaView's "Save Data" CSV of points: quoted names, the coordinates as Points:0..2
+    # after a data array
+    rows = "\n".join(f"{i * 0.5!r},{float(p[0])!r},{float(p[1])!r},{float(p[2])!r}"
+                     for i, p in enumerate(PTS))
+    (tmp_path / "pv.csv").write_text('"f","Points:0","Points:1","Points:2"\n' + rows + "\n")
+    np.testing.assert_array_equal(hio.read_points(tmp_path / "pv.csv"), PTS)
+
+
 def test_read_points_npy_vtk(tmp_path):
     np.save(tmp_path / "p.npy", PTS)
     np.testing.assert_array_equal(hio.read_points(tmp_path / "p.npy"), PTS)

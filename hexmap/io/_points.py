@@ -69,11 +69,15 @@ def _csv_chunks(path, chunk_size):
         if not any(numeric):                            # a header line
             names = [f.lower().strip('"\'') for f in fields]
             n_names = len(names)
+            paraview = [f"points:{i}" for i in range(3)]    # ParaView's "Save Data" CSV
             if all(c in names for c in "xyz"):
                 columns, named = [names.index(c) for c in "xyz"], True
+            elif all(c in names for c in paraview):
+                columns, named = [names.index(c) for c in paraview], True
             elif len(names) != 3:
                 raise MeshFormatError(f"{path}: the CSV header {fields} has no x, y, z columns; "
-                                      "name them x,y,z or give exactly 3 columns.")
+                                      "name them x,y,z (or Points:0,Points:1,Points:2, as "
+                                      "ParaView writes them) or give exactly 3 columns.")
             pending = []
     except BaseException:
         fh.close()
