@@ -111,3 +111,31 @@ def test_planarize_plot_and_quality_options(tmp_path, warped, capsys):
     assert main(["planarize", str(warped), "-o", str(out), "--min-quality", "high"]) == 2
     assert main(["planarize", str(warped), "-o", str(out), "--plot", "x.jpg"]) == 2
     assert "--min-quality 'high'" in capsys.readouterr().err
+
+
+def test_arrays_of_the_input_geometry_are_kept_as_before(tmp_path, capsys):
+    """planarize moves points: the cell arrays `check -o` and `weights` wrote for the old
+    geometry (max_warp, config1, weights, ...) would read as the new mesh's; they are kept
+    as before_<name> (not lost), the new status / max_face_warp written, and the summary
+    says so.  The same for a mesh moved by `deform` (library)."""
+    import pyvista as pv
+
+    from hexmap.meshing.samples import box_grid
+    checked = tmp_path / "wc.vtu"
+    assert main(["check", "data/warped.vtu", "-o", str(checked), "-q"]) == 1
+    out = tmp_path / "p.vtu"
+    capsys.readouterr()
+    assert main(["planarize", str(checked), "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "kept as before_<name>" in err and "max_warp" in err
+    cd = pv.read(out).cell_data
+    assert "max_warp" not in cd and "config1" not in cd and "before_max_warp" in cd
+    assert float(np.max(cd["before_max_warp"])) > 1e-3 and "max_face_warp" in cd
+    lattice = box_grid((2, 2, 2))
+    moved = hexmap.Mesh(lattice.points * 1.1, lattice.cells)
+    mesh = box_grid((3, 3, 3))
+    mesh = mesh.copy(cell_data={"weights": np.ones((mesh.n_cells, 8)),
+                                "pressure": np.arange(mesh.n_cells, dtype=float)})
+    got = hexmap.deform(mesh, lattice, moved)
+    assert "weights" not in got.cell_data and "before_weights" in got.cell_data
+    assert "pressure" in got.cell_data and got.renamed_stale == ("weights",)

@@ -8,6 +8,14 @@ import numpy as np
 
 from hexmap.errors import InvalidMeshError
 
+#: Cell arrays that describe the cells' geometry, as hexmap writes them (``hexmap check -o``,
+#: ``weights``, ``planarize``): :meth:`Mesh.moved` keeps them as ``before_<name>``.
+GEOMETRY_CELL_ARRAYS = ("status", "config1", "config2_axis", "theorem", "max_warp",
+                        "max_face_warp", "min_margin", "worst_vertex", "worst_face",
+                        "signed_volume", "scaled_jacobian", "volume", "weights",
+                        "alpha_beta_gamma", "trilinear_distance", "face_mismatch",
+                        "quadric_axis")
+
 
 class Mesh:
     """A hexahedral mesh.
@@ -244,6 +252,25 @@ class Mesh:
         many = np.flatnonzero(ends - starts > 1)    # only those: not one array per point
         groups = [np.sort(order[starts[i]:ends[i]]).astype(np.int64) for i in many]
         return sorted(groups, key=lambda g: g[0])
+
+    def moved(self, points):
+        """A copy with new ``points`` (the same cells), whose cell arrays that described the
+        old geometry (:data:`GEOMETRY_CELL_ARRAYS`: what ``hexmap check -o``, ``weights``
+        and ``planarize`` write) are kept as ``before_<name>``: not lost, and not read as
+        the new geometry's (stale weights on moved points would give wrong maps).  The names
+        moved are in the copy's ``renamed_stale`` (a tuple)."""
+        cell_data = dict(self.cell_data)
+        renamed = []
+        for name in GEOMETRY_CELL_ARRAYS:
+            if name in cell_data:
+                new = f"before_{name}"
+                while new in cell_data:
+                    new = f"before_{new}"
+                cell_data[new] = cell_data.pop(name)
+                renamed.append(name)
+        mesh = self.copy(points=points, cell_data=cell_data)
+        mesh.renamed_stale = tuple(renamed)
+        return mesh
 
     def copy(self, points=None, point_data=None, cell_data=None):
         """A new mesh with the same cells; optionally new points or data (others kept).

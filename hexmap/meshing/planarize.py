@@ -535,12 +535,14 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
     moved = np.linalg.norm(x - mesh.points, axis=1)
     point_data = dict(mesh.point_data)
     point_data["displacement"] = x - mesh.points
-    cell_data = dict(mesh.cell_data)
+    stale = mesh.moved(x)       # the input geometry's arrays kept as before_<name>
+    cell_data = dict(stale.cell_data)
     cell_data["max_face_warp"] = np.nanmax(cls1.warp_rel, axis=1)
     cell_data["status"] = cls1.status.astype(np.int8)
     out = Mesh(x, mesh.cells, point_data=point_data, cell_data=cell_data,
                other_cells=mesh.other_cells, structured_shape=mesh.structured_shape,
                source=mesh.source, file_ids=mesh.file_ids, other_file_ids=mesh.other_file_ids)
+    out.renamed_stale = stale.renamed_stale
     diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) if mesh.n_points else 0.0
     return PlanarizeResult(
         mesh=out, ok=not failed_faces and not failed_cells, faces=faces,

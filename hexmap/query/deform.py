@@ -239,7 +239,7 @@ def deform(obj, source, target, inverse=False, outside="keep", report=None, **kw
     step = deformation.inverse if inverse else deformation.forward
     if isinstance(obj, Mesh):
         moved = step(obj.points, outside=outside, report=report)
-        out = obj.copy(points=moved)
+        out = obj.moved(moved)      # arrays of the old geometry kept as before_<name>
         if report is not None:
             blocks = [("hexahedron", obj.cells)] + list(obj.other_cells)
             report["inverted_cells"] = {k: v for k, v in
