@@ -241,3 +241,26 @@ def test_validation(grid_space):
         space.to_physical(np.zeros((2, 3)), cell_ids=np.array([0, 99]))
     with pytest.raises(InvalidArgumentError, match="no array"):
         space.pull(mesh.copy(point_data={"f": mesh.points[:, 0]}), names=["g"])
+
+
+def test_cell_coordinates_beyond_the_cell_give_nan(tmp_path, capsys):
+    """to_physical with cell coordinates: s = 1.5 is no point of its cell (the map would
+    extrapolate): NaN and valid = 0, exit 1, as index coordinates beyond the grid; round-off
+    beyond [0, 1] (1 + 1e-10, -1e-12) still maps; hexmap.forward evaluates anywhere."""
+    from hexmap.cli.main import main
+    from hexmap.query.parametric import STU_SLACK, ParametricSpace
+    mesh = hexmap.read("data/projective_grid.vtu")
+    space = ParametricSpace(mesh)
+    stu = np.array([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [1 + 1e-10, 0.0, -1e-12],
+                    [0.5, -2 * STU_SLACK, 0.5]])
+    out = space.to_physical(stu, cell_ids=np.array([0, 0, 3, 1]))
+    assert np.isfinite(out[[0, 2]]).all() and np.isnan(out[[1, 3]]).all()
+    c = mesh.corners[[0]]
+    ext = hexmap.forward(c, space.maps.weights[[0]], stu[[1]])
+    assert np.isfinite(ext).all()
+    p = tmp_path / "p.csv"
+    p.write_text("cell_id,s,t,u\n0,0.5,0.5,0.5\n0,1.5,0.5,0.5\n")
+    assert main(["physical", "data/projective_grid.vtu", str(p), "-o",
+                 str(tmp_path / "q.csv"), "-q"]) == 1
+    rows = np.genfromtxt(tmp_path / "q.csv", delimiter=",", names=True)
+    assert rows["valid"].tolist() == [1, 0] and np.isnan(rows["x"][1])

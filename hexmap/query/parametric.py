@@ -112,6 +112,12 @@ class ParametricResult:
         return iter((self.cell_ids, self.stu))
 
 
+#: How far beyond ``[0, 1]`` a cell coordinate of :meth:`ParametricSpace.to_physical` may lie
+#: and still name a point of its cell (round-off, and points located within the inside
+#: tolerance just outside a face); beyond it the row gives NaN.
+STU_SLACK = 1e-6
+
+
 class ParametricSpace:
     """The parametric space of a hex mesh (module docstring): locate once, move fields.
 
@@ -216,8 +222,10 @@ class ParametricSpace:
         """Parametric points -> physical ``(k, 3)`` points (the forward rational map).
 
         ``params``: ``(k, 3)`` stu with ``cell_ids (k,)``, or index coordinates when
-        ``cell_ids`` is None (structured meshes).  Rows with ``cell_ids == -1`` or index
-        coordinates beyond ``[0, N]`` give NaN.
+        ``cell_ids`` is None (structured meshes).  Rows with ``cell_ids == -1``, index
+        coordinates beyond ``[0, N]``, or cell coordinates beyond ``[0, 1]`` (by more than
+        :data:`STU_SLACK`: not a point of that cell; :func:`hexmap.forward` evaluates the
+        map anywhere) give NaN.
         """
         params = check_points(params)
         if cell_ids is None:
@@ -232,7 +240,8 @@ class ParametricSpace:
                 raise InvalidArgumentError(f"`cell_ids` must lie in -1..{self.n_cells - 1}; got "
                                            f"up to {cell_ids.max()}.")
         out = np.full(params.shape, np.nan)
-        ok = (cell_ids >= 0) & np.isfinite(params).all(axis=1)
+        ok = (cell_ids >= 0) & np.isfinite(params).all(axis=1) & \
+            ((params >= -STU_SLACK) & (params <= 1 + STU_SLACK)).all(axis=1)
         if ok.any():
             out[ok] = self.maps.forward(params[ok], cell_ids=cell_ids[ok])
         return out
