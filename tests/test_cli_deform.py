@@ -271,6 +271,8 @@ def test_pull_and_push_through_files(grid_files):
     assert ok.sum() > 0
     # pushed-back values are the trilinear interpolation of exact samples of a smooth field
     assert np.nanmax(np.abs(pushed.point_data["ct"][ok] - img.point_data["ct"][ok])) < 0.2
+    # the target's own "ct" is kept (it was replaced): as transfer keeps a target's arrays
+    np.testing.assert_array_equal(pushed.point_data["target_ct"], img.point_data["ct"])
     assert main(["push", str(tmp / "m.vtu"), str(tmp / "cells.npz"), str(tmp / "m.vtu"),
                  "-o", str(tmp / "pm.vtu"), "-q"]) == 0
     assert "ct" in hexmap.read(tmp / "pm.vtu").point_data

@@ -63,6 +63,7 @@ def run(args):
     import hexmap
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import read_points, write_like, write_points
+    from hexmap.query.transfer import merge_point_data
 
     inputs = (args.mesh, args.field, args.target)
     guard_output(args.output, *inputs)
@@ -78,6 +79,7 @@ def run(args):
     if isinstance(field, hexmap.RegularGrid) and names is None:
         names = [n for n in field.point_data if n != "valid"]
     t_suffix, o_suffix = Path(args.target).suffix.lower(), Path(args.output).suffix.lower()
+    renamed = {}
     if t_suffix in _POINTS:
         if o_suffix not in _POINTS:
             raise InvalidArgumentError(f"-o {args.output}: points are written as .csv, .npy or "
@@ -90,7 +92,9 @@ def run(args):
         img = read_image(args.target)
         pts = img.points
         res = _pushed(space, field, pts, names)
-        write_like(args.output, args.target, res, protect=inputs)
+        # the target's own arrays are kept, as target_<name> where a pushed one has the name
+        merged, renamed = merge_point_data(dict(img.point_data or {}), res)
+        write_like(args.output, args.target, merged, protect=inputs)
     else:
         mesh = hexmap.read(args.target)
         pts = mesh.points
@@ -98,13 +102,16 @@ def run(args):
         if o_suffix in _POINTS:
             write_points(args.output, pts, res, protect=inputs)
         else:
-            merged = dict(mesh.point_data)
-            merged.update(res)
+            merged, renamed = merge_point_data(mesh.point_data, res)
             hexmap.write(args.output, mesh.copy(point_data=merged), overwrite_protect=inputs)
+    for old, new in renamed.items():
+        info(args, f"push: target point array {old!r} written as {new!r} (a pushed field, or "
+                   f"an array the output adds, is named {old!r})")
     outside = int(len(pts) - res["valid"].sum())
     if args.json:
         dump_json({"mesh": args.mesh, "field": args.field, "target": args.target,
-                   "output": args.output, "points": len(pts), "outside": outside})
+                   "output": args.output, "points": len(pts), "outside": outside,
+                   "renamed": {"target": renamed}})
     info(args, f"pushed {len(res) - 2} field(s) to {len(pts)} points"
                + (f", {outside} outside {args.mesh} (NaN)" if outside else "")
                + f"; wrote {args.output}")
