@@ -346,3 +346,37 @@ def test_pull_push_need_a_grid_for_index_space(tmp_path, capsys):
                  str(tmp_path / "z.npy"), "-q"]) == 0
     rec = np.load(tmp_path / "z.npy")
     assert rec["inside"][0] == 1 and rec["exact"][0] == 0
+
+
+def test_deform_of_a_point_cloud_keeps_its_other_columns(tmp_path):
+    """A .csv / structured .npy point cloud's other columns (ids, values) were dropped by
+    deform (only x, y, z written back); they come along unchanged, in their own dtypes
+    for .npy, and the points are the library's deformation of the same points."""
+    from hexmap.meshing.samples import box_grid
+    rng = np.random.default_rng(3)
+    p = rng.uniform(0.1, 0.9, (7, 3))
+    lat = box_grid((2, 2, 2))
+    moved = hexmap.Mesh(lat.points * [1.0, 1.1, 0.9] + 0.05 * lat.points ** 2, lat.cells)
+    hexmap.write(tmp_path / "l.vtu", lat)
+    hexmap.write(tmp_path / "m.vtu", moved)
+    want = hexmap.deform(p, lat, moved)
+    (tmp_path / "c.csv").write_text("id,x,y,z,value\n" + "".join(
+        f"{i},{float(q[0])!r},{float(q[1])!r},{float(q[2])!r},{1.5 * i!r}\n"
+        for i, q in enumerate(p)))
+    a = np.zeros(7, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("id", "i4"), ("rho", "f4")])
+    a["x"], a["y"], a["z"] = p.T
+    a["id"], a["rho"] = np.arange(7), 2.5
+    np.save(tmp_path / "c.npy", a)
+    for name in ("c.csv", "c.npy"):
+        out = tmp_path / ("d" + name[1:])
+        assert main(["deform", str(tmp_path / name), "--lattice", str(tmp_path / "l.vtu"),
+                     "--to", str(tmp_path / "m.vtu"), "-o", str(out), "-q"]) == 0
+        got = (np.load(out) if name.endswith(".npy")
+               else np.genfromtxt(out, delimiter=",", names=True))
+        np.testing.assert_allclose(np.stack([got["x"], got["y"], got["z"]], 1), want,
+                                   rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(got["id"], np.arange(7))
+    assert np.load(tmp_path / "d.npy").dtype["id"] == np.int32
+    np.testing.assert_array_equal(np.load(tmp_path / "d.npy")["rho"], np.float32(2.5))
+    np.testing.assert_array_equal(np.genfromtxt(tmp_path / "d.csv", delimiter=",",
+                                                names=True)["value"], 1.5 * np.arange(7))

@@ -181,13 +181,14 @@ def _report_inverted(args, inverted):
 
 
 def _stream_points(args, step, inputs):
-    """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside)."""
+    """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside).  The file's
+    other columns (a CSV header's, a structured .npy's fields) come along unchanged."""
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import PointsWriter, iter_points
-    _, chunks = iter_points(args.object, args.chunk_size)
+    _, chunks = iter_points(args.object, args.chunk_size, columns=True)
     total = outside = 0
     with PointsWriter(args.output, protect=inputs) as out:
-        for pts in chunks:
+        for pts, columns in chunks:
             part = {}
             moved = step(pts, outside="keep", report=part)
             if args.outside == "error" and part["outside"]:
@@ -196,7 +197,7 @@ def _stream_points(args, step, inputs):
                     f"point {total + first} {pts[first].tolist()} is outside the lattice; use "
                     "--outside keep to leave such points where they are, or a larger lattice "
                     "(hexmap lattice --padding).")
-            out.write(moved)
+            out.write(moved, columns)
             total += part["points"]
             outside += part["outside"]
     return total, outside

@@ -41,8 +41,9 @@ def _data_lines(lines):
     return [ln for ln in lines if ln.strip() and not ln.startswith("#")]
 
 
-def _csv_chunks(path, chunk_size):
-    """Open a CSV points file: ``(None, iterator of (m, 3) float64)`` (rules: read_points).
+def _csv_chunks(path, chunk_size, extras=False):
+    """Open a CSV points file: ``(None, iterator of (m, 3) float64)`` (rules: read_points);
+    with ``extras``, of ``((m, 3), {name: (m,)})``: the header's other columns too.
 
     The layout (delimiter, header, which columns are x, y, z) comes from the first data line,
     read now; rows are parsed in blocks of ``chunk_size`` lines with ``np.loadtxt`` (its
@@ -57,7 +58,7 @@ def _csv_chunks(path, chunk_size):
                 break
         if first is None:
             fh.close()
-            return 0, iter([np.zeros((0, 3))])
+            return 0, iter([(np.zeros((0, 3)), {}) if extras else np.zeros((0, 3))])
         delim = "," if "," in first else None
         fields = [f.strip() for f in first.split(delim)]
         columns, named, pending, n_names = [0, 1, 2], False, [first], None
@@ -66,15 +67,17 @@ def _csv_chunks(path, chunk_size):
             raise MeshFormatError(f"{path}: line {lineno} mixes numbers and text ({fields}); a "
                                   "header names every column (x,y,z) and a data row is all "
                                   "decimal numbers — fix that line.")
+        names = []
         if not any(numeric):                            # a header line
-            names = [f.lower().strip('"\'') for f in fields]
+            names = [f.strip('"\'') for f in fields]         # as written (extras' names)
             n_names = len(names)
             paraview = [f"points:{i}" for i in range(3)]    # ParaView's "Save Data" CSV
-            if all(c in names for c in "xyz"):
-                columns, named = [names.index(c) for c in "xyz"], True
-            elif all(c in names for c in paraview):
-                columns, named = [names.index(c) for c in paraview], True
-            elif len(names) != 3:
+            low = [n.lower() for n in names]
+            if all(c in low for c in "xyz"):
+                columns, named = [low.index(c) for c in "xyz"], True
+            elif all(c in low for c in paraview):
+                columns, named = [low.index(c) for c in paraview], True
+            elif len(low) != 3:
                 raise MeshFormatError(f"{path}: the CSV header {fields} has no x, y, z columns; "
                                       "name them x,y,z (or Points:0,Points:1,Points:2, as "
                                       "ParaView writes them) or give exactly 3 columns.")
@@ -98,7 +101,11 @@ def _csv_chunks(path, chunk_size):
         if width < 3 or (width != 3 and not named) or width <= max(columns):
             raise MeshFormatError(f"{path}: expected 3 columns x, y, z; got {width}. Give 3 "
                                   "columns or a header naming x, y, z.")
-        return table[:, columns] if columns != [0, 1, 2] or width != 3 else table
+        pts = table[:, columns] if columns != [0, 1, 2] or width != 3 else table
+        if not extras:
+            return pts
+        other = {names[i]: table[:, i] for i in range(width) if named and i not in columns}
+        return pts, other
 
     def chunks(lineno=lineno, pending=pending):
         line0 = lineno if pending else lineno + 1   # file line of the block's first line
@@ -154,9 +161,11 @@ def _npy_layout(path):
         raise MeshFormatError(f"{path}: not a readable .npy file ({exc}).") from None
 
 
-def _npy_chunks(path, chunk_size):
+def _npy_chunks(path, chunk_size, extras=False):
     """``(k, iterator of (m, 3) float64)`` over a .npy file, read ``chunk_size`` rows at a
-    time (sequential reads, so neither the array nor a mapping of it stays in memory)."""
+    time (sequential reads, so neither the array nor a mapping of it stays in memory); with
+    ``extras``, of ``((m, 3), {name: (m,)})``: a structured array's other numeric scalar
+    fields too, in their own dtypes."""
     shape, dtype, fortran, offset = _npy_layout(path)
     if dtype.hasobject:
         raise MeshFormatError(f"{path}: not a readable .npy file (it holds Python objects).")
@@ -191,14 +200,18 @@ def _npy_chunks(path, chunk_size):
                         raise MeshFormatError(f"{path}: not a readable .npy file (it ends "
                                               f"before row {a + m}).")
                     part = part if xyz else part.reshape(m, 3)
+                other = {}
                 if xyz:
+                    other = {n: np.array(part[n]) for n in names if n not in "xyz" and
+                             dtype[n].kind in "biuf" and dtype[n].shape == ()}
                     part = np.stack([part[c] for c in "xyz"], axis=-1)
-                yield np.ascontiguousarray(part, dtype=np.float64)
+                pts = np.ascontiguousarray(part, dtype=np.float64)
+                yield (pts, other) if extras else pts
 
     return k, chunks()
 
 
-def _raw_chunks(path, chunk_size):
+def _raw_chunks(path, chunk_size, extras=False):
     path = Path(path)
     if not path.exists():
         raise MeshFileNotFoundError(f"{path}: points file not found; check the path.")
@@ -210,12 +223,15 @@ def _raw_chunks(path, chunk_size):
     suffix = path.suffix.lower()
     if suffix == ".csv":
         try:
-            k, chunks = _csv_chunks(path, chunk_size)
+            k, chunks = _csv_chunks(path, chunk_size, extras)
         except UnicodeDecodeError as exc:
             raise _not_utf8(path, exc) from None
         return k, _utf8_guarded(path, chunks)
     if suffix == ".npy":
-        return _npy_chunks(path, chunk_size)
+        return _npy_chunks(path, chunk_size, extras)
+    if extras:                  # the other formats: no columns besides the points here
+        k, chunks = _raw_chunks(path, chunk_size)
+        return k, ((pts, {}) for pts in chunks)
     if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
         from ._vtk import dataset_points, read_dataset
         pts = np.asarray(dataset_points(read_dataset(path)))
@@ -271,7 +287,7 @@ def read_points(path):
     return pts
 
 
-def iter_points(path, chunk_size=STREAM_CHUNK):
+def iter_points(path, chunk_size=STREAM_CHUNK, columns=False):
     """Read a points file (formats and rules of :func:`read_points`) in chunks.
 
     .npy files are read ``chunk_size`` rows at a time from the file (Fortran-ordered ones
@@ -288,6 +304,10 @@ def iter_points(path, chunk_size=STREAM_CHUNK):
     chunk_size : int
         Points per chunk (a CSV chunk is ``chunk_size`` lines, so comment lines make it
         shorter).
+    columns : bool
+        Also hand out the file's other columns: a CSV header's other columns (float64),
+        a structured .npy's other numeric scalar fields (their dtypes); none for the other
+        formats.  Then each chunk is ``(points, {name: (m,) array})``.
 
     Returns
     -------
@@ -296,18 +316,19 @@ def iter_points(path, chunk_size=STREAM_CHUNK):
     chunks : iterator of (m, 3) float64, finite
         At least one chunk (an empty one for an empty file), in file order.
     """
-    n, chunks = _raw_chunks(path, chunk_size)
+    n, chunks = _raw_chunks(path, chunk_size, columns)
 
     def checked():
         row, empty = 0, True
-        for pts in chunks:
+        for chunk in chunks:
+            pts = chunk[0] if columns else chunk
             _check_finite(path, pts, row)
             row += len(pts)
             if len(pts) or empty:
                 empty = False
-                yield pts
+                yield chunk
         if empty:
-            yield np.zeros((0, 3))
+            yield (np.zeros((0, 3)), {}) if columns else np.zeros((0, 3))
 
     return n, checked()
 
