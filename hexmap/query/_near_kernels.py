@@ -14,6 +14,8 @@ import numpy as np
 from hexmap._numba import njit, prange
 from hexmap.cell import reference as ref
 
+from ._order_kernels import _spread  # the Morton interleave of 21 bits
+
 #: Morton keys: bits per axis (63-bit keys).
 MORTON_BITS = 21
 
@@ -49,17 +51,6 @@ def cell_sizes_local(corners, out):
                 s2 += ((corners[c, b, i] - o) - (corners[c, a, i] - o)) ** 2
             sz2 = max(sz2, s2)
         out[c] = np.sqrt(sz2)
-
-
-@njit(cache=True, inline="always")
-def _spread(v):
-    """The low 21 bits of ``v`` spread to every third bit (Morton interleave)."""
-    v = (v | (v << 32)) & 0x1F00000000FFFF
-    v = (v | (v << 16)) & 0x1F0000FF0000FF
-    v = (v | (v << 8)) & 0x100F00F00F00F00F
-    v = (v | (v << 4)) & 0x10C30C30C30C30C3
-    v = (v | (v << 2)) & 0x1249249249249249
-    return v
 
 
 @njit(cache=True, parallel=True)
