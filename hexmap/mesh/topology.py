@@ -3,9 +3,9 @@
 :func:`unique_faces` matches the ``6 n`` faces of ``n`` cells by their sets of 4 point ids
 (vectorised: sort the 4 ids of each face, then one ``lexsort`` on two int64 keys; from
 :data:`hexmap.cell.geometry.COMPILED_MIN_CELLS` cells on, the same keys by the kernel of
-:mod:`hexmap.mesh._face_kernels`), so a million cells take a second or two.
-Faces are matched by point *ids*: two cells whose faces coincide geometrically but use duplicate points are not connected (see
-:meth:`hexmap.Mesh.duplicate_points`).
+:mod:`hexmap.mesh._face_kernels`), so a million cells take a second or two.  Faces are
+matched by point *ids*: two cells whose faces coincide geometrically but use duplicate
+points are not connected (see :meth:`hexmap.Mesh.duplicate_points`).
 
 A face shared by two cells is an interior face; by one cell, a boundary face; by more than
 two, a *non-manifold* face (the mesh is broken there; :attr:`Faces.nonmanifold` lists them).

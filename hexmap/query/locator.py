@@ -737,7 +737,7 @@ class Locator:
         took ~2 us a cell: 0.1 s of a 43k-cell ``transfer``)."""
         if self._size is None:
             n = self.n_cells
-            if not compiled_for(n, _weights.COMPILED_MIN_CELLS):    # numpy's classification
+            if not compiled_for(n):     # cell_geometry's choice: numpy's classification
                 from hexmap.cell.geometry import cell_sizes
                 self._size = cell_sizes(self.corners - self.corners[:, :1, :])
             elif not self._numpy_build and _ready("trilinear"):
