@@ -135,12 +135,15 @@ def fallback_cells(loc):
     return int((~loc.exact).sum())
 
 
-def approximate_note(approximate, n_cells):
-    """``, N in the M trilinear-fallback cells (exact = 0)`` for the summary line."""
+def approximate_note(approximate, n_cells, mesh_path=None):
+    """``, N in the M trilinear-fallback cells (exact = 0)`` for the summary line, with
+    where to see why (``hexmap check MESH``: which faces, and float32 points if that is
+    the cause)."""
     if not n_cells:
         return ""
+    why = f"; `hexmap check {mesh_path}` says why" if mesh_path else ""
     return (f", {approximate} in the {n_cells} cell(s) outside Configurations 1 and 2 "
-            "(trilinear map by Newton, exact = 0)")
+            f"(trilinear map by Newton, exact = 0{why})")
 
 
 def suspect_cells(args, loc):
@@ -326,7 +329,7 @@ def run(args):
                   else "")
                + f", {summary['outside']} outside"
                + (f", {summary['unconverged']} not converged" if summary["unconverged"] else "")
-               + approximate_note(summary["approximate"], report["fallback_cells"])
+               + approximate_note(summary["approximate"], report["fallback_cells"], args.mesh)
                + f" in {t_locate:.3f} s (index and read {t_index:.3f} s); wrote {args.output}")
     relaxed_warning(args, suspect, n_suspect)
     return 1 if summary["outside"] or summary["unconverged"] else 0

@@ -248,7 +248,8 @@ def run(args):
                + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
                + (f", {report['unconverged']} where Newton did not converge"
                   if report["unconverged"] else "")
-               + approximate_note(report["approximate"], report["fallback_cells"])
+               + approximate_note(report["approximate"], report["fallback_cells"],
+                                  args.source)
                + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
     relaxed_warning(args, suspect, counts["suspect"])
     return 1 if report["outside"] or report["unconverged"] else 0
