@@ -62,6 +62,18 @@ def test_meshio_round_trip_keeps_data_and_other_cells():
 def test_adapter_validators():
     with pytest.raises(hexmap.InvalidArgumentError, match="scikit-fem MeshHex"):
         hexmap.io.from_skfem(skfem.MeshTet())
+
+
+def test_from_skfem_refuses_quadratic_and_dg_meshes():
+    # MeshHex2 has t of shape (8, n) but p holds its 27 nodes a cell: taken as it was, the
+    # mid-nodes were unreferenced points and a curved mesh lost its geometry silently.
+    for m in (skfem.MeshHex2().refined(1),
+              skfem.MeshHex1DG.periodic(skfem.MeshHex().refined(1), [0], [1])):
+        with pytest.raises(hexmap.InvalidArgumentError, match="linear hexahedra.*MeshHex1"):
+            hexmap.io.from_skfem(m)
+    m = skfem.MeshHex2().refined(1)
+    mesh = hexmap.io.from_skfem(skfem.MeshHex1(m.p[:, :m.nvertices], m.t))   # the fix it names
+    assert hexmap.check_mesh(mesh, quality=False).ok and mesh.n_points == 27
     with pytest.raises(hexmap.InvalidArgumentError, match="must be a meshio.Mesh"):
         hexmap.io.from_meshio(object())
     with pytest.raises(hexmap.InvalidArgumentError, match="must be a hexmap.Mesh"):

@@ -36,6 +36,15 @@ def from_skfem(mesh, point_data=None, cell_data=None):
     if p is None or t is None or np.asarray(t).shape[0] != 8:
         raise InvalidArgumentError(f"`mesh` must be a scikit-fem MeshHex (linear hexahedra, "
                                    f"t of shape (8, n)); got {type(mesh).__name__}.")
+    elem = getattr(getattr(mesh, "elem", None), "__name__", "ElementHex1")
+    if elem != "ElementHex1":
+        # MeshHex2 keeps its 27 nodes per cell in p (t: the 8 corners), MeshHex1DG its
+        # per-element copies: the corners alone are neither its geometry nor its nodes.
+        raise InvalidArgumentError(
+            f"`mesh` must be a scikit-fem MeshHex of linear hexahedra (ElementHex1); got "
+            f"{type(mesh).__name__} ({elem}): hexmap's cells are linear, and this mesh's p "
+            "holds nodes that are not cell corners. Convert it first, e.g. "
+            "skfem.MeshHex1(m.p[:, :m.nvertices], m.t) (straight-sided cells).")
     return Mesh(np.asarray(p, dtype=np.float64).T, np.asarray(t).T[:, SKFEM_TO_VTK],
                 point_data=point_data, cell_data=cell_data)
 
