@@ -66,13 +66,38 @@ def check_points(points):
     return np.ascontiguousarray(points, dtype=np.float64)
 
 
-def corners_of(mesh):
-    """The ``(n, 8, 3)`` float corners of a :class:`hexmap.Mesh` or of corners, n >= 1."""
+def mesh_hint(obj):
+    """The sentence that names the conversion of ``obj`` (a path, a pyvista dataset, a
+    meshio or scikit-fem mesh) to a :class:`hexmap.Mesh`; ``""`` for anything else."""
+    import os
+    if isinstance(obj, (str, bytes, os.PathLike)):
+        return " Read the file first: hexmap.read(path)."
+    module = type(obj).__module__.split(".")[0]
+    hint = {"pyvista": "hexmap.io.from_pyvista(dataset)", "vtkmodules": "hexmap.io.from_pyvista(dataset)",
+            "meshio": "hexmap.io.from_meshio(m)", "skfem": "hexmap.io.from_skfem(m)"}.get(module)
+    return f" Convert it first: {hint}." if hint else ""
+
+
+def not_a_mesh(obj, name="mesh", what="a hexmap.Mesh"):
+    """The :class:`InvalidArgumentError` for ``obj`` passed where a mesh was expected."""
+    return InvalidArgumentError(f"`{name}` must be {what}; got {type(obj).__name__}."
+                                + mesh_hint(obj))
+
+
+def corners_of(mesh, allow_empty=False):
+    """The ``(n, 8, 3)`` float corners of a :class:`hexmap.Mesh` or of corners, n >= 1
+    (``allow_empty``: n >= 0)."""
     corners = getattr(mesh, "corners", mesh)
-    corners = np.asarray(corners, dtype=np.float64)
-    if corners.ndim != 3 or corners.shape[1:] != (8, 3) or len(corners) == 0:
-        raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners with "
-                                   f"n >= 1; got shape {corners.shape}.")
+    what = "a hexmap.Mesh or (n, 8, 3) corners" + ("" if allow_empty else " with n >= 1")
+    try:
+        corners = np.asarray(corners, dtype=np.float64)
+    except (TypeError, ValueError):     # a pyvista / meshio / scikit-fem mesh, a path
+        raise not_a_mesh(mesh, what=what) from None
+    if corners.ndim != 3 or corners.shape[1:] != (8, 3) or (len(corners) == 0
+                                                            and not allow_empty):
+        if corners.ndim == 0 or mesh_hint(mesh):
+            raise not_a_mesh(mesh, what=what)
+        raise InvalidArgumentError(f"`mesh` must be {what}; got shape {corners.shape}.")
     return corners
 
 

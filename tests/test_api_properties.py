@@ -79,3 +79,21 @@ def test_mesh_of_any_cells_is_built_or_refused(cells):
         return
     assert mesh.cells.shape[1] == 8
     assert (mesh.cells >= 0).all() and (mesh.cells < MESH.n_points).all()
+
+
+@pytest.mark.parametrize("entry", [hexmap.check_mesh, lambda m: hexmap.fix_mesh(m),
+                                   hexmap.Locator, hexmap.assign_weights])
+def test_other_mesh_objects_are_refused_with_the_conversion(entry, tmp_path):
+    # A pyvista dataset, a meshio or scikit-fem mesh or a path where a hexmap.Mesh goes:
+    # check_mesh / fix_mesh raised AttributeError, Locator ValueError / TypeError,
+    # assign_weights IndexError (found by QA sweep 2).
+    import meshio
+    import pyvista as pv
+    import skfem
+    path = str(tmp_path / "m.vtu")
+    hexmap.write(path, MESH)
+    cases = {"from_pyvista": pv.read(path), "from_meshio": meshio.read(path),
+             "from_skfem": skfem.MeshHex(), r"hexmap.read\(path\)": path}
+    for fix, obj in cases.items():
+        with pytest.raises(hexmap.InvalidArgumentError, match=f"`mesh` must be.*{fix}"):
+            entry(obj)

@@ -16,7 +16,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from hexmap._validation import corner_rows
+from hexmap._validation import corner_rows, corners_of
 from hexmap.cell import geometry
 from hexmap.cell.geometry import CellClassification, classify_cells, classify_compiled
 from hexmap.cell.maps import theorem_weights
@@ -68,13 +68,10 @@ class MeshWeights(NamedTuple):
 
 
 def _points_cells(mesh):
-    if hasattr(mesh, "points") and hasattr(mesh, "cells"):
+    cells = getattr(mesh, "cells", None)
+    if hasattr(mesh, "points") and isinstance(cells, np.ndarray) and cells.ndim == 2:
         return mesh.points, mesh.cells
-    corners = np.asarray(mesh, dtype=np.float64)
-    if corners.ndim != 3 or corners.shape[1:] != (8, 3):
-        raise InvalidArgumentError("`mesh` must be a hexmap.Mesh or (n, 8, 3) corners; got "
-                                   f"shape {corners.shape}.")
-    return corner_rows(corners)
+    return corner_rows(corners_of(mesh, allow_empty=True))
 
 
 def cell_face_mismatches(n_cells, pairs, face_mismatch, valid):

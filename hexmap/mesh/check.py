@@ -27,9 +27,11 @@ from dataclasses import asdict
 
 import numpy as np
 
+from hexmap._validation import not_a_mesh
 from hexmap.cell import geometry
 from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, STATUS_NAMES
 from hexmap.errors import InvalidArgumentError
+from hexmap.mesh.mesh import Mesh
 from hexmap.tolerances import TOL
 
 __all__ = ["CheckReport", "check_mesh", "classify_blocks",
@@ -432,6 +434,8 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     >>> report.ok, report.to_dict()["n_config1_cells"]
     (True, 27)
     """
+    if not isinstance(mesh, Mesh):
+        raise not_a_mesh(mesh)
     start = time.perf_counter()
     report = progress or (lambda pct: None)
     n = mesh.n_cells

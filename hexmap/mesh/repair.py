@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from hexmap._validation import not_a_mesh
 from hexmap.tolerances import TOL
 
 __all__ = ["FixReport", "fix_mesh", "MIRROR", "REORDERINGS"]
@@ -131,6 +132,8 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
 
     from .check import _duplicates, classify_blocks
 
+    if not isinstance(mesh, Mesh):
+        raise not_a_mesh(mesh)
     points, cells = mesh.points, mesh.cells.copy()
     other = [(t, c.copy()) for t, c in mesh.other_cells]
     point_data, cell_data = dict(mesh.point_data), dict(mesh.cell_data)

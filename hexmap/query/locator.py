@@ -283,7 +283,8 @@ BIN_SCALE_RANGE = (0.05, 100.0)
 def _points_cells(mesh):
     """``(points (p, 3) float64, cells (n, 8) int64)`` of a mesh (its own arrays, no copy
     when they have those types) or of ``(n, 8, 3)`` corners (``cells`` numbering them)."""
-    if hasattr(mesh, "points") and hasattr(mesh, "cells") and not isinstance(mesh, np.ndarray):
+    if hasattr(mesh, "points") and isinstance(getattr(mesh, "cells", None), np.ndarray) \
+            and not isinstance(mesh, np.ndarray):     # not meshio's list of cell blocks
         points = np.ascontiguousarray(mesh.points, dtype=np.float64)
         cells = np.ascontiguousarray(mesh.cells, dtype=np.int64)
         if cells.ndim == 2 and cells.shape[1] == 8 and len(cells) and points.ndim == 2 \
