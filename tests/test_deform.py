@@ -136,6 +136,20 @@ def test_mesh_object_keeps_its_data_and_reports_inversions():
     np.testing.assert_allclose(back.points, obj.points, atol=ROUND_TRIP)
 
 
+def test_a_pyvista_object_is_refused_with_the_way_to_deform_it():
+    # hexmap.deform(pv.Sphere(), ...) said "`points` must have shape (k, 3); got ()"
+    # (found by QA sweep 2).
+    import pyvista as pv
+    sphere = pv.Sphere(radius=0.4)
+    src = PlaneLattice.around(np.asarray(sphere.points), (2, 2, 2))
+    dst = src.move_plane("k", 2, offset=0.1)
+    with pytest.raises(InvalidArgumentError, match=r"`obj` must be \(k, 3\) points or a "
+                       r"hexmap.Mesh; got PolyData.*np.asarray\(obj.points\)"):
+        deform(sphere, src, dst)
+    moved = deform(np.asarray(sphere.points), src, dst)     # the way it names
+    assert moved.shape == (sphere.n_points, 3)
+
+
 def test_inverted_cells_finds_flipped_corners():
     tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
     hexes = hexmap.meshing.samples.box_grid((1, 1, 1))

@@ -246,6 +246,12 @@ def deform(obj, source, target, inverse=False, outside="keep", report=None, **kw
                                         inverted_cells(obj.points, moved, blocks).items()
                                         if len(v)}
         return out
+    if not isinstance(obj, (np.ndarray, list, tuple)) and hasattr(obj, "points"):
+        raise InvalidArgumentError(
+            f"`obj` must be (k, 3) points or a hexmap.Mesh; got {type(obj).__name__}. Deform "
+            "its points (a copy: moved = obj.copy(); moved.points = hexmap.deform("
+            "np.asarray(obj.points), ...)), or a hex mesh of it: hexmap.io.from_pyvista / "
+            "from_meshio.")
     return step(obj, outside=outside, report=report)
 
 
