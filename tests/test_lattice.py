@@ -202,6 +202,21 @@ def test_validation_errors():
         lat.with_plane("i", 1, [0.0, 0, 1, 0]).check()
 
 
+def test_edits_of_the_wrong_type_are_refused_not_cast():
+    # An edits file's "index": 1.5 or true moved plane 1 (int() cast), "offset": "a" or
+    # null was an unexpected ValueError / TypeError (found by QA sweep 2).
+    lat = PlaneLattice.box((2, 2, 2), [0, 0, 0], [1, 1, 1])
+    for index in (1.5, True, "1", None):
+        with pytest.raises(InvalidArgumentError, match="edit 0: 'index' must be an integer"):
+            lat.apply_edits([{"family": "i", "index": index, "offset": 0.1}])
+    for bad in ({"offset": "a"}, {"offset": None}, {"offset": True}, {"tilt": "abc"},
+                {"tilt": [0, "x", 0]}, {"tilt": 0.1}):
+        with pytest.raises(InvalidArgumentError, match="edit 0: 'offset' must be a number"):
+            lat.apply_edits([{"family": "i", "index": 1, **bad}])
+    same = lat.apply_edits([{"family": "i", "index": 1.0, "offset": 1, "tilt": [0, 0, 0]}])
+    np.testing.assert_array_equal(same.points, lat.move_plane("i", 1, offset=1.0).points)
+
+
 def test_classification_of_lattice_cells_matches_geometry():
     lat = random_plane_lattice(9)
     cls = geometry.classify_cells(lat.points[lat.cells])

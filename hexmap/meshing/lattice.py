@@ -334,12 +334,28 @@ class PlaneLattice:
             if unknown:
                 raise InvalidArgumentError(f"edit {e}: unknown key(s) {sorted(unknown)}; known: "
                                            "family, index, offset, tilt.")
-            lat = lat.move_plane(edit["family"], int(edit["index"]),
-                                 float(edit.get("offset", 0.0)), edit.get("tilt", (0, 0, 0)))
+            index, offset = edit["index"], edit.get("offset", 0.0)
+            tilt = edit.get("tilt", (0, 0, 0))
+            if isinstance(index, float) and index.is_integer():
+                index = int(index)              # 2.0 from a JSON writer is plane 2
+            if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+                # int(1.5) was plane 1 and int(True) plane 1, without a word
+                raise InvalidArgumentError(f"edit {e}: 'index' must be an integer plane number; "
+                                           f"got {index!r}.")
+            if not (_is_number(offset) and isinstance(tilt, (list, tuple, np.ndarray))
+                    and len(tilt) == 3 and all(_is_number(v) for v in tilt)):
+                raise InvalidArgumentError(f"edit {e}: 'offset' must be a number and 'tilt' 3 "
+                                           f"numbers; got offset {offset!r}, tilt {tilt!r}.")
+            lat = lat.move_plane(edit["family"], index, float(offset), tilt)
         return lat
 
     def __repr__(self):
         return f"PlaneLattice(shape={self.shape}, {self.n_points} points)"
+
+
+def _is_number(value):
+    """A real number (not a bool, a string or None), as an edits file must give."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
 def _plane_index(index, count, family):
