@@ -213,6 +213,8 @@ def test_edits_of_the_wrong_type_are_refused_not_cast():
                 {"tilt": [0, "x", 0]}, {"tilt": 0.1}):
         with pytest.raises(InvalidArgumentError, match="edit 0: 'offset' must be a number"):
             lat.apply_edits([{"family": "i", "index": 1, **bad}])
+    with pytest.raises(InvalidArgumentError, match="`family` must be one of"):
+        lat.apply_edits([{"family": True, "index": 1}])         # was family 'j'
     same = lat.apply_edits([{"family": "i", "index": 1.0, "offset": 1, "tilt": [0, 0, 0]}])
     np.testing.assert_array_equal(same.points, lat.move_plane("i", 1, offset=1.0).points)
 

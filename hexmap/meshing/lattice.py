@@ -35,7 +35,7 @@ FAMILIES = ("i", "j", "k")
 
 
 def _family(family):
-    if family in (0, 1, 2):
+    if not isinstance(family, bool) and family in (0, 1, 2):     # True is not family 'j'
         return int(family)
     if family not in FAMILIES:
         raise InvalidArgumentError(f"`family` must be one of 'i', 'j', 'k' (or 0, 1, 2); got "
