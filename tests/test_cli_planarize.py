@@ -64,6 +64,22 @@ def test_planarize_failure_lists_faces_and_writes_nothing(tmp_path, warped, caps
     assert not out.exists() and partial.exists()
 
 
+def test_inverted_input_cells_point_to_fix_not_split(tmp_path, capsys):
+    # The only failure a mirrored cell: the hint was "try --split", which drops that cell
+    # (a hole, skipped_cells); `hexmap fix` repairs it (found by QA sweep 2).
+    cells = grid_cells((2, 1, 1))
+    cells[1] = cells[1][[4, 5, 6, 7, 0, 1, 2, 3]]
+    path = tmp_path / "mirrored.vtu"
+    hexmap.write(path, hexmap.Mesh(grid_points((2, 1, 1)), cells))
+    assert main(["planarize", str(path), "-o", str(tmp_path / "out.vtu")]) == 1
+    err = capsys.readouterr().err
+    assert "1 cell(s) inverted in the input: run `hexmap fix` first" in err
+    assert "try --split" not in err
+    fixed = tmp_path / "fixed.vtu"
+    assert main(["fix", str(path), "-o", str(fixed), "-q"]) == 0
+    assert main(["planarize", str(fixed), "-o", str(tmp_path / "out.vtu"), "-q"]) == 0
+
+
 def test_planarize_split(tmp_path, warped, capsys):
     out = tmp_path / "split.vtu"
     rc = main(["planarize", str(warped), "-o", str(out), "--split", "--json", "-q"])

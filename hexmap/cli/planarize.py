@@ -286,7 +286,10 @@ def format_summary(d):
         lines.append(f"result: NOT PLANARIZED: {d['n_failed_faces']} face(s) above the target, "
                      f"{d['n_failed_cells']} cell(s) not in Configuration 1; "
                      f"{'wrote the unfinished mesh to ' + d['partial'] if d.get('partial') else 'nothing written'}"
-                     " (try --split for an exact refinement)")
+                     + (f" ({d['n_inverted_input']} cell(s) inverted in the input: run `hexmap "
+                        "fix` first, it reorders mirrored cells; --split skips inverted cells "
+                        "and leaves holes there)" if d["n_inverted_input"] else
+                        " (try --split for an exact refinement)"))
         for f in d["failed_faces"][:10]:
             lines.append(f"  face {f['face']} (points {f['points']}, cells {f['cells']}): warp "
                          f"{f['warp']:.2e}: {f['why']}")
