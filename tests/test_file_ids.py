@@ -250,3 +250,15 @@ def test_pyvista_accessor_and_probe_give_dataset_cell_ids():
     probed = filters.probe_grid(grid, pv.PolyData(pts))
     np.testing.assert_array_equal(pv.wrap(probed).point_data["cell_id"], want)
     np.testing.assert_array_equal(grid.hexmap.locate(pts).point_data["cell_id"], want)
+
+
+def test_file_cell_ids_refuses_what_is_not_a_hexahedron_index():
+    # Mesh.file_cell_ids([3]) of a one-cell mesh gave 3 and ([0.7]) gave 0 without a word
+    # (IndexError when renumbered) (found by QA sweep 2).
+    for file_ids in (None, [5]):
+        m = hexmap.Mesh(np.eye(8, 3), [list(range(8))], file_ids=file_ids)
+        for bad in ([3], [0.7], [1, 0]):
+            with pytest.raises(hexmap.InvalidArgumentError, match="integer hexahedron indices"):
+                m.file_cell_ids(bad)
+        assert m.file_cell_ids([0, -1]).tolist() == [5 if file_ids else 0, -1]
+        assert m.file_cell_ids(np.zeros(0, np.int64)).shape == (0,)

@@ -163,6 +163,14 @@ class Mesh:
         [5, -1]
         """
         ids = np.asarray(ids)
+        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.max() >= self.n_cells):
+            # 0.7 was hexahedron 0 and an index past the end came back as its own file id
+            # (IndexError on a renumbered mesh)
+            from hexmap.errors import InvalidArgumentError
+            raise InvalidArgumentError(
+                f"`ids` must be integer hexahedron indices below {self.n_cells} (-1: no cell); "
+                f"got {ids.dtype} {'up to ' + str(ids.max()) if ids.dtype.kind in 'iuf' else ''}"
+                .rstrip() + ".")
         if not self.renumbered:
             return np.where(ids < 0, -1, ids).astype(np.int64) if ids.size else \
                 ids.astype(np.int64)
