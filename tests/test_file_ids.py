@@ -262,3 +262,7 @@ def test_file_cell_ids_refuses_what_is_not_a_hexahedron_index():
                 m.file_cell_ids(bad)
         assert m.file_cell_ids([0, -1]).tolist() == [5 if file_ids else 0, -1]
         assert m.file_cell_ids(np.zeros(0, np.int64)).shape == (0,)
+        with pytest.raises(hexmap.InvalidArgumentError, match="`file_ids` must be integer"):
+            m.hex_index([0.7])
+        assert m.hex_index([5 if file_ids else 0, -3, 9]).tolist() == [0, -1, -2]
+        assert m.hex_index([]).shape == (0,)

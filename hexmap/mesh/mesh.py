@@ -179,7 +179,12 @@ class Mesh:
     def hex_index(self, file_ids):
         """Hexahedron indices (rows of ``cells``) of the file's cell ids ``file_ids``; -1
         where an id is negative, -2 where it is not a hexahedron of this mesh."""
-        file_ids = np.asarray(file_ids, dtype=np.int64)
+        file_ids = np.asarray(file_ids)
+        if file_ids.size and not np.issubdtype(file_ids.dtype, np.integer):
+            from hexmap.errors import InvalidArgumentError      # 0.7 was file cell 0
+            raise InvalidArgumentError(f"`file_ids` must be integer cell ids; got "
+                                       f"{file_ids.dtype}.")
+        file_ids = file_ids.astype(np.int64)
         if not self.renumbered:
             return np.where(file_ids < 0, -1,
                             np.where(file_ids < self.n_cells, file_ids, -2)).astype(np.int64)
