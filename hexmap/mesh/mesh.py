@@ -6,7 +6,7 @@ A :class:`Mesh` validates its arrays once, at construction, and caches derived a
 
 import numpy as np
 
-from hexmap.errors import InvalidMeshError
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
 
 #: Cell arrays that describe the cells' geometry, as hexmap writes them (``hexmap check -o``,
 #: ``weights``, ``planarize``): :meth:`Mesh.moved` keeps them as ``before_<name>``.
@@ -166,7 +166,6 @@ class Mesh:
         if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.max() >= self.n_cells):
             # 0.7 was hexahedron 0 and an index past the end came back as its own file id
             # (IndexError on a renumbered mesh)
-            from hexmap.errors import InvalidArgumentError
             raise InvalidArgumentError(
                 f"`ids` must be integer hexahedron indices below {self.n_cells} (-1: no cell); "
                 f"got {ids.dtype} {'up to ' + str(ids.max()) if ids.dtype.kind in 'iuf' else ''}"
@@ -181,7 +180,7 @@ class Mesh:
         where an id is negative, -2 where it is not a hexahedron of this mesh."""
         file_ids = np.asarray(file_ids)
         if file_ids.size and not np.issubdtype(file_ids.dtype, np.integer):
-            from hexmap.errors import InvalidArgumentError      # 0.7 was file cell 0
+            # 0.7 was file cell 0
             raise InvalidArgumentError(f"`file_ids` must be integer cell ids; got "
                                        f"{file_ids.dtype}.")
         file_ids = file_ids.astype(np.int64)
