@@ -172,3 +172,15 @@ def test_cli_dask_refuses_other_formats(case, tmp_path, capsys):
     assert main(["locate", str(mesh_path), str(tmp_path / "p.csv"), "-o",
                  str(tmp_path / "o.npy"), "--dask", "threads"]) == 2
     assert "must be a .npy or .zarr" in capsys.readouterr().err
+
+
+def test_complex_field_is_refused_when_the_graph_is_built():
+    # hexmap.dask.sample of a complex field: the real part came back (found by QA sweep 2).
+    import dask.array as da
+
+    import hexmap.dask
+    from hexmap.meshing.samples import box_grid
+    mesh = box_grid((2, 2, 2))
+    mesh = mesh.copy(point_data={"z": mesh.points[:, 0] * 1j})
+    with pytest.raises(hexmap.InvalidArgumentError, match="source point data 'z' has dtype"):
+        hexmap.dask.sample(mesh, da.zeros((4, 3), chunks=(2, 3)))

@@ -96,6 +96,23 @@ def test_validation():
         sample(src, np.zeros(3))
 
 
+def test_complex_and_string_fields_are_refused_not_truncated():
+    # A complex point field came back as its real part (a ComplexWarning only), a string
+    # field was a ValueError (found by QA sweep 2).
+    mesh = box_grid((2, 2, 2))
+    z = mesh.points[:, 0] + 1j * mesh.points[:, 1]
+    pts = [[0.3, 0.6, 0.2]]
+    for kind, data in (("point", {"z": z}), ("cell", {"z": np.arange(8) * 1j}),
+                       ("point", {"z": np.array(["a"] * mesh.n_points)})):
+        src = mesh.copy(**{f"{kind}_data": data})
+        with pytest.raises(InvalidArgumentError, match=f"source {kind} data 'z' has dtype"):
+            sample(src, pts)
+        assert set(sample(src, pts, **{f"{kind}_data": []})) == {"valid", "cell_id", "exact"}
+    src = mesh.copy(point_data={"z_re": z.real, "z_im": z.imag})    # the way it names
+    out = sample(src, pts)
+    np.testing.assert_allclose(out["z_re"] + 1j * out["z_im"], [0.3 + 0.6j], atol=1e-14)
+
+
 @pytest.mark.parametrize("outside", ["none", "nearest"])
 def test_report_counts_unconverged_newton(monkeypatch, outside):
     # Newton failures must not vanish in a transfer (the values there are not trustworthy):

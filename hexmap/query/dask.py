@@ -284,6 +284,7 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
         OUTPUT_NAMES,
         SOURCE_PREFIX,
         VALID_NAME,
+        check_field_dtypes,
         free_names,
         resolve_coords,
     )
@@ -302,6 +303,7 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
         if missing:
             raise InvalidArgumentError(f"`{what}`: the mesh has no arrays {missing}; it has "
                                        f"{sorted(data)}.")
+    check_field_dtypes(mesh, pnames, cnames)     # now, not in a worker at compute time
     out = free_names(pnames + cnames, OUTPUT_NAMES, SOURCE_PREFIX)
     fields = [(out[n], np.float64, np.asarray(mesh.point_data[n]).shape[1:]) for n in pnames]
     for n in cnames:

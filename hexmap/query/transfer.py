@@ -101,6 +101,24 @@ def _select(available, names, what):
     return list(names)
 
 
+def check_field_dtypes(source, pnames, cnames):
+    """Refuse the selected arrays of ``source`` that :func:`sample` cannot interpolate
+    (complex, strings, objects), naming the fix."""
+    for kind, names, data in (("point", pnames, source.point_data),
+                              ("cell", cnames, source.cell_data)):
+        for n in names:
+            dtype = np.asarray(data[n]).dtype
+            if dtype.kind not in "biuf":
+                # complex values lost their imaginary part (a ComplexWarning and the real
+                # part back); strings were a ValueError
+                fix = (f"sample the real and imaginary parts as two arrays ({n}.real, "
+                       f"{n}.imag)" if dtype.kind == "c" else "convert it to numbers")
+                raise InvalidArgumentError(
+                    f"source {kind} data {n!r} has dtype {dtype}; only bool, integer and real "
+                    f"arrays are interpolated: {fix}, or leave it out with "
+                    f"`{kind}_data=[names]`.")
+
+
 def sample(source, target, point_data=None, cell_data=None, coords="source",
            outside="none", weights=None, locator=None, chunk_size=CHUNK_SIZE, progress=None,
            report=None, max_iter=NEWTON_MAX_ITER, strict=False, reserved=()):
@@ -176,6 +194,7 @@ def sample(source, target, point_data=None, cell_data=None, coords="source",
     pts = target.points if isinstance(target, Mesh) else check_points(target)
     pnames = _select(source.point_data, point_data, "point data")
     cnames = _select(source.cell_data, cell_data, "cell data")
+    check_field_dtypes(source, pnames, cnames)
     both = sorted(set(pnames) & set(cnames))
     if both:
         raise InvalidArgumentError(f"{both[0]!r} is both point data and cell data of the "
