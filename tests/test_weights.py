@@ -316,6 +316,14 @@ def test_bad_free_shapes(free):
         hw.hexahedral_weights(corners, free=free)
 
 
+@pytest.mark.parametrize("free", ["abc", [1, None, 1, "x"]])
+def test_non_numeric_free_is_refused(free):
+    # was a bare ValueError / TypeError from np.asarray (found by QA sweep 2)
+    corners = cells.family_corners("planar", np.random.default_rng(9), 5)
+    with pytest.raises(InvalidArgumentError, match=r"`free` must be 4 numbers"):
+        hw.hexahedral_weights(corners, free=free)
+
+
 @pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf])
 def test_free_must_be_positive_and_finite(bad):
     corners = cells.family_corners("planar", np.random.default_rng(10), 5)

@@ -169,7 +169,11 @@ def constants_from_weights(d, weights):
 
 
 def _free_to_theta(free, n, log_abs_d, valid):
-    free = np.asarray(free, dtype=np.float64)
+    try:
+        free = np.asarray(free, dtype=np.float64)
+    except (TypeError, ValueError):        # "abc", None entries: was a bare ValueError
+        raise InvalidArgumentError(f"`free` must be 4 numbers (w000, w100, w010, w001) or "
+                                   f"(n, 4) of them; got {free!r:.60}.") from None
     if free.shape == (4,):
         free = np.broadcast_to(free, (n, 4))
     if free.shape != (n, 4):
