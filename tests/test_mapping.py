@@ -363,3 +363,18 @@ def test_outside_points_get_coordinates_outside_the_unit_cube():
     back = hexmap.inverse(corners, w, x)
     assert (back[:, 0] > 1).all()
     np.testing.assert_allclose(back, stu, rtol=0, atol=1e-9)
+
+
+def test_theorem3_weights_refusal_names_the_locator():
+    # hexmap.inverse of a cubed-sphere shell with the weights assign_weights calls valid
+    # (Theorem 3) said only "compute them with hexmap weights", which gives the same
+    # weights again (found by QA sweep 2).
+    from hexmap.meshing.shell import cubed_sphere
+    mesh = cubed_sphere(2, 1)
+    r = hexmap.assign_weights(mesh)
+    assert (r.theorem == 3).all() and r.valid.all()
+    x = hexmap.forward(mesh.corners, r.weights, np.full((mesh.n_cells, 3), 0.5))
+    with pytest.raises(hexmap.NotBirationalError, match="Theorem 3 .* hexmap.Locator"):
+        hexmap.inverse(mesh.corners, r.weights, x)
+    res = hexmap.Locator(mesh, weights=r.weights).locate(x)
+    np.testing.assert_allclose(res.stu, 0.5, atol=1e-12)

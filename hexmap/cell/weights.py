@@ -387,5 +387,7 @@ def require_birational_rows(interaction, tol=TOL, what="weights"):
             f"{what} are not birational for {bad.size} cell(s) (first ids: {bad[:10].tolist()}): "
             "either the cell is outside Configuration 1 (run `hexmap check`) or its weights are "
             "not of the Theorem 2 form; compute them with `hexmap weights` (CLI) or "
-            "hexmap.hexahedral_weights (library).")
+            "hexmap.hexahedral_weights (library). Configuration 2 cells with Theorem 3 "
+            "weights (assign_weights' theorem 3, `hexmap mesh --shell`) are inverted by "
+            "hexmap.Locator and ParametricSpace, not by this closed form.")
     return ok
