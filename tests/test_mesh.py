@@ -82,3 +82,16 @@ def test_finite_check_survives_overflowing_sums():
     with pytest.raises(InvalidMeshError, match=r"1 point\(s\) have NaN or infinite "
                        r"coordinates \(first ids: \[5\]\)"):
         Mesh(huge, base.cells)
+
+
+@pytest.mark.parametrize("block", [("tetra", [[0, 1, 2, 1000]]), ("tetra", [[0, 1, 2, -1]]),
+                                   ("tetra", [[0, 1, 2]]), ("wedge", [0, 1, 2, 3, 4, 5])])
+def test_corrupt_other_cells_are_refused(block):
+    # Kept without a word, written to a .vtu that hexmap.read refuses, and check_mesh /
+    # fix_mesh / deform ended in an IndexError (found by QA sweep 2).
+    grid = box_grid((1, 1, 1))
+    with pytest.raises(InvalidMeshError, match="`other_cells` block"):
+        Mesh(grid.points, grid.cells, other_cells=[block])
+    ok = Mesh(grid.points, grid.cells, other_cells=[("tetra", [[0, 1, 2, 4]]),
+                                                    ("polygon5", np.zeros((0, 5), int))])
+    assert [t for t, _ in ok.other_cells] == ["tetra", "polygon5"]

@@ -17,6 +17,13 @@ GEOMETRY_CELL_ARRAYS = ("status", "config1", "config2_axis", "theorem", "max_war
                         "quadric_axis")
 
 
+#: Points per cell of the fixed-size meshio cell types (``other_cells`` blocks are checked).
+NODES_PER_CELL = {"vertex": 1, "line": 2, "line3": 3, "triangle": 3, "triangle6": 6,
+                  "quad": 4, "quad8": 8, "quad9": 9, "tetra": 4, "tetra10": 10,
+                  "pyramid": 5, "pyramid13": 13, "wedge": 6, "wedge15": 15,
+                  "hexahedron": 8, "hexahedron20": 20, "hexahedron27": 27}
+
+
 class Mesh:
     """A hexahedral mesh.
 
@@ -102,6 +109,17 @@ class Mesh:
                 raise InvalidMeshError(f"{where}cell data {name!r} has {len(arr)} rows; the mesh "
                                        f"has {self.n_cells} hexahedra.")
         self.other_cells = [(str(t), np.asarray(c, dtype=np.int64)) for t, c in (other_cells or [])]
+        for t, c in self.other_cells:
+            # ids past the points or a short tetra were kept, written to a file hexmap's own
+            # reader refuses, and made check / fix / deform fail with an IndexError
+            width = NODES_PER_CELL.get(t)
+            if c.size and (c.ndim != 2 or (width is not None and c.shape[1] != width)):
+                raise InvalidMeshError(f"{where}`other_cells` block {t!r} must have shape "
+                                       f"(m, {width or 'k'}); got {c.shape}.")
+            if c.size and (c.min() < 0 or c.max() >= len(self.points)):
+                raise InvalidMeshError(f"{where}`other_cells` block {t!r} references point "
+                                       f"indices outside 0..{len(self.points) - 1} (got "
+                                       f"{c.min()}..{c.max()}); the connectivity is corrupt.")
         if structured_shape is not None:
             structured_shape = tuple(int(x) for x in structured_shape)
             if len(structured_shape) != 3 or np.prod(structured_shape) != self.n_cells:
