@@ -141,6 +141,24 @@ def test_push_of_index_coordinate_is_exact(grid_space):
     assert pushed["valid"].all()
 
 
+def test_push_to_a_mesh_or_image_keeps_the_targets_arrays(grid_space):
+    # ParametricSpace.push(field, target) replaced a target array with a pushed field's
+    # name (and valid / cell_id) without a word; sample and `hexmap push` keep it as
+    # target_<name> (found by QA sweep 2).
+    space, mesh, h = grid_space
+    grid = space.index_grid(1)
+    grid.point_data["f"] = grid.points[:, 0]
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    image = RegularGrid(lo, (hi - lo) / 3, (4, 4, 4), {"f": np.arange(64.0),
+                                                       "valid": np.ones(64)})
+    target_mesh = mesh.copy(point_data={"f": np.arange(float(mesh.n_points))})
+    for target in (image, target_mesh):
+        out = space.push(grid, target)
+        np.testing.assert_array_equal(out.point_data["target_f"], target.point_data["f"])
+        assert {"f", "valid", "cell_id"} <= set(out.point_data)
+    assert "target_valid" in space.push(grid, image).point_data
+
+
 @pytest.mark.parametrize("to", ["index", "cells"])
 def test_pull_then_push_of_affine_field_is_exact(grid_space, to):
     space, mesh, h = grid_space

@@ -315,7 +315,8 @@ class ParametricSpace:
         Returns
         -------
         For points: ``{name: (k, ...)}`` plus ``valid (k,) uint8`` and ``cell_id (k,)``; for a
-        Mesh or RegularGrid target: a copy with those arrays added to its point data.
+        Mesh or RegularGrid target: a copy with those arrays added to its point data (its own
+        arrays of the same names renamed ``target_<name>``).
         """
         if isinstance(target, (Mesh, RegularGrid)):
             pts = target.points
@@ -346,8 +347,10 @@ class ParametricSpace:
         out["valid"] = ok.astype(np.uint8)
         out["cell_id"] = res.cell_ids
         if isinstance(target, (Mesh, RegularGrid)):
-            merged = dict(target.point_data)
-            merged.update(out)
+            # the target's own arrays are kept, as target_<name> where a pushed one has the
+            # name (as sample and `hexmap push` do); they were replaced without a word
+            from .transfer import merge_point_data
+            merged, _ = merge_point_data(dict(target.point_data or {}), out)
             return target.copy(point_data=merged)
         return out
 
