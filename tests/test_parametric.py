@@ -221,6 +221,15 @@ def test_pull_push_of_smooth_field_converges_at_second_order(grid_space, to):
     assert np.all((rates > 1.7) & (rates < 2.5)), rates
 
 
+def test_regular_grid_needs_three_numbers_an_axis():
+    # RegularGrid(origin, spacing, (30, 30)) was numpy's "cannot reshape array of size 2
+    # into shape (3,)" (found by QA sweep 2)
+    for args in (((0, 0), (1, 1, 1), (2, 2, 2)), ((0, 0, 0), 1.0, (2, 2, 2)),
+                 ((0, 0, 0), (1, 1, 1), (2, 2))):
+        with pytest.raises(InvalidArgumentError, match="must be 3 numbers"):
+            RegularGrid(*args)
+
+
 def test_regular_grid_interpolation():
     img = RegularGrid([1.0, 2.0, 3.0], [0.5, 0.25, 1.0], (4, 5, 3))
     img.point_data["a"] = img.points @ np.array([1.0, -2.0, 0.5])

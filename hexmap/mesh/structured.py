@@ -32,6 +32,10 @@ class RegularGrid:
     """
 
     def __init__(self, origin, spacing, dims, point_data=None):
+        for name, value in (("origin", origin), ("spacing", spacing), ("dims", dims)):
+            if np.size(value) != 3:     # was numpy's "cannot reshape array of size 2"
+                raise InvalidArgumentError(f"a RegularGrid's `{name}` must be 3 numbers (x, y, "
+                                           f"z); got {np.asarray(value).tolist()!r}.")
         self.origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.spacing = np.asarray(spacing, dtype=np.float64).reshape(3)
         self.dims = tuple(int(d) for d in np.asarray(dims).reshape(3))
