@@ -25,6 +25,22 @@ def check_corners(corners, name="corners"):
     return corners
 
 
+def corner_array(corners, name="corners"):
+    """``corners`` as a float64 ``(n, 8, 3)`` array, NaN allowed (for the classifiers, which
+    report such cells); anything else raises naming the shape."""
+    try:
+        arr = np.asarray(corners, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"`{name}` must be an (n, 8, 3) float array (8 corners per "
+                                   f"cell in VTK_HEXAHEDRON order); got "
+                                   f"{type(corners).__name__}." + mesh_hint(corners)) from None
+    if arr.ndim != 3 or arr.shape[1:] != (8, 3):
+        raise InvalidArgumentError(f"`{name}` must have shape (n, 8, 3) (8 corners per cell in "
+                                   f"VTK_HEXAHEDRON order; mesh.corners of a hexmap.Mesh); got "
+                                   f"{arr.shape}.")
+    return arr
+
+
 def check_rows(name, a, k, width):
     """``a`` as a float ``(k, width)`` array, one row per cell (``k=None``: any number)."""
     a = np.asarray(a, dtype=np.float64)

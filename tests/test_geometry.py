@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import hexmap
 from hexmap import TOL
 from hexmap.cell import geometry
 from hexmap.cell import reference as ref
@@ -160,3 +161,12 @@ def test_projective_grid_samples_are_configuration1_for_every_seed():
         mesh, h = projective_grid((2, 2, 2), seed=seed)
         assert np.linalg.det(h) > 0
         assert geometry.classify_cells(mesh.corners).config1.all(), seed
+
+
+@pytest.mark.parametrize("bad", [np.zeros((3, 8)), np.zeros((8, 3)), "abc"])
+def test_classifiers_refuse_what_is_not_corners(bad):
+    # classify_cells / planarity_residuals / face_planes of an (8, 3) cell or (n, 8) cells
+    # ended in an IndexError (found by QA sweep 2).
+    for f in (hexmap.classify_cells, hexmap.planarity_residuals, hexmap.face_planes):
+        with pytest.raises(hexmap.InvalidArgumentError, match="`corners` must"):
+            f(bad)

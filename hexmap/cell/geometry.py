@@ -18,7 +18,7 @@ longer diagonal is its relative warp.  For a planar face ``h = 0`` and the plane
 
 import numpy as np
 
-from hexmap._validation import corner_rows
+from hexmap._validation import corner_array, corner_rows
 from hexmap.tolerances import TOL
 
 from . import reference as ref
@@ -81,7 +81,7 @@ def face_planes(corners, tol=TOL):
         False where a face is degenerate (its diagonals are parallel or of zero length);
         its plane is then NaN.
     """
-    q = face_corners(np.asarray(corners, dtype=np.float64))
+    q = face_corners(corner_array(corners))
     centroid = q.mean(axis=2)
     m = np.cross(q[:, :, 2] - q[:, :, 0], q[:, :, 3] - q[:, :, 1])
     norm = np.linalg.norm(m, axis=-1)
@@ -114,7 +114,7 @@ def planarity_residuals(corners):
     relative : (n, 6) float
         ``h / L``, ``L`` the face's longer diagonal (NaN for zero-size faces).
     """
-    q = face_corners(np.asarray(corners, dtype=np.float64))
+    q = face_corners(corner_array(corners))
     return quad_warps(q)
 
 
@@ -238,7 +238,7 @@ def classify_cells(corners, tol=TOL):
     -------
     CellClassification
     """
-    return _classify(corners, tol)[0]
+    return _classify(corner_array(corners), tol)[0]
 
 
 def _classify(corners, tol):
