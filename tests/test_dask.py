@@ -184,3 +184,20 @@ def test_complex_field_is_refused_when_the_graph_is_built():
     mesh = mesh.copy(point_data={"z": mesh.points[:, 0] * 1j})
     with pytest.raises(hexmap.InvalidArgumentError, match="source point data 'z' has dtype"):
         hexmap.dask.sample(mesh, da.zeros((4, 3), chunks=(2, 3)))
+
+
+def test_other_mesh_objects_are_refused_when_the_graph_is_built(tmp_path):
+    # hexmap.dask.locate of a pyvista grid or a path built a graph that failed in the
+    # workers; sample raised AttributeError 'cell_kind' (found by QA sweep 2).
+    import dask.array as da
+    import pyvista as pv
+
+    import hexmap.dask
+    from hexmap.meshing.samples import box_grid
+    path = str(tmp_path / "m.vtu")
+    hexmap.write(path, box_grid((2, 2, 2)))
+    points = da.zeros((4, 3), chunks=(2, 3))
+    for obj, fix in ((pv.read(path), "from_pyvista"), (path, r"hexmap.read\(path\)")):
+        for f in (hexmap.dask.locate, hexmap.dask.sample):
+            with pytest.raises(hexmap.InvalidArgumentError, match=f"`mesh` must be.*{fix}"):
+                f(obj, points)

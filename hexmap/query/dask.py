@@ -65,6 +65,14 @@ class _Source:
             return loc
 
 
+def _mesh_or_corners(mesh):
+    """``mesh`` (a Mesh) or its validated ``(n, 8, 3)`` corners, now rather than in a
+    worker at compute time (a pyvista dataset or a path failed only there)."""
+    from hexmap._validation import corners_of
+    from hexmap.mesh.mesh import Mesh
+    return mesh if isinstance(mesh, Mesh) else corners_of(mesh)
+
+
 def _check_points(points):
     dask, da = _dask()
     if not isinstance(points, da.Array):
@@ -239,6 +247,7 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
                                    f"got {outside!r} (test `inside` instead of 'error').")
+    mesh = _mesh_or_corners(mesh)
     points = _check_points(points)
     dtype = np.dtype([("cell_id", np.int64), ("stu", np.float64, (3,)), ("inside", np.bool_),
                       ("distance", np.float64), ("exact", np.bool_)])
@@ -291,6 +300,10 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
                                    f"got {outside!r}.")
+    from hexmap.mesh.mesh import Mesh
+    if not isinstance(mesh, Mesh):      # was an AttributeError ('cell_kind')
+        from hexmap._validation import not_a_mesh
+        raise not_a_mesh(mesh)
     coords = resolve_coords(mesh, coords)
     if weights is None:
         weights = mesh.rational_weights
