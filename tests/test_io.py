@@ -283,6 +283,21 @@ def test_pixels_become_quads(tmp_path):
     np.testing.assert_array_equal(got.other_cells[0][1], [[0, 1, 3, 2]])
 
 
+def test_to_pyvista_does_not_share_the_meshs_arrays():
+    # The grid's points and point data were the mesh's own arrays: translating or editing
+    # the pyvista grid in place moved the hexmap.Mesh (its cached corners and faces stale)
+    # (found by QA sweep 2).
+    mesh = sample()
+    mesh.point_data["f"] = mesh.points[:, 0].copy()
+    points, f, corners = mesh.points.copy(), mesh.point_data["f"].copy(), mesh.corners.copy()
+    grid = hio.to_pyvista(mesh)
+    grid.points[:] += 1.0
+    grid.point_data["f"][:] = -1.0
+    np.testing.assert_array_equal(mesh.points, points)
+    np.testing.assert_array_equal(mesh.point_data["f"], f)
+    np.testing.assert_array_equal(mesh.corners, corners)
+
+
 def test_pyvista_round_trip():
     mesh = sample(other=True)
     grid = hio.to_pyvista(mesh)

@@ -287,9 +287,10 @@ def _check_arrays(path, mesh):
 
 def to_pyvista(mesh, other_cells="keep"):
     """``pyvista.UnstructuredGrid`` of ``mesh``: hexahedra are cells ``0..n-1`` (VTK type
-    12), then the other cells if ``other_cells="keep"``; point and cell data attached."""
+    12), then the other cells if ``other_cells="keep"``; point and cell data attached
+    (copies: editing the grid in place leaves ``mesh`` as it was)."""
     from ._vtk import mesh_to_ugrid
-    return mesh_to_ugrid(mesh, other_cells)
+    return mesh_to_ugrid(mesh, other_cells, copy=True)
 
 
 def from_pyvista(dataset, source=None, keep_other=True):

@@ -871,10 +871,11 @@ def _vtk_array_ready(arr):
     return np.ascontiguousarray(arr)
 
 
-def mesh_to_ugrid(mesh, other_cells="keep"):
+def mesh_to_ugrid(mesh, other_cells="keep", copy=False):
     """A ``pyvista.UnstructuredGrid`` of ``mesh``: its hexahedra and (``other_cells="keep"``)
     other cells in the file's order (``Mesh.file_ids``; hexahedra first for a mesh hexmap
-    made), other cells' cell-data rows NaN (floats) or 0.
+    made), other cells' cell-data rows NaN (floats) or 0.  ``copy``: the grid gets its own
+    points and point data (otherwise it shares the mesh's arrays, for writing at once).
 
     A structured mesh records its ``structured_shape`` in field data ``hexmap_structured_shape``.
     """
@@ -886,9 +887,10 @@ def mesh_to_ugrid(mesh, other_cells="keep"):
                            for _, c, _ in blocks])
     types = np.concatenate([np.full(len(c), 12 if rows is not None else type_id(t), np.uint8)
                             for t, c, rows in blocks])
-    grid = pv.UnstructuredGrid(flat, types, mesh.points)
+    own = np.array if copy else (lambda a: a)
+    grid = pv.UnstructuredGrid(flat, types, own(mesh.points))
     for name, arr in mesh.point_data.items():
-        grid.point_data[name] = _vtk_array_ready(arr)
+        grid.point_data[name] = own(_vtk_array_ready(arr))
     for name, arr in mesh.cell_data.items():
         grid.cell_data[name] = np.concatenate(block_cell_data(_vtk_array_ready(arr), blocks))
     if mesh.structured_shape is not None:
