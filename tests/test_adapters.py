@@ -81,3 +81,22 @@ def test_from_skfem_refuses_quadratic_and_dg_meshes():
     grid, _ = projective_grid((1, 1, 1))
     with pytest.raises(hexmap.InvalidArgumentError, match="`other_cells` must be"):
         hexmap.io.to_meshio(grid, other_cells="all")
+
+
+def test_meshio_conversions_do_not_share_arrays():
+    # to_meshio / from_meshio shared points and point data: m.points *= 1000 (a unit
+    # change) moved the hexmap.Mesh under its cached corners (found by QA sweep 2).
+    grid, _ = projective_grid((2, 2, 1), seed=3)
+    mesh = hexmap.Mesh(grid.points, grid.cells, point_data={"t": grid.points[:, 0].copy()})
+    points, corners = mesh.points.copy(), mesh.corners.copy()
+    m = hexmap.io.to_meshio(mesh)
+    m.points *= 1000
+    m.point_data["t"][:] = 0
+    np.testing.assert_array_equal(mesh.points, points)
+    np.testing.assert_array_equal(mesh.point_data["t"], grid.points[:, 0])
+    back = hexmap.io.from_meshio(m)
+    m.points[:] = 0
+    m.cells[0].data[:] = 0
+    np.testing.assert_array_equal(back.points, points * 1000)
+    np.testing.assert_array_equal(back.cells, mesh.cells)
+    np.testing.assert_array_equal(mesh.corners, corners)

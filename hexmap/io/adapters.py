@@ -7,6 +7,8 @@ The node orders are the only thing that differs: hexmap keeps VTK_HEXAHEDRON ord
 scikit-fem's corner ``SKFEM_TO_VTK[v]``.
 """
 
+import copy
+
 import numpy as np
 
 from hexmap.errors import InvalidArgumentError, MissingDependencyError
@@ -66,7 +68,9 @@ def from_meshio(m, keep_other=True):
     from ._meshio import mesh_from_meshio
     if not hasattr(m, "cells") or not hasattr(m, "points"):
         raise InvalidArgumentError(f"`m` must be a meshio.Mesh; got {type(m).__name__}.")
-    return mesh_from_meshio(m, keep_other=keep_other)
+    # copies: the Mesh shared m's points and point data, so m.points *= 1000 moved it
+    # under its cached corners (hexmap.read converts a meshio.Mesh of its own, uncopied)
+    return mesh_from_meshio(copy.deepcopy(m), keep_other=keep_other)
 
 
 def to_meshio(mesh, other_cells="keep"):
@@ -77,4 +81,4 @@ def to_meshio(mesh, other_cells="keep"):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     if other_cells not in ("keep", "drop"):
         raise InvalidArgumentError(f"`other_cells` must be 'keep' or 'drop'; got {other_cells!r}.")
-    return mesh_to_meshio(mesh, other_cells)
+    return copy.deepcopy(mesh_to_meshio(mesh, other_cells))   # not the mesh's own arrays
