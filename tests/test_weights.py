@@ -341,3 +341,18 @@ def test_unknown_and_conforming_strategies():
         hw.hexahedral_weights(corners, strategy="nearest")
     with pytest.raises(InvalidArgumentError, match=r"conforming_weights\(points, cells\)"):
         hw.hexahedral_weights(corners, strategy="conforming")
+
+
+def test_is_birational_and_conforming_and_assign_validate_their_arguments():
+    # is_birational with (3, 8) weights for 5 cells: a numpy broadcast error;
+    # conforming_weights with ids past the points: an IndexError; assign_weights(theorem=2):
+    # refused as "must be one of ('2', 'auto')" (found by QA sweep 2).
+    from hexmap.meshing.samples import projective_grid
+    corners = cells.family_corners("planar", np.random.default_rng(9), 5)
+    with pytest.raises(InvalidArgumentError, match=r"`weights` must have shape \(5, 8\)"):
+        hexmap.is_birational(corners, np.ones((3, 8)))
+    mesh, _ = projective_grid((2, 2, 1))
+    with pytest.raises(InvalidArgumentError, match="point ids outside"):
+        hexmap.conforming_weights(mesh.points, mesh.cells + mesh.n_points)
+    assert (hexmap.assign_weights(mesh, theorem=2).theorem == 2).all()
+    assert hexmap.conforming_weights(mesh.points, mesh.cells, theorem=2).valid.all()

@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap._validation import check_corners, corner_rows, kernel_array
+from hexmap._validation import check_corners, check_weights, corner_rows, kernel_array
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -324,6 +324,7 @@ def interaction_terms(corners, weights, tol=TOL):
     the cell is not in Configuration 1.
     """
     corners = check_corners(corners)
+    weights = check_weights(weights, len(corners))    # a mismatch was a broadcast error
     d, valid = cell_determinants(corners, tol=tol)
     return interaction_from_determinants(d, valid, weights)
 

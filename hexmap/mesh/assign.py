@@ -124,6 +124,8 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL,
     >>> bool(res.conforming.face_mismatch.max() < 1e-12)
     True
     """
+    if theorem == 2 and not isinstance(theorem, bool):  # the number 2 was refused with
+        theorem = "2"                                  # "must be one of ('2', 'auto')"
     if theorem not in THEOREMS:
         raise InvalidArgumentError(f"`theorem` must be one of {THEOREMS}; got {theorem!r}.")
     if strategy not in STRATEGIES:

@@ -188,8 +188,13 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20, theorem=
     if cells.ndim != 2 or cells.shape[1] != 8 or not np.issubdtype(cells.dtype, np.integer):
         raise InvalidArgumentError(f"`cells` must be an integer array of shape (n, 8); got "
                                    f"{cells.dtype} {cells.shape}.")
+    if cells.size and (cells.min() < 0 or cells.max() >= len(points)):   # was an IndexError
+        raise InvalidArgumentError(f"`cells` has point ids outside 0..{len(points) - 1}; the "
+                                   "connectivity does not match `points`.")
     corners = check_corners(points[cells])
     n, p = cells.shape[0], points.shape[0]
+    if theorem == 2:                    # the number, as '2'
+        theorem = "2"
     if theorem not in ("2", "auto"):
         raise InvalidArgumentError(f"`theorem` must be '2' or 'auto'; got {theorem!r}.")
     d, valid = cell_determinants(corners, tol=tol)
