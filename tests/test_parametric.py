@@ -145,7 +145,7 @@ def test_push_to_a_mesh_or_image_keeps_the_targets_arrays(grid_space):
     # ParametricSpace.push(field, target) replaced a target array with a pushed field's
     # name (and valid / cell_id) without a word; sample and `hexmap push` keep it as
     # target_<name> (found by QA sweep 2).
-    space, mesh, h = grid_space
+    space, mesh, _ = grid_space
     grid = space.index_grid(1)
     grid.point_data["f"] = grid.points[:, 0]
     lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
