@@ -62,6 +62,18 @@ def test_meshio_round_trip_keeps_data_and_other_cells():
 def test_adapter_validators():
     with pytest.raises(hexmap.InvalidArgumentError, match="scikit-fem MeshHex"):
         hexmap.io.from_skfem(skfem.MeshTet())
+
+
+def test_from_skfem_refuses_quadratic_and_dg_meshes():
+    # MeshHex2 has t of shape (8, n) but p holds its 27 nodes a cell: taken as it was, the
+    # mid-nodes were unreferenced points and a curved mesh lost its geometry silently.
+    for m in (skfem.MeshHex2().refined(1),
+              skfem.MeshHex1DG.periodic(skfem.MeshHex().refined(1), [0], [1])):
+        with pytest.raises(hexmap.InvalidArgumentError, match="linear hexahedra.*MeshHex1"):
+            hexmap.io.from_skfem(m)
+    m = skfem.MeshHex2().refined(1)
+    mesh = hexmap.io.from_skfem(skfem.MeshHex1(m.p[:, :m.nvertices], m.t))   # the fix it names
+    assert hexmap.check_mesh(mesh, quality=False).ok and mesh.n_points == 27
     with pytest.raises(hexmap.InvalidArgumentError, match="must be a meshio.Mesh"):
         hexmap.io.from_meshio(object())
     with pytest.raises(hexmap.InvalidArgumentError, match="must be a hexmap.Mesh"):
@@ -69,3 +81,22 @@ def test_adapter_validators():
     grid, _ = projective_grid((1, 1, 1))
     with pytest.raises(hexmap.InvalidArgumentError, match="`other_cells` must be"):
         hexmap.io.to_meshio(grid, other_cells="all")
+
+
+def test_meshio_conversions_do_not_share_arrays():
+    # to_meshio / from_meshio shared points and point data: m.points *= 1000 (a unit
+    # change) moved the hexmap.Mesh under its cached corners (found by QA sweep 2).
+    grid, _ = projective_grid((2, 2, 1), seed=3)
+    mesh = hexmap.Mesh(grid.points, grid.cells, point_data={"t": grid.points[:, 0].copy()})
+    points, corners = mesh.points.copy(), mesh.corners.copy()
+    m = hexmap.io.to_meshio(mesh)
+    m.points *= 1000
+    m.point_data["t"][:] = 0
+    np.testing.assert_array_equal(mesh.points, points)
+    np.testing.assert_array_equal(mesh.point_data["t"], grid.points[:, 0])
+    back = hexmap.io.from_meshio(m)
+    m.points[:] = 0
+    m.cells[0].data[:] = 0
+    np.testing.assert_array_equal(back.points, points * 1000)
+    np.testing.assert_array_equal(back.cells, mesh.cells)
+    np.testing.assert_array_equal(mesh.corners, corners)

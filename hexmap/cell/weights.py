@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap._validation import check_corners, corner_rows, kernel_array
+from hexmap._validation import check_corners, check_weights, corner_rows, kernel_array
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -169,7 +169,11 @@ def constants_from_weights(d, weights):
 
 
 def _free_to_theta(free, n, log_abs_d, valid):
-    free = np.asarray(free, dtype=np.float64)
+    try:
+        free = np.asarray(free, dtype=np.float64)
+    except (TypeError, ValueError):        # "abc", None entries: was a bare ValueError
+        raise InvalidArgumentError(f"`free` must be 4 numbers (w000, w100, w010, w001) or "
+                                   f"(n, 4) of them; got {free!r:.60}.") from None
     if free.shape == (4,):
         free = np.broadcast_to(free, (n, 4))
     if free.shape != (n, 4):
@@ -320,6 +324,7 @@ def interaction_terms(corners, weights, tol=TOL):
     the cell is not in Configuration 1.
     """
     corners = check_corners(corners)
+    weights = check_weights(weights, len(corners))    # a mismatch was a broadcast error
     d, valid = cell_determinants(corners, tol=tol)
     return interaction_from_determinants(d, valid, weights)
 
@@ -383,5 +388,7 @@ def require_birational_rows(interaction, tol=TOL, what="weights"):
             f"{what} are not birational for {bad.size} cell(s) (first ids: {bad[:10].tolist()}): "
             "either the cell is outside Configuration 1 (run `hexmap check`) or its weights are "
             "not of the Theorem 2 form; compute them with `hexmap weights` (CLI) or "
-            "hexmap.hexahedral_weights (library).")
+            "hexmap.hexahedral_weights (library). Configuration 2 cells with Theorem 3 "
+            "weights (assign_weights' theorem 3, `hexmap mesh --shell`) are inverted by "
+            "hexmap.Locator and ParametricSpace, not by this closed form.")
     return ok

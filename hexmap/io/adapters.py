@@ -7,6 +7,8 @@ The node orders are the only thing that differs: hexmap keeps VTK_HEXAHEDRON ord
 scikit-fem's corner ``SKFEM_TO_VTK[v]``.
 """
 
+import copy
+
 import numpy as np
 
 from hexmap.errors import InvalidArgumentError, MissingDependencyError
@@ -36,6 +38,15 @@ def from_skfem(mesh, point_data=None, cell_data=None):
     if p is None or t is None or np.asarray(t).shape[0] != 8:
         raise InvalidArgumentError(f"`mesh` must be a scikit-fem MeshHex (linear hexahedra, "
                                    f"t of shape (8, n)); got {type(mesh).__name__}.")
+    elem = getattr(getattr(mesh, "elem", None), "__name__", "ElementHex1")
+    if elem != "ElementHex1":
+        # MeshHex2 keeps its 27 nodes per cell in p (t: the 8 corners), MeshHex1DG its
+        # per-element copies: the corners alone are neither its geometry nor its nodes.
+        raise InvalidArgumentError(
+            f"`mesh` must be a scikit-fem MeshHex of linear hexahedra (ElementHex1); got "
+            f"{type(mesh).__name__} ({elem}): hexmap's cells are linear, and this mesh's p "
+            "holds nodes that are not cell corners. Convert it first, e.g. "
+            "skfem.MeshHex1(m.p[:, :m.nvertices], m.t) (straight-sided cells).")
     return Mesh(np.asarray(p, dtype=np.float64).T, np.asarray(t).T[:, SKFEM_TO_VTK],
                 point_data=point_data, cell_data=cell_data)
 
@@ -57,7 +68,9 @@ def from_meshio(m, keep_other=True):
     from ._meshio import mesh_from_meshio
     if not hasattr(m, "cells") or not hasattr(m, "points"):
         raise InvalidArgumentError(f"`m` must be a meshio.Mesh; got {type(m).__name__}.")
-    return mesh_from_meshio(m, keep_other=keep_other)
+    # copies: the Mesh shared m's points and point data, so m.points *= 1000 moved it
+    # under its cached corners (hexmap.read converts a meshio.Mesh of its own, uncopied)
+    return mesh_from_meshio(copy.deepcopy(m), keep_other=keep_other)
 
 
 def to_meshio(mesh, other_cells="keep"):
@@ -68,4 +81,4 @@ def to_meshio(mesh, other_cells="keep"):
         raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
     if other_cells not in ("keep", "drop"):
         raise InvalidArgumentError(f"`other_cells` must be 'keep' or 'drop'; got {other_cells!r}.")
-    return mesh_to_meshio(mesh, other_cells)
+    return copy.deepcopy(mesh_to_meshio(mesh, other_cells))   # not the mesh's own arrays

@@ -6,7 +6,7 @@ A :class:`Mesh` validates its arrays once, at construction, and caches derived a
 
 import numpy as np
 
-from hexmap.errors import InvalidMeshError
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
 
 #: Cell arrays that describe the cells' geometry, as hexmap writes them (``hexmap check -o``,
 #: ``weights``, ``planarize``): :meth:`Mesh.moved` keeps them as ``before_<name>``.
@@ -15,6 +15,13 @@ GEOMETRY_CELL_ARRAYS = ("status", "config1", "config2_axis", "theorem", "max_war
                         "signed_volume", "scaled_jacobian", "volume", "weights",
                         "alpha_beta_gamma", "trilinear_distance", "face_mismatch",
                         "quadric_axis")
+
+
+#: Points per cell of the fixed-size meshio cell types (``other_cells`` blocks are checked).
+NODES_PER_CELL = {"vertex": 1, "line": 2, "line3": 3, "triangle": 3, "triangle6": 6,
+                  "quad": 4, "quad8": 8, "quad9": 9, "tetra": 4, "tetra10": 10,
+                  "pyramid": 5, "pyramid13": 13, "wedge": 6, "wedge15": 15,
+                  "hexahedron": 8, "hexahedron20": 20, "hexahedron27": 27}
 
 
 class Mesh:
@@ -102,6 +109,17 @@ class Mesh:
                 raise InvalidMeshError(f"{where}cell data {name!r} has {len(arr)} rows; the mesh "
                                        f"has {self.n_cells} hexahedra.")
         self.other_cells = [(str(t), np.asarray(c, dtype=np.int64)) for t, c in (other_cells or [])]
+        for t, c in self.other_cells:
+            # ids past the points or a short tetra were kept, written to a file hexmap's own
+            # reader refuses, and made check / fix / deform fail with an IndexError
+            width = NODES_PER_CELL.get(t)
+            if c.size and (c.ndim != 2 or (width is not None and c.shape[1] != width)):
+                raise InvalidMeshError(f"{where}`other_cells` block {t!r} must have shape "
+                                       f"(m, {width or 'k'}); got {c.shape}.")
+            if c.size and (c.min() < 0 or c.max() >= len(self.points)):
+                raise InvalidMeshError(f"{where}`other_cells` block {t!r} references point "
+                                       f"indices outside 0..{len(self.points) - 1} (got "
+                                       f"{c.min()}..{c.max()}); the connectivity is corrupt.")
         if structured_shape is not None:
             structured_shape = tuple(int(x) for x in structured_shape)
             if len(structured_shape) != 3 or np.prod(structured_shape) != self.n_cells:
@@ -163,6 +181,13 @@ class Mesh:
         [5, -1]
         """
         ids = np.asarray(ids)
+        if ids.size and (not np.issubdtype(ids.dtype, np.integer) or ids.max() >= self.n_cells):
+            # 0.7 was hexahedron 0 and an index past the end came back as its own file id
+            # (IndexError on a renumbered mesh)
+            raise InvalidArgumentError(
+                f"`ids` must be integer hexahedron indices below {self.n_cells} (-1: no cell); "
+                f"got {ids.dtype} {'up to ' + str(ids.max()) if ids.dtype.kind in 'iuf' else ''}"
+                .rstrip() + ".")
         if not self.renumbered:
             return np.where(ids < 0, -1, ids).astype(np.int64) if ids.size else \
                 ids.astype(np.int64)
@@ -171,7 +196,12 @@ class Mesh:
     def hex_index(self, file_ids):
         """Hexahedron indices (rows of ``cells``) of the file's cell ids ``file_ids``; -1
         where an id is negative, -2 where it is not a hexahedron of this mesh."""
-        file_ids = np.asarray(file_ids, dtype=np.int64)
+        file_ids = np.asarray(file_ids)
+        if file_ids.size and not np.issubdtype(file_ids.dtype, np.integer):
+            # 0.7 was file cell 0
+            raise InvalidArgumentError(f"`file_ids` must be integer cell ids; got "
+                                       f"{file_ids.dtype}.")
+        file_ids = file_ids.astype(np.int64)
         if not self.renumbered:
             return np.where(file_ids < 0, -1,
                             np.where(file_ids < self.n_cells, file_ids, -2)).astype(np.int64)
