@@ -14,6 +14,7 @@ import numpy as np
 from hexmap._numba import njit, prange
 from hexmap.cell import reference as ref
 
+from ._kernels import _min_nan  # min that keeps a NaN, as numpy's minimum
 from ._order_kernels import _spread  # the Morton interleave of 21 bits
 
 #: Morton keys: bits per axis (63-bit keys).
@@ -99,22 +100,6 @@ def near_tree_keys(lo, hi, grow, keys, ext):
         keys[c] = key
 
 
-@njit(cache=True, inline="always")
-def _lower(a, b):
-    """``np.minimum(a, b)``: NaN if either is NaN."""
-    if a != a or b != b:
-        return np.nan
-    return min(a, b)
-
-
-@njit(cache=True, inline="always")
-def _upper(a, b):
-    """``np.maximum(a, b)``: NaN if either is NaN."""
-    if a != a or b != b:
-        return np.nan
-    return max(a, b)
-
-
 @njit(cache=True, parallel=True)
 def near_tree_boxes(lo, hi, order, leaf_size, cell_box, node_box):
     """The tree's boxes: ``cell_box (n, 6)`` the boxes ``(lo, hi)`` in tree order
@@ -142,14 +127,15 @@ def near_tree_boxes(lo, hi, order, leaf_size, cell_box, node_box):
                 node_box[node, 3 + a] = cell_box[first, 3 + a]
             for i in range(first + 1, min(first + leaf_size, n)):
                 for a in range(3):
-                    node_box[node, a] = _lower(node_box[node, a], cell_box[i, a])
-                    node_box[node, 3 + a] = _upper(node_box[node, 3 + a], cell_box[i, 3 + a])
+                    node_box[node, a] = _min_nan(node_box[node, a], cell_box[i, a])
+                    node_box[node, 3 + a] = -_min_nan(-node_box[node, 3 + a],
+                                                       -cell_box[i, 3 + a])
     first = p - 1
     while first > 0:                    # parents of nodes first .. 2 first
         lo_par = (first - 1) // 2
         for k in prange(lo_par, first):
             for a in range(3):
-                node_box[k, a] = _lower(node_box[2 * k + 1, a], node_box[2 * k + 2, a])
-                node_box[k, 3 + a] = _upper(node_box[2 * k + 1, 3 + a],
-                                            node_box[2 * k + 2, 3 + a])
+                node_box[k, a] = _min_nan(node_box[2 * k + 1, a], node_box[2 * k + 2, a])
+                node_box[k, 3 + a] = -_min_nan(-node_box[2 * k + 1, 3 + a],
+                                               -node_box[2 * k + 2, 3 + a])
         first = lo_par
