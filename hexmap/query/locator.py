@@ -745,13 +745,9 @@ class Locator:
                 from ._near_kernels import cell_sizes_local
                 self._size = np.empty(n)
                 cell_sizes_local(kernel_array(self.corners, np.float64), self._size)
-            else:                       # the compiled classification's sums, in numpy
-                with np.errstate(invalid="ignore", over="ignore"):
-                    local = self.corners - self.corners[:, :1, :]
-                    d = local[:, ref.MAIN_DIAGONALS[:, 1]] - local[:, ref.MAIN_DIAGONALS[:, 0]]
-                    del local
-                    s2 = (d[..., 0] ** 2 + d[..., 1] ** 2) + d[..., 2] ** 2
-                self._size = np.sqrt(np.where(np.isnan(s2), 0.0, s2).max(axis=1))
+            else:                       # the size kernel not compiled: the classification's
+                from hexmap.cell.geometry import cell_geometry
+                self._size = cell_geometry(self.corners, tol=self.tol)[0].size
         return self._size
 
     @property
