@@ -283,8 +283,14 @@ def test_pull_push_refuse_bad_input(grid_files, capsys):
     m = str(tmp / "m.vtu")
     assert main(["pull", m, m, "-o", str(tmp / "x.png")]) == 2
     assert ".vti" in capsys.readouterr().err
+    # the flag's name, not the library argument's, and the least value for each output
     assert main(["pull", m, m, "-o", str(tmp / "c.npz"), "--samples-per-cell", "1"]) == 2
-    assert "samples_per_cell" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--samples-per-cell 1: give an integer >= 2 for a .npz" in err
+    assert "samples_per_cell" not in err
+    assert main(["pull", m, m, "-o", str(tmp / "c.vti"), "--samples-per-cell", "0"]) == 2
+    assert "--samples-per-cell 0: give an integer >= 1 for a .vti" in capsys.readouterr().err
+    assert not (tmp / "c.npz").exists() and not (tmp / "c.vti").exists()
     assert main(["push", m, m, str(tmp / "x.npy"), "-o", str(tmp / "y.npy")]) == 2
     assert ".vti (index space) or .npz" in capsys.readouterr().err
     assert main(["physical", m, str(tmp / "nope.npy"), "-o", str(tmp / "y.npy")]) == 2

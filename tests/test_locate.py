@@ -264,8 +264,15 @@ def test_validation():
         loc.locate(np.zeros((1, 3)), coords="linear")
     with pytest.raises(InvalidArgumentError, match="`outside` must be one of"):
         loc.locate(np.zeros((1, 3)), outside="nan")
-    with pytest.raises(InvalidArgumentError, match="`chunk_size` must be >= 1"):
-        loc.locate(np.zeros((1, 3)), chunk_size=0)
+    for bad in (0, 2.5, "64", True, np.nan):
+        with pytest.raises(InvalidArgumentError, match="`chunk_size` must be a whole number"):
+            loc.locate(np.zeros((1, 3)), chunk_size=bad)
+    for bad in (-1, 0, 1.5, None):      # a Newton limit: was taken as "no iteration" before
+        with pytest.raises(InvalidArgumentError, match="`max_iter` must be a whole number"):
+            loc.locate(np.zeros((1, 3)), coords="trilinear", max_iter=bad)
+        with pytest.raises(InvalidArgumentError, match="`max_iter` must be a whole number"):
+            next(loc.iter_chunks(np.zeros((1, 3)), max_iter=bad))
+    assert loc.locate(np.full((1, 3), 0.5), chunk_size=1e3, max_iter=np.int32(5)).cell_ids[0] == 0
     with pytest.raises(InvalidArgumentError, match="`engine` must be"):
         Locator(mesh, engine="gpu")
     with pytest.raises(InvalidArgumentError, match=r"`weights` must have shape \(1, 8\)"):

@@ -60,6 +60,11 @@ def run(args):
     if suffix not in (".vti", ".npz"):
         raise InvalidArgumentError(f"-o {args.output}: give .vti (index-space grid) or .npz "
                                    "(per-cell samples).")
+    least = 1 if suffix == ".vti" else 2     # intervals per edge / points per edge
+    if args.samples_per_cell < least:
+        raise InvalidArgumentError(
+            f"--samples-per-cell {args.samples_per_cell}: give an integer >= {least} for a "
+            f"{suffix} output ({'intervals' if least == 1 else 'points'} per cell edge).")
     names = [n for n in args.fields.split(",") if n] if args.fields else None
     space = build_space(args, args.mesh)
     if suffix == ".vti" and space.shape is None:

@@ -253,15 +253,23 @@ class LocatedChunk(NamedTuple):
     converged: np.ndarray
 
 
-def _check_options(coords, outside, chunk_size):
+def _check_options(coords, outside, chunk_size, max_iter=NEWTON_MAX_ITER):
     if coords not in _COORDS:
         raise InvalidArgumentError(f"`coords` must be one of {_COORDS}; got {coords!r}.")
     if outside not in _OUTSIDE:
         raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
-    chunk_size = int(chunk_size)
-    if chunk_size < 1:
-        raise InvalidArgumentError(f"`chunk_size` must be >= 1; got {chunk_size}.")
-    return coords, outside, chunk_size
+    _whole_number(max_iter, "max_iter")
+    return coords, outside, _whole_number(chunk_size, "chunk_size")
+
+
+def _whole_number(value, name):
+    """``value`` as an int >= 1 (an integer, or a float with no fractional part such as
+    ``1e6``), else an InvalidArgumentError naming ``name``."""
+    ok = isinstance(value, (int, np.integer, float, np.floating)) and not isinstance(
+        value, (bool, np.bool_)) and np.isfinite(value) and float(value).is_integer()
+    if not ok or value < 1:
+        raise InvalidArgumentError(f"`{name}` must be a whole number >= 1; got {value!r}.")
+    return int(value)
 
 
 def _aligned_empty(shape, align=64):
@@ -1217,7 +1225,7 @@ class Locator:
         while the iteration runs (its workspace is shared), so finish or close the iterator
         before another call.
         """
-        coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
+        coords, outside, chunk_size = _check_options(coords, outside, chunk_size, max_iter)
         pts_all = check_points(points)
         grouped = outside == "none"
         with self._lock:
@@ -1236,7 +1244,7 @@ class Locator:
                                        res.converged)
 
     def _locate(self, points, coords, outside, chunk_size, progress, max_iter):
-        coords, outside, chunk_size = _check_options(coords, outside, chunk_size)
+        coords, outside, chunk_size = _check_options(coords, outside, chunk_size, max_iter)
         pts_all = check_points(points)
         k = len(pts_all)
         cell_ids = np.empty(k, dtype=np.int64)
