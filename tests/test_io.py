@@ -321,6 +321,20 @@ def test_missing_file(tmp_path):
         hexmap.read(tmp_path / "nope.vtu")
 
 
+def test_xdmf_whose_h5_is_missing_names_that_file(tmp_path):
+    # not "corrupt": the .xdmf is fine, the heavy-data file it names is not beside it
+    pytest.importorskip("h5py")
+    import meshio                       # its default: the arrays in an .h5 file beside it
+    m = box_grid((2, 2, 2))
+    meshio.write(tmp_path / "m.xdmf", meshio.Mesh(m.points, [("hexahedron", m.cells)]))
+    h5 = [p for p in tmp_path.iterdir() if p.suffix == ".h5"]
+    assert len(h5) == 1
+    h5[0].rename(tmp_path / "elsewhere.h5")
+    with pytest.raises(MeshFormatError, match=r"m\.xdmf: the data file it refers to is missing "
+                                              rf"\(.*{h5[0].name}\); keep the files it names"):
+        hexmap.read(tmp_path / "m.xdmf")
+
+
 def test_folder_is_not_a_mesh(tmp_path):
     (tmp_path / "d.vtu").mkdir()
     with pytest.raises(MeshFormatError, match=r"d\.vtu: is a folder"):

@@ -160,6 +160,18 @@ def _guarded(path, action):
         raise MissingDependencyError(
             f"{path}: meshio needs the Python package {exc.name} for this format; install it "
             f"with `pip install {exc.name}`.") from None
+    except FileNotFoundError as exc:
+        if action != "read":
+            raise MeshFormatError(f"{path}: meshio could not {action} it ({exc}); check the "
+                                  "folder.") from None
+        # a heavy-data file (XDMF's .h5) that the file names is not there; h5py gives the
+        # name only in its message
+        found = re.search(r"name = '([^']*)'", str(exc))
+        missing = exc.filename or (found.group(1) if found else None)
+        raise MeshFormatError(
+            f"{path}: the data file it refers to is missing"
+            f"{f' ({missing})' if missing else ''}; keep the files it names (an XDMF "
+            "file's .h5) beside it, under those names.") from None
     except (Exception, SystemExit) as exc:
         detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         said = [ln.strip() for ln in sink.getvalue().splitlines() if ln.strip()]
