@@ -147,3 +147,17 @@ def test_lattice_errors(tmp_path, sphere_stl, capsys):
     assert main(["lattice", "--refit", str(hexes), "-o", out]) == 2
     assert "not a structured lattice" in capsys.readouterr().err
     assert not os.path.exists(out)
+
+
+def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys):
+    # before: the flat tet became 4 hexahedra of no volume, written without a word
+    import meshio
+    p = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], dtype=float)
+    src = tmp_path / "tets.vtu"
+    meshio.write(src, meshio.Mesh(p, [("tetra", np.array([[0, 1, 2, 3], [0, 1, 2, 4]]))]))
+    out = tmp_path / "hex.vtu"
+    assert main(["mesh", str(src), "-o", str(out), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{src}: 1 of 2 tetrahedra are flat" in err
+    assert "first tet 1 with vertices [0, 1, 2, 4]" in err and "Remove them" in err
+    assert not out.exists()

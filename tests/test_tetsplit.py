@@ -6,7 +6,7 @@ from scipy.spatial import Delaunay
 
 from hexmap.cell import geometry
 from hexmap.cell.reference import FACES
-from hexmap.errors import InvalidArgumentError
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
 from hexmap.meshing.tetsplit import (
     cells_to_hexes,
     pyramids_to_tets,
@@ -139,6 +139,26 @@ def test_validation_errors():
         tets_to_hexes(np.zeros((4, 2)), np.array([[0, 1, 2, 3]]))
     with pytest.raises(InvalidArgumentError, match="integer point ids"):
         tets_to_hexes(pts, np.array([[0.0, 1, 2, 3]]))
+
+
+def test_flat_tets_are_refused_with_their_id():
+    # a repeated vertex, four coplanar points, all four points equal: the split would give
+    # hexahedra of no volume without a word; a sliver (ratio 1e-6) is a real tet and is split
+    p = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0.3, 0.3, 1e-6]],
+                 dtype=float)
+    good = [0, 1, 2, 3]
+    for flat in ([0, 1, 1, 3], [0, 1, 2, 4], [0, 0, 0, 0]):
+        with pytest.raises(InvalidMeshError, match=rf"1 of 2 tetrahedra are flat .* first tet 1 "
+                                                   rf"with vertices \[{', '.join(map(str, flat))}\]"):
+            tets_to_hexes(p, np.array([good, flat]))
+        q, c = tets_to_hexes(p, np.array([good, flat]), flat="keep")    # averaging only
+        assert c.shape == (8, 8)
+    q, c = tets_to_hexes(p, np.array([good, [0, 1, 4, 5]]))
+    assert (geometry.signed_volumes(q[c]) > 0).all()
+    with pytest.raises(InvalidArgumentError, match="`flat` must be 'error' or 'keep'"):
+        tets_to_hexes(p, np.array([good]), flat="drop")
+    with pytest.raises(InvalidMeshError, match="are flat"):        # through the mixed split
+        cells_to_hexes(p, tets=np.array([[0, 1, 2, 4]]))
 
 
 def test_split_cells_are_perspective_boxes_and_weights_conform():

@@ -102,7 +102,7 @@ def split_to_planar(mesh):
         k = flat.shape[1]
         cols = np.concatenate([flat, np.zeros((flat.shape[0], (-k) % 3))], axis=1)
         # tets_to_hexes averages its "points" over the same entities: reuse it per 3 columns.
-        out = np.concatenate([tets_to_hexes(cols[:, j:j + 3], tets)[0]
+        out = np.concatenate([tets_to_hexes(cols[:, j:j + 3], tets, flat="keep")[0]
                               for j in range(0, cols.shape[1], 3)], axis=1)[:, :k]
         point_data[name] = out.reshape((len(new_points),) + a.shape[1:])
     cell_data = {name: np.asarray(arr)[parent] for name, arr in mesh.cell_data.items()}

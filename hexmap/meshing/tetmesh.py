@@ -321,7 +321,12 @@ def volume_to_hexes(volume):
     points, blocks = read_volume(os.fspath(volume)) if source else volume
     timings["read"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    hex_points, cells, nonconf = cells_to_hexes(points, **blocks)
+    try:
+        hex_points, cells, nonconf = cells_to_hexes(points, **blocks)
+    except InvalidMeshError as exc:         # a flat tet: name the file it came from
+        if source is None:
+            raise
+        raise InvalidMeshError(f"{os.fspath(volume)}: {exc}") from None
     timings["split"] = time.perf_counter() - t0
     from .tetsplit import pyramids_to_tets, wedges_to_tets
     tets = [np.zeros((0, 4), dtype=np.int64), blocks.get("tets", np.zeros((0, 4), int))]

@@ -28,6 +28,7 @@ stays conforming; then every tetrahedron is split as above.
 import numpy as np
 
 from hexmap._validation import check_connectivity
+from hexmap.errors import InvalidArgumentError, InvalidMeshError
 from hexmap.mesh.topology import unique_rows
 
 #: (4, 4) int: for each tet vertex, the tet re-listed from it in an even permutation.
@@ -48,6 +49,23 @@ def tet_volumes(points, tets):
 
 
 
+def _refuse_flat(points, tets):
+    """InvalidMeshError naming the first flat tetrahedron (:data:`FLAT_TET`), if any."""
+    if not len(tets):
+        return
+    x = points[tets]
+    edge = np.linalg.norm(x[:, _TET_EDGES[:, 1]] - x[:, _TET_EDGES[:, 0]], axis=2).max(axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        bad = ~(6.0 * np.abs(tet_volumes(points, tets)) > FLAT_TET * edge ** 3)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        raise InvalidMeshError(
+            f"{int(bad.sum())} of {len(tets)} tetrahedra are flat (no volume: a repeated "
+            f"vertex or four coplanar points), first tet {first} with vertices "
+            f"{tets[first].tolist()}; their hexahedra would be flat too.  Remove them from "
+            "the tetrahedral mesh (or re-mesh it), then split.")
+
+
 def positively_oriented(points, tets):
     """A copy of ``tets (m, 4)`` with vertices 2 and 3 swapped where the signed volume
     (:func:`tet_volumes`) over ``points (p, 3)`` is negative."""
@@ -57,7 +75,13 @@ def positively_oriented(points, tets):
     return tets
 
 
-def tets_to_hexes(points, tets):
+#: A tetrahedron with ``6 |volume| <= FLAT_TET * (longest edge)^3`` is flat (a repeated
+#: vertex, four coplanar points): its hexahedra would have no volume.  Well-shaped
+#: tetrahedra have ratios ~0.1-1, a mesher's slivers ~1e-3.
+FLAT_TET = 1e-12
+
+
+def tets_to_hexes(points, tets, flat="error"):
     """Split every tetrahedron into 4 hexahedra (module docstring), conforming.
 
     Parameters
@@ -65,6 +89,10 @@ def tets_to_hexes(points, tets):
     points : (p, 3) float
     tets : (m, 4) int
         Tetrahedra in any orientation (negatively oriented ones are flipped first).
+    flat : {"error", "keep"}
+        A flat tetrahedron (:data:`FLAT_TET`) raises :class:`InvalidMeshError` naming it, or
+        is split like the others (``"keep"``: for averaging other values than coordinates
+        over the same entities).
 
     Returns
     -------
@@ -77,7 +105,11 @@ def tets_to_hexes(points, tets):
         come from tet ``t`` (its vertices 0..3 in that order).
     """
     points, tets = check_connectivity(points, tets, 4, "tets")
+    if flat not in ("error", "keep"):
+        raise InvalidArgumentError(f"`flat` must be 'error' or 'keep'; got {flat!r}.")
     p, m = len(points), len(tets)
+    if flat == "error":
+        _refuse_flat(points, tets)
     tets = positively_oriented(points, tets)
 
     edges, edge_of = unique_rows(np.sort(tets[:, _TET_EDGES], axis=2).reshape(-1, 2))
