@@ -186,3 +186,31 @@ def test_fix_refuses_its_input_and_unknown_formats(tmp_path, capsys):
     assert "input" in capsys.readouterr().err
     assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "m.xyz")]) == 2
     assert "unknown output format" in capsys.readouterr().err
+
+
+def test_merge_reports_point_data_that_differed(tmp_path, capsys):
+    # before: the lowest id's values were kept without a word when the copies disagreed
+    box = box_grid((2, 1, 1))
+    n = box.n_points
+    pts = np.vstack([box.points, box.points[[1, 4]]])
+    cells = box.cells.copy()
+    cells[1][cells[1] == 1] = n
+    cells[1][cells[1] == 4] = n + 1
+    same = pts[:, 0] * 10                                   # equal on the copies
+    temp = same.copy()
+    temp[n] += 1.0                                          # one copy disagrees
+    vec = np.stack([same, same, same], axis=1)
+    vec[n + 1, 2] = np.nan                                  # NaN against a number differs
+    nan = np.full(len(pts), np.nan)                         # NaN against NaN does not
+    hexmap.write(tmp_path / "d.vtu", hexmap.Mesh(pts, cells, point_data={
+        "same": same, "temp": temp, "vec": vec, "nan": nan}))
+    assert main(["fix", str(tmp_path / "d.vtu"), "-o", str(tmp_path / "b.vtu"),
+                 "--merge-duplicates", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["conflicting_point_data"] == {"temp": 1, "vec": 1}
+    main(["fix", str(tmp_path / "d.vtu"), "-o", str(tmp_path / "c.vtu"), "--merge-duplicates"])
+    out = capsys.readouterr().out
+    assert ("warning: merged points had other point data than the point kept: temp (1 points), "
+            "vec (1 points); the lowest id's values were kept") in out
+    fixed, report = hexmap.fix_mesh(hexmap.read(tmp_path / "d.vtu"))    # nothing merged
+    assert report.conflicting_point_data == {}

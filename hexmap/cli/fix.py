@@ -98,6 +98,10 @@ def summary(d):
         lines.append(line("duplicate points", d["n_duplicates"], d["merged_duplicates"],
                           r["merge_duplicates"], "--merge-duplicates", d["duplicate_ids"],
                           "merged", left=d["n_duplicates_left"]))
+    if d["conflicting_point_data"]:
+        said = ", ".join(f"{k} ({n} points)" for k, n in d["conflicting_point_data"].items())
+        lines.append(f"  warning: merged points had other point data than the point kept: "
+                     f"{said}; the lowest id's values were kept")
     if d["n_collapsed_cells"]:
         lines.append(f"  warning: {d['n_collapsed_cells']} cells use one point twice after "
                      "merging (degenerate); check them with hexmap check")

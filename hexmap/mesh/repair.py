@@ -17,7 +17,8 @@ chosen by its flag; whatever is found but not repaired is counted in the report 
 - **duplicate points** (within ``tol.degenerate`` of the bounding-box diagonal, the test of
   ``check``, :meth:`Mesh.duplicate_points`): every group is merged into its lowest id (its
   coordinates and point data kept), cells renumbered; the merged-away points are removed.
-  A cell that then uses one point twice is counted (``n_collapsed_cells``).
+  A cell that then uses one point twice is counted (``n_collapsed_cells``), and so are the
+  merged-away points whose point data differed (``conflicting_point_data``).
 
 Cells are never removed or reordered, so cell data, the other cells and the file's cell
 ids (``Mesh.file_ids``) are kept; a structured grid stays one unless cells were mirrored.
@@ -63,6 +64,9 @@ class FixReport:
     n_duplicates_left : int
         Duplicate points still in the output (0 after merging; removing unreferenced
         points removes the unused ones).
+    conflicting_point_data : dict of str -> int
+        Per point array, how many merged-away points had other values than the point they
+        were merged into (whose values were kept; NaN equals NaN).
     unreferenced_ids, mirrored_cells, duplicate_ids : list of int
         The first ``max_listed`` of each (input point ids; file cell ids); ``duplicate_ids``
         lists those left in the output when they were not merged.
@@ -81,6 +85,7 @@ class FixReport:
     n_duplicates_left: int = 0
     reorderings: dict = field(default_factory=dict)
     n_mirrored_left_unusable: int = 0
+    conflicting_point_data: dict = field(default_factory=dict)
     unreferenced_ids: list = field(default_factory=list)
     mirrored_cells: list = field(default_factory=list)
     duplicate_ids: list = field(default_factory=list)
@@ -176,6 +181,7 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
         other = [(t, target[c]) for t, c in other]
         keep[dup] = False
         report.merged_duplicates = int(dup.size)
+        report.conflicting_point_data = _conflicts(point_data, dup, dup_of)
         report.n_collapsed_cells = int(np.count_nonzero(
             (np.sort(cells, axis=1)[:, 1:] == np.sort(cells, axis=1)[:, :-1]).any(axis=1)))
     used = np.zeros(mesh.n_points, dtype=bool)
@@ -204,6 +210,22 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
                  structured_shape=shape, source=mesh.source, file_ids=mesh.file_ids,
                  other_file_ids=mesh.other_file_ids, rational_weights=rational)
     return fixed, report
+
+
+def _conflicts(point_data, dup, dup_of):
+    """``{name: count}`` of the points ``dup`` whose values in a point array differ from
+    those of the point ``dup_of`` they merge into (every component; NaN equals NaN)."""
+    out = {}
+    for name, arr in point_data.items():
+        a = np.asarray(arr)
+        x, y = a[dup].reshape(len(dup), -1), a[dup_of].reshape(len(dup), -1)
+        same = x == y
+        if np.issubdtype(a.dtype, np.inexact):
+            same |= np.isnan(x) & np.isnan(y)
+        n = int(np.count_nonzero(~same.all(axis=1)))
+        if n:
+            out[name] = n
+    return out
 
 
 def _reorderings(points, cells, tol):
