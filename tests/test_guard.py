@@ -495,12 +495,17 @@ def test_close_groups_equal_brute_force():
 
     rng = np.random.default_rng(4)
     g = np.stack(np.meshgrid(*[np.arange(8.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    g7 = g[(g < 7).all(axis=1)]
     cases = [(g, 1.01), (g, 1e-9),
              (np.vstack([g, g[:60] + rng.normal(scale=3e-10, size=(60, 3))]), 1e-9),
              (np.vstack([g, 2.0 + rng.normal(scale=1e-12, size=(40, 3))]), 1e-9),   # cloud
              (np.cumsum(np.full((300, 3), 0.9e-3), axis=0), 1e-3 * np.sqrt(3)),
              (np.vstack([rng.uniform(size=(400, 3)), [[0.0, 0.5, 0.5], [-0.0, 0.5, 0.5]]]),
-              0.02)]
+              0.02),
+             # distances equal to the threshold exactly (<=): a unit grid is one group, also
+             # where its coordinates' scale is not a power of two (7: 27 groups before)
+             (g7, 1.0), (g7 * 0.1, 0.1), (g7 * 3.0, 3.0)]
+    assert len(np.unique(duplicates.close_groups(g7, 1.0))) == 1
     for p, d in cases:
         u, labels = duplicates.equal_rows(p)
         assert np.array_equal(u[labels], p)
