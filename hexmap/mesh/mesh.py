@@ -62,6 +62,13 @@ class Mesh:
         ordinary linear hexahedra (VTK type 12, every other mesh file).  It decides what
         the source's point data mean between the corners (:attr:`cell_kind`): what
         :func:`hexmap.sample` interpolates by default.  Kept by :meth:`copy`.
+
+    Notes
+    -----
+    ``points`` and ``cells`` are used as given where they already are C-contiguous float64
+    / int64 arrays (no copy: a 1e6-cell mesh is not held twice), and what is derived from
+    them is cached (:attr:`corners`, :attr:`faces`).  So do not edit them in place once the
+    mesh is built: make a new mesh instead (:meth:`copy` with ``points=``, :meth:`moved`).
     """
 
     def __init__(self, points, cells, point_data=None, cell_data=None, other_cells=None,
@@ -222,7 +229,8 @@ class Mesh:
 
     @property
     def corners(self):
-        """(n, 8, 3) float: the corners of every cell (cached)."""
+        """(n, 8, 3) float: the corners of every cell (cached: computed from ``points`` at
+        the first use, so the points are not to be edited in place afterwards)."""
         if self._corners is None:
             self._corners = self.points[self.cells]
         return self._corners
