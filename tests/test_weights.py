@@ -356,3 +356,21 @@ def test_is_birational_and_conforming_and_assign_validate_their_arguments():
         hexmap.conforming_weights(mesh.points, mesh.cells + mesh.n_points)
     assert (hexmap.assign_weights(mesh, theorem=2).theorem == 2).all()
     assert hexmap.conforming_weights(mesh.points, mesh.cells, theorem=2).valid.all()
+
+
+def test_float32_corners_say_why_they_get_no_weights():
+    # before: all-NaN weights, valid False everywhere, and no word about the cause
+    import warnings
+
+    from hexmap.meshing.samples import projective_grid
+    from hexmap.tolerances import TOL
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    c32 = mesh.corners.astype(np.float32)
+    with pytest.warns(UserWarning, match=r"corners are float32.*27 of 27 cells got no weights"
+                                         r".*planarity=1e-6"):
+        res = hexmap.hexahedral_weights(c32)
+    assert not res.valid.any()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                      # no warning where it is not so
+        assert hexmap.hexahedral_weights(c32, tol=TOL.with_(planarity=1e-6)).valid.all()
+        assert hexmap.hexahedral_weights(mesh.corners).valid.all()

@@ -233,15 +233,40 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     >>> bool(np.abs(hexmap.inverse(mesh.corners, res.weights, x) - stu).max() < 1e-12)
     True
     """
+    narrow = _narrow_float(corners)
     corners = check_corners(corners)
     n = len(corners)
     if free is None and strategy in ONE_PASS_STRATEGIES and compiled_for(n, COMPILED_MIN_CELLS):
         from .geometry import classify_compiled
         points, cells = corner_rows(corners)
         valid = classify_compiled(points, cells, tol=tol, margins=False).config1
-        return compiled_weights(points, cells, valid, strategy=strategy)
-    d, valid = cell_determinants(corners, tol=tol)
-    return weights_from_determinants(d, valid, free=free, strategy=strategy)
+        out = compiled_weights(points, cells, valid, strategy=strategy)
+    else:
+        d, valid = cell_determinants(corners, tol=tol)
+        out = weights_from_determinants(d, valid, free=free, strategy=strategy)
+    if narrow and not out.valid.all():
+        _warn_narrow(narrow, int(np.count_nonzero(~out.valid)), n, tol)
+    return out
+
+
+def _narrow_float(a):
+    """The dtype name of ``a`` when it is a float array narrower than float64, else None."""
+    dtype = getattr(a, "dtype", None)
+    if dtype is not None and np.issubdtype(dtype, np.floating) and dtype.itemsize < 8:
+        return str(dtype)
+    return None
+
+
+def _warn_narrow(dtype, bad, n, tol):
+    """The warning of weights refused on float32 (float16) corners: their rounding alone
+    warps planar faces by ~1e-7 of their size, beyond the planarity tolerance."""
+    import warnings
+    warnings.warn(f"hexahedral_weights: the corners are {dtype}, whose rounding alone warps "
+                  f"planar faces by ~1e-7 of their size, beyond the planarity tolerance "
+                  f"({tol.planarity:g}): {bad} of {n} cells got no weights (valid False).  "
+                  "Pass float64 corners (from the file's float64 points), or a looser "
+                  "tolerance: tol=hexmap.tolerances.TOL.with_(planarity=1e-6).", UserWarning,
+                  stacklevel=3)
 
 
 #: The strategies :func:`compiled_weights` computes in its one pass.
