@@ -324,8 +324,9 @@ def test_missing_file(tmp_path):
 def test_xdmf_whose_h5_is_missing_names_that_file(tmp_path):
     # not "corrupt": the .xdmf is fine, the heavy-data file it names is not beside it
     pytest.importorskip("h5py")
-    import meshio                       # its default: the arrays in an .h5 file beside it
-    m = box_grid((2, 2, 2))
+    import meshio
+
+    m = box_grid((2, 2, 2))             # meshio's default: the arrays in an .h5 beside it
     meshio.write(tmp_path / "m.xdmf", meshio.Mesh(m.points, [("hexahedron", m.cells)]))
     h5 = [p for p in tmp_path.iterdir() if p.suffix == ".h5"]
     assert len(h5) == 1
