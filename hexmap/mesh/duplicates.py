@@ -60,9 +60,10 @@ def close_groups(points, distance):
     if m < 2 or not distance > 0:
         return labels
     # 1.7e308: squares would overflow.  A power of two, so that dividing by it is exact and
-    # a distance equal to ``distance`` stays equal (a unit grid at distance 1 is one group).
+    # a distance equal to ``distance`` stays equal (a unit grid at distance 1 is one group);
+    # 2^(e-1) <= top < 2^e, so the scaled points are below 2 and the scale stays finite.
     top = float(np.abs(points).max())
-    scale = float(np.ldexp(1.0, np.frexp(top)[1])) if top > 0 and np.isfinite(top) else 1.0
+    scale = float(np.ldexp(1.0, np.frexp(top)[1] - 1)) if top > 0 and np.isfinite(top) else 1.0
     p, d = points / scale, distance / scale
     cand = _with_neighbour(p, d)
     if cand is None:                # clusters of near-equal rows: the k-d tree's query
