@@ -8,9 +8,10 @@ when a verb is about to).  This runs every verb's kernels once, on small built-i
 with the argument types the library passes them (read-only input arrays, the Locator's
 strided rows), so that later processes only load them: a step of a Docker image build, or
 of a CI job before its tests.  Cached kernels are loaded, not compiled again, so running it
-twice costs a few seconds.  The steps run the heaviest kernels first (the nearest-cell
-search, the parallel locate, the build), each step in its own ``try``: a failure is
-reported and the rest still run.  Exit code 0, or 1 when a step failed.
+twice costs a few seconds.  The steps run in the order jobs need the kernels (the build
+and the locate first: the test suite runs this beside itself, and its first tests locate;
+the nearest-cell search, the heaviest, after the classification), each step in its own
+``try``: a failure is reported and the rest still run.  Exit code 0, or 1 when a step failed.
 """
 
 import sys
@@ -50,7 +51,9 @@ def _readonly(mesh):
 
 
 def steps():
-    """``(name, function)`` of each precompile step, heaviest first."""
+    """``(name, function)`` of each precompile step, in the order jobs need them: the
+    Locator's build and inside location first (every locate, transfer, pull/push, deform),
+    the nearest-cell search (the heaviest, ~100 s of CPU) after the classification."""
     import hexmap
     from hexmap.query.locator import SERIAL_POINTS, Locator
 
@@ -126,8 +129,8 @@ def steps():
         ffd(pts, lattice, moved)
         ffd(pts[:5], lattice, moved, inverse=True)
 
-    return [("nearest", nearest), ("locate", locate), ("transfer", transfer),
-            ("cells", cells), ("deform", deform)]
+    return [("locate", locate), ("transfer", transfer), ("cells", cells),
+            ("nearest", nearest), ("deform", deform)]
 
 
 def main(argv=None):

@@ -29,8 +29,9 @@ os.environ.setdefault("_HEXMAP_KERNELS_READY", "1")
 
 # numba compiles each kernel at its first call, about 5 minutes of CPU for all of them (a
 # clean CI checkout pays it all).  When kernels are not cached yet, a second process
-# compiles them (`python -m hexmap.precompile`, heaviest first) beside the tests, on the
-# other core; a test that reaches a kernel first compiles it itself, as without this.
+# compiles them (`python -m hexmap.precompile`, in the order the tests need them) beside
+# the tests, on the other core; a test that reaches a kernel first compiles it itself, as
+# without this.
 _precompile = []
 
 

@@ -448,7 +448,7 @@ def case_level_bins():
         np.testing.assert_array_equal(cl, cell[order])
         np.testing.assert_array_equal(pr, depth[order])
     # a subset of the cells (ids), as a level of several holds
-    sub = ids[::3]
+    sub = np.ascontiguousarray(ids[::3])     # contiguous, as the library's flatnonzero ids
     key, cell, depth = qk.level_entries(sub, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec)
     start, cl, pr = qk.level_bins(sub, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec, 2)
     np.testing.assert_array_equal(np.diff(start), np.bincount(key, minlength=n_bins))

@@ -39,7 +39,8 @@ def test_precompile_runs_every_step_and_reports_failures(monkeypatch, capsys):
     # suite starts them beside the tests: tests/conftest.py.)
     from hexmap import precompile
     names = [name for name, _ in precompile.steps()]
-    assert names[0] == "nearest" and {"locate", "transfer", "cells", "deform"} <= set(names)
+    # the order the suite (its first tests locate) and a first job need the kernels in
+    assert names[:2] == ["locate", "transfer"] and {"cells", "nearest", "deform"} <= set(names)
     ran = []
 
     def boom():

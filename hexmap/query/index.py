@@ -94,6 +94,13 @@ class CellIndex:
 
             from ._kernels import fill_bins, level_bins, level_entries, sort_bins
             max_parts = 2 * get_num_threads()     # runs of cells per counting pass
+            if lo_box.flags.c_contiguous or hi_box.flags.c_contiguous:
+                # one cell: its (1, 3) views are contiguous, which numba types as another
+                # signature than the strided views of every other mesh (a second compile of
+                # level_bins and level_entries, ~35 s).  Rows past the ids are never read.
+                two = np.zeros((max(n, 2), 6))
+                two[:n, :3], two[:n, 3:] = lo_box, hi_box
+                lo_box, hi_box = two[:, :3], two[:, 3:]
         else:                            # a small mesh: numba's import would cost more
             from . import _numpy_build
         for L in used:
