@@ -158,6 +158,6 @@ def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys)
     out = tmp_path / "hex.vtu"
     assert main(["mesh", str(src), "-o", str(out), "-q"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"{src}: 1 of 2 tetrahedra are flat" in err
-    assert "first tet 1 with vertices [0, 1, 2, 4]" in err and "Remove them" in err
+    assert err.count("\n") == 1 and f"{src}: 1 of the 2 tetrahedra are flat" in err
+    assert "the first from tet 1 with vertices [0, 1, 2, 4]" in err and "Remove such tets" in err
     assert not out.exists()

@@ -264,15 +264,17 @@ def test_validation():
         loc.locate(np.zeros((1, 3)), coords="linear")
     with pytest.raises(InvalidArgumentError, match="`outside` must be one of"):
         loc.locate(np.zeros((1, 3)), outside="nan")
-    for bad in (0, 2.5, "64", True, np.nan):
+    for bad in (0, 2.5, "64", True, np.nan, 2**70, 1e30):
         with pytest.raises(InvalidArgumentError, match="`chunk_size` must be a whole number"):
             loc.locate(np.zeros((1, 3)), chunk_size=bad)
-    for bad in (-1, 0, 1.5, None):      # a Newton limit: was taken as "no iteration" before
+    for bad in (-1, 0, 1.5, None, 10**30):  # a Newton limit: -1 ran no iteration before
         with pytest.raises(InvalidArgumentError, match="`max_iter` must be a whole number"):
             loc.locate(np.zeros((1, 3)), coords="trilinear", max_iter=bad)
         with pytest.raises(InvalidArgumentError, match="`max_iter` must be a whole number"):
             next(loc.iter_chunks(np.zeros((1, 3)), max_iter=bad))
-    assert loc.locate(np.full((1, 3), 0.5), chunk_size=1e3, max_iter=np.int32(5)).cell_ids[0] == 0
+    for size, it in ((1e3, np.int32(5)), (np.int64(7), np.array(4)), (np.array(3), 6.0)):
+        res = loc.locate(np.full((1, 3), 0.5), coords="trilinear", chunk_size=size, max_iter=it)
+        assert res.cell_ids[0] == 0 and res.converged[0]
     with pytest.raises(InvalidArgumentError, match="`engine` must be"):
         Locator(mesh, engine="gpu")
     with pytest.raises(InvalidArgumentError, match=r"`weights` must have shape \(1, 8\)"):

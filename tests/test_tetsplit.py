@@ -148,8 +148,9 @@ def test_flat_tets_are_refused_with_their_id():
                  dtype=float)
     good = [0, 1, 2, 3]
     for flat in ([0, 1, 1, 3], [0, 1, 2, 4], [0, 0, 0, 0]):
-        with pytest.raises(InvalidMeshError, match=rf"1 of 2 tetrahedra are flat .* first tet 1 "
-                                                   rf"with vertices \[{', '.join(map(str, flat))}\]"):
+        with pytest.raises(InvalidMeshError, match=rf"1 of the 2 tetrahedra are flat .* the "
+                                                   rf"first from tet 1 with vertices "
+                                                   rf"\[{', '.join(map(str, flat))}\]"):
             tets_to_hexes(p, np.array([good, flat]))
         q, c = tets_to_hexes(p, np.array([good, flat]), flat="keep")    # averaging only
         assert c.shape == (8, 8)
@@ -159,6 +160,22 @@ def test_flat_tets_are_refused_with_their_id():
         tets_to_hexes(p, np.array([good]), flat="drop")
     with pytest.raises(InvalidMeshError, match="are flat"):        # through the mixed split
         cells_to_hexes(p, tets=np.array([[0, 1, 2, 4]]))
+    # named by the cell it came from: a flat pyramid after a good tet and wedge (the tets of
+    # the three blocks are split together, the message counts in the pyramid's own)
+    w = np.array([[2, 0, 0], [3, 0, 0], [2, 1, 0], [2, 0, 1], [3, 0, 1], [2, 1, 1]], float)
+    y = np.array([[5, 0, 0], [6, 0, 0], [6, 1, 0], [5, 1, 0], [5.5, 0.5, 0]])
+    mixed = np.vstack([p[:4], w, y])
+    with pytest.raises(InvalidMeshError, match=r"2 of the 2 tetrahedra that the pyramids are "
+                                               r"cut into are flat .* from pyramid 0 \(its tet "
+                                               r"0\) .* Remove such pyramids"):
+        cells_to_hexes(mixed, tets=[[0, 1, 2, 3]], wedges=[[4, 5, 6, 7, 8, 9]],
+                       pyramids=[[10, 11, 12, 13, 14]])
+    # a NaN point is named as that, not as a flat tet
+    with pytest.raises(InvalidMeshError, match=r"tet 0 has a point with a NaN or infinite"):
+        tets_to_hexes(np.r_[p[:3], [[0, 0, np.nan]]], np.array([good]))
+    # well-shaped tets at any scale: the test is in units of the tet's own size
+    for scale in (1e-110, 1e103, 1e150):
+        assert tets_to_hexes(p * scale, np.array([good]))[1].shape == (4, 8)
 
 
 def test_split_cells_are_perspective_boxes_and_weights_conform():

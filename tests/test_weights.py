@@ -362,15 +362,21 @@ def test_float32_corners_say_why_they_get_no_weights():
     # before: all-NaN weights, valid False everywhere, and no word about the cause
     import warnings
 
-    from hexmap.meshing.samples import projective_grid
+    from hexmap.meshing.samples import box_grid, projective_grid
     from hexmap.tolerances import TOL
     mesh, _ = projective_grid((3, 3, 3), seed=1)
     c32 = mesh.corners.astype(np.float32)
     with pytest.warns(UserWarning, match=r"corners are float32.*27 of 27 cells got no weights"
-                                         r".*planarity=1e-6"):
+                                         r" \(valid False\), 27 of them only for that.*"
+                                         r"planarity=1e-06"):
         res = hexmap.hexahedral_weights(c32)
     assert not res.valid.any()
+    warped = box_grid((2, 1, 1))
+    pts = warped.points.copy()
+    pts[warped.cells[1, 6]] += 0.2                          # really warped, in float64 too
+    w32 = pts[warped.cells].astype(np.float32)
     with warnings.catch_warnings():
         warnings.simplefilter("error")                      # no warning where it is not so
         assert hexmap.hexahedral_weights(c32, tol=TOL.with_(planarity=1e-6)).valid.all()
         assert hexmap.hexahedral_weights(mesh.corners).valid.all()
+        assert hexmap.hexahedral_weights(w32).valid.tolist() == [True, False]

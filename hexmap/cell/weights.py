@@ -244,9 +244,17 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     else:
         d, valid = cell_determinants(corners, tol=tol)
         out = weights_from_determinants(d, valid, free=free, strategy=strategy)
-    if narrow and not out.valid.all():
-        _warn_narrow(narrow, int(np.count_nonzero(~out.valid)), n, tol)
+    if narrow and not out.valid.all() and tol.planarity < FLOAT32_PLANARITY:
+        bad = np.flatnonzero(~out.valid)
+        saved = cell_determinants(corners[bad], tol=tol.with_(
+            planarity=FLOAT32_PLANARITY))[1]
+        if saved.any():
+            _warn_narrow(narrow, int(np.count_nonzero(saved)), len(bad), n, tol)
     return out
+
+
+#: The planarity tolerance that float32 rounding needs (~1e-7 of a face, with margin).
+FLOAT32_PLANARITY = 1e-6
 
 
 def _narrow_float(a):
@@ -257,16 +265,17 @@ def _narrow_float(a):
     return None
 
 
-def _warn_narrow(dtype, bad, n, tol):
-    """The warning of weights refused on float32 (float16) corners: their rounding alone
-    warps planar faces by ~1e-7 of their size, beyond the planarity tolerance."""
+def _warn_narrow(dtype, saved, bad, n, tol):
+    """The warning of weights refused on float32 (float16) corners where rounding is the
+    cause: ``saved`` of the ``bad`` refused cells pass :data:`FLOAT32_PLANARITY`."""
     import warnings
     warnings.warn(f"hexahedral_weights: the corners are {dtype}, whose rounding alone warps "
                   f"planar faces by ~1e-7 of their size, beyond the planarity tolerance "
-                  f"({tol.planarity:g}): {bad} of {n} cells got no weights (valid False).  "
-                  "Pass float64 corners (from the file's float64 points), or a looser "
-                  "tolerance: tol=hexmap.tolerances.TOL.with_(planarity=1e-6).", UserWarning,
-                  stacklevel=3)
+                  f"({tol.planarity:g}): {bad} of {n} cells got no weights (valid False), "
+                  f"{saved} of them only for that.  Pass float64 corners (from the file's "
+                  "float64 points), or a looser tolerance: "
+                  f"tol=hexmap.tolerances.TOL.with_(planarity={FLOAT32_PLANARITY:g}).",
+                  UserWarning, stacklevel=3)
 
 
 #: The strategies :func:`compiled_weights` computes in its one pass.

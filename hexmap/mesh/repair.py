@@ -222,6 +222,8 @@ def _conflicts(point_data, dup, dup_of):
         same = x == y
         if np.issubdtype(a.dtype, np.inexact):
             same |= np.isnan(x) & np.isnan(y)
+        elif a.dtype.kind in "mM":                      # NaT equals NaT as NaN does
+            same |= np.isnat(x) & np.isnat(y)
         n = int(np.count_nonzero(~same.all(axis=1)))
         if n:
             out[name] = n

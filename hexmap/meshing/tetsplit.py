@@ -49,21 +49,48 @@ def tet_volumes(points, tets):
 
 
 
-def _refuse_flat(points, tets):
-    """InvalidMeshError naming the first flat tetrahedron (:data:`FLAT_TET`), if any."""
-    if not len(tets):
-        return
-    x = points[tets]
-    edge = np.linalg.norm(x[:, _TET_EDGES[:, 1]] - x[:, _TET_EDGES[:, 0]], axis=2).max(axis=1)
-    with np.errstate(invalid="ignore", over="ignore"):
-        bad = ~(6.0 * np.abs(tet_volumes(points, tets)) > FLAT_TET * edge ** 3)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
+def _flat_mask(points, t):
+    """``(finite, flat)`` per tet of ``t``: every coordinate finite, and flat by
+    :data:`FLAT_TET` in units of the tet's own size (no overflow near 1e308, no underflow
+    near 1e-300)."""
+    x = points[t]
+    finite = np.isfinite(x).all(axis=(1, 2))
+    e = x[:, 1:] - x[:, :1]                                # edges from vertex 0
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        e = e / np.abs(e).max(axis=(1, 2))[:, None, None]
+        det = np.einsum("mi,mi->m", np.cross(e[:, 0], e[:, 1]), e[:, 2])
+    return finite, finite & ~(np.abs(det) > FLAT_TET)
+
+
+def _refuse_flat(points, tets, kind="tet", per=1):
+    """InvalidMeshError naming the first tet of ``tets`` with a NaN or infinite coordinate,
+    else the first flat one (:data:`FLAT_TET`), if any: as the ``kind`` (``"tet"``,
+    ``"wedge"``, ``"pyramid"``) that tets ``per * i .. per * i + per - 1`` came from.  In
+    blocks: no ``(m, 4, 3)`` temporary of the whole mesh."""
+    first_bad = first_flat = None
+    n_flat = 0
+    for a in range(0, len(tets), _FLAT_BLOCK):
+        finite, flat = _flat_mask(points, tets[a:a + _FLAT_BLOCK])
+        if first_bad is None and not finite.all():
+            first_bad = a + int(np.flatnonzero(~finite)[0])
+        if first_flat is None and flat.any():
+            first_flat = a + int(np.flatnonzero(flat)[0])
+        n_flat += int(np.count_nonzero(flat))
+
+    def where(q):
+        return f"{kind} {q // per}" + ("" if per == 1 else f" (its tet {q % per})")
+    if first_bad is not None:
         raise InvalidMeshError(
-            f"{int(bad.sum())} of {len(tets)} tetrahedra are flat (no volume: a repeated "
-            f"vertex or four coplanar points), first tet {first} with vertices "
-            f"{tets[first].tolist()}; their hexahedra would be flat too.  Remove them from "
-            "the tetrahedral mesh (or re-mesh it), then split.")
+            f"{where(first_bad)} has a point with a NaN or infinite coordinate (vertices "
+            f"{tets[first_bad].tolist()}); fix or remove that point first.")
+    if n_flat:
+        raise InvalidMeshError(
+            f"{n_flat} of the {len(tets)} tetrahedra"
+            + ("" if per == 1 else f" that the {kind}s are cut into")
+            + f" are flat (no volume: a repeated vertex or four coplanar points), the first "
+            f"from {where(first_flat)} with vertices {tets[first_flat].tolist()}; their "
+            f"hexahedra would be flat too.  Remove such {kind}s from the mesh (or re-mesh "
+            "it), then split.")
 
 
 def positively_oriented(points, tets):
@@ -75,10 +102,14 @@ def positively_oriented(points, tets):
     return tets
 
 
-#: A tetrahedron with ``6 |volume| <= FLAT_TET * (longest edge)^3`` is flat (a repeated
-#: vertex, four coplanar points): its hexahedra would have no volume.  Well-shaped
+#: A tetrahedron is flat (a repeated vertex, four coplanar points: its hexahedra would have
+#: no volume) when ``|det(b - a, c - a, d - a)| <= FLAT_TET * s^3``, ``s`` the largest
+#: coordinate difference from ``a``: ``6 |volume|`` in units of its own size.  Well-shaped
 #: tetrahedra have ratios ~0.1-1, a mesher's slivers ~1e-3.
 FLAT_TET = 1e-12
+
+#: Tetrahedra per block of that test (bounded temporaries).
+_FLAT_BLOCK = 1 << 16
 
 
 def tets_to_hexes(points, tets, flat="error"):
@@ -202,14 +233,19 @@ def cells_to_hexes(points, tets=None, wedges=None, pyramids=None, hexes=None):
         Kept hexahedra first, then the split cells.
     n_nonconforming : int
     """
+    points = check_connectivity(points, np.zeros((0, 4), dtype=np.int64), 4, "tets")[0]
     blocks = [np.zeros((0, 4), dtype=np.int64)]
     if tets is not None and len(tets):
         blocks.append(check_connectivity(points, tets, 4, "tets")[1])
+        _refuse_flat(points, blocks[-1], "tet")
     if wedges is not None and len(wedges):
         blocks.append(wedges_to_tets(check_connectivity(points, wedges, 6, "wedges")[1]))
+        _refuse_flat(points, blocks[-1], "wedge", 3)
     if pyramids is not None and len(pyramids):
         blocks.append(pyramids_to_tets(check_connectivity(points, pyramids, 5, "pyramids")[1]))
-    new_points, split = tets_to_hexes(points, np.concatenate(blocks))
+        _refuse_flat(points, blocks[-1], "pyramid", 2)
+    # each block checked above, named by its own cells
+    new_points, split = tets_to_hexes(points, np.concatenate(blocks), flat="keep")
     if hexes is None or not len(hexes):
         return new_points, split, 0
     hexes = check_connectivity(points, hexes, 8, "hexes")[1]

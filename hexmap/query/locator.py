@@ -262,14 +262,27 @@ def _check_options(coords, outside, chunk_size, max_iter=NEWTON_MAX_ITER):
     return coords, outside, _whole_number(chunk_size, "chunk_size")
 
 
+#: The largest ``chunk_size`` / ``max_iter`` taken (they reach the kernels as int64).
+_MAX_WHOLE = 1 << 62
+
+
 def _whole_number(value, name):
-    """``value`` as an int >= 1 (an integer, or a float with no fractional part such as
-    ``1e6``), else an InvalidArgumentError naming ``name``."""
-    ok = isinstance(value, (int, np.integer, float, np.floating)) and not isinstance(
-        value, (bool, np.bool_)) and np.isfinite(value) and float(value).is_integer()
-    if not ok or value < 1:
-        raise InvalidArgumentError(f"`{name}` must be a whole number >= 1; got {value!r}.")
-    return int(value)
+    """``value`` as an int in ``1 .. 2^62`` (an integer of any kind, a 0-d integer array, or
+    a float with no fractional part such as ``1e6``), else an InvalidArgumentError naming
+    ``name``."""
+    import operator
+    v = None
+    if not isinstance(value, (bool, np.bool_)):
+        try:
+            v = operator.index(value)               # int, numpy integers, 0-d int arrays
+        except TypeError:
+            if isinstance(value, (float, np.floating)) and np.isfinite(value) and \
+                    float(value).is_integer():
+                v = int(value)
+    if v is None or not 1 <= v <= _MAX_WHOLE:
+        raise InvalidArgumentError(f"`{name}` must be a whole number from 1 to 2^62; got "
+                                   f"{value!r}.")
+    return v
 
 
 def _aligned_empty(shape, align=64):
