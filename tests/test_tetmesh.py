@@ -165,3 +165,15 @@ def test_volume_unsupported_types(tmp_path):
         tetmesh.volume_to_hexes(str(surf))
 
 
+
+
+def test_a_flat_tet_from_the_mesher_is_reported_as_the_mesher_s(monkeypatch):
+    # not "remove such tets from the mesh": the user gave a surface, fTetWild made the tets
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]], dtype=float)
+    monkeypatch.setattr(tetmesh, "tetrahedralize",
+                        lambda *a, **k: (pts, np.array([[0, 1, 2, 3], [0, 1, 2, 4]]), {}))
+    tri = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    with pytest.raises(InvalidMeshError, match=r"the tetrahedral mesh fTetWild made of it is "
+                                               r"not usable \(1 of the 2 tetrahedra are flat"
+                                               r".*try another --edge-length-rel"):
+        tetmesh.surface_to_hexes((pts[:4], tri))

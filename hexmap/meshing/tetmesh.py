@@ -262,7 +262,13 @@ def surface_to_hexes(surface, edge_length=None, edge_length_rel=None, epsilon=1e
                                               epsilon, optimize, threads, open_surface)
     timings["tetrahedralize"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    hex_points, cells = tets_to_hexes(tet_points, tets)
+    try:
+        hex_points, cells = tets_to_hexes(tet_points, tets)
+    except InvalidMeshError as exc:     # fTetWild's own output (not seen): say so
+        where = f"{os.fspath(source)}: " if source else ""
+        raise InvalidMeshError(f"{where}the tetrahedral mesh fTetWild made of it is not "
+                               f"usable ({exc}); try another --edge-length-rel or "
+                               "--epsilon.") from None
     timings["split"] = time.perf_counter() - t0
     mesh = _hex_mesh(hex_points, cells, np.repeat(np.arange(len(tets)), 4),
                      os.fspath(source) if source else None)
