@@ -57,6 +57,9 @@ def to_skfem(mesh):
         import skfem
     except ImportError as exc:
         raise MissingDependencyError("to_skfem needs scikit-fem: pip install scikit-fem") from exc
+    if not isinstance(mesh, Mesh):
+        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh (hexmap.read(path) reads a "
+                                   f"file); got {type(mesh).__name__}.")
     t = np.empty_like(mesh.cells)
     t[:, SKFEM_TO_VTK] = mesh.cells
     return skfem.MeshHex(np.ascontiguousarray(mesh.points.T), np.ascontiguousarray(t.T))
