@@ -60,21 +60,6 @@ def pytest_sessionstart(session):
                                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
 
 
-#: Test modules that need the kernels the precompile compiles late, or that only they call
-#: (the cells' internal order, the nearest-cell search, every kernel's numpy twin).  On a
-#: cold cache they run last, so that they load what the precompile compiled meanwhile
-#: instead of compiling it a second time beside it (a clean CI run spent ~170 s in
-#: test_cell_order's first test alone).
-_LATE = ("test_cell_order.py", "test_kernels.py", "test_locate.py")
-
-
-def pytest_collection_modifyitems(session, config, items):
-    if not _precompile:                 # warm cache: the usual order
-        return
-    late = [it for it in items if it.path.name in _LATE]
-    items[:] = [it for it in items if it.path.name not in _LATE] + late
-
-
 def pytest_sessionfinish(session, exitstatus):
     for proc in _precompile:
         if proc.poll() is None:
