@@ -110,6 +110,24 @@ def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):
     assert match in capsys.readouterr().err
 
 
+def test_options_a_method_would_ignore_are_refused(tmp_path, warped, capsys):
+    # --method lattice refits every point (pinned ones moved by ~1e-2 while the report
+    # counted them as fixed, exit 0); --split moves no point and ignored --plot, --partial,
+    # --target and the pins without a word
+    grid = hexmap.read(warped)
+    vts = tmp_path / "warped.vts"
+    hexmap.write(vts, hexmap.Mesh(grid.points, grid.cells, structured_shape=(3, 3, 2)))
+    out = tmp_path / "o.vts"
+    assert main(["planarize", str(vts), "-o", str(out), "--method", "lattice", "--pin",
+                 "0,1"]) == 2
+    assert "--pin: --method lattice" in capsys.readouterr().err
+    for extra in (["--plot", str(tmp_path / "p.png")], ["--partial", str(tmp_path / "p.vtu")],
+                  ["--target", "1e-6"], ["--pin-boundary"]):
+        assert main(["planarize", str(warped), "-o", str(out), "--split"] + extra) == 2
+        assert f"{extra[0]}: not used by --split" in capsys.readouterr().err
+    assert not out.exists() and sorted(os.listdir(tmp_path)) == ["warped.vts", "warped.vtu"]
+
+
 def test_planarize_never_overwrites_input(warped, capsys):
     assert main(["planarize", str(warped), "-o", str(warped)]) == 2
     assert "this is an input file" in capsys.readouterr().err

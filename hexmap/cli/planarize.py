@@ -120,6 +120,23 @@ def _check_args(args):
         raise InvalidArgumentError(f"--normal-weight {args.normal_weight}: must be > 0.")
     if args.split and args.method == "lattice":
         raise InvalidArgumentError("--split and --method lattice exclude each other; choose one.")
+    pins = [flag for flag, given in (("--pin", args.pin), ("--pin-mask", args.pin_mask),
+                                     ("--pin-boundary", args.pin_boundary),
+                                     ("--pin-features", args.pin_features)) if given]
+    if pins and args.method == "lattice":
+        raise InvalidArgumentError(f"{', '.join(pins)}: --method lattice refits every point "
+                                   "to a plane lattice and cannot keep points in place; use "
+                                   "the default --method newton to pin points.")
+    if args.split:
+        ignored = pins + [flag for flag, given in (("--target", args.target is not None),
+                                                   ("--plot", args.plot),
+                                                   ("--partial", args.partial)) if given]
+        if ignored:
+            raise InvalidArgumentError(f"{', '.join(ignored)}: not used by --split (it moves no "
+                                       "point: every output cell is planar by construction, "
+                                       "and OUT is always written); drop "
+                                       f"{'it' if len(ignored) == 1 else 'them'}, or run "
+                                       "without --split.")
 
 
 def _write(path, mesh, faces=None, face_arrays=None, protect=()):
