@@ -101,7 +101,8 @@ def test_planarize_pins_from_cli(tmp_path, warped, capsys):
 @pytest.mark.parametrize("argv, match", [
     (["--pin", "a,b"], "comma-separated point ids"),
     (["--target", "2"], "relative warp in"),
-    (["--pin-mask", "nope"], "not a point data array"),
+    (["--pin-mask", "nope"], "--pin-mask nope: not a point data array"),     # the flags,
+    (["--pin", "0,9999"], "--pin 0,9999: point id(s) [9999] are not in"),    # not `pin_mask`
     (["--split", "--method", "lattice"], "exclude each other"),
 ])
 def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):

@@ -105,6 +105,26 @@ def _min_quality(text):
 
 
 
+def _check_pins(args, mesh, pin):
+    """--pin ids in range and --pin-mask a point array of the mesh, named by their flags
+    (the library's own messages name its arguments, ``pin`` and ``pin_mask``)."""
+    from hexmap.errors import InvalidArgumentError
+    p = mesh.n_points
+    if pin is not None and pin.size and (pin.min() < 0 or pin.max() >= p):
+        bad = pin[(pin < 0) | (pin >= p)]
+        raise InvalidArgumentError(f"--pin {args.pin}: point id(s) {bad[:5].tolist()} are not in "
+                                   f"{args.mesh}, whose points are 0..{p - 1}.")
+    if args.pin_mask is None:
+        return
+    if args.pin_mask not in mesh.point_data:
+        raise InvalidArgumentError(f"--pin-mask {args.pin_mask}: not a point data array of "
+                                   f"{args.mesh}; it has {sorted(mesh.point_data) or 'none'}.")
+    shape = np.shape(mesh.point_data[args.pin_mask])
+    if len(shape) != 1:
+        raise InvalidArgumentError(f"--pin-mask {args.pin_mask}: expected one value per point; "
+                                   f"that array of {args.mesh} has shape {shape}.")
+
+
 def _check_args(args):
     from hexmap.errors import InvalidArgumentError
     if args.target is not None and not 0 < args.target < 1:
@@ -195,6 +215,7 @@ def run(args):
     if args.split:
         return run_split(args, mesh)
     pin = _ids(args.pin) if args.pin else None
+    _check_pins(args, mesh, pin)
     bar = _common.Progress(args.max_iter + args.local_global, "planarize", quiet=args.quiet)
     t0 = time.perf_counter()
     res = planarize(mesh, target=args.target or DEFAULT_TARGET, max_iter=args.max_iter,
