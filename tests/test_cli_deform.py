@@ -97,6 +97,13 @@ def test_deform_outside_policy_and_json(ffd, capsys):
                "--chunk-size", "100") == 2              # row counted over all chunks
     assert "point %d" % (len(pts) - 1) in capsys.readouterr().err
     assert not (tmp / "e.npy").exists()
+    # a mesh object: the message named the library's outside='keep', not the flag
+    pv.PolyData(pts).save(tmp / "p.vtp")
+    assert run(tmp, str(tmp / "p.vtp"), "-o", str(tmp / "e.vtp"), "--outside", "error") == 2
+    err = capsys.readouterr().err
+    assert f"p.vtp: point {len(pts) - 1} [5.0, 5.0, 5.0] is outside the lattice" in err
+    assert "--outside keep" in err and "outside='keep'" not in err
+    assert not (tmp / "e.vtp").exists()
 
 
 def test_deform_volume_mesh_strict_and_plot(ffd, capsys):

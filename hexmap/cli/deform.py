@@ -101,9 +101,10 @@ def run(args):
     else:
         ds = read_object(args.object)
         part = {}
-        moved = step(np.asarray(ds.points, dtype=np.float64), outside=args.outside,
-                     report=part)
+        moved = step(np.asarray(ds.points, dtype=np.float64), outside="keep", report=part)
         n_points, n_outside = part["points"], part["outside"]
+        if args.outside == "error" and n_outside:
+            _outside_error(args, int(np.flatnonzero(part["cell_ids"] < 0)[0]), ds.points)
         inverted = {}
         before = np.asarray(ds.points, dtype=np.float64)
         for name, conn, ids in volume_blocks(ds):
@@ -180,10 +181,19 @@ def _report_inverted(args, inverted):
                    f"ids: {ids[:10].tolist()}); use a finer lattice or a smaller edit")
 
 
+def _outside_error(args, row, points, offset=0):
+    """``--outside error``: the first point outside the lattice, named with the CLI's flags."""
+    from hexmap.errors import InvalidArgumentError
+    lattice = args.to if args.inverse else args.lattice
+    raise InvalidArgumentError(
+        f"{args.object}: point {offset + row} {np.asarray(points[row]).tolist()} is outside the "
+        f"lattice {lattice}; use --outside keep to leave such points where they are, or a "
+        "larger lattice (hexmap lattice --padding).")
+
+
 def _stream_points(args, step, inputs):
     """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside).  The file's
     other columns (a CSV header's, a structured .npy's fields) come along unchanged."""
-    from hexmap.errors import InvalidArgumentError
     from hexmap.io import PointsWriter, iter_points
     _, chunks = iter_points(args.object, args.chunk_size, columns=True)
     total = outside = 0
@@ -193,10 +203,7 @@ def _stream_points(args, step, inputs):
             moved = step(pts, outside="keep", report=part)
             if args.outside == "error" and part["outside"]:
                 first = int(np.flatnonzero(part["cell_ids"] < 0)[0])
-                raise InvalidArgumentError(
-                    f"point {total + first} {pts[first].tolist()} is outside the lattice; use "
-                    "--outside keep to leave such points where they are, or a larger lattice "
-                    "(hexmap lattice --padding).")
+                _outside_error(args, first, pts, offset=total)
             out.write(moved, columns)
             total += part["points"]
             outside += part["outside"]
