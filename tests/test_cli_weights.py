@@ -91,6 +91,21 @@ def test_summary_and_bezier(tmp_path, capsys):
     assert code == 0 and stdout == "" and err == ""
 
 
+def test_new_weights_of_a_bezier_input_are_what_out_holds(tmp_path, capsys):
+    # A --bezier file read back as MESH: OUT was written as Bézier cells with the input's
+    # RationalWeights (which hexmap.read and locate take), not the new cell data `weights`
+    # (off by 1.5e-3 for --strategy unit); and -o OUT.vtk was refused
+    bez = tmp_path / "b.vtu"
+    assert run([GRID, "-o", tmp_path / "w.vtu", "--bezier", bez, "-q"], capsys)[0] == 0
+    for name in ("u.vtu", "u.vtk"):
+        out = tmp_path / name
+        assert run([bez, "-o", out, "--strategy", "unit", "-q"], capsys)[0] == 0
+        back = hexmap.read(out)
+        assert back.cell_kind == "linear" and back.n_points == hexmap.read(GRID).n_points
+        w = back.cell_data["weights"]
+        np.testing.assert_array_equal(w[:, [0, 1, 3, 4]], 1.0)
+
+
 def test_explicit_free_and_free_array(tmp_path, capsys):
     out = tmp_path / "w.vtu"
     assert run([GRID, "-o", out, "--free", 1, 2, 3, 4, "-q"], capsys)[0] == 0

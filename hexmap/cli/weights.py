@@ -299,6 +299,11 @@ def _run(args, bars):
     if conf is not None:
         cell_data["face_mismatch"] = res.cell_face_mismatch
     out = mesh.copy(cell_data=cell_data)
+    # A Bézier input (``hexmap weights --bezier`` output read back): OUT's cells are linear
+    # hexahedra with the new weights as cell data; kept as Bézier cells they carried the
+    # input's RationalWeights, which readers (hexmap.read, locate) take over cell data
+    # ``weights``.  ``--bezier`` writes the new weights as Bézier cells.
+    out.rational_weights = None
     # The report's statistics (percentiles of 8e6 weights) and, with --bezier, the Bézier
     # file's point sharing and gathered arrays (points, ids, ...) are numpy and compiled
     # work, done on the other core while VTK writes (its writer releases the GIL): the
