@@ -135,6 +135,13 @@ def test_fix_keeps_rational_bezier_cells(tmp_path, capsys):
     assert set(after.celltypes) == {79}
     np.testing.assert_array_equal(after.point_data["RationalWeights"],
                                   before.point_data["RationalWeights"])
+    # another format cannot hold them: refused naming what to do on the command line (the
+    # message ended "pass rational='drop'", an argument of hexmap.write the CLI does not have)
+    capsys.readouterr()
+    assert main(["fix", str(bez), "-o", str(tmp_path / "fixed.vtk")]) == 2
+    err = capsys.readouterr().err
+    assert "fixed.vtk: the mesh's cells are rational Bézier hexahedra" in err
+    assert "write a .vtu (from Python" in err
 
 
 def test_fix_merges_duplicates_only_when_asked(tmp_path, capsys):

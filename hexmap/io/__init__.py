@@ -225,8 +225,9 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
     if rational == "keep" and getattr(mesh, "rational_weights", None) is not None:
         if suffix != ".vtu":
             raise MeshFormatError(f"{path}: the mesh's cells are rational Bézier hexahedra "
-                                  "(weights in mesh.rational_weights) and only .vtu keeps them; "
-                                  "write a .vtu, or pass rational='drop' for linear cells.")
+                                  "(VTK type 79, as `hexmap weights --bezier` writes them) and "
+                                  "only .vtu keeps them; write a .vtu (from Python, "
+                                  "rational='drop' writes linear cells).")
         if mesh.other_cells and other_cells == "keep":
             raise MeshFormatError(f"{path}: a rational Bézier file holds hexahedra only, not "
                                   f"the mesh's {sum(mesh.other_cell_counts.values())} other "
