@@ -136,6 +136,22 @@ def test_mesh_object_keeps_its_data_and_reports_inversions():
     np.testing.assert_allclose(back.points, obj.points, atol=ROUND_TRIP)
 
 
+def test_a_deformed_bezier_mesh_does_not_keep_the_old_cells_weights(tmp_path):
+    # The weights of rational Bézier cells are birational for the old corners only: kept on
+    # the moved points (birational in 0 of 8 cells here), the mesh was still "rational" and
+    # hexmap.write wrote them as the new cells' weights
+    mesh, _ = hexmap.meshing.samples.projective_grid((2, 2, 2), seed=1)
+    w = hexmap.hexahedral_weights(mesh.corners).weights
+    bez = hexmap.Mesh(mesh.points, mesh.cells, rational_weights=w)
+    src = PlaneLattice.around(mesh.points, (2, 2, 2), padding=0.2)
+    out = deform(bez, src, src.move_plane("k", 1, offset=0.05, tilt=(0.2, 0.1, 0)))
+    assert out.cell_kind == "linear" and out.renamed_stale == ("rational_weights",)
+    np.testing.assert_array_equal(out.cell_data["before_rational_weights"], w)
+    hexmap.write(tmp_path / "d.vtu", out)
+    assert hexmap.read(tmp_path / "d.vtu").cell_kind == "linear"
+    assert bez.cell_kind == "rational"                      # the input is left as it was
+
+
 def test_a_pyvista_object_is_refused_with_the_way_to_deform_it():
     # hexmap.deform(pv.Sphere(), ...) said "`points` must have shape (k, 3); got ()"
     # (found by QA sweep 2).

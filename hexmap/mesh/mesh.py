@@ -296,17 +296,23 @@ class Mesh:
         old geometry (:data:`GEOMETRY_CELL_ARRAYS`: what ``hexmap check -o``, ``weights``
         and ``planarize`` write) are kept as ``before_<name>``: not lost, and not read as
         the new geometry's (stale weights on moved points would give wrong maps).  The names
-        moved are in the copy's ``renamed_stale`` (a tuple)."""
+        moved are in the copy's ``renamed_stale`` (a tuple).  Rational Bézier cells
+        (:attr:`rational_weights`, birational weights of the old cells) become linear ones,
+        their weights kept as cell data ``before_rational_weights``."""
         cell_data = dict(self.cell_data)
         renamed = []
-        for name in GEOMETRY_CELL_ARRAYS:
-            if name in cell_data:
-                new = f"before_{name}"
-                while new in cell_data:
-                    new = f"before_{new}"
-                cell_data[new] = cell_data.pop(name)
-                renamed.append(name)
+        stale = {name: cell_data.pop(name) for name in GEOMETRY_CELL_ARRAYS
+                 if name in cell_data}
+        if self.rational_weights is not None:
+            stale["rational_weights"] = self.rational_weights
+        for name, values in stale.items():
+            new = f"before_{name}"
+            while new in cell_data:
+                new = f"before_{new}"
+            cell_data[new] = values
+            renamed.append(name)
         mesh = self.copy(points=points, cell_data=cell_data)
+        mesh.rational_weights = None
         mesh.renamed_stale = tuple(renamed)
         return mesh
 
