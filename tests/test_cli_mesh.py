@@ -149,6 +149,22 @@ def test_lattice_errors(tmp_path, sphere_stl, capsys):
     assert not os.path.exists(out)
 
 
+def test_lattice_flags_named_in_errors_and_notes(tmp_path, sphere_stl, capsys):
+    # a bad --shape / --padding was refused as "`shape` must be ..." / "`padding` must be
+    # >= 0" (the library's arguments), and --padding with --refit was ignored without a word
+    out = str(tmp_path / "lat.vtu")
+    around = ["lattice", "--around", str(sphere_stl), "-o", out]
+    assert main(around + ["--shape", "0", "2", "2"]) == 2
+    assert "--shape 0 2 2: give 3 cell counts >= 1" in capsys.readouterr().err
+    assert main(around + ["--shape", "2", "2", "2", "--padding", "-1"]) == 2
+    assert "--padding -1.0: give a fraction >= 0" in capsys.readouterr().err
+    assert not os.path.exists(out)
+    assert main(around + ["--shape", "2", "2", "2", "-q"]) == 0
+    assert main(["lattice", "--refit", out, "--padding", "0.5", "-o",
+                 str(tmp_path / "r.vtu")]) == 0
+    assert "note: --padding is ignored with --refit" in capsys.readouterr().err
+
+
 def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys):
     # before: the flat tet became 4 hexahedra of no volume, written without a word
     import meshio

@@ -34,7 +34,7 @@ def add_arguments(parser):
                           "were moved freely: fit one plane per grid surface")
     parser.add_argument("--shape", type=int, nargs=3, metavar=("NX", "NY", "NZ"),
                         help="cells along each lattice axis (with --around)")
-    parser.add_argument("--padding", type=float, default=0.1, metavar="F",
+    parser.add_argument("--padding", type=float, default=None, metavar="F",
                         help="padding on every side, fraction of the object's extent "
                              "(default 0.1)")
     parser.add_argument("--rotate", nargs="+", metavar="R",
@@ -110,13 +110,24 @@ def run(args):
     if args.around:
         if args.shape is None:
             raise InvalidArgumentError("--around needs --shape NX NY NZ (cells per axis).")
+        if min(args.shape) < 1:
+            raise InvalidArgumentError(f"--shape {' '.join(map(str, args.shape))}: give 3 cell "
+                                       "counts >= 1, e.g. --shape 4 4 4.")
+        padding = 0.1 if args.padding is None else args.padding
+        if not (np.isfinite(padding) and padding >= 0):
+            raise InvalidArgumentError(f"--padding {args.padding}: give a fraction >= 0 of the "
+                                       "object's extent, e.g. 0.1.")
+        rotate = _rotate_arg(args.rotate)
         points = _object_points(args.around)
-        lat = hl.PlaneLattice.around(points, args.shape, padding=args.padding,
-                                     rotate=_rotate_arg(args.rotate))
+        lat = hl.PlaneLattice.around(points, args.shape, padding=padding, rotate=rotate)
         report["object_points"] = len(points)
     else:
-        if args.shape is not None or args.rotate:
-            _common.info(args, "note: --shape/--rotate are ignored with --refit")
+        ignored = [flag for flag, given in (("--shape", args.shape is not None),
+                                            ("--padding", args.padding is not None),
+                                            ("--rotate", args.rotate)) if given]
+        if ignored:
+            _common.info(args, f"note: {'/'.join(ignored)} {'is' if len(ignored) == 1 else 'are'}"
+                               " ignored with --refit (the lattice keeps its own cells)")
         mesh = read(args.refit)
         shape, grid = hl.lattice_structure(mesh)
         lat, moved, rms = hl.refit(grid, shape)
