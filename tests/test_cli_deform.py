@@ -138,6 +138,24 @@ def test_deform_volume_mesh_strict_and_plot(ffd, capsys):
     assert run(tmp, str(tmp / "tet2.vtu"), "-o", str(tmp / "t2def.vtu"), "--strict") == 0
 
 
+def test_deform_json_of_a_strict_refusal_has_the_keys_of_every_run(ffd, capsys):
+    # the JSON of a run --strict refused lacked n_inverted_cells and seconds
+    tmp, _ = ffd
+    base = np.array([[-0.4, -0.4, 0.0], [0.4, -0.4, 0.2], [0.0, 0.4, 0.2]])
+    normal = np.cross(base[1] - base[0], base[2] - base[0])
+    apex = base.mean(axis=0) - 1e-3 * normal / np.linalg.norm(normal)   # turns inside out
+    pv.UnstructuredGrid({pv.CellType.TETRA: np.array([[0, 1, 2, 3]])},
+                        np.r_[base, [apex]]).save(tmp / "tet.vtu")
+    reports = []
+    for strict in ([], ["--strict"]):
+        assert run(tmp, str(tmp / "tet.vtu"), "-o", str(tmp / "t.vtu"), "--json", *strict) == 1
+        reports.append(json.loads(capsys.readouterr().out))
+    written, refused = reports
+    assert set(refused) == set(written) and written["written"] and not refused["written"]
+    assert refused["n_inverted_cells"] == written["n_inverted_cells"] == {"tetra": 1}
+    assert set(refused["seconds"]) == set(written["seconds"])
+
+
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
     # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
     # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it

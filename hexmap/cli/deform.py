@@ -123,7 +123,10 @@ def run(args):
             _report_inverted(args, inverted)
             info(args, f"--strict: not written ({args.output})")
             report.update(points=n_points, outside=n_outside, written=False,
-                          inverted_cells={k: v[:100] for k, v in inverted.items()})
+                          n_inverted_cells={k: len(v) for k, v in inverted.items()},
+                          inverted_cells={k: v[:100] for k, v in inverted.items()},
+                          seconds={"lattices": t_setup,
+                                   "deform_and_io": time.perf_counter() - t1})
             if args.json:
                 dump_json(report)
             return 1
