@@ -129,6 +129,22 @@ def test_options_a_method_would_ignore_are_refused(tmp_path, warped, capsys):
     assert not out.exists() and sorted(os.listdir(tmp_path)) == ["warped.vts", "warped.vtu"]
 
 
+def test_renamed_stale_names_the_array_it_was_kept_as(tmp_path, warped, capsys):
+    # with a before_max_warp in the input, max_warp was kept as before_before_max_warp
+    # while the JSON said {"max_warp": "before_max_warp"}: the user's own array
+    mesh = hexmap.read(warped)
+    mesh.cell_data.update(max_warp=np.ones(mesh.n_cells), before_max_warp=np.zeros(mesh.n_cells))
+    inp, out = tmp_path / "in.vtu", tmp_path / "out.vtu"
+    hexmap.write(inp, mesh)
+    assert main(["planarize", str(inp), "-o", str(out), "--json", "--drift", "0"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["renamed_stale"] == {"max_warp": "before_before_max_warp"}
+    assert "max_warp (as before_before_max_warp)" in cap.err
+    cd = hexmap.read(out).cell_data
+    np.testing.assert_array_equal(cd["before_before_max_warp"], 1.0)
+    np.testing.assert_array_equal(cd["before_max_warp"], 0.0)
+
+
 def test_planarize_never_overwrites_input(warped, capsys):
     assert main(["planarize", str(warped), "-o", str(warped)]) == 2
     assert "this is an input file" in capsys.readouterr().err

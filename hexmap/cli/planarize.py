@@ -234,7 +234,7 @@ def run(args):
         report["max_conforming_face_mismatch"] = res.conforming_mismatch()
         timings["conforming_mismatch"] = time.perf_counter() - t
     report.update(input=args.mesh, output=args.output if res.ok else None)
-    report["renamed_stale"] = {n: f"before_{n}" for n in res.mesh.renamed_stale}
+    report["renamed_stale"] = dict(res.mesh.stale_names)     # the names they were kept as
     face_arrays = {"warp_before": res.warp_before, "warp": res.warp_after}
     t = time.perf_counter()
     if res.ok:
@@ -314,8 +314,10 @@ def format_summary(d):
         lines.append(f"conforming weights: max face mismatch "
                      f"{d['max_conforming_face_mismatch']:.2e} (log)")
     if d.get("renamed_stale"):
+        renamed = d["renamed_stale"]
         lines.append(f"  arrays of the input geometry kept as before_<name> (stale on the new "
-                     f"points): {', '.join(d['renamed_stale'])}")
+                     "points): " + ", ".join(n if new == f"before_{n}" else f"{n} (as {new})"
+                                             for n, new in renamed.items()))
     lines.append("time: " + ", ".join(f"{k} {v:.2f}s" for k, v in d["timings_s"].items()))
     if d["ok"]:
         lines.append(f"result: OK: every face planar to {d['target']:g}, every cell in "

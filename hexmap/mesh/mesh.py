@@ -296,7 +296,9 @@ class Mesh:
         old geometry (:data:`GEOMETRY_CELL_ARRAYS`: what ``hexmap check -o``, ``weights``
         and ``planarize`` write) are kept as ``before_<name>``: not lost, and not read as
         the new geometry's (stale weights on moved points would give wrong maps).  The names
-        moved are in the copy's ``renamed_stale`` (a tuple).  Rational Bézier cells
+        moved are in the copy's ``renamed_stale`` (a tuple), with the name each was kept
+        under in its ``stale_names`` (``{name: "before_<name>"}``, ``before_before_<name>``
+        where the input has a ``before_<name>`` already).  Rational Bézier cells
         (:attr:`rational_weights`, birational weights of the old cells) become linear ones,
         their weights kept as cell data ``before_rational_weights``."""
         cell_data = dict(self.cell_data)
@@ -310,10 +312,11 @@ class Mesh:
             while new in cell_data:
                 new = f"before_{new}"
             cell_data[new] = values
-            renamed.append(name)
+            renamed.append((name, new))
         mesh = self.copy(points=points, cell_data=cell_data)
         mesh.rational_weights = None
-        mesh.renamed_stale = tuple(renamed)
+        mesh.renamed_stale = tuple(name for name, _ in renamed)
+        mesh.stale_names = dict(renamed)
         return mesh
 
     def copy(self, points=None, point_data=None, cell_data=None):
