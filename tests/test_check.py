@@ -286,3 +286,17 @@ def test_single_precision_points_are_explained(tmp_path, capsys):
     warped = hexmap.read("data/warped.vtu")
     w32 = warped.copy(points=warped.points.astype(np.float32).astype(np.float64))
     assert not check_mesh(w32).to_dict()["single_precision_points"]
+
+
+def test_check_o_vts_of_an_unstructured_mesh_is_refused_before_the_report(tmp_path, capsys):
+    # the summary (or --json report) was printed in full, then the writer's error, exit 2
+    out = tmp_path / "c.vts"
+    for extra in ([], ["--json"]):
+        assert main(["check", os.path.join(DATA, "mixed.vtu"), "-o", str(out)] + extra) == 2
+        cap = capsys.readouterr()
+        assert cap.out == "" and f"-o {out}: a .vts file holds a structured grid" in cap.err
+    assert not out.exists()
+    for verb in (["weights"], ["planarize", "--split"]):
+        assert main(verb[:1] + [os.path.join(DATA, "mixed.vtu"), "-o", str(tmp_path / "w.vts"),
+                                "-q"] + verb[1:]) == 2
+        assert "write .vtu or .vtk instead" in capsys.readouterr().err

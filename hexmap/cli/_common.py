@@ -263,6 +263,21 @@ def keeps_cell_data(output, what="-o", product="the cell data"):
             "write .vtu (ParaView), .msh, .xdmf or .med.")
 
 
+def structured_output(output, mesh, what="-o"):
+    """Refuse, before any work, a ``.vts`` output of a mesh that is not a structured grid
+    (the writer refused it only once everything was computed, and ``check`` printed its
+    whole report before that error); ``None`` and other formats pass."""
+    if output is None or not str(output).lower().endswith(".vts"):
+        return
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io._vtk import _is_structured
+    shape = mesh.structured_shape
+    if shape is None or not _is_structured(mesh, shape):
+        raise InvalidArgumentError(
+            f"{what} {output}: a .vts file holds a structured grid and "
+            f"{mesh.source or 'the mesh'} is not one; write .vtu or .vtk instead.")
+
+
 def distinct_outputs(*flag_paths):
     """Refuse two outputs of one command on one file (the second would replace the first):
     ``distinct_outputs(("-o", args.output), ("--bezier", args.bezier))``; ``None`` paths

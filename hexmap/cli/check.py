@@ -19,6 +19,7 @@ from ._common import (
     guard_output,
     info,
     keeps_cell_data,
+    structured_output,
     tolerances,
 )
 
@@ -75,6 +76,7 @@ def run(args):
     if args.plot and not args.plot.lower().endswith(".png"):
         raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
     mesh = hexmap.read(args.mesh)
+    structured_output(args.output, mesh)
     info(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     bar = Progress(100, "check", quiet=args.quiet)
     try:

@@ -209,6 +209,12 @@ def run(args):
     _common.distinct_outputs(("-o", args.output), ("--partial", args.partial),
                              ("--plot", args.plot))
     mesh = hexmap.read(args.mesh)
+    if args.split and args.output.lower().endswith(".vts"):
+        from hexmap.errors import InvalidArgumentError
+        raise InvalidArgumentError(f"-o {args.output}: --split writes an unstructured mesh (48 "
+                                   "cells per hexahedron); write .vtu or .vtk instead.")
+    _common.structured_output(args.output, mesh)
+    _common.structured_output(args.partial, mesh, what="--partial")
     if mesh.other_cells:
         _common.info(args, f"note: {sum(mesh.other_cell_counts.values())} non-hexahedral "
                            f"cell(s) {mesh.other_cell_counts} are kept; their points do not move")

@@ -28,6 +28,7 @@ from ._common import (
     keeps_cell_data,
     kernel_groups,
     read_ahead,
+    structured_output,
     tolerances,
 )
 
@@ -251,6 +252,7 @@ def _run(args, bars):
     read_ahead(args, "weights", (args.mesh,),
                outputs=(args.output,) + ((args.bezier,) if args.bezier else ()))
     mesh = hexmap.read(args.mesh)
+    structured_output(args.output, mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     compiling_notice(args, kernel_groups(args, "weights", n_cells=mesh.n_cells),
                      say=lambda message: bar.say(args, message))
