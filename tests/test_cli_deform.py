@@ -83,6 +83,24 @@ def test_deform_points_streamed(ffd, ext):
     assert whole.n_points == len(pts)
 
 
+def test_deform_points_with_plot(ffd, capsys, monkeypatch):
+    # --plot of a .csv/.npy object read OUT back before the command had put it in place
+    # (every output appears at the end): "d.npy: points file not found", exit 2, no output.
+    # (The picture itself: test_deform_volume_mesh_strict_and_plot; here what it is given.)
+    import hexmap.cli.deform as cli_deform
+    tmp, sphere = ffd
+    pts = np.asarray(sphere.points, dtype=np.float64)
+    np.save(tmp / "p.npy", pts)
+    drawn = {}
+    monkeypatch.setattr(cli_deform, "plot", lambda path, before, after, *a, **k: drawn.update(
+        before=np.asarray(before.points), after=np.asarray(after.points)))
+    assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "d.npy"), "--plot",
+               str(tmp / "d.png")) == 0, capsys.readouterr().err
+    np.testing.assert_array_equal(drawn["before"], pts)
+    np.testing.assert_array_equal(drawn["after"], read_points(tmp / "d.npy"))
+    assert np.abs(drawn["after"] - pts).max() > 0.01
+
+
 def test_deform_outside_policy_and_json(ffd, capsys):
     tmp, sphere = ffd
     pts = np.r_[np.asarray(sphere.points), [[5.0, 5.0, 5.0]]]

@@ -144,8 +144,11 @@ def run(args):
             import pyvista as pv
 
             from hexmap.io import read_points
-            before_ds = pv.PolyData(read_points(args.object))
-            after_ds = pv.PolyData(read_points(args.output))
+            # deformed again in memory: OUT is not there yet (every output of the command
+            # appears together, at its end), and a plot shows the whole cloud anyway
+            points = read_points(args.object)
+            before_ds = pv.PolyData(points)
+            after_ds = pv.PolyData(step(points, outside="keep"))
         plot(args.plot, before_ds, after_ds, src, dst, inverse=args.inverse, protect=inputs)
     report.update(points=n_points, outside=n_outside, written=True,
                   n_inverted_cells={k: len(v) for k, v in inverted.items()},
