@@ -174,6 +174,24 @@ def test_deform_json_of_a_strict_refusal_has_the_keys_of_every_run(ffd, capsys):
     assert set(refused["seconds"]) == set(written["seconds"])
 
 
+def test_deform_keeps_the_old_geometrys_cell_arrays_as_before(ffd, capsys):
+    # docs/deform.md: a volume mesh's cell arrays of its old geometry (hexmap check -o's
+    # max_warp, config1, ...) are kept as before_<name>; the CLI copied them unchanged, to
+    # be read as the deformed cells'
+    tmp, _ = ffd
+    box = hexmap.meshing.samples.box_grid((2, 2, 2), bounds=((-0.3, 0.3),) * 3)
+    hexmap.write(tmp / "box.vtu", box.copy(cell_data={
+        "max_warp": np.zeros(8), "config1": np.ones(8, dtype=np.uint8), "id": np.arange(8)}))
+    assert run(tmp, str(tmp / "box.vtu"), "-o", str(tmp / "d.vtu"), "--json") == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["renamed_stale"] == {"config1": "before_config1",
+                                       "max_warp": "before_max_warp"}
+    cd = pv.read(tmp / "d.vtu").cell_data
+    assert sorted(cd.keys()) == ["before_config1", "before_max_warp", "id"]
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "s.vtp"), "--json") == 0
+    assert json.loads(capsys.readouterr().out)["renamed_stale"] == {}     # a surface: none
+
+
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
     # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
     # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it

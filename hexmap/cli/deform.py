@@ -92,7 +92,7 @@ def run(args):
     report = {"object": args.object, "output": args.output, "lattice": args.lattice,
               "to": args.to, "inverse": args.inverse, "outside_policy": args.outside,
               "lattice_cells": deformation.n_cells,
-              "max_face_mismatch": deformation.face_mismatch}
+              "max_face_mismatch": deformation.face_mismatch, "renamed_stale": {}}
     t1 = time.perf_counter()
     before_ds = after_ds = None
     if in_suffix in _POINT_IN:
@@ -113,6 +113,8 @@ def run(args):
                 inverted[name] = ids[bad]
         out = ds.copy()
         out.points = moved
+        if volume_blocks(ds):
+            report["renamed_stale"] = _keep_stale_as_before(out)
         normals = _normals_names(ds)
         for name in normals:
             out.point_data[name] = deformation.transform_normals(
@@ -158,6 +160,9 @@ def run(args):
         dump_json(report)
     if inverted:
         _report_inverted(args, inverted)
+    if report["renamed_stale"]:
+        info(args, "note: cell arrays of the old geometry kept as before_<name> (stale on the "
+                   f"moved points): {', '.join(report['renamed_stale'])}")
     jump = max(deformation.face_mismatch.values())
     if jump > MISMATCH_NOTE:
         info(args, f"note: the lattices' weights disagree across shared faces by up to {jump:.1e} "
@@ -168,6 +173,23 @@ def run(args):
                + f" in {t_map:.3f} s (lattices {t_setup:.3f} s); wrote {args.output}"
                + (f" and {args.plot}" if args.plot else ""))
     return 1 if n_outside or inverted else 0
+
+
+def _keep_stale_as_before(out):
+    """Rename the cell arrays of ``out`` (a volume mesh) that described the geometry before
+    the deformation (``hexmap check -o``, ``weights``, ``planarize`` output:
+    :data:`hexmap.mesh.mesh.GEOMETRY_CELL_ARRAYS`) to ``before_<name>``, as
+    :meth:`hexmap.Mesh.moved` does; returns ``{name: new name}``."""
+    from hexmap.mesh.mesh import GEOMETRY_CELL_ARRAYS
+    renamed = {}
+    for name in GEOMETRY_CELL_ARRAYS:
+        if name in out.cell_data.keys():
+            new = f"before_{name}"
+            while new in out.cell_data.keys():
+                new = f"before_{new}"
+            out.cell_data[new] = out.cell_data.pop(name)
+            renamed[name] = new
+    return renamed
 
 
 def _normals_names(ds):
