@@ -102,7 +102,11 @@ def test_lattice_around_edit_refit(tmp_path, sphere_stl, capsys):
     hexmap.write(moved_path, moved)
     out2 = tmp_path / "refit.vtu"
     assert main(["lattice", "--refit", str(moved_path), "-o", str(out2), "--json", "-q"]) == 0
-    rep = json.loads(capsys.readouterr().out)
+    rep2 = json.loads(capsys.readouterr().out)
+    # the same keys in both modes (refit / object_points / n_edits were there or not)
+    assert set(rep2) == set(rep) and rep2["object_points"] is None and rep["refit"] is None
+    assert rep["n_edits"] == 1 and rep2["n_edits"] == 0 and rep2["bezier_file"] is None
+    rep = rep2
     assert 0 < rep["refit"]["max_displacement"] < 0.1
     refit = hexmap.read(out2)
     disp = refit.point_data["refit_displacement"]

@@ -105,7 +105,8 @@ def run(args):
     _common.guard_output(args.bezier, *inputs, what="--bezier")
     _common.distinct_outputs(("-o", args.output), ("--bezier", args.bezier))
     t0 = time.perf_counter()
-    report = {}
+    # every key in every mode (None / 0 where it does not apply): docs/meshing.md
+    report = {"object_points": None, "refit": None, "n_edits": 0}
     moved = None
     if args.around:
         if args.shape is None:
@@ -146,11 +147,13 @@ def run(args):
     # |det(normals)| is exact, the least-squares solver confirms the mismatch is round-off.
     mismatch = _conforming_mismatch(out)
     write(args.output, out)
+    bezier_file = None
     if args.bezier:
         from hexmap.io.bezier import write_bezier
-        write_bezier(args.bezier, out, out.cell_data["weights"])
+        bezier_file = write_bezier(args.bezier, out, out.cell_data["weights"])
     report.update({
-        "output": args.output, "bezier": args.bezier, "shape": list(lat.shape),
+        "output": args.output, "bezier": args.bezier, "bezier_file": bezier_file,
+        "shape": list(lat.shape),
         "n_cells": out.n_cells, "n_points": out.n_points,
         "n_config1_cells": int(cls.config1.sum()),
         "max_warp": float(np.nanmax(cls.warp_rel)),
@@ -161,7 +164,7 @@ def run(args):
         _common.dump_json(report)
     _common.info(args, f"lattice {lat.shape}: {out.n_cells} cells, {out.n_points} points, "
                        f"all in Configuration 1; max relative warp {report['max_warp']:.1e}")
-    if "refit" in report:
+    if report["refit"] is not None:
         r = report["refit"]
         _common.info(args, f"refit moved vertices by max {r['max_displacement']:.3g}, mean "
                            f"{r['mean_displacement']:.3g} (point data refit_displacement)")
