@@ -162,6 +162,9 @@ def test_lattice_flags_named_in_errors_and_notes(tmp_path, sphere_stl, capsys):
     assert "--shape 0 2 2: give 3 cell counts >= 1" in capsys.readouterr().err
     assert main(around + ["--shape", "2", "2", "2", "--padding", "-1"]) == 2
     assert "--padding -1.0: give a fraction >= 0" in capsys.readouterr().err
+    assert main(["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2", "-o",
+                 str(tmp_path / "lat.vtp")]) == 2
+    assert f"-o {tmp_path / 'lat.vtp'}: unknown mesh format" in capsys.readouterr().err
     assert not os.path.exists(out)
     assert main(around + ["--shape", "2", "2", "2", "-q"]) == 0
     assert main(["lattice", "--refit", out, "--padding", "0.5", "-o",

@@ -104,6 +104,7 @@ def test_planarize_pins_from_cli(tmp_path, warped, capsys):
     (["--pin-mask", "nope"], "--pin-mask nope: not a point data array"),     # the flags,
     (["--pin", "0,9999"], "--pin 0,9999: point id(s) [9999] are not in"),    # not `pin_mask`
     (["--split", "--method", "lattice"], "exclude each other"),
+    (["--partial", "p.vtp"], "--partial p.vtp: unknown mesh format"),    # before the run
 ])
 def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):
     rc = main(["planarize", str(warped), "-o", str(tmp_path / "o.vtu")] + argv)

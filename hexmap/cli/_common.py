@@ -249,6 +249,20 @@ def guard_output(output, *inputs, what="-o"):
         check_output_path(output, inputs, what=what)
 
 
+def mesh_output(output, what="-o"):
+    """Refuse, before any work, a mesh output whose extension ``hexmap.write`` does not
+    write, naming the flag; ``None`` passes."""
+    if output is None:
+        return
+    import os
+
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io import WRITE_FORMATS
+    if os.path.splitext(str(output))[1].lower() not in WRITE_FORMATS:
+        raise InvalidArgumentError(f"{what} {output}: unknown mesh format; give one of "
+                                   f"{', '.join(WRITE_FORMATS)} (.vtu for ParaView).")
+
+
 def keeps_cell_data(output, what="-o", product="the cell data"):
     """Refuse, before any work, an output format that would drop cell data without a word
     (Abaqus, Exodus, medit, ...: :func:`hexmap.io.keeps_data`) when cell data is what the
@@ -257,6 +271,7 @@ def keeps_cell_data(output, what="-o", product="the cell data"):
         return
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import keeps_data
+    mesh_output(output, what)
     if not keeps_data(output)[1]:
         raise InvalidArgumentError(
             f"{what} {output}: this format cannot hold cell data, so {product} would be lost; "

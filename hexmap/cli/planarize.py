@@ -203,6 +203,8 @@ def run(args):
     from hexmap.meshing.planarize import DEFAULT_TARGET, planarize
 
     _check_args(args)
+    _common.mesh_output(args.output)
+    _common.mesh_output(args.partial, what="--partial")
     _common.guard_output(args.output, args.mesh)
     _common.guard_output(args.partial, args.mesh, what="--partial")
     _common.guard_output(args.plot, args.mesh, what="--plot")
