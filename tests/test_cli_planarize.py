@@ -40,6 +40,7 @@ def test_planarize_writes_planar_mesh(tmp_path, warped, capsys):
     assert report["max_conforming_face_mismatch"] is not None
     assert set(report["timings_s"]) >= {"setup", "gauss_newton", "drift", "check"}
     assert report["scaled_jacobian_after"]["min"] > 0 and report["n_quality_failed_cells"] == 0
+    assert report["partial"] is None and report["plot"] is None      # keys of every run
     assert "result: OK" in cap.err and "relative warp of faces" in cap.err
     assert sorted(os.listdir(tmp_path)) == ["flat.vtu", "flat_faces.vtp", "warped.vtu"]
     mesh = hexmap.read(out)
@@ -61,7 +62,7 @@ def test_planarize_failure_lists_faces_and_writes_nothing(tmp_path, warped, caps
     report = json.loads(capsys.readouterr().out)
     assert not report["ok"] and report["n_failed_faces"] > 0 and report["output"] is None
     assert all(f["why"] for f in report["failed_faces"])
-    assert not out.exists() and partial.exists()
+    assert not out.exists() and partial.exists() and report["partial"] == str(partial)
 
 
 def test_inverted_input_cells_point_to_fix_not_split(tmp_path, capsys):

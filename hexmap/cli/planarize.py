@@ -241,7 +241,9 @@ def run(args):
         t = time.perf_counter()
         report["max_conforming_face_mismatch"] = res.conforming_mismatch()
         timings["conforming_mismatch"] = time.perf_counter() - t
-    report.update(input=args.mesh, output=args.output if res.ok else None)
+    # every key in every run: None where that output was not asked for or not written
+    report.update(input=args.mesh, output=args.output if res.ok else None, partial=None,
+                  plot=None)
     report["renamed_stale"] = dict(res.mesh.stale_names)     # the names they were kept as
     face_arrays = {"warp_before": res.warp_before, "warp": res.warp_after}
     t = time.perf_counter()
