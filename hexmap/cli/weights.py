@@ -273,6 +273,11 @@ def _run(args, bars):
     if bad.size and not args.skip_invalid:
         raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto",
                        file_ids=mesh.file_ids)
+    if args.bezier and not valid.any():
+        raise InvalidArgumentError(
+            f"--bezier {args.bezier}: none of the {mesh.n_cells} cells of {args.mesh} got "
+            "weights (--skip-invalid marked them all), so the Bézier file would hold no cell; "
+            f"drop --bezier, or run `hexmap check {args.mesh}` (and `hexmap planarize`) first.")
     weights, abg, theorem = res.weights, res.alpha_beta_gamma, res.theorem
     t_weights = time.perf_counter()
     bar.start("distances")
