@@ -106,19 +106,6 @@ def test_new_weights_of_a_bezier_input_are_what_out_holds(tmp_path, capsys):
         np.testing.assert_array_equal(w[:, [0, 1, 3, 4]], 1.0)
 
 
-def test_bezier_of_a_mesh_without_one_valid_cell(tmp_path, capsys):
-    # --skip-invalid --bezier on a mesh with no Configuration 1 cell: "`weights`: no cell
-    # has finite positive weights; nothing to write" (write_bezier's argument), after the work
-    src = hexmap.read(WARPED)
-    bad = tmp_path / "bad.vtu"
-    hexmap.write(bad, Mesh(src.points, src.cells[[0, 1]]))
-    out, bez = tmp_path / "w.vtu", tmp_path / "b.vtu"
-    code, _, err = run([bad, "-o", out, "--skip-invalid", "--bezier", bez, "-q"], capsys)
-    assert code == 2 and f"--bezier {bez}: none of the 2 cells" in err and "`weights`" not in err
-    assert not out.exists() and not bez.exists()
-    assert run([bad, "-o", out, "--skip-invalid", "-q"], capsys)[0] == 1 and out.exists()
-
-
 def test_explicit_free_and_free_array(tmp_path, capsys):
     out = tmp_path / "w.vtu"
     assert run([GRID, "-o", out, "--free", 1, 2, 3, 4, "-q"], capsys)[0] == 0
@@ -174,9 +161,10 @@ def test_skip_invalid_marks_cells(tmp_path, capsys, strategy):
 
 
 def test_bezier_error_after_the_plain_output(tmp_path, capsys):
-    # No cell has weights: the Bézier layout -- computed in a thread beside OUT's writer --
-    # refuses, in the main thread, with its message; the command fails as a whole, so OUT
-    # (written to its temporary file) is not put in place either.
+    # No cell has weights: refused before the writes, naming --bezier (it was the Bézier
+    # layout's refusal, computed in a thread beside OUT's writer: "`weights`: no cell has
+    # finite positive weights", write_bezier's argument); the command fails as a whole, so
+    # OUT is not put in place either, and no temporary is left.
     from hexmap.meshing import samples
     g = samples.box_grid((1, 1, 1))
     pts = g.points.copy()
@@ -186,7 +174,7 @@ def test_bezier_error_after_the_plain_output(tmp_path, capsys):
     code, stdout, err = run([tmp_path / "bad.vtu", "-o", out, "--skip-invalid", "--bezier",
                              bez, "-q"], capsys)
     assert code == 2 and stdout == ""
-    assert "no cell has finite positive weights; nothing to write" in err
+    assert f"--bezier {bez}: none of the 1 cells" in err and "`weights`" not in err
     assert not out.exists() and not bez.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.vtu"]     # no temporaries
 
