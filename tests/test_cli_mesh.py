@@ -170,6 +170,12 @@ def test_lattice_flags_named_in_errors_and_notes(tmp_path, sphere_stl, capsys):
     assert main(["lattice", "--refit", out, "--padding", "0.5", "-o",
                  str(tmp_path / "r.vtu")]) == 0
     assert "note: --padding is ignored with --refit" in capsys.readouterr().err
+    # an edit the lattice refuses: which file and which edit (it was "`family` must be
+    # one of ...", no file, no edit number)
+    edits = write_edits(tmp_path / "e.json", [{"family": "i", "index": 1},
+                                              {"family": "x", "index": 1}])
+    assert main(around + ["--shape", "2", "2", "2", "--edits", str(edits)]) == 2
+    assert f"--edits {edits}: edit 1: `family` must be one of" in capsys.readouterr().err
 
 
 def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys):

@@ -137,7 +137,10 @@ def run(args):
                            "max_plane_rms": float(max(r.max() for r in rms))}
     if args.edits:
         edits = _read_edits(args.edits)
-        lat = lat.apply_edits(edits)
+        try:
+            lat = lat.apply_edits(edits)
+        except InvalidArgumentError as exc:         # the file it is in
+            raise InvalidArgumentError(f"--edits {args.edits}: {exc}") from None
         report["n_edits"] = len(edits)
     cls = lat.check()
     out = lat.to_mesh()

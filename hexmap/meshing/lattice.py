@@ -346,7 +346,10 @@ class PlaneLattice:
                     and len(tilt) == 3 and all(_is_number(v) for v in tilt)):
                 raise InvalidArgumentError(f"edit {e}: 'offset' must be a number and 'tilt' 3 "
                                            f"numbers; got offset {offset!r}, tilt {tilt!r}.")
-            lat = lat.move_plane(edit["family"], index, float(offset), tilt)
+            try:
+                lat = lat.move_plane(edit["family"], index, float(offset), tilt)
+            except InvalidArgumentError as exc:     # which edit of the list, too
+                raise InvalidArgumentError(f"edit {e}: {exc}") from None
         return lat
 
     def __repr__(self):
