@@ -168,6 +168,22 @@ def test_skip_invalid_leaves_cells_out(tmp_path):
     np.testing.assert_allclose(wb, w[kept], rtol=1e-12)
 
 
+def test_points_of_left_out_cells_keep_their_mesh_ids(tmp_path):
+    # Cell 0 left out: its corner point 0 is in no written cell, the points read back are
+    # renumbered, and hexmap_point_id (the only way back to the mesh's points) was dropped
+    mesh, w = mesh_and_weights("closest")
+    w = w.copy()
+    w[0] = np.nan
+    write_bezier(tmp_path / "b.vtu", mesh, w, skip_invalid=True)
+    back, _ = read_bezier(tmp_path / "b.vtu")
+    pid, cid = back.point_data["hexmap_point_id"], back.cell_data["hexmap_cell_id"]
+    assert back.n_points == mesh.n_points - 1 and 0 not in pid
+    np.testing.assert_array_equal(pid[back.cells], mesh.cells[cid])
+    np.testing.assert_array_equal(back.points, mesh.points[pid])
+    write_bezier(tmp_path / "all.vtu", mesh, mesh_and_weights("closest")[1])
+    assert "hexmap_point_id" not in read_bezier(tmp_path / "all.vtu")[0].point_data
+
+
 def test_refusals(tmp_path):
     mesh, w = mesh_and_weights("closest")
     with pytest.raises(InvalidArgumentError, match=r"\.vtu"):

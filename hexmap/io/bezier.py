@@ -442,7 +442,9 @@ def read_bezier(path):
         each mesh point are merged back into one point and ``cells`` index the original
         points; otherwise every file point is a mesh point.  Point and cell data are kept,
         except the arrays this module adds (``RationalWeights``, ``HigherOrderDegrees``,
-        ``hexmap_point_id``; ``hexmap_cell_id`` stays, if present).
+        ``hexmap_point_id``; ``hexmap_cell_id`` stays, if present, and so does
+        ``hexmap_point_id``, one per merged point, where cells were left out and the
+        points are renumbered).
     weights : (n, 8) float
         The weights of each cell's corners, VTK order (1 where the file has no active
         ``RationalWeights``: a polynomial Bézier cell).
@@ -518,12 +520,17 @@ def grid_to_bezier(dataset, source=None):
     ids = all_point_data.get(POINT_ID_NAME)
     if ids is not None:
         ids = np.asarray(ids, dtype=np.int64)
-        _, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
+        unique, first, inverse = np.unique(ids, return_index=True, return_inverse=True)
         # Merge only when copies of one id agree in position (a file we wrote).
         if np.array_equal(points[first][inverse.ravel()], points):
             points = points[first]
             cells = inverse.ravel()[cells]
             point_data = {k: v[first] for k, v in point_data.items()}
+            if not np.array_equal(unique, np.arange(len(unique))):
+                # some mesh points are in no written cell (cells left out: skip_invalid),
+                # so the points are renumbered: each one's mesh point id stays, as
+                # hexmap_cell_id does for the cells
+                point_data[POINT_ID_NAME] = unique
     mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, source=source,
                 rational_weights=weights)
     return mesh, weights
