@@ -325,7 +325,7 @@ def format_summary(d):
                      f"{d['max_conforming_face_mismatch']:.2e} (log)")
     if d.get("renamed_stale"):
         renamed = d["renamed_stale"]
-        lines.append(f"  arrays of the input geometry kept as before_<name> (stale on the new "
+        lines.append("  arrays of the input geometry kept as before_<name> (stale on the new "
                      "points): " + ", ".join(n if new == f"before_{n}" else f"{n} (as {new})"
                                              for n, new in renamed.items()))
     lines.append("time: " + ", ".join(f"{k} {v:.2f}s" for k, v in d["timings_s"].items()))
