@@ -83,6 +83,24 @@ def test_deform_points_streamed(ffd, ext):
     assert whole.n_points == len(pts)
 
 
+def test_deform_points_with_plot(ffd, capsys, monkeypatch):
+    # --plot of a .csv/.npy object read OUT back before the command had put it in place
+    # (every output appears at the end): "d.npy: points file not found", exit 2, no output.
+    # (The picture itself: test_deform_volume_mesh_strict_and_plot; here what it is given.)
+    import hexmap.cli.deform as cli_deform
+    tmp, sphere = ffd
+    pts = np.asarray(sphere.points, dtype=np.float64)
+    np.save(tmp / "p.npy", pts)
+    drawn = {}
+    monkeypatch.setattr(cli_deform, "plot", lambda path, before, after, *a, **k: drawn.update(
+        before=np.asarray(before.points), after=np.asarray(after.points)))
+    assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "d.npy"), "--plot",
+               str(tmp / "d.png")) == 0, capsys.readouterr().err
+    np.testing.assert_array_equal(drawn["before"], pts)
+    np.testing.assert_array_equal(drawn["after"], read_points(tmp / "d.npy"))
+    assert np.abs(drawn["after"] - pts).max() > 0.01
+
+
 def test_deform_outside_policy_and_json(ffd, capsys):
     tmp, sphere = ffd
     pts = np.r_[np.asarray(sphere.points), [[5.0, 5.0, 5.0]]]
@@ -97,6 +115,13 @@ def test_deform_outside_policy_and_json(ffd, capsys):
                "--chunk-size", "100") == 2              # row counted over all chunks
     assert "point %d" % (len(pts) - 1) in capsys.readouterr().err
     assert not (tmp / "e.npy").exists()
+    # a mesh object: the message named the library's outside='keep', not the flag
+    pv.PolyData(pts).save(tmp / "p.vtp")
+    assert run(tmp, str(tmp / "p.vtp"), "-o", str(tmp / "e.vtp"), "--outside", "error") == 2
+    err = capsys.readouterr().err
+    assert f"p.vtp: point {len(pts) - 1} [5.0, 5.0, 5.0] is outside the lattice" in err
+    assert "--outside keep" in err and "outside='keep'" not in err
+    assert not (tmp / "e.vtp").exists()
 
 
 def test_deform_volume_mesh_strict_and_plot(ffd, capsys):
@@ -129,6 +154,42 @@ def test_deform_volume_mesh_strict_and_plot(ffd, capsys):
     tet.points[3] = base.mean(axis=0) + 1e-3 * normal / np.linalg.norm(normal)
     tet.save(tmp / "tet2.vtu")
     assert run(tmp, str(tmp / "tet2.vtu"), "-o", str(tmp / "t2def.vtu"), "--strict") == 0
+
+
+def test_deform_json_of_a_strict_refusal_has_the_keys_of_every_run(ffd, capsys):
+    # the JSON of a run --strict refused lacked n_inverted_cells and seconds
+    tmp, _ = ffd
+    base = np.array([[-0.4, -0.4, 0.0], [0.4, -0.4, 0.2], [0.0, 0.4, 0.2]])
+    normal = np.cross(base[1] - base[0], base[2] - base[0])
+    apex = base.mean(axis=0) - 1e-3 * normal / np.linalg.norm(normal)   # turns inside out
+    pv.UnstructuredGrid({pv.CellType.TETRA: np.array([[0, 1, 2, 3]])},
+                        np.r_[base, [apex]]).save(tmp / "tet.vtu")
+    reports = []
+    for strict in ([], ["--strict"]):
+        assert run(tmp, str(tmp / "tet.vtu"), "-o", str(tmp / "t.vtu"), "--json", *strict) == 1
+        reports.append(json.loads(capsys.readouterr().out))
+    written, refused = reports
+    assert set(refused) == set(written) and written["written"] and not refused["written"]
+    assert refused["n_inverted_cells"] == written["n_inverted_cells"] == {"tetra": 1}
+    assert set(refused["seconds"]) == set(written["seconds"])
+
+
+def test_deform_keeps_the_old_geometrys_cell_arrays_as_before(ffd, capsys):
+    # docs/deform.md: a volume mesh's cell arrays of its old geometry (hexmap check -o's
+    # max_warp, config1, ...) are kept as before_<name>; the CLI copied them unchanged, to
+    # be read as the deformed cells'
+    tmp, _ = ffd
+    box = hexmap.meshing.samples.box_grid((2, 2, 2), bounds=((-0.3, 0.3),) * 3)
+    hexmap.write(tmp / "box.vtu", box.copy(cell_data={
+        "max_warp": np.zeros(8), "config1": np.ones(8, dtype=np.uint8), "id": np.arange(8)}))
+    assert run(tmp, str(tmp / "box.vtu"), "-o", str(tmp / "d.vtu"), "--json") == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["renamed_stale"] == {"config1": "before_config1",
+                                       "max_warp": "before_max_warp"}
+    cd = pv.read(tmp / "d.vtu").cell_data
+    assert sorted(cd.keys()) == ["before_config1", "before_max_warp", "id"]
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "s.vtp"), "--json") == 0
+    assert json.loads(capsys.readouterr().out)["renamed_stale"] == {}     # a surface: none
 
 
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):

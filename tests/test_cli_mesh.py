@@ -102,7 +102,11 @@ def test_lattice_around_edit_refit(tmp_path, sphere_stl, capsys):
     hexmap.write(moved_path, moved)
     out2 = tmp_path / "refit.vtu"
     assert main(["lattice", "--refit", str(moved_path), "-o", str(out2), "--json", "-q"]) == 0
-    rep = json.loads(capsys.readouterr().out)
+    rep2 = json.loads(capsys.readouterr().out)
+    # the same keys in both modes (refit / object_points / n_edits were there or not)
+    assert set(rep2) == set(rep) and rep2["object_points"] is None and rep["refit"] is None
+    assert rep["n_edits"] == 1 and rep2["n_edits"] == 0 and rep2["bezier_file"] is None
+    rep = rep2
     assert 0 < rep["refit"]["max_displacement"] < 0.1
     refit = hexmap.read(out2)
     disp = refit.point_data["refit_displacement"]
@@ -147,6 +151,31 @@ def test_lattice_errors(tmp_path, sphere_stl, capsys):
     assert main(["lattice", "--refit", str(hexes), "-o", out]) == 2
     assert "not a structured lattice" in capsys.readouterr().err
     assert not os.path.exists(out)
+
+
+def test_lattice_flags_named_in_errors_and_notes(tmp_path, sphere_stl, capsys):
+    # a bad --shape / --padding was refused as "`shape` must be ..." / "`padding` must be
+    # >= 0" (the library's arguments), and --padding with --refit was ignored without a word
+    out = str(tmp_path / "lat.vtu")
+    around = ["lattice", "--around", str(sphere_stl), "-o", out]
+    assert main(around + ["--shape", "0", "2", "2"]) == 2
+    assert "--shape 0 2 2: give 3 cell counts >= 1" in capsys.readouterr().err
+    assert main(around + ["--shape", "2", "2", "2", "--padding", "-1"]) == 2
+    assert "--padding -1.0: give a fraction >= 0" in capsys.readouterr().err
+    assert main(["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2", "-o",
+                 str(tmp_path / "lat.vtp")]) == 2
+    assert f"-o {tmp_path / 'lat.vtp'}: unknown mesh format" in capsys.readouterr().err
+    assert not os.path.exists(out)
+    assert main(around + ["--shape", "2", "2", "2", "-q"]) == 0
+    assert main(["lattice", "--refit", out, "--padding", "0.5", "-o",
+                 str(tmp_path / "r.vtu")]) == 0
+    assert "note: --padding is ignored with --refit" in capsys.readouterr().err
+    # an edit the lattice refuses: which file and which edit (it was "`family` must be
+    # one of ...", no file, no edit number)
+    edits = write_edits(tmp_path / "e.json", [{"family": "i", "index": 1},
+                                              {"family": "x", "index": 1}])
+    assert main(around + ["--shape", "2", "2", "2", "--edits", str(edits)]) == 2
+    assert f"--edits {edits}: edit 1: `family` must be one of" in capsys.readouterr().err
 
 
 def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys):

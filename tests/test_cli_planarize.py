@@ -40,6 +40,7 @@ def test_planarize_writes_planar_mesh(tmp_path, warped, capsys):
     assert report["max_conforming_face_mismatch"] is not None
     assert set(report["timings_s"]) >= {"setup", "gauss_newton", "drift", "check"}
     assert report["scaled_jacobian_after"]["min"] > 0 and report["n_quality_failed_cells"] == 0
+    assert report["partial"] is None and report["plot"] is None      # keys of every run
     assert "result: OK" in cap.err and "relative warp of faces" in cap.err
     assert sorted(os.listdir(tmp_path)) == ["flat.vtu", "flat_faces.vtp", "warped.vtu"]
     mesh = hexmap.read(out)
@@ -61,7 +62,7 @@ def test_planarize_failure_lists_faces_and_writes_nothing(tmp_path, warped, caps
     report = json.loads(capsys.readouterr().out)
     assert not report["ok"] and report["n_failed_faces"] > 0 and report["output"] is None
     assert all(f["why"] for f in report["failed_faces"])
-    assert not out.exists() and partial.exists()
+    assert not out.exists() and partial.exists() and report["partial"] == str(partial)
 
 
 def test_inverted_input_cells_point_to_fix_not_split(tmp_path, capsys):
@@ -101,13 +102,49 @@ def test_planarize_pins_from_cli(tmp_path, warped, capsys):
 @pytest.mark.parametrize("argv, match", [
     (["--pin", "a,b"], "comma-separated point ids"),
     (["--target", "2"], "relative warp in"),
-    (["--pin-mask", "nope"], "not a point data array"),
+    (["--pin-mask", "nope"], "--pin-mask nope: not a point data array"),     # the flags,
+    (["--pin", "0,9999"], "--pin 0,9999: point id(s) [9999] are not in"),    # not `pin_mask`
     (["--split", "--method", "lattice"], "exclude each other"),
+    (["--partial", "p.vtp"], "--partial p.vtp: unknown mesh format"),    # before the run
 ])
 def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):
     rc = main(["planarize", str(warped), "-o", str(tmp_path / "o.vtu")] + argv)
     assert rc == 2
     assert match in capsys.readouterr().err
+
+
+def test_options_a_method_would_ignore_are_refused(tmp_path, warped, capsys):
+    # --method lattice refits every point (pinned ones moved by ~1e-2 while the report
+    # counted them as fixed, exit 0); --split moves no point and ignored --plot, --partial,
+    # --target and the pins without a word
+    grid = hexmap.read(warped)
+    vts = tmp_path / "warped.vts"
+    hexmap.write(vts, hexmap.Mesh(grid.points, grid.cells, structured_shape=(3, 3, 2)))
+    out = tmp_path / "o.vts"
+    assert main(["planarize", str(vts), "-o", str(out), "--method", "lattice", "--pin",
+                 "0,1"]) == 2
+    assert "--pin: --method lattice" in capsys.readouterr().err
+    for extra in (["--plot", str(tmp_path / "p.png")], ["--partial", str(tmp_path / "p.vtu")],
+                  ["--target", "1e-6"], ["--pin-boundary"]):
+        assert main(["planarize", str(warped), "-o", str(out), "--split"] + extra) == 2
+        assert f"{extra[0]}: not used by --split" in capsys.readouterr().err
+    assert not out.exists() and sorted(os.listdir(tmp_path)) == ["warped.vts", "warped.vtu"]
+
+
+def test_renamed_stale_names_the_array_it_was_kept_as(tmp_path, warped, capsys):
+    # with a before_max_warp in the input, max_warp was kept as before_before_max_warp
+    # while the JSON said {"max_warp": "before_max_warp"}: the user's own array
+    mesh = hexmap.read(warped)
+    mesh.cell_data.update(max_warp=np.ones(mesh.n_cells), before_max_warp=np.zeros(mesh.n_cells))
+    inp, out = tmp_path / "in.vtu", tmp_path / "out.vtu"
+    hexmap.write(inp, mesh)
+    assert main(["planarize", str(inp), "-o", str(out), "--json", "--drift", "0"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["renamed_stale"] == {"max_warp": "before_before_max_warp"}
+    assert "max_warp (as before_before_max_warp)" in cap.err
+    cd = hexmap.read(out).cell_data
+    np.testing.assert_array_equal(cd["before_before_max_warp"], 1.0)
+    np.testing.assert_array_equal(cd["before_max_warp"], 0.0)
 
 
 def test_planarize_never_overwrites_input(warped, capsys):

@@ -91,6 +91,21 @@ def test_summary_and_bezier(tmp_path, capsys):
     assert code == 0 and stdout == "" and err == ""
 
 
+def test_new_weights_of_a_bezier_input_are_what_out_holds(tmp_path, capsys):
+    # A --bezier file read back as MESH: OUT was written as Bézier cells with the input's
+    # RationalWeights (which hexmap.read and locate take), not the new cell data `weights`
+    # (off by 1.5e-3 for --strategy unit); and -o OUT.vtk was refused
+    bez = tmp_path / "b.vtu"
+    assert run([GRID, "-o", tmp_path / "w.vtu", "--bezier", bez, "-q"], capsys)[0] == 0
+    for name in ("u.vtu", "u.vtk"):
+        out = tmp_path / name
+        assert run([bez, "-o", out, "--strategy", "unit", "-q"], capsys)[0] == 0
+        back = hexmap.read(out)
+        assert back.cell_kind == "linear" and back.n_points == hexmap.read(GRID).n_points
+        w = back.cell_data["weights"]
+        np.testing.assert_array_equal(w[:, [0, 1, 3, 4]], 1.0)
+
+
 def test_explicit_free_and_free_array(tmp_path, capsys):
     out = tmp_path / "w.vtu"
     assert run([GRID, "-o", out, "--free", 1, 2, 3, 4, "-q"], capsys)[0] == 0
@@ -146,9 +161,10 @@ def test_skip_invalid_marks_cells(tmp_path, capsys, strategy):
 
 
 def test_bezier_error_after_the_plain_output(tmp_path, capsys):
-    # No cell has weights: the Bézier layout -- computed in a thread beside OUT's writer --
-    # refuses, in the main thread, with its message; the command fails as a whole, so OUT
-    # (written to its temporary file) is not put in place either.
+    # No cell has weights: refused before the writes, naming --bezier (it was the Bézier
+    # layout's refusal, computed in a thread beside OUT's writer: "`weights`: no cell has
+    # finite positive weights", write_bezier's argument); the command fails as a whole, so
+    # OUT is not put in place either, and no temporary is left.
     from hexmap.meshing import samples
     g = samples.box_grid((1, 1, 1))
     pts = g.points.copy()
@@ -158,7 +174,7 @@ def test_bezier_error_after_the_plain_output(tmp_path, capsys):
     code, stdout, err = run([tmp_path / "bad.vtu", "-o", out, "--skip-invalid", "--bezier",
                              bez, "-q"], capsys)
     assert code == 2 and stdout == ""
-    assert "no cell has finite positive weights; nothing to write" in err
+    assert f"--bezier {bez}: none of the 1 cells" in err and "`weights`" not in err
     assert not out.exists() and not bez.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.vtu"]     # no temporaries
 

@@ -92,7 +92,7 @@ def run(args):
     report = {"object": args.object, "output": args.output, "lattice": args.lattice,
               "to": args.to, "inverse": args.inverse, "outside_policy": args.outside,
               "lattice_cells": deformation.n_cells,
-              "max_face_mismatch": deformation.face_mismatch}
+              "max_face_mismatch": deformation.face_mismatch, "renamed_stale": {}}
     t1 = time.perf_counter()
     before_ds = after_ds = None
     if in_suffix in _POINT_IN:
@@ -101,9 +101,10 @@ def run(args):
     else:
         ds = read_object(args.object)
         part = {}
-        moved = step(np.asarray(ds.points, dtype=np.float64), outside=args.outside,
-                     report=part)
+        moved = step(np.asarray(ds.points, dtype=np.float64), outside="keep", report=part)
         n_points, n_outside = part["points"], part["outside"]
+        if args.outside == "error" and n_outside:
+            _outside_error(args, int(np.flatnonzero(part["cell_ids"] < 0)[0]), ds.points)
         inverted = {}
         before = np.asarray(ds.points, dtype=np.float64)
         for name, conn, ids in volume_blocks(ds):
@@ -112,6 +113,8 @@ def run(args):
                 inverted[name] = ids[bad]
         out = ds.copy()
         out.points = moved
+        if volume_blocks(ds):
+            report["renamed_stale"] = _keep_stale_as_before(out)
         normals = _normals_names(ds)
         for name in normals:
             out.point_data[name] = deformation.transform_normals(
@@ -122,7 +125,10 @@ def run(args):
             _report_inverted(args, inverted)
             info(args, f"--strict: not written ({args.output})")
             report.update(points=n_points, outside=n_outside, written=False,
-                          inverted_cells={k: v[:100] for k, v in inverted.items()})
+                          n_inverted_cells={k: len(v) for k, v in inverted.items()},
+                          inverted_cells={k: v[:100] for k, v in inverted.items()},
+                          seconds={"lattices": t_setup,
+                                   "deform_and_io": time.perf_counter() - t1})
             if args.json:
                 dump_json(report)
             return 1
@@ -140,8 +146,11 @@ def run(args):
             import pyvista as pv
 
             from hexmap.io import read_points
-            before_ds = pv.PolyData(read_points(args.object))
-            after_ds = pv.PolyData(read_points(args.output))
+            # deformed again in memory: OUT is not there yet (every output of the command
+            # appears together, at its end), and a plot shows the whole cloud anyway
+            points = read_points(args.object)
+            before_ds = pv.PolyData(points)
+            after_ds = pv.PolyData(step(points, outside="keep"))
         plot(args.plot, before_ds, after_ds, src, dst, inverse=args.inverse, protect=inputs)
     report.update(points=n_points, outside=n_outside, written=True,
                   n_inverted_cells={k: len(v) for k, v in inverted.items()},
@@ -151,6 +160,9 @@ def run(args):
         dump_json(report)
     if inverted:
         _report_inverted(args, inverted)
+    if report["renamed_stale"]:
+        info(args, "note: cell arrays of the old geometry kept as before_<name> (stale on the "
+                   f"moved points): {', '.join(report['renamed_stale'])}")
     jump = max(deformation.face_mismatch.values())
     if jump > MISMATCH_NOTE:
         info(args, f"note: the lattices' weights disagree across shared faces by up to {jump:.1e} "
@@ -161,6 +173,23 @@ def run(args):
                + f" in {t_map:.3f} s (lattices {t_setup:.3f} s); wrote {args.output}"
                + (f" and {args.plot}" if args.plot else ""))
     return 1 if n_outside or inverted else 0
+
+
+def _keep_stale_as_before(out):
+    """Rename the cell arrays of ``out`` (a volume mesh) that described the geometry before
+    the deformation (``hexmap check -o``, ``weights``, ``planarize`` output:
+    :data:`hexmap.mesh.mesh.GEOMETRY_CELL_ARRAYS`) to ``before_<name>``, as
+    :meth:`hexmap.Mesh.moved` does; returns ``{name: new name}``."""
+    from hexmap.mesh.mesh import GEOMETRY_CELL_ARRAYS
+    renamed = {}
+    for name in GEOMETRY_CELL_ARRAYS:
+        if name in out.cell_data.keys():
+            new = f"before_{name}"
+            while new in out.cell_data.keys():
+                new = f"before_{new}"
+            out.cell_data[new] = out.cell_data.pop(name)
+            renamed[name] = new
+    return renamed
 
 
 def _normals_names(ds):
@@ -180,10 +209,19 @@ def _report_inverted(args, inverted):
                    f"ids: {ids[:10].tolist()}); use a finer lattice or a smaller edit")
 
 
+def _outside_error(args, row, points, offset=0):
+    """``--outside error``: the first point outside the lattice, named with the CLI's flags."""
+    from hexmap.errors import InvalidArgumentError
+    lattice = args.to if args.inverse else args.lattice
+    raise InvalidArgumentError(
+        f"{args.object}: point {offset + row} {np.asarray(points[row]).tolist()} is outside the "
+        f"lattice {lattice}; use --outside keep to leave such points where they are, or a "
+        "larger lattice (hexmap lattice --padding).")
+
+
 def _stream_points(args, step, inputs):
     """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside).  The file's
     other columns (a CSV header's, a structured .npy's fields) come along unchanged."""
-    from hexmap.errors import InvalidArgumentError
     from hexmap.io import PointsWriter, iter_points
     _, chunks = iter_points(args.object, args.chunk_size, columns=True)
     total = outside = 0
@@ -193,10 +231,7 @@ def _stream_points(args, step, inputs):
             moved = step(pts, outside="keep", report=part)
             if args.outside == "error" and part["outside"]:
                 first = int(np.flatnonzero(part["cell_ids"] < 0)[0])
-                raise InvalidArgumentError(
-                    f"point {total + first} {pts[first].tolist()} is outside the lattice; use "
-                    "--outside keep to leave such points where they are, or a larger lattice "
-                    "(hexmap lattice --padding).")
+                _outside_error(args, first, pts, offset=total)
             out.write(moved, columns)
             total += part["points"]
             outside += part["outside"]

@@ -34,7 +34,7 @@ def add_arguments(parser):
                           "were moved freely: fit one plane per grid surface")
     parser.add_argument("--shape", type=int, nargs=3, metavar=("NX", "NY", "NZ"),
                         help="cells along each lattice axis (with --around)")
-    parser.add_argument("--padding", type=float, default=0.1, metavar="F",
+    parser.add_argument("--padding", type=float, default=None, metavar="F",
                         help="padding on every side, fraction of the object's extent "
                              "(default 0.1)")
     parser.add_argument("--rotate", nargs="+", metavar="R",
@@ -105,18 +105,30 @@ def run(args):
     _common.guard_output(args.bezier, *inputs, what="--bezier")
     _common.distinct_outputs(("-o", args.output), ("--bezier", args.bezier))
     t0 = time.perf_counter()
-    report = {}
+    # every key in every mode (None / 0 where it does not apply): docs/meshing.md
+    report = {"object_points": None, "refit": None, "n_edits": 0}
     moved = None
     if args.around:
         if args.shape is None:
             raise InvalidArgumentError("--around needs --shape NX NY NZ (cells per axis).")
+        if min(args.shape) < 1:
+            raise InvalidArgumentError(f"--shape {' '.join(map(str, args.shape))}: give 3 cell "
+                                       "counts >= 1, e.g. --shape 4 4 4.")
+        padding = 0.1 if args.padding is None else args.padding
+        if not (np.isfinite(padding) and padding >= 0):
+            raise InvalidArgumentError(f"--padding {args.padding}: give a fraction >= 0 of the "
+                                       "object's extent, e.g. 0.1.")
+        rotate = _rotate_arg(args.rotate)
         points = _object_points(args.around)
-        lat = hl.PlaneLattice.around(points, args.shape, padding=args.padding,
-                                     rotate=_rotate_arg(args.rotate))
+        lat = hl.PlaneLattice.around(points, args.shape, padding=padding, rotate=rotate)
         report["object_points"] = len(points)
     else:
-        if args.shape is not None or args.rotate:
-            _common.info(args, "note: --shape/--rotate are ignored with --refit")
+        ignored = [flag for flag, given in (("--shape", args.shape is not None),
+                                            ("--padding", args.padding is not None),
+                                            ("--rotate", args.rotate)) if given]
+        if ignored:
+            _common.info(args, f"note: {'/'.join(ignored)} {'is' if len(ignored) == 1 else 'are'}"
+                               " ignored with --refit (the lattice keeps its own cells)")
         mesh = read(args.refit)
         shape, grid = hl.lattice_structure(mesh)
         lat, moved, rms = hl.refit(grid, shape)
@@ -125,7 +137,10 @@ def run(args):
                            "max_plane_rms": float(max(r.max() for r in rms))}
     if args.edits:
         edits = _read_edits(args.edits)
-        lat = lat.apply_edits(edits)
+        try:
+            lat = lat.apply_edits(edits)
+        except InvalidArgumentError as exc:         # the file it is in
+            raise InvalidArgumentError(f"--edits {args.edits}: {exc}") from None
         report["n_edits"] = len(edits)
     cls = lat.check()
     out = lat.to_mesh()
@@ -135,11 +150,13 @@ def run(args):
     # |det(normals)| is exact, the least-squares solver confirms the mismatch is round-off.
     mismatch = _conforming_mismatch(out)
     write(args.output, out)
+    bezier_file = None
     if args.bezier:
         from hexmap.io.bezier import write_bezier
-        write_bezier(args.bezier, out, out.cell_data["weights"])
+        bezier_file = write_bezier(args.bezier, out, out.cell_data["weights"])
     report.update({
-        "output": args.output, "bezier": args.bezier, "shape": list(lat.shape),
+        "output": args.output, "bezier": args.bezier, "bezier_file": bezier_file,
+        "shape": list(lat.shape),
         "n_cells": out.n_cells, "n_points": out.n_points,
         "n_config1_cells": int(cls.config1.sum()),
         "max_warp": float(np.nanmax(cls.warp_rel)),
@@ -150,7 +167,7 @@ def run(args):
         _common.dump_json(report)
     _common.info(args, f"lattice {lat.shape}: {out.n_cells} cells, {out.n_points} points, "
                        f"all in Configuration 1; max relative warp {report['max_warp']:.1e}")
-    if "refit" in report:
+    if report["refit"] is not None:
         r = report["refit"]
         _common.info(args, f"refit moved vertices by max {r['max_displacement']:.3g}, mean "
                            f"{r['mean_displacement']:.3g} (point data refit_displacement)")

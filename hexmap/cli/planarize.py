@@ -105,6 +105,26 @@ def _min_quality(text):
 
 
 
+def _check_pins(args, mesh, pin):
+    """--pin ids in range and --pin-mask a point array of the mesh, named by their flags
+    (the library's own messages name its arguments, ``pin`` and ``pin_mask``)."""
+    from hexmap.errors import InvalidArgumentError
+    p = mesh.n_points
+    if pin is not None and pin.size and (pin.min() < 0 or pin.max() >= p):
+        bad = pin[(pin < 0) | (pin >= p)]
+        raise InvalidArgumentError(f"--pin {args.pin}: point id(s) {bad[:5].tolist()} are not in "
+                                   f"{args.mesh}, whose points are 0..{p - 1}.")
+    if args.pin_mask is None:
+        return
+    if args.pin_mask not in mesh.point_data:
+        raise InvalidArgumentError(f"--pin-mask {args.pin_mask}: not a point data array of "
+                                   f"{args.mesh}; it has {sorted(mesh.point_data) or 'none'}.")
+    shape = np.shape(mesh.point_data[args.pin_mask])
+    if len(shape) != 1:
+        raise InvalidArgumentError(f"--pin-mask {args.pin_mask}: expected one value per point; "
+                                   f"that array of {args.mesh} has shape {shape}.")
+
+
 def _check_args(args):
     from hexmap.errors import InvalidArgumentError
     if args.target is not None and not 0 < args.target < 1:
@@ -120,6 +140,23 @@ def _check_args(args):
         raise InvalidArgumentError(f"--normal-weight {args.normal_weight}: must be > 0.")
     if args.split and args.method == "lattice":
         raise InvalidArgumentError("--split and --method lattice exclude each other; choose one.")
+    pins = [flag for flag, given in (("--pin", args.pin), ("--pin-mask", args.pin_mask),
+                                     ("--pin-boundary", args.pin_boundary),
+                                     ("--pin-features", args.pin_features)) if given]
+    if pins and args.method == "lattice":
+        raise InvalidArgumentError(f"{', '.join(pins)}: --method lattice refits every point "
+                                   "to a plane lattice and cannot keep points in place; use "
+                                   "the default --method newton to pin points.")
+    if args.split:
+        ignored = pins + [flag for flag, given in (("--target", args.target is not None),
+                                                   ("--plot", args.plot),
+                                                   ("--partial", args.partial)) if given]
+        if ignored:
+            raise InvalidArgumentError(f"{', '.join(ignored)}: not used by --split (it moves no "
+                                       "point: every output cell is planar by construction, "
+                                       "and OUT is always written); drop "
+                                       f"{'it' if len(ignored) == 1 else 'them'}, or run "
+                                       "without --split.")
 
 
 def _write(path, mesh, faces=None, face_arrays=None, protect=()):
@@ -166,18 +203,27 @@ def run(args):
     from hexmap.meshing.planarize import DEFAULT_TARGET, planarize
 
     _check_args(args)
+    _common.mesh_output(args.output)
+    _common.mesh_output(args.partial, what="--partial")
     _common.guard_output(args.output, args.mesh)
     _common.guard_output(args.partial, args.mesh, what="--partial")
     _common.guard_output(args.plot, args.mesh, what="--plot")
     _common.distinct_outputs(("-o", args.output), ("--partial", args.partial),
                              ("--plot", args.plot))
     mesh = hexmap.read(args.mesh)
+    if args.split and args.output.lower().endswith(".vts"):
+        from hexmap.errors import InvalidArgumentError
+        raise InvalidArgumentError(f"-o {args.output}: --split writes an unstructured mesh (48 "
+                                   "cells per hexahedron); write .vtu or .vtk instead.")
+    _common.structured_output(args.output, mesh)
+    _common.structured_output(args.partial, mesh, what="--partial")
     if mesh.other_cells:
         _common.info(args, f"note: {sum(mesh.other_cell_counts.values())} non-hexahedral "
                            f"cell(s) {mesh.other_cell_counts} are kept; their points do not move")
     if args.split:
         return run_split(args, mesh)
     pin = _ids(args.pin) if args.pin else None
+    _check_pins(args, mesh, pin)
     bar = _common.Progress(args.max_iter + args.local_global, "planarize", quiet=args.quiet)
     t0 = time.perf_counter()
     res = planarize(mesh, target=args.target or DEFAULT_TARGET, max_iter=args.max_iter,
@@ -195,8 +241,10 @@ def run(args):
         t = time.perf_counter()
         report["max_conforming_face_mismatch"] = res.conforming_mismatch()
         timings["conforming_mismatch"] = time.perf_counter() - t
-    report.update(input=args.mesh, output=args.output if res.ok else None)
-    report["renamed_stale"] = {n: f"before_{n}" for n in res.mesh.renamed_stale}
+    # every key in every run: None where that output was not asked for or not written
+    report.update(input=args.mesh, output=args.output if res.ok else None, partial=None,
+                  plot=None)
+    report["renamed_stale"] = dict(res.mesh.stale_names)     # the names they were kept as
     face_arrays = {"warp_before": res.warp_before, "warp": res.warp_after}
     t = time.perf_counter()
     if res.ok:
@@ -276,8 +324,10 @@ def format_summary(d):
         lines.append(f"conforming weights: max face mismatch "
                      f"{d['max_conforming_face_mismatch']:.2e} (log)")
     if d.get("renamed_stale"):
-        lines.append(f"  arrays of the input geometry kept as before_<name> (stale on the new "
-                     f"points): {', '.join(d['renamed_stale'])}")
+        renamed = d["renamed_stale"]
+        lines.append("  arrays of the input geometry kept as before_<name> (stale on the new "
+                     "points): " + ", ".join(n if new == f"before_{n}" else f"{n} (as {new})"
+                                             for n, new in renamed.items()))
     lines.append("time: " + ", ".join(f"{k} {v:.2f}s" for k, v in d["timings_s"].items()))
     if d["ok"]:
         lines.append(f"result: OK: every face planar to {d['target']:g}, every cell in "

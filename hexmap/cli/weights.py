@@ -28,6 +28,7 @@ from ._common import (
     keeps_cell_data,
     kernel_groups,
     read_ahead,
+    structured_output,
     tolerances,
 )
 
@@ -251,6 +252,7 @@ def _run(args, bars):
     read_ahead(args, "weights", (args.mesh,),
                outputs=(args.output,) + ((args.bezier,) if args.bezier else ()))
     mesh = hexmap.read(args.mesh)
+    structured_output(args.output, mesh)
     bar.say(args, f"{args.mesh}: {mesh.n_cells} hexahedra, {mesh.n_points} points")
     compiling_notice(args, kernel_groups(args, "weights", n_cells=mesh.n_cells),
                      say=lambda message: bar.say(args, message))
@@ -271,6 +273,11 @@ def _run(args, bars):
     if bad.size and not args.skip_invalid:
         raise _refusal(args.mesh, cls, bad, theorem3=args.theorem == "auto",
                        file_ids=mesh.file_ids)
+    if args.bezier and not valid.any():
+        raise InvalidArgumentError(
+            f"--bezier {args.bezier}: none of the {mesh.n_cells} cells of {args.mesh} got "
+            "weights (--skip-invalid marked them all), so the Bézier file would hold no cell; "
+            f"drop --bezier, or run `hexmap check {args.mesh}` (and `hexmap planarize`) first.")
     weights, abg, theorem = res.weights, res.alpha_beta_gamma, res.theorem
     t_weights = time.perf_counter()
     bar.start("distances")
@@ -299,6 +306,11 @@ def _run(args, bars):
     if conf is not None:
         cell_data["face_mismatch"] = res.cell_face_mismatch
     out = mesh.copy(cell_data=cell_data)
+    # A Bézier input (``hexmap weights --bezier`` output read back): OUT's cells are linear
+    # hexahedra with the new weights as cell data; kept as Bézier cells they carried the
+    # input's RationalWeights, which readers (hexmap.read, locate) take over cell data
+    # ``weights``.  ``--bezier`` writes the new weights as Bézier cells.
+    out.rational_weights = None
     # The report's statistics (percentiles of 8e6 weights) and, with --bezier, the Bézier
     # file's point sharing and gathered arrays (points, ids, ...) are numpy and compiled
     # work, done on the other core while VTK writes (its writer releases the GIL): the
