@@ -78,8 +78,8 @@ def test_from_skfem_refuses_quadratic_and_dg_meshes():
         hexmap.io.from_meshio(object())
     with pytest.raises(hexmap.InvalidArgumentError, match="must be a hexmap.Mesh"):
         hexmap.io.to_meshio(object())
-    with pytest.raises(hexmap.InvalidArgumentError, match=r"must be a hexmap.Mesh \(hexmap"
-                                                          r"\.read\(path\) reads a file\)"):
+    with pytest.raises(hexmap.InvalidArgumentError, match=r"must be a hexmap.Mesh; got str\. "
+                                                          r"Read the file first: hexmap\.read"):
         hexmap.io.to_skfem("mesh.vtu")                     # was an AttributeError
     grid, _ = projective_grid((1, 1, 1))
     with pytest.raises(hexmap.InvalidArgumentError, match="`other_cells` must be"):

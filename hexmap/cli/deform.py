@@ -180,13 +180,11 @@ def _keep_stale_as_before(out):
     the deformation (``hexmap check -o``, ``weights``, ``planarize`` output:
     :data:`hexmap.mesh.mesh.GEOMETRY_CELL_ARRAYS`) to ``before_<name>``, as
     :meth:`hexmap.Mesh.moved` does; returns ``{name: new name}``."""
-    from hexmap.mesh.mesh import GEOMETRY_CELL_ARRAYS
+    from hexmap.mesh.mesh import GEOMETRY_CELL_ARRAYS, before_name
     renamed = {}
     for name in GEOMETRY_CELL_ARRAYS:
         if name in out.cell_data.keys():
-            new = f"before_{name}"
-            while new in out.cell_data.keys():
-                new = f"before_{new}"
+            new = before_name(name, out.cell_data.keys())
             out.cell_data[new] = out.cell_data.pop(name)
             renamed[name] = new
     return renamed

@@ -11,6 +11,7 @@ import copy
 
 import numpy as np
 
+from hexmap._validation import not_a_mesh
 from hexmap.errors import InvalidArgumentError, MissingDependencyError
 from hexmap.mesh.mesh import Mesh
 
@@ -58,8 +59,7 @@ def to_skfem(mesh):
     except ImportError as exc:
         raise MissingDependencyError("to_skfem needs scikit-fem: pip install scikit-fem") from exc
     if not isinstance(mesh, Mesh):
-        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh (hexmap.read(path) reads a "
-                                   f"file); got {type(mesh).__name__}.")
+        raise not_a_mesh(mesh)
     t = np.empty_like(mesh.cells)
     t[:, SKFEM_TO_VTK] = mesh.cells
     return skfem.MeshHex(np.ascontiguousarray(mesh.points.T), np.ascontiguousarray(t.T))
@@ -81,7 +81,7 @@ def to_meshio(mesh, other_cells="keep"):
     with ``other_cells="keep"``)."""
     from ._meshio import mesh_to_meshio
     if not isinstance(mesh, Mesh):
-        raise InvalidArgumentError(f"`mesh` must be a hexmap.Mesh; got {type(mesh).__name__}.")
+        raise not_a_mesh(mesh)
     if other_cells not in ("keep", "drop"):
         raise InvalidArgumentError(f"`other_cells` must be 'keep' or 'drop'; got {other_cells!r}.")
     return copy.deepcopy(mesh_to_meshio(mesh, other_cells))   # not the mesh's own arrays

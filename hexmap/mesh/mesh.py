@@ -17,6 +17,15 @@ GEOMETRY_CELL_ARRAYS = ("status", "config1", "config2_axis", "theorem", "max_war
                         "quadric_axis")
 
 
+def before_name(name, taken):
+    """The name a stale array ``name`` is kept under: ``before_<name>``, with one more
+    ``before_`` while that is in ``taken`` (any container of names: a dict, VTK's arrays)."""
+    new = f"before_{name}"
+    while new in taken:
+        new = f"before_{new}"
+    return new
+
+
 #: Points per cell of the fixed-size meshio cell types (``other_cells`` blocks are checked).
 NODES_PER_CELL = {"vertex": 1, "line": 2, "line3": 3, "triangle": 3, "triangle6": 6,
                   "quad": 4, "quad8": 8, "quad9": 9, "tetra": 4, "tetra10": 10,
@@ -308,9 +317,7 @@ class Mesh:
         if self.rational_weights is not None:
             stale["rational_weights"] = self.rational_weights
         for name, values in stale.items():
-            new = f"before_{name}"
-            while new in cell_data:
-                new = f"before_{new}"
+            new = before_name(name, cell_data)
             cell_data[new] = values
             renamed.append((name, new))
         mesh = self.copy(points=points, cell_data=cell_data)
