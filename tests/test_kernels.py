@@ -459,6 +459,67 @@ def case_level_bins():
     assert len(start) == len(cl) == len(pr) == 0
 
 
+def case_entry_codes():
+    # entry_codes: the numpy twin's entries bit for bit (dense and hashed levels, a NaN
+    # box); and the filter it makes is safe: a point in a cell's box always passes
+    # _entry_holds for that cell's entry in the point's bin (brute force over random
+    # points), while most points outside the box are turned away.
+    from hexmap.query import _numpy_build as nb
+    from hexmap.query import index as qi
+    assert (qk.ENTRY_STEPS, qk.ENTRY_CELL) == (qi.ENTRY_STEPS, qi.ENTRY_CELL)
+    mesh, _ = projective_grid((6, 5, 4), seed=2)
+    loc = Locator(mesh)
+    h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
+    go = mesh.points.min(axis=0) - 0.1
+    box = np.concatenate([mesh.corners.min(axis=1), mesh.corners.max(axis=1)], axis=1)
+    lo_box, hi_box = box[:, :3], box[:, 3:]
+    lvl_lo = np.floor((lo_box - go) / h).astype(np.int64).min(axis=0)
+    dims = np.floor((hi_box - go) / h).astype(np.int64).max(axis=0) - lvl_lo + 1
+    ids = np.arange(mesh.n_cells)
+    start, cl, pr = qk.level_bins(ids, lo_box, hi_box, dims, go, h, lvl_lo, loc.rec, 2)
+    box[5, 3:] = np.nan                  # a NaN side keeps the bin's side: the whole bin
+    none = np.zeros(0, np.int64)
+    got = np.empty(len(cl), np.int64)
+    qk.entry_codes(start, cl, lo_box, hi_box, dims, none, go, h, lvl_lo, got)
+    np.testing.assert_array_equal(got, nb.entry_codes(start, cl, lo_box, hi_box, dims, none,
+                                                      go, h, lvl_lo))
+    np.testing.assert_array_equal(got & qk.ENTRY_CELL, cl)
+    # hashed: bin b has key keys[b] (every third bin of the dense level, as keys)
+    keys = np.arange(0, int(dims.prod()), 3)
+    hs = np.concatenate([[0], np.cumsum(np.diff(start)[keys])])
+    hcl = np.concatenate([cl[start[k]:start[k + 1]] for k in keys])
+    hgot = np.empty(len(hcl), np.int64)
+    qk.entry_codes(hs, hcl, lo_box, hi_box, dims, keys, go, h, lvl_lo, hgot)
+    np.testing.assert_array_equal(hgot, nb.entry_codes(hs, hcl, lo_box, hi_box, dims, keys,
+                                                       go, h, lvl_lo))
+    np.testing.assert_array_equal(hgot, np.concatenate([got[start[k]:start[k + 1]]
+                                                        for k in keys]))
+    # the filter: brute force over points, the entries of their bins
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(go, go + dims * h, (3000, 3))
+    n = mesh.n_cells
+    top = np.where(np.isnan(hi_box), lo_box, hi_box)
+    pts[:n] = rng.uniform(lo_box, top)                      # one in each cell's box
+    pts[n:2 * n] = np.where(rng.random((n, 3)) < 0.5, lo_box, top)  # on their sides
+    level = (np.array([h]), lvl_lo[None], dims[None], np.zeros(1, np.int64),
+             np.zeros(2, np.int64), np.zeros(1, np.int64))
+    held = turned = outside = 0
+    for x in pts:
+        b, pq = qk._find_bin(x[0], x[1], x[2], 0, go, *level)
+        assert b >= 0
+        for e in range(start[b], start[b + 1]):
+            c = got[e] & qk.ENTRY_CELL
+            ok = qk._entry_holds(got[e], pq)
+            top = np.where(np.isnan(hi_box[c]), np.inf, hi_box[c])
+            if (x >= lo_box[c]).all() and (x <= top).all():
+                assert ok, (x, c)
+                held += 1
+            else:
+                outside += 1
+                turned += not ok
+    assert held > 2000 and outside > 2000 and turned > 0.5 * outside
+
+
 def case_grow_boxes():
     # grow_boxes: numpy's lo -= margin, hi += margin, (hi - lo).max(axis=1), lo.min(axis=0)
     # and hi.max(axis=0), bit for bit, NaN kept (over several chunks of cells).
@@ -881,6 +942,7 @@ TWINS = {
     qk.sort_bins: case_index_build,
     qk.level_entries: case_level_entries,
     qk.level_bins: case_level_bins,
+    qk.entry_codes: case_entry_codes,
     qk.grow_boxes: case_grow_boxes,
     qk.cell_records: case_cell_records,
     qk.trilinear_newton: case_trilinear_newton,

@@ -13,7 +13,10 @@ bin offset ``lo[L] (3,)`` and dims ``dims[L] (3,)``.  The bin with integer coord
 ``(ix, iy, iz)`` (relative to ``lo[L]``) has key ``ix + dims0 * (iy + dims1 * iz)``.  Dense
 levels (``hashed[L] == 0``) use the key as bin number; hashed levels look it up in the
 sorted ``keys[key_off[L]:key_off[L + 1]]`` and use its position.  Bin ``b`` of level ``L``
-holds ``cells[start[bin_off[L] + b] : start[bin_off[L] + b + 1]]``, likeliest first.
+holds ``entries[start[bin_off[L] + b] : start[bin_off[L] + b + 1]]``, likeliest first: each
+entry (int64) is a cell id (low 32 bits) and, above it, the cell's box within the bin
+rounded outward to :data:`ENTRY_STEPS` steps a side (:func:`entry_codes`), so that a point
+outside that box skips the cell without reading its row (:func:`_entry_holds`).
 """
 
 import numpy as np
@@ -301,6 +304,73 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec, max_parts
                 cell[e] = c
                 priority[e] = depths[j]
     return start, cell, priority
+
+
+#: Steps per bin side of an entry's box (:func:`entry_codes`): each of the box's six sides
+#: is rounded outward to a multiple of ``bin / ENTRY_STEPS``, 4 bits; each of the point's and
+#: the box's three coordinates takes a 5-bit field (4 bits and a guard bit above), so that
+#: one subtraction compares three fields (:func:`_entry_holds`).
+ENTRY_STEPS = 16
+#: The guard bits of the three 5-bit fields.
+ENTRY_GUARD = (1 << 4) | (1 << 9) | (1 << 14)
+#: The three fields of a box corner (15 bits).
+ENTRY_FIELDS = (1 << 15) - 1
+#: The cell id in an entry's low bits.
+ENTRY_CELL = (1 << 32) - 1
+
+
+@njit(cache=True, inline="always")
+def _entry_step(t, f):
+    """The step (0 .. ENTRY_STEPS - 1) of coordinate ``t`` (in bins) within bin ``f =
+    floor(t)``: ``t - f`` is exact, the product by a power of two too, so the step is
+    monotone in ``t`` within a bin."""
+    return min(np.int64((t - f) * ENTRY_STEPS), ENTRY_STEPS - 1)
+
+
+@njit(cache=True, inline="always")
+def _entry_holds(entry, pq):
+    """Whether the point of steps ``pq`` (:func:`_find_bin`) lies in the box of ``entry``:
+    field by field ``pq >= lo`` and ``hi >= pq``, each subtraction leaving its field's guard
+    bit set exactly when that holds (fields of 0..15, no borrow between fields)."""
+    code = entry >> 32
+    lo = code & ENTRY_FIELDS
+    hi = (code >> 16) & ENTRY_FIELDS
+    return (((pq | ENTRY_GUARD) - lo) & ((hi | ENTRY_GUARD) - pq) & ENTRY_GUARD) == ENTRY_GUARD
+
+
+@njit(cache=True, parallel=True)
+def entry_codes(start, cell, lo_box, hi_box, dims, keys, grid_origin, h, lvl_lo, out):
+    """The entries of one index level: ``out[e] = code << 32 | cell[e]`` for the bins
+    ``start (n_bins + 1,)`` of :func:`level_bins` (or of a hashed level, whose bin ``b`` has
+    key ``keys[b]``; ``keys`` empty for a dense level, where ``b`` is the key).
+
+    ``code`` holds the box ``lo_box[c], hi_box[c]`` of cell ``c`` within its bin, in steps
+    of ``h / ENTRY_STEPS`` (:func:`_entry_step`, bits ``5a`` for the low side along axis
+    ``a`` and ``16 + 5a`` for the high side): a side beyond the bin is the bin's own side, a
+    side inside the bin the step that holds it, so the rounded box holds the box.  The
+    coordinates in bins are ``(v - grid_origin) / h``, the kernel's expression for a point
+    (:func:`_find_bin`), so a point in the box has its steps in the rounded box: the filter
+    never drops a cell whose box holds the point.  A NaN side keeps the bin's side."""
+    n_bins = start.shape[0] - 1
+    hashed = keys.shape[0] > 0
+    for b in prange(n_bins):
+        key = keys[b] if hashed else b
+        g0 = key % dims[0] + lvl_lo[0]
+        g1 = (key // dims[0]) % dims[1] + lvl_lo[1]
+        g2 = key // (dims[0] * dims[1]) + lvl_lo[2]
+        for e in range(start[b], start[b + 1]):
+            c = cell[e]
+            code = np.int64(0)
+            for a in range(3):
+                g = g0 if a == 0 else (g1 if a == 1 else g2)
+                t = (lo_box[c, a] - grid_origin[a]) / h
+                f = np.floor(t)
+                q_lo = _entry_step(t, f) if f >= g else 0
+                t = (hi_box[c, a] - grid_origin[a]) / h
+                f = np.floor(t)
+                q_hi = _entry_step(t, f) if f <= g else ENTRY_STEPS - 1
+                code |= (q_lo << (5 * a)) | (q_hi << (16 + 5 * a))
+            out[e] = (code << 32) | np.int64(c)
 
 
 @njit(cache=True, inline="always")
@@ -771,15 +841,25 @@ def cell_records(points, cells, planarity, convexity, degenerate, inside, birati
 
 @njit(cache=True, inline="always")
 def _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys):
+    """``(bin, steps)`` of point ``(x, y, z)`` in level ``L``: the bin's number (-1 where the
+    level has no such bin) and the point's steps within it in :func:`_entry_holds`' fields
+    (:func:`entry_codes` computes a box's the same way)."""
     h = bin_size[L]
-    ix = np.int64(np.floor((x - grid_origin[0]) / h)) - lo[L, 0]
-    iy = np.int64(np.floor((y - grid_origin[1]) / h)) - lo[L, 1]
-    iz = np.int64(np.floor((z - grid_origin[2]) / h)) - lo[L, 2]
+    tx = (x - grid_origin[0]) / h
+    ty = (y - grid_origin[1]) / h
+    tz = (z - grid_origin[2]) / h
+    fx = np.floor(tx)
+    fy = np.floor(ty)
+    fz = np.floor(tz)
+    ix = np.int64(fx) - lo[L, 0]
+    iy = np.int64(fy) - lo[L, 1]
+    iz = np.int64(fz) - lo[L, 2]
     if ix < 0 or iy < 0 or iz < 0 or ix >= dims[L, 0] or iy >= dims[L, 1] or iz >= dims[L, 2]:
-        return -1
+        return -1, 0
+    pq = _entry_step(tx, fx) | (_entry_step(ty, fy) << 5) | (_entry_step(tz, fz) << 10)
     key = ix + dims[L, 0] * (iy + dims[L, 1] * iz)
     if hashed[L] == 0:
-        return key
+        return key, pq
     a = key_off[L]
     b = key_off[L + 1]
     while a < b:                      # binary search in the level's sorted keys
@@ -789,8 +869,8 @@ def _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed, key_off, keys
         else:
             b = mid
     if a < key_off[L + 1] and keys[a] == key:
-        return a - key_off[L]
-    return -1
+        return a - key_off[L], pq
+    return -1, 0
 
 
 @njit(cache=True, inline="always")
@@ -1011,7 +1091,7 @@ BLOCK = 256
 
 @njit(cache=True, parallel=True)
 def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys, bin_off,
-                  start, cells, rec, qrec, strict, cell_out, stu_out, ncand_out):
+                  start, entries, rec, qrec, strict, cell_out, stu_out, ncand_out):
     """Exact inside test + closed-form inverse for every point (parallel over blocks).
 
     For point ``x`` and candidate cell ``c`` the six distances are
@@ -1023,8 +1103,10 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
     ``S_f > strict`` ends the search at once: ``strict`` bounds how far any cell's
     tolerance zone reaches outside it, so no other cell of a non-overlapping mesh can
     contain the point (the result is that of the full scan).  Bins list the likeliest
-    cell first (:func:`fill_bins`); each block of points first tries the cell of its
-    previous point (accepted only as a strict hit).  Callers pass points grouped in space
+    cell first (:func:`fill_bins`), and a cell whose box (rounded outward within the bin,
+    :func:`entry_codes`) does not hold the point is skipped unread: its tolerance zone lies
+    in its box, so it cannot contain the point.  Each block of points first tries the cell
+    of its previous point (accepted only as a strict hit).  Callers pass points grouped in space
     (:func:`spatial_order`) so that neighbours share cached cell data.  Then
     ``s = S0 / (S0 - alpha S1)``, ``t = S2 / (S2 - beta S3)``, ``u = S4 / (S4 - gamma S5)``.
     Points with a non-finite coordinate get ``-1``.  ``ncand_out`` counts cells tested.
@@ -1055,13 +1137,16 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
                 for L in range(n_levels):
                     if done:
                         break
-                    b = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
-                                  key_off, keys)
+                    b, pq = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
+                                      key_off, keys)
                     if b < 0:
                         continue
                     g = bin_off[L] + b
                     for e in range(start[g], start[g + 1]):
-                        c = cells[e]
+                        v = entries[e]
+                        if not _entry_holds(v, pq):       # outside the cell's box
+                            continue
+                        c = v & ENTRY_CELL
                         if best >= 0 and c >= best:
                             continue
                         tested += 1
@@ -1088,7 +1173,7 @@ def locate_points(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys
 
 @njit(cache=True, parallel=True)
 def locate_points_public(points, grid_origin, bin_size, lo, dims, hashed, key_off, keys,
-                         bin_off, start, cells, rec, qrec, strict, public, cell_out, stu_out,
+                         bin_off, start, entries, rec, qrec, strict, public, cell_out, stu_out,
                          ncand_out):
     """:func:`locate_points` on rows in an internal order (the Locator's cells renumbered
     along a Z-order curve): ``cells`` and the rows of ``rec`` are numbered internally and
@@ -1125,13 +1210,16 @@ def locate_points_public(points, grid_origin, bin_size, lo, dims, hashed, key_of
                 for L in range(n_levels):
                     if done:
                         break
-                    b = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
-                                  key_off, keys)
+                    b, pq = _find_bin(x, y, z, L, grid_origin, bin_size, lo, dims, hashed,
+                                      key_off, keys)
                     if b < 0:
                         continue
                     g = bin_off[L] + b
                     for e in range(start[g], start[g + 1]):
-                        c = cells[e]
+                        v = entries[e]
+                        if not _entry_holds(v, pq):       # outside the cell's box
+                            continue
+                        c = v & ENTRY_CELL
                         if best >= 0:
                             cid = np.int64(public[c])
                             if cid >= best_id:

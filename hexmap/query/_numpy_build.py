@@ -103,6 +103,29 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
     return start, sorted_bins(bins, cell, depth), ukeys
 
 
+def entry_codes(start, cell, lo_box, hi_box, dims, keys, grid_origin, h, lvl_lo):
+    """Twin of :func:`hexmap.query._kernels.entry_codes`: the level's entries, int64 (the
+    cell id, and above it the cell's box within its bin in steps of ``h / ENTRY_STEPS``)."""
+    from .index import ENTRY_STEPS
+    n_bins = len(start) - 1
+    b = np.repeat(np.arange(n_bins), np.diff(start))
+    key = np.asarray(keys)[b] if len(keys) else b
+    g = np.stack([key % dims[0], (key // dims[0]) % dims[1], key // (dims[0] * dims[1])],
+                 axis=1) + lvl_lo
+    c = np.asarray(cell, dtype=np.int64)
+    code = np.zeros(len(c), dtype=np.int64)
+    with np.errstate(invalid="ignore"):
+        for side, box, beyond, shift in ((0, lo_box, 0, 0), (1, hi_box, ENTRY_STEPS - 1, 16)):
+            t = (box[c] - grid_origin) / h
+            f = np.floor(t)
+            step = np.minimum(((t - f) * ENTRY_STEPS).astype(np.int64), ENTRY_STEPS - 1)
+            inside = (f >= g) if side == 0 else (f <= g)
+            q = np.where(inside, step, beyond)
+            for a in range(3):
+                code |= q[:, a] << (shift + 5 * a)
+    return (code << 32) | c
+
+
 def grow_boxes(box, margin, extent, bounds):
     """Twin of :func:`hexmap.query._kernels.grow_boxes`: ``box (n, 6)`` grown by ``margin``
     in place, its longest sides into ``extent`` and the overall bounds into ``bounds``."""

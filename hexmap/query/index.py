@@ -44,6 +44,13 @@ def tolerance_margins(planes, eps):
 #: Memory cap (entries per cell) of the single-level grid used for comparison.
 SINGLE_LEVEL_ENTRIES = 32
 
+#: An entry's box is rounded to this many steps per bin side, and its low 32 bits hold the
+#: cell id: the layout of :func:`hexmap.query._kernels.entry_codes` (the kernel module keeps
+#: its own copies, which ``tests/test_kernels.py`` checks against these; this module does
+#: not import numba).
+ENTRY_STEPS = 16
+ENTRY_CELL = (1 << 32) - 1
+
 
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels.
@@ -53,7 +60,10 @@ class CellIndex:
     them: :func:`hexmap.query._kernels.grow_boxes`); ``rec``: the locator's row
     per cell (origin, eps and face planes, :func:`hexmap.query._kernels.cell_records`), which
     prunes bins beyond a face.  ``start`` (the first entry of each bin) is int32 when the
-    entries fit, so a bin costs 4 bytes and an entry 4 (``cells``, int32).  ``compiled``
+    entries fit, so a bin costs 4 bytes; an entry costs 8 (``entries``, int64: the cell id
+    and the cell's box within the bin, :func:`hexmap.query._kernels.entry_codes`, which
+    lets the kernel skip a cell whose box misses the point without reading its row).
+    ``compiled``
     False builds the same arrays with the numpy twins of the kernels
     (:mod:`hexmap.query._numpy_build`), for small meshes.
     """
@@ -92,7 +102,7 @@ class CellIndex:
         if compiled:
             from numba import get_num_threads
 
-            from ._kernels import fill_bins, level_bins, level_entries, sort_bins
+            from ._kernels import entry_codes, fill_bins, level_bins, level_entries, sort_bins
             max_parts = 2 * get_num_threads()     # runs of cells per counting pass
             if lo_box.flags.c_contiguous or hi_box.flags.c_contiguous:
                 # one cell: its (1, 3) views are contiguous, which numba types as another
@@ -121,6 +131,9 @@ class CellIndex:
                 n_bins, is_hashed = len(start) - 1, int(ukeys is not None)
                 if is_hashed:
                     keys.append(ukeys)
+                cl = _numpy_build.entry_codes(start, cl, lo_box, hi_box, dim,
+                                              ukeys if is_hashed else np.zeros(0, np.int64),
+                                              self.grid_origin, h, lvl_lo)
             else:
                 start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin, h,
                                              lvl_lo, rec, max_parts)
@@ -141,6 +154,11 @@ class CellIndex:
                     del bins, cell, depth
                 sort_bins(start, cl, prio)
                 del prio
+                packed = np.empty(len(cl), dtype=np.int64)
+                entry_codes(start, cl, lo_box, hi_box, dim,
+                            ukeys if is_hashed else np.zeros(0, np.int64), self.grid_origin,
+                            h, lvl_lo, packed)
+                cl = packed
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
@@ -159,8 +177,8 @@ class CellIndex:
             self.start[a:a + len(st)] = st
             a += len(st)
         self.start[a] = total
-        self.cells = cell_lists[0] if len(cell_lists) == 1 else np.concatenate(
-            cell_lists or [np.zeros(0, dtype=np.int32)])
+        self.entries = cell_lists[0] if len(cell_lists) == 1 else np.concatenate(
+            cell_lists or [np.zeros(0, dtype=np.int64)])
         self.bin_size = np.array(sizes, dtype=np.float64)
         self.lo = np.array(los, dtype=np.int64).reshape(-1, 3)
         self.dims = np.array(dims, dtype=np.int64).reshape(-1, 3)
@@ -172,14 +190,18 @@ class CellIndex:
 
     def kernel_args(self):
         return (self.grid_origin, self.bin_size, self.lo, self.dims, self.hashed, self.key_off,
-                self.keys, self.bin_off, self.start, self.cells)
+                self.keys, self.bin_off, self.start, self.entries)
+
+    def cells_of(self, e):
+        """The cell ids of entries ``e`` (int64), without their box codes."""
+        return self.entries[e] & ENTRY_CELL
 
     @property
     def nbytes(self):
         return sum(a.nbytes for a in self.kernel_args())
 
     def stats(self, n_cells):
-        return {"levels": int(len(self.bin_size)), "entries": int(len(self.cells)),
+        return {"levels": int(len(self.bin_size)), "entries": int(len(self.entries)),
                 "bins": int(len(self.start) - 1),
-                "entries_per_cell": len(self.cells) / n_cells,
+                "entries_per_cell": len(self.entries) / n_cells,
                 "index_bytes_per_cell": self.nbytes / n_cells}

@@ -806,7 +806,7 @@ class Locator:
         out = {"rec": self.rec.base.nbytes if self.rec.base is not None else self.rec.nbytes,
                "qrec": self.qrec.nbytes, "exact": self.exact.nbytes}
         for name, arr in zip(("grid_origin", "bin_size", "lo", "dims", "hashed", "key_off",
-                              "keys", "bin_off", "start", "cells"), self.index.kernel_args()):
+                              "keys", "bin_off", "start", "entries"), self.index.kernel_args()):
             out["index." + name] = arr.nbytes
         if self._perm is not None:      # the cells' internal order (ORDER_MIN_CELLS)
             out["order"] = self._perm.nbytes
@@ -949,7 +949,7 @@ class Locator:
             cnt = hi - lo
             pp = np.repeat(p, cnt)
             e = np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(lo, cnt)
-            row = ix.cells[e].astype(np.int64)
+            row = ix.cells_of(e)
             c = row if self._perm is None else self._perm[row]      # public ids
             S = self._face_distances(pts[pp], c)
             hit = (S >= -self.rec[row, 3, None]).all(axis=1)
