@@ -51,6 +51,29 @@ SINGLE_LEVEL_ENTRIES = 32
 ENTRY_STEPS = 16
 ENTRY_CELL = (1 << 32) - 1
 
+#: Default bins (``bin_scale=None``): a level whose cells fill their boxes (a box grid's
+#: cells touch ~8 bins each at bins of their size: more than FULL_BINS bins per cell, on
+#: average over a sample of FULL_SAMPLE of its cells) takes bins FULL_GROWTH times larger.
+#: The entries' boxes keep the cells tested per point about the same there (1e6-cell box
+#: grid: 1.02 -> 1.10) while the index shrinks from 7.8 to 4.6 entries per cell (324 -> 295
+#: bytes per cell in all); other levels (projective grids: ~5 bins per cell, tet splits and
+#: graded meshes ~2-4) keep bins of their cells' size, where larger ones test more cells.
+FULL_BINS = 6.5
+FULL_GROWTH = 1.5
+FULL_SAMPLE = 4096
+
+
+def _fills_bins(ids, lo_box, hi_box, origin, h):
+    """Whether the cells ``ids`` touch more than :data:`FULL_BINS` bins of side ``h`` each,
+    on average over a sample of them (their boxes' bin ranges, before any face test)."""
+    s = ids[::max(1, len(ids) // FULL_SAMPLE)]
+    if not len(s):
+        return False
+    with np.errstate(invalid="ignore"):
+        span = np.floor((hi_box[s] - origin) / h) - np.floor((lo_box[s] - origin) / h) + 1
+    span = span[np.isfinite(span).all(axis=1)]
+    return bool(len(span)) and float(span.prod(axis=1).mean()) > FULL_BINS
+
 
 class CellIndex:
     """The multi-level bin index (see module docstring); arrays consumed by the kernels.
@@ -68,9 +91,12 @@ class CellIndex:
     (:mod:`hexmap.query._numpy_build`), for small meshes.
     """
 
-    def __init__(self, lo_box, hi_box, rec, bin_scale=1.0, single_level=False, extent=None,
+    def __init__(self, lo_box, hi_box, rec, bin_scale=None, single_level=False, extent=None,
                  bounds=None, compiled=True):
         n = len(lo_box)
+        auto = bin_scale is None
+        if auto:
+            bin_scale = 1.0
         if extent is None:          # the longest side of each box, and the boxes' bounds
             extent = (hi_box - lo_box).max(axis=1)
         if bounds is None:
@@ -123,6 +149,9 @@ class CellIndex:
             else:
                 ids = np.flatnonzero(level == L)
                 lo_min, hi_max = lo_box[ids].min(axis=0), hi_box[ids].max(axis=0)
+            if auto and not single_level and _fills_bins(ids, lo_box, hi_box,
+                                                          self.grid_origin, h):
+                h *= FULL_GROWTH
             lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
             dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
             if not compiled:

@@ -322,7 +322,8 @@ def _check_bin_scale(bin_scale):
         raise InvalidArgumentError(
             f"`bin_scale` must be a number in [{lo}, {hi}] (bin size relative to a cell's "
             f"extent: smaller makes each cell touch up to (1 + 1/bin_scale)^3 bins, larger puts "
-            f"most cells in one bin; default 1.0); got {bin_scale!r}.")
+            f"most cells in one bin; default None: 1.0, 1.5 where cells fill their boxes); got "
+            f"{bin_scale!r}.")
 
 
 def _plane_polytope_boxes(planes, eps):
@@ -452,12 +453,14 @@ class Locator:
         instead of minutes of compiling.  The
         engines give the same cells, and ``stu`` (and, from ``COMPILED_MIN_CELLS`` cells,
         the Theorem 2 weights) equal to round-off.
-    bin_scale : float
-        Bin size over cell extent at each level.  1.0 (default): at most ~8 entries per
-        cell (a box grid's cells fill their boxes, the worst case: 8 entries and one bin of
-        4 bytes each, 36 bytes of index per cell; 20 on a projective grid), the build's
-        cheapest index.  0.35: 18-57 entries per cell (130-510 bytes), 3-6x the index build
-        time, 2-6x fewer cells tested per point; 0.25 fewer still.
+    bin_scale : float, optional
+        Bin size over cell extent at each level.  None (default): 1.0, or 1.5 at a level
+        whose cells fill their boxes (a box grid's, :data:`hexmap.query.index.FULL_BINS`),
+        about 3-5 entries per cell (8 bytes each: the cell and its box within the bin) and
+        a bin of 4 bytes per ~8-25 entries: 25-40 bytes of index per cell.  1.0: up to ~8
+        entries per cell (a box grid's).  0.35: 18-57 entries per cell, 3-6x the index
+        build time; the entries' boxes already keep the cells tested per point near 1-2,
+        so smaller bins mostly cost memory.
 
     Attributes
     ----------
@@ -478,12 +481,13 @@ class Locator:
         Derived on first use (not kept by the build): :meth:`memory` says what is held.
     """
 
-    def __init__(self, mesh, weights=None, tol=TOL, engine="auto", bin_scale=1.0,
+    def __init__(self, mesh, weights=None, tol=TOL, engine="auto", bin_scale=None,
                  strict=False, _single_level=False, _compiled=None, _order=None):
         if engine not in ("auto", "numba", "numpy"):
             raise InvalidArgumentError(
                 f"`engine` must be 'auto', 'numba' or 'numpy'; got {engine!r}.")
-        _check_bin_scale(bin_scale)
+        if bin_scale is not None:
+            _check_bin_scale(bin_scale)
         points, cells = _points_cells(mesh)
         n = len(cells)
         weights_given = weights is not None
