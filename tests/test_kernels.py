@@ -464,9 +464,9 @@ def case_entry_codes():
     # box); and the filter it makes is safe: a point in a cell's box always passes
     # _entry_holds for that cell's entry in the point's bin (brute force over random
     # points), while most points outside the box are turned away.
+    from hexmap.query import _layout
     from hexmap.query import _numpy_build as nb
-    from hexmap.query import index as qi
-    assert (qk.ENTRY_STEPS, qk.ENTRY_CELL) == (qi.ENTRY_STEPS, qi.ENTRY_CELL)
+    assert (qk.ENTRY_STEPS, qk.ENTRY_CELL) == (_layout.ENTRY_STEPS, _layout.ENTRY_CELL)
     mesh, _ = projective_grid((6, 5, 4), seed=2)
     loc = Locator(mesh)
     h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))

@@ -106,7 +106,7 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
 def entry_codes(start, cell, lo_box, hi_box, dims, keys, grid_origin, h, lvl_lo):
     """Twin of :func:`hexmap.query._kernels.entry_codes`: the level's entries, int64 (the
     cell id, and above it the cell's box within its bin in steps of ``h / ENTRY_STEPS``)."""
-    from .index import ENTRY_STEPS
+    from ._layout import ENTRY_STEPS
     n_bins = len(start) - 1
     b = np.repeat(np.arange(n_bins), np.diff(start))
     key = np.asarray(keys)[b] if len(keys) else b

@@ -16,6 +16,8 @@ import numpy as np
 
 from hexmap.cell import reference as ref
 
+from ._layout import ENTRY_CELL
+
 
 def tolerance_margins(planes, eps):
     """How far the corners of each cell move when its faces move out by ``eps``.
@@ -43,13 +45,6 @@ def tolerance_margins(planes, eps):
 
 #: Memory cap (entries per cell) of the single-level grid used for comparison.
 SINGLE_LEVEL_ENTRIES = 32
-
-#: An entry's box is rounded to this many steps per bin side, and its low 32 bits hold the
-#: cell id: the layout of :func:`hexmap.query._kernels.entry_codes` (the kernel module keeps
-#: its own copies, which ``tests/test_kernels.py`` checks against these; this module does
-#: not import numba).
-ENTRY_STEPS = 16
-ENTRY_CELL = (1 << 32) - 1
 
 #: Default bins (``bin_scale=None``): a level whose cells fill their boxes (a box grid's
 #: cells touch ~8 bins each at bins of their size: more than FULL_BINS bins per cell, on
