@@ -23,7 +23,7 @@ import os
 #: ignored.
 KERNEL_GROUPS = {
     "locate": [("hexmap.query._kernels", ("cell_records", "grow_boxes", "level_bins",
-                                          "sort_bins"))],
+                                          "sort_bins", "entry_codes"))],
     # a compiled build of ORDER_MIN_CELLS cells or more: the bounds its order decision reads
     "locate_order": [("hexmap.query._order_kernels", ("point_bounds",))],
     # ... and where the mesh's order is not local, the cells' internal order and the locate

@@ -466,7 +466,8 @@ def case_entry_codes():
     # points), while most points outside the box are turned away.
     from hexmap.query import _layout
     from hexmap.query import _numpy_build as nb
-    assert (qk.ENTRY_STEPS, qk.ENTRY_CELL) == (_layout.ENTRY_STEPS, _layout.ENTRY_CELL)
+    assert (qk.ENTRY_STEPS, qk.ENTRY_CELL, qk.ENTRY_WHOLE) == \
+        (_layout.ENTRY_STEPS, _layout.ENTRY_CELL, _layout.ENTRY_WHOLE)
     mesh, _ = projective_grid((6, 5, 4), seed=2)
     loc = Locator(mesh)
     h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))

@@ -318,6 +318,25 @@ def test_sparse_level_is_hashed_and_correct():
     np.testing.assert_array_equal(Locator(mesh, engine="numpy").locate(pts).cell_ids, want)
 
 
+@pytest.mark.parametrize("offset", [1e5, 1e9])
+def test_hashed_level_far_apart_keeps_every_cell(offset):
+    # Two 4^3 box grids far apart: a hashed level of ~1e17 bins (keys beyond 2^53, which
+    # float arithmetic would round) and of ~6e28 (keys that wrap around int64, whose
+    # entries then hold the whole bin): every cell's centre and corners are found in the
+    # compiled engine as in the numpy engine and by brute force.
+    g = box_grid((4, 4, 4))
+    mesh = Mesh(np.concatenate([g.points, g.points + offset]),
+                np.concatenate([g.cells, g.cells + g.n_points]))
+    loc = Locator(mesh, engine="numba")
+    assert loc.index.hashed.all()
+    pts = np.concatenate([mesh.corners.mean(axis=1), mesh.points])
+    got = loc.locate(pts).cell_ids
+    np.testing.assert_array_equal(got[:mesh.n_cells], np.arange(mesh.n_cells))
+    np.testing.assert_array_equal(got, brute_force(loc, pts))
+    with np.errstate(all="ignore"):
+        np.testing.assert_array_equal(got, Locator(mesh, engine="numpy").locate(pts).cell_ids)
+
+
 def test_nearest_is_the_exact_nearest_cell():
     # Oracle: a graded box grid moved rigidly; the distance from a point to an axis-aligned
     # box is |max(lo - y, 0, y - hi)| in the box frame, and rigid motions keep distances.

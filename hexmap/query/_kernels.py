@@ -317,6 +317,8 @@ ENTRY_GUARD = (1 << 4) | (1 << 9) | (1 << 14)
 ENTRY_FIELDS = (1 << 15) - 1
 #: The cell id in an entry's low bits.
 ENTRY_CELL = (1 << 32) - 1
+#: The code of a box that holds its whole bin (low sides 0, high sides 15).
+ENTRY_WHOLE = ((ENTRY_STEPS - 1) * ((1 << 0) | (1 << 5) | (1 << 10))) << 16
 
 
 @njit(cache=True, inline="always")
@@ -350,11 +352,13 @@ def entry_codes(start, cell, lo_box, hi_box, dims, keys, grid_origin, h, lvl_lo,
     side inside the bin the step that holds it, so the rounded box holds the box.  The
     coordinates in bins are ``(v - grid_origin) / h``, the kernel's expression for a point
     (:func:`_find_bin`), so a point in the box has its steps in the rounded box: the filter
-    never drops a cell whose box holds the point.  A NaN side keeps the bin's side."""
+    never drops a cell whose box holds the point.  A NaN side keeps the bin's side.  (A
+    hashed level whose keys wrap around int64 cannot be decoded: the index gives its entries
+    the whole bin instead, :data:`ENTRY_WHOLE`.)"""
     n_bins = start.shape[0] - 1
     hashed = keys.shape[0] > 0
     for b in prange(n_bins):
-        key = keys[b] if hashed else b
+        key = keys[b] if hashed else np.int64(b)     # (prange's b unsigned: no float mix)
         g0 = key % dims[0] + lvl_lo[0]
         g1 = (key // dims[0]) % dims[1] + lvl_lo[1]
         g2 = key // (dims[0] * dims[1]) + lvl_lo[2]

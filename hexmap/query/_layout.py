@@ -12,3 +12,8 @@ its bin, each side rounded outward to a multiple of ``1 / ENTRY_STEPS`` of the b
 ENTRY_STEPS = 16
 #: The cell id in an entry's low bits.
 ENTRY_CELL = (1 << 32) - 1
+#: The code of a box that holds its whole bin (low sides 0, high sides 15): the entries of
+#: a hashed level whose keys wrap around int64, which cannot be decoded into bins.
+ENTRY_WHOLE = ((ENTRY_STEPS - 1) * ((1 << 0) | (1 << 5) | (1 << 10))) << 16
+#: Keys from this many bins up may wrap around int64.
+KEY_WRAP = 2.0 ** 62

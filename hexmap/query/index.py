@@ -16,7 +16,7 @@ import numpy as np
 
 from hexmap.cell import reference as ref
 
-from ._layout import ENTRY_CELL
+from ._layout import ENTRY_CELL, ENTRY_WHOLE, KEY_WRAP
 
 
 def tolerance_margins(planes, eps):
@@ -149,15 +149,21 @@ class CellIndex:
                 h *= FULL_GROWTH
             lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
             dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
+            # keys ix + dims0 * (iy + dims1 * iz) wrap around int64 past KEY_WRAP bins: still
+            # the same hash for the build and the kernel, but not decodable into a bin
+            wraps = float(np.prod(dim.astype(np.float64))) >= KEY_WRAP
             if not compiled:
                 start, cl, ukeys = _numpy_build.level_bins(ids, lo_box, hi_box, dim,
                                                            self.grid_origin, h, lvl_lo, rec)
                 n_bins, is_hashed = len(start) - 1, int(ukeys is not None)
                 if is_hashed:
                     keys.append(ukeys)
-                cl = _numpy_build.entry_codes(start, cl, lo_box, hi_box, dim,
-                                              ukeys if is_hashed else np.zeros(0, np.int64),
-                                              self.grid_origin, h, lvl_lo)
+                if wraps:
+                    cl = cl.astype(np.int64) | (ENTRY_WHOLE << 32)
+                else:
+                    cl = _numpy_build.entry_codes(start, cl, lo_box, hi_box, dim,
+                                                  ukeys if is_hashed else np.zeros(0, np.int64),
+                                                  self.grid_origin, h, lvl_lo)
             else:
                 start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin, h,
                                              lvl_lo, rec, max_parts)
@@ -178,11 +184,14 @@ class CellIndex:
                     del bins, cell, depth
                 sort_bins(start, cl, prio)
                 del prio
-                packed = np.empty(len(cl), dtype=np.int64)
-                entry_codes(start, cl, lo_box, hi_box, dim,
-                            ukeys if is_hashed else np.zeros(0, np.int64), self.grid_origin,
-                            h, lvl_lo, packed)
-                cl = packed
+                if wraps:
+                    cl = cl.astype(np.int64) | (ENTRY_WHOLE << 32)
+                else:
+                    packed = np.empty(len(cl), dtype=np.int64)
+                    entry_codes(start, cl, lo_box, hi_box, dim,
+                                ukeys if is_hashed else np.zeros(0, np.int64), self.grid_origin,
+                                h, lvl_lo, packed)
+                    cl = packed
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
