@@ -459,6 +459,15 @@ def case_level_bins():
     assert len(start) == len(cl) == len(pr) == 0
 
 
+def _level_inputs(shape):
+    """A projective grid, its Locator, a bin size of 0.6 median cell extents, a grid origin
+    below the mesh and the cells' boxes ``(n, 6)`` (lo, hi): one index level's inputs."""
+    mesh, _ = projective_grid(shape, seed=2)
+    h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
+    box = np.concatenate([mesh.corners.min(axis=1), mesh.corners.max(axis=1)], axis=1)
+    return mesh, Locator(mesh), h, mesh.points.min(axis=0) - 0.1, box
+
+
 def case_entry_codes():
     # entry_codes: the numpy twin's entries bit for bit (dense and hashed levels, a NaN
     # box); and the filter it makes is safe: a point in a cell's box always passes
@@ -468,11 +477,7 @@ def case_entry_codes():
     from hexmap.query import _numpy_build as nb
     assert (qk.ENTRY_STEPS, qk.ENTRY_CELL, qk.ENTRY_WHOLE) == \
         (_layout.ENTRY_STEPS, _layout.ENTRY_CELL, _layout.ENTRY_WHOLE)
-    mesh, _ = projective_grid((6, 5, 4), seed=2)
-    loc = Locator(mesh)
-    h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
-    go = mesh.points.min(axis=0) - 0.1
-    box = np.concatenate([mesh.corners.min(axis=1), mesh.corners.max(axis=1)], axis=1)
+    mesh, loc, h, go, box = _level_inputs((6, 5, 4))
     lo_box, hi_box = box[:, :3], box[:, 3:]
     lvl_lo = np.floor((lo_box - go) / h).astype(np.int64).min(axis=0)
     dims = np.floor((hi_box - go) / h).astype(np.int64).max(axis=0) - lvl_lo + 1
@@ -545,12 +550,8 @@ def case_grow_boxes():
 def case_level_entries():
     # level_entries against its definition: keep bin (ix, iy, iz) of cell c unless the bin
     # box lies beyond a face plane by more than 2 eps; depth = min_f S_f(centre) / h.
-    mesh, _ = projective_grid((3, 3, 2), seed=2)
-    loc = Locator(mesh)
-    h = 0.6 * float(np.median(np.ptp(mesh.corners, axis=1).max(axis=1)))
-    go = mesh.points.min(axis=0) - 0.1
+    mesh, loc, h, go, box = _level_inputs((3, 3, 2))
     # strided views of one (n, 6) array, as the Locator passes its boxes: one signature
-    box = np.concatenate([mesh.corners.min(axis=1), mesh.corners.max(axis=1)], axis=1)
     lo_box, hi_box = box[:, :3], box[:, 3:]
     blo = np.floor((lo_box - go) / h).astype(np.int64)
     bhi = np.floor((hi_box - go) / h).astype(np.int64)
