@@ -158,13 +158,8 @@ class CellIndex:
                 n_bins, is_hashed = len(start) - 1, int(ukeys is not None)
                 if is_hashed:
                     keys.append(ukeys)
-                if wraps:
-                    cl = cl.astype(np.int64) | (ENTRY_WHOLE << 32)
-                else:
-                    cl = _numpy_build.entry_codes(start, cl, lo_box, hi_box, dim,
-                                                  ukeys if is_hashed else np.zeros(0, np.int64),
-                                                  self.grid_origin, h, lvl_lo)
             else:
+                ukeys = None
                 start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin, h,
                                              lvl_lo, rec, max_parts)
                 if len(start):               # dense: counted and filled in one kernel
@@ -184,14 +179,18 @@ class CellIndex:
                     del bins, cell, depth
                 sort_bins(start, cl, prio)
                 del prio
-                if wraps:
-                    cl = cl.astype(np.int64) | (ENTRY_WHOLE << 32)
-                else:
-                    packed = np.empty(len(cl), dtype=np.int64)
-                    entry_codes(start, cl, lo_box, hi_box, dim,
-                                ukeys if is_hashed else np.zeros(0, np.int64), self.grid_origin,
-                                h, lvl_lo, packed)
-                    cl = packed
+            # each entry: its cell and the cell's box within the bin (entry_codes)
+            bin_keys = ukeys if ukeys is not None else np.zeros(0, dtype=np.int64)
+            if wraps:
+                cl = cl.astype(np.int64) | (ENTRY_WHOLE << 32)
+            elif compiled:
+                packed = np.empty(len(cl), dtype=np.int64)
+                entry_codes(start, cl, lo_box, hi_box, dim, bin_keys, self.grid_origin, h,
+                            lvl_lo, packed)
+                cl = packed
+            else:
+                cl = _numpy_build.entry_codes(start, cl, lo_box, hi_box, dim, bin_keys,
+                                              self.grid_origin, h, lvl_lo)
             start += sum(len(c) for c in cell_lists)
             starts.append(start[:-1])
             cell_lists.append(cl)
