@@ -150,8 +150,10 @@ class CellIndex:
             lvl_lo = np.floor((lo_min - self.grid_origin) / h).astype(np.int64)
             dim = np.floor((hi_max - self.grid_origin) / h).astype(np.int64) - lvl_lo + 1
             # keys ix + dims0 * (iy + dims1 * iz) wrap around int64 past KEY_WRAP bins: still
-            # the same hash for the build and the kernel, but not decodable into a bin
-            wraps = float(np.prod(dim.astype(np.float64))) >= KEY_WRAP
+            # the same hash for the build and the kernel, but not decodable into a bin (nor
+            # is a bin coordinate past 2^52, beyond which coordinates in bins are not exact)
+            wraps = float(np.prod(dim.astype(np.float64))) >= KEY_WRAP or \
+                float(np.abs(lvl_lo).max() + dim.max()) >= 2.0 ** 52
             if not compiled:
                 start, cl, ukeys = _numpy_build.level_bins(ids, lo_box, hi_box, dim,
                                                            self.grid_origin, h, lvl_lo, rec)
