@@ -440,3 +440,19 @@ def test_bezier_report_statistics_computed_beside_the_bezier_write(tmp_path, cap
     w = hexmap.read(out).cell_data["weights"].ravel()
     assert report["weights"]["p95"] == float(np.percentile(w, 95))
     assert report["bezier_file"]["n_cells"] == len(w) // 8
+
+
+def test_own_process_ends_with_idle_thread_pool_workers():
+    """``_end_process`` stops idle ``concurrent.futures`` workers (Dask's threaded scheduler
+    keeps such a pool: ``hexmap locate --dask threads`` wrote its output and then hung
+    forever joining them) as the interpreter's exit does, before the atexit handlers."""
+    import subprocess
+    import sys
+    script = ("from concurrent.futures import ThreadPoolExecutor\n"
+              "pool = ThreadPoolExecutor(2)\n"
+              "pool.submit(print, 'job').result()\n"
+              "from hexmap.cli.main import _end_process\n"
+              "_end_process(1)\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 1 and run.stdout == "job\n", run.stderr

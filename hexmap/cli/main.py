@@ -146,9 +146,16 @@ def _end_process(code):
         sys.stderr.flush()
     except Exception:                   # noqa: BLE001 - the interpreter's exit handles it
         return
-    for thread in threading.enumerate():
-        if thread is not threading.current_thread() and not thread.daemon:
-            thread.join()
+    # As the interpreter's own exit: threading's exit hooks first (they stop idle
+    # concurrent.futures workers, e.g. Dask's threaded scheduler's pool, which would never
+    # end otherwise), then the join of every other non-daemon thread.
+    shutdown = getattr(threading, "_shutdown", None)
+    if shutdown is not None and threading.current_thread() is threading.main_thread():
+        shutdown()
+    else:
+        for thread in threading.enumerate():
+            if thread is not threading.current_thread() and not thread.daemon:
+                thread.join()
     atexit._run_exitfuncs()
     try:
         sys.stdout.flush()
