@@ -201,3 +201,22 @@ def test_other_mesh_objects_are_refused_when_the_graph_is_built(tmp_path):
         for f in (hexmap.dask.locate, hexmap.dask.sample):
             with pytest.raises(hexmap.InvalidArgumentError, match=f"`mesh` must be.*{fix}"):
                 f(obj, points)
+
+
+def test_cli_dask_zarr_output_is_not_left_partial(tmp_path, capsys):
+    """An error part way through a --dask run (here an unreadable chunk of the Zarr
+    points) leaves no partial .zarr OUT and no temporary folder (the group used to be
+    written in place, column by column)."""
+    zarr = pytest.importorskip("zarr")
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    mesh_path = tmp_path / "m.vtu"
+    hexmap.write(mesh_path, mesh)
+    pts = zarr.create_array(str(tmp_path / "p.zarr"), shape=(400, 3), chunks=(100, 3),
+                            dtype="f8")
+    pts[:] = np.random.default_rng(0).uniform(0, 1, (400, 3))
+    (tmp_path / "p.zarr" / "c" / "3" / "0").write_bytes(b"not a chunk")
+    out = tmp_path / "out.zarr"
+    assert main(["locate", str(mesh_path), str(tmp_path / "p.zarr"), "-o", str(out), "-q",
+                 "--dask", "synchronous", "--chunk-size", "100"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.zarr"]

@@ -91,12 +91,7 @@ def write(path, cols, protect=()):
     from hexmap.io._atomic import atomic_output
     check_output_path(path, protect)
     if Path(path).suffix.lower() == ".zarr":
-        import zarr
-        da.compute(*[da.to_zarr(arr, str(path), component=name, overwrite=True,
-                                compute=False) for name, arr in cols])
-        group = zarr.open(str(path), mode="r")
-        return {name: np.asarray(group[name]) for name in ("inside", "cell_id", "valid")
-                if name in dict(cols)}
+        return _write_zarr(Path(path), cols)
     k = len(cols[0][1])
     dtype = np.dtype([(name, arr.dtype) for name, arr in cols])
     with atomic_output(path, protect=protect) as tmp:
@@ -106,4 +101,35 @@ def write(path, cols, protect=()):
         summary = {name: np.array(mm[name]) for name in ("inside", "cell_id", "valid")
                    if name in dtype.names}
         del mm
+    return summary
+
+
+def _write_zarr(path, cols):
+    """The .zarr group written into a temporary folder beside ``path`` and renamed to it
+    only once every column is in: an error part way (an unreadable input chunk, Ctrl-C)
+    leaves no partial group at ``path`` (it used to)."""
+    import os
+    import shutil
+    import tempfile
+
+    import dask.array as da
+    import zarr
+
+    from hexmap.errors import OutputWriteError
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        tmp = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp.zarr", dir=folder)
+    except OSError as exc:
+        raise OutputWriteError(f"{path}: cannot create a folder in {folder} "
+                               f"({exc.strerror or exc}); choose a writable folder.") from exc
+    try:
+        da.compute(*[da.to_zarr(arr, tmp, component=name, overwrite=True, compute=False)
+                     for name, arr in cols])
+        group = zarr.open(tmp, mode="r")
+        summary = {name: np.asarray(group[name]) for name in ("inside", "cell_id", "valid")
+                   if name in dict(cols)}
+        os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return summary
