@@ -220,3 +220,23 @@ def test_cli_dask_zarr_output_is_not_left_partial(tmp_path, capsys):
     assert main(["locate", str(mesh_path), str(tmp_path / "p.zarr"), "-o", str(out), "-q",
                  "--dask", "synchronous", "--chunk-size", "100"]) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.zarr"]
+
+
+def test_cli_dask_refuses_nonfinite_points_as_the_in_memory_run(tmp_path, capsys):
+    """A NaN point is refused with --dask as without it (the file and its row named, exit
+    2, no OUT); it used to be located as 'outside' with exit 1."""
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    pts = np.random.default_rng(0).uniform(0, 1, (20, 3))
+    pts[7, 1] = np.nan
+    np.save(pts_path, pts)
+    for out in ("o.npy", "o.zarr"):
+        capsys.readouterr()
+        assert main(["transfer" if out.endswith("zarr") else "locate", str(mesh_path),
+                     str(pts_path), "-o", str(tmp_path / out), "-q", "--dask",
+                     "synchronous", "--chunk-size", "3"]) == 2
+        assert "p.npy: 1 point(s) have NaN or infinite coordinates (first rows: [7])" \
+            in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.npy"]

@@ -40,7 +40,16 @@ def read_points(path, chunk_size):
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InvalidArgumentError(f"{path}: points must be a (k, 3) array; got shape "
                                    f"{arr.shape}.")
-    return arr.astype(np.float64)
+    # as the in-memory readers: a NaN or infinite point is refused (naming the file and
+    # its rows) when its chunk is read, not silently reported as outside
+    return arr.astype(np.float64).map_blocks(_finite_chunk, str(path), dtype=np.float64)
+
+
+def _finite_chunk(block, path, block_info=None):
+    from hexmap.io._points import _check_finite
+    first = block_info[0]["array-location"][0][0] if block_info else 0
+    _check_finite(path, block, first_row=first)
+    return block
 
 
 @contextlib.contextmanager
