@@ -240,3 +240,22 @@ def test_cli_dask_refuses_nonfinite_points_as_the_in_memory_run(tmp_path, capsys
         assert "p.npy: 1 point(s) have NaN or infinite coordinates (first rows: [7])" \
             in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.npy"]
+
+
+def test_cli_dask_npy_out_with_a_process_scheduler(tmp_path):
+    """--dask processes (and local, the default: worker processes) wrote a .npy OUT of
+    zeros with exit 0: the memory map of OUT was pickled to the workers as a copy.  The
+    chunks are now written into the file itself, whichever the scheduler."""
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    np.save(pts_path, np.random.default_rng(0).uniform(-0.2, 1.2, (50, 3)))
+    plain, dasked = tmp_path / "a.npy", tmp_path / "b.npy"
+    assert main(["locate", str(mesh_path), str(pts_path), "-o", str(plain), "-q"]) == 1
+    assert main(["locate", str(mesh_path), str(pts_path), "-o", str(dasked), "-q",
+                 "--dask", "processes", "--chunk-size", "16"]) == 1
+    a, b = np.load(plain), np.load(dasked)
+    assert a["inside"].sum() > 0
+    for name in a.dtype.names:
+        np.testing.assert_array_equal(a[name], b[name])

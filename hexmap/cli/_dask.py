@@ -105,12 +105,31 @@ def write(path, cols, protect=()):
     dtype = np.dtype([(name, arr.dtype) for name, arr in cols])
     with atomic_output(path, protect=protect) as tmp:
         mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(k,))
-        da.store([arr for _, arr in cols], [mm[name] for name, _ in cols], lock=False)
-        mm.flush()
+        del mm                          # header and size on disk; each chunk opens its own map
+        # a target that opens the file where the chunk is stored: a memory map handed to
+        # another process (--dask processes / local, the default) is pickled as a copy, so
+        # the chunks were written into the copies and OUT stayed all zeros
+        da.store([arr for _, arr in cols], [_NpyField(str(tmp), name) for name, _ in cols],
+                 lock=False)
+        mm = np.load(tmp, mmap_mode="r")
         summary = {name: np.array(mm[name]) for name in ("inside", "cell_id", "valid")
                    if name in dtype.names}
         del mm
     return summary
+
+
+class _NpyField:
+    """One field of a structured .npy as a Dask store target: ``target[rows] = chunk``
+    writes into the file through a memory map opened there (any process, same machine)."""
+
+    def __init__(self, path, name):
+        self.path, self.name = path, name
+
+    def __setitem__(self, key, value):
+        mm = np.load(self.path, mmap_mode="r+")
+        mm[self.name][key] = value
+        mm.flush()
+        del mm
 
 
 def _write_zarr(path, cols):
