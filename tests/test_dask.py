@@ -201,3 +201,61 @@ def test_other_mesh_objects_are_refused_when_the_graph_is_built(tmp_path):
         for f in (hexmap.dask.locate, hexmap.dask.sample):
             with pytest.raises(hexmap.InvalidArgumentError, match=f"`mesh` must be.*{fix}"):
                 f(obj, points)
+
+
+def test_cli_dask_zarr_output_is_not_left_partial(tmp_path, capsys):
+    """An error part way through a --dask run (here an unreadable chunk of the Zarr
+    points) leaves no partial .zarr OUT and no temporary folder (the group used to be
+    written in place, column by column)."""
+    zarr = pytest.importorskip("zarr")
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    mesh_path = tmp_path / "m.vtu"
+    hexmap.write(mesh_path, mesh)
+    pts = zarr.create_array(str(tmp_path / "p.zarr"), shape=(400, 3), chunks=(100, 3),
+                            dtype="f8")
+    pts[:] = np.random.default_rng(0).uniform(0, 1, (400, 3))
+    (tmp_path / "p.zarr" / "c" / "3" / "0").write_bytes(b"not a chunk")
+    out = tmp_path / "out.zarr"
+    assert main(["locate", str(mesh_path), str(tmp_path / "p.zarr"), "-o", str(out), "-q",
+                 "--dask", "synchronous", "--chunk-size", "100"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.zarr"]
+
+
+def test_cli_dask_refuses_nonfinite_points_as_the_in_memory_run(tmp_path, capsys):
+    """A NaN point is refused with --dask as without it (the file and its row named, exit
+    2, no OUT); it used to be located as 'outside' with exit 1."""
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    pts = np.random.default_rng(0).uniform(0, 1, (20, 3))
+    pts[7, 1] = np.nan
+    np.save(pts_path, pts)
+    for out in ("o.npy", "o.zarr"):
+        capsys.readouterr()
+        assert main(["transfer" if out.endswith("zarr") else "locate", str(mesh_path),
+                     str(pts_path), "-o", str(tmp_path / out), "-q", "--dask",
+                     "synchronous", "--chunk-size", "3"]) == 2
+        assert "p.npy: 1 point(s) have NaN or infinite coordinates (first rows: [7])" \
+            in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.npy"]
+
+
+def test_cli_dask_npy_out_with_a_process_scheduler(tmp_path):
+    """--dask processes (and local, the default: worker processes) wrote a .npy OUT of
+    zeros with exit 0: the memory map of OUT was pickled to the workers as a copy.  The
+    chunks are now written into the file itself, whichever the scheduler."""
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((3, 3, 3), seed=1)
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    np.save(pts_path, np.random.default_rng(0).uniform(-0.2, 1.2, (50, 3)))
+    plain, dasked = tmp_path / "a.npy", tmp_path / "b.npy"
+    assert main(["locate", str(mesh_path), str(pts_path), "-o", str(plain), "-q"]) == 1
+    assert main(["locate", str(mesh_path), str(pts_path), "-o", str(dasked), "-q",
+                 "--dask", "processes", "--chunk-size", "16"]) == 1
+    a, b = np.load(plain), np.load(dasked)
+    assert a["inside"].sum() > 0
+    for name in a.dtype.names:
+        np.testing.assert_array_equal(a[name], b[name])

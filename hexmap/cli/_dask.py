@@ -40,7 +40,16 @@ def read_points(path, chunk_size):
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InvalidArgumentError(f"{path}: points must be a (k, 3) array; got shape "
                                    f"{arr.shape}.")
-    return arr.astype(np.float64)
+    # as the in-memory readers: a NaN or infinite point is refused (naming the file and
+    # its rows) when its chunk is read, not silently reported as outside
+    return arr.astype(np.float64).map_blocks(_finite_chunk, str(path), dtype=np.float64)
+
+
+def _finite_chunk(block, path, block_info=None):
+    from hexmap.io._points import _check_finite
+    first = block_info[0]["array-location"][0][0] if block_info else 0
+    _check_finite(path, block, first_row=first)
+    return block
 
 
 @contextlib.contextmanager
@@ -91,19 +100,64 @@ def write(path, cols, protect=()):
     from hexmap.io._atomic import atomic_output
     check_output_path(path, protect)
     if Path(path).suffix.lower() == ".zarr":
-        import zarr
-        da.compute(*[da.to_zarr(arr, str(path), component=name, overwrite=True,
-                                compute=False) for name, arr in cols])
-        group = zarr.open(str(path), mode="r")
-        return {name: np.asarray(group[name]) for name in ("inside", "cell_id", "valid")
-                if name in dict(cols)}
+        return _write_zarr(Path(path), cols)
     k = len(cols[0][1])
     dtype = np.dtype([(name, arr.dtype) for name, arr in cols])
     with atomic_output(path, protect=protect) as tmp:
         mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(k,))
-        da.store([arr for _, arr in cols], [mm[name] for name, _ in cols], lock=False)
-        mm.flush()
+        del mm                          # header and size on disk; each chunk opens its own map
+        # a target that opens the file where the chunk is stored: a memory map handed to
+        # another process (--dask processes / local, the default) is pickled as a copy, so
+        # the chunks were written into the copies and OUT stayed all zeros
+        da.store([arr for _, arr in cols], [_NpyField(str(tmp), name) for name, _ in cols],
+                 lock=False)
+        mm = np.load(tmp, mmap_mode="r")
         summary = {name: np.array(mm[name]) for name in ("inside", "cell_id", "valid")
                    if name in dtype.names}
         del mm
+    return summary
+
+
+class _NpyField:
+    """One field of a structured .npy as a Dask store target: ``target[rows] = chunk``
+    writes into the file through a memory map opened there (any process, same machine)."""
+
+    def __init__(self, path, name):
+        self.path, self.name = path, name
+
+    def __setitem__(self, key, value):
+        mm = np.load(self.path, mmap_mode="r+")
+        mm[self.name][key] = value
+        mm.flush()
+        del mm
+
+
+def _write_zarr(path, cols):
+    """The .zarr group written into a temporary folder beside ``path`` and renamed to it
+    only once every column is in: an error part way (an unreadable input chunk, Ctrl-C)
+    leaves no partial group at ``path`` (it used to)."""
+    import os
+    import shutil
+    import tempfile
+
+    import dask.array as da
+    import zarr
+
+    from hexmap.errors import OutputWriteError
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        tmp = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp.zarr", dir=folder)
+    except OSError as exc:
+        raise OutputWriteError(f"{path}: cannot create a folder in {folder} "
+                               f"({exc.strerror or exc}); choose a writable folder.") from exc
+    try:
+        da.compute(*[da.to_zarr(arr, tmp, component=name, overwrite=True, compute=False)
+                     for name, arr in cols])
+        group = zarr.open(tmp, mode="r")
+        summary = {name: np.asarray(group[name]) for name in ("inside", "cell_id", "valid")
+                   if name in dict(cols)}
+        os.rename(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return summary
