@@ -104,7 +104,7 @@ class HexmapAccessor:
         """The dataset's fields at ``target``'s points, exactly
         (:func:`hexmap.paraview.filters.probe_grid`): a copy of ``target`` (a dataset, or
         (k, 3) points as ``PolyData``) with every point and cell array of this dataset,
-        ``valid``, ``cell_id`` and ``stu``."""
+        ``valid``, ``cell_id``, ``exact`` and ``stu``."""
         pv = _pyvista()
         target = _points_dataset(target, "target")
         return pv.wrap(filters.probe_grid(self._dataset, target, outside=outside,
