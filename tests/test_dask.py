@@ -220,6 +220,10 @@ def test_cli_dask_zarr_output_is_not_left_partial(tmp_path, capsys):
     assert main(["locate", str(mesh_path), str(tmp_path / "p.zarr"), "-o", str(out), "-q",
                  "--dask", "synchronous", "--chunk-size", "100"]) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "p.zarr"]
+    # the error names the file and the rows of the bad chunk, not zarr's bare error
+    err = capsys.readouterr().err
+    assert "p.zarr: rows 300-399 cannot be read" in err and "corrupt or truncated" in err
+    assert "unexpected" not in err
 
 
 def test_cli_dask_refuses_nonfinite_points_as_the_in_memory_run(tmp_path, capsys):

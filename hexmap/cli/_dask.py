@@ -35,14 +35,46 @@ def read_points(path, chunk_size):
             pts = np.stack([pts[c] for c in "xyz"], axis=1)
         arr = da.from_array(pts, chunks=(chunk_size, 3))
     else:
-        arr = da.from_zarr(str(path))
-        arr = arr.rechunk((chunk_size, 3))
+        rows = _ZarrRows(path)
+        arr = da.from_array(rows, chunks=(min(chunk_size, max(rows.shape[0], 1)),)
+                            + tuple(rows.shape[1:]), asarray=False)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InvalidArgumentError(f"{path}: points must be a (k, 3) array; got shape "
                                    f"{arr.shape}.")
     # as the in-memory readers: a NaN or infinite point is refused (naming the file and
     # its rows) when its chunk is read, not silently reported as outside
     return arr.astype(np.float64).map_blocks(_finite_chunk, str(path), dtype=np.float64)
+
+
+class _ZarrRows:
+    """The Zarr array at ``path`` read by rows, for ``da.from_array``: a chunk that cannot
+    be read (corrupt, truncated) is reported naming the file and its rows, not as zarr's
+    bare decompression error.  Picklable (it keeps the path; the array opens where read)."""
+
+    def __init__(self, path):
+        from hexmap.errors import MeshFormatError
+        self.path = str(path)
+        try:
+            z = self._open()
+        except Exception as exc:            # noqa: BLE001 - any reader failure: one message
+            raise MeshFormatError(f"{self.path}: not a readable Zarr array ({exc}); give "
+                                  "a Zarr array of (k, 3) points or a .npy.") from exc
+        self.shape, self.dtype, self.ndim = tuple(z.shape), z.dtype, z.ndim
+
+    def _open(self):
+        import zarr
+        return zarr.open_array(self.path, mode="r")
+
+    def __getitem__(self, key):
+        from hexmap.errors import MeshFormatError
+        try:
+            return np.asarray(self._open()[key])
+        except Exception as exc:            # noqa: BLE001 - a chunk zarr cannot decode
+            rows = key[0] if isinstance(key, tuple) and key else key
+            where = (f"rows {rows.start}-{rows.stop - 1}" if isinstance(rows, slice)
+                     and rows.start is not None and rows.stop is not None else "a chunk")
+            raise MeshFormatError(f"{self.path}: {where} cannot be read ({exc}); the file is "
+                                  "corrupt or truncated: write it again.") from exc
 
 
 def _finite_chunk(block, path, block_info=None):
