@@ -53,7 +53,7 @@ class _ZarrRows:
 
     def __init__(self, path):
         from hexmap.errors import MeshFormatError
-        self.path = str(path)
+        self.path, self._z = str(path), None
         try:
             z = self._open()
         except Exception as exc:            # noqa: BLE001 - any reader failure: one message
@@ -62,8 +62,14 @@ class _ZarrRows:
         self.shape, self.dtype, self.ndim = tuple(z.shape), z.dtype, z.ndim
 
     def _open(self):
-        import zarr
-        return zarr.open_array(self.path, mode="r")
+        """The array, opened once per process (a pickled reader opens it again)."""
+        if self._z is None:
+            import zarr
+            self._z = zarr.open_array(self.path, mode="r")
+        return self._z
+
+    def __getstate__(self):
+        return dict(vars(self), _z=None)
 
     def __getitem__(self, key):
         from hexmap.errors import MeshFormatError
@@ -176,9 +182,11 @@ def _write_zarr(path, cols):
     import zarr
 
     from hexmap.errors import OutputWriteError
+    from hexmap.io._atomic import _temp_affixes
     folder = path.parent if str(path.parent) else Path(".")
+    prefix, suffix = _temp_affixes(path)        # the files' temporary names, NAME_MAX cut
     try:
-        tmp = tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp.zarr", dir=folder)
+        tmp = tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=folder)
     except OSError as exc:
         raise OutputWriteError(f"{path}: cannot create a folder in {folder} "
                                f"({exc.strerror or exc}); choose a writable folder.") from exc
