@@ -64,13 +64,15 @@ def test_partitioned_mesh_gives_the_whole_mesh_answers(blocks, client):
     want = hexmap.Locator(mesh).locate(pts)
     dpts = da.from_array(pts, chunks=(1500, 3))
     got = hexmap.dask.locate(mesh, dpts, blocks=blocks)
-    keys = ["cell_id", "stu", "inside", "exact"]
+    keys = ["cell_id", "stu", "inside", "exact", "iterations", "converged"]
     for vals in (client.compute([got[k] for k in keys], sync=True),
                  da.compute(*[got[k] for k in keys], scheduler="threads")):
         np.testing.assert_array_equal(vals[0], want.cell_ids)
         np.testing.assert_array_equal(vals[1], want.stu)
         np.testing.assert_array_equal(vals[2], want.inside)
         np.testing.assert_array_equal(vals[3], want.exact)
+        np.testing.assert_array_equal(vals[4], want.iterations)
+        np.testing.assert_array_equal(vals[5], want.converged)
     # every point's block holds every cell that contains it
     blk = part.block_of(pts)
     f = want.cell_ids >= 0
@@ -263,3 +265,158 @@ def test_cli_dask_npy_out_with_a_process_scheduler(tmp_path):
     assert a["inside"].sum() > 0
     for name in a.dtype.names:
         np.testing.assert_array_equal(a[name], b[name])
+
+
+WARPED = __import__("pathlib").Path(__file__).resolve().parents[1] / "data" / "warped.vtu"
+#: the counts of a --json report that --dask must give as the in-memory run does
+REPORT_COUNTS = {
+    "locate": ("points", "found", "nearest", "exact", "approximate", "outside", "nonfinite",
+               "unconverged", "max_iterations", "fallback_cells"),
+    "transfer": ("points", "found", "nearest", "outside", "unconverged", "exact",
+                 "approximate", "fallback_cells", "fields", "renamed", "coords")}
+
+
+@pytest.mark.parametrize("verb", ["locate", "transfer"])
+@pytest.mark.parametrize("out_suffix", [".npy", ".zarr"])
+def test_cli_dask_report_and_columns_equal_the_in_memory_run(verb, out_suffix, tmp_path,
+                                                             capsys):
+    """--dask --json has the in-memory report's keys and counts (it lacked exact,
+    approximate, fallback_cells, index, ... and transfer said unconverged 0 whatever
+    Newton did), and --coords trilinear writes its iterations and converged columns too:
+    on data/warped.vtu, 24 of whose cells take the trilinear fallback, with a source field
+    named x (renamed source_x as in the in-memory run)."""
+    import json
+    if out_suffix == ".zarr":
+        zarr = pytest.importorskip("zarr")
+    from hexmap.cli.main import main
+    mesh = hexmap.read(WARPED)
+    mesh = mesh.copy(point_data={"x": mesh.points[:, 0].copy(), "f": mesh.points @ [1, 2, 3]})
+    mesh_path, pts_path = tmp_path / "w.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    np.save(pts_path, np.random.default_rng(3).uniform(lo - 0.05, hi + 0.05, (2500, 3)))
+    extra = ["--coords", "trilinear"] if verb == "locate" else ["--coords", "trilinear",
+                                                                "--outside", "nearest"]
+    reports = []
+    for out, more in ((tmp_path / "a.npy", []),
+                      (tmp_path / f"b{out_suffix}", ["--dask", "threads", "--chunk-size",
+                                                     "600"])):
+        capsys.readouterr()
+        code = main([verb, str(mesh_path), str(pts_path), "-o", str(out), "--json", "-q"]
+                    + extra + more)
+        reports.append((code, json.loads(capsys.readouterr().out)))
+    (code_a, a), (code_b, b) = reports
+    assert code_a == code_b
+    assert set(a) - {"seconds"} <= set(b)
+    for key in REPORT_COUNTS[verb]:
+        assert b[key] == a[key], key
+    assert a["fallback_cells"] == 24 and a["approximate"] > 0
+    if verb == "locate":
+        assert a["max_iterations"] > 0 and b["index"]["total_bytes_per_cell"] > 0
+    else:
+        assert a["renamed"]["source"] == {"x": "source_x"} and a["nearest"] > 0
+    want = np.load(tmp_path / "a.npy")
+    if out_suffix == ".npy":
+        got = np.load(tmp_path / "b.npy")
+        assert got.dtype == want.dtype
+        cols = {name: got[name] for name in got.dtype.names}
+    else:
+        group = zarr.open(str(tmp_path / "b.zarr"), mode="r")
+        cols = {name: np.asarray(group[name]) for name in group.array_keys()}
+        assert set(cols) == set(want.dtype.names)
+    if verb == "locate":
+        assert {"iterations", "converged"} <= set(want.dtype.names)
+    for name in want.dtype.names:
+        np.testing.assert_array_equal(cols[name], want[name], err_msg=name)
+
+
+def test_cli_dask_blocks_report_counts_each_fallback_cell_once(tmp_path, capsys):
+    """With --blocks the report's fallback_cells counts the mesh's cells (a halo cell in
+    two blocks counts once), index lists each block's stats, and --coords trilinear gives
+    the in-memory run's columns, iterations and converged included."""
+    import json
+
+    from hexmap.cli.main import main
+    mesh = hexmap.read(WARPED)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    pts = np.random.default_rng(4).uniform(lo - 0.05, hi + 0.05, (2000, 3))
+    np.save(tmp_path / "p.npy", pts)
+    run = ["locate", str(WARPED), str(tmp_path / "p.npy"), "--json", "-q", "--coords",
+           "trilinear"]
+    reports = []
+    for out, more in (("a.npy", []), ("b.npy", ["--dask", "threads", "--blocks", "4",
+                                                 "--chunk-size", "500"])):
+        capsys.readouterr()
+        reports.append((main(run + ["-o", str(tmp_path / out)] + more),
+                        json.loads(capsys.readouterr().out)))
+    (code_a, a), (code_b, b) = reports
+    assert code_a == code_b and b["fallback_cells"] == a["fallback_cells"] == 24
+    assert len(b["index"]["blocks"]) >= 4
+    for key in REPORT_COUNTS["locate"]:
+        assert b[key] == a[key], key
+    want, got = np.load(tmp_path / "a.npy"), np.load(tmp_path / "b.npy")
+    assert want.dtype == got.dtype and want["iterations"].max() > 0
+    for name in want.dtype.names:
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+
+
+def test_cli_dask_replaces_an_existing_zarr_out_but_no_other_folder(case, tmp_path,
+                                                                   capsys):
+    """A .zarr OUT that exists is replaced whole once the new one is written (it was
+    refused as 'is a folder'); a .zarr folder that is not a Zarr store, or one holding the
+    input, is refused."""
+    zarr = pytest.importorskip("zarr")
+    from hexmap.cli.main import main
+    mesh, pts = case
+    mesh_path, pts_path = tmp_path / "m.vtu", tmp_path / "p.npy"
+    hexmap.write(mesh_path, mesh)
+    np.save(pts_path, pts[:500])
+    out = tmp_path / "o.zarr"
+    run = ["locate", str(mesh_path), str(pts_path), "-o", str(out), "-q", "--dask",
+           "synchronous"]
+    assert main(run) == 1
+    group = zarr.open(str(out), mode="r+")
+    group["cell_id"][:] = -7                     # a stale answer that must go
+    group.create_array("stale", shape=(3,), dtype="f8")
+    assert main(run) == 1
+    group = zarr.open(str(out), mode="r")
+    assert "stale" not in group and (np.asarray(group["cell_id"]) >= -1).all()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "o.zarr", "p.npy"]
+    folder = tmp_path / "notes.zarr"
+    folder.mkdir()
+    (folder / "mine.txt").write_text("keep")
+    capsys.readouterr()
+    assert main(run[:4] + [str(folder)] + run[5:]) == 2
+    assert "is a folder but not a Zarr store" in capsys.readouterr().err
+    assert (folder / "mine.txt").read_text() == "keep"
+    # points read from an array inside the OUT group: refused, the input kept
+    inner = zarr.open(str(out), mode="r+")
+    inner.create_array("pts", data=pts[:50])
+    assert main(["locate", str(mesh_path), str(out / "pts"), "-o", str(out), "-q",
+                 "--dask", "synchronous"]) == 2
+    assert "holds the input" in capsys.readouterr().err
+    assert np.asarray(zarr.open(str(out / "pts"), mode="r")).shape == (50, 3)
+
+
+@pytest.mark.parametrize("structured", [False, True])
+def test_cli_dask_points_graph_carries_no_points(tmp_path, structured):
+    """The .npy points enter the graph as a reader of the file, not as an array: a memory
+    map in the graph was pickled whole (the client sent 48 MB to the scheduler for 2e6
+    points, and would send all of a 1e9-point file).  Plain (k, 3) and structured x, y, z
+    files read the same rows."""
+    import pickle
+
+    from hexmap.cli import _dask
+    pts = np.random.default_rng(1).uniform(0, 1, (100_000, 3))
+    path = tmp_path / "p.npy"
+    if structured:
+        rec = np.zeros(len(pts), dtype=[("x", "f8"), ("cell_id", "i8"), ("y", "f8"),
+                                        ("z", "f8")])
+        rec["x"], rec["y"], rec["z"] = pts.T
+        np.save(path, rec)
+    else:
+        np.save(path, pts)
+    arr = _dask.read_points(path, 10_000)
+    assert len(pickle.dumps(arr)) < 20_000 < pts.nbytes
+    np.testing.assert_array_equal(arr.compute(scheduler="processes"), pts)
+    np.testing.assert_array_equal(arr[5:17, 1:].compute(scheduler="synchronous"), pts[5:17, 1:])

@@ -29,21 +29,57 @@ def check_paths(points, output):
 def read_points(path, chunk_size):
     """A dask array ``(k, 3)`` of the points in ``path``, ``chunk_size`` rows a chunk."""
     import dask.array as da
-    if Path(path).suffix.lower() == ".npy":
-        pts = np.load(path, mmap_mode="r")
-        if pts.dtype.names:                 # a structured array with x, y, z fields
-            pts = np.stack([pts[c] for c in "xyz"], axis=1)
-        arr = da.from_array(pts, chunks=(chunk_size, 3))
-    else:
-        rows = _ZarrRows(path)
-        arr = da.from_array(rows, chunks=(min(chunk_size, max(rows.shape[0], 1)),)
-                            + tuple(rows.shape[1:]), asarray=False)
+    rows = _NpyRows(path) if Path(path).suffix.lower() == ".npy" else _ZarrRows(path)
+    arr = da.from_array(rows, chunks=(min(chunk_size, max(rows.shape[0], 1)),)
+                        + tuple(rows.shape[1:]), asarray=False)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InvalidArgumentError(f"{path}: points must be a (k, 3) array; got shape "
                                    f"{arr.shape}.")
     # as the in-memory readers: a NaN or infinite point is refused (naming the file and
     # its rows) when its chunk is read, not silently reported as outside
     return arr.astype(np.float64).map_blocks(_finite_chunk, str(path), dtype=np.float64)
+
+
+class _NpyRows:
+    """The points of a .npy read by rows, for ``da.from_array``: a plain ``(k, 3)`` array or
+    a structured one with fields x, y, z (as ``hexmap locate`` writes).  Picklable: it
+    keeps the path and maps the file where a chunk is read, so the graph carries no points
+    (a memory map in the graph was pickled whole: 48 MB for 2e6 points, sent by the
+    client to the scheduler)."""
+
+    def __init__(self, path):
+        from hexmap.errors import MeshFormatError
+        self.path, self._mm = str(path), None
+        try:
+            mm = self._open()
+        except Exception as exc:            # noqa: BLE001 - any reader failure: one message
+            raise MeshFormatError(f"{self.path}: not a readable .npy array ({exc}); give a "
+                                  "(k, 3) float array or one with fields x, y, z.") from exc
+        names = mm.dtype.names
+        if names and not {"x", "y", "z"} <= set(names):
+            raise InvalidArgumentError(f"{self.path}: a structured .npy needs fields x, y, z; "
+                                       f"it has {list(names)}.")
+        self.shape = (mm.shape[0], 3) if names and mm.ndim == 1 else tuple(mm.shape)
+        self.dtype = np.dtype(np.float64) if names else mm.dtype
+        self.ndim = len(self.shape)
+
+    def _open(self):
+        """The memory map, opened once per process (a pickled reader opens it again)."""
+        if self._mm is None:
+            self._mm = np.load(self.path, mmap_mode="r")
+        return self._mm
+
+    def __getstate__(self):
+        return dict(vars(self), _mm=None)
+
+    def __getitem__(self, key):
+        mm = self._open()
+        if not mm.dtype.names:
+            return np.asarray(mm[key])
+        key = key if isinstance(key, tuple) else (key,)
+        block = mm[key[0]]
+        xyz = np.stack([np.asarray(block[c], dtype=np.float64) for c in "xyz"], axis=-1)
+        return xyz[..., key[1]] if len(key) > 1 else xyz
 
 
 class _ZarrRows:
@@ -127,18 +163,28 @@ def columns(points, arrays):
     return cols
 
 
-def write(path, cols, protect=()):
+def max_or_zero(arr):
+    """The lazy largest value of a non-negative 1-d dask array, 0 when it is empty (dask's
+    ``max`` takes no ``initial``)."""
+    import dask.array as da
+    return da.concatenate([arr, da.zeros(1, dtype=arr.dtype)]).max()
+
+
+def write(path, cols, protect=(), reductions=None):
     """Compute and write the columns: .npy as one structured array (through a memory map of
     a temporary file, renamed when the command's outputs commit), .zarr as a group of
-    arrays.  Returns ``{name: column}`` of ``summary`` columns (``inside``, ``cell_id``) as
-    written, for the report (the .npy is not in place until the command ends)."""
+    arrays.  ``reductions`` (``{name: lazy value}``: counts over the columns, a delayed
+    locator report) are computed in the same pass, so each chunk is computed once and no
+    column is read back whole; returns them computed."""
+    import dask
     import dask.array as da
 
     from hexmap.io import check_output_path
     from hexmap.io._atomic import atomic_output
     check_output_path(path, protect)
+    reductions = dict(reductions or {})
     if Path(path).suffix.lower() == ".zarr":
-        return _write_zarr(Path(path), cols)
+        return _write_zarr(Path(path), cols, reductions)
     k = len(cols[0][1])
     dtype = np.dtype([(name, arr.dtype) for name, arr in cols])
     with atomic_output(path, protect=protect) as tmp:
@@ -147,13 +193,11 @@ def write(path, cols, protect=()):
         # a target that opens the file where the chunk is stored: a memory map handed to
         # another process (--dask processes / local, the default) is pickled as a copy, so
         # the chunks were written into the copies and OUT stayed all zeros
-        da.store([arr for _, arr in cols], [_NpyField(str(tmp), name) for name, _ in cols],
-                 lock=False)
-        mm = np.load(tmp, mmap_mode="r")
-        summary = {name: np.array(mm[name]) for name in ("inside", "cell_id", "valid")
-                   if name in dtype.names}
-        del mm
-    return summary
+        store = da.store([arr for _, arr in cols],
+                         [_NpyField(str(tmp), name) for name, _ in cols],
+                         lock=False, compute=False)
+        _, values = dask.compute(store, reductions)
+    return values
 
 
 class _NpyField:
@@ -170,16 +214,17 @@ class _NpyField:
         del mm
 
 
-def _write_zarr(path, cols):
+def _write_zarr(path, cols, reductions):
     """The .zarr group written into a temporary folder beside ``path`` and renamed to it
     only once every column is in: an error part way (an unreadable input chunk, Ctrl-C)
-    leaves no partial group at ``path`` (it used to)."""
+    leaves no partial group at ``path`` (it used to), and a Zarr store already at ``path``
+    (:func:`hexmap.io.check_output_path` lets only a store through) is replaced only then."""
     import os
     import shutil
     import tempfile
 
+    import dask
     import dask.array as da
-    import zarr
 
     from hexmap.errors import OutputWriteError
     from hexmap.io._atomic import _temp_affixes
@@ -190,14 +235,22 @@ def _write_zarr(path, cols):
     except OSError as exc:
         raise OutputWriteError(f"{path}: cannot create a folder in {folder} "
                                f"({exc.strerror or exc}); choose a writable folder.") from exc
+    old = None
     try:
-        da.compute(*[da.to_zarr(arr, tmp, component=name, overwrite=True, compute=False)
-                     for name, arr in cols])
-        group = zarr.open(tmp, mode="r")
-        summary = {name: np.asarray(group[name]) for name in ("inside", "cell_id", "valid")
-                   if name in dict(cols)}
+        *_, values = dask.compute(*[da.to_zarr(arr, tmp, component=name, overwrite=True,
+                                               compute=False) for name, arr in cols],
+                                  reductions)
+        if path.exists():               # a Zarr store: moved aside, removed once replaced
+            old = tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=folder)
+            os.rename(path, os.path.join(old, "replaced"))
         os.rename(tmp, path)
     except BaseException:
+        if old is not None and not path.exists():
+            os.rename(os.path.join(old, "replaced"), path)
         shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
         raise
-    return summary
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return values

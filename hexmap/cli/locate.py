@@ -372,19 +372,38 @@ def run_dask(args):
               "exact": res["exact"].astype(np.uint8)}
     if args.outside == "nearest":
         arrays["distance"] = res["distance"]
+    if args.coords == "trilinear":
+        arrays["iterations"] = res["iterations"]
+        arrays["converged"] = res["converged"].astype(np.uint8)
+    assigned = res["cell_id"] >= 0
+    counts = {"found": res["inside"].sum(), "assigned": assigned.sum(),
+              "exact": res["exact"].sum(),
+              "unconverged": (assigned & ~res["converged"]).sum(),
+              "max_iterations": _dask.max_or_zero(res["iterations"]),
+              "locator": res.locator_info}
     with _dask.scheduler(args.dask):
-        written = _dask.write(args.output, _dask.columns(points, arrays),
-                              protect=(args.mesh, args.points))
+        got = _dask.write(args.output, _dask.columns(points, arrays), reductions=counts,
+                          protect=(args.mesh, args.points))
     seconds = time.perf_counter() - t0
-    inside, cid = written["inside"].astype(bool), written["cell_id"]
-    k = len(cid)
-    found, assigned = int(inside.sum()), int((cid >= 0).sum())
-    report = {"points": k, "found": found, "nearest": assigned - found,
-              "outside": k - assigned, "mesh": args.mesh, "points_file": args.points,
-              "output": args.output, "coords": args.coords, "outside_policy": args.outside,
-              "dask": args.dask, "blocks": args.blocks, "seconds": {"total": seconds}}
+    k = int(points.shape[0])
+    found, assigned, exact = (int(got[key]) for key in ("found", "assigned", "exact"))
+    # the keys of the in-memory run's report (nonfinite: such points are refused, exit 2)
+    report = {"points": k, "found": found, "nearest": assigned - found, "exact": exact,
+              "approximate": assigned - exact, "outside": k - assigned, "nonfinite": 0,
+              "unconverged": int(got["unconverged"]),
+              "max_iterations": int(got["max_iterations"]), "mesh": args.mesh,
+              "points_file": args.points, "output": args.output, "coords": args.coords,
+              "outside_policy": args.outside,
+              "fallback_cells": got["locator"]["fallback_cells"],
+              "seconds": {"total": seconds}, "index": got["locator"]["index"],
+              "dask": args.dask, "blocks": args.blocks}
     if args.json:
         dump_json(report)
-    info(args, f"located {found} of {k} points with Dask ({args.dask}), {k - assigned} "
-               f"outside, in {seconds:.3f} s; wrote {args.output}")
-    return 1 if report["outside"] else 0
+    info(args, f"located {found} of {k} points with Dask ({args.dask})"
+               + (f", {report['nearest']} assigned to the nearest cell" if report["nearest"]
+                  else "")
+               + f", {report['outside']} outside"
+               + (f", {report['unconverged']} not converged" if report["unconverged"] else "")
+               + approximate_note(report["approximate"], report["fallback_cells"], args.mesh)
+               + f", in {seconds:.3f} s; wrote {args.output}")
+    return 1 if report["outside"] or report["unconverged"] else 0

@@ -281,19 +281,28 @@ def run_dask(args):
     points = _dask.read_points(args.target, args.chunk_size)
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=coords, outside=args.outside, weights=weights,
-                          tol=tolerances(args), strict=args.strict)
-    fields = {(f"source_{n}" if n in ("x", "y", "z") else n): v for n, v in fields.items()}
-    fields[CELL_ID_NAME] = file_cell_ids(source, fields[CELL_ID_NAME])
+                          tol=tolerances(args), strict=args.strict, reserved=("x", "y", "z"))
+    sampled, fields = fields, dict(fields)
+    cid = fields[CELL_ID_NAME]
+    assigned = cid >= 0
+    counts = {"found": fields[VALID_NAME].astype(bool).sum(), "assigned": assigned.sum(),
+              "exact": fields[EXACT_NAME].astype(bool).sum(),
+              "unconverged": sampled.unconverged, "locator": sampled.locator_info}
+    fields[CELL_ID_NAME] = file_cell_ids(source, cid)
     with _dask.scheduler(args.dask):
-        written = _dask.write(args.output, _dask.columns(points, fields),
-                              protect=(args.source, args.target))
+        got = _dask.write(args.output, _dask.columns(points, fields), reductions=counts,
+                          protect=(args.source, args.target))
     seconds = time.perf_counter() - t0
-    valid, cid = written[VALID_NAME], written[CELL_ID_NAME]
-    k, found, assigned = len(cid), int(valid.astype(bool).sum()), int((cid >= 0).sum())
+    k = int(points.shape[0])
+    found, assigned, exact = (int(got[key]) for key in ("found", "assigned", "exact"))
+    added = (VALID_NAME, CELL_ID_NAME, EXACT_NAME, DISTANCE_NAME)
+    # the keys of the in-memory run's report
     report = {"points": k, "found": found, "nearest": assigned - found,
-              "outside": k - assigned, "unconverged": 0,
-              "fields": [n for n in fields if n not in (VALID_NAME, CELL_ID_NAME, EXACT_NAME,
-                                                        DISTANCE_NAME)],
+              "outside": k - assigned, "unconverged": int(got["unconverged"]),
+              "exact": exact, "approximate": assigned - exact,
+              "fallback_cells": got["locator"]["fallback_cells"],
+              "fields": [n for n in fields if n not in added],
+              "renamed": {"source": sampled.renamed, "target": {}},
               "source": args.source, "target": args.target, "output": args.output,
               "coords": coords, "coords_option": args.coords,
               "source_cells": source.cell_kind, "outside_policy": args.outside,
@@ -301,6 +310,11 @@ def run_dask(args):
     if args.json:
         dump_json(report)
     info(args, f"sampled {len(report['fields'])} field(s) at {k} points with Dask "
-               f"({args.dask}): {found} inside, {k - assigned} outside in {seconds:.3f} s; "
-               f"wrote {args.output}")
-    return 1 if report["outside"] else 0
+               f"({args.dask}): {found} inside, {report['outside']} outside"
+               + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
+               + (f", {report['unconverged']} where Newton did not converge"
+                  if report["unconverged"] else "")
+               + approximate_note(report["approximate"], report["fallback_cells"],
+                                  args.source)
+               + f" in {seconds:.3f} s; wrote {args.output}")
+    return 1 if report["outside"] or report["unconverged"] else 0

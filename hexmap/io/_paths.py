@@ -32,17 +32,34 @@ def _same_file(a, b):
         return False
 
 
+def zarr_store(path):
+    """True where ``path`` is a ``.zarr`` folder holding a Zarr group or array (format 2
+    or 3): an output hexmap may replace whole."""
+    path = Path(path)
+    return path.suffix.lower() == ".zarr" and path.is_dir() and any(
+        (path / marker).is_file() for marker in (".zgroup", ".zarray", "zarr.json"))
+
+
 def check_output_path(path, protect=(), what=None):
-    """Raise unless ``path`` can be written: its folder exists, it is not a folder, and it is
-    none of the ``protect`` paths (the inputs).  ``what`` (e.g. the CLI flag ``"-o"``)
-    starts the message."""
+    """Raise unless ``path`` can be written: its folder exists, it is not a folder (but a
+    Zarr store at a ``.zarr`` path, :func:`zarr_store`, which is replaced whole), and it is
+    none of the ``protect`` paths (the inputs) and holds none of them.  ``what`` (e.g. the
+    CLI flag ``"-o"``) starts the message."""
     path = Path(path)
     name = f"{what} {path}" if what else str(path)
     for p in protect:
         if p is not None and _same_file(path, p):
             raise OutputExistsError(f"{name}: this is an input file; choose another output "
                                     "path (hexmap never overwrites its input).")
-    if path.is_dir():
+        if p is not None and path.is_dir() and os.path.realpath(p).startswith(
+                os.path.join(os.path.realpath(path), "")):
+            raise OutputExistsError(f"{name}: this folder holds the input {p}; choose another "
+                                    "output path (hexmap never overwrites its input).")
+    if path.is_dir() and not zarr_store(path):
+        if path.suffix.lower() == ".zarr":
+            raise InvalidArgumentError(f"{name}: is a folder but not a Zarr store; hexmap "
+                                       "replaces only a Zarr store there: move the folder or "
+                                       "give another name.")
         raise InvalidArgumentError(f"{name}: is a folder; give a file name to write.")
     parent = path.parent if str(path.parent) else Path(".")
     if parent.exists() and not parent.is_dir():

@@ -94,13 +94,43 @@ def _source(mesh, weights, tol, strict=False):
                         traverse=False)
 
 
+#: The per-point answers of :func:`locate`, as :class:`hexmap.query.locator.LocateResult`
+#: names them (``cell_id`` for its ``cell_ids``).
+_LOCATE_FIELDS = ("cell_id", "stu", "inside", "distance", "exact", "iterations", "converged")
+
+
+def _result_values(res, cell_ids=None):
+    """The :data:`_LOCATE_FIELDS` of a :class:`LocateResult` (``cell_ids`` given: those)."""
+    return (res.cell_ids if cell_ids is None else cell_ids, res.stu, res.inside,
+            res.distance, res.exact, res.iterations, res.converged)
+
+
 def _locate_block(points, source, coords, outside, dtype):
     with _KERNEL_LOCK:
         res = source.locator().locate(points, coords=coords, outside=outside)
     out = np.empty(len(points), dtype=dtype)
-    out["cell_id"], out["stu"], out["inside"] = res.cell_ids, res.stu, res.inside
-    out["distance"], out["exact"] = res.distance, res.exact
+    for name, v in zip(_LOCATE_FIELDS, _result_values(res)):
+        out[name] = v
     return out
+
+
+def _locator_info(source):
+    """``(ids of the cells without a closed-form inverse, index stats)`` of the locator a
+    worker holds for ``source`` (built there if it has none yet)."""
+    with _KERNEL_LOCK:
+        loc = source.locator()
+    fallback = np.flatnonzero(~loc.exact)
+    ids = getattr(source, "ids", None)
+    return (fallback if ids is None else ids[fallback]), loc.stats()
+
+
+def _merge_info(*parts):
+    """``{"fallback_cells": int, "index": stats}`` of the whole mesh from its blocks' (or its
+    one locator's) :func:`_locator_info`: a halo cell counts once."""
+    if len(parts) == 1:
+        return {"fallback_cells": int(len(parts[0][0])), "index": parts[0][1]}
+    ids = np.unique(np.concatenate([p[0] for p in parts])) if parts else np.zeros(0)
+    return {"fallback_cells": int(len(ids)), "index": {"blocks": [p[1] for p in parts]}}
 
 
 class _BlockSource:
@@ -167,16 +197,18 @@ def _block_part(points, route, source, block, coords):
     with _KERNEL_LOCK:
         res = source.locator().locate(points[rows], coords=coords, outside="none")
     cid = np.where(res.cell_ids >= 0, source.ids[np.maximum(res.cell_ids, 0)], -1)
-    return rows, (cid, res.stu, res.inside, res.distance, res.exact)
+    return rows, _result_values(res, cid)
 
 
 def _merge_parts(points, dtype, *parts):
     out = np.empty(len(points), dtype=dtype)
+    # a point in no block: what Locator.locate gives a point inside no cell
     out["cell_id"], out["stu"], out["inside"] = -1, np.nan, False
     out["distance"], out["exact"] = np.nan, False
+    out["iterations"], out["converged"] = 0, False
     for rows, vals in parts:
         if vals is not None:
-            for name, v in zip(("cell_id", "stu", "inside", "distance", "exact"), vals):
+            for name, v in zip(_LOCATE_FIELDS, vals):
                 out[name][rows] = v
     return out
 
@@ -215,7 +247,10 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
                  for b in order]
         merged = dask.delayed(_merge_parts, pure=True)(chunk, dtype, *parts)
         pieces.append(da.from_delayed(merged, shape=(n,), dtype=dtype))
-    return da.concatenate(pieces) if pieces else da.empty((0,), dtype=dtype)
+    info = dask.delayed(_merge_info, pure=True)(
+        *[dask.delayed(_locator_info, pure=True)(s) for s in sources])
+    rec = da.concatenate(pieces) if pieces else da.empty((0,), dtype=dtype)
+    return rec, info
 
 
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
@@ -241,51 +276,94 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
     -------
     dict of lazy dask arrays
         ``cell_id (k,) int64``, ``stu (k, 3) float``, ``inside (k,) bool``,
-        ``distance (k,) float``, ``exact (k,) bool`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
+        ``distance (k,) float``, ``exact (k,) bool``, ``iterations (k,) int64`` and
+        ``converged (k,) bool`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
         as ``cell_ids, stu`` when iterated (``locate(...)["cell_id"]`` reads better).
+        Its attribute ``locator_info`` is a ``dask.delayed`` of ``{"fallback_cells": int,
+        "index": dict}``: the mesh's cells without a closed-form inverse (the trilinear
+        fallback) and :meth:`hexmap.Locator.stats` of the workers' locator (with
+        ``blocks``: ``{"blocks": [stats of each block]}``), computed by the workers (compute
+        it with the arrays: they share the locators).
     """
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
                                    f"got {outside!r} (test `inside` instead of 'error').")
+    dask, _ = _dask()
     mesh = _mesh_or_corners(mesh)
     points = _check_points(points)
     dtype = np.dtype([("cell_id", np.int64), ("stu", np.float64, (3,)), ("inside", np.bool_),
-                      ("distance", np.float64), ("exact", np.bool_)])
+                      ("distance", np.float64), ("exact", np.bool_),
+                      ("iterations", np.int64), ("converged", np.bool_)])
     if blocks is not None:
-        rec = _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blocks,
-                                  dtype)
-        return _Fields({name: rec[name] for name in dtype.names})
-    rec = points.map_blocks(_locate_block, _source(mesh, weights, tol, strict), coords, outside,
-                            dtype, dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
-    return _Fields({name: rec[name] for name in dtype.names})
+        rec, info = _locate_partitioned(mesh, points, weights, coords, outside, tol, strict,
+                                        blocks, dtype)
+    else:
+        source = _source(mesh, weights, tol, strict)
+        rec = points.map_blocks(_locate_block, source, coords, outside, dtype, dtype=dtype,
+                                drop_axis=1, meta=np.empty(0, dtype=dtype))
+        info = dask.delayed(_merge_info, pure=True)(
+            dask.delayed(_locator_info, pure=True)(source))
+    return _Fields({name: rec[name] for name in dtype.names}, info)
 
 
 class _Fields(dict):
-    """A dict of dask arrays that unpacks as ``cell_id, stu``."""
+    """A dict of dask arrays that unpacks as ``cell_id, stu``, with the delayed
+    ``locator_info`` (see :func:`locate`)."""
+
+    def __init__(self, arrays, locator_info):
+        super().__init__(arrays)
+        self.locator_info = locator_info
 
     def __iter__(self):
         return iter((self["cell_id"], self["stu"]))
 
 
-def _sample_block(points, source, point_data, cell_data, coords, outside, dtype):
+#: The last field of the sample record is not a result: the chunk's count of points whose
+#: Newton iteration did not converge, in its first row (0 in the others); this name, with
+#: more leading underscores where a field already has it.
+_UNCONVERGED = "_unconverged"
+
+
+def _sample_block(points, source, point_data, cell_data, coords, outside, reserved, dtype):
     from .transfer import sample as sample_points
+    newton = {}
     with _KERNEL_LOCK:
         loc = source.locator()
         res = sample_points(source.mesh, points, point_data=point_data, cell_data=cell_data,
-                            coords=coords, outside=outside, locator=loc)
+                            coords=coords, outside=outside, locator=loc, report=newton,
+                            reserved=reserved)
     out = np.empty(len(points), dtype=dtype)
-    for name in dtype.names:
+    *names, hidden = dtype.names
+    for name in names:
         out[name] = res[name]
+    out[hidden] = 0
+    if len(out):
+        out[hidden][0] = newton["unconverged"]
     return out
 
 
+class _Sampled(dict):
+    """``{name: lazy dask array}`` of :func:`sample`, with ``locator_info`` (a delayed
+    dict, as :func:`locate`'s) and ``unconverged`` (a lazy count of the points located in a
+    cell whose Newton iteration did not converge, ``coords="trilinear"`` or a fallback
+    cell) and ``renamed``."""
+
+    def __init__(self, arrays, locator_info, unconverged, renamed):
+        super().__init__(arrays)
+        self.locator_info, self.unconverged = locator_info, unconverged
+        self.renamed = renamed
+
+
 def sample(mesh, points, point_data=None, cell_data=None, coords="source", outside="none",
-           weights=None, tol=TOL, strict=False):
+           weights=None, tol=TOL, strict=False, reserved=()):
     """:func:`hexmap.sample` on a Dask array of points: ``{name: lazy dask array}`` with the
     mesh's point fields (interpolated) and cell fields (of the containing cell), ``valid (k,)
     uint8``, ``cell_id (k,) int64`` and ``exact (k,) uint8`` (and ``distance`` for
     ``outside="nearest"``), under the names :func:`hexmap.sample` gives them; the arguments
-    mean what they mean there."""
+    mean what they mean there (``reserved``: more names a field must not take, such as the
+    ``x, y, z`` of a points file).  The dict also has the attributes ``locator_info`` (as
+    :func:`locate`'s), ``unconverged`` (a lazy count of the points whose Newton iteration
+    did not converge) and ``renamed`` (``{field: name given}`` where they differ)."""
     from .transfer import (
         CELL_ID_NAME,
         DISTANCE_NAME,
@@ -317,7 +395,7 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
             raise InvalidArgumentError(f"`{what}`: the mesh has no arrays {missing}; it has "
                                        f"{sorted(data)}.")
     check_field_dtypes(mesh, pnames, cnames)     # now, not in a worker at compute time
-    out = free_names(pnames + cnames, OUTPUT_NAMES, SOURCE_PREFIX)
+    out = free_names(pnames + cnames, set(OUTPUT_NAMES) | set(reserved), SOURCE_PREFIX)
     fields = [(out[n], np.float64, np.asarray(mesh.point_data[n]).shape[1:]) for n in pnames]
     for n in cnames:
         arr = np.asarray(mesh.cell_data[n])
@@ -326,8 +404,16 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
     fields += [(VALID_NAME, np.uint8), (CELL_ID_NAME, np.int64), (EXACT_NAME, np.uint8)]
     if outside == "nearest":
         fields.append((DISTANCE_NAME, np.float64))
+    hidden = _UNCONVERGED
+    while hidden in {f[0] for f in fields}:
+        hidden = "_" + hidden
+    fields.append((hidden, np.int64))
     dtype = np.dtype(fields)
-    rec = points.map_blocks(_sample_block, _source(mesh, weights, tol, strict), pnames, cnames,
-                            coords, outside, dtype, dtype=dtype, drop_axis=1,
-                            meta=np.empty(0, dtype=dtype))
-    return {name: rec[name] for name in dtype.names}
+    dask, _ = _dask()
+    source = _source(mesh, weights, tol, strict)
+    rec = points.map_blocks(_sample_block, source, pnames, cnames, coords, outside,
+                            tuple(reserved), dtype,
+                            dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
+    info = dask.delayed(_merge_info, pure=True)(dask.delayed(_locator_info, pure=True)(source))
+    return _Sampled({name: rec[name] for name in dtype.names[:-1]}, info, rec[hidden].sum(),
+                    {a: b for a, b in out.items() if a != b})
