@@ -314,6 +314,16 @@ def case_spatial_order():
     twin = np.empty((500, 2))
     npp.scatter_rows(order, stu_s[:, :2].copy(), twin)
     np.testing.assert_array_equal(twin, rows)
+    # enough points for the parallel counting sort's parts (SORT_PART_POINTS each): the
+    # stable order, NaN points last, whatever the number of parts
+    big = rng.uniform(-0.5, 1.5, (3 * qk.SORT_PART_POINTS + 17, 3))
+    big[::1001, 1] = np.nan
+    dims = np.array([7, 5, 6])
+    idx = np.clip(np.floor(np.nan_to_num(big) * 3.0).astype(int), 0, dims - 1)
+    key = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
+    key[~np.isfinite(big).all(axis=1)] = dims.prod()
+    np.testing.assert_array_equal(qk.spatial_order(big, np.zeros(3), 3.0, dims),
+                                  np.argsort(key, kind="stable"))
 
 
 def case_chunk_flags():

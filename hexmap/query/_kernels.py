@@ -21,7 +21,7 @@ outside that box skips the cell without reading its row (:func:`_entry_holds`).
 
 import numpy as np
 
-from hexmap._numba import njit, prange
+from hexmap._numba import njit, numba, prange
 from hexmap.cell import reference as ref
 
 #: Cells or bins per iteration of the build kernels' parallel loops (their scratch arrays
@@ -450,38 +450,58 @@ def corner_growth(planes, faces_containing):
     return out
 
 
-@njit(cache=True)
+#: Points per part of :func:`spatial_order`'s parallel counting sort (at least), and the
+#: most count entries its parts may hold together (parts x buckets).
+SORT_PART_POINTS = 32768
+SORT_MAX_COUNTS = 1 << 24
+
+
+@njit(cache=True, parallel=True)
 def spatial_order(points, lo, inv_h, dims):
     """A permutation grouping ``points (k, 3)`` by bucket of a coarse grid (counting sort).
 
     Bucket ``floor((x - lo) * inv_h)`` clipped to ``dims``, row-major; points with a
     non-finite coordinate go last.  Locating the points of one bucket together keeps the
-    few cells they touch in cache.
+    few cells they touch in cache.  Stable, so the order is the same for any number of
+    parts: the points are cut into contiguous parts (:data:`SORT_PART_POINTS` or more
+    each, one per thread at most), each counts its buckets in parallel, and a part's
+    points go after the same bucket's points of the parts before it (30 -> 23 ns a point
+    on 1e6 points, 2 threads).
     """
     k = points.shape[0]
     nb = dims[0] * dims[1] * dims[2]
+    parts = min(numba.get_num_threads(), k // SORT_PART_POINTS,
+                SORT_MAX_COUNTS // (nb + 1))
+    parts = max(parts, 1)
+    step = (k + parts - 1) // parts
     key = np.empty(k, dtype=np.int64)
-    count = np.zeros(nb + 2, dtype=np.int64)
-    for p in range(k):
-        x = points[p, 0]
-        y = points[p, 1]
-        z = points[p, 2]
-        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
-            b = nb
-        else:
-            ix = min(max(np.int64((x - lo[0]) * inv_h), 0), dims[0] - 1)
-            iy = min(max(np.int64((y - lo[1]) * inv_h), 0), dims[1] - 1)
-            iz = min(max(np.int64((z - lo[2]) * inv_h), 0), dims[2] - 1)
-            b = ix + dims[0] * (iy + dims[1] * iz)
-        key[p] = b
-        count[b + 1] += 1
-    for b in range(nb + 1):
-        count[b + 1] += count[b]
+    count = np.zeros((parts, nb + 1), dtype=np.int64)
+    for t in prange(parts):
+        for p in range(t * step, min(k, (t + 1) * step)):
+            x = points[p, 0]
+            y = points[p, 1]
+            z = points[p, 2]
+            if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+                b = nb
+            else:
+                ix = min(max(np.int64((x - lo[0]) * inv_h), 0), dims[0] - 1)
+                iy = min(max(np.int64((y - lo[1]) * inv_h), 0), dims[1] - 1)
+                iz = min(max(np.int64((z - lo[2]) * inv_h), 0), dims[2] - 1)
+                b = ix + dims[0] * (iy + dims[1] * iz)
+            key[p] = b
+            count[t, b] += 1
+    pos = 0
+    for b in range(nb + 1):             # each (part, bucket)'s first place, in that order
+        for t in range(parts):
+            c = count[t, b]
+            count[t, b] = pos
+            pos += c
     order = np.empty(k, dtype=np.int64)
-    for p in range(k):
-        b = key[p]
-        order[count[b]] = p
-        count[b] += 1
+    for t in prange(parts):
+        for p in range(t * step, min(k, (t + 1) * step)):
+            b = key[p]
+            order[count[t, b]] = p
+            count[t, b] += 1
     return order
 
 
