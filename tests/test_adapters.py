@@ -103,3 +103,25 @@ def test_meshio_conversions_do_not_share_arrays():
     np.testing.assert_array_equal(back.points, points * 1000)
     np.testing.assert_array_equal(back.cells, mesh.cells)
     np.testing.assert_array_equal(mesh.corners, corners)
+
+
+def test_to_skfem_warns_of_points_no_hexahedron_uses(tmp_path):
+    """A mixed mesh's points that only its other cells use become scikit-fem nodes with no
+    element (a singular FE system there): the conversion keeps them, so node i stays point
+    i, and says so with the fix; a hexahedra-only mesh converts without a word."""
+    import warnings
+    mesh, _ = projective_grid((2, 2, 2), seed=0)
+    pts = np.vstack([mesh.points, [[5.0, 5.0, 5.0], [5.0, 6.0, 5.0], [6.0, 5.0, 5.0],
+                                   [5.0, 5.0, 6.0]]])
+    n = len(mesh.points)
+    mixed = meshio.Mesh(pts, [("hexahedron", mesh.cells), ("tetra", [[n, n + 1, n + 2, n + 3]])])
+    meshio.write(tmp_path / "mixed.vtu", mixed)
+    read = hexmap.read(tmp_path / "mixed.vtu")
+    with pytest.warns(UserWarning, match=r"4 of 31 points are used by no hexahedron.*"
+                                         r"remove_unused_nodes"):
+        sk = hexmap.io.to_skfem(read)
+    assert sk.p.shape[1] == 31
+    np.testing.assert_array_equal(sk.remove_unused_nodes().p.T, mesh.points)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hexmap.io.to_skfem(mesh)

@@ -53,13 +53,26 @@ def from_skfem(mesh, point_data=None, cell_data=None):
 
 
 def to_skfem(mesh):
-    """A scikit-fem ``MeshHex1`` of a :class:`hexmap.Mesh` (its hexahedra only)."""
+    """A scikit-fem ``MeshHex1`` of a :class:`hexmap.Mesh` (its hexahedra only), node ``i``
+    being the mesh's point ``i``.  Points that no hexahedron uses (those of a mixed mesh's
+    other cells) stay nodes, so that point data keep their indices, and a warning says so:
+    their degrees of freedom have no element, which makes an FE system singular there
+    (``.remove_unused_nodes()`` on the result renumbers them away)."""
     try:
         import skfem
     except ImportError as exc:
         raise MissingDependencyError("to_skfem needs scikit-fem: pip install scikit-fem") from exc
     if not isinstance(mesh, Mesh):
         raise not_a_mesh(mesh)
+    used = np.zeros(mesh.n_points, dtype=bool)
+    used[mesh.cells.ravel()] = True
+    if not used.all():
+        import warnings
+        warnings.warn(f"to_skfem: {int((~used).sum())} of {mesh.n_points} points are used by no "
+                      "hexahedron (the mesh's other cells, or unused points); they stay nodes "
+                      "without an element, so an FE system is singular at them: call "
+                      ".remove_unused_nodes() on the result (it renumbers the nodes) or "
+                      "condense them out.", stacklevel=2)
     t = np.empty_like(mesh.cells)
     t[:, SKFEM_TO_VTK] = mesh.cells
     return skfem.MeshHex(np.ascontiguousarray(mesh.points.T), np.ascontiguousarray(t.T))
