@@ -420,3 +420,17 @@ def test_cli_dask_points_graph_carries_no_points(tmp_path, structured):
     assert len(pickle.dumps(arr)) < 20_000 < pts.nbytes
     np.testing.assert_array_equal(arr.compute(scheduler="processes"), pts)
     np.testing.assert_array_equal(arr[5:17, 1:].compute(scheduler="synchronous"), pts[5:17, 1:])
+
+
+def test_cli_dask_structured_points_without_xyz_are_refused(tmp_path, capsys):
+    from hexmap.cli.main import main
+    mesh, _ = projective_grid((2, 2, 2), seed=1)
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    np.save(tmp_path / "p.npy", np.zeros(5, dtype=[("a", "f8"), ("b", "f8")]))
+    np.save(tmp_path / "q.npy", np.zeros((5, 2), dtype=[("x", "f8"), ("y", "f8"),
+                                                        ("z", "f8")]))
+    for name in ("p.npy", "q.npy"):
+        capsys.readouterr()
+        assert main(["locate", str(tmp_path / "m.vtu"), str(tmp_path / name), "-o",
+                     str(tmp_path / "o.npy"), "--dask", "synchronous"]) == 2
+        assert "must be 1-d with fields x, y, z" in capsys.readouterr().err

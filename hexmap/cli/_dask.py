@@ -56,10 +56,11 @@ class _NpyRows:
             raise MeshFormatError(f"{self.path}: not a readable .npy array ({exc}); give a "
                                   "(k, 3) float array or one with fields x, y, z.") from exc
         names = mm.dtype.names
-        if names and not {"x", "y", "z"} <= set(names):
-            raise InvalidArgumentError(f"{self.path}: a structured .npy needs fields x, y, z; "
-                                       f"it has {list(names)}.")
-        self.shape = (mm.shape[0], 3) if names and mm.ndim == 1 else tuple(mm.shape)
+        if names and (not {"x", "y", "z"} <= set(names) or mm.ndim != 1):
+            raise InvalidArgumentError(f"{self.path}: a structured .npy of points must be 1-d "
+                                       f"with fields x, y, z; it has shape {mm.shape} and "
+                                       f"fields {list(names)}.")
+        self.shape = (mm.shape[0], 3) if names else tuple(mm.shape)
         self.dtype = np.dtype(np.float64) if names else mm.dtype
         self.ndim = len(self.shape)
 
