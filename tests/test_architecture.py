@@ -125,6 +125,20 @@ def test_kernel_modules_import_only_reference():
         assert graph[kernels] <= {"hexmap.cell.reference", "hexmap._numba"}, graph[kernels]
 
 
+def test_kernel_modules_take_only_njit_and_prange_from_numba():
+    """A kernel that calls numba's runtime (``numba.get_num_threads()``: a ctypes pointer)
+    cannot be cached: numba warns once and compiles it again in every process (a parallel
+    spatial_order did, 3.8 s a process).  Kernel modules take ``njit`` and ``prange`` only;
+    a thread count comes in as an argument."""
+    for path in PACKAGE.rglob("*kernels.py"):
+        tree = ast.parse(path.read_text())
+        names = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                 and n.module in ("hexmap._numba", "numba") for a in n.names}
+        assert names <= {"njit", "prange"}, (path.name, names)
+        plain = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        assert "numba" not in plain, path.name
+
+
 def test_numba_is_imported_in_one_place():
     """Only hexmap._numba imports numba at module level (threading layer and the light BLAS
     check are set there once); other modules import it inside functions if at all."""

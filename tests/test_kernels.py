@@ -295,7 +295,7 @@ def case_spatial_order():
     pts = rng.uniform(-1, 2, (500, 3))
     pts[7, 2] = np.inf
     lo, inv_h, dims = np.zeros(3), 4.0, np.array([4, 3, 5])
-    order = qk.spatial_order(pts, lo, inv_h, dims)
+    order = qk.spatial_order(pts, lo, inv_h, dims, 2)
     idx = np.clip(np.floor((np.nan_to_num(pts, posinf=0) - lo) * inv_h).astype(int), 0, dims - 1)
     key = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
     key[~np.isfinite(pts).all(axis=1)] = dims.prod()
@@ -322,8 +322,9 @@ def case_spatial_order():
     idx = np.clip(np.floor(np.nan_to_num(big) * 3.0).astype(int), 0, dims - 1)
     key = idx[:, 0] + dims[0] * (idx[:, 1] + dims[1] * idx[:, 2])
     key[~np.isfinite(big).all(axis=1)] = dims.prod()
-    np.testing.assert_array_equal(qk.spatial_order(big, np.zeros(3), 3.0, dims),
-                                  np.argsort(key, kind="stable"))
+    for threads in (1, 2, 3, 64):
+        np.testing.assert_array_equal(qk.spatial_order(big, np.zeros(3), 3.0, dims, threads),
+                                      np.argsort(key, kind="stable"))
 
 
 def case_chunk_flags():

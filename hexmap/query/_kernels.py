@@ -21,7 +21,7 @@ outside that box skips the cell without reading its row (:func:`_entry_holds`).
 
 import numpy as np
 
-from hexmap._numba import njit, numba, prange
+from hexmap._numba import njit, prange
 from hexmap.cell import reference as ref
 
 #: Cells or bins per iteration of the build kernels' parallel loops (their scratch arrays
@@ -457,21 +457,21 @@ SORT_MAX_COUNTS = 1 << 24
 
 
 @njit(cache=True, parallel=True)
-def spatial_order(points, lo, inv_h, dims):
+def spatial_order(points, lo, inv_h, dims, threads):
     """A permutation grouping ``points (k, 3)`` by bucket of a coarse grid (counting sort).
 
     Bucket ``floor((x - lo) * inv_h)`` clipped to ``dims``, row-major; points with a
     non-finite coordinate go last.  Locating the points of one bucket together keeps the
     few cells they touch in cache.  Stable, so the order is the same for any number of
     parts: the points are cut into contiguous parts (:data:`SORT_PART_POINTS` or more
-    each, one per thread at most), each counts its buckets in parallel, and a part's
-    points go after the same bucket's points of the parts before it (30 -> 23 ns a point
-    on 1e6 points, 2 threads).
+    each, ``threads`` at most: the caller's ``numba.get_num_threads()``, which a cached
+    kernel cannot call), each counts its buckets in parallel, and a part's points go after
+    the same bucket's points of the parts before it (30 -> 23 ns a point on 1e6 points, 2
+    threads).
     """
     k = points.shape[0]
     nb = dims[0] * dims[1] * dims[2]
-    parts = min(numba.get_num_threads(), k // SORT_PART_POINTS,
-                SORT_MAX_COUNTS // (nb + 1))
+    parts = min(threads, k // SORT_PART_POINTS, SORT_MAX_COUNTS // (nb + 1))
     parts = max(parts, 1)
     step = (k + parts - 1) // parts
     key = np.empty(k, dtype=np.int64)

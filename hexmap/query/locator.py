@@ -867,7 +867,7 @@ class Locator:
         h = _bucket_side(ext, BUCKET_POINTS / max(k, 1))
         h = max(h, float(ext.max()) / 1024, np.finfo(float).tiny)
         dims = np.clip(np.ceil(ext / h).astype(np.int64), 1, 1024)
-        order = spatial_order(pts, lo, 1.0 / h, dims)
+        order = spatial_order(pts, lo, 1.0 / h, dims, _threads())
         sorted_pts, cell_s, stu_s, tested_s = self._workspace(k)
         gather_rows(pts, order, sorted_pts)
         self._locate_kernel(False)(sorted_pts, *self.index.kernel_args(), self.rec, self.qrec,
@@ -1068,7 +1068,7 @@ class Locator:
         with np.errstate(over="ignore"):
             dims = np.ceil(np.minimum(ext / h, 1024.0)).astype(np.int64)
         dims = np.clip(dims + 1, 1, 1024)
-        order = spatial_order(pts, lo, 1.0 / h, dims)       # neighbours one after another
+        order = spatial_order(pts, lo, 1.0 / h, dims, _threads())   # neighbours in turn
         best, dist, foot = np.empty(m, dtype=np.int64), np.empty(m), np.empty((m, 3))
         nearest_tree(pts[order], tree.node_box, tree.leaf_size, tree.cells, tree.cell_box,
                      tree.slack, tree.cell_extent, self.corners, self.origin, self.planes, self.eps,
@@ -1333,6 +1333,12 @@ class Locator:
                          self.corners, self._frame(), self.size, int(max_iter),
                          NEWTON_STEP_TOL, out, it, conv)
         return out, it, conv
+
+
+def _threads():
+    """numba's thread count now (the compiled engine only: numba is loaded)."""
+    from hexmap._numba import numba
+    return numba.get_num_threads()
 
 
 def _bucket_side(ext, volume_share):
