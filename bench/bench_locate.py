@@ -17,7 +17,8 @@ Cases (same mesh, same points for both tools):
   Oracle: an independent brute force on a subset: every cell whose centroid lies within
   the largest cell radius of the point is tested with the exact face-plane rule in numpy.
 - ``graded``: a box grid whose cell sizes vary 200x along each axis, to measure the
-  multi-level index against a single uniform bin grid (the plain approach).
+  multi-level index against a single uniform bin grid (the plain approach), and against
+  VTK on the same points (each point's own cell the oracle).
 - ``big``: issue 13's locate goal (>= 20x VTK, <= 100 ns per point on 1e6-cell meshes): a
   projective grid of ``--big-n``^3 cells (100^3 = 1e6), located twice: points inside
   (images of uniform points of the unit cube) and points uniform in its bounding box
@@ -242,6 +243,8 @@ def graded_case(args):
                   f"{loc.last_tests.mean():.1f} cells tested/point (max {loc.last_tests.max()}),"
                   f" {st['entries_per_cell']:.1f} entries/cell, {st['index_bytes_per_cell']:.0f} "
                   f"B/cell, misplaced {int((res.cell_ids != cells[:m]).sum())} of {m} points")
+            if not single:      # VTK on the same points (each point's own cell the oracle)
+                _vtk_part(mesh, pts, slice(None), cells, th, tb, args)
 
 
 def big_case(args, rng):

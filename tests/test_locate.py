@@ -318,6 +318,57 @@ def test_sparse_level_is_hashed_and_correct():
     np.testing.assert_array_equal(Locator(mesh, engine="numpy").locate(pts).cell_ids, want)
 
 
+def entries_visited(loc, pts):
+    """Mean entries a point's bins hold, over every level (what the kernel iterates)."""
+    ix, total = loc.index, 0
+    for L in range(len(ix.bin_size)):
+        i = np.floor((pts - ix.grid_origin) / ix.bin_size[L]).astype(np.int64) - ix.lo[L]
+        ok = ((i >= 0) & (i < ix.dims[L])).all(axis=1)
+        key = i[:, 0] + ix.dims[L, 0] * (i[:, 1] + ix.dims[L, 1] * i[:, 2])
+        if ix.hashed[L]:
+            keys = ix.keys[ix.key_off[L]:ix.key_off[L + 1]]
+            pos = np.minimum(np.searchsorted(keys, key), len(keys) - 1)
+            ok &= keys[pos] == key
+            key = pos
+        g = ix.bin_off[L] + np.where(ok, key, 0)
+        total += np.where(ok, ix.start[g + 1] - ix.start[g], 0).sum()
+    return total / len(pts)
+
+
+def test_thin_cells_go_to_finer_levels(monkeypatch):
+    """A box grid of geometric spacing (slabs and needles, 60x aspect): in bins of their
+    longest side the thin cells shared each bin with every thin cell beside it, so a point
+    iterated ~10x more entries than it tested cells.  Thin cells now take the finest level
+    at which their box spans <= ANISO_ENTRIES bins: fewer cells tested, the same answers
+    (both rules, both engines, brute force), a few more entries per cell."""
+    from hexmap.query import index as hidx
+    xs = np.concatenate([[0.0], np.cumsum(1.15 ** np.arange(30))])
+    mesh = box_grid((30, 30, 30), spacing=[xs / xs[-1]] * 3)
+    rng = np.random.default_rng(5)
+    cells = rng.integers(0, mesh.n_cells, 20000)
+    corners = mesh.corners[cells]
+    w = rng.uniform(0.01, 0.99, (len(cells), 3))
+    pts = corners[:, 0] + w * (corners[:, 6] - corners[:, 0])
+    new = Locator(mesh, engine="numba")
+    st_new = new.stats()                        # before any locate: no workspace
+    got = new.locate(pts).cell_ids
+    tested_new = new.last_tests.mean()
+    monkeypatch.setattr(hidx, "ANISO_ENTRIES", 0.0)
+    old = Locator(mesh, engine="numba")
+    st_old = old.stats()
+    np.testing.assert_array_equal(old.locate(pts).cell_ids, got)
+    np.testing.assert_array_equal(got, cells)
+    assert tested_new < 0.75 * old.last_tests.mean()
+    assert entries_visited(new, pts) < 0.3 * entries_visited(old, pts)
+    assert st_new["entries_per_cell"] > st_old["entries_per_cell"]
+    assert st_new["total_bytes_per_cell"] < 300
+    sub = np.concatenate([pts[:2000], mesh.points[::7]])
+    np.testing.assert_array_equal(new.locate(sub).cell_ids, brute_force(new, sub))
+    monkeypatch.undo()
+    np.testing.assert_array_equal(Locator(mesh, engine="numpy").locate(sub).cell_ids,
+                                  new.locate(sub).cell_ids)
+
+
 @pytest.mark.parametrize("offset", [1e5, 1e9])
 def test_hashed_level_far_apart_keeps_every_cell(offset):
     # Two 4^3 box grids far apart: a hashed level of ~1e17 bins (keys beyond 2^53, which

@@ -5,7 +5,8 @@ move out by the tolerance) goes into *one* level of a hierarchy of uniform bin g
 ``L`` has bins of size ``b_L = b_top / 2^L`` (counted down from the largest cell) and holds
 the cells with ``b_L / 2 < bin_scale * extent <= b_L`` (``extent`` the box's longest side),
 so a cell touches at most ``(1 + ceil(1 / bin_scale))^3`` bins of its level and a bin holds a
-bounded number of cells however the cell sizes vary across the mesh.  Entries whose bin lies
+bounded number of cells however the cell sizes vary across the mesh; a thin cell (slab or
+needle) takes a finer level instead (:data:`ANISO_ENTRIES`).  Entries whose bin lies
 entirely beyond one of the cell's face planes are dropped, and each bin lists its likeliest
 cell first.  A query visits one bin per non-empty level.  Dense levels are arrays over the
 level's bounding box; a level whose cells are sparse in that box is hashed (sorted keys,
@@ -56,6 +57,39 @@ SINGLE_LEVEL_ENTRIES = 32
 FULL_BINS = 6.5
 FULL_GROWTH = 1.5
 FULL_SAMPLE = 4096
+
+
+#: A cell whose box is thin (its shortest side under ANISO_RATIO of its longest) goes to
+#: the finest level at which its box would span at most ANISO_ENTRIES bins on average
+#: (``prod(side / h + 1)``), not to the level of its longest side: a needle or a slab in
+#: bins of its length shares them with every thin cell beside it (a graded box grid's
+#: coarse bins held ~300 entries a point), while in finer bins it takes a few entries more.
+ANISO_ENTRIES = 6.0
+ANISO_RATIO = 0.25
+
+
+def _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale):
+    """Move the thin cells of ``level (n,)`` to finer levels, in place (see
+    :data:`ANISO_ENTRIES`).  At its own level a box's longest side is over half a bin, so
+    ``2^j`` times finer bins give it more than ``2^(j-1) + 1`` bins along that side alone:
+    ``j < log2(2 * ANISO_ENTRIES)`` levels finer at most, each tried on columns."""
+    # column by column: numpy's axis-1 reductions of (n, 3) arrays are ~10x slower
+    with np.errstate(invalid="ignore"):
+        side = hi_box - lo_box
+        shortest = np.minimum(np.minimum(side[:, 0], side[:, 1]), side[:, 2])
+        thin = np.flatnonzero(shortest < ANISO_RATIO * extent)
+    if not len(thin):
+        return
+    lv = level[thin]
+    h = np.ldexp(base / bin_scale, lv)          # each thin cell's bin at its own level
+    r = side[thin].T / h
+    steps = np.zeros(len(thin), dtype=np.int64)
+    for j in range(1, int(np.ceil(np.log2(2 * ANISO_ENTRIES)))):
+        m = 2.0 ** j
+        with np.errstate(invalid="ignore"):
+            ok = (r[0] * m + 1.0) * (r[1] * m + 1.0) * (r[2] * m + 1.0) <= ANISO_ENTRIES
+        steps += ok & (lv - j >= 0)     # the spans grow with j: the ok ones are the first
+    level[thin] = lv - steps
 
 
 def _fills_bins(ids, lo_box, hi_box, origin, h):
@@ -115,6 +149,8 @@ class CellIndex:
             base = top / 2.0 ** n_lev
             level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
             level = np.clip(level, 0, n_lev)
+            if ANISO_ENTRIES:
+                _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale)
         populations = np.bincount(level)
         used = np.flatnonzero(populations)
         used = used[np.argsort(-populations[used], kind="stable")]  # most populous first
