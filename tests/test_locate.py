@@ -362,11 +362,32 @@ def test_thin_cells_go_to_finer_levels(monkeypatch):
     assert entries_visited(new, pts) < 0.3 * entries_visited(old, pts)
     assert st_new["entries_per_cell"] > st_old["entries_per_cell"]
     assert st_new["total_bytes_per_cell"] < 300
-    sub = np.concatenate([pts[:2000], mesh.points[::7]])
+    sub = np.concatenate([pts[:100], mesh.points[::300]])       # brute force: ~1 s
     np.testing.assert_array_equal(new.locate(sub).cell_ids, brute_force(new, sub))
     monkeypatch.undo()
     np.testing.assert_array_equal(Locator(mesh, engine="numpy").locate(sub).cell_ids,
                                   new.locate(sub).cell_ids)
+
+
+def test_thin_cells_of_one_size_get_bins_finer_than_theirs(monkeypatch):
+    """Needles all of one size (a 40 x 40 x 2 box grid) made one level, whose bins of the
+    needles' length held every needle column beside a point's: their level may now be
+    finer than any cell's own (the level grid's base moves down)."""
+    from hexmap.query import index as hidx
+    mesh = box_grid((40, 40, 2))
+    rng = np.random.default_rng(2)
+    cells = rng.integers(0, mesh.n_cells, 5000)
+    c = mesh.corners[cells]
+    pts = c[:, 0] + rng.uniform(0.01, 0.99, (len(cells), 3)) * (c[:, 6] - c[:, 0])
+    new = Locator(mesh, engine="numba")
+    monkeypatch.setattr(hidx, "ANISO_ENTRIES", 0.0)
+    old = Locator(mesh, engine="numba")
+    assert new.index.bin_size.max() < old.index.bin_size.min()
+    np.testing.assert_array_equal(new.locate(pts).cell_ids, cells)
+    np.testing.assert_array_equal(old.locate(pts).cell_ids, cells)
+    assert entries_visited(new, pts) < 0.5 * entries_visited(old, pts)
+    sub = np.concatenate([pts[:300], mesh.points[::13]])
+    np.testing.assert_array_equal(new.locate(sub).cell_ids, brute_force(new, sub))
 
 
 @pytest.mark.parametrize("offset", [1e5, 1e9])

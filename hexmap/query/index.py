@@ -70,7 +70,7 @@ ANISO_RATIO = 0.25
 
 def _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale):
     """Move the thin cells of ``level (n,)`` to finer levels, in place (see
-    :data:`ANISO_ENTRIES`).  At its own level a box's longest side is over half a bin, so
+    :data:`ANISO_ENTRIES`; a level may become negative: finer than any cell's own).  At its own level a box's longest side is over half a bin, so
     ``2^j`` times finer bins give it more than ``2^(j-1) + 1`` bins along that side alone:
     ``j < log2(2 * ANISO_ENTRIES)`` levels finer at most, each tried on columns."""
     # column by column: numpy's axis-1 reductions of (n, 3) arrays are ~10x slower
@@ -88,7 +88,7 @@ def _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale):
         m = 2.0 ** j
         with np.errstate(invalid="ignore"):
             ok = (r[0] * m + 1.0) * (r[1] * m + 1.0) * (r[2] * m + 1.0) <= ANISO_ENTRIES
-        steps += ok & (lv - j >= 0)     # the spans grow with j: the ok ones are the first
+        steps += ok                     # the spans grow with j: the ok ones are the first
     level[thin] = lv - steps
 
 
@@ -151,6 +151,10 @@ class CellIndex:
             level = np.clip(level, 0, n_lev)
             if ANISO_ENTRIES:
                 _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale)
+                finest = int(level.min()) if n else 0
+                if finest < 0:          # thin cells finer than the finest cell's level
+                    base *= 2.0 ** finest
+                    level -= finest
         populations = np.bincount(level)
         used = np.flatnonzero(populations)
         used = used[np.argsort(-populations[used], kind="stable")]  # most populous first
