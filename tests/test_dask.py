@@ -39,11 +39,17 @@ def test_locate_and_sample_on_two_worker_processes(case, client):
     np.testing.assert_array_equal(cell_ids, want.cell_ids)
     np.testing.assert_array_equal(stu, want.stu)
     np.testing.assert_array_equal(inside, want.inside)
-    fields = client.compute(hexmap.dask.sample(mesh, dpts), sync=True)
+    report = {}
+    fields, info = client.compute([hexmap.dask.sample(mesh, dpts, report=report),
+                                   report["locator_info"]], sync=True)
     ref = hexmap.sample(mesh, pts)
     assert set(fields) == set(ref)
-    for name in ref:
+    for name in ref:            # computed by the workers (a dict subclass was not computed)
+        assert isinstance(fields[name], np.ndarray), name
         np.testing.assert_array_equal(fields[name], ref[name], err_msg=name)
+    assert info["fallback_cells"] == 0 and info["index"]["levels"] >= 1
+    (again,) = da.compute(hexmap.dask.sample(mesh, dpts), scheduler="synchronous")
+    assert all(isinstance(v, np.ndarray) for v in again.values())
 
 
 @pytest.mark.parametrize("blocks", [4, (2, 2, 2)])
@@ -396,6 +402,19 @@ def test_cli_dask_replaces_an_existing_zarr_out_but_no_other_folder(case, tmp_pa
                  "--dask", "synchronous"]) == 2
     assert "holds the input" in capsys.readouterr().err
     assert np.asarray(zarr.open(str(out / "pts"), mode="r")).shape == (50, 3)
+    # a plain file named .zarr, and a link to a store: refused, both kept
+    (tmp_path / "f.zarr").write_text("mine")
+    (tmp_path / "link.zarr").symlink_to(out)
+    for name, why in (("f.zarr", "is a file, not a Zarr store"),
+                      ("link.zarr", "is a symbolic link")):
+        assert main(run[:4] + [str(tmp_path / name)] + run[5:]) == 2
+        assert why in capsys.readouterr().err
+    assert (tmp_path / "f.zarr").read_text() == "mine" and (tmp_path / "link.zarr").is_symlink()
+    # a 0-d .npy: refused as such (was "unexpected IndexError ... a bug")
+    np.save(tmp_path / "one.npy", np.float64(3.0))
+    assert main(["locate", str(mesh_path), str(tmp_path / "one.npy"), "-o",
+                 str(tmp_path / "o1.npy"), "-q", "--dask", "synchronous"]) == 2
+    assert "holds a single value, not points" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("structured", [False, True])

@@ -24,6 +24,13 @@ def check_paths(points, output):
         if Path(path).suffix.lower() not in FORMATS:
             raise InvalidArgumentError(f"--dask: {what} {path} must be a .npy or .zarr file "
                                        "(chunked formats); convert it or drop --dask.")
+    out = Path(output)
+    if out.suffix.lower() == ".zarr" and out.is_symlink():
+        raise InvalidArgumentError(f"-o {output}: is a symbolic link; a .zarr OUT is replaced "
+                                   "whole, so give the store's own path.")
+    if out.suffix.lower() == ".zarr" and out.exists() and not out.is_dir():
+        raise InvalidArgumentError(f"-o {output}: is a file, not a Zarr store; a .zarr OUT is "
+                                   "written as a folder: move the file or give another name.")
 
 
 def read_points(path, chunk_size):
@@ -56,6 +63,9 @@ class _NpyRows:
             raise MeshFormatError(f"{self.path}: not a readable .npy array ({exc}); give a "
                                   "(k, 3) float array or one with fields x, y, z.") from exc
         names = mm.dtype.names
+        if mm.ndim == 0:
+            raise InvalidArgumentError(f"{self.path}: holds a single value, not points; give "
+                                       "a (k, 3) array.")
         if names and (not {"x", "y", "z"} <= set(names) or mm.ndim != 1):
             raise InvalidArgumentError(f"{self.path}: a structured .npy of points must be 1-d "
                                        f"with fields x, y, z; it has shape {mm.shape} and "
@@ -241,10 +251,15 @@ def _write_zarr(path, cols, reductions):
         *_, values = dask.compute(*[da.to_zarr(arr, tmp, component=name, overwrite=True,
                                                compute=False) for name, arr in cols],
                                   reductions)
-        if path.exists():               # a Zarr store: moved aside, removed once replaced
-            old = tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=folder)
-            os.rename(path, os.path.join(old, "replaced"))
-        os.rename(tmp, path)
+        try:
+            if path.exists():           # a Zarr store: moved aside, removed once replaced
+                old = tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=folder)
+                os.rename(path, os.path.join(old, "replaced"))
+            os.rename(tmp, path)
+        except OSError as exc:
+            raise OutputWriteError(f"{path}: cannot put the new store in place "
+                                   f"({exc.strerror or exc}); the old one is kept. Check the "
+                                   "folder's permissions, or give another name.") from exc
     except BaseException:
         if old is not None and not path.exists():
             os.rename(os.path.join(old, "replaced"), path)

@@ -364,8 +364,10 @@ def run_dask(args):
     if weights is None:                 # rational Bézier cells: their own weights
         weights = mesh.rational_weights
     points = _dask.read_points(args.points, args.chunk_size)
+    lazy = {}
     res = hdask.locate(mesh, points, weights=weights, coords=args.coords, outside=args.outside,
-                       tol=tolerances(args), strict=args.strict, blocks=args.blocks)
+                       tol=tolerances(args), strict=args.strict, blocks=args.blocks,
+                       report=lazy)
     arrays = {"cell_id": file_cell_ids(mesh, res["cell_id"]), "s": res["stu"][:, 0],
               "t": res["stu"][:, 1],
               "u": res["stu"][:, 2], "inside": res["inside"].astype(np.uint8),
@@ -380,7 +382,7 @@ def run_dask(args):
               "exact": res["exact"].sum(),
               "unconverged": (assigned & ~res["converged"]).sum(),
               "max_iterations": _dask.max_or_zero(res["iterations"]),
-              "locator": res.locator_info}
+              "locator": lazy["locator_info"]}
     with _dask.scheduler(args.dask):
         got = _dask.write(args.output, _dask.columns(points, arrays), reductions=counts,
                           protect=(args.mesh, args.points))

@@ -279,15 +279,17 @@ def run_dask(args):
     cell_fields = _cell_names(args.cell_fields, source, args.weights)
     coords = resolve_coords(source, args.coords)
     points = _dask.read_points(args.target, args.chunk_size)
+    lazy = {}
     fields = hdask.sample(source, points, point_data=_names(args.fields), cell_data=cell_fields,
                           coords=coords, outside=args.outside, weights=weights,
-                          tol=tolerances(args), strict=args.strict, reserved=("x", "y", "z"))
-    sampled, fields = fields, dict(fields)
+                          tol=tolerances(args), strict=args.strict, reserved=("x", "y", "z"),
+                          report=lazy)
+    _say_renamed(args, lazy["renamed"], {})
     cid = fields[CELL_ID_NAME]
     assigned = cid >= 0
     counts = {"found": fields[VALID_NAME].astype(bool).sum(), "assigned": assigned.sum(),
               "exact": fields[EXACT_NAME].astype(bool).sum(),
-              "unconverged": sampled.unconverged, "locator": sampled.locator_info}
+              "unconverged": lazy["unconverged"], "locator": lazy["locator_info"]}
     fields[CELL_ID_NAME] = file_cell_ids(source, cid)
     with _dask.scheduler(args.dask):
         got = _dask.write(args.output, _dask.columns(points, fields), reductions=counts,
@@ -302,7 +304,7 @@ def run_dask(args):
               "exact": exact, "approximate": assigned - exact,
               "fallback_cells": got["locator"]["fallback_cells"],
               "fields": [n for n in fields if n not in added],
-              "renamed": {"source": sampled.renamed, "target": {}},
+              "renamed": {"source": lazy["renamed"], "target": {}},
               "source": args.source, "target": args.target, "output": args.output,
               "coords": coords, "coords_option": args.coords,
               "source_cells": source.cell_kind, "outside_policy": args.outside,

@@ -124,10 +124,11 @@ def _locator_info(source):
     return (fallback if ids is None else ids[fallback]), loc.stats()
 
 
-def _merge_info(*parts):
+def _merge_info(blocks, *parts):
     """``{"fallback_cells": int, "index": stats}`` of the whole mesh from its blocks' (or its
-    one locator's) :func:`_locator_info`: a halo cell counts once."""
-    if len(parts) == 1:
+    one locator's) :func:`_locator_info`: a halo cell counts once; with ``blocks``, ``index``
+    is ``{"blocks": [stats of each block]}``."""
+    if not blocks:
         return {"fallback_cells": int(len(parts[0][0])), "index": parts[0][1]}
     ids = np.unique(np.concatenate([p[0] for p in parts])) if parts else np.zeros(0)
     return {"fallback_cells": int(len(ids)), "index": {"blocks": [p[1] for p in parts]}}
@@ -248,13 +249,13 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
         merged = dask.delayed(_merge_parts, pure=True)(chunk, dtype, *parts)
         pieces.append(da.from_delayed(merged, shape=(n,), dtype=dtype))
     info = dask.delayed(_merge_info, pure=True)(
-        *[dask.delayed(_locator_info, pure=True)(s) for s in sources])
+        True, *[dask.delayed(_locator_info, pure=True)(s) for s in sources])
     rec = da.concatenate(pieces) if pieces else da.empty((0,), dtype=dtype)
     return rec, info
 
 
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
-           strict=False, blocks=None):
+           strict=False, blocks=None, report=None):
     """Locate a Dask array of points: ``cell_ids, stu = hexmap.dask.locate(mesh, points)``.
 
     Parameters
@@ -271,6 +272,12 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
         As in :class:`hexmap.Locator` / :meth:`~hexmap.Locator.locate`; ``outside="error"``
         is refused (a lazy result cannot raise for a point; use ``"none"`` and test
         ``inside``).
+    report : dict, optional
+        Filled with ``"locator_info"``: a ``dask.delayed`` of ``{"fallback_cells": int,
+        "index": dict}``, the mesh's cells without a closed-form inverse (the trilinear
+        fallback) and :meth:`hexmap.Locator.stats` of the workers' locator (with
+        ``blocks``: ``{"blocks": [stats of each block]}``), computed by the workers from
+        the locators they hold (compute it with the arrays, so that they share them).
 
     Returns
     -------
@@ -279,11 +286,6 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
         ``distance (k,) float``, ``exact (k,) bool``, ``iterations (k,) int64`` and
         ``converged (k,) bool`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
         as ``cell_ids, stu`` when iterated (``locate(...)["cell_id"]`` reads better).
-        Its attribute ``locator_info`` is a ``dask.delayed`` of ``{"fallback_cells": int,
-        "index": dict}``: the mesh's cells without a closed-form inverse (the trilinear
-        fallback) and :meth:`hexmap.Locator.stats` of the workers' locator (with
-        ``blocks``: ``{"blocks": [stats of each block]}``), computed by the workers (compute
-        it with the arrays: they share the locators).
     """
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
@@ -302,17 +304,14 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
         rec = points.map_blocks(_locate_block, source, coords, outside, dtype, dtype=dtype,
                                 drop_axis=1, meta=np.empty(0, dtype=dtype))
         info = dask.delayed(_merge_info, pure=True)(
-            dask.delayed(_locator_info, pure=True)(source))
-    return _Fields({name: rec[name] for name in dtype.names}, info)
+            False, dask.delayed(_locator_info, pure=True)(source))
+    if report is not None:
+        report["locator_info"] = info
+    return _Fields({name: rec[name] for name in dtype.names})
 
 
 class _Fields(dict):
-    """A dict of dask arrays that unpacks as ``cell_id, stu``, with the delayed
-    ``locator_info`` (see :func:`locate`)."""
-
-    def __init__(self, arrays, locator_info):
-        super().__init__(arrays)
-        self.locator_info = locator_info
+    """A dict of dask arrays that unpacks as ``cell_id, stu``."""
 
     def __iter__(self):
         return iter((self["cell_id"], self["stu"]))
@@ -342,28 +341,18 @@ def _sample_block(points, source, point_data, cell_data, coords, outside, reserv
     return out
 
 
-class _Sampled(dict):
-    """``{name: lazy dask array}`` of :func:`sample`, with ``locator_info`` (a delayed
-    dict, as :func:`locate`'s) and ``unconverged`` (a lazy count of the points located in a
-    cell whose Newton iteration did not converge, ``coords="trilinear"`` or a fallback
-    cell) and ``renamed``."""
-
-    def __init__(self, arrays, locator_info, unconverged, renamed):
-        super().__init__(arrays)
-        self.locator_info, self.unconverged = locator_info, unconverged
-        self.renamed = renamed
-
 
 def sample(mesh, points, point_data=None, cell_data=None, coords="source", outside="none",
-           weights=None, tol=TOL, strict=False, reserved=()):
+           weights=None, tol=TOL, strict=False, reserved=(), report=None):
     """:func:`hexmap.sample` on a Dask array of points: ``{name: lazy dask array}`` with the
     mesh's point fields (interpolated) and cell fields (of the containing cell), ``valid (k,)
     uint8``, ``cell_id (k,) int64`` and ``exact (k,) uint8`` (and ``distance`` for
     ``outside="nearest"``), under the names :func:`hexmap.sample` gives them; the arguments
     mean what they mean there (``reserved``: more names a field must not take, such as the
-    ``x, y, z`` of a points file).  The dict also has the attributes ``locator_info`` (as
-    :func:`locate`'s), ``unconverged`` (a lazy count of the points whose Newton iteration
-    did not converge) and ``renamed`` (``{field: name given}`` where they differ)."""
+    ``x, y, z`` of a points file).  A plain dict, so ``dask.compute(sample(...))`` computes
+    it.  ``report`` (a dict) is filled with ``"locator_info"`` (as :func:`locate`'s),
+    ``"unconverged"`` (a lazy count of the points whose Newton iteration did not converge)
+    and ``"renamed"`` (``{field: name given}`` where they differ)."""
     from .transfer import (
         CELL_ID_NAME,
         DISTANCE_NAME,
@@ -414,6 +403,9 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
     rec = points.map_blocks(_sample_block, source, pnames, cnames, coords, outside,
                             tuple(reserved), dtype,
                             dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
-    info = dask.delayed(_merge_info, pure=True)(dask.delayed(_locator_info, pure=True)(source))
-    return _Sampled({name: rec[name] for name in dtype.names[:-1]}, info, rec[hidden].sum(),
-                    {a: b for a, b in out.items() if a != b})
+    if report is not None:
+        report["locator_info"] = dask.delayed(_merge_info, pure=True)(
+            False, dask.delayed(_locator_info, pure=True)(source))
+        report["unconverged"] = rec[hidden].sum()
+        report["renamed"] = {a: b for a, b in out.items() if a != b}
+    return {name: rec[name] for name in dtype.names[:-1]}
