@@ -450,10 +450,10 @@ def corner_growth(planes, faces_containing):
     return out
 
 
-#: Points per part of :func:`spatial_order`'s parallel counting sort (at least), and the
-#: most count entries its parts may hold together (parts x buckets).
+#: Points per part of :func:`spatial_order`'s parallel counting sort (at least); its parts'
+#: counts together hold at most a quarter as many entries as there are points (or one
+#: part's: many buckets, as the nearest search's, leave the sort serial).
 SORT_PART_POINTS = 32768
-SORT_MAX_COUNTS = 1 << 24
 
 
 @njit(cache=True, parallel=True)
@@ -471,8 +471,7 @@ def spatial_order(points, lo, inv_h, dims, threads):
     """
     k = points.shape[0]
     nb = dims[0] * dims[1] * dims[2]
-    parts = min(threads, k // SORT_PART_POINTS, SORT_MAX_COUNTS // (nb + 1))
-    parts = max(parts, 1)
+    parts = max(min(threads, k // SORT_PART_POINTS, k // (4 * (nb + 1))), 1)
     step = (k + parts - 1) // parts
     key = np.empty(k, dtype=np.int64)
     count = np.zeros((parts, nb + 1), dtype=np.int64)
@@ -490,12 +489,20 @@ def spatial_order(points, lo, inv_h, dims, threads):
                 b = ix + dims[0] * (iy + dims[1] * iz)
             key[p] = b
             count[t, b] += 1
+    first = np.zeros(nb + 1, dtype=np.int64)    # each bucket's first place, then its parts'
+    for t in range(parts):                      # (row by row: contiguous)
+        for b in range(nb + 1):
+            first[b] += count[t, b]
     pos = 0
-    for b in range(nb + 1):             # each (part, bucket)'s first place, in that order
-        for t in range(parts):
+    for b in range(nb + 1):
+        c = first[b]
+        first[b] = pos
+        pos += c
+    for t in range(parts):
+        for b in range(nb + 1):
             c = count[t, b]
-            count[t, b] = pos
-            pos += c
+            count[t, b] = first[b]
+            first[b] += c
     order = np.empty(k, dtype=np.int64)
     for t in prange(parts):
         for p in range(t * step, min(k, (t + 1) * step)):
