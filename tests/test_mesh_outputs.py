@@ -149,3 +149,29 @@ def test_formats_that_drop_cell_data_are_refused_up_front(tmp_path, tets, verb, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot hold cell data" in err and str(out) in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("verb", ["transfer", "push"])
+@pytest.mark.parametrize("ext", [".inp", ".mesh", ".su2"])
+def test_formats_that_drop_point_data_are_refused_for_sampled_fields(tmp_path, verb, ext,
+                                                                     capsys):
+    # transfer / push to a mesh TARGET write the sampled fields as point data; Abaqus,
+    # medit, SU2, ... drop point data, so the run wrote a file without them and said
+    # "sampled 1 field(s) ... wrote OUT" with exit 0
+    grid = box_grid((2, 2, 2))
+    src = tmp_path / "src.vtu"
+    hexmap.write(src, grid.copy(point_data={"f": grid.points[:, 0]}))
+    if verb == "transfer":
+        argv = ["transfer", str(src), str(src)]
+    else:
+        assert main(["pull", str(src), str(src), "-o", str(tmp_path / "cells.npz"),
+                     "-q"]) == 0
+        argv = ["push", str(src), str(tmp_path / "cells.npz"), str(src)]
+    out = tmp_path / f"out{ext}"
+    assert main([*argv, "-o", str(out), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot hold point data" in err and str(out) in err
+    assert not out.exists()
+    ok = tmp_path / "out.msh"                   # a format that keeps them still works
+    assert main([*argv, "-o", str(ok), "-q"]) == 0
+    assert "f" in hexmap.read(ok).point_data

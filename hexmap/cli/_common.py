@@ -278,6 +278,21 @@ def keeps_cell_data(output, what="-o", product="the cell data"):
             "write .vtu (ParaView), .msh, .xdmf or .med.")
 
 
+def keeps_point_data(output, what="-o", product="the point data"):
+    """Refuse, before any work, a mesh output format that would drop point data without a
+    word (Abaqus, medit, SU2, ...: :func:`hexmap.io.keeps_data`) when point data is what the
+    verb writes (``transfer`` and ``push`` to a mesh); ``None`` passes."""
+    if output is None:
+        return
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io import keeps_data
+    mesh_output(output, what)
+    if not keeps_data(output)[0]:
+        raise InvalidArgumentError(
+            f"{what} {output}: this format cannot hold point data, so {product} would be "
+            "lost; write .vtu (ParaView), .msh, .xdmf, .med or .e.")
+
+
 def structured_output(output, mesh, what="-o"):
     """Refuse, before any work, a ``.vts`` output of a mesh that is not a structured grid
     (the writer refused it only once everything was computed, and ``check`` printed its

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_common, dump_json, guard_output, info, keeps_point_data
 from .parametric import add_space_options, build_space
 
 _POINTS = (".csv", ".npy", ".vtp")
@@ -67,6 +67,11 @@ def run(args):
 
     inputs = (args.mesh, args.field, args.target)
     guard_output(args.output, *inputs)
+    t_suffix, o_suffix = Path(args.target).suffix.lower(), Path(args.output).suffix.lower()
+    if t_suffix not in _POINTS and o_suffix not in _POINTS and not (
+            t_suffix == ".vti" and o_suffix == ".vti"):
+        # a mesh OUT: refused before any work where its format drops point data (.inp, ...)
+        keeps_point_data(args.output, product="the pushed fields")
     names = [n for n in args.fields.split(",") if n] if args.fields else None
     space = build_space(args, args.mesh)
     field = read_parametric_field(args.field)
@@ -78,7 +83,6 @@ def run(args):
         names.remove("valid")
     if isinstance(field, hexmap.RegularGrid) and names is None:
         names = [n for n in field.point_data if n != "valid"]
-    t_suffix, o_suffix = Path(args.target).suffix.lower(), Path(args.output).suffix.lower()
     renamed = {}
     if t_suffix in _POINTS:
         if o_suffix not in _POINTS:

@@ -22,7 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info, known_points, read_ahead
+from ._common import (
+    add_common,
+    dump_json,
+    guard_output,
+    info,
+    keeps_point_data,
+    known_points,
+    read_ahead,
+)
 from .locate import (
     Timer,
     add_locate_options,
@@ -134,6 +142,10 @@ def run(args):
         raise InvalidArgumentError(f"-o {args.output}: a point-cloud or surface TARGET is "
                                    f"written as points; give a {', '.join(_POINT_OUTPUTS)} or "
                                    ".vtu file.")
+    t_suffix = Path(args.target).suffix.lower()
+    if not out_points and not (t_suffix in (".vti", ".vtr") and out_suffix == t_suffix):
+        # a mesh OUT: refused before any work where its format drops point data (.inp, ...)
+        keeps_point_data(args.output, product="the sampled fields")
     timer = Timer()
     polygons = None
     with timer("index"):
