@@ -221,3 +221,23 @@ def test_merge_reports_point_data_that_differed(tmp_path, capsys):
             "vec (1 points); the lowest id's values were kept") in out
     fixed, report = hexmap.fix_mesh(hexmap.read(tmp_path / "d.vtu"))    # nothing merged
     assert report.conflicting_point_data == {}
+
+
+def test_fix_says_which_arrays_the_output_format_drops(tmp_path, capsys):
+    # fix -o m.inp / m.e: meshio's Abaqus writer drops all data, Exodus the cell data, and
+    # the summary said "kept, with their cell data ... nothing to fix; OUT is a copy"
+    grid = box_grid((2, 1, 1))
+    mesh = grid.copy(point_data={"temp": grid.points[:, 0]},
+                     cell_data={"mat": np.arange(2, dtype=np.int32)})
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.inp")]) == 0
+    out = capsys.readouterr().out
+    assert "keeps no point data; not written: temp" in out
+    assert "keeps no cell data; not written: mat" in out
+    assert "OUT is a copy without those arrays" in out
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.e"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["dropped"] == {"point_data": [],
+                                                             "cell_data": ["mat"]}
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.msh")]) == 0
+    out = capsys.readouterr().out
+    assert "warning" not in out and "OUT is a copy\n" in out

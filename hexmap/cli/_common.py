@@ -293,6 +293,16 @@ def keeps_point_data(output, what="-o", product="the point data"):
             "lost; write .vtu (ParaView), .msh, .xdmf, .med or .e.")
 
 
+def dropped_arrays(output, mesh):
+    """``{"point_data": [names], "cell_data": [names]}``: the arrays of ``mesh`` that the
+    format of ``output`` cannot hold (:func:`hexmap.io.keeps_data`: meshio's writers drop
+    them without a word), for a verb whose product is the mesh itself to say so."""
+    from hexmap.io import keeps_data
+    keep_points, keep_cells = keeps_data(output)
+    return {"point_data": [] if keep_points else sorted(mesh.point_data),
+            "cell_data": [] if keep_cells else sorted(mesh.cell_data)}
+
+
 def structured_output(output, mesh, what="-o"):
     """Refuse, before any work, a ``.vts`` output of a mesh that is not a structured grid
     (the writer refused it only once everything was computed, and ``check`` printed its

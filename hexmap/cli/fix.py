@@ -14,7 +14,7 @@ nothing needed fixing), 2 could not run.
 
 import sys
 
-from ._common import add_common, dump_json, guard_output, info
+from ._common import add_common, dropped_arrays, dump_json, guard_output, info
 
 
 def add_arguments(parser):
@@ -57,7 +57,8 @@ def run(args):
     mesh = hexmap.read(args.mesh)
     fixed, report = fix_mesh(mesh, **chosen)
     hexmap.write(args.output, fixed, overwrite_protect=[args.mesh])
-    d = dict(report.to_dict(), input=args.mesh, output=args.output, repairs=chosen)
+    d = dict(report.to_dict(), input=args.mesh, output=args.output, repairs=chosen,
+             dropped=dropped_arrays(args.output, fixed))
     if args.json:
         dump_json(d)
     else:
@@ -105,5 +106,15 @@ def summary(d):
     if d["n_collapsed_cells"]:
         lines.append(f"  warning: {d['n_collapsed_cells']} cells use one point twice after "
                      "merging (degenerate); check them with hexmap check")
-    lines.append("result: " + ("changed" if d["changed"] else "nothing to fix; OUT is a copy"))
+    dropped = d.get("dropped", {})
+    for where in ("point_data", "cell_data"):
+        if dropped.get(where):
+            lines.append(f"  warning: the format of {d['output']} keeps no "
+                         f"{where.replace('_', ' ')}; not written: "
+                         f"{', '.join(dropped[where])} (write .vtu, .msh, .xdmf or .med to "
+                         "keep them)")
+    lost = any(dropped.values())
+    lines.append("result: " + ("changed" if d["changed"] else
+                               "nothing to fix; OUT is a copy" + (" without those arrays"
+                                                                   if lost else "")))
     return "\n".join(lines) + "\n"
