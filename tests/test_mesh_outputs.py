@@ -175,3 +175,43 @@ def test_formats_that_drop_point_data_are_refused_for_sampled_fields(tmp_path, v
     ok = tmp_path / "out.msh"                   # a format that keeps them still works
     assert main([*argv, "-o", str(ok), "-q"]) == 0
     assert "f" in hexmap.read(ok).point_data
+
+
+def _tagged_gmsh(path):
+    """A Gmsh 2.2 file as Gmsh writes one: a boundary quad (physical 7, "wall"), the two
+    hexahedra (physical 1) and a line (physical 5) after them."""
+    grid = box_grid((2, 1, 1))
+    lines = ["$MeshFormat", "2.2 0 8", "$EndMeshFormat", "$Nodes", str(grid.n_points)]
+    lines += [f"{i + 1} {x:.17g} {y:.17g} {z:.17g}" for i, (x, y, z) in enumerate(grid.points)]
+    elems = [(3, 7, grid.cells[0][[0, 1, 5, 4]])] + [(5, 1, c) for c in grid.cells] + [
+        (1, 5, grid.cells[1][[1, 2]])]
+    lines += ["$EndNodes", "$Elements", str(len(elems))]
+    lines += [f"{k + 1} {t} 2 {tag} {tag} " + " ".join(str(v + 1) for v in nodes)
+              for k, (t, tag, nodes) in enumerate(elems)]
+    lines += ["$EndElements"]
+    path.write_text("\n".join(lines) + "\n")
+    return [7, 1, 1, 5]
+
+
+@pytest.mark.parametrize("ext", [".msh", ".vtu", ".med"])
+@pytest.mark.parametrize("verb", ["fix", "weights"])
+def test_other_cells_keep_their_cell_data(tmp_path, ext, verb):
+    # a boundary quad's / line's gmsh:physical tag (the solver's boundary condition) came
+    # back as 0 from fix and weights: other cells were written with fill rows
+    if ext in NEEDS:
+        pytest.importorskip(NEEDS[ext])
+    src = tmp_path / "tagged.msh"
+    tags = _tagged_gmsh(src)
+    out = tmp_path / f"out{ext}"
+    assert main([verb, str(src), "-o", str(out), "-q"]) == 0
+    back = hexmap.read(out)
+    assert back.cell_data["gmsh:physical"].tolist() == [1, 1]
+    got = {t: d["gmsh:physical"].tolist() for (t, _), d in zip(back.other_cells,
+                                                                 back.other_cell_data)}
+    assert got == {"quad": [7], "line": [5]}
+    if ext != ".med":                      # MED stores cells by type
+        every = np.full(4, -1)
+        every[back.file_ids] = back.cell_data["gmsh:physical"]
+        for ids, d in zip(back.other_file_ids, back.other_cell_data):
+            every[ids] = d["gmsh:physical"]
+        assert every.tolist() == tags

@@ -22,7 +22,8 @@ legacy writer); ASCII ``.vtu``/``.vts``/``.msh`` are exact.  ``.vtu``/``.vtk`` r
 structured mesh's ``structured_shape`` in field data, so it survives those files too.
 
 Hexahedra (VTK_HEXAHEDRON, and VTK_VOXEL reordered) become ``Mesh.cells``; other cells
-go to ``Mesh.other_cells`` with meshio type names, without their cell data.  Point data
+go to ``Mesh.other_cells`` with meshio type names, their rows of the cell arrays to
+``Mesh.other_cell_data`` (written back with them: a Gmsh boundary's tags).  Point data
 and the hexahedra's cell data are kept (bool arrays come back as uint8, arrays with more
 than 2 dimensions as ``(n, -1)``).  Gmsh, XDMF and Tecplot hold arrays of a few component
 counts only; others are written as ``NAME_0`` .. ``NAME_{k-1}`` and joined back on read

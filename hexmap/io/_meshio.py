@@ -348,23 +348,31 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         arrays = [np.asarray(blocks[i]) for i in hex_blocks]
         if arrays and all(a.dtype.kind in "biuf" for a in arrays):
             cell_data[name] = np.concatenate(arrays)
+    # the other cells' rows of those arrays (a Gmsh boundary's gmsh:physical tags), written
+    # back with them
+    other_data = [{name: np.asarray(m.cell_data[name][i]) for name in cell_data
+                   if len(m.cell_data[name]) > i
+                   and np.asarray(m.cell_data[name][i]).dtype.kind in "biuf"} for i in kept]
     point_data = {k: np.asarray(v) for k, v in m.point_data.items()
                   if np.asarray(v).dtype.kind in "biuf"}
     return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source, file_ids=file_ids, other_file_ids=other_ids)
+                source=source, file_ids=file_ids, other_file_ids=other_ids,
+                other_cell_data=other_data)
 
 
 def mesh_to_meshio(mesh, other_cells="keep", by_type=False):
     """A ``meshio.Mesh`` of ``mesh``: its hexahedra and (``"keep"``) other cells in the file's
     order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
-    consecutive cells of one type; cell-data rows of other cells are NaN (floats) or 0;
+    consecutive cells of one type; cell-data rows of other cells from
+    ``Mesh.other_cell_data``, else NaN (floats) or 0;
     boolean point data as uint8."""
     import meshio
 
     from ._order import block_cell_data, written_blocks
-    written = written_blocks(mesh, other_cells, by_type=by_type)
-    blocks = [(t, c) for t, c, _ in written]
-    cell_data = {name: block_cell_data(arr, written) for name, arr in mesh.cell_data.items()}
+    written = written_blocks(mesh, other_cells, by_type=by_type, sources=True)
+    blocks = [(t, c) for t, c, _, _ in written]
+    cell_data = {name: block_cell_data(arr, written, name, mesh.other_cell_data)
+                 for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
                       else np.asarray(v)) for k, v in mesh.point_data.items()}
     return meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
@@ -456,7 +464,8 @@ def keeps_data(suffix):
 def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     """Write ``mesh`` to ``tmp`` in the meshio format of ``suffix`` (hexahedra first).
 
-    Cell-data rows of kept other cells are NaN (floats) or 0.  Gmsh is written as MSH 2.2,
+    Cell-data rows of kept other cells are their ``Mesh.other_cell_data``, else NaN
+    (floats) or 0.  Gmsh is written as MSH 2.2,
     binary unless ``binary=False``; XDMF with its data inline (XML), as one file.
     """
     import meshio

@@ -652,7 +652,7 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
     Structured datasets (``vtkStructuredGrid``, ``vtkImageData``, ``vtkRectilinearGrid``)
     keep their grid as ``structured_shape``; other datasets become unstructured meshes whose
     hexahedra (and voxels, reordered) are the cells and whose other cells go to
-    ``other_cells`` (their cell data is dropped).
+    ``other_cells`` (their rows of the cell arrays in ``other_cell_data``).
     """
     if _is_plain_grid(dataset):
         return _plain_to_mesh(dataset, source, keep_other)
@@ -679,12 +679,14 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
-    cell_data = {k: v[hex_ids] for k, v in _arrays(ds.cell_data).items()}
+    every = _arrays(ds.cell_data)
+    cell_data = {k: v[hex_ids] for k, v in every.items()}
     with np.errstate(invalid="ignore", over="ignore"):        # NaN/inf: Mesh refuses them
         points = np.array(ds.points, dtype=np.float64).reshape(-1, 3)
     mesh = Mesh(points, cells,
                 point_data=_arrays(ds.point_data), cell_data=cell_data, other_cells=other,
-                source=source, file_ids=hex_ids, other_file_ids=other_ids)
+                source=source, file_ids=hex_ids, other_file_ids=other_ids,
+                other_cell_data=[{k: v[ids] for k, v in every.items()} for ids in other_ids])
     if SHAPE_FIELD in ds.field_data.keys():
         shape = np.asarray(ds.field_data[SHAPE_FIELD]).ravel()
         if _is_structured(mesh, shape):
@@ -768,10 +770,14 @@ def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+    other_data = None
     if types is not None and hex_ids.size < len(types):
+        # the other cells' rows too (boundary ids of quads, ...), written back with them
+        other_data = [{k: v[ids] for k, v in cell_data.items()} for ids in other_ids]
         cell_data = {k: v[hex_ids] for k, v in cell_data.items()}
     mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source, file_ids=hex_ids, other_file_ids=other_ids)
+                source=source, file_ids=hex_ids, other_file_ids=other_ids,
+                other_cell_data=other_data)
     if shape is not None:
         shape = np.asarray(shape).ravel()
         if _is_structured(mesh, shape):
@@ -874,7 +880,8 @@ def _vtk_array_ready(arr):
 def mesh_to_ugrid(mesh, other_cells="keep", copy=False):
     """A ``pyvista.UnstructuredGrid`` of ``mesh``: its hexahedra and (``other_cells="keep"``)
     other cells in the file's order (``Mesh.file_ids``; hexahedra first for a mesh hexmap
-    made), other cells' cell-data rows NaN (floats) or 0.  ``copy``: the grid gets its own
+    made), other cells' cell-data rows from ``Mesh.other_cell_data``, else NaN (floats) or
+    0.  ``copy``: the grid gets its own
     points and point data (otherwise it shares the mesh's arrays, for writing at once).
 
     A structured mesh records its ``structured_shape`` in field data ``hexmap_structured_shape``.
@@ -882,17 +889,18 @@ def mesh_to_ugrid(mesh, other_cells="keep", copy=False):
     import pyvista as pv
 
     from ._order import block_cell_data, written_blocks
-    blocks = written_blocks(mesh, other_cells)
+    blocks = written_blocks(mesh, other_cells, sources=True)
     flat = np.concatenate([np.hstack([np.full((len(c), 1), c.shape[1], np.int64), c]).ravel()
-                           for _, c, _ in blocks])
+                           for _, c, _, _ in blocks])
     types = np.concatenate([np.full(len(c), 12 if rows is not None else type_id(t), np.uint8)
-                            for t, c, rows in blocks])
+                            for t, c, rows, _ in blocks])
     own = np.array if copy else (lambda a: a)
     grid = pv.UnstructuredGrid(flat, types, own(mesh.points))
     for name, arr in mesh.point_data.items():
         grid.point_data[name] = own(_vtk_array_ready(arr))
     for name, arr in mesh.cell_data.items():
-        grid.cell_data[name] = np.concatenate(block_cell_data(_vtk_array_ready(arr), blocks))
+        grid.cell_data[name] = np.concatenate(block_cell_data(
+            _vtk_array_ready(arr), blocks, name, mesh.other_cell_data))
     if mesh.structured_shape is not None:
         grid.field_data[SHAPE_FIELD] = np.asarray(mesh.structured_shape, dtype=np.int64)
     return grid

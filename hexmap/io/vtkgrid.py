@@ -85,10 +85,12 @@ def grid_to_mesh(dataset, source=None):
                                "hexahedral cells (VTK_HEXAHEDRON 12, VTK_VOXEL 11 or degree-1 "
                                "VTK_BEZIER_HEXAHEDRON 79).")
     from hexmap.mesh.mesh import Mesh
-    cell_data = {k: v[hex_ids] for k, v in vtk_arrays(ds.GetCellData()).items()}
+    every = vtk_arrays(ds.GetCellData())
+    cell_data = {k: v[hex_ids] for k, v in every.items()}
     mesh = Mesh(dataset_points(ds), cells, point_data=vtk_arrays(ds.GetPointData()),
                 cell_data=cell_data, other_cells=other, source=source, file_ids=hex_ids,
-                other_file_ids=other_ids)
+                other_file_ids=other_ids,
+                other_cell_data=[{k: v[ids] for k, v in every.items()} for ids in other_ids])
     return mesh, None
 
 

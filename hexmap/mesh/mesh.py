@@ -65,6 +65,11 @@ class Mesh:
         The file's ids of the cells of each ``other_cells`` block (default: numbered after
         the hexahedra, ``n, n+1, ...``).  Writers put every cell back in this order, so a
         read-write round trip keeps the file's cell ids.
+    other_cell_data : list of dict of str -> (m, ...) array, optional
+        The cell data of each ``other_cells`` block (one dict per block, in its order; the
+        rows of the file's cell arrays that belong to those cells, such as a Gmsh file's
+        ``gmsh:physical`` boundary tags), written back with them for the names that are
+        also in ``cell_data``.  Default: none (other cells are written with NaN / 0 rows).
     rational_weights : (n, 8) float, optional
         The cells' own corner weights when they are rational Bézier hexahedra (VTK type 79,
         as :func:`hexmap.read` / :func:`hexmap.read_bezier` read them); None (default) for
@@ -82,7 +87,7 @@ class Mesh:
 
     def __init__(self, points, cells, point_data=None, cell_data=None, other_cells=None,
                  structured_shape=None, source=None, file_ids=None, other_file_ids=None,
-                 rational_weights=None):
+                 rational_weights=None, other_cell_data=None):
         where = f"{source}: " if source else ""
         points = np.asarray(points)
         cells = np.asarray(cells)
@@ -136,6 +141,7 @@ class Mesh:
                 raise InvalidMeshError(f"{where}`other_cells` block {t!r} references point "
                                        f"indices outside 0..{len(self.points) - 1} (got "
                                        f"{c.min()}..{c.max()}); the connectivity is corrupt.")
+        self.other_cell_data = self._other_cell_data(other_cell_data, where)
         if structured_shape is not None:
             structured_shape = tuple(int(x) for x in structured_shape)
             if len(structured_shape) != 3 or np.prod(structured_shape) != self.n_cells:
@@ -152,6 +158,27 @@ class Mesh:
         self.rational_weights = rational_weights
         self._corners = None
         self._faces = None
+
+    def _other_cell_data(self, other_cell_data, where=""):
+        """``other_cell_data`` checked: one dict per ``other_cells`` block, each array with
+        one row per cell of its block."""
+        if other_cell_data is None:
+            return [{} for _ in self.other_cells]
+        other_cell_data = list(other_cell_data)
+        if len(other_cell_data) != len(self.other_cells):
+            raise InvalidMeshError(f"{where}`other_cell_data` must hold one dict per "
+                                   f"`other_cells` block ({len(self.other_cells)}); got "
+                                   f"{len(other_cell_data)}.")
+        out = []
+        for (t, c), arrays in zip(self.other_cells, other_cell_data):
+            arrays = {k: np.asarray(v) for k, v in (arrays or {}).items()}
+            for name, arr in arrays.items():
+                if arr.ndim == 0 or len(arr) != len(c):
+                    raise InvalidMeshError(f"{where}`other_cell_data` {name!r} of the {t!r} "
+                                           f"block has {len(arr) if arr.ndim else 0} rows; "
+                                           f"the block has {len(c)} cells.")
+            out.append(arrays)
+        return out
 
     def _set_file_ids(self, file_ids, other_file_ids, where=""):
         n = self.n_cells
@@ -336,7 +363,8 @@ class Mesh:
                     other_cells=self.other_cells, structured_shape=self.structured_shape,
                     source=self.source, file_ids=self.file_ids,
                     other_file_ids=self.other_file_ids,
-                    rational_weights=self.rational_weights)
+                    rational_weights=self.rational_weights,
+                    other_cell_data=self.other_cell_data)
         mesh._faces = self._faces
         return mesh
 

@@ -208,7 +208,8 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
         report.duplicate_ids = left[:max_listed].tolist()
     fixed = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                  structured_shape=shape, source=mesh.source, file_ids=mesh.file_ids,
-                 other_file_ids=mesh.other_file_ids, rational_weights=rational)
+                 other_file_ids=mesh.other_file_ids, rational_weights=rational,
+                 other_cell_data=mesh.other_cell_data)
     return fixed, report
 
 

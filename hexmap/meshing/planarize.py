@@ -541,7 +541,8 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
     cell_data["status"] = cls1.status.astype(np.int8)
     out = Mesh(x, mesh.cells, point_data=point_data, cell_data=cell_data,
                other_cells=mesh.other_cells, structured_shape=mesh.structured_shape,
-               source=mesh.source, file_ids=mesh.file_ids, other_file_ids=mesh.other_file_ids)
+               source=mesh.source, file_ids=mesh.file_ids, other_file_ids=mesh.other_file_ids,
+               other_cell_data=mesh.other_cell_data)
     out.renamed_stale, out.stale_names = stale.renamed_stale, stale.stale_names
     diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) if mesh.n_points else 0.0
     return PlanarizeResult(

@@ -108,5 +108,6 @@ def split_to_planar(mesh):
     cell_data = {name: np.asarray(arr)[parent] for name, arr in mesh.cell_data.items()}
     cell_data["source_cell"] = mesh.file_ids[parent].astype(np.int64)   # the input file's id
     out = Mesh(new_points, hexes, point_data=point_data, cell_data=cell_data,
-               other_cells=mesh.other_cells, source=mesh.source)
+               other_cells=mesh.other_cells, source=mesh.source,
+               other_cell_data=mesh.other_cell_data)
     return SplitResult(out, n, int(hexes.shape[0]), np.flatnonzero(~ok))
