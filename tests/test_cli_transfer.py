@@ -251,3 +251,32 @@ def test_mesh_rational_weights_are_checked():
     assert hexmap.Mesh(mesh.points, mesh.cells).cell_kind == "linear"
     assert "rational Bézier" in repr(mesh.copy().__class__(
         mesh.points, mesh.cells, rational_weights=np.ones((1, 8))))
+
+
+@pytest.mark.parametrize("ext", [".vti", ".vtr"])
+def test_grid_target_all_outside_is_a_readable_file(tmp_path, ext, capsys):
+    # a .vti / .vtr TARGET wholly outside the source: its vector field is NaN everywhere,
+    # and pyvista's inline-binary save wrote its L2_NORM_RANGE as "-nan", which VTK's
+    # reader (ParaView's, hexmap's) refused: "Error reading InformationKey element"
+    import pyvista as pv
+    mesh = box_grid_vel()
+    hexmap.write(tmp_path / "src.vtu", mesh)
+    if ext == ".vti":
+        grid = pv.ImageData(dimensions=(3, 3, 3), origin=(100.0, 100.0, 100.0))
+    else:
+        c = np.array([100.0, 101.0, 103.0])
+        grid = pv.RectilinearGrid(c, c, c)
+    grid.save(tmp_path / f"t{ext}")
+    out = tmp_path / f"out{ext}"
+    assert main(["transfer", str(tmp_path / "src.vtu"), str(tmp_path / f"t{ext}"), "-o",
+                 str(out), "-q"]) == 1
+    assert "InformationKey" not in out.read_text(errors="replace")
+    back = hexmap.read(out)                      # was refused: VTK could not read it
+    assert np.isnan(back.point_data["vel"]).all() and not back.point_data["valid"].any()
+    assert type(pv.read(out)) is type(grid)
+
+
+def box_grid_vel():
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 2, 2))
+    return grid.copy(point_data={"vel": grid.points.copy()})

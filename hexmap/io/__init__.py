@@ -328,8 +328,9 @@ def write_like(path, template, point_arrays, protect=()):
             raise InvalidArgumentError(f"point array {name!r} has {len(values)} rows; "
                                        f"{template} has {grid.n_points} points.")
         grid.point_data[name] = values.astype(np.uint8) if values.dtype == bool else values
+    from ._vtk import save_xml
     with atomic_output(path, protect=(template, *protect)) as tmp:
-        grid.save(str(tmp), binary=True)
+        save_xml(tmp, grid, path)
 
 
 __getattr__ = submodules(__name__)   # hexmap.io.<module> on first use

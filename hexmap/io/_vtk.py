@@ -65,6 +65,7 @@ _VTK_MODULES = {
     "vtkDataSetReader": "vtkIOLegacy", "vtkUnstructuredGridWriter": "vtkIOLegacy",
     "vtkStructuredGrid": "vtkCommonDataModel", "vtkImageData": "vtkCommonDataModel",
     "vtkRectilinearGrid": "vtkCommonDataModel",
+    "vtkXMLImageDataWriter": "vtkIOXML", "vtkXMLRectilinearGridWriter": "vtkIOXML",
 }
 
 
@@ -1009,6 +1010,26 @@ def run_writer(writer, data, tmp, path):
     if not ok:
         raise MeshFormatError(f"{path}: VTK could not write it; check the folder is writable "
                               "and has space.")
+
+
+#: VTK XML writer of each dataset class (:func:`save_xml`).
+_XML_WRITERS = {"vtkImageData": "vtkXMLImageDataWriter",
+                "vtkRectilinearGrid": "vtkXMLRectilinearGridWriter",
+                "vtkStructuredGrid": "vtkXMLStructuredGridWriter",
+                "vtkUnstructuredGrid": "vtkXMLUnstructuredGridWriter",
+                "vtkPolyData": "vtkXMLPolyDataWriter"}
+
+
+def save_xml(tmp, dataset, path, compression="zlib"):
+    """Write a VTK / pyvista ``dataset`` to ``tmp`` as VTK XML (its own type) with appended
+    binary data, as :func:`write_vtk` does.  Not pyvista's ``save``: its inline binary mode
+    writes each vector array's L2_NORM_RANGE as an InformationKey, ``-nan`` for an array
+    that is NaN everywhere (a field sampled at points that are all outside), which VTK's and
+    ParaView's readers then refuse ("Error reading InformationKey element")."""
+    name = _XML_WRITERS[dataset.GetClassName()]
+    writer = vtk_class(name)()
+    configure_xml_writer(writer, True, compression)
+    run_writer(writer, dataset, tmp, path)
 
 
 # ---- plain VTK objects <-> numpy (vtkmodules only: no pyvista, no pip ``vtk``) ----------

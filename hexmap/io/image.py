@@ -58,6 +58,7 @@ def write_image(path, grid, protect=()):
     if path.suffix.lower() != ".vti":
         raise MeshFormatError(f"{path}: an image is written as .vti; got "
                               f"{path.suffix or 'no extension'}.")
+    from ._vtk import save_xml
     img = to_image(grid)
     with atomic_output(path, protect=protect) as tmp:
-        img.save(str(tmp), binary=True)
+        save_xml(tmp, img, path)
