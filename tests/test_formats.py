@@ -87,3 +87,45 @@ def test_gmsh_hexahedron_with_4_node_tags_is_refused(tmp_path, version, every, c
     assert main(["check", str(path), "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(path) in err and "element 1" in err
+
+
+def test_polyhedra_are_reported_not_dropped_without_a_word(tmp_path, capsys):
+    # a .vtu of hexahedra and a VTK_POLYHEDRON (foamToVTK writes such meshes): the
+    # polyhedron vanished without a word — check said "other cells: none", fix and weights
+    # wrote OUT without it (exit 0)
+    import json
+
+    import vtk
+
+    from hexmap.cli.main import main
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 1, 1))
+    ug = vtk.vtkUnstructuredGrid()
+    pts = vtk.vtkPoints()
+    for p in grid.points:
+        pts.InsertNextPoint(*p)
+    ug.SetPoints(pts)
+
+    def cell(vtk_type, ids):
+        id_list = vtk.vtkIdList()
+        for i in ids:
+            id_list.InsertNextId(int(i))
+        ug.InsertNextCell(vtk_type, id_list)
+    cell(12, grid.cells[0])
+    c = grid.cells[1]
+    faces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]
+    cell(42, [6] + [v for f in faces for v in [4] + [int(c[i]) for i in f]])
+    w = vtk.vtkXMLUnstructuredGridWriter()
+    w.SetInputData(ug)
+    w.SetFileName(str(tmp_path / "poly.vtu"))
+    w.Write()
+    mesh = hexmap.read(tmp_path / "poly.vtu")
+    assert mesh.n_cells == 1 and mesh.skipped_cells == {"polyhedron": 1}
+    assert mesh.copy().skipped_cells == {"polyhedron": 1}
+    assert main(["check", str(tmp_path / "poly.vtu"), "--json", "-q", "--no-quality"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_other_cells"] == {"polyhedron (not read)": 1}
+    assert main(["fix", str(tmp_path / "poly.vtu"), "-o", str(tmp_path / "f.vtu")]) == 0
+    out = capsys.readouterr().out
+    assert "lacks the input's 1 polyhedron cell(s)" in out
+    assert main(["weights", str(tmp_path / "poly.vtu"), "-o", str(tmp_path / "w.vtu")]) == 0
+    assert "lacks the input's 1 polyhedron cell(s)" in capsys.readouterr().err

@@ -293,6 +293,16 @@ def keeps_point_data(output, what="-o", product="the point data"):
             "lost; write .vtu (ParaView), .msh, .xdmf, .med or .e.")
 
 
+def skipped_note(mesh, output):
+    """The warning that ``mesh``'s input cells hexmap could not read (polyhedra:
+    ``Mesh.skipped_cells``) are missing from ``output``, or None."""
+    if not mesh.skipped_cells:
+        return None
+    said = ", ".join(f"{n} {t}" for t, n in mesh.skipped_cells.items())
+    return (f"warning: {output} lacks the input's {said} cell(s): hexmap cannot hold "
+            "VTK_POLYHEDRON cells (their points count as unreferenced)")
+
+
 def dropped_arrays(output, mesh):
     """``{"point_data": [names], "cell_data": [names]}``: the arrays of ``mesh`` that the
     format of ``output`` cannot hold (:func:`hexmap.io.keeps_data`: meshio's writers drop

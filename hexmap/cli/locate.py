@@ -88,7 +88,8 @@ def add_locate_options(parser, verb="locate"):
 def ignored_cells(mesh):
     """`` (ignored: 16 tetra, ...)`` when the mesh has non-hexahedral cells, else ``""``:
     points inside those cells are reported outside."""
-    counts = mesh.other_cell_counts
+    counts = dict(mesh.other_cell_counts, **{f"{k} (not read)": v
+                                             for k, v in mesh.skipped_cells.items()})
     if not counts:
         return ""
     return (" (ignored, points there count as outside: "

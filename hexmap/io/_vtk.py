@@ -647,6 +647,13 @@ def _blocks(types, offsets, conn, n_pts, where, keep_other, owned=False):
     return hex_ids, cells, other, other_ids
 
 
+def skipped_cells(types):
+    """``{"polyhedron": m}`` when the VTK cell ``types`` hold ``m`` VTK_POLYHEDRON cells
+    (:func:`_blocks` cannot keep them), else ``{}``."""
+    n = int(np.count_nonzero(np.asarray(types) == 42)) if len(types) else 0
+    return {"polyhedron": n} if n else {}
+
+
 def dataset_to_mesh(dataset, source=None, keep_other=True):
     """A :class:`Mesh` from any VTK or pyvista dataset.
 
@@ -688,6 +695,7 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
                 point_data=_arrays(ds.point_data), cell_data=cell_data, other_cells=other,
                 source=source, file_ids=hex_ids, other_file_ids=other_ids,
                 other_cell_data=[{k: v[ids] for k, v in every.items()} for ids in other_ids])
+    mesh.skipped_cells = skipped_cells(np.asarray(ds.celltypes))
     if SHAPE_FIELD in ds.field_data.keys():
         shape = np.asarray(ds.field_data[SHAPE_FIELD]).ravel()
         if _is_structured(mesh, shape):
@@ -779,6 +787,8 @@ def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
     mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                 source=source, file_ids=hex_ids, other_file_ids=other_ids,
                 other_cell_data=other_data)
+    if types is not None:
+        mesh.skipped_cells = skipped_cells(types)
     if shape is not None:
         shape = np.asarray(shape).ravel()
         if _is_structured(mesh, shape):

@@ -91,6 +91,8 @@ def grid_to_mesh(dataset, source=None):
                 cell_data=cell_data, other_cells=other, source=source, file_ids=hex_ids,
                 other_file_ids=other_ids,
                 other_cell_data=[{k: v[ids] for k, v in every.items()} for ids in other_ids])
+    from ._vtk import skipped_cells
+    mesh.skipped_cells = skipped_cells(cell_types(ds))
     return mesh, None
 
 

@@ -490,7 +490,9 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
         np.array_equal(mesh.points, mesh.points.astype(np.float32).astype(np.float64))
     return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
                        single_precision=single,
-                       other_cell_counts=mesh.other_cell_counts, faces=faces,
+                       other_cell_counts=dict(mesh.other_cell_counts, **{
+                           f"{k} (not read)": v for k, v in mesh.skipped_cells.items()}),
+                       faces=faces,
                        face_warp_abs=warp_abs, face_warp=warp_rel, face_status=face_status,
                        classification=cls, quality=q, duplicate_ids=dup, duplicate_of=dup_of,
                        config2_axis=config2_axis, unreferenced_ids=np.flatnonzero(~used),

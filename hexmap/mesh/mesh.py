@@ -156,6 +156,10 @@ class Mesh:
                 raise InvalidMeshError(f"{where}`rational_weights` must have shape "
                                        f"({self.n_cells}, 8); got {rational_weights.shape}.")
         self.rational_weights = rational_weights
+        #: Cells of the file that a reader could not keep, by type name (VTK_POLYHEDRON:
+        #: its face-stream connectivity has no (m, k) block), so that verbs can say that
+        #: they are missing from every output; set by the readers, kept by :meth:`copy`.
+        self.skipped_cells = {}
         self._corners = None
         self._faces = None
 
@@ -366,6 +370,7 @@ class Mesh:
                     rational_weights=self.rational_weights,
                     other_cell_data=self.other_cell_data)
         mesh._faces = self._faces
+        mesh.skipped_cells = dict(self.skipped_cells)
         return mesh
 
     def __repr__(self):

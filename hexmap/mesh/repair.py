@@ -210,6 +210,7 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
                  structured_shape=shape, source=mesh.source, file_ids=mesh.file_ids,
                  other_file_ids=mesh.other_file_ids, rational_weights=rational,
                  other_cell_data=mesh.other_cell_data)
+    fixed.skipped_cells = dict(mesh.skipped_cells)
     return fixed, report
 
 
