@@ -129,3 +129,20 @@ def test_polyhedra_are_reported_not_dropped_without_a_word(tmp_path, capsys):
     assert "lacks the input's 1 polyhedron cell(s)" in out
     assert main(["weights", str(tmp_path / "poly.vtu"), "-o", str(tmp_path / "w.vtu")]) == 0
     assert "lacks the input's 1 polyhedron cell(s)" in capsys.readouterr().err
+
+
+def test_xdmf_time_series_is_named_not_called_corrupt(tmp_path):
+    # FEniCS / meshio TimeSeriesWriter output: meshio.read says "Couldn't read file", and
+    # hexmap called the file "corrupt, truncated or not in the format its extension says"
+    pytest.importorskip("h5py")
+    from hexmap.errors import MeshFormatError
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 1, 1))
+    path = tmp_path / "ts.xdmf"
+    with meshio.xdmf.TimeSeriesWriter(str(path)) as w:
+        w.write_points_cells(grid.points, [("hexahedron", grid.cells)])
+        for t in (0.0, 0.5, 1.0):
+            w.write_data(t, point_data={"T": grid.points[:, 0] + t})
+    with pytest.raises(MeshFormatError, match=r"XDMF time series \(3 time steps\)") as err:
+        hexmap.read(path)
+    assert "corrupt" not in str(err.value) and "TimeSeriesReader" in str(err.value)

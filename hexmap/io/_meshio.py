@@ -261,6 +261,8 @@ def _meshio_read(path, fmt):
         with _guarded(path, "read"), fix:
             return meshio.read(str(path), file_format=fmt)
     except MeshFormatError as gmsh_error:
+        if fmt == "xdmf":
+            _refuse_time_series(path)
         if fmt != "gmsh":
             raise
         try:                                 # .msh is also ANSYS/Fluent's extension
@@ -269,6 +271,24 @@ def _meshio_read(path, fmt):
         except MeshFormatError as ansys_error:
             why = str(ansys_error).split("(", 1)[-1].split(")", 1)[0]
             raise MeshFormatError(f"{gmsh_error} (read as ANSYS/Fluent instead: {why})") from None
+
+
+_TEMPORAL = re.compile(rb"CollectionType\s*=\s*[\"']Temporal[\"']", re.IGNORECASE)
+_TIME = re.compile(rb"<Time\b")
+
+
+def _refuse_time_series(path):
+    """An XDMF time series (FEniCS / dolfinx output, meshio's ``TimeSeriesWriter``), which
+    ``meshio.read`` refuses with "Couldn't read file", is named as such with the way out."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 24)
+    if _TEMPORAL.search(head):
+        n = len(_TIME.findall(head))
+        raise MeshFormatError(
+            f"{path}: is an XDMF time series ({n} time step{'' if n == 1 else 's'}); hexmap "
+            "reads one mesh per file: write the step you need as its own file (meshio."
+            "xdmf.TimeSeriesReader: read_points_cells() and read_data(k), then meshio.write "
+            "to .vtu or .xdmf; or ParaView's Save Data) and pass that.")
 
 
 _INCLUDE = re.compile(rb"^\s*\*\s*INCLUDE", re.IGNORECASE | re.MULTILINE)
