@@ -146,3 +146,45 @@ def test_xdmf_time_series_is_named_not_called_corrupt(tmp_path):
     with pytest.raises(MeshFormatError, match=r"XDMF time series \(3 time steps\)") as err:
         hexmap.read(path)
     assert "corrupt" not in str(err.value) and "TimeSeriesReader" in str(err.value)
+
+
+@pytest.mark.parametrize("version", ["2.2", "4.1"])
+def test_gmsh_node_data_follows_its_node_tags(tmp_path, version):
+    # $NodeData rows name their node; meshio drops the tag and takes them in $Nodes order,
+    # so a field listed in another order (sparse, shuffled tags) landed on the wrong points
+    from hexmap.errors import MeshFormatError
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 1, 1))
+    p = grid.n_points
+    tags = 100 + 7 * np.random.default_rng(1).permutation(p)      # sparse, not in order
+    lines = ["$MeshFormat", f"{version} 0 8", "$EndMeshFormat", "$Nodes"]
+    if version == "2.2":
+        lines += [str(p)] + [f"{t} {x!r} {y!r} {z!r}" for t, (x, y, z) in
+                             zip(tags, grid.points.tolist())]
+        lines += ["$EndNodes", "$Elements", str(grid.n_cells)]
+        lines += [f"{k + 1} 5 2 1 1 " + " ".join(str(tags[v]) for v in c)
+                  for k, c in enumerate(grid.cells)]
+    else:
+        lines += [f"1 {p} {tags.min()} {tags.max()}", f"3 1 0 {p}"]
+        lines += [str(t) for t in tags] + [f"{x!r} {y!r} {z!r}" for x, y, z in
+                                           grid.points.tolist()]
+        lines += ["$EndNodes", "$Elements", f"1 {grid.n_cells} 1 {grid.n_cells}",
+                  f"3 1 5 {grid.n_cells}"]
+        lines += [f"{k + 1} " + " ".join(str(tags[v]) for v in c)
+                  for k, c in enumerate(grid.cells)]
+    lines += ["$EndElements", "$NodeData", "1", '"T"', "1", "0.0", "3", "0", "1", str(p)]
+    order = np.argsort(tags)                                     # rows by tag, not file order
+    lines += [f"{tags[i]} {float(10.0 * grid.points[i, 0] + grid.points[i, 2])!r}"
+              for i in order]
+    lines += ["$EndNodeData"]
+    path = tmp_path / "m.msh"
+    path.write_text("\n".join(lines) + "\n")
+    mesh = hexmap.read(path)
+    np.testing.assert_array_equal(mesh.point_data["T"],
+                                  10.0 * mesh.points[:, 0] + mesh.points[:, 2])
+    # a block on some nodes only is refused, not spread over the first rows
+    short = path.read_text().split("$NodeData")[0] + "$NodeData\n1\n\"T\"\n1\n0.0\n3\n0\n1\n" + str(p) + \
+        "\n" + "\n".join(f"{tags[0]} 1.0" for _ in range(p)) + "\n$EndNodeData\n"
+    path.write_text(short)
+    with pytest.raises(MeshFormatError, match="not the mesh's 12 nodes once each"):
+        hexmap.read(path)

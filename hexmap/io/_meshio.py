@@ -20,8 +20,10 @@ med        .med            yes     yes         yes        h5py       -
 Gmsh: MSH 4.1 and 2.2 are read; MSH 2.2 is written (meshio writes 4.1 with several cell
 types only given Gmsh entity data), binary by default.  meshio 5.3.5 writes ASCII Gmsh data
 sections as ``np.float64(...)`` text under numpy 2, which :func:`write_meshio` repairs
-before the file is published, and its MSH 2.2 reader splits cell data of mixed meshes at
-the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading (as
+before the file is published, its readers put ``$NodeData`` rows in ``$Nodes`` order
+whatever node tag each row names, which :func:`_gmsh_node_data_fix` corrects, and its MSH
+2.2 reader splits cell data of mixed meshes at the wrong rows, which
+:func:`_gmsh22_cell_data_fix` corrects while reading (as
 :func:`_avsucd_cell_data_fix` does for AVS-UCD, whose reader fails on them).
 
 Cells are written in the file's order (``Mesh.file_ids``), so a round trip keeps every
@@ -108,6 +110,79 @@ def _gmsh22_cell_data_fix():
         yield
     finally:
         _gmsh22.cell_data_from_raw = original
+
+
+@contextlib.contextmanager
+def _gmsh_node_data_fix(path, found):
+    """meshio 5.3.5 reads a Gmsh ``$NodeData`` block row by row into point order, throwing
+    away each row's node tag, so values listed in another order than ``$Nodes`` (Gmsh allows
+    any order, and sparse tags) land on the wrong points without a word.  While reading,
+    keep each block's node tags and the ``$Nodes`` tags (``found`` gets ``"nodes"`` and
+    ``"data"``: name -> tags) for :func:`_reorder_node_data`."""
+    from meshio.gmsh import _gmsh22, _gmsh41, common
+    originals = {m: (m._read_nodes, m._read_data) for m in (_gmsh22, _gmsh41)}
+
+    def nodes_of(module, read_nodes):
+        def wrapped(*args, **kwargs):
+            out = read_nodes(*args, **kwargs)
+            # MSH 2.2 gives the tags as they are, 4.1 minus one
+            tags = np.asarray(out[1]).astype(np.int64)
+            found["nodes"] = tags + 1 if module is _gmsh41 else tags
+            return out
+        return wrapped
+
+    def read_data(f, tag, data_dict, data_size, is_ascii):
+        if tag != "NodeData":
+            return common._read_data(f, tag, data_dict, data_size, is_ascii)
+        n_strings = int(f.readline().decode())
+        strings = [f.readline().decode().strip().replace('"', "") for _ in range(n_strings)]
+        for _ in range(int(f.readline().decode())):
+            f.readline()
+        ints = [int(f.readline().decode()) for _ in range(int(f.readline().decode()))]
+        n_comp, n_items = ints[1], ints[2]
+        if is_ascii:
+            data = np.fromfile(f, count=n_items * (1 + n_comp), sep=" ").reshape(
+                (n_items, 1 + n_comp))
+            index, data = data[:, 0].astype(np.int64), data[:, 1:]
+        else:
+            dtype = [("index", common.c_int), ("values", common.c_double, (n_comp,))]
+            data = np.fromfile(f, count=n_items, dtype=dtype)
+            index, data = data["index"].astype(np.int64), np.ascontiguousarray(data["values"])
+        common._fast_forward_to_end_block(f, tag)
+        data_dict[strings[0]] = data[:, 0] if data.shape[1] == 1 else data
+        found.setdefault("data", {})[strings[0]] = index
+
+    for module, (read_nodes, _) in originals.items():
+        module._read_nodes = nodes_of(module, read_nodes)
+        module._read_data = read_data
+    try:
+        yield
+    finally:
+        for module, (read_nodes, read) in originals.items():
+            module._read_nodes, module._read_data = read_nodes, read
+
+
+def _reorder_node_data(path, m, found):
+    """Put the values of each ``$NodeData`` block on the nodes its rows name (see
+    :func:`_gmsh_node_data_fix`); a block that names other nodes than the mesh's is
+    refused."""
+    nodes = found.get("nodes")
+    for name, index in found.get("data", {}).items():
+        if nodes is None or name not in m.point_data or np.array_equal(index, nodes):
+            continue
+        order = np.argsort(nodes, kind="stable")
+        pos = np.searchsorted(nodes, index, sorter=order)
+        pos = order[np.clip(pos, 0, len(nodes) - 1)]
+        if len(index) != len(nodes) or not np.array_equal(nodes[pos], index) or \
+                np.unique(pos).size != len(pos):
+            raise MeshFormatError(
+                f"{path}: $NodeData {name!r} lists {len(index)} rows whose node tags are not "
+                f"the mesh's {len(nodes)} nodes once each; hexmap needs one value per node — "
+                "re-export the field on every node.")
+        values = np.asarray(m.point_data[name])
+        out = np.empty_like(values)
+        out[pos] = values
+        m.point_data[name] = out
 
 
 @contextlib.contextmanager
@@ -257,9 +332,13 @@ def _meshio_read(path, fmt):
         check_gmsh_elements(path)
     fix = {"gmsh": _gmsh22_cell_data_fix, "avsucd": _avsucd_cell_data_fix}.get(
         fmt, contextlib.nullcontext)()
+    found = {}
+    nodes = _gmsh_node_data_fix(path, found) if fmt == "gmsh" else contextlib.nullcontext()
     try:
-        with _guarded(path, "read"), fix:
-            return meshio.read(str(path), file_format=fmt)
+        with _guarded(path, "read"), fix, nodes:
+            m = meshio.read(str(path), file_format=fmt)
+        _reorder_node_data(path, m, found)
+        return m
     except MeshFormatError as gmsh_error:
         if fmt == "xdmf":
             _refuse_time_series(path)
