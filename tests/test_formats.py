@@ -188,3 +188,41 @@ def test_gmsh_node_data_follows_its_node_tags(tmp_path, version):
     path.write_text(short)
     with pytest.raises(MeshFormatError, match="not the mesh's 12 nodes once each"):
         hexmap.read(path)
+
+
+ABAQUS_PART = """*Heading
+*Part, name=BLOCK
+*Node
+1, 0., 0., 0.
+2, 1., 0., 0.
+3, 1., 1., 0.
+4, 0., 1., 0.
+5, 0., 0., 1.
+6, 1., 0., 1.
+7, 1., 1., 1.
+8, 0., 1., 1.
+*Element, type=C3D8R
+1, 1, 2, 3, 4, 5, 6, 7, 8
+*End Part
+*Assembly, name=Assembly
+"""
+
+
+@pytest.mark.parametrize("instances, refused", [
+    ("*Instance, name=B-1, part=BLOCK\n*End Instance\n", False),
+    ("*Instance, name=B-1, part=BLOCK\n 10., 20., 30.\n*End Instance\n", True),
+    ("*Instance, name=B-1, part=BLOCK\n*End Instance\n"
+     "*Instance, name=B-2, part=BLOCK\n*End Instance\n", True),
+])
+def test_abaqus_assembly_with_placed_or_repeated_instances_is_refused(tmp_path, instances,
+                                                                      refused):
+    # meshio reads the part once at its own coordinates: an instance translated by
+    # (10, 20, 30), or a second instance, gave one cell at the origin without a word
+    from hexmap.errors import MeshFormatError
+    path = tmp_path / "asm.inp"
+    path.write_text(ABAQUS_PART + instances + "*End Assembly\n")
+    if not refused:
+        assert hexmap.read(path).n_cells == 1
+        return
+    with pytest.raises(MeshFormatError, match="Abaqus assembly.*flat input file"):
+        hexmap.read(path)

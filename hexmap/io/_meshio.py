@@ -382,6 +382,36 @@ def _refuse_abaqus_include(path):
                                   "file's content.")
 
 
+def _refuse_abaqus_assembly(path):
+    """An Abaqus assembly whose part instances are placed (a translation / rotation line)
+    or repeated: meshio reads each part once, at the part's own coordinates, so the mesh
+    would be silently in the wrong place or missing cells."""
+    placed, instances = 0, 0
+    inside = False
+    with open(path, "rb") as fh:
+        for raw in fh:
+            line = raw.strip()
+            if not line or line.startswith(b"**"):
+                continue
+            upper = line.upper()
+            if upper.startswith(b"*"):
+                keyword = upper[1:].split(b",")[0].strip()
+                if keyword == b"INSTANCE" and b"PART" in upper:
+                    instances, inside = instances + 1, True
+                elif keyword == b"END INSTANCE" or inside:
+                    inside = False
+            elif inside:
+                placed += 1
+                inside = False
+    if placed or instances > 1:
+        raise MeshFormatError(
+            f"{path}: is an Abaqus assembly ({instances} part instance"
+            f"{'' if instances == 1 else 's'}{', placed by translation / rotation' if placed else ''}"
+            "); meshio reads each part once at its own coordinates, so the mesh would be in "
+            "the wrong place or miss cells — write a flat input file (Abaqus/CAE: Model > "
+            "Edit Attributes > 'Do not use parts and assemblies in input files').")
+
+
 def _read_raw(path):
     """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
     from ._guard import isolated
@@ -389,6 +419,7 @@ def _read_raw(path):
     _require(path, module)
     if fmt == "abaqus":
         _refuse_abaqus_include(path)
+        _refuse_abaqus_assembly(path)
     m = isolated(_meshio_read, path, fmt, path=path)    # h5py / netCDF4 are C readers too
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
