@@ -226,3 +226,39 @@ def test_abaqus_assembly_with_placed_or_repeated_instances_is_refused(tmp_path, 
         return
     with pytest.raises(MeshFormatError, match="Abaqus assembly.*flat input file"):
         hexmap.read(path)
+
+
+NASTRAN_HEX = """BEGIN BULK
+CORD2R,1,,10.,0.,0.,10.,0.,1.,+C2
++C2,11.,0.,0.
+{grids}
+CHEXA,1,1,1,2,3,4,5,6,+C1
++C1,7,8
+ENDDATA
+"""
+_CUBE = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1),
+         (0, 1, 1)]
+
+
+@pytest.mark.parametrize("layout", ["free", "small", "large"])
+@pytest.mark.parametrize("cp", ["", "1"])
+def test_nastran_grid_in_a_local_coordinate_system_is_refused(tmp_path, layout, cp):
+    # GRID CP=1 (origin at x = 10): meshio took the numbers as basic coordinates, so the
+    # cell sat at the origin without a word
+    from hexmap.errors import MeshFormatError
+
+    def grid(i, x):
+        if layout == "free":
+            return f"GRID,{i},{cp}," + ",".join(f"{v}." for v in x)
+        if layout == "small":
+            return f"{'GRID':<8}{i:<8}{cp:<8}" + "".join(f"{str(v) + '.':<8}" for v in x)
+        return (f"{'GRID*':<8}{i:<16}{cp:<16}" + "".join(f"{str(v) + '.':<16}" for v in x[:2])
+                + f"\n{'*':<8}{str(x[2]) + '.':<16}")
+    path = tmp_path / "m.bdf"
+    path.write_text(NASTRAN_HEX.format(grids="\n".join(grid(i + 1, x)
+                                                       for i, x in enumerate(_CUBE))))
+    if not cp:
+        np.testing.assert_array_equal(hexmap.read(path).points, np.array(_CUBE, float))
+        return
+    with pytest.raises(MeshFormatError, match="coordinate system 1 \\(CP field\\)"):
+        hexmap.read(path)

@@ -412,6 +412,39 @@ def _refuse_abaqus_assembly(path):
             "Edit Attributes > 'Do not use parts and assemblies in input files').")
 
 
+def _grid_cp(line):
+    """The CP field (coordinate system of the position) of a Nastran GRID card, as text:
+    free field (commas), small (8-column) or large (``GRID*``, 16-column) fixed field."""
+    text = line.decode("latin-1").rstrip("\r\n")
+    if "," in text:
+        fields = text.split(",")
+        return fields[2].strip() if len(fields) > 2 else ""
+    if text[:5].upper() == "GRID*":
+        return text[24:40].strip()
+    return text[16:24].strip()
+
+
+def _refuse_nastran_cp(path):
+    """Nastran GRID cards whose position is given in a local coordinate system (CP not 0):
+    meshio reads the numbers as basic coordinates, so such points were silently
+    misplaced."""
+    with open(path, "rb") as fh:
+        for number, line in enumerate(fh, 1):
+            if line[:4].upper() != b"GRID":
+                continue
+            cp = _grid_cp(line)
+            try:
+                local = cp not in ("", "0") and float(cp) != 0
+            except ValueError:
+                local = True
+            if local:
+                raise MeshFormatError(
+                    f"{path}: line {number}: a GRID point is given in coordinate system "
+                    f"{cp} (CP field); meshio reads its numbers as basic coordinates, so the "
+                    "mesh would be misplaced — export the grid points in the basic system "
+                    "(CP blank or 0).")
+
+
 def _read_raw(path):
     """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
     from ._guard import isolated
@@ -420,6 +453,8 @@ def _read_raw(path):
     if fmt == "abaqus":
         _refuse_abaqus_include(path)
         _refuse_abaqus_assembly(path)
+    if fmt == "nastran":
+        _refuse_nastran_cp(path)
     m = isolated(_meshio_read, path, fmt, path=path)    # h5py / netCDF4 are C readers too
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
