@@ -262,3 +262,15 @@ def test_nastran_grid_in_a_local_coordinate_system_is_refused(tmp_path, layout, 
         return
     with pytest.raises(MeshFormatError, match="coordinate system 1 \\(CP field\\)"):
         hexmap.read(path)
+
+
+def test_hexahedra_meshio_reads_with_other_than_8_nodes_are_named(tmp_path):
+    # a free-field CHEXA continued on a line starting with ',': meshio reads 6 nodes, and
+    # the error was Mesh's "`cells` must have shape (n, 8); got (1, 6)"
+    from hexmap.errors import MeshFormatError
+    grids = "\n".join(f"GRID,{i + 1},," + ",".join(f"{v}." for v in x)
+                      for i, x in enumerate(_CUBE))
+    path = tmp_path / "m.bdf"
+    path.write_text(f"BEGIN BULK\n{grids}\nCHEXA,1,1,1,2,3,4,5,6,\n,7,8\nENDDATA\n")
+    with pytest.raises(MeshFormatError, match="hexahedra with 6 nodes each, not 8"):
+        hexmap.read(path)

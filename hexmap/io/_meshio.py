@@ -495,6 +495,15 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         found = ", ".join(f"{n} {t}" for t, n in counts.items()) or "none"
         raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells.")
+    for i in hex_blocks:
+        width = np.shape(m.cells[i].data)[1] if np.ndim(m.cells[i].data) == 2 else None
+        if width != 8:
+            # Mesh would say "`cells` must have shape (n, 8)", naming no cause
+            raise MeshFormatError(
+                f"{path}: meshio read its hexahedra with {width or 'an irregular number of'} "
+                "nodes each, not 8: the file is corrupt or in a layout meshio misreads (it "
+                "takes a Nastran free-field continuation line only when it starts with '+' "
+                "or '*'); re-export it.")
     cells = np.concatenate([m.cells[i].data for i in hex_blocks]).astype(np.int64)
     # the file's cell ids: positions in the concatenation of every block, in file order
     # (what ParaView shows after reading through meshio or VTK)
