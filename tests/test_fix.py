@@ -241,3 +241,19 @@ def test_fix_says_which_arrays_the_output_format_drops(tmp_path, capsys):
     assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.msh")]) == 0
     out = capsys.readouterr().out
     assert "warning" not in out and "OUT is a copy\n" in out
+
+
+def test_fix_and_weights_say_when_the_output_renumbers_cells(tmp_path, capsys):
+    # MED stores cells grouped by type: a mesh whose boundary quads come between its
+    # hexahedra got other cell ids in OUT than in the input, without a word
+    grid = box_grid((2, 1, 1))
+    quad = grid.cells[0][[0, 1, 5, 4]]
+    m = meshio.Mesh(grid.points, [("hexahedron", grid.cells[:1]), ("quad", quad[None]),
+                                  ("hexahedron", grid.cells[1:])])
+    meshio.write(tmp_path / "m.vtu", m)
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.med")]) == 0
+    assert "stores cells grouped by type (med)" in capsys.readouterr().out
+    assert main(["weights", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "w.med")]) == 0
+    assert "stores cells grouped by type (med)" in capsys.readouterr().err
+    assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.msh")]) == 0
+    assert "grouped by type" not in capsys.readouterr().out

@@ -293,6 +293,28 @@ def keeps_point_data(output, what="-o", product="the point data"):
             "lost; write .vtu (ParaView), .msh, .xdmf, .med or .e.")
 
 
+def renumbered_note(mesh, output):
+    """The warning that ``output``'s format stores cells by type (MED, SU2, MDPA), so that
+    the cells of ``mesh`` get other ids there than in its input file, or None."""
+    import os
+
+    import numpy as np
+
+    from hexmap.io._meshio import _BY_TYPE, FORMATS
+    from hexmap.io._order import written_blocks
+    fmt = FORMATS.get(os.path.splitext(str(output))[1].lower(), (None,))[0]
+    if fmt not in _BY_TYPE or not mesh.other_cells:
+        return None
+    ids = np.concatenate([mesh.file_ids[rows] if rows is not None else
+                          np.concatenate([mesh.other_file_ids[k][r] for k, r in pieces])
+                          for _, _, rows, pieces in written_blocks(mesh, by_type=True,
+                                                                   sources=True)])
+    if (np.diff(ids) > 0).all():
+        return None
+    return (f"warning: {output} stores cells grouped by type ({fmt}), so its cell ids are "
+            "not the input's; cell ids located in it follow its own numbering")
+
+
 def skipped_note(mesh, output):
     """The warning that ``mesh``'s input cells hexmap could not read (polyhedra:
     ``Mesh.skipped_cells``) are missing from ``output``, or None."""

@@ -14,7 +14,15 @@ nothing needed fixing), 2 could not run.
 
 import sys
 
-from ._common import add_common, dropped_arrays, dump_json, guard_output, info, skipped_note
+from ._common import (
+    add_common,
+    dropped_arrays,
+    dump_json,
+    guard_output,
+    info,
+    renumbered_note,
+    skipped_note,
+)
 
 
 def add_arguments(parser):
@@ -59,8 +67,9 @@ def run(args):
     hexmap.write(args.output, fixed, overwrite_protect=[args.mesh])
     d = dict(report.to_dict(), input=args.mesh, output=args.output, repairs=chosen,
              dropped=dropped_arrays(args.output, fixed),
-             skipped_cells=dict(fixed.skipped_cells), skipped_note=skipped_note(fixed,
-                                                                              args.output))
+             skipped_cells=dict(fixed.skipped_cells),
+             skipped_note=skipped_note(fixed, args.output),
+             renumbered_note=renumbered_note(fixed, args.output))
     if args.json:
         dump_json(d)
     else:
@@ -115,8 +124,9 @@ def summary(d):
                          f"{where.replace('_', ' ')}; not written: "
                          f"{', '.join(dropped[where])} (write .vtu, .msh, .xdmf or .med to "
                          "keep them)")
-    if d.get("skipped_note"):
-        lines.append(f"  {d['skipped_note']}")
+    for note in ("skipped_note", "renumbered_note"):
+        if d.get(note):
+            lines.append(f"  {d[note]}")
     lost = any(dropped.values())
     lines.append("result: " + ("changed" if d["changed"] else
                                "nothing to fix; OUT is a copy" + (" without those arrays"

@@ -28,6 +28,7 @@ from ._common import (
     keeps_cell_data,
     kernel_groups,
     read_ahead,
+    renumbered_note,
     skipped_note,
     structured_output,
     tolerances,
@@ -328,8 +329,9 @@ def _run(args, bars):
         side.join()
     first = side.result()               # the statistics, or (--bezier) the Bézier layout
     bar.say(args, f"wrote {args.output}")
-    if skipped_note(mesh, args.output):
-        bar.say(args, skipped_note(mesh, args.output))
+    for note in (skipped_note(mesh, args.output), renumbered_note(out, args.output)):
+        if note:
+            bar.say(args, note)
     stats, bezier_file = first, None
     if args.bezier:
         bar.start("bezier")
