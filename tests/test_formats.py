@@ -274,3 +274,28 @@ def test_hexahedra_meshio_reads_with_other_than_8_nodes_are_named(tmp_path):
     path.write_text(f"BEGIN BULK\n{grids}\nCHEXA,1,1,1,2,3,4,5,6,\n,7,8\nENDDATA\n")
     with pytest.raises(MeshFormatError, match="hexahedra with 6 nodes each, not 8"):
         hexmap.read(path)
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_legacy_vtk_as_meshio_writes_it_is_read(tmp_path, binary):
+    # meshio.write("m.vtk", ...) writes DataFile Version 5.1 with arrays typed
+    # vtktypeint32 / vtktypeint64, which VTK's legacy reader refuses: hexmap called the file
+    # "corrupt, truncated or not a VTK file of this kind"; it is now read through meshio
+    # (in native byte order: meshio's binary reader gives big-endian arrays)
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 1, 1))
+    path = tmp_path / "m.vtk"
+    meshio.write(path, meshio.Mesh(
+        grid.points, [("hexahedron", grid.cells)],
+        point_data={"ids": np.arange(grid.n_points, dtype=np.int32), "t": grid.points[:, 0]},
+        cell_data={"mat": [np.array([3, 4], dtype=np.int32)]}), binary=binary)
+    mesh = hexmap.read(path)
+    np.testing.assert_array_equal(mesh.cells, grid.cells)
+    np.testing.assert_array_equal(mesh.point_data["ids"], np.arange(grid.n_points))
+    np.testing.assert_array_equal(mesh.point_data["t"], grid.points[:, 0])
+    assert mesh.cell_data["mat"].tolist() == [3, 4]
+    assert all(a.dtype.isnative for a in (*mesh.point_data.values(),
+                                          *mesh.cell_data.values()))
+    hexmap.write(tmp_path / "back.vtu", mesh)
+    np.testing.assert_array_equal(hexmap.read(tmp_path / "back.vtu").point_data["t"],
+                                  grid.points[:, 0])

@@ -6,7 +6,8 @@ Entry points
 ``read(path) -> Mesh`` and ``write(path, mesh)`` pick the format from the extension:
 
 - VTK, through VTK's own readers/writers: ``.vtu`` (read, write), legacy ``.vtk``
-  (unstructured or structured grid; read, write), ``.vts`` (structured; read, write, the
+  (unstructured or structured grid; read, write; a DataFile Version 5.1 file whose
+  ``vtktypeint32`` arrays VTK's reader refuses, as meshio writes them, is read by meshio), ``.vts`` (structured; read, write, the
   (I, J, K) grid survives), ``.vti`` / ``.vtr`` (read as structured hexahedra).
 - meshio: Gmsh ``.msh`` (reads MSH 4.1 and 2.2, writes 2.2), Exodus ``.e/.exo/.ex2``,
   XDMF ``.xdmf/.xmf``, Abaqus ``.inp``, MED ``.med`` (see ``hexmap/io/_meshio.py`` for
@@ -108,7 +109,15 @@ def read(path, *, keep_other=True):
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
         from ._vtk import read_mesh
-        out = read_mesh(path, keep_other=keep_other)
+        try:
+            out = read_mesh(path, keep_other=keep_other)
+        except MeshFormatError as exc:
+            if suffix != ".vtk" or "vtktype" not in str(exc):
+                raise
+            # a legacy file as meshio writes it (DataFile Version 5.1, arrays typed
+            # vtktypeint32 / vtktypeint64), whose arrays VTK's legacy reader refuses
+            from ._meshio import read_meshio
+            return read_meshio(path, keep_other=keep_other, fmt="vtk")
         from hexmap.mesh.mesh import Mesh
         if not isinstance(out, Mesh):       # a dataset of rational Bézier cells
             from .bezier import grid_to_bezier

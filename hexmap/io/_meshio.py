@@ -445,10 +445,11 @@ def _refuse_nastran_cp(path):
                     "(CP blank or 0).")
 
 
-def _read_raw(path):
-    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
+def _read_raw(path, fmt=None):
+    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64 (``fmt``: the
+    meshio format, default the extension's)."""
     from ._guard import isolated
-    fmt, module = FORMATS[path.suffix.lower()]
+    fmt, module = FORMATS[path.suffix.lower()] if fmt is None else (fmt, None)
     _require(path, module)
     if fmt == "abaqus":
         _refuse_abaqus_include(path)
@@ -470,10 +471,11 @@ def read_meshio_cells(path):
     return points, blocks
 
 
-def read_meshio(path, keep_other=True):
-    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
-    m, points = _read_raw(path)
-    if FORMATS[path.suffix.lower()][0] in SPLIT_COMPONENTS:
+def read_meshio(path, keep_other=True, fmt=None):
+    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``;
+    ``fmt``: the meshio format, default the extension's)."""
+    m, points = _read_raw(path, fmt)
+    if (fmt or FORMATS[path.suffix.lower()][0]) in SPLIT_COMPONENTS:
         m.point_data = _join(m.point_data)
         m.cell_data = _join(m.cell_data)
     return mesh_from_meshio(m, points, source=str(path), keep_other=keep_other)
@@ -529,6 +531,11 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
                    and np.asarray(m.cell_data[name][i]).dtype.kind in "biuf"} for i in kept]
     point_data = {k: np.asarray(v) for k, v in m.point_data.items()
                   if np.asarray(v).dtype.kind in "biuf"}
+    # in native byte order (meshio's binary legacy-VTK reader gives big-endian arrays)
+    native = (lambda a: a if a.dtype.isnative else a.astype(a.dtype.newbyteorder("=")))
+    point_data = {k: native(v) for k, v in point_data.items()}
+    cell_data = {k: native(v) for k, v in cell_data.items()}
+    other_data = [{k: native(v) for k, v in d.items()} for d in other_data]
     return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                 source=source, file_ids=file_ids, other_file_ids=other_ids,
                 other_cell_data=other_data)
