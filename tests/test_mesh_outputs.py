@@ -215,3 +215,16 @@ def test_other_cells_keep_their_cell_data(tmp_path, ext, verb):
         for ids, d in zip(back.other_file_ids, back.other_cell_data):
             every[ids] = d["gmsh:physical"]
         assert every.tolist() == tags
+
+
+@pytest.mark.parametrize("ext", [".mesh", ".meshb"])
+def test_medit_refuses_cells_its_writer_skips(tmp_path, ext):
+    # meshio's medit writers skip vertex (and quadratic) cells with a warning hexmap does
+    # not show: fix -o m.mesh of a Gmsh mesh with a physical point lost that cell
+    grid = box_grid((1, 1, 1))
+    mesh = Mesh(grid.points, grid.cells, other_cells=[("vertex", [[0]]), ("quad", [[0, 1, 2, 3]])])
+    with pytest.raises(MeshFormatError, match="medit writer.*cannot store vertex"):
+        hexmap.write(tmp_path / f"m{ext}", mesh)
+    mesh = Mesh(grid.points, grid.cells, other_cells=[("quad", [[0, 1, 2, 3]])])
+    hexmap.write(tmp_path / f"m{ext}", mesh)
+    assert hexmap.read(tmp_path / f"m{ext}").other_cell_counts == {"quad": 1}

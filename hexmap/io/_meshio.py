@@ -91,6 +91,8 @@ def _writable_types(fmt):
         return set(meshio_to_abaqus_type)
     if fmt == "tecplot":     # one zone type per file: meshio would write tetrahedra, wedges,
         return set()         # ... as degenerate bricks, read back as hexahedra
+    if fmt == "medit":       # its writers skip other types (vertex, quadratic) with a warning
+        return {"line", "triangle", "quad", "tetra", "wedge", "pyramid", "hexahedron"}
     return None
 
 
