@@ -228,3 +228,19 @@ def test_medit_refuses_cells_its_writer_skips(tmp_path, ext):
     mesh = Mesh(grid.points, grid.cells, other_cells=[("quad", [[0, 1, 2, 3]])])
     hexmap.write(tmp_path / f"m{ext}", mesh)
     assert hexmap.read(tmp_path / f"m{ext}").other_cell_counts == {"quad": 1}
+
+
+@pytest.mark.parametrize("ext", [".su2", ".f3grid"])
+@pytest.mark.parametrize("other", ["vertex", "line", "quad"])
+def test_su2_and_flac3d_refuse_cells_their_writers_drop(tmp_path, ext, other):
+    # su2 dropped vertex / line cells without a word and failed on quads with "cannot
+    # unpack non-iterable CellBlock object"; flac3d failed with a bare AssertionError
+    grid = box_grid((1, 1, 1))
+    conn = {"vertex": [[0]], "line": [[0, 1]], "quad": [[0, 1, 2, 3]]}[other]
+    mesh = Mesh(grid.points, grid.cells, other_cells=[(other, conn)])
+    with pytest.raises(MeshFormatError, match=f"cannot store {other} cells"):
+        hexmap.write(tmp_path / f"m{ext}", mesh)
+    assert not (tmp_path / f"m{ext}").exists()
+    mesh = Mesh(grid.points, grid.cells, other_cells=[("tetra", [[0, 1, 2, 4]])])
+    hexmap.write(tmp_path / f"m{ext}", mesh)
+    assert hexmap.read(tmp_path / f"m{ext}").other_cell_counts == {"tetra": 1}

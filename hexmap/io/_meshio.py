@@ -93,6 +93,11 @@ def _writable_types(fmt):
         return set()         # ... as degenerate bricks, read back as hexahedra
     if fmt == "medit":       # its writers skip other types (vertex, quadratic) with a warning
         return {"line", "triangle", "quad", "tetra", "wedge", "pyramid", "hexahedron"}
+    if fmt in ("su2", "flac3d"):
+        # su2 drops vertex / line cells and fails on triangles / quads; flac3d fails on
+        # every 2-D or lower cell and writes quadratic cells as linear ones (a hexahedron20
+        # came back as a hexahedron)
+        return {"tetra", "wedge", "pyramid", "hexahedron"}
     return None
 
 
