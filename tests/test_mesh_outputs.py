@@ -244,3 +244,18 @@ def test_su2_and_flac3d_refuse_cells_their_writers_drop(tmp_path, ext, other):
     mesh = Mesh(grid.points, grid.cells, other_cells=[("tetra", [[0, 1, 2, 4]])])
     hexmap.write(tmp_path / f"m{ext}", mesh)
     assert hexmap.read(tmp_path / f"m{ext}").other_cell_counts == {"tetra": 1}
+
+
+@pytest.mark.parametrize("other", ["hexahedron20", "tetra10", "quad8", "wedge15"])
+def test_xdmf_refuses_quadratic_other_cells(tmp_path, other):
+    # beside hexahedra XDMF has a Mixed topology, where meshio wrote quadratic cells with
+    # type codes its own reader refuses (a file nothing reads back, exit 0) or failed with
+    # a bare KeyError 'wedge15' ("unexpected ... this is a bug" in the CLI)
+    pytest.importorskip("h5py")
+    from hexmap.mesh.mesh import NODES_PER_CELL
+    grid = box_grid((3, 3, 3))
+    mesh = Mesh(grid.points, grid.cells,
+                other_cells=[(other, [list(range(NODES_PER_CELL[other]))])])
+    with pytest.raises(MeshFormatError, match=f"cannot store {other} cells"):
+        hexmap.write(tmp_path / "m.xdmf", mesh)
+    assert not (tmp_path / "m.xdmf").exists()

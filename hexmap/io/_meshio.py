@@ -78,7 +78,12 @@ _PART = re.compile(r"^(.+)_(0|[1-9][0-9]*)$")
 KEEPS_DATA = {"gmsh": (True, True), "xdmf": (True, True), "med": (True, True),
               "tecplot": (True, True), "avsucd": (True, True), "exodus": (True, False)}
 #: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
-_UNWRITABLE = {"xdmf": {"vertex"}, "mdpa": {"pyramid"}}
+#: (XDMF: beside the hexahedra a file has a Mixed topology, where meshio 5.3.5 writes
+#: quadratic cells with type codes its reader does not know, and fails with a bare KeyError
+#: on pyramid13 / wedge15.)
+_UNWRITABLE = {"xdmf": {"vertex", "line3", "triangle6", "quad8", "quad9", "tetra10",
+                        "pyramid13", "wedge15", "hexahedron20", "hexahedron27"},
+               "mdpa": {"pyramid"}}
 #: formats that store cells by type: one block per type (two blocks of one type fail or
 #: come back corrupt), so the written file's cell ids follow that grouping.
 _BY_TYPE = {"med", "su2", "mdpa"}
