@@ -259,3 +259,14 @@ def test_xdmf_refuses_quadratic_other_cells(tmp_path, other):
     with pytest.raises(MeshFormatError, match=f"cannot store {other} cells"):
         hexmap.write(tmp_path / "m.xdmf", mesh)
     assert not (tmp_path / "m.xdmf").exists()
+
+
+def test_avsucd_refuses_quadratic_other_cells(tmp_path):
+    # meshio's AVS-UCD writer failed with KeyError 'hexahedron20', reported as "meshio
+    # could not write it ('hexahedron20'); check the mesh's data arrays and the folder"
+    from hexmap.mesh.mesh import NODES_PER_CELL
+    grid = box_grid((3, 3, 3))
+    mesh = Mesh(grid.points, grid.cells,
+                other_cells=[("hexahedron20", [list(range(NODES_PER_CELL["hexahedron20"]))])])
+    with pytest.raises(MeshFormatError, match="avsucd writer.*cannot store hexahedron20"):
+        hexmap.write(tmp_path / "m.avs", mesh)

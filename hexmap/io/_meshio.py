@@ -94,6 +94,9 @@ def _writable_types(fmt):
     if fmt == "abaqus":
         from meshio.abaqus._abaqus import meshio_to_abaqus_type
         return set(meshio_to_abaqus_type)
+    if fmt == "avsucd":      # other types fail with a bare KeyError ('hexahedron20')
+        from meshio.avsucd._avsucd import meshio_to_avsucd_type
+        return set(meshio_to_avsucd_type)
     if fmt == "tecplot":     # one zone type per file: meshio would write tetrahedra, wedges,
         return set()         # ... as degenerate bricks, read back as hexahedra
     if fmt == "medit":       # its writers skip other types (vertex, quadratic) with a warning
