@@ -299,3 +299,19 @@ def test_legacy_vtk_as_meshio_writes_it_is_read(tmp_path, binary):
     hexmap.write(tmp_path / "back.vtu", mesh)
     np.testing.assert_array_equal(hexmap.read(tmp_path / "back.vtu").point_data["t"],
                                   grid.points[:, 0])
+
+
+def test_legacy_vtk_image_is_read_as_the_vti_is(tmp_path):
+    # a legacy .vtk of image data (DATASET STRUCTURED_POINTS, pyvista's ImageData.save):
+    # VTK reads a vtkStructuredPoints, which hexmap refused ("holds a vtkStructuredPoints,
+    # which hexmap does not read") while reading the same grid as .vti
+    import pyvista as pv
+    img = pv.ImageData(dimensions=(4, 3, 2), spacing=(1.0, 0.5, 2.0), origin=(1.0, 2.0, 3.0))
+    img.point_data["p"] = np.arange(img.n_points, dtype=np.float32)
+    img.save(tmp_path / "g.vti")
+    img.save(tmp_path / "g.vtk")
+    a, b = hexmap.read(tmp_path / "g.vtk"), hexmap.read(tmp_path / "g.vti")
+    np.testing.assert_array_equal(a.points, b.points)
+    np.testing.assert_array_equal(a.cells, b.cells)
+    assert a.structured_shape == b.structured_shape == (3, 2, 1)
+    np.testing.assert_array_equal(a.point_data["p"], b.point_data["p"])

@@ -358,6 +358,8 @@ def _read_parts(path, any_format=False, narrow=False):
     when the parent copies them again; otherwise it would only add two conversions)."""
     ds = _read_with_pyvista(path) if any_format else _read_in_process(path)
     kind = ds.GetClassName()
+    if kind == "vtkStructuredPoints":   # a legacy .vtk image (DATASET STRUCTURED_POINTS)
+        kind = "vtkImageData"
     parts = {"kind": kind, "point_data": _attribute_parts(ds.GetPointData()),
              "cell_data": _attribute_parts(ds.GetCellData()),
              "field_data": _attribute_parts(ds.GetFieldData())}
