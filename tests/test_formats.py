@@ -299,6 +299,8 @@ def test_legacy_vtk_as_meshio_writes_it_is_read(tmp_path, binary):
     hexmap.write(tmp_path / "back.vtu", mesh)
     np.testing.assert_array_equal(hexmap.read(tmp_path / "back.vtu").point_data["t"],
                                   grid.points[:, 0])
+    # its points as locate's POINTS, too
+    np.testing.assert_array_equal(hexmap.io.read_points(path), grid.points)
 
 
 def test_legacy_vtk_image_is_read_as_the_vti_is(tmp_path):

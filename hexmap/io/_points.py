@@ -234,7 +234,15 @@ def _raw_chunks(path, chunk_size, extras=False):
         return k, ((pts, {}) for pts in chunks)
     if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
         from ._vtk import dataset_points, read_dataset
-        pts = np.asarray(dataset_points(read_dataset(path)))
+        try:
+            pts = np.asarray(dataset_points(read_dataset(path)))
+        except MeshFormatError as exc:
+            if suffix != ".vtk" or "vtktype" not in str(exc):
+                raise
+            # a legacy file as meshio writes it (vtktypeint32 arrays VTK's reader refuses):
+            # its points through meshio, as hexmap.read reads its mesh
+            from ._meshio import _read_raw
+            pts = _read_raw(Path(path), "vtk")[1]
         if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "biuf":
             raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "
                                   f"{pts.shape} dtype {pts.dtype}.")
