@@ -317,3 +317,25 @@ def test_legacy_vtk_image_is_read_as_the_vti_is(tmp_path):
     np.testing.assert_array_equal(a.cells, b.cells)
     assert a.structured_shape == b.structured_shape == (3, 2, 1)
     np.testing.assert_array_equal(a.point_data["p"], b.point_data["p"])
+
+
+@pytest.mark.parametrize("section", ["NodeData", "ElementData"])
+def test_gmsh_data_on_some_entities_is_named_not_called_corrupt(tmp_path, section):
+    # Gmsh allows data on a subset of the nodes / elements; meshio then fails ("Incompatible
+    # cell data ...") and hexmap said "the file is corrupt, truncated or not in the format
+    # its extension says. (read as ANSYS/Fluent instead: ...)"
+    from hexmap.errors import MeshFormatError
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 1, 1))
+    lines = ["$MeshFormat", "2.2 0 8", "$EndMeshFormat", "$Nodes", str(grid.n_points)]
+    lines += [f"{i + 1} {x!r} {y!r} {z!r}" for i, (x, y, z) in enumerate(grid.points.tolist())]
+    lines += ["$EndNodes", "$Elements", "3", "1 15 2 1 1 1"]
+    lines += [f"{k + 2} 5 2 1 1 " + " ".join(str(v + 1) for v in c)
+              for k, c in enumerate(grid.cells)]
+    lines += ["$EndElements", f"${section}", "1", '"f"', "1", "0.0", "3", "0", "1", "2",
+              "2 1.0", "3 2.0", f"$End{section}"]
+    path = tmp_path / "m.msh"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MeshFormatError, match=f"\\${section} 'f' has 2 rows") as err:
+        hexmap.read(path)
+    assert "corrupt" not in str(err.value) and "ANSYS" not in str(err.value)

@@ -23,8 +23,9 @@ sections as ``np.float64(...)`` text under numpy 2, which :func:`write_meshio` r
 before the file is published, its readers put ``$NodeData`` rows in ``$Nodes`` order
 whatever node tag each row names, which :func:`_gmsh_node_data_fix` corrects, and its MSH
 2.2 reader splits cell data of mixed meshes at the wrong rows, which
-:func:`_gmsh22_cell_data_fix` corrects while reading (as
-:func:`_avsucd_cell_data_fix` does for AVS-UCD, whose reader fails on them).
+:func:`_gmsh22_cell_data_fix` corrects while reading (as :func:`_avsucd_cell_data_fix`
+does for AVS-UCD, whose reader fails on them); data given on some nodes or elements only,
+which meshio cannot place, is refused as such.
 
 Cells are written in the file's order (``Mesh.file_ids``), so a round trip keeps every
 cell's id, except in MED, SU2 and MDPA, which store one block per cell type.  Reading adds
@@ -110,21 +111,37 @@ def _writable_types(fmt):
 
 
 @contextlib.contextmanager
-def _gmsh22_cell_data_fix():
+def _gmsh22_cell_data_fix(path=None):
     """meshio 5.3.5's MSH 2.2 reader splits ElementData by ``len((type, data)) == 2``
     instead of each block's length, so mixed meshes with cell data fail; patch it while
-    reading."""
-    from meshio.gmsh import _gmsh22
-    original = _gmsh22.cell_data_from_raw
+    reading.  An ElementData block with another number of rows than the file has elements
+    (Gmsh allows data on some elements only) is refused as such, not called corrupt."""
+    from meshio.gmsh import _gmsh22, _gmsh41
+    originals = {m: m.cell_data_from_raw for m in (_gmsh22, _gmsh41)}
 
-    def fixed(cells, cell_data_raw):
+    def checked(split):
+        def fixed(cells, cell_data_raw):
+            n = sum(len(c[1]) if isinstance(c, tuple) else len(c.data) for c in cells)
+            for name, d in cell_data_raw.items():
+                if len(d) != n:
+                    raise MeshFormatError(
+                        f"{path}: $ElementData {name!r} has {len(d)} rows and the file has "
+                        f"{n} elements; hexmap (meshio) reads element data given on every "
+                        "element once, in element order — re-export the field on all "
+                        "elements.")
+            return split(cells, cell_data_raw)
+        return fixed
+
+    def by_blocks(cells, cell_data_raw):
         cuts = np.cumsum([len(c[1]) for c in cells])[:-1]
         return {name: np.split(d, cuts) for name, d in cell_data_raw.items()}
-    _gmsh22.cell_data_from_raw = fixed
+    _gmsh22.cell_data_from_raw = checked(by_blocks)
+    _gmsh41.cell_data_from_raw = checked(originals[_gmsh41])
     try:
         yield
     finally:
-        _gmsh22.cell_data_from_raw = original
+        for module, original in originals.items():
+            module.cell_data_from_raw = original
 
 
 @contextlib.contextmanager
@@ -164,6 +181,11 @@ def _gmsh_node_data_fix(path, found):
             data = np.fromfile(f, count=n_items, dtype=dtype)
             index, data = data["index"].astype(np.int64), np.ascontiguousarray(data["values"])
         common._fast_forward_to_end_block(f, tag)
+        if "nodes" in found and n_items != len(found["nodes"]):
+            raise MeshFormatError(
+                f"{path}: $NodeData {strings[0]!r} has {n_items} rows and the file has "
+                f"{len(found['nodes'])} nodes; hexmap (meshio) reads node data given on "
+                "every node — re-export the field on all nodes.")
         data_dict[strings[0]] = data[:, 0] if data.shape[1] == 1 else data
         found.setdefault("data", {})[strings[0]] = index
 
@@ -345,8 +367,8 @@ def _meshio_read(path, fmt):
     import meshio
     if fmt == "gmsh":
         check_gmsh_elements(path)
-    fix = {"gmsh": _gmsh22_cell_data_fix, "avsucd": _avsucd_cell_data_fix}.get(
-        fmt, contextlib.nullcontext)()
+    fix = (_gmsh22_cell_data_fix(path) if fmt == "gmsh" else _avsucd_cell_data_fix()
+           if fmt == "avsucd" else contextlib.nullcontext())
     found = {}
     nodes = _gmsh_node_data_fix(path, found) if fmt == "gmsh" else contextlib.nullcontext()
     try:
@@ -357,8 +379,8 @@ def _meshio_read(path, fmt):
     except MeshFormatError as gmsh_error:
         if fmt == "xdmf":
             _refuse_time_series(path)
-        if fmt != "gmsh":
-            raise
+        if fmt != "gmsh" or _has_gmsh_header(path):
+            raise                            # a Gmsh file: what the Gmsh reader says
         try:                                 # .msh is also ANSYS/Fluent's extension
             with _guarded(path, "read"):
                 return meshio.read(str(path), file_format="ansys")
@@ -383,6 +405,12 @@ def _refuse_time_series(path):
             "reads one mesh per file: write the step you need as its own file (meshio."
             "xdmf.TimeSeriesReader: read_points_cells() and read_data(k), then meshio.write "
             "to .vtu or .xdmf; or ParaView's Save Data) and pass that.")
+
+
+def _has_gmsh_header(path):
+    """Whether the file starts with Gmsh's ``$MeshFormat`` (ANSYS/Fluent files never do)."""
+    with open(path, "rb") as fh:
+        return fh.read(4096).lstrip().startswith(b"$MeshFormat")
 
 
 _INCLUDE = re.compile(rb"^\s*\*\s*INCLUDE", re.IGNORECASE | re.MULTILINE)
