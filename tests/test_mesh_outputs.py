@@ -149,3 +149,124 @@ def test_formats_that_drop_cell_data_are_refused_up_front(tmp_path, tets, verb, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot hold cell data" in err and str(out) in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("verb", ["transfer", "push"])
+@pytest.mark.parametrize("ext", [".inp", ".mesh", ".su2"])
+def test_formats_that_drop_point_data_are_refused_for_sampled_fields(tmp_path, verb, ext,
+                                                                     capsys):
+    # transfer / push to a mesh TARGET write the sampled fields as point data; Abaqus,
+    # medit, SU2, ... drop point data, so the run wrote a file without them and said
+    # "sampled 1 field(s) ... wrote OUT" with exit 0
+    grid = box_grid((2, 2, 2))
+    src = tmp_path / "src.vtu"
+    hexmap.write(src, grid.copy(point_data={"f": grid.points[:, 0]}))
+    if verb == "transfer":
+        argv = ["transfer", str(src), str(src)]
+    else:
+        assert main(["pull", str(src), str(src), "-o", str(tmp_path / "cells.npz"),
+                     "-q"]) == 0
+        argv = ["push", str(src), str(tmp_path / "cells.npz"), str(src)]
+    out = tmp_path / f"out{ext}"
+    assert main([*argv, "-o", str(out), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot hold point data" in err and str(out) in err
+    assert not out.exists()
+    ok = tmp_path / "out.msh"                   # a format that keeps them still works
+    assert main([*argv, "-o", str(ok), "-q"]) == 0
+    assert "f" in hexmap.read(ok).point_data
+
+
+def _tagged_gmsh(path):
+    """A Gmsh 2.2 file as Gmsh writes one: a boundary quad (physical 7, "wall"), the two
+    hexahedra (physical 1) and a line (physical 5) after them."""
+    grid = box_grid((2, 1, 1))
+    lines = ["$MeshFormat", "2.2 0 8", "$EndMeshFormat", "$Nodes", str(grid.n_points)]
+    lines += [f"{i + 1} {x:.17g} {y:.17g} {z:.17g}" for i, (x, y, z) in enumerate(grid.points)]
+    elems = [(3, 7, grid.cells[0][[0, 1, 5, 4]])] + [(5, 1, c) for c in grid.cells] + [
+        (1, 5, grid.cells[1][[1, 2]])]
+    lines += ["$EndNodes", "$Elements", str(len(elems))]
+    lines += [f"{k + 1} {t} 2 {tag} {tag} " + " ".join(str(v + 1) for v in nodes)
+              for k, (t, tag, nodes) in enumerate(elems)]
+    lines += ["$EndElements"]
+    path.write_text("\n".join(lines) + "\n")
+    return [7, 1, 1, 5]
+
+
+@pytest.mark.parametrize("ext", [".msh", ".vtu", ".med"])
+@pytest.mark.parametrize("verb", ["fix", "weights"])
+def test_other_cells_keep_their_cell_data(tmp_path, ext, verb):
+    # a boundary quad's / line's gmsh:physical tag (the solver's boundary condition) came
+    # back as 0 from fix and weights: other cells were written with fill rows
+    if ext in NEEDS:
+        pytest.importorskip(NEEDS[ext])
+    src = tmp_path / "tagged.msh"
+    tags = _tagged_gmsh(src)
+    out = tmp_path / f"out{ext}"
+    assert main([verb, str(src), "-o", str(out), "-q"]) == 0
+    back = hexmap.read(out)
+    assert back.cell_data["gmsh:physical"].tolist() == [1, 1]
+    got = {t: d["gmsh:physical"].tolist() for (t, _), d in zip(back.other_cells,
+                                                                 back.other_cell_data)}
+    assert got == {"quad": [7], "line": [5]}
+    if ext != ".med":                      # MED stores cells by type
+        every = np.full(4, -1)
+        every[back.file_ids] = back.cell_data["gmsh:physical"]
+        for ids, d in zip(back.other_file_ids, back.other_cell_data):
+            every[ids] = d["gmsh:physical"]
+        assert every.tolist() == tags
+
+
+@pytest.mark.parametrize("ext", [".mesh", ".meshb"])
+def test_medit_refuses_cells_its_writer_skips(tmp_path, ext):
+    # meshio's medit writers skip vertex (and quadratic) cells with a warning hexmap does
+    # not show: fix -o m.mesh of a Gmsh mesh with a physical point lost that cell
+    grid = box_grid((1, 1, 1))
+    mesh = Mesh(grid.points, grid.cells, other_cells=[("vertex", [[0]]), ("quad", [[0, 1, 2, 3]])])
+    with pytest.raises(MeshFormatError, match="medit writer.*cannot store vertex"):
+        hexmap.write(tmp_path / f"m{ext}", mesh)
+    mesh = Mesh(grid.points, grid.cells, other_cells=[("quad", [[0, 1, 2, 3]])])
+    hexmap.write(tmp_path / f"m{ext}", mesh)
+    assert hexmap.read(tmp_path / f"m{ext}").other_cell_counts == {"quad": 1}
+
+
+@pytest.mark.parametrize("ext", [".su2", ".f3grid"])
+@pytest.mark.parametrize("other", ["vertex", "line", "quad"])
+def test_su2_and_flac3d_refuse_cells_their_writers_drop(tmp_path, ext, other):
+    # su2 dropped vertex / line cells without a word and failed on quads with "cannot
+    # unpack non-iterable CellBlock object"; flac3d failed with a bare AssertionError
+    grid = box_grid((1, 1, 1))
+    conn = {"vertex": [[0]], "line": [[0, 1]], "quad": [[0, 1, 2, 3]]}[other]
+    mesh = Mesh(grid.points, grid.cells, other_cells=[(other, conn)])
+    with pytest.raises(MeshFormatError, match=f"cannot store {other} cells"):
+        hexmap.write(tmp_path / f"m{ext}", mesh)
+    assert not (tmp_path / f"m{ext}").exists()
+    mesh = Mesh(grid.points, grid.cells, other_cells=[("tetra", [[0, 1, 2, 4]])])
+    hexmap.write(tmp_path / f"m{ext}", mesh)
+    assert hexmap.read(tmp_path / f"m{ext}").other_cell_counts == {"tetra": 1}
+
+
+@pytest.mark.parametrize("other", ["hexahedron20", "tetra10", "quad8", "wedge15"])
+def test_xdmf_refuses_quadratic_other_cells(tmp_path, other):
+    # beside hexahedra XDMF has a Mixed topology, where meshio wrote quadratic cells with
+    # type codes its own reader refuses (a file nothing reads back, exit 0) or failed with
+    # a bare KeyError 'wedge15' ("unexpected ... this is a bug" in the CLI)
+    pytest.importorskip("h5py")
+    from hexmap.mesh.mesh import NODES_PER_CELL
+    grid = box_grid((3, 3, 3))
+    mesh = Mesh(grid.points, grid.cells,
+                other_cells=[(other, [list(range(NODES_PER_CELL[other]))])])
+    with pytest.raises(MeshFormatError, match=f"cannot store {other} cells"):
+        hexmap.write(tmp_path / "m.xdmf", mesh)
+    assert not (tmp_path / "m.xdmf").exists()
+
+
+def test_avsucd_refuses_quadratic_other_cells(tmp_path):
+    # meshio's AVS-UCD writer failed with KeyError 'hexahedron20', reported as "meshio
+    # could not write it ('hexahedron20'); check the mesh's data arrays and the folder"
+    from hexmap.mesh.mesh import NODES_PER_CELL
+    grid = box_grid((3, 3, 3))
+    mesh = Mesh(grid.points, grid.cells,
+                other_cells=[("hexahedron20", [list(range(NODES_PER_CELL["hexahedron20"]))])])
+    with pytest.raises(MeshFormatError, match="avsucd writer.*cannot store hexahedron20"):
+        hexmap.write(tmp_path / "m.avs", mesh)

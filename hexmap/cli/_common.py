@@ -278,6 +278,63 @@ def keeps_cell_data(output, what="-o", product="the cell data"):
             "write .vtu (ParaView), .msh, .xdmf or .med.")
 
 
+def keeps_point_data(output, what="-o", product="the point data"):
+    """Refuse, before any work, a mesh output format that would drop point data without a
+    word (Abaqus, medit, SU2, ...: :func:`hexmap.io.keeps_data`) when point data is what the
+    verb writes (``transfer`` and ``push`` to a mesh); ``None`` passes."""
+    if output is None:
+        return
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io import keeps_data
+    mesh_output(output, what)
+    if not keeps_data(output)[0]:
+        raise InvalidArgumentError(
+            f"{what} {output}: this format cannot hold point data, so {product} would be "
+            "lost; write .vtu (ParaView), .msh, .xdmf, .med or .e.")
+
+
+def renumbered_note(mesh, output):
+    """The warning that ``output``'s format stores cells by type (MED, SU2, MDPA), so that
+    the cells of ``mesh`` get other ids there than in its input file, or None."""
+    import os
+
+    import numpy as np
+
+    from hexmap.io._meshio import _BY_TYPE, FORMATS
+    from hexmap.io._order import written_blocks
+    fmt = FORMATS.get(os.path.splitext(str(output))[1].lower(), (None,))[0]
+    if fmt not in _BY_TYPE or not mesh.other_cells:
+        return None
+    ids = np.concatenate([mesh.file_ids[rows] if rows is not None else
+                          np.concatenate([mesh.other_file_ids[k][r] for k, r in pieces])
+                          for _, _, rows, pieces in written_blocks(mesh, by_type=True,
+                                                                   sources=True)])
+    if (np.diff(ids) > 0).all():
+        return None
+    return (f"warning: {output} stores cells grouped by type ({fmt}), so its cell ids are "
+            "not the input's; cell ids located in it follow its own numbering")
+
+
+def skipped_note(mesh, output):
+    """The warning that ``mesh``'s input cells hexmap could not read (polyhedra:
+    ``Mesh.skipped_cells``) are missing from ``output``, or None."""
+    if not mesh.skipped_cells:
+        return None
+    said = ", ".join(f"{n} {t}" for t, n in mesh.skipped_cells.items())
+    return (f"warning: {output} lacks the input's {said} cell(s): hexmap cannot hold "
+            "VTK_POLYHEDRON cells (their points count as unreferenced)")
+
+
+def dropped_arrays(output, mesh):
+    """``{"point_data": [names], "cell_data": [names]}``: the arrays of ``mesh`` that the
+    format of ``output`` cannot hold (:func:`hexmap.io.keeps_data`: meshio's writers drop
+    them without a word), for a verb whose product is the mesh itself to say so."""
+    from hexmap.io import keeps_data
+    keep_points, keep_cells = keeps_data(output)
+    return {"point_data": [] if keep_points else sorted(mesh.point_data),
+            "cell_data": [] if keep_cells else sorted(mesh.cell_data)}
+
+
 def structured_output(output, mesh, what="-o"):
     """Refuse, before any work, a ``.vts`` output of a mesh that is not a structured grid
     (the writer refused it only once everything was computed, and ``check`` printed its

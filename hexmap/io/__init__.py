@@ -6,7 +6,8 @@ Entry points
 ``read(path) -> Mesh`` and ``write(path, mesh)`` pick the format from the extension:
 
 - VTK, through VTK's own readers/writers: ``.vtu`` (read, write), legacy ``.vtk``
-  (unstructured or structured grid; read, write), ``.vts`` (structured; read, write, the
+  (unstructured or structured grid; read, write; a DataFile Version 5.1 file whose
+  ``vtktypeint32`` arrays VTK's reader refuses, as meshio writes them, is read by meshio), ``.vts`` (structured; read, write, the
   (I, J, K) grid survives), ``.vti`` / ``.vtr`` (read as structured hexahedra).
 - meshio: Gmsh ``.msh`` (reads MSH 4.1 and 2.2, writes 2.2), Exodus ``.e/.exo/.ex2``,
   XDMF ``.xdmf/.xmf``, Abaqus ``.inp``, MED ``.med`` (see ``hexmap/io/_meshio.py`` for
@@ -22,7 +23,8 @@ legacy writer); ASCII ``.vtu``/``.vts``/``.msh`` are exact.  ``.vtu``/``.vtk`` r
 structured mesh's ``structured_shape`` in field data, so it survives those files too.
 
 Hexahedra (VTK_HEXAHEDRON, and VTK_VOXEL reordered) become ``Mesh.cells``; other cells
-go to ``Mesh.other_cells`` with meshio type names, without their cell data.  Point data
+go to ``Mesh.other_cells`` with meshio type names, their rows of the cell arrays to
+``Mesh.other_cell_data`` (written back with them: a Gmsh boundary's tags).  Point data
 and the hexahedra's cell data are kept (bool arrays come back as uint8, arrays with more
 than 2 dimensions as ``(n, -1)``).  Gmsh, XDMF and Tecplot hold arrays of a few component
 counts only; others are written as ``NAME_0`` .. ``NAME_{k-1}`` and joined back on read
@@ -107,7 +109,15 @@ def read(path, *, keep_other=True):
     suffix = path.suffix.lower()
     if suffix in _VTK_READ:
         from ._vtk import read_mesh
-        out = read_mesh(path, keep_other=keep_other)
+        try:
+            out = read_mesh(path, keep_other=keep_other)
+        except MeshFormatError as exc:
+            if suffix != ".vtk" or "vtktype" not in str(exc):
+                raise
+            # a legacy file as meshio writes it (DataFile Version 5.1, arrays typed
+            # vtktypeint32 / vtktypeint64), whose arrays VTK's legacy reader refuses
+            from ._meshio import read_meshio
+            return read_meshio(path, keep_other=keep_other, fmt="vtk")
         from hexmap.mesh.mesh import Mesh
         if not isinstance(out, Mesh):       # a dataset of rational Bézier cells
             from .bezier import grid_to_bezier
@@ -327,8 +337,9 @@ def write_like(path, template, point_arrays, protect=()):
             raise InvalidArgumentError(f"point array {name!r} has {len(values)} rows; "
                                        f"{template} has {grid.n_points} points.")
         grid.point_data[name] = values.astype(np.uint8) if values.dtype == bool else values
+    from ._vtk import save_xml
     with atomic_output(path, protect=(template, *protect)) as tmp:
-        grid.save(str(tmp), binary=True)
+        save_xml(tmp, grid, path)
 
 
 __getattr__ = submodules(__name__)   # hexmap.io.<module> on first use

@@ -20,9 +20,12 @@ med        .med            yes     yes         yes        h5py       -
 Gmsh: MSH 4.1 and 2.2 are read; MSH 2.2 is written (meshio writes 4.1 with several cell
 types only given Gmsh entity data), binary by default.  meshio 5.3.5 writes ASCII Gmsh data
 sections as ``np.float64(...)`` text under numpy 2, which :func:`write_meshio` repairs
-before the file is published, and its MSH 2.2 reader splits cell data of mixed meshes at
-the wrong rows, which :func:`_gmsh22_cell_data_fix` corrects while reading (as
-:func:`_avsucd_cell_data_fix` does for AVS-UCD, whose reader fails on them).
+before the file is published, its readers put ``$NodeData`` rows in ``$Nodes`` order
+whatever node tag each row names, which :func:`_gmsh_node_data_fix` corrects, and its MSH
+2.2 reader splits cell data of mixed meshes at the wrong rows, which
+:func:`_gmsh22_cell_data_fix` corrects while reading (as :func:`_avsucd_cell_data_fix`
+does for AVS-UCD, whose reader fails on them); data given on some nodes or elements only,
+which meshio cannot place, is refused as such.
 
 Cells are written in the file's order (``Mesh.file_ids``), so a round trip keeps every
 cell's id, except in MED, SU2 and MDPA, which store one block per cell type.  Reading adds
@@ -76,7 +79,12 @@ _PART = re.compile(r"^(.+)_(0|[1-9][0-9]*)$")
 KEEPS_DATA = {"gmsh": (True, True), "xdmf": (True, True), "med": (True, True),
               "tecplot": (True, True), "avsucd": (True, True), "exodus": (True, False)}
 #: other-cell types a meshio writer cannot store, or stores so that meshio cannot read back.
-_UNWRITABLE = {"xdmf": {"vertex"}, "mdpa": {"pyramid"}}
+#: (XDMF: beside the hexahedra a file has a Mixed topology, where meshio 5.3.5 writes
+#: quadratic cells with type codes its reader does not know, and fails with a bare KeyError
+#: on pyramid13 / wedge15.)
+_UNWRITABLE = {"xdmf": {"vertex", "line3", "triangle6", "quad8", "quad9", "tetra10",
+                        "pyramid13", "wedge15", "hexahedron20", "hexahedron27"},
+               "mdpa": {"pyramid"}}
 #: formats that store cells by type: one block per type (two blocks of one type fail or
 #: come back corrupt), so the written file's cell ids follow that grouping.
 _BY_TYPE = {"med", "su2", "mdpa"}
@@ -87,27 +95,131 @@ def _writable_types(fmt):
     if fmt == "abaqus":
         from meshio.abaqus._abaqus import meshio_to_abaqus_type
         return set(meshio_to_abaqus_type)
+    if fmt == "avsucd":      # other types fail with a bare KeyError ('hexahedron20')
+        from meshio.avsucd._avsucd import meshio_to_avsucd_type
+        return set(meshio_to_avsucd_type)
     if fmt == "tecplot":     # one zone type per file: meshio would write tetrahedra, wedges,
         return set()         # ... as degenerate bricks, read back as hexahedra
+    if fmt == "medit":       # its writers skip other types (vertex, quadratic) with a warning
+        return {"line", "triangle", "quad", "tetra", "wedge", "pyramid", "hexahedron"}
+    if fmt in ("su2", "flac3d"):
+        # su2 drops vertex / line cells and fails on triangles / quads; flac3d fails on
+        # every 2-D or lower cell and writes quadratic cells as linear ones (a hexahedron20
+        # came back as a hexahedron)
+        return {"tetra", "wedge", "pyramid", "hexahedron"}
     return None
 
 
 @contextlib.contextmanager
-def _gmsh22_cell_data_fix():
+def _gmsh22_cell_data_fix(path=None):
     """meshio 5.3.5's MSH 2.2 reader splits ElementData by ``len((type, data)) == 2``
     instead of each block's length, so mixed meshes with cell data fail; patch it while
-    reading."""
-    from meshio.gmsh import _gmsh22
-    original = _gmsh22.cell_data_from_raw
+    reading.  An ElementData block with another number of rows than the file has elements
+    (Gmsh allows data on some elements only) is refused as such, not called corrupt."""
+    from meshio.gmsh import _gmsh22, _gmsh41
+    originals = {m: m.cell_data_from_raw for m in (_gmsh22, _gmsh41)}
 
-    def fixed(cells, cell_data_raw):
+    def checked(split):
+        def fixed(cells, cell_data_raw):
+            n = sum(len(c[1]) if isinstance(c, tuple) else len(c.data) for c in cells)
+            for name, d in cell_data_raw.items():
+                if len(d) != n:
+                    raise MeshFormatError(
+                        f"{path}: $ElementData {name!r} has {len(d)} rows and the file has "
+                        f"{n} elements; hexmap (meshio) reads element data given on every "
+                        "element once, in element order — re-export the field on all "
+                        "elements.")
+            return split(cells, cell_data_raw)
+        return fixed
+
+    def by_blocks(cells, cell_data_raw):
         cuts = np.cumsum([len(c[1]) for c in cells])[:-1]
         return {name: np.split(d, cuts) for name, d in cell_data_raw.items()}
-    _gmsh22.cell_data_from_raw = fixed
+    _gmsh22.cell_data_from_raw = checked(by_blocks)
+    _gmsh41.cell_data_from_raw = checked(originals[_gmsh41])
     try:
         yield
     finally:
-        _gmsh22.cell_data_from_raw = original
+        for module, original in originals.items():
+            module.cell_data_from_raw = original
+
+
+@contextlib.contextmanager
+def _gmsh_node_data_fix(path, found):
+    """meshio 5.3.5 reads a Gmsh ``$NodeData`` block row by row into point order, throwing
+    away each row's node tag, so values listed in another order than ``$Nodes`` (Gmsh allows
+    any order, and sparse tags) land on the wrong points without a word.  While reading,
+    keep each block's node tags and the ``$Nodes`` tags (``found`` gets ``"nodes"`` and
+    ``"data"``: name -> tags) for :func:`_reorder_node_data`."""
+    from meshio.gmsh import _gmsh22, _gmsh41, common
+    originals = {m: (m._read_nodes, m._read_data) for m in (_gmsh22, _gmsh41)}
+
+    def nodes_of(module, read_nodes):
+        def wrapped(*args, **kwargs):
+            out = read_nodes(*args, **kwargs)
+            # MSH 2.2 gives the tags as they are, 4.1 minus one
+            tags = np.asarray(out[1]).astype(np.int64)
+            found["nodes"] = tags + 1 if module is _gmsh41 else tags
+            return out
+        return wrapped
+
+    def read_data(f, tag, data_dict, data_size, is_ascii):
+        if tag != "NodeData":
+            return common._read_data(f, tag, data_dict, data_size, is_ascii)
+        n_strings = int(f.readline().decode())
+        strings = [f.readline().decode().strip().replace('"', "") for _ in range(n_strings)]
+        for _ in range(int(f.readline().decode())):
+            f.readline()
+        ints = [int(f.readline().decode()) for _ in range(int(f.readline().decode()))]
+        n_comp, n_items = ints[1], ints[2]
+        if is_ascii:
+            data = np.fromfile(f, count=n_items * (1 + n_comp), sep=" ").reshape(
+                (n_items, 1 + n_comp))
+            index, data = data[:, 0].astype(np.int64), data[:, 1:]
+        else:
+            dtype = [("index", common.c_int), ("values", common.c_double, (n_comp,))]
+            data = np.fromfile(f, count=n_items, dtype=dtype)
+            index, data = data["index"].astype(np.int64), np.ascontiguousarray(data["values"])
+        common._fast_forward_to_end_block(f, tag)
+        if "nodes" in found and n_items != len(found["nodes"]):
+            raise MeshFormatError(
+                f"{path}: $NodeData {strings[0]!r} has {n_items} rows and the file has "
+                f"{len(found['nodes'])} nodes; hexmap (meshio) reads node data given on "
+                "every node — re-export the field on all nodes.")
+        data_dict[strings[0]] = data[:, 0] if data.shape[1] == 1 else data
+        found.setdefault("data", {})[strings[0]] = index
+
+    for module, (read_nodes, _) in originals.items():
+        module._read_nodes = nodes_of(module, read_nodes)
+        module._read_data = read_data
+    try:
+        yield
+    finally:
+        for module, (read_nodes, read) in originals.items():
+            module._read_nodes, module._read_data = read_nodes, read
+
+
+def _reorder_node_data(path, m, found):
+    """Put the values of each ``$NodeData`` block on the nodes its rows name (see
+    :func:`_gmsh_node_data_fix`); a block that names other nodes than the mesh's is
+    refused."""
+    nodes = found.get("nodes")
+    for name, index in found.get("data", {}).items():
+        if nodes is None or name not in m.point_data or np.array_equal(index, nodes):
+            continue
+        order = np.argsort(nodes, kind="stable")
+        pos = np.searchsorted(nodes, index, sorter=order)
+        pos = order[np.clip(pos, 0, len(nodes) - 1)]
+        if len(index) != len(nodes) or not np.array_equal(nodes[pos], index) or \
+                np.unique(pos).size != len(pos):
+            raise MeshFormatError(
+                f"{path}: $NodeData {name!r} lists {len(index)} rows whose node tags are not "
+                f"the mesh's {len(nodes)} nodes once each; hexmap needs one value per node — "
+                "re-export the field on every node.")
+        values = np.asarray(m.point_data[name])
+        out = np.empty_like(values)
+        out[pos] = values
+        m.point_data[name] = out
 
 
 @contextlib.contextmanager
@@ -255,20 +367,50 @@ def _meshio_read(path, fmt):
     import meshio
     if fmt == "gmsh":
         check_gmsh_elements(path)
-    fix = {"gmsh": _gmsh22_cell_data_fix, "avsucd": _avsucd_cell_data_fix}.get(
-        fmt, contextlib.nullcontext)()
+    fix = (_gmsh22_cell_data_fix(path) if fmt == "gmsh" else _avsucd_cell_data_fix()
+           if fmt == "avsucd" else contextlib.nullcontext())
+    found = {}
+    nodes = _gmsh_node_data_fix(path, found) if fmt == "gmsh" else contextlib.nullcontext()
     try:
-        with _guarded(path, "read"), fix:
-            return meshio.read(str(path), file_format=fmt)
+        with _guarded(path, "read"), fix, nodes:
+            m = meshio.read(str(path), file_format=fmt)
+        _reorder_node_data(path, m, found)
+        return m
     except MeshFormatError as gmsh_error:
-        if fmt != "gmsh":
-            raise
+        if fmt == "xdmf":
+            _refuse_time_series(path)
+        if fmt != "gmsh" or _has_gmsh_header(path):
+            raise                            # a Gmsh file: what the Gmsh reader says
         try:                                 # .msh is also ANSYS/Fluent's extension
             with _guarded(path, "read"):
                 return meshio.read(str(path), file_format="ansys")
         except MeshFormatError as ansys_error:
             why = str(ansys_error).split("(", 1)[-1].split(")", 1)[0]
             raise MeshFormatError(f"{gmsh_error} (read as ANSYS/Fluent instead: {why})") from None
+
+
+_TEMPORAL = re.compile(rb"CollectionType\s*=\s*[\"']Temporal[\"']", re.IGNORECASE)
+_TIME = re.compile(rb"<Time\b")
+
+
+def _refuse_time_series(path):
+    """An XDMF time series (FEniCS / dolfinx output, meshio's ``TimeSeriesWriter``), which
+    ``meshio.read`` refuses with "Couldn't read file", is named as such with the way out."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 24)
+    if _TEMPORAL.search(head):
+        n = len(_TIME.findall(head))
+        raise MeshFormatError(
+            f"{path}: is an XDMF time series ({n} time step{'' if n == 1 else 's'}); hexmap "
+            "reads one mesh per file: write the step you need as its own file (meshio."
+            "xdmf.TimeSeriesReader: read_points_cells() and read_data(k), then meshio.write "
+            "to .vtu or .xdmf; or ParaView's Save Data) and pass that.")
+
+
+def _has_gmsh_header(path):
+    """Whether the file starts with Gmsh's ``$MeshFormat`` (ANSYS/Fluent files never do)."""
+    with open(path, "rb") as fh:
+        return fh.read(4096).lstrip().startswith(b"$MeshFormat")
 
 
 _INCLUDE = re.compile(rb"^\s*\*\s*INCLUDE", re.IGNORECASE | re.MULTILINE)
@@ -283,13 +425,80 @@ def _refuse_abaqus_include(path):
                                   "file's content.")
 
 
-def _read_raw(path):
-    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64."""
+def _refuse_abaqus_assembly(path):
+    """An Abaqus assembly whose part instances are placed (a translation / rotation line)
+    or repeated: meshio reads each part once, at the part's own coordinates, so the mesh
+    would be silently in the wrong place or missing cells."""
+    placed, instances = 0, 0
+    inside = False
+    with open(path, "rb") as fh:
+        for raw in fh:
+            line = raw.strip()
+            if not line or line.startswith(b"**"):
+                continue
+            upper = line.upper()
+            if upper.startswith(b"*"):
+                keyword = upper[1:].split(b",")[0].strip()
+                if keyword == b"INSTANCE" and b"PART" in upper:
+                    instances, inside = instances + 1, True
+                elif keyword == b"END INSTANCE" or inside:
+                    inside = False
+            elif inside:
+                placed += 1
+                inside = False
+    if placed or instances > 1:
+        raise MeshFormatError(
+            f"{path}: is an Abaqus assembly ({instances} part instance"
+            f"{'' if instances == 1 else 's'}{', placed by translation / rotation' if placed else ''}"
+            "); meshio reads each part once at its own coordinates, so the mesh would be in "
+            "the wrong place or miss cells — write a flat input file (Abaqus/CAE: Model > "
+            "Edit Attributes > 'Do not use parts and assemblies in input files').")
+
+
+def _grid_cp(line):
+    """The CP field (coordinate system of the position) of a Nastran GRID card, as text:
+    free field (commas), small (8-column) or large (``GRID*``, 16-column) fixed field."""
+    text = line.decode("latin-1").rstrip("\r\n")
+    if "," in text:
+        fields = text.split(",")
+        return fields[2].strip() if len(fields) > 2 else ""
+    if text[:5].upper() == "GRID*":
+        return text[24:40].strip()
+    return text[16:24].strip()
+
+
+def _refuse_nastran_cp(path):
+    """Nastran GRID cards whose position is given in a local coordinate system (CP not 0):
+    meshio reads the numbers as basic coordinates, so such points were silently
+    misplaced."""
+    with open(path, "rb") as fh:
+        for number, line in enumerate(fh, 1):
+            if line[:4].upper() != b"GRID":
+                continue
+            cp = _grid_cp(line)
+            try:
+                local = cp not in ("", "0") and float(cp) != 0
+            except ValueError:
+                local = True
+            if local:
+                raise MeshFormatError(
+                    f"{path}: line {number}: a GRID point is given in coordinate system "
+                    f"{cp} (CP field); meshio reads its numbers as basic coordinates, so the "
+                    "mesh would be misplaced — export the grid points in the basic system "
+                    "(CP blank or 0).")
+
+
+def _read_raw(path, fmt=None):
+    """The ``meshio.Mesh`` of ``path`` and its points as ``(p, 3)`` float64 (``fmt``: the
+    meshio format, default the extension's)."""
     from ._guard import isolated
-    fmt, module = FORMATS[path.suffix.lower()]
+    fmt, module = FORMATS[path.suffix.lower()] if fmt is None else (fmt, None)
     _require(path, module)
     if fmt == "abaqus":
         _refuse_abaqus_include(path)
+        _refuse_abaqus_assembly(path)
+    if fmt == "nastran":
+        _refuse_nastran_cp(path)
     m = isolated(_meshio_read, path, fmt, path=path)    # h5py / netCDF4 are C readers too
     points = np.asarray(m.points, dtype=np.float64)
     if points.ndim == 2 and points.shape[1] == 2:
@@ -305,10 +514,11 @@ def read_meshio_cells(path):
     return points, blocks
 
 
-def read_meshio(path, keep_other=True):
-    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``)."""
-    m, points = _read_raw(path)
-    if FORMATS[path.suffix.lower()][0] in SPLIT_COMPONENTS:
+def read_meshio(path, keep_other=True, fmt=None):
+    """Read a meshio-format file into a :class:`Mesh` (hexahedron blocks -> ``cells``;
+    ``fmt``: the meshio format, default the extension's)."""
+    m, points = _read_raw(path, fmt)
+    if (fmt or FORMATS[path.suffix.lower()][0]) in SPLIT_COMPONENTS:
         m.point_data = _join(m.point_data)
         m.cell_data = _join(m.cell_data)
     return mesh_from_meshio(m, points, source=str(path), keep_other=keep_other)
@@ -330,6 +540,15 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         found = ", ".join(f"{n} {t}" for t, n in counts.items()) or "none"
         raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells.")
+    for i in hex_blocks:
+        width = np.shape(m.cells[i].data)[1] if np.ndim(m.cells[i].data) == 2 else None
+        if width != 8:
+            # Mesh would say "`cells` must have shape (n, 8)", naming no cause
+            raise MeshFormatError(
+                f"{path}: meshio read its hexahedra with {width or 'an irregular number of'} "
+                "nodes each, not 8: the file is corrupt or in a layout meshio misreads (it "
+                "takes a Nastran free-field continuation line only when it starts with '+' "
+                "or '*'); re-export it.")
     cells = np.concatenate([m.cells[i].data for i in hex_blocks]).astype(np.int64)
     # the file's cell ids: positions in the concatenation of every block, in file order
     # (what ParaView shows after reading through meshio or VTK)
@@ -348,23 +567,36 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         arrays = [np.asarray(blocks[i]) for i in hex_blocks]
         if arrays and all(a.dtype.kind in "biuf" for a in arrays):
             cell_data[name] = np.concatenate(arrays)
+    # the other cells' rows of those arrays (a Gmsh boundary's gmsh:physical tags), written
+    # back with them
+    other_data = [{name: np.asarray(m.cell_data[name][i]) for name in cell_data
+                   if len(m.cell_data[name]) > i
+                   and np.asarray(m.cell_data[name][i]).dtype.kind in "biuf"} for i in kept]
     point_data = {k: np.asarray(v) for k, v in m.point_data.items()
                   if np.asarray(v).dtype.kind in "biuf"}
+    # in native byte order (meshio's binary legacy-VTK reader gives big-endian arrays)
+    native = (lambda a: a if a.dtype.isnative else a.astype(a.dtype.newbyteorder("=")))
+    point_data = {k: native(v) for k, v in point_data.items()}
+    cell_data = {k: native(v) for k, v in cell_data.items()}
+    other_data = [{k: native(v) for k, v in d.items()} for d in other_data]
     return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
-                source=source, file_ids=file_ids, other_file_ids=other_ids)
+                source=source, file_ids=file_ids, other_file_ids=other_ids,
+                other_cell_data=other_data)
 
 
 def mesh_to_meshio(mesh, other_cells="keep", by_type=False):
     """A ``meshio.Mesh`` of ``mesh``: its hexahedra and (``"keep"``) other cells in the file's
     order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
-    consecutive cells of one type; cell-data rows of other cells are NaN (floats) or 0;
+    consecutive cells of one type; cell-data rows of other cells from
+    ``Mesh.other_cell_data``, else NaN (floats) or 0;
     boolean point data as uint8."""
     import meshio
 
     from ._order import block_cell_data, written_blocks
-    written = written_blocks(mesh, other_cells, by_type=by_type)
-    blocks = [(t, c) for t, c, _ in written]
-    cell_data = {name: block_cell_data(arr, written) for name, arr in mesh.cell_data.items()}
+    written = written_blocks(mesh, other_cells, by_type=by_type, sources=True)
+    blocks = [(t, c) for t, c, _, _ in written]
+    cell_data = {name: block_cell_data(arr, written, name, mesh.other_cell_data)
+                 for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
                       else np.asarray(v)) for k, v in mesh.point_data.items()}
     return meshio.Mesh(mesh.points, blocks, point_data=point_data, cell_data=cell_data)
@@ -456,7 +688,8 @@ def keeps_data(suffix):
 def write_meshio(tmp, mesh, suffix, other_cells="keep", binary=True, path=None):
     """Write ``mesh`` to ``tmp`` in the meshio format of ``suffix`` (hexahedra first).
 
-    Cell-data rows of kept other cells are NaN (floats) or 0.  Gmsh is written as MSH 2.2,
+    Cell-data rows of kept other cells are their ``Mesh.other_cell_data``, else NaN
+    (floats) or 0.  Gmsh is written as MSH 2.2,
     binary unless ``binary=False``; XDMF with its data inline (XML), as one file.
     """
     import meshio
