@@ -267,30 +267,26 @@ def keeps_cell_data(output, what="-o", product="the cell data"):
     """Refuse, before any work, an output format that would drop cell data without a word
     (Abaqus, Exodus, medit, ...: :func:`hexmap.io.keeps_data`) when cell data is what the
     verb writes; ``None`` passes."""
-    if output is None:
-        return
-    from hexmap.errors import InvalidArgumentError
-    from hexmap.io import keeps_data
-    mesh_output(output, what)
-    if not keeps_data(output)[1]:
-        raise InvalidArgumentError(
-            f"{what} {output}: this format cannot hold cell data, so {product} would be lost; "
-            "write .vtu (ParaView), .msh, .xdmf or .med.")
+    _keeps(output, what, product, 1, "cell", ".vtu (ParaView), .msh, .xdmf or .med")
 
 
 def keeps_point_data(output, what="-o", product="the point data"):
     """Refuse, before any work, a mesh output format that would drop point data without a
     word (Abaqus, medit, SU2, ...: :func:`hexmap.io.keeps_data`) when point data is what the
     verb writes (``transfer`` and ``push`` to a mesh); ``None`` passes."""
+    _keeps(output, what, product, 0, "point", ".vtu (ParaView), .msh, .xdmf, .med or .e")
+
+
+def _keeps(output, what, product, which, kind, formats):
     if output is None:
         return
     from hexmap.errors import InvalidArgumentError
     from hexmap.io import keeps_data
     mesh_output(output, what)
-    if not keeps_data(output)[0]:
+    if not keeps_data(output)[which]:
         raise InvalidArgumentError(
-            f"{what} {output}: this format cannot hold point data, so {product} would be "
-            "lost; write .vtu (ParaView), .msh, .xdmf, .med or .e.")
+            f"{what} {output}: this format cannot hold {kind} data, so {product} would be "
+            f"lost; write {formats}.")
 
 
 def renumbered_note(mesh, output):

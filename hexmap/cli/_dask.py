@@ -47,16 +47,31 @@ def read_points(path, chunk_size):
     return arr.astype(np.float64).map_blocks(_finite_chunk, str(path), dtype=np.float64)
 
 
-class _NpyRows:
-    """The points of a .npy read by rows, for ``da.from_array``: a plain ``(k, 3)`` array or
-    a structured one with fields x, y, z (as ``hexmap locate`` writes).  Picklable: it
-    keeps the path and maps the file where a chunk is read, so the graph carries no points
-    (a memory map in the graph was pickled whole: 48 MB for 2e6 points, sent by the
-    client to the scheduler)."""
+class _Rows:
+    """A points file read by rows, for ``da.from_array``, picklable: it keeps the path and
+    opens the file (:meth:`_load`) once per process where a chunk is read, so the graph
+    carries no points."""
+
+    def __init__(self, path):
+        self.path, self._handle = str(path), None
+
+    def _open(self):
+        if self._handle is None:
+            self._handle = self._load()
+        return self._handle
+
+    def __getstate__(self):
+        return dict(vars(self), _handle=None)
+
+
+class _NpyRows(_Rows):
+    """The points of a .npy: a plain ``(k, 3)`` array or a structured one with fields x, y,
+    z (as ``hexmap locate`` writes), memory-mapped (a memory map in the graph was pickled
+    whole: 48 MB for 2e6 points, sent by the client to the scheduler)."""
 
     def __init__(self, path):
         from hexmap.errors import MeshFormatError
-        self.path, self._mm = str(path), None
+        super().__init__(path)
         try:
             mm = self._open()
         except Exception as exc:            # noqa: BLE001 - any reader failure: one message
@@ -74,14 +89,8 @@ class _NpyRows:
         self.dtype = np.dtype(np.float64) if names else mm.dtype
         self.ndim = len(self.shape)
 
-    def _open(self):
-        """The memory map, opened once per process (a pickled reader opens it again)."""
-        if self._mm is None:
-            self._mm = np.load(self.path, mmap_mode="r")
-        return self._mm
-
-    def __getstate__(self):
-        return dict(vars(self), _mm=None)
+    def _load(self):
+        return np.load(self.path, mmap_mode="r")
 
     def __getitem__(self, key):
         mm = self._open()
@@ -93,14 +102,13 @@ class _NpyRows:
         return xyz[..., key[1]] if len(key) > 1 else xyz
 
 
-class _ZarrRows:
-    """The Zarr array at ``path`` read by rows, for ``da.from_array``: a chunk that cannot
-    be read (corrupt, truncated) is reported naming the file and its rows, not as zarr's
-    bare decompression error.  Picklable (it keeps the path; the array opens where read)."""
+class _ZarrRows(_Rows):
+    """The Zarr array at ``path``: a chunk that cannot be read (corrupt, truncated) is
+    reported naming the file and its rows, not as zarr's bare decompression error."""
 
     def __init__(self, path):
         from hexmap.errors import MeshFormatError
-        self.path, self._z = str(path), None
+        super().__init__(path)
         try:
             z = self._open()
         except Exception as exc:            # noqa: BLE001 - any reader failure: one message
@@ -108,15 +116,9 @@ class _ZarrRows:
                                   "a Zarr array of (k, 3) points or a .npy.") from exc
         self.shape, self.dtype, self.ndim = tuple(z.shape), z.dtype, z.ndim
 
-    def _open(self):
-        """The array, opened once per process (a pickled reader opens it again)."""
-        if self._z is None:
-            import zarr
-            self._z = zarr.open_array(self.path, mode="r")
-        return self._z
-
-    def __getstate__(self):
-        return dict(vars(self), _z=None)
+    def _load(self):
+        import zarr
+        return zarr.open_array(self.path, mode="r")
 
     def __getitem__(self, key):
         from hexmap.errors import MeshFormatError

@@ -147,6 +147,16 @@ def approximate_note(approximate, n_cells, mesh_path=None):
             f"(trilinear map by Newton, exact = 0{why})")
 
 
+def located_counts(report, mesh_path, nearest="assigned to the nearest cell",
+                   unconverged="not converged", outside=True):
+    """The summary line's counts from a ``--json`` report: nearest, outside (``outside``),
+    unconverged and the fallback cells' note, each where it applies."""
+    return ((f", {report['nearest']} {nearest}" if report["nearest"] else "")
+            + (f", {report['outside']} outside" if outside else "")
+            + (f", {report['unconverged']} {unconverged}" if report["unconverged"] else "")
+            + approximate_note(report["approximate"], report["fallback_cells"], mesh_path))
+
+
 def suspect_cells(args, loc):
     """``(n,) bool``: exact cells accepted as planar only because ``--planarity-tol`` was
     relaxed and whose faces warp by more than the inside tolerance (points near those
@@ -326,11 +336,7 @@ def run(args):
     if args.json:
         dump_json(report)
     info(args, f"located {summary['found']} of {summary['points']} points"
-               + (f", {summary['nearest']} assigned to the nearest cell" if summary["nearest"]
-                  else "")
-               + f", {summary['outside']} outside"
-               + (f", {summary['unconverged']} not converged" if summary["unconverged"] else "")
-               + approximate_note(summary["approximate"], report["fallback_cells"], args.mesh)
+               + located_counts(report, args.mesh)
                + f" in {t_locate:.3f} s (index and read {t_index:.3f} s); wrote {args.output}")
     relaxed_warning(args, suspect, n_suspect)
     return 1 if summary["outside"] or summary["unconverged"] else 0
@@ -403,10 +409,5 @@ def run_dask(args):
     if args.json:
         dump_json(report)
     info(args, f"located {found} of {k} points with Dask ({args.dask})"
-               + (f", {report['nearest']} assigned to the nearest cell" if report["nearest"]
-                  else "")
-               + f", {report['outside']} outside"
-               + (f", {report['unconverged']} not converged" if report["unconverged"] else "")
-               + approximate_note(report["approximate"], report["fallback_cells"], args.mesh)
-               + f", in {seconds:.3f} s; wrote {args.output}")
+               + located_counts(report, args.mesh) + f", in {seconds:.3f} s; wrote {args.output}")
     return 1 if report["outside"] or report["unconverged"] else 0

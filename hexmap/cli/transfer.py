@@ -34,7 +34,6 @@ from ._common import (
 from .locate import (
     Timer,
     add_locate_options,
-    approximate_note,
     build_locator,
     fallback_cells,
     ignored_cells,
@@ -257,14 +256,16 @@ def run(args):
         dump_json(report)
     info(args, f"sampled {len(report['fields'])} field(s) at {k} points: "
                f"{report['found']} inside, {report['outside']} outside"
-               + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
-               + (f", {report['unconverged']} where Newton did not converge"
-                  if report["unconverged"] else "")
-               + approximate_note(report["approximate"], report["fallback_cells"],
-                                  args.source)
+               + _counts(report, args.source)
                + f" in {report['seconds']['transfer']:.3f} s; wrote {args.output}")
     relaxed_warning(args, suspect, counts["suspect"])
     return 1 if report["outside"] or report["unconverged"] else 0
+
+
+def _counts(report, source_path):
+    from .locate import located_counts
+    return located_counts(report, source_path, nearest="from the nearest cell",
+                          unconverged="where Newton did not converge", outside=False)
 
 
 def run_dask(args):
@@ -325,10 +326,5 @@ def run_dask(args):
         dump_json(report)
     info(args, f"sampled {len(report['fields'])} field(s) at {k} points with Dask "
                f"({args.dask}): {found} inside, {report['outside']} outside"
-               + (f", {report['nearest']} from the nearest cell" if report["nearest"] else "")
-               + (f", {report['unconverged']} where Newton did not converge"
-                  if report["unconverged"] else "")
-               + approximate_note(report["approximate"], report["fallback_cells"],
-                                  args.source)
-               + f" in {seconds:.3f} s; wrote {args.output}")
+               + _counts(report, args.source) + f" in {seconds:.3f} s; wrote {args.output}")
     return 1 if report["outside"] or report["unconverged"] else 0
