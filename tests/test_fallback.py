@@ -125,6 +125,28 @@ def test_numpy_engine_agrees(case):
     np.testing.assert_allclose(slow.stu, res.stu, rtol=0, atol=1e-12, equal_nan=True)
 
 
+def test_numpy_path_of_auto_has_the_kernels_bits(case):
+    """A small mesh is indexed in numpy and its small jobs located in numpy (the CLI, a
+    cold process, Dask chunks), larger jobs by the kernels: the same Locator must give the
+    same bits either way.  In fallback cells the numpy path took stu from
+    trilinear_inverse (LU solves; 1-2 ulps from the kernel's Cramer's rule), and once
+    ``loc.maps`` had been asked for, every cell's stu from the maps' sums."""
+    from hexmap.query import _kernels, _numpy_points
+    mesh, pts, _, _ = case
+    loc = hexmap.Locator(mesh)
+    assert loc._numpy_build and (~loc.exact).sum() > 20
+    want = loc.locate(pts)                      # kernels (loaded in this process)
+    for ask_maps in (False, True):
+        if ask_maps:
+            loc.maps
+        cell, stu = loc._inside_numpy(pts)
+        np.testing.assert_array_equal(cell, want.cell_ids)
+        np.testing.assert_array_equal(stu, want.stu)
+    assert (want.cell_ids >= 0).sum() > 4000 and (~want.exact & (want.cell_ids >= 0)).any()
+    assert (_numpy_points.TRI_MAX_ITER, _numpy_points.TRI_RESIDUAL, _numpy_points.TRI_STEP) \
+        == (_kernels.TRI_MAX_ITER, _kernels.TRI_RESIDUAL, _kernels.TRI_STEP)
+
+
 def test_trilinear_coords_option_and_nearest(case):
     mesh, pts, loc, res = case
     tri = loc.locate(pts, coords="trilinear")

@@ -112,6 +112,77 @@ def trilinear_newton(points, cell_ids, stu0, corners, origin, size, max_iter, st
     conv_out[rows] = done
 
 
+#: :func:`hexmap.query._kernels._trilinear_solve`'s limits (``TRI_MAX_ITER``,
+#: ``TRI_RESIDUAL``, ``TRI_STEP`` there; a test keeps them equal).
+TRI_MAX_ITER = 30
+TRI_RESIDUAL = 1e-13
+TRI_STEP = 1e-14
+
+
+def _trilinear_solve(q, X, Y, Z, s, t, u):
+    """Twin of ``_kernels._trilinear_solve`` for rows (``q (m, 8, 3)``, the others
+    ``(m,)``, ``s, t, u`` updated in place): ``converged (m,)``, each row leaving the loop
+    where the kernel's would."""
+    conv = np.zeros(len(X), dtype=bool)
+    live = np.ones(len(X), dtype=bool)
+    prev = np.full(len(X), np.inf)
+    for _ in range(TRI_MAX_ITER):
+        a = np.flatnonzero(live)
+        if not a.size:
+            break
+        rn, det, d0, d1, d2 = _newton_step(q[a], X[a], Y[a], Z[a], s[a], t[a], u[a])
+        passed = rn <= TRI_RESIDUAL
+        singular = (det == 0.0) | ~np.isfinite(det)
+        conv[a[singular]] = passed[singular] & (det[singular] > 0.0)
+        step = np.maximum(np.maximum(np.abs(d0), np.abs(d1)), np.abs(d2))
+        bad = ~singular & ~np.isfinite(step)
+        floor = ~singular & ~bad & passed & (step > TRI_STEP) & (step >= 0.5 * prev[a])
+        conv[a[floor]] = det[floor] > 0.0        # round-off floor: the iterate that passed
+        live[a[singular | bad | floor]] = False
+        go = ~(singular | bad | floor)
+        b = a[go]
+        s[b] += d0[go]
+        t[b] += d1[go]
+        u[b] += d2[go]
+        fin = go & passed & (step <= TRI_STEP)
+        conv[a[fin]] = det[fin] > 0.0
+        live[a[fin]] = False
+        prev[b] = step[go]
+    return conv
+
+
+def trilinear_cell_stu(rec, qrec, pts):
+    """Twin of the Newton half of ``_kernels._trilinear_test``: ``(converged (m,), stu (m,
+    3))`` of ``pts (m, 3)`` in trilinear-fallback cells whose :attr:`Locator.rec` rows are
+    ``rec (m, 32)`` (``qrec`` the locator's, rows ``rec[:, 31]``): Newton in the cell's
+    scaled frame from the centre, then the 8 octant centres; the first seed that converges
+    wins (NaN where none does).  The same bits as the kernel's."""
+    row = qrec[rec[:, 31].astype(np.int64)]
+    q = row[:, :24].reshape(-1, 8, 3)
+    inv = row[:, 26]
+    X = (pts[:, 0] - rec[:, 0]) * inv
+    Y = (pts[:, 1] - rec[:, 1]) * inv
+    Z = (pts[:, 2] - rec[:, 2]) * inv
+    conv = np.zeros(len(pts), dtype=bool)
+    stu = np.full((len(pts), 3), np.nan)
+    todo = np.arange(len(pts))
+    for seed in range(9):
+        if not todo.size:
+            break
+        if seed == 0:
+            s0 = t0 = u0 = 0.5
+        else:
+            s0 = 0.25 + 0.5 * ((seed - 1) & 1)
+            t0 = 0.25 + 0.5 * (((seed - 1) >> 1) & 1)
+            u0 = 0.25 + 0.5 * (((seed - 1) >> 2) & 1)
+        s, t, u = (np.full(len(todo), v) for v in (s0, t0, u0))
+        ok = _trilinear_solve(q[todo], X[todo], Y[todo], Z[todo], s, t, u)
+        stu[todo[ok]] = np.stack([s[ok], t[ok], u[ok]], axis=1)
+        conv[todo[ok]] = True
+        todo = todo[~ok]
+    return conv, stu
+
+
 def interpolate(cell_ids, stu, weights, rational, cells, values, fill, out):
     """Twin of :func:`hexmap.query._kernels.interpolate`:
     ``out[p] = sum_v R_v(stu[p]) values[cells[c, v]]``, ``fill`` where ``c < 0``."""

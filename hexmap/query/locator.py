@@ -973,15 +973,35 @@ class Locator:
         dist, qrow, _ = self._plane_values_of(pts, self._rows_of(c))
         special = np.flatnonzero(qrow >= 0)
         if special.size:
+            fallback = self._fallback_rows(qrow, special)
+            if fallback.size:       # the kernel's test: planes, then its Newton, in bits
+                from ._numpy_points import trilinear_cell_stu
+                rec = self.rec[self._rows_of(c[fallback])]
+                conv, stu = trilinear_cell_stu(rec, self.qrec, pts[fallback])
+                tol = (rec[:, 3] * self.qrec[rec[:, 31].astype(np.int64), 26])[:, None]
+                with np.errstate(invalid="ignore"):
+                    ok = ((dist[fallback] >= -rec[:, 3:4]).all(axis=1) & conv
+                          & ((stu >= -tol) & (stu <= 1.0 + tol)).all(axis=1))
+                dist[fallback] = np.where(ok, 0.0, -np.inf)[:, None]
+            special = np.setdiff1d(special, fallback, assume_unique=True)
+        if special.size:
             rows = np.searchsorted(self._others, c[special])
             dist[special] = self._sub.face_values(pts[special], rows)[1]
         return dist
+
+    def _fallback_rows(self, qrow, special):
+        """The entries of ``special`` (indices into ``qrow``, the rows' :attr:`qrec`
+        pointers) that are trilinear-fallback cells (the others: Theorem 3)."""
+        from hexmap.cell.maps import TRILINEAR_ROW
+        return special[self.qrec[qrow[special].astype(np.int64), 27] == TRILINEAR_ROW]
 
     def _closed_form(self, pts, c):
         """``stu`` of ``pts (m, 3)`` in cells ``c (m,)``: each cell's theorem's closed form
         (:meth:`BirationalMaps.inverse`, the same numpy formulas on the rows of :attr:`rec`,
         so the whole mesh's maps are not built for it)."""
-        if self._maps is not None or self.engine == "numpy":
+        if self.engine == "numpy":
+            # (not where the maps happen to be built: their sums are in another order, so
+            # stu changed in the last bits once something had asked for loc.maps)
             return self.maps.inverse(pts, c)
         pts = np.asarray(pts, dtype=np.float64)
         c = np.asarray(c, dtype=np.int64)
@@ -995,9 +1015,16 @@ class Locator:
 
     def _closed_form_rows(self, pts, c):
         raw, qrow, abg = self._plane_values_of(pts, self._rows_of(c))
+        special = np.flatnonzero(qrow >= 0)
+        fallback = self._fallback_rows(qrow, special) if special.size else special
+        if fallback.size:           # the kernel's Newton, and its closed form of s, 1 - s
+            from ._numpy_points import trilinear_cell_stu
+            rec = self.rec[self._rows_of(c[fallback])]
+            stu = trilinear_cell_stu(rec, self.qrec, pts[fallback])[1]
+            raw[fallback, 0::2], raw[fallback, 1::2] = stu, 1.0 - stu
+            special = np.setdiff1d(special, fallback, assume_unique=True)
         with np.errstate(invalid="ignore", divide="ignore"):
             out = raw[:, 0::2] / (raw[:, 0::2] - abg * raw[:, 1::2])
-        special = np.flatnonzero(qrow >= 0)
         if special.size:
             rows = np.searchsorted(self._others, c[special])
             out[special] = self._sub.inverse(pts[special], rows)
