@@ -206,24 +206,34 @@ def write(path, cols, protect=(), reductions=None):
         # a target that opens the file where the chunk is stored: a memory map handed to
         # another process (--dask processes / local, the default) is pickled as a copy, so
         # the chunks were written into the copies and OUT stayed all zeros
-        store = da.store([arr for _, arr in cols],
-                         [_NpyField(str(tmp), name) for name, _ in cols],
-                         lock=False, compute=False)
+        # each chunk's columns packed into its records, written as one slice of the file
+        # (a store per column wrote each chunk 12 times, each a map and a flush of the
+        # whole file: 8 s where the in-memory run takes 3, 2e6 points)
+        records = da.map_blocks(_pack, *[arr for _, arr in cols], names=dtype.names,
+                                dtype=dtype, meta=np.empty(0, dtype=dtype))
+        store = da.store(records, _NpyRecords(str(tmp)), lock=False, compute=False)
         _, values = dask.compute(store, reductions)
     return values
 
 
-class _NpyField:
-    """One field of a structured .npy as a Dask store target: ``target[rows] = chunk``
-    writes into the file through a memory map opened there (any process, same machine)."""
+def _pack(*blocks, names):
+    out = np.empty(len(blocks[0]), dtype=[(n, b.dtype) for n, b in zip(names, blocks)])
+    for name, block in zip(names, blocks):
+        out[name] = block
+    return out
 
-    def __init__(self, path, name):
-        self.path, self.name = path, name
+
+class _NpyRecords:
+    """A structured .npy as a Dask store target: ``target[rows] = records`` writes into the
+    file through a memory map opened there (any process of this machine: the page cache is
+    shared, and the file is renamed into place only after the compute)."""
+
+    def __init__(self, path):
+        self.path = path
 
     def __setitem__(self, key, value):
         mm = np.load(self.path, mmap_mode="r+")
-        mm[self.name][key] = value
-        mm.flush()
+        mm[key] = value
         del mm
 
 
