@@ -437,7 +437,9 @@ def test_cli_dask_points_graph_carries_no_points(tmp_path, structured):
         np.save(path, pts)
     arr = _dask.read_points(path, 10_000)
     assert len(pickle.dumps(arr)) < 20_000 < pts.nbytes
-    np.testing.assert_array_equal(arr.compute(scheduler="processes"), pts)
+    # as a worker gets it: unpickled, the reader opens the file again
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(arr)).compute(
+        scheduler="synchronous"), pts)
     np.testing.assert_array_equal(arr[5:17, 1:].compute(scheduler="synchronous"), pts[5:17, 1:])
 
 
