@@ -591,3 +591,14 @@ def test_compiled_flags_equal_numpy_flags(outside):
             assert np.isnan(a.distance[~a.inside]).all()
             assert not a.exact[~a.inside].any()
         assert (a.exact == (a.cell_ids >= 0) & fast.exact[a.cell_ids]).all()
+
+
+def test_collapsed_hexahedron_refusal_says_what_it_likely_is():
+    """A wedge stored as a hexahedron (two corner pairs repeated, as Gmsh / Abaqus exports
+    write prism layers) is refused with what it likely is and the way out."""
+    mesh = box_grid((3, 3, 1))
+    cells = mesh.cells.copy()
+    cells[0, 1], cells[0, 5] = cells[0, 2], cells[0, 6]
+    with pytest.raises(NotBirationalError, match="cells 0 .*degenerate.*wedge or "
+                                                 "pyramid stored as a hexahedron"):
+        Locator(Mesh(mesh.points, cells))

@@ -450,5 +450,9 @@ def _refuse(bad, cls, weights_given, weights=None, cell_ids=None, n_total=None):
         hint = (" Every cell is inverted: the corners are in a mirrored order (scikit-fem's "
                 "MeshHex numbers them differently from VTK: convert with "
                 "hexmap.io.from_skfem(mesh)).")
+    elif (cls.status[ids] == DEGENERATE).any() and not weights_given:
+        hint = (" A degenerate cell (corners repeated or coincident: often a wedge or pyramid "
+                "stored as a hexahedron) has no inverse map: write it as the cell it is "
+                "(wedge, pyramid: hexmap ignores other cells and says so) or remove it.")
     raise NotBirationalError(f"{ids.size} of {n_total} cell(s) are not usable: {why}; "
                              f"cells {first}{more}. Run `hexmap check` to see why.{hint}")
