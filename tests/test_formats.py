@@ -148,7 +148,7 @@ def test_xdmf_time_series_is_named_not_called_corrupt(tmp_path):
     assert "corrupt" not in str(err.value) and "TimeSeriesReader" in str(err.value)
 
 
-@pytest.mark.parametrize("version", ["2.2", "4.1"])
+@pytest.mark.parametrize("version", ["2.2", "4.0", "4.1"])
 def test_gmsh_node_data_follows_its_node_tags(tmp_path, version):
     # $NodeData rows name their node; meshio drops the tag and takes them in $Nodes order,
     # so a field listed in another order (sparse, shuffled tags) landed on the wrong points
@@ -163,6 +163,12 @@ def test_gmsh_node_data_follows_its_node_tags(tmp_path, version):
                              zip(tags, grid.points.tolist())]
         lines += ["$EndNodes", "$Elements", str(grid.n_cells)]
         lines += [f"{k + 1} 5 2 1 1 " + " ".join(str(tags[v]) for v in c)
+                  for k, c in enumerate(grid.cells)]
+    elif version == "4.0":      # one line a node (tag x y z), entity blocks "tag dim ..."
+        lines += [f"1 {p}", f"1 3 0 {p}"]
+        lines += [f"{t} {x!r} {y!r} {z!r}" for t, (x, y, z) in zip(tags, grid.points.tolist())]
+        lines += ["$EndNodes", "$Elements", f"1 {grid.n_cells}", f"1 3 5 {grid.n_cells}"]
+        lines += [f"{k + 1} " + " ".join(str(tags[v]) for v in c)
                   for k, c in enumerate(grid.cells)]
     else:
         lines += [f"1 {p} {tags.min()} {tags.max()}", f"3 1 0 {p}"]
@@ -190,6 +196,29 @@ def test_gmsh_node_data_follows_its_node_tags(tmp_path, version):
         hexmap.read(path)
 
 
+@pytest.mark.parametrize("rows, refused", [("1 10.0\n2 20.0\n", False),
+                                            ("2 20.0\n1 10.0\n", True)])
+def test_gmsh_element_data_out_of_tag_order_is_refused(tmp_path, rows, refused):
+    # meshio keeps no element tags and put $ElementData rows on the elements by position:
+    # rows listed 2, 1 gave each hexahedron the other's value without a word
+    from hexmap.errors import MeshFormatError
+    from hexmap.meshing.samples import box_grid
+    grid = box_grid((2, 1, 1))
+    lines = ["$MeshFormat", "2.2 0 8", "$EndMeshFormat", "$Nodes", str(grid.n_points)]
+    lines += [f"{i + 1} {x!r} {y!r} {z!r}" for i, (x, y, z) in enumerate(grid.points.tolist())]
+    lines += ["$EndNodes", "$Elements", "2"]
+    lines += [f"{k + 1} 5 2 1 1 " + " ".join(str(v + 1) for v in c)
+              for k, c in enumerate(grid.cells)]
+    lines += ["$EndElements", "$ElementData", "1", '"e"', "1", "0.0", "3", "0", "1", "2"]
+    path = tmp_path / "e.msh"
+    path.write_text("\n".join(lines) + "\n" + rows + "$EndElementData\n")
+    if refused:
+        with pytest.raises(MeshFormatError, match="another order than increasing tags"):
+            hexmap.read(path)
+    else:
+        np.testing.assert_array_equal(hexmap.read(path).cell_data["e"], [10.0, 20.0])
+
+
 ABAQUS_PART = """*Heading
 *Part, name=BLOCK
 *Node
@@ -211,6 +240,12 @@ ABAQUS_PART = """*Heading
 @pytest.mark.parametrize("instances, refused", [
     ("*Instance, name=B-1, part=BLOCK\n*End Instance\n", False),
     ("*Instance, name=B-1, part=BLOCK\n 10., 20., 30.\n*End Instance\n", True),
+    # Abaqus/CAE writes a zero translation (and a zero rotation) too: not a placement
+    ("*Instance, name=B-1, part=BLOCK\n 0., 0., 0.\n*End Instance\n", False),
+    ("*Instance, name=B-1, part=BLOCK\n 0., 0., 0.\n 0., 0., 0., 0., 0., 1., 0.\n"
+     "*End Instance\n", False),
+    ("*Instance, name=B-1, part=BLOCK\n 0., 0., 0.\n 0., 0., 0., 0., 0., 1., 90.\n"
+     "*End Instance\n", True),
     ("*Instance, name=B-1, part=BLOCK\n*End Instance\n"
      "*Instance, name=B-2, part=BLOCK\n*End Instance\n", True),
 ])
@@ -299,8 +334,11 @@ def test_legacy_vtk_as_meshio_writes_it_is_read(tmp_path, binary):
     hexmap.write(tmp_path / "back.vtu", mesh)
     np.testing.assert_array_equal(hexmap.read(tmp_path / "back.vtu").point_data["t"],
                                   grid.points[:, 0])
-    # its points as locate's POINTS, too
+    # its points as locate's POINTS, and its cells for meshing (hexmap mesh), too
     np.testing.assert_array_equal(hexmap.io.read_points(path), grid.points)
+    pts, blocks = hexmap.io.read_cells(path)
+    np.testing.assert_array_equal(pts, grid.points)
+    np.testing.assert_array_equal(blocks["hexahedron"], grid.cells)
 
 
 def test_legacy_vtk_image_is_read_as_the_vti_is(tmp_path):

@@ -152,16 +152,26 @@ def read_cells(path):
         import pyvista as pv
 
         from ._vtk import cell_blocks, dataset_to_mesh, read_dataset
-        ds = pv.wrap(read_dataset(path))
-        if isinstance(ds, (pv.StructuredGrid, pv.ImageData, pv.RectilinearGrid)):
+        try:
+            ds = pv.wrap(read_dataset(path))
+        except MeshFormatError as exc:
+            if suffix != ".vtk" or "vtktype" not in str(exc):
+                raise
+            # as read(): a legacy file as meshio writes it, read by meshio
+            from ._meshio import read_meshio_cells
+            ds = read_meshio_cells(path, fmt="vtk")
+        if isinstance(ds, tuple):
+            points, found = ds
+        elif isinstance(ds, (pv.StructuredGrid, pv.ImageData, pv.RectilinearGrid)):
             mesh = dataset_to_mesh(ds, source=str(path))
             return mesh.points, {"hexahedron": mesh.cells}
-        if not isinstance(ds, pv.UnstructuredGrid):
-            ds = ds.cast_to_unstructured_grid()
-        _, hexes, other = cell_blocks(ds, f"{path}: ")
-        points, found = np.asarray(ds.points, dtype=np.float64).reshape(-1, 3), other
-        if len(hexes):
-            found = [("hexahedron", hexes)] + other
+        else:
+            if not isinstance(ds, pv.UnstructuredGrid):
+                ds = ds.cast_to_unstructured_grid()
+            _, hexes, other = cell_blocks(ds, f"{path}: ")
+            points, found = np.asarray(ds.points, dtype=np.float64).reshape(-1, 3), other
+            if len(hexes):
+                found = [("hexahedron", hexes)] + other
     elif suffix in _MESHIO:
         from ._meshio import read_meshio_cells
         points, found = read_meshio_cells(path)

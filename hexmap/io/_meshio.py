@@ -116,8 +116,8 @@ def _gmsh22_cell_data_fix(path=None):
     instead of each block's length, so mixed meshes with cell data fail; patch it while
     reading.  An ElementData block with another number of rows than the file has elements
     (Gmsh allows data on some elements only) is refused as such, not called corrupt."""
-    from meshio.gmsh import _gmsh22, _gmsh41
-    originals = {m: m.cell_data_from_raw for m in (_gmsh22, _gmsh41)}
+    from meshio.gmsh import _gmsh22, _gmsh40, _gmsh41
+    originals = {m: m.cell_data_from_raw for m in (_gmsh22, _gmsh40, _gmsh41)}
 
     def checked(split):
         def fixed(cells, cell_data_raw):
@@ -136,6 +136,7 @@ def _gmsh22_cell_data_fix(path=None):
         cuts = np.cumsum([len(c[1]) for c in cells])[:-1]
         return {name: np.split(d, cuts) for name, d in cell_data_raw.items()}
     _gmsh22.cell_data_from_raw = checked(by_blocks)
+    _gmsh40.cell_data_from_raw = checked(originals[_gmsh40])
     _gmsh41.cell_data_from_raw = checked(originals[_gmsh41])
     try:
         yield
@@ -151,20 +152,20 @@ def _gmsh_node_data_fix(path, found):
     any order, and sparse tags) land on the wrong points without a word.  While reading,
     keep each block's node tags and the ``$Nodes`` tags (``found`` gets ``"nodes"`` and
     ``"data"``: name -> tags) for :func:`_reorder_node_data`."""
-    from meshio.gmsh import _gmsh22, _gmsh41, common
-    originals = {m: (m._read_nodes, m._read_data) for m in (_gmsh22, _gmsh41)}
+    from meshio.gmsh import _gmsh22, _gmsh40, _gmsh41, common
+    originals = {m: (m._read_nodes, m._read_data) for m in (_gmsh22, _gmsh40, _gmsh41)}
 
     def nodes_of(module, read_nodes):
         def wrapped(*args, **kwargs):
             out = read_nodes(*args, **kwargs)
-            # MSH 2.2 gives the tags as they are, 4.1 minus one
+            # MSH 2.2 and 4.0 give the tags as they are, 4.1 minus one
             tags = np.asarray(out[1]).astype(np.int64)
             found["nodes"] = tags + 1 if module is _gmsh41 else tags
             return out
         return wrapped
 
     def read_data(f, tag, data_dict, data_size, is_ascii):
-        if tag != "NodeData":
+        if tag not in ("NodeData", "ElementData"):
             return common._read_data(f, tag, data_dict, data_size, is_ascii)
         n_strings = int(f.readline().decode())
         strings = [f.readline().decode().strip().replace('"', "") for _ in range(n_strings)]
@@ -181,6 +182,16 @@ def _gmsh_node_data_fix(path, found):
             data = np.fromfile(f, count=n_items, dtype=dtype)
             index, data = data["index"].astype(np.int64), np.ascontiguousarray(data["values"])
         common._fast_forward_to_end_block(f, tag)
+        if tag == "ElementData":
+            # meshio keeps no element tags, so rows go on the elements by position: right
+            # only where they come in increasing tag order (as Gmsh writes them)
+            if np.any(np.diff(index) <= 0):
+                raise MeshFormatError(
+                    f"{path}: $ElementData {strings[0]!r} lists its elements in another order "
+                    "than increasing tags; hexmap (meshio) places element data by position — "
+                    "re-export the field in element order.")
+            data_dict[strings[0]] = data[:, 0] if data.shape[1] == 1 else data
+            return
         if "nodes" in found and n_items != len(found["nodes"]):
             raise MeshFormatError(
                 f"{path}: $NodeData {strings[0]!r} has {n_items} rows and the file has "
@@ -430,7 +441,7 @@ def _refuse_abaqus_assembly(path):
     or repeated: meshio reads each part once, at the part's own coordinates, so the mesh
     would be silently in the wrong place or missing cells."""
     placed, instances = 0, 0
-    inside = False
+    data_lines = None           # within an *Instance: its data lines read so far
     with open(path, "rb") as fh:
         for raw in fh:
             line = raw.strip()
@@ -440,12 +451,20 @@ def _refuse_abaqus_assembly(path):
             if upper.startswith(b"*"):
                 keyword = upper[1:].split(b",")[0].strip()
                 if keyword == b"INSTANCE" and b"PART" in upper:
-                    instances, inside = instances + 1, True
-                elif keyword == b"END INSTANCE" or inside:
-                    inside = False
-            elif inside:
-                placed += 1
-                inside = False
+                    instances, data_lines = instances + 1, 0
+                else:
+                    data_lines = None
+            elif data_lines is not None:
+                # a translation (x, y, z), then maybe a rotation (two axis points, angle):
+                # a placement only where it moves the part (CAE writes 0., 0., 0. too)
+                try:
+                    values = [float(v) for v in line.split(b",") if v.strip()]
+                except ValueError:
+                    values = [1.0] * 7      # not numbers: take it as a placement
+                moved = any(values[:3]) if data_lines == 0 else \
+                    len(values) < 7 or values[6] != 0.0
+                placed += bool(moved)
+                data_lines = data_lines + 1 if data_lines < 1 else None
     if placed or instances > 1:
         raise MeshFormatError(
             f"{path}: is an Abaqus assembly ({instances} part instance"
@@ -506,10 +525,11 @@ def _read_raw(path, fmt=None):
     return m, points
 
 
-def read_meshio_cells(path):
+def read_meshio_cells(path, fmt=None):
     """``(points (p, 3), [(meshio type name, (m, k) int64), ...])`` of a meshio-format file,
-    every non-empty cell block (meshio's node order is VTK's for linear cells)."""
-    m, points = _read_raw(path)
+    every non-empty cell block (meshio's node order is VTK's for linear cells; ``fmt``: the
+    meshio format, default the extension's)."""
+    m, points = _read_raw(path, fmt=fmt)
     blocks = [(c.type, np.asarray(c.data, dtype=np.int64)) for c in m.cells if len(c.data)]
     return points, blocks
 
@@ -554,7 +574,8 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
     # (what ParaView shows after reading through meshio or VTK)
     starts = np.concatenate([[0], np.cumsum([len(c.data) for c in m.cells])])
     file_ids = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in hex_blocks])
-    kept = [i for i, c in enumerate(m.cells) if i not in hex_blocks and len(c.data)] \
+    hex_set = set(hex_blocks)              # (a list lookup per block: O(blocks^2))
+    kept = [i for i, c in enumerate(m.cells) if i not in hex_set and len(c.data)] \
         if keep_other else []
     other = [(m.cells[i].type, np.asarray(m.cells[i].data, dtype=np.int64)) for i in kept]
     other_ids = [np.arange(starts[i], starts[i + 1]) for i in kept]

@@ -62,14 +62,17 @@ def block_cell_data(arr, blocks, name=None, other=None):
     arr = np.asarray(arr)
     fill = np.nan if arr.dtype.kind == "f" else 0
     out = []
-    for block in blocks:
+    shaped = {}                 # other block k -> its rows shaped like arr (once per block:
+    for block in blocks:        # a mesh of alternating types writes one run per cell)
         conn, rows = block[1], block[2]
         if rows is not None:
             out.append(arr[rows])
             continue
         pieces = block[3] if len(block) > 3 and other is not None else []
-        values = [_like(other[k][name], arr) if name in other[k] else None
-                  for k, _ in pieces]
+        for k, _ in pieces:
+            if k not in shaped:
+                shaped[k] = _like(other[k][name], arr) if name in other[k] else None
+        values = [shaped[k] for k, _ in pieces]
         if pieces and all(v is not None for v in values):
             out.append(np.concatenate([v[r] for v, (_, r) in zip(values, pieces)])
                        .astype(arr.dtype, copy=False))
