@@ -52,8 +52,17 @@ class _Rows:
     opens the file (:meth:`_load`) once per process where a chunk is read, so the graph
     carries no points."""
 
+    #: What a reader that cannot open the file says it is not, and what to give instead.
+    _WHAT = _GIVE = ""
+
     def __init__(self, path):
+        from hexmap.errors import MeshFormatError
         self.path, self._handle = str(path), None
+        try:
+            self._open()
+        except Exception as exc:            # noqa: BLE001 - any reader failure: one message
+            raise MeshFormatError(f"{self.path}: not a readable {self._WHAT} ({exc}); give "
+                                  f"{self._GIVE}.") from exc
 
     def _open(self):
         if self._handle is None:
@@ -69,14 +78,11 @@ class _NpyRows(_Rows):
     z (as ``hexmap locate`` writes), memory-mapped (a memory map in the graph was pickled
     whole: 48 MB for 2e6 points, sent by the client to the scheduler)."""
 
+    _WHAT, _GIVE = ".npy array", "a (k, 3) float array or one with fields x, y, z"
+
     def __init__(self, path):
-        from hexmap.errors import MeshFormatError
         super().__init__(path)
-        try:
-            mm = self._open()
-        except Exception as exc:            # noqa: BLE001 - any reader failure: one message
-            raise MeshFormatError(f"{self.path}: not a readable .npy array ({exc}); give a "
-                                  "(k, 3) float array or one with fields x, y, z.") from exc
+        mm = self._open()
         names = mm.dtype.names
         if mm.ndim == 0:
             raise InvalidArgumentError(f"{self.path}: holds a single value, not points; give "
@@ -106,14 +112,11 @@ class _ZarrRows(_Rows):
     """The Zarr array at ``path``: a chunk that cannot be read (corrupt, truncated) is
     reported naming the file and its rows, not as zarr's bare decompression error."""
 
+    _WHAT, _GIVE = "Zarr array", "a Zarr array of (k, 3) points or a .npy"
+
     def __init__(self, path):
-        from hexmap.errors import MeshFormatError
         super().__init__(path)
-        try:
-            z = self._open()
-        except Exception as exc:            # noqa: BLE001 - any reader failure: one message
-            raise MeshFormatError(f"{self.path}: not a readable Zarr array ({exc}); give "
-                                  "a Zarr array of (k, 3) points or a .npy.") from exc
+        z = self._open()
         self.shape, self.dtype, self.ndim = tuple(z.shape), z.dtype, z.ndim
 
     def _load(self):
@@ -176,6 +179,20 @@ def columns(points, arrays):
     return cols
 
 
+def located_reductions(inside, cell_id, exact, **more):
+    """Lazy counts for a ``--json`` report, reduced in :func:`write`'s pass: ``found``,
+    ``assigned``, ``exact`` and ``more``."""
+    return dict(found=inside.astype(bool).sum(), assigned=(cell_id >= 0).sum(),
+                exact=exact.astype(bool).sum(), **more)
+
+
+def located_report(got, k):
+    """The report's counts of ``k`` points from :func:`located_reductions` computed."""
+    found, assigned, exact = (int(got[key]) for key in ("found", "assigned", "exact"))
+    return {"points": k, "found": found, "nearest": assigned - found, "exact": exact,
+            "approximate": assigned - exact, "outside": k - assigned}
+
+
 def max_or_zero(arr):
     """The lazy largest value of a non-negative 1-d dask array, 0 when it is empty (dask's
     ``max`` takes no ``initial``)."""
@@ -203,12 +220,10 @@ def write(path, cols, protect=(), reductions=None):
     with atomic_output(path, protect=protect) as tmp:
         mm = np.lib.format.open_memmap(tmp, mode="w+", dtype=dtype, shape=(k,))
         del mm                          # header and size on disk; each chunk opens its own map
-        # a target that opens the file where the chunk is stored: a memory map handed to
-        # another process (--dask processes / local, the default) is pickled as a copy, so
-        # the chunks were written into the copies and OUT stayed all zeros
-        # each chunk's columns packed into its records, written as one slice of the file
-        # (a store per column wrote each chunk 12 times, each a map and a flush of the
-        # whole file: 8 s where the in-memory run takes 3, 2e6 points)
+        # Each chunk's columns packed into records, written as one slice of the file by a
+        # target that maps the file where the chunk is stored (a memory map handed to
+        # another process is pickled as a copy: OUT stayed all zeros; a store per column
+        # mapped and flushed the whole file 12 times a chunk: 8 s against 3 in memory).
         records = da.map_blocks(_pack, *[arr for _, arr in cols], names=dtype.names,
                                 dtype=dtype, meta=np.empty(0, dtype=dtype))
         store = da.store(records, _NpyRecords(str(tmp)), lock=False, compute=False)

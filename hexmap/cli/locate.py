@@ -384,21 +384,18 @@ def run_dask(args):
     if args.coords == "trilinear":
         arrays["iterations"] = res["iterations"]
         arrays["converged"] = res["converged"].astype(np.uint8)
-    assigned = res["cell_id"] >= 0
-    counts = {"found": res["inside"].sum(), "assigned": assigned.sum(),
-              "exact": res["exact"].sum(),
-              "unconverged": (assigned & ~res["converged"]).sum(),
-              "max_iterations": _dask.max_or_zero(res["iterations"]),
-              "locator": lazy["locator_info"]}
+    counts = _dask.located_reductions(
+        res["inside"], res["cell_id"], res["exact"],
+        unconverged=((res["cell_id"] >= 0) & ~res["converged"]).sum(),
+        max_iterations=_dask.max_or_zero(res["iterations"]), locator=lazy["locator_info"])
     with _dask.scheduler(args.dask):
         got = _dask.write(args.output, _dask.columns(points, arrays), reductions=counts,
                           protect=(args.mesh, args.points))
     seconds = time.perf_counter() - t0
     k = int(points.shape[0])
-    found, assigned, exact = (int(got[key]) for key in ("found", "assigned", "exact"))
+    found = int(got["found"])
     # the keys of the in-memory run's report (nonfinite: such points are refused, exit 2)
-    report = {"points": k, "found": found, "nearest": assigned - found, "exact": exact,
-              "approximate": assigned - exact, "outside": k - assigned, "nonfinite": 0,
+    report = {**_dask.located_report(got, k), "nonfinite": 0,
               "unconverged": int(got["unconverged"]),
               "max_iterations": int(got["max_iterations"]), "mesh": args.mesh,
               "points_file": args.points, "output": args.output, "coords": args.coords,

@@ -37,6 +37,7 @@ from .locate import (
     build_locator,
     fallback_cells,
     ignored_cells,
+    located_counts,
     open_progress,
     outside_error,
     relaxed_warning,
@@ -263,7 +264,6 @@ def run(args):
 
 
 def _counts(report, source_path):
-    from .locate import located_counts
     return located_counts(report, source_path, nearest="from the nearest cell",
                           unconverged="where Newton did not converge", outside=False)
 
@@ -298,23 +298,19 @@ def run_dask(args):
                           tol=tolerances(args), strict=args.strict, reserved=("x", "y", "z"),
                           report=lazy)
     _say_renamed(args, lazy["renamed"], {})
-    cid = fields[CELL_ID_NAME]
-    assigned = cid >= 0
-    counts = {"found": fields[VALID_NAME].astype(bool).sum(), "assigned": assigned.sum(),
-              "exact": fields[EXACT_NAME].astype(bool).sum(),
-              "unconverged": lazy["unconverged"], "locator": lazy["locator_info"]}
-    fields[CELL_ID_NAME] = file_cell_ids(source, cid)
+    counts = _dask.located_reductions(fields[VALID_NAME], fields[CELL_ID_NAME],
+                                      fields[EXACT_NAME], unconverged=lazy["unconverged"],
+                                      locator=lazy["locator_info"])
+    fields[CELL_ID_NAME] = file_cell_ids(source, fields[CELL_ID_NAME])
     with _dask.scheduler(args.dask):
         got = _dask.write(args.output, _dask.columns(points, fields), reductions=counts,
                           protect=(args.source, args.target))
     seconds = time.perf_counter() - t0
     k = int(points.shape[0])
-    found, assigned, exact = (int(got[key]) for key in ("found", "assigned", "exact"))
+    found = int(got["found"])
     added = (VALID_NAME, CELL_ID_NAME, EXACT_NAME, DISTANCE_NAME)
     # the keys of the in-memory run's report
-    report = {"points": k, "found": found, "nearest": assigned - found,
-              "outside": k - assigned, "unconverged": int(got["unconverged"]),
-              "exact": exact, "approximate": assigned - exact,
+    report = {**_dask.located_report(got, k), "unconverged": int(got["unconverged"]),
               "fallback_cells": got["locator"]["fallback_cells"],
               "fields": [n for n in fields if n not in added],
               "renamed": {"source": lazy["renamed"], "target": {}},

@@ -165,17 +165,13 @@ def trilinear_cell_stu(rec, qrec, pts):
     Z = (pts[:, 2] - rec[:, 2]) * inv
     conv = np.zeros(len(pts), dtype=bool)
     stu = np.full((len(pts), 3), np.nan)
+    # the kernel's seeds, in its order: the centre, then the octant centres
+    from hexmap.cell.mapping import TRILINEAR_SEEDS
     todo = np.arange(len(pts))
-    for seed in range(9):
+    for seed in TRILINEAR_SEEDS:
         if not todo.size:
             break
-        if seed == 0:
-            s0 = t0 = u0 = 0.5
-        else:
-            s0 = 0.25 + 0.5 * ((seed - 1) & 1)
-            t0 = 0.25 + 0.5 * (((seed - 1) >> 1) & 1)
-            u0 = 0.25 + 0.5 * (((seed - 1) >> 2) & 1)
-        s, t, u = (np.full(len(todo), v) for v in (s0, t0, u0))
+        s, t, u = (np.full(len(todo), v) for v in seed)
         ok = _trilinear_solve(q[todo], X[todo], Y[todo], Z[todo], s, t, u)
         stu[todo[ok]] = np.stack([s[ok], t[ok], u[ok]], axis=1)
         conv[todo[ok]] = True

@@ -134,6 +134,13 @@ def _merge_info(blocks, *parts):
     return {"fallback_cells": int(len(ids)), "index": {"blocks": [p[1] for p in parts]}}
 
 
+def _info_of(source):
+    """The delayed :func:`_merge_info` of one (whole-mesh) locator's source."""
+    dask, _ = _dask()
+    return dask.delayed(_merge_info, pure=True)(
+        False, dask.delayed(_locator_info, pure=True)(source))
+
+
 class _BlockSource:
     """One block of a :class:`~hexmap.query.partition.MeshPartition`: its cells' corners,
     weights and global ids; pickled into the graph once per block."""
@@ -303,8 +310,7 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
         source = _source(mesh, weights, tol, strict)
         rec = points.map_blocks(_locate_block, source, coords, outside, dtype, dtype=dtype,
                                 drop_axis=1, meta=np.empty(0, dtype=dtype))
-        info = dask.delayed(_merge_info, pure=True)(
-            False, dask.delayed(_locator_info, pure=True)(source))
+        info = _info_of(source)
     if report is not None:
         report["locator_info"] = info
     return _Fields({name: rec[name] for name in dtype.names})
@@ -339,7 +345,6 @@ def _sample_block(points, source, point_data, cell_data, coords, outside, reserv
     if len(out):
         out[hidden][0] = newton["unconverged"]
     return out
-
 
 
 def sample(mesh, points, point_data=None, cell_data=None, coords="source", outside="none",
@@ -398,14 +403,12 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
         hidden = "_" + hidden
     fields.append((hidden, np.int64))
     dtype = np.dtype(fields)
-    dask, _ = _dask()
     source = _source(mesh, weights, tol, strict)
     rec = points.map_blocks(_sample_block, source, pnames, cnames, coords, outside,
                             tuple(reserved), dtype,
                             dtype=dtype, drop_axis=1, meta=np.empty(0, dtype=dtype))
     if report is not None:
-        report["locator_info"] = dask.delayed(_merge_info, pure=True)(
-            False, dask.delayed(_locator_info, pure=True)(source))
+        report["locator_info"] = _info_of(source)
         report["unconverged"] = rec[hidden].sum()
         report["renamed"] = {a: b for a, b in out.items() if a != b}
     return {name: rec[name] for name in dtype.names[:-1]}

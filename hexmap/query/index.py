@@ -70,16 +70,18 @@ ANISO_RATIO = 0.25
 
 def _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale):
     """Move the thin cells of ``level (n,)`` to finer levels, in place (see
-    :data:`ANISO_ENTRIES`; a level may become negative: finer than any cell's own).  At its own level a box's longest side is over half a bin, so
-    ``2^j`` times finer bins give it more than ``2^(j-1) + 1`` bins along that side alone:
-    ``j < log2(2 * ANISO_ENTRIES)`` levels finer at most, each tried on columns."""
+    :data:`ANISO_ENTRIES`), and return the level grid's base (moved down where a thin cell
+    goes finer than any cell's own level).  At its own level a box's longest side is over
+    half a bin, so ``2^j`` times finer bins give it more than ``2^(j-1) + 1`` bins along
+    that side alone: ``j < log2(2 * ANISO_ENTRIES)`` levels finer at most, each tried on
+    columns."""
     # column by column: numpy's axis-1 reductions of (n, 3) arrays are ~10x slower
     with np.errstate(invalid="ignore"):
         side = hi_box - lo_box
         shortest = np.minimum(np.minimum(side[:, 0], side[:, 1]), side[:, 2])
         thin = np.flatnonzero(shortest < ANISO_RATIO * extent)
     if not len(thin):
-        return
+        return base
     lv = level[thin]
     h = np.ldexp(base / bin_scale, lv)          # each thin cell's bin at its own level
     r = side[thin].T / h
@@ -90,6 +92,11 @@ def _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale):
             ok = (r[0] * m + 1.0) * (r[1] * m + 1.0) * (r[2] * m + 1.0) <= ANISO_ENTRIES
         steps += ok                     # the spans grow with j: the ok ones are the first
     level[thin] = lv - steps
+    finest = int(level.min())
+    if finest < 0:                      # finer than the finest cell's level
+        level -= finest
+        base *= 2.0 ** finest
+    return base
 
 
 def _fills_bins(ids, lo_box, hi_box, origin, h):
@@ -150,11 +157,7 @@ class CellIndex:
             level = np.ceil(np.log2(extent * bin_scale / base) - 1e-9).astype(np.int64)
             level = np.clip(level, 0, n_lev)
             if ANISO_ENTRIES:
-                _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale)
-                finest = int(level.min()) if n else 0
-                if finest < 0:          # thin cells finer than the finest cell's level
-                    base *= 2.0 ** finest
-                    level -= finest
+                base = _finer_for_thin_cells(level, lo_box, hi_box, extent, base, bin_scale)
         populations = np.bincount(level)
         used = np.flatnonzero(populations)
         used = used[np.argsort(-populations[used], kind="stable")]  # most populous first

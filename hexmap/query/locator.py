@@ -975,9 +975,7 @@ class Locator:
         if special.size:
             fallback = self._fallback_rows(qrow, special)
             if fallback.size:       # the kernel's test: planes, then its Newton, in bits
-                from ._numpy_points import trilinear_cell_stu
-                rec = self.rec[self._rows_of(c[fallback])]
-                conv, stu = trilinear_cell_stu(rec, self.qrec, pts[fallback])
+                rec, conv, stu = self._fallback_newton(pts[fallback], c[fallback])
                 tol = (rec[:, 3] * self.qrec[rec[:, 31].astype(np.int64), 26])[:, None]
                 with np.errstate(invalid="ignore"):
                     ok = ((dist[fallback] >= -rec[:, 3:4]).all(axis=1) & conv
@@ -988,6 +986,13 @@ class Locator:
             rows = np.searchsorted(self._others, c[special])
             dist[special] = self._sub.face_values(pts[special], rows)[1]
         return dist
+
+    def _fallback_newton(self, pts, c):
+        """``(rec rows, converged, stu)`` of ``pts`` in the trilinear-fallback cells ``c``:
+        the kernel's Newton, in numpy (:func:`_numpy_points.trilinear_cell_stu`)."""
+        from ._numpy_points import trilinear_cell_stu
+        rec = self.rec[self._rows_of(c)]
+        return (rec,) + trilinear_cell_stu(rec, self.qrec, pts)
 
     def _fallback_rows(self, qrow, special):
         """The entries of ``special`` (indices into ``qrow``, the rows' :attr:`qrec`
@@ -1018,9 +1023,7 @@ class Locator:
         special = np.flatnonzero(qrow >= 0)
         fallback = self._fallback_rows(qrow, special) if special.size else special
         if fallback.size:           # the kernel's Newton, and its closed form of s, 1 - s
-            from ._numpy_points import trilinear_cell_stu
-            rec = self.rec[self._rows_of(c[fallback])]
-            stu = trilinear_cell_stu(rec, self.qrec, pts[fallback])[1]
+            stu = self._fallback_newton(pts[fallback], c[fallback])[2]
             raw[fallback, 0::2], raw[fallback, 1::2] = stu, 1.0 - stu
             special = np.setdiff1d(special, fallback, assume_unique=True)
         with np.errstate(invalid="ignore", divide="ignore"):
