@@ -131,10 +131,11 @@ def test_polyhedra_are_reported_not_dropped_without_a_word(tmp_path, capsys):
     assert "lacks the input's 1 polyhedron cell(s)" in capsys.readouterr().err
 
 
-def test_xdmf_time_series_is_named_not_called_corrupt(tmp_path):
+def test_xdmf_time_series_is_named_not_called_corrupt(tmp_path, monkeypatch):
     # FEniCS / meshio TimeSeriesWriter output: meshio.read says "Couldn't read file", and
     # hexmap called the file "corrupt, truncated or not in the format its extension says"
     pytest.importorskip("h5py")
+    monkeypatch.chdir(tmp_path)         # the writer puts its ts.h5 in the working folder
     from hexmap.errors import MeshFormatError
     from hexmap.meshing.samples import box_grid
     grid = box_grid((2, 1, 1))
