@@ -46,7 +46,9 @@ KERNEL_GROUPS = {
                 # NearTree's build, and the corners it reads
                 ("hexmap.query._near_kernels", ("gather_corners", "near_tree_keys",
                                                 "near_tree_boxes")),
-                ("hexmap.query._order_kernels", ("cell_order",))],
+                ("hexmap.query._order_kernels", ("cell_order",)),
+                # the exposed faces, which pick the cells the tree holds
+                ("hexmap.mesh._face_kernels", ("face_keys",))],
     "trilinear": [("hexmap.query._kernels", ("trilinear_newton",)),
                   ("hexmap.query._near_kernels", ("cell_sizes_local",))],
     # the tolerance margins of COMPILED_MIN_CELLS cells or more (numpy's twin below)

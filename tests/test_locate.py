@@ -498,6 +498,135 @@ def test_nearest_equals_brute_force(name, mesh):
     assert np.isfinite(r.distance[:2]).all()
 
 
+def _merged(*meshes):
+    """One mesh of several, points at the same place merged (so their faces match)."""
+    pts = np.vstack([m.points for m in meshes])
+    cells = np.vstack([m.cells + sum(x.n_points for x in meshes[:i])
+                       for i, m in enumerate(meshes)])
+    uniq, inv = np.unique(np.round(pts, 12), axis=0, return_inverse=True)
+    return Mesh(uniq, inv.ravel()[cells])
+
+
+def _hidden_cell_meshes():
+    # meshes with cells that no point outside can be nearest to, and the joins where the
+    # rule that leaves them out (cells with no vertex on an exposed face) must not
+    rng = np.random.default_rng(11)
+    grid = box_grid((8, 8, 8))
+    centre = grid.corners.mean(axis=1)
+    cavity = (np.abs(centre - 0.5) < 0.125).all(axis=1)                # 2 x 2 x 2 hole
+    yield "cavity", Mesh(grid.points, grid.cells[~cavity]), 0.5
+    warped = grid.points.copy()
+    inner = (np.abs(warped - 0.5) < 0.2).all(axis=1)
+    warped[inner] += rng.normal(scale=0.02, size=(inner.sum(), 3))      # fallback cells
+    yield "warped inside", Mesh(warped, grid.cells), None
+    # a hanging-node join: one cell of side 1 against 2 x 2 cells of side 1/2 (its face
+    # x = 1 is not matched by theirs), inside a block of cells
+    fine = box_grid((4, 4, 4), bounds=((0.0, 1.0), (0.0, 1.0), (0.0, 1.0)))
+    coarse = box_grid((2, 2, 2), bounds=((1.0, 3.0), (0.0, 2.0), (-0.5, 1.5)))
+    yield "hanging nodes", _merged(fine, coarse), None
+    # the same cell twice, and two blocks that overlap without sharing points
+    yield "duplicate cell", Mesh(grid.points, np.vstack([grid.cells, grid.cells[200:201]])), None
+    other = box_grid((4, 4, 4), bounds=((0.3, 1.3), (0.2, 1.2), (0.1, 1.1)))
+    yield "overlap", Mesh(np.vstack([grid.points, other.points]),
+                          np.vstack([grid.cells, other.cells + grid.n_points])), None
+
+
+@pytest.mark.parametrize("name,mesh,hole", list(_hidden_cell_meshes()),
+                         ids=lambda v: v if isinstance(v, str) else "")
+def test_nearest_search_leaves_out_only_cells_that_cannot_be_nearest(name, mesh, hole):
+    # The box-tree search holds only the cells with a vertex on an exposed face (and
+    # fallback cells); against every cell measured (ties within round-off aside) on points
+    # around the mesh, far away, in the cavity, and just outside the joins.
+    loc = Locator(mesh, engine="numba")
+    tree = loc._near_tree()
+    if name in ("cavity", "warped inside"):
+        assert len(tree.cells) < 0.8 * loc.n_cells          # inside cells left out
+        kept = np.zeros(loc.n_cells, bool)
+        kept[tree.cells] = True
+        assert kept[loc._curved()].all()
+    rng = np.random.default_rng(3)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    span = hi - lo
+    pts = [rng.uniform(lo - 0.3 * span, hi + 0.3 * span, (1500, 3)),
+           rng.uniform(lo - 1e3 * span, hi + 1e3 * span, (40, 3)),
+           mesh.points[rng.integers(0, mesh.n_points, 300)]
+           + rng.uniform(-0.04, 0.04, (300, 3))]
+    if hole is not None:
+        pts.append(hole + rng.uniform(-0.12, 0.12, (300, 3)))
+    pts = np.vstack(pts)
+    res = loc.locate(pts, outside="nearest")
+    out = ~res.inside
+    assert out.sum() > 300
+    y = pts[out]
+    k, n = len(y), loc.n_cells
+    d, _ = loc._polytope(np.repeat(y, n, axis=0), np.tile(np.arange(n), k))
+    d = d.reshape(k, n)
+    best = d.min(axis=1)
+    got = res.cell_ids[out]
+    np.testing.assert_allclose(res.distance[out], best, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(d[np.arange(k), got], best, rtol=1e-11, atol=1e-13)
+    second = np.partition(d, 1, axis=1)[:, 1]
+    unique = second > best * (1 + 1e-9) + 1e-12
+    assert unique.mean() > 0.2
+    np.testing.assert_array_equal(got[unique], d.argmin(axis=1)[unique])
+    # the search over every cell (no candidates) gives the same cells and distances
+    full = Locator(mesh, engine="numba")
+    full._near_candidates = lambda: None
+    r = full.locate(y, outside="nearest")
+    np.testing.assert_array_equal(r.cell_ids, got)
+    np.testing.assert_array_equal(r.distance, res.distance[out])
+
+
+def test_nearest_candidates_keep_cells_that_touch_the_boundary_along_an_edge():
+    # An L-shaped block: the cell diagonal to its reentrant edge has every face covered but
+    # touches the boundary along that edge, so it can be a nearest cell (in a tie, where
+    # the cells around such an edge span less than a half-turn) and is kept; a cell that
+    # touches no exposed face is left out.
+    big = box_grid((6, 6, 5), bounds=((0.0, 6.0), (0.0, 6.0), (0.0, 5.0)))
+    c = big.corners.mean(axis=1)
+    big = Mesh(big.points, big.cells[~((c[:, 0] > 3) & (c[:, 1] > 3))])
+    c = big.corners.mean(axis=1)
+    ids = Locator(big, engine="numba")._near_candidates()
+    diag = np.flatnonzero((np.abs(c - [2.5, 2.5, 2.5]) < 0.1).all(axis=1))
+    far_inside = np.flatnonzero((np.abs(c - [1.5, 1.5, 2.5]) < 0.1).all(axis=1))
+    assert diag[0] in ids and far_inside[0] not in ids
+
+
+def test_nearest_tree_takes_the_candidates_once_enough_points_are_searched():
+    # A few points search a tree of every cell (the candidates' sort would cost more than
+    # it saves); once NEAR_SUBSET_POINTS per cell have been searched, the tree is rebuilt
+    # on the candidates, once; the answers do not change.
+    from hexmap.query import locator as L
+    grid = box_grid((10, 10, 10))
+    loc = Locator(grid, engine="numba")
+    rng = np.random.default_rng(2)
+    few = rng.uniform(1.1, 1.5, (20, 3))
+    first = loc.locate(few, outside="nearest")
+    assert len(loc._near.cells) == 1000
+    many = rng.uniform(-0.5, 1.5, (int(L.NEAR_SUBSET_POINTS * 1000) + 400, 3))
+    loc.locate(many, outside="nearest")
+    tree = loc._near
+    assert len(tree.cells) == 1000 - 8 ** 3
+    again = loc.locate(few, outside="nearest")
+    assert loc._near is tree
+    np.testing.assert_array_equal(again.cell_ids, first.cell_ids)
+    np.testing.assert_array_equal(again.distance, first.distance)
+    np.testing.assert_array_equal(again.stu, first.stu)
+
+
+def test_nearest_candidates_of_a_grid_are_its_boundary_cells():
+    # k^3 cells: the 1 - (1 - 2/k)^3 with a vertex on the boundary; a mesh given by
+    # corners (no shared points, nothing to match) keeps every cell
+    grid = box_grid((9, 9, 9))
+    loc = Locator(grid, engine="numba")
+    ids = loc._near_candidates()
+    centre = grid.corners.mean(axis=1)
+    ring = (np.abs(centre - 0.5) > 0.5 - 1 / 9).any(axis=1)
+    np.testing.assert_array_equal(ids, np.flatnonzero(ring))
+    assert len(ids) == 9 ** 3 - 7 ** 3
+    assert Locator(grid.corners, engine="numba")._near_candidates() is None
+
+
 def test_small_job_never_imports_numba():
     # Issue 13's warm first call: Locator + locate of a small mesh in a new process takes
     # the numpy path (engine="auto"), so numba's import and cache load (1-1.5 s) are not

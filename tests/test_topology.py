@@ -5,7 +5,7 @@ import pytest
 
 from hexmap.cell import reference as ref
 from hexmap.errors import InvalidArgumentError
-from hexmap.mesh.topology import unique_faces
+from hexmap.mesh.topology import exposed_faces, unique_faces
 from hexmap.meshing import samples
 
 
@@ -77,6 +77,28 @@ def test_nonmanifold_and_inconsistent_faces_are_reported():
     flipped[1] = flipped[1][[4, 5, 6, 7, 0, 1, 2, 3]]
     faces = unique_faces(flipped)
     assert int(faces.same_direction.sum()) == 1
+
+
+def test_exposed_faces():
+    # Covered: exactly two cells, opposite directions; everything else is exposed. On a
+    # grid the exposed faces are its boundary; a repeated cell exposes all its faces and
+    # the face it shares (three cells); a flipped cell exposes the face it shares.
+    cells = samples.grid_cells((3, 2, 2))
+    rows = exposed_faces(cells)
+    faces = unique_faces(cells)
+    boundary = faces.boundary
+    want = np.sort(6 * faces.face_cells[boundary, 0] + faces.face_local[boundary, 0])
+    np.testing.assert_array_equal(rows, want)
+    assert len(rows) == 2 * (3 * 2 + 3 * 2 + 2 * 2)
+    two = samples.grid_cells((2, 1, 1))
+    np.testing.assert_array_equal(exposed_faces(np.vstack([two, two[1]])), np.arange(18))
+    flipped = two.copy()
+    flipped[1] = flipped[1][[4, 5, 6, 7, 0, 1, 2, 3]]
+    assert len(exposed_faces(flipped)) == 12                  # the shared face twice
+    assert len(exposed_faces(two)) == 10
+    assert exposed_faces(np.zeros((0, 8), int)).shape == (0,)
+    with pytest.raises(InvalidArgumentError, match=r"shape \(n, 8\)"):
+        exposed_faces(np.zeros((3, 4), dtype=int))
 
 
 def test_ids_do_not_need_to_be_dense():

@@ -118,36 +118,25 @@ def _sorted_keys(quads, base):
     return k_hi, k_lo, direction
 
 
-def unique_faces(cells, chunk=200_000):
-    """Every quadrilateral face of a hexahedral mesh once, with the cells that share it.
-
-    Parameters
-    ----------
-    cells : (n, 8) int
-        Hexahedra in VTK_HEXAHEDRON order.
-    chunk : int
-        Cells per block when building the sort keys (bounds temporary memory).
-
-    Returns
-    -------
-    Faces
-        See :class:`Faces`.  Face ids are ordered by the sorted point ids of the face.
-    """
+def _check_cells(cells):
     cells = np.asarray(cells)
     if cells.ndim != 2 or cells.shape[1] != 8:
         raise InvalidArgumentError(f"`cells` must have shape (n, 8); got {cells.shape}.")
     if not np.issubdtype(cells.dtype, np.integer):
         raise InvalidArgumentError(f"`cells` must hold integer point ids; got {cells.dtype}.")
+    return cells
+
+
+def _sorted_faces(cells, chunk=200_000):
+    """The ``6 n`` faces of ``n >= 1`` cells (row ``r = 6 c + l``: face ``l`` of cell ``c``)
+    sorted by their sets of point ids: ``(order, new, direction)``, ``order`` the rows in
+    sorted order (stable: ascending within a set), ``new[i]`` whether ``order[i]`` starts a
+    set, ``direction`` each row's traversal direction (:func:`_sorted_keys`)."""
     n = cells.shape[0]
     m = 6 * n
-    if n == 0:
-        empty = np.zeros((0, 2), dtype=np.int64)
-        return Faces(np.zeros((0, 4), np.int64), empty, empty.copy(),
-                     np.zeros((0, 6), np.int64), np.zeros(0, np.int64), np.zeros(0, bool))
     base = int(cells.max()) + 1
     if base >= 3_000_000_000:
         raise InvalidArgumentError(f"`cells` point ids must be below 3e9; got {base - 1}.")
-    # Row r = 6 c + l is face l of cell c.
     k_hi = np.empty(m, dtype=np.int64)
     k_lo = np.empty(m, dtype=np.int64)
     direction = np.empty(m, dtype=bool)
@@ -172,7 +161,61 @@ def unique_faces(cells, chunk=200_000):
     np.not_equal(ks[1:], ks[:-1], out=new[1:])
     ks = k_lo[order]
     new[1:] |= ks[1:] != ks[:-1]
-    del ks, k_hi, k_lo
+    return order, new, direction
+
+
+def exposed_faces(cells):
+    """The faces through which a mesh's cells can be seen from outside: ``(k,) int64`` rows
+    ``r = 6 c + l`` (face ``l`` of cell ``c``), ascending.
+
+    A face is *covered* when exactly one other cell has a face with the same 4 point ids,
+    traversed in the opposite cyclic direction (so on the other side of it); every other
+    face is exposed: the boundary, the faces of hanging nodes and other non-conforming
+    joins, non-manifold faces (three or more cells), and the faces of an inverted or
+    duplicated cell.  So the boundary of the union of the cells lies in the exposed faces
+    whatever the mesh, which is what the nearest-cell search needs
+    (:meth:`hexmap.query.locator.Locator._near_candidates`).  One sort of the faces, as
+    :func:`unique_faces`, without its tables (~0.7 s per 1e6 cells).
+    """
+    cells = _check_cells(cells)
+    n = cells.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    order, new, direction = _sorted_faces(cells)
+    m = 6 * n
+    starts = np.flatnonzero(new)
+    counts = np.diff(np.append(starts, m))
+    covered_set = counts == 2
+    a = order[starts[covered_set]]
+    b = order[starts[covered_set] + 1]
+    covered_set[covered_set] = direction[a] != direction[b]
+    covered = np.repeat(covered_set, counts)        # per sorted position
+    return np.sort(order[~covered]).astype(np.int64, copy=False)
+
+
+def unique_faces(cells, chunk=200_000):
+    """Every quadrilateral face of a hexahedral mesh once, with the cells that share it.
+
+    Parameters
+    ----------
+    cells : (n, 8) int
+        Hexahedra in VTK_HEXAHEDRON order.
+    chunk : int
+        Cells per block when building the sort keys (bounds temporary memory).
+
+    Returns
+    -------
+    Faces
+        See :class:`Faces`.  Face ids are ordered by the sorted point ids of the face.
+    """
+    cells = _check_cells(cells)
+    n = cells.shape[0]
+    m = 6 * n
+    if n == 0:
+        empty = np.zeros((0, 2), dtype=np.int64)
+        return Faces(np.zeros((0, 4), np.int64), empty, empty.copy(),
+                     np.zeros((0, 6), np.int64), np.zeros(0, np.int64), np.zeros(0, bool))
+    order, new, direction = _sorted_faces(cells, chunk)
     starts = np.flatnonzero(new)
     n_faces = starts.size
     counts = np.diff(np.append(starts, m))

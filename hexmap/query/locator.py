@@ -70,6 +70,15 @@ CHUNK_SIZE = 1 << 20
 #: Cells per leaf of the nearest-cell search's box tree (:class:`NearTree`).
 NEAR_LEAF_SIZE = 4
 
+#: Points searched per cell of the mesh (over a Locator's life) from which the nearest-cell
+#: tree holds only the cells that can be nearest (:meth:`Locator._near_candidates`): finding
+#: them costs ~1 us a cell (~30 ms at 27,000 cells in a new process, with its kernel's
+#: load), and the smaller tree saves ~4-5 us a point.  From ``NEAR_SUBSET_CELLS`` cells on
+#: at once: there the smaller tree's build saves what the sort costs (1.26-1.42 s against
+#: 1.29-1.39 s for the first search on 1e6 cells).
+NEAR_SUBSET_POINTS = 0.125
+NEAR_SUBSET_CELLS = 1 << 17
+
 #: Up to this many points a chunk is located serially in input order (no grouping, no
 #: parallel region): a 1-point locate then costs ~0.05 ms instead of 3 region launches.
 SERIAL_POINTS = 512
@@ -369,12 +378,14 @@ class NearTree:
     Theorem 3 cells), at least the inside tolerance ``eps``, plus a round-off margin; where
     a cell's planes are not finite unit normals it is infinite (no plane bound).  The
     round-off margins are ``1e-9 size``, ``size`` each cell's corner-box diagonal unless
-    given (at least its longest main diagonal).  About
-    110 bytes per cell: boxes of the cells (48) and of the nodes (<= 48), ids and slack.
+    given (at least its longest main diagonal).  The rows may be those of some of a mesh's
+    ``n_cells`` cells, ``ids`` theirs (the Locator's candidates): ``cells`` holds ids and
+    ``slack`` is by id.  About 110 bytes per cell in the tree: boxes of the cells (48) and
+    of the nodes (<= 48), ids and slack (8 bytes per cell of the mesh).
     """
 
     def __init__(self, corners, origin, planes, eps, size=None, curved=None,
-                 leaf_size=NEAR_LEAF_SIZE):
+                 leaf_size=NEAR_LEAF_SIZE, ids=None, n_cells=None):
         from ._kernels import near_cell_bounds
         n = len(corners)
         # the corners' boxes and how far they lie beyond the face planes, in one compiled
@@ -405,7 +416,6 @@ class NearTree:
         near_tree_keys(lo, hi, np.ascontiguousarray(grow, dtype=np.float64), keys, ext)
         order = cell_order(keys, 3 * MORTON_BITS)
         del keys
-        self.cells = order
         self.leaf_size = int(leaf_size)
         n_leaf = max(1, -(-n // self.leaf_size))
         p = 1 << int(np.ceil(np.log2(n_leaf)))
@@ -413,7 +423,13 @@ class NearTree:
         near_tree_boxes(lo, hi, order, self.leaf_size, self.cell_box, self.node_box)
         # S_f at the corners (lowest): how far they lie beyond the cell's own face planes
         from ._numpy_points import near_slack
-        self.slack = near_slack(lowest, norm2, eps, size)
+        slack = near_slack(lowest, norm2, eps, size)
+        if ids is None:
+            self.cells, self.slack = order, slack
+        else:                   # the rows of some cells: ids in tree order, slack by id
+            self.cells = np.ascontiguousarray(ids, dtype=np.int64)[order]
+            self.slack = np.full(n_cells, np.inf)        # read only for the tree's cells
+            self.slack[ids] = slack
         self.cell_extent = float(np.median(ext)) if n else 1.0
 
     @property
@@ -601,6 +617,7 @@ class Locator:
         del box, box_lo, box_hi, margin, extent, rows
         self._tree = None
         self._near = None
+        self._near_seen, self._near_whole = 0, True      # points searched; a tree of all
         self._work = None
         self._lock = threading.RLock()
 
@@ -1089,7 +1106,7 @@ class Locator:
         from ._kernels import nearest_tree, spatial_order
         pts = np.ascontiguousarray(pts, dtype=np.float64)
         m = len(pts)
-        tree = self._near_tree()
+        tree = self._near_tree(m)
         lo = pts.min(axis=0) if m else np.zeros(3)
         with np.errstate(over="ignore"):                    # points near +-1e308
             ext = np.minimum(pts.max(axis=0) - lo, np.finfo(float).max) if m else np.zeros(3)
@@ -1133,14 +1150,66 @@ class Locator:
         _numpy_spent[0] += time.perf_counter() - t
         return cell, stu, dist
 
-    def _near_tree(self):
-        """The box tree of the nearest-cell search (:class:`NearTree`), built on first use."""
-        if self._near is None:
+    def _near_tree(self, points=None):
+        """The box tree of the nearest-cell search (:class:`NearTree`), built on first use.
+
+        Its cells are those that can be nearest to a point in none (:meth:`_near_candidates`)
+        on meshes of ``NEAR_SUBSET_CELLS`` cells or more, and on smaller ones once
+        ``NEAR_SUBSET_POINTS`` points per cell are searched over the Locator's life
+        (``points``: how many this call searches; None: at once), so that a few points do
+        not pay for the candidates' sort; every cell before that (the same answers)."""
+        if points is not None:
+            self._near_seen += points
+        subset = points is None or self.n_cells >= NEAR_SUBSET_CELLS or \
+            self._near_seen >= NEAR_SUBSET_POINTS * self.n_cells
+        if self._near is None or (subset and self._near_whole):
+            ids = self._near_candidates() if subset else None
             # the face planes of fallback and Theorem 3 cells reach beyond their corners
             curved = self._curved()
-            self._near = NearTree(self.corners, self.origin, self.planes, self.eps,
-                                  curved=curved)
+            if ids is None:
+                self._near = NearTree(self.corners, self.origin, self.planes, self.eps,
+                                      curved=curved)
+            else:
+                # gathered rows viewed as the Locator's own (one compiled signature)
+                rows = self._public_rows()[ids]
+                self._near = NearTree(self.corners[ids], rows[:, 0:3],
+                                      rows[:, 4:28].reshape(-1, 6, 4), rows[:, 3],
+                                      curved=curved[ids], ids=ids, n_cells=self.n_cells)
+            self._near_whole = not subset
         return self._near
+
+    def _near_candidates(self):
+        """The ids of the cells that can be nearest to a point inside none (ascending), or
+        None where that is every cell.
+
+        A point ``p`` in no cell is nearest to a point ``q`` of the boundary of the union of
+        the cells (the segment from ``p`` to a nearer point would enter a cell first), and
+        that boundary lies in the *exposed* faces
+        (:func:`hexmap.mesh.topology.exposed_faces`: a face another cell covers from the
+        other side, with the same 4 point ids, hides what is behind it).  A cell holding
+        ``q`` but none of those faces' vertices cannot exist: the smallest face, edge or
+        vertex of it that holds ``q`` would have every face around it covered, so ``q``
+        would be inside the union.  So the candidates are the cells with a vertex on an
+        exposed face, and every trilinear-fallback and Theorem 3 cell (its distance is
+        that of the polytope of its face planes, which reaches beyond the cell): on a
+        structured ``k^3`` grid ``1 - (1 - 2/k)^3`` of the cells.  Faces are matched by
+        point ids, so a mesh given by corners or with duplicate points has every face
+        exposed and every cell a candidate.  ~0.9 s per 1e6 cells (a sort of the faces),
+        not paid where no face could be matched.
+        """
+        n = self.n_cells
+        if len(self.points) >= 8 * n:          # no point shared: no face can be covered
+            return None
+        from hexmap.mesh.topology import exposed_faces
+        rows = exposed_faces(self.cells)
+        on = np.zeros(len(self.points), dtype=bool)
+        on[self.cells[rows[:, None] // 6, ref.FACES[rows % 6]].ravel()] = True
+        cand = on[self.cells].any(axis=1)
+        cand |= self._curved()
+        ids = np.flatnonzero(cand)
+        if len(ids) == 0 or len(ids) == n:      # none (ids wrapped around) or every cell
+            return None
+        return ids
 
     def _nearest_numpy(self, pts, k_near=8):
         """:meth:`_nearest` with a k-d tree of centroids and numpy distances.
