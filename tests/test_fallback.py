@@ -240,3 +240,29 @@ def test_cli_exact_column_strict_and_relaxed_warning(tmp_path, case, capsys):
     rep = json.loads(r.stdout)
     assert rep["approximate"] == int(res.exact[:2000].size - res.exact[:2000].sum()
                                      - (res.cell_ids[:2000] < 0).sum())
+
+
+def test_theorem3_and_fallback_cells_in_one_mesh():
+    # A Theorem 3 shell and a warped block in one mesh: the Locator wrote the Theorem 3 rows
+    # over every row of qrec, the fallback rows after them included, and raised numpy's
+    # "could not broadcast input array" (any mesh with cells of both kinds).  Now each
+    # kind's rows are those of its own mesh, and every point maps back to its cell.
+    from hexmap.meshing.shell import cubed_sphere
+    shell = cubed_sphere(3, 2, r_inner=0.5, r_outer=1.0)
+    box = warped_grid((3, 3, 3), scale=0.03, half=False)
+    box = hexmap.Mesh(box.points + [3.0, 0.0, 0.0], box.cells)
+    mesh = hexmap.Mesh(np.vstack([shell.points, box.points]),
+                       np.vstack([shell.cells, box.cells + shell.n_points]))
+    loc = hexmap.Locator(mesh)
+    theorem = loc.maps.theorem
+    assert (theorem[:shell.n_cells] == 3).any() and (~loc.exact[shell.n_cells:]).any()
+    alone = [hexmap.Locator(shell), hexmap.Locator(box)]
+    n3 = int((theorem == 3).sum())
+    np.testing.assert_array_equal(loc.qrec[:n3], alone[0].qrec)
+    np.testing.assert_array_equal(loc.qrec[n3:], alone[1].qrec)
+    rng = np.random.default_rng(5)
+    stu = rng.uniform(0.1, 0.9, (mesh.n_cells, 3))
+    x = loc.maps.forward(stu, np.arange(mesh.n_cells))
+    res = loc.locate(x)
+    np.testing.assert_array_equal(res.cell_ids, np.arange(mesh.n_cells))
+    np.testing.assert_allclose(res.stu, stu, atol=1e-9)

@@ -301,7 +301,7 @@ class BirationalMaps:
         abg = np.empty((t3.size, 3))
         abg[rows[:, None], order] = q.abg * np.array([1.0, 1.0, -1.0])
         self.abg[t3] = abg
-        rec = self.qrec
+        rec = self.qrec[:t3.size]           # the Theorem 3 rows (the fallback rows follow)
         rec[:, 0:8] = q.sigma.reshape(-1, 8)
         a_ik = q.v / q.delta[..., None]                         # (m, 2, 2, 4) [i, k]
         rec[:, 8:24] = a_ik.reshape(-1, 16)
