@@ -524,8 +524,10 @@ def _hidden_cell_meshes():
     fine = box_grid((4, 4, 4), bounds=((0.0, 1.0), (0.0, 1.0), (0.0, 1.0)))
     coarse = box_grid((2, 2, 2), bounds=((1.0, 3.0), (0.0, 2.0), (-0.5, 1.5)))
     yield "hanging nodes", _merged(fine, coarse), None
-    # the same cell twice, and two blocks that overlap without sharing points
-    yield "duplicate cell", Mesh(grid.points, np.vstack([grid.cells, grid.cells[200:201]])), None
+    # an inner cell twice, and two blocks that overlap without sharing points
+    twice = int(np.flatnonzero((np.abs(centre - 0.4375) < 0.01).all(axis=1))[0])
+    yield "duplicate cell", Mesh(grid.points, np.vstack([grid.cells, grid.cells[twice:twice + 1]])), \
+        grid.corners[twice].mean(axis=0)
     other = box_grid((4, 4, 4), bounds=((0.3, 1.3), (0.2, 1.2), (0.1, 1.1)))
     yield "overlap", Mesh(np.vstack([grid.points, other.points]),
                           np.vstack([grid.cells, other.cells + grid.n_points])), None
@@ -539,11 +541,12 @@ def test_nearest_search_leaves_out_only_cells_that_cannot_be_nearest(name, mesh,
     # around the mesh, far away, in the cavity, and just outside the joins.
     loc = Locator(mesh, engine="numba")
     tree = loc._near_tree()
+    assert len(tree.cells) < loc.n_cells                      # inside cells left out
     if name in ("cavity", "warped inside"):
-        assert len(tree.cells) < 0.8 * loc.n_cells          # inside cells left out
-        kept = np.zeros(loc.n_cells, bool)
-        kept[tree.cells] = True
-        assert kept[loc._curved()].all()
+        assert len(tree.cells) < 0.8 * loc.n_cells
+    kept = np.zeros(loc.n_cells, bool)
+    kept[tree.cells] = True
+    assert kept[loc._curved()].all() and (name != "warped inside" or loc._curved().any())
     rng = np.random.default_rng(3)
     lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
     span = hi - lo
@@ -553,10 +556,14 @@ def test_nearest_search_leaves_out_only_cells_that_cannot_be_nearest(name, mesh,
            + rng.uniform(-0.04, 0.04, (300, 3))]
     if hole is not None:
         pts.append(hole + rng.uniform(-0.12, 0.12, (300, 3)))
+    if name == "hanging nodes":         # beside the join, where the blocks' sides step
+        pts.append(rng.uniform([0.8, -0.2, -0.7], [1.2, 2.2, 1.7], (600, 3)))
     pts = np.vstack(pts)
     res = loc.locate(pts, outside="nearest")
     out = ~res.inside
     assert out.sum() > 300
+    if hole is not None:                # points in the cavity or inside the doubled cell
+        assert (~res.inside[-300:]).sum() > (50 if name == "cavity" else -1)
     y = pts[out]
     k, n = len(y), loc.n_cells
     d, _ = loc._polytope(np.repeat(y, n, axis=0), np.tile(np.arange(n), k))
@@ -612,6 +619,17 @@ def test_nearest_tree_takes_the_candidates_once_enough_points_are_searched():
     np.testing.assert_array_equal(again.cell_ids, first.cell_ids)
     np.testing.assert_array_equal(again.distance, first.distance)
     np.testing.assert_array_equal(again.stu, first.stu)
+
+
+def test_nearest_tree_of_a_large_mesh_takes_the_candidates_at_once(monkeypatch):
+    # From NEAR_SUBSET_CELLS cells the candidates' sort pays for itself in the smaller
+    # tree's build: the first search builds the tree on them, whatever its point count
+    from hexmap.query import locator as L
+    monkeypatch.setattr(L, "NEAR_SUBSET_CELLS", 1000)
+    loc = Locator(box_grid((10, 10, 10)), engine="numba")
+    res = loc.locate(np.array([[1.2, 0.5, 0.5], [-3.0, 2.0, 0.1]]), outside="nearest")
+    assert len(loc._near.cells) == 1000 - 8 ** 3
+    np.testing.assert_allclose(res.distance, [0.2, np.hypot(3.0, 1.0)])
 
 
 def test_nearest_candidates_of_a_grid_are_its_boundary_cells():

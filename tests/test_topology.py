@@ -97,6 +97,10 @@ def test_exposed_faces():
     assert len(exposed_faces(flipped)) == 12                  # the shared face twice
     assert len(exposed_faces(two)) == 10
     assert exposed_faces(np.zeros((0, 8), int)).shape == (0,)
+    # uint64 ids past 2^31 (numpy's keys were float64 there) and the compiled keys: the same
+    mixed = np.vstack([samples.grid_cells((4, 3, 3)), two[1:] + 100])
+    want = exposed_faces(mixed)
+    np.testing.assert_array_equal(exposed_faces(mixed.astype(np.uint64) + 2 ** 31), want)
     with pytest.raises(InvalidArgumentError, match=r"shape \(n, 8\)"):
         exposed_faces(np.zeros((3, 4), dtype=int))
 
@@ -152,3 +156,18 @@ def test_compiled_faces_equal_numpy(monkeypatch):
                      "same_direction"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert a.nonmanifold.size and a.same_direction.any()
+
+
+def test_compiled_exposed_faces_equal_numpy(monkeypatch):
+    # exposed_faces from the face_keys kernel (COMPILED_MIN_CELLS cells on) and in numpy
+    from hexmap.cell import geometry
+    rng = np.random.default_rng(4)
+    grid = samples.grid_cells((5, 4, 3))
+    cells = np.vstack([grid[rng.permutation(len(grid))], grid[:3],
+                       grid[3:5][:, [4, 5, 6, 7, 0, 1, 2, 3]]])
+    out = []
+    for compiled in (False, True):
+        monkeypatch.setattr(geometry, "compiled_for", lambda n, min_cells=None: compiled)
+        out.append(exposed_faces(cells))
+    np.testing.assert_array_equal(out[0], out[1])
+    assert 0 < len(out[0]) < 6 * len(cells)

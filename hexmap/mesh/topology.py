@@ -148,8 +148,9 @@ def _sorted_faces(cells, chunk=200_000):
         from ._face_kernels import face_keys
         face_keys(kernel_array(cells, np.int64), base, k_hi, k_lo, direction)
     else:
-        if base < 2 ** 31:
-            cells = cells.astype(np.int32, copy=False)
+        # int32 where the ids fit (faster), else int64: uint64 ids would promote the keys
+        # to float64, where ids beyond 2^53 (and sums of them) are not exact
+        cells = cells.astype(np.int32 if base < 2 ** 31 else np.int64, copy=False)
         for s in range(0, n, chunk):          # keys built block by block
             quads = cells[s:s + chunk][:, ref.FACES].reshape(-1, 4)
             r = slice(6 * s, 6 * s + quads.shape[0])
@@ -168,14 +169,16 @@ def exposed_faces(cells):
     """The faces through which a mesh's cells can be seen from outside: ``(k,) int64`` rows
     ``r = 6 c + l`` (face ``l`` of cell ``c``), ascending.
 
-    A face is *covered* when exactly one other cell has a face with the same 4 point ids,
-    traversed in the opposite cyclic direction (so on the other side of it); every other
-    face is exposed: the boundary, the faces of hanging nodes and other non-conforming
-    joins, non-manifold faces (three or more cells), and the faces of an inverted or
-    duplicated cell.  So the boundary of the union of the cells lies in the exposed faces
-    whatever the mesh, which is what the nearest-cell search needs
-    (:meth:`hexmap.query.locator.Locator._near_candidates`).  One sort of the faces, as
-    :func:`unique_faces`, without its tables (~0.7 s per 1e6 cells).
+    A face is *covered* when exactly one other face has the same 4 point ids, traversed
+    in the opposite cyclic direction (so, for cells that are not inverted, a cell on the
+    other side of it); every other face is exposed: the boundary, the faces of hanging
+    nodes and other non-conforming joins, non-manifold faces (three or more cells), the
+    faces a duplicated cell shares, and faces through duplicate points (matched by ids
+    only).  So the boundary of the union of non-inverted cells lies in the exposed faces,
+    which is what the nearest-cell search needs
+    (:meth:`hexmap.query.locator.Locator._near_candidates`; a cell and its mirror image
+    would cover each other, but the Locator refuses inverted cells).  One sort of the
+    faces, as :func:`unique_faces`, without its tables (~0.7 s per 1e6 cells).
     """
     cells = _check_cells(cells)
     n = cells.shape[0]

@@ -1186,16 +1186,22 @@ class Locator:
         the cells (the segment from ``p`` to a nearer point would enter a cell first), and
         that boundary lies in the *exposed* faces
         (:func:`hexmap.mesh.topology.exposed_faces`: a face another cell covers from the
-        other side, with the same 4 point ids, hides what is behind it).  A cell holding
-        ``q`` but none of those faces' vertices cannot exist: the smallest face, edge or
-        vertex of it that holds ``q`` would have every face around it covered, so ``q``
-        would be inside the union.  So the candidates are the cells with a vertex on an
-        exposed face, and every trilinear-fallback and Theorem 3 cell (its distance is
-        that of the polytope of its face planes, which reaches beyond the cell): on a
-        structured ``k^3`` grid ``1 - (1 - 2/k)^3`` of the cells.  Faces are matched by
-        point ids, so a mesh given by corners or with duplicate points has every face
-        exposed and every cell a candidate.  ~0.9 s per 1e6 cells (a sort of the faces),
-        not paid where no face could be matched.
+        other side, with the same 4 point ids, hides what is behind it).  A cell ``C``
+        holding ``q`` has a vertex on an exposed face: take the smallest face, edge or
+        vertex ``s`` of ``C`` that holds ``q``, and go round ``s`` from cell to cell through
+        the faces that hold ``s``.  If each is covered, the cells close up around ``s``
+        (none is inverted: the Locator refuses those) and ``q`` is inside the union; so one
+        is exposed, and it holds the points of ``s``, which are vertices of ``C``.  So the
+        candidates are the cells with a vertex on an exposed face, and every
+        trilinear-fallback and Theorem 3 cell (its distance is that of the polytope of its
+        face planes, which reaches beyond the cell): on a structured ``k^3`` grid
+        ``1 - (1 - 2/k)^3`` of the cells.  Faces are matched by point ids, so faces through
+        duplicate points are exposed (more cells kept), and a mesh given by corners, or with
+        8 points per cell or more, keeps every cell.  The nearest distances are those of a
+        search over every cell; so are the cells, but where several lie at one distance
+        within round-off (points ~1e13 mesh sizes away and beyond) the one returned depends
+        on the tree.  ~0.9 s per 1e6 cells (a sort of the faces), not paid where no face
+        could be matched.
         """
         n = self.n_cells
         if len(self.points) >= 8 * n:          # no point shared: no face can be covered
