@@ -565,22 +565,30 @@ def test_nearest_search_leaves_out_only_cells_that_cannot_be_nearest(name, mesh,
     if hole is not None:                # points in the cavity or inside the doubled cell
         assert (~res.inside[-300:]).sum() > (50 if name == "cavity" else -1)
     y = pts[out]
+    got = res.cell_ids[out]
+    # every (point, cell) pair bounded and measured in numpy, with the kernel's bits
+    # (Locator._nearest_pairs, no tree): the same cells, distances and stu
+    want = loc._nearest_pairs(y)
+    np.testing.assert_array_equal(got, want[0])
+    np.testing.assert_array_equal(res.distance[out], want[2])
+    np.testing.assert_array_equal(res.stu[out], want[1])
+    # and every cell measured (numpy polytope distances) on a sample of them
+    y, got = y[::4], got[::4]
     k, n = len(y), loc.n_cells
     d, _ = loc._polytope(np.repeat(y, n, axis=0), np.tile(np.arange(n), k))
     d = d.reshape(k, n)
     best = d.min(axis=1)
-    got = res.cell_ids[out]
-    np.testing.assert_allclose(res.distance[out], best, rtol=1e-11, atol=1e-13)
     np.testing.assert_allclose(d[np.arange(k), got], best, rtol=1e-11, atol=1e-13)
     second = np.partition(d, 1, axis=1)[:, 1]
     unique = second > best * (1 + 1e-9) + 1e-12
     assert unique.mean() > 0.2
     np.testing.assert_array_equal(got[unique], d.argmin(axis=1)[unique])
     # the search over every cell (no candidates) gives the same cells and distances
+    y = pts[out]
     full = Locator(mesh, engine="numba")
     full._near_candidates = lambda: None
     r = full.locate(y, outside="nearest")
-    np.testing.assert_array_equal(r.cell_ids, got)
+    np.testing.assert_array_equal(r.cell_ids, res.cell_ids[out])
     np.testing.assert_array_equal(r.distance, res.distance[out])
 
 
