@@ -117,6 +117,26 @@ def test_block_cache_budget(case, monkeypatch):
         hd.block_cache_bytes()
 
 
+def test_locate_result_is_computed_by_dask_compute(case):
+    # hexmap.dask.locate returns a dict (that unpacks as cell_id, stu); dask.compute(result)
+    # gave it back uncomputed, lazy arrays inside (Dask traverses plain dicts only)
+    import dask
+    mesh, pts = case
+    res = hexmap.dask.locate(mesh, da.from_array(pts, chunks=(700, 3)), outside="nearest")
+    ref = hexmap.Locator(mesh).locate(pts, outside="nearest")
+    (got,) = dask.compute(res, scheduler="threads")
+    assert type(got) is dict and set(got) == set(res.keys())
+    for name, want in (("cell_id", ref.cell_ids), ("stu", ref.stu), ("distance", ref.distance),
+                       ("inside", ref.inside)):
+        assert isinstance(got[name], np.ndarray)
+        np.testing.assert_array_equal(got[name], want)
+    np.testing.assert_array_equal(res.compute(scheduler="threads")["stu"], ref.stu)
+    cell_id, stu = res                              # still unpacks, still lazy
+    assert isinstance(cell_id, da.Array) and isinstance(stu, da.Array)
+    a, b = dask.compute(res["cell_id"], res, scheduler="threads")
+    np.testing.assert_array_equal(a, b["cell_id"])
+
+
 def test_refuses_bad_arguments(case):
     mesh, pts = case
     with pytest.raises(hexmap.errors.InvalidArgumentError, match="`outside` must be"):

@@ -317,10 +317,51 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
 
 
 class _Fields(dict):
-    """A dict of dask arrays that unpacks as ``cell_id, stu``."""
+    """A dict of dask arrays that unpacks as ``cell_id, stu`` (as ``hexmap.locate``'s
+    result does) and is itself a dask collection: ``dask.compute(result)`` and
+    ``result.compute()`` give a plain dict of its fields computed (Dask traverses plain
+    dicts only, so a dict subclass came back uncomputed); ``dask.persist`` gives a
+    ``Delayed`` of that dict."""
 
     def __iter__(self):
         return iter((self["cell_id"], self["stu"]))
+
+    def _lazy(self):
+        """One ``dask.delayed`` of the plain dict of the fields (made once, so its graph
+        and keys agree between calls)."""
+        lazy = self.__dict__.get("_delayed")
+        if lazy is None:
+            from dask import delayed
+            lazy = self.__dict__["_delayed"] = delayed(dict, pure=True)(
+                [(k, self[k]) for k in self.keys()])
+        return lazy
+
+    def __dask_graph__(self):
+        return self._lazy().__dask_graph__()
+
+    def __dask_keys__(self):
+        return self._lazy().__dask_keys__()
+
+    def __dask_layers__(self):
+        return self._lazy().__dask_layers__()
+
+    def __dask_tokenize__(self):
+        return self._lazy().key
+
+    def __dask_postcompute__(self):
+        return self._lazy().__dask_postcompute__()
+
+    def __dask_postpersist__(self):
+        return self._lazy().__dask_postpersist__()
+
+    @property
+    def __dask_scheduler__(self):
+        return self._lazy().__dask_scheduler__
+
+    def compute(self, **kwargs):
+        """The fields computed, a plain dict of numpy arrays (``dask.compute``)."""
+        import dask
+        return dask.compute(self, **kwargs)[0]
 
 
 #: The last field of the sample record is not a result: the chunk's count of points whose
