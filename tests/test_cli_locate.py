@@ -402,3 +402,26 @@ def test_skip_invalid_weights_are_explained(tmp_path, capsys):
                  "-o", str(tmp_path / "l.csv"), "--weights", "weights", "--strict"]) == 2
     err = capsys.readouterr().err
     assert "--skip-invalid" in err and "hexmap planarize" in err
+
+
+def test_image_and_rectilinear_grids_as_points(tmp_path):
+    # The points of a .vti / .vtr (a probe grid, a CT volume's voxel centres): refused as an
+    # "unknown points format" before, though transfer took them as a target
+    import pyvista as pv
+    mesh, _ = projective_grid((3, 3, 2), seed=1)
+    hexmap.write(tmp_path / "m.vtu", mesh)
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    image = pv.ImageData(dimensions=(6, 5, 4), spacing=tuple((hi - lo) / [5, 4, 3]), origin=lo)
+    image.save(tmp_path / "g.vti")
+    rect = pv.RectilinearGrid(*(np.linspace(lo[a], hi[a], 3 + a) ** 1.0 for a in range(3)))
+    rect.save(tmp_path / "g.vtr")
+    loc = hexmap.Locator(mesh)
+    for name, grid in (("g.vti", image), ("g.vtr", rect)):
+        np.testing.assert_array_equal(read_points(tmp_path / name), grid.points)
+        out = tmp_path / (name + ".npy")
+        assert main(["locate", str(tmp_path / "m.vtu"), str(tmp_path / name), "-o", str(out),
+                     "-q"]) == 1                            # 1: some points outside
+        got = np.load(out)
+        want = loc.locate(np.asarray(grid.points, dtype=np.float64))
+        np.testing.assert_array_equal(got["cell_id"], want.cell_ids)
+        assert (want.cell_ids >= 0).sum() > 3

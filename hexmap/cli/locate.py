@@ -1,6 +1,6 @@
 """``hexmap locate MESH POINTS -o OUT``: the cell and reference coordinates of every point.
 
-Reads points from CSV, NPY, a VTK file (.vtp/.vtu/.vtk/.vts: its points) or a surface
+Reads points from CSV, NPY, a VTK file (.vtp/.vtu/.vtk/.vts/.vti/.vtr: its points) or a surface
 (.stl/.ply/.obj: its vertices), locates them exactly (face-plane inside test, closed-form
 inverse; see ``docs/locate.md``) and writes ``cell_id, s, t, u`` (plus ``inside``, and
 ``distance`` / ``iterations`` / ``converged`` where they apply) as CSV, NPY, VTP or VTU; a
@@ -189,8 +189,8 @@ def add_arguments(parser):
                                                      ".msh, ...)")
     parser.add_argument("points", metavar="POINTS",
                         help="points: .csv (x,y,z columns), .npy ((k, 3) array), the points "
-                             "of a .vtp/.vtu/.vtk/.vts file or the vertices of a .stl/.ply/.obj "
-                             "surface")
+                             "of a .vtp/.vtu/.vtk/.vts/.vti/.vtr file or the vertices of a "
+                             ".stl/.ply/.obj surface")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
                         help="output .csv, .npy, .vtp or .vtu with cell_id, s, t, u, inside, "
                              "exact "

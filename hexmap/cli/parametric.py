@@ -54,7 +54,8 @@ def build_space(args, path):
 def add_arguments(parser):
     parser.add_argument("mesh", metavar="MESH", help="hexahedral mesh file")
     parser.add_argument("points", metavar="POINTS",
-                        help="points: .csv, .npy, or the points of a .vtp/.vtu/.vtk/.vts file")
+                        help="points: .csv, .npy, or the points of a "
+                        ".vtp/.vtu/.vtk/.vts/.vti/.vtr file")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
                         help="output .csv, .npy or .vtp with cell_id, s, t, u, inside, exact (and "
                              "I_s, J_t, K_u for a structured mesh)")

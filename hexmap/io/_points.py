@@ -19,7 +19,8 @@ from hexmap.errors import (
 
 from ._atomic import atomic_output, check_output_path
 
-POINT_READ_FORMATS = (".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts", ".stl", ".ply", ".obj")
+POINT_READ_FORMATS = (".csv", ".npy", ".vtp", ".vtu", ".vtk", ".vts", ".vti", ".vtr", ".stl",
+                      ".ply", ".obj")
 POINT_WRITE_FORMATS = (".csv", ".npy", ".vtp", ".vtu")
 #: Outputs that are VTK datasets, written whole (they can hold a surface's polygons).
 VTK_POINT_OUTPUTS = (".vtp", ".vtu")
@@ -232,7 +233,8 @@ def _raw_chunks(path, chunk_size, extras=False):
     if extras:                  # the other formats: no columns besides the points here
         k, chunks = _raw_chunks(path, chunk_size)
         return k, ((pts, {}) for pts in chunks)
-    if suffix in (".vtp", ".vtu", ".vtk", ".vts"):
+    if suffix in (".vtp", ".vtu", ".vtk", ".vts", ".vti", ".vtr"):
+        # an image or rectilinear grid: its grid points, x fastest (VTK's point order)
         from ._vtk import dataset_points, read_dataset
         try:
             pts = np.asarray(dataset_points(read_dataset(path)))
