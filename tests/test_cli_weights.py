@@ -456,3 +456,28 @@ def test_own_process_ends_with_idle_thread_pool_workers():
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          timeout=60)
     assert run.returncode == 1 and run.stdout == "job\n", run.stderr
+
+
+def test_skip_invalid_lists_only_cells_without_weights(tmp_path, capsys):
+    # --theorem auto --skip-invalid on Theorem 3 cells beside a warped (fallback) cell: the
+    # Theorem 3 cells are not Configuration 1 (status nonplanar) but get weights, and the
+    # report listed them under invalid_cells with the cell left without weights (its
+    # n_invalid said 1, its list 3 cells).  invalid_cells lists the cells without weights.
+    import hexmap
+    src = tmp_path / "t3.vtu"
+    _mesh_with_a_theorem3_cell(src)
+    m = hexmap.read(src)
+    pts = m.points.copy()
+    warped = hexmap.Mesh(pts[m.cells[0]] + [0.0, 0.0, 5.0], np.arange(8)[None])
+    warped.points[6] += [0.05, -0.03, 0.04]
+    both = hexmap.Mesh(np.vstack([pts, warped.points]),
+                       np.vstack([m.cells, warped.cells + len(pts)]))
+    hexmap.write(src, both)
+    code, stdout, _ = run([src, "-o", tmp_path / "w.vtu", "--theorem", "auto",
+                           "--skip-invalid", "--json"], capsys)
+    assert code == 1
+    report = json.loads(stdout)
+    assert report["n_theorem3"] == 1 and report["n_invalid"] == 1
+    assert report["invalid_cells"] == {"nonplanar": [3]}
+    cd = hexmap.read(tmp_path / "w.vtu").cell_data
+    assert np.isnan(cd["weights"][3]).all() and np.isfinite(cd["weights"][:3]).all()

@@ -299,8 +299,10 @@ def _run(args, bars):
               "strategy": strategy, "n_cells": mesh.n_cells, "n_points": mesh.n_points,
               "n_valid": int(valid.sum()), "n_invalid": int(bad.size),
               "theorem": args.theorem, "n_theorem3": int(np.count_nonzero(theorem == 3)),
+              # the cells without weights only (Theorem 3 cells are not Configuration 1:
+              # their status is a Theorem 2 failure, but they have weights)
               "invalid_cells": {STATUS_NAMES[int(s)]: mesh.file_cell_ids(
-                  np.flatnonzero(cls.status == s)[:100]).tolist()
+                  bad[cls.status[bad] == s][:100]).tolist()
                   for s in np.unique(cls.status[bad])},
               "weights": None, "alpha_beta_gamma": None, "trilinear_distance": None,
               "samples_per_axis": args.samples}
