@@ -266,3 +266,27 @@ def test_theorem3_and_fallback_cells_in_one_mesh():
     res = loc.locate(x)
     np.testing.assert_array_equal(res.cell_ids, np.arange(mesh.n_cells))
     np.testing.assert_allclose(res.stu, stu, atol=1e-9)
+
+
+def test_nan_weights_of_theorem3_cells_are_refused_as_such():
+    # `hexmap weights --skip-invalid` without --theorem auto writes NaN weights for the
+    # Configuration 2 cells too; locating with those weights refused them saying "those
+    # cells are outside Configurations 1 and 2", which is false of a Theorem 3 shell (and
+    # sent the user to planarize it).  The refusal now says which cells are Configuration 2
+    # and how to get their weights; NaN rows of fallback cells are still accepted.
+    from hexmap.meshing.shell import cubed_sphere
+    shell = cubed_sphere(2, 1, r_inner=0.5, r_outer=1.0)
+    box = warped_grid((2, 2, 2), scale=0.03, half=False)
+    mesh = hexmap.Mesh(np.vstack([shell.points, box.points + [3.0, 0.0, 0.0]]),
+                       np.vstack([shell.cells, box.cells + shell.n_points]))
+    w = hexmap.assign_weights(mesh, theorem="auto").weights      # NaN on the fallback cells
+    assert np.isnan(w[shell.n_cells:]).all() and np.isfinite(w[:shell.n_cells]).all()
+    hexmap.Locator(mesh, weights=w)                              # accepted
+    w2 = w.copy()
+    w2[:shell.n_cells] = np.nan                                  # Theorem 2 only: none there
+    with pytest.raises(NotBirationalError) as err:
+        hexmap.Locator(mesh, weights=w2)
+    msg = str(err.value)
+    assert f"{shell.n_cells} of {mesh.n_cells} cell(s)" in msg
+    assert "Configuration 2" in msg and "--theorem auto" in msg
+    assert "those cells are outside Configurations 1 and 2" not in msg

@@ -250,7 +250,8 @@ class BirationalMaps:
                 weights = weights.copy()
                 weights[tri] = 1.0
                 theorem[tri] = TRILINEAR
-        _refuse(theorem == 0, cls, weights_given, weights, cell_ids, _n_total)
+        _refuse(theorem == 0, cls, weights_given, weights, cell_ids, _n_total,
+                config=cls.config1 | config2)
         self.corners, self.weights, self.tol = corners, weights, tol
         self.theorem, self.axis = theorem, axis
         self.origin = np.ascontiguousarray(corners[:, 0, :])
@@ -423,10 +424,19 @@ def _subset_groups(groups, keep):
     return out
 
 
-def _refuse(bad, cls, weights_given, weights=None, cell_ids=None, n_total=None):
+def _config_name(cls, c):
+    """How a refusal names a cell in Configuration 1 or 2 (``cls.reason`` gives a Theorem 2
+    failure for a Configuration 2 cell: one of its faces is not planar)."""
+    return "Configuration 1" if cls.config1[c] else "Configuration 2"
+
+
+def _refuse(bad, cls, weights_given, weights=None, cell_ids=None, n_total=None, config=None):
     """NotBirationalError naming the first cells of mask ``bad`` and why, unless none; cells
     are named by ``cell_ids[c]`` (the file's ids, ``Mesh.file_ids``) when given.  ``n_total``:
-    the cells of the whole mesh when these are some of them (the message counts those)."""
+    the cells of the whole mesh when these are some of them (the message counts those).
+    ``config``: the cells in Configuration 1 or 2 (NaN weights there are not a cell without
+    weights but weights of the wrong theorem, e.g. ``hexmap weights`` without ``--theorem
+    auto`` on Configuration 2 cells)."""
     ids = np.flatnonzero(bad)
     n_total = len(bad) if n_total is None else int(n_total)
     if ids.size == 0:
@@ -434,7 +444,17 @@ def _refuse(bad, cls, weights_given, weights=None, cell_ids=None, n_total=None):
     name = (lambda c: c) if cell_ids is None else (lambda c: int(cell_ids[c]))
     first = ", ".join(f"{name(c)} ({cls.reason(c)})" for c in ids[:3])
     more = f" and {ids.size - 3} more" if ids.size > 3 else ""
-    if weights_given and np.isnan(weights[ids]).any(axis=1).all():
+    nan = weights_given and np.isnan(weights[ids]).any(axis=1).all()
+    if nan and config is not None and config[ids].any():
+        ids = np.concatenate([ids[config[ids]], ids[~config[ids]]])    # those cells first
+        first = ", ".join(f"{name(c)} ({_config_name(cls, c)})" for c in ids[:3])
+        why = ("their weights are NaN, as `hexmap weights --skip-invalid` writes them for cells "
+               f"that have none, but {int(config[ids].sum())} of them are in Configuration "
+               "1 or 2 and have birational weights: Configuration 2 cells get Theorem 3 "
+               "weights from `hexmap weights --theorem auto` only; recompute the weights "
+               "with --theorem auto (CLI) or hexmap.assign_weights(mesh, theorem='auto') "
+               "(library), or give no weights")
+    elif nan:
         why = ("their weights are NaN, as `hexmap weights --skip-invalid` writes them for cells "
                "that have none: those cells are outside Configurations 1 and 2; make them "
                "planar (`hexmap planarize`) or remove them")
