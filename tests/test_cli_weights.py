@@ -481,3 +481,26 @@ def test_skip_invalid_lists_only_cells_without_weights(tmp_path, capsys):
     assert report["invalid_cells"] == {"nonplanar": [3]}
     cd = hexmap.read(tmp_path / "w.vtu").cell_data
     assert np.isnan(cd["weights"][3]).all() and np.isfinite(cd["weights"][:3]).all()
+
+
+def test_theorem3_weights_are_used_by_locate(tmp_path, capsys):
+    # --theorem auto's help (and docs/weights.md) said "hexmap locate uses Theorem 2 cells
+    # only", yet locate takes the Theorem 3 weights (--weights) and inverts those cells in
+    # closed form: the point in the Theorem 3 cell gets the stu it was mapped from, exact 1.
+    import hexmap
+    from hexmap.cli.main import build_parser
+    src, out, pts, res = (tmp_path / n for n in ("t3.vtu", "w.vtu", "p.npy", "r.csv"))
+    _mesh_with_a_theorem3_cell(src)
+    assert main(["weights", str(src), "-o", str(out), "--theorem", "auto", "-q"]) == 0
+    m = hexmap.read(out)
+    stu = np.array([[0.3, 0.6, 0.2]])
+    np.save(pts, hexmap.forward(m.corners[2:], m.cell_data["weights"][2:], stu))
+    assert main(["locate", str(out), str(pts), "-o", str(res), "--weights", "weights",
+                 "-q"]) == 0
+    r = np.genfromtxt(res, delimiter=",", names=True)
+    assert int(r["cell_id"]) == 2 and int(r["exact"]) == 1
+    assert np.abs(np.array([r["s"], r["t"], r["u"]]) - stu[0]).max() <= 1e-12
+    capsys.readouterr()
+    help_text = " ".join(build_parser()._subparsers._group_actions[0].choices["weights"]
+                         .format_help().split())
+    assert "Theorem 2 cells only" not in help_text

@@ -65,8 +65,9 @@ def add_arguments(parser):
                         help="2 (default): Theorem 2 only (planar convex cells); auto: also "
                              "Theorem 3 for cells with one pair of quadric faces "
                              "(Configuration 2; cell data theorem = 3, quadric_axis; with "
-                             "conforming they get closest weights); hexmap locate uses "
-                             "Theorem 2 cells only")
+                             "conforming they get closest weights); hexmap locate and "
+                             "transfer take them with --weights and locate these cells "
+                             "exactly (exact = 1)")
     parser.add_argument("--planarity-tol", type=float, default=None, metavar="X",
                         help="relative face warp accepted as planar in the Configuration 1 "
                              "test (default 1e-9; as hexmap check --planarity-tol)")
