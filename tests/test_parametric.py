@@ -291,3 +291,33 @@ def test_cell_coordinates_beyond_the_cell_give_nan(tmp_path, capsys):
                  str(tmp_path / "q.csv"), "-q"]) == 1
     rows = np.genfromtxt(tmp_path / "q.csv", delimiter=",", names=True)
     assert rows["valid"].tolist() == [1, 0] and np.isnan(rows["x"][1])
+
+
+def test_auto_takes_the_files_theorem3_weights():
+    # weights="auto" takes the mesh's cell data `weights` when they are birational, but it
+    # tested them by Theorem 2 only: a mesh with Theorem 3 cells (hexmap weights --theorem
+    # auto, hexmap mesh --shell) had its weights replaced by conforming ones without a
+    # word, so ParametricSpace, push and deform disagreed with `hexmap locate --weights`.
+    from hexmap.meshing.samples import box_grid
+    from hexmap.meshing.shell import cubed_sphere
+    from hexmap.query.parametric import shared_weights
+    box, shell = box_grid((2, 2, 2)), cubed_sphere(2, 1, r_inner=0.5, r_outer=1.0)
+    mesh = hexmap.Mesh(np.vstack([box.points, shell.points + [3.0, 0.0, 0.0]]),
+                       np.vstack([box.cells, shell.cells + box.n_points]))
+    free = np.tile([1.0, 1.3, 0.8, 1.1], (mesh.n_cells, 1))
+    res = hexmap.assign_weights(mesh, theorem="auto", strategy="explicit", free=free)
+    assert (res.theorem == 3).any() and np.isfinite(res.weights).all()
+    given = mesh.copy(cell_data={"weights": res.weights})
+    w, _ = shared_weights(given)
+    np.testing.assert_array_equal(w, res.weights)
+    stu = np.array([[0.2, 0.7, 0.4]])
+    c = int(np.flatnonzero(res.theorem == 3)[0])
+    x = hexmap.forward(mesh.corners[[c]], res.weights[[c]], stu)
+    back = ParametricSpace(given).to_parametric(x)
+    assert back.cell_ids.tolist() == [c]
+    np.testing.assert_allclose(back.stu, stu, atol=1e-12)
+    # weights of neither theorem are still replaced (stale ones of moved points)
+    bad = res.weights.copy()
+    bad[c] = [1, 2, 3, 4, 5, 6, 7, 8]
+    w2, _ = shared_weights(mesh.copy(cell_data={"weights": bad}))
+    assert not np.array_equal(w2, bad)

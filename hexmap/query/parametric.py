@@ -41,12 +41,25 @@ from .locator import Locator
 _OUTSIDE = ("none", "error")
 
 
+def _birational_rows(corners, weights, tol):
+    """``(n,) bool``: the weights of each cell are birational by Theorem 2 or, where not,
+    by Theorem 3 (what ``hexmap weights --theorem auto`` and ``hexmap mesh`` write for
+    Configuration 2 cells: :func:`hexmap.is_birational` alone refuses those rows)."""
+    from hexmap.cell.quadric import is_birational_112
+    from hexmap.cell.weights import is_birational
+    ok = is_birational(corners, weights, tol=tol)
+    rest = np.flatnonzero(~ok & np.isfinite(weights).all(axis=1))
+    if rest.size:
+        ok[rest] = is_birational_112(corners[rest], weights[rest], tol=tol)
+    return ok
+
+
 def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
     """Birational weights for a mesh whose cells should agree on shared faces.
 
     ``weights="auto"``: the mesh's 8-component cell data ``weights`` when they are
-    birational for its cells (what ``hexmap lattice`` and ``hexmap weights`` write; stale
-    weights of a mesh whose points moved are not), else :func:`hexmap.conforming_weights`
+    birational for its cells, by Theorem 2 or 3 (what ``hexmap lattice`` and ``hexmap
+    weights`` write; stale weights of a mesh whose points moved are not), else :func:`hexmap.conforming_weights`
     (exact on plane lattices and projective grids; ``theorem="auto"``, so Configuration 2
     cells get Theorem 3 weights).  Cells of neither configuration get weights 1, the
     trilinear map of the locator's fallback (:class:`Locator`), unless ``strict``: then
@@ -55,7 +68,6 @@ def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
     Returns ``(weights (n, 8), face_mismatch)``, the largest spread of ``log w_a - log w_b``
     over a shared face.
     """
-    from hexmap.cell.weights import is_birational
     from hexmap.mesh.conforming import conforming_weights, face_mismatches
     if isinstance(weights, str):
         if weights != "auto":
@@ -63,7 +75,7 @@ def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
                                        f"{weights!r}.")
         w = mesh.cell_data.get("weights")
         if w is not None and np.shape(w) == (mesh.n_cells, 8) and \
-                is_birational(mesh.corners, np.asarray(w, dtype=np.float64), tol=tol).all():
+                _birational_rows(mesh.corners, np.asarray(w, dtype=np.float64), tol).all():
             weights = np.asarray(w, dtype=np.float64)
         else:
             from hexmap.cell.geometry import classify_cells
