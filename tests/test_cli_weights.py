@@ -456,3 +456,51 @@ def test_own_process_ends_with_idle_thread_pool_workers():
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          timeout=60)
     assert run.returncode == 1 and run.stdout == "job\n", run.stderr
+
+
+def test_skip_invalid_lists_only_cells_without_weights(tmp_path, capsys):
+    # --theorem auto --skip-invalid on Theorem 3 cells beside a warped (fallback) cell: the
+    # Theorem 3 cells are not Configuration 1 (status nonplanar) but get weights, and the
+    # report listed them under invalid_cells with the cell left without weights (its
+    # n_invalid said 1, its list 3 cells).  invalid_cells lists the cells without weights.
+    import hexmap
+    src = tmp_path / "t3.vtu"
+    _mesh_with_a_theorem3_cell(src)
+    m = hexmap.read(src)
+    pts = m.points.copy()
+    warped = hexmap.Mesh(pts[m.cells[0]] + [0.0, 0.0, 5.0], np.arange(8)[None])
+    warped.points[6] += [0.05, -0.03, 0.04]
+    both = hexmap.Mesh(np.vstack([pts, warped.points]),
+                       np.vstack([m.cells, warped.cells + len(pts)]))
+    hexmap.write(src, both)
+    code, stdout, _ = run([src, "-o", tmp_path / "w.vtu", "--theorem", "auto",
+                           "--skip-invalid", "--json"], capsys)
+    assert code == 1
+    report = json.loads(stdout)
+    assert report["n_theorem3"] == 1 and report["n_invalid"] == 1
+    assert report["invalid_cells"] == {"nonplanar": [3]}
+    cd = hexmap.read(tmp_path / "w.vtu").cell_data
+    assert np.isnan(cd["weights"][3]).all() and np.isfinite(cd["weights"][:3]).all()
+
+
+def test_theorem3_weights_are_used_by_locate(tmp_path, capsys):
+    # --theorem auto's help (and docs/weights.md) said "hexmap locate uses Theorem 2 cells
+    # only", yet locate takes the Theorem 3 weights (--weights) and inverts those cells in
+    # closed form: the point in the Theorem 3 cell gets the stu it was mapped from, exact 1.
+    import hexmap
+    from hexmap.cli.main import build_parser
+    src, out, pts, res = (tmp_path / n for n in ("t3.vtu", "w.vtu", "p.npy", "r.csv"))
+    _mesh_with_a_theorem3_cell(src)
+    assert main(["weights", str(src), "-o", str(out), "--theorem", "auto", "-q"]) == 0
+    m = hexmap.read(out)
+    stu = np.array([[0.3, 0.6, 0.2]])
+    np.save(pts, hexmap.forward(m.corners[2:], m.cell_data["weights"][2:], stu))
+    assert main(["locate", str(out), str(pts), "-o", str(res), "--weights", "weights",
+                 "-q"]) == 0
+    r = np.genfromtxt(res, delimiter=",", names=True)
+    assert int(r["cell_id"]) == 2 and int(r["exact"]) == 1
+    assert np.abs(np.array([r["s"], r["t"], r["u"]]) - stu[0]).max() <= 1e-12
+    capsys.readouterr()
+    help_text = " ".join(build_parser()._subparsers._group_actions[0].choices["weights"]
+                         .format_help().split())
+    assert "Theorem 2 cells only" not in help_text

@@ -65,8 +65,9 @@ def add_arguments(parser):
                         help="2 (default): Theorem 2 only (planar convex cells); auto: also "
                              "Theorem 3 for cells with one pair of quadric faces "
                              "(Configuration 2; cell data theorem = 3, quadric_axis; with "
-                             "conforming they get closest weights); hexmap locate uses "
-                             "Theorem 2 cells only")
+                             "conforming they get closest weights); hexmap locate and "
+                             "transfer take them with --weights and locate these cells "
+                             "exactly (exact = 1)")
     parser.add_argument("--planarity-tol", type=float, default=None, metavar="X",
                         help="relative face warp accepted as planar in the Configuration 1 "
                              "test (default 1e-9; as hexmap check --planarity-tol)")
@@ -299,8 +300,10 @@ def _run(args, bars):
               "strategy": strategy, "n_cells": mesh.n_cells, "n_points": mesh.n_points,
               "n_valid": int(valid.sum()), "n_invalid": int(bad.size),
               "theorem": args.theorem, "n_theorem3": int(np.count_nonzero(theorem == 3)),
+              # the cells without weights only (Theorem 3 cells are not Configuration 1:
+              # their status is a Theorem 2 failure, but they have weights)
               "invalid_cells": {STATUS_NAMES[int(s)]: mesh.file_cell_ids(
-                  np.flatnonzero(cls.status == s)[:100]).tolist()
+                  bad[cls.status[bad] == s][:100]).tolist()
                   for s in np.unique(cls.status[bad])},
               "weights": None, "alpha_beta_gamma": None, "trilinear_distance": None,
               "samples_per_axis": args.samples}
