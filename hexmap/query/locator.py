@@ -201,7 +201,9 @@ class LocateResult:
         True where the exact inside test passed.
     distance : (k,) float
         0 inside; with ``outside="nearest"`` the Euclidean distance from the point to the
-        nearest cell (the point's distance to that convex cell); NaN otherwise.
+        nearest cell (for a Theorem 2 cell, to that convex cell; for a trilinear-fallback
+        or Theorem 3 cell, to the convex polytope of its face planes, which holds the cell:
+        a lower bound of the distance to the cell itself); NaN otherwise.
     exact : (k,) bool
         True where the point's cell has a closed-form inverse (Theorem 2 or 3): its inside
         test and ``stu`` are round-off exact; False in a trilinear-fallback cell (Newton,
