@@ -198,7 +198,7 @@ def main(argv=None):
             for w in times:
                 if w != "current":
                     print(f"{kind} {w}/current per outside point: " + ", ".join(
-                        f"{s} {cost[w][s] / cost['current'][s]:.0f}x" for s in sets[1:]))
+                        f"{s} {cost[w][s] / cost['current'][s]:.1f}x" for s in sets[1:]))
             for w, (ok, n) in answers.items():
                 print(f"{kind} {w}: same nearest cells as current: {ok}"
                       + (f" ({n} differ, all ties within 1e-12)" if n and ok else ""))
