@@ -117,7 +117,7 @@ def test_block_cache_budget(case, monkeypatch):
         hd.block_cache_bytes()
 
 
-def test_locate_result_is_computed_by_dask_compute(case):
+def test_locate_result_is_computed_by_dask_compute(case, client):
     # hexmap.dask.locate returns a dict (that unpacks as cell_id, stu); dask.compute(result)
     # gave it back uncomputed, lazy arrays inside (Dask traverses plain dicts only)
     import dask
@@ -135,6 +135,9 @@ def test_locate_result_is_computed_by_dask_compute(case):
     assert isinstance(cell_id, da.Array) and isinstance(stu, da.Array)
     a, b = dask.compute(res["cell_id"], res, scheduler="threads")
     np.testing.assert_array_equal(a, b["cell_id"])
+    on_workers = client.compute(res).result()                 # two worker processes
+    assert type(on_workers) is dict
+    np.testing.assert_array_equal(on_workers["stu"], ref.stu)
 
 
 def test_refuses_bad_arguments(case):

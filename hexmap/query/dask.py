@@ -358,6 +358,10 @@ class _Fields(dict):
     def __dask_scheduler__(self):
         return self._lazy().__dask_scheduler__
 
+    @property
+    def __dask_optimize__(self):
+        return self._lazy().__dask_optimize__
+
     def compute(self, **kwargs):
         """The fields computed, a plain dict of numpy arrays (``dask.compute``)."""
         import dask
