@@ -137,6 +137,29 @@ def test_locate_result_is_computed_by_dask_compute(case):
     np.testing.assert_array_equal(a, b["cell_id"])
 
 
+def test_locate_result_computes_its_current_fields(case):
+    # the dict's dask graph was made once and kept: a field replaced, added or deleted
+    # after a first compute was ignored by the next one (the old values, silently)
+    import copy
+
+    import dask
+    mesh, pts = case
+    res = hexmap.dask.locate(mesh, da.from_array(pts, chunks=(700, 3)))
+    first = res.compute(scheduler="synchronous")
+    res["cell_id"] = res["cell_id"] + 1
+    res["twice"] = 2 * res["distance"]
+    del res["iterations"]
+    (got,) = dask.compute(res, scheduler="synchronous")
+    assert set(got) == set(first) - {"iterations"} | {"twice"}
+    np.testing.assert_array_equal(got["cell_id"], first["cell_id"] + 1)
+    twin = copy.copy(res)
+    twin["cell_id"] = twin["cell_id"] - 1
+    np.testing.assert_array_equal(twin.compute(scheduler="synchronous")["cell_id"],
+                                  first["cell_id"])
+    np.testing.assert_array_equal(res.compute(scheduler="synchronous")["cell_id"],
+                                  first["cell_id"] + 1)
+
+
 def test_refuses_bad_arguments(case):
     mesh, pts = case
     with pytest.raises(hexmap.errors.InvalidArgumentError, match="`outside` must be"):

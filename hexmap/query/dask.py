@@ -327,14 +327,17 @@ class _Fields(dict):
         return iter((self["cell_id"], self["stu"]))
 
     def _lazy(self):
-        """One ``dask.delayed`` of the plain dict of the fields (made once, so its graph
-        and keys agree between calls)."""
-        lazy = self.__dict__.get("_delayed")
-        if lazy is None:
+        """One ``dask.delayed`` of the plain dict of the fields as they are now (made once
+        per contents, so its graph and keys agree between the calls of one compute; a field
+        replaced, added or deleted since, or in a copy, makes a new one)."""
+        items = tuple(self.items())
+        cached = self.__dict__.get("_delayed")
+        if cached is None or len(cached[0]) != len(items) or any(
+                k != j or v is not w for (k, v), (j, w) in zip(items, cached[0])):
             from dask import delayed
-            lazy = self.__dict__["_delayed"] = delayed(dict, pure=True)(
-                [(k, self[k]) for k in self.keys()])
-        return lazy
+            cached = self.__dict__["_delayed"] = (
+                items, delayed(dict, pure=True)([(k, v) for k, v in items]))
+        return cached[1]
 
     def __dask_graph__(self):
         return self._lazy().__dask_graph__()
