@@ -11,13 +11,24 @@ import numpy as np
 from hexmap.errors import InvalidArgumentError
 
 
+def check_real(a, name):
+    """``a`` (an ndarray) if it holds real numbers (a float or integer dtype); complex values
+    (whose imaginary part a float conversion drops with only a warning), booleans, objects
+    and strings raise naming ``name``."""
+    if a.dtype.kind not in "fiu":
+        raise InvalidArgumentError(f"`{name}` must be a float or integer array; got dtype "
+                                   f"{a.dtype} (convert it with np.asarray({name}, "
+                                   f"dtype=float) if its values are real numbers).")
+    return a
+
+
 def check_corners(corners, name="corners"):
     """Validate ``corners`` as a finite ``(n, 8, 3)`` float array (public entry points)."""
     corners = np.asarray(corners)
     if corners.ndim != 3 or corners.shape[1:] != (8, 3):
         raise InvalidArgumentError(f"`{name}` must have shape (n, 8, 3) (8 corners per cell in "
                                    f"VTK_HEXAHEDRON order); got {corners.shape}.")
-    corners = corners.astype(np.float64, copy=False)
+    corners = check_real(corners, name).astype(np.float64, copy=False)
     bad = ~np.isfinite(corners).all(axis=(1, 2))
     if bad.any():
         raise InvalidArgumentError(f"`{name}` has NaN or infinite coordinates in cells "
@@ -43,12 +54,12 @@ def corner_array(corners, name="corners"):
 
 def check_rows(name, a, k, width):
     """``a`` as a float ``(k, width)`` array, one row per cell (``k=None``: any number)."""
-    a = np.asarray(a, dtype=np.float64)
+    a = np.asarray(a)
     if a.ndim != 2 or a.shape[1] != width or (k is not None and a.shape[0] != k):
         want = f"({k}, {width})" if k is not None else f"(k, {width})"
         raise InvalidArgumentError(f"`{name}` must have shape {want}, one row per cell; got "
                                    f"{a.shape}.")
-    return a
+    return check_real(a, name).astype(np.float64, copy=False)
 
 
 def check_cell_ids(cell_ids, k, n_cells):
@@ -146,11 +157,11 @@ def check_connectivity(points, cells, k, name):
 
 def check_weights(weights, n_cells, name="weights"):
     """``weights`` as a float ``(n_cells, 8)`` array (values are checked by the theorems)."""
-    weights = np.asarray(weights, dtype=np.float64)
+    weights = np.asarray(weights)
     if weights.shape != (n_cells, 8):
         raise InvalidArgumentError(f"`{name}` must have shape ({n_cells}, 8), one row of 8 "
                                    f"weights per cell in VTK corner order; got {weights.shape}.")
-    return weights
+    return check_real(weights, name).astype(np.float64, copy=False)
 
 
 def kernel_array(a, dtype):

@@ -378,3 +378,23 @@ def test_theorem3_weights_refusal_names_the_locator():
         hexmap.inverse(mesh.corners, r.weights, x)
     res = hexmap.Locator(mesh, weights=r.weights).locate(x)
     np.testing.assert_allclose(res.stu, 0.5, atol=1e-12)
+
+
+@pytest.mark.parametrize("arg", ["corners", "weights", "stu"])
+@pytest.mark.parametrize("dtype", [complex, bool, object])
+def test_entry_points_refuse_non_real_dtypes(arg, dtype):
+    # complex corners, weights or coordinates lost their imaginary part with a
+    # ComplexWarning, booleans and objects were taken as numbers: silently other cells
+    corners = np.array([[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                         [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]], dtype=float)
+    weights = hexmap.hexahedral_weights(corners).weights
+    args = {"corners": corners, "weights": weights, "stu": np.full((1, 3), 0.25)}
+    args[arg] = args[arg].astype(dtype)
+    with pytest.raises(InvalidArgumentError, match=f"`{arg}` must be a float or integer"):
+        hexmap.forward(args["corners"], args["weights"], args["stu"])
+    if arg != "stu":
+        with pytest.raises(InvalidArgumentError, match=f"`{arg}` must be a float or integer"):
+            hexmap.inverse(args["corners"], args["weights"], np.full((1, 3), 0.25))
+    if arg == "corners":
+        with pytest.raises(InvalidArgumentError, match="`corners` must be a float or integer"):
+            hexmap.hexahedral_weights(args["corners"])
