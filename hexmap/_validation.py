@@ -22,6 +22,17 @@ def check_real(a, name):
     return a
 
 
+def check_tol(tol, name="tol"):
+    """``tol`` if it is a :class:`hexmap.Tolerances`; anything else (a bare number, None)
+    raises naming ``name`` and how to make one."""
+    from hexmap.tolerances import Tolerances
+    if not isinstance(tol, Tolerances):
+        raise InvalidArgumentError(f"`{name}` must be a hexmap.Tolerances, e.g. hexmap.TOL or "
+                                   f"hexmap.TOL.with_(inside=1e-8); got {type(tol).__name__} "
+                                   f"{tol!r}.")
+    return tol
+
+
 def check_corners(corners, name="corners"):
     """Validate ``corners`` as a finite ``(n, 8, 3)`` float array (public entry points)."""
     corners = np.asarray(corners)

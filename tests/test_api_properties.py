@@ -97,3 +97,28 @@ def test_other_mesh_objects_are_refused_with_the_conversion(entry, tmp_path):
     for fix, obj in cases.items():
         with pytest.raises(hexmap.InvalidArgumentError, match=f"`mesh` must be.*{fix}"):
             entry(obj)
+
+
+@pytest.mark.parametrize("tol", [1e-9, None, "1e-9"])
+def test_tol_must_be_tolerances(tol):
+    # a bare number (or None) as `tol` ended in "AttributeError: 'float' object has no
+    # attribute 'degenerate'" from deep inside the classifier
+    from hexmap.meshing.samples import projective_grid
+    mesh, _ = projective_grid((2, 2, 2), seed=1)
+    corners = mesh.corners
+    weights = hexmap.hexahedral_weights(corners).weights
+    calls = [lambda: hexmap.hexahedral_weights(corners, tol=tol),
+             lambda: hexmap.is_birational(corners, weights, tol=tol),
+             lambda: hexmap.inverse(corners, weights, corners.mean(axis=1), tol=tol),
+             lambda: hexmap.classify_cells(corners, tol=tol),
+             lambda: hexmap.face_planes(corners, tol=tol),
+             lambda: hexmap.check_mesh(mesh, tol=tol),
+             lambda: hexmap.assign_weights(mesh, tol=tol),
+             lambda: hexmap.fix_mesh(mesh, tol=tol),
+             lambda: hexmap.Locator(mesh, tol=tol),
+             lambda: hexmap.locate(mesh, np.zeros((1, 3)), tol=tol),
+             lambda: hexmap.classify_config2(corners, tol=tol),
+             lambda: hexmap.quadric_weights(corners, tol=tol)]
+    for call in calls:
+        with pytest.raises(hexmap.InvalidArgumentError, match="`tol` must be a hexmap.Tolerances"):
+            call()

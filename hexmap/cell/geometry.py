@@ -18,7 +18,7 @@ longer diagonal is its relative warp.  For a planar face ``h = 0`` and the plane
 
 import numpy as np
 
-from hexmap._validation import corner_array, corner_rows
+from hexmap._validation import check_tol, corner_array, corner_rows
 from hexmap.tolerances import TOL
 
 from . import reference as ref
@@ -81,6 +81,7 @@ def face_planes(corners, tol=TOL):
         False where a face is degenerate (its diagonals are parallel or of zero length);
         its plane is then NaN.
     """
+    tol = check_tol(tol)
     q = face_corners(corner_array(corners))
     centroid = q.mean(axis=2)
     m = np.cross(q[:, :, 2] - q[:, :, 0], q[:, :, 3] - q[:, :, 1])
@@ -238,6 +239,7 @@ def classify_cells(corners, tol=TOL):
     -------
     CellClassification
     """
+    tol = check_tol(tol)
     return _classify(corner_array(corners), tol)[0]
 
 

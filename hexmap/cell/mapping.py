@@ -20,7 +20,7 @@ results do not depend on how far the cell is from the coordinate origin.
 
 import numpy as np
 
-from hexmap._validation import check_cell_ids, check_corners, check_rows
+from hexmap._validation import check_cell_ids, check_corners, check_rows, check_tol
 from hexmap.errors import NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -196,6 +196,7 @@ def inverse(corners, weights, points, tol=TOL):
     -------
     (k, 3) float: ``stu``.
     """
+    tol = check_tol(tol)
     maps = CellMaps(corners, weights, tol=tol)
     return maps.inverse(points)
 

@@ -42,7 +42,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap._validation import check_cell_ids, check_corners, check_rows
+from hexmap._validation import check_cell_ids, check_corners, check_rows, check_tol
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -289,6 +289,7 @@ def classify_config2(corners, tol=TOL):
         faces along the axis), ``concurrency`` (test 2), ``margin`` (smallest relative (4.1)
         margin), ``config2`` (tests 1-4); and ``volume (n,)`` (signed, caller's frame).
     """
+    tol = check_tol(tol)
     corners = check_corners(corners)
     n = corners.shape[0]
     keys = ("side_warp", "pair_warp", "concurrency", "margin", "config2")
@@ -372,6 +373,7 @@ def quadric_weights(corners, free=None, strategy="closest", axis=None, tol=TOL, 
     QuadricWeightResult
         ``(weights, alpha, beta, gamma, valid, axis)``; NaN weights where not ``valid``.
     """
+    tol = check_tol(tol)
     corners = check_corners(corners)
     axes = _resolve_axis(corners, axis, tol)
     G, valid, _ = _grouped(corners, axes, tol, q)
@@ -412,6 +414,7 @@ def is_birational_112(corners, weights, axis=None, tol=TOL):
     Tested as "``log w - log|G|`` is affine in ``(i, j, k)``" to within ``tol.birational``,
     equivalent to the rank conditions (4.5), (4.6) (:func:`quadric_rank_matrices`).
     """
+    tol = check_tol(tol)
     return quadric_interaction_terms(corners, weights, axis=axis, tol=tol) <= tol.birational
 
 
@@ -553,4 +556,5 @@ def quadric_inverse(corners, weights, points, axis=None, tol=TOL):
     -------
     (k, 3) float: ``stu`` (outside [0, 1] for points outside the cell).
     """
+    tol = check_tol(tol)
     return QuadricMaps(corners, weights, axis=axis, tol=tol).inverse(points)

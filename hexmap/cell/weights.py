@@ -36,7 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hexmap._validation import check_corners, check_weights, corner_rows, kernel_array
+from hexmap._validation import check_corners, check_tol, check_weights, corner_rows, kernel_array
 from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
@@ -233,6 +233,7 @@ def hexahedral_weights(corners, free=None, strategy="closest", tol=TOL):
     >>> bool(np.abs(hexmap.inverse(mesh.corners, res.weights, x) - stu).max() < 1e-12)
     True
     """
+    tol = check_tol(tol)
     narrow = _narrow_float(corners)
     corners = check_corners(corners)
     n = len(corners)
@@ -382,6 +383,7 @@ def is_birational(corners, weights, tol=TOL):
     conditions (3.13)-(3.15) hold, tested in the equivalent form "``log w - log|D|`` is an
     affine function of ``(i, j, k)``" to within ``tol.birational``.
     """
+    tol = check_tol(tol)
     return interaction_terms(corners, weights, tol=tol) <= tol.birational
 
 

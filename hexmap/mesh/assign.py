@@ -16,7 +16,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
-from hexmap._validation import corner_rows, corners_of
+from hexmap._validation import check_tol, corner_rows, corners_of
 from hexmap.cell import geometry
 from hexmap.cell.geometry import CellClassification, classify_cells, classify_compiled
 from hexmap.cell.maps import theorem_weights
@@ -124,6 +124,7 @@ def assign_weights(mesh, theorem="auto", strategy="closest", free=None, tol=TOL,
     >>> bool(res.conforming.face_mismatch.max() < 1e-12)
     True
     """
+    tol = check_tol(tol)
     if theorem == 2 and not isinstance(theorem, bool):  # the number 2 was refused with
         theorem = "2"                                  # "must be one of ('2', 'auto')"
     if theorem not in THEOREMS:

@@ -27,7 +27,7 @@ from dataclasses import asdict
 
 import numpy as np
 
-from hexmap._validation import not_a_mesh
+from hexmap._validation import check_tol, not_a_mesh
 from hexmap.cell import geometry
 from hexmap.cell.geometry import CONFIG1, DEGENERATE, INVERTED, NONCONVEX, NONPLANAR, STATUS_NAMES
 from hexmap.errors import InvalidArgumentError
@@ -434,6 +434,7 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     >>> report.ok, report.to_dict()["n_config1_cells"]
     (True, 27)
     """
+    tol = check_tol(tol)
     if not isinstance(mesh, Mesh):
         raise not_a_mesh(mesh)
     start = time.perf_counter()

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from hexmap._validation import check_corners
+from hexmap._validation import check_corners, check_tol
 from hexmap.cell import reference as ref
 from hexmap.cell.weights import (
     AFFINE_PROJECTOR,
@@ -183,6 +183,7 @@ def conforming_weights(points, cells, tol=TOL, atol=1e-13, max_iter=20, theorem=
     -------
     ConformingResult
     """
+    tol = check_tol(tol)
     points = np.asarray(points, dtype=np.float64)
     cells = np.asarray(cells)
     if cells.ndim != 2 or cells.shape[1] != 8 or not np.issubdtype(cells.dtype, np.integer):

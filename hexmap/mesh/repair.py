@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hexmap._validation import not_a_mesh
+from hexmap._validation import check_tol, not_a_mesh
 from hexmap.tolerances import TOL
 
 __all__ = ["FixReport", "fix_mesh", "MIRROR", "REORDERINGS"]
@@ -132,6 +132,7 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
     >>> report.removed_unreferenced, report.reordered_mirrored, fixed.n_points
     (1, 1, 12)
     """
+    tol = check_tol(tol)
     from hexmap.cell.geometry import INVERTED
     from hexmap.mesh.mesh import Mesh
 

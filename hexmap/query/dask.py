@@ -294,6 +294,8 @@ def locate(mesh, points, weights=None, coords="birational", outside="none", tol=
         ``converged (k,) bool`` as in :class:`hexmap.query.locator.LocateResult`; unpacks
         as ``cell_ids, stu`` when iterated (``locate(...)["cell_id"]`` reads better).
     """
+    from hexmap._validation import check_tol
+    tol = check_tol(tol)
     if outside not in ("none", "nearest"):
         raise InvalidArgumentError(f"`outside` must be 'none' or 'nearest' for Dask arrays; "
                                    f"got {outside!r} (test `inside` instead of 'error').")

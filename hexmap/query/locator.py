@@ -46,7 +46,8 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from hexmap import _kernel_cache
-from hexmap._validation import check_points, check_weights, corner_rows, corners_of, kernel_array
+from hexmap._validation import (check_points, check_tol, check_weights, corner_rows, corners_of,
+                                kernel_array)
 from hexmap.cell import reference as ref
 from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import compiled_for, polytope_distances
@@ -501,6 +502,7 @@ class Locator:
 
     def __init__(self, mesh, weights=None, tol=TOL, engine="auto", bin_scale=None,
                  strict=False, _single_level=False, _compiled=None, _order=None):
+        tol = check_tol(tol)
         if engine not in ("auto", "numba", "numpy"):
             raise InvalidArgumentError(
                 f"`engine` must be 'auto', 'numba' or 'numpy'; got {engine!r}.")
@@ -1470,5 +1472,6 @@ _ROWS_BLOCK = 1 << 16
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
            strict=False):
     """One-shot :meth:`Locator.locate`: ``cell_ids, stu = hexmap.locate(mesh, points)``."""
+    tol = check_tol(tol)
     return Locator(mesh, weights=weights, tol=tol, strict=strict).locate(
         points, coords=coords, outside=outside)
