@@ -589,6 +589,16 @@ def test_read_points_csv_named_columns_and_spaces(tmp_path):
     np.testing.assert_array_equal(hio.read_points(tmp_path / "s.csv"), PTS)
 
 
+@pytest.mark.parametrize("header", ["x,x,y,z", "X,y,z,x", "x,y,z,f,f"])
+def test_read_points_csv_refuses_a_column_named_twice(tmp_path, header):
+    # "x,x,y,z" took the first x without a word: another point than the file may mean
+    (tmp_path / "d.csv").write_text(header + "\n" + ",".join(["0.25"] * len(header.split(","))))
+    with pytest.raises(hexmap.errors.MeshFormatError, match="more than once"):
+        hio.read_points(tmp_path / "d.csv")
+    (tmp_path / "e.csv").write_text("x,y,z,f,F\n1,2,3,4,5\n")     # other columns: as written
+    np.testing.assert_array_equal(hio.read_points(tmp_path / "e.csv"), [[1.0, 2.0, 3.0]])
+
+
 def test_read_points_csv_of_paraview(tmp_path):
     # ParaView's "Save Data" CSV of points: quoted names, the coordinates as Points:0..2
     # after a data array

@@ -74,6 +74,13 @@ def _csv_chunks(path, chunk_size, extras=False):
             n_names = len(names)
             paraview = [f"points:{i}" for i in range(3)]    # ParaView's "Save Data" CSV
             low = [n.lower() for n in names]
+            coords = set("xyz") | set(paraview)            # matched whatever the case
+            twice = sorted({n for n, c in zip(names, low) if names.count(n) > 1 or
+                            (c in coords and low.count(c) > 1)})
+            if twice:       # which column is x? taking the first was silently another point
+                raise MeshFormatError(f"{path}: the CSV header {fields} names the column(s) "
+                                      f"{twice} more than once; give every column its own "
+                                      "name (x, y, z once each).")
             if all(c in low for c in "xyz"):
                 columns, named = [low.index(c) for c in "xyz"], True
             elif all(c in low for c in paraview):
