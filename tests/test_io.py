@@ -726,3 +726,20 @@ def test_cli_user_is_not_told_to_pass_a_library_argument(tmp_path, capsys, out):
     line = capsys.readouterr().err.strip()
     assert "write .vtu (from Python, other_cells='drop'" in line and "pass other" not in line
     assert not (tmp_path / out).exists()
+
+
+def test_read_points_refuses_an_empty_csv_but_takes_a_header_alone(tmp_path):
+    # A 0-byte points file was read as 0 points (exit 0, "located 0 of 0 points"): more
+    # likely a failed write than an empty set, which a header line alone still says
+    from hexmap.cli.main import main
+    from hexmap.meshing.samples import box_grid
+    (tmp_path / "e.csv").write_text("")
+    with pytest.raises(MeshFormatError, match=r"e\.csv: the file is empty \(0 bytes\)"):
+        hio.read_points(tmp_path / "e.csv")
+    (tmp_path / "h.csv").write_text("x,y,z\n")
+    assert hio.read_points(tmp_path / "h.csv").shape == (0, 3)
+    hexmap.write(tmp_path / "m.vtu", box_grid((2, 2, 2)))
+    out = tmp_path / "o.csv"
+    assert main(["locate", str(tmp_path / "m.vtu"), str(tmp_path / "e.csv"), "-o", str(out),
+                 "-q"]) == 2
+    assert not out.exists()

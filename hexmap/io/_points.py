@@ -59,6 +59,10 @@ def _csv_chunks(path, chunk_size, extras=False):
                 break
         if first is None:
             fh.close()
+            if lineno == 0:             # 0 bytes: a failed write more likely than no points
+                raise MeshFormatError(
+                    f"{path}: the file is empty (0 bytes), not even a header; a points CSV "
+                    "has x,y,z columns (write the header line alone for no points).")
             return 0, iter([(np.zeros((0, 3)), {}) if extras else np.zeros((0, 3))])
         delim = "," if "," in first else None
         fields = [f.strip() for f in first.split(delim)]
@@ -299,6 +303,8 @@ def read_points(path):
     """
     _, chunks = _raw_chunks(path, STREAM_CHUNK)
     parts = list(chunks)
+    if not parts:                   # a CSV header with no rows
+        return np.zeros((0, 3))
     pts = parts[0] if len(parts) == 1 else np.concatenate(parts)
     _check_finite(path, pts)
     return pts
