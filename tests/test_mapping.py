@@ -398,3 +398,27 @@ def test_entry_points_refuse_non_real_dtypes(arg, dtype):
     if arg == "corners":
         with pytest.raises(InvalidArgumentError, match="`corners` must be a float or integer"):
             hexmap.hexahedral_weights(args["corners"])
+
+
+def test_forward_refuses_weights_that_are_not_positive():
+    # All-zero (or negative) weights gave NaN points with numpy's RuntimeWarning, or points
+    # on the wrong side of the cell; NaN rows (cells with no weights) still give NaN
+    import warnings
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.meshing.samples import box_grid
+    corners = box_grid((2, 1, 1)).corners
+    stu = np.full((2, 3), 0.5)
+    w = np.ones((2, 8))
+    for bad in (0.0, -1.0):
+        w2 = w.copy()
+        w2[1, 3] = bad
+        with pytest.raises(InvalidArgumentError, match=r"`weights` must be positive; row 1"):
+            hexmap.forward(corners, w2, stu)
+        with pytest.raises(InvalidArgumentError, match="row 1"):
+            hexmap.jacobian(corners, w2, stu)
+    w2 = w.copy()
+    w2[1] = np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        x = hexmap.forward(corners, w2, stu)
+    assert np.isfinite(x[0]).all() and np.isnan(x[1]).all()

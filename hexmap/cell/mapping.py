@@ -21,7 +21,7 @@ results do not depend on how far the cell is from the coordinate origin.
 import numpy as np
 
 from hexmap._validation import check_cell_ids, check_corners, check_rows, check_tol
-from hexmap.errors import NotBirationalError
+from hexmap.errors import InvalidArgumentError, NotBirationalError
 from hexmap.tolerances import TOL
 
 from . import reference as ref
@@ -85,10 +85,26 @@ def forward(corners, weights, stu):
     """
     corners = check_corners(corners)
     k = corners.shape[0]
-    weights = check_rows("weights", weights, k, 8)
+    weights = _positive(check_rows("weights", weights, k, 8))
     stu = check_rows("stu", stu, k, 3)
     origin = corners[:, 0, :]
     return _forward_local(corners - origin[:, None, :], weights, stu) + origin
+
+
+def _positive(weights):
+    """``weights`` unless a row holds a weight <= 0 (the map's denominator may vanish, and
+    numpy answered NaN or a point on the wrong side with a RuntimeWarning): then an
+    InvalidArgumentError naming the first such row.  NaN rows (no weights, as ``hexmap
+    weights --skip-invalid`` writes for cells outside the theorems) give NaN points."""
+    with np.errstate(invalid="ignore"):
+        bad = np.flatnonzero((weights <= 0).any(axis=1))
+    if bad.size:
+        r = int(bad[0])
+        raise InvalidArgumentError(
+            f"`weights` must be positive; row {r} is {weights[r].tolist()} ({bad.size} row(s) "
+            "with a weight <= 0). Birational weights are positive: hexmap.hexahedral_weights "
+            "gives them.")
+    return weights
 
 
 def jacobian(corners, weights, stu):
@@ -98,7 +114,7 @@ def jacobian(corners, weights, stu):
     """
     corners = check_corners(corners)
     k = corners.shape[0]
-    weights = check_rows("weights", weights, k, 8)
+    weights = _positive(check_rows("weights", weights, k, 8))
     stu = check_rows("stu", stu, k, 3)
     return _jacobian_local(corners - corners[:, :1, :], weights, stu)
 
