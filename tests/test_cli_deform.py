@@ -339,6 +339,32 @@ def test_pull_and_push_through_files(grid_files):
     assert "ct" in hexmap.read(tmp / "pm.vtu").point_data
 
 
+def test_push_to_a_rectilinear_grid_gives_the_same_grid(grid_files):
+    # A .vtr TARGET with a .vtr OUT was refused ("unknown mesh format"), though transfer
+    # writes such a target back as the same kind of grid and push did for a .vti
+    tmp, mesh, h, x = grid_files
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    img = pv.ImageData(dimensions=(8, 8, 8), spacing=(hi - lo) / 7, origin=lo)
+    img.point_data["ct"] = np.asarray(img.points) @ np.array([1.0, 2.0, 3.0])
+    img.save(tmp / "ct8.vti")
+    assert main(["pull", str(tmp / "m.vtu"), str(tmp / "ct8.vti"), "-o",
+                 str(tmp / "c8.npz"), "--samples-per-cell", "2", "-q"]) == 0
+    rect = pv.RectilinearGrid(*(np.linspace(lo[a], hi[a], 4 + a) for a in range(3)))
+    rect.point_data["own"] = np.arange(rect.n_points, dtype=np.float64)
+    rect.save(tmp / "r.vtr")
+    assert main(["push", str(tmp / "m.vtu"), str(tmp / "c8.npz"), str(tmp / "r.vtr"),
+                 "-o", str(tmp / "pr.vtr"), "-q"]) in (0, 1)
+    out = pv.read(tmp / "pr.vtr")
+    assert isinstance(out, pv.RectilinearGrid)
+    np.testing.assert_array_equal(out.points, rect.points)
+    np.testing.assert_array_equal(out.point_data["own"], rect.point_data["own"])
+    assert "ct" in out.point_data and "valid" in out.point_data
+    want = main(["push", str(tmp / "m.vtu"), str(tmp / "c8.npz"), str(tmp / "r.vtr"),
+                 "-o", str(tmp / "pr.npy"), "-q"])
+    assert want in (0, 1)
+    np.testing.assert_array_equal(np.load(tmp / "pr.npy")["ct"], out.point_data["ct"])
+
+
 def test_pull_push_refuse_bad_input(grid_files, capsys):
     tmp, mesh, h, x = grid_files
     m = str(tmp / "m.vtu")

@@ -5,7 +5,8 @@ writes it, or any image whose coordinates are ``I + s, J + t, K + u``) or per-ce
 ``.npz`` (arrays ``(n, M, M, M, ...)``).  Each TARGET point is located exactly in MESH
 (closed-form inverse) and the field interpolated trilinearly in parametric space.  TARGET
 is a point cloud (.csv/.npy/.vtp: OUT .csv/.npy/.vtp), a mesh (OUT a mesh file, or points)
-or a ``.vti`` image (OUT .vti: the same image with the fields).  OUT has the fields plus
+or a ``.vti`` image / ``.vtr`` rectilinear grid (OUT of the same kind: the same grid with
+the fields).  OUT has the fields plus
 ``valid`` and ``cell_id``.  Exit codes: 0 every point inside MESH, 1 some outside (NaN),
 2 could not run.
 """
@@ -25,9 +26,11 @@ def add_arguments(parser):
     parser.add_argument("field", metavar="FIELD",
                         help="parametric field: .vti over index space, or .npz per-cell samples")
     parser.add_argument("target", metavar="TARGET",
-                        help="where to evaluate: points (.csv, .npy, .vtp), a mesh, or a .vti")
+                        help="where to evaluate: points (.csv, .npy, .vtp), a mesh, or a "
+                             ".vti / .vtr grid")
     parser.add_argument("-o", "--output", metavar="OUT", required=True,
-                        help="points file, mesh file, or .vti for a .vti TARGET")
+                        help="points file, mesh file, or the same kind of grid for a "
+                             ".vti / .vtr TARGET")
     parser.add_argument("--fields", metavar="A,B", help="fields to push (default: all)")
     add_space_options(parser)
     add_common(parser)
@@ -68,8 +71,8 @@ def run(args):
     inputs = (args.mesh, args.field, args.target)
     guard_output(args.output, *inputs)
     t_suffix, o_suffix = Path(args.target).suffix.lower(), Path(args.output).suffix.lower()
-    if t_suffix not in _POINTS and o_suffix not in _POINTS and not (
-            t_suffix == ".vti" and o_suffix == ".vti"):
+    like = t_suffix in (".vti", ".vtr") and o_suffix == t_suffix   # the same grid back
+    if t_suffix not in _POINTS and o_suffix not in _POINTS and not like:
         # a mesh OUT: refused before any work where its format drops point data (.inp, ...)
         keeps_point_data(args.output, product="the pushed fields")
     names = [n for n in args.fields.split(",") if n] if args.fields else None
@@ -91,13 +94,19 @@ def run(args):
         pts = read_points(args.target)
         res = _pushed(space, field, pts, names)
         write_points(args.output, pts, res, protect=inputs)
-    elif t_suffix == ".vti" and o_suffix == ".vti":
-        from hexmap.io.image import read_image
-        img = read_image(args.target)
-        pts = img.points
+    elif like:
+        # an image or rectilinear grid TARGET comes back as the same kind of grid, as in
+        # hexmap transfer; its own arrays are kept, as target_<name> where a pushed one
+        # has the name
+        if t_suffix == ".vti":
+            from hexmap.io.image import read_image
+            img = read_image(args.target)
+            pts, own = img.points, dict(img.point_data or {})
+        else:
+            grid = hexmap.read(args.target)
+            pts, own = grid.points, dict(grid.point_data)
         res = _pushed(space, field, pts, names)
-        # the target's own arrays are kept, as target_<name> where a pushed one has the name
-        merged, renamed = merge_point_data(dict(img.point_data or {}), res)
+        merged, renamed = merge_point_data(own, res)
         write_like(args.output, args.target, merged, protect=inputs)
     else:
         mesh = hexmap.read(args.target)
