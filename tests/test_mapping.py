@@ -404,6 +404,7 @@ def test_forward_refuses_weights_that_are_not_positive():
     # All-zero (or negative) weights gave NaN points with numpy's RuntimeWarning, or points
     # on the wrong side of the cell; NaN rows (cells with no weights) still give NaN
     import warnings
+
     from hexmap.errors import InvalidArgumentError
     from hexmap.meshing.samples import box_grid
     corners = box_grid((2, 1, 1)).corners

@@ -46,8 +46,14 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from hexmap import _kernel_cache
-from hexmap._validation import (check_points, check_tol, check_weights, corner_rows, corners_of,
-                                kernel_array)
+from hexmap._validation import (
+    check_points,
+    check_tol,
+    check_weights,
+    corner_rows,
+    corners_of,
+    kernel_array,
+)
 from hexmap.cell import reference as ref
 from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import compiled_for, polytope_distances
