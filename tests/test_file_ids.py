@@ -266,3 +266,25 @@ def test_file_cell_ids_refuses_what_is_not_a_hexahedron_index():
             m.hex_index([0.7])
         assert m.hex_index([5 if file_ids else 0, -3, 9]).tolist() == [0, -1, -2]
         assert m.hex_index([]).shape == (0,)
+
+
+def test_bezier_file_maps_its_cells_to_file_ids(tmp_path):
+    # The Bézier file holds the hexahedra only; its cell data hexmap_cell_id names each
+    # one's cell in the user's file (what ParaView shows there), also when no cell is left
+    # out, and the cells left out (skip_invalid) are missing from it
+    points, blocks = mixed_blocks()
+    path = tmp_path / "m.vtu"
+    to_pyvista(points, blocks).save(str(path))
+    mesh = hexmap.read(path)
+    assert mesh.renumbered
+    bez = tmp_path / "b.vtu"
+    assert main(["weights", str(path), "-o", str(tmp_path / "w.vtu"), "--bezier", str(bez),
+                 "--quiet"]) == 0
+    back, _ = hexmap.io.bezier.read_bezier(bez)
+    np.testing.assert_array_equal(back.cell_data["hexmap_cell_id"], mesh.file_ids)
+    np.testing.assert_allclose(back.points[back.cells], mesh.corners)
+    w = hexmap.hexahedral_weights(mesh.corners).weights.copy()
+    w[4] = np.nan
+    hexmap.io.bezier.write_bezier(tmp_path / "s.vtu", mesh, w, skip_invalid=True)
+    back, _ = hexmap.io.bezier.read_bezier(tmp_path / "s.vtu")
+    np.testing.assert_array_equal(back.cell_data["hexmap_cell_id"], np.delete(mesh.file_ids, 4))

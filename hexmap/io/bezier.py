@@ -232,7 +232,8 @@ def write_bezier(path, mesh, weights, *, share_tol=1e-12, skip_invalid=False, pr
     skip_invalid : bool
         Leave out cells whose weights are not all finite and positive (e.g. the NaN weights
         of cells outside Configuration 1) instead of refusing; cell data
-        ``hexmap_cell_id`` then gives the mesh cell of every written cell.
+        ``hexmap_cell_id`` then gives the mesh file's id of every written cell (it is
+        written too where ``mesh.file_ids`` are not ``0..n-1``: other cells in the file).
     protect : iterable of paths
         Inputs that ``path`` must not be (``mesh.source`` is always protected).
     binary : bool
@@ -348,8 +349,9 @@ def file_arrays(mesh, layout, *, points=None):
     Returns a dict: ``points (q, 3)``, ``cells (k, 8)`` (copy ids; int32 while ``8 k``
     fits, which bounds ``q`` too, else int64), ``weights (q,)``, ``degrees (k, 3)`` uint8 ones,
     ``point_data`` (the mesh's, copied to every copy, and ``hexmap_point_id``: int32
-    below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``
-    where cells were left out).  ``points``: the copies' coordinates when the caller has
+    below 2^31 mesh points) and ``cell_data`` (the kept rows, and ``hexmap_cell_id``, the
+    mesh file's id of each written cell, where cells were left out or the mesh's file ids
+    are not ``0..n-1``: other cells before or between the hexahedra).  ``points``: the copies' coordinates when the caller has
     them already (the sharing kernel gathers them), else gathered here."""
     keep, copy_cells, copy_point, copy_weight = layout[:4]
     k = len(copy_cells)
@@ -361,8 +363,10 @@ def file_arrays(mesh, layout, *, points=None):
     point_data[POINT_ID_NAME] = copy_point.astype(point_type, copy=False)
     cell_data = _gather(mesh.cell_data, None if every else keep,
                         skip=(DEGREES_NAME, CELL_ID_NAME))
-    if not every:
-        cell_data[CELL_ID_NAME] = keep.astype(np.int64)
+    if not every or mesh.renumbered:
+        # the file's id of each written cell (what the user's viewer shows for the mesh):
+        # written where it is not the Bézier file's own cell index
+        cell_data[CELL_ID_NAME] = np.asarray(mesh.file_ids, dtype=np.int64)[keep]
     if points is None:
         points = np.take(np.asarray(mesh.points, dtype=np.float64), copy_point, axis=0)
     return {"points": points,
