@@ -203,6 +203,19 @@ def test_trilinear_inverse_function():
     assert not ok[0] and np.isnan(far).all()
 
 
+def test_numpy_engine_warns_nothing_where_newton_diverges(case):
+    # Newton from a seed far from the point diverges in some warped cells (overflow, 0/0,
+    # singular Jacobians): those rows are stopped and tried from the next seed, and numpy's
+    # RuntimeWarnings (divide by zero, invalid value in det) reached the user of
+    # engine="numpy" (and the CI log) though nothing was wrong with the answer
+    import warnings
+    mesh, pts, _, res = case
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        slow = hexmap.Locator(mesh, engine="numpy").locate(pts)
+    np.testing.assert_array_equal(slow.cell_ids, res.cell_ids)
+
+
 class _Run:
     def __init__(self, returncode, stdout, stderr):
         self.returncode, self.stdout, self.stderr = returncode, stdout, stderr

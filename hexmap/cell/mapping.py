@@ -157,6 +157,17 @@ def trilinear_inverse(corners, points, max_iter=30, residual_tol=1e-13):
     x = (points - origin) / size[:, None]
     stu = np.full((k, 3), np.nan)
     done = np.zeros(k, dtype=bool)
+    # A row whose Newton diverges (a seed far from the point in a distorted cell) meets
+    # overflow, 0 / 0 and singular Jacobians on its way out; it is stopped by the
+    # isfinite tests below, so numpy's RuntimeWarnings there are not the user's concern
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        _newton_seeds(local, x, stu, done, max_iter, residual_tol)
+    return stu, done
+
+
+def _newton_seeds(local, x, stu, done, max_iter, residual_tol):
+    """:func:`trilinear_inverse`'s Newton from each seed in turn, writing ``stu`` and
+    ``done`` in place."""
     for seed in TRILINEAR_SEEDS:
         rows = np.flatnonzero(~done & np.isfinite(x).all(axis=1))
         if rows.size == 0:
@@ -192,7 +203,6 @@ def trilinear_inverse(corners, points, max_iter=30, residual_tol=1e-13):
             ok[np.flatnonzero(ok)[np.linalg.det(J) <= 0]] = False
         stu[rows[ok]] = s[ok]
         done[rows[ok]] = True
-    return stu, done
 
 
 def inverse(corners, weights, points, tol=TOL):
