@@ -151,7 +151,9 @@ def weights_grid(dataset, strategy="closest", theorem="auto", bezier=False, sour
         ``bezier=False``: a copy of the input with cell data ``weights`` (8 components, VTK
         corner order), ``alpha_beta_gamma`` (3), ``theorem`` (2, 3 or 0), ``valid``, and
         ``face_mismatch`` with ``strategy="conforming"``.  ``bezier=True``: the Bézier
-        cells, cell data ``theorem`` and, where cells were left out, ``hexmap_cell_id``.
+        cells, cell data ``theorem`` and, where cells were left out or the input has
+        other cells (the Bézier grid holds the hexahedra only), ``hexmap_cell_id``: each
+        Bézier cell's cell id in the input.
     """
     if strategy not in WEIGHT_STRATEGIES:
         raise InvalidArgumentError(f"`strategy` must be one of {WEIGHT_STRATEGIES}; got "
