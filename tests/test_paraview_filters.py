@@ -98,6 +98,19 @@ def test_check_grid_keeps_other_cells_with_fill_values():
     assert (status[others] == -1).all() and np.isnan(warp[others]).all()
 
 
+def test_bezier_weights_of_a_mixed_grid_name_the_input_cells():
+    # other cells before and between the hexahedra (tests/mixed.py): the Bézier grid holds
+    # the hexahedra only, and hexmap_cell_id gives each one's cell id in the input
+    from mixed import mixed_blocks, to_pyvista
+    mixed = to_pyvista(*mixed_blocks())
+    out = filters.weights_grid(mixed, bezier=True)
+    ids = filters.hex_cell_ids(mixed)
+    assert out.GetNumberOfCells() == len(ids) < mixed.GetNumberOfCells()
+    assert not np.array_equal(ids, np.arange(len(ids)))
+    np.testing.assert_array_equal(
+        vtk_to_numpy(out.GetCellData().GetArray("hexmap_cell_id")), ids)
+
+
 def test_patch_paraview_python_restores_getargspec(monkeypatch):
     import inspect
 
