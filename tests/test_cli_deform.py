@@ -192,6 +192,47 @@ def test_deform_keeps_the_old_geometrys_cell_arrays_as_before(ffd, capsys):
     assert json.loads(capsys.readouterr().out)["renamed_stale"] == {}     # a surface: none
 
 
+def _frustum():
+    """One thin Configuration 1 hexahedron (a frustum 1e-3 high over a base in the plane of
+    the sliver tetrahedron above) that the fixture's deformation turns inside out."""
+    base = np.array([[-0.4, -0.4, 0.0], [0.4, -0.4, 0.2], [0.0, 0.4, 0.2]])
+    normal = np.cross(base[1] - base[0], base[2] - base[0])
+    normal /= np.linalg.norm(normal)
+    e1 = (base[1] - base[0]) / np.linalg.norm(base[1] - base[0])
+    e2 = np.cross(normal, e1)
+    centre = base.mean(axis=0)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]]) * 0.5 - 0.25
+    quad = centre + uv[:, :1] * e1 + uv[:, 1:] * e2
+    top = centre + 1e-3 * normal + 0.1 * (quad - centre)
+    return hexmap.Mesh(np.r_[quad, top], np.arange(8)[None],
+                       cell_data={"config1": np.ones(1, dtype=np.uint8), "id": np.zeros(1)})
+
+
+def test_deform_checks_a_bezier_file_as_its_linear_twin(ffd, capsys):
+    # A rational Bezier .vtu (VTK type 79, as hexmap weights --bezier writes it) is a volume
+    # mesh of hexahedra: its cells were not checked for inversion (--strict wrote them) and
+    # its old geometry's cell arrays (config1, weights, ...) were copied unchanged
+    tmp, _ = ffd
+    mesh = _frustum()
+    assert hexmap.classify_cells(mesh.corners).config1.all()
+    hexmap.write(tmp / "lin.vtu", mesh)
+    hexmap.write_bezier(tmp / "bez.vtu", mesh, hexmap.hexahedral_weights(mesh.corners).weights)
+    reports = {}
+    for name in ("lin", "bez"):
+        assert run(tmp, str(tmp / f"{name}.vtu"), "-o", str(tmp / f"{name}_d.vtu"),
+                   "--json") == 1
+        reports[name] = json.loads(capsys.readouterr().out)
+        assert run(tmp, str(tmp / f"{name}.vtu"), "-o", str(tmp / f"{name}_s.vtu"),
+                   "--strict") == 1
+        assert not (tmp / f"{name}_s.vtu").exists()
+    assert reports["bez"]["n_inverted_cells"] == reports["lin"]["n_inverted_cells"] == \
+        {"hexahedron": 1}
+    assert reports["bez"]["renamed_stale"]["config1"] == "before_config1"
+    cd = pv.read(tmp / "bez_d.vtu").cell_data
+    assert "before_config1" in cd and "config1" not in cd
+    np.testing.assert_array_equal(cd["id"], [0])
+
+
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
     # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
     # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it

@@ -109,8 +109,9 @@ def run(args):
         before = np.asarray(ds.points, dtype=np.float64)
         for name, conn, ids in volume_blocks(ds):
             bad = inverted_cells(before, moved, [(name, conn)]).get(name, [])
-            if len(bad):
-                inverted[name] = ids[bad]
+            if len(bad):             # voxels, hexahedra and Bézier hexahedra: one name
+                inverted[name] = np.sort(np.r_[inverted.get(name, []), ids[bad]]).astype(
+                    np.int64)
         out = ds.copy()
         out.points = moved
         if volume_blocks(ds):

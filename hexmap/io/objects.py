@@ -10,8 +10,11 @@ import numpy as np
 _PYVISTA_WRITE = (".vtu", ".vtk", ".vtp", ".vts", ".stl", ".ply", ".obj", ".vtm")
 #: Largest number of cloud points drawn by --plot (every k-th point beyond it).
 PLOT_POINTS = 200_000
-#: VTK cell type -> meshio name for the inverted-cell check (voxels are reordered).
-_VOLUME_TYPES = {10: "tetra", 12: "hexahedron", 13: "wedge", 14: "pyramid", 11: "hexahedron"}
+#: VTK cell type -> meshio name for the inverted-cell check (voxels are reordered; 8-point
+#: Bézier hexahedra, VTK type 79 of degree 1 as ``hexmap weights --bezier`` writes them,
+#: have their control points in VTK_HEXAHEDRON order).
+_VOLUME_TYPES = {10: "tetra", 12: "hexahedron", 13: "wedge", 14: "pyramid", 11: "hexahedron",
+                 79: "hexahedron"}
 
 
 def read_object(path):
@@ -91,6 +94,8 @@ def volume_blocks(ds):
         if name is None:
             continue
         conn = np.asarray(conn, dtype=np.int64)
+        if int(vtk_type) == 79 and (conn.ndim != 2 or conn.shape[1] != 8):
+            continue                     # a higher-degree Bézier hexahedron: not checked
         if int(vtk_type) == 11:
             conn = conn[:, VOXEL_TO_HEX]
         blocks.append((name, conn, np.flatnonzero(types == vtk_type)))
