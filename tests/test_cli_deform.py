@@ -233,6 +233,33 @@ def test_deform_checks_a_bezier_file_as_its_linear_twin(ffd, capsys):
     np.testing.assert_array_equal(cd["id"], [0])
 
 
+def test_deform_makes_a_bezier_file_linear_as_the_library_does(ffd, capsys):
+    # The RationalWeights of a hexmap weights --bezier file are the old cells' birational
+    # weights: the CLI kept them active on the moved control points (ParaView drew, and
+    # hexmap.read / transfer used, the old weights on the new cells), where hexmap.deform
+    # of the same Mesh makes the cells linear and keeps the weights as before_...
+    tmp, _ = ffd
+    mesh = hexmap.meshing.samples.box_grid((2, 2, 2), bounds=((-0.3, 0.3),) * 3)
+    w = hexmap.hexahedral_weights(mesh.corners, free=[1, 2, 1, 1]).weights
+    hexmap.write_bezier(tmp / "bez.vtu", mesh, w)
+    assert run(tmp, str(tmp / "bez.vtu"), "-o", str(tmp / "d.vtu"), "--json") == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["renamed_stale"]["RationalWeights"] == "before_RationalWeights"
+    out = pv.read(tmp / "d.vtu")
+    assert set(np.asarray(out.celltypes)) == {12}
+    assert out.GetPointData().GetRationalWeights() is None
+    assert "HigherOrderDegrees" not in out.cell_data
+    bez = pv.read(tmp / "bez.vtu")
+    np.testing.assert_array_equal(out.point_data["before_RationalWeights"],
+                                  bez.point_data["RationalWeights"])
+    moved = hexmap.read(tmp / "d.vtu")
+    assert moved.cell_kind == "linear"
+    lib = hexmap.deform(hexmap.read(tmp / "bez.vtu"), hexmap.read(tmp / "src.vtu"),
+                        hexmap.read(tmp / "dst.vtu"))
+    assert lib.cell_kind == "linear"
+    np.testing.assert_allclose(moved.corners, lib.corners, rtol=0, atol=1e-15)
+
+
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
     # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
     # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it

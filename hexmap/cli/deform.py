@@ -114,8 +114,10 @@ def run(args):
                     np.int64)
         out = ds.copy()
         out.points = moved
+        out, rational = _bezier_to_linear(out)
         if volume_blocks(ds):
             report["renamed_stale"] = _keep_stale_as_before(out)
+            report["renamed_stale"].update(rational)
         normals = _normals_names(ds)
         for name in normals:
             out.point_data[name] = deformation.transform_normals(
@@ -162,7 +164,7 @@ def run(args):
     if inverted:
         _report_inverted(args, inverted)
     if report["renamed_stale"]:
-        info(args, "note: cell arrays of the old geometry kept as before_<name> (stale on the "
+        info(args, "note: arrays of the old geometry kept as before_<name> (stale on the "
                    f"moved points): {', '.join(report['renamed_stale'])}")
     jump = max(deformation.face_mismatch.values())
     if jump > MISMATCH_NOTE:
@@ -174,6 +176,37 @@ def run(args):
                + f" in {t_map:.3f} s (lattices {t_setup:.3f} s); wrote {args.output}"
                + (f" and {args.plot}" if args.plot else ""))
     return 1 if n_outside or inverted else 0
+
+
+def _bezier_to_linear(out):
+    """``out`` with its 8-point rational Bézier hexahedra (VTK type 79 of degree 1, as
+    ``hexmap weights --bezier`` writes them) made linear hexahedra, as :meth:`hexmap.Mesh.moved`
+    does: their ``RationalWeights`` are birational weights of the cells before the
+    deformation, which would give the moved control points another map than the deformed
+    cells'; they are kept as point data ``before_RationalWeights`` (no longer the active
+    rational weights) and ``HigherOrderDegrees``, which only Bézier cells read, is dropped.
+    Returns ``(grid, {"RationalWeights": new name} or {})``."""
+    import pyvista as pv
+    if not isinstance(out, pv.UnstructuredGrid):
+        return out, {}
+    types = np.asarray(out.celltypes)
+    bezier = types == 79
+    if not bezier.any() or (np.diff(out.cell_offsets)[bezier] != 8).any():
+        return out, {}                   # none, or higher-degree cells: left as they are
+    from hexmap.mesh.mesh import before_name
+    grid = pv.UnstructuredGrid(out.cells, np.where(bezier, 12, types).astype(np.uint8),
+                               out.points)
+    grid.copy_attributes(out)
+    weights = out.GetPointData().GetRationalWeights()
+    renamed = {}
+    if weights is not None and weights.GetName():
+        name = weights.GetName()
+        new = before_name(name, grid.point_data.keys())
+        grid.point_data[new] = grid.point_data.pop(name)
+        renamed[name] = new
+    if "HigherOrderDegrees" in grid.cell_data and not (np.asarray(grid.celltypes) >= 68).any():
+        grid.cell_data.pop("HigherOrderDegrees")      # no Lagrange or Bézier cell left
+    return grid, renamed
 
 
 def _keep_stale_as_before(out):
