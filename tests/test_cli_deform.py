@@ -351,7 +351,11 @@ def test_parametric_index_columns_and_outside(grid_files, capsys):
     capsys.readouterr()
     assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "far.npy"), "-o",
                  str(tmp / "h.csv"), "--outside", "error"]) == 2
-    assert "point 3" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "point 3" in err
+    # the hint named locate's '--outside nearest', which parametric refuses as an invalid
+    # choice; it names the values this verb has
+    assert "use --outside none to accept" in err and "nearest" not in err
     assert main(["physical", str(tmp / "m.vtu"), str(tmp / "f.csv"), "-o",
                  str(tmp / "q.csv"), "-q"]) == 1           # the outside row is NaN
 

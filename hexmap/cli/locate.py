@@ -217,12 +217,13 @@ def open_progress(args, n_points, path, label):
     return bar
 
 
-def outside_error(first, point):
-    """The ``--outside error`` failure for point ``first`` (its row in the whole input)."""
+def outside_error(first, point, accept=("nearest", "none")):
+    """The ``--outside error`` failure for point ``first`` (its row in the whole input),
+    naming the ``--outside`` values of the verb (``accept``) that take such points."""
     from hexmap.errors import InvalidArgumentError
     return InvalidArgumentError(f"point {first} {np.asarray(point).tolist()} is inside no cell "
-                                "(beyond the tolerance); use --outside nearest or none to "
-                                "accept such points.")
+                                f"(beyond the tolerance); use --outside {' or '.join(accept)} "
+                                "to accept such points.")
 
 
 class Timer:

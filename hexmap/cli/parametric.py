@@ -80,7 +80,7 @@ def run(args):
             res = space.to_parametric(pts)
             if args.outside == "error" and not res.inside.all():
                 first = int(np.flatnonzero(~res.inside)[0])
-                raise outside_error(done + first, pts[first])
+                raise outside_error(done + first, pts[first], accept=("none",))
             arrays = {"cell_id": space.mesh.file_cell_ids(res.cell_ids),   # the file's ids
                       "s": res.stu[:, 0], "t": res.stu[:, 1],
                       "u": res.stu[:, 2], "inside": res.inside.astype(np.uint8),
