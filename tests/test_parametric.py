@@ -56,8 +56,12 @@ def test_outside_points_and_index_beyond_the_box(grid_space):
     res = space.to_parametric(far)
     assert res.cell_ids[0] == -1 and np.isnan(res.index).all()
     assert np.isnan(space.to_physical(np.array([[-0.1, 0.5, 0.5]]))).all()
-    with pytest.raises(InvalidArgumentError, match="inside no cell"):
+    with pytest.raises(InvalidArgumentError, match="inside no cell") as err:
         space.to_parametric(far, outside="error")
+    # the refusal was Locator's, whose 'outside=nearest' to_parametric refuses just below
+    assert "outside='none'" in str(err.value) and "nearest" not in str(err.value)
+    with pytest.raises(InvalidArgumentError, match="point 1 .* NaN or infinite"):
+        space.to_parametric(np.r_[mesh.points[:1], [[np.nan, 0.0, 0.0]]], outside="error")
     with pytest.raises(InvalidArgumentError, match="`outside` must be"):
         space.to_parametric(far, outside="nearest")
 

@@ -226,7 +226,15 @@ class ParametricSpace:
         """
         if outside not in _OUTSIDE:
             raise InvalidArgumentError(f"`outside` must be one of {_OUTSIDE}; got {outside!r}.")
-        res = self.locator.locate(points, outside=outside)
+        res = self.locator.locate(points)
+        if outside == "error" and not res.inside.all():
+            # Locator's own refusal would suggest outside='nearest', which this has not
+            first = int(np.flatnonzero(~res.inside)[0])
+            why = ("has a NaN or infinite coordinate" if not res.finite[first]
+                   else "is inside no cell (beyond the tolerance)")
+            raise InvalidArgumentError(
+                f"point {first} {np.asarray(points, dtype=float)[first].tolist()} {why}; use "
+                "outside='none' to accept such points (cell_id -1, NaN coordinates).")
         index = self.stu_to_index(res.cell_ids, res.stu) if self.shape else None
         return ParametricResult(res.cell_ids, res.stu, index, res.inside, res.exact)
 
