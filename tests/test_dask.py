@@ -215,6 +215,16 @@ def test_cli_dask_blocks(case, tmp_path, capsys):
     capsys.readouterr()
     assert main(args + ["-o", str(tmp_path / "c.npy"), "--blocks", "4"]) == 2
     assert "add --dask" in capsys.readouterr().err
+    # --outside error with --blocks suggested '--outside ... or nearest', which --blocks then
+    # refused in the library's words (`blocks`, outside='none'); both name the flags now
+    blocked = args + ["-o", str(tmp_path / "d.npy"), "--dask", "threads", "--blocks", "4"]
+    assert main(blocked + ["--outside", "error"]) == 2
+    err = capsys.readouterr().err
+    assert "use --outside none" in err and "nearest" not in err
+    assert main(blocked + ["--outside", "nearest"]) == 2
+    err = capsys.readouterr().err
+    assert "--blocks: --outside nearest is not supported" in err and "drop --blocks" in err
+    assert not (tmp_path / "d.npy").exists()
 
 
 def test_cli_dask_refuses_other_formats(case, tmp_path, capsys):

@@ -345,10 +345,16 @@ def run(args):
 
 def _dask_outside(args):
     from hexmap.errors import InvalidArgumentError
+    blocks = getattr(args, "blocks", None) is not None
     if args.outside == "error":
         raise InvalidArgumentError("--dask: --outside error cannot stop a distributed run at "
-                                   "a point; use --outside none (then test `inside`) or "
-                                   "nearest.")
+                                   "a point; use --outside none (then test `inside`)"
+                                   + ("." if blocks else " or nearest."))
+    if blocks and args.outside != "none":
+        raise InvalidArgumentError(f"--blocks: --outside {args.outside} is not supported on a "
+                                   "partitioned mesh (a point's nearest cell may lie in another "
+                                   "block); use --outside none and test `inside`, or drop "
+                                   "--blocks.")
 
 
 def file_cell_ids(mesh, cell_ids):
