@@ -199,7 +199,10 @@ def write(path, mesh, *, other_cells="keep", binary=True, overwrite_protect=True
         Output file with one of :data:`WRITE_FORMATS`.  ``.vts`` needs a structured mesh.
     mesh : Mesh
     other_cells : {"keep", "drop"}
-        Write ``mesh.other_cells`` after the hexahedra, or omit them.
+        Write ``mesh.other_cells`` with the hexahedra, every cell at its file id
+        (:attr:`Mesh.file_ids`, :attr:`Mesh.other_file_ids`: a read-write round trip keeps
+        the file's cell order; a mesh built from arrays numbers its other cells after the
+        hexahedra), or omit them.
     binary : bool
         Binary data (default) or ASCII where the format has both (.vtu, .vts, .vtk, .msh).
     overwrite_protect : bool or iterable of paths
