@@ -63,6 +63,30 @@ def test_mesh_errors(tmp_path, sphere_stl, capsys):
     assert not (tmp_path / "x.vtu").exists()
 
 
+def test_mesh_open_warn_is_one_diagnostic_line_and_quiet_with_q(tmp_path, capsys):
+    # --open warn let the library's SurfaceWarning through as a Python warning (the source
+    # file's path and line on stderr), which -q ('print nothing on stderr') did not silence
+    import warnings
+
+    from hexmap.meshing.tetmesh import SurfaceWarning
+    opened = tmp_path / "open.vtp"
+    pv.Sphere(theta_resolution=8, phi_resolution=8).remove_cells([0]).save(opened)
+    args = ["mesh", str(opened), "--open", "warn", "--no-optimize", "--threads", "1",
+            "--edge-length-rel", "0.3"]
+    for quiet in ([], ["-q"]):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert main(args + ["-o", str(tmp_path / f"x{len(quiet)}.vtu"), *quiet]) in (0, 1)
+        assert not [w for w in caught if issubclass(w.category, SurfaceWarning)]
+        err = capsys.readouterr().err
+        if quiet:
+            assert err == ""
+        else:
+            lines = [line for line in err.splitlines() if "not closed" in line]
+            assert len(lines) == 1 and lines[0].startswith(f"warning: {opened}: ")
+            assert "tetmesh.py" not in err
+
+
 def test_mesh_empty_stl_is_one_line(tmp_path, capfd, caplog):
     """An empty (0-byte) STL: VTK's reader error dump (pyvista logs it on the root logger
     and warns: 24 lines on a terminal) stays hidden; one error line remains."""

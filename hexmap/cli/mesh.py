@@ -126,11 +126,21 @@ def run(args):
     _common.distinct_outputs(("-o", args.output), ("--tets-out", args.tets_out))
     t_start = time.perf_counter()
     if is_surface_file(args.input):
+        import warnings
         _common.info(args, f"meshing {args.input} with fTetWild ...")
-        res = tetmesh.surface_to_hexes(args.input, edge_length=args.edge_length,
-                                       edge_length_rel=args.edge_length_rel,
-                                       epsilon=args.epsilon, optimize=not args.no_optimize,
-                                       threads=args.threads, open_surface=args.open)
+        with warnings.catch_warnings(record=True) as caught:
+            # --open warn: the library's SurfaceWarning, as one diagnostic line (-q: none)
+            # instead of Python's warning with the source file and line
+            warnings.simplefilter("always", tetmesh.SurfaceWarning)
+            res = tetmesh.surface_to_hexes(args.input, edge_length=args.edge_length,
+                                           edge_length_rel=args.edge_length_rel,
+                                           epsilon=args.epsilon, optimize=not args.no_optimize,
+                                           threads=args.threads, open_surface=args.open)
+        for w in caught:
+            if issubclass(w.category, tetmesh.SurfaceWarning):
+                _common.info(args, f"warning: {args.input}: {w.message}")
+            else:
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     else:
         if args.edge_length is not None or args.edge_length_rel is not None:
             _common.info(args, "note: --edge-length applies to surface input only; ignored")
