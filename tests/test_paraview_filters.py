@@ -208,7 +208,11 @@ def test_cli_paraview_prints_the_plugin(capsys):
     info = json.loads(capsys.readouterr().out)
     assert Path(info["startup"]).exists() and "load_plugin" in info["pvpython"]
     assert main(["paraview"]) == 0
-    assert str(PLUGIN_PATH) in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert str(PLUGIN_PATH) in out
+    # it listed three filters; the plugin has hexmap Deform too (hexmap.paraview.FILTERS)
+    from hexmap.paraview import FILTERS
+    assert all(f"hexmap {name[len('hexmap'):]}" in out for name in FILTERS)
 
 
 def test_deform_grid_matches_the_library_and_inverts_exactly():

@@ -8,7 +8,7 @@ Prints the plugin file, the startup script for the ParaView GUI and the pvpython
 import json
 
 STEPS = """\
-hexmap ParaView plugin (filters hexmap Check, hexmap Weights, hexmap Probe)
+hexmap ParaView plugin (filters hexmap Check, hexmap Weights, hexmap Probe, hexmap Deform)
   plugin:   {plugin}
   GUI:      paraview --script={startup}
             (or Tools > Manage Plugins > Load New > the plugin file; on ParaView 5.11 with

@@ -35,8 +35,8 @@ def load_plugin(ns=None):
     Parameters
     ----------
     ns : dict, optional
-        Namespace that also gets the filter functions (``hexmapCheck``, ``hexmapWeights``,
-        ``hexmapProbe``), as ``paraview.simple.LoadPlugin``'s ``ns``: pass ``globals()``
+        Namespace that also gets the filter functions (:data:`FILTERS`: ``hexmapCheck``,
+        ``hexmapWeights``, ``hexmapProbe``, ``hexmapDeform``), as ``paraview.simple.LoadPlugin``'s ``ns``: pass ``globals()``
         after ``from paraview.simple import *``; they are always ``paraview.simple``'s.
     """
     patch_paraview_python()
