@@ -65,7 +65,8 @@ def add_arguments(parser):
                         help="2 (default): Theorem 2 only (planar convex cells); auto: also "
                              "Theorem 3 for cells with one pair of quadric faces "
                              "(Configuration 2; cell data theorem = 3, quadric_axis; with "
-                             "conforming they get closest weights); hexmap locate and "
+                             "conforming one solve over the cells of both theorems); hexmap "
+                             "locate and "
                              "transfer take them with --weights and locate these cells "
                              "exactly (exact = 1)")
     parser.add_argument("--planarity-tol", type=float, default=None, metavar="X",
