@@ -191,7 +191,9 @@ def _bezier_to_linear(out):
         return out, {}
     types = np.asarray(out.celltypes)
     bezier = types == 79
-    if not bezier.any() or (np.diff(out.cell_offsets)[bezier] != 8).any():
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    offsets = vtk_to_numpy(out.GetCells().GetOffsetsArray())    # any pyvista version
+    if not bezier.any() or (np.diff(offsets)[bezier] != 8).any():
         return out, {}                   # none, or higher-degree cells: left as they are
     from hexmap.mesh.mesh import before_name
     grid = pv.UnstructuredGrid(out.cells, np.where(bezier, 12, types).astype(np.uint8),
