@@ -257,3 +257,11 @@ def test_fix_and_weights_say_when_the_output_renumbers_cells(tmp_path, capsys):
     assert "stores cells grouped by type (med)" in capsys.readouterr().err
     assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.msh")]) == 0
     assert "grouped by type" not in capsys.readouterr().out
+
+
+def test_cli_fix_help_says_named_flags_run_alone(capsys):
+    # README / data/README read as if --merge-duplicates adds a repair; it runs alone (the
+    # mirrored cell of inverted.vtu stays), and --help did not say so
+    from hexmap.cli.main import main
+    assert main(["fix", "--help"]) == 0
+    assert "naming any runs only those named" in " ".join(capsys.readouterr().out.split())

@@ -38,7 +38,10 @@ def add_arguments(parser):
                              "MeshHex order, whichever makes the cell Configuration 1")
     parser.add_argument("--merge-duplicates", action="store_true",
                         help="merge points at the same place (the duplicates of hexmap check) "
-                             "into the lowest id; connects cells that touch there")
+                             "into the lowest id; connects cells that touch there.  With none "
+                             "of these three flags, --unreferenced and --mirrored run; naming "
+                             "any runs only those named (all three: --unreferenced --mirrored "
+                             "--merge-duplicates)")
     add_common(parser)
 
 
