@@ -476,6 +476,29 @@ def test_deform_image_object_becomes_structured_grid(ffd):
     np.testing.assert_allclose(out.points, expect, atol=ROUND_TRIP)
 
 
+def test_deform_writes_any_object_to_vtu(ffd, capsys):
+    # '-o X.vti' is refused saying 'write it as .vts (structured grid) or .vtu', and the
+    # refusal of other formats says '.vtu, .vtk (any object)'; but a structured grid or a
+    # surface to .vtu failed ('could not write a StructuredGrid in this format')
+    tmp, sphere = ffd
+    img = pv.ImageData(dimensions=(5, 4, 3), spacing=(0.1,) * 3, origin=(-0.2, -0.2, -0.1))
+    img.point_data["v"] = np.arange(img.n_points, dtype=float)
+    img.save(tmp / "img.vti")
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vti2.vti")) == 2
+    assert "or .vtu" in capsys.readouterr().err
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vts")) == 0
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vtu")) == 0
+    grid, ugrid = pv.read(tmp / "img.vts"), pv.read(tmp / "img.vtu")
+    assert isinstance(ugrid, pv.UnstructuredGrid) and ugrid.n_cells == img.n_cells
+    np.testing.assert_array_equal(ugrid.points, grid.points)
+    np.testing.assert_array_equal(ugrid.point_data["v"], img.point_data["v"])
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "obj.vtu")) == 0
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "obj_d.vtp")) == 0
+    surf = pv.read(tmp / "obj.vtu")
+    assert surf.n_cells == sphere.n_cells
+    np.testing.assert_array_equal(surf.points, pv.read(tmp / "obj_d.vtp").points)
+
+
 def test_pull_push_need_a_grid_for_index_space(tmp_path, capsys):
     tet_pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     pts, cells = hexmap.tets_to_hexes(tet_pts, np.array([[0, 1, 2, 3]]))

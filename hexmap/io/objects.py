@@ -48,6 +48,8 @@ def write_object(path, ds, protect):
     if suffix in (".stl", ".ply", ".obj", ".vtp") and not isinstance(ds, pv.PolyData):
         raise MeshFormatError(f"{path}: {suffix} holds surfaces; the object is a "
                               f"{type(ds).__name__}: write .vtu or .vtk.")
+    if suffix == ".vtu" and not isinstance(ds, pv.UnstructuredGrid):
+        ds = ds.cast_to_unstructured_grid()   # a .vtu holds any object's cells and data
     with atomic_output(path, protect=protect) as tmp:
         try:
             if suffix in _PYVISTA_WRITE:
