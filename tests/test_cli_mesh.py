@@ -214,3 +214,14 @@ def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys)
     assert err.count("\n") == 1 and f"{src}: 1 of the 2 tetrahedra are flat" in err
     assert "the first from tet 1 with vertices [0, 1, 2, 4]" in err and "Remove such tets" in err
     assert not out.exists()
+
+
+def test_mesh_shell_help_and_odd_n_theorem_2_cells(tmp_path, capsys):
+    # --help said every --shell cell is in Configuration 2; for odd N the cells symmetric
+    # across a panel's mid-plane are planar (Theorem 2), as the run's report counts them
+    assert main(["mesh", "--shell", "3", "1", "0.5", "1", "-o", str(tmp_path / "s.vtu"),
+                 "--json", "-q"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_theorem2_cells"] > 0 and report["n_theorem3_cells"] > 0
+    assert main(["mesh", "--help"]) == 0
+    assert "for odd N" in " ".join(capsys.readouterr().out.split())

@@ -25,9 +25,11 @@ def add_arguments(parser):
                              "(.vtu/.vtk/.msh: tets, wedges, pyramids, hexes); not with --shell")
     parser.add_argument("--shell", nargs=4, metavar=("N", "LAYERS", "R_IN", "R_OUT"),
                         help="instead of INPUT: a cubed-sphere shell, N x N cells per cube "
-                             "face, LAYERS radial layers between radii R_IN and R_OUT; every "
-                             "cell in Configuration 2 (Theorem 3 weights, cell data theorem, "
-                             "quadric_axis)")
+                             "face, LAYERS radial layers between radii R_IN and R_OUT; its "
+                             "cells are in Configuration 2 (Theorem 3 weights, cell data "
+                             "theorem, quadric_axis), but for odd N those mirror-symmetric "
+                             "across a panel's mid-plane, whose faces are planar "
+                             "(Configuration 1, Theorem 2)")
     parser.add_argument("--projection", choices=("equiangular", "gnomonic"),
                         default="equiangular", help="cube face -> sphere map of --shell "
                                                     "(default equiangular)")
