@@ -192,6 +192,74 @@ def test_deform_keeps_the_old_geometrys_cell_arrays_as_before(ffd, capsys):
     assert json.loads(capsys.readouterr().out)["renamed_stale"] == {}     # a surface: none
 
 
+def _frustum():
+    """One thin Configuration 1 hexahedron (a frustum 1e-3 high over a base in the plane of
+    the sliver tetrahedron above) that the fixture's deformation turns inside out."""
+    base = np.array([[-0.4, -0.4, 0.0], [0.4, -0.4, 0.2], [0.0, 0.4, 0.2]])
+    normal = np.cross(base[1] - base[0], base[2] - base[0])
+    normal /= np.linalg.norm(normal)
+    e1 = (base[1] - base[0]) / np.linalg.norm(base[1] - base[0])
+    e2 = np.cross(normal, e1)
+    centre = base.mean(axis=0)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]]) * 0.5 - 0.25
+    quad = centre + uv[:, :1] * e1 + uv[:, 1:] * e2
+    top = centre + 1e-3 * normal + 0.1 * (quad - centre)
+    return hexmap.Mesh(np.r_[quad, top], np.arange(8)[None],
+                       cell_data={"config1": np.ones(1, dtype=np.uint8), "id": np.zeros(1)})
+
+
+def test_deform_checks_a_bezier_file_as_its_linear_twin(ffd, capsys):
+    # A rational Bezier .vtu (VTK type 79, as hexmap weights --bezier writes it) is a volume
+    # mesh of hexahedra: its cells were not checked for inversion (--strict wrote them) and
+    # its old geometry's cell arrays (config1, weights, ...) were copied unchanged
+    tmp, _ = ffd
+    mesh = _frustum()
+    assert hexmap.classify_cells(mesh.corners).config1.all()
+    hexmap.write(tmp / "lin.vtu", mesh)
+    hexmap.write_bezier(tmp / "bez.vtu", mesh, hexmap.hexahedral_weights(mesh.corners).weights)
+    reports = {}
+    for name in ("lin", "bez"):
+        assert run(tmp, str(tmp / f"{name}.vtu"), "-o", str(tmp / f"{name}_d.vtu"),
+                   "--json") == 1
+        reports[name] = json.loads(capsys.readouterr().out)
+        assert run(tmp, str(tmp / f"{name}.vtu"), "-o", str(tmp / f"{name}_s.vtu"),
+                   "--strict") == 1
+        assert not (tmp / f"{name}_s.vtu").exists()
+    assert reports["bez"]["n_inverted_cells"] == reports["lin"]["n_inverted_cells"] == \
+        {"hexahedron": 1}
+    assert reports["bez"]["renamed_stale"]["config1"] == "before_config1"
+    cd = pv.read(tmp / "bez_d.vtu").cell_data
+    assert "before_config1" in cd and "config1" not in cd
+    np.testing.assert_array_equal(cd["id"], [0])
+
+
+def test_deform_makes_a_bezier_file_linear_as_the_library_does(ffd, capsys):
+    # The RationalWeights of a hexmap weights --bezier file are the old cells' birational
+    # weights: the CLI kept them active on the moved control points (ParaView drew, and
+    # hexmap.read / transfer used, the old weights on the new cells), where hexmap.deform
+    # of the same Mesh makes the cells linear and keeps the weights as before_...
+    tmp, _ = ffd
+    mesh = hexmap.meshing.samples.box_grid((2, 2, 2), bounds=((-0.3, 0.3),) * 3)
+    w = hexmap.hexahedral_weights(mesh.corners, free=[1, 2, 1, 1]).weights
+    hexmap.write_bezier(tmp / "bez.vtu", mesh, w)
+    assert run(tmp, str(tmp / "bez.vtu"), "-o", str(tmp / "d.vtu"), "--json") == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["renamed_stale"]["RationalWeights"] == "before_RationalWeights"
+    out = pv.read(tmp / "d.vtu")
+    assert set(np.asarray(out.celltypes)) == {12}
+    assert out.GetPointData().GetRationalWeights() is None
+    assert "HigherOrderDegrees" not in out.cell_data
+    bez = pv.read(tmp / "bez.vtu")
+    np.testing.assert_array_equal(out.point_data["before_RationalWeights"],
+                                  bez.point_data["RationalWeights"])
+    moved = hexmap.read(tmp / "d.vtu")
+    assert moved.cell_kind == "linear"
+    lib = hexmap.deform(hexmap.read(tmp / "bez.vtu"), hexmap.read(tmp / "src.vtu"),
+                        hexmap.read(tmp / "dst.vtu"))
+    assert lib.cell_kind == "linear"
+    np.testing.assert_allclose(moved.corners, lib.corners, rtol=0, atol=1e-15)
+
+
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
     # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
     # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it
@@ -283,7 +351,11 @@ def test_parametric_index_columns_and_outside(grid_files, capsys):
     capsys.readouterr()
     assert main(["parametric", str(tmp / "m.vtu"), str(tmp / "far.npy"), "-o",
                  str(tmp / "h.csv"), "--outside", "error"]) == 2
-    assert "point 3" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "point 3" in err
+    # the hint named locate's '--outside nearest', which parametric refuses as an invalid
+    # choice; it names the values this verb has
+    assert "use --outside none to accept" in err and "nearest" not in err
     assert main(["physical", str(tmp / "m.vtu"), str(tmp / "f.csv"), "-o",
                  str(tmp / "q.csv"), "-q"]) == 1           # the outside row is NaN
 
@@ -402,6 +474,29 @@ def test_deform_image_object_becomes_structured_grid(ffd):
     expect = hexmap.deform(np.asarray(img.points, dtype=float), hexmap.read(tmp / "src.vtu"),
                            hexmap.read(tmp / "dst.vtu"))
     np.testing.assert_allclose(out.points, expect, atol=ROUND_TRIP)
+
+
+def test_deform_writes_any_object_to_vtu(ffd, capsys):
+    # '-o X.vti' is refused saying 'write it as .vts (structured grid) or .vtu', and the
+    # refusal of other formats says '.vtu, .vtk (any object)'; but a structured grid or a
+    # surface to .vtu failed ('could not write a StructuredGrid in this format')
+    tmp, sphere = ffd
+    img = pv.ImageData(dimensions=(5, 4, 3), spacing=(0.1,) * 3, origin=(-0.2, -0.2, -0.1))
+    img.point_data["v"] = np.arange(img.n_points, dtype=float)
+    img.save(tmp / "img.vti")
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vti2.vti")) == 2
+    assert "or .vtu" in capsys.readouterr().err
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vts")) == 0
+    assert run(tmp, str(tmp / "img.vti"), "-o", str(tmp / "img.vtu")) == 0
+    grid, ugrid = pv.read(tmp / "img.vts"), pv.read(tmp / "img.vtu")
+    assert isinstance(ugrid, pv.UnstructuredGrid) and ugrid.n_cells == img.n_cells
+    np.testing.assert_array_equal(ugrid.points, grid.points)
+    np.testing.assert_array_equal(ugrid.point_data["v"], img.point_data["v"])
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "obj.vtu")) == 0
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "obj_d.vtp")) == 0
+    surf = pv.read(tmp / "obj.vtu")
+    assert surf.n_cells == sphere.n_cells
+    np.testing.assert_array_equal(surf.points, pv.read(tmp / "obj_d.vtp").points)
 
 
 def test_pull_push_need_a_grid_for_index_space(tmp_path, capsys):

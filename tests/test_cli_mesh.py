@@ -63,6 +63,30 @@ def test_mesh_errors(tmp_path, sphere_stl, capsys):
     assert not (tmp_path / "x.vtu").exists()
 
 
+def test_mesh_open_warn_is_one_diagnostic_line_and_quiet_with_q(tmp_path, capsys):
+    # --open warn let the library's SurfaceWarning through as a Python warning (the source
+    # file's path and line on stderr), which -q ('print nothing on stderr') did not silence
+    import warnings
+
+    from hexmap.meshing.tetmesh import SurfaceWarning
+    opened = tmp_path / "open.vtp"
+    pv.Sphere(theta_resolution=8, phi_resolution=8).remove_cells([0]).save(opened)
+    args = ["mesh", str(opened), "--open", "warn", "--no-optimize", "--threads", "1",
+            "--edge-length-rel", "0.3"]
+    for quiet in ([], ["-q"]):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert main(args + ["-o", str(tmp_path / f"x{len(quiet)}.vtu"), *quiet]) in (0, 1)
+        assert not [w for w in caught if issubclass(w.category, SurfaceWarning)]
+        err = capsys.readouterr().err
+        if quiet:
+            assert err == ""
+        else:
+            lines = [line for line in err.splitlines() if "not closed" in line]
+            assert len(lines) == 1 and lines[0].startswith(f"warning: {opened}: ")
+            assert "tetmesh.py" not in err
+
+
 def test_mesh_empty_stl_is_one_line(tmp_path, capfd, caplog):
     """An empty (0-byte) STL: VTK's reader error dump (pyvista logs it on the root logger
     and warns: 24 lines on a terminal) stays hidden; one error line remains."""
@@ -190,3 +214,14 @@ def test_mesh_of_a_tet_file_with_a_flat_tet_names_file_and_tet(tmp_path, capsys)
     assert err.count("\n") == 1 and f"{src}: 1 of the 2 tetrahedra are flat" in err
     assert "the first from tet 1 with vertices [0, 1, 2, 4]" in err and "Remove such tets" in err
     assert not out.exists()
+
+
+def test_mesh_shell_help_and_odd_n_theorem_2_cells(tmp_path, capsys):
+    # --help said every --shell cell is in Configuration 2; for odd N the cells symmetric
+    # across a panel's mid-plane are planar (Theorem 2), as the run's report counts them
+    assert main(["mesh", "--shell", "3", "1", "0.5", "1", "-o", str(tmp_path / "s.vtu"),
+                 "--json", "-q"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["n_theorem2_cells"] > 0 and report["n_theorem3_cells"] > 0
+    assert main(["mesh", "--help"]) == 0
+    assert "for odd N" in " ".join(capsys.readouterr().out.split())

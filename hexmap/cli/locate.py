@@ -217,12 +217,13 @@ def open_progress(args, n_points, path, label):
     return bar
 
 
-def outside_error(first, point):
-    """The ``--outside error`` failure for point ``first`` (its row in the whole input)."""
+def outside_error(first, point, accept=("nearest", "none")):
+    """The ``--outside error`` failure for point ``first`` (its row in the whole input),
+    naming the ``--outside`` values of the verb (``accept``) that take such points."""
     from hexmap.errors import InvalidArgumentError
     return InvalidArgumentError(f"point {first} {np.asarray(point).tolist()} is inside no cell "
-                                "(beyond the tolerance); use --outside nearest or none to "
-                                "accept such points.")
+                                f"(beyond the tolerance); use --outside {' or '.join(accept)} "
+                                "to accept such points.")
 
 
 class Timer:
@@ -344,10 +345,16 @@ def run(args):
 
 def _dask_outside(args):
     from hexmap.errors import InvalidArgumentError
+    blocks = getattr(args, "blocks", None) is not None
     if args.outside == "error":
         raise InvalidArgumentError("--dask: --outside error cannot stop a distributed run at "
-                                   "a point; use --outside none (then test `inside`) or "
-                                   "nearest.")
+                                   "a point; use --outside none (then test `inside`)"
+                                   + ("." if blocks else " or nearest."))
+    if blocks and args.outside != "none":
+        raise InvalidArgumentError(f"--blocks: --outside {args.outside} is not supported on a "
+                                   "partitioned mesh (a point's nearest cell may lie in another "
+                                   "block); use --outside none and test `inside`, or drop "
+                                   "--blocks.")
 
 
 def file_cell_ids(mesh, cell_ids):
