@@ -134,8 +134,18 @@ def steps():
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    quiet = "--quiet" in argv or "-q" in argv
+    import argparse
+    parser = argparse.ArgumentParser(
+        prog="python -m hexmap.precompile",
+        description="Compile every hexmap numba kernel into numba's on-disk cache now "
+                    "(about 5 minutes of CPU from an empty cache, a few seconds when "
+                    "cached), so that later processes only load them.",
+        epilog="Exit code 0, or 1 when a step failed (the others still run).")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="print only failures (stderr)")
+    # an unknown argument or --help exits here, before any compiling (--help started the
+    # whole five-minute compile)
+    quiet = parser.parse_args(sys.argv[1:] if argv is None else argv).quiet
     # Every kernel taken as ready, so that the library's defaults choose the compiled path
     # (on first use they would take numpy below COLD_CELLS cells and compile nothing).
     import os

@@ -4,6 +4,8 @@ numba's BLAS (np.dot in a kernel) and a later ``import scipy.linalg`` still work
 import subprocess
 import sys
 
+import pytest
+
 _SCRIPT = r"""
 import sys
 import numpy as np
@@ -55,3 +57,15 @@ def test_precompile_runs_every_step_and_reports_failures(monkeypatch, capsys):
     assert "a kernels ready" in err and "done in" in err
     monkeypatch.setattr(precompile, "steps", lambda: [("a", lambda: None)])
     assert precompile.main(["-q"]) == 0 and capsys.readouterr().err == ""
+
+
+def test_precompile_help_and_bad_arguments_compile_nothing(monkeypatch, capsys):
+    # --help printed nothing and started the whole compile (minutes on an empty cache)
+    from hexmap import precompile
+    monkeypatch.setattr(precompile, "steps", lambda: pytest.fail("a step ran"))
+    for argv, code in ((["--help"], 0), (["--bogus"], 2)):
+        with pytest.raises(SystemExit) as exc:
+            precompile.main(argv)
+        assert exc.value.code == code
+    out = capsys.readouterr()
+    assert "--quiet" in out.out and "--bogus" in out.err
