@@ -168,6 +168,19 @@ def test_cli_exit_codes_and_summary(files, capsys):
     assert "PROBLEMS FOUND" in out and "not planar" in out and "relative warp" in out
 
 
+def test_cli_usage_errors_name_the_verb(files, capsys):
+    # argparse's errors said "hexmap: error: unrecognized arguments" whatever the verb
+    good = str(files / "good.vtu")
+    for argv, want in ((["check", good, "--bogus"], "hexmap check: error: unrecognized "
+                        "arguments: --bogus (`hexmap check --help` lists the arguments)"),
+                       (["locate", good], "hexmap locate: error: the following arguments "
+                        "are required"),
+                       (["bogus"], "hexmap: error: argument VERB: invalid choice: 'bogus'")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert want in err and err.count("\n") == 1
+
+
 def test_cli_json(files, capsys):
     assert main(["check", str(files / "bad.vtu"), "--json", "-q", "--no-quality"]) == 1
     d = json.loads(capsys.readouterr().out)

@@ -50,8 +50,13 @@ def _versions():
 
 
 class _Parser(argparse.ArgumentParser):
+    #: The verb of this command line (set by :func:`_main`): the top-level parser reports
+    #: the arguments no verb took, and its messages name that verb.
+    verb = None
+
     def error(self, message):  # exit code 2 with one line, as argparse does, but no usage spam
-        self.exit(2, f"hexmap: error: {message}\n")
+        prog = f"hexmap {self.verb}" if self.prog == "hexmap" and self.verb else self.prog
+        self.exit(2, f"{prog}: error: {message} (`{prog} --help` lists the arguments)\n")
 
 
 def _verb_of(argv):
@@ -168,6 +173,7 @@ def _end_process(code):
 def _main(argv):
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(only=_verb_of(argv))
+    parser.verb = _verb_of(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
