@@ -106,6 +106,8 @@ def test_planarize_pins_from_cli(tmp_path, warped, capsys):
     (["--pin", "0,9999"], "--pin 0,9999: point id(s) [9999] are not in"),    # not `pin_mask`
     (["--split", "--method", "lattice"], "exclude each other"),
     (["--partial", "p.vtp"], "--partial p.vtp: unknown mesh format"),    # before the run
+    (["--feature-angle", "500"], "--feature-angle 500.0: expected degrees in [0, 180]"),
+    (["--normal-weight", "nan"], "--normal-weight nan: must be a finite number > 0"),
 ])
 def test_planarize_bad_arguments(tmp_path, warped, capsys, argv, match):
     rc = main(["planarize", str(warped), "-o", str(tmp_path / "o.vtu")] + argv)

@@ -194,6 +194,9 @@ def test_validation():
         hexmap.planarize(mesh, max_iter=-1)
     with pytest.raises(hexmap.InvalidArgumentError, match="`normal_weight` must be"):
         hexmap.planarize(mesh, normal_weight=0)
+    for angle in (500, -1, float("nan"), "30"):      # 500 was taken as no feature edges
+        with pytest.raises(hexmap.InvalidArgumentError, match="`feature_angle` must be"):
+            hexmap.planarize(mesh, feature_angle=angle)
     with pytest.raises(hexmap.InvalidArgumentError, match="`mesh` must be a hexmap.Mesh"):
         hexmap.split_to_planar(mesh.points)
 

@@ -136,8 +136,13 @@ def _check_args(args):
     if args.plot and not args.plot.lower().endswith(".png"):
         raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
     args.min_quality = _min_quality(args.min_quality)
-    if args.normal_weight <= 0:
-        raise InvalidArgumentError(f"--normal-weight {args.normal_weight}: must be > 0.")
+    if not 0 < args.normal_weight < float("inf"):           # NaN too
+        raise InvalidArgumentError(f"--normal-weight {args.normal_weight}: must be a finite "
+                                   "number > 0 (default 10).")
+    if not 0 <= args.feature_angle <= 180:
+        # a dihedral angle: beyond 180 no edge is a feature edge, as if the option were off
+        raise InvalidArgumentError(f"--feature-angle {args.feature_angle}: expected degrees "
+                                   "in [0, 180] (default 30).")
     if args.split and args.method == "lattice":
         raise InvalidArgumentError("--split and --method lattice exclude each other; choose one.")
     pins = [flag for flag, given in (("--pin", args.pin), ("--pin-mask", args.pin_mask),

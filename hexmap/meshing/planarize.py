@@ -356,6 +356,10 @@ def planarize(mesh, *, target=DEFAULT_TARGET, max_iter=50, pin=None, pin_mask=No
         raise InvalidArgumentError(f"`target` must be a relative warp in (0, 1); got {target}.")
     if method not in ("newton", "lattice"):
         raise InvalidArgumentError(f"`method` must be 'newton' or 'lattice'; got {method!r}.")
+    if not (isinstance(feature_angle, (int, float, np.integer, np.floating))
+            and 0 <= feature_angle <= 180):
+        raise InvalidArgumentError(f"`feature_angle` must be degrees in [0, 180]; got "
+                                   f"{feature_angle!r}.")
     if int(max_iter) < 0 or int(local_global) < 0 or int(relax) < 0:
         raise InvalidArgumentError("`max_iter`, `local_global` and `relax` must be >= 0; got "
                                    f"{max_iter}, {local_global} and {relax}.")
