@@ -14,6 +14,7 @@ from hexmap.cell import geometry
 from hexmap.cell import reference as ref
 from hexmap.cell import weights as hw
 from hexmap.errors import InvalidArgumentError, NotBirationalError
+from hexmap.meshing.samples import projective_grid
 
 #: Relative round-off of weights computed twice by different but equivalent routes (scaled
 #: planes, an affine image, explicit vs formula): a few dozen flops on O(1) numbers, each
@@ -380,3 +381,33 @@ def test_float32_corners_say_why_they_get_no_weights():
         assert hexmap.hexahedral_weights(c32, tol=TOL.with_(planarity=1e-6)).valid.all()
         assert hexmap.hexahedral_weights(mesh.corners).valid.all()
         assert hexmap.hexahedral_weights(w32).valid.tolist() == [True, False]
+
+
+# -- extreme scales ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("scale", [2.0 ** -200, 1e-60, 1e60, 2.0 ** 200])
+@pytest.mark.parametrize("compiled", [False, True])
+def test_weights_of_very_small_and_very_large_cells(scale, compiled):
+    # D is of degree 0 in the edges but was computed as det^2 / (three cross norms), of
+    # degree 6: cells with edges below ~1e-51 or beyond ~1e51 got 0 / 0 or inf / inf, so
+    # hexahedral_weights said valid with NaN weights (and theorem 2 from assign_weights)
+    # while check_mesh said every cell was Configuration 1.  The edges are now scaled by a
+    # power of 2 first: exact, so a power-of-2 scale gives the very same bits.
+    mesh, _ = projective_grid((3, 2, 2), seed=5)
+    d0 = hw.corner_determinants(mesh.corners, compiled=compiled)
+    d = hw.corner_determinants(mesh.corners * scale, compiled=compiled)
+    exact = np.log2(scale) == np.round(np.log2(scale))
+    if exact:
+        np.testing.assert_array_equal(d, d0)
+    else:
+        np.testing.assert_allclose(d, d0, rtol=1e-13)
+    w0 = hw.hexahedral_weights(mesh.corners).weights
+    res = hw.hexahedral_weights(mesh.corners * scale)
+    assert res.valid.all() and np.isfinite(res.weights).all()
+    np.testing.assert_allclose(res.weights, w0, rtol=1e-13)
+    if compiled:        # the one-pass kernel of hexahedral_weights on >= 20,000 cells
+        pts, cl = hw.corner_rows(mesh.corners * scale)
+        wc = hw.compiled_weights(pts, cl, np.ones(mesh.n_cells, bool)).weights
+        np.testing.assert_allclose(wc, w0, rtol=1e-13)
+    loc = hexmap.Locator(hexmap.Mesh(mesh.points * scale, mesh.cells))
+    assert loc.exact.all()

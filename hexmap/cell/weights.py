@@ -123,6 +123,7 @@ def corner_determinants(corners, compiled=None, progress=None):
         else:
             points, cells = corner_rows(corners)
         points, cells = kernel_array(points, np.float64), kernel_array(cells, np.int64)
+        points = _safe_scale(points)
         from .geometry import blocks_of
         for sl in blocks_of(n, progress):
             corner_determinants_kernel(points, cells[sl], out[sl])
@@ -132,6 +133,14 @@ def corner_determinants(corners, compiled=None, progress=None):
     corners = np.asarray(mesh.points[mesh.cells] if mesh is not None else corners,
                          dtype=np.float64)
     e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]    # (n, 8, 3 edges, 3)
+    # D is of degree 0 in the edges, but det^2 and den are of degree 6: edges beyond
+    # ~1e51 overflowed and below ~1e-51 underflowed to 0 / 0 = NaN (valid cells got NaN
+    # weights).  Each cell's edges scaled by a power of 2 to a longest component in
+    # [0.5, 1): exact, so the bits are those of the unscaled formula wherever it was finite.
+    with np.errstate(invalid="ignore"):
+        longest = np.abs(e).max(axis=(1, 2, 3))
+    exponent = np.frexp(np.where(np.isfinite(longest) & (longest > 0), longest, 0.5))[1]
+    e *= np.ldexp(1.0, -exponent)[:, None, None, None]
     es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
     tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
     det = np.einsum("nvi,nvi->nv", es, tu)
@@ -139,6 +148,33 @@ def corner_determinants(corners, compiled=None, progress=None):
            * np.linalg.norm(st, axis=-1))
     with np.errstate(invalid="ignore", divide="ignore"):
         return ref.CORNER_SIGNS * det * det / den
+
+
+#: Points whose largest ``|coordinate|`` lies in ``[2**-SAFE_EXPONENT, 2**SAFE_EXPONENT]`` go
+#: to the determinant kernels as they are; others are scaled by a power of 2 first
+#: (:func:`_safe_scale`).  Cell edges are then at most ~2**SAFE_EXPONENT and, being at
+#: least ~1e-16 of the coordinates for a cell that is not degenerate, at least ~2**-117:
+#: their 6th powers stay within float64's range.
+SAFE_EXPONENT = 64
+
+
+def _safe_scale(points):
+    """``points`` times a power of 2 that brings the largest ``|coordinate|`` near 1 when it
+    is beyond ``2**+-SAFE_EXPONENT`` (``points`` itself otherwise).
+
+    ``D`` and the Theorem 2 weights do not change when the cell is scaled, and scaling by a
+    power of 2 is exact, so the kernels give the bits they give at the original scale
+    wherever that does not overflow or underflow (edges beyond ~1e51 or below ~1e-51 did:
+    NaN weights for valid cells)."""
+    if not points.size:
+        return points
+    top = max(-float(points.min()), float(points.max()))    # no |points| temporary
+    if not np.isfinite(top) or top == 0.0:
+        return points
+    exponent = np.frexp(top)[1]
+    if -SAFE_EXPONENT <= exponent <= SAFE_EXPONENT:
+        return points
+    return np.ascontiguousarray(points * np.ldexp(1.0, -exponent))
 
 
 def cell_determinants(corners, tol=TOL, planes=False):
@@ -315,6 +351,7 @@ def compiled_weights(points, cells, valid, strategy="closest", progress=None):
     from ._kernels import theorem2_weights_kernel
     from .geometry import blocks_of
     points, cells = kernel_array(points, np.float64), kernel_array(cells, np.int64)
+    points = _safe_scale(points)          # the weights do not change with the cell's scale
     valid = kernel_array(valid, np.bool_)
     n = len(cells)
     weights, abg = np.empty((n, 8)), np.empty((n, 3))
