@@ -409,6 +409,24 @@ def test_hashed_level_far_apart_keeps_every_cell(offset):
         np.testing.assert_array_equal(got, Locator(mesh, engine="numpy").locate(pts).cell_ids)
 
 
+@pytest.mark.parametrize("inside", [1e-6, 2e-6])
+def test_hashed_level_of_more_bins_than_int64_counts(inside):
+    # Two 4^3 grids 1e9 apart with --inside-tol 1e-6: ~2e28 bins in the level, whose int64
+    # product in the kernels (and np.prod in the numpy build) wrapped to a negative count
+    # that was taken for a dense level: "ValueError: negative dimensions not allowed" from
+    # deep inside the index build, in both engines.
+    g = box_grid((4, 4, 4))
+    mesh = Mesh(np.concatenate([g.points, g.points + 1e9]),
+                np.concatenate([g.cells, g.cells + g.n_points]))
+    tol = TOL.with_(inside=inside)
+    centres = mesh.corners.mean(axis=1)
+    for engine in ("numba", "numpy"):
+        loc = Locator(mesh, engine=engine, tol=tol)
+        assert loc.index.hashed.all()
+        np.testing.assert_array_equal(loc.locate(centres).cell_ids, np.arange(mesh.n_cells))
+        assert (loc.locate(mesh.points).cell_ids >= 0).all()
+
+
 def test_nearest_is_the_exact_nearest_cell():
     # Oracle: a graded box grid moved rigidly; the distance from a point to an axis-aligned
     # box is |max(lo - y, 0, y - hi)| in the box frame, and rigid motions keep distances.

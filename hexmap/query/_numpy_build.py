@@ -90,7 +90,7 @@ def level_bins(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec):
     (``level_bins``, or for a hashed level ``level_entries`` and ``np.unique``, then
     ``sort_bins``): ``start (n_bins + 1,)``, the bins' cells ``(entries,) int32`` and the
     level's sorted keys (None for a dense level)."""
-    n_dense = int(np.prod(dims))
+    n_dense = int(dims[0]) * int(dims[1]) * int(dims[2])   # Python ints: no int64 wrap
     key, cell, depth = level_entries(ids, lo_box, hi_box, dims, grid_origin, h, lvl_lo, rec)
     ukeys = None
     if n_dense > 4 * len(key) + 4096:                  # hashed: the keys that occur

@@ -195,8 +195,12 @@ class CellIndex:
             # keys ix + dims0 * (iy + dims1 * iz) wrap around int64 past KEY_WRAP bins: still
             # the same hash for the build and the kernel, but not decodable into a bin (nor
             # is a bin coordinate past 2^52, beyond which coordinates in bins are not exact)
-            wraps = float(np.prod(dim.astype(np.float64))) >= KEY_WRAP or \
-                float(np.abs(lvl_lo).max() + dim.max()) >= 2.0 ** 52
+            # Past KEY_WRAP bins the level is hashed whatever its entries; the kernels'
+            # own bin count (an int64 product) would overflow there, to a negative count
+            # read as dense ("negative dimensions": two blocks 1e9 apart with
+            # --inside-tol 1e-6), so such a level goes straight to the hashed build.
+            too_many = float(np.prod(dim.astype(np.float64))) >= KEY_WRAP
+            wraps = too_many or float(np.abs(lvl_lo).max() + dim.max()) >= 2.0 ** 52
             if not compiled:
                 start, cl, ukeys = _numpy_build.level_bins(ids, lo_box, hi_box, dim,
                                                            self.grid_origin, h, lvl_lo, rec)
@@ -205,8 +209,11 @@ class CellIndex:
                     keys.append(ukeys)
             else:
                 ukeys = None
-                start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin, h,
-                                             lvl_lo, rec, max_parts)
+                if too_many:
+                    start = np.zeros(0, dtype=np.int64)
+                else:
+                    start, cl, prio = level_bins(ids, lo_box, hi_box, dim, self.grid_origin,
+                                                 h, lvl_lo, rec, max_parts)
                 if len(start):               # dense: counted and filled in one kernel
                     n_bins, is_hashed = int(dim.prod()), 0
                 else:                        # sparse: the entries, then a counting sort
