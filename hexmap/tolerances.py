@@ -17,7 +17,9 @@ name                   default  meaning
 ``birational``         1e-9     weights are birational when the interaction terms of
                                 ``log w - log |D|`` are at most this (absolute, in log)
 ``inside``             1e-10    a point is inside a cell when every face-plane distance is
-                                at least minus this times the cell size
+                                at least minus this times the cell size (and at least
+                                minus a few ulps of the cell's coordinates, far from
+                                the origin: ``hexmap.query.locator.INSIDE_ULPS``)
 =====================  =======  ==========================================================
 """
 

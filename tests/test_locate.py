@@ -176,6 +176,35 @@ def test_huge_offset():
     assert np.abs(stu[inner] - stu2[inner]).max() <= OFFSET_STU_TOL
 
 
+@pytest.mark.parametrize(("scale", "offset"), [(1.0, 1e6), (1e-3, 1e4)])
+def test_boundary_and_shared_faces_far_from_the_origin(scale, offset):
+    # Cells 0.25 wide at 1e6 from the origin: an ulp there (1.2e-10) is 4.7e-10 of a cell,
+    # more than the inside tolerance (1e-10 of the diagonal), so points computed on the
+    # mesh boundary and rounded fell outside every cell (4% of them) and points on shared
+    # faces went to the higher id; the tolerance is now at least a few ulps of the cells'
+    # coordinates.  Cells 2.5e-4 wide at 1e4: the rounding warps some faces beyond the
+    # planarity tolerance, and those cells take the trilinear fallback, whose stu
+    # tolerance gets the same floor.
+    shape = np.array([6, 5, 4])
+    mesh, h = projective_grid(tuple(shape), seed=3, strength=0.6)
+    rng = np.random.default_rng(9)
+    g = rng.integers(0, shape + 1, (3000, 3)).astype(float)      # lattice vertices, then
+    for k, free in enumerate(rng.integers(0, 4, len(g))):         # edges, faces, interiors
+        for a in rng.permutation(3)[:free]:
+            g[k, a] += rng.random() if g[k, a] < shape[a] else 0.0
+    on_boundary = ((g == 0) | (g == shape)).any(axis=1)
+    assert on_boundary.sum() > 1000
+    pts = apply_homography(h, g / shape)
+    cid = Locator(mesh).locate(pts).cell_ids
+    assert (cid >= 0).all()
+    shift = np.array([1.0, -1.0, 1.0]) * offset
+    far = Mesh(mesh.points * scale + shift, mesh.cells)
+    for engine in ("numpy", "auto"):
+        loc = Locator(far, engine=engine)
+        assert loc.exact.all() == (scale == 1.0)
+        np.testing.assert_array_equal(loc.locate(pts * scale + shift).cell_ids, cid)
+
+
 def test_chunking_does_not_change_results():
     mesh = tet_split_mesh(seed=3)
     loc = Locator(mesh)

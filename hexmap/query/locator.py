@@ -13,6 +13,11 @@ With ``S_f(x) = planes[c, f, 0] + planes[c, f, 1:] . (x - origin[c])`` the signe
 diagonal.  So points on faces, edges, vertices and the mesh boundary are inside, and so are
 points up to ``1e-10`` cell sizes (the default ``TOL.inside``) outside; the rule does not
 depend on where the mesh sits (coordinates are taken relative to each cell's corner 0).
+Far from the origin the coordinates themselves are rounded by more than that (at 1e6, an
+ulp is 1.2e-10: 4.7e-10 of a 0.25 cell), so the tolerance is at least
+:data:`INSIDE_ULPS` ulps of the cell's largest ``|coordinate|`` (``eps = max(tol.inside *
+size, INSIDE_ULPS * 2**-52 * max |x|)``): a point computed on the boundary and rounded
+stays inside, as it does near the origin.
 
 A Theorem 3 cell (Configuration 2: one pair of opposite faces are doubly ruled quadrics)
 uses the same rule on its four planar faces; on each curved face ``D_k(x) = 0`` the value
@@ -58,7 +63,7 @@ from hexmap.cell import reference as ref
 from hexmap.cell import weights as _weights
 from hexmap.cell.geometry import compiled_for, polytope_distances
 from hexmap.cell.mapping import forward
-from hexmap.cell.maps import QREC_WIDTH, BirationalMaps
+from hexmap.cell.maps import QREC_WIDTH, TRILINEAR, BirationalMaps
 from hexmap.cell.weights import (
     constants_from_weights,
     corner_determinants,
@@ -121,6 +126,17 @@ COLD_SECONDS = 20.0
 #: cell) pairs are searched in numpy (~5-20 ns a pair, in blocks; compiling the search
 #: takes 1.5-4 minutes).
 COLD_NEAREST_PAIRS = 1 << 27
+
+#: The inside tolerance of a cell is at least this many units of round-off (``2**-52``) of
+#: its largest ``|coordinate|``: the rounding of a point computed on a face (half an ulp)
+#: and of the corners its face planes come from (as much again), with a margin.  Below
+#: ``tol.inside * size`` (the rule) for any cell within ~1e5 of its size from the origin.
+INSIDE_ULPS = 4.0
+
+#: :meth:`Locator._fallback_floor` looks at the fallback cells whose round-off floor is
+#: above ``1 / FALLBACK_FLOOR_REACH`` of their tolerance (elsewhere only a corner Jacobian this
+#: ill-conditioned would make it matter, and such cells keep ``tol.inside * size``).
+FALLBACK_FLOOR_REACH = 1e3
 
 #: Points per block of the numpy path's location (:meth:`Locator._inside_numpy`): its
 #: temporaries are ~1 kB a point.
@@ -577,6 +593,13 @@ class Locator:
                                                     axis=1)
                 del d, w, idx, ok, status, config1
         del kweights
+        # A tolerance below the coordinates' own round-off cannot be honoured: at 1e6 from
+        # the origin, 4% of the points computed on the boundary of a grid of 0.25 cells
+        # fell outside it after rounding (INSIDE_ULPS).  Per row, from its own box.
+        with np.errstate(invalid="ignore"):
+            floor = INSIDE_ULPS * np.finfo(np.float64).eps * np.abs(box).max(axis=1)
+        np.fmax(self.rec[:, 3], floor, out=self.rec[:, 3])
+        del floor
         self._kcells = None
         if perm is None:
             self.exact = t2
@@ -602,6 +625,7 @@ class Locator:
             self.rec[rows, 28:31] = sub.abg
             self.rec[rows, 31] = sub.qrow
             self.qrec = np.ascontiguousarray(sub.qrec)
+            self._fallback_floor(sub, rows)
             growth_o = np.maximum(tolerance_margins(sub.planes, self.rec[rows, 3]),
                                   sub.reach)
         margin = self.rec[:, 3] * growth               # tolerance_margins of the planes
@@ -630,6 +654,35 @@ class Locator:
         self._near_seen, self._near_whole = 0, True      # points searched; a tree of all
         self._work = None
         self._lock = threading.RLock()
+
+    def _fallback_floor(self, sub, rows):
+        """The round-off floor of the inside tolerance (:data:`INSIDE_ULPS`) in the
+        trilinear-fallback cells of ``sub``, whose kernel test reads ``stu`` within
+        ``eps / size``: the point's and the corners' rounding move ``stu`` by up to
+        ``|J^-1|`` times as much (``J`` a corner's edge vectors), more than ``1 / size``
+        along a short edge, so those rows' ``eps`` get ``floor * size * max |J_v^-1|``
+        (Frobenius: ``|J^-1|^2 = (|b x c|^2 + |c x a|^2 + |a x b|^2) / det^2``), per block
+        of cells."""
+        fb = np.flatnonzero(sub.theorem == TRILINEAR)
+        unit = INSIDE_ULPS * np.finfo(np.float64).eps
+        # only where the round-off is within 1e3 of the tolerance: elsewhere the floor
+        # needs a corner 1e3 times thinner than the cell to matter (no pass over most meshes)
+        top = np.abs(self.rec[rows[fb], 0:3]).max(axis=1) + sub.size[fb]
+        fb = fb[unit * top * FALLBACK_FLOOR_REACH > self.rec[rows[fb], 3]]
+        for a in range(0, fb.size, BUILD_BLOCK):
+            f = fb[a:a + BUILD_BLOCK]
+            corners = sub.corners[f]
+            e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]  # (m, 8, 3, 3)
+            es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
+            tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
+            with np.errstate(all="ignore"):
+                det = np.einsum("mvi,mvi->mv", es, tu)
+                inv2 = ((tu ** 2).sum(axis=2) + (us ** 2).sum(axis=2)
+                        + (st ** 2).sum(axis=2)) / (det * det)
+                want = unit * np.abs(corners).max(axis=(1, 2)) * sub.size[f] \
+                    * np.sqrt(inv2.max(axis=1))
+            r = rows[f]
+            self.rec[r, 3] = np.fmax(self.rec[r, 3], np.where(np.isfinite(want), want, 0.0))
 
     def _d_compiled(self):
         """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for
@@ -739,7 +792,8 @@ class Locator:
 
     @property
     def eps(self):
-        """(n,) float: the absolute inside tolerance ``tol.inside * size`` (a view)."""
+        """(n,) float: the absolute inside tolerance ``tol.inside * size``, at least
+        :data:`INSIDE_ULPS` ulps of the cell's coordinates (a view)."""
         return self._public_rows()[:, 3]
 
     @property
