@@ -456,6 +456,33 @@ def test_hashed_level_of_more_bins_than_int64_counts(inside):
         assert (loc.locate(mesh.points).cell_ids >= 0).all()
 
 
+def test_nearest_of_points_very_far_away():
+    # ~1e13 mesh sizes away and beyond, the rounding of the face values outweighed the
+    # slack of the face-plane bound of the numpy pair search (the "auto" engine's below
+    # 4096 cells): every cell of a point could be bounded beyond the distance its own
+    # seeds gave, the point had no pair left and Locator.locate(outside="nearest") failed
+    # with "shape mismatch: value array of shape (194,)"; the numpy reference engine's
+    # ball (d0 + R, R lost to rounding) could miss the centroid that gave d0: IndexError,
+    # or an infinite distance.  Every engine now gives the distance of the brute force.
+    from hexmap.cell.geometry import polytope_distances
+    mesh, _ = projective_grid((4, 3, 3), seed=3, strength=0.5)
+    locs = [Locator(mesh, engine=e) for e in ("numpy", "auto", "numba")]
+    rng = np.random.default_rng(0)
+    for far in (1e8, 1e12, 1e14, 1e16, 1e17, 1e20, 1e100, 1e153):
+        d = rng.standard_normal((200, 3))
+        pts = d / np.linalg.norm(d, axis=1)[:, None] * far
+        o = locs[0].origin
+        n = mesh.n_cells
+        x = np.repeat(pts, n, axis=0) - np.tile(o, (len(pts), 1))
+        c = np.tile(np.arange(n), len(pts))
+        brute = polytope_distances(x, mesh.corners[c] - o[c][:, None], locs[0].planes[c],
+                                   locs[0].eps[c])[0].reshape(len(pts), n).min(axis=1)
+        for loc in locs:
+            res = loc.locate(pts, outside="nearest")
+            assert (res.cell_ids >= 0).all() and not res.inside.any()
+            np.testing.assert_allclose(res.distance, brute, rtol=1e-12)
+
+
 def test_nearest_is_the_exact_nearest_cell():
     # Oracle: a graded box grid moved rigidly; the distance from a point to an axis-aligned
     # box is |max(lo - y, 0, y - hi)| in the box frame, and rigid motions keep distances.

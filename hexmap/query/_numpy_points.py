@@ -368,8 +368,8 @@ def nearest_cells(pts, corners, origin, planes, eps, edges, box_lo, box_hi):
     # all points' pairs at once: numpy's cost per call, not per pair, dominates small calls)
     k0 = min(n, 4)
     seed = np.concatenate([np.argpartition(gaps(sl), k0 - 1, axis=1)[:, :k0] for sl in blocks])
-    d0, _ = _measured(np.repeat(pts, k0, axis=0), seed.ravel(), corners, origin, planes,
-                      eps, edges)
+    d0, f0 = _measured(np.repeat(pts, k0, axis=0), seed.ravel(), corners, origin, planes,
+                       eps, edges)
     ub = d0.reshape(m, k0).min(axis=1)
     # pass 2: the pairs whose box is not provably farther than ub ...
     rs, cs = [], []
@@ -389,6 +389,13 @@ def nearest_cells(pts, corners, origin, planes, eps, edges, box_lo, box_hi):
     keep = ~(lb > ub[r])
     r, c = r[keep], c[keep]
     d, f = _measured(pts[r], c, corners, origin, planes, eps, edges)
+    # ... and the seeds, measured already: ~1e13 mesh sizes away and beyond, the rounding
+    # of S_f (~1e-16 of the distance) outweighs the slack, the bound of every cell can
+    # exceed ub -- the seeds' own included -- and such a point had no pair left: the
+    # result came back short (a shape mismatch in Locator.locate, outside="nearest")
+    r = np.concatenate([r, np.repeat(np.arange(m), k0)])
+    c = np.concatenate([c, seed.ravel()])
+    d, f = np.concatenate([d, d0]), np.concatenate([f, f0])
     order = np.lexsort((c, d, r))                         # per point: least d, then lowest id
     first = order[np.flatnonzero(np.r_[True, np.diff(r[order]) != 0])]
     return c[first], d[first], f[first]

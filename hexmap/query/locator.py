@@ -1315,7 +1315,9 @@ class Locator:
             with np.errstate(over="ignore", invalid="ignore"):
                 _, f = self._polytope(pts[~finite], best[~finite])
             foot[~finite] = f
-        bound = np.where(finite, d0 + self._radius * (1 + 1e-12), 0.0)
+        # relative slack too: ~1e16 mesh sizes away d0 + R rounds to d0, and the centroid
+        # that gave d0 could fall outside its own ball (an empty ball: IndexError)
+        bound = np.where(finite, (d0 + self._radius) * (1 + 1e-12), 0.0)
         rows_all = np.flatnonzero(finite)
         counts = self._tree.query_ball_point(pts[rows_all], bound[rows_all], return_length=True)
         # Blocks of points whose candidate pairs stay under NEAREST_PAIRS: memory is bounded
