@@ -288,6 +288,30 @@ def test_single_precision_points_are_explained(tmp_path, capsys):
     assert not check_mesh(w32).to_dict()["single_precision_points"]
 
 
+def test_faces_warped_by_the_rounding_of_far_coordinates_are_explained(tmp_path, capsys):
+    """A planar grid of 0.25 cells moved to 1e9: an ulp there is 1.2e-7, and every face was
+    reported nonplanar (warps ~1e-7) with no word of why -- planarize cannot do better and
+    the user would look for a warped mesh.  check now says it is the coordinates' rounding,
+    with the fix, and the fix works; a really warped mesh gets no such line."""
+    from hexmap.meshing.samples import projective_grid
+    mesh, _ = projective_grid((6, 5, 4), seed=3, strength=0.6)
+    far = hexmap.Mesh(mesh.points + 1e9, mesh.cells)
+    path = tmp_path / "far.vtu"
+    hexmap.write(path, far)
+    assert main(["check", str(path), "--json", "-q"]) == 1
+    d = json.loads(capsys.readouterr().out)
+    assert not d["ok"] and d["coordinate_rounding"] and not d["single_precision_points"]
+    line = [p for p in d["problems"] if "rounding coordinates as large as 1e+09" in p]
+    assert line and "--planarity-tol 1e-06" in line[0]
+    assert main(["check", str(path), "--planarity-tol", "1e-6", "--json", "-q"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["ok"] and not d["coordinate_rounding"]
+    assert not check_mesh(mesh).to_dict()["coordinate_rounding"]
+    warped = hexmap.read("data/warped.vtu")
+    moved = hexmap.Mesh(warped.points + 1e9, warped.cells)
+    assert not check_mesh(moved).to_dict()["coordinate_rounding"]
+
+
 def test_check_o_vts_of_an_unstructured_mesh_is_refused_before_the_report(tmp_path, capsys):
     # the summary (or --json report) was printed in full, then the writer's error, exit 2
     out = tmp_path / "c.vts"

@@ -55,6 +55,12 @@ CHUNK = 20_000
 #: single-precision explanation of :attr:`CheckReport.problems`.
 SINGLE_PRECISION_WARP = 1e-5
 
+#: Absolute face warp, in units of round-off (``2**-52``) of the mesh's largest
+#: ``|coordinate|``, that the rounding of float64 coordinates produces on its own (a planar
+#: grid of 0.25 cells moved to 1e9 reaches 0.23): nonplanar faces all within it get the
+#: coordinate-rounding explanation of :attr:`CheckReport.problems`.
+ROUNDING_WARP_ULPS = 4.0
+
 
 class CheckReport:
     """Result of :func:`check_mesh`.
@@ -89,6 +95,13 @@ class CheckReport:
         Every point is a float32 value and the nonplanar faces are warped by no more than
         float32 rounding does (:data:`SINGLE_PRECISION_WARP`): a file that stores single
         precision; :attr:`problems` says so, with the fix.
+    coordinate_rounding : dict or None
+        Where the nonplanar faces are warped by no more than rounding the coordinates does
+        (:data:`ROUNDING_WARP_ULPS`): cells small for their distance from the origin (0.25
+        cells at 1e9), whose float64 coordinates cannot hold planarity to the tolerance,
+        ``{"max_abs", "ulp", "warp", "suggested_planarity"}`` (the largest ``|coordinate|``,
+        its ulp, the largest relative warp and a tolerance that accepts it); None
+        otherwise.  :attr:`problems` says so, with the fix.
     elapsed : float
         Seconds the check took.
     file_ids : (n,) int64
@@ -169,6 +182,17 @@ class CheckReport:
                        "alone warps faces by ~1e-7 of their size, more than the planarity "
                        f"tolerance {self.tol.planarity:g}: save the points as Float64, or accept "
                        "that warp with a planarity tolerance of 1e-6 (`--planarity-tol 1e-6`)")
+        rounding = getattr(self, "coordinate_rounding", None)
+        if rounding:
+            out.append(f"the nonplanar faces are warped (up to {rounding['warp']:.2g} of a face) "
+                       f"no more than rounding coordinates as large as {rounding['max_abs']:.3g} "
+                       f"does (an ulp there is {rounding['ulp']:.2g}): the cells are too small "
+                       "for their distance from the origin for float64 to hold them planar to "
+                       f"the tolerance {self.tol.planarity:g}; write the mesh from its source "
+                       "in coordinates nearer its own origin (translating these points keeps "
+                       "their rounding), or accept that warp with "
+                       f"`--planarity-tol {rounding['suggested_planarity']:g}` (locate and "
+                       "transfer take such cells through the trilinear fallback, exact = 0)")
         return out
 
     @property
@@ -308,6 +332,7 @@ class CheckReport:
             "n_duplicate_points": int(self.duplicate_ids.size),
             "n_unreferenced_points": int(self.unreferenced_ids.size),
             "single_precision_points": bool(getattr(self, "single_precision", False)),
+            "coordinate_rounding": bool(getattr(self, "coordinate_rounding", None)),
             "unreferenced_points": self.unreferenced_ids[:max_listed].tolist(),
             "duplicate_points": {"ids": self.duplicate_ids[:max_listed].tolist(),
                                  "of": self.duplicate_of[:max_listed].tolist()},
@@ -489,8 +514,20 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     single = bool(nonplanar.any()) and \
         float(np.nanmax(warp_rel[nonplanar])) <= SINGLE_PRECISION_WARP and \
         np.array_equal(mesh.points, mesh.points.astype(np.float32).astype(np.float64))
+    # Faces warped by float64 round-off only: no face warped (absolutely) beyond what
+    # rounding the largest coordinates does (cells small for their distance from the
+    # origin; ROUNDING_WARP_ULPS), where planarize cannot help either.
+    rounding = None
+    if nonplanar.any() and not single and mesh.n_points:
+        top = max(-float(mesh.points.min()), float(mesh.points.max()))
+        ulp = float(np.spacing(top))
+        if float(np.nanmax(warp_abs[nonplanar])) <= ROUNDING_WARP_ULPS * \
+                np.finfo(np.float64).eps * top:
+            worst = float(np.nanmax(warp_rel[nonplanar]))
+            rounding = {"max_abs": top, "ulp": ulp, "warp": worst,
+                        "suggested_planarity": float(10.0 ** np.ceil(np.log10(2 * worst)))}
     return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
-                       single_precision=single,
+                       single_precision=single, coordinate_rounding=rounding,
                        other_cell_counts=dict(mesh.other_cell_counts, **{
                            f"{k} (not read)": v for k, v in mesh.skipped_cells.items()}),
                        faces=faces,
