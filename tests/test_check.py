@@ -312,6 +312,26 @@ def test_faces_warped_by_the_rounding_of_far_coordinates_are_explained(tmp_path,
     assert not check_mesh(moved).to_dict()["coordinate_rounding"]
 
 
+def test_parts_far_apart_have_no_false_duplicate_points():
+    """Two grids of 3.3e-4 cells 1e9 apart: duplicates were points within 1e-12 of the
+    bounding-box diagonal (1.7e-3 here), so 126 distinct points, 3.3e-4 apart, were reported
+    as duplicates and `fix --merge-duplicates` merged them, collapsing every cell.  Real
+    duplicates are still found there."""
+    from hexmap.meshing.samples import box_grid
+    g = box_grid((3, 3, 3), bounds=((0, 1e-3),) * 3)
+    mesh = hexmap.Mesh(np.concatenate([g.points, g.points + 1e9]),
+                       np.concatenate([g.cells, g.cells + g.n_points]))
+    report = check_mesh(mesh, quality=False)
+    assert report.ok and report.duplicate_ids.size == 0
+    fixed, rep = hexmap.fix_mesh(mesh, merge_duplicates=True)
+    assert rep.to_dict()["merged_duplicates"] == 0 and fixed.n_points == mesh.n_points
+    twin = hexmap.Mesh(np.concatenate([mesh.points, mesh.points[-1:]]),
+                       np.concatenate([mesh.cells[:-1], [mesh.cells[-1][:-1].tolist() + [
+                           mesh.n_points]]]))
+    report = check_mesh(twin, quality=False)
+    assert report.duplicate_ids.tolist() == [mesh.n_points]
+
+
 def test_check_o_vts_of_an_unstructured_mesh_is_refused_before_the_report(tmp_path, capsys):
     # the summary (or --json report) was printed in full, then the writer's error, exit 2
     out = tmp_path / "c.vts"

@@ -413,11 +413,28 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
     return parts[0] if len(parts) == 1 else _merge(parts)
 
 
+#: Duplicate points are at most this fraction of the mesh's median edge apart (the cap of
+#: ``tol.degenerate`` times the bounding-box diagonal, which a mesh of parts far apart,
+#: 1e9 between two grids of 3e-4 cells, made 1.7e-3: every point was the duplicate of its
+#: neighbour, and ``fix --merge-duplicates`` would have collapsed the cells).  Below
+#: ``tol.degenerate`` times the diagonal on any mesh less than 1e6 edges across.
+DUPLICATE_EDGE_FRACTION = 1e-6
+
+
 def _duplicates(mesh, tol):
     """Points within ``tol.degenerate`` times the bounding-box diagonal of a lower-numbered
-    point (:meth:`Mesh.duplicate_points`) -> (ids, the smallest id of each one's group)."""
+    point (:meth:`Mesh.duplicate_points`), but no more than
+    :data:`DUPLICATE_EDGE_FRACTION` of the median edge (of up to 4096 hexahedra, evenly
+    spaced) -> (ids, the smallest id of each one's group)."""
     diag = float(np.linalg.norm(np.ptp(mesh.points, axis=0))) if mesh.n_points else 0.0
-    groups = mesh.duplicate_points(distance=tol.degenerate * diag)
+    distance = tol.degenerate * diag
+    if mesh.n_cells:
+        some = mesh.cells[::max(1, mesh.n_cells // 4096)]
+        edges = mesh.points[some[:, [1, 3, 4]]] - mesh.points[some[:, :1]]
+        median = float(np.median(np.linalg.norm(edges, axis=2)))
+        if median > 0:
+            distance = min(distance, DUPLICATE_EDGE_FRACTION * median)
+    groups = mesh.duplicate_points(distance=distance)
     if not groups:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     dup = np.concatenate([g[1:] for g in groups])

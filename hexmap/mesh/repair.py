@@ -14,8 +14,9 @@ chosen by its flag; whatever is found but not repaired is counted in the report 
   :func:`hexmap.io.from_skfem`); when neither gives Configuration 1, the mirror (which
   always makes the volume positive).  Cell arrays of 8 components per cell (``weights``)
   are per-corner and permuted with the corners; every other cell array stays as it is.
-- **duplicate points** (within ``tol.degenerate`` of the bounding-box diagonal, the test of
-  ``check``, :meth:`Mesh.duplicate_points`): every group is merged into its lowest id (its
+- **duplicate points** (within ``tol.degenerate`` of the bounding-box diagonal and 1e-6 of
+  the median edge, the test of ``check``, :meth:`Mesh.duplicate_points`): every group is
+  merged into its lowest id (its
   coordinates and point data kept), cells renumbered; the merged-away points are removed.
   A cell that then uses one point twice is counted (``n_collapsed_cells``), and so are the
   merged-away points whose point data differed (``conflicting_point_data``).
