@@ -344,3 +344,21 @@ def test_quality_floor_gives_way_to_planarity_and_says_where():
     for f in failed:
         assert f["scaled_jacobian"] < f["floor"]
         assert f["scaled_jacobian"] == pytest.approx(res.scaled_jacobian_after[f["cell"]])
+
+
+def test_faces_left_at_the_rounding_of_far_coordinates_say_so():
+    # A warped grid of 0.33 cells moved to 1e6: float64 holds its faces planar to ~1e-10
+    # there, so the default target 1e-12 fails on hundreds of faces, each with "no descent
+    # ... (try more iterations, a larger feature angle, fewer pins, or --split)" -- none of
+    # which helps.  Such faces now say it is the coordinates' rounding and which --target
+    # can be held; that target then succeeds.
+    mesh = warped_grid()
+    far = hexmap.Mesh(mesh.points + 1e6, mesh.cells)
+    res = hexmap.planarize(far)
+    assert not res.ok and res.failed_faces and not res.failed_cells
+    assert all("rounding its coordinates" in f["why"] and "--target 1e-" in f["why"]
+               for f in res.failed_faces)
+    assert "--target 1e-09" in res.failed_faces[0]["why"]        # the worst face's
+    assert hexmap.planarize(far, target=1e-9).ok
+    assert not any("rounding" in f["why"]
+                   for f in hexmap.planarize(mesh, max_iter=1).failed_faces)

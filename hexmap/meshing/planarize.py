@@ -482,6 +482,26 @@ def _lattice_points(mesh):
     return lat.points
 
 
+#: A face whose absolute warp is at most this many units of round-off (``2**-52``) of its
+#: largest ``|coordinate|`` is as planar as float64 coordinates can hold it there (a warped
+#: grid of 0.4 cells moved to 1e6 ends at ~1e-10, above the default target 1e-12).
+ROUNDING_WARP_ULPS = 4.0
+
+
+def _rounding_why(quad, warp_abs, warp_rel, target):
+    """Why a face stays above ``target`` when its warp is the rounding of its coordinates
+    (:data:`ROUNDING_WARP_ULPS`), else None: more iterations or pins cannot help there."""
+    top = float(np.abs(quad).max())
+    if not (np.isfinite(warp_abs) and warp_abs <= ROUNDING_WARP_ULPS * np.finfo(float).eps * top):
+        return None
+    suggest = float(10.0 ** np.ceil(np.log10(2.0 * warp_rel))) if warp_rel > 0 else target
+    return (f"its warp is no more than rounding its coordinates does (|x| up to {top:.3g}, "
+            f"an ulp {np.spacing(top):.2g}): float64 cannot hold the face planar to "
+            f"{target:g} this far from the origin for its size; ask for a target it can "
+            f"hold (--target {suggest:g}; hexmap check accepts {TOL.planarity:g}), or write "
+            "the mesh from its source in coordinates nearer its own origin")
+
+
 def _why_face(fid, faces, fixed, held, inverted, stop, file_ids):
     pts = faces.faces[fid]
     cs = [int(c) for c in faces.face_cells[fid] if c >= 0]
@@ -510,17 +530,18 @@ def _finish(mesh, x, faces, cls0, warp0, kind, fixed, n_feat, held, guarded, tar
                                    float(sj0[c]), "scaled_jacobian": float(sj1[c]),
                                    "floor": float(qfloor[c])})
     cls1 = _classify(x, mesh.cells, tol)
-    warp1 = quad_warps(x[fq])[1]
+    abs1, warp1 = quad_warps(x[fq])
     inverted = ~guarded
     failed_faces = []
     over = np.flatnonzero(~(warp1 <= target))
     for fid in over[np.argsort(-np.nan_to_num(warp1[over], nan=np.inf), kind="stable")]:
+        why = _rounding_why(x[fq[fid]], abs1[fid], warp1[fid], target) or \
+            _why_face(fid, faces, fixed, held, inverted, stop, mesh.file_ids)
         failed_faces.append({"face": int(fid), "points": fq[fid].tolist(),
                              "cells": [int(mesh.file_ids[c]) for c in faces.face_cells[fid]
                                        if c >= 0],
                              "warp": float(warp1[fid]),
-                             "why": _why_face(fid, faces, fixed, held, inverted,
-                                             stop, mesh.file_ids)})
+                             "why": why})
     failed_cells = []
     for c in np.flatnonzero(cls1.status != CONFIG1):
         why = STATUS_NAMES[int(cls1.status[c])]
