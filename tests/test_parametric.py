@@ -321,3 +321,20 @@ def test_auto_takes_the_files_theorem3_weights():
     bad[c] = [1, 2, 3, 4, 5, 6, 7, 8]
     w2, _ = shared_weights(mesh.copy(cell_data={"weights": bad}))
     assert not np.array_equal(w2, bad)
+
+
+def test_pull_of_a_lattice_mesh_names_the_argument_that_selects_fields():
+    # A lattice's to_mesh() holds 'weights' as point and as cell data; pulling it as the
+    # field failed with sample()'s "select one with `point_data=` / `cell_data=`", which
+    # pull() does not take: the message now names `names=` (hexmap pull --fields).
+    lat = hexmap.PlaneLattice.around(np.random.default_rng(0).random((50, 3)), (3, 3, 3),
+                                     padding=0.1)
+    mesh = lat.to_mesh()
+    mesh.point_data["f"] = mesh.points @ [1.0, 2.0, 3.0]
+    space = hexmap.ParametricSpace(lat)
+    with pytest.raises(InvalidArgumentError, match=r"'weights' is both .*`names=\[\.\.\.\]`"
+                       r" \(hexmap pull --fields A,B\)"):
+        space.pull(mesh, to="index")
+    grid = space.pull(mesh, to="index", names=["f"])
+    np.testing.assert_allclose(grid.point_data["f"],
+                               space.to_physical(grid.points) @ [1.0, 2.0, 3.0], atol=1e-12)

@@ -415,6 +415,13 @@ def _evaluate_physical(field, points, names):
     ok = np.isfinite(points).all(axis=1)
     if isinstance(field, Mesh):
         if names is None:
+            both = sorted(set(field.point_data) & set(field.cell_data))
+            if both:        # sample()'s message names its own point_data= / cell_data=
+                raise InvalidArgumentError(
+                    f"{both[0]!r} is both point data and cell data of the field mesh (a "
+                    "lattice's 'weights' are); name the fields to pull: `names=[...]` "
+                    f"(hexmap pull --fields A,B); it has point data {sorted(field.point_data)} "
+                    f"and cell data {sorted(field.cell_data)}.")
             res = sample(field, points[ok])
         else:
             res = sample(field, points[ok],
