@@ -176,6 +176,35 @@ def test_huge_offset():
     assert np.abs(stu[inner] - stu2[inner]).max() <= OFFSET_STU_TOL
 
 
+@pytest.mark.parametrize(("scale", "offset"), [(1.0, 1e6), (1e-3, 1e4)])
+def test_boundary_and_shared_faces_far_from_the_origin(scale, offset):
+    # Cells 0.25 wide at 1e6 from the origin: an ulp there (1.2e-10) is 4.7e-10 of a cell,
+    # more than the inside tolerance (1e-10 of the diagonal), so points computed on the
+    # mesh boundary and rounded fell outside every cell (4% of them) and points on shared
+    # faces went to the higher id; the tolerance is now at least a few ulps of the cells'
+    # coordinates.  Cells 2.5e-4 wide at 1e4: the rounding warps some faces beyond the
+    # planarity tolerance, and those cells take the trilinear fallback, whose stu
+    # tolerance gets the same floor.
+    shape = np.array([6, 5, 4])
+    mesh, h = projective_grid(tuple(shape), seed=3, strength=0.6)
+    rng = np.random.default_rng(9)
+    g = rng.integers(0, shape + 1, (3000, 3)).astype(float)      # lattice vertices, then
+    for k, free in enumerate(rng.integers(0, 4, len(g))):         # edges, faces, interiors
+        for a in rng.permutation(3)[:free]:
+            g[k, a] += rng.random() if g[k, a] < shape[a] else 0.0
+    on_boundary = ((g == 0) | (g == shape)).any(axis=1)
+    assert on_boundary.sum() > 1000
+    pts = apply_homography(h, g / shape)
+    cid = Locator(mesh).locate(pts).cell_ids
+    assert (cid >= 0).all()
+    shift = np.array([1.0, -1.0, 1.0]) * offset
+    far = Mesh(mesh.points * scale + shift, mesh.cells)
+    for engine in ("numpy", "auto"):
+        loc = Locator(far, engine=engine)
+        assert loc.exact.all() == (scale == 1.0)
+        np.testing.assert_array_equal(loc.locate(pts * scale + shift).cell_ids, cid)
+
+
 def test_chunking_does_not_change_results():
     mesh = tet_split_mesh(seed=3)
     loc = Locator(mesh)
@@ -407,6 +436,51 @@ def test_hashed_level_far_apart_keeps_every_cell(offset):
     np.testing.assert_array_equal(got, brute_force(loc, pts))
     with np.errstate(all="ignore"):
         np.testing.assert_array_equal(got, Locator(mesh, engine="numpy").locate(pts).cell_ids)
+
+
+@pytest.mark.parametrize("inside", [1e-6, 2e-6])
+def test_hashed_level_of_more_bins_than_int64_counts(inside):
+    # Two 4^3 grids 1e9 apart with --inside-tol 1e-6: ~2e28 bins in the level, whose int64
+    # product in the kernels (and np.prod in the numpy build) wrapped to a negative count
+    # that was taken for a dense level: "ValueError: negative dimensions not allowed" from
+    # deep inside the index build, in both engines.
+    g = box_grid((4, 4, 4))
+    mesh = Mesh(np.concatenate([g.points, g.points + 1e9]),
+                np.concatenate([g.cells, g.cells + g.n_points]))
+    tol = TOL.with_(inside=inside)
+    centres = mesh.corners.mean(axis=1)
+    for engine in ("numba", "numpy"):
+        loc = Locator(mesh, engine=engine, tol=tol)
+        assert loc.index.hashed.all()
+        np.testing.assert_array_equal(loc.locate(centres).cell_ids, np.arange(mesh.n_cells))
+        assert (loc.locate(mesh.points).cell_ids >= 0).all()
+
+
+def test_nearest_of_points_very_far_away():
+    # ~1e13 mesh sizes away and beyond, the rounding of the face values outweighed the
+    # slack of the face-plane bound of the numpy pair search (the "auto" engine's below
+    # 4096 cells): every cell of a point could be bounded beyond the distance its own
+    # seeds gave, the point had no pair left and Locator.locate(outside="nearest") failed
+    # with "shape mismatch: value array of shape (194,)"; the numpy reference engine's
+    # ball (d0 + R, R lost to rounding) could miss the centroid that gave d0: IndexError,
+    # or an infinite distance.  Every engine now gives the distance of the brute force.
+    from hexmap.cell.geometry import polytope_distances
+    mesh, _ = projective_grid((4, 3, 3), seed=3, strength=0.5)
+    locs = [Locator(mesh, engine=e) for e in ("numpy", "auto", "numba")]
+    rng = np.random.default_rng(0)
+    for far in (1e8, 1e12, 1e14, 1e16, 1e17, 1e20, 1e100, 1e153):
+        d = rng.standard_normal((200, 3))
+        pts = d / np.linalg.norm(d, axis=1)[:, None] * far
+        o = locs[0].origin
+        n = mesh.n_cells
+        x = np.repeat(pts, n, axis=0) - np.tile(o, (len(pts), 1))
+        c = np.tile(np.arange(n), len(pts))
+        brute = polytope_distances(x, mesh.corners[c] - o[c][:, None], locs[0].planes[c],
+                                   locs[0].eps[c])[0].reshape(len(pts), n).min(axis=1)
+        for loc in locs:
+            res = loc.locate(pts, outside="nearest")
+            assert (res.cell_ids >= 0).all() and not res.inside.any()
+            np.testing.assert_allclose(res.distance, brute, rtol=1e-12)
 
 
 def test_nearest_is_the_exact_nearest_cell():
