@@ -597,7 +597,9 @@ class Locator:
         # the origin, 4% of the points computed on the boundary of a grid of 0.25 cells
         # fell outside it after rounding (INSIDE_ULPS).  Per row, from its own box.
         with np.errstate(invalid="ignore"):
-            floor = INSIDE_ULPS * np.finfo(np.float64).eps * np.abs(box).max(axis=1)
+            # max |x| of the row's box without an (n, 6) temporary
+            floor = np.maximum(box.max(axis=1), -box.min(axis=1))
+            floor *= INSIDE_ULPS * np.finfo(np.float64).eps
         np.fmax(self.rec[:, 3], floor, out=self.rec[:, 3])
         del floor
         self._kcells = None
