@@ -22,6 +22,19 @@ def check_real(a, name):
     return a
 
 
+def unmasked(a, name):
+    """``a`` itself, unless it is a ``numpy.ma.MaskedArray`` with masked entries: numpy's
+    conversions drop the mask (the hidden values would be used as if valid), so those raise
+    naming ``name`` and the two ways out."""
+    if isinstance(a, np.ma.MaskedArray) and np.ma.getmaskarray(a).any():
+        n = int(np.ma.getmaskarray(a).sum())
+        raise InvalidArgumentError(
+            f"`{name}` is a masked array with {n} masked value(s); hexmap does not read masks "
+            f"(their hidden values would be used): pass the unmasked rows, or "
+            f"{name}.filled(np.nan) to give them NaN (non-finite rows are reported as such).")
+    return a
+
+
 def check_tol(tol, name="tol"):
     """``tol`` if it is a :class:`hexmap.Tolerances`; anything else (a bare number, None)
     raises naming ``name`` and how to make one."""
@@ -35,7 +48,7 @@ def check_tol(tol, name="tol"):
 
 def check_corners(corners, name="corners"):
     """Validate ``corners`` as a finite ``(n, 8, 3)`` float array (public entry points)."""
-    corners = np.asarray(corners)
+    corners = np.asarray(unmasked(corners, name))
     if corners.ndim != 3 or corners.shape[1:] != (8, 3):
         raise InvalidArgumentError(f"`{name}` must have shape (n, 8, 3) (8 corners per cell in "
                                    f"VTK_HEXAHEDRON order); got {corners.shape}.")
@@ -50,6 +63,7 @@ def check_corners(corners, name="corners"):
 def corner_array(corners, name="corners"):
     """``corners`` as a float64 ``(n, 8, 3)`` array, NaN allowed (for the classifiers, which
     report such cells); anything else raises naming the shape."""
+    unmasked(corners, name)
     try:
         arr = np.asarray(corners, dtype=np.float64)
     except (TypeError, ValueError):
@@ -65,7 +79,7 @@ def corner_array(corners, name="corners"):
 
 def check_rows(name, a, k, width):
     """``a`` as a float ``(k, width)`` array, one row per cell (``k=None``: any number)."""
-    a = np.asarray(a)
+    a = np.asarray(unmasked(a, name))
     if a.ndim != 2 or a.shape[1] != width or (k is not None and a.shape[0] != k):
         want = f"({k}, {width})" if k is not None else f"(k, {width})"
         raise InvalidArgumentError(f"`{name}` must have shape {want}, one row per cell; got "
@@ -96,7 +110,7 @@ def check_cell_ids(cell_ids, k, n_cells):
 
 def check_points(points):
     """``points`` as a C-contiguous float64 ``(k, 3)`` array (integers accepted)."""
-    points = np.asarray(points)
+    points = np.asarray(unmasked(points, "points"))
     if points.ndim != 2 or points.shape[1] != 3:
         raise InvalidArgumentError(f"`points` must have shape (k, 3); got {points.shape}.")
     if not (np.issubdtype(points.dtype, np.floating) or np.issubdtype(points.dtype, np.integer)):
@@ -168,7 +182,7 @@ def check_connectivity(points, cells, k, name):
 
 def check_weights(weights, n_cells, name="weights"):
     """``weights`` as a float ``(n_cells, 8)`` array (values are checked by the theorems)."""
-    weights = np.asarray(weights)
+    weights = np.asarray(unmasked(weights, name))
     if weights.shape != (n_cells, 8):
         raise InvalidArgumentError(f"`{name}` must have shape ({n_cells}, 8), one row of 8 "
                                    f"weights per cell in VTK corner order; got {weights.shape}.")

@@ -423,3 +423,28 @@ def test_forward_refuses_weights_that_are_not_positive():
         warnings.simplefilter("error")
         x = hexmap.forward(corners, w2, stu)
     assert np.isfinite(x[0]).all() and np.isnan(x[1]).all()
+
+
+@pytest.mark.parametrize("arg", ["corners", "weights", "stu", "points"])
+def test_masked_arrays_are_refused_not_unmasked(arg):
+    # numpy's conversions drop a MaskedArray's mask: the hidden values were used as valid
+    # corners, weights or points (e.g. a masked point located as if it were data)
+    from hexmap.meshing.samples import box_grid
+    mesh = box_grid((2, 1, 1))
+    corners = mesh.corners
+    weights = hexmap.hexahedral_weights(corners).weights
+    args = {"corners": corners, "weights": weights, "stu": np.full((2, 3), 0.25),
+            "points": np.full((2, 3), 0.25)}
+    mask = np.zeros(args[arg].shape, dtype=bool)
+    mask[(0,) * mask.ndim] = True
+    args[arg] = np.ma.MaskedArray(args[arg], mask=mask)
+    call = {"corners": lambda: hexmap.hexahedral_weights(args["corners"]),
+            "weights": lambda: hexmap.forward(corners, args["weights"], args["stu"]),
+            "stu": lambda: hexmap.forward(corners, weights, args["stu"]),
+            "points": lambda: hexmap.Locator(mesh).locate(args["points"])}[arg]
+    with pytest.raises(InvalidArgumentError, match=rf"`{arg}` is a masked array with 1 masked "
+                                                   rf"value.*{arg}\.filled\(np\.nan\)"):
+        call()
+    # without masked entries a MaskedArray is an array
+    np.testing.assert_array_equal(
+        hexmap.Locator(mesh).locate(np.ma.MaskedArray(np.full((2, 3), 0.25))).cell_ids, 0)
