@@ -425,3 +425,21 @@ def test_image_and_rectilinear_grids_as_points(tmp_path):
         want = loc.locate(np.asarray(grid.points, dtype=np.float64))
         np.testing.assert_array_equal(got["cell_id"], want.cell_ids)
         assert (want.cell_ids >= 0).sum() > 3
+
+
+@pytest.mark.parametrize("verb", ["locate", "parametric", "physical"])
+def test_unknown_points_output_format_is_refused_before_the_mesh_is_read(files, verb, capsys):
+    # the points writer refused OUT's extension only when it opened, after the mesh was read
+    # and indexed: 9 minutes of `hexmap parametric` on a 216,000-cell grid, then the error
+    d, _, _ = files
+    (d / "broken.vtu").write_text("not a mesh")         # reading it would be the error
+    src = d / "p.npy"
+    if verb == "physical":
+        src = d / "par.csv"
+        src.write_text("cell_id,s,t,u\n0,0.5,0.5,0.5\n")
+    out = d / "x.xyz"
+    assert main([verb, str(d / "broken.vtu"), str(src), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"-o {out}: unknown points output format '.xyz'" in err, err
+    assert not out.exists()

@@ -263,6 +263,24 @@ def mesh_output(output, what="-o"):
                                    f"{', '.join(WRITE_FORMATS)} (.vtu for ParaView).")
 
 
+def points_output(output, what="-o"):
+    """Refuse, before any work, a points output whose extension hexmap's points writers
+    (:class:`hexmap.io.PointsWriter`) do not write, naming the flag: the writer refused it
+    only when it opened, after the mesh was read and indexed (minutes for ``parametric`` of a
+    large mesh); ``None`` passes."""
+    if output is None:
+        return
+    import os
+
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io._points import POINT_WRITE_FORMATS
+    suffix = os.path.splitext(str(output))[1].lower()
+    if suffix not in POINT_WRITE_FORMATS:
+        raise InvalidArgumentError(f"{what} {output}: unknown points output format "
+                                   f"{suffix or '(no extension)'!r}; give one of "
+                                   f"{', '.join(POINT_WRITE_FORMATS)}.")
+
+
 def keeps_cell_data(output, what="-o", product="the cell data"):
     """Refuse, before any work, an output format that would drop cell data without a word
     (Abaqus, Exodus, medit, ...: :func:`hexmap.io.keeps_data`) when cell data is what the

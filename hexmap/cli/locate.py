@@ -26,6 +26,7 @@ from ._common import (
     info,
     kernel_groups,
     known_points,
+    points_output,
     read_ahead,
     tolerances,
     weights_option,
@@ -276,6 +277,7 @@ def run(args):
                                    "(or drop --blocks).")
     if args.dask is not None:
         return run_dask(args)
+    points_output(args.output)
     timer = Timer()
     with timer("index"):
         bound = known_points(args.points)          # header count, or a CSV's line bound

@@ -11,7 +11,15 @@ mesh, 2 could not run.
 
 import numpy as np
 
-from ._common import add_chunk_size, add_common, dump_json, guard_output, info, weights_option
+from ._common import (
+    add_chunk_size,
+    add_common,
+    dump_json,
+    guard_output,
+    info,
+    points_output,
+    weights_option,
+)
 
 #: Column names of the index coordinates in files.
 INDEX_COLUMNS = ("I_s", "J_t", "K_u")
@@ -72,6 +80,7 @@ def run(args):
     from .locate import outside_error
 
     guard_output(args.output, args.mesh, args.points)
+    points_output(args.output)
     space = build_space(args, args.mesh)
     _, chunks = iter_points(args.points, args.chunk_size)
     done = outside = 0

@@ -10,7 +10,14 @@ Exit codes: 0 every row mapped, 1 some invalid, 2 could not run.
 
 import numpy as np
 
-from ._common import add_chunk_size, add_common, dump_json, guard_output, info
+from ._common import (
+    add_chunk_size,
+    add_common,
+    dump_json,
+    guard_output,
+    info,
+    points_output,
+)
 from .parametric import INDEX_COLUMNS, add_space_options, build_space, iter_params
 
 
@@ -35,6 +42,7 @@ def run(args):
     from hexmap.io import PointsWriter
 
     guard_output(args.output, args.mesh, args.params)
+    points_output(args.output)
     kind, chunks = iter_params(args.params, args.chunk_size)
     space = build_space(args, args.mesh)
     if kind == "index" and space.shape is None:
