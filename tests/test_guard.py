@@ -230,6 +230,20 @@ def test_sigterm_removes_temporaries_and_keeps_previous_output(tmp_path, mesh, m
         sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "out.vtu"]
 
 
+def test_ctrl_c_while_the_verb_is_loaded_is_one_line(monkeypatch, capsys):
+    # Ctrl-C in the first ~0.25 s of a run (numpy and the verb's modules being imported, the
+    # arguments parsed) printed a KeyboardInterrupt traceback: only the verb's run had the
+    # one-line "interrupted"
+    import hexmap.cli.main as cli
+
+    def interrupted(only=None):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert main(["locate", "m.vtu", "p.csv", "-o", "out.csv"]) == 130
+    err = capsys.readouterr().err
+    assert err == "hexmap locate: interrupted\n", err
+
+
 def test_closed_stdout_is_one_error_and_writes_nothing(tmp_path, mesh, monkeypatch, capsys):
     # `hexmap weights ... --json | head -1`: the JSON write fails with a broken pipe, the
     # output group drops the outputs, yet stderr said "wrote OUT" and nothing else (exit 2)

@@ -12,7 +12,6 @@ import importlib
 import os
 import signal
 import sys
-import traceback
 
 #: verb -> one-line help.  Modules are imported only when their verb is used.
 VERBS = {
@@ -125,10 +124,29 @@ def main(argv=None):
     Without ``argv`` (the ``hexmap`` script, ``python -m hexmap.cli.main``) the process is
     the command's own: it ends here (:func:`_end_process`) instead of returning.
     """
-    code = _main(argv)
+    try:
+        code = _main(argv)
+    except KeyboardInterrupt:
+        # Ctrl-C before the verb runs (importing its modules, parsing) or after it: the
+        # verb's own handler (:func:`_run`) is not there yet, or no longer
+        code = _interrupted(argv)
     if argv is None:
-        _end_process(code)
+        try:
+            _end_process(code)
+        except KeyboardInterrupt:       # the outputs are in place by then
+            os._exit(_interrupted(argv))
     return code
+
+
+def _interrupted(argv):
+    """The one line of a Ctrl-C outside the verb's run; exit code 130."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    verb = _verb_of(argv)
+    try:
+        print(f"hexmap{' ' + verb if verb else ''}: interrupted", file=sys.stderr)
+    except (OSError, KeyboardInterrupt):
+        pass
+    return 130
 
 
 def _end_process(code):
@@ -230,6 +248,7 @@ def _run(args):
     try:
         print(f"hexmap {verb}: error: {message}", file=sys.stderr)
         if getattr(args, "debug", False):
+            import traceback
             traceback.print_exception(type(error), error, error.__traceback__, file=sys.stderr)
     except OSError:                     # stderr closed too: the exit code is all there is
         pass
