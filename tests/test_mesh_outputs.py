@@ -142,13 +142,43 @@ def test_locate_through_msh_and_xdmf_weights_matches_vtu(tmp_path, ext):
     assert results[ext] == results[".vtu"]
 
 
-@pytest.mark.parametrize("verb", ["weights", "lattice", "check"])
+@pytest.mark.parametrize("verb", ["weights", "lattice", "check", "mesh"])
 def test_formats_that_drop_cell_data_are_refused_up_front(tmp_path, tets, verb, capsys):
     out = tmp_path / "out.inp"
     assert main([*verb_runs(tmp_path, tets)[verb], "-o", str(out), "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot hold cell data" in err and str(out) in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flags, pattern", [
+    (["-o", "OUT.xyz"], "-o OUT.xyz: unknown mesh format"),
+    (["-o", "OUT.inp"], "-o OUT.inp: this format cannot hold cell data, so the weights"),
+    (["-o", "OUT.vts"], "-o OUT.vts: a .vts file holds a structured grid"),
+    (["-o", "OUT.vtu", "--tets-out", "OUT.stl"],
+     "--tets-out OUT.stl: the tetrahedra are written as VTK; give a .vtu or .vtk"),
+])
+@pytest.mark.parametrize("shell", [False, True])
+def test_mesh_refuses_outputs_it_cannot_write_before_meshing(tmp_path, tets, monkeypatch,
+                                                             capsys, flags, pattern, shell):
+    # hexmap mesh checked OUT's format only when writing, after fTetWild (minutes): .xyz and
+    # .vts failed then, --tets-out .stl was an 'unexpected ValueError', and .inp was written
+    # without the weights (exit 0)
+    from hexmap.meshing import shell as shell_module
+    from hexmap.meshing import tetmesh
+
+    def no_meshing(*args, **kwargs):
+        raise AssertionError("meshed before refusing the output")
+    monkeypatch.setattr(tetmesh, "volume_to_hexes", no_meshing)
+    monkeypatch.setattr(shell_module, "cubed_sphere", no_meshing)
+    if shell and "--tets-out" in flags:
+        pytest.skip("--tets-out is for INPUT")
+    flags = [f.replace("OUT", str(tmp_path / "out")) for f in flags]
+    src = ["--shell", "2", "1", "1", "2"] if shell else [str(tets)]
+    assert main(["mesh", *src, *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and pattern.replace("OUT", str(tmp_path / "out")) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tets.vtu"]
 
 
 @pytest.mark.parametrize("verb", ["transfer", "push"])

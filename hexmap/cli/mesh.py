@@ -74,6 +74,22 @@ def _shell_numbers(values):
     return n, layers, r_in, r_out
 
 
+def _mesh_outputs(args):
+    """Refuse, before any meshing (fTetWild may take minutes), the outputs the run could
+    not write at its end: an -o format hexmap does not write, one that drops the weights
+    (Abaqus, ...: the mesh was written without them, exit 0), a .vts (the hex mesh is
+    unstructured), and a --tets-out that is not .vtu/.vtk (an unexpected ValueError)."""
+    from hexmap.errors import InvalidArgumentError
+    _common.keeps_cell_data(args.output, product="the weights")
+    if args.output.lower().endswith(".vts"):
+        raise InvalidArgumentError(f"-o {args.output}: a .vts file holds a structured grid and "
+                                   "hexmap mesh builds an unstructured mesh; write .vtu or "
+                                   ".vtk instead.")
+    if args.tets_out is not None and not args.tets_out.lower().endswith((".vtu", ".vtk")):
+        raise InvalidArgumentError(f"--tets-out {args.tets_out}: the tetrahedra are written "
+                                   "as VTK; give a .vtu or .vtk file name.")
+
+
 def run_shell(args):
     """``--shell``: cubed sphere, Theorem 3 weights (conforming if asked), written."""
     from hexmap.io import write
@@ -82,6 +98,7 @@ def run_shell(args):
     from hexmap.meshing.shell import cubed_sphere
 
     _common.guard_output(args.output)
+    _mesh_outputs(args)
     n, layers, r_in, r_out = _shell_numbers(args.shell)
     t0 = time.perf_counter()
     mesh = cubed_sphere(n, layers, r_in, r_out, projection=args.projection, radial=args.radial)
@@ -124,6 +141,7 @@ def run(args):
     _common.guard_output(args.output, args.input)
     _common.guard_output(args.tets_out, args.input, what="--tets-out")
     _common.distinct_outputs(("-o", args.output), ("--tets-out", args.tets_out))
+    _mesh_outputs(args)
     t_start = time.perf_counter()
     if is_surface_file(args.input):
         _common.info(args, f"meshing {args.input} with fTetWild ...")

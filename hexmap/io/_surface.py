@@ -3,11 +3,12 @@ hexahedral meshes), and polygon surfaces as point sets (what ``locate`` / ``tran
 and keep), through pyvista/VTK."""
 
 import os
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 
-from hexmap.errors import InvalidMeshError, MeshFormatError
+from hexmap.errors import InvalidArgumentError, InvalidMeshError, MeshFormatError
 
 from ._atomic import atomic_output
 from ._paths import existing_file
@@ -127,6 +128,9 @@ def read_polygons(path):
 def write_tets(path, points, tets, protect=()):
     """Write a tetrahedral mesh ``tets (m, 4)`` over ``points (p, 3)`` as VTK (atomic)."""
     import pyvista as pv
+    if Path(path).suffix.lower() not in (".vtu", ".vtk"):
+        raise InvalidArgumentError(f"{path}: the tetrahedra are written as VTK; give a .vtu "
+                                   "or .vtk file name.")
     grid = pv.UnstructuredGrid({pv.CellType.TETRA: np.asarray(tets)}, np.asarray(points))
     with atomic_output(path, protect=protect) as tmp:
         grid.save(str(tmp))
