@@ -152,6 +152,27 @@ def test_planarize_never_overwrites_input(warped, capsys):
     assert "this is an input file" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("flag", ["-o", "--partial"])
+def test_faces_file_beside_the_output_is_checked_before_planarizing(tmp_path, warped, capsys,
+                                                                   monkeypatch, flag):
+    # OUT_faces.vtp was checked only when written, after the planarization (minutes on a
+    # large mesh): a folder of that name failed then, with a message not naming -o
+    import hexmap.meshing.planarize as planarize_module
+
+    def no_planarizing(*args, **kwargs):
+        raise AssertionError("planarized before refusing the output")
+    monkeypatch.setattr(planarize_module, "planarize", no_planarizing)
+    (tmp_path / "out_faces.vtp").mkdir()
+    argv = ["-o", str(tmp_path / "out.vtu")] if flag == "-o" else \
+        ["-o", str(tmp_path / "ok.vtu"), "--partial", str(tmp_path / "out.vtu")]
+    assert main(["planarize", str(warped), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"{flag} {tmp_path / 'out.vtu'}: its faces file {tmp_path / 'out_faces.vtp'}: is a " \
+        "folder" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out_faces.vtp", "warped.vtu"]
+
+
 def test_planarize_plot_and_quality_options(tmp_path, warped, capsys):
     out, png = tmp_path / "flat.vtu", tmp_path / "flat.png"
     rc = main(["planarize", str(warped), "-o", str(out), "--plot", str(png), "--min-quality",

@@ -208,6 +208,12 @@ def run(args):
     _common.guard_output(args.output, args.mesh)
     _common.guard_output(args.partial, args.mesh, what="--partial")
     _common.guard_output(args.plot, args.mesh, what="--plot")
+    if not args.split:                  # OUT_faces.vtp beside -o / --partial
+        from hexmap.io.report import faces_path
+        for path, flag in ((args.output, "-o"), (args.partial, "--partial")):
+            if path is not None:
+                _common.guard_output(faces_path(path), args.mesh, what=f"{flag} {path}: its "
+                                     "faces file")
     _common.distinct_outputs(("-o", args.output), ("--partial", args.partial),
                              ("--plot", args.plot))
     mesh = hexmap.read(args.mesh)
