@@ -227,7 +227,7 @@ def test_deform_refuses_bad_input(ffd, capsys):
     assert run(tmp, obj, "-o", str(tmp / "x.vti")) == 2
     assert "no longer regular" in capsys.readouterr().err
     assert run(tmp, obj, "-o", str(tmp / "x.xyz")) == 2
-    assert "x.xyz: could not write a PolyData" in capsys.readouterr().err
+    assert f"-o {tmp / 'x.xyz'}: unknown output format '.xyz'" in capsys.readouterr().err
     assert not (tmp / "x.xyz").exists()
     np.save(tmp / "p.npy", np.zeros((3, 3)))
     assert run(tmp, str(tmp / "p.npy"), "-o", str(tmp / "x.vtu")) == 2
@@ -245,6 +245,28 @@ def test_deform_refuses_bad_input(ffd, capsys):
                  str(tmp / "warped.vtu"), "-o", str(tmp / "x.vtp"), "-q"]) == 2
     err = capsys.readouterr().err
     assert "outside Configuration 1" in err and "--refit" in err
+
+
+@pytest.mark.parametrize("obj, out, pattern", [
+    ("obj.vtp", "x.xyz", "-o {out}: unknown output format '.xyz'; write the object as .vtu"),
+    ("src.vtu", "x.stl", "-o {out}: .stl holds surfaces; the object is a UnstructuredGrid"),
+    ("src.vtu", "x.vts", "-o {out}: a .vts file holds structured grids only"),
+    ("obj.vtp", "x.png", "-o and --plot name the same file"),
+])
+def test_deform_refuses_an_output_it_cannot_write_before_deforming(ffd, capsys, monkeypatch,
+                                                                   obj, out, pattern):
+    # these were refused only at the write, after the lattices were read and every point
+    # deformed, and an unknown extension's message named the temporary file (.x.xyz.*.tmp)
+    def no_deformation(*args, **kwargs):
+        raise AssertionError("deformed before refusing the output")
+    monkeypatch.setattr(hexmap, "Deformation", no_deformation)
+    tmp, _ = ffd
+    out = tmp / out
+    assert run(tmp, str(tmp / obj), "-o", str(out), "--plot", str(tmp / "x.png")) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and pattern.format(out=out) in err, err
+    assert ".tmp" not in err
+    assert sorted(p.name for p in tmp.iterdir()) == ["dst.vtu", "obj.vtp", "src.vtu"]
 
 
 @pytest.fixture()

@@ -19,10 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
+from hexmap.io.objects import (
+    check_object_output,
+    object_format_known,
+    read_object,
+    volume_blocks,
+    write_object,
+)
 from hexmap.io.objects import plot_deformation as plot
-from hexmap.io.objects import read_object, volume_blocks, write_object
 
-from ._common import add_chunk_size, add_common, dump_json, guard_output, info
+from ._common import add_chunk_size, add_common, distinct_outputs, dump_json, guard_output, info
 
 _POINT_IN = (".csv", ".npy")
 _POINT_OUT = (".csv", ".npy", ".vtp")
@@ -72,7 +78,8 @@ def run(args):
 
     inputs = (args.object, args.lattice, args.to)
     guard_output(args.output, *inputs)
-    guard_output(args.plot, *inputs, args.output, what="--plot")
+    guard_output(args.plot, *inputs, what="--plot")
+    distinct_outputs(("-o", args.output), ("--plot", args.plot))
     if args.plot and not args.plot.lower().endswith(".png"):
         raise InvalidArgumentError(f"--plot {args.plot}: give a .png file name.")
     in_suffix, out_suffix = Path(args.object).suffix.lower(), Path(args.output).suffix.lower()
@@ -82,6 +89,16 @@ def run(args):
     if out_suffix in (".vti", ".vtr"):
         raise InvalidArgumentError(f"-o {args.output}: a deformed grid is no longer regular; "
                                    "write it as .vts (structured grid) or .vtu.")
+    if in_suffix not in _POINT_IN and out_suffix not in _POINT_OUT and \
+            not object_format_known(args.output):
+        raise InvalidArgumentError(f"-o {args.output}: unknown output format "
+                                   f"{out_suffix or '(no extension)'!r}; write the object as "
+                                   ".vtu, .vtk (any object), .vtp (surfaces) or as points "
+                                   f"({', '.join(_POINT_OUT)}).")
+    if in_suffix not in _POINT_IN:      # read first: its kind decides what OUT can hold
+        ds = read_object(args.object)
+        if not _as_points(out_suffix, ds):
+            check_object_output(args.output, ds, what="-o")
     t0 = time.perf_counter()
     src, dst = _lattice(args.lattice), _lattice(args.to)
     deformation = hexmap.Deformation(src, dst)
@@ -99,7 +116,6 @@ def run(args):
         n_points, n_outside = _stream_points(args, step, inputs)
         inverted = {}
     else:
-        ds = read_object(args.object)
         part = {}
         moved = step(np.asarray(ds.points, dtype=np.float64), outside="keep", report=part)
         n_points, n_outside = part["points"], part["outside"]
@@ -132,8 +148,7 @@ def run(args):
             if args.json:
                 dump_json(report)
             return 1
-        if out_suffix in _POINT_OUT and not (out_suffix == ".vtp" and
-                                             type(out).__name__ == "PolyData"):
+        if _as_points(out_suffix, ds):
             from hexmap.io import write_points
             write_points(args.output, moved, {k: np.asarray(v) for k, v in
                                               ds.point_data.items()}, protect=inputs)
@@ -173,6 +188,13 @@ def run(args):
                + f" in {t_map:.3f} s (lattices {t_setup:.3f} s); wrote {args.output}"
                + (f" and {args.plot}" if args.plot else ""))
     return 1 if n_outside or inverted else 0
+
+
+def _as_points(out_suffix, ds):
+    """Whether the deformed object ``ds`` is written as points (.csv, .npy; .vtp unless it
+    is a surface)."""
+    return out_suffix in _POINT_OUT and not (out_suffix == ".vtp" and
+                                             type(ds).__name__ == "PolyData")
 
 
 def _keep_stale_as_before(out):

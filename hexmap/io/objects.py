@@ -31,20 +31,45 @@ def read_object(path):
     return ds
 
 
-def write_object(path, ds, protect):
-    """Write a pyvista dataset atomically in the format of ``path``'s extension."""
+def object_format_known(path):
+    """True where :func:`write_object` has a writer for ``path``'s extension (pyvista's own,
+    :data:`hexmap.io.WRITE_FORMATS`, or one meshio knows)."""
+    import meshio
+
+    from . import WRITE_FORMATS
+    name = str(path).lower()
+    return any(name.endswith(ext) for ext in (*_PYVISTA_WRITE, *WRITE_FORMATS,
+                                              *meshio.extension_to_filetypes))
+
+
+def check_object_output(path, ds, what=None):
+    """Refuse an object output ``path`` whose format cannot hold the dataset ``ds``: an
+    unknown extension, a .vts for a dataset that is no structured grid, a surface format
+    for one that is no surface.  ``what`` (a CLI flag) starts the message."""
     import pyvista as pv
 
     from hexmap.errors import MeshFormatError
-
-    from . import atomic_output
+    name = f"{what} {path}" if what else str(path)
     suffix = Path(path).suffix.lower()
+    if not object_format_known(path):
+        raise MeshFormatError(f"{name}: unknown output format {suffix or '(no extension)'!r}; "
+                              "use .vtu, .vtk (any object) or .vtp (surfaces).")
     if suffix == ".vts" and not isinstance(ds, pv.StructuredGrid):
-        raise MeshFormatError(f"{path}: a .vts file holds structured grids only; the object is "
+        raise MeshFormatError(f"{name}: a .vts file holds structured grids only; the object is "
                               f"a {type(ds).__name__}: write .vtu or .vtk.")
     if suffix in (".stl", ".ply", ".obj", ".vtp") and not isinstance(ds, pv.PolyData):
-        raise MeshFormatError(f"{path}: {suffix} holds surfaces; the object is a "
+        raise MeshFormatError(f"{name}: {suffix} holds surfaces; the object is a "
                               f"{type(ds).__name__}: write .vtu or .vtk.")
+
+
+def write_object(path, ds, protect):
+    """Write a pyvista dataset atomically in the format of ``path``'s extension
+    (:func:`check_object_output` first)."""
+    from hexmap.errors import MeshFormatError
+
+    from . import atomic_output
+    check_object_output(path, ds)
+    suffix = Path(path).suffix.lower()
     with atomic_output(path, protect=protect) as tmp:
         try:
             if suffix in _PYVISTA_WRITE:
@@ -53,7 +78,8 @@ def write_object(path, ds, protect):
                 _save_meshio(tmp, ds, suffix)
         except Exception as exc:     # pyvista/meshio raise assorted types for formats
             raise MeshFormatError(f"{path}: could not write a {type(ds).__name__} in this "
-                                  f"format ({type(exc).__name__}: {exc}); use .vtu, .vtk "
+                                  f"format ({type(exc).__name__}: {str(exc).replace(str(tmp), str(path))}); "
+                                  "use .vtu, .vtk "
                                   "(any object) or .vtp (surfaces).") from None
 
 
