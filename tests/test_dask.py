@@ -1,5 +1,7 @@
 """hexmap.dask: Dask arrays of points give the in-memory answers bit for bit."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -434,6 +436,10 @@ def test_cli_dask_replaces_an_existing_zarr_out_but_no_other_folder(case, tmp_pa
     group = zarr.open(str(out), mode="r")
     assert "stale" not in group and (np.asarray(group["cell_id"]) >= -1).all()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "o.zarr", "p.npy"]
+    # the folder's usual mode, as a file's (mkdtemp's 0700 stayed on the store)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o777 & ~umask
     folder = tmp_path / "notes.zarr"
     folder.mkdir()
     (folder / "mine.txt").write_text("keep")

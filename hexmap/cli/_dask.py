@@ -265,11 +265,14 @@ def _write_zarr(path, cols, reductions):
     import dask.array as da
 
     from hexmap.errors import OutputWriteError
-    from hexmap.io._atomic import _temp_affixes
+    from hexmap.io._atomic import _temp_affixes, _umask
     folder = path.parent if str(path.parent) else Path(".")
     prefix, suffix = _temp_affixes(path)        # the files' temporary names, NAME_MAX cut
     try:
         tmp = tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=folder)
+        # mkdtemp makes 0700, which the renamed store kept (other users, and Dask workers
+        # running as another user, could not read the results): give a folder's usual mode
+        os.chmod(tmp, 0o777 & ~_umask())
     except OSError as exc:
         raise OutputWriteError(f"{path}: cannot create a folder in {folder} "
                                f"({exc.strerror or exc}); choose a writable folder.") from exc
