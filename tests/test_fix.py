@@ -2,6 +2,7 @@
 duplicate points, mirrored cells) and how it is repaired, point and cell data following."""
 
 import json
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -257,3 +258,19 @@ def test_fix_and_weights_say_when_the_output_renumbers_cells(tmp_path, capsys):
     assert "stores cells grouped by type (med)" in capsys.readouterr().err
     assert main(["fix", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "f.msh")]) == 0
     assert "grouped by type" not in capsys.readouterr().out
+
+
+def test_fix_refuses_a_vts_of_an_unstructured_mesh_before_repairing(tmp_path, monkeypatch,
+                                                                     capsys):
+    # the .vts writer refused it only after the repairs, naming neither -o nor the input
+    from hexmap.mesh import repair
+
+    def no_repair(*args, **kwargs):
+        raise AssertionError("repaired before refusing the output")
+    monkeypatch.setattr(repair, "fix_mesh", no_repair)
+    src = Path(__file__).parents[1] / "data" / "inverted.vtu"
+    out = tmp_path / "f.vts"
+    assert main(["fix", str(src), "-o", str(out), "--mirrored"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"-o {out}: a .vts file holds a structured grid" in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []

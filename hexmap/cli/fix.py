@@ -22,6 +22,7 @@ from ._common import (
     info,
     renumbered_note,
     skipped_note,
+    structured_output,
 )
 
 
@@ -63,6 +64,8 @@ def run(args):
                                    f"{', '.join(WRITE_FORMATS)}.")
     chosen = _chosen(args)
     mesh = hexmap.read(args.mesh)
+    if not mesh.other_cells:            # with them, hexmap.write says why .vts cannot
+        structured_output(args.output, mesh)
     fixed, report = fix_mesh(mesh, **chosen)
     hexmap.write(args.output, fixed, overwrite_protect=[args.mesh])
     d = dict(report.to_dict(), input=args.mesh, output=args.output, repairs=chosen,
