@@ -244,6 +244,25 @@ def test_ctrl_c_while_the_verb_is_loaded_is_one_line(monkeypatch, capsys):
     assert err == "hexmap locate: interrupted\n", err
 
 
+@pytest.mark.parametrize("verb", ["check", "locate"])
+def test_output_on_a_fifo_or_device_is_refused_and_left_alone(tmp_path, mesh, capsys, verb):
+    # the temporary file was renamed over the path: a named pipe became a regular file, and
+    # `-o /dev/null` run as root would replace the device itself
+    src = _vtu(tmp_path, mesh)
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    link = tmp_path / "null.csv"
+    link.symlink_to(os.devnull)
+    for out in (fifo, link):
+        argv = [str(src), "-o", str(out)] if verb == "check" else \
+            [str(src), str(src), "-o", str(out)]
+        assert main([verb, *argv]) == 2
+        line = _one_line(capsys, verb)
+        assert f"-o {out}: is not a regular file" in line, line
+    assert fifo.is_fifo() and link.is_symlink() and os.readlink(link) == os.devnull
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.csv", "m.vtu", "null.csv"]
+
+
 def test_closed_stdout_is_one_error_and_writes_nothing(tmp_path, mesh, monkeypatch, capsys):
     # `hexmap weights ... --json | head -1`: the JSON write fails with a broken pipe, the
     # output group drops the outputs, yet stderr said "wrote OUT" and nothing else (exit 2)

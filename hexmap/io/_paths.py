@@ -42,7 +42,8 @@ def zarr_store(path):
 
 def check_output_path(path, protect=(), what=None):
     """Raise unless ``path`` can be written: its folder exists, it is not a folder (but a
-    Zarr store at a ``.zarr`` path, :func:`zarr_store`, which is replaced whole), and it is
+    Zarr store at a ``.zarr`` path, :func:`zarr_store`, which is replaced whole) nor a
+    device, pipe or socket (the rename would replace ``/dev/null`` itself), and it is
     none of the ``protect`` paths (the inputs) and holds none of them.  ``what`` (e.g. the
     CLI flag ``"-o"``) starts the message."""
     path = Path(path)
@@ -55,6 +56,11 @@ def check_output_path(path, protect=(), what=None):
                 os.path.join(os.path.realpath(path), "")):
             raise OutputExistsError(f"{name}: this folder holds the input {p}; choose another "
                                     "output path (hexmap never overwrites its input).")
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise InvalidArgumentError(
+            f"{name}: is not a regular file (a device, pipe or socket: /dev/null, a FIFO); "
+            "hexmap writes an output by renaming a new file over its path, which would "
+            "replace it: give a file path.")
     if path.is_dir() and not zarr_store(path):
         if path.suffix.lower() == ".zarr":
             raise InvalidArgumentError(f"{name}: is a folder but not a Zarr store; hexmap "
