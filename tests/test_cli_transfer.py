@@ -2,6 +2,7 @@
 output names that never replace a field, cell arrays only when asked, surfaces in and out."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -280,3 +281,31 @@ def box_grid_vel():
     from hexmap.meshing.samples import box_grid
     grid = box_grid((2, 2, 2))
     return grid.copy(point_data={"vel": grid.points.copy()})
+
+
+def test_transfer_and_push_refuse_outputs_they_cannot_write_before_sampling(tmp_path, capsys,
+                                                                          monkeypatch):
+    # -o .vts of a target that is no structured grid was refused by the writer after every
+    # point was sampled; push checked a points TARGET's -o after building its parametric
+    # space (conforming weights: minutes on a large mesh)
+    from hexmap.cli import push
+    from hexmap.query import transfer
+    data = Path(__file__).parents[1] / "data"
+    grid, mixed = str(data / "projective_grid.vtu"), str(data / "mixed.vtu")
+    field = tmp_path / "f.npz"
+    assert main(["pull", grid, grid, "-o", str(field), "-q"]) == 0
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("worked before refusing the output")
+    monkeypatch.setattr(transfer, "sample", no_work)
+    monkeypatch.setattr(push, "_pushed", no_work)
+    out = tmp_path / "o.vts"
+    for argv in (["transfer", grid, mixed], ["push", grid, str(field), mixed]):
+        assert main([*argv, "-o", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and f"-o {out}: a .vts file holds a structured" in err
+    monkeypatch.setattr(push, "build_space", no_work)
+    out = tmp_path / "o.vtk"
+    assert main(["push", grid, str(field), str(data / "points.csv"), "-o", str(out)]) == 2
+    assert f"-o {out}: points are written as" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.npz"]

@@ -15,7 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_common, dump_json, guard_output, info, keeps_point_data
+from ._common import (
+    add_common,
+    dump_json,
+    guard_output,
+    info,
+    keeps_point_data,
+    structured_output,
+)
 from .parametric import add_space_options, build_space
 
 _POINTS = (".csv", ".npy", ".vtp")
@@ -75,6 +82,9 @@ def run(args):
     if t_suffix not in _POINTS and o_suffix not in _POINTS and not like:
         # a mesh OUT: refused before any work where its format drops point data (.inp, ...)
         keeps_point_data(args.output, product="the pushed fields")
+    if t_suffix in _POINTS and o_suffix not in _POINTS:
+        raise InvalidArgumentError(f"-o {args.output}: points are written as .csv, .npy or "
+                                   ".vtp.")
     names = [n for n in args.fields.split(",") if n] if args.fields else None
     space = build_space(args, args.mesh)
     field = read_parametric_field(args.field)
@@ -88,9 +98,6 @@ def run(args):
         names = [n for n in field.point_data if n != "valid"]
     renamed = {}
     if t_suffix in _POINTS:
-        if o_suffix not in _POINTS:
-            raise InvalidArgumentError(f"-o {args.output}: points are written as .csv, .npy or "
-                                       ".vtp.")
         pts = read_points(args.target)
         res = _pushed(space, field, pts, names)
         write_points(args.output, pts, res, protect=inputs)
@@ -110,6 +117,8 @@ def run(args):
         write_like(args.output, args.target, merged, protect=inputs)
     else:
         mesh = hexmap.read(args.target)
+        if o_suffix not in _POINTS:     # a .vts OUT of a target that is no structured grid
+            structured_output(args.output, mesh)
         pts = mesh.points
         res = _pushed(space, field, pts, names)
         if o_suffix in _POINTS:

@@ -30,6 +30,7 @@ from ._common import (
     keeps_point_data,
     known_points,
     read_ahead,
+    structured_output,
 )
 from .locate import (
     Timer,
@@ -157,6 +158,8 @@ def run(args):
             n_points, chunks, polygons = open_points(args.target, args.chunk_size)
         else:
             target = hexmap.read(args.target)
+            if not out_points:          # a .vts OUT of a target that is no structured grid
+                structured_output(args.output, target)
             n_points, size = target.n_points, args.chunk_size
             chunks = (target.points[a:a + size] for a in range(0, max(n_points, 1), size))
         weights_field = args.weights
