@@ -263,6 +263,31 @@ def test_output_on_a_fifo_or_device_is_refused_and_left_alone(tmp_path, mesh, ca
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.csv", "m.vtu", "null.csv"]
 
 
+def test_a_signal_inside_vtks_python_code_is_taken_after_it(monkeypatch):
+    # Ctrl-C while a writer imported a VTK extension module (vtkCommonCore's init runs
+    # Python code) raised KeyboardInterrupt there: SIGSEGV, the temporary output left
+    # behind, about 1 run in 10 of `hexmap locate ... -o OUT.vtp` interrupted at its write
+    import sys
+    import time
+
+    import vtkmodules
+
+    from hexmap.cli import main as cli
+    sent = []
+    monkeypatch.setattr(os, "kill", lambda pid, signum: sent.append((pid, signum)))
+    monkeypatch.setattr(cli, "SIGNAL_RETRY", 0.0)
+    handler = cli._outside_vtk(cli._on_sigint)
+    in_vtk = compile("handler(signal.SIGINT, sys._getframe())",
+                     os.path.join(os.path.dirname(vtkmodules.__file__), "qa_frame.py"), "exec")
+    exec(in_vtk, {"handler": handler, "signal": signal, "sys": sys})  # noqa: S102 - deferred
+    deadline = time.monotonic() + 5
+    while not sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sent == [(os.getpid(), signal.SIGINT)]               # sent again, a little later
+    with pytest.raises(KeyboardInterrupt):
+        handler(signal.SIGINT, sys._getframe())                 # outside VTK: at once
+
+
 def test_closed_stdout_is_one_error_and_writes_nothing(tmp_path, mesh, monkeypatch, capsys):
     # `hexmap weights ... --json | head -1`: the JSON write fails with a broken pipe, the
     # output group drops the outputs, yet stderr said "wrote OUT" and nothing else (exit 2)

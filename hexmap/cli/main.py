@@ -91,6 +91,42 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+def _on_sigint(signum, frame):
+    raise KeyboardInterrupt
+
+
+#: Seconds after which a signal that came while VTK's Python code ran is taken again.
+SIGNAL_RETRY = 0.05
+
+
+def _in_vtk(frame):
+    """Whether ``frame`` or a caller of it runs VTK's own Python code (``vtkmodules``)."""
+    vtk = sys.modules.get("vtkmodules")
+    folder = os.path.dirname(getattr(vtk, "__file__", None) or "") if vtk else ""
+    while folder and frame is not None:
+        if frame.f_code.co_filename.startswith(os.path.join(folder, "")):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _outside_vtk(handler):
+    """``handler`` for a signal, taken only outside VTK's Python code: an exception raised
+    there while VTK imports one of its extension modules (the writers import them lazily)
+    killed the process with SIGSEGV, the temporary output left behind (Ctrl-C during
+    ``hexmap locate ... -o OUT.vtp``).  Inside, the signal is sent again in
+    :data:`SIGNAL_RETRY` seconds."""
+    def deferred(signum, frame):
+        if _in_vtk(frame):
+            import threading
+            timer = threading.Timer(SIGNAL_RETRY, os.kill, (os.getpid(), signum))
+            timer.daemon = True
+            timer.start()
+            return
+        handler(signum, frame)
+    return deferred
+
+
 def _input_sizes(args):
     """``"a.vtu (12,345 bytes), ..."``: the existing files among the parsed arguments."""
     found = []
@@ -196,19 +232,21 @@ def _main(argv):
     if not getattr(args, "_verb", None):
         parser.print_help(sys.stderr)
         return 2
-    previous = None
-    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        try:
-            previous = signal.signal(signal.SIGTERM, _on_sigterm)
-        except ValueError:              # not the main thread: leave SIGTERM alone
-            previous = None
+    previous = {}
+    for signum, handler, default in ((signal.SIGTERM, _on_sigterm, (signal.SIG_DFL, None)),
+                                     (signal.SIGINT, _on_sigint, (signal.default_int_handler,))):
+        if signal.getsignal(signum) in default:
+            try:
+                previous[signum] = signal.signal(signum, _outside_vtk(handler))
+            except ValueError:          # not the main thread: leave the signals alone
+                break
     from hexmap.io._zygote import held
     try:
         with held():                    # one read per file: no reader process to start
             return _run(args)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
 
 
 def _run(args):
