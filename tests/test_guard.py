@@ -324,6 +324,25 @@ def test_outputs_of_a_command_appear_together(tmp_path, mesh):
     assert a.read_text() == b.read_text() == "new"
 
 
+def test_ctrl_c_while_a_group_is_renamed_leaves_no_temporary_file(tmp_path, monkeypatch):
+    # the group took each temporary file off its list before renaming it, so Ctrl-C during
+    # that rename (its fsync) left .a.csv.*.tmp.csv beside the outputs for good
+    from hexmap.io import _atomic
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("old a")
+    b.write_text("old b")
+
+    def interrupted(tmp, path):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(_atomic, "_commit", interrupted)
+    with pytest.raises(KeyboardInterrupt), hexmap.io.output_group():
+        for p in (a, b):
+            with hexmap.io.atomic_output(p) as tmp:
+                tmp.write_text("new")
+    assert a.read_text() == "old a" and b.read_text() == "old b"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.csv"]
+
+
 def test_disk_full_keeps_previous_file(tmp_path, monkeypatch):
     import hexmap.io._atomic as atomic
     out = tmp_path / "o.vtp"

@@ -113,8 +113,9 @@ def output_group():
                                        "; check the free space (no output was replaced).") \
                     from exc
         while pending:
-            tmp, path = pending.pop(0)
-            _commit(tmp, path)
+            tmp, path = pending[0]      # still listed while it is renamed: an exception
+            _commit(tmp, path)          # there (Ctrl-C) leaves it for the cleanup below
+            pending.pop(0)
     finally:
         for tmp, _ in pending:
             with contextlib.suppress(OSError):
@@ -142,14 +143,15 @@ def atomic_output(path, protect=()):
     check_output_path(path, protect)
     folder = path.parent if str(path.parent) else Path(".")
     prefix, suffix = _temp_affixes(path)
+    tmp, handed_over = None, False
     try:
-        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
-    except OSError as exc:
-        raise OutputWriteError(f"{path}: cannot create a file in folder {folder} "
-                               f"({exc.strerror or exc}); choose a writable folder.") from exc
-    os.close(fd)
-    handed_over = False
-    try:
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=folder)
+        except OSError as exc:
+            raise OutputWriteError(f"{path}: cannot create a file in folder {folder} "
+                                   f"({exc.strerror or exc}); choose a writable folder.") \
+                from exc
+        os.close(fd)
         flusher = _Flusher(tmp)
         try:
             yield Path(tmp)
@@ -161,7 +163,7 @@ def atomic_output(path, protect=()):
         else:
             _commit(tmp, path)
     finally:
-        if not handed_over and os.path.exists(tmp):
+        if tmp is not None and not handed_over and os.path.exists(tmp):
             os.remove(tmp)
 
 
