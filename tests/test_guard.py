@@ -263,22 +263,25 @@ def test_output_on_a_fifo_or_device_is_refused_and_left_alone(tmp_path, mesh, ca
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.csv", "m.vtu", "null.csv"]
 
 
-def test_a_signal_inside_vtks_python_code_is_taken_after_it(monkeypatch):
+@pytest.mark.parametrize("package, where", [("vtkmodules", "qa_frame.py"),
+                                            ("numba", "core/serialize.py")])
+def test_a_signal_inside_vtks_python_code_is_taken_after_it(monkeypatch, package, where):
     # Ctrl-C while a writer imported a VTK extension module (vtkCommonCore's init runs
     # Python code) raised KeyboardInterrupt there: SIGSEGV, the temporary output left
-    # behind, about 1 run in 10 of `hexmap locate ... -o OUT.vtp` interrupted at its write
+    # behind, about 1 run in 10 of `hexmap locate ... -o OUT.vtp` interrupted at its write;
+    # the same in numba's _numba_unpickle, called back by a kernel (hexmap transfer's index)
+    import importlib
     import sys
     import time
 
-    import vtkmodules
-
     from hexmap.cli import main as cli
+    folder = os.path.dirname(importlib.import_module(package).__file__)
     sent = []
     monkeypatch.setattr(os, "kill", lambda pid, signum: sent.append((pid, signum)))
     monkeypatch.setattr(cli, "SIGNAL_RETRY", 0.0)
     handler = cli._outside_vtk(cli._on_sigint)
     in_vtk = compile("handler(signal.SIGINT, sys._getframe())",
-                     os.path.join(os.path.dirname(vtkmodules.__file__), "qa_frame.py"), "exec")
+                     os.path.join(folder, *where.split("/")), "exec")
     exec(in_vtk, {"handler": handler, "signal": signal, "sys": sys})  # noqa: S102 - deferred
     deadline = time.monotonic() + 5
     while not sent and time.monotonic() < deadline:

@@ -97,25 +97,36 @@ def _on_sigint(signum, frame):
 
 #: Seconds after which a signal that came while VTK's Python code ran is taken again.
 SIGNAL_RETRY = 0.05
+#: Python code that native code calls back and that must not raise: package -> its files
+#: (None: all of them).  VTK's extension modules run Python while they are imported;
+#: numba's compiled kernels call ``_numba_unpickle`` (both crashed with SIGSEGV).
+_NATIVE_CALLBACKS = {"vtkmodules": None, "numba": ("core/serialize.py",)}
 
 
 def _in_vtk(frame):
-    """Whether ``frame`` or a caller of it runs VTK's own Python code (``vtkmodules``)."""
-    vtk = sys.modules.get("vtkmodules")
-    folder = os.path.dirname(getattr(vtk, "__file__", None) or "") if vtk else ""
-    while folder and frame is not None:
-        if frame.f_code.co_filename.startswith(os.path.join(folder, "")):
+    """Whether ``frame`` or a caller of it runs Python code that native code called back
+    and that must not raise (:data:`_NATIVE_CALLBACKS`: VTK's own, numba's unpickling)."""
+    prefixes = []
+    for name, files in _NATIVE_CALLBACKS.items():
+        module = sys.modules.get(name)
+        folder = os.path.dirname(getattr(module, "__file__", None) or "") if module else ""
+        if folder:
+            prefixes += [os.path.join(folder, "")] if files is None else \
+                [os.path.join(folder, *f.split("/")) for f in files]
+    while prefixes and frame is not None:
+        if frame.f_code.co_filename.startswith(tuple(prefixes)):
             return True
         frame = frame.f_back
     return False
 
 
 def _outside_vtk(handler):
-    """``handler`` for a signal, taken only outside VTK's Python code: an exception raised
-    there while VTK imports one of its extension modules (the writers import them lazily)
-    killed the process with SIGSEGV, the temporary output left behind (Ctrl-C during
-    ``hexmap locate ... -o OUT.vtp``).  Inside, the signal is sent again in
-    :data:`SIGNAL_RETRY` seconds."""
+    """``handler`` for a signal, taken only outside Python code that native code called
+    back (:func:`_in_vtk`): an exception raised there while VTK imports one of its
+    extension modules (the writers import them lazily), or while a numba kernel unpickles
+    a constant, killed the process with SIGSEGV, the temporary output left behind (Ctrl-C
+    during ``hexmap locate ... -o OUT.vtp``, ``hexmap transfer`` indexing its mesh).
+    Inside, the signal is sent again in :data:`SIGNAL_RETRY` seconds."""
     def deferred(signum, frame):
         if _in_vtk(frame):
             import threading
