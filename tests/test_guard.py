@@ -368,6 +368,20 @@ def test_249_character_output_name(tmp_path, mesh):
     assert hexmap.read(out).n_cells == mesh.n_cells
 
 
+@pytest.mark.parametrize("verb", ["weights", "locate"])
+def test_output_name_too_long_for_the_file_system_is_one_line(tmp_path, mesh, capsys, verb):
+    # a 260-character name was "unexpected OSError: [Errno 36] File name too long ...; this
+    # is a bug in hexmap"
+    src = _vtu(tmp_path, mesh)
+    out = tmp_path / ("n" * 260 + (".vtu" if verb == "weights" else ".csv"))
+    argv = [str(src)] if verb == "weights" else [str(src), str(src)]
+    assert main([verb, *argv, "-o", str(out)]) == 2
+    line = _one_line(capsys, verb)
+    assert f"-o {out}: cannot be a file (File name too long); give another path" in line
+    assert "unexpected" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
+
+
 @pytest.mark.parametrize("argv", [
     ["lattice", "--refit", "{src}", "-o", "{x}.vts", "--bezier", "{x}.vts"],
     ["weights", "{src}", "-o", "{x}.vtu", "--bezier", "{x}.vtu"],

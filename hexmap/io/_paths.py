@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 
 from hexmap.errors import (
+    HexmapError,
     InvalidArgumentError,
     MeshFileNotFoundError,
     MeshFormatError,
@@ -48,6 +49,17 @@ def check_output_path(path, protect=(), what=None):
     CLI flag ``"-o"``) starts the message."""
     path = Path(path)
     name = f"{what} {path}" if what else str(path)
+    try:
+        _check_output_path(path, protect, name)
+    except HexmapError:                 # (OutputExistsError is an OSError too)
+        raise
+    except OSError as exc:              # a name too long for the file system, ...
+        raise InvalidArgumentError(f"{name}: cannot be a file ({exc.strerror or exc}); "
+                                   "give another path (a file name has at most 255 bytes).") \
+            from None
+
+
+def _check_output_path(path, protect, name):
     for p in protect:
         if p is not None and _same_file(path, p):
             raise OutputExistsError(f"{name}: this is an input file; choose another output "
