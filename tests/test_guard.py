@@ -382,6 +382,20 @@ def test_output_name_too_long_for_the_file_system_is_one_line(tmp_path, mesh, ca
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
 
 
+@pytest.mark.parametrize("verb", ["check", "locate", "deform"])
+def test_input_name_too_long_for_the_file_system_is_one_line(tmp_path, mesh, capsys, verb):
+    # "unexpected OSError: [Errno 36] File name too long: ...; this is a bug in hexmap"
+    src = _vtu(tmp_path, mesh)
+    long = str(tmp_path / ("n" * 260 + ".vtp"))
+    argv = {"check": [long], "locate": [str(src), long, "-o", str(tmp_path / "x.csv")],
+            "deform": [long, "--lattice", str(src), "--to", str(src), "-o",
+                       str(tmp_path / "x.vtp")]}[verb]
+    assert main([verb, *argv]) == 2
+    line = _one_line(capsys, verb)
+    assert f"{long}: File name too long; check the path" in line and "unexpected" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
+
+
 @pytest.mark.parametrize("argv", [
     ["lattice", "--refit", "{src}", "-o", "{x}.vts", "--bezier", "{x}.vts"],
     ["weights", "{src}", "-o", "{x}.vtu", "--bezier", "{x}.vtu"],

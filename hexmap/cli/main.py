@@ -260,6 +260,14 @@ def _main(argv):
             signal.signal(signum, signal.SIG_DFL if handler is None else handler)
 
 
+def _unexpected(exc):
+    """The one line of an exception hexmap did not expect."""
+    text = " ".join(str(exc).split())[:300] or "(no message)"
+    return (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an input it "
+            "does not recognise as invalid — rerun with --debug for the traceback and report "
+            "it.")
+
+
 def _run(args):
     from hexmap.errors import HexmapError
 
@@ -288,12 +296,13 @@ def _run(args):
         message = ("standard output was closed before the command finished (a broken pipe, "
                    "e.g. `| head`); no output file was written or replaced: let the reader "
                    "take the whole output, or redirect it to a file.")
+    except OSError as exc:              # a file the system refused (a name too long, ...)
+        error = exc
+        message = (f"{exc.filename}: {exc.strerror or exc}; check the path, its length and "
+                   "its permissions." if exc.filename and exc.strerror else _unexpected(exc))
     except Exception as exc:            # noqa: BLE001 - the exit-code contract: 2, one line
         error = exc
-        text = " ".join(str(exc).split())[:300] or "(no message)"
-        message = (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an "
-                   "input it does not recognise as invalid — rerun with --debug for the "
-                   "traceback and report it.")
+        message = _unexpected(exc)
     try:
         print(f"hexmap {verb}: error: {message}", file=sys.stderr)
         if getattr(args, "debug", False):
