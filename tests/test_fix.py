@@ -2,6 +2,7 @@
 duplicate points, mirrored cells) and how it is repaired, point and cell data following."""
 
 import json
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -265,3 +266,19 @@ def test_cli_fix_help_says_named_flags_run_alone(capsys):
     from hexmap.cli.main import main
     assert main(["fix", "--help"]) == 0
     assert "naming any runs only those named" in " ".join(capsys.readouterr().out.split())
+
+
+def test_fix_refuses_a_vts_of_an_unstructured_mesh_before_repairing(tmp_path, monkeypatch,
+                                                                     capsys):
+    # the .vts writer refused it only after the repairs, naming neither -o nor the input
+    from hexmap.mesh import repair
+
+    def no_repair(*args, **kwargs):
+        raise AssertionError("repaired before refusing the output")
+    monkeypatch.setattr(repair, "fix_mesh", no_repair)
+    src = Path(__file__).parents[1] / "data" / "inverted.vtu"
+    out = tmp_path / "f.vts"
+    assert main(["fix", str(src), "-o", str(out), "--mirrored"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"-o {out}: a .vts file holds a structured grid" in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []

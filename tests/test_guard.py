@@ -230,6 +230,67 @@ def test_sigterm_removes_temporaries_and_keeps_previous_output(tmp_path, mesh, m
         sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu", "out.vtu"]
 
 
+def test_ctrl_c_while_the_verb_is_loaded_is_one_line(monkeypatch, capsys):
+    # Ctrl-C in the first ~0.25 s of a run (numpy and the verb's modules being imported, the
+    # arguments parsed) printed a KeyboardInterrupt traceback: only the verb's run had the
+    # one-line "interrupted"
+    import hexmap.cli.main as cli
+
+    def interrupted(only=None):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert main(["locate", "m.vtu", "p.csv", "-o", "out.csv"]) == 130
+    err = capsys.readouterr().err
+    assert err == "hexmap locate: interrupted\n", err
+
+
+@pytest.mark.parametrize("verb", ["check", "locate"])
+def test_output_on_a_fifo_or_device_is_refused_and_left_alone(tmp_path, mesh, capsys, verb):
+    # the temporary file was renamed over the path: a named pipe became a regular file, and
+    # `-o /dev/null` run as root would replace the device itself
+    src = _vtu(tmp_path, mesh)
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    link = tmp_path / "null.csv"
+    link.symlink_to(os.devnull)
+    for out in (fifo, link):
+        argv = [str(src), "-o", str(out)] if verb == "check" else \
+            [str(src), str(src), "-o", str(out)]
+        assert main([verb, *argv]) == 2
+        line = _one_line(capsys, verb)
+        assert f"-o {out}: is not a regular file" in line, line
+    assert fifo.is_fifo() and link.is_symlink() and os.readlink(link) == os.devnull
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo.csv", "m.vtu", "null.csv"]
+
+
+@pytest.mark.parametrize("package, where", [("vtkmodules", "qa_frame.py"),
+                                            ("numba", "core/serialize.py")])
+def test_a_signal_inside_vtks_python_code_is_taken_after_it(monkeypatch, package, where):
+    # Ctrl-C while a writer imported a VTK extension module (vtkCommonCore's init runs
+    # Python code) raised KeyboardInterrupt there: SIGSEGV, the temporary output left
+    # behind, about 1 run in 10 of `hexmap locate ... -o OUT.vtp` interrupted at its write;
+    # the same in numba's _numba_unpickle, called back by a kernel (hexmap transfer's index)
+    import importlib
+    import sys
+    import time
+
+    from hexmap.cli import main as cli
+    folder = os.path.dirname(importlib.import_module(package).__file__)
+    sent = []
+    monkeypatch.setattr(os, "kill", lambda pid, signum: sent.append((pid, signum)))
+    monkeypatch.setattr(cli, "SIGNAL_RETRY", 0.0)
+    handler = cli._outside_vtk(cli._on_sigint)
+    in_vtk = compile("handler(signal.SIGINT, sys._getframe())",
+                     os.path.join(folder, *where.split("/")), "exec")
+    exec(in_vtk, {"handler": handler, "signal": signal, "sys": sys})  # noqa: S102 - deferred
+    deadline = time.monotonic() + 5
+    while not sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sent == [(os.getpid(), signal.SIGINT)]               # sent again, a little later
+    with pytest.raises(KeyboardInterrupt):
+        handler(signal.SIGINT, sys._getframe())                 # outside VTK: at once
+
+
 def test_closed_stdout_is_one_error_and_writes_nothing(tmp_path, mesh, monkeypatch, capsys):
     # `hexmap weights ... --json | head -1`: the JSON write fails with a broken pipe, the
     # output group drops the outputs, yet stderr said "wrote OUT" and nothing else (exit 2)
@@ -266,6 +327,25 @@ def test_outputs_of_a_command_appear_together(tmp_path, mesh):
     assert a.read_text() == b.read_text() == "new"
 
 
+def test_ctrl_c_while_a_group_is_renamed_leaves_no_temporary_file(tmp_path, monkeypatch):
+    # the group took each temporary file off its list before renaming it, so Ctrl-C during
+    # that rename (its fsync) left .a.csv.*.tmp.csv beside the outputs for good
+    from hexmap.io import _atomic
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("old a")
+    b.write_text("old b")
+
+    def interrupted(tmp, path):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(_atomic, "_commit", interrupted)
+    with pytest.raises(KeyboardInterrupt), hexmap.io.output_group():
+        for p in (a, b):
+            with hexmap.io.atomic_output(p) as tmp:
+                tmp.write_text("new")
+    assert a.read_text() == "old a" and b.read_text() == "old b"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "b.csv"]
+
+
 def test_disk_full_keeps_previous_file(tmp_path, monkeypatch):
     import hexmap.io._atomic as atomic
     out = tmp_path / "o.vtp"
@@ -286,6 +366,34 @@ def test_249_character_output_name(tmp_path, mesh):
     assert len(out.name) == 249
     hexmap.write(out, mesh)
     assert hexmap.read(out).n_cells == mesh.n_cells
+
+
+@pytest.mark.parametrize("verb", ["weights", "locate"])
+def test_output_name_too_long_for_the_file_system_is_one_line(tmp_path, mesh, capsys, verb):
+    # a 260-character name was "unexpected OSError: [Errno 36] File name too long ...; this
+    # is a bug in hexmap"
+    src = _vtu(tmp_path, mesh)
+    out = tmp_path / ("n" * 260 + (".vtu" if verb == "weights" else ".csv"))
+    argv = [str(src)] if verb == "weights" else [str(src), str(src)]
+    assert main([verb, *argv, "-o", str(out)]) == 2
+    line = _one_line(capsys, verb)
+    assert f"-o {out}: cannot be a file (File name too long); give another path" in line
+    assert "unexpected" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
+
+
+@pytest.mark.parametrize("verb", ["check", "locate", "deform"])
+def test_input_name_too_long_for_the_file_system_is_one_line(tmp_path, mesh, capsys, verb):
+    # "unexpected OSError: [Errno 36] File name too long: ...; this is a bug in hexmap"
+    src = _vtu(tmp_path, mesh)
+    long = str(tmp_path / ("n" * 260 + ".vtp"))
+    argv = {"check": [long], "locate": [str(src), long, "-o", str(tmp_path / "x.csv")],
+            "deform": [long, "--lattice", str(src), "--to", str(src), "-o",
+                       str(tmp_path / "x.vtp")]}[verb]
+    assert main([verb, *argv]) == 2
+    line = _one_line(capsys, verb)
+    assert f"{long}: File name too long; check the path" in line and "unexpected" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
 
 
 @pytest.mark.parametrize("argv", [

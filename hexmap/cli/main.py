@@ -12,7 +12,6 @@ import importlib
 import os
 import signal
 import sys
-import traceback
 
 #: verb -> one-line help.  Modules are imported only when their verb is used.
 VERBS = {
@@ -97,6 +96,53 @@ def _on_sigterm(signum, frame):
     raise Terminated()
 
 
+def _on_sigint(signum, frame):
+    raise KeyboardInterrupt
+
+
+#: Seconds after which a signal that came while VTK's Python code ran is taken again.
+SIGNAL_RETRY = 0.05
+#: Python code that native code calls back and that must not raise: package -> its files
+#: (None: all of them).  VTK's extension modules run Python while they are imported;
+#: numba's compiled kernels call ``_numba_unpickle`` (both crashed with SIGSEGV).
+_NATIVE_CALLBACKS = {"vtkmodules": None, "numba": ("core/serialize.py",)}
+
+
+def _in_vtk(frame):
+    """Whether ``frame`` or a caller of it runs Python code that native code called back
+    and that must not raise (:data:`_NATIVE_CALLBACKS`: VTK's own, numba's unpickling)."""
+    prefixes = []
+    for name, files in _NATIVE_CALLBACKS.items():
+        module = sys.modules.get(name)
+        folder = os.path.dirname(getattr(module, "__file__", None) or "") if module else ""
+        if folder:
+            prefixes += [os.path.join(folder, "")] if files is None else \
+                [os.path.join(folder, *f.split("/")) for f in files]
+    while prefixes and frame is not None:
+        if frame.f_code.co_filename.startswith(tuple(prefixes)):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _outside_vtk(handler):
+    """``handler`` for a signal, taken only outside Python code that native code called
+    back (:func:`_in_vtk`): an exception raised there while VTK imports one of its
+    extension modules (the writers import them lazily), or while a numba kernel unpickles
+    a constant, killed the process with SIGSEGV, the temporary output left behind (Ctrl-C
+    during ``hexmap locate ... -o OUT.vtp``, ``hexmap transfer`` indexing its mesh).
+    Inside, the signal is sent again in :data:`SIGNAL_RETRY` seconds."""
+    def deferred(signum, frame):
+        if _in_vtk(frame):
+            import threading
+            timer = threading.Timer(SIGNAL_RETRY, os.kill, (os.getpid(), signum))
+            timer.daemon = True
+            timer.start()
+            return
+        handler(signum, frame)
+    return deferred
+
+
 def _input_sizes(args):
     """``"a.vtu (12,345 bytes), ..."``: the existing files among the parsed arguments."""
     found = []
@@ -130,10 +176,29 @@ def main(argv=None):
     Without ``argv`` (the ``hexmap`` script, ``python -m hexmap.cli.main``) the process is
     the command's own: it ends here (:func:`_end_process`) instead of returning.
     """
-    code = _main(argv)
+    try:
+        code = _main(argv)
+    except KeyboardInterrupt:
+        # Ctrl-C before the verb runs (importing its modules, parsing) or after it: the
+        # verb's own handler (:func:`_run`) is not there yet, or no longer
+        code = _interrupted(argv)
     if argv is None:
-        _end_process(code)
+        try:
+            _end_process(code)
+        except KeyboardInterrupt:       # the outputs are in place by then
+            os._exit(_interrupted(argv))
     return code
+
+
+def _interrupted(argv):
+    """The one line of a Ctrl-C outside the verb's run; exit code 130."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    verb = _verb_of(argv)
+    try:
+        print(f"hexmap{' ' + verb if verb else ''}: interrupted", file=sys.stderr)
+    except (OSError, KeyboardInterrupt):
+        pass
+    return 130
 
 
 def _end_process(code):
@@ -184,19 +249,29 @@ def _main(argv):
     if not getattr(args, "_verb", None):
         parser.print_help(sys.stderr)
         return 2
-    previous = None
-    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        try:
-            previous = signal.signal(signal.SIGTERM, _on_sigterm)
-        except ValueError:              # not the main thread: leave SIGTERM alone
-            previous = None
+    previous = {}
+    for signum, handler, default in ((signal.SIGTERM, _on_sigterm, (signal.SIG_DFL, None)),
+                                     (signal.SIGINT, _on_sigint, (signal.default_int_handler,))):
+        if signal.getsignal(signum) in default:
+            try:
+                previous[signum] = signal.signal(signum, _outside_vtk(handler))
+            except ValueError:          # not the main thread: leave the signals alone
+                break
     from hexmap.io._zygote import held
     try:
         with held():                    # one read per file: no reader process to start
             return _run(args)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+
+
+def _unexpected(exc):
+    """The one line of an exception hexmap did not expect."""
+    text = " ".join(str(exc).split())[:300] or "(no message)"
+    return (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an input it "
+            "does not recognise as invalid — rerun with --debug for the traceback and report "
+            "it.")
 
 
 def _run(args):
@@ -227,15 +302,17 @@ def _run(args):
         message = ("standard output was closed before the command finished (a broken pipe, "
                    "e.g. `| head`); no output file was written or replaced: let the reader "
                    "take the whole output, or redirect it to a file.")
+    except OSError as exc:              # a file the system refused (a name too long, ...)
+        error = exc
+        message = (f"{exc.filename}: {exc.strerror or exc}; check the path, its length and "
+                   "its permissions." if exc.filename and exc.strerror else _unexpected(exc))
     except Exception as exc:            # noqa: BLE001 - the exit-code contract: 2, one line
         error = exc
-        text = " ".join(str(exc).split())[:300] or "(no message)"
-        message = (f"unexpected {type(exc).__name__}: {text}; this is a bug in hexmap or an "
-                   "input it does not recognise as invalid — rerun with --debug for the "
-                   "traceback and report it.")
+        message = _unexpected(exc)
     try:
         print(f"hexmap {verb}: error: {message}", file=sys.stderr)
         if getattr(args, "debug", False):
+            import traceback
             traceback.print_exception(type(error), error, error.__traceback__, file=sys.stderr)
     except OSError:                     # stderr closed too: the exit code is all there is
         pass

@@ -5,6 +5,7 @@ import os
 from pathlib import Path
 
 from hexmap.errors import (
+    HexmapError,
     InvalidArgumentError,
     MeshFileNotFoundError,
     MeshFormatError,
@@ -42,11 +43,23 @@ def zarr_store(path):
 
 def check_output_path(path, protect=(), what=None):
     """Raise unless ``path`` can be written: its folder exists, it is not a folder (but a
-    Zarr store at a ``.zarr`` path, :func:`zarr_store`, which is replaced whole), and it is
+    Zarr store at a ``.zarr`` path, :func:`zarr_store`, which is replaced whole) nor a
+    device, pipe or socket (the rename would replace ``/dev/null`` itself), and it is
     none of the ``protect`` paths (the inputs) and holds none of them.  ``what`` (e.g. the
     CLI flag ``"-o"``) starts the message."""
     path = Path(path)
     name = f"{what} {path}" if what else str(path)
+    try:
+        _check_output_path(path, protect, name)
+    except HexmapError:                 # (OutputExistsError is an OSError too)
+        raise
+    except OSError as exc:              # a name too long for the file system, ...
+        raise InvalidArgumentError(f"{name}: cannot be a file ({exc.strerror or exc}); "
+                                   "give another path (a file name has at most 255 bytes).") \
+            from None
+
+
+def _check_output_path(path, protect, name):
     for p in protect:
         if p is not None and _same_file(path, p):
             raise OutputExistsError(f"{name}: this is an input file; choose another output "
@@ -55,6 +68,11 @@ def check_output_path(path, protect=(), what=None):
                 os.path.join(os.path.realpath(path), "")):
             raise OutputExistsError(f"{name}: this folder holds the input {p}; choose another "
                                     "output path (hexmap never overwrites its input).")
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise InvalidArgumentError(
+            f"{name}: is not a regular file (a device, pipe or socket: /dev/null, a FIFO); "
+            "hexmap writes an output by renaming a new file over its path, which would "
+            "replace it: give a file path.")
     if path.is_dir() and not zarr_store(path):
         if path.suffix.lower() == ".zarr":
             raise InvalidArgumentError(f"{name}: is a folder but not a Zarr store; hexmap "
