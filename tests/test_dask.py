@@ -464,6 +464,11 @@ def test_cli_dask_replaces_an_existing_zarr_out_but_no_other_folder(case, tmp_pa
                  "--dask", "synchronous"]) == 2
     assert "holds the input" in capsys.readouterr().err
     assert np.asarray(zarr.open(str(out / "pts"), mode="r")).shape == (50, 3)
+    # OUT inside the input store: a group written into the input, refused
+    inside = out / "pts" / "res.zarr"
+    assert main(["locate", str(mesh_path), str(out / "pts"), "-o", str(inside), "-q",
+                 "--dask", "synchronous"]) == 2
+    assert "lies inside the input" in capsys.readouterr().err and not inside.exists()
     # a plain file named .zarr, and a link to a store: refused, both kept
     (tmp_path / "f.zarr").write_text("mine")
     (tmp_path / "link.zarr").symlink_to(out)

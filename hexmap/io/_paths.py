@@ -68,6 +68,12 @@ def _check_output_path(path, protect, name):
                 os.path.join(os.path.realpath(path), "")):
             raise OutputExistsError(f"{name}: this folder holds the input {p}; choose another "
                                     "output path (hexmap never overwrites its input).")
+        if p is not None and os.path.isdir(p) and os.path.realpath(path).startswith(
+                os.path.join(os.path.realpath(p), "")):
+            # an input store's folder (points read from in.zarr, OUT = in.zarr/out.zarr):
+            # writing there changes the input
+            raise OutputExistsError(f"{name}: lies inside the input {p}; choose an output "
+                                    "path outside it (hexmap never changes its input).")
     if path.exists() and not path.is_dir() and not path.is_file():
         raise InvalidArgumentError(
             f"{name}: is not a regular file (a device, pipe or socket: /dev/null, a FIFO); "
