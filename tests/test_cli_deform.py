@@ -590,3 +590,28 @@ def test_deform_of_a_point_cloud_keeps_its_other_columns(tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "d.npy")["rho"], np.float32(2.5))
     np.testing.assert_array_equal(np.genfromtxt(tmp_path / "d.csv", delimiter=",",
                                                 names=True)["value"], 1.5 * np.arange(7))
+
+
+def test_deform_says_which_arrays_the_output_format_drops(ffd, capsys):
+    # -o OUT.inp (meshio's Abaqus writer) and .stl drop the object's arrays without a word;
+    # the run says so, in its messages and its JSON, as hexmap fix does
+    tmp, _ = ffd
+    box = hexmap.meshing.samples.box_grid((2, 2, 2), bounds=((-0.3, 0.3),) * 3)
+    grid = hexmap.io.to_pyvista(box)
+    grid.point_data["h"] = np.asarray(grid.points[:, 2])
+    grid.cell_data["mat"] = np.arange(grid.n_cells)
+    grid.save(tmp / "obj.vtu")
+    argv = ["deform", str(tmp / "obj.vtu"), "--lattice", str(tmp / "src.vtu"), "--to",
+            str(tmp / "dst.vtu")]
+    assert main(argv + ["-o", str(tmp / "d.inp"), "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["dropped"] == {"point_data": ["h"], "cell_data": ["mat"]}
+    assert "keeps no point data; not written: h" in out.err
+    assert "keeps no cell data; not written: mat" in out.err
+    assert main(argv + ["-o", str(tmp / "d.vtu"), "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["dropped"] == {"point_data": [], "cell_data": []}
+    assert "keeps no" not in out.err
+    assert main(["deform", str(tmp / "obj.vtp"), "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "dst.vtu"), "-o", str(tmp / "d.stl")]) == 0
+    assert "keeps no point data; not written: Normals, h" in capsys.readouterr().err

@@ -109,7 +109,8 @@ def run(args):
     report = {"object": args.object, "output": args.output, "lattice": args.lattice,
               "to": args.to, "inverse": args.inverse, "outside_policy": args.outside,
               "lattice_cells": deformation.n_cells,
-              "max_face_mismatch": deformation.face_mismatch, "renamed_stale": {}}
+              "max_face_mismatch": deformation.face_mismatch, "renamed_stale": {},
+              "dropped": {"point_data": [], "cell_data": []}}
     t1 = time.perf_counter()
     before_ds = after_ds = None
     if in_suffix in _POINT_IN:
@@ -157,6 +158,7 @@ def run(args):
                                               ds.point_data.items()}, protect=inputs)
         else:
             write_object(args.output, out, protect=inputs)
+            report["dropped"] = _dropped_arrays(args.output, out)
         before_ds, after_ds = ds, out
     t_map = time.perf_counter() - t1
     if args.plot:
@@ -178,6 +180,11 @@ def run(args):
         dump_json(report)
     if inverted:
         _report_inverted(args, inverted)
+    for where, names in report.get("dropped", {}).items():
+        if names:
+            info(args, f"warning: the format of {args.output} keeps no "
+                       f"{where.replace('_', ' ')}; not written: {', '.join(names)} (write "
+                       ".vtu or .vtk to keep them)")
     if report["renamed_stale"]:
         info(args, "note: arrays of the old geometry kept as before_<name> (stale on the "
                    f"moved points): {', '.join(report['renamed_stale'])}")
@@ -224,6 +231,30 @@ def _bezier_to_linear(out):
     if "HigherOrderDegrees" in grid.cell_data and not (np.asarray(grid.celltypes) >= 68).any():
         grid.cell_data.pop("HigherOrderDegrees")      # no Lagrange or Bézier cell left
     return grid, renamed
+
+
+#: Surface formats pyvista writes without any point or cell arrays.
+_NO_DATA_SURFACES = (".stl", ".obj", ".ply")
+
+
+def _dropped_arrays(output, out):
+    """``{"point_data": [names], "cell_data": [names]}``: the arrays of the deformed object
+    ``out`` that the format of ``output`` does not keep (meshio's writers of Abaqus, medit,
+    SU2, ... and pyvista's STL / OBJ / PLY writers drop them without a word), so that the
+    run says so, as ``hexmap fix`` does."""
+    from hexmap.io import WRITE_FORMATS, keeps_data
+    suffix = Path(output).suffix.lower()
+    if suffix in _NO_DATA_SURFACES:
+        keep_points = keep_cells = False
+    elif suffix in WRITE_FORMATS:
+        keep_points, keep_cells = keeps_data(output)
+    else:
+        keep_points = keep_cells = True
+    hidden = ("vtkOriginalPointIds", "vtkOriginalCellIds")
+    return {"point_data": [] if keep_points else sorted(k for k in out.point_data.keys()
+                                                        if k not in hidden),
+            "cell_data": [] if keep_cells else sorted(k for k in out.cell_data.keys()
+                                                      if k not in hidden)}
 
 
 def _as_points(out_suffix, ds):
