@@ -84,9 +84,11 @@ def read(path, *, keep_other=True):
         ``points (p, 3) float64``, ``cells (n, 8) int64`` in VTK_HEXAHEDRON order, named
         point and cell data, ``structured_shape`` for structured grids, ``source=str(path)``.
         A .vtu/.vtk of degree-1 rational Bézier hexahedra (VTK type 79, ``hexmap weights
-        --bezier``) is read as :func:`hexmap.read_bezier` reads it: the mesh's
-        ``rational_weights`` are the file's (``cell_kind == "rational"``); every other file
-        gives linear hexahedra (``cell_kind == "linear"``).
+        --bezier``) is read as :func:`hexmap.read_bezier` reads a .vtu: the mesh's
+        ``rational_weights`` are the file's (``cell_kind == "rational"``), 1 where it has no
+        ``RationalWeights`` array (polynomial Bézier cells, as VTK draws them; VTK's and
+        pyvista's legacy .vtk writers do not keep that array, so write Bézier files as
+        .vtu); every other file gives linear hexahedra (``cell_kind == "linear"``).
 
     Raises
     ------
