@@ -63,6 +63,27 @@ def test_mesh_errors(tmp_path, sphere_stl, capsys):
     assert not (tmp_path / "x.vtu").exists()
 
 
+@pytest.mark.parametrize("argv, want", [
+    (["--shell", "0", "6", "1", "2"], "--shell 0 6 1 2: N and LAYERS must be integers >= 1"),
+    (["--shell", "4", "6", "2", "1"], "--shell 4 6 2 1: N and LAYERS must be integers >= 1"),
+    (["SURFACE", "--epsilon", "-1"], "--epsilon -1.0: must be a finite number > 0"),
+    (["SURFACE", "--edge-length", "nan"], "--edge-length nan: must be a finite number > 0"),
+    (["SURFACE", "--threads", "-2"], "--threads -2: must be >= 0"),
+])
+def test_mesh_options_refused_by_their_flags(tmp_path, sphere_stl, capsys, monkeypatch,
+                                             argv, want):
+    # the refusals named the library's arguments (`n`, `epsilon`), and fTetWild's came
+    # only after reading the surface
+    from hexmap.meshing import tetmesh
+    monkeypatch.setattr(tetmesh, "surface_to_hexes",
+                        lambda *a, **k: pytest.fail("meshed before refusing"))
+    argv = [str(sphere_stl) if a == "SURFACE" else a for a in argv]
+    assert main(["mesh", *argv, "-o", str(tmp_path / "x.vtu")]) == 2
+    err = capsys.readouterr().err
+    assert want in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "x.vtu").exists()
+
+
 def test_mesh_open_warn_is_one_diagnostic_line_and_quiet_with_q(tmp_path, capsys):
     # --open warn let the library's SurfaceWarning through as a Python warning (the source
     # file's path and line on stderr), which -q ('print nothing on stderr') did not silence

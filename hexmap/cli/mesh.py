@@ -73,7 +73,23 @@ def _shell_numbers(values):
     except ValueError:
         raise InvalidArgumentError(f"--shell {' '.join(values)}: give N LAYERS R_IN R_OUT "
                                    "(two integers, two numbers), e.g. --shell 8 4 0.55 1") from None
+    # named by the flag here (the library's refusal named its own `n`, `layers`, radii)
+    if n < 1 or layers < 1 or not (0 < r_in < r_out < float("inf")):
+        raise InvalidArgumentError(f"--shell {' '.join(values)}: N and LAYERS must be integers "
+                                   ">= 1 and 0 < R_IN < R_OUT, e.g. --shell 8 4 0.55 1.")
     return n, layers, r_in, r_out
+
+
+def _tet_options(args):
+    """Refuse, before reading the input, fTetWild options it would refuse after (named
+    there by its library arguments, `epsilon`, `edge_length`): named by their flags."""
+    from hexmap.errors import InvalidArgumentError
+    for flag, value in (("--epsilon", args.epsilon), ("--edge-length", args.edge_length),
+                        ("--edge-length-rel", args.edge_length_rel)):
+        if value is not None and not 0 < value < float("inf"):
+            raise InvalidArgumentError(f"{flag} {value}: must be a finite number > 0.")
+    if args.threads < 0:
+        raise InvalidArgumentError(f"--threads {args.threads}: must be >= 0 (0: all cores).")
 
 
 def _mesh_outputs(args):
@@ -144,6 +160,7 @@ def run(args):
     _common.guard_output(args.tets_out, args.input, what="--tets-out")
     _common.distinct_outputs(("-o", args.output), ("--tets-out", args.tets_out))
     _mesh_outputs(args)
+    _tet_options(args)
     t_start = time.perf_counter()
     if is_surface_file(args.input):
         import warnings
