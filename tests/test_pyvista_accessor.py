@@ -88,6 +88,22 @@ def test_sample_matches_sample(grid, mesh, points, target_kind):
                            equal_nan=True), name
 
 
+@pytest.mark.parametrize("kind", ["image", "rectilinear"])
+def test_implicit_point_grids_keep_double_points(kind):
+    # vtkAppendFilter made the points of image data / rectilinear grids float32: with
+    # spacing 0.7 every point moved by ~1e-7 and an affine field was sampled 3e-7 off
+    img = pv.ImageData(dimensions=(4, 3, 3), spacing=(0.5, 1, 0.7), origin=(1, 2, 3))
+    ds = img if kind == "image" else img.cast_to_rectilinear_grid()
+    ds.point_data["T"] = ds.points @ np.array([1.0, 2.0, 3.0])
+    mesh, _ = ds.hexmap.to_mesh()
+    assert np.array_equal(mesh.points, ds.points)
+    pts = np.random.default_rng(0).uniform([1, 2, 3], [2.5, 4, 4.4], (100, 3))
+    out = ds.hexmap.sample(pts)
+    assert np.abs(out.point_data["T"] - pts @ [1.0, 2.0, 3.0]).max() < 1e-13
+    checked = ds.hexmap.check(quality=False)
+    assert checked.points.dtype == np.float64 and np.array_equal(checked.points, ds.points)
+
+
 def test_sample_of_a_bezier_file_is_rational(tmp_path, mesh, points):
     weights = hexmap.assign_weights(mesh, strategy="explicit", free=(1.0, 2.0, 4.0, 8.0)).weights
     write_bezier(tmp_path / "b.vtu", mesh, weights)

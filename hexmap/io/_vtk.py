@@ -1078,12 +1078,19 @@ def add_arrays(attributes, arrays):
 
 def as_unstructured(dataset):
     """``dataset`` itself if it is a ``vtkUnstructuredGrid``, else a copy as one
-    (``vtkAppendFilter``: structured grids, image data (voxels), rectilinear grids, ...)."""
-    from vtkmodules.vtkCommonDataModel import vtkUnstructuredGrid
+    (``vtkAppendFilter``: structured grids, image data (voxels), rectilinear grids, ...).
+
+    Datasets whose points are implicit (image data, rectilinear grids) get double points:
+    vtkAppendFilter's default precision made them float32, which moved every point of an
+    ImageData with spacing 0.7 by up to 1e-7 and so every located / sampled value too."""
+    from vtkmodules.vtkCommonDataModel import vtkPointSet, vtkUnstructuredGrid
     if isinstance(dataset, vtkUnstructuredGrid):
         return dataset
+    from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
     from vtkmodules.vtkFiltersCore import vtkAppendFilter
     app = vtkAppendFilter()
+    if not isinstance(dataset, vtkPointSet):    # point sets keep their own points' type
+        app.SetOutputPointsPrecision(vtkAlgorithm.DOUBLE_PRECISION)
     app.AddInputData(dataset)
     app.Update()
     out = vtkUnstructuredGrid()
