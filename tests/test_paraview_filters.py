@@ -185,6 +185,37 @@ def test_probe_grid_matches_sample(grid, mesh, bezier):
     assert np.allclose(got[filters.STU_NAME], stu, rtol=0, atol=ROUND_OFF, equal_nan=True)
 
 
+def test_probe_grid_skips_ghost_cells_and_leaves_out_the_ghost_array():
+    # the source's vtkGhostType was sampled as a field: the probe's points got it as a point
+    # array (marking them duplicate / hidden points), and points in duplicate or hidden
+    # cells were given their values where VTK's probe finds no cell
+    from vtkmodules.vtkFiltersCore import vtkProbeFilter
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from hexmap.io.vtkgrid import add_arrays, as_unstructured
+    image = vtkImageData()
+    image.SetDimensions(4, 2, 2)
+    src = as_unstructured(image)
+    add_arrays(src.GetPointData(), {"T": dataset_points(src)[:, 0].copy()})
+    add_arrays(src.GetCellData(), {"vtkGhostType": np.array([0, 1, 32], dtype=np.uint8)})
+    q = np.array([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [2.5, 0.5, 0.5], [1.0, 0.5, 0.5]])
+    probe = vtkPolyData()
+    pts = vtkPoints()
+    pts.SetData(numpy_to_vtk(q, deep=True))
+    probe.SetPoints(pts)
+    out = _point_arrays(filters.probe_grid(src, probe))
+    assert "vtkGhostType" not in out
+    vtk_probe = vtkProbeFilter()
+    vtk_probe.SetInputData(probe)
+    vtk_probe.SetSourceData(src)
+    vtk_probe.Update()
+    mask = vtk_to_numpy(vtk_probe.GetOutput().GetPointData().GetArray("vtkValidPointMask"))
+    # on the face of owned cell 0 and ghost cell 1, VTK's probe tries cell 1 only
+    assert np.array_equal(out["valid"][:3], mask[:3]) and out["valid"].tolist() == [1, 0, 0, 1]
+    assert out["T"][0] == 0.5 and out["T"][3] == 1.0 and np.isnan(out["T"][1:3]).all()
+    assert out["cell_id"].tolist() == [0, -1, -1, 0]
+
+
 def test_probe_grid_outside_error_names_the_point(grid, mesh):
     with pytest.raises(hexmap.InvalidArgumentError, match="point"):
         filters.probe_grid(grid, _line(mesh, 5), outside="error")

@@ -183,6 +183,40 @@ def weights_grid(dataset, strategy="closest", theorem="auto", bezier=False, sour
     return out
 
 
+#: VTK's ghost array (point and cell data): which cells / points are ghosts, not a field.
+GHOST_NAME = "vtkGhostType"
+#: Ghost-cell bits whose cells VTK's probe skips: DUPLICATECELL (owned by another piece, a
+#: ghost layer) and HIDDENCELL (blanked), vtkDataSetAttributes.
+SKIPPED_GHOST_CELLS = 1 | 32
+
+
+def _owned_cells(mesh, weights):
+    """``mesh`` (and ``weights``) without the cells its ghost array marks as duplicate or
+    hidden, as VTK's probe skips them, and without the ghost arrays themselves, which say
+    which of the source's cells and points are ghosts: sampled onto a probe's points, a
+    point array named vtkGhostType would mark those points as ghosts (or replace the probe's
+    own ghost array)."""
+    from hexmap.mesh.mesh import Mesh
+    ghost = mesh.cell_data.get(GHOST_NAME)
+    if GHOST_NAME not in mesh.cell_data and GHOST_NAME not in mesh.point_data:
+        return mesh, weights
+    point_data = {k: v for k, v in mesh.point_data.items() if k != GHOST_NAME}
+    cell_data = {k: v for k, v in mesh.cell_data.items() if k != GHOST_NAME}
+    keep = np.ones(mesh.n_cells, dtype=bool)
+    if ghost is not None:
+        keep = (np.asarray(ghost).reshape(mesh.n_cells, -1)[:, 0].astype(np.int64)
+                & SKIPPED_GHOST_CELLS) == 0
+    if not keep.any():
+        raise InvalidArgumentError(
+            f"{mesh.source or 'the source'}: every hexahedron is a ghost cell (vtkGhostType "
+            "marks it duplicate or hidden), so no point can be probed; probe the piece that "
+            "owns the cells, or remove the ghost cells' flags.")
+    out = Mesh(mesh.points, mesh.cells[keep], point_data=point_data,
+               cell_data={k: np.asarray(v)[keep] for k, v in cell_data.items()},
+               source=mesh.source, file_ids=mesh.file_ids[keep])
+    return out, None if weights is None else np.asarray(weights)[keep]
+
+
 def probe_grid(source_data, probe, outside="none", source=None):
     """Exact probe: ``source_data``'s fields at the points of ``probe``.
 
@@ -195,7 +229,9 @@ def probe_grid(source_data, probe, outside="none", source=None):
     ----------
     source_data : vtkDataSet
         Hexahedra, linear or rational Bézier: exact in Configurations 1 and 2, the
-        trilinear fallback elsewhere (``exact`` 0 there, :class:`hexmap.Locator`).
+        trilinear fallback elsewhere (``exact`` 0 there, :class:`hexmap.Locator`).  Ghost
+        cells marked duplicate or hidden (``vtkGhostType``) are skipped, as VTK's probe
+        skips them: a point only they contain is outside.
     probe : vtkDataSet
         Any dataset; its points are probed (a line, a plane, a point cloud, a mesh).
     outside : {"none", "nearest", "error"}
@@ -209,12 +245,14 @@ def probe_grid(source_data, probe, outside="none", source=None):
     vtkDataSet
         A copy of ``probe`` (same type) with point data: every point and cell array of the
         source (float64, NaN outside; integer cell arrays keep their type, 0 outside;
-        one named as an added array comes as ``source_<name>``), ``valid`` (uint8, 1
+        one named as an added array comes as ``source_<name>``; VTK's ghost array
+        ``vtkGhostType`` is not a field and is left out), ``valid`` (uint8, 1
         inside), ``cell_id`` (int64, the source's cell id, other cells counted, as ParaView
         numbers them; -1 outside) and ``stu`` (3 components: the reference coordinates in
         the cell).
     """
     mesh, weights = grid_to_mesh(source_data, source)
+    mesh, weights = _owned_cells(mesh, weights)
     coords = "trilinear" if weights is None else "birational"
     pts = dataset_points(probe)
     loc = Locator(mesh, weights=weights)
