@@ -44,6 +44,18 @@ def _points_dataset(points, what):
     pv = _pyvista()
     if isinstance(points, pv.DataSet):
         return points
+    from vtkmodules.vtkCommonCore import vtkObjectBase
+    if isinstance(points, (pv.MultiBlock, vtkObjectBase)):
+        # numpy's conversion of a MultiBlock failed with 'setting an array element with a
+        # sequence'; a bare VTK dataset is wrapped, anything else VTK is named (not a
+        # pyvista_ndarray such as grid.points, which is points)
+        from vtkmodules.vtkCommonDataModel import vtkDataSet
+        if isinstance(points, vtkDataSet):
+            return pv.wrap(points)
+        hint = (": pass one block, or its combine() (dataset.hexmap.sample samples a "
+                "MultiBlock's blocks one by one)" if isinstance(points, pv.MultiBlock) else ".")
+        raise InvalidArgumentError(f"`{what}` must be a pyvista dataset or (k, 3) points; got "
+                                   f"a {type(points).__name__}{hint}")
     arr = np.asarray(points, dtype=np.float64)
     if arr.ndim == 1 and arr.shape == (3,):
         arr = arr[None, :]
@@ -104,8 +116,16 @@ class HexmapAccessor:
         """The dataset's fields at ``target``'s points, exactly
         (:func:`hexmap.paraview.filters.probe_grid`): a copy of ``target`` (a dataset, or
         (k, 3) points as ``PolyData``) with every point and cell array of this dataset,
-        ``valid``, ``cell_id``, ``exact`` and ``stu``."""
+        ``valid``, ``cell_id``, ``exact`` and ``stu``.  A ``pyvista.MultiBlock`` target
+        gives a MultiBlock of the same blocks (and names), each sampled."""
         pv = _pyvista()
+        if isinstance(target, pv.MultiBlock):     # block by block, the same structure
+            out = pv.MultiBlock()
+            for i in range(target.n_blocks):
+                block = target[i]
+                out.append(None if block is None else self.sample(block, outside=outside),
+                           target.get_block_name(i))
+            return out
         target = _points_dataset(target, "target")
         return pv.wrap(filters.probe_grid(self._dataset, target, outside=outside,
                                           source="the dataset"))

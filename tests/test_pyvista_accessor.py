@@ -114,6 +114,29 @@ def test_sample_of_a_bezier_file_is_rational(tmp_path, mesh, points):
                        atol=ROUND_OFF, equal_nan=True)
 
 
+def test_sample_of_a_multiblock_samples_each_block(grid, mesh):
+    # np.asarray(MultiBlock) failed with "setting an array element with a sequence"
+    lo, hi = mesh.points.min(axis=0), mesh.points.max(axis=0)
+    line = pv.Line(lo, hi, resolution=20)
+    cloud = pv.PolyData(np.random.default_rng(3).uniform(lo, hi, (30, 3)))
+    blocks = pv.MultiBlock({"line": line, "nested": pv.MultiBlock({"cloud": cloud})})
+    blocks.append(None, "empty")
+    out = grid.hexmap.sample(blocks)
+    assert isinstance(out, pv.MultiBlock) and out.keys() == ["line", "nested", "empty"]
+    assert out["empty"] is None
+    for got, block in ((out["line"], line), (out["nested"]["cloud"], cloud)):
+        expected = grid.hexmap.sample(block)
+        assert np.array_equal(got.point_data["temperature"], expected.point_data["temperature"],
+                              equal_nan=True)
+    with pytest.raises(hexmap.InvalidArgumentError, match="MultiBlock.*one block"):
+        grid.hexmap.locate(blocks)
+    # a pyvista_ndarray (a dataset's points) is points, not a VTK object
+    assert grid.hexmap.locate(cloud.points).n_points == 30
+    assert grid.hexmap.sample(cloud.points).n_points == 30
+    with pytest.raises(hexmap.InvalidArgumentError, match="got a (vtk)?CellData"):
+        grid.hexmap.locate(grid.GetCellData())
+
+
 def test_sample_refuses_bad_points(grid):
     with pytest.raises(hexmap.InvalidArgumentError, match="target"):
         grid.hexmap.sample(np.zeros((4, 2)))
