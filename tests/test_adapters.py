@@ -43,6 +43,25 @@ def test_skfem_and_hexmap_interpolate_alike():
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
+def test_from_skfem_of_a_mirrored_mesh_is_right_handed():
+    # m + m.mirrored(...) (scikit-fem's own way to build meshes) has left-handed cells,
+    # which scikit-fem solves on; from_skfem read them as inverted and sample refused them
+    m = skfem.MeshHex.init_tensor(np.linspace(0, 1, 3), np.linspace(0, 2, 3),
+                                  np.linspace(0, 1, 4))
+    mm = m + m.mirrored((1, 0, 0)) + m.mirrored((0, 0, 1), (0, 0, 1.0))
+    basis = skfem.Basis(mm, skfem.ElementHex1())
+    u = mm.p[0] ** 2 + np.sin(mm.p[1]) + mm.p[2]
+    mesh = hexmap.io.from_skfem(mm, point_data={"u": u[basis.nodal_dofs[0]]})
+    assert hexmap.check_mesh(mesh, quality=False).ok
+    assert np.array_equal(np.sort(mesh.cells, axis=1), np.sort(mm.t.T, axis=1))
+    pts = np.random.default_rng(0).uniform(mm.p.min(axis=1), mm.p.max(axis=1), (300, 3))
+    res = hexmap.sample(mesh, pts, coords="trilinear")
+    ok = res["valid"].astype(bool)
+    assert ok.sum() > 150
+    assert np.array_equal(res["cell_id"][ok], mm.element_finder()(*pts[ok].T))
+    assert np.allclose(res["u"][ok], basis.probes(pts[ok].T) @ u, rtol=0, atol=1e-12)
+
+
 def test_meshio_round_trip_keeps_data_and_other_cells():
     grid, _ = projective_grid((2, 2, 1), seed=3)
     mesh = hexmap.Mesh(grid.points, grid.cells, point_data={"t": grid.points[:, 0]},

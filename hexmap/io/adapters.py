@@ -24,7 +24,10 @@ def from_skfem(mesh, point_data=None, cell_data=None):
     """A :class:`hexmap.Mesh` of a scikit-fem ``MeshHex`` (linear hexahedra).
 
     ``hexmap.Mesh(m.p.T, m.t.T)`` would take scikit-fem's corner order for VTK's and find
-    every cell inverted; this reorders the corners.
+    every cell inverted; this reorders the corners.  Cells of the other handedness (which
+    scikit-fem accepts: those of ``m.mirrored(...)``) get their top and bottom faces
+    swapped, the same cell and Q1 interpolant in VTK's orientation; cell ``i`` stays
+    element ``i`` and point ``i`` node ``i``.
 
     Examples
     --------
@@ -48,8 +51,33 @@ def from_skfem(mesh, point_data=None, cell_data=None):
             f"{type(mesh).__name__} ({elem}): hexmap's cells are linear, and this mesh's p "
             "holds nodes that are not cell corners. Convert it first, e.g. "
             "skfem.MeshHex1(m.p[:, :m.nvertices], m.t) (straight-sided cells).")
-    return Mesh(np.asarray(p, dtype=np.float64).T, np.asarray(t).T[:, SKFEM_TO_VTK],
-                point_data=point_data, cell_data=cell_data)
+    points = np.asarray(p, dtype=np.float64).T
+    cells = np.asarray(t).T[:, SKFEM_TO_VTK]
+    if len(cells) and cells.min() >= 0 and cells.max() < len(points):
+        # scikit-fem takes either handedness (|det J| in its integrals), and its own
+        # m.mirrored(...) keeps t as it is, so the cells of a mirrored mesh (m + m.mirrored)
+        # are left-handed: read as they come, every such cell was "inverted" and refused.
+        # Top and bottom faces swapped, the cell is the same with the same Q1 interpolant.
+        flip = _left_handed(points[cells])
+        if flip.any():
+            cells = cells.copy()
+            cells[flip] = cells[flip][:, MIRROR_CORNERS]
+    return Mesh(points, cells, point_data=point_data, cell_data=cell_data)
+
+
+#: The corners of a VTK hexahedron with its bottom and top faces swapped: the same cell,
+#: of the other handedness.
+MIRROR_CORNERS = np.array([4, 5, 6, 7, 0, 1, 2, 3], dtype=np.int64)
+
+
+def _left_handed(corners):
+    """``(n,) bool``: cells (``(n, 8, 3)`` VTK-ordered corners) whose Jacobian at the centre
+    has a negative determinant (the mean edge vectors along s, t and u)."""
+    c = corners
+    ds = (c[:, [1, 2, 5, 6]] - c[:, [0, 3, 4, 7]]).sum(axis=1)
+    dt = (c[:, [3, 2, 7, 6]] - c[:, [0, 1, 4, 5]]).sum(axis=1)
+    du = (c[:, 4:] - c[:, :4]).sum(axis=1)
+    return np.einsum("ij,ij->i", np.cross(ds, dt), du) < 0
 
 
 def to_skfem(mesh):
