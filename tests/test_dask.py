@@ -252,6 +252,23 @@ def test_complex_field_is_refused_when_the_graph_is_built():
         hexmap.dask.sample(mesh, da.zeros((4, 3), chunks=(2, 3)))
 
 
+@pytest.mark.parametrize("dtype", [complex, object, bool])
+def test_non_numeric_points_are_refused_as_in_memory(case, dtype):
+    # complex points lost their imaginary part (a ComplexWarning in the chunks) and object
+    # points were taken as floats, where hexmap.sample / Locator.locate refuse them
+    mesh, pts = case
+    with pytest.raises(hexmap.InvalidArgumentError, match="must be numeric"):
+        hexmap.sample(mesh, pts[:10].astype(dtype))
+    for points in (da.from_array(pts[:10].astype(dtype), chunks=(5, 3)), pts[:10].astype(dtype)):
+        with pytest.raises(hexmap.InvalidArgumentError, match="must be numeric"):
+            hexmap.dask.sample(mesh, points)
+        with pytest.raises(hexmap.InvalidArgumentError, match="must be numeric"):
+            hexmap.dask.locate(mesh, points)
+    masked = np.ma.masked_array(pts[:4], mask=np.eye(4, 3, dtype=bool))
+    with pytest.raises(hexmap.InvalidArgumentError, match="masked array"):
+        hexmap.dask.locate(mesh, masked)
+
+
 def test_other_mesh_objects_are_refused_when_the_graph_is_built(tmp_path):
     # hexmap.dask.locate of a pyvista grid or a path built a graph that failed in the
     # workers; sample raised AttributeError 'cell_kind' (found by QA sweep 2).

@@ -76,10 +76,17 @@ def _mesh_or_corners(mesh):
 def _check_points(points):
     dask, da = _dask()
     if not isinstance(points, da.Array):
-        points = da.asarray(np.asarray(points, dtype=np.float64))
+        from hexmap._validation import unmasked
+        points = np.asarray(unmasked(points, "points"))     # as in memory: no hidden values
     if points.ndim != 2 or points.shape[1] != 3:
         raise InvalidArgumentError(f"`points` must be a dask array of shape (k, 3); got shape "
                                    f"{points.shape}.")
+    if not (np.issubdtype(points.dtype, np.floating) or np.issubdtype(points.dtype, np.integer)):
+        # as hexmap.sample / Locator.locate refuse them: astype(float64) in the chunks
+        # dropped the imaginary part of complex points and made object points floats
+        raise InvalidArgumentError(f"`points` must be numeric; got dtype {points.dtype}.")
+    if not isinstance(points, da.Array):
+        points = da.asarray(points.astype(np.float64))
     if points.numblocks[1] != 1:
         points = points.rechunk({1: 3})
     return points.astype(np.float64)
