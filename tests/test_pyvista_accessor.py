@@ -137,6 +137,30 @@ def test_sample_of_a_multiblock_samples_each_block(grid, mesh):
         grid.hexmap.locate(grid.GetCellData())
 
 
+def test_explicit_structured_grid_with_hidden_cells():
+    # vtkAppendFilter (as_unstructured) crashed the process with SIGSEGV on an
+    # ExplicitStructuredGrid after hide_cells; run apart so that a crash fails one test
+    code = """if True:
+        import numpy as np, pyvista as pv, hexmap.pyvista_accessor
+        s = pv.ImageData(dimensions=(4, 2, 2)).cast_to_structured_grid()
+        s.point_data["T"] = s.points[:, 0].copy()
+        s.cell_data["c"] = np.array([10.0, 11.0, 12.0])
+        e = s.cast_to_explicit_structured_grid().hide_cells([0])
+        q = np.array([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [2.5, 0.5, 0.5]])
+        loc = e.hexmap.locate(q)["cell_id"]
+        assert loc.tolist() == [e.find_containing_cell(p) for p in q] == [0, 1, 2], loc
+        out = e.hexmap.sample(q)                 # the hidden cell skipped, as VTK's probe
+        assert out["valid"].tolist() == pv.PolyData(q).sample(e)["vtkValidPointMask"].tolist()
+        assert out["cell_id"].tolist() == [-1, 1, 2] and out["c"][1:].tolist() == [11, 12]
+        assert np.allclose(out["T"][1:], q[1:, 0], rtol=0, atol=1e-14)
+        assert e.hexmap.check(quality=False).n_cells == 3 == e.hexmap.weights().n_cells
+        print("ok")
+    """
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0 and proc.stdout.split() == ["ok"], proc.stderr[-2000:]
+
+
 def test_sample_refuses_bad_points(grid):
     with pytest.raises(hexmap.InvalidArgumentError, match="target"):
         grid.hexmap.sample(np.zeros((4, 2)))

@@ -1083,9 +1083,15 @@ def as_unstructured(dataset):
     Datasets whose points are implicit (image data, rectilinear grids) get double points:
     vtkAppendFilter's default precision made them float32, which moved every point of an
     ImageData with spacing 0.7 by up to 1e-7 and so every located / sampled value too."""
-    from vtkmodules.vtkCommonDataModel import vtkPointSet, vtkUnstructuredGrid
+    from vtkmodules.vtkCommonDataModel import (
+        vtkExplicitStructuredGrid,
+        vtkPointSet,
+        vtkUnstructuredGrid,
+    )
     if isinstance(dataset, vtkUnstructuredGrid):
         return dataset
+    if isinstance(dataset, vtkExplicitStructuredGrid):
+        return _explicit_to_unstructured(dataset)
     from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
     from vtkmodules.vtkFiltersCore import vtkAppendFilter
     app = vtkAppendFilter()
@@ -1095,6 +1101,23 @@ def as_unstructured(dataset):
     app.Update()
     out = vtkUnstructuredGrid()
     out.ShallowCopy(app.GetOutput())
+    return out
+
+
+def _explicit_to_unstructured(dataset):
+    """A ``vtkUnstructuredGrid`` of a ``vtkExplicitStructuredGrid``'s hexahedra, sharing its
+    points, cells and arrays, cell ``i`` being its cell ``i``.  vtkAppendFilter crashed the
+    process (SIGSEGV) on one with hidden cells (``hide_cells``), and VTK's own conversion
+    leaves hidden cells out, renumbering the rest."""
+    from vtkmodules.vtkCommonDataModel import vtkUnstructuredGrid
+    out = vtkUnstructuredGrid()
+    out.SetPoints(dataset.GetPoints())
+    cells = dataset.GetCells()
+    if cells is not None and cells.GetNumberOfCells():
+        out.SetCells(12, cells)                 # VTK_HEXAHEDRON: every cell of the grid
+    out.GetPointData().ShallowCopy(dataset.GetPointData())
+    out.GetCellData().ShallowCopy(dataset.GetCellData())
+    out.GetFieldData().ShallowCopy(dataset.GetFieldData())
     return out
 
 
