@@ -78,6 +78,19 @@ def test_meshio_round_trip_keeps_data_and_other_cells():
     assert hexmap.io.to_meshio(mesh, other_cells="drop").cells[-1].type == "hexahedron"
 
 
+def test_from_meshio_refuses_cell_data_of_different_shapes_per_block():
+    # hexahedron blocks with (n,) and (n, 1) rows of one array: a bare numpy ValueError
+    points = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                       [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    hexes = np.arange(8)[None]
+    m = meshio.Mesh(points, [("hexahedron", hexes), ("hexahedron", hexes)],
+                    cell_data={"b": [np.ones(1), np.ones((1, 1))]})
+    with pytest.raises(hexmap.MeshFormatError, match=r"'b' has rows of different shapes"):
+        hexmap.io.from_meshio(m)
+    m.cell_data = {"b": [np.ones((1, 2)), np.zeros((1, 2))]}
+    assert hexmap.io.from_meshio(m).cell_data["b"].tolist() == [[1, 1], [0, 0]]
+
+
 def test_adapter_validators():
     with pytest.raises(hexmap.InvalidArgumentError, match="scikit-fem MeshHex"):
         hexmap.io.from_skfem(skfem.MeshTet())

@@ -587,6 +587,14 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
     for name, blocks in m.cell_data.items():
         arrays = [np.asarray(blocks[i]) for i in hex_blocks]
         if arrays and all(a.dtype.kind in "biuf" for a in arrays):
+            shapes = {a.shape[1:] for a in arrays}
+            if len(shapes) > 1 or any(a.ndim == 0 for a in arrays):
+                # np.concatenate's "all the input arrays must have same number of dimensions"
+                raise MeshFormatError(
+                    f"{path}: cell data {name!r} has rows of different shapes in its "
+                    f"hexahedron blocks ({', '.join(str(a.shape) for a in arrays)}), so it is "
+                    "no one array over the hexahedra; give every block the same shape, e.g. "
+                    "(n,) or (n, k).")
             cell_data[name] = np.concatenate(arrays)
     # the other cells' rows of those arrays (a Gmsh boundary's gmsh:physical tags), written
     # back with them
