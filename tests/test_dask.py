@@ -269,6 +269,19 @@ def test_non_numeric_points_are_refused_as_in_memory(case, dtype):
         hexmap.dask.locate(mesh, masked)
 
 
+def test_one_field_name_as_a_string_is_one_field(case):
+    # point_data="f" went through list(), so "temperature" was looked up letter by letter
+    import dask
+    mesh, pts = case
+    mesh = mesh.copy(point_data={"ff": mesh.point_data["f"]}, cell_data={"cc": mesh.cell_data["c"]})
+    got = dask.compute(hexmap.dask.sample(mesh, pts[:50], point_data="ff", cell_data="cc"),
+                       scheduler="sync")[0]
+    expected = hexmap.sample(mesh, pts[:50], point_data="ff", cell_data="cc")
+    assert set(got) == set(expected)
+    for name in expected:
+        assert np.array_equal(got[name], expected[name], equal_nan=True), name
+
+
 def test_other_mesh_objects_are_refused_when_the_graph_is_built(tmp_path):
     # hexmap.dask.locate of a pyvista grid or a path built a graph that failed in the
     # workers; sample raised AttributeError 'cell_kind' (found by QA sweep 2).

@@ -437,8 +437,11 @@ def sample(mesh, points, point_data=None, cell_data=None, coords="source", outsi
     if weights is None:
         weights = mesh.rational_weights
     points = _check_points(points)
-    pnames = list(mesh.point_data) if point_data is None else list(point_data)
-    cnames = list(mesh.cell_data) if cell_data is None else list(cell_data)
+    # one name is one array, as hexmap.sample takes it (list("temperature") was its letters)
+    pnames = list(mesh.point_data) if point_data is None else \
+        [point_data] if isinstance(point_data, str) else list(point_data)
+    cnames = list(mesh.cell_data) if cell_data is None else \
+        [cell_data] if isinstance(cell_data, str) else list(cell_data)
     for names, data, what in ((pnames, mesh.point_data, "point_data"),
                               (cnames, mesh.cell_data, "cell_data")):
         missing = [n for n in names if n not in data]
