@@ -314,6 +314,20 @@ def test_pyvista_round_trip():
     assert hio.from_pyvista(pv.ImageData(dimensions=(2, 3, 4))).structured_shape == (1, 2, 3)
 
 
+def test_from_pyvista_of_an_explicit_structured_grid_adds_no_arrays():
+    # pyvista's cast_to_unstructured_grid added cell arrays BLOCK_I, BLOCK_J, BLOCK_K
+    grid = pv.ImageData(dimensions=(4, 3, 2)).cast_to_structured_grid()
+    grid.cell_data["c"] = np.arange(grid.n_cells, dtype=float)
+    esg = grid.cast_to_explicit_structured_grid()
+    mesh = hio.from_pyvista(esg)
+    assert list(mesh.cell_data) == ["c"] and mesh.n_cells == esg.n_cells
+    assert np.array_equal(mesh.cell_data["c"], esg.cell_data["c"])
+    assert np.array_equal(mesh.points, esg.points)
+    centres = mesh.corners.mean(axis=1)
+    assert np.allclose(centres, esg.cell_centers().points, rtol=0, atol=1e-14)
+    assert hexmap.check_mesh(mesh, quality=False).ok
+
+
 # ----------------------------------------------------------------------------- errors
 
 def test_missing_file(tmp_path):

@@ -681,7 +681,11 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
         return Mesh(points, grid_cells(shape),
                     point_data=_arrays(ds.point_data), cell_data=_arrays(ds.cell_data),
                     structured_shape=shape, source=source)
-    if not isinstance(ds, pv.UnstructuredGrid):
+    if isinstance(ds, pv.ExplicitStructuredGrid):
+        # its cast_to_unstructured_grid adds cell arrays BLOCK_I, BLOCK_J, BLOCK_K that the
+        # dataset does not have (written out with the mesh then)
+        ds = pv.wrap(_explicit_to_unstructured(ds))
+    elif not isinstance(ds, pv.UnstructuredGrid):
         ds = ds.cast_to_unstructured_grid()
     hex_ids, cells, other, other_ids = cell_blocks(ds, where, keep_other=keep_other, ids=True)
     if hex_ids.size == 0:
