@@ -91,6 +91,19 @@ def test_from_meshio_refuses_cell_data_of_different_shapes_per_block():
     assert hexmap.io.from_meshio(m).cell_data["b"].tolist() == [[1, 1], [0, 0]]
 
 
+def test_to_meshio_bool_cell_data_is_writable(tmp_path):
+    # bool point data became uint8 but bool cell data stayed bool, and meshio.write of the
+    # meshio.Mesh that to_meshio gave failed with a bare KeyError: dtype('bool')
+    points = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                       [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    mesh = hexmap.Mesh(points, [list(range(8))], cell_data={"ok": np.array([True])},
+                       point_data={"b": np.ones(8, dtype=bool)})
+    m = hexmap.io.to_meshio(mesh)
+    assert m.cell_data["ok"][0].dtype == np.uint8 and m.point_data["b"].dtype == np.uint8
+    meshio.write(tmp_path / "m.vtu", m)
+    assert meshio.read(tmp_path / "m.vtu").cell_data["ok"][0].tolist() == [1]
+
+
 def test_adapter_validators():
     with pytest.raises(hexmap.InvalidArgumentError, match="scikit-fem MeshHex"):
         hexmap.io.from_skfem(skfem.MeshTet())

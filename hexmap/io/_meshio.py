@@ -618,13 +618,15 @@ def mesh_to_meshio(mesh, other_cells="keep", by_type=False):
     order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
     consecutive cells of one type; cell-data rows of other cells from
     ``Mesh.other_cell_data``, else NaN (floats) or 0;
-    boolean point data as uint8."""
+    boolean point and cell data as uint8 (meshio's writers have no bool type: a bool cell
+    array failed in meshio.write with a bare KeyError dtype('bool'))."""
     import meshio
 
     from ._order import block_cell_data, written_blocks
     written = written_blocks(mesh, other_cells, by_type=by_type, sources=True)
     blocks = [(t, c) for t, c, _, _ in written]
-    cell_data = {name: block_cell_data(arr, written, name, mesh.other_cell_data)
+    cell_data = {name: [b.astype(np.uint8) if b.dtype == bool else b
+                        for b in block_cell_data(arr, written, name, mesh.other_cell_data)]
                  for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
                       else np.asarray(v)) for k, v in mesh.point_data.items()}
