@@ -104,6 +104,23 @@ def test_to_meshio_bool_cell_data_is_writable(tmp_path):
     assert meshio.read(tmp_path / "m.vtu").cell_data["ok"][0].tolist() == [1]
 
 
+def test_only_quadratic_hexahedra_are_named_as_such():
+    # "no hexahedra found (cells: 1 hexahedron27); hexmap needs hexahedral cells" said
+    # a mesh of hexahedra had none
+    points = np.random.default_rng(0).uniform(size=(27, 3))
+    m = meshio.Mesh(points, [("hexahedron27", np.arange(27)[None])])
+    with pytest.raises(hexmap.InvalidMeshError, match="hexahedron27 cells are higher-order"):
+        hexmap.io.from_meshio(m)
+    with pytest.raises(hexmap.InvalidMeshError, match="hexahedron27 cells are higher-order"):
+        hexmap.io.from_pyvista(hexmap.io.to_pyvista(hexmap.io.from_meshio(
+            meshio.Mesh(points, [("hexahedron", np.arange(8)[None]),
+                                 ("hexahedron27", np.arange(27)[None])])), other_cells="keep")
+            .extract_cells([1]))
+    m = meshio.Mesh(points, [("tetra", np.arange(4)[None])])
+    with pytest.raises(hexmap.InvalidMeshError, match=r"hexahedral cells\.$"):
+        hexmap.io.from_meshio(m)
+
+
 def test_adapter_validators():
     with pytest.raises(hexmap.InvalidArgumentError, match="scikit-fem MeshHex"):
         hexmap.io.from_skfem(skfem.MeshTet())

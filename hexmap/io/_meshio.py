@@ -558,8 +558,9 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         for c in m.cells:
             counts[c.type] = counts.get(c.type, 0) + len(c.data)
         found = ", ".join(f"{n} {t}" for t, n in counts.items()) or "none"
+        from ._vtk import higher_order_hint
         raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells.")
+                               "hexahedral cells." + higher_order_hint(counts))
     for i in hex_blocks:
         width = np.shape(m.cells[i].data)[1] if np.ndim(m.cells[i].data) == 2 else None
         if width != 8:

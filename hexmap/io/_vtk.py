@@ -656,6 +656,24 @@ def skipped_cells(types):
     return {"polyhedron": n} if n else {}
 
 
+#: Higher-order hexahedra (meshio / VTK names), which are hexahedra but not hexmap's cells.
+CURVED_HEXAHEDRA = ("hexahedron20", "hexahedron24", "hexahedron27", "vtk_72", "bezier_hexahedron",
+                    "lagrange_hexahedron")
+
+
+def higher_order_hint(names):
+    """The sentence for a mesh whose only hexahedra are of higher order (``names``: its
+    cell type names), or ``""``: "no hexahedra found" read as if it had none."""
+    found = sorted({n for n in names if n in CURVED_HEXAHEDRA or n.startswith("hexahedron")
+                    and n != "hexahedron"})
+    if not found:
+        return ""
+    return (f" Its {', '.join(found)} cells are higher-order hexahedra and hexmap's are "
+            "linear (8 corners): mesh with first-order elements (Gmsh: -order 1), or, where "
+            "their edges are straight, keep each cell's first 8 nodes (its corners, in VTK "
+            "order).")
+
+
 def dataset_to_mesh(dataset, source=None, keep_other=True):
     """A :class:`Mesh` from any VTK or pyvista dataset.
 
@@ -692,7 +710,8 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
         types = np.asarray(ds.celltypes, dtype=np.int64)
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11)."
+                               + higher_order_hint([type_name(t) for t in np.unique(types)]))
     every = _arrays(ds.cell_data)
     cell_data = {k: v[hex_ids] for k, v in every.items()}
     with np.errstate(invalid="ignore", over="ignore"):        # NaN/inf: Mesh refuses them
@@ -784,7 +803,8 @@ def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
         where = f"{source}: " if source else ""
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11)."
+                               + higher_order_hint([type_name(t) for t in np.unique(types)]))
     other_data = None
     if types is not None and hex_ids.size < len(types):
         # the other cells' rows too (boundary ids of quads, ...), written back with them

@@ -27,6 +27,7 @@ from ._vtk import (
     cell_types,
     cells_to_grid,
     dataset_points,
+    higher_order_hint,
     type_name,
     vtk_arrays,
 )
@@ -83,7 +84,8 @@ def grid_to_mesh(dataset, source=None):
                                                                           return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
                                "hexahedral cells (VTK_HEXAHEDRON 12, VTK_VOXEL 11 or degree-1 "
-                               "VTK_BEZIER_HEXAHEDRON 79).")
+                               "VTK_BEZIER_HEXAHEDRON 79)."
+                               + higher_order_hint([type_name(t) for t in np.unique(types)]))
     from hexmap.mesh.mesh import Mesh
     every = vtk_arrays(ds.GetCellData())
     cell_data = {k: v[hex_ids] for k, v in every.items()}
