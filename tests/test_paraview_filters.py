@@ -216,6 +216,20 @@ def test_probe_grid_skips_ghost_cells_and_leaves_out_the_ghost_array():
     assert out["cell_id"].tolist() == [0, -1, -1, 0]
 
 
+def test_probe_grid_keeps_a_source_field_named_stu(mesh):
+    # the probe's reference coordinates replaced a source point array named "stu" (one
+    # that hexmap's own locate / sample output carries), which was lost without a word
+    src = mesh.copy(point_data={"stu": mesh.points * 10.0})
+    image = vtkImageData()
+    image.SetDimensions(2, 2, 2)
+    image.SetOrigin(*mesh.points.mean(axis=0))
+    image.SetSpacing(0.01, 0.01, 0.01)
+    out = _point_arrays(filters.probe_grid(mesh_to_grid(src), image))
+    expected = hexmap.sample(src, dataset_points(image), coords="trilinear")
+    assert np.allclose(out["source_stu"], expected["stu"], rtol=0, atol=1e-12)
+    assert np.abs(out["stu"]).max() <= 1.0                  # the reference coordinates
+
+
 def test_probe_grid_outside_error_names_the_point(grid, mesh):
     with pytest.raises(hexmap.InvalidArgumentError, match="point"):
         filters.probe_grid(grid, _line(mesh, 5), outside="error")

@@ -256,7 +256,10 @@ def probe_grid(source_data, probe, outside="none", source=None):
     coords = "trilinear" if weights is None else "birational"
     pts = dataset_points(probe)
     loc = Locator(mesh, weights=weights)
-    result = sample(mesh, pts, coords=coords, outside=outside, locator=loc)
+    # "stu" is the probe's own array: a source field of that name (a dataset hexmap
+    # sampled or located before) was replaced by it, as "exact" would have been
+    result = sample(mesh, pts, coords=coords, outside=outside, locator=loc,
+                    reserved=(STU_NAME,))
     result[CELL_ID_NAME] = mesh.file_cell_ids(result[CELL_ID_NAME])   # the source's own ids
     _, stu = loc.locate(pts, coords=coords, outside=outside)
     out = _copy(probe)
