@@ -43,6 +43,25 @@ def test_skfem_and_hexmap_interpolate_alike():
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
+def test_from_skfem_of_a_mirrored_mesh_is_right_handed():
+    # m + m.mirrored(...) (scikit-fem's own way to build meshes) has left-handed cells,
+    # which scikit-fem solves on; from_skfem read them as inverted and sample refused them
+    m = skfem.MeshHex.init_tensor(np.linspace(0, 1, 3), np.linspace(0, 2, 3),
+                                  np.linspace(0, 1, 4))
+    mm = m + m.mirrored((1, 0, 0)) + m.mirrored((0, 0, 1), (0, 0, 1.0))
+    basis = skfem.Basis(mm, skfem.ElementHex1())
+    u = mm.p[0] ** 2 + np.sin(mm.p[1]) + mm.p[2]
+    mesh = hexmap.io.from_skfem(mm, point_data={"u": u[basis.nodal_dofs[0]]})
+    assert hexmap.check_mesh(mesh, quality=False).ok
+    assert np.array_equal(np.sort(mesh.cells, axis=1), np.sort(mm.t.T, axis=1))
+    pts = np.random.default_rng(0).uniform(mm.p.min(axis=1), mm.p.max(axis=1), (300, 3))
+    res = hexmap.sample(mesh, pts, coords="trilinear")
+    ok = res["valid"].astype(bool)
+    assert ok.sum() > 150
+    assert np.array_equal(res["cell_id"][ok], mm.element_finder()(*pts[ok].T))
+    assert np.allclose(res["u"][ok], basis.probes(pts[ok].T) @ u, rtol=0, atol=1e-12)
+
+
 def test_meshio_round_trip_keeps_data_and_other_cells():
     grid, _ = projective_grid((2, 2, 1), seed=3)
     mesh = hexmap.Mesh(grid.points, grid.cells, point_data={"t": grid.points[:, 0]},
@@ -57,6 +76,49 @@ def test_meshio_round_trip_keeps_data_and_other_cells():
     np.testing.assert_array_equal(back.cell_data["m"], mesh.cell_data["m"])
     assert back.other_cell_counts == {"triangle": 1}
     assert hexmap.io.to_meshio(mesh, other_cells="drop").cells[-1].type == "hexahedron"
+
+
+def test_from_meshio_refuses_cell_data_of_different_shapes_per_block():
+    # hexahedron blocks with (n,) and (n, 1) rows of one array: a bare numpy ValueError
+    points = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                       [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    hexes = np.arange(8)[None]
+    m = meshio.Mesh(points, [("hexahedron", hexes), ("hexahedron", hexes)],
+                    cell_data={"b": [np.ones(1), np.ones((1, 1))]})
+    with pytest.raises(hexmap.MeshFormatError, match=r"'b' has rows of different shapes"):
+        hexmap.io.from_meshio(m)
+    m.cell_data = {"b": [np.ones((1, 2)), np.zeros((1, 2))]}
+    assert hexmap.io.from_meshio(m).cell_data["b"].tolist() == [[1, 1], [0, 0]]
+
+
+def test_to_meshio_bool_cell_data_is_writable(tmp_path):
+    # bool point data became uint8 but bool cell data stayed bool, and meshio.write of the
+    # meshio.Mesh that to_meshio gave failed with a bare KeyError: dtype('bool')
+    points = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                       [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    mesh = hexmap.Mesh(points, [list(range(8))], cell_data={"ok": np.array([True])},
+                       point_data={"b": np.ones(8, dtype=bool)})
+    m = hexmap.io.to_meshio(mesh)
+    assert m.cell_data["ok"][0].dtype == np.uint8 and m.point_data["b"].dtype == np.uint8
+    meshio.write(tmp_path / "m.vtu", m)
+    assert meshio.read(tmp_path / "m.vtu").cell_data["ok"][0].tolist() == [1]
+
+
+def test_only_quadratic_hexahedra_are_named_as_such():
+    # "no hexahedra found (cells: 1 hexahedron27); hexmap needs hexahedral cells" said
+    # a mesh of hexahedra had none
+    points = np.random.default_rng(0).uniform(size=(27, 3))
+    m = meshio.Mesh(points, [("hexahedron27", np.arange(27)[None])])
+    with pytest.raises(hexmap.InvalidMeshError, match="hexahedron27 cells are higher-order"):
+        hexmap.io.from_meshio(m)
+    with pytest.raises(hexmap.InvalidMeshError, match="hexahedron27 cells are higher-order"):
+        hexmap.io.from_pyvista(hexmap.io.to_pyvista(hexmap.io.from_meshio(
+            meshio.Mesh(points, [("hexahedron", np.arange(8)[None]),
+                                 ("hexahedron27", np.arange(27)[None])])), other_cells="keep")
+            .extract_cells([1]))
+    m = meshio.Mesh(points, [("tetra", np.arange(4)[None])])
+    with pytest.raises(hexmap.InvalidMeshError, match=r"hexahedral cells\.$"):
+        hexmap.io.from_meshio(m)
 
 
 def test_adapter_validators():

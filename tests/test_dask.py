@@ -252,6 +252,36 @@ def test_complex_field_is_refused_when_the_graph_is_built():
         hexmap.dask.sample(mesh, da.zeros((4, 3), chunks=(2, 3)))
 
 
+@pytest.mark.parametrize("dtype", [complex, object, bool])
+def test_non_numeric_points_are_refused_as_in_memory(case, dtype):
+    # complex points lost their imaginary part (a ComplexWarning in the chunks) and object
+    # points were taken as floats, where hexmap.sample / Locator.locate refuse them
+    mesh, pts = case
+    with pytest.raises(hexmap.InvalidArgumentError, match="must be numeric"):
+        hexmap.sample(mesh, pts[:10].astype(dtype))
+    for points in (da.from_array(pts[:10].astype(dtype), chunks=(5, 3)), pts[:10].astype(dtype)):
+        with pytest.raises(hexmap.InvalidArgumentError, match="must be numeric"):
+            hexmap.dask.sample(mesh, points)
+        with pytest.raises(hexmap.InvalidArgumentError, match="must be numeric"):
+            hexmap.dask.locate(mesh, points)
+    masked = np.ma.masked_array(pts[:4], mask=np.eye(4, 3, dtype=bool))
+    with pytest.raises(hexmap.InvalidArgumentError, match="masked array"):
+        hexmap.dask.locate(mesh, masked)
+
+
+def test_one_field_name_as_a_string_is_one_field(case):
+    # point_data="f" went through list(), so "temperature" was looked up letter by letter
+    import dask
+    mesh, pts = case
+    mesh = mesh.copy(point_data={"ff": mesh.point_data["f"]}, cell_data={"cc": mesh.cell_data["c"]})
+    got = dask.compute(hexmap.dask.sample(mesh, pts[:50], point_data="ff", cell_data="cc"),
+                       scheduler="sync")[0]
+    expected = hexmap.sample(mesh, pts[:50], point_data="ff", cell_data="cc")
+    assert set(got) == set(expected)
+    for name in expected:
+        assert np.array_equal(got[name], expected[name], equal_nan=True), name
+
+
 def test_other_mesh_objects_are_refused_when_the_graph_is_built(tmp_path):
     # hexmap.dask.locate of a pyvista grid or a path built a graph that failed in the
     # workers; sample raised AttributeError 'cell_kind' (found by QA sweep 2).

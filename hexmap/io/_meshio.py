@@ -558,8 +558,9 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
         for c in m.cells:
             counts[c.type] = counts.get(c.type, 0) + len(c.data)
         found = ", ".join(f"{n} {t}" for t, n in counts.items()) or "none"
+        from ._vtk import higher_order_hint
         raise InvalidMeshError(f"{path}: no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells.")
+                               "hexahedral cells." + higher_order_hint(counts))
     for i in hex_blocks:
         width = np.shape(m.cells[i].data)[1] if np.ndim(m.cells[i].data) == 2 else None
         if width != 8:
@@ -587,6 +588,14 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
     for name, blocks in m.cell_data.items():
         arrays = [np.asarray(blocks[i]) for i in hex_blocks]
         if arrays and all(a.dtype.kind in "biuf" for a in arrays):
+            shapes = {a.shape[1:] for a in arrays}
+            if len(shapes) > 1 or any(a.ndim == 0 for a in arrays):
+                # np.concatenate's "all the input arrays must have same number of dimensions"
+                raise MeshFormatError(
+                    f"{path}: cell data {name!r} has rows of different shapes in its "
+                    f"hexahedron blocks ({', '.join(str(a.shape) for a in arrays)}), so it is "
+                    "no one array over the hexahedra; give every block the same shape, e.g. "
+                    "(n,) or (n, k).")
             cell_data[name] = np.concatenate(arrays)
     # the other cells' rows of those arrays (a Gmsh boundary's gmsh:physical tags), written
     # back with them
@@ -610,13 +619,15 @@ def mesh_to_meshio(mesh, other_cells="keep", by_type=False):
     order (``Mesh.file_ids``; hexahedra first for a mesh hexmap made), as blocks of
     consecutive cells of one type; cell-data rows of other cells from
     ``Mesh.other_cell_data``, else NaN (floats) or 0;
-    boolean point data as uint8."""
+    boolean point and cell data as uint8 (meshio's writers have no bool type: a bool cell
+    array failed in meshio.write with a bare KeyError dtype('bool'))."""
     import meshio
 
     from ._order import block_cell_data, written_blocks
     written = written_blocks(mesh, other_cells, by_type=by_type, sources=True)
     blocks = [(t, c) for t, c, _, _ in written]
-    cell_data = {name: block_cell_data(arr, written, name, mesh.other_cell_data)
+    cell_data = {name: [b.astype(np.uint8) if b.dtype == bool else b
+                        for b in block_cell_data(arr, written, name, mesh.other_cell_data)]
                  for name, arr in mesh.cell_data.items()}
     point_data = {k: (np.asarray(v).astype(np.uint8) if np.asarray(v).dtype == bool
                       else np.asarray(v)) for k, v in mesh.point_data.items()}

@@ -656,6 +656,24 @@ def skipped_cells(types):
     return {"polyhedron": n} if n else {}
 
 
+#: Higher-order hexahedra (meshio / VTK names), which are hexahedra but not hexmap's cells.
+CURVED_HEXAHEDRA = ("hexahedron20", "hexahedron24", "hexahedron27", "vtk_72", "bezier_hexahedron",
+                    "lagrange_hexahedron")
+
+
+def higher_order_hint(names):
+    """The sentence for a mesh whose only hexahedra are of higher order (``names``: its
+    cell type names), or ``""``: "no hexahedra found" read as if it had none."""
+    found = sorted({n for n in names if n in CURVED_HEXAHEDRA or n.startswith("hexahedron")
+                    and n != "hexahedron"})
+    if not found:
+        return ""
+    return (f" Its {', '.join(found)} cells are higher-order hexahedra and hexmap's are "
+            "linear (8 corners): mesh with first-order elements (Gmsh: -order 1), or, where "
+            "their edges are straight, keep each cell's first 8 nodes (its corners, in VTK "
+            "order).")
+
+
 def dataset_to_mesh(dataset, source=None, keep_other=True):
     """A :class:`Mesh` from any VTK or pyvista dataset.
 
@@ -681,14 +699,19 @@ def dataset_to_mesh(dataset, source=None, keep_other=True):
         return Mesh(points, grid_cells(shape),
                     point_data=_arrays(ds.point_data), cell_data=_arrays(ds.cell_data),
                     structured_shape=shape, source=source)
-    if not isinstance(ds, pv.UnstructuredGrid):
+    if isinstance(ds, pv.ExplicitStructuredGrid):
+        # its cast_to_unstructured_grid adds cell arrays BLOCK_I, BLOCK_J, BLOCK_K that the
+        # dataset does not have (written out with the mesh then)
+        ds = pv.wrap(_explicit_to_unstructured(ds))
+    elif not isinstance(ds, pv.UnstructuredGrid):
         ds = ds.cast_to_unstructured_grid()
     hex_ids, cells, other, other_ids = cell_blocks(ds, where, keep_other=keep_other, ids=True)
     if hex_ids.size == 0:
         types = np.asarray(ds.celltypes, dtype=np.int64)
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11)."
+                               + higher_order_hint([type_name(t) for t in np.unique(types)]))
     every = _arrays(ds.cell_data)
     cell_data = {k: v[hex_ids] for k, v in every.items()}
     with np.errstate(invalid="ignore", over="ignore"):        # NaN/inf: Mesh refuses them
@@ -780,7 +803,8 @@ def _cells_mesh(points, types, blocks, point_data, cell_data, shape, source):
         where = f"{source}: " if source else ""
         found = ", ".join(f"{n} {type_name(t)}" for t, n in zip(*np.unique(types, return_counts=True)))
         raise InvalidMeshError(f"{where}no hexahedra found (cells: {found}); hexmap needs "
-                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11).")
+                               "hexahedral cells (VTK_HEXAHEDRON 12 or VTK_VOXEL 11)."
+                               + higher_order_hint([type_name(t) for t in np.unique(types)]))
     other_data = None
     if types is not None and hex_ids.size < len(types):
         # the other cells' rows too (boundary ids of quads, ...), written back with them
@@ -1078,16 +1102,46 @@ def add_arrays(attributes, arrays):
 
 def as_unstructured(dataset):
     """``dataset`` itself if it is a ``vtkUnstructuredGrid``, else a copy as one
-    (``vtkAppendFilter``: structured grids, image data (voxels), rectilinear grids, ...)."""
-    from vtkmodules.vtkCommonDataModel import vtkUnstructuredGrid
+    (``vtkAppendFilter``: structured grids, image data (voxels), rectilinear grids, ...).
+
+    Datasets whose points are implicit (image data, rectilinear grids) get double points:
+    vtkAppendFilter's default precision made them float32, which moved every point of an
+    ImageData with spacing 0.7 by up to 1e-7 and so every located / sampled value too."""
+    from vtkmodules.vtkCommonDataModel import (
+        vtkExplicitStructuredGrid,
+        vtkPointSet,
+        vtkUnstructuredGrid,
+    )
     if isinstance(dataset, vtkUnstructuredGrid):
         return dataset
+    if isinstance(dataset, vtkExplicitStructuredGrid):
+        return _explicit_to_unstructured(dataset)
+    from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm
     from vtkmodules.vtkFiltersCore import vtkAppendFilter
     app = vtkAppendFilter()
+    if not isinstance(dataset, vtkPointSet):    # point sets keep their own points' type
+        app.SetOutputPointsPrecision(vtkAlgorithm.DOUBLE_PRECISION)
     app.AddInputData(dataset)
     app.Update()
     out = vtkUnstructuredGrid()
     out.ShallowCopy(app.GetOutput())
+    return out
+
+
+def _explicit_to_unstructured(dataset):
+    """A ``vtkUnstructuredGrid`` of a ``vtkExplicitStructuredGrid``'s hexahedra, sharing its
+    points, cells and arrays, cell ``i`` being its cell ``i``.  vtkAppendFilter crashed the
+    process (SIGSEGV) on one with hidden cells (``hide_cells``), and VTK's own conversion
+    leaves hidden cells out, renumbering the rest."""
+    from vtkmodules.vtkCommonDataModel import vtkUnstructuredGrid
+    out = vtkUnstructuredGrid()
+    out.SetPoints(dataset.GetPoints())
+    cells = dataset.GetCells()
+    if cells is not None and cells.GetNumberOfCells():
+        out.SetCells(12, cells)                 # VTK_HEXAHEDRON: every cell of the grid
+    out.GetPointData().ShallowCopy(dataset.GetPointData())
+    out.GetCellData().ShallowCopy(dataset.GetCellData())
+    out.GetFieldData().ShallowCopy(dataset.GetFieldData())
     return out
 
 
