@@ -189,9 +189,10 @@ def test_probe_grid_skips_ghost_cells_and_leaves_out_the_ghost_array():
     # the source's vtkGhostType was sampled as a field: the probe's points got it as a point
     # array (marking them duplicate / hidden points), and points in duplicate or hidden
     # cells were given their values where VTK's probe finds no cell
-    from vtkmodules.vtkFiltersCore import vtkProbeFilter
-    from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkFiltersCore import vtkProbeFilter
+
     from hexmap.io.vtkgrid import add_arrays, as_unstructured
     image = vtkImageData()
     image.SetDimensions(4, 2, 2)
