@@ -282,3 +282,26 @@ def test_fix_refuses_a_vts_of_an_unstructured_mesh_before_repairing(tmp_path, mo
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"-o {out}: a .vts file holds a structured grid" in err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_fix_and_weights_say_the_output_lacks_the_inputs_named_sets(tmp_path, capsys):
+    # An Abaqus file's ELSET / NSET (materials, boundary conditions: meshio's cell_sets and
+    # point_sets) were dropped by the meshio reader without a word, so `hexmap fix m.inp -o
+    # out.inp` lost the material assignment silently
+    from hexmap.cli.main import main
+    from hexmap.mesh.grid import grid_cells, grid_points
+    m = meshio.Mesh(grid_points((2, 2, 1)), [("hexahedron", grid_cells((2, 2, 1)))],
+                    cell_sets={"STEEL": [np.array([0, 1])], "ALU": [np.array([2, 3])]},
+                    point_sets={"FIXED": np.array([0, 1, 2])})
+    src = tmp_path / "sets.inp"
+    meshio.write(str(src), m)
+    mesh = hexmap.read(src)
+    assert mesh.dropped_sets == {"cell_sets": ["ALU", "STEEL"], "point_sets": ["FIXED"]}
+    assert mesh.copy().dropped_sets == mesh.dropped_sets
+    want = "lacks the input's named sets (cell sets ALU, STEEL; point sets FIXED)"
+    assert main(["fix", str(src), "-o", str(tmp_path / "f.vtu"), "--json"]) == 0
+    assert want in json.loads(capsys.readouterr().out)["sets_note"]
+    assert main(["weights", str(src), "-o", str(tmp_path / "w.vtu")]) == 0
+    assert want in capsys.readouterr().err
+    # a file without sets: no note
+    assert hexmap.read(Path(__file__).parents[1] / "data" / "warped.vtu").dropped_sets == {}

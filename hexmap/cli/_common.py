@@ -339,6 +339,20 @@ def skipped_note(mesh, output):
             "VTK_POLYHEDRON cells (their points count as unreferenced)")
 
 
+def sets_note(mesh, output):
+    """The warning that the named sets of ``mesh``'s input file (``Mesh.dropped_sets``:
+    Abaqus ELSET / NSET, Gmsh physical names, ...) are missing from ``output``, or None."""
+    sets = getattr(mesh, "dropped_sets", None)
+    if not sets:
+        return None
+    said = "; ".join(f"{kind.replace('_', ' ')} {', '.join(names[:10])}"
+                     + (f" (+{len(names) - 10} more)" if len(names) > 10 else "")
+                     for kind, names in sets.items())
+    return (f"warning: {output} lacks the input's named sets ({said}): hexmap keeps cells, "
+            "points and their data arrays, not meshio's cell_sets / point_sets / field_data; "
+            "re-apply them from the input file")
+
+
 def dropped_arrays(output, mesh):
     """``{"point_data": [names], "cell_data": [names]}``: the arrays of ``mesh`` that the
     format of ``output`` cannot hold (:func:`hexmap.io.keeps_data`: meshio's writers drop

@@ -21,6 +21,7 @@ from ._common import (
     guard_output,
     info,
     renumbered_note,
+    sets_note,
     skipped_note,
     structured_output,
 )
@@ -75,6 +76,7 @@ def run(args):
              dropped=dropped_arrays(args.output, fixed),
              skipped_cells=dict(fixed.skipped_cells),
              skipped_note=skipped_note(fixed, args.output),
+             sets_note=sets_note(fixed, args.output),
              renumbered_note=renumbered_note(fixed, args.output))
     if args.json:
         dump_json(d)
@@ -130,7 +132,7 @@ def summary(d):
                          f"{where.replace('_', ' ')}; not written: "
                          f"{', '.join(dropped[where])} (write .vtu, .msh, .xdmf or .med to "
                          "keep them)")
-    for note in ("skipped_note", "renumbered_note"):
+    for note in ("skipped_note", "sets_note", "renumbered_note"):
         if d.get(note):
             lines.append(f"  {d[note]}")
     lost = any(dropped.values())

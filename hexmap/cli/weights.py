@@ -29,6 +29,7 @@ from ._common import (
     kernel_groups,
     read_ahead,
     renumbered_note,
+    sets_note,
     skipped_note,
     structured_output,
     tolerances,
@@ -333,7 +334,8 @@ def _run(args, bars):
         side.join()
     first = side.result()               # the statistics, or (--bezier) the Bézier layout
     bar.say(args, f"wrote {args.output}")
-    for note in (skipped_note(mesh, args.output), renumbered_note(out, args.output)):
+    for note in (skipped_note(mesh, args.output), sets_note(mesh, args.output),
+                 renumbered_note(out, args.output)):
         if note:
             bar.say(args, note)
     stats, bezier_file = first, None

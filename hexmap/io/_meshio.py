@@ -609,9 +609,22 @@ def mesh_from_meshio(m, points=None, source=None, keep_other=True):
     point_data = {k: native(v) for k, v in point_data.items()}
     cell_data = {k: native(v) for k, v in cell_data.items()}
     other_data = [{k: native(v) for k, v in d.items()} for d in other_data]
-    return Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
+    mesh = Mesh(points, cells, point_data=point_data, cell_data=cell_data, other_cells=other,
                 source=source, file_ids=file_ids, other_file_ids=other_ids,
                 other_cell_data=other_data)
+    mesh.dropped_sets = dropped_sets(m)
+    return mesh
+
+
+def dropped_sets(m):
+    """``{"cell_sets": [names], "point_sets": [...], "field_data": [...]}`` (non-empty
+    lists only): what a ``meshio.Mesh`` holds that :class:`Mesh` does not carry (Abaqus
+    ELSET / NSET, Gmsh physical names, MED families, ...), so that the verbs whose product
+    is the mesh can say it is missing from their output."""
+    found = {"cell_sets": sorted(map(str, getattr(m, "cell_sets", None) or {})),
+             "point_sets": sorted(map(str, getattr(m, "point_sets", None) or {})),
+             "field_data": sorted(map(str, getattr(m, "field_data", None) or {}))}
+    return {k: v for k, v in found.items() if v}
 
 
 def mesh_to_meshio(mesh, other_cells="keep", by_type=False):

@@ -160,6 +160,11 @@ class Mesh:
         #: its face-stream connectivity has no (m, k) block), so that verbs can say that
         #: they are missing from every output; set by the readers, kept by :meth:`copy`.
         self.skipped_cells = {}
+        #: What the file held that a Mesh does not carry, by kind (``cell_sets``,
+        #: ``point_sets``, ``field_data`` of a meshio format: Abaqus ELSET / NSET, Gmsh
+        #: physical names): ``{kind: [names]}``, set by the meshio reader, kept by
+        #: :meth:`copy`, so that ``fix`` and ``weights`` can say their output lacks them.
+        self.dropped_sets = {}
         self._corners = None
         self._faces = None
 
@@ -371,6 +376,7 @@ class Mesh:
                     other_cell_data=self.other_cell_data)
         mesh._faces = self._faces
         mesh.skipped_cells = dict(self.skipped_cells)
+        mesh.dropped_sets = dict(self.dropped_sets)
         return mesh
 
     def __repr__(self):

@@ -213,6 +213,7 @@ def fix_mesh(mesh, unreferenced=True, mirrored=True, merge_duplicates=False, tol
                  other_file_ids=mesh.other_file_ids, rational_weights=rational,
                  other_cell_data=mesh.other_cell_data)
     fixed.skipped_cells = dict(mesh.skipped_cells)
+    fixed.dropped_sets = dict(mesh.dropped_sets)
     return fixed, report
 
 
