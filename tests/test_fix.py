@@ -303,5 +303,8 @@ def test_fix_and_weights_say_the_output_lacks_the_inputs_named_sets(tmp_path, ca
     assert want in json.loads(capsys.readouterr().out)["sets_note"]
     assert main(["weights", str(src), "-o", str(tmp_path / "w.vtu")]) == 0
     assert want in capsys.readouterr().err
-    # a file without sets: no note
+    # meshio's own Gmsh bookkeeping is no set of the user's; a file without sets: no note
+    from hexmap.io._meshio import dropped_sets
+    assert dropped_sets(meshio.Mesh(m.points, m.cells, cell_sets={
+        "gmsh:bounding_entities": [np.zeros(4, int)]})) == {}
     assert hexmap.read(Path(__file__).parents[1] / "data" / "warped.vtu").dropped_sets == {}

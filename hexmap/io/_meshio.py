@@ -621,9 +621,12 @@ def dropped_sets(m):
     lists only): what a ``meshio.Mesh`` holds that :class:`Mesh` does not carry (Abaqus
     ELSET / NSET, Gmsh physical names, MED families, ...), so that the verbs whose product
     is the mesh can say it is missing from their output."""
-    found = {"cell_sets": sorted(map(str, getattr(m, "cell_sets", None) or {})),
-             "point_sets": sorted(map(str, getattr(m, "point_sets", None) or {})),
-             "field_data": sorted(map(str, getattr(m, "field_data", None) or {}))}
+    def names(kind):
+        # meshio's own bookkeeping (gmsh:bounding_entities of every Gmsh 4.1 file with
+        # $Entities) is no user's set
+        return sorted(n for n in map(str, getattr(m, kind, None) or {})
+                      if not n.startswith("gmsh:"))
+    found = {kind: names(kind) for kind in ("cell_sets", "point_sets", "field_data")}
     return {k: v for k, v in found.items() if v}
 
 
