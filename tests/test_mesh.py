@@ -39,6 +39,12 @@ def test_basic_properties():
     (None, np.full((2, 8), -1), {}, "outside"),
     (None, None, {"point_data": {"f": np.zeros(3)}}, "point data 'f' has 3 rows"),
     (None, None, {"cell_data": {"c": np.zeros(3)}}, "cell data 'c' has 3 rows"),
+    # a vector field by component (scikit-fem's u[basis.nodal_dofs]): named as transposed
+    (None, None, {"point_data": {"u": np.zeros((3, 12))}},
+     r"point data 'u' has 3 rows; the mesh has 12 points\. It looks transposed: pass u\.T"),
+    (None, None, {"cell_data": {"c": np.zeros((4, 2))}}, r"It looks transposed: pass c\.T"),
+    # a scalar: len() of an unsized object was a bare TypeError
+    (None, None, {"point_data": {"s": np.float64(1.0)}}, "point data 's' has 0 rows"),
     (None, None, {"structured_shape": (3, 1, 1)}, "does not match 2 cells"),
 ])
 def test_validation(points, cells, kw, match):

@@ -121,14 +121,18 @@ class Mesh:
                                    f"{ids[:10].tolist()}); the connectivity is corrupt.")
         self.point_data = {k: np.asarray(v) for k, v in (point_data or {}).items()}
         self.cell_data = {k: np.asarray(v) for k, v in (cell_data or {}).items()}
-        for name, arr in self.point_data.items():
-            if len(arr) != self.n_points:
-                raise InvalidMeshError(f"{where}point data {name!r} has {len(arr)} rows; the mesh "
-                                       f"has {self.n_points} points.")
-        for name, arr in self.cell_data.items():
-            if len(arr) != self.n_cells:
-                raise InvalidMeshError(f"{where}cell data {name!r} has {len(arr)} rows; the mesh "
-                                       f"has {self.n_cells} hexahedra.")
+        for kind, data, n, what in (("point", self.point_data, self.n_points, "points"),
+                                    ("cell", self.cell_data, self.n_cells, "hexahedra")):
+            for name, arr in data.items():
+                if arr.ndim == 0 or len(arr) != n:
+                    rows = len(arr) if arr.ndim else 0
+                    # (3, n) is a vector field stored by component (scikit-fem's
+                    # u[basis.nodal_dofs]): one row per point or cell is what is read
+                    hint = (f" It looks transposed: pass {name}.T (one row per "
+                            f"{what[:-1] if what == 'points' else 'hexahedron'})."
+                            if arr.ndim == 2 and arr.shape[1] == n else "")
+                    raise InvalidMeshError(f"{where}{kind} data {name!r} has {rows} rows; the "
+                                           f"mesh has {n} {what}.{hint}")
         self.other_cells = [(str(t), np.asarray(c, dtype=np.int64)) for t, c in (other_cells or [])]
         for t, c in self.other_cells:
             # ids past the points or a short tetra were kept, written to a file hexmap's own
