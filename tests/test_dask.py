@@ -54,6 +54,40 @@ def test_locate_and_sample_on_two_worker_processes(case, client):
     assert all(isinstance(v, np.ndarray) for v in again.values())
 
 
+@pytest.mark.parametrize(("scale", "offset"), [(1.0, 1e6), (1e-3, 1e4)])
+def test_partition_halo_reaches_as_far_as_the_round_off_floor(scale, offset):
+    # Far from the origin the Locator's eps is at least INSIDE_ULPS ulps of the cells'
+    # coordinates (and, in trilinear-fallback cells, that times size * |J^-1|), but the
+    # partition's halo (cell_reach) still grew the cells by tol.inside * size: a point
+    # inside a cell by that floor could be routed to a block without the cell, and
+    # hexmap.dask.locate(blocks=) gave it -1 where the in-memory Locator gave the cell.
+    from hexmap.meshing.samples import apply_homography
+    from hexmap.query.partition import MeshPartition
+    shape = np.array([6, 5, 4])
+    mesh, h = projective_grid(tuple(shape), seed=3, strength=0.6)
+    shift = np.array([1.0, -1.0, 1.0]) * offset
+    far = hexmap.Mesh(mesh.points * scale + shift, mesh.cells)
+    loc = hexmap.Locator(far)
+    rng = np.random.default_rng(0)
+    g = rng.integers(0, shape + 1, (200000, 3)).astype(float)
+    for a in range(3):
+        m = (rng.random(len(g)) < 0.6) & (g[:, a] < shape[a])
+        g[m, a] += rng.random(m.sum())
+    base = apply_homography(h, g / shape) * scale + shift
+    for blocks in (8, 64):
+        part = MeshPartition(far, blocks)
+        member = np.zeros((part.n_blocks, far.n_cells), dtype=bool)
+        for i, c in enumerate(part.cells):
+            member[i, c] = True
+        for k in (0.5, 2, 10):
+            pts = base + rng.uniform(-1, 1, base.shape) * loc.eps.max() * k
+            cid = loc.locate(pts).cell_ids
+            b = part.block_of(pts)
+            inside = np.flatnonzero(cid >= 0)
+            assert (b[inside] >= 0).all()
+            assert member[b[inside], cid[inside]].all(), (blocks, k)
+
+
 @pytest.mark.parametrize("blocks", [4, (2, 2, 2)])
 def test_partitioned_mesh_gives_the_whole_mesh_answers(blocks, client):
     # A mesh split into >= 4 spatial blocks with halos: each task holds one block's

@@ -144,6 +144,24 @@ NUMPY_POINTS_BLOCK = 1 << 15
 _numpy_spent = [0.0]
 
 
+def inverse_jacobian_floor(corners, size):
+    """``(m,)`` the round-off floor of the inside tolerance of trilinear-fallback cells of
+    ``corners (m, 8, 3)`` and sizes ``size (m,)`` (:meth:`Locator._fallback_floor`):
+    ``INSIDE_ULPS`` ulps of their largest ``|coordinate|`` times ``size * max_v |J_v^-1|``
+    (Frobenius), 0 where that is not finite.  Also the partition's halo
+    (:func:`hexmap.query.partition.cell_reach`), so that it reaches as far as the test."""
+    unit = INSIDE_ULPS * np.finfo(np.float64).eps
+    e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]      # (m, 8, 3, 3)
+    es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
+    tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
+    with np.errstate(all="ignore"):
+        det = np.einsum("mvi,mvi->mv", es, tu)
+        inv2 = ((tu ** 2).sum(axis=2) + (us ** 2).sum(axis=2)
+                + (st ** 2).sum(axis=2)) / (det * det)
+        want = unit * np.abs(corners).max(axis=(1, 2)) * size * np.sqrt(inv2.max(axis=1))
+    return np.where(np.isfinite(want), want, 0.0)
+
+
 def _kernels_loaded():
     """Whether this process has imported the location kernels (and so numba)."""
     return "hexmap.query._kernels" in sys.modules
@@ -673,18 +691,9 @@ class Locator:
         fb = fb[unit * top * FALLBACK_FLOOR_REACH > self.rec[rows[fb], 3]]
         for a in range(0, fb.size, BUILD_BLOCK):
             f = fb[a:a + BUILD_BLOCK]
-            corners = sub.corners[f]
-            e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]  # (m, 8, 3, 3)
-            es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
-            tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
-            with np.errstate(all="ignore"):
-                det = np.einsum("mvi,mvi->mv", es, tu)
-                inv2 = ((tu ** 2).sum(axis=2) + (us ** 2).sum(axis=2)
-                        + (st ** 2).sum(axis=2)) / (det * det)
-                want = unit * np.abs(corners).max(axis=(1, 2)) * sub.size[f] \
-                    * np.sqrt(inv2.max(axis=1))
             r = rows[f]
-            self.rec[r, 3] = np.fmax(self.rec[r, 3], np.where(np.isfinite(want), want, 0.0))
+            self.rec[r, 3] = np.fmax(self.rec[r, 3],
+                                     inverse_jacobian_floor(sub.corners[f], sub.size[f]))
 
     def _d_compiled(self):
         """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for

@@ -32,12 +32,26 @@ def cell_reach(corners, tol=TOL):
     from hexmap.cell.geometry import cell_geometry
 
     from .index import tolerance_margins
+    from .locator import FALLBACK_FLOOR_REACH, INSIDE_ULPS, inverse_jacobian_floor
     cls, planes = cell_geometry(corners, tol=tol)
-    eps = tol.inside * cls.size
+    # the Locator's eps: at least INSIDE_ULPS ulps of the cell's largest |coordinate|, and
+    # (a trilinear-fallback cell's; here any cell's where it can matter) that times its
+    # size * max |J^-1|: with tol.inside * size alone the halo of a mesh far from the
+    # origin missed points inside a cell by that floor (cell -1 with blocks=, not in memory)
+    unit = INSIDE_ULPS * np.finfo(np.float64).eps
+    top = np.maximum(corners.max(axis=(1, 2)), -corners.min(axis=(1, 2)))
+    eps = np.fmax(tol.inside * cls.size, unit * top)
+    far = np.flatnonzero(unit * (top + cls.size) * FALLBACK_FLOOR_REACH > eps)
+    for a in range(0, far.size, 1 << 14):
+        f = far[a:a + (1 << 14)]
+        eps[f] = np.fmax(eps[f], inverse_jacobian_floor(corners[f], cls.size[f]))
     grow = tolerance_margins(np.nan_to_num(planes), eps)
     edges = np.linalg.norm(corners[:, ref.EDGES[:, 1]] - corners[:, ref.EDGES[:, 0]], axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = eps / cls.size                                    # the fallback's stu tolerance
+    tol_stu = np.where(np.isfinite(q), np.fmax(tol.inside, q), tol.inside)
     grow = np.maximum(np.nan_to_num(grow, nan=0.0, posinf=0.0),
-                      3.0 * tol.inside * edges.max(axis=1) * (1 + 1e-6))
+                      3.0 * tol_stu * edges.max(axis=1) * (1 + 1e-6))
     scale = float(np.abs(corners).max()) if corners.size else 0.0
     return grow + 16 * np.finfo(float).eps * scale
 
