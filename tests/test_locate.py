@@ -456,6 +456,21 @@ def test_hashed_level_of_more_bins_than_int64_counts(inside):
         assert (loc.locate(mesh.points).cell_ids >= 0).all()
 
 
+def test_nearest_engines_agree_far_from_the_origin():
+    # The numpy reference engine's polytope distance took eps = tol.inside * size, without
+    # the round-off floor the inside test and the compiled nearest search use: a point
+    # 3e-9 beyond one face of a grid at 1e6 and 5e-10 beyond the next (a projection within
+    # the floor, 8.9e-10, of the face) got 3.062e-9 (the edge's distance) in engine="numpy"
+    # and 3.027e-9 in the others
+    g = box_grid((4, 4, 4))
+    far = Mesh(g.points / (g.points.max() - g.points.min()) + 1e6, g.cells)
+    hi, lo = far.points.max(axis=0), far.points.min(axis=0)
+    pts = np.array([[hi[0] + 3e-9, hi[1] + 5e-10, (lo[2] + hi[2]) / 2 + 0.01]])
+    res = [Locator(far, engine=e).locate(pts, outside="nearest") for e in ("numpy", "numba")]
+    assert res[0].cell_ids[0] == res[1].cell_ids[0]
+    np.testing.assert_allclose(res[0].distance, res[1].distance, rtol=1e-12)
+
+
 def test_nearest_of_points_very_far_away():
     # ~1e13 mesh sizes away and beyond, the rounding of the face values outweighed the
     # slack of the face-plane bound of the numpy pair search (the "auto" engine's below

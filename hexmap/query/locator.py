@@ -1361,10 +1361,11 @@ class Locator:
         return best, stu, dist
 
     def _polytope(self, pts, c):
-        """Distances ``(m,)`` and nearest points ``(m, 3)`` of ``pts`` to cells ``c``."""
+        """Distances ``(m,)`` and nearest points ``(m, 3)`` of ``pts`` to cells ``c``, within
+        each cell's :attr:`eps` (its round-off floor included, as the compiled search)."""
         origin = self.origin[c]
         dist, foot = polytope_distances(pts - origin, self.corners[c] - origin[:, None],
-                                        self.maps.planes[c], self.size[c] * self.tol.inside)
+                                        self.maps.planes[c], self.eps[c])
         return dist, foot + origin
 
     # -- public --------------------------------------------------------------------------
