@@ -392,6 +392,31 @@ def test_planarity_tol_for_meshes_far_from_the_origin(tmp_path, capsys):
     assert main(args + ["--planarity-tol", "-1"]) == 2
 
 
+def test_relaxed_planarity_warns_only_beyond_the_locators_eps(tmp_path, capsys):
+    # A planar projective grid of 0.25 cells at 1e8: rounding its coordinates warps faces
+    # by ~3e-8, below the Locator's eps there (its round-off floor, 8.9e-8), and hexmap
+    # check suggests --planarity-tol 1e-6 for it; the relaxed-tolerance warning compared
+    # the warp with tol.inside * size instead and called all 64 cells suspect
+    mesh, _ = projective_grid((4, 4, 4), seed=3)
+    far = hexmap.Mesh(mesh.points / np.ptp(mesh.points) + 1e8, mesh.cells)
+    assert hexmap.check_mesh(far).coordinate_rounding["suggested_planarity"] == 1e-6
+    hexmap.write(tmp_path / "far.vtu", far)
+    np.save(tmp_path / "q.npy", far.corners.mean(axis=1))
+    args = ["locate", str(tmp_path / "far.vtu"), str(tmp_path / "q.npy"),
+            "-o", str(tmp_path / "out.npy"), "--planarity-tol", "1e-6"]
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "warning" not in capsys.readouterr().err
+    # a warp beyond eps still warns (the same mesh near the origin, warped)
+    rng = np.random.default_rng(1)
+    near = hexmap.Mesh(mesh.points + rng.normal(0, 1e-8, mesh.points.shape), mesh.cells)
+    hexmap.write(tmp_path / "near.vtu", near)
+    np.save(tmp_path / "q.npy", near.corners.mean(axis=1))
+    args[1] = str(tmp_path / "near.vtu")
+    assert main(args) == 0
+    assert "accepted" in capsys.readouterr().err
+
+
 def test_skip_invalid_weights_are_explained(tmp_path, capsys):
     from pathlib import Path
     warped = Path(__file__).resolve().parents[1] / "data" / "warped.vtu"

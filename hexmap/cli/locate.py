@@ -167,8 +167,11 @@ def suspect_cells(args, loc):
     if args.planarity_tol is None or args.planarity_tol <= TOL.planarity:
         return None
     cls, _ = cell_geometry(loc.corners, tol=loc.tol)
-    warp = cls.warp_abs.max(axis=1) / cls.size
-    mask = loc.exact & (warp > loc.tol.inside)
+    # against the Locator's own eps (tol.inside * size, at least its round-off floor): a
+    # warp within it puts no point near the face in the wrong cell (far from the origin the
+    # warp of rounded coordinates, which check's coordinate_rounding note then suggests
+    # accepting with --planarity-tol, was called suspect in every cell)
+    mask = loc.exact & (cls.warp_abs.max(axis=1) > loc.eps)
     return mask if mask.any() else None
 
 
