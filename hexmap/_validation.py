@@ -165,8 +165,8 @@ def corner_rows(corners):
 def check_connectivity(points, cells, k, name):
     """``(points (p, 3) float, cells (m, k) int64)`` with every id in ``0..p-1``; ``name``
     is the argument the message names."""
-    points = np.asarray(points, dtype=np.float64)
-    cells = np.asarray(cells)
+    points = np.asarray(unmasked(points, "points"), dtype=np.float64)
+    cells = np.asarray(unmasked(cells, name))
     if points.ndim != 2 or points.shape[1] != 3:
         raise InvalidArgumentError(f"`points` must have shape (p, 3); got {points.shape}.")
     if cells.ndim != 2 or cells.shape[1] != k:

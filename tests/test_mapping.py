@@ -448,3 +448,23 @@ def test_masked_arrays_are_refused_not_unmasked(arg):
     # without masked entries a MaskedArray is an array
     np.testing.assert_array_equal(
         hexmap.Locator(mesh).locate(np.ma.MaskedArray(np.full((2, 3), 0.25))).cell_ids, 0)
+
+
+@pytest.mark.parametrize("arg", ["points", "cells"])
+def test_masked_mesh_arrays_are_refused(arg):
+    # hexmap.Mesh (and the tet-split's connectivity) took a MaskedArray's hidden values as
+    # the mesh's points or cells: a masked point was located in as if it were data
+    from hexmap.meshing.samples import box_grid
+    mesh = box_grid((2, 1, 1))
+    arrays = {"points": mesh.points, "cells": mesh.cells}
+    mask = np.zeros(arrays[arg].shape, dtype=bool)
+    mask[0, 0] = True
+    arrays[arg] = np.ma.MaskedArray(arrays[arg], mask=mask)
+    with pytest.raises(InvalidArgumentError, match=rf"`{arg}` is a masked array with 1 masked"):
+        hexmap.Mesh(arrays["points"], arrays["cells"])
+    tets = np.ma.MaskedArray([[0, 1, 2, 3]], mask=[[True, False, False, False]])
+    with pytest.raises(InvalidArgumentError, match=r"`tets` is a masked array"):
+        hexmap.tets_to_hexes(np.eye(4, 3), tets)
+    # unmasked MaskedArrays are arrays
+    same = hexmap.Mesh(np.ma.MaskedArray(mesh.points), np.ma.MaskedArray(mesh.cells))
+    np.testing.assert_array_equal(same.points, mesh.points)
