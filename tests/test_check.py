@@ -357,3 +357,20 @@ def test_check_o_vts_of_an_unstructured_mesh_is_refused_before_the_report(tmp_pa
         assert main(verb[:1] + [os.path.join(DATA, "mixed.vtu"), "-o", str(tmp_path / "w.vts"),
                                 "-q"] + verb[1:]) == 2
         assert "write .vtu or .vtk instead" in capsys.readouterr().err
+
+
+def test_coordinate_rounding_is_judged_face_by_face():
+    # A warped grid of 1e-3 cells near the origin (2e-7 absolute, 2e-4 of a face: a warp
+    # planarize removes) in a mesh whose other, planar part lies at 1e9: against the mesh's
+    # largest |coordinate| (an ulp of 1.2e-7 there) every nonplanar face looked like the
+    # rounding of its coordinates, and check advised --planarity-tol 1e-3 instead of
+    # planarize; each face is now weighed against its own coordinates
+    from hexmap.meshing.samples import box_grid
+    g = box_grid((4, 4, 4))
+    rng = np.random.default_rng(0)
+    near = g.points / np.ptp(g.points) * 4e-3 + rng.normal(0, 2e-7, g.points.shape)
+    mesh = hexmap.Mesh(np.concatenate([near, g.points + 1e9]),
+                       np.concatenate([g.cells, g.cells + g.n_points]))
+    rep = hexmap.check_mesh(mesh, quality=False)
+    assert not rep.ok and rep.coordinate_rounding is None
+    assert not any("rounding coordinates" in p for p in rep.problems)

@@ -421,6 +421,25 @@ def classify_blocks(points, cells, tol=TOL, chunk=CHUNK, workers=None, progress=
 DUPLICATE_EDGE_FRACTION = 1e-6
 
 
+def _rounding_top(mesh, nonplanar, warp_abs, chunk=CHUNK):
+    """The largest ``|coordinate|`` of the nonplanar faces (``nonplanar``, ``warp_abs``: per
+    face of ``mesh.faces``) where every one is warped by no more than
+    :data:`ROUNDING_WARP_ULPS` ulps of its own largest ``|coordinate|`` (the rounding of
+    float64 coordinates there), else None; per block of ``chunk`` faces."""
+    ids = np.flatnonzero(nonplanar)
+    quads = mesh.faces.faces
+    unit = ROUNDING_WARP_ULPS * np.finfo(np.float64).eps
+    top = 0.0
+    for a in range(0, ids.size, chunk):
+        f = ids[a:a + chunk]
+        x = mesh.points[quads[f]].reshape(len(f), -1)
+        big = np.maximum(x.max(axis=1), -x.min(axis=1))            # (m,) max |x| a face
+        if not (warp_abs[f] <= unit * big).all():                  # NaN: not rounding
+            return None
+        top = max(top, float(big.max()))
+    return top
+
+
 def _duplicates(mesh, tol):
     """Points within ``tol.degenerate`` times the bounding-box diagonal of a lower-numbered
     point (:meth:`Mesh.duplicate_points`), but no more than
@@ -536,12 +555,12 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
     # origin; ROUNDING_WARP_ULPS), where planarize cannot help either.
     rounding = None
     if nonplanar.any() and not single and mesh.n_points:
-        top = max(-float(mesh.points.min()), float(mesh.points.max()))
-        ulp = float(np.spacing(top))
-        if float(np.nanmax(warp_abs[nonplanar])) <= ROUNDING_WARP_ULPS * \
-                np.finfo(np.float64).eps * top:
+        # each face against its own cell's largest |coordinate|: against the mesh's, a
+        # warped part near the origin of a mesh that also reaches 1e9 was called rounding
+        top = _rounding_top(mesh, nonplanar, warp_abs)
+        if top is not None:
             worst = float(np.nanmax(warp_rel[nonplanar]))
-            rounding = {"max_abs": top, "ulp": ulp, "warp": worst,
+            rounding = {"max_abs": top, "ulp": float(np.spacing(top)), "warp": worst,
                         "suggested_planarity": float(10.0 ** np.ceil(np.log10(2 * worst)))}
     return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
                        single_precision=single, coordinate_rounding=rounding,
