@@ -237,7 +237,7 @@ def _locate_partitioned(mesh, points, weights, coords, outside, tol, strict, blo
     corners = corners_of(mesh)
     if weights is not None:
         weights = check_weights(weights, len(corners))
-    part = MeshPartition(corners, blocks, tol=tol)
+    part = MeshPartition(corners, blocks, tol=tol, weights=weights)
     base = tokenize(corners, weights, repr(tol), strict, part.shape)
     sources = [dask.delayed(_BlockSource(corners[ids], None if weights is None else weights[ids],
                                          ids, tol, strict, f"{base}-{b}",

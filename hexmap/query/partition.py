@@ -21,13 +21,17 @@ from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
 
-def cell_reach(corners, tol=TOL):
+def cell_reach(corners, tol=TOL, weights=None):
     """``(n,)`` how far beyond its corners' bounding box a point can be and still be inside
     a cell for :class:`~hexmap.Locator`: the corner growth when the faces move out by
     ``tol.inside`` times the cell size (:func:`hexmap.query.index.tolerance_margins`; the
     cell lies in its corners' convex hull, curved faces included), at least the reach of
     the trilinear fallback's tolerance (3 ``tol.inside`` times the longest edge), plus 16
-    ulps of the coordinates."""
+    ulps of the coordinates.  ``tol.inside * size`` is at least the Locator's round-off
+    floor (:data:`~hexmap.query.locator.INSIDE_ULPS`), times ``size * max |J^-1|``
+    (:func:`~hexmap.query.locator.inverse_jacobian_floor`) in the cells that may take the
+    trilinear fallback: those outside Configuration 1, and with ``weights`` (the user's,
+    which may fail Theorem 2's test) any cell."""
     from hexmap.cell import reference as ref
     from hexmap.cell.geometry import cell_geometry
 
@@ -39,9 +43,13 @@ def cell_reach(corners, tol=TOL):
     # size * max |J^-1|: with tol.inside * size alone the halo of a mesh far from the
     # origin missed points inside a cell by that floor (cell -1 with blocks=, not in memory)
     unit = INSIDE_ULPS * np.finfo(np.float64).eps
-    top = np.maximum(corners.max(axis=(1, 2)), -corners.min(axis=(1, 2)))
+    flat = corners.reshape(len(corners), -1)
+    top = np.maximum(flat.max(axis=1), -flat.min(axis=1))
     eps = np.fmax(tol.inside * cls.size, unit * top)
-    far = np.flatnonzero(unit * (top + cls.size) * FALLBACK_FLOOR_REACH > eps)
+    # (the J^-1 factor only where a fallback can be: ~2.5 s per 1e6 cells otherwise)
+    maybe = np.ones(len(corners), dtype=bool) if weights is not None else \
+        cls.status != ref.CONFIG1
+    far = np.flatnonzero(maybe & (unit * (top + cls.size) * FALLBACK_FLOOR_REACH > eps))
     for a in range(0, far.size, 1 << 14):
         f = far[a:a + (1 << 14)]
         eps[f] = np.fmax(eps[f], inverse_jacobian_floor(corners[f], cls.size[f]))
@@ -89,6 +97,9 @@ class MeshPartition:
         Number of blocks (split over the longest axes) or ``(bx, by, bz)``.
     tol : Tolerances
         The locator's tolerances (they set the halo).
+    weights : (n, 8) float, optional
+        The locators' weights, if given (their cells may take the trilinear fallback, whose
+        tolerance reaches farther: :func:`cell_reach`).
 
     Attributes
     ----------
@@ -99,9 +110,9 @@ class MeshPartition:
         Global cell ids of each block, increasing (block ``i + bx * (j + by * k)``).
     """
 
-    def __init__(self, mesh, blocks, tol=TOL):
+    def __init__(self, mesh, blocks, tol=TOL, weights=None):
         corners = corners_of(mesh)
-        reach = cell_reach(corners, tol)
+        reach = cell_reach(corners, tol, weights)
         lo_c = corners.min(axis=1) - reach[:, None]
         hi_c = corners.max(axis=1) + reach[:, None]
         self.lo = lo_c.min(axis=0)
