@@ -149,16 +149,30 @@ def inverse_jacobian_floor(corners, size):
     ``corners (m, 8, 3)`` and sizes ``size (m,)`` (:meth:`Locator._fallback_floor`):
     ``INSIDE_ULPS`` ulps of their largest ``|coordinate|`` times ``size * max_v |J_v^-1|``
     (Frobenius), 0 where that is not finite.  Also the partition's halo
-    (:func:`hexmap.query.partition.cell_reach`), so that it reaches as far as the test."""
+    (:func:`hexmap.query.partition.cell_reach`), so that it reaches as far as the test.
+    In (m, 8) arrays of components, the cross products written out: np.cross and einsum
+    over (m, 8, 3, 3) edges took ~3 s per 1e6 cells (+50% of the build of a mesh of
+    fallback cells away from the origin), this ~0.85 s."""
     unit = INSIDE_ULPS * np.finfo(np.float64).eps
-    e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]      # (m, 8, 3, 3)
-    es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
-    tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
+    nb = ref.CORNER_NEIGHBOURS
+    X, Y, Z = (np.ascontiguousarray(corners[:, :, i]) for i in range(3))
+
+    def edge(k):                      # the edges from each corner to its k-th neighbour
+        j = nb[:, k]
+        return X[:, j] - X, Y[:, j] - Y, Z[:, j] - Z
+
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = edge(0), edge(1), edge(2)
     with np.errstate(all="ignore"):
-        det = np.einsum("mvi,mvi->mv", es, tu)
-        inv2 = ((tu ** 2).sum(axis=2) + (us ** 2).sum(axis=2)
-                + (st ** 2).sum(axis=2)) / (det * det)
-        want = unit * np.abs(corners).max(axis=(1, 2)) * size * np.sqrt(inv2.max(axis=1))
+        tx, ty, tz = by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx      # b x c
+        det = ax * tx + ay * ty + az * tz
+        n2 = tx * tx + ty * ty + tz * tz
+        tx, ty, tz = cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax      # c x a
+        n2 += tx * tx + ty * ty + tz * tz
+        tx, ty, tz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx      # a x b
+        n2 += tx * tx + ty * ty + tz * tz
+        flat = corners.reshape(len(corners), -1)
+        top = np.maximum(flat.max(axis=1), -flat.min(axis=1))
+        want = unit * top * size * np.sqrt((n2 / (det * det)).max(axis=1))
     return np.where(np.isfinite(want), want, 0.0)
 
 
