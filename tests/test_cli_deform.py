@@ -260,6 +260,30 @@ def test_deform_makes_a_bezier_file_linear_as_the_library_does(ffd, capsys):
     np.testing.assert_allclose(moved.corners, lib.corners, rtol=0, atol=1e-15)
 
 
+def test_deform_of_bezier_cells_of_several_degrees(ffd, capsys):
+    # Type 79 cells of degrees 1 and 2 in one .vtu: pyvista's cells_dict rows of type 79 are
+    # ragged there, and the inversion check that now reads the degree-1 ones ended in
+    # "unexpected ValueError: setting an array element with a sequence"; the 8-point cells
+    # are checked (taken from VTK's arrays), the others left unchecked, as for one degree
+    from hexmap.io.objects import volume_blocks
+    tmp, _ = ffd
+    box = hexmap.meshing.samples.box_grid((1, 1, 1), bounds=((-0.3, 0.3),) * 3)
+    quad = np.array([[i, j, k] for k in (0, 0.5, 1) for j in (0, 0.5, 1) for i in (0, 0.5, 1)])
+    pts = np.r_[box.points, quad * 0.2 - 0.1, box.points[box.cells[0]] * 0.5]
+    cells = np.r_[8, box.cells[0], 27, np.arange(8, 35), 8, np.arange(35, 43)]
+    grid = pv.UnstructuredGrid(cells, np.full(3, 79, np.uint8), pts)
+    grid.point_data["RationalWeights"] = np.ones(len(pts))
+    grid.GetPointData().SetActiveRationalWeights("RationalWeights")
+    grid.cell_data["HigherOrderDegrees"] = np.array([[1, 1, 1], [2, 2, 2], [1, 1, 1]], float)
+    (name, conn, ids), = volume_blocks(grid)
+    assert name == "hexahedron" and ids.tolist() == [0, 2]
+    np.testing.assert_array_equal(conn, [box.cells[0], np.arange(35, 43)])
+    grid.save(tmp / "mixed.vtu")
+    assert run(tmp, str(tmp / "mixed.vtu"), "-o", str(tmp / "d.vtu"), "-q") in (0, 1)
+    assert "unexpected" not in capsys.readouterr().err
+    assert pv.read(tmp / "d.vtu").n_cells == 3
+
+
 def test_deform_volume_mesh_to_gmsh_msh_is_gmsh(ffd, capsys):
     # -o OUT.msh went through meshio's first writer for .msh, ANSYS Fluent (and failed on
     # line cells): a .msh is Gmsh, as hexmap.write and every other verb write it

@@ -123,13 +123,30 @@ def volume_blocks(ds):
         name = _VOLUME_TYPES.get(int(vtk_type))
         if name is None:
             continue
+        if int(vtk_type) == 79:
+            # the 8-point (degree 1) Bézier hexahedra only, from VTK's own arrays: with
+            # cells of higher degree among them cells_dict's rows are ragged (numpy's
+            # "inhomogeneous shape" ValueError), and those are not checked
+            blocks += _linear_bezier_block(grid, types, name)
+            continue
         conn = np.asarray(conn, dtype=np.int64)
-        if int(vtk_type) == 79 and (conn.ndim != 2 or conn.shape[1] != 8):
-            continue                     # a higher-degree Bézier hexahedron: not checked
         if int(vtk_type) == 11:
             conn = conn[:, VOXEL_TO_HEX]
         blocks.append((name, conn, np.flatnonzero(types == vtk_type)))
     return blocks
+
+
+def _linear_bezier_block(grid, types, name):
+    """``[(name, (m, 8) int, ids)]`` of the 8-point Bézier hexahedra (VTK type 79) of
+    ``grid``, or ``[]``."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    cells = grid.GetCells()
+    offsets = vtk_to_numpy(cells.GetOffsetsArray()).astype(np.int64)
+    ids = np.flatnonzero((types == 79) & (np.diff(offsets) == 8))
+    if not ids.size:
+        return []
+    flat = vtk_to_numpy(cells.GetConnectivityArray()).astype(np.int64)
+    return [(name, flat[offsets[ids, None] + np.arange(8)], ids)]
 
 
 def plot_deformation(path, before, after, src, dst, inverse=False, protect=(),
