@@ -144,6 +144,38 @@ NUMPY_POINTS_BLOCK = 1 << 15
 _numpy_spent = [0.0]
 
 
+def inverse_jacobian_floor(corners, size):
+    """``(m,)`` the round-off floor of the inside tolerance of trilinear-fallback cells of
+    ``corners (m, 8, 3)`` and sizes ``size (m,)`` (:meth:`Locator._fallback_floor`):
+    ``INSIDE_ULPS`` ulps of their largest ``|coordinate|`` times ``size * max_v |J_v^-1|``
+    (Frobenius), 0 where that is not finite.  Also the partition's halo
+    (:func:`hexmap.query.partition.cell_reach`), so that it reaches as far as the test.
+    In (m, 8) arrays of components, the cross products written out: np.cross and einsum
+    over (m, 8, 3, 3) edges took ~3 s per 1e6 cells (+50% of the build of a mesh of
+    fallback cells away from the origin), this ~0.85 s."""
+    unit = INSIDE_ULPS * np.finfo(np.float64).eps
+    nb = ref.CORNER_NEIGHBOURS
+    X, Y, Z = (np.ascontiguousarray(corners[:, :, i]) for i in range(3))
+
+    def edge(k):                      # the edges from each corner to its k-th neighbour
+        j = nb[:, k]
+        return X[:, j] - X, Y[:, j] - Y, Z[:, j] - Z
+
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = edge(0), edge(1), edge(2)
+    with np.errstate(all="ignore"):
+        tx, ty, tz = by * cz - bz * cy, bz * cx - bx * cz, bx * cy - by * cx      # b x c
+        det = ax * tx + ay * ty + az * tz
+        n2 = tx * tx + ty * ty + tz * tz
+        tx, ty, tz = cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax      # c x a
+        n2 += tx * tx + ty * ty + tz * tz
+        tx, ty, tz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx      # a x b
+        n2 += tx * tx + ty * ty + tz * tz
+        flat = corners.reshape(len(corners), -1)
+        top = np.maximum(flat.max(axis=1), -flat.min(axis=1))
+        want = unit * top * size * np.sqrt((n2 / (det * det)).max(axis=1))
+    return np.where(np.isfinite(want), want, 0.0)
+
+
 def _kernels_loaded():
     """Whether this process has imported the location kernels (and so numba)."""
     return "hexmap.query._kernels" in sys.modules
@@ -597,8 +629,13 @@ class Locator:
         # the origin, 4% of the points computed on the boundary of a grid of 0.25 cells
         # fell outside it after rounding (INSIDE_ULPS).  Per row, from its own box.
         with np.errstate(invalid="ignore"):
-            # max |x| of the row's box without an (n, 6) temporary
-            floor = np.maximum(box.max(axis=1), -box.min(axis=1))
+            # max |x| of the row's box (lo <= hi) without an (n, 6) temporary, column by
+            # column: box.max(axis=1) and box.min(axis=1) took ~0.1 s per 1e6 cells (a
+            # reduction over 6 strided values a row), these 5 whole-column passes ~0.04 s
+            floor = np.maximum(box[:, 3], -box[:, 0])
+            for k in (1, 2):
+                np.maximum(floor, box[:, 3 + k], out=floor)
+                np.maximum(floor, -box[:, k], out=floor)
             floor *= INSIDE_ULPS * np.finfo(np.float64).eps
         np.fmax(self.rec[:, 3], floor, out=self.rec[:, 3])
         del floor
@@ -673,18 +710,9 @@ class Locator:
         fb = fb[unit * top * FALLBACK_FLOOR_REACH > self.rec[rows[fb], 3]]
         for a in range(0, fb.size, BUILD_BLOCK):
             f = fb[a:a + BUILD_BLOCK]
-            corners = sub.corners[f]
-            e = corners[:, ref.CORNER_NEIGHBOURS, :] - corners[:, :, None, :]  # (m, 8, 3, 3)
-            es, et, eu = e[:, :, 0], e[:, :, 1], e[:, :, 2]
-            tu, us, st = np.cross(et, eu), np.cross(eu, es), np.cross(es, et)
-            with np.errstate(all="ignore"):
-                det = np.einsum("mvi,mvi->mv", es, tu)
-                inv2 = ((tu ** 2).sum(axis=2) + (us ** 2).sum(axis=2)
-                        + (st ** 2).sum(axis=2)) / (det * det)
-                want = unit * np.abs(corners).max(axis=(1, 2)) * sub.size[f] \
-                    * np.sqrt(inv2.max(axis=1))
             r = rows[f]
-            self.rec[r, 3] = np.fmax(self.rec[r, 3], np.where(np.isfinite(want), want, 0.0))
+            self.rec[r, 3] = np.fmax(self.rec[r, 3],
+                                     inverse_jacobian_floor(sub.corners[f], sub.size[f]))
 
     def _d_compiled(self):
         """Whether ``D`` takes the compiled path (as ``corner_determinants`` decides for
@@ -1352,10 +1380,11 @@ class Locator:
         return best, stu, dist
 
     def _polytope(self, pts, c):
-        """Distances ``(m,)`` and nearest points ``(m, 3)`` of ``pts`` to cells ``c``."""
+        """Distances ``(m,)`` and nearest points ``(m, 3)`` of ``pts`` to cells ``c``, within
+        each cell's :attr:`eps` (its round-off floor included, as the compiled search)."""
         origin = self.origin[c]
         dist, foot = polytope_distances(pts - origin, self.corners[c] - origin[:, None],
-                                        self.maps.planes[c], self.size[c] * self.tol.inside)
+                                        self.maps.planes[c], self.eps[c])
         return dist, foot + origin
 
     # -- public --------------------------------------------------------------------------

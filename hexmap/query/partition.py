@@ -21,23 +21,45 @@ from hexmap.errors import InvalidArgumentError
 from hexmap.tolerances import TOL
 
 
-def cell_reach(corners, tol=TOL):
+def cell_reach(corners, tol=TOL, weights=None):
     """``(n,)`` how far beyond its corners' bounding box a point can be and still be inside
     a cell for :class:`~hexmap.Locator`: the corner growth when the faces move out by
     ``tol.inside`` times the cell size (:func:`hexmap.query.index.tolerance_margins`; the
     cell lies in its corners' convex hull, curved faces included), at least the reach of
     the trilinear fallback's tolerance (3 ``tol.inside`` times the longest edge), plus 16
-    ulps of the coordinates."""
+    ulps of the coordinates.  ``tol.inside * size`` is at least the Locator's round-off
+    floor (:data:`~hexmap.query.locator.INSIDE_ULPS`), times ``size * max |J^-1|``
+    (:func:`~hexmap.query.locator.inverse_jacobian_floor`) in the cells that may take the
+    trilinear fallback: those outside Configuration 1, and with ``weights`` (the user's,
+    which may fail Theorem 2's test) any cell."""
     from hexmap.cell import reference as ref
     from hexmap.cell.geometry import cell_geometry
 
     from .index import tolerance_margins
+    from .locator import FALLBACK_FLOOR_REACH, INSIDE_ULPS, inverse_jacobian_floor
     cls, planes = cell_geometry(corners, tol=tol)
-    eps = tol.inside * cls.size
+    # the Locator's eps: at least INSIDE_ULPS ulps of the cell's largest |coordinate|, and
+    # (a trilinear-fallback cell's; here any cell's where it can matter) that times its
+    # size * max |J^-1|: with tol.inside * size alone the halo of a mesh far from the
+    # origin missed points inside a cell by that floor (cell -1 with blocks=, not in memory)
+    unit = INSIDE_ULPS * np.finfo(np.float64).eps
+    flat = corners.reshape(len(corners), -1)
+    top = np.maximum(flat.max(axis=1), -flat.min(axis=1))
+    eps = np.fmax(tol.inside * cls.size, unit * top)
+    # (the J^-1 factor only where a fallback can be: ~2.5 s per 1e6 cells otherwise)
+    maybe = np.ones(len(corners), dtype=bool) if weights is not None else \
+        cls.status != ref.CONFIG1
+    far = np.flatnonzero(maybe & (unit * (top + cls.size) * FALLBACK_FLOOR_REACH > eps))
+    for a in range(0, far.size, 1 << 14):
+        f = far[a:a + (1 << 14)]
+        eps[f] = np.fmax(eps[f], inverse_jacobian_floor(corners[f], cls.size[f]))
     grow = tolerance_margins(np.nan_to_num(planes), eps)
     edges = np.linalg.norm(corners[:, ref.EDGES[:, 1]] - corners[:, ref.EDGES[:, 0]], axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = eps / cls.size                                    # the fallback's stu tolerance
+    tol_stu = np.where(np.isfinite(q), np.fmax(tol.inside, q), tol.inside)
     grow = np.maximum(np.nan_to_num(grow, nan=0.0, posinf=0.0),
-                      3.0 * tol.inside * edges.max(axis=1) * (1 + 1e-6))
+                      3.0 * tol_stu * edges.max(axis=1) * (1 + 1e-6))
     scale = float(np.abs(corners).max()) if corners.size else 0.0
     return grow + 16 * np.finfo(float).eps * scale
 
@@ -75,6 +97,9 @@ class MeshPartition:
         Number of blocks (split over the longest axes) or ``(bx, by, bz)``.
     tol : Tolerances
         The locator's tolerances (they set the halo).
+    weights : (n, 8) float, optional
+        The locators' weights, if given (their cells may take the trilinear fallback, whose
+        tolerance reaches farther: :func:`cell_reach`).
 
     Attributes
     ----------
@@ -85,9 +110,9 @@ class MeshPartition:
         Global cell ids of each block, increasing (block ``i + bx * (j + by * k)``).
     """
 
-    def __init__(self, mesh, blocks, tol=TOL):
+    def __init__(self, mesh, blocks, tol=TOL, weights=None):
         corners = corners_of(mesh)
-        reach = cell_reach(corners, tol)
+        reach = cell_reach(corners, tol, weights)
         lo_c = corners.min(axis=1) - reach[:, None]
         hi_c = corners.max(axis=1) + reach[:, None]
         self.lo = lo_c.min(axis=0)
