@@ -89,7 +89,7 @@ class Mesh:
                  structured_shape=None, source=None, file_ids=None, other_file_ids=None,
                  rational_weights=None, other_cell_data=None):
         where = f"{source}: " if source else ""
-        from hexmap._validation import unmasked      # a mask's hidden values are not data
+        from hexmap._validation import unmasked  # a mask's hidden values are not data
         points = np.asarray(unmasked(points, "points"))
         cells = np.asarray(unmasked(cells, "cells"))
         if points.ndim != 2 or points.shape[1] != 3:
