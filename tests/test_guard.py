@@ -620,3 +620,21 @@ def test_close_groups_equal_brute_force():
         _, inv = np.unique(p, axis=0, return_inverse=True)
         assert groups(labels) == groups(inv.ravel())
         assert groups(duplicates.close_groups(u, d)) == groups(brute(u, d))
+
+
+def test_umask_is_read_without_changing_it(monkeypatch):
+    # setting the umask to 0 and back to read it raced with other threads creating files
+    # (a file made meanwhile got mode 0666)
+    import os
+
+    from hexmap.io import _atomic
+    old = os.umask(0o027)
+    try:
+        calls = []
+        real = os.umask
+        monkeypatch.setattr(os, "umask", lambda m: calls.append(m) or real(m))
+        assert _atomic._umask() == 0o027
+        if os.path.exists("/proc/self/status"):
+            assert calls == []
+    finally:
+        os.umask(old)

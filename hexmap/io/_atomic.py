@@ -168,6 +168,15 @@ def atomic_output(path, protect=()):
 
 
 def _umask():
+    """The process's umask, read without changing it where Linux says it (setting it to 0
+    and back, the portable way, races with other threads creating files meanwhile)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask
