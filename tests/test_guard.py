@@ -377,7 +377,8 @@ def test_output_name_too_long_for_the_file_system_is_one_line(tmp_path, mesh, ca
     argv = [str(src)] if verb == "weights" else [str(src), str(src)]
     assert main([verb, *argv, "-o", str(out)]) == 2
     line = _one_line(capsys, verb)
-    assert f"-o {out}: cannot be a file (File name too long); give another path" in line
+    assert f"-o {out}: cannot be a file (File name too long); give another path (a file " \
+        "name has at most 255 bytes)" in line
     assert "unexpected" not in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.vtu"]
 
@@ -638,3 +639,19 @@ def test_umask_is_read_without_changing_it(monkeypatch):
             assert calls == []
     finally:
         os.umask(old)
+
+
+def test_output_path_os_errors_other_than_a_long_name_get_their_own_advice(tmp_path,
+                                                                          monkeypatch):
+    # every OSError was told "a file name has at most 255 bytes" (a permission error too)
+    import errno
+
+    from hexmap.errors import InvalidArgumentError
+    from hexmap.io import _paths
+
+    def denied(*args):
+        raise PermissionError(errno.EACCES, "Permission denied")
+    monkeypatch.setattr(_paths, "_check_output_path", denied)
+    with pytest.raises(InvalidArgumentError, match=r"Permission denied\); give another path "
+                                                   r"\(check the path and the folder's perm"):
+        _paths.check_output_path(tmp_path / "o.vtu", what="-o")

@@ -54,9 +54,11 @@ def check_output_path(path, protect=(), what=None):
     except HexmapError:                 # (OutputExistsError is an OSError too)
         raise
     except OSError as exc:              # a name too long for the file system, ...
+        import errno
+        why = ("a file name has at most 255 bytes" if exc.errno == errno.ENAMETOOLONG
+               else "check the path and the folder's permissions")
         raise InvalidArgumentError(f"{name}: cannot be a file ({exc.strerror or exc}); "
-                                   "give another path (a file name has at most 255 bytes).") \
-            from None
+                                   f"give another path ({why}).") from None
 
 
 def _check_output_path(path, protect, name):
