@@ -262,3 +262,34 @@ def test_jacobian_matches_finite_differences_and_affine_maps():
     np.testing.assert_array_equal(d.jacobian(far)[0], np.eye(3))
     with pytest.raises(InvalidArgumentError, match=r"`normals` must have shape \(50, 3\)"):
         d.transform_normals(x, n[:3])
+
+
+
+def test_a_plane_lattice_without_weights_deforms_as_the_one_hexmap_lattice_writes():
+    # A lattice without cell data weights (a .vts, a Mesh of a lattice's points) got the
+    # minimum-norm conforming weights, another birational family than the |det(normals)|
+    # of hexmap lattice: the same tilted lattice, once with and once without weights, was
+    # not the identity (points moved ~1e-3), and editing one plane moved points in cells
+    # the edit did not touch.
+    axes = hexmap.meshing.lattice.rotation_matrix((20, 10, 30))
+    src = edited(PlaneLattice.box((3, 3, 3), [0, 0, 0], [1, 1, 1], axes=axes), 3)
+    dst = src.move_plane("i", 1, offset=0.03)
+    with_w = src.to_mesh()
+    bare = hexmap.Mesh(src.points, src.cells, structured_shape=src.shape)
+    perm = np.random.default_rng(0).permutation(src.n_points)    # unstructured, with ijk
+    inv = np.argsort(perm)
+    weights = {"weights": with_w.cell_data["weights"]}
+    cases = [(bare, with_w, np.arange(src.n_points)),
+             (hexmap.Mesh(src.points[perm], inv[src.cells], point_data={"ijk": src.ijk[perm]}),
+              hexmap.Mesh(src.points[perm], inv[src.cells], cell_data=weights), perm),
+             (hexmap.Mesh(src.points[perm], inv[src.cells]),      # a grid by its connectivity
+              hexmap.Mesh(src.points[perm], inv[src.cells], cell_data=weights), perm)]
+    x = src.points[src.cells].mean(axis=1)                                       # cell centres
+    far = x[src.ijk[src.cells[:, 0], 0] == 2]                      # cells not touching i = 1
+    for other, ref, order in cases:
+        assert np.abs(Deformation(ref, other).forward(x) - x).max() < ROUND_TRIP
+        assert np.abs(Deformation(other, ref).forward(x) - x).max() < ROUND_TRIP
+        moved = Deformation(other, hexmap.Mesh(dst.points[order], other.cells)).forward(far)
+        assert np.abs(moved - far).max() < ROUND_TRIP
+    stu = hexmap.ParametricSpace(with_w).to_parametric(x).stu
+    assert np.abs(hexmap.ParametricSpace(bare).to_parametric(x).stu - stu).max() < ROUND_TRIP

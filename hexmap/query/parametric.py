@@ -54,12 +54,55 @@ def _birational_rows(corners, weights, tol):
     return ok
 
 
+def plane_lattice_weights(mesh, tol=TOL):
+    """``(n, 8)`` weights of a mesh that is a plane lattice, or None: a grid
+    (:func:`hexmap.mesh.structured.mesh_grid`) whose every grid surface is one plane (to
+    ``tol.planarity``).
+
+    The weights are those :meth:`hexmap.PlaneLattice.to_mesh` (``hexmap lattice``) writes:
+    ``|det|`` of the unit normals of the three planes through each vertex, one per vertex.
+    Another conforming family (:func:`hexmap.conforming_weights` picks the minimum-norm one)
+    is birational too, but parametrises the cells differently: a lattice read from a
+    ``.vts`` deformed into the same lattice written by ``hexmap lattice`` was not the
+    identity, and editing one plane moved points in cells the edit did not touch.
+    """
+    from hexmap.meshing.lattice import PlaneLattice
+    G = mesh_grid(mesh)       # structured shape, point data ijk, or the connectivity
+    if G is None or G.min() < 0:
+        return None
+    shape = tuple(int(v) for v in G.max(axis=0))
+    grid_id = G[:, 0] + (shape[0] + 1) * (G[:, 1] + (shape[1] + 1) * G[:, 2])
+    n_grid = int(np.prod(np.add(shape, 1)))
+    if min(shape) < 1 or n_grid != mesh.n_points or \
+            np.bincount(grid_id, minlength=n_grid).max() != 1:
+        return None
+    grid = np.empty((n_grid, 3))
+    grid[grid_id] = mesh.points
+    try:
+        with np.errstate(all="ignore"):
+            lattice, _ = PlaneLattice.fit(grid, shape)
+            fitted = lattice.points
+    except (InvalidArgumentError, np.linalg.LinAlgError):
+        return None
+    size = float(np.ptp(grid, axis=0).max())
+    if not np.isfinite(fitted).all() or np.abs(fitted - grid).max() > tol.planarity * size:
+        return None
+    weights = lattice.vertex_weights()[grid_id][mesh.cells]
+    if not (np.isfinite(weights).all() and (weights > 0).all()
+            and _birational_rows(mesh.corners, weights, tol).all()):
+        return None
+    return weights
+
+
 def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
     """Birational weights for a mesh whose cells should agree on shared faces.
 
     ``weights="auto"``: the mesh's 8-component cell data ``weights`` when they are
     birational for its cells, by Theorem 2 or 3 (what ``hexmap lattice`` and ``hexmap
-    weights`` write; stale weights of a mesh whose points moved are not), else :func:`hexmap.conforming_weights`
+    weights`` write; stale weights of a mesh whose points moved are not); else, for a
+    plane lattice (structured, or recognised as a grid), the weights ``hexmap
+    lattice`` writes (:func:`plane_lattice_weights`), so that it parametrises its cells as
+    that file does; else :func:`hexmap.conforming_weights`
     (exact on plane lattices and projective grids; ``theorem="auto"``, so Configuration 2
     cells get Theorem 3 weights).  Cells of neither configuration get weights 1, the
     trilinear map of the locator's fallback (:class:`Locator`), unless ``strict``: then
@@ -77,6 +120,8 @@ def shared_weights(mesh, weights="auto", tol=TOL, strict=False):
         if w is not None and np.shape(w) == (mesh.n_cells, 8) and \
                 _birational_rows(mesh.corners, np.asarray(w, dtype=np.float64), tol).all():
             weights = np.asarray(w, dtype=np.float64)
+        elif (plane := plane_lattice_weights(mesh, tol)) is not None:
+            weights = plane
         else:
             from hexmap.cell.geometry import classify_cells
             cls = classify_cells(mesh.corners, tol=tol)
