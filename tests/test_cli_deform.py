@@ -64,6 +64,35 @@ def test_deform_surface_and_back(ffd):
     np.testing.assert_allclose(back.points, sphere.points, atol=ROUND_TRIP)
 
 
+def test_cell_normals_are_transformed(ffd):
+    # A surface's cell normals (compute_normals(cell_normals=True), the active cell normals
+    # of many STL-derived .vtp files) were copied unchanged: up to 28 degrees off the
+    # deformed faces. They are J^-T n at each face's centre, and the inverse undoes it.
+    tmp, sphere = ffd
+    surf = sphere.compute_normals(cell_normals=True, point_normals=False)
+    surf.save(tmp / "cn.vtp")
+    assert run(tmp, str(tmp / "cn.vtp"), "-o", str(tmp / "cn_def.vtp")) == 0
+    out = pv.read(tmp / "cn_def.vtp")
+    assert out.cell_data.active_normals_name == "Normals"
+    faces, p = out.regular_faces, np.asarray(out.points, dtype=np.float64)
+    true = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
+    true /= np.linalg.norm(true, axis=1, keepdims=True)
+    assert (true * surf.cell_data["Normals"]).sum(axis=1).min() < 0.95    # they do change
+    assert (true * out.cell_data["Normals"]).sum(axis=1).min() > 1 - 1e-6
+    # the same surface as a .vtu of triangles, with a line and a vertex cell before them
+    grid = pv.UnstructuredGrid({pv.CellType.VERTEX: np.array([[0]]), pv.CellType.LINE: np.array([[0, 1]]),
+                                pv.CellType.TRIANGLE: faces}, np.asarray(sphere.points))
+    grid.cell_data["Normals"] = np.r_[[[0, 0, 1], [1, 0, 0]], surf.cell_data["Normals"]]
+    grid.save(tmp / "cn.vtu")
+    assert run(tmp, str(tmp / "cn.vtu"), "-o", str(tmp / "cn_def.vtu")) == 0
+    got = pv.read(tmp / "cn_def.vtu").cell_data["Normals"]
+    assert (true * got[2:]).sum(axis=1).min() > 1 - 1e-6
+    assert np.allclose(np.linalg.norm(got[:2], axis=1), 1)
+    assert run(tmp, str(tmp / "cn_def.vtp"), "-o", str(tmp / "cn_back.vtp"), "--inverse") == 0
+    back = pv.read(tmp / "cn_back.vtp")
+    np.testing.assert_allclose(back.cell_data["Normals"], surf.cell_data["Normals"], atol=1e-6)
+
+
 @pytest.mark.parametrize("ext", [".npy", ".csv"])
 def test_deform_points_streamed(ffd, ext):
     tmp, sphere = ffd
