@@ -223,3 +223,24 @@ def test_classification_of_lattice_cells_matches_geometry():
     lat = random_plane_lattice(9)
     cls = geometry.classify_cells(lat.points[lat.cells])
     assert np.all(cls.config1)
+
+
+@pytest.mark.parametrize("damage", ["repeated", "fractional", "nan"])
+def test_lattice_structure_refuses_a_damaged_ijk(damage):
+    # A grid index given twice left one grid place unset (np.empty garbage) and a
+    # fractional one was truncated: hexmap lattice --refit fitted planes to the wrong
+    # points (vertices moved by 0.2-1.4 of a unit lattice) and exited 0.
+    from hexmap.mesh.mesh import Mesh
+    lat = PlaneLattice.box((3, 2, 2), [0, 0, 0], [1, 1, 1])
+    ijk = lat.ijk.astype(float)
+    if damage == "repeated":
+        ijk[5] = ijk[6]
+    elif damage == "fractional":
+        ijk[3, 0] = 0.5
+    else:
+        ijk[3, 0] = np.nan
+    mesh = Mesh(lat.points, lat.cells, point_data={"ijk": ijk})
+    with pytest.raises(InvalidMeshError, match="not a full lattice index"):
+        lattice_structure(mesh)
+    shape, grid = lattice_structure(Mesh(lat.points, lat.cells, point_data={"ijk": lat.ijk}))
+    assert shape == (3, 2, 2) and np.array_equal(grid, lat.points)

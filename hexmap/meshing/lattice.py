@@ -400,14 +400,24 @@ def lattice_structure(mesh):
     ``hexmap lattice``).  Returns ``(shape, points (p, 3))``.
     """
     if "ijk" in mesh.point_data:
-        ijk = np.asarray(mesh.point_data["ijk"]).astype(np.int64).reshape(mesh.n_points, -1)
-        shape = tuple(int(s) for s in ijk.max(axis=0))
-        if ijk.shape[1] != 3 or ijk.min() < 0 or int(np.prod(np.add(shape, 1))) != mesh.n_points:
+        raw = np.asarray(mesh.point_data["ijk"]).reshape(mesh.n_points, -1)
+        bad = raw.shape[1] != 3 or not np.issubdtype(raw.dtype, np.number) or \
+            not np.isfinite(raw).all() or not np.array_equal(raw, np.round(raw))
+        ijk = raw.astype(np.int64) if not bad else None
+        if not bad:
+            shape = tuple(int(s) for s in ijk.max(axis=0))
+            ni, nj = shape[0] + 1, shape[1] + 1
+            grid_id = ijk[:, 0] + ni * (ijk[:, 1] + nj * ijk[:, 2])
+            # every grid place once: a repeated or fractional index left points of the grid
+            # unset (np.empty) or truncated, and refit fitted planes to garbage
+            bad = ijk.min() < 0 or int(np.prod(np.add(shape, 1))) != mesh.n_points or \
+                np.bincount(grid_id, minlength=mesh.n_points).max() != 1
+        if bad:
             raise InvalidMeshError(f"{mesh.source or 'mesh'}: point data 'ijk' is not a full "
-                                   "lattice index.")
-        ni, nj = shape[0] + 1, shape[1] + 1
+                                   "lattice index (integer (i, j, k) of every grid place once, "
+                                   "as hexmap lattice writes it); restore it or give a .vts.")
         order = np.empty(mesh.n_points, dtype=np.int64)
-        order[ijk[:, 0] + ni * (ijk[:, 1] + nj * ijk[:, 2])] = np.arange(mesh.n_points)
+        order[grid_id] = np.arange(mesh.n_points)
         return shape, mesh.points[order]
     if mesh.structured_shape is not None:
         shape = mesh.structured_shape
