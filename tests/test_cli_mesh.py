@@ -175,6 +175,29 @@ def test_lattice_rotate_angles_and_bezier(tmp_path, sphere_stl):
     assert grid.GetNumberOfPoints() == 27        # shared points: weights agree
 
 
+def test_lattice_fold_names_the_edit_or_the_refit(tmp_path, sphere_stl, capsys):
+    # The refusal said "the plane edits fold the lattice" without naming which edit of the
+    # file, and said so too for --refit of a folded lattice with no edits at all.
+    out = str(tmp_path / "lat.vtu")
+    edits = write_edits(tmp_path / "e.json", [{"family": "i", "index": 1, "offset": 0.01},
+                                              {"family": "j", "index": 1, "offset": 5.0},
+                                              {"family": "k", "index": 1, "offset": 0.01}])
+    assert main(["lattice", "--around", str(sphere_stl), "--shape", "2", "2", "2",
+                 "--edits", str(edits), "-o", out]) == 2
+    err = capsys.readouterr().err
+    assert 'edit 1 {"family": "j", "index": 1, "offset": 5.0} folds the lattice' in err
+    lat = hexmap.PlaneLattice.box((3, 1, 1), [0, 0, 0], [1, 1, 1])
+    points = lat.points.copy()
+    points[lat.ijk[:, 0] == 1, 0] += 0.5                  # plane 1 beyond plane 2: folded
+    hexmap.write(tmp_path / "folded.vtu", hexmap.Mesh(points, lat.cells,
+                                                      point_data={"ijk": lat.ijk}))
+    assert main(["lattice", "--refit", str(tmp_path / "folded.vtu"), "-o", out]) == 2
+    err = capsys.readouterr().err
+    assert "refitted to its points is folded before any edit" in err
+    assert "plane edits" not in err
+    assert not (tmp_path / "lat.vtu").exists()
+
+
 def test_lattice_errors(tmp_path, sphere_stl, capsys):
     out = str(tmp_path / "lat.vtu")
     assert main(["lattice", "--around", str(sphere_stl), "-o", out]) == 2

@@ -95,7 +95,7 @@ def _read_edits(path):
 
 
 def run(args):
-    from hexmap.errors import InvalidArgumentError
+    from hexmap.errors import InvalidArgumentError, InvalidMeshError
     from hexmap.io import read, write
     from hexmap.meshing import lattice as hl
 
@@ -135,6 +135,7 @@ def run(args):
         report["refit"] = {"max_displacement": float(moved.max()),
                            "mean_displacement": float(moved.mean()),
                            "max_plane_rms": float(max(r.max() for r in rms))}
+    base, edits = lat, []
     if args.edits:
         edits = _read_edits(args.edits)
         try:
@@ -142,7 +143,10 @@ def run(args):
         except InvalidArgumentError as exc:         # the file it is in
             raise InvalidArgumentError(f"--edits {args.edits}: {exc}") from None
         report["n_edits"] = len(edits)
-    cls = lat.check()
+    try:
+        cls = lat.check()
+    except InvalidMeshError as exc:
+        raise _which_folds(exc, base, edits, args) from None
     out = lat.to_mesh()
     if moved is not None:
         out.point_data["refit_displacement"] = moved
@@ -175,6 +179,33 @@ def run(args):
         _common.info(args, f"shared weights: max face mismatch {mismatch:.1e} (log)")
     _common.info(args, f"wrote {args.output}" + (f" and {args.bezier}" if args.bezier else ""))
     return 0
+
+
+def _which_folds(exc, base, edits, args):
+    """The check's error naming what folds the lattice: the refitted lattice itself, or the
+    first edit of the file after which it is folded (the message blamed "the plane edits"
+    even with no edits, and named no edit of a list)."""
+    from hexmap.cell.geometry import classify_cells
+    from hexmap.errors import InvalidMeshError
+    from hexmap.tolerances import TOL
+    cls = classify_cells(base.points[base.cells], tol=TOL) if np.isfinite(base.points).all() \
+        else None
+    if cls is None or not cls.config1.all():
+        if args.refit:
+            why = base._folded(cls) if cls is not None else "some vertices are at infinity"
+            return InvalidMeshError(f"{args.refit}: the lattice refitted to its points is "
+                                    f"folded before any edit: {why}; move its points so that "
+                                    "no cell is inverted, then refit")
+        return exc
+    lat = base
+    for e, edit in enumerate(edits):
+        lat = lat.apply_edits([edit])
+        try:
+            lat.check()
+        except InvalidMeshError as step:
+            return InvalidMeshError(f"--edits {args.edits}: edit {e} {json.dumps(edit)} folds "
+                                    f"the lattice: {step}")
+    return exc
 
 
 def _conforming_mismatch(mesh):

@@ -287,10 +287,16 @@ class PlaneLattice:
         cls = classify_cells(self.points[self.cells], tol=tol or TOL)
         bad = np.flatnonzero(~cls.config1)
         if bad.size:
-            raise InvalidMeshError(f"{bad.size} lattice cell(s) are not convex with planar faces "
-                                   f"(first: cell {bad[0]}: {cls.reason(bad[0])}); the plane "
-                                   "edits fold the lattice: use smaller offsets or tilts.")
+            raise InvalidMeshError(f"{self._folded(cls)}; the plane edits fold the lattice: use "
+                                   "smaller offsets or tilts.")
         return cls
+
+    @staticmethod
+    def _folded(cls):
+        """Which cells of a :meth:`check` classification fail, and why the first does."""
+        bad = np.flatnonzero(~cls.config1)
+        return (f"{bad.size} lattice cell(s) are not convex with planar faces (first: cell "
+                f"{bad[0]}: {cls.reason(bad[0])})")
 
     # -- edits --------------------------------------------------------------------------
     def with_plane(self, family, index, plane):
