@@ -94,6 +94,23 @@ def test_cell_normals_are_transformed(ffd):
 
 
 @pytest.mark.parametrize("ext", [".npy", ".csv"])
+def test_surface_written_as_points_keeps_transformed_normals(ffd, ext):
+    # A surface written as points (.npy/.csv columns) got its input's normals, copied
+    # unchanged, while --json listed them in normals_transformed.
+    tmp, sphere = ffd
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / f"pts{ext}")) == 0
+    want = pv.read(tmp / "def.vtp").point_data["Normals"]
+    if ext == ".npy":
+        table = np.load(tmp / "pts.npy")
+    else:
+        table = np.genfromtxt(tmp / "pts.csv", delimiter=",", names=True)
+    got = np.c_[table["Normals_0"], table["Normals_1"], table["Normals_2"]]
+    np.testing.assert_allclose(got, want, atol=1e-7)
+    assert np.abs(got - sphere.point_data["Normals"]).max() > 0.05
+
+
+@pytest.mark.parametrize("ext", [".npy", ".csv"])
 def test_deform_points_streamed(ffd, ext):
     tmp, sphere = ffd
     pts = np.asarray(sphere.points, dtype=np.float64)

@@ -172,8 +172,9 @@ def run(args):
             return 1
         if _as_points(out_suffix, ds):
             from hexmap.io import write_points
+            # out's point data: the transformed normals (ds's were written, untransformed)
             write_points(args.output, moved, {k: np.asarray(v) for k, v in
-                                              ds.point_data.items()}, protect=inputs)
+                                              out.point_data.items()}, protect=inputs)
         else:
             write_object(args.output, out, protect=inputs)
             report["dropped"] = _dropped_arrays(args.output, out)
