@@ -108,6 +108,16 @@ def test_surface_written_as_points_keeps_transformed_normals(ffd, ext):
     got = np.c_[table["Normals_0"], table["Normals_1"], table["Normals_2"]]
     np.testing.assert_allclose(got, want, atol=1e-7)
     assert np.abs(got - sphere.point_data["Normals"]).max() > 0.05
+    # and a point cloud's normals columns are transformed: the inverse gives them back
+    # (they were copied, so the round trip kept the deformed normals)
+    assert run(tmp, str(tmp / f"pts{ext}"), "-o", str(tmp / f"back{ext}"), "--inverse") == 0
+    if ext == ".npy":
+        table = np.load(tmp / "back.npy")
+    else:
+        table = np.genfromtxt(tmp / "back.csv", delimiter=",", names=True)
+    back = np.c_[table["Normals_0"], table["Normals_1"], table["Normals_2"]]
+    np.testing.assert_allclose(back, sphere.point_data["Normals"], atol=1e-6)
+    np.testing.assert_array_equal(table["h"], sphere.point_data["h"])
 
 
 @pytest.mark.parametrize("ext", [".npy", ".csv"])

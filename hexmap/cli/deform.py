@@ -115,7 +115,8 @@ def run(args):
     t1 = time.perf_counter()
     before_ds = after_ds = None
     if in_suffix in _POINT_IN:
-        n_points, n_outside = _stream_points(args, step, inputs)
+        n_points, n_outside, report["normals_transformed"] = _stream_points(
+            args, step, inputs, deformation)
         inverted = {}
     else:
         part = {}
@@ -366,12 +367,32 @@ def _outside_error(args, row, points, offset=0):
         "larger lattice (hexmap lattice --padding).")
 
 
-def _stream_points(args, step, inputs):
-    """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside).  The file's
-    other columns (a CSV header's, a structured .npy's fields) come along unchanged."""
+def _normals_columns(columns):
+    """``{name: (column names)}`` of a point cloud's normals: the three columns
+    ``Normals_0..2`` (any case) that hexmap writes for a surface's ``Normals`` array, or a
+    structured ``.npy`` field ``Normals`` of 3 components."""
+    found = {}
+    for name, values in columns.items():
+        if name.lower() == "normals" and np.ndim(values) == 2 and np.shape(values)[1] == 3:
+            found[name] = (name,)
+    for name in columns:
+        if name.lower().endswith("_0") and name[:-2].lower() == "normals":
+            parts = tuple(name[:-1] + str(i) for i in range(3))
+            if all(p in columns and np.ndim(columns[p]) == 1 for p in parts) and \
+                    name[:-2] + "_3" not in columns:
+                found[name[:-2]] = parts
+    return found
+
+
+def _stream_points(args, step, inputs, deformation):
+    """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside, the names of
+    the normals transformed).  The file's other columns (a CSV header's, a structured
+    .npy's fields) come along unchanged, but normals (:func:`_normals_columns`: what a
+    surface written as points holds) are transformed by ``J^-T`` as a surface's are."""
     from hexmap.io import PointsWriter, iter_points
     _, chunks = iter_points(args.object, args.chunk_size, columns=True)
     total = outside = 0
+    names = []
     with PointsWriter(args.output, protect=inputs) as out:
         for pts, columns in chunks:
             part = {}
@@ -379,7 +400,18 @@ def _stream_points(args, step, inputs):
             if args.outside == "error" and part["outside"]:
                 first = int(np.flatnonzero(part["cell_ids"] < 0)[0])
                 _outside_error(args, first, pts, offset=total)
+            found = _normals_columns(columns)
+            if found:
+                columns = dict(columns)
+                for parts in found.values():
+                    old = [np.asarray(columns[p]) for p in parts]
+                    n = old[0] if len(parts) == 1 else np.stack(old, axis=1)
+                    new = deformation.transform_normals(pts, n.astype(np.float64),
+                                                        inverse=args.inverse)
+                    for i, p in enumerate(parts):
+                        columns[p] = (new if len(parts) == 1 else new[:, i]).astype(old[i].dtype)
+            names = sorted(found)
             out.write(moved, columns)
             total += part["points"]
             outside += part["outside"]
-    return total, outside
+    return total, outside, names
