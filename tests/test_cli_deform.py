@@ -80,7 +80,8 @@ def test_cell_normals_are_transformed(ffd):
     assert (true * surf.cell_data["Normals"]).sum(axis=1).min() < 0.95    # they do change
     assert (true * out.cell_data["Normals"]).sum(axis=1).min() > 1 - 1e-6
     # the same surface as a .vtu of triangles, with a line and a vertex cell before them
-    grid = pv.UnstructuredGrid({pv.CellType.VERTEX: np.array([[0]]), pv.CellType.LINE: np.array([[0, 1]]),
+    grid = pv.UnstructuredGrid({pv.CellType.VERTEX: np.array([[0]]),
+                                pv.CellType.LINE: np.array([[0, 1]]),
                                 pv.CellType.TRIANGLE: faces}, np.asarray(sphere.points))
     grid.cell_data["Normals"] = np.r_[[[0, 0, 1], [1, 0, 0]], surf.cell_data["Normals"]]
     grid.save(tmp / "cn.vtu")
@@ -118,6 +119,28 @@ def test_surface_written_as_points_keeps_transformed_normals(ffd, ext):
     back = np.c_[table["Normals_0"], table["Normals_1"], table["Normals_2"]]
     np.testing.assert_allclose(back, sphere.point_data["Normals"], atol=1e-6)
     np.testing.assert_array_equal(table["h"], sphere.point_data["h"])
+
+
+def test_structured_npy_keeps_its_multi_component_fields(ffd):
+    # A structured .npy's (3,) field (normals, a velocity) was dropped without a word: only
+    # scalar fields came along. It is kept (as NAME_0..2 columns), normals transformed.
+    tmp, sphere = ffd
+    pts = np.asarray(sphere.points, dtype=np.float64)
+    rec = np.zeros(len(pts), dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("id", "i4"),
+                                    ("v", "f4", (3,)), ("Normals", "f4", (3,))])
+    rec["x"], rec["y"], rec["z"] = pts.T
+    rec["id"], rec["v"] = np.arange(len(pts)), pts * 2
+    rec["Normals"] = sphere.point_data["Normals"]
+    np.save(tmp / "rec.npy", rec)
+    assert run(tmp, str(tmp / "rec.npy"), "-o", str(tmp / "rec_d.npy"), "--chunk-size",
+               "100") == 0
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    out = np.load(tmp / "rec_d.npy")
+    np.testing.assert_array_equal(out["id"], rec["id"])
+    np.testing.assert_array_equal(np.c_[out["v_0"], out["v_1"], out["v_2"]], rec["v"])
+    assert out["v_0"].dtype == np.float32
+    np.testing.assert_allclose(np.c_[out["Normals_0"], out["Normals_1"], out["Normals_2"]],
+                               pv.read(tmp / "def.vtp").point_data["Normals"], atol=1e-7)
 
 
 @pytest.mark.parametrize("ext", [".npy", ".csv"])

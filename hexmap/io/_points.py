@@ -176,8 +176,8 @@ def _npy_layout(path):
 def _npy_chunks(path, chunk_size, extras=False):
     """``(k, iterator of (m, 3) float64)`` over a .npy file, read ``chunk_size`` rows at a
     time (sequential reads, so neither the array nor a mapping of it stays in memory); with
-    ``extras``, of ``((m, 3), {name: (m,)})``: a structured array's other numeric scalar
-    fields too, in their own dtypes."""
+    ``extras``, of ``((m, 3), {name: (m,) or (m, c)})``: a structured array's other numeric
+    fields too, in their own dtypes (a field of shape ``(c,)``, or any shape, as ``(m, c)``)."""
     shape, dtype, fortran, offset = _npy_layout(path)
     if dtype.hasobject:
         raise MeshFormatError(f"{path}: not a readable .npy file (it holds Python objects).")
@@ -213,9 +213,10 @@ def _npy_chunks(path, chunk_size, extras=False):
                                               f"before row {a + m}).")
                     part = part if xyz else part.reshape(m, 3)
                 other = {}
-                if xyz:
-                    other = {n: np.array(part[n]) for n in names if n not in "xyz" and
-                             dtype[n].kind in "biuf" and dtype[n].shape == ()}
+                if xyz:     # numeric fields; a (c,) field as (m, c): it was dropped
+                    other = {n: np.array(part[n]).reshape(m, -1) if dtype[n].shape else
+                             np.array(part[n]) for n in names if n not in "xyz" and
+                             dtype[n].base.kind in "biuf"}
                     part = np.stack([part[c] for c in "xyz"], axis=-1)
                 pts = np.ascontiguousarray(part, dtype=np.float64)
                 yield (pts, other) if extras else pts
@@ -329,8 +330,9 @@ def iter_points(path, chunk_size=STREAM_CHUNK, columns=False):
         shorter).
     columns : bool
         Also hand out the file's other columns: a CSV header's other columns (float64),
-        a structured .npy's other numeric scalar fields (their dtypes); none for the other
-        formats.  Then each chunk is ``(points, {name: (m,) array})``.
+        a structured .npy's other numeric fields (their dtypes; ``(m, c)`` for a field of
+        ``c`` components); none for the other formats.  Then each chunk is ``(points,
+        {name: (m,) or (m, c) array})``.
 
     Returns
     -------
