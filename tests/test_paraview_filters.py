@@ -301,3 +301,48 @@ def test_deform_grid_matches_the_library_and_inverts_exactly():
         far.Update()
         filters.deform_grid(far.GetOutput(), mesh_to_grid(src_mesh), mesh_to_grid(dst_mesh),
                             outside="error")
+
+
+def test_deform_grid_transforms_normals():
+    # The filter copied a surface's point and cell normals unchanged (ParaView shades with
+    # the point normals): up to ~20-30 degrees off the deformed surface. They are
+    # transformed as hexmap deform does, and the inverse brings them back.
+    from vtkmodules.vtkFiltersCore import vtkPolyDataNormals
+    from vtkmodules.vtkFiltersSources import vtkSphereSource
+
+    from hexmap import PlaneLattice
+    src = PlaneLattice.box((3, 3, 3), [-0.6, -0.6, -0.6], [0.6, 0.6, 0.6])
+    dst = src.move_plane("k", 2, offset=0.15, tilt=(0.2, 0.0, 0.0)).move_plane(
+        "i", 1, offset=-0.1)
+    sphere = vtkSphereSource()
+    sphere.SetRadius(0.5)
+    sphere.SetThetaResolution(24)
+    sphere.SetPhiResolution(24)
+    normals = vtkPolyDataNormals()
+    normals.SetInputConnection(sphere.GetOutputPort())
+    normals.ComputeCellNormalsOn()
+    normals.SplittingOff()
+    normals.Update()
+    surf = normals.GetOutput()
+    s, d = mesh_to_grid(src.to_mesh()), mesh_to_grid(dst.to_mesh())
+    out = filters.deform_grid(surf, s, d)
+    ffd = hexmap.Deformation(src, dst)
+    pts = dataset_points(surf)
+    n0 = vtk_to_numpy(surf.GetPointData().GetNormals())
+    got = vtk_to_numpy(out.GetPointData().GetNormals())
+    np.testing.assert_allclose(got, ffd.transform_normals(pts, n0), atol=1e-6)
+    assert np.abs(got - n0).max() > 0.1
+    fresh = vtkPolyDataNormals()
+    fresh.SetInputData(out)
+    fresh.ComputeCellNormalsOn()
+    fresh.ComputePointNormalsOff()
+    fresh.SplittingOff()
+    fresh.ConsistencyOff()
+    fresh.Update()
+    want = vtk_to_numpy(fresh.GetOutput().GetCellData().GetNormals())
+    cell = vtk_to_numpy(out.GetCellData().GetNormals())
+    assert (cell * want).sum(axis=1).min() > 1 - 1e-6
+    back = filters.deform_grid(out, s, d, inverse=True)
+    np.testing.assert_allclose(vtk_to_numpy(back.GetPointData().GetNormals()), n0, atol=1e-6)
+    np.testing.assert_allclose(vtk_to_numpy(back.GetCellData().GetNormals()),
+                               vtk_to_numpy(surf.GetCellData().GetNormals()), atol=1e-6)

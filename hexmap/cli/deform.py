@@ -24,6 +24,7 @@ from hexmap.io.objects import (
     check_object_output,
     object_format_known,
     read_object,
+    transform_normals,
     volume_blocks,
     write_object,
 )
@@ -137,28 +138,8 @@ def run(args):
         if volume_blocks(ds):
             report["renamed_stale"] = _keep_stale_as_before(out)
             report["renamed_stale"].update(rational)
-        normals = _normals_names(ds)
-        for name in normals:
-            out.point_data[name] = deformation.transform_normals(
-                before, np.asarray(ds.point_data[name], dtype=np.float64),
-                inverse=args.inverse).astype(np.asarray(ds.point_data[name]).dtype)
+        normals, cell_normals = transform_normals(ds, out, deformation, args.inverse)
         report["normals_transformed"] = normals
-        cell_normals = _normals_names(ds, cells=True)
-        if cell_normals:    # copied, they were the old faces' normals
-            centres = np.asarray(ds.cell_centers().points, dtype=np.float64)
-            faces = _polygon_normals(ds, moved)
-            for name in cell_normals:
-                old = np.asarray(ds.cell_data[name])
-                new = deformation.transform_normals(centres, old.astype(np.float64),
-                                                    inverse=args.inverse)
-                # A flat face's own normal, oriented as J^-T n at its centre (which alone is
-                # off by degrees on faces whose corners lie in different lattice cells:
-                # the deformation has a kink there, the moved face does not)
-                side = np.sign((faces * new).sum(axis=1))[:, None]
-                use = np.isfinite(faces).all(axis=1) & (side[:, 0] != 0) & \
-                    (np.abs(old).sum(axis=1) > 0)
-                new[use] = (faces * side)[use]
-                out.cell_data[name] = new.astype(old.dtype)
         report["cell_normals_transformed"] = cell_normals
         if args.strict and inverted:
             _report_inverted(args, inverted)
@@ -297,58 +278,6 @@ def _keep_stale_as_before(out):
             out.cell_data[new] = out.cell_data.pop(name)
             renamed[name] = new
     return renamed
-
-
-def _normals_names(ds, cells=False):
-    """Point arrays (cell arrays with ``cells``) holding surface normals: the active normals
-    and arrays named ``Normals``/``normals`` with 3 components.  They are transformed by
-    ``J^-T``, not copied (a copied normal would be wrong on the deformed surface)."""
-    data, count = (ds.cell_data, ds.n_cells) if cells else (ds.point_data, ds.n_points)
-    names = {data.active_normals_name} if getattr(data, "active_normals_name", None) \
-        else set()
-    names |= {n for n in data if n.lower() == "normals"}
-    return sorted(n for n in names if n in data and
-                  np.asarray(data[n]).shape == (count, 3))
-
-
-def _polygon_normals(ds, points):
-    """``(n_cells, 3)`` unit normals of the polygon cells of ``ds`` (triangles, quads,
-    polygons) with its points moved to ``points`` (Newell's formula, in the winding of their
-    corners); NaN rows for other cells and degenerate polygons."""
-    import pyvista as pv
-    from vtkmodules.util.numpy_support import vtk_to_numpy
-    out = np.full((ds.n_cells, 3), np.nan)
-    if isinstance(ds, pv.PolyData):
-        polys = ds.GetPolys()
-        first = ds.GetNumberOfVerts() + ds.GetNumberOfLines()    # VTK's cell order
-        ids = first + np.arange(polys.GetNumberOfCells())
-    elif isinstance(ds, pv.UnstructuredGrid):
-        polys = ds.GetCells()
-        ids = np.flatnonzero(np.isin(np.asarray(ds.celltypes), (5, 7, 9)))  # tri, polygon, quad
-    else:
-        return out
-    offsets = vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
-    conn = vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
-    rows = ids if isinstance(ds, pv.UnstructuredGrid) else np.arange(len(ids))
-    starts, sizes = offsets[rows], offsets[rows + 1] - offsets[rows]
-    good = sizes >= 3
-    ids, starts, sizes = ids[good], starts[good], sizes[good]
-    if not len(ids):
-        return out
-    pos = np.repeat(starts, sizes) + (np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) -
-                                                                        sizes, sizes))
-    nxt = pos + 1
-    ends = np.cumsum(sizes) - 1
-    nxt[ends] = starts                                  # each polygon's last edge closes it
-    p = np.asarray(points, dtype=np.float64)
-    base = np.repeat(p[conn[starts]], sizes, axis=0)    # about a corner: less round-off
-    a, b = p[conn[pos]] - base, p[conn[nxt]] - base
-    n = np.add.reduceat(np.cross(a, b), np.cumsum(sizes) - sizes, axis=0)
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    scale = np.maximum.reduceat(np.abs(a).max(axis=1), np.cumsum(sizes) - sizes) ** 2
-    ok = norm[:, 0] > 1e-12 * np.maximum(scale, np.finfo(float).tiny)    # not degenerate
-    out[ids[ok]] = n[ok] / norm[ok]
-    return out
 
 
 def _report_inverted(args, inverted):

@@ -195,3 +195,124 @@ def plot_deformation(path, before, after, src, dst, inverse=False, protect=(),
     with atomic_output(path, protect=protect) as tmp:
         pl.screenshot(str(tmp))
     pl.close()
+
+
+def normals_names(data, count):
+    """Arrays of a VTK point or cell data ``data`` (of ``count`` tuples) holding surface
+    normals: the active normals and arrays named ``Normals``/``normals``, 3 components."""
+    names = set()
+    active = data.GetNormals()
+    if active is not None and active.GetName():
+        names.add(active.GetName())
+    for i in range(data.GetNumberOfArrays()):
+        name = data.GetArrayName(i)
+        if name and name.lower() == "normals":
+            names.add(name)
+    return sorted(n for n in names if data.GetArray(n) is not None and
+                  data.GetArray(n).GetNumberOfComponents() == 3 and
+                  data.GetArray(n).GetNumberOfTuples() == count)
+
+
+def _cell_centres(ds):
+    """``(n_cells, 3)`` parametric centres of the cells of a VTK dataset."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    try:
+        from vtkmodules.vtkFiltersCore import vtkCellCenters
+    except ImportError:                                 # VTK < 9.1
+        from vtkmodules.vtkFiltersGeneral import vtkCellCenters
+    f = vtkCellCenters()
+    f.SetInputData(ds)
+    f.VertexCellsOff()
+    f.CopyArraysOff()
+    f.Update()
+    pts = f.GetOutput().GetPoints()
+    if pts is None:
+        return np.zeros((0, 3))
+    return vtk_to_numpy(pts.GetData()).astype(np.float64)
+
+
+def polygon_normals(ds, points):
+    """``(n_cells, 3)`` unit normals of the polygon cells of a VTK dataset (triangles,
+    quads, polygons of a poly data or unstructured grid) with its points moved to
+    ``points`` (Newell's formula, in the winding of their corners); NaN rows for other
+    cells and degenerate polygons."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+    from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkUnstructuredGrid
+    out = np.full((ds.GetNumberOfCells(), 3), np.nan)
+    if isinstance(ds, vtkPolyData):
+        polys = ds.GetPolys()
+        first = ds.GetNumberOfVerts() + ds.GetNumberOfLines()    # VTK's cell order
+        ids = first + np.arange(polys.GetNumberOfCells())
+        rows = np.arange(len(ids))
+    elif isinstance(ds, vtkUnstructuredGrid):
+        polys = ds.GetCells()
+        from ._vtk import cell_types
+        types = cell_types(ds)          # any VTK version (9.6 keeps none for one type)
+        ids = rows = np.flatnonzero(np.isin(types, (5, 7, 9)))    # triangle, polygon, quad
+    else:
+        return out
+    if not len(ids):
+        return out
+    offsets = vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
+    conn = vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
+    starts, sizes = offsets[rows], offsets[rows + 1] - offsets[rows]
+    good = sizes >= 3
+    ids, starts, sizes = ids[good], starts[good], sizes[good]
+    if not len(ids):
+        return out
+    first_of = np.cumsum(sizes) - sizes                 # each polygon's first row below
+    pos = np.repeat(starts, sizes) + (np.arange(sizes.sum()) - np.repeat(first_of, sizes))
+    nxt = pos + 1
+    nxt[np.cumsum(sizes) - 1] = starts                  # each polygon's last edge closes it
+    p = np.asarray(points, dtype=np.float64)
+    base = np.repeat(p[conn[starts]], sizes, axis=0)    # about a corner: less round-off
+    a, b = p[conn[pos]] - base, p[conn[nxt]] - base
+    n = np.add.reduceat(np.cross(a, b), first_of, axis=0)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    scale = np.maximum.reduceat(np.abs(a).max(axis=1), first_of) ** 2
+    ok = norm[:, 0] > 1e-12 * np.maximum(scale, np.finfo(float).tiny)    # not degenerate
+    out[ids[ok]] = n[ok] / norm[ok]
+    return out
+
+
+def transform_normals(before, after, deformation, inverse=False):
+    """Set the surface normals of ``after`` (``before``, a VTK dataset, with its points
+    moved by ``deformation``, a :class:`hexmap.Deformation`; ``inverse`` for its way back)
+    to the deformed ones; returns ``(point array names, cell array names)``.
+
+    Point normals are ``J^-T n`` (:meth:`hexmap.Deformation.transform_normals`); cell
+    normals become the moved face's own normal (:func:`polygon_normals`) on the side of
+    ``J^-T n`` at the face's centre (which alone is off by degrees on faces whose corners
+    lie in different lattice cells: the deformation has a kink there, the face does not);
+    ``J^-T n`` where a cell is no polygon.  Copied, they were the old surface's."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
+
+    from ._vtk import dataset_points
+    done = []
+    for kind, count in (("point", before.GetNumberOfPoints()),
+                        ("cell", before.GetNumberOfCells())):
+        src = before.GetPointData() if kind == "point" else before.GetCellData()
+        dst = after.GetPointData() if kind == "point" else after.GetCellData()
+        names = normals_names(src, count)
+        if names and kind == "point":
+            pts = dataset_points(before)
+        if names and kind == "cell":
+            centres = _cell_centres(before)
+            faces = polygon_normals(before, dataset_points(after))
+        for name in names:
+            old = vtk_to_numpy(src.GetArray(name))
+            new = deformation.transform_normals(pts if kind == "point" else centres,
+                                                old.astype(np.float64), inverse=inverse)
+            if kind == "cell":
+                side = np.sign((faces * new).sum(axis=1))
+                use = np.isfinite(faces).all(axis=1) & (side != 0) & \
+                    (np.abs(old).sum(axis=1) > 0)
+                new[use] = (faces * side[:, None])[use]
+            arr = numpy_to_vtk(np.ascontiguousarray(new.astype(old.dtype)), deep=True)
+            arr.SetName(name)
+            active = dst.GetNormals()
+            dst.AddArray(arr)                   # replaces the array of that name
+            if active is not None and active.GetName() == name:
+                dst.SetNormals(arr)
+        done.append(names)
+    return done[0], done[1]

@@ -297,7 +297,8 @@ def deform_grid(obj, source_lattice, target_lattice, inverse=False, outside="kee
     -------
     vtkDataSet
         A copy of ``obj`` with moved points and a point array ``hexmap_cell_id`` (the
-        lattice cell of each point, -1 outside); its arrays are kept.
+        lattice cell of each point, -1 outside); its arrays are kept, its surface normals
+        transformed as ``hexmap deform`` does (:func:`hexmap.io.objects.transform_normals`).
     """
     from vtkmodules.util.numpy_support import numpy_to_vtk
     from vtkmodules.vtkCommonCore import vtkPoints
@@ -316,5 +317,8 @@ def deform_grid(obj, source_lattice, target_lattice, inverse=False, outside="kee
     vpts = vtkPoints()
     vpts.SetData(numpy_to_vtk(np.ascontiguousarray(moved, dtype=np.float64), deep=True))
     out.SetPoints(vpts)
+    # a surface's normals, copied, were the old surface's (ParaView shades with them)
+    from hexmap.io.objects import transform_normals
+    transform_normals(obj, out, ffd, inverse)
     add_arrays(out.GetPointData(), {"hexmap_cell_id": np.asarray(report["cell_ids"])})
     return out
