@@ -244,3 +244,21 @@ def test_lattice_structure_refuses_a_damaged_ijk(damage):
         lattice_structure(mesh)
     shape, grid = lattice_structure(Mesh(lat.points, lat.cells, point_data={"ijk": lat.ijk}))
     assert shape == (3, 2, 2) and np.array_equal(grid, lat.points)
+
+
+def test_a_tilted_float32_sheet_is_padded_as_flat():
+    # A plane surface tilted in space (float32 points, as pv.Plane gives) is flat only to
+    # round-off in the lattice frame: its ~4e-8 thickness counted as extent, so the lattice
+    # was 1e-8 thick and every edit across it folded a cell. Padded as a flat axis, it is as
+    # thick as an exactly flat sheet's.
+    g = np.linspace(-0.5, 0.5, 11)
+    u, v = np.meshgrid(g, g)
+    n = np.array([1.0, 2.0, 3.0]) / np.sqrt(14)
+    e1 = np.cross(n, [0, 0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    sheet = (u.reshape(-1, 1) * e1 + v.reshape(-1, 1) * e2).astype(np.float32).astype(float)
+    lat = PlaneLattice.around(sheet, (3, 3, 2), rotate="pca")
+    thickness = np.ptp(lat.points @ lat.planes[2][0, 1:])
+    assert thickness > 0.1                       # 2 x 0.1 x the largest extent (~1.4)
+    lat.move_plane("k", 1, offset=0.03, tilt=(0.02, 0, 0)).check()

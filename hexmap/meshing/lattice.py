@@ -33,6 +33,11 @@ from hexmap.mesh.mesh import Mesh
 
 FAMILIES = ("i", "j", "k")
 
+#: An object axis is flat (padded from the largest extent, :meth:`PlaneLattice.around`) when
+#: its extent is at most this fraction of the largest: a sheet, to the round-off of float32
+#: points some way from the origin.
+FLAT = 1e-5
+
 
 def _family(family):
     if not isinstance(family, bool) and family in (0, 1, 2):     # True is not family 'j'
@@ -170,7 +175,8 @@ class PlaneLattice:
         """A box lattice fitted to ``(k, 3)`` object points.
 
         ``padding``: fraction of the object's extent added on every side of each axis (the
-        extent of a flat axis counts as the largest extent).  ``rotate``: see
+        extent of a flat axis, at most :data:`FLAT` of the largest, counts as the largest
+        extent).  ``rotate``: see
         :func:`rotation_matrix` (None, ``"pca"`` or 3 angles in degrees).
         """
         points = np.asarray(points, dtype=np.float64)
@@ -188,8 +194,11 @@ class PlaneLattice:
         extent = hi - lo
         if extent.max() == 0:
             raise InvalidArgumentError("the object is a single point; a lattice needs extent.")
-        pad = padding * np.where(extent > 0, extent, extent.max())
-        pad = np.where(extent > 0, pad, np.maximum(pad, 0.05 * extent.max()))
+        # Flat: a sheet to round-off too (a plane surface tilted or --rotate'd, float32
+        # points): exactly 0 only, it got a lattice 1e-8 thick whose every edit folded.
+        solid = extent > FLAT * extent.max()
+        pad = padding * np.where(solid, extent, extent.max())
+        pad = np.where(solid, pad, np.maximum(pad, 0.05 * extent.max()))
         return cls.box(shape, lo - pad, hi + pad, axes=axes, origin=centre)
 
     @classmethod
