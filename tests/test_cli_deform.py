@@ -718,3 +718,19 @@ def test_deform_says_which_arrays_the_output_format_drops(ffd, capsys):
     assert main(["deform", str(tmp / "obj.vtp"), "--lattice", str(tmp / "src.vtu"), "--to",
                  str(tmp / "dst.vtu"), "-o", str(tmp / "d.stl")]) == 0
     assert "keeps no point data; not written: Normals, h" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("ext", [".ply", ".obj"])
+def test_ply_and_obj_outputs_keep_the_point_normals(ffd, capsys, ext):
+    # .ply / .obj write the active point normals as the file's vertex normals (transformed,
+    # read back as Normals), but the run said "keeps no point data; not written: Normals"
+    tmp, sphere = ffd
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    capsys.readouterr()
+    assert main(["deform", str(tmp / "obj.vtp"), "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "dst.vtu"), "-o", str(tmp / f"d{ext}"), "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["dropped"]["point_data"] == ["h"]
+    assert "not written: h (" in out.err
+    np.testing.assert_allclose(pv.read(tmp / f"d{ext}").point_data["Normals"],
+                               pv.read(tmp / "def.vtp").point_data["Normals"], atol=1e-6)

@@ -236,6 +236,8 @@ def _bezier_to_linear(out):
 
 #: Surface formats pyvista writes without any point or cell arrays.
 _NO_DATA_SURFACES = (".stl", ".obj", ".ply")
+#: ... except the active point normals, which these write as the file's vertex normals.
+_NORMALS_SURFACES = (".obj", ".ply")
 
 
 def _dropped_arrays(output, out):
@@ -251,7 +253,9 @@ def _dropped_arrays(output, out):
         keep_points, keep_cells = keeps_data(output)
     else:
         keep_points = keep_cells = True
-    hidden = ("vtkOriginalPointIds", "vtkOriginalCellIds")
+    hidden = ["vtkOriginalPointIds", "vtkOriginalCellIds"]
+    if suffix in _NORMALS_SURFACES and out.point_data.active_normals_name:
+        hidden.append(out.point_data.active_normals_name)   # written as the file's normals
     return {"point_data": [] if keep_points else sorted(k for k in out.point_data.keys()
                                                         if k not in hidden),
             "cell_data": [] if keep_cells else sorted(k for k in out.cell_data.keys()
