@@ -293,3 +293,21 @@ def test_a_plane_lattice_without_weights_deforms_as_the_one_hexmap_lattice_write
         assert np.abs(moved - far).max() < ROUND_TRIP
     stu = hexmap.ParametricSpace(with_w).to_parametric(x).stu
     assert np.abs(hexmap.ParametricSpace(bare).to_parametric(x).stu - stu).max() < ROUND_TRIP
+
+
+def test_a_left_handed_lattice_pair_deforms_as_its_mirror_image():
+    # A structured lattice whose index runs along -x (as some grid tools write it) has every
+    # cell negatively oriented: each was refused as "inverted", with the advice to edit
+    # planes. Renumbered across s, it deforms as the mirror image of the right-handed pair.
+    src = edited(box((2, 3, 2)), 1)
+    dst = edited(src, 2, offset=0.03, tilt=0.05)
+    mirror = np.diag([-1.0, 1.0, 1.0])
+    left = [hexmap.Mesh(m.points @ mirror, m.cells, structured_shape=m.structured_shape)
+            for m in (src.to_mesh(), dst.to_mesh())]
+    x = sample_points(500, 7)
+    ffd = Deformation(*left)
+    want = Deformation(src, dst).forward(x) @ mirror
+    assert np.abs(ffd.forward(x @ mirror) - want).max() < ROUND_TRIP
+    assert np.abs(ffd.inverse(want) - x @ mirror).max() < ROUND_TRIP
+    assert ffd.face_mismatch == {"source": 0.0, "target": 0.0} or \
+        max(ffd.face_mismatch.values()) < 1e-12

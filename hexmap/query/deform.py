@@ -62,6 +62,29 @@ def _failing_cells(mesh, name, tol):
             "freely moved points back to planes with `hexmap lattice --refit`.")
 
 
+#: Corner order of a hexahedron mirrored across its ``s`` axis (VTK order).
+_MIRROR_S = [1, 0, 3, 2, 5, 4, 7, 6]
+
+
+def _right_handed(src, dst):
+    """The lattice pair with every cell's corners renumbered across ``s`` when the source
+    is left-handed: all its cells' corner Jacobians negative (a structured grid whose index
+    runs along -x, as some grid tools write; every cell was refused as "inverted" with the
+    advice to edit planes).  Both lattices get the same order, so each point still meets
+    the same cell and the deformation is unchanged: only ``s`` becomes ``1 - s``."""
+    jac = corner_jacobians(src.points, src.cells, "hexahedron")
+    if not (jac < 0).all():
+        return src, dst
+
+    def mirrored(mesh):
+        data = {k: (np.asarray(v)[:, _MIRROR_S] if k == "weights" and
+                    np.shape(v) == (mesh.n_cells, 8) else v)
+                for k, v in mesh.cell_data.items()}
+        return Mesh(mesh.points, mesh.cells[:, _MIRROR_S], point_data=dict(mesh.point_data),
+                    cell_data=data, structured_shape=mesh.structured_shape, source=mesh.source)
+    return mirrored(src), mirrored(dst)
+
+
 def _weights(mesh, weights, name, tol):
     """Birational weights of a lattice and the largest face mismatch (log)."""
     from .parametric import shared_weights
@@ -103,6 +126,7 @@ class Deformation:
                 + ("" if src.n_cells != dst.n_cells or src.n_points != dst.n_points else
                    ", with different connectivity")
                 + "; the target must be the source lattice with moved points (same cells).")
+        src, dst = _right_handed(src, dst)
         _failing_cells(src, "source", tol)
         _failing_cells(dst, "target", tol)
         self.source, self.target, self.tol = src, dst, tol
