@@ -724,7 +724,7 @@ def test_deform_says_which_arrays_the_output_format_drops(ffd, capsys):
 def test_ply_and_obj_outputs_keep_the_point_normals(ffd, capsys, ext):
     # .ply / .obj write the active point normals as the file's vertex normals (transformed,
     # read back as Normals), but the run said "keeps no point data; not written: Normals"
-    tmp, sphere = ffd
+    tmp, _ = ffd
     assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
     capsys.readouterr()
     assert main(["deform", str(tmp / "obj.vtp"), "--lattice", str(tmp / "src.vtu"), "--to",

@@ -301,11 +301,11 @@ class PlaneLattice:
         return cls
 
     @staticmethod
-    def _folded(cls):
+    def _folded(classes):
         """Which cells of a :meth:`check` classification fail, and why the first does."""
-        bad = np.flatnonzero(~cls.config1)
+        bad = np.flatnonzero(~classes.config1)
         return (f"{bad.size} lattice cell(s) are not convex with planar faces (first: cell "
-                f"{bad[0]}: {cls.reason(bad[0])})")
+                f"{bad[0]}: {classes.reason(bad[0])})")
 
     # -- edits --------------------------------------------------------------------------
     def with_plane(self, family, index, plane):
