@@ -64,6 +64,85 @@ def test_deform_surface_and_back(ffd):
     np.testing.assert_allclose(back.points, sphere.points, atol=ROUND_TRIP)
 
 
+def test_cell_normals_are_transformed(ffd):
+    # A surface's cell normals (compute_normals(cell_normals=True), the active cell normals
+    # of many STL-derived .vtp files) were copied unchanged: up to 28 degrees off the
+    # deformed faces. They are J^-T n at each face's centre, and the inverse undoes it.
+    tmp, sphere = ffd
+    surf = sphere.compute_normals(cell_normals=True, point_normals=False)
+    surf.save(tmp / "cn.vtp")
+    assert run(tmp, str(tmp / "cn.vtp"), "-o", str(tmp / "cn_def.vtp")) == 0
+    out = pv.read(tmp / "cn_def.vtp")
+    assert out.cell_data.active_normals_name == "Normals"
+    faces, p = out.regular_faces, np.asarray(out.points, dtype=np.float64)
+    true = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
+    true /= np.linalg.norm(true, axis=1, keepdims=True)
+    assert (true * surf.cell_data["Normals"]).sum(axis=1).min() < 0.95    # they do change
+    assert (true * out.cell_data["Normals"]).sum(axis=1).min() > 1 - 1e-6
+    # the same surface as a .vtu of triangles, with a line and a vertex cell before them
+    grid = pv.UnstructuredGrid({pv.CellType.VERTEX: np.array([[0]]),
+                                pv.CellType.LINE: np.array([[0, 1]]),
+                                pv.CellType.TRIANGLE: faces}, np.asarray(sphere.points))
+    grid.cell_data["Normals"] = np.r_[[[0, 0, 1], [1, 0, 0]], surf.cell_data["Normals"]]
+    grid.save(tmp / "cn.vtu")
+    assert run(tmp, str(tmp / "cn.vtu"), "-o", str(tmp / "cn_def.vtu")) == 0
+    got = pv.read(tmp / "cn_def.vtu").cell_data["Normals"]
+    assert (true * got[2:]).sum(axis=1).min() > 1 - 1e-6
+    assert np.allclose(np.linalg.norm(got[:2], axis=1), 1)
+    assert run(tmp, str(tmp / "cn_def.vtp"), "-o", str(tmp / "cn_back.vtp"), "--inverse") == 0
+    back = pv.read(tmp / "cn_back.vtp")
+    np.testing.assert_allclose(back.cell_data["Normals"], surf.cell_data["Normals"], atol=1e-6)
+
+
+@pytest.mark.parametrize("ext", [".npy", ".csv"])
+def test_surface_written_as_points_keeps_transformed_normals(ffd, ext):
+    # A surface written as points (.npy/.csv columns) got its input's normals, copied
+    # unchanged, while --json listed them in normals_transformed.
+    tmp, sphere = ffd
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / f"pts{ext}")) == 0
+    want = pv.read(tmp / "def.vtp").point_data["Normals"]
+    if ext == ".npy":
+        table = np.load(tmp / "pts.npy")
+    else:
+        table = np.genfromtxt(tmp / "pts.csv", delimiter=",", names=True)
+    got = np.c_[table["Normals_0"], table["Normals_1"], table["Normals_2"]]
+    np.testing.assert_allclose(got, want, atol=1e-7)
+    assert np.abs(got - sphere.point_data["Normals"]).max() > 0.05
+    # and a point cloud's normals columns are transformed: the inverse gives them back
+    # (they were copied, so the round trip kept the deformed normals)
+    assert run(tmp, str(tmp / f"pts{ext}"), "-o", str(tmp / f"back{ext}"), "--inverse") == 0
+    if ext == ".npy":
+        table = np.load(tmp / "back.npy")
+    else:
+        table = np.genfromtxt(tmp / "back.csv", delimiter=",", names=True)
+    back = np.c_[table["Normals_0"], table["Normals_1"], table["Normals_2"]]
+    np.testing.assert_allclose(back, sphere.point_data["Normals"], atol=1e-6)
+    np.testing.assert_array_equal(table["h"], sphere.point_data["h"])
+
+
+def test_structured_npy_keeps_its_multi_component_fields(ffd):
+    # A structured .npy's (3,) field (normals, a velocity) was dropped without a word: only
+    # scalar fields came along. It is kept (as NAME_0..2 columns), normals transformed.
+    tmp, sphere = ffd
+    pts = np.asarray(sphere.points, dtype=np.float64)
+    rec = np.zeros(len(pts), dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("id", "i4"),
+                                    ("v", "f4", (3,)), ("Normals", "f4", (3,))])
+    rec["x"], rec["y"], rec["z"] = pts.T
+    rec["id"], rec["v"] = np.arange(len(pts)), pts * 2
+    rec["Normals"] = sphere.point_data["Normals"]
+    np.save(tmp / "rec.npy", rec)
+    assert run(tmp, str(tmp / "rec.npy"), "-o", str(tmp / "rec_d.npy"), "--chunk-size",
+               "100") == 0
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    out = np.load(tmp / "rec_d.npy")
+    np.testing.assert_array_equal(out["id"], rec["id"])
+    np.testing.assert_array_equal(np.c_[out["v_0"], out["v_1"], out["v_2"]], rec["v"])
+    assert out["v_0"].dtype == np.float32
+    np.testing.assert_allclose(np.c_[out["Normals_0"], out["Normals_1"], out["Normals_2"]],
+                               pv.read(tmp / "def.vtp").point_data["Normals"], atol=1e-7)
+
+
 @pytest.mark.parametrize("ext", [".npy", ".csv"])
 def test_deform_points_streamed(ffd, ext):
     tmp, sphere = ffd
@@ -639,3 +718,19 @@ def test_deform_says_which_arrays_the_output_format_drops(ffd, capsys):
     assert main(["deform", str(tmp / "obj.vtp"), "--lattice", str(tmp / "src.vtu"), "--to",
                  str(tmp / "dst.vtu"), "-o", str(tmp / "d.stl")]) == 0
     assert "keeps no point data; not written: Normals, h" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("ext", [".ply", ".obj"])
+def test_ply_and_obj_outputs_keep_the_point_normals(ffd, capsys, ext):
+    # .ply / .obj write the active point normals as the file's vertex normals (transformed,
+    # read back as Normals), but the run said "keeps no point data; not written: Normals"
+    tmp, _ = ffd
+    assert run(tmp, str(tmp / "obj.vtp"), "-o", str(tmp / "def.vtp")) == 0
+    capsys.readouterr()
+    assert main(["deform", str(tmp / "obj.vtp"), "--lattice", str(tmp / "src.vtu"), "--to",
+                 str(tmp / "dst.vtu"), "-o", str(tmp / f"d{ext}"), "--json"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["dropped"]["point_data"] == ["h"]
+    assert "not written: h (" in out.err
+    np.testing.assert_allclose(pv.read(tmp / f"d{ext}").point_data["Normals"],
+                               pv.read(tmp / "def.vtp").point_data["Normals"], atol=1e-6)

@@ -223,3 +223,42 @@ def test_classification_of_lattice_cells_matches_geometry():
     lat = random_plane_lattice(9)
     cls = geometry.classify_cells(lat.points[lat.cells])
     assert np.all(cls.config1)
+
+
+@pytest.mark.parametrize("damage", ["repeated", "fractional", "nan"])
+def test_lattice_structure_refuses_a_damaged_ijk(damage):
+    # A grid index given twice left one grid place unset (np.empty garbage) and a
+    # fractional one was truncated: hexmap lattice --refit fitted planes to the wrong
+    # points (vertices moved by 0.2-1.4 of a unit lattice) and exited 0.
+    from hexmap.mesh.mesh import Mesh
+    lat = PlaneLattice.box((3, 2, 2), [0, 0, 0], [1, 1, 1])
+    ijk = lat.ijk.astype(float)
+    if damage == "repeated":
+        ijk[5] = ijk[6]
+    elif damage == "fractional":
+        ijk[3, 0] = 0.5
+    else:
+        ijk[3, 0] = np.nan
+    mesh = Mesh(lat.points, lat.cells, point_data={"ijk": ijk})
+    with pytest.raises(InvalidMeshError, match="not a full lattice index"):
+        lattice_structure(mesh)
+    shape, grid = lattice_structure(Mesh(lat.points, lat.cells, point_data={"ijk": lat.ijk}))
+    assert shape == (3, 2, 2) and np.array_equal(grid, lat.points)
+
+
+def test_a_tilted_float32_sheet_is_padded_as_flat():
+    # A plane surface tilted in space (float32 points, as pv.Plane gives) is flat only to
+    # round-off in the lattice frame: its ~4e-8 thickness counted as extent, so the lattice
+    # was 1e-8 thick and every edit across it folded a cell. Padded as a flat axis, it is as
+    # thick as an exactly flat sheet's.
+    g = np.linspace(-0.5, 0.5, 11)
+    u, v = np.meshgrid(g, g)
+    n = np.array([1.0, 2.0, 3.0]) / np.sqrt(14)
+    e1 = np.cross(n, [0, 0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    sheet = (u.reshape(-1, 1) * e1 + v.reshape(-1, 1) * e2).astype(np.float32).astype(float)
+    lat = PlaneLattice.around(sheet, (3, 3, 2), rotate="pca")
+    thickness = np.ptp(lat.points @ lat.planes[2][0, 1:])
+    assert thickness > 0.1                       # 2 x 0.1 x the largest extent (~1.4)
+    lat.move_plane("k", 1, offset=0.03, tilt=(0.02, 0, 0)).check()

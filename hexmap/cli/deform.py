@@ -7,7 +7,8 @@ lattice DST (same cells, points moved; typically both written by ``hexmap lattic
 ``--inverse`` maps a deformed object back exactly through DST's closed-form inverse.  The
 object's cells and point/cell data are kept (surface normals — the active normals, arrays
 named ``Normals`` — are transformed by the inverse transpose of the deformation's
-Jacobian, so they stay normal); a volume mesh is checked for cells the
+Jacobian, so they stay normal; cell normals become the moved faces' own, on that
+side); a volume mesh is checked for cells the
 deformation inverted (``--strict`` refuses to write them).  .csv/.npy objects are streamed
 (``--chunk-size`` points at a time).  Exit codes: 0 done, 1 points outside the lattice
 (kept in place) or inverted cells, 2 could not run (including lattices with cells outside
@@ -23,6 +24,7 @@ from hexmap.io.objects import (
     check_object_output,
     object_format_known,
     read_object,
+    transform_normals,
     volume_blocks,
     write_object,
 )
@@ -114,7 +116,8 @@ def run(args):
     t1 = time.perf_counter()
     before_ds = after_ds = None
     if in_suffix in _POINT_IN:
-        n_points, n_outside = _stream_points(args, step, inputs)
+        n_points, n_outside, report["normals_transformed"] = _stream_points(
+            args, step, inputs, deformation)
         inverted = {}
     else:
         part = {}
@@ -135,12 +138,9 @@ def run(args):
         if volume_blocks(ds):
             report["renamed_stale"] = _keep_stale_as_before(out)
             report["renamed_stale"].update(rational)
-        normals = _normals_names(ds)
-        for name in normals:
-            out.point_data[name] = deformation.transform_normals(
-                before, np.asarray(ds.point_data[name], dtype=np.float64),
-                inverse=args.inverse).astype(np.asarray(ds.point_data[name]).dtype)
+        normals, cell_normals = transform_normals(ds, out, deformation, args.inverse)
         report["normals_transformed"] = normals
+        report["cell_normals_transformed"] = cell_normals
         if args.strict and inverted:
             _report_inverted(args, inverted)
             info(args, f"--strict: not written ({args.output})")
@@ -154,8 +154,9 @@ def run(args):
             return 1
         if _as_points(out_suffix, ds):
             from hexmap.io import write_points
+            # out's point data: the transformed normals (ds's were written, untransformed)
             write_points(args.output, moved, {k: np.asarray(v) for k, v in
-                                              ds.point_data.items()}, protect=inputs)
+                                              out.point_data.items()}, protect=inputs)
         else:
             write_object(args.output, out, protect=inputs)
             report["dropped"] = _dropped_arrays(args.output, out)
@@ -235,6 +236,8 @@ def _bezier_to_linear(out):
 
 #: Surface formats pyvista writes without any point or cell arrays.
 _NO_DATA_SURFACES = (".stl", ".obj", ".ply")
+#: ... except the active point normals, which these write as the file's vertex normals.
+_NORMALS_SURFACES = (".obj", ".ply")
 
 
 def _dropped_arrays(output, out):
@@ -250,7 +253,9 @@ def _dropped_arrays(output, out):
         keep_points, keep_cells = keeps_data(output)
     else:
         keep_points = keep_cells = True
-    hidden = ("vtkOriginalPointIds", "vtkOriginalCellIds")
+    hidden = ["vtkOriginalPointIds", "vtkOriginalCellIds"]
+    if suffix in _NORMALS_SURFACES and out.point_data.active_normals_name:
+        hidden.append(out.point_data.active_normals_name)   # written as the file's normals
     return {"point_data": [] if keep_points else sorted(k for k in out.point_data.keys()
                                                         if k not in hidden),
             "cell_data": [] if keep_cells else sorted(k for k in out.cell_data.keys()
@@ -279,17 +284,6 @@ def _keep_stale_as_before(out):
     return renamed
 
 
-def _normals_names(ds):
-    """Point arrays holding surface normals: the active normals and arrays named
-    ``Normals``/``normals`` with 3 components.  They are transformed by ``J^-T``, not
-    copied (a copied normal would be wrong on the deformed surface)."""
-    names = {ds.point_data.active_normals_name} if getattr(
-        ds.point_data, "active_normals_name", None) else set()
-    names |= {n for n in ds.point_data.keys() if n.lower() == "normals"}
-    return sorted(n for n in names if n in ds.point_data.keys() and
-                  np.asarray(ds.point_data[n]).shape == (ds.n_points, 3))
-
-
 def _report_inverted(args, inverted):
     for name, ids in inverted.items():
         info(args, f"warning: {len(ids)} {name} cell(s) inverted by the deformation (first "
@@ -306,12 +300,32 @@ def _outside_error(args, row, points, offset=0):
         "larger lattice (hexmap lattice --padding).")
 
 
-def _stream_points(args, step, inputs):
-    """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside).  The file's
-    other columns (a CSV header's, a structured .npy's fields) come along unchanged."""
+def _normals_columns(columns):
+    """``{name: (column names)}`` of a point cloud's normals: the three columns
+    ``Normals_0..2`` (any case) that hexmap writes for a surface's ``Normals`` array, or a
+    structured ``.npy`` field ``Normals`` of 3 components."""
+    found = {}
+    for name, values in columns.items():
+        if name.lower() == "normals" and np.ndim(values) == 2 and np.shape(values)[1] == 3:
+            found[name] = (name,)
+    for name in columns:
+        if name.lower().endswith("_0") and name[:-2].lower() == "normals":
+            parts = tuple(name[:-1] + str(i) for i in range(3))
+            if all(p in columns and np.ndim(columns[p]) == 1 for p in parts) and \
+                    name[:-2] + "_3" not in columns:
+                found[name[:-2]] = parts
+    return found
+
+
+def _stream_points(args, step, inputs, deformation):
+    """Deform a .csv/.npy point cloud chunk by chunk; returns (points, outside, the names of
+    the normals transformed).  The file's other columns (a CSV header's, a structured
+    .npy's fields) come along unchanged, but normals (:func:`_normals_columns`: what a
+    surface written as points holds) are transformed by ``J^-T`` as a surface's are."""
     from hexmap.io import PointsWriter, iter_points
     _, chunks = iter_points(args.object, args.chunk_size, columns=True)
     total = outside = 0
+    names = []
     with PointsWriter(args.output, protect=inputs) as out:
         for pts, columns in chunks:
             part = {}
@@ -319,7 +333,18 @@ def _stream_points(args, step, inputs):
             if args.outside == "error" and part["outside"]:
                 first = int(np.flatnonzero(part["cell_ids"] < 0)[0])
                 _outside_error(args, first, pts, offset=total)
+            found = _normals_columns(columns)
+            if found:
+                columns = dict(columns)
+                for parts in found.values():
+                    old = [np.asarray(columns[p]) for p in parts]
+                    n = old[0] if len(parts) == 1 else np.stack(old, axis=1)
+                    new = deformation.transform_normals(pts, n.astype(np.float64),
+                                                        inverse=args.inverse)
+                    for i, p in enumerate(parts):
+                        columns[p] = (new if len(parts) == 1 else new[:, i]).astype(old[i].dtype)
+            names = sorted(found)
             out.write(moved, columns)
             total += part["points"]
             outside += part["outside"]
-    return total, outside
+    return total, outside, names

@@ -33,6 +33,11 @@ from hexmap.mesh.mesh import Mesh
 
 FAMILIES = ("i", "j", "k")
 
+#: An object axis is flat (padded from the largest extent, :meth:`PlaneLattice.around`) when
+#: its extent is at most this fraction of the largest: a sheet, to the round-off of float32
+#: points some way from the origin.
+FLAT = 1e-5
+
 
 def _family(family):
     if not isinstance(family, bool) and family in (0, 1, 2):     # True is not family 'j'
@@ -170,7 +175,8 @@ class PlaneLattice:
         """A box lattice fitted to ``(k, 3)`` object points.
 
         ``padding``: fraction of the object's extent added on every side of each axis (the
-        extent of a flat axis counts as the largest extent).  ``rotate``: see
+        extent of a flat axis, at most :data:`FLAT` of the largest, counts as the largest
+        extent).  ``rotate``: see
         :func:`rotation_matrix` (None, ``"pca"`` or 3 angles in degrees).
         """
         points = np.asarray(points, dtype=np.float64)
@@ -188,8 +194,11 @@ class PlaneLattice:
         extent = hi - lo
         if extent.max() == 0:
             raise InvalidArgumentError("the object is a single point; a lattice needs extent.")
-        pad = padding * np.where(extent > 0, extent, extent.max())
-        pad = np.where(extent > 0, pad, np.maximum(pad, 0.05 * extent.max()))
+        # Flat: a sheet to round-off too (a plane surface tilted or --rotate'd, float32
+        # points): exactly 0 only, it got a lattice 1e-8 thick whose every edit folded.
+        solid = extent > FLAT * extent.max()
+        pad = padding * np.where(solid, extent, extent.max())
+        pad = np.where(solid, pad, np.maximum(pad, 0.05 * extent.max()))
         return cls.box(shape, lo - pad, hi + pad, axes=axes, origin=centre)
 
     @classmethod
@@ -287,10 +296,16 @@ class PlaneLattice:
         cls = classify_cells(self.points[self.cells], tol=tol or TOL)
         bad = np.flatnonzero(~cls.config1)
         if bad.size:
-            raise InvalidMeshError(f"{bad.size} lattice cell(s) are not convex with planar faces "
-                                   f"(first: cell {bad[0]}: {cls.reason(bad[0])}); the plane "
-                                   "edits fold the lattice: use smaller offsets or tilts.")
+            raise InvalidMeshError(f"{self._folded(cls)}; the plane edits fold the lattice: use "
+                                   "smaller offsets or tilts.")
         return cls
+
+    @staticmethod
+    def _folded(classes):
+        """Which cells of a :meth:`check` classification fail, and why the first does."""
+        bad = np.flatnonzero(~classes.config1)
+        return (f"{bad.size} lattice cell(s) are not convex with planar faces (first: cell "
+                f"{bad[0]}: {classes.reason(bad[0])})")
 
     # -- edits --------------------------------------------------------------------------
     def with_plane(self, family, index, plane):
@@ -400,14 +415,24 @@ def lattice_structure(mesh):
     ``hexmap lattice``).  Returns ``(shape, points (p, 3))``.
     """
     if "ijk" in mesh.point_data:
-        ijk = np.asarray(mesh.point_data["ijk"]).astype(np.int64).reshape(mesh.n_points, -1)
-        shape = tuple(int(s) for s in ijk.max(axis=0))
-        if ijk.shape[1] != 3 or ijk.min() < 0 or int(np.prod(np.add(shape, 1))) != mesh.n_points:
+        raw = np.asarray(mesh.point_data["ijk"]).reshape(mesh.n_points, -1)
+        bad = raw.shape[1] != 3 or not np.issubdtype(raw.dtype, np.number) or \
+            not np.isfinite(raw).all() or not np.array_equal(raw, np.round(raw))
+        ijk = raw.astype(np.int64) if not bad else None
+        if not bad:
+            shape = tuple(int(s) for s in ijk.max(axis=0))
+            ni, nj = shape[0] + 1, shape[1] + 1
+            grid_id = ijk[:, 0] + ni * (ijk[:, 1] + nj * ijk[:, 2])
+            # every grid place once: a repeated or fractional index left points of the grid
+            # unset (np.empty) or truncated, and refit fitted planes to garbage
+            bad = ijk.min() < 0 or int(np.prod(np.add(shape, 1))) != mesh.n_points or \
+                np.bincount(grid_id, minlength=mesh.n_points).max() != 1
+        if bad:
             raise InvalidMeshError(f"{mesh.source or 'mesh'}: point data 'ijk' is not a full "
-                                   "lattice index.")
-        ni, nj = shape[0] + 1, shape[1] + 1
+                                   "lattice index (integer (i, j, k) of every grid place once, "
+                                   "as hexmap lattice writes it); restore it or give a .vts.")
         order = np.empty(mesh.n_points, dtype=np.int64)
-        order[ijk[:, 0] + ni * (ijk[:, 1] + nj * ijk[:, 2])] = np.arange(mesh.n_points)
+        order[grid_id] = np.arange(mesh.n_points)
         return shape, mesh.points[order]
     if mesh.structured_shape is not None:
         shape = mesh.structured_shape
