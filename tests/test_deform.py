@@ -311,3 +311,17 @@ def test_a_left_handed_lattice_pair_deforms_as_its_mirror_image():
     assert np.abs(ffd.inverse(want) - x @ mirror).max() < ROUND_TRIP
     assert ffd.face_mismatch == {"source": 0.0, "target": 0.0} or \
         max(ffd.face_mismatch.values()) < 1e-12
+
+
+@pytest.mark.parametrize("which", ["source_weights", "target_weights"])
+def test_given_weights_that_are_not_birational_are_refused_when_built(which):
+    # explicit target weights failed only at the first forward() (the target's Locator is
+    # built on first use), and neither refusal named the argument
+    from hexmap.errors import NotBirationalError
+    from hexmap.meshing.samples import box_grid
+    m = box_grid((2, 2, 2))
+    w = np.ones((m.n_cells, 8))
+    w[0, 0] = 5.0
+    with pytest.raises(NotBirationalError, match=rf"`{which}`: 1 of 8 cell\(s\)"):
+        hexmap.Deformation(m, m, **{which: w})
+    hexmap.Deformation(m, m, **{which: np.ones((m.n_cells, 8))})      # box cells: fine

@@ -133,9 +133,21 @@ class Deformation:
         ws, ms = _weights(src, source_weights, "source", tol)
         wt, mt = _weights(dst, target_weights, "target", tol)
         self.face_mismatch = {"source": ms, "target": mt}
-        self.source_locator = Locator(src, weights=ws, tol=tol)
+        from hexmap.errors import NotBirationalError
+        try:
+            self.source_locator = Locator(src, weights=ws, tol=tol)
+        except NotBirationalError as exc:
+            if isinstance(source_weights, str):
+                raise
+            raise NotBirationalError(f"`source_weights`: {exc}") from None
         self._target_weights = wt
         self._target_locator = None
+        if not isinstance(target_weights, str):
+            # given weights are tested now, as the source's are, not at the first forward()
+            try:
+                self.target_locator
+            except NotBirationalError as exc:
+                raise NotBirationalError(f"`target_weights`: {exc}") from None
 
     @property
     def target_locator(self):
