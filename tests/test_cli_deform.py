@@ -693,6 +693,14 @@ def test_deform_of_a_point_cloud_keeps_its_other_columns(tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "d.npy")["rho"], np.float32(2.5))
     np.testing.assert_array_equal(np.genfromtxt(tmp_path / "d.csv", delimiter=",",
                                                 names=True)["value"], 1.5 * np.arange(7))
+    # a text field: refused naming it (it was dropped from OUT without a word), as a CSV
+    # with a text column is
+    b = np.zeros(7, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("label", "U8")])
+    b["x"], b["y"], b["z"] = p.T
+    np.save(tmp_path / "t.npy", b)
+    assert main(["deform", str(tmp_path / "t.npy"), "--lattice", str(tmp_path / "l.vtu"),
+                 "--to", str(tmp_path / "m.vtu"), "-o", str(tmp_path / "dt.npy"), "-q"]) == 2
+    assert not (tmp_path / "dt.npy").exists()
 
 
 def test_deform_says_which_arrays_the_output_format_drops(ffd, capsys):

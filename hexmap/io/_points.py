@@ -192,6 +192,15 @@ def _npy_chunks(path, chunk_size, extras=False):
     if not ok:
         raise MeshFormatError(f"{path}: points must be a (k, 3) numeric array; got shape "
                               f"{shape} dtype {dtype}.")
+    if extras and xyz:
+        text = [n for n in names if n not in "xyz" and dtype[n].base.kind not in "biuf"]
+        if text:
+            # kept columns are numbers (a CSV with a text column is refused as well):
+            # such a field was dropped from the output without a word
+            raise MeshFormatError(
+                f"{path}: field(s) {text} are not numbers "
+                f"({', '.join(str(dtype[n]) for n in text)}); the other columns are carried "
+                "to the output as numbers only: drop those fields or store them as codes.")
     k = shape[0]
     row = dtype if xyz else np.dtype((dtype, (3,)))
     if k * row.itemsize > Path(path).stat().st_size - offset:
