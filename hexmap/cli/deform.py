@@ -127,7 +127,8 @@ def run(args):
             _outside_error(args, int(np.flatnonzero(part["cell_ids"] < 0)[0]), ds.points)
         inverted = {}
         before = np.asarray(ds.points, dtype=np.float64)
-        for name, conn, ids in volume_blocks(ds):
+        blocks = volume_blocks(ds)     # (the cells' connectivity: once)
+        for name, conn, ids in blocks:
             bad = inverted_cells(before, moved, [(name, conn)]).get(name, [])
             if len(bad):             # voxels, hexahedra and Bézier hexahedra: one name
                 inverted[name] = np.sort(np.r_[inverted.get(name, []), ids[bad]]).astype(
@@ -135,7 +136,7 @@ def run(args):
         out = ds.copy()
         out.points = moved
         out, rational = _bezier_to_linear(out)
-        if volume_blocks(ds):
+        if blocks:
             report["renamed_stale"] = _keep_stale_as_before(out)
             report["renamed_stale"].update(rational)
         normals, cell_normals = transform_normals(ds, out, deformation, args.inverse)

@@ -108,7 +108,7 @@ SIGNAL_RETRY = 0.05
 _NATIVE_CALLBACKS = {"vtkmodules": None, "numba": ("core/serialize.py",)}
 
 
-def _in_vtk(frame):
+def _in_native_callback(frame):
     """Whether ``frame`` or a caller of it runs Python code that native code called back
     and that must not raise (:data:`_NATIVE_CALLBACKS`: VTK's own, numba's unpickling)."""
     prefixes = []
@@ -127,13 +127,13 @@ def _in_vtk(frame):
 
 def _outside_vtk(handler):
     """``handler`` for a signal, taken only outside Python code that native code called
-    back (:func:`_in_vtk`): an exception raised there while VTK imports one of its
+    back (:func:`_in_native_callback`): an exception raised there while VTK imports one of its
     extension modules (the writers import them lazily), or while a numba kernel unpickles
     a constant, killed the process with SIGSEGV, the temporary output left behind (Ctrl-C
     during ``hexmap locate ... -o OUT.vtp``, ``hexmap transfer`` indexing its mesh).
     Inside, the signal is sent again in :data:`SIGNAL_RETRY` seconds."""
     def deferred(signum, frame):
-        if _in_vtk(frame):
+        if _in_native_callback(frame):
             import threading
             timer = threading.Timer(SIGNAL_RETRY, os.kill, (os.getpid(), signum))
             timer.daemon = True
@@ -237,8 +237,9 @@ def _end_process(code):
 
 def _main(argv):
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(only=_verb_of(argv))
-    parser.verb = _verb_of(argv)
+    verb = _verb_of(argv)
+    parser = build_parser(only=verb)
+    parser.verb = verb
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:

@@ -62,6 +62,13 @@ SINGLE_PRECISION_WARP = 1e-5
 ROUNDING_WARP_ULPS = 4.0
 
 
+def rounding_tolerance(warp):
+    """The power of 10 at or above twice the relative ``warp``: the tolerance suggested for
+    faces warped by coordinate rounding only (``check``'s ``--planarity-tol``,
+    ``planarize``'s ``--target``)."""
+    return float(10.0 ** np.ceil(np.log10(2.0 * warp)))
+
+
 class CheckReport:
     """Result of :func:`check_mesh`.
 
@@ -561,7 +568,7 @@ def check_mesh(mesh, tol=TOL, quality=True, progress=None, chunk=CHUNK, workers=
         if top is not None:
             worst = float(np.nanmax(warp_rel[nonplanar]))
             rounding = {"max_abs": top, "ulp": float(np.spacing(top)), "warp": worst,
-                        "suggested_planarity": float(10.0 ** np.ceil(np.log10(2 * worst)))}
+                        "suggested_planarity": rounding_tolerance(worst)}
     return CheckReport(tol=tol, source=mesh.source, n_points=mesh.n_points, n_cells=n,
                        single_precision=single, coordinate_rounding=rounding,
                        other_cell_counts=dict(mesh.other_cell_counts, **{

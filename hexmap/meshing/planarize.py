@@ -486,19 +486,16 @@ def _lattice_points(mesh):
     return lat.points
 
 
-#: A face whose absolute warp is at most this many units of round-off (``2**-52``) of its
-#: largest ``|coordinate|`` is as planar as float64 coordinates can hold it there (a warped
-#: grid of 0.4 cells moved to 1e6 ends at ~1e-10, above the default target 1e-12).
-ROUNDING_WARP_ULPS = 4.0
-
-
 def _rounding_why(quad, warp_abs, warp_rel, target):
     """Why a face stays above ``target`` when its warp is the rounding of its coordinates
-    (:data:`ROUNDING_WARP_ULPS`), else None: more iterations or pins cannot help there."""
+    (:data:`hexmap.mesh.check.ROUNDING_WARP_ULPS`, as ``hexmap check`` judges it: a warped
+    grid of 0.4 cells moved to 1e6 ends at ~1e-10, above the default target 1e-12), else
+    None: more iterations or pins cannot help there."""
+    from hexmap.mesh.check import ROUNDING_WARP_ULPS, rounding_tolerance
     top = float(np.abs(quad).max())
     if not (np.isfinite(warp_abs) and warp_abs <= ROUNDING_WARP_ULPS * np.finfo(float).eps * top):
         return None
-    suggest = float(10.0 ** np.ceil(np.log10(2.0 * warp_rel))) if warp_rel > 0 else target
+    suggest = rounding_tolerance(warp_rel) if warp_rel > 0 else target
     return (f"its warp is no more than rounding its coordinates does (|x| up to {top:.3g}, "
             f"an ulp {np.spacing(top):.2g}): float64 cannot hold the face planar to "
             f"{target:g} this far from the origin for its size; ask for a target it can "

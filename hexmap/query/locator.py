@@ -1565,6 +1565,5 @@ _ROWS_BLOCK = 1 << 16
 def locate(mesh, points, weights=None, coords="birational", outside="none", tol=TOL,
            strict=False):
     """One-shot :meth:`Locator.locate`: ``cell_ids, stu = hexmap.locate(mesh, points)``."""
-    tol = check_tol(tol)
     return Locator(mesh, weights=weights, tol=tol, strict=strict).locate(
         points, coords=coords, outside=outside)
