@@ -281,10 +281,13 @@ def transform_normals(before, after, deformation, inverse=False):
     to the deformed ones; returns ``(point array names, cell array names)``.
 
     Point normals are ``J^-T n`` (:meth:`hexmap.Deformation.transform_normals`); cell
-    normals become the moved face's own normal (:func:`polygon_normals`) on the side of
-    ``J^-T n`` at the face's centre (which alone is off by degrees on faces whose corners
+    normals become the moved face's own normal (:func:`polygon_normals`), on the side the
+    old normal had of the old face: the deformation keeps orientation (``det J > 0``:
+    ``(Ja) x (Jb) = det J  J^-T (a x b)``), so that is the side of ``J^-T n``, without a
+    Jacobian per cell (which, at the face's centre, is off by degrees on faces whose corners
     lie in different lattice cells: the deformation has a kink there, the face does not);
-    ``J^-T n`` where a cell is no polygon.  Copied, they were the old surface's."""
+    ``J^-T n`` at the cell's centre where a cell is no polygon.  Copied, they were the old
+    surface's."""
     from vtkmodules.util.numpy_support import numpy_to_vtk, vtk_to_numpy
 
     from ._vtk import dataset_points
@@ -297,17 +300,26 @@ def transform_normals(before, after, deformation, inverse=False):
         if names and kind == "point":
             pts = dataset_points(before)
         if names and kind == "cell":
-            centres = _cell_centres(before)
+            faces_before = polygon_normals(before, dataset_points(before))
             faces = polygon_normals(before, dataset_points(after))
+            polygon = np.isfinite(faces).all(axis=1) & np.isfinite(faces_before).all(axis=1)
+            centres = None
         for name in names:
             old = vtk_to_numpy(src.GetArray(name))
-            new = deformation.transform_normals(pts if kind == "point" else centres,
-                                                old.astype(np.float64), inverse=inverse)
-            if kind == "cell":
-                side = np.sign((faces * new).sum(axis=1))
-                use = np.isfinite(faces).all(axis=1) & (side != 0) & \
-                    (np.abs(old).sum(axis=1) > 0)
-                new[use] = (faces * side[:, None])[use]
+            old64 = old.astype(np.float64)
+            if kind == "point":
+                new = deformation.transform_normals(pts, old64, inverse=inverse)
+            else:
+                side = np.sign((faces_before * old64).sum(axis=1))
+                use = polygon & (side != 0)
+                new = np.zeros_like(old64)
+                new[use] = faces[use] * side[use, None]
+                rest = np.flatnonzero(~use & (np.abs(old64).sum(axis=1) > 0))
+                if rest.size:            # no polygon (or a normal along its face): J^-T n
+                    if centres is None:
+                        centres = _cell_centres(before)
+                    new[rest] = deformation.transform_normals(centres[rest], old64[rest],
+                                                              inverse=inverse)
             arr = numpy_to_vtk(np.ascontiguousarray(new.astype(old.dtype)), deep=True)
             arr.SetName(name)
             active = dst.GetNormals()
